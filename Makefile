@@ -1,0 +1,153 @@
+# ballcal — top-level build. `make help` lists the targets.
+#
+# Out-of-tree: objects in build/<board>/, user binaries in build/bin/.
+# BOARD selects boards/<board>/board.mk (default: sim).
+
+BOARD ?= sim
+V ?= 0
+ifeq ($(V),1)
+Q :=
+else
+Q := @
+endif
+
+include boards/$(BOARD)/board.mk
+
+BUILD    := build/$(BOARD)
+BIN      := build/bin
+TBUILD   := build/test
+CC_HOST  := gcc
+CXX      := g++
+
+WARN_C   := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
+WARN_CXX := -std=c++17 -Wall -Wextra -Wpedantic -Werror -Wshadow -Wno-deprecated-enum-enum-conversion
+SAN      := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+INC      := -Icommon/include -Iboards/sim -Ifirmware -Ihost/src
+
+CORE_SRC := $(wildcard common/src/*.c)
+SIMB_SRC := boards/sim/bc_render.c
+FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
+HOST_SRC := $(wildcard host/src/*.cpp)
+HOST_PKGS := opencv4 eigen3
+HOST_CFLAGS = $(shell pkg-config --cflags $(HOST_PKGS))
+HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lm
+
+CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c))
+HOST_TESTS := $(patsubst tests/host/%.cpp,%,$(wildcard tests/host/test_*.cpp))
+
+.DEFAULT_GOAL := all
+
+## help: list the targets
+help:
+	@grep -hE '^## ' $(MAKEFILE_LIST) | sed -e 's/^## /  /' | column -t -s ':'
+
+## deps: install the Debian packages the build and tests need (only missing ones)
+deps:
+	$(Q)sh tools/deps.sh
+
+## all: host tool build/bin/ballcal and firmware build/bin/ballcal-fw for BOARD
+all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
+
+# ---- objects -------------------------------------------------------------
+$(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core
+	@echo "  CC      $<"
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(INC) -c $< -o $@
+
+$(BUILD)/sim/%.o: boards/sim/%.c | $(BUILD)/sim
+	@echo "  CC      $<"
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+
+$(BUILD)/fw/%.o: firmware/%.c | $(BUILD)/fw
+	@echo "  CC      $<"
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+
+$(BUILD)/host/%.o: host/src/%.cpp | $(BUILD)/host
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(WARN_CXX) -O2 -g -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
+
+CORE_OBJ := $(patsubst common/src/%.c,$(BUILD)/core/%.o,$(CORE_SRC))
+SIMB_OBJ := $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(SIMB_SRC))
+FW_OBJ   := $(patsubst firmware/%.c,$(BUILD)/fw/%.o,$(wildcard firmware/*.c)) $(BUILD)/sim/sim_board.o
+HOST_OBJ := $(patsubst host/src/%.cpp,$(BUILD)/host/%.o,$(HOST_SRC))
+
+$(BUILD)/libballcal_core.a: $(CORE_OBJ)
+	@echo "  AR      $@"
+	$(Q)ar rcs $@ $^
+
+$(BIN)/ballcal: $(HOST_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
+	@echo "  LINK    $@"
+	$(Q)$(CXX) -o $@ $^ $(HOST_LIBS)
+
+$(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
+	@echo "  LINK    $@"
+	$(Q)$(CC_HOST) -o $@ $^ -lm
+
+# ---- tests (ASan + UBSan, warnings as errors) -------------------------------
+TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
+TSIM_OBJ  := $(TBUILD)/sim/bc_render.o
+THOST_OBJ := $(patsubst host/src/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/src/main.cpp,$(HOST_SRC)))
+
+$(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
+	$(Q)$(CC_HOST) $(WARN_C) -O1 -g $(SAN) -ffreestanding -MMD -MP $(INC) -c $< -o $@
+$(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
+	$(Q)$(CC_HOST) $(WARN_C) -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+$(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
+	$(Q)$(CC_HOST) $(WARN_C) -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+$(TBUILD)/host/%.o: host/src/%.cpp | $(TBUILD)/host
+	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
+$(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -Itests -c $< -o $@
+$(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
+	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) -Itests $(HOST_CFLAGS) -c $< -o $@
+
+$(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ)
+	@echo "  LINK    $@"
+	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lm
+
+$(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
+	@echo "  LINK    $@"
+	$(Q)$(CXX) $(SAN) -o $@ $^ -lcmocka $(HOST_LIBS)
+
+TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS))
+
+## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
+test: deps $(TEST_BINS) $(BIN)/ballcal
+	$(Q)sh tools/run_tests.sh $(TEST_BINS)
+
+## run: the main job on the sim board (render, measure, report accuracy)
+run: all
+	$(Q)sh tools/run_demo.sh
+
+## bench: speed and accuracy of the core against OpenCV on the same frames
+bench: all
+	$(Q)sh tools/bench.sh
+
+## lint: cppcheck and clang-format check on common/, firmware/, boards/, host/
+lint: deps
+	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
+	    --inline-suppr -Icommon/include common/src firmware boards/sim
+	$(Q)clang-format --dry-run --Werror $(wildcard common/src/*.c common/include/ballcal/*.h) \
+	    && echo "lint: clean"
+
+## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack
+core-mcu: deps
+	$(Q)$(MAKE) --no-print-directory -f tools/core-mcu.mk
+
+## fuzz: libFuzzer harnesses, FUZZ_SECONDS each (default 60)
+fuzz: deps
+	$(Q)sh tools/fuzz.sh $(or $(FUZZ_SECONDS),60)
+
+## clean: remove build/
+clean:
+	rm -rf build
+
+# ---- directories (order-only prerequisites) ---------------------------------
+DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
+        $(TBUILD)/core $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/host $(TBUILD)/t $(TBUILD)/th
+$(DIRS):
+	$(Q)mkdir -p $@
+
+.PHONY: help deps all test run bench lint core-mcu fuzz clean
+.SECONDARY:
+
+-include $(shell find build -name '*.d' 2>/dev/null)

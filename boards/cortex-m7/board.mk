@@ -1,0 +1,10 @@
+# Board: cortex-m7 — core-only build for Cortex-M7 MCUs (no firmware yet).
+# `make core-mcu` builds build/cortex-m7/libballcal_core.a with soft float
+# disabled in practice: the core uses no floating point at all, and the
+# build checks that no soft-float helper is referenced.
+BOARD_DESC    := Cortex-M7 core library (arm-none-eabi)
+BOARD_CC      := arm-none-eabi-gcc
+BOARD_AR      := arm-none-eabi-ar
+BOARD_CFLAGS  := -mcpu=cortex-m7 -mthumb -mfloat-abi=soft -ffreestanding -Os -fstack-usage \
+                 -ffunction-sections -fdata-sections -DBC_MAX_LABELS=2048u -DBC_MAX_EDGE_POINTS=512u
+BOARD_HOSTED  := 0

@@ -1,0 +1,206 @@
+#include "bc_render.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void bcr_scene_default(bcr_scene *s)
+{
+    memset(s, 0, sizeof *s);
+    s->cam.width = 1392;
+    s->cam.height = 1040;
+    s->cam.fx = s->cam.fy = 3600;
+    s->cam.cx = 695.5;
+    s->cam.cy = 519.5;
+    s->bg = 30;
+    s->fg = 200;
+    s->noise = 2;
+    s->blur = 0.7;
+    s->bits = 8;
+    s->ss = 16;
+    s->seed = 1;
+}
+
+void bcr_distort(const bcr_camera *c, double x, double y, double *xd, double *yd)
+{
+    double r2 = x * x + y * y;
+    double rad = 1 + c->dist[0] * r2 + c->dist[1] * r2 * r2 + c->dist[4] * r2 * r2 * r2;
+    *xd = x * rad + 2 * c->dist[2] * x * y + c->dist[3] * (r2 + 2 * x * x);
+    *yd = y * rad + c->dist[2] * (r2 + 2 * y * y) + 2 * c->dist[3] * x * y;
+}
+
+void bcr_undistort(const bcr_camera *c, double xd, double yd, double *x, double *y)
+{
+    double u = xd, v = yd;
+    int i;
+    if (!(c->dist[0] || c->dist[1] || c->dist[2] || c->dist[3] || c->dist[4])) {
+        *x = xd;
+        *y = yd;
+        return;
+    }
+    for (i = 0; i < 50; i++) {
+        double fx, fy;
+        bcr_distort(c, u, v, &fx, &fy);
+        u -= fx - xd;
+        v -= fy - yd;
+        if (fabs(fx - xd) < 1e-15 && fabs(fy - yd) < 1e-15) break;
+    }
+    *x = u;
+    *y = v;
+}
+
+void bcr_truth(const bcr_scene *s, int i, double *u, double *v, double *uu, double *vu)
+{
+    const bcr_sphere *sp = &s->s[i];
+    double x = sp->c[0] / sp->c[2], y = sp->c[1] / sp->c[2], xd, yd;
+    bcr_distort(&s->cam, x, y, &xd, &yd);
+    *u = s->cam.fx * xd + s->cam.cx;
+    *v = s->cam.fy * yd + s->cam.cy;
+    *uu = s->cam.fx * x + s->cam.cx;
+    *vu = s->cam.fy * y + s->cam.cy;
+}
+
+typedef struct { double d[3]; double cosa; double rimg; double cu, cv; } cone_t;
+
+static int inside(const bcr_camera *c, const cone_t *k, double u, double v)
+{
+    double x, y, n;
+    bcr_undistort(c, (u - c->cx) / c->fx, (v - c->cy) / c->fy, &x, &y);
+    n = sqrt(x * x + y * y + 1);
+    return (x * k->d[0] + y * k->d[1] + k->d[2]) / n >= k->cosa;
+}
+
+static uint64_t rng_next(uint64_t *st)
+{
+    uint64_t x = *st;
+    x ^= x >> 12;
+    x ^= x << 25;
+    x ^= x >> 27;
+    *st = x;
+    return x * 0x2545F4914F6CDD1Dull;
+}
+
+static double rng_gauss(uint64_t *st)
+{
+    double u1 = ((double)(rng_next(st) >> 11) + 0.5) / 9007199254740992.0;
+    double u2 = ((double)(rng_next(st) >> 11) + 0.5) / 9007199254740992.0;
+    return sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2);
+}
+
+static void blur_1d(const double *in, double *out, int n, int step, const double *k, int kr)
+{
+    int i, j;
+    for (i = 0; i < n; i++) {
+        double acc = 0;
+        for (j = -kr; j <= kr; j++) {
+            int t = i + j;
+            if (t < 0) t = -t;
+            if (t >= n) t = 2 * n - 2 - t;
+            if (t < 0) t = 0;
+            acc += k[j + kr] * in[(long)t * step];
+        }
+        out[(long)i * step] = acc;
+    }
+}
+
+int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
+{
+    const bcr_camera *c = &s->cam;
+    int W = c->width, H = c->height, i, x, y, ss = s->ss > 0 ? s->ss : 16;
+    double *img = work, *tmp = work + (long)W * H, full;
+    uint64_t st = s->seed ? s->seed * 0x9E3779B97F4A7C15ull : 0x1234567ull;
+    if (W < 8 || H < 8 || s->bits < 8 || s->bits > 16 || s->nspheres > BCR_MAX_SPHERES ||
+        s->nocc > BCR_MAX_OCCLUDERS)
+        return -1;
+    full = (double)((1 << s->bits) - 1);
+    for (i = 0; i < W * H; i++) img[i] = s->bg;
+    for (i = 0; i < s->nspheres; i++) {
+        const bcr_sphere *sp = &s->s[i];
+        double L = sqrt(sp->c[0] * sp->c[0] + sp->c[1] * sp->c[1] + sp->c[2] * sp->c[2]);
+        double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm;
+        cone_t k;
+        int j, x0, x1, y0, y1;
+        if (sp->c[2] <= sp->r || L <= sp->r) continue;
+        k.d[0] = sp->c[0] / L; k.d[1] = sp->c[1] / L; k.d[2] = sp->c[2] / L;
+        sina = sp->r / L;
+        k.cosa = sqrt(1 - sina * sina);
+        /* outline rays: d cos a + (cos t e1 + sin t e2) sin a */
+        e1[0] = -k.d[1]; e1[1] = k.d[0]; e1[2] = 0;
+        nrm = sqrt(e1[0] * e1[0] + e1[1] * e1[1]);
+        if (nrm < 1e-12) { e1[0] = 1; e1[1] = 0; nrm = 1; }
+        e1[0] /= nrm; e1[1] /= nrm;
+        e2[0] = k.d[1] * e1[2] - k.d[2] * e1[1];
+        e2[1] = k.d[2] * e1[0] - k.d[0] * e1[2];
+        e2[2] = k.d[0] * e1[1] - k.d[1] * e1[0];
+        for (j = 0; j < 256; j++) {
+            double t = 6.283185307179586 * j / 256, r[3], xd, yd, u, v;
+            int a;
+            for (a = 0; a < 3; a++) r[a] = k.d[a] * k.cosa + (cos(t) * e1[a] + sin(t) * e2[a]) * sina;
+            if (r[2] <= 0) continue;
+            bcr_distort(c, r[0] / r[2], r[1] / r[2], &xd, &yd);
+            u = c->fx * xd + c->cx;
+            v = c->fy * yd + c->cy;
+            if (u < umin) umin = u;
+            if (u > umax) umax = u;
+            if (v < vmin) vmin = v;
+            if (v > vmax) vmax = v;
+        }
+        k.rimg = 0.5 * (umax - umin);
+        k.cu = 0.5 * (umax + umin);
+        x0 = (int)floor(umin) - 2; x1 = (int)ceil(umax) + 2;
+        y0 = (int)floor(vmin) - 2; y1 = (int)ceil(vmax) + 2;
+        if (x0 < 0) x0 = 0;
+        if (y0 < 0) y0 = 0;
+        if (x1 > W - 1) x1 = W - 1;
+        if (y1 > H - 1) y1 = H - 1;
+        for (y = y0; y <= y1; y++) {
+            for (x = x0; x <= x1; x++) {
+                int c00 = inside(c, &k, x - 0.5, y - 0.5), c10 = inside(c, &k, x + 0.5, y - 0.5);
+                int c01 = inside(c, &k, x - 0.5, y + 0.5), c11 = inside(c, &k, x + 0.5, y + 0.5);
+                double cov, level = s->fg + (k.rimg > 0 ? s->shade * (x - k.cu) / k.rimg : 0);
+                if (c00 == c10 && c00 == c01 && c00 == c11 && k.rimg > 2) {
+                    cov = c00;
+                } else {
+                    int a, b, n = 0;
+                    for (b = 0; b < ss; b++)
+                        for (a = 0; a < ss; a++)
+                            n += inside(c, &k, x - 0.5 + (a + 0.5) / ss, y - 0.5 + (b + 0.5) / ss);
+                    cov = (double)n / (ss * ss);
+                }
+                if (cov > 0) img[(long)y * W + x] = img[(long)y * W + x] * (1 - cov) + level * cov;
+            }
+        }
+    }
+    for (i = 0; i < s->nocc; i++) {
+        const bcr_rect *r = &s->occ[i];
+        for (y = 0; y < H; y++) {
+            double oy = fmin(y + 0.5, r->y1) - fmax(y - 0.5, r->y0);
+            if (oy <= 0) continue;
+            if (oy > 1) oy = 1;
+            for (x = 0; x < W; x++) {
+                double ox = fmin(x + 0.5, r->x1) - fmax(x - 0.5, r->x0), cov;
+                if (ox <= 0) continue;
+                if (ox > 1) ox = 1;
+                cov = ox * oy;
+                img[(long)y * W + x] = img[(long)y * W + x] * (1 - cov) + r->level * cov;
+            }
+        }
+    }
+    if (s->blur > 0) {
+        double k[64], sum = 0;
+        int kr = (int)ceil(3.5 * s->blur), j;
+        if (kr > 31) kr = 31;
+        for (j = -kr; j <= kr; j++) { k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur)); sum += k[j + kr]; }
+        for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
+        for (y = 0; y < H; y++) blur_1d(img + (long)y * W, tmp + (long)y * W, W, 1, k, kr);
+        for (x = 0; x < W; x++) blur_1d(tmp + x, img + x, H, W, k, kr);
+    }
+    for (i = 0; i < W * H; i++) {
+        double v = img[i] + (s->noise > 0 ? s->noise * rng_gauss(&st) : 0);
+        v = floor(v + 0.5);
+        if (v < 0) v = 0;
+        if (v > full) v = full;
+        out[i] = (uint16_t)v;
+    }
+    return 0;
+}

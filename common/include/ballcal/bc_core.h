@@ -1,0 +1,267 @@
+/*
+ * ballcal core: find spheres in a grey frame, extract their outlines to
+ * subpixel precision, fit ellipses and report the image of each sphere centre.
+ *
+ * Freestanding C99: integer arithmetic only, no heap, no mutable static state.
+ * The caller owns a bc_workspace (about 0.6 MB with the default bounds) and
+ * passes it to every call; nothing is retained between calls.
+ *
+ * Coordinates are pixel-centre coordinates: the centre of the top-left pixel
+ * is (0, 0). Q formats are those of bc_q.h.
+ */
+#ifndef BALLCAL_BC_CORE_H
+#define BALLCAL_BC_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "ballcal/bc_error.h"
+#include "ballcal/bc_q.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- compile-time bounds (documented in docs/core.md) ------------------- */
+#ifndef BC_MAX_WIDTH
+#define BC_MAX_WIDTH 8192u          /* frame width, pixels                  */
+#endif
+#ifndef BC_MAX_HEIGHT
+#define BC_MAX_HEIGHT 8192u         /* frame height, pixels                 */
+#endif
+#ifndef BC_MAX_SPHERES
+#define BC_MAX_SPHERES 64u          /* spheres reported per frame           */
+#endif
+#ifndef BC_MAX_EDGE_POINTS
+#define BC_MAX_EDGE_POINTS 1024u    /* outline points (rays) per sphere     */
+#endif
+#ifndef BC_MAX_LABELS
+#define BC_MAX_LABELS 8192u         /* provisional blob labels per frame    */
+#endif
+#ifndef BC_MAX_RUNS_PER_ROW
+#define BC_MAX_RUNS_PER_ROW 2048u   /* foreground runs per scanned row      */
+#endif
+#define BC_MAX_RADIUS_PX 1000u      /* largest sphere image radius          */
+#define BC_MIN_RADIUS_PX 4u         /* smallest sphere image radius         */
+#define BC_MAX_PROFILE 512u         /* samples along one ray                */
+#define BC_ROW_STEP 2u              /* detection scans every 2nd row        */
+#define BC_HIST_STEP 6u             /* threshold histogram: every 6th px/row */
+
+/* ---- frames -------------------------------------------------------------- */
+typedef struct bc_frame {
+    const void *data;   /* first pixel; 8-bit: uint8_t, 16-bit: uint16_t (host order) */
+    uint32_t width;     /* pixels, 8..BC_MAX_WIDTH                          */
+    uint32_t height;    /* pixels, 8..BC_MAX_HEIGHT                         */
+    uint32_t stride;    /* bytes between rows, >= width * bytes per pixel   */
+    uint8_t bits;       /* significant bits: 8 (8-bit storage) or 9..16 (16-bit storage) */
+} bc_frame;
+
+/* Validates a frame view against the bounds. */
+int bc_frame_check(const bc_frame *f);
+
+/* ---- parameters ------------------------------------------------------------ */
+enum bc_polarity { BC_POL_AUTO = 0, BC_POL_BRIGHT = 1, BC_POL_DARK = 2 };
+enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
+
+typedef struct bc_detect_cfg {
+    uint8_t polarity;           /* enum bc_polarity                          */
+    uint16_t threshold;         /* 0 = automatic (Otsu); else DN at frame bits */
+    uint16_t min_contrast;      /* DN at 8-bit scale; blobs below: low_contrast */
+    uint16_t min_radius_px;     /* >= BC_MIN_RADIUS_PX                        */
+    uint16_t max_radius_px;     /* <= BC_MAX_RADIUS_PX                        */
+    uint16_t roi[4];            /* x0, y0, x1, y1 (exclusive); all 0 = full frame */
+} bc_detect_cfg;
+
+typedef struct bc_camera {
+    bc_q16_t fx, fy, cx, cy;    /* pixels, Q16; fx, fy in [16, 32767]        */
+    bc_q28_t dist[5];           /* k1 k2 p1 p2 k3 (OpenCV order), Q28, |k| < 8 */
+} bc_camera;
+
+typedef struct bc_poly {
+    bc_q16_t u0, v0;            /* principal point of eq. 12, pixels Q16     */
+    /* Eq. 12 coefficients for offsets expressed in units of 1024 px:
+     * a[0..5] multiply du^2, |du dv|, dv^2, |du|, |dv|, 1 (du = |u_d-u0|/1024)
+     * and give pixels, Q16. b[] likewise for v. See docs/formats.md. */
+    bc_q16_t a[6], b[6];
+} bc_poly;
+
+typedef struct bc_params {
+    bc_detect_cfg det;
+    uint8_t correction;         /* enum bc_correction                        */
+    uint8_t has_camera;         /* cam valid                                 */
+    uint8_t has_poly;           /* poly valid                                */
+    bc_camera cam;
+    bc_poly poly;
+    bc_q16_t radius_mm;         /* sphere radius, mm Q16; 0 = unknown        */
+} bc_params;
+
+/* Fills defaults: auto polarity and threshold, min contrast 20 DN, radii 4..1000 px. */
+void bc_params_default(bc_params *p);
+/* Checks every field against its documented range. */
+int bc_params_check(const bc_params *p);
+
+/* ---- results -------------------------------------------------------------- */
+enum bc_sphere_flag {
+    BC_FLAG_TRUNCATED = 1u << 0,    /* blob touches the frame or ROI border  */
+    BC_FLAG_MERGED = 1u << 1,       /* shape is not one ellipse (touching spheres) */
+    BC_FLAG_LOW_CONTRAST = 1u << 2, /* edge contrast below min_contrast      */
+    BC_FLAG_PARTIAL_ARC = 1u << 3,  /* outline coverage below 300 degrees    */
+    BC_FLAG_POOR_FIT = 1u << 4,     /* outline residual RMS above 0.25 px    */
+    BC_FLAG_FEW_POINTS = 1u << 5,   /* fewer than 16 accepted outline points */
+    BC_FLAG_SATURATED = 1u << 6,    /* sphere interior clipped at full scale */
+    BC_FLAG_NO_CENTER = 1u << 7     /* fit refused (degenerate); centre invalid */
+};
+#define BC_FLAG_COUNT 8
+
+typedef struct bc_ellipse {
+    bc_q16_t cx, cy;            /* centre, pixels Q16                        */
+    bc_q16_t a, b;              /* semi-axes a >= b, pixels Q16              */
+    int32_t angle_deg;          /* major-axis angle from +x towards +y, Q16 degrees, (-90, 90] */
+} bc_ellipse;
+
+typedef struct bc_sphere {
+    bc_q16_t u, v;              /* best estimate of the centre's image, input pixels */
+    bc_q16_t u_und, v_und;      /* same, undistorted pixels (= u, v without a camera) */
+    bc_ellipse ellipse;         /* ellipse fitted to the outline, input pixels */
+    bc_q16_t fit_rms_px;        /* RMS outline residual, Q16 px              */
+    bc_q16_t center_mm[3];      /* camera-frame centre, mm Q16 (has_3d)      */
+    uint16_t edge_points;       /* accepted outline points                   */
+    uint16_t rays;              /* rays cast                                 */
+    uint16_t arc_deg;           /* angular coverage of accepted points, deg  */
+    uint16_t contrast;          /* median edge contrast, DN at 8-bit scale   */
+    uint32_t area_px;           /* blob area estimate, pixels                */
+    uint8_t has_3d;
+    uint8_t correction;         /* correction actually applied               */
+    uint32_t flags;             /* enum bc_sphere_flag; 0 = trusted          */
+} bc_sphere;
+
+typedef struct bc_result {
+    uint32_t count;             /* spheres in s[]                            */
+    uint32_t blobs;             /* blobs seen before filtering               */
+    uint32_t dropped;           /* blobs that passed filters but did not fit in s[] */
+    uint16_t threshold;         /* threshold used, DN at frame bits          */
+    uint8_t polarity;           /* polarity used                             */
+    uint8_t label_overflow;     /* label table filled: frame too busy        */
+    bc_sphere s[BC_MAX_SPHERES];
+} bc_result;
+
+/* ---- workspace ------------------------------------------------------------ */
+typedef struct bc_run { uint16_t x0, x1; uint32_t label; } bc_run;
+
+typedef struct bc_blob {
+    int64_t sx, sy, sxx, sxy, syy; /* moment sums of (x - ox), (y - oy), px  */
+    uint32_t area;                 /* sampled pixel count (rows BC_ROW_STEP apart) */
+    uint16_t ox, oy;               /* origin of the moment sums              */
+    uint16_t x0, y0, x1, y1;       /* bounding box, inclusive                */
+    uint8_t border;
+} bc_blob;
+
+typedef struct bc_edge_pt {
+    bc_q16_t x, y;              /* subpixel edge, input pixels Q16           */
+    int32_t grad;               /* peak gradient, DN Q8 per 0.5 px           */
+    int32_t contrast;           /* inner - outer level, DN Q8                */
+    uint16_t ray;               /* ray index                                 */
+    uint8_t inlier;
+    uint8_t sat;
+} bc_edge_pt;
+
+typedef struct bc_blob_info {
+    bc_q16_t cx, cy;            /* centroid of the sampled blob, Q16 px      */
+    uint32_t area;              /* pixel area estimate (sampled x BC_ROW_STEP) */
+    uint16_t x0, y0, x1, y1;    /* bounding box, inclusive                   */
+    uint16_t r_eq;              /* sqrt(area / pi), px                       */
+    uint16_t nrays;             /* rays to cast                              */
+    uint32_t flags;             /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
+} bc_blob_info;
+
+/* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
+typedef struct bc_ray {
+    bc_q16_t ox, oy;            /* first sample, Q16 px                      */
+    bc_q16_t dx, dy;            /* step between samples (0.5 px), Q16 px     */
+    uint16_t n;                 /* samples, <= BC_MAX_PROFILE                */
+    uint16_t index;             /* ray number                                */
+} bc_ray;
+
+typedef struct bc_workspace {
+    /* outputs of bc_find_blobs */
+    uint32_t nfound, nblobs, ndropped;
+    uint32_t threshold;         /* fg: v > threshold (bright) or v <= threshold (dark) */
+    uint8_t polarity, label_overflow;
+    bc_blob_info found[BC_MAX_SPHERES];
+    /* scratch */
+    uint32_t parent[BC_MAX_LABELS];
+    bc_blob blob[BC_MAX_LABELS];
+    bc_run runs[2][BC_MAX_RUNS_PER_ROW];
+    uint32_t hist[256];
+    bc_edge_pt pts[BC_MAX_EDGE_POINTS];
+    int32_t resid[BC_MAX_EDGE_POINTS];   /* squared residuals, px^2 Q16        */
+    int32_t profile[BC_MAX_PROFILE];     /* DN Q8                              */
+    int32_t scratch[BC_MAX_EDGE_POINTS]; /* sorting / medians                  */
+    int64_t cone_x[BC_MAX_EDGE_POINTS];  /* normalised outline, Q30            */
+    int64_t cone_n[BC_MAX_EDGE_POINTS];  /* |(x, y, 1)| of each ray, Q30       */
+    int32_t dir_c[BC_MAX_EDGE_POINTS];   /* ray directions, Q30 (bc_ray_dirs)  */
+    int32_t dir_s[BC_MAX_EDGE_POINTS];
+    int64_t cone_y[BC_MAX_EDGE_POINTS];
+} bc_workspace;
+
+/* Runs the full per-frame job: threshold, components, outline, fit, correct.
+ * Returns BC_OK with out->count spheres (flagged ones included), or a
+ * negative bc_err for an invalid frame or parameters. */
+int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, bc_result *out);
+
+/* ---- building blocks (exposed for tests and the host reference) ----------- */
+
+/* Stage 1: threshold and connected components; fills ws->found[]. */
+int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws);
+/* Ray k of blob b: coarse search for the outline, then the fine window.
+ * BC_ERR_NOT_FOUND when the ray leaves the frame or finds no outline. */
+int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k,
+                 bc_ray *r);
+/* Unit directions of the n rays (angle 2 pi k / n), Q30, by a rotation
+ * recurrence from one CORDIC step: |error| < n * 2^-29. Writes ws->dir_c/s. */
+void bc_ray_dirs(bc_workspace *ws, uint32_t n);
+/* Samples one ray (bilinear, Q10 weights) and locates the gradient peak to
+ * subpixel precision. BC_ERR_NOT_FOUND when there is no edge in the window. */
+int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profile, bc_edge_pt *e);
+/* Stages 3-5 for one blob: outline, ellipse fit, correction. */
+int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws,
+                      const bc_blob_info *b, bc_sphere *s);
+/* Robust outlier rejection on squared residuals (px^2, Q16): marks
+ * pts[i].inlier = 0 for |r| > max(3.5 * 1.4826 * MAD, 0.1 px). Returns the
+ * inlier count. */
+size_t bc_reject_outliers(bc_edge_pt *pts, const int32_t *resid2, size_t n, int32_t *scratch);
+/* k-th smallest of v[0..n-1] (reorders v). */
+int32_t bc_select_i32(int32_t *v, size_t n, size_t k);
+
+/* Otsu threshold from a histogram of 256 bins; returns the bin index t such
+ * that foreground/background split is (<= t) vs (> t). */
+int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32_t *mean_hi);
+
+/* Direct least-squares ellipse fit (conic A x^2 + B xy + C y^2 + D x + E y = 1
+ * on centred coordinates scaled to |x| <= 1) over the points with inlier set;
+ * see docs/core.md for the Q formats and bounds. n <= BC_MAX_EDGE_POINTS and
+ * at least 5 inliers. If resid2 is non-NULL it receives every point's squared
+ * Sampson distance, px^2 in Q16 (saturated at INT32_MAX). */
+int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms, int32_t *resid2);
+
+/* Pixel (Q16) to normalised undistorted coordinates (Q30), iterative
+ * inversion of OpenCV's radial-tangential model (10 iterations). */
+int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *x, bc_q30_t *y);
+/* Normalised undistorted (Q30) to pixel (Q16), OpenCV's forward model. */
+int bc_distort_q30(const bc_camera *c, bc_q30_t x, bc_q30_t y, bc_q16_t *u, bc_q16_t *v);
+
+/* Linear cone fit (NOTES section 1): w . xhat_i = 1 over unit rays of the
+ * outline. Outputs the centre's direction as normalised coordinates (Q30),
+ * sin(alpha) of the tangent cone half-angle (Q30) and the unit direction of
+ * the centre (Q30). `nn` is caller scratch of n entries. */
+int bc_cone_fit(const bc_q30_t *xn, const bc_q30_t *yn, bc_q30_t *nn, size_t n, bc_q30_t *xc, bc_q30_t *yc,
+                bc_q30_t *sin_alpha, bc_q30_t wdir[3]);
+
+/* Seed eq. 12 with Table 1 signs: corrected centre from an ellipse centre. */
+int bc_poly_correct(const bc_poly *p, bc_q16_t ud, bc_q16_t vd, bc_q16_t *u, bc_q16_t *v);
+
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,451 @@
+/*
+ * Stage 1: automatic threshold, polarity, and one-pass connected components.
+ *
+ * Scaling and overflow:
+ *  - The Otsu histogram samples every BC_HIST_STEP-th pixel of every
+ *    BC_HIST_STEP-th row: at most (8192/4)^2 = 2^22 samples, so bin counts and sums (count * 255 < 2^30)
+ *    fit in uint32; the between-class variance uses int64 (see bc_otsu).
+ *  - Components are found on every BC_ROW_STEP-th row, at full column
+ *    resolution, as runs joined with union-find (8-connectivity between
+ *    scanned rows). Moment sums are kept relative to a per-blob origin
+ *    (ox, oy) so that |x - ox|, |y - oy| <= 8192: sxx <= area * 2^26 with
+ *    area <= 2^25, i.e. < 2^51; they are moved to the surviving origin when
+ *    two blobs join (parallel-axis identities, int64).
+ */
+#include <string.h>
+
+#include "ballcal/bc_core.h"
+
+int bc_frame_check(const bc_frame *f)
+{
+    uint32_t bpp;
+    if (!f || !f->data) return BC_ERR_ARG;
+    if (f->width < 8 || f->height < 8) return BC_ERR_BOUNDS;
+    if (f->width > BC_MAX_WIDTH || f->height > BC_MAX_HEIGHT) return BC_ERR_BOUNDS;
+    if (f->bits < 8 || f->bits > 16) return BC_ERR_FORMAT;
+    bpp = f->bits > 8 ? 2u : 1u;
+    if (f->stride < f->width * bpp) return BC_ERR_ARG;
+    return BC_OK;
+}
+
+void bc_params_default(bc_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->det.polarity = BC_POL_AUTO;
+    p->det.min_contrast = 20;
+    p->det.min_radius_px = BC_MIN_RADIUS_PX;
+    p->det.max_radius_px = BC_MAX_RADIUS_PX;
+    p->correction = BC_CORR_NONE;
+}
+
+int bc_params_check(const bc_params *p)
+{
+    int i;
+    if (!p) return BC_ERR_ARG;
+    if (p->det.polarity > BC_POL_DARK) return BC_ERR_ARG;
+    if (p->det.min_radius_px < BC_MIN_RADIUS_PX || p->det.max_radius_px > BC_MAX_RADIUS_PX ||
+        p->det.min_radius_px > p->det.max_radius_px)
+        return BC_ERR_ARG;
+    if (p->correction > BC_CORR_EXACT) return BC_ERR_ARG;
+    if (p->correction == BC_CORR_EXACT && !p->has_camera) return BC_ERR_ARG;
+    if (p->correction == BC_CORR_POLY && !p->has_poly) return BC_ERR_ARG;
+    if (p->has_camera) {
+        const bc_camera *c = &p->cam;
+        if (c->fx < 16 * BC_Q16_ONE || c->fy < 16 * BC_Q16_ONE) return BC_ERR_ARG;
+        if (c->cx < -(int32_t)BC_MAX_WIDTH * BC_Q16_ONE / 2 || c->cy < -(int32_t)BC_MAX_HEIGHT * BC_Q16_ONE / 2)
+            return BC_ERR_ARG;
+        if (c->cx > (int32_t)(BC_MAX_WIDTH * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2 ||
+            c->cy > (int32_t)(BC_MAX_HEIGHT * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2)
+            return BC_ERR_ARG;
+    }
+    if (p->radius_mm < 0) return BC_ERR_ARG;
+    if (p->det.roi[2] || p->det.roi[3]) {
+        if (p->det.roi[0] >= p->det.roi[2] || p->det.roi[1] >= p->det.roi[3]) return BC_ERR_ARG;
+    }
+    for (i = 0; i < 4; i++)
+        if (p->det.roi[i] > BC_MAX_WIDTH && p->det.roi[i] > BC_MAX_HEIGHT) return BC_ERR_ARG;
+    return BC_OK;
+}
+
+int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32_t *mean_hi)
+{
+    /* Between-class variance wB * wF * (mB - mF)^2 with the means in Q8.
+     * total < 2^22 so wB * wF < 2^44, taken >> 16 (< 2^28); (mB - mF)^2 <
+     * 2^32, taken >> 4 (< 2^28): the criterion is < 2^56 at one common
+     * scale for every t. */
+    uint64_t total = 0, sum = 0, wb = 0, sb = 0, best = 0;
+    uint32_t t, bt = 0;
+    int found = 0;
+    for (t = 0; t < 256; t++) { total += hist[t]; sum += (uint64_t)t * hist[t]; }
+    if (total == 0) return BC_ERR_TOO_FEW;
+    for (t = 0; t < 255; t++) {
+        uint64_t wf, mb, mf, d, crit;
+        wb += hist[t];
+        sb += (uint64_t)t * hist[t];
+        if (wb == 0) continue;
+        wf = total - wb;
+        if (wf == 0) break;
+        mb = (sb << 8) / wb;
+        mf = ((sum - sb) << 8) / wf;
+        d = mf > mb ? mf - mb : mb - mf;
+        crit = ((wb * wf) >> 16) * ((d * d) >> 4);
+        if (!found || crit > best) { best = crit; bt = t; found = 1; }
+    }
+    if (!found) return BC_ERR_DEGENERATE;
+    *t_out = bt;
+    if (mean_lo || mean_hi) {
+        uint64_t w0 = 0, s0 = 0;
+        for (t = 0; t <= bt; t++) { w0 += hist[t]; s0 += (uint64_t)t * hist[t]; }
+        if (mean_lo) *mean_lo = w0 ? (uint32_t)(s0 / w0) : 0;
+        if (mean_hi) *mean_hi = total > w0 ? (uint32_t)((sum - s0) / (total - w0)) : 255;
+    }
+    return BC_OK;
+}
+
+static inline uint32_t bc_pix(const bc_frame *f, uint32_t x, uint32_t y)
+{
+    const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
+    if (f->bits == 8) return row[x];
+    {
+        uint16_t v;
+        memcpy(&v, row + 2u * x, 2);
+        return v;
+    }
+}
+
+static uint32_t uf_find(uint32_t *parent, uint32_t a)
+{
+    while (parent[a] != a) {
+        parent[a] = parent[parent[a]];
+        a = parent[a];
+    }
+    return a;
+}
+
+/* Re-express moment sums about a new origin: x' = x + dx, dx = old - new. */
+static void blob_shift(bc_blob *b, int64_t dx, int64_t dy)
+{
+    int64_t n = b->area;
+    b->sxx += 2 * dx * b->sx + n * dx * dx;
+    b->syy += 2 * dy * b->sy + n * dy * dy;
+    b->sxy += dx * b->sy + dy * b->sx + n * dx * dy;
+    b->sx += n * dx;
+    b->sy += n * dy;
+}
+
+static uint32_t uf_union(bc_workspace *ws, uint32_t a, uint32_t b)
+{
+    bc_blob *A, *B;
+    a = uf_find(ws->parent, a);
+    b = uf_find(ws->parent, b);
+    if (a == b) return a;
+    if (ws->blob[a].area < ws->blob[b].area) { uint32_t t = a; a = b; b = t; }
+    A = &ws->blob[a];
+    B = &ws->blob[b];
+    blob_shift(B, (int64_t)B->ox - A->ox, (int64_t)B->oy - A->oy);
+    A->sx += B->sx; A->sy += B->sy;
+    A->sxx += B->sxx; A->syy += B->syy; A->sxy += B->sxy;
+    A->area += B->area;
+    if (B->x0 < A->x0) A->x0 = B->x0;
+    if (B->y0 < A->y0) A->y0 = B->y0;
+    if (B->x1 > A->x1) A->x1 = B->x1;
+    if (B->y1 > A->y1) A->y1 = B->y1;
+    A->border |= B->border;
+    ws->parent[b] = a;
+    return a;
+}
+
+static void run_add(bc_blob *b, uint32_t x0, uint32_t x1, uint32_t y)
+{
+    /* Sums over x = x0..x1 of (x - ox) and (x - ox)^2, closed form. */
+    int64_t n = (int64_t)x1 - x0 + 1;
+    int64_t a = (int64_t)x0 - b->ox, c = (int64_t)x1 - b->ox;
+    int64_t sx = n * (a + c) / 2;
+    /* sum_{k=a}^{c} k^2 = S(c) - S(a-1), S(m) = m(m+1)(2m+1)/6 */
+    int64_t sxx = (c * (c + 1) * (2 * c + 1) - (a - 1) * a * (2 * a - 1)) / 6;
+    int64_t dy = (int64_t)y - b->oy;
+    b->area += (uint32_t)n;
+    b->sx += sx;
+    b->sxx += sxx;
+    b->sy += n * dy;
+    b->syy += n * dy * dy;
+    b->sxy += dy * sx;
+    if (x0 < b->x0) b->x0 = (uint16_t)x0;
+    if (x1 > b->x1) b->x1 = (uint16_t)x1;
+    if (y < b->y0) b->y0 = (uint16_t)y;
+    if (y > b->y1) b->y1 = (uint16_t)y;
+}
+
+/* Foreground test, branch free: bright: v > T; dark: v <= T, written as
+ * (v ^ xm) > tt with xm = full scale and tt = full - T - 1 (see below). */
+static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb, uint32_t xm,
+                         uint32_t tt, bc_run *runs, uint32_t maxruns, uint32_t *nruns)
+{
+    uint32_t n = 0, x = xa;
+    const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
+    int in = 0;
+    uint32_t start = 0, overflow = 0;
+    if (f->bits == 8) {
+        const uint8_t *p = row;
+        /* SWAR skip of 8 background pixels at a time: a byte b is
+         * foreground when (b ^ xm) > tt (tt <= 254). With lo = b & 0x7F and
+         * t7 = tt & 0x7F, lo > t7 sets bit 7 of lo + (127 - t7) with no carry
+         * out of the byte; then b > tt is (hi | gt) for tt < 128 and
+         * (hi & gt) for tt >= 128. */
+        const uint64_t L = 0x0101010101010101ull, H = 0x8080808080808080ull;
+        const uint64_t X = (uint64_t)(xm & 0xFFu) * L, add = (uint64_t)(127u - (tt & 0x7Fu)) * L;
+        const uint64_t orm = tt >= 128u ? 0 : ~(uint64_t)0;
+        while (x < xb) {
+            if (!in) {
+                while (x + 32 <= xb) {
+                    uint64_t w[4], acc = 0;
+                    int q;
+                    memcpy(w, p + x, 32);
+                    for (q = 0; q < 4; q++) {
+                        uint64_t v = w[q] ^ X, hi = v & H, gt = ((v & ~H) + add) & H;
+                        acc |= (hi & gt) | (orm & (hi | gt));
+                    }
+                    if (acc) break;
+                    x += 32;
+                }
+                while (x + 8 <= xb) {
+                    uint64_t v, hi, gt;
+                    memcpy(&v, p + x, 8);
+                    v ^= X;
+                    hi = v & H;
+                    gt = ((v & ~H) + add) & H;
+                    if ((hi & gt) | (orm & (hi | gt))) break;
+                    x += 8;
+                }
+                if (x >= xb) break;
+            }
+            {
+                int fg = (int)((p[x] ^ xm) > tt);
+                if (fg && !in) { in = 1; start = x; }
+                else if (!fg && in) {
+                    in = 0;
+                    if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(x - 1); n++; }
+                    else overflow = 1;
+                }
+            }
+            x++;
+        }
+    } else {
+        while (x < xb) {
+            uint16_t v;
+            int fg;
+            memcpy(&v, row + 2u * x, 2);
+            fg = (int)(((uint32_t)v ^ xm) > tt);
+            if (fg && !in) { in = 1; start = x; }
+            else if (!fg && in) {
+                in = 0;
+                if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(x - 1); n++; }
+                else overflow = 1;
+            }
+            x++;
+        }
+    }
+    if (in) {
+        if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(xb - 1); n++; }
+        else overflow = 1;
+    }
+    *nruns = n;
+    return overflow;
+}
+
+static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
+{
+    if (p->det.roi[2] || p->det.roi[3]) {
+        r[0] = p->det.roi[0]; r[1] = p->det.roi[1];
+        r[2] = p->det.roi[2] < f->width ? p->det.roi[2] : f->width;
+        r[3] = p->det.roi[3] < f->height ? p->det.roi[3] : f->height;
+        if (r[0] >= r[2]) r[0] = r[2] ? r[2] - 1 : 0;
+        if (r[1] >= r[3]) r[1] = r[3] ? r[3] - 1 : 0;
+    } else {
+        r[0] = 0; r[1] = 0; r[2] = f->width; r[3] = f->height;
+    }
+}
+
+int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
+{
+    uint32_t roi[4], x, y, t, mlo, mhi, full, shift, xm, tt, nlabels = 0, cur = 0;
+    uint32_t nprev = 0, ncur = 0, i;
+    uint64_t above = 0, below = 0;
+    int pol, err;
+
+    BC_TRY(bc_frame_check(f));
+    BC_TRY(bc_params_check(p));
+    roi_of(f, p, roi);
+    ws->nfound = ws->nblobs = ws->ndropped = 0;
+    ws->label_overflow = 0;
+    full = (f->bits == 8) ? 255u : 65535u;
+    shift = (uint32_t)f->bits - 8u;
+
+    /* Threshold: Otsu on a sparse histogram of the top 8 significant bits. */
+    memset(ws->hist, 0, sizeof ws->hist);
+    for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
+        const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
+        for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP) {
+            uint32_t v;
+            if (f->bits == 8) v = row[x];
+            else { uint16_t w; memcpy(&w, row + 2u * x, 2); v = w; }
+            v >>= shift;
+            ws->hist[v > 255u ? 255u : v]++;
+        }
+    }
+    if (p->det.threshold) {
+        ws->threshold = p->det.threshold;
+        t = p->det.threshold >> shift;
+        mlo = mhi = 0;
+    } else {
+        err = bc_otsu(ws->hist, &t, &mlo, &mhi);
+        if (err == BC_ERR_DEGENERATE || err == BC_ERR_TOO_FEW) {
+            /* one grey level everywhere (blank or saturated): nothing to find */
+            ws->threshold = full;
+            ws->polarity = (uint8_t)(p->det.polarity ? p->det.polarity : BC_POL_BRIGHT);
+            return BC_OK;
+        }
+        if (err) return err;
+        ws->threshold = ((t + 1u) << shift) - 1u;
+        /* Frame-level contrast: the two Otsu classes must differ. */
+        if (mhi - mlo < p->det.min_contrast / 2u + 1u) {
+            ws->polarity = (uint8_t)(p->det.polarity ? p->det.polarity : BC_POL_BRIGHT);
+            return BC_OK; /* nothing measurable: no blobs */
+        }
+    }
+    /* Auto polarity: the background is the class that holds the ROI's
+     * border (spheres seldom touch it), even when a near sphere fills most
+     * of the frame; the area minority decides only a tie. */
+    for (x = roi[0]; x < roi[2]; x += 2) {
+        above += bc_pix(f, x, roi[1]) > ws->threshold;
+        above += bc_pix(f, x, roi[3] - 1u) > ws->threshold;
+        below += 2u;
+    }
+    for (y = roi[1]; y < roi[3]; y += 2) {
+        above += bc_pix(f, roi[0], y) > ws->threshold;
+        above += bc_pix(f, roi[2] - 1u, y) > ws->threshold;
+        below += 2u;
+    }
+    below -= above; /* border samples at or below the threshold */
+    if (above == below) {
+        above = below = 0;
+        for (i = 0; i < 256; i++) {
+            if (i <= t) below += ws->hist[i]; else above += ws->hist[i];
+        }
+    }
+    pol = p->det.polarity;
+    if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
+    ws->polarity = (uint8_t)pol;
+    if (pol == BC_POL_BRIGHT) { xm = 0; tt = ws->threshold; }
+    else { xm = full; tt = full - ws->threshold - 1u; }
+    if (ws->threshold >= full && pol == BC_POL_BRIGHT) return BC_OK;
+
+    /* Components: runs on every BC_ROW_STEP-th row, union-find. */
+    for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
+        uint32_t j = 0, border_row;
+        bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
+        if (scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
+            ws->label_overflow = 1;
+        border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
+        for (i = 0; i < ncur; i++) {
+            uint32_t lab = 0, has = 0;
+            /* Previous runs overlapping [x0-1, x1+1]. */
+            while (j < nprev && (uint32_t)prev[j].x1 + 1u < now[i].x0) j++;
+            {
+                uint32_t k = j;
+                while (k < nprev && prev[k].x0 <= (uint32_t)now[i].x1 + 1u) {
+                    if (prev[k].label) {
+                        if (!has) { lab = uf_find(ws->parent, prev[k].label); has = 1; }
+                        else lab = uf_union(ws, lab, prev[k].label);
+                    }
+                    k++;
+                }
+            }
+            if (!has) {
+                if (nlabels + 1u >= BC_MAX_LABELS) {
+                    ws->label_overflow = 1;
+                    now[i].label = 0;
+                    continue;
+                }
+                lab = ++nlabels;
+                ws->parent[lab] = lab;
+                memset(&ws->blob[lab], 0, sizeof ws->blob[lab]);
+                ws->blob[lab].ox = now[i].x0;
+                ws->blob[lab].oy = (uint16_t)y;
+                ws->blob[lab].x0 = now[i].x0;
+                ws->blob[lab].x1 = now[i].x1;
+                ws->blob[lab].y0 = ws->blob[lab].y1 = (uint16_t)y;
+            }
+            now[i].label = lab;
+            run_add(&ws->blob[lab], now[i].x0, now[i].x1, y);
+            if (border_row || now[i].x0 == roi[0] || (uint32_t)now[i].x1 + 1u == roi[2])
+                ws->blob[lab].border = 1;
+        }
+        nprev = ncur;
+        cur ^= 1u;
+    }
+
+    /* Blobs: roots that pass the size filter, in label (raster) order. */
+    for (i = 1; i <= nlabels; i++) {
+        const bc_blob *b;
+        bc_blob_info *o;
+        uint64_t area_px, rmin2, rmax2, r_eq;
+        int64_t mx, my, cxx, cyy, cxy, det, q;
+        if (ws->parent[i] != i) continue;
+        b = &ws->blob[i];
+        ws->nblobs++;
+        area_px = (uint64_t)b->area * BC_ROW_STEP;
+        /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
+        rmin2 = (uint64_t)p->det.min_radius_px * p->det.min_radius_px;
+        rmax2 = (uint64_t)p->det.max_radius_px * p->det.max_radius_px;
+        if (area_px * 113u < rmin2 * 355u || area_px * 113u > rmax2 * 355u) continue;
+        if (b->area < 8) continue;
+        if (ws->nfound >= BC_MAX_SPHERES) { ws->ndropped++; continue; }
+        o = &ws->found[ws->nfound];
+        memset(o, 0, sizeof *o);
+        /* Centroid, Q16: o + s/area. */
+        BC_TRY(bc_div_shift(b->sx, (int64_t)b->area, 16, &mx));
+        BC_TRY(bc_div_shift(b->sy, (int64_t)b->area, 16, &my));
+        o->cx = (bc_q16_t)(mx + (int64_t)b->ox * BC_Q16_ONE);
+        o->cy = (bc_q16_t)(my + (int64_t)b->oy * BC_Q16_ONE);
+        o->area = (uint32_t)area_px;
+        o->x0 = b->x0; o->y0 = b->y0; o->x1 = b->x1;
+        o->y1 = (uint16_t)(b->y1 + BC_ROW_STEP - 1u < f->height ? b->y1 + BC_ROW_STEP - 1u : f->height - 1u);
+        r_eq = bc_isqrt64(area_px * 113u / 355u);
+        o->r_eq = (uint16_t)r_eq;
+        if (b->border) o->flags |= BC_FLAG_TRUNCATED;
+        /* Shape: central second moments, Q8 px^2. A single filled ellipse
+         * has area^2 = 16 pi^2 det(cov); two touching equal discs give 0.8. */
+        BC_TRY(bc_div_shift(b->sxx, (int64_t)b->area, 8, &cxx));
+        BC_TRY(bc_div_shift(b->syy, (int64_t)b->area, 8, &cyy));
+        BC_TRY(bc_div_shift(b->sxy, (int64_t)b->area, 8, &cxy));
+        {
+            int64_t t2;
+            BC_TRY(bc_mulshr(mx, mx, 24, &t2)); cxx -= t2;
+            BC_TRY(bc_mulshr(my, my, 24, &t2)); cyy -= t2;
+            BC_TRY(bc_mulshr(mx, my, 24, &t2)); cxy -= t2;
+        }
+        /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
+        cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
+        det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
+        if (det <= 0) { o->flags |= BC_FLAG_MERGED; }
+        else {
+            /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52
+             * for r <= 1000 px); 16 pi^2 = 157.914 is 161704 in Q10, so den
+             * = 16 pi^2 det in Q16 is < 2^60. num = area^2 < 2^44. */
+            int64_t num = (int64_t)area_px * (int64_t)area_px;
+            int64_t den;
+            BC_TRY(bc_mulshr(det, 161704, 10, &den));
+            if (den <= 0 || bc_div_shift(num, den, 26, &q) < 0) q = 0;
+            if (q < 922) o->flags |= BC_FLAG_MERGED;
+        }
+        {
+            uint32_t nr = (uint32_t)(r_eq * 25u / 4u); /* ~1 ray per px of outline */
+            if (nr < 32u) nr = 32u;
+            if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
+            o->nrays = (uint16_t)nr;
+        }
+        ws->nfound++;
+    }
+    return BC_OK;
+}

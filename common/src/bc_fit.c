@@ -1,0 +1,418 @@
+/*
+ * Stages 3-4: ellipse fit, lens model, exact cone fit, seed polynomial.
+ * Q formats and bounds are stated per function; docs/core.md collects them.
+ */
+#include <string.h>
+
+#include "ballcal/bc_core.h"
+
+#define TRY_MUL(a, b, s, out) BC_TRY(bc_mulshr((a), (b), (s), (out)))
+
+/* ---- small symmetric solver -------------------------------------------------
+ * LDL^T of an n x n SPD matrix in Q30 (n <= 5), then solve M x = b.
+ * Every product goes through bc_mulshr (128-bit intermediate), so entries may
+ * be as large as 2^62; a pivot below 2^-24 of its diagonal is refused as
+ * degenerate. Results are Q30. */
+static int ldl_solve(int64_t M[5][5], const int64_t *b, int n, int64_t *x)
+{
+    int64_t L[5][5], D[5], z[5];
+    int i, j, k;
+    memset(L, 0, sizeof L);
+    for (j = 0; j < n; j++) {
+        int64_t d = M[j][j];
+        for (k = 0; k < j; k++) {
+            int64_t t, u;
+            TRY_MUL(L[j][k], L[j][k], 30, &t);
+            TRY_MUL(t, D[k], 30, &u);
+            d -= u;
+        }
+        if (d <= 0 || d < (M[j][j] >> 24) || d == 0) return BC_ERR_DEGENERATE;
+        D[j] = d;
+        L[j][j] = BC_Q30_ONE;
+        for (i = j + 1; i < n; i++) {
+            int64_t num = M[i][j];
+            for (k = 0; k < j; k++) {
+                int64_t t, u;
+                TRY_MUL(L[i][k], L[j][k], 30, &t);
+                TRY_MUL(t, D[k], 30, &u);
+                num -= u;
+            }
+            BC_TRY(bc_div_shift(num, d, 30, &L[i][j]));
+        }
+    }
+    for (i = 0; i < n; i++) {
+        int64_t v = b[i];
+        for (k = 0; k < i; k++) {
+            int64_t t;
+            TRY_MUL(L[i][k], z[k], 30, &t);
+            v -= t;
+        }
+        z[i] = v;
+    }
+    for (i = 0; i < n; i++) BC_TRY(bc_div_shift(z[i], D[i], 30, &z[i]));
+    for (i = n - 1; i >= 0; i--) {
+        int64_t v = z[i];
+        for (k = i + 1; k < n; k++) {
+            int64_t t;
+            TRY_MUL(L[k][i], x[k], 30, &t);
+            v -= t;
+        }
+        x[i] = v;
+    }
+    return BC_OK;
+}
+
+/* ---- ellipse ------------------------------------------------------------------
+ * Points are Q16 px. They are centred on their mean and scaled by S = 2^k,
+ * the smallest power of two with max |p - mean| <= S, to x, y in Q24 with
+ * |x|, |y| <= 1. Monomials m = (x^2, xy, y^2, x, y) are Q24 (|m| <= 1);
+ * products m_i m_j are Q48 (<= 2^48) and their sums over n <= 1024 points
+ * are < 2^58. The normal matrix is divided by n and rescaled to Q30 for
+ * ldl_solve. The conic coefficients come out in Q30; for semi-axes >= S/8
+ * (aspect >= 1/4 after scaling) |A|, |C| <= 64, i.e. < 2^37. */
+int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms, int32_t *resid)
+{
+    int64_t mxs = 0, mys = 0, mx, my, M[5][5], b[5], th[5];
+    int64_t S[5][5], bs[5];
+    uint64_t maxd = 0;
+    size_t i, m = 0;
+    int k, a, c;
+    int64_t A, B, C, D, E, den, num, x0, y0, Fp, t1, t2, hm, hb, root, lmin, lmax, a2, b2;
+    if (!pts || !e || n > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
+    for (i = 0; i < n; i++) {
+        if (!pts[i].inlier) continue;
+        mxs += pts[i].x;
+        mys += pts[i].y;
+        m++;
+    }
+    if (m < 5) return BC_ERR_TOO_FEW;
+    mx = mxs / (int64_t)m;
+    my = mys / (int64_t)m;
+    for (i = 0; i < n; i++) {
+        uint64_t dx, dy;
+        if (!pts[i].inlier) continue;
+        dx = bc_abs64(pts[i].x - mx);
+        dy = bc_abs64(pts[i].y - my);
+        if (dx > maxd) maxd = dx;
+        if (dy > maxd) maxd = dy;
+    }
+    if (maxd < (uint64_t)BC_Q16_ONE / 4) return BC_ERR_DEGENERATE; /* all within 0.25 px */
+    k = 0;
+    while (((uint64_t)BC_Q16_ONE << k) < maxd) k++;
+    memset(S, 0, sizeof S);
+    memset(bs, 0, sizeof bs);
+    for (i = 0; i < n; i++) {
+        int64_t x, y, mo[5];
+        if (!pts[i].inlier) continue;
+        x = bc_rshr(((int64_t)pts[i].x - mx) * 256, k); /* Q24, |x| <= 1 */
+        y = bc_rshr(((int64_t)pts[i].y - my) * 256, k);
+        mo[0] = bc_rshr(x * x, 24);
+        mo[1] = bc_rshr(x * y, 24);
+        mo[2] = bc_rshr(y * y, 24);
+        mo[3] = x;
+        mo[4] = y;
+        for (a = 0; a < 5; a++) {
+            bs[a] += mo[a];
+            for (c = a; c < 5; c++) S[a][c] += mo[a] * mo[c];
+        }
+    }
+    for (a = 0; a < 5; a++) {
+        b[a] = (bs[a] * 64) / (int64_t)m;            /* Q24 sum -> Q30 mean */
+        for (c = a; c < 5; c++) {
+            M[a][c] = M[c][a] = bc_rshr(S[a][c] / (int64_t)m, 18); /* Q48 -> Q30 */
+        }
+    }
+    {
+        int err = ldl_solve(M, b, 5, th);
+        if (err) return err == BC_ERR_OVERFLOW ? BC_ERR_DEGENERATE : err;
+    }
+    A = th[0]; B = th[1]; C = th[2]; D = th[3]; E = th[4];
+    /* Centre: [2A B; B 2C] x0 = -[D; E]. den = 4AC - B^2 (Q30). */
+    TRY_MUL(A, C, 28, &t1);  /* 4AC */
+    TRY_MUL(B, B, 30, &t2);
+    den = t1 - t2;
+    if (den <= 0) return BC_ERR_NOT_ELLIPSE;
+    TRY_MUL(B, E, 30, &t1);
+    TRY_MUL(C, D, 29, &t2);  /* 2CD */
+    num = t1 - t2;
+    BC_TRY(bc_div_shift(num, den, 30, &x0));
+    TRY_MUL(B, D, 30, &t1);
+    TRY_MUL(A, E, 29, &t2);
+    num = t1 - t2;
+    BC_TRY(bc_div_shift(num, den, 30, &y0));
+    if (bc_abs64(x0) > 2 * (uint64_t)BC_Q30_ONE || bc_abs64(y0) > 2 * (uint64_t)BC_Q30_ONE)
+        return BC_ERR_NOT_ELLIPSE;
+    /* F' = 1 - (D x0 + E y0) / 2 */
+    TRY_MUL(D, x0, 31, &t1);
+    TRY_MUL(E, y0, 31, &t2);
+    Fp = BC_Q30_ONE - t1 - t2;
+    if (Fp <= 0) return BC_ERR_NOT_ELLIPSE;
+    /* eigenvalues of [A B/2; B/2 C]: (A+C)/2 -+ sqrt(((A-C)/2)^2 + (B/2)^2) */
+    hm = (A - C) / 2;
+    hb = B / 2;
+    {
+        int64_t q1, q2;
+        TRY_MUL(hm, hm, 30, &q1);
+        TRY_MUL(hb, hb, 30, &q2);
+        if (q1 + q2 < 0) return BC_ERR_OVERFLOW;
+        {
+            /* sqrt(v) for v in Q30: sqrt(v * 2^30) is Q30; v < 2^33 keeps v*2^30 < 2^63 */
+            uint64_t v = (uint64_t)(q1 + q2);
+            if (v < ((uint64_t)1 << 33)) root = (int64_t)bc_isqrt64(v << 30);
+            else root = (int64_t)bc_isqrt64(v) << 15;
+        }
+    }
+    lmin = (A + C) / 2 - root;
+    lmax = (A + C) / 2 + root;
+    if (lmin <= 0) return BC_ERR_NOT_ELLIPSE;
+    BC_TRY(bc_div_shift(Fp, lmin, 30, &a2));
+    BC_TRY(bc_div_shift(Fp, lmax, 30, &b2));
+    if (a2 <= 0 || b2 <= 0 || (uint64_t)a2 >= ((uint64_t)1 << 33)) return BC_ERR_NOT_ELLIPSE;
+    {
+        int64_t ax = (int64_t)bc_isqrt64((uint64_t)a2 << 30); /* Q30 scaled units */
+        int64_t bx = (int64_t)bc_isqrt64((uint64_t)b2 << 30);
+        e->a = (bc_q16_t)bc_rshr(ax * ((int64_t)1 << k), 14);
+        e->b = (bc_q16_t)bc_rshr(bx * ((int64_t)1 << k), 14);
+    }
+    e->cx = (bc_q16_t)(mx + bc_rshr(x0 * ((int64_t)1 << k), 14));
+    e->cy = (bc_q16_t)(my + bc_rshr(y0 * ((int64_t)1 << k), 14));
+    {
+        int32_t ang = bc_atan2_deg_q16(-B, C - A) / 2;
+        if (ang <= -90 * 65536) ang += 180 * 65536;
+        e->angle_deg = ang;
+    }
+    /* Sampson residuals Q(x) / |grad Q(x)|, in px Q16. */
+    if (rms || resid) {
+        uint64_t ss = 0;
+        for (i = 0; i < n; i++) {
+            int64_t x = bc_rshr(((int64_t)pts[i].x - mx) * 16384, k); /* Q30 */
+            int64_t y = bc_rshr(((int64_t)pts[i].y - my) * 16384, k);
+            int64_t xx, xy, yy, q, gx, gy, d, u1, u2, u3, u4, u5;
+            TRY_MUL(x, x, 30, &xx);
+            TRY_MUL(x, y, 30, &xy);
+            TRY_MUL(y, y, 30, &yy);
+            TRY_MUL(A, xx, 30, &u1);
+            TRY_MUL(B, xy, 30, &u2);
+            TRY_MUL(C, yy, 30, &u3);
+            TRY_MUL(D, x, 30, &u4);
+            TRY_MUL(E, y, 30, &u5);
+            q = u1 + u2 + u3 + u4 + u5 - BC_Q30_ONE;
+            TRY_MUL(A, x, 29, &u1);
+            TRY_MUL(B, y, 30, &u2);
+            gx = u1 + u2 + D;
+            TRY_MUL(B, x, 30, &u1);
+            TRY_MUL(C, y, 29, &u2);
+            gy = u1 + u2 + E;
+            /* Squared Sampson distance d^2 = q^2 / |g|^2, in px^2 Q16, with
+             * no square root per point: q^2 and |g|^2 are Q40 through the
+             * 128-bit product (|q|, |g| < 2^41 in Q30; beyond, the point is
+             * an outlier by hundreds of px and d^2 saturates). */
+            {
+                int64_t q2, g2a, g2b;
+                if (bc_mulshr(q, q, 20, &q2) || bc_mulshr(gx, gx, 20, &g2a) || bc_mulshr(gy, gy, 20, &g2b) ||
+                    g2a + g2b <= 0 || bc_div_shift(q2, g2a + g2b, 16 + 2 * k, &d) < 0 || d > INT32_MAX)
+                    d = INT32_MAX;
+            }
+            if (resid) resid[i] = (int32_t)d;
+            if (pts[i].inlier) ss += (uint64_t)d; /* d^2 <= 2^31 each, n <= 2^10 */
+        }
+        if (rms) *rms = (bc_q16_t)bc_isqrt64((ss / m) << 16); /* mean d^2 < 2^31 */
+    }
+    return BC_OK;
+}
+
+/* ---- lens model ------------------------------------------------------------
+ * Normalised coordinates are Q30 with |x|, |y| <= 1.4 (|field| < 54 deg).
+ * r^2 < 4, so r^2 r^4 terms stay below 2^36 in Q30. Coefficients are Q28,
+ * promoted to Q30 by << 2 before use. */
+static int distort_norm(const bc_camera *c, int64_t x, int64_t y, int64_t *xd, int64_t *yd)
+{
+    int64_t r2, r4, r6, rad, k1 = (int64_t)c->dist[0] * 4, k2 = (int64_t)c->dist[1] * 4;
+    int64_t p1 = (int64_t)c->dist[2] * 4, p2 = (int64_t)c->dist[3] * 4, k3 = (int64_t)c->dist[4] * 4;
+    int64_t xx, yy, xy, t1, t2, t3, dx, dy;
+    TRY_MUL(x, x, 30, &xx);
+    TRY_MUL(y, y, 30, &yy);
+    TRY_MUL(x, y, 30, &xy);
+    r2 = xx + yy;
+    TRY_MUL(r2, r2, 30, &r4);
+    TRY_MUL(r4, r2, 30, &r6);
+    TRY_MUL(k1, r2, 30, &t1);
+    TRY_MUL(k2, r4, 30, &t2);
+    TRY_MUL(k3, r6, 30, &t3);
+    rad = BC_Q30_ONE + t1 + t2 + t3;
+    TRY_MUL(p1, xy, 29, &t1);
+    TRY_MUL(p2, r2 + 2 * xx, 30, &t2);
+    dx = t1 + t2;
+    TRY_MUL(p1, r2 + 2 * yy, 30, &t1);
+    TRY_MUL(p2, xy, 29, &t2);
+    dy = t1 + t2;
+    TRY_MUL(x, rad, 30, &t1);
+    TRY_MUL(y, rad, 30, &t2);
+    *xd = t1 + dx;
+    *yd = t2 + dy;
+    return BC_OK;
+}
+
+static int has_distortion(const bc_camera *c)
+{
+    return c->dist[0] || c->dist[1] || c->dist[2] || c->dist[3] || c->dist[4];
+}
+
+#define NORM_LIMIT ((int64_t)3 * BC_Q30_ONE / 2)
+
+int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *xo, bc_q30_t *yo)
+{
+    int64_t xd, yd, x, y;
+    int it;
+    BC_TRY(bc_div_shift((int64_t)u - c->cx, c->fx, 30, &xd));
+    BC_TRY(bc_div_shift((int64_t)v - c->cy, c->fy, 30, &yd));
+    if (xd > NORM_LIMIT || xd < -NORM_LIMIT || yd > NORM_LIMIT || yd < -NORM_LIMIT) return BC_ERR_OVERFLOW;
+    x = xd;
+    y = yd;
+    if (has_distortion(c)) {
+        /* Fixed-point iteration x <- x - (distort(x) - xd): converges for
+         * |d distortion / dx| < 1, i.e. every lens OpenCV itself inverts. */
+        for (it = 0; it < 20; it++) {
+            int64_t fx, fy, ex, ey;
+            BC_TRY(distort_norm(c, x, y, &fx, &fy));
+            ex = fx - xd;
+            ey = fy - yd;
+            x -= ex;
+            y -= ey;
+            if (x > NORM_LIMIT || x < -NORM_LIMIT || y > NORM_LIMIT || y < -NORM_LIMIT) return BC_ERR_NO_CONVERGE;
+            if (bc_abs64(ex) <= 1 && bc_abs64(ey) <= 1) break;
+        }
+    }
+    *xo = x;
+    *yo = y;
+    return BC_OK;
+}
+
+int bc_distort_q30(const bc_camera *c, bc_q30_t x, bc_q30_t y, bc_q16_t *u, bc_q16_t *v)
+{
+    int64_t xd = x, yd = y, t;
+    if (x > NORM_LIMIT || x < -NORM_LIMIT || y > NORM_LIMIT || y < -NORM_LIMIT) return BC_ERR_OVERFLOW;
+    if (has_distortion(c)) BC_TRY(distort_norm(c, x, y, &xd, &yd));
+    TRY_MUL(xd, c->fx, 30, &t);
+    *u = (bc_q16_t)(t + c->cx);
+    TRY_MUL(yd, c->fy, 30, &t);
+    *v = (bc_q16_t)(t + c->cy);
+    return BC_OK;
+}
+
+/* ---- cone ---------------------------------------------------------------------
+ * Rays (x, y, 1) / n with n = sqrt(1 + x^2 + y^2) satisfy p x + q y + s = n
+ * for w = (p, q, s) = d / cos(alpha). Centred on the means, (p, q) is a 2x2
+ * least-squares solve of (n - mean n) on (x - mean x, y - mean y), and
+ * s = mean n - p mean x - q mean y. x, y, n are Q30 (|x|, |y| <= 1.5,
+ * n < 2.2); deviations are scaled by 2^-sh so that |dev| < 2^24 and the
+ * sums of their products over n <= 1024 points stay < 2^59. */
+/* sqrt(1 + x^2 + y^2) in Q30 for |x|, |y| <= 1.5: the Q60 radicand is
+ * < 5.5 * 2^60 < 2^63. */
+static int64_t ray_norm(int64_t x, int64_t y)
+{
+    return (int64_t)bc_isqrt64((uint64_t)(x * x) + (uint64_t)(y * y) + ((uint64_t)1 << 60));
+}
+
+int bc_cone_fit(const bc_q30_t *xs, const bc_q30_t *ys, bc_q30_t *nn, size_t n, bc_q30_t *xc, bc_q30_t *yc,
+                bc_q30_t *sin_alpha, bc_q30_t wdir[3])
+{
+    int64_t sx = 0, sy = 0, sn = 0, mx, my, mn, p, q, s, det, t1, t2, num;
+    int64_t Sxx = 0, Sxy = 0, Syy = 0, Sxn = 0, Syn = 0;
+    uint64_t maxd = 0;
+    size_t i;
+    int sh;
+    if (n < 5) return BC_ERR_TOO_FEW;
+    if (n > BC_MAX_EDGE_POINTS) return BC_ERR_BOUNDS;
+    for (i = 0; i < n; i++) {
+        if (xs[i] > NORM_LIMIT || xs[i] < -NORM_LIMIT || ys[i] > NORM_LIMIT || ys[i] < -NORM_LIMIT)
+            return BC_ERR_OVERFLOW;
+        sx += xs[i];
+        sy += ys[i];
+        nn[i] = ray_norm(xs[i], ys[i]);
+        sn += nn[i];
+    }
+    mx = sx / (int64_t)n;
+    my = sy / (int64_t)n;
+    mn = sn / (int64_t)n;
+    for (i = 0; i < n; i++) {
+        uint64_t a = bc_abs64(xs[i] - mx), b = bc_abs64(ys[i] - my), c = bc_abs64(nn[i] - mn);
+        if (a > maxd) maxd = a;
+        if (b > maxd) maxd = b;
+        if (c > maxd) maxd = c;
+    }
+    if (maxd == 0) return BC_ERR_DEGENERATE;
+    sh = bc_shift_to_fit(maxd, 24);
+    for (i = 0; i < n; i++) {
+        int64_t dx = bc_rshr(xs[i] - mx, sh), dy = bc_rshr(ys[i] - my, sh), dn = bc_rshr(nn[i] - mn, sh);
+        Sxx += dx * dx;
+        Sxy += dx * dy;
+        Syy += dy * dy;
+        Sxn += dx * dn;
+        Syn += dy * dn;
+    }
+    TRY_MUL(Sxx, Syy, 62, &t1);
+    TRY_MUL(Sxy, Sxy, 62, &t2);
+    det = t1 - t2;
+    if (det <= 0 || det < (t1 >> 20)) return BC_ERR_DEGENERATE;
+    TRY_MUL(Sxn, Syy, 62, &t1);
+    TRY_MUL(Sxy, Syn, 62, &t2);
+    num = t1 - t2;
+    BC_TRY(bc_div_shift(num, det, 30, &p));
+    TRY_MUL(Syn, Sxx, 62, &t1);
+    TRY_MUL(Sxy, Sxn, 62, &t2);
+    num = t1 - t2;
+    BC_TRY(bc_div_shift(num, det, 30, &q));
+    TRY_MUL(p, mx, 30, &t1);
+    TRY_MUL(q, my, 30, &t2);
+    s = mn - t1 - t2;
+    if (s <= 0) return BC_ERR_DEGENERATE;
+    BC_TRY(bc_div_shift(p, s, 30, xc));
+    BC_TRY(bc_div_shift(q, s, 30, yc));
+    {
+        /* |w|^2 in Q56: p, q, s < 4 so each square is < 2^60. */
+        int64_t w2, pp, qq, ss2, s2, wn;
+        TRY_MUL(p, p, 4, &pp);
+        TRY_MUL(q, q, 4, &qq);
+        TRY_MUL(s, s, 4, &ss2);
+        w2 = pp + qq + ss2;
+        if (w2 <= ((int64_t)1 << 56)) return BC_ERR_DEGENERATE; /* not a cone: |w| <= 1 */
+        BC_TRY(bc_div_shift(w2 - ((int64_t)1 << 56), w2, 60, &s2)); /* sin^2 alpha, Q60 */
+        if (sin_alpha) *sin_alpha = (int64_t)bc_isqrt64((uint64_t)s2);
+        wn = (int64_t)bc_isqrt64((uint64_t)w2); /* |w|, Q28 */
+        if (wdir) {
+            BC_TRY(bc_div_shift(p, wn, 28, &wdir[0]));
+            BC_TRY(bc_div_shift(q, wn, 28, &wdir[1]));
+            BC_TRY(bc_div_shift(s, wn, 28, &wdir[2]));
+        }
+    }
+    return BC_OK;
+}
+
+/* ---- seed polynomial --------------------------------------------------------
+ * du = |u_d - u0| / 1024 px as Q16 (< 2^19 for frames <= 8192 px); du^2 and
+ * |du dv| are taken back to Q16 (< 2^22); each term coefficient * monomial
+ * is Q32 (< 2^31 * 2^22 = 2^53) and the six-term sum is < 2^56. */
+int bc_poly_correct(const bc_poly *p, bc_q16_t ud, bc_q16_t vd, bc_q16_t *u, bc_q16_t *v)
+{
+    int64_t du = (int64_t)ud - p->u0, dv = (int64_t)vd - p->v0;
+    int64_t au = (int64_t)bc_abs64(du) >> 10, av = (int64_t)bc_abs64(dv) >> 10; /* Q16 of px/1024 */
+    int64_t mo[6], su = 0, sv = 0;
+    int i;
+    mo[0] = (au * au) >> 16;
+    mo[1] = (au * av) >> 16;
+    mo[2] = (av * av) >> 16;
+    mo[3] = au;
+    mo[4] = av;
+    mo[5] = BC_Q16_ONE;
+    for (i = 0; i < 6; i++) {
+        su += (int64_t)p->a[i] * mo[i];
+        sv += (int64_t)p->b[i] * mo[i];
+    }
+    su = bc_rshr(su, 16);
+    sv = bc_rshr(sv, 16);
+    /* Table 1: the correction points away from u0 where du > 0 ... */
+    *u = (bc_q16_t)(ud + (du >= 0 ? su : -su));
+    *v = (bc_q16_t)(vd + (dv >= 0 ? sv : -sv));
+    return BC_OK;
+}

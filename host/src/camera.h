@@ -1,0 +1,54 @@
+// Camera models (OpenCV FileStorage YAML) and the board parameter file
+// (PARAMS.json, docs/formats.md), with the one shared conversion to the
+// core's fixed-point bc_params.
+#pragma once
+#include <array>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "ballcal/bc_core.h"
+
+namespace ballcal {
+
+struct Camera {
+    int width = 0, height = 0;            // 0 = unknown
+    double fx = 0, fy = 0, cx = 0, cy = 0;
+    std::array<double, 5> dist{};         // k1 k2 p1 p2 k3
+};
+
+// Reads camera_matrix, distortion_coefficients (4, 5 or more; only the
+// first 5 are used, extra non-zero terms are refused), image_width/height.
+Camera load_camera_yaml(const std::string &path);
+void save_camera_yaml(const std::string &path, const Camera &c);
+
+struct Poly {
+    double u0 = 0, v0 = 0;
+    std::array<double, 6> a{}, b{};       // eq. 12, pixel units (seed's Table 2 convention)
+};
+
+struct Params {
+    int version = 1;
+    std::string correction = "none";      // none | poly | exact
+    std::optional<Poly> poly;
+    std::optional<Camera> camera;
+    double radius_mm = 0;
+    std::string polarity = "auto";        // auto | bright | dark
+    int threshold = 0;                    // 0 = automatic
+    int min_contrast = 20;
+    int min_radius_px = BC_MIN_RADIUS_PX, max_radius_px = BC_MAX_RADIUS_PX;
+};
+
+// PARAMS.json reader: throws std::runtime_error naming the file and field.
+Params parse_params_json(const std::string &text, const std::string &name);
+Params load_params_json(const std::string &path);
+nlohmann::json params_to_json(const Params &p);
+
+// The one conversion to the board's fixed-point form; throws on values out
+// of the Q ranges. from_fixed is its inverse (to within Q resolution).
+bc_params to_fixed(const Params &p, const std::string &name = "params");
+Params from_fixed(const bc_params &b);
+bc_camera camera_to_fixed(const Camera &c);
+
+} // namespace ballcal

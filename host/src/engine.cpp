@@ -1,0 +1,390 @@
+#include "engine.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+
+namespace ballcal {
+
+std::vector<std::string> flag_names(uint32_t f)
+{
+    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",   "low_contrast", "partial_arc",
+                                               "poor_fit",  "few_points", "saturated",  "no_center"};
+    std::vector<std::string> out;
+    for (int i = 0; i < BC_FLAG_COUNT; i++)
+        if (f & (1u << i)) out.push_back(names[i]);
+    return out;
+}
+
+static double q16(int64_t v) { return std::ldexp(double(v), -16); }
+
+FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
+{
+    FrameOut out;
+    bc_frame f = img.frame();
+    static_assert(sizeof(bc_result) < 64 * 1024, "bc_result fits on the stack");
+    bc_result r;
+    int err = bc_detect_spheres(&f, &p, &ws, &r);
+    if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+    out.threshold = r.threshold;
+    out.polarity = r.polarity;
+    out.blobs = r.blobs;
+    out.label_overflow = r.label_overflow != 0;
+    for (uint32_t i = 0; i < r.count; i++) {
+        const bc_sphere &s = r.s[i];
+        SphereOut o;
+        o.u = q16(s.u);
+        o.v = q16(s.v);
+        o.u_und = q16(s.u_und);
+        o.v_und = q16(s.v_und);
+        o.ecx = q16(s.ellipse.cx);
+        o.ecy = q16(s.ellipse.cy);
+        o.ea = q16(s.ellipse.a);
+        o.eb = q16(s.ellipse.b);
+        o.eangle = q16(s.ellipse.angle_deg);
+        o.fit_rms = q16(s.fit_rms_px);
+        o.edge_points = s.edge_points;
+        o.rays = s.rays;
+        o.arc_deg = s.arc_deg;
+        o.contrast = s.contrast;
+        o.has_3d = s.has_3d != 0;
+        for (int k = 0; k < 3; k++) o.center_mm[size_t(k)] = q16(s.center_mm[k]);
+        o.flags = s.flags;
+        out.spheres.push_back(o);
+    }
+    return out;
+}
+
+// ---- double-precision reference -----------------------------------------
+
+void distort_d(const Camera &c, double x, double y, double &xd, double &yd)
+{
+    double r2 = x * x + y * y;
+    double rad = 1 + c.dist[0] * r2 + c.dist[1] * r2 * r2 + c.dist[4] * r2 * r2 * r2;
+    xd = x * rad + 2 * c.dist[2] * x * y + c.dist[3] * (r2 + 2 * x * x);
+    yd = y * rad + c.dist[2] * (r2 + 2 * y * y) + 2 * c.dist[3] * x * y;
+}
+
+void undistort_d(const Camera &c, double u, double v, double &x, double &y)
+{
+    const double xd = (u - c.cx) / c.fx, yd = (v - c.cy) / c.fy;
+    x = xd;
+    y = yd;
+    if (c.dist == std::array<double, 5>{}) return;
+    for (int it = 0; it < 20; it++) {
+        double fx, fy;
+        distort_d(c, x, y, fx, fy);
+        x -= fx - xd;
+        y -= fy - yd;
+        if (std::fabs(fx - xd) < 1e-15 && std::fabs(fy - yd) < 1e-15) break;
+    }
+}
+
+void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v)
+{
+    const double du = ud - p.u0, dv = vd - p.v0, au = std::fabs(du), av = std::fabs(dv);
+    const double m[6] = {au * au, au * av, av * av, au, av, 1};
+    double su = 0, sv = 0;
+    for (size_t i = 0; i < 6; i++) {
+        su += p.a[i] * m[i];
+        sv += p.b[i] * m[i];
+    }
+    u = ud + (du >= 0 ? su : -su);
+    v = vd + (dv >= 0 ? sv : -sv);
+}
+
+bool fit_ellipse_d(const std::vector<double> &px, const std::vector<double> &py, const std::vector<char> &use,
+                   EllipseD &e, double &rms, std::vector<double> &resid)
+{
+    const size_t n = px.size();
+    double mx = 0, my = 0;
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) { mx += px[i]; my += py[i]; m++; }
+    if (m < 5) return false;
+    mx /= double(m);
+    my /= double(m);
+    double maxd = 0;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) maxd = std::max({maxd, std::fabs(px[i] - mx), std::fabs(py[i] - my)});
+    if (maxd < 0.25) return false;
+    const double S = std::exp2(std::ceil(std::log2(maxd)));
+    Eigen::Matrix<double, 5, 5> M = Eigen::Matrix<double, 5, 5>::Zero();
+    Eigen::Matrix<double, 5, 1> b = Eigen::Matrix<double, 5, 1>::Zero();
+    for (size_t i = 0; i < n; i++) {
+        if (!use[i]) continue;
+        const double x = (px[i] - mx) / S, y = (py[i] - my) / S;
+        Eigen::Matrix<double, 5, 1> mo;
+        mo << x * x, x * y, y * y, x, y;
+        M += mo * mo.transpose();
+        b += mo;
+    }
+    M /= double(m);
+    b /= double(m);
+    Eigen::LDLT<Eigen::Matrix<double, 5, 5>> ldl(M);
+    if (ldl.info() != Eigen::Success || ldl.vectorD().minCoeff() <= 0) return false;
+    const Eigen::Matrix<double, 5, 1> th = ldl.solve(b);
+    const double A = th(0), B = th(1), C = th(2), D = th(3), E = th(4);
+    const double den = 4 * A * C - B * B;
+    if (den <= 0) return false;
+    const double x0 = (B * E - 2 * C * D) / den, y0 = (B * D - 2 * A * E) / den;
+    const double Fp = 1 - (D * x0 + E * y0) / 2;
+    const double root = std::sqrt((A - C) * (A - C) / 4 + B * B / 4);
+    const double lmin = (A + C) / 2 - root, lmax = (A + C) / 2 + root;
+    if (Fp <= 0 || lmin <= 0) return false;
+    e.cx = mx + x0 * S;
+    e.cy = my + y0 * S;
+    e.a = std::sqrt(Fp / lmin) * S;
+    e.b = std::sqrt(Fp / lmax) * S;
+    e.angle_deg = 0.5 * std::atan2(-B, C - A) * 180 / M_PI;
+    if (e.angle_deg <= -90) e.angle_deg += 180;
+    resid.assign(n, 0);
+    double ss = 0;
+    for (size_t i = 0; i < n; i++) {
+        const double x = (px[i] - mx) / S, y = (py[i] - my) / S;
+        const double qv = A * x * x + B * x * y + C * y * y + D * x + E * y - 1;
+        const double gx = 2 * A * x + B * y + D, gy = B * x + 2 * C * y + E;
+        const double g = std::hypot(gx, gy);
+        resid[i] = g > 0 ? qv / g * S : 1e9;
+        if (use[i]) ss += std::min(resid[i] * resid[i], 256.0 * 256.0);
+    }
+    rms = std::sqrt(ss / double(m));
+    return true;
+}
+
+bool cone_fit_d(const std::vector<double> &xs, const std::vector<double> &ys, double &xc, double &yc,
+                double &sin_alpha, std::array<double, 3> &dir)
+{
+    const size_t n = xs.size();
+    if (n < 5) return false;
+    std::vector<double> nn(n);
+    double mx = 0, my = 0, mn = 0;
+    for (size_t i = 0; i < n; i++) {
+        nn[i] = std::sqrt(1 + xs[i] * xs[i] + ys[i] * ys[i]);
+        mx += xs[i];
+        my += ys[i];
+        mn += nn[i];
+    }
+    mx /= double(n);
+    my /= double(n);
+    mn /= double(n);
+    Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d r = Eigen::Vector2d::Zero();
+    for (size_t i = 0; i < n; i++) {
+        Eigen::Vector2d d(xs[i] - mx, ys[i] - my);
+        M += d * d.transpose();
+        r += d * (nn[i] - mn);
+    }
+    const double det = M.determinant();
+    if (!(det > M(0, 0) * M(1, 1) * 1e-6)) return false;
+    const Eigen::Vector2d pq = M.inverse() * r;
+    const double s = mn - pq(0) * mx - pq(1) * my;
+    if (s <= 0) return false;
+    xc = pq(0) / s;
+    yc = pq(1) / s;
+    const double w2 = pq.squaredNorm() + s * s;
+    if (w2 <= 1) return false;
+    sin_alpha = std::sqrt((w2 - 1) / w2);
+    const double wn = std::sqrt(w2);
+    dir = {pq(0) / wn, pq(1) / wn, s / wn};
+    return true;
+}
+
+namespace {
+double pix(const Image &img, int x, int y) { return double(img.at(uint32_t(x), uint32_t(y))); }
+
+double bilinear(const Image &img, double x, double y)
+{
+    const int ix = int(std::floor(x)), iy = int(std::floor(y));
+    const double fx = x - ix, fy = y - iy;
+    return (pix(img, ix, iy) * (1 - fx) + pix(img, ix + 1, iy) * fx) * (1 - fy) +
+           (pix(img, ix, iy + 1) * (1 - fx) + pix(img, ix + 1, iy + 1) * fx) * fy;
+}
+
+struct EdgeD { double x, y, grad, contrast; int ray; bool sat; };
+
+// Same algorithm as bc_ray_edge, in double.
+bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
+{
+    const double ox = q16(r.ox), oy = q16(r.oy), dx = q16(r.dx), dy = q16(r.dy);
+    const int n = r.n, sign = pol == BC_POL_DARK ? -1 : 1;
+    std::vector<double> prof(static_cast<size_t>(n));
+    for (int j = 0; j < n; j++) {
+        prof[size_t(j)] = bilinear(img, ox + j * dx, oy + j * dy);
+    }
+    int jb = 0;
+    double gb = 0;
+    for (int j = 1; j + 1 < n; j++) {
+        const double g = sign * (prof[size_t(j - 1)] - prof[size_t(j + 1)]);
+        if (g > gb) { gb = g; jb = j; }
+    }
+    if (jb < 2 || jb + 2 >= n || gb <= 0) return false;
+    const double lin = prof[0] + prof[1] + prof[2], lout = prof[size_t(n - 1)] + prof[size_t(n - 2)] + prof[size_t(n - 3)];
+    const double mid = (lin + lout) / 6;
+    int kb = -1;
+    for (int k = jb - 1; k <= jb; k++) {
+        const double a = prof[size_t(k)] - mid, b = prof[size_t(k + 1)] - mid;
+        if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) { kb = k; break; }
+    }
+    if (kb < 0) return false;
+    const double pos = kb + (prof[size_t(kb)] - mid) / (prof[size_t(kb)] - prof[size_t(kb + 1)]);
+    e.x = ox + pos * dx;
+    e.y = oy + pos * dy;
+    e.grad = gb;
+    e.contrast = sign * (lin - lout) / 3;
+    e.ray = r.index;
+    const double full = img.bits == 8 ? 255 : 65535;
+    e.sat = pol == BC_POL_DARK ? prof[0] <= 1.0 : prof[0] >= full - 1;
+    return true;
+}
+
+double median(std::vector<double> v)
+{
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    return v[v.size() / 2];
+}
+} // namespace
+
+FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws)
+{
+    FrameOut out;
+    bc_frame f = img.frame();
+    int err = bc_find_blobs(&f, &p, &ws);
+    if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+    out.threshold = ws.threshold;
+    out.polarity = ws.polarity;
+    out.blobs = ws.nblobs;
+    out.label_overflow = ws.label_overflow != 0;
+    const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
+    for (uint32_t bi = 0; bi < ws.nfound; bi++) {
+        const bc_blob_info &b = ws.found[bi];
+        SphereOut s;
+        s.flags = b.flags;
+        s.rays = b.nrays;
+        s.u = s.u_und = s.ecx = q16(b.cx);
+        s.v = s.v_und = s.ecy = q16(b.cy);
+        std::vector<EdgeD> pts;
+        int off = 0;
+        bc_ray_dirs(&ws, b.nrays);
+        for (uint32_t k = 0; k < b.nrays; k++) {
+            bc_ray r;
+            int e = bc_ray_setup(&f, &ws, &b, k, &r);
+            if (e == BC_ERR_BOUNDS) { off++; continue; }
+            if (e) continue;
+            EdgeD ed;
+            if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
+        }
+        if (off) s.flags |= BC_FLAG_TRUNCATED;
+        const size_t n = pts.size();
+        if (n < 5) {
+            s.flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
+            out.spheres.push_back(s);
+            continue;
+        }
+        std::vector<double> gr, ct, px(n), py(n), resid;
+        std::vector<char> use(n, 1);
+        size_t sat = 0;
+        for (size_t i = 0; i < n; i++) {
+            gr.push_back(pts[i].grad);
+            ct.push_back(pts[i].contrast);
+            px[i] = pts[i].x;
+            py[i] = pts[i].y;
+            sat += pts[i].sat;
+        }
+        const double gmed = median(gr);
+        for (size_t i = 0; i < n; i++)
+            if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
+        s.contrast = int(std::max(0.0, median(ct)) * scale8);
+        if (s.contrast < p.det.min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
+        if (sat * 4 > n) s.flags |= BC_FLAG_SATURATED;
+        EllipseD el{};
+        double rms = 0;
+        bool ok = false;
+        for (int iter = 0; iter < 3; iter++) {
+            ok = fit_ellipse_d(px, py, use, el, rms, resid);
+            if (!ok || iter == 2) break;
+            std::vector<double> ar;
+            for (size_t i = 0; i < n; i++)
+                if (use[i]) ar.push_back(std::fabs(resid[i]));
+            if (ar.size() < 5) break;
+            const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
+            bool changed = false;
+            for (size_t i = 0; i < n; i++)
+                if (use[i] && std::fabs(resid[i]) > thr) { use[i] = 0; changed = true; }
+            if (!changed) break;
+        }
+        int kept = 0;
+        bool bins[72] = {};
+        for (size_t i = 0; i < n; i++)
+            if (use[i]) { kept++; bins[size_t(pts[i].ray) * 72 / b.nrays] = true; }
+        s.edge_points = kept;
+        s.arc_deg = 5 * int(std::count(std::begin(bins), std::end(bins), true));
+        if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
+        if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
+        if (!ok) {
+            s.flags |= BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT;
+            out.spheres.push_back(s);
+            continue;
+        }
+        s.ecx = el.cx; s.ecy = el.cy; s.ea = el.a; s.eb = el.b; s.eangle = el.angle_deg;
+        s.fit_rms = rms;
+        if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
+        const Camera cam = dp.camera ? *dp.camera : Camera{};
+        bool good = true;
+        if (p.correction == BC_CORR_EXACT) {
+            std::vector<double> xs, ys;
+            for (size_t i = 0; i < n; i++) {
+                if (!use[i]) continue;
+                double x, y;
+                undistort_d(cam, px[i], py[i], x, y);
+                xs.push_back(x);
+                ys.push_back(y);
+            }
+            double xc, yc, sa;
+            std::array<double, 3> dir;
+            if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
+                double xd, yd;
+                distort_d(cam, xc, yc, xd, yd);
+                s.u = cam.fx * xd + cam.cx;
+                s.v = cam.fy * yd + cam.cy;
+                s.u_und = cam.fx * xc + cam.cx;
+                s.v_und = cam.fy * yc + cam.cy;
+                if (dp.radius_mm > 0) {
+                    const double dist = dp.radius_mm / sa;
+                    for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
+                    s.has_3d = true;
+                }
+            } else good = false;
+        } else {
+            double uu = el.cx, vu = el.cy;
+            if (dp.camera) {
+                double x, y;
+                undistort_d(cam, el.cx, el.cy, x, y);
+                uu = cam.fx * x + cam.cx;
+                vu = cam.fy * y + cam.cy;
+            }
+            if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
+            s.u_und = uu;
+            s.v_und = vu;
+            if (dp.camera) {
+                double xd, yd;
+                distort_d(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
+                s.u = cam.fx * xd + cam.cx;
+                s.v = cam.fy * yd + cam.cy;
+            } else {
+                s.u = uu;
+                s.v = vu;
+            }
+        }
+        if (!good) {
+            s.flags |= BC_FLAG_NO_CENTER;
+            s.u = s.u_und = el.cx;
+            s.v = s.v_und = el.cy;
+        }
+        out.spheres.push_back(s);
+    }
+    return out;
+}
+
+} // namespace ballcal

@@ -1,0 +1,52 @@
+// Sphere detection engines: the fixed-point core ("fixed", what the board
+// runs) and a double-precision reference of the same algorithms ("float").
+// Both share the integer blob and ray-search stages of the core, so their
+// differences measure the fixed-point numerics alone.
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include "ballcal/bc_core.h"
+#include "camera.h"
+#include "image_io.h"
+
+namespace ballcal {
+
+struct SphereOut {
+    double u = 0, v = 0, u_und = 0, v_und = 0;
+    double ecx = 0, ecy = 0, ea = 0, eb = 0, eangle = 0;
+    double fit_rms = 0;
+    int edge_points = 0, rays = 0, arc_deg = 0, contrast = 0;
+    bool has_3d = false;
+    std::array<double, 3> center_mm{};
+    uint32_t flags = 0;
+};
+
+struct FrameOut {
+    std::vector<SphereOut> spheres;
+    uint32_t threshold = 0;
+    int polarity = 0;
+    uint32_t blobs = 0;
+    bool label_overflow = false;
+};
+
+std::vector<std::string> flag_names(uint32_t flags);
+
+// Runs the fixed-point core. `ws` is reused between calls.
+FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws);
+// Runs the double-precision reference; `cam` and `poly` are the double
+// values behind `p` (use from_fixed(p) to get exactly what the board has).
+FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws);
+
+// Double-precision building blocks (also used by tests).
+struct EllipseD { double cx, cy, a, b, angle_deg; };
+bool fit_ellipse_d(const std::vector<double> &x, const std::vector<double> &y, const std::vector<char> &use,
+                   EllipseD &e, double &rms, std::vector<double> &resid);
+bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, double &xc, double &yc,
+                double &sin_alpha, std::array<double, 3> &dir);
+void undistort_d(const Camera &c, double u, double v, double &x, double &y);
+void distort_d(const Camera &c, double x, double y, double &u, double &v);
+void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v);
+
+} // namespace ballcal

@@ -1,0 +1,336 @@
+// ballcal: host tool. `ballcal --help` lists the commands.
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "camera.h"
+#include "engine.h"
+#include "image_io.h"
+#include "scene.h"
+
+using namespace ballcal;
+using nlohmann::json;
+
+#ifndef BALLCAL_VERSION
+#define BALLCAL_VERSION "0.1.0"
+#endif
+
+namespace {
+
+// Exit codes scripts can test.
+enum Exit { EXIT_OK_ = 0, EXIT_USAGE = 2, EXIT_INPUT = 3, EXIT_CORE = 4 };
+
+json sphere_json(const SphereOut &s)
+{
+    json j = {{"u", s.u},
+              {"v", s.v},
+              {"u_undistorted", s.u_und},
+              {"v_undistorted", s.v_und},
+              {"ellipse", {{"cx", s.ecx}, {"cy", s.ecy}, {"a", s.ea}, {"b", s.eb}, {"angle_deg", s.eangle}}},
+              {"edge_points", s.edge_points},
+              {"rays", s.rays},
+              {"arc_coverage_deg", s.arc_deg},
+              {"fit_rms_px", s.fit_rms},
+              {"contrast", s.contrast},
+              {"flags", flag_names(s.flags)}};
+    if (s.has_3d) j["center_mm"] = s.center_mm;
+    return j;
+}
+
+struct DetectOpts {
+    std::vector<std::string> images;
+    std::string camera, params, correction, engine = "fixed", polarity = "auto";
+    double radius_mm = 0;
+    bool json_out = false;
+};
+
+int cmd_detect(const DetectOpts &o)
+{
+    Params dp;
+    if (!o.params.empty()) dp = load_params_json(o.params);
+    if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
+    if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
+    if (o.polarity != "auto") dp.polarity = o.polarity;
+    if (!o.correction.empty()) dp.correction = o.correction;
+    else if (!o.camera.empty()) dp.correction = "exact";
+    else if (!o.params.empty() && dp.poly) dp.correction = dp.camera ? dp.correction : "poly";
+    if (o.params.empty() && o.camera.empty() && o.correction.empty()) dp.correction = "none";
+    if (dp.correction == "exact" && !dp.camera) {
+        std::cerr << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";
+        return EXIT_USAGE;
+    }
+    if (dp.correction == "poly" && !dp.poly) {
+        std::cerr << "ballcal: --correction poly needs --params with a poly block\n";
+        return EXIT_USAGE;
+    }
+    const bc_params bp = to_fixed(dp, o.params.empty() ? "options" : o.params);
+    const Params fixed_view = from_fixed(bp); // what the board would hold
+    auto ws = std::make_unique<bc_workspace>();
+    int rc = EXIT_OK_;
+    for (const auto &path : o.images) {
+        Image img;
+        try {
+            img = load_image(path);
+        } catch (const std::exception &e) {
+            std::cerr << "ballcal: " << e.what() << "\n";
+            rc = EXIT_INPUT;
+            continue;
+        }
+        if (dp.camera && dp.camera->width && dp.camera->height &&
+            (uint32_t(dp.camera->width) != img.width || uint32_t(dp.camera->height) != img.height)) {
+            std::cerr << "ballcal: " << path << ": image is " << img.width << "x" << img.height
+                      << " but the camera (" << (o.camera.empty() ? o.params : o.camera) << ") is "
+                      << dp.camera->width << "x" << dp.camera->height << "\n";
+            rc = EXIT_INPUT;
+            continue;
+        }
+        FrameOut fo = o.engine == "float" ? detect_float(img, bp, fixed_view, *ws) : detect_fixed(img, bp, *ws);
+        if (o.json_out) {
+            json j = {{"image", path}, {"width", img.width}, {"height", img.height}, {"engine", o.engine},
+                      {"correction", dp.correction}, {"threshold", fo.threshold},
+                      {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
+            j["spheres"] = json::array();
+            for (const auto &s : fo.spheres) j["spheres"].push_back(sphere_json(s));
+            std::cout << j.dump() << "\n";
+        } else {
+            std::printf("%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
+                        path.c_str(), img.width, img.height, fo.spheres.size(), fo.threshold,
+                        fo.polarity == BC_POL_DARK ? "dark" : "bright",
+                        fo.polarity == BC_POL_DARK ? "bright" : "dark", dp.correction.c_str(), o.engine.c_str());
+            std::printf("  %3s %11s %11s %8s %8s %6s %5s %8s  %s\n", "#", "u", "v", "a", "b", "pts", "arc",
+                        "rms", "flags");
+            int i = 0;
+            for (const auto &s : fo.spheres) {
+                std::string fl;
+                for (const auto &n : flag_names(s.flags)) fl += (fl.empty() ? "" : ",") + n;
+                std::printf("  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f  %s\n", i++, s.u, s.v, s.ea, s.eb,
+                            s.edge_points, s.arc_deg, s.fit_rms, fl.empty() ? "ok" : fl.c_str());
+            }
+        }
+    }
+    return rc;
+}
+
+struct RenderOpts {
+    std::string scene, out, truth;
+    int random = 0;
+    double radius_mm = 15, z0 = 700, z1 = 1000, fx = 1500, noise = -1, blur = -1, k1 = 0;
+    int width = 1392, height = 1040, bits = 0;
+    uint64_t seed = 1;
+    bool json_out = false;
+};
+
+int cmd_render(const RenderOpts &o)
+{
+    bcr_scene s;
+    if (!o.scene.empty()) {
+        std::ifstream in(o.scene);
+        if (!in) throw std::runtime_error(o.scene + ": cannot open scene file");
+        json j;
+        try {
+            j = json::parse(in);
+        } catch (const json::exception &e) {
+            throw std::runtime_error(o.scene + ": not valid JSON: " + e.what());
+        }
+        s = scene_from_json(j, o.scene);
+    } else {
+        bcr_camera cam{};
+        cam.width = o.width;
+        cam.height = o.height;
+        cam.fx = cam.fy = o.fx;
+        cam.cx = (o.width - 1) / 2.0;
+        cam.cy = (o.height - 1) / 2.0;
+        cam.dist[0] = o.k1;
+        s = random_scene(cam, o.random > 0 ? o.random : 12, o.radius_mm, o.z0, o.z1, o.seed);
+    }
+    if (o.noise >= 0) s.noise = o.noise;
+    if (o.blur >= 0) s.blur = o.blur;
+    if (o.bits) {
+        const double k = std::ldexp(1.0, o.bits - s.bits);
+        s.bg *= k;
+        s.fg *= k;
+        s.noise *= k;
+        s.bits = o.bits;
+    }
+    Image img;
+    img.width = uint32_t(s.cam.width);
+    img.height = uint32_t(s.cam.height);
+    img.bits = uint8_t(s.bits);
+    std::vector<uint16_t> px(size_t(img.width) * img.height);
+    std::vector<double> work(2 * px.size());
+    if (bcr_render(&s, px.data(), work.data()) != 0) throw std::runtime_error("render: invalid scene");
+    const size_t bpp = img.bits > 8 ? 2 : 1;
+    img.data.resize(px.size() * bpp);
+    for (size_t i = 0; i < px.size(); i++) {
+        if (bpp == 1) img.data[i] = uint8_t(px[i]);
+        else std::memcpy(&img.data[2 * i], &px[i], 2);
+    }
+    save_pgm(o.out, img);
+    json t = scene_truth(s);
+    if (!o.truth.empty()) {
+        std::ofstream tf(o.truth);
+        if (!tf) throw std::runtime_error(o.truth + ": cannot create truth file");
+        tf << t.dump(1) << "\n";
+        Camera c;
+        c.width = s.cam.width;
+        c.height = s.cam.height;
+        c.fx = s.cam.fx;
+        c.fy = s.cam.fy;
+        c.cx = s.cam.cx;
+        c.cy = s.cam.cy;
+        for (size_t i = 0; i < 5; i++) c.dist[i] = s.cam.dist[i];
+        std::string cam_path = o.truth;
+        const auto dot = cam_path.rfind(".json");
+        cam_path = (dot != std::string::npos ? cam_path.substr(0, dot) : cam_path) + ".camera.yaml";
+        save_camera_yaml(cam_path, c);
+    }
+    if (o.json_out)
+        std::cout << json({{"image", o.out}, {"spheres", s.nspheres}, {"truth", o.truth}}).dump() << "\n";
+    else
+        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", o.out.c_str(), s.cam.width, s.cam.height, s.nspheres,
+                    s.bits, o.truth.empty() ? "" : ", truth in ", o.truth.c_str());
+    return 0;
+}
+
+struct ScoreOpts {
+    std::string detections, truth;
+    double match_px = 3;
+    bool json_out = false;
+};
+
+// Scores `sphere detect --json` output against a ground-truth file
+// (`sphere render --truth`, or the POV-Ray truth): each unflagged sphere is
+// matched to the nearest true centre image within match_px.
+int cmd_score(const ScoreOpts &o)
+{
+    std::ifstream tf(o.truth);
+    if (!tf) throw std::runtime_error(o.truth + ": cannot open truth file");
+    json truth;
+    try {
+        truth = json::parse(tf);
+    } catch (const json::exception &e) {
+        throw std::runtime_error(o.truth + ": not valid JSON: " + e.what());
+    }
+    if (!truth.contains("spheres") || !truth["spheres"].is_array())
+        throw std::runtime_error(o.truth + ": no \"spheres\" array");
+    std::ifstream df(o.detections);
+    if (!df) throw std::runtime_error(o.detections + ": cannot open detections");
+    std::string line;
+    double s2 = 0, s2e = 0, worst = 0;
+    int n = 0, flagged = 0, unmatched = 0, frames = 0;
+    while (std::getline(df, line)) {
+        if (line.empty()) continue;
+        json d = json::parse(line);
+        frames++;
+        for (const auto &s : d["spheres"]) {
+            if (!s["flags"].empty()) { flagged++; continue; }
+            double best = 1e30, ell = 0;
+            for (const auto &t : truth["spheres"]) {
+                const double du = t["proj"][0].get<double>() - s["u"].get<double>();
+                const double dv = t["proj"][1].get<double>() - s["v"].get<double>();
+                if (std::hypot(du, dv) < best) {
+                    best = std::hypot(du, dv);
+                    ell = std::hypot(t["proj"][0].get<double>() - s["ellipse"]["cx"].get<double>(),
+                                     t["proj"][1].get<double>() - s["ellipse"]["cy"].get<double>());
+                }
+            }
+            if (best > o.match_px) { unmatched++; continue; }
+            s2 += best * best;
+            s2e += ell * ell;
+            worst = std::max(worst, best);
+            n++;
+        }
+    }
+    const double rms = n ? std::sqrt(s2 / n) : 0, rmse = n ? std::sqrt(s2e / n) : 0;
+    if (o.json_out) {
+        std::cout << json({{"frames", frames}, {"matched", n}, {"flagged", flagged}, {"unmatched", unmatched},
+                           {"truth_spheres", truth["spheres"].size()}, {"rms_px", rms}, {"worst_px", worst},
+                           {"ellipse_center_rms_px", rmse}})
+                         .dump()
+                  << "\n";
+    } else {
+        std::printf("score: %d of %zu true spheres matched (%d flagged, %d unmatched); centre rms %.4f px, worst "
+                    "%.4f px; uncorrected ellipse-centre rms %.4f px\n",
+                    n, truth["spheres"].size() * size_t(frames), flagged, unmatched, rms, worst, rmse);
+    }
+    return unmatched ? 1 : 0;
+}
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+    CLI::App app{"ballcal: calibration-grade sphere-centre and line-scan measurement (host tool)"};
+    app.require_subcommand(1);
+    app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
+
+    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score");
+    sphere->require_subcommand(1);
+
+    DetectOpts d;
+    auto *det = sphere->add_subcommand(
+        "detect", "find spheres in images and report the image of each sphere centre to subpixel precision");
+    det->add_option("IMAGE", d.images, "PGM (P5, 8/16 bit) or PNG (8/16 bit; colour is converted to grey)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    det->add_option("--camera", d.camera, "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients");
+    det->add_option("--params", d.params, "board parameter file PARAMS.json (poly coefficients, settings)");
+    det->add_option("--correction", d.correction,
+                    "exact (cone, needs a camera) | poly (seed eq. 12) | none (ellipse centre); default: exact "
+                    "with --camera, poly with --params only, else none")
+        ->check(CLI::IsMember({"exact", "poly", "none"}));
+    det->add_option("--radius-mm", d.radius_mm, "sphere radius in mm: also report the 3D centre (exact mode)")
+        ->check(CLI::NonNegativeNumber);
+    det->add_option("--engine", d.engine, "fixed (the board's fixed-point core, default) | float (double reference)")
+        ->check(CLI::IsMember({"fixed", "float"}));
+    det->add_option("--polarity", d.polarity, "auto | bright (spheres brighter) | dark")
+        ->check(CLI::IsMember({"auto", "bright", "dark"}));
+    det->add_flag("--json", d.json_out, "one JSON object per image per line");
+
+    RenderOpts r;
+    auto *ren = sphere->add_subcommand("render", "render a ground-truth frame of spheres (tests, studies, benchmarks)");
+    ren->add_option("-o,--out", r.out, "output PGM")->required();
+    ren->add_option("--truth", r.truth, "write ground truth JSON here (and CAMERA .camera.yaml beside it)");
+    ren->add_option("--scene", r.scene, "scene JSON (camera, spheres, occluders, levels, noise, blur, bits)");
+    ren->add_option("--random", r.random, "random scene with N spheres (default 12)");
+    ren->add_option("--seed", r.seed, "random seed");
+    ren->add_option("--radius-mm", r.radius_mm, "random scene: sphere radius, mm");
+    ren->add_option("--z-min", r.z0, "random scene: nearest depth, mm");
+    ren->add_option("--z-max", r.z1, "random scene: farthest depth, mm");
+    ren->add_option("--fx", r.fx, "random scene: focal length, px");
+    ren->add_option("--k1", r.k1, "random scene: radial distortion k1");
+    ren->add_option("--width", r.width, "random scene: width, px");
+    ren->add_option("--height", r.height, "random scene: height, px");
+    ren->add_option("--noise", r.noise, "override noise sigma, DN");
+    ren->add_option("--blur", r.blur, "override blur sigma, px");
+    ren->add_option("--bits", r.bits, "output bit depth 8..16 (levels scale with it)")->check(CLI::Range(8, 16));
+    ren->add_flag("--json", r.json_out, "JSON summary");
+
+    ScoreOpts sc;
+    auto *sco = sphere->add_subcommand("score", "score `sphere detect --json` output against ground truth");
+    sco->add_option("DETECTIONS", sc.detections, "JSON Lines from `ballcal sphere detect --json`")->required();
+    sco->add_option("--truth", sc.truth, "truth JSON with spheres[].proj (from `sphere render --truth`)")->required();
+    sco->add_option("--match-px", sc.match_px, "largest distance to count as the same sphere, px");
+    sco->add_flag("--json", sc.json_out, "JSON summary");
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError &e) {
+        return app.exit(e);
+    }
+    try {
+        if (det->parsed()) return cmd_detect(d);
+        if (ren->parsed()) return cmd_render(r);
+        if (sco->parsed()) return cmd_score(sc);
+    } catch (const std::exception &e) {
+        std::cerr << "ballcal: " << e.what() << "\n";
+        return EXIT_INPUT;
+    }
+    return 0;
+}

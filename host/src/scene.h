@@ -1,0 +1,22 @@
+// Scene files for the renderer (`ballcal sphere render`) and random scenes.
+#pragma once
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "bc_render.h"
+
+namespace ballcal {
+
+// {"camera": {"width","height","fx","fy","cx","cy","distortion":[..]},
+//  "spheres": [{"center_mm":[x,y,z], "radius_mm": r}], "occluders": [{"x0","y0","x1","y1","level"}],
+//  "bg","fg","shade","noise","blur","bits","seed"}
+bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name);
+nlohmann::json scene_to_json(const bcr_scene &s);
+// n spheres of radius r_mm at depths z0..z1 mm, spread over the frame without
+// touching each other or the border (a 2 px margin beyond the image radius).
+bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, double z1, uint64_t seed);
+// Ground truth for every sphere, as JSON (proj, proj_undistorted, center_3d, radius).
+nlohmann::json scene_truth(const bcr_scene &s);
+
+} // namespace ballcal

@@ -1,0 +1,314 @@
+/* The whole per-frame job on rendered frames, judged against ground truth. */
+#include "bc_test.h"
+
+#include "render_util.h"
+
+static bc_workspace ws;
+static bc_result res;
+
+static void grid_scene(bcr_scene *s, double f, double k1, double rmin, double rmax, int n, uint64_t seed)
+{
+    int i;
+    uint64_t st = seed * 2654435761u + 1;
+    bcr_scene_default(s);
+    s->cam.fx = s->cam.fy = f;
+    s->cam.dist[0] = k1;
+    s->bg = 40;
+    s->fg = 190; /* contrast 150 DN */
+    s->noise = 2;
+    s->seed = seed;
+    for (i = 0; i < n; i++) {
+        /* a jittered 4 x 3 grid, radii from rmin to rmax px */
+        double rpx, z = 800, u, v;
+        st = st * 6364136223846793005ull + 1442695040888963407ull;
+        rpx = rmin + (rmax - rmin) * (double)(st >> 40) / 16777216.0;
+        u = 150 + (i % 4) * 360 + (double)((st >> 20) & 63) - 32;
+        v = 150 + ((i / 4) % 3) * 360 + (double)((st >> 8) & 63) - 32;
+        tr_place(s, u, v, z, rpx * z / f);
+    }
+}
+
+static tr_stats run(const bcr_scene *s, int corr)
+{
+    tr_frame fr;
+    bc_params p;
+    tr_render(s, &fr);
+    tr_params(s, &p, corr);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    return tr_compare(s, &res);
+}
+
+static void test_exact_large_spheres(void **st)
+{
+    /* radius 10-40 px, 2 DN noise, 150 DN contrast, no distortion: <= 0.010 px */
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    grid_scene(&s, 1500, 0, 10, 40, 12, 1);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("exact r10-40: rms %.4f px worst %.4f px over %d (flagged %d)\n", t.rms, t.worst, t.matched, t.flagged);
+    assert_int_equal(t.matched, 12);
+    assert_true(t.rms <= 0.010);
+    /* the uncorrected ellipse centre is far worse on the same frame */
+    t = run(&s, BC_CORR_NONE);
+    print_message("none  r10-40: rms %.4f px\n", t.rms);
+    assert_true(t.rms > 0.05);
+}
+
+static void test_exact_distortion_and_small(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    grid_scene(&s, 900, -0.2, 10, 30, 12, 2);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("exact k1=-0.2: rms %.4f px worst %.4f over %d\n", t.rms, t.worst, t.matched);
+    assert_int_equal(t.matched, 12);
+    assert_true(t.rms <= 0.020);
+    grid_scene(&s, 1500, 0, 6, 10, 12, 3);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("exact r6-10: rms %.4f px worst %.4f over %d\n", t.rms, t.worst, t.matched);
+    assert_int_equal(t.matched, 12);
+    assert_true(t.rms <= 0.020);
+}
+
+static void test_dark_on_bright_16bit(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    grid_scene(&s, 1500, 0, 12, 30, 12, 4);
+    s.bits = 16;
+    s.bg = 52000;
+    s.fg = 13000; /* dark spheres */
+    s.noise = 512;
+    t = run(&s, BC_CORR_EXACT);
+    print_message("16-bit dark: rms %.4f px over %d, polarity %u\n", t.rms, t.matched, res.polarity);
+    assert_int_equal(res.polarity, BC_POL_DARK);
+    assert_int_equal(t.matched, 12);
+    assert_true(t.rms <= 0.010);
+}
+
+static void test_half_arc_at_border(void **st)
+{
+    /* centre on the right border: a 180 degree arc, flagged, still <= 0.1 px */
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    double tu, tv, uu, vu;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.noise = 2;
+    s.fg = 190;
+    s.bg = 40;
+    tr_place(&s, 1391.0, 500.0, 800, 30 * 800 / 1500.0);
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 1);
+    bcr_truth(&s, 0, &tu, &tv, &uu, &vu);
+    print_message("180 deg arc: error %.4f px, arc %u deg, flags 0x%x\n",
+                  hypot(res.s[0].u / 65536.0 - tu, res.s[0].v / 65536.0 - tv), res.s[0].arc_deg, res.s[0].flags);
+    assert_true(res.s[0].flags & BC_FLAG_PARTIAL_ARC);
+    assert_true(res.s[0].flags & BC_FLAG_TRUNCATED);
+    assert_true(res.s[0].arc_deg <= 200);
+    assert_true(hypot(res.s[0].u / 65536.0 - tu, res.s[0].v / 65536.0 - tv) <= 0.1);
+}
+
+static void test_largest_sphere_in_corner_16bit(void **st)
+{
+    /* The bounds at their extremes: a ~1000 px radius sphere near a frame
+     * corner, 16-bit pixels near full scale. */
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 2200;
+    s.cam.height = 2200;
+    s.cam.fx = s.cam.fy = 2000;
+    s.cam.cx = 1099.5;
+    s.cam.cy = 1099.5;
+    s.bits = 16;
+    s.bg = 2000;
+    s.fg = 64000;
+    s.noise = 300;
+    s.blur = 1.0;
+    /* image radius f tan(alpha) = 950 px: sin(alpha) = 0.429 */
+    tr_place(&s, 1150, 1150, 1000, 1000 * sin(atan(950.0 / 2000)));
+    t = run(&s, BC_CORR_EXACT);
+    print_message("r~960 px 16-bit: rms %.4f over %d flagged %d rays %u pts %u\n", t.rms, t.matched, t.flagged,
+                  res.count ? res.s[0].rays : 0, res.count ? res.s[0].edge_points : 0);
+    assert_int_equal(res.count, 1);
+    assert_int_equal(t.matched, 1);
+    assert_true(t.rms <= 0.05);
+}
+
+static void test_bad_frames_give_nothing_unflagged(void **st)
+{
+    /* blank, saturated, noise only */
+    static uint8_t img[256 * 200];
+    bc_frame f = {img, 256, 200, 256, 8};
+    bc_params p;
+    uint32_t i, k;
+    uint64_t r = 7;
+    (void)st;
+    bc_params_default(&p);
+    memset(img, 30, sizeof img);
+    assert_ok(bc_detect_spheres(&f, &p, &ws, &res));
+    assert_int_equal(res.count, 0);
+    memset(img, 255, sizeof img);
+    assert_ok(bc_detect_spheres(&f, &p, &ws, &res));
+    assert_int_equal(res.count, 0);
+    for (i = 0; i < sizeof img; i++) {
+        r ^= r << 13; r ^= r >> 7; r ^= r << 17;
+        img[i] = (uint8_t)(100 + (r & 7));
+    }
+    assert_ok(bc_detect_spheres(&f, &p, &ws, &res));
+    for (k = 0; k < res.count; k++) assert_true(res.s[k].flags != 0);
+}
+
+static void test_merged_and_cut_are_flagged(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    uint32_t k;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.fg = 190;
+    s.bg = 40;
+    tr_place(&s, 400, 400, 800, 25 * 800 / 1500.0);
+    tr_place(&s, 449, 400, 800, 25 * 800 / 1500.0); /* overlapping images */
+    tr_place(&s, 900, 300, 800, 20 * 800 / 1500.0);
+    tr_place(&s, 921, 321, 800, 10 * 800 / 1500.0); /* a small one touching */
+    tr_place(&s, 5, 800, 800, 20 * 800 / 1500.0);   /* cut by the left border */
+    tr_place(&s, 1100, 8, 800, 20 * 800 / 1500.0);  /* cut by the top border */
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_true(res.count >= 1);
+    for (k = 0; k < res.count; k++) {
+        print_message("sphere at %.1f %.1f flags 0x%x\n", res.s[k].u / 65536.0, res.s[k].v / 65536.0, res.s[k].flags);
+        assert_true(res.s[k].flags != 0);
+    }
+}
+
+static void test_glint_and_post_are_rejected(void **st)
+{
+    /* A specular glint on the outline and a thin mounting post crossing it:
+     * the outline points there are rejected and the centre stays good. */
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.fg = 190;
+    s.bg = 40;
+    s.noise = 2;
+    tr_place(&s, 500, 400, 800, 30 * 800 / 1500.0);
+    s.occ[0].x0 = 524; s.occ[0].y0 = 380; s.occ[0].x1 = 533; s.occ[0].y1 = 386; s.occ[0].level = 255;
+    s.occ[1].x0 = 497; s.occ[1].y0 = 425; s.occ[1].x1 = 501; s.occ[1].y1 = 1040; s.occ[1].level = 60;
+    s.nocc = 2;
+    t = run(&s, BC_CORR_EXACT);
+    print_message("glint + post: rms %.4f px, matched %d flagged %d, pts %u of %u rays\n", t.rms, t.matched,
+                  t.flagged, res.count ? res.s[0].edge_points : 0, res.count ? res.s[0].rays : 0);
+    assert_int_equal(res.count, 1);
+    assert_int_equal(t.matched, 1);
+    assert_true(t.rms <= 0.02);
+    assert_true(res.s[0].edge_points < res.s[0].rays);
+    /* A post as bright as the threshold joins the sphere's blob: the result
+     * must then be flagged, never an unflagged wrong centre. */
+    s.occ[1].level = 110;
+    t = run(&s, BC_CORR_EXACT);
+    assert_int_equal(t.matched + t.unmatched, 0);
+    assert_true(t.flagged >= 1);
+}
+
+static void test_random_frames_no_ub(void **st)
+{
+    /* Random sizes, content, bit depth, ROI and polarity: every call returns
+     * a code and never touches memory it should not (ASan/UBSan). */
+    uint64_t r = 99;
+    int it;
+    (void)st;
+    for (it = 0; it < 60; it++) {
+        uint32_t w, h, bits, i, k;
+        size_t n;
+        uint8_t *buf;
+        bc_frame f;
+        bc_params p;
+        int err;
+        r ^= r << 13; r ^= r >> 7; r ^= r << 17;
+        w = 8 + (uint32_t)(r % 700);
+        h = 8 + (uint32_t)((r >> 12) % 500);
+        bits = (r >> 24) & 1 ? 8 : 9 + (uint32_t)((r >> 25) % 8);
+        n = (size_t)w * h * (bits > 8 ? 2 : 1);
+        buf = malloc(n);
+        assert_non_null(buf);
+        for (i = 0; i < n; i++) {
+            r ^= r << 13; r ^= r >> 7; r ^= r << 17;
+            /* blocks of constant value so that blobs form */
+            buf[i] = (uint8_t)(((i / 37) % 5 == 0) ? 230 : (r & 0x3F));
+        }
+        if (bits > 8)
+            for (i = 0; i + 1 < n; i += 2) buf[i + 1] &= (uint8_t)((1u << (bits - 8)) - 1u);
+        f.data = buf; f.width = w; f.height = h; f.bits = (uint8_t)bits;
+        f.stride = w * (bits > 8 ? 2u : 1u);
+        bc_params_default(&p);
+        p.det.polarity = (uint8_t)((r >> 30) % 3);
+        if ((r >> 33) & 1) {
+            p.det.roi[0] = (uint16_t)((r >> 34) % w);
+            p.det.roi[1] = (uint16_t)((r >> 44) % h);
+            p.det.roi[2] = (uint16_t)(p.det.roi[0] + 1 + (r >> 50) % w);
+            p.det.roi[3] = (uint16_t)(p.det.roi[1] + 1 + (r >> 54) % h);
+        }
+        err = bc_detect_spheres(&f, &p, &ws, &res);
+        assert_true(err <= 0 && err >= BC_ERR_MIN);
+        if (!err)
+            for (k = 0; k < res.count; k++) assert_true(res.s[k].edge_points <= BC_MAX_EDGE_POINTS);
+        free(buf);
+    }
+}
+
+static void test_invalid_arguments(void **st)
+{
+    static uint8_t img[64 * 64];
+    bc_frame f = {img, 64, 64, 64, 8};
+    bc_params p;
+    (void)st;
+    bc_params_default(&p);
+    assert_err(bc_detect_spheres(NULL, &p, &ws, &res), BC_ERR_ARG);
+    f.width = BC_MAX_WIDTH + 1;
+    assert_err(bc_detect_spheres(&f, &p, &ws, &res), BC_ERR_BOUNDS);
+    f.width = 64;
+    f.stride = 63;
+    assert_err(bc_detect_spheres(&f, &p, &ws, &res), BC_ERR_ARG);
+    f.stride = 64;
+    f.bits = 7;
+    assert_err(bc_detect_spheres(&f, &p, &ws, &res), BC_ERR_FORMAT);
+    f.bits = 8;
+    p.correction = BC_CORR_EXACT; /* without a camera */
+    assert_err(bc_detect_spheres(&f, &p, &ws, &res), BC_ERR_ARG);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_exact_large_spheres),
+        cmocka_unit_test(test_exact_distortion_and_small),
+        cmocka_unit_test(test_dark_on_bright_16bit),
+        cmocka_unit_test(test_half_arc_at_border),
+        cmocka_unit_test(test_largest_sphere_in_corner_16bit),
+        cmocka_unit_test(test_bad_frames_give_nothing_unflagged),
+        cmocka_unit_test(test_merged_and_cut_are_flagged),
+        cmocka_unit_test(test_glint_and_post_are_rejected),
+        cmocka_unit_test(test_random_frames_no_ub),
+        cmocka_unit_test(test_invalid_arguments),
+    };
+    return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
+}

@@ -1,0 +1,231 @@
+/* Ellipse fit, cone fit, lens model and seed polynomial on exact synthetic
+ * geometry (no image): the fixed-point numerics against double truth. */
+#include "bc_test.h"
+
+#include <string.h>
+
+#include "ballcal/bc_core.h"
+#include "bc_render.h"
+
+static bc_edge_pt pts[BC_MAX_EDGE_POINTS];
+
+static size_t ellipse_pts(double cx, double cy, double a, double b, double ang_deg, double arc_deg, size_t n)
+{
+    size_t i;
+    double th = ang_deg * M_PI / 180;
+    for (i = 0; i < n; i++) {
+        double t = (arc_deg * M_PI / 180) * (double)i / (double)n;
+        double x = a * cos(t), y = b * sin(t);
+        pts[i].x = (bc_q16_t)llround((cx + x * cos(th) - y * sin(th)) * 65536);
+        pts[i].y = (bc_q16_t)llround((cy + x * sin(th) + y * cos(th)) * 65536);
+        pts[i].inlier = 1;
+        pts[i].ray = (uint16_t)i;
+    }
+    return n;
+}
+
+static void test_ellipse_exact(void **st)
+{
+    /* From a 5 px sphere image to the largest (1000 px) in the far corner
+     * of the largest frame: the Q bounds of bc_fit_ellipse at both ends. */
+    static const double cases[][5] = {
+        {100.25, 80.75, 5.0, 4.6, 10},     {640.3, 480.7, 30.2, 28.9, -35},
+        {7190.5, 7190.5, 1000, 960, 44.5}, {1000.1, 7000.9, 800, 799.5, 89},
+        {20.0, 8170.0, 12.0, 6.0, 0},
+    };
+    bc_ellipse e;
+    bc_q16_t rms;
+    int32_t r2[BC_MAX_EDGE_POINTS];
+    size_t c;
+    (void)st;
+    for (c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        const double *k = cases[c];
+        size_t n = ellipse_pts(k[0], k[1], k[2], k[3], k[4], 360, BC_MAX_EDGE_POINTS);
+        assert_ok(bc_fit_ellipse(pts, n, &e, &rms, r2));
+        assert_q16_near(e.cx, k[0], 1e-3);
+        assert_q16_near(e.cy, k[1], 1e-3);
+        assert_q16_near(e.a, k[2], 2e-3 * (1 + k[2] / 100));
+        assert_q16_near(e.b, k[3], 2e-3 * (1 + k[2] / 100));
+        if (k[2] - k[3] > 0.4) assert_q16_near(e.angle_deg, k[4], 0.05);
+        assert_true(rms < BC_Q16_ONE / 200);
+    }
+}
+
+static void test_ellipse_refuses_degenerate(void **st)
+{
+    bc_ellipse e;
+    bc_q16_t rms;
+    size_t i;
+    (void)st;
+    /* fewer than 5 points */
+    ellipse_pts(100, 100, 20, 20, 0, 360, 4);
+    assert_err(bc_fit_ellipse(pts, 4, &e, &rms, NULL), BC_ERR_TOO_FEW);
+    /* collinear points */
+    for (i = 0; i < 50; i++) {
+        pts[i].x = (bc_q16_t)((100 + (int)i) * 65536);
+        pts[i].y = (bc_q16_t)((200 + 2 * (int)i) * 65536);
+        pts[i].inlier = 1;
+    }
+    assert_true(bc_fit_ellipse(pts, 50, &e, &rms, NULL) < 0);
+    /* all in one spot */
+    for (i = 0; i < 50; i++) { pts[i].x = 100 * 65536; pts[i].y = 100 * 65536 + (int)i; }
+    assert_err(bc_fit_ellipse(pts, 50, &e, &rms, NULL), BC_ERR_DEGENERATE);
+    /* a hyperbola branch pair: x^2 - y^2 = 100 */
+    for (i = 0; i < 60; i++) {
+        double t = -1.5 + 3.0 * (double)(i % 30) / 29.0, s = i < 30 ? 1 : -1;
+        pts[i].x = (bc_q16_t)llround((500 + s * 10 * cosh(t)) * 65536);
+        pts[i].y = (bc_q16_t)llround((500 + 10 * sinh(t)) * 65536);
+        pts[i].inlier = 1;
+    }
+    assert_true(bc_fit_ellipse(pts, 60, &e, &rms, NULL) < 0);
+    /* inlier mask: 4 inliers among many */
+    ellipse_pts(100, 100, 20, 20, 0, 360, 100);
+    for (i = 4; i < 100; i++) pts[i].inlier = 0;
+    assert_err(bc_fit_ellipse(pts, 100, &e, &rms, NULL), BC_ERR_TOO_FEW);
+}
+
+/* Outline of a sphere through the exact cone, in pixels of `cam`. */
+static size_t sphere_outline(const bcr_camera *cam, const double c[3], double r, double arc_deg, size_t n)
+{
+    double L = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), d[3], e1[3], e2[3], sa = r / L, ca = sqrt(1 - sa * sa), nn;
+    size_t i;
+    int k;
+    for (k = 0; k < 3; k++) d[k] = c[k] / L;
+    e1[0] = -d[1]; e1[1] = d[0]; e1[2] = 0;
+    nn = hypot(e1[0], e1[1]);
+    if (nn < 1e-12) { e1[0] = 1; e1[1] = 0; nn = 1; }
+    e1[0] /= nn; e1[1] /= nn;
+    e2[0] = d[1] * e1[2] - d[2] * e1[1];
+    e2[1] = d[2] * e1[0] - d[0] * e1[2];
+    e2[2] = d[0] * e1[1] - d[1] * e1[0];
+    for (i = 0; i < n; i++) {
+        double t = arc_deg * M_PI / 180 * (double)i / (double)n, ray[3], xd, yd;
+        for (k = 0; k < 3; k++) ray[k] = d[k] * ca + (cos(t) * e1[k] + sin(t) * e2[k]) * sa;
+        bcr_distort(cam, ray[0] / ray[2], ray[1] / ray[2], &xd, &yd);
+        pts[i].x = (bc_q16_t)llround((cam->fx * xd + cam->cx) * 65536);
+        pts[i].y = (bc_q16_t)llround((cam->fy * yd + cam->cy) * 65536);
+        pts[i].inlier = 1;
+    }
+    return n;
+}
+
+static void fixed_cam(const bcr_camera *c, bc_camera *q)
+{
+    int k;
+    q->fx = (bc_q16_t)llround(c->fx * 65536);
+    q->fy = (bc_q16_t)llround(c->fy * 65536);
+    q->cx = (bc_q16_t)llround(c->cx * 65536);
+    q->cy = (bc_q16_t)llround(c->cy * 65536);
+    for (k = 0; k < 5; k++) q->dist[k] = (bc_q28_t)llround(c->dist[k] * 268435456.0);
+}
+
+static void cone_case(const bcr_camera *cam, const double c[3], double r, double arc, double tol_px, double tol_mm)
+{
+    static bc_q30_t xs[BC_MAX_EDGE_POINTS], ys[BC_MAX_EDGE_POINTS], nn[BC_MAX_EDGE_POINTS];
+    bc_camera q;
+    size_t n = sphere_outline(cam, c, r, arc, 400), i;
+    bc_q30_t xc, yc, sa, w[3];
+    bc_q16_t u, v;
+    double tu = cam->fx * c[0] / c[2] + cam->cx, tv = cam->fy * c[1] / c[2] + cam->cy, xd, yd, dist;
+    fixed_cam(cam, &q);
+    for (i = 0; i < n; i++) assert_ok(bc_undistort_q30(&q, pts[i].x, pts[i].y, &xs[i], &ys[i]));
+    assert_ok(bc_cone_fit(xs, ys, nn, n, &xc, &yc, &sa, w));
+    assert_near(ldexp((double)xc, -30) * cam->fx + cam->cx, tu, tol_px);
+    assert_near(ldexp((double)yc, -30) * cam->fy + cam->cy, tv, tol_px);
+    dist = r / ldexp((double)sa, -30);
+    assert_near(dist * ldexp((double)w[2], -30), c[2], tol_mm);
+    assert_near(dist * ldexp((double)w[0], -30), c[0], tol_mm);
+    /* re-distorted centre */
+    assert_ok(bc_distort_q30(&q, xc, yc, &u, &v));
+    bcr_distort(cam, c[0] / c[2], c[1] / c[2], &xd, &yd);
+    assert_q16_near(u, cam->fx * xd + cam->cx, tol_px + 2e-4);
+    assert_q16_near(v, cam->fy * yd + cam->cy, tol_px + 2e-4);
+}
+
+static void test_cone_exact_geometry(void **st)
+{
+    /* Seed camera, wide-angle camera with k1 = -0.2, partial arcs. */
+    bcr_camera seed = {1392, 1040, 3600, 3600, 695.5, 519.5, {0, 0, 0, 0, 0}};
+    bcr_camera wide = {1392, 1040, 900, 900, 695.5, 519.5, {-0.2, 0.05, 1e-3, -5e-4, 0}};
+    double c1[3] = {120, 90, 1800}, c2[3] = {-300, 220, 700}, c3[3] = {400, 300, 600}, c4[3] = {0, 0, 500};
+    (void)st;
+    cone_case(&seed, c1, 20, 360, 1e-3, 0.05);
+    cone_case(&seed, c2, 14, 360, 1e-3, 0.05);
+    cone_case(&wide, c2, 14, 360, 1e-3, 0.05);
+    cone_case(&wide, c3, 30, 360, 1e-3, 0.05);
+    cone_case(&wide, c4, 40, 360, 1e-3, 0.05);
+    cone_case(&wide, c3, 30, 180, 1e-3, 0.05);
+    cone_case(&wide, c3, 30, 90, 2e-3, 0.2);
+}
+
+static void test_cone_refuses_degenerate(void **st)
+{
+    bc_q30_t xs[10], ys[10], nn[10], xc, yc, sa, w[3];
+    int i;
+    (void)st;
+    for (i = 0; i < 10; i++) { xs[i] = i * 1000; ys[i] = 2 * i * 1000; }
+    assert_true(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w) < 0);
+    assert_err(bc_cone_fit(xs, ys, nn, 4, &xc, &yc, &sa, w), BC_ERR_TOO_FEW);
+    xs[0] = 2 * BC_Q30_ONE; /* beyond the normalised-coordinate bound */
+    assert_err(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w), BC_ERR_OVERFLOW);
+}
+
+static void test_lens_roundtrip(void **st)
+{
+    bcr_camera cam = {1392, 1040, 900, 910, 690.25, 521.75, {-0.2, 0.08, 1.5e-3, -8e-4, -0.01}};
+    bc_camera q;
+    int i, j;
+    (void)st;
+    fixed_cam(&cam, &q);
+    for (i = 0; i <= 20; i++)
+        for (j = 0; j <= 20; j++) {
+            double u = 1391.0 * i / 20, v = 1039.0 * j / 20, x, y;
+            bc_q30_t xq, yq;
+            bc_q16_t uq, vq;
+            assert_ok(bc_undistort_q30(&q, (bc_q16_t)llround(u * 65536), (bc_q16_t)llround(v * 65536), &xq, &yq));
+            bcr_undistort(&cam, (u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, &x, &y);
+            assert_q30_near(xq, x, 2e-8);
+            assert_q30_near(yq, y, 2e-8);
+            assert_ok(bc_distort_q30(&q, xq, yq, &uq, &vq));
+            assert_q16_near(uq, u, 1e-4);
+            assert_q16_near(vq, v, 1e-4);
+        }
+}
+
+static void test_poly_table1_signs(void **st)
+{
+    /* The seed's Table 2 coefficients in bc_poly units (1024 px offsets). */
+    static const double a[6] = {-0.0000180, -0.000069, -0.0000226, 0.0203, 0.0083, 1.1022};
+    static const double k[6] = {1048576, 1048576, 1048576, 1024, 1024, 1};
+    bc_poly p;
+    int i, qd;
+    (void)st;
+    memset(&p, 0, sizeof p);
+    p.u0 = (bc_q16_t)(695.5 * 65536);
+    p.v0 = (bc_q16_t)(519.5 * 65536);
+    for (i = 0; i < 6; i++) {
+        p.a[i] = (bc_q16_t)llround(a[i] * k[i] * 65536);
+        p.b[i] = (bc_q16_t)llround(a[i] * k[i] * 65536 * 0.5);
+    }
+    for (qd = 0; qd < 4; qd++) {
+        double du = (qd & 1) ? -300.5 : 250.25, dv = (qd & 2) ? -200.75 : 150.5;
+        double ud = 695.5 + du, vd = 519.5 + dv, au = fabs(du), av = fabs(dv), su = 0, sv = 0;
+        double m[6] = {au * au, au * av, av * av, au, av, 1};
+        bc_q16_t u, v;
+        for (i = 0; i < 6; i++) { su += a[i] * m[i]; sv += 0.5 * a[i] * m[i]; }
+        assert_ok(bc_poly_correct(&p, (bc_q16_t)llround(ud * 65536), (bc_q16_t)llround(vd * 65536), &u, &v));
+        /* Table 1: u = u_d + sgn(du) * delta_u, v = v_d + sgn(dv) * delta_v */
+        assert_q16_near(u, ud + (du >= 0 ? su : -su), 2e-3);
+        assert_q16_near(v, vd + (dv >= 0 ? sv : -sv), 2e-3);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_ellipse_exact),       cmocka_unit_test(test_ellipse_refuses_degenerate),
+        cmocka_unit_test(test_cone_exact_geometry), cmocka_unit_test(test_cone_refuses_degenerate),
+        cmocka_unit_test(test_lens_roundtrip),      cmocka_unit_test(test_poly_table1_signs),
+    };
+    return cmocka_run_group_tests_name("fit", tests, NULL, NULL);
+}

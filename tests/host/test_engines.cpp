@@ -1,0 +1,224 @@
+// Host tests: fixed-point core against the double reference (differential),
+// the POV-Ray sample against its ground truth, and the input readers.
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+extern "C" {
+#include "bc_test.h"
+}
+
+#include "camera.h"
+#include "engine.h"
+#include "image_io.h"
+#include "scene.h"
+
+using namespace ballcal;
+
+namespace {
+
+Image render_image(const bcr_scene &s)
+{
+    Image img;
+    img.width = uint32_t(s.cam.width);
+    img.height = uint32_t(s.cam.height);
+    img.bits = uint8_t(s.bits);
+    std::vector<uint16_t> px(size_t(img.width) * img.height);
+    std::vector<double> work(2 * px.size());
+    if (bcr_render(&s, px.data(), work.data())) throw std::runtime_error("render failed");
+    const size_t bpp = img.bits > 8 ? 2 : 1;
+    img.data.resize(px.size() * bpp);
+    for (size_t i = 0; i < px.size(); i++) {
+        if (bpp == 1) img.data[i] = uint8_t(px[i]);
+        else std::memcpy(&img.data[2 * i], &px[i], 2);
+    }
+    return img;
+}
+
+Params exact_params(const bcr_camera &c)
+{
+    Params p;
+    Camera cam;
+    cam.width = c.width;
+    cam.height = c.height;
+    cam.fx = c.fx;
+    cam.fy = c.fy;
+    cam.cx = c.cx;
+    cam.cy = c.cy;
+    for (size_t i = 0; i < 5; i++) cam.dist[i] = c.dist[i];
+    p.camera = cam;
+    p.correction = "exact";
+    return p;
+}
+
+void differential(const bcr_scene &s, const char *what)
+{
+    auto ws = std::make_unique<bc_workspace>();
+    Image img = render_image(s);
+    for (const char *corr : {"exact", "none"}) {
+        Params dp = exact_params(s.cam);
+        dp.correction = corr;
+        const bc_params bp = to_fixed(dp);
+        const Params view = from_fixed(bp);
+        FrameOut a = detect_fixed(img, bp, *ws), b = detect_float(img, bp, view, *ws);
+        assert_int_equal(a.spheres.size(), b.spheres.size());
+        double worst = 0;
+        for (size_t i = 0; i < a.spheres.size(); i++) {
+            if (a.spheres[i].flags & BC_FLAG_NO_CENTER) continue;
+            worst = std::max(worst, std::hypot(a.spheres[i].u - b.spheres[i].u, a.spheres[i].v - b.spheres[i].v));
+            assert_int_equal(a.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT), b.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT));
+        }
+        print_message("%s (%s): fixed vs float worst %.5f px over %zu spheres\n", what, corr, worst, a.spheres.size());
+        assert_true(worst <= 0.002);
+    }
+}
+
+void test_differential_8bit(void **)
+{
+    bcr_camera cam{1392, 1040, 1500, 1500, 695.5, 519.5, {0, 0, 0, 0, 0}};
+    differential(random_scene(cam, 12, 15, 700, 1000, 11), "8-bit f=1500");
+    cam.fx = cam.fy = 900;
+    cam.dist[0] = -0.2;
+    cam.dist[1] = 0.05;
+    differential(random_scene(cam, 10, 15, 500, 800, 12), "8-bit f=900 k1=-0.2");
+}
+
+void test_differential_16bit(void **)
+{
+    bcr_camera cam{1392, 1040, 3600, 3600, 695.5, 519.5, {0, 0, 0, 0, 0}};
+    bcr_scene s = random_scene(cam, 12, 20, 1500, 2500, 13);
+    s.bits = 16;
+    s.bg *= 256;
+    s.fg *= 256;
+    s.noise *= 256;
+    differential(s, "16-bit f=3600");
+}
+
+void test_povray_sample(void **)
+{
+    // The independent ray tracer's frame: exact mode against its truth.
+    const std::string dir = "tests/data/povray/";
+    Image img = load_image(dir + "spheres_a.png");
+    Params dp;
+    dp.camera = load_camera_yaml(dir + "spheres_a.camera.yaml");
+    dp.correction = "exact";
+    const bc_params bp = to_fixed(dp);
+    auto ws = std::make_unique<bc_workspace>();
+    std::ifstream tf(dir + "spheres_a.truth.json");
+    const nlohmann::json truth = nlohmann::json::parse(tf);
+    for (int engine = 0; engine < 2; engine++) {
+        FrameOut fo = engine ? detect_float(img, bp, from_fixed(bp), *ws) : detect_fixed(img, bp, *ws);
+        double s2 = 0, worst = 0, s2_ell = 0;
+        size_t n = 0;
+        for (const auto &s : fo.spheres) {
+            assert_int_equal(s.flags, 0);
+            double best = 1e9, ell = 0;
+            for (const auto &t : truth["spheres"]) {
+                const double d = std::hypot(t["proj"][0].get<double>() - s.u, t["proj"][1].get<double>() - s.v);
+                if (d < best) {
+                    best = d;
+                    ell = std::hypot(t["proj"][0].get<double>() - s.ecx, t["proj"][1].get<double>() - s.ecy);
+                }
+            }
+            s2 += best * best;
+            s2_ell += ell * ell;
+            worst = std::max(worst, best);
+            n++;
+        }
+        const double rms = std::sqrt(s2 / double(n));
+        print_message("POV-Ray spheres_a (%s): exact rms %.4f px, worst %.4f px, ellipse-centre rms %.4f px, n=%zu\n",
+                      engine ? "float" : "fixed", rms, worst, std::sqrt(s2_ell / double(n)), n);
+        assert_int_equal(n, truth["spheres"].size());
+        assert_true(rms <= 0.010);
+    }
+}
+
+void expect_error(const std::function<void()> &f, const char *needle)
+{
+    try {
+        f();
+    } catch (const std::runtime_error &e) {
+        if (std::string(e.what()).find(needle) == std::string::npos) {
+            print_error("message '%s' does not mention '%s'\n", e.what(), needle);
+            fail();
+        }
+        return;
+    }
+    print_error("no error raised (expected '%s')\n", needle);
+    fail();
+}
+
+void test_pgm_reader(void **)
+{
+    const std::string hdr = "P5\n# comment\n16 8\n255\n";
+    std::string ok = hdr + std::string(128, '\x40');
+    Image img = parse_pgm(reinterpret_cast<const uint8_t *>(ok.data()), ok.size(), "ok.pgm");
+    assert_int_equal(img.width, 16);
+    assert_int_equal(img.bits, 8);
+    std::string deep = "P5 8 8 4095 " + std::string(128, '\x01');
+    img = parse_pgm(reinterpret_cast<const uint8_t *>(deep.data()), deep.size(), "deep.pgm");
+    assert_int_equal(img.bits, 12);
+    assert_int_equal(img.at(0, 0), 0x0101);
+    auto parse = [](const std::string &s) {
+        parse_pgm(reinterpret_cast<const uint8_t *>(s.data()), s.size(), "bad.pgm");
+    };
+    expect_error([&] { parse("P6\n16 8\n255\n"); }, "unsupported PNM type P6");
+    expect_error([&] { parse(hdr + std::string(127, '\0')); }, "truncated");
+    expect_error([&] { parse("P5\n99999999 8\n255\n"); }, "width exceeds");
+    expect_error([&] { parse("P5\n16"); }, "header ends");
+    expect_error([&] { parse("P5\n4 4\n255\n" + std::string(16, 'a')); }, "smaller than 8x8");
+    expect_error([&] { parse("GIF89a"); }, "not a PGM");
+}
+
+void test_params_reader(void **)
+{
+    const std::string good = R"({"format":"ballcal-params","version":1,"correction":"poly",
+        "poly":{"principal":[695.5,519.5],"a":[-1.8e-5,-6.9e-5,-2.26e-5,0.0203,0.0083,1.1022],
+                "b":[-1e-5,-2e-5,-3e-5,0.01,0.02,0.5]}})";
+    Params p = parse_params_json(good, "good.json");
+    const bc_params b = to_fixed(p);
+    const Params back = from_fixed(b);
+    for (size_t i = 0; i < 6; i++) assert_near(back.poly->a[i], p.poly->a[i], 1e-9 + std::fabs(p.poly->a[i]) * 1e-5);
+    expect_error([] { parse_params_json("{\"format\":\"ballcal-params\",\"version\":2}", "v2.json"); },
+                 "unknown params version 2");
+    expect_error([] { parse_params_json("{\"format\":\"ballcal-params\",\"version\":1,\"sphere_radius_mm\":NaN}", "nan.json"); },
+                 "not valid JSON");
+    expect_error(
+        [] {
+            parse_params_json(R"({"format":"ballcal-params","version":1,"poly":{"principal":[0,0],
+                "a":[1e30,0,0,0,0,0],"b":[0,0,0,0,0,0]}})", "big.json");
+        },
+        "outside the fixed-point range");
+    expect_error([] { parse_params_json(R"({"format":"ballcal-params","version":1,"correction":"exact"})", "c.json"); },
+                 "no camera");
+    expect_error([] { parse_params_json("[1,2]", "arr.json"); }, "must be an object");
+}
+
+void test_camera_reader(void **)
+{
+    const char *path = "build/test/cam_skew.yaml";
+    {
+        std::ofstream f(path);
+        f << "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+             "   data: [ 1500., 2., 640., 0., 1500., 512., 0., 0., 1. ]\n";
+    }
+    expect_error([&] { load_camera_yaml(path); }, "skew");
+    expect_error([&] { load_camera_yaml("build/test/does-not-exist.yaml"); }, "cannot open");
+    Camera c = load_camera_yaml("tests/data/povray/spheres_a.camera.yaml");
+    assert_int_equal(c.width, 1280);
+    assert_near(c.fx, 1500, 0);
+}
+
+} // namespace
+
+int main()
+{
+    const CMUnitTest tests[] = {
+        cmocka_unit_test(test_differential_8bit), cmocka_unit_test(test_differential_16bit),
+        cmocka_unit_test(test_povray_sample),     cmocka_unit_test(test_pgm_reader),
+        cmocka_unit_test(test_params_reader),     cmocka_unit_test(test_camera_reader),
+    };
+    return cmocka_run_group_tests_name("host", tests, nullptr, nullptr);
+}
