@@ -122,12 +122,15 @@ run: all
 bench: all
 	$(Q)sh tools/bench.sh
 
-## lint: cppcheck and clang-format check on common/, firmware/, boards/, host/
+## lint: cppcheck (warning, performance, portability) and clang-format check, zero findings
+LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
+              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
-	    --inline-suppr -Icommon/include common/src firmware boards/sim
-	$(Q)clang-format --dry-run --Werror $(wildcard common/src/*.c common/include/ballcal/*.h) \
-	    && echo "lint: clean"
+	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/sim \
+	    common/src firmware boards/sim
+	$(Q)clang-format --dry-run --Werror $(LINT_SRC)
+	@echo "lint: clean"
 
 ## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack
 core-mcu: deps

@@ -16,17 +16,25 @@ int bc_app_run(const bc_board *b, const bc_params *p, bc_workspace *ws, bc_resul
         uint32_t seq = 0;
         uint64_t ts = 0, t0, t1;
         int err = b->sensor->dequeue(b->sensor_ctx, &f, &seq, &ts, 1000);
-        if (err == BC_ERR_TIMEOUT) { st->timeouts++; continue; }
+        if (err == BC_ERR_TIMEOUT) {
+            st->timeouts++;
+            continue;
+        }
         if (err == BC_ERR_NOT_FOUND) break; /* sensor has no more frames */
-        if (err) { (void)b->sensor->stop(b->sensor_ctx); return err; }
+        if (err) {
+            (void)b->sensor->stop(b->sensor_ctx);
+            return err;
+        }
         if (have_seq && seq != last_seq + 1u) st->seq_gaps += seq - last_seq - 1u;
         last_seq = seq;
         have_seq = 1;
         t0 = b->clock->now_us(b->clock_ctx);
         err = bc_detect_spheres(&f, p, ws, res);
         t1 = b->clock->now_us(b->clock_ctx);
-        if (err) st->errors++;
-        else st->frames++;
+        if (err)
+            st->errors++;
+        else
+            st->frames++;
         if (t1 - t0 > st->worst_us) st->worst_us = t1 - t0;
         st->total_us += t1 - t0;
         if (period_us && t1 - t0 > period_us) st->overruns++;

@@ -5,13 +5,13 @@
 #include "hal.h"
 
 typedef struct bc_app_stats {
-    uint32_t frames;      /* frames measured                                  */
-    uint32_t overruns;    /* frames whose processing exceeded the period       */
-    uint32_t seq_gaps;    /* sensor sequence numbers skipped                   */
-    uint32_t timeouts;    /* dequeue timeouts                                  */
-    uint32_t errors;      /* frames the core refused (bad format, bounds)      */
-    uint64_t worst_us;    /* longest processing time                           */
-    uint64_t total_us;    /* sum of processing times                           */
+    uint32_t frames;   /* frames measured                                  */
+    uint32_t overruns; /* frames whose processing exceeded the period       */
+    uint32_t seq_gaps; /* sensor sequence numbers skipped                   */
+    uint32_t timeouts; /* dequeue timeouts                                  */
+    uint32_t errors;   /* frames the core refused (bad format, bounds)      */
+    uint64_t worst_us; /* longest processing time                           */
+    uint64_t total_us; /* sum of processing times                           */
 } bc_app_stats;
 
 /* Called once per measured frame (also for refused frames, with err set). */

@@ -20,14 +20,13 @@
 #endif
 
 /* |a - b| <= tol for doubles. */
-#define assert_near(a, b, tol)                                                                         \
-    do {                                                                                               \
-        double a_ = (double)(a), b_ = (double)(b), t_ = (double)(tol);                                 \
-        if (!(fabs(a_ - b_) <= t_)) {                                                                  \
-            print_error("%s = %.9g, %s = %.9g, |diff| = %.3g > %.3g\n", #a, a_, #b, b_, fabs(a_ - b_), \
-                        t_);                                                                           \
-            fail();                                                                                    \
-        }                                                                                              \
+#define assert_near(a, b, tol)                                                                               \
+    do {                                                                                                     \
+        double a_ = (double)(a), b_ = (double)(b), t_ = (double)(tol);                                       \
+        if (!(fabs(a_ - b_) <= t_)) {                                                                        \
+            print_error("%s = %.9g, %s = %.9g, |diff| = %.3g > %.3g\n", #a, a_, #b, b_, fabs(a_ - b_), t_);  \
+            fail();                                                                                          \
+        }                                                                                                    \
     } while (0)
 
 /* A value in Q`frac` against a double reference, tolerance in real units. */
@@ -36,14 +35,14 @@
 #define assert_q30_near(q, ref, tol) assert_q_near((q), 30, (ref), (tol))
 
 /* An error code, printed by name. */
-#define assert_err(expr, code)                                                                         \
-    do {                                                                                               \
-        int e_ = (expr);                                                                               \
-        if (e_ != (code)) {                                                                            \
-            print_error("%s returned %d (%s), expected %d (%s)\n", #expr, e_, bc_strerror(e_), (code), \
-                        bc_strerror(code));                                                            \
-            fail();                                                                                    \
-        }                                                                                              \
+#define assert_err(expr, code)                                                                               \
+    do {                                                                                                     \
+        int e_ = (expr);                                                                                     \
+        if (e_ != (code)) {                                                                                  \
+            print_error("%s returned %d (%s), expected %d (%s)\n", #expr, e_, bc_strerror(e_), (code),       \
+                        bc_strerror(code));                                                                  \
+            fail();                                                                                          \
+        }                                                                                                    \
     } while (0)
 
 #define assert_ok(expr) assert_err((expr), 0)

@@ -60,7 +60,12 @@ void bcr_truth(const bcr_scene *s, int i, double *u, double *v, double *uu, doub
     *vu = s->cam.fy * y + s->cam.cy;
 }
 
-typedef struct { double d[3]; double cosa; double rimg; double cu, cv; } cone_t;
+typedef struct {
+    double d[3];
+    double cosa;
+    double rimg;
+    double cu, cv;
+} cone_t;
 
 static int inside(const bcr_camera *c, const cone_t *k, double u, double v)
 {
@@ -121,14 +126,23 @@ int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
         cone_t k;
         int j, x0, x1, y0, y1;
         if (sp->c[2] <= sp->r || L <= sp->r) continue;
-        k.d[0] = sp->c[0] / L; k.d[1] = sp->c[1] / L; k.d[2] = sp->c[2] / L;
+        k.d[0] = sp->c[0] / L;
+        k.d[1] = sp->c[1] / L;
+        k.d[2] = sp->c[2] / L;
         sina = sp->r / L;
         k.cosa = sqrt(1 - sina * sina);
         /* outline rays: d cos a + (cos t e1 + sin t e2) sin a */
-        e1[0] = -k.d[1]; e1[1] = k.d[0]; e1[2] = 0;
+        e1[0] = -k.d[1];
+        e1[1] = k.d[0];
+        e1[2] = 0;
         nrm = sqrt(e1[0] * e1[0] + e1[1] * e1[1]);
-        if (nrm < 1e-12) { e1[0] = 1; e1[1] = 0; nrm = 1; }
-        e1[0] /= nrm; e1[1] /= nrm;
+        if (nrm < 1e-12) {
+            e1[0] = 1;
+            e1[1] = 0;
+            nrm = 1;
+        }
+        e1[0] /= nrm;
+        e1[1] /= nrm;
         e2[0] = k.d[1] * e1[2] - k.d[2] * e1[1];
         e2[1] = k.d[2] * e1[0] - k.d[0] * e1[2];
         e2[2] = k.d[0] * e1[1] - k.d[1] * e1[0];
@@ -147,8 +161,10 @@ int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
         }
         k.rimg = 0.5 * (umax - umin);
         k.cu = 0.5 * (umax + umin);
-        x0 = (int)floor(umin) - 2; x1 = (int)ceil(umax) + 2;
-        y0 = (int)floor(vmin) - 2; y1 = (int)ceil(vmax) + 2;
+        x0 = (int)floor(umin) - 2;
+        x1 = (int)ceil(umax) + 2;
+        y0 = (int)floor(vmin) - 2;
+        y1 = (int)ceil(vmax) + 2;
         if (x0 < 0) x0 = 0;
         if (y0 < 0) y0 = 0;
         if (x1 > W - 1) x1 = W - 1;
@@ -190,7 +206,10 @@ int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
         double k[64], sum = 0;
         int kr = (int)ceil(3.5 * s->blur), j;
         if (kr > 31) kr = 31;
-        for (j = -kr; j <= kr; j++) { k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur)); sum += k[j + kr]; }
+        for (j = -kr; j <= kr; j++) {
+            k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur));
+            sum += k[j + kr];
+        }
         for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
         for (y = 0; y < H; y++) blur_1d(img + (long)y * W, tmp + (long)y * W, W, 1, k, kr);
         for (x = 0; x < W; x++) blur_1d(tmp + x, img + x, H, W, k, kr);

@@ -42,12 +42,12 @@ typedef struct bcr_scene {
     bcr_sphere s[BCR_MAX_SPHERES];
     int nocc;
     bcr_rect occ[BCR_MAX_OCCLUDERS];
-    double bg, fg;  /* DN at the output bit depth */
-    double shade;   /* DN change across one sphere radius (left to right) */
-    double noise;   /* Gaussian sigma, DN */
-    double blur;    /* Gaussian sigma, px (0 = none) */
-    int bits;       /* 8..16 */
-    int ss;         /* supersampling per axis at edge pixels (default 16) */
+    double bg, fg; /* DN at the output bit depth */
+    double shade;  /* DN change across one sphere radius (left to right) */
+    double noise;  /* Gaussian sigma, DN */
+    double blur;   /* Gaussian sigma, px (0 = none) */
+    int bits;      /* 8..16 */
+    int ss;        /* supersampling per axis at edge pixels (default 16) */
     uint64_t seed;
 } bcr_scene;
 

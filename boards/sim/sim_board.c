@@ -13,14 +13,14 @@
 #include "bc_render.h"
 
 typedef struct sim_sensor {
-    bcr_scene base;       /* spheres at stage position 0 */
-    double step_mm[3];    /* stage step per frame */
+    bcr_scene base;    /* spheres at stage position 0 */
+    double step_mm[3]; /* stage step per frame */
     uint32_t frame, nframes;
     uint16_t *px;
     double *work;
-    uint8_t *buf;         /* frame buffer handed to the core */
+    uint8_t *buf; /* frame buffer handed to the core */
     int open, started, busy;
-    bcr_scene cur;        /* scene of the frame in flight (ground truth) */
+    bcr_scene cur; /* scene of the frame in flight (ground truth) */
 } sim_sensor;
 
 static int s_open(void *ctx)
@@ -128,8 +128,9 @@ static void sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result 
         printf("{\"seq\":%u,\"error\":\"%s\"}\n", seq, bc_strerror(err));
         return;
     }
-    if (c->json) printf("{\"seq\":%u,\"ts_us\":%llu,\"proc_us\":%llu,\"spheres\":[", seq, (unsigned long long)ts,
-                        (unsigned long long)proc_us);
+    if (c->json)
+        printf("{\"seq\":%u,\"ts_us\":%llu,\"proc_us\":%llu,\"spheres\":[", seq, (unsigned long long)ts,
+               (unsigned long long)proc_us);
     for (k = 0; k < r->count; k++) {
         const bc_sphere *s = &r->s[k];
         double u = s->u / 65536.0, v = s->v / 65536.0, best = 1e30;
@@ -140,8 +141,12 @@ static void sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result 
             if (d < best) best = d;
         }
         if (c->json)
-            printf("%s{\"u\":%.4f,\"v\":%.4f,\"flags\":%u,\"err_px\":%.4f}", k ? "," : "", u, v, s->flags, best);
-        if (s->flags) { c->flagged++; continue; }
+            printf("%s{\"u\":%.4f,\"v\":%.4f,\"flags\":%u,\"err_px\":%.4f}", k ? "," : "", u, v, s->flags,
+                   best);
+        if (s->flags) {
+            c->flagged++;
+            continue;
+        }
         c->matched++;
         c->sum2_exact += best * best;
         if (best > c->worst) c->worst = best;
@@ -174,21 +179,38 @@ int main(int argc, char **argv)
     int bits = 8, json = 0, i, err;
     double k1 = -0.05;
     for (i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--frames") && i + 1 < argc) frames = (uint32_t)strtoul(argv[++i], NULL, 10);
-        else if (!strcmp(argv[i], "--seed") && i + 1 < argc) seed = strtoul(argv[++i], NULL, 10);
-        else if (!strcmp(argv[i], "--bits") && i + 1 < argc) bits = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--k1") && i + 1 < argc) k1 = atof(argv[++i]);
-        else if (!strcmp(argv[i], "--json")) json = 1;
-        else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) { usage(); return 0; }
-        else { fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", argv[i]); return 2; }
+        if (!strcmp(argv[i], "--frames") && i + 1 < argc)
+            frames = (uint32_t)strtoul(argv[++i], NULL, 10);
+        else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
+            seed = strtoul(argv[++i], NULL, 10);
+        else if (!strcmp(argv[i], "--bits") && i + 1 < argc)
+            bits = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--k1") && i + 1 < argc)
+            k1 = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--json"))
+            json = 1;
+        else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+            usage();
+            return 0;
+        } else {
+            fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", argv[i]);
+            return 2;
+        }
     }
-    if (bits != 8 && bits != 16) { fprintf(stderr, "ballcal-fw: --bits must be 8 or 16\n"); return 2; }
+    if (bits != 8 && bits != 16) {
+        fprintf(stderr, "ballcal-fw: --bits must be 8 or 16\n");
+        return 2;
+    }
     memset(&sen, 0, sizeof sen);
     bcr_scene_default(&sen.base);
     sen.base.cam.fx = sen.base.cam.fy = 1500;
     sen.base.cam.dist[0] = k1;
     sen.base.bits = bits;
-    if (bits == 16) { sen.base.bg *= 256; sen.base.fg *= 256; sen.base.noise *= 256; }
+    if (bits == 16) {
+        sen.base.bg *= 256;
+        sen.base.fg *= 256;
+        sen.base.noise *= 256;
+    }
     sen.base.seed = seed;
     {
         /* 12 spheres on a 4 x 3 grid of the stage plate, tilted in depth */
@@ -219,11 +241,15 @@ int main(int argc, char **argv)
     sc.sen = &sen;
     sc.json = json;
     err = bc_app_run(&board, &p, &ws, &res, frames, 66667u, sink, &sc, &st);
-    if (err) { fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err)); return 1; }
-    printf("sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f px; "
-           "core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
-           st.frames, sc.matched, sc.flagged, sc.missed, sc.matched ? sqrt(sc.sum2_exact / sc.matched) : 0.0,
-           sc.worst, st.frames ? (double)st.total_us / st.frames / 1000.0 : 0.0, (double)st.worst_us / 1000.0,
-           st.overruns);
+    if (err) {
+        fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err));
+        return 1;
+    }
+    printf(
+        "sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f px; "
+        "core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
+        st.frames, sc.matched, sc.flagged, sc.missed, sc.matched ? sqrt(sc.sum2_exact / sc.matched) : 0.0,
+        sc.worst, st.frames ? (double)st.total_us / st.frames / 1000.0 : 0.0, (double)st.worst_us / 1000.0,
+        st.overruns);
     return (sc.matched == 0) ? 1 : 0;
 }

@@ -30,7 +30,7 @@ int bc_frame_check(const bc_frame *f)
 
 void bc_params_default(bc_params *p)
 {
-    memset(p, 0, sizeof *p);
+    bc_memset(p, 0, sizeof *p);
     p->det.polarity = BC_POL_AUTO;
     p->det.min_contrast = 20;
     p->det.min_radius_px = BC_MIN_RADIUS_PX;
@@ -52,7 +52,8 @@ int bc_params_check(const bc_params *p)
     if (p->has_camera) {
         const bc_camera *c = &p->cam;
         if (c->fx < 16 * BC_Q16_ONE || c->fy < 16 * BC_Q16_ONE) return BC_ERR_ARG;
-        if (c->cx < -(int32_t)BC_MAX_WIDTH * BC_Q16_ONE / 2 || c->cy < -(int32_t)BC_MAX_HEIGHT * BC_Q16_ONE / 2)
+        if (c->cx < -(int32_t)BC_MAX_WIDTH * BC_Q16_ONE / 2 ||
+            c->cy < -(int32_t)BC_MAX_HEIGHT * BC_Q16_ONE / 2)
             return BC_ERR_ARG;
         if (c->cx > (int32_t)(BC_MAX_WIDTH * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2 ||
             c->cy > (int32_t)(BC_MAX_HEIGHT * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2)
@@ -76,7 +77,10 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
     uint64_t total = 0, sum = 0, wb = 0, sb = 0, best = 0;
     uint32_t t, bt = 0;
     int found = 0;
-    for (t = 0; t < 256; t++) { total += hist[t]; sum += (uint64_t)t * hist[t]; }
+    for (t = 0; t < 256; t++) {
+        total += hist[t];
+        sum += (uint64_t)t * hist[t];
+    }
     if (total == 0) return BC_ERR_TOO_FEW;
     for (t = 0; t < 255; t++) {
         uint64_t wf, mb, mf, d, crit;
@@ -89,13 +93,20 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
         mf = ((sum - sb) << 8) / wf;
         d = mf > mb ? mf - mb : mb - mf;
         crit = ((wb * wf) >> 16) * ((d * d) >> 4);
-        if (!found || crit > best) { best = crit; bt = t; found = 1; }
+        if (!found || crit > best) {
+            best = crit;
+            bt = t;
+            found = 1;
+        }
     }
     if (!found) return BC_ERR_DEGENERATE;
     *t_out = bt;
     if (mean_lo || mean_hi) {
         uint64_t w0 = 0, s0 = 0;
-        for (t = 0; t <= bt; t++) { w0 += hist[t]; s0 += (uint64_t)t * hist[t]; }
+        for (t = 0; t <= bt; t++) {
+            w0 += hist[t];
+            s0 += (uint64_t)t * hist[t];
+        }
         if (mean_lo) *mean_lo = w0 ? (uint32_t)(s0 / w0) : 0;
         if (mean_hi) *mean_hi = total > w0 ? (uint32_t)((sum - s0) / (total - w0)) : 255;
     }
@@ -108,7 +119,7 @@ static inline uint32_t bc_pix(const bc_frame *f, uint32_t x, uint32_t y)
     if (f->bits == 8) return row[x];
     {
         uint16_t v;
-        memcpy(&v, row + 2u * x, 2);
+        bc_memcpy(&v, row + 2u * x, 2);
         return v;
     }
 }
@@ -139,12 +150,19 @@ static uint32_t uf_union(bc_workspace *ws, uint32_t a, uint32_t b)
     a = uf_find(ws->parent, a);
     b = uf_find(ws->parent, b);
     if (a == b) return a;
-    if (ws->blob[a].area < ws->blob[b].area) { uint32_t t = a; a = b; b = t; }
+    if (ws->blob[a].area < ws->blob[b].area) {
+        uint32_t t = a;
+        a = b;
+        b = t;
+    }
     A = &ws->blob[a];
     B = &ws->blob[b];
     blob_shift(B, (int64_t)B->ox - A->ox, (int64_t)B->oy - A->oy);
-    A->sx += B->sx; A->sy += B->sy;
-    A->sxx += B->sxx; A->syy += B->syy; A->sxy += B->sxy;
+    A->sx += B->sx;
+    A->sy += B->sy;
+    A->sxx += B->sxx;
+    A->syy += B->syy;
+    A->sxy += B->sxy;
     A->area += B->area;
     if (B->x0 < A->x0) A->x0 = B->x0;
     if (B->y0 < A->y0) A->y0 = B->y0;
@@ -178,8 +196,8 @@ static void run_add(bc_blob *b, uint32_t x0, uint32_t x1, uint32_t y)
 
 /* Foreground test, branch free: bright: v > T; dark: v <= T, written as
  * (v ^ xm) > tt with xm = full scale and tt = full - T - 1 (see below). */
-static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb, uint32_t xm,
-                         uint32_t tt, bc_run *runs, uint32_t maxruns, uint32_t *nruns)
+static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb, uint32_t xm, uint32_t tt,
+                         bc_run *runs, uint32_t maxruns, uint32_t *nruns)
 {
     uint32_t n = 0, x = xa;
     const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
@@ -200,7 +218,7 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
                 while (x + 32 <= xb) {
                     uint64_t w[4], acc = 0;
                     int q;
-                    memcpy(w, p + x, 32);
+                    bc_memcpy(w, p + x, 32);
                     for (q = 0; q < 4; q++) {
                         uint64_t v = w[q] ^ X, hi = v & H, gt = ((v & ~H) + add) & H;
                         acc |= (hi & gt) | (orm & (hi | gt));
@@ -210,7 +228,7 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
                 }
                 while (x + 8 <= xb) {
                     uint64_t v, hi, gt;
-                    memcpy(&v, p + x, 8);
+                    bc_memcpy(&v, p + x, 8);
                     v ^= X;
                     hi = v & H;
                     gt = ((v & ~H) + add) & H;
@@ -221,11 +239,17 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
             }
             {
                 int fg = (int)((p[x] ^ xm) > tt);
-                if (fg && !in) { in = 1; start = x; }
-                else if (!fg && in) {
+                if (fg && !in) {
+                    in = 1;
+                    start = x;
+                } else if (!fg && in) {
                     in = 0;
-                    if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(x - 1); n++; }
-                    else overflow = 1;
+                    if (n < maxruns) {
+                        runs[n].x0 = (uint16_t)start;
+                        runs[n].x1 = (uint16_t)(x - 1);
+                        n++;
+                    } else
+                        overflow = 1;
                 }
             }
             x++;
@@ -234,20 +258,30 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
         while (x < xb) {
             uint16_t v;
             int fg;
-            memcpy(&v, row + 2u * x, 2);
+            bc_memcpy(&v, row + 2u * x, 2);
             fg = (int)(((uint32_t)v ^ xm) > tt);
-            if (fg && !in) { in = 1; start = x; }
-            else if (!fg && in) {
+            if (fg && !in) {
+                in = 1;
+                start = x;
+            } else if (!fg && in) {
                 in = 0;
-                if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(x - 1); n++; }
-                else overflow = 1;
+                if (n < maxruns) {
+                    runs[n].x0 = (uint16_t)start;
+                    runs[n].x1 = (uint16_t)(x - 1);
+                    n++;
+                } else
+                    overflow = 1;
             }
             x++;
         }
     }
     if (in) {
-        if (n < maxruns) { runs[n].x0 = (uint16_t)start; runs[n].x1 = (uint16_t)(xb - 1); n++; }
-        else overflow = 1;
+        if (n < maxruns) {
+            runs[n].x0 = (uint16_t)start;
+            runs[n].x1 = (uint16_t)(xb - 1);
+            n++;
+        } else
+            overflow = 1;
     }
     *nruns = n;
     return overflow;
@@ -256,13 +290,17 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
 static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
 {
     if (p->det.roi[2] || p->det.roi[3]) {
-        r[0] = p->det.roi[0]; r[1] = p->det.roi[1];
+        r[0] = p->det.roi[0];
+        r[1] = p->det.roi[1];
         r[2] = p->det.roi[2] < f->width ? p->det.roi[2] : f->width;
         r[3] = p->det.roi[3] < f->height ? p->det.roi[3] : f->height;
         if (r[0] >= r[2]) r[0] = r[2] ? r[2] - 1 : 0;
         if (r[1] >= r[3]) r[1] = r[3] ? r[3] - 1 : 0;
     } else {
-        r[0] = 0; r[1] = 0; r[2] = f->width; r[3] = f->height;
+        r[0] = 0;
+        r[1] = 0;
+        r[2] = f->width;
+        r[3] = f->height;
     }
 }
 
@@ -282,13 +320,18 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     shift = (uint32_t)f->bits - 8u;
 
     /* Threshold: Otsu on a sparse histogram of the top 8 significant bits. */
-    memset(ws->hist, 0, sizeof ws->hist);
+    bc_memset(ws->hist, 0, sizeof ws->hist);
     for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
         const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
         for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP) {
             uint32_t v;
-            if (f->bits == 8) v = row[x];
-            else { uint16_t w; memcpy(&w, row + 2u * x, 2); v = w; }
+            if (f->bits == 8)
+                v = row[x];
+            else {
+                uint16_t w;
+                bc_memcpy(&w, row + 2u * x, 2);
+                v = w;
+            }
             v >>= shift;
             ws->hist[v > 255u ? 255u : v]++;
         }
@@ -330,22 +373,29 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     if (above == below) {
         above = below = 0;
         for (i = 0; i < 256; i++) {
-            if (i <= t) below += ws->hist[i]; else above += ws->hist[i];
+            if (i <= t)
+                below += ws->hist[i];
+            else
+                above += ws->hist[i];
         }
     }
     pol = p->det.polarity;
     if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
     ws->polarity = (uint8_t)pol;
-    if (pol == BC_POL_BRIGHT) { xm = 0; tt = ws->threshold; }
-    else { xm = full; tt = full - ws->threshold - 1u; }
+    if (pol == BC_POL_BRIGHT) {
+        xm = 0;
+        tt = ws->threshold;
+    } else {
+        xm = full;
+        tt = full - ws->threshold - 1u;
+    }
     if (ws->threshold >= full && pol == BC_POL_BRIGHT) return BC_OK;
 
     /* Components: runs on every BC_ROW_STEP-th row, union-find. */
     for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
         uint32_t j = 0, border_row;
         bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
-        if (scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
-            ws->label_overflow = 1;
+        if (scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur)) ws->label_overflow = 1;
         border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
         for (i = 0; i < ncur; i++) {
             uint32_t lab = 0, has = 0;
@@ -355,8 +405,11 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                 uint32_t k = j;
                 while (k < nprev && prev[k].x0 <= (uint32_t)now[i].x1 + 1u) {
                     if (prev[k].label) {
-                        if (!has) { lab = uf_find(ws->parent, prev[k].label); has = 1; }
-                        else lab = uf_union(ws, lab, prev[k].label);
+                        if (!has) {
+                            lab = uf_find(ws->parent, prev[k].label);
+                            has = 1;
+                        } else
+                            lab = uf_union(ws, lab, prev[k].label);
                     }
                     k++;
                 }
@@ -369,7 +422,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                 }
                 lab = ++nlabels;
                 ws->parent[lab] = lab;
-                memset(&ws->blob[lab], 0, sizeof ws->blob[lab]);
+                bc_memset(&ws->blob[lab], 0, sizeof ws->blob[lab]);
                 ws->blob[lab].ox = now[i].x0;
                 ws->blob[lab].oy = (uint16_t)y;
                 ws->blob[lab].x0 = now[i].x0;
@@ -400,16 +453,21 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         rmax2 = (uint64_t)p->det.max_radius_px * p->det.max_radius_px;
         if (area_px * 113u < rmin2 * 355u || area_px * 113u > rmax2 * 355u) continue;
         if (b->area < 8) continue;
-        if (ws->nfound >= BC_MAX_SPHERES) { ws->ndropped++; continue; }
+        if (ws->nfound >= BC_MAX_SPHERES) {
+            ws->ndropped++;
+            continue;
+        }
         o = &ws->found[ws->nfound];
-        memset(o, 0, sizeof *o);
+        bc_memset(o, 0, sizeof *o);
         /* Centroid, Q16: o + s/area. */
         BC_TRY(bc_div_shift(b->sx, (int64_t)b->area, 16, &mx));
         BC_TRY(bc_div_shift(b->sy, (int64_t)b->area, 16, &my));
         o->cx = (bc_q16_t)(mx + (int64_t)b->ox * BC_Q16_ONE);
         o->cy = (bc_q16_t)(my + (int64_t)b->oy * BC_Q16_ONE);
         o->area = (uint32_t)area_px;
-        o->x0 = b->x0; o->y0 = b->y0; o->x1 = b->x1;
+        o->x0 = b->x0;
+        o->y0 = b->y0;
+        o->x1 = b->x1;
         o->y1 = (uint16_t)(b->y1 + BC_ROW_STEP - 1u < f->height ? b->y1 + BC_ROW_STEP - 1u : f->height - 1u);
         r_eq = bc_isqrt64(area_px * 113u / 355u);
         o->r_eq = (uint16_t)r_eq;
@@ -421,15 +479,19 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         BC_TRY(bc_div_shift(b->sxy, (int64_t)b->area, 8, &cxy));
         {
             int64_t t2;
-            BC_TRY(bc_mulshr(mx, mx, 24, &t2)); cxx -= t2;
-            BC_TRY(bc_mulshr(my, my, 24, &t2)); cyy -= t2;
-            BC_TRY(bc_mulshr(mx, my, 24, &t2)); cxy -= t2;
+            BC_TRY(bc_mulshr(mx, mx, 24, &t2));
+            cxx -= t2;
+            BC_TRY(bc_mulshr(my, my, 24, &t2));
+            cyy -= t2;
+            BC_TRY(bc_mulshr(mx, my, 24, &t2));
+            cxy -= t2;
         }
         /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
         cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
         det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
-        if (det <= 0) { o->flags |= BC_FLAG_MERGED; }
-        else {
+        if (det <= 0) {
+            o->flags |= BC_FLAG_MERGED;
+        } else {
             /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52
              * for r <= 1000 px); 16 pi^2 = 157.914 is 161704 in Q10, so den
              * = 16 pi^2 det in Q16 is < 2^60. num = area^2 < 2^44. */

@@ -17,7 +17,7 @@ static int ldl_solve(int64_t M[5][5], const int64_t *b, int n, int64_t *x)
 {
     int64_t L[5][5], D[5], z[5];
     int i, j, k;
-    memset(L, 0, sizeof L);
+    bc_memset(L, 0, sizeof L);
     for (j = 0; j < n; j++) {
         int64_t d = M[j][j];
         for (k = 0; k < j; k++) {
@@ -99,8 +99,8 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
     if (maxd < (uint64_t)BC_Q16_ONE / 4) return BC_ERR_DEGENERATE; /* all within 0.25 px */
     k = 0;
     while (((uint64_t)BC_Q16_ONE << k) < maxd) k++;
-    memset(S, 0, sizeof S);
-    memset(bs, 0, sizeof bs);
+    bc_memset(S, 0, sizeof S);
+    bc_memset(bs, 0, sizeof bs);
     for (i = 0; i < n; i++) {
         int64_t x, y, mo[5];
         if (!pts[i].inlier) continue;
@@ -117,23 +117,25 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
         }
     }
     for (a = 0; a < 5; a++) {
-        b[a] = (bs[a] * 64) / (int64_t)m;            /* Q24 sum -> Q30 mean */
-        for (c = a; c < 5; c++) {
-            M[a][c] = M[c][a] = bc_rshr(S[a][c] / (int64_t)m, 18); /* Q48 -> Q30 */
-        }
+        b[a] = (bs[a] * 64) / (int64_t)m; /* Q24 sum -> Q30 mean */
+        for (c = a; c < 5; c++) { M[a][c] = M[c][a] = bc_rshr(S[a][c] / (int64_t)m, 18); /* Q48 -> Q30 */ }
     }
     {
         int err = ldl_solve(M, b, 5, th);
         if (err) return err == BC_ERR_OVERFLOW ? BC_ERR_DEGENERATE : err;
     }
-    A = th[0]; B = th[1]; C = th[2]; D = th[3]; E = th[4];
+    A = th[0];
+    B = th[1];
+    C = th[2];
+    D = th[3];
+    E = th[4];
     /* Centre: [2A B; B 2C] x0 = -[D; E]. den = 4AC - B^2 (Q30). */
-    TRY_MUL(A, C, 28, &t1);  /* 4AC */
+    TRY_MUL(A, C, 28, &t1); /* 4AC */
     TRY_MUL(B, B, 30, &t2);
     den = t1 - t2;
     if (den <= 0) return BC_ERR_NOT_ELLIPSE;
     TRY_MUL(B, E, 30, &t1);
-    TRY_MUL(C, D, 29, &t2);  /* 2CD */
+    TRY_MUL(C, D, 29, &t2); /* 2CD */
     num = t1 - t2;
     BC_TRY(bc_div_shift(num, den, 30, &x0));
     TRY_MUL(B, D, 30, &t1);
@@ -158,8 +160,10 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
         {
             /* sqrt(v) for v in Q30: sqrt(v * 2^30) is Q30; v < 2^33 keeps v*2^30 < 2^63 */
             uint64_t v = (uint64_t)(q1 + q2);
-            if (v < ((uint64_t)1 << 33)) root = (int64_t)bc_isqrt64(v << 30);
-            else root = (int64_t)bc_isqrt64(v) << 15;
+            if (v < ((uint64_t)1 << 33))
+                root = (int64_t)bc_isqrt64(v << 30);
+            else
+                root = (int64_t)bc_isqrt64(v) << 15;
         }
     }
     lmin = (A + C) / 2 - root;
@@ -181,37 +185,42 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
         if (ang <= -90 * 65536) ang += 180 * 65536;
         e->angle_deg = ang;
     }
-    /* Sampson residuals Q(x) / |grad Q(x)|, in px Q16. */
+    /* Squared Sampson distances d^2 = Q(x)^2 / |grad Q(x)|^2 in px^2, Q16,
+     * in plain int64: x, y are Q24 and used while |x|, |y| < 4 (2^26; a
+     * point farther than 4 S from the centre is an outlier: d^2 saturates);
+     * the coefficients are taken to Q24 (|A|, |C| <= 64: <= 2^30), so each
+     * term of q is < 2^58 and the five-term sum < 2^61. q is taken to Q24
+     * and squared only when |q| < 2^31; gradients are Q24 and squared only
+     * below 2^31 (|g| < 128 in scaled units). */
     if (rms || resid) {
         uint64_t ss = 0;
+        int64_t A24 = bc_rshr(A, 6), B24 = bc_rshr(B, 6), C24 = bc_rshr(C, 6), D24 = bc_rshr(D, 6);
+        int64_t E24 = bc_rshr(E, 6);
+        int gs = 16 + 2 * k; /* shift that turns q^2/g^2 (scaled units) into px^2 Q16 */
         for (i = 0; i < n; i++) {
-            int64_t x = bc_rshr(((int64_t)pts[i].x - mx) * 16384, k); /* Q30 */
-            int64_t y = bc_rshr(((int64_t)pts[i].y - my) * 16384, k);
-            int64_t xx, xy, yy, q, gx, gy, d, u1, u2, u3, u4, u5;
-            TRY_MUL(x, x, 30, &xx);
-            TRY_MUL(x, y, 30, &xy);
-            TRY_MUL(y, y, 30, &yy);
-            TRY_MUL(A, xx, 30, &u1);
-            TRY_MUL(B, xy, 30, &u2);
-            TRY_MUL(C, yy, 30, &u3);
-            TRY_MUL(D, x, 30, &u4);
-            TRY_MUL(E, y, 30, &u5);
-            q = u1 + u2 + u3 + u4 + u5 - BC_Q30_ONE;
-            TRY_MUL(A, x, 29, &u1);
-            TRY_MUL(B, y, 30, &u2);
-            gx = u1 + u2 + D;
-            TRY_MUL(B, x, 30, &u1);
-            TRY_MUL(C, y, 29, &u2);
-            gy = u1 + u2 + E;
-            /* Squared Sampson distance d^2 = q^2 / |g|^2, in px^2 Q16, with
-             * no square root per point: q^2 and |g|^2 are Q40 through the
-             * 128-bit product (|q|, |g| < 2^41 in Q30; beyond, the point is
-             * an outlier by hundreds of px and d^2 saturates). */
-            {
-                int64_t q2, g2a, g2b;
-                if (bc_mulshr(q, q, 20, &q2) || bc_mulshr(gx, gx, 20, &g2a) || bc_mulshr(gy, gy, 20, &g2b) ||
-                    g2a + g2b <= 0 || bc_div_shift(q2, g2a + g2b, 16 + 2 * k, &d) < 0 || d > INT32_MAX)
-                    d = INT32_MAX;
+            int64_t x = bc_rshr(((int64_t)pts[i].x - mx) * 256, k); /* Q24 */
+            int64_t y = bc_rshr(((int64_t)pts[i].y - my) * 256, k);
+            int64_t d = INT32_MAX;
+            if (bc_abs64(x) < ((int64_t)1 << 26) && bc_abs64(y) < ((int64_t)1 << 26)) {
+                int64_t xx = bc_rshr(x * x, 24), xy = bc_rshr(x * y, 24), yy = bc_rshr(y * y, 24);
+                {
+                    int64_t q =
+                        bc_rshr(A24 * xx + B24 * xy + C24 * yy + D24 * x + E24 * y, 24) - ((int64_t)1 << 24);
+                    int64_t gx = bc_rshr(2 * A24 * x + B24 * y, 24) + D24;
+                    int64_t gy = bc_rshr(B24 * x + 2 * C24 * y, 24) + E24;
+                    uint64_t g2;
+                    if (bc_abs64(gx) >= ((int64_t)1 << 31) || bc_abs64(gy) >= ((int64_t)1 << 31)) gx = gy = 0;
+                    g2 = (uint64_t)(gx * gx) + (uint64_t)(gy * gy); /* Q48, < 2^63 */
+                    if (bc_abs64(q) < ((int64_t)1 << 31) && g2 > 0) {
+                        /* d^2 Q16 = q^2 (Q48) * 2^gs / g2 (Q48); g2 >> gs keeps >= 16 bits
+                         * for |grad| >= 2^-4 in scaled units */
+                        uint64_t q2 = (uint64_t)(q * q), gsh = g2 >> gs;
+                        if (gsh > 0) {
+                            uint64_t v = q2 / gsh;
+                            d = v > (uint64_t)INT32_MAX ? INT32_MAX : (int64_t)v;
+                        }
+                    }
+                }
             }
             if (resid) resid[i] = (int32_t)d;
             if (pts[i].inlier) ss += (uint64_t)d; /* d^2 <= 2^31 each, n <= 2^10 */
@@ -253,7 +262,7 @@ static int distort_norm(const bc_camera *c, int64_t x, int64_t y, int64_t *xd, i
     return BC_OK;
 }
 
-static int has_distortion(const bc_camera *c)
+int bc_camera_has_distortion(const bc_camera *c)
 {
     return c->dist[0] || c->dist[1] || c->dist[2] || c->dist[3] || c->dist[4];
 }
@@ -269,7 +278,7 @@ int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *xo, b
     if (xd > NORM_LIMIT || xd < -NORM_LIMIT || yd > NORM_LIMIT || yd < -NORM_LIMIT) return BC_ERR_OVERFLOW;
     x = xd;
     y = yd;
-    if (has_distortion(c)) {
+    if (bc_camera_has_distortion(c)) {
         /* Fixed-point iteration x <- x - (distort(x) - xd): converges for
          * |d distortion / dx| < 1, i.e. every lens OpenCV itself inverts. */
         for (it = 0; it < 20; it++) {
@@ -279,7 +288,8 @@ int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *xo, b
             ey = fy - yd;
             x -= ex;
             y -= ey;
-            if (x > NORM_LIMIT || x < -NORM_LIMIT || y > NORM_LIMIT || y < -NORM_LIMIT) return BC_ERR_NO_CONVERGE;
+            if (x > NORM_LIMIT || x < -NORM_LIMIT || y > NORM_LIMIT || y < -NORM_LIMIT)
+                return BC_ERR_NO_CONVERGE;
             if (bc_abs64(ex) <= 1 && bc_abs64(ey) <= 1) break;
         }
     }
@@ -292,7 +302,7 @@ int bc_distort_q30(const bc_camera *c, bc_q30_t x, bc_q30_t y, bc_q16_t *u, bc_q
 {
     int64_t xd = x, yd = y, t;
     if (x > NORM_LIMIT || x < -NORM_LIMIT || y > NORM_LIMIT || y < -NORM_LIMIT) return BC_ERR_OVERFLOW;
-    if (has_distortion(c)) BC_TRY(distort_norm(c, x, y, &xd, &yd));
+    if (bc_camera_has_distortion(c)) BC_TRY(distort_norm(c, x, y, &xd, &yd));
     TRY_MUL(xd, c->fx, 30, &t);
     *u = (bc_q16_t)(t + c->cx);
     TRY_MUL(yd, c->fy, 30, &t);
@@ -376,7 +386,7 @@ int bc_cone_fit(const bc_q30_t *xs, const bc_q30_t *ys, bc_q30_t *nn, size_t n, 
         TRY_MUL(q, q, 4, &qq);
         TRY_MUL(s, s, 4, &ss2);
         w2 = pp + qq + ss2;
-        if (w2 <= ((int64_t)1 << 56)) return BC_ERR_DEGENERATE; /* not a cone: |w| <= 1 */
+        if (w2 <= ((int64_t)1 << 56)) return BC_ERR_DEGENERATE;     /* not a cone: |w| <= 1 */
         BC_TRY(bc_div_shift(w2 - ((int64_t)1 << 56), w2, 60, &s2)); /* sin^2 alpha, Q60 */
         if (sin_alpha) *sin_alpha = (int64_t)bc_isqrt64((uint64_t)s2);
         wn = (int64_t)bc_isqrt64((uint64_t)w2); /* |w|, Q28 */

@@ -22,7 +22,7 @@
 #include "ballcal/bc_core.h"
 
 #define RAY_HALF_Q16 (3 * BC_Q16_ONE) /* fine window half width: 3 px */
-#define RAY_SAMPLES 13u                 /* 6 px at 0.5 px              */
+#define RAY_SAMPLES 13u               /* 6 px at 0.5 px              */
 
 static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
 {
@@ -30,7 +30,7 @@ static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
     if (f->bits == 8) return row[x];
     {
         uint16_t v;
-        memcpy(&v, row + 2 * (size_t)x, 2);
+        bc_memcpy(&v, row + 2 * (size_t)x, 2);
         return v;
     }
 }
@@ -68,8 +68,7 @@ void bc_ray_dirs(bc_workspace *ws, uint32_t n)
     }
 }
 
-int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k,
-                 bc_ray *r)
+int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k, bc_ray *r)
 {
     int64_t c, s, tmax, tx, ty, t, tc = -1;
     int64_t ex0 = ((int64_t)b->x0 - 2) * BC_Q16_ONE, ex1 = ((int64_t)b->x1 + 2) * BC_Q16_ONE;
@@ -85,7 +84,8 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
     /* Coarse: inwards from the grown box to the first foreground pixel,
      * 1 px per step (the step vector is the Q30 direction in Q16). */
     {
-        int64_t x = b->cx + bc_rshr(tmax * c, 30) + BC_Q16_ONE / 2, y = b->cy + bc_rshr(tmax * s, 30) + BC_Q16_ONE / 2;
+        int64_t x = b->cx + bc_rshr(tmax * c, 30) + BC_Q16_ONE / 2,
+                y = b->cy + bc_rshr(tmax * s, 30) + BC_Q16_ONE / 2;
         int64_t sx = bc_rshr(c, 14), sy = bc_rshr(s, 14);
         for (t = tmax; t >= 0; t -= BC_Q16_ONE, x -= sx, y -= sy) {
             int32_t ix = (int32_t)(x >> 16), iy = (int32_t)(y >> 16);
@@ -137,7 +137,8 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
             const uint8_t *p1 = p0 + f->stride;
             int32_t fx = (x >> 6) & 1023, fy = (y >> 6) & 1023;
             int32_t top = p0[0] * (1024 - fx) + p0[1] * fx, bot = p1[0] * (1024 - fx) + p1[1] * fx;
-            prof[j] = (int32_t)(((int64_t)top * (1024 - fy) + (int64_t)bot * fy + 2048) >> 12);
+            /* top, bot < 2^18; the weighted sum < 2^28 */
+            prof[j] = (top * (1024 - fy) + bot * fy + 2048) >> 12;
         }
     } else {
         for (j = 0; j < n; j++) {
@@ -152,7 +153,10 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     }
     for (j = 1; j + 1 < n; j++) {
         int32_t g = sign * (prof[j - 1] - prof[j + 1]);
-        if (g > gb) { gb = g; jb = j; }
+        if (g > gb) {
+            gb = g;
+            jb = j;
+        }
     }
     if (jb < 2 || jb + 2 >= n || gb <= 0) return BC_ERR_NOT_FOUND;
 #if BC_EDGE_PARABOLA
@@ -170,14 +174,21 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
      * gradient peak. At the inflection point the profile is locally linear,
      * so linear interpolation between samples is unbiased there. */
     {
-        int64_t lin = (int64_t)prof[0] + prof[1] + prof[2], lout = (int64_t)prof[n - 1] + prof[n - 2] + prof[n - 3];
+        int64_t lin = (int64_t)prof[0] + prof[1] + prof[2],
+                lout = (int64_t)prof[n - 1] + prof[n - 2] + prof[n - 3];
         int64_t mid2 = lin + lout; /* 6 x mid level */
         uint32_t kk, kb = 0;
         int found = 0;
-        (void)gm; (void)gp; (void)g0;
+        (void)gm;
+        (void)gp;
+        (void)g0;
         for (kk = jb - 1; kk <= jb; kk++) {
             int64_t a6 = 6 * (int64_t)prof[kk] - mid2, b6 = 6 * (int64_t)prof[kk + 1] - mid2;
-            if ((sign > 0 && a6 >= 0 && b6 < 0) || (sign < 0 && a6 <= 0 && b6 > 0)) { kb = kk; found = 1; break; }
+            if ((sign > 0 && a6 >= 0 && b6 < 0) || (sign < 0 && a6 <= 0 && b6 > 0)) {
+                kb = kk;
+                found = 1;
+                break;
+            }
         }
         if (!found) return BC_ERR_NOT_FOUND;
         den = 6 * ((int64_t)prof[kb] - prof[kb + 1]);
@@ -209,15 +220,20 @@ int32_t bc_select_i32(int32_t *v, size_t n, size_t k)
             while (v[i] < piv) i++;
             while (v[j] > piv) j--;
             if (i <= j) {
-                int32_t t = v[i]; v[i] = v[j]; v[j] = t;
+                int32_t t = v[i];
+                v[i] = v[j];
+                v[j] = t;
                 i++;
                 if (j == 0) break;
                 j--;
             }
         }
-        if (k <= j) hi = j;
-        else if (k >= i) lo = i;
-        else break;
+        if (k <= j)
+            hi = j;
+        else if (k >= i)
+            lo = i;
+        else
+            break;
     }
     return v[k];
 }

@@ -37,7 +37,7 @@ static uint32_t arc_coverage(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q1
     uint8_t bins[72];
     size_t i;
     uint32_t c = 0;
-    memset(bins, 0, sizeof bins);
+    bc_memset(bins, 0, sizeof bins);
     for (i = 0; i < n; i++)
         if (pts[i].inlier) bins[arc_bin((int64_t)pts[i].x - cx, (int64_t)pts[i].y - cy)] = 1;
     /* coverage = 360 degrees minus the largest circular gap of empty bins,
@@ -45,8 +45,10 @@ static uint32_t arc_coverage(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q1
     {
         uint32_t run = 0, best = 0, k;
         for (k = 0; k < 144; k++) {
-            if (bins[k % 72]) run = 0;
-            else if (++run > best) best = run;
+            if (bins[k % 72])
+                run = 0;
+            else if (++run > best)
+                best = run;
         }
         c = best >= 72 ? 0 : 72 - best;
     }
@@ -63,9 +65,20 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
         int64_t *xs = ws->cone_x, *ys = ws->cone_y;
         size_t i, m = 0;
         int64_t xc, yc, sa, wd[3];
+        int64_t ifx, ify;
+        /* 1/fx and 1/fy in Q46 (fx >= 16 px: < 2^42), so that a lens
+         * without distortion needs no division per point: (u - cx) Q16 *
+         * 1/fx Q46 >> 32 is Q30, the product < 2^72 via bc_mulshr. */
+        BC_TRY(bc_div_shift(1, cam->fx, 62, &ifx));
+        BC_TRY(bc_div_shift(1, cam->fy, 62, &ify));
         for (i = 0; i < n; i++) {
             if (!ws->pts[i].inlier) continue;
-            BC_TRY(bc_undistort_q30(cam, ws->pts[i].x, ws->pts[i].y, &xs[m], &ys[m]));
+            if (bc_camera_has_distortion(cam)) {
+                BC_TRY(bc_undistort_q30(cam, ws->pts[i].x, ws->pts[i].y, &xs[m], &ys[m]));
+            } else {
+                BC_TRY(bc_mulshr((int64_t)ws->pts[i].x - cam->cx, ifx, 32, &xs[m]));
+                BC_TRY(bc_mulshr((int64_t)ws->pts[i].y - cam->cy, ify, 32, &ys[m]));
+            }
             m++;
         }
         BC_TRY(bc_cone_fit(xs, ys, ws->cone_n, m, &xc, &yc, &sa, wd));
@@ -125,7 +138,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     int err = BC_OK, iter;
     uint32_t bits8 = (uint32_t)f->bits - 8u;
 
-    memset(s, 0, sizeof *s);
+    bc_memset(s, 0, sizeof *s);
     s->flags = b->flags;
     s->area_px = b->area;
     s->rays = b->nrays;
@@ -135,7 +148,10 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     for (k = 0; k < b->nrays && n < BC_MAX_EDGE_POINTS; k++) {
         bc_ray r;
         int e = bc_ray_setup(f, ws, b, k, &r);
-        if (e == BC_ERR_BOUNDS) { off++; continue; }
+        if (e == BC_ERR_BOUNDS) {
+            off++;
+            continue;
+        }
         if (e) continue;
         if (bc_ray_edge(f, &r, ws->polarity, ws->profile, &ws->pts[n]) == BC_OK) n++;
     }
@@ -159,10 +175,10 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     if (sat * 4u > n) s->flags |= BC_FLAG_SATURATED;
 
     /* Fit, reject, refit. */
-    for (iter = 0; iter < 3; iter++) {
+    for (iter = 0; iter < (int)BC_FIT_PASSES; iter++) {
         err = bc_fit_ellipse(ws->pts, n, &s->ellipse, &s->fit_rms_px, ws->resid);
         if (err) break;
-        if (iter == 2) break;
+        if (iter == (int)BC_FIT_PASSES - 1) break;
         {
             size_t before = 0;
             for (i = 0; i < n; i++) before += ws->pts[i].inlier;

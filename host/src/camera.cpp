@@ -7,9 +7,11 @@
 
 #include <opencv2/core.hpp>
 
-namespace ballcal {
+namespace ballcal
+{
 
-namespace {
+namespace
+{
 [[noreturn]] void bad(const std::string &name, const std::string &what)
 {
     throw std::runtime_error(name + ": " + what);
@@ -61,8 +63,10 @@ Camera load_camera_yaml(const std::string &path)
         for (int i = 0; i < D.cols; i++) {
             double v = D.at<double>(0, i);
             if (!std::isfinite(v)) bad(path, "distortion_coefficients has a non-finite entry");
-            if (i < 5) c.dist[size_t(i)] = v;
-            else if (v != 0) bad(path, "distortion_coefficients beyond k3 (rational/thin-prism) are not supported");
+            if (i < 5)
+                c.dist[size_t(i)] = v;
+            else if (v != 0)
+                bad(path, "distortion_coefficients beyond k3 (rational/thin-prism) are not supported");
         }
         for (double v : c.dist)
             if (std::fabs(v) >= 8) bad(path, "distortion coefficient outside +-8");
@@ -104,7 +108,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (!j.contains("format") || j["format"] != "ballcal-params")
         bad(name, "\"format\" must be \"ballcal-params\"");
     p.version = int(num(j, "version", ""));
-    if (p.version != 1) bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
+    if (p.version != 1)
+        bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
     if (j.contains("correction")) {
         if (!j["correction"].is_string()) bad(name, "correction must be a string");
         p.correction = j["correction"];
@@ -128,7 +133,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
             for (size_t k = 0; k < 6; k++) {
                 if (!o[key][k].is_number()) bad(name, std::string("poly.") + key + " must hold numbers");
                 double v = o[key][k].get<double>();
-                if (!std::isfinite(v)) bad(name, std::string("poly.") + key + "[" + std::to_string(k) + "] is not finite");
+                if (!std::isfinite(v))
+                    bad(name, std::string("poly.") + key + "[" + std::to_string(k) + "] is not finite");
                 (key[0] == 'a' ? pl.a : pl.b)[k] = v;
             }
         }
@@ -146,7 +152,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
         if (o.contains("height")) c.height = int(num(o, "height", "camera."));
         if (o.contains("distortion")) {
             const auto &d = o["distortion"];
-            if (!d.is_array() || d.size() > 5) bad(name, "camera.distortion must be up to 5 numbers (k1 k2 p1 p2 k3)");
+            if (!d.is_array() || d.size() > 5)
+                bad(name, "camera.distortion must be up to 5 numbers (k1 k2 p1 p2 k3)");
             for (size_t k = 0; k < d.size(); k++) {
                 if (!d[k].is_number()) bad(name, "camera.distortion must hold numbers");
                 c.dist[k] = d[k].get<double>();
@@ -188,13 +195,11 @@ nlohmann::json params_to_json(const Params &p)
     j["format"] = "ballcal-params";
     j["version"] = p.version;
     j["correction"] = p.correction;
-    if (p.poly) {
-        j["poly"] = {{"principal", {p.poly->u0, p.poly->v0}}, {"a", p.poly->a}, {"b", p.poly->b}};
-    }
+    if (p.poly) { j["poly"] = {{"principal", {p.poly->u0, p.poly->v0}}, {"a", p.poly->a}, {"b", p.poly->b}}; }
     if (p.camera) {
         const Camera &c = *p.camera;
-        j["camera"] = {{"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy}, {"width", c.width},
-                       {"height", c.height}, {"distortion", c.dist}};
+        j["camera"] = {{"fx", c.fx},       {"fy", c.fy},         {"cx", c.cx},          {"cy", c.cy},
+                       {"width", c.width}, {"height", c.height}, {"distortion", c.dist}};
     }
     j["sphere_radius_mm"] = p.radius_mm;
     j["detect"] = {{"polarity", p.polarity},
@@ -225,10 +230,14 @@ bc_params to_fixed(const Params &p, const std::string &name)
 {
     bc_params b;
     bc_params_default(&b);
-    if (p.polarity == "auto") b.det.polarity = BC_POL_AUTO;
-    else if (p.polarity == "bright") b.det.polarity = BC_POL_BRIGHT;
-    else if (p.polarity == "dark") b.det.polarity = BC_POL_DARK;
-    else bad(name, "detect.polarity must be auto, bright or dark");
+    if (p.polarity == "auto")
+        b.det.polarity = BC_POL_AUTO;
+    else if (p.polarity == "bright")
+        b.det.polarity = BC_POL_BRIGHT;
+    else if (p.polarity == "dark")
+        b.det.polarity = BC_POL_DARK;
+    else
+        bad(name, "detect.polarity must be auto, bright or dark");
     if (p.threshold < 0 || p.threshold > 65535) bad(name, "detect.threshold outside 0..65535");
     if (p.min_contrast < 0 || p.min_contrast > 255) bad(name, "detect.min_contrast outside 0..255");
     if (p.min_radius_px < int(BC_MIN_RADIUS_PX) || p.max_radius_px > int(BC_MAX_RADIUS_PX) ||
@@ -239,15 +248,20 @@ bc_params to_fixed(const Params &p, const std::string &name)
     b.det.min_contrast = uint16_t(p.min_contrast);
     b.det.min_radius_px = uint16_t(p.min_radius_px);
     b.det.max_radius_px = uint16_t(p.max_radius_px);
-    if (p.correction == "none") b.correction = BC_CORR_NONE;
-    else if (p.correction == "poly") b.correction = BC_CORR_POLY;
-    else if (p.correction == "exact") b.correction = BC_CORR_EXACT;
-    else bad(name, "correction must be none, poly or exact");
+    if (p.correction == "none")
+        b.correction = BC_CORR_NONE;
+    else if (p.correction == "poly")
+        b.correction = BC_CORR_POLY;
+    else if (p.correction == "exact")
+        b.correction = BC_CORR_EXACT;
+    else
+        bad(name, "correction must be none, poly or exact");
     if (p.camera) {
         if (p.camera->fx < 16 || p.camera->fy < 16 || p.camera->fx > 32767 || p.camera->fy > 32767)
             bad(name, "camera focal length outside 16..32767 px");
         for (size_t i = 0; i < 5; i++)
-            if (!(std::fabs(p.camera->dist[i]) < 8)) bad(name, "camera.distortion[" + std::to_string(i) + "] outside +-8");
+            if (!(std::fabs(p.camera->dist[i]) < 8))
+                bad(name, "camera.distortion[" + std::to_string(i) + "] outside +-8");
         b.cam = camera_to_fixed(*p.camera);
         b.has_camera = 1;
     }
@@ -262,8 +276,10 @@ bc_params to_fixed(const Params &p, const std::string &name)
     }
     if (!(p.radius_mm >= 0) || p.radius_mm > 30000) bad(name, "sphere_radius_mm outside 0..30000");
     b.radius_mm = q(p.radius_mm, 16, name, "sphere_radius_mm");
-    if (b.correction == BC_CORR_POLY && !b.has_poly) bad(name, "correction is poly but there is no poly block");
-    if (b.correction == BC_CORR_EXACT && !b.has_camera) bad(name, "correction is exact but there is no camera");
+    if (b.correction == BC_CORR_POLY && !b.has_poly)
+        bad(name, "correction is poly but there is no poly block");
+    if (b.correction == BC_CORR_EXACT && !b.has_camera)
+        bad(name, "correction is exact but there is no camera");
     int err = bc_params_check(&b);
     if (err) bad(name, std::string("parameters rejected by the core: ") + bc_strerror(err));
     return b;

@@ -10,12 +10,13 @@
 
 #include "ballcal/bc_core.h"
 
-namespace ballcal {
+namespace ballcal
+{
 
 struct Camera {
-    int width = 0, height = 0;            // 0 = unknown
+    int width = 0, height = 0; // 0 = unknown
     double fx = 0, fy = 0, cx = 0, cy = 0;
-    std::array<double, 5> dist{};         // k1 k2 p1 p2 k3
+    std::array<double, 5> dist{}; // k1 k2 p1 p2 k3
 };
 
 // Reads camera_matrix, distortion_coefficients (4, 5 or more; only the
@@ -25,17 +26,17 @@ void save_camera_yaml(const std::string &path, const Camera &c);
 
 struct Poly {
     double u0 = 0, v0 = 0;
-    std::array<double, 6> a{}, b{};       // eq. 12, pixel units (seed's Table 2 convention)
+    std::array<double, 6> a{}, b{}; // eq. 12, pixel units (seed's Table 2 convention)
 };
 
 struct Params {
     int version = 1;
-    std::string correction = "none";      // none | poly | exact
+    std::string correction = "none"; // none | poly | exact
     std::optional<Poly> poly;
     std::optional<Camera> camera;
     double radius_mm = 0;
-    std::string polarity = "auto";        // auto | bright | dark
-    int threshold = 0;                    // 0 = automatic
+    std::string polarity = "auto"; // auto | bright | dark
+    int threshold = 0;             // 0 = automatic
     int min_contrast = 20;
     int min_radius_px = BC_MIN_RADIUS_PX, max_radius_px = BC_MAX_RADIUS_PX;
 };

@@ -5,19 +5,23 @@
 
 #include <Eigen/Dense>
 
-namespace ballcal {
+namespace ballcal
+{
 
 std::vector<std::string> flag_names(uint32_t f)
 {
-    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",   "low_contrast", "partial_arc",
-                                               "poor_fit",  "few_points", "saturated",  "no_center"};
+    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast", "partial_arc",
+                                               "poor_fit",  "few_points", "saturated",    "no_center"};
     std::vector<std::string> out;
     for (int i = 0; i < BC_FLAG_COUNT; i++)
         if (f & (1u << i)) out.push_back(names[i]);
     return out;
 }
 
-static double q16(int64_t v) { return std::ldexp(double(v), -16); }
+static double q16(int64_t v)
+{
+    return std::ldexp(double(v), -16);
+}
 
 FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
 {
@@ -101,7 +105,11 @@ bool fit_ellipse_d(const std::vector<double> &px, const std::vector<double> &py,
     double mx = 0, my = 0;
     size_t m = 0;
     for (size_t i = 0; i < n; i++)
-        if (use[i]) { mx += px[i]; my += py[i]; m++; }
+        if (use[i]) {
+            mx += px[i];
+            my += py[i];
+            m++;
+        }
     if (m < 5) return false;
     mx /= double(m);
     my /= double(m);
@@ -191,8 +199,12 @@ bool cone_fit_d(const std::vector<double> &xs, const std::vector<double> &ys, do
     return true;
 }
 
-namespace {
-double pix(const Image &img, int x, int y) { return double(img.at(uint32_t(x), uint32_t(y))); }
+namespace
+{
+double pix(const Image &img, int x, int y)
+{
+    return double(img.at(uint32_t(x), uint32_t(y)));
+}
 
 double bilinear(const Image &img, double x, double y)
 {
@@ -202,7 +214,11 @@ double bilinear(const Image &img, double x, double y)
            (pix(img, ix, iy + 1) * (1 - fx) + pix(img, ix + 1, iy + 1) * fx) * fy;
 }
 
-struct EdgeD { double x, y, grad, contrast; int ray; bool sat; };
+struct EdgeD {
+    double x, y, grad, contrast;
+    int ray;
+    bool sat;
+};
 
 // Same algorithm as bc_ray_edge, in double.
 bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
@@ -210,22 +226,27 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
     const double ox = q16(r.ox), oy = q16(r.oy), dx = q16(r.dx), dy = q16(r.dy);
     const int n = r.n, sign = pol == BC_POL_DARK ? -1 : 1;
     std::vector<double> prof(static_cast<size_t>(n));
-    for (int j = 0; j < n; j++) {
-        prof[size_t(j)] = bilinear(img, ox + j * dx, oy + j * dy);
-    }
+    for (int j = 0; j < n; j++) { prof[size_t(j)] = bilinear(img, ox + j * dx, oy + j * dy); }
     int jb = 0;
     double gb = 0;
     for (int j = 1; j + 1 < n; j++) {
         const double g = sign * (prof[size_t(j - 1)] - prof[size_t(j + 1)]);
-        if (g > gb) { gb = g; jb = j; }
+        if (g > gb) {
+            gb = g;
+            jb = j;
+        }
     }
     if (jb < 2 || jb + 2 >= n || gb <= 0) return false;
-    const double lin = prof[0] + prof[1] + prof[2], lout = prof[size_t(n - 1)] + prof[size_t(n - 2)] + prof[size_t(n - 3)];
+    const double lin = prof[0] + prof[1] + prof[2],
+                 lout = prof[size_t(n - 1)] + prof[size_t(n - 2)] + prof[size_t(n - 3)];
     const double mid = (lin + lout) / 6;
     int kb = -1;
     for (int k = jb - 1; k <= jb; k++) {
         const double a = prof[size_t(k)] - mid, b = prof[size_t(k + 1)] - mid;
-        if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) { kb = k; break; }
+        if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) {
+            kb = k;
+            break;
+        }
     }
     if (kb < 0) return false;
     const double pos = kb + (prof[size_t(kb)] - mid) / (prof[size_t(kb)] - prof[size_t(kb + 1)]);
@@ -270,7 +291,10 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         for (uint32_t k = 0; k < b.nrays; k++) {
             bc_ray r;
             int e = bc_ray_setup(&f, &ws, &b, k, &r);
-            if (e == BC_ERR_BOUNDS) { off++; continue; }
+            if (e == BC_ERR_BOUNDS) {
+                off++;
+                continue;
+            }
             if (e) continue;
             EdgeD ed;
             if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
@@ -301,9 +325,9 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         EllipseD el{};
         double rms = 0;
         bool ok = false;
-        for (int iter = 0; iter < 3; iter++) {
+        for (int iter = 0; iter < int(BC_FIT_PASSES); iter++) {
             ok = fit_ellipse_d(px, py, use, el, rms, resid);
-            if (!ok || iter == 2) break;
+            if (!ok || iter == int(BC_FIT_PASSES) - 1) break;
             std::vector<double> ar;
             for (size_t i = 0; i < n; i++)
                 if (use[i]) ar.push_back(std::fabs(resid[i]));
@@ -311,13 +335,19 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
             bool changed = false;
             for (size_t i = 0; i < n; i++)
-                if (use[i] && std::fabs(resid[i]) > thr) { use[i] = 0; changed = true; }
+                if (use[i] && std::fabs(resid[i]) > thr) {
+                    use[i] = 0;
+                    changed = true;
+                }
             if (!changed) break;
         }
         int kept = 0;
         bool bins[72] = {};
         for (size_t i = 0; i < n; i++)
-            if (use[i]) { kept++; bins[size_t(pts[i].ray) * 72 / b.nrays] = true; }
+            if (use[i]) {
+                kept++;
+                bins[size_t(pts[i].ray) * 72 / b.nrays] = true;
+            }
         s.edge_points = kept;
         s.arc_deg = 5 * int(std::count(std::begin(bins), std::end(bins), true));
         if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
@@ -327,7 +357,11 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             out.spheres.push_back(s);
             continue;
         }
-        s.ecx = el.cx; s.ecy = el.cy; s.ea = el.a; s.eb = el.b; s.eangle = el.angle_deg;
+        s.ecx = el.cx;
+        s.ecy = el.cy;
+        s.ea = el.a;
+        s.eb = el.b;
+        s.eangle = el.angle_deg;
         s.fit_rms = rms;
         if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
         const Camera cam = dp.camera ? *dp.camera : Camera{};
@@ -355,7 +389,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
                     for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
                     s.has_3d = true;
                 }
-            } else good = false;
+            } else
+                good = false;
         } else {
             double uu = el.cx, vu = el.cy;
             if (dp.camera) {

@@ -11,7 +11,8 @@
 #include "camera.h"
 #include "image_io.h"
 
-namespace ballcal {
+namespace ballcal
+{
 
 struct SphereOut {
     double u = 0, v = 0, u_und = 0, v_und = 0;
@@ -40,7 +41,9 @@ FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws);
 FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws);
 
 // Double-precision building blocks (also used by tests).
-struct EllipseD { double cx, cy, a, b, angle_deg; };
+struct EllipseD {
+    double cx, cy, a, b, angle_deg;
+};
 bool fit_ellipse_d(const std::vector<double> &x, const std::vector<double> &y, const std::vector<char> &use,
                    EllipseD &e, double &rms, std::vector<double> &resid);
 bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, double &xc, double &yc,

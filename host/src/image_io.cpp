@@ -8,7 +8,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-namespace ballcal {
+namespace ballcal
+{
 
 bc_frame Image::frame() const
 {
@@ -29,7 +30,8 @@ uint32_t Image::at(uint32_t x, uint32_t y) const
     return v;
 }
 
-namespace {
+namespace
+{
 [[noreturn]] void bad(const std::string &name, const std::string &what)
 {
     throw std::runtime_error(name + ": " + what);
@@ -70,8 +72,8 @@ Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
     img.height = uint32_t(pgm_number(p, n, i, name, "height", BC_MAX_HEIGHT));
     uint64_t maxval = pgm_number(p, n, i, name, "maxval", 65535);
     if (img.width < 8 || img.height < 8)
-        bad(name, "image " + std::to_string(img.width) + "x" + std::to_string(img.height) +
-                      " is smaller than 8x8");
+        bad(name,
+            "image " + std::to_string(img.width) + "x" + std::to_string(img.height) + " is smaller than 8x8");
     if (maxval < 1) bad(name, "PGM maxval is 0");
     if (i >= n) bad(name, "PGM header has no pixel data");
     i++; // exactly one whitespace byte before the raster
@@ -107,12 +109,15 @@ Image load_image(const std::string &path)
         bad(path, "unknown image format (expected PGM P5 or PNG)");
     cv::Mat m = cv::imdecode(bytes, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
     if (m.empty()) bad(path, "PNG could not be decoded");
-    if (m.channels() == 3) cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
-    else if (m.channels() == 4) cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
+    if (m.channels() == 3)
+        cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
+    else if (m.channels() == 4)
+        cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
     if (m.depth() != CV_8U && m.depth() != CV_16U) bad(path, "PNG depth is not 8 or 16 bit");
     if (m.cols < 8 || m.rows < 8 || uint32_t(m.cols) > BC_MAX_WIDTH || uint32_t(m.rows) > BC_MAX_HEIGHT)
         bad(path, "image size " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
-                      " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" + std::to_string(BC_MAX_HEIGHT));
+                      " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                      std::to_string(BC_MAX_HEIGHT));
     Image img;
     img.width = uint32_t(m.cols);
     img.height = uint32_t(m.rows);

@@ -7,12 +7,13 @@
 
 #include "ballcal/bc_core.h"
 
-namespace ballcal {
+namespace ballcal
+{
 
 struct Image {
     uint32_t width = 0, height = 0;
-    uint8_t bits = 8;              // significant bits (8, or 9..16 in 16-bit storage)
-    std::vector<uint8_t> data;     // row-major, no padding; 16-bit host order
+    uint8_t bits = 8;          // significant bits (8, or 9..16 in 16-bit storage)
+    std::vector<uint8_t> data; // row-major, no padding; 16-bit host order
     bc_frame frame() const;
     uint32_t at(uint32_t x, uint32_t y) const;
 };

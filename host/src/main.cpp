@@ -9,6 +9,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "bench.h"
 #include "camera.h"
 #include "engine.h"
 #include "image_io.h"
@@ -21,7 +22,8 @@ using nlohmann::json;
 #define BALLCAL_VERSION "0.1.0"
 #endif
 
-namespace {
+namespace
+{
 
 // Exit codes scripts can test.
 enum Exit { EXIT_OK_ = 0, EXIT_USAGE = 2, EXIT_INPUT = 3, EXIT_CORE = 4 };
@@ -57,12 +59,16 @@ int cmd_detect(const DetectOpts &o)
     if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
     if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
     if (o.polarity != "auto") dp.polarity = o.polarity;
-    if (!o.correction.empty()) dp.correction = o.correction;
-    else if (!o.camera.empty()) dp.correction = "exact";
-    else if (!o.params.empty() && dp.poly) dp.correction = dp.camera ? dp.correction : "poly";
+    if (!o.correction.empty())
+        dp.correction = o.correction;
+    else if (!o.camera.empty())
+        dp.correction = "exact";
+    else if (!o.params.empty() && dp.poly)
+        dp.correction = dp.camera ? dp.correction : "poly";
     if (o.params.empty() && o.camera.empty() && o.correction.empty()) dp.correction = "none";
     if (dp.correction == "exact" && !dp.camera) {
-        std::cerr << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";
+        std::cerr
+            << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";
         return EXIT_USAGE;
     }
     if (dp.correction == "poly" && !dp.poly) {
@@ -90,10 +96,15 @@ int cmd_detect(const DetectOpts &o)
             rc = EXIT_INPUT;
             continue;
         }
-        FrameOut fo = o.engine == "float" ? detect_float(img, bp, fixed_view, *ws) : detect_fixed(img, bp, *ws);
+        FrameOut fo =
+            o.engine == "float" ? detect_float(img, bp, fixed_view, *ws) : detect_fixed(img, bp, *ws);
         if (o.json_out) {
-            json j = {{"image", path}, {"width", img.width}, {"height", img.height}, {"engine", o.engine},
-                      {"correction", dp.correction}, {"threshold", fo.threshold},
+            json j = {{"image", path},
+                      {"width", img.width},
+                      {"height", img.height},
+                      {"engine", o.engine},
+                      {"correction", dp.correction},
+                      {"threshold", fo.threshold},
                       {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
             j["spheres"] = json::array();
             for (const auto &s : fo.spheres) j["spheres"].push_back(sphere_json(s));
@@ -102,7 +113,8 @@ int cmd_detect(const DetectOpts &o)
             std::printf("%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
                         path.c_str(), img.width, img.height, fo.spheres.size(), fo.threshold,
                         fo.polarity == BC_POL_DARK ? "dark" : "bright",
-                        fo.polarity == BC_POL_DARK ? "bright" : "dark", dp.correction.c_str(), o.engine.c_str());
+                        fo.polarity == BC_POL_DARK ? "bright" : "dark", dp.correction.c_str(),
+                        o.engine.c_str());
             std::printf("  %3s %11s %11s %8s %8s %6s %5s %8s  %s\n", "#", "u", "v", "a", "b", "pts", "arc",
                         "rms", "flags");
             int i = 0;
@@ -168,8 +180,10 @@ int cmd_render(const RenderOpts &o)
     const size_t bpp = img.bits > 8 ? 2 : 1;
     img.data.resize(px.size() * bpp);
     for (size_t i = 0; i < px.size(); i++) {
-        if (bpp == 1) img.data[i] = uint8_t(px[i]);
-        else std::memcpy(&img.data[2 * i], &px[i], 2);
+        if (bpp == 1)
+            img.data[i] = uint8_t(px[i]);
+        else
+            std::memcpy(&img.data[2 * i], &px[i], 2);
     }
     save_pgm(o.out, img);
     json t = scene_truth(s);
@@ -193,8 +207,8 @@ int cmd_render(const RenderOpts &o)
     if (o.json_out)
         std::cout << json({{"image", o.out}, {"spheres", s.nspheres}, {"truth", o.truth}}).dump() << "\n";
     else
-        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", o.out.c_str(), s.cam.width, s.cam.height, s.nspheres,
-                    s.bits, o.truth.empty() ? "" : ", truth in ", o.truth.c_str());
+        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", o.out.c_str(), s.cam.width, s.cam.height,
+                    s.nspheres, s.bits, o.truth.empty() ? "" : ", truth in ", o.truth.c_str());
     return 0;
 }
 
@@ -229,7 +243,10 @@ int cmd_score(const ScoreOpts &o)
         json d = json::parse(line);
         frames++;
         for (const auto &s : d["spheres"]) {
-            if (!s["flags"].empty()) { flagged++; continue; }
+            if (!s["flags"].empty()) {
+                flagged++;
+                continue;
+            }
             double best = 1e30, ell = 0;
             for (const auto &t : truth["spheres"]) {
                 const double du = t["proj"][0].get<double>() - s["u"].get<double>();
@@ -240,7 +257,10 @@ int cmd_score(const ScoreOpts &o)
                                      t["proj"][1].get<double>() - s["ellipse"]["cy"].get<double>());
                 }
             }
-            if (best > o.match_px) { unmatched++; continue; }
+            if (best > o.match_px) {
+                unmatched++;
+                continue;
+            }
             s2 += best * best;
             s2e += ell * ell;
             worst = std::max(worst, best);
@@ -249,15 +269,21 @@ int cmd_score(const ScoreOpts &o)
     }
     const double rms = n ? std::sqrt(s2 / n) : 0, rmse = n ? std::sqrt(s2e / n) : 0;
     if (o.json_out) {
-        std::cout << json({{"frames", frames}, {"matched", n}, {"flagged", flagged}, {"unmatched", unmatched},
-                           {"truth_spheres", truth["spheres"].size()}, {"rms_px", rms}, {"worst_px", worst},
+        std::cout << json({{"frames", frames},
+                           {"matched", n},
+                           {"flagged", flagged},
+                           {"unmatched", unmatched},
+                           {"truth_spheres", truth["spheres"].size()},
+                           {"rms_px", rms},
+                           {"worst_px", worst},
                            {"ellipse_center_rms_px", rmse}})
                          .dump()
                   << "\n";
     } else {
-        std::printf("score: %d of %zu true spheres matched (%d flagged, %d unmatched); centre rms %.4f px, worst "
-                    "%.4f px; uncorrected ellipse-centre rms %.4f px\n",
-                    n, truth["spheres"].size() * size_t(frames), flagged, unmatched, rms, worst, rmse);
+        std::printf(
+            "score: %d of %zu true spheres matched (%d flagged, %d unmatched); centre rms %.4f px, worst "
+            "%.4f px; uncorrected ellipse-centre rms %.4f px\n",
+            n, truth["spheres"].size() * size_t(frames), flagged, unmatched, rms, worst, rmse);
     }
     return unmatched ? 1 : 0;
 }
@@ -270,7 +296,7 @@ int main(int argc, char **argv)
     app.require_subcommand(1);
     app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
 
-    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score");
+    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score, bench");
     sphere->require_subcommand(1);
 
     DetectOpts d;
@@ -281,20 +307,23 @@ int main(int argc, char **argv)
         ->check(CLI::ExistingFile);
     det->add_option("--camera", d.camera, "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients");
     det->add_option("--params", d.params, "board parameter file PARAMS.json (poly coefficients, settings)");
-    det->add_option("--correction", d.correction,
-                    "exact (cone, needs a camera) | poly (seed eq. 12) | none (ellipse centre); default: exact "
-                    "with --camera, poly with --params only, else none")
+    det->add_option(
+           "--correction", d.correction,
+           "exact (cone, needs a camera) | poly (seed eq. 12) | none (ellipse centre); default: exact "
+           "with --camera, poly with --params only, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
     det->add_option("--radius-mm", d.radius_mm, "sphere radius in mm: also report the 3D centre (exact mode)")
         ->check(CLI::NonNegativeNumber);
-    det->add_option("--engine", d.engine, "fixed (the board's fixed-point core, default) | float (double reference)")
+    det->add_option("--engine", d.engine,
+                    "fixed (the board's fixed-point core, default) | float (double reference)")
         ->check(CLI::IsMember({"fixed", "float"}));
     det->add_option("--polarity", d.polarity, "auto | bright (spheres brighter) | dark")
         ->check(CLI::IsMember({"auto", "bright", "dark"}));
     det->add_flag("--json", d.json_out, "one JSON object per image per line");
 
     RenderOpts r;
-    auto *ren = sphere->add_subcommand("render", "render a ground-truth frame of spheres (tests, studies, benchmarks)");
+    auto *ren = sphere->add_subcommand("render",
+                                       "render a ground-truth frame of spheres (tests, studies, benchmarks)");
     ren->add_option("-o,--out", r.out, "output PGM")->required();
     ren->add_option("--truth", r.truth, "write ground truth JSON here (and CAMERA .camera.yaml beside it)");
     ren->add_option("--scene", r.scene, "scene JSON (camera, spheres, occluders, levels, noise, blur, bits)");
@@ -309,15 +338,28 @@ int main(int argc, char **argv)
     ren->add_option("--height", r.height, "random scene: height, px");
     ren->add_option("--noise", r.noise, "override noise sigma, DN");
     ren->add_option("--blur", r.blur, "override blur sigma, px");
-    ren->add_option("--bits", r.bits, "output bit depth 8..16 (levels scale with it)")->check(CLI::Range(8, 16));
+    ren->add_option("--bits", r.bits, "output bit depth 8..16 (levels scale with it)")
+        ->check(CLI::Range(8, 16));
     ren->add_flag("--json", r.json_out, "JSON summary");
 
     ScoreOpts sc;
     auto *sco = sphere->add_subcommand("score", "score `sphere detect --json` output against ground truth");
-    sco->add_option("DETECTIONS", sc.detections, "JSON Lines from `ballcal sphere detect --json`")->required();
-    sco->add_option("--truth", sc.truth, "truth JSON with spheres[].proj (from `sphere render --truth`)")->required();
+    sco->add_option("DETECTIONS", sc.detections, "JSON Lines from `ballcal sphere detect --json`")
+        ->required();
+    sco->add_option("--truth", sc.truth, "truth JSON with spheres[].proj (from `sphere render --truth`)")
+        ->required();
     sco->add_option("--match-px", sc.match_px, "largest distance to count as the same sphere, px");
     sco->add_flag("--json", sc.json_out, "JSON summary");
+
+    BenchOpts bo;
+    auto *ben =
+        sphere->add_subcommand("bench", "time the core beside the OpenCV pipeline on the same frames");
+    ben->add_option("FRAME", bo.frames, "frames (PGM/PNG)")->required()->check(CLI::ExistingFile);
+    ben->add_option("--truth", bo.truths, "truth JSON per frame, in order (accuracy of both)");
+    ben->add_option("--camera", bo.cameras, "camera YAML per frame, in order (exact mode)");
+    ben->add_option("--reps", bo.reps, "timed repetitions per frame (median reported)")
+        ->check(CLI::PositiveNumber);
+    ben->add_flag("--json", bo.json_out, "JSON summary line");
 
     try {
         app.parse(argc, argv);
@@ -328,6 +370,7 @@ int main(int argc, char **argv)
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);
+        if (ben->parsed()) return cmd_bench(bo);
     } catch (const std::exception &e) {
         std::cerr << "ballcal: " << e.what() << "\n";
         return EXIT_INPUT;

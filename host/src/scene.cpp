@@ -4,9 +4,11 @@
 #include <random>
 #include <stdexcept>
 
-namespace ballcal {
+namespace ballcal
+{
 
-namespace {
+namespace
+{
 [[noreturn]] void bad(const std::string &name, const std::string &what)
 {
     throw std::runtime_error(name + ": " + what);
@@ -78,15 +80,19 @@ bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name)
 nlohmann::json scene_to_json(const bcr_scene &s)
 {
     nlohmann::json j;
-    j["camera"] = {{"width", s.cam.width}, {"height", s.cam.height}, {"fx", s.cam.fx}, {"fy", s.cam.fy},
-                   {"cx", s.cam.cx},       {"cy", s.cam.cy},         {"distortion", s.cam.dist}};
+    j["camera"] = {{"width", s.cam.width},    {"height", s.cam.height}, {"fx", s.cam.fx},
+                   {"fy", s.cam.fy},          {"cx", s.cam.cx},         {"cy", s.cam.cy},
+                   {"distortion", s.cam.dist}};
     j["spheres"] = nlohmann::json::array();
     for (int i = 0; i < s.nspheres; i++)
         j["spheres"].push_back({{"center_mm", s.s[i].c}, {"radius_mm", s.s[i].r}});
     j["occluders"] = nlohmann::json::array();
     for (int i = 0; i < s.nocc; i++)
-        j["occluders"].push_back({{"x0", s.occ[i].x0}, {"y0", s.occ[i].y0}, {"x1", s.occ[i].x1},
-                                  {"y1", s.occ[i].y1}, {"level", s.occ[i].level}});
+        j["occluders"].push_back({{"x0", s.occ[i].x0},
+                                  {"y0", s.occ[i].y0},
+                                  {"x1", s.occ[i].x1},
+                                  {"y1", s.occ[i].y1},
+                                  {"level", s.occ[i].level}});
     j["bg"] = s.bg;
     j["fg"] = s.fg;
     j["shade"] = s.shade;
@@ -114,11 +120,19 @@ bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, dou
         const double u = m + (cam.width - 1 - 2 * m) * U(rng), v = m + (cam.height - 1 - 2 * m) * U(rng);
         bool ok = true;
         for (const auto &p : placed)
-            if (std::hypot(p[0] - u, p[1] - v) < 1.5 * (p[2] + rpx) + 8) { ok = false; break; }
+            if (std::hypot(p[0] - u, p[1] - v) < 1.5 * (p[2] + rpx) + 8) {
+                ok = false;
+                break;
+            }
         if (!ok) continue;
         // Invert the lens for the ray through (u, v).
-        double x, y;
+        double x, y, xd, yd;
         bcr_undistort(&cam, (u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, &x, &y);
+        bcr_distort(&cam, x, y, &xd, &yd);
+        // Beyond the fold of a strong barrel lens no ray images there: skip.
+        if (!std::isfinite(x) || !std::isfinite(y) ||
+            std::hypot(cam.fx * xd + cam.cx - u, cam.fy * yd + cam.cy - v) > 1e-6)
+            continue;
         bcr_sphere &o = s.s[s.nspheres++];
         o.c[0] = x * z;
         o.c[1] = y * z;
@@ -135,7 +149,10 @@ nlohmann::json scene_truth(const bcr_scene &s)
     for (int i = 0; i < s.nspheres; i++) {
         double u, v, uu, vu;
         bcr_truth(&s, i, &u, &v, &uu, &vu);
-        t.push_back({{"proj", {u, v}}, {"proj_undistorted", {uu, vu}}, {"center_3d", s.s[i].c}, {"radius", s.s[i].r}});
+        t.push_back({{"proj", {u, v}},
+                     {"proj_undistorted", {uu, vu}},
+                     {"center_3d", s.s[i].c},
+                     {"radius", s.s[i].r}});
     }
     return {{"spheres", t}, {"scene", scene_to_json(s)}};
 }

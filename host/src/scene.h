@@ -6,7 +6,8 @@
 
 #include "bc_render.h"
 
-namespace ballcal {
+namespace ballcal
+{
 
 // {"camera": {"width","height","fx","fy","cx","cy","distortion":[..]},
 //  "spheres": [{"center_mm":[x,y,z], "radius_mm": r}], "occluders": [{"x0","y0","x1","y1","level"}],

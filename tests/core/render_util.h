@@ -85,8 +85,14 @@ static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
             d = hypot(tu - u, tv - v);
             if (d < best) best = d;
         }
-        if (r->s[k].flags) { st.flagged++; continue; }
-        if (best > 5) { st.unmatched++; continue; }
+        if (r->s[k].flags) {
+            st.flagged++;
+            continue;
+        }
+        if (best > 5) {
+            st.unmatched++;
+            continue;
+        }
         st.matched++;
         sum += best * best;
         if (best > st.worst) st.worst = best;

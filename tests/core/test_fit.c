@@ -29,9 +29,8 @@ static void test_ellipse_exact(void **st)
     /* From a 5 px sphere image to the largest (1000 px) in the far corner
      * of the largest frame: the Q bounds of bc_fit_ellipse at both ends. */
     static const double cases[][5] = {
-        {100.25, 80.75, 5.0, 4.6, 10},     {640.3, 480.7, 30.2, 28.9, -35},
-        {7190.5, 7190.5, 1000, 960, 44.5}, {1000.1, 7000.9, 800, 799.5, 89},
-        {20.0, 8170.0, 12.0, 6.0, 0},
+        {100.25, 80.75, 5.0, 4.6, 10},    {640.3, 480.7, 30.2, 28.9, -35}, {7190.5, 7190.5, 1000, 960, 44.5},
+        {1000.1, 7000.9, 800, 799.5, 89}, {20.0, 8170.0, 12.0, 6.0, 0},
     };
     bc_ellipse e;
     bc_q16_t rms;
@@ -68,7 +67,10 @@ static void test_ellipse_refuses_degenerate(void **st)
     }
     assert_true(bc_fit_ellipse(pts, 50, &e, &rms, NULL) < 0);
     /* all in one spot */
-    for (i = 0; i < 50; i++) { pts[i].x = 100 * 65536; pts[i].y = 100 * 65536 + (int)i; }
+    for (i = 0; i < 50; i++) {
+        pts[i].x = 100 * 65536;
+        pts[i].y = 100 * 65536 + (int)i;
+    }
     assert_err(bc_fit_ellipse(pts, 50, &e, &rms, NULL), BC_ERR_DEGENERATE);
     /* a hyperbola branch pair: x^2 - y^2 = 100 */
     for (i = 0; i < 60; i++) {
@@ -87,14 +89,22 @@ static void test_ellipse_refuses_degenerate(void **st)
 /* Outline of a sphere through the exact cone, in pixels of `cam`. */
 static size_t sphere_outline(const bcr_camera *cam, const double c[3], double r, double arc_deg, size_t n)
 {
-    double L = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), d[3], e1[3], e2[3], sa = r / L, ca = sqrt(1 - sa * sa), nn;
+    double L = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), d[3], e1[3], e2[3], sa = r / L,
+           ca = sqrt(1 - sa * sa), nn;
     size_t i;
     int k;
     for (k = 0; k < 3; k++) d[k] = c[k] / L;
-    e1[0] = -d[1]; e1[1] = d[0]; e1[2] = 0;
+    e1[0] = -d[1];
+    e1[1] = d[0];
+    e1[2] = 0;
     nn = hypot(e1[0], e1[1]);
-    if (nn < 1e-12) { e1[0] = 1; e1[1] = 0; nn = 1; }
-    e1[0] /= nn; e1[1] /= nn;
+    if (nn < 1e-12) {
+        e1[0] = 1;
+        e1[1] = 0;
+        nn = 1;
+    }
+    e1[0] /= nn;
+    e1[1] /= nn;
     e2[0] = d[1] * e1[2] - d[2] * e1[1];
     e2[1] = d[2] * e1[0] - d[0] * e1[2];
     e2[2] = d[0] * e1[1] - d[1] * e1[0];
@@ -119,7 +129,8 @@ static void fixed_cam(const bcr_camera *c, bc_camera *q)
     for (k = 0; k < 5; k++) q->dist[k] = (bc_q28_t)llround(c->dist[k] * 268435456.0);
 }
 
-static void cone_case(const bcr_camera *cam, const double c[3], double r, double arc, double tol_px, double tol_mm)
+static void cone_case(const bcr_camera *cam, const double c[3], double r, double arc, double tol_px,
+                      double tol_mm)
 {
     static bc_q30_t xs[BC_MAX_EDGE_POINTS], ys[BC_MAX_EDGE_POINTS], nn[BC_MAX_EDGE_POINTS];
     bc_camera q;
@@ -163,7 +174,10 @@ static void test_cone_refuses_degenerate(void **st)
     bc_q30_t xs[10], ys[10], nn[10], xc, yc, sa, w[3];
     int i;
     (void)st;
-    for (i = 0; i < 10; i++) { xs[i] = i * 1000; ys[i] = 2 * i * 1000; }
+    for (i = 0; i < 10; i++) {
+        xs[i] = i * 1000;
+        ys[i] = 2 * i * 1000;
+    }
     assert_true(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w) < 0);
     assert_err(bc_cone_fit(xs, ys, nn, 4, &xc, &yc, &sa, w), BC_ERR_TOO_FEW);
     xs[0] = 2 * BC_Q30_ONE; /* beyond the normalised-coordinate bound */
@@ -182,7 +196,8 @@ static void test_lens_roundtrip(void **st)
             double u = 1391.0 * i / 20, v = 1039.0 * j / 20, x, y;
             bc_q30_t xq, yq;
             bc_q16_t uq, vq;
-            assert_ok(bc_undistort_q30(&q, (bc_q16_t)llround(u * 65536), (bc_q16_t)llround(v * 65536), &xq, &yq));
+            assert_ok(
+                bc_undistort_q30(&q, (bc_q16_t)llround(u * 65536), (bc_q16_t)llround(v * 65536), &xq, &yq));
             bcr_undistort(&cam, (u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, &x, &y);
             assert_q30_near(xq, x, 2e-8);
             assert_q30_near(yq, y, 2e-8);
@@ -212,7 +227,10 @@ static void test_poly_table1_signs(void **st)
         double ud = 695.5 + du, vd = 519.5 + dv, au = fabs(du), av = fabs(dv), su = 0, sv = 0;
         double m[6] = {au * au, au * av, av * av, au, av, 1};
         bc_q16_t u, v;
-        for (i = 0; i < 6; i++) { su += a[i] * m[i]; sv += 0.5 * a[i] * m[i]; }
+        for (i = 0; i < 6; i++) {
+            su += a[i] * m[i];
+            sv += 0.5 * a[i] * m[i];
+        }
         assert_ok(bc_poly_correct(&p, (bc_q16_t)llround(ud * 65536), (bc_q16_t)llround(vd * 65536), &u, &v));
         /* Table 1: u = u_d + sgn(du) * delta_u, v = v_d + sgn(dv) * delta_v */
         assert_q16_near(u, ud + (du >= 0 ? su : -su), 2e-3);

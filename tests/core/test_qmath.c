@@ -118,7 +118,8 @@ static void test_atan2_sincos(void **st)
     for (i = 0; i < 3600; i++) {
         double a = (i - 1800) * M_PI / 1800.0 + 1e-3;
         int64_t x = llround(cos(a) * 1e12), y = llround(sin(a) * 1e12), c, s;
-        double deg = ldexp((double)bc_atan2_deg_q16(y, x), -16), ref = atan2((double)y, (double)x) * 180 / M_PI;
+        double deg = ldexp((double)bc_atan2_deg_q16(y, x), -16),
+               ref = atan2((double)y, (double)x) * 180 / M_PI;
         if (deg - ref > 180) deg -= 360;
         if (deg - ref < -180) deg += 360;
         assert_near(deg, ref, 2e-4);

@@ -17,7 +17,8 @@ extern "C" {
 
 using namespace ballcal;
 
-namespace {
+namespace
+{
 
 Image render_image(const bcr_scene &s)
 {
@@ -31,8 +32,10 @@ Image render_image(const bcr_scene &s)
     const size_t bpp = img.bits > 8 ? 2 : 1;
     img.data.resize(px.size() * bpp);
     for (size_t i = 0; i < px.size(); i++) {
-        if (bpp == 1) img.data[i] = uint8_t(px[i]);
-        else std::memcpy(&img.data[2 * i], &px[i], 2);
+        if (bpp == 1)
+            img.data[i] = uint8_t(px[i]);
+        else
+            std::memcpy(&img.data[2 * i], &px[i], 2);
     }
     return img;
 }
@@ -67,10 +70,13 @@ void differential(const bcr_scene &s, const char *what)
         double worst = 0;
         for (size_t i = 0; i < a.spheres.size(); i++) {
             if (a.spheres[i].flags & BC_FLAG_NO_CENTER) continue;
-            worst = std::max(worst, std::hypot(a.spheres[i].u - b.spheres[i].u, a.spheres[i].v - b.spheres[i].v));
-            assert_int_equal(a.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT), b.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT));
+            worst =
+                std::max(worst, std::hypot(a.spheres[i].u - b.spheres[i].u, a.spheres[i].v - b.spheres[i].v));
+            assert_int_equal(a.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT),
+                             b.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT));
         }
-        print_message("%s (%s): fixed vs float worst %.5f px over %zu spheres\n", what, corr, worst, a.spheres.size());
+        print_message("%s (%s): fixed vs float worst %.5f px over %zu spheres\n", what, corr, worst,
+                      a.spheres.size());
         assert_true(worst <= 0.002);
     }
 }
@@ -116,7 +122,8 @@ void test_povray_sample(void **)
             assert_int_equal(s.flags, 0);
             double best = 1e9, ell = 0;
             for (const auto &t : truth["spheres"]) {
-                const double d = std::hypot(t["proj"][0].get<double>() - s.u, t["proj"][1].get<double>() - s.v);
+                const double d =
+                    std::hypot(t["proj"][0].get<double>() - s.u, t["proj"][1].get<double>() - s.v);
                 if (d < best) {
                     best = d;
                     ell = std::hypot(t["proj"][0].get<double>() - s.ecx, t["proj"][1].get<double>() - s.ecy);
@@ -128,8 +135,9 @@ void test_povray_sample(void **)
             n++;
         }
         const double rms = std::sqrt(s2 / double(n));
-        print_message("POV-Ray spheres_a (%s): exact rms %.4f px, worst %.4f px, ellipse-centre rms %.4f px, n=%zu\n",
-                      engine ? "float" : "fixed", rms, worst, std::sqrt(s2_ell / double(n)), n);
+        print_message(
+            "POV-Ray spheres_a (%s): exact rms %.4f px, worst %.4f px, ellipse-centre rms %.4f px, n=%zu\n",
+            engine ? "float" : "fixed", rms, worst, std::sqrt(s2_ell / double(n)), n);
         assert_int_equal(n, truth["spheres"].size());
         assert_true(rms <= 0.010);
     }
@@ -180,19 +188,28 @@ void test_params_reader(void **)
     Params p = parse_params_json(good, "good.json");
     const bc_params b = to_fixed(p);
     const Params back = from_fixed(b);
-    for (size_t i = 0; i < 6; i++) assert_near(back.poly->a[i], p.poly->a[i], 1e-9 + std::fabs(p.poly->a[i]) * 1e-5);
+    for (size_t i = 0; i < 6; i++)
+        assert_near(back.poly->a[i], p.poly->a[i], 1e-9 + std::fabs(p.poly->a[i]) * 1e-5);
     expect_error([] { parse_params_json("{\"format\":\"ballcal-params\",\"version\":2}", "v2.json"); },
                  "unknown params version 2");
-    expect_error([] { parse_params_json("{\"format\":\"ballcal-params\",\"version\":1,\"sphere_radius_mm\":NaN}", "nan.json"); },
-                 "not valid JSON");
+    expect_error(
+        [] {
+            parse_params_json("{\"format\":\"ballcal-params\",\"version\":1,\"sphere_radius_mm\":NaN}",
+                              "nan.json");
+        },
+        "not valid JSON");
     expect_error(
         [] {
             parse_params_json(R"({"format":"ballcal-params","version":1,"poly":{"principal":[0,0],
-                "a":[1e30,0,0,0,0,0],"b":[0,0,0,0,0,0]}})", "big.json");
+                "a":[1e30,0,0,0,0,0],"b":[0,0,0,0,0,0]}})",
+                              "big.json");
         },
         "outside the fixed-point range");
-    expect_error([] { parse_params_json(R"({"format":"ballcal-params","version":1,"correction":"exact"})", "c.json"); },
-                 "no camera");
+    expect_error(
+        [] {
+            parse_params_json(R"({"format":"ballcal-params","version":1,"correction":"exact"})", "c.json");
+        },
+        "no camera");
     expect_error([] { parse_params_json("[1,2]", "arr.json"); }, "must be an object");
 }
 

@@ -24,36 +24,37 @@ extern "C" {
 
 /* ---- compile-time bounds (documented in docs/core.md) ------------------- */
 #ifndef BC_MAX_WIDTH
-#define BC_MAX_WIDTH 8192u          /* frame width, pixels                  */
+#define BC_MAX_WIDTH 8192u /* frame width, pixels                  */
 #endif
 #ifndef BC_MAX_HEIGHT
-#define BC_MAX_HEIGHT 8192u         /* frame height, pixels                 */
+#define BC_MAX_HEIGHT 8192u /* frame height, pixels                 */
 #endif
 #ifndef BC_MAX_SPHERES
-#define BC_MAX_SPHERES 64u          /* spheres reported per frame           */
+#define BC_MAX_SPHERES 64u /* spheres reported per frame           */
 #endif
 #ifndef BC_MAX_EDGE_POINTS
-#define BC_MAX_EDGE_POINTS 1024u    /* outline points (rays) per sphere     */
+#define BC_MAX_EDGE_POINTS 1024u /* outline points (rays) per sphere     */
 #endif
 #ifndef BC_MAX_LABELS
-#define BC_MAX_LABELS 8192u         /* provisional blob labels per frame    */
+#define BC_MAX_LABELS 8192u /* provisional blob labels per frame    */
 #endif
 #ifndef BC_MAX_RUNS_PER_ROW
-#define BC_MAX_RUNS_PER_ROW 2048u   /* foreground runs per scanned row      */
+#define BC_MAX_RUNS_PER_ROW 2048u /* foreground runs per scanned row      */
 #endif
-#define BC_MAX_RADIUS_PX 1000u      /* largest sphere image radius          */
-#define BC_MIN_RADIUS_PX 4u         /* smallest sphere image radius         */
-#define BC_MAX_PROFILE 512u         /* samples along one ray                */
-#define BC_ROW_STEP 2u              /* detection scans every 2nd row        */
-#define BC_HIST_STEP 6u             /* threshold histogram: every 6th px/row */
+#define BC_MAX_RADIUS_PX 1000u /* largest sphere image radius          */
+#define BC_MIN_RADIUS_PX 4u    /* smallest sphere image radius         */
+#define BC_MAX_PROFILE 512u    /* samples along one ray                */
+#define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
+#define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
+#define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
 
 /* ---- frames -------------------------------------------------------------- */
 typedef struct bc_frame {
-    const void *data;   /* first pixel; 8-bit: uint8_t, 16-bit: uint16_t (host order) */
-    uint32_t width;     /* pixels, 8..BC_MAX_WIDTH                          */
-    uint32_t height;    /* pixels, 8..BC_MAX_HEIGHT                         */
-    uint32_t stride;    /* bytes between rows, >= width * bytes per pixel   */
-    uint8_t bits;       /* significant bits: 8 (8-bit storage) or 9..16 (16-bit storage) */
+    const void *data; /* first pixel; 8-bit: uint8_t, 16-bit: uint16_t (host order) */
+    uint32_t width;   /* pixels, 8..BC_MAX_WIDTH                          */
+    uint32_t height;  /* pixels, 8..BC_MAX_HEIGHT                         */
+    uint32_t stride;  /* bytes between rows, >= width * bytes per pixel   */
+    uint8_t bits;     /* significant bits: 8 (8-bit storage) or 9..16 (16-bit storage) */
 } bc_frame;
 
 /* Validates a frame view against the bounds. */
@@ -64,21 +65,21 @@ enum bc_polarity { BC_POL_AUTO = 0, BC_POL_BRIGHT = 1, BC_POL_DARK = 2 };
 enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
 
 typedef struct bc_detect_cfg {
-    uint8_t polarity;           /* enum bc_polarity                          */
-    uint16_t threshold;         /* 0 = automatic (Otsu); else DN at frame bits */
-    uint16_t min_contrast;      /* DN at 8-bit scale; blobs below: low_contrast */
-    uint16_t min_radius_px;     /* >= BC_MIN_RADIUS_PX                        */
-    uint16_t max_radius_px;     /* <= BC_MAX_RADIUS_PX                        */
-    uint16_t roi[4];            /* x0, y0, x1, y1 (exclusive); all 0 = full frame */
+    uint8_t polarity;       /* enum bc_polarity                          */
+    uint16_t threshold;     /* 0 = automatic (Otsu); else DN at frame bits */
+    uint16_t min_contrast;  /* DN at 8-bit scale; blobs below: low_contrast */
+    uint16_t min_radius_px; /* >= BC_MIN_RADIUS_PX                        */
+    uint16_t max_radius_px; /* <= BC_MAX_RADIUS_PX                        */
+    uint16_t roi[4];        /* x0, y0, x1, y1 (exclusive); all 0 = full frame */
 } bc_detect_cfg;
 
 typedef struct bc_camera {
-    bc_q16_t fx, fy, cx, cy;    /* pixels, Q16; fx, fy in [16, 32767]        */
-    bc_q28_t dist[5];           /* k1 k2 p1 p2 k3 (OpenCV order), Q28, |k| < 8 */
+    bc_q16_t fx, fy, cx, cy; /* pixels, Q16; fx, fy in [16, 32767]        */
+    bc_q28_t dist[5];        /* k1 k2 p1 p2 k3 (OpenCV order), Q28, |k| < 8 */
 } bc_camera;
 
 typedef struct bc_poly {
-    bc_q16_t u0, v0;            /* principal point of eq. 12, pixels Q16     */
+    bc_q16_t u0, v0; /* principal point of eq. 12, pixels Q16     */
     /* Eq. 12 coefficients for offsets expressed in units of 1024 px:
      * a[0..5] multiply du^2, |du dv|, dv^2, |du|, |dv|, 1 (du = |u_d-u0|/1024)
      * and give pixels, Q16. b[] likewise for v. See docs/formats.md. */
@@ -87,12 +88,12 @@ typedef struct bc_poly {
 
 typedef struct bc_params {
     bc_detect_cfg det;
-    uint8_t correction;         /* enum bc_correction                        */
-    uint8_t has_camera;         /* cam valid                                 */
-    uint8_t has_poly;           /* poly valid                                */
+    uint8_t correction; /* enum bc_correction                        */
+    uint8_t has_camera; /* cam valid                                 */
+    uint8_t has_poly;   /* poly valid                                */
     bc_camera cam;
     bc_poly poly;
-    bc_q16_t radius_mm;         /* sphere radius, mm Q16; 0 = unknown        */
+    bc_q16_t radius_mm; /* sphere radius, mm Q16; 0 = unknown        */
 } bc_params;
 
 /* Fills defaults: auto polarity and threshold, min contrast 20 DN, radii 4..1000 px. */
@@ -114,39 +115,42 @@ enum bc_sphere_flag {
 #define BC_FLAG_COUNT 8
 
 typedef struct bc_ellipse {
-    bc_q16_t cx, cy;            /* centre, pixels Q16                        */
-    bc_q16_t a, b;              /* semi-axes a >= b, pixels Q16              */
-    int32_t angle_deg;          /* major-axis angle from +x towards +y, Q16 degrees, (-90, 90] */
+    bc_q16_t cx, cy;   /* centre, pixels Q16                        */
+    bc_q16_t a, b;     /* semi-axes a >= b, pixels Q16              */
+    int32_t angle_deg; /* major-axis angle from +x towards +y, Q16 degrees, (-90, 90] */
 } bc_ellipse;
 
 typedef struct bc_sphere {
-    bc_q16_t u, v;              /* best estimate of the centre's image, input pixels */
-    bc_q16_t u_und, v_und;      /* same, undistorted pixels (= u, v without a camera) */
-    bc_ellipse ellipse;         /* ellipse fitted to the outline, input pixels */
-    bc_q16_t fit_rms_px;        /* RMS outline residual, Q16 px              */
-    bc_q16_t center_mm[3];      /* camera-frame centre, mm Q16 (has_3d)      */
-    uint16_t edge_points;       /* accepted outline points                   */
-    uint16_t rays;              /* rays cast                                 */
-    uint16_t arc_deg;           /* angular coverage of accepted points, deg  */
-    uint16_t contrast;          /* median edge contrast, DN at 8-bit scale   */
-    uint32_t area_px;           /* blob area estimate, pixels                */
+    bc_q16_t u, v;         /* best estimate of the centre's image, input pixels */
+    bc_q16_t u_und, v_und; /* same, undistorted pixels (= u, v without a camera) */
+    bc_ellipse ellipse;    /* ellipse fitted to the outline, input pixels */
+    bc_q16_t fit_rms_px;   /* RMS outline residual, Q16 px              */
+    bc_q16_t center_mm[3]; /* camera-frame centre, mm Q16 (has_3d)      */
+    uint16_t edge_points;  /* accepted outline points                   */
+    uint16_t rays;         /* rays cast                                 */
+    uint16_t arc_deg;      /* angular coverage of accepted points, deg  */
+    uint16_t contrast;     /* median edge contrast, DN at 8-bit scale   */
+    uint32_t area_px;      /* blob area estimate, pixels                */
     uint8_t has_3d;
-    uint8_t correction;         /* correction actually applied               */
-    uint32_t flags;             /* enum bc_sphere_flag; 0 = trusted          */
+    uint8_t correction; /* correction actually applied               */
+    uint32_t flags;     /* enum bc_sphere_flag; 0 = trusted          */
 } bc_sphere;
 
 typedef struct bc_result {
-    uint32_t count;             /* spheres in s[]                            */
-    uint32_t blobs;             /* blobs seen before filtering               */
-    uint32_t dropped;           /* blobs that passed filters but did not fit in s[] */
-    uint16_t threshold;         /* threshold used, DN at frame bits          */
-    uint8_t polarity;           /* polarity used                             */
-    uint8_t label_overflow;     /* label table filled: frame too busy        */
+    uint32_t count;         /* spheres in s[]                            */
+    uint32_t blobs;         /* blobs seen before filtering               */
+    uint32_t dropped;       /* blobs that passed filters but did not fit in s[] */
+    uint16_t threshold;     /* threshold used, DN at frame bits          */
+    uint8_t polarity;       /* polarity used                             */
+    uint8_t label_overflow; /* label table filled: frame too busy        */
     bc_sphere s[BC_MAX_SPHERES];
 } bc_result;
 
 /* ---- workspace ------------------------------------------------------------ */
-typedef struct bc_run { uint16_t x0, x1; uint32_t label; } bc_run;
+typedef struct bc_run {
+    uint16_t x0, x1;
+    uint32_t label;
+} bc_run;
 
 typedef struct bc_blob {
     int64_t sx, sy, sxx, sxy, syy; /* moment sums of (x - ox), (y - oy), px  */
@@ -157,35 +161,35 @@ typedef struct bc_blob {
 } bc_blob;
 
 typedef struct bc_edge_pt {
-    bc_q16_t x, y;              /* subpixel edge, input pixels Q16           */
-    int32_t grad;               /* peak gradient, DN Q8 per 0.5 px           */
-    int32_t contrast;           /* inner - outer level, DN Q8                */
-    uint16_t ray;               /* ray index                                 */
+    bc_q16_t x, y;    /* subpixel edge, input pixels Q16           */
+    int32_t grad;     /* peak gradient, DN Q8 per 0.5 px           */
+    int32_t contrast; /* inner - outer level, DN Q8                */
+    uint16_t ray;     /* ray index                                 */
     uint8_t inlier;
     uint8_t sat;
 } bc_edge_pt;
 
 typedef struct bc_blob_info {
-    bc_q16_t cx, cy;            /* centroid of the sampled blob, Q16 px      */
-    uint32_t area;              /* pixel area estimate (sampled x BC_ROW_STEP) */
-    uint16_t x0, y0, x1, y1;    /* bounding box, inclusive                   */
-    uint16_t r_eq;              /* sqrt(area / pi), px                       */
-    uint16_t nrays;             /* rays to cast                              */
-    uint32_t flags;             /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
+    bc_q16_t cx, cy;         /* centroid of the sampled blob, Q16 px      */
+    uint32_t area;           /* pixel area estimate (sampled x BC_ROW_STEP) */
+    uint16_t x0, y0, x1, y1; /* bounding box, inclusive                   */
+    uint16_t r_eq;           /* sqrt(area / pi), px                       */
+    uint16_t nrays;          /* rays to cast                              */
+    uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
 } bc_blob_info;
 
 /* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
 typedef struct bc_ray {
-    bc_q16_t ox, oy;            /* first sample, Q16 px                      */
-    bc_q16_t dx, dy;            /* step between samples (0.5 px), Q16 px     */
-    uint16_t n;                 /* samples, <= BC_MAX_PROFILE                */
-    uint16_t index;             /* ray number                                */
+    bc_q16_t ox, oy; /* first sample, Q16 px                      */
+    bc_q16_t dx, dy; /* step between samples (0.5 px), Q16 px     */
+    uint16_t n;      /* samples, <= BC_MAX_PROFILE                */
+    uint16_t index;  /* ray number                                */
 } bc_ray;
 
 typedef struct bc_workspace {
     /* outputs of bc_find_blobs */
     uint32_t nfound, nblobs, ndropped;
-    uint32_t threshold;         /* fg: v > threshold (bright) or v <= threshold (dark) */
+    uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
     bc_blob_info found[BC_MAX_SPHERES];
     /* scratch */
@@ -215,8 +219,7 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws);
 /* Ray k of blob b: coarse search for the outline, then the fine window.
  * BC_ERR_NOT_FOUND when the ray leaves the frame or finds no outline. */
-int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k,
-                 bc_ray *r);
+int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k, bc_ray *r);
 /* Unit directions of the n rays (angle 2 pi k / n), Q30, by a rotation
  * recurrence from one CORDIC step: |error| < n * 2^-29. Writes ws->dir_c/s. */
 void bc_ray_dirs(bc_workspace *ws, uint32_t n);
@@ -224,8 +227,8 @@ void bc_ray_dirs(bc_workspace *ws, uint32_t n);
  * subpixel precision. BC_ERR_NOT_FOUND when there is no edge in the window. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profile, bc_edge_pt *e);
 /* Stages 3-5 for one blob: outline, ellipse fit, correction. */
-int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws,
-                      const bc_blob_info *b, bc_sphere *s);
+int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
+                      bc_sphere *s);
 /* Robust outlier rejection on squared residuals (px^2, Q16): marks
  * pts[i].inlier = 0 for |r| > max(3.5 * 1.4826 * MAD, 0.1 px). Returns the
  * inlier count. */
@@ -247,6 +250,8 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
 /* Pixel (Q16) to normalised undistorted coordinates (Q30), iterative
  * inversion of OpenCV's radial-tangential model (10 iterations). */
 int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *x, bc_q30_t *y);
+/* Non-zero when any distortion coefficient is set. */
+int bc_camera_has_distortion(const bc_camera *c);
 /* Normalised undistorted (Q30) to pixel (Q16), OpenCV's forward model. */
 int bc_distort_q30(const bc_camera *c, bc_q30_t x, bc_q30_t y, bc_q16_t *u, bc_q16_t *v);
 
@@ -259,7 +264,6 @@ int bc_cone_fit(const bc_q30_t *xn, const bc_q30_t *yn, bc_q30_t *nn, size_t n, 
 
 /* Seed eq. 12 with Table 1 signs: corrected centre from an ellipse centre. */
 int bc_poly_correct(const bc_poly *p, bc_q16_t ud, bc_q16_t vd, bc_q16_t *u, bc_q16_t *v);
-
 
 #ifdef __cplusplus
 }

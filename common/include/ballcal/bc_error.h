@@ -33,10 +33,10 @@ typedef enum bc_err {
 #define BC_ERR_MIN (-16)
 
 /* Propagate the first error: `BC_TRY(f(x));` returns from the caller on error. */
-#define BC_TRY(expr)                                                           \
-    do {                                                                       \
-        int bc_try_err_ = (expr);                                              \
-        if (bc_try_err_ < 0) return bc_try_err_;                               \
+#define BC_TRY(expr)                                                                                         \
+    do {                                                                                                     \
+        int bc_try_err_ = (expr);                                                                            \
+        if (bc_try_err_ < 0) return bc_try_err_;                                                             \
     } while (0)
 
 /* Static, human-readable text for a code; never NULL. */

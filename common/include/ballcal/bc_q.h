@@ -25,6 +25,16 @@
 extern "C" {
 #endif
 
+/* memcpy/memset for the core: -ffreestanding turns off GCC's builtins, so
+ * small constant-size copies (pixel and word loads) would become calls. */
+#if defined(__GNUC__)
+#define bc_memcpy(d, s, n) __builtin_memcpy((d), (s), (n))
+#define bc_memset(d, c, n) __builtin_memset((d), (c), (n))
+#else
+#define bc_memcpy(d, s, n) memcpy((d), (s), (n))
+#define bc_memset(d, c, n) memset((d), (c), (n))
+#endif
+
 typedef int32_t bc_q16_t;
 typedef int32_t bc_q28_t;
 typedef int64_t bc_q30_t;

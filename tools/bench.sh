@@ -1,0 +1,36 @@
+#!/bin/sh
+# make bench: figures, not pass/fail. Renders the benchmark frames
+# (1392x1040, 10-14 spheres, 2 DN noise, 0.7 px blur), times the core's
+# whole per-frame job beside the OpenCV pipeline on the same PGM frames,
+# counts the core's instructions per frame with callgrind and estimates a
+# 1.2 GHz Cortex-A53, and prints the sim board's real-time headroom.
+set -e
+B=build/bin
+D=build/bench
+mkdir -p $D
+frames=""; truths=""; cams=""
+i=0
+for spec in "12 1500 0" "14 1500 0" "10 1200 -0.1" "13 1500 0" "11 900 -0.2" "14 1800 0"; do
+    set -- $spec
+    $B/ballcal sphere render --random $1 --fx $2 --k1 $3 --seed $((i + 40)) --radius-mm 15 --z-min 650 --z-max 1100 \
+        -o $D/f$i.pgm --truth $D/f$i.json > /dev/null
+    frames="$frames $D/f$i.pgm"; truths="$truths --truth $D/f$i.json"; cams="$cams --camera $D/f$i.camera.yaml"
+    i=$((i + 1))
+done
+frames="$frames tests/data/povray/spheres_a.png"
+truths="$truths --truth tests/data/povray/spheres_a.truth.json"
+cams="$cams --camera tests/data/povray/spheres_a.camera.yaml"
+echo "== per-frame job, one core: ballcal (find, outline, fit, exact correction) vs OpenCV 4.6"
+echo "   (GaussianBlur 5x5, Canny 50/150, findContours, fitEllipse; cv::setNumThreads(1)); median of 30 runs"
+$B/ballcal sphere bench $frames $truths $cams --reps 30
+if command -v valgrind >/dev/null 2>&1; then
+    echo
+    echo "== instructions per frame (callgrind, inside bc_detect_spheres), frame f0"
+    valgrind --tool=callgrind --callgrind-out-file=$D/cg.out --toggle-collect=bc_detect_spheres \
+        $B/ballcal sphere bench $D/f0.pgm --camera $D/f0.camera.yaml --reps 1 > /dev/null 2>&1
+    ir=$(sed -n 's/^summary: \([0-9]*\).*/\1/p' $D/cg.out)
+    echo "$ir" | awk '{ per = $1 / 2; printf "core: %.2f M instructions per frame; on a 1.2 GHz Cortex-A53 at an assumed IPC of 0.8: %.2f ms per frame (%.0f%% of one core at 15 fps)\n", per / 1e6, per / 0.8 / 1.2e6, per / 0.8 / 1.2e9 * 15 * 100 }'
+fi
+echo
+echo "== sim board real-time headroom (15 fps = 66.7 ms period)"
+$B/ballcal-fw --frames 30 | sed 's/^/   /'
