@@ -21,7 +21,7 @@
 
 #include "ballcal/bc_core.h"
 
-#define RAY_HALF_Q16 (3 * BC_Q16_ONE) /* fine window half width: 3 px */
+#define RAY_HALF_Q16 (3 * BC_Q16_ONE) /* coarse window half width: 3 px */
 #define RAY_SAMPLES 13u               /* 6 px at 0.5 px              */
 
 static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
@@ -106,10 +106,11 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
     y_e = b->cy + bc_rshr((tc + RAY_HALF_Q16) * s, 30);
     /* Bilinear needs x in [0, width - 1), y in [0, height - 1). */
     {
-        int64_t wmax = ((int64_t)f->width - 1) * BC_Q16_ONE, hmax = ((int64_t)f->height - 1) * BC_Q16_ONE;
-        if (x_s < 0 || x_e < 0 || y_s < 0 || y_e < 0 || x_s >= wmax || x_e >= wmax || y_s >= hmax ||
-            y_e >= hmax)
-            return BC_ERR_BOUNDS;
+        /* the edge window (bc_ray_edge) needs 7 px on either side */
+        int64_t m = 7 * (int64_t)BC_Q16_ONE, xm = (int64_t)f->width * BC_Q16_ONE - m - BC_Q16_ONE;
+        int64_t ym = (int64_t)f->height * BC_Q16_ONE - m - BC_Q16_ONE;
+        int64_t xcn = (x_s + x_e) / 2, ycn = (y_s + y_e) / 2;
+        if (xcn < m || ycn < m || xcn > xm || ycn > ym) return BC_ERR_BOUNDS;
     }
     r->ox = (bc_q16_t)x_s;
     r->oy = (bc_q16_t)y_s;
@@ -120,93 +121,104 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
     return BC_OK;
 }
 
+/* Gaussian (sigma 0.8 px) 7-tap smoothing weights, Q12, summing to 4096. */
+static const int32_t kSmooth[4] = {2044, 935, 90, 2};
+
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof, bc_edge_pt *e)
 {
-    uint32_t j, jb = 0, n = r->n;
-    int32_t gb = 0, gm, gp, g0;
-    int64_t den, delta, pos;
-    int sign = polarity == BC_POL_DARK ? -1 : 1;
+    /* The edge is measured on the pixel row (or column) through the coarse
+     * crossing, along the axis closer to the ray: pixel values there are
+     * exact samples, so no 2D interpolation biases the result. The 15
+     * pixels from -7 to +7 px around the crossing are smoothed by a
+     * Gaussian of sigma 0.8 px (which leaves a symmetric edge where it is
+     * and makes it well sampled), and the 50% crossing between the local
+     * plateaus (pixels 4-6 px in and out) is found on the cubic through
+     * the four samples around it. Scaling: pixels are DN (< 2^16), the
+     * smoothed profile is DN Q8 (< 2^24, weights Q12 summing to 2^12), the
+     * cubic's values are DN Q8 and its Q16 basis keeps products < 2^42. */
+    int32_t *v = prof, sm[BC_EDGE_WIN];
+    int64_t xc = (int64_t)r->ox + (int64_t)(r->n / 2) * r->dx,
+            yc = (int64_t)r->oy + (int64_t)(r->n / 2) * r->dy;
+    int horiz = (r->dx < 0 ? -r->dx : r->dx) >= (r->dy < 0 ? -r->dy : r->dy);
+    int step = horiz ? (r->dx >= 0 ? 1 : -1) : (r->dy >= 0 ? 1 : -1);
+    int sign = polarity == BC_POL_DARK ? -1 : 1, pass;
+    int32_t ic = (int32_t)(((horiz ? xc : yc) + BC_Q16_ONE / 2) >> 16);
+    int32_t line = (int32_t)(((horiz ? yc : xc) + BC_Q16_ONE / 2) >> 16);
+    int32_t len = (int32_t)(horiz ? f->width : f->height), other = (int32_t)(horiz ? f->height : f->width);
+    int32_t jb = 0, gb = 0, j, kb = -1, H = BC_EDGE_WIN / 2;
+    int64_t lin, lout, mid, t;
     uint32_t full = f->bits == 8 ? 255u : 65535u;
-    if (n < 7 || n > BC_MAX_PROFILE) return BC_ERR_ARG;
-    if (f->bits == 8) {
-        /* 8-bit: weights Q10, 255 * 2^20 < 2^28 fits int32 arithmetic. */
-        const uint8_t *base = (const uint8_t *)f->data;
-        int32_t x = r->ox, y = r->oy;
-        for (j = 0; j < n; j++, x += r->dx, y += r->dy) {
-            const uint8_t *p0 = base + (size_t)(y >> 16) * f->stride + (size_t)(x >> 16);
-            const uint8_t *p1 = p0 + f->stride;
-            int32_t fx = (x >> 6) & 1023, fy = (y >> 6) & 1023;
-            int32_t top = p0[0] * (1024 - fx) + p0[1] * fx, bot = p1[0] * (1024 - fx) + p1[1] * fx;
-            /* top, bot < 2^18; the weighted sum < 2^28 */
-            prof[j] = (top * (1024 - fy) + bot * fy + 2048) >> 12;
+    if (line < 0 || line >= other) return BC_ERR_BOUNDS;
+    for (pass = 0; pass < 2; pass++) {
+        int32_t lo_i = ic - H, hi_i = ic + H;
+        if (lo_i < 0 || hi_i >= len) return BC_ERR_BOUNDS;
+        for (j = 0; j < BC_EDGE_WIN; j++) {
+            int32_t q = ic + step * (j - H);
+            v[j] = (int32_t)(horiz ? pix(f, q, line) : pix(f, line, q));
         }
-    } else {
-        for (j = 0; j < n; j++) {
-            int64_t x = (int64_t)r->ox + (int64_t)j * r->dx, y = (int64_t)r->oy + (int64_t)j * r->dy;
-            int32_t ix = (int32_t)(x >> 16), iy = (int32_t)(y >> 16);
-            int64_t fx = (x >> 6) & 1023, fy = (y >> 6) & 1023;
-            int64_t v00 = pix(f, ix, iy), v10 = pix(f, ix + 1, iy);
-            int64_t v01 = pix(f, ix, iy + 1), v11 = pix(f, ix + 1, iy + 1);
-            int64_t top = v00 * (1024 - fx) + v10 * fx, bot = v01 * (1024 - fx) + v11 * fx;
-            prof[j] = (int32_t)((top * (1024 - fy) + bot * fy + 2048) >> 12); /* Q20 -> DN Q8 */
-        }
-    }
-    for (j = 1; j + 1 < n; j++) {
-        int32_t g = sign * (prof[j - 1] - prof[j + 1]);
-        if (g > gb) {
-            gb = g;
-            jb = j;
-        }
-    }
-    if (jb < 2 || jb + 2 >= n || gb <= 0) return BC_ERR_NOT_FOUND;
-#if BC_EDGE_PARABOLA
-    gm = sign * (prof[jb - 2] - prof[jb]);
-    g0 = gb;
-    gp = sign * (prof[jb] - prof[jb + 2]);
-    den = (int64_t)gm - 2 * (int64_t)g0 + gp;
-    if (den >= 0) return BC_ERR_NOT_FOUND;
-    BC_TRY(bc_div_shift((int64_t)gm - gp, 2 * den, 16, &delta)); /* Q16 samples */
-    if (delta > BC_Q16_ONE / 2 || delta < -BC_Q16_ONE / 2) return BC_ERR_NOT_FOUND;
-    pos = ((int64_t)jb << 16) + delta; /* parabola vertex, Q16 samples */
-#else
-    /* Subpixel: the crossing of the mid level between the local plateaus
-     * (a 1D fit of a symmetric blurred step), searched next to the
-     * gradient peak. At the inflection point the profile is locally linear,
-     * so linear interpolation between samples is unbiased there. */
-    {
-        int64_t lin = (int64_t)prof[0] + prof[1] + prof[2],
-                lout = (int64_t)prof[n - 1] + prof[n - 2] + prof[n - 3];
-        int64_t mid2 = lin + lout; /* 6 x mid level */
-        uint32_t kk, kb = 0;
-        int found = 0;
-        (void)gm;
-        (void)gp;
-        (void)g0;
-        for (kk = jb - 1; kk <= jb; kk++) {
-            int64_t a6 = 6 * (int64_t)prof[kk] - mid2, b6 = 6 * (int64_t)prof[kk + 1] - mid2;
-            if ((sign > 0 && a6 >= 0 && b6 < 0) || (sign < 0 && a6 <= 0 && b6 > 0)) {
-                kb = kk;
-                found = 1;
-                break;
+        for (j = 3; j < BC_EDGE_WIN - 3; j++)
+            sm[j] = (int32_t)bc_rshr(
+                (int64_t)kSmooth[0] * v[j] + (int64_t)kSmooth[1] * (v[j - 1] + v[j + 1]) +
+                    (int64_t)kSmooth[2] * (v[j - 2] + v[j + 2]) + (int64_t)kSmooth[3] * (v[j - 3] + v[j + 3]),
+                4); /* Q12 -> Q8 */
+        jb = 0;
+        gb = 0;
+        for (j = 4; j < BC_EDGE_WIN - 4; j++) {
+            int32_t g = sign * (sm[j - 1] - sm[j + 1]);
+            if (g > gb) {
+                gb = g;
+                jb = j;
             }
         }
-        if (!found) return BC_ERR_NOT_FOUND;
-        den = 6 * ((int64_t)prof[kb] - prof[kb + 1]);
-        /* 0 <= num/den < 1 and |den| < 2^28: plain division in Q16 */
-        delta = ((6 * (int64_t)prof[kb] - mid2) * BC_Q16_ONE) / den;
-        pos = ((int64_t)kb << 16) + delta;
+        if (gb <= 0) return BC_ERR_NOT_FOUND;
+        /* re-centre once on the gradient peak */
+        if (pass == 0 && (jb - H > 1 || jb - H < -1)) {
+            ic += step * (jb - H);
+            continue;
+        }
+        break;
     }
-#endif
-    e->x = (bc_q16_t)(r->ox + bc_rshr(pos * r->dx, 16));
-    e->y = (bc_q16_t)(r->oy + bc_rshr(pos * r->dy, 16));
+    if (jb < 5 || jb > BC_EDGE_WIN - 6) return BC_ERR_NOT_FOUND;
+    lin = ((int64_t)v[1] + v[2] + v[3]) * 256 / 3;
+    lout = ((int64_t)v[BC_EDGE_WIN - 2] + v[BC_EDGE_WIN - 3] + v[BC_EDGE_WIN - 4]) * 256 / 3;
+    mid = (lin + lout) / 2;
+    for (j = jb - 1; j <= jb; j++) {
+        int64_t a = sm[j] - mid, b = sm[j + 1] - mid;
+        if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) {
+            kb = j;
+            break;
+        }
+    }
+    if (kb < 0) return BC_ERR_NOT_FOUND;
+    {
+        int64_t w0 = sm[kb - 1] - mid, w1 = sm[kb] - mid, w2 = sm[kb + 1] - mid, w3 = sm[kb + 2] - mid;
+        int it;
+        t = (w1 * BC_Q16_ONE) / (w1 - w2); /* linear start, [0, 1] in Q16 */
+        for (it = 0; it < 2; it++) {
+            int64_t t2 = (t * t) >> 16, t3 = (t2 * t) >> 16, P, D;
+            int64_t L0 = -(t3 - 3 * t2 + 2 * t) / 6, L1 = (t3 - 2 * t2 - t + 2 * BC_Q16_ONE) / 2;
+            int64_t L2 = -(t3 - t2 - 2 * t) / 2, L3 = (t3 - t) / 6;
+            int64_t D0 = -(3 * t2 - 6 * t + 2 * BC_Q16_ONE) / 6, D1 = (3 * t2 - 4 * t - BC_Q16_ONE) / 2;
+            int64_t D2 = -(3 * t2 - 2 * t - 2 * BC_Q16_ONE) / 2, D3 = (3 * t2 - BC_Q16_ONE) / 6;
+            P = w0 * L0 + w1 * L1 + w2 * L2 + w3 * L3;
+            D = w0 * D0 + w1 * D1 + w2 * D2 + w3 * D3;
+            if (D == 0) break;
+            t -= (P * BC_Q16_ONE) / D;
+            if (t < 0) t = 0;
+            if (t > BC_Q16_ONE) t = BC_Q16_ONE;
+        }
+    }
+    {
+        /* position along the line, Q16: ic + step * (kb - H + t) */
+        int64_t along = (int64_t)ic * BC_Q16_ONE + step * (((int64_t)(kb - H) * BC_Q16_ONE) + t);
+        e->x = (bc_q16_t)(horiz ? along : (int64_t)line * BC_Q16_ONE);
+        e->y = (bc_q16_t)(horiz ? (int64_t)line * BC_Q16_ONE : along);
+    }
     e->grad = gb;
-    e->contrast = sign * ((prof[0] + prof[1] + prof[2]) - (prof[n - 1] + prof[n - 2] + prof[n - 3])) / 3;
+    e->contrast = (int32_t)(sign * (lin - lout));
     e->ray = r->index;
     e->inlier = 1;
-    {
-        uint32_t inner = (uint32_t)prof[0];
-        e->sat = (uint8_t)(polarity == BC_POL_DARK ? inner <= 256u : inner >= (full - 1u) * 256u);
-    }
+    e->sat = (uint8_t)(polarity == BC_POL_DARK ? (uint32_t)v[1] == 0u : (uint32_t)v[1] >= full);
     return BC_OK;
 }
 

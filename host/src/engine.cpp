@@ -206,57 +206,91 @@ double pix(const Image &img, int x, int y)
     return double(img.at(uint32_t(x), uint32_t(y)));
 }
 
-double bilinear(const Image &img, double x, double y)
-{
-    const int ix = int(std::floor(x)), iy = int(std::floor(y));
-    const double fx = x - ix, fy = y - iy;
-    return (pix(img, ix, iy) * (1 - fx) + pix(img, ix + 1, iy) * fx) * (1 - fy) +
-           (pix(img, ix, iy + 1) * (1 - fx) + pix(img, ix + 1, iy + 1) * fx) * fy;
-}
-
 struct EdgeD {
     double x, y, grad, contrast;
     int ray;
     bool sat;
 };
 
-// Same algorithm as bc_ray_edge, in double.
+// Same algorithm as bc_ray_edge, in double: the pixel row or column
+// through the coarse crossing, Gaussian smoothing (sigma 0.8 px, the same
+// 7 taps), the 50% crossing between local plateaus on the cubic through
+// four samples (two Newton steps from the linear estimate).
 bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
 {
-    const double ox = q16(r.ox), oy = q16(r.oy), dx = q16(r.dx), dy = q16(r.dy);
-    const int n = r.n, sign = pol == BC_POL_DARK ? -1 : 1;
-    std::vector<double> prof(static_cast<size_t>(n));
-    for (int j = 0; j < n; j++) { prof[size_t(j)] = bilinear(img, ox + j * dx, oy + j * dy); }
+    static const double ks[4] = {2044 / 4096.0, 935 / 4096.0, 90 / 4096.0, 2 / 4096.0};
+    const int W = BC_EDGE_WIN, H = W / 2, sign = pol == BC_POL_DARK ? -1 : 1;
+    const int64_t xcq = int64_t(r.ox) + int64_t(r.n / 2) * r.dx,
+                  ycq = int64_t(r.oy) + int64_t(r.n / 2) * r.dy;
+    const bool horiz = std::abs(r.dx) >= std::abs(r.dy);
+    const int step = horiz ? (r.dx >= 0 ? 1 : -1) : (r.dy >= 0 ? 1 : -1);
+    int ic = int(((horiz ? xcq : ycq) + 32768) >> 16);
+    const int line = int(((horiz ? ycq : xcq) + 32768) >> 16);
+    const int len = int(horiz ? img.width : img.height), other = int(horiz ? img.height : img.width);
+    if (line < 0 || line >= other) return false;
+    std::vector<double> v(static_cast<size_t>(W)), sm(static_cast<size_t>(W));
     int jb = 0;
     double gb = 0;
-    for (int j = 1; j + 1 < n; j++) {
-        const double g = sign * (prof[size_t(j - 1)] - prof[size_t(j + 1)]);
-        if (g > gb) {
-            gb = g;
-            jb = j;
+    for (int pass = 0; pass < 2; pass++) {
+        if (ic - H < 0 || ic + H >= len) return false;
+        for (int j = 0; j < W; j++) {
+            const int q = ic + step * (j - H);
+            v[size_t(j)] = horiz ? pix(img, q, line) : pix(img, line, q);
         }
+        for (int j = 3; j < W - 3; j++) {
+            double acc = ks[0] * v[size_t(j)];
+            for (int k = 1; k <= 3; k++) acc += ks[k] * (v[size_t(j - k)] + v[size_t(j + k)]);
+            sm[size_t(j)] = acc;
+        }
+        jb = 0;
+        gb = 0;
+        for (int j = 4; j < W - 4; j++) {
+            const double g = sign * (sm[size_t(j - 1)] - sm[size_t(j + 1)]);
+            if (g > gb) {
+                gb = g;
+                jb = j;
+            }
+        }
+        if (gb <= 0) return false;
+        if (pass == 0 && (jb - H > 1 || jb - H < -1)) {
+            ic += step * (jb - H);
+            continue;
+        }
+        break;
     }
-    if (jb < 2 || jb + 2 >= n || gb <= 0) return false;
-    const double lin = prof[0] + prof[1] + prof[2],
-                 lout = prof[size_t(n - 1)] + prof[size_t(n - 2)] + prof[size_t(n - 3)];
-    const double mid = (lin + lout) / 6;
+    if (jb < 5 || jb > W - 6) return false;
+    const double lin = (v[1] + v[2] + v[3]) / 3,
+                 lout = (v[size_t(W - 2)] + v[size_t(W - 3)] + v[size_t(W - 4)]) / 3;
+    const double mid = (lin + lout) / 2;
     int kb = -1;
-    for (int k = jb - 1; k <= jb; k++) {
-        const double a = prof[size_t(k)] - mid, b = prof[size_t(k + 1)] - mid;
+    for (int j = jb - 1; j <= jb; j++) {
+        const double a = sm[size_t(j)] - mid, b = sm[size_t(j + 1)] - mid;
         if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) {
-            kb = k;
+            kb = j;
             break;
         }
     }
     if (kb < 0) return false;
-    const double pos = kb + (prof[size_t(kb)] - mid) / (prof[size_t(kb)] - prof[size_t(kb + 1)]);
-    e.x = ox + pos * dx;
-    e.y = oy + pos * dy;
+    const double w0 = sm[size_t(kb - 1)] - mid, w1 = sm[size_t(kb)] - mid, w2 = sm[size_t(kb + 1)] - mid,
+                 w3 = sm[size_t(kb + 2)] - mid;
+    double t = w1 / (w1 - w2);
+    for (int it = 0; it < 2; it++) {
+        const double t2 = t * t, t3 = t2 * t;
+        const double P = w0 * (-(t3 - 3 * t2 + 2 * t) / 6) + w1 * ((t3 - 2 * t2 - t + 2) / 2) +
+                         w2 * (-(t3 - t2 - 2 * t) / 2) + w3 * ((t3 - t) / 6);
+        const double D = w0 * (-(3 * t2 - 6 * t + 2) / 6) + w1 * ((3 * t2 - 4 * t - 1) / 2) +
+                         w2 * (-(3 * t2 - 2 * t - 2) / 2) + w3 * ((3 * t2 - 1) / 6);
+        if (D == 0) break;
+        t = std::clamp(t - P / D, 0.0, 1.0);
+    }
+    const double along = ic + step * (kb - H + t);
+    e.x = horiz ? along : line;
+    e.y = horiz ? line : along;
     e.grad = gb;
-    e.contrast = sign * (lin - lout) / 3;
+    e.contrast = sign * (lin - lout);
     e.ray = r.index;
     const double full = img.bits == 8 ? 255 : 65535;
-    e.sat = pol == BC_POL_DARK ? prof[0] <= 1.0 : prof[0] >= full - 1;
+    e.sat = pol == BC_POL_DARK ? v[1] <= 0 : v[1] >= full;
     return true;
 }
 

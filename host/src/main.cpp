@@ -1,5 +1,6 @@
 // ballcal: host tool. `ballcal --help` lists the commands.
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -9,6 +10,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "accuracy.h"
 #include "bench.h"
 #include "camera.h"
 #include "engine.h"
@@ -296,7 +298,7 @@ int main(int argc, char **argv)
     app.require_subcommand(1);
     app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
 
-    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score, bench");
+    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score, bench, accuracy");
     sphere->require_subcommand(1);
 
     DetectOpts d;
@@ -361,6 +363,14 @@ int main(int argc, char **argv)
         ->check(CLI::PositiveNumber);
     ben->add_flag("--json", bo.json_out, "JSON summary line");
 
+    AccuracyOpts ao;
+    auto *acc =
+        sphere->add_subcommand("accuracy", "accuracy report on rendered frames: error against radius, noise, "
+                                           "distortion and arc coverage (CSV + PNG)");
+    acc->add_option("--out", ao.out, "output folder (created)");
+    acc->add_option("--frames", ao.frames, "frames per sweep point")->check(CLI::PositiveNumber);
+    acc->add_flag("--json", ao.json_out, "print the report as JSON");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError &e) {
@@ -371,6 +381,10 @@ int main(int argc, char **argv)
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);
         if (ben->parsed()) return cmd_bench(bo);
+        if (acc->parsed()) {
+            std::filesystem::create_directories(ao.out);
+            return cmd_accuracy(ao);
+        }
     } catch (const std::exception &e) {
         std::cerr << "ballcal: " << e.what() << "\n";
         return EXIT_INPUT;

@@ -44,6 +44,7 @@ extern "C" {
 #define BC_MAX_RADIUS_PX 1000u /* largest sphere image radius          */
 #define BC_MIN_RADIUS_PX 4u    /* smallest sphere image radius         */
 #define BC_MAX_PROFILE 512u    /* samples along one ray                */
+#define BC_EDGE_WIN 15         /* pixels of the 1D edge window (+-7 px) */
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
