@@ -189,7 +189,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
             break;
         }
     }
-    if (kb < 0) return BC_ERR_NOT_FOUND;
+    if (kb < 4 || kb > BC_EDGE_WIN - 6) return BC_ERR_NOT_FOUND; /* sm[kb - 1 .. kb + 2] exist */
     {
         int64_t w0 = sm[kb - 1] - mid, w1 = sm[kb] - mid, w2 = sm[kb + 1] - mid, w3 = sm[kb + 2] - mid;
         int it;
