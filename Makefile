@@ -108,7 +108,21 @@ $(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) $(SAN) -o $@ $^ -lcmocka $(HOST_LIBS)
 
-TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS))
+# Fuzz corpora and saved crash inputs, replayed under ASan/UBSan (make fuzz adds to them).
+$(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 -g $(SAN) -D_DEFAULT_SOURCE \
+	    '-DREPLAY_DIRS="tests/fuzz/corpus/$*","tests/fuzz/regress/$*"' -c $< -o $@
+$(TBUILD)/t/fuzz_core.o: tests/fuzz/fuzz_core.c | $(TBUILD)/t
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) $(INC) -c $< -o $@
+$(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
+	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) $(INC) $(HOST_CFLAGS) -c $< -o $@
+$(TBUILD)/replay_core: $(TBUILD)/t/replay_core.o $(TBUILD)/t/fuzz_core.o $(TCORE_OBJ)
+	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lm
+$(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
+	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
+
+TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
+             $(TBUILD)/replay_core $(TBUILD)/replay_pgm $(TBUILD)/replay_params
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal
@@ -124,7 +138,8 @@ bench: all
 
 ## lint: cppcheck (warning, performance, portability) and clang-format check, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
-              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp)
+              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp \
+              tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/sim \

@@ -1,0 +1,60 @@
+/* libFuzzer harness: the whole per-frame job on arbitrary frames. The first
+ * 12 bytes choose width, height, bit depth, polarity, ROI and correction;
+ * the rest is pixel data, repeated to fill the frame. */
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ballcal/bc_core.h"
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    static bc_workspace ws; /* harness-only state; the core itself has none */
+    static bc_result res;
+    bc_frame f;
+    bc_params p;
+    uint32_t w, h, bpp, i;
+    size_t n, k;
+    uint8_t *img;
+    if (size < 13) return 0;
+    w = 8u + ((uint32_t)data[0] | (uint32_t)data[1] << 8) % 1017u;
+    h = 8u + ((uint32_t)data[2] | (uint32_t)data[3] << 8) % 769u;
+    f.bits = (uint8_t)(data[4] & 1 ? 8 : 9 + data[4] % 8);
+    bpp = f.bits > 8 ? 2u : 1u;
+    n = (size_t)w * h * bpp;
+    img = malloc(n);
+    if (!img) return 0;
+    for (k = 0; k < n; k++) img[k] = data[12 + k % (size - 12)];
+    if (bpp == 2)
+        for (k = 1; k < n; k += 2) img[k] &= (uint8_t)((1u << (f.bits - 8)) - 1u);
+    f.data = img;
+    f.width = w;
+    f.height = h;
+    f.stride = w * bpp;
+    bc_params_default(&p);
+    p.det.polarity = (uint8_t)(data[5] % 3);
+    if (data[6] & 1) {
+        p.det.roi[0] = (uint16_t)(data[7] % w);
+        p.det.roi[1] = (uint16_t)(data[8] % h);
+        p.det.roi[2] = (uint16_t)(p.det.roi[0] + 1 + data[9] % w);
+        p.det.roi[3] = (uint16_t)(p.det.roi[1] + 1 + data[10] % h);
+    }
+    if (data[11] & 1) {
+        p.has_camera = 1;
+        p.correction = BC_CORR_EXACT;
+        p.cam.fx = p.cam.fy = (bc_q16_t)((16 + data[11]) * 65536);
+        p.cam.cx = (bc_q16_t)(w * 32768u);
+        p.cam.cy = (bc_q16_t)(h * 32768u);
+        p.cam.dist[0] = (bc_q28_t)(((int32_t)data[6] - 128) * (1 << 20));
+        p.radius_mm = 10 * 65536;
+    }
+    if (bc_detect_spheres(&f, &p, &ws, &res) == BC_OK) {
+        if (res.count > BC_MAX_SPHERES) abort();
+        for (i = 0; i < res.count; i++)
+            if (res.s[i].edge_points > res.s[i].rays || res.s[i].rays > BC_MAX_EDGE_POINTS) abort();
+    }
+    free(img);
+    return 0;
+}

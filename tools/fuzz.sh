@@ -1,0 +1,35 @@
+#!/bin/sh
+# make fuzz [FUZZ_SECONDS=N]: builds the libFuzzer harnesses (clang,
+# -fsanitize=fuzzer,address,undefined), runs each for N seconds on a copy
+# of its seed corpus, prints executions and coverage, and fails on any
+# crash, leak or UB. Crash inputs land in tests/fuzz/regress/<harness>/,
+# which `make test` replays.
+set -e
+secs=${1:-60}
+B=build/fuzz
+mkdir -p $B
+SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1"
+CV="$(pkg-config --cflags --libs opencv4)"
+INC="-Icommon/include -Ihost/src -Iboards/sim"
+echo "fuzz: building harnesses"
+for c in common/src/*.c; do
+    clang $SAN -std=c99 $INC -c "$c" -o $B/$(basename "$c" .c).o
+done
+clang $SAN -std=c99 $INC tests/fuzz/fuzz_core.c $B/bc_*.o -o $B/fuzz_core
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
+fail=0
+for h in core pgm params; do
+    rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
+    log=$B/$h.log
+    if ! $B/fuzz_$h -max_total_time="$secs" -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \
+        -rss_limit_mb=4096 $B/corpus_$h tests/fuzz/corpus/$h > "$log" 2>&1; then
+        fail=1
+        echo "fuzz: $h: FAILED, input saved in tests/fuzz/regress/$h/ (see $log)"
+        grep -E "ERROR|SUMMARY" "$log" | head -5
+    fi
+    execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log")
+    cov=$(grep -oE 'cov: [0-9]+' "$log" | tail -1)
+    echo "fuzz: $h: ${execs:-0} executions in ${secs}s, ${cov:-cov: ?} edges"
+done
+exit $fail
