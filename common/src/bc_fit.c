@@ -231,8 +231,8 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
 }
 
 /* ---- lens model ------------------------------------------------------------
- * Normalised coordinates are Q30 with |x|, |y| <= 1.4 (|field| < 54 deg).
- * r^2 < 4, so r^2 r^4 terms stay below 2^36 in Q30. Coefficients are Q28,
+ * Normalised coordinates are Q30 with |x|, |y| <= 1.5 (field angle < 56 deg per axis).
+ * r^2 < 4.5, so r^2 r^4 terms stay below 2^37 in Q30. Coefficients are Q28,
  * promoted to Q30 by << 2 before use. */
 static int distort_norm(const bc_camera *c, int64_t x, int64_t y, int64_t *xd, int64_t *yd)
 {

@@ -375,15 +375,25 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
                 }
             if (!changed) break;
         }
+        // Arc coverage as the core measures it: 360 degrees minus the largest
+        // empty gap of 5-degree bins around the fitted centre.
         int kept = 0;
         bool bins[72] = {};
+        const double acx = ok ? el.cx : q16(b.cx), acy = ok ? el.cy : q16(b.cy);
         for (size_t i = 0; i < n; i++)
             if (use[i]) {
                 kept++;
-                bins[size_t(pts[i].ray) * 72 / b.nrays] = true;
+                double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
+                if (ang < 0) ang += 360;
+                bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
             }
+        int run = 0, best = 0;
+        for (int k = 0; k < 144; k++) {
+            if (bins[k % 72]) run = 0;
+            else best = std::max(best, ++run);
+        }
         s.edge_points = kept;
-        s.arc_deg = 5 * int(std::count(std::begin(bins), std::end(bins), true));
+        s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
         if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
         if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
         if (!ok) {

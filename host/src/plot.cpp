@@ -78,7 +78,7 @@ void plot_png(const std::string &path, const PlotSpec &sp, const std::vector<Ser
                     0.45, axis, 1, cv::LINE_AA);
     }
     cv::rectangle(img, {L, T}, {sp.width - R, sp.height - B}, axis, 1);
-    cv::putText(img, sp.title, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, axis, 1, cv::LINE_AA);
+    cv::putText(img, sp.title, {L + 130, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, axis, 1, cv::LINE_AA);
     cv::putText(img, sp.xlabel, {sp.width / 2 - 60, sp.height - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.5, axis, 1,
                 cv::LINE_AA);
     cv::putText(img, sp.ylabel, {8, T - 8 + 0}, cv::FONT_HERSHEY_SIMPLEX, 0.45, axis, 1, cv::LINE_AA);

@@ -85,6 +85,7 @@ void test_differential_8bit(void **)
 {
     bcr_camera cam{1392, 1040, 1500, 1500, 695.5, 519.5, {0, 0, 0, 0, 0}};
     differential(random_scene(cam, 12, 15, 700, 1000, 11), "8-bit f=1500");
+    differential(random_scene(cam, 14, 4, 700, 1000, 14), "8-bit f=1500 r 6-9 px");
     cam.fx = cam.fy = 900;
     cam.dist[0] = -0.2;
     cam.dist[1] = 0.05;
