@@ -16,4 +16,6 @@ SUDO=""
 if [ -z "$(find /var/lib/apt/lists -maxdepth 1 -name '*Packages*' -mtime -1 2>/dev/null | head -1)" ]; then
     $SUDO apt-get update -qq
 fi
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $missing >/dev/null
+install() { DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $missing >/dev/null; }
+# A stale package list can miss a package: refresh once and retry.
+install || { $SUDO apt-get update -qq && install; }

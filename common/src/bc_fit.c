@@ -400,27 +400,29 @@ int bc_cone_fit(const bc_q30_t *xs, const bc_q30_t *ys, bc_q30_t *nn, size_t n, 
 }
 
 /* ---- seed polynomial --------------------------------------------------------
- * du = |u_d - u0| / 1024 px as Q16 (< 2^19 for frames <= 8192 px); du^2 and
- * |du dv| are taken back to Q16 (< 2^22); each term coefficient * monomial
- * is Q32 (< 2^31 * 2^22 = 2^53) and the six-term sum is < 2^56. */
+ * du = |u_d - u0| / 1024 px as Q20 (< 2^23 for frames <= 8192 px, 0.001 px
+ * resolution); du^2 and |du dv| are taken back to Q20 (< 2^26); each term
+ * coefficient (Q16, < 2^31) * monomial is Q36 (< 2^57) and the six-term
+ * sum is < 2^60. */
 int bc_poly_correct(const bc_poly *p, bc_q16_t ud, bc_q16_t vd, bc_q16_t *u, bc_q16_t *v)
 {
     int64_t du = (int64_t)ud - p->u0, dv = (int64_t)vd - p->v0;
-    int64_t au = (int64_t)bc_abs64(du) >> 10, av = (int64_t)bc_abs64(dv) >> 10; /* Q16 of px/1024 */
+    int64_t au = (int64_t)((bc_abs64(du) + 32) >> 6),
+            av = (int64_t)((bc_abs64(dv) + 32) >> 6); /* Q20 of 1024 px */
     int64_t mo[6], su = 0, sv = 0;
     int i;
-    mo[0] = (au * au) >> 16;
-    mo[1] = (au * av) >> 16;
-    mo[2] = (av * av) >> 16;
+    mo[0] = bc_rshr(au * au, 20);
+    mo[1] = bc_rshr(au * av, 20);
+    mo[2] = bc_rshr(av * av, 20);
     mo[3] = au;
     mo[4] = av;
-    mo[5] = BC_Q16_ONE;
+    mo[5] = (int64_t)1 << 20;
     for (i = 0; i < 6; i++) {
         su += (int64_t)p->a[i] * mo[i];
         sv += (int64_t)p->b[i] * mo[i];
     }
-    su = bc_rshr(su, 16);
-    sv = bc_rshr(sv, 16);
+    su = bc_rshr(su, 20);
+    sv = bc_rshr(sv, 20);
     /* Table 1: the correction points away from u0 where du > 0 ... */
     *u = (bc_q16_t)(ud + (du >= 0 ? su : -su));
     *v = (bc_q16_t)(vd + (dv >= 0 ? sv : -sv));

@@ -389,8 +389,10 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             }
         int run = 0, best = 0;
         for (int k = 0; k < 144; k++) {
-            if (bins[k % 72]) run = 0;
-            else best = std::max(best, ++run);
+            if (bins[k % 72])
+                run = 0;
+            else
+                best = std::max(best, ++run);
         }
         s.edge_points = kept;
         s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);

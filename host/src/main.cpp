@@ -61,13 +61,16 @@ int cmd_detect(const DetectOpts &o)
     if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
     if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
     if (o.polarity != "auto") dp.polarity = o.polarity;
+    // Default correction: exact with --camera, poly with --params alone (the
+    // file's own setting when it has no poly block), else none.
     if (!o.correction.empty())
         dp.correction = o.correction;
     else if (!o.camera.empty())
         dp.correction = "exact";
-    else if (!o.params.empty() && dp.poly)
-        dp.correction = dp.camera ? dp.correction : "poly";
-    if (o.params.empty() && o.camera.empty() && o.correction.empty()) dp.correction = "none";
+    else if (!o.params.empty())
+        dp.correction = dp.poly ? "poly" : dp.correction;
+    else
+        dp.correction = "none";
     if (dp.correction == "exact" && !dp.camera) {
         std::cerr
             << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";

@@ -74,6 +74,53 @@ static void test_exact_distortion_and_small(void **st)
     assert_true(t.rms <= 0.020);
 }
 
+static void test_center_3d_from_radius(void **st)
+{
+    /* With the sphere radius known, the distance follows from the cone's
+     * half-angle: the 3D centre against truth, within 0.2% of the range. */
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    uint32_t k;
+    double worst = 0;
+    (void)st;
+    grid_scene(&s, 1500, -0.05, 15, 35, 12, 6);
+    for (k = 0; k < (uint32_t)s.nspheres; k++) {
+        /* one radius (15 mm), depths 600..1100 mm */
+        double z = 600 + 45.0 * k, sc = z / s.s[k].c[2];
+        s.s[k].c[0] *= sc;
+        s.s[k].c[1] *= sc;
+        s.s[k].c[2] = z;
+        s.s[k].r = 15;
+    }
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    p.radius_mm = (bc_q16_t)llround(s.s[0].r * 65536);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 12);
+    for (k = 0; k < res.count; k++) {
+        int i, bi = 0;
+        double best = 1e30, d;
+        assert_true(res.s[k].has_3d);
+        for (i = 0; i < s.nspheres; i++) {
+            double dx = res.s[k].center_mm[0] / 65536.0 - s.s[i].c[0],
+                   dy = res.s[k].center_mm[1] / 65536.0 - s.s[i].c[1];
+            double dz = res.s[k].center_mm[2] / 65536.0 - s.s[i].c[2];
+            d = sqrt(dx * dx + dy * dy + dz * dz);
+            if (d < best) {
+                best = d;
+                bi = i;
+            }
+        }
+        d = best /
+            sqrt(s.s[bi].c[0] * s.s[bi].c[0] + s.s[bi].c[1] * s.s[bi].c[1] + s.s[bi].c[2] * s.s[bi].c[2]);
+        if (d > worst) worst = d;
+    }
+    print_message("3D centre from radius: worst %.4f%% of range\n", 100 * worst);
+    assert_true(worst <= 0.002);
+}
+
 static void test_dark_on_bright_16bit(void **st)
 {
     bcr_scene s;
@@ -325,6 +372,7 @@ int main(void)
         cmocka_unit_test(test_exact_large_spheres),
         cmocka_unit_test(test_exact_distortion_and_small),
         cmocka_unit_test(test_dark_on_bright_16bit),
+        cmocka_unit_test(test_center_3d_from_radius),
         cmocka_unit_test(test_half_arc_at_border),
         cmocka_unit_test(test_largest_sphere_in_corner_16bit),
         cmocka_unit_test(test_bad_frames_give_nothing_unflagged),

@@ -60,9 +60,16 @@ void differential(const bcr_scene &s, const char *what)
 {
     auto ws = std::make_unique<bc_workspace>();
     Image img = render_image(s);
-    for (const char *corr : {"exact", "none"}) {
+    for (const char *corr : {"exact", "none", "poly"}) {
         Params dp = exact_params(s.cam);
         dp.correction = corr;
+        // The seed's Table 2 coefficients (a), half of them for v (b).
+        Poly pl;
+        pl.u0 = s.cam.cx;
+        pl.v0 = s.cam.cy;
+        pl.a = {-0.0000180, -0.000069, -0.0000226, 0.0203, 0.0083, 1.1022};
+        for (size_t i = 0; i < 6; i++) pl.b[i] = 0.5 * pl.a[i];
+        dp.poly = pl;
         const bc_params bp = to_fixed(dp);
         const Params view = from_fixed(bp);
         FrameOut a = detect_fixed(img, bp, *ws), b = detect_float(img, bp, view, *ws);
