@@ -45,8 +45,12 @@ help:
 deps:
 	$(Q)sh tools/deps.sh
 
-## all: host tool build/bin/ballcal and firmware build/bin/ballcal-fw for BOARD
+## all: host tool build/bin/ballcal and firmware build/bin/ballcal-fw for BOARD (core library for MCU boards)
+ifeq ($(BOARD_HOSTED),1)
 all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
+else
+all: core-mcu
+endif
 
 # ---- objects -------------------------------------------------------------
 $(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core

@@ -489,7 +489,10 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
         cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
         det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
-        if (det <= 0) {
+        /* Elongation: an axis ratio above 2 (variance ratio 4, beyond any
+         * sphere image up to 60 degrees off axis) is not one sphere:
+         * lmax/lmin > 4 <=> 4 tr^2 > 25 det; tr^2 < 2^54. */
+        if (det <= 0 || 4 * (cxx + cyy) * (cxx + cyy) > 25 * det) {
             o->flags |= BC_FLAG_MERGED;
         } else {
             /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52

@@ -238,6 +238,12 @@ static void test_merged_and_cut_are_flagged(void **st)
     tr_place(&s, 921, 321, 800, 10 * 800 / 1500.0); /* a small one touching */
     tr_place(&s, 5, 800, 800, 20 * 800 / 1500.0);   /* cut by the left border */
     tr_place(&s, 1100, 8, 800, 20 * 800 / 1500.0);  /* cut by the top border */
+    s.occ[0].x0 = 600;
+    s.occ[0].y0 = 700;
+    s.occ[0].x1 = 700;
+    s.occ[0].y1 = 730;
+    s.occ[0].level = 190; /* a bar */
+    s.nocc = 1;
     tr_render(&s, &fr);
     tr_params(&s, &p, BC_CORR_EXACT);
     assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
