@@ -29,7 +29,7 @@ SIMB_SRC := boards/sim/bc_render.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(wildcard host/src/*.cpp)
 HOST_PKGS := opencv4 eigen3
-HOST_CFLAGS = $(shell pkg-config --cflags $(HOST_PKGS))
+HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lm
 
 CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c))

@@ -7,6 +7,9 @@ B=build/bin
 echo "== sim board: 20 frames of 12 spheres on a moving stage, exact correction"
 $B/ballcal-fw --frames 20
 echo
+echo "== host: the seed's correction workflow on rendered stage frames (docs/correction.md)"
+$B/ballcal sphere workflow-demo --out build/workflow
+echo
 echo "== host: ballcal sphere detect on the POV-Ray sample (tests/data/povray)"
 $B/ballcal sphere detect tests/data/povray/spheres_a.png --camera tests/data/povray/spheres_a.camera.yaml
 $B/ballcal sphere detect tests/data/povray/spheres_a.png --camera tests/data/povray/spheres_a.camera.yaml --json \

@@ -12,6 +12,8 @@
 
 #include "accuracy.h"
 #include "bench.h"
+#include "correction.h"
+#include "simulate.h"
 #include "camera.h"
 #include "engine.h"
 #include "image_io.h"
@@ -301,7 +303,8 @@ int main(int argc, char **argv)
     app.require_subcommand(1);
     app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
 
-    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, render, score, bench, accuracy");
+    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, simulate, fit-correction, ideal, "
+                                                "sensitivity, workflow-demo, render, score, bench, accuracy");
     sphere->require_subcommand(1);
 
     DetectOpts d;
@@ -374,6 +377,70 @@ int main(int argc, char **argv)
     acc->add_option("--frames", ao.frames, "frames per sweep point")->check(CLI::PositiveNumber);
     acc->add_flag("--json", ao.json_out, "print the report as JSON");
 
+    SimulateOpts so;
+    std::string sim_cam;
+    double sfx = 3600, sfy = 0, scx = -1, scy = -1;
+    int sw = 1392, sh = 1040;
+    auto *sim = sphere->add_subcommand(
+        "simulate",
+        "the seed's bias study with the exact conic (Fig. 2-5) and where its polynomial fails (CSV + PNG)");
+    sim->add_option("--camera", sim_cam, "camera YAML (else --fx --fy --cx --cy --width --height)");
+    sim->add_option("--fx", sfx, "focal length, px (default 3600, the seed's camera)");
+    sim->add_option("--fy", sfy, "focal length y, px (default fx)");
+    sim->add_option("--cx", scx, "principal point x (default image centre)");
+    sim->add_option("--cy", scy, "principal point y (default image centre)");
+    sim->add_option("--width", sw, "image width, px");
+    sim->add_option("--height", sh, "image height, px");
+    sim->add_option("--sigma-min", so.sigma_min, "smallest sigma = r / Z0");
+    sim->add_option("--sigma-max", so.sigma_max, "largest sigma = r / Z0");
+    sim->add_option("--grid", so.grid, "grid points per axis")->check(CLI::Range(5, 401));
+    sim->add_option("--out", so.out, "output folder (created)");
+    sim->add_flag("--json", so.json_out, "print the summary as JSON");
+
+    SensitivityOpts seo;
+    auto *sen = sphere->add_subcommand(
+        "sensitivity", "Monte Carlo (seed 4.2): stage and radius errors against the polynomial, K error "
+                       "against the exact model");
+    sen->add_option("--fx", sfx,
+                    "focal length, px (default 3600); the image size and centre as for simulate");
+    sen->add_option("--width", sw, "image width, px");
+    sen->add_option("--height", sh, "image height, px");
+    sen->add_option("--sigma", seo.sigma, "sigma = r / Z0");
+    sen->add_option("--position-mm", seo.pos_mm, "stage position error, +- mm per axis (uniform)");
+    sen->add_option("--radius-tol-mm", seo.radius_tol_mm, "sphere radius tolerance, +- mm (uniform)");
+    sen->add_option("--k-rel", seo.k_rel, "1-sigma relative error of fx, fy for the exact model");
+    sen->add_option("--k-px", seo.k_px, "1-sigma error of cx, cy, px, for the exact model");
+    sen->add_option("--trials", seo.trials, "Monte Carlo trials")->check(CLI::Range(10, 100000));
+    sen->add_option("--seed", seo.seed, "random seed");
+    sen->add_option("--out", seo.out, "output folder (created)");
+    sen->add_flag("--json", seo.json_out, "JSON summary");
+
+    FitCorrectionOpts fo;
+    auto *fit = sphere->add_subcommand("fit-correction",
+                                       "fit the seed's eq. 13 correction from ideal/measured pairs");
+    fit->add_option("PAIRS", fo.pairs, "CSV with header u_ideal,v_ideal,u_measured,v_measured")->required();
+    fit->add_option("--principal", fo.principal, "cx,cy of eq. 12 (the principal point)")->required();
+    fit->add_option("-o,--out", fo.out, "board parameter file PARAMS.json to write")->required();
+    fit->add_option("--base", fo.base, "PARAMS.json whose camera and settings to keep");
+    fit->add_flag("--json", fo.json_out, "JSON report");
+
+    std::string wf_dir = "build/workflow";
+    bool wf_json = false;
+    auto *wfd = sphere->add_subcommand("workflow-demo",
+                                       "the seed's whole workflow on rendered stage frames, files kept "
+                                       "for rerunning each step (docs/correction.md)");
+    wfd->add_option("--out", wf_dir, "output folder (created)");
+    wfd->add_flag("--json", wf_json, "JSON summary");
+
+    IdealOpts io;
+    auto *ide = sphere->add_subcommand(
+        "ideal", "ideal centre images of stage positions (seed 4.1 step 2), OpenCV model");
+    ide->add_option("POSITIONS", io.positions, "CSV x_mm,y_mm,z_mm in the stage frame")->required();
+    ide->add_option("--camera", io.camera, "camera YAML")->required();
+    ide->add_option("--pose", io.pose, "YAML with rvec and tvec: stage to camera")->required();
+    ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
+    ide->add_flag("--json", io.json_out, "JSON output");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError &e) {
@@ -384,6 +451,36 @@ int main(int argc, char **argv)
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);
         if (ben->parsed()) return cmd_bench(bo);
+        if (sim->parsed()) {
+            if (!sim_cam.empty())
+                so.camera = load_camera_yaml(sim_cam);
+            else {
+                so.camera.width = sw;
+                so.camera.height = sh;
+                so.camera.fx = sfx;
+                so.camera.fy = sfy > 0 ? sfy : sfx;
+                so.camera.cx = scx >= 0 ? scx : (sw - 1) / 2.0;
+                so.camera.cy = scy >= 0 ? scy : (sh - 1) / 2.0;
+            }
+            if (so.camera.width < 16 || so.camera.height < 16)
+                throw std::runtime_error("simulate: the camera needs image_width and image_height");
+            if (!(so.sigma_min > 0 && so.sigma_max > so.sigma_min && so.sigma_max < 0.2))
+                throw std::runtime_error("simulate: need 0 < sigma-min < sigma-max < 0.2");
+            std::filesystem::create_directories(so.out);
+            return cmd_simulate(so);
+        }
+        if (sen->parsed()) {
+            seo.camera.width = sw;
+            seo.camera.height = sh;
+            seo.camera.fx = seo.camera.fy = sfx;
+            seo.camera.cx = (sw - 1) / 2.0;
+            seo.camera.cy = (sh - 1) / 2.0;
+            std::filesystem::create_directories(seo.out);
+            return cmd_sensitivity(seo);
+        }
+        if (fit->parsed()) return cmd_fit_correction(fo);
+        if (ide->parsed()) return cmd_ideal(io);
+        if (wfd->parsed()) return cmd_workflow_demo(wf_dir, wf_json);
         if (acc->parsed()) {
             std::filesystem::create_directories(ao.out);
             return cmd_accuracy(ao);

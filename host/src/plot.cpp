@@ -108,3 +108,73 @@ void plot_png(const std::string &path, const PlotSpec &sp, const std::vector<Ser
 }
 
 } // namespace ballcal
+
+namespace ballcal
+{
+
+void heatmap_png(const std::string &path, const std::string &title, const std::vector<double> &values, int nx,
+                 int ny, double x0, double x1, double y0, double y1,
+                 const std::vector<std::array<double, 2>> &marks)
+{
+    const int W = 720, H = int(720.0 * (y1 - y0) / (x1 - x0)) + 1, L = 60, T = 40, R = 130, B = 40;
+    cv::Mat img(H + T + B, W + L + R, CV_8UC3, cv::Scalar(255, 255, 255));
+    double lo = 1e300, hi = -1e300;
+    for (double v : values)
+        if (std::isfinite(v)) {
+            lo = std::min(lo, v);
+            hi = std::max(hi, v);
+        }
+    if (!(hi > lo)) hi = lo + 1e-12;
+    cv::Mat f(ny, nx, CV_8U);
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++)
+            f.at<uint8_t>(j, i) = uint8_t(255 * (values[size_t(j * nx + i)] - lo) / (hi - lo));
+    cv::Mat big, col;
+    cv::resize(f, big, cv::Size(W, H), 0, 0, cv::INTER_LINEAR);
+    cv::applyColorMap(big, col, cv::COLORMAP_JET);
+    col.copyTo(img(cv::Rect(L, T, W, H)));
+    const cv::Scalar k(0, 0, 0);
+    for (const auto &m : marks) {
+        cv::Point p(L + int((m[0] - x0) / (x1 - x0) * W), T + int((m[1] - y0) / (y1 - y0) * H));
+        cv::drawMarker(img, p, cv::Scalar(255, 255, 255), cv::MARKER_CROSS, 14, 2);
+    }
+    cv::rectangle(img, {L, T}, {L + W, T + H}, k, 1);
+    cv::putText(img, title, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.55, k, 1, cv::LINE_AA);
+    for (int t = 0; t <= 4; t++) {
+        const double xv = x0 + (x1 - x0) * t / 4, yv = y0 + (y1 - y0) * t / 4;
+        cv::putText(img, fmt(std::round(xv)), {L + int(W * t / 4.0) - 12, T + H + 18},
+                    cv::FONT_HERSHEY_SIMPLEX, 0.4, k, 1, cv::LINE_AA);
+        cv::putText(img, fmt(std::round(yv)), {5, T + int(H * t / 4.0) + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.4, k,
+                    1, cv::LINE_AA);
+    }
+    // colour bar
+    for (int y = 0; y < H; y++) {
+        cv::Mat c(1, 1, CV_8U, cv::Scalar(255 - 255 * y / std::max(1, H - 1))), cc;
+        cv::applyColorMap(c, cc, cv::COLORMAP_JET);
+        cv::line(img, {L + W + 20, T + y}, {L + W + 40, T + y}, cv::Scalar(cc.at<cv::Vec3b>(0, 0)), 1);
+    }
+    cv::putText(img, fmt(hi), {L + W + 45, T + 10}, cv::FONT_HERSHEY_SIMPLEX, 0.4, k, 1, cv::LINE_AA);
+    cv::putText(img, fmt(lo), {L + W + 45, T + H}, cv::FONT_HERSHEY_SIMPLEX, 0.4, k, 1, cv::LINE_AA);
+    cv::putText(img, "px", {L + W + 45, T + H / 2}, cv::FONT_HERSHEY_SIMPLEX, 0.4, k, 1, cv::LINE_AA);
+    if (!cv::imwrite(path, img)) throw std::runtime_error(path + ": cannot write PNG");
+}
+
+void quiver_png(const std::string &path, const std::string &title, int w, int h,
+                const std::vector<std::array<double, 4>> &arrows, double scale)
+{
+    const double s = 800.0 / w;
+    const int W = 800, H = int(h * s), L = 20, T = 40;
+    cv::Mat img(H + T + 20, W + 2 * L, CV_8UC3, cv::Scalar(255, 255, 255));
+    cv::rectangle(img, {L, T}, {L + W, T + H}, cv::Scalar(0, 0, 0), 1);
+    for (const auto &a : arrows) {
+        cv::Point p0(L + int(a[0] * s), T + int(a[1] * s));
+        cv::Point p1(L + int((a[0] + a[2] * scale) * s), T + int((a[1] + a[3] * scale) * s));
+        cv::arrowedLine(img, p0, p1, cv::Scalar(180, 60, 20), 1, cv::LINE_AA, 0, 0.25);
+    }
+    char b[160];
+    std::snprintf(b, sizeof b, "%s (arrows x%g)", title.c_str(), scale);
+    cv::putText(img, b, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    if (!cv::imwrite(path, img)) throw std::runtime_error(path + ": cannot write PNG");
+}
+
+} // namespace ballcal

@@ -1,6 +1,7 @@
 // Minimal line/scatter plots as PNG with OpenCV drawing (axes, ticks,
 // legend). Enough for the accuracy and study figures in docs/.
 #pragma once
+#include <array>
 #include <string>
 #include <vector>
 
@@ -21,4 +22,16 @@ struct PlotSpec {
 
 void plot_png(const std::string &path, const PlotSpec &spec, const std::vector<Series> &series);
 
+} // namespace ballcal
+
+namespace ballcal
+{
+// A scalar field as a colour map (jet) with a labelled colour bar; values
+// row-major, nx * ny, over [x0, x1] x [y0, y1] (y down, image convention).
+void heatmap_png(const std::string &path, const std::string &title, const std::vector<double> &values, int nx,
+                 int ny, double x0, double x1, double y0, double y1,
+                 const std::vector<std::array<double, 2>> &marks = {});
+// Arrows (dx, dy) at (x, y) over a w x h frame, scaled by `scale`.
+void quiver_png(const std::string &path, const std::string &title, int w, int h,
+                const std::vector<std::array<double, 4>> &arrows, double scale);
 } // namespace ballcal

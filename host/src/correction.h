@@ -1,0 +1,18 @@
+#pragma once
+#include <string>
+
+namespace ballcal
+{
+struct FitCorrectionOpts {
+    std::string pairs, principal, out, base;
+    bool json_out = false;
+};
+int cmd_fit_correction(const FitCorrectionOpts &o);
+
+struct IdealOpts {
+    std::string positions, camera, pose, out;
+    bool json_out = false;
+};
+int cmd_ideal(const IdealOpts &o);
+int cmd_workflow_demo(const std::string &dir, bool json_out);
+} // namespace ballcal

@@ -1,0 +1,189 @@
+// The sphere-correction study and fit (issue 4): the seed's targets against
+// the exact geometry, the fit's refusals, and the fixed-point round trip.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <stdexcept>
+
+extern "C" {
+#include "bc_test.h"
+}
+
+#include "bias.h"
+#include "camera.h"
+#include "correction.h"
+#include "engine.h"
+#include "simulate.h"
+
+using namespace ballcal;
+
+namespace
+{
+
+Camera seed_camera()
+{
+    Camera c;
+    c.width = 1392;
+    c.height = 1040;
+    c.fx = c.fy = 3600;
+    c.cx = 695.5;
+    c.cy = 519.5;
+    return c;
+}
+
+void expect_throw(const std::function<void()> &f, const char *needle)
+{
+    try {
+        f();
+    } catch (const std::runtime_error &e) {
+        if (std::string(e.what()).find(needle) == std::string::npos) {
+            print_error("message '%s' lacks '%s'\n", e.what(), needle);
+            fail();
+        }
+        return;
+    }
+    print_error("no error (expected '%s')\n", needle);
+    fail();
+}
+
+void test_exact_conic_matches_notes(void **)
+{
+    // NOTES 1: the offset is about rho b^2 / f^2, towards the principal point.
+    const Camera c = seed_camera();
+    const auto s = sphere_image(c, sphere_at(c, 1300, 950, 1000), 20);
+    const double rho = std::hypot(s.eu - c.cx, s.ev - c.cy), e = std::hypot(s.eu - s.u, s.ev - s.v);
+    print_message("rho %.1f px, b %.2f px, offset %.4f px, rho b^2 / f^2 = %.4f px\n", rho, s.b, e,
+                  rho * s.b * s.b / (c.fx * c.fx));
+    assert_near(e, rho * s.b * s.b / (c.fx * c.fx), 0.05 * e);
+    assert_true(std::hypot(s.u - c.cx, s.v - c.cy) < rho); // the true centre is nearer the principal point
+}
+
+void test_seed_targets(void **)
+{
+    // Seed camera, sigma 0.02, 10 points in a quadrant: the polynomial leaves
+    // <= 0.02 px over that quadrant; the exact model <= 0.001 px.
+    SimulateOpts o;
+    o.camera = seed_camera();
+    o.out = "build/test/simulate";
+    o.grid = 21;
+    std::filesystem::create_directories(o.out);
+    assert_int_equal(cmd_simulate(o), 0);
+    std::ifstream f(o.out + "/summary.json");
+    const nlohmann::json j = nlohmann::json::parse(f);
+    const double poly = j["seed_case"]["quadrant_rms_px"], exact = j["failures"]["exact_model_worst_px"];
+    const double depth = j["failures"]["depth_varies"]["quadrant_rms_px"];
+    print_message(
+        "seed case: poly %.5f px RMS over the quadrant; exact worst %.2g px; depth varies: poly %.4f px\n",
+        poly, exact, depth);
+    assert_true(poly <= 0.02);
+    assert_true(exact <= 0.001);
+    assert_true(depth > 5 * poly); // the polynomial ignores apparent size
+}
+
+void test_fit_recovers_a_known_polynomial(void **)
+{
+    Poly truth;
+    truth.u0 = 695.5;
+    truth.v0 = 519.5;
+    truth.a = {-1.8e-7, -6.9e-8, -2.26e-7, 2.03e-4, 8.3e-5, 0.011};
+    truth.b = {-1e-7, -2e-7, -3e-8, 1e-4, 2e-4, 0.005};
+    std::vector<Pair> P;
+    for (int j = 0; j < 5; j++)
+        for (int i = 0; i < 6; i++) {
+            // all four quadrants, folded by Table 1
+            const double ud = 40 + 260.0 * i, vd = 30 + 240.0 * j;
+            double u, v;
+            poly_correct_d(truth, ud, vd, u, v);
+            P.push_back({u, v, ud, vd});
+        }
+    const PolyFitReport r = fit_poly(P, truth.u0, truth.v0);
+    print_message("fit: rms u %.2g v %.2g px, loo %.2g px, condition %.3g\n", r.rms_u, r.rms_v, r.loo_rms,
+                  r.condition);
+    assert_true(r.rms_u < 1e-9 && r.rms_v < 1e-9 && r.loo_rms < 1e-8);
+    for (size_t k = 0; k < 6; k++) {
+        assert_near(r.poly.a[k], truth.a[k], 1e-9 + 1e-6 * std::fabs(truth.a[k]));
+        assert_near(r.poly.b[k], truth.b[k], 1e-9 + 1e-6 * std::fabs(truth.b[k]));
+    }
+}
+
+void test_fit_refuses_bad_sets(void **)
+{
+    std::vector<Pair> P;
+    for (int i = 0; i < 5; i++) P.push_back({100.0 + i, 100, 100.2 + i, 100.1});
+    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "needs at least 6");
+    P.clear();
+    for (int i = 0; i < 12; i++) P.push_back({800.0 + 30 * i, 700, 800.1 + 30 * i, 700.1}); // one line
+    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
+    P.clear();
+    for (int i = 0; i < 12; i++)
+        P.push_back({900.0 + 0.01 * i, 800 + 0.01 * (i % 3), 900.2, 800.2}); // one patch
+    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
+    const char *path = "build/test/pairs_bad.csv";
+    std::ofstream(path) << "u_ideal,v_ideal,u_measured,v_measured\n1,2,3,x\n";
+    expect_throw([&] { load_pairs_csv(path); }, "pairs_bad.csv:2: field 4 ('x') is not a number");
+    std::ofstream(path) << "u,v\n";
+    expect_throw([&] { load_pairs_csv(path); }, "header must be");
+}
+
+void test_round_trip_through_the_board_format(void **)
+{
+    // fit -> PARAMS.json -> fixed point -> the core's eq. 12 reproduces the
+    // double correction within 0.001 px over the whole frame.
+    const Camera c = seed_camera();
+    std::vector<Pair> P;
+    for (int j = 0; j < 4; j++)
+        for (int i = 0; i < 5; i++) {
+            const auto s = sphere_image(c, sphere_at(c, 720 + 160.0 * i, 540 + 150.0 * j, 1000), 20);
+            P.push_back({s.u, s.v, s.eu, s.ev});
+        }
+    const PolyFitReport r = fit_poly(P, c.cx, c.cy);
+    Params p;
+    p.poly = r.poly;
+    p.correction = "poly";
+    const Params back = parse_params_json(params_to_json(p).dump(), "round-trip.json");
+    const bc_params b = to_fixed(back);
+    double worst = 0;
+    for (int j = 0; j <= 20; j++)
+        for (int i = 0; i <= 20; i++) {
+            const double ud = 1391.0 * i / 20, vd = 1039.0 * j / 20;
+            double u, v;
+            poly_correct_d(r.poly, ud, vd, u, v);
+            bc_q16_t uq, vq;
+            assert_ok(bc_poly_correct(&b.poly, bc_q16_t(std::llround(ud * 65536)),
+                                      bc_q16_t(std::llround(vd * 65536)), &uq, &vq));
+            worst = std::max(worst, std::hypot(uq / 65536.0 - u, vq / 65536.0 - v));
+        }
+    print_message("round trip: worst %.6f px over the frame\n", worst);
+    assert_true(worst <= 0.001);
+}
+
+void test_workflow_demo(void **)
+{
+    // The paper's whole workflow on rendered stage frames: poly beats the
+    // ellipse centre on new positions, exact beats both.
+    assert_int_equal(cmd_workflow_demo("build/test/workflow", false), 0);
+    std::ifstream f("build/test/workflow/summary.json");
+    const nlohmann::json j = nlohmann::json::parse(f);
+    const double r0 = j["uncorrected_rms_px"], r1 = j["poly_rms_px"], r2 = j["exact_rms_px"];
+    assert_true(r1 < 0.5 * r0);
+    assert_true(r2 < 0.01 && r2 < 0.2 * r1);
+    const Params p = load_params_json("build/test/workflow/PARAMS.json");
+    assert_true(p.poly.has_value());
+}
+
+} // namespace
+
+int main()
+{
+    const CMUnitTest tests[] = {
+        cmocka_unit_test(test_exact_conic_matches_notes),
+        cmocka_unit_test(test_seed_targets),
+        cmocka_unit_test(test_fit_recovers_a_known_polynomial),
+        cmocka_unit_test(test_fit_refuses_bad_sets),
+        cmocka_unit_test(test_round_trip_through_the_board_format),
+        cmocka_unit_test(test_workflow_demo),
+    };
+    return cmocka_run_group_tests_name("correction", tests, nullptr, nullptr);
+}
