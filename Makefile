@@ -142,7 +142,7 @@ bench: all
 
 ## lint: cppcheck (warning, performance, portability) and clang-format check, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
-              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp \
+              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \

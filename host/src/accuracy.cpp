@@ -24,25 +24,6 @@ namespace ballcal
 namespace
 {
 
-Image render(const bcr_scene &s)
-{
-    Image img;
-    img.width = uint32_t(s.cam.width);
-    img.height = uint32_t(s.cam.height);
-    img.bits = uint8_t(s.bits);
-    std::vector<uint16_t> px(size_t(img.width) * img.height);
-    std::vector<double> work(2 * px.size());
-    if (bcr_render(&s, px.data(), work.data())) throw std::runtime_error("render failed");
-    img.data.resize(px.size() * (img.bits > 8 ? 2 : 1));
-    for (size_t i = 0; i < px.size(); i++) {
-        if (img.bits == 8)
-            img.data[i] = uint8_t(px[i]);
-        else
-            std::memcpy(&img.data[2 * i], &px[i], 2);
-    }
-    return img;
-}
-
 Params params_for(const bcr_camera &c, const char *corr)
 {
     Params p;
@@ -74,7 +55,7 @@ struct Acc {
 // Measures a scene with the three estimators; unflagged spheres only.
 void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &flt)
 {
-    Image img = render(s);
+    Image img = render_image(s);
     for (int mode = 0; mode < 3; mode++) {
         Params dp = params_for(s.cam, mode == 1 ? "none" : "exact");
         const bc_params bp = to_fixed(dp);
@@ -179,7 +160,7 @@ int cmd_accuracy(const AccuracyOpts &o)
                 const double u = 1391 + off, v = 500, z = 800;
                 s.s[0] = {{(u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z}, 30 * z / 1500};
                 s.nspheres = 1;
-                Image img = render(s);
+                Image img = render_image(s);
                 double tu, tv, uu, vu;
                 bcr_truth(&s, 0, &tu, &tv, &uu, &vu);
                 const bc_params bp = to_fixed(params_for(cam, "exact"));

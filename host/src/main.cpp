@@ -177,21 +177,7 @@ int cmd_render(const RenderOpts &o)
         s.noise *= k;
         s.bits = o.bits;
     }
-    Image img;
-    img.width = uint32_t(s.cam.width);
-    img.height = uint32_t(s.cam.height);
-    img.bits = uint8_t(s.bits);
-    std::vector<uint16_t> px(size_t(img.width) * img.height);
-    std::vector<double> work(2 * px.size());
-    if (bcr_render(&s, px.data(), work.data()) != 0) throw std::runtime_error("render: invalid scene");
-    const size_t bpp = img.bits > 8 ? 2 : 1;
-    img.data.resize(px.size() * bpp);
-    for (size_t i = 0; i < px.size(); i++) {
-        if (bpp == 1)
-            img.data[i] = uint8_t(px[i]);
-        else
-            std::memcpy(&img.data[2 * i], &px[i], 2);
-    }
+    const Image img = render_image(s);
     save_pgm(o.out, img);
     json t = scene_truth(s);
     if (!o.truth.empty()) {

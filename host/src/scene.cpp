@@ -1,6 +1,7 @@
 #include "scene.h"
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <stdexcept>
 
@@ -141,6 +142,26 @@ bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, dou
         placed.push_back({u, v, rpx});
     }
     return s;
+}
+
+Image render_image(const bcr_scene &s)
+{
+    Image img;
+    img.width = uint32_t(s.cam.width);
+    img.height = uint32_t(s.cam.height);
+    img.bits = uint8_t(s.bits);
+    std::vector<uint16_t> px(size_t(img.width) * img.height);
+    std::vector<double> work(2 * px.size());
+    if (bcr_render(&s, px.data(), work.data()) != 0) throw std::runtime_error("render: invalid scene");
+    const size_t bpp = img.bits > 8 ? 2 : 1;
+    img.data.resize(px.size() * bpp);
+    for (size_t i = 0; i < px.size(); i++) {
+        if (bpp == 1)
+            img.data[i] = uint8_t(px[i]);
+        else
+            std::memcpy(&img.data[2 * i], &px[i], 2);
+    }
+    return img;
 }
 
 nlohmann::json scene_truth(const bcr_scene &s)

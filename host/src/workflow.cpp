@@ -73,13 +73,7 @@ int cmd_workflow_demo(const std::string &dir, bool json_out)
             s.nspheres = 1;
             s.seed = 100 + k + (tag == "test" ? 1000 : 0);
             s.noise = 2;
-            Image img;
-            img.width = uint32_t(cam.width);
-            img.height = uint32_t(cam.height);
-            std::vector<uint16_t> px(size_t(img.width) * img.height);
-            std::vector<double> work(2 * px.size());
-            bcr_render(&s, px.data(), work.data());
-            img.data.assign(px.begin(), px.end());
+            const Image img = render_image(s);
             char name[64];
             std::snprintf(name, sizeof name, "/frames/%s_%02zu.pgm", tag.c_str(), k);
             save_pgm(dir + name, img);

@@ -7,9 +7,7 @@
 #include <functional>
 #include <stdexcept>
 
-extern "C" {
-#include "bc_test.h"
-}
+#include "host_test_util.h"
 
 #include "bias.h"
 #include "camera.h"
@@ -31,21 +29,6 @@ Camera seed_camera()
     c.cx = 695.5;
     c.cy = 519.5;
     return c;
-}
-
-void expect_throw(const std::function<void()> &f, const char *needle)
-{
-    try {
-        f();
-    } catch (const std::runtime_error &e) {
-        if (std::string(e.what()).find(needle) == std::string::npos) {
-            print_error("message '%s' lacks '%s'\n", e.what(), needle);
-            fail();
-        }
-        return;
-    }
-    print_error("no error (expected '%s')\n", needle);
-    fail();
 }
 
 void test_exact_conic_matches_notes(void **)
@@ -112,19 +95,19 @@ void test_fit_refuses_bad_sets(void **)
 {
     std::vector<Pair> P;
     for (int i = 0; i < 5; i++) P.push_back({100.0 + i, 100, 100.2 + i, 100.1});
-    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "needs at least 6");
+    expect_error([&] { fit_poly(P, 695.5, 519.5); }, "needs at least 6");
     P.clear();
     for (int i = 0; i < 12; i++) P.push_back({800.0 + 30 * i, 700, 800.1 + 30 * i, 700.1}); // one line
-    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
+    expect_error([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
     P.clear();
     for (int i = 0; i < 12; i++)
         P.push_back({900.0 + 0.01 * i, 800 + 0.01 * (i % 3), 900.2, 800.2}); // one patch
-    expect_throw([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
+    expect_error([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
     const char *path = "build/test/pairs_bad.csv";
     std::ofstream(path) << "u_ideal,v_ideal,u_measured,v_measured\n1,2,3,x\n";
-    expect_throw([&] { load_pairs_csv(path); }, "pairs_bad.csv:2: field 4 ('x') is not a number");
+    expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv:2: field 4 ('x') is not a number");
     std::ofstream(path) << "u,v\n";
-    expect_throw([&] { load_pairs_csv(path); }, "header must be");
+    expect_error([&] { load_pairs_csv(path); }, "header must be");
 }
 
 void test_round_trip_through_the_board_format(void **)

@@ -6,9 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
-extern "C" {
-#include "bc_test.h"
-}
+#include "host_test_util.h"
 
 #include "camera.h"
 #include "engine.h"
@@ -19,26 +17,6 @@ using namespace ballcal;
 
 namespace
 {
-
-Image render_image(const bcr_scene &s)
-{
-    Image img;
-    img.width = uint32_t(s.cam.width);
-    img.height = uint32_t(s.cam.height);
-    img.bits = uint8_t(s.bits);
-    std::vector<uint16_t> px(size_t(img.width) * img.height);
-    std::vector<double> work(2 * px.size());
-    if (bcr_render(&s, px.data(), work.data())) throw std::runtime_error("render failed");
-    const size_t bpp = img.bits > 8 ? 2 : 1;
-    img.data.resize(px.size() * bpp);
-    for (size_t i = 0; i < px.size(); i++) {
-        if (bpp == 1)
-            img.data[i] = uint8_t(px[i]);
-        else
-            std::memcpy(&img.data[2 * i], &px[i], 2);
-    }
-    return img;
-}
 
 Params exact_params(const bcr_camera &c)
 {
@@ -149,21 +127,6 @@ void test_povray_sample(void **)
         assert_int_equal(n, truth["spheres"].size());
         assert_true(rms <= 0.010);
     }
-}
-
-void expect_error(const std::function<void()> &f, const char *needle)
-{
-    try {
-        f();
-    } catch (const std::runtime_error &e) {
-        if (std::string(e.what()).find(needle) == std::string::npos) {
-            print_error("message '%s' does not mention '%s'\n", e.what(), needle);
-            fail();
-        }
-        return;
-    }
-    print_error("no error raised (expected '%s')\n", needle);
-    fail();
 }
 
 void test_pgm_reader(void **)
