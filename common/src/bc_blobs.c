@@ -194,6 +194,19 @@ static void run_add(bc_blob *b, uint32_t x0, uint32_t x1, uint32_t y)
     if (y > b->y1) b->y1 = (uint16_t)y;
 }
 
+/* Appends the run [x0, x1], or records that the row had too many. */
+static void push_run(bc_run *runs, uint32_t maxruns, uint32_t *n, uint32_t *overflow, uint32_t x0,
+                     uint32_t x1)
+{
+    if (*n < maxruns) {
+        runs[*n].x0 = (uint16_t)x0;
+        runs[*n].x1 = (uint16_t)x1;
+        (*n)++;
+    } else {
+        *overflow = 1;
+    }
+}
+
 /* Foreground test, branch free: bright: v > T; dark: v <= T, written as
  * (v ^ xm) > tt with xm = full scale and tt = full - T - 1 (see below). */
 static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb, uint32_t xm, uint32_t tt,
@@ -244,12 +257,7 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
                     start = x;
                 } else if (!fg && in) {
                     in = 0;
-                    if (n < maxruns) {
-                        runs[n].x0 = (uint16_t)start;
-                        runs[n].x1 = (uint16_t)(x - 1);
-                        n++;
-                    } else
-                        overflow = 1;
+                    push_run(runs, maxruns, &n, &overflow, start, x - 1);
                 }
             }
             x++;
@@ -265,24 +273,12 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
                 start = x;
             } else if (!fg && in) {
                 in = 0;
-                if (n < maxruns) {
-                    runs[n].x0 = (uint16_t)start;
-                    runs[n].x1 = (uint16_t)(x - 1);
-                    n++;
-                } else
-                    overflow = 1;
+                push_run(runs, maxruns, &n, &overflow, start, x - 1);
             }
             x++;
         }
     }
-    if (in) {
-        if (n < maxruns) {
-            runs[n].x0 = (uint16_t)start;
-            runs[n].x1 = (uint16_t)(xb - 1);
-            n++;
-        } else
-            overflow = 1;
-    }
+    if (in) push_run(runs, maxruns, &n, &overflow, start, xb - 1);
     *nruns = n;
     return overflow;
 }

@@ -24,22 +24,6 @@ namespace ballcal
 namespace
 {
 
-Params params_for(const bcr_camera &c, const char *corr)
-{
-    Params p;
-    Camera k;
-    k.width = c.width;
-    k.height = c.height;
-    k.fx = c.fx;
-    k.fy = c.fy;
-    k.cx = c.cx;
-    k.cy = c.cy;
-    for (size_t i = 0; i < 5; i++) k.dist[i] = c.dist[i];
-    p.camera = k;
-    p.correction = corr;
-    return p;
-}
-
 struct Acc {
     double s2 = 0, worst = 0;
     int n = 0, flagged = 0, missed = 0;

@@ -144,6 +144,22 @@ bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, dou
     return s;
 }
 
+Params params_for(const bcr_camera &c, const std::string &correction)
+{
+    Params p;
+    Camera k;
+    k.width = c.width;
+    k.height = c.height;
+    k.fx = c.fx;
+    k.fy = c.fy;
+    k.cx = c.cx;
+    k.cy = c.cy;
+    for (size_t i = 0; i < 5; i++) k.dist[i] = c.dist[i];
+    p.camera = k;
+    p.correction = correction;
+    return p;
+}
+
 Image render_image(const bcr_scene &s)
 {
     Image img;

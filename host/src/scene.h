@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bc_render.h"
+#include "camera.h"
 #include "image_io.h"
 
 namespace ballcal
@@ -18,6 +19,8 @@ nlohmann::json scene_to_json(const bcr_scene &s);
 // n spheres of radius r_mm at depths z0..z1 mm, spread over the frame without
 // touching each other or the border (a 2 px margin beyond the image radius).
 bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, double z1, uint64_t seed);
+// Parameters for measuring a scene rendered with camera `c`.
+Params params_for(const bcr_camera &c, const std::string &correction);
 // Renders a scene into an Image (8-bit storage for 8 bits, else 16-bit).
 Image render_image(const bcr_scene &s);
 // Ground truth for every sphere, as JSON (proj, proj_undistorted, center_3d, radius).

@@ -18,28 +18,12 @@ using namespace ballcal;
 namespace
 {
 
-Params exact_params(const bcr_camera &c)
-{
-    Params p;
-    Camera cam;
-    cam.width = c.width;
-    cam.height = c.height;
-    cam.fx = c.fx;
-    cam.fy = c.fy;
-    cam.cx = c.cx;
-    cam.cy = c.cy;
-    for (size_t i = 0; i < 5; i++) cam.dist[i] = c.dist[i];
-    p.camera = cam;
-    p.correction = "exact";
-    return p;
-}
-
 void differential(const bcr_scene &s, const char *what)
 {
     auto ws = std::make_unique<bc_workspace>();
     Image img = render_image(s);
     for (const char *corr : {"exact", "none", "poly"}) {
-        Params dp = exact_params(s.cam);
+        Params dp = params_for(s.cam, "exact");
         dp.correction = corr;
         // The seed's Table 2 coefficients (a), half of them for v (b).
         Poly pl;
