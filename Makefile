@@ -25,7 +25,7 @@ SAN      := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-fra
 INC      := -Icommon/include -Iboards/sim -Ifirmware -Ihost/src
 
 CORE_SRC := $(wildcard common/src/*.c)
-SIMB_SRC := boards/sim/bc_render.c
+SIMB_SRC := boards/sim/bc_render.c boards/sim/sim_flash.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(wildcard host/src/*.cpp)
 HOST_PKGS := opencv4 eigen3
@@ -88,7 +88,8 @@ $(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 
 # ---- tests (ASan + UBSan, warnings as errors) -------------------------------
 TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
-TSIM_OBJ  := $(TBUILD)/sim/bc_render.o
+TSIM_OBJ  := $(TBUILD)/sim/bc_render.o $(TBUILD)/sim/sim_flash.o
+TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
 THOST_OBJ := $(patsubst host/src/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/src/main.cpp,$(HOST_SRC)))
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
@@ -104,7 +105,7 @@ $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
 	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) -Itests $(HOST_CFLAGS) -c $< -o $@
 
-$(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ)
+$(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lm
 

@@ -170,7 +170,7 @@ int main(int argc, char **argv)
     static sim_sensor sen;
     static bc_workspace ws;
     static bc_result res;
-    bc_board board = {"sim", &sim_sensor_ops, &sen, &sim_clock_ops, NULL};
+    bc_board board = {"sim", &sim_sensor_ops, &sen, &sim_clock_ops, NULL, NULL};
     bc_params p;
     bc_app_stats st;
     sink_ctx sc;

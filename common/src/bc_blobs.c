@@ -50,15 +50,17 @@ int bc_params_check(const bc_params *p)
     if (p->correction == BC_CORR_EXACT && !p->has_camera) return BC_ERR_ARG;
     if (p->correction == BC_CORR_POLY && !p->has_poly) return BC_ERR_ARG;
     if (p->has_camera) {
+        /* focal lengths 16..32767 px; principal point within half a frame of
+         * the largest frame's edges */
         const bc_camera *c = &p->cam;
+        const int32_t lo_x = -(int32_t)(BC_MAX_WIDTH / 2u) * BC_Q16_ONE,
+                      hi_x = (int32_t)(BC_MAX_WIDTH * 3u / 2u) * BC_Q16_ONE;
+        const int32_t lo_y = -(int32_t)(BC_MAX_HEIGHT / 2u) * BC_Q16_ONE,
+                      hi_y = (int32_t)(BC_MAX_HEIGHT * 3u / 2u) * BC_Q16_ONE;
         if (c->fx < 16 * BC_Q16_ONE || c->fy < 16 * BC_Q16_ONE) return BC_ERR_ARG;
-        if (c->cx < -(int32_t)BC_MAX_WIDTH * BC_Q16_ONE / 2 ||
-            c->cy < -(int32_t)BC_MAX_HEIGHT * BC_Q16_ONE / 2)
-            return BC_ERR_ARG;
-        if (c->cx > (int32_t)(BC_MAX_WIDTH * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2 ||
-            c->cy > (int32_t)(BC_MAX_HEIGHT * 3 / 2) * BC_Q16_ONE / 1 / 2 * 2)
-            return BC_ERR_ARG;
+        if (c->cx < lo_x || c->cx > hi_x || c->cy < lo_y || c->cy > hi_y) return BC_ERR_ARG;
     }
+    if (p->has_camera > 1 || p->has_poly > 1) return BC_ERR_ARG;
     if (p->radius_mm < 0) return BC_ERR_ARG;
     if (p->det.roi[2] || p->det.roi[3]) {
         if (p->det.roi[0] >= p->det.roi[2] || p->det.roi[1] >= p->det.roi[3]) return BC_ERR_ARG;

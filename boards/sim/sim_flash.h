@@ -1,0 +1,31 @@
+/*
+ * Emulated NOR flash for the sim board and the tests (littlefs emubd
+ * style): erase sets 0xFF, program can only clear bits, and a power cut can
+ * be scheduled after N write operations (program units or erase blocks).
+ * The operation at the cut is torn: half of it lands, then every later
+ * operation fails with BC_ERR_IO until sim_flash_power_on().
+ */
+#ifndef BALLCAL_SIM_FLASH_H
+#define BALLCAL_SIM_FLASH_H
+
+#include <stdint.h>
+
+#include "hal.h"
+
+typedef struct sim_flash {
+    uint8_t *mem;
+    uint32_t size, erase_size, prog_size;
+    int64_t budget; /* write operations before the cut; < 0 = no cut */
+    int powered;
+    uint64_t writes;  /* write operations performed */
+    const char *path; /* backing file (NULL = RAM only) */
+} sim_flash;
+
+extern const bc_flash_ops sim_flash_ops;
+
+/* mem must hold size bytes; it is left as it is (a new chip: fill 0xFF). */
+void sim_flash_init(sim_flash *s, uint8_t *mem, uint32_t size, uint32_t erase_size, uint32_t prog_size);
+void sim_flash_power_on(sim_flash *s);
+bc_flash sim_flash_dev(sim_flash *s);
+
+#endif
