@@ -117,17 +117,18 @@ $(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 -g $(SAN) -D_DEFAULT_SOURCE \
 	    '-DREPLAY_DIRS="tests/fuzz/corpus/$*","tests/fuzz/regress/$*"' -c $< -o $@
-$(TBUILD)/t/fuzz_core.o: tests/fuzz/fuzz_core.c | $(TBUILD)/t
+$(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) $(INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
 	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) $(INC) $(HOST_CFLAGS) -c $< -o $@
-$(TBUILD)/replay_core: $(TBUILD)/t/replay_core.o $(TBUILD)/t/fuzz_core.o $(TCORE_OBJ)
+REPLAY_C := core link pblock
+$(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ)
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lm
 $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
-             $(TBUILD)/replay_core $(TBUILD)/replay_pgm $(TBUILD)/replay_params
+             $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal

@@ -15,11 +15,13 @@ echo "fuzz: building harnesses"
 for c in common/src/*.c; do
     clang $SAN -std=c99 $INC -c "$c" -o $B/$(basename "$c" .c).o
 done
-clang $SAN -std=c99 $INC tests/fuzz/fuzz_core.c $B/bc_*.o -o $B/fuzz_core
+for h in core link pblock; do
+    clang $SAN -std=c99 $INC tests/fuzz/fuzz_$h.c $B/bc_*.o -o $B/fuzz_$h
+done
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
 fail=0
-for h in core pgm params; do
+for h in core link pblock pgm params; do
     rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
     log=$B/$h.log
     if ! $B/fuzz_$h -max_total_time="$secs" -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \
