@@ -351,6 +351,59 @@ static void test_random_frames_no_ub(void **st)
     }
 }
 
+static void test_largest_frames(void **st)
+{
+    /* Frames at the size bound (8192 x 8192), 8 and 16 bit, with a disc of
+     * radius 900 px near the far corner and one cut by the edge: the job
+     * completes, and the whole sphere is found to within 0.05 px. */
+    const uint32_t W = BC_MAX_WIDTH, H = BC_MAX_HEIGHT;
+    int bits;
+    (void)st;
+    for (bits = 8; bits <= 16; bits += 8) {
+        size_t bpp = bits > 8 ? 2 : 1, x, y;
+        uint8_t *img = malloc((size_t)W * H * bpp);
+        bc_frame f;
+        bc_params p;
+        uint32_t k;
+        int found = 0;
+        assert_non_null(img);
+        for (y = 0; y < H; y++)
+            for (x = 0; x < W; x++) {
+                double dx = (double)x - 7200.25, dy = (double)y - 7199.75, d = sqrt(dx * dx + dy * dy) - 900;
+                double dx2 = (double)x - 8150, dy2 = (double)y - 300, d2 = sqrt(dx2 * dx2 + dy2 * dy2) - 200;
+                double cov = d < -0.5  ? 1
+                             : d > 0.5 ? 0
+                                       : 0.5 - d,
+                       cov2 = d2 < -0.5  ? 1
+                              : d2 > 0.5 ? 0
+                                         : 0.5 - d2;
+                double v = 30 + 170 * (cov > cov2 ? cov : cov2);
+                if (bpp == 1)
+                    img[y * W + x] = (uint8_t)(v + 0.5);
+                else {
+                    uint16_t w = (uint16_t)(v * 256 + 0.5);
+                    memcpy(img + 2 * (y * W + x), &w, 2);
+                }
+            }
+        f.data = img;
+        f.width = W;
+        f.height = H;
+        f.stride = (uint32_t)(W * bpp);
+        f.bits = (uint8_t)bits;
+        bc_params_default(&p);
+        assert_ok(bc_detect_spheres(&f, &p, &ws, &res));
+        for (k = 0; k < res.count; k++) {
+            if (res.s[k].flags) continue;
+            assert_true(fabs(res.s[k].u / 65536.0 - 7200.25) < 0.05 &&
+                        fabs(res.s[k].v / 65536.0 - 7199.75) < 0.05);
+            found++;
+        }
+        print_message("%d-bit %ux%u: %u spheres, %d unflagged\n", bits, W, H, res.count, found);
+        assert_int_equal(found, 1);
+        free(img);
+    }
+}
+
 static void test_invalid_arguments(void **st)
 {
     static uint8_t img[64 * 64];
@@ -385,6 +438,7 @@ int main(void)
         cmocka_unit_test(test_merged_and_cut_are_flagged),
         cmocka_unit_test(test_glint_and_post_are_rejected),
         cmocka_unit_test(test_random_frames_no_ub),
+        cmocka_unit_test(test_largest_frames),
         cmocka_unit_test(test_invalid_arguments),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
