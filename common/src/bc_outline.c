@@ -152,15 +152,27 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     for (pass = 0; pass < 2; pass++) {
         int32_t lo_i = ic - H, hi_i = ic + H;
         if (lo_i < 0 || hi_i >= len) return BC_ERR_BOUNDS;
-        for (j = 0; j < BC_EDGE_WIN; j++) {
-            int32_t q = ic + step * (j - H);
-            v[j] = (int32_t)(horiz ? pix(f, q, line) : pix(f, line, q));
+        {
+            /* walk the line with a pointer: pixel pitch along it in bytes */
+            size_t bpp = f->bits > 8 ? 2u : 1u;
+            ptrdiff_t pitch = (ptrdiff_t)(horiz ? bpp : f->stride) * step;
+            const uint8_t *q = (const uint8_t *)f->data + (size_t)(horiz ? line : ic - step * H) * f->stride +
+                               (size_t)(horiz ? ic - step * H : line) * bpp;
+            if (bpp == 1) {
+                for (j = 0; j < BC_EDGE_WIN; j++, q += pitch) v[j] = *q;
+            } else {
+                for (j = 0; j < BC_EDGE_WIN; j++, q += pitch) {
+                    uint16_t w;
+                    bc_memcpy(&w, q, 2);
+                    v[j] = w;
+                }
+            }
         }
+        /* non-negative sums < 2^16 * 2^12 = 2^28: int32, rounded shift to Q8 */
         for (j = 3; j < BC_EDGE_WIN - 3; j++)
-            sm[j] = (int32_t)bc_rshr(
-                (int64_t)kSmooth[0] * v[j] + (int64_t)kSmooth[1] * (v[j - 1] + v[j + 1]) +
-                    (int64_t)kSmooth[2] * (v[j - 2] + v[j + 2]) + (int64_t)kSmooth[3] * (v[j - 3] + v[j + 3]),
-                4); /* Q12 -> Q8 */
+            sm[j] = (kSmooth[0] * v[j] + kSmooth[1] * (v[j - 1] + v[j + 1]) + kSmooth[2] * (v[j - 2] + v[j + 2]) +
+                     kSmooth[3] * (v[j - 3] + v[j + 3]) + 8) >>
+                    4;
         jb = 0;
         gb = 0;
         for (j = 4; j < BC_EDGE_WIN - 4; j++) {

@@ -57,7 +57,13 @@ static inline uint64_t bc_abs64(int64_t x)
 /* Arithmetic right shift with round-half-up; s in [0, 62]. Never overflows
  * for |x| < 2^62. (Right shift of negative values is implementation defined
  * in C99; this helper only uses division-free unsigned arithmetic.) */
-static inline int64_t bc_rshr(int64_t x, int s)
+#if defined(__GNUC__)
+#define BC_INLINE static inline __attribute__((always_inline))
+#else
+#define BC_INLINE static inline
+#endif
+
+BC_INLINE int64_t bc_rshr(int64_t x, int s)
 {
     if (s <= 0) return x;
     if (x >= 0) return (int64_t)(((uint64_t)x + ((uint64_t)1 << (s - 1))) >> s);
