@@ -404,6 +404,42 @@ static void test_largest_frames(void **st)
     }
 }
 
+static void test_saturated_and_quarter_arc_are_flagged(void **st)
+{
+    /* 16-bit spheres overexposed past full scale (clipped at 65535) are
+     * flagged saturated; a sphere in a corner showing a quarter of its
+     * outline is flagged partial_arc and truncated. */
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.bits = 16;
+    s.bg = 4000;
+    s.fg = 90000; /* beyond 16 bits: clipped */
+    s.noise = 200;
+    tr_place(&s, 500, 400, 800, 25 * 800 / 1500.0);
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 1);
+    assert_true(res.s[0].flags & BC_FLAG_SATURATED);
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    tr_place(&s, 1391 - 3, 1039 - 3, 800, 40 * 800 / 1500.0); /* centre 3 px inside the corner */
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 1);
+    print_message("quarter arc: arc %u deg, flags 0x%x\n", res.s[0].arc_deg, res.s[0].flags);
+    assert_true(res.s[0].flags & BC_FLAG_PARTIAL_ARC);
+    assert_true(res.s[0].flags & BC_FLAG_TRUNCATED);
+    assert_true(res.s[0].arc_deg <= 120);
+}
+
 static void test_invalid_arguments(void **st)
 {
     static uint8_t img[64 * 64];
@@ -439,6 +475,7 @@ int main(void)
         cmocka_unit_test(test_glint_and_post_are_rejected),
         cmocka_unit_test(test_random_frames_no_ub),
         cmocka_unit_test(test_largest_frames),
+        cmocka_unit_test(test_saturated_and_quarter_arc_are_flagged),
         cmocka_unit_test(test_invalid_arguments),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
