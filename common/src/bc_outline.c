@@ -170,8 +170,8 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         }
         /* non-negative sums < 2^16 * 2^12 = 2^28: int32, rounded shift to Q8 */
         for (j = 3; j < BC_EDGE_WIN - 3; j++)
-            sm[j] = (kSmooth[0] * v[j] + kSmooth[1] * (v[j - 1] + v[j + 1]) + kSmooth[2] * (v[j - 2] + v[j + 2]) +
-                     kSmooth[3] * (v[j - 3] + v[j + 3]) + 8) >>
+            sm[j] = (kSmooth[0] * v[j] + kSmooth[1] * (v[j - 1] + v[j + 1]) +
+                     kSmooth[2] * (v[j - 2] + v[j + 2]) + kSmooth[3] * (v[j - 3] + v[j + 3]) + 8) >>
                     4;
         jb = 0;
         gb = 0;
