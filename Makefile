@@ -128,7 +128,8 @@ $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
-             $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params
+             $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params \
+             $(TBUILD)/replay_pairs
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal

@@ -20,8 +20,10 @@ for h in core link pblock; do
 done
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/src/bias.cpp host/src/camera.cpp \
+    host/src/engine.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 fail=0
-for h in core link pblock pgm params; do
+for h in core link pblock pgm params pairs; do
     rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
     log=$B/$h.log
     if ! $B/fuzz_$h -max_total_time="$secs" -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \

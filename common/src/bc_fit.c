@@ -129,6 +129,14 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
     C = th[2];
     D = th[3];
     E = th[4];
+    /* Coefficient bounds the residual arithmetic relies on: |A|, |B|, |C| <=
+     * 128 (a semi-axis below S/11: no sphere image is that thin after the
+     * scaling) and |D|, |E| <= 512; beyond, the conic is refused. (Found by
+     * fuzz_core: tests/fuzz/regress/core/crash-3881be70...) */
+    if (bc_abs64(A) > ((uint64_t)128 << 30) || bc_abs64(B) > ((uint64_t)128 << 30) ||
+        bc_abs64(C) > ((uint64_t)128 << 30) || bc_abs64(D) > ((uint64_t)512 << 30) ||
+        bc_abs64(E) > ((uint64_t)512 << 30))
+        return BC_ERR_NOT_ELLIPSE;
     /* Centre: [2A B; B 2C] x0 = -[D; E]. den = 4AC - B^2 (Q30). */
     TRY_MUL(A, C, 28, &t1); /* 4AC */
     TRY_MUL(B, B, 30, &t2);
@@ -188,8 +196,9 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
     /* Squared Sampson distances d^2 = Q(x)^2 / |grad Q(x)|^2 in px^2, Q16,
      * in plain int64: x, y are Q24 and used while |x|, |y| < 4 (2^26; a
      * point farther than 4 S from the centre is an outlier: d^2 saturates);
-     * the coefficients are taken to Q24 (|A|, |C| <= 64: <= 2^30), so each
-     * term of q is < 2^58 and the five-term sum < 2^61. q is taken to Q24
+     * the coefficients are taken to Q24 (|A|, |B|, |C| <= 128: <= 2^31;
+     * |D|, |E| <= 512: <= 2^33), so each term of q is < 2^59 and the
+     * five-term sum < 2^62. q is taken to Q24
      * and squared only when |q| < 2^31; gradients are Q24 and squared only
      * below 2^31 (|g| < 128 in scaled units). */
     if (rms || resid) {

@@ -45,8 +45,16 @@ std::array<double, 3> sphere_at(const Camera &cam, double u, double v, double Z0
 
 std::vector<Pair> load_pairs_csv(const std::string &path)
 {
-    std::ifstream in(path);
-    if (!in) throw std::runtime_error(path + ": cannot open pairs file");
+    std::ifstream f(path);
+    if (!f) throw std::runtime_error(path + ": cannot open pairs file");
+    std::stringstream text;
+    text << f.rdbuf();
+    return parse_pairs_csv(text.str(), path);
+}
+
+std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &path)
+{
+    std::istringstream in(text);
     std::string line;
     if (!std::getline(in, line)) throw std::runtime_error(path + ": empty file (expected a header line)");
     if (!line.empty() && line.back() == '\r') line.pop_back();

@@ -29,6 +29,7 @@ struct Pair {
 // PAIRS.csv: header u_ideal,v_ideal,u_measured,v_measured. Throws naming the
 // file, line and problem.
 std::vector<Pair> load_pairs_csv(const std::string &path);
+std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &name);
 
 struct PolyFitReport {
     Poly poly;

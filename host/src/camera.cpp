@@ -104,10 +104,17 @@ Params parse_params_json(const std::string &text, const std::string &name)
         if (!std::isfinite(v)) bad(name, path + k + " is not finite");
         return v;
     };
+    // Integers: whole numbers within [0, 1e6] before any conversion.
+    auto inum = [&](const nlohmann::json &o, const char *k, const std::string &path) -> int {
+        const double v = num(o, k, path);
+        if (v < 0 || v > 1e6 || v != std::floor(v))
+            bad(name, path + k + " must be a whole number in 0..1000000");
+        return int(v);
+    };
     Params p;
     if (!j.contains("format") || j["format"] != "ballcal-params")
         bad(name, "\"format\" must be \"ballcal-params\"");
-    p.version = int(num(j, "version", ""));
+    p.version = inum(j, "version", "");
     if (p.version != 1)
         bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
     if (j.contains("correction")) {
@@ -148,8 +155,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
         c.fy = num(o, "fy", "camera.");
         c.cx = num(o, "cx", "camera.");
         c.cy = num(o, "cy", "camera.");
-        if (o.contains("width")) c.width = int(num(o, "width", "camera."));
-        if (o.contains("height")) c.height = int(num(o, "height", "camera."));
+        if (o.contains("width")) c.width = inum(o, "width", "camera.");
+        if (o.contains("height")) c.height = inum(o, "height", "camera.");
         if (o.contains("distortion")) {
             const auto &d = o["distortion"];
             if (!d.is_array() || d.size() > 5)
@@ -170,10 +177,10 @@ Params parse_params_json(const std::string &text, const std::string &name)
             if (!o["polarity"].is_string()) bad(name, "detect.polarity must be a string");
             p.polarity = o["polarity"];
         }
-        if (o.contains("threshold")) p.threshold = int(num(o, "threshold", "detect."));
-        if (o.contains("min_contrast")) p.min_contrast = int(num(o, "min_contrast", "detect."));
-        if (o.contains("min_radius_px")) p.min_radius_px = int(num(o, "min_radius_px", "detect."));
-        if (o.contains("max_radius_px")) p.max_radius_px = int(num(o, "max_radius_px", "detect."));
+        if (o.contains("threshold")) p.threshold = inum(o, "threshold", "detect.");
+        if (o.contains("min_contrast")) p.min_contrast = inum(o, "min_contrast", "detect.");
+        if (o.contains("min_radius_px")) p.min_radius_px = inum(o, "min_radius_px", "detect.");
+        if (o.contains("max_radius_px")) p.max_radius_px = inum(o, "max_radius_px", "detect.");
     }
     // Range checks happen once, in to_fixed; run it now so bad files fail at load.
     (void)to_fixed(p, name);

@@ -22,6 +22,13 @@ double num(const nlohmann::json &o, const char *k, double def, const std::string
     if (!std::isfinite(v)) bad(name, std::string(k) + " is not finite");
     return v;
 }
+int inum(const nlohmann::json &o, const char *k, int def, const std::string &name)
+{
+    const double v = num(o, k, def, name);
+    if (v < 0 || v > 1e6 || v != std::floor(v))
+        bad(name, std::string(k) + " must be a whole number in 0..1000000");
+    return int(v);
+}
 } // namespace
 
 bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name)
@@ -31,8 +38,8 @@ bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name)
     if (!j.is_object()) bad(name, "scene must be a JSON object");
     if (j.contains("camera")) {
         const auto &c = j["camera"];
-        s.cam.width = int(num(c, "width", s.cam.width, name));
-        s.cam.height = int(num(c, "height", s.cam.height, name));
+        s.cam.width = inum(c, "width", s.cam.width, name);
+        s.cam.height = inum(c, "height", s.cam.height, name);
         s.cam.fx = num(c, "fx", s.cam.fx, name);
         s.cam.fy = num(c, "fy", s.cam.fx, name);
         s.cam.cx = num(c, "cx", (s.cam.width - 1) / 2.0, name);
@@ -72,8 +79,12 @@ bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name)
     s.shade = num(j, "shade", s.shade, name);
     s.noise = num(j, "noise", s.noise, name);
     s.blur = num(j, "blur", s.blur, name);
-    s.bits = int(num(j, "bits", s.bits, name));
-    s.seed = uint64_t(num(j, "seed", double(s.seed), name));
+    s.bits = inum(j, "bits", s.bits, name);
+    {
+        const double sd = num(j, "seed", double(s.seed), name);
+        if (sd < 0 || sd > 9e15 || sd != std::floor(sd)) bad(name, "seed must be a whole number in 0..9e15");
+        s.seed = uint64_t(sd);
+    }
     if (s.bits < 8 || s.bits > 16) bad(name, "bits must be 8..16");
     return s;
 }
