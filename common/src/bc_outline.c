@@ -1,21 +1,16 @@
 /*
- * Stage 2: subpixel outline by 1D gradient fits along rays from the blob
- * centroid.
+ * Stage 2: subpixel outline along rays from the blob centroid.
  *
  * Each ray first finds the outline coarsely: it walks inwards in 1 px steps
  * from the blob's bounding box (grown by 2 px) to the first foreground pixel,
- * which makes it immune to glints and holes inside the sphere. It then
- * samples a 7 px window around that crossing every 0.5 px with bilinear
- * interpolation and takes the peak of the central-difference gradient,
- * refined by a parabola through the three samples around it.
+ * which makes it immune to glints and holes inside the sphere. bc_ray_edge
+ * then measures the edge on the pixel row or column through that point
+ * (15 exact pixels, Gaussian-smoothed, 50% crossing on a cubic; see there).
  *
  * Scaling and overflow:
  *  - positions are Q16 px (|x| < 2^29 for frames <= 8192 px); directions
  *    are Q30 unit vectors; t * d products are < 2^14 * 2^16 * 2^30 = 2^60.
- *  - bilinear weights are Q10; a 16-bit pixel times two weights is
- *    < 2^16 * 2^20 = 2^36 (int64); samples are stored as DN in Q8 (< 2^24).
- *  - gradients are differences of two samples (< 2^25); the parabola offset
- *    is a ratio computed by bc_div_shift, |offset| <= 0.5 sample.
+ *  - the edge window's scaling is stated at bc_ray_edge.
  */
 #include <string.h>
 

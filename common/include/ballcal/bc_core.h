@@ -43,7 +43,7 @@ extern "C" {
 #endif
 #define BC_MAX_RADIUS_PX 1000u /* largest sphere image radius          */
 #define BC_MIN_RADIUS_PX 4u    /* smallest sphere image radius         */
-#define BC_MAX_PROFILE 512u    /* samples along one ray                */
+#define BC_MAX_PROFILE 512u    /* size of the edge-window scratch      */
 #define BC_EDGE_WIN 15         /* pixels of the 1D edge window (+-7 px) */
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
@@ -163,7 +163,7 @@ typedef struct bc_blob {
 
 typedef struct bc_edge_pt {
     bc_q16_t x, y;    /* subpixel edge, input pixels Q16           */
-    int32_t grad;     /* peak gradient, DN Q8 per 0.5 px           */
+    int32_t grad;     /* peak smoothed gradient, DN Q8 per 2 px    */
     int32_t contrast; /* inner - outer level, DN Q8                */
     uint16_t ray;     /* ray index                                 */
     uint8_t inlier;
@@ -182,8 +182,8 @@ typedef struct bc_blob_info {
 /* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
 typedef struct bc_ray {
     bc_q16_t ox, oy; /* first sample, Q16 px                      */
-    bc_q16_t dx, dy; /* step between samples (0.5 px), Q16 px     */
-    uint16_t n;      /* samples, <= BC_MAX_PROFILE                */
+    bc_q16_t dx, dy; /* 0.5 px along the ray, Q16 px              */
+    uint16_t n;      /* coarse window o .. o + (n-1) d; its middle is the coarse crossing */
     uint16_t index;  /* ray number                                */
 } bc_ray;
 
@@ -200,7 +200,7 @@ typedef struct bc_workspace {
     uint32_t hist[256];
     bc_edge_pt pts[BC_MAX_EDGE_POINTS];
     int32_t resid[BC_MAX_EDGE_POINTS];   /* squared residuals, px^2 Q16        */
-    int32_t profile[BC_MAX_PROFILE];     /* DN Q8                              */
+    int32_t profile[BC_MAX_PROFILE];     /* edge-window pixels (DN)            */
     int32_t scratch[BC_MAX_EDGE_POINTS]; /* sorting / medians                  */
     int64_t cone_x[BC_MAX_EDGE_POINTS];  /* normalised outline, Q30            */
     int64_t cone_n[BC_MAX_EDGE_POINTS];  /* |(x, y, 1)| of each ray, Q30       */
@@ -224,7 +224,8 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
 /* Unit directions of the n rays (angle 2 pi k / n), Q30, by a rotation
  * recurrence from one CORDIC step: |error| < n * 2^-29. Writes ws->dir_c/s. */
 void bc_ray_dirs(bc_workspace *ws, uint32_t n);
-/* Samples one ray (bilinear, Q10 weights) and locates the gradient peak to
+/* Measures the edge near the middle of ray r on the pixel row or column
+ * closest to the ray (no 2D interpolation) and locates the 50% crossing to
  * subpixel precision. BC_ERR_NOT_FOUND when there is no edge in the window. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profile, bc_edge_pt *e);
 /* Stages 3-5 for one blob: outline, ellipse fit, correction. */
