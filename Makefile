@@ -25,12 +25,13 @@ SAN      := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-fra
 INC      := -Icommon/include -Iboards/sim -Ifirmware -Ihost/src
 
 CORE_SRC := $(wildcard common/src/*.c)
-SIMB_SRC := boards/sim/bc_render.c boards/sim/sim_flash.c
+SIMB_SRC := boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c boards/sim/sim_sensor.c \
+            boards/sim/sim_gpio.c boards/sim/sim_link.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(wildcard host/src/*.cpp)
-HOST_PKGS := opencv4 eigen3
+HOST_PKGS := opencv4 eigen3 libusb-1.0
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
-HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lm
+HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lcjson -lm
 
 CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c))
 HOST_TESTS := $(patsubst tests/host/%.cpp,%,$(wildcard tests/host/test_*.cpp))
@@ -84,11 +85,11 @@ $(BIN)/ballcal: $(HOST_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 
 $(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
-	$(Q)$(CC_HOST) -o $@ $^ -lm
+	$(Q)$(CC_HOST) -o $@ $^ -lcjson -lm
 
 # ---- tests (ASan + UBSan, warnings as errors) -------------------------------
 TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
-TSIM_OBJ  := $(TBUILD)/sim/bc_render.o $(TBUILD)/sim/sim_flash.o
+TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC))
 TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
 THOST_OBJ := $(patsubst host/src/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/src/main.cpp,$(HOST_SRC)))
 
@@ -107,7 +108,7 @@ $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
 
 $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
-	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lm
+	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lcjson -lm
 
 $(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	@echo "  LINK    $@"

@@ -108,16 +108,14 @@ static void blur_1d(const double *in, double *out, int n, int step, const double
     }
 }
 
-int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
+int bcr_render_clean(const bcr_scene *s, double *work)
 {
     const bcr_camera *c = &s->cam;
     int W = c->width, H = c->height, i, x, y, ss = s->ss > 0 ? s->ss : 16;
-    double *img = work, *tmp = work + (long)W * H, full;
-    uint64_t st = s->seed ? s->seed * 0x9E3779B97F4A7C15ull : 0x1234567ull;
+    double *img = work, *tmp = work + (long)W * H;
     if (W < 8 || H < 8 || s->bits < 8 || s->bits > 16 || s->nspheres > BCR_MAX_SPHERES ||
         s->nocc > BCR_MAX_OCCLUDERS)
         return -1;
-    full = (double)((1 << s->bits) - 1);
     for (i = 0; i < W * H; i++) img[i] = s->bg;
     for (i = 0; i < s->nspheres; i++) {
         const bcr_sphere *sp = &s->s[i];
@@ -214,12 +212,37 @@ int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
         for (y = 0; y < H; y++) blur_1d(img + (long)y * W, tmp + (long)y * W, W, 1, k, kr);
         for (x = 0; x < W; x++) blur_1d(tmp + x, img + x, H, W, k, kr);
     }
-    for (i = 0; i < W * H; i++) {
-        double v = img[i] + (s->noise > 0 ? s->noise * rng_gauss(&st) : 0);
-        v = floor(v + 0.5);
-        if (v < 0) v = 0;
-        if (v > full) v = full;
-        out[i] = (uint16_t)v;
-    }
+    return 0;
+}
+
+/* One quantiser for both clean-image types (the sim sensor caches floats). */
+#define BCR_QUANTISE(IMG)                                                                                    \
+    do {                                                                                                     \
+        double full = (double)((1 << s->bits) - 1);                                                          \
+        uint64_t st = seed ? seed * 0x9E3779B97F4A7C15ull : 0x1234567ull;                                    \
+        long i, n = (long)s->cam.width * s->cam.height;                                                      \
+        for (i = 0; i < n; i++) {                                                                            \
+            double v = (IMG)[i] + (s->noise > 0 ? s->noise * rng_gauss(&st) : 0);                            \
+            v = floor(v + 0.5);                                                                              \
+            if (v < 0) v = 0;                                                                                \
+            if (v > full) v = full;                                                                          \
+            out[i] = (uint16_t)v;                                                                            \
+        }                                                                                                    \
+    } while (0)
+
+void bcr_quantise(const bcr_scene *s, const double *img, uint16_t *out, uint64_t seed)
+{
+    BCR_QUANTISE(img);
+}
+
+void bcr_quantise_f(const bcr_scene *s, const float *img, uint16_t *out, uint64_t seed)
+{
+    BCR_QUANTISE(img);
+}
+
+int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
+{
+    if (bcr_render_clean(s, work)) return -1;
+    bcr_quantise(s, work, out, s->seed);
     return 0;
 }

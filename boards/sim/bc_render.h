@@ -57,6 +57,12 @@ void bcr_scene_default(bcr_scene *s);
  * 2 * width * height doubles. Returns 0, or -1 on invalid input. */
 int bcr_render(const bcr_scene *s, uint16_t *out, double *work);
 
+/* The two halves of bcr_render: the noise-free, blurred image (in work[0 ..
+ * width * height), as DN), then noise (seeded) and quantisation into out. */
+int bcr_render_clean(const bcr_scene *s, double *work);
+void bcr_quantise(const bcr_scene *s, const double *img, uint16_t *out, uint64_t seed);
+void bcr_quantise_f(const bcr_scene *s, const float *img, uint16_t *out, uint64_t seed);
+
 /* Ideal image of sphere i's centre: distorted (u, v) and undistorted (uu, vu). */
 void bcr_truth(const bcr_scene *s, int i, double *u, double *v, double *uu, double *vu);
 

@@ -1,106 +1,31 @@
 /*
- * The sim board: the firmware as a Linux process. Its sensor renders frames
- * of spheres on a simulated precision stage (bc_render.c) and its clock is
- * CLOCK_MONOTONIC. `ballcal-fw --help` for the options.
+ * The sim board: the firmware as a Linux process (`ballcal-fw --help`).
+ * Sensor: a camera on the simulated precision stage (sim_sensor.c); trigger:
+ * emulated GPIO lines (sim_gpio.c); link: a Unix socket (sim_link.c); flash:
+ * a file with NOR or eMMC geometry (sim_flash.c); clock: CLOCK_MONOTONIC.
  */
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
-#include "app.h"
-#include "bc_render.h"
+#include "fw.h"
+#include "sim_flash.h"
+#include "sim_gpio.h"
+#include "sim_link.h"
+#include "sim_sensor.h"
 
-typedef struct sim_sensor {
-    bcr_scene base;    /* spheres at stage position 0 */
-    double step_mm[3]; /* stage step per frame */
-    uint32_t frame, nframes;
-    uint16_t *px;
-    double *work;
-    uint8_t *buf; /* frame buffer handed to the core */
-    int open, started, busy;
-    bcr_scene cur; /* scene of the frame in flight (ground truth) */
-} sim_sensor;
+#define SIM_FLASH_SIZE (64u * 1024u)
 
-static int s_open(void *ctx)
+static volatile sig_atomic_t g_stop; /* set by SIGTERM / SIGINT */
+
+static void on_signal(int sig)
 {
-    sim_sensor *s = ctx;
-    size_t n = (size_t)s->base.cam.width * (size_t)s->base.cam.height;
-    s->px = malloc(n * sizeof *s->px);
-    s->work = malloc(2 * n * sizeof *s->work);
-    s->buf = malloc(n * 2);
-    if (!s->px || !s->work || !s->buf) return BC_ERR_IO;
-    s->open = 1;
-    return BC_OK;
+    (void)sig;
+    g_stop = 1;
 }
-static int s_set_format(void *ctx, uint32_t w, uint32_t h, uint8_t bits)
-{
-    sim_sensor *s = ctx;
-    if (s->open) return BC_ERR_BUSY;
-    if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT || bits < 8 || bits > 16) return BC_ERR_ARG;
-    s->base.cam.width = (int)w;
-    s->base.cam.height = (int)h;
-    s->base.bits = bits;
-    return BC_OK;
-}
-static int s_start(void *ctx)
-{
-    sim_sensor *s = ctx;
-    if (!s->open) return BC_ERR_ARG;
-    s->started = 1;
-    return BC_OK;
-}
-static int s_dequeue(void *ctx, bc_frame *f, uint32_t *seq, uint64_t *ts, uint32_t timeout_ms)
-{
-    sim_sensor *s = ctx;
-    int i, k;
-    size_t n, j;
-    (void)timeout_ms;
-    if (!s->started) return BC_ERR_ARG;
-    if (s->busy) return BC_ERR_BUSY;
-    if (s->frame >= s->nframes) return BC_ERR_NOT_FOUND;
-    s->cur = s->base;
-    s->cur.seed = s->base.seed + s->frame;
-    for (i = 0; i < s->cur.nspheres; i++)
-        for (k = 0; k < 3; k++) s->cur.s[i].c[k] += s->step_mm[k] * s->frame;
-    if (bcr_render(&s->cur, s->px, s->work)) return BC_ERR_IO;
-    n = (size_t)s->cur.cam.width * (size_t)s->cur.cam.height;
-    if (s->cur.bits == 8)
-        for (j = 0; j < n; j++) s->buf[j] = (uint8_t)s->px[j];
-    else
-        memcpy(s->buf, s->px, n * 2);
-    f->data = s->buf;
-    f->width = (uint32_t)s->cur.cam.width;
-    f->height = (uint32_t)s->cur.cam.height;
-    f->bits = (uint8_t)s->cur.bits;
-    f->stride = f->width * (f->bits > 8 ? 2u : 1u);
-    *seq = s->frame;
-    *ts = (uint64_t)s->frame * 66667u; /* 15 fps trigger timestamps */
-    s->frame++;
-    s->busy = 1;
-    return BC_OK;
-}
-static int s_requeue(void *ctx, const bc_frame *f)
-{
-    sim_sensor *s = ctx;
-    if (!s->busy || f->data != s->buf) return BC_ERR_ARG;
-    s->busy = 0;
-    return BC_OK;
-}
-static int s_stop(void *ctx)
-{
-    sim_sensor *s = ctx;
-    free(s->px);
-    free(s->work);
-    free(s->buf);
-    s->px = NULL;
-    s->work = NULL;
-    s->buf = NULL;
-    s->open = s->started = 0;
-    return BC_OK;
-}
-static const bc_sensor_ops sim_sensor_ops = {s_open, s_set_format, s_start, s_dequeue, s_requeue, s_stop};
 
 static uint64_t c_now(void *ctx)
 {
@@ -111,26 +36,27 @@ static uint64_t c_now(void *ctx)
 }
 static const bc_clock_ops sim_clock_ops = {c_now};
 
-typedef struct sink_ctx {
+typedef struct offline_ctx {
     sim_sensor *sen;
     int json;
-    double sum2_exact, worst;
+    double sum2, worst;
     uint32_t matched, flagged, missed;
-} sink_ctx;
+} offline_ctx;
 
-static void sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result *r, uint64_t proc_us)
+/* Offline mode: each frame's centres against the simulator's ground truth. */
+static void offline_sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result *r, uint32_t proc_us)
 {
-    sink_ctx *c = ctx;
+    offline_ctx *c = ctx;
     const bcr_scene *sc = &c->sen->cur;
-    int i;
     uint32_t k;
+    int i;
     if (err) {
         printf("{\"seq\":%u,\"error\":\"%s\"}\n", seq, bc_strerror(err));
         return;
     }
     if (c->json)
-        printf("{\"seq\":%u,\"ts_us\":%llu,\"proc_us\":%llu,\"spheres\":[", seq, (unsigned long long)ts,
-               (unsigned long long)proc_us);
+        printf("{\"seq\":%u,\"ts_us\":%llu,\"proc_us\":%u,\"spheres\":[", seq, (unsigned long long)ts,
+               proc_us);
     for (k = 0; k < r->count; k++) {
         const bc_sphere *s = &r->s[k];
         double u = s->u / 65536.0, v = s->v / 65536.0, best = 1e30;
@@ -148,7 +74,7 @@ static void sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result 
             continue;
         }
         c->matched++;
-        c->sum2_exact += best * best;
+        c->sum2 += best * best;
         if (best > c->worst) c->worst = best;
     }
     if (r->count < (uint32_t)sc->nspheres) c->missed += (uint32_t)sc->nspheres - r->count;
@@ -157,99 +83,196 @@ static void sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result 
 
 static void usage(void)
 {
-    printf("usage: ballcal-fw [--frames N] [--seed S] [--bits 8|16] [--k1 K] [--json]\n"
-           "Runs the board application on the sim board: the sensor renders frames of 12\n"
-           "spheres (r = 15 mm, z = 700..1000 mm, f = 1500 px, 1392x1040) stepped by a\n"
-           "simulated stage, the core measures every frame (exact correction), and the\n"
-           "firmware reports per-frame results (--json) and an accuracy summary against\n"
-           "the simulator's ground truth.\n");
+    printf("usage: ballcal-fw --link unix:PATH --flash FILE [--scene SCENE.json] [options]\n"
+           "       ballcal-fw --frames N [--scene SCENE.json] [--json]\n"
+           "\n"
+           "The board firmware on the sim board (an x86 process).\n"
+           "\n"
+           "Service mode (--link): boots the parameters from FILE (two slots; factory\n"
+           "defaults, flagged, when neither is valid), listens on the Unix socket PATH for\n"
+           "the host (`ballcal board ... --device unix:PATH`), and on every trigger\n"
+           "captures a frame of the simulated stage, measures it and streams the results.\n"
+           "Runs until SIGTERM or SIGINT. Every flash write goes straight to FILE, so a\n"
+           "kill at any moment is a power cut: committed parameters are never lost.\n"
+           "\n"
+           "  --link unix:PATH     socket to listen on (one host at a time)\n"
+           "  --flash FILE         parameter flash image (created erased when missing)\n"
+           "  --flash-type T       nor (64 KiB, 4 KiB sectors, 256 B pages; default) or\n"
+           "                       emmc (64 KiB partition of 512 B blocks)\n"
+           "  --scene SCENE.json   camera, spheres on the stage carriage, stage pose and\n"
+           "                       positions (docs/formats.md); default: 12 spheres of\n"
+           "                       15 mm on a plate, 32 stage positions, f = 2000 px\n"
+           "  --rate HZ            the stage triggers by itself at HZ (default: the\n"
+           "                       scene's stage.rate_hz; 0 = host software triggers)\n"
+           "  --prewarm            render every stage position before serving\n"
+           "\n"
+           "Offline mode (--frames N): measures N frames (exact correction, the scene's\n"
+           "camera) with triggers at 15 fps and prints the accuracy against the\n"
+           "simulator's ground truth and the processing time (--json: per frame).\n");
+}
+
+static int fail(const char *msg, const char *what)
+{
+    fprintf(stderr, "ballcal-fw: %s%s%s\n", msg, what ? ": " : "", what ? what : "");
+    return 2;
 }
 
 int main(int argc, char **argv)
 {
+    static sim_scene scene;
     static sim_sensor sen;
+    static sim_gpio gpio;
+    static sim_link link;
+    static sim_flash flash;
+    static uint8_t flash_mem[SIM_FLASH_SIZE];
     static bc_workspace ws;
     static bc_result res;
-    bc_board board = {"sim", &sim_sensor_ops, &sen, &sim_clock_ops, NULL, NULL};
-    bc_params p;
-    bc_app_stats st;
-    sink_ctx sc;
-    uint32_t frames = 20;
-    unsigned long seed = 1;
-    int bits = 8, json = 0, i, err;
-    double k1 = -0.05;
+    static bc_fw fw;
+    bc_board board;
+    bc_flash fdev;
+    const char *link_arg = NULL, *flash_path = NULL, *scene_path = NULL, *ftype = "nor";
+    long frames = -1;
+    double rate = -1;
+    int json = 0, prewarm = 0, i, err, created = 0;
     for (i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--frames") && i + 1 < argc)
-            frames = (uint32_t)strtoul(argv[++i], NULL, 10);
-        else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
-            seed = strtoul(argv[++i], NULL, 10);
-        else if (!strcmp(argv[i], "--bits") && i + 1 < argc)
-            bits = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--k1") && i + 1 < argc)
-            k1 = atof(argv[++i]);
-        else if (!strcmp(argv[i], "--json"))
-            json = 1;
-        else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+        const char *a = argv[i];
+        int more = i + 1 < argc;
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             usage();
             return 0;
-        } else {
-            fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", argv[i]);
-            return 2;
+        } else if (!strcmp(a, "--link") && more)
+            link_arg = argv[++i];
+        else if (!strcmp(a, "--flash") && more)
+            flash_path = argv[++i];
+        else if (!strcmp(a, "--flash-type") && more)
+            ftype = argv[++i];
+        else if (!strcmp(a, "--scene") && more)
+            scene_path = argv[++i];
+        else if (!strcmp(a, "--rate") && more)
+            rate = atof(argv[++i]);
+        else if (!strcmp(a, "--frames") && more)
+            frames = strtol(argv[++i], NULL, 10);
+        else if (!strcmp(a, "--json"))
+            json = 1;
+        else if (!strcmp(a, "--prewarm"))
+            prewarm = 1;
+        else
+            return fail("unknown option or missing value (see --help)", a);
+    }
+    if (scene_path) {
+        char msg[512];
+        if (sim_scene_load(scene_path, &scene, msg, sizeof msg)) return fail(msg, NULL);
+    } else
+        sim_scene_default(&scene);
+    sim_sensor_init(&sen, &scene);
+    memset(&board, 0, sizeof board);
+    board.name = "sim";
+    board.sensor = &sim_sensor_ops;
+    board.sensor_ctx = &sen;
+    board.clock = &sim_clock_ops;
+    board.width = sen.width;
+    board.height = sen.height;
+    board.bits = sen.bits;
+
+    if (frames >= 0) { /* ---- offline mode ---- */
+        offline_ctx oc;
+        bc_params *p = &fw.store.params;
+        uint32_t k;
+        uint64_t t0;
+        memset(&oc, 0, sizeof oc);
+        oc.sen = &sen;
+        oc.json = json;
+        fw.sink = offline_sink;
+        fw.sink_ctx = &oc;
+        if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0)
+            return fail("board init failed", bc_strerror(err));
+        p->correction = BC_CORR_EXACT;
+        p->has_camera = 1;
+        p->cam.fx = (bc_q16_t)lround(scene.base.cam.fx * 65536.0);
+        p->cam.fy = (bc_q16_t)lround(scene.base.cam.fy * 65536.0);
+        p->cam.cx = (bc_q16_t)lround(scene.base.cam.cx * 65536.0);
+        p->cam.cy = (bc_q16_t)lround(scene.base.cam.cy * 65536.0);
+        for (k = 0; k < 5; k++) p->cam.dist[k] = (bc_q28_t)lround(scene.base.cam.dist[k] * 268435456.0);
+        p->radius_mm = (bc_q16_t)lround(scene.base.s[0].r * 65536.0);
+        if ((err = bc_params_check(p)) != 0)
+            return fail("scene camera does not fit the fixed-point ranges", bc_strerror(err));
+        fw.period_us = 66667u;
+        if ((err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
+        t0 = c_now(NULL);
+        for (k = 0; k < (uint32_t)frames; k++) {
+            uint64_t ts = t0 + (uint64_t)k * 66667u;
+            if ((err = bc_fw_on_edge(&fw, ts)) != 0) return fail("frame failed", bc_strerror(err));
+        }
+        printf(
+            "sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f "
+            "px; core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
+            fw.stat[BC_STAT_FRAMES], oc.matched, oc.flagged, oc.missed,
+            oc.matched ? sqrt(oc.sum2 / oc.matched) : 0.0, oc.worst,
+            fw.stat[BC_STAT_FRAMES] ? (double)fw.total_us / fw.stat[BC_STAT_FRAMES] / 1000.0 : 0.0,
+            (double)fw.worst_us / 1000.0, fw.stat[BC_STAT_OVERRUNS]);
+        bc_fw_shutdown(&fw);
+        sim_sensor_free(&sen);
+        return oc.matched == 0 ? 1 : 0;
+    }
+
+    /* ---- service mode ---- */
+    if (!link_arg || strncmp(link_arg, "unix:", 5) != 0 || !link_arg[5])
+        return fail("--link unix:PATH is required (or --frames N for an offline run)", link_arg);
+    if (!flash_path) return fail("--flash FILE is required", NULL);
+    {
+        uint32_t es = 4096, ps = 256;
+        if (!strcmp(ftype, "emmc"))
+            es = ps = 512;
+        else if (strcmp(ftype, "nor") != 0)
+            return fail("--flash-type must be nor or emmc", ftype);
+        err = sim_flash_open_file(&flash, flash_mem, flash_path, SIM_FLASH_SIZE, es, ps, &created);
+        if (err == BC_ERR_FORMAT)
+            return fail("flash file has another size than the 64 KiB region; left untouched", flash_path);
+        if (err) return fail("cannot open the flash file", flash_path);
+        fdev = sim_flash_dev(&flash);
+        board.flash = &fdev;
+    }
+    sim_gpio_init(&gpio, &sim_clock_ops, NULL, rate >= 0 ? rate : scene.rate_hz, 1);
+    board.trigger = &sim_trigger_ops;
+    board.trigger_ctx = &gpio;
+    if ((err = sim_link_open(&link, link_arg + 5)) != 0) return fail("cannot listen on", link_arg);
+    board.link = &sim_link_ops;
+    board.link_ctx = &link;
+    {
+        struct sigaction sa;
+        memset(&sa, 0, sizeof sa);
+        sa.sa_handler = on_signal;
+        sigaction(SIGTERM, &sa, NULL);
+        sigaction(SIGINT, &sa, NULL);
+        signal(SIGPIPE, SIG_IGN);
+    }
+    if (prewarm && (err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
+    if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0) {
+        sim_link_close(&link);
+        return fail("board init failed", bc_strerror(err));
+    }
+    fprintf(
+        stderr,
+        "ballcal-fw: sim board %ux%u %u-bit, %d spheres, %d stage positions; flash %s (%s%s); parameters: %s "
+        "(seq %u); listening on %s\n",
+        sen.width, sen.height, sen.bits, scene.base.nspheres, scene.staged ? scene.npos : 1, flash_path,
+        ftype, created ? ", new" : "",
+        fw.store.factory ? "factory defaults"
+        : fw.store.slot  ? "slot B"
+                         : "slot A",
+        fw.store.seq, link_arg);
+    while (!g_stop) {
+        err = bc_fw_step(&fw, 2, 3);
+        if (err) {
+            fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err));
+            break;
         }
     }
-    if (bits != 8 && bits != 16) {
-        fprintf(stderr, "ballcal-fw: --bits must be 8 or 16\n");
-        return 2;
-    }
-    memset(&sen, 0, sizeof sen);
-    bcr_scene_default(&sen.base);
-    sen.base.cam.fx = sen.base.cam.fy = 1500;
-    sen.base.cam.dist[0] = k1;
-    sen.base.bits = bits;
-    if (bits == 16) {
-        sen.base.bg *= 256;
-        sen.base.fg *= 256;
-        sen.base.noise *= 256;
-    }
-    sen.base.seed = seed;
-    {
-        /* 12 spheres on a 4 x 3 grid of the stage plate, tilted in depth */
-        int gx, gy, n = 0;
-        for (gy = 0; gy < 3; gy++)
-            for (gx = 0; gx < 4; gx++) {
-                bcr_sphere *s = &sen.base.s[n++];
-                s->c[0] = -330.0 + 220.0 * gx + 7.0 * gy;
-                s->c[1] = -190.0 + 190.0 * gy;
-                s->c[2] = 760.0 + 40.0 * gx + 30.0 * gy;
-                s->r = 15.0;
-            }
-        sen.base.nspheres = n;
-    }
-    sen.step_mm[0] = 1.7;
-    sen.step_mm[1] = -1.1;
-    sen.step_mm[2] = 4.0;
-    sen.nframes = frames;
-    bc_params_default(&p);
-    p.correction = BC_CORR_EXACT;
-    p.has_camera = 1;
-    p.cam.fx = p.cam.fy = (bc_q16_t)lround(sen.base.cam.fx * 65536.0);
-    p.cam.cx = (bc_q16_t)lround(sen.base.cam.cx * 65536.0);
-    p.cam.cy = (bc_q16_t)lround(sen.base.cam.cy * 65536.0);
-    p.cam.dist[0] = (bc_q28_t)lround(k1 * 268435456.0);
-    p.radius_mm = 15 * 65536;
-    memset(&sc, 0, sizeof sc);
-    sc.sen = &sen;
-    sc.json = json;
-    err = bc_app_run(&board, &p, &ws, &res, frames, 66667u, sink, &sc, &st);
-    if (err) {
-        fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err));
-        return 1;
-    }
-    printf(
-        "sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f px; "
-        "core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
-        st.frames, sc.matched, sc.flagged, sc.missed, sc.matched ? sqrt(sc.sum2_exact / sc.matched) : 0.0,
-        sc.worst, st.frames ? (double)st.total_us / st.frames / 1000.0 : 0.0, (double)st.worst_us / 1000.0,
-        st.overruns);
-    return (sc.matched == 0) ? 1 : 0;
+    bc_fw_shutdown(&fw);
+    fprintf(stderr, "ballcal-fw: stopped (%u frames, %u commands, %u overruns)\n", fw.stat[BC_STAT_FRAMES],
+            fw.stat[BC_STAT_COMMANDS], fw.stat[BC_STAT_OVERRUNS]);
+    sim_link_close(&link);
+    sim_flash_close(&flash);
+    sim_sensor_free(&sen);
+    return err ? 1 : 0;
 }

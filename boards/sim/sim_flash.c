@@ -1,7 +1,11 @@
 #include "sim_flash.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 void sim_flash_init(sim_flash *s, uint8_t *mem, uint32_t size, uint32_t erase_size, uint32_t prog_size)
 {
@@ -12,6 +16,49 @@ void sim_flash_init(sim_flash *s, uint8_t *mem, uint32_t size, uint32_t erase_si
     s->prog_size = prog_size;
     s->budget = -1;
     s->powered = 1;
+    s->fd = -1;
+}
+
+int sim_flash_open_file(sim_flash *s, uint8_t *mem, const char *path, uint32_t size, uint32_t erase_size,
+                        uint32_t prog_size, int *created)
+{
+    struct stat st;
+    ssize_t n;
+    uint32_t got = 0;
+    sim_flash_init(s, mem, size, erase_size, prog_size);
+    s->path = path;
+    *created = 0;
+    s->fd = open(path, O_RDWR | O_CREAT, 0644);
+    if (s->fd < 0) return BC_ERR_IO;
+    if (fstat(s->fd, &st) != 0) return BC_ERR_IO;
+    if (st.st_size == 0) {
+        /* A new chip: erased. */
+        memset(mem, 0xFF, size);
+        if (pwrite(s->fd, mem, size, 0) != (ssize_t)size || fsync(s->fd) != 0) return BC_ERR_IO;
+        *created = 1;
+        return BC_OK;
+    }
+    if ((uint64_t)st.st_size != size) return BC_ERR_FORMAT; /* another geometry: refuse, never overwrite */
+    while (got < size) {
+        n = pread(s->fd, mem + got, size - got, got);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) return BC_ERR_IO;
+        got += (uint32_t)n;
+    }
+    return BC_OK;
+}
+
+void sim_flash_close(sim_flash *s)
+{
+    if (s->fd >= 0) close(s->fd);
+    s->fd = -1;
+}
+
+/* Mirrors a changed range of the chip into its backing file. */
+static int mirror(sim_flash *s, uint32_t off, uint32_t n)
+{
+    if (s->fd < 0 || n == 0) return BC_OK;
+    return pwrite(s->fd, s->mem + off, n, off) == (ssize_t)n ? BC_OK : BC_ERR_IO;
 }
 
 void sim_flash_power_on(sim_flash *s)
@@ -65,6 +112,7 @@ static int f_prog(void *ctx, uint32_t off, const void *buf, uint32_t n)
         if (go < 0) return BC_ERR_IO;
         if (go == 0) len /= 2;                                     /* torn: half of the unit lands */
         for (i = 0; i < len; i++) s->mem[off + u + i] &= b[u + i]; /* NOR: clear bits only */
+        if (mirror(s, off + u, len) != BC_OK) return BC_ERR_IO;
         if (go == 0) return BC_ERR_IO;
     }
     return BC_OK;
@@ -79,6 +127,7 @@ static int f_erase(void *ctx, uint32_t off, uint32_t n)
         int go = spend(s);
         if (go < 0) return BC_ERR_IO;
         memset(s->mem + off + e, 0xFF, go ? s->erase_size : s->erase_size / 2);
+        if (mirror(s, off + e, go ? s->erase_size : s->erase_size / 2) != BC_OK) return BC_ERR_IO;
         if (go == 0) return BC_ERR_IO;
     }
     return BC_OK;
@@ -88,16 +137,7 @@ static int f_sync(void *ctx)
 {
     sim_flash *s = ctx;
     if (!s->powered) return BC_ERR_IO;
-    if (s->path) {
-        FILE *fp = fopen(s->path, "r+b");
-        if (!fp) fp = fopen(s->path, "w+b");
-        if (!fp) return BC_ERR_IO;
-        if (fwrite(s->mem, 1, s->size, fp) != s->size || fflush(fp) != 0) {
-            fclose(fp);
-            return BC_ERR_IO;
-        }
-        fclose(fp);
-    }
+    if (s->fd >= 0 && fsync(s->fd) != 0) return BC_ERR_IO;
     return BC_OK;
 }
 

@@ -19,6 +19,7 @@ typedef struct sim_flash {
     int powered;
     uint64_t writes;  /* write operations performed */
     const char *path; /* backing file (NULL = RAM only) */
+    int fd;           /* its descriptor, or -1 */
 } sim_flash;
 
 extern const bc_flash_ops sim_flash_ops;
@@ -26,6 +27,14 @@ extern const bc_flash_ops sim_flash_ops;
 /* mem must hold size bytes; it is left as it is (a new chip: fill 0xFF). */
 void sim_flash_init(sim_flash *s, uint8_t *mem, uint32_t size, uint32_t erase_size, uint32_t prog_size);
 void sim_flash_power_on(sim_flash *s);
+/* A chip backed by a file (`ballcal-fw --flash FILE`): every program and
+ * erase is written through to the file at once (pwrite) and sync() is
+ * fsync(), so killing the process at any moment is a power cut at that
+ * point. A missing or empty file is a new, erased chip (*created = 1); a file
+ * of another size is refused with BC_ERR_FORMAT and left untouched. */
+int sim_flash_open_file(sim_flash *s, uint8_t *mem, const char *path, uint32_t size, uint32_t erase_size,
+                        uint32_t prog_size, int *created);
+void sim_flash_close(sim_flash *s);
 bc_flash sim_flash_dev(sim_flash *s);
 
 #endif

@@ -1,5 +1,7 @@
 #include "ballcal/bc_pblock.h"
 
+#include "ballcal/bc_le.h"
+
 uint32_t bc_crc32(uint32_t crc, const void *data, size_t n)
 {
     const uint8_t *p = (const uint8_t *)data;
@@ -13,33 +15,6 @@ uint32_t bc_crc32(uint32_t crc, const void *data, size_t n)
     return ~crc;
 }
 
-static void put16(uint8_t *b, size_t *o, uint32_t v)
-{
-    b[*o] = (uint8_t)v;
-    b[*o + 1] = (uint8_t)(v >> 8);
-    *o += 2;
-}
-static void put32(uint8_t *b, size_t *o, uint32_t v)
-{
-    put16(b, o, v & 0xFFFFu);
-    put16(b, o, v >> 16);
-}
-static uint32_t get16(const uint8_t *b, size_t *o)
-{
-    uint32_t v = (uint32_t)b[*o] | (uint32_t)b[*o + 1] << 8;
-    *o += 2;
-    return v;
-}
-static uint32_t get32(const uint8_t *b, size_t *o)
-{
-    uint32_t lo = get16(b, o);
-    return lo | get16(b, o) << 16;
-}
-static int32_t s32(uint32_t v)
-{
-    return v <= 0x7FFFFFFFu ? (int32_t)v : -(int32_t)(0xFFFFFFFFu - v) - 1;
-}
-
 int bc_pblock_encode(const bc_params *p, uint32_t seq, uint8_t *b, size_t cap)
 {
     size_t o = 0;
@@ -47,32 +22,32 @@ int bc_pblock_encode(const bc_params *p, uint32_t seq, uint8_t *b, size_t cap)
     if (!p || !b) return BC_ERR_ARG;
     if (cap < BC_PBLOCK_SIZE) return BC_ERR_WORKSPACE;
     BC_TRY(bc_params_check(p));
-    put32(b, &o, BC_PBLOCK_MAGIC);
-    put16(b, &o, BC_PBLOCK_VERSION);
-    put16(b, &o, BC_PBLOCK_PAYLOAD_V1);
-    put32(b, &o, seq);
+    bc_le_put32(b, &o, BC_PBLOCK_MAGIC);
+    bc_le_put16(b, &o, BC_PBLOCK_VERSION);
+    bc_le_put16(b, &o, BC_PBLOCK_PAYLOAD_V1);
+    bc_le_put32(b, &o, seq);
     b[o++] = p->det.polarity;
     b[o++] = 0;
-    put16(b, &o, p->det.threshold);
-    put16(b, &o, p->det.min_contrast);
-    put16(b, &o, p->det.min_radius_px);
-    put16(b, &o, p->det.max_radius_px);
-    for (i = 0; i < 4; i++) put16(b, &o, p->det.roi[i]);
+    bc_le_put16(b, &o, p->det.threshold);
+    bc_le_put16(b, &o, p->det.min_contrast);
+    bc_le_put16(b, &o, p->det.min_radius_px);
+    bc_le_put16(b, &o, p->det.max_radius_px);
+    for (i = 0; i < 4; i++) bc_le_put16(b, &o, p->det.roi[i]);
     b[o++] = p->correction;
     b[o++] = p->has_camera;
     b[o++] = p->has_poly;
     b[o++] = 0;
-    put32(b, &o, (uint32_t)p->cam.fx);
-    put32(b, &o, (uint32_t)p->cam.fy);
-    put32(b, &o, (uint32_t)p->cam.cx);
-    put32(b, &o, (uint32_t)p->cam.cy);
-    for (i = 0; i < 5; i++) put32(b, &o, (uint32_t)p->cam.dist[i]);
-    put32(b, &o, (uint32_t)p->poly.u0);
-    put32(b, &o, (uint32_t)p->poly.v0);
-    for (i = 0; i < 6; i++) put32(b, &o, (uint32_t)p->poly.a[i]);
-    for (i = 0; i < 6; i++) put32(b, &o, (uint32_t)p->poly.b[i]);
-    put32(b, &o, (uint32_t)p->radius_mm);
-    put32(b, &o, bc_crc32(0, b, o));
+    bc_le_put32(b, &o, (uint32_t)p->cam.fx);
+    bc_le_put32(b, &o, (uint32_t)p->cam.fy);
+    bc_le_put32(b, &o, (uint32_t)p->cam.cx);
+    bc_le_put32(b, &o, (uint32_t)p->cam.cy);
+    for (i = 0; i < 5; i++) bc_le_put32(b, &o, (uint32_t)p->cam.dist[i]);
+    bc_le_put32(b, &o, (uint32_t)p->poly.u0);
+    bc_le_put32(b, &o, (uint32_t)p->poly.v0);
+    for (i = 0; i < 6; i++) bc_le_put32(b, &o, (uint32_t)p->poly.a[i]);
+    for (i = 0; i < 6; i++) bc_le_put32(b, &o, (uint32_t)p->poly.b[i]);
+    bc_le_put32(b, &o, (uint32_t)p->radius_mm);
+    bc_le_put32(b, &o, bc_crc32(0, b, o));
     return o == BC_PBLOCK_SIZE ? BC_OK : BC_ERR_FORMAT;
 }
 
@@ -84,43 +59,43 @@ int bc_pblock_decode(const uint8_t *b, size_t n, bc_params *out, uint32_t *seq)
     int i;
     if (!b || !out) return BC_ERR_ARG;
     if (n < BC_PBLOCK_HEADER) return BC_ERR_FORMAT;
-    if (get32(b, &o) != BC_PBLOCK_MAGIC) return BC_ERR_FORMAT;
-    ver = get16(b, &o);
-    len = get16(b, &o);
+    if (bc_le_get32(b, &o) != BC_PBLOCK_MAGIC) return BC_ERR_FORMAT;
+    ver = bc_le_get16(b, &o);
+    len = bc_le_get16(b, &o);
     if (ver != BC_PBLOCK_VERSION) return BC_ERR_VERSION;
     if (len != BC_PBLOCK_PAYLOAD_V1 || n < BC_PBLOCK_HEADER + len + 4u) return BC_ERR_FORMAT;
     {
         size_t c = BC_PBLOCK_HEADER + len;
-        crc = get32(b, &c);
+        crc = bc_le_get32(b, &c);
         if (crc != bc_crc32(0, b, BC_PBLOCK_HEADER + len)) return BC_ERR_CRC;
     }
     if (seq)
-        *seq = get32(b, &o);
+        *seq = bc_le_get32(b, &o);
     else
-        (void)get32(b, &o);
+        (void)bc_le_get32(b, &o);
     bc_params_default(&p);
     p.det.polarity = b[o];
     o += 2;
-    p.det.threshold = (uint16_t)get16(b, &o);
-    p.det.min_contrast = (uint16_t)get16(b, &o);
-    p.det.min_radius_px = (uint16_t)get16(b, &o);
-    p.det.max_radius_px = (uint16_t)get16(b, &o);
-    for (i = 0; i < 4; i++) p.det.roi[i] = (uint16_t)get16(b, &o);
+    p.det.threshold = (uint16_t)bc_le_get16(b, &o);
+    p.det.min_contrast = (uint16_t)bc_le_get16(b, &o);
+    p.det.min_radius_px = (uint16_t)bc_le_get16(b, &o);
+    p.det.max_radius_px = (uint16_t)bc_le_get16(b, &o);
+    for (i = 0; i < 4; i++) p.det.roi[i] = (uint16_t)bc_le_get16(b, &o);
     p.correction = b[o];
     p.has_camera = b[o + 1];
     p.has_poly = b[o + 2];
     if (b[o + 3] != 0 || p.has_camera > 1 || p.has_poly > 1) return BC_ERR_FORMAT;
     o += 4;
-    p.cam.fx = s32(get32(b, &o));
-    p.cam.fy = s32(get32(b, &o));
-    p.cam.cx = s32(get32(b, &o));
-    p.cam.cy = s32(get32(b, &o));
-    for (i = 0; i < 5; i++) p.cam.dist[i] = s32(get32(b, &o));
-    p.poly.u0 = s32(get32(b, &o));
-    p.poly.v0 = s32(get32(b, &o));
-    for (i = 0; i < 6; i++) p.poly.a[i] = s32(get32(b, &o));
-    for (i = 0; i < 6; i++) p.poly.b[i] = s32(get32(b, &o));
-    p.radius_mm = s32(get32(b, &o));
+    p.cam.fx = bc_le_s32(bc_le_get32(b, &o));
+    p.cam.fy = bc_le_s32(bc_le_get32(b, &o));
+    p.cam.cx = bc_le_s32(bc_le_get32(b, &o));
+    p.cam.cy = bc_le_s32(bc_le_get32(b, &o));
+    for (i = 0; i < 5; i++) p.cam.dist[i] = bc_le_s32(bc_le_get32(b, &o));
+    p.poly.u0 = bc_le_s32(bc_le_get32(b, &o));
+    p.poly.v0 = bc_le_s32(bc_le_get32(b, &o));
+    for (i = 0; i < 6; i++) p.poly.a[i] = bc_le_s32(bc_le_get32(b, &o));
+    for (i = 0; i < 6; i++) p.poly.b[i] = bc_le_s32(bc_le_get32(b, &o));
+    p.radius_mm = bc_le_s32(bc_le_get32(b, &o));
     BC_TRY(bc_params_check(&p)); /* a valid CRC over out-of-range values is refused */
     *out = p;
     return BC_OK;

@@ -12,6 +12,7 @@
 
 #include "accuracy.h"
 #include "bench.h"
+#include "board.h"
 #include "correction.h"
 #include "simulate.h"
 #include "camera.h"
@@ -30,7 +31,7 @@ namespace
 {
 
 // Exit codes scripts can test.
-enum Exit { EXIT_OK_ = 0, EXIT_USAGE = 2, EXIT_INPUT = 3, EXIT_CORE = 4 };
+enum Exit { EXIT_OK_ = 0, EXIT_USAGE = 2, EXIT_INPUT = 3, EXIT_CORE = 4, EXIT_LINK = 5, EXIT_REFUSED = 6 };
 
 json sphere_json(const SphereOut &s)
 {
@@ -427,12 +428,76 @@ int main(int argc, char **argv)
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
     ide->add_flag("--json", io.json_out, "JSON output");
 
+    BoardOpts bo_;
+    auto *board =
+        app.add_subcommand("board", "talk to a capture board over its link: info, flash, read, stream, "
+                                    "trigger, stats, reset, session (docs/SPEC-link.md)");
+    board->require_subcommand(1);
+    auto dev = [&](CLI::App *c) {
+        c->add_option("--device", bo_.device,
+                      "unix:PATH (the sim board's socket) or usb[:VID:PID[:SERIAL]] (hex; default 1d6b:0104)")
+            ->capture_default_str();
+        c->add_flag("--json", bo_.json_out, "JSON output");
+        return c;
+    };
+    auto *b_info =
+        dev(board->add_subcommand("info", "firmware version, board, sensor format, parameter set in force"));
+    auto *b_stats = dev(board->add_subcommand(
+        "stats",
+        "counters: frames, overruns, trigger bounces, missed triggers, CRC errors, duplicates, timing"));
+    auto *b_read = dev(board->add_subcommand(
+        "read", "read the board's parameters; --json prints PARAMS.json itself, so it can be flashed again"));
+    b_read->add_option("-o,--out", bo_.out, "also write PARAMS.json here");
+    auto *b_flash = dev(board->add_subcommand(
+        "flash",
+        "write PARAMS.json to the board's flash (chunked, committed to the inactive slot), then read "
+        "it back and compare; fails unless identical"));
+    b_flash->add_option("PARAMS", bo_.params, "board parameter file (docs/formats.md)")->required();
+    auto *b_reset =
+        dev(board->add_subcommand("reset", "soft reset: reload the parameters from flash, clear counters"));
+    auto *b_trig =
+        dev(board->add_subcommand("trigger", "software trigger: capture, measure and print the result"));
+    b_trig->add_option("-n,--count", bo_.count, "number of triggers (default 1)");
+    auto *b_stream = dev(board->add_subcommand(
+        "stream", "stream results: JSON Lines (--json) or a live table with rates; Ctrl-C stops"));
+    b_stream->add_option("-n,--count", bo_.count, "stop after N frames (0 = until Ctrl-C)");
+    b_stream->add_option("--seconds", bo_.seconds, "stop after S seconds");
+    b_stream->add_option("--period-us", bo_.period_us,
+                         "expected trigger period, for overrun and missed-trigger accounting (0 = unknown)");
+    b_stream->add_option("--debounce-us", bo_.debounce_us, "trigger edges closer than this are bounces")
+        ->capture_default_str();
+    auto *b_sess = dev(board->add_subcommand(
+        "session",
+        "sphere calibration session on the sim board: measure every stage position, fit the seed's "
+        "polynomial, flash it with K, measure again (poly, then exact), score against ground truth"));
+    b_sess->add_option("--scene", bo_.scene, "the stage scene the sim board runs (ballcal-fw --scene)")
+        ->required();
+    b_sess->add_option("--test-every", bo_.test_every, "hold out every Nth stage position for testing")
+        ->capture_default_str();
+    b_sess->add_option("--out", bo_.out, "folder for session.json and the flashed PARAMS files");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError &e) {
         return app.exit(e);
     }
     try {
+        try {
+            if (b_info->parsed()) return cmd_board_info(bo_);
+            if (b_stats->parsed()) return cmd_board_stats(bo_);
+            if (b_read->parsed()) return cmd_board_read(bo_);
+            if (b_flash->parsed()) return cmd_board_flash(bo_);
+            if (b_reset->parsed()) return cmd_board_reset(bo_);
+            if (b_trig->parsed()) return cmd_board_trigger(bo_);
+            if (b_stream->parsed()) return cmd_board_stream(bo_);
+            if (b_sess->parsed()) return cmd_board_session(bo_);
+        } catch (const LinkError &e) {
+            std::cerr << "ballcal: " << e.what() << "\n";
+            return EXIT_LINK;
+        } catch (const BoardError &e) {
+            std::cerr << "ballcal: the board refused: " << e.what() << "\n";
+            return EXIT_REFUSED;
+        }
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);

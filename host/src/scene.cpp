@@ -8,85 +8,32 @@
 namespace ballcal
 {
 
-namespace
-{
-[[noreturn]] void bad(const std::string &name, const std::string &what)
-{
-    throw std::runtime_error(name + ": " + what);
-}
-double num(const nlohmann::json &o, const char *k, double def, const std::string &name)
-{
-    if (!o.contains(k)) return def;
-    if (!o[k].is_number()) bad(name, std::string(k) + " must be a number");
-    double v = o[k].get<double>();
-    if (!std::isfinite(v)) bad(name, std::string(k) + " is not finite");
-    return v;
-}
-int inum(const nlohmann::json &o, const char *k, int def, const std::string &name)
-{
-    const double v = num(o, k, def, name);
-    if (v < 0 || v > 1e6 || v != std::floor(v))
-        bad(name, std::string(k) + " must be a whole number in 0..1000000");
-    return int(v);
-}
-} // namespace
-
 bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name)
 {
+    // One parser for scene files: the sim board's (boards/sim/sim_scene.c).
+    // A stage scene renders at its first stage position.
+    const sim_scene sc = load_sim_scene_json(j, name);
     bcr_scene s;
-    bcr_scene_default(&s);
-    if (!j.is_object()) bad(name, "scene must be a JSON object");
-    if (j.contains("camera")) {
-        const auto &c = j["camera"];
-        s.cam.width = inum(c, "width", s.cam.width, name);
-        s.cam.height = inum(c, "height", s.cam.height, name);
-        s.cam.fx = num(c, "fx", s.cam.fx, name);
-        s.cam.fy = num(c, "fy", s.cam.fx, name);
-        s.cam.cx = num(c, "cx", (s.cam.width - 1) / 2.0, name);
-        s.cam.cy = num(c, "cy", (s.cam.height - 1) / 2.0, name);
-        if (c.contains("distortion")) {
-            const auto &d = c["distortion"];
-            if (!d.is_array() || d.size() > 5) bad(name, "camera.distortion must be up to 5 numbers");
-            for (size_t i = 0; i < d.size(); i++) s.cam.dist[i] = d[i].get<double>();
-        }
-    }
-    if (s.cam.width < 8 || s.cam.height < 8 || s.cam.width > 8192 || s.cam.height > 8192)
-        bad(name, "camera size outside 8..8192");
-    if (j.contains("spheres")) {
-        if (!j["spheres"].is_array()) bad(name, "spheres must be an array");
-        for (const auto &sp : j["spheres"]) {
-            if (s.nspheres >= BCR_MAX_SPHERES) bad(name, "more than 64 spheres");
-            bcr_sphere &o = s.s[s.nspheres++];
-            if (!sp.contains("center_mm") || !sp["center_mm"].is_array() || sp["center_mm"].size() != 3)
-                bad(name, "each sphere needs center_mm [x, y, z]");
-            for (size_t k = 0; k < 3; k++) o.c[k] = sp["center_mm"][k].get<double>();
-            o.r = num(sp, "radius_mm", 10, name);
-        }
-    }
-    if (j.contains("occluders")) {
-        for (const auto &oc : j["occluders"]) {
-            if (s.nocc >= BCR_MAX_OCCLUDERS) bad(name, "more than 8 occluders");
-            bcr_rect &r = s.occ[s.nocc++];
-            r.x0 = num(oc, "x0", 0, name);
-            r.y0 = num(oc, "y0", 0, name);
-            r.x1 = num(oc, "x1", 0, name);
-            r.y1 = num(oc, "y1", 0, name);
-            r.level = num(oc, "level", 0, name);
-        }
-    }
-    s.bg = num(j, "bg", s.bg, name);
-    s.fg = num(j, "fg", s.fg, name);
-    s.shade = num(j, "shade", s.shade, name);
-    s.noise = num(j, "noise", s.noise, name);
-    s.blur = num(j, "blur", s.blur, name);
-    s.bits = inum(j, "bits", s.bits, name);
-    {
-        const double sd = num(j, "seed", double(s.seed), name);
-        if (sd < 0 || sd > 9e15 || sd != std::floor(sd)) bad(name, "seed must be a whole number in 0..9e15");
-        s.seed = uint64_t(sd);
-    }
-    if (s.bits < 8 || s.bits > 16) bad(name, "bits must be 8..16");
+    sim_scene_at(&sc, 0, &s);
     return s;
+}
+
+sim_scene load_sim_scene_json(const nlohmann::json &j, const std::string &name)
+{
+    const std::string text = j.dump();
+    sim_scene sc;
+    char err[512];
+    if (sim_scene_parse(text.data(), text.size(), &sc, err, sizeof err))
+        throw std::runtime_error(name + ": " + err);
+    return sc;
+}
+
+sim_scene load_sim_scene(const std::string &path)
+{
+    sim_scene sc;
+    char err[768];
+    if (sim_scene_load(path.c_str(), &sc, err, sizeof err)) throw std::runtime_error(err);
+    return sc;
 }
 
 nlohmann::json scene_to_json(const bcr_scene &s)

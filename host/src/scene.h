@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bc_render.h"
+#include "sim_scene.h"
 #include "camera.h"
 #include "image_io.h"
 
@@ -15,6 +16,9 @@ namespace ballcal
 //  "spheres": [{"center_mm":[x,y,z], "radius_mm": r}], "occluders": [{"x0","y0","x1","y1","level"}],
 //  "bg","fg","shade","noise","blur","bits","seed"}
 bcr_scene scene_from_json(const nlohmann::json &j, const std::string &name);
+// Stage scenes (the sim board's --scene files), parsed by the same C parser.
+sim_scene load_sim_scene_json(const nlohmann::json &j, const std::string &name);
+sim_scene load_sim_scene(const std::string &path);
 nlohmann::json scene_to_json(const bcr_scene &s);
 // n spheres of radius r_mm at depths z0..z1 mm, spread over the frame without
 // touching each other or the border (a 2 px margin beyond the image radius).

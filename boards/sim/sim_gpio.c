@@ -1,0 +1,77 @@
+#include "sim_gpio.h"
+
+#include <time.h>
+
+void sim_gpio_init(sim_gpio *g, const bc_clock_ops *clock, void *clock_ctx, double rate_hz, int realtime)
+{
+    g->head = g->count = g->overflow = 0;
+    g->pulses = 0;
+    g->last_pulse_us = 0;
+    g->clock = clock;
+    g->clock_ctx = clock_ctx;
+    g->rate_hz = rate_hz;
+    g->realtime = realtime;
+    g->next_us = clock ? clock->now_us(clock_ctx) : 0;
+}
+
+void sim_gpio_edge(sim_gpio *g, uint64_t ts_us)
+{
+    if (g->count == SIM_GPIO_FIFO) {
+        g->overflow++;
+        return;
+    }
+    g->fifo[(g->head + g->count) % SIM_GPIO_FIFO] = ts_us;
+    g->count++;
+}
+
+static void stage_edges(sim_gpio *g, uint64_t now)
+{
+    uint64_t period;
+    if (g->rate_hz <= 0) return;
+    period = (uint64_t)(1e6 / g->rate_hz);
+    while (g->next_us <= now) {
+        sim_gpio_edge(g, g->next_us);
+        g->next_us += period;
+    }
+}
+
+static void sleep_us(uint64_t us)
+{
+    struct timespec t;
+    t.tv_sec = (time_t)(us / 1000000u);
+    t.tv_nsec = (long)(us % 1000000u) * 1000L;
+    nanosleep(&t, NULL);
+}
+
+static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
+{
+    sim_gpio *g = ctx;
+    uint64_t now = g->clock ? g->clock->now_us(g->clock_ctx) : 0, end = now + (uint64_t)timeout_ms * 1000u;
+    for (;;) {
+        stage_edges(g, now);
+        if (g->count) {
+            *ts_us = g->fifo[g->head];
+            g->head = (g->head + 1u) % SIM_GPIO_FIFO;
+            g->count--;
+            return BC_OK;
+        }
+        if (!g->realtime || now >= end) return BC_ERR_TIMEOUT;
+        {
+            uint64_t until = end;
+            if (g->rate_hz > 0 && g->next_us < until) until = g->next_us;
+            if (until > now) sleep_us(until - now < 2000u ? until - now : 2000u);
+        }
+        now = g->clock->now_us(g->clock_ctx);
+    }
+}
+
+static int t_pulse(void *ctx, uint32_t width_us)
+{
+    sim_gpio *g = ctx;
+    (void)width_us;
+    g->pulses++;
+    g->last_pulse_us = g->clock ? g->clock->now_us(g->clock_ctx) : 0;
+    return BC_OK;
+}
+
+const bc_trigger_ops sim_trigger_ops = {t_wait, t_pulse};

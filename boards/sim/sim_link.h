@@ -1,0 +1,23 @@
+/*
+ * The sim board's link: a Unix stream socket the firmware listens on
+ * (`ballcal-fw --link unix:PATH`). One host at a time; when it disconnects,
+ * read() reports BC_ERR_IO once (the firmware starts a fresh session) and the
+ * next host is accepted.
+ */
+#ifndef BALLCAL_SIM_LINK_H
+#define BALLCAL_SIM_LINK_H
+
+#include "hal.h"
+
+typedef struct sim_link {
+    int listen_fd, fd;
+    char path[108];
+} sim_link;
+
+extern const bc_link_ops sim_link_ops;
+
+/* Binds and listens on path (an existing socket file is replaced). */
+int sim_link_open(sim_link *l, const char *path);
+void sim_link_close(sim_link *l);
+
+#endif

@@ -1,0 +1,495 @@
+#include "fw.h"
+
+#include <string.h>
+
+#include "ballcal/bc_le.h"
+
+/* ---- boot -------------------------------------------------------------- */
+
+static void fw_reset_state(bc_fw *fw)
+{
+    bc_link_decoder_init(&fw->dec);
+    memset(&fw->dd, 0, sizeof fw->dd);
+    fw->has_last = 0;
+    memset(fw->staged_have, 0, sizeof fw->staged_have);
+    fw->streaming = 0;
+    fw->period_us = 0;
+    fw->debounce_us = BC_FW_DEBOUNCE_US;
+    fw->frame_timeout_ms = BC_FW_FRAME_TIMEOUT_MS;
+    fw->have_edge = 0;
+    fw->have_sensor_seq = 0;
+    fw->busy_until_us = 0;
+    memset(fw->stat, 0, sizeof fw->stat);
+    fw->total_us = fw->worst_us = 0;
+    fw->reset_requested = 0;
+}
+
+static int fw_boot_params(bc_fw *fw)
+{
+    if (fw->b->flash) return bc_store_boot(fw->b->flash, &fw->store);
+    memset(&fw->store, 0, sizeof fw->store);
+    bc_params_default(&fw->store.params);
+    fw->store.slot = -1;
+    fw->store.factory = 1;
+    return BC_OK;
+}
+
+int bc_fw_init(bc_fw *fw, const bc_board *b, bc_workspace *ws, bc_result *res)
+{
+    bc_fw_sink sink = fw->sink;
+    void *sink_ctx = fw->sink_ctx;
+    uint16_t tx_seq = fw->tx_seq;
+    if (!b || !b->sensor || !b->clock || !ws || !res) return BC_ERR_ARG;
+    memset(fw, 0, sizeof *fw);
+    fw->b = b;
+    fw->ws = ws;
+    fw->res = res;
+    fw->sink = sink;
+    fw->sink_ctx = sink_ctx;
+    fw->tx_seq = tx_seq;
+    fw_reset_state(fw);
+    BC_TRY(fw_boot_params(fw));
+    BC_TRY(b->sensor->open(b->sensor_ctx));
+    if (b->width) BC_TRY(b->sensor->set_format(b->sensor_ctx, b->width, b->height, b->bits));
+    BC_TRY(b->sensor->start(b->sensor_ctx));
+    fw->sensor_on = 1;
+    return BC_OK;
+}
+
+int bc_fw_shutdown(bc_fw *fw)
+{
+    if (!fw->sensor_on) return BC_OK;
+    fw->sensor_on = 0;
+    return fw->b->sensor->stop(fw->b->sensor_ctx);
+}
+
+/* ---- sending ------------------------------------------------------------- */
+
+static int fw_write(bc_fw *fw, const uint8_t *buf, uint32_t n)
+{
+    int err;
+    if (!fw->b->link) return BC_OK;
+    err = fw->b->link->write(fw->b->link_ctx, buf, n, 200);
+    if (err < 0) fw->stat[BC_STAT_LINK_WRITE_ERRS]++;
+    return err < 0 ? err : BC_OK;
+}
+
+/* Sends a board-originated frame (RESULT, LOG); link errors are counted, not fatal. */
+static void fw_send(bc_fw *fw, uint8_t type, const uint8_t *payload, uint32_t len)
+{
+    int n = bc_link_encode(type, fw->tx_seq++, payload, len, fw->tx, sizeof fw->tx);
+    if (n > 0 && fw_write(fw, fw->tx, (uint32_t)n) == BC_OK && type == BC_MSG_RESULT)
+        fw->stat[BC_STAT_RESULTS_SENT]++;
+}
+
+/* Answers command `seq` (ACK or NAK) and keeps the answer for retries. */
+static void fw_answer(bc_fw *fw, uint8_t type, uint16_t seq, const uint8_t *payload, uint32_t len)
+{
+    int n = bc_link_encode(type, seq, payload, len, fw->last_resp, sizeof fw->last_resp);
+    if (n <= 0) return;
+    fw->last_resp_len = (uint32_t)n;
+    fw->last_cmd_seq = seq;
+    fw->has_last = 1;
+    (void)fw_write(fw, fw->last_resp, (uint32_t)n);
+}
+
+static void fw_nak(bc_fw *fw, uint8_t cmd, uint16_t seq, int err, const char *reason)
+{
+    uint8_t p[4 + 200];
+    size_t o = 0, n = 0;
+    p[o++] = cmd;
+    bc_le_put16(p, &o, (uint32_t)(err & 0xFFFF));
+    /* reason is a NUL-terminated literal; the loop stops at its NUL or at 200 */
+    /* cppcheck-suppress arrayIndexOutOfBoundsCond */
+    while (n < 200 && reason[n]) n++;
+    memcpy(p + o, reason, n);
+    fw->stat[BC_STAT_NAKS]++;
+    fw_answer(fw, BC_MSG_NAK, seq, p, (uint32_t)(o + n));
+}
+
+/* ---- results ------------------------------------------------------------- */
+
+static uint32_t sat16(int32_t v)
+{
+    return v < 0 ? 0u : v > 0xFFFF ? 0xFFFFu : (uint32_t)v;
+}
+
+int bc_fw_encode_result(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
+                        int status, uint32_t param_seq, const bc_result *r, uint32_t part)
+{
+    uint32_t total = (r && !status) ? r->count : 0u;
+    uint32_t nparts = total ? (total + BC_RESULT_PER_FRAME - 1u) / BC_RESULT_PER_FRAME : 1u;
+    uint32_t first = part * BC_RESULT_PER_FRAME, n, k;
+    size_t o = 0;
+    if (part >= nparts) return BC_ERR_ARG;
+    n = total - first < BC_RESULT_PER_FRAME ? total - first : BC_RESULT_PER_FRAME;
+    if (total == 0) n = 0;
+    if (cap < BC_RESULT_HEADER + (size_t)n * BC_RESULT_RECORD) return BC_ERR_WORKSPACE;
+    bc_le_put32(out, &o, frame_seq);
+    bc_le_put64(out, &o, ts_us);
+    bc_le_put32(out, &o, proc_us);
+    bc_le_put16(out, &o, (uint32_t)(status & 0xFFFF));
+    out[o++] = (uint8_t)(n ? r->s[first].correction : 0u);
+    out[o++] = (uint8_t)part;
+    out[o++] = (uint8_t)nparts;
+    out[o++] = (uint8_t)n;
+    bc_le_put16(out, &o, total);
+    bc_le_put32(out, &o, param_seq);
+    for (k = 0; k < n; k++) {
+        const bc_sphere *s = &r->s[first + k];
+        bc_le_put32(out, &o, (uint32_t)s->u);
+        bc_le_put32(out, &o, (uint32_t)s->v);
+        bc_le_put32(out, &o, (uint32_t)s->ellipse.cx);
+        bc_le_put32(out, &o, (uint32_t)s->ellipse.cy);
+        bc_le_put32(out, &o, s->flags);
+        bc_le_put16(out, &o, sat16(s->fit_rms_px)); /* Q16 px, saturating at 1 px */
+        bc_le_put16(out, &o, s->edge_points);
+        bc_le_put16(out, &o, s->arc_deg);
+        bc_le_put16(out, &o, s->contrast);
+    }
+    return (int)o;
+}
+
+static void fw_emit(bc_fw *fw, uint32_t seq, uint64_t ts, int status, const bc_result *r, uint32_t proc_us,
+                    int always)
+{
+    uint8_t p[BC_LINK_MAX_PAYLOAD];
+    uint32_t part = 0;
+    int n;
+    if (fw->sink) fw->sink(fw->sink_ctx, seq, ts, status, status ? NULL : r, proc_us);
+    if (!fw->b->link || !(fw->streaming || always)) return;
+    while ((n = bc_fw_encode_result(p, sizeof p, seq, ts, proc_us, status, fw->store.seq, r, part)) > 0) {
+        fw_send(fw, BC_MSG_RESULT, p, (uint32_t)n);
+        part++;
+    }
+}
+
+/* ---- triggers and frames ------------------------------------------------ */
+
+static int fw_capture(bc_fw *fw, uint64_t ts, int always)
+{
+    const bc_board *b = fw->b;
+    uint32_t seq, sseq = 0, proc;
+    uint64_t sts = 0, t0, t1;
+    bc_frame f;
+    int err;
+    /* Triggers the stage should have sent but did not: the gap is visible. */
+    if (fw->period_us && fw->have_edge && ts > fw->last_edge_us) {
+        uint64_t gap = ts - fw->last_edge_us;
+        if (gap > (uint64_t)fw->period_us * 3u / 2u) {
+            uint32_t missed = (uint32_t)((gap + fw->period_us / 2u) / fw->period_us) - 1u;
+            fw->stat[BC_STAT_MISSED_TRIGGERS] += missed;
+            fw->frame_seq += missed;
+        }
+    }
+    fw->last_edge_us = ts;
+    fw->have_edge = 1;
+    fw->stat[BC_STAT_TRIGGERS]++;
+    if (ts < fw->busy_until_us) fw->stat[BC_STAT_BUSY_TRIGGERS]++;
+    seq = fw->frame_seq++;
+    if (!fw->sensor_on) {
+        fw_emit(fw, seq, ts, BC_ERR_IO, NULL, 0, always);
+        return BC_OK;
+    }
+    err = b->sensor->dequeue(b->sensor_ctx, &f, &sseq, &sts, fw->frame_timeout_ms);
+    if (err) {
+        fw->stat[err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS]++;
+        fw_emit(fw, seq, ts, err, NULL, 0, always);
+        return BC_OK; /* the board keeps serving; the host sees the failed frame */
+    }
+    if (fw->have_sensor_seq && sseq != fw->sensor_seq + 1u)
+        fw->stat[BC_STAT_SEQ_GAPS] += sseq - fw->sensor_seq - 1u;
+    fw->sensor_seq = sseq;
+    fw->have_sensor_seq = 1;
+    t0 = b->clock->now_us(b->clock_ctx);
+    if (b->width && (f.width != b->width || f.height != b->height || f.bits != b->bits))
+        err = BC_ERR_FORMAT; /* the driver delivered another format than was set */
+    else
+        err = bc_detect_spheres(&f, &fw->store.params, fw->ws, fw->res);
+    t1 = b->clock->now_us(b->clock_ctx);
+    proc = (uint32_t)(t1 - t0 > 0xFFFFFFFFu ? 0xFFFFFFFFu : t1 - t0);
+    fw->busy_until_us = t1;
+    fw->stat[err ? BC_STAT_FRAME_ERRORS : BC_STAT_FRAMES]++;
+    fw->total_us += proc;
+    if (proc > fw->worst_us) fw->worst_us = proc;
+    if (fw->period_us && proc > fw->period_us) fw->stat[BC_STAT_OVERRUNS]++;
+    fw_emit(fw, seq, ts, err, fw->res, proc, always);
+    err = b->sensor->requeue(b->sensor_ctx, &f);
+    if (err) fw->stat[BC_STAT_SENSOR_ERRORS]++;
+    return BC_OK;
+}
+
+int bc_fw_on_edge(bc_fw *fw, uint64_t ts_us)
+{
+    if (fw->have_edge && ts_us >= fw->last_edge_us && ts_us - fw->last_edge_us < fw->debounce_us) {
+        fw->stat[BC_STAT_BOUNCES]++;
+        return BC_OK;
+    }
+    return fw_capture(fw, ts_us, 0);
+}
+
+int bc_fw_poll_trigger(bc_fw *fw, uint32_t timeout_ms)
+{
+    uint64_t ts = 0;
+    int err;
+    if (!fw->b->trigger) return BC_OK;
+    err = fw->b->trigger->wait(fw->b->trigger_ctx, timeout_ms, &ts);
+    if (err == BC_ERR_TIMEOUT) return BC_OK;
+    if (err) return err;
+    return bc_fw_on_edge(fw, ts);
+}
+
+/* ---- commands ------------------------------------------------------------ */
+
+static void fw_stats_payload(bc_fw *fw, uint8_t *p, size_t *o)
+{
+    uint32_t k;
+    fw->stat[BC_STAT_LINK_FRAMES] = fw->dec.frames;
+    fw->stat[BC_STAT_CRC_ERRORS] = fw->dec.crc_errors;
+    fw->stat[BC_STAT_OVERSIZE] = fw->dec.oversize;
+    fw->stat[BC_STAT_BAD_VERSION] = fw->dec.bad_version;
+    fw->stat[BC_STAT_RESYNCS] = fw->dec.resyncs;
+    fw->stat[BC_STAT_WORST_US] = (uint32_t)(fw->worst_us > 0xFFFFFFFFu ? 0xFFFFFFFFu : fw->worst_us);
+    {
+        uint32_t nf = fw->stat[BC_STAT_FRAMES] + fw->stat[BC_STAT_FRAME_ERRORS];
+        fw->stat[BC_STAT_MEAN_US] = nf ? (uint32_t)(fw->total_us / nf) : 0u;
+    }
+    fw->stat[BC_STAT_FACTORY] = (uint32_t)fw->store.factory;
+    fw->stat[BC_STAT_PARAM_SEQ] = fw->store.seq;
+    bc_le_put16(p, o, BC_STAT_COUNT);
+    for (k = 0; k < BC_STAT_COUNT; k++) bc_le_put32(p, o, fw->stat[k]);
+}
+
+static void fw_info_payload(const bc_fw *fw, uint8_t *p, size_t *o)
+{
+    const char *name = fw->b->name ? fw->b->name : "";
+    size_t n = 0;
+    p[(*o)++] = BC_LINK_VERSION;
+    p[(*o)++] = BC_FW_VERSION_MAJOR;
+    p[(*o)++] = BC_FW_VERSION_MINOR;
+    p[(*o)++] = BC_FW_VERSION_PATCH;
+    bc_le_put32(p, o, fw->store.seq);
+    p[(*o)++] = (uint8_t)(fw->store.slot < 0 ? 0xFFu : (uint32_t)fw->store.slot);
+    p[(*o)++] = (uint8_t)fw->store.factory;
+    bc_le_put16(p, o, (uint32_t)(fw->store.slot_err[0] & 0xFFFF));
+    bc_le_put16(p, o, (uint32_t)(fw->store.slot_err[1] & 0xFFFF));
+    p[(*o)++] = BC_PBLOCK_VERSION;
+    bc_le_put16(p, o, fw->b->width);
+    bc_le_put16(p, o, fw->b->height);
+    p[(*o)++] = fw->b->bits;
+    p[(*o)++] = fw->streaming;
+    while (n < 32 && name[n]) n++;
+    p[(*o)++] = (uint8_t)n;
+    memcpy(p + *o, name, n);
+    *o += n;
+}
+
+static int staged_complete(const bc_fw *fw)
+{
+    uint32_t i;
+    for (i = 0; i < BC_PBLOCK_SIZE; i++)
+        if (!(fw->staged_have[i / 8u] & (1u << (i % 8u)))) return 0;
+    return 1;
+}
+
+/* Applies a new command; fills the ACK payload (after the command byte) or NAKs. */
+static void fw_command(bc_fw *fw, const bc_link_frame *f)
+{
+    uint8_t p[BC_LINK_MAX_PAYLOAD];
+    size_t o = 0, i = 0;
+    const uint8_t *in = f->payload;
+    int err, trigger_after = 0;
+    p[o++] = f->type;
+    switch (f->type) {
+    case BC_MSG_PING:
+        if (f->len > sizeof p - 1u) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "ping payload too long");
+            return;
+        }
+        memcpy(p + o, in, f->len); /* echo */
+        o += f->len;
+        break;
+    case BC_MSG_INFO:
+        fw_info_payload(fw, p, &o);
+        break;
+    case BC_MSG_READ_PARAMS:
+        err = bc_pblock_encode(&fw->store.params, fw->store.seq, p + o, sizeof p - o);
+        if (err) {
+            fw_nak(fw, f->type, f->seq, err, "parameters in force do not encode");
+            return;
+        }
+        o += BC_PBLOCK_SIZE;
+        break;
+    case BC_MSG_WRITE_PARAMS: {
+        uint32_t off, total, n;
+        if (f->len < 4u) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "WRITE_PARAMS needs offset and total");
+            return;
+        }
+        off = bc_le_get16(in, &i);
+        total = bc_le_get16(in, &i);
+        n = f->len - 4u;
+        if (total != BC_PBLOCK_SIZE) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_VERSION, "block size is not the v1 parameter block's");
+            return;
+        }
+        if (off > total || n > total - off) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "chunk runs past the block");
+            return;
+        }
+        if (off == 0) memset(fw->staged_have, 0, sizeof fw->staged_have); /* a new upload */
+        memcpy(fw->staged + off, in + 4, n);
+        for (i = off; i < off + n; i++) fw->staged_have[i / 8u] |= (uint8_t)(1u << (i % 8u));
+        bc_le_put16(p, &o, off + n);
+        break;
+    }
+    case BC_MSG_COMMIT: {
+        bc_params np;
+        uint32_t bseq, want;
+        if (f->len < 4u) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "COMMIT needs the CRC of the staged block");
+            return;
+        }
+        want = bc_le_get32(in, &i);
+        if (!staged_complete(fw)) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_TOO_FEW, "staged block is incomplete");
+            return;
+        }
+        if (bc_crc32(0, fw->staged, BC_PBLOCK_SIZE) != want) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_CRC, "staged block differs from what the host sent");
+            return;
+        }
+        err = bc_pblock_decode(fw->staged, BC_PBLOCK_SIZE, &np, &bseq);
+        if (err) {
+            fw_nak(fw, f->type, f->seq, err,
+                   err == BC_ERR_CRC       ? "parameter block CRC is wrong"
+                   : err == BC_ERR_VERSION ? "unknown parameter block version"
+                   : err == BC_ERR_FORMAT  ? "not a parameter block (magic or length)"
+                                           : "parameter values out of range");
+            return;
+        }
+        if (!fw->b->flash) {
+            fw_nak(fw, f->type, f->seq, BC_ERR_IO, "board has no parameter flash");
+            return;
+        }
+        err = bc_store_commit(fw->b->flash, &fw->store, &np);
+        if (err) {
+            /* The old set stays in force (the store changes only on success). */
+            fw_nak(fw, f->type, f->seq, err, "flash write failed; previous parameters kept");
+            return;
+        }
+        memset(fw->staged_have, 0, sizeof fw->staged_have);
+        bc_le_put32(p, &o, fw->store.seq);
+        p[o++] = (uint8_t)fw->store.slot;
+        break;
+    }
+    case BC_MSG_STREAM_START:
+        if (f->len >= 4u) fw->period_us = bc_le_get32(in, &i);
+        if (f->len >= 8u) fw->debounce_us = bc_le_get32(in, &i);
+        fw->streaming = 1;
+        break;
+    case BC_MSG_STREAM_STOP:
+        fw->streaming = 0;
+        break;
+    case BC_MSG_TRIGGER:
+        bc_le_put32(p, &o, fw->frame_seq);
+        trigger_after = 1;
+        break;
+    case BC_MSG_STATS:
+        fw_stats_payload(fw, p, &o);
+        break;
+    case BC_MSG_RESET:
+        fw->reset_requested = 1;
+        break;
+    default:
+        fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "unknown command type");
+        return;
+    }
+    fw->stat[BC_STAT_COMMANDS]++;
+    fw_answer(fw, BC_MSG_ACK, f->seq, p, (uint32_t)o);
+    if (trigger_after) {
+        uint64_t now = fw->b->clock->now_us(fw->b->clock_ctx);
+        if (fw->b->trigger) (void)fw->b->trigger->pulse(fw->b->trigger_ctx, 100);
+        (void)fw_capture(fw, now, 1);
+    }
+}
+
+int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f)
+{
+    if (err == BC_ERR_VERSION) {
+        /* Refused by name, and not entered in the duplicate window. */
+        fw_nak(fw, f->type, f->seq, BC_ERR_VERSION, "unknown protocol version");
+        fw->has_last = 0;
+        return BC_OK;
+    }
+    if (err < 0) return BC_OK;               /* CRC or length: the sender retries */
+    if (f->type >= BC_MSG_ACK) return BC_OK; /* board-bound frames only */
+    if (!bc_link_dedupe_accept(&fw->dd, f->seq)) {
+        fw->stat[BC_STAT_DUPLICATES]++;
+        if (fw->has_last && fw->last_cmd_seq == f->seq)
+            (void)fw_write(fw, fw->last_resp, fw->last_resp_len);
+        else {
+            uint8_t p[2] = {f->type, 1u}; /* an old copy: acknowledged, marked duplicate */
+            int n = bc_link_encode(BC_MSG_ACK, f->seq, p, 2, fw->tx, sizeof fw->tx);
+            if (n > 0) (void)fw_write(fw, fw->tx, (uint32_t)n);
+        }
+        return BC_OK;
+    }
+    fw_command(fw, f);
+    return BC_OK;
+}
+
+/* ---- the loop -------------------------------------------------------------- */
+
+int bc_fw_poll_link(bc_fw *fw, uint32_t timeout_ms)
+{
+    uint8_t buf[512];
+    bc_link_frame f;
+    int n, i, r;
+    if (!fw->b->link) return BC_OK;
+    n = fw->b->link->read(fw->b->link_ctx, buf, sizeof buf, timeout_ms);
+    if (n < 0) {
+        /* The peer went away (cable, host exit): a new host starts afresh. */
+        bc_link_decoder_init(&fw->dec);
+        memset(&fw->dd, 0, sizeof fw->dd);
+        fw->has_last = 0;
+        fw->streaming = 0;
+        return BC_OK;
+    }
+    if (n == 0) {
+        while ((r = bc_link_idle(&fw->dec, &f)) != 0) BC_TRY(bc_fw_handle(fw, r < 0 ? r : 0, &f));
+        return BC_OK;
+    }
+    for (i = 0; i < n; i++) {
+        r = bc_link_feed(&fw->dec, buf[i], &f);
+        while (r != 0) {
+            BC_TRY(bc_fw_handle(fw, r < 0 ? r : 0, &f));
+            r = bc_link_poll(&fw->dec, &f);
+        }
+    }
+    return BC_OK;
+}
+
+int bc_fw_step(bc_fw *fw, uint32_t link_ms, uint32_t trig_ms)
+{
+    BC_TRY(bc_fw_poll_link(fw, link_ms));
+    if (fw->reset_requested) {
+        /* A soft reset: parameters re-read from flash, counters and sensor
+         * restarted. The duplicate window survives it, so a retried RESET
+         * (its ACK lost) is acknowledged again, not applied twice. */
+        bc_link_dedupe dd = fw->dd;
+        uint32_t n = fw->last_resp_len;
+        uint16_t seq = fw->last_cmd_seq;
+        uint8_t resp[BC_LINK_MAX_FRAME];
+        memcpy(resp, fw->last_resp, n);
+        BC_TRY(bc_fw_shutdown(fw));
+        BC_TRY(bc_fw_init(fw, fw->b, fw->ws, fw->res));
+        fw->dd = dd;
+        memcpy(fw->last_resp, resp, n);
+        fw->last_resp_len = n;
+        fw->last_cmd_seq = seq;
+        fw->has_last = 1;
+        return BC_OK;
+    }
+    return bc_fw_poll_trigger(fw, trig_ms);
+}

@@ -1,0 +1,126 @@
+/*
+ * The board application (docs/architecture.md, docs/SPEC-link.md):
+ *   boot: load the parameters from flash (two slots, factory fallback);
+ *   on each stage trigger (or software trigger): capture a frame, run the
+ *   core, stream one RESULT record set; between frames: serve host commands.
+ *
+ * Single-threaded and non-blocking: bc_fw_step() polls the link and the
+ * trigger input with short timeouts, so a real board runs it in a loop and
+ * the sim board in its main(). Everything it needs lives in bc_fw, which the
+ * caller allocates (it holds no heap and no static state).
+ */
+#ifndef BALLCAL_FW_H
+#define BALLCAL_FW_H
+
+#include "ballcal/bc_link.h"
+#include "ballcal/bc_pblock.h"
+#include "hal.h"
+#include "param_store.h"
+
+#define BC_FW_VERSION_MAJOR 0u
+#define BC_FW_VERSION_MINOR 3u
+#define BC_FW_VERSION_PATCH 0u
+
+#define BC_FW_DEBOUNCE_US 2000u     /* default: edges closer than this to an accepted one are bounces */
+#define BC_FW_FRAME_TIMEOUT_MS 500u /* default: a trigger whose frame has not arrived by then timed out */
+
+/* RESULT payload layout (docs/SPEC-link.md, "RESULT"). */
+#define BC_RESULT_HEADER 28u
+#define BC_RESULT_RECORD 28u
+#define BC_RESULT_PER_FRAME ((BC_LINK_MAX_PAYLOAD - BC_RESULT_HEADER) / BC_RESULT_RECORD) /* 35 */
+
+/* STATS counters, in wire order (docs/SPEC-link.md, "STATS"). */
+enum bc_fw_stat {
+    BC_STAT_FRAMES,           /* frames measured                                    */
+    BC_STAT_FRAME_ERRORS,     /* frames the core refused (format, bounds)           */
+    BC_STAT_OVERRUNS,         /* frames whose processing exceeded the period        */
+    BC_STAT_TRIGGERS,         /* accepted triggers (input edges + software)         */
+    BC_STAT_BOUNCES,          /* edges inside the debounce window                   */
+    BC_STAT_BUSY_TRIGGERS,    /* triggers that came while a frame was in processing */
+    BC_STAT_MISSED_TRIGGERS,  /* expected triggers that never came (period known)   */
+    BC_STAT_SENSOR_TIMEOUTS,  /* accepted triggers whose frame never arrived        */
+    BC_STAT_SENSOR_ERRORS,    /* other sensor failures                              */
+    BC_STAT_SEQ_GAPS,         /* sensor frame numbers skipped                       */
+    BC_STAT_LINK_FRAMES,      /* valid frames received                              */
+    BC_STAT_CRC_ERRORS,       /* received candidates with a bad CRC                 */
+    BC_STAT_OVERSIZE,         /* received candidates over the maximum length        */
+    BC_STAT_BAD_VERSION,      /* frames of an unknown protocol version (refused)    */
+    BC_STAT_RESYNCS,          /* partial candidates dropped on an idle line         */
+    BC_STAT_COMMANDS,         /* commands applied                                   */
+    BC_STAT_DUPLICATES,       /* repeated commands acknowledged, not applied        */
+    BC_STAT_NAKS,             /* commands refused                                   */
+    BC_STAT_RESULTS_SENT,     /* RESULT frames written                              */
+    BC_STAT_LINK_WRITE_ERRS,  /* frames the link could not write                    */
+    BC_STAT_WORST_US,         /* longest processing time, us                        */
+    BC_STAT_MEAN_US,          /* mean processing time, us                           */
+    BC_STAT_FACTORY,          /* 1: running on factory defaults (both slots bad)    */
+    BC_STAT_PARAM_SEQ,        /* sequence number of the parameter set in force      */
+    BC_STAT_TRIGGER_OVERFLOW, /* edges the trigger driver itself lost               */
+    BC_STAT_COUNT
+};
+
+/* Per-frame local consumer (offline runs, tests); called for every frame,
+ * also for failed ones (err set, r NULL). */
+typedef void (*bc_fw_sink)(void *ctx, uint32_t frame_seq, uint64_t ts_us, int err, const bc_result *r,
+                           uint32_t proc_us);
+
+typedef struct bc_fw {
+    const bc_board *b;
+    bc_workspace *ws;
+    bc_result *res;
+    bc_store store; /* the parameter set in force is store.params */
+    bc_link_decoder dec;
+    bc_link_dedupe dd;
+    uint8_t tx[BC_LINK_MAX_FRAME];
+    uint8_t last_resp[BC_LINK_MAX_FRAME]; /* the answer to the latest command, resent on a retry */
+    uint32_t last_resp_len;
+    uint16_t last_cmd_seq;
+    uint8_t has_last;
+    uint16_t tx_seq; /* board-originated frames (RESULT, LOG) */
+    /* WRITE_PARAMS staging */
+    uint8_t staged[BC_PBLOCK_SIZE];
+    uint8_t staged_have[(BC_PBLOCK_SIZE + 7u) / 8u];
+    /* streaming and trigger state */
+    uint8_t streaming;
+    uint8_t sensor_on;
+    uint8_t reset_requested;
+    uint32_t period_us;   /* expected trigger period (0 = unknown) */
+    uint32_t debounce_us; /* bounce window */
+    uint32_t frame_timeout_ms;
+    uint64_t last_edge_us;
+    uint8_t have_edge;
+    uint32_t frame_seq; /* trigger sequence: +1 per accepted (or missed) trigger */
+    uint32_t sensor_seq;
+    uint8_t have_sensor_seq;
+    uint64_t busy_until_us;
+    uint32_t stat[BC_STAT_COUNT];
+    uint64_t total_us, worst_us;
+    bc_fw_sink sink;
+    void *sink_ctx;
+} bc_fw;
+
+/* Boots: parameters from flash (factory defaults, flagged, if both slots are
+ * bad or there is no flash), then the sensor at the board's format. */
+int bc_fw_init(bc_fw *fw, const bc_board *b, bc_workspace *ws, bc_result *res);
+/* Stops the sensor. */
+int bc_fw_shutdown(bc_fw *fw);
+
+/* One pass of the main loop: serve the link (up to link_ms waiting), then
+ * the trigger input (up to trig_ms). Returns BC_OK or a fatal error. */
+int bc_fw_step(bc_fw *fw, uint32_t link_ms, uint32_t trig_ms);
+
+/* Parts of bc_fw_step, for boards with their own loop and for tests. */
+int bc_fw_poll_link(bc_fw *fw, uint32_t timeout_ms);
+int bc_fw_poll_trigger(bc_fw *fw, uint32_t timeout_ms);
+/* A trigger at ts_us (an input edge after debouncing, or a software trigger). */
+int bc_fw_on_edge(bc_fw *fw, uint64_t ts_us);
+/* Handles one received frame (or a decoder rejection err < 0 with f's type
+ * and seq set, for BC_ERR_VERSION). */
+int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f);
+
+/* Encodes the RESULT payload part `part` of a frame's results; returns its
+ * length. Shared with the host decoder's tests. */
+int bc_fw_encode_result(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
+                        int status, uint32_t param_seq, const bc_result *r, uint32_t part);
+
+#endif
