@@ -133,7 +133,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$
              $(TBUILD)/replay_pairs
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
-test: deps $(TEST_BINS) $(BIN)/ballcal
+test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw
 	$(Q)sh tools/run_tests.sh $(TEST_BINS)
 
 ## run: the main job on the sim board (render, measure, report accuracy)

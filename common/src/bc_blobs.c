@@ -73,17 +73,20 @@ int bc_params_check(const bc_params *p)
 int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32_t *mean_hi)
 {
     /* Between-class variance wB * wF * (mB - mF)^2 with the means in Q8.
-     * total < 2^22 so wB * wF < 2^44, taken >> 16 (< 2^28); (mB - mF)^2 <
-     * 2^32, taken >> 4 (< 2^28): the criterion is < 2^56 at one common
-     * scale for every t. */
+     * total < 2^22 so wB * wF <= total^2 / 4 < 2^44; it is taken >> sw,
+     * the smallest shift that brings total^2 under 2^28 (sw = 0 for small
+     * ROIs, whose products would otherwise vanish: a 160 x 120 frame has
+     * only 300 samples); (mB - mF)^2 < 2^32, taken >> 4 (< 2^28): the
+     * criterion is < 2^56 at one common scale for every t. */
     uint64_t total = 0, sum = 0, wb = 0, sb = 0, best = 0;
-    uint32_t t, bt = 0;
+    uint32_t t, bt = 0, sw = 0;
     int found = 0;
     for (t = 0; t < 256; t++) {
         total += hist[t];
         sum += (uint64_t)t * hist[t];
     }
     if (total == 0) return BC_ERR_TOO_FEW;
+    while (sw < 16u && ((total * total) >> sw) >= (1ull << 28)) sw++;
     for (t = 0; t < 255; t++) {
         uint64_t wf, mb, mf, d, crit;
         wb += hist[t];
@@ -94,7 +97,7 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
         mb = (sb << 8) / wb;
         mf = ((sum - sb) << 8) / wf;
         d = mf > mb ? mf - mb : mb - mf;
-        crit = ((wb * wf) >> 16) * ((d * d) >> 4);
+        crit = ((wb * wf) >> sw) * ((d * d) >> 4);
         if (!found || crit > best) {
             best = crit;
             bt = t;

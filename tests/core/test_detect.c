@@ -461,9 +461,29 @@ static void test_invalid_arguments(void **st)
     assert_err(bc_detect_spheres(&f, &p, &ws, &res), BC_ERR_ARG);
 }
 
+/* Otsu on a sparse histogram of a small ROI (300 samples, 4 % of them on
+ * the sphere): the threshold must fall between the classes. Before the
+ * adaptive scaling every criterion rounded to 0 below ~512 samples and the
+ * threshold landed in the background noise (found by the firmware tests). */
+static void test_otsu_small_histogram(void **state)
+{
+    uint32_t h[256] = {0}, t = 0, lo = 0, hi = 0, k;
+    (void)state;
+    for (k = 0; k < 288; k++) h[28u + k % 5u]++;
+    h[200] = 12;
+    assert_ok(bc_otsu(h, &t, &lo, &hi));
+    assert_true(t >= 32 && t < 200);
+    assert_int_equal(hi, 200);
+    /* and at the largest total (2^22 samples), no overflow: the same split */
+    for (k = 0; k < 256; k++) h[k] *= 13981u;
+    assert_ok(bc_otsu(h, &t, &lo, &hi));
+    assert_true(t >= 32 && t < 200);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_otsu_small_histogram),
         cmocka_unit_test(test_exact_large_spheres),
         cmocka_unit_test(test_exact_distortion_and_small),
         cmocka_unit_test(test_dark_on_bright_16bit),

@@ -1,0 +1,165 @@
+// The sim firmware process and the host link client together: the real
+// build/bin/ballcal-fw on a Unix socket, flashed and read back by the host
+// code, killed (SIGKILL) at random moments in the middle of flashes, and
+// stopped with SIGTERM.
+#include <chrono>
+#include <csignal>
+#include <cstring>
+#include <random>
+#include <string>
+#include <thread>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "link.h"
+// cmocka last: its fail() macro would clash with the standard headers
+#include "host_test_util.h"
+
+using namespace ballcal;
+
+namespace
+{
+
+const std::string kDir = "build/test/board_tmp";
+
+pid_t start_fw(const std::string &sock, const std::string &flash)
+{
+    mkdir("build/test", 0755);
+    mkdir(kDir.c_str(), 0755);
+    unlink(sock.c_str()); // a killed firmware leaves its socket file behind
+    const pid_t p = fork();
+    if (p == 0) {
+        const int devnull = open("/dev/null", O_WRONLY);
+        dup2(devnull, 1);
+        dup2(devnull, 2);
+        execl("build/bin/ballcal-fw", "ballcal-fw", "--link", ("unix:" + sock).c_str(), "--flash",
+              flash.c_str(), (char *)nullptr);
+        _exit(127);
+    }
+    for (int i = 0; i < 200; i++) { // wait for the socket
+        struct stat st;
+        if (stat(sock.c_str(), &st) == 0) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return p;
+}
+
+// The socket file appears at bind(), a moment before listen(): retry briefly.
+std::unique_ptr<Transport> connect_retry(const std::string &sock)
+{
+    for (int i = 0;; i++) {
+        try {
+            return open_unix(sock);
+        } catch (const LinkError &) {
+            if (i > 300) throw;
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+    }
+}
+
+bc_params params_with(int contrast)
+{
+    bc_params p;
+    bc_params_default(&p);
+    p.det.min_contrast = uint16_t(contrast);
+    return p;
+}
+
+void test_kill_during_flash_keeps_committed(void **)
+{
+    const std::string sock = kDir + "/kill.sock", flash = kDir + "/kill.bin";
+    unlink(flash.c_str());
+    std::mt19937 rng(7);
+    int committed = -1, intact = 0, cycles = 60, interrupted = 0, took_new = 0;
+    pid_t fw = start_fw(sock, flash);
+    {
+        BoardClient c(connect_retry(sock));
+        flash_params(c, params_with(21));
+        committed = 21;
+    }
+    for (int k = 0; k < cycles; k++) {
+        const int next = 30 + k;
+        // Flash `next` while a killer fires after a random delay.
+        std::thread killer([&] {
+            std::this_thread::sleep_for(std::chrono::microseconds(rng() % 40000));
+            kill(fw, SIGKILL);
+        });
+        bool done = false;
+        try {
+            BoardClient c(open_unix(sock), 100, 1);
+            flash_params(c, params_with(next));
+            done = true;
+        } catch (const std::exception &) {
+        }
+        killer.join();
+        waitpid(fw, nullptr, 0);
+        fw = start_fw(sock, flash);
+        BoardClient c(connect_retry(sock));
+        uint32_t seq = 0;
+        const bc_params b = read_params(c, &seq);
+        const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
+        assert_false(info.factory); // never lost
+        // The old set or the new one, intact; the new one whenever the host saw it verified.
+        if (done) assert_int_equal(b.det.min_contrast, next);
+        assert_true(b.det.min_contrast == committed || b.det.min_contrast == next);
+        if (!done) interrupted++;
+        if (b.det.min_contrast == next) took_new++;
+        committed = b.det.min_contrast;
+        intact++;
+    }
+    print_message(
+        "      %d kills (%d before the host saw the flash verified): %d boots intact, %d with the new set\n",
+        cycles, interrupted, intact, took_new);
+    assert_true(interrupted > 5); // the kills did land inside flashes
+    kill(fw, SIGTERM);
+    int status = 0;
+    waitpid(fw, &status, 0);
+    assert_true(WIFEXITED(status));
+    assert_int_equal(WEXITSTATUS(status), 0); // a clean stop on SIGTERM
+    struct stat st;
+    assert_int_not_equal(stat(sock.c_str(), &st), 0); // and the socket removed
+}
+
+void test_client_errors_are_clear(void **)
+{
+    expect_error([] { open_transport("serial:/dev/ttyX"); }, "not a device");
+    expect_error([] { open_transport("usb:12345:1"); }, "16-bit hex");
+    expect_error([] { open_transport("unix:" + kDir + "/nobody.sock"); }, "is ballcal-fw running");
+}
+
+void test_nak_reported_with_reason(void **)
+{
+    const std::string sock = kDir + "/nak.sock", flash = kDir + "/nak.bin";
+    unlink(flash.c_str());
+    const pid_t fw = start_fw(sock, flash);
+    {
+        BoardClient c(connect_retry(sock));
+        std::vector<uint8_t> crc(4, 0);
+        try {
+            c.command(BC_MSG_COMMIT, crc);
+            fail_msg("COMMIT of nothing was accepted");
+        } catch (const BoardError &e) {
+            assert_int_equal(e.code, BC_ERR_TOO_FEW);
+            assert_non_null(std::strstr(e.what(), "incomplete"));
+        }
+        const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
+        assert_true(i.factory); // an erased chip: factory defaults, flagged
+    }
+    kill(fw, SIGTERM);
+    waitpid(fw, nullptr, 0);
+}
+
+} // namespace
+
+int main()
+{
+    const CMUnitTest tests[] = {
+        cmocka_unit_test(test_client_errors_are_clear),
+        cmocka_unit_test(test_nak_reported_with_reason),
+        cmocka_unit_test(test_kill_during_flash_keeps_committed),
+    };
+    return cmocka_run_group_tests_name("board link (sim firmware process)", tests, nullptr, nullptr);
+}
