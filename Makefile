@@ -134,7 +134,12 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw
+	$(Q)$(MAKE) --no-print-directory -s -f tools/cross.mk check
 	$(Q)sh tools/run_tests.sh $(TEST_BINS)
+
+## cross: cross-build the CM4 board firmware (aarch64) and run its unit tests under qemu-aarch64
+cross: deps
+	$(Q)$(MAKE) --no-print-directory -f tools/cross.mk check
 
 ## run: the main job on the sim board (render, measure, report accuracy)
 run: all
@@ -146,12 +151,14 @@ bench: all
 
 ## lint: cppcheck (warning, performance, portability) and clang-format check, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
-              boards/sim/*.h host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
+              boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/sim \
 	    common/src firmware boards/sim
+	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
+	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/cm4 -D_GNU_SOURCE boards/cm4
 	$(Q)clang-format --dry-run --Werror $(LINT_SRC)
 	@echo "lint: clean"
 
@@ -173,7 +180,7 @@ DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
 $(DIRS):
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test run bench lint core-mcu fuzz clean
+.PHONY: help deps all test cross run bench lint core-mcu fuzz clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

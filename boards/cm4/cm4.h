@@ -1,0 +1,110 @@
+/*
+ * The CM4 board's drivers behind the firmware HAL (boards/cm4/board.mk):
+ * V4L2 mmap capture, libgpiod 1.6 (v1 API) trigger lines, a USB FunctionFS
+ * link, and an MTD (or eMMC partition) parameter flash.
+ *
+ * Every system call goes through a cm4_sys table: the real one calls the
+ * kernel, the tests pass fakes that behave like the drivers (partial reads,
+ * EAGAIN, EINTR, timeouts, short buffers). libgpiod is reached through
+ * cm4_gpiod_api for the same reason.
+ */
+#ifndef BALLCAL_CM4_H
+#define BALLCAL_CM4_H
+
+#include <poll.h>
+#include <pthread.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <sys/types.h>
+#include <time.h>
+
+#include "hal.h"
+
+typedef struct cm4_sys {
+    int (*open)(const char *path, int flags);
+    int (*close)(int fd);
+    int (*ioctl)(int fd, unsigned long req, void *arg);
+    int (*poll)(struct pollfd *p, nfds_t n, int timeout_ms);
+    void *(*mmap)(size_t len, int fd, off_t off);
+    int (*munmap)(void *p, size_t len);
+    ssize_t (*read)(int fd, void *buf, size_t n);
+    ssize_t (*write)(int fd, const void *buf, size_t n);
+    ssize_t (*pread)(int fd, void *buf, size_t n, off_t off);
+    ssize_t (*pwrite)(int fd, const void *buf, size_t n, off_t off);
+    int (*fsync)(int fd);
+} cm4_sys;
+extern const cm4_sys cm4_sys_linux;
+
+/* ---- V4L2 sensor ---- */
+#define CM4_V4L2_BUFS 4
+typedef struct cm4_v4l2 {
+    const cm4_sys *sys;
+    const char *dev;
+    int fd;
+    uint32_t width, height, stride, sizeimage, pixfmt;
+    uint8_t bits;
+    void *start[CM4_V4L2_BUFS];
+    size_t length[CM4_V4L2_BUFS];
+    uint32_t nbufs;
+    int queued_index; /* index of the frame handed to the core (-1: none) */
+    int streaming;
+    char err[128]; /* why the last call failed */
+} cm4_v4l2;
+extern const bc_sensor_ops cm4_v4l2_ops;
+void cm4_v4l2_init(cm4_v4l2 *v, const cm4_sys *sys, const char *dev);
+
+/* ---- libgpiod v1 trigger lines ---- */
+struct gpiod_chip;
+struct gpiod_line;
+struct gpiod_line_event;
+typedef struct cm4_gpiod_api {
+    struct gpiod_chip *(*chip_open_by_name)(const char *name);
+    void (*chip_close)(struct gpiod_chip *c);
+    struct gpiod_line *(*chip_get_line)(struct gpiod_chip *c, unsigned int offset);
+    int (*request_rising_edge_events)(struct gpiod_line *l, const char *consumer);
+    int (*request_output)(struct gpiod_line *l, const char *consumer, int value);
+    int (*event_wait)(struct gpiod_line *l, const struct timespec *timeout);
+    int (*event_read)(struct gpiod_line *l, struct gpiod_line_event *ev);
+    int (*set_value)(struct gpiod_line *l, int value);
+} cm4_gpiod_api;
+extern const cm4_gpiod_api cm4_gpiod_real;
+typedef struct cm4_gpio {
+    const cm4_gpiod_api *api;
+    struct gpiod_chip *chip;
+    struct gpiod_line *in, *out;
+} cm4_gpio;
+extern const bc_trigger_ops cm4_trigger_ops;
+int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsigned in_line,
+                  unsigned out_line);
+void cm4_gpio_close(cm4_gpio *g);
+
+/* ---- FunctionFS link ---- */
+typedef struct cm4_ffs {
+    const cm4_sys *sys;
+    int ep0, ep_out, ep_in; /* ep_out: host -> board (we read); ep_in: board -> host */
+    int pipe_rd, pipe_wr;   /* the reader thread's bytes, pollable with a timeout */
+    pthread_t reader;
+    int reader_running;
+    volatile int stop;
+    volatile int lost; /* the host went away (disable / unbind / error) */
+} cm4_ffs;
+extern const bc_link_ops cm4_ffs_ops;
+/* Writes the descriptors and strings to dir/ep0, opens ep1 and ep2, starts the reader. */
+int cm4_ffs_open(cm4_ffs *f, const cm4_sys *sys, const char *dir);
+void cm4_ffs_close(cm4_ffs *f);
+/* The descriptor blob written to ep0 (exposed for the tests). */
+size_t cm4_ffs_descriptors(uint8_t *out, size_t cap);
+
+/* ---- MTD / eMMC flash ---- */
+typedef struct cm4_mtd {
+    const cm4_sys *sys;
+    int fd;
+    int emmc; /* 1: a block partition (erase = write 0xFF) */
+    uint32_t base;
+} cm4_mtd;
+extern const bc_flash_ops cm4_mtd_ops;
+/* Opens the device; fills geometry (MEMGETINFO for MTD; 512 B units for eMMC). */
+int cm4_mtd_open(cm4_mtd *m, const cm4_sys *sys, const char *dev, int emmc, uint32_t emmc_size,
+                 bc_flash *out);
+
+#endif

@@ -1,0 +1,69 @@
+/* Trigger lines through libgpiod 1.6 (the v1 API Debian 12 ships). Edge
+ * events queue in the kernel; their timestamps are the kernel's
+ * (CLOCK_MONOTONIC since Linux 5.7), the board clock's base. */
+#include <errno.h>
+#include <gpiod.h>
+#include <string.h>
+#include <time.h>
+
+#include "cm4.h"
+
+const cm4_gpiod_api cm4_gpiod_real = {gpiod_chip_open_by_name,   gpiod_chip_close,
+                                      gpiod_chip_get_line,       gpiod_line_request_rising_edge_events,
+                                      gpiod_line_request_output, gpiod_line_event_wait,
+                                      gpiod_line_event_read,     gpiod_line_set_value};
+
+int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsigned in_line,
+                  unsigned out_line)
+{
+    memset(g, 0, sizeof *g);
+    g->api = api;
+    g->chip = api->chip_open_by_name(chip);
+    if (!g->chip) return BC_ERR_IO;
+    g->in = api->chip_get_line(g->chip, in_line);
+    g->out = api->chip_get_line(g->chip, out_line);
+    if (!g->in || !g->out || api->request_rising_edge_events(g->in, "ballcal-trigger") < 0 ||
+        api->request_output(g->out, "ballcal-strobe", 0) < 0) {
+        api->chip_close(g->chip);
+        g->chip = NULL;
+        return BC_ERR_IO;
+    }
+    return BC_OK;
+}
+
+void cm4_gpio_close(cm4_gpio *g)
+{
+    if (g->chip) g->api->chip_close(g->chip); /* releases the lines */
+    g->chip = NULL;
+}
+
+static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
+{
+    cm4_gpio *g = ctx;
+    struct timespec to;
+    struct gpiod_line_event ev;
+    int r;
+    to.tv_sec = (time_t)(timeout_ms / 1000u);
+    to.tv_nsec = (long)(timeout_ms % 1000u) * 1000000L;
+    r = g->api->event_wait(g->in, &to);
+    if (r == 0) return BC_ERR_TIMEOUT;
+    if (r < 0)
+        return errno == EINTR ? BC_ERR_TIMEOUT : BC_ERR_IO; /* a signal: the loop checks its stop flag */
+    if (g->api->event_read(g->in, &ev) < 0) return BC_ERR_IO;
+    if (ev.event_type != GPIOD_LINE_EVENT_RISING_EDGE) return BC_ERR_TIMEOUT;
+    *ts_us = (uint64_t)ev.ts.tv_sec * 1000000u + (uint64_t)ev.ts.tv_nsec / 1000u;
+    return BC_OK;
+}
+
+static int t_pulse(void *ctx, uint32_t width_us)
+{
+    cm4_gpio *g = ctx;
+    struct timespec d;
+    d.tv_sec = 0;
+    d.tv_nsec = (long)width_us * 1000L;
+    if (g->api->set_value(g->out, 1) < 0) return BC_ERR_IO;
+    nanosleep(&d, NULL);
+    return g->api->set_value(g->out, 0) < 0 ? BC_ERR_IO : BC_OK;
+}
+
+const bc_trigger_ops cm4_trigger_ops = {t_wait, t_pulse};

@@ -1,0 +1,215 @@
+/* V4L2 mmap streaming capture (after the kernel's capture.c example):
+ * QUERYCAP, S_FMT with a sizeimage check, >= 2 mmap buffers, poll with a
+ * timeout, EINTR retried everywhere, EAGAIN on DQBUF taken as "not yet". */
+#include <errno.h>
+#include <fcntl.h>
+#include <linux/videodev2.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#include "cm4.h"
+
+static int xioctl(cm4_v4l2 *v, unsigned long req, void *arg)
+{
+    int r;
+    do r = v->sys->ioctl(v->fd, req, arg);
+    while (r < 0 && errno == EINTR);
+    return r;
+}
+
+void cm4_v4l2_init(cm4_v4l2 *v, const cm4_sys *sys, const char *dev)
+{
+    memset(v, 0, sizeof *v);
+    v->sys = sys;
+    v->dev = dev;
+    v->fd = -1;
+    v->queued_index = -1;
+}
+
+static int v_open(void *ctx)
+{
+    cm4_v4l2 *v = ctx;
+    struct v4l2_capability cap;
+    uint32_t caps;
+    v->fd = v->sys->open(v->dev, O_RDWR | O_NONBLOCK);
+    if (v->fd < 0) {
+        snprintf(v->err, sizeof v->err, "%s: cannot open: %s", v->dev, strerror(errno));
+        return BC_ERR_IO;
+    }
+    memset(&cap, 0, sizeof cap);
+    if (xioctl(v, VIDIOC_QUERYCAP, &cap) < 0) {
+        snprintf(v->err, sizeof v->err, "%s: not a V4L2 device", v->dev);
+        return BC_ERR_FORMAT;
+    }
+    caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
+    if (!(caps & V4L2_CAP_VIDEO_CAPTURE) || !(caps & V4L2_CAP_STREAMING)) {
+        snprintf(v->err, sizeof v->err, "%s: no video capture with streaming I/O", v->dev);
+        return BC_ERR_FORMAT;
+    }
+    return BC_OK;
+}
+
+static int v_set_format(void *ctx, uint32_t w, uint32_t h, uint8_t bits)
+{
+    cm4_v4l2 *v = ctx;
+    struct v4l2_format f;
+    uint32_t bpp = bits > 8 ? 2u : 1u;
+    memset(&f, 0, sizeof f);
+    f.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    f.fmt.pix.width = w;
+    f.fmt.pix.height = h;
+    f.fmt.pix.pixelformat = bits == 8    ? V4L2_PIX_FMT_GREY
+                            : bits == 10 ? V4L2_PIX_FMT_Y10
+                            : bits == 12 ? V4L2_PIX_FMT_Y12
+                                         : V4L2_PIX_FMT_Y16;
+    f.fmt.pix.field = V4L2_FIELD_NONE;
+    if (xioctl(v, VIDIOC_S_FMT, &f) < 0) {
+        snprintf(v->err, sizeof v->err, "%s: S_FMT refused: %s", v->dev, strerror(errno));
+        return BC_ERR_FORMAT;
+    }
+    /* The driver may adjust: take only exactly what was asked for. */
+    if (f.fmt.pix.width != w || f.fmt.pix.height != h || f.fmt.pix.bytesperline < w * bpp ||
+        (f.fmt.pix.pixelformat != V4L2_PIX_FMT_GREY && bits == 8) ||
+        (bits > 8 && f.fmt.pix.pixelformat == V4L2_PIX_FMT_GREY)) {
+        snprintf(v->err, sizeof v->err, "%s: driver offers %ux%u fourcc %08x, not %ux%u %u-bit", v->dev,
+                 f.fmt.pix.width, f.fmt.pix.height, f.fmt.pix.pixelformat, w, h, bits);
+        return BC_ERR_FORMAT;
+    }
+    if (f.fmt.pix.sizeimage < f.fmt.pix.bytesperline * h) {
+        snprintf(v->err, sizeof v->err, "%s: sizeimage %u is smaller than %u rows of %u bytes", v->dev,
+                 f.fmt.pix.sizeimage, h, f.fmt.pix.bytesperline);
+        return BC_ERR_FORMAT;
+    }
+    v->width = w;
+    v->height = h;
+    v->bits = bits;
+    v->stride = f.fmt.pix.bytesperline;
+    v->sizeimage = f.fmt.pix.sizeimage;
+    v->pixfmt = f.fmt.pix.pixelformat;
+    return BC_OK;
+}
+
+static int v_start(void *ctx)
+{
+    cm4_v4l2 *v = ctx;
+    struct v4l2_requestbuffers rb;
+    enum v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    uint32_t i;
+    if (!v->stride) return BC_ERR_ARG; /* set_format first */
+    memset(&rb, 0, sizeof rb);
+    rb.count = CM4_V4L2_BUFS;
+    rb.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    rb.memory = V4L2_MEMORY_MMAP;
+    if (xioctl(v, VIDIOC_REQBUFS, &rb) < 0 || rb.count < 2) {
+        snprintf(v->err, sizeof v->err, "%s: needs at least 2 mmap buffers (got %u)", v->dev, rb.count);
+        return BC_ERR_IO;
+    }
+    v->nbufs = rb.count > CM4_V4L2_BUFS ? CM4_V4L2_BUFS : rb.count;
+    for (i = 0; i < v->nbufs; i++) {
+        struct v4l2_buffer b;
+        memset(&b, 0, sizeof b);
+        b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+        b.memory = V4L2_MEMORY_MMAP;
+        b.index = i;
+        if (xioctl(v, VIDIOC_QUERYBUF, &b) < 0 || b.length < v->sizeimage) return BC_ERR_IO;
+        v->start[i] = v->sys->mmap(b.length, v->fd, (off_t)b.m.offset);
+        if (!v->start[i]) return BC_ERR_IO;
+        v->length[i] = b.length;
+        if (xioctl(v, VIDIOC_QBUF, &b) < 0) return BC_ERR_IO;
+    }
+    if (xioctl(v, VIDIOC_STREAMON, &type) < 0) return BC_ERR_IO;
+    v->streaming = 1;
+    return BC_OK;
+}
+
+static int requeue_index(cm4_v4l2 *v, uint32_t index)
+{
+    struct v4l2_buffer b;
+    memset(&b, 0, sizeof b);
+    b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    b.memory = V4L2_MEMORY_MMAP;
+    b.index = index;
+    return xioctl(v, VIDIOC_QBUF, &b) < 0 ? BC_ERR_IO : BC_OK;
+}
+
+static uint64_t mono_us(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (uint64_t)t.tv_sec * 1000000u + (uint64_t)t.tv_nsec / 1000u;
+}
+
+static int v_dequeue(void *ctx, bc_frame *f, uint32_t *seq, uint64_t *ts, uint32_t timeout_ms)
+{
+    cm4_v4l2 *v = ctx;
+    uint64_t end = mono_us() + (uint64_t)timeout_ms * 1000u;
+    if (!v->streaming) return BC_ERR_ARG;
+    if (v->queued_index >= 0) return BC_ERR_BUSY;
+    for (;;) {
+        struct pollfd p;
+        struct v4l2_buffer b;
+        uint64_t now = mono_us();
+        int r;
+        if (now >= end) return BC_ERR_TIMEOUT;
+        p.fd = v->fd;
+        p.events = POLLIN;
+        p.revents = 0;
+        r = v->sys->poll(&p, 1, (int)((end - now + 999u) / 1000u));
+        if (r < 0 && errno == EINTR) continue; /* the remaining time is recomputed */
+        if (r < 0) return BC_ERR_IO;
+        if (r == 0) return BC_ERR_TIMEOUT;
+        if (p.revents & (POLLERR | POLLHUP)) return BC_ERR_IO;
+        memset(&b, 0, sizeof b);
+        b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+        b.memory = V4L2_MEMORY_MMAP;
+        if (xioctl(v, VIDIOC_DQBUF, &b) < 0) {
+            if (errno == EAGAIN) continue; /* woken, but not ready yet */
+            return BC_ERR_IO;
+        }
+        if (b.index >= v->nbufs) return BC_ERR_IO;
+        if ((b.flags & V4L2_BUF_FLAG_ERROR) || b.bytesused < v->stride * v->height) {
+            /* A corrupt or short frame: give the buffer back and report it. */
+            BC_TRY(requeue_index(v, b.index));
+            snprintf(v->err, sizeof v->err, "%s: frame %u has %u bytes of %u", v->dev, b.sequence,
+                     b.bytesused, v->stride * v->height);
+            return BC_ERR_FORMAT;
+        }
+        f->data = v->start[b.index];
+        f->width = v->width;
+        f->height = v->height;
+        f->stride = v->stride;
+        f->bits = v->bits;
+        *seq = b.sequence;
+        *ts = (uint64_t)b.timestamp.tv_sec * 1000000u + (uint64_t)b.timestamp.tv_usec;
+        v->queued_index = (int)b.index;
+        return BC_OK;
+    }
+}
+
+static int v_requeue(void *ctx, const bc_frame *f)
+{
+    cm4_v4l2 *v = ctx;
+    int i = v->queued_index;
+    if (i < 0 || f->data != v->start[i]) return BC_ERR_ARG;
+    v->queued_index = -1;
+    return requeue_index(v, (uint32_t)i);
+}
+
+static int v_stop(void *ctx)
+{
+    cm4_v4l2 *v = ctx;
+    enum v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    uint32_t i;
+    if (v->streaming) (void)xioctl(v, VIDIOC_STREAMOFF, &type);
+    v->streaming = 0;
+    for (i = 0; i < v->nbufs; i++)
+        if (v->start[i]) v->sys->munmap(v->start[i], v->length[i]);
+    v->nbufs = 0;
+    v->queued_index = -1;
+    if (v->fd >= 0) v->sys->close(v->fd);
+    v->fd = -1;
+    return BC_OK;
+}
+
+const bc_sensor_ops cm4_v4l2_ops = {v_open, v_set_format, v_start, v_dequeue, v_requeue, v_stop};

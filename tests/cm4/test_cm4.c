@@ -1,0 +1,349 @@
+/*
+ * The CM4 board's drivers against fakes that behave like the kernel's:
+ * V4L2 (QUERYCAP, S_FMT adjusting the format, REQBUFS granting fewer
+ * buffers, poll interrupted by EINTR or timing out, DQBUF with EAGAIN, short
+ * and error-flagged frames), libgpiod v1 (timeouts, EINTR, edges), and the
+ * parameter store on an eMMC partition (a real file through the real
+ * syscalls). Built with aarch64-linux-gnu-gcc and run under qemu-aarch64.
+ */
+#include "bc_test.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <gpiod.h>
+#include <linux/videodev2.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "ballcal/bc_le.h"
+#include "cm4.h"
+#include "param_store.h"
+
+/* ---- a fake V4L2 driver ---- */
+static struct {
+    uint32_t w, h, adjust_w, grant, sizeimage_short;
+    int poll_eintr, poll_timeout, dqbuf_eagain, short_frame, error_frame;
+    uint8_t mem[4][64 * 48];
+    int queued[4];
+    uint32_t seq;
+    int streaming;
+} fk;
+
+static int f_open(const char *p, int flags)
+{
+    (void)p;
+    (void)flags;
+    return 7;
+}
+static int f_close(int fd)
+{
+    (void)fd;
+    return 0;
+}
+static int f_ioctl(int fd, unsigned long req, void *arg)
+{
+    (void)fd;
+    if (req == VIDIOC_QUERYCAP) {
+        struct v4l2_capability *c = arg;
+        c->capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_STREAMING;
+        return 0;
+    }
+    if (req == VIDIOC_S_FMT) {
+        struct v4l2_format *f = arg;
+        if (fk.adjust_w) f->fmt.pix.width = fk.adjust_w;
+        f->fmt.pix.bytesperline = f->fmt.pix.width;
+        f->fmt.pix.sizeimage = f->fmt.pix.width * f->fmt.pix.height - fk.sizeimage_short;
+        fk.w = f->fmt.pix.width;
+        fk.h = f->fmt.pix.height;
+        return 0;
+    }
+    if (req == VIDIOC_REQBUFS) {
+        struct v4l2_requestbuffers *r = arg;
+        r->count = fk.grant;
+        return 0;
+    }
+    if (req == VIDIOC_QUERYBUF) {
+        struct v4l2_buffer *b = arg;
+        b->length = sizeof fk.mem[0];
+        b->m.offset = b->index * 4096u;
+        return 0;
+    }
+    if (req == VIDIOC_QBUF) {
+        struct v4l2_buffer *b = arg;
+        fk.queued[b->index] = 1;
+        return 0;
+    }
+    if (req == VIDIOC_STREAMON || req == VIDIOC_STREAMOFF) {
+        fk.streaming = req == VIDIOC_STREAMON;
+        return 0;
+    }
+    if (req == VIDIOC_DQBUF) {
+        struct v4l2_buffer *b = arg;
+        uint32_t i;
+        if (fk.dqbuf_eagain) {
+            fk.dqbuf_eagain--;
+            errno = EAGAIN;
+            return -1;
+        }
+        for (i = 0; i < 4; i++)
+            if (fk.queued[i]) break;
+        if (i == 4) {
+            errno = EAGAIN;
+            return -1;
+        }
+        fk.queued[i] = 0;
+        b->index = i;
+        b->sequence = fk.seq++;
+        b->bytesused = fk.w * fk.h;
+        if (fk.short_frame) {
+            fk.short_frame = 0;
+            b->bytesused /= 2;
+        }
+        if (fk.error_frame) {
+            fk.error_frame = 0;
+            b->flags |= V4L2_BUF_FLAG_ERROR;
+        }
+        memset(fk.mem[i], (int)(i + 1), sizeof fk.mem[i]);
+        return 0;
+    }
+    errno = EINVAL;
+    return -1;
+}
+static int f_poll(struct pollfd *p, nfds_t n, int t)
+{
+    (void)n;
+    (void)t;
+    if (fk.poll_eintr) {
+        fk.poll_eintr--;
+        errno = EINTR;
+        return -1;
+    }
+    if (fk.poll_timeout) {
+        fk.poll_timeout--;
+        return 0;
+    }
+    p->revents = POLLIN;
+    return 1;
+}
+static void *f_mmap(size_t len, int fd, off_t off)
+{
+    (void)len;
+    (void)fd;
+    return fk.mem[off / 4096];
+}
+static int f_munmap(void *p, size_t len)
+{
+    (void)p;
+    (void)len;
+    return 0;
+}
+static const cm4_sys fake_sys = {f_open, f_close, f_ioctl, f_poll, f_mmap, f_munmap,
+                                 NULL,   NULL,    NULL,    NULL,   NULL};
+
+static void fk_reset(void)
+{
+    memset(&fk, 0, sizeof fk);
+    fk.grant = 4;
+}
+
+static void start(cm4_v4l2 *v, int expect)
+{
+    cm4_v4l2_init(v, &fake_sys, "/dev/video0");
+    assert_ok(cm4_v4l2_ops.open(v));
+    if (expect == 1) {
+        assert_ok(cm4_v4l2_ops.set_format(v, 64, 48, 8));
+        assert_ok(cm4_v4l2_ops.start(v));
+    }
+}
+
+static void test_v4l2_stream(void **state)
+{
+    cm4_v4l2 v;
+    bc_frame f;
+    uint32_t seq = 99;
+    uint64_t ts;
+    int k;
+    (void)state;
+    fk_reset();
+    start(&v, 1);
+    for (k = 0; k < 10; k++) { /* buffers cycle through the queue */
+        assert_ok(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100));
+        assert_int_equal(seq, (uint32_t)k);
+        assert_int_equal(f.width, 64);
+        assert_int_equal(f.stride, 64);
+        assert_err(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100), BC_ERR_BUSY); /* one frame out at a time */
+        assert_ok(cm4_v4l2_ops.requeue(&v, &f));
+    }
+    assert_ok(cm4_v4l2_ops.stop(&v));
+    assert_int_equal(fk.streaming, 0);
+}
+
+static void test_v4l2_eintr_eagain_timeout(void **state)
+{
+    cm4_v4l2 v;
+    bc_frame f;
+    uint32_t seq;
+    uint64_t ts;
+    (void)state;
+    fk_reset();
+    start(&v, 1);
+    fk.poll_eintr = 3;
+    fk.dqbuf_eagain = 2;
+    assert_ok(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100)); /* retried through both */
+    assert_ok(cm4_v4l2_ops.requeue(&v, &f));
+    fk.poll_timeout = 1;
+    assert_err(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 10), BC_ERR_TIMEOUT);
+    fk.short_frame = 1; /* bytesused below the format: refused, the buffer requeued */
+    assert_err(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100), BC_ERR_FORMAT);
+    assert_non_null(strstr(v.err, "bytes of"));
+    fk.error_frame = 1;
+    assert_err(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100), BC_ERR_FORMAT);
+    assert_ok(cm4_v4l2_ops.dequeue(&v, &f, &seq, &ts, 100)); /* and the stream goes on */
+    assert_ok(cm4_v4l2_ops.requeue(&v, &f));
+    cm4_v4l2_ops.stop(&v);
+}
+
+static void test_v4l2_format_refusals(void **state)
+{
+    cm4_v4l2 v;
+    (void)state;
+    fk_reset();
+    fk.adjust_w = 60; /* the driver adjusts the width */
+    start(&v, 0);
+    assert_err(cm4_v4l2_ops.set_format(&v, 64, 48, 8), BC_ERR_FORMAT);
+    assert_non_null(strstr(v.err, "driver offers 60x48"));
+    fk_reset();
+    fk.sizeimage_short = 10; /* sizeimage smaller than the rows */
+    start(&v, 0);
+    assert_err(cm4_v4l2_ops.set_format(&v, 64, 48, 8), BC_ERR_FORMAT);
+    fk_reset();
+    fk.grant = 1; /* one buffer only */
+    start(&v, 0);
+    assert_ok(cm4_v4l2_ops.set_format(&v, 64, 48, 8));
+    assert_err(cm4_v4l2_ops.start(&v), BC_ERR_IO);
+    assert_non_null(strstr(v.err, "at least 2"));
+}
+
+/* ---- libgpiod v1 fake ---- */
+static int g_wait_result, g_wait_errno;
+static struct gpiod_chip *g_open(const char *n)
+{
+    (void)n;
+    return (struct gpiod_chip *)&g_wait_result;
+}
+static void g_close(struct gpiod_chip *c)
+{
+    (void)c;
+}
+static struct gpiod_line *g_line(struct gpiod_chip *c, unsigned o)
+{
+    (void)c;
+    return (struct gpiod_line *)(uintptr_t)(o + 1u);
+}
+static int g_req_ev(struct gpiod_line *l, const char *c)
+{
+    (void)l;
+    (void)c;
+    return 0;
+}
+static int g_req_out(struct gpiod_line *l, const char *c, int v)
+{
+    (void)l;
+    (void)c;
+    (void)v;
+    return 0;
+}
+static int g_wait(struct gpiod_line *l, const struct timespec *t)
+{
+    (void)l;
+    (void)t;
+    errno = g_wait_errno;
+    return g_wait_result;
+}
+static int g_read(struct gpiod_line *l, struct gpiod_line_event *ev)
+{
+    (void)l;
+    ev->event_type = GPIOD_LINE_EVENT_RISING_EDGE;
+    ev->ts.tv_sec = 12;
+    ev->ts.tv_nsec = 345678000;
+    return 0;
+}
+static int g_pulses;
+static int g_set(struct gpiod_line *l, int v)
+{
+    (void)l;
+    g_pulses += v;
+    return 0;
+}
+static const cm4_gpiod_api fake_gpiod = {g_open, g_close, g_line, g_req_ev, g_req_out, g_wait, g_read, g_set};
+
+static void test_gpiod_trigger(void **state)
+{
+    cm4_gpio g;
+    uint64_t ts = 0;
+    (void)state;
+    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27));
+    g_wait_result = 0;
+    assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT);
+    g_wait_result = -1;
+    g_wait_errno = EINTR;
+    assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT); /* a signal: back to the loop */
+    g_wait_errno = EIO;
+    assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_IO);
+    g_wait_result = 1;
+    assert_ok(cm4_trigger_ops.wait(&g, 5, &ts));
+    assert_int_equal(ts, 12345678u);
+    assert_ok(cm4_trigger_ops.pulse(&g, 10));
+    assert_int_equal(g_pulses, 1);
+    cm4_gpio_close(&g);
+}
+
+/* ---- the parameter store on an eMMC partition (a file, real syscalls) ---- */
+static void test_emmc_store(void **state)
+{
+    const char *path = "build/cm4_emmc_test.bin";
+    cm4_mtd m;
+    bc_flash f;
+    bc_store st;
+    bc_params p;
+    int fd = open(path, O_RDWR | O_CREAT | O_TRUNC, 0644);
+    (void)state;
+    assert_true(fd >= 0);
+    assert_int_equal(ftruncate(fd, 64 * 1024), 0);
+    close(fd);
+    assert_ok(cm4_mtd_open(&m, &cm4_sys_linux, path, 1, 64 * 1024, &f));
+    assert_ok(bc_store_boot(&f, &st));
+    assert_int_equal(st.factory, 1); /* zeroed medium: no valid slot */
+    bc_params_default(&p);
+    p.det.min_contrast = 77;
+    assert_ok(bc_store_commit(&f, &st, &p));
+    assert_ok(bc_store_boot(&f, &st));
+    assert_int_equal(st.factory, 0);
+    assert_int_equal(st.params.det.min_contrast, 77);
+    close(m.fd);
+    unlink(path);
+}
+
+static void test_ffs_descriptors(void **state)
+{
+    uint8_t d[128];
+    size_t n = cm4_ffs_descriptors(d, sizeof d), o = 4;
+    (void)state;
+    assert_int_equal(n, 20 + 2 * 23);
+    assert_int_equal(bc_le_get32(d, &o), n); /* the length field */
+    assert_int_equal(d[20 + 9 + 2], 0x01);   /* fs: bulk OUT ep1 */
+    assert_int_equal(d[20 + 16 + 2], 0x82);  /* fs: bulk IN ep2 */
+    assert_int_equal(d[20 + 23 + 9 + 4], 0); /* hs: 512-byte packets */
+    assert_int_equal(d[20 + 23 + 9 + 5], 2);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_v4l2_stream),          cmocka_unit_test(test_v4l2_eintr_eagain_timeout),
+        cmocka_unit_test(test_v4l2_format_refusals), cmocka_unit_test(test_gpiod_trigger),
+        cmocka_unit_test(test_emmc_store),           cmocka_unit_test(test_ffs_descriptors),
+    };
+    return cmocka_run_group_tests_name("cm4 board drivers (aarch64, qemu)", tests, NULL, NULL);
+}

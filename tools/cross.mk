@@ -1,0 +1,54 @@
+# The aarch64 board (boards/cm4): cross-build the firmware and run the core's,
+# the firmware's and the board drivers' unit tests under qemu-aarch64 user
+# mode, against Debian's arm64 multiarch libraries (cmocka, libgpiod, cJSON).
+# Invoked by `make cross` and `make test`.
+XCC    := aarch64-linux-gnu-gcc
+XB     := build/cm4
+XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
+XFLAGS := -O2 -g -mcpu=cortex-a72
+XINC   := -Icommon/include -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
+QEMU   := qemu-aarch64 -L /usr/aarch64-linux-gnu
+
+CORE := $(patsubst common/src/%.c,$(XB)/core/%.o,$(wildcard common/src/*.c))
+FW   := $(patsubst firmware/%.c,$(XB)/fw/%.o,$(wildcard firmware/*.c))
+CM4  := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(filter-out boards/cm4/cm4_main.c,$(wildcard boards/cm4/*.c)))
+SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,boards/sim/bc_render.c boards/sim/sim_flash.c \
+          boards/sim/sim_scene.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c)
+XTESTS := test_qmath test_fit test_link test_store test_fw test_cm4
+
+all: $(XB)/ballcal-fw $(addprefix $(XB)/,$(XTESTS))
+
+$(XB)/core/%.o: common/src/%.c
+	@mkdir -p $(@D)
+	$(XCC) $(XWARN) $(XFLAGS) -ffreestanding $(XINC) -c $< -o $@
+$(XB)/fw/%.o: firmware/%.c
+	@mkdir -p $(@D)
+	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
+$(XB)/cm4/%.o: boards/cm4/%.c
+	@mkdir -p $(@D)
+	$(XCC) $(XWARN) $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
+$(XB)/sim/%.o: boards/sim/%.c
+	@mkdir -p $(@D)
+	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
+$(XB)/t/%.o: tests/core/%.c
+	@mkdir -p $(@D)
+	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
+$(XB)/t/test_cm4.o: tests/cm4/test_cm4.c
+	@mkdir -p $(@D)
+	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
+
+$(XB)/ballcal-fw: $(XB)/cm4/cm4_main.o $(CM4) $(FW) $(CORE)
+	$(XCC) -o $@ $^ -lgpiod -lpthread
+	@echo "  cross   $@ ($$(aarch64-linux-gnu-size $@ | awk 'NR==2 {print $$1}') B text)"
+$(XB)/test_%: $(XB)/t/test_%.o $(CM4) $(FW) $(SIM) $(CORE)
+	$(XCC) -o $@ $^ -lcmocka -lcjson -lgpiod -lpthread -lm
+
+## run the cross-built tests under qemu-aarch64
+check: all
+	@for t in $(XTESTS); do \
+	    $(QEMU) $(XB)/$$t > $(XB)/$$t.log 2>&1; rc=$$?; \
+	    sed -n 's/^\[  \(PASSED\|FAILED\) .*/qemu-aarch64 '"$$t"': &/p' $(XB)/$$t.log; \
+	    if [ $$rc -ne 0 ]; then cat $(XB)/$$t.log; exit 1; fi; \
+	done
+
+.PHONY: all check
