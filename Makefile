@@ -103,16 +103,18 @@ $(TBUILD)/host/%.o: host/src/%.cpp | $(TBUILD)/host
 	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -Itests -c $< -o $@
+UMOCK_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags umockdev-1.0))
+UMOCK_LIBS   = $(shell pkg-config --libs umockdev-1.0)
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) -Itests $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) -Itests $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
 
 $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lcjson -lm
 
-$(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
+$(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
-	$(Q)$(CXX) $(SAN) -o $@ $^ -lcmocka $(HOST_LIBS)
+	$(Q)$(CXX) $(SAN) -o $@ $^ -lcmocka $(HOST_LIBS) $(UMOCK_LIBS)
 
 # Fuzz corpora and saved crash inputs, replayed under ASan/UBSan (make fuzz adds to them).
 $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t

@@ -256,6 +256,8 @@ static void fw_stats_payload(bc_fw *fw, uint8_t *p, size_t *o)
     }
     fw->stat[BC_STAT_FACTORY] = (uint32_t)fw->store.factory;
     fw->stat[BC_STAT_PARAM_SEQ] = fw->store.seq;
+    if (fw->b->trigger && fw->b->trigger->lost)
+        fw->stat[BC_STAT_TRIGGER_OVERFLOW] = fw->b->trigger->lost(fw->b->trigger_ctx);
     bc_le_put16(p, o, BC_STAT_COUNT);
     for (k = 0; k < BC_STAT_COUNT; k++) bc_le_put32(p, o, fw->stat[k]);
 }
@@ -424,6 +426,15 @@ int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f)
     }
     if (err < 0) return BC_OK;               /* CRC or length: the sender retries */
     if (f->type >= BC_MSG_ACK) return BC_OK; /* board-bound frames only */
+    if (f->type == BC_MSG_PING && f->len >= 4u && !memcmp(f->payload, "SESS", 4)) {
+        /* A host starts a session (its sequence numbers start anywhere):
+         * the duplicate window is re-anchored at this PING, unless it is a
+         * retry of the PING that anchored it. */
+        if (!(fw->dd.valid && fw->dd.latest == f->seq)) {
+            memset(&fw->dd, 0, sizeof fw->dd);
+            fw->has_last = 0;
+        }
+    }
     if (!bc_link_dedupe_accept(&fw->dd, f->seq)) {
         fw->stat[BC_STAT_DUPLICATES]++;
         if (fw->has_last && fw->last_cmd_seq == f->seq)

@@ -17,6 +17,10 @@
 #include "hal.h"
 #include "param_store.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define BC_FW_VERSION_MAJOR 0u
 #define BC_FW_VERSION_MINOR 3u
 #define BC_FW_VERSION_PATCH 0u
@@ -122,5 +126,9 @@ int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f);
  * length. Shared with the host decoder's tests. */
 int bc_fw_encode_result(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
                         int status, uint32_t param_seq, const bc_result *r, uint32_t part);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -28,11 +28,12 @@ typedef struct bc_sensor_ops {
  * wait() returns BC_OK with the edge's timestamp (the clock's microseconds)
  * or BC_ERR_TIMEOUT after timeout_ms with no edge. Edges that arrive while
  * nobody waits are queued by the driver (gpiod's kernel FIFO, the sim's
- * emulated line) and returned in order; `overflow` counts edges the driver
- * itself lost. */
+ * emulated line) and returned in order. lost() (may be NULL) returns how
+ * many edges the driver itself dropped (a full queue). */
 typedef struct bc_trigger_ops {
     int (*wait)(void *ctx, uint32_t timeout_ms, uint64_t *ts_us);
     int (*pulse)(void *ctx, uint32_t width_us);
+    uint32_t (*lost)(void *ctx);
 } bc_trigger_ops;
 
 /* Byte link to the host (Unix socket on the sim, USB FunctionFS bulk

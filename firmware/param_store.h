@@ -11,6 +11,10 @@
 
 #include "hal.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef struct bc_store {
     bc_params params; /* in force */
     uint32_t seq;     /* its sequence number (0 = factory) */
@@ -25,5 +29,9 @@ uint32_t bc_store_slot_size(const bc_flash *f);
 int bc_store_boot(const bc_flash *f, bc_store *st);
 /* Writes p to the inactive slot with seq + 1; st changes only on success. */
 int bc_store_commit(const bc_flash *f, bc_store *st, const bc_params *p);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -34,3 +34,24 @@ fi
 echo
 echo "== sim board real-time headroom (15 fps = 66.7 ms period)"
 $B/ballcal-fw --frames 30 | sed 's/^/   /'
+echo "   the whole board loop, as deployed: the stage triggers by itself at 15 Hz for 6 s (1392x1040, 12 spheres),"
+echo "   the board captures, measures and streams every frame to the host over its link:"
+S=build/bench/fw.sock
+rm -f build/bench/flash.bin
+$B/ballcal-fw --link unix:$S --flash build/bench/flash.bin --rate 15 --prewarm 2> build/bench/fw.log &
+FW=$!
+i=0
+while [ ! -S $S ] && [ $i -lt 400 ]; do sleep 0.05; i=$((i + 1)); done
+$B/ballcal board stream --device unix:$S --period-us 66667 --seconds 6 --json > build/bench/stream.jsonl
+$B/ballcal board stats --device unix:$S --json > build/bench/stats.json
+kill -TERM $FW
+wait $FW || true
+python3 - build/bench/stats.json build/bench/stream.jsonl <<'PY'
+import json, sys
+st = json.load(open(sys.argv[1]))
+n = sum(1 for _ in open(sys.argv[2]))
+mean, worst = st["mean_us"] / 1000, st["worst_us"] / 1000
+print(f"   {n} frames streamed in 6 s; board: {st['triggers']} triggers, {st['frames']} measured, overruns {st['overruns']}, "
+      f"busy triggers {st['busy_triggers']}, missed {st['missed_triggers']}, sequence gaps {st['seq_gaps']}; "
+      f"core {mean:.2f} ms mean, {worst:.2f} ms worst: headroom {66.667 / mean:.0f}x mean, {66.667 / worst:.0f}x worst")
+PY

@@ -66,4 +66,5 @@ static int t_pulse(void *ctx, uint32_t width_us)
     return g->api->set_value(g->out, 0) < 0 ? BC_ERR_IO : BC_OK;
 }
 
-const bc_trigger_ops cm4_trigger_ops = {t_wait, t_pulse};
+/* libgpiod v1 does not report events the kernel dropped: lost() is NULL. */
+const bc_trigger_ops cm4_trigger_ops = {t_wait, t_pulse, NULL};

@@ -240,6 +240,33 @@ void bcr_quantise_f(const bcr_scene *s, const float *img, uint16_t *out, uint64_
     BCR_QUANTISE(img);
 }
 
+void bcr_gauss_table(float *t, uint32_t n, uint64_t seed)
+{
+    uint64_t st = seed ? seed * 0x9E3779B97F4A7C15ull : 0x1234567ull;
+    uint32_t i;
+    for (i = 0; i < n; i++) t[i] = (float)rng_gauss(&st);
+}
+
+void bcr_quantise_table(const bcr_scene *s, const float *img, uint16_t *out, uint64_t seed, const float *tab,
+                        uint32_t tab_bits)
+{
+    double full = (double)((1 << s->bits) - 1);
+    uint64_t st = seed ? seed * 0x9E3779B97F4A7C15ull : 0x1234567ull;
+    uint32_t mask = (1u << tab_bits) - 1u;
+    long i, n = (long)s->cam.width * s->cam.height;
+    for (i = 0; i < n; i += 4) {
+        uint64_t r = rng_next(&st); /* 4 table indices per draw */
+        int k;
+        for (k = 0; k < 4 && i + k < n; k++) {
+            double v = img[i + k] + s->noise * tab[(uint32_t)(r >> (16 * k)) & mask];
+            v = floor(v + 0.5);
+            if (v < 0) v = 0;
+            if (v > full) v = full;
+            out[i + k] = (uint16_t)v;
+        }
+    }
+}
+
 int bcr_render(const bcr_scene *s, uint16_t *out, double *work)
 {
     if (bcr_render_clean(s, work)) return -1;

@@ -62,6 +62,12 @@ int bcr_render(const bcr_scene *s, uint16_t *out, double *work);
 int bcr_render_clean(const bcr_scene *s, double *work);
 void bcr_quantise(const bcr_scene *s, const double *img, uint16_t *out, uint64_t seed);
 void bcr_quantise_f(const bcr_scene *s, const float *img, uint16_t *out, uint64_t seed);
+/* The fast form for the sim sensor's frame rate: Gaussian noise drawn from a
+ * table of 2^tab_bits (<= 16) samples (bcr_gauss_table) by a random index per
+ * pixel; ~10x faster than drawing a fresh Box-Muller sample per pixel. */
+void bcr_gauss_table(float *t, uint32_t n, uint64_t seed);
+void bcr_quantise_table(const bcr_scene *s, const float *img, uint16_t *out, uint64_t seed, const float *tab,
+                        uint32_t tab_bits);
 
 /* Ideal image of sphere i's centre: distorted (u, v) and undistorted (uu, vu). */
 void bcr_truth(const bcr_scene *s, int i, double *u, double *v, double *uu, double *vu);

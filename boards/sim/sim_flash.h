@@ -12,6 +12,10 @@
 
 #include "hal.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef struct sim_flash {
     uint8_t *mem;
     uint32_t size, erase_size, prog_size;
@@ -36,5 +40,9 @@ int sim_flash_open_file(sim_flash *s, uint8_t *mem, const char *path, uint32_t s
                         uint32_t prog_size, int *created);
 void sim_flash_close(sim_flash *s);
 bc_flash sim_flash_dev(sim_flash *s);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

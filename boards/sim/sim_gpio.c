@@ -11,7 +11,7 @@ void sim_gpio_init(sim_gpio *g, const bc_clock_ops *clock, void *clock_ctx, doub
     g->clock_ctx = clock_ctx;
     g->rate_hz = rate_hz;
     g->realtime = realtime;
-    g->next_us = clock ? clock->now_us(clock_ctx) : 0;
+    g->next_us = 0; /* the stage starts at the first wait (not during a pre-render) */
 }
 
 void sim_gpio_edge(sim_gpio *g, uint64_t ts_us)
@@ -29,6 +29,7 @@ static void stage_edges(sim_gpio *g, uint64_t now)
     uint64_t period;
     if (g->rate_hz <= 0) return;
     period = (uint64_t)(1e6 / g->rate_hz);
+    if (g->next_us == 0) g->next_us = now;
     while (g->next_us <= now) {
         sim_gpio_edge(g, g->next_us);
         g->next_us += period;
@@ -74,4 +75,9 @@ static int t_pulse(void *ctx, uint32_t width_us)
     return BC_OK;
 }
 
-const bc_trigger_ops sim_trigger_ops = {t_wait, t_pulse};
+static uint32_t t_lost(void *ctx)
+{
+    return ((const sim_gpio *)ctx)->overflow;
+}
+
+const bc_trigger_ops sim_trigger_ops = {t_wait, t_pulse, t_lost};

@@ -13,6 +13,10 @@
 
 #include "hal.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define SIM_GPIO_FIFO 64
 
 typedef struct sim_gpio {
@@ -32,5 +36,9 @@ extern const bc_trigger_ops sim_trigger_ops;
 void sim_gpio_init(sim_gpio *g, const bc_clock_ops *clock, void *clock_ctx, double rate_hz, int realtime);
 /* An edge on the trigger input at ts_us (test and stage side). */
 void sim_gpio_edge(sim_gpio *g, uint64_t ts_us);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

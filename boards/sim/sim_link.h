@@ -9,6 +9,10 @@
 
 #include "hal.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef struct sim_link {
     int listen_fd, fd;
     char path[108];
@@ -19,5 +23,9 @@ extern const bc_link_ops sim_link_ops;
 /* Binds and listens on path (an existing socket file is replaced). */
 int sim_link_open(sim_link *l, const char *path);
 void sim_link_close(sim_link *l);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -32,7 +32,11 @@ static int s_open(void *ctx)
     s->buf = malloc(npx(s) * 2);
     s->ncache = s->scene->staged ? s->scene->npos : 1;
     if (!s->cache) s->cache = calloc((size_t)s->ncache, sizeof *s->cache);
-    if (!s->px || !s->work || !s->buf || !s->cache) return BC_ERR_IO;
+    if (!s->gtab) {
+        s->gtab = malloc(sizeof *s->gtab << SIM_GAUSS_BITS);
+        if (s->gtab) bcr_gauss_table(s->gtab, 1u << SIM_GAUSS_BITS, s->scene->base.seed + 17u);
+    }
+    if (!s->px || !s->work || !s->buf || !s->cache || !s->gtab) return BC_ERR_IO;
     s->open = 1;
     return BC_OK;
 }
@@ -103,7 +107,7 @@ static int s_dequeue(void *ctx, bc_frame *f, uint32_t *seq, uint64_t *ts, uint32
     s->cur.seed = s->scene->base.seed * 1000003u + s->noise_ctr++;
     c = clean(s, k);
     if (!c) return BC_ERR_IO;
-    bcr_quantise_f(&s->cur, c, s->px, s->cur.seed);
+    bcr_quantise_table(&s->cur, c, s->px, s->cur.seed, s->gtab, SIM_GAUSS_BITS);
     if (fault == SIM_FAULT_BLANK || fault == SIM_FAULT_SATURATED) {
         uint32_t full = (1u << s->bits) - 1u;
         uint16_t v = (uint16_t)(fault == SIM_FAULT_BLANK ? (uint32_t)s->cur.bg : full);
@@ -156,6 +160,8 @@ void sim_sensor_free(sim_sensor *s)
     if (s->cache)
         for (k = 0; k < s->ncache; k++) free(s->cache[k]);
     free(s->cache);
+    free(s->gtab);
+    s->gtab = NULL;
     free(s->px);
     free(s->work);
     free(s->buf);

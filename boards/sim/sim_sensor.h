@@ -17,6 +17,10 @@
 #include "hal.h"
 #include "sim_scene.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 enum sim_sensor_fault {
     SIM_FAULT_NONE,
     SIM_FAULT_TIMEOUT,   /* dequeue returns BC_ERR_TIMEOUT      */
@@ -27,6 +31,8 @@ enum sim_sensor_fault {
     SIM_FAULT_SHORT_BUF, /* bytesused smaller than the format   */
     SIM_FAULT_SEQ_SKIP   /* the sensor skips a frame number     */
 };
+
+#define SIM_GAUSS_BITS 16u
 
 typedef struct sim_sensor {
     const sim_scene *scene;
@@ -44,6 +50,7 @@ typedef struct sim_sensor {
     int fault, fault_count; /* inject `fault` for the next fault_count dequeues */
     bcr_scene cur;          /* the scene of the frame in flight (ground truth) */
     uint32_t renders;       /* clean renders done (cache misses) */
+    float *gtab;            /* SIM_GAUSS_BITS-bit table of unit Gaussian samples */
 } sim_sensor;
 
 extern const bc_sensor_ops sim_sensor_ops;
@@ -53,5 +60,9 @@ void sim_sensor_init(sim_sensor *s, const sim_scene *scene);
 int sim_sensor_prewarm(sim_sensor *s);
 void sim_sensor_fault(sim_sensor *s, int fault, int count);
 void sim_sensor_free(sim_sensor *s);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

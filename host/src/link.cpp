@@ -278,6 +278,12 @@ BoardClient::BoardClient(std::unique_ptr<Transport> t, int timeout_ms, int retri
     // an earlier host never swallows this one's first commands.
     std::random_device rd;
     seq_ = uint16_t(rd());
+    // Open a session: the board re-anchors its duplicate window here, so a
+    // board that served another host without a disconnect in between (a USB
+    // gadget stays enabled) takes this host's numbers as new.
+    std::vector<uint8_t> sess = {'S', 'E', 'S', 'S'};
+    for (int i = 0; i < 4; i++) sess.push_back(uint8_t(rd()));
+    command(BC_MSG_PING, sess);
 }
 
 bool BoardClient::pump(int timeout_ms)

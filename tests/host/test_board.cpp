@@ -24,6 +24,7 @@ namespace
 {
 
 const std::string kDir = "build/test/board_tmp";
+pid_t g_child = -1; // the firmware process of the running test, killed on a failure
 
 pid_t start_fw(const std::string &sock, const std::string &flash)
 {
@@ -39,6 +40,7 @@ pid_t start_fw(const std::string &sock, const std::string &flash)
               flash.c_str(), (char *)nullptr);
         _exit(127);
     }
+    g_child = p;
     for (int i = 0; i < 200; i++) { // wait for the socket
         struct stat st;
         if (stat(sock.c_str(), &st) == 0) break;
@@ -161,5 +163,11 @@ int main()
         cmocka_unit_test(test_nak_reported_with_reason),
         cmocka_unit_test(test_kill_during_flash_keeps_committed),
     };
-    return cmocka_run_group_tests_name("board link (sim firmware process)", tests, nullptr, nullptr);
+    const int failed =
+        cmocka_run_group_tests_name("board link (sim firmware process)", tests, nullptr, nullptr);
+    if (g_child > 0 && kill(g_child, 0) == 0) { // a failed test left its firmware running
+        kill(g_child, SIGKILL);
+        waitpid(g_child, nullptr, 0);
+    }
+    return failed;
 }
