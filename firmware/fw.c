@@ -82,6 +82,31 @@ static void fw_send(bc_fw *fw, uint8_t type, const uint8_t *payload, uint32_t le
         fw->stat[BC_STAT_RESULTS_SENT]++;
 }
 
+/* A LOG record: level, then text and an optional decimal number. Repeated
+ * events are logged at their 1st, 2nd, 4th, 8th, ... occurrence (count). */
+static void fw_log(bc_fw *fw, uint8_t level, const char *text, const char *detail, int with_num, uint32_t num,
+                   uint32_t count)
+{
+    uint8_t p[1 + 160];
+    size_t o = 1, n;
+    char d[10];
+    int k = 0;
+    if (count & (count - 1u)) return; /* not a power of two: rate-limited */
+    p[0] = level;
+    for (n = 0; o < 120u && text[n]; n++) p[o++] = (uint8_t)text[n];
+    if (with_num) {
+        do d[k++] = (char)('0' + num % 10u);
+        while ((num /= 10u) != 0u && k < 10);
+        while (k > 0) p[o++] = (uint8_t)d[--k];
+    }
+    if (detail) {
+        p[o++] = ':';
+        p[o++] = ' ';
+        for (n = 0; o < sizeof p && detail[n]; n++) p[o++] = (uint8_t)detail[n];
+    }
+    fw_send(fw, BC_MSG_LOG, p, (uint32_t)o);
+}
+
 /* Answers command `seq` (ACK or NAK) and keeps the answer for retries. */
 static void fw_answer(bc_fw *fw, uint8_t type, uint16_t seq, const uint8_t *payload, uint32_t len)
 {
@@ -193,7 +218,9 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
     }
     err = b->sensor->dequeue(b->sensor_ctx, &f, &sseq, &sts, fw->frame_timeout_ms);
     if (err) {
-        fw->stat[err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS]++;
+        enum bc_fw_stat k = err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS;
+        fw->stat[k]++;
+        fw_log(fw, 1, "sensor failed on frame ", bc_strerror(err), 1, seq, fw->stat[k]);
         fw_emit(fw, seq, ts, err, NULL, 0, always);
         return BC_OK; /* the board keeps serving; the host sees the failed frame */
     }
@@ -212,7 +239,11 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
     fw->stat[err ? BC_STAT_FRAME_ERRORS : BC_STAT_FRAMES]++;
     fw->total_us += proc;
     if (proc > fw->worst_us) fw->worst_us = proc;
-    if (fw->period_us && proc > fw->period_us) fw->stat[BC_STAT_OVERRUNS]++;
+    if (fw->period_us && proc > fw->period_us) {
+        fw->stat[BC_STAT_OVERRUNS]++;
+        fw_log(fw, 1, "overrun: processing exceeded the trigger period on frame ", NULL, 1, seq,
+               fw->stat[BC_STAT_OVERRUNS]);
+    }
     fw_emit(fw, seq, ts, err, fw->res, proc, always);
     err = b->sensor->requeue(b->sensor_ctx, &f);
     if (err) fw->stat[BC_STAT_SENSOR_ERRORS]++;
@@ -377,6 +408,7 @@ static void fw_command(bc_fw *fw, const bc_link_frame *f)
         err = bc_store_commit(fw->b->flash, &fw->store, &np);
         if (err) {
             /* The old set stays in force (the store changes only on success). */
+            fw_log(fw, 2, "parameter commit failed, previous set kept", bc_strerror(err), 0, 0, 1);
             fw_nak(fw, f->type, f->seq, err, "flash write failed; previous parameters kept");
             return;
         }
@@ -389,6 +421,8 @@ static void fw_command(bc_fw *fw, const bc_link_frame *f)
         if (f->len >= 4u) fw->period_us = bc_le_get32(in, &i);
         if (f->len >= 8u) fw->debounce_us = bc_le_get32(in, &i);
         fw->streaming = 1;
+        if (fw->store.factory)
+            fw_log(fw, 1, "running on factory defaults: no valid parameter slot", NULL, 0, 0, 1);
         break;
     case BC_MSG_STREAM_STOP:
         fw->streaming = 0;

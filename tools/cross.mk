@@ -7,7 +7,9 @@ XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
 XFLAGS := -O2 -g -mcpu=cortex-a72
 XINC   := -Icommon/include -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
-QEMU   := qemu-aarch64 -L /usr/aarch64-linux-gnu
+# -L /: the arm64 multiarch libc (libc6:arm64); the cross toolchain's own copy under
+# /usr/aarch64-linux-gnu hangs in pthread_create under qemu-user 7.2.
+QEMU   := qemu-aarch64 -L /
 
 CORE := $(patsubst common/src/%.c,$(XB)/core/%.o,$(wildcard common/src/*.c))
 FW   := $(patsubst firmware/%.c,$(XB)/fw/%.o,$(wildcard firmware/*.c))
@@ -46,7 +48,7 @@ $(XB)/test_%: $(XB)/t/test_%.o $(CM4) $(FW) $(SIM) $(CORE)
 ## run the cross-built tests under qemu-aarch64
 check: all
 	@for t in $(XTESTS); do \
-	    $(QEMU) $(XB)/$$t > $(XB)/$$t.log 2>&1; rc=$$?; \
+	    timeout 600 $(QEMU) $(XB)/$$t > $(XB)/$$t.log 2>&1; rc=$$?; \
 	    sed -n 's/^\[  \(PASSED\|FAILED\) .*/qemu-aarch64 '"$$t"': &/p' $(XB)/$$t.log; \
 	    if [ $$rc -ne 0 ]; then cat $(XB)/$$t.log; exit 1; fi; \
 	done

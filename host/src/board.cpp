@@ -249,7 +249,17 @@ int cmd_board_stream(const BoardOpts &o)
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > o.seconds)
             break;
         LinkFrame f;
-        if (!c.next_async(f, 200) || f.type != BC_MSG_RESULT) continue;
+        if (!c.next_async(f, 200)) continue;
+        if (f.type == BC_MSG_LOG) {
+            static const char *lv[] = {"info", "warning", "error"};
+            const LogRecord l = parse_log(f.payload);
+            if (o.json_out)
+                std::cout << json({{"log", l.text}, {"level", lv[std::min(l.level, 2)]}}).dump() << "\n";
+            else
+                std::fprintf(stderr, "\nboard %s: %s\n", lv[std::min(l.level, 2)], l.text.c_str());
+            continue;
+        }
+        if (f.type != BC_MSG_RESULT) continue;
         const ResultRecord r = parse_result(f.payload);
         if (r.part == 0) {
             if (have_prev && r.frame_seq != prev + 1) gaps += r.frame_seq - prev - 1;

@@ -451,6 +451,15 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
     return r;
 }
 
+LogRecord parse_log(const std::vector<uint8_t> &p)
+{
+    need(p, 1, "LOG");
+    LogRecord l;
+    l.level = p[0];
+    for (size_t i = 1; i < p.size(); i++) l.text += (p[i] >= 32 && p[i] < 127) ? char(p[i]) : '?';
+    return l;
+}
+
 std::vector<std::pair<std::string, uint32_t>> parse_stats(const std::vector<uint8_t> &p)
 {
     static const char *names[] = {"frames",          "frame_errors",  "overruns",         "triggers",

@@ -102,6 +102,12 @@ struct ResultRecord {
 // Throws std::runtime_error on a malformed payload.
 ResultRecord parse_result(const std::vector<uint8_t> &p);
 
+struct LogRecord {
+    int level = 0; // 0 info, 1 warning, 2 error
+    std::string text;
+};
+LogRecord parse_log(const std::vector<uint8_t> &p);
+
 // STATS: name/value pairs in wire order.
 std::vector<std::pair<std::string, uint32_t>> parse_stats(const std::vector<uint8_t> &p);
 

@@ -338,12 +338,120 @@ static void test_ffs_descriptors(void **state)
     assert_int_equal(d[20 + 23 + 9 + 5], 2);
 }
 
+/* ---- FunctionFS: a fake ep0/ep1/ep2 (partial reads and writes, EINTR, EAGAIN, ESHUTDOWN) ---- */
+static pthread_mutex_t ffs_mx = PTHREAD_MUTEX_INITIALIZER;
+static struct {
+    uint8_t ep0[256];
+    size_t ep0_n;
+    const char *rd[8]; /* ep1 script: "" = EAGAIN, "!" = EINTR, else the bytes */
+    int nrd, ird;
+    uint8_t in[64];
+    size_t in_n;
+    int eagain_once, shutdown;
+} ff;
+static int ff_open(const char *p, int flags)
+{
+    size_t n = strlen(p);
+    (void)flags;
+    return p[n - 1] == '0' ? 100 : p[n - 1] == '1' ? 101 : 102;
+}
+static int ff_close(int fd)
+{
+    return fd >= 100 ? 0 : close(fd);
+}
+static ssize_t ff_read(int fd, void *b, size_t n)
+{
+    ssize_t r = -1;
+    if (fd != 101) return read(fd, b, n);
+    pthread_mutex_lock(&ffs_mx);
+    if (ff.ird >= ff.nrd || ff.rd[ff.ird][0] == 0) {
+        if (ff.ird < ff.nrd) ff.ird++;
+        errno = EAGAIN;
+    } else if (ff.rd[ff.ird][0] == '!') {
+        ff.ird++;
+        errno = EINTR;
+    } else {
+        r = (ssize_t)strlen(ff.rd[ff.ird]);
+        memcpy(b, ff.rd[ff.ird++], (size_t)r);
+    }
+    pthread_mutex_unlock(&ffs_mx);
+    if (r < 0) {
+        struct timespec d = {0, 1000000};
+        nanosleep(&d, NULL);
+    }
+    return r;
+}
+static ssize_t ff_write(int fd, const void *b, size_t n)
+{
+    if (fd == 100) {
+        memcpy(ff.ep0 + ff.ep0_n, b, n);
+        ff.ep0_n += n;
+        return (ssize_t)n;
+    }
+    if (fd != 102) return write(fd, b, n);
+    if (ff.shutdown) {
+        errno = ESHUTDOWN;
+        return -1;
+    }
+    if (ff.eagain_once) {
+        ff.eagain_once = 0;
+        errno = EAGAIN;
+        return -1;
+    }
+    if (n > 3) n = 3; /* partial writes */
+    memcpy(ff.in + ff.in_n, b, n);
+    ff.in_n += n;
+    return (ssize_t)n;
+}
+static const cm4_sys ffs_sys = {ff_open, ff_close, NULL, NULL, NULL, NULL,
+                                ff_read, ff_write, NULL, NULL, NULL};
+
+static void test_ffs_link(void **state)
+{
+    cm4_ffs f;
+    uint8_t got[16];
+    int n = 0, k, r;
+    (void)state;
+    memset(&ff, 0, sizeof ff);
+    ff.rd[0] = "!";
+    ff.rd[1] = "ab";
+    ff.rd[2] = "";
+    ff.rd[3] = "cdef";
+    ff.nrd = 4;
+    assert_ok(cm4_ffs_open(&f, &ffs_sys, "/dev/ffs-ballcal"));
+    {
+        uint8_t d[128];
+        size_t dn = cm4_ffs_descriptors(d, sizeof d);
+        assert_int_equal(ff.ep0_n,
+                         dn + 31u); /* the descriptors, then the strings (16 + 2 + "ballcal link") */
+        assert_memory_equal(ff.ep0, d, dn);
+    }
+    for (k = 0; k < 200 && n < 6; k++) {
+        r = cm4_ffs_ops.read(&f, got + n, (uint32_t)(sizeof got - (size_t)n), 5);
+        assert_true(r >= 0);
+        n += r;
+    }
+    assert_int_equal(n, 6);
+    assert_memory_equal(got, "abcdef", 6); /* EINTR, a partial read and EAGAIN crossed */
+    assert_int_equal(cm4_ffs_ops.read(&f, got, sizeof got, 5), 0); /* nothing more: a timeout */
+    ff.eagain_once = 1;
+    assert_int_equal(cm4_ffs_ops.write(&f, (const uint8_t *)"0123456789", 10, 50), 10);
+    assert_int_equal(ff.in_n, 10); /* partial writes joined */
+    assert_memory_equal(ff.in, "0123456789", 10);
+    ff.shutdown = 1; /* the host disabled the function */
+    assert_err(cm4_ffs_ops.write(&f, (const uint8_t *)"x", 1, 50), BC_ERR_IO);
+    assert_err(cm4_ffs_ops.read(&f, got, sizeof got, 5), BC_ERR_IO); /* reported once ... */
+    assert_int_equal(cm4_ffs_ops.read(&f, got, sizeof got, 5), 0);   /* ... then a fresh session */
+    cm4_ffs_close(&f);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_v4l2_stream),          cmocka_unit_test(test_v4l2_eintr_eagain_timeout),
         cmocka_unit_test(test_v4l2_format_refusals), cmocka_unit_test(test_gpiod_trigger),
-        cmocka_unit_test(test_emmc_store),           cmocka_unit_test(test_ffs_descriptors),
+        cmocka_unit_test(test_emmc_store),           cmocka_unit_test(test_ffs_link),
+        cmocka_unit_test(test_ffs_descriptors),
     };
     return cmocka_run_group_tests_name("cm4 board drivers (aarch64, qemu)", tests, NULL, NULL);
 }

@@ -140,7 +140,7 @@ typedef struct rig {
     /* host side */
     bc_link_decoder hd;
     uint16_t seq;
-    uint32_t results;
+    uint32_t results, logs;
     uint8_t reply[BC_LINK_MAX_PAYLOAD];
     uint32_t reply_len;
     int nak_code;
@@ -211,6 +211,7 @@ static int host_drain(rig *r, uint8_t type, uint16_t seq, int idle)
         while (rv != 0) {
             if (rv > 0) {
                 if (f.type == BC_MSG_RESULT) r->results++;
+                if (f.type == BC_MSG_LOG) r->logs++;
                 if ((f.type == BC_MSG_ACK || f.type == BC_MSG_NAK) && f.seq == seq && f.len >= 1 &&
                     f.payload[0] == type && !got) {
                     got = 1;
@@ -514,6 +515,8 @@ static void test_sensor_faults_reported(void **state)
     assert_int_equal(s.count[6], 1);
     assert_int_equal(s.count[7], 1);
     assert_int_equal(r->results, 8); /* every frame's record reached the host, failed ones too */
+    /* LOG records: factory defaults at STREAM_START, the sensor timeout, the short buffer */
+    assert_int_equal(r->logs, 3);
     rig_free(r);
 }
 
