@@ -121,18 +121,19 @@ $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 -g $(SAN) -D_DEFAULT_SOURCE \
 	    '-DREPLAY_DIRS="tests/fuzz/corpus/$*","tests/fuzz/regress/$*"' -c $< -o $@
 $(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
-	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L $(INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
 	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) $(INC) $(HOST_CFLAGS) -c $< -o $@
-REPLAY_C := core link pblock
-$(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ)
-	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lm
+REPLAY_C := core link pblock fw scene
+$(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
+    $(TSIM_OBJ) $(TFW_OBJ)
+	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
 $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
              $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params \
-             $(TBUILD)/replay_pairs
+             $(TBUILD)/replay_pairs $(TBUILD)/replay_camera
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw
@@ -151,7 +152,7 @@ run: all
 bench: all
 	$(Q)sh tools/bench.sh
 
-## lint: cppcheck (warning, performance, portability) and clang-format check, zero findings
+## lint: cppcheck (warning, performance, portability), clang-tidy (analyzer, bugprone) and clang-format, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
               boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
@@ -161,6 +162,8 @@ lint: deps
 	    common/src firmware boards/sim
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/cm4 -D_GNU_SOURCE boards/cm4
+	$(Q)mkdir -p build && clang-tidy --quiet $(wildcard common/src/*.c firmware/*.c) -- -std=c99 -Icommon/include \
+	    -Ifirmware -D_POSIX_C_SOURCE=200809L > build/clang-tidy.log 2>&1 || { cat build/clang-tidy.log; exit 1; }
 	$(Q)clang-format --dry-run --Werror $(LINT_SRC)
 	@echo "lint: clean"
 

@@ -124,7 +124,7 @@ static inline uint32_t bc_pix(const bc_frame *f, uint32_t x, uint32_t y)
     if (f->bits == 8) return row[x];
     {
         uint16_t v;
-        bc_memcpy(&v, row + 2u * x, 2);
+        bc_memcpy(&v, row + (size_t)2u * x, 2);
         return v;
     }
 }
@@ -271,7 +271,7 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
         while (x < xb) {
             uint16_t v;
             int fg;
-            bc_memcpy(&v, row + 2u * x, 2);
+            bc_memcpy(&v, row + (size_t)2u * x, 2);
             fg = (int)(((uint32_t)v ^ xm) > tt);
             if (fg && !in) {
                 in = 1;
@@ -330,7 +330,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                 v = row[x];
             else {
                 uint16_t w;
-                bc_memcpy(&w, row + 2u * x, 2);
+                bc_memcpy(&w, row + (size_t)2u * x, 2);
                 v = w;
             }
             v >>= shift;

@@ -18,6 +18,7 @@ static int ldl_solve(int64_t M[5][5], const int64_t *b, int n, int64_t *x)
     int64_t L[5][5], D[5], z[5];
     int i, j, k;
     bc_memset(L, 0, sizeof L);
+    bc_memset(z, 0, sizeof z); /* written below before use; set so no path can read garbage */
     for (j = 0; j < n; j++) {
         int64_t d = M[j][j];
         for (k = 0; k < j; k++) {

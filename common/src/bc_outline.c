@@ -16,8 +16,8 @@
 
 #include "ballcal/bc_core.h"
 
-#define RAY_HALF_Q16 (3 * BC_Q16_ONE) /* coarse window half width: 3 px */
-#define RAY_SAMPLES 13u               /* 6 px at 0.5 px              */
+#define RAY_HALF_Q16 ((int64_t)3 * BC_Q16_ONE) /* coarse window half width: 3 px */
+#define RAY_SAMPLES 13u                        /* 6 px at 0.5 px              */
 
 static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
 {
@@ -203,10 +203,11 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         t = (w1 * BC_Q16_ONE) / (w1 - w2); /* linear start, [0, 1] in Q16 */
         for (it = 0; it < 2; it++) {
             int64_t t2 = (t * t) >> 16, t3 = (t2 * t) >> 16, P, D;
-            int64_t L0 = -(t3 - 3 * t2 + 2 * t) / 6, L1 = (t3 - 2 * t2 - t + 2 * BC_Q16_ONE) / 2;
+            int64_t L0 = -(t3 - 3 * t2 + 2 * t) / 6, L1 = (t3 - 2 * t2 - t + (int64_t)2 * BC_Q16_ONE) / 2;
             int64_t L2 = -(t3 - t2 - 2 * t) / 2, L3 = (t3 - t) / 6;
-            int64_t D0 = -(3 * t2 - 6 * t + 2 * BC_Q16_ONE) / 6, D1 = (3 * t2 - 4 * t - BC_Q16_ONE) / 2;
-            int64_t D2 = -(3 * t2 - 2 * t - 2 * BC_Q16_ONE) / 2, D3 = (3 * t2 - BC_Q16_ONE) / 6;
+            int64_t D0 = -(3 * t2 - 6 * t + (int64_t)2 * BC_Q16_ONE) / 6,
+                    D1 = (3 * t2 - 4 * t - BC_Q16_ONE) / 2;
+            int64_t D2 = -(3 * t2 - 2 * t - (int64_t)2 * BC_Q16_ONE) / 2, D3 = (3 * t2 - BC_Q16_ONE) / 6;
             P = w0 * L0 + w1 * L1 + w2 * L2 + w3 * L3;
             D = w0 * D0 + w1 * D1 + w2 * D2 + w3 * D3;
             if (D == 0) break;

@@ -172,7 +172,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     if (cmed < 0) cmed = 0;
     s->contrast = (uint16_t)(((uint32_t)cmed >> 8) >> bits8);
     if (s->contrast < p->det.min_contrast) s->flags |= BC_FLAG_LOW_CONTRAST;
-    if (sat * 4u > n) s->flags |= BC_FLAG_SATURATED;
+    if ((uint64_t)sat * 4u > n) s->flags |= BC_FLAG_SATURATED;
 
     /* Fit, reject, refit. */
     for (iter = 0; iter < (int)BC_FIT_PASSES; iter++) {

@@ -30,19 +30,52 @@ int32_t q(double v, int frac, const std::string &name, const std::string &field)
 
 Camera load_camera_yaml(const std::string &path)
 {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) bad(path, "cannot open camera file");
+    std::string text(size_t(1) << 20 | 1, '\0');
+    in.read(&text[0], std::streamsize(text.size()));
+    if (size_t(in.gcount()) == text.size()) bad(path, "camera file larger than 1 MiB");
+    text.resize(size_t(in.gcount()));
+    return parse_camera_yaml(text, path);
+}
+
+static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+{
     cv::FileStorage fs;
-    if (!std::ifstream(path)) bad(path, "cannot open camera file");
+    if (text.find_first_not_of(" \t\r\n") == std::string::npos) bad(path, "empty camera file");
     try {
-        if (!fs.open(path, cv::FileStorage::READ)) bad(path, "cannot open camera file");
+        if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY))
+            bad(path, "cannot parse camera file");
     } catch (const cv::Exception &e) {
         bad(path, std::string("not a valid OpenCV YAML camera file: ") + e.err);
+    } catch (const std::exception &e) { // OpenCV's parser also lets std::length_error etc. through
+        bad(path, std::string("not a valid OpenCV YAML camera file (") + e.what() + ")");
     }
+    // Bound the matrices before OpenCV allocates what the file claims
+    // (found by fuzz_camera: rows x cols of 10^10 made it allocate 80 GB).
+    auto check_shape = [&](const char *key, long max_elems) {
+        const cv::FileNode n = fs[key];
+        if (n.empty()) return;
+        if (n.isMap()) {
+            const cv::FileNode r = n["rows"], c = n["cols"];
+            if (!r.isInt() || !c.isInt()) bad(path, std::string(key) + ": rows and cols must be integers");
+            const long rr = int(r), cc = int(c);
+            if (rr < 0 || cc < 0 || rr * cc > max_elems)
+                bad(path, std::string(key) + " is " + std::to_string(rr) + "x" + std::to_string(cc) +
+                              ", at most " + std::to_string(max_elems) + " elements");
+        } else if (n.isSeq() && long(n.size()) > max_elems)
+            bad(path, std::string(key) + " has more than " + std::to_string(max_elems) + " elements");
+    };
+    check_shape("camera_matrix", 9);
+    check_shape("distortion_coefficients", 14);
     cv::Mat K, D;
     try {
         fs["camera_matrix"] >> K;
         fs["distortion_coefficients"] >> D;
     } catch (const cv::Exception &e) {
         bad(path, std::string("malformed matrix: ") + e.err);
+    } catch (const std::exception &e) {
+        bad(path, std::string("malformed matrix (") + e.what() + ")");
     }
     if (K.empty()) bad(path, "missing camera_matrix");
     if (K.rows != 3 || K.cols != 3) bad(path, "camera_matrix must be 3x3");
@@ -71,11 +104,28 @@ Camera load_camera_yaml(const std::string &path)
         for (double v : c.dist)
             if (std::fabs(v) >= 8) bad(path, "distortion coefficient outside +-8");
     }
-    cv::FileNode w = fs["image_width"], h = fs["image_height"];
-    if (!w.empty()) c.width = int(w);
-    if (!h.empty()) c.height = int(h);
-    if (c.width < 0 || c.height < 0) bad(path, "negative image size");
+    auto size_of = [&](const char *key) {
+        const cv::FileNode n = fs[key];
+        if (n.empty()) return 0;
+        if (!n.isInt()) bad(path, std::string(key) + " must be an integer");
+        const int v = int(n);
+        if (v < 0 || v > 65535) bad(path, std::string(key) + " outside 0..65535");
+        return v;
+    };
+    c.width = size_of("image_width");
+    c.height = size_of("image_height");
     return c;
+}
+
+Camera parse_camera_yaml(const std::string &text, const std::string &path)
+{
+    try {
+        return parse_camera_yaml_impl(text, path);
+    } catch (const std::runtime_error &) {
+        throw;                          // our own messages, already naming the file
+    } catch (const std::exception &e) { // anything OpenCV's FileStorage lets through
+        bad(path, std::string("not a valid OpenCV YAML camera file (") + e.what() + ")");
+    }
 }
 
 void save_camera_yaml(const std::string &path, const Camera &c)

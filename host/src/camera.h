@@ -22,6 +22,8 @@ struct Camera {
 // Reads camera_matrix, distortion_coefficients (4, 5 or more; only the
 // first 5 are used, extra non-zero terms are refused), image_width/height.
 Camera load_camera_yaml(const std::string &path);
+// The same from the file's text (bounded: the reader refuses files over 1 MiB); name is for messages.
+Camera parse_camera_yaml(const std::string &text, const std::string &name);
 void save_camera_yaml(const std::string &path, const Camera &c);
 
 struct Poly {
