@@ -31,7 +31,7 @@ FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(wildcard host/src/*.cpp)
 HOST_PKGS := opencv4 eigen3 libusb-1.0
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
-HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lcjson -lm
+HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
 
 CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c))
 HOST_TESTS := $(patsubst tests/host/%.cpp,%,$(wildcard tests/host/test_*.cpp))

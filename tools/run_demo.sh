@@ -31,3 +31,7 @@ echo "== host: ballcal sphere detect on the POV-Ray sample (tests/data/povray)"
 $B/ballcal sphere detect tests/data/povray/spheres_a.png --camera tests/data/povray/spheres_a.camera.yaml --json \
     > $R/povray.jsonl
 $B/ballcal sphere score $R/povray.jsonl --truth tests/data/povray/spheres_a.truth.json
+echo
+echo "== host: line-scan calibration of the POV-Ray sample (27 frames x 21 stripes; docs/linescan.md)"
+$B/ballcal linescan calibrate tests/data/povray/linescan_a/frames.json -o $R/linescan_model.json
+$B/ballcal linescan score $R/linescan_model.json --truth tests/data/povray/linescan_a/truth.json

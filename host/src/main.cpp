@@ -13,6 +13,7 @@
 #include "accuracy.h"
 #include "bench.h"
 #include "board.h"
+#include "linescan.h"
 #include "correction.h"
 #include "simulate.h"
 #include "camera.h"
@@ -428,6 +429,34 @@ int main(int argc, char **argv)
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
     ide->add_flag("--json", io.json_out, "JSON output");
 
+    std::string ls_frames, ls_out, ls_dist = "none", ls_model, ls_points;
+    bool ls_json = false;
+    auto *ls = app.add_subcommand("linescan",
+                                  "line-scan cameras: calibrate from a stripe pattern on a stage, project");
+    ls->require_subcommand(1);
+    auto *ls_cal = ls->add_subcommand(
+        "calibrate",
+        "calibrate from FRAMES.json (docs/linescan.md): exact cross-ratio features, the well-posed "
+        "view-plane solve, refinement on the stripe positions, 1-sigma per parameter");
+    ls_cal->add_option("FRAMES", ls_frames, "FRAMES.json: {pattern, frames: [{image, stage_mm}]}")
+        ->required();
+    ls_cal->add_option("-o,--out", ls_out, "MODEL.json to write");
+    ls_cal->add_option("--distortion", ls_dist, "none or radial (k1, k2 on normalised coordinates)")
+        ->capture_default_str();
+    ls_cal->add_flag("--json", ls_json, "JSON output (the model, warnings, DLT rank)");
+    auto *ls_proj = ls->add_subcommand("project", "project world points with a line-scan model");
+    ls_proj->add_option("--camera", ls_model, "MODEL.json from linescan calibrate")->required();
+    ls_proj->add_option("POINTS", ls_points, "POINTS.json: {points_mm: [[X,Y,Z], ...]}")->required();
+    ls_proj->add_flag("--json", ls_json, "JSON output: {u: [...], plane_distance_mm: [...]}");
+
+    std::string ls_truth;
+    auto *ls_score =
+        ls->add_subcommand("score", "a line-scan model against ground truth: f and u0 errors, and the "
+                                    "model's projection of the true crossings against their images");
+    ls_score->add_option("MODEL", ls_model, "MODEL.json")->required();
+    ls_score->add_option("--truth", ls_truth, "truth.json (f_px, u0, frames of {world_mm, u})")->required();
+    ls_score->add_flag("--json", ls_json, "JSON output");
+
     BoardOpts bo_;
     auto *board =
         app.add_subcommand("board", "talk to a capture board over its link: info, flash, read, stream, "
@@ -498,6 +527,9 @@ int main(int argc, char **argv)
             std::cerr << "ballcal: the board refused: " << e.what() << "\n";
             return EXIT_REFUSED;
         }
+        if (ls_cal->parsed()) return cmd_linescan_calibrate(ls_frames, ls_out, ls_dist, ls_json);
+        if (ls_proj->parsed()) return cmd_linescan_project(ls_model, ls_points, ls_json);
+        if (ls_score->parsed()) return cmd_linescan_score(ls_model, ls_truth, ls_json);
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);

@@ -1,0 +1,676 @@
+#include "linescan.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <unistd.h>
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+namespace
+{
+
+[[noreturn]] void bad(const std::string &name, const std::string &what)
+{
+    throw std::runtime_error(name + ": " + what);
+}
+
+double num(const json &o, const char *k, const std::string &name, double lo, double hi)
+{
+    if (!o.is_object() || !o.contains(k)) bad(name, std::string("missing ") + k);
+    if (!o[k].is_number()) bad(name, std::string(k) + " must be a number");
+    const double v = o[k].get<double>();
+    if (!std::isfinite(v) || v < lo || v > hi)
+        bad(name, std::string(k) + " = " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
+                      std::to_string(hi));
+    return v;
+}
+
+json parse_json(const std::string &text, const std::string &name)
+{
+    if (text.size() > (size_t(4) << 20)) bad(name, "larger than 4 MiB");
+    try {
+        return json::parse(text);
+    } catch (const json::exception &e) {
+        bad(name, std::string("not valid JSON: ") + e.what());
+    }
+}
+
+std::string read_file(const std::string &path)
+{
+    std::ifstream in(path, std::ios::binary);
+    if (!in) bad(path, "cannot open");
+    std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    return s;
+}
+
+} // namespace
+
+// ---- readers --------------------------------------------------------------------
+
+Pattern parse_pattern_json(const std::string &text, const std::string &name)
+{
+    const json j = parse_json(text, name);
+    if (!j.is_object()) bad(name, "must be a JSON object");
+    Pattern p;
+    p.height = num(j, "height", name, 1e-3, 1e5);
+    p.stripe_width = num(j, "stripe_width", name, 1e-4, 1e4);
+    if (!j.contains("stripes") || !j["stripes"].is_array()) bad(name, "stripes must be an array");
+    if (j["stripes"].size() < 4 || j["stripes"].size() > 4096) bad(name, "needs 4..4096 stripes");
+    for (const auto &s : j["stripes"])
+        p.stripes.push_back({num(s, "x_bottom", name, -1e5, 1e5), num(s, "x_top", name, -1e5, 1e5)});
+    for (size_t i = 1; i < p.stripes.size(); i++)
+        if (p.stripes[i][0] + p.stripes[i][1] < p.stripes[i - 1][0] + p.stripes[i - 1][1])
+            bad(name, "stripes must be listed left to right (stripe " + std::to_string(i) + ")");
+    return p;
+}
+
+FrameSet parse_frames_json(const std::string &text, const std::string &path)
+{
+    const json j = parse_json(text, path);
+    if (!j.is_object()) bad(path, "must be a JSON object");
+    if (!j.contains("pattern") || !j["pattern"].is_string()) bad(path, "pattern must be a file name");
+    if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty())
+        bad(path, "frames must be a non-empty array");
+    if (j["frames"].size() > 10000) bad(path, "more than 10000 frames");
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    FrameSet fs;
+    fs.path = path;
+    const std::string pp = (dir / j["pattern"].get<std::string>()).string();
+    fs.pattern = parse_pattern_json(read_file(pp), pp);
+    for (size_t i = 0; i < j["frames"].size(); i++) {
+        const json &f = j["frames"][i];
+        const std::string fn = path + ": frames[" + std::to_string(i) + "]";
+        if (!f.is_object() || !f.contains("image") || !f["image"].is_string())
+            bad(fn, "needs an image file name");
+        if (!f.contains("stage_mm") || !f["stage_mm"].is_array() || f["stage_mm"].size() != 3)
+            bad(fn, "needs stage_mm [tx, ty, tz]");
+        ScanFrame sf;
+        sf.image = (dir / f["image"].get<std::string>()).string();
+        for (size_t k = 0; k < 3; k++) {
+            if (!f["stage_mm"][k].is_number()) bad(fn, "stage_mm must be numbers");
+            sf.stage_mm[k] = f["stage_mm"][k].get<double>();
+            if (!std::isfinite(sf.stage_mm[k]) || std::fabs(sf.stage_mm[k]) > 1e5)
+                bad(fn, "stage_mm out of range");
+        }
+        fs.frames.push_back(sf);
+    }
+    return fs;
+}
+
+FrameSet load_frames_json(const std::string &path)
+{
+    return parse_frames_json(read_file(path), path);
+}
+
+// ---- stripes ----------------------------------------------------------------------
+
+namespace
+{
+
+// Edges of one line's stripes: the darkness profile is normalised by a local
+// background (a running maximum, smoothed), so uneven illumination and
+// vignetting cancel; each edge is the extremum of the profile's derivative,
+// refined by a parabola through three samples.
+std::vector<StripeObs> stripes_of_line(const std::vector<double> &line)
+{
+    const int W = int(line.size()), R = 12;
+    std::vector<double> bg(static_cast<size_t>(W)), p(static_cast<size_t>(W));
+    for (int x = 0; x < W; x++) {
+        double m = 0;
+        for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++) m = std::max(m, line[size_t(k)]);
+        bg[size_t(x)] = m;
+    }
+    for (int x = 0; x < W; x++) { // smooth the background envelope
+        double s = 0;
+        int n = 0;
+        for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++, n++) s += bg[size_t(k)];
+        p[size_t(x)] = line[size_t(x)] / std::max(1e-9, s / n);
+    }
+    std::vector<StripeObs> out;
+    int x = 2;
+    while (x < W - 2) {
+        if (p[size_t(x)] > 0.6) {
+            x++;
+            continue;
+        }
+        int a = x;
+        while (x < W - 2 && p[size_t(x)] <= 0.6) x++;
+        const int b = x - 1; // dark run [a, b]
+        // Each edge is the first moment (centroid) of the derivative over its
+        // side of the stripe: d[i] = p[i+1] - p[i] sits at i + 1/2. For
+        // area-sampled pixels this is exact at any pixel phase, and a symmetric
+        // blur leaves it unchanged (an extremum-and-parabola fit is biased by
+        // up to 0.15 px on these 4 px stripes).
+        int mid = a;
+        for (int i = a; i <= b; i++)
+            if (p[size_t(i)] < p[size_t(mid)]) mid = i;
+        auto moment = [&](int lo, int hi, int sign) {
+            // the contiguous run of the edge's sign around its peak: noise
+            // beyond it would only add bias
+            auto w = [&](int i) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
+            int pk = lo;
+            for (int i = lo; i < hi; i++)
+                if (w(i) > w(pk)) pk = i;
+            int i0 = pk, i1 = pk;
+            while (i0 > lo && w(i0 - 1) > 0.01) i0--;
+            while (i1 < hi - 1 && w(i1 + 1) > 0.01) i1++;
+            double sw = 0, sx = 0;
+            for (int i = i0; i <= i1; i++) {
+                sw += w(i);
+                sx += w(i) * (i + 0.5);
+            }
+            return sw > 0.2 ? sx / sw : double(NAN); // a real edge carries most of the contrast
+        };
+        const int lo = std::max(0, a - 5), hi = std::min(W - 1, b + 5);
+        const double l = moment(lo, mid, -1), r = moment(mid, hi, +1);
+        if (std::isfinite(l) && std::isfinite(r) && r > l) out.push_back({l, r, 0.5 * (l + r), 0});
+    }
+    return out;
+}
+
+} // namespace
+
+std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std::string &name)
+{
+    const uint32_t W = img.width, L = img.height;
+    if (W < 16 || L < 1) bad(name, "frame too small for a line-scan frame");
+    std::vector<double> mean(W, 0.0);
+    std::vector<std::vector<StripeObs>> per_line;
+    for (uint32_t y = 0; y < L; y++) {
+        std::vector<double> line(W);
+        for (uint32_t x = 0; x < W; x++) {
+            line[x] = img.at(x, y);
+            mean[x] += line[x] / L;
+        }
+        per_line.push_back(stripes_of_line(line));
+    }
+    std::vector<StripeObs> s = stripes_of_line(mean);
+    if (expected && s.size() != expected)
+        bad(name, "sees " + std::to_string(s.size()) + " stripes, the pattern has " +
+                      std::to_string(expected) + " (every stripe must be in view in every frame)");
+    // precision from the line-to-line scatter of each stripe's centre
+    for (auto &o : s) {
+        std::vector<double> c;
+        for (const auto &pl : per_line)
+            for (const auto &q : pl)
+                if (std::fabs(q.center - o.center) < 1.0) c.push_back(q.center);
+        if (c.size() >= 2) {
+            double m = 0, v = 0;
+            for (double t : c) m += t / double(c.size());
+            for (double t : c) v += (t - m) * (t - m) / double(c.size() - 1);
+            o.sigma = std::sqrt(v / double(c.size()));
+        }
+    }
+    return s;
+}
+
+// ---- exact features ----------------------------------------------------------------
+
+ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
+{
+    const size_t n = p.stripes.size();
+    std::vector<size_t> vert, diag;
+    for (size_t i = 0; i < n; i++) (p.stripes[i][0] == p.stripes[i][1] ? vert : diag).push_back(i);
+    if (vert.size() < 3 || diag.size() < 2)
+        throw std::runtime_error("exact features need at least 3 vertical and 2 diagonal stripes");
+    // 1D projectivity x = (h0 u + h1) / (h2 u + 1) from the vertical stripes (x known exactly)
+    Eigen::MatrixXd A(long(vert.size()), 3);
+    Eigen::VectorXd bv(long(vert.size()));
+    const double us = 1000.0; // conditioning: u in thousands of px
+    for (size_t k = 0; k < vert.size(); k++) {
+        const double u = obs[vert[k]].center / us, x = p.stripes[vert[k]][0];
+        A(long(k), 0) = u;
+        A(long(k), 1) = 1;
+        A(long(k), 2) = -x * u;
+        bv(long(k)) = x;
+    }
+    const Eigen::Vector3d h = A.colPivHouseholderQr().solve(bv);
+    auto x_of = [&](double u) {
+        u /= us;
+        return (h(0) * u + h(1)) / (h(2) * u + 1);
+    };
+    // diagonal crossings: x from the projectivity, y from the stripe's own line
+    Eigen::MatrixXd B(long(diag.size()), 2);
+    Eigen::VectorXd yv(long(diag.size()));
+    for (size_t k = 0; k < diag.size(); k++) {
+        const auto &s = p.stripes[diag[k]];
+        const double x = x_of(obs[diag[k]].center), y = p.height * (x - s[0]) / (s[1] - s[0]);
+        B(long(k), 0) = 1;
+        B(long(k), 1) = x;
+        yv(long(k)) = y;
+    }
+    const Eigen::Vector2d ab = B.colPivHouseholderQr().solve(yv);
+    ScanLine sl;
+    sl.a = ab(0);
+    sl.b = ab(1);
+    for (size_t i = 0; i < n; i++) {
+        const auto &s = p.stripes[i];
+        // the stripe's centre line meets y = a + b x: x = s0 + (s1 - s0) y / H
+        const double g = (s[1] - s[0]) / p.height, x = (s[0] + g * sl.a) / (1 - g * sl.b);
+        sl.xy.push_back({x, sl.a + sl.b * x});
+    }
+    return sl;
+}
+
+// ---- the model ---------------------------------------------------------------------
+
+namespace
+{
+template <class T> T distort_u(const T &x, const T &f, const T &u0, const T &k1, const T &k2)
+{
+    const T r2 = x * x;
+    return u0 + f * x * (T(1) + k1 * r2 + k2 * r2 * r2);
+}
+} // namespace
+
+double LineScanModel::project(const std::array<double, 3> &X) const
+{
+    const double xc = R[0] * X[0] + R[1] * X[1] + R[2] * X[2] + T[0];
+    const double zc = R[6] * X[0] + R[7] * X[1] + R[8] * X[2] + T[2];
+    return distort_u(xc / zc, f, u0, k1, k2);
+}
+double LineScanModel::plane_distance(const std::array<double, 3> &X) const
+{
+    return R[3] * X[0] + R[4] * X[1] + R[5] * X[2] + T[1];
+}
+
+namespace
+{
+
+// One stripe crossing: the stripe's centre line at its stage position, cut by
+// the camera's view plane, projected and distorted (the generative model).
+struct CrossingCost {
+    double x0, x1, H, tx, ty, tz, u;
+    template <class Tp>
+    bool operator()(const Tp *intr, const Tp *aa, const Tp *t, const Tp *dist, Tp *res) const
+    {
+        // line L(s) = (x0 + tx + (x1 - x0) s, H s + ty, tz), s in [0, 1]
+        const Tp P0[3] = {Tp(x0 + tx), Tp(ty), Tp(tz)}, Dv[3] = {Tp(x1 - x0), Tp(H), Tp(0)};
+        Tp c0[3], cd[3];
+        ceres::AngleAxisRotatePoint(aa, P0, c0);
+        ceres::AngleAxisRotatePoint(aa, Dv, cd);
+        for (int k = 0; k < 3; k++) c0[k] += t[k];
+        // view plane: camera y = 0
+        const Tp s = -c0[1] / cd[1];
+        const Tp xc = c0[0] + s * cd[0], zc = c0[2] + s * cd[2];
+        res[0] = distort_u(xc / zc, intr[0], intr[1], dist[0], dist[1]) - Tp(u);
+        return true;
+    }
+};
+
+struct Obs3 {
+    size_t frame, stripe;
+    double u, X, Y, Z; // image u, world crossing (from the exact features)
+};
+
+} // namespace
+
+CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion, bool progress_wanted)
+{
+    const bool progress = progress_wanted && isatty(2);
+    if (distortion != "none" && distortion != "radial")
+        throw std::runtime_error("--distortion must be none or radial");
+    const Pattern &pat = fs.pattern;
+    CalibReport rep;
+    std::vector<Obs3> obs;
+    std::vector<double> sig(pat.stripes.size(), 0.0);
+    double tilt = 0;
+    int width = 0;
+    for (size_t fi = 0; fi < fs.frames.size(); fi++) {
+        const ScanFrame &fr = fs.frames[fi];
+        const Image img = load_image(fr.image);
+        if (width && int(img.width) != width)
+            bad(fr.image,
+                "is " + std::to_string(img.width) + " px wide, the other frames " + std::to_string(width));
+        width = int(img.width);
+        const std::vector<StripeObs> st = find_stripes(img, pat.stripes.size(), fr.image);
+        const ScanLine sl = exact_features(pat, st);
+        tilt += std::atan(sl.b) * 180 / M_PI / double(fs.frames.size());
+        for (size_t i = 0; i < st.size(); i++) {
+            obs.push_back({fi, i, st[i].center, sl.xy[i][0] + fr.stage_mm[0], sl.xy[i][1] + fr.stage_mm[1],
+                           fr.stage_mm[2]});
+            sig[i] += st[i].sigma / double(fs.frames.size());
+        }
+        if (progress) {
+            std::fprintf(stderr, "\r  linescan: features of frame %zu/%zu", fi + 1, fs.frames.size());
+            std::fflush(stderr);
+        }
+    }
+    if (progress) std::fprintf(stderr, "\n");
+    rep.scan_tilt_deg = tilt;
+    rep.stripe_sigma_px = sig;
+    const size_t n = obs.size();
+    if (n < 12) throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(n) + ")");
+
+    // The seed's DLT (eq. 4): u (l5 X + l6 Y + l7 Z + 1) = l1 X + l2 Y + l3 Z + l4; its rank on these points.
+    {
+        Eigen::MatrixXd A(long(n), 8);
+        for (size_t k = 0; k < n; k++) {
+            const Obs3 &o = obs[k];
+            A.row(long(k)) << o.X, o.Y, o.Z, 1, -o.u * o.X, -o.u * o.Y, -o.u * o.Z, -o.u;
+        }
+        // column scaling for a meaningful rank
+        Eigen::VectorXd cs = A.colwise().norm().transpose();
+        for (long c = 0; c < 8; c++) A.col(c) /= std::max(cs(c), 1e-12);
+        Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
+        const Eigen::VectorXd sv = svd.singularValues();
+        for (long i = 0; i < sv.size(); i++) rep.dlt_singular.push_back(sv(i));
+        // Significant singular values of the column-scaled system: a full 7-parameter
+        // DLT shows 7 (the 8th, its solution, ~0); points in one plane show 5, then a
+        // gap of ~3 decades down to the noise (POV-Ray sample: 0.127 -> 1.8e-4).
+        int rank = 0;
+        for (long i = 0; i < sv.size(); i++)
+            if (sv(i) > 1e-3 * sv(0)) rank++;
+        rep.dlt_rank = std::min(rank, 7);
+        if (rep.dlt_rank < 7)
+            rep.warnings.push_back("the seed's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
+                                   " on these points (all in the view plane): degenerate, solved instead by "
+                                   "the view plane and a 5-DOF 1D homography");
+    }
+
+    // The well-posed linear solve: view plane, then the 1D homography in plane coordinates.
+    Eigen::Vector3d O = Eigen::Vector3d::Zero();
+    for (const auto &o : obs) O += Eigen::Vector3d(o.X, o.Y, o.Z) / double(n);
+    Eigen::MatrixXd C(long(n), 3);
+    for (size_t k = 0; k < n; k++) C.row(long(k)) = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
+    Eigen::JacobiSVD<Eigen::MatrixXd> ps(C, Eigen::ComputeThinV);
+    const Eigen::Vector3d e1 = ps.matrixV().col(0), e2 = ps.matrixV().col(1), nrm = ps.matrixV().col(2);
+    if (ps.singularValues()(1) < 1e-6 * ps.singularValues()(0))
+        throw std::runtime_error(fs.path + ": the crossings lie on a line; move the stage in depth too");
+    // u = (m11 p + m12 q + m13) / (m21 p + m22 q + m23), m23 = 1 after scaling
+    Eigen::MatrixXd Hm(long(n), 5);
+    Eigen::VectorXd hb(static_cast<long>(n));
+    const double sc = 100.0;
+    for (size_t k = 0; k < n; k++) {
+        const Eigen::Vector3d d = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
+        const double pp = d.dot(e1) / sc, qq = d.dot(e2) / sc, u = obs[k].u;
+        Hm.row(long(k)) << pp, qq, 1, -u * pp, -u * qq;
+        hb(long(k)) = u;
+    }
+    const Eigen::VectorXd hv = Hm.colPivHouseholderQr().solve(hb);
+    // rows of M in plane units (mm): row2 = (r3.e1, r3.e2, r3.O + Tz) * s
+    const Eigen::Vector3d row1(hv(0) / sc, hv(1) / sc, hv(2)), row2(hv(3) / sc, hv(4) / sc, 1.0);
+    double s = std::hypot(row2(0), row2(1));
+    Eigen::Vector2d r3p(row2(0) / s, row2(1) / s);
+    double tz_plus = row2(2) / s; // r3.O + Tz: the depth of the points' centroid
+    if (tz_plus < 0) {            // points in front of the camera: flip the overall sign
+        s = -s;
+        r3p = -r3p;
+        tz_plus = -tz_plus;
+    }
+    const Eigen::Vector2d m1(row1(0) / s, row1(1) / s);
+    const double u0 = m1.dot(r3p);
+    const Eigen::Vector2d fr1 = m1 - u0 * r3p;
+    const double f = fr1.norm();
+    const Eigen::Vector2d r1p = fr1 / f;
+    Eigen::Vector3d r1 = r1p(0) * e1 + r1p(1) * e2, r3 = r3p(0) * e1 + r3p(1) * e2, r2 = r3.cross(r1);
+    Eigen::Matrix3d Rm;
+    Rm.row(0) = r1;
+    Rm.row(1) = r2;
+    Rm.row(2) = r3;
+    const double Tz = tz_plus - r3.dot(O);
+    const double Tx = (row1(2) / s - u0 * tz_plus) / f - r1.dot(O);
+    const double Ty = -r2.dot(O);
+    (void)nrm;
+
+    // Refinement on the stripe image positions (Ceres, Huber loss).
+    double intr[2] = {f, u0}, t[3] = {Tx, Ty, Tz}, dist[2] = {0, 0}, aa[3];
+    {
+        double Rc[9];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) Rc[3 * j + i] = Rm(i, j); // column-major for Ceres
+        ceres::RotationMatrixToAngleAxis(Rc, aa);
+    }
+    ceres::Problem prob;
+    for (const auto &o : obs) {
+        const auto &st = pat.stripes[o.stripe];
+        const ScanFrame &fr = fs.frames[o.frame];
+        auto *cost = new ceres::AutoDiffCostFunction<CrossingCost, 1, 2, 3, 3, 2>(
+            new CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], o.u});
+        prob.AddResidualBlock(cost, new ceres::HuberLoss(0.5), intr, aa, t, dist);
+    }
+    if (distortion == "none") prob.SetParameterBlockConstant(dist);
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = ceres::DENSE_QR;
+    opt.max_num_iterations = 200;
+    opt.function_tolerance = 1e-14;
+    opt.parameter_tolerance = 1e-14;
+    opt.gradient_tolerance = 1e-16;
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+
+    LineScanModel m;
+    m.width = width;
+    m.f = intr[0];
+    m.u0 = intr[1];
+    m.distortion = distortion;
+    m.k1 = dist[0];
+    m.k2 = dist[1];
+    {
+        double Rc[9];
+        ceres::AngleAxisToRotationMatrix(aa, Rc);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) m.R[size_t(3 * i + j)] = Rc[3 * j + i];
+    }
+    for (int k = 0; k < 3; k++) m.T[size_t(k)] = t[k];
+    rep.model = m;
+    // residuals
+    std::vector<double> res;
+    double s2 = 0;
+    for (const auto &o : obs) {
+        const auto &st = pat.stripes[o.stripe];
+        const ScanFrame &fr = fs.frames[o.frame];
+        double r;
+        CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], o.u}(
+            intr, aa, t, dist, &r);
+        res.push_back(r);
+        s2 += r * r;
+        rep.worst = std::max(rep.worst, std::fabs(r));
+    }
+    rep.points = int(n);
+    rep.rms = std::sqrt(s2 / double(n));
+    {
+        std::vector<double> a(res.size());
+        for (size_t i = 0; i < res.size(); i++) a[i] = std::fabs(res[i]);
+        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+        const double mad = 1.4826 * a[a.size() / 2];
+        for (double r : res)
+            if (std::fabs(r) > std::max(5 * mad, 0.05)) rep.outliers++;
+    }
+    // Covariance at the solution, scaled by the residual variance.
+    const int p = distortion == "none" ? 8 : 10;
+    const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double *, const double *>> blocks = {{intr, intr}, {aa, aa}, {t, t}};
+    if (distortion != "none") blocks.push_back({dist, dist});
+    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
+    rep.values = {intr[0], intr[1], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
+    if (distortion != "none") {
+        rep.names.insert(rep.names.end(), {"k1", "k2"});
+        rep.values.insert(rep.values.end(), {dist[0], dist[1]});
+    }
+    rep.sigma.assign(rep.values.size(), NAN);
+    if (cov.Compute(blocks, &prob)) {
+        double ci[4], ca[9], ct[9], cd[4];
+        cov.GetCovarianceBlock(intr, intr, ci);
+        cov.GetCovarianceBlock(aa, aa, ca);
+        cov.GetCovarianceBlock(t, t, ct);
+        rep.sigma[0] = std::sqrt(ci[0] * s2r);
+        rep.sigma[1] = std::sqrt(ci[3] * s2r);
+        for (int k = 0; k < 3; k++) rep.sigma[size_t(2 + k)] = std::sqrt(ca[4 * k] * s2r);
+        for (int k = 0; k < 3; k++) rep.sigma[size_t(5 + k)] = std::sqrt(ct[4 * k] * s2r);
+        if (distortion != "none") {
+            cov.GetCovarianceBlock(dist, dist, cd);
+            rep.sigma[8] = std::sqrt(cd[0] * s2r);
+            rep.sigma[9] = std::sqrt(cd[3] * s2r);
+        }
+    } else
+        rep.warnings.push_back(
+            "covariance is rank-deficient: some parameters are not determined by this data");
+    if (std::fabs(rep.scan_tilt_deg) > 10)
+        rep.warnings.push_back("the scan line is tilted by more than 10 deg");
+    if (sum.termination_type != ceres::CONVERGENCE)
+        rep.warnings.push_back("refinement did not converge: " + sum.message);
+    return rep;
+}
+
+// ---- files ----------------------------------------------------------------------------
+
+json model_to_json(const CalibReport &r, const FrameSet &fs)
+{
+    const LineScanModel &m = r.model;
+    json sigma = json::object();
+    for (size_t i = 0; i < r.names.size(); i++) sigma[r.names[i]] = r.sigma[i];
+    json frames = json::array();
+    for (const auto &f : fs.frames) frames.push_back({{"image", f.image}, {"stage_mm", f.stage_mm}});
+    json stripes = json::array();
+    for (const auto &s : fs.pattern.stripes) stripes.push_back({{"x_bottom", s[0]}, {"x_top", s[1]}});
+    return {
+        {"model", "ballcal-linescan-v1"},
+        {"width", m.width},
+        {"f_px", m.f},
+        {"u0_px", m.u0},
+        {"R", {{m.R[0], m.R[1], m.R[2]}, {m.R[3], m.R[4], m.R[5]}, {m.R[6], m.R[7], m.R[8]}}},
+        {"T_mm", m.T},
+        {"distortion", {{"model", m.distortion}, {"k1", m.k1}, {"k2", m.k2}}},
+        {"rmse_px", r.rms},
+        {"max_residual_px", r.worst},
+        {"points", r.points},
+        {"outliers", r.outliers},
+        {"sigma", sigma},
+        {"inputs",
+         {{"frames_json", fs.path},
+          {"frames", frames},
+          {"pattern",
+           {{"height", fs.pattern.height}, {"stripe_width", fs.pattern.stripe_width}, {"stripes", stripes}}},
+          {"features", "exact"}}}};
+}
+
+LineScanModel model_from_json(const json &j, const std::string &name)
+{
+    if (!j.is_object() || j.value("model", "") != "ballcal-linescan-v1")
+        bad(name, "not a ballcal line-scan model (\"model\": \"ballcal-linescan-v1\")");
+    LineScanModel m;
+    m.f = num(j, "f_px", name, 1, 1e7);
+    m.u0 = num(j, "u0_px", name, -1e6, 1e6);
+    m.width = int(num(j, "width", name, 1, 1e6));
+    if (!j.contains("R") || !j["R"].is_array() || j["R"].size() != 3) bad(name, "R must be 3x3");
+    for (size_t i = 0; i < 3; i++) {
+        if (!j["R"][i].is_array() || j["R"][i].size() != 3) bad(name, "R must be 3x3");
+        for (size_t k = 0; k < 3; k++) m.R[3 * i + k] = j["R"][i][k].get<double>();
+    }
+    if (!j.contains("T_mm") || !j["T_mm"].is_array() || j["T_mm"].size() != 3)
+        bad(name, "T_mm must be [x,y,z]");
+    for (size_t k = 0; k < 3; k++) m.T[k] = j["T_mm"][k].get<double>();
+    if (j.contains("distortion")) {
+        const json &d = j["distortion"];
+        m.distortion = d.value("model", "none");
+        m.k1 = d.value("k1", 0.0);
+        m.k2 = d.value("k2", 0.0);
+    }
+    return m;
+}
+
+int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const std::string &distortion,
+                           bool json_out)
+{
+    const FrameSet fs = load_frames_json(frames);
+    const CalibReport r = calibrate_linescan(fs, distortion, !json_out);
+    const json m = model_to_json(r, fs);
+    if (!out.empty()) std::ofstream(out) << m.dump(1) << "\n";
+    if (json_out) {
+        json j = m;
+        j["warnings"] = r.warnings;
+        j["dlt_rank"] = r.dlt_rank;
+        j["dlt_singular_values"] = r.dlt_singular;
+        j["scan_tilt_deg"] = r.scan_tilt_deg;
+        std::cout << j.dump() << "\n";
+        return 0;
+    }
+    std::printf("linescan: %zu frames, %d crossings; rms %.4f px, worst %.4f px, %d outliers\n",
+                fs.frames.size(), r.points, r.rms, r.worst, r.outliers);
+    for (size_t i = 0; i < r.names.size(); i++)
+        std::printf("  %-6s %16.6f  +- %.6f\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
+    std::printf("  scan line tilt on the pattern %.3f deg; seed's DLT rank %d of 7\n", r.scan_tilt_deg,
+                r.dlt_rank);
+    for (const auto &w : r.warnings) std::printf("warning: %s\n", w.c_str());
+    return 0;
+}
+
+int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out)
+{
+    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
+    const json t = parse_json(read_file(truth), truth);
+    if (!t.is_object() || !t.contains("frames") || !t["frames"].is_array())
+        bad(truth, "needs frames[] of crossings");
+    const double f = num(t, "f_px", truth, 1, 1e7), u0 = num(t, "u0", truth, -1e6, 1e6);
+    double s2 = 0, worst = 0;
+    int n = 0;
+    for (const auto &fr : t["frames"])
+        for (const auto &c : fr) {
+            if (!c.contains("world_mm") || !c["world_mm"].is_array() || c["world_mm"].size() != 3 ||
+                !c.contains("u"))
+                bad(truth, "each crossing needs world_mm [X,Y,Z] and u");
+            const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
+                                             c["world_mm"][2].get<double>()};
+            const double e = m.project(X) - c["u"].get<double>();
+            s2 += e * e;
+            worst = std::max(worst, std::fabs(e));
+            n++;
+        }
+    if (!n) bad(truth, "no crossings");
+    const double rms = std::sqrt(s2 / n), fe = 100 * (m.f - f) / f, ue = m.u0 - u0;
+    if (json_out)
+        std::cout << json({{"f_error_percent", fe},
+                           {"u0_error_px", ue},
+                           {"model_rms_px", rms},
+                           {"model_worst_px", worst},
+                           {"crossings", n}})
+                         .dump()
+                  << "\n";
+    else
+        std::printf(
+            "linescan: f error %.4f%%, u0 error %.3f px, model rms against truth %.4f px (worst %.4f, %d "
+            "true crossings)\n",
+            fe, ue, rms, worst, n);
+    return 0;
+}
+
+int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out)
+{
+    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
+    const json p = parse_json(read_file(points), points);
+    if (!p.is_object() || !p.contains("points_mm") || !p["points_mm"].is_array())
+        bad(points, "needs points_mm [[X,Y,Z], ...]");
+    json u = json::array(), d = json::array();
+    for (const auto &q : p["points_mm"]) {
+        if (!q.is_array() || q.size() != 3) bad(points, "each point must be [X, Y, Z]");
+        const std::array<double, 3> X = {q[0].get<double>(), q[1].get<double>(), q[2].get<double>()};
+        u.push_back(m.project(X));
+        d.push_back(m.plane_distance(X));
+    }
+    const json out = {{"u", u}, {"plane_distance_mm", d}};
+    if (json_out)
+        std::cout << out.dump() << "\n";
+    else
+        for (size_t i = 0; i < u.size(); i++)
+            std::printf("u %12.4f  plane distance %10.4f mm\n", u[i].get<double>(), d[i].get<double>());
+    return 0;
+}
+
+} // namespace ballcal

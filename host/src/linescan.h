@@ -1,0 +1,88 @@
+// Line-scan calibration from a planar stripe pattern moved by a stage (the
+// seed 002, Wang et al. 2014), done with exact features and a well-posed
+// solve (docs/linescan.md, ../shared/NOTES.md §3).
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "image_io.h"
+
+namespace ballcal
+{
+
+// pattern.json: dark stripes of width w; centre line i from (x_bottom, 0) to (x_top, height), mm.
+struct Pattern {
+    double height = 0, stripe_width = 0;
+    std::vector<std::array<double, 2>> stripes; // {x_bottom, x_top}, left to right
+};
+struct ScanFrame {
+    std::string image; // resolved path
+    std::array<double, 3> stage_mm{};
+};
+struct FrameSet {
+    std::string path;
+    Pattern pattern;
+    std::vector<ScanFrame> frames;
+};
+// Readers: bounded, every field range-checked; throw std::runtime_error naming the file and the field.
+Pattern parse_pattern_json(const std::string &text, const std::string &name);
+FrameSet load_frames_json(const std::string &path);
+FrameSet parse_frames_json(const std::string &text, const std::string &path);
+
+// One stripe in one frame: both edges by a gradient fit, its centre, and the
+// line-to-line scatter of the centre (1 sigma of the mean over the lines).
+struct StripeObs {
+    double left = 0, right = 0, center = 0, sigma = 0;
+};
+// Finds the dark stripes of a W x L frame (L lines of the same scene, averaged).
+// Throws naming `name` when the count differs from `expected` (0 = any).
+std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std::string &name);
+
+// Exact features: each stripe's crossing with the scan line on the pattern,
+// from the 1D projectivity between pattern x and image u (cross-ratio
+// invariant) fitted on the vertical stripes, and the scan line y = a + b x
+// fitted through the diagonal stripes. Returns pattern (x, y) per stripe.
+struct ScanLine {
+    double a = 0, b = 0;                   // y = a + b x on the pattern, mm
+    std::vector<std::array<double, 2>> xy; // per stripe
+};
+ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs);
+
+struct LineScanModel {
+    int width = 0;
+    double f = 0, u0 = 0;
+    std::array<double, 9> R{}; // world -> camera, rows
+    std::array<double, 3> T{};
+    std::string distortion = "none"; // none | radial
+    double k1 = 0, k2 = 0;
+    // u of a world point (no view-plane check); distance of a point from the view plane, mm
+    double project(const std::array<double, 3> &X) const;
+    double plane_distance(const std::array<double, 3> &X) const;
+};
+
+struct CalibReport {
+    LineScanModel model;
+    double rms = 0, worst = 0;
+    int points = 0, outliers = 0;
+    int dlt_rank = 0;                 // rank of the seed's 7-parameter DLT on these points
+    std::vector<double> dlt_singular; // its singular values, largest first
+    std::vector<std::string> names;   // parameter names
+    std::vector<double> values, sigma;
+    std::vector<std::string> warnings;
+    double scan_tilt_deg = 0;            // mean tilt of the scan line on the pattern
+    std::vector<double> stripe_sigma_px; // per-stripe precision, mean over frames
+};
+CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion, bool progress);
+nlohmann::json model_to_json(const CalibReport &r, const FrameSet &fs);
+LineScanModel model_from_json(const nlohmann::json &j, const std::string &name);
+
+int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const std::string &distortion,
+                           bool json_out);
+int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out);
+// A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format).
+int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out);
+
+} // namespace ballcal
