@@ -5,6 +5,12 @@
 
 BOARD ?= sim
 V ?= 0
+# Parallel by default (both cores here); `make -jN` overrides. `deps` is an
+# order-only prerequisite of every build directory, so packages are in place
+# before the first compile starts.
+ifeq ($(filter -j%,$(MAKEFLAGS)),)
+MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 2)
+endif
 ifeq ($(V),1)
 Q :=
 else
@@ -133,7 +139,8 @@ $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(
 
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
              $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params \
-             $(TBUILD)/replay_pairs $(TBUILD)/replay_camera
+             $(TBUILD)/replay_pairs $(TBUILD)/replay_camera \
+             $(TBUILD)/replay_pattern $(TBUILD)/replay_frames
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw
@@ -182,7 +189,7 @@ clean:
 # ---- directories (order-only prerequisites) ---------------------------------
 DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
         $(TBUILD)/core $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/host $(TBUILD)/t $(TBUILD)/th
-$(DIRS):
+$(DIRS): | deps
 	$(Q)mkdir -p $@
 
 .PHONY: help deps all test cross run bench lint core-mcu fuzz clean

@@ -48,11 +48,18 @@ json parse_json(const std::string &text, const std::string &name)
     }
 }
 
+// Bounded: only regular files up to 4 MiB (a FRAMES.json may name any path).
 std::string read_file(const std::string &path)
 {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) bad(path, "cannot open (not a regular file)");
+    const auto size = std::filesystem::file_size(path, ec);
+    if (ec || size > (size_t(4) << 20)) bad(path, "larger than 4 MiB");
     std::ifstream in(path, std::ios::binary);
     if (!in) bad(path, "cannot open");
-    std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::string s(size_t(size), '\0');
+    in.read(&s[0], std::streamsize(size));
+    if (size_t(in.gcount()) != size) bad(path, "read error");
     return s;
 }
 
