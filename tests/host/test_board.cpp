@@ -14,6 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "camera.h"
 #include "link.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -149,6 +150,17 @@ void test_nak_reported_with_reason(void **)
         }
         const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
         assert_true(i.factory); // an erased chip: factory defaults, flagged
+        // `board read --json` output is PARAMS.json itself: flash it back, read again, identical
+        Params p;
+        p.correction = "exact";
+        p.camera = Camera{1392, 1040, 2000, 2000, 695.5, 519.5, {-0.05, 0, 0, 0, 0}};
+        p.radius_mm = 15;
+        flash_params(c, to_fixed(p, "test"));
+        const std::string text = params_to_json(from_fixed(read_params(c))).dump(1);
+        const uint32_t seq = flash_params(c, to_fixed(parse_params_json(text, "read.json"), "read.json"));
+        assert_int_equal(seq, 2);
+        const std::string again = params_to_json(from_fixed(read_params(c))).dump(1);
+        assert_string_equal(text.c_str(), again.c_str());
     }
     kill(fw, SIGTERM);
     waitpid(fw, nullptr, 0);
