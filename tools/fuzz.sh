@@ -39,7 +39,7 @@ for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pat
     rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
     log=$B/$h.log
     if ! $B/fuzz_$h -max_total_time="$secs" -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \
-        -rss_limit_mb=4096 $B/corpus_$h tests/fuzz/corpus/$h > "$log" 2>&1; then
+        -rss_limit_mb=4096 -timeout=25 $B/corpus_$h tests/fuzz/corpus/$h > "$log" 2>&1; then
         fail=1
         echo "fuzz: $h: FAILED, input saved in tests/fuzz/regress/$h/ (see $log)"
         grep -E "ERROR|SUMMARY" "$log" | head -5

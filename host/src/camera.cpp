@@ -1,5 +1,8 @@
 #include "camera.h"
 
+#include <cctype>
+#include <sstream>
+
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -39,10 +42,107 @@ Camera load_camera_yaml(const std::string &path)
     return parse_camera_yaml(text, path);
 }
 
+// OpenCV 4.6's YAML reader loops forever on some malformed inputs (found by
+// fuzz_camera: a "%YAML:1. " directive; stray "---%YAML:-1" and "0-.-"
+// lines). Camera files are untrusted, so only the subset of YAML that
+// OpenCV's FileStorage writes for a camera passes to the parser: the
+// "%YAML:1.0" line, "---", comments, "key: value" lines whose value is empty,
+// a number, a word, a quoted string or "!!opencv-matrix", and arrays of
+// numbers, possibly over several lines.
+static bool is_number(const std::string &t)
+{
+    // [-+]? (digits [. digits*] | . digits) ([eE] [-+]? digits)?
+    size_t i = 0, d = 0;
+    if (i < t.size() && (t[i] == '-' || t[i] == '+')) i++;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, d++;
+    if (i < t.size() && t[i] == '.') {
+        i++;
+        while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, d++;
+    }
+    if (!d) return false;
+    if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+        size_t e = 0;
+        i++;
+        if (i < t.size() && (t[i] == '-' || t[i] == '+')) i++;
+        while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, e++;
+        if (!e) return false;
+    }
+    return i == t.size();
+}
+
+static bool is_ident(const std::string &t, size_t from = 0, size_t to = std::string::npos)
+{
+    if (to == std::string::npos) to = t.size();
+    if (from >= to || !(std::isalpha(static_cast<unsigned char>(t[from])) || t[from] == '_')) return false;
+    for (size_t i = from; i < to; i++)
+        if (!(std::isalnum(static_cast<unsigned char>(t[i])) || t[i] == '_')) return false;
+    return true;
+}
+
+static void check_yaml_subset(const std::string &text, const std::string &path)
+{
+    std::istringstream in(text);
+    std::string line;
+    int ln = 0;
+    bool in_array = false;
+    auto fail_at = [&](const char *what) {
+        bad(path, "line " + std::to_string(ln) + ": " + what + " (only OpenCV FileStorage YAML is read)");
+    };
+    // numbers separated by commas and spaces, up to an optional closing ']'
+    auto numbers = [&](std::string t) {
+        bool closed = false;
+        while (!t.empty() && t.back() == ' ') t.pop_back();
+        if (!t.empty() && t.back() == ']') {
+            closed = true;
+            t.pop_back();
+        }
+        std::string tok;
+        std::istringstream ts(t);
+        while (std::getline(ts, tok, ',')) {
+            const size_t a = tok.find_first_not_of(' '), b = tok.find_last_not_of(' ');
+            if (a == std::string::npos) continue;
+            if (!is_number(tok.substr(a, b - a + 1))) fail_at("not a number in an array");
+        }
+        return closed;
+    };
+    while (std::getline(in, line)) {
+        ln++;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.size() > 4096) fail_at("line longer than 4096 characters");
+        if (ln == 1) {
+            if (line != "%YAML:1.0" && line != "%YAML 1.0") fail_at("the first line must be %YAML:1.0");
+            continue;
+        }
+        const size_t a = line.find_first_not_of(' ');
+        if (a == std::string::npos || line[a] == '#') continue;
+        if (line == "---" && ln == 2) continue;
+        if (in_array) {
+            in_array = !numbers(line.substr(a));
+            continue;
+        }
+        const size_t colon = line.find(':', a);
+        if (colon == std::string::npos || !is_ident(line, a, colon)) fail_at("expected 'key: value'");
+        if (colon + 1 < line.size() && line[colon + 1] != ' ') fail_at("expected a space after ':'");
+        std::string v = colon + 1 < line.size() ? line.substr(colon + 1) : "";
+        const size_t va = v.find_first_not_of(' ');
+        v = va == std::string::npos ? "" : v.substr(va);
+        while (!v.empty() && v.back() == ' ') v.pop_back();
+        if (v.empty() || is_number(v) || is_ident(v) || v == "!!opencv-matrix") continue;
+        if (v.size() >= 2 && v.front() == '"' && v.back() == '"' && v.find('"', 1) == v.size() - 1) continue;
+        if (v[0] == '[') {
+            in_array = !numbers(v.substr(1));
+            continue;
+        }
+        fail_at("unsupported value");
+    }
+    if (in_array) fail_at("an array is not closed");
+}
+
 static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
 {
     cv::FileStorage fs;
     if (text.find_first_not_of(" \t\r\n") == std::string::npos) bad(path, "empty camera file");
+    check_yaml_subset(text, path);
     try {
         if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY))
             bad(path, "cannot parse camera file");
