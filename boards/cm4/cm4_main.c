@@ -10,22 +10,7 @@
 
 #include "cm4.h"
 #include "fw.h"
-
-static volatile sig_atomic_t g_stop;
-static void on_signal(int sig)
-{
-    (void)sig;
-    g_stop = 1;
-}
-
-static uint64_t c_now(void *ctx)
-{
-    struct timespec t;
-    (void)ctx;
-    clock_gettime(CLOCK_MONOTONIC, &t); /* the clock of V4L2 and gpiod timestamps */
-    return (uint64_t)t.tv_sec * 1000000u + (uint64_t)t.tv_nsec / 1000u;
-}
-static const bc_clock_ops cm4_clock_ops = {c_now};
+#include "fw_linux.h"
 
 static void usage(void)
 {
@@ -96,7 +81,7 @@ int main(int argc, char **argv)
     cm4_v4l2_init(&cam, &cm4_sys_linux, video);
     b.sensor = &cm4_v4l2_ops;
     b.sensor_ctx = &cam;
-    b.clock = &cm4_clock_ops;
+    b.clock = &bc_linux_clock_ops;
     b.width = w;
     b.height = h;
     b.bits = (uint8_t)bits;
@@ -117,19 +102,13 @@ int main(int argc, char **argv)
     }
     b.link = &cm4_ffs_ops;
     b.link_ctx = &ffs;
-    {
-        struct sigaction sa;
-        memset(&sa, 0, sizeof sa);
-        sa.sa_handler = on_signal;
-        sigaction(SIGTERM, &sa, NULL);
-        sigaction(SIGINT, &sa, NULL);
-    }
+    bc_linux_catch_stop_signals();
     if ((err = bc_fw_init(&fw, &b, &ws, &res)) != 0) {
         fprintf(stderr, "ballcal-fw: board init failed: %s%s%s\n", bc_strerror(err), cam.err[0] ? ": " : "",
                 cam.err);
         return 1;
     }
-    while (!g_stop && (err = bc_fw_step(&fw, 1, 5)) == 0) {}
+    while (!bc_linux_stop_requested() && (err = bc_fw_step(&fw, 1, 5)) == 0) {}
     bc_fw_shutdown(&fw);
     cm4_ffs_close(&ffs);
     cm4_gpio_close(&gpio);

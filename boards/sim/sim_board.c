@@ -12,29 +12,13 @@
 #include <time.h>
 
 #include "fw.h"
+#include "fw_linux.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
 #include "sim_link.h"
 #include "sim_sensor.h"
 
 #define SIM_FLASH_SIZE (64u * 1024u)
-
-static volatile sig_atomic_t g_stop; /* set by SIGTERM / SIGINT */
-
-static void on_signal(int sig)
-{
-    (void)sig;
-    g_stop = 1;
-}
-
-static uint64_t c_now(void *ctx)
-{
-    struct timespec t;
-    (void)ctx;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (uint64_t)t.tv_sec * 1000000u + (uint64_t)t.tv_nsec / 1000u;
-}
-static const bc_clock_ops sim_clock_ops = {c_now};
 
 typedef struct offline_ctx {
     sim_sensor *sen;
@@ -169,7 +153,7 @@ int main(int argc, char **argv)
     board.name = "sim";
     board.sensor = &sim_sensor_ops;
     board.sensor_ctx = &sen;
-    board.clock = &sim_clock_ops;
+    board.clock = &bc_linux_clock_ops;
     board.width = sen.width;
     board.height = sen.height;
     board.bits = sen.bits;
@@ -198,7 +182,7 @@ int main(int argc, char **argv)
             return fail("scene camera does not fit the fixed-point ranges", bc_strerror(err));
         fw.period_us = 66667u;
         if ((err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
-        t0 = c_now(NULL);
+        t0 = bc_linux_now_us();
         for (k = 0; k < (uint32_t)frames; k++) {
             uint64_t ts = t0 + (uint64_t)k * 66667u;
             if ((err = bc_fw_on_edge(&fw, ts)) != 0) return fail("frame failed", bc_strerror(err));
@@ -232,20 +216,13 @@ int main(int argc, char **argv)
         fdev = sim_flash_dev(&flash);
         board.flash = &fdev;
     }
-    sim_gpio_init(&gpio, &sim_clock_ops, NULL, rate >= 0 ? rate : scene.rate_hz, 1);
+    sim_gpio_init(&gpio, &bc_linux_clock_ops, NULL, rate >= 0 ? rate : scene.rate_hz, 1);
     board.trigger = &sim_trigger_ops;
     board.trigger_ctx = &gpio;
     if ((err = sim_link_open(&link, link_arg + 5)) != 0) return fail("cannot listen on", link_arg);
     board.link = &sim_link_ops;
     board.link_ctx = &link;
-    {
-        struct sigaction sa;
-        memset(&sa, 0, sizeof sa);
-        sa.sa_handler = on_signal;
-        sigaction(SIGTERM, &sa, NULL);
-        sigaction(SIGINT, &sa, NULL);
-        signal(SIGPIPE, SIG_IGN);
-    }
+    bc_linux_catch_stop_signals();
     if (prewarm && (err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
     if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0) {
         sim_link_close(&link);
@@ -261,7 +238,7 @@ int main(int argc, char **argv)
         : fw.store.slot  ? "slot B"
                          : "slot A",
         fw.store.seq, link_arg);
-    while (!g_stop) {
+    while (!bc_linux_stop_requested()) {
         err = bc_fw_step(&fw, 2, 3);
         if (err) {
             fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err));

@@ -619,15 +619,15 @@ int cmd_linescan_calibrate(const std::string &frames, const std::string &out, co
     return 0;
 }
 
-int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out)
+TruthScore score_linescan(const LineScanModel &m, const json &t, const std::string &truth)
 {
-    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
-    const json t = parse_json(read_file(truth), truth);
     if (!t.is_object() || !t.contains("frames") || !t["frames"].is_array())
         bad(truth, "needs frames[] of crossings");
-    const double f = num(t, "f_px", truth, 1, 1e7), u0 = num(t, "u0", truth, -1e6, 1e6);
-    double s2 = 0, worst = 0;
-    int n = 0;
+    TruthScore r;
+    const double f = num(t, "f_px", truth, 1, 1e7);
+    r.f_error_percent = 100 * (m.f - f) / f;
+    r.u0_error_px = m.u0 - num(t, "u0", truth, -1e6, 1e6);
+    double s2 = 0;
     for (const auto &fr : t["frames"])
         for (const auto &c : fr) {
             if (!c.contains("world_mm") || !c["world_mm"].is_array() || c["world_mm"].size() != 3 ||
@@ -637,24 +637,31 @@ int cmd_linescan_score(const std::string &model, const std::string &truth, bool 
                                              c["world_mm"][2].get<double>()};
             const double e = m.project(X) - c["u"].get<double>();
             s2 += e * e;
-            worst = std::max(worst, std::fabs(e));
-            n++;
+            r.worst_px = std::max(r.worst_px, std::fabs(e));
+            r.crossings++;
         }
-    if (!n) bad(truth, "no crossings");
-    const double rms = std::sqrt(s2 / n), fe = 100 * (m.f - f) / f, ue = m.u0 - u0;
+    if (!r.crossings) bad(truth, "no crossings");
+    r.rms_px = std::sqrt(s2 / r.crossings);
+    return r;
+}
+
+int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out)
+{
+    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
+    const TruthScore r = score_linescan(m, parse_json(read_file(truth), truth), truth);
     if (json_out)
-        std::cout << json({{"f_error_percent", fe},
-                           {"u0_error_px", ue},
-                           {"model_rms_px", rms},
-                           {"model_worst_px", worst},
-                           {"crossings", n}})
+        std::cout << json({{"f_error_percent", r.f_error_percent},
+                           {"u0_error_px", r.u0_error_px},
+                           {"model_rms_px", r.rms_px},
+                           {"model_worst_px", r.worst_px},
+                           {"crossings", r.crossings}})
                          .dump()
                   << "\n";
     else
         std::printf(
             "linescan: f error %.4f%%, u0 error %.3f px, model rms against truth %.4f px (worst %.4f, %d "
             "true crossings)\n",
-            fe, ue, rms, worst, n);
+            r.f_error_percent, r.u0_error_px, r.rms_px, r.worst_px, r.crossings);
     return 0;
 }
 

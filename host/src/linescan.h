@@ -82,7 +82,13 @@ LineScanModel model_from_json(const nlohmann::json &j, const std::string &name);
 int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const std::string &distortion,
                            bool json_out);
 int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out);
-// A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format).
+// A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format):
+// f and u0 errors, and the model's projection of the true crossings against their true images.
+struct TruthScore {
+    double f_error_percent = 0, u0_error_px = 0, rms_px = 0, worst_px = 0;
+    int crossings = 0;
+};
+TruthScore score_linescan(const LineScanModel &m, const nlohmann::json &truth, const std::string &name);
 int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out);
 
 } // namespace ballcal

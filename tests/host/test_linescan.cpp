@@ -27,18 +27,9 @@ void test_povray_against_truth(void **)
     const LineScanModel &m = r.model;
     const double f = t["f_px"].get<double>(), u0 = t["u0"].get<double>();
     // the model's projection of the true crossings against their true images
-    double s2 = 0, worst = 0;
-    int n = 0;
-    for (const auto &fr : t["frames"])
-        for (const auto &c : fr) {
-            const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
-                                             c["world_mm"][2].get<double>()};
-            const double e = m.project(X) - c["u"].get<double>();
-            s2 += e * e;
-            worst = std::max(worst, std::fabs(e));
-            n++;
-        }
-    const double rms = std::sqrt(s2 / n);
+    const TruthScore sc = score_linescan(m, t, "truth.json");
+    const double rms = sc.rms_px, worst = sc.worst_px;
+    const int n = sc.crossings;
     double rdiff = 0;
     for (int i = 0; i < 3; i++)
         for (int k = 0; k < 3; k++)
