@@ -29,7 +29,7 @@ clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/b
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/src/bias.cpp host/src/camera.cpp \
     host/src/engine.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
-    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/src/linescan.cpp \
+    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/src/linescan.cpp host/src/plot.cpp \
         host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
 done
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera

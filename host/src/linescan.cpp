@@ -1,4 +1,5 @@
 #include "linescan.h"
+#include "plot.h"
 
 #include <algorithm>
 #include <cmath>
@@ -131,7 +132,10 @@ namespace
 // background (a running maximum, smoothed), so uneven illumination and
 // vignetting cancel; each edge is the extremum of the profile's derivative,
 // refined by a parabola through three samples.
-std::vector<StripeObs> stripes_of_line(const std::vector<double> &line)
+// `var` (optional): each pixel's noise variance; each centre's precision is
+// then propagated through the (linearised) moment estimator into .precision.
+std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
+                                       const std::vector<double> *var = nullptr)
 {
     const int W = int(line.size()), R = 12;
     std::vector<double> bg(static_cast<size_t>(W)), p(static_cast<size_t>(W));
@@ -164,26 +168,110 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line)
         int mid = a;
         for (int i = a; i <= b; i++)
             if (p[size_t(i)] < p[size_t(mid)]) mid = i;
-        auto moment = [&](int lo, int hi, int sign) {
-            // the contiguous run of the edge's sign around its peak: noise
-            // beyond it would only add bias
-            auto w = [&](int i) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
+        auto w = [&](int i, int sign) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
+        // First estimate: the contiguous run of the edge's sign around its peak.
+        auto run_moment = [&](int lo, int hi, int sign) {
             int pk = lo;
             for (int i = lo; i < hi; i++)
-                if (w(i) > w(pk)) pk = i;
+                if (w(i, sign) > w(pk, sign)) pk = i;
             int i0 = pk, i1 = pk;
-            while (i0 > lo && w(i0 - 1) > 0.01) i0--;
-            while (i1 < hi - 1 && w(i1 + 1) > 0.01) i1++;
+            while (i0 > lo && w(i0 - 1, sign) > 0.01) i0--;
+            while (i1 < hi - 1 && w(i1 + 1, sign) > 0.01) i1++;
             double sw = 0, sx = 0;
             for (int i = i0; i <= i1; i++) {
-                sw += w(i);
-                sx += w(i) * (i + 0.5);
+                sw += w(i, sign);
+                sx += w(i, sign) * (i + 0.5);
             }
             return sw > 0.2 ? sx / sw : double(NAN); // a real edge carries most of the contrast
         };
+        // Then the moment over a window [c - h, c + h] centred on the estimate
+        // itself (each derivative sample covers [i, i + 1] and is weighted by
+        // its overlap), iterated to its fixed point: a symmetric edge response
+        // gives its exact centre, and the estimate is continuous in the data
+        // (a window that jumps with the noise doubles the noise on some edges).
+        // They give the stripe's width and the window for its centre.
+        auto refine = [&](double c, double h, int sign) {
+            if (!std::isfinite(c)) return c;
+            double sw = 0;
+            for (int it = 0; it < 12; it++) {
+                double sx = 0;
+                sw = 0;
+                for (int i = std::max(0, int(std::floor(c - h)) - 1);
+                     i <= std::min(W - 2, int(std::ceil(c + h))); i++) {
+                    const double om = std::min(double(i + 1), c + h) - std::max(double(i), c - h);
+                    if (om <= 0) continue;
+                    sw += om * w(i, sign);
+                    sx += om * w(i, sign) * (i + 0.5);
+                }
+                if (!(sw > 0.2)) return double(NAN);
+                const double nc = sx / sw;
+                const bool done = std::fabs(nc - c) < 1e-9;
+                c = nc;
+                if (done) break;
+            }
+            return c;
+        };
         const int lo = std::max(0, a - 5), hi = std::min(W - 1, b + 5);
-        const double l = moment(lo, mid, -1), r = moment(mid, hi, +1);
-        if (std::isfinite(l) && std::isfinite(r) && r > l) out.push_back({l, r, 0.5 * (l + r), 0});
+        const double l0 = run_moment(lo, mid, -1), r0 = run_moment(mid, hi, +1);
+        const double h = std::clamp(0.45 * (r0 - l0), 1.5, 3.0);
+        const double l = refine(l0, h, -1), r = refine(r0, h, +1);
+        if (std::isfinite(l) && std::isfinite(r) && r > l) out.push_back({l, r, 0.5 * (l + r), 0, 0});
+    }
+    // The centre: the centroid of the stripe's darkness 1 - p over a window
+    // [c - H, c + H] centred on the estimate itself (cells weighted by their
+    // overlap), iterated to its fixed point. For a symmetric stripe this is
+    // the mean of its two edges, but it has no pixel-phase error: the edge
+    // moments above truncate each edge's blurred response and err by up to
+    // 0.017 px with the phase (blur 0.6 px), the centroid by < 0.001 px. H
+    // grows until the darkness at the window's ends is under 2 % of the
+    // stripe's depth, and stops short of the neighbouring stripes.
+    for (size_t k = 0; k < out.size(); k++) {
+        StripeObs &o = out[k];
+        double c = o.center;
+        const double lim =
+            std::min(k > 0 ? c - out[k - 1].right : 1e9, k + 1 < out.size() ? out[k + 1].left - c : 1e9);
+        auto D = [&](double t) { // linear interpolation of the darkness
+            const int i = std::clamp(int(std::floor(t)), 0, W - 2);
+            const double f = t - i;
+            return 1 - ((1 - f) * p[size_t(i)] + f * p[size_t(i + 1)]);
+        };
+        const double depth = D(c);
+        double H = 0.5 * (o.right - o.left) + 2;
+        while (H < 0.5 * (o.right - o.left) + 10 && H + 1 < lim &&
+               std::max(D(c - H), D(c + H)) > 0.02 * depth)
+            H += 0.5;
+        H = std::min(H, lim - 1);
+        const int ilo = std::max(0, int(std::floor(c - H - 2))),
+                  ihi = std::min(W - 1, int(std::ceil(c + H + 2)));
+        auto om = [&](int i, double cc) { // overlap of pixel [i - 1/2, i + 1/2] with the window
+            return std::max(0.0, std::min(i + 0.5, cc + H) - std::max(i - 0.5, cc - H));
+        };
+        double sw = 0;
+        for (int it = 0; it < 20; it++) {
+            double sx = 0;
+            sw = 0;
+            for (int i = ilo; i <= ihi; i++) {
+                const double wgt = om(i, c) * (1 - p[size_t(i)]);
+                sw += wgt;
+                sx += wgt * i;
+            }
+            if (!(sw > 0)) break;
+            const double nc = sx / sw;
+            const bool done = std::fabs(nc - c) < 1e-9;
+            c = nc;
+            if (done) break;
+        }
+        o.center = c;
+        // precision: dc/dp_j = -om_j (j - c) / S, each pixel's variance through p = line / bg
+        if (var && sw > 0) {
+            double v = 0;
+            for (int i = ilo; i <= ihi; i++) {
+                const double g = -om(i, c) * (i - c) / sw;
+                const double bgj = line[size_t(i)] / std::max(1e-12, p[size_t(i)]);
+                v += g * g * (*var)[size_t(i)] / (bgj * bgj);
+            }
+            o.precision = std::sqrt(v);
+        }
     }
     return out;
 }
@@ -204,7 +292,16 @@ std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std
         }
         per_line.push_back(stripes_of_line(line));
     }
-    std::vector<StripeObs> s = stripes_of_line(mean);
+    // each pixel's noise variance in the mean line, from the line-to-line scatter
+    std::vector<double> var(W, 0.0);
+    if (L >= 2) {
+        for (uint32_t y = 0; y < L; y++)
+            for (uint32_t x = 0; x < W; x++) {
+                const double d = img.at(x, y) - mean[x];
+                var[x] += d * d / (double(L - 1) * L);
+            }
+    }
+    std::vector<StripeObs> s = stripes_of_line(mean, L >= 2 ? &var : nullptr);
     if (expected && s.size() != expected)
         bad(name, "sees " + std::to_string(s.size()) + " stripes, the pattern has " +
                       std::to_string(expected) + " (every stripe must be in view in every frame)");
@@ -272,14 +369,65 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
     return sl;
 }
 
+ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs)
+{
+    const size_t n = p.stripes.size();
+    auto vertical = [&](size_t i) { return p.stripes[i][0] == p.stripes[i][1]; };
+    std::vector<size_t> diag;
+    std::vector<std::array<double, 2>> dxy;
+    for (size_t i = 0; i < n; i++) {
+        if (vertical(i)) continue;
+        long l = long(i) - 1, r = long(i) + 1;
+        while (l >= 0 && !vertical(size_t(l))) l--;
+        while (r < long(n) && !vertical(size_t(r))) r++;
+        if (l < 0 || r >= long(n))
+            throw std::runtime_error("paper features need every diagonal stripe between two vertical stripes "
+                                     "(stripe " +
+                                     std::to_string(i) + ")");
+        // eq. 3: the pattern distances are in the ratio of the image distances
+        const double rho =
+            (obs[i].center - obs[size_t(l)].center) / (obs[size_t(r)].center - obs[size_t(l)].center);
+        const double xl = p.stripes[size_t(l)][0], xr = p.stripes[size_t(r)][0];
+        const double x = xl + rho * (xr - xl);
+        const auto &s = p.stripes[i];
+        diag.push_back(i);
+        dxy.push_back({x, p.height * (x - s[0]) / (s[1] - s[0])});
+    }
+    if (diag.empty()) throw std::runtime_error("paper features need at least one diagonal stripe");
+    ScanLine sl;
+    if (diag.size() == 1)
+        sl.a = dxy[0][1];
+    else {
+        Eigen::MatrixXd B(long(diag.size()), 2);
+        Eigen::VectorXd yv(long(diag.size()));
+        for (size_t k = 0; k < diag.size(); k++) {
+            B(long(k), 0) = 1;
+            B(long(k), 1) = dxy[k][0];
+            yv(long(k)) = dxy[k][1];
+        }
+        const Eigen::Vector2d ab = B.colPivHouseholderQr().solve(yv);
+        sl.a = ab(0);
+        sl.b = ab(1);
+    }
+    size_t k = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (!vertical(i))
+            sl.xy.push_back(dxy[k++]);
+        else
+            sl.xy.push_back({p.stripes[i][0], sl.a + sl.b * p.stripes[i][0]});
+    }
+    return sl;
+}
+
 // ---- the model ---------------------------------------------------------------------
 
 namespace
 {
-template <class T> T distort_u(const T &x, const T &f, const T &u0, const T &k1, const T &k2)
+// d = {k1, k2}, p = {p2}
+template <class T> T distort_u(const T &x, const T &f, const T &u0, const T *d, const T *p)
 {
     const T r2 = x * x;
-    return u0 + f * x * (T(1) + k1 * r2 + k2 * r2 * r2);
+    return u0 + f * (x * (T(1) + d[0] * r2 + d[1] * r2 * r2) + T(3) * p[0] * r2);
 }
 } // namespace
 
@@ -287,7 +435,8 @@ double LineScanModel::project(const std::array<double, 3> &X) const
 {
     const double xc = R[0] * X[0] + R[1] * X[1] + R[2] * X[2] + T[0];
     const double zc = R[6] * X[0] + R[7] * X[1] + R[8] * X[2] + T[2];
-    return distort_u(xc / zc, f, u0, k1, k2);
+    const double d[2] = {k1, k2};
+    return distort_u(xc / zc, f, u0, d, &p2);
 }
 double LineScanModel::plane_distance(const std::array<double, 3> &X) const
 {
@@ -300,9 +449,9 @@ namespace
 // One stripe crossing: the stripe's centre line at its stage position, cut by
 // the camera's view plane, projected and distorted (the generative model).
 struct CrossingCost {
-    double x0, x1, H, tx, ty, tz, u;
+    double x0, x1, H, tx, ty, tz, u, wt = 1; // wt: relative weight, mean sigma / this crossing's sigma
     template <class Tp>
-    bool operator()(const Tp *intr, const Tp *aa, const Tp *t, const Tp *dist, Tp *res) const
+    bool operator()(const Tp *intr, const Tp *aa, const Tp *t, const Tp *dist, const Tp *tan, Tp *res) const
     {
         // line L(s) = (x0 + tx + (x1 - x0) s, H s + ty, tz), s in [0, 1]
         const Tp P0[3] = {Tp(x0 + tx), Tp(ty), Tp(tz)}, Dv[3] = {Tp(x1 - x0), Tp(H), Tp(0)};
@@ -313,28 +462,153 @@ struct CrossingCost {
         // view plane: camera y = 0
         const Tp s = -c0[1] / cd[1];
         const Tp xc = c0[0] + s * cd[0], zc = c0[2] + s * cd[2];
-        res[0] = distort_u(xc / zc, intr[0], intr[1], dist[0], dist[1]) - Tp(u);
+        res[0] = (distort_u(xc / zc, intr[0], intr[1], dist, tan) - Tp(u)) * wt;
+        return true;
+    }
+};
+
+// The seed's objective (eq. 25): a feature's world point, projected. Alone it
+// is degenerate (the points are all in the view plane, NOTES §3), so a second
+// residual holds the view plane to the points: the point's offset from the
+// line in the image, f Yc / Zc, px.
+struct PointCost {
+    double X, Y, Z, u, wt = 1;
+    template <class Tp>
+    bool operator()(const Tp *intr, const Tp *aa, const Tp *t, const Tp *dist, const Tp *tan, Tp *res) const
+    {
+        const Tp P[3] = {Tp(X), Tp(Y), Tp(Z)};
+        Tp c[3];
+        ceres::AngleAxisRotatePoint(aa, P, c);
+        for (int k = 0; k < 3; k++) c[k] += t[k];
+        res[0] = (distort_u(c[0] / c[2], intr[0], intr[1], dist, tan) - Tp(u)) * wt;
+        res[1] = intr[0] * c[1] / c[2];
         return true;
     }
 };
 
 struct Obs3 {
     size_t frame, stripe;
-    double u, X, Y, Z; // image u, world crossing (from the exact features)
+    double u, X, Y, Z; // image u, world crossing (from the features)
+    double sigma;      // the stripe's measured precision (line-to-line scatter), px
 };
+
+struct LinearSolution {
+    double f = 0, u0 = 0;
+    Eigen::Matrix3d R;
+    Eigen::Vector3d T;
+};
+
+// The well-posed linear solve (NOTES §3): the view plane fitted to the
+// points, the 5-DOF 1D homography in the plane's coordinates, decomposed into
+// f, u0, R, T. `u` overrides the observations' u (the paper's iteration).
+LinearSolution solve_view_plane(const std::vector<Obs3> &obs, const std::vector<double> &u,
+                                const std::string &name)
+{
+    const size_t n = obs.size();
+    Eigen::Vector3d O = Eigen::Vector3d::Zero();
+    for (const auto &o : obs) O += Eigen::Vector3d(o.X, o.Y, o.Z) / double(n);
+    Eigen::MatrixXd C(long(n), 3);
+    for (size_t k = 0; k < n; k++) C.row(long(k)) = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
+    Eigen::JacobiSVD<Eigen::MatrixXd> ps(C, Eigen::ComputeThinV);
+    const Eigen::Vector3d e1 = ps.matrixV().col(0), e2 = ps.matrixV().col(1);
+    if (ps.singularValues()(1) < 1e-6 * ps.singularValues()(0))
+        throw std::runtime_error(name + ": the crossings lie on a line; move the stage in depth too");
+    // u = (m11 p + m12 q + m13) / (m21 p + m22 q + m23), m23 = 1 after scaling
+    Eigen::MatrixXd Hm(long(n), 5);
+    Eigen::VectorXd hb(static_cast<long>(n));
+    const double sc = 100.0;
+    for (size_t k = 0; k < n; k++) {
+        const Eigen::Vector3d d = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
+        const double pp = d.dot(e1) / sc, qq = d.dot(e2) / sc, uk = u[k];
+        Hm.row(long(k)) << pp, qq, 1, -uk * pp, -uk * qq;
+        hb(long(k)) = uk;
+    }
+    const Eigen::VectorXd hv = Hm.colPivHouseholderQr().solve(hb);
+    // rows of M in plane units (mm): row2 = (r3.e1, r3.e2, r3.O + Tz) * s
+    const Eigen::Vector3d row1(hv(0) / sc, hv(1) / sc, hv(2)), row2(hv(3) / sc, hv(4) / sc, 1.0);
+    double s = std::hypot(row2(0), row2(1));
+    Eigen::Vector2d r3p(row2(0) / s, row2(1) / s);
+    double tz_plus = row2(2) / s; // r3.O + Tz: the depth of the points' centroid
+    if (tz_plus < 0) {            // points in front of the camera: flip the overall sign
+        s = -s;
+        r3p = -r3p;
+        tz_plus = -tz_plus;
+    }
+    const Eigen::Vector2d m1(row1(0) / s, row1(1) / s);
+    LinearSolution L;
+    L.u0 = m1.dot(r3p);
+    const Eigen::Vector2d fr1 = m1 - L.u0 * r3p;
+    L.f = fr1.norm();
+    const Eigen::Vector2d r1p = fr1 / L.f;
+    const Eigen::Vector3d r1 = r1p(0) * e1 + r1p(1) * e2, r3 = r3p(0) * e1 + r3p(1) * e2, r2 = r3.cross(r1);
+    L.R.row(0) = r1;
+    L.R.row(1) = r2;
+    L.R.row(2) = r3;
+    L.T = Eigen::Vector3d((row1(2) / s - L.u0 * tz_plus) / L.f - r1.dot(O), -r2.dot(O), tz_plus - r3.dot(O));
+    return L;
+}
+
+// The seed's Fig. 3: alternate the linear solve on corrected positions and a
+// linear least-squares fit of eq. 11 to the back-projection errors (eq. 9),
+// until the corrections stop changing. x = (u' - u0) / f is the normalised
+// coordinate, so eq. 11 reads du = f [x (k0 x^2 + k1 x^4) + 3 p x^2] with
+// v_d = 0 (dimensionless k0, k1, p; the seed mixes pixel and normalised units).
+LinearSolution paper_iteration(const std::vector<Obs3> &obs, const std::string &name, double dist[2],
+                               double *tan, int *iterations, double *last_change)
+{
+    const size_t n = obs.size();
+    std::vector<double> uc(n), delta(n, 0.0);
+    for (size_t k = 0; k < n; k++) uc[k] = obs[k].u;
+    LinearSolution L;
+    dist[0] = dist[1] = *tan = 0;
+    int it = 0;
+    for (; it < 200; it++) {
+        L = solve_view_plane(obs, uc, name);
+        Eigen::MatrixXd A(long(n), 3);
+        Eigen::VectorXd b(static_cast<long>(n));
+        for (size_t k = 0; k < n; k++) {
+            const Eigen::Vector3d c = L.R * Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) + L.T;
+            const double x = c(0) / c(2), up = L.u0 + L.f * x; // eq. 8
+            A.row(long(k)) << L.f * x * x * x, L.f * x * x * x * x * x, 3 * L.f * x * x;
+            b(long(k)) = obs[k].u - up; // eq. 9, against the observed u
+        }
+        const Eigen::Vector3d d = A.colPivHouseholderQr().solve(b);
+        double change = 0;
+        for (size_t k = 0; k < n; k++) {
+            const double dk = A.row(long(k)).dot(d);
+            change = std::max(change, std::fabs(dk - delta[k]));
+            delta[k] = dk;
+            uc[k] = obs[k].u - dk;
+        }
+        dist[0] = d(0);
+        dist[1] = d(1);
+        *tan = d(2);
+        *last_change = change;
+        if (change < 1e-7) break;
+    }
+    *iterations = std::min(it + 1, 200);
+    return solve_view_plane(obs, uc, name);
+}
+
+// x with distort_u(x) = u (Newton, from the undistorted guess)
+double undistort_x(double u, double f, double u0, const double *d, const double *p)
+{
+    double x = (u - u0) / f;
+    for (int i = 0; i < 20; i++) {
+        const double r2 = x * x, g = distort_u(x, f, u0, d, p) - u;
+        const double dg = f * (1 + 3 * d[0] * r2 + 5 * d[1] * r2 * r2 + 6 * p[0] * x);
+        x -= g / dg;
+        if (std::fabs(g) < 1e-12) break;
+    }
+    return x;
+}
 
 } // namespace
 
-CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion, bool progress_wanted)
+CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
 {
-    const bool progress = progress_wanted && isatty(2);
-    if (distortion != "none" && distortion != "radial")
-        throw std::runtime_error("--distortion must be none or radial");
-    const Pattern &pat = fs.pattern;
-    CalibReport rep;
-    std::vector<Obs3> obs;
-    std::vector<double> sig(pat.stripes.size(), 0.0);
-    double tilt = 0;
+    const bool progress = o.progress && isatty(2);
+    std::vector<FrameObs> fo;
     int width = 0;
     for (size_t fi = 0; fi < fs.frames.size(); fi++) {
         const ScanFrame &fr = fs.frames[fi];
@@ -343,20 +617,47 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
             bad(fr.image,
                 "is " + std::to_string(img.width) + " px wide, the other frames " + std::to_string(width));
         width = int(img.width);
-        const std::vector<StripeObs> st = find_stripes(img, pat.stripes.size(), fr.image);
-        const ScanLine sl = exact_features(pat, st);
-        tilt += std::atan(sl.b) * 180 / M_PI / double(fs.frames.size());
-        for (size_t i = 0; i < st.size(); i++) {
-            obs.push_back({fi, i, st[i].center, sl.xy[i][0] + fr.stage_mm[0], sl.xy[i][1] + fr.stage_mm[1],
-                           fr.stage_mm[2]});
-            sig[i] += st[i].sigma / double(fs.frames.size());
-        }
+        fo.push_back({find_stripes(img, fs.pattern.stripes.size(), fr.image)});
         if (progress) {
-            std::fprintf(stderr, "\r  linescan: features of frame %zu/%zu", fi + 1, fs.frames.size());
+            std::fprintf(stderr, "\r  linescan: stripes of frame %zu/%zu", fi + 1, fs.frames.size());
             std::fflush(stderr);
         }
     }
     if (progress) std::fprintf(stderr, "\n");
+    return calibrate_linescan_obs(fs, fo, width, o);
+}
+
+CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
+                                   const CalibOptions &opt_in)
+{
+    const std::string &distortion = opt_in.distortion, &features = opt_in.features;
+    if (distortion != "none" && distortion != "radial" && distortion != "paper")
+        throw std::runtime_error("--distortion must be none, radial or paper (got \"" + distortion + "\")");
+    if (features != "exact" && features != "paper")
+        throw std::runtime_error("--features must be exact or paper (got \"" + features + "\")");
+    if (fo.size() != fs.frames.size())
+        throw std::runtime_error(fs.path + ": observations do not match frames");
+    const Pattern &pat = fs.pattern;
+    CalibReport rep;
+    rep.features = features;
+    std::vector<Obs3> obs;
+    std::vector<double> sig(pat.stripes.size(), 0.0);
+    double tilt = 0;
+    for (size_t fi = 0; fi < fs.frames.size(); fi++) {
+        const ScanFrame &fr = fs.frames[fi];
+        const std::vector<StripeObs> &st = fo[fi].stripes;
+        if (st.size() != pat.stripes.size())
+            bad(fr.image, "sees " + std::to_string(st.size()) + " stripes, the pattern has " +
+                              std::to_string(pat.stripes.size()));
+        const ScanLine sl = features == "exact" ? exact_features(pat, st) : paper_features(pat, st);
+        tilt += std::atan(sl.b) * 180 / M_PI / double(fs.frames.size());
+        for (size_t i = 0; i < st.size(); i++) {
+            obs.push_back({fi, i, st[i].center, sl.xy[i][0] + fr.stage_mm[0], sl.xy[i][1] + fr.stage_mm[1],
+                           fr.stage_mm[2], st[i].sigma});
+            sig[i] += st[i].sigma / double(fs.frames.size());
+            obs.back().sigma = st[i].precision;
+        }
+    }
     rep.scan_tilt_deg = tilt;
     rep.stripe_sigma_px = sig;
     const size_t n = obs.size();
@@ -366,8 +667,8 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
     {
         Eigen::MatrixXd A(long(n), 8);
         for (size_t k = 0; k < n; k++) {
-            const Obs3 &o = obs[k];
-            A.row(long(k)) << o.X, o.Y, o.Z, 1, -o.u * o.X, -o.u * o.Y, -o.u * o.Z, -o.u;
+            const Obs3 &q = obs[k];
+            A.row(long(k)) << q.X, q.Y, q.Z, 1, -q.u * q.X, -q.u * q.Y, -q.u * q.Z, -q.u;
         }
         // column scaling for a meaningful rank
         Eigen::VectorXd cs = A.colwise().norm().transpose();
@@ -388,76 +689,81 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
                                    "the view plane and a 5-DOF 1D homography");
     }
 
-    // The well-posed linear solve: view plane, then the 1D homography in plane coordinates.
-    Eigen::Vector3d O = Eigen::Vector3d::Zero();
-    for (const auto &o : obs) O += Eigen::Vector3d(o.X, o.Y, o.Z) / double(n);
-    Eigen::MatrixXd C(long(n), 3);
-    for (size_t k = 0; k < n; k++) C.row(long(k)) = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
-    Eigen::JacobiSVD<Eigen::MatrixXd> ps(C, Eigen::ComputeThinV);
-    const Eigen::Vector3d e1 = ps.matrixV().col(0), e2 = ps.matrixV().col(1), nrm = ps.matrixV().col(2);
-    if (ps.singularValues()(1) < 1e-6 * ps.singularValues()(0))
-        throw std::runtime_error(fs.path + ": the crossings lie on a line; move the stage in depth too");
-    // u = (m11 p + m12 q + m13) / (m21 p + m22 q + m23), m23 = 1 after scaling
-    Eigen::MatrixXd Hm(long(n), 5);
-    Eigen::VectorXd hb(static_cast<long>(n));
-    const double sc = 100.0;
-    for (size_t k = 0; k < n; k++) {
-        const Eigen::Vector3d d = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
-        const double pp = d.dot(e1) / sc, qq = d.dot(e2) / sc, u = obs[k].u;
-        Hm.row(long(k)) << pp, qq, 1, -u * pp, -u * qq;
-        hb(long(k)) = u;
-    }
-    const Eigen::VectorXd hv = Hm.colPivHouseholderQr().solve(hb);
-    // rows of M in plane units (mm): row2 = (r3.e1, r3.e2, r3.O + Tz) * s
-    const Eigen::Vector3d row1(hv(0) / sc, hv(1) / sc, hv(2)), row2(hv(3) / sc, hv(4) / sc, 1.0);
-    double s = std::hypot(row2(0), row2(1));
-    Eigen::Vector2d r3p(row2(0) / s, row2(1) / s);
-    double tz_plus = row2(2) / s; // r3.O + Tz: the depth of the points' centroid
-    if (tz_plus < 0) {            // points in front of the camera: flip the overall sign
-        s = -s;
-        r3p = -r3p;
-        tz_plus = -tz_plus;
-    }
-    const Eigen::Vector2d m1(row1(0) / s, row1(1) / s);
-    const double u0 = m1.dot(r3p);
-    const Eigen::Vector2d fr1 = m1 - u0 * r3p;
-    const double f = fr1.norm();
-    const Eigen::Vector2d r1p = fr1 / f;
-    Eigen::Vector3d r1 = r1p(0) * e1 + r1p(1) * e2, r3 = r3p(0) * e1 + r3p(1) * e2, r2 = r3.cross(r1);
-    Eigen::Matrix3d Rm;
-    Rm.row(0) = r1;
-    Rm.row(1) = r2;
-    Rm.row(2) = r3;
-    const double Tz = tz_plus - r3.dot(O);
-    const double Tx = (row1(2) / s - u0 * tz_plus) / f - r1.dot(O);
-    const double Ty = -r2.dot(O);
-    (void)nrm;
+    std::vector<double> u_obs(n);
+    for (size_t k = 0; k < n; k++) u_obs[k] = obs[k].u;
+    double dist[2] = {0, 0}, tan = 0, paper_change = 0;
+    const LinearSolution L = distortion == "paper" ? paper_iteration(obs, fs.path, dist, &tan,
+                                                                     &rep.paper_iterations, &paper_change)
+                                                   : solve_view_plane(obs, u_obs, fs.path);
 
-    // Refinement on the stripe image positions (Ceres, Huber loss).
-    double intr[2] = {f, u0}, t[3] = {Tx, Ty, Tz}, dist[2] = {0, 0}, aa[3];
+    // Refinement on the stripe image positions (Ceres, Huber loss): the
+    // generative model with exact features, the seed's point objective (eq.
+    // 25) with its features. The seed's distortion (Fig. 3) is not refined.
+    double intr[2] = {L.f, L.u0}, t[3] = {L.T(0), L.T(1), L.T(2)}, aa[3];
     {
         double Rc[9];
         for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) Rc[3 * j + i] = Rm(i, j); // column-major for Ceres
+            for (int j = 0; j < 3; j++) Rc[3 * j + i] = L.R(i, j); // column-major for Ceres
         ceres::RotationMatrixToAngleAxis(Rc, aa);
     }
-    ceres::Problem prob;
-    for (const auto &o : obs) {
-        const auto &st = pat.stripes[o.stripe];
-        const ScanFrame &fr = fs.frames[o.frame];
-        auto *cost = new ceres::AutoDiffCostFunction<CrossingCost, 1, 2, 3, 3, 2>(
-            new CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], o.u});
-        prob.AddResidualBlock(cost, new ceres::HuberLoss(0.5), intr, aa, t, dist);
+    auto residual = [&](const Obs3 &q) {
+        double r[2];
+        if (features == "exact") {
+            const auto &st = pat.stripes[q.stripe];
+            const ScanFrame &fr = fs.frames[q.frame];
+            CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], q.u}(
+                intr, aa, t, dist, &tan, r);
+        } else
+            PointCost{q.X, q.Y, q.Z, q.u}(intr, aa, t, dist, &tan, r);
+        return r[0];
+    };
+    // Each crossing weighted by its measured precision (relative weights: the
+    // residuals stay in px, the covariance is scaled by the mean variance):
+    // the least-squares estimate whose covariance is (J^T S^-1 J)^-1.
+    double vn = 0;
+    bool have_noise = true;
+    for (const auto &q : obs) {
+        vn += q.sigma * q.sigma / double(n);
+        if (!(q.sigma > 0)) have_noise = false;
     }
+    auto weight = [&](const Obs3 &q) { return have_noise ? std::sqrt(vn) / q.sigma : 1.0; };
+    ceres::Problem prob;
+    for (const auto &q : obs) {
+        ceres::CostFunction *cost;
+        if (features == "exact") {
+            const auto &st = pat.stripes[q.stripe];
+            const ScanFrame &fr = fs.frames[q.frame];
+            cost = new ceres::AutoDiffCostFunction<CrossingCost, 1, 2, 3, 3, 2, 1>(new CrossingCost{
+                st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], q.u, weight(q)});
+        } else
+            cost = new ceres::AutoDiffCostFunction<PointCost, 2, 2, 3, 3, 2, 1>(
+                new PointCost{q.X, q.Y, q.Z, q.u, weight(q)});
+        prob.AddResidualBlock(cost, new ceres::HuberLoss(0.5), intr, aa, t, dist, &tan);
+    }
+    // The tangential term 3 p x^2 is, to first order, an in-plane rotation of
+    // the camera plus a shift of u0 (x -> x + d + d x^2): a line camera cannot
+    // tell them apart, so only the seed's model carries p (docs/linescan.md).
     if (distortion == "none") prob.SetParameterBlockConstant(dist);
-    ceres::Solver::Options opt;
-    opt.linear_solver_type = ceres::DENSE_QR;
-    opt.max_num_iterations = 200;
-    opt.function_tolerance = 1e-14;
-    opt.parameter_tolerance = 1e-14;
-    opt.gradient_tolerance = 1e-16;
+    if (distortion != "paper") prob.SetParameterBlockConstant(&tan);
     ceres::Solver::Summary sum;
-    ceres::Solve(opt, &prob, &sum);
+    if (distortion != "paper") {
+        ceres::Solver::Options opt;
+        opt.linear_solver_type = ceres::DENSE_QR;
+        opt.max_num_iterations = 200;
+        opt.function_tolerance = 1e-14;
+        opt.parameter_tolerance = 1e-14;
+        opt.gradient_tolerance = 1e-16;
+        ceres::Solve(opt, &prob, &sum);
+        if (sum.termination_type != ceres::CONVERGENCE)
+            rep.warnings.push_back("refinement did not converge: " + sum.message);
+    } else
+        rep.warnings.push_back(
+            "--distortion paper: the seed's Fig. 3 iteration, " +
+            (paper_change < 1e-7 ? "converged in " + std::to_string(rep.paper_iterations) + " iterations"
+                                 : "not converged after " + std::to_string(rep.paper_iterations) +
+                                       " iterations (last change " + std::to_string(paper_change) + " px)") +
+            "; not a joint least-squares minimum, and its p moves with u0 (a line camera cannot separate "
+            "them); 1 sigma evaluated at its solution");
 
     LineScanModel m;
     m.width = width;
@@ -466,6 +772,7 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
     m.distortion = distortion;
     m.k1 = dist[0];
     m.k2 = dist[1];
+    m.p2 = tan;
     {
         double Rc[9];
         ceres::AngleAxisToRotationMatrix(aa, Rc);
@@ -477,12 +784,8 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
     // residuals
     std::vector<double> res;
     double s2 = 0;
-    for (const auto &o : obs) {
-        const auto &st = pat.stripes[o.stripe];
-        const ScanFrame &fr = fs.frames[o.frame];
-        double r;
-        CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], o.u}(
-            intr, aa, t, dist, &r);
+    for (const auto &q : obs) {
+        const double r = residual(q);
         res.push_back(r);
         s2 += r * r;
         rep.worst = std::max(rep.worst, std::fabs(r));
@@ -498,41 +801,100 @@ CalibReport calibrate_linescan(const FrameSet &fs, const std::string &distortion
             if (std::fabs(r) > std::max(5 * mad, 0.05)) rep.outliers++;
     }
     // Covariance at the solution, scaled by the residual variance.
-    const int p = distortion == "none" ? 8 : 10;
+    const bool free_dist = distortion != "none", free_tan = distortion == "paper";
+    const int p = 8 + (free_dist ? 2 : 0) + (free_tan ? 1 : 0);
     const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
+    // The 1 sigma comes from the measured feature noise (each stripe's
+    // line-to-line scatter), as mrcal propagates its input noise; the
+    // residual-scaled one is kept beside it. Where the residual exceeds what
+    // the noise explains, the difference is systematic and is said so.
+    rep.feature_noise_px = have_noise ? std::sqrt(vn) : NAN;
+    const double scale2 = have_noise ? vn : s2r;
+    rep.sigma_basis = have_noise ? "feature noise" : "residual";
+    if (have_noise) {
+        const double expect = std::sqrt(vn * (1 - double(p) / double(n)));
+        if (rep.rms > 1.5 * expect)
+            rep.warnings.push_back(
+                "the residual (" + std::to_string(rep.rms) + " px rms) is " +
+                std::to_string(rep.rms / expect) + " times what the feature noise explains (" +
+                std::to_string(expect) + " px): systematic feature or model errors of about " +
+                std::to_string(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
+                " px; the 1 sigma from the noise leaves them out, sigma_residual counts them as random");
+    }
+    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
+    rep.values = {intr[0], intr[1], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
+    if (free_dist) {
+        if (distortion == "paper")
+            rep.names.insert(rep.names.end(), {"k0", "k1", "p"});
+        else
+            rep.names.insert(rep.names.end(), {"k1", "k2"});
+        rep.values.insert(rep.values.end(), {dist[0], dist[1]});
+        if (free_tan) rep.values.push_back(tan);
+    }
+    rep.sigma.assign(rep.values.size(), NAN);
+    rep.sigma_residual.assign(rep.values.size(), NAN);
+    std::vector<const double *> blocks = {intr, aa, t};
+    if (free_dist) blocks.push_back(dist);
+    if (free_tan) blocks.push_back(&tan);
     ceres::Covariance::Options co;
     co.algorithm_type = ceres::DENSE_SVD;
     ceres::Covariance cov(co);
-    std::vector<std::pair<const double *, const double *>> blocks = {{intr, intr}, {aa, aa}, {t, t}};
-    if (distortion != "none") blocks.push_back({dist, dist});
-    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
-    rep.values = {intr[0], intr[1], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
-    if (distortion != "none") {
-        rep.names.insert(rep.names.end(), {"k1", "k2"});
-        rep.values.insert(rep.values.end(), {dist[0], dist[1]});
-    }
-    rep.sigma.assign(rep.values.size(), NAN);
-    if (cov.Compute(blocks, &prob)) {
-        double ci[4], ca[9], ct[9], cd[4];
-        cov.GetCovarianceBlock(intr, intr, ci);
-        cov.GetCovarianceBlock(aa, aa, ca);
-        cov.GetCovarianceBlock(t, t, ct);
-        rep.sigma[0] = std::sqrt(ci[0] * s2r);
-        rep.sigma[1] = std::sqrt(ci[3] * s2r);
-        for (int k = 0; k < 3; k++) rep.sigma[size_t(2 + k)] = std::sqrt(ca[4 * k] * s2r);
-        for (int k = 0; k < 3; k++) rep.sigma[size_t(5 + k)] = std::sqrt(ct[4 * k] * s2r);
-        if (distortion != "none") {
-            cov.GetCovarianceBlock(dist, dist, cd);
-            rep.sigma[8] = std::sqrt(cd[0] * s2r);
-            rep.sigma[9] = std::sqrt(cd[3] * s2r);
+    std::vector<std::pair<const double *, const double *>> pairs;
+    for (size_t i = 0; i < blocks.size(); i++)
+        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
+    Eigen::MatrixXd Cm(p, p);
+    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data())) {
+        // row-major and symmetric: the layout does not matter
+        for (int i = 0; i < p; i++) {
+            rep.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * scale2));
+            rep.sigma_residual[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * s2r));
+        }
+        Cm *= scale2;
+        // projection uncertainty across the line, at the target's mean depth
+        double zbar = 0;
+        for (const auto &q : obs) {
+            double X[3] = {q.X, q.Y, q.Z}, c[3];
+            ceres::AngleAxisRotatePoint(aa, X, c);
+            zbar += (c[2] + t[2]) / double(n);
+        }
+        rep.mean_depth_mm = zbar;
+        double pv[11];
+        std::copy(intr, intr + 2, pv);
+        std::copy(aa, aa + 3, pv + 2);
+        std::copy(t, t + 3, pv + 5);
+        std::copy(dist, dist + 2, pv + 8);
+        pv[10] = tan;
+        auto u_of = [&](const double *q, const double *Xw) {
+            double c[3];
+            ceres::AngleAxisRotatePoint(q + 2, Xw, c);
+            for (int k = 0; k < 3; k++) c[k] += q[5 + k];
+            return distort_u(c[0] / c[2], q[0], q[1], q + 8, q + 10);
+        };
+        const int K = 17;
+        for (int i = 0; i < K; i++) {
+            const double u = double(width - 1) * i / (K - 1);
+            const double x = undistort_x(u, intr[0], intr[1], dist, &tan);
+            // the camera point (x zbar, 0, zbar) in the world: R^T (Xc - T)
+            double Xc[3] = {x * zbar - t[0], -t[1], zbar - t[2]}, Xw[3], na[3] = {-aa[0], -aa[1], -aa[2]};
+            ceres::AngleAxisRotatePoint(na, Xc, Xw);
+            Eigen::RowVectorXd J(p);
+            for (int k = 0; k < p; k++) {
+                double a[11], b[11];
+                std::copy(pv, pv + 11, a);
+                std::copy(pv, pv + 11, b);
+                const double h = 1e-6 * std::max(1.0, std::fabs(pv[k]));
+                a[k] += h;
+                b[k] -= h;
+                J(k) = (u_of(a, Xw) - u_of(b, Xw)) / (2 * h);
+            }
+            rep.uncertainty_u.push_back(u);
+            rep.uncertainty_sigma_px.push_back(std::sqrt(std::max(0.0, double(J * Cm * J.transpose()))));
         }
     } else
         rep.warnings.push_back(
             "covariance is rank-deficient: some parameters are not determined by this data");
     if (std::fabs(rep.scan_tilt_deg) > 10)
         rep.warnings.push_back("the scan line is tilted by more than 10 deg");
-    if (sum.termination_type != ceres::CONVERGENCE)
-        rep.warnings.push_back("refinement did not converge: " + sum.message);
     return rep;
 }
 
@@ -542,7 +904,11 @@ json model_to_json(const CalibReport &r, const FrameSet &fs)
 {
     const LineScanModel &m = r.model;
     json sigma = json::object();
-    for (size_t i = 0; i < r.names.size(); i++) sigma[r.names[i]] = r.sigma[i];
+    json sigma_res = json::object();
+    for (size_t i = 0; i < r.names.size(); i++) {
+        sigma[r.names[i]] = r.sigma[i];
+        sigma_res[r.names[i]] = r.sigma_residual[i];
+    }
     json frames = json::array();
     for (const auto &f : fs.frames) frames.push_back({{"image", f.image}, {"stage_mm", f.stage_mm}});
     json stripes = json::array();
@@ -554,18 +920,25 @@ json model_to_json(const CalibReport &r, const FrameSet &fs)
         {"u0_px", m.u0},
         {"R", {{m.R[0], m.R[1], m.R[2]}, {m.R[3], m.R[4], m.R[5]}, {m.R[6], m.R[7], m.R[8]}}},
         {"T_mm", m.T},
-        {"distortion", {{"model", m.distortion}, {"k1", m.k1}, {"k2", m.k2}}},
+        {"distortion", m.distortion == "paper"
+                           ? json{{"model", "paper"}, {"k0", m.k1}, {"k1", m.k2}, {"p", m.p2}}
+                           : json{{"model", m.distortion}, {"k1", m.k1}, {"k2", m.k2}, {"p2", m.p2}}},
         {"rmse_px", r.rms},
         {"max_residual_px", r.worst},
         {"points", r.points},
         {"outliers", r.outliers},
         {"sigma", sigma},
+        {"sigma_basis", r.sigma_basis},
+        {"sigma_residual", sigma_res},
+        {"feature_noise_px", r.feature_noise_px},
+        {"projection_uncertainty",
+         {{"depth_mm", r.mean_depth_mm}, {"u_px", r.uncertainty_u}, {"sigma_px", r.uncertainty_sigma_px}}},
         {"inputs",
          {{"frames_json", fs.path},
           {"frames", frames},
           {"pattern",
            {{"height", fs.pattern.height}, {"stripe_width", fs.pattern.stripe_width}, {"stripes", stripes}}},
-          {"features", "exact"}}}};
+          {"features", r.features}}}};
 }
 
 LineScanModel model_from_json(const json &j, const std::string &name)
@@ -586,33 +959,69 @@ LineScanModel model_from_json(const json &j, const std::string &name)
     for (size_t k = 0; k < 3; k++) m.T[k] = j["T_mm"][k].get<double>();
     if (j.contains("distortion")) {
         const json &d = j["distortion"];
+        if (!d.is_object()) bad(name, "distortion must be an object");
         m.distortion = d.value("model", "none");
-        m.k1 = d.value("k1", 0.0);
-        m.k2 = d.value("k2", 0.0);
+        if (m.distortion == "paper") {
+            m.k1 = num(d, "k0", name, -1e3, 1e3);
+            m.k2 = num(d, "k1", name, -1e3, 1e3);
+            m.p2 = num(d, "p", name, -1e3, 1e3);
+        } else if (m.distortion == "radial") {
+            m.k1 = num(d, "k1", name, -1e3, 1e3);
+            m.k2 = num(d, "k2", name, -1e3, 1e3);
+            m.p2 = d.contains("p2") ? num(d, "p2", name, -1e3, 1e3) : 0.0;
+        } else if (m.distortion != "none")
+            bad(name, "distortion model must be none, radial or paper");
     }
     return m;
 }
 
-int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const std::string &distortion,
-                           bool json_out)
+int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const CalibOptions &o,
+                           const std::string &plot, bool json_out)
 {
     const FrameSet fs = load_frames_json(frames);
-    const CalibReport r = calibrate_linescan(fs, distortion, !json_out);
+    CalibOptions oo = o;
+    oo.progress = !json_out;
+    const CalibReport r = calibrate_linescan(fs, oo);
     const json m = model_to_json(r, fs);
-    if (!out.empty()) std::ofstream(out) << m.dump(1) << "\n";
+    if (!out.empty()) {
+        std::ofstream f(out);
+        f << m.dump(1) << "\n";
+        if (!f) bad(out, "cannot write the model");
+    }
+    if (!plot.empty() && !r.uncertainty_u.empty())
+        plot_png(plot,
+                 {"line-scan projection uncertainty at the target's mean depth (" +
+                      std::to_string(int(std::lround(r.mean_depth_mm))) + " mm)",
+                  "u (px)", "1 sigma of u (px)"},
+                 {{"1 sigma from the covariance", r.uncertainty_u, r.uncertainty_sigma_px}});
     if (json_out) {
         json j = m;
         j["warnings"] = r.warnings;
         j["dlt_rank"] = r.dlt_rank;
         j["dlt_singular_values"] = r.dlt_singular;
         j["scan_tilt_deg"] = r.scan_tilt_deg;
+        j["stripe_sigma_px"] = r.stripe_sigma_px;
+        if (r.paper_iterations) j["paper_iterations"] = r.paper_iterations;
         std::cout << j.dump() << "\n";
         return 0;
     }
-    std::printf("linescan: %zu frames, %d crossings; rms %.4f px, worst %.4f px, %d outliers\n",
-                fs.frames.size(), r.points, r.rms, r.worst, r.outliers);
+    std::printf(
+        "linescan: %zu frames, %d crossings (features %s, distortion %s); rms %.4f px, worst %.4f px, "
+        "%d outliers\n",
+        fs.frames.size(), r.points, r.features.c_str(), r.model.distortion.c_str(), r.rms, r.worst,
+        r.outliers);
     for (size_t i = 0; i < r.names.size(); i++)
-        std::printf("  %-6s %16.6f  +- %.6f\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
+        std::printf("  %-6s %16.8g  +- %.3g  (residual-scaled %.3g)\n", r.names[i].c_str(), r.values[i],
+                    r.sigma[i], r.sigma_residual[i]);
+    if (!r.uncertainty_u.empty()) {
+        double lo = 1e9, hi = 0;
+        for (double s : r.uncertainty_sigma_px) {
+            lo = std::min(lo, s);
+            hi = std::max(hi, s);
+        }
+        std::printf("  projection 1 sigma across the line at %.0f mm: %.4f..%.4f px (centre %.4f)\n",
+                    r.mean_depth_mm, lo, hi, r.uncertainty_sigma_px[r.uncertainty_sigma_px.size() / 2]);
+    }
     std::printf("  scan line tilt on the pattern %.3f deg; seed's DLT rank %d of 7\n", r.scan_tilt_deg,
                 r.dlt_rank);
     for (const auto &w : r.warnings) std::printf("warning: %s\n", w.c_str());

@@ -8,12 +8,14 @@
 #include <memory>
 
 #include <CLI/CLI.hpp>
+#include <glog/logging.h>
 #include <nlohmann/json.hpp>
 
 #include "accuracy.h"
 #include "bench.h"
 #include "board.h"
 #include "linescan.h"
+#include "linescan_sim.h"
 #include "correction.h"
 #include "simulate.h"
 #include "camera.h"
@@ -287,6 +289,8 @@ int cmd_score(const ScoreOpts &o)
 
 int main(int argc, char **argv)
 {
+    // Ceres logs through glog; its findings (a rank-deficient covariance) are reported by the commands
+    FLAGS_minloglevel = google::GLOG_FATAL;
     CLI::App app{"ballcal: calibration-grade sphere-centre and line-scan measurement (host tool)"};
     app.require_subcommand(1);
     app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
@@ -429,7 +433,8 @@ int main(int argc, char **argv)
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
     ide->add_flag("--json", io.json_out, "JSON output");
 
-    std::string ls_frames, ls_out, ls_dist = "none", ls_model, ls_points;
+    std::string ls_frames, ls_out, ls_model, ls_points, ls_plot;
+    CalibOptions ls_opt;
     bool ls_json = false;
     auto *ls = app.add_subcommand("linescan",
                                   "line-scan cameras: calibrate from a stripe pattern on a stage, project");
@@ -441,13 +446,72 @@ int main(int argc, char **argv)
     ls_cal->add_option("FRAMES", ls_frames, "FRAMES.json: {pattern, frames: [{image, stage_mm}]}")
         ->required();
     ls_cal->add_option("-o,--out", ls_out, "MODEL.json to write");
-    ls_cal->add_option("--distortion", ls_dist, "none or radial (k1, k2 on normalised coordinates)")
+    ls_cal
+        ->add_option("--distortion", ls_opt.distortion,
+                     "radial (k1, k2, p2: OpenCV's radial-tangential model on the line, refined jointly), "
+                     "paper (the seed's eq. 11 k0, k1, p by its Fig. 3 iteration) or none")
+        ->check(CLI::IsMember({"none", "radial", "paper"}))
         ->capture_default_str();
+    ls_cal
+        ->add_option("--features", ls_opt.features,
+                     "exact (cross-ratios, scan line fitted; refinement on the stripe lines) or paper (the "
+                     "seed's eq. 3 ratios and Table 1; refinement on those points, eq. 25)")
+        ->check(CLI::IsMember({"exact", "paper"}))
+        ->capture_default_str();
+    ls_cal->add_option("--plot", ls_plot, "PNG: the projection uncertainty across the line");
     ls_cal->add_flag("--json", ls_json, "JSON output (the model, warnings, DLT rank)");
     auto *ls_proj = ls->add_subcommand("project", "project world points with a line-scan model");
     ls_proj->add_option("--camera", ls_model, "MODEL.json from linescan calibrate")->required();
     ls_proj->add_option("POINTS", ls_points, "POINTS.json: {points_mm: [[X,Y,Z], ...]}")->required();
     ls_proj->add_flag("--json", ls_json, "JSON output: {u: [...], plane_distance_mm: [...]}");
+
+    LineSimSpec sim_spec;
+    std::string sim_dir;
+    double sim_end_px = 0;
+    auto *ls_sim = ls->add_subcommand(
+        "simulate", "render line-scan frames of the stripe pattern on a stage grid, with ground truth "
+                    "(frames.json, pattern.json, truth.json; docs/linescan.md)");
+    ls_sim->add_option("-o,--out", sim_dir, "directory to write")->required();
+    ls_sim->add_option("--width", sim_spec.width, "pixels on the line")->capture_default_str();
+    ls_sim->add_option("--lines", sim_spec.lines, "lines per frame (the same scan, fresh noise)")
+        ->capture_default_str();
+    ls_sim->add_option("--bits", sim_spec.bits, "8 or 16")
+        ->check(CLI::IsMember({8, 16}))
+        ->capture_default_str();
+    ls_sim->add_option("--f", sim_spec.f, "focal length, px")->capture_default_str();
+    ls_sim->add_option("--u0", sim_spec.u0, "principal point, px")->capture_default_str();
+    ls_sim
+        ->add_option("--rot-deg", sim_spec.rot_deg,
+                     "camera rotation rx ry rz, deg (R = Rz Ry Rx; ry tilts the pattern against the line)")
+        ->expected(3)
+        ->capture_default_str();
+    ls_sim->add_option("--T-mm", sim_spec.T_mm, "camera translation, mm (Xc = R Xw + T)")
+        ->expected(3)
+        ->capture_default_str();
+    ls_sim->add_option("--k1", sim_spec.k1, "radial k1 on the normalised coordinate")->capture_default_str();
+    ls_sim->add_option("--k2", sim_spec.k2, "radial k2")->capture_default_str();
+    ls_sim->add_option("--end-distortion-px", sim_end_px,
+                       "set k1 so that the line's farther end moves by this many px (overrides --k1/--k2)");
+    ls_sim->add_option("--noise", sim_spec.noise_dn, "Gaussian noise per pixel, DN")->capture_default_str();
+    ls_sim->add_option("--blur", sim_spec.blur_px, "Gaussian blur sigma, px")->capture_default_str();
+    ls_sim->add_option("--vignetting", sim_spec.vignetting, "relative illumination fall-off at the ends")
+        ->capture_default_str();
+    ls_sim->add_option("--seed", sim_spec.seed, "noise seed")->capture_default_str();
+    ls_sim->add_flag("--json", ls_json, "JSON output");
+    std::string study_which, study_plot;
+    int study_trials = 100;
+    auto *ls_study = ls->add_subcommand(
+        "study",
+        "studies on the project's renders: montecarlo (reported 1 sigma against the observed spread), "
+        "tilt (the seed's eq. 3 features against the exact ones), parallelism (the seed's eq. 20-24 "
+        "against direct projection)");
+    ls_study->add_option("STUDY", study_which, "montecarlo | tilt | parallelism")
+        ->required()
+        ->check(CLI::IsMember({"montecarlo", "tilt", "parallelism"}));
+    ls_study->add_option("--trials", study_trials, "renders (montecarlo; tilt uses trials/20 per tilt)")
+        ->capture_default_str();
+    ls_study->add_option("--plot", study_plot, "PNG to write");
+    ls_study->add_flag("--json", ls_json, "JSON output");
 
     std::string ls_truth;
     auto *ls_score =
@@ -527,8 +591,13 @@ int main(int argc, char **argv)
             std::cerr << "ballcal: the board refused: " << e.what() << "\n";
             return EXIT_REFUSED;
         }
-        if (ls_cal->parsed()) return cmd_linescan_calibrate(ls_frames, ls_out, ls_dist, ls_json);
+        if (ls_cal->parsed()) return cmd_linescan_calibrate(ls_frames, ls_out, ls_opt, ls_plot, ls_json);
         if (ls_proj->parsed()) return cmd_linescan_project(ls_model, ls_points, ls_json);
+        if (ls_sim->parsed()) {
+            if (sim_end_px != 0) sim_spec.set_end_distortion(sim_end_px);
+            return cmd_linescan_simulate(sim_spec, sim_dir, ls_json);
+        }
+        if (ls_study->parsed()) return cmd_linescan_study(study_which, study_trials, study_plot, ls_json);
         if (ls_score->parsed()) return cmd_linescan_score(ls_model, ls_truth, ls_json);
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);

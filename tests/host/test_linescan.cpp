@@ -1,14 +1,19 @@
 // Line-scan calibration against ground truth: the independent POV-Ray sample
-// (tests/data/povray/linescan_a), the readers' refusals, and a frame with a
-// stripe missing.
+// (tests/data/povray/linescan_a) and the project's own renders (f 4000-5000,
+// tilt up to 5 deg, distortion 5 px at the ends, 8 and 16 bit); the Monte
+// Carlo check of the reported 1 sigma; the seed's features and distortion;
+// its eq. 20-24 against direct projection; the readers' refusals, and a frame
+// with a stripe missing.
 #include <cmath>
 #include <fstream>
 #include <string>
 
+#include <glog/logging.h>
 #include <nlohmann/json.hpp>
 
 #include "image_io.h"
 #include "linescan.h"
+#include "linescan_sim.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 
@@ -22,7 +27,7 @@ const std::string kDir = "tests/data/povray/linescan_a";
 void test_povray_against_truth(void **)
 {
     const FrameSet fs = load_frames_json(kDir + "/frames.json");
-    const CalibReport r = calibrate_linescan(fs, "none", false);
+    const CalibReport r = calibrate_linescan(fs, CalibOptions{});
     const json t = json::parse(std::ifstream(kDir + "/truth.json"));
     const LineScanModel &m = r.model;
     const double f = t["f_px"].get<double>(), u0 = t["u0"].get<double>();
@@ -44,9 +49,14 @@ void test_povray_against_truth(void **)
     // NOTES §3: on view-plane points the seed's DLT has rank 5, and the tool says so
     assert_int_equal(r.dlt_rank, 5);
     assert_true(!r.warnings.empty() && r.warnings[0].find("rank 5") != std::string::npos);
-    // the reported 1 sigma is consistent with the actual error (within 4 sigma)
-    assert_true(std::fabs(m.f - f) < 4 * r.sigma[0]);
-    assert_true(std::fabs(m.u0 - u0) < 4 * r.sigma[1]);
+    // this sample's feature errors are systematic (the residual is many times the measured noise):
+    // the tool says so, and the residual-scaled 1 sigma covers the actual error (within 4 sigma)
+    bool said = false;
+    for (const auto &w : r.warnings)
+        said |= w.find("systematic feature or model errors") != std::string::npos;
+    assert_true(said);
+    assert_true(std::fabs(m.f - f) < 4 * r.sigma_residual[0]);
+    assert_true(std::fabs(m.u0 - u0) < 4 * r.sigma_residual[1]);
 }
 
 void test_readers_refuse_bad_input(void **)
@@ -75,14 +85,160 @@ void test_missing_stripe_named(void **)
     expect_error([&] { find_stripes(img, 21, "f000.pgm"); }, "f000.pgm: sees 20 stripes, the pattern has 21");
 }
 
+// The project's renders: calibrated from the in-memory frames, scored against their truth.
+TruthScore own_render(LineSimSpec s, uint64_t seed, const CalibOptions &o, CalibReport *rep = nullptr)
+{
+    const SimSet ss = simulate_obs(s, seed);
+    const CalibReport r = calibrate_linescan_obs(ss.fs, ss.obs, s.width, o);
+    if (rep) *rep = r;
+    return score_linescan(r.model, ss.truth, "simulated truth");
+}
+
+void test_own_renders_against_truth(void **)
+{
+    struct Case {
+        double f, u0, rx, ry, rz, end_px;
+        int bits;
+    } cases[] = {
+        {4500, 1010, 1.0, -0.5, 0.7, 5, 8},  // the default render
+        {4000, 1040, 0.5, 5.0, 2.0, -5, 16}, // the pattern tilted 5 deg against the line, 16 bit
+        {5000, 1000, -1.0, -3.0, -1.5, 5, 8},
+    };
+    for (const Case &c : cases) {
+        LineSimSpec s;
+        s.f = c.f;
+        s.u0 = c.u0;
+        s.bits = c.bits;
+        s.T_mm = {-100, -45, 1100 * c.f / 4500}; // the same field of view
+        s.rotate_about_target({c.rx, c.ry, c.rz});
+        s.set_end_distortion(c.end_px);
+        CalibReport r;
+        const TruthScore sc = own_render(s, 5, CalibOptions{}, &r);
+        print_message(
+            "      own render f %.0f tilt %.1f deg, %d bit, %+.0f px at the end: f %+.5f%%, u0 %+.4f px, "
+            "true crossings %.4f px rms (worst %.4f); fit rms %.4f, noise %.4f px\n",
+            c.f, c.ry, c.bits, c.end_px, sc.f_error_percent, sc.u0_error_px, sc.rms_px, sc.worst_px, r.rms,
+            r.feature_noise_px);
+        assert_true(std::fabs(sc.f_error_percent) <= 0.01);
+        assert_true(std::fabs(sc.u0_error_px) <= 0.5);
+        assert_true(sc.rms_px <= 0.010);
+        assert_int_equal(sc.crossings, 27 * 21);
+        assert_int_equal(r.outliers, 0);
+        // the distortion is recovered, not absorbed: k1 against the render's
+        assert_near(r.model.k1, s.k1, 0.05 * std::fabs(s.k1));
+    }
+}
+
+void test_monte_carlo_sigma(void **)
+{
+    LineSimSpec s;
+    s.set_end_distortion(5);
+    const McResult mc = linescan_monte_carlo(s, 100, "radial", false);
+    for (size_t i = 0; i < mc.names.size(); i++) {
+        const double q = mc.predicted[i] / mc.observed[i];
+        print_message("      %-6s predicted %.4g observed %.4g ratio %.3f\n", mc.names[i].c_str(),
+                      mc.predicted[i], mc.observed[i], q);
+        assert_true(q > 0.8 && q < 1.2); // within 20 %
+    }
+    const double q = mc.proj_predicted / mc.proj_observed;
+    print_message(
+        "      projection at the centre: predicted %.5f observed %.5f px (ratio %.3f); f bias %.4f px\n",
+        mc.proj_predicted, mc.proj_observed, q, mc.bias[0]);
+    assert_true(q > 0.8 && q < 1.2);
+    // what is left systematic (the mean estimate against the truth) is below one calibration's noise
+    print_message("      bias: f %.4f px, u0 %.4f px\n", mc.bias[0], mc.bias[1]);
+    assert_true(std::fabs(mc.bias[0]) < mc.observed[0]);
+    assert_true(std::fabs(mc.bias[1]) < mc.observed[1]);
+}
+
+void test_paper_features_and_distortion(void **)
+{
+    // parallel (no tilt, no distortion): the seed's eq. 3 is exact and both feature sets agree
+    LineSimSpec s;
+    s.rotate_about_target({0, 0, 0});
+    const TruthScore p0 = own_render(s, 9, {"paper", "none", false}),
+                     e0 = own_render(s, 9, {"exact", "none", false});
+    print_message("      parallel: paper %.4f px, exact %.4f px\n", p0.rms_px, e0.rms_px);
+    assert_true(p0.rms_px < 0.003 && e0.rms_px < 0.003);
+    // tilted 5 deg: eq. 3's error shows; the exact features do not move
+    s.rotate_about_target({0, 5, 0});
+    const TruthScore p5 = own_render(s, 9, {"paper", "none", false}),
+                     e5 = own_render(s, 9, {"exact", "none", false});
+    print_message("      tilt 5 deg: paper %.4f px, exact %.4f px\n", p5.rms_px, e5.rms_px);
+    assert_true(p5.rms_px > 3 * e5.rms_px);
+    assert_true(e5.rms_px < 0.003);
+    // the seed's eq. 11 by its Fig. 3 iteration: runs, recovers the distortion's size, and says what it is
+    s.set_end_distortion(5);
+    CalibReport r;
+    const TruthScore d = own_render(s, 9, {"exact", "paper", false}, &r);
+    print_message("      --distortion paper: f %+.4f%%, u0 %+.3f px, %.4f px rms; k0 %.4f (render %.4f)\n",
+                  d.f_error_percent, d.u0_error_px, d.rms_px, r.model.k1, s.k1);
+    assert_true(d.rms_px < 0.05);
+    assert_string_equal(r.model.distortion.c_str(), "paper");
+    bool said = false;
+    for (const auto &w : r.warnings) said |= w.find("Fig. 3 iteration") != std::string::npos;
+    assert_true(said);
+}
+
+void test_render_truth_is_the_model(void **)
+{
+    // the renderer's truth is its camera's projection of the crossings, and the crossings are on the
+    // view plane and on their stripes
+    LineSimSpec s;
+    s.set_end_distortion(4);
+    s.fill_defaults();
+    const LineScanModel m = s.model();
+    const SimFrame fr = render_linescan_frame(s, s.stages_mm[13], 3);
+    assert_int_equal(fr.truth.size(), 21);
+    for (size_t i = 0; i < fr.truth.size(); i++) {
+        const SimCrossing &c = fr.truth[i];
+        assert_near(m.project(c.world_mm), c.u, 1e-9);
+        assert_near(m.plane_distance(c.world_mm), 0, 1e-9);
+        const auto &st = s.pattern.stripes[i];
+        const double x = c.world_mm[0] - s.stages_mm[13][0];
+        assert_near(x, st[0] + (st[1] - st[0]) * c.pattern_y / s.pattern.height, 1e-9);
+    }
+    // 16 bit: the same scene, 256 times the levels
+    LineSimSpec s16 = s;
+    s16.bits = 16;
+    s16.noise_dn = 0;
+    s.noise_dn = 0;
+    const SimFrame a = render_linescan_frame(s, s.stages_mm[0], 1),
+                   b = render_linescan_frame(s16, s.stages_mm[0], 1);
+    for (uint32_t x = 0; x < a.image.width; x += 97)
+        assert_near(double(b.image.at(x, 0)) / 256, a.image.at(x, 0), 0.51);
+}
+
+void test_seed_parallelism_formulas(void **)
+{
+    // eq. 20 and 24 agree with direct projection; eq. 23 as printed ((1 - cos)^2) does not: the direct
+    // error is 1 - cos theta, which is also what eq. 22 gives at phi = psi = 0
+    const nlohmann::json j = linescan_parallelism("", true);
+    for (const auto &r : j["translation"])
+        assert_near(r["eq20_percent"].get<double>(), r["direct_percent"].get<double>(), 1e-3);
+    for (const auto &r : j["rotation"]) {
+        assert_near(r["eq24_percent"].get<double>(), r["direct_phi_psi_percent"].get<double>(), 1e-3);
+        const double d = r["direct_theta_percent"].get<double>(),
+                     c = r["one_minus_cos_percent"].get<double>();
+        assert_near(d, c, 0.02 * c + 1e-9);
+        if (r["angle_deg"].get<double>() >= 2) assert_true(r["eq23_percent"].get<double>() < 0.01 * d);
+    }
+}
+
 } // namespace
 
 int main()
 {
+    FLAGS_minloglevel = google::GLOG_FATAL; // the tool reports a rank-deficient covariance itself
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_povray_against_truth),
         cmocka_unit_test(test_readers_refuse_bad_input),
         cmocka_unit_test(test_missing_stripe_named),
+        cmocka_unit_test(test_own_renders_against_truth),
+        cmocka_unit_test(test_monte_carlo_sigma),
+        cmocka_unit_test(test_paper_features_and_distortion),
+        cmocka_unit_test(test_render_truth_is_the_model),
+        cmocka_unit_test(test_seed_parallelism_formulas),
     };
     return cmocka_run_group_tests_name("line-scan calibration", tests, nullptr, nullptr);
 }
