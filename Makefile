@@ -35,7 +35,7 @@ SIMB_SRC := boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c
             boards/sim/sim_gpio.c boards/sim/sim_link.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(wildcard host/src/*.cpp)
-HOST_PKGS := opencv4 eigen3 libusb-1.0
+HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
 

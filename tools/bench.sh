@@ -55,3 +55,19 @@ print(f"   {n} frames streamed in 6 s; board: {st['triggers']} triggers, {st['fr
       f"busy triggers {st['busy_triggers']}, missed {st['missed_triggers']}, sequence gaps {st['seq_gaps']}; "
       f"core {mean:.2f} ms mean, {worst:.2f} ms worst: headroom {66.667 / mean:.0f}x mean, {66.667 / worst:.0f}x worst")
 PY
+echo
+echo "== line-scan calibration, one core (taskset -c 0), 27 frames x 21 stripes, 2048 x 16 px each: the whole"
+echo "   command (read the frames, stripes, features, linear solve, Ceres refinement, covariance); median of 5"
+echo "   (OpenCV has no line-scan camera model to run beside it)"
+rm -rf $D/linescan && $B/ballcal linescan simulate -o $D/linescan --end-distortion-px 5 > /dev/null
+for set in tests/data/povray/linescan_a $D/linescan; do
+    python3 - "$B/ballcal" "$set/frames.json" <<'PY'
+import subprocess, sys, time
+cmd = ["taskset", "-c", "0", sys.argv[1], "linescan", "calibrate", sys.argv[2], "--json"]
+t = []
+for _ in range(5):
+    t0 = time.perf_counter(); subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL); t.append(time.perf_counter() - t0)
+t.sort()
+print(f"   {sys.argv[2]}: {t[2]:.3f} s median ({t[0]:.3f}..{t[-1]:.3f}); target < 0.5 s")
+PY
+done

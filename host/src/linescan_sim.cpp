@@ -468,9 +468,9 @@ json study_tilt(int trials, const std::string &plot, bool json_out)
         plot_png(plot,
                  {"line-scan calibration error against the pattern's tilt", "tilt (deg)",
                   "model rms against the true crossings (px)", true},
-                 {{"seed: eq. 3 features + Fig. 3 distortion", th, e_seed},
-                  {"eq. 3 features + joint refinement", th, e_paper},
-                  {"exact features (ballcal)", th, e_exact}});
+                 {{"seed (eq. 3, Fig. 3)", th, e_seed},
+                  {"eq. 3 + refinement", th, e_paper},
+                  {"exact (ballcal)", th, e_exact}});
     return {{"rows", rows}};
 }
 
@@ -561,10 +561,10 @@ json linescan_parallelism(const std::string &plot, bool json_out)
     }
     if (!plot.empty()) {
         plot_png(plot, {"seed eq. 23/24 against direct projection", "angle (deg)", "percentage error (%)"},
-                 {{"eq. 23 as printed: (1 - cos theta)^2", ang, e23},
-                  {"direct, theta only", ang, d23, true},
+                 {{"eq. 23 as printed", ang, e23},
+                  {"direct, theta", ang, d23, true},
                   {"eq. 24: phi + psi", ang, e24},
-                  {"direct, phi = psi", ang, d24, true}});
+                  {"direct, phi=psi", ang, d24, true}});
         std::string p20 = plot;
         const auto dot = p20.rfind('.');
         p20 = (dot == std::string::npos ? p20 : p20.substr(0, dot)) + "_translation.png";

@@ -14,6 +14,7 @@
 #include "accuracy.h"
 #include "bench.h"
 #include "board.h"
+#include "acquire.h"
 #include "linescan.h"
 #include "linescan_sim.h"
 #include "correction.h"
@@ -480,14 +481,17 @@ int main(int argc, char **argv)
         ->capture_default_str();
     ls_sim->add_option("--f", sim_spec.f, "focal length, px")->capture_default_str();
     ls_sim->add_option("--u0", sim_spec.u0, "principal point, px")->capture_default_str();
+    std::vector<double> sim_rot, sim_T;
     ls_sim
-        ->add_option("--rot-deg", sim_spec.rot_deg,
-                     "camera rotation rx ry rz, deg (R = Rz Ry Rx; ry tilts the pattern against the line)")
-        ->expected(3)
-        ->capture_default_str();
-    ls_sim->add_option("--T-mm", sim_spec.T_mm, "camera translation, mm (Xc = R Xw + T)")
-        ->expected(3)
-        ->capture_default_str();
+        ->add_option("--rot-deg", sim_rot,
+                     "camera rotation rx ry rz, deg (R = Rz Ry Rx; ry tilts the pattern against the line); "
+                     "default 1 -0.5 0.7")
+        ->expected(3);
+    ls_sim->add_option("--T-mm", sim_T, "camera translation, mm (Xc = R Xw + T); default -100 -45 1100")
+        ->expected(3);
+    bool sim_aim = false;
+    ls_sim->add_flag("--aim", sim_aim,
+                     "change T so that the default target stays centred under --rot-deg (tilt studies)");
     ls_sim->add_option("--k1", sim_spec.k1, "radial k1 on the normalised coordinate")->capture_default_str();
     ls_sim->add_option("--k2", sim_spec.k2, "radial k2")->capture_default_str();
     ls_sim->add_option("--end-distortion-px", sim_end_px,
@@ -512,6 +516,37 @@ int main(int argc, char **argv)
         ->capture_default_str();
     ls_study->add_option("--plot", study_plot, "PNG to write");
     ls_study->add_flag("--json", ls_json, "JSON output");
+
+    AcquireOptions acq;
+    std::string acq_out;
+    auto *ls_acq = ls->add_subcommand(
+        "acquire",
+        "grab one line-scan frame (W x N lines) through Aravis: GigE Vision, USB3 Vision, or Aravis's "
+        "fake camera (Fake_1); exit 5 when the camera is missing, refuses a setting or times out");
+    ls_acq
+        ->add_option("--device", acq.device,
+                     "Aravis device id (arv-tool-0.8 lists them), e.g. Fake_1 or an IP")
+        ->required();
+    ls_acq->add_option("--lines", acq.lines, "lines in the frame")->capture_default_str();
+    ls_acq->add_option("--width", acq.width, "pixels (0: the sensor's width)")->capture_default_str();
+    ls_acq->add_option("--x-offset", acq.x_offset, "first pixel")->capture_default_str();
+    ls_acq->add_option("--pixel-format", acq.pixel_format, "Mono8 or Mono16")
+        ->check(CLI::IsMember({"Mono8", "Mono16"}))
+        ->capture_default_str();
+    ls_acq->add_option("--exposure-us", acq.exposure_us, "exposure time, us (0: leave the camera's)");
+    ls_acq->add_option("--line-rate-hz", acq.line_rate_hz,
+                       "line rate (AcquisitionLineRate; on area-mode cameras the frame rate = rate / lines)");
+    ls_acq
+        ->add_option("--trigger", acq.trigger,
+                     "none (free run), software, or a trigger source such as Line0/Line1 (the stage encoder)")
+        ->capture_default_str();
+    ls_acq->add_option("--timeout-ms", acq.timeout_ms, "give up after this long without a frame")
+        ->capture_default_str();
+    ls_acq->add_option("--inject", acq.inject,
+                       "fake cameras only: a PGM/PNG the fake sensor shows (tests, make run); the frame that "
+                       "arrives is compared with it pixel for pixel");
+    ls_acq->add_option("-o,--out", acq_out, "FRAME.pgm to write")->required();
+    ls_acq->add_flag("--json", ls_json, "JSON output");
 
     std::string ls_truth;
     auto *ls_score =
@@ -584,6 +619,7 @@ int main(int argc, char **argv)
             if (b_trig->parsed()) return cmd_board_trigger(bo_);
             if (b_stream->parsed()) return cmd_board_stream(bo_);
             if (b_sess->parsed()) return cmd_board_session(bo_);
+            if (ls_acq->parsed()) return cmd_linescan_acquire(acq, acq_out, ls_json);
         } catch (const LinkError &e) {
             std::cerr << "ballcal: " << e.what() << "\n";
             return EXIT_LINK;
@@ -594,6 +630,14 @@ int main(int argc, char **argv)
         if (ls_cal->parsed()) return cmd_linescan_calibrate(ls_frames, ls_out, ls_opt, ls_plot, ls_json);
         if (ls_proj->parsed()) return cmd_linescan_project(ls_model, ls_points, ls_json);
         if (ls_sim->parsed()) {
+            if (sim_rot.size() == 3)
+                sim_spec.rot_deg = std::array<double, 3>{sim_rot[0], sim_rot[1], sim_rot[2]};
+            if (sim_T.size() == 3) sim_spec.T_mm = std::array<double, 3>{sim_T[0], sim_T[1], sim_T[2]};
+            if (sim_aim) {
+                const auto rot = sim_spec.rot_deg;
+                sim_spec.rot_deg = LineSimSpec{}.rot_deg;
+                sim_spec.rotate_about_target(rot);
+            }
             if (sim_end_px != 0) sim_spec.set_end_distortion(sim_end_px);
             return cmd_linescan_simulate(sim_spec, sim_dir, ls_json);
         }
