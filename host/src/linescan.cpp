@@ -943,24 +943,41 @@ json model_to_json(const CalibReport &r, const FrameSet &fs)
 
 LineScanModel model_from_json(const json &j, const std::string &name)
 {
-    if (!j.is_object() || j.value("model", "") != "ballcal-linescan-v1")
+    if (!j.is_object() || !j.contains("model") || !j["model"].is_string() ||
+        j["model"].get<std::string>() != "ballcal-linescan-v1")
         bad(name, "not a ballcal line-scan model (\"model\": \"ballcal-linescan-v1\")");
     LineScanModel m;
     m.f = num(j, "f_px", name, 1, 1e7);
     m.u0 = num(j, "u0_px", name, -1e6, 1e6);
     m.width = int(num(j, "width", name, 1, 1e6));
+    auto finite = [&](const json &v, const char *what) {
+        if (!v.is_number() || !std::isfinite(v.get<double>()) || std::fabs(v.get<double>()) > 1e7)
+            bad(name, std::string(what) + " must hold finite numbers");
+        return v.get<double>();
+    };
     if (!j.contains("R") || !j["R"].is_array() || j["R"].size() != 3) bad(name, "R must be 3x3");
     for (size_t i = 0; i < 3; i++) {
         if (!j["R"][i].is_array() || j["R"][i].size() != 3) bad(name, "R must be 3x3");
-        for (size_t k = 0; k < 3; k++) m.R[3 * i + k] = j["R"][i][k].get<double>();
+        for (size_t k = 0; k < 3; k++) m.R[3 * i + k] = finite(j["R"][i][k], "R");
+    }
+    { // a rotation: R R^T = I
+        double e = 0;
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++) {
+                double d = 0;
+                for (int q = 0; q < 3; q++) d += m.R[size_t(3 * i + q)] * m.R[size_t(3 * k + q)];
+                e = std::max(e, std::fabs(d - (i == k ? 1.0 : 0.0)));
+            }
+        if (e > 1e-6) bad(name, "R is not a rotation (R R^T differs from I by " + std::to_string(e) + ")");
     }
     if (!j.contains("T_mm") || !j["T_mm"].is_array() || j["T_mm"].size() != 3)
         bad(name, "T_mm must be [x,y,z]");
-    for (size_t k = 0; k < 3; k++) m.T[k] = j["T_mm"][k].get<double>();
+    for (size_t k = 0; k < 3; k++) m.T[k] = finite(j["T_mm"][k], "T_mm");
     if (j.contains("distortion")) {
         const json &d = j["distortion"];
         if (!d.is_object()) bad(name, "distortion must be an object");
-        m.distortion = d.value("model", "none");
+        if (d.contains("model") && !d["model"].is_string()) bad(name, "distortion model must be a name");
+        m.distortion = d.contains("model") ? d["model"].get<std::string>() : "none";
         if (m.distortion == "paper") {
             m.k1 = num(d, "k0", name, -1e3, 1e3);
             m.k2 = num(d, "k1", name, -1e3, 1e3);
@@ -1037,11 +1054,14 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
     r.f_error_percent = 100 * (m.f - f) / f;
     r.u0_error_px = m.u0 - num(t, "u0", truth, -1e6, 1e6);
     double s2 = 0;
-    for (const auto &fr : t["frames"])
+    for (const auto &fr : t["frames"]) {
+        if (!fr.is_array()) bad(truth, "each frame must be an array of crossings");
         for (const auto &c : fr) {
-            if (!c.contains("world_mm") || !c["world_mm"].is_array() || c["world_mm"].size() != 3 ||
-                !c.contains("u"))
-                bad(truth, "each crossing needs world_mm [X,Y,Z] and u");
+            if (!c.is_object() || !c.contains("world_mm") || !c["world_mm"].is_array() ||
+                c["world_mm"].size() != 3 || !c.contains("u") || !c["u"].is_number() ||
+                !c["world_mm"][0].is_number() || !c["world_mm"][1].is_number() ||
+                !c["world_mm"][2].is_number())
+                bad(truth, "each crossing needs world_mm [X,Y,Z] and u, numbers");
             const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
                                              c["world_mm"][2].get<double>()};
             const double e = m.project(X) - c["u"].get<double>();
@@ -1049,6 +1069,7 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
             r.worst_px = std::max(r.worst_px, std::fabs(e));
             r.crossings++;
         }
+    }
     if (!r.crossings) bad(truth, "no crossings");
     r.rms_px = std::sqrt(s2 / r.crossings);
     return r;
@@ -1082,7 +1103,8 @@ int cmd_linescan_project(const std::string &model, const std::string &points, bo
         bad(points, "needs points_mm [[X,Y,Z], ...]");
     json u = json::array(), d = json::array();
     for (const auto &q : p["points_mm"]) {
-        if (!q.is_array() || q.size() != 3) bad(points, "each point must be [X, Y, Z]");
+        if (!q.is_array() || q.size() != 3 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number())
+            bad(points, "each point must be [X, Y, Z], numbers");
         const std::array<double, 3> X = {q[0].get<double>(), q[1].get<double>(), q[2].get<double>()};
         u.push_back(m.project(X));
         d.push_back(m.plane_distance(X));
