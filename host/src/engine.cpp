@@ -395,6 +395,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
                 best = std::max(best, ++run);
         }
         s.edge_points = kept;
+        for (size_t i = 0; i < n; i++)
+            if (use[i]) s.edge.push_back({px[i], py[i]});
         s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
         if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
         if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;

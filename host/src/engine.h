@@ -22,6 +22,9 @@ struct SphereOut {
     bool has_3d = false;
     std::array<double, 3> center_mm{};
     uint32_t flags = 0;
+    // the accepted subpixel outline points, input pixels (detect_float only): what camera
+    // calibration from spheres fits to
+    std::vector<std::array<double, 2>> edge;
 };
 
 struct FrameOut {

@@ -15,6 +15,7 @@
 #include "bench.h"
 #include "board.h"
 #include "acquire.h"
+#include "camcal.h"
 #include "linescan.h"
 #include "linescan_sim.h"
 #include "correction.h"
@@ -434,6 +435,41 @@ int main(int argc, char **argv)
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
     ide->add_flag("--json", io.json_out, "JSON output");
 
+    std::string cc_rig, cc_out, cc_truth;
+    bool cc_opencv = false, cc_json = false;
+    auto *ccal = sphere->add_subcommand(
+        "calibrate-camera",
+        "calibrate cameras from spheres at stage-known positions (docs/camcal.md): DLT start, then a bundle "
+        "adjustment of K, distortion and each camera's pose on the outline points; 1 sigma, projection "
+        "uncertainty, relative poses");
+    ccal->add_option("RIG", cc_rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
+        ->required();
+    ccal->add_option("-o,--out", cc_out, "folder for <camera>.yaml (OpenCV FileStorage), calibration.json and the "
+                                         "uncertainty maps (PNG)");
+    ccal->add_option("--truth", cc_truth, "truth.json from sphere rig-simulate: score against it");
+    ccal->add_flag("--compare-opencv", cc_opencv,
+                   "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
+    ccal->add_flag("--json", cc_json, "JSON output");
+    RigSimSpec rs;
+    std::string rs_out;
+    auto *rsim = sphere->add_subcommand("rig-simulate", "render a sphere calibration session for 1..8 cameras "
+                                                        "with ground truth (rig.json, <camera>.csv, truth.json)");
+    rsim->add_option("-o,--out", rs_out, "folder to write")->required();
+    rsim->add_option("--cameras", rs.cameras, "cameras on a circle around the stage volume")->capture_default_str();
+    rsim->add_option("--separation-deg", rs.sep_deg, "angle between neighbouring cameras")->capture_default_str();
+    rsim->add_option("--positions", rs.positions, "stage positions rendered")->capture_default_str();
+    rsim->add_option("--heldout", rs.heldout, "further positions kept for checking (truth only)")
+        ->capture_default_str();
+    rsim->add_option("--f", rs.f, "focal length of the first camera, px")->capture_default_str();
+    rsim->add_option("--k1", rs.k1, "radial k1 of the first camera")->capture_default_str();
+    rsim->add_option("--radius-mm", rs.radius_mm, "sphere radius")->capture_default_str();
+    rsim->add_option("--distance-mm", rs.distance_mm, "camera distance from the stage centre")
+        ->capture_default_str();
+    rsim->add_option("--noise", rs.noise_dn, "Gaussian noise, DN")->capture_default_str();
+    rsim->add_option("--blur", rs.blur_px, "Gaussian blur, px")->capture_default_str();
+    rsim->add_option("--seed", rs.seed, "seed")->capture_default_str();
+    rsim->add_flag("--json", cc_json, "JSON output");
+
     std::string ls_frames, ls_out, ls_model, ls_points, ls_plot;
     CalibOptions ls_opt;
     bool ls_json = false;
@@ -643,6 +679,8 @@ int main(int argc, char **argv)
         }
         if (ls_study->parsed()) return cmd_linescan_study(study_which, study_trials, study_plot, ls_json);
         if (ls_score->parsed()) return cmd_linescan_score(ls_model, ls_truth, ls_json);
+        if (ccal->parsed()) return cmd_calibrate_camera(cc_rig, cc_out, cc_truth, cc_opencv, cc_json);
+        if (rsim->parsed()) return cmd_rig_simulate(rs, rs_out, cc_json);
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);

@@ -1,0 +1,796 @@
+#include "camcal.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <opencv2/calib3d.hpp>
+#include <unistd.h>
+
+#include "bc_render.h"
+#include "engine.h"
+#include "image_io.h"
+#include "plot.h"
+#include "scene.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+namespace
+{
+
+[[noreturn]] void bad(const std::string &name, const std::string &what)
+{
+    throw std::runtime_error(name + ": " + what);
+}
+
+std::string read_text(const std::string &path)
+{
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) bad(path, "cannot open (not a regular file)");
+    const auto size = std::filesystem::file_size(path, ec);
+    if (ec || size > (size_t(4) << 20)) bad(path, "larger than 4 MiB");
+    std::ifstream in(path, std::ios::binary);
+    std::string s(size_t(size), '\0');
+    in.read(&s[0], std::streamsize(size));
+    if (size_t(in.gcount()) != size) bad(path, "read error");
+    return s;
+}
+
+double num(const json &o, const char *k, const std::string &name, double lo, double hi)
+{
+    if (!o.is_object() || !o.contains(k)) bad(name, std::string("missing ") + k);
+    if (!o[k].is_number()) bad(name, std::string(k) + " must be a number");
+    const double v = o[k].get<double>();
+    if (!std::isfinite(v) || v < lo || v > hi)
+        bad(name, std::string(k) + " = " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
+                      std::to_string(hi));
+    return v;
+}
+
+// OpenCV's lens model on normalised coordinates: d = {k1, k2, p1, p2}, k3 separate.
+template <class T> void distort(const T *d, const T &k3, const T &x, const T &y, T &xd, T &yd)
+{
+    const T r2 = x * x + y * y;
+    const T rad = T(1) + d[0] * r2 + d[1] * r2 * r2 + k3 * r2 * r2 * r2;
+    xd = x * rad + T(2) * d[2] * x * y + d[3] * (r2 + T(2) * x * x);
+    yd = y * rad + d[2] * (r2 + T(2) * y * y) + T(2) * d[3] * x * y;
+}
+// The inverse by OpenCV's fixed-point iteration (enough for |k1| <= 0.3 inside the image).
+template <class T> void undistort(const T *d, const T &k3, const T &xd, const T &yd, T &x, T &y)
+{
+    x = xd;
+    y = yd;
+    for (int i = 0; i < 20; i++) {
+        const T r2 = x * x + y * y;
+        const T rad = T(1) + d[0] * r2 + d[1] * r2 * r2 + k3 * r2 * r2 * r2;
+        const T dx = T(2) * d[2] * x * y + d[3] * (r2 + T(2) * x * x);
+        const T dy = d[2] * (r2 + T(2) * y * y) + T(2) * d[3] * x * y;
+        x = (xd - dx) / rad;
+        y = (yd - dy) / rad;
+    }
+}
+
+// One outline point against the predicted outline of its sphere: the point's
+// ray (undistorted) is turned, in the plane through the sphere's centre, onto
+// the tangent cone (half-angle asin(r / |C|)); the residual is the image of
+// that cone point minus the measured point, px: its length is the point's
+// distance to the predicted outline, along the outline's normal.
+struct OutlineCost {
+    double u, v, X, Y, Z, rho;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *aa, const T *t, T *res) const
+    {
+        T x, y;
+        undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
+        const T rn = ceres::sqrt(x * x + y * y + T(1));
+        const T r[3] = {x / rn, y / rn, T(1) / rn};
+        const T P[3] = {T(X), T(Y), T(Z)};
+        T C[3];
+        ceres::AngleAxisRotatePoint(aa, P, C);
+        for (int k = 0; k < 3; k++) C[k] += t[k];
+        const T cn = ceres::sqrt(C[0] * C[0] + C[1] * C[1] + C[2] * C[2]);
+        const T c[3] = {C[0] / cn, C[1] / cn, C[2] / cn};
+        const T cosang = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
+        T e[3] = {c[0] - cosang * r[0], c[1] - cosang * r[1], c[2] - cosang * r[2]};
+        const T sinang = ceres::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(T(rho) / cn);
+        const T cd = ceres::cos(delta), sd = ceres::sin(delta);
+        T q[3];
+        for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
+        T xd, yd;
+        distort(d, k3[0], q[0] / q[2], q[1] / q[2], xd, yd);
+        res[0] = in[0] * xd + in[2] - T(u);
+        res[1] = in[1] * yd + in[3] - T(v);
+        return true;
+    }
+};
+
+// The image of a sphere's centre (stage point) through a camera and pose.
+std::array<double, 2> project_center(const Camera &c, const std::array<double, 3> &rvec,
+                                     const std::array<double, 3> &tvec, const std::array<double, 3> &P)
+{
+    double C[3];
+    const double Pd[3] = {P[0], P[1], P[2]};
+    ceres::AngleAxisRotatePoint(rvec.data(), Pd, C);
+    for (int k = 0; k < 3; k++) C[k] += tvec[size_t(k)];
+    double xd, yd;
+    const double d[4] = {c.dist[0], c.dist[1], c.dist[2], c.dist[3]};
+    distort(d, c.dist[4], C[0] / C[2], C[1] / C[2], xd, yd);
+    return {c.fx * xd + c.cx, c.fy * yd + c.cy};
+}
+
+// DLT on the ellipse centres (Hartley-normalised), decomposed by RQ into K, R, t.
+Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<double, 3> *rvec,
+                std::array<double, 3> *tvec, const std::string &name)
+{
+    const size_t n = v.size();
+    if (n < 6) bad(name, "needs 6 or more spheres for the initial solve, has " + std::to_string(n));
+    Eigen::Vector2d mu = Eigen::Vector2d::Zero();
+    Eigen::Vector3d mX = Eigen::Vector3d::Zero();
+    for (const auto &s : v) {
+        mu += Eigen::Vector2d(s.ecx, s.ecy) / double(n);
+        mX += Eigen::Vector3d(s.pos_mm[0], s.pos_mm[1], s.pos_mm[2]) / double(n);
+    }
+    double su = 0, sX = 0;
+    for (const auto &s : v) {
+        su += (Eigen::Vector2d(s.ecx, s.ecy) - mu).norm() / double(n);
+        sX += (Eigen::Vector3d(s.pos_mm[0], s.pos_mm[1], s.pos_mm[2]) - mX).norm() / double(n);
+    }
+    const double ku = std::sqrt(2.0) / su, kX = std::sqrt(3.0) / sX;
+    Eigen::MatrixXd A(long(2 * n), 12);
+    for (size_t i = 0; i < n; i++) {
+        const double u = (v[i].ecx - mu(0)) * ku, vv = (v[i].ecy - mu(1)) * ku;
+        const Eigen::Vector3d X = (Eigen::Vector3d(v[i].pos_mm[0], v[i].pos_mm[1], v[i].pos_mm[2]) - mX) * kX;
+        A.row(long(2 * i)) << X(0), X(1), X(2), 1, 0, 0, 0, 0, -u * X(0), -u * X(1), -u * X(2), -u;
+        A.row(long(2 * i + 1)) << 0, 0, 0, 0, X(0), X(1), X(2), 1, -vv * X(0), -vv * X(1), -vv * X(2), -vv;
+    }
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
+    const Eigen::VectorXd p = svd.matrixV().col(11);
+    const auto sv = svd.singularValues();
+    if (sv(10) < 1e-6 * sv(0)) bad(name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
+    Eigen::Matrix<double, 3, 4> Pn;
+    Pn << p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7), p(8), p(9), p(10), p(11);
+    Eigen::Matrix3d Tu;
+    Tu << ku, 0, -ku * mu(0), 0, ku, -ku * mu(1), 0, 0, 1;
+    Eigen::Matrix4d TX = Eigen::Matrix4d::Identity();
+    TX.topLeftCorner<3, 3>() *= kX;
+    TX.topRightCorner<3, 1>() = -kX * mX;
+    Eigen::Matrix<double, 3, 4> P = Tu.inverse() * Pn * TX;
+    // in front of the camera, right-handed
+    if ((P.row(2).head<3>().dot(mX) + P(2, 3)) < 0) P = -P;
+    Eigen::Matrix3d M = P.leftCols<3>();
+    Eigen::Matrix3d J;
+    J << 0, 0, 1, 0, 1, 0, 1, 0, 0;
+    Eigen::HouseholderQR<Eigen::Matrix3d> qr((J * M).transpose());
+    const Eigen::Matrix3d Q = qr.householderQ();
+    const Eigen::Matrix3d Rq = qr.matrixQR().triangularView<Eigen::Upper>();
+    Eigen::Matrix3d K = J * Rq.transpose() * J, R = J * Q.transpose();
+    for (int i = 0; i < 3; i++)
+        if (K(i, i) < 0) {
+            K.col(i) *= -1;
+            R.row(i) *= -1;
+        }
+    if (R.determinant() < 0) bad(name, "the initial solve found a mirrored camera");
+    const Eigen::Vector3d t = K.inverse() * P.col(3);
+    K /= K(2, 2);
+    Camera c;
+    c.width = w;
+    c.height = h;
+    c.fx = K(0, 0);
+    c.fy = K(1, 1);
+    c.cx = K(0, 2);
+    c.cy = K(1, 2);
+    double Rc[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) Rc[3 * j + i] = R(i, j);
+    ceres::RotationMatrixToAngleAxis(Rc, rvec->data());
+    *tvec = {t(0), t(1), t(2)};
+    return c;
+}
+
+} // namespace
+
+// ---- inputs ------------------------------------------------------------------------------
+
+std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name, const std::string &dir)
+{
+    std::vector<RigFrame> out;
+    std::istringstream in(text);
+    std::string line;
+    int ln = 0;
+    while (std::getline(in, line)) {
+        ln++;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty() || line[0] == '#') continue;
+        if (ln == 1 && line.rfind("image", 0) == 0) continue; // header
+        std::vector<std::string> f;
+        std::stringstream ls(line);
+        std::string cell;
+        while (std::getline(ls, cell, ',')) f.push_back(cell);
+        if (f.size() != 4) bad(name, "line " + std::to_string(ln) + ": needs image,x_mm,y_mm,z_mm");
+        RigFrame r;
+        r.image = (std::filesystem::path(dir) / f[0]).string();
+        for (size_t k = 0; k < 3; k++) {
+            char *end = nullptr;
+            r.pos_mm[k] = std::strtod(f[k + 1].c_str(), &end);
+            if (end == f[k + 1].c_str() || *end != '\0' || !std::isfinite(r.pos_mm[k]) || std::fabs(r.pos_mm[k]) > 1e5)
+                bad(name, "line " + std::to_string(ln) + ": '" + f[k + 1] + "' is not a position in mm");
+        }
+        out.push_back(r);
+        if (out.size() > 10000) bad(name, "more than 10000 positions");
+    }
+    if (out.empty()) bad(name, "no positions");
+    return out;
+}
+
+Rig parse_rig(const std::string &text, const std::string &path)
+{
+    json j;
+    try {
+        j = json::parse(text);
+    } catch (const json::exception &e) {
+        bad(path, std::string("not valid JSON: ") + e.what());
+    }
+    if (!j.is_object()) bad(path, "must be a JSON object");
+    Rig r;
+    r.path = path;
+    r.radius_mm = num(j, "radius_mm", path, 0.1, 1000);
+    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() || j["cameras"].size() > 16)
+        bad(path, "cameras must be an array of 1..16 cameras");
+    const std::string dir = std::filesystem::path(path).parent_path().string();
+    for (size_t i = 0; i < j["cameras"].size(); i++) {
+        const json &c = j["cameras"][i];
+        const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
+        RigCamera rc;
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) bad(cn, "needs a name");
+        if (!c.contains("positions") || !c["positions"].is_string()) bad(cn, "needs positions (a CSV file)");
+        rc.name = c["name"].get<std::string>();
+        rc.width = int(num(c, "width", cn, 16, 65535));
+        rc.height = int(num(c, "height", cn, 16, 65535));
+        rc.f_guess = c.contains("f_guess") ? num(c, "f_guess", cn, 10, 1e6) : 0;
+        const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
+        rc.frames = parse_positions_csv(read_text(csv), csv, dir);
+        r.cameras.push_back(rc);
+    }
+    return r;
+}
+
+Rig load_rig(const std::string &path)
+{
+    return parse_rig(read_text(path), path);
+}
+
+std::vector<SphereView> measure_rig_camera(const RigCamera &c)
+{
+    std::vector<SphereView> out;
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    bc_workspace ws{};
+    for (const auto &f : c.frames) {
+        const Image img = load_image(f.image);
+        if (int(img.width) != c.width || int(img.height) != c.height)
+            bad(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) + ", the camera " +
+                             c.name + " is " + std::to_string(c.width) + " x " + std::to_string(c.height));
+        const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+        std::vector<const SphereOut *> good;
+        for (const auto &s : fo.spheres)
+            if (!(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)))
+                good.push_back(&s);
+        if (good.size() != 1)
+            bad(f.image, "shows " + std::to_string(good.size()) +
+                             " measurable spheres; one sphere per image is expected (its row in the CSV)");
+        SphereView v;
+        v.pos_mm = f.pos_mm;
+        v.edge = good[0]->edge;
+        v.ecx = good[0]->ecx;
+        v.ecy = good[0]->ecy;
+        v.image = f.image;
+        out.push_back(v);
+    }
+    return out;
+}
+
+// ---- the calibration ---------------------------------------------------------------------
+
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double rho, int w, int h,
+                                    const std::string &name)
+{
+    CamCalResult r;
+    r.name = name;
+    r.spheres = int(views.size());
+    std::array<double, 3> rv{}, tv{};
+    const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
+    r.init = c0;
+    double in[4] = {c0.fx, c0.fy, c0.cx, c0.cy}, d[4] = {0, 0, 0, 0}, k3 = 0, aa[3] = {rv[0], rv[1], rv[2]},
+           t[3] = {tv[0], tv[1], tv[2]};
+    ceres::Problem prob;
+    size_t n = 0;
+    for (const auto &v : views)
+        for (const auto &e : v.edge) {
+            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3>(new OutlineCost{
+                                      e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}),
+                                  new ceres::HuberLoss(1.0), in, d, &k3, aa, t);
+            n++;
+        }
+    prob.SetParameterBlockConstant(&k3);
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = ceres::DENSE_QR;
+    opt.max_num_iterations = 200;
+    opt.function_tolerance = 1e-12;
+    opt.parameter_tolerance = 1e-12;
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+    if (sum.termination_type != ceres::CONVERGENCE) r.warnings.push_back("bundle adjustment: " + sum.message);
+    r.cam.width = w;
+    r.cam.height = h;
+    r.cam.fx = in[0];
+    r.cam.fy = in[1];
+    r.cam.cx = in[2];
+    r.cam.cy = in[3];
+    r.cam.dist = {d[0], d[1], d[2], d[3], k3};
+    r.rvec = {aa[0], aa[1], aa[2]};
+    r.tvec = {t[0], t[1], t[2]};
+    // residuals: the distance of each point to its predicted outline
+    std::vector<double> dist;
+    double s2 = 0, zbar = 0;
+    for (const auto &v : views) {
+        for (const auto &e : v.edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}(in, d, &k3, aa, t, res);
+            const double dd = std::hypot(res[0], res[1]);
+            dist.push_back(dd);
+            s2 += dd * dd;
+            r.worst = std::max(r.worst, dd);
+        }
+        double C[3];
+        const double P[3] = {v.pos_mm[0], v.pos_mm[1], v.pos_mm[2]};
+        ceres::AngleAxisRotatePoint(aa, P, C);
+        zbar += (C[2] + t[2]) / double(views.size());
+    }
+    r.mean_depth_mm = zbar;
+    r.points = int(n);
+    r.rms = std::sqrt(s2 / double(n));
+    {
+        std::vector<double> a = dist;
+        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+        const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
+        for (double x : dist) r.outliers += x > thr;
+    }
+    // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
+    // along the outline's normal)
+    const int p = 14;
+    const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
+    r.names = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+    r.values = {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
+    r.sigma.assign(size_t(p), NAN);
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    const std::vector<const double *> blocks = {in, d, aa, t};
+    std::vector<std::pair<const double *, const double *>> pairs;
+    for (size_t i = 0; i < blocks.size(); i++)
+        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
+    Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
+    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data())) {
+        Cm *= s2r;
+        for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
+        r.cov.assign(Cm.data(), Cm.data() + p * p);
+        // projection uncertainty of a fixed point at the mean depth, over the image
+        r.grid_nx = 9;
+        r.grid_ny = 7;
+        auto proj = [&](const double *q, const double *Xw, double *uv) {
+            double C[3];
+            ceres::AngleAxisRotatePoint(q + 8, Xw, C);
+            for (int k = 0; k < 3; k++) C[k] += q[11 + k];
+            double xd, yd;
+            distort(q + 4, k3, C[0] / C[2], C[1] / C[2], xd, yd);
+            uv[0] = q[0] * xd + q[2];
+            uv[1] = q[1] * yd + q[3];
+        };
+        for (int gy = 0; gy < r.grid_ny; gy++)
+            for (int gx = 0; gx < r.grid_nx; gx++) {
+                const double u = (w - 1) * (gx + 0.5) / r.grid_nx, v = (h - 1) * (gy + 0.5) / r.grid_ny;
+                double x, y;
+                undistort(d, k3, (u - in[2]) / in[0], (v - in[3]) / in[1], x, y);
+                double Xc[3] = {x * zbar - t[0], y * zbar - t[1], zbar - t[2]}, Xw[3], na[3] = {-aa[0], -aa[1], -aa[2]};
+                ceres::AngleAxisRotatePoint(na, Xc, Xw);
+                Eigen::Matrix<double, 2, 14> Jm;
+                for (int k = 0; k < p; k++) {
+                    double a[14], b[14], ua[2], ub[2];
+                    std::copy(r.values.begin(), r.values.end(), a);
+                    std::copy(r.values.begin(), r.values.end(), b);
+                    const double hh = 1e-6 * std::max(1e-3, std::fabs(a[k]));
+                    a[k] += hh;
+                    b[k] -= hh;
+                    proj(a, Xw, ua);
+                    proj(b, Xw, ub);
+                    Jm(0, k) = (ua[0] - ub[0]) / (2 * hh);
+                    Jm(1, k) = (ua[1] - ub[1]) / (2 * hh);
+                }
+                const Eigen::Matrix2d S = Jm * Cm * Jm.transpose();
+                r.grid_sigma.push_back(std::sqrt(std::max(0.0, S(0, 0) + S(1, 1))));
+            }
+    } else
+        r.warnings.push_back("covariance is rank-deficient: some parameters are not determined by these spheres");
+    if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
+    return r;
+}
+
+Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int w, int h, const Camera &init,
+                                 std::array<double, 3> *rvec, std::array<double, 3> *tvec)
+{
+    std::vector<cv::Point3f> obj;
+    std::vector<cv::Point2f> img;
+    for (const auto &v : views) {
+        obj.emplace_back(float(v.pos_mm[0]), float(v.pos_mm[1]), float(v.pos_mm[2]));
+        img.emplace_back(float(v.ecx), float(v.ecy));
+    }
+    cv::Mat K = (cv::Mat_<double>(3, 3) << init.fx, 0, init.cx, 0, init.fy, init.cy, 0, 0, 1);
+    cv::Mat D = cv::Mat::zeros(1, 5, CV_64F);
+    std::vector<cv::Mat> rv, tv;
+    cv::calibrateCamera(std::vector<std::vector<cv::Point3f>>{obj}, std::vector<std::vector<cv::Point2f>>{img},
+                        cv::Size(w, h), K, D, rv, tv, cv::CALIB_USE_INTRINSIC_GUESS | cv::CALIB_FIX_K3);
+    Camera c;
+    c.width = w;
+    c.height = h;
+    c.fx = K.at<double>(0, 0);
+    c.fy = K.at<double>(1, 1);
+    c.cx = K.at<double>(0, 2);
+    c.cy = K.at<double>(1, 2);
+    for (int i = 0; i < 5; i++) c.dist[size_t(i)] = D.at<double>(0, i);
+    for (int k = 0; k < 3; k++) {
+        (*rvec)[size_t(k)] = rv[0].at<double>(k);
+        (*tvec)[size_t(k)] = tv[0].at<double>(k);
+    }
+    return c;
+}
+
+// ---- the rig renderer ---------------------------------------------------------------------
+
+namespace
+{
+
+struct SimCam {
+    bcr_camera cam;
+    Eigen::Matrix3d R; // stage -> camera
+    Eigen::Vector3d t;
+};
+
+SimCam sim_camera(const RigSimSpec &s, int i)
+{
+    SimCam c{};
+    c.cam.width = s.width;
+    c.cam.height = s.height;
+    c.cam.fx = s.f * (1 + 0.04 * i);
+    c.cam.fy = c.cam.fx * 1.0003;
+    c.cam.cx = (s.width - 1) / 2.0 + 7.3 - 11.0 * i;
+    c.cam.cy = (s.height - 1) / 2.0 - 5.1 + 4.0 * i;
+    c.cam.dist[0] = s.k1 * (1 - 0.3 * i);
+    c.cam.dist[1] = 0.06;
+    c.cam.dist[2] = 0.0004;
+    c.cam.dist[3] = -0.0003;
+    c.cam.dist[4] = 0;
+    const double th = (i - (s.cameras - 1) / 2.0) * s.sep_deg * M_PI / 180;
+    const Eigen::Vector3d ctr(-s.distance_mm * std::sin(th), 0, -s.distance_mm * std::cos(th)); // camera centre
+    const Eigen::Vector3d z = -ctr.normalized(), y(0, 1, 0), x = y.cross(z);
+    c.R.row(0) = x;
+    c.R.row(1) = y;
+    c.R.row(2) = z;
+    c.t = -c.R * ctr;
+    return c;
+}
+
+// where a stage point's sphere images, and whether all of it (with the rays' margin) is in the frame
+bool visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v)
+{
+    const Eigen::Vector3d X = c.R * P + c.t;
+    if (X(2) < 100) return false;
+    double xd, yd;
+    bcr_distort(&c.cam, X(0) / X(2), X(1) / X(2), &xd, &yd);
+    *u = c.cam.fx * xd + c.cam.cx;
+    *v = c.cam.fy * yd + c.cam.cy;
+    const double rpx = c.cam.fx * rho / X(2) * 1.15 + 12;
+    return *u > rpx && *v > rpx && *u < c.cam.width - 1 - rpx && *v < c.cam.height - 1 - rpx;
+}
+
+} // namespace
+
+json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
+{
+    if (s.cameras < 1 || s.cameras > 8) throw std::runtime_error("rig-simulate: 1..8 cameras");
+    if (s.positions < 6) throw std::runtime_error("rig-simulate: 6 or more positions");
+    std::filesystem::create_directories(dir);
+    std::vector<SimCam> cams;
+    for (int i = 0; i < s.cameras; i++) cams.push_back(sim_camera(s, i));
+    // stage positions seen by every camera, spread through the volume
+    std::mt19937_64 rng(s.seed);
+    std::uniform_real_distribution<double> U(-1, 1);
+    std::vector<Eigen::Vector3d> pos;
+    for (int tries = 0; tries < 200000 && int(pos.size()) < s.positions + s.heldout; tries++) {
+        const Eigen::Vector3d P(300 * U(rng), 220 * U(rng), 200 * U(rng));
+        bool ok = true;
+        for (const auto &c : cams) {
+            double u, v;
+            ok = ok && visible(c, P, s.radius_mm, &u, &v);
+        }
+        if (ok) pos.push_back(P);
+    }
+    if (int(pos.size()) < s.positions + s.heldout)
+        throw std::runtime_error("rig-simulate: too few positions are seen by every camera; reduce --separation-deg");
+    json rig = {{"radius_mm", s.radius_mm}, {"cameras", json::array()}};
+    json truth = {{"cameras", json::array()}, {"radius_mm", s.radius_mm}};
+    for (int i = 0; i < s.cameras; i++) {
+        const SimCam &c = cams[size_t(i)];
+        const std::string name = "cam" + std::to_string(i);
+        std::filesystem::create_directories(dir + "/" + name);
+        std::ofstream csv(dir + "/" + name + ".csv");
+        csv << "image,x_mm,y_mm,z_mm\n";
+        json held = json::array();
+        for (size_t k = 0; k < pos.size(); k++) {
+            bcr_scene sc;
+            bcr_scene_default(&sc);
+            sc.cam = c.cam;
+            sc.noise = s.noise_dn;
+            sc.blur = s.blur_px;
+            sc.bits = s.bits;
+            sc.seed = s.seed * 1000003 + uint64_t(i) * 1009 + k;
+            sc.nspheres = 1;
+            const Eigen::Vector3d X = c.R * pos[k] + c.t;
+            sc.s[0] = {{X(0), X(1), X(2)}, s.radius_mm};
+            double u, v, uu, vu;
+            bcr_truth(&sc, 0, &u, &v, &uu, &vu);
+            if (int(k) >= s.positions) { // held out: truth only
+                held.push_back({{"stage_mm", {pos[k](0), pos[k](1), pos[k](2)}}, {"u", u}, {"v", v}});
+                continue;
+            }
+            char fn[64];
+            std::snprintf(fn, sizeof fn, "%s/p%03zu.pgm", name.c_str(), k);
+            save_pgm(dir + "/" + fn, render_image(sc));
+            csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
+            if (progress && isatty(2)) {
+                std::fprintf(stderr, "\r  rig-simulate: %s frame %zu/%d", name.c_str(), k + 1, s.positions);
+                std::fflush(stderr);
+            }
+        }
+        Eigen::AngleAxisd aa(c.R);
+        const Eigen::Vector3d rv = aa.angle() * aa.axis();
+        rig["cameras"].push_back({{"name", name},
+                                  {"positions", name + ".csv"},
+                                  {"width", s.width},
+                                  {"height", s.height},
+                                  {"f_guess", std::round(s.f)}});
+        truth["cameras"].push_back({{"name", name},
+                                    {"fx", c.cam.fx},
+                                    {"fy", c.cam.fy},
+                                    {"cx", c.cam.cx},
+                                    {"cy", c.cam.cy},
+                                    {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
+                                    {"rvec", {rv(0), rv(1), rv(2)}},
+                                    {"tvec", {c.t(0), c.t(1), c.t(2)}},
+                                    {"heldout", held}});
+    }
+    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    std::ofstream(dir + "/rig.json") << rig.dump(1) << "\n";
+    std::ofstream(dir + "/truth.json") << truth.dump(1) << "\n";
+    return truth;
+}
+
+CamScore score_camera(const Camera &cam, const std::array<double, 3> &rvec, const std::array<double, 3> &tvec,
+                      const json &t)
+{
+    CamScore s;
+    s.f_err_pct = 100 * (cam.fx - t["fx"].get<double>()) / t["fx"].get<double>();
+    s.fy_err_pct = 100 * (cam.fy - t["fy"].get<double>()) / t["fy"].get<double>();
+    s.cx_err = cam.cx - t["cx"].get<double>();
+    s.cy_err = cam.cy - t["cy"].get<double>();
+    double s2 = 0;
+    for (const auto &h : t["heldout"]) {
+        const std::array<double, 3> P = {h["stage_mm"][0].get<double>(), h["stage_mm"][1].get<double>(),
+                                         h["stage_mm"][2].get<double>()};
+        const auto uv = project_center(cam, rvec, tvec, P);
+        const double e = std::hypot(uv[0] - h["u"].get<double>(), uv[1] - h["v"].get<double>());
+        s2 += e * e;
+        s.heldout_worst = std::max(s.heldout_worst, e);
+        s.heldout++;
+    }
+    s.heldout_rms = s.heldout ? std::sqrt(s2 / s.heldout) : 0;
+    return s;
+}
+
+namespace
+{
+Eigen::Matrix3d rot_of(const std::array<double, 3> &rv)
+{
+    double R[9];
+    ceres::AngleAxisToRotationMatrix(rv.data(), R); // column-major
+    Eigen::Matrix3d M;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) M(i, j) = R[3 * j + i];
+    return M;
+}
+double angle_deg(const Eigen::Matrix3d &R)
+{
+    return Eigen::AngleAxisd(R).angle() * 180 / M_PI;
+}
+} // namespace
+
+int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const std::string &truthp, bool opencv,
+                         bool json_out)
+{
+    const Rig rig = load_rig(rigp);
+    json truth;
+    if (!truthp.empty()) {
+        try {
+            truth = json::parse(read_text(truthp));
+        } catch (const json::exception &e) {
+            bad(truthp, std::string("not valid JSON: ") + e.what());
+        }
+    }
+    if (!out.empty()) std::filesystem::create_directories(out);
+    json jr = {{"rig", rigp}, {"cameras", json::array()}, {"relative_poses", json::array()}};
+    std::vector<CamCalResult> res;
+    for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
+        const RigCamera &rc = rig.cameras[ci];
+        if (!json_out && isatty(2)) std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(), rc.frames.size());
+        const std::vector<SphereView> views = measure_rig_camera(rc);
+        CamCalResult r = calibrate_camera_views(views, rig.radius_mm, rc.width, rc.height, rc.name);
+        json jc = {{"name", rc.name},
+                   {"fx", r.cam.fx},
+                   {"fy", r.cam.fy},
+                   {"cx", r.cam.cx},
+                   {"cy", r.cam.cy},
+                   {"dist", r.cam.dist},
+                   {"rvec_stage_to_camera", r.rvec},
+                   {"tvec_stage_to_camera_mm", r.tvec},
+                   {"rms_px", r.rms},
+                   {"worst_px", r.worst},
+                   {"points", r.points},
+                   {"spheres", r.spheres},
+                   {"outliers", r.outliers},
+                   {"warnings", r.warnings},
+                   {"projection_sigma_px", {{"nx", r.grid_nx}, {"ny", r.grid_ny}, {"depth_mm", r.mean_depth_mm}, {"sigma", r.grid_sigma}}}};
+        json sg = json::object();
+        for (size_t i = 0; i < r.names.size(); i++) sg[r.names[i]] = r.sigma[i];
+        jc["sigma"] = sg;
+        if (!out.empty()) {
+            save_camera_yaml(out + "/" + rc.name + ".yaml", r.cam);
+            jc["yaml"] = out + "/" + rc.name + ".yaml";
+            if (!r.grid_sigma.empty())
+                heatmap_png(out + "/" + rc.name + "_uncertainty.png",
+                            rc.name + ": projection 1 sigma at " + std::to_string(int(r.mean_depth_mm)) + " mm, px",
+                            r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1);
+        }
+        if (!truth.is_null() && ci < truth["cameras"].size()) {
+            const json &tc = truth["cameras"][ci];
+            const CamScore s = score_camera(r.cam, r.rvec, r.tvec, tc);
+            jc["truth"] = {{"f_error_percent", s.f_err_pct},
+                           {"cx_error_px", s.cx_err},
+                           {"cy_error_px", s.cy_err},
+                           {"heldout_rms_px", s.heldout_rms},
+                           {"heldout_worst_px", s.heldout_worst},
+                           {"heldout", s.heldout}};
+            if (opencv) {
+                std::array<double, 3> orv, otv;
+                const Camera oc = opencv_on_ellipse_centres(views, rc.width, rc.height, r.init, &orv, &otv);
+                const CamScore os = score_camera(oc, orv, otv, tc);
+                jc["opencv_ellipse_centres"] = {{"fx", oc.fx},
+                                                {"f_error_percent", os.f_err_pct},
+                                                {"cx_error_px", os.cx_err},
+                                                {"cy_error_px", os.cy_err},
+                                                {"heldout_rms_px", os.heldout_rms}};
+            }
+        }
+        if (!json_out) {
+            std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n", rc.name.c_str(),
+                        r.spheres, r.points, r.rms, r.worst, r.outliers);
+            for (size_t i = 0; i < 8; i++)
+                std::printf("  %-4s %14.6f +- %.3g\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
+            if (!r.grid_sigma.empty())
+                std::printf("  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",
+                            r.mean_depth_mm, r.grid_sigma[r.grid_sigma.size() / 2],
+                            *std::max_element(r.grid_sigma.begin(), r.grid_sigma.end()));
+            if (jc.contains("truth"))
+                std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px rms "
+                            "(worst %.4f, %d)\n",
+                            jc["truth"]["f_error_percent"].get<double>(), jc["truth"]["cx_error_px"].get<double>(),
+                            jc["truth"]["cy_error_px"].get<double>(), jc["truth"]["heldout_rms_px"].get<double>(),
+                            jc["truth"]["heldout_worst_px"].get<double>(), jc["truth"]["heldout"].get<int>());
+            if (jc.contains("opencv_ellipse_centres"))
+                std::printf("  OpenCV calibrateCamera on ellipse centres: f %+.4f%%, principal point %+.3f, %+.3f px; "
+                            "held-out centres %.4f px rms\n",
+                            jc["opencv_ellipse_centres"]["f_error_percent"].get<double>(),
+                            jc["opencv_ellipse_centres"]["cx_error_px"].get<double>(),
+                            jc["opencv_ellipse_centres"]["cy_error_px"].get<double>(),
+                            jc["opencv_ellipse_centres"]["heldout_rms_px"].get<double>());
+            for (const auto &w : r.warnings) std::printf("  warning: %s\n", w.c_str());
+        }
+        jr["cameras"].push_back(jc);
+        res.push_back(r);
+    }
+    // relative poses: camera i from camera 0, with a 1 sigma of the rotation angle drawn from both poses'
+    // covariances
+    for (size_t i = 1; i < res.size(); i++) {
+        const Eigen::Matrix3d R0 = rot_of(res[0].rvec), Ri = rot_of(res[i].rvec);
+        const Eigen::Matrix3d Rrel = Ri * R0.transpose();
+        const Eigen::Vector3d t0(res[0].tvec[0], res[0].tvec[1], res[0].tvec[2]),
+            ti(res[i].tvec[0], res[i].tvec[1], res[i].tvec[2]);
+        const Eigen::Vector3d trel = ti - Rrel * t0;
+        double sig = NAN;
+        if (!res[0].cov.empty() && !res[i].cov.empty()) {
+            std::mt19937_64 rng(7);
+            std::normal_distribution<double> g;
+            auto draw = [&](const CamCalResult &r) {
+                Eigen::Matrix3d C;
+                for (int a = 0; a < 3; a++)
+                    for (int b = 0; b < 3; b++) C(a, b) = r.cov[size_t((8 + a) * 14 + 8 + b)];
+                const Eigen::LLT<Eigen::Matrix3d> L(C);
+                const Eigen::Vector3d z(g(rng), g(rng), g(rng));
+                const Eigen::Vector3d dv = Eigen::Matrix3d(L.matrixL()) * z;
+                return std::array<double, 3>{r.rvec[0] + dv(0), r.rvec[1] + dv(1), r.rvec[2] + dv(2)};
+            };
+            double s2 = 0;
+            const int N = 400;
+            for (int k = 0; k < N; k++) {
+                const Eigen::Matrix3d Rs = rot_of(draw(res[i])) * rot_of(draw(res[0])).transpose();
+                const double a = angle_deg(Rs * Rrel.transpose());
+                s2 += a * a / N;
+            }
+            sig = std::sqrt(s2);
+        }
+        Eigen::AngleAxisd raa(Rrel);
+        json jp = {{"from", res[0].name},
+                   {"to", res[i].name},
+                   {"rotation_deg", raa.angle() * 180 / M_PI},
+                   {"rvec", {raa.angle() * raa.axis()(0), raa.angle() * raa.axis()(1), raa.angle() * raa.axis()(2)}},
+                   {"tvec_mm", {trel(0), trel(1), trel(2)}},
+                   {"rotation_sigma_deg", sig}};
+        if (!truth.is_null() && i < truth["cameras"].size()) {
+            auto tr = [&](size_t k) {
+                const json &c = truth["cameras"][k]["rvec"];
+                return rot_of({c[0].get<double>(), c[1].get<double>(), c[2].get<double>()});
+            };
+            const Eigen::Matrix3d Rt = tr(i) * tr(0).transpose();
+            jp["rotation_error_deg"] = angle_deg(Rrel * Rt.transpose());
+        }
+        if (!json_out) {
+            std::printf("relative pose %s -> %s: rotation %.4f deg +- %.5f, translation %.2f %.2f %.2f mm",
+                        res[0].name.c_str(), res[i].name.c_str(), jp["rotation_deg"].get<double>(), sig, trel(0),
+                        trel(1), trel(2));
+            if (jp.contains("rotation_error_deg"))
+                std::printf("; against truth %.5f deg", jp["rotation_error_deg"].get<double>());
+            std::printf("\n");
+        }
+        jr["relative_poses"].push_back(jp);
+    }
+    if (!out.empty()) std::ofstream(out + "/calibration.json") << jr.dump(1) << "\n";
+    if (json_out) std::cout << jr.dump() << "\n";
+    return 0;
+}
+
+int cmd_rig_simulate(const RigSimSpec &s, const std::string &dir, bool json_out)
+{
+    const json t = simulate_rig(s, dir, !json_out);
+    if (json_out)
+        std::cout << json({{"dir", dir}, {"rig", dir + "/rig.json"}, {"truth", dir + "/truth.json"}, {"cameras", s.cameras}}).dump()
+                  << "\n";
+    else
+        std::printf("rig-simulate: %d camera(s) %.0f deg apart, %d positions (+%d held out) of a %.1f mm sphere in %s "
+                    "(rig.json, truth.json)\n",
+                    s.cameras, s.sep_deg, s.positions, s.heldout, s.radius_mm, dir.c_str());
+    return 0;
+}
+
+} // namespace ballcal
