@@ -140,7 +140,7 @@ $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
              $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params \
              $(TBUILD)/replay_pairs $(TBUILD)/replay_camera \
-             $(TBUILD)/replay_pattern $(TBUILD)/replay_frames $(TBUILD)/replay_lsmodel
+             $(TBUILD)/replay_pattern $(TBUILD)/replay_frames $(TBUILD)/replay_lsmodel $(TBUILD)/replay_rig
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw

@@ -34,9 +34,12 @@ for h in pattern frames; do
 done
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/src/linescan.cpp host/src/plot.cpp \
     host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/src/camcal.cpp host/src/engine.cpp \
+    host/src/camera.cpp host/src/image_io.cpp host/src/plot.cpp host/src/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
+    $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
-for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel}; do
+for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel rig}; do
     mkdir -p tests/fuzz/regress/$h
     rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
     log=$B/$h.log

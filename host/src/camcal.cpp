@@ -159,7 +159,8 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
     Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
     const Eigen::VectorXd p = svd.matrixV().col(11);
     const auto sv = svd.singularValues();
-    if (sv(10) < 1e-6 * sv(0)) bad(name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
+    if (sv(10) < 1e-6 * sv(0))
+        bad(name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
     Eigen::Matrix<double, 3, 4> Pn;
     Pn << p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7), p(8), p(9), p(10), p(11);
     Eigen::Matrix3d Tu;
@@ -204,7 +205,8 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
 
 // ---- inputs ------------------------------------------------------------------------------
 
-std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name, const std::string &dir)
+std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
+                                          const std::string &dir)
 {
     std::vector<RigFrame> out;
     std::istringstream in(text);
@@ -225,7 +227,8 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
         for (size_t k = 0; k < 3; k++) {
             char *end = nullptr;
             r.pos_mm[k] = std::strtod(f[k + 1].c_str(), &end);
-            if (end == f[k + 1].c_str() || *end != '\0' || !std::isfinite(r.pos_mm[k]) || std::fabs(r.pos_mm[k]) > 1e5)
+            if (end == f[k + 1].c_str() || *end != '\0' || !std::isfinite(r.pos_mm[k]) ||
+                std::fabs(r.pos_mm[k]) > 1e5)
                 bad(name, "line " + std::to_string(ln) + ": '" + f[k + 1] + "' is not a position in mm");
         }
         out.push_back(r);
@@ -247,7 +250,8 @@ Rig parse_rig(const std::string &text, const std::string &path)
     Rig r;
     r.path = path;
     r.radius_mm = num(j, "radius_mm", path, 0.1, 1000);
-    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() || j["cameras"].size() > 16)
+    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() ||
+        j["cameras"].size() > 16)
         bad(path, "cameras must be an array of 1..16 cameras");
     const std::string dir = std::filesystem::path(path).parent_path().string();
     for (size_t i = 0; i < j["cameras"].size(); i++) {
@@ -282,8 +286,9 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c)
     for (const auto &f : c.frames) {
         const Image img = load_image(f.image);
         if (int(img.width) != c.width || int(img.height) != c.height)
-            bad(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) + ", the camera " +
-                             c.name + " is " + std::to_string(c.width) + " x " + std::to_string(c.height));
+            bad(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
+                             ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
+                             std::to_string(c.height));
         const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
         std::vector<const SphereOut *> good;
         for (const auto &s : fo.spheres)
@@ -320,9 +325,10 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     size_t n = 0;
     for (const auto &v : views)
         for (const auto &e : v.edge) {
-            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3>(new OutlineCost{
-                                      e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}),
-                                  new ceres::HuberLoss(1.0), in, d, &k3, aa, t);
+            prob.AddResidualBlock(
+                new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3>(
+                    new OutlineCost{e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}),
+                new ceres::HuberLoss(1.0), in, d, &k3, aa, t);
             n++;
         }
     prob.SetParameterBlockConstant(&k3);
@@ -391,42 +397,64 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
         // projection uncertainty of a fixed point at the mean depth, over the image
         r.grid_nx = 9;
         r.grid_ny = 7;
-        auto proj = [&](const double *q, const double *Xw, double *uv) {
-            double C[3];
-            ceres::AngleAxisRotatePoint(q + 8, Xw, C);
-            for (int k = 0; k < 3; k++) C[k] += q[11 + k];
-            double xd, yd;
-            distort(q + 4, k3, C[0] / C[2], C[1] / C[2], xd, yd);
-            uv[0] = q[0] * xd + q[2];
-            uv[1] = q[1] * yd + q[3];
-        };
         for (int gy = 0; gy < r.grid_ny; gy++)
             for (int gx = 0; gx < r.grid_nx; gx++) {
                 const double u = (w - 1) * (gx + 0.5) / r.grid_nx, v = (h - 1) * (gy + 0.5) / r.grid_ny;
-                double x, y;
-                undistort(d, k3, (u - in[2]) / in[0], (v - in[3]) / in[1], x, y);
-                double Xc[3] = {x * zbar - t[0], y * zbar - t[1], zbar - t[2]}, Xw[3], na[3] = {-aa[0], -aa[1], -aa[2]};
-                ceres::AngleAxisRotatePoint(na, Xc, Xw);
-                Eigen::Matrix<double, 2, 14> Jm;
-                for (int k = 0; k < p; k++) {
-                    double a[14], b[14], ua[2], ub[2];
-                    std::copy(r.values.begin(), r.values.end(), a);
-                    std::copy(r.values.begin(), r.values.end(), b);
-                    const double hh = 1e-6 * std::max(1e-3, std::fabs(a[k]));
-                    a[k] += hh;
-                    b[k] -= hh;
-                    proj(a, Xw, ua);
-                    proj(b, Xw, ub);
-                    Jm(0, k) = (ua[0] - ub[0]) / (2 * hh);
-                    Jm(1, k) = (ua[1] - ub[1]) / (2 * hh);
-                }
-                const Eigen::Matrix2d S = Jm * Cm * Jm.transpose();
-                r.grid_sigma.push_back(std::sqrt(std::max(0.0, S(0, 0) + S(1, 1))));
+                r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, zbar)));
             }
     } else
-        r.warnings.push_back("covariance is rank-deficient: some parameters are not determined by these spheres");
+        r.warnings.push_back(
+            "covariance is rank-deficient: some parameters are not determined by these spheres");
     if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
     return r;
+}
+
+namespace
+{
+// u, v of a stage point through the parameter vector {fx fy cx cy k1 k2 p1 p2 rx ry rz tx ty tz} (k3 given)
+void project_q(const double *q, double k3, const double *Xw, double *uv)
+{
+    double C[3];
+    ceres::AngleAxisRotatePoint(q + 8, Xw, C);
+    for (int k = 0; k < 3; k++) C[k] += q[11 + k];
+    double xd, yd;
+    distort(q + 4, k3, C[0] / C[2], C[1] / C[2], xd, yd);
+    uv[0] = q[0] * xd + q[2];
+    uv[1] = q[1] * yd + q[3];
+}
+} // namespace
+
+double projection_sigma(const CamCalResult &r, const std::array<double, 3> &X)
+{
+    if (r.cov.size() != 14 * 14) return NAN;
+    const double Xw[3] = {X[0], X[1], X[2]};
+    Eigen::Matrix<double, 2, 14> Jm;
+    for (int k = 0; k < 14; k++) {
+        double a[14], b[14], ua[2], ub[2];
+        std::copy(r.values.begin(), r.values.end(), a);
+        std::copy(r.values.begin(), r.values.end(), b);
+        const double hh = 1e-6 * std::max(1e-3, std::fabs(a[k]));
+        a[k] += hh;
+        b[k] -= hh;
+        project_q(a, r.cam.dist[4], Xw, ua);
+        project_q(b, r.cam.dist[4], Xw, ub);
+        Jm(0, k) = (ua[0] - ub[0]) / (2 * hh);
+        Jm(1, k) = (ua[1] - ub[1]) / (2 * hh);
+    }
+    const Eigen::Map<const Eigen::Matrix<double, 14, 14, Eigen::RowMajor>> C(r.cov.data());
+    const Eigen::Matrix2d S = Jm * C * Jm.transpose();
+    return std::sqrt(std::max(0.0, S(0, 0) + S(1, 1)));
+}
+
+std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth)
+{
+    const double d[4] = {r.cam.dist[0], r.cam.dist[1], r.cam.dist[2], r.cam.dist[3]};
+    double x, y;
+    undistort(d, r.cam.dist[4], (u - r.cam.cx) / r.cam.fx, (v - r.cam.cy) / r.cam.fy, x, y);
+    double Xc[3] = {x * depth - r.tvec[0], y * depth - r.tvec[1], depth - r.tvec[2]}, Xw[3],
+           na[3] = {-r.rvec[0], -r.rvec[1], -r.rvec[2]};
+    ceres::AngleAxisRotatePoint(na, Xc, Xw);
+    return {Xw[0], Xw[1], Xw[2]};
 }
 
 Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int w, int h, const Camera &init,
@@ -441,8 +469,9 @@ Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int w, in
     cv::Mat K = (cv::Mat_<double>(3, 3) << init.fx, 0, init.cx, 0, init.fy, init.cy, 0, 0, 1);
     cv::Mat D = cv::Mat::zeros(1, 5, CV_64F);
     std::vector<cv::Mat> rv, tv;
-    cv::calibrateCamera(std::vector<std::vector<cv::Point3f>>{obj}, std::vector<std::vector<cv::Point2f>>{img},
-                        cv::Size(w, h), K, D, rv, tv, cv::CALIB_USE_INTRINSIC_GUESS | cv::CALIB_FIX_K3);
+    cv::calibrateCamera(std::vector<std::vector<cv::Point3f>>{obj},
+                        std::vector<std::vector<cv::Point2f>>{img}, cv::Size(w, h), K, D, rv, tv,
+                        cv::CALIB_USE_INTRINSIC_GUESS | cv::CALIB_FIX_K3);
     Camera c;
     c.width = w;
     c.height = h;
@@ -484,7 +513,8 @@ SimCam sim_camera(const RigSimSpec &s, int i)
     c.cam.dist[3] = -0.0003;
     c.cam.dist[4] = 0;
     const double th = (i - (s.cameras - 1) / 2.0) * s.sep_deg * M_PI / 180;
-    const Eigen::Vector3d ctr(-s.distance_mm * std::sin(th), 0, -s.distance_mm * std::cos(th)); // camera centre
+    const Eigen::Vector3d ctr(-s.distance_mm * std::sin(th), 0,
+                              -s.distance_mm * std::cos(th)); // camera centre
     const Eigen::Vector3d z = -ctr.normalized(), y(0, 1, 0), x = y.cross(z);
     c.R.row(0) = x;
     c.R.row(1) = y;
@@ -508,17 +538,17 @@ bool visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, d
 
 } // namespace
 
-json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
+namespace
+{
+// the cameras and the stage positions every camera sees (positions, then held-out ones)
+void rig_layout(const RigSimSpec &s, std::vector<SimCam> &cams, std::vector<Eigen::Vector3d> &pos)
 {
     if (s.cameras < 1 || s.cameras > 8) throw std::runtime_error("rig-simulate: 1..8 cameras");
     if (s.positions < 6) throw std::runtime_error("rig-simulate: 6 or more positions");
-    std::filesystem::create_directories(dir);
-    std::vector<SimCam> cams;
     for (int i = 0; i < s.cameras; i++) cams.push_back(sim_camera(s, i));
     // stage positions seen by every camera, spread through the volume
     std::mt19937_64 rng(s.seed);
     std::uniform_real_distribution<double> U(-1, 1);
-    std::vector<Eigen::Vector3d> pos;
     for (int tries = 0; tries < 200000 && int(pos.size()) < s.positions + s.heldout; tries++) {
         const Eigen::Vector3d P(300 * U(rng), 220 * U(rng), 200 * U(rng));
         bool ok = true;
@@ -529,7 +559,32 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
         if (ok) pos.push_back(P);
     }
     if (int(pos.size()) < s.positions + s.heldout)
-        throw std::runtime_error("rig-simulate: too few positions are seen by every camera; reduce --separation-deg");
+        throw std::runtime_error(
+            "rig-simulate: too few positions are seen by every camera; reduce --separation-deg");
+}
+
+bcr_scene frame_scene(const RigSimSpec &s, const SimCam &c, const Eigen::Vector3d &P, uint64_t seed)
+{
+    bcr_scene sc;
+    bcr_scene_default(&sc);
+    sc.cam = c.cam;
+    sc.noise = s.noise_dn;
+    sc.blur = s.blur_px;
+    sc.bits = s.bits;
+    sc.seed = seed;
+    sc.nspheres = 1;
+    const Eigen::Vector3d X = c.R * P + c.t;
+    sc.s[0] = {{X(0), X(1), X(2)}, s.radius_mm};
+    return sc;
+}
+} // namespace
+
+json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
+{
+    std::vector<SimCam> cams;
+    std::vector<Eigen::Vector3d> pos;
+    rig_layout(s, cams, pos);
+    std::filesystem::create_directories(dir);
     json rig = {{"radius_mm", s.radius_mm}, {"cameras", json::array()}};
     json truth = {{"cameras", json::array()}, {"radius_mm", s.radius_mm}};
     for (int i = 0; i < s.cameras; i++) {
@@ -540,16 +595,7 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
         csv << "image,x_mm,y_mm,z_mm\n";
         json held = json::array();
         for (size_t k = 0; k < pos.size(); k++) {
-            bcr_scene sc;
-            bcr_scene_default(&sc);
-            sc.cam = c.cam;
-            sc.noise = s.noise_dn;
-            sc.blur = s.blur_px;
-            sc.bits = s.bits;
-            sc.seed = s.seed * 1000003 + uint64_t(i) * 1009 + k;
-            sc.nspheres = 1;
-            const Eigen::Vector3d X = c.R * pos[k] + c.t;
-            sc.s[0] = {{X(0), X(1), X(2)}, s.radius_mm};
+            bcr_scene sc = frame_scene(s, c, pos[k], s.seed * 1000003 + uint64_t(i) * 1009 + k);
             double u, v, uu, vu;
             bcr_truth(&sc, 0, &u, &v, &uu, &vu);
             if (int(k) >= s.positions) { // held out: truth only
@@ -572,15 +618,16 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
                                   {"width", s.width},
                                   {"height", s.height},
                                   {"f_guess", std::round(s.f)}});
-        truth["cameras"].push_back({{"name", name},
-                                    {"fx", c.cam.fx},
-                                    {"fy", c.cam.fy},
-                                    {"cx", c.cam.cx},
-                                    {"cy", c.cam.cy},
-                                    {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
-                                    {"rvec", {rv(0), rv(1), rv(2)}},
-                                    {"tvec", {c.t(0), c.t(1), c.t(2)}},
-                                    {"heldout", held}});
+        truth["cameras"].push_back(
+            {{"name", name},
+             {"fx", c.cam.fx},
+             {"fy", c.cam.fy},
+             {"cx", c.cam.cx},
+             {"cy", c.cam.cy},
+             {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
+             {"rvec", {rv(0), rv(1), rv(2)}},
+             {"tvec", {c.t(0), c.t(1), c.t(2)}},
+             {"heldout", held}});
     }
     if (progress && isatty(2)) std::fprintf(stderr, "\n");
     std::ofstream(dir + "/rig.json") << rig.dump(1) << "\n";
@@ -627,8 +674,8 @@ double angle_deg(const Eigen::Matrix3d &R)
 }
 } // namespace
 
-int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const std::string &truthp, bool opencv,
-                         bool json_out)
+int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const std::string &truthp,
+                         bool opencv, bool json_out)
 {
     const Rig rig = load_rig(rigp);
     json truth;
@@ -644,24 +691,28 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
     std::vector<CamCalResult> res;
     for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
         const RigCamera &rc = rig.cameras[ci];
-        if (!json_out && isatty(2)) std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(), rc.frames.size());
+        if (!json_out && isatty(2))
+            std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
+                         rc.frames.size());
         const std::vector<SphereView> views = measure_rig_camera(rc);
         CamCalResult r = calibrate_camera_views(views, rig.radius_mm, rc.width, rc.height, rc.name);
-        json jc = {{"name", rc.name},
-                   {"fx", r.cam.fx},
-                   {"fy", r.cam.fy},
-                   {"cx", r.cam.cx},
-                   {"cy", r.cam.cy},
-                   {"dist", r.cam.dist},
-                   {"rvec_stage_to_camera", r.rvec},
-                   {"tvec_stage_to_camera_mm", r.tvec},
-                   {"rms_px", r.rms},
-                   {"worst_px", r.worst},
-                   {"points", r.points},
-                   {"spheres", r.spheres},
-                   {"outliers", r.outliers},
-                   {"warnings", r.warnings},
-                   {"projection_sigma_px", {{"nx", r.grid_nx}, {"ny", r.grid_ny}, {"depth_mm", r.mean_depth_mm}, {"sigma", r.grid_sigma}}}};
+        json jc = {
+            {"name", rc.name},
+            {"fx", r.cam.fx},
+            {"fy", r.cam.fy},
+            {"cx", r.cam.cx},
+            {"cy", r.cam.cy},
+            {"dist", r.cam.dist},
+            {"rvec_stage_to_camera", r.rvec},
+            {"tvec_stage_to_camera_mm", r.tvec},
+            {"rms_px", r.rms},
+            {"worst_px", r.worst},
+            {"points", r.points},
+            {"spheres", r.spheres},
+            {"outliers", r.outliers},
+            {"warnings", r.warnings},
+            {"projection_sigma_px",
+             {{"nx", r.grid_nx}, {"ny", r.grid_ny}, {"depth_mm", r.mean_depth_mm}, {"sigma", r.grid_sigma}}}};
         json sg = json::object();
         for (size_t i = 0; i < r.names.size(); i++) sg[r.names[i]] = r.sigma[i];
         jc["sigma"] = sg;
@@ -670,7 +721,8 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
             jc["yaml"] = out + "/" + rc.name + ".yaml";
             if (!r.grid_sigma.empty())
                 heatmap_png(out + "/" + rc.name + "_uncertainty.png",
-                            rc.name + ": projection 1 sigma at " + std::to_string(int(r.mean_depth_mm)) + " mm, px",
+                            rc.name + ": projection 1 sigma at " + std::to_string(int(r.mean_depth_mm)) +
+                                " mm, px",
                             r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1);
         }
         if (!truth.is_null() && ci < truth["cameras"].size()) {
@@ -694,22 +746,26 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
             }
         }
         if (!json_out) {
-            std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n", rc.name.c_str(),
-                        r.spheres, r.points, r.rms, r.worst, r.outliers);
+            std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n",
+                        rc.name.c_str(), r.spheres, r.points, r.rms, r.worst, r.outliers);
             for (size_t i = 0; i < 8; i++)
                 std::printf("  %-4s %14.6f +- %.3g\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
             if (!r.grid_sigma.empty())
-                std::printf("  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",
-                            r.mean_depth_mm, r.grid_sigma[r.grid_sigma.size() / 2],
-                            *std::max_element(r.grid_sigma.begin(), r.grid_sigma.end()));
+                std::printf(
+                    "  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",
+                    r.mean_depth_mm, r.grid_sigma[r.grid_sigma.size() / 2],
+                    *std::max_element(r.grid_sigma.begin(), r.grid_sigma.end()));
             if (jc.contains("truth"))
-                std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px rms "
-                            "(worst %.4f, %d)\n",
-                            jc["truth"]["f_error_percent"].get<double>(), jc["truth"]["cx_error_px"].get<double>(),
-                            jc["truth"]["cy_error_px"].get<double>(), jc["truth"]["heldout_rms_px"].get<double>(),
-                            jc["truth"]["heldout_worst_px"].get<double>(), jc["truth"]["heldout"].get<int>());
+                std::printf(
+                    "  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
+                    "rms "
+                    "(worst %.4f, %d)\n",
+                    jc["truth"]["f_error_percent"].get<double>(), jc["truth"]["cx_error_px"].get<double>(),
+                    jc["truth"]["cy_error_px"].get<double>(), jc["truth"]["heldout_rms_px"].get<double>(),
+                    jc["truth"]["heldout_worst_px"].get<double>(), jc["truth"]["heldout"].get<int>());
             if (jc.contains("opencv_ellipse_centres"))
-                std::printf("  OpenCV calibrateCamera on ellipse centres: f %+.4f%%, principal point %+.3f, %+.3f px; "
+                std::printf("  OpenCV calibrateCamera on ellipse centres: f %+.4f%%, principal point %+.3f, "
+                            "%+.3f px; "
                             "held-out centres %.4f px rms\n",
                             jc["opencv_ellipse_centres"]["f_error_percent"].get<double>(),
                             jc["opencv_ellipse_centres"]["cx_error_px"].get<double>(),
@@ -751,12 +807,13 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
             sig = std::sqrt(s2);
         }
         Eigen::AngleAxisd raa(Rrel);
-        json jp = {{"from", res[0].name},
-                   {"to", res[i].name},
-                   {"rotation_deg", raa.angle() * 180 / M_PI},
-                   {"rvec", {raa.angle() * raa.axis()(0), raa.angle() * raa.axis()(1), raa.angle() * raa.axis()(2)}},
-                   {"tvec_mm", {trel(0), trel(1), trel(2)}},
-                   {"rotation_sigma_deg", sig}};
+        json jp = {
+            {"from", res[0].name},
+            {"to", res[i].name},
+            {"rotation_deg", raa.angle() * 180 / M_PI},
+            {"rvec", {raa.angle() * raa.axis()(0), raa.angle() * raa.axis()(1), raa.angle() * raa.axis()(2)}},
+            {"tvec_mm", {trel(0), trel(1), trel(2)}},
+            {"rotation_sigma_deg", sig}};
         if (!truth.is_null() && i < truth["cameras"].size()) {
             auto tr = [&](size_t k) {
                 const json &c = truth["cameras"][k]["rvec"];
@@ -767,8 +824,8 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
         }
         if (!json_out) {
             std::printf("relative pose %s -> %s: rotation %.4f deg +- %.5f, translation %.2f %.2f %.2f mm",
-                        res[0].name.c_str(), res[i].name.c_str(), jp["rotation_deg"].get<double>(), sig, trel(0),
-                        trel(1), trel(2));
+                        res[0].name.c_str(), res[i].name.c_str(), jp["rotation_deg"].get<double>(), sig,
+                        trel(0), trel(1), trel(2));
             if (jp.contains("rotation_error_deg"))
                 std::printf("; against truth %.5f deg", jp["rotation_error_deg"].get<double>());
             std::printf("\n");
@@ -780,14 +837,157 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
     return 0;
 }
 
+CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
+{
+    std::vector<SimCam> cams;
+    std::vector<Eigen::Vector3d> pos;
+    rig_layout(s, cams, pos);
+    const SimCam &c = cams[0];
+    // noise-free renders once; each trial draws fresh noise over them
+    std::vector<bcr_scene> sc;
+    std::vector<std::vector<float>> clean;
+    const size_t npx = size_t(s.width) * size_t(s.height);
+    std::vector<double> work(2 * npx);
+    for (int k = 0; k < s.positions; k++) {
+        sc.push_back(frame_scene(s, c, pos[size_t(k)], 0));
+        if (bcr_render_clean(&sc.back(), work.data()) != 0)
+            throw std::runtime_error("monte carlo: render failed");
+        clean.emplace_back(work.begin(), work.begin() + long(npx));
+    }
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    bc_workspace ws{};
+    CamMc r;
+    r.trials = trials;
+    std::vector<std::vector<double>> est;
+    std::vector<double> sig2;
+    // two fixed stage points: imaged at the centre and near a corner of the true camera, at the mean depth
+    std::array<std::array<double, 3>, 2> X{};
+    std::array<std::vector<std::array<double, 2>>, 2> uv;
+    std::array<double, 2> psig2{};
+    std::vector<uint16_t> px(npx);
+    for (int t = 0; t < trials; t++) {
+        std::vector<SphereView> views;
+        for (int k = 0; k < s.positions; k++) {
+            bcr_quantise_f(&sc[size_t(k)], clean[size_t(k)].data(), px.data(),
+                           s.seed * 7919 + uint64_t(t) * 104729 + uint64_t(k));
+            Image img;
+            img.width = uint32_t(s.width);
+            img.height = uint32_t(s.height);
+            img.bits = uint8_t(s.bits);
+            img.data.resize(npx);
+            for (size_t i = 0; i < npx; i++) img.data[i] = uint8_t(px[i]);
+            const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+            if (fo.spheres.size() != 1) continue;
+            SphereView v;
+            v.pos_mm = {pos[size_t(k)](0), pos[size_t(k)](1), pos[size_t(k)](2)};
+            v.edge = fo.spheres[0].edge;
+            v.ecx = fo.spheres[0].ecx;
+            v.ecy = fo.spheres[0].ecy;
+            views.push_back(v);
+        }
+        const CamCalResult cr = calibrate_camera_views(views, s.radius_mm, s.width, s.height, "mc");
+        if (t == 0) {
+            r.names.assign(cr.names.begin(), cr.names.begin() + 8);
+            est.assign(8, {});
+            sig2.assign(8, 0.0);
+            // the truth's stage points at the image centre and at (15 %, 15 %) of the frame
+            CamCalResult tr = cr;
+            tr.cam.fx = c.cam.fx;
+            tr.cam.fy = c.cam.fy;
+            tr.cam.cx = c.cam.cx;
+            tr.cam.cy = c.cam.cy;
+            for (int q = 0; q < 5; q++) tr.cam.dist[size_t(q)] = c.cam.dist[q];
+            Eigen::AngleAxisd aa(c.R);
+            const Eigen::Vector3d rv = aa.angle() * aa.axis();
+            tr.rvec = {rv(0), rv(1), rv(2)};
+            tr.tvec = {c.t(0), c.t(1), c.t(2)};
+            X[0] = stage_point_at(tr, 0.5 * (s.width - 1), 0.5 * (s.height - 1), cr.mean_depth_mm);
+            X[1] = stage_point_at(tr, 0.15 * (s.width - 1), 0.15 * (s.height - 1), cr.mean_depth_mm);
+        }
+        for (size_t i = 0; i < 8; i++) {
+            est[i].push_back(cr.values[i]);
+            sig2[i] += cr.sigma[i] * cr.sigma[i] / trials;
+        }
+        for (int q = 0; q < 2; q++) {
+            uv[size_t(q)].push_back(project_center(cr.cam, cr.rvec, cr.tvec, X[size_t(q)]));
+            const double ps = projection_sigma(cr, X[size_t(q)]);
+            psig2[size_t(q)] += ps * ps / trials;
+        }
+        if (progress && isatty(2)) {
+            std::fprintf(stderr, "\r  monte carlo: trial %d/%d", t + 1, trials);
+            std::fflush(stderr);
+        }
+    }
+    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    auto sd = [](const std::vector<double> &v) {
+        double m = 0, q = 0;
+        for (double x : v) m += x / double(v.size());
+        for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
+        return std::sqrt(q);
+    };
+    for (size_t i = 0; i < 8; i++) {
+        r.observed.push_back(sd(est[i]));
+        r.predicted.push_back(std::sqrt(sig2[i]));
+    }
+    for (int q = 0; q < 2; q++) {
+        std::vector<double> a, b;
+        for (const auto &p : uv[size_t(q)]) {
+            a.push_back(p[0]);
+            b.push_back(p[1]);
+        }
+        r.proj_observed[size_t(q)] = std::hypot(sd(a), sd(b));
+        r.proj_predicted[size_t(q)] = std::sqrt(psig2[size_t(q)]);
+    }
+    return r;
+}
+
+int cmd_rig_study(const RigSimSpec &s, int trials, bool json_out)
+{
+    const CamMc r = camcal_monte_carlo(s, trials, !json_out);
+    json rows = json::array();
+    for (size_t i = 0; i < r.names.size(); i++)
+        rows.push_back(
+            {{"param", r.names[i]}, {"predicted_sigma", r.predicted[i]}, {"observed_sigma", r.observed[i]}});
+    const json j = {
+        {"trials", trials},
+        {"rows", rows},
+        {"projection_centre", {{"predicted_px", r.proj_predicted[0]}, {"observed_px", r.proj_observed[0]}}},
+        {"projection_corner", {{"predicted_px", r.proj_predicted[1]}, {"observed_px", r.proj_observed[1]}}}};
+    if (json_out) {
+        std::cout << j.dump() << "\n";
+        return 0;
+    }
+    std::printf("calibrate-camera monte carlo: %d renders of camera 0 (f %.0f, k1 %.2f, %d positions, %.1f "
+                "DN noise)\n"
+                "  %-6s %12s %12s %7s\n",
+                trials, s.f, s.k1, s.positions, s.noise_dn, "param", "predicted", "observed", "ratio");
+    for (size_t i = 0; i < r.names.size(); i++)
+        std::printf("  %-6s %12.4g %12.4g %7.3f\n", r.names[i].c_str(), r.predicted[i], r.observed[i],
+                    r.predicted[i] / r.observed[i]);
+    const char *lab[2] = {"centre", "corner"};
+    for (int q = 0; q < 2; q++)
+        std::printf(
+            "  projection of a fixed point at the %s: predicted %.5f px, observed %.5f px (ratio %.3f)\n",
+            lab[q], r.proj_predicted[size_t(q)], r.proj_observed[size_t(q)],
+            r.proj_predicted[size_t(q)] / r.proj_observed[size_t(q)]);
+    return 0;
+}
+
 int cmd_rig_simulate(const RigSimSpec &s, const std::string &dir, bool json_out)
 {
     const json t = simulate_rig(s, dir, !json_out);
     if (json_out)
-        std::cout << json({{"dir", dir}, {"rig", dir + "/rig.json"}, {"truth", dir + "/truth.json"}, {"cameras", s.cameras}}).dump()
+        std::cout << json({{"dir", dir},
+                           {"rig", dir + "/rig.json"},
+                           {"truth", dir + "/truth.json"},
+                           {"cameras", s.cameras}})
+                         .dump()
                   << "\n";
     else
-        std::printf("rig-simulate: %d camera(s) %.0f deg apart, %d positions (+%d held out) of a %.1f mm sphere in %s "
+        std::printf("rig-simulate: %d camera(s) %.0f deg apart, %d positions (+%d held out) of a %.1f mm "
+                    "sphere in %s "
                     "(rig.json, truth.json)\n",
                     s.cameras, s.sep_deg, s.positions, s.heldout, s.radius_mm, dir.c_str());
     return 0;

@@ -34,7 +34,8 @@ struct Rig {
 };
 Rig load_rig(const std::string &path);
 Rig parse_rig(const std::string &text, const std::string &path);
-std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name, const std::string &dir);
+std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
+                                          const std::string &dir);
 
 // One sphere seen by a camera: its stage position, outline points (pixels) and ellipse centre.
 struct SphereView {
@@ -46,9 +47,9 @@ struct SphereView {
 
 struct CamCalResult {
     std::string name;
-    Camera cam;                        // K and distortion (k1 k2 p1 p2 k3)
+    Camera cam;                           // K and distortion (k1 k2 p1 p2 k3)
     std::array<double, 3> rvec{}, tvec{}; // stage -> camera (Rodrigues, mm)
-    double rms = 0, worst = 0;         // outline residuals, px
+    double rms = 0, worst = 0;            // outline residuals, px
     int points = 0, outliers = 0, spheres = 0;
     std::vector<std::string> names;
     std::vector<double> values, sigma;
@@ -65,15 +66,20 @@ struct CamCalResult {
 // Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
 // loss) of K, distortion and the pose on the outline points: each point's distance to the predicted
 // outline of its sphere.
-CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width, int height,
-                                    const std::string &name);
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width,
+                                    int height, const std::string &name);
+// 1 sigma (px, RMS of u and v) of the image of a fixed stage point, from the covariance.
+double projection_sigma(const CamCalResult &r, const std::array<double, 3> &stage_mm);
+// The stage point that images at (u, v) at a depth (camera z, mm), through the calibrated camera.
+std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth_mm);
 // Measures a camera's frames (the double engine, no lens model: outline points in raw pixels).
 std::vector<SphereView> measure_rig_camera(const RigCamera &c);
 
 // OpenCV's calibrateCamera on the same spheres, their ellipse centres taken as the images of the centres
 // (what a user would do today), started from the same DLT.
-Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int width, int height, const Camera &init,
-                                 std::array<double, 3> *rvec, std::array<double, 3> *tvec);
+Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int width, int height,
+                                 const Camera &init, std::array<double, 3> *rvec,
+                                 std::array<double, 3> *tvec);
 
 // The rig renderer: N cameras at `sep_deg` apart on a circle around the stage volume, one sphere per
 // frame at `positions` stage positions (plus `heldout` positions for checking), with truth.
@@ -92,8 +98,20 @@ struct CamScore {
 CamScore score_camera(const Camera &cam, const std::array<double, 3> &rvec, const std::array<double, 3> &tvec,
                       const nlohmann::json &truth_cam);
 
-int cmd_calibrate_camera(const std::string &rig, const std::string &out, const std::string &truth, bool opencv,
-                         bool json_out);
+// Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
+// the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the
+// projection of two fixed points (image centre, near a corner).
+struct CamMc {
+    std::vector<std::string> names;
+    std::vector<double> predicted, observed;
+    std::array<double, 2> proj_predicted{}, proj_observed{};
+    int trials = 0;
+};
+CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress);
+int cmd_rig_study(const RigSimSpec &s, int trials, bool json_out);
+
+int cmd_calibrate_camera(const std::string &rig, const std::string &out, const std::string &truth,
+                         bool opencv, bool json_out);
 int cmd_rig_simulate(const RigSimSpec &s, const std::string &dir, bool json_out);
 
 } // namespace ballcal

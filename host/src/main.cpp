@@ -444,19 +444,23 @@ int main(int argc, char **argv)
         "uncertainty, relative poses");
     ccal->add_option("RIG", cc_rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
         ->required();
-    ccal->add_option("-o,--out", cc_out, "folder for <camera>.yaml (OpenCV FileStorage), calibration.json and the "
-                                         "uncertainty maps (PNG)");
+    ccal->add_option("-o,--out", cc_out,
+                     "folder for <camera>.yaml (OpenCV FileStorage), calibration.json and the "
+                     "uncertainty maps (PNG)");
     ccal->add_option("--truth", cc_truth, "truth.json from sphere rig-simulate: score against it");
     ccal->add_flag("--compare-opencv", cc_opencv,
                    "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
     ccal->add_flag("--json", cc_json, "JSON output");
     RigSimSpec rs;
     std::string rs_out;
-    auto *rsim = sphere->add_subcommand("rig-simulate", "render a sphere calibration session for 1..8 cameras "
-                                                        "with ground truth (rig.json, <camera>.csv, truth.json)");
+    auto *rsim =
+        sphere->add_subcommand("rig-simulate", "render a sphere calibration session for 1..8 cameras "
+                                               "with ground truth (rig.json, <camera>.csv, truth.json)");
     rsim->add_option("-o,--out", rs_out, "folder to write")->required();
-    rsim->add_option("--cameras", rs.cameras, "cameras on a circle around the stage volume")->capture_default_str();
-    rsim->add_option("--separation-deg", rs.sep_deg, "angle between neighbouring cameras")->capture_default_str();
+    rsim->add_option("--cameras", rs.cameras, "cameras on a circle around the stage volume")
+        ->capture_default_str();
+    rsim->add_option("--separation-deg", rs.sep_deg, "angle between neighbouring cameras")
+        ->capture_default_str();
     rsim->add_option("--positions", rs.positions, "stage positions rendered")->capture_default_str();
     rsim->add_option("--heldout", rs.heldout, "further positions kept for checking (truth only)")
         ->capture_default_str();
@@ -469,6 +473,18 @@ int main(int argc, char **argv)
     rsim->add_option("--blur", rs.blur_px, "Gaussian blur, px")->capture_default_str();
     rsim->add_option("--seed", rs.seed, "seed")->capture_default_str();
     rsim->add_flag("--json", cc_json, "JSON output");
+    int rs_trials = 30;
+    auto *rstudy = sphere->add_subcommand(
+        "rig-study",
+        "Monte Carlo check of calibrate-camera's 1 sigma on the first camera of a rig-simulate rig "
+        "(same options): reported against observed spread");
+    rstudy->add_option("--trials", rs_trials, "noise draws")->capture_default_str();
+    rstudy->add_option("--f", rs.f, "focal length, px")->capture_default_str();
+    rstudy->add_option("--k1", rs.k1, "radial k1")->capture_default_str();
+    rstudy->add_option("--positions", rs.positions, "stage positions")->capture_default_str();
+    rstudy->add_option("--noise", rs.noise_dn, "Gaussian noise, DN")->capture_default_str();
+    rstudy->add_option("--radius-mm", rs.radius_mm, "sphere radius")->capture_default_str();
+    rstudy->add_flag("--json", cc_json, "JSON output");
 
     std::string ls_frames, ls_out, ls_model, ls_points, ls_plot;
     CalibOptions ls_opt;
@@ -681,6 +697,7 @@ int main(int argc, char **argv)
         if (ls_score->parsed()) return cmd_linescan_score(ls_model, ls_truth, ls_json);
         if (ccal->parsed()) return cmd_calibrate_camera(cc_rig, cc_out, cc_truth, cc_opencv, cc_json);
         if (rsim->parsed()) return cmd_rig_simulate(rs, rs_out, cc_json);
+        if (rstudy->parsed()) return cmd_rig_study(rs, rs_trials, cc_json);
         if (det->parsed()) return cmd_detect(d);
         if (ren->parsed()) return cmd_render(r);
         if (sco->parsed()) return cmd_score(sc);

@@ -1,0 +1,29 @@
+// libFuzzer harness: the camera-calibration inputs, RIG.json and the
+// positions CSV (parse_rig reads the CSV the JSON names; here the bytes go to
+// each parser directly). Accepted positions must be finite and in range; only
+// std::runtime_error (a named refusal) may escape.
+#include <cmath>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+#include "camcal.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    const std::string text(reinterpret_cast<const char *>(data), size);
+    try {
+        const auto f = ballcal::parse_positions_csv(text, "cam.csv", "/nonexistent");
+        if (f.empty() || f.size() > 10000) __builtin_trap();
+        for (const auto &r : f)
+            for (double v : r.pos_mm)
+                if (!std::isfinite(v) || std::fabs(v) > 1e5) __builtin_trap();
+    } catch (const std::runtime_error &) {
+    }
+    try {
+        const ballcal::Rig r = ballcal::parse_rig(text, "/nonexistent/rig.json");
+        if (!(r.radius_mm > 0) || r.cameras.empty()) __builtin_trap();
+    } catch (const std::runtime_error &) {
+    }
+    return 0;
+}

@@ -1,0 +1,162 @@
+// Camera calibration from spheres (issue 8) against ground truth: a rendered
+// two-camera rig 60 deg apart (f 1000 and 1040 px, k1 -0.2 and -0.14, 1392 x
+// 1040, 30 positions, 2 DN noise) and a single f 1500 camera (48 positions); held-out sphere
+// centres; the relative rotation; OpenCV calibrateCamera on the ellipse
+// centres beside it; and the readers' refusals.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include "camcal.h"
+#include "image_io.h"
+#include "scene.h"
+// cmocka last: its fail() macro would clash with the standard headers
+#include "host_test_util.h"
+
+using namespace ballcal;
+using nlohmann::json;
+
+namespace
+{
+
+struct Calibrated {
+    std::vector<CamCalResult> r;
+    std::vector<std::vector<SphereView>> views;
+    json truth;
+};
+
+Calibrated run_rig(const RigSimSpec &s, const std::string &dir)
+{
+    std::filesystem::remove_all(dir);
+    Calibrated c;
+    c.truth = simulate_rig(s, dir, false);
+    const Rig rig = load_rig(dir + "/rig.json");
+    for (const auto &cam : rig.cameras) {
+        c.views.push_back(measure_rig_camera(cam));
+        c.r.push_back(calibrate_camera_views(c.views.back(), rig.radius_mm, cam.width, cam.height, cam.name));
+    }
+    return c;
+}
+
+void check_camera(const Calibrated &c, size_t i)
+{
+    const CamCalResult &r = c.r[i];
+    const CamScore s = score_camera(r.cam, r.rvec, r.tvec, c.truth["cameras"][i]);
+    std::array<double, 3> orv, otv;
+    const Camera oc = opencv_on_ellipse_centres(c.views[i], r.cam.width, r.cam.height, r.init, &orv, &otv);
+    const CamScore os = score_camera(oc, orv, otv, c.truth["cameras"][i]);
+    print_message(
+        "      %s: f %+.4f%% (1 sigma %.4f%%), principal point %+.3f %+.3f px, held-out %.4f px rms (worst "
+        "%.4f); outline rms %.4f px over %d points; OpenCV on ellipse centres: f %+.4f%%, pp %+.3f %+.3f, "
+        "held-out %.4f px\n",
+        r.name.c_str(), s.f_err_pct, 100 * r.sigma[0] / r.cam.fx, s.cx_err, s.cy_err, s.heldout_rms,
+        s.heldout_worst, r.rms, r.points, os.f_err_pct, os.cx_err, os.cy_err, os.heldout_rms);
+    assert_true(std::fabs(s.f_err_pct) <= 0.05 && std::fabs(s.fy_err_pct) <= 0.05);
+    assert_true(std::hypot(s.cx_err, s.cy_err) <= 0.5);
+    assert_true(s.heldout >= 12 && s.heldout_rms <= 0.02);
+    assert_int_equal(r.outliers, 0);
+    // the distortion is recovered
+    assert_near(r.cam.dist[0], c.truth["cameras"][i]["dist"][0].get<double>(), 0.005);
+    // the ellipse centres' bias is what the outline fit removes
+    assert_true(s.heldout_rms < 0.5 * os.heldout_rms);
+    // the projection uncertainty map is there and grows off the data
+    assert_int_equal(r.grid_sigma.size(), size_t(r.grid_nx * r.grid_ny));
+    assert_true(r.grid_sigma[r.grid_sigma.size() / 2] < 0.01);
+}
+
+void test_two_cameras_60_deg(void **)
+{
+    RigSimSpec s;
+    s.cameras = 2;
+    s.sep_deg = 60;
+    s.f = 1000;
+    s.positions = 30;
+    const Calibrated c = run_rig(s, "build/test/rig_two");
+    check_camera(c, 0);
+    check_camera(c, 1);
+    // the relative rotation against the truth's
+    auto R = [](const std::array<double, 3> &rv) {
+        Eigen::Vector3d v(rv[0], rv[1], rv[2]);
+        return Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
+    };
+    auto tr = [&](size_t k) {
+        const json &v = c.truth["cameras"][k]["rvec"];
+        return R({v[0].get<double>(), v[1].get<double>(), v[2].get<double>()});
+    };
+    const Eigen::Matrix3d est = R(c.r[1].rvec) * R(c.r[0].rvec).transpose(), tru = tr(1) * tr(0).transpose();
+    const double err = Eigen::AngleAxisd(est * tru.transpose()).angle() * 180 / M_PI;
+    print_message("      relative rotation %.4f deg, error %.5f deg\n",
+                  Eigen::AngleAxisd(est).angle() * 180 / M_PI, err);
+    assert_true(err <= 0.01);
+}
+
+void test_single_camera_f1500(void **)
+{
+    RigSimSpec s;
+    s.f = 1500;
+    s.k1 = -0.1;
+    s.distance_mm = 1000;
+    s.positions = 48; // a long lens: 32 positions leave the principal point at 0.13 px 1 sigma
+    s.radius_mm = 15;
+    s.seed = 5;
+    const Calibrated c = run_rig(s, "build/test/rig_f1500");
+    check_camera(c, 0);
+}
+
+void test_inputs_refused(void **)
+{
+    expect_error([] { parse_rig("{\"cameras\": []}", "rig.json"); }, "rig.json: missing radius_mm");
+    expect_error([] { parse_rig("{\"radius_mm\": 10, \"cameras\": []}", "rig.json"); }, "1..16 cameras");
+    expect_error([] { parse_positions_csv("image,x_mm,y_mm,z_mm\np0.pgm,1,2\n", "c.csv", "."); },
+                 "c.csv: line 2: needs image,x_mm,y_mm,z_mm");
+    expect_error([] { parse_positions_csv("p0.pgm,1,abc,3\n", "c.csv", "."); },
+                 "'abc' is not a position in mm");
+    // coplanar stage positions: the initial solve is refused, naming the reason
+    std::vector<SphereView> v;
+    for (int i = 0; i < 10; i++) {
+        SphereView s;
+        s.pos_mm = {double(i % 4) * 50, double(i / 4) * 40, 0};
+        s.ecx = 300 + 50 * (i % 4);
+        s.ecy = 200 + 40 * (i / 4);
+        s.edge = {{s.ecx + 10, s.ecy}, {s.ecx - 10, s.ecy}, {s.ecx, s.ecy + 10}, {s.ecx, s.ecy - 10}};
+        v.push_back(s);
+    }
+    expect_error([&] { calibrate_camera_views(v, 10, 1392, 1040, "camX"); },
+                 "camX: the sphere positions are degenerate");
+    v.resize(5);
+    expect_error([&] { calibrate_camera_views(v, 10, 1392, 1040, "camX"); }, "needs 6 or more spheres");
+    // a frame with two spheres where the CSV lists one
+    bcr_scene sc;
+    bcr_scene_default(&sc);
+    sc.cam = {640, 480, 800, 800, 319.5, 239.5, {0, 0, 0, 0, 0}};
+    sc.nspheres = 2;
+    sc.s[0] = {{-60, 0, 600}, 12};
+    sc.s[1] = {{60, 0, 600}, 12};
+    std::filesystem::create_directories("build/test/rig_bad");
+    save_pgm("build/test/rig_bad/two.pgm", render_image(sc));
+    RigCamera rc;
+    rc.name = "cam0";
+    rc.width = 640;
+    rc.height = 480;
+    rc.frames = {{"build/test/rig_bad/two.pgm", {0, 0, 0}}};
+    expect_error([&] { measure_rig_camera(rc); },
+                 "two.pgm: shows 2 measurable spheres; one sphere per image");
+    rc.width = 800;
+    expect_error([&] { measure_rig_camera(rc); }, "is 640 x 480, the camera cam0 is 800 x 480");
+}
+
+} // namespace
+
+int main()
+{
+    const CMUnitTest tests[] = {
+        cmocka_unit_test(test_two_cameras_60_deg),
+        cmocka_unit_test(test_single_camera_f1500),
+        cmocka_unit_test(test_inputs_refused),
+    };
+    return cmocka_run_group_tests_name("camera calibration from spheres", tests, nullptr, nullptr);
+}
