@@ -88,17 +88,16 @@ template <class T> void undistort(const T *d, const T &k3, const T &xd, const T 
 // that cone point minus the measured point, px: its length is the point's
 // distance to the predicted outline, along the outline's normal.
 struct OutlineCost {
-    double u, v, X, Y, Z, rho;
+    double u, v, rho;
     template <class T>
-    bool operator()(const T *in, const T *d, const T *k3, const T *aa, const T *t, T *res) const
+    bool operator()(const T *in, const T *d, const T *k3, const T *aa, const T *t, const T *Pk, T *res) const
     {
         T x, y;
         undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
         const T rn = ceres::sqrt(x * x + y * y + T(1));
         const T r[3] = {x / rn, y / rn, T(1) / rn};
-        const T P[3] = {T(X), T(Y), T(Z)};
         T C[3];
-        ceres::AngleAxisRotatePoint(aa, P, C);
+        ceres::AngleAxisRotatePoint(aa, Pk, C);
         for (int k = 0; k < 3; k++) C[k] += t[k];
         const T cn = ceres::sqrt(C[0] * C[0] + C[1] * C[1] + C[2] * C[2]);
         const T c[3] = {C[0] / cn, C[1] / cn, C[2] / cn};
@@ -212,17 +211,30 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
     std::istringstream in(text);
     std::string line;
     int ln = 0;
+    bool unknown = false;
     while (std::getline(in, line)) {
         ln++;
         if (!line.empty() && line.back() == '\r') line.pop_back();
         if (line.empty() || line[0] == '#') continue;
-        if (ln == 1 && line.rfind("image", 0) == 0) continue; // header
+        if (ln == 1 && line.rfind("image", 0) == 0) { // header
+            unknown = line == "image";
+            continue;
+        }
         std::vector<std::string> f;
         std::stringstream ls(line);
         std::string cell;
         while (std::getline(ls, cell, ',')) f.push_back(cell);
-        if (f.size() != 4) bad(name, "line " + std::to_string(ln) + ": needs image,x_mm,y_mm,z_mm");
         RigFrame r;
+        if (unknown) {
+            if (f.size() != 1 || f[0].empty())
+                bad(name, "line " + std::to_string(ln) + ": needs an image name alone");
+            r.image = (std::filesystem::path(dir) / f[0]).string();
+            r.pos_mm = {NAN, NAN, NAN};
+            out.push_back(r);
+            if (out.size() > 10000) bad(name, "more than 10000 positions");
+            continue;
+        }
+        if (f.size() != 4) bad(name, "line " + std::to_string(ln) + ": needs image,x_mm,y_mm,z_mm");
         r.image = (std::filesystem::path(dir) / f[0]).string();
         for (size_t k = 0; k < 3; k++) {
             char *end = nullptr;
@@ -266,6 +278,15 @@ Rig parse_rig(const std::string &text, const std::string &path)
         rc.f_guess = c.contains("f_guess") ? num(c, "f_guess", cn, 10, 1e6) : 0;
         const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
         rc.frames = parse_positions_csv(read_text(csv), csv, dir);
+        rc.positions_known = std::isfinite(rc.frames[0].pos_mm[0]);
+        if (!rc.positions_known && !(rc.f_guess > 0))
+            bad(cn, "unknown positions (a CSV of image names) need f_guess, a rough focal length in px");
+        if (!r.cameras.empty() && rc.positions_known != r.cameras[0].positions_known)
+            bad(cn, "mixes known and unknown positions with the other cameras");
+        if (!rc.positions_known && !r.cameras.empty() && rc.frames.size() != r.cameras[0].frames.size())
+            bad(cn, "has " + std::to_string(rc.frames.size()) + " images, camera " + r.cameras[0].name + " " +
+                        std::to_string(r.cameras[0].frames.size()) +
+                        " (with unknown positions, row k of every CSV is the same position)");
         r.cameras.push_back(rc);
     }
     return r;
@@ -323,14 +344,17 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
            t[3] = {tv[0], tv[1], tv[2]};
     ceres::Problem prob;
     size_t n = 0;
-    for (const auto &v : views)
-        for (const auto &e : v.edge) {
-            prob.AddResidualBlock(
-                new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3>(
-                    new OutlineCost{e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}),
-                new ceres::HuberLoss(1.0), in, d, &k3, aa, t);
+    std::vector<std::array<double, 3>> Pb(views.size());
+    for (size_t k = 0; k < views.size(); k++) {
+        Pb[k] = views[k].pos_mm;
+        for (const auto &e : views[k].edge) {
+            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3, 3>(
+                                      new OutlineCost{e[0], e[1], rho}),
+                                  new ceres::HuberLoss(1.0), in, d, &k3, aa, t, Pb[k].data());
             n++;
         }
+        prob.SetParameterBlockConstant(Pb[k].data()); // the stage knows where the sphere is
+    }
     prob.SetParameterBlockConstant(&k3);
     ceres::Solver::Options opt;
     opt.linear_solver_type = ceres::DENSE_QR;
@@ -355,7 +379,7 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     for (const auto &v : views) {
         for (const auto &e : v.edge) {
             double res[2];
-            OutlineCost{e[0], e[1], v.pos_mm[0], v.pos_mm[1], v.pos_mm[2], rho}(in, d, &k3, aa, t, res);
+            OutlineCost{e[0], e[1], rho}(in, d, &k3, aa, t, v.pos_mm.data(), res);
             const double dd = std::hypot(res[0], res[1]);
             dist.push_back(dd);
             s2 += dd * dd;
@@ -455,6 +479,158 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
            na[3] = {-r.rvec[0], -r.rvec[1], -r.rvec[2]};
     ceres::AngleAxisRotatePoint(na, Xc, Xw);
     return {Xw[0], Xw[1], Xw[2]};
+}
+
+std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
+                                                const std::vector<RigCamera> &cams)
+{
+    const size_t N = cams.size(), K = views.empty() ? 0 : views[0].size();
+    if (K < 6) throw std::runtime_error("calibrate-camera: unknown positions need 6 or more spheres");
+    struct Cam {
+        double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
+    };
+    std::vector<Cam> c(N);
+    std::vector<std::vector<Eigen::Vector3d>> C(N, std::vector<Eigen::Vector3d>(K));
+    for (size_t i = 0; i < N; i++) {
+        c[i].in[0] = c[i].in[1] = cams[i].f_guess;
+        c[i].in[2] = (cams[i].width - 1) / 2.0;
+        c[i].in[3] = (cams[i].height - 1) / 2.0;
+        for (size_t k = 0; k < K; k++) { // the tangent cone with the rough K: direction and distance
+            std::vector<double> xs, ys;
+            for (const auto &e : views[i][k].edge) {
+                xs.push_back((e[0] - c[i].in[2]) / c[i].in[0]);
+                ys.push_back((e[1] - c[i].in[3]) / c[i].in[1]);
+            }
+            double xc, yc, sa;
+            std::array<double, 3> dir;
+            if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
+                bad(views[i][k].image, "its outline does not fit a sphere's tangent cone");
+            C[i][k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
+        }
+    }
+    // relative poses from the cone centres: camera 0 -> camera i
+    for (size_t i = 1; i < N; i++) {
+        Eigen::Matrix3Xd a(3, long(K)), b(3, long(K));
+        for (size_t k = 0; k < K; k++) {
+            a.col(long(k)) = C[0][k];
+            b.col(long(k)) = C[i][k];
+        }
+        const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
+        const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+        double Rc[9];
+        for (int p = 0; p < 3; p++)
+            for (int q = 0; q < 3; q++) Rc[3 * q + p] = R(p, q);
+        ceres::RotationMatrixToAngleAxis(Rc, c[i].aa);
+        for (int q = 0; q < 3; q++) c[i].t[q] = T(q, 3);
+    }
+    std::vector<std::array<double, 3>> P(K);
+    for (size_t k = 0; k < K; k++) P[k] = {C[0][k](0), C[0][k](1), C[0][k](2)};
+    ceres::Problem prob;
+    std::vector<size_t> npts(N, 0);
+    for (size_t i = 0; i < N; i++) {
+        for (size_t k = 0; k < K; k++)
+            for (const auto &e : views[i][k].edge) {
+                prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3, 3>(
+                                          new OutlineCost{e[0], e[1], rho}),
+                                      new ceres::HuberLoss(1.0), c[i].in, c[i].d, &c[i].k3, c[i].aa, c[i].t,
+                                      P[k].data());
+                npts[i]++;
+            }
+        prob.SetParameterBlockConstant(&c[i].k3);
+    }
+    prob.SetParameterBlockConstant(c[0].aa); // camera 0 is the reference frame
+    prob.SetParameterBlockConstant(c[0].t);
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = ceres::DENSE_SCHUR;
+    opt.max_num_iterations = 300;
+    opt.function_tolerance = 1e-12;
+    opt.parameter_tolerance = 1e-12;
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+    // covariance of each camera's 14 parameters (camera 0's pose is fixed: zero)
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double *, const double *>> pairs;
+    for (size_t i = 0; i < N; i++) {
+        const std::vector<const double *> b = {c[i].in, c[i].d, c[i].aa, c[i].t};
+        for (size_t p = 0; p < b.size(); p++)
+            for (size_t q = p; q < b.size(); q++) pairs.push_back({b[p], b[q]});
+    }
+    const bool have_cov = cov.Compute(pairs, &prob);
+    std::vector<CamCalResult> out;
+    for (size_t i = 0; i < N; i++) {
+        CamCalResult r;
+        r.name = cams[i].name;
+        r.spheres = int(K);
+        r.points = int(npts[i]);
+        Camera &m = r.cam;
+        m.width = cams[i].width;
+        m.height = cams[i].height;
+        m.fx = c[i].in[0];
+        m.fy = c[i].in[1];
+        m.cx = c[i].in[2];
+        m.cy = c[i].in[3];
+        m.dist = {c[i].d[0], c[i].d[1], c[i].d[2], c[i].d[3], 0};
+        r.init = m;
+        r.init.fx = r.init.fy = cams[i].f_guess;
+        r.rvec = {c[i].aa[0], c[i].aa[1], c[i].aa[2]};
+        r.tvec = {c[i].t[0], c[i].t[1], c[i].t[2]};
+        if (sum.termination_type != ceres::CONVERGENCE)
+            r.warnings.push_back("bundle adjustment: " + sum.message);
+        r.warnings.push_back(
+            "unknown positions: the principal point trades against a rotation of the whole scene, and the "
+            "relative "
+            "rotations with it; on renders (docs/camcal.md) cx landed 3.6 px off, 5 times its 1 sigma. Use "
+            "stage-known positions for metrology");
+        std::vector<double> dist;
+        double s2 = 0, zbar = 0;
+        for (size_t k = 0; k < K; k++) {
+            for (const auto &e : views[i][k].edge) {
+                double res[2];
+                OutlineCost{e[0], e[1], rho}(c[i].in, c[i].d, &c[i].k3, c[i].aa, c[i].t, P[k].data(), res);
+                const double dd = std::hypot(res[0], res[1]);
+                dist.push_back(dd);
+                s2 += dd * dd;
+                r.worst = std::max(r.worst, dd);
+            }
+            double X[3];
+            ceres::AngleAxisRotatePoint(c[i].aa, P[k].data(), X);
+            zbar += (X[2] + c[i].t[2]) / double(K);
+        }
+        r.mean_depth_mm = zbar;
+        r.rms = std::sqrt(s2 / double(npts[i]));
+        std::vector<double> a = dist;
+        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+        const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
+        for (double x : dist) r.outliers += x > thr;
+        r.names = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
+                   "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+        r.values = {c[i].in[0], c[i].in[1], c[i].in[2], c[i].in[3], c[i].d[0], c[i].d[1], c[i].d[2],
+                    c[i].d[3],  c[i].aa[0], c[i].aa[1], c[i].aa[2], c[i].t[0], c[i].t[1], c[i].t[2]};
+        r.sigma.assign(14, NAN);
+        // the residual variance, this camera's points less its parameters and its share of the positions
+        const double s2r = s2 / double(std::max<size_t>(1, npts[i] - 14 - 3 * K / N));
+        Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
+        const std::vector<const double *> blocks = {c[i].in, c[i].d, c[i].aa, c[i].t};
+        if (have_cov && cov.GetCovarianceMatrix(blocks, Cm.data())) {
+            Cm *= s2r;
+            for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
+            r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
+            r.grid_nx = 9;
+            r.grid_ny = 7;
+            for (int gy = 0; gy < r.grid_ny; gy++)
+                for (int gx = 0; gx < r.grid_nx; gx++) {
+                    const double u = (m.width - 1) * (gx + 0.5) / r.grid_nx,
+                                 v = (m.height - 1) * (gy + 0.5) / r.grid_ny;
+                    r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, zbar)));
+                }
+        } else
+            r.warnings.push_back(
+                "covariance is rank-deficient: some parameters are not determined by these spheres");
+        out.push_back(r);
+    }
+    return out;
 }
 
 Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int w, int h, const Camera &init,
@@ -592,7 +768,7 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
         const std::string name = "cam" + std::to_string(i);
         std::filesystem::create_directories(dir + "/" + name);
         std::ofstream csv(dir + "/" + name + ".csv");
-        csv << "image,x_mm,y_mm,z_mm\n";
+        csv << (s.unknown_positions ? "image\n" : "image,x_mm,y_mm,z_mm\n");
         json held = json::array();
         for (size_t k = 0; k < pos.size(); k++) {
             bcr_scene sc = frame_scene(s, c, pos[k], s.seed * 1000003 + uint64_t(i) * 1009 + k);
@@ -605,7 +781,10 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
             char fn[64];
             std::snprintf(fn, sizeof fn, "%s/p%03zu.pgm", name.c_str(), k);
             save_pgm(dir + "/" + fn, render_image(sc));
-            csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
+            if (s.unknown_positions)
+                csv << fn << "\n";
+            else
+                csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
             if (progress && isatty(2)) {
                 std::fprintf(stderr, "\r  rig-simulate: %s frame %zu/%d", name.c_str(), k + 1, s.positions);
                 std::fflush(stderr);
@@ -689,13 +868,23 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
     if (!out.empty()) std::filesystem::create_directories(out);
     json jr = {{"rig", rigp}, {"cameras", json::array()}, {"relative_poses", json::array()}};
     std::vector<CamCalResult> res;
-    for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
-        const RigCamera &rc = rig.cameras[ci];
+    std::vector<std::vector<SphereView>> allviews;
+    const bool known = rig.cameras[0].positions_known;
+    for (const RigCamera &rc : rig.cameras) {
         if (!json_out && isatty(2))
             std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
                          rc.frames.size());
-        const std::vector<SphereView> views = measure_rig_camera(rc);
-        CamCalResult r = calibrate_camera_views(views, rig.radius_mm, rc.width, rc.height, rc.name);
+        allviews.push_back(measure_rig_camera(rc));
+        if (known)
+            res.push_back(
+                calibrate_camera_views(allviews.back(), rig.radius_mm, rc.width, rc.height, rc.name));
+    }
+    if (!known) res = calibrate_rig_unknown(allviews, rig.radius_mm, rig.cameras);
+    jr["positions"] = known ? "stage-known" : "unknown (solved, scale from the radius)";
+    for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
+        const RigCamera &rc = rig.cameras[ci];
+        const std::vector<SphereView> &views = allviews[ci];
+        CamCalResult &r = res[ci];
         json jc = {
             {"name", rc.name},
             {"fx", r.cam.fx},
@@ -726,7 +915,21 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
                             r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1);
         }
         if (!truth.is_null() && ci < truth["cameras"].size()) {
-            const json &tc = truth["cameras"][ci];
+            json tc = truth["cameras"][ci];
+            if (!known) { // our frame is camera 0's: carry the held-out stage points there with the truth's
+                          // pose
+                const json &t0 = truth["cameras"][0];
+                const std::array<double, 3> rv0 = {t0["rvec"][0].get<double>(), t0["rvec"][1].get<double>(),
+                                                   t0["rvec"][2].get<double>()};
+                for (auto &h : tc["heldout"]) {
+                    const double P[3] = {h["stage_mm"][0].get<double>(), h["stage_mm"][1].get<double>(),
+                                         h["stage_mm"][2].get<double>()};
+                    double X[3];
+                    ceres::AngleAxisRotatePoint(rv0.data(), P, X);
+                    for (int k = 0; k < 3; k++) X[k] += t0["tvec"][size_t(k)].get<double>();
+                    h["stage_mm"] = {X[0], X[1], X[2]};
+                }
+            }
             const CamScore s = score_camera(r.cam, r.rvec, r.tvec, tc);
             jc["truth"] = {{"f_error_percent", s.f_err_pct},
                            {"cx_error_px", s.cx_err},
@@ -734,7 +937,7 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
                            {"heldout_rms_px", s.heldout_rms},
                            {"heldout_worst_px", s.heldout_worst},
                            {"heldout", s.heldout}};
-            if (opencv) {
+            if (opencv && known) {
                 std::array<double, 3> orv, otv;
                 const Camera oc = opencv_on_ellipse_centres(views, rc.width, rc.height, r.init, &orv, &otv);
                 const CamScore os = score_camera(oc, orv, otv, tc);
@@ -774,7 +977,6 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
             for (const auto &w : r.warnings) std::printf("  warning: %s\n", w.c_str());
         }
         jr["cameras"].push_back(jc);
-        res.push_back(r);
     }
     // relative poses: camera i from camera 0, with a 1 sigma of the rotation angle drawn from both poses'
     // covariances

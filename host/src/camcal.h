@@ -19,12 +19,13 @@ namespace ballcal
 // relative to RIG.json.
 struct RigFrame {
     std::string image;
-    std::array<double, 3> pos_mm{};
+    std::array<double, 3> pos_mm{}; // NaN when the CSV has no positions (header "image" alone)
 };
 struct RigCamera {
     std::string name;
     int width = 0, height = 0;
     double f_guess = 0;
+    bool positions_known = true; // false: row k of every camera's CSV is the same unknown position
     std::vector<RigFrame> frames;
 };
 struct Rig {
@@ -75,6 +76,14 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
 // Measures a camera's frames (the double engine, no lens model: outline points in raw pixels).
 std::vector<SphereView> measure_rig_camera(const RigCamera &c);
 
+// Unknown positions, known radius: every camera starts from its f_guess and the image centre, each
+// sphere's centre from the tangent cone of its outline (direction, and distance from the radius), the
+// cameras' relative poses from those centres (Umeyama); then one bundle adjustment of every camera's K,
+// distortion and pose (camera 0 is the reference frame) and every sphere's position, on the outline points.
+// rvec/tvec of the results map camera 0's frame to each camera.
+std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views,
+                                                double radius_mm, const std::vector<RigCamera> &cams);
+
 // OpenCV's calibrateCamera on the same spheres, their ellipse centres taken as the images of the centres
 // (what a user would do today), started from the same DLT.
 Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int width, int height,
@@ -87,6 +96,7 @@ struct RigSimSpec {
     int cameras = 1, positions = 36, heldout = 12, width = 1392, height = 1040, bits = 8;
     double f = 1200, k1 = -0.2, sep_deg = 60, radius_mm = 12, distance_mm = 800, noise_dn = 2, blur_px = 0.7;
     uint64_t seed = 1;
+    bool unknown_positions = false; // write the CSVs without positions
 };
 nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
 

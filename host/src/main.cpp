@@ -472,6 +472,8 @@ int main(int argc, char **argv)
     rsim->add_option("--noise", rs.noise_dn, "Gaussian noise, DN")->capture_default_str();
     rsim->add_option("--blur", rs.blur_px, "Gaussian blur, px")->capture_default_str();
     rsim->add_option("--seed", rs.seed, "seed")->capture_default_str();
+    rsim->add_flag("--unknown-positions", rs.unknown_positions,
+                   "write the CSVs with image names only: calibrate-camera then solves the positions too");
     rsim->add_flag("--json", cc_json, "JSON output");
     int rs_trials = 30;
     auto *rstudy = sphere->add_subcommand(

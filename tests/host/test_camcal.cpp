@@ -107,6 +107,42 @@ void test_single_camera_f1500(void **)
     check_camera(c, 0);
 }
 
+void test_unknown_positions(void **)
+{
+    // the same two-camera rig, the CSVs without positions: f is still found, and the tool says what is weak
+    RigSimSpec s;
+    s.cameras = 2;
+    s.sep_deg = 60;
+    s.f = 1000;
+    s.positions = 30;
+    s.unknown_positions = true;
+    std::filesystem::remove_all("build/test/rig_unknown");
+    const json truth = simulate_rig(s, "build/test/rig_unknown", false);
+    const Rig rig = load_rig("build/test/rig_unknown/rig.json");
+    assert_false(rig.cameras[0].positions_known);
+    std::vector<std::vector<SphereView>> v;
+    for (const auto &c : rig.cameras) v.push_back(measure_rig_camera(c));
+    const std::vector<CamCalResult> r = calibrate_rig_unknown(v, rig.radius_mm, rig.cameras);
+    for (size_t i = 0; i < 2; i++) {
+        const double ft = truth["cameras"][i]["fx"].get<double>(),
+                     ct = truth["cameras"][i]["cx"].get<double>();
+        print_message("      unknown positions, %s: f %+.4f%%, cx %+.3f px (1 sigma %.3f)\n",
+                      r[i].name.c_str(), 100 * (r[i].cam.fx - ft) / ft, r[i].cam.cx - ct, r[i].sigma[2]);
+        assert_true(std::fabs(r[i].cam.fx - ft) / ft <= 0.0005);
+        bool said = false;
+        for (const auto &w : r[i].warnings)
+            said |= w.find("unknown positions: the principal point") != std::string::npos;
+        assert_true(said);
+    }
+    expect_error(
+        [] {
+            parse_rig("{\"radius_mm\": 10, \"cameras\": [{\"name\": \"a\", \"positions\": \"cam0.csv\", "
+                      "\"width\": 1392, \"height\": 1040}]}",
+                      "build/test/rig_unknown/rig2.json");
+        },
+        "unknown positions (a CSV of image names) need f_guess");
+}
+
 void test_inputs_refused(void **)
 {
     expect_error([] { parse_rig("{\"cameras\": []}", "rig.json"); }, "rig.json: missing radius_mm");
@@ -156,6 +192,7 @@ int main()
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_two_cameras_60_deg),
         cmocka_unit_test(test_single_camera_f1500),
+        cmocka_unit_test(test_unknown_positions),
         cmocka_unit_test(test_inputs_refused),
     };
     return cmocka_run_group_tests_name("camera calibration from spheres", tests, nullptr, nullptr);
