@@ -1,6 +1,7 @@
 // libFuzzer harness: the camera-calibration inputs, RIG.json and the
 // positions CSV (parse_rig reads the CSV the JSON names; here the bytes go to
-// each parser directly). Accepted positions must be finite and in range; only
+// each parser directly). Accepted positions must be finite and in range, or all
+// unknown (NaN) for a CSV of image names; only
 // std::runtime_error (a named refusal) may escape.
 #include <cmath>
 #include <cstdint>
@@ -15,9 +16,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     try {
         const auto f = ballcal::parse_positions_csv(text, "cam.csv", "/nonexistent");
         if (f.empty() || f.size() > 10000) __builtin_trap();
+        // either every position is known (finite, in range) or none is (an image-name-only CSV: NaN)
+        const bool known = std::isfinite(f[0].pos_mm[0]);
         for (const auto &r : f)
             for (double v : r.pos_mm)
-                if (!std::isfinite(v) || std::fabs(v) > 1e5) __builtin_trap();
+                if (known ? (!std::isfinite(v) || std::fabs(v) > 1e5) : !std::isnan(v)) __builtin_trap();
     } catch (const std::runtime_error &) {
     }
     try {
