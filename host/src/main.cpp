@@ -439,7 +439,8 @@ int main(int argc, char **argv)
     bool cc_opencv = false, cc_json = false;
     auto *ccal = sphere->add_subcommand(
         "calibrate-camera",
-        "calibrate cameras from spheres at stage-known positions (docs/camcal.md): DLT start, then a bundle "
+        "calibrate cameras from spheres at stage-known positions, or unknown ones (experimental; "
+        "docs/camcal.md): DLT start, then a bundle "
         "adjustment of K, distortion and each camera's pose on the outline points; 1 sigma, projection "
         "uncertainty, relative poses");
     ccal->add_option("RIG", cc_rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
