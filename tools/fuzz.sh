@@ -29,12 +29,12 @@ clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/b
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/src/bias.cpp host/src/camera.cpp \
     host/src/engine.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
-    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/src/linescan.cpp host/src/plot.cpp \
+    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/src/linescan.cpp host/src/input.cpp host/src/plot.cpp \
         host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
 done
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/src/linescan.cpp host/src/plot.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/src/linescan.cpp host/src/input.cpp host/src/plot.cpp \
     host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/src/camcal.cpp host/src/engine.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/src/camcal.cpp host/src/input.cpp host/src/engine.cpp \
     host/src/camera.cpp host/src/image_io.cpp host/src/plot.cpp host/src/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera

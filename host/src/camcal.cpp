@@ -19,6 +19,7 @@
 #include "bc_render.h"
 #include "engine.h"
 #include "image_io.h"
+#include "input.h"
 #include "plot.h"
 #include "scene.h"
 
@@ -29,35 +30,6 @@ using nlohmann::json;
 
 namespace
 {
-
-[[noreturn]] void bad(const std::string &name, const std::string &what)
-{
-    throw std::runtime_error(name + ": " + what);
-}
-
-std::string read_text(const std::string &path)
-{
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(path, ec)) bad(path, "cannot open (not a regular file)");
-    const auto size = std::filesystem::file_size(path, ec);
-    if (ec || size > (size_t(4) << 20)) bad(path, "larger than 4 MiB");
-    std::ifstream in(path, std::ios::binary);
-    std::string s(size_t(size), '\0');
-    in.read(&s[0], std::streamsize(size));
-    if (size_t(in.gcount()) != size) bad(path, "read error");
-    return s;
-}
-
-double num(const json &o, const char *k, const std::string &name, double lo, double hi)
-{
-    if (!o.is_object() || !o.contains(k)) bad(name, std::string("missing ") + k);
-    if (!o[k].is_number()) bad(name, std::string(k) + " must be a number");
-    const double v = o[k].get<double>();
-    if (!std::isfinite(v) || v < lo || v > hi)
-        bad(name, std::string(k) + " = " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
-                      std::to_string(hi));
-    return v;
-}
 
 // OpenCV's lens model on normalised coordinates: d = {k1, k2, p1, p2}, k3 separate.
 template <class T> void distort(const T *d, const T &k3, const T &x, const T &y, T &xd, T &yd)
@@ -135,7 +107,7 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
                 std::array<double, 3> *tvec, const std::string &name)
 {
     const size_t n = v.size();
-    if (n < 6) bad(name, "needs 6 or more spheres for the initial solve, has " + std::to_string(n));
+    if (n < 6) input_error(name, "needs 6 or more spheres for the initial solve, has " + std::to_string(n));
     Eigen::Vector2d mu = Eigen::Vector2d::Zero();
     Eigen::Vector3d mX = Eigen::Vector3d::Zero();
     for (const auto &s : v) {
@@ -159,7 +131,8 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
     const Eigen::VectorXd p = svd.matrixV().col(11);
     const auto sv = svd.singularValues();
     if (sv(10) < 1e-6 * sv(0))
-        bad(name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
+        input_error(
+            name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
     Eigen::Matrix<double, 3, 4> Pn;
     Pn << p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7), p(8), p(9), p(10), p(11);
     Eigen::Matrix3d Tu;
@@ -182,7 +155,7 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
             K.col(i) *= -1;
             R.row(i) *= -1;
         }
-    if (R.determinant() < 0) bad(name, "the initial solve found a mirrored camera");
+    if (R.determinant() < 0) input_error(name, "the initial solve found a mirrored camera");
     const Eigen::Vector3d t = K.inverse() * P.col(3);
     K /= K(2, 2);
     Camera c;
@@ -227,26 +200,27 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
         RigFrame r;
         if (unknown) {
             if (f.size() != 1 || f[0].empty())
-                bad(name, "line " + std::to_string(ln) + ": needs an image name alone");
+                input_error(name, "line " + std::to_string(ln) + ": needs an image name alone");
             r.image = (std::filesystem::path(dir) / f[0]).string();
             r.pos_mm = {NAN, NAN, NAN};
             out.push_back(r);
-            if (out.size() > 10000) bad(name, "more than 10000 positions");
+            if (out.size() > 10000) input_error(name, "more than 10000 positions");
             continue;
         }
-        if (f.size() != 4) bad(name, "line " + std::to_string(ln) + ": needs image,x_mm,y_mm,z_mm");
+        if (f.size() != 4) input_error(name, "line " + std::to_string(ln) + ": needs image,x_mm,y_mm,z_mm");
         r.image = (std::filesystem::path(dir) / f[0]).string();
         for (size_t k = 0; k < 3; k++) {
             char *end = nullptr;
             r.pos_mm[k] = std::strtod(f[k + 1].c_str(), &end);
             if (end == f[k + 1].c_str() || *end != '\0' || !std::isfinite(r.pos_mm[k]) ||
                 std::fabs(r.pos_mm[k]) > 1e5)
-                bad(name, "line " + std::to_string(ln) + ": '" + f[k + 1] + "' is not a position in mm");
+                input_error(name,
+                            "line " + std::to_string(ln) + ": '" + f[k + 1] + "' is not a position in mm");
         }
         out.push_back(r);
-        if (out.size() > 10000) bad(name, "more than 10000 positions");
+        if (out.size() > 10000) input_error(name, "more than 10000 positions");
     }
-    if (out.empty()) bad(name, "no positions");
+    if (out.empty()) input_error(name, "no positions");
     return out;
 }
 
@@ -256,37 +230,39 @@ Rig parse_rig(const std::string &text, const std::string &path)
     try {
         j = json::parse(text);
     } catch (const json::exception &e) {
-        bad(path, std::string("not valid JSON: ") + e.what());
+        input_error(path, std::string("not valid JSON: ") + e.what());
     }
-    if (!j.is_object()) bad(path, "must be a JSON object");
+    if (!j.is_object()) input_error(path, "must be a JSON object");
     Rig r;
     r.path = path;
-    r.radius_mm = num(j, "radius_mm", path, 0.1, 1000);
+    r.radius_mm = json_number(j, "radius_mm", path, 0.1, 1000);
     if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() ||
         j["cameras"].size() > 16)
-        bad(path, "cameras must be an array of 1..16 cameras");
+        input_error(path, "cameras must be an array of 1..16 cameras");
     const std::string dir = std::filesystem::path(path).parent_path().string();
     for (size_t i = 0; i < j["cameras"].size(); i++) {
         const json &c = j["cameras"][i];
         const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
         RigCamera rc;
-        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) bad(cn, "needs a name");
-        if (!c.contains("positions") || !c["positions"].is_string()) bad(cn, "needs positions (a CSV file)");
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(cn, "needs a name");
+        if (!c.contains("positions") || !c["positions"].is_string())
+            input_error(cn, "needs positions (a CSV file)");
         rc.name = c["name"].get<std::string>();
-        rc.width = int(num(c, "width", cn, 16, 65535));
-        rc.height = int(num(c, "height", cn, 16, 65535));
-        rc.f_guess = c.contains("f_guess") ? num(c, "f_guess", cn, 10, 1e6) : 0;
+        rc.width = int(json_number(c, "width", cn, 16, 65535));
+        rc.height = int(json_number(c, "height", cn, 16, 65535));
+        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", cn, 10, 1e6) : 0;
         const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
-        rc.frames = parse_positions_csv(read_text(csv), csv, dir);
+        rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
         rc.positions_known = std::isfinite(rc.frames[0].pos_mm[0]);
         if (!rc.positions_known && !(rc.f_guess > 0))
-            bad(cn, "unknown positions (a CSV of image names) need f_guess, a rough focal length in px");
+            input_error(cn,
+                        "unknown positions (a CSV of image names) need f_guess, a rough focal length in px");
         if (!r.cameras.empty() && rc.positions_known != r.cameras[0].positions_known)
-            bad(cn, "mixes known and unknown positions with the other cameras");
+            input_error(cn, "mixes known and unknown positions with the other cameras");
         if (!rc.positions_known && !r.cameras.empty() && rc.frames.size() != r.cameras[0].frames.size())
-            bad(cn, "has " + std::to_string(rc.frames.size()) + " images, camera " + r.cameras[0].name + " " +
-                        std::to_string(r.cameras[0].frames.size()) +
-                        " (with unknown positions, row k of every CSV is the same position)");
+            input_error(cn, "has " + std::to_string(rc.frames.size()) + " images, camera " +
+                                r.cameras[0].name + " " + std::to_string(r.cameras[0].frames.size()) +
+                                " (with unknown positions, row k of every CSV is the same position)");
         r.cameras.push_back(rc);
     }
     return r;
@@ -294,7 +270,7 @@ Rig parse_rig(const std::string &text, const std::string &path)
 
 Rig load_rig(const std::string &path)
 {
-    return parse_rig(read_text(path), path);
+    return parse_rig(read_input_file(path), path);
 }
 
 std::vector<SphereView> measure_rig_camera(const RigCamera &c)
@@ -307,17 +283,18 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c)
     for (const auto &f : c.frames) {
         const Image img = load_image(f.image);
         if (int(img.width) != c.width || int(img.height) != c.height)
-            bad(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
-                             ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
-                             std::to_string(c.height));
+            input_error(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
+                                     ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
+                                     std::to_string(c.height));
         const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
         std::vector<const SphereOut *> good;
         for (const auto &s : fo.spheres)
             if (!(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)))
                 good.push_back(&s);
         if (good.size() != 1)
-            bad(f.image, "shows " + std::to_string(good.size()) +
-                             " measurable spheres; one sphere per image is expected (its row in the CSV)");
+            input_error(f.image,
+                        "shows " + std::to_string(good.size()) +
+                            " measurable spheres; one sphere per image is expected (its row in the CSV)");
         SphereView v;
         v.pos_mm = f.pos_mm;
         v.edge = good[0]->edge;
@@ -504,7 +481,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
             double xc, yc, sa;
             std::array<double, 3> dir;
             if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
-                bad(views[i][k].image, "its outline does not fit a sphere's tangent cone");
+                input_error(views[i][k].image, "its outline does not fit a sphere's tangent cone");
             C[i][k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
         }
     }
@@ -860,9 +837,9 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
     json truth;
     if (!truthp.empty()) {
         try {
-            truth = json::parse(read_text(truthp));
+            truth = json::parse(read_input_file(truthp));
         } catch (const json::exception &e) {
-            bad(truthp, std::string("not valid JSON: ") + e.what());
+            input_error(truthp, std::string("not valid JSON: ") + e.what());
         }
     }
     if (!out.empty()) std::filesystem::create_directories(out);

@@ -1,4 +1,5 @@
 #include "linescan.h"
+#include "input.h"
 #include "plot.h"
 
 #include <algorithm>
@@ -20,98 +21,53 @@ namespace ballcal
 
 using nlohmann::json;
 
-namespace
-{
-
-[[noreturn]] void bad(const std::string &name, const std::string &what)
-{
-    throw std::runtime_error(name + ": " + what);
-}
-
-double num(const json &o, const char *k, const std::string &name, double lo, double hi)
-{
-    if (!o.is_object() || !o.contains(k)) bad(name, std::string("missing ") + k);
-    if (!o[k].is_number()) bad(name, std::string(k) + " must be a number");
-    const double v = o[k].get<double>();
-    if (!std::isfinite(v) || v < lo || v > hi)
-        bad(name, std::string(k) + " = " + std::to_string(v) + " is outside " + std::to_string(lo) + ".." +
-                      std::to_string(hi));
-    return v;
-}
-
-json parse_json(const std::string &text, const std::string &name)
-{
-    if (text.size() > (size_t(4) << 20)) bad(name, "larger than 4 MiB");
-    try {
-        return json::parse(text);
-    } catch (const json::exception &e) {
-        bad(name, std::string("not valid JSON: ") + e.what());
-    }
-}
-
-// Bounded: only regular files up to 4 MiB (a FRAMES.json may name any path).
-std::string read_file(const std::string &path)
-{
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(path, ec)) bad(path, "cannot open (not a regular file)");
-    const auto size = std::filesystem::file_size(path, ec);
-    if (ec || size > (size_t(4) << 20)) bad(path, "larger than 4 MiB");
-    std::ifstream in(path, std::ios::binary);
-    if (!in) bad(path, "cannot open");
-    std::string s(size_t(size), '\0');
-    in.read(&s[0], std::streamsize(size));
-    if (size_t(in.gcount()) != size) bad(path, "read error");
-    return s;
-}
-
-} // namespace
-
 // ---- readers --------------------------------------------------------------------
 
 Pattern parse_pattern_json(const std::string &text, const std::string &name)
 {
-    const json j = parse_json(text, name);
-    if (!j.is_object()) bad(name, "must be a JSON object");
+    const json j = parse_json_input(text, name);
+    if (!j.is_object()) input_error(name, "must be a JSON object");
     Pattern p;
-    p.height = num(j, "height", name, 1e-3, 1e5);
-    p.stripe_width = num(j, "stripe_width", name, 1e-4, 1e4);
-    if (!j.contains("stripes") || !j["stripes"].is_array()) bad(name, "stripes must be an array");
-    if (j["stripes"].size() < 4 || j["stripes"].size() > 4096) bad(name, "needs 4..4096 stripes");
+    p.height = json_number(j, "height", name, 1e-3, 1e5);
+    p.stripe_width = json_number(j, "stripe_width", name, 1e-4, 1e4);
+    if (!j.contains("stripes") || !j["stripes"].is_array()) input_error(name, "stripes must be an array");
+    if (j["stripes"].size() < 4 || j["stripes"].size() > 4096) input_error(name, "needs 4..4096 stripes");
     for (const auto &s : j["stripes"])
-        p.stripes.push_back({num(s, "x_bottom", name, -1e5, 1e5), num(s, "x_top", name, -1e5, 1e5)});
+        p.stripes.push_back(
+            {json_number(s, "x_bottom", name, -1e5, 1e5), json_number(s, "x_top", name, -1e5, 1e5)});
     for (size_t i = 1; i < p.stripes.size(); i++)
         if (p.stripes[i][0] + p.stripes[i][1] < p.stripes[i - 1][0] + p.stripes[i - 1][1])
-            bad(name, "stripes must be listed left to right (stripe " + std::to_string(i) + ")");
+            input_error(name, "stripes must be listed left to right (stripe " + std::to_string(i) + ")");
     return p;
 }
 
 FrameSet parse_frames_json(const std::string &text, const std::string &path)
 {
-    const json j = parse_json(text, path);
-    if (!j.is_object()) bad(path, "must be a JSON object");
-    if (!j.contains("pattern") || !j["pattern"].is_string()) bad(path, "pattern must be a file name");
+    const json j = parse_json_input(text, path);
+    if (!j.is_object()) input_error(path, "must be a JSON object");
+    if (!j.contains("pattern") || !j["pattern"].is_string()) input_error(path, "pattern must be a file name");
     if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty())
-        bad(path, "frames must be a non-empty array");
-    if (j["frames"].size() > 10000) bad(path, "more than 10000 frames");
+        input_error(path, "frames must be a non-empty array");
+    if (j["frames"].size() > 10000) input_error(path, "more than 10000 frames");
     const std::filesystem::path dir = std::filesystem::path(path).parent_path();
     FrameSet fs;
     fs.path = path;
     const std::string pp = (dir / j["pattern"].get<std::string>()).string();
-    fs.pattern = parse_pattern_json(read_file(pp), pp);
+    fs.pattern = parse_pattern_json(read_input_file(pp), pp);
     for (size_t i = 0; i < j["frames"].size(); i++) {
         const json &f = j["frames"][i];
         const std::string fn = path + ": frames[" + std::to_string(i) + "]";
         if (!f.is_object() || !f.contains("image") || !f["image"].is_string())
-            bad(fn, "needs an image file name");
+            input_error(fn, "needs an image file name");
         if (!f.contains("stage_mm") || !f["stage_mm"].is_array() || f["stage_mm"].size() != 3)
-            bad(fn, "needs stage_mm [tx, ty, tz]");
+            input_error(fn, "needs stage_mm [tx, ty, tz]");
         ScanFrame sf;
         sf.image = (dir / f["image"].get<std::string>()).string();
         for (size_t k = 0; k < 3; k++) {
-            if (!f["stage_mm"][k].is_number()) bad(fn, "stage_mm must be numbers");
+            if (!f["stage_mm"][k].is_number()) input_error(fn, "stage_mm must be numbers");
             sf.stage_mm[k] = f["stage_mm"][k].get<double>();
             if (!std::isfinite(sf.stage_mm[k]) || std::fabs(sf.stage_mm[k]) > 1e5)
-                bad(fn, "stage_mm out of range");
+                input_error(fn, "stage_mm out of range");
         }
         fs.frames.push_back(sf);
     }
@@ -120,7 +76,7 @@ FrameSet parse_frames_json(const std::string &text, const std::string &path)
 
 FrameSet load_frames_json(const std::string &path)
 {
-    return parse_frames_json(read_file(path), path);
+    return parse_frames_json(read_input_file(path), path);
 }
 
 // ---- stripes ----------------------------------------------------------------------
@@ -281,7 +237,7 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
 std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std::string &name)
 {
     const uint32_t W = img.width, L = img.height;
-    if (W < 16 || L < 1) bad(name, "frame too small for a line-scan frame");
+    if (W < 16 || L < 1) input_error(name, "frame too small for a line-scan frame");
     std::vector<double> mean(W, 0.0);
     std::vector<std::vector<StripeObs>> per_line;
     for (uint32_t y = 0; y < L; y++) {
@@ -303,8 +259,8 @@ std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std
     }
     std::vector<StripeObs> s = stripes_of_line(mean, L >= 2 ? &var : nullptr);
     if (expected && s.size() != expected)
-        bad(name, "sees " + std::to_string(s.size()) + " stripes, the pattern has " +
-                      std::to_string(expected) + " (every stripe must be in view in every frame)");
+        input_error(name, "sees " + std::to_string(s.size()) + " stripes, the pattern has " +
+                              std::to_string(expected) + " (every stripe must be in view in every frame)");
     // precision from the line-to-line scatter of each stripe's centre
     for (auto &o : s) {
         std::vector<double> c;
@@ -614,8 +570,8 @@ CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
         const ScanFrame &fr = fs.frames[fi];
         const Image img = load_image(fr.image);
         if (width && int(img.width) != width)
-            bad(fr.image,
-                "is " + std::to_string(img.width) + " px wide, the other frames " + std::to_string(width));
+            input_error(fr.image, "is " + std::to_string(img.width) + " px wide, the other frames " +
+                                      std::to_string(width));
         width = int(img.width);
         fo.push_back({find_stripes(img, fs.pattern.stripes.size(), fr.image)});
         if (progress) {
@@ -647,8 +603,8 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
         const ScanFrame &fr = fs.frames[fi];
         const std::vector<StripeObs> &st = fo[fi].stripes;
         if (st.size() != pat.stripes.size())
-            bad(fr.image, "sees " + std::to_string(st.size()) + " stripes, the pattern has " +
-                              std::to_string(pat.stripes.size()));
+            input_error(fr.image, "sees " + std::to_string(st.size()) + " stripes, the pattern has " +
+                                      std::to_string(pat.stripes.size()));
         const ScanLine sl = features == "exact" ? exact_features(pat, st) : paper_features(pat, st);
         tilt += std::atan(sl.b) * 180 / M_PI / double(fs.frames.size());
         for (size_t i = 0; i < st.size(); i++) {
@@ -945,19 +901,19 @@ LineScanModel model_from_json(const json &j, const std::string &name)
 {
     if (!j.is_object() || !j.contains("model") || !j["model"].is_string() ||
         j["model"].get<std::string>() != "ballcal-linescan-v1")
-        bad(name, "not a ballcal line-scan model (\"model\": \"ballcal-linescan-v1\")");
+        input_error(name, "not a ballcal line-scan model (\"model\": \"ballcal-linescan-v1\")");
     LineScanModel m;
-    m.f = num(j, "f_px", name, 1, 1e7);
-    m.u0 = num(j, "u0_px", name, -1e6, 1e6);
-    m.width = int(num(j, "width", name, 1, 1e6));
+    m.f = json_number(j, "f_px", name, 1, 1e7);
+    m.u0 = json_number(j, "u0_px", name, -1e6, 1e6);
+    m.width = int(json_number(j, "width", name, 1, 1e6));
     auto finite = [&](const json &v, const char *what) {
         if (!v.is_number() || !std::isfinite(v.get<double>()) || std::fabs(v.get<double>()) > 1e7)
-            bad(name, std::string(what) + " must hold finite numbers");
+            input_error(name, std::string(what) + " must hold finite numbers");
         return v.get<double>();
     };
-    if (!j.contains("R") || !j["R"].is_array() || j["R"].size() != 3) bad(name, "R must be 3x3");
+    if (!j.contains("R") || !j["R"].is_array() || j["R"].size() != 3) input_error(name, "R must be 3x3");
     for (size_t i = 0; i < 3; i++) {
-        if (!j["R"][i].is_array() || j["R"][i].size() != 3) bad(name, "R must be 3x3");
+        if (!j["R"][i].is_array() || j["R"][i].size() != 3) input_error(name, "R must be 3x3");
         for (size_t k = 0; k < 3; k++) m.R[3 * i + k] = finite(j["R"][i][k], "R");
     }
     { // a rotation: R R^T = I
@@ -968,26 +924,28 @@ LineScanModel model_from_json(const json &j, const std::string &name)
                 for (int q = 0; q < 3; q++) d += m.R[size_t(3 * i + q)] * m.R[size_t(3 * k + q)];
                 e = std::max(e, std::fabs(d - (i == k ? 1.0 : 0.0)));
             }
-        if (e > 1e-6) bad(name, "R is not a rotation (R R^T differs from I by " + std::to_string(e) + ")");
+        if (e > 1e-6)
+            input_error(name, "R is not a rotation (R R^T differs from I by " + std::to_string(e) + ")");
     }
     if (!j.contains("T_mm") || !j["T_mm"].is_array() || j["T_mm"].size() != 3)
-        bad(name, "T_mm must be [x,y,z]");
+        input_error(name, "T_mm must be [x,y,z]");
     for (size_t k = 0; k < 3; k++) m.T[k] = finite(j["T_mm"][k], "T_mm");
     if (j.contains("distortion")) {
         const json &d = j["distortion"];
-        if (!d.is_object()) bad(name, "distortion must be an object");
-        if (d.contains("model") && !d["model"].is_string()) bad(name, "distortion model must be a name");
+        if (!d.is_object()) input_error(name, "distortion must be an object");
+        if (d.contains("model") && !d["model"].is_string())
+            input_error(name, "distortion model must be a name");
         m.distortion = d.contains("model") ? d["model"].get<std::string>() : "none";
         if (m.distortion == "paper") {
-            m.k1 = num(d, "k0", name, -1e3, 1e3);
-            m.k2 = num(d, "k1", name, -1e3, 1e3);
-            m.p2 = num(d, "p", name, -1e3, 1e3);
+            m.k1 = json_number(d, "k0", name, -1e3, 1e3);
+            m.k2 = json_number(d, "k1", name, -1e3, 1e3);
+            m.p2 = json_number(d, "p", name, -1e3, 1e3);
         } else if (m.distortion == "radial") {
-            m.k1 = num(d, "k1", name, -1e3, 1e3);
-            m.k2 = num(d, "k2", name, -1e3, 1e3);
-            m.p2 = d.contains("p2") ? num(d, "p2", name, -1e3, 1e3) : 0.0;
+            m.k1 = json_number(d, "k1", name, -1e3, 1e3);
+            m.k2 = json_number(d, "k2", name, -1e3, 1e3);
+            m.p2 = d.contains("p2") ? json_number(d, "p2", name, -1e3, 1e3) : 0.0;
         } else if (m.distortion != "none")
-            bad(name, "distortion model must be none, radial or paper");
+            input_error(name, "distortion model must be none, radial or paper");
     }
     return m;
 }
@@ -1003,7 +961,7 @@ int cmd_linescan_calibrate(const std::string &frames, const std::string &out, co
     if (!out.empty()) {
         std::ofstream f(out);
         f << m.dump(1) << "\n";
-        if (!f) bad(out, "cannot write the model");
+        if (!f) input_error(out, "cannot write the model");
     }
     if (!plot.empty() && !r.uncertainty_u.empty())
         plot_png(plot,
@@ -1048,20 +1006,20 @@ int cmd_linescan_calibrate(const std::string &frames, const std::string &out, co
 TruthScore score_linescan(const LineScanModel &m, const json &t, const std::string &truth)
 {
     if (!t.is_object() || !t.contains("frames") || !t["frames"].is_array())
-        bad(truth, "needs frames[] of crossings");
+        input_error(truth, "needs frames[] of crossings");
     TruthScore r;
-    const double f = num(t, "f_px", truth, 1, 1e7);
+    const double f = json_number(t, "f_px", truth, 1, 1e7);
     r.f_error_percent = 100 * (m.f - f) / f;
-    r.u0_error_px = m.u0 - num(t, "u0", truth, -1e6, 1e6);
+    r.u0_error_px = m.u0 - json_number(t, "u0", truth, -1e6, 1e6);
     double s2 = 0;
     for (const auto &fr : t["frames"]) {
-        if (!fr.is_array()) bad(truth, "each frame must be an array of crossings");
+        if (!fr.is_array()) input_error(truth, "each frame must be an array of crossings");
         for (const auto &c : fr) {
             if (!c.is_object() || !c.contains("world_mm") || !c["world_mm"].is_array() ||
                 c["world_mm"].size() != 3 || !c.contains("u") || !c["u"].is_number() ||
                 !c["world_mm"][0].is_number() || !c["world_mm"][1].is_number() ||
                 !c["world_mm"][2].is_number())
-                bad(truth, "each crossing needs world_mm [X,Y,Z] and u, numbers");
+                input_error(truth, "each crossing needs world_mm [X,Y,Z] and u, numbers");
             const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
                                              c["world_mm"][2].get<double>()};
             const double e = m.project(X) - c["u"].get<double>();
@@ -1070,15 +1028,15 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
             r.crossings++;
         }
     }
-    if (!r.crossings) bad(truth, "no crossings");
+    if (!r.crossings) input_error(truth, "no crossings");
     r.rms_px = std::sqrt(s2 / r.crossings);
     return r;
 }
 
 int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out)
 {
-    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
-    const TruthScore r = score_linescan(m, parse_json(read_file(truth), truth), truth);
+    const LineScanModel m = model_from_json(parse_json_input(read_input_file(model), model), model);
+    const TruthScore r = score_linescan(m, parse_json_input(read_input_file(truth), truth), truth);
     if (json_out)
         std::cout << json({{"f_error_percent", r.f_error_percent},
                            {"u0_error_px", r.u0_error_px},
@@ -1097,14 +1055,14 @@ int cmd_linescan_score(const std::string &model, const std::string &truth, bool 
 
 int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out)
 {
-    const LineScanModel m = model_from_json(parse_json(read_file(model), model), model);
-    const json p = parse_json(read_file(points), points);
+    const LineScanModel m = model_from_json(parse_json_input(read_input_file(model), model), model);
+    const json p = parse_json_input(read_input_file(points), points);
     if (!p.is_object() || !p.contains("points_mm") || !p["points_mm"].is_array())
-        bad(points, "needs points_mm [[X,Y,Z], ...]");
+        input_error(points, "needs points_mm [[X,Y,Z], ...]");
     json u = json::array(), d = json::array();
     for (const auto &q : p["points_mm"]) {
         if (!q.is_array() || q.size() != 3 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number())
-            bad(points, "each point must be [X, Y, Z], numbers");
+            input_error(points, "each point must be [X, Y, Z], numbers");
         const std::array<double, 3> X = {q[0].get<double>(), q[1].get<double>(), q[2].get<double>()};
         u.push_back(m.project(X));
         d.push_back(m.plane_distance(X));
