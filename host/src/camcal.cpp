@@ -88,6 +88,36 @@ struct OutlineCost {
     }
 };
 
+// Shared by both calibrations: the solver settings, the outlier count over the
+// points' distances to their outlines, the parameter names, and the
+// projection-uncertainty grid.
+ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverType solver, int iterations)
+{
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = solver;
+    opt.max_num_iterations = iterations;
+    opt.function_tolerance = 1e-12;
+    opt.parameter_tolerance = 1e-12;
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+    return sum;
+}
+
+int count_outliers(const std::vector<double> &dist)
+{
+    std::vector<double> a = dist;
+    std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+    const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
+    int n = 0;
+    for (double x : dist) n += x > thr;
+    return n;
+}
+
+void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
+
+const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
+                                              "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+
 // The image of a sphere's centre (stage point) through a camera and pose.
 std::array<double, 2> project_center(const Camera &c, const std::array<double, 3> &rvec,
                                      const std::array<double, 3> &tvec, const std::array<double, 3> &P)
@@ -333,13 +363,7 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
         prob.SetParameterBlockConstant(Pb[k].data()); // the stage knows where the sphere is
     }
     prob.SetParameterBlockConstant(&k3);
-    ceres::Solver::Options opt;
-    opt.linear_solver_type = ceres::DENSE_QR;
-    opt.max_num_iterations = 200;
-    opt.function_tolerance = 1e-12;
-    opt.parameter_tolerance = 1e-12;
-    ceres::Solver::Summary sum;
-    ceres::Solve(opt, &prob, &sum);
+    const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_QR, 200);
     if (sum.termination_type != ceres::CONVERGENCE) r.warnings.push_back("bundle adjustment: " + sum.message);
     r.cam.width = w;
     r.cam.height = h;
@@ -370,17 +394,12 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     r.mean_depth_mm = zbar;
     r.points = int(n);
     r.rms = std::sqrt(s2 / double(n));
-    {
-        std::vector<double> a = dist;
-        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
-        const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
-        for (double x : dist) r.outliers += x > thr;
-    }
+    r.outliers = count_outliers(dist);
     // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
     // along the outline's normal)
     const int p = 14;
     const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
-    r.names = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+    r.names = kParamNames;
     r.values = {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
     r.sigma.assign(size_t(p), NAN);
     ceres::Covariance::Options co;
@@ -396,13 +415,7 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
         for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
         r.cov.assign(Cm.data(), Cm.data() + p * p);
         // projection uncertainty of a fixed point at the mean depth, over the image
-        r.grid_nx = 9;
-        r.grid_ny = 7;
-        for (int gy = 0; gy < r.grid_ny; gy++)
-            for (int gx = 0; gx < r.grid_nx; gx++) {
-                const double u = (w - 1) * (gx + 0.5) / r.grid_nx, v = (h - 1) * (gy + 0.5) / r.grid_ny;
-                r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, zbar)));
-            }
+        fill_uncertainty_grid(r);
     } else
         r.warnings.push_back(
             "covariance is rank-deficient: some parameters are not determined by these spheres");
@@ -457,6 +470,23 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
     ceres::AngleAxisRotatePoint(na, Xc, Xw);
     return {Xw[0], Xw[1], Xw[2]};
 }
+
+namespace
+{
+// the 1 sigma of a fixed point at the spheres' mean depth on a 9 x 7 grid over the image
+void fill_uncertainty_grid(CamCalResult &r)
+{
+    r.grid_nx = 9;
+    r.grid_ny = 7;
+    r.grid_sigma.clear();
+    for (int gy = 0; gy < r.grid_ny; gy++)
+        for (int gx = 0; gx < r.grid_nx; gx++) {
+            const double u = (r.cam.width - 1) * (gx + 0.5) / r.grid_nx,
+                         v = (r.cam.height - 1) * (gy + 0.5) / r.grid_ny;
+            r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, r.mean_depth_mm)));
+        }
+}
+} // namespace
 
 std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
                                                 const std::vector<RigCamera> &cams)
@@ -517,13 +547,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     }
     prob.SetParameterBlockConstant(c[0].aa); // camera 0 is the reference frame
     prob.SetParameterBlockConstant(c[0].t);
-    ceres::Solver::Options opt;
-    opt.linear_solver_type = ceres::DENSE_SCHUR;
-    opt.max_num_iterations = 300;
-    opt.function_tolerance = 1e-12;
-    opt.parameter_tolerance = 1e-12;
-    ceres::Solver::Summary sum;
-    ceres::Solve(opt, &prob, &sum);
+    const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_SCHUR, 300);
     // covariance of each camera's 14 parameters (camera 0's pose is fixed: zero)
     ceres::Covariance::Options co;
     co.algorithm_type = ceres::DENSE_SVD;
@@ -577,12 +601,8 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         }
         r.mean_depth_mm = zbar;
         r.rms = std::sqrt(s2 / double(npts[i]));
-        std::vector<double> a = dist;
-        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
-        const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
-        for (double x : dist) r.outliers += x > thr;
-        r.names = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
-                   "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+        r.outliers = count_outliers(dist);
+        r.names = kParamNames;
         r.values = {c[i].in[0], c[i].in[1], c[i].in[2], c[i].in[3], c[i].d[0], c[i].d[1], c[i].d[2],
                     c[i].d[3],  c[i].aa[0], c[i].aa[1], c[i].aa[2], c[i].t[0], c[i].t[1], c[i].t[2]};
         r.sigma.assign(14, NAN);
@@ -594,14 +614,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
             Cm *= s2r;
             for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
             r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
-            r.grid_nx = 9;
-            r.grid_ny = 7;
-            for (int gy = 0; gy < r.grid_ny; gy++)
-                for (int gx = 0; gx < r.grid_nx; gx++) {
-                    const double u = (m.width - 1) * (gx + 0.5) / r.grid_nx,
-                                 v = (m.height - 1) * (gy + 0.5) / r.grid_ny;
-                    r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, zbar)));
-                }
+            fill_uncertainty_grid(r);
         } else
             r.warnings.push_back(
                 "covariance is rank-deficient: some parameters are not determined by these spheres");
