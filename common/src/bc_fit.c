@@ -389,8 +389,17 @@ int bc_cone_fit(const bc_q30_t *xs, const bc_q30_t *ys, bc_q30_t *nn, size_t n, 
     if (s <= 0) return BC_ERR_DEGENERATE;
     BC_TRY(bc_div_shift(p, s, 30, xc));
     BC_TRY(bc_div_shift(q, s, 30, yc));
+    /* A sphere's cone has w = (p, q, s) = dir / cos(alpha); the rays reach at
+     * most atan(1.5 sqrt 2) = 65 deg off axis, so a visible cone has
+     * |p|, |q|, |s| < 1 / cos(65 deg) < 2.4. Outlines that fit a wider cone
+     * (or none: det near the limit above) are refused here, before the
+     * squares: found by fuzz_core, p ~ 2^31.4 overflowed the sum below. */
+    if (bc_abs64(p) >= ((uint64_t)4 << 30) || bc_abs64(q) >= ((uint64_t)4 << 30) ||
+        bc_abs64(s) >= ((uint64_t)4 << 30))
+        return BC_ERR_DEGENERATE;
     {
-        /* |w|^2 in Q56: p, q, s < 4 so each square is < 2^60. */
+        /* |w|^2 in Q56: |p|, |q|, |s| < 4 (checked above) so each square is
+         * < 2^60 and the sum < 3 * 2^60. */
         int64_t w2, pp, qq, ss2, s2, wn;
         TRY_MUL(p, p, 4, &pp);
         TRY_MUL(q, q, 4, &qq);

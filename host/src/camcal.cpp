@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -59,10 +60,18 @@ template <class T> void undistort(const T *d, const T &k3, const T &xd, const T 
 // the tangent cone (half-angle asin(r / |C|)); the residual is the image of
 // that cone point minus the measured point, px: its length is the point's
 // distance to the predicted outline, along the outline's normal.
+//
+// Edge blur: a blurred curved edge is found inside the true one, by b kappa / 2 along the normal (b the
+// variance, px^2, of the optics' PSF, the pixel and the edge operator together; kappa the outline's
+// curvature, 1/px): to first order for any symmetric PSF. On the 12-20 px outlines of the renders that
+// is 0.01-0.02 px, varying along each ellipse with its curvature; left out, it moved the principal point
+// by 3 px with unknown positions. b is one parameter per camera, solved with the rest. The curvature is
+// the undistorted tangent cone's, at the predicted point, in px through the mean focal length.
 struct OutlineCost {
     double u, v, rho;
     template <class T>
-    bool operator()(const T *in, const T *d, const T *k3, const T *aa, const T *t, const T *Pk, T *res) const
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
+                    T *res) const
     {
         T x, y;
         undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
@@ -80,8 +89,19 @@ struct OutlineCost {
         const T cd = ceres::cos(delta), sd = ceres::sin(delta);
         T q[3];
         for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
+        // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - rho^2)|h|^2, h = (x, y, 1): F > 0 inside
+        T xq = q[0] / q[2], yq = q[1] / q[2];
+        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - T(rho * rho);
+        const T Fx = T(2) * (g * C[0] - a * xq), Fy = T(2) * (g * C[1] - a * yq);
+        const T Fxx = T(2) * (C[0] * C[0] - a), Fyy = T(2) * (C[1] * C[1] - a), Fxy = T(2) * C[0] * C[1];
+        const T gn2 = Fx * Fx + Fy * Fy, gn = ceres::sqrt(gn2);
+        const T kap = -(Fy * Fy * Fxx - T(2) * Fx * Fy * Fxy + Fx * Fx * Fyy) / (gn2 * gn); // 1 / normalised
+        const T fm = T(0.5) * (in[0] + in[1]);
+        const T dn = eb[0] * kap / (T(2) * fm * fm); // the inward shift, normalised units
+        xq += dn * Fx / gn;
+        yq += dn * Fy / gn;
         T xd, yd;
-        distort(d, k3[0], q[0] / q[2], q[1] / q[2], xd, yd);
+        distort(d, k3[0], xq, yq, xd, yd);
         res[0] = in[0] * xd + in[2] - T(u);
         res[1] = in[1] * yd + in[3] - T(v);
         return true;
@@ -114,6 +134,9 @@ int count_outliers(const std::vector<double> &dist)
 }
 
 void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
+
+// The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
+constexpr double kEdgeBlurStart = 0.5;
 
 const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
                                               "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
@@ -203,7 +226,184 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
     return c;
 }
 
+// The point conic through a sphere's outline points (algebraic fit, SVD), in the coordinates x = N u
+// undistorted by the division model x / (1 + lam |x|^2): the points are centred on their mean and scaled
+// to unit RMS radius for the fit, then mapped back.
+Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, const Eigen::Matrix3d &N,
+                                  double lam)
+{
+    const long n = long(e.size());
+    std::vector<Eigen::Vector2d> x(e.size());
+    Eigen::Vector2d m = Eigen::Vector2d::Zero();
+    for (size_t i = 0; i < e.size(); i++) {
+        const Eigen::Vector3d h = N * Eigen::Vector3d(e[i][0], e[i][1], 1);
+        x[i] = h.head<2>() / h(2);
+        x[i] /= 1 + lam * x[i].squaredNorm(); // the division model of the lens
+        m += x[i] / double(n);
+    }
+    double rr = 0;
+    for (const auto &q : x) rr += (q - m).squaredNorm() / double(n);
+    const double k = 1 / std::sqrt(std::max(rr, 1e-300));
+    Eigen::MatrixXd A(n, 6);
+    for (long i = 0; i < n; i++) {
+        const Eigen::Vector2d q = (x[size_t(i)] - m) * k;
+        A.row(i) << q(0) * q(0), q(0) * q(1), q(1) * q(1), q(0), q(1), 1;
+    }
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
+    const Eigen::VectorXd c = svd.matrixV().col(5);
+    Eigen::Matrix3d Cl;
+    Cl << c(0), c(1) / 2, c(3) / 2, c(1) / 2, c(2), c(4) / 2, c(3) / 2, c(4) / 2, c(5);
+    Eigen::Matrix3d T;
+    T << k, 0, -k * m(0), 0, k, -k * m(1), 0, 0, 1;
+    const Eigen::Matrix3d C = T.transpose() * Cl * T;
+    return C / C.norm();
+}
+
+// The degenerate member of the pencil A - mu B that is a pair of real lines (point conics) or of real
+// points (dual conics): rank 2, its two eigenvalues of opposite signs. Of the sphere pencils' three
+// members, the other two are complex pairs (same signs) or, for the duals of small outlines, nearly rank 1
+// (|a| / |b| ~ 1e-4: a tiny sphere's dual conic is nearly the point o o^T); the member sought is a
+// difference of two comparable rank-1 terms, so the most balanced one is taken, if |a| / |b| >= 0.01.
+// Returns its null vector (unit).
+bool real_degenerate_member(const Eigen::Matrix3d &A, const Eigen::Matrix3d &B, Eigen::Vector3d &null)
+{
+    Eigen::EigenSolver<Eigen::Matrix3d> es(B.inverse() * A, false);
+    double best = 0.01;
+    bool found = false;
+    for (int i = 0; i < 3; i++) {
+        const std::complex<double> mu = es.eigenvalues()(i);
+        if (std::fabs(mu.imag()) > 1e-9 * std::max(1.0, std::abs(mu))) continue;
+        Eigen::Matrix3d M = A - mu.real() * B;
+        M /= M.norm();
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> se(M);
+        const Eigen::Vector3d ev = se.eigenvalues();
+        int z = 0;
+        for (int q = 1; q < 3; q++)
+            if (std::fabs(ev(q)) < std::fabs(ev(z))) z = q;
+        const double a = ev((z + 1) % 3), b = ev((z + 2) % 3);
+        const double lo = std::min(std::fabs(a), std::fabs(b)), hi = std::max(std::fabs(a), std::fabs(b));
+        if (std::fabs(ev(z)) > 1e-3 * lo || a * b >= 0) continue; // not rank 2, or a complex pair
+        if (lo / hi >= best) {
+            best = lo / hi;
+            null = se.eigenvectors().col(z);
+            found = true;
+        }
+    }
+    return found;
+}
+
 } // namespace
+
+// The image of the absolute conic omega from the outlines alone. Sphere k's outline is the point conic
+// C_k ~ (omega o_k)(omega o_k)^T - s_k omega, its dual C_k* ~ omega* - o_k o_k^T / r^2, where o_k is
+// the image of the centre (NOTES §1 in homogeneous form). For a pair (i, j), the real line pair of the
+// point-conic pencil meets at v_ij = omega* (o_i x o_j), and the real point pair of the dual pencil lies
+// on the line m_ij = o_i x o_j; so m_ij ~ omega v_ij: two linear equations in omega per pair (Zhang,
+// Wong and Zhang 2007; Agrawal and Davis 2003). Zero skew: omega has 5 entries up to scale, so 3
+// spheres (3 pairs) determine fx, fy, cx, cy. Lens distortion is ignored here: the bundle adjustment
+// takes it from this start. Pairs whose pencil is ambiguous are skipped, then the pairs whose equations
+// fit worst (over 3 times the median) are dropped once and omega solved again.
+namespace
+{
+// One solve at a given division-model distortion lam (coordinates N u, N below); *score is the smallest
+// singular value of the stacked equations over the next one: near 0 when the outlines are true sphere
+// images of one camera.
+IacResult iac_at(const std::vector<SphereView> &views, int w, int h, double lam, double *score)
+{
+    IacResult r;
+    *score = INFINITY;
+    const double s = 0.5 * (w + h);
+    Eigen::Matrix3d N;
+    N << 1 / s, 0, -0.5 * (w - 1) / s, 0, 1 / s, -0.5 * (h - 1) / s, 0, 0, 1;
+    std::vector<Eigen::Matrix3d> C, D;
+    for (const auto &v : views) {
+        if (v.edge.size() < 6) continue;
+        C.push_back(fit_outline_conic(v.edge, N, lam));
+        D.push_back(C.back().inverse());
+        D.back() /= D.back().norm();
+    }
+    if (C.size() < 3) {
+        r.why = "the image of the absolute conic needs 3 or more sphere outlines, " +
+                std::to_string(C.size()) + " are usable";
+        return r;
+    }
+    std::vector<Eigen::Matrix<double, 3, 5>> rows;
+    for (size_t i = 0; i < C.size(); i++)
+        for (size_t j = i + 1; j < C.size(); j++) {
+            Eigen::Vector3d v, m;
+            if (!real_degenerate_member(C[i], C[j], v) || !real_degenerate_member(D[i], D[j], m)) continue;
+            Eigen::Matrix3d mx;
+            mx << 0, -m(2), m(1), m(2), 0, -m(0), -m(1), m(0), 0;
+            Eigen::Matrix<double, 3, 5> B;
+            B << v(0), 0, v(2), 0, 0, 0, v(1), 0, v(2), 0, 0, 0, v(0), v(1), v(2);
+            rows.push_back(mx * B);
+        }
+    r.pairs = int(rows.size());
+    if (rows.size() < 3) {
+        r.why = "only " + std::to_string(rows.size()) + " sphere pairs give the absolute conic (3 needed)";
+        return r;
+    }
+    auto solve = [&](const std::vector<bool> &use) {
+        long n = 0;
+        for (bool u : use) n += u;
+        Eigen::MatrixXd A(3 * n, 5);
+        long k = 0;
+        for (size_t i = 0; i < rows.size(); i++)
+            if (use[i]) A.middleRows<3>(3 * k++) = rows[i];
+        Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
+        *score = svd.singularValues()(4) / svd.singularValues()(3);
+        return Eigen::Matrix<double, 5, 1>(svd.matrixV().col(4));
+    };
+    std::vector<bool> use(rows.size(), true);
+    Eigen::Matrix<double, 5, 1> wv = solve(use);
+    std::vector<double> res(rows.size());
+    for (size_t i = 0; i < rows.size(); i++) res[i] = (rows[i] * wv).norm();
+    std::vector<double> srt = res;
+    std::nth_element(srt.begin(), srt.begin() + long(srt.size() / 2), srt.end());
+    const double med = srt[srt.size() / 2];
+    int kept = 0;
+    for (size_t i = 0; i < rows.size(); i++) kept += (use[i] = res[i] <= 3 * med);
+    if (kept >= 3) {
+        wv = solve(use);
+        r.pairs = kept;
+    }
+    // omega in pixels: N^T omega_n N, then K from omega = K^-T K^-1 (zero skew)
+    Eigen::Matrix3d wn;
+    wn << wv(0), 0, wv(2), 0, wv(1), wv(3), wv(2), wv(3), wv(4);
+    const Eigen::Matrix3d om = N.transpose() * wn * N;
+    const double cx = -om(0, 2) / om(0, 0), cy = -om(1, 2) / om(1, 1);
+    const double sc = 1 / (om(2, 2) - om(0, 2) * om(0, 2) / om(0, 0) - om(1, 2) * om(1, 2) / om(1, 1));
+    if (!(sc * om(0, 0) > 0) || !(sc * om(1, 1) > 0)) {
+        r.why = "the absolute conic from these outlines is not positive definite (too few, too similar or "
+                "too distorted outlines)";
+        return r;
+    }
+    r.cam.width = w;
+    r.cam.height = h;
+    r.cam.fx = 1 / std::sqrt(sc * om(0, 0));
+    r.cam.fy = 1 / std::sqrt(sc * om(1, 1));
+    r.cam.cx = cx;
+    r.cam.cy = cy;
+    r.ok = std::isfinite(r.cam.fx) && std::isfinite(r.cam.fy) && std::isfinite(cx) && std::isfinite(cy);
+    if (!r.ok) r.why = "the absolute conic from these outlines gives no finite focal length";
+    // the division model x_u = x_d / (1 + lam r^2) is, to first order, k1 = lam (f / s)^2 in the
+    // camera's own normalised coordinates
+    const double fm = 0.5 * (r.cam.fx + r.cam.fy);
+    r.cam.dist = {lam * (fm / s) * (fm / s), 0, 0, 0, 0};
+    return r;
+}
+} // namespace
+
+// Lens distortion is ignored (lam 0): tried, a search over lam does not find it. The outlines fit circular
+// cones equally well (0.0233-0.0238 px) from f 1343 to 2920 px with k1 -0.2 in the render of
+// docs/camcal.md: f and k1 trade along the outlines, and the bundle adjustment sorts them out only with
+// the cameras and the radius together. With strong distortion this start is far off (f +41..+137 % at
+// k1 -0.2), which is why f_guess, when given, is the check on it.
+IacResult iac_intrinsics(const std::vector<SphereView> &views, int w, int h)
+{
+    double sc;
+    return iac_at(views, w, h, 0, &sc);
+}
 
 // ---- inputs ------------------------------------------------------------------------------
 
@@ -284,9 +484,6 @@ Rig parse_rig(const std::string &text, const std::string &path)
         const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
         rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
         rc.positions_known = std::isfinite(rc.frames[0].pos_mm[0]);
-        if (!rc.positions_known && !(rc.f_guess > 0))
-            input_error(cn,
-                        "unknown positions (a CSV of image names) need f_guess, a rough focal length in px");
         if (!r.cameras.empty() && rc.positions_known != r.cameras[0].positions_known)
             input_error(cn, "mixes known and unknown positions with the other cameras");
         if (!rc.positions_known && !r.cameras.empty() && rc.frames.size() != r.cameras[0].frames.size())
@@ -347,17 +544,17 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     std::array<double, 3> rv{}, tv{};
     const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
     r.init = c0;
-    double in[4] = {c0.fx, c0.fy, c0.cx, c0.cy}, d[4] = {0, 0, 0, 0}, k3 = 0, aa[3] = {rv[0], rv[1], rv[2]},
-           t[3] = {tv[0], tv[1], tv[2]};
+    double in[4] = {c0.fx, c0.fy, c0.cx, c0.cy}, d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart,
+           aa[3] = {rv[0], rv[1], rv[2]}, t[3] = {tv[0], tv[1], tv[2]};
     ceres::Problem prob;
     size_t n = 0;
     std::vector<std::array<double, 3>> Pb(views.size());
     for (size_t k = 0; k < views.size(); k++) {
         Pb[k] = views[k].pos_mm;
         for (const auto &e : views[k].edge) {
-            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3, 3>(
+            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
                                       new OutlineCost{e[0], e[1], rho}),
-                                  new ceres::HuberLoss(1.0), in, d, &k3, aa, t, Pb[k].data());
+                                  new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data());
             n++;
         }
         prob.SetParameterBlockConstant(Pb[k].data()); // the stage knows where the sphere is
@@ -374,13 +571,14 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     r.cam.dist = {d[0], d[1], d[2], d[3], k3};
     r.rvec = {aa[0], aa[1], aa[2]};
     r.tvec = {t[0], t[1], t[2]};
+    r.edge_blur = eb;
     // residuals: the distance of each point to its predicted outline
     std::vector<double> dist;
     double s2 = 0, zbar = 0;
     for (const auto &v : views) {
         for (const auto &e : v.edge) {
             double res[2];
-            OutlineCost{e[0], e[1], rho}(in, d, &k3, aa, t, v.pos_mm.data(), res);
+            OutlineCost{e[0], e[1], rho}(in, d, &k3, &eb, aa, t, v.pos_mm.data(), res);
             const double dd = std::hypot(res[0], res[1]);
             dist.push_back(dd);
             s2 += dd * dd;
@@ -406,12 +604,15 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     co.algorithm_type = ceres::DENSE_SVD;
     ceres::Covariance cov(co);
     const std::vector<const double *> blocks = {in, d, aa, t};
-    std::vector<std::pair<const double *, const double *>> pairs;
+    std::vector<std::pair<const double *, const double *>> pairs = {{&eb, &eb}};
     for (size_t i = 0; i < blocks.size(); i++)
         for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
     Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
-    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data())) {
+    double veb = NAN;
+    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
+        cov.GetCovarianceBlock(&eb, &eb, &veb)) {
         Cm *= s2r;
+        r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
         for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
         r.cov.assign(Cm.data(), Cm.data() + p * p);
         // projection uncertainty of a fixed point at the mean depth, over the image
@@ -488,20 +689,59 @@ void fill_uncertainty_grid(CamCalResult &r)
 }
 } // namespace
 
+namespace
+{
+// The start K of a camera with unknown positions: the caller's, else the absolute conic of its outlines,
+// checked against f_guess when one is given (within a factor 1.5), else f_guess at the image centre.
+Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rc, const Camera *given,
+                        std::string &note)
+{
+    if (given) {
+        note = "given";
+        return *given;
+    }
+    const IacResult iac = iac_intrinsics(v, rc.width, rc.height);
+    Camera g;
+    g.width = rc.width;
+    g.height = rc.height;
+    g.fx = g.fy = rc.f_guess;
+    g.cx = (rc.width - 1) / 2.0;
+    g.cy = (rc.height - 1) / 2.0;
+    const bool agrees =
+        rc.f_guess > 0 ? iac.cam.fx < 1.5 * rc.f_guess && iac.cam.fx > rc.f_guess / 1.5 : true;
+    if (iac.ok && agrees) {
+        note = "absolute conic (" + std::to_string(iac.pairs) + " sphere pairs)";
+        return iac.cam;
+    }
+    if (!(rc.f_guess > 0))
+        input_error(rc.name, "the absolute conic gives no start (" + iac.why +
+                                 "); give f_guess, a rough focal length in px, in RIG.json");
+    note = iac.ok
+               ? "f_guess (the absolute conic's f " + std::to_string(iac.cam.fx) + " px is over 1.5x off it)"
+               : "f_guess (" + iac.why + ")";
+    return g;
+}
+} // namespace
+
 std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
-                                                const std::vector<RigCamera> &cams)
+                                                const std::vector<RigCamera> &cams,
+                                                const std::vector<Camera> *start)
 {
     const size_t N = cams.size(), K = views.empty() ? 0 : views[0].size();
     if (K < 6) throw std::runtime_error("calibrate-camera: unknown positions need 6 or more spheres");
     struct Cam {
-        double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
+        double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
     };
     std::vector<Cam> c(N);
     std::vector<std::vector<Eigen::Vector3d>> C(N, std::vector<Eigen::Vector3d>(K));
+    std::vector<Camera> init(N);
+    std::vector<std::string> init_note(N);
     for (size_t i = 0; i < N; i++) {
-        c[i].in[0] = c[i].in[1] = cams[i].f_guess;
-        c[i].in[2] = (cams[i].width - 1) / 2.0;
-        c[i].in[3] = (cams[i].height - 1) / 2.0;
+        init[i] = start_intrinsics(views[i], cams[i], start ? &(*start)[i] : nullptr, init_note[i]);
+        c[i].in[0] = init[i].fx;
+        c[i].in[1] = init[i].fy;
+        c[i].in[2] = init[i].cx;
+        c[i].in[3] = init[i].cy;
         for (size_t k = 0; k < K; k++) { // the tangent cone with the rough K: direction and distance
             std::vector<double> xs, ys;
             for (const auto &e : views[i][k].edge) {
@@ -537,10 +777,10 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     for (size_t i = 0; i < N; i++) {
         for (size_t k = 0; k < K; k++)
             for (const auto &e : views[i][k].edge) {
-                prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 3, 3, 3>(
+                prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
                                           new OutlineCost{e[0], e[1], rho}),
-                                      new ceres::HuberLoss(1.0), c[i].in, c[i].d, &c[i].k3, c[i].aa, c[i].t,
-                                      P[k].data());
+                                      new ceres::HuberLoss(1.0), c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa,
+                                      c[i].t, P[k].data());
                 npts[i]++;
             }
         prob.SetParameterBlockConstant(&c[i].k3);
@@ -555,6 +795,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     std::vector<std::pair<const double *, const double *>> pairs;
     for (size_t i = 0; i < N; i++) {
         const std::vector<const double *> b = {c[i].in, c[i].d, c[i].aa, c[i].t};
+        pairs.push_back({&c[i].eb, &c[i].eb});
         for (size_t p = 0; p < b.size(); p++)
             for (size_t q = p; q < b.size(); q++) pairs.push_back({b[p], b[q]});
     }
@@ -573,23 +814,25 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         m.cx = c[i].in[2];
         m.cy = c[i].in[3];
         m.dist = {c[i].d[0], c[i].d[1], c[i].d[2], c[i].d[3], 0};
-        r.init = m;
-        r.init.fx = r.init.fy = cams[i].f_guess;
+        r.init = init[i];
+        r.init_note = init_note[i];
         r.rvec = {c[i].aa[0], c[i].aa[1], c[i].aa[2]};
         r.tvec = {c[i].t[0], c[i].t[1], c[i].t[2]};
+        r.edge_blur = c[i].eb;
         if (sum.termination_type != ceres::CONVERGENCE)
             r.warnings.push_back("bundle adjustment: " + sum.message);
         r.warnings.push_back(
-            "unknown positions: the principal point trades against a rotation of the whole scene, and the "
-            "relative "
-            "rotations with it; on renders (docs/camcal.md) cx landed 3.6 px off, 5 times its 1 sigma. Use "
-            "stage-known positions for metrology");
+            "unknown positions: the principal point is held only by the outlines' shapes (1 sigma about 1 px "
+            "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
+            "trades "
+            "against a rotation of the whole scene. Use stage-known positions for metrology");
         std::vector<double> dist;
         double s2 = 0, zbar = 0;
         for (size_t k = 0; k < K; k++) {
             for (const auto &e : views[i][k].edge) {
                 double res[2];
-                OutlineCost{e[0], e[1], rho}(c[i].in, c[i].d, &c[i].k3, c[i].aa, c[i].t, P[k].data(), res);
+                OutlineCost{e[0], e[1], rho}(c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa, c[i].t,
+                                             P[k].data(), res);
                 const double dd = std::hypot(res[0], res[1]);
                 dist.push_back(dd);
                 s2 += dd * dd;
@@ -610,8 +853,11 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         const double s2r = s2 / double(std::max<size_t>(1, npts[i] - 14 - 3 * K / N));
         Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
         const std::vector<const double *> blocks = {c[i].in, c[i].d, c[i].aa, c[i].t};
-        if (have_cov && cov.GetCovarianceMatrix(blocks, Cm.data())) {
+        double veb = NAN;
+        if (have_cov && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
+            cov.GetCovarianceBlock(&c[i].eb, &c[i].eb, &veb)) {
             Cm *= s2r;
+            r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
             for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
             r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
             fill_uncertainty_grid(r);
@@ -890,6 +1136,13 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
             {"spheres", r.spheres},
             {"outliers", r.outliers},
             {"warnings", r.warnings},
+            {"edge_blur_px2", {{"value", r.edge_blur}, {"sigma", r.edge_blur_sigma}}},
+            {"initial_solve",
+             {{"method", known ? "DLT on the ellipse centres" : r.init_note},
+              {"fx", r.init.fx},
+              {"fy", r.init.fy},
+              {"cx", r.init.cx},
+              {"cy", r.init.cy}}},
             {"projection_sigma_px",
              {{"nx", r.grid_nx}, {"ny", r.grid_ny}, {"depth_mm", r.mean_depth_mm}, {"sigma", r.grid_sigma}}}};
         json sg = json::object();
@@ -941,8 +1194,14 @@ int cmd_calibrate_camera(const std::string &rigp, const std::string &out, const 
         if (!json_out) {
             std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n",
                         rc.name.c_str(), r.spheres, r.points, r.rms, r.worst, r.outliers);
+            std::printf("  start (%s): f %.1f %.1f, principal point %.1f %.1f\n",
+                        known ? "DLT on the ellipse centres" : r.init_note.c_str(), r.init.fx, r.init.fy,
+                        r.init.cx, r.init.cy);
             for (size_t i = 0; i < 8; i++)
                 std::printf("  %-4s %14.6f +- %.3g\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
+            std::printf(
+                "  edge blur %.3f +- %.3g px^2 (the PSF's variance with the pixel and edge operator)\n",
+                r.edge_blur, r.edge_blur_sigma);
             if (!r.grid_sigma.empty())
                 std::printf(
                     "  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",

@@ -4,6 +4,7 @@
 // a rig renderer with ground truth.
 #pragma once
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -48,9 +49,10 @@ struct SphereView {
 
 struct CamCalResult {
     std::string name;
-    Camera cam;                           // K and distortion (k1 k2 p1 p2 k3)
-    std::array<double, 3> rvec{}, tvec{}; // stage -> camera (Rodrigues, mm)
-    double rms = 0, worst = 0;            // outline residuals, px
+    Camera cam;                                  // K and distortion (k1 k2 p1 p2 k3)
+    std::array<double, 3> rvec{}, tvec{};        // stage -> camera (Rodrigues, mm)
+    double rms = 0, worst = 0;                   // outline residuals, px
+    double edge_blur = 0, edge_blur_sigma = NAN; // px^2: the edge blur's variance (OutlineCost), 1 sigma
     int points = 0, outliers = 0, spheres = 0;
     std::vector<std::string> names;
     std::vector<double> values, sigma;
@@ -61,8 +63,9 @@ struct CamCalResult {
     int grid_nx = 0, grid_ny = 0;
     std::vector<double> grid_sigma;
     double mean_depth_mm = 0;
-    // the initial solve (DLT on ellipse centres)
+    // the initial solve (DLT on ellipse centres; with unknown positions, the absolute conic or f_guess)
     Camera init;
+    std::string init_note;
 };
 // Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
 // loss) of K, distortion and the pose on the outline points: each point's distance to the predicted
@@ -76,13 +79,26 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
 // Measures a camera's frames (the double engine, no lens model: outline points in raw pixels).
 std::vector<SphereView> measure_rig_camera(const RigCamera &c);
 
-// Unknown positions, known radius: every camera starts from its f_guess and the image centre, each
+// Unknown positions, known radius: every camera starts from `start` if given, else the absolute conic of
+// its outlines (iac_intrinsics; checked against f_guess when RIG.json gives one), else f_guess; each
 // sphere's centre from the tangent cone of its outline (direction, and distance from the radius), the
 // cameras' relative poses from those centres (Umeyama); then one bundle adjustment of every camera's K,
 // distortion and pose (camera 0 is the reference frame) and every sphere's position, on the outline points.
 // rvec/tvec of the results map camera 0's frame to each camera.
 std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views,
-                                                double radius_mm, const std::vector<RigCamera> &cams);
+                                                double radius_mm, const std::vector<RigCamera> &cams,
+                                                const std::vector<Camera> *start = nullptr);
+
+// Intrinsics (fx, fy, cx, cy, zero skew, and k1 roughly) from 3 or more sphere outlines alone, through the
+// image of the absolute conic (Zhang, Wong and Zhang 2007; Agrawal and Davis 2003): no positions, no
+// radius, no starting K. ok false and why say what was missing.
+struct IacResult {
+    bool ok = false;
+    Camera cam;
+    int pairs = 0; // sphere pairs whose equations were used
+    std::string why;
+};
+IacResult iac_intrinsics(const std::vector<SphereView> &views, int width, int height);
 
 // OpenCV's calibrateCamera on the same spheres, their ellipse centres taken as the images of the centres
 // (what a user would do today), started from the same DLT.

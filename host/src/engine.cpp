@@ -189,6 +189,8 @@ bool cone_fit_d(const std::vector<double> &xs, const std::vector<double> &ys, do
     const Eigen::Vector2d pq = M.inverse() * r;
     const double s = mn - pq(0) * mx - pq(1) * my;
     if (s <= 0) return false;
+    // as the core (bc_cone_fit): no visible sphere's cone has a component of w = dir / cos(alpha) over 4
+    if (std::fabs(pq(0)) >= 4 || std::fabs(pq(1)) >= 4 || s >= 4) return false;
     xc = pq(0) / s;
     yc = pq(1) / s;
     const double w2 = pq.squaredNorm() + s * s;

@@ -9,6 +9,28 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
+/* The pixel data repeated to fill n bytes, high bytes of 16-bit pixels
+ * masked to the bit depth. Doubling memcpy and no coverage instrumentation:
+ * a per-byte loop here took 40 % of the run, with no branch of the core in
+ * it. The frame the core sees is byte-identical to the per-byte fill. */
+#if defined(__clang__)
+#define NO_COVERAGE __attribute__((no_sanitize("coverage")))
+#else
+#define NO_COVERAGE
+#endif
+NO_COVERAGE static void fill(uint8_t *img, size_t n, const uint8_t *src, size_t m, uint8_t hi_mask)
+{
+    size_t have = m < n ? m : n, k;
+    memcpy(img, src, have);
+    while (have < n) {
+        size_t c = have < n - have ? have : n - have;
+        memcpy(img + have, img, c);
+        have += c;
+    }
+    if (hi_mask != 0xFFu)
+        for (k = 1; k < n; k += 2) img[k] &= hi_mask;
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     static bc_workspace ws; /* harness-only state; the core itself has none */
@@ -16,7 +38,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     bc_frame f;
     bc_params p;
     uint32_t w, h, bpp, i;
-    size_t n, k;
+    size_t n;
     uint8_t *img;
     if (size < 13) return 0;
     w = 8u + ((uint32_t)data[0] | (uint32_t)data[1] << 8) % 1017u;
@@ -26,9 +48,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     n = (size_t)w * h * bpp;
     img = malloc(n);
     if (!img) return 0;
-    for (k = 0; k < n; k++) img[k] = data[12 + k % (size - 12)];
-    if (bpp == 2)
-        for (k = 1; k < n; k += 2) img[k] &= (uint8_t)((1u << (f.bits - 8)) - 1u);
+    fill(img, n, data + 12, size - 12, bpp == 2 ? (uint8_t)((1u << (f.bits - 8)) - 1u) : 0xFFu);
     f.data = img;
     f.width = w;
     f.height = h;

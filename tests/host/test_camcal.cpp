@@ -4,6 +4,7 @@
 // centres; the relative rotation; OpenCV calibrateCamera on the ellipse
 // centres beside it; and the readers' refusals.
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -107,9 +108,46 @@ void test_single_camera_f1500(void **)
     check_camera(c, 0);
 }
 
+void test_iac_start(void **)
+{
+    // intrinsics from the outlines alone (no positions, no radius, no K): the start for unknown positions.
+    // Without distortion it is a few % off; with k1 -0.2 it is far off, and the bundle adjustment has to
+    // recover (test_unknown_positions starts there)
+    for (double k1 : {0.0, -0.2}) {
+        RigSimSpec s;
+        s.f = 1000;
+        s.k1 = k1;
+        s.positions = 30;
+        s.heldout = 0;
+        const std::string dir = "build/test/rig_iac";
+        std::filesystem::remove_all(dir);
+        const json truth = simulate_rig(s, dir, false);
+        const Rig rig = load_rig(dir + "/rig.json");
+        const std::vector<SphereView> v = measure_rig_camera(rig.cameras[0]);
+        const IacResult r = iac_intrinsics(v, rig.cameras[0].width, rig.cameras[0].height);
+        const json &t = truth["cameras"][0];
+        const double fe = 100 * (r.cam.fx / t["fx"].get<double>() - 1),
+                     ce = std::hypot(r.cam.cx - t["cx"].get<double>(), r.cam.cy - t["cy"].get<double>());
+        print_message("      absolute conic, k1 %+.2f: %d pairs: f %+.3f%% %+.3f%%, pp %.2f px off\n", k1,
+                      r.pairs, fe, 100 * (r.cam.fy / t["fy"].get<double>() - 1), ce);
+        assert_true(r.ok);
+        assert_true(r.pairs >= 100);
+        if (k1 == 0.0) {
+            assert_true(std::fabs(fe) < 5);
+            assert_true(ce < 5);
+        }
+    }
+    // fewer than 3 outlines: refused with the reason
+    std::vector<SphereView> two(2);
+    const IacResult r = iac_intrinsics(two, 640, 480);
+    assert_false(r.ok);
+    assert_non_null(std::strstr(r.why.c_str(), "3 or more"));
+}
+
 void test_unknown_positions(void **)
 {
-    // the same two-camera rig, the CSVs without positions: f is still found, and the tool says what is weak
+    // the same two-camera rig, the CSVs without positions and no f_guess: the start is the absolute conic,
+    // f and the principal point land within 3 sigma, and the tool says the principal point is weak
     RigSimSpec s;
     s.cameras = 2;
     s.sep_deg = 60;
@@ -118,29 +156,44 @@ void test_unknown_positions(void **)
     s.unknown_positions = true;
     std::filesystem::remove_all("build/test/rig_unknown");
     const json truth = simulate_rig(s, "build/test/rig_unknown", false);
-    const Rig rig = load_rig("build/test/rig_unknown/rig.json");
+    Rig rig = load_rig("build/test/rig_unknown/rig.json");
     assert_false(rig.cameras[0].positions_known);
+    for (auto &c : rig.cameras) c.f_guess = 0;
     std::vector<std::vector<SphereView>> v;
     for (const auto &c : rig.cameras) v.push_back(measure_rig_camera(c));
     const std::vector<CamCalResult> r = calibrate_rig_unknown(v, rig.radius_mm, rig.cameras);
     for (size_t i = 0; i < 2; i++) {
-        const double ft = truth["cameras"][i]["fx"].get<double>(),
-                     ct = truth["cameras"][i]["cx"].get<double>();
-        print_message("      unknown positions, %s: f %+.4f%%, cx %+.3f px (1 sigma %.3f)\n",
-                      r[i].name.c_str(), 100 * (r[i].cam.fx - ft) / ft, r[i].cam.cx - ct, r[i].sigma[2]);
-        assert_true(std::fabs(r[i].cam.fx - ft) / ft <= 0.0005);
+        const json &t = truth["cameras"][i];
+        const double ft = t["fx"].get<double>(), ct = t["cx"].get<double>(), cyt = t["cy"].get<double>();
+        print_message(
+            "      unknown positions, %s (start: %s): f %+.4f%% (1 sigma %.4f%%), pp %+.3f %+.3f px (1 "
+            "sigma %.3f %.3f), edge blur %.3f px^2\n",
+            r[i].name.c_str(), r[i].init_note.c_str(), 100 * (r[i].cam.fx - ft) / ft,
+            100 * r[i].sigma[0] / ft, r[i].cam.cx - ct, r[i].cam.cy - cyt, r[i].sigma[2], r[i].sigma[3],
+            r[i].edge_blur);
+        assert_non_null(std::strstr(r[i].init_note.c_str(), "absolute conic"));
+        assert_true(std::fabs(r[i].cam.fx - ft) <= std::max(3 * r[i].sigma[0], 0.0002 * ft));
+        assert_true(std::fabs(r[i].cam.fx - ft) / ft <= 0.001);
+        assert_true(std::fabs(r[i].cam.cx - ct) <= 3 * r[i].sigma[2]);
+        assert_true(std::fabs(r[i].cam.cy - cyt) <= 3 * r[i].sigma[3]);
         bool said = false;
         for (const auto &w : r[i].warnings)
             said |= w.find("unknown positions: the principal point") != std::string::npos;
         assert_true(said);
     }
-    expect_error(
-        [] {
-            parse_rig("{\"radius_mm\": 10, \"cameras\": [{\"name\": \"a\", \"positions\": \"cam0.csv\", "
-                      "\"width\": 1392, \"height\": 1040}]}",
-                      "build/test/rig_unknown/rig2.json");
-        },
-        "unknown positions (a CSV of image names) need f_guess");
+    auto R = [](const std::array<double, 3> &rv) {
+        Eigen::Vector3d a(rv[0], rv[1], rv[2]);
+        return Eigen::AngleAxisd(a.norm(), a.normalized()).toRotationMatrix();
+    };
+    auto tr = [&](size_t k) {
+        const json &a = truth["cameras"][k]["rvec"];
+        return R({a[0].get<double>(), a[1].get<double>(), a[2].get<double>()});
+    };
+    // r[1] maps camera 0's frame to camera 1's
+    const double err =
+        Eigen::AngleAxisd(R(r[1].rvec) * (tr(1) * tr(0).transpose()).transpose()).angle() * 180 / M_PI;
+    print_message("      unknown positions: relative rotation error %.4f deg\n", err);
+    assert_true(err < 0.15); // 0.095 deg measured; 0.20 before the edge-blur term
 }
 
 void test_inputs_refused(void **)
@@ -190,9 +243,8 @@ void test_inputs_refused(void **)
 int main()
 {
     const CMUnitTest tests[] = {
-        cmocka_unit_test(test_two_cameras_60_deg),
-        cmocka_unit_test(test_single_camera_f1500),
-        cmocka_unit_test(test_unknown_positions),
+        cmocka_unit_test(test_two_cameras_60_deg), cmocka_unit_test(test_single_camera_f1500),
+        cmocka_unit_test(test_iac_start),          cmocka_unit_test(test_unknown_positions),
         cmocka_unit_test(test_inputs_refused),
     };
     return cmocka_run_group_tests_name("camera calibration from spheres", tests, nullptr, nullptr);
