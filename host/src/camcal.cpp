@@ -227,10 +227,9 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
 }
 
 // The point conic through a sphere's outline points (algebraic fit, SVD), in the coordinates x = N u
-// undistorted by the division model x / (1 + lam |x|^2): the points are centred on their mean and scaled
+// (no lens model): the points are centred on their mean and scaled
 // to unit RMS radius for the fit, then mapped back.
-Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, const Eigen::Matrix3d &N,
-                                  double lam)
+Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, const Eigen::Matrix3d &N)
 {
     const long n = long(e.size());
     std::vector<Eigen::Vector2d> x(e.size());
@@ -238,7 +237,6 @@ Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, c
     for (size_t i = 0; i < e.size(); i++) {
         const Eigen::Vector3d h = N * Eigen::Vector3d(e[i][0], e[i][1], 1);
         x[i] = h.head<2>() / h(2);
-        x[i] /= 1 + lam * x[i].squaredNorm(); // the division model of the lens
         m += x[i] / double(n);
     }
     double rr = 0;
@@ -303,22 +301,22 @@ bool real_degenerate_member(const Eigen::Matrix3d &A, const Eigen::Matrix3d &B, 
 // spheres (3 pairs) determine fx, fy, cx, cy. Lens distortion is ignored here: the bundle adjustment
 // takes it from this start. Pairs whose pencil is ambiguous are skipped, then the pairs whose equations
 // fit worst (over 3 times the median) are dropped once and omega solved again.
-namespace
-{
-// One solve at a given division-model distortion lam (coordinates N u, N below); *score is the smallest
-// singular value of the stacked equations over the next one: near 0 when the outlines are true sphere
-// images of one camera.
-IacResult iac_at(const std::vector<SphereView> &views, int w, int h, double lam, double *score)
+//
+// Lens distortion is ignored: tried, a search over a division model does not find it. The outlines fit
+// circular cones equally well (0.0233-0.0238 px) from f 1343 to 2920 px with k1 -0.2 in the render of
+// docs/camcal.md: f and k1 trade along the outlines, and the bundle adjustment sorts them out only with
+// the cameras and the radius together. With strong distortion this start is far off (f +41..+137 % at
+// k1 -0.2), which is why f_guess, when given, is the check on it.
+IacResult iac_intrinsics(const std::vector<SphereView> &views, int w, int h)
 {
     IacResult r;
-    *score = INFINITY;
     const double s = 0.5 * (w + h);
     Eigen::Matrix3d N;
     N << 1 / s, 0, -0.5 * (w - 1) / s, 0, 1 / s, -0.5 * (h - 1) / s, 0, 0, 1;
     std::vector<Eigen::Matrix3d> C, D;
     for (const auto &v : views) {
         if (v.edge.size() < 6) continue;
-        C.push_back(fit_outline_conic(v.edge, N, lam));
+        C.push_back(fit_outline_conic(v.edge, N));
         D.push_back(C.back().inverse());
         D.back() /= D.back().norm();
     }
@@ -351,7 +349,6 @@ IacResult iac_at(const std::vector<SphereView> &views, int w, int h, double lam,
         for (size_t i = 0; i < rows.size(); i++)
             if (use[i]) A.middleRows<3>(3 * k++) = rows[i];
         Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-        *score = svd.singularValues()(4) / svd.singularValues()(3);
         return Eigen::Matrix<double, 5, 1>(svd.matrixV().col(4));
     };
     std::vector<bool> use(rows.size(), true);
@@ -386,23 +383,7 @@ IacResult iac_at(const std::vector<SphereView> &views, int w, int h, double lam,
     r.cam.cy = cy;
     r.ok = std::isfinite(r.cam.fx) && std::isfinite(r.cam.fy) && std::isfinite(cx) && std::isfinite(cy);
     if (!r.ok) r.why = "the absolute conic from these outlines gives no finite focal length";
-    // the division model x_u = x_d / (1 + lam r^2) is, to first order, k1 = lam (f / s)^2 in the
-    // camera's own normalised coordinates
-    const double fm = 0.5 * (r.cam.fx + r.cam.fy);
-    r.cam.dist = {lam * (fm / s) * (fm / s), 0, 0, 0, 0};
     return r;
-}
-} // namespace
-
-// Lens distortion is ignored (lam 0): tried, a search over lam does not find it. The outlines fit circular
-// cones equally well (0.0233-0.0238 px) from f 1343 to 2920 px with k1 -0.2 in the render of
-// docs/camcal.md: f and k1 trade along the outlines, and the bundle adjustment sorts them out only with
-// the cameras and the radius together. With strong distortion this start is far off (f +41..+137 % at
-// k1 -0.2), which is why f_guess, when given, is the check on it.
-IacResult iac_intrinsics(const std::vector<SphereView> &views, int w, int h)
-{
-    double sc;
-    return iac_at(views, w, h, 0, &sc);
 }
 
 // ---- inputs ------------------------------------------------------------------------------

@@ -89,7 +89,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
                                                 double radius_mm, const std::vector<RigCamera> &cams,
                                                 const std::vector<Camera> *start = nullptr);
 
-// Intrinsics (fx, fy, cx, cy, zero skew, and k1 roughly) from 3 or more sphere outlines alone, through the
+// Intrinsics (fx, fy, cx, cy, zero skew, no distortion) from 3 or more sphere outlines alone, through the
 // image of the absolute conic (Zhang, Wong and Zhang 2007; Agrawal and Davis 2003): no positions, no
 // radius, no starting K. ok false and why say what was missing.
 struct IacResult {

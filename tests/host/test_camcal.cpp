@@ -69,27 +69,41 @@ void check_camera(const Calibrated &c, size_t i)
     assert_true(r.grid_sigma[r.grid_sigma.size() / 2] < 0.01);
 }
 
-void test_two_cameras_60_deg(void **)
+// The two-camera rig of the tests: 60 deg apart, f 1000 and 1040 px, 30 positions.
+RigSimSpec two_camera_rig()
 {
     RigSimSpec s;
     s.cameras = 2;
     s.sep_deg = 60;
     s.f = 1000;
     s.positions = 30;
-    const Calibrated c = run_rig(s, "build/test/rig_two");
+    return s;
+}
+
+Eigen::Matrix3d rot(const std::array<double, 3> &rv)
+{
+    const Eigen::Vector3d v(rv[0], rv[1], rv[2]);
+    return Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
+}
+
+// The error, deg, of an estimated rotation from camera 0's frame to camera 1's, against the truth's.
+double relative_rotation_error_deg(const Eigen::Matrix3d &est, const json &truth)
+{
+    auto tr = [&](size_t k) {
+        const json &v = truth["cameras"][k]["rvec"];
+        return rot({v[0].get<double>(), v[1].get<double>(), v[2].get<double>()});
+    };
+    return Eigen::AngleAxisd(est * (tr(1) * tr(0).transpose()).transpose()).angle() * 180 / M_PI;
+}
+
+void test_two_cameras_60_deg(void **)
+{
+    const Calibrated c = run_rig(two_camera_rig(), "build/test/rig_two");
     check_camera(c, 0);
     check_camera(c, 1);
     // the relative rotation against the truth's
-    auto R = [](const std::array<double, 3> &rv) {
-        Eigen::Vector3d v(rv[0], rv[1], rv[2]);
-        return Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
-    };
-    auto tr = [&](size_t k) {
-        const json &v = c.truth["cameras"][k]["rvec"];
-        return R({v[0].get<double>(), v[1].get<double>(), v[2].get<double>()});
-    };
-    const Eigen::Matrix3d est = R(c.r[1].rvec) * R(c.r[0].rvec).transpose(), tru = tr(1) * tr(0).transpose();
-    const double err = Eigen::AngleAxisd(est * tru.transpose()).angle() * 180 / M_PI;
+    const Eigen::Matrix3d est = rot(c.r[1].rvec) * rot(c.r[0].rvec).transpose();
+    const double err = relative_rotation_error_deg(est, c.truth);
     print_message("      relative rotation %.4f deg, error %.5f deg\n",
                   Eigen::AngleAxisd(est).angle() * 180 / M_PI, err);
     assert_true(err <= 0.01);
@@ -148,11 +162,7 @@ void test_unknown_positions(void **)
 {
     // the same two-camera rig, the CSVs without positions and no f_guess: the start is the absolute conic,
     // f and the principal point land within 3 sigma, and the tool says the principal point is weak
-    RigSimSpec s;
-    s.cameras = 2;
-    s.sep_deg = 60;
-    s.f = 1000;
-    s.positions = 30;
+    RigSimSpec s = two_camera_rig();
     s.unknown_positions = true;
     std::filesystem::remove_all("build/test/rig_unknown");
     const json truth = simulate_rig(s, "build/test/rig_unknown", false);
@@ -181,17 +191,8 @@ void test_unknown_positions(void **)
             said |= w.find("unknown positions: the principal point") != std::string::npos;
         assert_true(said);
     }
-    auto R = [](const std::array<double, 3> &rv) {
-        Eigen::Vector3d a(rv[0], rv[1], rv[2]);
-        return Eigen::AngleAxisd(a.norm(), a.normalized()).toRotationMatrix();
-    };
-    auto tr = [&](size_t k) {
-        const json &a = truth["cameras"][k]["rvec"];
-        return R({a[0].get<double>(), a[1].get<double>(), a[2].get<double>()});
-    };
     // r[1] maps camera 0's frame to camera 1's
-    const double err =
-        Eigen::AngleAxisd(R(r[1].rvec) * (tr(1) * tr(0).transpose()).transpose()).angle() * 180 / M_PI;
+    const double err = relative_rotation_error_deg(rot(r[1].rvec), truth);
     print_message("      unknown positions: relative rotation error %.4f deg\n", err);
     assert_true(err < 0.15); // 0.095 deg measured; 0.20 before the edge-blur term
 }
