@@ -182,6 +182,10 @@ core-mcu: deps
 fuzz: deps
 	$(Q)sh tools/fuzz.sh $(or $(FUZZ_SECONDS),60)
 
+## fuzz-long: each harness FUZZ_RUNS executions (default 10^7), corpus kept in build/fuzz-long/
+fuzz-long: deps
+	$(Q)FUZZ_NO_CMP=1 FUZZ_RUNS=$(or $(FUZZ_RUNS),10000000) sh tools/fuzz.sh
+
 ## clean: remove build/
 clean:
 	rm -rf build
@@ -192,7 +196,7 @@ DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test cross run bench lint core-mcu fuzz clean
+.PHONY: help deps all test cross run bench lint core-mcu fuzz fuzz-long clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

@@ -4,11 +4,24 @@
 # of its seed corpus, prints executions and coverage, and fails on any
 # crash, leak or UB. Crash inputs land in tests/fuzz/regress/<harness>/,
 # which `make test` replays.
+#
+# FUZZ_HARNESSES (default all) picks the harnesses to run.
+#
+# make fuzz-long [FUZZ_RUNS=N] [FUZZ_HARNESSES=...]: the long volume runs of
+# docs/robustness.md. Each harness runs N executions (default 10^7) instead
+# of N seconds, on a corpus kept in build/fuzz-long/ from one run to the
+# next, built without comparison tracing (FUZZ_NO_CMP=1,
+# -fno-sanitize-coverage=trace-cmp): 2.5x the executions per second once a
+# corpus has stopped growing, with the same sanitizers.
 set -e
 secs=${1:-60}
-B=build/fuzz
+B=build/fuzz${FUZZ_NO_CMP:+-long}
 mkdir -p $B
-SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1"
+SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1${FUZZ_NO_CMP:+ -fno-sanitize-coverage=trace-cmp}"
+# The sim board under fuzz_fw is the test double, not the target: sanitized,
+# but without coverage instrumentation, so that a capture's render and noise
+# (half the run when instrumented) do not count as coverage or cost time.
+SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g -O1"
 CV="$(pkg-config --cflags --libs opencv4)"
 INC="-Icommon/include -Ihost/src -Iboards/sim -Ifirmware"
 echo "fuzz: building harnesses"
@@ -19,10 +32,13 @@ for c in firmware/fw.c firmware/param_store.c boards/sim/bc_render.c boards/sim/
     boards/sim/sim_sensor.c boards/sim/sim_gpio.c; do
     clang $SAN -std=c99 -D_POSIX_C_SOURCE=200809L $INC -c "$c" -o $B/x_$(basename "$c" .c).o
 done
+for c in boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c; do
+    clang $SAN_NC -std=c99 -D_POSIX_C_SOURCE=200809L $INC -c "$c" -o $B/n_$(basename "$c" .c).o
+done
 for h in core link pblock; do
     clang $SAN -std=c99 $INC tests/fuzz/fuzz_$h.c $B/bc_*.o -o $B/fuzz_$h
 done
-clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_*.o $B/bc_*.o -lcjson -lm -o $B/fuzz_fw
+clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_fw.o $B/x_param_store.o $B/n_*.o $B/bc_*.o -lcjson -lm -o $B/fuzz_fw
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render.o -lcjson -lm -o $B/fuzz_scene
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
@@ -39,18 +55,40 @@ clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cp
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
+# Per-harness options. fw: inputs up to 1100 bytes, one largest frame
+# (BC_LINK_MAX_FRAME, 1036 bytes) and one byte over it with room to spare;
+# libFuzzer's default of 4096 lets the corpus fill with long command streams
+# that run at a fifth of the rate and reach no further code.
+opts() {
+    case $1 in
+    fw) echo "-max_len=1100" ;;
+    esac
+}
+if [ -n "$FUZZ_RUNS" ]; then
+    limit="-runs=$FUZZ_RUNS"
+    what="$FUZZ_RUNS runs"
+    tmo=60 # a long run outlasts pauses of the machine (docs/robustness.md)
+else
+    limit="-max_total_time=$secs"
+    what="${secs}s"
+    tmo=25
+fi
 for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel rig}; do
     mkdir -p tests/fuzz/regress/$h
-    rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
+    if [ -z "$FUZZ_RUNS" ] || [ ! -d $B/corpus_$h ]; then
+        rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
+    fi
     log=$B/$h.log
-    if ! $B/fuzz_$h -max_total_time="$secs" -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \
-        -rss_limit_mb=4096 -timeout=25 $B/corpus_$h tests/fuzz/corpus/$h > "$log" 2>&1; then
+    start=$(date +%s)
+    # shellcheck disable=SC2046 # opts is empty or one word
+    if ! $B/fuzz_$h $limit $(opts $h) -print_final_stats=1 -artifact_prefix=tests/fuzz/regress/$h/ \
+        -rss_limit_mb=4096 -timeout=$tmo $B/corpus_$h tests/fuzz/corpus/$h > "$log" 2>&1; then
         fail=1
         echo "fuzz: $h: FAILED, input saved in tests/fuzz/regress/$h/ (see $log)"
         grep -E "ERROR|SUMMARY" "$log" | head -5
     fi
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log")
     cov=$(grep -oE 'cov: [0-9]+' "$log" | tail -1)
-    echo "fuzz: $h: ${execs:-0} executions in ${secs}s, ${cov:-cov: ?} edges"
+    echo "fuzz: $h: ${execs:-0} executions ($what) in $(($(date +%s) - start)) s, ${cov:-cov: ?} edges"
 done
 exit $fail
