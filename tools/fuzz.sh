@@ -55,13 +55,11 @@ clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cp
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
-# Per-harness options. fw: inputs up to 1100 bytes, one largest frame
-# (BC_LINK_MAX_FRAME, 1036 bytes) and one byte over it with room to spare;
-# libFuzzer's default of 4096 lets the corpus fill with long command streams
-# that run at a fifth of the rate and reach no further code.
+# Per-harness options. fw: scripts up to 2048 bytes, room for one frame of
+# the largest payload (1024 bytes) and as much again of other events.
 opts() {
     case $1 in
-    fw) echo "-max_len=1100" ;;
+    fw) echo "-max_len=2048" ;;
     esac
 }
 if [ -n "$FUZZ_RUNS" ]; then
