@@ -132,6 +132,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     static int ready;
     static io x;
     static bc_store boot;
+    static uint8_t cur[BC_PBLOCK_SIZE];
     bc_board b;
     bc_flash fl;
     script in;
@@ -181,15 +182,17 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     bc_link_decoder_init(&x.host);
     memset(&fw, 0, sizeof fw);
     if (bc_fw_init(&fw, &b, &ws, &res) != BC_OK) abort();
+    encode(&fw.store.params, cur); /* the set in force, encoded, as of the last event */
     in.p = data + 1;
     in.n = size - 1;
     in.seq = 1;
     while (in.n > 0) {
-        uint8_t t = take(&in), old[BC_PBLOCK_SIZE], up[BC_PBLOCK_SIZE], now_blk[BC_PBLOCK_SIZE];
+        uint8_t t = take(&in), old[BC_PBLOCK_SIZE], up[BC_PBLOCK_SIZE], now_blk[BC_PBLOCK_SIZE],
+                boot_blk[BC_PBLOCK_SIZE];
         uint32_t old_seq = fw.store.seq;
         int uploaded = 0, clean = fw.dec.have == 0; /* no frame of an earlier event pending */
         x.n = x.pos = 0;
-        encode(&fw.store.params, old);
+        memcpy(old, cur, sizeof old);
         switch (t % 8u) {
         case 0: {
             size_t n = take(&in);
@@ -275,12 +278,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (bc_fw_init(&fw, &b, &ws, &res) != BC_OK) abort();
             bc_link_decoder_init(&x.host);
         }
-        if (bc_params_check(&fw.store.params) != BC_OK) abort();
-        /* what is in force is what the flash boots */
+        /* what is in force passes its range check (encode aborts otherwise)
+         * and is what the flash boots */
         memset(&boot, 0, sizeof boot);
         if (bc_store_boot(&fl, &boot) != BC_OK) abort();
         encode(&fw.store.params, now_blk);
-        if (boot.seq != fw.store.seq || !same_params(&boot.params, &fw.store.params)) abort();
+        encode(&boot.params, boot_blk);
+        if (boot.seq != fw.store.seq || memcmp(boot_blk, now_blk, sizeof now_blk) != 0) abort();
+        memcpy(cur, now_blk, sizeof cur);
         if (fw.store.seq < old_seq) abort(); /* the sequence never goes back */
         if (uploaded && clean && fw.store.seq != old_seq) {
             /* a new set on a link with nothing pending: one sequence number
