@@ -300,8 +300,9 @@ static void test_glint_and_post_are_rejected(void **st)
 
 static void test_random_frames_no_ub(void **st)
 {
-    /* Random sizes, content, bit depth, ROI and polarity: every call returns
-     * a code and never touches memory it should not (ASan/UBSan). */
+    /* Random sizes, content, bit depth, ROI and polarity, and half the
+     * frames with values above their bit depth: every call returns a code
+     * and never touches memory it should not (ASan/UBSan). */
     uint64_t r = 99;
     int it;
     (void)st;
@@ -328,7 +329,9 @@ static void test_random_frames_no_ub(void **st)
             /* blocks of constant value so that blobs form */
             buf[i] = (uint8_t)(((i / 37) % 5 == 0) ? 230 : (r & 0x3F));
         }
-        if (bits > 8)
+        /* Every other frame keeps its bits above the depth set (a driver
+         * that leaves junk there): still a code, never UB. */
+        if (bits > 8 && it % 2 == 0)
             for (i = 0; i + 1 < n; i += 2) buf[i + 1] &= (uint8_t)((1u << (bits - 8)) - 1u);
         f.data = buf;
         f.width = w;
