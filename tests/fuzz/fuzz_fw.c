@@ -38,6 +38,7 @@
 #include "ballcal/bc_le.h"
 #include "ballcal/bc_pblock.h"
 #include "fw.h"
+#include "fw_script.h"
 #include "param_store.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
@@ -194,12 +195,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         x.n = x.pos = 0;
         memcpy(old, cur, sizeof old);
         switch (t % 8u) {
-        case 0: {
+        case RAW: {
             size_t n = take(&in);
             while (n-- > 0 && in.n > 0) x.out[x.n++] = take(&in);
             break;
         }
-        case 1: {
+        case FRAME: {
             uint8_t type = take(&in), pl[BC_LINK_MAX_PAYLOAD];
             uint32_t len = (take(&in) | (uint32_t)take(&in) << 8) % (BC_LINK_MAX_PAYLOAD + 1u), k;
             for (k = 0; k < len && in.n > 0; k++) pl[k] = take(&in);
@@ -208,7 +209,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (t & 16u) x.out[take(&in) % x.n] ^= (uint8_t)(1u << (t >> 5));
             break;
         }
-        case 2: {
+        case UPLOAD: {
             bc_params p;
             uint32_t k = t & 8u ? 0u : take(&in) % 9u, off, len, chunk;
             size_t o = BC_PBLOCK_SIZE - 4u;
@@ -238,12 +239,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             uploaded = 1;
             break;
         }
-        case 3:
+        case EDGE:
             edge_us += 50u * (1u + take(&in));
             if (now < edge_us) now = edge_us;
             sim_gpio_edge(&gpio, edge_us);
             break;
-        case 4: {
+        case FAULT: {
             uint8_t kind = take(&in), count = take(&in);
             if (kind & 0x80u)
                 sf.budget = count % 8u; /* the flash loses power after this many writes */
@@ -251,7 +252,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 sim_sensor_fault(&sen, kind % 8, 1 + count % 4);
             break;
         }
-        case 5:
+        case CUT:
             x.cut = 1;
             break;
         default:

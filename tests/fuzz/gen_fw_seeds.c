@@ -24,8 +24,7 @@
 #include "ballcal/bc_le.h"
 #include "ballcal/bc_link.h"
 #include "ballcal/bc_pblock.h"
-
-enum { RAW, FRAME, UPLOAD, EDGE, FAULT, CUT, IDLE, PAUSE };
+#include "fw_script.h"
 
 typedef struct seed {
     uint8_t b[4096];
