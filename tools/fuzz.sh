@@ -11,17 +11,24 @@
 # docs/robustness.md. Each harness runs N executions (default 10^7) instead
 # of N seconds, on a corpus kept in build/fuzz-long/ from one run to the
 # next, built without comparison tracing (FUZZ_NO_CMP=1,
-# -fno-sanitize-coverage=trace-cmp): 2.5x the executions per second once a
-# corpus has stopped growing, with the same sanitizers.
+# -fno-sanitize-coverage=trace-cmp) and at -O2: 2.5x the executions per
+# second once a corpus has stopped growing, with the same sanitizers on the
+# code under test. In this mode the sim board under fuzz_fw is built plain
+# (-O2, no sanitizers): its noise quantisation and frame copy took a fifth
+# of an instrumented run. It is sanitized in make test and in make fuzz.
 set -e
 secs=${1:-60}
 B=build/fuzz${FUZZ_NO_CMP:+-long}
 mkdir -p $B
-SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g -O1${FUZZ_NO_CMP:+ -fno-sanitize-coverage=trace-cmp}"
-# The sim board under fuzz_fw is the test double, not the target: sanitized,
+OPT=-O1
+if [ -n "$FUZZ_NO_CMP" ]; then OPT=-O2; fi
+SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g $OPT${FUZZ_NO_CMP:+ -fno-sanitize-coverage=trace-cmp}"
+# The sim board under fuzz_fw is the test double, not the target: sanitized
+# (plain in fuzz-long, above),
 # but without coverage instrumentation, so that a capture's render and noise
 # (half the run when instrumented) do not count as coverage or cost time.
 SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g -O1"
+if [ -n "$FUZZ_NO_CMP" ]; then SAN_NC="-g -O2"; fi
 CV="$(pkg-config --cflags --libs opencv4)"
 INC="-Icommon/include -Ihost/src -Iboards/sim -Ifirmware"
 echo "fuzz: building harnesses"
