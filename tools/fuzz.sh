@@ -20,15 +20,13 @@ set -e
 secs=${1:-60}
 B=build/fuzz${FUZZ_NO_CMP:+-long}
 mkdir -p $B
-OPT=-O1
-if [ -n "$FUZZ_NO_CMP" ]; then OPT=-O2; fi
-SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g $OPT${FUZZ_NO_CMP:+ -fno-sanitize-coverage=trace-cmp}"
-# The sim board under fuzz_fw is the test double, not the target: sanitized
-# (plain in fuzz-long, above),
-# but without coverage instrumentation, so that a capture's render and noise
-# (half the run when instrumented) do not count as coverage or cost time.
-SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g -O1"
-if [ -n "$FUZZ_NO_CMP" ]; then SAN_NC="-g -O2"; fi
+# The sim board under fuzz_fw is the test double, not the target: built
+# without coverage instrumentation, so that a capture's render and noise
+# (half the run when instrumented) do not count as coverage or cost time;
+# sanitized in make fuzz, plain in fuzz-long (above).
+OPT=-O1 NOCMP= SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g -O1"
+if [ -n "$FUZZ_NO_CMP" ]; then OPT=-O2 NOCMP=" -fno-sanitize-coverage=trace-cmp" SAN_NC="-g -O2"; fi
+SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g $OPT$NOCMP"
 CV="$(pkg-config --cflags --libs opencv4)"
 INC="-Icommon/include -Ihost/src -Iboards/sim -Ifirmware"
 echo "fuzz: building harnesses"
