@@ -155,6 +155,16 @@ cross: deps
 run: all
 	$(Q)sh tools/run_demo.sh
 
+## povray-check: ballcal on 10 new POV-Ray sphere scenes against their truth (installs povray; about 6 min)
+povray-check: all $(BIN)/pov_spheres
+	$(Q)sh tools/deps.sh povray
+	$(Q)sh tools/povray_check.sh
+
+$(BIN)/pov_spheres: tools/povray/pov_spheres.cpp | deps $(BIN)
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
+	    $(shell pkg-config --libs opencv4)
+
 ## bench: speed and accuracy of the core against OpenCV on the same frames
 bench: all
 	$(Q)sh tools/bench.sh
@@ -196,7 +206,7 @@ DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test cross run bench lint core-mcu fuzz fuzz-long clean
+.PHONY: help deps all test cross run bench povray-check lint core-mcu fuzz fuzz-long clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

@@ -8,6 +8,8 @@ libgpiod-dev libaravis-dev libv4l-dev nlohmann-json3-dev libcli11-dev libceres-d
 gcc-arm-none-eabi libnewlib-arm-none-eabi clang cppcheck clang-format clang-tidy valgrind python3 \
 gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user umockdev libumockdev-dev \
 libgpiod-dev:arm64 libcmocka-dev:arm64 libcjson-dev:arm64"
+# Extra packages a target needs on top (make povray-check: povray).
+PKGS="$PKGS $*"
 SUDO=""
 [ "$(id -u)" -ne 0 ] && SUDO=sudo
 installed() {

@@ -1,0 +1,95 @@
+#!/bin/sh
+# make povray-check: ballcal on sphere scenes it has never seen, ray-traced by POV-Ray.
+#
+# Each scene is new (tools/povray/pov_spheres.cpp: random spheres, the largest ones in corners,
+# POV-Ray at 3x resolution with 3x3 antialiasing, then OpenCV for distortion, blur and noise),
+# and its truth is the pinhole projection of the sphere centres. ballcal detects every frame in
+# exact mode with the scene's camera YAML; `ballcal sphere score` compares with the truth, and
+# `ballcal sphere bench` gives the OpenCV pipeline's error on the same frame beside it.
+#
+# A scene passes when every true sphere is found, none is flagged, there is no extra detection,
+# and the centre RMS and worst error are within the scene's limits. Exit 1 if any scene fails.
+# Results: build/povray/summary.md (the table printed) and build/povray/summary.json.
+set -e
+B=build/bin
+D=build/povray
+mkdir -p $D
+: > $D/results.txt
+# name | seed | limits: rms worst (px) | pov_spheres options
+cat > $D/scenes.txt <<'EOF'
+flat-1392|11|0.010 0.020|
+flat-1280|12|0.010 0.020|--width 1280 --height 1024 --noise 1
+flat-f1200|13|0.010 0.020|--f 1200 --noise 2
+distorted|14|0.010 0.020|--dist -0.12 0.05 0.0005 -0.0003 0 --noise 2
+distorted-strong|15|0.010 0.020|--f 900 --dist -0.25 0.08 0 0 0 --r-max-px 30
+16-bit|16|0.010 0.020|--bits 16 --noise 1
+small-6-12px|17|0.020 0.040|--r-min-px 6 --r-max-px 12 --corners 0
+dark-on-bright|18|0.010 0.020|--bg 200 --fg 40
+low-contrast|19|0.015 0.030|--bg 60 --fg 120 --noise 2
+shaded-40%|20|0.050 0.100|--shade 0.4
+EOF
+n=$(wc -l < $D/scenes.txt)
+i=0
+while IFS='|' read -r name seed limits opts; do
+    i=$((i + 1))
+    S=$D/$name
+    rm -rf "$S"
+    printf '[%d/%d] %-18s rendering...\n' $i $n "$name"
+    # shellcheck disable=SC2086 # opts is a word list
+    $B/pov_spheres -o "$S" --seed "$seed" $opts > /dev/null
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --json > "$S/detect.jsonl"
+    $B/ballcal sphere score "$S/detect.jsonl" --truth "$S/truth.json" --json > "$S/score.json"
+    $B/ballcal sphere bench "$S/frame.png" --truth "$S/truth.json" --camera "$S/camera.yaml" --reps 1 --json |
+        tail -1 > "$S/bench.json"
+    echo "$name|$limits|$opts" >> $D/results.txt
+done < $D/scenes.txt
+
+python3 - $D <<'PY'
+import json, sys
+d = sys.argv[1]
+rows, ok_all, out = [], True, []
+for line in open(f"{d}/results.txt"):
+    name, limits, opts = line.rstrip("\n").split("|")
+    lim_rms, lim_worst = map(float, limits.split())
+    sc = json.load(open(f"{d}/{name}/score.json"))
+    be = json.load(open(f"{d}/{name}/bench.json"))
+    truth = json.load(open(f"{d}/{name}/truth.json"))
+    det = [json.loads(l) for l in open(f"{d}/{name}/detect.jsonl")]
+    found = sum(len(f["spheres"]) for f in det)
+    radii = [s["radius_px"] for s in truth["spheres"]]
+    why = []
+    if sc["matched"] != sc["truth_spheres"]:
+        why.append(f"{sc['truth_spheres'] - sc['matched']} missed")
+    if sc["flagged"]:
+        why.append(f"{sc['flagged']} flagged")
+    if found != sc["truth_spheres"]:
+        why.append(f"{found} detections for {sc['truth_spheres']} spheres")
+    if sc["rms_px"] > lim_rms:
+        why.append(f"rms {sc['rms_px']:.4f} > {lim_rms}")
+    if sc["worst_px"] > lim_worst:
+        why.append(f"worst {sc['worst_px']:.4f} > {lim_worst}")
+    ok_all &= not why
+    rows.append(dict(scene=name, options=opts, spheres=sc["truth_spheres"], matched=sc["matched"],
+                     flagged=sc["flagged"], detections=found, radius_px=[min(radii), max(radii)],
+                     rms_px=sc["rms_px"], worst_px=sc["worst_px"], limit_rms_px=lim_rms,
+                     limit_worst_px=lim_worst, ellipse_centre_rms_px=sc["ellipse_center_rms_px"],
+                     opencv_rms_px=be["opencv_rms_px"], ok=not why, why=why))
+out.append("| scene | options | spheres (radius px) | found | ballcal exact rms / worst, px | limits | "
+           "ellipse centre rms | OpenCV fitEllipse rms | result |")
+out.append("|---|---|---|---|---|---|---|---|---|")
+for r in rows:
+    out.append(f"| {r['scene']} | `{r['options'] or 'defaults'}` | {r['spheres']} ({r['radius_px'][0]:.0f}-"
+               f"{r['radius_px'][1]:.0f}) | {r['matched']} | **{r['rms_px']:.4f}** / {r['worst_px']:.4f} | "
+               f"{r['limit_rms_px']} / {r['limit_worst_px']} | {r['ellipse_centre_rms_px']:.3f} | "
+               f"{r['opencv_rms_px']:.3f} | {'pass' if r['ok'] else 'FAIL: ' + ', '.join(r['why'])} |")
+flat = [r for r in rows if not r["scene"].startswith("shaded")]
+n = sum(r["spheres"] for r in flat)
+pooled = (sum(r["rms_px"] ** 2 * r["spheres"] for r in flat) / n) ** 0.5
+out.append("")
+out.append(f"{sum(r['ok'] for r in rows)} of {len(rows)} scenes pass; {sum(r['spheres'] for r in rows)} spheres; "
+           f"pooled rms over the {len(flat)} unshaded scenes ({n} spheres): {pooled:.4f} px")
+print("\n".join(out))
+open(f"{d}/summary.md", "w").write("\n".join(out) + "\n")
+json.dump(dict(scenes=rows, pooled_rms_px=pooled, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
+sys.exit(0 if ok_all else 1)
+PY
