@@ -155,8 +155,8 @@ cross: deps
 run: all
 	$(Q)sh tools/run_demo.sh
 
-## povray-check: ballcal on 10 new POV-Ray sphere scenes against their truth (installs povray; about 6 min)
-povray-check: all $(BIN)/pov_spheres
+## povray-check: ballcal on 10 new POV-Ray sphere scenes and 3 line-scan sets against their truth (installs povray; ~12 min)
+povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh
 
@@ -164,6 +164,10 @@ $(BIN)/pov_spheres: tools/povray/pov_spheres.cpp | deps $(BIN)
 	@echo "  CXX     $<"
 	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
 	    $(shell pkg-config --libs opencv4)
+
+$(BIN)/pov_linescan: tools/povray/pov_linescan.cpp | deps $(BIN)
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(WARN_CXX) -O2 $< -o $@
 
 ## bench: speed and accuracy of the core against OpenCV on the same frames
 bench: all

@@ -1,5 +1,6 @@
 #!/bin/sh
-# make povray-check: ballcal on sphere scenes it has never seen, ray-traced by POV-Ray.
+# make povray-check: ballcal on sphere scenes and line-scan sets it has never seen, ray-traced by
+# POV-Ray (line-scan sets after the sphere scenes).
 #
 # Each scene is new (tools/povray/pov_spheres.cpp: random spheres, the largest ones in corners,
 # POV-Ray at 3x resolution with 3x3 antialiasing, then OpenCV for distortion, blur and noise),
@@ -8,7 +9,9 @@
 # `ballcal sphere bench` gives the OpenCV pipeline's error on the same frame beside it.
 #
 # A scene passes when every true sphere is found, none is flagged, there is no extra detection,
-# and the centre RMS and worst error are within the scene's limits. Exit 1 if any scene fails.
+# and the centre RMS and worst error are within the scene's limits. A line-scan set passes when
+# `ballcal linescan calibrate` gives f, u0 and the projection of the true crossings within its
+# limits (`ballcal linescan score`). Exit 1 if any scene or set fails.
 # Results: build/povray/summary.md (the table printed) and build/povray/summary.json.
 set -e
 B=build/bin
@@ -43,6 +46,29 @@ while IFS='|' read -r name seed limits opts; do
         tail -1 > "$S/bench.json"
     echo "$name|$limits|$opts" >> $D/results.txt
 done < $D/scenes.txt
+
+# Line-scan sets (tools/povray/pov_linescan.cpp: each pose's pixel row ray-traced at 8x with 9x9
+# antialiasing, the blur applied before the pixels integrate unless stated).
+# name | limits: |f error| %, |u0 error| px, model against the true crossings px | options
+cat > $D/linescan.txt <<'EOF'
+ls-sample-rig|0.002 0.05 0.003|--like tests/data/povray/linescan_a
+ls-new-rig|0.002 0.05 0.003|--f 4000 --u0 1015.5 --rot-deg 2 -4 1 --T-mm -90 -40 1000 --k1 0.07 --blur 0.6 --seed 2
+ls-pixel-blur|0.01 0.5 0.010|--like tests/data/povray/linescan_a --blur 0.7 --blur-domain pixel --seed 3
+EOF
+: > $D/ls_results.txt
+n=$(wc -l < $D/linescan.txt)
+i=0
+while IFS='|' read -r name limits opts; do
+    i=$((i + 1))
+    S=$D/$name
+    rm -rf "$S"
+    printf '[%d/%d] %-18s rendering 27 poses...\n' $i $n "$name"
+    # shellcheck disable=SC2086 # opts is a word list
+    $B/pov_linescan -o "$S" $opts > /dev/null 2> "$S.log" || { cat "$S.log"; exit 1; }
+    $B/ballcal linescan calibrate "$S/frames.json" -o "$S/model.json" > "$S/calibrate.txt"
+    $B/ballcal linescan score "$S/model.json" --truth "$S/truth.json" --json > "$S/score.json"
+    echo "$name|$limits|$opts" >> $D/ls_results.txt
+done < $D/linescan.txt
 
 python3 - $D <<'PY'
 import json, sys
@@ -88,8 +114,31 @@ pooled = (sum(r["rms_px"] ** 2 * r["spheres"] for r in flat) / n) ** 0.5
 out.append("")
 out.append(f"{sum(r['ok'] for r in rows)} of {len(rows)} scenes pass; {sum(r['spheres'] for r in rows)} spheres; "
            f"pooled rms over the {len(flat)} unshaded scenes ({n} spheres): {pooled:.4f} px")
+ls_rows = []
+out.append("")
+out.append("| line-scan set | options | f error | u0 error | model vs true crossings (worst) | fit rms | limits | "
+           "result |")
+out.append("|---|---|---|---|---|---|---|---|")
+for line in open(f"{d}/ls_results.txt"):
+    name, limits, opts = line.rstrip("\n").split("|")
+    lf, lu, lm = map(float, limits.split())
+    sc = json.load(open(f"{d}/{name}/score.json"))
+    cal = json.load(open(f"{d}/{name}/model.json"))
+    why = []
+    if abs(sc["f_error_percent"]) > lf:
+        why.append(f"f {sc['f_error_percent']:+.4f} % > {lf}")
+    if abs(sc["u0_error_px"]) > lu:
+        why.append(f"u0 {sc['u0_error_px']:+.3f} px > {lu}")
+    if sc["model_rms_px"] > lm:
+        why.append(f"model {sc['model_rms_px']:.4f} px > {lm}")
+    ok_all &= not why
+    ls_rows.append(dict(set=name, options=opts, **sc, fit_rms_px=cal["rmse_px"], limits=[lf, lu, lm],
+                        ok=not why, why=why))
+    out.append(f"| {name} | `{opts}` | {sc['f_error_percent']:+.4f} % | {sc['u0_error_px']:+.3f} px | "
+               f"**{sc['model_rms_px']:.4f}** ({sc['model_worst_px']:.4f}) px | {cal['rmse_px']:.4f} px | "
+               f"{lf} % / {lu} / {lm} px | {'pass' if not why else 'FAIL: ' + ', '.join(why)} |")
 print("\n".join(out))
 open(f"{d}/summary.md", "w").write("\n".join(out) + "\n")
-json.dump(dict(scenes=rows, pooled_rms_px=pooled, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
+json.dump(dict(scenes=rows, pooled_rms_px=pooled, linescan=ls_rows, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
 sys.exit(0 if ok_all else 1)
 PY
