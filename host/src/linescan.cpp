@@ -107,6 +107,7 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
         p[size_t(x)] = line[size_t(x)] / std::max(1e-9, s / n);
     }
     std::vector<StripeObs> out;
+    std::vector<double> edge_h, edge_var; // per stripe: the edges' window and response spread
     int x = 2;
     while (x < W - 2) {
         if (p[size_t(x)] > 0.6) {
@@ -167,20 +168,46 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
             }
             return c;
         };
+        // The spread of an edge's response about its moment: the derivative's second moment over
+        // the same window. 1/6 px^2 (the pixel's own, on average over the phase) plus the blur's
+        // variance, less what the window cuts off.
+        auto spread = [&](double c, double h, int sign) {
+            double sw = 0, sv = 0;
+            for (int i = std::max(0, int(std::floor(c - h)) - 1); i <= std::min(W - 2, int(std::ceil(c + h)));
+                 i++) {
+                const double om = std::min(double(i + 1), c + h) - std::max(double(i), c - h);
+                if (om <= 0) continue;
+                sw += om * w(i, sign);
+                sv += om * w(i, sign) * (i + 0.5 - c) * (i + 0.5 - c);
+            }
+            return sw > 0 ? sv / sw : 0.0;
+        };
         const int lo = std::max(0, a - 5), hi = std::min(W - 1, b + 5);
         const double l0 = run_moment(lo, mid, -1), r0 = run_moment(mid, hi, +1);
         const double h = std::clamp(0.45 * (r0 - l0), 1.5, 3.0);
         const double l = refine(l0, h, -1), r = refine(r0, h, +1);
-        if (std::isfinite(l) && std::isfinite(r) && r > l) out.push_back({l, r, 0.5 * (l + r), 0, 0});
+        if (std::isfinite(l) && std::isfinite(r) && r > l) {
+            out.push_back({l, r, 0.5 * (l + r), 0, 0});
+            edge_h.push_back(h);
+            edge_var.push_back(0.5 * (spread(l, h, -1) + spread(r, h, +1)));
+        }
     }
     // The centre: the centroid of the stripe's darkness 1 - p over a window
     // [c - H, c + H] centred on the estimate itself (cells weighted by their
     // overlap), iterated to its fixed point. For a symmetric stripe this is
-    // the mean of its two edges, but it has no pixel-phase error: the edge
-    // moments above truncate each edge's blurred response and err by up to
-    // 0.017 px with the phase (blur 0.6 px), the centroid by < 0.001 px. H
-    // grows until the darkness at the window's ends is under 2 % of the
-    // stripe's depth, and stops short of the neighbouring stripes.
+    // the mean of its two edges, but with a blurred edge it has no pixel-phase
+    // error: the edge moments above truncate each edge's blurred response and
+    // err by up to 0.017 px with the phase (blur 0.6 px), the centroid by
+    // < 0.001 px. H grows until the darkness at the window's ends is under 2 %
+    // of the stripe's depth, and stops short of the neighbouring stripes.
+    // A sharp stripe turns this round. Its darkness, integrated by the pixels,
+    // keeps the stripe's spectrum at 1 cycle/px, and the centroid errs by up to
+    // 0.011 px with the phase (blur 0 px; 0.006 px at 0.2 px), while each edge's
+    // response fits in its window and the edge moments are exact. The same
+    // holds for a blur applied to the finished pixels (a discrete filter keeps
+    // the pixels' moments). So the centre blends the two by the edges' measured
+    // spread: the edges' mean below 0.22 px^2 (about 0.23 px of blur), the
+    // centroid above 0.36 px^2 (about 0.44 px), linear between.
     for (size_t k = 0; k < out.size(); k++) {
         StripeObs &o = out[k];
         double c = o.center;
@@ -217,14 +244,38 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
             c = nc;
             if (done) break;
         }
-        o.center = c;
-        // precision: dc/dp_j = -om_j (j - c) / S, each pixel's variance through p = line / bg
+        const double alpha = std::clamp((edge_var[k] - 0.22) / (0.36 - 0.22), 0.0, 1.0);
+        const double cen = c;
+        o.center = alpha * cen + (1 - alpha) * 0.5 * (o.left + o.right);
+        // precision, each pixel's variance through p = line / bg, of the blend of
+        //   the centroid: dc/dp_j = -om_j (j - c) / S;
+        //   an edge moment e = sum om_i w_i (i + 1/2) / S_e, w_i = sign (p_{i+1} - p_i):
+        //   de/dp_j = sign (om_{j-1} (j - 1/2 - e) - om_j (j + 1/2 - e)) / S_e.
         if (var && sw > 0) {
+            const double he = edge_h[k];
+            auto edge_grad = [&](double e, int sign, int j) {
+                auto ome = [&](int i) {
+                    return i < 0 || i > W - 2
+                               ? 0.0
+                               : std::max(0.0, std::min(double(i + 1), e + he) - std::max(double(i), e - he));
+                };
+                double se = 0;
+                for (int i = std::max(0, int(std::floor(e - he)) - 1);
+                     i <= std::min(W - 2, int(std::ceil(e + he))); i++)
+                    se += ome(i) * sign * (p[size_t(i + 1)] - p[size_t(i)]);
+                if (!(se > 0)) return 0.0;
+                return sign * (ome(j - 1) * (j - 0.5 - e) - ome(j) * (j + 0.5 - e)) / se;
+            };
+            const int jlo = std::min(ilo, std::max(0, int(std::floor(o.left - he)) - 1)),
+                      jhi = std::max(ihi, std::min(W - 1, int(std::ceil(o.right + he)) + 1));
             double v = 0;
-            for (int i = ilo; i <= ihi; i++) {
-                const double g = -om(i, c) * (i - c) / sw;
-                const double bgj = line[size_t(i)] / std::max(1e-12, p[size_t(i)]);
-                v += g * g * (*var)[size_t(i)] / (bgj * bgj);
+            for (int j = jlo; j <= jhi; j++) {
+                const double gc = j >= ilo && j <= ihi ? -om(j, cen) * (j - cen) / sw : 0.0;
+                const double ge =
+                    alpha < 1 ? 0.5 * (edge_grad(o.left, -1, j) + edge_grad(o.right, +1, j)) : 0.0;
+                const double g = alpha * gc + (1 - alpha) * ge;
+                const double bgj = line[size_t(j)] / std::max(1e-12, p[size_t(j)]);
+                v += g * g * (*var)[size_t(j)] / (bgj * bgj);
             }
             o.precision = std::sqrt(v);
         }

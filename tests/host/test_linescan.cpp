@@ -129,6 +129,32 @@ void test_own_renders_against_truth(void **)
     }
 }
 
+// Stripe centres against their true images from sharp focus to the default blur. A sharp stripe's
+// darkness centroid errs with the pixel phase (0.011 px rms at blur 0, 0.006 px at 0.2 px, noise-free);
+// the estimator blends to the edges' mean there, which is exact for sharp edges.
+void test_stripe_centres_sharp_to_blurred(void **)
+{
+    for (double blur : {0.0, 0.15, 0.3, 0.45, 0.6, 0.8}) {
+        LineSimSpec s;
+        s.blur_px = blur;
+        const SimSet ss = simulate_obs(s, 11);
+        double s2 = 0, worst = 0;
+        int n = 0;
+        for (size_t i = 0; i < ss.obs.size(); i++)
+            for (size_t k = 0; k < ss.obs[i].stripes.size(); k++) {
+                const double e = ss.obs[i].stripes[k].center - ss.truth["frames"][i][k]["u"].get<double>();
+                s2 += e * e;
+                worst = std::max(worst, std::fabs(e));
+                n++;
+            }
+        const double rms = std::sqrt(s2 / n);
+        print_message("      blur %.2f px: stripe centres against truth %.4f px rms (worst %.4f, n %d)\n",
+                      blur, rms, worst, n);
+        assert_int_equal(n, 27 * 21);
+        assert_true(rms <= 0.004);
+    }
+}
+
 void test_monte_carlo_sigma(void **)
 {
     LineSimSpec s;
@@ -235,6 +261,7 @@ int main()
         cmocka_unit_test(test_readers_refuse_bad_input),
         cmocka_unit_test(test_missing_stripe_named),
         cmocka_unit_test(test_own_renders_against_truth),
+        cmocka_unit_test(test_stripe_centres_sharp_to_blurred),
         cmocka_unit_test(test_monte_carlo_sigma),
         cmocka_unit_test(test_paper_features_and_distortion),
         cmocka_unit_test(test_render_truth_is_the_model),
