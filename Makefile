@@ -155,7 +155,7 @@ cross: deps
 run: all
 	$(Q)sh tools/run_demo.sh
 
-## povray-check: ballcal on 10 new POV-Ray sphere scenes and 3 line-scan sets against their truth (installs povray; ~12 min)
+## povray-check: ballcal on 10 new POV-Ray sphere scenes and 4 line-scan sets against their truth (installs povray; ~12 min)
 povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh

@@ -53,6 +53,7 @@ done < $D/scenes.txt
 cat > $D/linescan.txt <<'EOF'
 ls-sample-rig|0.002 0.05 0.003|--like tests/data/povray/linescan_a
 ls-new-rig|0.002 0.05 0.003|--f 4000 --u0 1015.5 --rot-deg 2 -4 1 --T-mm -90 -40 1000 --k1 0.07 --blur 0.6 --seed 2
+ls-sharp|0.002 0.05 0.003|--like tests/data/povray/linescan_a --blur 0 --seed 4
 ls-pixel-blur|0.01 0.5 0.010|--like tests/data/povray/linescan_a --blur 0.7 --blur-domain pixel --seed 3
 EOF
 : > $D/ls_results.txt
