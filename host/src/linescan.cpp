@@ -108,6 +108,31 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
     }
     std::vector<StripeObs> out;
     std::vector<double> edge_h, edge_var; // per stripe: the edges' window and response spread
+    // An edge's gradient w_i = sign (p[i+1] - p[i]) sits at i + 1/2 and covers the cell [i, i + 1].
+    auto w = [&](int i, int sign) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
+    // The overlap of cell i with the window [c - h, c + h] (0 off the line).
+    auto cell_overlap = [&](int i, double c, double h) {
+        if (i < 0 || i > W - 2) return 0.0;
+        return std::max(0.0, std::min(double(i + 1), c + h) - std::max(double(i), c - h));
+    };
+    // The gradient's moments over the window, each cell weighted by its overlap: the sum of the
+    // weights, the first moment (about 0) and the second (about c).
+    struct EdgeMoments {
+        double sw = 0, sx = 0, sv = 0;
+    };
+    auto edge_moments = [&](double c, double h, int sign) {
+        EdgeMoments m;
+        for (int i = std::max(0, int(std::floor(c - h)) - 1); i <= std::min(W - 2, int(std::ceil(c + h)));
+             i++) {
+            const double om = cell_overlap(i, c, h);
+            if (om <= 0) continue;
+            const double wi = om * w(i, sign);
+            m.sw += wi;
+            m.sx += wi * (i + 0.5);
+            m.sv += wi * (i + 0.5 - c) * (i + 0.5 - c);
+        }
+        return m;
+    };
     int x = 2;
     while (x < W - 2) {
         if (p[size_t(x)] > 0.6) {
@@ -125,7 +150,6 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
         int mid = a;
         for (int i = a; i <= b; i++)
             if (p[size_t(i)] < p[size_t(mid)]) mid = i;
-        auto w = [&](int i, int sign) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
         // First estimate: the contiguous run of the edge's sign around its peak.
         auto run_moment = [&](int lo, int hi, int sign) {
             int pk = lo;
@@ -149,38 +173,15 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
         // They give the stripe's width and the window for its centre.
         auto refine = [&](double c, double h, int sign) {
             if (!std::isfinite(c)) return c;
-            double sw = 0;
             for (int it = 0; it < 12; it++) {
-                double sx = 0;
-                sw = 0;
-                for (int i = std::max(0, int(std::floor(c - h)) - 1);
-                     i <= std::min(W - 2, int(std::ceil(c + h))); i++) {
-                    const double om = std::min(double(i + 1), c + h) - std::max(double(i), c - h);
-                    if (om <= 0) continue;
-                    sw += om * w(i, sign);
-                    sx += om * w(i, sign) * (i + 0.5);
-                }
-                if (!(sw > 0.2)) return double(NAN);
-                const double nc = sx / sw;
+                const EdgeMoments m = edge_moments(c, h, sign);
+                if (!(m.sw > 0.2)) return double(NAN);
+                const double nc = m.sx / m.sw;
                 const bool done = std::fabs(nc - c) < 1e-9;
                 c = nc;
                 if (done) break;
             }
             return c;
-        };
-        // The spread of an edge's response about its moment: the derivative's second moment over
-        // the same window. 1/6 px^2 (the pixel's own, on average over the phase) plus the blur's
-        // variance, less what the window cuts off.
-        auto spread = [&](double c, double h, int sign) {
-            double sw = 0, sv = 0;
-            for (int i = std::max(0, int(std::floor(c - h)) - 1); i <= std::min(W - 2, int(std::ceil(c + h)));
-                 i++) {
-                const double om = std::min(double(i + 1), c + h) - std::max(double(i), c - h);
-                if (om <= 0) continue;
-                sw += om * w(i, sign);
-                sv += om * w(i, sign) * (i + 0.5 - c) * (i + 0.5 - c);
-            }
-            return sw > 0 ? sv / sw : 0.0;
         };
         const int lo = std::max(0, a - 5), hi = std::min(W - 1, b + 5);
         const double l0 = run_moment(lo, mid, -1), r0 = run_moment(mid, hi, +1);
@@ -189,7 +190,13 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
         if (std::isfinite(l) && std::isfinite(r) && r > l) {
             out.push_back({l, r, 0.5 * (l + r), 0, 0});
             edge_h.push_back(h);
-            edge_var.push_back(0.5 * (spread(l, h, -1) + spread(r, h, +1)));
+            // The spread of each edge's response about its moment: 1/6 px^2 (the pixel's own, on
+            // average over the phase) plus the blur's variance, less what the window cuts off.
+            auto spread = [&](double e, int sign) {
+                const EdgeMoments m = edge_moments(e, h, sign);
+                return m.sw > 0 ? m.sv / m.sw : 0.0;
+            };
+            edge_var.push_back(0.5 * (spread(l, -1) + spread(r, +1)));
         }
     }
     // The centre: the centroid of the stripe's darkness 1 - p over a window
@@ -245,34 +252,27 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
             if (done) break;
         }
         const double alpha = std::clamp((edge_var[k] - 0.22) / (0.36 - 0.22), 0.0, 1.0);
-        const double cen = c;
-        o.center = alpha * cen + (1 - alpha) * 0.5 * (o.left + o.right);
+        o.center = alpha * c + (1 - alpha) * 0.5 * (o.left + o.right);
         // precision, each pixel's variance through p = line / bg, of the blend of
         //   the centroid: dc/dp_j = -om_j (j - c) / S;
         //   an edge moment e = sum om_i w_i (i + 1/2) / S_e, w_i = sign (p_{i+1} - p_i):
         //   de/dp_j = sign (om_{j-1} (j - 1/2 - e) - om_j (j + 1/2 - e)) / S_e.
         if (var && sw > 0) {
             const double he = edge_h[k];
-            auto edge_grad = [&](double e, int sign, int j) {
-                auto ome = [&](int i) {
-                    return i < 0 || i > W - 2
-                               ? 0.0
-                               : std::max(0.0, std::min(double(i + 1), e + he) - std::max(double(i), e - he));
-                };
-                double se = 0;
-                for (int i = std::max(0, int(std::floor(e - he)) - 1);
-                     i <= std::min(W - 2, int(std::ceil(e + he))); i++)
-                    se += ome(i) * sign * (p[size_t(i + 1)] - p[size_t(i)]);
+            const double sl = edge_moments(o.left, he, -1).sw, sr = edge_moments(o.right, he, +1).sw;
+            auto edge_grad = [&](double e, double se, int sign, int j) {
                 if (!(se > 0)) return 0.0;
-                return sign * (ome(j - 1) * (j - 0.5 - e) - ome(j) * (j + 0.5 - e)) / se;
+                return sign *
+                       (cell_overlap(j - 1, e, he) * (j - 0.5 - e) - cell_overlap(j, e, he) * (j + 0.5 - e)) /
+                       se;
             };
             const int jlo = std::min(ilo, std::max(0, int(std::floor(o.left - he)) - 1)),
                       jhi = std::max(ihi, std::min(W - 1, int(std::ceil(o.right + he)) + 1));
             double v = 0;
             for (int j = jlo; j <= jhi; j++) {
-                const double gc = j >= ilo && j <= ihi ? -om(j, cen) * (j - cen) / sw : 0.0;
+                const double gc = j >= ilo && j <= ihi ? -om(j, c) * (j - c) / sw : 0.0;
                 const double ge =
-                    alpha < 1 ? 0.5 * (edge_grad(o.left, -1, j) + edge_grad(o.right, +1, j)) : 0.0;
+                    alpha < 1 ? 0.5 * (edge_grad(o.left, sl, -1, j) + edge_grad(o.right, sr, +1, j)) : 0.0;
                 const double g = alpha * gc + (1 - alpha) * ge;
                 const double bgj = line[size_t(j)] / std::max(1e-12, p[size_t(j)]);
                 v += g * g * (*var)[size_t(j)] / (bgj * bgj);
