@@ -160,14 +160,10 @@ povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh
 
-$(BIN)/pov_spheres: tools/povray/pov_spheres.cpp | deps $(BIN)
+$(BIN)/pov_%: tools/povray/pov_%.cpp tools/povray/pov_render.h | deps $(BIN)
 	@echo "  CXX     $<"
 	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
 	    $(shell pkg-config --libs opencv4)
-
-$(BIN)/pov_linescan: tools/povray/pov_linescan.cpp | deps $(BIN)
-	@echo "  CXX     $<"
-	$(Q)$(CXX) $(WARN_CXX) -O2 $< -o $@
 
 ## bench: speed and accuracy of the core against OpenCV on the same frames
 bench: all

@@ -9,7 +9,7 @@
 //
 // Writes DIR/fNNN.pgm, frames.json, pattern.json and truth.json (f_px, u0, R, T_mm, k1, k2, and per
 // frame each stripe's centre-line crossing of the view plane: world_mm, u, pattern_y). None of
-// ballcal's code is used: POV-Ray renders each pose, OpenCV-free C++ here does the rest.
+// ballcal's code is used: POV-Ray renders each pose; the blur, distortion and noise are done here.
 //
 // Image formation per pose:
 //   1. POV-Ray renders the view plane's pixel row at S times the resolution, S rows by S columns
@@ -24,6 +24,8 @@
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+
+#include "pov_render.h"
 
 #include <algorithm>
 #include <array>
@@ -68,8 +70,7 @@ struct Opts {
 
 [[noreturn]] void die(const std::string &msg)
 {
-    std::fprintf(stderr, "pov_linescan: %s\n", msg.c_str());
-    std::exit(2);
+    pov::die("pov_linescan", msg);
 }
 
 json read_json(const std::string &path)
@@ -189,57 +190,16 @@ void write_pov(const Rig &r, const Vec3 &t, int w2, int S, double dark, double l
     f << r.T[0] << "," << r.T[1] << "," << r.T[2] << ">\n scale <1,-1,1>\n}\n";
 }
 
-// Gaussian blur of a row, sigma in samples (kernel to 4 sigma, edges replicated).
+// Gaussian blur of a row, sigma in samples: kernel to 4 sigma, edges replicated.
 std::vector<double> blur1d(const std::vector<double> &in, double sigma)
 {
     if (sigma <= 0) return in;
-    const int kr = static_cast<int>(std::ceil(4 * sigma)), n = static_cast<int>(in.size());
-    std::vector<double> k;
-    double ks = 0;
-    for (int i = -kr; i <= kr; ++i) {
-        k.push_back(std::exp(-0.5 * i * i / (sigma * sigma)));
-        ks += k.back();
-    }
+    const int kr = static_cast<int>(std::ceil(4 * sigma));
     std::vector<double> out(in.size());
-    for (int u = 0; u < n; ++u) {
-        double acc = 0;
-        for (int j = -kr; j <= kr; ++j)
-            acc += k[static_cast<size_t>(j + kr)] * in[static_cast<size_t>(std::clamp(u + j, 0, n - 1))];
-        out[static_cast<size_t>(u)] = acc / ks;
-    }
+    cv::GaussianBlur(cv::Mat(1, static_cast<int>(in.size()), CV_64F, const_cast<double *>(in.data())),
+                     cv::Mat(1, static_cast<int>(out.size()), CV_64F, out.data()), cv::Size(2 * kr + 1, 1),
+                     sigma, 0, cv::BORDER_REPLICATE);
     return out;
-}
-
-// POV-Ray's 16-bit output as a PPM (+FP16): parse the P6 header, average the S rows.
-std::vector<float> read_ppm16_row(const std::string &path, int w, int S)
-{
-    std::ifstream f(path, std::ios::binary);
-    std::string magic;
-    int W = 0, H = 0, maxv = 0;
-    // Header tokens, skipping '#' comments (POV-Ray writes one).
-    auto token = [&f]() {
-        std::string t;
-        while (f >> t && t[0] == '#') std::getline(f, t);
-        return t;
-    };
-    magic = token();
-    W = std::atoi(token().c_str());
-    H = std::atoi(token().c_str());
-    maxv = std::atoi(token().c_str());
-    f.get();
-    if (!f || magic != "P6" || W != w || H != S || maxv != 65535) die(path + ": not the expected 16-bit PPM");
-    std::vector<unsigned char> b(static_cast<size_t>(W) * static_cast<size_t>(H) * 6);
-    f.read(reinterpret_cast<char *>(b.data()), static_cast<std::streamsize>(b.size()));
-    if (!f) die(path + ": short read");
-    std::vector<float> row(static_cast<size_t>(W), 0.0f);
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-            const size_t o = (static_cast<size_t>(y) * static_cast<size_t>(W) + static_cast<size_t>(x)) * 6;
-            double g = 0;
-            for (int c = 0; c < 3; ++c) g += (b[o + 2 * c] << 8 | b[o + 2 * c + 1]) / 65535.0;
-            row[static_cast<size_t>(x)] += static_cast<float>(g / 3 * 255.0 / H);
-        }
-    return row;
 }
 } // namespace
 
@@ -271,7 +231,7 @@ int main(int argc, char **argv)
         ->check(CLI::Range(1, 9));
     CLI11_PARSE(app, argc, argv);
 
-    if (std::system(("mkdir -p '" + o.out + "'").c_str()) != 0) return 2;
+    pov::make_dir("pov_linescan", o.out);
     const Rig r = make_rig(o);
     const int S = o.supersample, W = o.width;
     // Render columns so that POV-Ray's image centre falls on u0 and the frame's W pixels are inside.
@@ -287,18 +247,14 @@ int main(int argc, char **argv)
         std::snprintf(name, sizeof name, "f%03zu", fi);
         const std::string base = o.out + "/" + name;
         write_pov(r, r.stages[fi], w2, S, o.dark, o.light, base + ".pov");
-        const std::string cmd = "povray +I'" + base + ".pov' +O'" + base + ".ppm' +W" +
-                                std::to_string(w2 * S) + " +H" + std::to_string(S) +
-                                " +FP16 File_Gamma=1.0 +A0.0 +AM1 +R" + std::to_string(o.aa) +
-                                " -J -D +Q9 -V -GA >'" + base + ".log' 2>&1";
-        if (std::system(cmd.c_str()) != 0) die("povray failed on " + base + ".pov (see " + base + ".log)");
-        const std::vector<float> hf = read_ppm16_row(base + ".ppm", w2 * S, S);
-        std::vector<double> hi(hf.begin(), hf.end());
+        // The S rendered rows of the pixel row, averaged.
+        cv::Mat hrow;
+        cv::reduce(pov::render("pov_linescan", base + ".pov", base + ".png", w2 * S, S, o.aa), hrow, 0,
+                   cv::REDUCE_AVG, CV_64F);
+        std::vector<double> hi(hrow.begin<double>(), hrow.end<double>());
         // The lens blurs the image before the pixels integrate it (optical); --blur-domain pixel
         // blurs the finished pixels instead, as an image-space filter would.
         if (o.blur_domain == "optical") hi = blur1d(hi, o.blur * S);
-        std::remove((base + ".ppm").c_str());
-        std::remove((base + ".log").c_str());
         // Distorted output sub-pixel -> undistorted output coordinate -> render sub-pixel.
         std::vector<double> row(static_cast<size_t>(W));
         for (int u = 0; u < W; ++u) {
@@ -315,12 +271,12 @@ int main(int argc, char **argv)
             row[static_cast<size_t>(u)] = acc / S;
         }
         const std::vector<double> blurred = o.blur_domain == "pixel" ? blur1d(row, o.blur) : row;
-        std::ofstream pgm(base + ".pgm", std::ios::binary);
-        pgm << "P5\n" << W << " " << o.lines << "\n255\n";
+        cv::Mat frame(o.lines, W, CV_8U);
         for (int l = 0; l < o.lines; ++l)
             for (int u = 0; u < W; ++u)
-                pgm.put(static_cast<char>(static_cast<unsigned char>(
-                    std::clamp(std::round(blurred[static_cast<size_t>(u)] + N(rng)), 0.0, 255.0))));
+                frame.at<uint8_t>(l, u) = static_cast<uint8_t>(
+                    std::clamp(std::round(blurred[static_cast<size_t>(u)] + N(rng)), 0.0, 255.0));
+        cv::imwrite(base + ".pgm", frame);
         std::remove((base + ".pov").c_str());
         const Vec3 &t = r.stages[fi];
         frames.push_back({{"image", std::string(name) + ".pgm"}, {"stage_mm", {t[0], t[1], t[2]}}});

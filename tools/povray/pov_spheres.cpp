@@ -27,6 +27,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "pov_render.h"
+
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -169,27 +171,6 @@ void write_pov(const Opts &o, const std::vector<Sphere> &sph, const std::string 
     }
 }
 
-cv::Mat render(const Opts &o, const std::string &pov, const std::string &png)
-{
-    const int S = o.supersample;
-    const std::string cmd = "povray +I'" + pov + "' +O'" + png + "' +W" + std::to_string(o.width * S) +
-                            " +H" + std::to_string(o.height * S) +
-                            " +FN16 File_Gamma=1.0 +A0.0 +AM1 +R3 -J -D +Q9 -V -GA >'" + png + ".log' 2>&1";
-    if (std::system(cmd.c_str()) != 0) {
-        std::fprintf(stderr, "pov_spheres: povray failed (see %s.log)\n", png.c_str());
-        std::exit(3);
-    }
-    cv::Mat img = cv::imread(png, cv::IMREAD_UNCHANGED);
-    if (img.empty() || img.depth() != CV_16U) {
-        std::fprintf(stderr, "pov_spheres: %s: not a 16-bit render\n", png.c_str());
-        std::exit(3);
-    }
-    cv::Mat g;
-    cv::cvtColor(img, g, cv::COLOR_BGR2GRAY);
-    g.convertTo(g, CV_32F, 255.0 / 65535.0);
-    return g; // DN of an 8-bit frame, linear
-}
-
 cv::Mat form_image(const Opts &o, const cv::Mat &hi, std::mt19937_64 &rng)
 {
     const int S = o.supersample;
@@ -261,11 +242,12 @@ int main(int argc, char **argv)
     app.add_option("--bits", o.bits, "8 or 16")->check(CLI::IsMember({8, 16}));
     CLI11_PARSE(app, argc, argv);
 
-    if (std::system(("mkdir -p '" + o.out + "'").c_str()) != 0) return 2;
+    pov::make_dir("pov_spheres", o.out);
     std::mt19937_64 rng(o.seed);
     const std::vector<Sphere> sph = make_scene(o, rng);
     write_pov(o, sph, o.out + "/scene.pov");
-    const cv::Mat hi = render(o, o.out + "/scene.pov", o.out + "/render.png");
+    const cv::Mat hi = pov::render("pov_spheres", o.out + "/scene.pov", o.out + "/render.png",
+                                   o.width * o.supersample, o.height * o.supersample, 3);
     cv::imwrite(o.out + "/frame.png", form_image(o, hi, rng));
 
     const cv::Matx33d K = camera_matrix(o);
