@@ -127,20 +127,20 @@ $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 -g $(SAN) -D_DEFAULT_SOURCE \
 	    '-DREPLAY_DIRS="tests/fuzz/corpus/$*","tests/fuzz/regress/$*"' -c $< -o $@
 $(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
-	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 -g $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) $(INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O1 -g $(SAN) -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
 REPLAY_C := core link pblock fw scene
 $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
     $(TSIM_OBJ) $(TFW_OBJ)
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
-$(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
+REPLAY_CXX := pgm params pairs camera pattern frames lsmodel rig
+$(addprefix $(TBUILD)/replay_,$(REPLAY_CXX)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o \
+    $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
 TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
-             $(addprefix $(TBUILD)/replay_,$(REPLAY_C)) $(TBUILD)/replay_pgm $(TBUILD)/replay_params \
-             $(TBUILD)/replay_pairs $(TBUILD)/replay_camera \
-             $(TBUILD)/replay_pattern $(TBUILD)/replay_frames $(TBUILD)/replay_lsmodel $(TBUILD)/replay_rig
+             $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX))
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(BIN)/ballcal $(BIN)/ballcal-fw
@@ -155,7 +155,7 @@ cross: deps
 run: all
 	$(Q)sh tools/run_demo.sh
 
-## povray-check: ballcal on 10 new POV-Ray sphere scenes and 4 line-scan sets against their truth (installs povray; ~12 min)
+## povray-check: ballcal on 9 new POV-Ray sphere scenes, 12 bench cases and 4 line-scan sets against their truth (installs povray; ~25 min)
 povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh

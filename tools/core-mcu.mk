@@ -14,10 +14,13 @@ all: $(OUT)/libballcal_core.a
 
 $(OUT)/%.o: common/src/%.c | $(OUT)
 	@echo "  CC(M7)  $<"
-	@$(BOARD_CC) $(WARN) $(BOARD_CFLAGS) -fcallgraph-info=su -Icommon/include -c $< -o $@
+	@$(BOARD_CC) $(WARN) $(BOARD_CFLAGS) -fcallgraph-info=su -MMD -MP -Icommon/include -c $< -o $@
 
 $(OUT)/libballcal_core.a: $(OBJ)
 	@$(BOARD_AR) rcs $@ $^
 
 $(OUT):
 	@mkdir -p $@
+
+# header dependencies (-MMD), so a changed header rebuilds what includes it
+-include $(wildcard $(OUT)/*.d)

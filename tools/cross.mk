@@ -5,7 +5,7 @@
 XCC    := aarch64-linux-gnu-gcc
 XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
-XFLAGS := -O2 -g -mcpu=cortex-a72
+XFLAGS := -O2 -g -mcpu=cortex-a72 -MMD -MP
 XINC   := -Icommon/include -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
 # -L /: the arm64 multiarch libc (libc6:arm64); the cross toolchain's own copy under
 # /usr/aarch64-linux-gnu hangs in pthread_create under qemu-user 7.2.
@@ -54,3 +54,6 @@ check: all
 	done
 
 .PHONY: all check
+
+# header dependencies (-MMD), so a changed header rebuilds what includes it
+-include $(wildcard $(XB)/*/*.d)

@@ -29,7 +29,6 @@ distorted-strong|15|0.010 0.020|--f 900 --dist -0.25 0.08 0 0 0 --r-max-px 30
 small-6-12px|17|0.020 0.040|--r-min-px 6 --r-max-px 12 --corners 0
 dark-on-bright|18|0.010 0.020|--bg 200 --fg 40
 low-contrast|19|0.015 0.030|--bg 60 --fg 120 --noise 2
-shaded-40%|20|0.050 0.100|--shade 0.4
 EOF
 n=$(wc -l < $D/scenes.txt)
 i=0
@@ -71,8 +70,52 @@ while IFS='|' read -r name limits opts; do
     echo "$name|$limits|$opts" >> $D/ls_results.txt
 done < $D/linescan.txt
 
+# Bench cases (issue 17): frames that look like a real bench, 1392x1040, f 1000, spheres of 17-28 px
+# radius, 0.6 px blur, 1.5 DN noise. Each is scored twice: the board's fixed-point core, and the
+# host's photometric refinement (`--refine photometric`). Limits: rms of the trusted spheres, px;
+# "flag" means the core must flag what it cannot measure (shading) rather than meet a limit.
+# A case passes when every true sphere is trusted and within the limit (or, for "flag", no
+# unflagged sphere is off by more than 3x the case's host limit), on each path; 10-14 bit frames
+# must also give the centres of the same data shifted to full scale within 0.001 px.
+# name | seed | core limit | host limit | pov_spheres options
+BENCH="--f 1000 --r-min-px 17 --r-max-px 28 --blur 0.6 --noise 1.5 --count-min 10 --count-max 12"
+cat > $D/bench.txt <<EOF
+bench-lamp-20deg|31|flag|0.020|$BENCH --lamp 150 -100 0 --diffuse 0.5
+bench-lamp-30deg|37|flag|0.020|$BENCH --lamp -300 -150 0 --diffuse 0.7
+bench-lamp-diffuse30|39|flag|0.020|$BENCH --lamp 200 120 0 --diffuse 0.3
+bench-coaxial|32|0.015|0.008|$BENCH --lamp 0 0 0 --diffuse 0.5
+bench-shaded-from-above|20|flag|0.020|--shade 0.4
+bench-gloss|33|flag|0.015|$BENCH --lamp 60 -40 0 --diffuse 0.6 --phong 0.5 --phong-size 60
+bench-backlit-stems-quarter|34|0.015|0.015|$BENCH --bg 220 --fg 20 --stems 0.25 --vignette 0.35
+bench-backlit-stems-third|38|0.015|0.015|$BENCH --bg 220 --fg 20 --stems 0.33 --vignette 0.35
+bench-dim-stems|36|0.010|0.010|$BENCH --stems 0.25 --stem-fg 80
+bench-bits10|40|0.010|0.010|$BENCH --bits 10
+bench-bits12|35|0.010|0.010|$BENCH --bits 12
+bench-bits14|41|0.010|0.010|$BENCH --bits 14
+EOF
+: > $D/bench_results.txt
+n=$(wc -l < $D/bench.txt)
+i=0
+while IFS='|' read -r name seed lcore lhost opts; do
+    i=$((i + 1))
+    S=$D/$name
+    rm -rf "$S"
+    printf '[%d/%d] %-28s rendering...\n' $i $n "$name"
+    # shellcheck disable=SC2086 # opts is a word list
+    $B/pov_spheres -o "$S" --seed "$seed" $opts > /dev/null
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --json > "$S/core.jsonl"
+    $B/ballcal sphere score "$S/core.jsonl" --truth "$S/truth.json" --json > "$S/core_score.json"
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine photometric --json \
+        > "$S/host.jsonl"
+    $B/ballcal sphere score "$S/host.jsonl" --truth "$S/truth.json" --json > "$S/host_score.json"
+    if [ -f "$S/frame_full.png" ]; then
+        $B/ballcal sphere detect "$S/frame_full.png" --camera "$S/camera.yaml" --json > "$S/core_full.jsonl"
+    fi
+    echo "$name|$lcore|$lhost|$opts" >> $D/bench_results.txt
+done < $D/bench.txt
+
 python3 - $D <<'PY'
-import json, sys
+import json, os, sys
 d = sys.argv[1]
 rows, ok_all, out = [], True, []
 for line in open(f"{d}/results.txt"):
@@ -138,8 +181,52 @@ for line in open(f"{d}/ls_results.txt"):
     out.append(f"| {name} | `{opts}` | {sc['f_error_percent']:+.4f} % | {sc['u0_error_px']:+.3f} px | "
                f"**{sc['model_rms_px']:.4f}** ({sc['model_worst_px']:.4f}) px | {cal['rmse_px']:.4f} px | "
                f"{lf} % / {lu} / {lm} px | {'pass' if not why else 'FAIL: ' + ', '.join(why)} |")
+# bench cases: core and host paths
+bench_rows = []
+out.append("")
+out.append("| bench case | core: trusted / spheres, rms (worst); flagged | host photometric: trusted, rms (worst) | "
+           "limits core / host | unflagged > 3x limit | depth vs full scale | result |")
+out.append("|---|---|---|---|---|---|---|")
+for line in open(f"{d}/bench_results.txt"):
+    name, lcore, lhost, opts = line.rstrip("\n").split("|")
+    lh = float(lhost)
+    cs = json.load(open(f"{d}/{name}/core_score.json"))
+    hs = json.load(open(f"{d}/{name}/host_score.json"))
+    why = []
+    nt = cs["truth_spheres"]
+    if hs["matched"] != nt:
+        why.append(f"host trusted {hs['matched']} of {nt}")
+    if hs["rms_px"] > lh:
+        why.append(f"host rms {hs['rms_px']:.4f} > {lh}")
+    lc = None
+    if lcore != "flag":
+        lc = float(lcore)
+        if cs["matched"] != nt:
+            why.append(f"core trusted {cs['matched']} of {nt}")
+        if cs["rms_px"] > lc:
+            why.append(f"core rms {cs['rms_px']:.4f} > {lc}")
+    bad = sum(e > 3 * lh for e in cs["errors_px"]) + sum(e > 3 * lh for e in hs["errors_px"])
+    if bad:
+        why.append(f"{bad} unflagged beyond 3x {lh}")
+    bits = None
+    if os.path.exists(f"{d}/{name}/core_full.jsonl"):
+        a = json.loads(open(f"{d}/{name}/core.jsonl").readline())["spheres"]
+        b = json.loads(open(f"{d}/{name}/core_full.jsonl").readline())["spheres"]
+        if len(a) != len(b):
+            why.append(f"{len(a)} spheres at depth, {len(b)} at full scale")
+            bits = float("inf")
+        else:
+            bits = max(max(abs(p["u"] - q["u"]), abs(p["v"] - q["v"])) for p, q in zip(a, b))
+            if bits > 0.001:
+                why.append(f"depth vs full scale {bits:.4f} px > 0.001")
+    ok_all &= not why
+    bench_rows.append(dict(case=name, options=opts, spheres=nt, core=cs, host=hs, limit_core=lc, limit_host=lh,
+                           depth_vs_full_px=bits, ok=not why, why=why))
+    out.append(f"| {name} | {cs['matched']} / {nt}, {cs['rms_px']:.4f} ({cs['worst_px']:.4f}); {cs['flagged']} "
+               f"| {hs['matched']}, **{hs['rms_px']:.4f}** ({hs['worst_px']:.4f}) | {lcore} / {lh} | {bad} | "
+               f"{'-' if bits is None else f'{bits:.5f} px'} | {'pass' if not why else 'FAIL: ' + ', '.join(why)} |")
 print("\n".join(out))
 open(f"{d}/summary.md", "w").write("\n".join(out) + "\n")
-json.dump(dict(scenes=rows, pooled_rms_px=pooled, linescan=ls_rows, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
+json.dump(dict(scenes=rows, pooled_rms_px=pooled, linescan=ls_rows, bench=bench_rows, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
 sys.exit(0 if ok_all else 1)
 PY

@@ -315,8 +315,8 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     BC_TRY(bc_frame_check(f));
     BC_TRY(bc_params_check(p));
     roi_of(f, p, roi);
-    ws->nfound = ws->nblobs = ws->ndropped = 0;
-    ws->label_overflow = 0;
+    ws->nfound = ws->nblobs = ws->ndropped = ws->nsmall = ws->nlarge = 0;
+    ws->label_overflow = ws->flat = 0;
     full = (f->bits == 8) ? 255u : 65535u;
     shift = (uint32_t)f->bits - 8u;
 
@@ -345,6 +345,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         err = bc_otsu(ws->hist, &t, &mlo, &mhi);
         if (err == BC_ERR_DEGENERATE || err == BC_ERR_TOO_FEW) {
             /* one grey level everywhere (blank or saturated): nothing to find */
+            ws->flat = 1;
             ws->threshold = full;
             ws->polarity = (uint8_t)(p->det.polarity ? p->det.polarity : BC_POL_BRIGHT);
             return BC_OK;
@@ -353,6 +354,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         ws->threshold = ((t + 1u) << shift) - 1u;
         /* Frame-level contrast: the two Otsu classes must differ. */
         if (mhi - mlo < p->det.min_contrast / 2u + 1u) {
+            ws->flat = 1;
             ws->polarity = (uint8_t)(p->det.polarity ? p->det.polarity : BC_POL_BRIGHT);
             return BC_OK; /* nothing measurable: no blobs */
         }
@@ -452,8 +454,14 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
         rmin2 = (uint64_t)p->det.min_radius_px * p->det.min_radius_px;
         rmax2 = (uint64_t)p->det.max_radius_px * p->det.max_radius_px;
-        if (area_px * 113u < rmin2 * 355u || area_px * 113u > rmax2 * 355u) continue;
-        if (b->area < 8) continue;
+        if (area_px * 113u < rmin2 * 355u || b->area < 8) {
+            ws->nsmall++;
+            continue;
+        }
+        if (area_px * 113u > rmax2 * 355u) {
+            ws->nlarge++;
+            continue;
+        }
         if (ws->nfound >= BC_MAX_SPHERES) {
             ws->ndropped++;
             continue;
@@ -466,6 +474,8 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         o->cx = (bc_q16_t)(mx + (int64_t)b->ox * BC_Q16_ONE);
         o->cy = (bc_q16_t)(my + (int64_t)b->oy * BC_Q16_ONE);
         o->area = (uint32_t)area_px;
+        o->px = b->ox;
+        o->py = b->oy;
         o->x0 = b->x0;
         o->y0 = b->y0;
         o->x1 = b->x1;

@@ -45,6 +45,9 @@ static int64_t t_to(int64_t bound_q16, int64_t c_q16, int64_t d_q30)
     return t < 0 ? INT64_MAX : t;
 }
 
+static int ray_window(const bc_frame *f, int64_t cx, int64_t cy, int64_t c, int64_t s, int64_t tc, uint32_t k,
+                      bc_ray *r);
+
 void bc_ray_dirs(bc_workspace *ws, uint32_t n)
 {
     int64_t cd, sd, c = BC_Q30_ONE, s = 0;
@@ -68,7 +71,6 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
     int64_t c, s, tmax, tx, ty, t, tc = -1;
     int64_t ex0 = ((int64_t)b->x0 - 2) * BC_Q16_ONE, ex1 = ((int64_t)b->x1 + 2) * BC_Q16_ONE;
     int64_t ey0 = ((int64_t)b->y0 - 2) * BC_Q16_ONE, ey1 = ((int64_t)b->y1 + 2) * BC_Q16_ONE;
-    int64_t x_s, y_s, x_e, y_e;
     if (b->nrays == 0 || k >= b->nrays || b->nrays > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
     c = ws->dir_c[k];
     s = ws->dir_s[k];
@@ -93,12 +95,20 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
         }
     }
     if (tc < 0) return BC_ERR_NOT_FOUND;
-    t = tc - RAY_HALF_Q16;
+    return ray_window(f, b->cx, b->cy, c, s, tc, k, r);
+}
+
+/* The fine window of a ray from (cx, cy) along (c, s) (Q30) whose coarse
+ * crossing is tc (Q16 px) from the origin. */
+static int ray_window(const bc_frame *f, int64_t cx, int64_t cy, int64_t c, int64_t s, int64_t tc, uint32_t k,
+                      bc_ray *r)
+{
+    int64_t t = tc - RAY_HALF_Q16, x_s, y_s, x_e, y_e;
     if (t < 0) return BC_ERR_NOT_FOUND;
-    x_s = b->cx + bc_rshr(t * c, 30);
-    y_s = b->cy + bc_rshr(t * s, 30);
-    x_e = b->cx + bc_rshr((tc + RAY_HALF_Q16) * c, 30);
-    y_e = b->cy + bc_rshr((tc + RAY_HALF_Q16) * s, 30);
+    x_s = cx + bc_rshr(t * c, 30);
+    y_s = cy + bc_rshr(t * s, 30);
+    x_e = cx + bc_rshr((tc + RAY_HALF_Q16) * c, 30);
+    y_e = cy + bc_rshr((tc + RAY_HALF_Q16) * s, 30);
     /* Bilinear needs x in [0, width - 1), y in [0, height - 1). */
     {
         /* the edge window (bc_ray_edge) needs 7 px on either side */
@@ -114,6 +124,162 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
     r->n = RAY_SAMPLES;
     r->index = (uint16_t)k;
     return BC_OK;
+}
+
+/* Chamfer 3-4 distance transform of the blob's box on a grid of cells of
+ * `cell` px (at most BC_DT_SIDE - 2 along the box's longer side, one
+ * background cell around it). A cell is foreground when the pixel at its
+ * centre is. Values are in thirds of a cell: at most 4 * BC_DT_SIDE < 2^10,
+ * uint16 never saturates. */
+#define DT_SWEEPS 64u
+
+int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_disc *d)
+{
+    uint32_t bw = (uint32_t)b->x1 - b->x0 + 1u, bh = (uint32_t)b->y1 - b->y0 + 1u, lng = bw > bh ? bw : bh;
+    uint32_t cell = (lng + BC_DT_SIDE - 3u) / (BC_DT_SIDE - 2u), gw, gh, i, j, best = 0, bi = 0, bj = 0, second = 0;
+    uint16_t *g = ws->dt;
+    if (b->x1 < b->x0 || b->y1 < b->y0 || b->x1 >= f->width || b->y1 >= f->height) return BC_ERR_ARG;
+    if (cell == 0) cell = 1;
+    gw = (bw + cell - 1u) / cell + 2u;
+    gh = (bh + cell - 1u) / cell + 2u;
+    for (j = 0; j < gh; j++)
+        for (i = 0; i < gw; i++) {
+            uint16_t v = 0;
+            if (i > 0 && j > 0 && i + 1u < gw && j + 1u < gh) {
+                uint32_t x = b->x0 + (i - 1u) * cell + cell / 2u, y = b->y0 + (j - 1u) * cell + cell / 2u;
+                if (x > b->x1) x = b->x1;
+                if (y > b->y1) y = b->y1;
+                if (is_fg(pix(f, (int32_t)x, (int32_t)y), ws)) v = 1u;
+            }
+            g[j * gw + i] = v;
+        }
+    /* Keep only the blob's own cells (another blob may reach into its box):
+     * flood from the cell of the blob's pixel (px, py), or a foreground
+     * neighbour of it, by alternating sweeps (2 = reached) until none
+     * changes, at most DT_SWEEPS of them. */
+    {
+        uint32_t si = (b->px - b->x0) / cell + 1u, sj = (b->py - b->y0) / cell + 1u, sweep, changed = 1;
+        int di, dj, found = 0;
+        if (b->px < b->x0 || b->py < b->y0 || si + 1u >= gw || sj + 1u >= gh) return BC_ERR_ARG;
+        for (dj = -1; dj <= 1 && !found; dj++)
+            for (di = -1; di <= 1 && !found; di++) {
+                uint32_t q = (uint32_t)((int32_t)sj + dj) * gw + (uint32_t)((int32_t)si + di);
+                if (g[q] == 1u) {
+                    g[q] = 2u;
+                    found = 1;
+                }
+            }
+        if (!found) return BC_ERR_NOT_FOUND;
+        for (sweep = 0; sweep < DT_SWEEPS && changed; sweep++) {
+            changed = 0;
+            for (j = 1; j + 1u < gh; j++)
+                for (i = 1; i + 1u < gw; i++) {
+                    uint32_t q = j * gw + i;
+                    if (g[q] == 1u && (g[q - 1u] == 2u || g[q - gw] == 2u || g[q - gw - 1u] == 2u ||
+                                       g[q - gw + 1u] == 2u)) {
+                        g[q] = 2u;
+                        changed = 1;
+                    }
+                }
+            for (j = gh - 2u; j >= 1u; j--)
+                for (i = gw - 2u; i >= 1u; i--) {
+                    uint32_t q = j * gw + i;
+                    if (g[q] == 1u && (g[q + 1u] == 2u || g[q + gw] == 2u || g[q + gw + 1u] == 2u ||
+                                       g[q + gw - 1u] == 2u)) {
+                        g[q] = 2u;
+                        changed = 1;
+                    }
+                }
+        }
+        for (i = 0; i < gw * gh; i++) g[i] = g[i] == 2u ? (uint16_t)0xFFFFu : (uint16_t)0u;
+    }
+    /* forward and backward passes; border cells are 0 so neighbours exist */
+    for (j = 1; j + 1u < gh; j++)
+        for (i = 1; i + 1u < gw; i++) {
+            uint32_t m = g[j * gw + i], q;
+            if (!m) continue;
+            q = g[j * gw + i - 1u] + 3u;
+            if (q < m) m = q;
+            q = g[(j - 1u) * gw + i] + 3u;
+            if (q < m) m = q;
+            q = g[(j - 1u) * gw + i - 1u] + 4u;
+            if (q < m) m = q;
+            q = g[(j - 1u) * gw + i + 1u] + 4u;
+            if (q < m) m = q;
+            g[j * gw + i] = (uint16_t)m;
+        }
+    for (j = gh - 2u; j >= 1u; j--)
+        for (i = gw - 2u; i >= 1u; i--) {
+            uint32_t m = g[j * gw + i], q;
+            if (!m) continue;
+            q = g[j * gw + i + 1u] + 3u;
+            if (q < m) m = q;
+            q = g[(j + 1u) * gw + i] + 3u;
+            if (q < m) m = q;
+            q = g[(j + 1u) * gw + i + 1u] + 4u;
+            if (q < m) m = q;
+            q = g[(j + 1u) * gw + i - 1u] + 4u;
+            if (q < m) m = q;
+            g[j * gw + i] = (uint16_t)m;
+            if (m > best) {
+                best = m;
+                bi = i;
+                bj = j;
+            }
+        }
+    if (best == 0) return BC_ERR_NOT_FOUND;
+    /* the largest value farther than the disc's radius plus two cells */
+    {
+        uint32_t rr = best / 3u + 2u;
+        for (j = 1; j + 1u < gh; j++)
+            for (i = 1; i + 1u < gw; i++) {
+                uint32_t di = i > bi ? i - bi : bi - i, dj = j > bj ? j - bj : bj - j;
+                if (di * di + dj * dj > rr * rr && g[j * gw + i] > second) second = g[j * gw + i];
+            }
+    }
+    /* the sampled pixel of the best cell, Q16; radius: the distance to the
+     * nearest background cell, in px */
+    {
+        uint32_t x = b->x0 + (bi - 1u) * cell + cell / 2u, y = b->y0 + (bj - 1u) * cell + cell / 2u;
+        d->cx = (bc_q16_t)((int64_t)(x > b->x1 ? b->x1 : x) * BC_Q16_ONE);
+        d->cy = (bc_q16_t)((int64_t)(y > b->y1 ? b->y1 : y) * BC_Q16_ONE);
+    }
+    d->r_px = (uint16_t)((best * cell + 1u) / 3u);
+    d->cell = (uint16_t)cell;
+    d->second_q8 = (uint16_t)(second * 256u / best);
+    return BC_OK;
+}
+
+int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d, uint32_t k, uint32_t nrays,
+                     bc_ray *r)
+{
+    /* Outwards from the seed, 1 px per step, to the first background pixel
+     * within 2 r + 2 cells + 8 px: rays along a stem find none and are not
+     * used. Positions stay < 2^30 (Q16 of < 16384 px). */
+    int64_t c, s, tmax = ((int64_t)2 * d->r_px + 2 * d->cell + 8) * BC_Q16_ONE, t;
+    int64_t x = d->cx + BC_Q16_ONE / 2, y = d->cy + BC_Q16_ONE / 2, sx, sy;
+    const int64_t reach = ((int64_t)d->r_px * 7 / 5 + d->cell) * BC_Q16_ONE; /* 1.4 r + a cell */
+    if (nrays == 0 || k >= nrays || nrays > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
+    c = ws->dir_c[k];
+    s = ws->dir_s[k];
+    sx = bc_rshr(c, 14);
+    sy = bc_rshr(s, 14);
+    for (t = 0; t <= tmax; t += BC_Q16_ONE, x += sx, y += sy) {
+        int32_t ix = (int32_t)(x >> 16), iy = (int32_t)(y >> 16);
+        if (x < 0 || y < 0 || ix >= (int32_t)f->width || iy >= (int32_t)f->height)
+            /* off the frame inside the disc's reach: the sphere is cut by the
+             * border; farther out the ray followed a stem off the frame */
+            return t < reach ? BC_ERR_BOUNDS : BC_ERR_NOT_FOUND;
+        if (!is_fg(pix(f, ix, iy), ws)) {
+            int e;
+            if (t == 0) return BC_ERR_NOT_FOUND; /* the seed is not inside */
+            e = ray_window(f, d->cx, d->cy, c, s, t - BC_Q16_ONE / 2, k, r);
+            /* a crossing too near the border beyond the disc's reach is a stem's side */
+            if (e == BC_ERR_BOUNDS && t >= reach) return BC_ERR_NOT_FOUND;
+            return e;
+        }
+    }
+    return BC_ERR_NOT_FOUND;
 }
 
 /* Gaussian (sigma 0.8 px) 7-tap smoothing weights, Q12, summing to 4096. */
@@ -142,7 +308,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     int32_t len = (int32_t)(horiz ? f->width : f->height), other = (int32_t)(horiz ? f->height : f->width);
     int32_t jb = 0, gb = 0, j, kb = -1, H = BC_EDGE_WIN / 2;
     int64_t lin, lout, mid, t;
-    uint32_t full = f->bits == 8 ? 255u : 65535u;
+    uint32_t full = ((uint32_t)1 << f->bits) - 1u; /* saturation at the data's depth, not the container's */
     if (line < 0 || line >= other) return BC_ERR_BOUNDS;
     for (pass = 0; pass < 2; pass++) {
         int32_t lo_i = ic - H, hi_i = ic + H;
@@ -224,6 +390,14 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     }
     e->grad = gb;
     e->contrast = (int32_t)(sign * (lin - lout));
+    /* interior rise: pixels 5-6 px inside the crossing against 2-3 px inside
+     * (kb - 2 >= 2 and kb - 6 >= 0 hold for kb >= 6; else the window's end) */
+    {
+        int32_t jd = kb - 6 < 0 ? 0 : kb - 6, jn = kb - 3 < jd + 2 ? jd + 2 : kb - 3;
+        e->slope = (int32_t)sign * (((v[jd] + v[jd + 1]) - (v[jn] + v[jn + 1])) * 128);
+    }
+    e->dn = v[BC_EDGE_WIN - 2] > v[BC_EDGE_WIN - 3] ? v[BC_EDGE_WIN - 2] - v[BC_EDGE_WIN - 3]
+                                                     : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];
     e->ray = r->index;
     e->inlier = 1;
     e->sat = (uint8_t)(polarity == BC_POL_DARK ? (uint32_t)v[1] == 0u : (uint32_t)v[1] >= full);

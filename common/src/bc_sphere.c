@@ -8,6 +8,7 @@
 #define POOR_FIT_Q16 (BC_Q16_ONE / 4) /* 0.25 px */
 #define FEW_POINTS 16u
 #define FULL_ARC_DEG 300u
+#define SHADE_FLOOR_Q16 393 /* 0.006 */
 
 /* 5-degree bin (0..71) of the direction (dx, dy), by octant symmetry and
  * tan(5 k deg) in Q16: no division, no arctangent. */
@@ -129,56 +130,178 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
     return BC_OK;
 }
 
-int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
-                      bc_sphere *s)
+/* Outline points of nrays rays: inward from the blob's box (bc_ray_setup),
+ * or outward from a disc's seed when d is given (bc_ray_setup_out). Rays
+ * that leave the frame are counted in *off. */
+static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, const bc_disc *d, uint32_t nrays,
+                      uint32_t *off)
 {
-    size_t n = 0, i, kept;
-    uint32_t k, off = 0, sat = 0;
-    int32_t gmed, cmed;
-    int err = BC_OK, iter;
-    uint32_t bits8 = (uint32_t)f->bits - 8u;
-
-    bc_memset(s, 0, sizeof *s);
-    s->flags = b->flags;
-    s->area_px = b->area;
-    s->rays = b->nrays;
-    s->u = s->u_und = s->ellipse.cx = b->cx;
-    s->v = s->v_und = s->ellipse.cy = b->cy;
-    bc_ray_dirs(ws, b->nrays);
-    for (k = 0; k < b->nrays && n < BC_MAX_EDGE_POINTS; k++) {
+    size_t n = 0;
+    uint32_t k;
+    bc_ray_dirs(ws, nrays);
+    for (k = 0; k < nrays && n < BC_MAX_EDGE_POINTS; k++) {
         bc_ray r;
-        int e = bc_ray_setup(f, ws, b, k, &r);
+        int e = d ? bc_ray_setup_out(f, ws, d, k, nrays, &r) : bc_ray_setup(f, ws, b, k, &r);
         if (e == BC_ERR_BOUNDS) {
-            off++;
+            (*off)++;
             continue;
         }
         if (e) continue;
         if (bc_ray_edge(f, &r, ws->polarity, ws->profile, &ws->pts[n]) == BC_OK) n++;
     }
+    return n;
+}
+
+/* Outline points by outward rays from a disc's seed, gated to [0.7, 1.4]
+ * times the median distance from the seed (a ray that grazes a stem crosses
+ * farther out) and to 3/4 of the median contrast. */
+static size_t collect_outward(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, const bc_disc *d,
+                              uint32_t nrays, uint32_t *off)
+{
+    size_t n = collect(f, ws, b, d, nrays, off), i;
+    int64_t med;
+    if (n == 0) return 0;
+    for (i = 0; i < n; i++) {
+        /* offsets in Q4 px: a crossing is at most 2 r + 2 cells + 8 <= 2136 px
+         * from the seed, so the Q8 square is < 2^31 */
+        int64_t dx = ((int64_t)ws->pts[i].x - d->cx) / 4096, dy = ((int64_t)ws->pts[i].y - d->cy) / 4096;
+        int64_t q = dx * dx + dy * dy;
+        ws->scratch[i] = (int32_t)(q > INT32_MAX ? INT32_MAX : q);
+        ws->resid[i] = ws->scratch[i];
+    }
+    med = bc_select_i32(ws->scratch, n, n / 2);
+    for (i = 0; i < n; i++) /* 0.7^2 = 0.49, 1.4^2 = 1.96 */
+        if ((int64_t)ws->resid[i] * 100 < med * 49 || (int64_t)ws->resid[i] * 100 > med * 196) ws->pts[i].inlier = 0;
+    /* Beside a stem the outside plateau holds the stem's grey: the contrast
+     * drops and the crossing moves. Points below 3/4 of the median contrast
+     * are not the free outline. */
+    for (i = 0; i < n; i++) ws->scratch[i] = ws->pts[i].contrast;
+    med = bc_select_i32(ws->scratch, n, n / 2);
+    for (i = 0; i < n; i++)
+        if ((int64_t)ws->pts[i].contrast * 4 < med * 3) ws->pts[i].inlier = 0;
+    return n;
+}
+
+/* Shading: the first harmonic of slope / contrast around the outline.
+ * r_i = slope_i / contrast_i in Q16, clamped to +-4 (|r| <= 2^18); the ray
+ * directions are Q30, so r c is Q46 (< 2^48) and sums over <= 1024 points
+ * stay < 2^58; c^2 sums are Q60 >> 30 (Q30, < 2^41). The harmonic terms
+ * a = sum (r - mean) c / sum c^2 come out in Q16. Their 1 sigma is the
+ * scatter of r over sqrt(sum c^2). SHADED when the harmonic exceeds both
+ * 3 sigma and 0.006: flat discs on the POV-Ray scenes stay below 0.0045, a
+ * lamp 10-30 degrees off the view rays gives 0.008-0.04 and shifts the
+ * centre by 4-9 px per unit of it (docs/accuracy.md, "Shading"). */
+static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
+{
+    int64_t sr = 0, src = 0, srs = 0, scc = 0, sss = 0, sc = 0, ss = 0, m;
+    uint64_t var = 0;
+    size_t i, k = 0;
+    for (i = 0; i < n; i++) {
+        int64_t r, c, sn;
+        if (!ws->pts[i].inlier || ws->pts[i].contrast <= 0) continue;
+        r = ((int64_t)ws->pts[i].slope * BC_Q16_ONE) / ws->pts[i].contrast;
+        if (r > 4 * BC_Q16_ONE) r = 4 * BC_Q16_ONE;
+        if (r < -4 * BC_Q16_ONE) r = -4 * BC_Q16_ONE;
+        ws->scratch[k++] = (int32_t)r;
+        c = ws->dir_c[ws->pts[i].ray];
+        sn = ws->dir_s[ws->pts[i].ray];
+        sr += r;
+        src += r * c;
+        srs += r * sn;
+        scc += (c * c) >> 30;
+        sss += (sn * sn) >> 30;
+        sc += c;
+        ss += sn;
+    }
+    if (k < 8 || scc <= 0 || sss <= 0) return;
+    m = sr / (int64_t)k;
+    /* sum (r - m) c = src - m sc (Q46); divide by scc (Q30) -> Q16 */
+    s->shade[0] = (bc_q16_t)((src - m * sc) / scc);
+    s->shade[1] = (bc_q16_t)((srs - m * ss) / sss);
+    for (i = 0; i < k; i++) {
+        int64_t d = (int64_t)ws->scratch[i] - m; /* |d| < 2^19 */
+        var += (uint64_t)(d * d);                /* < 2^38 each, 2^48 in all */
+    }
+    var /= k;
+    {
+        /* sigma of a term: sqrt(var / scc_units), scc in Q30 -> points */
+        uint64_t pts_eq = (uint64_t)(scc >> 30) + 1u;
+        int64_t sig = (int64_t)bc_isqrt64(var / pts_eq), h2, lim;
+        s->shade_noise = (bc_q16_t)sig;
+        h2 = (int64_t)s->shade[0] * s->shade[0] + (int64_t)s->shade[1] * s->shade[1];
+        lim = 3 * sig > SHADE_FLOOR_Q16 ? 3 * sig : SHADE_FLOOR_Q16;
+        if (h2 > lim * lim) s->flags |= BC_FLAG_SHADED;
+    }
+}
+
+/* Self-check: the outline RMS that noise explains. A crossing on the smoothed
+ * profile moves by 0.72 sigma / slope (smoothing weights and plateau means,
+ * docs/core.md), slope = grad / 512 DN/px (grad is DN Q8 per 2 px); sigma =
+ * 1.048 x the median adjacent-pixel difference outside. pred = 0.72 * 1.048
+ * * 512 * med(dn) / med(grad) = 386 med(dn) / med(grad) px, Q16: dn < 2^16,
+ * so 386 dn 2^16 < 2^41. MODEL_MISMATCH beyond 3 pred + 0.03 px: blur, an
+ * unmodelled edge (shading, an occluder's shadow, a non-sphere). */
+static void self_check(bc_workspace *ws, size_t n, bc_sphere *s)
+{
+    size_t i, k = 0;
+    int32_t mdn, mg;
+    int64_t pred;
+    for (i = 0; i < n; i++)
+        if (ws->pts[i].inlier) ws->scratch[k++] = ws->pts[i].dn;
+    if (k < 5) return;
+    mdn = bc_select_i32(ws->scratch, k, k / 2);
+    k = 0;
+    for (i = 0; i < n; i++)
+        if (ws->pts[i].inlier) ws->scratch[k++] = ws->pts[i].grad;
+    mg = bc_select_i32(ws->scratch, k, k / 2);
+    if (mg <= 0) return;
+    pred = ((int64_t)386 * mdn * BC_Q16_ONE) / mg;
+    if (pred > INT32_MAX) pred = INT32_MAX;
+    s->fit_pred_px = (bc_q16_t)pred;
+    if ((int64_t)s->fit_rms_px > 3 * pred + BC_Q16_ONE * 3 / 100) s->flags |= BC_FLAG_MODEL_MISMATCH;
+}
+
+/* Stages 4-5 on the n outline points in ws->pts: weak-edge rejection, fit,
+ * reject, refit (`passes` fits in all), flags, correction. s->flags holds the
+ * blob's flags. */
+static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b, size_t n,
+                        uint32_t off, int passes, bc_sphere *s)
+{
+    size_t i, kept, ncand = 0;
+    uint32_t sat = 0;
+    int32_t gmed, cmed;
+    int err = BC_OK, iter;
+    uint32_t bits8 = (uint32_t)f->bits - 8u;
+
     if (off) s->flags |= BC_FLAG_TRUNCATED;
-    if (n < 5) {
+    for (i = 0; i < n; i++) ncand += ws->pts[i].inlier;
+    if (ncand < 5) {
         s->flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
-        return BC_OK;
+        return;
     }
     /* Weak edges (occluders, shadows): gradient below 40% of the median. */
-    for (i = 0; i < n; i++) ws->scratch[i] = ws->pts[i].grad;
-    gmed = bc_select_i32(ws->scratch, n, n / 2);
+    ncand = 0;
+    for (i = 0; i < n; i++)
+        if (ws->pts[i].inlier) ws->scratch[ncand++] = ws->pts[i].grad;
+    gmed = bc_select_i32(ws->scratch, ncand, ncand / 2);
+    ncand = 0;
     for (i = 0; i < n; i++) {
-        ws->scratch[i] = ws->pts[i].contrast;
+        if (!ws->pts[i].inlier) continue;
+        ws->scratch[ncand++] = ws->pts[i].contrast;
         if ((int64_t)ws->pts[i].grad * 5 < (int64_t)gmed * 2) ws->pts[i].inlier = 0;
         sat += ws->pts[i].sat;
     }
-    cmed = bc_select_i32(ws->scratch, n, n / 2);
+    cmed = bc_select_i32(ws->scratch, ncand, ncand / 2);
     if (cmed < 0) cmed = 0;
     s->contrast = (uint16_t)(((uint32_t)cmed >> 8) >> bits8);
     if (s->contrast < p->det.min_contrast) s->flags |= BC_FLAG_LOW_CONTRAST;
-    if ((uint64_t)sat * 4u > n) s->flags |= BC_FLAG_SATURATED;
+    if ((uint64_t)sat * 4u > ncand) s->flags |= BC_FLAG_SATURATED;
 
     /* Fit, reject, refit. */
-    for (iter = 0; iter < (int)BC_FIT_PASSES; iter++) {
+    for (iter = 0; iter < passes; iter++) {
         err = bc_fit_ellipse(ws->pts, n, &s->ellipse, &s->fit_rms_px, ws->resid);
         if (err) break;
-        if (iter == (int)BC_FIT_PASSES - 1) break;
+        if (iter == passes - 1) break;
         {
             size_t before = 0;
             for (i = 0; i < n; i++) before += ws->pts[i].inlier;
@@ -196,15 +319,78 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
         s->flags |= BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT;
         s->ellipse.cx = b->cx;
         s->ellipse.cy = b->cy;
-        return BC_OK;
+        return;
     }
     if (s->fit_rms_px > POOR_FIT_Q16) s->flags |= BC_FLAG_POOR_FIT;
+    shading(ws, n, s);
+    self_check(ws, n, s);
     err = correct(p, ws, n, s);
     if (err) {
         s->flags |= BC_FLAG_NO_CENTER;
         s->u = s->u_und = s->ellipse.cx;
         s->v = s->v_und = s->ellipse.cy;
     }
+}
+
+static uint32_t popcount32(uint32_t v)
+{
+    uint32_t c = 0;
+    for (; v; v &= v - 1u) c++;
+    return c;
+}
+
+static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc_sphere *s)
+{
+    bc_memset(s, 0, sizeof *s);
+    s->flags = flags;
+    s->area_px = b->area;
+    s->rays = rays;
+    s->u = s->u_und = s->ellipse.cx = b->cx;
+    s->v = s->v_und = s->ellipse.cy = b->cy;
+}
+
+/* A blob that is not one clean disc (a sphere on a stem or rod, a sphere
+ * touching something): find its largest inscribed disc and fit the outline
+ * seen from there. Taken only when that disc is the only one (no second disc
+ * of 0.6 of its radius: two touching spheres stay merged) and its fit is
+ * clean, with a semi-major axis within [0.7, 1.4] x the inscribed radius
+ * (+ 2 cells); the centre is then flagged occluded, not merged. */
+static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
+                         bc_sphere *s)
+{
+    bc_disc d;
+    bc_sphere t;
+    uint32_t nr, off = 0;
+    size_t n;
+    int64_t a, lo, hi;
+    if (bc_disc_seed(f, ws, b, &d) || d.r_px < BC_MIN_RADIUS_PX || d.second_q8 >= 154u) return;
+    nr = (uint32_t)d.r_px * 25u / 4u;
+    if (nr < 32u) nr = 32u;
+    if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
+    sphere_init(b, b->flags & ~(uint32_t)(BC_FLAG_MERGED | BC_FLAG_TRUNCATED), (uint16_t)nr, &t);
+    n = collect_outward(f, ws, b, &d, nr, &off);
+    fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES_DISC, &t);
+    if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return;
+    a = t.ellipse.a;
+    lo = ((int64_t)d.r_px * 7 / 10 - 2 * (int64_t)d.cell) * BC_Q16_ONE;
+    hi = ((int64_t)d.r_px * 14 / 10 + 2 * (int64_t)d.cell) * BC_Q16_ONE;
+    if (a < lo || a > hi) return;
+    if (!(b->flags & BC_FLAG_MERGED) && popcount32(t.flags) >= popcount32(s->flags & ~BC_FLAGS_INFO)) return;
+    t.flags |= BC_FLAG_OCCLUDED;
+    *s = t;
+}
+
+int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
+                      bc_sphere *s)
+{
+    uint32_t off = 0;
+    size_t n;
+    sphere_init(b, b->flags, b->nrays, s);
+    n = collect(f, ws, b, NULL, b->nrays, &off);
+    fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, s);
+    if ((b->flags & BC_FLAG_MERGED) ||
+        (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS)))
+        measure_disc(f, p, ws, b, s);
     return BC_OK;
 }
 
@@ -216,12 +402,30 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
     BC_TRY(bc_find_blobs(f, p, ws));
     out->blobs = ws->nblobs;
     out->dropped = ws->ndropped;
+    out->too_small = ws->nsmall;
+    out->too_large = ws->nlarge;
+    out->flat = ws->flat;
     out->threshold = (uint16_t)ws->threshold;
     out->polarity = ws->polarity;
     out->label_overflow = ws->label_overflow;
     for (i = 0; i < ws->nfound; i++) {
         BC_TRY(bc_measure_sphere(f, p, ws, &ws->found[i], &out->s[out->count]));
         out->count++;
+    }
+    /* A disc found inside another blob's box (a sphere beside a stem) is
+     * measured twice: the occluded copy is marked merged. Centres within 2 px;
+     * Q16 differences < 2^30, squares shifted to stay < 2^60. */
+    for (i = 0; i < out->count; i++) {
+        uint32_t j;
+        if (!(out->s[i].flags & BC_FLAG_OCCLUDED)) continue;
+        for (j = 0; j < out->count; j++) {
+            int64_t dx = (int64_t)out->s[i].ellipse.cx - out->s[j].ellipse.cx,
+                    dy = (int64_t)out->s[i].ellipse.cy - out->s[j].ellipse.cy;
+            if (j == i || (out->s[j].flags & BC_FLAG_NO_CENTER)) continue;
+            if (((dx >> 8) * (dx >> 8) + (dy >> 8) * (dy >> 8)) < (int64_t)4 << 16 &&
+                (!(out->s[j].flags & BC_FLAG_OCCLUDED) || j < i))
+                out->s[i].flags |= BC_FLAG_MERGED;
+        }
     }
     return BC_OK;
 }

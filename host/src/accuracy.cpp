@@ -47,7 +47,7 @@ void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &f
         Acc &a = mode == 0 ? exact : mode == 1 ? none : flt;
         int found = 0;
         for (const auto &sp : fo.spheres) {
-            if (sp.flags) {
+            if (sp.flags & ~BC_FLAGS_INFO) {
                 a.flagged++;
                 continue;
             }

@@ -150,7 +150,7 @@ int cmd_bench(const BenchOpts &o)
             Truth t = load_truth(o.truths[i]);
             std::vector<std::array<double, 2>> est;
             for (uint32_t k = 0; k < r.count; k++)
-                if (!r.s[k].flags)
+                if (!(r.s[k].flags & ~BC_FLAGS_INFO))
                     est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
             double a2 = 0, aw = 0, b2 = 0, bw = 0;
             int an = 0, bn = 0;

@@ -390,7 +390,7 @@ int cmd_board_session(const BoardOpts &o)
             if (!is_test(k)) continue;
             for (const auto &m : p.frames[size_t(k)]) {
                 double d;
-                if (m.flags) {
+                if (m.flags & ~BC_FLAGS_INFO) {
                     s.flagged++;
                     continue;
                 }

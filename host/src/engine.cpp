@@ -11,11 +11,35 @@ namespace ballcal
 std::vector<std::string> flag_names(uint32_t f)
 {
     static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast", "partial_arc",
-                                               "poor_fit",  "few_points", "saturated",    "no_center"};
+                                               "poor_fit",  "few_points", "saturated",    "no_center",
+                                               "occluded",  "shaded",     "model_mismatch"};
     std::vector<std::string> out;
     for (int i = 0; i < BC_FLAG_COUNT; i++)
         if (f & (1u << i)) out.push_back(names[i]);
     return out;
+}
+
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
+{
+    std::vector<std::string> r;
+    const uint32_t f = s.flags;
+    if (f & BC_FLAG_TRUNCATED) r.push_back("truncated: the outline leaves the frame or ROI");
+    if (f & BC_FLAG_MERGED) r.push_back("merged: the blob is not one sphere (touching or overlapping objects)");
+    if (f & BC_FLAG_LOW_CONTRAST)
+        r.push_back("low_contrast: median edge contrast " + std::to_string(s.contrast) +
+                    " DN (8-bit scale) is below min_contrast " + std::to_string(min_contrast) +
+                    " (--min-contrast; for 16-bit files check --bits)");
+    if (f & BC_FLAG_PARTIAL_ARC)
+        r.push_back("partial_arc: outline seen over " + std::to_string(s.arc_deg) + " deg, below 300");
+    if (f & BC_FLAG_POOR_FIT) r.push_back("poor_fit: outline residual above 0.25 px");
+    if (f & BC_FLAG_FEW_POINTS) r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
+    if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
+    if (f & BC_FLAG_NO_CENTER) r.push_back("no_center: the outline fit was refused");
+    if (f & BC_FLAG_SHADED)
+        r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
+                    "outline); light from behind, or use --refine photometric");
+    if (f & BC_FLAG_MODEL_MISMATCH) r.push_back("model_mismatch: the pixels fit worse than their noise explains");
+    return r;
 }
 
 static double q16(int64_t v)
@@ -34,6 +58,10 @@ FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
     out.threshold = r.threshold;
     out.polarity = r.polarity;
     out.blobs = r.blobs;
+    out.too_small = r.too_small;
+    out.too_large = r.too_large;
+    out.dropped = r.dropped;
+    out.flat = r.flat != 0;
     out.label_overflow = r.label_overflow != 0;
     for (uint32_t i = 0; i < r.count; i++) {
         const bc_sphere &s = r.s[i];
@@ -54,6 +82,8 @@ FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
         o.contrast = s.contrast;
         o.has_3d = s.has_3d != 0;
         for (int k = 0; k < 3; k++) o.center_mm[size_t(k)] = q16(s.center_mm[k]);
+        o.shade = {q16(s.shade[0]), q16(s.shade[1])};
+        o.shade_noise = q16(s.shade_noise);
         o.flags = s.flags;
         out.spheres.push_back(o);
     }
@@ -209,9 +239,10 @@ double pix(const Image &img, int x, int y)
 }
 
 struct EdgeD {
-    double x, y, grad, contrast;
+    double x, y, grad, contrast, slope = 0;
     int ray;
     bool sat;
+    bool inlier = true;
 };
 
 // Same algorithm as bc_ray_edge, in double: the pixel row or column
@@ -290,8 +321,13 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
     e.y = horiz ? line : along;
     e.grad = gb;
     e.contrast = sign * (lin - lout);
+    {
+        // the core's interior rise: 5-6 px inside the crossing against 2-3 px inside
+        const int jd = std::max(0, kb - 6), jn = std::max(jd + 2, kb - 3);
+        e.slope = sign * ((v[size_t(jd)] + v[size_t(jd + 1)]) - (v[size_t(jn)] + v[size_t(jn + 1)])) / 2;
+    }
     e.ray = r.index;
-    const double full = img.bits == 8 ? 255 : 65535;
+    const double full = std::ldexp(1.0, img.bits) - 1; // saturation at the data's depth
     e.sat = pol == BC_POL_DARK ? v[1] <= 0 : v[1] >= full;
     return true;
 }
@@ -300,6 +336,252 @@ double median(std::vector<double> v)
 {
     std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
     return v[v.size() / 2];
+}
+} // namespace
+
+namespace
+{
+// The core's shading(): the first harmonic of slope / contrast around the outline over the
+// used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.006.
+void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
+{
+    std::vector<double> r, c, sn;
+    for (size_t i = 0; i < pts.size(); i++) {
+        if (!use[i] || pts[i].contrast <= 0) continue;
+        r.push_back(std::clamp(pts[i].slope / pts[i].contrast, -4.0, 4.0));
+        const double a = 2 * M_PI * pts[i].ray / std::max(1, s.rays);
+        c.push_back(std::cos(a));
+        sn.push_back(std::sin(a));
+    }
+    if (r.size() < 8) return;
+    double m = 0, scc = 0, sss = 0, a = 0, b = 0, var = 0;
+    for (double x : r) m += x;
+    m /= double(r.size());
+    for (size_t i = 0; i < r.size(); i++) {
+        a += (r[i] - m) * c[i];
+        b += (r[i] - m) * sn[i];
+        scc += c[i] * c[i];
+        sss += sn[i] * sn[i];
+        var += (r[i] - m) * (r[i] - m);
+    }
+    if (scc <= 0 || sss <= 0) return;
+    s.shade = {a / scc, b / sss};
+    s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
+    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 393 / 65536.0)) s.flags |= BC_FLAG_SHADED;
+}
+
+// Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
+// reject, refit, flags, correction. `s` holds the blob's flags.
+SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b, const std::vector<EdgeD> &pts,
+                        int off, double scale8, int passes, SphereOut s)
+{
+    if (off) s.flags |= BC_FLAG_TRUNCATED;
+    const size_t n = pts.size();
+    size_t ncand = 0;
+    for (size_t i = 0; i < n; i++) ncand += pts[i].inlier;
+    if (ncand < 5) {
+        s.flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
+        return s;
+    }
+    std::vector<double> gr, ct, px(n), py(n), resid;
+    std::vector<char> use(n, 0);
+    size_t sat = 0;
+    for (size_t i = 0; i < n; i++) {
+        px[i] = pts[i].x;
+        py[i] = pts[i].y;
+        if (!pts[i].inlier) continue;
+        use[i] = 1;
+        gr.push_back(pts[i].grad);
+        ct.push_back(pts[i].contrast);
+        sat += pts[i].sat;
+    }
+    const double gmed = median(gr);
+    for (size_t i = 0; i < n; i++)
+        if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
+    s.contrast = int(std::max(0.0, median(ct)) * scale8);
+    if (s.contrast < p.det.min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
+    if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
+    EllipseD el{};
+    double rms = 0;
+    bool ok = false;
+    for (int iter = 0; iter < passes; iter++) {
+        ok = fit_ellipse_d(px, py, use, el, rms, resid);
+        if (!ok || iter == passes - 1) break;
+        std::vector<double> ar;
+        for (size_t i = 0; i < n; i++)
+            if (use[i]) ar.push_back(std::fabs(resid[i]));
+        if (ar.size() < 5) break;
+        const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
+        bool changed = false;
+        for (size_t i = 0; i < n; i++)
+            if (use[i] && std::fabs(resid[i]) > thr) {
+                use[i] = 0;
+                changed = true;
+            }
+        if (!changed) break;
+    }
+    // Arc coverage as the core measures it: 360 degrees minus the largest
+    // empty gap of 5-degree bins around the fitted centre.
+    int kept = 0;
+    bool bins[72] = {};
+    const double acx = ok ? el.cx : q16(b.cx), acy = ok ? el.cy : q16(b.cy);
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) {
+            kept++;
+            double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
+            if (ang < 0) ang += 360;
+            bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
+        }
+    int run = 0, best = 0;
+    for (int k = 0; k < 144; k++) {
+        if (bins[k % 72])
+            run = 0;
+        else
+            best = std::max(best, ++run);
+    }
+    s.edge_points = kept;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) s.edge.push_back({px[i], py[i]});
+    s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
+    if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
+    if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
+    if (!ok) {
+        s.flags |= BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT;
+        return s;
+    }
+    s.ecx = el.cx;
+    s.ecy = el.cy;
+    s.ea = el.a;
+    s.eb = el.b;
+    s.eangle = el.angle_deg;
+    s.fit_rms = rms;
+    if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
+    shading_d(pts, use, s);
+    const Camera cam = dp.camera ? *dp.camera : Camera{};
+    bool good = true;
+    if (p.correction == BC_CORR_EXACT) {
+        std::vector<double> xs, ys;
+        for (size_t i = 0; i < n; i++) {
+            if (!use[i]) continue;
+            double x, y;
+            undistort_d(cam, px[i], py[i], x, y);
+            xs.push_back(x);
+            ys.push_back(y);
+        }
+        double xc, yc, sa;
+        std::array<double, 3> dir;
+        if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
+            double xd, yd;
+            distort_d(cam, xc, yc, xd, yd);
+            s.u = cam.fx * xd + cam.cx;
+            s.v = cam.fy * yd + cam.cy;
+            s.u_und = cam.fx * xc + cam.cx;
+            s.v_und = cam.fy * yc + cam.cy;
+            if (dp.radius_mm > 0) {
+                const double dist = dp.radius_mm / sa;
+                for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
+                s.has_3d = true;
+            }
+        } else
+            good = false;
+    } else {
+        double uu = el.cx, vu = el.cy;
+        if (dp.camera) {
+            double x, y;
+            undistort_d(cam, el.cx, el.cy, x, y);
+            uu = cam.fx * x + cam.cx;
+            vu = cam.fy * y + cam.cy;
+        }
+        if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
+        s.u_und = uu;
+        s.v_und = vu;
+        if (dp.camera) {
+            double xd, yd;
+            distort_d(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
+            s.u = cam.fx * xd + cam.cx;
+            s.v = cam.fy * yd + cam.cy;
+        } else {
+            s.u = uu;
+            s.v = vu;
+        }
+    }
+    if (!good) {
+        s.flags |= BC_FLAG_NO_CENTER;
+        s.u = s.u_und = el.cx;
+        s.v = s.v_und = el.cy;
+    }
+    return s;
+}
+
+// Edge points of nr rays whose windows `setup(k, ray)` sets up (bc_ray_setup or
+// bc_ray_setup_out); rays that leave the frame are counted in off.
+template <class Setup>
+std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, int &off, Setup setup)
+{
+    std::vector<EdgeD> pts;
+    bc_ray_dirs(&ws, nr);
+    for (uint32_t k = 0; k < nr; k++) {
+        bc_ray r;
+        const int e = setup(k, r);
+        if (e == BC_ERR_BOUNDS) {
+            off++;
+            continue;
+        }
+        if (e) continue;
+        EdgeD ed;
+        if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
+    }
+    return pts;
+}
+
+std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws, const bc_blob_info &b,
+                                    int &off)
+{
+    return collect_d(img, ws, b.nrays, off, [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
+}
+
+// The core's collect_outward: rays from the inscribed disc's seed, gated to
+// [0.7, 1.4] x the median distance and 3/4 of the median contrast.
+std::vector<EdgeD> collect_outward_d(const Image &img, const bc_frame &f, bc_workspace &ws, const bc_disc &d,
+                                     uint32_t nr, int &off)
+{
+    std::vector<EdgeD> pts =
+        collect_d(img, ws, nr, off, [&](uint32_t k, bc_ray &r) { return bc_ray_setup_out(&f, &ws, &d, k, nr, &r); });
+    if (pts.empty()) return pts;
+    std::vector<double> r2;
+    for (const auto &e : pts) r2.push_back(std::pow(e.x - q16(d.cx), 2) + std::pow(e.y - q16(d.cy), 2));
+    const double med = median(r2);
+    for (size_t i = 0; i < pts.size(); i++)
+        if (r2[i] < 0.49 * med || r2[i] > 1.96 * med) pts[i].inlier = false;
+    std::vector<double> ct;
+    for (const auto &e : pts) ct.push_back(e.contrast);
+    const double mc = median(ct);
+    for (auto &e : pts)
+        if (e.contrast * 4 < mc * 3) e.inlier = false;
+    return pts;
+}
+
+// The core's duplicate guard (bc_detect_spheres): an occluded disc within 2 px
+// of another measured sphere is marked merged.
+void mark_duplicates(FrameOut &out)
+{
+    auto &v = out.spheres;
+    for (size_t i = 0; i < v.size(); i++) {
+        if (!(v[i].flags & BC_FLAG_OCCLUDED)) continue;
+        for (size_t j = 0; j < v.size(); j++) {
+            if (j == i || (v[j].flags & BC_FLAG_NO_CENTER)) continue;
+            if (std::hypot(v[i].ecx - v[j].ecx, v[i].ecy - v[j].ecy) < 2.0 &&
+                (!(v[j].flags & BC_FLAG_OCCLUDED) || j < i))
+                v[i].flags |= BC_FLAG_MERGED;
+        }
+    }
+}
+
+int popcount(uint32_t v)
+{
+    int c = 0;
+    for (; v; v &= v - 1) c++;
+    return c;
 }
 } // namespace
 
@@ -312,163 +594,45 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     out.threshold = ws.threshold;
     out.polarity = ws.polarity;
     out.blobs = ws.nblobs;
+    out.too_small = ws.nsmall;
+    out.too_large = ws.nlarge;
+    out.dropped = ws.ndropped;
+    out.flat = ws.flat != 0;
     out.label_overflow = ws.label_overflow != 0;
     const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
     for (uint32_t bi = 0; bi < ws.nfound; bi++) {
         const bc_blob_info &b = ws.found[bi];
-        SphereOut s;
-        s.flags = b.flags;
-        s.rays = b.nrays;
-        s.u = s.u_und = s.ecx = q16(b.cx);
-        s.v = s.v_und = s.ecy = q16(b.cy);
-        std::vector<EdgeD> pts;
+        SphereOut s0;
+        s0.flags = b.flags;
+        s0.rays = b.nrays;
+        s0.u = s0.u_und = s0.ecx = q16(b.cx);
+        s0.v = s0.v_und = s0.ecy = q16(b.cy);
         int off = 0;
-        bc_ray_dirs(&ws, b.nrays);
-        for (uint32_t k = 0; k < b.nrays; k++) {
-            bc_ray r;
-            int e = bc_ray_setup(&f, &ws, &b, k, &r);
-            if (e == BC_ERR_BOUNDS) {
-                off++;
-                continue;
+        SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8, int(BC_FIT_PASSES), s0);
+        // the core's measure_disc, same gates
+        bc_disc d;
+        if (((b.flags & BC_FLAG_MERGED) ||
+             (s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
+            bc_disc_seed(&f, &ws, &b, &d) == BC_OK && d.r_px >= BC_MIN_RADIUS_PX && d.second_q8 < 154) {
+            const uint32_t nr = std::clamp<uint32_t>(uint32_t(d.r_px) * 25u / 4u, 32u, BC_MAX_EDGE_POINTS);
+            SphereOut t0 = s0;
+            t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
+            t0.rays = int(nr);
+            int toff = 0;
+            SphereOut t = fit_outline_d(p, dp, b, collect_outward_d(img, f, ws, d, nr, toff), toff, scale8,
+                                        int(BC_FIT_PASSES_DISC), t0);
+            const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
+                         hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;
+            if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) && t.ea >= lo &&
+                t.ea <= hi &&
+                ((b.flags & BC_FLAG_MERGED) || popcount(t.flags) < popcount(s.flags & ~BC_FLAGS_INFO))) {
+                t.flags |= BC_FLAG_OCCLUDED;
+                s = t;
             }
-            if (e) continue;
-            EdgeD ed;
-            if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
-        }
-        if (off) s.flags |= BC_FLAG_TRUNCATED;
-        const size_t n = pts.size();
-        if (n < 5) {
-            s.flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
-            out.spheres.push_back(s);
-            continue;
-        }
-        std::vector<double> gr, ct, px(n), py(n), resid;
-        std::vector<char> use(n, 1);
-        size_t sat = 0;
-        for (size_t i = 0; i < n; i++) {
-            gr.push_back(pts[i].grad);
-            ct.push_back(pts[i].contrast);
-            px[i] = pts[i].x;
-            py[i] = pts[i].y;
-            sat += pts[i].sat;
-        }
-        const double gmed = median(gr);
-        for (size_t i = 0; i < n; i++)
-            if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
-        s.contrast = int(std::max(0.0, median(ct)) * scale8);
-        if (s.contrast < p.det.min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
-        if (sat * 4 > n) s.flags |= BC_FLAG_SATURATED;
-        EllipseD el{};
-        double rms = 0;
-        bool ok = false;
-        for (int iter = 0; iter < int(BC_FIT_PASSES); iter++) {
-            ok = fit_ellipse_d(px, py, use, el, rms, resid);
-            if (!ok || iter == int(BC_FIT_PASSES) - 1) break;
-            std::vector<double> ar;
-            for (size_t i = 0; i < n; i++)
-                if (use[i]) ar.push_back(std::fabs(resid[i]));
-            if (ar.size() < 5) break;
-            const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
-            bool changed = false;
-            for (size_t i = 0; i < n; i++)
-                if (use[i] && std::fabs(resid[i]) > thr) {
-                    use[i] = 0;
-                    changed = true;
-                }
-            if (!changed) break;
-        }
-        // Arc coverage as the core measures it: 360 degrees minus the largest
-        // empty gap of 5-degree bins around the fitted centre.
-        int kept = 0;
-        bool bins[72] = {};
-        const double acx = ok ? el.cx : q16(b.cx), acy = ok ? el.cy : q16(b.cy);
-        for (size_t i = 0; i < n; i++)
-            if (use[i]) {
-                kept++;
-                double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
-                if (ang < 0) ang += 360;
-                bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
-            }
-        int run = 0, best = 0;
-        for (int k = 0; k < 144; k++) {
-            if (bins[k % 72])
-                run = 0;
-            else
-                best = std::max(best, ++run);
-        }
-        s.edge_points = kept;
-        for (size_t i = 0; i < n; i++)
-            if (use[i]) s.edge.push_back({px[i], py[i]});
-        s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
-        if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
-        if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
-        if (!ok) {
-            s.flags |= BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT;
-            out.spheres.push_back(s);
-            continue;
-        }
-        s.ecx = el.cx;
-        s.ecy = el.cy;
-        s.ea = el.a;
-        s.eb = el.b;
-        s.eangle = el.angle_deg;
-        s.fit_rms = rms;
-        if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
-        const Camera cam = dp.camera ? *dp.camera : Camera{};
-        bool good = true;
-        if (p.correction == BC_CORR_EXACT) {
-            std::vector<double> xs, ys;
-            for (size_t i = 0; i < n; i++) {
-                if (!use[i]) continue;
-                double x, y;
-                undistort_d(cam, px[i], py[i], x, y);
-                xs.push_back(x);
-                ys.push_back(y);
-            }
-            double xc, yc, sa;
-            std::array<double, 3> dir;
-            if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
-                double xd, yd;
-                distort_d(cam, xc, yc, xd, yd);
-                s.u = cam.fx * xd + cam.cx;
-                s.v = cam.fy * yd + cam.cy;
-                s.u_und = cam.fx * xc + cam.cx;
-                s.v_und = cam.fy * yc + cam.cy;
-                if (dp.radius_mm > 0) {
-                    const double dist = dp.radius_mm / sa;
-                    for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
-                    s.has_3d = true;
-                }
-            } else
-                good = false;
-        } else {
-            double uu = el.cx, vu = el.cy;
-            if (dp.camera) {
-                double x, y;
-                undistort_d(cam, el.cx, el.cy, x, y);
-                uu = cam.fx * x + cam.cx;
-                vu = cam.fy * y + cam.cy;
-            }
-            if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
-            s.u_und = uu;
-            s.v_und = vu;
-            if (dp.camera) {
-                double xd, yd;
-                distort_d(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
-                s.u = cam.fx * xd + cam.cx;
-                s.v = cam.fy * yd + cam.cy;
-            } else {
-                s.u = uu;
-                s.v = vu;
-            }
-        }
-        if (!good) {
-            s.flags |= BC_FLAG_NO_CENTER;
-            s.u = s.u_und = el.cx;
-            s.v = s.v_und = el.cy;
         }
         out.spheres.push_back(s);
     }
+    mark_duplicates(out);
     return out;
 }
 

@@ -21,6 +21,8 @@ struct SphereOut {
     int edge_points = 0, rays = 0, arc_deg = 0, contrast = 0;
     bool has_3d = false;
     std::array<double, 3> center_mm{};
+    std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
+    double shade_noise = 0;
     uint32_t flags = 0;
     // the accepted subpixel outline points, input pixels (detect_float only): what camera
     // calibration from spheres fits to
@@ -32,8 +34,14 @@ struct FrameOut {
     uint32_t threshold = 0;
     int polarity = 0;
     uint32_t blobs = 0;
+    uint32_t too_small = 0, too_large = 0, dropped = 0; // blobs not measured (bc_result)
+    bool flat = false;                                  // no contrast in the frame: nothing searched
     bool label_overflow = false;
 };
+
+// Why a measured sphere is not trusted: one line per untrusted flag, in words a user can act on
+// (min_contrast is the limit in force, DN at 8-bit scale).
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast);
 
 std::vector<std::string> flag_names(uint32_t flags);
 

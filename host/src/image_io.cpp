@@ -1,5 +1,6 @@
 #include "image_io.h"
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -103,7 +104,11 @@ Image load_image(const std::string &path)
     std::ifstream in(path, std::ios::binary);
     if (!in) bad(path, "cannot open file");
     std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (bytes.size() >= 2 && bytes[0] == 'P') return parse_pgm(bytes.data(), bytes.size(), path);
+    if (bytes.size() >= 2 && bytes[0] == 'P') {
+        Image img = parse_pgm(bytes.data(), bytes.size(), path);
+        if (img.bits > 8) img.bits = std::min(img.bits, significant_bits(img));
+        return img;
+    }
     static const uint8_t png_sig[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
     if (bytes.size() < 8 || std::memcmp(bytes.data(), png_sig, 8) != 0)
         bad(path, "unknown image format (expected PGM P5 or PNG)");
@@ -126,7 +131,43 @@ Image load_image(const std::string &path)
     img.data.resize(size_t(img.width) * img.height * bpp);
     for (int y = 0; y < m.rows; y++)
         std::memcpy(&img.data[size_t(y) * img.width * bpp], m.ptr(y), img.width * bpp);
+    if (img.bits > 8) img.bits = significant_bits(img);
     return img;
+}
+
+uint8_t significant_bits(const Image &img)
+{
+    if (img.bits <= 8) return 8;
+    uint16_t mx = 0;
+    const size_t n = size_t(img.width) * img.height;
+    for (size_t k = 0; k < n; k++) {
+        uint16_t v;
+        std::memcpy(&v, &img.data[2 * k], 2);
+        mx = v > mx ? v : mx;
+    }
+    uint8_t b = 9;
+    while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
+    return b;
+}
+
+void set_bits(Image &img, int bits, const std::string &name)
+{
+    if (img.bits <= 8) {
+        if (bits != 8) bad(name, "is 8-bit data; --bits " + std::to_string(bits) + " needs a 16-bit image");
+        return;
+    }
+    if (bits < 9 || bits > 16)
+        bad(name, "is 16-bit storage; --bits must be 9..16, not " + std::to_string(bits));
+    const size_t n = size_t(img.width) * img.height;
+    for (size_t k = 0; k < n; k++) {
+        uint16_t v;
+        std::memcpy(&v, &img.data[2 * k], 2);
+        if ((uint32_t(v) >> bits) != 0)
+            bad(name, "pixel (" + std::to_string(k % img.width) + ", " + std::to_string(k / img.width) +
+                          ") is " + std::to_string(v) + ", above --bits " + std::to_string(bits) + " (max " +
+                          std::to_string((1u << bits) - 1u) + ")");
+    }
+    img.bits = uint8_t(bits);
 }
 
 void save_pgm(const std::string &path, const Image &img)

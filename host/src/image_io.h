@@ -22,8 +22,17 @@ struct Image {
 // and the problem. Bounded: never reads past `n`, rejects sizes above the
 // core's bounds.
 Image parse_pgm(const uint8_t *p, size_t n, const std::string &name);
-// Loads PGM or PNG from disk (by content, not extension).
+// Loads PGM or PNG from disk (by content, not extension). 16-bit data gets
+// bits = significant_bits() (never more than a PGM's maxval allows).
 Image load_image(const std::string &path);
+// The bit depth the data holds: for 16-bit storage, the bit length of the
+// largest pixel (at least 9), so that 10/12/14-bit data LSB-aligned in a
+// 16-bit PNG, or in a PGM of maxval 65535, is measured as what it is; 8 for
+// 8-bit storage.
+uint8_t significant_bits(const Image &img);
+// Sets img.bits to `bits` (9..16 for 16-bit storage, 8 for 8-bit); throws
+// naming `name` when a pixel does not fit in that many bits.
+void set_bits(Image &img, int bits, const std::string &name);
 // Writes a PGM (8 or 16 bit, maxval 2^bits - 1).
 void save_pgm(const std::string &path, const Image &img);
 

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include <CLI/CLI.hpp>
@@ -23,6 +24,7 @@
 #include "camera.h"
 #include "engine.h"
 #include "image_io.h"
+#include "photometric.h"
 #include "scene.h"
 
 using namespace ballcal;
@@ -50,6 +52,7 @@ json sphere_json(const SphereOut &s)
               {"arc_coverage_deg", s.arc_deg},
               {"fit_rms_px", s.fit_rms},
               {"contrast", s.contrast},
+              {"shade", {{"cos", s.shade[0]}, {"sin", s.shade[1]}, {"sigma", s.shade_noise}}},
               {"flags", flag_names(s.flags)}};
     if (s.has_3d) j["center_mm"] = s.center_mm;
     return j;
@@ -59,8 +62,18 @@ struct DetectOpts {
     std::vector<std::string> images;
     std::string camera, params, correction, engine = "fixed", polarity = "auto";
     double radius_mm = 0;
+    int bits = 0, min_contrast = -1;
+    std::string refine = "none";
     bool json_out = false;
 };
+
+// Why a frame gave no blobs at all: its two grey classes are too close.
+std::string frame_flat_reason(const Image &img, const bc_params &bp)
+{
+    return "the frame's dark and bright classes differ by less than min_contrast " +
+           std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " + std::to_string(img.bits) +
+           "-bit; set --bits or --min-contrast if that is wrong)";
+}
 
 int cmd_detect(const DetectOpts &o)
 {
@@ -69,6 +82,7 @@ int cmd_detect(const DetectOpts &o)
     if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
     if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
     if (o.polarity != "auto") dp.polarity = o.polarity;
+    if (o.min_contrast >= 0) dp.min_contrast = o.min_contrast;
     // Default correction: exact with --camera, poly with --params alone (the
     // file's own setting when it has no poly block), else none.
     if (!o.correction.empty())
@@ -84,6 +98,10 @@ int cmd_detect(const DetectOpts &o)
             << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";
         return EXIT_USAGE;
     }
+    if (o.refine == "photometric" && (dp.correction != "exact" || !dp.camera)) {
+        std::cerr << "ballcal: --refine photometric needs --camera CAM.yaml and exact correction\n";
+        return EXIT_USAGE;
+    }
     if (dp.correction == "poly" && !dp.poly) {
         std::cerr << "ballcal: --correction poly needs --params with a poly block\n";
         return EXIT_USAGE;
@@ -96,6 +114,7 @@ int cmd_detect(const DetectOpts &o)
         Image img;
         try {
             img = load_image(path);
+            if (o.bits) set_bits(img, o.bits, path);
         } catch (const std::exception &e) {
             std::cerr << "ballcal: " << e.what() << "\n";
             rc = EXIT_INPUT;
@@ -111,6 +130,12 @@ int cmd_detect(const DetectOpts &o)
         }
         FrameOut fo =
             o.engine == "float" ? detect_float(img, bp, fixed_view, *ws) : detect_fixed(img, bp, *ws);
+        std::vector<PhotoFit> photo;
+        if (o.refine == "photometric")
+            for (auto &s : fo.spheres) {
+                photo.push_back(refine_photometric(img, *dp.camera, s, fo.threshold, fo.polarity));
+                apply_photometric(photo.back(), *dp.camera, dp.radius_mm, s);
+            }
         if (o.json_out) {
             json j = {{"image", path},
                       {"width", img.width},
@@ -120,7 +145,22 @@ int cmd_detect(const DetectOpts &o)
                       {"threshold", fo.threshold},
                       {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
             j["spheres"] = json::array();
-            for (const auto &s : fo.spheres) j["spheres"].push_back(sphere_json(s));
+            j["rejected"] = json::array();
+            for (size_t k = 0; k < fo.spheres.size(); k++) {
+                json sj = sphere_json(fo.spheres[k]);
+                if (k < photo.size()) sj["photometric"] = photometric_json(photo[k]);
+                j["spheres"].push_back(sj);
+                if (fo.spheres[k].flags & ~BC_FLAGS_INFO)
+                    j["rejected"].push_back({{"sphere", k},
+                                             {"u", fo.spheres[k].u},
+                                             {"v", fo.spheres[k].v},
+                                             {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
+            }
+            if (fo.too_small) j["rejected"].push_back({{"blobs", fo.too_small}, {"reasons", {"smaller than min_radius_px " + std::to_string(bp.det.min_radius_px)}}});
+            if (fo.too_large) j["rejected"].push_back({{"blobs", fo.too_large}, {"reasons", {"larger than max_radius_px " + std::to_string(bp.det.max_radius_px)}}});
+            if (fo.dropped) j["rejected"].push_back({{"blobs", fo.dropped}, {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
+            if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(img, bp)}}});
+            j["bits"] = img.bits;
             std::cout << j.dump() << "\n";
         } else {
             std::printf("%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
@@ -136,6 +176,24 @@ int cmd_detect(const DetectOpts &o)
                 for (const auto &n : flag_names(s.flags)) fl += (fl.empty() ? "" : ",") + n;
                 std::printf("  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f  %s\n", i++, s.u, s.v, s.ea, s.eb,
                             s.edge_points, s.arc_deg, s.fit_rms, fl.empty() ? "ok" : fl.c_str());
+            }
+        }
+        // never a silent empty result: say why nothing was trusted
+        {
+            size_t trusted = 0;
+            for (const auto &s : fo.spheres) trusted += !(s.flags & ~BC_FLAGS_INFO);
+            if (trusted == 0 && !o.json_out) {
+                std::string why;
+                if (fo.flat) why = frame_flat_reason(img, bp);
+                std::map<std::string, int> n;
+                for (const auto &s : fo.spheres)
+                    for (const auto &r : flag_names(s.flags & ~BC_FLAGS_INFO)) n[r]++;
+                for (const auto &kv : n) why += (why.empty() ? "" : ", ") + std::to_string(kv.second) + " " + kv.first;
+                if (fo.too_small) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
+                if (fo.too_large) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
+                if (why.empty()) why = "no blob of the expected polarity";
+                std::fprintf(stderr, "ballcal: %s: no trusted sphere (%zu candidates: %s)\n", path.c_str(),
+                             fo.spheres.size(), why.c_str());
             }
         }
     }
@@ -218,7 +276,7 @@ struct ScoreOpts {
 };
 
 // Scores `sphere detect --json` output against a ground-truth file
-// (`sphere render --truth`, or the POV-Ray truth): each unflagged sphere is
+// (`sphere render --truth`, or the POV-Ray truth): each trusted sphere (no flag but "occluded") is
 // matched to the nearest true centre image within match_px.
 int cmd_score(const ScoreOpts &o)
 {
@@ -235,16 +293,20 @@ int cmd_score(const ScoreOpts &o)
     std::ifstream df(o.detections);
     if (!df) throw std::runtime_error(o.detections + ": cannot open detections");
     std::string line;
-    double s2 = 0, s2e = 0, worst = 0;
-    int n = 0, flagged = 0, unmatched = 0, frames = 0;
+    double s2 = 0, s2e = 0, worst = 0, s2f = 0, worst_f = 0;
+    int n = 0, flagged = 0, unmatched = 0, frames = 0, nf = 0;
+    json errors = json::array(), flagged_errors = json::array();
     while (std::getline(df, line)) {
         if (line.empty()) continue;
         json d = json::parse(line);
         frames++;
         for (const auto &s : d["spheres"]) {
-            if (!s["flags"].empty()) {
-                flagged++;
-                continue;
+            // "occluded" describes a trusted centre (fitted on the sphere's own arc); every
+            // other flag means "do not trust"
+            bool trusted = true, centre = true;
+            for (const auto &f : s["flags"]) {
+                if (f != "occluded") trusted = false;
+                if (f == "no_center") centre = false;
             }
             double best = 1e30, ell = 0;
             for (const auto &t : truth["spheres"]) {
@@ -256,6 +318,16 @@ int cmd_score(const ScoreOpts &o)
                                      t["proj"][1].get<double>() - s["ellipse"]["cy"].get<double>());
                 }
             }
+            if (!trusted) {
+                flagged++;
+                if (centre && best <= o.match_px) {
+                    s2f += best * best;
+                    worst_f = std::max(worst_f, best);
+                    nf++;
+                    flagged_errors.push_back(best);
+                }
+                continue;
+            }
             if (best > o.match_px) {
                 unmatched++;
                 continue;
@@ -263,6 +335,7 @@ int cmd_score(const ScoreOpts &o)
             s2 += best * best;
             s2e += ell * ell;
             worst = std::max(worst, best);
+            errors.push_back(best);
             n++;
         }
     }
@@ -275,7 +348,12 @@ int cmd_score(const ScoreOpts &o)
                            {"truth_spheres", truth["spheres"].size()},
                            {"rms_px", rms},
                            {"worst_px", worst},
-                           {"ellipse_center_rms_px", rmse}})
+                           {"ellipse_center_rms_px", rmse},
+                           {"errors_px", errors},
+                           {"flagged_with_centre", nf},
+                           {"flagged_rms_px", nf ? std::sqrt(s2f / nf) : 0.0},
+                           {"flagged_worst_px", worst_f},
+                           {"flagged_errors_px", flagged_errors}})
                          .dump()
                   << "\n";
     } else {
@@ -321,6 +399,18 @@ int main(int argc, char **argv)
         ->check(CLI::IsMember({"fixed", "float"}));
     det->add_option("--polarity", d.polarity, "auto | bright (spheres brighter) | dark")
         ->check(CLI::IsMember({"auto", "bright", "dark"}));
+    det->add_option("--bits", d.bits,
+                    "significant bits of 16-bit data (9..16; default: the bit length of the frame's largest "
+                    "pixel, so 12-bit data in a 16-bit file is measured as 12-bit)")
+        ->check(CLI::Range(8, 16));
+    det->add_option("--min-contrast", d.min_contrast,
+                    "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
+                    "or the --params file's)")
+        ->check(CLI::Range(0, 255));
+    det->add_option("--refine", d.refine,
+                    "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "
+                    "light, ambient, background plane, edge blur; needs --camera); none (default)")
+        ->check(CLI::IsMember({"none", "photometric"}));
     det->add_flag("--json", d.json_out, "one JSON object per image per line");
 
     RenderOpts r;

@@ -79,7 +79,7 @@ int cmd_workflow_demo(const std::string &dir, bool json_out)
             save_pgm(dir + name, img);
             Params none;
             FrameOut fo = detect_fixed(img, to_fixed(none), *ws);
-            if (fo.spheres.size() != 1 || fo.spheres[0].flags)
+            if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_INFO))
                 throw std::runtime_error(dir + name + ": expected one unflagged sphere");
             meas.push_back(fo.spheres[0]);
         }

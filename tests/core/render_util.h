@@ -69,7 +69,8 @@ typedef struct tr_stats {
     int matched, flagged, unmatched;
 } tr_stats;
 
-/* Match each reported sphere to the nearest truth; unflagged ones count. */
+/* Match each reported sphere to the nearest truth; trusted ones count (no
+ * flag but the informational BC_FLAGS_INFO, i.e. occluded). */
 static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
 {
     tr_stats st;
@@ -85,7 +86,7 @@ static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
             d = hypot(tu - u, tv - v);
             if (d < best) best = d;
         }
-        if (r->s[k].flags) {
+        if (r->s[k].flags & ~BC_FLAGS_INFO) {
             st.flagged++;
             continue;
         }

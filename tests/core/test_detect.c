@@ -443,6 +443,170 @@ static void test_saturated_and_quarter_arc_are_flagged(void **st)
     assert_true(res.s[0].arc_deg <= 120);
 }
 
+/* A sphere held by a stem a third of its diameter wide, running down out of
+ * the frame (front-lit and as a backlit silhouette): one blob, not one disc.
+ * The core finds the inscribed disc, fits the arc that is the sphere's and
+ * reports it occluded, as accurate as a free sphere. */
+static void test_sphere_on_stem(void **st)
+{
+    int dark;
+    (void)st;
+    for (dark = 0; dark <= 1; dark++) {
+        bcr_scene s;
+        tr_stats t;
+        double r = 24, u = 500, v = 400;
+        bcr_scene_default(&s);
+        s.cam.fx = s.cam.fy = 1500;
+        s.bg = dark ? 200 : 40;
+        s.fg = dark ? 25 : 190;
+        s.noise = 2;
+        tr_place(&s, u, v, 800, r * 800 / 1500.0);
+        tr_place(&s, 1000, 500, 800, 20 * 800 / 1500.0); /* a free one beside it */
+        s.occ[0].x0 = u - r / 3;
+        s.occ[0].x1 = u + r / 3;
+        s.occ[0].y0 = v;
+        s.occ[0].y1 = 1100;
+        s.occ[0].level = s.fg;
+        s.nocc = 1;
+        t = run(&s, BC_CORR_EXACT);
+        print_message("%s stem: %u spheres, matched %d rms %.4f worst %.4f flagged %d\n", dark ? "dark" : "bright",
+                      res.count, t.matched, t.rms, t.worst, t.flagged);
+        assert_int_equal(res.count, 2);
+        assert_int_equal(t.matched, 2);
+        assert_int_equal(t.flagged, 0);
+        assert_true(t.rms <= 0.015); /* docs/accuracy.md: stems up to a third, 0.015 px */
+        assert_true((res.s[0].flags | res.s[1].flags) & BC_FLAG_OCCLUDED);
+        assert_true(res.s[0].arc_deg >= 300 && res.s[1].arc_deg >= 300);
+    }
+}
+
+/* A ring and two equal overlapping spheres are not one sphere: never trusted. */
+static void test_ring_and_pair_not_trusted(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    uint32_t k;
+    int x, y;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.bg = 40;
+    s.fg = 190;
+    s.noise = 1;
+    tr_place(&s, 800, 500, 800, 25 * 800 / 1500.0);
+    tr_place(&s, 835, 500, 800, 25 * 800 / 1500.0);
+    tr_render(&s, &fr);
+    /* an annulus, outer radius 40 px, inner 26 px, at (300, 300) */
+    for (y = 250; y <= 350; y++)
+        for (x = 250; x <= 350; x++) {
+            double d = hypot(x - 300.0, y - 300.0);
+            if (d <= 40 && d >= 26) ((uint8_t *)fr.buf)[(size_t)y * fr.f.stride + (size_t)x] = 190;
+        }
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    for (k = 0; k < res.count; k++) {
+        print_message("blob at %.1f %.1f flags 0x%x\n", res.s[k].u / 65536.0, res.s[k].v / 65536.0, res.s[k].flags);
+        assert_true(res.s[k].flags & ~BC_FLAGS_INFO);
+    }
+}
+
+/* 12-bit data LSB-aligned in 16-bit storage (a Mono12 camera) gives the
+ * centres of the same data shifted to full scale, and saturates at 4095. */
+static void test_12bit_same_as_full_scale(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    bc_result a;
+    uint32_t k;
+    size_t i, n;
+    (void)st;
+    grid_scene(&s, 1500, 0, 12, 30, 12, 9);
+    s.bits = 12;
+    s.bg = 40 * 16;
+    s.fg = 190 * 16;
+    s.noise = 2 * 16;
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &a));
+    assert_int_equal(a.count, 12);
+    n = (size_t)fr.f.width * fr.f.height;
+    for (i = 0; i < n; i++) ((uint16_t *)fr.buf)[i] = (uint16_t)(((uint16_t *)fr.buf)[i] << 4);
+    fr.f.bits = 16;
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    assert_int_equal(res.count, a.count);
+    for (k = 0; k < a.count; k++) {
+        double du = (a.s[k].u - res.s[k].u) / 65536.0, dv = (a.s[k].v - res.s[k].v) / 65536.0;
+        assert_true(fabs(du) <= 0.001 && fabs(dv) <= 0.001);
+        assert_int_equal(a.s[k].flags, res.s[k].flags);
+        assert_int_equal(a.s[k].contrast, res.s[k].contrast);
+        assert_int_equal(a.s[k].flags, 0);
+    }
+    /* bright spheres clipped at 4095 are saturated at 12 bits */
+    for (i = 0; i < n; i++) {
+        uint16_t v = (uint16_t)(((uint16_t *)fr.buf)[i] >> 4);
+        ((uint16_t *)fr.buf)[i] = (uint16_t)(v > 2000 ? 4095 : v);
+    }
+    fr.f.bits = 12;
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_true(res.count >= 1);
+    for (k = 0; k < res.count; k++) assert_true(res.s[k].flags & BC_FLAG_SATURATED);
+}
+
+/* Shading across each sphere (its grey changes from one side to the other)
+ * pulls the step-edge outline: the core flags it, and never flags flat discs. */
+static void test_shading_is_flagged(void **st)
+{
+    bcr_scene s;
+    uint32_t k;
+    (void)st;
+    grid_scene(&s, 1500, 0, 15, 35, 12, 5);
+    run(&s, BC_CORR_EXACT);
+    for (k = 0; k < res.count; k++) {
+        assert_false(res.s[k].flags & BC_FLAG_SHADED);
+        assert_true(hypot(res.s[k].shade[0], res.s[k].shade[1]) < 393);
+    }
+    s.shade = 40; /* DN across one radius: the grey runs 150..230 over a sphere */
+    run(&s, BC_CORR_EXACT);
+    assert_int_equal(res.count, 12);
+    for (k = 0; k < res.count; k++) {
+        print_message("shade %.4f %.4f (sigma %.4f) flags 0x%x\n", res.s[k].shade[0] / 65536.0,
+                      res.s[k].shade[1] / 65536.0, res.s[k].shade_noise / 65536.0, res.s[k].flags);
+        assert_true(res.s[k].flags & BC_FLAG_SHADED);
+    }
+}
+
+/* Candidates that are not measured are counted: specks below min_radius_px,
+ * and a frame with no contrast is marked flat. */
+static void test_unmeasured_are_counted(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    int i;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.bg = 40;
+    s.fg = 190;
+    tr_place(&s, 500, 500, 800, 20 * 800 / 1500.0);
+    for (i = 0; i < 5; i++) tr_place(&s, 100 + 150 * i, 150, 800, 2.5 * 800 / 1500.0); /* 2.5 px specks */
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    assert_int_equal(res.count, 1);
+    assert_int_equal(res.too_small, 5);
+    assert_int_equal(res.flat, 0);
+    memset(fr.buf, 77, (size_t)fr.f.stride * fr.f.height);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 0);
+    assert_int_equal(res.flat, 1);
+}
+
 static void test_invalid_arguments(void **st)
 {
     static uint8_t img[64 * 64];
@@ -500,6 +664,11 @@ int main(void)
         cmocka_unit_test(test_largest_frames),
         cmocka_unit_test(test_saturated_and_quarter_arc_are_flagged),
         cmocka_unit_test(test_invalid_arguments),
+        cmocka_unit_test(test_sphere_on_stem),
+        cmocka_unit_test(test_ring_and_pair_not_trusted),
+        cmocka_unit_test(test_12bit_same_as_full_scale),
+        cmocka_unit_test(test_shading_is_flagged),
+        cmocka_unit_test(test_unmeasured_are_counted),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

@@ -72,6 +72,25 @@ void test_differential_16bit(void **)
     differential(s, "16-bit f=3600");
 }
 
+void test_differential_stems(void **)
+{
+    // Spheres held by stems a quarter to a third of their diameter wide (the disc path of
+    // bc_measure_sphere): both engines take the same path, flags and centres.
+    bcr_camera cam{1392, 1040, 1500, 1500, 695.5, 519.5, {0, 0, 0, 0, 0}};
+    for (int dark = 0; dark <= 1; dark++) {
+        bcr_scene s = random_scene(cam, 8, 15, 700, 1000, 21 + uint64_t(dark));
+        if (dark) std::swap(s.bg, s.fg);
+        s.nocc = 0;
+        for (int i = 0; i < 4 && i < s.nspheres; i++) {
+            double u, v, uu, vu;
+            bcr_truth(&s, i, &u, &v, &uu, &vu);
+            const double r = cam.fx * s.s[i].r / s.s[i].c[2], w = r * (i % 2 ? 0.33 : 0.25);
+            s.occ[s.nocc++] = {u - w, v, u + w, v + 300, s.fg};
+        }
+        differential(s, dark ? "dark spheres on stems" : "bright spheres on stems");
+    }
+}
+
 void test_povray_sample(void **)
 {
     // The independent ray tracer's frame: exact mode against its truth.
@@ -189,6 +208,7 @@ int main()
 {
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_differential_8bit), cmocka_unit_test(test_differential_16bit),
+        cmocka_unit_test(test_differential_stems),
         cmocka_unit_test(test_povray_sample),     cmocka_unit_test(test_pgm_reader),
         cmocka_unit_test(test_params_reader),     cmocka_unit_test(test_camera_reader),
     };

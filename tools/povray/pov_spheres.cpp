@@ -1,7 +1,8 @@
 // pov_spheres: an independent sphere scene, ray-traced by POV-Ray, with its ground truth.
 //
 // Writes DIR/scene.pov, renders it with `povray` (which must be on PATH), and turns the render
-// into DIR/frame.png (8 or 16 bit), DIR/camera.yaml (OpenCV FileStorage) and DIR/truth.json in
+// into DIR/frame.png (8 or 10-16 bit; 10-14 bit data also as DIR/frame_full.png, shifted to full
+// 16-bit range), DIR/camera.yaml (OpenCV FileStorage) and DIR/truth.json in
 // the format of ../shared/data/povray/spheres_a.truth.json (spheres[].proj, proj_undistorted,
 // ellipse_center_undistorted, center_3d, radius; scene{} with the settings).
 //
@@ -14,6 +15,12 @@
 //      emit a flat grey (`fg`) on a flat background (`bg`), as a back-lit or matte target looks.
 //      --shade mixes in a Lambertian term from a light above the camera, so that the sphere's
 //      grey falls off towards one side.
+//      Bench lighting instead of emission: --lamp X Y Z puts a point lamp at that camera-frame
+//      position (mm), the spheres matte (diffuse share --diffuse, the rest ambient) with an
+//      optional Phong highlight (--phong, --phong-size). --stems F holds every sphere on a
+//      cylinder of F times its diameter running down and out of the frame (grey --stem-fg).
+//   1b. --vignette V multiplies the whole frame by 1 - V (r / r_corner)^2 (a backlight or lens
+//      falloff), --gradient G by 1 + G (x / (W-1) - 0.5).
 //   2. If distortion is set, every pixel of the distorted high-resolution frame is mapped back to
 //      the undistorted render (cv::undistortPoints, iterated to 1e-12) and sampled bilinearly.
 //   3. The high-resolution frame is averaged down S x S (pixel area), blurred by a Gaussian of
@@ -29,12 +36,14 @@
 
 #include "pov_render.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 using nlohmann::json;
@@ -59,7 +68,12 @@ struct Opts {
     int corners = 2;
     double bg = 30, fg = 210, noise = 1.5, blur = 0.7, shade = 0.0;
     int supersample = 3, bits = 8;
+    std::vector<double> lamp; // camera-frame position, mm; empty: emission (flat or --shade)
+    double diffuse = 0.5, phong = 0.0, phong_size = 40.0;
+    double stems = 0.0, stem_fg = -1.0; // stem diameter / sphere diameter; grey (default fg)
+    double vignette = 0.0, gradient = 0.0;
 };
+
 
 cv::Matx33d camera_matrix(const Opts &o)
 {
@@ -106,6 +120,47 @@ double extent_px(const Sphere &s, const Opts &o)
     return o.f * (std::tan(off + half) - std::tan(off)) * 1.1 + 2.0;
 }
 
+// Stem direction of sphere i: down (+y in the camera frame), tilted by up to 30 degrees
+// sideways and 0-10 degrees in depth, fixed by the seed.
+cv::Vec3d stem_dir(const Opts &o, size_t i)
+{
+    std::mt19937_64 r(o.seed * 7919u + i);
+    std::uniform_real_distribution<double> U(-1, 1);
+    // away from the camera (+z) by up to 10 degrees, so that a stem's image narrows downwards as a
+    // real stem's does towards its base
+    const double a = U(r) * 30.0 * CV_PI / 180.0, b = (U(r) + 1.0) * 5.0 * CV_PI / 180.0;
+    return cv::normalize(cv::Vec3d(std::sin(a), std::cos(a) * std::cos(b), std::cos(a) * std::sin(b)));
+}
+
+// Distance from p to the segment a-b, px.
+double seg_dist(cv::Point2d p, cv::Point2d a, cv::Point2d b)
+{
+    const cv::Point2d ab = b - a;
+    const double L2 = ab.dot(ab);
+    const double t = L2 > 0 ? std::clamp((p - a).dot(ab) / L2, 0.0, 1.0) : 0.0;
+    return cv::norm(p - (a + t * ab));
+}
+
+// Distance between the segments a-b and c-d, px (0 when they cross).
+double seg_seg_dist(cv::Point2d a, cv::Point2d b, cv::Point2d c, cv::Point2d d)
+{
+    auto orient = [](cv::Point2d p, cv::Point2d q, cv::Point2d r) { return (q - p).cross(r - p); };
+    const double o1 = orient(a, b, c), o2 = orient(a, b, d), o3 = orient(c, d, a), o4 = orient(c, d, b);
+    if (((o1 > 0) != (o2 > 0)) && ((o3 > 0) != (o4 > 0))) return 0.0;
+    return std::min(std::min(seg_dist(a, c, d), seg_dist(b, c, d)), std::min(seg_dist(c, a, b), seg_dist(d, a, b)));
+}
+
+// The stem's image: from the sphere centre's image to its far end (1000 mm along the stem).
+std::pair<cv::Point2d, cv::Point2d> stem_px(const Opts &o, const Sphere &s, const cv::Vec3d &d)
+{
+    const cv::Matx33d K = camera_matrix(o);
+    const cv::Vec3d e = s.c + 1000.0 * d;
+    auto pr = [&](const cv::Vec3d &c) {
+        return to_distorted_px(o, K, {K(0, 0) * c[0] / c[2] + K(0, 2), K(1, 1) * c[1] / c[2] + K(1, 2)});
+    };
+    return {pr(s.c), pr(e)};
+}
+
 std::vector<Sphere> make_scene(const Opts &o, std::mt19937_64 &rng)
 {
     std::uniform_real_distribution<double> U(0, 1);
@@ -139,6 +194,18 @@ std::vector<Sphere> make_scene(const Opts &o, std::mt19937_64 &rng)
         bool clear = true;
         for (size_t j = 0; j < out.size(); ++j)
             if (cv::norm(dp - dpos[j]) < ext + dext[j] + 12) clear = false;
+        if (o.stems > 0) {
+            // no stem may pass near another sphere: this one's stem, and the earlier ones' stems
+            const auto mine = stem_px(o, s, stem_dir(o, out.size()));
+            const double w = o.stems * ext;
+            for (size_t j = 0; j < out.size() && clear; ++j) {
+                const auto theirs = stem_px(o, out[j], stem_dir(o, j));
+                if (seg_dist(dpos[j], mine.first, mine.second) < dext[j] + w + 12) clear = false;
+                if (seg_dist(dp, theirs.first, theirs.second) < ext + o.stems * dext[j] + 12) clear = false;
+                if (seg_seg_dist(mine.first, mine.second, theirs.first, theirs.second) < w + o.stems * dext[j] + 12)
+                    clear = false;
+            }
+        }
         if (!clear) continue;
         out.push_back(s);
         dpos.push_back(dp);
@@ -160,14 +227,35 @@ void write_pov(const Opts &o, const std::vector<Sphere> &sph, const std::string 
     // POV-Ray is left-handed with y up: camera (x, y, z) is POV (x, -y, z).
     f << "camera { perspective location <0,0,0> direction <0,0," << o.f * S << "> right <" << o.width * S
       << ",0,0> up <0," << o.height * S << ",0> }\n";
-    f << "light_source { <0,2000,-500> rgb 1 parallel point_at <0,0,800> }\n";
     f.precision(17);
-    for (const Sphere &s : sph) {
+    std::string finish;
+    if (o.lamp.empty()) {
+        f << "light_source { <0,2000,-500> rgb 1 parallel point_at <0,0,800> }\n";
         // Emission gives fg exactly where shade = 0; with shade, a Lambertian part from the
         // light above takes its share, so the grey runs from fg (lit) to fg*(1-shade).
+        finish = "finish { emission " + std::to_string(1.0 - o.shade) + " diffuse " + std::to_string(o.shade) +
+                 " ambient 0 brilliance 1 }";
+    } else {
+        // A point lamp: fg where the surface faces it, fg * (1 - diffuse) in its shadow side.
+        f << "global_settings { ambient_light rgb 1 }\n";
+        f << "light_source { <" << o.lamp[0] << "," << -o.lamp[1] << "," << o.lamp[2] << "> rgb 1 }\n";
+        finish = "finish { emission 0 ambient " + std::to_string(1.0 - o.diffuse) + " diffuse " +
+                 std::to_string(o.diffuse) + " brilliance 1";
+        if (o.phong > 0)
+            finish += " phong " + std::to_string(o.phong) + " phong_size " + std::to_string(o.phong_size);
+        finish += " }";
+    }
+    const double stem_fg = o.stem_fg >= 0 ? o.stem_fg : o.fg;
+    for (size_t i = 0; i < sph.size(); ++i) {
+        const Sphere &s = sph[i];
         f << "sphere { <" << s.c[0] << "," << -s.c[1] << "," << s.c[2] << ">, " << s.r << " pigment { rgb "
-          << o.fg / 255.0 << " } finish { emission " << 1.0 - o.shade << " diffuse " << o.shade
-          << " ambient 0 brilliance 1 } no_shadow }\n";
+          << o.fg / 255.0 << " } " << finish << " no_shadow }\n";
+        if (o.stems > 0) {
+            const cv::Vec3d d = stem_dir(o, i), e = s.c + 1000.0 * d;
+            f << "cylinder { <" << s.c[0] << "," << -s.c[1] << "," << s.c[2] << ">, <" << e[0] << "," << -e[1]
+              << "," << e[2] << ">, " << o.stems * s.r << " pigment { rgb " << stem_fg / 255.0 << " } "
+              << finish << " no_shadow }\n";
+        }
     }
 }
 
@@ -198,17 +286,29 @@ cv::Mat form_image(const Opts &o, const cv::Mat &hi, std::mt19937_64 &rng)
             }
         cv::remap(hi, warped, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(o.bg));
     }
+    if (o.vignette > 0 || o.gradient != 0) {
+        // illumination falloff over the whole frame, in output-pixel coordinates
+        const double cx = (o.width - 1) / 2.0, cy = (o.height - 1) / 2.0, rc2 = cx * cx + cy * cy;
+        for (int y = 0; y < warped.rows; ++y)
+            for (int x = 0; x < warped.cols; ++x) {
+                const double X = (x + 0.5) / S - 0.5, Y = (y + 0.5) / S - 0.5;
+                const double r2 = (X - cx) * (X - cx) + (Y - cy) * (Y - cy);
+                warped.at<float>(y, x) *= static_cast<float>((1.0 - o.vignette * r2 / rc2) *
+                                                             (1.0 + o.gradient * (X / (o.width - 1) - 0.5)));
+            }
+    }
     cv::Mat lo;
     cv::resize(warped, lo, cv::Size(o.width, o.height), 0, 0, cv::INTER_AREA);
     if (o.blur > 0) cv::GaussianBlur(lo, lo, cv::Size(0, 0), o.blur, o.blur, cv::BORDER_REPLICATE);
-    const double scale = o.bits == 16 ? 256.0 : 1.0;
-    const double maxv = o.bits == 16 ? 65535.0 : 255.0;
+    // 9..16 bits: LSB-aligned in a 16-bit PNG, as a Mono10/12/14 camera writes it
+    const double scale = std::ldexp(1.0, o.bits - 8);
+    const double maxv = std::ldexp(1.0, o.bits) - 1.0;
     std::normal_distribution<double> N(0, o.noise * scale);
-    cv::Mat out(lo.size(), o.bits == 16 ? CV_16U : CV_8U);
+    cv::Mat out(lo.size(), o.bits > 8 ? CV_16U : CV_8U);
     for (int y = 0; y < lo.rows; ++y)
         for (int x = 0; x < lo.cols; ++x) {
             const double v = std::clamp(std::round(lo.at<float>(y, x) * scale + N(rng)), 0.0, maxv);
-            if (o.bits == 16)
+            if (o.bits > 8)
                 out.at<uint16_t>(y, x) = static_cast<uint16_t>(v);
             else
                 out.at<uint8_t>(y, x) = static_cast<uint8_t>(v);
@@ -239,7 +339,17 @@ int main(int argc, char **argv)
     app.add_option("--noise", o.noise, "Gaussian noise, DN (8-bit scale)");
     app.add_option("--blur", o.blur, "Gaussian blur sigma, px");
     app.add_option("--supersample", o.supersample, "render at this many times the resolution");
-    app.add_option("--bits", o.bits, "8 or 16")->check(CLI::IsMember({8, 16}));
+    app.add_option("--bits", o.bits, "8, or 10/12/14/16 (LSB-aligned in a 16-bit PNG)")
+        ->check(CLI::IsMember({8, 10, 12, 14, 16}));
+    app.add_option("--lamp", o.lamp, "point lamp at camera-frame X Y Z, mm (matte spheres, no emission)")
+        ->expected(3);
+    app.add_option("--diffuse", o.diffuse, "with --lamp: Lambertian share of the grey, the rest ambient");
+    app.add_option("--phong", o.phong, "with --lamp: Phong highlight strength (0 = matte)");
+    app.add_option("--phong-size", o.phong_size, "with --lamp: Phong exponent");
+    app.add_option("--stems", o.stems, "hold each sphere on a stem of this share of its diameter (0 = none)");
+    app.add_option("--stem-fg", o.stem_fg, "stem grey, DN (8-bit scale; default: the sphere's)");
+    app.add_option("--vignette", o.vignette, "illumination falloff at the corners, 0..1");
+    app.add_option("--gradient", o.gradient, "illumination gradient across the frame, -1..1");
     CLI11_PARSE(app, argc, argv);
 
     pov::make_dir("pov_spheres", o.out);
@@ -248,7 +358,14 @@ int main(int argc, char **argv)
     write_pov(o, sph, o.out + "/scene.pov");
     const cv::Mat hi = pov::render("pov_spheres", o.out + "/scene.pov", o.out + "/render.png",
                                    o.width * o.supersample, o.height * o.supersample, 3);
-    cv::imwrite(o.out + "/frame.png", form_image(o, hi, rng));
+    const cv::Mat frame = form_image(o, hi, rng);
+    cv::imwrite(o.out + "/frame.png", frame);
+    if (o.bits > 8 && o.bits < 16) {
+        // the same data scaled to full range (exact: a left shift), for the bit-depth check
+        cv::Mat full;
+        frame.convertTo(full, CV_16U, std::ldexp(1.0, 16 - o.bits));
+        cv::imwrite(o.out + "/frame_full.png", full);
+    }
 
     const cv::Matx33d K = camera_matrix(o);
     {
@@ -283,6 +400,13 @@ int main(int argc, char **argv)
                     {"supersample", o.supersample},
                     {"aa", 3},
                     {"bits", o.bits},
+                    {"lamp", o.lamp},
+                    {"diffuse", o.diffuse},
+                    {"phong", o.phong},
+                    {"phong_size", o.phong_size},
+                    {"stems", o.stems},
+                    {"vignette", o.vignette},
+                    {"gradient", o.gradient},
                     {"renderer", "POV-Ray 3.7"}}},
                   {"spheres", spheres}};
     std::ofstream(o.out + "/truth.json") << truth.dump(1) << "\n";

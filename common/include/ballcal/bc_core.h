@@ -47,7 +47,9 @@ extern "C" {
 #define BC_EDGE_WIN 15         /* pixels of the 1D edge window (+-7 px) */
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
+#define BC_DT_SIDE 130u       /* distance-transform grid side (cells) */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
+#define BC_FIT_PASSES_DISC 5u  /* the same for a disc with something attached (bc_disc_seed) */
 
 /* ---- frames -------------------------------------------------------------- */
 typedef struct bc_frame {
@@ -111,9 +113,17 @@ enum bc_sphere_flag {
     BC_FLAG_POOR_FIT = 1u << 4,     /* outline residual RMS above 0.25 px    */
     BC_FLAG_FEW_POINTS = 1u << 5,   /* fewer than 16 accepted outline points */
     BC_FLAG_SATURATED = 1u << 6,    /* sphere interior clipped at full scale */
-    BC_FLAG_NO_CENTER = 1u << 7     /* fit refused (degenerate); centre invalid */
+    BC_FLAG_NO_CENTER = 1u << 7,    /* fit refused (degenerate); centre invalid */
+    BC_FLAG_OCCLUDED = 1u << 8,     /* blob is a disc plus something attached (a stem, a rod):
+                                       the centre is fitted on the disc's own arc (arc_deg) */
+    BC_FLAG_SHADED = 1u << 9,       /* edge contrast varies around the outline beyond its noise
+                                       (a lamp's shading): the outline may be pulled (shift_px) */
+    BC_FLAG_MODEL_MISMATCH = 1u << 10 /* outline residual above what noise and blur explain */
 };
-#define BC_FLAG_COUNT 8
+#define BC_FLAG_COUNT 11
+/* Flags that describe a measurement without voiding it: an occluded sphere's
+ * centre comes from its own arc. Every other flag means "do not trust". */
+#define BC_FLAGS_INFO ((uint32_t)BC_FLAG_OCCLUDED)
 
 typedef struct bc_ellipse {
     bc_q16_t cx, cy;   /* centre, pixels Q16                        */
@@ -132,6 +142,10 @@ typedef struct bc_sphere {
     uint16_t arc_deg;      /* angular coverage of accepted points, deg  */
     uint16_t contrast;     /* median edge contrast, DN at 8-bit scale   */
     uint32_t area_px;      /* blob area estimate, pixels                */
+    bc_q16_t shade[2];     /* first harmonic (cos, sin of the ray angle) of
+                              slope / contrast around the outline, Q16     */
+    bc_q16_t shade_noise;  /* 1 sigma of each harmonic term from its scatter, Q16 */
+    bc_q16_t fit_pred_px;  /* outline RMS the pixel noise and edge slope predict, Q16 px */
     uint8_t has_3d;
     uint8_t correction; /* correction actually applied               */
     uint32_t flags;     /* enum bc_sphere_flag; 0 = trusted          */
@@ -141,6 +155,9 @@ typedef struct bc_result {
     uint32_t count;         /* spheres in s[]                            */
     uint32_t blobs;         /* blobs seen before filtering               */
     uint32_t dropped;       /* blobs that passed filters but did not fit in s[] */
+    uint32_t too_small;     /* blobs below min_radius_px (noise, specks)     */
+    uint32_t too_large;     /* blobs above max_radius_px                     */
+    uint8_t flat;           /* no contrast in the frame (below min_contrast): nothing searched */
     uint16_t threshold;     /* threshold used, DN at frame bits          */
     uint8_t polarity;       /* polarity used                             */
     uint8_t label_overflow; /* label table filled: frame too busy        */
@@ -165,6 +182,10 @@ typedef struct bc_edge_pt {
     bc_q16_t x, y;    /* subpixel edge, input pixels Q16           */
     int32_t grad;     /* peak smoothed gradient, DN Q8 per 2 px    */
     int32_t contrast; /* inner - outer level, DN Q8                */
+    int32_t slope;    /* interior rise: level 5-6 px in minus 2-3 px in
+                         (towards the inside's polarity), DN Q8        */
+    int32_t dn;       /* |difference| of two adjacent outside pixels, DN:
+                         a noise sample (median x 1.048 = sigma)       */
     uint16_t ray;     /* ray index                                 */
     uint8_t inlier;
     uint8_t sat;
@@ -175,9 +196,19 @@ typedef struct bc_blob_info {
     uint32_t area;           /* pixel area estimate (sampled x BC_ROW_STEP) */
     uint16_t x0, y0, x1, y1; /* bounding box, inclusive                   */
     uint16_t r_eq;           /* sqrt(area / pi), px                       */
+    uint16_t px, py;         /* one pixel of the blob (its first run's start) */
     uint16_t nrays;          /* rays to cast                              */
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
 } bc_blob_info;
+
+/* The largest disc inscribed in a blob (bc_disc_seed). */
+typedef struct bc_disc {
+    bc_q16_t cx, cy;    /* seed inside the disc, Q16 px (a pixel centre)       */
+    uint16_t r_px;      /* inscribed radius, px (to within one cell)          */
+    uint16_t cell;      /* grid cell, px                                      */
+    uint16_t second_q8; /* largest value outside the disc / the disc's, Q8:
+                           another disc as large as this one gives ~256      */
+} bc_disc;
 
 /* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
 typedef struct bc_ray {
@@ -190,6 +221,8 @@ typedef struct bc_ray {
 typedef struct bc_workspace {
     /* outputs of bc_find_blobs */
     uint32_t nfound, nblobs, ndropped;
+    uint32_t nsmall, nlarge; /* blobs below min_radius_px / above max_radius_px */
+    uint8_t flat;            /* the frame's two grey classes are closer than min_contrast: no blobs */
     uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
     bc_blob_info found[BC_MAX_SPHERES];
@@ -207,6 +240,7 @@ typedef struct bc_workspace {
     int32_t dir_c[BC_MAX_EDGE_POINTS];   /* ray directions, Q30 (bc_ray_dirs)  */
     int32_t dir_s[BC_MAX_EDGE_POINTS];
     int64_t cone_y[BC_MAX_EDGE_POINTS];
+    uint16_t dt[BC_DT_SIDE * BC_DT_SIDE]; /* distance transform (bc_disc_seed)  */
 } bc_workspace;
 
 /* Runs the full per-frame job: threshold, components, outline, fit, correct.
@@ -221,6 +255,15 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws);
 /* Ray k of blob b: coarse search for the outline, then the fine window.
  * BC_ERR_NOT_FOUND when the ray leaves the frame or finds no outline. */
 int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *b, uint32_t k, bc_ray *r);
+/* The largest inscribed disc of blob b: a chamfer distance transform on a
+ * grid of at most BC_DT_SIDE cells a side over the blob's box. For blobs
+ * that are not one disc (a sphere on a stem). */
+int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_disc *d);
+/* Ray k of n from the disc's seed outwards to the first background pixel,
+ * then the fine window as bc_ray_setup. BC_ERR_NOT_FOUND when the ray runs
+ * on past 2 r (along a stem), BC_ERR_BOUNDS when it leaves the frame. */
+int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d, uint32_t k, uint32_t nrays,
+                     bc_ray *r);
 /* Unit directions of the n rays (angle 2 pi k / n), Q30, by a rotation
  * recurrence from one CORDIC step: |error| < n * 2^-29. Writes ws->dir_c/s. */
 void bc_ray_dirs(bc_workspace *ws, uint32_t n);
