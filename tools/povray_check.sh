@@ -1,6 +1,6 @@
 #!/bin/sh
-# make povray-check: ballcal on sphere scenes and line-scan sets it has never seen, ray-traced by
-# POV-Ray (line-scan sets after the sphere scenes).
+# make povray-check: ballcal on sphere scenes, bench cases and line-scan sets it has never seen,
+# ray-traced by POV-Ray (bench cases and line-scan sets after the sphere scenes).
 #
 # Each scene is new (tools/povray/pov_spheres.cpp: random spheres, the largest ones in corners,
 # POV-Ray at 3x resolution with 3x3 antialiasing, then OpenCV for distortion, blur and noise),
@@ -89,6 +89,8 @@ bench-gloss|33|flag|0.015|$BENCH --lamp 60 -40 0 --diffuse 0.6 --phong 0.5 --pho
 bench-backlit-stems-quarter|34|0.015|0.015|$BENCH --bg 220 --fg 20 --stems 0.25 --vignette 0.35
 bench-backlit-stems-third|38|0.015|0.015|$BENCH --bg 220 --fg 20 --stems 0.33 --vignette 0.35
 bench-dim-stems|36|0.010|0.010|$BENCH --stems 0.25 --stem-fg 80
+bench-backlit-gradient|42|0.015|0.015|$BENCH --bg 220 --fg 20 --stems 0.25 --gradient 0.6 --vignette 0.35
+bench-front-gradient|43|0.015|0.015|$BENCH --gradient 0.6 --vignette 0.35
 bench-bits10|40|0.010|0.010|$BENCH --bits 10
 bench-bits12|35|0.010|0.010|$BENCH --bits 12
 bench-bits14|41|0.010|0.010|$BENCH --bits 14

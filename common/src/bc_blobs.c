@@ -288,6 +288,126 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
     return overflow;
 }
 
+/* Local thresholds for an uneven background (a vignetted backlight, an
+ * illumination gradient): light falls off multiplicatively, so each tile's
+ * samples are divided by its background level over the frame's, Otsu runs on
+ * that flattened histogram, and a tile's threshold is the flattened one
+ * scaled back by its level. A tile's background level is the 25th (bright spheres on a dark
+ * background) or 75th percentile of its samples, which holds while spheres
+ * cover under three quarters of it; the frame's is the median of the tiles'.
+ * A tile whose level is outside 0.25-4 times the frame's is mostly sphere
+ * (or clipped) and takes the mean of its neighbours' thresholds, so a large
+ * sphere stays whole.
+ * Used only
+ * when some tile's threshold differs from the global one by more than 1/8 of
+ * the class distance: frames with an even background keep the global
+ * threshold exactly. 8-bit histogram domain (levels < 256, products < 2^16;
+ * the flattened histogram's counts are the sparse samples', < 2^22);
+ * the result at frame bits as the global threshold is. Counts per tile < 2^16. */
+static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t mlo, uint32_t mhi, uint32_t shift)
+{
+    uint32_t k, v, d, use = 0, nv = 0, ref, pass, t2;
+    uint32_t bgl[BC_TILES * BC_TILES];
+    int32_t sorted[BC_TILES * BC_TILES];
+    int bright = ws->polarity == BC_POL_BRIGHT;
+    if (mhi <= mlo) return;
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        uint32_t n = 0, c = 0, want;
+        bgl[k] = 0xFFFFu; /* no samples */
+        for (v = 0; v < 256u; v++) n += ws->tile_hist[k][v];
+        if (n < 8u) continue;
+        want = bright ? n / 4u : n - n / 4u;
+        for (v = 0; v < 256u; v++) {
+            c += ws->tile_hist[k][v];
+            if (c > want) break;
+        }
+        bgl[k] = v > 255u ? 255u : v;
+        sorted[nv++] = (int32_t)bgl[k];
+    }
+    if (nv == 0) return;
+    ref = (uint32_t)bc_select_i32(sorted, nv, nv / 2u);
+    if (ref == 0) return;
+    /* a background 0.25-4 x the frame's is light falling off; beyond, the
+     * tile is mostly sphere (or clipped): it takes its neighbours' */
+    for (k = 0; k < BC_TILES * BC_TILES; k++)
+        if (bgl[k] == 0xFFFFu || bgl[k] * 4u < ref || bgl[k] > ref * 4u) bgl[k] = 0xFFFFu;
+    /* Otsu again on the samples with each tile's light divided out: the
+     * flattened frame's threshold and classes (ws->hist is free by now) */
+    bc_memset(ws->hist, 0, sizeof ws->hist);
+    for (k = 0; k < BC_TILES * BC_TILES; k++)
+        for (v = 0; v < 256u; v++) {
+            uint32_t b = bgl[k] == 0xFFFFu ? v : (v * ref + bgl[k] / 2u) / bgl[k];
+            ws->hist[b > 255u ? 255u : b] += ws->tile_hist[k][v];
+        }
+    if (bc_otsu(ws->hist, &t2, &mlo, &mhi) || mhi <= mlo) return;
+    d = mhi - mlo;
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        if (bgl[k] == 0xFFFFu) continue;
+        v = (t2 * bgl[k] + ref / 2u) / ref;
+        bgl[k] = v < 1u ? 1u : v > 254u ? 254u : v;
+    }
+    /* fill the tiles left out from their 4-neighbours, growing inwards
+     * (BC_TILES passes reach every tile); none at all: the global one */
+    for (pass = 0; pass < BC_TILES; pass++) {
+        uint32_t tx, ty, missing = 0;
+        for (ty = 0; ty < BC_TILES; ty++)
+            for (tx = 0; tx < BC_TILES; tx++) {
+                uint32_t sum = 0, m = 0, q = ty * BC_TILES + tx;
+                if (bgl[q] != 0xFFFFu) continue;
+                if (tx > 0 && bgl[q - 1u] < 0xFFFFu) sum += bgl[q - 1u], m++;
+                if (tx + 1u < BC_TILES && bgl[q + 1u] < 0xFFFFu) sum += bgl[q + 1u], m++;
+                if (ty > 0 && bgl[q - BC_TILES] < 0xFFFFu) sum += bgl[q - BC_TILES], m++;
+                if (ty + 1u < BC_TILES && bgl[q + BC_TILES] < 0xFFFFu) sum += bgl[q + BC_TILES], m++;
+                if (m)
+                    bgl[q] = 0x10000u + sum / m; /* filled this pass: not a source yet */
+                else
+                    missing++;
+            }
+        for (k = 0; k < BC_TILES * BC_TILES; k++)
+            if (bgl[k] > 0xFFFFu) bgl[k] -= 0x10000u;
+        if (!missing) break;
+    }
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        if (bgl[k] == 0xFFFFu) bgl[k] = t;
+        v = bgl[k];
+        if ((v > t ? v - t : t - v) * 8u > d) use = 1;
+    }
+    if (!use) return;
+    ws->local = 1;
+    for (k = 0; k < BC_TILES * BC_TILES; k++) ws->tile_thr[k] = ((bgl[k] + 1u) << shift) - 1u;
+}
+
+/* scan_row over the ROI tile by tile, each with its own threshold; a run cut
+ * by a tile boundary is joined again. */
+static uint32_t scan_row_tiles(const bc_frame *f, const bc_workspace *ws, uint32_t y, const uint32_t roi[4],
+                               uint32_t xm, bc_run *runs, uint32_t *nruns)
+{
+    uint32_t tx, n = 0, overflow = 0, ty = (y - ws->tile_y0) / ws->tile_h;
+    if (ty >= BC_TILES) ty = BC_TILES - 1u;
+    for (tx = 0; tx < BC_TILES; tx++) {
+        uint32_t xa = roi[0] + tx * ws->tile_w, xb = xa + ws->tile_w, m = 0, thr, tt;
+        if (xa >= roi[2]) break;
+        if (xb > roi[2] || tx == BC_TILES - 1u) xb = roi[2];
+        thr = ws->tile_thr[ty * BC_TILES + tx];
+        tt = ws->polarity == BC_POL_BRIGHT ? thr : xm - thr - 1u;
+        if (ws->polarity == BC_POL_BRIGHT && thr >= (f->bits == 8 ? 255u : 65535u)) continue;
+        overflow |= scan_row(f, y, xa, xb, xm, tt, runs + n, BC_MAX_RUNS_PER_ROW - n, &m);
+        if (m && n && runs[n - 1].x1 + 1u == runs[n].x0) {
+            uint32_t q;
+            runs[n - 1].x1 = runs[n].x1; /* joined across the boundary */
+            for (q = 0; q + 1u < m; q++) runs[n + q] = runs[n + q + 1u];
+            m--;
+        }
+        n += m;
+        if (n >= BC_MAX_RUNS_PER_ROW) {
+            overflow = 1;
+            break;
+        }
+    }
+    *nruns = n;
+    return overflow;
+}
+
 static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
 {
     if (p->det.roi[2] || p->det.roi[3]) {
@@ -320,10 +440,18 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     full = (f->bits == 8) ? 255u : 65535u;
     shift = (uint32_t)f->bits - 8u;
 
-    /* Threshold: Otsu on a sparse histogram of the top 8 significant bits. */
+    /* Threshold: Otsu on a sparse histogram of the top 8 significant bits,
+     * and the same samples per tile for local thresholds. */
     bc_memset(ws->hist, 0, sizeof ws->hist);
+    bc_memset(ws->tile_hist, 0, sizeof ws->tile_hist);
+    ws->local = 0;
+    ws->tile_x0 = roi[0];
+    ws->tile_y0 = roi[1];
+    ws->tile_w = (roi[2] - roi[0] + BC_TILES - 1u) / BC_TILES;
+    ws->tile_h = (roi[3] - roi[1] + BC_TILES - 1u) / BC_TILES;
     for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
         const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
+        uint16_t *th = ws->tile_hist[((y - roi[1]) / ws->tile_h) * BC_TILES];
         for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP) {
             uint32_t v;
             if (f->bits == 8)
@@ -334,7 +462,9 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                 v = w;
             }
             v >>= shift;
-            ws->hist[v > 255u ? 255u : v]++;
+            if (v > 255u) v = 255u;
+            ws->hist[v]++;
+            th[((x - roi[0]) / ws->tile_w) * 256u + v]++;
         }
     }
     if (p->det.threshold) {
@@ -393,12 +523,16 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         tt = full - ws->threshold - 1u;
     }
     if (ws->threshold >= full && pol == BC_POL_BRIGHT) return BC_OK;
+    for (i = 0; i < BC_TILES * BC_TILES; i++) ws->tile_thr[i] = ws->threshold;
+    if (!p->det.threshold) local_thresholds(ws, t, mlo, mhi, shift);
 
     /* Components: runs on every BC_ROW_STEP-th row, union-find. */
     for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
         uint32_t j = 0, border_row;
         bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
-        if (scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur)) ws->label_overflow = 1;
+        if (ws->local ? scan_row_tiles(f, ws, y, roi, xm, now, &ncur)
+                      : scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
+            ws->label_overflow = 1;
         border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
         for (i = 0; i < ncur; i++) {
             uint32_t lab = 0, has = 0;

@@ -30,10 +30,7 @@ static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
     }
 }
 
-static inline int is_fg(uint32_t v, const bc_workspace *ws)
-{
-    return ws->polarity == BC_POL_DARK ? v <= ws->threshold : v > ws->threshold;
-}
+#define is_fg(v, ws, x, y) bc_is_fg((ws), (v), (x), (y))
 
 /* Distance (Q16) along unit direction d (Q30) from c to the line x = bound.
  * |bound - c| < 2^30 (Q16 of < 16384 px), so the shifted numerator is < 2^60. */
@@ -87,7 +84,7 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
         for (t = tmax; t >= 0; t -= BC_Q16_ONE, x -= sx, y -= sy) {
             int32_t ix = (int32_t)(x >> 16), iy = (int32_t)(y >> 16);
             if (x < 0 || y < 0 || ix >= (int32_t)f->width || iy >= (int32_t)f->height) continue;
-            if (is_fg(pix(f, ix, iy), ws)) {
+            if (is_fg(pix(f, ix, iy), ws, ix, iy)) {
                 if (t == tmax) return BC_ERR_NOT_FOUND; /* starts inside another blob */
                 tc = t + BC_Q16_ONE / 2;
                 break;
@@ -149,7 +146,7 @@ int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_
                 uint32_t x = b->x0 + (i - 1u) * cell + cell / 2u, y = b->y0 + (j - 1u) * cell + cell / 2u;
                 if (x > b->x1) x = b->x1;
                 if (y > b->y1) y = b->y1;
-                if (is_fg(pix(f, (int32_t)x, (int32_t)y), ws)) v = 1u;
+                if (is_fg(pix(f, (int32_t)x, (int32_t)y), ws, (int32_t)x, (int32_t)y)) v = 1u;
             }
             g[j * gw + i] = v;
         }
@@ -270,7 +267,7 @@ int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d
             /* off the frame inside the disc's reach: the sphere is cut by the
              * border; farther out the ray followed a stem off the frame */
             return t < reach ? BC_ERR_BOUNDS : BC_ERR_NOT_FOUND;
-        if (!is_fg(pix(f, ix, iy), ws)) {
+        if (!is_fg(pix(f, ix, iy), ws, ix, iy)) {
             int e;
             if (t == 0) return BC_ERR_NOT_FOUND; /* the seed is not inside */
             e = ray_window(f, d->cx, d->cy, c, s, t - BC_Q16_ONE / 2, k, r);

@@ -8,7 +8,7 @@
 #define POOR_FIT_Q16 (BC_Q16_ONE / 4) /* 0.25 px */
 #define FEW_POINTS 16u
 #define FULL_ARC_DEG 300u
-#define SHADE_FLOOR_Q16 393 /* 0.006 */
+#define SHADE_FLOOR_Q16 459 /* 0.007 */
 
 /* 5-degree bin (0..71) of the direction (dx, dy), by octant symmetry and
  * tan(5 k deg) in Q16: no division, no arctangent. */
@@ -152,34 +152,31 @@ static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b
     return n;
 }
 
-/* Outline points by outward rays from a disc's seed, gated to [0.7, 1.4]
- * times the median distance from the seed (a ray that grazes a stem crosses
- * farther out) and to 3/4 of the median contrast. */
-static size_t collect_outward(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, const bc_disc *d,
-                              uint32_t nrays, uint32_t *off)
+/* Gates the outline points of a disc: all are taken again, then those outside
+ * [0.7, 1.4] times the median distance from (cx, cy) (a ray that grazes a
+ * stem crosses farther out) or below 3/4 of the median contrast (beside a
+ * stem the outside plateau holds the stem's grey) are left out. */
+static void gate_disc(bc_workspace *ws, size_t n, bc_q16_t cx, bc_q16_t cy)
 {
-    size_t n = collect(f, ws, b, d, nrays, off), i;
+    size_t i;
     int64_t med;
-    if (n == 0) return 0;
+    if (n == 0) return;
     for (i = 0; i < n; i++) {
         /* offsets in Q4 px: a crossing is at most 2 r + 2 cells + 8 <= 2136 px
          * from the seed, so the Q8 square is < 2^31 */
-        int64_t dx = ((int64_t)ws->pts[i].x - d->cx) / 4096, dy = ((int64_t)ws->pts[i].y - d->cy) / 4096;
+        int64_t dx = ((int64_t)ws->pts[i].x - cx) / 4096, dy = ((int64_t)ws->pts[i].y - cy) / 4096;
         int64_t q = dx * dx + dy * dy;
         ws->scratch[i] = (int32_t)(q > INT32_MAX ? INT32_MAX : q);
         ws->resid[i] = ws->scratch[i];
+        ws->pts[i].inlier = 1;
     }
     med = bc_select_i32(ws->scratch, n, n / 2);
     for (i = 0; i < n; i++) /* 0.7^2 = 0.49, 1.4^2 = 1.96 */
         if ((int64_t)ws->resid[i] * 100 < med * 49 || (int64_t)ws->resid[i] * 100 > med * 196) ws->pts[i].inlier = 0;
-    /* Beside a stem the outside plateau holds the stem's grey: the contrast
-     * drops and the crossing moves. Points below 3/4 of the median contrast
-     * are not the free outline. */
     for (i = 0; i < n; i++) ws->scratch[i] = ws->pts[i].contrast;
     med = bc_select_i32(ws->scratch, n, n / 2);
     for (i = 0; i < n; i++)
         if ((int64_t)ws->pts[i].contrast * 4 < med * 3) ws->pts[i].inlier = 0;
-    return n;
 }
 
 /* Shading: the first harmonic of slope / contrast around the outline.
@@ -188,7 +185,8 @@ static size_t collect_outward(const bc_frame *f, bc_workspace *ws, const bc_blob
  * stay < 2^58; c^2 sums are Q60 >> 30 (Q30, < 2^41). The harmonic terms
  * a = sum (r - mean) c / sum c^2 come out in Q16. Their 1 sigma is the
  * scatter of r over sqrt(sum c^2). SHADED when the harmonic exceeds both
- * 3 sigma and 0.006: flat discs on the POV-Ray scenes stay below 0.0045, a
+ * 3 sigma and 0.007: flat discs on the POV-Ray scenes stay below 0.0045 (a
+ * silhouette in a steep background gradient reached 0.0062), a
  * lamp 10-30 degrees off the view rays gives 0.008-0.04 and shifts the
  * centre by 4-9 px per unit of it (docs/accuracy.md, "Shading"). */
 static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
@@ -368,9 +366,19 @@ static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws
     if (nr < 32u) nr = 32u;
     if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
     sphere_init(b, b->flags & ~(uint32_t)(BC_FLAG_MERGED | BC_FLAG_TRUNCATED), (uint16_t)nr, &t);
-    n = collect_outward(f, ws, b, &d, nr, &off);
+    n = collect(f, ws, b, &d, nr, &off);
+    gate_disc(ws, n, d.cx, d.cy);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES_DISC, &t);
     if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return;
+    /* the seed is a grid cell, up to a cell off the centre: gate again about
+     * the fitted centre and refit */
+    {
+        bc_q16_t cx = t.ellipse.cx, cy = t.ellipse.cy;
+        sphere_init(b, b->flags & ~(uint32_t)(BC_FLAG_MERGED | BC_FLAG_TRUNCATED), (uint16_t)nr, &t);
+        gate_disc(ws, n, cx, cy);
+        fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES_DISC, &t);
+        if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return;
+    }
     a = t.ellipse.a;
     lo = ((int64_t)d.r_px * 7 / 10 - 2 * (int64_t)d.cell) * BC_Q16_ONE;
     hi = ((int64_t)d.r_px * 14 / 10 + 2 * (int64_t)d.cell) * BC_Q16_ONE;
@@ -406,6 +414,7 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
     out->too_large = ws->nlarge;
     out->flat = ws->flat;
     out->threshold = (uint16_t)ws->threshold;
+    out->local_threshold = ws->local;
     out->polarity = ws->polarity;
     out->label_overflow = ws->label_overflow;
     for (i = 0; i < ws->nfound; i++) {

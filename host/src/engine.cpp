@@ -342,7 +342,7 @@ double median(std::vector<double> v)
 namespace
 {
 // The core's shading(): the first harmonic of slope / contrast around the outline over the
-// used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.006.
+// used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.007.
 void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
 {
     std::vector<double> r, c, sn;
@@ -367,7 +367,7 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     if (scc <= 0 || sss <= 0) return;
     s.shade = {a / scc, b / sss};
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
-    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 393 / 65536.0)) s.flags |= BC_FLAG_SHADED;
+    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0)) s.flags |= BC_FLAG_SHADED;
 }
 
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
@@ -540,25 +540,23 @@ std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_work
     return collect_d(img, ws, b.nrays, off, [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
 }
 
-// The core's collect_outward: rays from the inscribed disc's seed, gated to
-// [0.7, 1.4] x the median distance and 3/4 of the median contrast.
-std::vector<EdgeD> collect_outward_d(const Image &img, const bc_frame &f, bc_workspace &ws, const bc_disc &d,
-                                     uint32_t nr, int &off)
+// The core's gate_disc: every point taken again, then those outside [0.7, 1.4] x the median
+// distance from (cx, cy) or below 3/4 of the median contrast left out.
+void gate_disc_d(std::vector<EdgeD> &pts, double cx, double cy)
 {
-    std::vector<EdgeD> pts =
-        collect_d(img, ws, nr, off, [&](uint32_t k, bc_ray &r) { return bc_ray_setup_out(&f, &ws, &d, k, nr, &r); });
-    if (pts.empty()) return pts;
-    std::vector<double> r2;
-    for (const auto &e : pts) r2.push_back(std::pow(e.x - q16(d.cx), 2) + std::pow(e.y - q16(d.cy), 2));
-    const double med = median(r2);
+    if (pts.empty()) return;
+    std::vector<double> r2, ct;
+    for (auto &e : pts) {
+        // the core's Q4 offsets, so that both gates see the same distances
+        const double dx = std::trunc((e.x - cx) * 16) / 16, dy = std::trunc((e.y - cy) * 16) / 16;
+        r2.push_back(dx * dx + dy * dy);
+        ct.push_back(e.contrast);
+        e.inlier = true;
+    }
+    const std::vector<double> r2s = r2;
+    const double med = median(r2), mc = median(ct);
     for (size_t i = 0; i < pts.size(); i++)
-        if (r2[i] < 0.49 * med || r2[i] > 1.96 * med) pts[i].inlier = false;
-    std::vector<double> ct;
-    for (const auto &e : pts) ct.push_back(e.contrast);
-    const double mc = median(ct);
-    for (auto &e : pts)
-        if (e.contrast * 4 < mc * 3) e.inlier = false;
-    return pts;
+        if (r2s[i] < 0.49 * med || r2s[i] > 1.96 * med || pts[i].contrast * 4 < mc * 3) pts[i].inlier = false;
 }
 
 // The core's duplicate guard (bc_detect_spheres): an occluded disc within 2 px
@@ -619,8 +617,16 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
             t0.rays = int(nr);
             int toff = 0;
-            SphereOut t = fit_outline_d(p, dp, b, collect_outward_d(img, f, ws, d, nr, toff), toff, scale8,
-                                        int(BC_FIT_PASSES_DISC), t0);
+            std::vector<EdgeD> pts = collect_d(img, ws, nr, toff, [&](uint32_t k, bc_ray &r) {
+                return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
+            });
+            gate_disc_d(pts, q16(d.cx), q16(d.cy));
+            SphereOut t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+            if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS))) {
+                // the core's second gate, about the fitted centre (its Q16 value)
+                gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))), q16(int64_t(std::llround(t.ecy * 65536))));
+                t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+            }
             const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
                          hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;
             if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) && t.ea >= lo &&

@@ -133,7 +133,7 @@ int cmd_detect(const DetectOpts &o)
         std::vector<PhotoFit> photo;
         if (o.refine == "photometric")
             for (auto &s : fo.spheres) {
-                photo.push_back(refine_photometric(img, *dp.camera, s, fo.threshold, fo.polarity));
+                photo.push_back(refine_photometric(img, *dp.camera, s, *ws));
                 apply_photometric(photo.back(), *dp.camera, dp.radius_mm, s);
             }
         if (o.json_out) {
@@ -192,6 +192,7 @@ int cmd_detect(const DetectOpts &o)
                 if (fo.too_small) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
                 if (fo.too_large) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
                 if (why.empty()) why = "no blob of the expected polarity";
+                std::fflush(stdout);
                 std::fprintf(stderr, "ballcal: %s: no trusted sphere (%zu candidates: %s)\n", path.c_str(),
                              fo.spheres.size(), why.c_str());
             }

@@ -27,6 +27,7 @@ constexpr double kBgScale = 0.01; // background plane coordinates: 100 px units
 
 struct BandPixel {
     Eigen::Vector3d u; // unit ray of the pixel centre (undistorted)
+    int px, py;        // the pixel
     double k;          // px per radian of angle from the cone axis, at this pixel
     double x, y;       // position relative to the band's centre, 100 px units
     double val;        // DN
@@ -114,8 +115,7 @@ double median_of(std::vector<double> v)
 
 } // namespace
 
-PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, uint32_t threshold,
-                            int polarity)
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
 {
     PhotoFit out;
     if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || cam.fx <= 0) return out;
@@ -151,7 +151,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
             if (std::fabs(d0) > kBand) continue;
             double a = std::atan2(y - s.ecy, x - s.ecx);
             if (a < 0) a += 2 * M_PI;
-            band.push_back({u, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale, double(img.at(uint32_t(x), uint32_t(y))),
+            band.push_back({u, x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale, double(img.at(uint32_t(x), uint32_t(y))),
                             d0, std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
         }
     if (band.size() < 60) return out;
@@ -161,7 +161,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     {
         std::vector<char> occ(kSectors, 0);
         for (const auto &b : band) {
-            const bool fg = polarity == BC_POL_DARK ? b.val <= threshold : b.val > threshold;
+            const bool fg = bc_is_fg(&ws, uint32_t(b.val), b.px, b.py);
             if (b.delta0 < -2.0 && fg) occ[size_t(b.sector)] = 1;
         }
         std::vector<char> drop(kSectors, 0);

@@ -46,10 +46,10 @@ struct PhotoFit {
 };
 
 // Refines s (from either engine, exact correction: needs the camera) on the frame's pixels.
-// threshold and polarity are the frame's (FrameOut): band sectors whose outside is foreground are
-// left out. Returns ok = false when the band is too small or the fit fails.
-PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, uint32_t threshold,
-                            int polarity);
+// ws is the workspace the frame was detected with (its thresholds, local ones included): band
+// sectors whose outside is foreground are left out. Returns ok = false when the band is too small
+// or the fit fails.
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws);
 // Puts a successful fit's centre into s (u, v, u_und, v_und, and the 3D centre); the fit's
 // residual against its noise sets or clears BC_FLAG_MODEL_MISMATCH; a fit clears BC_FLAG_SHADED
 // (the shading is modelled) and, when its band covered 300 degrees or more of an untruncated

@@ -567,7 +567,7 @@ static void test_shading_is_flagged(void **st)
     run(&s, BC_CORR_EXACT);
     for (k = 0; k < res.count; k++) {
         assert_false(res.s[k].flags & BC_FLAG_SHADED);
-        assert_true(hypot(res.s[k].shade[0], res.s[k].shade[1]) < 393);
+        assert_true(hypot(res.s[k].shade[0], res.s[k].shade[1]) < 459);
     }
     s.shade = 40; /* DN across one radius: the grey runs 150..230 over a sphere */
     run(&s, BC_CORR_EXACT);
@@ -605,6 +605,48 @@ static void test_unmeasured_are_counted(void **st)
     free(fr.buf);
     assert_int_equal(res.count, 0);
     assert_int_equal(res.flat, 1);
+}
+
+/* Dark silhouettes on a backlight that falls from full at the right to 45 %
+ * at the left and 35 % more into the corners: one global threshold takes the
+ * dim side's background for spheres; per-tile thresholds follow the light. */
+static void test_uneven_backlight(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    tr_stats t;
+    int x, y;
+    (void)st;
+    grid_scene(&s, 1500, 0, 15, 30, 12, 6);
+    s.bg = 230;
+    s.fg = 20;
+    s.noise = 1.5;
+    tr_render(&s, &fr);
+    for (y = 0; y < s.cam.height; y++)
+        for (x = 0; x < s.cam.width; x++) {
+            uint8_t *q = (uint8_t *)fr.buf + (size_t)y * fr.f.stride + (size_t)x;
+            double dx = (x - s.cam.cx) / s.cam.cx, dy = (y - s.cam.cy) / s.cam.cy;
+            double g = (0.45 + 0.55 * x / (s.cam.width - 1.0)) * (1 - 0.35 * (dx * dx + dy * dy) / 2);
+            *q = (uint8_t)lround(*q * g);
+        }
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    t = tr_compare(&s, &res);
+    for (x = 0; x < (int)res.count; x++)
+        if (res.s[x].flags & ~BC_FLAGS_INFO)
+            print_message("  flagged at %.1f %.1f: 0x%x, area %u\n", res.s[x].u / 65536.0, res.s[x].v / 65536.0,
+                          res.s[x].flags, res.s[x].area_px);
+    print_message("uneven backlight: local %u, %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
+                  res.local_threshold, res.count, t.matched, t.rms, t.worst, t.flagged);
+    assert_int_equal(res.local_threshold, 1);
+    assert_int_equal(res.count, 12);
+    assert_int_equal(t.matched, 12);
+    assert_true(t.rms <= 0.010);
+    /* an even background keeps the one global threshold */
+    run(&s, BC_CORR_EXACT);
+    assert_int_equal(res.local_threshold, 0);
 }
 
 static void test_invalid_arguments(void **st)
@@ -669,6 +711,7 @@ int main(void)
         cmocka_unit_test(test_12bit_same_as_full_scale),
         cmocka_unit_test(test_shading_is_flagged),
         cmocka_unit_test(test_unmeasured_are_counted),
+        cmocka_unit_test(test_uneven_backlight),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

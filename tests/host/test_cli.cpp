@@ -2,6 +2,7 @@
 // messages that name the input and the problem (docs/robustness.md).
 #include <array>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <sys/wait.h>
@@ -9,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host_test_util.h"
+#include "image_io.h"
 
 namespace
 {
@@ -84,6 +86,37 @@ void test_json_output_and_help(void **)
         expect(run(std::string("sphere ") + c + " --help"), 0, "Usage");
 }
 
+void test_bit_depth_and_reasons(void **)
+{
+    // The POV-Ray sample as a Mono12 camera would write it: 12-bit data in a PGM of maxval 65535.
+    ballcal::Image img = ballcal::load_image(P + ".png"), deep = img;
+    deep.bits = 16;
+    deep.data.assign(size_t(img.width) * img.height * 2, 0);
+    for (uint32_t y = 0; y < img.height; y++)
+        for (uint32_t x = 0; x < img.width; x++) {
+            const uint16_t v = uint16_t(img.at(x, y) * 16u);
+            std::memcpy(&deep.data[(size_t(y) * img.width + x) * 2], &v, 2);
+        }
+    ballcal::save_pgm("build/test/mono12.pgm", deep);
+    Run r = run("sphere detect build/test/mono12.pgm --camera " + P + ".camera.yaml --json");
+    assert_int_equal(r.code, 0);
+    nlohmann::json j = nlohmann::json::parse(r.out);
+    assert_int_equal(j["bits"], 12);
+    assert_int_equal(j["spheres"].size(), 10);
+    for (const auto &s : j["spheres"]) assert_true(s["flags"].empty());
+    assert_true(j["rejected"].empty());
+    // Told it is 16-bit data, the frame is dim: every sphere is rejected, and each says why.
+    r = run("sphere detect build/test/mono12.pgm --camera " + P + ".camera.yaml --bits 16 --json");
+    j = nlohmann::json::parse(r.out);
+    assert_int_equal(j["rejected"].size(), 10);
+    assert_true(j["rejected"][0]["reasons"][0].get<std::string>().find("low_contrast: median edge contrast") == 0);
+    expect(run("sphere detect build/test/mono12.pgm --bits 16"), 0,
+           "build/test/mono12.pgm: no trusted sphere (10 candidates: 10 low_contrast)");
+    expect(run("sphere detect build/test/mono12.pgm --bits 10"), 3,
+           "build/test/mono12.pgm: pixel (");
+    expect(run("sphere detect " + P + ".png --refine photometric"), 2, "needs --camera");
+}
+
 } // namespace
 
 int main()
@@ -91,6 +124,7 @@ int main()
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_bad_inputs_exit_3_naming_the_input),
         cmocka_unit_test(test_json_output_and_help),
+        cmocka_unit_test(test_bit_depth_and_reasons),
     };
     return cmocka_run_group_tests_name("cli", tests, nullptr, nullptr);
 }

@@ -46,6 +46,7 @@ struct Case {
     Params dp;
     nlohmann::json truth;
     FrameOut fo;
+    std::unique_ptr<bc_workspace> ws; // the frame's thresholds
 };
 
 Case load_case(const std::string &frame, const std::string &camera, const std::string &truth)
@@ -56,8 +57,8 @@ Case load_case(const std::string &frame, const std::string &camera, const std::s
     c.dp.correction = "exact";
     std::ifstream f(truth);
     c.truth = nlohmann::json::parse(f);
-    auto ws = std::make_unique<bc_workspace>();
-    c.fo = detect_fixed(c.img, to_fixed(c.dp), *ws);
+    c.ws = std::make_unique<bc_workspace>();
+    c.fo = detect_fixed(c.img, to_fixed(c.dp), *c.ws);
     return c;
 }
 
@@ -73,7 +74,7 @@ void test_lamp_flagged_then_refined(void **)
     const Score before = score(fo, truth);
     for (const auto &s : fo.spheres) assert_true(s.flags & BC_FLAG_SHADED); // the core says what it cannot do
     for (auto &s : fo.spheres) {
-        const PhotoFit f = refine_photometric(img, *dp.camera, s, fo.threshold, fo.polarity);
+        const PhotoFit f = refine_photometric(img, *dp.camera, s, *c.ws);
         assert_true(f.ok);
         assert_true(f.rms_dn < 1.3 * f.noise_dn + 0.5); // the model explains the pixels
         assert_true(f.sigma_px > 0.5 && f.sigma_px < 0.8); // 0.6 px blur and the pixel's box
@@ -99,7 +100,7 @@ void test_flat_sample_unchanged(void **)
     const Score before = score(fo, c.truth);
     for (auto &s : fo.spheres) {
         assert_int_equal(s.flags, 0);
-        const PhotoFit f = refine_photometric(img, *dp.camera, s, fo.threshold, fo.polarity);
+        const PhotoFit f = refine_photometric(img, *dp.camera, s, *c.ws);
         assert_true(f.ok);
         apply_photometric(f, *dp.camera, 0, s);
         assert_int_equal(s.flags, 0);

@@ -3,7 +3,7 @@
  * subpixel precision, fit ellipses and report the image of each sphere centre.
  *
  * Freestanding C99: integer arithmetic only, no heap, no mutable static state.
- * The caller owns a bc_workspace (about 0.6 MB with the default bounds) and
+ * The caller owns a bc_workspace (about 0.73 MB with the default bounds) and
  * passes it to every call; nothing is retained between calls.
  *
  * Coordinates are pixel-centre coordinates: the centre of the top-left pixel
@@ -48,6 +48,7 @@ extern "C" {
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
 #define BC_DT_SIDE 130u       /* distance-transform grid side (cells) */
+#define BC_TILES 8u           /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
 #define BC_FIT_PASSES_DISC 5u  /* the same for a disc with something attached (bc_disc_seed) */
 
@@ -158,7 +159,8 @@ typedef struct bc_result {
     uint32_t too_small;     /* blobs below min_radius_px (noise, specks)     */
     uint32_t too_large;     /* blobs above max_radius_px                     */
     uint8_t flat;           /* no contrast in the frame (below min_contrast): nothing searched */
-    uint16_t threshold;     /* threshold used, DN at frame bits          */
+    uint16_t threshold;     /* threshold used, DN at frame bits (the global one) */
+    uint8_t local_threshold; /* per-tile thresholds were used (uneven background) */
     uint8_t polarity;       /* polarity used                             */
     uint8_t label_overflow; /* label table filled: frame too busy        */
     bc_sphere s[BC_MAX_SPHERES];
@@ -225,12 +227,18 @@ typedef struct bc_workspace {
     uint8_t flat;            /* the frame's two grey classes are closer than min_contrast: no blobs */
     uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
+    /* local thresholds (an uneven background): per tile, at frame bits; equal
+     * to `threshold` everywhere unless `local` */
+    uint8_t local;
+    uint32_t tile_x0, tile_y0, tile_w, tile_h;
+    uint32_t tile_thr[BC_TILES * BC_TILES];
     bc_blob_info found[BC_MAX_SPHERES];
     /* scratch */
     uint32_t parent[BC_MAX_LABELS];
     bc_blob blob[BC_MAX_LABELS];
     bc_run runs[2][BC_MAX_RUNS_PER_ROW];
     uint32_t hist[256];
+    uint16_t tile_hist[BC_TILES * BC_TILES][256]; /* sparse samples per tile (< 2^16 each) */
     bc_edge_pt pts[BC_MAX_EDGE_POINTS];
     int32_t resid[BC_MAX_EDGE_POINTS];   /* squared residuals, px^2 Q16        */
     int32_t profile[BC_MAX_PROFILE];     /* edge-window pixels (DN)            */
@@ -280,6 +288,21 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
 size_t bc_reject_outliers(bc_edge_pt *pts, const int32_t *resid2, size_t n, int32_t *scratch);
 /* k-th smallest of v[0..n-1] (reorders v). */
 int32_t bc_select_i32(int32_t *v, size_t n, size_t k);
+
+/* Foreground test of value v at pixel (x, y), with the threshold of its
+ * tile when the frame uses local thresholds (bc_find_blobs). */
+static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
+{
+    uint32_t t = ws->threshold;
+    if (ws->local) {
+        uint32_t tx = x <= (int32_t)ws->tile_x0 ? 0u : ((uint32_t)x - ws->tile_x0) / ws->tile_w;
+        uint32_t ty = y <= (int32_t)ws->tile_y0 ? 0u : ((uint32_t)y - ws->tile_y0) / ws->tile_h;
+        if (tx >= BC_TILES) tx = BC_TILES - 1u;
+        if (ty >= BC_TILES) ty = BC_TILES - 1u;
+        t = ws->tile_thr[ty * BC_TILES + tx];
+    }
+    return ws->polarity == BC_POL_DARK ? v <= t : v > t;
+}
 
 /* Otsu threshold from a histogram of 256 bins; returns the bin index t such
  * that foreground/background split is (<= t) vs (> t). */
