@@ -435,7 +435,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     BC_TRY(bc_frame_check(f));
     BC_TRY(bc_params_check(p));
     roi_of(f, p, roi);
-    ws->nfound = ws->nblobs = ws->ndropped = ws->nsmall = ws->nlarge = 0;
+    ws->nfound = ws->nblobs = ws->ndropped = ws->nsmall = ws->nlarge = ws->disc_tries = 0;
     ws->label_overflow = ws->flat = 0;
     full = (f->bits == 8) ? 255u : 65535u;
     shift = (uint32_t)f->bits - 8u;
@@ -451,7 +451,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     ws->tile_h = (roi[3] - roi[1] + BC_TILES - 1u) / BC_TILES;
     for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
         const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
-        uint16_t *th = ws->tile_hist[((y - roi[1]) / ws->tile_h) * BC_TILES];
+        uint16_t *th = ws->tile_hist[(size_t)((y - roi[1]) / ws->tile_h) * BC_TILES];
         for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP) {
             uint32_t v;
             if (f->bits == 8)

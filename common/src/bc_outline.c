@@ -128,12 +128,13 @@ static int ray_window(const bc_frame *f, int64_t cx, int64_t cy, int64_t c, int6
  * background cell around it). A cell is foreground when the pixel at its
  * centre is. Values are in thirds of a cell: at most 4 * BC_DT_SIDE < 2^10,
  * uint16 never saturates. */
-#define DT_SWEEPS 64u
+#define DT_SWEEPS 8u /* enough for a sphere on a stem; a blob that needs more is left partly unreached */
 
 int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_disc *d)
 {
     uint32_t bw = (uint32_t)b->x1 - b->x0 + 1u, bh = (uint32_t)b->y1 - b->y0 + 1u, lng = bw > bh ? bw : bh;
-    uint32_t cell = (lng + BC_DT_SIDE - 3u) / (BC_DT_SIDE - 2u), gw, gh, i, j, best = 0, bi = 0, bj = 0, second = 0;
+    uint32_t cell = (lng + BC_DT_SIDE - 3u) / (BC_DT_SIDE - 2u), gw, gh, i, j, best = 0, bi = 0, bj = 0,
+             second = 0;
     uint16_t *g = ws->dt;
     if (b->x1 < b->x0 || b->y1 < b->y0 || b->x1 >= f->width || b->y1 >= f->height) return BC_ERR_ARG;
     if (cell == 0) cell = 1;
@@ -153,7 +154,8 @@ int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_
     /* Keep only the blob's own cells (another blob may reach into its box):
      * flood from the cell of the blob's pixel (px, py), or a foreground
      * neighbour of it, by alternating sweeps (2 = reached) until none
-     * changes, at most DT_SWEEPS of them. */
+     * changes, at most DT_SWEEPS pairs (cells not reached count as outside:
+     * the disc found is then smaller, never another blob's). */
     {
         uint32_t si = (b->px - b->x0) / cell + 1u, sj = (b->py - b->y0) / cell + 1u, sweep, changed = 1;
         int di, dj, found = 0;
@@ -253,7 +255,7 @@ int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d
     /* Outwards from the seed, 1 px per step, to the first background pixel
      * within 2 r + 2 cells + 8 px: rays along a stem find none and are not
      * used. Positions stay < 2^30 (Q16 of < 16384 px). */
-    int64_t c, s, tmax = ((int64_t)2 * d->r_px + 2 * d->cell + 8) * BC_Q16_ONE, t;
+    int64_t c, s, tmax = ((int64_t)2 * d->r_px + (int64_t)2 * d->cell + 8) * BC_Q16_ONE, t;
     int64_t x = d->cx + BC_Q16_ONE / 2, y = d->cy + BC_Q16_ONE / 2, sx, sy;
     const int64_t reach = ((int64_t)d->r_px * 7 / 5 + d->cell) * BC_Q16_ONE; /* 1.4 r + a cell */
     if (nrays == 0 || k >= nrays || nrays > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
@@ -394,7 +396,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         e->slope = (int32_t)sign * (((v[jd] + v[jd + 1]) - (v[jn] + v[jn + 1])) * 128);
     }
     e->dn = v[BC_EDGE_WIN - 2] > v[BC_EDGE_WIN - 3] ? v[BC_EDGE_WIN - 2] - v[BC_EDGE_WIN - 3]
-                                                     : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];
+                                                    : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];
     e->ray = r->index;
     e->inlier = 1;
     e->sat = (uint8_t)(polarity == BC_POL_DARK ? (uint32_t)v[1] == 0u : (uint32_t)v[1] >= full);

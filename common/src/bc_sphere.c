@@ -133,8 +133,8 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
 /* Outline points of nrays rays: inward from the blob's box (bc_ray_setup),
  * or outward from a disc's seed when d is given (bc_ray_setup_out). Rays
  * that leave the frame are counted in *off. */
-static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, const bc_disc *d, uint32_t nrays,
-                      uint32_t *off)
+static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, const bc_disc *d,
+                      uint32_t nrays, uint32_t *off)
 {
     size_t n = 0;
     uint32_t k;
@@ -172,7 +172,8 @@ static void gate_disc(bc_workspace *ws, size_t n, bc_q16_t cx, bc_q16_t cy)
     }
     med = bc_select_i32(ws->scratch, n, n / 2);
     for (i = 0; i < n; i++) /* 0.7^2 = 0.49, 1.4^2 = 1.96 */
-        if ((int64_t)ws->resid[i] * 100 < med * 49 || (int64_t)ws->resid[i] * 100 > med * 196) ws->pts[i].inlier = 0;
+        if ((int64_t)ws->resid[i] * 100 < med * 49 || (int64_t)ws->resid[i] * 100 > med * 196)
+            ws->pts[i].inlier = 0;
     for (i = 0; i < n; i++) ws->scratch[i] = ws->pts[i].contrast;
     med = bc_select_i32(ws->scratch, n, n / 2);
     for (i = 0; i < n; i++)
@@ -198,8 +199,8 @@ static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
         int64_t r, c, sn;
         if (!ws->pts[i].inlier || ws->pts[i].contrast <= 0) continue;
         r = ((int64_t)ws->pts[i].slope * BC_Q16_ONE) / ws->pts[i].contrast;
-        if (r > 4 * BC_Q16_ONE) r = 4 * BC_Q16_ONE;
-        if (r < -4 * BC_Q16_ONE) r = -4 * BC_Q16_ONE;
+        if (r > (int64_t)4 * BC_Q16_ONE) r = (int64_t)4 * BC_Q16_ONE;
+        if (r < (int64_t)-4 * BC_Q16_ONE) r = (int64_t)-4 * BC_Q16_ONE;
         ws->scratch[k++] = (int32_t)r;
         c = ws->dir_c[ws->pts[i].ray];
         sn = ws->dir_s[ws->pts[i].ray];
@@ -262,8 +263,8 @@ static void self_check(bc_workspace *ws, size_t n, bc_sphere *s)
 /* Stages 4-5 on the n outline points in ws->pts: weak-edge rejection, fit,
  * reject, refit (`passes` fits in all), flags, correction. s->flags holds the
  * blob's flags. */
-static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b, size_t n,
-                        uint32_t off, int passes, bc_sphere *s)
+static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
+                        size_t n, uint32_t off, int passes, bc_sphere *s)
 {
     size_t i, kept, ncand = 0;
     uint32_t sat = 0;
@@ -352,7 +353,8 @@ static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc
  * seen from there. Taken only when that disc is the only one (no second disc
  * of 0.6 of its radius: two touching spheres stay merged) and its fit is
  * clean, with a semi-major axis within [0.7, 1.4] x the inscribed radius
- * (+ 2 cells); the centre is then flagged occluded, not merged. */
+ * (+ 2 cells); the centre is then flagged occluded, not merged. At most
+ * BC_MAX_DISC_TRIES blobs a frame (bc_find_blobs resets the count). */
 static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
                          bc_sphere *s)
 {
@@ -361,6 +363,9 @@ static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws
     uint32_t nr, off = 0;
     size_t n;
     int64_t a, lo, hi;
+    /* bounded work per frame: a frame of clutter keeps its merged flags */
+    if (ws->disc_tries >= BC_MAX_DISC_TRIES) return;
+    ws->disc_tries++;
     if (bc_disc_seed(f, ws, b, &d) || d.r_px < BC_MIN_RADIUS_PX || d.second_q8 >= 154u) return;
     nr = (uint32_t)d.r_px * 25u / 4u;
     if (nr < 32u) nr = 32u;

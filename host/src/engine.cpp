@@ -10,8 +10,8 @@ namespace ballcal
 
 std::vector<std::string> flag_names(uint32_t f)
 {
-    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast", "partial_arc",
-                                               "poor_fit",  "few_points", "saturated",    "no_center",
+    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast",  "partial_arc",
+                                               "poor_fit",  "few_points", "saturated",     "no_center",
                                                "occluded",  "shaded",     "model_mismatch"};
     std::vector<std::string> out;
     for (int i = 0; i < BC_FLAG_COUNT; i++)
@@ -24,7 +24,8 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
     std::vector<std::string> r;
     const uint32_t f = s.flags;
     if (f & BC_FLAG_TRUNCATED) r.push_back("truncated: the outline leaves the frame or ROI");
-    if (f & BC_FLAG_MERGED) r.push_back("merged: the blob is not one sphere (touching or overlapping objects)");
+    if (f & BC_FLAG_MERGED)
+        r.push_back("merged: the blob is not one sphere (touching or overlapping objects)");
     if (f & BC_FLAG_LOW_CONTRAST)
         r.push_back("low_contrast: median edge contrast " + std::to_string(s.contrast) +
                     " DN (8-bit scale) is below min_contrast " + std::to_string(min_contrast) +
@@ -32,13 +33,15 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
     if (f & BC_FLAG_PARTIAL_ARC)
         r.push_back("partial_arc: outline seen over " + std::to_string(s.arc_deg) + " deg, below 300");
     if (f & BC_FLAG_POOR_FIT) r.push_back("poor_fit: outline residual above 0.25 px");
-    if (f & BC_FLAG_FEW_POINTS) r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
+    if (f & BC_FLAG_FEW_POINTS)
+        r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
     if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
     if (f & BC_FLAG_NO_CENTER) r.push_back("no_center: the outline fit was refused");
     if (f & BC_FLAG_SHADED)
         r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
                     "outline); light from behind, or use --refine photometric");
-    if (f & BC_FLAG_MODEL_MISMATCH) r.push_back("model_mismatch: the pixels fit worse than their noise explains");
+    if (f & BC_FLAG_MODEL_MISMATCH)
+        r.push_back("model_mismatch: the pixels fit worse than their noise explains");
     return r;
 }
 
@@ -367,13 +370,14 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     if (scc <= 0 || sss <= 0) return;
     s.shade = {a / scc, b / sss};
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
-    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0)) s.flags |= BC_FLAG_SHADED;
+    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
+        s.flags |= BC_FLAG_SHADED;
 }
 
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
 // reject, refit, flags, correction. `s` holds the blob's flags.
-SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b, const std::vector<EdgeD> &pts,
-                        int off, double scale8, int passes, SphereOut s)
+SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b,
+                        const std::vector<EdgeD> &pts, int off, double scale8, int passes, SphereOut s)
 {
     if (off) s.flags |= BC_FLAG_TRUNCATED;
     const size_t n = pts.size();
@@ -534,10 +538,11 @@ std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, in
     return pts;
 }
 
-std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws, const bc_blob_info &b,
-                                    int &off)
+std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws,
+                                    const bc_blob_info &b, int &off)
 {
-    return collect_d(img, ws, b.nrays, off, [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
+    return collect_d(img, ws, b.nrays, off,
+                     [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
 }
 
 // The core's gate_disc: every point taken again, then those outside [0.7, 1.4] x the median
@@ -598,6 +603,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     out.flat = ws.flat != 0;
     out.label_overflow = ws.label_overflow != 0;
     const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
+    uint32_t disc_tries = 0; // the core's per-frame bound (BC_MAX_DISC_TRIES)
     for (uint32_t bi = 0; bi < ws.nfound; bi++) {
         const bc_blob_info &b = ws.found[bi];
         SphereOut s0;
@@ -606,12 +612,17 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         s0.u = s0.u_und = s0.ecx = q16(b.cx);
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
         int off = 0;
-        SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8, int(BC_FIT_PASSES), s0);
+        SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
+                                    int(BC_FIT_PASSES), s0);
         // the core's measure_disc, same gates
         bc_disc d;
-        if (((b.flags & BC_FLAG_MERGED) ||
+        const bool try_disc =
+            ((b.flags & BC_FLAG_MERGED) ||
              (s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
-            bc_disc_seed(&f, &ws, &b, &d) == BC_OK && d.r_px >= BC_MIN_RADIUS_PX && d.second_q8 < 154) {
+            disc_tries < BC_MAX_DISC_TRIES;
+        if (try_disc) disc_tries++;
+        if (try_disc && bc_disc_seed(&f, &ws, &b, &d) == BC_OK && d.r_px >= BC_MIN_RADIUS_PX &&
+            d.second_q8 < 154) {
             const uint32_t nr = std::clamp<uint32_t>(uint32_t(d.r_px) * 25u / 4u, 32u, BC_MAX_EDGE_POINTS);
             SphereOut t0 = s0;
             t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
@@ -624,7 +635,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             SphereOut t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
             if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS))) {
                 // the core's second gate, about the fitted centre (its Q16 value)
-                gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))), q16(int64_t(std::llround(t.ecy * 65536))));
+                gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))),
+                            q16(int64_t(std::llround(t.ecy * 65536))));
                 t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
             }
             const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,

@@ -71,8 +71,8 @@ struct DetectOpts {
 std::string frame_flat_reason(const Image &img, const bc_params &bp)
 {
     return "the frame's dark and bright classes differ by less than min_contrast " +
-           std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " + std::to_string(img.bits) +
-           "-bit; set --bits or --min-contrast if that is wrong)";
+           std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " +
+           std::to_string(img.bits) + "-bit; set --bits or --min-contrast if that is wrong)";
 }
 
 int cmd_detect(const DetectOpts &o)
@@ -156,10 +156,21 @@ int cmd_detect(const DetectOpts &o)
                                              {"v", fo.spheres[k].v},
                                              {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
             }
-            if (fo.too_small) j["rejected"].push_back({{"blobs", fo.too_small}, {"reasons", {"smaller than min_radius_px " + std::to_string(bp.det.min_radius_px)}}});
-            if (fo.too_large) j["rejected"].push_back({{"blobs", fo.too_large}, {"reasons", {"larger than max_radius_px " + std::to_string(bp.det.max_radius_px)}}});
-            if (fo.dropped) j["rejected"].push_back({{"blobs", fo.dropped}, {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
-            if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(img, bp)}}});
+            if (fo.too_small)
+                j["rejected"].push_back(
+                    {{"blobs", fo.too_small},
+                     {"reasons", {"smaller than min_radius_px " + std::to_string(bp.det.min_radius_px)}}});
+            if (fo.too_large)
+                j["rejected"].push_back(
+                    {{"blobs", fo.too_large},
+                     {"reasons", {"larger than max_radius_px " + std::to_string(bp.det.max_radius_px)}}});
+            if (fo.dropped)
+                j["rejected"].push_back(
+                    {{"blobs", fo.dropped},
+                     {"reasons",
+                      {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
+            if (fo.flat)
+                j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(img, bp)}}});
             j["bits"] = img.bits;
             std::cout << j.dump() << "\n";
         } else {
@@ -188,9 +199,14 @@ int cmd_detect(const DetectOpts &o)
                 std::map<std::string, int> n;
                 for (const auto &s : fo.spheres)
                     for (const auto &r : flag_names(s.flags & ~BC_FLAGS_INFO)) n[r]++;
-                for (const auto &kv : n) why += (why.empty() ? "" : ", ") + std::to_string(kv.second) + " " + kv.first;
-                if (fo.too_small) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
-                if (fo.too_large) why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
+                for (const auto &kv : n)
+                    why += (why.empty() ? "" : ", ") + std::to_string(kv.second) + " " + kv.first;
+                if (fo.too_small)
+                    why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) +
+                           " blobs below min_radius_px";
+                if (fo.too_large)
+                    why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) +
+                           " blobs above max_radius_px";
                 if (why.empty()) why = "no blob of the expected polarity";
                 std::fflush(stdout);
                 std::fprintf(stderr, "ballcal: %s: no trusted sphere (%zu candidates: %s)\n", path.c_str(),
@@ -404,9 +420,10 @@ int main(int argc, char **argv)
                     "significant bits of 16-bit data (9..16; default: the bit length of the frame's largest "
                     "pixel, so 12-bit data in a 16-bit file is measured as 12-bit)")
         ->check(CLI::Range(8, 16));
-    det->add_option("--min-contrast", d.min_contrast,
-                    "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
-                    "or the --params file's)")
+    det->add_option(
+           "--min-contrast", d.min_contrast,
+           "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
+           "or the --params file's)")
         ->check(CLI::Range(0, 255));
     det->add_option("--refine", d.refine,
                     "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "

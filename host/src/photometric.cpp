@@ -21,8 +21,8 @@ const double kGw[12] = {0.0471753363865118, 0.1069393259953184, 0.16007832854334
                         0.2334925365383548, 0.2491470458134028, 0.2491470458134028, 0.2334925365383548,
                         0.2031674267230659, 0.1600783285433462, 0.1069393259953184, 0.0471753363865118};
 
-constexpr double kBand = 5.0;  // half-width of the band around the outline, px
-constexpr int kSectors = 36;   // 10-degree sectors for dropping occluded parts
+constexpr double kBand = 5.0;     // half-width of the band around the outline, px
+constexpr int kSectors = 36;      // 10-degree sectors for dropping occluded parts
 constexpr double kBgScale = 0.01; // background plane coordinates: 100 px units
 
 struct BandPixel {
@@ -40,8 +40,7 @@ struct PixelCost {
     const BandPixel *p;
     const Eigen::Vector3d *w0, *e1, *e2;
 
-    template <typename T>
-    bool operator()(const T *geo, const T *li, const T *bg, const T *sg, T *res) const
+    template <typename T> bool operator()(const T *geo, const T *li, const T *bg, const T *sg, T *res) const
     {
         using std::atan2;
         using std::cos;
@@ -120,8 +119,8 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     PhotoFit out;
     if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || cam.fx <= 0) return out;
     // Start: the core's centre direction, and the half-angle from the fitted ellipse's outline.
-    const Eigen::Vector3d w0 = Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0)
-                                   .normalized();
+    const Eigen::Vector3d w0 =
+        Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0).normalized();
     double alpha0 = 0;
     {
         const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
@@ -151,8 +150,9 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
             if (std::fabs(d0) > kBand) continue;
             double a = std::atan2(y - s.ecy, x - s.ecx);
             if (a < 0) a += 2 * M_PI;
-            band.push_back({u, x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale, double(img.at(uint32_t(x), uint32_t(y))),
-                            d0, std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
+            band.push_back({u, x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale,
+                            double(img.at(uint32_t(x), uint32_t(y))), d0,
+                            std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
         }
     if (band.size() < 60) return out;
     // Sectors where the outside of the outline is foreground (a stem, a rod, a neighbour) are not
@@ -199,7 +199,8 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
             b = A.colPivHouseholderQr().solve(r);
             std::vector<double> dev;
             for (size_t i = 0; i < outp.size(); i++)
-                if (keep[i]) dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
+                if (keep[i])
+                    dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
             out.noise_dn = 1.4826 * median_of(dev);
             for (size_t i = 0; i < outp.size(); i++)
                 keep[i] = std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)) <=
@@ -237,9 +238,9 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
         const double huber = std::max(1.0, 2.5 * out.noise_dn);
         for (size_t i = 0; i < band.size(); i++) {
             if (!use[i]) continue;
-            problem.AddResidualBlock(
-                new ceres::AutoDiffCostFunction<PixelCost, 1, 3, 4, 3, 1>(new PixelCost{&band[i], &w0, &e1, &e2}),
-                new ceres::HuberLoss(huber), geo, li, bgp, sg);
+            problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PixelCost, 1, 3, 4, 3, 1>(
+                                         new PixelCost{&band[i], &w0, &e1, &e2}),
+                                     new ceres::HuberLoss(huber), geo, li, bgp, sg);
         }
         problem.SetParameterLowerBound(sg, 0, 0.2);
         problem.SetParameterUpperBound(sg, 0, 4.0);
@@ -325,9 +326,9 @@ void apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // The model explains the pixels to within their noise, or it does not. Allowance: a quarter
     // above the noise, 1 % of the edge's contrast (the Gaussian edge spread is not exactly the
     // optics and the pixel's), half a DN of quantisation.
-    const double contrast = std::fabs(f.ambient - f.background) + std::sqrt(f.light[0] * f.light[0] +
-                                                                            f.light[1] * f.light[1] +
-                                                                            f.light[2] * f.light[2]);
+    const double contrast =
+        std::fabs(f.ambient - f.background) +
+        std::sqrt(f.light[0] * f.light[0] + f.light[1] * f.light[1] + f.light[2] * f.light[2]);
     if (f.rms_dn > 1.25 * f.noise_dn + 0.01 * contrast + 0.5)
         s.flags |= BC_FLAG_MODEL_MISMATCH;
     else

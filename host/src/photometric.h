@@ -41,7 +41,7 @@ struct PhotoFit {
     double ambient = 0, background = 0;        // DN at the band's centre
     double rms_dn = 0, noise_dn = 0;           // residual RMS and the background's noise, DN
     int pixels = 0, sectors_dropped = 0, iterations = 0;
-    int arc_deg = 0; // 10-degree sectors of the band the final fit used, degrees
+    int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
     double shift_px = 0; // distance from the starting centre, px
 };
 

@@ -469,8 +469,8 @@ static void test_sphere_on_stem(void **st)
         s.occ[0].level = s.fg;
         s.nocc = 1;
         t = run(&s, BC_CORR_EXACT);
-        print_message("%s stem: %u spheres, matched %d rms %.4f worst %.4f flagged %d\n", dark ? "dark" : "bright",
-                      res.count, t.matched, t.rms, t.worst, t.flagged);
+        print_message("%s stem: %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
+                      dark ? "dark" : "bright", res.count, t.matched, t.rms, t.worst, t.flagged);
         assert_int_equal(res.count, 2);
         assert_int_equal(t.matched, 2);
         assert_int_equal(t.flagged, 0);
@@ -507,7 +507,8 @@ static void test_ring_and_pair_not_trusted(void **st)
     assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
     free(fr.buf);
     for (k = 0; k < res.count; k++) {
-        print_message("blob at %.1f %.1f flags 0x%x\n", res.s[k].u / 65536.0, res.s[k].v / 65536.0, res.s[k].flags);
+        print_message("blob at %.1f %.1f flags 0x%x\n", res.s[k].u / 65536.0, res.s[k].v / 65536.0,
+                      res.s[k].flags);
         assert_true(res.s[k].flags & ~BC_FLAGS_INFO);
     }
 }
@@ -636,8 +637,8 @@ static void test_uneven_backlight(void **st)
     t = tr_compare(&s, &res);
     for (x = 0; x < (int)res.count; x++)
         if (res.s[x].flags & ~BC_FLAGS_INFO)
-            print_message("  flagged at %.1f %.1f: 0x%x, area %u\n", res.s[x].u / 65536.0, res.s[x].v / 65536.0,
-                          res.s[x].flags, res.s[x].area_px);
+            print_message("  flagged at %.1f %.1f: 0x%x, area %u\n", res.s[x].u / 65536.0,
+                          res.s[x].v / 65536.0, res.s[x].flags, res.s[x].area_px);
     print_message("uneven backlight: local %u, %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
                   res.local_threshold, res.count, t.matched, t.rms, t.worst, t.flagged);
     assert_int_equal(res.local_threshold, 1);

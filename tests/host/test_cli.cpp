@@ -109,11 +109,11 @@ void test_bit_depth_and_reasons(void **)
     r = run("sphere detect build/test/mono12.pgm --camera " + P + ".camera.yaml --bits 16 --json");
     j = nlohmann::json::parse(r.out);
     assert_int_equal(j["rejected"].size(), 10);
-    assert_true(j["rejected"][0]["reasons"][0].get<std::string>().find("low_contrast: median edge contrast") == 0);
+    assert_true(
+        j["rejected"][0]["reasons"][0].get<std::string>().find("low_contrast: median edge contrast") == 0);
     expect(run("sphere detect build/test/mono12.pgm --bits 16"), 0,
            "build/test/mono12.pgm: no trusted sphere (10 candidates: 10 low_contrast)");
-    expect(run("sphere detect build/test/mono12.pgm --bits 10"), 3,
-           "build/test/mono12.pgm: pixel (");
+    expect(run("sphere detect build/test/mono12.pgm --bits 10"), 3, "build/test/mono12.pgm: pixel (");
     expect(run("sphere detect " + P + ".png --refine photometric"), 2, "needs --camera");
 }
 

@@ -207,10 +207,10 @@ void test_camera_reader(void **)
 int main()
 {
     const CMUnitTest tests[] = {
-        cmocka_unit_test(test_differential_8bit), cmocka_unit_test(test_differential_16bit),
-        cmocka_unit_test(test_differential_stems),
-        cmocka_unit_test(test_povray_sample),     cmocka_unit_test(test_pgm_reader),
-        cmocka_unit_test(test_params_reader),     cmocka_unit_test(test_camera_reader),
+        cmocka_unit_test(test_differential_8bit),  cmocka_unit_test(test_differential_16bit),
+        cmocka_unit_test(test_differential_stems), cmocka_unit_test(test_povray_sample),
+        cmocka_unit_test(test_pgm_reader),         cmocka_unit_test(test_params_reader),
+        cmocka_unit_test(test_camera_reader),
     };
     return cmocka_run_group_tests_name("host", tests, nullptr, nullptr);
 }

@@ -31,7 +31,8 @@ Score score(const FrameOut &fo, const nlohmann::json &truth)
     for (const auto &sp : fo.spheres) {
         double best = 1e9;
         for (const auto &t : truth["spheres"])
-            best = std::min(best, std::hypot(t["proj"][0].get<double>() - sp.u, t["proj"][1].get<double>() - sp.v));
+            best = std::min(best,
+                            std::hypot(t["proj"][0].get<double>() - sp.u, t["proj"][1].get<double>() - sp.v));
         s2 += best * best;
         s.worst = std::max(s.worst, best);
         s.n++;
@@ -76,14 +77,14 @@ void test_lamp_flagged_then_refined(void **)
     for (auto &s : fo.spheres) {
         const PhotoFit f = refine_photometric(img, *dp.camera, s, *c.ws);
         assert_true(f.ok);
-        assert_true(f.rms_dn < 1.3 * f.noise_dn + 0.5); // the model explains the pixels
+        assert_true(f.rms_dn < 1.3 * f.noise_dn + 0.5);    // the model explains the pixels
         assert_true(f.sigma_px > 0.5 && f.sigma_px < 0.8); // 0.6 px blur and the pixel's box
         apply_photometric(f, *dp.camera, 0, s);
         assert_int_equal(s.flags & ~BC_FLAGS_INFO, 0);
     }
     const Score after = score(fo, truth);
-    print_message("lamp_a: core rms %.4f px (flagged shaded), photometric rms %.4f px worst %.4f px\n", before.rms,
-                  after.rms, after.worst);
+    print_message("lamp_a: core rms %.4f px (flagged shaded), photometric rms %.4f px worst %.4f px\n",
+                  before.rms, after.rms, after.worst);
     assert_true(before.rms > 0.08);
     assert_true(after.rms <= 0.012);
     assert_true(after.worst <= 0.02);
@@ -106,8 +107,8 @@ void test_flat_sample_unchanged(void **)
         assert_int_equal(s.flags, 0);
     }
     const Score after = score(fo, c.truth);
-    print_message("spheres_a: core rms %.4f px, photometric rms %.4f px worst %.4f px\n", before.rms, after.rms,
-                  after.worst);
+    print_message("spheres_a: core rms %.4f px, photometric rms %.4f px worst %.4f px\n", before.rms,
+                  after.rms, after.worst);
     assert_true(after.rms <= 0.008);
 }
 

@@ -47,8 +47,9 @@ extern "C" {
 #define BC_EDGE_WIN 15         /* pixels of the 1D edge window (+-7 px) */
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
-#define BC_DT_SIDE 130u       /* distance-transform grid side (cells) */
-#define BC_TILES 8u           /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
+#define BC_DT_SIDE 130u        /* distance-transform grid side (cells) */
+#define BC_TILES 8u            /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
+#define BC_MAX_DISC_TRIES 16u  /* blobs per frame measured again from their inscribed disc */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
 #define BC_FIT_PASSES_DISC 5u  /* the same for a disc with something attached (bc_disc_seed) */
 
@@ -107,18 +108,18 @@ int bc_params_check(const bc_params *p);
 
 /* ---- results -------------------------------------------------------------- */
 enum bc_sphere_flag {
-    BC_FLAG_TRUNCATED = 1u << 0,    /* blob touches the frame or ROI border  */
-    BC_FLAG_MERGED = 1u << 1,       /* shape is not one ellipse (touching spheres) */
-    BC_FLAG_LOW_CONTRAST = 1u << 2, /* edge contrast below min_contrast      */
-    BC_FLAG_PARTIAL_ARC = 1u << 3,  /* outline coverage below 300 degrees    */
-    BC_FLAG_POOR_FIT = 1u << 4,     /* outline residual RMS above 0.25 px    */
-    BC_FLAG_FEW_POINTS = 1u << 5,   /* fewer than 16 accepted outline points */
-    BC_FLAG_SATURATED = 1u << 6,    /* sphere interior clipped at full scale */
-    BC_FLAG_NO_CENTER = 1u << 7,    /* fit refused (degenerate); centre invalid */
-    BC_FLAG_OCCLUDED = 1u << 8,     /* blob is a disc plus something attached (a stem, a rod):
-                                       the centre is fitted on the disc's own arc (arc_deg) */
-    BC_FLAG_SHADED = 1u << 9,       /* edge contrast varies around the outline beyond its noise
-                                       (a lamp's shading): the outline may be pulled (shift_px) */
+    BC_FLAG_TRUNCATED = 1u << 0,      /* blob touches the frame or ROI border  */
+    BC_FLAG_MERGED = 1u << 1,         /* shape is not one ellipse (touching spheres) */
+    BC_FLAG_LOW_CONTRAST = 1u << 2,   /* edge contrast below min_contrast      */
+    BC_FLAG_PARTIAL_ARC = 1u << 3,    /* outline coverage below 300 degrees    */
+    BC_FLAG_POOR_FIT = 1u << 4,       /* outline residual RMS above 0.25 px    */
+    BC_FLAG_FEW_POINTS = 1u << 5,     /* fewer than 16 accepted outline points */
+    BC_FLAG_SATURATED = 1u << 6,      /* sphere interior clipped at full scale */
+    BC_FLAG_NO_CENTER = 1u << 7,      /* fit refused (degenerate); centre invalid */
+    BC_FLAG_OCCLUDED = 1u << 8,       /* blob is a disc plus something attached (a stem, a rod):
+                                         the centre is fitted on the disc's own arc (arc_deg) */
+    BC_FLAG_SHADED = 1u << 9,         /* edge contrast varies around the outline beyond its noise
+                                         (a lamp's shading): the outline may be pulled (shift_px) */
     BC_FLAG_MODEL_MISMATCH = 1u << 10 /* outline residual above what noise and blur explain */
 };
 #define BC_FLAG_COUNT 11
@@ -153,16 +154,16 @@ typedef struct bc_sphere {
 } bc_sphere;
 
 typedef struct bc_result {
-    uint32_t count;         /* spheres in s[]                            */
-    uint32_t blobs;         /* blobs seen before filtering               */
-    uint32_t dropped;       /* blobs that passed filters but did not fit in s[] */
-    uint32_t too_small;     /* blobs below min_radius_px (noise, specks)     */
-    uint32_t too_large;     /* blobs above max_radius_px                     */
-    uint8_t flat;           /* no contrast in the frame (below min_contrast): nothing searched */
-    uint16_t threshold;     /* threshold used, DN at frame bits (the global one) */
+    uint32_t count;          /* spheres in s[]                            */
+    uint32_t blobs;          /* blobs seen before filtering               */
+    uint32_t dropped;        /* blobs that passed filters but did not fit in s[] */
+    uint32_t too_small;      /* blobs below min_radius_px (noise, specks)     */
+    uint32_t too_large;      /* blobs above max_radius_px                     */
+    uint8_t flat;            /* no contrast in the frame (below min_contrast): nothing searched */
+    uint16_t threshold;      /* threshold used, DN at frame bits (the global one) */
     uint8_t local_threshold; /* per-tile thresholds were used (uneven background) */
-    uint8_t polarity;       /* polarity used                             */
-    uint8_t label_overflow; /* label table filled: frame too busy        */
+    uint8_t polarity;        /* polarity used                             */
+    uint8_t label_overflow;  /* label table filled: frame too busy        */
     bc_sphere s[BC_MAX_SPHERES];
 } bc_result;
 
@@ -224,8 +225,9 @@ typedef struct bc_workspace {
     /* outputs of bc_find_blobs */
     uint32_t nfound, nblobs, ndropped;
     uint32_t nsmall, nlarge; /* blobs below min_radius_px / above max_radius_px */
+    uint32_t disc_tries;     /* disc measurements this frame (bc_measure_sphere) */
     uint8_t flat;            /* the frame's two grey classes are closer than min_contrast: no blobs */
-    uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
+    uint32_t threshold;      /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
     /* local thresholds (an uneven background): per tile, at frame bits; equal
      * to `threshold` everywhere unless `local` */
