@@ -42,18 +42,24 @@ enum Exit { EXIT_OK_ = 0, EXIT_USAGE = 2, EXIT_INPUT = 3, EXIT_CORE = 4, EXIT_LI
 
 json sphere_json(const SphereOut &s)
 {
-    json j = {{"u", s.u},
-              {"v", s.v},
-              {"u_undistorted", s.u_und},
-              {"v_undistorted", s.v_und},
-              {"ellipse", {{"cx", s.ecx}, {"cy", s.ecy}, {"a", s.ea}, {"b", s.eb}, {"angle_deg", s.eangle}}},
-              {"edge_points", s.edge_points},
-              {"rays", s.rays},
-              {"arc_coverage_deg", s.arc_deg},
-              {"fit_rms_px", s.fit_rms},
-              {"contrast", s.contrast},
-              {"shade", {{"cos", s.shade[0]}, {"sin", s.shade[1]}, {"sigma", s.shade_noise}}},
-              {"flags", flag_names(s.flags)}};
+    json j = {
+        {"u", s.u},
+        {"v", s.v},
+        {"u_undistorted", s.u_und},
+        {"v_undistorted", s.v_und},
+        {"ellipse", {{"cx", s.ecx}, {"cy", s.ecy}, {"a", s.ea}, {"b", s.eb}, {"angle_deg", s.eangle}}},
+        {"edge_points", s.edge_points},
+        {"rays", s.rays},
+        {"arc_coverage_deg", s.arc_deg},
+        {"fit_rms_px", s.fit_rms},
+        {"contrast", s.contrast},
+        // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
+        {"shade",
+         {{"cos", s.shade[0]},
+          {"sin", s.shade[1]},
+          {"sigma", s.shade_noise},
+          {"shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1])}}},
+        {"flags", flag_names(s.flags)}};
     if (s.has_3d) j["center_mm"] = s.center_mm;
     return j;
 }
