@@ -335,12 +335,14 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
     return true;
 }
 
+} // namespace
+
 double median(std::vector<double> v)
 {
+    if (v.empty()) return 0;
     std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
     return v[v.size() / 2];
 }
-} // namespace
 
 namespace
 {

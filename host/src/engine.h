@@ -62,5 +62,7 @@ bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, do
 void undistort_d(const Camera &c, double u, double v, double &x, double &y);
 void distort_d(const Camera &c, double x, double y, double &u, double &v);
 void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v);
+// The upper median (element n/2 in order) of v; 0 for none.
+double median(std::vector<double> v);
 
 } // namespace ballcal

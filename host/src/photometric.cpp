@@ -105,13 +105,6 @@ double angle(const Eigen::Vector3d &a, const Eigen::Vector3d &b)
     return std::atan2(a.cross(b).norm(), a.dot(b));
 }
 
-double median_of(std::vector<double> v)
-{
-    if (v.empty()) return 0;
-    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
-    return v[v.size() / 2];
-}
-
 } // namespace
 
 PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
@@ -201,7 +194,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
             for (size_t i = 0; i < outp.size(); i++)
                 if (keep[i])
                     dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
-            out.noise_dn = 1.4826 * median_of(dev);
+            out.noise_dn = 1.4826 * median(dev);
             for (size_t i = 0; i < outp.size(); i++)
                 keep[i] = std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)) <=
                           std::max(3.0 * out.noise_dn, 1.0);
@@ -224,7 +217,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
             const Eigen::Vector4d l = M.colPivHouseholderQr().solve(v);
             for (int i = 0; i < 4; i++) li[i] = l[i];
         } else {
-            li[3] = median_of([&] {
+            li[3] = median([&] {
                 std::vector<double> vv;
                 for (const auto *p : inp) vv.push_back(p->val);
                 return vv;
@@ -277,7 +270,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
         std::vector<double> sec_rms;
         for (int k = 0; k < kSectors; k++)
             if (sec_n[size_t(k)]) sec_rms.push_back(std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
-        const double med = median_of(sec_rms), lim = std::max(3.0 * med, 3.0 * out.noise_dn);
+        const double med = median(sec_rms), lim = std::max(3.0 * med, 3.0 * out.noise_dn);
         int dropped = 0;
         for (int k = 0; k < kSectors; k++)
             if (sec_n[size_t(k)] && std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]) > lim) {
