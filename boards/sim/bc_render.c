@@ -108,6 +108,27 @@ static void blur_1d(const double *in, double *out, int n, int step, const double
     }
 }
 
+/* blur_1d down every column of a W x H image at once, row by row: the same
+ * sums in the same order per pixel (so the same bits), with the image read
+ * along its rows instead of with a stride of W. */
+static void blur_cols(const double *in, double *out, int W, int H, const double *k, int kr)
+{
+    int i, j, x;
+    for (i = 0; i < H; i++) {
+        double *o = out + (long)i * W;
+        for (x = 0; x < W; x++) o[x] = 0;
+        for (j = -kr; j <= kr; j++) {
+            int t = i + j;
+            const double *row;
+            if (t < 0) t = -t;
+            if (t >= H) t = 2 * H - 2 - t;
+            if (t < 0) t = 0;
+            row = in + (long)t * W;
+            for (x = 0; x < W; x++) o[x] += k[j + kr] * row[x];
+        }
+    }
+}
+
 int bcr_render_clean(const bcr_scene *s, double *work)
 {
     const bcr_camera *c = &s->cam;
@@ -210,7 +231,7 @@ int bcr_render_clean(const bcr_scene *s, double *work)
         }
         for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
         for (y = 0; y < H; y++) blur_1d(img + (long)y * W, tmp + (long)y * W, W, 1, k, kr);
-        for (x = 0; x < W; x++) blur_1d(tmp + x, img + x, H, W, k, kr);
+        blur_cols(tmp, img, W, H, k, kr);
     }
     return 0;
 }

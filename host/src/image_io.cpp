@@ -1,5 +1,7 @@
 #include "image_io.h"
 
+#include "input.h"
+
 #include <algorithm>
 #include <cstring>
 #include <fstream>
@@ -101,18 +103,21 @@ Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
 
 Image load_image(const std::string &path)
 {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) bad(path, "cannot open file");
-    std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (bytes.size() >= 2 && bytes[0] == 'P') {
-        Image img = parse_pgm(bytes.data(), bytes.size(), path);
+    // One bounded bulk read: the largest frame the core takes, 16 bits a pixel, plus room for a
+    // header (a PNG of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
+    // rather than read without end.
+    const std::string file = read_input_file(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
+    const auto *data = reinterpret_cast<const uint8_t *>(file.data());
+    if (file.size() >= 2 && data[0] == 'P') {
+        Image img = parse_pgm(data, file.size(), path);
         if (img.bits > 8) img.bits = std::min(img.bits, significant_bits(img));
         return img;
     }
     static const uint8_t png_sig[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
-    if (bytes.size() < 8 || std::memcmp(bytes.data(), png_sig, 8) != 0)
+    if (file.size() < 8 || std::memcmp(data, png_sig, 8) != 0)
         bad(path, "unknown image format (expected PGM P5 or PNG)");
-    cv::Mat m = cv::imdecode(bytes, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+    const cv::Mat raw(1, int(file.size()), CV_8U, const_cast<uint8_t *>(data));
+    cv::Mat m = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
     if (m.empty()) bad(path, "PNG could not be decoded");
     if (m.channels() == 3)
         cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);

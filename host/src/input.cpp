@@ -16,7 +16,10 @@ void input_error(const std::string &name, const std::string &what)
 std::string read_input_file(const std::string &path, size_t max_bytes)
 {
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(path, ec)) input_error(path, "cannot open (not a regular file)");
+    const auto st = std::filesystem::status(path, ec);
+    if (!std::filesystem::exists(st)) input_error(path, "cannot open (no such file)");
+    if (!std::filesystem::is_regular_file(st))
+        input_error(path, "cannot open (not a regular file: a directory, device or pipe)");
     const auto size = std::filesystem::file_size(path, ec);
     if (ec || size > max_bytes) input_error(path, "larger than " + std::to_string(max_bytes >> 20) + " MiB");
     std::ifstream in(path, std::ios::binary);

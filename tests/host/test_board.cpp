@@ -1,5 +1,5 @@
 // The sim firmware process and the host link client together: the real
-// build/bin/ballcal-fw on a Unix socket, flashed and read back by the host
+// build/test/ballcal-fw (the sanitized build) on a Unix socket, flashed and read back by the host
 // code, killed (SIGKILL) at random moments in the middle of flashes, and
 // stopped with SIGTERM.
 #include <chrono>
@@ -37,7 +37,7 @@ pid_t start_fw(const std::string &sock, const std::string &flash)
         const int devnull = open("/dev/null", O_WRONLY);
         dup2(devnull, 1);
         dup2(devnull, 2);
-        execl("build/bin/ballcal-fw", "ballcal-fw", "--link", ("unix:" + sock).c_str(), "--flash",
+        execl("build/test/ballcal-fw", "ballcal-fw", "--link", ("unix:" + sock).c_str(), "--flash",
               flash.c_str(), (char *)nullptr);
         _exit(127);
     }

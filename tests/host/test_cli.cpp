@@ -22,7 +22,7 @@ struct Run {
 
 Run run(const std::string &args)
 {
-    const std::string cmd = "build/bin/ballcal " + args + " 2>&1";
+    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
     FILE *p = popen(cmd.c_str(), "r");
     Run r{-1, ""};
     if (!p) return r;

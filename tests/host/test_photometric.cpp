@@ -98,6 +98,10 @@ void test_flat_sample_unchanged(void **)
     FrameOut &fo = c.fo;
     const Image &img = c.img;
     const Params &dp = c.dp;
+    // The first four of the ten spheres (raster order): each refinement costs about 10 s under the
+    // sanitizers. make povray-check refines every sphere of its 14 bench cases, flat ones among them.
+    assert_true(fo.spheres.size() >= 4);
+    fo.spheres.resize(4);
     const Score before = score(fo, c.truth);
     for (auto &s : fo.spheres) {
         assert_int_equal(s.flags, 0);
@@ -107,8 +111,8 @@ void test_flat_sample_unchanged(void **)
         assert_int_equal(s.flags, 0);
     }
     const Score after = score(fo, c.truth);
-    print_message("spheres_a: core rms %.4f px, photometric rms %.4f px worst %.4f px\n", before.rms,
-                  after.rms, after.worst);
+    print_message("spheres_a, %zu spheres: core rms %.4f px, photometric rms %.4f px worst %.4f px\n",
+                  fo.spheres.size(), before.rms, after.rms, after.worst);
     assert_true(after.rms <= 0.008);
 }
 
