@@ -36,13 +36,22 @@ SAN_CXX  := -fno-sanitize-address-use-after-scope
 # Line tables only: the sanitizers' reports name file and line, and the suites
 # compile in three quarters of the time that full debug information takes.
 TDBG     := -g1
-INC      := -Icommon/include -Iboards/sim -Ifirmware -Ihost/src
+# Include paths by layer, so that every arrow points down: the core sees only
+# itself; the renderer library (sim/) only itself; the firmware and a board
+# the core, the renderer and their own headers; the host the core, the
+# renderer and its own tree (host/, included as "domain/file.h"). Tests see
+# everything. tools/check_layers.sh (run by make test) checks the includes.
+CORE_INC := -Icommon/include
+SIM_INC  := -Isim
+FW_INC   := -Icommon/include -Isim -Ifirmware -Iboards/sim
+HOST_INC := -Icommon/include -Isim -Ihost
+TEST_INC := -Icommon/include -Isim -Ifirmware -Iboards/sim -Ihost -Itests
 
 CORE_SRC := $(wildcard common/src/*.c)
-SIMB_SRC := boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c boards/sim/sim_sensor.c \
-            boards/sim/sim_gpio.c boards/sim/sim_link.c
+SIML_SRC := $(wildcard sim/*.c)
+SIMB_SRC := boards/sim/sim_flash.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c boards/sim/sim_link.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
-HOST_SRC := $(wildcard host/src/*.cpp)
+HOST_SRC := $(wildcard host/*/*.cpp)
 HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
@@ -70,57 +79,67 @@ endif
 # ---- objects -------------------------------------------------------------
 $(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
+
+$(BUILD)/simlib/%.o: sim/%.c | $(BUILD)/simlib
+	@echo "  CC      $<"
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -MMD -MP $(SIM_INC) -c $< -o $@
 
 $(BUILD)/sim/%.o: boards/sim/%.c | $(BUILD)/sim
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 
 $(BUILD)/fw/%.o: firmware/%.c | $(BUILD)/fw
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 
-$(BUILD)/host/%.o: host/src/%.cpp | $(BUILD)/host
+$(BUILD)/host/%.o: host/%.cpp | deps
 	@echo "  CXX     $<"
-	$(Q)$(CXX) $(WARN_CXX) -O2 -g -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
+	@mkdir -p $(@D)
+	$(Q)$(CXX) $(WARN_CXX) -O2 -g -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 
 CORE_OBJ := $(patsubst common/src/%.c,$(BUILD)/core/%.o,$(CORE_SRC))
+SIML_OBJ := $(patsubst sim/%.c,$(BUILD)/simlib/%.o,$(SIML_SRC))
 SIMB_OBJ := $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(SIMB_SRC))
 FW_OBJ   := $(patsubst firmware/%.c,$(BUILD)/fw/%.o,$(wildcard firmware/*.c)) $(BUILD)/sim/sim_board.o
-HOST_OBJ := $(patsubst host/src/%.cpp,$(BUILD)/host/%.o,$(HOST_SRC))
+HOST_OBJ := $(patsubst host/%.cpp,$(BUILD)/host/%.o,$(HOST_SRC))
 
 $(BUILD)/libballcal_core.a: $(CORE_OBJ)
 	@echo "  AR      $@"
 	$(Q)ar rcs $@ $^
 
-$(BIN)/ballcal: $(HOST_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
+$(BIN)/ballcal: $(HOST_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) -o $@ $^ $(HOST_LIBS)
 
-$(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
+$(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) -o $@ $^ -lcjson -lm
 
 # ---- tests (ASan + UBSan, warnings as errors) -------------------------------
 TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
-TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC))
+TSIML_OBJ := $(patsubst sim/%.c,$(TBUILD)/simlib/%.o,$(SIML_SRC))
+TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC)) $(TSIML_OBJ)
 TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
-THOST_OBJ := $(patsubst host/src/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/src/main.cpp,$(HOST_SRC)))
+THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/main.cpp,$(HOST_SRC)))
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
-	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -ffreestanding -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
+$(TBUILD)/simlib/%.o: sim/%.c | $(TBUILD)/simlib
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -MMD -MP $(SIM_INC) -c $< -o $@
 $(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
-	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
-	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
-$(TBUILD)/host/%.o: host/src/%.cpp | $(TBUILD)/host
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
+$(TBUILD)/host/%.o: host/%.cpp | deps
+	@mkdir -p $(@D)
+	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
-	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -Itests -c $< -o $@
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 UMOCK_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags umockdev-1.0))
 UMOCK_LIBS   = $(shell pkg-config --libs umockdev-1.0)
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(INC) -Itests $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
 
 $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
@@ -132,7 +151,7 @@ $(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_O
 
 # The tool and the sim-board firmware as the CLI and board tests run them: the
 # same objects as the suites, under the same sanitizers (and no second compile).
-$(TBUILD)/ballcal: $(TBUILD)/host/main.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
+$(TBUILD)/ballcal: $(TBUILD)/host/cli/main.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIML_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 $(TBUILD)/ballcal-fw: $(TFW_OBJ) $(TBUILD)/sim/sim_board.o $(TSIM_OBJ) $(TCORE_OBJ)
@@ -144,9 +163,9 @@ $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 $(TDBG) $(SAN) -D_DEFAULT_SOURCE \
 	    '-DREPLAY_DIRS="tests/fuzz/corpus/$*","tests/fuzz/regress/$*"' -c $< -o $@
 $(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
-	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(INC) -c $< -o $@
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) -c $< -o $@
 REPLAY_C := core link pblock fw scene
 $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
     $(TSIM_OBJ) $(TFW_OBJ)
@@ -164,6 +183,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw
+	$(Q)sh tools/check_layers.sh
 	$(Q)$(MAKE) --no-print-directory -s -f tools/cross.mk check
 	$(Q)sh tools/run_tests.sh $(TEST_BINS)
 
@@ -190,13 +210,13 @@ bench: all
 	$(Q)sh tools/bench.sh
 
 ## lint: cppcheck (warning, performance, portability), clang-tidy (analyzer, bugprone) and clang-format, zero findings
-LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h boards/sim/*.c \
-              boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/src/*.cpp host/src/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
+LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h sim/*.c sim/*.h \
+              boards/sim/*.c boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/*/*.cpp host/*/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
-	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/sim \
-	    common/src firmware boards/sim
+	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Isim -Ifirmware -Iboards/sim \
+	    common/src sim firmware boards/sim
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/cm4 -D_GNU_SOURCE boards/cm4
 	$(Q)mkdir -p build && clang-tidy --quiet $(wildcard common/src/*.c firmware/*.c) -- -std=c99 -Icommon/include \
@@ -221,8 +241,8 @@ clean:
 	rm -rf build
 
 # ---- directories (order-only prerequisites) ---------------------------------
-DIRS := $(BUILD)/core $(BUILD)/sim $(BUILD)/fw $(BUILD)/host $(BIN) \
-        $(TBUILD)/core $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/host $(TBUILD)/t $(TBUILD)/th
+DIRS := $(BUILD)/core $(BUILD)/simlib $(BUILD)/sim $(BUILD)/fw $(BIN) \
+        $(TBUILD)/core $(TBUILD)/simlib $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/t $(TBUILD)/th
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 

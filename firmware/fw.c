@@ -134,46 +134,6 @@ static void fw_nak(bc_fw *fw, uint8_t cmd, uint16_t seq, int err, const char *re
 
 /* ---- results ------------------------------------------------------------- */
 
-static uint32_t sat16(int32_t v)
-{
-    return v < 0 ? 0u : v > 0xFFFF ? 0xFFFFu : (uint32_t)v;
-}
-
-int bc_fw_encode_result(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
-                        int status, uint32_t param_seq, const bc_result *r, uint32_t part)
-{
-    uint32_t total = (r && !status) ? r->count : 0u;
-    uint32_t nparts = total ? (total + BC_RESULT_PER_FRAME - 1u) / BC_RESULT_PER_FRAME : 1u;
-    uint32_t first = part * BC_RESULT_PER_FRAME, n, k;
-    size_t o = 0;
-    if (part >= nparts) return BC_ERR_ARG;
-    n = total - first < BC_RESULT_PER_FRAME ? total - first : BC_RESULT_PER_FRAME;
-    if (total == 0) n = 0;
-    if (cap < BC_RESULT_HEADER + (size_t)n * BC_RESULT_RECORD) return BC_ERR_WORKSPACE;
-    bc_le_put32(out, &o, frame_seq);
-    bc_le_put64(out, &o, ts_us);
-    bc_le_put32(out, &o, proc_us);
-    bc_le_put16(out, &o, (uint32_t)(status & 0xFFFF));
-    out[o++] = (uint8_t)(n ? r->s[first].correction : 0u);
-    out[o++] = (uint8_t)part;
-    out[o++] = (uint8_t)nparts;
-    out[o++] = (uint8_t)n;
-    bc_le_put16(out, &o, total);
-    bc_le_put32(out, &o, param_seq);
-    for (k = 0; k < n; k++) {
-        const bc_sphere *s = &r->s[first + k];
-        bc_le_put32(out, &o, (uint32_t)s->u);
-        bc_le_put32(out, &o, (uint32_t)s->v);
-        bc_le_put32(out, &o, (uint32_t)s->ellipse.cx);
-        bc_le_put32(out, &o, (uint32_t)s->ellipse.cy);
-        bc_le_put32(out, &o, s->flags);
-        bc_le_put16(out, &o, sat16(s->fit_rms_px)); /* Q16 px, saturating at 1 px */
-        bc_le_put16(out, &o, s->edge_points);
-        bc_le_put16(out, &o, s->arc_deg);
-        bc_le_put16(out, &o, s->contrast);
-    }
-    return (int)o;
-}
 
 static void fw_emit(bc_fw *fw, uint32_t seq, uint64_t ts, int status, const bc_result *r, uint32_t proc_us,
                     int always)
@@ -183,7 +143,7 @@ static void fw_emit(bc_fw *fw, uint32_t seq, uint64_t ts, int status, const bc_r
     int n;
     if (fw->sink) fw->sink(fw->sink_ctx, seq, ts, status, status ? NULL : r, proc_us);
     if (!fw->b->link || !(fw->streaming || always)) return;
-    while ((n = bc_fw_encode_result(p, sizeof p, seq, ts, proc_us, status, fw->store.seq, r, part)) > 0) {
+    while ((n = bc_result_encode(p, sizeof p, seq, ts, proc_us, status, fw->store.seq, r, part)) > 0) {
         fw_send(fw, BC_MSG_RESULT, p, (uint32_t)n);
         part++;
     }
@@ -218,7 +178,7 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
     }
     err = b->sensor->dequeue(b->sensor_ctx, &f, &sseq, &sts, fw->frame_timeout_ms);
     if (err) {
-        enum bc_fw_stat k = err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS;
+        enum bc_stat k = err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS;
         fw->stat[k]++;
         fw_log(fw, 1, "sensor failed on frame ", bc_strerror(err), 1, seq, fw->stat[k]);
         fw_emit(fw, seq, ts, err, NULL, 0, always);

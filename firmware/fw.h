@@ -13,6 +13,7 @@
 #define BALLCAL_FW_H
 
 #include "ballcal/bc_link.h"
+#include "ballcal/bc_record.h"
 #include "ballcal/bc_pblock.h"
 #include "hal.h"
 #include "param_store.h"
@@ -28,40 +29,7 @@ extern "C" {
 #define BC_FW_DEBOUNCE_US 2000u     /* default: edges closer than this to an accepted one are bounces */
 #define BC_FW_FRAME_TIMEOUT_MS 500u /* default: a trigger whose frame has not arrived by then timed out */
 
-/* RESULT payload layout (docs/SPEC-link.md, "RESULT"). */
-#define BC_RESULT_HEADER 28u
-#define BC_RESULT_RECORD 28u
-#define BC_RESULT_PER_FRAME ((BC_LINK_MAX_PAYLOAD - BC_RESULT_HEADER) / BC_RESULT_RECORD) /* 35 */
-
-/* STATS counters, in wire order (docs/SPEC-link.md, "STATS"). */
-enum bc_fw_stat {
-    BC_STAT_FRAMES,           /* frames measured                                    */
-    BC_STAT_FRAME_ERRORS,     /* frames the core refused (format, bounds)           */
-    BC_STAT_OVERRUNS,         /* frames whose processing exceeded the period        */
-    BC_STAT_TRIGGERS,         /* accepted triggers (input edges + software)         */
-    BC_STAT_BOUNCES,          /* edges inside the debounce window                   */
-    BC_STAT_BUSY_TRIGGERS,    /* triggers that came while a frame was in processing */
-    BC_STAT_MISSED_TRIGGERS,  /* expected triggers that never came (period known)   */
-    BC_STAT_SENSOR_TIMEOUTS,  /* accepted triggers whose frame never arrived        */
-    BC_STAT_SENSOR_ERRORS,    /* other sensor failures                              */
-    BC_STAT_SEQ_GAPS,         /* sensor frame numbers skipped                       */
-    BC_STAT_LINK_FRAMES,      /* valid frames received                              */
-    BC_STAT_CRC_ERRORS,       /* received candidates with a bad CRC                 */
-    BC_STAT_OVERSIZE,         /* received candidates over the maximum length        */
-    BC_STAT_BAD_VERSION,      /* frames of an unknown protocol version (refused)    */
-    BC_STAT_RESYNCS,          /* partial candidates dropped on an idle line         */
-    BC_STAT_COMMANDS,         /* commands applied                                   */
-    BC_STAT_DUPLICATES,       /* repeated commands acknowledged, not applied        */
-    BC_STAT_NAKS,             /* commands refused                                   */
-    BC_STAT_RESULTS_SENT,     /* RESULT frames written                              */
-    BC_STAT_LINK_WRITE_ERRS,  /* frames the link could not write                    */
-    BC_STAT_WORST_US,         /* longest processing time, us                        */
-    BC_STAT_MEAN_US,          /* mean processing time, us                           */
-    BC_STAT_FACTORY,          /* 1: running on factory defaults (both slots bad)    */
-    BC_STAT_PARAM_SEQ,        /* sequence number of the parameter set in force      */
-    BC_STAT_TRIGGER_OVERFLOW, /* edges the trigger driver itself lost               */
-    BC_STAT_COUNT
-};
+/* The RESULT records and STATS counters: ballcal/bc_record.h (both directions). */
 
 /* Per-frame local consumer (offline runs, tests); called for every frame,
  * also for failed ones (err set, r NULL). */
@@ -122,10 +90,6 @@ int bc_fw_on_edge(bc_fw *fw, uint64_t ts_us);
  * and seq set, for BC_ERR_VERSION). */
 int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f);
 
-/* Encodes the RESULT payload part `part` of a frame's results; returns its
- * length. Shared with the host decoder's tests. */
-int bc_fw_encode_result(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
-                        int status, uint32_t param_seq, const bc_result *r, uint32_t part);
 
 #ifdef __cplusplus
 }

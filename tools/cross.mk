@@ -6,7 +6,7 @@ XCC    := aarch64-linux-gnu-gcc
 XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
 XFLAGS := -O2 -g -mcpu=cortex-a72 -MMD -MP
-XINC   := -Icommon/include -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
+XINC   := -Icommon/include -Isim -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
 # -L /: the arm64 multiarch libc (libc6:arm64); the cross toolchain's own copy under
 # /usr/aarch64-linux-gnu hangs in pthread_create under qemu-user 7.2.
 QEMU   := qemu-aarch64 -L /
@@ -14,8 +14,8 @@ QEMU   := qemu-aarch64 -L /
 CORE := $(patsubst common/src/%.c,$(XB)/core/%.o,$(wildcard common/src/*.c))
 FW   := $(patsubst firmware/%.c,$(XB)/fw/%.o,$(wildcard firmware/*.c))
 CM4  := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(filter-out boards/cm4/cm4_main.c,$(wildcard boards/cm4/*.c)))
-SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,boards/sim/bc_render.c boards/sim/sim_flash.c \
-          boards/sim/sim_scene.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c)
+SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,boards/sim/sim_flash.c boards/sim/sim_sensor.c \
+          boards/sim/sim_gpio.c) $(patsubst sim/%.c,$(XB)/simlib/%.o,$(wildcard sim/*.c))
 XTESTS := test_qmath test_fit test_link test_store test_fw test_cm4
 
 all: $(XB)/ballcal-fw $(addprefix $(XB)/,$(XTESTS))
@@ -32,6 +32,9 @@ $(XB)/cm4/%.o: boards/cm4/%.c
 $(XB)/sim/%.o: boards/sim/%.c
 	@mkdir -p $(@D)
 	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
+$(XB)/simlib/%.o: sim/%.c
+	@mkdir -p $(@D)
+	$(XCC) $(XWARN) $(XFLAGS) -Isim -c $< -o $@
 $(XB)/t/%.o: tests/core/%.c
 	@mkdir -p $(@D)
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@

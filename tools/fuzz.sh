@@ -28,16 +28,16 @@ OPT=-O1 NOCMP= SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g
 if [ -n "$FUZZ_NO_CMP" ]; then OPT=-O2 NOCMP=" -fno-sanitize-coverage=trace-cmp" SAN_NC="-g -O2"; fi
 SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g $OPT$NOCMP"
 CV="$(pkg-config --cflags --libs opencv4)"
-INC="-Icommon/include -Ihost/src -Iboards/sim -Ifirmware"
+INC="-Icommon/include -Isim -Ihost -Iboards/sim -Ifirmware"
 echo "fuzz: building harnesses"
 for c in common/src/*.c; do
     clang $SAN -std=c99 $INC -c "$c" -o $B/$(basename "$c" .c).o
 done
-for c in firmware/fw.c firmware/param_store.c boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c \
+for c in firmware/fw.c firmware/param_store.c sim/bc_render.c boards/sim/sim_flash.c sim/sim_scene.c \
     boards/sim/sim_sensor.c boards/sim/sim_gpio.c; do
     clang $SAN -std=c99 -D_POSIX_C_SOURCE=200809L $INC -c "$c" -o $B/x_$(basename "$c" .c).o
 done
-for c in boards/sim/bc_render.c boards/sim/sim_flash.c boards/sim/sim_scene.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c; do
+for c in sim/bc_render.c boards/sim/sim_flash.c sim/sim_scene.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c; do
     clang $SAN_NC -std=c99 -D_POSIX_C_SOURCE=200809L $INC -c "$c" -o $B/n_$(basename "$c" .c).o
 done
 for h in core link pblock; do
@@ -45,20 +45,20 @@ for h in core link pblock; do
 done
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_fw.o $B/x_param_store.o $B/n_*.o $B/bc_*.o -lcjson -lm -o $B/fuzz_fw
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render.o -lcjson -lm -o $B/fuzz_scene
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/src/bias.cpp host/src/camera.cpp \
-    host/src/engine.cpp host/src/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/camera.cpp \
+    host/sphere/engine.cpp host/common/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
-    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/src/linescan.cpp host/src/input.cpp host/src/plot.cpp \
-        host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
+    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
+        host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
 done
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/src/linescan.cpp host/src/input.cpp host/src/plot.cpp \
-    host/src/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/src/camcal.cpp host/src/input.cpp host/src/engine.cpp \
-    host/src/camera.cpp host/src/image_io.cpp host/src/plot.cpp host/src/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
+    host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/camcal.cpp host/common/input.cpp host/sphere/engine.cpp \
+    host/common/camera.cpp host/common/image_io.cpp host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/src/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
 # Per-harness options. fw: scripts up to 2048 bytes, room for one frame of
 # the largest payload (1024 bytes) and as much again of other events.

@@ -1,6 +1,6 @@
 # Board: sim — the x86-64 simulation board (default).
 # The firmware runs as a Linux process; the sensor renders frames with
-# boards/sim/bc_render.c, the clock is CLOCK_MONOTONIC.
+# sim/bc_render.c, the clock is CLOCK_MONOTONIC.
 BOARD_DESC    := x86-64 simulation board (Linux process)
 BOARD_CC      := gcc
 BOARD_CFLAGS  := -O2 -g

@@ -530,15 +530,70 @@ static void test_result_records_split(void **state)
     memset(&res, 0, sizeof res);
     res.count = BC_MAX_SPHERES;
     for (k = 0; k < res.count; k++) res.s[k].u = (bc_q16_t)(k * 65536u);
-    assert_int_equal(bc_fw_encode_result(p, sizeof p, 5, 6, 7, 0, 1, &res, 0),
+    assert_int_equal(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 0),
                      BC_RESULT_HEADER + BC_RESULT_PER_FRAME * BC_RESULT_RECORD);
-    assert_int_equal(bc_fw_encode_result(p, sizeof p, 5, 6, 7, 0, 1, &res, 1),
+    assert_int_equal(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 1),
                      BC_RESULT_HEADER + (BC_MAX_SPHERES - BC_RESULT_PER_FRAME) * BC_RESULT_RECORD);
     assert_int_equal(p[20], 2); /* nparts */
     o = BC_RESULT_HEADER;
     assert_int_equal(bc_le_get32(p, &o), BC_RESULT_PER_FRAME * 65536u);
-    assert_err(bc_fw_encode_result(p, sizeof p, 5, 6, 7, 0, 1, &res, 2), BC_ERR_ARG);
+    assert_err(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 2), BC_ERR_ARG);
     assert_true(BC_RESULT_HEADER + BC_RESULT_PER_FRAME * BC_RESULT_RECORD <= BC_LINK_MAX_PAYLOAD);
+}
+
+static void test_result_records_round_trip(void **state)
+{
+    /* what the firmware encodes, the host's decoder reads back, field by field; short payloads refused */
+    static bc_result res;
+    uint8_t p[BC_LINK_MAX_PAYLOAD];
+    bc_result_head h;
+    bc_result_rec q;
+    int n;
+    (void)state;
+    memset(&res, 0, sizeof res);
+    res.count = 2;
+    res.s[1].u = -(bc_q16_t)65536 * 3 - 5;
+    res.s[1].v = (bc_q16_t)0x7FFFFFFF;
+    res.s[1].ellipse.cx = 123456;
+    res.s[1].ellipse.cy = -1;
+    res.s[1].flags = 0x80000401u;
+    res.s[1].fit_rms_px = 0x12345; /* over 1 px: saturates */
+    res.s[1].edge_points = 700;
+    res.s[1].arc_deg = 359;
+    res.s[1].contrast = 65535;
+    res.s[0].correction = 2;
+    n = bc_result_encode(p, sizeof p, 0xDEADBEEFu, 0x0123456789ABCDEFull, 4321, 0, 77, &res, 0);
+    assert_int_equal(n, BC_RESULT_HEADER + 2 * BC_RESULT_RECORD);
+    assert_int_equal(bc_result_decode_head(p, (size_t)n, &h), BC_OK);
+    assert_int_equal(h.frame_seq, 0xDEADBEEFu);
+    assert_true(h.ts_us == 0x0123456789ABCDEFull);
+    assert_int_equal(h.proc_us, 4321);
+    assert_int_equal(h.status, 0);
+    assert_int_equal(h.correction, 2);
+    assert_int_equal(h.part, 0);
+    assert_int_equal(h.nparts, 1);
+    assert_int_equal(h.n, 2);
+    assert_int_equal(h.total, 2);
+    assert_int_equal(h.param_seq, 77);
+    assert_int_equal(bc_result_decode_rec(p, (size_t)n, 1, &q), BC_OK);
+    assert_int_equal(q.u, res.s[1].u);
+    assert_int_equal(q.v, res.s[1].v);
+    assert_int_equal(q.ecx, 123456);
+    assert_int_equal(q.ecy, -1);
+    assert_int_equal(q.flags, 0x80000401u);
+    assert_int_equal(q.fit_rms_q16, 0xFFFF);
+    assert_int_equal(q.edge_points, 700);
+    assert_int_equal(q.arc_deg, 359);
+    assert_int_equal(q.contrast, 65535);
+    assert_err(bc_result_decode_rec(p, (size_t)n, 2, &q), BC_ERR_ARG);      /* past n */
+    assert_err(bc_result_decode_head(p, (size_t)n - 1, &h), BC_ERR_FORMAT); /* a record cut short */
+    assert_err(bc_result_decode_head(p, BC_RESULT_HEADER - 1, &h), BC_ERR_FORMAT);
+    /* a failed frame: one part, no records, the status sign-extended */
+    n = bc_result_encode(p, sizeof p, 1, 2, 3, BC_ERR_TIMEOUT, 4, &res, 0);
+    assert_int_equal(n, BC_RESULT_HEADER);
+    assert_int_equal(bc_result_decode_head(p, (size_t)n, &h), BC_OK);
+    assert_int_equal(h.status, BC_ERR_TIMEOUT);
+    assert_int_equal(h.n, 0);
 }
 
 int main(void)
@@ -551,6 +606,7 @@ int main(void)
         cmocka_unit_test(test_trigger_rules),
         cmocka_unit_test(test_sensor_faults_reported),
         cmocka_unit_test(test_result_records_split),
+        cmocka_unit_test(test_result_records_round_trip),
     };
     return cmocka_run_group_tests_name("firmware", tests, NULL, NULL);
 }

@@ -5,7 +5,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "camera.h"
+#include "common/camera.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

@@ -9,7 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "linescan.h"
+#include "linescan/linescan.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

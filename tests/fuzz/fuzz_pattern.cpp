@@ -5,7 +5,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "linescan.h"
+#include "linescan/linescan.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

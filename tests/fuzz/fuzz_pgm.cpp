@@ -2,7 +2,7 @@
 #include <cstdint>
 #include <stdexcept>
 
-#include "image_io.h"
+#include "common/image_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "camcal.h"
+#include "camcal/camcal.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

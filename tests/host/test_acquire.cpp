@@ -7,10 +7,10 @@
 
 #include <arv.h>
 
-#include "acquire.h"
-#include "image_io.h"
-#include "linescan_sim.h"
-#include "link.h"
+#include "linescan/acquire.h"
+#include "common/image_io.h"
+#include "studies/linescan_sim.h"
+#include "board/link.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 

@@ -14,8 +14,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "camera.h"
-#include "link.h"
+#include "common/camera.h"
+#include "board/link.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 

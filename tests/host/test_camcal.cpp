@@ -12,9 +12,9 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
-#include "camcal.h"
-#include "image_io.h"
-#include "scene.h"
+#include "camcal/camcal.h"
+#include "common/image_io.h"
+#include "sim/scene.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 

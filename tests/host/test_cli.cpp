@@ -10,7 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host_test_util.h"
-#include "image_io.h"
+#include "common/image_io.h"
 
 namespace
 {

@@ -9,11 +9,11 @@
 
 #include "host_test_util.h"
 
-#include "bias.h"
-#include "camera.h"
-#include "correction.h"
-#include "engine.h"
-#include "simulate.h"
+#include "sphere/bias.h"
+#include "common/camera.h"
+#include "sphere/correction.h"
+#include "sphere/engine.h"
+#include "studies/simulate.h"
 
 using namespace ballcal;
 

@@ -8,10 +8,10 @@
 
 #include "host_test_util.h"
 
-#include "camera.h"
-#include "engine.h"
-#include "image_io.h"
-#include "scene.h"
+#include "common/camera.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+#include "sim/scene.h"
 
 using namespace ballcal;
 

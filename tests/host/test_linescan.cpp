@@ -11,9 +11,9 @@
 #include <glog/logging.h>
 #include <nlohmann/json.hpp>
 
-#include "image_io.h"
-#include "linescan.h"
-#include "linescan_sim.h"
+#include "common/image_io.h"
+#include "linescan/linescan.h"
+#include "studies/linescan_sim.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 

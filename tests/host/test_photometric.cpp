@@ -9,10 +9,10 @@
 
 #include "host_test_util.h"
 
-#include "camera.h"
-#include "engine.h"
-#include "image_io.h"
-#include "photometric.h"
+#include "common/camera.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+#include "sphere/photometric.h"
 
 using namespace ballcal;
 

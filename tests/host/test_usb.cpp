@@ -1,4 +1,4 @@
-// The host's USB transport (host/src/link.cpp, real libusb) against an
+// The host's USB transport (host/board/link.cpp, real libusb) against an
 // emulated ballcal board: umockdev provides the sysfs device and the usbfs
 // node and hands every usbfs ioctl (SUBMITURB, REAPURB, DISCARDURB,
 // CLEAR_HALT, ...) to the handler below, as libusb's own test suite does.
@@ -22,7 +22,7 @@
 
 #include "ballcal/bc_usb.h"
 #include "fw.h"
-#include "link.h"
+#include "board/link.h"
 #include "sim_flash.h"
 #include "sim_sensor.h"
 // cmocka last: its fail() macro would clash with the standard headers

@@ -1,0 +1,29 @@
+// `ballcal board ...` commands (docs/SPEC-link.md, docs/workflows.md).
+#pragma once
+#include <string>
+
+#include "board/link.h"
+
+namespace ballcal
+{
+
+struct BoardOpts {
+    std::string device = "unix:build/run/board.sock";
+    std::string params, out, scene;
+    int count = 0, test_every = 3;
+    double seconds = 0;
+    long period_us = 0, debounce_us = 2000;
+    bool json_out = false;
+};
+
+BoardClient connect_board(const std::string &dev);
+int cmd_board_info(const BoardOpts &o);
+int cmd_board_stats(const BoardOpts &o);
+int cmd_board_read(const BoardOpts &o);
+int cmd_board_flash(const BoardOpts &o);
+int cmd_board_reset(const BoardOpts &o);
+int cmd_board_trigger(const BoardOpts &o);
+int cmd_board_stream(const BoardOpts &o);
+int cmd_board_session(const BoardOpts &o);
+
+} // namespace ballcal

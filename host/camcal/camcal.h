@@ -1,0 +1,143 @@
+// Camera calibration from spheres at stage-known positions (issue 8):
+// intrinsics, distortion and each camera's pose from the spheres' outline
+// points themselves, with the exact sphere model (NOTES §1), uncertainty, and
+// a rig renderer with ground truth.
+#pragma once
+#include <array>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "common/camera.h"
+
+namespace ballcal
+{
+
+// RIG.json: {"radius_mm": R, "cameras": [{"name", "positions": "cam0.csv", "width", "height",
+// "f_guess"}]}; each CSV has rows image,x_mm,y_mm,z_mm (one sphere per image, stage frame), paths
+// relative to RIG.json.
+struct RigFrame {
+    std::string image;
+    std::array<double, 3> pos_mm{}; // NaN when the CSV has no positions (header "image" alone)
+};
+struct RigCamera {
+    std::string name;
+    int width = 0, height = 0;
+    double f_guess = 0;
+    bool positions_known = true; // false: row k of every camera's CSV is the same unknown position
+    std::vector<RigFrame> frames;
+};
+struct Rig {
+    std::string path;
+    double radius_mm = 0;
+    std::vector<RigCamera> cameras;
+};
+Rig load_rig(const std::string &path);
+Rig parse_rig(const std::string &text, const std::string &path);
+std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
+                                          const std::string &dir);
+
+// One sphere seen by a camera: its stage position, outline points (pixels) and ellipse centre.
+struct SphereView {
+    std::array<double, 3> pos_mm{};
+    std::vector<std::array<double, 2>> edge;
+    double ecx = 0, ecy = 0;
+    std::string image;
+};
+
+struct CamCalResult {
+    std::string name;
+    Camera cam;                                  // K and distortion (k1 k2 p1 p2 k3)
+    std::array<double, 3> rvec{}, tvec{};        // stage -> camera (Rodrigues, mm)
+    double rms = 0, worst = 0;                   // outline residuals, px
+    double edge_blur = 0, edge_blur_sigma = NAN; // px^2: the edge blur's variance (OutlineCost), 1 sigma
+    int points = 0, outliers = 0, spheres = 0;
+    std::vector<std::string> names;
+    std::vector<double> values, sigma;
+    std::vector<double> cov; // covariance of `values`, row-major
+    std::vector<std::string> warnings;
+    // projection uncertainty: 1 sigma (px, RMS of u and v) of a fixed point at the spheres' mean depth,
+    // on an nx x ny grid over the image
+    int grid_nx = 0, grid_ny = 0;
+    std::vector<double> grid_sigma;
+    double mean_depth_mm = 0;
+    // the initial solve (DLT on ellipse centres; with unknown positions, the absolute conic or f_guess)
+    Camera init;
+    std::string init_note;
+};
+// Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
+// loss) of K, distortion and the pose on the outline points: each point's distance to the predicted
+// outline of its sphere.
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width,
+                                    int height, const std::string &name);
+// 1 sigma (px, RMS of u and v) of the image of a fixed stage point, from the covariance.
+double projection_sigma(const CamCalResult &r, const std::array<double, 3> &stage_mm);
+// The stage point that images at (u, v) at a depth (camera z, mm), through the calibrated camera.
+std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth_mm);
+// Measures a camera's frames (the double engine, no lens model: outline points in raw pixels).
+std::vector<SphereView> measure_rig_camera(const RigCamera &c);
+
+// Unknown positions, known radius: every camera starts from `start` if given, else the absolute conic of
+// its outlines (iac_intrinsics; checked against f_guess when RIG.json gives one), else f_guess; each
+// sphere's centre from the tangent cone of its outline (direction, and distance from the radius), the
+// cameras' relative poses from those centres (Umeyama); then one bundle adjustment of every camera's K,
+// distortion and pose (camera 0 is the reference frame) and every sphere's position, on the outline points.
+// rvec/tvec of the results map camera 0's frame to each camera.
+std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views,
+                                                double radius_mm, const std::vector<RigCamera> &cams,
+                                                const std::vector<Camera> *start = nullptr);
+
+// Intrinsics (fx, fy, cx, cy, zero skew, no distortion) from 3 or more sphere outlines alone, through the
+// image of the absolute conic (Zhang, Wong and Zhang 2007; Agrawal and Davis 2003): no positions, no
+// radius, no starting K. ok false and why say what was missing.
+struct IacResult {
+    bool ok = false;
+    Camera cam;
+    int pairs = 0; // sphere pairs whose equations were used
+    std::string why;
+};
+IacResult iac_intrinsics(const std::vector<SphereView> &views, int width, int height);
+
+// OpenCV's calibrateCamera on the same spheres, their ellipse centres taken as the images of the centres
+// (what a user would do today), started from the same DLT.
+Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int width, int height,
+                                 const Camera &init, std::array<double, 3> *rvec,
+                                 std::array<double, 3> *tvec);
+
+// The rig renderer: N cameras at `sep_deg` apart on a circle around the stage volume, one sphere per
+// frame at `positions` stage positions (plus `heldout` positions for checking), with truth.
+struct RigSimSpec {
+    int cameras = 1, positions = 36, heldout = 12, width = 1392, height = 1040, bits = 8;
+    double f = 1200, k1 = -0.2, sep_deg = 60, radius_mm = 12, distance_mm = 800, noise_dn = 2, blur_px = 0.7;
+    uint64_t seed = 1;
+    bool unknown_positions = false; // write the CSVs without positions
+};
+nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
+
+// Scores a calibration against the truth the renderer wrote: f, principal point, held-out centres.
+struct CamScore {
+    double f_err_pct = 0, fy_err_pct = 0, cx_err = 0, cy_err = 0, heldout_rms = 0, heldout_worst = 0;
+    int heldout = 0;
+};
+CamScore score_camera(const Camera &cam, const std::array<double, 3> &rvec, const std::array<double, 3> &tvec,
+                      const nlohmann::json &truth_cam);
+
+// Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
+// the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the
+// projection of two fixed points (image centre, near a corner).
+struct CamMc {
+    std::vector<std::string> names;
+    std::vector<double> predicted, observed;
+    std::array<double, 2> proj_predicted{}, proj_observed{};
+    int trials = 0;
+};
+CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress);
+int cmd_rig_study(const RigSimSpec &s, int trials, bool json_out);
+
+int cmd_calibrate_camera(const std::string &rig, const std::string &out, const std::string &truth,
+                         bool opencv, bool json_out);
+int cmd_rig_simulate(const RigSimSpec &s, const std::string &dir, bool json_out);
+
+} // namespace ballcal

@@ -1,0 +1,477 @@
+#include "common/camera.h"
+
+#include <cctype>
+#include <sstream>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include <opencv2/core.hpp>
+
+namespace ballcal
+{
+
+namespace
+{
+[[noreturn]] void bad(const std::string &name, const std::string &what)
+{
+    throw std::runtime_error(name + ": " + what);
+}
+
+int32_t q(double v, int frac, const std::string &name, const std::string &field)
+{
+    if (!std::isfinite(v)) bad(name, field + " is not a finite number");
+    double s = std::ldexp(v, frac);
+    if (s >= 2147483647.0 || s <= -2147483647.0)
+        bad(name, field + " = " + std::to_string(v) + " is outside the fixed-point range +-" +
+                      std::to_string(std::ldexp(1.0, 31 - frac)));
+    return int32_t(std::llround(s));
+}
+} // namespace
+
+Camera load_camera_yaml(const std::string &path)
+{
+    std::ifstream in(path, std::ios::binary);
+    if (!in) bad(path, "cannot open camera file");
+    std::string text(size_t(1) << 20 | 1, '\0');
+    in.read(&text[0], std::streamsize(text.size()));
+    if (size_t(in.gcount()) == text.size()) bad(path, "camera file larger than 1 MiB");
+    text.resize(size_t(in.gcount()));
+    return parse_camera_yaml(text, path);
+}
+
+// OpenCV 4.6's YAML reader loops forever on some malformed inputs (found by
+// fuzz_camera: a "%YAML:1. " directive; stray "---%YAML:-1" and "0-.-"
+// lines). Camera files are untrusted, so only the subset of YAML that
+// OpenCV's FileStorage writes for a camera passes to the parser: the
+// "%YAML:1.0" line, "---", comments, "key: value" lines whose value is empty,
+// a number, a word, a quoted string or "!!opencv-matrix", and arrays of
+// numbers, possibly over several lines.
+static bool is_number(const std::string &t)
+{
+    // [-+]? (digits [. digits*] | . digits) ([eE] [-+]? digits)?
+    size_t i = 0, d = 0;
+    if (i < t.size() && (t[i] == '-' || t[i] == '+')) i++;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, d++;
+    if (i < t.size() && t[i] == '.') {
+        i++;
+        while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, d++;
+    }
+    if (!d) return false;
+    if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+        size_t e = 0;
+        i++;
+        if (i < t.size() && (t[i] == '-' || t[i] == '+')) i++;
+        while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) i++, e++;
+        if (!e) return false;
+    }
+    return i == t.size();
+}
+
+static bool is_ident(const std::string &t, size_t from = 0, size_t to = std::string::npos)
+{
+    if (to == std::string::npos) to = t.size();
+    if (from >= to || !(std::isalpha(static_cast<unsigned char>(t[from])) || t[from] == '_')) return false;
+    for (size_t i = from; i < to; i++)
+        if (!(std::isalnum(static_cast<unsigned char>(t[i])) || t[i] == '_')) return false;
+    return true;
+}
+
+static void check_yaml_subset(const std::string &text, const std::string &path)
+{
+    std::istringstream in(text);
+    std::string line;
+    int ln = 0;
+    bool in_array = false;
+    auto fail_at = [&](const char *what) {
+        bad(path, "line " + std::to_string(ln) + ": " + what + " (only OpenCV FileStorage YAML is read)");
+    };
+    // numbers separated by commas and spaces, up to an optional closing ']'
+    auto numbers = [&](std::string t) {
+        bool closed = false;
+        while (!t.empty() && t.back() == ' ') t.pop_back();
+        if (!t.empty() && t.back() == ']') {
+            closed = true;
+            t.pop_back();
+        }
+        std::string tok;
+        std::istringstream ts(t);
+        while (std::getline(ts, tok, ',')) {
+            const size_t a = tok.find_first_not_of(' '), b = tok.find_last_not_of(' ');
+            if (a == std::string::npos) continue;
+            if (!is_number(tok.substr(a, b - a + 1))) fail_at("not a number in an array");
+        }
+        return closed;
+    };
+    while (std::getline(in, line)) {
+        ln++;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.size() > 4096) fail_at("line longer than 4096 characters");
+        if (ln == 1) {
+            if (line != "%YAML:1.0" && line != "%YAML 1.0") fail_at("the first line must be %YAML:1.0");
+            continue;
+        }
+        const size_t a = line.find_first_not_of(' ');
+        if (a == std::string::npos || line[a] == '#') continue;
+        if (line == "---" && ln == 2) continue;
+        if (in_array) {
+            in_array = !numbers(line.substr(a));
+            continue;
+        }
+        const size_t colon = line.find(':', a);
+        if (colon == std::string::npos || !is_ident(line, a, colon)) fail_at("expected 'key: value'");
+        if (colon + 1 < line.size() && line[colon + 1] != ' ') fail_at("expected a space after ':'");
+        std::string v = colon + 1 < line.size() ? line.substr(colon + 1) : "";
+        const size_t va = v.find_first_not_of(' ');
+        v = va == std::string::npos ? "" : v.substr(va);
+        while (!v.empty() && v.back() == ' ') v.pop_back();
+        if (v.empty() || is_number(v) || is_ident(v) || v == "!!opencv-matrix") continue;
+        if (v.size() >= 2 && v.front() == '"' && v.back() == '"' && v.find('"', 1) == v.size() - 1) continue;
+        if (v[0] == '[') {
+            in_array = !numbers(v.substr(1));
+            continue;
+        }
+        fail_at("unsupported value");
+    }
+    if (in_array) fail_at("an array is not closed");
+}
+
+static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+{
+    cv::FileStorage fs;
+    if (text.find_first_not_of(" \t\r\n") == std::string::npos) bad(path, "empty camera file");
+    check_yaml_subset(text, path);
+    try {
+        if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY))
+            bad(path, "cannot parse camera file");
+    } catch (const cv::Exception &e) {
+        bad(path, std::string("not a valid OpenCV YAML camera file: ") + e.err);
+    } catch (const std::exception &e) { // OpenCV's parser also lets std::length_error etc. through
+        bad(path, std::string("not a valid OpenCV YAML camera file (") + e.what() + ")");
+    }
+    // Bound the matrices before OpenCV allocates what the file claims
+    // (found by fuzz_camera: rows x cols of 10^10 made it allocate 80 GB).
+    auto check_shape = [&](const char *key, long max_elems) {
+        const cv::FileNode n = fs[key];
+        if (n.empty()) return;
+        if (n.isMap()) {
+            const cv::FileNode r = n["rows"], c = n["cols"];
+            if (!r.isInt() || !c.isInt()) bad(path, std::string(key) + ": rows and cols must be integers");
+            const long rr = int(r), cc = int(c);
+            if (rr < 0 || cc < 0 || rr * cc > max_elems)
+                bad(path, std::string(key) + " is " + std::to_string(rr) + "x" + std::to_string(cc) +
+                              ", at most " + std::to_string(max_elems) + " elements");
+        } else if (n.isSeq() && long(n.size()) > max_elems)
+            bad(path, std::string(key) + " has more than " + std::to_string(max_elems) + " elements");
+    };
+    check_shape("camera_matrix", 9);
+    check_shape("distortion_coefficients", 14);
+    cv::Mat K, D;
+    try {
+        fs["camera_matrix"] >> K;
+        fs["distortion_coefficients"] >> D;
+    } catch (const cv::Exception &e) {
+        bad(path, std::string("malformed matrix: ") + e.err);
+    } catch (const std::exception &e) {
+        bad(path, std::string("malformed matrix (") + e.what() + ")");
+    }
+    if (K.empty()) bad(path, "missing camera_matrix");
+    if (K.rows != 3 || K.cols != 3) bad(path, "camera_matrix must be 3x3");
+    K.convertTo(K, CV_64F);
+    Camera c;
+    c.fx = K.at<double>(0, 0);
+    c.fy = K.at<double>(1, 1);
+    c.cx = K.at<double>(0, 2);
+    c.cy = K.at<double>(1, 2);
+    if (K.at<double>(0, 1) != 0) bad(path, "camera_matrix has skew; ballcal supports zero skew only");
+    for (double v : {c.fx, c.fy, c.cx, c.cy})
+        if (!std::isfinite(v)) bad(path, "camera_matrix has a non-finite entry");
+    if (c.fx < 16 || c.fy < 16 || c.fx > 32767 || c.fy > 32767)
+        bad(path, "focal length outside 16..32767 px");
+    if (!D.empty()) {
+        D.convertTo(D, CV_64F);
+        D = D.reshape(1, 1);
+        for (int i = 0; i < D.cols; i++) {
+            double v = D.at<double>(0, i);
+            if (!std::isfinite(v)) bad(path, "distortion_coefficients has a non-finite entry");
+            if (i < 5)
+                c.dist[size_t(i)] = v;
+            else if (v != 0)
+                bad(path, "distortion_coefficients beyond k3 (rational/thin-prism) are not supported");
+        }
+        for (double v : c.dist)
+            if (std::fabs(v) >= 8) bad(path, "distortion coefficient outside +-8");
+    }
+    auto size_of = [&](const char *key) {
+        const cv::FileNode n = fs[key];
+        if (n.empty()) return 0;
+        if (!n.isInt()) bad(path, std::string(key) + " must be an integer");
+        const int v = int(n);
+        if (v < 0 || v > 65535) bad(path, std::string(key) + " outside 0..65535");
+        return v;
+    };
+    c.width = size_of("image_width");
+    c.height = size_of("image_height");
+    return c;
+}
+
+Camera parse_camera_yaml(const std::string &text, const std::string &path)
+{
+    try {
+        return parse_camera_yaml_impl(text, path);
+    } catch (const std::runtime_error &) {
+        throw;                          // our own messages, already naming the file
+    } catch (const std::exception &e) { // anything OpenCV's FileStorage lets through
+        bad(path, std::string("not a valid OpenCV YAML camera file (") + e.what() + ")");
+    }
+}
+
+void save_camera_yaml(const std::string &path, const Camera &c)
+{
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    if (!fs.isOpened()) bad(path, "cannot create camera file");
+    fs << "image_width" << c.width << "image_height" << c.height;
+    cv::Mat K = (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+    cv::Mat D = (cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]);
+    fs << "camera_matrix" << K << "distortion_coefficients" << D;
+}
+
+Params parse_params_json(const std::string &text, const std::string &name)
+{
+    nlohmann::json j;
+    try {
+        j = nlohmann::json::parse(text);
+    } catch (const nlohmann::json::exception &e) {
+        bad(name, std::string("not valid JSON: ") + e.what());
+    }
+    if (!j.is_object()) bad(name, "top level must be an object");
+    auto num = [&](const nlohmann::json &o, const char *k, const std::string &path) -> double {
+        if (!o.contains(k)) bad(name, "missing " + path + k);
+        if (!o[k].is_number()) bad(name, path + k + " must be a number");
+        double v = o[k].get<double>();
+        if (!std::isfinite(v)) bad(name, path + k + " is not finite");
+        return v;
+    };
+    // Integers: whole numbers within [0, 1e6] before any conversion.
+    auto inum = [&](const nlohmann::json &o, const char *k, const std::string &path) -> int {
+        const double v = num(o, k, path);
+        if (v < 0 || v > 1e6 || v != std::floor(v))
+            bad(name, path + k + " must be a whole number in 0..1000000");
+        return int(v);
+    };
+    Params p;
+    if (!j.contains("format") || j["format"] != "ballcal-params")
+        bad(name, "\"format\" must be \"ballcal-params\"");
+    p.version = inum(j, "version", "");
+    if (p.version != 1)
+        bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
+    if (j.contains("correction")) {
+        if (!j["correction"].is_string()) bad(name, "correction must be a string");
+        p.correction = j["correction"];
+        if (p.correction != "none" && p.correction != "poly" && p.correction != "exact")
+            bad(name, "correction must be none, poly or exact");
+    }
+    if (j.contains("poly") && !j["poly"].is_null()) {
+        const auto &o = j["poly"];
+        if (!o.is_object()) bad(name, "poly must be an object");
+        Poly pl;
+        if (!o.contains("principal") || !o["principal"].is_array() || o["principal"].size() != 2)
+            bad(name, "poly.principal must be [u0, v0]");
+        for (int k = 0; k < 2; k++) {
+            if (!o["principal"][size_t(k)].is_number()) bad(name, "poly.principal must hold numbers");
+        }
+        pl.u0 = o["principal"][0].get<double>();
+        pl.v0 = o["principal"][1].get<double>();
+        for (const char *key : {"a", "b"}) {
+            if (!o.contains(key) || !o[key].is_array() || o[key].size() != 6)
+                bad(name, std::string("poly.") + key + " must be an array of 6 numbers");
+            for (size_t k = 0; k < 6; k++) {
+                if (!o[key][k].is_number()) bad(name, std::string("poly.") + key + " must hold numbers");
+                double v = o[key][k].get<double>();
+                if (!std::isfinite(v))
+                    bad(name, std::string("poly.") + key + "[" + std::to_string(k) + "] is not finite");
+                (key[0] == 'a' ? pl.a : pl.b)[k] = v;
+            }
+        }
+        p.poly = pl;
+    }
+    if (j.contains("camera") && !j["camera"].is_null()) {
+        const auto &o = j["camera"];
+        if (!o.is_object()) bad(name, "camera must be an object");
+        Camera c;
+        c.fx = num(o, "fx", "camera.");
+        c.fy = num(o, "fy", "camera.");
+        c.cx = num(o, "cx", "camera.");
+        c.cy = num(o, "cy", "camera.");
+        if (o.contains("width")) c.width = inum(o, "width", "camera.");
+        if (o.contains("height")) c.height = inum(o, "height", "camera.");
+        if (o.contains("distortion")) {
+            const auto &d = o["distortion"];
+            if (!d.is_array() || d.size() > 5)
+                bad(name, "camera.distortion must be up to 5 numbers (k1 k2 p1 p2 k3)");
+            for (size_t k = 0; k < d.size(); k++) {
+                if (!d[k].is_number()) bad(name, "camera.distortion must hold numbers");
+                c.dist[k] = d[k].get<double>();
+                if (!std::isfinite(c.dist[k])) bad(name, "camera.distortion has a non-finite value");
+            }
+        }
+        p.camera = c;
+    }
+    if (j.contains("sphere_radius_mm")) p.radius_mm = num(j, "sphere_radius_mm", "");
+    if (j.contains("detect")) {
+        const auto &o = j["detect"];
+        if (!o.is_object()) bad(name, "detect must be an object");
+        if (o.contains("polarity")) {
+            if (!o["polarity"].is_string()) bad(name, "detect.polarity must be a string");
+            p.polarity = o["polarity"];
+        }
+        if (o.contains("threshold")) p.threshold = inum(o, "threshold", "detect.");
+        if (o.contains("min_contrast")) p.min_contrast = inum(o, "min_contrast", "detect.");
+        if (o.contains("min_radius_px")) p.min_radius_px = inum(o, "min_radius_px", "detect.");
+        if (o.contains("max_radius_px")) p.max_radius_px = inum(o, "max_radius_px", "detect.");
+    }
+    // Range checks happen once, in to_fixed; run it now so bad files fail at load.
+    (void)to_fixed(p, name);
+    return p;
+}
+
+Params load_params_json(const std::string &path)
+{
+    std::ifstream in(path);
+    if (!in) bad(path, "cannot open parameter file");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return parse_params_json(ss.str(), path);
+}
+
+nlohmann::json params_to_json(const Params &p)
+{
+    nlohmann::json j;
+    j["format"] = "ballcal-params";
+    j["version"] = p.version;
+    j["correction"] = p.correction;
+    if (p.poly) { j["poly"] = {{"principal", {p.poly->u0, p.poly->v0}}, {"a", p.poly->a}, {"b", p.poly->b}}; }
+    if (p.camera) {
+        const Camera &c = *p.camera;
+        j["camera"] = {{"fx", c.fx},       {"fy", c.fy},         {"cx", c.cx},          {"cy", c.cy},
+                       {"width", c.width}, {"height", c.height}, {"distortion", c.dist}};
+    }
+    j["sphere_radius_mm"] = p.radius_mm;
+    j["detect"] = {{"polarity", p.polarity},
+                   {"threshold", p.threshold},
+                   {"min_contrast", p.min_contrast},
+                   {"min_radius_px", p.min_radius_px},
+                   {"max_radius_px", p.max_radius_px}};
+    return j;
+}
+
+bc_camera camera_to_fixed(const Camera &c)
+{
+    bc_camera b{};
+    const std::string n = "camera";
+    b.fx = q(c.fx, 16, n, "fx");
+    b.fy = q(c.fy, 16, n, "fy");
+    b.cx = q(c.cx, 16, n, "cx");
+    b.cy = q(c.cy, 16, n, "cy");
+    for (size_t i = 0; i < 5; i++) b.dist[i] = q(c.dist[i], 28, n, "distortion[" + std::to_string(i) + "]");
+    return b;
+}
+
+// Poly coefficients are stored for offsets in units of 1024 px (bc_poly):
+// a'[0..2] = a * 1024^2, a'[3..4] = a * 1024, a'[5] = a, all in Q16 px.
+static const double kPolyScale[6] = {1048576.0, 1048576.0, 1048576.0, 1024.0, 1024.0, 1.0};
+
+bc_params to_fixed(const Params &p, const std::string &name)
+{
+    bc_params b;
+    bc_params_default(&b);
+    if (p.polarity == "auto")
+        b.det.polarity = BC_POL_AUTO;
+    else if (p.polarity == "bright")
+        b.det.polarity = BC_POL_BRIGHT;
+    else if (p.polarity == "dark")
+        b.det.polarity = BC_POL_DARK;
+    else
+        bad(name, "detect.polarity must be auto, bright or dark");
+    if (p.threshold < 0 || p.threshold > 65535) bad(name, "detect.threshold outside 0..65535");
+    if (p.min_contrast < 0 || p.min_contrast > 255) bad(name, "detect.min_contrast outside 0..255");
+    if (p.min_radius_px < int(BC_MIN_RADIUS_PX) || p.max_radius_px > int(BC_MAX_RADIUS_PX) ||
+        p.min_radius_px > p.max_radius_px)
+        bad(name, "detect radii must satisfy " + std::to_string(BC_MIN_RADIUS_PX) +
+                      " <= min_radius_px <= max_radius_px <= " + std::to_string(BC_MAX_RADIUS_PX));
+    b.det.threshold = uint16_t(p.threshold);
+    b.det.min_contrast = uint16_t(p.min_contrast);
+    b.det.min_radius_px = uint16_t(p.min_radius_px);
+    b.det.max_radius_px = uint16_t(p.max_radius_px);
+    if (p.correction == "none")
+        b.correction = BC_CORR_NONE;
+    else if (p.correction == "poly")
+        b.correction = BC_CORR_POLY;
+    else if (p.correction == "exact")
+        b.correction = BC_CORR_EXACT;
+    else
+        bad(name, "correction must be none, poly or exact");
+    if (p.camera) {
+        if (p.camera->fx < 16 || p.camera->fy < 16 || p.camera->fx > 32767 || p.camera->fy > 32767)
+            bad(name, "camera focal length outside 16..32767 px");
+        for (size_t i = 0; i < 5; i++)
+            if (!(std::fabs(p.camera->dist[i]) < 8))
+                bad(name, "camera.distortion[" + std::to_string(i) + "] outside +-8");
+        b.cam = camera_to_fixed(*p.camera);
+        b.has_camera = 1;
+    }
+    if (p.poly) {
+        b.poly.u0 = q(p.poly->u0, 16, name, "poly.principal[0]");
+        b.poly.v0 = q(p.poly->v0, 16, name, "poly.principal[1]");
+        for (size_t i = 0; i < 6; i++) {
+            b.poly.a[i] = q(p.poly->a[i] * kPolyScale[i], 16, name, "poly.a[" + std::to_string(i) + "]");
+            b.poly.b[i] = q(p.poly->b[i] * kPolyScale[i], 16, name, "poly.b[" + std::to_string(i) + "]");
+        }
+        b.has_poly = 1;
+    }
+    if (!(p.radius_mm >= 0) || p.radius_mm > 30000) bad(name, "sphere_radius_mm outside 0..30000");
+    b.radius_mm = q(p.radius_mm, 16, name, "sphere_radius_mm");
+    if (b.correction == BC_CORR_POLY && !b.has_poly)
+        bad(name, "correction is poly but there is no poly block");
+    if (b.correction == BC_CORR_EXACT && !b.has_camera)
+        bad(name, "correction is exact but there is no camera");
+    int err = bc_params_check(&b);
+    if (err) bad(name, std::string("parameters rejected by the core: ") + bc_strerror(err));
+    return b;
+}
+
+Params from_fixed(const bc_params &b)
+{
+    Params p;
+    p.polarity = b.det.polarity == BC_POL_BRIGHT ? "bright" : b.det.polarity == BC_POL_DARK ? "dark" : "auto";
+    p.threshold = b.det.threshold;
+    p.min_contrast = b.det.min_contrast;
+    p.min_radius_px = b.det.min_radius_px;
+    p.max_radius_px = b.det.max_radius_px;
+    p.correction = b.correction == BC_CORR_POLY ? "poly" : b.correction == BC_CORR_EXACT ? "exact" : "none";
+    if (b.has_camera) {
+        Camera c;
+        c.fx = std::ldexp(double(b.cam.fx), -16);
+        c.fy = std::ldexp(double(b.cam.fy), -16);
+        c.cx = std::ldexp(double(b.cam.cx), -16);
+        c.cy = std::ldexp(double(b.cam.cy), -16);
+        for (size_t i = 0; i < 5; i++) c.dist[i] = std::ldexp(double(b.cam.dist[i]), -28);
+        p.camera = c;
+    }
+    if (b.has_poly) {
+        Poly pl;
+        pl.u0 = std::ldexp(double(b.poly.u0), -16);
+        pl.v0 = std::ldexp(double(b.poly.v0), -16);
+        for (size_t i = 0; i < 6; i++) {
+            pl.a[i] = std::ldexp(double(b.poly.a[i]), -16) / kPolyScale[i];
+            pl.b[i] = std::ldexp(double(b.poly.b[i]), -16) / kPolyScale[i];
+        }
+        p.poly = pl;
+    }
+    p.radius_mm = std::ldexp(double(b.radius_mm), -16);
+    return p;
+}
+
+} // namespace ballcal

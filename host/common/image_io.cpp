@@ -1,0 +1,199 @@
+#include "common/image_io.h"
+
+#include "common/input.h"
+
+#include <algorithm>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <stdexcept>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace ballcal
+{
+
+bc_frame Image::frame() const
+{
+    bc_frame f;
+    f.data = data.data();
+    f.width = width;
+    f.height = height;
+    f.stride = width * (bits > 8 ? 2u : 1u);
+    f.bits = bits;
+    return f;
+}
+
+uint32_t Image::at(uint32_t x, uint32_t y) const
+{
+    if (bits == 8) return data[size_t(y) * width + x];
+    uint16_t v;
+    std::memcpy(&v, &data[(size_t(y) * width + x) * 2], 2);
+    return v;
+}
+
+namespace
+{
+[[noreturn]] void bad(const std::string &name, const std::string &what)
+{
+    throw std::runtime_error(name + ": " + what);
+}
+
+// Reads one header token (skipping whitespace and comments) as a decimal
+// number below `limit`.
+uint64_t pgm_number(const uint8_t *p, size_t n, size_t &i, const std::string &name, const char *field,
+                    uint64_t limit)
+{
+    for (;;) {
+        while (i < n && (p[i] == ' ' || p[i] == '\t' || p[i] == '\r' || p[i] == '\n')) i++;
+        if (i < n && p[i] == '#') {
+            while (i < n && p[i] != '\n') i++;
+            continue;
+        }
+        break;
+    }
+    if (i >= n) bad(name, std::string("PGM header ends before ") + field);
+    if (p[i] < '0' || p[i] > '9') bad(name, std::string("PGM header: ") + field + " is not a number");
+    uint64_t v = 0;
+    while (i < n && p[i] >= '0' && p[i] <= '9') {
+        v = v * 10 + uint64_t(p[i] - '0');
+        if (v > limit) bad(name, std::string("PGM ") + field + " exceeds " + std::to_string(limit));
+        i++;
+    }
+    return v;
+}
+} // namespace
+
+Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
+{
+    if (n < 2 || p[0] != 'P') bad(name, "not a PGM file (no 'P' magic)");
+    if (p[1] != '5') bad(name, std::string("unsupported PNM type P") + char(p[1]) + " (only binary P5 grey)");
+    size_t i = 2;
+    Image img;
+    img.width = uint32_t(pgm_number(p, n, i, name, "width", BC_MAX_WIDTH));
+    img.height = uint32_t(pgm_number(p, n, i, name, "height", BC_MAX_HEIGHT));
+    uint64_t maxval = pgm_number(p, n, i, name, "maxval", 65535);
+    if (img.width < 8 || img.height < 8)
+        bad(name,
+            "image " + std::to_string(img.width) + "x" + std::to_string(img.height) + " is smaller than 8x8");
+    if (maxval < 1) bad(name, "PGM maxval is 0");
+    if (i >= n) bad(name, "PGM header has no pixel data");
+    i++; // exactly one whitespace byte before the raster
+    img.bits = 1;
+    while ((uint64_t(1) << img.bits) - 1 < maxval) img.bits++;
+    if (img.bits < 8) img.bits = 8;
+    const size_t bpp = maxval > 255 ? 2 : 1;
+    const size_t need = size_t(img.width) * img.height * bpp;
+    if (n - i < need)
+        bad(name, "PGM raster truncated: " + std::to_string(n - i) + " bytes, need " + std::to_string(need));
+    if (bpp == 1 && img.bits > 8) img.bits = 8;
+    img.data.resize(need);
+    if (bpp == 1) {
+        std::memcpy(img.data.data(), p + i, need);
+    } else {
+        for (size_t k = 0; k < size_t(img.width) * img.height; k++) {
+            uint16_t v = uint16_t((p[i + 2 * k] << 8) | p[i + 2 * k + 1]); // PGM is big-endian
+            if (v > maxval) v = uint16_t(maxval);
+            std::memcpy(&img.data[2 * k], &v, 2);
+        }
+    }
+    return img;
+}
+
+Image load_image(const std::string &path)
+{
+    // One bounded bulk read: the largest frame the core takes, 16 bits a pixel, plus room for a
+    // header (a PNG of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
+    // rather than read without end.
+    const std::string file = read_input_file(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
+    const auto *data = reinterpret_cast<const uint8_t *>(file.data());
+    if (file.size() >= 2 && data[0] == 'P') {
+        Image img = parse_pgm(data, file.size(), path);
+        if (img.bits > 8) img.bits = std::min(img.bits, significant_bits(img));
+        return img;
+    }
+    static const uint8_t png_sig[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+    if (file.size() < 8 || std::memcmp(data, png_sig, 8) != 0)
+        bad(path, "unknown image format (expected PGM P5 or PNG)");
+    const cv::Mat raw(1, int(file.size()), CV_8U, const_cast<uint8_t *>(data));
+    cv::Mat m = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+    if (m.empty()) bad(path, "PNG could not be decoded");
+    if (m.channels() == 3)
+        cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
+    else if (m.channels() == 4)
+        cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
+    if (m.depth() != CV_8U && m.depth() != CV_16U) bad(path, "PNG depth is not 8 or 16 bit");
+    if (m.cols < 8 || m.rows < 8 || uint32_t(m.cols) > BC_MAX_WIDTH || uint32_t(m.rows) > BC_MAX_HEIGHT)
+        bad(path, "image size " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+                      " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                      std::to_string(BC_MAX_HEIGHT));
+    Image img;
+    img.width = uint32_t(m.cols);
+    img.height = uint32_t(m.rows);
+    img.bits = m.depth() == CV_8U ? 8 : 16;
+    const size_t bpp = img.bits > 8 ? 2 : 1;
+    img.data.resize(size_t(img.width) * img.height * bpp);
+    for (int y = 0; y < m.rows; y++)
+        std::memcpy(&img.data[size_t(y) * img.width * bpp], m.ptr(y), img.width * bpp);
+    if (img.bits > 8) img.bits = significant_bits(img);
+    return img;
+}
+
+uint8_t significant_bits(const Image &img)
+{
+    if (img.bits <= 8) return 8;
+    uint16_t mx = 0;
+    const size_t n = size_t(img.width) * img.height;
+    for (size_t k = 0; k < n; k++) {
+        uint16_t v;
+        std::memcpy(&v, &img.data[2 * k], 2);
+        mx = v > mx ? v : mx;
+    }
+    uint8_t b = 9;
+    while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
+    return b;
+}
+
+void set_bits(Image &img, int bits, const std::string &name)
+{
+    if (img.bits <= 8) {
+        if (bits != 8) bad(name, "is 8-bit data; --bits " + std::to_string(bits) + " needs a 16-bit image");
+        return;
+    }
+    if (bits < 9 || bits > 16)
+        bad(name, "is 16-bit storage; --bits must be 9..16, not " + std::to_string(bits));
+    const size_t n = size_t(img.width) * img.height;
+    for (size_t k = 0; k < n; k++) {
+        uint16_t v;
+        std::memcpy(&v, &img.data[2 * k], 2);
+        if ((uint32_t(v) >> bits) != 0)
+            bad(name, "pixel (" + std::to_string(k % img.width) + ", " + std::to_string(k / img.width) +
+                          ") is " + std::to_string(v) + ", above --bits " + std::to_string(bits) + " (max " +
+                          std::to_string((1u << bits) - 1u) + ")");
+    }
+    img.bits = uint8_t(bits);
+}
+
+void save_pgm(const std::string &path, const Image &img)
+{
+    std::ofstream out(path, std::ios::binary);
+    if (!out) throw std::runtime_error(path + ": cannot create file");
+    const uint32_t maxval = (1u << img.bits) - 1;
+    out << "P5\n" << img.width << " " << img.height << "\n" << maxval << "\n";
+    if (img.bits == 8) {
+        out.write(reinterpret_cast<const char *>(img.data.data()), std::streamsize(img.data.size()));
+    } else {
+        std::vector<uint8_t> be(img.data.size());
+        for (size_t k = 0; k + 1 < img.data.size(); k += 2) {
+            uint16_t v;
+            std::memcpy(&v, &img.data[k], 2);
+            be[k] = uint8_t(v >> 8);
+            be[k + 1] = uint8_t(v & 0xFF);
+        }
+        out.write(reinterpret_cast<const char *>(be.data()), std::streamsize(be.size()));
+    }
+    if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+} // namespace ballcal

@@ -1,0 +1,295 @@
+#include "linescan/acquire.h"
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+#include <memory>
+#include <stdexcept>
+
+#include <arv.h>
+#include <nlohmann/json.hpp>
+
+#include "board/link.h"
+
+namespace ballcal
+{
+
+namespace
+{
+
+// The image part's bytes. A fill-pattern callback cannot set the buffer's
+// received size (Aravis 0.8.26 keeps it private; its own ramp sets it), so
+// frames from the in-process fake report 0 bytes: the bound is then the
+// capacity of the buffer, which this program allocated itself.
+const uint8_t *image_bytes(ArvBuffer *b, size_t *size, size_t capacity)
+{
+    size_t part = 0, all = 0;
+    const auto *img = static_cast<const uint8_t *>(arv_buffer_get_image_data(b, &part));
+    const auto *base = static_cast<const uint8_t *>(arv_buffer_get_data(b, &all));
+    if (!img || !base || img < base) return nullptr;
+    const size_t off = size_t(img - base);
+    if (!all) all = capacity;
+    if (off > all) return nullptr;
+    *size = part ? part : all - off;
+    return img;
+}
+
+// GError to an exception naming the device and the step
+void check(GError *&e, const std::string &dev, const std::string &what)
+{
+    if (!e) return;
+    const std::string m = e->message ? e->message : "unknown error";
+    g_clear_error(&e);
+    throw LinkError(dev + ": " + what + ": " + m);
+}
+
+struct Unref {
+    void operator()(void *p) const
+    {
+        if (p) g_object_unref(p);
+    }
+};
+template <class T> using GPtr = std::unique_ptr<T, Unref>;
+
+void fill_cb(ArvBuffer *buffer, void *data, guint32, guint32, ArvPixelFormat)
+{
+    fake_fill(buffer, *static_cast<const FakeSource *>(data));
+}
+
+bool is_fake_id(const std::string &id)
+{
+    return id.rfind("Fake_", 0) == 0;
+}
+
+} // namespace
+
+void fake_fill(void *arv_buffer, const FakeSource &src)
+{
+    ArvBuffer *b = static_cast<ArvBuffer *>(arv_buffer);
+    size_t size = 0;
+    auto *dst = const_cast<uint8_t *>(image_bytes(b, &size, src.capacity));
+    const gint w = arv_buffer_get_image_width(b), h = arv_buffer_get_image_height(b);
+    const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(b);
+    const size_t bpp = pf == ARV_PIXEL_FORMAT_MONO_16 ? 2 : 1;
+    if (!dst || w <= 0 || h <= 0 || size < size_t(w) * size_t(h) * bpp || src.image.height == 0) return;
+    const Image &im = src.image;
+    for (gint y = 0; y < h; y++)
+        for (gint x = 0; x < w; x++) {
+            const uint32_t sx = uint32_t(x + src.x_offset), sy = uint32_t(y) % im.height;
+            uint32_t v = sx < im.width ? im.at(sx, sy) : 0;
+            // the frame's levels in the camera's format: 8 <-> 16 bit by the top bits
+            if (bpp == 2 && im.bits == 8) v <<= 8;
+            if (bpp == 1 && im.bits > 8) v >>= (im.bits - 8);
+            if (bpp == 1)
+                dst[size_t(y) * size_t(w) + size_t(x)] = uint8_t(v);
+            else {
+                const uint16_t q = uint16_t(v);
+                std::memcpy(dst + 2 * (size_t(y) * size_t(w) + size_t(x)), &q, 2);
+            }
+        }
+}
+
+Acquired acquire_linescan(const AcquireOptions &o)
+{
+    if (o.device.empty()) throw std::runtime_error("acquire: --device is required");
+    if (o.lines < 1 || o.lines > 65535) throw std::runtime_error("acquire: --lines must be 1..65535");
+    if (o.pixel_format != "Mono8" && o.pixel_format != "Mono16")
+        throw std::runtime_error("acquire: --pixel-format must be Mono8 or Mono16");
+    if (o.timeout_ms < 1) throw std::runtime_error("acquire: --timeout-ms must be positive");
+    if (!o.inject.empty() && !is_fake_id(o.device))
+        throw std::runtime_error("acquire: --inject is for Aravis fake cameras only (device Fake_1), not " +
+                                 o.device);
+    FakeSource src;
+    if (!o.inject.empty()) src.image = load_image(o.inject);
+    if (is_fake_id(o.device)) arv_enable_interface("Fake");
+
+    GError *e = nullptr;
+    GPtr<ArvCamera> cam(arv_camera_new(o.device.c_str(), &e));
+    if (!cam) {
+        std::string seen;
+        arv_update_device_list();
+        for (unsigned i = 0; i < arv_get_n_devices(); i++)
+            seen += std::string(i ? ", " : "") + arv_get_device_id(i);
+        const std::string m = e && e->message ? e->message : "not found";
+        g_clear_error(&e);
+        throw LinkError(o.device + ": cannot open the camera (" + m +
+                        "); cameras seen: " + (seen.empty() ? "none" : seen));
+    }
+    ArvCamera *c = cam.get();
+    Acquired a;
+    a.device = o.device;
+    a.protocol = arv_camera_is_gv_device(c)   ? "GigEVision"
+                 : arv_camera_is_uv_device(c) ? "USB3Vision"
+                                              : "Fake";
+    if (!o.inject.empty()) {
+        ArvDevice *dev = arv_camera_get_device(c);
+        if (!ARV_IS_FAKE_DEVICE(dev))
+            throw std::runtime_error("acquire: --inject needs the in-process fake camera");
+        src.x_offset = o.x_offset;
+        arv_fake_camera_set_fill_pattern(arv_fake_device_get_fake_camera(ARV_FAKE_DEVICE(dev)), fill_cb,
+                                         &src);
+    }
+
+    // the region: W x N lines
+    gint sw = 0, sh = 0;
+    arv_camera_get_sensor_size(c, &sw, &sh, &e);
+    check(e, o.device, "reading the sensor size");
+    const gint w = o.width > 0 ? o.width : sw - o.x_offset;
+    if (w < 16 || o.x_offset < 0 || o.x_offset + w > sw)
+        throw std::runtime_error("acquire: the region " + std::to_string(o.x_offset) + "+" +
+                                 std::to_string(w) + " does not fit the sensor's " + std::to_string(sw) +
+                                 " px");
+    arv_camera_set_pixel_format_from_string(c, o.pixel_format.c_str(), &e);
+    check(e, o.device, "setting PixelFormat " + o.pixel_format);
+    arv_camera_set_region(c, o.x_offset, 0, w, o.lines, &e);
+    check(e, o.device, "setting the region to " + std::to_string(w) + " x " + std::to_string(o.lines));
+    gint rx, ry, rw, rh;
+    arv_camera_get_region(c, &rx, &ry, &rw, &rh, &e);
+    check(e, o.device, "reading the region back");
+    if (rw != w || rh != o.lines)
+        throw LinkError(o.device + ": the camera set the region to " + std::to_string(rw) + " x " +
+                        std::to_string(rh) + " instead of " + std::to_string(w) + " x " +
+                        std::to_string(o.lines));
+    if (o.exposure_us > 0) {
+        arv_camera_set_exposure_time(c, o.exposure_us, &e);
+        check(e, o.device, "setting the exposure to " + std::to_string(o.exposure_us) + " us");
+    }
+    if (o.line_rate_hz > 0) {
+        if (arv_camera_is_feature_available(c, "AcquisitionLineRate", nullptr)) {
+            arv_camera_set_float(c, "AcquisitionLineRate", o.line_rate_hz, &e);
+            check(e, o.device, "setting AcquisitionLineRate");
+            a.line_rate_feature = "AcquisitionLineRate";
+        } else {
+            // an area-mode camera (the fake): one frame of N lines per 1/(line rate / N)
+            arv_camera_set_frame_rate(c, o.line_rate_hz / o.lines, &e);
+            check(e, o.device, "setting the frame rate for " + std::to_string(o.line_rate_hz) + " lines/s");
+            a.line_rate_feature = "AcquisitionFrameRate";
+        }
+    }
+    if (o.trigger == "none")
+        arv_camera_clear_triggers(c, &e);
+    else if (o.trigger == "software")
+        arv_camera_set_trigger(c, "Software", &e);
+    else
+        arv_camera_set_trigger(c, o.trigger.c_str(), &e);
+    check(e, o.device, "setting the trigger (" + o.trigger + ")");
+    a.exposure_us =
+        arv_camera_is_exposure_time_available(c, nullptr) ? arv_camera_get_exposure_time(c, nullptr) : 0;
+    a.frame_rate_hz =
+        arv_camera_is_frame_rate_available(c, nullptr) ? arv_camera_get_frame_rate(c, nullptr) : 0;
+    a.line_rate_hz = a.line_rate_feature == "AcquisitionLineRate"
+                         ? arv_camera_get_float(c, "AcquisitionLineRate", nullptr)
+                         : a.frame_rate_hz * o.lines;
+    a.pixel_format = o.pixel_format;
+
+    // the stream: packet sockets need CAP_NET_RAW, the plain socket path works everywhere
+    if (arv_camera_is_gv_device(c))
+        arv_camera_gv_set_stream_options(c, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
+    const guint payload = arv_camera_get_payload(c, &e);
+    check(e, o.device, "reading the payload size");
+    GPtr<ArvStream> stream(arv_camera_create_stream(c, nullptr, nullptr, &e));
+    check(e, o.device, "creating the stream");
+    if (!stream) throw LinkError(o.device + ": cannot create a stream");
+    src.capacity = payload; // before the first frame: the fake fills only after the start below
+    for (int i = 0; i < 4; i++) arv_stream_push_buffer(stream.get(), arv_buffer_new(payload, nullptr));
+    arv_camera_set_acquisition_mode(c, ARV_ACQUISITION_MODE_CONTINUOUS, &e);
+    check(e, o.device, "setting continuous acquisition");
+    arv_camera_start_acquisition(c, &e);
+    check(e, o.device, "starting the acquisition");
+    if (o.trigger == "software") {
+        arv_camera_software_trigger(c, &e);
+        check(e, o.device, "sending a software trigger");
+    }
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(o.timeout_ms);
+    ArvBuffer *got = nullptr;
+    while (!got) {
+        const auto left = std::chrono::duration_cast<std::chrono::microseconds>(
+            deadline - std::chrono::steady_clock::now());
+        if (left.count() <= 0) break;
+        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream.get(), guint64(left.count()));
+        if (!b) break;
+        if (arv_buffer_get_status(b) == ARV_BUFFER_STATUS_SUCCESS &&
+            arv_buffer_get_payload_type(b) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE)
+            got = b;
+        else {
+            a.incomplete++;
+            arv_stream_push_buffer(stream.get(), b);
+        }
+    }
+    if (!got) {
+        arv_camera_stop_acquisition(c, nullptr);
+        throw LinkError(
+            o.device + ": no frame within " + std::to_string(o.timeout_ms) + " ms (trigger " + o.trigger +
+            (a.incomplete ? ", " + std::to_string(a.incomplete) + " incomplete buffers" : std::string()) +
+            "; check the trigger source, the cable and the line rate)");
+    }
+    const gint bw = arv_buffer_get_image_width(got), bh = arv_buffer_get_image_height(got);
+    const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(got);
+    size_t size = 0;
+    const uint8_t *data = image_bytes(got, &size, payload);
+    const size_t bpp = pf == ARV_PIXEL_FORMAT_MONO_16 ? 2 : 1;
+    const bool ok = bw == w && bh == o.lines &&
+                    (pf == ARV_PIXEL_FORMAT_MONO_8 || pf == ARV_PIXEL_FORMAT_MONO_16) &&
+                    size >= size_t(bw) * size_t(bh) * bpp && data;
+    if (!ok) {
+        arv_stream_push_buffer(stream.get(), got);
+        arv_camera_stop_acquisition(c, nullptr);
+        throw LinkError(o.device + ": the frame is " + std::to_string(bw) + " x " + std::to_string(bh) +
+                        " in pixel format 0x" +
+                        [&] {
+                            char s[16];
+                            std::snprintf(s, sizeof s, "%08x", unsigned(pf));
+                            return std::string(s);
+                        }() +
+                        ", not the " + std::to_string(w) + " x " + std::to_string(o.lines) + " " +
+                        o.pixel_format + " asked for");
+    }
+    a.image.width = uint32_t(bw);
+    a.image.height = uint32_t(bh);
+    a.image.bits = uint8_t(bpp == 2 ? 16 : 8);
+    a.image.data.assign(data, data + size_t(bw) * size_t(bh) * bpp);
+    arv_stream_push_buffer(stream.get(), got);
+    arv_camera_stop_acquisition(c, &e);
+    check(e, o.device, "stopping the acquisition");
+    return a;
+}
+
+int cmd_linescan_acquire(const AcquireOptions &o, const std::string &out, bool json_out)
+{
+    const Acquired a = acquire_linescan(o);
+    save_pgm(out, a.image);
+    bool same = false;
+    if (!o.inject.empty()) { // what the fake sensor showed, pixel for pixel
+        const Image src = load_image(o.inject);
+        same = src.width >= a.image.width && src.bits == a.image.bits;
+        for (uint32_t y = 0; same && y < a.image.height; y++)
+            for (uint32_t x = 0; same && x < a.image.width; x++)
+                same = src.at(x + uint32_t(o.x_offset), y % src.height) == a.image.at(x, y);
+    }
+    if (json_out) {
+        nlohmann::json j = {{"device", a.device},
+                            {"protocol", a.protocol},
+                            {"width", a.image.width},
+                            {"lines", a.image.height},
+                            {"pixel_format", a.pixel_format},
+                            {"exposure_us", a.exposure_us},
+                            {"line_rate_hz", a.line_rate_hz},
+                            {"line_rate_feature", a.line_rate_feature},
+                            {"incomplete_buffers", a.incomplete},
+                            {"out", out}};
+        if (!o.inject.empty()) j["identical_to_injected"] = same;
+        std::cout << j.dump() << "\n";
+    } else
+        std::printf("acquire: %s (%s) %u x %u %s, exposure %.0f us, %.0f lines/s%s -> %s%s\n",
+                    a.device.c_str(), a.protocol.c_str(), a.image.width, a.image.height,
+                    a.pixel_format.c_str(), a.exposure_us, a.line_rate_hz,
+                    a.incomplete ? (", " + std::to_string(a.incomplete) + " incomplete skipped").c_str() : "",
+                    out.c_str(),
+                    o.inject.empty() ? ""
+                    : same           ? " (identical to the injected frame)"
+                                     : " (DIFFERS from the injected frame)");
+    return o.inject.empty() || same ? 0 : 1;
+}
+
+} // namespace ballcal

@@ -1,0 +1,234 @@
+#include "sphere/bias.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+
+namespace ballcal
+{
+
+SphereImage sphere_image(const Camera &cam, const std::array<double, 3> &cc, double r)
+{
+    Eigen::Matrix3d K;
+    K << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1;
+    const Eigen::Vector3d c(cc[0], cc[1], cc[2]);
+    const Eigen::Matrix3d Ki = K.inverse();
+    const Eigen::Matrix3d Q = c * c.transpose() - (c.squaredNorm() - r * r) * Eigen::Matrix3d::Identity();
+    const Eigen::Matrix3d C = Ki.transpose() * Q * Ki;
+    Eigen::Matrix2d A;
+    A << C(0, 0), C(0, 1), C(0, 1), C(1, 1);
+    const Eigen::Vector2d e = A.ldlt().solve(-Eigen::Vector2d(C(0, 2), C(1, 2)));
+    SphereImage s;
+    s.u = cam.fx * c.x() / c.z() + cam.cx;
+    s.v = cam.fy * c.y() / c.z() + cam.cy;
+    s.eu = e.x();
+    s.ev = e.y();
+    // semi-axes: x'^T A x' = -f' with f' = C22 + e . (C02, C12)
+    const double fp = -(C(2, 2) + e.x() * C(0, 2) + e.y() * C(1, 2));
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(A);
+    s.a = std::sqrt(fp / es.eigenvalues()(0));
+    s.b = std::sqrt(fp / es.eigenvalues()(1));
+    if (s.a < s.b) std::swap(s.a, s.b);
+    return s;
+}
+
+std::array<double, 3> sphere_at(const Camera &cam, double u, double v, double Z0)
+{
+    Eigen::Vector3d d((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1);
+    d.normalize();
+    return {Z0 * d.x(), Z0 * d.y(), Z0 * d.z()};
+}
+
+std::vector<Pair> load_pairs_csv(const std::string &path)
+{
+    std::ifstream f(path);
+    if (!f) throw std::runtime_error(path + ": cannot open pairs file");
+    std::stringstream text;
+    text << f.rdbuf();
+    return parse_pairs_csv(text.str(), path);
+}
+
+std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &path)
+{
+    std::istringstream in(text);
+    std::string line;
+    if (!std::getline(in, line)) throw std::runtime_error(path + ": empty file (expected a header line)");
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line != "u_ideal,v_ideal,u_measured,v_measured")
+        throw std::runtime_error(path + ": header must be u_ideal,v_ideal,u_measured,v_measured (got '" +
+                                 line + "')");
+    std::vector<Pair> out;
+    int ln = 1;
+    while (std::getline(in, line)) {
+        ln++;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty()) continue;
+        std::stringstream ss(line);
+        std::string f;
+        double v[4];
+        int k = 0;
+        while (std::getline(ss, f, ',')) {
+            if (k >= 4) throw std::runtime_error(path + ":" + std::to_string(ln) + ": more than 4 fields");
+            try {
+                size_t used = 0;
+                v[k] = std::stod(f, &used);
+                if (used != f.size()) throw std::invalid_argument("trailing");
+            } catch (const std::exception &) {
+                throw std::runtime_error(path + ":" + std::to_string(ln) + ": field " +
+                                         std::to_string(k + 1) + " ('" + f + "') is not a number");
+            }
+            if (!std::isfinite(v[k]))
+                throw std::runtime_error(path + ":" + std::to_string(ln) + ": field " +
+                                         std::to_string(k + 1) + " is not finite");
+            k++;
+        }
+        if (k != 4)
+            throw std::runtime_error(path + ":" + std::to_string(ln) + ": expected 4 fields, got " +
+                                     std::to_string(k));
+        out.push_back({v[0], v[1], v[2], v[3]});
+    }
+    return out;
+}
+
+namespace
+{
+// Design row of eq. 13 on the measured (ellipse) centre, offsets in px.
+Eigen::Matrix<double, 1, 6> row(const Pair &p, double u0, double v0)
+{
+    const double au = std::fabs(p.u_meas - u0), av = std::fabs(p.v_meas - v0);
+    Eigen::Matrix<double, 1, 6> r;
+    r << au * au, au * av, av * av, au, av, 1;
+    return r;
+}
+// Table 1 folding: the target in the quadrant-independent sense.
+double tu(const Pair &p, double u0)
+{
+    return (p.u_meas - u0 >= 0 ? 1 : -1) * (p.u_ideal - p.u_meas);
+}
+double tv(const Pair &p, double v0)
+{
+    return (p.v_meas - v0 >= 0 ? 1 : -1) * (p.v_ideal - p.v_meas);
+}
+
+struct Solve {
+    Eigen::Matrix<double, 6, 1> a, b;
+    int rank;
+    double cond;
+};
+
+Solve solve(const std::vector<Pair> &P, double u0, double v0)
+{
+    const int n = int(P.size());
+    Eigen::MatrixXd A(n, 6);
+    Eigen::VectorXd yu(n), yv(n);
+    for (int i = 0; i < n; i++) {
+        A.row(i) = row(P[size_t(i)], u0, v0);
+        yu(i) = tu(P[size_t(i)], u0);
+        yv(i) = tv(P[size_t(i)], v0);
+    }
+    // Column scaling to unit norm: the monomials span px^2 .. 1.
+    Eigen::VectorXd sc(6);
+    for (int j = 0; j < 6; j++) {
+        sc(j) = A.col(j).norm();
+        if (sc(j) == 0) sc(j) = 1;
+        A.col(j) /= sc(j);
+    }
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
+    const auto &s = svd.singularValues();
+    Solve out;
+    out.cond = s(5) > 0 ? s(0) / s(5) : INFINITY;
+    Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(A);
+    qr.setThreshold(1e-10);
+    out.rank = int(qr.rank());
+    out.a = (qr.solve(yu).array() / sc.array()).matrix();
+    out.b = (qr.solve(yv).array() / sc.array()).matrix();
+    return out;
+}
+
+void apply(const Eigen::Matrix<double, 6, 1> &a, const Eigen::Matrix<double, 6, 1> &b, const Pair &p,
+           double u0, double v0, double &u, double &v)
+{
+    const auto r = row(p, u0, v0);
+    u = p.u_meas + (p.u_meas - u0 >= 0 ? 1 : -1) * r.dot(a.transpose());
+    v = p.v_meas + (p.v_meas - v0 >= 0 ? 1 : -1) * r.dot(b.transpose());
+}
+} // namespace
+
+PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0)
+{
+    if (pairs.size() < 6)
+        throw std::runtime_error("fit-correction: " + std::to_string(pairs.size()) +
+                                 " pairs; eq. 13 has 6 unknowns per axis and needs at least 6");
+    PolyFitReport rep;
+    rep.points = int(pairs.size());
+    Solve s = solve(pairs, u0, v0);
+    rep.rank = s.rank;
+    rep.condition = s.cond;
+    if (s.rank < 6 || !(s.cond < 1e8))
+        throw std::runtime_error(
+            "fit-correction: the pairs leave eq. 13 rank-deficient (rank " + std::to_string(s.rank) +
+            " of 6, condition " + std::to_string(s.cond) +
+            "): spread the points over the quadrant, not along one line or in one patch");
+    rep.poly.u0 = u0;
+    rep.poly.v0 = v0;
+    for (int j = 0; j < 6; j++) {
+        rep.poly.a[size_t(j)] = s.a(j);
+        rep.poly.b[size_t(j)] = s.b(j);
+    }
+    double su = 0, sv = 0;
+    for (const auto &p : pairs) {
+        double u, v;
+        apply(s.a, s.b, p, u0, v0, u, v);
+        su += (u - p.u_ideal) * (u - p.u_ideal);
+        sv += (v - p.v_ideal) * (v - p.v_ideal);
+        rep.worst_u = std::max(rep.worst_u, std::fabs(u - p.u_ideal));
+        rep.worst_v = std::max(rep.worst_v, std::fabs(v - p.v_ideal));
+    }
+    rep.rms_u = std::sqrt(su / double(pairs.size()));
+    rep.rms_v = std::sqrt(sv / double(pairs.size()));
+    // Leave-one-out: refit without each point and predict it.
+    double sl = 0;
+    int nl = 0;
+    if (pairs.size() > 6) {
+        for (size_t i = 0; i < pairs.size(); i++) {
+            std::vector<Pair> rest;
+            for (size_t k = 0; k < pairs.size(); k++)
+                if (k != i) rest.push_back(pairs[k]);
+            Solve t = solve(rest, u0, v0);
+            if (t.rank < 6) continue;
+            double u, v;
+            apply(t.a, t.b, pairs[i], u0, v0, u, v);
+            const double e = std::hypot(u - pairs[i].u_ideal, v - pairs[i].v_ideal);
+            sl += e * e;
+            nl++;
+            rep.loo_worst = std::max(rep.loo_worst, e);
+        }
+    }
+    rep.loo_rms = nl ? std::sqrt(sl / nl) : NAN;
+    if (pairs.size() == 6)
+        rep.warnings.push_back("exactly 6 points: the fit interpolates; no residual or leave-one-out check");
+    // Coverage of the folded quadrant: the |du|, |dv| ranges against the largest offsets seen.
+    double mu = 0, mv = 0, nu = 1e30, nv = 1e30;
+    for (const auto &p : pairs) {
+        const double au = std::fabs(p.u_meas - u0), av = std::fabs(p.v_meas - v0);
+        mu = std::max(mu, au);
+        mv = std::max(mv, av);
+        nu = std::min(nu, au);
+        nv = std::min(nv, av);
+    }
+    if (nu > 0.25 * mu || nv > 0.25 * mv)
+        rep.warnings.push_back(
+            "the points do not reach the principal point's neighbourhood (min |du|, |dv| = " +
+            std::to_string(int(nu)) + ", " + std::to_string(int(nv)) +
+            " px): the correction there is an extrapolation");
+    if (s.cond > 1e4)
+        rep.warnings.push_back("weak geometry: condition number " + std::to_string(s.cond) +
+                               " (the points do not span the quadrant)");
+    return rep;
+}
+
+} // namespace ballcal

@@ -1,0 +1,47 @@
+// The sphere-centre bias (seed 000, Gu et al. 2012) and its corrections:
+// the exact conic of a sphere's image (NOTES section 1), the seed's
+// quadratic model (eq. 12-13 with Table 1's signs), its least-squares fit
+// with diagnostics, and the stage-to-image ideal points.
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include "common/camera.h"
+
+namespace ballcal
+{
+
+// Sphere of radius r at camera-frame centre c (mm): the image of its centre
+// (undistorted pixels) and the centre of its image ellipse.
+struct SphereImage {
+    double u, v;   // K c / c_z
+    double eu, ev; // ellipse centre
+    double a, b;   // semi-axes, px
+};
+SphereImage sphere_image(const Camera &K, const std::array<double, 3> &c, double r);
+// The sphere whose centre images at (u, v) at distance Z0 with sigma = r / Z0.
+std::array<double, 3> sphere_at(const Camera &K, double u, double v, double Z0);
+
+struct Pair {
+    double u_ideal, v_ideal, u_meas, v_meas;
+};
+// PAIRS.csv: header u_ideal,v_ideal,u_measured,v_measured. Throws naming the
+// file, line and problem.
+std::vector<Pair> load_pairs_csv(const std::string &path);
+std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &name);
+
+struct PolyFitReport {
+    Poly poly;
+    double rms_u = 0, rms_v = 0, worst_u = 0, worst_v = 0; // residuals of the fit, px
+    double loo_rms = 0, loo_worst = 0;                     // leave-one-out prediction error, px
+    double condition = 0;                                  // of the scaled design matrix
+    int rank = 0, points = 0;
+    std::vector<std::string> warnings;
+};
+// Least squares on eq. 13 with all four quadrants folded by Table 1's signs,
+// solved by a column-pivoting QR on columns scaled to unit norm. Throws on
+// fewer than 6 points or a rank-deficient system.
+PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0);
+
+} // namespace ballcal

@@ -1,0 +1,135 @@
+// `ballcal sphere fit-correction` and `ballcal sphere ideal`: the seed's
+// workflow (§4.1): ideal points from stage positions, the eq. 13 fit, and
+// the board parameter file.
+#include "sphere/correction.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "sphere/bias.h"
+
+namespace ballcal
+{
+
+int cmd_fit_correction(const FitCorrectionOpts &o)
+{
+    const std::vector<Pair> pairs = load_pairs_csv(o.pairs);
+    double u0 = 0, v0 = 0;
+    {
+        char comma = 0;
+        std::stringstream ss(o.principal);
+        if (!(ss >> u0 >> comma >> v0) || comma != ',' || !std::isfinite(u0) || !std::isfinite(v0))
+            throw std::runtime_error("--principal must be cx,cy (got '" + o.principal + "')");
+    }
+    PolyFitReport rep;
+    try {
+        rep = fit_poly(pairs, u0, v0);
+    } catch (const std::runtime_error &e) {
+        throw std::runtime_error(o.pairs + ": " + e.what());
+    }
+    Params p;
+    if (!o.base.empty()) p = load_params_json(o.base);
+    p.poly = rep.poly;
+    if (p.correction == "none") p.correction = "poly";
+    const bc_params fixedp = to_fixed(p, o.out); // range check before writing anything
+    (void)fixedp;
+    nlohmann::json j = params_to_json(p);
+    j["fit"] = {{"points", rep.points},          {"rms_u_px", rep.rms_u},      {"rms_v_px", rep.rms_v},
+                {"worst_u_px", rep.worst_u},     {"worst_v_px", rep.worst_v},  {"loo_rms_px", rep.loo_rms},
+                {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", o.pairs}};
+    {
+        std::ofstream out(o.out);
+        if (!out) throw std::runtime_error(o.out + ": cannot create parameter file");
+        out << j.dump(1) << "\n";
+    }
+    if (o.json_out) {
+        nlohmann::json r = j["fit"];
+        r["params"] = o.out;
+        r["warnings"] = rep.warnings;
+        r["a"] = rep.poly.a;
+        r["b"] = rep.poly.b;
+        std::cout << r.dump() << "\n";
+    } else {
+        std::printf("fit-correction: %d pairs, principal (%.2f, %.2f)\n", rep.points, u0, v0);
+        std::printf("  residual rms u %.4f px, v %.4f px; worst u %.4f px, v %.4f px\n", rep.rms_u, rep.rms_v,
+                    rep.worst_u, rep.worst_v);
+        std::printf("  leave-one-out rms %.4f px, worst %.4f px; condition number %.3g\n", rep.loo_rms,
+                    rep.loo_worst, rep.condition);
+        std::printf("  a = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.a[0], rep.poly.a[1], rep.poly.a[2],
+                    rep.poly.a[3], rep.poly.a[4], rep.poly.a[5]);
+        std::printf("  b = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.b[0], rep.poly.b[1], rep.poly.b[2],
+                    rep.poly.b[3], rep.poly.b[4], rep.poly.b[5]);
+        for (const auto &w : rep.warnings) std::printf("  warning: %s\n", w.c_str());
+        std::printf("  written %s\n", o.out.c_str());
+    }
+    return 0;
+}
+
+int cmd_ideal(const IdealOpts &o)
+{
+    const Camera cam = load_camera_yaml(o.camera);
+    cv::FileStorage fs;
+    if (!std::ifstream(o.pose)) throw std::runtime_error(o.pose + ": cannot open pose file");
+    fs.open(o.pose, cv::FileStorage::READ);
+    cv::Mat rvec, tvec;
+    fs["rvec"] >> rvec;
+    fs["tvec"] >> tvec;
+    if (rvec.total() != 3 || tvec.total() != 3)
+        throw std::runtime_error(o.pose + ": needs rvec and tvec (3 values each)");
+    rvec.convertTo(rvec, CV_64F);
+    tvec.convertTo(tvec, CV_64F);
+    std::ifstream in(o.positions);
+    if (!in) throw std::runtime_error(o.positions + ": cannot open positions file");
+    std::string line;
+    std::getline(in, line);
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line != "x_mm,y_mm,z_mm") throw std::runtime_error(o.positions + ": header must be x_mm,y_mm,z_mm");
+    std::vector<cv::Point3d> P;
+    int ln = 1;
+    while (std::getline(in, line)) {
+        ln++;
+        if (line.empty() || line == "\r") continue;
+        double x, y, z;
+        char c1 = 0, c2 = 0;
+        std::stringstream ss(line);
+        if (!(ss >> x >> c1 >> y >> c2 >> z) || c1 != ',' || c2 != ',' || !std::isfinite(x + y + z))
+            throw std::runtime_error(o.positions + ":" + std::to_string(ln) +
+                                     ": expected three numbers x,y,z");
+        P.push_back({x, y, z});
+    }
+    if (P.empty()) throw std::runtime_error(o.positions + ": no positions");
+    cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
+    cv::Mat D = (cv::Mat_<double>(1, 5) << cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]);
+    std::vector<cv::Point2d> img;
+    cv::projectPoints(P, rvec, tvec, K, D, img);
+    std::ostream *os = &std::cout;
+    std::ofstream f;
+    if (!o.out.empty()) {
+        f.open(o.out);
+        if (!f) throw std::runtime_error(o.out + ": cannot create file");
+        os = &f;
+    }
+    if (o.json_out) {
+        nlohmann::json j = nlohmann::json::array();
+        for (const auto &p : img) j.push_back({p.x, p.y});
+        *os << nlohmann::json({{"ideal_px", j}}).dump() << "\n";
+    } else {
+        *os << "u_ideal,v_ideal\n";
+        char b[64];
+        for (const auto &p : img) {
+            std::snprintf(b, sizeof b, "%.6f,%.6f\n", p.x, p.y);
+            *os << b;
+        }
+    }
+    return 0;
+}
+
+} // namespace ballcal

@@ -1,0 +1,659 @@
+#include "sphere/engine.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+
+namespace ballcal
+{
+
+std::vector<std::string> flag_names(uint32_t f)
+{
+    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast",  "partial_arc",
+                                               "poor_fit",  "few_points", "saturated",     "no_center",
+                                               "occluded",  "shaded",     "model_mismatch"};
+    std::vector<std::string> out;
+    for (int i = 0; i < BC_FLAG_COUNT; i++)
+        if (f & (1u << i)) out.push_back(names[i]);
+    return out;
+}
+
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
+{
+    std::vector<std::string> r;
+    const uint32_t f = s.flags;
+    if (f & BC_FLAG_TRUNCATED) r.push_back("truncated: the outline leaves the frame or ROI");
+    if (f & BC_FLAG_MERGED)
+        r.push_back("merged: the blob is not one sphere (touching or overlapping objects)");
+    if (f & BC_FLAG_LOW_CONTRAST)
+        r.push_back("low_contrast: median edge contrast " + std::to_string(s.contrast) +
+                    " DN (8-bit scale) is below min_contrast " + std::to_string(min_contrast) +
+                    " (--min-contrast; for 16-bit files check --bits)");
+    if (f & BC_FLAG_PARTIAL_ARC)
+        r.push_back("partial_arc: outline seen over " + std::to_string(s.arc_deg) + " deg, below 300");
+    if (f & BC_FLAG_POOR_FIT) r.push_back("poor_fit: outline residual above 0.25 px");
+    if (f & BC_FLAG_FEW_POINTS)
+        r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
+    if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
+    if (f & BC_FLAG_NO_CENTER) r.push_back("no_center: the outline fit was refused");
+    if (f & BC_FLAG_SHADED)
+        r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
+                    "outline); light from behind, or use --refine photometric");
+    if (f & BC_FLAG_MODEL_MISMATCH)
+        r.push_back("model_mismatch: the pixels fit worse than their noise explains");
+    return r;
+}
+
+static double q16(int64_t v)
+{
+    return std::ldexp(double(v), -16);
+}
+
+FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
+{
+    FrameOut out;
+    bc_frame f = img.frame();
+    static_assert(sizeof(bc_result) < 64 * 1024, "bc_result fits on the stack");
+    bc_result r;
+    int err = bc_detect_spheres(&f, &p, &ws, &r);
+    if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+    out.threshold = r.threshold;
+    out.polarity = r.polarity;
+    out.blobs = r.blobs;
+    out.too_small = r.too_small;
+    out.too_large = r.too_large;
+    out.dropped = r.dropped;
+    out.flat = r.flat != 0;
+    out.label_overflow = r.label_overflow != 0;
+    for (uint32_t i = 0; i < r.count; i++) {
+        const bc_sphere &s = r.s[i];
+        SphereOut o;
+        o.u = q16(s.u);
+        o.v = q16(s.v);
+        o.u_und = q16(s.u_und);
+        o.v_und = q16(s.v_und);
+        o.ecx = q16(s.ellipse.cx);
+        o.ecy = q16(s.ellipse.cy);
+        o.ea = q16(s.ellipse.a);
+        o.eb = q16(s.ellipse.b);
+        o.eangle = q16(s.ellipse.angle_deg);
+        o.fit_rms = q16(s.fit_rms_px);
+        o.edge_points = s.edge_points;
+        o.rays = s.rays;
+        o.arc_deg = s.arc_deg;
+        o.contrast = s.contrast;
+        o.has_3d = s.has_3d != 0;
+        for (int k = 0; k < 3; k++) o.center_mm[size_t(k)] = q16(s.center_mm[k]);
+        o.shade = {q16(s.shade[0]), q16(s.shade[1])};
+        o.shade_noise = q16(s.shade_noise);
+        o.flags = s.flags;
+        out.spheres.push_back(o);
+    }
+    return out;
+}
+
+// ---- double-precision reference -----------------------------------------
+
+void distort_d(const Camera &c, double x, double y, double &xd, double &yd)
+{
+    double r2 = x * x + y * y;
+    double rad = 1 + c.dist[0] * r2 + c.dist[1] * r2 * r2 + c.dist[4] * r2 * r2 * r2;
+    xd = x * rad + 2 * c.dist[2] * x * y + c.dist[3] * (r2 + 2 * x * x);
+    yd = y * rad + c.dist[2] * (r2 + 2 * y * y) + 2 * c.dist[3] * x * y;
+}
+
+void undistort_d(const Camera &c, double u, double v, double &x, double &y)
+{
+    const double xd = (u - c.cx) / c.fx, yd = (v - c.cy) / c.fy;
+    x = xd;
+    y = yd;
+    if (c.dist == std::array<double, 5>{}) return;
+    for (int it = 0; it < 20; it++) {
+        double fx, fy;
+        distort_d(c, x, y, fx, fy);
+        x -= fx - xd;
+        y -= fy - yd;
+        if (std::fabs(fx - xd) < 1e-15 && std::fabs(fy - yd) < 1e-15) break;
+    }
+}
+
+void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v)
+{
+    const double du = ud - p.u0, dv = vd - p.v0, au = std::fabs(du), av = std::fabs(dv);
+    const double m[6] = {au * au, au * av, av * av, au, av, 1};
+    double su = 0, sv = 0;
+    for (size_t i = 0; i < 6; i++) {
+        su += p.a[i] * m[i];
+        sv += p.b[i] * m[i];
+    }
+    u = ud + (du >= 0 ? su : -su);
+    v = vd + (dv >= 0 ? sv : -sv);
+}
+
+bool fit_ellipse_d(const std::vector<double> &px, const std::vector<double> &py, const std::vector<char> &use,
+                   EllipseD &e, double &rms, std::vector<double> &resid)
+{
+    const size_t n = px.size();
+    double mx = 0, my = 0;
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) {
+            mx += px[i];
+            my += py[i];
+            m++;
+        }
+    if (m < 5) return false;
+    mx /= double(m);
+    my /= double(m);
+    double maxd = 0;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) maxd = std::max({maxd, std::fabs(px[i] - mx), std::fabs(py[i] - my)});
+    if (maxd < 0.25) return false;
+    const double S = std::exp2(std::ceil(std::log2(maxd)));
+    Eigen::Matrix<double, 5, 5> M = Eigen::Matrix<double, 5, 5>::Zero();
+    Eigen::Matrix<double, 5, 1> b = Eigen::Matrix<double, 5, 1>::Zero();
+    for (size_t i = 0; i < n; i++) {
+        if (!use[i]) continue;
+        const double x = (px[i] - mx) / S, y = (py[i] - my) / S;
+        Eigen::Matrix<double, 5, 1> mo;
+        mo << x * x, x * y, y * y, x, y;
+        M += mo * mo.transpose();
+        b += mo;
+    }
+    M /= double(m);
+    b /= double(m);
+    Eigen::LDLT<Eigen::Matrix<double, 5, 5>> ldl(M);
+    if (ldl.info() != Eigen::Success || ldl.vectorD().minCoeff() <= 0) return false;
+    const Eigen::Matrix<double, 5, 1> th = ldl.solve(b);
+    const double A = th(0), B = th(1), C = th(2), D = th(3), E = th(4);
+    const double den = 4 * A * C - B * B;
+    if (den <= 0) return false;
+    const double x0 = (B * E - 2 * C * D) / den, y0 = (B * D - 2 * A * E) / den;
+    const double Fp = 1 - (D * x0 + E * y0) / 2;
+    const double root = std::sqrt((A - C) * (A - C) / 4 + B * B / 4);
+    const double lmin = (A + C) / 2 - root, lmax = (A + C) / 2 + root;
+    if (Fp <= 0 || lmin <= 0) return false;
+    e.cx = mx + x0 * S;
+    e.cy = my + y0 * S;
+    e.a = std::sqrt(Fp / lmin) * S;
+    e.b = std::sqrt(Fp / lmax) * S;
+    e.angle_deg = 0.5 * std::atan2(-B, C - A) * 180 / M_PI;
+    if (e.angle_deg <= -90) e.angle_deg += 180;
+    resid.assign(n, 0);
+    double ss = 0;
+    for (size_t i = 0; i < n; i++) {
+        const double x = (px[i] - mx) / S, y = (py[i] - my) / S;
+        const double qv = A * x * x + B * x * y + C * y * y + D * x + E * y - 1;
+        const double gx = 2 * A * x + B * y + D, gy = B * x + 2 * C * y + E;
+        const double g = std::hypot(gx, gy);
+        resid[i] = g > 0 ? qv / g * S : 1e9;
+        if (use[i]) ss += std::min(resid[i] * resid[i], 256.0 * 256.0);
+    }
+    rms = std::sqrt(ss / double(m));
+    return true;
+}
+
+bool cone_fit_d(const std::vector<double> &xs, const std::vector<double> &ys, double &xc, double &yc,
+                double &sin_alpha, std::array<double, 3> &dir)
+{
+    const size_t n = xs.size();
+    if (n < 5) return false;
+    std::vector<double> nn(n);
+    double mx = 0, my = 0, mn = 0;
+    for (size_t i = 0; i < n; i++) {
+        nn[i] = std::sqrt(1 + xs[i] * xs[i] + ys[i] * ys[i]);
+        mx += xs[i];
+        my += ys[i];
+        mn += nn[i];
+    }
+    mx /= double(n);
+    my /= double(n);
+    mn /= double(n);
+    Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d r = Eigen::Vector2d::Zero();
+    for (size_t i = 0; i < n; i++) {
+        Eigen::Vector2d d(xs[i] - mx, ys[i] - my);
+        M += d * d.transpose();
+        r += d * (nn[i] - mn);
+    }
+    const double det = M.determinant();
+    if (!(det > M(0, 0) * M(1, 1) * 1e-6)) return false;
+    const Eigen::Vector2d pq = M.inverse() * r;
+    const double s = mn - pq(0) * mx - pq(1) * my;
+    if (s <= 0) return false;
+    // as the core (bc_cone_fit): no visible sphere's cone has a component of w = dir / cos(alpha) over 4
+    if (std::fabs(pq(0)) >= 4 || std::fabs(pq(1)) >= 4 || s >= 4) return false;
+    xc = pq(0) / s;
+    yc = pq(1) / s;
+    const double w2 = pq.squaredNorm() + s * s;
+    if (w2 <= 1) return false;
+    sin_alpha = std::sqrt((w2 - 1) / w2);
+    const double wn = std::sqrt(w2);
+    dir = {pq(0) / wn, pq(1) / wn, s / wn};
+    return true;
+}
+
+namespace
+{
+double pix(const Image &img, int x, int y)
+{
+    return double(img.at(uint32_t(x), uint32_t(y)));
+}
+
+struct EdgeD {
+    double x, y, grad, contrast, slope = 0;
+    int ray;
+    bool sat;
+    bool inlier = true;
+};
+
+// Same algorithm as bc_ray_edge, in double: the pixel row or column
+// through the coarse crossing, Gaussian smoothing (sigma 0.8 px, the same
+// 7 taps), the 50% crossing between local plateaus on the cubic through
+// four samples (two Newton steps from the linear estimate).
+bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
+{
+    static const double ks[4] = {2044 / 4096.0, 935 / 4096.0, 90 / 4096.0, 2 / 4096.0};
+    const int W = BC_EDGE_WIN, H = W / 2, sign = pol == BC_POL_DARK ? -1 : 1;
+    const int64_t xcq = int64_t(r.ox) + int64_t(r.n / 2) * r.dx,
+                  ycq = int64_t(r.oy) + int64_t(r.n / 2) * r.dy;
+    const bool horiz = std::abs(r.dx) >= std::abs(r.dy);
+    const int step = horiz ? (r.dx >= 0 ? 1 : -1) : (r.dy >= 0 ? 1 : -1);
+    int ic = int(((horiz ? xcq : ycq) + 32768) >> 16);
+    const int line = int(((horiz ? ycq : xcq) + 32768) >> 16);
+    const int len = int(horiz ? img.width : img.height), other = int(horiz ? img.height : img.width);
+    if (line < 0 || line >= other) return false;
+    std::vector<double> v(static_cast<size_t>(W)), sm(static_cast<size_t>(W));
+    int jb = 0;
+    double gb = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        if (ic - H < 0 || ic + H >= len) return false;
+        for (int j = 0; j < W; j++) {
+            const int q = ic + step * (j - H);
+            v[size_t(j)] = horiz ? pix(img, q, line) : pix(img, line, q);
+        }
+        for (int j = 3; j < W - 3; j++) {
+            double acc = ks[0] * v[size_t(j)];
+            for (int k = 1; k <= 3; k++) acc += ks[k] * (v[size_t(j - k)] + v[size_t(j + k)]);
+            sm[size_t(j)] = acc;
+        }
+        jb = 0;
+        gb = 0;
+        for (int j = 4; j < W - 4; j++) {
+            const double g = sign * (sm[size_t(j - 1)] - sm[size_t(j + 1)]);
+            if (g > gb) {
+                gb = g;
+                jb = j;
+            }
+        }
+        if (gb <= 0) return false;
+        if (pass == 0 && (jb - H > 1 || jb - H < -1)) {
+            ic += step * (jb - H);
+            continue;
+        }
+        break;
+    }
+    if (jb < 5 || jb > W - 6) return false;
+    const double lin = (v[1] + v[2] + v[3]) / 3,
+                 lout = (v[size_t(W - 2)] + v[size_t(W - 3)] + v[size_t(W - 4)]) / 3;
+    const double mid = (lin + lout) / 2;
+    int kb = -1;
+    for (int j = jb - 1; j <= jb; j++) {
+        const double a = sm[size_t(j)] - mid, b = sm[size_t(j + 1)] - mid;
+        if ((sign > 0 && a >= 0 && b < 0) || (sign < 0 && a <= 0 && b > 0)) {
+            kb = j;
+            break;
+        }
+    }
+    if (kb < 0) return false;
+    const double w0 = sm[size_t(kb - 1)] - mid, w1 = sm[size_t(kb)] - mid, w2 = sm[size_t(kb + 1)] - mid,
+                 w3 = sm[size_t(kb + 2)] - mid;
+    double t = w1 / (w1 - w2);
+    for (int it = 0; it < 2; it++) {
+        const double t2 = t * t, t3 = t2 * t;
+        const double P = w0 * (-(t3 - 3 * t2 + 2 * t) / 6) + w1 * ((t3 - 2 * t2 - t + 2) / 2) +
+                         w2 * (-(t3 - t2 - 2 * t) / 2) + w3 * ((t3 - t) / 6);
+        const double D = w0 * (-(3 * t2 - 6 * t + 2) / 6) + w1 * ((3 * t2 - 4 * t - 1) / 2) +
+                         w2 * (-(3 * t2 - 2 * t - 2) / 2) + w3 * ((3 * t2 - 1) / 6);
+        if (D == 0) break;
+        t = std::clamp(t - P / D, 0.0, 1.0);
+    }
+    const double along = ic + step * (kb - H + t);
+    e.x = horiz ? along : line;
+    e.y = horiz ? line : along;
+    e.grad = gb;
+    e.contrast = sign * (lin - lout);
+    {
+        // the core's interior rise: 5-6 px inside the crossing against 2-3 px inside
+        const int jd = std::max(0, kb - 6), jn = std::max(jd + 2, kb - 3);
+        e.slope = sign * ((v[size_t(jd)] + v[size_t(jd + 1)]) - (v[size_t(jn)] + v[size_t(jn + 1)])) / 2;
+    }
+    e.ray = r.index;
+    const double full = std::ldexp(1.0, img.bits) - 1; // saturation at the data's depth
+    e.sat = pol == BC_POL_DARK ? v[1] <= 0 : v[1] >= full;
+    return true;
+}
+
+} // namespace
+
+double median(std::vector<double> v)
+{
+    if (v.empty()) return 0;
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    return v[v.size() / 2];
+}
+
+namespace
+{
+// The core's shading(): the first harmonic of slope / contrast around the outline over the
+// used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.007.
+void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
+{
+    std::vector<double> r, c, sn;
+    for (size_t i = 0; i < pts.size(); i++) {
+        if (!use[i] || pts[i].contrast <= 0) continue;
+        r.push_back(std::clamp(pts[i].slope / pts[i].contrast, -4.0, 4.0));
+        const double a = 2 * M_PI * pts[i].ray / std::max(1, s.rays);
+        c.push_back(std::cos(a));
+        sn.push_back(std::sin(a));
+    }
+    if (r.size() < 8) return;
+    double m = 0, scc = 0, sss = 0, a = 0, b = 0, var = 0;
+    for (double x : r) m += x;
+    m /= double(r.size());
+    for (size_t i = 0; i < r.size(); i++) {
+        a += (r[i] - m) * c[i];
+        b += (r[i] - m) * sn[i];
+        scc += c[i] * c[i];
+        sss += sn[i] * sn[i];
+        var += (r[i] - m) * (r[i] - m);
+    }
+    if (scc <= 0 || sss <= 0) return;
+    s.shade = {a / scc, b / sss};
+    s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
+    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
+        s.flags |= BC_FLAG_SHADED;
+}
+
+// Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
+// reject, refit, flags, correction. `s` holds the blob's flags.
+SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b,
+                        const std::vector<EdgeD> &pts, int off, double scale8, int passes, SphereOut s)
+{
+    if (off) s.flags |= BC_FLAG_TRUNCATED;
+    const size_t n = pts.size();
+    size_t ncand = 0;
+    for (size_t i = 0; i < n; i++) ncand += pts[i].inlier;
+    if (ncand < 5) {
+        s.flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
+        return s;
+    }
+    std::vector<double> gr, ct, px(n), py(n), resid;
+    std::vector<char> use(n, 0);
+    size_t sat = 0;
+    for (size_t i = 0; i < n; i++) {
+        px[i] = pts[i].x;
+        py[i] = pts[i].y;
+        if (!pts[i].inlier) continue;
+        use[i] = 1;
+        gr.push_back(pts[i].grad);
+        ct.push_back(pts[i].contrast);
+        sat += pts[i].sat;
+    }
+    const double gmed = median(gr);
+    for (size_t i = 0; i < n; i++)
+        if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
+    s.contrast = int(std::max(0.0, median(ct)) * scale8);
+    if (s.contrast < p.det.min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
+    if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
+    EllipseD el{};
+    double rms = 0;
+    bool ok = false;
+    for (int iter = 0; iter < passes; iter++) {
+        ok = fit_ellipse_d(px, py, use, el, rms, resid);
+        if (!ok || iter == passes - 1) break;
+        std::vector<double> ar;
+        for (size_t i = 0; i < n; i++)
+            if (use[i]) ar.push_back(std::fabs(resid[i]));
+        if (ar.size() < 5) break;
+        const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
+        bool changed = false;
+        for (size_t i = 0; i < n; i++)
+            if (use[i] && std::fabs(resid[i]) > thr) {
+                use[i] = 0;
+                changed = true;
+            }
+        if (!changed) break;
+    }
+    // Arc coverage as the core measures it: 360 degrees minus the largest
+    // empty gap of 5-degree bins around the fitted centre.
+    int kept = 0;
+    bool bins[72] = {};
+    const double acx = ok ? el.cx : q16(b.cx), acy = ok ? el.cy : q16(b.cy);
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) {
+            kept++;
+            double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
+            if (ang < 0) ang += 360;
+            bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
+        }
+    int run = 0, best = 0;
+    for (int k = 0; k < 144; k++) {
+        if (bins[k % 72])
+            run = 0;
+        else
+            best = std::max(best, ++run);
+    }
+    s.edge_points = kept;
+    for (size_t i = 0; i < n; i++)
+        if (use[i]) s.edge.push_back({px[i], py[i]});
+    s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
+    if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
+    if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
+    if (!ok) {
+        s.flags |= BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT;
+        return s;
+    }
+    s.ecx = el.cx;
+    s.ecy = el.cy;
+    s.ea = el.a;
+    s.eb = el.b;
+    s.eangle = el.angle_deg;
+    s.fit_rms = rms;
+    if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
+    shading_d(pts, use, s);
+    const Camera cam = dp.camera ? *dp.camera : Camera{};
+    bool good = true;
+    if (p.correction == BC_CORR_EXACT) {
+        std::vector<double> xs, ys;
+        for (size_t i = 0; i < n; i++) {
+            if (!use[i]) continue;
+            double x, y;
+            undistort_d(cam, px[i], py[i], x, y);
+            xs.push_back(x);
+            ys.push_back(y);
+        }
+        double xc, yc, sa;
+        std::array<double, 3> dir;
+        if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
+            double xd, yd;
+            distort_d(cam, xc, yc, xd, yd);
+            s.u = cam.fx * xd + cam.cx;
+            s.v = cam.fy * yd + cam.cy;
+            s.u_und = cam.fx * xc + cam.cx;
+            s.v_und = cam.fy * yc + cam.cy;
+            if (dp.radius_mm > 0) {
+                const double dist = dp.radius_mm / sa;
+                for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
+                s.has_3d = true;
+            }
+        } else
+            good = false;
+    } else {
+        double uu = el.cx, vu = el.cy;
+        if (dp.camera) {
+            double x, y;
+            undistort_d(cam, el.cx, el.cy, x, y);
+            uu = cam.fx * x + cam.cx;
+            vu = cam.fy * y + cam.cy;
+        }
+        if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
+        s.u_und = uu;
+        s.v_und = vu;
+        if (dp.camera) {
+            double xd, yd;
+            distort_d(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
+            s.u = cam.fx * xd + cam.cx;
+            s.v = cam.fy * yd + cam.cy;
+        } else {
+            s.u = uu;
+            s.v = vu;
+        }
+    }
+    if (!good) {
+        s.flags |= BC_FLAG_NO_CENTER;
+        s.u = s.u_und = el.cx;
+        s.v = s.v_und = el.cy;
+    }
+    return s;
+}
+
+// Edge points of nr rays whose windows `setup(k, ray)` sets up (bc_ray_setup or
+// bc_ray_setup_out); rays that leave the frame are counted in off.
+template <class Setup>
+std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, int &off, Setup setup)
+{
+    std::vector<EdgeD> pts;
+    bc_ray_dirs(&ws, nr);
+    for (uint32_t k = 0; k < nr; k++) {
+        bc_ray r;
+        const int e = setup(k, r);
+        if (e == BC_ERR_BOUNDS) {
+            off++;
+            continue;
+        }
+        if (e) continue;
+        EdgeD ed;
+        if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
+    }
+    return pts;
+}
+
+std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws,
+                                    const bc_blob_info &b, int &off)
+{
+    return collect_d(img, ws, b.nrays, off,
+                     [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
+}
+
+// The core's gate_disc: every point taken again, then those outside [0.7, 1.4] x the median
+// distance from (cx, cy) or below 3/4 of the median contrast left out.
+void gate_disc_d(std::vector<EdgeD> &pts, double cx, double cy)
+{
+    if (pts.empty()) return;
+    std::vector<double> r2, ct;
+    for (auto &e : pts) {
+        // the core's Q4 offsets, so that both gates see the same distances
+        const double dx = std::trunc((e.x - cx) * 16) / 16, dy = std::trunc((e.y - cy) * 16) / 16;
+        r2.push_back(dx * dx + dy * dy);
+        ct.push_back(e.contrast);
+        e.inlier = true;
+    }
+    const std::vector<double> r2s = r2;
+    const double med = median(r2), mc = median(ct);
+    for (size_t i = 0; i < pts.size(); i++)
+        if (r2s[i] < 0.49 * med || r2s[i] > 1.96 * med || pts[i].contrast * 4 < mc * 3) pts[i].inlier = false;
+}
+
+// The core's duplicate guard (bc_detect_spheres): an occluded disc within 2 px
+// of another measured sphere is marked merged.
+void mark_duplicates(FrameOut &out)
+{
+    auto &v = out.spheres;
+    for (size_t i = 0; i < v.size(); i++) {
+        if (!(v[i].flags & BC_FLAG_OCCLUDED)) continue;
+        for (size_t j = 0; j < v.size(); j++) {
+            if (j == i || (v[j].flags & BC_FLAG_NO_CENTER)) continue;
+            if (std::hypot(v[i].ecx - v[j].ecx, v[i].ecy - v[j].ecy) < 2.0 &&
+                (!(v[j].flags & BC_FLAG_OCCLUDED) || j < i))
+                v[i].flags |= BC_FLAG_MERGED;
+        }
+    }
+}
+
+int popcount(uint32_t v)
+{
+    int c = 0;
+    for (; v; v &= v - 1) c++;
+    return c;
+}
+} // namespace
+
+FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws)
+{
+    FrameOut out;
+    bc_frame f = img.frame();
+    int err = bc_find_blobs(&f, &p, &ws);
+    if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+    out.threshold = ws.threshold;
+    out.polarity = ws.polarity;
+    out.blobs = ws.nblobs;
+    out.too_small = ws.nsmall;
+    out.too_large = ws.nlarge;
+    out.dropped = ws.ndropped;
+    out.flat = ws.flat != 0;
+    out.label_overflow = ws.label_overflow != 0;
+    const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
+    uint32_t disc_tries = 0; // the core's per-frame bound (BC_MAX_DISC_TRIES)
+    for (uint32_t bi = 0; bi < ws.nfound; bi++) {
+        const bc_blob_info &b = ws.found[bi];
+        SphereOut s0;
+        s0.flags = b.flags;
+        s0.rays = b.nrays;
+        s0.u = s0.u_und = s0.ecx = q16(b.cx);
+        s0.v = s0.v_und = s0.ecy = q16(b.cy);
+        int off = 0;
+        SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
+                                    int(BC_FIT_PASSES), s0);
+        // the core's measure_disc, same gates
+        bc_disc d;
+        const bool try_disc =
+            ((b.flags & BC_FLAG_MERGED) ||
+             (s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
+            disc_tries < BC_MAX_DISC_TRIES;
+        if (try_disc) disc_tries++;
+        if (try_disc && bc_disc_seed(&f, &ws, &b, &d) == BC_OK && d.r_px >= BC_MIN_RADIUS_PX &&
+            d.second_q8 < 154) {
+            const uint32_t nr = std::clamp<uint32_t>(uint32_t(d.r_px) * 25u / 4u, 32u, BC_MAX_EDGE_POINTS);
+            SphereOut t0 = s0;
+            t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
+            t0.rays = int(nr);
+            int toff = 0;
+            std::vector<EdgeD> pts = collect_d(img, ws, nr, toff, [&](uint32_t k, bc_ray &r) {
+                return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
+            });
+            gate_disc_d(pts, q16(d.cx), q16(d.cy));
+            SphereOut t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+            if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS))) {
+                // the core's second gate, about the fitted centre (its Q16 value)
+                gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))),
+                            q16(int64_t(std::llround(t.ecy * 65536))));
+                t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+            }
+            const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
+                         hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;
+            if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) && t.ea >= lo &&
+                t.ea <= hi &&
+                ((b.flags & BC_FLAG_MERGED) || popcount(t.flags) < popcount(s.flags & ~BC_FLAGS_INFO))) {
+                t.flags |= BC_FLAG_OCCLUDED;
+                s = t;
+            }
+        }
+        out.spheres.push_back(s);
+    }
+    mark_duplicates(out);
+    return out;
+}
+
+} // namespace ballcal

@@ -1,0 +1,68 @@
+// Sphere detection engines: the fixed-point core ("fixed", what the board
+// runs) and a double-precision reference of the same algorithms ("float").
+// Both share the integer blob and ray-search stages of the core, so their
+// differences measure the fixed-point numerics alone.
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include "ballcal/bc_core.h"
+#include "common/camera.h"
+#include "common/image_io.h"
+
+namespace ballcal
+{
+
+struct SphereOut {
+    double u = 0, v = 0, u_und = 0, v_und = 0;
+    double ecx = 0, ecy = 0, ea = 0, eb = 0, eangle = 0;
+    double fit_rms = 0;
+    int edge_points = 0, rays = 0, arc_deg = 0, contrast = 0;
+    bool has_3d = false;
+    std::array<double, 3> center_mm{};
+    std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
+    double shade_noise = 0;
+    uint32_t flags = 0;
+    // the accepted subpixel outline points, input pixels (detect_float only): what camera
+    // calibration from spheres fits to
+    std::vector<std::array<double, 2>> edge;
+};
+
+struct FrameOut {
+    std::vector<SphereOut> spheres;
+    uint32_t threshold = 0;
+    int polarity = 0;
+    uint32_t blobs = 0;
+    uint32_t too_small = 0, too_large = 0, dropped = 0; // blobs not measured (bc_result)
+    bool flat = false;                                  // no contrast in the frame: nothing searched
+    bool label_overflow = false;
+};
+
+// Why a measured sphere is not trusted: one line per untrusted flag, in words a user can act on
+// (min_contrast is the limit in force, DN at 8-bit scale).
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast);
+
+std::vector<std::string> flag_names(uint32_t flags);
+
+// Runs the fixed-point core. `ws` is reused between calls.
+FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws);
+// Runs the double-precision reference; `cam` and `poly` are the double
+// values behind `p` (use from_fixed(p) to get exactly what the board has).
+FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws);
+
+// Double-precision building blocks (also used by tests).
+struct EllipseD {
+    double cx, cy, a, b, angle_deg;
+};
+bool fit_ellipse_d(const std::vector<double> &x, const std::vector<double> &y, const std::vector<char> &use,
+                   EllipseD &e, double &rms, std::vector<double> &resid);
+bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, double &xc, double &yc,
+                double &sin_alpha, std::array<double, 3> &dir);
+void undistort_d(const Camera &c, double u, double v, double &x, double &y);
+void distort_d(const Camera &c, double x, double y, double &u, double &v);
+void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v);
+// The upper median (element n/2 in order) of v; 0 for none.
+double median(std::vector<double> v);
+
+} // namespace ballcal

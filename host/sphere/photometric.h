@@ -1,0 +1,60 @@
+// Photometric refinement of a sphere's centre (host, double precision).
+//
+// The core locates the outline by a step-edge estimator. On a lit sphere the inside of the edge
+// is not a plateau: a Lambertian limb rises like sqrt(depth) from the outline, and its slope
+// and the step at the outline change around the sphere with the light's direction, which pulls
+// the outline towards the dark side. This module fits the pixels of a band around the outline
+// with a model of what the camera sees there:
+//
+//   pixel = B(p) + integral_0^inf g_sigma(delta(p) - s) * (I(s) - B(p)) ds
+//
+// - the sphere: its centre direction w and tangent-cone half-angle alpha (through K and the lens
+//   model: exact, as the core's cone fit); delta(p) is the pixel's depth inside the outline along
+//   the outline's normal, px;
+// - I(s): a shaded sphere, I = A + max(0, l . n) at the surface point seen s px inside the
+//   outline (n its unit normal, l = albedo x the light direction, A the ambient level);
+// - B(p): the background, a plane (b0 + bx x + by y) over the band (vignetting, gradients);
+// - g_sigma: the edge spread (optics and pixel), a Gaussian of sigma px fitted per sphere.
+//
+// 11 parameters, Ceres (automatic derivatives, Huber loss), started from the core's result.
+// Angular sectors whose residual is far above the rest (a stem, a neighbour) are dropped and the
+// fit repeated. See docs/accuracy.md, "Shading".
+#pragma once
+#include <array>
+#include <cstdint>
+
+#include <nlohmann/json.hpp>
+
+#include "common/camera.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+
+namespace ballcal
+{
+
+struct PhotoFit {
+    bool ok = false;
+    double u = 0, v = 0, u_und = 0, v_und = 0; // refined centre's image, px
+    double sin_alpha = 0;                      // tangent-cone half-angle
+    double sigma_px = 0;                       // fitted edge spread, px
+    std::array<double, 3> light{};             // albedo x light direction, camera frame, DN
+    double ambient = 0, background = 0;        // DN at the band's centre
+    double rms_dn = 0, noise_dn = 0;           // residual RMS and the background's noise, DN
+    int pixels = 0, sectors_dropped = 0, iterations = 0;
+    int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
+    double shift_px = 0; // distance from the starting centre, px
+};
+
+// Refines s (from either engine, exact correction: needs the camera) on the frame's pixels.
+// ws is the workspace the frame was detected with (its thresholds, local ones included): band
+// sectors whose outside is foreground are left out. Returns ok = false when the band is too small
+// or the fit fails.
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws);
+// Puts a successful fit's centre into s (u, v, u_und, v_und, and the 3D centre); the fit's
+// residual against its noise sets or clears BC_FLAG_MODEL_MISMATCH; a fit clears BC_FLAG_SHADED
+// (the shading is modelled) and, when its band covered 300 degrees or more of an untruncated
+// outline, BC_FLAG_PARTIAL_ARC.
+void apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s);
+nlohmann::json photometric_json(const PhotoFit &f);
+
+} // namespace ballcal

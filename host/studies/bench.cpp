@@ -1,0 +1,199 @@
+// `ballcal sphere bench`: the whole per-frame job of the fixed-point core
+// beside the OpenCV pipeline a user would write (GaussianBlur 5x5, Canny,
+// findContours, fitEllipse; one thread), on the same frames, with the
+// accuracy of both against ground truth when truth files are given.
+#include "studies/bench.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "common/camera.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+
+namespace ballcal
+{
+
+namespace
+{
+using clk = std::chrono::steady_clock;
+
+struct Truth {
+    std::vector<std::array<double, 2>> proj;
+};
+
+Truth load_truth(const std::string &path)
+{
+    std::ifstream f(path);
+    if (!f) throw std::runtime_error(path + ": cannot open truth file");
+    nlohmann::json j = nlohmann::json::parse(f);
+    Truth t;
+    for (const auto &s : j.at("spheres"))
+        t.proj.push_back({s["proj"][0].get<double>(), s["proj"][1].get<double>()});
+    return t;
+}
+
+// Squared error of each estimate to its nearest true centre within 3 px.
+void score(const Truth &t, const std::vector<std::array<double, 2>> &est, double &s2, double &worst, int &n)
+{
+    for (const auto &e : est) {
+        double best = 1e30;
+        for (const auto &p : t.proj) best = std::min(best, std::hypot(p[0] - e[0], p[1] - e[1]));
+        if (best > 3) continue;
+        s2 += best * best;
+        worst = std::max(worst, best);
+        n++;
+    }
+}
+
+// fast = true computes the same 3x3 Sobel gradients explicitly and calls
+// Canny(dx, dy): identical edges, and on Debian's OpenCV 4.6 several times
+// faster than Canny(image), so the ratio is also reported against it.
+// The buffers persist across frames, as ballcal's workspace does: on this
+// virtual machine a first touch of fresh pages costs more than the filters.
+struct CvBuffers {
+    cv::Mat g, blur, edges, dx, dy;
+    std::vector<std::vector<cv::Point>> contours;
+};
+
+std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast, CvBuffers &w)
+{
+    if (img.depth() == CV_16U)
+        img.convertTo(w.g, CV_8U, 1.0 / 256);
+    else
+        w.g = img;
+    cv::GaussianBlur(w.g, w.blur, cv::Size(5, 5), 0);
+    if (fast) {
+        cv::Sobel(w.blur, w.dx, CV_16S, 1, 0, 3);
+        cv::Sobel(w.blur, w.dy, CV_16S, 0, 1, 3);
+        cv::Canny(w.dx, w.dy, w.edges, 50, 150);
+    } else {
+        cv::Canny(w.blur, w.edges, 50, 150);
+    }
+    std::vector<std::vector<cv::Point>> &contours = w.contours;
+    cv::findContours(w.edges, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
+    std::vector<std::array<double, 2>> out;
+    for (const auto &c : contours) {
+        if (c.size() < 20) continue;
+        cv::RotatedRect r = cv::fitEllipse(c);
+        out.push_back({r.center.x, r.center.y});
+    }
+    return out;
+}
+} // namespace
+
+int cmd_bench(const BenchOpts &o)
+{
+    cv::setNumThreads(1);
+    auto ws = std::make_unique<bc_workspace>();
+    double t_core = 0, t_cv = 0, t_cvf = 0;
+    double s2c = 0, s2v = 0, wc = 0, wv = 0;
+    int nc = 0, nv = 0, frames = 0, spheres = 0;
+    std::printf("%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio", "OpenCV*",
+                "ratio*", "ballcal rms", "OpenCV rms");
+    for (size_t i = 0; i < o.frames.size(); i++) {
+        Image img = load_image(o.frames[i]);
+        Params dp;
+        dp.correction = "none";
+        if (i < o.cameras.size()) {
+            dp.camera = load_camera_yaml(o.cameras[i]);
+            dp.correction = "exact";
+        }
+        const bc_params bp = to_fixed(dp);
+        bc_frame f = img.frame();
+        bc_result r;
+        // Warm up, then the median of reps runs of the whole per-frame job.
+        std::vector<double> tc, tv;
+        for (int k = 0; k < o.reps + 1; k++) {
+            auto a = clk::now();
+            int err = bc_detect_spheres(&f, &bp, ws.get(), &r);
+            auto b = clk::now();
+            if (err) throw std::runtime_error(o.frames[i] + ": core: " + bc_strerror(err));
+            if (k) tc.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+        }
+        cv::Mat m(int(img.height), int(img.width), img.bits > 8 ? CV_16U : CV_8U, img.data.data());
+        std::vector<std::array<double, 2>> cv_est;
+        std::vector<double> tf;
+        CvBuffers cvb;
+        for (int k = 0; k < o.reps + 1; k++) {
+            auto a = clk::now();
+            cv_est = opencv_pipeline(m, false, cvb);
+            auto b = clk::now();
+            auto fe = opencv_pipeline(m, true, cvb);
+            auto c = clk::now();
+            if (k) {
+                tv.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+                tf.push_back(std::chrono::duration<double, std::milli>(c - b).count());
+            }
+        }
+        std::nth_element(tf.begin(), tf.begin() + long(tf.size() / 2), tf.end());
+        const double mf = tf[tf.size() / 2];
+        t_cvf += mf;
+        std::nth_element(tc.begin(), tc.begin() + long(tc.size() / 2), tc.end());
+        std::nth_element(tv.begin(), tv.begin() + long(tv.size() / 2), tv.end());
+        const double mc = tc[tc.size() / 2], mv = tv[tv.size() / 2];
+        t_core += mc;
+        t_cv += mv;
+        frames++;
+        spheres += int(r.count);
+        std::string rc = "-", rv = "-";
+        if (i < o.truths.size()) {
+            Truth t = load_truth(o.truths[i]);
+            std::vector<std::array<double, 2>> est;
+            for (uint32_t k = 0; k < r.count; k++)
+                if (!(r.s[k].flags & ~BC_FLAGS_INFO))
+                    est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
+            double a2 = 0, aw = 0, b2 = 0, bw = 0;
+            int an = 0, bn = 0;
+            score(t, est, a2, aw, an);
+            score(t, cv_est, b2, bw, bn);
+            s2c += a2;
+            s2v += b2;
+            nc += an;
+            nv += bn;
+            wc = std::max(wc, aw);
+            wv = std::max(wv, bw);
+            char buf[64];
+            std::snprintf(buf, sizeof buf, "%.4f", an ? std::sqrt(a2 / an) : 0.0);
+            rc = buf;
+            std::snprintf(buf, sizeof buf, "%.4f", bn ? std::sqrt(b2 / bn) : 0.0);
+            rv = buf;
+        }
+        std::string name = o.frames[i];
+        if (name.size() > 30) name = "..." + name.substr(name.size() - 27);
+        std::printf("%-30s %7.3fms %7.3fms %6.1fx %7.3fms %6.1fx %11s %11s\n", name.c_str(), mc, mv, mv / mc,
+                    mf, mf / mc, rc.c_str(), rv.c_str());
+    }
+    if (!frames) return 0;
+    std::printf(
+        "\nmean over %d frames (%d spheres): ballcal %.3f ms/frame; OpenCV %.3f ms/frame (%.1fx); OpenCV* "
+        "(Sobel + Canny(dx, dy)) %.3f ms/frame (%.1fx)\n",
+        frames, spheres, t_core / frames, t_cv / frames, t_cv / t_core, t_cvf / frames, t_cvf / t_core);
+    if (nc)
+        std::printf("accuracy against truth: ballcal exact rms %.4f px (worst %.4f, n=%d); OpenCV ellipse "
+                    "centres rms "
+                    "%.4f px (worst %.4f, n=%d)\n",
+                    std::sqrt(s2c / nc), wc, nc, nv ? std::sqrt(s2v / nv) : 0.0, wv, nv);
+    if (o.json_out)
+        std::cout << nlohmann::json({{"frames", frames},
+                                     {"ballcal_ms", t_core / frames},
+                                     {"opencv_ms", t_cv / frames},
+                                     {"opencv_fast_ms", t_cvf / frames},
+                                     {"ratio", t_cv / t_core},
+                                     {"ballcal_rms_px", nc ? std::sqrt(s2c / nc) : 0.0},
+                                     {"opencv_rms_px", nv ? std::sqrt(s2v / nv) : 0.0}})
+                         .dump()
+                  << "\n";
+    return 0;
+}
+
+} // namespace ballcal

@@ -1,0 +1,154 @@
+// `ballcal sphere workflow-demo`: the seed's full workflow (§4.1) on frames
+// the project renders itself, with every intermediate file written so each
+// step can be rerun by hand with the CLI (docs/correction.md):
+//   stage positions + pose -> `sphere ideal`; frames -> `sphere detect`;
+//   pairs -> `sphere fit-correction` -> PARAMS.json -> `sphere detect --params`.
+#include "sphere/correction.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "sphere/bias.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+#include "sim/scene.h"
+
+namespace ballcal
+{
+
+int cmd_workflow_demo(const std::string &dir, bool json_out)
+{
+    namespace fs = std::filesystem;
+    fs::create_directories(dir + "/frames");
+    Camera cam;
+    cam.width = 1392;
+    cam.height = 1040;
+    cam.fx = cam.fy = 2000;
+    cam.cx = 695.5;
+    cam.cy = 519.5;
+    save_camera_yaml(dir + "/camera.yaml", cam);
+    const cv::Vec3d rvec(0.02, -0.03, 0.01), tvec(-5, -3, 900);
+    {
+        cv::FileStorage f(dir + "/pose.yaml", cv::FileStorage::WRITE);
+        f << "rvec" << cv::Mat(rvec) << "tvec" << cv::Mat(tvec);
+    }
+    cv::Matx33d R;
+    cv::Rodrigues(rvec, R);
+    // Stage positions (mm): a 5 x 4 calibration grid and 12 test positions between its nodes.
+    std::vector<cv::Point3d> cal, test;
+    for (int j = 0; j < 4; j++)
+        for (int i = 0; i < 5; i++) cal.push_back({-270.0 + 135 * i, -190.0 + 127 * j, 30.0 * ((i + j) % 3)});
+    for (int j = 0; j < 3; j++)
+        for (int i = 0; i < 4; i++)
+            test.push_back({-200.0 + 135 * i, -125.0 + 127 * j, 40.0 * ((i + 2 * j) % 2)});
+    const double radius = 20;
+    auto write_positions = [&](const std::string &p, const std::vector<cv::Point3d> &P) {
+        std::ofstream f(p);
+        f << "x_mm,y_mm,z_mm\n";
+        for (const auto &q : P) f << q.x << "," << q.y << "," << q.z << "\n";
+    };
+    write_positions(dir + "/positions_cal.csv", cal);
+    write_positions(dir + "/positions_test.csv", test);
+    cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
+    cv::Mat D = cv::Mat::zeros(1, 5, CV_64F);
+    auto ws = std::make_unique<bc_workspace>();
+    // One frame per stage position (the stage steps one sphere through).
+    auto measure = [&](const std::vector<cv::Point3d> &P, const std::string &tag,
+                       std::vector<SphereOut> &meas, std::vector<cv::Point2d> &ideal) {
+        cv::projectPoints(P, rvec, tvec, K, D, ideal);
+        for (size_t k = 0; k < P.size(); k++) {
+            const cv::Vec3d c = R * cv::Vec3d(P[k].x, P[k].y, P[k].z) + tvec;
+            bcr_scene s;
+            bcr_scene_default(&s);
+            s.cam = {cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, {0, 0, 0, 0, 0}};
+            s.s[0] = {{c[0], c[1], c[2]}, radius};
+            s.nspheres = 1;
+            s.seed = 100 + k + (tag == "test" ? 1000 : 0);
+            s.noise = 2;
+            const Image img = render_image(s);
+            char name[64];
+            std::snprintf(name, sizeof name, "/frames/%s_%02zu.pgm", tag.c_str(), k);
+            save_pgm(dir + name, img);
+            Params none;
+            FrameOut fo = detect_fixed(img, to_fixed(none), *ws);
+            if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_INFO))
+                throw std::runtime_error(dir + name + ": expected one unflagged sphere");
+            meas.push_back(fo.spheres[0]);
+        }
+    };
+    std::vector<SphereOut> mcal, mtest;
+    std::vector<cv::Point2d> ical, itest;
+    measure(cal, "cal", mcal, ical);
+    measure(test, "test", mtest, itest);
+    std::vector<Pair> pairs;
+    {
+        std::ofstream f(dir + "/pairs.csv");
+        f << "u_ideal,v_ideal,u_measured,v_measured\n";
+        char b[128];
+        for (size_t k = 0; k < cal.size(); k++) {
+            pairs.push_back({ical[k].x, ical[k].y, mcal[k].ecx, mcal[k].ecy});
+            std::snprintf(b, sizeof b, "%.6f,%.6f,%.6f,%.6f\n", ical[k].x, ical[k].y, mcal[k].ecx,
+                          mcal[k].ecy);
+            f << b;
+        }
+    }
+    const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);
+    Params p;
+    p.poly = rep.poly;
+    p.correction = "poly";
+    std::ofstream(dir + "/PARAMS.json") << params_to_json(p).dump(1) << "\n";
+    // Test positions: uncorrected, poly through the board's fixed point, exact.
+    const bc_params bpoly = to_fixed(p);
+    Params pe;
+    pe.camera = cam;
+    pe.correction = "exact";
+    const bc_params bexact = to_fixed(pe);
+    double s0 = 0, s1 = 0, s2 = 0;
+    for (size_t k = 0; k < test.size(); k++) {
+        char name[64];
+        std::snprintf(name, sizeof name, "/frames/test_%02zu.pgm", k);
+        const Image img = load_image(dir + name);
+        const SphereOut a = detect_fixed(img, bpoly, *ws).spheres.at(0),
+                        e = detect_fixed(img, bexact, *ws).spheres.at(0);
+        s0 += std::pow(std::hypot(a.ecx - itest[k].x, a.ecy - itest[k].y), 2);
+        s1 += std::pow(std::hypot(a.u - itest[k].x, a.v - itest[k].y), 2);
+        s2 += std::pow(std::hypot(e.u - itest[k].x, e.v - itest[k].y), 2);
+    }
+    const double n = double(test.size()), r0 = std::sqrt(s0 / n), r1 = std::sqrt(s1 / n),
+                 r2 = std::sqrt(s2 / n);
+    const nlohmann::json summary = {{"calibration_positions", cal.size()},
+                                    {"test_positions", test.size()},
+                                    {"uncorrected_rms_px", r0},
+                                    {"poly_rms_px", r1},
+                                    {"exact_rms_px", r2}};
+    std::ofstream(dir + "/summary.json") << summary.dump(1) << "\n";
+    if (json_out)
+        std::cout << nlohmann::json({{"calibration_positions", cal.size()},
+                                     {"test_positions", test.size()},
+                                     {"fit_rms_u_px", rep.rms_u},
+                                     {"fit_rms_v_px", rep.rms_v},
+                                     {"loo_rms_px", rep.loo_rms},
+                                     {"uncorrected_rms_px", r0},
+                                     {"poly_rms_px", r1},
+                                     {"exact_rms_px", r2},
+                                     {"dir", dir}})
+                         .dump()
+                  << "\n";
+    else
+        std::printf(
+            "workflow: %zu stage positions fitted (fit rms u %.4f v %.4f px, leave-one-out %.4f px); on %zu "
+            "new "
+            "positions: uncorrected rms %.4f px, poly rms %.4f px, exact rms %.4f px\n  files in %s\n",
+            cal.size(), rep.rms_u, rep.rms_v, rep.loo_rms, test.size(), r0, r1, r2, dir.c_str());
+    return 0;
+}
+
+} // namespace ballcal
