@@ -134,7 +134,6 @@ static void fw_nak(bc_fw *fw, uint8_t cmd, uint16_t seq, int err, const char *re
 
 /* ---- results ------------------------------------------------------------- */
 
-
 static void fw_emit(bc_fw *fw, uint32_t seq, uint64_t ts, int status, const bc_result *r, uint32_t proc_us,
                     int always)
 {

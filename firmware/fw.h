@@ -90,7 +90,6 @@ int bc_fw_on_edge(bc_fw *fw, uint64_t ts_us);
  * and seq set, for BC_ERR_VERSION). */
 int bc_fw_handle(bc_fw *fw, int err, const bc_link_frame *f);
 
-
 #ifdef __cplusplus
 }
 #endif

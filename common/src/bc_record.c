@@ -11,8 +11,8 @@ static uint32_t sat16(int32_t v)
     return v < 0 ? 0u : v > 0xFFFF ? 0xFFFFu : (uint32_t)v;
 }
 
-int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us, int status,
-                     uint32_t param_seq, const bc_result *r, uint32_t part)
+int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
+                     int status, uint32_t param_seq, const bc_result *r, uint32_t part)
 {
     uint32_t total = (r && !status) ? r->count : 0u;
     uint32_t nparts = total ? (total + BC_RESULT_PER_FRAME - 1u) / BC_RESULT_PER_FRAME : 1u;

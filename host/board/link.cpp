@@ -436,7 +436,8 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
     r.param_seq = h.param_seq;
     for (uint32_t k = 0; k < h.n; k++) {
         bc_result_rec q;
-        if (bc_result_decode_rec(p.data(), p.size(), k, &q)) throw std::runtime_error("RESULT record unreadable");
+        if (bc_result_decode_rec(p.data(), p.size(), k, &q))
+            throw std::runtime_error("RESULT record unreadable");
         SphereRecord s;
         s.u = q.u / 65536.0;
         s.v = q.v / 65536.0;

@@ -106,7 +106,8 @@ Image load_image(const std::string &path)
     // One bounded bulk read: the largest frame the core takes, 16 bits a pixel, plus room for a
     // header (a PNG of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
     // rather than read without end.
-    const std::string file = read_input_file(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
+    const std::string file =
+        read_input_file(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
     const auto *data = reinterpret_cast<const uint8_t *>(file.data());
     if (file.size() >= 2 && data[0] == 'P') {
         Image img = parse_pgm(data, file.size(), path);

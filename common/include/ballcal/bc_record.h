@@ -60,22 +60,22 @@ typedef struct bc_result_head {
     int32_t status;     /* 0 or a bc_err, sign-extended from 16 bits          */
     uint8_t correction; /* the first record's correction (0 when n = 0)      */
     uint8_t part, nparts, n;
-    uint16_t total;     /* spheres in the frame over all parts                */
+    uint16_t total; /* spheres in the frame over all parts                */
 } bc_result_head;
 
 /* One sphere's record, decoded (fixed point as sent). */
 typedef struct bc_result_rec {
     bc_q16_t u, v, ecx, ecy; /* centre and ellipse centre, Q16 px          */
     uint32_t flags;
-    uint16_t fit_rms_q16;    /* Q16 px, saturated at 0xFFFF (1 px)         */
+    uint16_t fit_rms_q16; /* Q16 px, saturated at 0xFFFF (1 px)         */
     uint16_t edge_points, arc_deg, contrast;
 } bc_result_rec;
 
 /* Encodes part `part` of a frame's RESULT payload into out[0..cap); returns
  * its length, BC_ERR_ARG for a part past the last, BC_ERR_WORKSPACE when cap
  * is short. A frame of status != 0 (or r == NULL) is one part, no records. */
-int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us, int status,
-                     uint32_t param_seq, const bc_result *r, uint32_t part);
+int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_us, uint32_t proc_us,
+                     int status, uint32_t param_seq, const bc_result *r, uint32_t part);
 
 /* Decodes the header of an n-byte payload: BC_ERR_FORMAT when n is shorter
  * than the header or than the n records it announces. */
