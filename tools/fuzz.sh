@@ -48,7 +48,7 @@ clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/camera.cpp \
-    host/sphere/engine.cpp host/common/image_io.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
+    host/sphere/engine.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
     clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
         host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h

@@ -106,9 +106,9 @@ static int ray_window(const bc_frame *f, int64_t cx, int64_t cy, int64_t c, int6
     y_s = cy + bc_rshr(t * s, 30);
     x_e = cx + bc_rshr((tc + RAY_HALF_Q16) * c, 30);
     y_e = cy + bc_rshr((tc + RAY_HALF_Q16) * s, 30);
-    /* Bilinear needs x in [0, width - 1), y in [0, height - 1). */
+    /* The window's centre must leave bc_ray_edge its 15-pixel row or
+     * column (7 px on either side) and one more pixel inside the frame. */
     {
-        /* the edge window (bc_ray_edge) needs 7 px on either side */
         int64_t m = 7 * (int64_t)BC_Q16_ONE, xm = (int64_t)f->width * BC_Q16_ONE - m - BC_Q16_ONE;
         int64_t ym = (int64_t)f->height * BC_Q16_ONE - m - BC_Q16_ONE;
         int64_t xcn = (x_s + x_e) / 2, ycn = (y_s + y_e) / 2;

@@ -347,7 +347,7 @@ int cmd_board_session(const BoardOpts &o)
     cam.cy = sc.base.cam.cy;
     for (int k = 0; k < 5; k++) cam.dist[size_t(k)] = sc.base.cam.dist[k];
     // Ideal points: the projections of the known sphere centres (stage
-    // positions through the stage pose and K) - the seed's step 2. In the
+    // positions through the stage pose and K) - Gu 2012's step 2. In the
     // sim they are also the ground truth.
     std::vector<std::vector<Truth>> truth(size_t(sc.npos));
     for (int k = 0; k < sc.npos; k++) {
@@ -428,7 +428,7 @@ int cmd_board_session(const BoardOpts &o)
                 pairs.push_back({truth[size_t(k)][size_t(i)].u, truth[size_t(k)][size_t(i)].v, m.ecx, m.ecy});
         }
     }
-    // 2. Fit the seed's polynomial on the calibration positions; flash it with K.
+    // 2. Fit Gu 2012's polynomial on the calibration positions; flash it with K.
     const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);
     Params pp = base;
     pp.poly = rep.poly;

@@ -294,8 +294,8 @@ bool real_degenerate_member(const Eigen::Matrix3d &A, const Eigen::Matrix3d &B, 
 
 // The image of the absolute conic omega from the outlines alone. Sphere k's outline is the point conic
 // C_k ~ (omega o_k)(omega o_k)^T - s_k omega, its dual C_k* ~ omega* - o_k o_k^T / r^2, where o_k is
-// the image of the centre (NOTES §1 in homogeneous form). For a pair (i, j), the real line pair of the
-// point-conic pencil meets at v_ij = omega* (o_i x o_j), and the real point pair of the dual pencil lies
+// the image of the centre (docs/geometry.md §1 in homogeneous form). For a pair (i, j), the real line pair of
+// the point-conic pencil meets at v_ij = omega* (o_i x o_j), and the real point pair of the dual pencil lies
 // on the line m_ij = o_i x o_j; so m_ij ~ omega v_ij: two linear equations in omega per pair (Zhang,
 // Wong and Zhang 2007; Agrawal and Davis 2003). Zero skew: omega has 5 entries up to scale, so 3
 // spheres (3 pairs) determine fx, fy, cx, cy. Lens distortion is ignored here: the bundle adjustment

@@ -1,6 +1,6 @@
 // Camera calibration from spheres at stage-known positions (issue 8):
 // intrinsics, distortion and each camera's pose from the spheres' outline
-// points themselves, with the exact sphere model (NOTES §1), uncertainty, and
+// points themselves, with the exact sphere model (docs/geometry.md §1), uncertainty, and
 // a rig renderer with ground truth.
 #pragma once
 #include <array>

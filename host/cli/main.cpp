@@ -412,7 +412,7 @@ int main(int argc, char **argv)
     det->add_option("--params", d.params, "board parameter file PARAMS.json (poly coefficients, settings)");
     det->add_option(
            "--correction", d.correction,
-           "exact (cone, needs a camera) | poly (seed eq. 12) | none (ellipse centre); default: exact "
+           "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: exact "
            "with --camera, poly with --params only, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
     det->add_option("--radius-mm", d.radius_mm, "sphere radius in mm: also report the 3D centre (exact mode)")
@@ -491,9 +491,9 @@ int main(int argc, char **argv)
     int sw = 1392, sh = 1040;
     auto *sim = sphere->add_subcommand(
         "simulate",
-        "the seed's bias study with the exact conic (Fig. 2-5) and where its polynomial fails (CSV + PNG)");
+        "Gu 2012's bias study with the exact conic (Fig. 2-5) and where its polynomial fails (CSV + PNG)");
     sim->add_option("--camera", sim_cam, "camera YAML (else --fx --fy --cx --cy --width --height)");
-    sim->add_option("--fx", sfx, "focal length, px (default 3600, the seed's camera)");
+    sim->add_option("--fx", sfx, "focal length, px (default 3600, Gu 2012's camera)");
     sim->add_option("--fy", sfy, "focal length y, px (default fx)");
     sim->add_option("--cx", scx, "principal point x (default image centre)");
     sim->add_option("--cy", scy, "principal point y (default image centre)");
@@ -507,7 +507,7 @@ int main(int argc, char **argv)
 
     SensitivityOpts seo;
     auto *sen = sphere->add_subcommand(
-        "sensitivity", "Monte Carlo (seed 4.2): stage and radius errors against the polynomial, K error "
+        "sensitivity", "Monte Carlo (Gu 2012 §4.2): stage and radius errors against the polynomial, K error "
                        "against the exact model");
     sen->add_option("--fx", sfx,
                     "focal length, px (default 3600); the image size and centre as for simulate");
@@ -524,8 +524,8 @@ int main(int argc, char **argv)
     sen->add_flag("--json", seo.json_out, "JSON summary");
 
     FitCorrectionOpts fo;
-    auto *fit = sphere->add_subcommand("fit-correction",
-                                       "fit the seed's eq. 13 correction from ideal/measured pairs");
+    auto *fit =
+        sphere->add_subcommand("fit-correction", "fit Gu 2012's eq. 13 correction from ideal/measured pairs");
     fit->add_option("PAIRS", fo.pairs, "CSV with header u_ideal,v_ideal,u_measured,v_measured")->required();
     fit->add_option("--principal", fo.principal, "cx,cy of eq. 12 (the principal point)")->required();
     fit->add_option("-o,--out", fo.out, "board parameter file PARAMS.json to write")->required();
@@ -535,14 +535,14 @@ int main(int argc, char **argv)
     std::string wf_dir = "build/workflow";
     bool wf_json = false;
     auto *wfd = sphere->add_subcommand("workflow-demo",
-                                       "the seed's whole workflow on rendered stage frames, files kept "
+                                       "Gu 2012's whole workflow on rendered stage frames, files kept "
                                        "for rerunning each step (docs/correction.md)");
     wfd->add_option("--out", wf_dir, "output folder (created)");
     wfd->add_flag("--json", wf_json, "JSON summary");
 
     IdealOpts io;
     auto *ide = sphere->add_subcommand(
-        "ideal", "ideal centre images of stage positions (seed 4.1 step 2), OpenCV model");
+        "ideal", "ideal centre images of stage positions (Gu 2012 §4.1 step 2), OpenCV model");
     ide->add_option("POSITIONS", io.positions, "CSV x_mm,y_mm,z_mm in the stage frame")->required();
     ide->add_option("--camera", io.camera, "camera YAML")->required();
     ide->add_option("--pose", io.pose, "YAML with rvec and tvec: stage to camera")->required();
@@ -619,13 +619,13 @@ int main(int argc, char **argv)
     ls_cal
         ->add_option("--distortion", ls_opt.distortion,
                      "radial (k1, k2, p2: OpenCV's radial-tangential model on the line, refined jointly), "
-                     "paper (the seed's eq. 11 k0, k1, p by its Fig. 3 iteration) or none")
+                     "paper (Wang 2014's eq. 11 k0, k1, p by its Fig. 3 iteration) or none")
         ->check(CLI::IsMember({"none", "radial", "paper"}))
         ->capture_default_str();
     ls_cal
         ->add_option("--features", ls_opt.features,
-                     "exact (cross-ratios, scan line fitted; refinement on the stripe lines) or paper (the "
-                     "seed's eq. 3 ratios and Table 1; refinement on those points, eq. 25)")
+                     "exact (cross-ratios, scan line fitted; refinement on the stripe lines) or paper ("
+                     "Wang 2014's eq. 3 ratios and Table 1; refinement on those points, eq. 25)")
         ->check(CLI::IsMember({"exact", "paper"}))
         ->capture_default_str();
     ls_cal->add_option("--plot", ls_plot, "PNG: the projection uncertainty across the line");
@@ -676,7 +676,7 @@ int main(int argc, char **argv)
     auto *ls_study = ls->add_subcommand(
         "study",
         "studies on the project's renders: montecarlo (reported 1 sigma against the observed spread), "
-        "tilt (the seed's eq. 3 features against the exact ones), parallelism (the seed's eq. 20-24 "
+        "tilt (Wang 2014's eq. 3 features against the exact ones), parallelism (Wang 2014's eq. 20-24 "
         "against direct projection)");
     ls_study->add_option("STUDY", study_which, "montecarlo | tilt | parallelism")
         ->required()
@@ -765,7 +765,7 @@ int main(int argc, char **argv)
         ->capture_default_str();
     auto *b_sess = dev(board->add_subcommand(
         "session",
-        "sphere calibration session on the sim board: measure every stage position, fit the seed's "
+        "sphere calibration session on the sim board: measure every stage position, fit Gu 2012's "
         "polynomial, flash it with K, measure again (poly, then exact), score against ground truth"));
     b_sess->add_option("--scene", bo_.scene, "the stage scene the sim board runs (ballcal-fw --scene)")
         ->required();

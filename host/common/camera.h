@@ -28,7 +28,7 @@ void save_camera_yaml(const std::string &path, const Camera &c);
 
 struct Poly {
     double u0 = 0, v0 = 0;
-    std::array<double, 6> a{}, b{}; // eq. 12, pixel units (seed's Table 2 convention)
+    std::array<double, 6> a{}, b{}; // eq. 12, pixel units (Gu 2012's Table 2 convention)
 };
 
 struct Params {

@@ -474,8 +474,8 @@ struct CrossingCost {
     }
 };
 
-// The seed's objective (eq. 25): a feature's world point, projected. Alone it
-// is degenerate (the points are all in the view plane, NOTES §3), so a second
+// Wang 2014's objective (eq. 25): a feature's world point, projected. Alone it
+// is degenerate (the points are all in the view plane, docs/geometry.md §2), so a second
 // residual holds the view plane to the points: the point's offset from the
 // line in the image, f Yc / Zc, px.
 struct PointCost {
@@ -505,7 +505,7 @@ struct LinearSolution {
     Eigen::Vector3d T;
 };
 
-// The well-posed linear solve (NOTES §3): the view plane fitted to the
+// The well-posed linear solve (docs/geometry.md §2): the view plane fitted to the
 // points, the 5-DOF 1D homography in the plane's coordinates, decomposed into
 // f, u0, R, T. `u` overrides the observations' u (the paper's iteration).
 LinearSolution solve_view_plane(const std::vector<Obs3> &obs, const std::vector<double> &u,
@@ -555,11 +555,11 @@ LinearSolution solve_view_plane(const std::vector<Obs3> &obs, const std::vector<
     return L;
 }
 
-// The seed's Fig. 3: alternate the linear solve on corrected positions and a
+// Wang 2014's Fig. 3: alternate the linear solve on corrected positions and a
 // linear least-squares fit of eq. 11 to the back-projection errors (eq. 9),
 // until the corrections stop changing. x = (u' - u0) / f is the normalised
 // coordinate, so eq. 11 reads du = f [x (k0 x^2 + k1 x^4) + 3 p x^2] with
-// v_d = 0 (dimensionless k0, k1, p; the seed mixes pixel and normalised units).
+// v_d = 0 (dimensionless k0, k1, p; Wang 2014 mixes pixel and normalised units).
 LinearSolution paper_iteration(const std::vector<Obs3> &obs, const std::string &name, double dist[2],
                                double *tan, int *iterations, double *last_change)
 {
@@ -670,7 +670,8 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     const size_t n = obs.size();
     if (n < 12) throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(n) + ")");
 
-    // The seed's DLT (eq. 4): u (l5 X + l6 Y + l7 Z + 1) = l1 X + l2 Y + l3 Z + l4; its rank on these points.
+    // Wang 2014's DLT (eq. 4): u (l5 X + l6 Y + l7 Z + 1) = l1 X + l2 Y + l3 Z + l4; its rank on these
+    // points.
     {
         Eigen::MatrixXd A(long(n), 8);
         for (size_t k = 0; k < n; k++) {
@@ -691,7 +692,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
             if (sv(i) > 1e-3 * sv(0)) rank++;
         rep.dlt_rank = std::min(rank, 7);
         if (rep.dlt_rank < 7)
-            rep.warnings.push_back("the seed's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
+            rep.warnings.push_back("Wang 2014's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
                                    " on these points (all in the view plane): degenerate, solved instead by "
                                    "the view plane and a 5-DOF 1D homography");
     }
@@ -704,8 +705,8 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
                                                    : solve_view_plane(obs, u_obs, fs.path);
 
     // Refinement on the stripe image positions (Ceres, Huber loss): the
-    // generative model with exact features, the seed's point objective (eq.
-    // 25) with its features. The seed's distortion (Fig. 3) is not refined.
+    // generative model with exact features, Wang 2014's point objective (eq.
+    // 25) with its features. Wang 2014's distortion (Fig. 3) is not refined.
     double intr[2] = {L.f, L.u0}, t[3] = {L.T(0), L.T(1), L.T(2)}, aa[3];
     {
         double Rc[9];
@@ -749,7 +750,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     }
     // The tangential term 3 p x^2 is, to first order, an in-plane rotation of
     // the camera plus a shift of u0 (x -> x + d + d x^2): a line camera cannot
-    // tell them apart, so only the seed's model carries p (docs/linescan.md).
+    // tell them apart, so only Wang 2014's model carries p (docs/linescan.md).
     if (distortion == "none") prob.SetParameterBlockConstant(dist);
     if (distortion != "paper") prob.SetParameterBlockConstant(&tan);
     ceres::Solver::Summary sum;
@@ -765,7 +766,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
             rep.warnings.push_back("refinement did not converge: " + sum.message);
     } else
         rep.warnings.push_back(
-            "--distortion paper: the seed's Fig. 3 iteration, " +
+            "--distortion paper: Wang 2014's Fig. 3 iteration, " +
             (paper_change < 1e-7 ? "converged in " + std::to_string(rep.paper_iterations) + " iterations"
                                  : "not converged after " + std::to_string(rep.paper_iterations) +
                                        " iterations (last change " + std::to_string(paper_change) + " px)") +
@@ -1048,7 +1049,7 @@ int cmd_linescan_calibrate(const std::string &frames, const std::string &out, co
         std::printf("  projection 1 sigma across the line at %.0f mm: %.4f..%.4f px (centre %.4f)\n",
                     r.mean_depth_mm, lo, hi, r.uncertainty_sigma_px[r.uncertainty_sigma_px.size() / 2]);
     }
-    std::printf("  scan line tilt on the pattern %.3f deg; seed's DLT rank %d of 7\n", r.scan_tilt_deg,
+    std::printf("  scan line tilt on the pattern %.3f deg; Wang 2014's DLT rank %d of 7\n", r.scan_tilt_deg,
                 r.dlt_rank);
     for (const auto &w : r.warnings) std::printf("warning: %s\n", w.c_str());
     return 0;

@@ -1,6 +1,6 @@
 // Line-scan calibration from a planar stripe pattern moved by a stage (the
-// seed 002, Wang et al. 2014), done with exact features and a well-posed
-// solve (docs/linescan.md, ../shared/NOTES.md §3).
+// Wang 2014, Wang et al. 2014), done with exact features and a well-posed
+// solve (docs/linescan.md, docs/geometry.md §2).
 #pragma once
 #include <array>
 #include <string>
@@ -53,7 +53,7 @@ struct ScanLine {
     std::vector<std::array<double, 2>> xy; // per stripe
 };
 ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs);
-// The seed's features (eq. 3, Table 1): each diagonal crossing divides the gap
+// Wang 2014's features (eq. 3, Table 1): each diagonal crossing divides the gap
 // between its two vertical neighbours in the ratio of the image distances,
 // which holds only when the pattern is parallel to the sensor. The scan line
 // through the diagonal crossings gives the vertical crossings' y.
@@ -65,7 +65,7 @@ struct LineScanModel {
     std::array<double, 9> R{}; // world -> camera, rows
     std::array<double, 3> T{};
     // u = u0 + f [x (1 + k1 x^2 + k2 x^4) + 3 p2 x^2], x = Xc/Zc: OpenCV's radial-tangential model on
-    // the line (y = 0). "paper" is the seed's eq. 11 in the same form (k0 = k1, k1 = k2, p = p2).
+    // the line (y = 0). "paper" is Wang 2014's eq. 11 in the same form (k0 = k1, k1 = k2, p = p2).
     std::string distortion = "none"; // none | radial | paper
     double k1 = 0, k2 = 0, p2 = 0;
     // u of a world point (no view-plane check); distance of a point from the view plane, mm
@@ -77,7 +77,7 @@ struct CalibReport {
     LineScanModel model;
     double rms = 0, worst = 0;
     int points = 0, outliers = 0;
-    int dlt_rank = 0;                   // rank of the seed's 7-parameter DLT on these points
+    int dlt_rank = 0;                   // rank of Wang 2014's 7-parameter DLT on these points
     std::vector<double> dlt_singular;   // its singular values, largest first
     std::vector<std::string> names;     // parameter names
     std::vector<double> values, sigma;  // sigma from the measured feature noise (sigma_basis)
@@ -92,7 +92,7 @@ struct CalibReport {
     std::vector<double> uncertainty_u, uncertainty_sigma_px;
     double mean_depth_mm = 0;
     std::string features;
-    int paper_iterations = 0; // --distortion paper: iterations of the seed's Fig. 3 loop
+    int paper_iterations = 0; // --distortion paper: iterations of Wang 2014's Fig. 3 loop
 };
 struct CalibOptions {
     std::string features = "exact";    // exact | paper

@@ -1,5 +1,5 @@
-// The sphere-centre bias (seed 000, Gu et al. 2012) and its corrections:
-// the exact conic of a sphere's image (NOTES section 1), the seed's
+// The sphere-centre bias (Gu et al. 2012) and its corrections:
+// the exact conic of a sphere's image (docs/geometry.md §1), Gu 2012's
 // quadratic model (eq. 12-13 with Table 1's signs), its least-squares fit
 // with diagnostics, and the stage-to-image ideal points.
 #pragma once

@@ -1,4 +1,4 @@
-// `ballcal sphere fit-correction` and `ballcal sphere ideal`: the seed's
+// `ballcal sphere fit-correction` and `ballcal sphere ideal`: Gu 2012's
 // workflow (§4.1): ideal points from stage positions, the eq. 13 fit, and
 // the board parameter file.
 #include "sphere/correction.h"

@@ -474,7 +474,7 @@ json study_tilt(int trials, const std::string &plot, bool json_out)
     return {{"rows", rows}};
 }
 
-// The seed's section 3.4: two features at +-w about the axis on a pattern at
+// Wang 2014's section 3.4: two features at +-w about the axis on a pattern at
 // depth z0, rotated by Q = Rz(phi) Ry(theta) Rz(psi) (eq. 12) and moved by mu;
 // the measured spacing converted back by z0 / F against the true one.
 double direct_delta(double w, double z0, double mux, double muy, double muz, double phi, double theta,
@@ -543,8 +543,9 @@ json linescan_parallelism(const std::string &plot, bool json_out)
                        {"eq24_percent", e24[i]},
                        {"direct_phi_psi_percent", d24[i]}});
     if (!json_out) {
-        std::printf("seed eq. 20-24 (z0 %.0f mm, features at +-%.0f mm) against direct projection, percent\n",
-                    z0, w);
+        std::printf(
+            "Wang 2014 eq. 20-24 (z0 %.0f mm, features at +-%.0f mm) against direct projection, percent\n",
+            z0, w);
         std::printf("  %7s %10s %10s\n", "mu_z mm", "eq. 20", "direct");
         for (size_t i = 0; i < mz.size(); i += 2)
             std::printf("  %7.1f %10.4f %10.4f\n", mz[i], e20[i], d20[i]);
@@ -560,7 +561,8 @@ json linescan_parallelism(const std::string &plot, bool json_out)
                         g["eq22_percent"].get<double>(), g["direct_percent"].get<double>());
     }
     if (!plot.empty()) {
-        plot_png(plot, {"seed eq. 23/24 against direct projection", "angle (deg)", "percentage error (%)"},
+        plot_png(plot,
+                 {"Wang 2014 eq. 23/24 against direct projection", "angle (deg)", "percentage error (%)"},
                  {{"eq. 23 as printed", ang, e23},
                   {"direct, theta", ang, d23, true},
                   {"eq. 24: phi + psi", ang, e24},
@@ -568,7 +570,7 @@ json linescan_parallelism(const std::string &plot, bool json_out)
         std::string p20 = plot;
         const auto dot = p20.rfind('.');
         p20 = (dot == std::string::npos ? p20 : p20.substr(0, dot)) + "_translation.png";
-        plot_png(p20, {"seed eq. 20 against direct projection", "mu_z (mm)", "percentage error (%)"},
+        plot_png(p20, {"Wang 2014 eq. 20 against direct projection", "mu_z (mm)", "percentage error (%)"},
                  {{"eq. 20", mz, e20}, {"direct", mz, d20, true}});
     }
     return {{"z0_mm", z0}, {"w_mm", w}, {"translation", rows}, {"rotation", rot}, {"general", general}};

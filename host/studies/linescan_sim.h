@@ -1,6 +1,6 @@
 // The project's own line-scan renderer (`ballcal linescan simulate`) and the
 // studies built on it: Monte Carlo validation of the reported 1 sigma, the
-// seed's features against the exact ones as the pattern tilts, and the seed's
+// Wang 2014's features against the exact ones as the pattern tilts, and Wang 2014's
 // non-parallelism analysis (eq. 20-24) against direct projection.
 #pragma once
 #include <array>
@@ -20,10 +20,10 @@ struct LineSimSpec {
     int width = 2048, lines = 16, bits = 8;
     double f = 4500, u0 = 1010;
     // camera rotation, deg: R = Rz(rz) Ry(ry) Rx(rx), world -> camera; ry tilts the pattern against the
-    // sensor line (the seed's theta), rz tilts the scan line on the pattern
+    // sensor line (Wang 2014's theta), rz tilts the scan line on the pattern
     std::array<double, 3> rot_deg = {1.0, -0.5, 0.7};
     std::array<double, 3> T_mm = {-100, -45, 1100};
-    double k1 = 0, k2 = 0, p2 = 0; // the LineScanModel distortion (radial k1, k2; p2 as the seed's p)
+    double k1 = 0, k2 = 0, p2 = 0; // the LineScanModel distortion (radial k1, k2; p2 as Wang 2014's p)
     double noise_dn = 1, blur_px = 0.6;
     double light_dn = 200, dark_dn = 40; // at the line's centre (8 bit); scaled by 256 for 16 bit
     double vignetting = 0.3;             // relative fall-off at the line's ends (cos^4-like)
@@ -75,7 +75,7 @@ struct McResult {
     double proj_predicted = 0, proj_observed = 0; // at the line's centre, px
     int trials = 0;
 };
-// The seed's eq. 20, 23, 24 and 22 against direct projection (z0 1100 mm, features at +-100 mm); prints
+// Wang 2014's eq. 20, 23, 24 and 22 against direct projection (z0 1100 mm, features at +-100 mm); prints
 // a table unless quiet, writes PNG plots if `plot` is set.
 nlohmann::json linescan_parallelism(const std::string &plot, bool quiet);
 McResult linescan_monte_carlo(const LineSimSpec &s, int trials, const std::string &distortion, bool progress);

@@ -1,4 +1,4 @@
-// `ballcal sphere sensitivity`: Monte Carlo of the seed's §4.2 (Fig. 8):
+// `ballcal sphere sensitivity`: Monte Carlo of Gu 2012's §4.2 (Fig. 8):
 // stage position errors and sphere radius tolerance against the fitted
 // polynomial and its corrected centres, and the exact model under error in K.
 #include "studies/simulate.h"

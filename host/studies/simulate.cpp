@@ -1,4 +1,4 @@
-// `ballcal sphere simulate`: the seed's bias study (Fig. 2-5) with the exact
+// `ballcal sphere simulate`: Gu 2012's bias study (Fig. 2-5) with the exact
 // conic, and where its polynomial breaks (depth, large sigma, principal
 // point), beside the exact model. Writes CSV, PNG and summary.json.
 #include "studies/simulate.h"
@@ -87,14 +87,14 @@ int cmd_simulate(const SimulateOpts &o)
         if (!o.json_out) std::fprintf(stderr, "simulate: %s\n", s.c_str());
     };
     const double smax = o.sigma_max, smin = o.sigma_min;
-    // ---- Fig. 2: bias against sigma at the seed's five points
+    // ---- Fig. 2: bias against sigma at Gu 2012's five points
     {
         const double pts[5][2] = {{700, 600}, {700, 950}, {1000, 600}, {1000, 950}, {900, 800}};
         std::vector<Series> su, sv;
         std::ofstream csv(D + "/fig2_bias_vs_sigma.csv");
         csv << "u,v,sigma,bias_u_px,bias_v_px\n";
         for (const auto &p : pts) {
-            // The seed's points are for 1392x1040; scale them to this frame.
+            // Gu 2012's points are for 1392x1040; scale them to this frame.
             const double u = p[0] * c.width / 1392.0, v = p[1] * c.height / 1040.0;
             char lab[64];
             std::snprintf(lab, sizeof lab, "(%.0f, %.0f)", u, v);
@@ -183,7 +183,7 @@ int cmd_simulate(const SimulateOpts &o)
         say("fig. 5: poly over the quadrant rms " + std::to_string(e.rms) + " px, worst " +
             std::to_string(e.worst));
     }
-    // ---- Beyond the seed: where the polynomial fails, beside the exact model
+    // ---- Beyond Gu 2012: where the polynomial fails, beside the exact model
     {
         std::mt19937 rng(7);
         std::uniform_real_distribution<double> U(smin, smax);
@@ -249,7 +249,7 @@ int cmd_simulate(const SimulateOpts &o)
                 ex_worst = std::max(ex_worst, std::hypot(c.fx * xc + c.cx - u, c.fy * yc + c.cy - v));
             }
         Series sd{"poly, depth varies", {}, {}}, se{"exact model", {}, {}};
-        // residual against sigma for the seed-case polynomial: how far it holds
+        // residual against sigma for the polynomial fitted on Gu 2012's case: how far it holds
         Series ss{"poly fitted at sigma " + std::to_string(smax).substr(0, 5), {}, {}};
         for (int k = 0; k <= 20; k++) {
             const double s = 0.5 * smin + (3 * smax - 0.5 * smin) * k / 20;

@@ -1,4 +1,4 @@
-// `ballcal sphere workflow-demo`: the seed's full workflow (§4.1) on frames
+// `ballcal sphere workflow-demo`: Gu 2012's full workflow (§4.1) on frames
 // the project renders itself, with every intermediate file written so each
 // step can be rerun by hand with the CLI (docs/correction.md):
 //   stage positions + pose -> `sphere ideal`; frames -> `sphere detect`;

@@ -209,7 +209,7 @@ static void test_lens_roundtrip(void **st)
 
 static void test_poly_table1_signs(void **st)
 {
-    /* The seed's Table 2 coefficients in bc_poly units (1024 px offsets). */
+    /* Gu 2012's Table 2 coefficients in bc_poly units (1024 px offsets). */
     static const double a[6] = {-0.0000180, -0.000069, -0.0000226, 0.0203, 0.0083, 1.1022};
     static const double k[6] = {1048576, 1048576, 1048576, 1024, 1024, 1};
     bc_poly p;

@@ -1,4 +1,4 @@
-// The sphere-correction study and fit (issue 4): the seed's targets against
+// The sphere-correction study and fit (issue 4): Gu 2012's targets against
 // the exact geometry, the fit's refusals, and the fixed-point round trip.
 #include <cmath>
 #include <cstdio>
@@ -33,7 +33,7 @@ Camera seed_camera()
 
 void test_exact_conic_matches_notes(void **)
 {
-    // NOTES 1: the offset is about rho b^2 / f^2, towards the principal point.
+    // docs/geometry.md §1: the offset is about rho b^2 / f^2, towards the principal point.
     const Camera c = seed_camera();
     const auto s = sphere_image(c, sphere_at(c, 1300, 950, 1000), 20);
     const double rho = std::hypot(s.eu - c.cx, s.ev - c.cy), e = std::hypot(s.eu - s.u, s.ev - s.v);

@@ -25,7 +25,7 @@ void differential(const bcr_scene &s, const char *what)
     for (const char *corr : {"exact", "none", "poly"}) {
         Params dp = params_for(s.cam, "exact");
         dp.correction = corr;
-        // The seed's Table 2 coefficients (a), half of them for v (b).
+        // Gu 2012's Table 2 coefficients (a), half of them for v (b).
         Poly pl;
         pl.u0 = s.cam.cx;
         pl.v0 = s.cam.cy;

@@ -1,7 +1,7 @@
 // Line-scan calibration against ground truth: the independent POV-Ray sample
 // (tests/data/povray/linescan_a) and the project's own renders (f 4000-5000,
 // tilt up to 5 deg, distortion 5 px at the ends, 8 and 16 bit); the Monte
-// Carlo check of the reported 1 sigma; the seed's features and distortion;
+// Carlo check of the reported 1 sigma; Wang 2014's features and distortion;
 // its eq. 20-24 against direct projection; the readers' refusals, and a frame
 // with a stripe missing.
 #include <cmath>
@@ -46,7 +46,7 @@ void test_povray_against_truth(void **)
     assert_near(m.u0, u0, 0.5);
     assert_true(rms <= 0.010);
     assert_true(rdiff < 1e-3);
-    // NOTES §3: on view-plane points the seed's DLT has rank 5, and the tool says so
+    // docs/geometry.md §2: on view-plane points Wang 2014's DLT has rank 5, and the tool says so
     assert_int_equal(r.dlt_rank, 5);
     assert_true(!r.warnings.empty() && r.warnings[0].find("rank 5") != std::string::npos);
     // this sample's feature errors are systematic (the residual is many times the measured noise):
@@ -179,7 +179,7 @@ void test_monte_carlo_sigma(void **)
 
 void test_paper_features_and_distortion(void **)
 {
-    // parallel (no tilt, no distortion): the seed's eq. 3 is exact and both feature sets agree
+    // parallel (no tilt, no distortion): Wang 2014's eq. 3 is exact and both feature sets agree
     LineSimSpec s;
     s.rotate_about_target({0, 0, 0});
     const TruthScore p0 = own_render(s, 9, {"paper", "none", false}),
@@ -193,7 +193,7 @@ void test_paper_features_and_distortion(void **)
     print_message("      tilt 5 deg: paper %.4f px, exact %.4f px\n", p5.rms_px, e5.rms_px);
     assert_true(p5.rms_px > 3 * e5.rms_px);
     assert_true(e5.rms_px < 0.003);
-    // the seed's eq. 11 by its Fig. 3 iteration: runs, recovers the distortion's size, and says what it is
+    // Wang 2014's eq. 11 by its Fig. 3 iteration: runs, recovers the distortion's size, and says what it is
     s.set_end_distortion(5);
     CalibReport r;
     const TruthScore d = own_render(s, 9, {"exact", "paper", false}, &r);

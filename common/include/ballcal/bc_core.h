@@ -318,14 +318,15 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
 int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms, int32_t *resid2);
 
 /* Pixel (Q16) to normalised undistorted coordinates (Q30), iterative
- * inversion of OpenCV's radial-tangential model (10 iterations). */
+ * inversion of OpenCV's radial-tangential model (20 fixed-point iterations,
+ * bc_fit.c). */
 int bc_undistort_q30(const bc_camera *c, bc_q16_t u, bc_q16_t v, bc_q30_t *x, bc_q30_t *y);
 /* Non-zero when any distortion coefficient is set. */
 int bc_camera_has_distortion(const bc_camera *c);
 /* Normalised undistorted (Q30) to pixel (Q16), OpenCV's forward model. */
 int bc_distort_q30(const bc_camera *c, bc_q30_t x, bc_q30_t y, bc_q16_t *u, bc_q16_t *v);
 
-/* Linear cone fit (NOTES section 1): w . xhat_i = 1 over unit rays of the
+/* Linear cone fit (docs/geometry.md §1): w . xhat_i = 1 over unit rays of the
  * outline. Outputs the centre's direction as normalised coordinates (Q30),
  * sin(alpha) of the tangent cone half-angle (Q30) and the unit direction of
  * the centre (Q30). `nn` is caller scratch of n entries. */
