@@ -56,7 +56,8 @@ HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
 
-CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c))
+CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c)) \
+              $(patsubst tests/firmware/%.c,%,$(wildcard tests/firmware/test_*.c))
 HOST_TESTS := $(patsubst tests/host/%.cpp,%,$(wildcard tests/host/test_*.cpp))
 
 .DEFAULT_GOAL := all
@@ -136,6 +137,8 @@ $(TBUILD)/host/%.o: host/%.cpp | deps
 	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
+$(TBUILD)/t/%.o: tests/firmware/%.c | $(TBUILD)/t
+	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 UMOCK_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags umockdev-1.0))
 UMOCK_LIBS   = $(shell pkg-config --libs umockdev-1.0)
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
@@ -211,7 +214,7 @@ bench: all
 
 ## lint: cppcheck (warning, performance, portability), clang-tidy (analyzer, bugprone) and clang-format, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h sim/*.c sim/*.h \
-              boards/sim/*.c boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/*/*.cpp host/*/*.h tests/*.h tests/core/*.c tests/core/*.h tests/host/*.cpp tests/host/*.h \
+              boards/sim/*.c boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/*/*.cpp host/*/*.h tests/*.h tests/core/*.c tests/core/*.h tests/firmware/*.c tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \

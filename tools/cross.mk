@@ -38,6 +38,9 @@ $(XB)/simlib/%.o: sim/%.c
 $(XB)/t/%.o: tests/core/%.c
 	@mkdir -p $(@D)
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
+$(XB)/t/%.o: tests/firmware/%.c
+	@mkdir -p $(@D)
+	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
 $(XB)/t/test_cm4.o: tests/cm4/test_cm4.c
 	@mkdir -p $(@D)
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
