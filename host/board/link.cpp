@@ -423,7 +423,7 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
     need(p, BC_RESULT_HEADER, "RESULT");
     bc_result_head h;
     if (bc_result_decode_head(p.data(), p.size(), &h))
-        need(p, BC_RESULT_HEADER + size_t(p[21]) * BC_RESULT_RECORD, "RESULT"); // says how short
+        need(p, BC_RESULT_HEADER + size_t(h.n) * BC_RESULT_RECORD, "RESULT"); // says how short
     ResultRecord r;
     r.frame_seq = h.frame_seq;
     r.ts_us = h.ts_us;

@@ -78,7 +78,8 @@ int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_u
                      int status, uint32_t param_seq, const bc_result *r, uint32_t part);
 
 /* Decodes the header of an n-byte payload: BC_ERR_FORMAT when n is shorter
- * than the header or than the n records it announces. */
+ * than the header, or shorter than the h->n records it announces (h is then
+ * filled, so a caller can say how many bytes were expected). */
 int bc_result_decode_head(const uint8_t *p, size_t n, bc_result_head *h);
 
 /* Decodes record k (< h->n) of a payload that bc_result_decode_head
