@@ -50,6 +50,8 @@ void test_bad_inputs_exit_3_naming_the_input(void **)
     std::ofstream("build/test/not_an_image.txt") << "hello\n";
     expect(run("sphere detect build/test/not_an_image.txt"), 3,
            "build/test/not_an_image.txt: unknown image format");
+    // a device is refused at once, not read without end
+    expect(run("sphere detect /dev/zero"), 3, "/dev/zero: cannot open (not a regular file");
     std::ofstream("build/test/short.pgm") << "P5\n100 100\n255\n";
     expect(run("sphere detect build/test/short.pgm"), 3, "build/test/short.pgm: PGM raster truncated");
     std::ofstream("build/test/cam_small.yaml")
