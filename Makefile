@@ -70,29 +70,34 @@ help:
 deps:
 	$(Q)sh tools/deps.sh
 
-## all: host tool build/bin/ballcal and firmware build/bin/ballcal-fw for BOARD (core library for MCU boards)
-ifeq ($(BOARD_HOSTED),1)
+## all: host tool build/bin/ballcal and the sim firmware build/bin/ballcal-fw (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library)
+ifeq ($(BOARD),sim)
 all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
+else ifeq ($(BOARD),cm4)
+all: deps
+	$(Q)$(MAKE) --no-print-directory -f tools/cross.mk build/cm4/ballcal-fw
 else
 all: core-mcu
 endif
 
 # ---- objects -------------------------------------------------------------
+# The board's objects are compiled by the board's compiler with its flags (boards/$(BOARD)/board.mk);
+# the host tool and the test suites by this machine's.
 $(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
 
 $(BUILD)/simlib/%.o: sim/%.c | $(BUILD)/simlib
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -MMD -MP $(SIM_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -MMD -MP $(SIM_INC) -c $< -o $@
 
 $(BUILD)/sim/%.o: boards/sim/%.c | $(BUILD)/sim
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 
 $(BUILD)/fw/%.o: firmware/%.c | $(BUILD)/fw
 	@echo "  CC      $<"
-	$(Q)$(CC_HOST) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 
 $(BUILD)/host/%.o: host/%.cpp | deps
 	@echo "  CXX     $<"
@@ -115,14 +120,16 @@ $(BIN)/ballcal: $(HOST_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 
 $(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
-	$(Q)$(CC_HOST) -o $@ $^ -lcjson -lm
+	$(Q)$(BOARD_CC) $(BOARD_LDFLAGS) -o $@ $^ $(BOARD_LIBS)
 
 # ---- tests (ASan + UBSan, warnings as errors) -------------------------------
 TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
 TSIML_OBJ := $(patsubst sim/%.c,$(TBUILD)/simlib/%.o,$(SIML_SRC))
 TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC)) $(TSIML_OBJ)
 TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
-THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/main.cpp,$(HOST_SRC)))
+# the suites link the product's domains; the command line (host/cli) only goes into the tool
+THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/%,$(HOST_SRC)))
+TCLI_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter host/cli/%,$(HOST_SRC)))
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
@@ -154,7 +161,7 @@ $(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_O
 
 # The tool and the sim-board firmware as the CLI and board tests run them: the
 # same objects as the suites, under the same sanitizers (and no second compile).
-$(TBUILD)/ballcal: $(TBUILD)/host/cli/main.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIML_OBJ)
+$(TBUILD)/ballcal: $(TCLI_OBJ) $(THOST_OBJ) $(TCORE_OBJ) $(TSIML_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 $(TBUILD)/ballcal-fw: $(TFW_OBJ) $(TBUILD)/sim/sim_board.o $(TSIM_OBJ) $(TCORE_OBJ)

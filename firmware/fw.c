@@ -39,7 +39,7 @@ int bc_fw_init(bc_fw *fw, const bc_board *b, bc_workspace *ws, bc_result *res)
     bc_fw_sink sink = fw->sink;
     void *sink_ctx = fw->sink_ctx;
     uint16_t tx_seq = fw->tx_seq;
-    if (!b || !b->sensor || !b->clock || !ws || !res) return BC_ERR_ARG;
+    if (!b || !b->sensor.ops || !b->clock.ops || !ws || !res) return BC_ERR_ARG;
     memset(fw, 0, sizeof *fw);
     fw->b = b;
     fw->ws = ws;
@@ -49,9 +49,9 @@ int bc_fw_init(bc_fw *fw, const bc_board *b, bc_workspace *ws, bc_result *res)
     fw->tx_seq = tx_seq;
     fw_reset_state(fw);
     BC_TRY(fw_boot_params(fw));
-    BC_TRY(b->sensor->open(b->sensor_ctx));
-    if (b->width) BC_TRY(b->sensor->set_format(b->sensor_ctx, b->width, b->height, b->bits));
-    BC_TRY(b->sensor->start(b->sensor_ctx));
+    BC_TRY(bc_sensor_open(&b->sensor));
+    if (b->width) BC_TRY(bc_sensor_set_format(&b->sensor, b->width, b->height, b->bits));
+    BC_TRY(bc_sensor_start(&b->sensor));
     fw->sensor_on = 1;
     return BC_OK;
 }
@@ -60,7 +60,7 @@ int bc_fw_shutdown(bc_fw *fw)
 {
     if (!fw->sensor_on) return BC_OK;
     fw->sensor_on = 0;
-    return fw->b->sensor->stop(fw->b->sensor_ctx);
+    return bc_sensor_stop(&fw->b->sensor);
 }
 
 /* ---- sending ------------------------------------------------------------- */
@@ -68,8 +68,8 @@ int bc_fw_shutdown(bc_fw *fw)
 static int fw_write(bc_fw *fw, const uint8_t *buf, uint32_t n)
 {
     int err;
-    if (!fw->b->link) return BC_OK;
-    err = fw->b->link->write(fw->b->link_ctx, buf, n, 200);
+    if (!bc_link_present(&fw->b->link)) return BC_OK;
+    err = bc_link_write(&fw->b->link, buf, n, 200);
     if (err < 0) fw->stat[BC_STAT_LINK_WRITE_ERRS]++;
     return err < 0 ? err : BC_OK;
 }
@@ -141,7 +141,7 @@ static void fw_emit(bc_fw *fw, uint32_t seq, uint64_t ts, int status, const bc_r
     uint32_t part = 0;
     int n;
     if (fw->sink) fw->sink(fw->sink_ctx, seq, ts, status, status ? NULL : r, proc_us);
-    if (!fw->b->link || !(fw->streaming || always)) return;
+    if (!bc_link_present(&fw->b->link) || !(fw->streaming || always)) return;
     while ((n = bc_result_encode(p, sizeof p, seq, ts, proc_us, status, fw->store.seq, r, part)) > 0) {
         fw_send(fw, BC_MSG_RESULT, p, (uint32_t)n);
         part++;
@@ -175,7 +175,7 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
         fw_emit(fw, seq, ts, BC_ERR_IO, NULL, 0, always);
         return BC_OK;
     }
-    err = b->sensor->dequeue(b->sensor_ctx, &f, &sseq, &sts, fw->frame_timeout_ms);
+    err = bc_sensor_dequeue(&b->sensor, &f, &sseq, &sts, fw->frame_timeout_ms);
     if (err) {
         enum bc_stat k = err == BC_ERR_TIMEOUT ? BC_STAT_SENSOR_TIMEOUTS : BC_STAT_SENSOR_ERRORS;
         fw->stat[k]++;
@@ -187,12 +187,12 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
         fw->stat[BC_STAT_SEQ_GAPS] += sseq - fw->sensor_seq - 1u;
     fw->sensor_seq = sseq;
     fw->have_sensor_seq = 1;
-    t0 = b->clock->now_us(b->clock_ctx);
+    t0 = bc_clock_now_us(&b->clock);
     if (b->width && (f.width != b->width || f.height != b->height || f.bits != b->bits))
         err = BC_ERR_FORMAT; /* the driver delivered another format than was set */
     else
         err = bc_detect_spheres(&f, &fw->store.params, fw->ws, fw->res);
-    t1 = b->clock->now_us(b->clock_ctx);
+    t1 = bc_clock_now_us(&b->clock);
     proc = (uint32_t)(t1 - t0 > 0xFFFFFFFFu ? 0xFFFFFFFFu : t1 - t0);
     fw->busy_until_us = t1;
     fw->stat[err ? BC_STAT_FRAME_ERRORS : BC_STAT_FRAMES]++;
@@ -204,7 +204,7 @@ static int fw_capture(bc_fw *fw, uint64_t ts, int always)
                fw->stat[BC_STAT_OVERRUNS]);
     }
     fw_emit(fw, seq, ts, err, fw->res, proc, always);
-    err = b->sensor->requeue(b->sensor_ctx, &f);
+    err = bc_sensor_requeue(&b->sensor, &f);
     if (err) fw->stat[BC_STAT_SENSOR_ERRORS]++;
     return BC_OK;
 }
@@ -222,8 +222,8 @@ int bc_fw_poll_trigger(bc_fw *fw, uint32_t timeout_ms)
 {
     uint64_t ts = 0;
     int err;
-    if (!fw->b->trigger) return BC_OK;
-    err = fw->b->trigger->wait(fw->b->trigger_ctx, timeout_ms, &ts);
+    if (!bc_trigger_present(&fw->b->trigger)) return BC_OK;
+    err = bc_trigger_wait(&fw->b->trigger, timeout_ms, &ts);
     if (err == BC_ERR_TIMEOUT) return BC_OK;
     if (err) return err;
     return bc_fw_on_edge(fw, ts);
@@ -246,8 +246,8 @@ static void fw_stats_payload(bc_fw *fw, uint8_t *p, size_t *o)
     }
     fw->stat[BC_STAT_FACTORY] = (uint32_t)fw->store.factory;
     fw->stat[BC_STAT_PARAM_SEQ] = fw->store.seq;
-    if (fw->b->trigger && fw->b->trigger->lost)
-        fw->stat[BC_STAT_TRIGGER_OVERFLOW] = fw->b->trigger->lost(fw->b->trigger_ctx);
+    if (bc_trigger_present(&fw->b->trigger) && fw->b->trigger.ops->lost)
+        fw->stat[BC_STAT_TRIGGER_OVERFLOW] = bc_trigger_lost(&fw->b->trigger);
     bc_le_put16(p, o, BC_STAT_COUNT);
     for (k = 0; k < BC_STAT_COUNT; k++) bc_le_put32(p, o, fw->stat[k]);
 }
@@ -403,8 +403,8 @@ static void fw_command(bc_fw *fw, const bc_link_frame *f)
     fw->stat[BC_STAT_COMMANDS]++;
     fw_answer(fw, BC_MSG_ACK, f->seq, p, (uint32_t)o);
     if (trigger_after) {
-        uint64_t now = fw->b->clock->now_us(fw->b->clock_ctx);
-        if (fw->b->trigger) (void)fw->b->trigger->pulse(fw->b->trigger_ctx, 100);
+        uint64_t now = bc_clock_now_us(&fw->b->clock);
+        if (bc_trigger_present(&fw->b->trigger)) (void)bc_trigger_pulse(&fw->b->trigger, 100);
         (void)fw_capture(fw, now, 1);
     }
 }
@@ -450,8 +450,8 @@ int bc_fw_poll_link(bc_fw *fw, uint32_t timeout_ms)
     uint8_t buf[512];
     bc_link_frame f;
     int n, i, r;
-    if (!fw->b->link) return BC_OK;
-    n = fw->b->link->read(fw->b->link_ctx, buf, sizeof buf, timeout_ms);
+    if (!bc_link_present(&fw->b->link)) return BC_OK;
+    n = bc_link_read(&fw->b->link, buf, sizeof buf, timeout_ms);
     if (n < 0) {
         /* The peer went away (cable, host exit): a new host starts afresh. */
         bc_link_decoder_init(&fw->dec);

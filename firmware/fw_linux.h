@@ -9,6 +9,8 @@
 #include "hal.h"
 
 extern const bc_clock_ops bc_linux_clock_ops;
+/* The clock device every Linux board runs on (no context). */
+#define bc_linux_clock ((bc_clock){&bc_linux_clock_ops, NULL})
 uint64_t bc_linux_now_us(void);
 /* Installs the handlers (and ignores SIGPIPE); bc_linux_stop_requested() turns 1 on a signal. */
 void bc_linux_catch_stop_signals(void);

@@ -40,7 +40,7 @@ int bc_store_boot(const bc_flash *f, bc_store *st)
     int s;
     BC_TRY(check_geometry(f));
     for (s = 0; s < 2; s++) {
-        BC_TRY(f->ops->read(f->ctx, (uint32_t)s * bc_store_slot_size(f), buf, BC_PBLOCK_SIZE));
+        BC_TRY(bc_flash_read(f, (uint32_t)s * bc_store_slot_size(f), buf, BC_PBLOCK_SIZE));
         st->slot_err[s] = bc_pblock_decode(buf, sizeof buf, &p[s], &seq[s]);
     }
     if (!st->slot_err[0] && (st->slot_err[1] || !newer(seq[1], seq[0])))
@@ -75,10 +75,10 @@ int bc_store_commit(const bc_flash *f, bc_store *st, const bc_params *p)
     BC_TRY(bc_pblock_encode(p, seq, buf, sizeof buf));
     ss = bc_store_slot_size(f);
     off = (uint32_t)target * ss;
-    BC_TRY(f->ops->erase(f->ctx, off, ss));
-    BC_TRY(f->ops->prog(f->ctx, off, buf, n));
-    BC_TRY(f->ops->sync(f->ctx));
-    BC_TRY(f->ops->read(f->ctx, off, back, n));
+    BC_TRY(bc_flash_erase(f, off, ss));
+    BC_TRY(bc_flash_prog(f, off, buf, n));
+    BC_TRY(bc_flash_sync(f));
+    BC_TRY(bc_flash_read(f, off, back, n));
     if (memcmp(buf, back, n) != 0) return BC_ERR_IO;
     st->params = *p;
     st->seq = seq;

@@ -2,10 +2,12 @@
 # the firmware's and the board drivers' unit tests under qemu-aarch64 user
 # mode, against Debian's arm64 multiarch libraries (cmocka, libgpiod, cJSON).
 # Invoked by `make cross` and `make test`.
-XCC    := aarch64-linux-gnu-gcc
+# The toolchain, flags, libraries and pin defaults are the board's: boards/cm4/board.mk.
+include boards/cm4/board.mk
+XCC    := $(BOARD_CC)
 XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
-XFLAGS := -O2 -g -mcpu=cortex-a72 -MMD -MP
+XFLAGS := $(BOARD_CFLAGS) -MMD -MP
 XINC   := -Icommon/include -Isim -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
 # -L /: the arm64 multiarch libc (libc6:arm64); the cross toolchain's own copy under
 # /usr/aarch64-linux-gnu hangs in pthread_create under qemu-user 7.2.
@@ -28,7 +30,7 @@ $(XB)/fw/%.o: firmware/%.c
 	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
 $(XB)/cm4/%.o: boards/cm4/%.c
 	@mkdir -p $(@D)
-	$(XCC) $(XWARN) $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
+	$(XCC) $(XWARN) $(XFLAGS) -D_GNU_SOURCE $(BOARD_DEFS) $(XINC) -c $< -o $@
 $(XB)/sim/%.o: boards/sim/%.c
 	@mkdir -p $(@D)
 	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
@@ -46,10 +48,10 @@ $(XB)/t/test_cm4.o: tests/cm4/test_cm4.c
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
 
 $(XB)/ballcal-fw: $(XB)/cm4/cm4_main.o $(CM4) $(FW) $(CORE)
-	$(XCC) -o $@ $^ -lgpiod -lpthread
-	@echo "  cross   $@ ($$(aarch64-linux-gnu-size $@ | awk 'NR==2 {print $$1}') B text)"
+	$(XCC) -o $@ $^ $(BOARD_LIBS)
+	@echo "  cross   $@ ($$($(BOARD_SIZE) $@ | awk 'NR==2 {print $$1}') B text)"
 $(XB)/test_%: $(XB)/t/test_%.o $(CM4) $(FW) $(SIM) $(CORE)
-	$(XCC) -o $@ $^ -lcmocka -lcjson -lgpiod -lpthread -lm
+	$(XCC) -o $@ $^ -lcmocka -lcjson $(BOARD_LIBS) -lm
 
 ## run the cross-built tests under qemu-aarch64
 check: all

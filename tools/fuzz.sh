@@ -46,7 +46,7 @@ done
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_fw.o $B/x_param_store.o $B/n_*.o $B/bc_*.o -lcjson -lm -o $B/fuzz_fw
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render.o -lcjson -lm -o $B/fuzz_scene
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp $B/bc_*.o $CV -o $B/fuzz_params
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_params
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/camera.cpp \
     host/sphere/engine.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
@@ -55,10 +55,10 @@ for h in pattern frames; do
 done
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
     host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/camcal.cpp host/common/input.cpp host/sphere/engine.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/input.cpp host/sphere/engine.cpp \
     host/common/camera.cpp host/common/image_io.cpp host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp $B/bc_*.o $CV -o $B/fuzz_camera
+clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
 # Per-harness options. fw: scripts up to 2048 bytes, room for one frame of
 # the largest payload (1024 bytes) and as much again of other events.

@@ -13,6 +13,8 @@
 BOARD_DESC    := Raspberry Pi CM4 capture board (aarch64 Linux)
 BOARD_CC      := aarch64-linux-gnu-gcc
 BOARD_CFLAGS  := -O2 -g -mcpu=cortex-a72
+BOARD_SIZE    := aarch64-linux-gnu-size
+BOARD_LIBS    := -lgpiod -lpthread
 BOARD_HOSTED  := 1
 BOARD_PIN_TRIGGER_IN  := GPIO17
 BOARD_PIN_STROBE_OUT  := GPIO27
@@ -22,3 +24,12 @@ BOARD_LINE_STROBE_OUT := 27
 BOARD_VIDEO_DEV       := /dev/video0
 BOARD_FFS_DIR         := /dev/ffs-ballcal
 BOARD_MTD_DEV         := /dev/mtd0
+BOARD_WIDTH           := 1280
+BOARD_HEIGHT          := 800
+BOARD_BITS            := 8
+# The firmware's defaults (`ballcal-fw --help`) come from the settings above, compiled in as macros.
+BOARD_DEFS := -DBC_BOARD_GPIOCHIP='"$(BOARD_GPIOCHIP)"' -DBC_BOARD_LINE_TRIGGER_IN=$(BOARD_LINE_TRIGGER_IN) \
+              -DBC_BOARD_LINE_STROBE_OUT=$(BOARD_LINE_STROBE_OUT) -DBC_BOARD_VIDEO_DEV='"$(BOARD_VIDEO_DEV)"' \
+              -DBC_BOARD_FFS_DIR='"$(BOARD_FFS_DIR)"' -DBC_BOARD_MTD_DEV='"$(BOARD_MTD_DEV)"' \
+              -DBC_BOARD_WIDTH=$(BOARD_WIDTH) -DBC_BOARD_HEIGHT=$(BOARD_HEIGHT) -DBC_BOARD_BITS=$(BOARD_BITS) \
+              -DBC_BOARD_PIN_TRIGGER_IN='"$(BOARD_PIN_TRIGGER_IN)"' -DBC_BOARD_PIN_STROBE_OUT='"$(BOARD_PIN_STROBE_OUT)"'

@@ -12,16 +12,41 @@
 #include "fw.h"
 #include "fw_linux.h"
 
+/* The defaults are boards/cm4/board.mk's settings, passed by the build (tools/cross.mk). */
+#if !defined(BC_BOARD_GPIOCHIP) || !defined(BC_BOARD_LINE_TRIGGER_IN) || !defined(BC_BOARD_VIDEO_DEV)
+#error "build cm4_main.c with boards/cm4/board.mk's BOARD_DEFS (make cross)"
+#endif
+#define STR_(x) #x
+#define STR(x) STR_(x)
+
 static void usage(void)
 {
-    printf("usage: ballcal-fw [--video DEV] [--width W --height H --bits B] [--gpiochip CHIP]\n"
-           "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
-           "                  [--flash DEV] [--flash-type mtd|emmc]\n"
-           "The board firmware on a Raspberry Pi CM4: V4L2 capture (default /dev/video0,\n"
-           "1280x800 8-bit), stage trigger on gpiochip0 line 17 (GPIO17), strobe on\n"
-           "line 27 (GPIO27), USB FunctionFS link at /dev/ffs-ballcal, parameters on\n"
-           "/dev/mtd0 (or an eMMC partition, 64 KiB, with --flash-type emmc).\n"
-           "Runs until SIGTERM; a power cut at any moment keeps the committed parameters.\n");
+    printf(
+        "usage: ballcal-fw [--video DEV] [--width W --height H --bits B] [--gpiochip CHIP]\n"
+        "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
+        "                  [--flash DEV] [--flash-type mtd|emmc]\n"
+        "The board firmware on a Raspberry Pi CM4: V4L2 capture (default " BC_BOARD_VIDEO_DEV
+        ",\n" STR(BC_BOARD_WIDTH) "x" STR(BC_BOARD_HEIGHT) " " STR(
+            BC_BOARD_BITS) "-bit), stage trigger on " BC_BOARD_GPIOCHIP
+                           " line " STR(
+                               BC_BOARD_LINE_TRIGGER_IN) " (" BC_BOARD_PIN_TRIGGER_IN "), strobe on\n"
+                                                         "line " STR(
+                                                             BC_BOARD_LINE_STROBE_OUT) " "
+                                                                                       "(" BC_BOARD_PIN_STROBE_OUT
+                                                                                       "), USB FunctionFS "
+                                                                                       "link "
+                                                                                       "at " BC_BOARD_FFS_DIR
+                                                                                       ", parameters "
+                                                                                       "on\n" BC_BOARD_MTD_DEV
+                                                                                       " (or an eMMC "
+                                                                                       "partition, 64 KiB, "
+                                                                                       "with --flash-type "
+                                                                                       "emmc).\n"
+                                                                                       "Runs until SIGTERM; "
+                                                                                       "a power cut at any "
+                                                                                       "moment keeps the "
+                                                                                       "committed "
+                                                                                       "parameters.\n");
 }
 
 int main(int argc, char **argv)
@@ -35,9 +60,10 @@ int main(int argc, char **argv)
     static bc_fw fw;
     bc_board b;
     bc_flash flash;
-    const char *video = "/dev/video0", *chip = "gpiochip0", *ffsdir = "/dev/ffs-ballcal", *fdev = "/dev/mtd0";
-    const char *ftype = "mtd";
-    unsigned tline = 17, sline = 27, w = 1280, h = 800, bits = 8;
+    const char *video = BC_BOARD_VIDEO_DEV, *chip = BC_BOARD_GPIOCHIP, *ffsdir = BC_BOARD_FFS_DIR;
+    const char *fdev = BC_BOARD_MTD_DEV, *ftype = "mtd";
+    unsigned tline = BC_BOARD_LINE_TRIGGER_IN, sline = BC_BOARD_LINE_STROBE_OUT;
+    unsigned w = BC_BOARD_WIDTH, h = BC_BOARD_HEIGHT, bits = BC_BOARD_BITS;
     int i, err;
     for (i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -79,9 +105,8 @@ int main(int argc, char **argv)
     memset(&b, 0, sizeof b);
     b.name = "cm4";
     cm4_v4l2_init(&cam, &cm4_sys_linux, video);
-    b.sensor = &cm4_v4l2_ops;
-    b.sensor_ctx = &cam;
-    b.clock = &bc_linux_clock_ops;
+    b.sensor = (bc_sensor){&cm4_v4l2_ops, &cam};
+    b.clock = bc_linux_clock;
     b.width = w;
     b.height = h;
     b.bits = (uint8_t)bits;
@@ -94,14 +119,12 @@ int main(int argc, char **argv)
         fprintf(stderr, "ballcal-fw: %s lines %u/%u: cannot request the trigger lines\n", chip, tline, sline);
         return 1;
     }
-    b.trigger = &cm4_trigger_ops;
-    b.trigger_ctx = &gpio;
+    b.trigger = (bc_trigger){&cm4_trigger_ops, &gpio};
     if ((err = cm4_ffs_open(&ffs, &cm4_sys_linux, ffsdir)) != 0) {
         fprintf(stderr, "ballcal-fw: %s: cannot set up the FunctionFS link (is it mounted?)\n", ffsdir);
         return 1;
     }
-    b.link = &cm4_ffs_ops;
-    b.link_ctx = &ffs;
+    b.link = (bc_link){&cm4_ffs_ops, &ffs};
     bc_linux_catch_stop_signals();
     if ((err = bc_fw_init(&fw, &b, &ws, &res)) != 0) {
         fprintf(stderr, "ballcal-fw: board init failed: %s%s%s\n", bc_strerror(err), cam.err[0] ? ": " : "",

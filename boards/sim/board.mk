@@ -5,6 +5,7 @@ BOARD_DESC    := x86-64 simulation board (Linux process)
 BOARD_CC      := gcc
 BOARD_CFLAGS  := -O2 -g
 BOARD_LDFLAGS :=
+BOARD_LIBS    := -lcjson -lm
 BOARD_HOSTED  := 1
 # Simulated pin names (trigger input, strobe output) used by later issues.
 BOARD_PIN_TRIGGER_IN  := SIM_GPIO0

@@ -13,6 +13,7 @@
 
 #include "fw.h"
 #include "fw_linux.h"
+#include "sim_board.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
 #include "sim_link.h"
@@ -149,14 +150,7 @@ int main(int argc, char **argv)
     } else
         sim_scene_default(&scene);
     sim_sensor_init(&sen, &scene);
-    memset(&board, 0, sizeof board);
-    board.name = "sim";
-    board.sensor = &sim_sensor_ops;
-    board.sensor_ctx = &sen;
-    board.clock = &bc_linux_clock_ops;
-    board.width = sen.width;
-    board.height = sen.height;
-    board.bits = sen.bits;
+    board = sim_board("sim", &sen, bc_linux_clock);
 
     if (frames >= 0) { /* ---- offline mode ---- */
         offline_ctx oc;
@@ -216,12 +210,10 @@ int main(int argc, char **argv)
         fdev = sim_flash_dev(&flash);
         board.flash = &fdev;
     }
-    sim_gpio_init(&gpio, &bc_linux_clock_ops, NULL, rate >= 0 ? rate : scene.rate_hz, 1);
-    board.trigger = &sim_trigger_ops;
-    board.trigger_ctx = &gpio;
+    sim_gpio_init(&gpio, bc_linux_clock, rate >= 0 ? rate : scene.rate_hz, 1);
+    board.trigger = sim_trigger_dev(&gpio);
     if ((err = sim_link_open(&link, link_arg + 5)) != 0) return fail("cannot listen on", link_arg);
-    board.link = &sim_link_ops;
-    board.link_ctx = &link;
+    board.link = sim_link_dev(&link);
     bc_linux_catch_stop_signals();
     if (prewarm && (err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
     if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0) {

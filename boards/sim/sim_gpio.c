@@ -2,13 +2,12 @@
 
 #include <time.h>
 
-void sim_gpio_init(sim_gpio *g, const bc_clock_ops *clock, void *clock_ctx, double rate_hz, int realtime)
+void sim_gpio_init(sim_gpio *g, bc_clock clock, double rate_hz, int realtime)
 {
     g->head = g->count = g->overflow = 0;
     g->pulses = 0;
     g->last_pulse_us = 0;
     g->clock = clock;
-    g->clock_ctx = clock_ctx;
     g->rate_hz = rate_hz;
     g->realtime = realtime;
     g->next_us = 0; /* the stage starts at the first wait (not during a pre-render) */
@@ -47,7 +46,7 @@ static void sleep_us(uint64_t us)
 static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
 {
     sim_gpio *g = ctx;
-    uint64_t now = g->clock ? g->clock->now_us(g->clock_ctx) : 0, end = now + (uint64_t)timeout_ms * 1000u;
+    uint64_t now = g->clock.ops ? bc_clock_now_us(&g->clock) : 0, end = now + (uint64_t)timeout_ms * 1000u;
     for (;;) {
         stage_edges(g, now);
         if (g->count) {
@@ -62,7 +61,7 @@ static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
             if (g->rate_hz > 0 && g->next_us < until) until = g->next_us;
             if (until > now) sleep_us(until - now < 2000u ? until - now : 2000u);
         }
-        now = g->clock->now_us(g->clock_ctx);
+        now = bc_clock_now_us(&g->clock);
     }
 }
 
@@ -71,7 +70,7 @@ static int t_pulse(void *ctx, uint32_t width_us)
     sim_gpio *g = ctx;
     (void)width_us;
     g->pulses++;
-    g->last_pulse_us = g->clock ? g->clock->now_us(g->clock_ctx) : 0;
+    g->last_pulse_us = g->clock.ops ? bc_clock_now_us(&g->clock) : 0;
     return BC_OK;
 }
 

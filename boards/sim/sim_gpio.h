@@ -26,14 +26,18 @@ typedef struct sim_gpio {
     uint64_t next_us; /* its next edge */
     uint32_t pulses;  /* strobe pulses seen on the output */
     uint64_t last_pulse_us;
-    const bc_clock_ops *clock;
-    void *clock_ctx;
-    int realtime; /* 1: wait() sleeps until the timeout (a process); 0: returns at once (tests) */
+    bc_clock clock; /* ops NULL: time stands still at 0 */
+    int realtime;   /* 1: wait() sleeps until the timeout (a process); 0: returns at once (tests) */
 } sim_gpio;
 
 extern const bc_trigger_ops sim_trigger_ops;
+static inline bc_trigger sim_trigger_dev(sim_gpio *g)
+{
+    bc_trigger d = {&sim_trigger_ops, g};
+    return d;
+}
 
-void sim_gpio_init(sim_gpio *g, const bc_clock_ops *clock, void *clock_ctx, double rate_hz, int realtime);
+void sim_gpio_init(sim_gpio *g, bc_clock clock, double rate_hz, int realtime);
 /* An edge on the trigger input at ts_us (test and stage side). */
 void sim_gpio_edge(sim_gpio *g, uint64_t ts_us);
 

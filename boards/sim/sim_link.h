@@ -19,6 +19,11 @@ typedef struct sim_link {
 } sim_link;
 
 extern const bc_link_ops sim_link_ops;
+static inline bc_link sim_link_dev(sim_link *l)
+{
+    bc_link d = {&sim_link_ops, l};
+    return d;
+}
 
 /* Binds and listens on path (an existing socket file is replaced). */
 int sim_link_open(sim_link *l, const char *path);

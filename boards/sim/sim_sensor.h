@@ -54,6 +54,11 @@ typedef struct sim_sensor {
 } sim_sensor;
 
 extern const bc_sensor_ops sim_sensor_ops;
+static inline bc_sensor sim_sensor_dev(sim_sensor *s)
+{
+    bc_sensor d = {&sim_sensor_ops, s};
+    return d;
+}
 
 void sim_sensor_init(sim_sensor *s, const sim_scene *scene);
 /* Renders every stage position ahead (so a free-running trigger keeps up). */

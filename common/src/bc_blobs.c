@@ -118,16 +118,7 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
     return BC_OK;
 }
 
-static inline uint32_t bc_pix(const bc_frame *f, uint32_t x, uint32_t y)
-{
-    const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
-    if (f->bits == 8) return row[x];
-    {
-        uint16_t v;
-        bc_memcpy(&v, row + (size_t)2u * x, 2);
-        return v;
-    }
-}
+#define bc_pix bc_frame_px
 
 static uint32_t uf_find(uint32_t *parent, uint32_t a)
 {
@@ -212,6 +203,20 @@ static void push_run(bc_run *runs, uint32_t maxruns, uint32_t *n, uint32_t *over
     }
 }
 
+/* One pixel of a row's run scan, both bit depths: a foreground pixel opens a run, the next
+ * background one closes it at x - 1. */
+static inline void run_step(int fg, uint32_t x, int *in, uint32_t *start, bc_run *runs, uint32_t maxruns,
+                            uint32_t *n, uint32_t *overflow)
+{
+    if (fg && !*in) {
+        *in = 1;
+        *start = x;
+    } else if (!fg && *in) {
+        *in = 0;
+        push_run(runs, maxruns, n, overflow, *start, x - 1);
+    }
+}
+
 /* Foreground test, branch free: bright: v > T; dark: v <= T, written as
  * (v ^ xm) > tt with xm = full scale and tt = full - T - 1 (see below). */
 static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb, uint32_t xm, uint32_t tt,
@@ -255,31 +260,14 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
                 }
                 if (x >= xb) break;
             }
-            {
-                int fg = (int)((p[x] ^ xm) > tt);
-                if (fg && !in) {
-                    in = 1;
-                    start = x;
-                } else if (!fg && in) {
-                    in = 0;
-                    push_run(runs, maxruns, &n, &overflow, start, x - 1);
-                }
-            }
+            run_step((int)((p[x] ^ xm) > tt), x, &in, &start, runs, maxruns, &n, &overflow);
             x++;
         }
     } else {
         while (x < xb) {
             uint16_t v;
-            int fg;
             bc_memcpy(&v, row + (size_t)2u * x, 2);
-            fg = (int)(((uint32_t)v ^ xm) > tt);
-            if (fg && !in) {
-                in = 1;
-                start = x;
-            } else if (!fg && in) {
-                in = 0;
-                push_run(runs, maxruns, &n, &overflow, start, x - 1);
-            }
+            run_step((int)(((uint32_t)v ^ xm) > tt), x, &in, &start, runs, maxruns, &n, &overflow);
             x++;
         }
     }

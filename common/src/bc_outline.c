@@ -19,16 +19,8 @@
 #define RAY_HALF_Q16 ((int64_t)3 * BC_Q16_ONE) /* coarse window half width: 3 px */
 #define RAY_SAMPLES 13u                        /* 6 px at 0.5 px              */
 
-static inline uint32_t pix(const bc_frame *f, int32_t x, int32_t y)
-{
-    const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
-    if (f->bits == 8) return row[x];
-    {
-        uint16_t v;
-        bc_memcpy(&v, row + 2 * (size_t)x, 2);
-        return v;
-    }
-}
+/* x, y >= 0 at every call (the callers clamp to the frame) */
+#define pix(f, x, y) bc_frame_px((f), (uint32_t)(x), (uint32_t)(y))
 
 #define is_fg(v, ws, x, y) bc_is_fg((ws), (v), (x), (y))
 

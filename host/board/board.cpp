@@ -19,6 +19,7 @@
 #include "ballcal/bc_le.h"
 #include "sphere/bias.h"
 #include "common/camera.h"
+#include "common/stats.h"
 #include "sphere/engine.h"
 #include "board/link.h"
 #include "sim/scene.h"
@@ -338,14 +339,7 @@ int cmd_board_session(const BoardOpts &o)
         throw std::runtime_error(o.scene +
                                  ": a calibration session needs a stage scene with at least 20 positions");
     if (o.test_every < 2) throw std::runtime_error("--test-every must be 2 or more");
-    Camera cam;
-    cam.width = sc.base.cam.width;
-    cam.height = sc.base.cam.height;
-    cam.fx = sc.base.cam.fx;
-    cam.fy = sc.base.cam.fy;
-    cam.cx = sc.base.cam.cx;
-    cam.cy = sc.base.cam.cy;
-    for (int k = 0; k < 5; k++) cam.dist[size_t(k)] = sc.base.cam.dist[k];
+    const Camera cam = camera_of(sc.base.cam);
     // Ideal points: the projections of the known sphere centres (stage
     // positions through the stage pose and K) - Gu 2012's step 2. In the
     // sim they are also the ground truth.
@@ -373,16 +367,8 @@ int cmd_board_session(const BoardOpts &o)
         }
         return d < 3.0 ? best : -1; // further than 3 px: not this sphere
     };
-    struct Score {
-        double sum2 = 0, worst = 0;
-        int n = 0, unmatched = 0, flagged = 0;
-        void add(double d)
-        {
-            sum2 += d * d;
-            worst = std::max(worst, d);
-            n++;
-        }
-        double rms() const { return n ? std::sqrt(sum2 / n) : NAN; }
+    struct Score : ErrorStats {
+        int unmatched = 0, flagged = 0;
     };
     auto score = [&](const Pass &p, bool ellipse) {
         Score s;

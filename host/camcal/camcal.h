@@ -1,7 +1,7 @@
 // Camera calibration from spheres at stage-known positions (issue 8):
 // intrinsics, distortion and each camera's pose from the spheres' outline
 // points themselves, with the exact sphere model (docs/geometry.md §1), uncertainty, and
-// a rig renderer with ground truth.
+// their scores against ground truth (the rig renderer: studies/rig_sim.h).
 #pragma once
 #include <array>
 #include <cmath>
@@ -106,16 +106,6 @@ Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int width
                                  const Camera &init, std::array<double, 3> *rvec,
                                  std::array<double, 3> *tvec);
 
-// The rig renderer: N cameras at `sep_deg` apart on a circle around the stage volume, one sphere per
-// frame at `positions` stage positions (plus `heldout` positions for checking), with truth.
-struct RigSimSpec {
-    int cameras = 1, positions = 36, heldout = 12, width = 1392, height = 1040, bits = 8;
-    double f = 1200, k1 = -0.2, sep_deg = 60, radius_mm = 12, distance_mm = 800, noise_dn = 2, blur_px = 0.7;
-    uint64_t seed = 1;
-    bool unknown_positions = false; // write the CSVs without positions
-};
-nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
-
 // Scores a calibration against the truth the renderer wrote: f, principal point, held-out centres.
 struct CamScore {
     double f_err_pct = 0, fy_err_pct = 0, cx_err = 0, cy_err = 0, heldout_rms = 0, heldout_worst = 0;
@@ -124,20 +114,23 @@ struct CamScore {
 CamScore score_camera(const Camera &cam, const std::array<double, 3> &rvec, const std::array<double, 3> &tvec,
                       const nlohmann::json &truth_cam);
 
-// Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
-// the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the
-// projection of two fixed points (image centre, near a corner).
-struct CamMc {
-    std::vector<std::string> names;
-    std::vector<double> predicted, observed;
-    std::array<double, 2> proj_predicted{}, proj_observed{};
-    int trials = 0;
+// Camera `to`'s pose in camera `from`'s frame (X_to = R X_from + t), and the 1 sigma of its rotation
+// angle drawn from both poses' covariances.
+struct RelativePose {
+    std::array<double, 3> rvec{}, tvec_mm{};
+    double rotation_deg = 0, rotation_sigma_deg = NAN;
 };
-CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress);
-int cmd_rig_study(const RigSimSpec &s, int trials, bool json_out);
+RelativePose relative_pose(const CamCalResult &from, const CamCalResult &to);
+// The angle between p's rotation and the one of two true poses (stage to camera rvecs), deg.
+double rotation_error_deg(const RelativePose &p, const std::array<double, 3> &rvec_from,
+                          const std::array<double, 3> &rvec_to);
 
-int cmd_calibrate_camera(const std::string &rig, const std::string &out, const std::string &truth,
-                         bool opencv, bool json_out);
-int cmd_rig_simulate(const RigSimSpec &s, const std::string &dir, bool json_out);
+// The image of a sphere's centre (stage point P, mm) through a camera and its pose (stage to camera).
+std::array<double, 2> project_center(const Camera &c, const std::array<double, 3> &rvec,
+                                     const std::array<double, 3> &tvec, const std::array<double, 3> &P);
+// The DLT on the ellipse centres of views at known positions (Hartley-normalised), decomposed by RQ
+// into K, R, t: the start of a known-positions calibration; throws naming `name` when degenerate.
+Camera dlt_init(const std::vector<SphereView> &v, int width, int height, std::array<double, 3> *rvec,
+                std::array<double, 3> *tvec, const std::string &name);
 
 } // namespace ballcal

@@ -1,5 +1,7 @@
 #include "common/camera.h"
 
+#include "common/input.h"
+
 #include <cctype>
 #include <sstream>
 
@@ -33,13 +35,7 @@ int32_t q(double v, int frac, const std::string &name, const std::string &field)
 
 Camera load_camera_yaml(const std::string &path)
 {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) bad(path, "cannot open camera file");
-    std::string text(size_t(1) << 20 | 1, '\0');
-    in.read(&text[0], std::streamsize(text.size()));
-    if (size_t(in.gcount()) == text.size()) bad(path, "camera file larger than 1 MiB");
-    text.resize(size_t(in.gcount()));
-    return parse_camera_yaml(text, path);
+    return parse_camera_yaml(read_input_file(path, size_t(1) << 20), path);
 }
 
 // OpenCV 4.6's YAML reader loops forever on some malformed inputs (found by
@@ -240,12 +236,7 @@ void save_camera_yaml(const std::string &path, const Camera &c)
 
 Params parse_params_json(const std::string &text, const std::string &name)
 {
-    nlohmann::json j;
-    try {
-        j = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception &e) {
-        bad(name, std::string("not valid JSON: ") + e.what());
-    }
+    const nlohmann::json j = parse_json_input(text, name);
     if (!j.is_object()) bad(name, "top level must be an object");
     auto num = [&](const nlohmann::json &o, const char *k, const std::string &path) -> double {
         if (!o.contains(k)) bad(name, "missing " + path + k);
@@ -339,11 +330,7 @@ Params parse_params_json(const std::string &text, const std::string &name)
 
 Params load_params_json(const std::string &path)
 {
-    std::ifstream in(path);
-    if (!in) bad(path, "cannot open parameter file");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return parse_params_json(ss.str(), path);
+    return parse_params_json(read_input_file(path), path);
 }
 
 nlohmann::json params_to_json(const Params &p)

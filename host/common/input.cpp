@@ -51,4 +51,66 @@ double json_number(const nlohmann::json &o, const char *k, const std::string &na
     return v;
 }
 
+void CsvTable::error(const CsvRow &r, const std::string &what) const
+{
+    input_error(name, "line " + std::to_string(r.line) + ": " + what);
+}
+
+double CsvTable::number(const CsvRow &r, size_t k, double lo, double hi) const
+{
+    const std::string &c = r.cells.at(k);
+    const std::string col = k < header.size() ? header[k] : "field " + std::to_string(k + 1);
+    char *end = nullptr;
+    const double v = std::strtod(c.c_str(), &end);
+    if (c.empty() || end != c.c_str() + c.size()) error(r, col + " ('" + c + "') is not a number");
+    if (!std::isfinite(v)) error(r, col + " is not finite");
+    if (v < lo || v > hi)
+        error(r, col + " = " + c + " is outside " + std::to_string(lo) + ".." + std::to_string(hi));
+    return v;
+}
+
+CsvTable parse_csv(const std::string &text, const std::string &name, size_t max_rows)
+{
+    CsvTable t;
+    t.name = name;
+    size_t pos = 0;
+    int ln = 0;
+    bool have_header = false;
+    while (pos < text.size()) {
+        size_t eol = text.find('\n', pos);
+        if (eol == std::string::npos) eol = text.size();
+        std::string line = text.substr(pos, eol - pos);
+        pos = eol + 1;
+        ln++;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty() || line[0] == '#') continue;
+        CsvRow r;
+        r.line = ln;
+        size_t a = 0;
+        for (;;) {
+            const size_t b = line.find(',', a);
+            r.cells.push_back(line.substr(a, b == std::string::npos ? std::string::npos : b - a));
+            if (b == std::string::npos) break;
+            a = b + 1;
+        }
+        if (!have_header) {
+            t.header = r.cells;
+            t.header_line = ln;
+            have_header = true;
+            continue;
+        }
+        if (t.rows.size() >= max_rows) input_error(name, "more than " + std::to_string(max_rows) + " rows");
+        t.rows.push_back(std::move(r));
+    }
+    if (!have_header) input_error(name, "empty file (expected a header line)");
+    return t;
+}
+
+std::string csv_header_text(const std::vector<std::string> &header)
+{
+    std::string s;
+    for (const auto &h : header) s += (s.empty() ? "" : ",") + h;
+    return s;
+}
+
 } // namespace ballcal

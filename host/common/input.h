@@ -4,6 +4,7 @@
 #pragma once
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -17,5 +18,26 @@ std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4
 nlohmann::json parse_json_input(const std::string &text, const std::string &name);
 // o[k]: present, a number, finite, within lo..hi.
 double json_number(const nlohmann::json &o, const char *k, const std::string &name, double lo, double hi);
+
+// The one CSV reader: comma-separated cells, CR-LF accepted, blank lines and lines that start with
+// '#' skipped, the first other line the header. Rows keep their line numbers for messages.
+struct CsvRow {
+    int line = 0;
+    std::vector<std::string> cells;
+};
+struct CsvTable {
+    std::string name; // for messages
+    std::vector<std::string> header;
+    int header_line = 0;
+    std::vector<CsvRow> rows;
+    // "NAME: line L: what"
+    [[noreturn]] void error(const CsvRow &r, const std::string &what) const;
+    // cell k of row r as a finite number within lo..hi
+    double number(const CsvRow &r, size_t k, double lo, double hi) const;
+};
+// Refuses an empty file and more than max_rows rows.
+CsvTable parse_csv(const std::string &text, const std::string &name, size_t max_rows = 100000);
+// "a,b,c" as a header
+std::string csv_header_text(const std::vector<std::string> &header);
 
 } // namespace ballcal

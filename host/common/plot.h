@@ -1,5 +1,5 @@
-// Minimal line/scatter plots as PNG with OpenCV drawing (axes, ticks,
-// legend). Enough for the accuracy and study figures in docs/.
+// Plots as PNG, drawn by gnuplot (pngcairo): line and scatter plots, colour maps, arrow fields. The
+// data goes to gnuplot inline in its script; a missing gnuplot is a clear error naming the PNG.
 #pragma once
 #include <array>
 #include <string>

@@ -255,8 +255,11 @@ Acquired acquire_linescan(const AcquireOptions &o)
     return a;
 }
 
-int cmd_linescan_acquire(const AcquireOptions &o, const std::string &out, bool json_out)
+int cmd_linescan_acquire(const AcquireCmdOpts &cmd)
 {
+    const AcquireOptions &o = cmd.acquire;
+    const std::string &out = cmd.out;
+    const bool json_out = cmd.json_out;
     const Acquired a = acquire_linescan(o);
     save_pgm(out, a.image);
     bool same = false;

@@ -36,7 +36,12 @@ struct Acquired {
 // for bad options.
 Acquired acquire_linescan(const AcquireOptions &o);
 
-int cmd_linescan_acquire(const AcquireOptions &o, const std::string &out, bool json_out);
+struct AcquireCmdOpts {
+    AcquireOptions acquire;
+    std::string out; // FRAME.pgm
+    bool json_out = false;
+};
+int cmd_linescan_acquire(const AcquireCmdOpts &c);
 
 // Fills an Aravis buffer of a fake camera from an image (the fill-pattern
 // callback's work; exposed for the GigE Vision fake in the tests).

@@ -84,43 +84,44 @@ FrameSet load_frames_json(const std::string &path)
 namespace
 {
 
-// Edges of one line's stripes: the darkness profile is normalised by a local
-// background (a running maximum, smoothed), so uneven illumination and
-// vignetting cancel; each edge is the extremum of the profile's derivative,
-// refined by a parabola through three samples.
-// `var` (optional): each pixel's noise variance; each centre's precision is
-// then propagated through the (linearised) moment estimator into .precision.
-std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
-                                       const std::vector<double> *var = nullptr)
-{
-    const int W = int(line.size()), R = 12;
-    std::vector<double> bg(static_cast<size_t>(W)), p(static_cast<size_t>(W));
-    for (int x = 0; x < W; x++) {
-        double m = 0;
-        for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++) m = std::max(m, line[size_t(k)]);
-        bg[size_t(x)] = m;
+// One line's darkness profile p, normalised by a local background (a running maximum, smoothed), so
+// uneven illumination and vignetting cancel, and the edge measurements on it. An edge's gradient
+// w_i = sign (p[i+1] - p[i]) sits at i + 1/2 and covers the cell [i, i + 1].
+struct StripeProfile {
+    int W;
+    std::vector<double> p;
+
+    explicit StripeProfile(const std::vector<double> &line) : W(int(line.size())), p(line.size())
+    {
+        const int R = 12;
+        std::vector<double> bg(static_cast<size_t>(W));
+        for (int x = 0; x < W; x++) {
+            double m = 0;
+            for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++)
+                m = std::max(m, line[size_t(k)]);
+            bg[size_t(x)] = m;
+        }
+        for (int x = 0; x < W; x++) { // smooth the background envelope
+            double s = 0;
+            int n = 0;
+            for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++, n++) s += bg[size_t(k)];
+            p[size_t(x)] = line[size_t(x)] / std::max(1e-9, s / n);
+        }
     }
-    for (int x = 0; x < W; x++) { // smooth the background envelope
-        double s = 0;
-        int n = 0;
-        for (int k = std::max(0, x - R); k <= std::min(W - 1, x + R); k++, n++) s += bg[size_t(k)];
-        p[size_t(x)] = line[size_t(x)] / std::max(1e-9, s / n);
-    }
-    std::vector<StripeObs> out;
-    std::vector<double> edge_h, edge_var; // per stripe: the edges' window and response spread
-    // An edge's gradient w_i = sign (p[i+1] - p[i]) sits at i + 1/2 and covers the cell [i, i + 1].
-    auto w = [&](int i, int sign) { return sign * (p[size_t(i + 1)] - p[size_t(i)]); };
+    double w(int i, int sign) const { return sign * (p[size_t(i + 1)] - p[size_t(i)]); }
     // The overlap of cell i with the window [c - h, c + h] (0 off the line).
-    auto cell_overlap = [&](int i, double c, double h) {
+    double cell_overlap(int i, double c, double h) const
+    {
         if (i < 0 || i > W - 2) return 0.0;
         return std::max(0.0, std::min(double(i + 1), c + h) - std::max(double(i), c - h));
-    };
+    }
     // The gradient's moments over the window, each cell weighted by its overlap: the sum of the
     // weights, the first moment (about 0) and the second (about c).
     struct EdgeMoments {
         double sw = 0, sx = 0, sv = 0;
     };
-    auto edge_moments = [&](double c, double h, int sign) {
+    EdgeMoments edge_moments(double c, double h, int sign) const
+    {
         EdgeMoments m;
         for (int i = std::max(0, int(std::floor(c - h)) - 1); i <= std::min(W - 2, int(std::ceil(c + h)));
              i++) {
@@ -132,7 +133,52 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
             m.sv += wi * (i + 0.5 - c) * (i + 0.5 - c);
         }
         return m;
-    };
+    }
+    // First estimate of an edge: the moment of the contiguous run of the edge's sign around its peak.
+    double run_moment(int lo, int hi, int sign) const
+    {
+        int pk = lo;
+        for (int i = lo; i < hi; i++)
+            if (w(i, sign) > w(pk, sign)) pk = i;
+        int i0 = pk, i1 = pk;
+        while (i0 > lo && w(i0 - 1, sign) > 0.01) i0--;
+        while (i1 < hi - 1 && w(i1 + 1, sign) > 0.01) i1++;
+        double sw = 0, sx = 0;
+        for (int i = i0; i <= i1; i++) {
+            sw += w(i, sign);
+            sx += w(i, sign) * (i + 0.5);
+        }
+        return sw > 0.2 ? sx / sw : double(NAN); // a real edge carries most of the contrast
+    }
+    // Then the moment over a window [c - h, c + h] centred on the estimate
+    // itself (each derivative sample covers [i, i + 1] and is weighted by
+    // its overlap), iterated to its fixed point: a symmetric edge response
+    // gives its exact centre, and the estimate is continuous in the data
+    // (a window that jumps with the noise doubles the noise on some edges).
+    // They give the stripe's width and the window for its centre.
+    double refine(double c, double h, int sign) const
+    {
+        if (!std::isfinite(c)) return c;
+        for (int it = 0; it < 12; it++) {
+            const EdgeMoments m = edge_moments(c, h, sign);
+            if (!(m.sw > 0.2)) return double(NAN);
+            const double nc = m.sx / m.sw;
+            const bool done = std::fabs(nc - c) < 1e-9;
+            c = nc;
+            if (done) break;
+        }
+        return c;
+    }
+};
+
+// The stripes' edges: each dark run's two edges by their derivative moments, with each edge's window
+// (edge_h) and response spread (edge_var).
+std::vector<StripeObs> stripe_edges(const StripeProfile &sp, std::vector<double> &edge_h,
+                                    std::vector<double> &edge_var)
+{
+    const std::vector<double> &p = sp.p;
+    const int W = sp.W;
+    std::vector<StripeObs> out;
     int x = 2;
     while (x < W - 2) {
         if (p[size_t(x)] > 0.6) {
@@ -150,136 +196,120 @@ std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
         int mid = a;
         for (int i = a; i <= b; i++)
             if (p[size_t(i)] < p[size_t(mid)]) mid = i;
-        // First estimate: the contiguous run of the edge's sign around its peak.
-        auto run_moment = [&](int lo, int hi, int sign) {
-            int pk = lo;
-            for (int i = lo; i < hi; i++)
-                if (w(i, sign) > w(pk, sign)) pk = i;
-            int i0 = pk, i1 = pk;
-            while (i0 > lo && w(i0 - 1, sign) > 0.01) i0--;
-            while (i1 < hi - 1 && w(i1 + 1, sign) > 0.01) i1++;
-            double sw = 0, sx = 0;
-            for (int i = i0; i <= i1; i++) {
-                sw += w(i, sign);
-                sx += w(i, sign) * (i + 0.5);
-            }
-            return sw > 0.2 ? sx / sw : double(NAN); // a real edge carries most of the contrast
-        };
-        // Then the moment over a window [c - h, c + h] centred on the estimate
-        // itself (each derivative sample covers [i, i + 1] and is weighted by
-        // its overlap), iterated to its fixed point: a symmetric edge response
-        // gives its exact centre, and the estimate is continuous in the data
-        // (a window that jumps with the noise doubles the noise on some edges).
-        // They give the stripe's width and the window for its centre.
-        auto refine = [&](double c, double h, int sign) {
-            if (!std::isfinite(c)) return c;
-            for (int it = 0; it < 12; it++) {
-                const EdgeMoments m = edge_moments(c, h, sign);
-                if (!(m.sw > 0.2)) return double(NAN);
-                const double nc = m.sx / m.sw;
-                const bool done = std::fabs(nc - c) < 1e-9;
-                c = nc;
-                if (done) break;
-            }
-            return c;
-        };
         const int lo = std::max(0, a - 5), hi = std::min(W - 1, b + 5);
-        const double l0 = run_moment(lo, mid, -1), r0 = run_moment(mid, hi, +1);
+        const double l0 = sp.run_moment(lo, mid, -1), r0 = sp.run_moment(mid, hi, +1);
         const double h = std::clamp(0.45 * (r0 - l0), 1.5, 3.0);
-        const double l = refine(l0, h, -1), r = refine(r0, h, +1);
+        const double l = sp.refine(l0, h, -1), r = sp.refine(r0, h, +1);
         if (std::isfinite(l) && std::isfinite(r) && r > l) {
             out.push_back({l, r, 0.5 * (l + r), 0, 0});
             edge_h.push_back(h);
             // The spread of each edge's response about its moment: 1/6 px^2 (the pixel's own, on
             // average over the phase) plus the blur's variance, less what the window cuts off.
             auto spread = [&](double e, int sign) {
-                const EdgeMoments m = edge_moments(e, h, sign);
+                const StripeProfile::EdgeMoments m = sp.edge_moments(e, h, sign);
                 return m.sw > 0 ? m.sv / m.sw : 0.0;
             };
             edge_var.push_back(0.5 * (spread(l, -1) + spread(r, +1)));
         }
     }
-    // The centre: the centroid of the stripe's darkness 1 - p over a window
-    // [c - H, c + H] centred on the estimate itself (cells weighted by their
-    // overlap), iterated to its fixed point. For a symmetric stripe this is
-    // the mean of its two edges, but with a blurred edge it has no pixel-phase
-    // error: the edge moments above truncate each edge's blurred response and
-    // err by up to 0.017 px with the phase (blur 0.6 px), the centroid by
-    // < 0.001 px. H grows until the darkness at the window's ends is under 2 %
-    // of the stripe's depth, and stops short of the neighbouring stripes.
-    // A sharp stripe turns this round. Its darkness, integrated by the pixels,
-    // keeps the stripe's spectrum at 1 cycle/px, and the centroid errs by up to
-    // 0.011 px with the phase (blur 0 px; 0.006 px at 0.2 px), while each edge's
-    // response fits in its window and the edge moments are exact. The same
-    // holds for a blur applied to the finished pixels (a discrete filter keeps
-    // the pixels' moments). So the centre blends the two by the edges' measured
-    // spread: the edges' mean below 0.22 px^2 (about 0.23 px of blur), the
-    // centroid above 0.36 px^2 (about 0.44 px), linear between.
-    for (size_t k = 0; k < out.size(); k++) {
-        StripeObs &o = out[k];
-        double c = o.center;
-        const double lim =
-            std::min(k > 0 ? c - out[k - 1].right : 1e9, k + 1 < out.size() ? out[k + 1].left - c : 1e9);
-        auto D = [&](double t) { // linear interpolation of the darkness
-            const int i = std::clamp(int(std::floor(t)), 0, W - 2);
-            const double f = t - i;
-            return 1 - ((1 - f) * p[size_t(i)] + f * p[size_t(i + 1)]);
-        };
-        const double depth = D(c);
-        double H = 0.5 * (o.right - o.left) + 2;
-        while (H < 0.5 * (o.right - o.left) + 10 && H + 1 < lim &&
-               std::max(D(c - H), D(c + H)) > 0.02 * depth)
-            H += 0.5;
-        H = std::min(H, lim - 1);
-        const int ilo = std::max(0, int(std::floor(c - H - 2))),
-                  ihi = std::min(W - 1, int(std::ceil(c + H + 2)));
-        auto om = [&](int i, double cc) { // overlap of pixel [i - 1/2, i + 1/2] with the window
-            return std::max(0.0, std::min(i + 0.5, cc + H) - std::max(i - 0.5, cc - H));
-        };
-        double sw = 0;
-        for (int it = 0; it < 20; it++) {
-            double sx = 0;
-            sw = 0;
-            for (int i = ilo; i <= ihi; i++) {
-                const double wgt = om(i, c) * (1 - p[size_t(i)]);
-                sw += wgt;
-                sx += wgt * i;
-            }
-            if (!(sw > 0)) break;
-            const double nc = sx / sw;
-            const bool done = std::fabs(nc - c) < 1e-9;
-            c = nc;
-            if (done) break;
+    return out;
+}
+
+// The centre: the centroid of the stripe's darkness 1 - p over a window
+// [c - H, c + H] centred on the estimate itself (cells weighted by their
+// overlap), iterated to its fixed point. For a symmetric stripe this is
+// the mean of its two edges, but with a blurred edge it has no pixel-phase
+// error: the edge moments above truncate each edge's blurred response and
+// err by up to 0.017 px with the phase (blur 0.6 px), the centroid by
+// < 0.001 px. H grows until the darkness at the window's ends is under 2 %
+// of the stripe's depth, and stops short of the neighbouring stripes.
+// A sharp stripe turns this round. Its darkness, integrated by the pixels,
+// keeps the stripe's spectrum at 1 cycle/px, and the centroid errs by up to
+// 0.011 px with the phase (blur 0 px; 0.006 px at 0.2 px), while each edge's
+// response fits in its window and the edge moments are exact. The same
+// holds for a blur applied to the finished pixels (a discrete filter keeps
+// the pixels' moments). So the centre blends the two by the edges' measured
+// spread: the edges' mean below 0.22 px^2 (about 0.23 px of blur), the
+// centroid above 0.36 px^2 (about 0.44 px), linear between.
+// `var` (optional): each pixel's noise variance; the centre's precision is then propagated through the
+// (linearised) moment estimator into .precision.
+void stripe_centre(const StripeProfile &sp, const std::vector<double> &line, const std::vector<double> *var,
+                   std::vector<StripeObs> &out, size_t k, double edge_h_k, double edge_var_k)
+{
+    const std::vector<double> &p = sp.p;
+    const int W = sp.W;
+    StripeObs &o = out[k];
+    double c = o.center;
+    const double lim =
+        std::min(k > 0 ? c - out[k - 1].right : 1e9, k + 1 < out.size() ? out[k + 1].left - c : 1e9);
+    auto D = [&](double t) { // linear interpolation of the darkness
+        const int i = std::clamp(int(std::floor(t)), 0, W - 2);
+        const double f = t - i;
+        return 1 - ((1 - f) * p[size_t(i)] + f * p[size_t(i + 1)]);
+    };
+    const double depth = D(c);
+    double H = 0.5 * (o.right - o.left) + 2;
+    while (H < 0.5 * (o.right - o.left) + 10 && H + 1 < lim && std::max(D(c - H), D(c + H)) > 0.02 * depth)
+        H += 0.5;
+    H = std::min(H, lim - 1);
+    const int ilo = std::max(0, int(std::floor(c - H - 2))), ihi = std::min(W - 1, int(std::ceil(c + H + 2)));
+    auto om = [&](int i, double cc) { // overlap of pixel [i - 1/2, i + 1/2] with the window
+        return std::max(0.0, std::min(i + 0.5, cc + H) - std::max(i - 0.5, cc - H));
+    };
+    double sw = 0;
+    for (int it = 0; it < 20; it++) {
+        double sx = 0;
+        sw = 0;
+        for (int i = ilo; i <= ihi; i++) {
+            const double wgt = om(i, c) * (1 - p[size_t(i)]);
+            sw += wgt;
+            sx += wgt * i;
         }
-        const double alpha = std::clamp((edge_var[k] - 0.22) / (0.36 - 0.22), 0.0, 1.0);
-        o.center = alpha * c + (1 - alpha) * 0.5 * (o.left + o.right);
-        // precision, each pixel's variance through p = line / bg, of the blend of
-        //   the centroid: dc/dp_j = -om_j (j - c) / S;
-        //   an edge moment e = sum om_i w_i (i + 1/2) / S_e, w_i = sign (p_{i+1} - p_i):
-        //   de/dp_j = sign (om_{j-1} (j - 1/2 - e) - om_j (j + 1/2 - e)) / S_e.
-        if (var && sw > 0) {
-            const double he = edge_h[k];
-            const double sl = edge_moments(o.left, he, -1).sw, sr = edge_moments(o.right, he, +1).sw;
-            auto edge_grad = [&](double e, double se, int sign, int j) {
-                if (!(se > 0)) return 0.0;
-                return sign *
-                       (cell_overlap(j - 1, e, he) * (j - 0.5 - e) - cell_overlap(j, e, he) * (j + 0.5 - e)) /
-                       se;
-            };
-            const int jlo = std::min(ilo, std::max(0, int(std::floor(o.left - he)) - 1)),
-                      jhi = std::max(ihi, std::min(W - 1, int(std::ceil(o.right + he)) + 1));
-            double v = 0;
-            for (int j = jlo; j <= jhi; j++) {
-                const double gc = j >= ilo && j <= ihi ? -om(j, c) * (j - c) / sw : 0.0;
-                const double ge =
-                    alpha < 1 ? 0.5 * (edge_grad(o.left, sl, -1, j) + edge_grad(o.right, sr, +1, j)) : 0.0;
-                const double g = alpha * gc + (1 - alpha) * ge;
-                const double bgj = line[size_t(j)] / std::max(1e-12, p[size_t(j)]);
-                v += g * g * (*var)[size_t(j)] / (bgj * bgj);
-            }
-            o.precision = std::sqrt(v);
-        }
+        if (!(sw > 0)) break;
+        const double nc = sx / sw;
+        const bool done = std::fabs(nc - c) < 1e-9;
+        c = nc;
+        if (done) break;
     }
+    const double alpha = std::clamp((edge_var_k - 0.22) / (0.36 - 0.22), 0.0, 1.0);
+    o.center = alpha * c + (1 - alpha) * 0.5 * (o.left + o.right);
+    // precision, each pixel's variance through p = line / bg, of the blend of
+    //   the centroid: dc/dp_j = -om_j (j - c) / S;
+    //   an edge moment e = sum om_i w_i (i + 1/2) / S_e, w_i = sign (p_{i+1} - p_i):
+    //   de/dp_j = sign (om_{j-1} (j - 1/2 - e) - om_j (j + 1/2 - e)) / S_e.
+    if (var && sw > 0) {
+        const double he = edge_h_k;
+        const double sl = sp.edge_moments(o.left, he, -1).sw, sr = sp.edge_moments(o.right, he, +1).sw;
+        auto edge_grad = [&](double e, double se, int sign, int j) {
+            if (!(se > 0)) return 0.0;
+            return sign *
+                   (sp.cell_overlap(j - 1, e, he) * (j - 0.5 - e) -
+                    sp.cell_overlap(j, e, he) * (j + 0.5 - e)) /
+                   se;
+        };
+        const int jlo = std::min(ilo, std::max(0, int(std::floor(o.left - he)) - 1)),
+                  jhi = std::max(ihi, std::min(W - 1, int(std::ceil(o.right + he)) + 1));
+        double v = 0;
+        for (int j = jlo; j <= jhi; j++) {
+            const double gc = j >= ilo && j <= ihi ? -om(j, c) * (j - c) / sw : 0.0;
+            const double ge =
+                alpha < 1 ? 0.5 * (edge_grad(o.left, sl, -1, j) + edge_grad(o.right, sr, +1, j)) : 0.0;
+            const double g = alpha * gc + (1 - alpha) * ge;
+            const double bgj = line[size_t(j)] / std::max(1e-12, p[size_t(j)]);
+            v += g * g * (*var)[size_t(j)] / (bgj * bgj);
+        }
+        o.precision = std::sqrt(v);
+    }
+}
+
+// Edges and centres of one line's stripes, each centre with its precision when `var` is given.
+std::vector<StripeObs> stripes_of_line(const std::vector<double> &line,
+                                       const std::vector<double> *var = nullptr)
+{
+    const StripeProfile sp(line);
+    std::vector<double> edge_h, edge_var;
+    std::vector<StripeObs> out = stripe_edges(sp, edge_h, edge_var);
+    for (size_t k = 0; k < out.size(); k++) stripe_centre(sp, line, var, out, k, edge_h[k], edge_var[k]);
     return out;
 }
 
@@ -634,19 +664,15 @@ CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
     return calibrate_linescan_obs(fs, fo, width, o);
 }
 
-CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
-                                   const CalibOptions &opt_in)
+namespace
 {
-    const std::string &distortion = opt_in.distortion, &features = opt_in.features;
-    if (distortion != "none" && distortion != "radial" && distortion != "paper")
-        throw std::runtime_error("--distortion must be none, radial or paper (got \"" + distortion + "\")");
-    if (features != "exact" && features != "paper")
-        throw std::runtime_error("--features must be exact or paper (got \"" + features + "\")");
-    if (fo.size() != fs.frames.size())
-        throw std::runtime_error(fs.path + ": observations do not match frames");
+
+// Every stripe crossing of every frame as a world point (the features, exact or Wang 2014's) with its
+// image u and precision; the mean scan tilt and per-stripe precision go to the report.
+std::vector<Obs3> crossings(const FrameSet &fs, const std::vector<FrameObs> &fo, const std::string &features,
+                            CalibReport &rep)
+{
     const Pattern &pat = fs.pattern;
-    CalibReport rep;
-    rep.features = features;
     std::vector<Obs3> obs;
     std::vector<double> sig(pat.stripes.size(), 0.0);
     double tilt = 0;
@@ -667,36 +693,267 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     }
     rep.scan_tilt_deg = tilt;
     rep.stripe_sigma_px = sig;
+    return obs;
+}
+
+// Wang 2014's DLT (eq. 4): u (l5 X + l6 Y + l7 Z + 1) = l1 X + l2 Y + l3 Z + l4; its rank on these
+// points, with a warning when it is degenerate (docs/geometry.md §2).
+void dlt_rank(const std::vector<Obs3> &obs, CalibReport &rep)
+{
+    const size_t n = obs.size();
+    Eigen::MatrixXd A(long(n), 8);
+    for (size_t k = 0; k < n; k++) {
+        const Obs3 &q = obs[k];
+        A.row(long(k)) << q.X, q.Y, q.Z, 1, -q.u * q.X, -q.u * q.Y, -q.u * q.Z, -q.u;
+    }
+    // column scaling for a meaningful rank
+    Eigen::VectorXd cs = A.colwise().norm().transpose();
+    for (long c = 0; c < 8; c++) A.col(c) /= std::max(cs(c), 1e-12);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
+    const Eigen::VectorXd sv = svd.singularValues();
+    for (long i = 0; i < sv.size(); i++) rep.dlt_singular.push_back(sv(i));
+    // Significant singular values of the column-scaled system: a full 7-parameter
+    // DLT shows 7 (the 8th, its solution, ~0); points in one plane show 5, then a
+    // gap of ~3 decades down to the noise (POV-Ray sample: 0.127 -> 1.8e-4).
+    int rank = 0;
+    for (long i = 0; i < sv.size(); i++)
+        if (sv(i) > 1e-3 * sv(0)) rank++;
+    rep.dlt_rank = std::min(rank, 7);
+    if (rep.dlt_rank < 7)
+        rep.warnings.push_back("Wang 2014's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
+                               " on these points (all in the view plane): degenerate, solved instead by "
+                               "the view plane and a 5-DOF 1D homography");
+}
+
+// The refinement's state: the parameter blocks Ceres works on and its problem over every crossing.
+struct Refinement {
+    const FrameSet &fs;
+    const std::string &features, &distortion;
+    double intr[2], t[3], aa[3], dist[2] = {0, 0}, tan = 0;
+    double vn = 0; // mean variance of the crossings' measured precision
+    bool have_noise = true;
+    ceres::Problem prob;
+
+    Refinement(const FrameSet &f, const std::string &feat, const std::string &dis, const LinearSolution &L,
+               const double d[2], double p)
+        : fs(f), features(feat),
+          distortion(dis), intr{L.f, L.u0}, t{L.T(0), L.T(1), L.T(2)}, dist{d[0], d[1]}, tan(p)
+    {
+        double Rc[9];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) Rc[3 * j + i] = L.R(i, j); // column-major for Ceres
+        ceres::RotationMatrixToAngleAxis(Rc, aa);
+    }
+    // the crossing's residual at the current parameters, px
+    double residual(const Obs3 &q) const
+    {
+        double r[2];
+        if (features == "exact") {
+            const auto &st = fs.pattern.stripes[q.stripe];
+            const ScanFrame &fr = fs.frames[q.frame];
+            CrossingCost{st[0],          st[1], fs.pattern.height, fr.stage_mm[0], fr.stage_mm[1],
+                         fr.stage_mm[2], q.u}(intr, aa, t, dist, &tan, r);
+        } else
+            PointCost{q.X, q.Y, q.Z, q.u}(intr, aa, t, dist, &tan, r);
+        return r[0];
+    }
+    // Each crossing weighted by its measured precision (relative weights: the residuals stay in px, the
+    // covariance is scaled by the mean variance): the least-squares estimate whose covariance is
+    // (J^T S^-1 J)^-1. Huber loss.
+    void build(const std::vector<Obs3> &obs)
+    {
+        const double n = double(obs.size());
+        for (const auto &q : obs) {
+            vn += q.sigma * q.sigma / n;
+            if (!(q.sigma > 0)) have_noise = false;
+        }
+        for (const auto &q : obs) {
+            const double w = have_noise ? std::sqrt(vn) / q.sigma : 1.0;
+            ceres::CostFunction *cost;
+            if (features == "exact") {
+                const auto &st = fs.pattern.stripes[q.stripe];
+                const ScanFrame &fr = fs.frames[q.frame];
+                cost = new ceres::AutoDiffCostFunction<CrossingCost, 1, 2, 3, 3, 2, 1>(new CrossingCost{
+                    st[0], st[1], fs.pattern.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], q.u, w});
+            } else
+                cost = new ceres::AutoDiffCostFunction<PointCost, 2, 2, 3, 3, 2, 1>(
+                    new PointCost{q.X, q.Y, q.Z, q.u, w});
+            prob.AddResidualBlock(cost, new ceres::HuberLoss(0.5), intr, aa, t, dist, &tan);
+        }
+        // The tangential term 3 p x^2 is, to first order, an in-plane rotation of
+        // the camera plus a shift of u0 (x -> x + d + d x^2): a line camera cannot
+        // tell them apart, so only Wang 2014's model carries p (docs/linescan.md).
+        if (distortion == "none") prob.SetParameterBlockConstant(dist);
+        if (distortion != "paper") prob.SetParameterBlockConstant(&tan);
+    }
+    LineScanModel model(int width) const
+    {
+        LineScanModel m;
+        m.width = width;
+        m.f = intr[0];
+        m.u0 = intr[1];
+        m.distortion = distortion;
+        m.k1 = dist[0];
+        m.k2 = dist[1];
+        m.p2 = tan;
+        double Rc[9];
+        ceres::AngleAxisToRotationMatrix(aa, Rc);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) m.R[size_t(3 * i + j)] = Rc[3 * j + i];
+        for (int k = 0; k < 3; k++) m.T[size_t(k)] = t[k];
+        return m;
+    }
+};
+
+// Residual RMS, worst and outliers (beyond 5 MAD or 0.05 px); returns the sum of squares.
+double residual_stats(const Refinement &rf, const std::vector<Obs3> &obs, CalibReport &rep)
+{
+    std::vector<double> res;
+    double s2 = 0;
+    for (const auto &q : obs) {
+        const double r = rf.residual(q);
+        res.push_back(r);
+        s2 += r * r;
+        rep.worst = std::max(rep.worst, std::fabs(r));
+    }
+    rep.points = int(obs.size());
+    rep.rms = std::sqrt(s2 / double(obs.size()));
+    std::vector<double> a(res.size());
+    for (size_t i = 0; i < res.size(); i++) a[i] = std::fabs(res[i]);
+    std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+    const double mad = 1.4826 * a[a.size() / 2];
+    for (double r : res)
+        if (std::fabs(r) > std::max(5 * mad, 0.05)) rep.outliers++;
+    return s2;
+}
+
+// The projection uncertainty across the line at the target's mean depth, from covariance Cm (p x p,
+// already scaled), by central differences of u through the parameter vector.
+void line_uncertainty(const Refinement &rf, const std::vector<Obs3> &obs, const Eigen::MatrixXd &Cm,
+                      int width, CalibReport &rep)
+{
+    const int p = int(Cm.rows());
+    double zbar = 0;
+    for (const auto &q : obs) {
+        double X[3] = {q.X, q.Y, q.Z}, c[3];
+        ceres::AngleAxisRotatePoint(rf.aa, X, c);
+        zbar += (c[2] + rf.t[2]) / double(obs.size());
+    }
+    rep.mean_depth_mm = zbar;
+    double pv[11];
+    std::copy(rf.intr, rf.intr + 2, pv);
+    std::copy(rf.aa, rf.aa + 3, pv + 2);
+    std::copy(rf.t, rf.t + 3, pv + 5);
+    std::copy(rf.dist, rf.dist + 2, pv + 8);
+    pv[10] = rf.tan;
+    auto u_of = [&](const double *q, const double *Xw) {
+        double c[3];
+        ceres::AngleAxisRotatePoint(q + 2, Xw, c);
+        for (int k = 0; k < 3; k++) c[k] += q[5 + k];
+        return distort_u(c[0] / c[2], q[0], q[1], q + 8, q + 10);
+    };
+    const int K = 17;
+    for (int i = 0; i < K; i++) {
+        const double u = double(width - 1) * i / (K - 1);
+        const double x = undistort_x(u, rf.intr[0], rf.intr[1], rf.dist, &rf.tan);
+        // the camera point (x zbar, 0, zbar) in the world: R^T (Xc - T)
+        double Xc[3] = {x * zbar - rf.t[0], -rf.t[1], zbar - rf.t[2]}, Xw[3],
+               na[3] = {-rf.aa[0], -rf.aa[1], -rf.aa[2]};
+        ceres::AngleAxisRotatePoint(na, Xc, Xw);
+        Eigen::RowVectorXd J(p);
+        for (int k = 0; k < p; k++) {
+            double a[11], b[11];
+            std::copy(pv, pv + 11, a);
+            std::copy(pv, pv + 11, b);
+            const double h = 1e-6 * std::max(1.0, std::fabs(pv[k]));
+            a[k] += h;
+            b[k] -= h;
+            J(k) = (u_of(a, Xw) - u_of(b, Xw)) / (2 * h);
+        }
+        rep.uncertainty_u.push_back(u);
+        rep.uncertainty_sigma_px.push_back(std::sqrt(std::max(0.0, double(J * Cm * J.transpose()))));
+    }
+}
+
+// 1 sigma of every free parameter, from the measured feature noise (as mrcal propagates its input
+// noise) and, beside it, scaled by the residual; where the residual exceeds what the noise explains,
+// the difference is systematic and is said so. Then the projection uncertainty across the line.
+void covariance(Refinement &rf, const std::vector<Obs3> &obs, double s2, int width, CalibReport &rep)
+{
+    const size_t n = obs.size();
+    const std::string &distortion = rf.distortion;
+    const bool free_dist = distortion != "none", free_tan = distortion == "paper";
+    const int p = 8 + (free_dist ? 2 : 0) + (free_tan ? 1 : 0);
+    const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
+    rep.feature_noise_px = rf.have_noise ? std::sqrt(rf.vn) : NAN;
+    const double scale2 = rf.have_noise ? rf.vn : s2r;
+    rep.sigma_basis = rf.have_noise ? "feature noise" : "residual";
+    if (rf.have_noise) {
+        const double expect = std::sqrt(rf.vn * (1 - double(p) / double(n)));
+        if (rep.rms > 1.5 * expect)
+            rep.warnings.push_back(
+                "the residual (" + std::to_string(rep.rms) + " px rms) is " +
+                std::to_string(rep.rms / expect) + " times what the feature noise explains (" +
+                std::to_string(expect) + " px): systematic feature or model errors of about " +
+                std::to_string(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
+                " px; the 1 sigma from the noise leaves them out, sigma_residual counts them as random");
+    }
+    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
+    rep.values = {rf.intr[0], rf.intr[1], rf.aa[0], rf.aa[1], rf.aa[2], rf.t[0], rf.t[1], rf.t[2]};
+    if (free_dist) {
+        if (distortion == "paper")
+            rep.names.insert(rep.names.end(), {"k0", "k1", "p"});
+        else
+            rep.names.insert(rep.names.end(), {"k1", "k2"});
+        rep.values.insert(rep.values.end(), {rf.dist[0], rf.dist[1]});
+        if (free_tan) rep.values.push_back(rf.tan);
+    }
+    rep.sigma.assign(rep.values.size(), NAN);
+    rep.sigma_residual.assign(rep.values.size(), NAN);
+    std::vector<const double *> blocks = {rf.intr, rf.aa, rf.t};
+    if (free_dist) blocks.push_back(rf.dist);
+    if (free_tan) blocks.push_back(&rf.tan);
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double *, const double *>> pairs;
+    for (size_t i = 0; i < blocks.size(); i++)
+        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
+    Eigen::MatrixXd Cm(p, p);
+    if (!(cov.Compute(pairs, &rf.prob) && cov.GetCovarianceMatrix(blocks, Cm.data()))) {
+        rep.warnings.push_back(
+            "covariance is rank-deficient: some parameters are not determined by this data");
+        return;
+    }
+    // row-major and symmetric: the layout does not matter
+    for (int i = 0; i < p; i++) {
+        rep.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * scale2));
+        rep.sigma_residual[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * s2r));
+    }
+    Cm *= scale2;
+    line_uncertainty(rf, obs, Cm, width, rep);
+}
+
+} // namespace
+
+CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
+                                   const CalibOptions &opt_in)
+{
+    const std::string &distortion = opt_in.distortion, &features = opt_in.features;
+    if (distortion != "none" && distortion != "radial" && distortion != "paper")
+        throw std::runtime_error("--distortion must be none, radial or paper (got \"" + distortion + "\")");
+    if (features != "exact" && features != "paper")
+        throw std::runtime_error("--features must be exact or paper (got \"" + features + "\")");
+    if (fo.size() != fs.frames.size())
+        throw std::runtime_error(fs.path + ": observations do not match frames");
+    CalibReport rep;
+    rep.features = features;
+    const std::vector<Obs3> obs = crossings(fs, fo, features, rep);
     const size_t n = obs.size();
     if (n < 12) throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(n) + ")");
+    dlt_rank(obs, rep);
 
-    // Wang 2014's DLT (eq. 4): u (l5 X + l6 Y + l7 Z + 1) = l1 X + l2 Y + l3 Z + l4; its rank on these
-    // points.
-    {
-        Eigen::MatrixXd A(long(n), 8);
-        for (size_t k = 0; k < n; k++) {
-            const Obs3 &q = obs[k];
-            A.row(long(k)) << q.X, q.Y, q.Z, 1, -q.u * q.X, -q.u * q.Y, -q.u * q.Z, -q.u;
-        }
-        // column scaling for a meaningful rank
-        Eigen::VectorXd cs = A.colwise().norm().transpose();
-        for (long c = 0; c < 8; c++) A.col(c) /= std::max(cs(c), 1e-12);
-        Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
-        const Eigen::VectorXd sv = svd.singularValues();
-        for (long i = 0; i < sv.size(); i++) rep.dlt_singular.push_back(sv(i));
-        // Significant singular values of the column-scaled system: a full 7-parameter
-        // DLT shows 7 (the 8th, its solution, ~0); points in one plane show 5, then a
-        // gap of ~3 decades down to the noise (POV-Ray sample: 0.127 -> 1.8e-4).
-        int rank = 0;
-        for (long i = 0; i < sv.size(); i++)
-            if (sv(i) > 1e-3 * sv(0)) rank++;
-        rep.dlt_rank = std::min(rank, 7);
-        if (rep.dlt_rank < 7)
-            rep.warnings.push_back("Wang 2014's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
-                                   " on these points (all in the view plane): degenerate, solved instead by "
-                                   "the view plane and a 5-DOF 1D homography");
-    }
-
+    // The linear start: the view plane and a 1D homography, or Wang 2014's Fig. 3 iteration.
     std::vector<double> u_obs(n);
     for (size_t k = 0; k < n; k++) u_obs[k] = obs[k].u;
     double dist[2] = {0, 0}, tan = 0, paper_change = 0;
@@ -704,56 +961,11 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
                                                                      &rep.paper_iterations, &paper_change)
                                                    : solve_view_plane(obs, u_obs, fs.path);
 
-    // Refinement on the stripe image positions (Ceres, Huber loss): the
-    // generative model with exact features, Wang 2014's point objective (eq.
-    // 25) with its features. Wang 2014's distortion (Fig. 3) is not refined.
-    double intr[2] = {L.f, L.u0}, t[3] = {L.T(0), L.T(1), L.T(2)}, aa[3];
-    {
-        double Rc[9];
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) Rc[3 * j + i] = L.R(i, j); // column-major for Ceres
-        ceres::RotationMatrixToAngleAxis(Rc, aa);
-    }
-    auto residual = [&](const Obs3 &q) {
-        double r[2];
-        if (features == "exact") {
-            const auto &st = pat.stripes[q.stripe];
-            const ScanFrame &fr = fs.frames[q.frame];
-            CrossingCost{st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], q.u}(
-                intr, aa, t, dist, &tan, r);
-        } else
-            PointCost{q.X, q.Y, q.Z, q.u}(intr, aa, t, dist, &tan, r);
-        return r[0];
-    };
-    // Each crossing weighted by its measured precision (relative weights: the
-    // residuals stay in px, the covariance is scaled by the mean variance):
-    // the least-squares estimate whose covariance is (J^T S^-1 J)^-1.
-    double vn = 0;
-    bool have_noise = true;
-    for (const auto &q : obs) {
-        vn += q.sigma * q.sigma / double(n);
-        if (!(q.sigma > 0)) have_noise = false;
-    }
-    auto weight = [&](const Obs3 &q) { return have_noise ? std::sqrt(vn) / q.sigma : 1.0; };
-    ceres::Problem prob;
-    for (const auto &q : obs) {
-        ceres::CostFunction *cost;
-        if (features == "exact") {
-            const auto &st = pat.stripes[q.stripe];
-            const ScanFrame &fr = fs.frames[q.frame];
-            cost = new ceres::AutoDiffCostFunction<CrossingCost, 1, 2, 3, 3, 2, 1>(new CrossingCost{
-                st[0], st[1], pat.height, fr.stage_mm[0], fr.stage_mm[1], fr.stage_mm[2], q.u, weight(q)});
-        } else
-            cost = new ceres::AutoDiffCostFunction<PointCost, 2, 2, 3, 3, 2, 1>(
-                new PointCost{q.X, q.Y, q.Z, q.u, weight(q)});
-        prob.AddResidualBlock(cost, new ceres::HuberLoss(0.5), intr, aa, t, dist, &tan);
-    }
-    // The tangential term 3 p x^2 is, to first order, an in-plane rotation of
-    // the camera plus a shift of u0 (x -> x + d + d x^2): a line camera cannot
-    // tell them apart, so only Wang 2014's model carries p (docs/linescan.md).
-    if (distortion == "none") prob.SetParameterBlockConstant(dist);
-    if (distortion != "paper") prob.SetParameterBlockConstant(&tan);
-    ceres::Solver::Summary sum;
+    // Refinement on the stripe image positions (Ceres, Huber loss): the generative model with exact
+    // features, Wang 2014's point objective (eq. 25) with its features. Wang 2014's distortion (Fig. 3)
+    // is not refined.
+    Refinement rf(fs, features, distortion, L, dist, tan);
+    rf.build(obs);
     if (distortion != "paper") {
         ceres::Solver::Options opt;
         opt.linear_solver_type = ceres::DENSE_QR;
@@ -761,7 +973,8 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
         opt.function_tolerance = 1e-14;
         opt.parameter_tolerance = 1e-14;
         opt.gradient_tolerance = 1e-16;
-        ceres::Solve(opt, &prob, &sum);
+        ceres::Solver::Summary sum;
+        ceres::Solve(opt, &rf.prob, &sum);
         if (sum.termination_type != ceres::CONVERGENCE)
             rep.warnings.push_back("refinement did not converge: " + sum.message);
     } else
@@ -772,135 +985,9 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
                                        " iterations (last change " + std::to_string(paper_change) + " px)") +
             "; not a joint least-squares minimum, and its p moves with u0 (a line camera cannot separate "
             "them); 1 sigma evaluated at its solution");
-
-    LineScanModel m;
-    m.width = width;
-    m.f = intr[0];
-    m.u0 = intr[1];
-    m.distortion = distortion;
-    m.k1 = dist[0];
-    m.k2 = dist[1];
-    m.p2 = tan;
-    {
-        double Rc[9];
-        ceres::AngleAxisToRotationMatrix(aa, Rc);
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) m.R[size_t(3 * i + j)] = Rc[3 * j + i];
-    }
-    for (int k = 0; k < 3; k++) m.T[size_t(k)] = t[k];
-    rep.model = m;
-    // residuals
-    std::vector<double> res;
-    double s2 = 0;
-    for (const auto &q : obs) {
-        const double r = residual(q);
-        res.push_back(r);
-        s2 += r * r;
-        rep.worst = std::max(rep.worst, std::fabs(r));
-    }
-    rep.points = int(n);
-    rep.rms = std::sqrt(s2 / double(n));
-    {
-        std::vector<double> a(res.size());
-        for (size_t i = 0; i < res.size(); i++) a[i] = std::fabs(res[i]);
-        std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
-        const double mad = 1.4826 * a[a.size() / 2];
-        for (double r : res)
-            if (std::fabs(r) > std::max(5 * mad, 0.05)) rep.outliers++;
-    }
-    // Covariance at the solution, scaled by the residual variance.
-    const bool free_dist = distortion != "none", free_tan = distortion == "paper";
-    const int p = 8 + (free_dist ? 2 : 0) + (free_tan ? 1 : 0);
-    const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
-    // The 1 sigma comes from the measured feature noise (each stripe's
-    // line-to-line scatter), as mrcal propagates its input noise; the
-    // residual-scaled one is kept beside it. Where the residual exceeds what
-    // the noise explains, the difference is systematic and is said so.
-    rep.feature_noise_px = have_noise ? std::sqrt(vn) : NAN;
-    const double scale2 = have_noise ? vn : s2r;
-    rep.sigma_basis = have_noise ? "feature noise" : "residual";
-    if (have_noise) {
-        const double expect = std::sqrt(vn * (1 - double(p) / double(n)));
-        if (rep.rms > 1.5 * expect)
-            rep.warnings.push_back(
-                "the residual (" + std::to_string(rep.rms) + " px rms) is " +
-                std::to_string(rep.rms / expect) + " times what the feature noise explains (" +
-                std::to_string(expect) + " px): systematic feature or model errors of about " +
-                std::to_string(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
-                " px; the 1 sigma from the noise leaves them out, sigma_residual counts them as random");
-    }
-    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
-    rep.values = {intr[0], intr[1], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
-    if (free_dist) {
-        if (distortion == "paper")
-            rep.names.insert(rep.names.end(), {"k0", "k1", "p"});
-        else
-            rep.names.insert(rep.names.end(), {"k1", "k2"});
-        rep.values.insert(rep.values.end(), {dist[0], dist[1]});
-        if (free_tan) rep.values.push_back(tan);
-    }
-    rep.sigma.assign(rep.values.size(), NAN);
-    rep.sigma_residual.assign(rep.values.size(), NAN);
-    std::vector<const double *> blocks = {intr, aa, t};
-    if (free_dist) blocks.push_back(dist);
-    if (free_tan) blocks.push_back(&tan);
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    ceres::Covariance cov(co);
-    std::vector<std::pair<const double *, const double *>> pairs;
-    for (size_t i = 0; i < blocks.size(); i++)
-        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
-    Eigen::MatrixXd Cm(p, p);
-    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data())) {
-        // row-major and symmetric: the layout does not matter
-        for (int i = 0; i < p; i++) {
-            rep.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * scale2));
-            rep.sigma_residual[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i) * s2r));
-        }
-        Cm *= scale2;
-        // projection uncertainty across the line, at the target's mean depth
-        double zbar = 0;
-        for (const auto &q : obs) {
-            double X[3] = {q.X, q.Y, q.Z}, c[3];
-            ceres::AngleAxisRotatePoint(aa, X, c);
-            zbar += (c[2] + t[2]) / double(n);
-        }
-        rep.mean_depth_mm = zbar;
-        double pv[11];
-        std::copy(intr, intr + 2, pv);
-        std::copy(aa, aa + 3, pv + 2);
-        std::copy(t, t + 3, pv + 5);
-        std::copy(dist, dist + 2, pv + 8);
-        pv[10] = tan;
-        auto u_of = [&](const double *q, const double *Xw) {
-            double c[3];
-            ceres::AngleAxisRotatePoint(q + 2, Xw, c);
-            for (int k = 0; k < 3; k++) c[k] += q[5 + k];
-            return distort_u(c[0] / c[2], q[0], q[1], q + 8, q + 10);
-        };
-        const int K = 17;
-        for (int i = 0; i < K; i++) {
-            const double u = double(width - 1) * i / (K - 1);
-            const double x = undistort_x(u, intr[0], intr[1], dist, &tan);
-            // the camera point (x zbar, 0, zbar) in the world: R^T (Xc - T)
-            double Xc[3] = {x * zbar - t[0], -t[1], zbar - t[2]}, Xw[3], na[3] = {-aa[0], -aa[1], -aa[2]};
-            ceres::AngleAxisRotatePoint(na, Xc, Xw);
-            Eigen::RowVectorXd J(p);
-            for (int k = 0; k < p; k++) {
-                double a[11], b[11];
-                std::copy(pv, pv + 11, a);
-                std::copy(pv, pv + 11, b);
-                const double h = 1e-6 * std::max(1.0, std::fabs(pv[k]));
-                a[k] += h;
-                b[k] -= h;
-                J(k) = (u_of(a, Xw) - u_of(b, Xw)) / (2 * h);
-            }
-            rep.uncertainty_u.push_back(u);
-            rep.uncertainty_sigma_px.push_back(std::sqrt(std::max(0.0, double(J * Cm * J.transpose()))));
-        }
-    } else
-        rep.warnings.push_back(
-            "covariance is rank-deficient: some parameters are not determined by this data");
+    rep.model = rf.model(width);
+    const double s2 = residual_stats(rf, obs, rep);
+    covariance(rf, obs, s2, width, rep);
     if (std::fabs(rep.scan_tilt_deg) > 10)
         rep.warnings.push_back("the scan line is tilted by more than 10 deg");
     return rep;
@@ -1002,9 +1089,11 @@ LineScanModel model_from_json(const json &j, const std::string &name)
     return m;
 }
 
-int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const CalibOptions &o,
-                           const std::string &plot, bool json_out)
+int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
 {
+    const std::string &frames = cmd.frames, &out = cmd.out, &plot = cmd.plot;
+    const CalibOptions &o = cmd.calib;
+    const bool json_out = cmd.json_out;
     const FrameSet fs = load_frames_json(frames);
     CalibOptions oo = o;
     oo.progress = !json_out;
@@ -1085,8 +1174,10 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
     return r;
 }
 
-int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out)
+int cmd_linescan_score(const LinescanModelOpts &cmd)
 {
+    const std::string &model = cmd.model, &truth = cmd.truth;
+    const bool json_out = cmd.json_out;
     const LineScanModel m = model_from_json(parse_json_input(read_input_file(model), model), model);
     const TruthScore r = score_linescan(m, parse_json_input(read_input_file(truth), truth), truth);
     if (json_out)
@@ -1105,8 +1196,10 @@ int cmd_linescan_score(const std::string &model, const std::string &truth, bool 
     return 0;
 }
 
-int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out)
+int cmd_linescan_project(const LinescanModelOpts &cmd)
 {
+    const std::string &model = cmd.model, &points = cmd.points;
+    const bool json_out = cmd.json_out;
     const LineScanModel m = model_from_json(parse_json_input(read_input_file(model), model), model);
     const json p = parse_json_input(read_input_file(points), points);
     if (!p.is_object() || !p.contains("points_mm") || !p["points_mm"].is_array())

@@ -109,9 +109,17 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
 nlohmann::json model_to_json(const CalibReport &r, const FrameSet &fs);
 LineScanModel model_from_json(const nlohmann::json &j, const std::string &name);
 
-int cmd_linescan_calibrate(const std::string &frames, const std::string &out, const CalibOptions &o,
-                           const std::string &plot, bool json_out);
-int cmd_linescan_project(const std::string &model, const std::string &points, bool json_out);
+struct LinescanCalibrateOpts {
+    std::string frames, out, plot; // FRAMES.json, MODEL.json to write, the uncertainty PNG
+    CalibOptions calib;
+    bool json_out = false;
+};
+int cmd_linescan_calibrate(const LinescanCalibrateOpts &c);
+struct LinescanModelOpts {
+    std::string model, points, truth; // MODEL.json; POINTS.json (project); truth.json (score)
+    bool json_out = false;
+};
+int cmd_linescan_project(const LinescanModelOpts &c);
 // A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format):
 // f and u0 errors, and the model's projection of the true crossings against their true images.
 struct TruthScore {
@@ -119,6 +127,6 @@ struct TruthScore {
     int crossings = 0;
 };
 TruthScore score_linescan(const LineScanModel &m, const nlohmann::json &truth, const std::string &name);
-int cmd_linescan_score(const std::string &model, const std::string &truth, bool json_out);
+int cmd_linescan_score(const LinescanModelOpts &c);
 
 } // namespace ballcal

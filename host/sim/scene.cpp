@@ -102,9 +102,8 @@ bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, dou
     return s;
 }
 
-Params params_for(const bcr_camera &c, const std::string &correction)
+Camera camera_of(const bcr_camera &c)
 {
-    Params p;
     Camera k;
     k.width = c.width;
     k.height = c.height;
@@ -113,6 +112,13 @@ Params params_for(const bcr_camera &c, const std::string &correction)
     k.cx = c.cx;
     k.cy = c.cy;
     for (size_t i = 0; i < 5; i++) k.dist[i] = c.dist[i];
+    return k;
+}
+
+Params params_for(const bcr_camera &c, const std::string &correction)
+{
+    Params p;
+    const Camera k = camera_of(c);
     p.camera = k;
     p.correction = correction;
     return p;

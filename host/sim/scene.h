@@ -23,6 +23,8 @@ nlohmann::json scene_to_json(const bcr_scene &s);
 // n spheres of radius r_mm at depths z0..z1 mm, spread over the frame without
 // touching each other or the border (a 2 px margin beyond the image radius).
 bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, double z1, uint64_t seed);
+// The renderer's camera as the host's Camera (the same OpenCV model; lens.h and bcr_distort agree).
+Camera camera_of(const bcr_camera &c);
 // Parameters for measuring a scene rendered with camera `c`.
 Params params_for(const bcr_camera &c, const std::string &correction);
 // Renders a scene into an Image (8-bit storage for 8 bits, else 16-bit).

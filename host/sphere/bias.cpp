@@ -1,5 +1,7 @@
 #include "sphere/bias.h"
 
+#include "common/input.h"
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -45,50 +47,21 @@ std::array<double, 3> sphere_at(const Camera &cam, double u, double v, double Z0
 
 std::vector<Pair> load_pairs_csv(const std::string &path)
 {
-    std::ifstream f(path);
-    if (!f) throw std::runtime_error(path + ": cannot open pairs file");
-    std::stringstream text;
-    text << f.rdbuf();
-    return parse_pairs_csv(text.str(), path);
+    return parse_pairs_csv(read_input_file(path), path);
 }
 
 std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &path)
 {
-    std::istringstream in(text);
-    std::string line;
-    if (!std::getline(in, line)) throw std::runtime_error(path + ": empty file (expected a header line)");
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line != "u_ideal,v_ideal,u_measured,v_measured")
-        throw std::runtime_error(path + ": header must be u_ideal,v_ideal,u_measured,v_measured (got '" +
-                                 line + "')");
+    const CsvTable t = parse_csv(text, path);
+    const std::vector<std::string> want = {"u_ideal", "v_ideal", "u_measured", "v_measured"};
+    if (t.header != want)
+        input_error(path,
+                    "header must be " + csv_header_text(want) + " (got '" + csv_header_text(t.header) + "')");
     std::vector<Pair> out;
-    int ln = 1;
-    while (std::getline(in, line)) {
-        ln++;
-        if (!line.empty() && line.back() == '\r') line.pop_back();
-        if (line.empty()) continue;
-        std::stringstream ss(line);
-        std::string f;
+    for (const CsvRow &r : t.rows) {
+        if (r.cells.size() != 4) t.error(r, "expected 4 fields, got " + std::to_string(r.cells.size()));
         double v[4];
-        int k = 0;
-        while (std::getline(ss, f, ',')) {
-            if (k >= 4) throw std::runtime_error(path + ":" + std::to_string(ln) + ": more than 4 fields");
-            try {
-                size_t used = 0;
-                v[k] = std::stod(f, &used);
-                if (used != f.size()) throw std::invalid_argument("trailing");
-            } catch (const std::exception &) {
-                throw std::runtime_error(path + ":" + std::to_string(ln) + ": field " +
-                                         std::to_string(k + 1) + " ('" + f + "') is not a number");
-            }
-            if (!std::isfinite(v[k]))
-                throw std::runtime_error(path + ":" + std::to_string(ln) + ": field " +
-                                         std::to_string(k + 1) + " is not finite");
-            k++;
-        }
-        if (k != 4)
-            throw std::runtime_error(path + ":" + std::to_string(ln) + ": expected 4 fields, got " +
-                                     std::to_string(k));
+        for (size_t k = 0; k < 4; k++) v[k] = t.number(r, k, -1e9, 1e9);
         out.push_back({v[0], v[1], v[2], v[3]});
     }
     return out;

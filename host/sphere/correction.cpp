@@ -3,6 +3,8 @@
 // the board parameter file.
 #include "sphere/correction.h"
 
+#include "common/input.h"
+
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -86,24 +88,13 @@ int cmd_ideal(const IdealOpts &o)
         throw std::runtime_error(o.pose + ": needs rvec and tvec (3 values each)");
     rvec.convertTo(rvec, CV_64F);
     tvec.convertTo(tvec, CV_64F);
-    std::ifstream in(o.positions);
-    if (!in) throw std::runtime_error(o.positions + ": cannot open positions file");
-    std::string line;
-    std::getline(in, line);
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line != "x_mm,y_mm,z_mm") throw std::runtime_error(o.positions + ": header must be x_mm,y_mm,z_mm");
+    const CsvTable t = parse_csv(read_input_file(o.positions), o.positions);
+    if (t.header != std::vector<std::string>{"x_mm", "y_mm", "z_mm"})
+        input_error(o.positions, "header must be x_mm,y_mm,z_mm");
     std::vector<cv::Point3d> P;
-    int ln = 1;
-    while (std::getline(in, line)) {
-        ln++;
-        if (line.empty() || line == "\r") continue;
-        double x, y, z;
-        char c1 = 0, c2 = 0;
-        std::stringstream ss(line);
-        if (!(ss >> x >> c1 >> y >> c2 >> z) || c1 != ',' || c2 != ',' || !std::isfinite(x + y + z))
-            throw std::runtime_error(o.positions + ":" + std::to_string(ln) +
-                                     ": expected three numbers x,y,z");
-        P.push_back({x, y, z});
+    for (const CsvRow &r : t.rows) {
+        if (r.cells.size() != 3) t.error(r, "expected three numbers x,y,z");
+        P.push_back({t.number(r, 0, -1e6, 1e6), t.number(r, 1, -1e6, 1e6), t.number(r, 2, -1e6, 1e6)});
     }
     if (P.empty()) throw std::runtime_error(o.positions + ": no positions");
     cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);

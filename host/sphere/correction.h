@@ -14,5 +14,9 @@ struct IdealOpts {
     bool json_out = false;
 };
 int cmd_ideal(const IdealOpts &o);
-int cmd_workflow_demo(const std::string &dir, bool json_out);
+struct WorkflowOpts {
+    std::string dir = "build/workflow";
+    bool json_out = false;
+};
+int cmd_workflow_demo(const WorkflowOpts &c);
 } // namespace ballcal

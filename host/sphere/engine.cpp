@@ -1,5 +1,7 @@
 #include "sphere/engine.h"
 
+#include "common/lens.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -94,29 +96,6 @@ FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
 }
 
 // ---- double-precision reference -----------------------------------------
-
-void distort_d(const Camera &c, double x, double y, double &xd, double &yd)
-{
-    double r2 = x * x + y * y;
-    double rad = 1 + c.dist[0] * r2 + c.dist[1] * r2 * r2 + c.dist[4] * r2 * r2 * r2;
-    xd = x * rad + 2 * c.dist[2] * x * y + c.dist[3] * (r2 + 2 * x * x);
-    yd = y * rad + c.dist[2] * (r2 + 2 * y * y) + 2 * c.dist[3] * x * y;
-}
-
-void undistort_d(const Camera &c, double u, double v, double &x, double &y)
-{
-    const double xd = (u - c.cx) / c.fx, yd = (v - c.cy) / c.fy;
-    x = xd;
-    y = yd;
-    if (c.dist == std::array<double, 5>{}) return;
-    for (int it = 0; it < 20; it++) {
-        double fx, fy;
-        distort_d(c, x, y, fx, fy);
-        x -= fx - xd;
-        y -= fy - yd;
-        if (std::fabs(fx - xd) < 1e-15 && std::fabs(fy - yd) < 1e-15) break;
-    }
-}
 
 void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v)
 {
@@ -470,7 +449,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         for (size_t i = 0; i < n; i++) {
             if (!use[i]) continue;
             double x, y;
-            undistort_d(cam, px[i], py[i], x, y);
+            lens::unproject(cam, px[i], py[i], x, y);
             xs.push_back(x);
             ys.push_back(y);
         }
@@ -478,7 +457,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         std::array<double, 3> dir;
         if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
             double xd, yd;
-            distort_d(cam, xc, yc, xd, yd);
+            lens::distort(cam, xc, yc, xd, yd);
             s.u = cam.fx * xd + cam.cx;
             s.v = cam.fy * yd + cam.cy;
             s.u_und = cam.fx * xc + cam.cx;
@@ -494,7 +473,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         double uu = el.cx, vu = el.cy;
         if (dp.camera) {
             double x, y;
-            undistort_d(cam, el.cx, el.cy, x, y);
+            lens::unproject(cam, el.cx, el.cy, x, y);
             uu = cam.fx * x + cam.cx;
             vu = cam.fy * y + cam.cy;
         }
@@ -503,7 +482,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         s.v_und = vu;
         if (dp.camera) {
             double xd, yd;
-            distort_d(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
+            lens::distort(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
             s.u = cam.fx * xd + cam.cx;
             s.v = cam.fy * yd + cam.cy;
         } else {
@@ -596,6 +575,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     bc_frame f = img.frame();
     int err = bc_find_blobs(&f, &p, &ws);
     if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+    // The frame's summary as detect_fixed copies it from bc_result, here from the workspace that
+    // bc_find_blobs fills: the float engine runs stages 1-2 of the core but not bc_detect_spheres.
     out.threshold = ws.threshold;
     out.polarity = ws.polarity;
     out.blobs = ws.nblobs;

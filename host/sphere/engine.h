@@ -59,8 +59,6 @@ bool fit_ellipse_d(const std::vector<double> &x, const std::vector<double> &y, c
                    EllipseD &e, double &rms, std::vector<double> &resid);
 bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, double &xc, double &yc,
                 double &sin_alpha, std::array<double, 3> &dir);
-void undistort_d(const Camera &c, double u, double v, double &x, double &y);
-void distort_d(const Camera &c, double x, double y, double &u, double &v);
 void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v);
 // The upper median (element n/2 in order) of v; 0 for none.
 double median(std::vector<double> v);

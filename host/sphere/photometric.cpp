@@ -7,6 +7,8 @@
 #include <Eigen/Dense>
 #include <ceres/ceres.h>
 
+#include "common/lens.h"
+
 namespace ballcal
 {
 
@@ -96,7 +98,7 @@ struct PixelCost {
 Eigen::Vector3d ray_of(const Camera &cam, double u, double v)
 {
     double x, y;
-    undistort_d(cam, u, v, x, y);
+    lens::unproject(cam, u, v, x, y);
     return Eigen::Vector3d(x, y, 1.0).normalized();
 }
 
@@ -287,7 +289,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     out.u_und = cam.fx * xn + cam.cx;
     out.v_und = cam.fy * yn + cam.cy;
     double xd, yd;
-    distort_d(cam, xn, yn, xd, yd);
+    lens::distort(cam, xn, yn, xd, yd);
     out.u = cam.fx * xd + cam.cx;
     out.v = cam.fy * yd + cam.cy;
     out.sin_alpha = std::sin(geo[2]);

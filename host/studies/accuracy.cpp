@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/camera.h"
+#include "common/stats.h"
 #include "sphere/engine.h"
 #include "common/plot.h"
 #include "sim/scene.h"
@@ -24,16 +25,8 @@ namespace ballcal
 namespace
 {
 
-struct Acc {
-    double s2 = 0, worst = 0;
-    int n = 0, flagged = 0, missed = 0;
-    void add(double e)
-    {
-        s2 += e * e;
-        worst = std::max(worst, e);
-        n++;
-    }
-    double rms() const { return n ? std::sqrt(s2 / n) : NAN; }
+struct Acc : ErrorStats {
+    int flagged = 0, missed = 0;
 };
 
 // Measures a scene with the three estimators; unflagged spheres only.

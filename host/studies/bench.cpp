@@ -17,8 +17,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/camera.h"
+#include "common/stats.h"
 #include "sphere/engine.h"
 #include "common/image_io.h"
+#include "common/input.h"
 
 namespace ballcal
 {
@@ -33,9 +35,7 @@ struct Truth {
 
 Truth load_truth(const std::string &path)
 {
-    std::ifstream f(path);
-    if (!f) throw std::runtime_error(path + ": cannot open truth file");
-    nlohmann::json j = nlohmann::json::parse(f);
+    const nlohmann::json j = parse_json_input(read_input_file(path), path);
     Truth t;
     for (const auto &s : j.at("spheres"))
         t.proj.push_back({s["proj"][0].get<double>(), s["proj"][1].get<double>()});
@@ -43,16 +43,16 @@ Truth load_truth(const std::string &path)
 }
 
 // Squared error of each estimate to its nearest true centre within 3 px.
-void score(const Truth &t, const std::vector<std::array<double, 2>> &est, double &s2, double &worst, int &n)
+// Each estimate against the nearest true centre image within 3 px.
+ErrorStats score(const Truth &t, const std::vector<std::array<double, 2>> &est)
 {
+    ErrorStats s;
     for (const auto &e : est) {
         double best = 1e30;
         for (const auto &p : t.proj) best = std::min(best, std::hypot(p[0] - e[0], p[1] - e[1]));
-        if (best > 3) continue;
-        s2 += best * best;
-        worst = std::max(worst, best);
-        n++;
+        if (best <= 3) s.add(best);
     }
+    return s;
 }
 
 // fast = true computes the same 3x3 Sobel gradients explicitly and calls
@@ -96,8 +96,8 @@ int cmd_bench(const BenchOpts &o)
     cv::setNumThreads(1);
     auto ws = std::make_unique<bc_workspace>();
     double t_core = 0, t_cv = 0, t_cvf = 0;
-    double s2c = 0, s2v = 0, wc = 0, wv = 0;
-    int nc = 0, nv = 0, frames = 0, spheres = 0;
+    ErrorStats all_core, all_cv;
+    int frames = 0, spheres = 0;
     std::printf("%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio", "OpenCV*",
                 "ratio*", "ballcal rms", "OpenCV rms");
     for (size_t i = 0; i < o.frames.size(); i++) {
@@ -152,20 +152,13 @@ int cmd_bench(const BenchOpts &o)
             for (uint32_t k = 0; k < r.count; k++)
                 if (!(r.s[k].flags & ~BC_FLAGS_INFO))
                     est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
-            double a2 = 0, aw = 0, b2 = 0, bw = 0;
-            int an = 0, bn = 0;
-            score(t, est, a2, aw, an);
-            score(t, cv_est, b2, bw, bn);
-            s2c += a2;
-            s2v += b2;
-            nc += an;
-            nv += bn;
-            wc = std::max(wc, aw);
-            wv = std::max(wv, bw);
+            const ErrorStats ec = score(t, est), ev = score(t, cv_est);
+            all_core.add(ec);
+            all_cv.add(ev);
             char buf[64];
-            std::snprintf(buf, sizeof buf, "%.4f", an ? std::sqrt(a2 / an) : 0.0);
+            std::snprintf(buf, sizeof buf, "%.4f", ec.rms(0));
             rc = buf;
-            std::snprintf(buf, sizeof buf, "%.4f", bn ? std::sqrt(b2 / bn) : 0.0);
+            std::snprintf(buf, sizeof buf, "%.4f", ev.rms(0));
             rv = buf;
         }
         std::string name = o.frames[i];
@@ -178,19 +171,19 @@ int cmd_bench(const BenchOpts &o)
         "\nmean over %d frames (%d spheres): ballcal %.3f ms/frame; OpenCV %.3f ms/frame (%.1fx); OpenCV* "
         "(Sobel + Canny(dx, dy)) %.3f ms/frame (%.1fx)\n",
         frames, spheres, t_core / frames, t_cv / frames, t_cv / t_core, t_cvf / frames, t_cvf / t_core);
-    if (nc)
+    if (all_core.n)
         std::printf("accuracy against truth: ballcal exact rms %.4f px (worst %.4f, n=%d); OpenCV ellipse "
                     "centres rms "
                     "%.4f px (worst %.4f, n=%d)\n",
-                    std::sqrt(s2c / nc), wc, nc, nv ? std::sqrt(s2v / nv) : 0.0, wv, nv);
+                    all_core.rms(), all_core.worst, all_core.n, all_cv.rms(0), all_cv.worst, all_cv.n);
     if (o.json_out)
         std::cout << nlohmann::json({{"frames", frames},
                                      {"ballcal_ms", t_core / frames},
                                      {"opencv_ms", t_cv / frames},
                                      {"opencv_fast_ms", t_cvf / frames},
                                      {"ratio", t_cv / t_core},
-                                     {"ballcal_rms_px", nc ? std::sqrt(s2c / nc) : 0.0},
-                                     {"opencv_rms_px", nv ? std::sqrt(s2v / nv) : 0.0}})
+                                     {"ballcal_rms_px", all_core.rms(0)},
+                                     {"opencv_rms_px", all_cv.rms(0)}})
                          .dump()
                   << "\n";
     return 0;

@@ -280,8 +280,11 @@ json write_linescan_sim(const LineSimSpec &spec, const std::string &dir, bool pr
     return truth;
 }
 
-int cmd_linescan_simulate(const LineSimSpec &s, const std::string &dir, bool json_out)
+int cmd_linescan_simulate(const LineSimOpts &cmd)
 {
+    const LineSimSpec &s = cmd.spec;
+    const std::string &dir = cmd.dir;
+    const bool json_out = cmd.json_out;
     const json t = write_linescan_sim(s, dir, !json_out);
     double lo = 1e9, hi = -1e9;
     for (const auto &f : t["frames"])
@@ -576,8 +579,11 @@ json linescan_parallelism(const std::string &plot, bool json_out)
     return {{"z0_mm", z0}, {"w_mm", w}, {"translation", rows}, {"rotation", rot}, {"general", general}};
 }
 
-int cmd_linescan_study(const std::string &which, int trials, const std::string &plot, bool json_out)
+int cmd_linescan_study(const LineStudyOpts &cmd)
 {
+    const std::string &which = cmd.which, &plot = cmd.plot;
+    const int trials = cmd.trials;
+    const bool json_out = cmd.json_out;
     json j;
     if (which == "montecarlo")
         j = study_montecarlo(trials, plot, json_out);

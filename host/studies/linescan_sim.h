@@ -64,9 +64,19 @@ struct SimSet {
 };
 SimSet simulate_obs(const LineSimSpec &s, uint64_t seed);
 
-int cmd_linescan_simulate(const LineSimSpec &s, const std::string &dir, bool json_out);
-// study: montecarlo | tilt | parallelism
-int cmd_linescan_study(const std::string &which, int trials, const std::string &plot, bool json_out);
+struct LineSimOpts {
+    LineSimSpec spec;
+    std::string dir;
+    bool json_out = false;
+};
+int cmd_linescan_simulate(const LineSimOpts &c);
+struct LineStudyOpts {
+    std::string which; // montecarlo | tilt | parallelism
+    int trials = 100;
+    std::string plot;
+    bool json_out = false;
+};
+int cmd_linescan_study(const LineStudyOpts &c);
 
 struct McResult {
     std::vector<std::string> names;

@@ -24,8 +24,10 @@
 namespace ballcal
 {
 
-int cmd_workflow_demo(const std::string &dir, bool json_out)
+int cmd_workflow_demo(const WorkflowOpts &cmd)
 {
+    const std::string &dir = cmd.dir;
+    const bool json_out = cmd.json_out;
     namespace fs = std::filesystem;
     fs::create_directories(dir + "/frames");
     Camera cam;

@@ -13,6 +13,7 @@
 
 #include "ballcal/bc_le.h"
 #include "fw.h"
+#include "sim_board.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
 #include "sim_sensor.h"
@@ -168,25 +169,16 @@ static rig *rig_new(int fault_pct)
     r->scene.R[0] = r->scene.R[4] = r->scene.R[8] = 1;
     r->scene.npos = 1;
     sim_sensor_init(&r->sen, &r->scene);
-    sim_gpio_init(&r->gpio, &fake_clock, &r->now, 0, 0);
+    sim_gpio_init(&r->gpio, (bc_clock){&fake_clock, &r->now}, 0, 0);
     memset(r->mem, 0xFF, sizeof r->mem);
     sim_flash_init(&r->sf, r->mem, FLASH_SIZE, 4096, 256);
     r->flash = sim_flash_dev(&r->sf);
     r->ch.fault_pct = fault_pct;
     r->ch.rng = 0x9E3779B97F4A7C15ull;
-    r->b.name = "test";
-    r->b.sensor = &sim_sensor_ops;
-    r->b.sensor_ctx = &r->sen;
-    r->b.clock = &fake_clock;
-    r->b.clock_ctx = &r->now;
+    r->b = sim_board("test", &r->sen, (bc_clock){&fake_clock, &r->now});
     r->b.flash = &r->flash;
-    r->b.trigger = &sim_trigger_ops;
-    r->b.trigger_ctx = &r->gpio;
-    r->b.link = &chan_ops;
-    r->b.link_ctx = &r->ch;
-    r->b.width = r->sen.width;
-    r->b.height = r->sen.height;
-    r->b.bits = r->sen.bits;
+    r->b.trigger = sim_trigger_dev(&r->gpio);
+    r->b.link = (bc_link){&chan_ops, &r->ch};
     assert_ok(bc_fw_init(&r->fw, &r->b, &r->ws, &r->res));
     bc_link_decoder_init(&r->hd);
     r->seq = 40000; /* crosses the 16-bit wrap in the long tests */

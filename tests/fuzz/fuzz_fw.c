@@ -40,6 +40,7 @@
 #include "fw.h"
 #include "fw_script.h"
 #include "param_store.h"
+#include "sim_board.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
 #include "sim_sensor.h"
@@ -163,21 +164,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memset(mem, 0xFF, sizeof mem);
     sim_flash_init(&sf, mem, sizeof mem, 4096, 256);
     fl = sim_flash_dev(&sf);
-    sim_gpio_init(&gpio, &clk, &now, 0, 0);
-    memset(&b, 0, sizeof b);
-    b.name = "fuzz";
-    b.sensor = &sim_sensor_ops;
-    b.sensor_ctx = &sen;
-    b.clock = &clk;
-    b.clock_ctx = &now;
+    sim_gpio_init(&gpio, (bc_clock){&clk, &now}, 0, 0);
+    b = sim_board("fuzz", &sen, (bc_clock){&clk, &now});
     b.flash = &fl;
-    b.trigger = &sim_trigger_ops;
-    b.trigger_ctx = &gpio;
-    b.link = &ops;
-    b.link_ctx = &x;
-    b.width = sen.width;
-    b.height = sen.height;
-    b.bits = sen.bits;
+    b.trigger = sim_trigger_dev(&gpio);
+    b.link = (bc_link){&ops, &x};
     memset(&x, 0, sizeof x);
     x.chunk = 1u + data[0] % 64u;
     bc_link_decoder_init(&x.host);

@@ -14,6 +14,7 @@
 
 #include "camcal/camcal.h"
 #include "common/image_io.h"
+#include "studies/rig_sim.h"
 #include "sim/scene.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -204,7 +205,7 @@ void test_inputs_refused(void **)
     expect_error([] { parse_positions_csv("image,x_mm,y_mm,z_mm\np0.pgm,1,2\n", "c.csv", "."); },
                  "c.csv: line 2: needs image,x_mm,y_mm,z_mm");
     expect_error([] { parse_positions_csv("p0.pgm,1,abc,3\n", "c.csv", "."); },
-                 "'abc' is not a position in mm");
+                 "c.csv: line 1: y_mm ('abc') is not a number");
     // coplanar stage positions: the initial solve is refused, naming the reason
     std::vector<SphereView> v;
     for (int i = 0; i < 10; i++) {

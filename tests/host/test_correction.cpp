@@ -105,7 +105,7 @@ void test_fit_refuses_bad_sets(void **)
     expect_error([&] { fit_poly(P, 695.5, 519.5); }, "rank-deficient");
     const char *path = "build/test/pairs_bad.csv";
     std::ofstream(path) << "u_ideal,v_ideal,u_measured,v_measured\n1,2,3,x\n";
-    expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv:2: field 4 ('x') is not a number");
+    expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv: line 2: v_measured ('x') is not a number");
     std::ofstream(path) << "u,v\n";
     expect_error([&] { load_pairs_csv(path); }, "header must be");
 }
@@ -146,7 +146,7 @@ void test_workflow_demo(void **)
 {
     // The paper's whole workflow on rendered stage frames: poly beats the
     // ellipse centre on new positions, exact beats both.
-    assert_int_equal(cmd_workflow_demo("build/test/workflow", false), 0);
+    assert_int_equal(cmd_workflow_demo({"build/test/workflow", false}), 0);
     std::ifstream f("build/test/workflow/summary.json");
     const nlohmann::json j = nlohmann::json::parse(f);
     const double r0 = j["uncorrected_rms_px"], r1 = j["poly_rms_px"], r2 = j["exact_rms_px"];

@@ -23,6 +23,7 @@
 #include "ballcal/bc_usb.h"
 #include "fw.h"
 #include "board/link.h"
+#include "sim_board.h"
 #include "sim_flash.h"
 #include "sim_sensor.h"
 // cmocka last: its fail() macro would clash with the standard headers
@@ -96,17 +97,9 @@ void emu_init(EmuBoard &e)
     sim_sensor_init(&e.sen, &e.scene);
     sim_flash_init(&e.sf, e.mem.data(), uint32_t(e.mem.size()), 4096, 256);
     e.flash = sim_flash_dev(&e.sf);
-    e.b.name = "usb-emu";
-    e.b.sensor = &sim_sensor_ops;
-    e.b.sensor_ctx = &e.sen;
-    e.b.clock = &emu_clock;
-    e.b.clock_ctx = &g_now;
+    e.b = sim_board("usb-emu", &e.sen, bc_clock{&emu_clock, &g_now});
     e.b.flash = &e.flash;
-    e.b.link = &emu_link;
-    e.b.link_ctx = &e;
-    e.b.width = e.sen.width;
-    e.b.height = e.sen.height;
-    e.b.bits = e.sen.bits;
+    e.b.link = bc_link{&emu_link, &e};
     std::memset(&e.fw, 0, sizeof e.fw);
     if (bc_fw_init(&e.fw, &e.b, &e.ws, &e.res) != 0) std::abort();
 }

@@ -291,6 +291,17 @@ size_t bc_reject_outliers(bc_edge_pt *pts, const int32_t *resid2, size_t n, int3
 /* k-th smallest of v[0..n-1] (reorders v). */
 int32_t bc_select_i32(int32_t *v, size_t n, size_t k);
 
+/* The value of pixel (x, y) of a frame (8-bit storage, or 16-bit words in the host's byte order as
+ * bc_frame states; x < width, y < height: the caller's bound). The one pixel fetch of the core. */
+static inline uint32_t bc_frame_px(const bc_frame *f, uint32_t x, uint32_t y)
+{
+    const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
+    uint16_t v;
+    if (f->bits <= 8) return row[x];
+    bc_memcpy(&v, row + (size_t)2u * x, 2);
+    return v;
+}
+
 /* Foreground test of value v at pixel (x, y), with the threshold of its
  * tile when the frame uses local thresholds (bc_find_blobs). */
 static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)

@@ -1,0 +1,494 @@
+// The bundle adjustment on outline points (docs/camcal.md): known positions (one camera at a time)
+// and unknown positions (all cameras and positions together), covariance, projection uncertainty,
+// and OpenCV's calibrateCamera on the ellipse centres for comparison.
+#include "camcal/camcal.h"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <opencv2/calib3d.hpp>
+#include <unistd.h>
+
+#include "bc_render.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+#include "common/stats.h"
+#include "common/input.h"
+#include "common/lens.h"
+#include "common/plot.h"
+#include "sim/scene.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+namespace
+{
+
+// One outline point against the predicted outline of its sphere: the point's
+// ray (undistorted) is turned, in the plane through the sphere's centre, onto
+// the tangent cone (half-angle asin(r / |C|)); the residual is the image of
+// that cone point minus the measured point, px: its length is the point's
+// distance to the predicted outline, along the outline's normal.
+//
+// Edge blur: a blurred curved edge is found inside the true one, by b kappa / 2 along the normal (b the
+// variance, px^2, of the optics' PSF, the pixel and the edge operator together; kappa the outline's
+// curvature, 1/px): to first order for any symmetric PSF. On the 12-20 px outlines of the renders that
+// is 0.01-0.02 px, varying along each ellipse with its curvature; left out, it moved the principal point
+// by 3 px with unknown positions. b is one parameter per camera, solved with the rest. The curvature is
+// the undistorted tangent cone's, at the predicted point, in px through the mean focal length.
+struct OutlineCost {
+    double u, v, rho;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
+                    T *res) const
+    {
+        T x, y;
+        lens::undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
+        const T rn = ceres::sqrt(x * x + y * y + T(1));
+        const T r[3] = {x / rn, y / rn, T(1) / rn};
+        T C[3];
+        ceres::AngleAxisRotatePoint(aa, Pk, C);
+        for (int k = 0; k < 3; k++) C[k] += t[k];
+        const T cn = ceres::sqrt(C[0] * C[0] + C[1] * C[1] + C[2] * C[2]);
+        const T c[3] = {C[0] / cn, C[1] / cn, C[2] / cn};
+        const T cosang = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
+        T e[3] = {c[0] - cosang * r[0], c[1] - cosang * r[1], c[2] - cosang * r[2]};
+        const T sinang = ceres::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(T(rho) / cn);
+        const T cd = ceres::cos(delta), sd = ceres::sin(delta);
+        T q[3];
+        for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
+        // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - rho^2)|h|^2, h = (x, y, 1): F > 0 inside
+        T xq = q[0] / q[2], yq = q[1] / q[2];
+        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - T(rho * rho);
+        const T Fx = T(2) * (g * C[0] - a * xq), Fy = T(2) * (g * C[1] - a * yq);
+        const T Fxx = T(2) * (C[0] * C[0] - a), Fyy = T(2) * (C[1] * C[1] - a), Fxy = T(2) * C[0] * C[1];
+        const T gn2 = Fx * Fx + Fy * Fy, gn = ceres::sqrt(gn2);
+        const T kap = -(Fy * Fy * Fxx - T(2) * Fx * Fy * Fxy + Fx * Fx * Fyy) / (gn2 * gn); // 1 / normalised
+        const T fm = T(0.5) * (in[0] + in[1]);
+        const T dn = eb[0] * kap / (T(2) * fm * fm); // the inward shift, normalised units
+        xq += dn * Fx / gn;
+        yq += dn * Fy / gn;
+        T xd, yd;
+        lens::distort(d, k3[0], xq, yq, xd, yd);
+        res[0] = in[0] * xd + in[2] - T(u);
+        res[1] = in[1] * yd + in[3] - T(v);
+        return true;
+    }
+};
+
+// Shared by both calibrations: the solver settings, the outlier count over the
+// points' distances to their outlines, the parameter names, and the
+// projection-uncertainty grid.
+ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverType solver, int iterations)
+{
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = solver;
+    opt.max_num_iterations = iterations;
+    opt.function_tolerance = 1e-12;
+    opt.parameter_tolerance = 1e-12;
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+    return sum;
+}
+
+int count_outliers(const std::vector<double> &dist)
+{
+    std::vector<double> a = dist;
+    std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+    const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
+    int n = 0;
+    for (double x : dist) n += x > thr;
+    return n;
+}
+
+void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
+
+// The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
+constexpr double kEdgeBlurStart = 0.5;
+
+const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
+                                              "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+
+} // namespace
+
+// ---- the calibration ---------------------------------------------------------------------
+
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double rho, int w, int h,
+                                    const std::string &name)
+{
+    CamCalResult r;
+    r.name = name;
+    r.spheres = int(views.size());
+    std::array<double, 3> rv{}, tv{};
+    const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
+    r.init = c0;
+    double in[4] = {c0.fx, c0.fy, c0.cx, c0.cy}, d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart,
+           aa[3] = {rv[0], rv[1], rv[2]}, t[3] = {tv[0], tv[1], tv[2]};
+    ceres::Problem prob;
+    size_t n = 0;
+    std::vector<std::array<double, 3>> Pb(views.size());
+    for (size_t k = 0; k < views.size(); k++) {
+        Pb[k] = views[k].pos_mm;
+        for (const auto &e : views[k].edge) {
+            prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
+                                      new OutlineCost{e[0], e[1], rho}),
+                                  new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data());
+            n++;
+        }
+        prob.SetParameterBlockConstant(Pb[k].data()); // the stage knows where the sphere is
+    }
+    prob.SetParameterBlockConstant(&k3);
+    const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_QR, 200);
+    if (sum.termination_type != ceres::CONVERGENCE) r.warnings.push_back("bundle adjustment: " + sum.message);
+    r.cam.width = w;
+    r.cam.height = h;
+    r.cam.fx = in[0];
+    r.cam.fy = in[1];
+    r.cam.cx = in[2];
+    r.cam.cy = in[3];
+    r.cam.dist = {d[0], d[1], d[2], d[3], k3};
+    r.rvec = {aa[0], aa[1], aa[2]};
+    r.tvec = {t[0], t[1], t[2]};
+    r.edge_blur = eb;
+    // residuals: the distance of each point to its predicted outline
+    std::vector<double> dist;
+    double s2 = 0, zbar = 0;
+    for (const auto &v : views) {
+        for (const auto &e : v.edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rho}(in, d, &k3, &eb, aa, t, v.pos_mm.data(), res);
+            const double dd = std::hypot(res[0], res[1]);
+            dist.push_back(dd);
+            s2 += dd * dd;
+            r.worst = std::max(r.worst, dd);
+        }
+        double C[3];
+        const double P[3] = {v.pos_mm[0], v.pos_mm[1], v.pos_mm[2]};
+        ceres::AngleAxisRotatePoint(aa, P, C);
+        zbar += (C[2] + t[2]) / double(views.size());
+    }
+    r.mean_depth_mm = zbar;
+    r.points = int(n);
+    r.rms = std::sqrt(s2 / double(n));
+    r.outliers = count_outliers(dist);
+    // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
+    // along the outline's normal)
+    const int p = 14;
+    const double s2r = s2 / double(std::max<size_t>(1, n - size_t(p)));
+    r.names = kParamNames;
+    r.values = {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
+    r.sigma.assign(size_t(p), NAN);
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    const std::vector<const double *> blocks = {in, d, aa, t};
+    std::vector<std::pair<const double *, const double *>> pairs = {{&eb, &eb}};
+    for (size_t i = 0; i < blocks.size(); i++)
+        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
+    Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
+    double veb = NAN;
+    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
+        cov.GetCovarianceBlock(&eb, &eb, &veb)) {
+        Cm *= s2r;
+        r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
+        for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
+        r.cov.assign(Cm.data(), Cm.data() + p * p);
+        // projection uncertainty of a fixed point at the mean depth, over the image
+        fill_uncertainty_grid(r);
+    } else
+        r.warnings.push_back(
+            "covariance is rank-deficient: some parameters are not determined by these spheres");
+    if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
+    return r;
+}
+
+namespace
+{
+// u, v of a stage point through the parameter vector {fx fy cx cy k1 k2 p1 p2 rx ry rz tx ty tz} (k3 given)
+void project_q(const double *q, double k3, const double *Xw, double *uv)
+{
+    double C[3];
+    ceres::AngleAxisRotatePoint(q + 8, Xw, C);
+    for (int k = 0; k < 3; k++) C[k] += q[11 + k];
+    double xd, yd;
+    lens::distort(q + 4, k3, C[0] / C[2], C[1] / C[2], xd, yd);
+    uv[0] = q[0] * xd + q[2];
+    uv[1] = q[1] * yd + q[3];
+}
+} // namespace
+
+double projection_sigma(const CamCalResult &r, const std::array<double, 3> &X)
+{
+    if (r.cov.size() != 14 * 14) return NAN;
+    const double Xw[3] = {X[0], X[1], X[2]};
+    Eigen::Matrix<double, 2, 14> Jm;
+    for (int k = 0; k < 14; k++) {
+        double a[14], b[14], ua[2], ub[2];
+        std::copy(r.values.begin(), r.values.end(), a);
+        std::copy(r.values.begin(), r.values.end(), b);
+        const double hh = 1e-6 * std::max(1e-3, std::fabs(a[k]));
+        a[k] += hh;
+        b[k] -= hh;
+        project_q(a, r.cam.dist[4], Xw, ua);
+        project_q(b, r.cam.dist[4], Xw, ub);
+        Jm(0, k) = (ua[0] - ub[0]) / (2 * hh);
+        Jm(1, k) = (ua[1] - ub[1]) / (2 * hh);
+    }
+    const Eigen::Map<const Eigen::Matrix<double, 14, 14, Eigen::RowMajor>> C(r.cov.data());
+    const Eigen::Matrix2d S = Jm * C * Jm.transpose();
+    return std::sqrt(std::max(0.0, S(0, 0) + S(1, 1)));
+}
+
+std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth)
+{
+    const double d[4] = {r.cam.dist[0], r.cam.dist[1], r.cam.dist[2], r.cam.dist[3]};
+    double x, y;
+    lens::undistort(d, r.cam.dist[4], (u - r.cam.cx) / r.cam.fx, (v - r.cam.cy) / r.cam.fy, x, y);
+    double Xc[3] = {x * depth - r.tvec[0], y * depth - r.tvec[1], depth - r.tvec[2]}, Xw[3],
+           na[3] = {-r.rvec[0], -r.rvec[1], -r.rvec[2]};
+    ceres::AngleAxisRotatePoint(na, Xc, Xw);
+    return {Xw[0], Xw[1], Xw[2]};
+}
+
+namespace
+{
+// the 1 sigma of a fixed point at the spheres' mean depth on a 9 x 7 grid over the image
+void fill_uncertainty_grid(CamCalResult &r)
+{
+    r.grid_nx = 9;
+    r.grid_ny = 7;
+    r.grid_sigma.clear();
+    for (int gy = 0; gy < r.grid_ny; gy++)
+        for (int gx = 0; gx < r.grid_nx; gx++) {
+            const double u = (r.cam.width - 1) * (gx + 0.5) / r.grid_nx,
+                         v = (r.cam.height - 1) * (gy + 0.5) / r.grid_ny;
+            r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, r.mean_depth_mm)));
+        }
+}
+} // namespace
+
+namespace
+{
+// The start K of a camera with unknown positions: the caller's, else the absolute conic of its outlines,
+// checked against f_guess when one is given (within a factor 1.5), else f_guess at the image centre.
+Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rc, const Camera *given,
+                        std::string &note)
+{
+    if (given) {
+        note = "given";
+        return *given;
+    }
+    const IacResult iac = iac_intrinsics(v, rc.width, rc.height);
+    Camera g;
+    g.width = rc.width;
+    g.height = rc.height;
+    g.fx = g.fy = rc.f_guess;
+    g.cx = (rc.width - 1) / 2.0;
+    g.cy = (rc.height - 1) / 2.0;
+    const bool agrees =
+        rc.f_guess > 0 ? iac.cam.fx < 1.5 * rc.f_guess && iac.cam.fx > rc.f_guess / 1.5 : true;
+    if (iac.ok && agrees) {
+        note = "absolute conic (" + std::to_string(iac.pairs) + " sphere pairs)";
+        return iac.cam;
+    }
+    if (!(rc.f_guess > 0))
+        input_error(rc.name, "the absolute conic gives no start (" + iac.why +
+                                 "); give f_guess, a rough focal length in px, in RIG.json");
+    note = iac.ok
+               ? "f_guess (the absolute conic's f " + std::to_string(iac.cam.fx) + " px is over 1.5x off it)"
+               : "f_guess (" + iac.why + ")";
+    return g;
+}
+} // namespace
+
+std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
+                                                const std::vector<RigCamera> &cams,
+                                                const std::vector<Camera> *start)
+{
+    const size_t N = cams.size(), K = views.empty() ? 0 : views[0].size();
+    if (K < 6) throw std::runtime_error("calibrate-camera: unknown positions need 6 or more spheres");
+    struct Cam {
+        double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
+    };
+    std::vector<Cam> c(N);
+    std::vector<std::vector<Eigen::Vector3d>> C(N, std::vector<Eigen::Vector3d>(K));
+    std::vector<Camera> init(N);
+    std::vector<std::string> init_note(N);
+    for (size_t i = 0; i < N; i++) {
+        init[i] = start_intrinsics(views[i], cams[i], start ? &(*start)[i] : nullptr, init_note[i]);
+        c[i].in[0] = init[i].fx;
+        c[i].in[1] = init[i].fy;
+        c[i].in[2] = init[i].cx;
+        c[i].in[3] = init[i].cy;
+        for (size_t k = 0; k < K; k++) { // the tangent cone with the rough K: direction and distance
+            std::vector<double> xs, ys;
+            for (const auto &e : views[i][k].edge) {
+                xs.push_back((e[0] - c[i].in[2]) / c[i].in[0]);
+                ys.push_back((e[1] - c[i].in[3]) / c[i].in[1]);
+            }
+            double xc, yc, sa;
+            std::array<double, 3> dir;
+            if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
+                input_error(views[i][k].image, "its outline does not fit a sphere's tangent cone");
+            C[i][k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
+        }
+    }
+    // relative poses from the cone centres: camera 0 -> camera i
+    for (size_t i = 1; i < N; i++) {
+        Eigen::Matrix3Xd a(3, long(K)), b(3, long(K));
+        for (size_t k = 0; k < K; k++) {
+            a.col(long(k)) = C[0][k];
+            b.col(long(k)) = C[i][k];
+        }
+        const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
+        const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+        double Rc[9];
+        for (int p = 0; p < 3; p++)
+            for (int q = 0; q < 3; q++) Rc[3 * q + p] = R(p, q);
+        ceres::RotationMatrixToAngleAxis(Rc, c[i].aa);
+        for (int q = 0; q < 3; q++) c[i].t[q] = T(q, 3);
+    }
+    std::vector<std::array<double, 3>> P(K);
+    for (size_t k = 0; k < K; k++) P[k] = {C[0][k](0), C[0][k](1), C[0][k](2)};
+    ceres::Problem prob;
+    std::vector<size_t> npts(N, 0);
+    for (size_t i = 0; i < N; i++) {
+        for (size_t k = 0; k < K; k++)
+            for (const auto &e : views[i][k].edge) {
+                prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
+                                          new OutlineCost{e[0], e[1], rho}),
+                                      new ceres::HuberLoss(1.0), c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa,
+                                      c[i].t, P[k].data());
+                npts[i]++;
+            }
+        prob.SetParameterBlockConstant(&c[i].k3);
+    }
+    prob.SetParameterBlockConstant(c[0].aa); // camera 0 is the reference frame
+    prob.SetParameterBlockConstant(c[0].t);
+    const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_SCHUR, 300);
+    // covariance of each camera's 14 parameters (camera 0's pose is fixed: zero)
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double *, const double *>> pairs;
+    for (size_t i = 0; i < N; i++) {
+        const std::vector<const double *> b = {c[i].in, c[i].d, c[i].aa, c[i].t};
+        pairs.push_back({&c[i].eb, &c[i].eb});
+        for (size_t p = 0; p < b.size(); p++)
+            for (size_t q = p; q < b.size(); q++) pairs.push_back({b[p], b[q]});
+    }
+    const bool have_cov = cov.Compute(pairs, &prob);
+    std::vector<CamCalResult> out;
+    for (size_t i = 0; i < N; i++) {
+        CamCalResult r;
+        r.name = cams[i].name;
+        r.spheres = int(K);
+        r.points = int(npts[i]);
+        Camera &m = r.cam;
+        m.width = cams[i].width;
+        m.height = cams[i].height;
+        m.fx = c[i].in[0];
+        m.fy = c[i].in[1];
+        m.cx = c[i].in[2];
+        m.cy = c[i].in[3];
+        m.dist = {c[i].d[0], c[i].d[1], c[i].d[2], c[i].d[3], 0};
+        r.init = init[i];
+        r.init_note = init_note[i];
+        r.rvec = {c[i].aa[0], c[i].aa[1], c[i].aa[2]};
+        r.tvec = {c[i].t[0], c[i].t[1], c[i].t[2]};
+        r.edge_blur = c[i].eb;
+        if (sum.termination_type != ceres::CONVERGENCE)
+            r.warnings.push_back("bundle adjustment: " + sum.message);
+        r.warnings.push_back(
+            "unknown positions: the principal point is held only by the outlines' shapes (1 sigma about 1 px "
+            "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
+            "trades "
+            "against a rotation of the whole scene. Use stage-known positions for metrology");
+        std::vector<double> dist;
+        double s2 = 0, zbar = 0;
+        for (size_t k = 0; k < K; k++) {
+            for (const auto &e : views[i][k].edge) {
+                double res[2];
+                OutlineCost{e[0], e[1], rho}(c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa, c[i].t,
+                                             P[k].data(), res);
+                const double dd = std::hypot(res[0], res[1]);
+                dist.push_back(dd);
+                s2 += dd * dd;
+                r.worst = std::max(r.worst, dd);
+            }
+            double X[3];
+            ceres::AngleAxisRotatePoint(c[i].aa, P[k].data(), X);
+            zbar += (X[2] + c[i].t[2]) / double(K);
+        }
+        r.mean_depth_mm = zbar;
+        r.rms = std::sqrt(s2 / double(npts[i]));
+        r.outliers = count_outliers(dist);
+        r.names = kParamNames;
+        r.values = {c[i].in[0], c[i].in[1], c[i].in[2], c[i].in[3], c[i].d[0], c[i].d[1], c[i].d[2],
+                    c[i].d[3],  c[i].aa[0], c[i].aa[1], c[i].aa[2], c[i].t[0], c[i].t[1], c[i].t[2]};
+        r.sigma.assign(14, NAN);
+        // the residual variance, this camera's points less its parameters and its share of the positions
+        const double s2r = s2 / double(std::max<size_t>(1, npts[i] - 14 - 3 * K / N));
+        Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
+        const std::vector<const double *> blocks = {c[i].in, c[i].d, c[i].aa, c[i].t};
+        double veb = NAN;
+        if (have_cov && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
+            cov.GetCovarianceBlock(&c[i].eb, &c[i].eb, &veb)) {
+            Cm *= s2r;
+            r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
+            for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
+            r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
+            fill_uncertainty_grid(r);
+        } else
+            r.warnings.push_back(
+                "covariance is rank-deficient: some parameters are not determined by these spheres");
+        out.push_back(r);
+    }
+    return out;
+}
+
+Camera opencv_on_ellipse_centres(const std::vector<SphereView> &views, int w, int h, const Camera &init,
+                                 std::array<double, 3> *rvec, std::array<double, 3> *tvec)
+{
+    std::vector<cv::Point3f> obj;
+    std::vector<cv::Point2f> img;
+    for (const auto &v : views) {
+        obj.emplace_back(float(v.pos_mm[0]), float(v.pos_mm[1]), float(v.pos_mm[2]));
+        img.emplace_back(float(v.ecx), float(v.ecy));
+    }
+    cv::Mat K = (cv::Mat_<double>(3, 3) << init.fx, 0, init.cx, 0, init.fy, init.cy, 0, 0, 1);
+    cv::Mat D = cv::Mat::zeros(1, 5, CV_64F);
+    std::vector<cv::Mat> rv, tv;
+    cv::calibrateCamera(std::vector<std::vector<cv::Point3f>>{obj},
+                        std::vector<std::vector<cv::Point2f>>{img}, cv::Size(w, h), K, D, rv, tv,
+                        cv::CALIB_USE_INTRINSIC_GUESS | cv::CALIB_FIX_K3);
+    Camera c;
+    c.width = w;
+    c.height = h;
+    c.fx = K.at<double>(0, 0);
+    c.fy = K.at<double>(1, 1);
+    c.cx = K.at<double>(0, 2);
+    c.cy = K.at<double>(1, 2);
+    for (int i = 0; i < 5; i++) c.dist[size_t(i)] = D.at<double>(0, i);
+    for (int k = 0; k < 3; k++) {
+        (*rvec)[size_t(k)] = rv[0].at<double>(k);
+        (*tvec)[size_t(k)] = tv[0].at<double>(k);
+    }
+    return c;
+}
+
+} // namespace ballcal

@@ -1,0 +1,147 @@
+// RIG.json and its positions CSVs, the outline points of each camera's frames, and the score of a
+// calibration against rig-simulate's truth.
+#include "camcal/camcal.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "common/image_io.h"
+#include "common/input.h"
+#include "common/stats.h"
+#include "sphere/engine.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+// ---- inputs ------------------------------------------------------------------------------
+
+std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
+                                          const std::string &dir)
+{
+    CsvTable t = parse_csv(text, name, 10000);
+    const std::vector<std::string> known = {"image", "x_mm", "y_mm", "z_mm"};
+    if (t.header.empty() || t.header[0] != "image") { // no header line: the first line is a row
+        t.rows.insert(t.rows.begin(), CsvRow{t.header_line, t.header});
+        t.header = known;
+    }
+    const bool unknown = t.header == std::vector<std::string>{"image"};
+    if (!unknown && t.header != known)
+        input_error(name, "header must be image,x_mm,y_mm,z_mm (or image alone: unknown positions)");
+    std::vector<RigFrame> out;
+    for (const CsvRow &r : t.rows) {
+        RigFrame f;
+        if (unknown) {
+            if (r.cells.size() != 1 || r.cells[0].empty()) t.error(r, "needs an image name alone");
+            f.image = (std::filesystem::path(dir) / r.cells[0]).string();
+            f.pos_mm = {NAN, NAN, NAN};
+        } else {
+            if (r.cells.size() != 4) t.error(r, "needs image,x_mm,y_mm,z_mm");
+            f.image = (std::filesystem::path(dir) / r.cells[0]).string();
+            for (size_t k = 0; k < 3; k++) f.pos_mm[k] = t.number(r, k + 1, -1e5, 1e5);
+        }
+        out.push_back(f);
+    }
+    if (out.empty()) input_error(name, "no positions");
+    return out;
+}
+
+Rig parse_rig(const std::string &text, const std::string &path)
+{
+    const json j = parse_json_input(text, path);
+    if (!j.is_object()) input_error(path, "must be a JSON object");
+    Rig r;
+    r.path = path;
+    r.radius_mm = json_number(j, "radius_mm", path, 0.1, 1000);
+    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() ||
+        j["cameras"].size() > 16)
+        input_error(path, "cameras must be an array of 1..16 cameras");
+    const std::string dir = std::filesystem::path(path).parent_path().string();
+    for (size_t i = 0; i < j["cameras"].size(); i++) {
+        const json &c = j["cameras"][i];
+        const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
+        RigCamera rc;
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(cn, "needs a name");
+        if (!c.contains("positions") || !c["positions"].is_string())
+            input_error(cn, "needs positions (a CSV file)");
+        rc.name = c["name"].get<std::string>();
+        rc.width = int(json_number(c, "width", cn, 16, 65535));
+        rc.height = int(json_number(c, "height", cn, 16, 65535));
+        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", cn, 10, 1e6) : 0;
+        const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
+        rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
+        rc.positions_known = std::isfinite(rc.frames[0].pos_mm[0]);
+        if (!r.cameras.empty() && rc.positions_known != r.cameras[0].positions_known)
+            input_error(cn, "mixes known and unknown positions with the other cameras");
+        if (!rc.positions_known && !r.cameras.empty() && rc.frames.size() != r.cameras[0].frames.size())
+            input_error(cn, "has " + std::to_string(rc.frames.size()) + " images, camera " +
+                                r.cameras[0].name + " " + std::to_string(r.cameras[0].frames.size()) +
+                                " (with unknown positions, row k of every CSV is the same position)");
+        r.cameras.push_back(rc);
+    }
+    return r;
+}
+
+Rig load_rig(const std::string &path)
+{
+    return parse_rig(read_input_file(path), path);
+}
+
+std::vector<SphereView> measure_rig_camera(const RigCamera &c)
+{
+    std::vector<SphereView> out;
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    bc_workspace ws{};
+    for (const auto &f : c.frames) {
+        const Image img = load_image(f.image);
+        if (int(img.width) != c.width || int(img.height) != c.height)
+            input_error(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
+                                     ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
+                                     std::to_string(c.height));
+        const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+        std::vector<const SphereOut *> good;
+        for (const auto &s : fo.spheres)
+            if (!(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)))
+                good.push_back(&s);
+        if (good.size() != 1)
+            input_error(f.image,
+                        "shows " + std::to_string(good.size()) +
+                            " measurable spheres; one sphere per image is expected (its row in the CSV)");
+        SphereView v;
+        v.pos_mm = f.pos_mm;
+        v.edge = good[0]->edge;
+        v.ecx = good[0]->ecx;
+        v.ecy = good[0]->ecy;
+        v.image = f.image;
+        out.push_back(v);
+    }
+    return out;
+}
+
+CamScore score_camera(const Camera &cam, const std::array<double, 3> &rvec, const std::array<double, 3> &tvec,
+                      const json &t)
+{
+    CamScore s;
+    s.f_err_pct = 100 * (cam.fx - t["fx"].get<double>()) / t["fx"].get<double>();
+    s.fy_err_pct = 100 * (cam.fy - t["fy"].get<double>()) / t["fy"].get<double>();
+    s.cx_err = cam.cx - t["cx"].get<double>();
+    s.cy_err = cam.cy - t["cy"].get<double>();
+    ErrorStats held;
+    for (const auto &h : t["heldout"]) {
+        const std::array<double, 3> P = {h["stage_mm"][0].get<double>(), h["stage_mm"][1].get<double>(),
+                                         h["stage_mm"][2].get<double>()};
+        const auto uv = project_center(cam, rvec, tvec, P);
+        held.add(std::hypot(uv[0] - h["u"].get<double>(), uv[1] - h["v"].get<double>()));
+    }
+    s.heldout = held.n;
+    s.heldout_worst = held.worst;
+    s.heldout_rms = held.rms(0);
+    return s;
+}
+
+} // namespace ballcal

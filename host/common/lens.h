@@ -1,0 +1,78 @@
+// The one lens model of the host: OpenCV's radial-tangential distortion (k1 k2 p1 p2 k3) on
+// normalised coordinates, its inverse, and the pinhole between normalised coordinates and pixels
+// (docs/geometry.md, §1). Templates, so that the calibrations run them on Ceres Jets and get their
+// Jacobians by automatic differentiation; the engines and the studies run them on doubles.
+//
+// The renderer (sim/bc_render.c) is C and keeps its own copy of the same formulas, bcr_distort and
+// bcr_undistort; tests/host/test_lens.cpp holds the two to the same numbers.
+#pragma once
+#include <array>
+#include <cmath>
+
+#include "common/camera.h"
+
+namespace ballcal::lens
+{
+
+// The value part of a scalar or of a Ceres Jet (its member `a`), for convergence tests.
+inline double value_of(double v)
+{
+    return v;
+}
+template <class J> double value_of(const J &j)
+{
+    return j.a;
+}
+
+// d = {k1, k2, p1, p2}; k3 apart, because the calibrations may hold it constant on its own.
+template <class T> void distort(const T *d, const T &k3, const T &x, const T &y, T &xd, T &yd)
+{
+    const T r2 = x * x + y * y;
+    const T rad = T(1) + d[0] * r2 + d[1] * r2 * r2 + k3 * r2 * r2 * r2;
+    xd = x * rad + T(2) * d[2] * x * y + d[3] * (r2 + T(2) * x * x);
+    yd = y * rad + d[2] * (r2 + T(2) * y * y) + T(2) * d[3] * x * y;
+}
+
+// The inverse, by the fixed-point iteration p <- p - (distort(p) - pd) from p = pd: it converges
+// where the distortion's Jacobian stays within 1 +- 1 of the identity (|k1| r^2 below about 0.3
+// inside the image, every lens this project meets), to 1e-15 in at most 50 steps (the renderer's
+// bound; strong barrel lenses need about 40 steps in the corners).
+template <class T> void undistort(const T *d, const T &k3, const T &xd, const T &yd, T &x, T &y)
+{
+    x = xd;
+    y = yd;
+    for (int it = 0; it < 50; it++) {
+        T fx, fy;
+        distort(d, k3, x, y, fx, fy);
+        const T ex = fx - xd, ey = fy - yd;
+        x -= ex;
+        y -= ey;
+        if (std::fabs(value_of(ex)) < 1e-15 && std::fabs(value_of(ey)) < 1e-15) break;
+    }
+}
+
+// On a Camera, doubles.
+inline void distort(const Camera &c, double x, double y, double &xd, double &yd)
+{
+    distort(c.dist.data(), c.dist[4], x, y, xd, yd);
+}
+// The normalised undistorted coordinates of pixel (u, v).
+inline void unproject(const Camera &c, double u, double v, double &x, double &y)
+{
+    const double xd = (u - c.cx) / c.fx, yd = (v - c.cy) / c.fy;
+    if (c.dist == std::array<double, 5>{}) {
+        x = xd;
+        y = yd;
+        return;
+    }
+    undistort(c.dist.data(), c.dist[4], xd, yd, x, y);
+}
+// The pixel of normalised undistorted coordinates (x, y).
+inline std::array<double, 2> project(const Camera &c, double x, double y)
+{
+    double xd, yd;
+    distort(c, x, y, xd, yd);
+    return {c.fx * xd + c.cx, c.fy * yd + c.cy};
+}
+
+} // namespace ballcal::lens

@@ -1,0 +1,345 @@
+// The rig renderer (sphere rig-simulate) and the Monte Carlo check of calibrate-camera's 1 sigma
+// (sphere rig-study).
+#include "studies/rig_sim.h"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <opencv2/calib3d.hpp>
+#include <unistd.h>
+
+#include "bc_render.h"
+#include "sphere/engine.h"
+#include "common/image_io.h"
+#include "common/stats.h"
+#include "common/input.h"
+#include "common/lens.h"
+#include "common/plot.h"
+#include "sim/scene.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+// ---- the rig renderer ---------------------------------------------------------------------
+
+namespace
+{
+
+struct SimCam {
+    bcr_camera cam;
+    Eigen::Matrix3d R; // stage -> camera
+    Eigen::Vector3d t;
+};
+
+SimCam sim_camera(const RigSimSpec &s, int i)
+{
+    SimCam c{};
+    c.cam.width = s.width;
+    c.cam.height = s.height;
+    c.cam.fx = s.f * (1 + 0.04 * i);
+    c.cam.fy = c.cam.fx * 1.0003;
+    c.cam.cx = (s.width - 1) / 2.0 + 7.3 - 11.0 * i;
+    c.cam.cy = (s.height - 1) / 2.0 - 5.1 + 4.0 * i;
+    c.cam.dist[0] = s.k1 * (1 - 0.3 * i);
+    c.cam.dist[1] = 0.06;
+    c.cam.dist[2] = 0.0004;
+    c.cam.dist[3] = -0.0003;
+    c.cam.dist[4] = 0;
+    const double th = (i - (s.cameras - 1) / 2.0) * s.sep_deg * M_PI / 180;
+    const Eigen::Vector3d ctr(-s.distance_mm * std::sin(th), 0,
+                              -s.distance_mm * std::cos(th)); // camera centre
+    const Eigen::Vector3d z = -ctr.normalized(), y(0, 1, 0), x = y.cross(z);
+    c.R.row(0) = x;
+    c.R.row(1) = y;
+    c.R.row(2) = z;
+    c.t = -c.R * ctr;
+    return c;
+}
+
+// where a stage point's sphere images, and whether all of it (with the rays' margin) is in the frame
+bool visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v)
+{
+    const Eigen::Vector3d X = c.R * P + c.t;
+    if (X(2) < 100) return false;
+    double xd, yd;
+    bcr_distort(&c.cam, X(0) / X(2), X(1) / X(2), &xd, &yd);
+    *u = c.cam.fx * xd + c.cam.cx;
+    *v = c.cam.fy * yd + c.cam.cy;
+    const double rpx = c.cam.fx * rho / X(2) * 1.15 + 12;
+    return *u > rpx && *v > rpx && *u < c.cam.width - 1 - rpx && *v < c.cam.height - 1 - rpx;
+}
+
+} // namespace
+
+namespace
+{
+// the cameras and the stage positions every camera sees (positions, then held-out ones)
+void rig_layout(const RigSimSpec &s, std::vector<SimCam> &cams, std::vector<Eigen::Vector3d> &pos)
+{
+    if (s.cameras < 1 || s.cameras > 8) throw std::runtime_error("rig-simulate: 1..8 cameras");
+    if (s.positions < 6) throw std::runtime_error("rig-simulate: 6 or more positions");
+    for (int i = 0; i < s.cameras; i++) cams.push_back(sim_camera(s, i));
+    // stage positions seen by every camera, spread through the volume
+    std::mt19937_64 rng(s.seed);
+    std::uniform_real_distribution<double> U(-1, 1);
+    for (int tries = 0; tries < 200000 && int(pos.size()) < s.positions + s.heldout; tries++) {
+        const Eigen::Vector3d P(300 * U(rng), 220 * U(rng), 200 * U(rng));
+        bool ok = true;
+        for (const auto &c : cams) {
+            double u, v;
+            ok = ok && visible(c, P, s.radius_mm, &u, &v);
+        }
+        if (ok) pos.push_back(P);
+    }
+    if (int(pos.size()) < s.positions + s.heldout)
+        throw std::runtime_error(
+            "rig-simulate: too few positions are seen by every camera; reduce --separation-deg");
+}
+
+bcr_scene frame_scene(const RigSimSpec &s, const SimCam &c, const Eigen::Vector3d &P, uint64_t seed)
+{
+    bcr_scene sc;
+    bcr_scene_default(&sc);
+    sc.cam = c.cam;
+    sc.noise = s.noise_dn;
+    sc.blur = s.blur_px;
+    sc.bits = s.bits;
+    sc.seed = seed;
+    sc.nspheres = 1;
+    const Eigen::Vector3d X = c.R * P + c.t;
+    sc.s[0] = {{X(0), X(1), X(2)}, s.radius_mm};
+    return sc;
+}
+} // namespace
+
+json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
+{
+    std::vector<SimCam> cams;
+    std::vector<Eigen::Vector3d> pos;
+    rig_layout(s, cams, pos);
+    std::filesystem::create_directories(dir);
+    json rig = {{"radius_mm", s.radius_mm}, {"cameras", json::array()}};
+    json truth = {{"cameras", json::array()}, {"radius_mm", s.radius_mm}};
+    for (int i = 0; i < s.cameras; i++) {
+        const SimCam &c = cams[size_t(i)];
+        const std::string name = "cam" + std::to_string(i);
+        std::filesystem::create_directories(dir + "/" + name);
+        std::ofstream csv(dir + "/" + name + ".csv");
+        csv << (s.unknown_positions ? "image\n" : "image,x_mm,y_mm,z_mm\n");
+        json held = json::array();
+        for (size_t k = 0; k < pos.size(); k++) {
+            bcr_scene sc = frame_scene(s, c, pos[k], s.seed * 1000003 + uint64_t(i) * 1009 + k);
+            double u, v, uu, vu;
+            bcr_truth(&sc, 0, &u, &v, &uu, &vu);
+            if (int(k) >= s.positions) { // held out: truth only
+                held.push_back({{"stage_mm", {pos[k](0), pos[k](1), pos[k](2)}}, {"u", u}, {"v", v}});
+                continue;
+            }
+            char fn[64];
+            std::snprintf(fn, sizeof fn, "%s/p%03zu.pgm", name.c_str(), k);
+            save_pgm(dir + "/" + fn, render_image(sc));
+            if (s.unknown_positions)
+                csv << fn << "\n";
+            else
+                csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
+            if (progress && isatty(2)) {
+                std::fprintf(stderr, "\r  rig-simulate: %s frame %zu/%d", name.c_str(), k + 1, s.positions);
+                std::fflush(stderr);
+            }
+        }
+        Eigen::AngleAxisd aa(c.R);
+        const Eigen::Vector3d rv = aa.angle() * aa.axis();
+        rig["cameras"].push_back({{"name", name},
+                                  {"positions", name + ".csv"},
+                                  {"width", s.width},
+                                  {"height", s.height},
+                                  {"f_guess", std::round(s.f)}});
+        truth["cameras"].push_back(
+            {{"name", name},
+             {"fx", c.cam.fx},
+             {"fy", c.cam.fy},
+             {"cx", c.cam.cx},
+             {"cy", c.cam.cy},
+             {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
+             {"rvec", {rv(0), rv(1), rv(2)}},
+             {"tvec", {c.t(0), c.t(1), c.t(2)}},
+             {"heldout", held}});
+    }
+    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    std::ofstream(dir + "/rig.json") << rig.dump(1) << "\n";
+    std::ofstream(dir + "/truth.json") << truth.dump(1) << "\n";
+    return truth;
+}
+
+CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
+{
+    std::vector<SimCam> cams;
+    std::vector<Eigen::Vector3d> pos;
+    rig_layout(s, cams, pos);
+    const SimCam &c = cams[0];
+    // noise-free renders once; each trial draws fresh noise over them
+    std::vector<bcr_scene> sc;
+    std::vector<std::vector<float>> clean;
+    const size_t npx = size_t(s.width) * size_t(s.height);
+    std::vector<double> work(2 * npx);
+    for (int k = 0; k < s.positions; k++) {
+        sc.push_back(frame_scene(s, c, pos[size_t(k)], 0));
+        if (bcr_render_clean(&sc.back(), work.data()) != 0)
+            throw std::runtime_error("monte carlo: render failed");
+        clean.emplace_back(work.begin(), work.begin() + long(npx));
+    }
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    bc_workspace ws{};
+    CamMc r;
+    r.trials = trials;
+    std::vector<std::vector<double>> est;
+    std::vector<double> sig2;
+    // two fixed stage points: imaged at the centre and near a corner of the true camera, at the mean depth
+    std::array<std::array<double, 3>, 2> X{};
+    std::array<std::vector<std::array<double, 2>>, 2> uv;
+    std::array<double, 2> psig2{};
+    std::vector<uint16_t> px(npx);
+    for (int t = 0; t < trials; t++) {
+        std::vector<SphereView> views;
+        for (int k = 0; k < s.positions; k++) {
+            bcr_quantise_f(&sc[size_t(k)], clean[size_t(k)].data(), px.data(),
+                           s.seed * 7919 + uint64_t(t) * 104729 + uint64_t(k));
+            Image img;
+            img.width = uint32_t(s.width);
+            img.height = uint32_t(s.height);
+            img.bits = uint8_t(s.bits);
+            img.data.resize(npx);
+            for (size_t i = 0; i < npx; i++) img.data[i] = uint8_t(px[i]);
+            const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+            if (fo.spheres.size() != 1) continue;
+            SphereView v;
+            v.pos_mm = {pos[size_t(k)](0), pos[size_t(k)](1), pos[size_t(k)](2)};
+            v.edge = fo.spheres[0].edge;
+            v.ecx = fo.spheres[0].ecx;
+            v.ecy = fo.spheres[0].ecy;
+            views.push_back(v);
+        }
+        const CamCalResult cr = calibrate_camera_views(views, s.radius_mm, s.width, s.height, "mc");
+        if (t == 0) {
+            r.names.assign(cr.names.begin(), cr.names.begin() + 8);
+            est.assign(8, {});
+            sig2.assign(8, 0.0);
+            // the truth's stage points at the image centre and at (15 %, 15 %) of the frame
+            CamCalResult tr = cr;
+            tr.cam = camera_of(c.cam);
+            Eigen::AngleAxisd aa(c.R);
+            const Eigen::Vector3d rv = aa.angle() * aa.axis();
+            tr.rvec = {rv(0), rv(1), rv(2)};
+            tr.tvec = {c.t(0), c.t(1), c.t(2)};
+            X[0] = stage_point_at(tr, 0.5 * (s.width - 1), 0.5 * (s.height - 1), cr.mean_depth_mm);
+            X[1] = stage_point_at(tr, 0.15 * (s.width - 1), 0.15 * (s.height - 1), cr.mean_depth_mm);
+        }
+        for (size_t i = 0; i < 8; i++) {
+            est[i].push_back(cr.values[i]);
+            sig2[i] += cr.sigma[i] * cr.sigma[i] / trials;
+        }
+        for (int q = 0; q < 2; q++) {
+            uv[size_t(q)].push_back(project_center(cr.cam, cr.rvec, cr.tvec, X[size_t(q)]));
+            const double ps = projection_sigma(cr, X[size_t(q)]);
+            psig2[size_t(q)] += ps * ps / trials;
+        }
+        if (progress && isatty(2)) {
+            std::fprintf(stderr, "\r  monte carlo: trial %d/%d", t + 1, trials);
+            std::fflush(stderr);
+        }
+    }
+    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    auto sd = [](const std::vector<double> &v) {
+        double m = 0, q = 0;
+        for (double x : v) m += x / double(v.size());
+        for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
+        return std::sqrt(q);
+    };
+    for (size_t i = 0; i < 8; i++) {
+        r.observed.push_back(sd(est[i]));
+        r.predicted.push_back(std::sqrt(sig2[i]));
+    }
+    for (int q = 0; q < 2; q++) {
+        std::vector<double> a, b;
+        for (const auto &p : uv[size_t(q)]) {
+            a.push_back(p[0]);
+            b.push_back(p[1]);
+        }
+        r.proj_observed[size_t(q)] = std::hypot(sd(a), sd(b));
+        r.proj_predicted[size_t(q)] = std::sqrt(psig2[size_t(q)]);
+    }
+    return r;
+}
+
+int cmd_rig_study(const RigSimOpts &cmd)
+{
+    const RigSimSpec &s = cmd.spec;
+    const int trials = cmd.trials;
+    const bool json_out = cmd.json_out;
+    const CamMc r = camcal_monte_carlo(s, trials, !json_out);
+    json rows = json::array();
+    for (size_t i = 0; i < r.names.size(); i++)
+        rows.push_back(
+            {{"param", r.names[i]}, {"predicted_sigma", r.predicted[i]}, {"observed_sigma", r.observed[i]}});
+    const json j = {
+        {"trials", trials},
+        {"rows", rows},
+        {"projection_centre", {{"predicted_px", r.proj_predicted[0]}, {"observed_px", r.proj_observed[0]}}},
+        {"projection_corner", {{"predicted_px", r.proj_predicted[1]}, {"observed_px", r.proj_observed[1]}}}};
+    if (json_out) {
+        std::cout << j.dump() << "\n";
+        return 0;
+    }
+    std::printf("calibrate-camera monte carlo: %d renders of camera 0 (f %.0f, k1 %.2f, %d positions, %.1f "
+                "DN noise)\n"
+                "  %-6s %12s %12s %7s\n",
+                trials, s.f, s.k1, s.positions, s.noise_dn, "param", "predicted", "observed", "ratio");
+    for (size_t i = 0; i < r.names.size(); i++)
+        std::printf("  %-6s %12.4g %12.4g %7.3f\n", r.names[i].c_str(), r.predicted[i], r.observed[i],
+                    r.predicted[i] / r.observed[i]);
+    const char *lab[2] = {"centre", "corner"};
+    for (int q = 0; q < 2; q++)
+        std::printf(
+            "  projection of a fixed point at the %s: predicted %.5f px, observed %.5f px (ratio %.3f)\n",
+            lab[q], r.proj_predicted[size_t(q)], r.proj_observed[size_t(q)],
+            r.proj_predicted[size_t(q)] / r.proj_observed[size_t(q)]);
+    return 0;
+}
+
+int cmd_rig_simulate(const RigSimOpts &cmd)
+{
+    const RigSimSpec &s = cmd.spec;
+    const std::string &dir = cmd.out;
+    const bool json_out = cmd.json_out;
+    const json t = simulate_rig(s, dir, !json_out);
+    if (json_out)
+        std::cout << json({{"dir", dir},
+                           {"rig", dir + "/rig.json"},
+                           {"truth", dir + "/truth.json"},
+                           {"cameras", s.cameras}})
+                         .dump()
+                  << "\n";
+    else
+        std::printf("rig-simulate: %d camera(s) %.0f deg apart, %d positions (+%d held out) of a %.1f mm "
+                    "sphere in %s "
+                    "(rig.json, truth.json)\n",
+                    s.cameras, s.sep_deg, s.positions, s.heldout, s.radius_mm, dir.c_str());
+    return 0;
+}
+
+} // namespace ballcal

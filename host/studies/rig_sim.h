@@ -1,0 +1,45 @@
+// The rig renderer and the calibrate-camera Monte Carlo (docs/camcal.md): studies on the camera
+// calibration from spheres, with ground truth.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "camcal/camcal.h"
+
+namespace ballcal
+{
+
+// The rig renderer: N cameras at `sep_deg` apart on a circle around the stage volume, one sphere per
+// frame at `positions` stage positions (plus `heldout` positions for checking), with truth.
+struct RigSimSpec {
+    int cameras = 1, positions = 36, heldout = 12, width = 1392, height = 1040, bits = 8;
+    double f = 1200, k1 = -0.2, sep_deg = 60, radius_mm = 12, distance_mm = 800, noise_dn = 2, blur_px = 0.7;
+    uint64_t seed = 1;
+    bool unknown_positions = false; // write the CSVs without positions
+};
+nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
+
+// Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
+// the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the
+// projection of two fixed points (image centre, near a corner).
+struct CamMc {
+    std::vector<std::string> names;
+    std::vector<double> predicted, observed;
+    std::array<double, 2> proj_predicted{}, proj_observed{};
+    int trials = 0;
+};
+CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress);
+struct RigSimOpts {
+    RigSimSpec spec;
+    std::string out; // rig-simulate's folder
+    int trials = 30; // rig-study's noise draws
+    bool json_out = false;
+};
+int cmd_rig_study(const RigSimOpts &c);
+int cmd_rig_simulate(const RigSimOpts &c);
+
+} // namespace ballcal
