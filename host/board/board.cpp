@@ -330,31 +330,29 @@ Pass run_pass(BoardClient &c, const sim_scene &sc, const char *what, bool json_o
     return p;
 }
 
-} // namespace
+// Ideal points: the projections of the known sphere centres (stage positions through the stage pose
+// and K), Gu 2012's step 2; in the sim they are also the ground truth. Every test_every-th position is
+// held out for testing.
+struct SessionTruth {
+    std::vector<std::vector<Truth>> truth; // per stage position
+    int test_every = 3;
 
-int cmd_board_session(const BoardOpts &o)
-{
-    const sim_scene sc = load_sim_scene(o.scene);
-    if (!sc.staged || sc.npos < 20)
-        throw std::runtime_error(o.scene +
-                                 ": a calibration session needs a stage scene with at least 20 positions");
-    if (o.test_every < 2) throw std::runtime_error("--test-every must be 2 or more");
-    const Camera cam = camera_of(sc.base.cam);
-    // Ideal points: the projections of the known sphere centres (stage
-    // positions through the stage pose and K) - Gu 2012's step 2. In the
-    // sim they are also the ground truth.
-    std::vector<std::vector<Truth>> truth(size_t(sc.npos));
-    for (int k = 0; k < sc.npos; k++) {
-        bcr_scene s;
-        sim_scene_at(&sc, k, &s);
-        for (int i = 0; i < s.nspheres; i++) {
-            double u, v, uu, vu;
-            bcr_truth(&s, i, &u, &v, &uu, &vu);
-            truth[size_t(k)].push_back({u, v});
+    SessionTruth(const sim_scene &sc, int every) : truth(size_t(sc.npos)), test_every(every)
+    {
+        for (int k = 0; k < sc.npos; k++) {
+            bcr_scene s;
+            sim_scene_at(&sc, k, &s);
+            for (int i = 0; i < s.nspheres; i++) {
+                double u, v, uu, vu;
+                bcr_truth(&s, i, &u, &v, &uu, &vu);
+                truth[size_t(k)].push_back({u, v});
+            }
         }
     }
-    auto is_test = [&](int k) { return k % o.test_every == o.test_every - 1; };
-    auto match = [&](int k, const SphereRecord &m, bool ellipse, double &d) {
+    bool is_test(int k) const { return k % test_every == test_every - 1; }
+    // the true sphere of position k nearest the measured centre (or ellipse centre), within 3 px; -1 for none
+    int match(int k, const SphereRecord &m, bool ellipse, double &d) const
+    {
         const double mu = ellipse ? m.ecx : m.u, mv = ellipse ? m.ecy : m.v;
         int best = -1;
         d = 1e30;
@@ -366,13 +364,15 @@ int cmd_board_session(const BoardOpts &o)
             }
         }
         return d < 3.0 ? best : -1; // further than 3 px: not this sphere
-    };
+    }
     struct Score : ErrorStats {
         int unmatched = 0, flagged = 0;
     };
-    auto score = [&](const Pass &p, bool ellipse) {
+    // the pass's trusted spheres on the test positions against the truth
+    Score score(const Pass &p, bool ellipse) const
+    {
         Score s;
-        for (int k = 0; k < sc.npos; k++) {
+        for (int k = 0; k < int(truth.size()); k++) {
             if (!is_test(k)) continue;
             for (const auto &m : p.frames[size_t(k)]) {
                 double d;
@@ -387,8 +387,45 @@ int cmd_board_session(const BoardOpts &o)
             }
         }
         return s;
-    };
+    }
+    // the ideal/measured pairs of the calibration positions (unflagged spheres' ellipse centres)
+    std::vector<Pair> pairs(const Pass &p0) const
+    {
+        std::vector<Pair> out;
+        for (int k = 0; k < int(truth.size()); k++) {
+            if (is_test(k)) continue;
+            for (const auto &m : p0.frames[size_t(k)]) {
+                double d;
+                const int i = m.flags ? -1 : match(k, m, true, d);
+                if (i >= 0)
+                    out.push_back(
+                        {truth[size_t(k)][size_t(i)].u, truth[size_t(k)][size_t(i)].v, m.ecx, m.ecy});
+            }
+        }
+        return out;
+    }
+};
 
+json score_json(const SessionTruth::Score &s)
+{
+    return {{"rms_px", s.rms()},
+            {"worst_px", s.worst},
+            {"n", s.n},
+            {"flagged", s.flagged},
+            {"unmatched", s.unmatched}};
+}
+
+} // namespace
+
+int cmd_board_session(const BoardOpts &o)
+{
+    const sim_scene sc = load_sim_scene(o.scene);
+    if (!sc.staged || sc.npos < 20)
+        throw std::runtime_error(o.scene +
+                                 ": a calibration session needs a stage scene with at least 20 positions");
+    if (o.test_every < 2) throw std::runtime_error("--test-every must be 2 or more");
+    const Camera cam = camera_of(sc.base.cam);
+    const SessionTruth truth(sc, o.test_every);
     BoardClient c = connect_board(o.device);
     const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
     if (info.width != cam.width || info.height != cam.height)
@@ -404,16 +441,7 @@ int cmd_board_session(const BoardOpts &o)
     flash_params(c, to_fixed(base, "session"));
     c.command(BC_MSG_RESET); // stage to position 0
     const Pass p0 = run_pass(c, sc, "uncorrected", o.json_out);
-    std::vector<Pair> pairs;
-    for (int k = 0; k < sc.npos; k++) {
-        if (is_test(k)) continue;
-        for (const auto &m : p0.frames[size_t(k)]) {
-            double d;
-            const int i = m.flags ? -1 : match(k, m, true, d);
-            if (i >= 0)
-                pairs.push_back({truth[size_t(k)][size_t(i)].u, truth[size_t(k)][size_t(i)].v, m.ecx, m.ecy});
-        }
-    }
+    const std::vector<Pair> pairs = truth.pairs(p0);
     // 2. Fit Gu 2012's polynomial on the calibration positions; flash it with K.
     const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);
     Params pp = base;
@@ -431,9 +459,13 @@ int cmd_board_session(const BoardOpts &o)
     const auto stats = parse_stats(c.command(BC_MSG_STATS));
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-    const Score s0 = score(p0, true), s1 = score(p1, false), s2 = score(p2, false);
+    const SessionTruth::Score s0 = truth.score(p0, true), s1 = truth.score(p1, false),
+                              s2 = truth.score(p2, false);
     int ncal = 0, ntest = 0;
-    for (int k = 0; k < sc.npos; k++) (is_test(k) ? ntest : ncal)++;
+    for (int k = 0; k < sc.npos; k++) (truth.is_test(k) ? ntest : ncal)++;
+    json jpoly = score_json(s1), jexact = score_json(s2);
+    jpoly["param_seq"] = seq_poly;
+    jexact["param_seq"] = seq_exact;
     std::map<std::string, uint32_t> st(stats.begin(), stats.end());
     json summary = {{"scene", o.scene},
                     {"stage_positions", sc.npos},
@@ -442,26 +474,9 @@ int cmd_board_session(const BoardOpts &o)
                     {"spheres_per_frame", sc.base.nspheres},
                     {"pairs", pairs.size()},
                     {"fit", {{"rms_u_px", rep.rms_u}, {"rms_v_px", rep.rms_v}, {"loo_rms_px", rep.loo_rms}}},
-                    {"uncorrected",
-                     {{"rms_px", s0.rms()},
-                      {"worst_px", s0.worst},
-                      {"n", s0.n},
-                      {"flagged", s0.flagged},
-                      {"unmatched", s0.unmatched}}},
-                    {"poly",
-                     {{"rms_px", s1.rms()},
-                      {"worst_px", s1.worst},
-                      {"n", s1.n},
-                      {"flagged", s1.flagged},
-                      {"unmatched", s1.unmatched},
-                      {"param_seq", seq_poly}}},
-                    {"exact",
-                     {{"rms_px", s2.rms()},
-                      {"worst_px", s2.worst},
-                      {"n", s2.n},
-                      {"flagged", s2.flagged},
-                      {"unmatched", s2.unmatched},
-                      {"param_seq", seq_exact}}},
+                    {"uncorrected", score_json(s0)},
+                    {"poly", jpoly},
+                    {"exact", jexact},
                     {"board",
                      {{"frames", st["frames"]},
                       {"overruns", st["overruns"]},

@@ -32,13 +32,9 @@ int run_linescan_simulate(const LineSimCmd &o)
     if (o.end_px != 0) spec.set_end_distortion(o.end_px);
     return cmd_linescan_simulate(c);
 }
-} // namespace
-
-void add_linescan_commands(CLI::App &app, Run &run)
+// linescan calibrate
+void add_calibrate(CLI::App *ls, Run &run)
 {
-    auto *ls = app.add_subcommand("linescan",
-                                  "line-scan cameras: calibrate from a stripe pattern on a stage, project");
-    ls->require_subcommand(1);
     auto *ls_cal = ls->add_subcommand(
         "calibrate",
         "calibrate from FRAMES.json (docs/linescan.md): exact cross-ratio features, the well-posed "
@@ -61,12 +57,21 @@ void add_linescan_commands(CLI::App &app, Run &run)
         ->capture_default_str();
     ls_cal->add_option("--plot", cal.plot, "PNG: the projection uncertainty across the line");
     ls_cal->add_flag("--json", cal.json_out, "JSON output (the model, warnings, DLT rank)");
+}
+
+// linescan project
+void add_project(CLI::App *ls, Run &run)
+{
     auto *ls_proj = ls->add_subcommand("project", "project world points with a line-scan model");
     auto &proj = command<LinescanModelOpts>(ls_proj, run, cmd_linescan_project);
     ls_proj->add_option("--camera", proj.model, "MODEL.json from linescan calibrate")->required();
     ls_proj->add_option("POINTS", proj.points, "POINTS.json: {points_mm: [[X,Y,Z], ...]}")->required();
     ls_proj->add_flag("--json", proj.json_out, "JSON output: {u: [...], plane_distance_mm: [...]}");
+}
 
+// linescan simulate
+void add_simulate(CLI::App *ls, Run &run)
+{
     auto *ls_sim = ls->add_subcommand(
         "simulate", "render line-scan frames of the stripe pattern on a stage grid, with ground truth "
                     "(frames.json, pattern.json, truth.json; docs/linescan.md)");
@@ -100,6 +105,11 @@ void add_linescan_commands(CLI::App &app, Run &run)
         ->capture_default_str();
     ls_sim->add_option("--seed", sim_spec.seed, "noise seed")->capture_default_str();
     ls_sim->add_flag("--json", sim.c.json_out, "JSON output");
+}
+
+// linescan study
+void add_study(CLI::App *ls, Run &run)
+{
     auto *ls_study = ls->add_subcommand(
         "study",
         "studies on the project's renders: montecarlo (reported 1 sigma against the observed spread), "
@@ -113,7 +123,11 @@ void add_linescan_commands(CLI::App &app, Run &run)
         ->capture_default_str();
     ls_study->add_option("--plot", study.plot, "PNG to write");
     ls_study->add_flag("--json", study.json_out, "JSON output");
+}
 
+// linescan acquire
+void add_acquire(CLI::App *ls, Run &run)
+{
     auto *ls_acq = ls->add_subcommand(
         "acquire",
         "grab one line-scan frame (W x N lines) through Aravis: GigE Vision, USB3 Vision, or Aravis's "
@@ -144,7 +158,11 @@ void add_linescan_commands(CLI::App &app, Run &run)
                        "arrives is compared with it pixel for pixel");
     ls_acq->add_option("-o,--out", ac.out, "FRAME.pgm to write")->required();
     ls_acq->add_flag("--json", ac.json_out, "JSON output");
+}
 
+// linescan score
+void add_score(CLI::App *ls, Run &run)
+{
     auto *ls_score =
         ls->add_subcommand("score", "a line-scan model against ground truth: f and u0 errors, and the "
                                     "model's projection of the true crossings against their images");
@@ -153,6 +171,21 @@ void add_linescan_commands(CLI::App &app, Run &run)
     ls_score->add_option("--truth", score.truth, "truth.json (f_px, u0, frames of {world_mm, u})")
         ->required();
     ls_score->add_flag("--json", score.json_out, "JSON output");
+}
+
+} // namespace
+
+void add_linescan_commands(CLI::App &app, Run &run)
+{
+    auto *ls = app.add_subcommand("linescan",
+                                  "line-scan cameras: calibrate from a stripe pattern on a stage, project");
+    ls->require_subcommand(1);
+    add_calibrate(ls, run);
+    add_project(ls, run);
+    add_simulate(ls, run);
+    add_study(ls, run);
+    add_acquire(ls, run);
+    add_score(ls, run);
 }
 
 } // namespace ballcal::cli

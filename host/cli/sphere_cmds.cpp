@@ -67,14 +67,9 @@ int run_sensitivity(const SensitivityCmd &c)
     std::filesystem::create_directories(so.out);
     return cmd_sensitivity(so);
 }
-} // namespace
-
-void add_sphere_commands(CLI::App &app, Run &run)
+// sphere detect
+void add_detect(CLI::App *sphere, Run &run)
 {
-    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, simulate, fit-correction, ideal, "
-                                                "sensitivity, workflow-demo, render, score, bench, accuracy");
-    sphere->require_subcommand(1);
-
     auto *det = sphere->add_subcommand(
         "detect", "find spheres in images and report the image of each sphere centre to subpixel precision");
     auto &d = command<DetectOpts>(det, run, cmd_detect);
@@ -109,7 +104,11 @@ void add_sphere_commands(CLI::App &app, Run &run)
                     "light, ambient, background plane, edge blur; needs --camera); none (default)")
         ->check(CLI::IsMember({"none", "photometric"}));
     det->add_flag("--json", d.json_out, "one JSON object per image per line");
+}
 
+// sphere render, score, bench, accuracy: frames with ground truth
+void add_files(CLI::App *sphere, Run &run)
+{
     auto *ren = sphere->add_subcommand("render",
                                        "render a ground-truth frame of spheres (tests, studies, benchmarks)");
     auto &r = command<RenderOpts>(ren, run, cmd_render);
@@ -157,7 +156,11 @@ void add_sphere_commands(CLI::App &app, Run &run)
     acc->add_option("--out", ao.out, "output folder (created)");
     acc->add_option("--frames", ao.frames, "frames per sweep point")->check(CLI::PositiveNumber);
     acc->add_flag("--json", ao.json_out, "print the report as JSON");
+}
 
+// sphere simulate, sensitivity: Gu 2012's studies
+void add_studies(CLI::App *sphere, Run &run)
+{
     auto *sim = sphere->add_subcommand(
         "simulate",
         "Gu 2012's bias study with the exact conic (Fig. 2-5) and where its polynomial fails (CSV + PNG)");
@@ -192,7 +195,11 @@ void add_sphere_commands(CLI::App &app, Run &run)
     sen->add_option("--seed", se.so.seed, "random seed");
     sen->add_option("--out", se.so.out, "output folder (created)");
     sen->add_flag("--json", se.so.json_out, "JSON summary");
+}
 
+// sphere fit-correction, workflow-demo, ideal: the correction workflow
+void add_correction(CLI::App *sphere, Run &run)
+{
     auto *fit =
         sphere->add_subcommand("fit-correction", "fit Gu 2012's eq. 13 correction from ideal/measured pairs");
     auto &fo = command<FitCorrectionOpts>(fit, run, cmd_fit_correction);
@@ -217,7 +224,19 @@ void add_sphere_commands(CLI::App &app, Run &run)
     ide->add_option("--pose", io.pose, "YAML with rvec and tvec: stage to camera")->required();
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
     ide->add_flag("--json", io.json_out, "JSON output");
+}
 
+} // namespace
+
+void add_sphere_commands(CLI::App &app, Run &run)
+{
+    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, simulate, fit-correction, ideal, "
+                                                "sensitivity, workflow-demo, render, score, bench, accuracy");
+    sphere->require_subcommand(1);
+    add_detect(sphere, run);
+    add_files(sphere, run);
+    add_studies(sphere, run);
+    add_correction(sphere, run);
     add_camcal_commands(*sphere, run);
 }
 
