@@ -90,7 +90,10 @@ void fake_fill(void *arv_buffer, const FakeSource &src)
         }
 }
 
-Acquired acquire_linescan(const AcquireOptions &o)
+namespace
+{
+
+void validate(const AcquireOptions &o)
 {
     if (o.device.empty()) throw std::runtime_error("acquire: --device is required");
     if (o.lines < 1 || o.lines > 65535) throw std::runtime_error("acquire: --lines must be 1..65535");
@@ -100,10 +103,12 @@ Acquired acquire_linescan(const AcquireOptions &o)
     if (!o.inject.empty() && !is_fake_id(o.device))
         throw std::runtime_error("acquire: --inject is for Aravis fake cameras only (device Fake_1), not " +
                                  o.device);
-    FakeSource src;
-    if (!o.inject.empty()) src.image = load_image(o.inject);
-    if (is_fake_id(o.device)) arv_enable_interface("Fake");
+}
 
+// Opens the camera (a missing one is a LinkError listing the cameras seen) and, with --inject, makes the
+// in-process fake camera show src.
+GPtr<ArvCamera> open_camera(const AcquireOptions &o, FakeSource &src, Acquired &a)
+{
     GError *e = nullptr;
     GPtr<ArvCamera> cam(arv_camera_new(o.device.c_str(), &e));
     if (!cam) {
@@ -117,7 +122,6 @@ Acquired acquire_linescan(const AcquireOptions &o)
                         "); cameras seen: " + (seen.empty() ? "none" : seen));
     }
     ArvCamera *c = cam.get();
-    Acquired a;
     a.device = o.device;
     a.protocol = arv_camera_is_gv_device(c)   ? "GigEVision"
                  : arv_camera_is_uv_device(c) ? "USB3Vision"
@@ -131,6 +135,14 @@ Acquired acquire_linescan(const AcquireOptions &o)
                                          &src);
     }
 
+    return cam;
+}
+
+// The region (W x N lines from x_offset), pixel format, exposure, line rate and trigger, each checked or
+// read back; returns the width set.
+gint configure(ArvCamera *c, const AcquireOptions &o, Acquired &a)
+{
+    GError *e = nullptr;
     // the region: W x N lines
     gint sw = 0, sh = 0;
     arv_camera_get_sensor_size(c, &sw, &sh, &e);
@@ -183,6 +195,53 @@ Acquired acquire_linescan(const AcquireOptions &o)
                          : a.frame_rate_hz * o.lines;
     a.pixel_format = o.pixel_format;
 
+    return w;
+}
+
+// The first complete image buffer after the start (incomplete ones are counted and requeued), or a
+// LinkError after timeout_ms.
+ArvBuffer *first_frame(ArvCamera *c, ArvStream *stream, const AcquireOptions &o, Acquired &a)
+{
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(o.timeout_ms);
+    ArvBuffer *got = nullptr;
+    while (!got) {
+        const auto left = std::chrono::duration_cast<std::chrono::microseconds>(
+            deadline - std::chrono::steady_clock::now());
+        if (left.count() <= 0) break;
+        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream, guint64(left.count()));
+        if (!b) break;
+        if (arv_buffer_get_status(b) == ARV_BUFFER_STATUS_SUCCESS &&
+            arv_buffer_get_payload_type(b) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE)
+            got = b;
+        else {
+            a.incomplete++;
+            arv_stream_push_buffer(stream, b);
+        }
+    }
+    if (!got) {
+        arv_camera_stop_acquisition(c, nullptr);
+        throw LinkError(
+            o.device + ": no frame within " + std::to_string(o.timeout_ms) + " ms (trigger " + o.trigger +
+            (a.incomplete ? ", " + std::to_string(a.incomplete) + " incomplete buffers" : std::string()) +
+            "; check the trigger source, the cable and the line rate)");
+    }
+    return got;
+}
+
+} // namespace
+
+Acquired acquire_linescan(const AcquireOptions &o)
+{
+    validate(o);
+    FakeSource src;
+    if (!o.inject.empty()) src.image = load_image(o.inject);
+    if (is_fake_id(o.device)) arv_enable_interface("Fake");
+
+    Acquired a;
+    GPtr<ArvCamera> cam = open_camera(o, src, a);
+    ArvCamera *c = cam.get();
+    const gint w = configure(c, o, a);
+    GError *e = nullptr;
     // the stream: packet sockets need CAP_NET_RAW, the plain socket path works everywhere
     if (arv_camera_is_gv_device(c))
         arv_camera_gv_set_stream_options(c, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
@@ -201,29 +260,7 @@ Acquired acquire_linescan(const AcquireOptions &o)
         arv_camera_software_trigger(c, &e);
         check(e, o.device, "sending a software trigger");
     }
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(o.timeout_ms);
-    ArvBuffer *got = nullptr;
-    while (!got) {
-        const auto left = std::chrono::duration_cast<std::chrono::microseconds>(
-            deadline - std::chrono::steady_clock::now());
-        if (left.count() <= 0) break;
-        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream.get(), guint64(left.count()));
-        if (!b) break;
-        if (arv_buffer_get_status(b) == ARV_BUFFER_STATUS_SUCCESS &&
-            arv_buffer_get_payload_type(b) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE)
-            got = b;
-        else {
-            a.incomplete++;
-            arv_stream_push_buffer(stream.get(), b);
-        }
-    }
-    if (!got) {
-        arv_camera_stop_acquisition(c, nullptr);
-        throw LinkError(
-            o.device + ": no frame within " + std::to_string(o.timeout_ms) + " ms (trigger " + o.trigger +
-            (a.incomplete ? ", " + std::to_string(a.incomplete) + " incomplete buffers" : std::string()) +
-            "; check the trigger source, the cable and the line rate)");
-    }
+    ArvBuffer *got = first_frame(c, stream.get(), o, a);
     const gint bw = arv_buffer_get_image_width(got), bh = arv_buffer_get_image_height(got);
     const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(got);
     size_t size = 0;
