@@ -52,6 +52,13 @@ void test_bad_inputs_exit_3_naming_the_input(void **)
            "build/test/not_an_image.txt: unknown image format");
     // a device is refused at once, not read without end
     expect(run("sphere detect /dev/zero"), 3, "/dev/zero: cannot open (not a regular file");
+    // so is a device given as any other input file (every reader goes through read_input_file)
+    expect(run("sphere detect tests/data/povray/spheres_a.png --params /dev/zero"), 3,
+           "/dev/zero: cannot open (not a regular file");
+    expect(run("sphere detect tests/data/povray/spheres_a.png --camera /dev/zero"), 3,
+           "/dev/zero: cannot open (not a regular file");
+    expect(run("sphere fit-correction /dev/zero --principal 695.5,519.5 -o build/test/never.json"), 3,
+           "/dev/zero: cannot open (not a regular file");
     std::ofstream("build/test/short.pgm") << "P5\n100 100\n255\n";
     expect(run("sphere detect build/test/short.pgm"), 3, "build/test/short.pgm: PGM raster truncated");
     std::ofstream("build/test/cam_small.yaml")
