@@ -40,12 +40,21 @@ S=build/bench/fw.sock
 rm -f build/bench/flash.bin
 $B/ballcal-fw --link unix:$S --flash build/bench/flash.bin --rate 15 --prewarm 2> build/bench/fw.log &
 FW=$!
+# the firmware is stopped however this script ends
+trap 'kill -TERM $FW 2>/dev/null || true' EXIT
+# Ready once it answers: the socket exists before --prewarm has rendered every stage position, which
+# takes a few seconds on a busy machine (the link client gives up after 7 x 400 ms).
 i=0
-while [ ! -S $S ] && [ $i -lt 400 ]; do sleep 0.05; i=$((i + 1)); done
+until $B/ballcal board info --device unix:$S > /dev/null 2>&1; do
+    i=$((i + 1))
+    if [ $i -gt 120 ]; then echo "bench: the sim firmware did not answer within 60 s (build/bench/fw.log)" >&2; exit 1; fi
+    sleep 0.5
+done
 $B/ballcal board stream --device unix:$S --period-us 66667 --seconds 6 --json > build/bench/stream.jsonl
 $B/ballcal board stats --device unix:$S --json > build/bench/stats.json
 kill -TERM $FW
 wait $FW || true
+trap - EXIT
 python3 - build/bench/stats.json build/bench/stream.jsonl <<'PY'
 import json, sys
 st = json.load(open(sys.argv[1]))
