@@ -246,8 +246,7 @@ static void fw_stats_payload(bc_fw *fw, uint8_t *p, size_t *o)
     }
     fw->stat[BC_STAT_FACTORY] = (uint32_t)fw->store.factory;
     fw->stat[BC_STAT_PARAM_SEQ] = fw->store.seq;
-    if (bc_trigger_present(&fw->b->trigger) && fw->b->trigger.ops->lost)
-        fw->stat[BC_STAT_TRIGGER_OVERFLOW] = bc_trigger_lost(&fw->b->trigger);
+    fw->stat[BC_STAT_TRIGGER_OVERFLOW] = bc_trigger_lost(&fw->b->trigger); /* 0 without the op */
     bc_le_put16(p, o, BC_STAT_COUNT);
     for (k = 0; k < BC_STAT_COUNT; k++) bc_le_put32(p, o, fw->stat[k]);
 }
