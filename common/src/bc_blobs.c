@@ -118,8 +118,6 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
     return BC_OK;
 }
 
-#define bc_pix bc_frame_px
-
 static uint32_t uf_find(uint32_t *parent, uint32_t a)
 {
     while (parent[a] != a) {
@@ -481,13 +479,13 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
      * border (spheres seldom touch it), even when a near sphere fills most
      * of the frame; the area minority decides only a tie. */
     for (x = roi[0]; x < roi[2]; x += 2) {
-        above += bc_pix(f, x, roi[1]) > ws->threshold;
-        above += bc_pix(f, x, roi[3] - 1u) > ws->threshold;
+        above += bc_frame_px(f, x, roi[1]) > ws->threshold;
+        above += bc_frame_px(f, x, roi[3] - 1u) > ws->threshold;
         below += 2u;
     }
     for (y = roi[1]; y < roi[3]; y += 2) {
-        above += bc_pix(f, roi[0], y) > ws->threshold;
-        above += bc_pix(f, roi[2] - 1u, y) > ws->threshold;
+        above += bc_frame_px(f, roi[0], y) > ws->threshold;
+        above += bc_frame_px(f, roi[2] - 1u, y) > ws->threshold;
         below += 2u;
     }
     below -= above; /* border samples at or below the threshold */
