@@ -47,15 +47,15 @@ clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_fw.o $B/x_param_store.o $B/n_
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render.o -lcjson -lm -o $B/fuzz_scene
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_params
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/camera.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/linalg.cpp host/common/camera.cpp \
     host/sphere/engine.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
 for h in pattern frames; do
-    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
+    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/linescan/linescan.cpp host/common/linalg.cpp host/common/input.cpp host/common/plot.cpp \
         host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
 done
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/linescan/linescan.cpp host/common/input.cpp host/common/plot.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/linescan/linescan.cpp host/common/linalg.cpp host/common/input.cpp host/common/plot.cpp \
     host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/input.cpp host/sphere/engine.cpp \
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/linalg.cpp host/common/input.cpp host/sphere/engine.cpp \
     host/common/camera.cpp host/common/image_io.cpp host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_camera

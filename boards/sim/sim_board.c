@@ -102,6 +102,16 @@ static int fail(const char *msg, const char *what)
     return 2;
 }
 
+/* A number option's value, whole and finite, in [lo, hi]; else 0 (the caller names the option). */
+static int parse_num(const char *s, double lo, double hi, double *out)
+{
+    char *end = NULL;
+    double v = strtod(s, &end);
+    if (end == s || *end != '\0' || !isfinite(v) || v < lo || v > hi) return 0;
+    *out = v;
+    return 1;
+}
+
 int main(int argc, char **argv)
 {
     static sim_scene scene;
@@ -117,7 +127,7 @@ int main(int argc, char **argv)
     bc_flash fdev;
     const char *link_arg = NULL, *flash_path = NULL, *scene_path = NULL, *ftype = "nor";
     long frames = -1;
-    double rate = -1;
+    double rate = -1, num;
     int json = 0, prewarm = 0, i, err, created = 0;
     for (i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -133,10 +143,14 @@ int main(int argc, char **argv)
             ftype = argv[++i];
         else if (!strcmp(a, "--scene") && more)
             scene_path = argv[++i];
-        else if (!strcmp(a, "--rate") && more)
-            rate = atof(argv[++i]);
-        else if (!strcmp(a, "--frames") && more)
-            frames = strtol(argv[++i], NULL, 10);
+        else if (!strcmp(a, "--rate") && more) {
+            if (!parse_num(argv[++i], 0, 1e5, &rate))
+                return fail("--rate: needs a number of triggers per second in [0, 100000]", argv[i]);
+        } else if (!strcmp(a, "--frames") && more) {
+            if (!parse_num(argv[++i], 0, 1e9, &num) || num != floor(num))
+                return fail("--frames: needs a whole number in [0, 1000000000]", argv[i]);
+            frames = (long)num;
+        }
         else if (!strcmp(a, "--json"))
             json = 1;
         else if (!strcmp(a, "--prewarm"))

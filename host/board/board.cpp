@@ -19,6 +19,7 @@
 #include "ballcal/bc_le.h"
 #include "sphere/bias.h"
 #include "common/camera.h"
+#include "common/exit_codes.h"
 #include "common/stats.h"
 #include "sphere/engine.h"
 #include "board/link.h"
@@ -510,7 +511,7 @@ int cmd_board_session(const BoardOpts &o)
     }
     const bool ok =
         s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
-    return ok ? 0 : 1;
+    return ok ? EXIT_OK_ : EXIT_NO_RESULT;
 }
 
 } // namespace ballcal

@@ -16,6 +16,7 @@
 #include "ballcal/bc_pblock.h"
 #include "ballcal/bc_usb.h"
 #include "ballcal/bc_record.h"
+#include "common/exit_codes.h"
 
 namespace ballcal
 {
@@ -234,7 +235,7 @@ uint16_t parse_hex16(const std::string &s, const std::string &dev)
         used = 0;
     }
     if (used != s.size() || s.empty() || v > 0xFFFF)
-        throw LinkError(dev + ": '" + s + "' is not a 16-bit hex id (usb[:VID:PID[:SERIAL]])");
+        throw UsageError(dev + ": '" + s + "' is not a 16-bit hex id (usb[:VID:PID[:SERIAL]])");
     return uint16_t(v);
 }
 
@@ -262,10 +263,10 @@ std::unique_ptr<Transport> open_transport(const std::string &dev)
             if (b == std::string::npos) break;
             a = b + 1;
         }
-        if (f.size() < 2 || f.size() > 3) throw LinkError(dev + ": expected usb[:VID:PID[:SERIAL]]");
+        if (f.size() < 2 || f.size() > 3) throw UsageError(dev + ": expected usb[:VID:PID[:SERIAL]]");
         return open_usb(parse_hex16(f[0], dev), parse_hex16(f[1], dev), f.size() == 3 ? f[2] : "");
     }
-    throw LinkError("'" + dev + "' is not a device: use unix:PATH (sim board) or usb[:VID:PID[:SERIAL]]");
+    throw UsageError("'" + dev + "' is not a device: use unix:PATH (sim board) or usb[:VID:PID[:SERIAL]]");
 }
 
 // ---- client --------------------------------------------------------------------

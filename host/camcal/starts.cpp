@@ -12,6 +12,7 @@
 
 #include "common/input.h"
 #include "common/lens.h"
+#include "common/linalg.h"
 
 namespace ballcal
 {
@@ -57,9 +58,9 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
         A.row(long(2 * i)) << X(0), X(1), X(2), 1, 0, 0, 0, 0, -u * X(0), -u * X(1), -u * X(2), -u;
         A.row(long(2 * i + 1)) << 0, 0, 0, 0, X(0), X(1), X(2), 1, -vv * X(0), -vv * X(1), -vv * X(2), -vv;
     }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-    const Eigen::VectorXd p = svd.matrixV().col(11);
-    const auto sv = svd.singularValues();
+    const linalg::Svd svd = linalg::svd(A);
+    const Eigen::VectorXd p = svd.V.col(11);
+    const Eigen::VectorXd &sv = svd.s;
     if (sv(10) < 1e-6 * sv(0))
         input_error(
             name, "the sphere positions are degenerate (coplanar or collinear): move the stage in depth too");
@@ -76,9 +77,8 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
     Eigen::Matrix3d M = P.leftCols<3>();
     Eigen::Matrix3d J;
     J << 0, 0, 1, 0, 1, 0, 1, 0, 0;
-    Eigen::HouseholderQR<Eigen::Matrix3d> qr((J * M).transpose());
-    const Eigen::Matrix3d Q = qr.householderQ();
-    const Eigen::Matrix3d Rq = qr.matrixQR().triangularView<Eigen::Upper>();
+    const linalg::Qr3 qr = linalg::qr((J * M).transpose());
+    const Eigen::Matrix3d &Q = qr.Q, &Rq = qr.R;
     Eigen::Matrix3d K = J * Rq.transpose() * J, R = J * Q.transpose();
     for (int i = 0; i < 3; i++)
         if (K(i, i) < 0) {
@@ -127,8 +127,7 @@ Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, c
         const Eigen::Vector2d q = (x[size_t(i)] - m) * k;
         A.row(i) << q(0) * q(0), q(0) * q(1), q(1) * q(1), q(0), q(1), 1;
     }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-    const Eigen::VectorXd c = svd.matrixV().col(5);
+    const Eigen::VectorXd c = linalg::null_vector(A);
     Eigen::Matrix3d Cl;
     Cl << c(0), c(1) / 2, c(3) / 2, c(1) / 2, c(2), c(4) / 2, c(3) / 2, c(4) / 2, c(5);
     Eigen::Matrix3d T;
@@ -145,16 +144,16 @@ Eigen::Matrix3d fit_outline_conic(const std::vector<std::array<double, 2>> &e, c
 // Returns its null vector (unit).
 bool real_degenerate_member(const Eigen::Matrix3d &A, const Eigen::Matrix3d &B, Eigen::Vector3d &null)
 {
-    Eigen::EigenSolver<Eigen::Matrix3d> es(B.inverse() * A, false);
+    const Eigen::Vector3cd mus = linalg::eigenvalues(B.inverse() * A);
     double best = 0.01;
     bool found = false;
     for (int i = 0; i < 3; i++) {
-        const std::complex<double> mu = es.eigenvalues()(i);
+        const std::complex<double> mu = mus(i);
         if (std::fabs(mu.imag()) > 1e-9 * std::max(1.0, std::abs(mu))) continue;
         Eigen::Matrix3d M = A - mu.real() * B;
         M /= M.norm();
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> se(M);
-        const Eigen::Vector3d ev = se.eigenvalues();
+        const linalg::SymmetricEigen3 se = linalg::symmetric_eigen(M);
+        const Eigen::Vector3d &ev = se.values;
         int z = 0;
         for (int q = 1; q < 3; q++)
             if (std::fabs(ev(q)) < std::fabs(ev(z))) z = q;
@@ -163,7 +162,7 @@ bool real_degenerate_member(const Eigen::Matrix3d &A, const Eigen::Matrix3d &B, 
         if (std::fabs(ev(z)) > 1e-3 * lo || a * b >= 0) continue; // not rank 2, or a complex pair
         if (lo / hi >= best) {
             best = lo / hi;
-            null = se.eigenvectors().col(z);
+            null = se.vectors.col(z);
             found = true;
         }
     }
@@ -228,8 +227,7 @@ IacResult iac_intrinsics(const std::vector<SphereView> &views, int w, int h)
         long k = 0;
         for (size_t i = 0; i < rows.size(); i++)
             if (use[i]) A.middleRows<3>(3 * k++) = rows[i];
-        Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-        return Eigen::Matrix<double, 5, 1>(svd.matrixV().col(4));
+        return Eigen::Matrix<double, 5, 1>(linalg::null_vector(A));
     };
     std::vector<bool> use(rows.size(), true);
     Eigen::Matrix<double, 5, 1> wv = solve(use);

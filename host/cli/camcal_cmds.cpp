@@ -1,4 +1,4 @@
-// `ballcal sphere calibrate-camera | rig-simulate | rig-study`: cameras from spheres (docs/camcal.md).
+// The body of `ballcal sphere calibrate-camera`: cameras from spheres (docs/camcal.md).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,7 +11,7 @@
 #include <unistd.h>
 
 #include "camcal/camcal.h"
-#include "cli/cli.h"
+#include "cli/commands.h"
 #include "common/camera.h"
 #include "common/input.h"
 #include "common/plot.h"
@@ -21,11 +21,6 @@ namespace ballcal::cli
 {
 
 using nlohmann::json;
-
-struct CalibrateCameraOpts {
-    std::string rig, out, truth; // RIG.json, the output folder, rig-simulate's truth.json
-    bool opencv = false, json_out = false;
-};
 
 namespace
 {
@@ -207,63 +202,6 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
     if (!cmd.out.empty()) std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
     if (cmd.json_out) std::cout << jr.dump() << "\n";
     return 0;
-}
-
-void add_camcal_commands(CLI::App &app, Run &run)
-{
-    CLI::App *sphere = &app;
-    auto *ccal = sphere->add_subcommand(
-        "calibrate-camera",
-        "calibrate cameras from spheres at stage-known positions, or unknown ones (experimental; "
-        "docs/camcal.md): DLT start, then a bundle "
-        "adjustment of K, distortion and each camera's pose on the outline points; 1 sigma, projection "
-        "uncertainty, relative poses");
-    auto &cc = command<CalibrateCameraOpts>(ccal, run, cmd_calibrate_camera);
-    ccal->add_option("RIG", cc.rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
-        ->required();
-    ccal->add_option("-o,--out", cc.out,
-                     "folder for <camera>.yaml (OpenCV FileStorage), calibration.json and the "
-                     "uncertainty maps (PNG)");
-    ccal->add_option("--truth", cc.truth, "truth.json from sphere rig-simulate: score against it");
-    ccal->add_flag("--compare-opencv", cc.opencv,
-                   "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
-    ccal->add_flag("--json", cc.json_out, "JSON output");
-    auto *rsim =
-        sphere->add_subcommand("rig-simulate", "render a sphere calibration session for 1..8 cameras "
-                                               "with ground truth (rig.json, <camera>.csv, truth.json)");
-    auto &rso = command<RigSimOpts>(rsim, run, cmd_rig_simulate);
-    RigSimSpec &rs = rso.spec;
-    rsim->add_option("-o,--out", rso.out, "folder to write")->required();
-    rsim->add_option("--cameras", rs.cameras, "cameras on a circle around the stage volume")
-        ->capture_default_str();
-    rsim->add_option("--separation-deg", rs.sep_deg, "angle between neighbouring cameras")
-        ->capture_default_str();
-    rsim->add_option("--positions", rs.positions, "stage positions rendered")->capture_default_str();
-    rsim->add_option("--heldout", rs.heldout, "further positions kept for checking (truth only)")
-        ->capture_default_str();
-    rsim->add_option("--f", rs.f, "focal length of the first camera, px")->capture_default_str();
-    rsim->add_option("--k1", rs.k1, "radial k1 of the first camera")->capture_default_str();
-    rsim->add_option("--radius-mm", rs.radius_mm, "sphere radius")->capture_default_str();
-    rsim->add_option("--distance-mm", rs.distance_mm, "camera distance from the stage centre")
-        ->capture_default_str();
-    rsim->add_option("--noise", rs.noise_dn, "Gaussian noise, DN")->capture_default_str();
-    rsim->add_option("--blur", rs.blur_px, "Gaussian blur, px")->capture_default_str();
-    rsim->add_option("--seed", rs.seed, "seed")->capture_default_str();
-    rsim->add_flag("--unknown-positions", rs.unknown_positions,
-                   "write the CSVs with image names only: calibrate-camera then solves the positions too");
-    rsim->add_flag("--json", rso.json_out, "JSON output");
-    auto *rstudy = sphere->add_subcommand(
-        "rig-study",
-        "Monte Carlo check of calibrate-camera's 1 sigma on the first camera of a rig-simulate rig "
-        "(same options): reported against observed spread");
-    auto &rst = command<RigSimOpts>(rstudy, run, cmd_rig_study);
-    rstudy->add_option("--trials", rst.trials, "noise draws")->capture_default_str();
-    rstudy->add_option("--f", rst.spec.f, "focal length, px")->capture_default_str();
-    rstudy->add_option("--k1", rst.spec.k1, "radial k1")->capture_default_str();
-    rstudy->add_option("--positions", rst.spec.positions, "stage positions")->capture_default_str();
-    rstudy->add_option("--noise", rst.spec.noise_dn, "Gaussian noise, DN")->capture_default_str();
-    rstudy->add_option("--radius-mm", rst.spec.radius_mm, "sphere radius")->capture_default_str();
-    rstudy->add_flag("--json", rst.json_out, "JSON output");
 }
 
 } // namespace ballcal::cli

@@ -9,7 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "cli/sphere_cmds.h"
+#include "cli/commands.h"
 #include "common/camera.h"
 #include "common/stats.h"
 #include "common/image_io.h"
@@ -347,7 +347,7 @@ int cmd_score(const ScoreOpts &o)
             "%.4f px; uncorrected ellipse-centre rms %.4f px\n",
             n, truth["spheres"].size() * size_t(frames), flagged, unmatched, rms, worst, rmse);
     }
-    return unmatched ? 1 : 0;
+    return unmatched ? EXIT_NO_RESULT : EXIT_OK_;
 }
 
 } // namespace ballcal::cli

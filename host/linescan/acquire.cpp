@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "board/link.h"
+#include "common/exit_codes.h"
 
 namespace ballcal
 {
@@ -329,7 +330,7 @@ int cmd_linescan_acquire(const AcquireCmdOpts &cmd)
                     o.inject.empty() ? ""
                     : same           ? " (identical to the injected frame)"
                                      : " (DIFFERS from the injected frame)");
-    return o.inject.empty() || same ? 0 : 1;
+    return o.inject.empty() || same ? EXIT_OK_ : EXIT_NO_RESULT;
 }
 
 } // namespace ballcal

@@ -1,5 +1,6 @@
 #include "linescan/linescan.h"
 #include "common/input.h"
+#include "common/linalg.h"
 #include "common/plot.h"
 
 #include <algorithm>
@@ -378,7 +379,7 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
         A(long(k), 2) = -x * u;
         bv(long(k)) = x;
     }
-    const Eigen::Vector3d h = A.colPivHouseholderQr().solve(bv);
+    const Eigen::Vector3d h = linalg::least_squares(A, bv);
     auto x_of = [&](double u) {
         u /= us;
         return (h(0) * u + h(1)) / (h(2) * u + 1);
@@ -393,7 +394,7 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
         B(long(k), 1) = x;
         yv(long(k)) = y;
     }
-    const Eigen::Vector2d ab = B.colPivHouseholderQr().solve(yv);
+    const Eigen::Vector2d ab = linalg::least_squares(B, yv);
     ScanLine sl;
     sl.a = ab(0);
     sl.b = ab(1);
@@ -442,7 +443,7 @@ ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs)
             B(long(k), 1) = dxy[k][0];
             yv(long(k)) = dxy[k][1];
         }
-        const Eigen::Vector2d ab = B.colPivHouseholderQr().solve(yv);
+        const Eigen::Vector2d ab = linalg::least_squares(B, yv);
         sl.a = ab(0);
         sl.b = ab(1);
     }
@@ -546,9 +547,9 @@ LinearSolution solve_view_plane(const std::vector<Obs3> &obs, const std::vector<
     for (const auto &o : obs) O += Eigen::Vector3d(o.X, o.Y, o.Z) / double(n);
     Eigen::MatrixXd C(long(n), 3);
     for (size_t k = 0; k < n; k++) C.row(long(k)) = Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - O;
-    Eigen::JacobiSVD<Eigen::MatrixXd> ps(C, Eigen::ComputeThinV);
-    const Eigen::Vector3d e1 = ps.matrixV().col(0), e2 = ps.matrixV().col(1);
-    if (ps.singularValues()(1) < 1e-6 * ps.singularValues()(0))
+    const linalg::Svd ps = linalg::svd(C);
+    const Eigen::Vector3d e1 = ps.V.col(0), e2 = ps.V.col(1);
+    if (ps.s(1) < 1e-6 * ps.s(0))
         throw std::runtime_error(name + ": the crossings lie on a line; move the stage in depth too");
     // u = (m11 p + m12 q + m13) / (m21 p + m22 q + m23), m23 = 1 after scaling
     Eigen::MatrixXd Hm(long(n), 5);
@@ -560,7 +561,7 @@ LinearSolution solve_view_plane(const std::vector<Obs3> &obs, const std::vector<
         Hm.row(long(k)) << pp, qq, 1, -uk * pp, -uk * qq;
         hb(long(k)) = uk;
     }
-    const Eigen::VectorXd hv = Hm.colPivHouseholderQr().solve(hb);
+    const Eigen::VectorXd hv = linalg::least_squares(Hm, hb);
     // rows of M in plane units (mm): row2 = (r3.e1, r3.e2, r3.O + Tz) * s
     const Eigen::Vector3d row1(hv(0) / sc, hv(1) / sc, hv(2)), row2(hv(3) / sc, hv(4) / sc, 1.0);
     double s = std::hypot(row2(0), row2(1));
@@ -609,7 +610,7 @@ LinearSolution paper_iteration(const std::vector<Obs3> &obs, const std::string &
             A.row(long(k)) << L.f * x * x * x, L.f * x * x * x * x * x, 3 * L.f * x * x;
             b(long(k)) = obs[k].u - up; // eq. 9, against the observed u
         }
-        const Eigen::Vector3d d = A.colPivHouseholderQr().solve(b);
+        const Eigen::Vector3d d = linalg::least_squares(A, b);
         double change = 0;
         for (size_t k = 0; k < n; k++) {
             const double dk = A.row(long(k)).dot(d);
@@ -709,8 +710,7 @@ void dlt_rank(const std::vector<Obs3> &obs, CalibReport &rep)
     // column scaling for a meaningful rank
     Eigen::VectorXd cs = A.colwise().norm().transpose();
     for (long c = 0; c < 8; c++) A.col(c) /= std::max(cs(c), 1e-12);
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
-    const Eigen::VectorXd sv = svd.singularValues();
+    const Eigen::VectorXd sv = linalg::singular_values(A);
     for (long i = 0; i < sv.size(); i++) rep.dlt_singular.push_back(sv(i));
     // Significant singular values of the column-scaled system: a full 7-parameter
     // DLT shows 7 (the 8th, its solution, ~0); points in one plane show 5, then a

@@ -1,6 +1,7 @@
 #include "sphere/bias.h"
 
 #include "common/input.h"
+#include "common/linalg.h"
 
 #include <algorithm>
 #include <cmath>
@@ -31,9 +32,9 @@ SphereImage sphere_image(const Camera &cam, const std::array<double, 3> &cc, dou
     s.ev = e.y();
     // semi-axes: x'^T A x' = -f' with f' = C22 + e . (C02, C12)
     const double fp = -(C(2, 2) + e.x() * C(0, 2) + e.y() * C(1, 2));
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(A);
-    s.a = std::sqrt(fp / es.eigenvalues()(0));
-    s.b = std::sqrt(fp / es.eigenvalues()(1));
+    const Eigen::Vector2d ev = linalg::symmetric_eigenvalues(A);
+    s.a = std::sqrt(fp / ev(0));
+    s.b = std::sqrt(fp / ev(1));
     if (s.a < s.b) std::swap(s.a, s.b);
     return s;
 }
@@ -110,15 +111,16 @@ Solve solve(const std::vector<Pair> &P, double u0, double v0)
         if (sc(j) == 0) sc(j) = 1;
         A.col(j) /= sc(j);
     }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A);
-    const auto &s = svd.singularValues();
+    const Eigen::VectorXd s = linalg::singular_values(A);
     Solve out;
     out.cond = s(5) > 0 ? s(0) / s(5) : INFINITY;
-    Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(A);
-    qr.setThreshold(1e-10);
-    out.rank = int(qr.rank());
-    out.a = (qr.solve(yu).array() / sc.array()).matrix();
-    out.b = (qr.solve(yv).array() / sc.array()).matrix();
+    Eigen::MatrixXd Y(n, 2);
+    Y << yu, yv;
+    long rank = 0;
+    const Eigen::MatrixXd X = linalg::least_squares(A, Y, 1e-10, &rank);
+    out.rank = int(rank);
+    out.a = (X.col(0).array() / sc.array()).matrix();
+    out.b = (X.col(1).array() / sc.array()).matrix();
     return out;
 }
 

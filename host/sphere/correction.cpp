@@ -3,6 +3,7 @@
 // the board parameter file.
 #include "sphere/correction.h"
 
+#include "common/exit_codes.h"
 #include "common/input.h"
 
 #include <cmath>
@@ -24,13 +25,8 @@ namespace ballcal
 int cmd_fit_correction(const FitCorrectionOpts &o)
 {
     const std::vector<Pair> pairs = load_pairs_csv(o.pairs);
-    double u0 = 0, v0 = 0;
-    {
-        char comma = 0;
-        std::stringstream ss(o.principal);
-        if (!(ss >> u0 >> comma >> v0) || comma != ',' || !std::isfinite(u0) || !std::isfinite(v0))
-            throw std::runtime_error("--principal must be cx,cy (got '" + o.principal + "')");
-    }
+    if (o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
+    const double u0 = o.principal[0], v0 = o.principal[1];
     PolyFitReport rep;
     try {
         rep = fit_poly(pairs, u0, v0);

@@ -1,10 +1,12 @@
 #pragma once
 #include <string>
+#include <vector>
 
 namespace ballcal
 {
 struct FitCorrectionOpts {
-    std::string pairs, principal, out, base;
+    std::string pairs, out, base;
+    std::vector<double> principal; // cx, cy
     bool json_out = false;
 };
 int cmd_fit_correction(const FitCorrectionOpts &o);

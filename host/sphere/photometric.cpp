@@ -8,6 +8,7 @@
 #include <ceres/ceres.h>
 
 #include "common/lens.h"
+#include "common/linalg.h"
 
 namespace ballcal
 {
@@ -191,7 +192,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
                     A.row(row) << 1.0, outp[i]->x, outp[i]->y;
                     r[row++] = outp[i]->val;
                 }
-            b = A.colPivHouseholderQr().solve(r);
+            b = linalg::least_squares(A, r);
             std::vector<double> dev;
             for (size_t i = 0; i < outp.size(); i++)
                 if (keep[i])
@@ -216,7 +217,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
                 M.row(long(i)) << n[0], n[1], n[2], 1.0;
                 v[long(i)] = deep[i]->val;
             }
-            const Eigen::Vector4d l = M.colPivHouseholderQr().solve(v);
+            const Eigen::Vector4d l = linalg::least_squares(M, v);
             for (int i = 0; i < 4; i++) li[i] = l[i];
         } else {
             li[3] = median([&] {

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <string>
+#include <utility>
 #include <sys/wait.h>
 
 #include <nlohmann/json.hpp>
@@ -126,6 +127,57 @@ void test_bit_depth_and_reasons(void **)
     expect(run("sphere detect " + P + ".png --refine photometric"), 2, "needs --camera");
 }
 
+// docs/robustness.md, "Exit codes": 2 for every usage error (CLI11's own codes 100-114 are not
+// passed on), 3 for bad input files, 4 when the result a command exists for is missing.
+void test_exit_code_contract(void **)
+{
+    expect(run(""), 2, "A subcommand is required");
+    expect(run("sphere detek x.pgm"), 2, "ballcal sphere: no command 'detek' (did you mean 'detect'?");
+    expect(run("lienscan calibrate"), 2, "ballcal: no command 'lienscan' (did you mean 'linescan'?");
+    expect(run("sphere detect " + P + ".png --correction exakt"), 2, "exakt");
+    expect(run("sphere detect " + P + ".png --min-contrast nan"), 2, "'nan' is not a finite number");
+    expect(run("sphere detect " + P + ".png --radius-mm -1"), 2, "-1 is outside [0, 10000]");
+    expect(run("board stream --seconds nan"), 2, "--seconds: 'nan' is not a finite number");
+    expect(run("board stream --debounce-us -1"), 2, "-1 is outside [0, 10000000]");
+    expect(run("board trigger -n -5"), 2, "-5 is outside [1, 1000000]");
+    expect(run("board info --device usb:xyz:12"), 2, "'xyz' is not a 16-bit hex id");
+    expect(run("board info --device tcp:1.2.3.4"), 2, "is not a device");
+    expect(run("sphere fit-correction build/test/five.csv --principal 1 -o build/test/out.json"), 2,
+           "--principal");
+    // a missing or unreadable input is bad input, named by the reader
+    expect(run("sphere detect build/test/no_such.pgm"), 3,
+           "build/test/no_such.pgm: cannot open (no such file)");
+    expect(run("sphere detect build/test"), 3, "build/test: cannot open (not a regular file");
+    expect(run("sphere bench build/test/no_such.pgm"), 3,
+           "build/test/no_such.pgm: cannot open (no such file)");
+    expect(run("--help"), 0, "Usage");
+    // the sim firmware's own options: a negative or non-numeric rate is refused, not run
+    const std::pair<const char *, const char *> bad[] = {
+        {"--rate", "-1"}, {"--rate", "nan"}, {"--rate", "1e9"}, {"--frames", "-2"}, {"--frames", "1.5"}};
+    for (const auto &[opt, val] : bad) {
+        const std::string cmd = std::string("build/test/ballcal-fw ") + opt + " " + val + " 2>&1";
+        FILE *p = popen(cmd.c_str(), "r");
+        std::array<char, 512> buf{};
+        const std::string out(buf.data(), fread(buf.data(), 1, buf.size() - 1, p));
+        const int st = pclose(p);
+        if (!WIFEXITED(st) || WEXITSTATUS(st) != 2 ||
+            out.find(std::string(opt) + ": needs") == std::string::npos ||
+            out.find(std::string(": ") + val + "\n") == std::string::npos)
+            fail_msg("ballcal-fw %s %s: exit %d, '%s'", opt, val, WEXITSTATUS(st), out.c_str());
+    }
+    // sphere score: a trusted detection that matches no true sphere fails the score (exit 4)
+    const Run det = run("sphere detect " + P + ".png --camera " + P + ".camera.yaml --json");
+    assert_int_equal(det.code, 0);
+    nlohmann::json j = nlohmann::json::parse(det.out);
+    nlohmann::json ghost = j["spheres"][0];
+    ghost["u"] = ghost["u"].get<double>() + 50;
+    j["spheres"].push_back(ghost);
+    std::ofstream("build/test/eleven.jsonl") << j.dump() << "\n";
+    expect(run("sphere score build/test/eleven.jsonl --truth " + P + ".truth.json"), 4, "1 unmatched");
+    std::ofstream("build/test/ten.jsonl") << det.out;
+    expect(run("sphere score build/test/ten.jsonl --truth " + P + ".truth.json"), 0, "0 unmatched");
+}
+
 } // namespace
 
 int main()
@@ -134,6 +186,7 @@ int main()
         cmocka_unit_test(test_bad_inputs_exit_3_naming_the_input),
         cmocka_unit_test(test_json_output_and_help),
         cmocka_unit_test(test_bit_depth_and_reasons),
+        cmocka_unit_test(test_exit_code_contract),
     };
     return cmocka_run_group_tests_name("cli", tests, nullptr, nullptr);
 }

@@ -1,0 +1,82 @@
+// The command line's own option structs and command bodies (no CLI11 here: main.cpp alone registers
+// the options, see there). The domains' commands (cmd_linescan_*, cmd_board_*, studies) take their
+// option structs from their own headers.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/exit_codes.h"
+#include "common/camera.h"
+#include "studies/accuracy.h"
+#include "studies/linescan_sim.h"
+#include "studies/simulate.h"
+
+namespace ballcal::cli
+{
+struct DetectOpts {
+    std::vector<std::string> images;
+    std::string camera, params, correction, engine = "fixed", polarity = "auto";
+    double radius_mm = 0;
+    int bits = 0, min_contrast = -1;
+    std::string refine = "none";
+    bool json_out = false;
+};
+int cmd_detect(const DetectOpts &o);
+
+struct RenderOpts {
+    std::string scene, out, truth;
+    int random = 0;
+    double radius_mm = 15, z0 = 700, z1 = 1000, fx = 1500, noise = -1, blur = -1, k1 = 0;
+    int width = 1392, height = 1040, bits = 0;
+    uint64_t seed = 1;
+    bool json_out = false;
+};
+int cmd_render(const RenderOpts &o);
+
+struct ScoreOpts {
+    std::string detections, truth;
+    double match_px = 3;
+    bool json_out = false;
+};
+// Scores `sphere detect --json` output against a ground-truth file; exit 4 (no result) when a trusted
+// detection matched no true sphere.
+int cmd_score(const ScoreOpts &o);
+
+struct CalibrateCameraOpts {
+    std::string rig, out, truth; // RIG.json, the output folder, rig-simulate's truth.json
+    bool opencv = false, json_out = false;
+};
+// calibrate-camera: measures every camera of RIG.json, calibrates, writes <camera>.yaml,
+// calibration.json and the uncertainty maps, and with --truth scores the result (camcal_cmds.cpp).
+int cmd_calibrate_camera(const CalibrateCameraOpts &cmd);
+
+// simulate's camera: a YAML file, or a pinhole from --fx --fy --cx --cy --width --height.
+struct SimulateCmd {
+    SimulateOpts so;
+    std::string camera;
+    double fx = 3600, fy = 0, cx = -1, cy = -1; // fy 0: fx; cx, cy < 0: the image centre
+    int width = 1392, height = 1040;
+};
+int run_simulate(const SimulateCmd &c);
+
+struct SensitivityCmd {
+    SensitivityOpts so;
+    double fx = 3600;
+    int width = 1392, height = 1040;
+};
+int run_sensitivity(const SensitivityCmd &c);
+
+// sphere accuracy: the report in a folder it creates
+int run_accuracy(const AccuracyOpts &o);
+
+// linescan simulate's options that shape the spec after the parse.
+struct LineSimCmd {
+    LineSimOpts c;
+    std::vector<double> rot, T; // --rot-deg, --T-mm (3 each, or empty for the defaults)
+    bool aim = false;
+    double end_px = 0;
+};
+int run_linescan_simulate(const LineSimCmd &o);
+
+} // namespace ballcal::cli
