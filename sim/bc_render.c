@@ -75,6 +75,45 @@ static int inside(const bcr_camera *c, const cone_t *k, double u, double v)
     return (x * k->d[0] + y * k->d[1] + k->d[2]) / n >= k->cosa;
 }
 
+/* The samples inside the outline among the n x n supersamples (a0 .. a0+n-1, b0 .. b0+n-1) of pixel
+ * (px, py), ss per side (a power of two), given inside() at the cell's corners c00 (top left), c10,
+ * c01, c11. When the four corners agree, every sample in the cell agrees: the caller uses this only
+ * for outlines over 8 px in radius, which are convex with a curvature radius of several pixels, so an
+ * outline passing between two corners reaches into a cell of at most half a pixel by less than
+ * 0.5^2 / (8 * 5) = 0.006 px, and the nearest sample is 0.5 / ss (1/32 px) inside the cell's edge.
+ * Gives the count of testing every sample (the same inside() at the same coordinates, so the same
+ * image bits) in about a third of the calls at ss = 16. */
+static int cover_count(const bcr_camera *c, const cone_t *k, double px, double py, int ss, int a0, int b0,
+                       int n, int c00, int c10, int c01, int c11)
+{
+    int h, ct, cl, cm, cr, cb;
+    double x0, xm, x1, y0, ym, y1;
+    if (c00 == c10 && c00 == c01 && c00 == c11) return c00 * n * n;
+    if (n == 2) {
+        int a, b, cnt = 0;
+        for (b = b0; b < b0 + 2; b++)
+            for (a = a0; a < a0 + 2; a++)
+                cnt += inside(c, k, px - 0.5 + (a + 0.5) / ss, py - 0.5 + (b + 0.5) / ss);
+        return cnt;
+    }
+    h = n / 2;
+    x0 = px - 0.5 + (double)a0 / ss;
+    xm = px - 0.5 + (double)(a0 + h) / ss;
+    x1 = px - 0.5 + (double)(a0 + n) / ss;
+    y0 = py - 0.5 + (double)b0 / ss;
+    ym = py - 0.5 + (double)(b0 + h) / ss;
+    y1 = py - 0.5 + (double)(b0 + n) / ss;
+    ct = inside(c, k, xm, y0);
+    cl = inside(c, k, x0, ym);
+    cm = inside(c, k, xm, ym);
+    cr = inside(c, k, x1, ym);
+    cb = inside(c, k, xm, y1);
+    return cover_count(c, k, px, py, ss, a0, b0, h, c00, ct, cl, cm) +
+           cover_count(c, k, px, py, ss, a0 + h, b0, h, ct, c10, cm, cr) +
+           cover_count(c, k, px, py, ss, a0, b0 + h, h, cl, cm, c01, cb) +
+           cover_count(c, k, px, py, ss, a0 + h, b0 + h, h, cm, cr, cb, c11);
+}
+
 static uint64_t rng_next(uint64_t *st)
 {
     uint64_t x = *st;
@@ -92,18 +131,23 @@ static double rng_gauss(uint64_t *st)
     return sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2);
 }
 
-static void blur_1d(const double *in, double *out, int n, int step, const double *k, int kr)
+/* Outputs i0 .. i1 of the Gaussian blur (taps k[0 .. 2 kr]) of in[0 .. n-1], mirrored at the ends. */
+static void blur_1d(const double *in, double *out, int n, int step, const double *k, int kr, int i0, int i1)
 {
     int i, j;
-    for (i = 0; i < n; i++) {
+    for (i = i0; i <= i1; i++) {
         double acc = 0;
-        for (j = -kr; j <= kr; j++) {
-            int t = i + j;
-            if (t < 0) t = -t;
-            if (t >= n) t = 2 * n - 2 - t;
-            if (t < 0) t = 0;
-            acc += k[j + kr] * in[(long)t * step];
-        }
+        if (i >= kr && i + kr < n) { /* no reflection: the same taps in the same order */
+            const double *p = in + (long)(i - kr) * step;
+            for (j = 0; j <= 2 * kr; j++) acc += k[j] * p[(long)j * step];
+        } else
+            for (j = -kr; j <= kr; j++) {
+                int t = i + j;
+                if (t < 0) t = -t;
+                if (t >= n) t = 2 * n - 2 - t;
+                if (t < 0) t = 0;
+                acc += k[j + kr] * in[(long)t * step];
+            }
         out[(long)i * step] = acc;
     }
 }
@@ -111,22 +155,51 @@ static void blur_1d(const double *in, double *out, int n, int step, const double
 /* blur_1d down every column of a W x H image at once, row by row: the same
  * sums in the same order per pixel (so the same bits), with the image read
  * along its rows instead of with a stride of W. */
-static void blur_cols(const double *in, double *out, int W, int H, const double *k, int kr)
+static void blur_cols(const double *in, double *out, int W, int H, const double *k, int kr, const int box[4],
+                      double cbb)
 {
-    int i, j, x;
+    int i, j, x, x0 = box[0] - kr < 0 ? 0 : box[0] - kr, x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
+    const double *rows[64];
     for (i = 0; i < H; i++) {
         double *o = out + (long)i * W;
-        for (x = 0; x < W; x++) o[x] = 0;
+        if (box[0] > box[1] || i + kr < box[2] || i - kr > box[3]) { /* every tap is cb */
+            for (x = 0; x < W; x++) o[x] = cbb;
+            continue;
+        }
         for (j = -kr; j <= kr; j++) {
             int t = i + j;
-            const double *row;
             if (t < 0) t = -t;
             if (t >= H) t = 2 * H - 2 - t;
             if (t < 0) t = 0;
-            row = in + (long)t * W;
-            for (x = 0; x < W; x++) o[x] += k[j + kr] * row[x];
+            rows[j + kr] = in + (long)t * W;
         }
+        /* each output pixel's sum kept in a register, the taps added in blur_1d's order */
+        for (x = 0; x < x0; x++) o[x] = cbb;
+        for (x = x0; x <= x1; x++) {
+            double acc = 0;
+            for (j = 0; j <= 2 * kr; j++) acc += k[j] * rows[j][x];
+            o[x] = acc;
+        }
+        for (x = x1 + 1; x < W; x++) o[x] = cbb;
     }
+}
+
+/* The bounding box {x0, x1, y0, y1} of the pixels that are not exactly bg (x0 > x1 when none). */
+static void drawn_box(const double *img, int W, int H, double bg, int box[4])
+{
+    int x, y;
+    box[0] = W;
+    box[1] = -1;
+    box[2] = H;
+    box[3] = -1;
+    for (y = 0; y < H; y++)
+        for (x = 0; x < W; x++)
+            if (img[(long)y * W + x] != bg) {
+                if (x < box[0]) box[0] = x;
+                if (x > box[1]) box[1] = x;
+                if (y < box[2]) box[2] = y;
+                if (y > box[3]) box[3] = y;
+            }
 }
 
 int bcr_render_clean(const bcr_scene *s, double *work)
@@ -141,7 +214,7 @@ int bcr_render_clean(const bcr_scene *s, double *work)
     for (i = 0; i < s->nspheres; i++) {
         const bcr_sphere *sp = &s->s[i];
         double L = sqrt(sp->c[0] * sp->c[0] + sp->c[1] * sp->c[1] + sp->c[2] * sp->c[2]);
-        double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm;
+        double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm, *top, *bot;
         cone_t k;
         int j, x0, x1, y0, y1;
         if (sp->c[2] <= sp->r || L <= sp->r) continue;
@@ -188,13 +261,22 @@ int bcr_render_clean(const bcr_scene *s, double *work)
         if (y0 < 0) y0 = 0;
         if (x1 > W - 1) x1 = W - 1;
         if (y1 > H - 1) y1 = H - 1;
+        /* inside() at the pixel corners, two rows at a time in the scratch half of work (each corner
+         * is shared by four pixels; x + 0.5 is (x + 1) - 0.5 exactly, so the bits are the same) */
+        top = tmp;
+        bot = tmp + (x1 - x0 + 2);
+        for (x = x0; x <= x1 + 1; x++) top[x - x0] = inside(c, &k, x - 0.5, y0 - 0.5);
         for (y = y0; y <= y1; y++) {
+            double *t;
+            for (x = x0; x <= x1 + 1; x++) bot[x - x0] = inside(c, &k, x - 0.5, y + 0.5);
             for (x = x0; x <= x1; x++) {
-                int c00 = inside(c, &k, x - 0.5, y - 0.5), c10 = inside(c, &k, x + 0.5, y - 0.5);
-                int c01 = inside(c, &k, x - 0.5, y + 0.5), c11 = inside(c, &k, x + 0.5, y + 0.5);
+                int c00 = (int)top[x - x0], c10 = (int)top[x - x0 + 1];
+                int c01 = (int)bot[x - x0], c11 = (int)bot[x - x0 + 1];
                 double cov, level = s->fg + (k.rimg > 0 ? s->shade * (x - k.cu) / k.rimg : 0);
                 if (c00 == c10 && c00 == c01 && c00 == c11 && k.rimg > 2) {
                     cov = c00;
+                } else if (k.rimg > 8 && ss >= 2 && (ss & (ss - 1)) == 0) {
+                    cov = (double)cover_count(c, &k, x, y, ss, 0, 0, ss, c00, c10, c01, c11) / (ss * ss);
                 } else {
                     int a, b, n = 0;
                     for (b = 0; b < ss; b++)
@@ -204,6 +286,9 @@ int bcr_render_clean(const bcr_scene *s, double *work)
                 }
                 if (cov > 0) img[(long)y * W + x] = img[(long)y * W + x] * (1 - cov) + level * cov;
             }
+            t = top;
+            top = bot;
+            bot = t;
         }
     }
     for (i = 0; i < s->nocc; i++) {
@@ -229,9 +314,28 @@ int bcr_render_clean(const bcr_scene *s, double *work)
             k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur));
             sum += k[j + kr];
         }
+        int box[4], x0, x1;
+        double cb = 0, cbb = 0;
         for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
-        for (y = 0; y < H; y++) blur_1d(img + (long)y * W, tmp + (long)y * W, W, 1, k, kr);
-        blur_cols(tmp, img, W, H, k, kr);
+        /* Away from what was drawn every tap reads bg: such a pixel's sum is cb (the row pass) and
+         * cbb (the column pass), added in the same order, so only the box around the drawing is
+         * blurred, with the bits of blurring everything. */
+        drawn_box(img, W, H, s->bg, box);
+        for (j = 0; j <= 2 * kr; j++) cb += k[j] * s->bg;
+        for (j = 0; j <= 2 * kr; j++) cbb += k[j] * cb;
+        x0 = box[0] - kr < 0 ? 0 : box[0] - kr;
+        x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
+        for (y = 0; y < H; y++) {
+            double *o = tmp + (long)y * W;
+            if (box[0] > box[1] || y < box[2] || y > box[3]) {
+                for (x = 0; x < W; x++) o[x] = cb;
+                continue;
+            }
+            for (x = 0; x < x0; x++) o[x] = cb;
+            blur_1d(img + (long)y * W, o, W, 1, k, kr, x0, x1);
+            for (x = x1 + 1; x < W; x++) o[x] = cb;
+        }
+        blur_cols(tmp, img, W, H, k, kr, box, cbb);
     }
     return 0;
 }
