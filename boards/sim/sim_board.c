@@ -150,8 +150,7 @@ int main(int argc, char **argv)
             if (!parse_num(argv[++i], 0, 1e9, &num) || num != floor(num))
                 return fail("--frames: needs a whole number in [0, 1000000000]", argv[i]);
             frames = (long)num;
-        }
-        else if (!strcmp(a, "--json"))
+        } else if (!strcmp(a, "--json"))
             json = 1;
         else if (!strcmp(a, "--prewarm"))
             prewarm = 1;
@@ -226,7 +225,10 @@ int main(int argc, char **argv)
     }
     sim_gpio_init(&gpio, bc_linux_clock, rate >= 0 ? rate : scene.rate_hz, 1);
     board.trigger = sim_trigger_dev(&gpio);
-    if ((err = sim_link_open(&link, link_arg + 5)) != 0) return fail("cannot listen on", link_arg);
+    if ((err = sim_link_open(&link, link_arg + 5)) != 0)
+        return fail(err == BC_ERR_BUSY ? "another ballcal-fw serves this link (stop it first)"
+                                       : "cannot listen on (not a socket there, or a path too long)",
+                    link_arg);
     board.link = sim_link_dev(&link);
     bc_linux_catch_stop_signals();
     if (prewarm && (err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));

@@ -20,7 +20,16 @@ int sim_link_open(sim_link *l, const char *path)
     memcpy(a.sun_path, path, strlen(path) + 1);
     memcpy(l->path, a.sun_path, sizeof l->path);
     if (lstat(path, &st) == 0) {
+        int probe;
         if (!S_ISSOCK(st.st_mode)) return BC_ERR_ARG; /* never remove anything but a stale socket */
+        /* a socket that accepts a connection belongs to a running board: never take it over */
+        probe = socket(AF_UNIX, SOCK_STREAM, 0);
+        if (probe < 0) return BC_ERR_IO;
+        if (connect(probe, (struct sockaddr *)&a, sizeof a) == 0) {
+            close(probe);
+            return BC_ERR_BUSY;
+        }
+        close(probe);
         unlink(path);
     }
     l->listen_fd = socket(AF_UNIX, SOCK_STREAM, 0);

@@ -25,7 +25,8 @@ static inline bc_link sim_link_dev(sim_link *l)
     return d;
 }
 
-/* Binds and listens on path (an existing socket file is replaced). */
+/* Binds and listens on path. A stale socket file (nobody accepts on it) is replaced; one that a
+ * running board serves is left alone: BC_ERR_BUSY. Anything but a socket there: BC_ERR_ARG. */
 int sim_link_open(sim_link *l, const char *path);
 void sim_link_close(sim_link *l);
 

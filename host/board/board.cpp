@@ -20,6 +20,7 @@
 #include "sphere/bias.h"
 #include "common/camera.h"
 #include "common/exit_codes.h"
+#include "common/input.h"
 #include "common/stats.h"
 #include "sphere/engine.h"
 #include "board/link.h"
@@ -171,11 +172,28 @@ int cmd_board_read(const BoardOpts &o)
     return 0;
 }
 
+// A parameter set that cannot work on this board is refused before it is flashed (exit 3, naming the
+// file): a camera of another size, a threshold beyond the sensor's bit depth.
+static void check_against_board(const Params &p, const BoardInfo &i, const std::string &name)
+{
+    if (p.camera && p.camera->width && p.camera->height && i.width && i.height &&
+        (p.camera->width != i.width || p.camera->height != i.height))
+        input_error(name, "its camera is " + std::to_string(p.camera->width) + "x" +
+                              std::to_string(p.camera->height) + " but the board's sensor (" + i.board +
+                              ") is " + std::to_string(i.width) + "x" + std::to_string(i.height) +
+                              ": calibrate this camera, or flash to the board it belongs to");
+    if (i.bits >= 8 && i.bits <= 16 && p.threshold > (1 << i.bits) - 1)
+        input_error(name, "detect.threshold " + std::to_string(p.threshold) + " is beyond the board's " +
+                              std::to_string(int(i.bits)) + "-bit pixels (at most " +
+                              std::to_string((1 << i.bits) - 1) + "; 0 = automatic)");
+}
+
 int cmd_board_flash(const BoardOpts &o)
 {
     const Params p = load_params_json(o.params);
     const bc_params b = to_fixed(p, o.params);
     BoardClient c = connect_board(o.device);
+    check_against_board(p, parse_info(c.command(BC_MSG_INFO)), o.params);
     const uint32_t seq = flash_params(c, b);
     const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
     if (o.json_out)

@@ -21,6 +21,25 @@
 namespace ballcal
 {
 
+std::string printable(const std::string &s)
+{
+    static const char hex[] = "0123456789abcdef";
+    std::string out;
+    for (const char ch : s) {
+        const unsigned char c = static_cast<unsigned char>(ch);
+        if (c == '\\')
+            out += "\\\\";
+        else if (c >= 0x20 && c < 0x7f)
+            out += char(c);
+        else {
+            out += "\\x";
+            out += hex[c >> 4];
+            out += hex[c & 15];
+        }
+    }
+    return out;
+}
+
 // ---- Unix socket -----------------------------------------------------------
 
 namespace
@@ -338,9 +357,9 @@ std::vector<uint8_t> BoardClient::command(uint8_t type, const std::vector<uint8_
                     size_t o = 1;
                     const int code =
                         r.payload.size() >= 3 ? bc_le_s16(bc_le_get16(r.payload.data(), &o)) : -1;
-                    const std::string why = r.payload.size() > 3
-                                                ? std::string(r.payload.begin() + 3, r.payload.end())
-                                                : std::string(bc_strerror(code));
+                    const std::string why =
+                        r.payload.size() > 3 ? printable(std::string(r.payload.begin() + 3, r.payload.end()))
+                                             : std::string(bc_strerror(code));
                     throw BoardError(why + " (" + bc_strerror(code) + ")", code);
                 }
                 return std::vector<uint8_t>(r.payload.begin() + 1, r.payload.end());
@@ -415,7 +434,7 @@ BoardInfo parse_info(const std::vector<uint8_t> &p)
     i.streaming = b[o++] != 0;
     const size_t n = b[o++];
     need(p, o + n, "INFO");
-    i.board.assign(reinterpret_cast<const char *>(b + o), n);
+    i.board = printable(std::string(reinterpret_cast<const char *>(b + o), n));
     return i;
 }
 

@@ -86,6 +86,9 @@ struct BoardInfo {
     bool streaming = false;
     std::string board;
 };
+// Text from a board (its name, a NAK's reason) as it may be printed: bytes outside printable ASCII
+// as \xHH and '\' as "\\", so a board cannot move the cursor or recolour a terminal.
+std::string printable(const std::string &s);
 BoardInfo parse_info(const std::vector<uint8_t> &p);
 
 struct SphereRecord {

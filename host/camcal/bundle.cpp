@@ -133,6 +133,19 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     CamCalResult r;
     r.name = name;
     r.spheres = int(views.size());
+    // Units: stage positions and the radius are both in mm. Positions that span less than the sphere's
+    // radius are not a calibration (and positions written in metres look exactly like that).
+    double span = 0;
+    for (int a = 0; a < 3; a++) {
+        double lo = INFINITY, hi = -INFINITY;
+        for (const auto &v : views)
+            lo = std::min(lo, v.pos_mm[size_t(a)]), hi = std::max(hi, v.pos_mm[size_t(a)]);
+        if (!views.empty()) span = std::max(span, hi - lo);
+    }
+    if (views.size() >= 2 && span < rho)
+        input_error(name, "the stage positions span " + std::to_string(span) +
+                              " mm, less than the sphere's radius (" + std::to_string(rho) +
+                              " mm): are they in metres? Positions and radius_mm are in mm");
     std::array<double, 3> rv{}, tv{};
     const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
     r.init = c0;
@@ -154,6 +167,12 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     prob.SetParameterBlockConstant(&k3);
     const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_QR, 200);
     if (sum.termination_type != ceres::CONVERGENCE) r.warnings.push_back("bundle adjustment: " + sum.message);
+    for (const double v :
+         {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]})
+        if (!std::isfinite(v) || !(in[0] > 0 && in[1] > 0))
+            input_error(name,
+                        "the bundle adjustment diverged (a parameter is not finite, or a focal length not "
+                        "positive): check the positions, their units (mm) and radius_mm");
     r.cam.width = w;
     r.cam.height = h;
     r.cam.fx = in[0];

@@ -3,6 +3,7 @@
 #include "camcal/camcal.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <stdexcept>
@@ -43,6 +44,9 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
             f.image = (std::filesystem::path(dir) / r.cells[0]).string();
             for (size_t k = 0; k < 3; k++) f.pos_mm[k] = t.number(r, k + 1, -1e5, 1e5);
         }
+        // the same image twice is a copy, not a second observation (it would shrink every 1 sigma)
+        for (const RigFrame &o : out)
+            if (o.image == f.image) t.error(r, "the image " + r.cells[0] + " is listed twice");
         out.push_back(f);
     }
     if (out.empty()) input_error(name, "no positions");
@@ -53,6 +57,7 @@ Rig parse_rig(const std::string &text, const std::string &path)
 {
     const json j = parse_json_input(text, path);
     if (!j.is_object()) input_error(path, "must be a JSON object");
+    check_keys(j, {"radius_mm", "cameras"}, path, "");
     Rig r;
     r.path = path;
     r.radius_mm = json_number(j, "radius_mm", path, 0.1, 1000);
@@ -65,9 +70,21 @@ Rig parse_rig(const std::string &text, const std::string &path)
         const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
         RigCamera rc;
         if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(cn, "needs a name");
+        check_keys(c, {"name", "width", "height", "positions", "f_guess"}, cn, "");
         if (!c.contains("positions") || !c["positions"].is_string())
             input_error(cn, "needs positions (a CSV file)");
         rc.name = c["name"].get<std::string>();
+        // the name becomes <name>.yaml in the output folder: a plain file name, once per rig
+        const bool plain =
+            !rc.name.empty() && rc.name.size() <= 64 && rc.name[0] != '.' &&
+            std::all_of(rc.name.begin(), rc.name.end(), [](char ch) {
+                return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
+            });
+        if (!plain)
+            input_error(cn, "name must be 1-64 letters, digits, '_', '-' or '.', not starting with '.' (it "
+                            "names the camera's .yaml file)");
+        for (const RigCamera &o : r.cameras)
+            if (o.name == rc.name) input_error(cn, "the name '" + rc.name + "' is used twice");
         rc.width = int(json_number(c, "width", cn, 16, 65535));
         rc.height = int(json_number(c, "height", cn, 16, 65535));
         rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", cn, 10, 1e6) : 0;

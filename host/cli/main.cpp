@@ -21,6 +21,7 @@
 #include "board/board.h"
 #include "board/link.h"
 #include "cli/commands.h"
+#include "common/input.h"
 #include "linescan/acquire.h"
 #include "linescan/linescan.h"
 #include "sphere/correction.h"
@@ -572,28 +573,6 @@ void add_board_commands(CLI::App &app, Run &run)
     se->add_option("--out", sess.out, "folder for session.json and the flashed PARAMS files");
 }
 
-// The name in `names` nearest to `s` (Levenshtein distance), for "did you mean".
-std::string nearest(const std::string &s, const std::vector<std::string> &names)
-{
-    std::string best;
-    size_t bd = SIZE_MAX;
-    for (const auto &n : names) {
-        std::vector<size_t> d(n.size() + 1);
-        for (size_t j = 0; j <= n.size(); j++) d[j] = j;
-        for (size_t i = 1; i <= s.size(); i++) {
-            size_t diag = d[0];
-            d[0] = i;
-            for (size_t j = 1; j <= n.size(); j++) {
-                const size_t up = d[j];
-                d[j] = std::min({d[j] + 1, d[j - 1] + 1, diag + (s[i - 1] == n[j - 1] ? 0 : 1)});
-                diag = up;
-            }
-        }
-        if (d[n.size()] < bd) bd = d[n.size()], best = n;
-    }
-    return best;
-}
-
 // A mistyped command (`sphere detek`): CLI11 takes the word for a positional and says only "A
 // subcommand is required". Names the word, the group and the nearest command instead; false when the
 // command words are all known.
@@ -616,7 +595,7 @@ bool unknown_command(CLI::App &app, int argc, char **argv)
             std::string all;
             for (const auto &n : names) all += (all.empty() ? "" : ", ") + n;
             std::cerr << "ballcal: " << path << ": no command '" << w << "' (did you mean '"
-                      << nearest(w, names) << "'? the commands: " << all << ")\n";
+                      << nearest_name(w, names) << "'? the commands: " << all << ")\n";
             return true;
         }
         path += " " + w;

@@ -153,6 +153,22 @@ void print_detection_table(const std::string &path, const Image &img, const Fram
     }
 }
 
+// A capacity of the core reached is never silent: on stderr as well as in the JSON's "rejected".
+void warn_capacity(const std::string &path, const FrameOut &fo)
+{
+    std::fflush(stdout);
+    if (fo.dropped)
+        std::fprintf(stderr,
+                     "ballcal: %s: %u more spheres were found than the %u a frame reports (BC_MAX_SPHERES); "
+                     "they are not measured: crop the frame or split the scene\n",
+                     path.c_str(), unsigned(fo.dropped), unsigned(BC_MAX_SPHERES));
+    if (fo.label_overflow)
+        std::fprintf(stderr,
+                     "ballcal: %s: the frame has more blobs than the core's label table holds; some were not "
+                     "searched (a noisy or textured background: raise detect.threshold)\n",
+                     path.c_str());
+}
+
 // Never a silent empty result: when no sphere of the frame is trusted, say why on stderr.
 void explain_untrusted(const std::string &path, const Image &img, const FrameOut &fo, const bc_params &bp)
 {
@@ -217,6 +233,7 @@ int cmd_detect(const DetectOpts &o)
             print_detection_table(path, img, fo, o, dp);
             explain_untrusted(path, img, fo, bp);
         }
+        warn_capacity(path, fo);
     }
     return rc;
 }

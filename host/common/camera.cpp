@@ -7,7 +7,7 @@
 
 #include <cmath>
 #include <fstream>
-#include <sstream>
+#include <map>
 #include <stdexcept>
 
 #include <opencv2/core.hpp>
@@ -81,6 +81,8 @@ static void check_yaml_subset(const std::string &text, const std::string &path)
     std::string line;
     int ln = 0;
     bool in_array = false;
+    // the line each key was first seen on: top-level keys, and the keys of the current top-level map
+    std::map<std::string, int> top, inner;
     auto fail_at = [&](const char *what) {
         bad(path, "line " + std::to_string(ln) + ": " + what + " (only OpenCV FileStorage YAML is read)");
     };
@@ -119,6 +121,16 @@ static void check_yaml_subset(const std::string &text, const std::string &path)
         const size_t colon = line.find(':', a);
         if (colon == std::string::npos || !is_ident(line, a, colon)) fail_at("expected 'key: value'");
         if (colon + 1 < line.size() && line[colon + 1] != ' ') fail_at("expected a space after ':'");
+        {
+            const std::string key = line.substr(a, colon - a);
+            std::map<std::string, int> &seen = a == 0 ? top : inner;
+            if (a == 0) inner.clear();
+            const auto it = seen.find(key);
+            if (it != seen.end())
+                bad(path, "line " + std::to_string(ln) + ": " + key + " appears twice (first on line " +
+                              std::to_string(it->second) + ")");
+            seen.emplace(key, ln);
+        }
         std::string v = colon + 1 < line.size() ? line.substr(colon + 1) : "";
         const size_t va = v.find_first_not_of(' ');
         v = va == std::string::npos ? "" : v.substr(va);
@@ -134,48 +146,77 @@ static void check_yaml_subset(const std::string &text, const std::string &path)
     if (in_array) fail_at("an array is not closed");
 }
 
-static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+// Opens FileStorage YAML text that passed check_yaml_subset.
+static void open_yaml(cv::FileStorage &fs, const std::string &text, const std::string &path)
 {
-    cv::FileStorage fs;
-    if (text.find_first_not_of(" \t\r\n") == std::string::npos) bad(path, "empty camera file");
+    if (text.find_first_not_of(" \t\r\n") == std::string::npos) bad(path, "empty file");
     check_yaml_subset(text, path);
     try {
         if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY))
-            bad(path, "cannot parse camera file");
+            bad(path, "cannot parse the file");
     } catch (const cv::Exception &e) {
-        bad(path, std::string("not a valid OpenCV YAML camera file: ") + e.err);
+        bad(path, std::string("not a valid OpenCV YAML file: ") + e.err);
     } catch (const std::exception &e) { // OpenCV's parser also lets std::length_error etc. through
-        bad(path, std::string("not a valid OpenCV YAML camera file (") + e.what() + ")");
+        bad(path, std::string("not a valid OpenCV YAML file (") + e.what() + ")");
     }
-    // Bound the matrices before OpenCV allocates what the file claims
-    // (found by fuzz_camera: rows x cols of 10^10 made it allocate 80 GB).
-    auto check_shape = [&](const char *key, long max_elems) {
-        const cv::FileNode n = fs[key];
-        if (n.empty()) return;
-        if (n.isMap()) {
-            const cv::FileNode r = n["rows"], c = n["cols"];
-            if (!r.isInt() || !c.isInt()) bad(path, std::string(key) + ": rows and cols must be integers");
-            const long rr = int(r), cc = int(c);
-            if (rr < 0 || cc < 0 || rr * cc > max_elems)
-                bad(path, std::string(key) + " is " + std::to_string(rr) + "x" + std::to_string(cc) +
-                              ", at most " + std::to_string(max_elems) + " elements");
-        } else if (n.isSeq() && long(n.size()) > max_elems)
+}
+
+// fs[key] as a matrix of at most max_elems elements, bounded before OpenCV allocates what the file
+// claims (found by fuzz_camera: rows x cols of 10^10 made it allocate 80 GB). Empty when absent.
+static cv::Mat read_matrix(const cv::FileStorage &fs, const char *key, long max_elems,
+                           const std::string &path)
+{
+    const cv::FileNode n = fs[key];
+    if (n.empty()) return {};
+    if (n.isMap()) {
+        const cv::FileNode r = n["rows"], c = n["cols"];
+        if (!r.isInt() || !c.isInt()) bad(path, std::string(key) + ": rows and cols must be integers");
+        const long rr = int(r), cc = int(c);
+        if (rr < 0 || cc < 0 || rr * cc > max_elems)
+            bad(path, std::string(key) + " is " + std::to_string(rr) + "x" + std::to_string(cc) +
+                          ", at most " + std::to_string(max_elems) + " elements");
+    } else if (n.isSeq()) {
+        if (long(n.size()) > max_elems)
             bad(path, std::string(key) + " has more than " + std::to_string(max_elems) + " elements");
-    };
-    check_shape("camera_matrix", 9);
-    check_shape("distortion_coefficients", 14);
-    cv::Mat K, D;
-    try {
-        fs["camera_matrix"] >> K;
-        fs["distortion_coefficients"] >> D;
-    } catch (const cv::Exception &e) {
-        bad(path, std::string("malformed matrix: ") + e.err);
-    } catch (const std::exception &e) {
-        bad(path, std::string("malformed matrix (") + e.what() + ")");
+        cv::Mat m(1, int(n.size()), CV_64F); // a plain list: [ a, b, c ]
+        for (int k = 0; k < m.cols; k++) {
+            const cv::FileNode e = n[k];
+            if (!e.isReal() && !e.isInt()) bad(path, std::string(key) + " must hold numbers");
+            m.at<double>(0, k) = double(e);
+        }
+        return m;
     }
+    cv::Mat m;
+    try {
+        n >> m;
+    } catch (const cv::Exception &e) {
+        bad(path, std::string(key) + ": malformed matrix: " + e.err);
+    } catch (const std::exception &e) {
+        bad(path, std::string(key) + ": malformed matrix (" + e.what() + ")");
+    }
+    // an integer type saturates (dt: u holds 800 as 255), so only d and f carry real values
+    if (!m.empty() && m.depth() != CV_64F && m.depth() != CV_32F)
+        bad(path, std::string(key) + ": dt must be d or f (an integer type clips the values)");
+    return m;
+}
+
+static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+{
+    cv::FileStorage fs;
+    open_yaml(fs, text, path);
+    cv::Mat K = read_matrix(fs, "camera_matrix", 9, path),
+            D = read_matrix(fs, "distortion_coefficients", 14, path);
     if (K.empty()) bad(path, "missing camera_matrix");
     if (K.rows != 3 || K.cols != 3) bad(path, "camera_matrix must be 3x3");
     K.convertTo(K, CV_64F);
+    // K = [fx 0 cx; 0 fy cy; 0 0 1]: the other entries are named when they are not what they must be
+    for (const auto &e : {std::array<int, 3>{1, 0, 0}, {2, 0, 0}, {2, 1, 0}, {2, 2, 1}}) {
+        const double v = K.at<double>(e[0], e[1]);
+        if (v != e[2])
+            bad(path, "camera_matrix[" + std::to_string(e[0]) + "][" + std::to_string(e[1]) + "] is " +
+                          std::to_string(v) + ", must be " + std::to_string(e[2]) +
+                          " (a camera matrix is [fx 0 cx; 0 fy cy; 0 0 1])");
+    }
     Camera c;
     c.fx = K.at<double>(0, 0);
     c.fy = K.at<double>(1, 1);
@@ -224,6 +265,52 @@ Camera parse_camera_yaml(const std::string &text, const std::string &path)
     }
 }
 
+Pose load_pose_file(const std::string &path)
+{
+    const std::string text = read_input_file(path, size_t(1) << 20);
+    Pose p;
+    auto three = [&](const nlohmann::json &a, const std::string &what, std::array<double, 3> &out) {
+        if (!a.is_array() || a.size() != 3) bad(path, what + " must be 3 numbers");
+        for (size_t k = 0; k < 3; k++) {
+            if (!a[k].is_number()) bad(path, what + " must be 3 numbers");
+            out[k] = a[k].get<double>();
+        }
+    };
+    const size_t first = text.find_first_not_of(" \t\r\n");
+    if (first != std::string::npos && text[first] == '{') {
+        const nlohmann::json j = parse_json_input(text, path);
+        if (j.contains("cameras")) { // calibrate-camera's calibration.json
+            const nlohmann::json &c = j["cameras"];
+            if (!c.is_array() || c.size() != 1 || !c[0].is_object())
+                bad(path, "holds " + std::to_string(c.is_array() ? c.size() : 0) +
+                              " cameras; give a pose file of one camera (rvec, tvec)");
+            three(c[0].value("rvec_stage_to_camera", nlohmann::json()), "cameras[0].rvec_stage_to_camera",
+                  p.rvec);
+            three(c[0].value("tvec_stage_to_camera_mm", nlohmann::json()),
+                  "cameras[0].tvec_stage_to_camera_mm", p.tvec);
+        } else {
+            check_keys(j, {"rvec", "tvec"}, path, "");
+            three(j.value("rvec", nlohmann::json()), "rvec", p.rvec);
+            three(j.value("tvec", nlohmann::json()), "tvec", p.tvec);
+        }
+    } else {
+        cv::FileStorage fs;
+        open_yaml(fs, text, path);
+        for (const char *key : {"rvec", "tvec"}) {
+            cv::Mat m = read_matrix(fs, key, 3, path);
+            if (m.total() != 3) bad(path, std::string("needs ") + key + " (3 values)");
+            m.convertTo(m, CV_64F);
+            for (int k = 0; k < 3; k++) (key[0] == 'r' ? p.rvec : p.tvec)[size_t(k)] = m.at<double>(k);
+        }
+    }
+    for (int k = 0; k < 3; k++)
+        if (!std::isfinite(p.rvec[size_t(k)]) || !std::isfinite(p.tvec[size_t(k)]))
+            bad(path, "rvec and tvec must be finite");
+    if (std::hypot(p.rvec[0], p.rvec[1], p.rvec[2]) > 4 * M_PI)
+        bad(path, "rvec is a rotation of more than 720 deg: not a Rodrigues vector");
+    return p;
+}
+
 void save_camera_yaml(const std::string &path, const Camera &c)
 {
     cv::FileStorage fs(path, cv::FileStorage::WRITE);
@@ -255,6 +342,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
     Params p;
     if (!j.contains("format") || j["format"] != "ballcal-params")
         bad(name, "\"format\" must be \"ballcal-params\"");
+    check_keys(j, {"format", "version", "correction", "poly", "camera", "sphere_radius_mm", "detect"}, name,
+               "");
     p.version = inum(j, "version", "");
     if (p.version != 1)
         bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
@@ -267,6 +356,7 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (j.contains("poly") && !j["poly"].is_null()) {
         const auto &o = j["poly"];
         if (!o.is_object()) bad(name, "poly must be an object");
+        check_keys(o, {"principal", "a", "b"}, name, "poly.");
         Poly pl;
         if (!o.contains("principal") || !o["principal"].is_array() || o["principal"].size() != 2)
             bad(name, "poly.principal must be [u0, v0]");
@@ -291,6 +381,7 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (j.contains("camera") && !j["camera"].is_null()) {
         const auto &o = j["camera"];
         if (!o.is_object()) bad(name, "camera must be an object");
+        check_keys(o, {"fx", "fy", "cx", "cy", "width", "height", "distortion"}, name, "camera.");
         Camera c;
         c.fx = num(o, "fx", "camera.");
         c.fy = num(o, "fy", "camera.");
@@ -314,6 +405,8 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (j.contains("detect")) {
         const auto &o = j["detect"];
         if (!o.is_object()) bad(name, "detect must be an object");
+        check_keys(o, {"polarity", "threshold", "min_contrast", "min_radius_px", "max_radius_px"}, name,
+                   "detect.");
         if (o.contains("polarity")) {
             if (!o["polarity"].is_string()) bad(name, "detect.polarity must be a string");
             p.polarity = o["polarity"];

@@ -24,6 +24,15 @@ struct Camera {
 Camera load_camera_yaml(const std::string &path);
 // The same from the file's text (bounded: the reader refuses files over 1 MiB); name is for messages.
 Camera parse_camera_yaml(const std::string &text, const std::string &name);
+// A pose, stage (or world) to camera: the Rodrigues vector and the translation, mm.
+struct Pose {
+    std::array<double, 3> rvec{}, tvec{};
+};
+// From a FileStorage YAML with rvec and tvec (read through the same checks as a camera file), JSON
+// {"rvec": [3], "tvec": [3]}, or calibrate-camera's calibration.json of one camera. Exit 3 naming the
+// file otherwise.
+Pose load_pose_file(const std::string &path);
+
 void save_camera_yaml(const std::string &path, const Camera &c);
 
 struct Poly {

@@ -1,6 +1,8 @@
 #include "common/input.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -11,6 +13,42 @@ namespace ballcal
 void input_error(const std::string &name, const std::string &what)
 {
     throw std::runtime_error(name + ": " + what);
+}
+
+std::string nearest_name(const std::string &s, const std::vector<std::string> &names)
+{
+    std::string best;
+    size_t bd = SIZE_MAX;
+    for (const auto &n : names) // a known name that the word begins (stage -> stage_mm), or that begins it
+        if (!s.empty() && (n.compare(0, s.size(), s) == 0 || s.compare(0, n.size(), n) == 0)) return n;
+    for (const auto &n : names) {
+        std::vector<size_t> d(n.size() + 1);
+        for (size_t j = 0; j <= n.size(); j++) d[j] = j;
+        for (size_t i = 1; i <= s.size(); i++) {
+            size_t diag = d[0];
+            d[0] = i;
+            for (size_t j = 1; j <= n.size(); j++) {
+                const size_t up = d[j];
+                d[j] = std::min({d[j] + 1, d[j - 1] + 1, diag + (s[i - 1] == n[j - 1] ? 0 : 1)});
+                diag = up;
+            }
+        }
+        if (d[n.size()] < bd) bd = d[n.size()], best = n;
+    }
+    return best;
+}
+
+void check_keys(const nlohmann::json &o, const std::vector<std::string> &known, const std::string &name,
+                const std::string &where)
+{
+    if (!o.is_object()) return;
+    for (const auto &kv : o.items())
+        if (std::find(known.begin(), known.end(), kv.key()) == known.end()) {
+            std::string k = kv.key();
+            if (k.size() > 64) k = k.substr(0, 64) + "...";
+            input_error(name, "unknown key '" + where + k + "' (did you mean '" + where +
+                                  nearest_name(kv.key().substr(0, 64), known) + "'?)");
+        }
 }
 
 std::string read_input_file(const std::string &path, size_t max_bytes)

@@ -19,6 +19,14 @@ nlohmann::json parse_json_input(const std::string &text, const std::string &name
 // o[k]: present, a number, finite, within lo..hi.
 double json_number(const nlohmann::json &o, const char *k, const std::string &name, double lo, double hi);
 
+// The name in `names` nearest to `s` (edit distance), for "did you mean" (empty when names is).
+std::string nearest_name(const std::string &s, const std::vector<std::string> &names);
+// Refuses a key of object o (at `where`, e.g. "detect." or "" for the top level) that is not in
+// `known`: "NAME: unknown key 'detect.treshold' (did you mean 'threshold'?)". Our formats are
+// checked this way, so a misspelt key is never silently ignored.
+void check_keys(const nlohmann::json &o, const std::vector<std::string> &known, const std::string &name,
+                const std::string &where);
+
 // The one CSV reader: comma-separated cells, CR-LF accepted, blank lines and lines that start with
 // '#' skipped, the first other line the header. Rows keep their line numbers for messages.
 struct CsvRow {

@@ -28,14 +28,17 @@ Pattern parse_pattern_json(const std::string &text, const std::string &name)
 {
     const json j = parse_json_input(text, name);
     if (!j.is_object()) input_error(name, "must be a JSON object");
+    check_keys(j, {"height", "stripe_width", "stripes"}, name, "");
     Pattern p;
     p.height = json_number(j, "height", name, 1e-3, 1e5);
     p.stripe_width = json_number(j, "stripe_width", name, 1e-4, 1e4);
     if (!j.contains("stripes") || !j["stripes"].is_array()) input_error(name, "stripes must be an array");
     if (j["stripes"].size() < 4 || j["stripes"].size() > 4096) input_error(name, "needs 4..4096 stripes");
-    for (const auto &s : j["stripes"])
+    for (const auto &s : j["stripes"]) {
+        check_keys(s, {"x_bottom", "x_top"}, name, "stripes[].");
         p.stripes.push_back(
             {json_number(s, "x_bottom", name, -1e5, 1e5), json_number(s, "x_top", name, -1e5, 1e5)});
+    }
     for (size_t i = 1; i < p.stripes.size(); i++)
         if (p.stripes[i][0] + p.stripes[i][1] < p.stripes[i - 1][0] + p.stripes[i - 1][1])
             input_error(name, "stripes must be listed left to right (stripe " + std::to_string(i) + ")");
@@ -46,6 +49,7 @@ FrameSet parse_frames_json(const std::string &text, const std::string &path)
 {
     const json j = parse_json_input(text, path);
     if (!j.is_object()) input_error(path, "must be a JSON object");
+    check_keys(j, {"pattern", "frames"}, path, "");
     if (!j.contains("pattern") || !j["pattern"].is_string()) input_error(path, "pattern must be a file name");
     if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty())
         input_error(path, "frames must be a non-empty array");
@@ -60,6 +64,7 @@ FrameSet parse_frames_json(const std::string &text, const std::string &path)
         const std::string fn = path + ": frames[" + std::to_string(i) + "]";
         if (!f.is_object() || !f.contains("image") || !f["image"].is_string())
             input_error(fn, "needs an image file name");
+        check_keys(f, {"image", "stage_mm"}, fn, "");
         if (!f.contains("stage_mm") || !f["stage_mm"].is_array() || f["stage_mm"].size() != 3)
             input_error(fn, "needs stage_mm [tx, ty, tz]");
         ScanFrame sf;
@@ -70,6 +75,12 @@ FrameSet parse_frames_json(const std::string &text, const std::string &path)
             if (!std::isfinite(sf.stage_mm[k]) || std::fabs(sf.stage_mm[k]) > 1e5)
                 input_error(fn, "stage_mm out of range");
         }
+        // the same file twice is not a second observation: it would shrink every 1 sigma by sqrt(2)
+        for (size_t k = 0; k < fs.frames.size(); k++)
+            if (std::filesystem::path(fs.frames[k].image).lexically_normal() ==
+                std::filesystem::path(sf.image).lexically_normal())
+                input_error(fn, "the image " + f["image"].get<std::string>() + " is listed twice (frames[" +
+                                    std::to_string(k) + "] too): a copy is not a new observation");
         fs.frames.push_back(sf);
     }
     return fs;
@@ -1204,11 +1215,22 @@ int cmd_linescan_project(const LinescanModelOpts &cmd)
     const json p = parse_json_input(read_input_file(points), points);
     if (!p.is_object() || !p.contains("points_mm") || !p["points_mm"].is_array())
         input_error(points, "needs points_mm [[X,Y,Z], ...]");
+    check_keys(p, {"points_mm"}, points, "");
     json u = json::array(), d = json::array();
-    for (const auto &q : p["points_mm"]) {
+    for (size_t i = 0; i < p["points_mm"].size(); i++) {
+        const json &q = p["points_mm"][i];
+        const std::string at = "points_mm[" + std::to_string(i) + "]";
         if (!q.is_array() || q.size() != 3 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number())
-            input_error(points, "each point must be [X, Y, Z], numbers");
+            input_error(points, at + " must be [X, Y, Z], numbers");
         const std::array<double, 3> X = {q[0].get<double>(), q[1].get<double>(), q[2].get<double>()};
+        for (double v : X)
+            if (!std::isfinite(v) || std::fabs(v) > 1e7) input_error(points, at + " is not within +-1e7 mm");
+        // a point on or behind the camera's plane has no image on the line (the formula would mirror it)
+        const double zc = m.R[6] * X[0] + m.R[7] * X[1] + m.R[8] * X[2] + m.T[2];
+        if (!(zc > 1e-3))
+            input_error(points, at + " is " + std::to_string(zc) +
+                                    " mm in front of the camera (behind it or on "
+                                    "its plane): it has no image");
         u.push_back(m.project(X));
         d.push_back(m.plane_distance(X));
     }

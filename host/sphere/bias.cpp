@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 
@@ -59,10 +60,16 @@ std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &pa
         input_error(path,
                     "header must be " + csv_header_text(want) + " (got '" + csv_header_text(t.header) + "')");
     std::vector<Pair> out;
+    std::map<std::array<double, 4>, int> seen; // row -> its line
     for (const CsvRow &r : t.rows) {
         if (r.cells.size() != 4) t.error(r, "expected 4 fields, got " + std::to_string(r.cells.size()));
-        double v[4];
+        std::array<double, 4> v;
         for (size_t k = 0; k < 4; k++) v[k] = t.number(r, k, -1e9, 1e9);
+        // a copied row is not a second observation: it would shrink the fit's 1 sigma by sqrt(2)
+        const auto [it, fresh] = seen.emplace(v, r.line);
+        if (!fresh)
+            t.error(r, "the same pair as line " + std::to_string(it->second) +
+                           " (a copy, not a new observation)");
         out.push_back({v[0], v[1], v[2], v[3]});
     }
     return out;

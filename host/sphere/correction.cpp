@@ -74,16 +74,11 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
 int cmd_ideal(const IdealOpts &o)
 {
     const Camera cam = load_camera_yaml(o.camera);
-    cv::FileStorage fs;
-    if (!std::ifstream(o.pose)) throw std::runtime_error(o.pose + ": cannot open pose file");
-    fs.open(o.pose, cv::FileStorage::READ);
-    cv::Mat rvec, tvec;
-    fs["rvec"] >> rvec;
-    fs["tvec"] >> tvec;
-    if (rvec.total() != 3 || tvec.total() != 3)
-        throw std::runtime_error(o.pose + ": needs rvec and tvec (3 values each)");
-    rvec.convertTo(rvec, CV_64F);
-    tvec.convertTo(tvec, CV_64F);
+    const Pose pose = load_pose_file(o.pose);
+    const cv::Mat rvec = (cv::Mat_<double>(3, 1) << pose.rvec[0], pose.rvec[1], pose.rvec[2]);
+    const cv::Mat tvec = (cv::Mat_<double>(3, 1) << pose.tvec[0], pose.tvec[1], pose.tvec[2]);
+    cv::Mat R;
+    cv::Rodrigues(rvec, R);
     const CsvTable t = parse_csv(read_input_file(o.positions), o.positions);
     if (t.header != std::vector<std::string>{"x_mm", "y_mm", "z_mm"})
         input_error(o.positions, "header must be x_mm,y_mm,z_mm");
@@ -91,6 +86,13 @@ int cmd_ideal(const IdealOpts &o)
     for (const CsvRow &r : t.rows) {
         if (r.cells.size() != 3) t.error(r, "expected three numbers x,y,z");
         P.push_back({t.number(r, 0, -1e6, 1e6), t.number(r, 1, -1e6, 1e6), t.number(r, 2, -1e6, 1e6)});
+        // a point on or behind the camera's plane has no image (OpenCV would mirror it)
+        const cv::Mat X = R * (cv::Mat_<double>(3, 1) << P.back().x, P.back().y, P.back().z) + tvec;
+        if (!(X.at<double>(2) > 1e-3))
+            t.error(r, "the position is " + std::to_string(X.at<double>(2)) +
+                           " mm in front of the camera with the "
+                           "pose of " +
+                           o.pose + " (behind it or on its plane): check the pose and the units (mm)");
     }
     if (P.empty()) throw std::runtime_error(o.positions + ": no positions");
     cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);

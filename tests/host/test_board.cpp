@@ -5,6 +5,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstring>
+#include <fstream>
 #include <random>
 #include <string>
 #include <thread>
@@ -15,6 +16,7 @@
 #include <unistd.h>
 
 #include "common/camera.h"
+#include "board/board.h"
 #include "board/link.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -131,6 +133,15 @@ void test_client_errors_are_clear(void **)
     expect_error([] { open_transport("serial:/dev/ttyX"); }, "not a device");
     expect_error([] { open_transport("usb:12345:1"); }, "16-bit hex");
     expect_error([] { open_transport("unix:" + kDir + "/nobody.sock"); }, "is ballcal-fw running");
+    // a board's text reaches the terminal escaped: no cursor moves, no colours (issue 21)
+    assert_string_equal(printable("sim\x1b[2J\x07\\ok\xff").c_str(), "sim\\x1b[2J\\x07\\\\ok\\xff");
+    // an INFO reply (docs/SPEC-link.md: 21 bytes, then the name's length and the name) whose board name
+    // carries an escape sequence
+    const std::string name = "evil\x1b]0;title\x07";
+    std::vector<uint8_t> p(21, 0);
+    p.push_back(uint8_t(name.size()));
+    p.insert(p.end(), name.begin(), name.end());
+    assert_string_equal(parse_info(p).board.c_str(), "evil\\x1b]0;title\\x07");
 }
 
 void test_nak_reported_with_reason(void **)
@@ -161,6 +172,33 @@ void test_nak_reported_with_reason(void **)
         assert_int_equal(seq, 2);
         const std::string again = params_to_json(from_fixed(read_params(c))).dump(1);
         assert_string_equal(text.c_str(), again.c_str());
+    }
+    // a set that cannot work on this board is refused before it is flashed (issue 21)
+    BoardOpts bo;
+    bo.device = "unix:" + sock;
+    bo.params = kDir + "/small.json";
+    std::ofstream(bo.params) << R"({"format":"ballcal-params","version":1,"correction":"exact",
+        "camera":{"fx":800,"fy":800,"cx":319.5,"cy":239.5,"width":640,"height":480},"sphere_radius_mm":15})";
+    expect_error([&] { cmd_board_flash(bo); }, "small.json: its camera is 640x480 but the board's sensor");
+    std::ofstream(bo.params)
+        << R"({"format":"ballcal-params","version":1,"detect":{"threshold":300}})"; // 8-bit sim
+    expect_error([&] { cmd_board_flash(bo); }, "detect.threshold 300 is beyond the board's 8-bit pixels");
+    {
+        BoardClient c(connect_retry(sock));
+        assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2); // nothing was flashed
+    }
+    // a second firmware on the same link path refuses to start; the first keeps its socket
+    {
+        const std::string cmd =
+            "build/test/ballcal-fw --link unix:" + sock + " --flash " + kDir + "/nak2.bin 2>&1";
+        FILE *p = popen(cmd.c_str(), "r");
+        char buf[512] = {0};
+        const size_t n = fread(buf, 1, sizeof buf - 1, p);
+        const int st = pclose(p);
+        assert_true(WIFEXITED(st) && WEXITSTATUS(st) == 2);
+        assert_non_null(std::strstr(std::string(buf, n).c_str(), "another ballcal-fw serves this link"));
+        BoardClient c(connect_retry(sock));
+        assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2);
     }
     kill(fw, SIGTERM);
     waitpid(fw, nullptr, 0);

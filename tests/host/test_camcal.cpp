@@ -202,6 +202,24 @@ void test_inputs_refused(void **)
 {
     expect_error([] { parse_rig("{\"cameras\": []}", "rig.json"); }, "rig.json: missing radius_mm");
     expect_error([] { parse_rig("{\"radius_mm\": 10, \"cameras\": []}", "rig.json"); }, "1..16 cameras");
+    // camera names become <name>.yaml in the output folder: confined to it, once each (issue 21)
+    for (const char *bad : {"../../x", "", ".hidden", "a/b", "x\\033[2J"}) {
+        const json rig = {
+            {"radius_mm", 10},
+            {"cameras", {{{"name", bad}, {"positions", "c.csv"}, {"width", 640}, {"height", 480}}}}};
+        expect_error([&] { parse_rig(rig.dump(), "rig.json"); },
+                     "rig.json: cameras[0]: name must be 1-64 letters");
+    }
+    expect_error([] { parse_rig(R"({"radius_mm": 10, "camreas": []})", "rig.json"); },
+                 "rig.json: unknown key 'camreas' (did you mean 'cameras'?)");
+    std::filesystem::create_directories("build/test/rig_names");
+    std::ofstream("build/test/rig_names/c.csv") << "image,x_mm,y_mm,z_mm\np0.pgm,1,2,3\n";
+    const json twice = {{"radius_mm", 10},
+                        {"cameras",
+                         {{{"name", "cam"}, {"positions", "c.csv"}, {"width", 640}, {"height", 480}},
+                          {{"name", "cam"}, {"positions", "c.csv"}, {"width", 640}, {"height", 480}}}}};
+    expect_error([&] { parse_rig(twice.dump(), "build/test/rig_names/rig.json"); },
+                 "cameras[1]: the name 'cam' is used twice");
     expect_error([] { parse_positions_csv("image,x_mm,y_mm,z_mm\np0.pgm,1,2\n", "c.csv", "."); },
                  "c.csv: line 2: needs image,x_mm,y_mm,z_mm");
     expect_error([] { parse_positions_csv("p0.pgm,1,abc,3\n", "c.csv", "."); },
@@ -218,8 +236,21 @@ void test_inputs_refused(void **)
     }
     expect_error([&] { calibrate_camera_views(v, 10, 1392, 1040, "camX"); },
                  "camX: the sphere positions are degenerate");
+    // the same positions written in metres: refused by their span before any solve (issue 21: a
+    // SIGSEGV inside Ceres's covariance)
+    std::vector<SphereView> m = v;
+    for (auto &s : m)
+        for (auto &x : s.pos_mm) x /= 1000;
+    expect_error(
+        [&] { calibrate_camera_views(m, 10, 1392, 1040, "camX"); },
+        "camX: the stage positions span 0.150000 mm, less than the sphere's radius (10.000000 mm): are "
+        "they in metres?");
     v.resize(5);
     expect_error([&] { calibrate_camera_views(v, 10, 1392, 1040, "camX"); }, "needs 6 or more spheres");
+    // an image listed twice in a positions CSV
+    expect_error(
+        [] { parse_positions_csv("image,x_mm,y_mm,z_mm\np0.pgm,1,2,3\np0.pgm,4,5,6\n", "c.csv", "."); },
+        "c.csv: line 3: the image p0.pgm is listed twice");
     // a frame with two spheres where the CSV lists one
     bcr_scene sc;
     bcr_scene_default(&sc);

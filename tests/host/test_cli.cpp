@@ -3,6 +3,7 @@
 #include <array>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <utility>
@@ -178,6 +179,55 @@ void test_exit_code_contract(void **)
     expect(run("sphere score build/test/ten.jsonl --truth " + P + ".truth.json"), 0, "0 unmatched");
 }
 
+// Issue 21's silent results: every one now an exit 3 naming the input, or a stderr line.
+void test_meaning_checked(void **)
+{
+    // 100 spheres where a frame reports 64: the rest are named on stderr and in "rejected"
+    // (two renders of 60 side by side: a scene holds 64)
+    ballcal::Image both;
+    for (int half = 0; half < 2; half++) {
+        expect(run("sphere render -o build/test/many.pgm --random 60 --radius-mm 4 --z-min 1400 --z-max 1600 "
+                   "--fx 1500 --seed " +
+                   std::to_string(3 + half)),
+               0, "60 spheres");
+        const ballcal::Image h = ballcal::load_image("build/test/many.pgm");
+        if (!half) {
+            both = h;
+            both.width = 2 * h.width;
+            both.data.assign(size_t(both.width) * h.height, 0);
+        }
+        for (uint32_t y = 0; y < h.height; y++)
+            std::memcpy(&both.data[size_t(y) * both.width + half * h.width], &h.data[size_t(y) * h.width],
+                        h.width);
+    }
+    ballcal::save_pgm("build/test/many.pgm", both);
+    Run r = run("sphere detect build/test/many.pgm");
+    expect(r, 0, "more spheres were found than the 64 a frame reports");
+    r = run("sphere detect build/test/many.pgm --json");
+    assert_true(r.out.find("beyond the 64 spheres a frame reports") != std::string::npos);
+    // a misspelt PARAMS.json key
+    std::ofstream("build/test/typo.json")
+        << R"({"format":"ballcal-params","version":1,"detect":{"treshold":40}})";
+    expect(run("sphere detect " + P + ".png --params build/test/typo.json"), 3,
+           "build/test/typo.json: unknown key 'detect.treshold' (did you mean 'detect.threshold'?)");
+    // sphere ideal: the pose through the camera reader's checks, points behind the camera refused
+    std::ofstream("build/test/pos.csv") << "x_mm,y_mm,z_mm\n0,0,0\n10,0,0\n0,0,-800\n";
+    std::ofstream("build/test/pose_front.json") << R"({"rvec": [0, 0, 0], "tvec": [0, 0, 700]})";
+    expect(run("sphere ideal build/test/pos.csv --camera " + P +
+               ".camera.yaml --pose build/test/pose_front.json"),
+           3, "build/test/pos.csv: line 4: the position is -100.000000 mm in front of the camera");
+    std::ofstream("build/test/pos2.csv") << "x_mm,y_mm,z_mm\n0,0,0\n10,0,0\n";
+    expect(run("sphere ideal build/test/pos2.csv --camera " + P +
+               ".camera.yaml --pose build/test/pose_front.json"),
+           0, "u_ideal,v_ideal");
+    for (const auto &e : std::filesystem::directory_iterator("tests/fuzz/regress/camera")) {
+        if (e.path().filename().string().rfind("timeout-", 0) != 0) continue;
+        expect(run("sphere ideal build/test/pos2.csv --camera " + P + ".camera.yaml --pose " +
+                   e.path().string()),
+               3, e.path().string().c_str());
+    }
+}
+
 } // namespace
 
 int main()
@@ -187,6 +237,7 @@ int main()
         cmocka_unit_test(test_json_output_and_help),
         cmocka_unit_test(test_bit_depth_and_reasons),
         cmocka_unit_test(test_exit_code_contract),
+        cmocka_unit_test(test_meaning_checked),
     };
     return cmocka_run_group_tests_name("cli", tests, nullptr, nullptr);
 }

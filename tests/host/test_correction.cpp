@@ -108,6 +108,9 @@ void test_fit_refuses_bad_sets(void **)
     expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv: line 2: v_measured ('x') is not a number");
     std::ofstream(path) << "u,v\n";
     expect_error([&] { load_pairs_csv(path); }, "header must be");
+    // a copied row is not a second observation (issue 21)
+    std::ofstream(path) << "u_ideal,v_ideal,u_measured,v_measured\n1,2,3,4\n5,6,7,8\n# note\n1,2,3,4\n";
+    expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv: line 5: the same pair as line 2");
 }
 
 void test_round_trip_through_the_board_format(void **)

@@ -1,6 +1,7 @@
 // Host tests: fixed-point core against the double reference (differential),
 // the POV-Ray sample against its ground truth, and the input readers.
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -166,6 +167,23 @@ void test_params_reader(void **)
         assert_near(back.poly->a[i], p.poly->a[i], 1e-9 + std::fabs(p.poly->a[i]) * 1e-5);
     expect_error([] { parse_params_json("{\"format\":\"ballcal-params\",\"version\":2}", "v2.json"); },
                  "unknown params version 2");
+    // a misspelt key is refused with the nearest known one, at any level (issue 21)
+    expect_error(
+        [] { parse_params_json(R"({"format":"ballcal-params","version":1,"corection":"poly"})", "m.json"); },
+        "m.json: unknown key 'corection' (did you mean 'correction'?)");
+    expect_error(
+        [] {
+            parse_params_json(R"({"format":"ballcal-params","version":1,"detect":{"treshold":40}})",
+                              "m.json");
+        },
+        "m.json: unknown key 'detect.treshold' (did you mean 'detect.threshold'?)");
+    expect_error(
+        [] {
+            parse_params_json(
+                R"({"format":"ballcal-params","version":1,"camera":{"fx":1,"fy":1,"cx":1,"cy":1,"k1":0}})",
+                "m.json");
+        },
+        "unknown key 'camera.k1'");
     expect_error(
         [] {
             parse_params_json("{\"format\":\"ballcal-params\",\"version\":1,\"sphere_radius_mm\":NaN}",
@@ -200,6 +218,59 @@ void test_camera_reader(void **)
     Camera c = load_camera_yaml("tests/data/povray/spheres_a.camera.yaml");
     assert_int_equal(c.width, 1280);
     assert_near(c.fx, 1500, 0);
+    // meaning, not only syntax (issue 21): the last row is 0 0 1, the types are floating point, and a
+    // key appears once
+    auto yaml = [](const std::string &dt, const std::string &data, const std::string &extra = "") {
+        return "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: " + dt +
+               "\n   data: [ " + data + " ]\n" + extra;
+    };
+    const std::string K = "1500., 0., 640., 0., 1500., 512., ";
+    expect_error([&] { parse_camera_yaml(yaml("d", K + "0., 0., 2."), "k22.yaml"); },
+                 "k22.yaml: camera_matrix[2][2] is 2.000000, must be 1");
+    expect_error([&] { parse_camera_yaml(yaml("d", K + "0., 0., 0."), "k22.yaml"); },
+                 "camera_matrix[2][2] is 0");
+    expect_error([&] { parse_camera_yaml(yaml("d", K + "0.5, 0., 1."), "k20.yaml"); },
+                 "k20.yaml: camera_matrix[2][0] is 0.500000, must be 0");
+    expect_error(
+        [&] { parse_camera_yaml(yaml("d", "1500., 0., 640., 3., 1500., 512., 0., 0., 1."), "k10.yaml"); },
+        "camera_matrix[1][0] is 3");
+    expect_error([&] { parse_camera_yaml(yaml("u", K + "0., 0., 1."), "u.yaml"); },
+                 "u.yaml: camera_matrix: dt must be d or f");
+    expect_error(
+        [&] {
+            parse_camera_yaml(yaml("d", K + "0., 0., 1.", yaml("d", K + "0., 0., 1.").substr(14)),
+                              "dup.yaml");
+        },
+        "dup.yaml: line 8: camera_matrix appears twice (first on line 3)");
+    c = parse_camera_yaml(yaml("f", K + "0., 0., 1."), "f.yaml");
+    assert_near(c.cx, 640, 0);
+}
+
+// The pose reader of `sphere ideal --pose` (issue 21: it skipped the camera reader's checks and hung
+// on the fuzzer's timeout files).
+void test_pose_reader(void **)
+{
+    for (const auto &e : std::filesystem::directory_iterator("tests/fuzz/regress/camera"))
+        expect_error([&] { load_pose_file(e.path().string()); }, e.path().string().c_str());
+    std::ofstream("build/test/pose.yaml")
+        << "%YAML:1.0\n---\nrvec: !!opencv-matrix\n   rows: 3\n   cols: 1\n"
+           "   dt: d\n   data: [ 0.1, -0.2, 0.3 ]\ntvec: [ 1., 2., 700. ]\n";
+    Pose p = load_pose_file("build/test/pose.yaml");
+    assert_near(p.rvec[1], -0.2, 0);
+    assert_near(p.tvec[2], 700, 0);
+    std::ofstream("build/test/pose.json") << R"({"rvec": [0.1, -0.2, 0.3], "tvec": [1, 2, 700]})";
+    p = load_pose_file("build/test/pose.json");
+    assert_near(p.tvec[0], 1, 0);
+    std::ofstream("build/test/pose_bad.json") << R"({"rvec": [0.1, -0.2, 0.3], "tvek": [1, 2, 700]})";
+    expect_error([] { load_pose_file("build/test/pose_bad.json"); },
+                 "build/test/pose_bad.json: unknown key 'tvek' (did you mean 'tvec'?)");
+    std::ofstream("build/test/pose_nan.yaml")
+        << "%YAML:1.0\n---\nrvec: [ .nan, 0., 0. ]\ntvec: [ 1., 2., 700. ]\n";
+    expect_error([] { load_pose_file("build/test/pose_nan.yaml"); }, "build/test/pose_nan.yaml");
+    std::ofstream("build/test/pose_spin.json") << R"({"rvec": [100, 0, 0], "tvec": [1, 2, 700]})";
+    expect_error([] { load_pose_file("build/test/pose_spin.json"); }, "not a Rodrigues vector");
+    std::ofstream("build/test/calib2.json") << R"({"cameras": [{"name": "a"}, {"name": "b"}]})";
+    expect_error([] { load_pose_file("build/test/calib2.json"); }, "holds 2 cameras");
 }
 
 } // namespace
@@ -210,7 +281,7 @@ int main()
         cmocka_unit_test(test_differential_8bit),  cmocka_unit_test(test_differential_16bit),
         cmocka_unit_test(test_differential_stems), cmocka_unit_test(test_povray_sample),
         cmocka_unit_test(test_pgm_reader),         cmocka_unit_test(test_params_reader),
-        cmocka_unit_test(test_camera_reader),
+        cmocka_unit_test(test_camera_reader),      cmocka_unit_test(test_pose_reader),
     };
     return cmocka_run_group_tests_name("host", tests, nullptr, nullptr);
 }

@@ -5,6 +5,7 @@
 // its eq. 20-24 against direct projection; the readers' refusals, and a frame
 // with a stripe missing.
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <string>
 
@@ -74,6 +75,38 @@ void test_readers_refuse_bad_input(void **)
                               kDir + "/x.json");
         },
         "frames[0]: needs stage_mm");
+    // issue 21: a copy of a frame is not a second observation; a misspelt key is named
+    expect_error(
+        [] {
+            parse_frames_json(
+                R"({"pattern": "pattern.json", "frames": [{"image": "f000.pgm", "stage_mm": [0, 0, 0]},
+                {"image": "./f000.pgm", "stage_mm": [1, 0, 0]}]})",
+                kDir + "/x.json");
+        },
+        "frames[1]: the image ./f000.pgm is listed twice (frames[0] too)");
+    expect_error([] { parse_frames_json(R"({"pattern": "pattern.json", "frame": []})", kDir + "/x.json"); },
+                 "unknown key 'frame' (did you mean 'frames'?)");
+    expect_error(
+        [] {
+            parse_frames_json(
+                R"({"pattern": "pattern.json", "frames": [{"image": "f000.pgm", "stage": [0, 0, 0]}]})",
+                kDir + "/x.json");
+        },
+        "frames[0]: unknown key 'stage' (did you mean 'stage_mm'?)");
+    // linescan project: a point behind the camera, or at 1e308 mm, has no image
+    std::filesystem::create_directories("build/test/ls_project");
+    std::ofstream("build/test/ls_project/model.json")
+        << R"({"model": "ballcal-linescan-v1", "width": 2048, "f_px": 4500, "u0_px": 1010,
+              "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T_mm": [0, 0, 1000],
+              "distortion": {"model": "none", "k1": 0, "k2": 0, "p2": 0}})";
+    LinescanModelOpts po;
+    po.model = "build/test/ls_project/model.json";
+    po.points = "build/test/ls_project/points.json";
+    std::ofstream(po.points) << R"({"points_mm": [[0, 0, 0], [0, 0, -1005]]})";
+    expect_error([&] { cmd_linescan_project(po); },
+                 "points_mm[1] is -5.000000 mm in front of the camera (behind it or on its plane)");
+    std::ofstream(po.points) << R"({"points_mm": [[1e308, 0, 0]]})";
+    expect_error([&] { cmd_linescan_project(po); }, "points_mm[0] is not within +-1e7 mm");
 }
 
 void test_missing_stripe_named(void **)
