@@ -148,8 +148,11 @@ $(TBUILD)/t/%.o: tests/firmware/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 UMOCK_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags umockdev-1.0))
 UMOCK_LIBS   = $(shell pkg-config --libs umockdev-1.0)
+# The suites' own C++ and the C++ fuzz harnesses at -O0: they drive the product's code (compiled at -O1
+# above) and do little work themselves, and -O0 compiles them in 0.6 of the time (19 -> 12 s a file).
+TEST_CXX_OPT := -O0
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
 
 $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
@@ -175,7 +178,7 @@ $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 $(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) -c $< -o $@
 REPLAY_C := core link pblock fw scene
 $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
     $(TSIM_OBJ) $(TFW_OBJ)
@@ -194,8 +197,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw
 	$(Q)sh tools/check_layers.sh
-	$(Q)$(MAKE) --no-print-directory -s -f tools/cross.mk check
-	$(Q)sh tools/run_tests.sh $(TEST_BINS)
+	$(Q)sh tools/run_tests.sh $(TEST_BINS) tools/cross_check.sh
 
 ## cross: cross-build the CM4 board firmware (aarch64) and run its unit tests under qemu-aarch64
 cross: deps
