@@ -269,6 +269,11 @@ void test_pose_reader(void **)
     expect_error([] { load_pose_file("build/test/pose_nan.yaml"); }, "build/test/pose_nan.yaml");
     std::ofstream("build/test/pose_spin.json") << R"({"rvec": [100, 0, 0], "tvec": [1, 2, 700]})";
     expect_error([] { load_pose_file("build/test/pose_spin.json"); }, "not a Rodrigues vector");
+    std::ofstream("build/test/calib1.json")
+        << R"({"cameras": [{"name": "a", "rvec_stage_to_camera": [0.1, 0, 0], "tvec_stage_to_camera_mm": [0, 0, 500]}]})";
+    p = load_pose_file("build/test/calib1.json"); // calibrate-camera's output, read directly
+    assert_near(p.rvec[0], 0.1, 0);
+    assert_near(p.tvec[2], 500, 0);
     std::ofstream("build/test/calib2.json") << R"({"cameras": [{"name": "a"}, {"name": "b"}]})";
     expect_error([] { load_pose_file("build/test/calib2.json"); }, "holds 2 cameras");
 }
