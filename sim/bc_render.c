@@ -155,14 +155,15 @@ static void blur_1d(const double *in, double *out, int n, int step, const double
 /* blur_1d down every column of a W x H image at once, row by row: the same
  * sums in the same order per pixel (so the same bits), with the image read
  * along its rows instead of with a stride of W. */
-static void blur_cols(const double *in, double *out, int W, int H, const double *k, int kr, const int box[4],
-                      double cbb)
+/* Columns x0 .. x1 are blurred in the rows whose window meets rows y0 .. y1; every other output is cbb. */
+static void blur_cols(const double *in, double *out, int W, int H, const double *k, int kr, int x0, int x1,
+                      int y0, int y1, double cbb)
 {
-    int i, j, x, x0 = box[0] - kr < 0 ? 0 : box[0] - kr, x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
+    int i, j, x;
     const double *rows[64];
     for (i = 0; i < H; i++) {
         double *o = out + (long)i * W;
-        if (box[0] > box[1] || i + kr < box[2] || i - kr > box[3]) { /* every tap is cb */
+        if (x0 > x1 || i + kr < y0 || i - kr > y1) { /* every tap is cb */
             for (x = 0; x < W; x++) o[x] = cbb;
             continue;
         }
@@ -325,6 +326,7 @@ int bcr_render_clean(const bcr_scene *s, double *work)
         for (j = 0; j <= 2 * kr; j++) cbb += k[j] * cb;
         x0 = box[0] - kr < 0 ? 0 : box[0] - kr;
         x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
+        if (box[0] > box[1]) x0 = 0, x1 = -1; /* nothing drawn */
         for (y = 0; y < H; y++) {
             double *o = tmp + (long)y * W;
             if (box[0] > box[1] || y < box[2] || y > box[3]) {
@@ -335,7 +337,7 @@ int bcr_render_clean(const bcr_scene *s, double *work)
             blur_1d(img + (long)y * W, o, W, 1, k, kr, x0, x1);
             for (x = x1 + 1; x < W; x++) o[x] = cb;
         }
-        blur_cols(tmp, img, W, H, k, kr, box, cbb);
+        blur_cols(tmp, img, W, H, k, kr, x0, x1, box[2], box[3], cbb);
     }
     return 0;
 }

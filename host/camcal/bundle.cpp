@@ -136,11 +136,10 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     // Units: stage positions and the radius are both in mm. Positions that span less than the sphere's
     // radius are not a calibration (and positions written in metres look exactly like that).
     double span = 0;
-    for (int a = 0; a < 3; a++) {
+    for (size_t a = 0; a < 3 && views.size() >= 2; a++) {
         double lo = INFINITY, hi = -INFINITY;
-        for (const auto &v : views)
-            lo = std::min(lo, v.pos_mm[size_t(a)]), hi = std::max(hi, v.pos_mm[size_t(a)]);
-        if (!views.empty()) span = std::max(span, hi - lo);
+        for (const auto &v : views) lo = std::min(lo, v.pos_mm[a]), hi = std::max(hi, v.pos_mm[a]);
+        span = std::max(span, hi - lo);
     }
     if (views.size() >= 2 && span < rho)
         input_error(name, "the stage positions span " + std::to_string(span) +
@@ -167,12 +166,13 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     prob.SetParameterBlockConstant(&k3);
     const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_QR, 200);
     if (sum.termination_type != ceres::CONVERGENCE) r.warnings.push_back("bundle adjustment: " + sum.message);
+    bool finite = in[0] > 0 && in[1] > 0;
     for (const double v :
          {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]})
-        if (!std::isfinite(v) || !(in[0] > 0 && in[1] > 0))
-            input_error(name,
-                        "the bundle adjustment diverged (a parameter is not finite, or a focal length not "
-                        "positive): check the positions, their units (mm) and radius_mm");
+        finite = finite && std::isfinite(v);
+    if (!finite)
+        input_error(name, "the bundle adjustment diverged (a parameter is not finite, or a focal length not "
+                          "positive): check the positions, their units (mm) and radius_mm");
     r.cam.width = w;
     r.cam.height = h;
     r.cam.fx = in[0];
