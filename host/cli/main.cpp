@@ -340,9 +340,11 @@ void add_calibrate(CLI::App *ls, Run &run)
         ->required();
     ls_cal->add_option("-o,--out", cal.out, "MODEL.json to write");
     ls_cal
-        ->add_option("--distortion", cal.calib.distortion,
-                     "radial (k1, k2, p2: OpenCV's radial-tangential model on the line, refined jointly), "
-                     "paper (Wang 2014's eq. 11 k0, k1, p by its Fig. 3 iteration) or none")
+        ->add_option(
+            "--distortion", cal.calib.distortion,
+            "radial (k1, k2 of OpenCV's model on the line, refined jointly; p2 stays 0, since a line "
+            "camera cannot tell it from a rotation and a shift of u0), paper (Wang 2014's eq. 11 k0, "
+            "k1, p by its Fig. 3 iteration) or none")
         ->check(CLI::IsMember({"none", "radial", "paper"}))
         ->capture_default_str();
     ls_cal
@@ -352,6 +354,17 @@ void add_calibrate(CLI::App *ls, Run &run)
         ->check(CLI::IsMember({"exact", "paper"}))
         ->capture_default_str();
     ls_cal->add_option("--plot", cal.plot, "PNG: the projection uncertainty across the line");
+    ls_cal
+        ->add_option("--max-rms-px", cal.calib.max_rms_px,
+                     "refuse (exit 3, no model written) a solve that leaves more residual rms than this")
+        ->check(in(1e-4, 1e3))
+        ->capture_default_str();
+    ls_cal
+        ->add_option("--max-rejected", cal.calib.max_rejected_share,
+                     "the largest share of frames the robust solve may leave out (each is named); more is "
+                     "refused (exit 3)")
+        ->check(in(0, 0.5))
+        ->capture_default_str();
     ls_cal->add_flag("--json", cal.json_out, "JSON output (the model, warnings, DLT rank)");
 }
 

@@ -945,12 +945,111 @@ void covariance(Refinement &rf, const std::vector<Obs3> &obs, double s2, int wid
     line_uncertainty(rf, obs, Cm, width, rep);
 }
 
+// Minimum data (docs/linescan.md, "What it refuses"): the virtual target needs the pattern at two or more
+// depths. Every crossing lies in the view plane; if they also lie on one line of it (the stage moved only
+// within the pattern's plane), the line camera's f and pose are not determined.
+void check_geometry(const FrameSet &fs, const std::vector<Obs3> &obs)
+{
+    std::vector<std::array<double, 3>> pos;
+    for (const auto &q : obs) {
+        const auto &sp = fs.frames[q.frame].stage_mm;
+        if (std::find(pos.begin(), pos.end(), sp) == pos.end()) pos.push_back(sp);
+    }
+    if (pos.size() < 2)
+        throw std::runtime_error(fs.path + ": every frame is at one stage position (" +
+                                 std::to_string(pos[0][0]) + ", " + std::to_string(pos[0][1]) + ", " +
+                                 std::to_string(pos[0][2]) +
+                                 " mm): the virtual target needs the pattern at 2 or more depths; add frames "
+                                 "with the stage moved along the pattern's normal (stage z)");
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const auto &q : obs) c += Eigen::Vector3d(q.X, q.Y, q.Z) / double(obs.size());
+    Eigen::MatrixXd P(long(obs.size()), 3);
+    for (size_t k = 0; k < obs.size(); k++)
+        P.row(long(k)) = (Eigen::Vector3d(obs[k].X, obs[k].Y, obs[k].Z) - c).transpose();
+    const Eigen::VectorXd sv = linalg::singular_values(P);
+    // sv(1) / sqrt(n): the rms distance of the crossings from their best line, mm
+    const double off_line_mm = sv(1) / std::sqrt(double(obs.size()));
+    if (!(sv(1) > 1e-3 * sv(0)))
+        throw std::runtime_error(
+            fs.path + ": every crossing lies on one line of the view plane (" + std::to_string(off_line_mm) +
+            " mm rms off it): the stage never moved the pattern along its normal, so f and the pose are not "
+            "determined; add frames at 2 or more depths (stage z), as far apart as the depth of field "
+            "allows");
+}
+
+// One solve on these crossings: the linear start (the view plane and a 1D homography, or Wang 2014's Fig. 3
+// iteration), then the refinement on the stripe image positions (Ceres, Huber loss): the generative model
+// with exact features, Wang 2014's point objective (eq. 25) with its features. Wang 2014's distortion
+// (Fig. 3) is not refined. The solve's own warnings go to `warn`.
+std::unique_ptr<Refinement> solve(const FrameSet &fs, const std::vector<Obs3> &obs, const CalibOptions &o,
+                                  CalibReport &rep, std::vector<std::string> &warn)
+{
+    const size_t n = obs.size();
+    std::vector<double> u_obs(n);
+    for (size_t k = 0; k < n; k++) u_obs[k] = obs[k].u;
+    double dist[2] = {0, 0}, tan = 0, paper_change = 0;
+    const LinearSolution L = o.distortion == "paper" ? paper_iteration(obs, fs.path, dist, &tan,
+                                                                       &rep.paper_iterations, &paper_change)
+                                                     : solve_view_plane(obs, u_obs, fs.path);
+    auto rf = std::make_unique<Refinement>(fs, o.features, o.distortion, L, dist, tan);
+    rf->build(obs);
+    if (o.distortion != "paper") {
+        ceres::Solver::Options opt;
+        opt.linear_solver_type = ceres::DENSE_QR;
+        opt.max_num_iterations = 200;
+        opt.function_tolerance = 1e-14;
+        opt.parameter_tolerance = 1e-14;
+        opt.gradient_tolerance = 1e-16;
+        ceres::Solver::Summary sum;
+        ceres::Solve(opt, &rf->prob, &sum);
+        if (sum.termination_type != ceres::CONVERGENCE)
+            warn.push_back("refinement did not converge: " + sum.message);
+    } else
+        warn.push_back(
+            "--distortion paper: Wang 2014's Fig. 3 iteration, " +
+            (paper_change < 1e-7 ? "converged in " + std::to_string(rep.paper_iterations) + " iterations"
+                                 : "not converged after " + std::to_string(rep.paper_iterations) +
+                                       " iterations (last change " + std::to_string(paper_change) + " px)") +
+            "; not a joint least-squares minimum, and its p moves with u0 (a line camera cannot separate "
+            "them); 1 sigma evaluated at its solution");
+    return rf;
+}
+
+// The frame whose residual stands out most from the others', if one does: an rms over 0.1 px and over 10
+// times the median frame's. Its rms and the median go to *rms, *median.
+long outlier_frame(const Refinement &rf, const std::vector<Obs3> &obs, size_t frames, double *rms,
+                   double *median)
+{
+    std::vector<double> s2(frames, 0.0), cnt(frames, 0.0);
+    for (const auto &q : obs) {
+        const double r = rf.residual(q);
+        s2[q.frame] += r * r;
+        cnt[q.frame] += 1;
+    }
+    std::vector<double> fr;
+    long worst = -1;
+    double wr = -1;
+    for (size_t i = 0; i < frames; i++) {
+        if (cnt[i] == 0) continue;
+        const double r = std::sqrt(s2[i] / cnt[i]);
+        fr.push_back(r);
+        if (!(r <= wr)) {
+            wr = r;
+            worst = long(i);
+        }
+    }
+    std::nth_element(fr.begin(), fr.begin() + long(fr.size() / 2), fr.end());
+    *median = fr[fr.size() / 2];
+    *rms = wr;
+    return wr > std::max(0.1, 10 * *median) ? worst : -1;
+}
+
 } // namespace
 
 CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
-                                   const CalibOptions &opt_in)
+                                   const CalibOptions &o)
 {
-    const std::string &distortion = opt_in.distortion, &features = opt_in.features;
+    const std::string &distortion = o.distortion, &features = o.features;
     if (distortion != "none" && distortion != "radial" && distortion != "paper")
         throw std::runtime_error("--distortion must be none, radial or paper (got \"" + distortion + "\")");
     if (features != "exact" && features != "paper")
@@ -959,48 +1058,77 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
         throw std::runtime_error(fs.path + ": observations do not match frames");
     CalibReport rep;
     rep.features = features;
-    const std::vector<Obs3> obs = crossings(fs, fo, features, rep);
-    const size_t n = obs.size();
-    if (n < 12) throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(n) + ")");
+    std::vector<Obs3> obs = crossings(fs, fo, features, rep);
+    const size_t nf = fs.frames.size();
+
+    // The robust solve: a frame whose residual stands out from the others' is left out and named, and the
+    // solve repeated without it, up to max_rejected_share of the frames.
+    std::unique_ptr<Refinement> rf;
+    std::vector<std::string> warn;
+    for (;;) {
+        if (obs.size() < 12)
+            throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(obs.size()) +
+                                     "; 12 or more, on 2 or more depths)");
+        check_geometry(fs, obs);
+        warn.clear();
+        rf = solve(fs, obs, o, rep, warn);
+        double r = 0, med = 0;
+        const long bad = outlier_frame(*rf, obs, nf, &r, &med);
+        if (bad < 0) break;
+        char why[200];
+        std::snprintf(
+            why, sizeof why,
+            "residual %.4g px rms, %.3g times the median frame's (%.4g px): its stage position or its "
+            "stripes disagree with the other frames",
+            r, r / std::max(med, 1e-12), med);
+        rep.rejected.push_back({size_t(bad), fs.frames[size_t(bad)].image, why, r});
+        if (double(rep.rejected.size()) > o.max_rejected_share * double(nf)) {
+            std::string list;
+            for (const auto &x : rep.rejected) list += "\n  " + x.image + ": " + x.why;
+            throw std::runtime_error(
+                fs.path + ": " + std::to_string(rep.rejected.size()) + " of " + std::to_string(nf) +
+                " frames disagree with the rest, more than " +
+                std::to_string(int(std::lround(100 * o.max_rejected_share))) +
+                " %: check the stage positions (mm, and their axes) and the pattern file" + list);
+        }
+        obs.erase(std::remove_if(obs.begin(), obs.end(), [&](const Obs3 &q) { return long(q.frame) == bad; }),
+                  obs.end());
+    }
     dlt_rank(obs, rep);
-
-    // The linear start: the view plane and a 1D homography, or Wang 2014's Fig. 3 iteration.
-    std::vector<double> u_obs(n);
-    for (size_t k = 0; k < n; k++) u_obs[k] = obs[k].u;
-    double dist[2] = {0, 0}, tan = 0, paper_change = 0;
-    const LinearSolution L = distortion == "paper" ? paper_iteration(obs, fs.path, dist, &tan,
-                                                                     &rep.paper_iterations, &paper_change)
-                                                   : solve_view_plane(obs, u_obs, fs.path);
-
-    // Refinement on the stripe image positions (Ceres, Huber loss): the generative model with exact
-    // features, Wang 2014's point objective (eq. 25) with its features. Wang 2014's distortion (Fig. 3)
-    // is not refined.
-    Refinement rf(fs, features, distortion, L, dist, tan);
-    rf.build(obs);
-    if (distortion != "paper") {
-        ceres::Solver::Options opt;
-        opt.linear_solver_type = ceres::DENSE_QR;
-        opt.max_num_iterations = 200;
-        opt.function_tolerance = 1e-14;
-        opt.parameter_tolerance = 1e-14;
-        opt.gradient_tolerance = 1e-16;
-        ceres::Solver::Summary sum;
-        ceres::Solve(opt, &rf.prob, &sum);
-        if (sum.termination_type != ceres::CONVERGENCE)
-            rep.warnings.push_back("refinement did not converge: " + sum.message);
-    } else
-        rep.warnings.push_back(
-            "--distortion paper: Wang 2014's Fig. 3 iteration, " +
-            (paper_change < 1e-7 ? "converged in " + std::to_string(rep.paper_iterations) + " iterations"
-                                 : "not converged after " + std::to_string(rep.paper_iterations) +
-                                       " iterations (last change " + std::to_string(paper_change) + " px)") +
-            "; not a joint least-squares minimum, and its p moves with u0 (a line camera cannot separate "
-            "them); 1 sigma evaluated at its solution");
-    rep.model = rf.model(width);
-    const double s2 = residual_stats(rf, obs, rep);
-    covariance(rf, obs, s2, width, rep);
+    rep.warnings.insert(rep.warnings.end(), warn.begin(), warn.end());
+    rep.model = rf->model(width);
+    const double s2 = residual_stats(*rf, obs, rep);
+    covariance(*rf, obs, s2, width, rep);
     if (std::fabs(rep.scan_tilt_deg) > 10)
         rep.warnings.push_back("the scan line is tilted by more than 10 deg");
+
+    // Acceptance: what a model must show to be written.
+    char msg[400];
+    if (!(rep.rms <= o.max_rms_px)) {
+        std::snprintf(
+            msg, sizeof msg,
+            ": the model leaves %.4g px rms (over %.3g px, worst %.4g px): the frames do not fit one "
+            "line camera; check pattern.json's dimensions (mm), the stage_mm units and axes, and "
+            "that every frame shows the whole pattern",
+            rep.rms, o.max_rms_px, rep.worst);
+        throw std::runtime_error(fs.path + msg);
+    }
+    if (double(rep.outliers) > 0.1 * double(rep.points)) {
+        std::snprintf(msg, sizeof msg,
+                      ": %d of %d crossings are outliers (over 10 %%): the stripes are not measured reliably "
+                      "or the model does not fit; see the worst frames with --json",
+                      rep.outliers, rep.points);
+        throw std::runtime_error(fs.path + msg);
+    }
+    // conditioning: the covariance exists (Wang 2014's p and u0 are inseparable by construction, so its
+    // model is exempt) and f is known to 1 %
+    if (distortion != "paper" && !(rep.sigma[0] <= 0.01 * std::fabs(rep.model.f))) {
+        std::snprintf(msg, sizeof msg,
+                      ": the data do not determine the camera (1 sigma of f %.4g px of %.6g): add frames at "
+                      "more depths and across the whole line",
+                      rep.sigma[0], rep.model.f);
+        throw std::runtime_error(fs.path + msg);
+    }
     return rep;
 }
 
@@ -1017,6 +1145,9 @@ json model_to_json(const CalibReport &r, const FrameSet &fs)
     }
     json frames = json::array();
     for (const auto &f : fs.frames) frames.push_back({{"image", f.image}, {"stage_mm", f.stage_mm}});
+    json rejected = json::array();
+    for (const auto &x : r.rejected)
+        rejected.push_back({{"image", x.image}, {"rms_px", x.rms_px}, {"why", x.why}});
     json stripes = json::array();
     for (const auto &s : fs.pattern.stripes) stripes.push_back({{"x_bottom", s[0]}, {"x_top", s[1]}});
     return {
@@ -1033,6 +1164,7 @@ json model_to_json(const CalibReport &r, const FrameSet &fs)
         {"max_residual_px", r.worst},
         {"points", r.points},
         {"outliers", r.outliers},
+        {"rejected_frames", rejected},
         {"sigma", sigma},
         {"sigma_basis", r.sigma_basis},
         {"sigma_residual", sigma_res},
@@ -1109,6 +1241,8 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
     CalibOptions oo = o;
     oo.progress = !json_out;
     const CalibReport r = calibrate_linescan(fs, oo);
+    for (const auto &x : r.rejected)
+        std::fprintf(stderr, "ballcal: %s: left out of the solve: %s\n", x.image.c_str(), x.why.c_str());
     const json m = model_to_json(r, fs);
     if (!out.empty()) {
         std::ofstream f(out);
@@ -1133,10 +1267,10 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
         return 0;
     }
     std::printf(
-        "linescan: %zu frames, %d crossings (features %s, distortion %s); rms %.4f px, worst %.4f px, "
-        "%d outliers\n",
-        fs.frames.size(), r.points, r.features.c_str(), r.model.distortion.c_str(), r.rms, r.worst,
-        r.outliers);
+        "linescan: %zu frames (%zu left out), %d crossings (features %s, distortion %s); rms %.4f px, "
+        "worst %.4f px, %d outliers\n",
+        fs.frames.size(), r.rejected.size(), r.points, r.features.c_str(), r.model.distortion.c_str(), r.rms,
+        r.worst, r.outliers);
     for (size_t i = 0; i < r.names.size(); i++)
         std::printf("  %-6s %16.8g  +- %.3g  (residual-scaled %.3g)\n", r.names[i].c_str(), r.values[i],
                     r.sigma[i], r.sigma_residual[i]);

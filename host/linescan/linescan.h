@@ -93,11 +93,22 @@ struct CalibReport {
     double mean_depth_mm = 0;
     std::string features;
     int paper_iterations = 0; // --distortion paper: iterations of Wang 2014's Fig. 3 loop
+    // Frames the robust solve left out, each with its residual and why (docs/linescan.md, "What it
+    // refuses"); the model is the solve without them.
+    struct Rejected {
+        size_t frame;
+        std::string image, why;
+        double rms_px;
+    };
+    std::vector<Rejected> rejected;
 };
 struct CalibOptions {
     std::string features = "exact";    // exact | paper
     std::string distortion = "radial"; // none | radial | paper
     bool progress = false;
+    // The acceptance bounds: a solve that leaves more residual, or has to leave out a larger share of
+    // its frames, is refused (exit 3) instead of written.
+    double max_rms_px = 0.5, max_rejected_share = 0.2;
 };
 // Observations already measured: per frame, each stripe's image centre.
 struct FrameObs {

@@ -220,6 +220,23 @@ void test_meaning_checked(void **)
     expect(run("sphere ideal build/test/pos2.csv --camera " + P +
                ".camera.yaml --pose build/test/pose_front.json"),
            0, "u_ideal,v_ideal");
+    // linescan calibrate on the POV-Ray frames of one stage depth only: refused, no model written
+    {
+        nlohmann::json fj = nlohmann::json::parse(std::ifstream("tests/data/povray/linescan_a/frames.json"));
+        nlohmann::json keep = nlohmann::json::array();
+        for (auto &f : fj["frames"]) {
+            if (f["stage_mm"][2].get<double>() != 0) continue;
+            f["image"] = "../../tests/data/povray/linescan_a/" + f["image"].get<std::string>();
+            keep.push_back(f);
+        }
+        fj["frames"] = keep;
+        fj["pattern"] = "../../tests/data/povray/linescan_a/" + fj["pattern"].get<std::string>();
+        std::ofstream("build/test/ls_oneplane.json") << fj.dump();
+        std::filesystem::remove("build/test/ls_oneplane_model.json");
+        expect(run("linescan calibrate build/test/ls_oneplane.json -o build/test/ls_oneplane_model.json"), 3,
+               "build/test/ls_oneplane.json: every crossing lies on one line of the view plane");
+        assert_false(std::filesystem::exists("build/test/ls_oneplane_model.json"));
+    }
     for (const auto &e : std::filesystem::directory_iterator("tests/fuzz/regress/camera")) {
         if (e.path().filename().string().rfind("timeout-", 0) != 0) continue;
         expect(run("sphere ideal build/test/pos2.csv --camera " + P + ".camera.yaml --pose " +

@@ -109,6 +109,67 @@ void test_readers_refuse_bad_input(void **)
     expect_error([&] { cmd_linescan_project(po); }, "points_mm[0] is not within +-1e7 mm");
 }
 
+// Issue 21: degenerate data is refused (exit 3) with what to add, not fitted; a frame that disagrees
+// with the others is left out by name, and a solve that would need to leave out too many is refused.
+void test_degenerate_data_refused(void **)
+{
+    LineSimSpec s;
+    s.lines = 4;
+    const CalibOptions o;
+    // every frame at one position; then a stage that moves only within the pattern's plane
+    s.stages_mm.assign(4, {0, 0, 0});
+    SimSet one = simulate_obs(s, 3);
+    expect_error([&] { calibrate_linescan_obs(one.fs, one.obs, s.width, o); },
+                 "every frame is at one stage position (0.000000, 0.000000, 0.000000 mm)");
+    s.stages_mm = {{-90, -30, 0}, {0, -30, 0}, {90, 10, 0}, {0, 10, 0}};
+    one = simulate_obs(s, 3);
+    expect_error([&] { calibrate_linescan_obs(one.fs, one.obs, s.width, o); },
+                 "every crossing lies on one line of the view plane");
+    // the minimum: two frames at two depths
+    s.stages_mm = {{-90, -30, 0}, {0, -10, -100}};
+    one = simulate_obs(s, 3);
+    CalibReport r = calibrate_linescan_obs(one.fs, one.obs, s.width, o);
+    TruthScore sc = score_linescan(r.model, one.truth, "simulated truth");
+    print_message("      2 frames at 2 depths: f %+.4f%% (1 sigma %.2f px), true crossings %.4f px rms\n",
+                  sc.f_error_percent, r.sigma[0], sc.rms_px);
+    assert_true(std::fabs(sc.f_error_percent) < 0.05 && sc.rms_px < 0.02);
+
+    // the default 27 frames, then wrong stage positions in the frame list
+    s.stages_mm.clear();
+    const SimSet ss = simulate_obs(s, 3);
+    SimSet bad = ss;
+    bad.fs.frames[5].stage_mm[0] += 1e5;
+    r = calibrate_linescan_obs(bad.fs, bad.obs, s.width, o);
+    sc = score_linescan(r.model, ss.truth, "simulated truth");
+    print_message("      a frame at +1e5 mm: left out (%s), true crossings %.4f px rms\n",
+                  r.rejected.empty() ? "none" : r.rejected[0].why.c_str(), sc.rms_px);
+    assert_int_equal(r.rejected.size(), 1);
+    assert_int_equal(r.rejected[0].frame, 5);
+    assert_true(r.rejected[0].image.find("f005") != std::string::npos);
+    assert_true(sc.rms_px <= 0.010);
+    bad = ss;
+    for (size_t i : {2, 14, 23}) bad.fs.frames[i].stage_mm[0] += 2;
+    r = calibrate_linescan_obs(bad.fs, bad.obs, s.width, o);
+    assert_int_equal(r.rejected.size(), 3);
+    CalibOptions strict;
+    strict.max_rejected_share = 0.1;
+    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, strict); },
+                 "3 of 27 frames disagree with the rest, more than 10 %");
+    // more than a fifth of the frames: refused, every one named
+    for (size_t i : {5, 9, 20}) bad.fs.frames[i].stage_mm[0] += 50;
+    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
+                 "6 of 27 frames disagree with the rest, more than 20 %");
+    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
+                 "(simulated)/f014.pgm: residual");
+    // the pattern file twice its size
+    bad = ss;
+    bad.fs.pattern.height *= 2;
+    for (auto &st : bad.fs.pattern.stripes) st = {2 * st[0], 2 * st[1]};
+    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); }, "px rms (over 0.5 px, worst");
+    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
+                 "check pattern.json's dimensions (mm)");
+}
+
 void test_missing_stripe_named(void **)
 {
     Image img = load_image(kDir + "/f000.pgm");
@@ -293,6 +354,7 @@ int main()
         cmocka_unit_test(test_povray_against_truth),
         cmocka_unit_test(test_readers_refuse_bad_input),
         cmocka_unit_test(test_missing_stripe_named),
+        cmocka_unit_test(test_degenerate_data_refused),
         cmocka_unit_test(test_own_renders_against_truth),
         cmocka_unit_test(test_stripe_centres_sharp_to_blurred),
         cmocka_unit_test(test_monte_carlo_sigma),
