@@ -55,6 +55,12 @@ struct OutlineCost {
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
                     T *res) const
     {
+        return eval(T(rho), in, d, k3, eb, aa, t, Pk, res);
+    }
+    template <class T>
+    bool eval(const T &rh, const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t,
+              const T *Pk, T *res) const
+    {
         T x, y;
         lens::undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
         const T rn = ceres::sqrt(x * x + y * y + T(1));
@@ -67,13 +73,13 @@ struct OutlineCost {
         const T cosang = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
         T e[3] = {c[0] - cosang * r[0], c[1] - cosang * r[1], c[2] - cosang * r[2]};
         const T sinang = ceres::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(T(rho) / cn);
+        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(rh / cn);
         const T cd = ceres::cos(delta), sd = ceres::sin(delta);
         T q[3];
         for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
         // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - rho^2)|h|^2, h = (x, y, 1): F > 0 inside
         T xq = q[0] / q[2], yq = q[1] / q[2];
-        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - T(rho * rho);
+        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - rh * rh;
         const T Fx = T(2) * (g * C[0] - a * xq), Fy = T(2) * (g * C[1] - a * yq);
         const T Fxx = T(2) * (C[0] * C[0] - a), Fyy = T(2) * (C[1] * C[1] - a), Fxy = T(2) * C[0] * C[1];
         const T gn2 = Fx * Fx + Fy * Fy, gn = ceres::sqrt(gn2);
@@ -87,6 +93,18 @@ struct OutlineCost {
         res[0] = in[0] * xd + in[2] - T(u);
         res[1] = in[1] * yd + in[3] - T(v);
         return true;
+    }
+};
+
+// The same with the sphere's radius free (one parameter block, mm): the radius check of
+// calibrate_camera_views.
+struct OutlineCostFreeRadius {
+    double u, v;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
+                    const T *rh, T *res) const
+    {
+        return OutlineCost{u, v, 0}.eval(rh[0], in, d, k3, eb, aa, t, Pk, res);
     }
 };
 
@@ -117,6 +135,43 @@ int count_outliers(const std::vector<double> &dist)
 
 void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
 
+// The radius the outlines ask for: the known-positions solve again from its solution, with the radius
+// free. Run only when the solve with the stated radius fails its check, to say what to fix.
+double fitted_radius(const std::vector<SphereView> &views, double rho, const double *in0, const double *d0,
+                     double k3, double eb, const double *aa0, const double *t0, double *rms)
+{
+    double in[4], d[4], aa[3], t[3], rh = rho;
+    std::copy(in0, in0 + 4, in);
+    std::copy(d0, d0 + 4, d);
+    std::copy(aa0, aa0 + 3, aa);
+    std::copy(t0, t0 + 3, t);
+    ceres::Problem prob;
+    std::vector<std::array<double, 3>> Pb(views.size());
+    for (size_t k = 0; k < views.size(); k++) {
+        Pb[k] = views[k].pos_mm;
+        for (const auto &e : views[k].edge)
+            prob.AddResidualBlock(
+                new ceres::AutoDiffCostFunction<OutlineCostFreeRadius, 2, 4, 4, 1, 1, 3, 3, 3, 1>(
+                    new OutlineCostFreeRadius{e[0], e[1]}),
+                new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data(), &rh);
+        prob.SetParameterBlockConstant(Pb[k].data());
+    }
+    prob.SetParameterBlockConstant(&k3);
+    prob.SetParameterLowerBound(&rh, 0, 1e-3 * rho);
+    solve_outlines(prob, ceres::DENSE_QR, 200);
+    double s2 = 0;
+    size_t n = 0;
+    for (size_t k = 0; k < views.size(); k++)
+        for (const auto &e : views[k].edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rh}(in, d, &k3, &eb, aa, t, Pb[k].data(), res);
+            s2 += res[0] * res[0] + res[1] * res[1];
+            n++;
+        }
+    *rms = std::sqrt(s2 / double(std::max<size_t>(n, 1)));
+    return rh;
+}
+
 // The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
 constexpr double kEdgeBlurStart = 0.5;
 
@@ -128,7 +183,7 @@ const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "
 // ---- the calibration ---------------------------------------------------------------------
 
 CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double rho, int w, int h,
-                                    const std::string &name)
+                                    const std::string &name, double max_rms_px)
 {
     CamCalResult r;
     r.name = name;
@@ -204,6 +259,22 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     r.points = int(n);
     r.rms = std::sqrt(s2 / double(n));
     r.outliers = count_outliers(dist);
+    // Acceptance: outlines that this camera, these positions and this radius do not explain are refused;
+    // the radius the outlines ask for is measured to say what to fix.
+    if (!(r.rms <= max_rms_px) || r.outliers > r.points / 10) {
+        double rms_free = NAN;
+        const double rfit = fitted_radius(views, rho, in, d, k3, eb, aa, t, &rms_free);
+        char msg[600];
+        std::snprintf(msg, sizeof msg,
+                      "the outlines do not fit spheres of radius_mm %.4g at these positions (%.3g px rms, "
+                      "worst %.3g px, %d of %d points outliers; at most %.3g px rms and 10 %% outliers); "
+                      "with the radius free they fit %.5g mm at %.3g px rms: %s",
+                      rho, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
+                      rms_free <= max_rms_px && std::fabs(rfit - rho) > 0.01 * rho
+                          ? "check radius_mm in RIG.json"
+                          : "check the positions (mm, and which image is which row) and the frames");
+        input_error(name, msg);
+    }
     // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
     // along the outline's normal)
     const int p = 14;

@@ -69,9 +69,10 @@ struct CamCalResult {
 };
 // Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
 // loss) of K, distortion and the pose on the outline points: each point's distance to the predicted
-// outline of its sphere.
+// outline of its sphere. A solve that leaves more than max_rms_px, or more than 10 % of its points
+// outliers, is refused (naming the radius the outlines fit when radius_mm is the cause).
 CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width,
-                                    int height, const std::string &name);
+                                    int height, const std::string &name, double max_rms_px = 0.5);
 // 1 sigma (px, RMS of u and v) of the image of a fixed stage point, from the covariance.
 double projection_sigma(const CamCalResult &r, const std::array<double, 3> &stage_mm);
 // The stage point that images at (u, v) at a depth (camera z, mm), through the calibrated camera.

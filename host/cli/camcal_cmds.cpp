@@ -174,10 +174,19 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
                          rc.frames.size());
         allviews.push_back(measure_rig_camera(rc));
         if (known)
-            res.push_back(
-                calibrate_camera_views(allviews.back(), rig.radius_mm, rc.width, rc.height, rc.name));
+            res.push_back(calibrate_camera_views(allviews.back(), rig.radius_mm, rc.width, rc.height, rc.name,
+                                                 cmd.max_rms_px));
     }
-    if (!known) res = calibrate_rig_unknown(allviews, rig.radius_mm, rig.cameras);
+    if (!known) {
+        res = calibrate_rig_unknown(allviews, rig.radius_mm, rig.cameras);
+        for (size_t ci = 0; ci < res.size(); ci++)
+            if (!(res[ci].rms <= cmd.max_rms_px))
+                input_error(rig.cameras[ci].name,
+                            "the outlines are left at " + std::to_string(res[ci].rms) +
+                                " px rms by the solve with unknown positions (over --max-rms-px " +
+                                std::to_string(cmd.max_rms_px) +
+                                "): check radius_mm, that each image shows the same sphere, and the frames");
+    }
     jr["positions"] = known ? "stage-known" : "unknown (solved, scale from the radius)";
     for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
         const RigCamera &rc = rig.cameras[ci];

@@ -46,6 +46,7 @@ int cmd_score(const ScoreOpts &o);
 struct CalibrateCameraOpts {
     std::string rig, out, truth; // RIG.json, the output folder, rig-simulate's truth.json
     bool opencv = false, json_out = false;
+    double max_rms_px = 0.5; // a camera whose outlines are left at more is refused (exit 3)
 };
 // calibrate-camera: measures every camera of RIG.json, calibrates, writes <camera>.yaml,
 // calibration.json and the uncertainty maps, and with --truth scores the result (camcal_cmds.cpp).

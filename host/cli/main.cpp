@@ -222,6 +222,17 @@ void add_correction(CLI::App *sphere, Run &run)
         ->check(in(-1e5, 1e5));
     fit->add_option("-o,--out", fo.out, "board parameter file PARAMS.json to write")->required();
     fit->add_option("--base", fo.base, "PARAMS.json whose camera and settings to keep");
+    fit->add_option("--max-offset-px", fo.limits.max_offset_px,
+                    "a pair whose measured and ideal centres are farther apart is left out and named (no "
+                    "sphere-centre bias is that large)")
+        ->check(in(0.01, 1e4))
+        ->capture_default_str();
+    fit->add_option(
+           "--max-rejected", fo.limits.max_rejected_share,
+           "the largest share of pairs the robust fit may leave out (each is named); more is refused "
+           "(exit 3)")
+        ->check(in(0, 0.5))
+        ->capture_default_str();
     fit->add_flag("--json", fo.json_out, "JSON report");
 
     auto *wfd = sphere->add_subcommand("workflow-demo",
@@ -260,6 +271,12 @@ void add_camcal(CLI::App &app, Run &run)
     ccal->add_option("--truth", cc.truth, "truth.json from sphere rig-simulate: score against it");
     ccal->add_flag("--compare-opencv", cc.opencv,
                    "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
+    ccal->add_option(
+            "--max-rms-px", cc.max_rms_px,
+            "refuse (exit 3) a camera whose outline points are left at more rms than this, or with over "
+            "10 % of them outliers; the message names the radius the outlines fit")
+        ->check(in(1e-3, 1e3))
+        ->capture_default_str();
     ccal->add_flag("--json", cc.json_out, "JSON output");
     auto *rsim =
         sphere->add_subcommand("rig-simulate", "render a sphere calibration session for 1..8 cameras "

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -70,7 +72,7 @@ std::vector<Pair> parse_pairs_csv(const std::string &text, const std::string &pa
         if (!fresh)
             t.error(r, "the same pair as line " + std::to_string(it->second) +
                            " (a copy, not a new observation)");
-        out.push_back({v[0], v[1], v[2], v[3]});
+        out.push_back({v[0], v[1], v[2], v[3], r.line});
     }
     return out;
 }
@@ -140,12 +142,137 @@ void apply(const Eigen::Matrix<double, 6, 1> &a, const Eigen::Matrix<double, 6, 
 }
 } // namespace
 
-PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0)
+namespace
 {
-    if (pairs.size() < 6)
-        throw std::runtime_error("fit-correction: " + std::to_string(pairs.size()) +
+// Leave-one-out: each pair predicted by the fit to the others, px (NaN where the rest is rank-deficient).
+std::vector<double> loo_errors(const std::vector<Pair> &pairs, double u0, double v0)
+{
+    std::vector<double> e(pairs.size(), NAN);
+    if (pairs.size() <= 6) return e;
+    std::vector<Pair> rest(pairs.size() - 1);
+    for (size_t i = 0; i < pairs.size(); i++) {
+        std::copy(pairs.begin(), pairs.begin() + long(i), rest.begin());
+        std::copy(pairs.begin() + long(i) + 1, pairs.end(), rest.begin() + long(i));
+        const Solve t = solve(rest, u0, v0);
+        if (t.rank < 6) continue;
+        double u, v;
+        apply(t.a, t.b, pairs[i], u0, v0, u, v);
+        e[i] = std::hypot(u - pairs[i].u_ideal, v - pairs[i].v_ideal);
+    }
+    return e;
+}
+
+// The robust step: pairs whose offset is no bias, then one at a time the pair the others predict worst,
+// while it stands out. Returns the pairs kept.
+std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, double v0,
+                                  const PolyFitLimits &lim, PolyFitReport &rep)
+{
+    std::vector<Pair> use;
+    char why[200];
+    for (const Pair &p : pairs) {
+        const double off = std::hypot(p.u_meas - p.u_ideal, p.v_meas - p.v_ideal);
+        if (off <= lim.max_offset_px) {
+            use.push_back(p);
+            continue;
+        }
+        std::snprintf(
+            why, sizeof why,
+            "measured and ideal are %.4g px apart, over %.3g px: no sphere-centre bias is that large; "
+            "a mismatched pair or a typo",
+            off, lim.max_offset_px);
+        rep.rejected.push_back({p.line, off, why});
+    }
+    // Least median of squares over 300 subsets of 8 (fixed seed: the same pairs give the same answer): a
+    // start that many outliers cannot pull, unlike the least-squares fit the leave-one-out step uses. With
+    // a fifth of the pairs bad, a subset is clean with probability 0.8^8 = 0.17, so 300 miss one with
+    // probability 1e-24.
+    if (use.size() >= 10) {
+        uint64_t lcg = 0x9E3779B97F4A7C15ull;
+        std::vector<double> res(use.size()), best_res;
+        double best = INFINITY;
+        std::vector<Pair> sub(8);
+        for (int trial = 0; trial < 300; trial++) {
+            std::vector<size_t> idx;
+            while (idx.size() < 8) {
+                lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+                const size_t k = size_t((lcg >> 33) % use.size());
+                if (std::find(idx.begin(), idx.end(), k) == idx.end()) idx.push_back(k);
+            }
+            for (size_t k = 0; k < 8; k++) sub[k] = use[idx[k]];
+            const Solve t = solve(sub, u0, v0);
+            if (t.rank < 6 || !(t.cond < 1e8)) continue;
+            for (size_t i = 0; i < use.size(); i++) {
+                double u, v;
+                apply(t.a, t.b, use[i], u0, v0, u, v);
+                res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
+            }
+            std::vector<double> m = res;
+            std::nth_element(m.begin(), m.begin() + long(m.size() / 2), m.end());
+            if (m[m.size() / 2] < best) {
+                best = m[m.size() / 2];
+                best_res = res;
+            }
+        }
+        const double sigma = 1.4826 * best, thr = std::max(0.1, 8 * sigma);
+        std::vector<Pair> keep;
+        for (size_t i = 0; i < use.size() && std::isfinite(best); i++) {
+            if (best_res[i] <= thr) {
+                keep.push_back(use[i]);
+                continue;
+            }
+            std::snprintf(
+                why, sizeof why,
+                "the robust fit (least median of squares) puts it %.4g px off, %.3g times the robust "
+                "sigma (%.3g px): a mismatched pair or a bad measurement",
+                best_res[i], best_res[i] / std::max(sigma, 1e-12), sigma);
+            rep.rejected.push_back({use[i].line, best_res[i], why});
+        }
+        if (std::isfinite(best)) use = keep;
+    }
+    for (;;) {
+        if (double(rep.rejected.size()) > lim.max_rejected_share * double(pairs.size())) {
+            std::string list;
+            for (const auto &x : rep.rejected) list += "\n  line " + std::to_string(x.line) + ": " + x.why;
+            throw std::runtime_error(
+                std::to_string(rep.rejected.size()) + " of " + std::to_string(pairs.size()) +
+                " pairs disagree with the rest, more than " +
+                std::to_string(int(std::lround(100 * lim.max_rejected_share))) +
+                " %: check that each measured centre is paired with its own ideal point" + list);
+        }
+        if (use.size() <= 7) return use; // the leave-one-out check needs a spare point
+        const std::vector<double> e = loo_errors(use, u0, v0);
+        std::vector<double> fin;
+        size_t worst = 0;
+        for (size_t i = 0; i < e.size(); i++) {
+            if (!std::isfinite(e[i])) continue;
+            fin.push_back(e[i]);
+            if (!(e[i] <= e[worst]) || !std::isfinite(e[worst])) worst = i;
+        }
+        if (fin.empty()) return use;
+        std::nth_element(fin.begin(), fin.begin() + long(fin.size() / 2), fin.end());
+        const double sigma = 1.4826 * fin[fin.size() / 2];
+        if (!(e[worst] > std::max(0.1, 8 * sigma))) return use;
+        std::snprintf(why, sizeof why,
+                      "the other pairs predict it %.4g px off, %.3g times their robust sigma (%.3g px): a "
+                      "mismatched pair or a bad measurement",
+                      e[worst], e[worst] / std::max(sigma, 1e-12), sigma);
+        rep.rejected.push_back({use[worst].line, e[worst], why});
+        use.erase(use.begin() + long(worst));
+    }
+}
+} // namespace
+
+PolyFitReport fit_poly(const std::vector<Pair> &all, double u0, double v0, const PolyFitLimits &lim)
+{
+    if (all.size() < 6)
+        throw std::runtime_error("fit-correction: " + std::to_string(all.size()) +
                                  " pairs; eq. 13 has 6 unknowns per axis and needs at least 6");
     PolyFitReport rep;
+    const std::vector<Pair> pairs = reject_outliers(all, u0, v0, lim, rep);
+    if (pairs.size() < 6)
+        throw std::runtime_error("fit-correction: " + std::to_string(pairs.size()) + " of " +
+                                 std::to_string(all.size()) +
+                                 " pairs left after the outliers; eq. 13 needs at least 6");
     rep.points = int(pairs.size());
     Solve s = solve(pairs, u0, v0);
     rep.rank = s.rank;
@@ -175,22 +302,23 @@ PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0)
     // Leave-one-out: refit without each point and predict it.
     double sl = 0;
     int nl = 0;
-    if (pairs.size() > 6) {
-        for (size_t i = 0; i < pairs.size(); i++) {
-            std::vector<Pair> rest;
-            for (size_t k = 0; k < pairs.size(); k++)
-                if (k != i) rest.push_back(pairs[k]);
-            Solve t = solve(rest, u0, v0);
-            if (t.rank < 6) continue;
-            double u, v;
-            apply(t.a, t.b, pairs[i], u0, v0, u, v);
-            const double e = std::hypot(u - pairs[i].u_ideal, v - pairs[i].v_ideal);
-            sl += e * e;
-            nl++;
-            rep.loo_worst = std::max(rep.loo_worst, e);
-        }
+    for (double e : loo_errors(pairs, u0, v0)) {
+        if (!std::isfinite(e)) continue;
+        sl += e * e;
+        nl++;
+        rep.loo_worst = std::max(rep.loo_worst, e);
     }
     rep.loo_rms = nl ? std::sqrt(sl / nl) : NAN;
+    if (rep.loo_rms > lim.max_loo_rms_px) {
+        char msg[300];
+        std::snprintf(
+            msg, sizeof msg,
+            "fit-correction: the fit predicts its own pairs to %.4g px rms (leave-one-out, over %.3g "
+            "px; worst %.4g px): the pairs do not follow one correction; check the pairing and the "
+            "principal point",
+            rep.loo_rms, lim.max_loo_rms_px, rep.loo_worst);
+        throw std::runtime_error(msg);
+    }
     if (pairs.size() == 6)
         rep.warnings.push_back("exactly 6 points: the fit interpolates; no residual or leave-one-out check");
     // Coverage of the folded quadrant: the |du|, |dv| ranges against the largest offsets seen.

@@ -25,6 +25,7 @@ std::array<double, 3> sphere_at(const Camera &K, double u, double v, double Z0);
 
 struct Pair {
     double u_ideal, v_ideal, u_meas, v_meas;
+    int line = 0; // in PAIRS.csv, for messages (0: not from a file)
 };
 // PAIRS.csv: header u_ideal,v_ideal,u_measured,v_measured. Throws naming the
 // file, line and problem.
@@ -38,10 +39,26 @@ struct PolyFitReport {
     double condition = 0;                                  // of the scaled design matrix
     int rank = 0, points = 0;
     std::vector<std::string> warnings;
+    // Pairs the robust fit left out, each with why (docs/correction.md, "What fit-correction refuses")
+    struct Rejected {
+        int line;
+        double error_px;
+        std::string why;
+    };
+    std::vector<Rejected> rejected;
+};
+// The robust fit's bounds: an offset |measured - ideal| over max_offset_px is not a sphere-centre bias; a
+// pair that a least-median-of-squares fit, or the others' leave-one-out fit, puts over 0.1 px and 8 robust
+// sigmas off is left out; leaving
+// out more than max_rejected_share of the pairs is refused.
+struct PolyFitLimits {
+    double max_offset_px = 50, max_rejected_share = 0.2;
+    double max_loo_rms_px = 0.25; // a fit that predicts its own pairs worse than this is refused
 };
 // Least squares on eq. 13 with all four quadrants folded by Table 1's signs,
-// solved by a column-pivoting QR on columns scaled to unit norm. Throws on
-// fewer than 6 points or a rank-deficient system.
-PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0);
+// solved by a column-pivoting QR on columns scaled to unit norm, robustly
+// (the pairs that disagree are left out and named). Throws on fewer than 6
+// points, a rank-deficient system, or more pairs left out than the limit.
+PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0, const PolyFitLimits &lim = {});
 
 } // namespace ballcal

@@ -29,10 +29,13 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     const double u0 = o.principal[0], v0 = o.principal[1];
     PolyFitReport rep;
     try {
-        rep = fit_poly(pairs, u0, v0);
+        rep = fit_poly(pairs, u0, v0, o.limits);
     } catch (const std::runtime_error &e) {
         throw std::runtime_error(o.pairs + ": " + e.what());
     }
+    for (const auto &x : rep.rejected)
+        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", o.pairs.c_str(), x.line,
+                     x.why.c_str());
     Params p;
     if (!o.base.empty()) p = load_params_json(o.base);
     p.poly = rep.poly;
@@ -43,6 +46,10 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     j["fit"] = {{"points", rep.points},          {"rms_u_px", rep.rms_u},      {"rms_v_px", rep.rms_v},
                 {"worst_u_px", rep.worst_u},     {"worst_v_px", rep.worst_v},  {"loo_rms_px", rep.loo_rms},
                 {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", o.pairs}};
+    nlohmann::json rej = nlohmann::json::array();
+    for (const auto &x : rep.rejected)
+        rej.push_back({{"line", x.line}, {"error_px", x.error_px}, {"why", x.why}});
+    j["fit"]["rejected"] = rej;
     {
         std::ofstream out(o.out);
         if (!out) throw std::runtime_error(o.out + ": cannot create parameter file");
@@ -56,7 +63,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         r["b"] = rep.poly.b;
         std::cout << r.dump() << "\n";
     } else {
-        std::printf("fit-correction: %d pairs, principal (%.2f, %.2f)\n", rep.points, u0, v0);
+        std::printf("fit-correction: %d pairs (%zu left out), principal (%.2f, %.2f)\n", rep.points,
+                    rep.rejected.size(), u0, v0);
         std::printf("  residual rms u %.4f px, v %.4f px; worst u %.4f px, v %.4f px\n", rep.rms_u, rep.rms_v,
                     rep.worst_u, rep.worst_v);
         std::printf("  leave-one-out rms %.4f px, worst %.4f px; condition number %.3g\n", rep.loo_rms,

@@ -2,11 +2,14 @@
 #include <string>
 #include <vector>
 
+#include "sphere/bias.h"
+
 namespace ballcal
 {
 struct FitCorrectionOpts {
     std::string pairs, out, base;
     std::vector<double> principal; // cx, cy
+    PolyFitLimits limits;
     bool json_out = false;
 };
 int cmd_fit_correction(const FitCorrectionOpts &o);

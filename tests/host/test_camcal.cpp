@@ -121,6 +121,18 @@ void test_single_camera_f1500(void **)
     s.seed = 5;
     const Calibrated c = run_rig(s, "build/test/rig_f1500");
     check_camera(c, 0);
+    // issue 21: the same frames with radius_mm half the truth are refused, naming the radius they fit
+    // (was: f off 19 %, "13 outliers" only)
+    std::string msg;
+    try {
+        calibrate_camera_views(c.views[0], 7.5, 1392, 1040, "cam0");
+    } catch (const std::runtime_error &e) {
+        msg = e.what();
+    }
+    print_message("      radius_mm 7.5 for 15: %s\n", msg.c_str());
+    for (const char *needle : {"cam0: the outlines do not fit spheres of radius_mm 7.5 at these positions",
+                               "with the radius free they fit 15.0", "check radius_mm in RIG.json"})
+        assert_true(msg.find(needle) != std::string::npos);
 }
 
 void test_iac_start(void **)

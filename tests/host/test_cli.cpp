@@ -220,6 +220,21 @@ void test_meaning_checked(void **)
     expect(run("sphere ideal build/test/pos2.csv --camera " + P +
                ".camera.yaml --pose build/test/pose_front.json"),
            0, "u_ideal,v_ideal");
+    // sphere fit-correction with one wild row (u 1e6): left out by line, the rest fitted
+    {
+        std::ofstream c("build/test/pairs_wild.csv");
+        c << "u_ideal,v_ideal,u_measured,v_measured\n";
+        for (int j = 0; j < 5; j++)
+            for (int i = 0; i < 6; i++) {
+                const double u = 40 + 260.0 * i, v = 30 + 240.0 * j, du = u - 695.5, dv = v - 519.5;
+                c << u - 2e-4 * du << "," << v - 2e-4 * dv << "," << (i == 2 && j == 3 ? 1e6 : u) << "," << v
+                  << "\n";
+            }
+    }
+    Run fr = run(
+        "sphere fit-correction build/test/pairs_wild.csv --principal 695.5,519.5 -o build/test/wild.json");
+    expect(fr, 0, "build/test/pairs_wild.csv: line 22: left out of the fit: measured and ideal are");
+    expect(fr, 0, "29 pairs (1 left out)");
     // linescan calibrate on the POV-Ray frames of one stage depth only: refused, no model written
     {
         nlohmann::json fj = nlohmann::json::parse(std::ifstream("tests/data/povray/linescan_a/frames.json"));

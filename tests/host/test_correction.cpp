@@ -113,6 +113,64 @@ void test_fit_refuses_bad_sets(void **)
     expect_error([&] { load_pairs_csv(path); }, "pairs_bad.csv: line 5: the same pair as line 2");
 }
 
+// Issue 21: a wild row is left out by name, not fitted; too many are refused (exit 3 in the tool).
+void test_fit_leaves_out_wild_pairs(void **)
+{
+    Poly truth;
+    truth.u0 = 695.5;
+    truth.v0 = 519.5;
+    truth.a = {-1.8e-7, -6.9e-8, -2.26e-7, 2.03e-4, 8.3e-5, 0.011};
+    truth.b = {-1e-7, -2e-7, -3e-8, 1e-4, 2e-4, 0.005};
+    std::vector<Pair> P;
+    uint32_t lcg = 12345;
+    auto noise = [&] { // uniform, 0.005 px rms
+        lcg = lcg * 1664525u + 1013904223u;
+        return 0.005 * std::sqrt(12.0) * (double(lcg >> 8) / double(1u << 24) - 0.5);
+    };
+    for (int j = 0; j < 5; j++)
+        for (int i = 0; i < 6; i++) {
+            const double ud = 40 + 260.0 * i, vd = 30 + 240.0 * j;
+            double u, v;
+            poly_correct_d(truth, ud, vd, u, v);
+            P.push_back({u + noise(), v + noise(), ud, vd, 2 + 6 * j + i});
+        }
+    const PolyFitReport clean = fit_poly(P, truth.u0, truth.v0);
+    assert_int_equal(clean.rejected.size(), 0);
+    std::vector<Pair> W = P;
+    W[5].u_meas = 1e6;  // a typo: no bias is 1e6 px
+    W[17].v_ideal += 2; // a mismatched pair, 2 px off
+    const PolyFitReport r = fit_poly(W, truth.u0, truth.v0);
+    print_message("wild pairs: %zu left out (%s / %s); loo rms %.4f px (clean %.4f)\n", r.rejected.size(),
+                  r.rejected.size() > 0 ? r.rejected[0].why.c_str() : "",
+                  r.rejected.size() > 1 ? r.rejected[1].why.c_str() : "", r.loo_rms, clean.loo_rms);
+    assert_int_equal(r.rejected.size(), 2);
+    assert_int_equal(r.rejected[0].line, 7);
+    assert_int_equal(r.rejected[1].line, 19);
+    assert_int_equal(r.points, 28);
+    assert_true(r.loo_rms < 2 * clean.loo_rms);
+    // the correction it gives, against the truth over the quadrant
+    double worst = 0;
+    for (double ud = 40; ud <= 1340; ud += 100)
+        for (double vd = 30; vd <= 1000; vd += 100) {
+            double u, v, tu, tv;
+            poly_correct_d(r.poly, ud, vd, u, v);
+            poly_correct_d(truth, ud, vd, tu, tv);
+            worst = std::max(worst, std::hypot(u - tu, v - tv));
+        }
+    print_message("  the correction without them: worst %.4f px from the truth over the quadrant\n", worst);
+    assert_true(worst < 0.02);
+    // 7 of 30 bad: more than a fifth, refused with each named
+    for (int k : {1, 9, 12, 22, 26}) W[size_t(k)].u_ideal -= 3;
+    expect_error([&] { fit_poly(W, truth.u0, truth.v0); },
+                 "7 of 30 pairs disagree with the rest, more than 20 %");
+    expect_error([&] { fit_poly(W, truth.u0, truth.v0); },
+                 "line 7: measured and ideal are 9.987e+05 px apart");
+    // pairs that follow no one correction (0.4 px of random scatter): refused on the leave-one-out rms
+    W = P;
+    for (Pair &q : W) q.u_ideal += 80 * noise(); // 0.4 px rms
+    expect_error([&] { fit_poly(W, truth.u0, truth.v0); }, "the pairs do not follow one correction");
+}
+
 void test_round_trip_through_the_board_format(void **)
 {
     // fit -> PARAMS.json -> fixed point -> the core's eq. 12 reproduces the
@@ -168,6 +226,7 @@ int main()
         cmocka_unit_test(test_seed_targets),
         cmocka_unit_test(test_fit_recovers_a_known_polynomial),
         cmocka_unit_test(test_fit_refuses_bad_sets),
+        cmocka_unit_test(test_fit_leaves_out_wild_pairs),
         cmocka_unit_test(test_round_trip_through_the_board_format),
         cmocka_unit_test(test_workflow_demo),
     };
