@@ -354,9 +354,13 @@ Pass run_pass(BoardClient &c, const sim_scene &sc, const char *what, bool json_o
 // held out for testing.
 struct SessionTruth {
     std::vector<std::vector<Truth>> truth; // per stage position
+    // where each sphere's uncorrected ellipse centre should be: the truth plus its exact bias (the
+    // undistorted ellipse centre's offset, docs/geometry.md §1)
+    std::vector<std::vector<Truth>> expected_ellipse;
     int test_every = 3;
 
-    SessionTruth(const sim_scene &sc, int every) : truth(size_t(sc.npos)), test_every(every)
+    SessionTruth(const sim_scene &sc, const Camera &cam, int every)
+        : truth(size_t(sc.npos)), expected_ellipse(size_t(sc.npos)), test_every(every)
     {
         for (int k = 0; k < sc.npos; k++) {
             bcr_scene s;
@@ -365,6 +369,8 @@ struct SessionTruth {
                 double u, v, uu, vu;
                 bcr_truth(&s, i, &u, &v, &uu, &vu);
                 truth[size_t(k)].push_back({u, v});
+                const SphereImage im = sphere_image(cam, {s.s[i].c[0], s.s[i].c[1], s.s[i].c[2]}, s.s[i].r);
+                expected_ellipse[size_t(k)].push_back({u + im.eu - uu, v + im.ev - vu});
             }
         }
     }
@@ -425,6 +431,53 @@ struct SessionTruth {
     }
 };
 
+// The board must show the scene the host was told (issue 21): on the uncorrected pass, the unflagged
+// spheres' ellipse centres lie where the scene's exact model puts them (truth plus bias). Measured on
+// stage_session.json: a median distance of 0.018 px on the board that runs it, 0.81 px and 24 of 384
+// spheres beyond 3 px on a board running the default scene. Refused: a median over 0.2 px, or more than 2 %
+// of the spheres beyond 3 px.
+void check_scene(const Pass &p0, const SessionTruth &truth, const std::string &scene)
+{
+    int measured = 0, unmatched = 0;
+    std::vector<double> dist;
+    std::string first;
+    for (int k = 0; k < int(p0.frames.size()); k++)
+        for (const auto &m : p0.frames[size_t(k)]) {
+            if (m.flags & ~BC_FLAGS_INFO) continue;
+            measured++;
+            double d = 1e30;
+            for (const Truth &e : truth.expected_ellipse[size_t(k)])
+                d = std::min(d, std::hypot(e.u - m.ecx, e.v - m.ecy));
+            if (d < 3.0) {
+                dist.push_back(d);
+                continue;
+            }
+            unmatched++;
+            if (first.empty()) {
+                char b[160];
+                std::snprintf(b, sizeof b,
+                              "; stage position %d: a sphere at (%.1f, %.1f) px, %.1f px from the nearest", k,
+                              m.ecx, m.ecy, d);
+                first = b;
+            }
+        }
+    double med = 0;
+    if (!dist.empty()) {
+        std::nth_element(dist.begin(), dist.begin() + long(dist.size() / 2), dist.end());
+        med = dist[dist.size() / 2];
+    }
+    if (measured == 0 || unmatched > measured / 50 || med > 0.2) {
+        char b[300];
+        std::snprintf(
+            b, sizeof b,
+            ": the board's frames do not show this scene (%d of %d measured spheres within 3 px of one "
+            "of its spheres, their median distance %.3f px, at most 0.2 px expected%s)",
+            measured - unmatched, measured, med, first.c_str());
+        throw std::runtime_error(
+            scene + b + ": start the board with this scene (ballcal-fw --scene), or give the scene it runs");
+    }
+}
+
 json score_json(const SessionTruth::Score &s)
 {
     return {{"rms_px", s.rms()},
@@ -444,7 +497,7 @@ int cmd_board_session(const BoardOpts &o)
                                  ": a calibration session needs a stage scene with at least 20 positions");
     if (o.test_every < 2) throw std::runtime_error("--test-every must be 2 or more");
     const Camera cam = camera_of(sc.base.cam);
-    const SessionTruth truth(sc, o.test_every);
+    const SessionTruth truth(sc, cam, o.test_every);
     BoardClient c = connect_board(o.device);
     const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
     if (info.width != cam.width || info.height != cam.height)
@@ -460,6 +513,7 @@ int cmd_board_session(const BoardOpts &o)
     flash_params(c, to_fixed(base, "session"));
     c.command(BC_MSG_RESET); // stage to position 0
     const Pass p0 = run_pass(c, sc, "uncorrected", o.json_out);
+    check_scene(p0, truth, o.scene);
     const std::vector<Pair> pairs = truth.pairs(p0);
     // 2. Fit Gu 2012's polynomial on the calibration positions; flash it with K.
     const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);

@@ -200,6 +200,15 @@ void test_nak_reported_with_reason(void **)
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2);
     }
+    // a session told of a scene that the board does not run (it runs its default scene): refused after
+    // the uncorrected pass, before anything is fitted or flashed (was: exact rms 1.31 px, exit 0)
+    bo.scene = "boards/sim/scenes/stage_session.json";
+    expect_error([&] { cmd_board_session(bo); },
+                 "stage_session.json: the board's frames do not show this scene");
+    {
+        BoardClient c(connect_retry(sock));
+        assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 3); // only the session's base set
+    }
     kill(fw, SIGTERM);
     waitpid(fw, nullptr, 0);
 }
