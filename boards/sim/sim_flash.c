@@ -31,6 +31,8 @@ int sim_flash_open_file(sim_flash *s, uint8_t *mem, const char *path, uint32_t s
     s->fd = open(path, O_RDWR | O_CREAT, 0644);
     if (s->fd < 0) return BC_ERR_IO;
     if (fstat(s->fd, &st) != 0) return BC_ERR_IO;
+    s->dev = (uint64_t)st.st_dev;
+    s->ino = (uint64_t)st.st_ino;
     if (st.st_size == 0) {
         /* A new chip: erased. */
         memset(mem, 0xFF, size);
@@ -52,6 +54,22 @@ void sim_flash_close(sim_flash *s)
 {
     if (s->fd >= 0) close(s->fd);
     s->fd = -1;
+}
+
+/* The backing file is still the one opened, at the chip's size (see the header). */
+static int medium_ok(sim_flash *s)
+{
+    struct stat st, sp;
+    if (s->fd < 0) return 1;
+    if (!s->lost && (fstat(s->fd, &st) != 0 || (uint64_t)st.st_size != s->size || stat(s->path, &sp) != 0 ||
+                     (uint64_t)sp.st_dev != s->dev || (uint64_t)sp.st_ino != s->ino)) {
+        s->lost = 1;
+        fprintf(stderr,
+                "ballcal-fw: the flash file %s changed under the running board (truncated, replaced or "
+                "removed): nothing more is written to it; restart the board\n",
+                s->path);
+    }
+    return !s->lost;
 }
 
 /* Mirrors a changed range of the chip into its backing file. */
@@ -94,9 +112,21 @@ static int spend(sim_flash *s)
 static int f_read(void *ctx, uint32_t off, void *buf, uint32_t n)
 {
     sim_flash *s = ctx;
+    uint32_t got = 0;
+    ssize_t r;
     if (!s->powered) return BC_ERR_IO;
     if (off > s->size || n > s->size - off) return BC_ERR_BOUNDS;
-    memcpy(buf, s->mem + off, n);
+    if (!medium_ok(s)) return BC_ERR_IO;
+    if (s->fd < 0) {
+        memcpy(buf, s->mem + off, n);
+        return BC_OK;
+    }
+    while (got < n) { /* from the medium itself: a read-back verifies the file */
+        r = pread(s->fd, (uint8_t *)buf + got, n - got, (off_t)(off + got));
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) return BC_ERR_IO;
+        got += (uint32_t)r;
+    }
     return BC_OK;
 }
 
@@ -106,6 +136,7 @@ static int f_prog(void *ctx, uint32_t off, const void *buf, uint32_t n)
     const uint8_t *b = buf;
     uint32_t i, u;
     if (off > s->size || n > s->size - off || off % s->prog_size) return BC_ERR_BOUNDS;
+    if (!medium_ok(s)) return BC_ERR_IO;
     for (u = 0; u < n; u += s->prog_size) {
         uint32_t len = n - u < s->prog_size ? n - u : s->prog_size;
         int go = spend(s);
@@ -123,6 +154,7 @@ static int f_erase(void *ctx, uint32_t off, uint32_t n)
     sim_flash *s = ctx;
     uint32_t e;
     if (off % s->erase_size || n % s->erase_size || off > s->size || n > s->size - off) return BC_ERR_BOUNDS;
+    if (!medium_ok(s)) return BC_ERR_IO;
     for (e = 0; e < n; e += s->erase_size) {
         int go = spend(s);
         if (go < 0) return BC_ERR_IO;
@@ -136,7 +168,7 @@ static int f_erase(void *ctx, uint32_t off, uint32_t n)
 static int f_sync(void *ctx)
 {
     sim_flash *s = ctx;
-    if (!s->powered) return BC_ERR_IO;
+    if (!s->powered || !medium_ok(s)) return BC_ERR_IO;
     if (s->fd >= 0 && fsync(s->fd) != 0) return BC_ERR_IO;
     return BC_OK;
 }

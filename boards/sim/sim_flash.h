@@ -21,9 +21,11 @@ typedef struct sim_flash {
     uint32_t size, erase_size, prog_size;
     int64_t budget; /* write operations before the cut; < 0 = no cut */
     int powered;
-    uint64_t writes;  /* write operations performed */
-    const char *path; /* backing file (NULL = RAM only) */
-    int fd;           /* its descriptor, or -1 */
+    uint64_t writes;   /* write operations performed */
+    const char *path;  /* backing file (NULL = RAM only) */
+    int fd;            /* its descriptor, or -1 */
+    uint64_t dev, ino; /* the backing file's identity when opened */
+    int lost;          /* the file changed under the board: every later operation fails */
 } sim_flash;
 
 extern const bc_flash_ops sim_flash_ops;
@@ -35,7 +37,12 @@ void sim_flash_power_on(sim_flash *s);
  * erase is written through to the file at once (pwrite) and sync() is
  * fsync(), so killing the process at any moment is a power cut at that
  * point. A missing or empty file is a new, erased chip (*created = 1); a file
- * of another size is refused with BC_ERR_FORMAT and left untouched. */
+ * of another size is refused with BC_ERR_FORMAT and left untouched.
+ * Reads come from the file, so a read-back verifies the medium. Before every
+ * operation the file is checked to be the one opened, at its size: a file
+ * truncated, replaced or removed under the running board fails that
+ * operation and every later one with BC_ERR_IO (s->lost set; the board logs
+ * it), and nothing more is written to it. */
 int sim_flash_open_file(sim_flash *s, uint8_t *mem, const char *path, uint32_t size, uint32_t erase_size,
                         uint32_t prog_size, int *created);
 void sim_flash_close(sim_flash *s);

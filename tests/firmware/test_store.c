@@ -3,7 +3,10 @@
  * flips, erased and zeroed media, and valid CRCs over bad contents. */
 #include "bc_test.h"
 
+#include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "ballcal/bc_pblock.h"
 #include "param_store.h"
@@ -196,6 +199,45 @@ static void test_sequence_wraps(void **st)
     assert_true(same(&s.params, &p7));
 }
 
+/* The flash file truncated, or replaced, under a running board (issue 21): the next commit fails,
+ * the set in force stays, nothing more is written, and the file on disk is left as found. */
+static void test_file_changed_under_the_board(void **st)
+{
+    static uint8_t fm[FLASH_SIZE];
+    const char *path = "build/test/store_changed.bin";
+    sim_flash sf;
+    bc_store s;
+    bc_flash f;
+    int created, k;
+    struct stat sb;
+    bc_params p1 = make_params(1), p2 = make_params(2);
+    (void)st;
+    for (k = 0; k < 2; k++) {
+        unlink(path);
+        assert_ok(sim_flash_open_file(&sf, fm, path, FLASH_SIZE, 4096, 16, &created));
+        assert_int_equal(created, 1);
+        f = sim_flash_dev(&sf);
+        assert_ok(bc_store_boot(&f, &s));
+        assert_ok(bc_store_commit(&f, &s, &p1));
+        if (k == 0) {
+            assert_int_equal(truncate(path, 100), 0); /* truncated by another program */
+        } else {
+            unlink(path); /* replaced by a fresh copy of the right size */
+            memset(mem, 0xFF, sizeof mem);
+            FILE *o = fopen(path, "wb");
+            assert_non_null(o);
+            assert_int_equal(fwrite(mem, 1, FLASH_SIZE, o), FLASH_SIZE);
+            fclose(o);
+        }
+        assert_int_equal(bc_store_commit(&f, &s, &p2), BC_ERR_IO);
+        assert_true(same(&s.params, &p1));                         /* the set in force is kept */
+        assert_int_equal(bc_store_commit(&f, &s, &p2), BC_ERR_IO); /* and stays failed */
+        assert_int_equal(stat(path, &sb), 0);
+        assert_int_equal((long)sb.st_size, k == 0 ? 100 : (long)FLASH_SIZE); /* left as found */
+        sim_flash_close(&sf);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -204,6 +246,7 @@ int main(void)
         cmocka_unit_test(test_power_cut_after_every_write),
         cmocka_unit_test(test_single_bit_flips_fall_back),
         cmocka_unit_test(test_sequence_wraps),
+        cmocka_unit_test(test_file_changed_under_the_board),
     };
     return cmocka_run_group_tests_name("store", tests, NULL, NULL);
 }
