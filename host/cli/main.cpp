@@ -74,6 +74,16 @@ CLI::Validator in(double lo, double hi)
         range);
 }
 
+// A group's description names every command in it, from what was registered (so --help cannot omit one).
+void list_commands(CLI::App *group, const std::string &what)
+{
+    std::string d = what + ": ";
+    for (const CLI::App *c : group->get_subcommands([](CLI::App *) { return true; }))
+        d += c->get_name() + ", ";
+    d.resize(d.size() - 2);
+    group->description(d);
+}
+
 // ---- sphere
 // sphere detect
 void add_detect(CLI::App *sphere, Run &run)
@@ -334,14 +344,14 @@ void add_camcal(CLI::App &app, Run &run)
 
 void add_sphere_commands(CLI::App &app, Run &run)
 {
-    auto *sphere = app.add_subcommand("sphere", "sphere targets: detect, simulate, fit-correction, ideal, "
-                                                "sensitivity, workflow-demo, render, score, bench, accuracy");
+    auto *sphere = app.add_subcommand("sphere");
     sphere->require_subcommand(1);
     add_detect(sphere, run);
     add_files(sphere, run);
     add_studies(sphere, run);
     add_correction(sphere, run);
     add_camcal(*sphere, run);
+    list_commands(sphere, "sphere targets");
 }
 
 // ---- linescan (docs/linescan.md)
@@ -526,8 +536,7 @@ void add_score(CLI::App *ls, Run &run)
 
 void add_linescan_commands(CLI::App &app, Run &run)
 {
-    auto *ls = app.add_subcommand("linescan",
-                                  "line-scan cameras: calibrate from a stripe pattern on a stage, project");
+    auto *ls = app.add_subcommand("linescan");
     ls->require_subcommand(1);
     add_calibrate(ls, run);
     add_project(ls, run);
@@ -535,6 +544,7 @@ void add_linescan_commands(CLI::App &app, Run &run)
     add_study(ls, run);
     add_acquire(ls, run);
     add_score(ls, run);
+    list_commands(ls, "line-scan cameras");
 }
 
 // ---- board (docs/SPEC-link.md, docs/workflows.md)
@@ -551,9 +561,7 @@ BoardOpts &board_command(CLI::App *c, Run &run, int (*body)(const BoardOpts &))
 
 void add_board_commands(CLI::App &app, Run &run)
 {
-    auto *board =
-        app.add_subcommand("board", "talk to a capture board over its link: info, flash, read, stream, "
-                                    "trigger, stats, reset, session (docs/SPEC-link.md)");
+    auto *board = app.add_subcommand("board");
     board->require_subcommand(1);
     board_command(
         board->add_subcommand("info", "firmware version, board, sensor format, parameter set in force"), run,
@@ -601,6 +609,7 @@ void add_board_commands(CLI::App &app, Run &run)
         ->check(in(2, 1000))
         ->capture_default_str();
     se->add_option("--out", sess.out, "folder for session.json and the flashed PARAMS files");
+    list_commands(board, "a capture board over its link (docs/SPEC-link.md)");
 }
 
 // A mistyped command (`sphere detek`): CLI11 takes the word for a positional and says only "A

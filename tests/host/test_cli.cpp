@@ -7,6 +7,7 @@
 #include <fstream>
 #include <string>
 #include <utility>
+#include <vector>
 #include <sys/wait.h>
 
 #include <nlohmann/json.hpp>
@@ -92,9 +93,26 @@ void test_json_output_and_help(void **)
     for (const char *k : {"u", "v", "u_undistorted", "v_undistorted", "ellipse", "edge_points",
                           "arc_coverage_deg", "fit_rms_px", "flags"})
         assert_true(j["spheres"][0].contains(k));
-    for (const char *c : {"detect", "simulate", "fit-correction", "ideal", "sensitivity", "workflow-demo",
-                          "render", "score", "bench", "accuracy"})
-        expect(run(std::string("sphere ") + c + " --help"), 0, "Usage");
+    // every command has a --help, and the top-level help names every one (issue 22: it omitted half)
+    const Run top = run("--help");
+    const std::pair<const char *, std::vector<const char *>> groups[] = {
+        {"sphere",
+         {"detect", "render", "score", "bench", "accuracy", "simulate", "sensitivity", "fit-correction",
+          "workflow-demo", "ideal", "calibrate-camera", "rig-simulate", "rig-study"}},
+        {"linescan", {"calibrate", "project", "simulate", "study", "acquire", "score"}},
+        {"board", {"info", "stats", "read", "flash", "reset", "trigger", "stream", "session"}}};
+    for (const auto &g : groups) {
+        const size_t line = top.out.find(std::string("  ") + g.first + " ");
+        assert_true(line != std::string::npos);
+        const std::string desc = top.out.substr(line, top.out.find('\n', line) - line);
+        for (const char *c : g.second) {
+            expect(run(std::string(g.first) + " " + c + " --help"), 0, "Usage");
+            if (desc.find(c) == std::string::npos) {
+                print_error("the top-level help omits '%s %s': %s\n", g.first, c, desc.c_str());
+                fail();
+            }
+        }
+    }
 }
 
 void test_bit_depth_and_reasons(void **)
