@@ -5,7 +5,9 @@
 # crash, leak or UB. Crash inputs land in tests/fuzz/regress/<harness>/,
 # which `make test` replays.
 #
-# FUZZ_HARNESSES (default all) picks the harnesses to run.
+# FUZZ_HARNESSES (default all) picks the harnesses to run. Each first runs its saved
+# inputs (tests/fuzz/regress/<harness>/) once and fails if one takes over 1 s;
+# FUZZ_REGRESS_ONLY=1 stops there.
 #
 # make fuzz-long [FUZZ_RUNS=N] [FUZZ_HARNESSES=...]: the long volume runs of
 # docs/robustness.md. Each harness runs N executions (default 10^7) instead
@@ -60,6 +62,20 @@ clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cp
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
+# No saved input may take a second (issue 21): each harness runs the files of tests/fuzz/regress/<harness>/
+# once, with libFuzzer's -timeout=1, before it fuzzes; the slowest is printed.
+regress_time() {
+    h=$1
+    set -- tests/fuzz/regress/$h/*
+    [ -e "$1" ] || return 0
+    if ! $B/fuzz_$h -timeout=1 -rss_limit_mb=4096 "$@" > $B/$h.regress.log 2>&1; then
+        fail=1
+        echo "fuzz: $h: a saved input takes over 1 s or fails (see $B/$h.regress.log)"
+        grep -E "ERROR|SUMMARY|Running" $B/$h.regress.log | tail -3
+    fi
+    slow=$(sed -n 's/^Executed .* in \([0-9]*\) ms$/\1/p' $B/$h.regress.log | sort -n | tail -1)
+    echo "fuzz: $h: $# saved inputs, the slowest ${slow:-?} ms (bound 1000 ms)"
+}
 # Per-harness options. fw: scripts up to 2048 bytes, room for one frame of
 # the largest payload (1024 bytes) and as much again of other events.
 opts() {
@@ -78,6 +94,8 @@ else
 fi
 for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel rig}; do
     mkdir -p tests/fuzz/regress/$h
+    regress_time $h
+    [ -n "$FUZZ_REGRESS_ONLY" ] && continue
     if [ -z "$FUZZ_RUNS" ] || [ ! -d $B/corpus_$h ]; then
         rm -rf $B/corpus_$h && mkdir -p $B/corpus_$h && cp tests/fuzz/corpus/$h/* $B/corpus_$h/
     fi

@@ -116,6 +116,9 @@ ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverT
     ceres::Solver::Options opt;
     opt.linear_solver_type = solver;
     opt.max_num_iterations = iterations;
+    // a safety net, never reached by real work (seconds for 8 cameras): a bound on the time any input can
+    // take; a solve stopped by it is reported as not converged
+    opt.max_solver_time_in_seconds = 600;
     opt.function_tolerance = 1e-12;
     opt.parameter_tolerance = 1e-12;
     ceres::Solver::Summary sum;

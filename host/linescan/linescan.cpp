@@ -997,6 +997,9 @@ std::unique_ptr<Refinement> solve(const FrameSet &fs, const std::vector<Obs3> &o
         ceres::Solver::Options opt;
         opt.linear_solver_type = ceres::DENSE_QR;
         opt.max_num_iterations = 200;
+        // a safety net, never reached by real work (under a second): a bound on the time any input can take;
+        // a solve stopped by it is reported as not converged
+        opt.max_solver_time_in_seconds = 120;
         opt.function_tolerance = 1e-14;
         opt.parameter_tolerance = 1e-14;
         opt.gradient_tolerance = 1e-16;

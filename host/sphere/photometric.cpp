@@ -245,6 +245,9 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
         ceres::Solver::Options opt;
         opt.linear_solver_type = ceres::DENSE_QR;
         opt.max_num_iterations = 60;
+        // a safety net, never reached by real work (a few ms a sphere): a bound on the time any input can
+        // take
+        opt.max_solver_time_in_seconds = 10;
         opt.function_tolerance = 1e-12;
         opt.parameter_tolerance = 1e-12;
         opt.num_threads = 1;
