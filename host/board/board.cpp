@@ -305,6 +305,13 @@ int cmd_board_stream(const BoardOpts &o)
     if (table)
         std::printf("\n%u frames in %.1f s (%.2f fps), %u spheres, %u failed frames, %u sequence gaps\n",
                     frames, t, t > 0 ? frames / t : 0.0, spheres, errors, gaps);
+    if (frames == 0)
+        std::fprintf(
+            stderr,
+            "ballcal: %s: no frame in %.1f s: the board sends one record per trigger, and nothing "
+            "triggered it (a stage that is host-triggered, rate 0, waits for `board trigger`; check the "
+            "stage's trigger line, or start the sim board with --rate)\n",
+            o.device.c_str(), t);
     return 0;
 }
 
