@@ -185,8 +185,11 @@ const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "
 
 // ---- the calibration ---------------------------------------------------------------------
 
-CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double rho, int w, int h,
-                                    const std::string &name, double max_rms_px)
+namespace
+{
+// One bundle adjustment on these views; each view's outline rms goes to view_rms.
+CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w, int h,
+                         const std::string &name, std::vector<double> &view_rms)
 {
     CamCalResult r;
     r.name = name;
@@ -244,15 +247,19 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     // residuals: the distance of each point to its predicted outline
     std::vector<double> dist;
     double s2 = 0, zbar = 0;
+    view_rms.clear();
     for (const auto &v : views) {
+        double sv = 0;
         for (const auto &e : v.edge) {
             double res[2];
             OutlineCost{e[0], e[1], rho}(in, d, &k3, &eb, aa, t, v.pos_mm.data(), res);
             const double dd = std::hypot(res[0], res[1]);
             dist.push_back(dd);
             s2 += dd * dd;
+            sv += dd * dd;
             r.worst = std::max(r.worst, dd);
         }
+        view_rms.push_back(std::sqrt(sv / double(std::max<size_t>(1, v.edge.size()))));
         double C[3];
         const double P[3] = {v.pos_mm[0], v.pos_mm[1], v.pos_mm[2]};
         ceres::AngleAxisRotatePoint(aa, P, C);
@@ -262,22 +269,6 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
     r.points = int(n);
     r.rms = std::sqrt(s2 / double(n));
     r.outliers = count_outliers(dist);
-    // Acceptance: outlines that this camera, these positions and this radius do not explain are refused;
-    // the radius the outlines ask for is measured to say what to fix.
-    if (!(r.rms <= max_rms_px) || r.outliers > r.points / 10) {
-        double rms_free = NAN;
-        const double rfit = fitted_radius(views, rho, in, d, k3, eb, aa, t, &rms_free);
-        char msg[600];
-        std::snprintf(msg, sizeof msg,
-                      "the outlines do not fit spheres of radius_mm %.4g at these positions (%.3g px rms, "
-                      "worst %.3g px, %d of %d points outliers; at most %.3g px rms and 10 %% outliers); "
-                      "with the radius free they fit %.5g mm at %.3g px rms: %s",
-                      rho, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
-                      rms_free <= max_rms_px && std::fabs(rfit - rho) > 0.01 * rho
-                          ? "check radius_mm in RIG.json"
-                          : "check the positions (mm, and which image is which row) and the frames");
-        input_error(name, msg);
-    }
     // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
     // along the outline's normal)
     const int p = 14;
@@ -306,6 +297,63 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
         r.warnings.push_back(
             "covariance is rank-deficient: some parameters are not determined by these spheres");
     if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
+    return r;
+}
+} // namespace
+
+// The robust solve: a view (one image) whose outline stands out from the others' is left out and named, and
+// the solve repeated without it, up to a fifth of the views; then the acceptance check on what is left.
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double rho, int w, int h,
+                                    const std::string &name, double max_rms_px)
+{
+    std::vector<SphereView> views = all;
+    std::vector<double> vr;
+    std::vector<std::pair<std::string, std::string>> rejected;
+    CamCalResult r;
+    for (;;) {
+        r = solve_views(views, rho, w, h, name, vr);
+        std::vector<double> m = vr;
+        std::nth_element(m.begin(), m.begin() + long(m.size() / 2), m.end());
+        const double med = m[m.size() / 2];
+        const size_t worst = size_t(std::max_element(vr.begin(), vr.end()) - vr.begin());
+        if (!(vr[worst] > std::max(0.5, 10 * med))) break;
+        char why[200];
+        std::snprintf(
+            why, sizeof why,
+            "its outline is %.3g px rms from the predicted one, %.3g times the median image's (%.3g px): "
+            "its stage position or its sphere disagree with the other images",
+            vr[worst], vr[worst] / std::max(med, 1e-12), med);
+        rejected.push_back({views[worst].image, why});
+        if (double(rejected.size()) > 0.2 * double(all.size())) {
+            std::string list;
+            for (const auto &x : rejected) list += "\n  " + x.first + ": " + x.second;
+            input_error(name, std::to_string(rejected.size()) + " of " + std::to_string(all.size()) +
+                                  " images disagree with the rest, more than 20 %: check the positions CSV "
+                                  "(mm, and which image is which row) and radius_mm" +
+                                  list);
+        }
+        views.erase(views.begin() + long(worst));
+    }
+    r.rejected = rejected;
+    // Acceptance: outlines that this camera, these positions and this radius do not explain are refused;
+    // the radius the outlines ask for is measured to say what to fix.
+    if (!(r.rms <= max_rms_px) || r.outliers > r.points / 10) {
+        const double in[4] = {r.cam.fx, r.cam.fy, r.cam.cx, r.cam.cy},
+                     d[4] = {r.cam.dist[0], r.cam.dist[1], r.cam.dist[2], r.cam.dist[3]};
+        double rms_free = NAN;
+        const double rfit = fitted_radius(views, rho, in, d, r.cam.dist[4], r.edge_blur, r.rvec.data(),
+                                          r.tvec.data(), &rms_free);
+        char msg[600];
+        std::snprintf(msg, sizeof msg,
+                      "the outlines do not fit spheres of radius_mm %.4g at these positions (%.3g px rms, "
+                      "worst %.3g px, %d of %d points outliers; at most %.3g px rms and 10 %% outliers); "
+                      "with the radius free they fit %.5g mm at %.3g px rms: %s",
+                      rho, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
+                      rms_free <= max_rms_px && std::fabs(rfit - rho) > 0.01 * rho
+                          ? "check radius_mm in RIG.json"
+                          : "check the positions (mm, and which image is which row) and the frames");
+        input_error(name, msg);
+    }
     return r;
 }
 

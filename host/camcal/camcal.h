@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -66,11 +67,15 @@ struct CamCalResult {
     // the initial solve (DLT on ellipse centres; with unknown positions, the absolute conic or f_guess)
     Camera init;
     std::string init_note;
+    // images the robust solve left out, with why (known positions)
+    std::vector<std::pair<std::string, std::string>> rejected;
 };
 // Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
 // loss) of K, distortion and the pose on the outline points: each point's distance to the predicted
-// outline of its sphere. A solve that leaves more than max_rms_px, or more than 10 % of its points
-// outliers, is refused (naming the radius the outlines fit when radius_mm is the cause).
+// outline of its sphere. An image whose outline stands out (over 0.5 px rms and 10 times the median
+// image's) is left out and named in `rejected`, and the solve repeated, up to a fifth of the images. A
+// solve that leaves more than max_rms_px, or more than 10 % of its points outliers, is refused (naming the
+// radius the outlines fit when radius_mm is the cause).
 CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width,
                                     int height, const std::string &name, double max_rms_px = 0.5);
 // 1 sigma (px, RMS of u and v) of the image of a fixed stage point, from the covariance.

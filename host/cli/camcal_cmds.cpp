@@ -26,6 +26,13 @@ namespace
 {
 
 // One camera's result as calibration.json holds it.
+json rejected_json(const CamCalResult &r)
+{
+    json a = json::array();
+    for (const auto &x : r.rejected) a.push_back({{"image", x.first}, {"why", x.second}});
+    return a;
+}
+
 json camera_json(const RigCamera &rc, const CamCalResult &r, bool known)
 {
     json jc = {
@@ -42,6 +49,7 @@ json camera_json(const RigCamera &rc, const CamCalResult &r, bool known)
         {"points", r.points},
         {"spheres", r.spheres},
         {"outliers", r.outliers},
+        {"rejected_images", rejected_json(r)},
         {"warnings", r.warnings},
         {"edge_blur_px2", {{"value", r.edge_blur}, {"sigma", r.edge_blur_sigma}}},
         {"initial_solve",
@@ -173,9 +181,13 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
             std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
                          rc.frames.size());
         allviews.push_back(measure_rig_camera(rc));
-        if (known)
+        if (known) {
             res.push_back(calibrate_camera_views(allviews.back(), rig.radius_mm, rc.width, rc.height, rc.name,
                                                  cmd.max_rms_px));
+            for (const auto &x : res.back().rejected)
+                std::fprintf(stderr, "ballcal: %s: %s: left out of the solve: %s\n", rc.name.c_str(),
+                             x.first.c_str(), x.second.c_str());
+        }
     }
     if (!known) {
         res = calibrate_rig_unknown(allviews, rig.radius_mm, rig.cameras);

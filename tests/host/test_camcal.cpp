@@ -133,6 +133,17 @@ void test_single_camera_f1500(void **)
     for (const char *needle : {"cam0: the outlines do not fit spheres of radius_mm 7.5 at these positions",
                                "with the radius free they fit 15.0", "check radius_mm in RIG.json"})
         assert_true(msg.find(needle) != std::string::npos);
+    // one CSV row's position 3 mm off: that image is left out by name, the camera is the same
+    std::vector<SphereView> bad = c.views[0];
+    bad[7].pos_mm[0] += 3;
+    const CamCalResult r = calibrate_camera_views(bad, 15, 1392, 1040, "cam0");
+    print_message("      a position 3 mm off: %zu left out (%s: %s); f %.4f (clean %.4f)\n",
+                  r.rejected.size(), r.rejected.empty() ? "" : r.rejected[0].first.c_str(),
+                  r.rejected.empty() ? "" : r.rejected[0].second.c_str(), r.cam.fx, c.r[0].cam.fx);
+    assert_int_equal(r.rejected.size(), 1);
+    assert_string_equal(r.rejected[0].first.c_str(), bad[7].image.c_str());
+    assert_int_equal(r.spheres, int(bad.size()) - 1);
+    assert_near(r.cam.fx, c.r[0].cam.fx, 3 * c.r[0].sigma[0]);
 }
 
 void test_iac_start(void **)
