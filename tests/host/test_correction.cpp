@@ -162,9 +162,8 @@ void test_fit_leaves_out_wild_pairs(void **)
     // 7 of 30 bad: more than a fifth, refused with each named
     for (int k : {1, 9, 12, 22, 26}) W[size_t(k)].u_ideal -= 3;
     expect_error([&] { fit_poly(W, truth.u0, truth.v0); },
-                 "7 of 30 pairs disagree with the rest, more than 20 %");
-    expect_error([&] { fit_poly(W, truth.u0, truth.v0); },
-                 "line 7: measured and ideal are 9.987e+05 px apart");
+                 {"7 of 30 pairs disagree with the rest, more than 20 %",
+                  "line 7: measured and ideal are 9.987e+05 px apart"});
     // pairs that follow no one correction (0.4 px of random scatter): refused on the leave-one-out rms
     W = P;
     for (Pair &q : W) q.u_ideal += 80 * noise(); // 0.4 px rms

@@ -158,16 +158,13 @@ void test_degenerate_data_refused(void **)
     // more than a fifth of the frames: refused, every one named
     for (size_t i : {5, 9, 20}) bad.fs.frames[i].stage_mm[0] += 50;
     expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
-                 "6 of 27 frames disagree with the rest, more than 20 %");
-    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
-                 "(simulated)/f014.pgm: residual");
+                 {"6 of 27 frames disagree with the rest, more than 20 %", "(simulated)/f014.pgm: residual"});
     // the pattern file twice its size
     bad = ss;
     bad.fs.pattern.height *= 2;
     for (auto &st : bad.fs.pattern.stripes) st = {2 * st[0], 2 * st[1]};
-    expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); }, "px rms (over 0.5 px, worst");
     expect_error([&] { calibrate_linescan_obs(bad.fs, bad.obs, s.width, o); },
-                 "check pattern.json's dimensions (mm)");
+                 {"px rms (over 0.5 px, worst", "check pattern.json's dimensions (mm)"});
 }
 
 void test_missing_stripe_named(void **)
