@@ -229,8 +229,7 @@ lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Isim -Ifirmware -Iboards/sim \
 	    common/src sim firmware boards/sim
-	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
-	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/cm4 -D_GNU_SOURCE boards/cm4
+	$(Q)$(MAKE) -s --no-print-directory -f tools/cross.mk lint
 	$(Q)mkdir -p build && clang-tidy --quiet $(wildcard common/src/*.c firmware/*.c) -- -std=c99 -Icommon/include \
 	    -Ifirmware -D_POSIX_C_SOURCE=200809L > build/clang-tidy.log 2>&1 || { cat build/clang-tidy.log; exit 1; }
 	$(Q)clang-format --dry-run --Werror $(LINT_SRC)

@@ -22,6 +22,12 @@ XTESTS := test_qmath test_fit test_link test_store test_fw test_cm4
 
 all: $(XB)/ballcal-fw $(addprefix $(XB)/,$(XTESTS))
 
+# make lint's check of the board's sources, with the board's settings defined as its build defines them
+lint:
+	cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
+	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Ifirmware -Iboards/cm4 -D_GNU_SOURCE \
+	    $(BOARD_DEFS) boards/cm4
+
 $(XB)/core/%.o: common/src/%.c
 	@mkdir -p $(@D)
 	$(XCC) $(XWARN) $(XFLAGS) -ffreestanding $(XINC) -c $< -o $@
@@ -61,7 +67,7 @@ check: all
 	    if [ $$rc -ne 0 ]; then cat $(XB)/$$t.log; exit 1; fi; \
 	done
 
-.PHONY: all check
+.PHONY: all check lint
 
 # header dependencies (-MMD), so a changed header rebuilds what includes it
 -include $(wildcard $(XB)/*/*.d)
