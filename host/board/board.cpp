@@ -359,6 +359,21 @@ Pass run_pass(BoardClient &c, const sim_scene &sc, const char *what, bool json_o
 // Ideal points: the projections of the known sphere centres (stage positions through the stage pose
 // and K), Gu 2012's step 2; in the sim they are also the ground truth. Every test_every-th position is
 // held out for testing.
+// The point of `pts` nearest (u, v), its distance in d (1e30 and -1 for none).
+int nearest(const std::vector<Truth> &pts, double u, double v, double &d)
+{
+    int best = -1;
+    d = 1e30;
+    for (size_t i = 0; i < pts.size(); i++) {
+        const double e = std::hypot(pts[i].u - u, pts[i].v - v);
+        if (e < d) {
+            d = e;
+            best = int(i);
+        }
+    }
+    return best;
+}
+
 struct SessionTruth {
     std::vector<std::vector<Truth>> truth; // per stage position
     // where each sphere's uncorrected ellipse centre should be: the truth plus its exact bias (the
@@ -385,16 +400,7 @@ struct SessionTruth {
     // the true sphere of position k nearest the measured centre (or ellipse centre), within 3 px; -1 for none
     int match(int k, const SphereRecord &m, bool ellipse, double &d) const
     {
-        const double mu = ellipse ? m.ecx : m.u, mv = ellipse ? m.ecy : m.v;
-        int best = -1;
-        d = 1e30;
-        for (size_t i = 0; i < truth[size_t(k)].size(); i++) {
-            const double e = std::hypot(truth[size_t(k)][i].u - mu, truth[size_t(k)][i].v - mv);
-            if (e < d) {
-                d = e;
-                best = int(i);
-            }
-        }
+        const int best = nearest(truth[size_t(k)], ellipse ? m.ecx : m.u, ellipse ? m.ecy : m.v, d);
         return d < 3.0 ? best : -1; // further than 3 px: not this sphere
     }
     struct Score : ErrorStats {
@@ -452,9 +458,8 @@ void check_scene(const Pass &p0, const SessionTruth &truth, const std::string &s
         for (const auto &m : p0.frames[size_t(k)]) {
             if (m.flags & ~BC_FLAGS_INFO) continue;
             measured++;
-            double d = 1e30;
-            for (const Truth &e : truth.expected_ellipse[size_t(k)])
-                d = std::min(d, std::hypot(e.u - m.ecx, e.v - m.ecy));
+            double d;
+            nearest(truth.expected_ellipse[size_t(k)], m.ecx, m.ecy, d);
             if (d < 3.0) {
                 dist.push_back(d);
                 continue;
@@ -468,11 +473,7 @@ void check_scene(const Pass &p0, const SessionTruth &truth, const std::string &s
                 first = b;
             }
         }
-    double med = 0;
-    if (!dist.empty()) {
-        std::nth_element(dist.begin(), dist.begin() + long(dist.size() / 2), dist.end());
-        med = dist[dist.size() / 2];
-    }
+    const double med = dist.empty() ? 0 : median(dist);
     if (measured == 0 || unmatched > measured / 50 || med > 0.2) {
         char b[300];
         std::snprintf(

@@ -312,11 +312,10 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double r
     CamCalResult r;
     for (;;) {
         r = solve_views(views, rho, w, h, name, vr);
-        std::vector<double> m = vr;
-        std::nth_element(m.begin(), m.begin() + long(m.size() / 2), m.end());
-        const double med = m[m.size() / 2];
-        const size_t worst = size_t(std::max_element(vr.begin(), vr.end()) - vr.begin());
-        if (!(vr[worst] > std::max(0.5, 10 * med))) break;
+        double med = 0;
+        const long k = standout(vr, 0.5, 10, &med);
+        if (k < 0) break;
+        const size_t worst = size_t(k);
         char why[200];
         std::snprintf(
             why, sizeof why,

@@ -3,6 +3,7 @@
 #pragma once
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace ballcal
 {
@@ -25,5 +26,23 @@ struct ErrorStats {
     // `none` when nothing was added (NAN, or 0 where a report prints a number either way)
     double rms(double none = NAN) const { return n ? std::sqrt(sum2 / n) : none; }
 };
+
+// The median of v (taken by value: nth_element reorders it); NAN when v is empty.
+inline double median(std::vector<double> v)
+{
+    if (v.empty()) return NAN;
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    return v[v.size() / 2];
+}
+
+// The robust solves' one rule for an observation that disagrees with the rest: the index of the largest
+// of v if it is over `floor` and over `factor` times the median of v, else -1. The median goes to *med.
+inline long standout(const std::vector<double> &v, double floor, double factor, double *med)
+{
+    *med = median(v);
+    if (v.empty()) return -1;
+    const long worst = long(std::max_element(v.begin(), v.end()) - v.begin());
+    return v[size_t(worst)] > std::max(floor, factor * *med) ? worst : -1;
+}
 
 } // namespace ballcal

@@ -2,6 +2,7 @@
 #include "common/input.h"
 #include "common/linalg.h"
 #include "common/plot.h"
+#include "common/stats.h"
 
 #include <algorithm>
 #include <cmath>
@@ -1023,28 +1024,21 @@ std::unique_ptr<Refinement> solve(const FrameSet &fs, const std::vector<Obs3> &o
 long outlier_frame(const Refinement &rf, const std::vector<Obs3> &obs, size_t frames, double *rms,
                    double *median)
 {
-    std::vector<double> s2(frames, 0.0), cnt(frames, 0.0);
+    std::vector<double> s2(frames, 0.0), cnt(frames, 0.0), fr;
+    std::vector<long> idx; // the frame of each entry of fr (frames left out have no crossings)
     for (const auto &q : obs) {
         const double r = rf.residual(q);
         s2[q.frame] += r * r;
         cnt[q.frame] += 1;
     }
-    std::vector<double> fr;
-    long worst = -1;
-    double wr = -1;
-    for (size_t i = 0; i < frames; i++) {
-        if (cnt[i] == 0) continue;
-        const double r = std::sqrt(s2[i] / cnt[i]);
-        fr.push_back(r);
-        if (!(r <= wr)) {
-            wr = r;
-            worst = long(i);
+    for (size_t i = 0; i < frames; i++)
+        if (cnt[i] > 0) {
+            fr.push_back(std::sqrt(s2[i] / cnt[i]));
+            idx.push_back(long(i));
         }
-    }
-    std::nth_element(fr.begin(), fr.begin() + long(fr.size() / 2), fr.end());
-    *median = fr[fr.size() / 2];
-    *rms = wr;
-    return wr > std::max(0.1, 10 * *median) ? worst : -1;
+    const long k = standout(fr, 0.1, 10, median);
+    *rms = *std::max_element(fr.begin(), fr.end());
+    return k < 0 ? -1 : idx[size_t(k)];
 }
 
 } // namespace

@@ -2,6 +2,7 @@
 
 #include "common/input.h"
 #include "common/linalg.h"
+#include "common/stats.h"
 
 #include <algorithm>
 #include <cmath>
@@ -206,10 +207,9 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
                 apply(t.a, t.b, use[i], u0, v0, u, v);
                 res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
             }
-            std::vector<double> m = res;
-            std::nth_element(m.begin(), m.begin() + long(m.size() / 2), m.end());
-            if (m[m.size() / 2] < best) {
-                best = m[m.size() / 2];
+            const double m = median(res);
+            if (m < best) {
+                best = m;
                 best_res = res;
             }
         }
@@ -242,16 +242,17 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
         if (use.size() <= 7) return use; // the leave-one-out check needs a spare point
         const std::vector<double> e = loo_errors(use, u0, v0);
         std::vector<double> fin;
-        size_t worst = 0;
-        for (size_t i = 0; i < e.size(); i++) {
-            if (!std::isfinite(e[i])) continue;
-            fin.push_back(e[i]);
-            if (!(e[i] <= e[worst]) || !std::isfinite(e[worst])) worst = i;
-        }
-        if (fin.empty()) return use;
-        std::nth_element(fin.begin(), fin.begin() + long(fin.size() / 2), fin.end());
-        const double sigma = 1.4826 * fin[fin.size() / 2];
-        if (!(e[worst] > std::max(0.1, 8 * sigma))) return use;
+        std::vector<size_t> idx; // the pair of each entry of fin (the rest's fit can be rank-deficient)
+        for (size_t i = 0; i < e.size(); i++)
+            if (std::isfinite(e[i])) {
+                fin.push_back(e[i]);
+                idx.push_back(i);
+            }
+        double med = 0;
+        const long k = standout(fin, 0.1, 8 * 1.4826, &med); // 8 robust sigmas
+        if (k < 0) return use;
+        const size_t worst = idx[size_t(k)];
+        const double sigma = 1.4826 * med;
         std::snprintf(why, sizeof why,
                       "the other pairs predict it %.4g px off, %.3g times their robust sigma (%.3g px): a "
                       "mismatched pair or a bad measurement",

@@ -65,13 +65,20 @@ void test_seed_targets(void **)
     assert_true(depth > 5 * poly); // the polynomial ignores apparent size
 }
 
+// A polynomial of the size Gu 2012 reports, about the principal point of a 1392 x 1040 frame.
+Poly known_poly()
+{
+    Poly p;
+    p.u0 = 695.5;
+    p.v0 = 519.5;
+    p.a = {-1.8e-7, -6.9e-8, -2.26e-7, 2.03e-4, 8.3e-5, 0.011};
+    p.b = {-1e-7, -2e-7, -3e-8, 1e-4, 2e-4, 0.005};
+    return p;
+}
+
 void test_fit_recovers_a_known_polynomial(void **)
 {
-    Poly truth;
-    truth.u0 = 695.5;
-    truth.v0 = 519.5;
-    truth.a = {-1.8e-7, -6.9e-8, -2.26e-7, 2.03e-4, 8.3e-5, 0.011};
-    truth.b = {-1e-7, -2e-7, -3e-8, 1e-4, 2e-4, 0.005};
+    const Poly truth = known_poly();
     std::vector<Pair> P;
     for (int j = 0; j < 5; j++)
         for (int i = 0; i < 6; i++) {
@@ -116,11 +123,7 @@ void test_fit_refuses_bad_sets(void **)
 // Issue 21: a wild row is left out by name, not fitted; too many are refused (exit 3 in the tool).
 void test_fit_leaves_out_wild_pairs(void **)
 {
-    Poly truth;
-    truth.u0 = 695.5;
-    truth.v0 = 519.5;
-    truth.a = {-1.8e-7, -6.9e-8, -2.26e-7, 2.03e-4, 8.3e-5, 0.011};
-    truth.b = {-1e-7, -2e-7, -3e-8, 1e-4, 2e-4, 0.005};
+    const Poly truth = known_poly();
     std::vector<Pair> P;
     uint32_t lcg = 12345;
     auto noise = [&] { // uniform, 0.005 px rms
