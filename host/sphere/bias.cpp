@@ -269,7 +269,7 @@ PolyFitReport fit_poly(const std::vector<Pair> &all, double u0, double v0, const
         throw std::runtime_error("fit-correction: " + std::to_string(all.size()) +
                                  " pairs; eq. 13 has 6 unknowns per axis and needs at least 6");
     PolyFitReport rep;
-    const std::vector<Pair> pairs = reject_outliers(all, u0, v0, lim, rep);
+    const std::vector<Pair> pairs = lim.robust ? reject_outliers(all, u0, v0, lim, rep) : all;
     if (pairs.size() < 6)
         throw std::runtime_error("fit-correction: " + std::to_string(pairs.size()) + " of " +
                                  std::to_string(all.size()) +

@@ -4,6 +4,7 @@
 // with diagnostics, and the stage-to-image ideal points.
 #pragma once
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -51,9 +52,19 @@ struct PolyFitReport {
 // pair that a least-median-of-squares fit, or the others' leave-one-out fit, puts over 0.1 px and 8 robust
 // sigmas off is left out; leaving
 // out more than max_rejected_share of the pairs is refused.
+// robust = false is Gu 2012's plain least squares on every pair, with no gate: the studies of the method
+// (sphere simulate, sphere sensitivity) measure how that fit behaves, so they must not leave pairs out.
 struct PolyFitLimits {
     double max_offset_px = 50, max_rejected_share = 0.2;
     double max_loo_rms_px = 0.25; // a fit that predicts its own pairs worse than this is refused
+    bool robust = true;
+    static PolyFitLimits plain()
+    {
+        PolyFitLimits l;
+        l.robust = false;
+        l.max_loo_rms_px = INFINITY;
+        return l;
+    }
 };
 // Least squares on eq. 13 with all four quadrants folded by Table 1's signs,
 // solved by a column-pivoting QR on columns scaled to unit norm, robustly

@@ -45,7 +45,7 @@ double rms(const std::vector<double> &e)
 }
 } // namespace
 
-int cmd_sensitivity(const SensitivityOpts &o)
+SensitivityReport sensitivity_study(const SensitivityOpts &o)
 {
     const Camera &c = o.camera;
     std::mt19937_64 rng(o.seed);
@@ -67,7 +67,8 @@ int cmd_sensitivity(const SensitivityOpts &o)
             testc.emplace_back(s[0], s[1], s[2]);
         }
     std::vector<std::array<double, 6>> A, B;
-    std::vector<double> err_poly, err_exact, err_exact_k;
+    SensitivityReport rep;
+    std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact, &err_exact_k = rep.err_exact_k;
     for (int t = 0; t < o.trials; t++) {
         // The stage puts each sphere off its nominal position by up to pos_mm
         // per axis, and each sphere's radius is off by up to radius_tol_mm:
@@ -78,9 +79,9 @@ int cmd_sensitivity(const SensitivityOpts &o)
             const SphereImage m = sphere_image(c, {act.x(), act.y(), act.z()}, r + Urad(rng));
             pairs.push_back({c.fx * n.x() / n.z() + c.cx, c.fy * n.y() / n.z() + c.cy, m.eu, m.ev});
         }
-        const PolyFitReport rep = fit_poly(pairs, c.cx, c.cy);
-        A.push_back(rep.poly.a);
-        B.push_back(rep.poly.b);
+        const PolyFitReport fit = fit_poly(pairs, c.cx, c.cy, PolyFitLimits::plain());
+        A.push_back(fit.poly.a);
+        B.push_back(fit.poly.b);
         // The K the exact model believes: fx, fy off by k_rel, cx, cy by k_px (1 sigma).
         Camera kb = c;
         kb.fx *= 1 + o.k_rel * N(rng);
@@ -91,7 +92,7 @@ int cmd_sensitivity(const SensitivityOpts &o)
             const double rr = r + Urad(rng);
             const SphereImage m = sphere_image(c, {tc.x(), tc.y(), tc.z()}, rr);
             double cu, cv;
-            poly_correct_d(rep.poly, m.eu, m.ev, cu, cv);
+            poly_correct_d(fit.poly, m.eu, m.ev, cu, cv);
             err_poly.push_back(std::hypot(cu - m.u, cv - m.v));
             std::vector<double> us, vs, xs, ys;
             outline(c, tc, rr, us, vs);
@@ -113,16 +114,24 @@ int cmd_sensitivity(const SensitivityOpts &o)
         }
     }
     // coefficient spread
-    nlohmann::json j;
-    std::array<double, 6> ma{}, sa{};
     for (int k = 0; k < 6; k++) {
-        double m = 0, s = 0;
+        double m = 0, sd = 0;
         for (const auto &a : A) m += a[size_t(k)];
         m /= double(A.size());
-        for (const auto &a : A) s += (a[size_t(k)] - m) * (a[size_t(k)] - m);
-        ma[size_t(k)] = m;
-        sa[size_t(k)] = std::sqrt(s / double(A.size()));
+        for (const auto &a : A) sd += (a[size_t(k)] - m) * (a[size_t(k)] - m);
+        rep.a_mean[size_t(k)] = m;
+        rep.a_std[size_t(k)] = std::sqrt(sd / double(A.size()));
     }
+    return rep;
+}
+
+int cmd_sensitivity(const SensitivityOpts &o)
+{
+    const SensitivityReport rep = sensitivity_study(o);
+    const std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact,
+                              &err_exact_k = rep.err_exact_k;
+    const std::array<double, 6> &ma = rep.a_mean, &sa = rep.a_std;
+    nlohmann::json j;
     auto pct = [](std::vector<double> v, double q) {
         if (v.empty()) return 0.0;
         std::sort(v.begin(), v.end());

@@ -190,7 +190,7 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
     std::vector<Pair> fit10;
     pts10 = ten_points(c);
     for (const auto &p : pts10) fit10.push_back(pair_at(c, p[0], p[1], smax));
-    const PolyFitReport rep = fit_poly(fit10, c.cx, c.cy);
+    const PolyFitReport rep = fit_poly(fit10, c.cx, c.cy, PolyFitLimits::plain());
     std::vector<double> field;
     const Eval e = eval_poly(c, rep, fixed_sigma(smax), o.grid, &field);
     heatmap_png(D + "/fig5_poly_residual.png", "Fig. 5: |residual| after eq. 12 fitted at the 10 marks, px",
@@ -222,13 +222,13 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
     // (a) depth varies: each sphere its own sigma, fit and test alike
     std::vector<Pair> fitd;
     for (const auto &p : pts10) fitd.push_back(pair_at(c, p[0], p[1], U(rng)));
-    const PolyFitReport repd = fit_poly(fitd, c.cx, c.cy);
+    const PolyFitReport repd = fit_poly(fitd, c.cx, c.cy, PolyFitLimits::plain());
     const Eval ed = eval_poly(
         c, repd, [&](double, double) { return U(rng); }, o.grid);
     // (b) large sigma
     std::vector<Pair> fitl;
     for (const auto &p : pts10) fitl.push_back(pair_at(c, p[0], p[1], 2.5 * smax));
-    const PolyFitReport repl = fit_poly(fitl, c.cx, c.cy);
+    const PolyFitReport repl = fit_poly(fitl, c.cx, c.cy, PolyFitLimits::plain());
     const Eval el = eval_poly(c, repl, fixed_sigma(2.5 * smax), o.grid);
     // (c) principal point away from the image centre, model on the image centre
     Camera off = c;
@@ -236,7 +236,8 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
     off.cy -= 0.03 * c.height;
     std::vector<Pair> fito;
     for (const auto &p : ten_points(c)) fito.push_back(pair_at(off, p[0], p[1], smax));
-    const PolyFitReport repo = fit_poly(fito, (c.width - 1) / 2.0, (c.height - 1) / 2.0);
+    const PolyFitReport repo =
+        fit_poly(fito, (c.width - 1) / 2.0, (c.height - 1) / 2.0, PolyFitLimits::plain());
     Eval eo;
     {
         double s2 = 0;

@@ -1,6 +1,8 @@
 #pragma once
+#include <array>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "common/camera.h"
 
@@ -26,5 +28,15 @@ struct SensitivityOpts {
     std::string out = "build/sensitivity";
     bool json_out = false;
 };
+// The Monte Carlo's outcome: each test sphere's corrected-centre error against truth, per trial, and the
+// spread of the fitted polynomial's u coefficients a1..a6 over the trials.
+struct SensitivityReport {
+    std::vector<double> err_poly;    // Gu 2012's polynomial fitted on the perturbed stage points, px
+    std::vector<double> err_exact;   // the exact cone model with K known, px
+    std::vector<double> err_exact_k; // the exact model with K off by k_rel, k_px (1 sigma), px
+    std::array<double, 6> a_mean{}, a_std{};
+};
+SensitivityReport sensitivity_study(const SensitivityOpts &o);
+// sensitivity_study, then sensitivity.json, sensitivity.png and the summary (text or --json)
 int cmd_sensitivity(const SensitivityOpts &o);
 } // namespace ballcal

@@ -63,6 +63,9 @@ void test_seed_targets(void **)
     assert_true(poly <= 0.02);
     assert_true(exact <= 0.001);
     assert_true(depth > 5 * poly); // the polynomial ignores apparent size
+    // every pair in the fit, as Gu 2012 fits them: docs/correction.md's 0.079 px at grid 41 (a robust fit
+    // once left the pairs of other depths out and reported 0.062)
+    assert_true(depth > 0.07 && depth < 0.09);
 }
 
 // A polynomial of the size Gu 2012 reports, about the principal point of a 1392 x 1040 frame.
@@ -171,6 +174,37 @@ void test_fit_leaves_out_wild_pairs(void **)
     W = P;
     for (Pair &q : W) q.u_ideal += 80 * noise(); // 0.4 px rms
     expect_error([&] { fit_poly(W, truth.u0, truth.v0); }, "the pairs do not follow one correction");
+    // the studies' plain least squares (Gu 2012's fit) keeps every pair and has no gate
+    const PolyFitReport plain = fit_poly(W, truth.u0, truth.v0, PolyFitLimits::plain());
+    assert_int_equal(plain.points, 30);
+    assert_int_equal(plain.rejected.size(), 0);
+    assert_true(plain.loo_rms > 0.25);
+}
+
+// Gu 2012 §4.2 as `sphere sensitivity` runs it: stage errors of +-0.1 mm at 1 m are 0.36 px of ideal-point
+// error at f 3600, which the plain fit absorbs into its coefficients; the exact model with K off by 0.1 % and
+// 0.5 px stays under a thousandth of a pixel. (A robust fit here once refused the study: the scatter is the
+// thing measured.)
+void test_sensitivity_study(void **)
+{
+    SensitivityOpts o;
+    o.camera = seed_camera();
+    o.trials = 40;
+    const SensitivityReport r = sensitivity_study(o);
+    assert_int_equal(r.err_poly.size(), 40 * 81);
+    auto rms = [](const std::vector<double> &e) {
+        double s = 0;
+        for (double x : e) s += x * x;
+        return std::sqrt(s / double(e.size()));
+    };
+    print_message(
+        "sensitivity, 40 trials: poly %.4f px rms, exact %.2g px, exact with K error %.5f px; std a6 %.3f\n",
+        rms(r.err_poly), rms(r.err_exact), rms(r.err_exact_k), r.a_std[5]);
+    assert_true(rms(r.err_poly) > 0.15 &&
+                rms(r.err_poly) < 0.4); // 0.256 px over 300 trials (docs/correction.md)
+    assert_true(rms(r.err_exact) < 1e-9);
+    assert_true(rms(r.err_exact_k) < 0.001);
+    assert_true(r.a_std[5] > 0.1); // the constant term takes the stage error (0.28 px over 300 trials)
 }
 
 void test_round_trip_through_the_board_format(void **)
@@ -229,6 +263,7 @@ int main()
         cmocka_unit_test(test_fit_recovers_a_known_polynomial),
         cmocka_unit_test(test_fit_refuses_bad_sets),
         cmocka_unit_test(test_fit_leaves_out_wild_pairs),
+        cmocka_unit_test(test_sensitivity_study),
         cmocka_unit_test(test_round_trip_through_the_board_format),
         cmocka_unit_test(test_workflow_demo),
     };
