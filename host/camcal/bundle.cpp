@@ -293,9 +293,8 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
         r.cov.assign(Cm.data(), Cm.data() + p * p);
         // projection uncertainty of a fixed point at the mean depth, over the image
         fill_uncertainty_grid(r);
-    } else
-        r.warnings.push_back(
-            "covariance is rank-deficient: some parameters are not determined by these spheres");
+    } // else r.cov stays empty: calibrate_camera_views refuses the solve (a camera these spheres do not
+      // determine)
     if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
     return r;
 }
@@ -353,6 +352,10 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double r
                           : "check the positions (mm, and which image is which row) and the frames");
         input_error(name, msg);
     }
+    if (r.cov.empty())
+        input_error(name,
+                    "these spheres do not determine the camera (the covariance of the solve is "
+                    "rank-deficient): spread the positions over the whole image and in depth (stage z)");
     return r;
 }
 
@@ -594,8 +597,15 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
             r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
             fill_uncertainty_grid(r);
         } else
-            r.warnings.push_back(
-                "covariance is rank-deficient: some parameters are not determined by these spheres");
+            input_error(cams[i].name,
+                        N == 1
+                            ? "one camera and unknown positions do not determine the camera (the covariance "
+                              "of the solve is rank-deficient): the focal length and k1 trade along the "
+                              "outlines (docs/camcal.md, Unknown positions); add a second camera or use "
+                              "stage-known positions"
+                            : "these spheres do not determine the camera (the covariance of the solve is "
+                              "rank-deficient): spread the positions over every camera's image and in "
+                              "depth");
         out.push_back(r);
     }
     return out;

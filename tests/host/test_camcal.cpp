@@ -219,6 +219,10 @@ void test_unknown_positions(void **)
     const double err = relative_rotation_error_deg(rot(r[1].rvec), truth);
     print_message("      unknown positions: relative rotation error %.4f deg\n", err);
     assert_true(err < 0.15); // 0.095 deg measured; 0.20 before the edge-blur term
+    // one of the two cameras alone: f and k1 trade along the outlines, and the solve is refused, not written
+    // with a nan sigma (the default rig-simulate --unknown-positions rig once gave f -7 % and exit 0)
+    expect_error([&] { calibrate_rig_unknown({v[0]}, rig.radius_mm, {rig.cameras[0]}); },
+                 {"cam0: one camera and unknown positions do not determine the camera", "add a second camera"});
 }
 
 void test_inputs_refused(void **)
