@@ -120,13 +120,17 @@ void print_camera(const RigCamera &rc, const CamCalResult &r, const json &jc, bo
         std::printf("  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",
                     r.mean_depth_mm, r.grid_sigma[r.grid_sigma.size() / 2],
                     *std::max_element(r.grid_sigma.begin(), r.grid_sigma.end()));
-    if (jc.contains("truth"))
-        std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
-                    "rms "
-                    "(worst %.4f, %d)\n",
-                    jc["truth"]["f_error_percent"].get<double>(), jc["truth"]["cx_error_px"].get<double>(),
-                    jc["truth"]["cy_error_px"].get<double>(), jc["truth"]["heldout_rms_px"].get<double>(),
-                    jc["truth"]["heldout_worst_px"].get<double>(), jc["truth"]["heldout"].get<int>());
+    if (jc.contains("truth")) {
+        const json &t = jc["truth"];
+        std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; ",
+                    t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
+                    t["cy_error_px"].get<double>());
+        if (t["heldout"].get<int>() > 0)
+            std::printf("held-out centres %.4f px rms (worst %.4f, %d)\n", t["heldout_rms_px"].get<double>(),
+                        t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
+        else
+            std::printf("no held-out positions\n");
+    }
     if (jc.contains("opencv_ellipse_centres"))
         std::printf("  OpenCV calibrateCamera on ellipse centres: f %+.4f%%, principal point %+.3f, "
                     "%+.3f px; "

@@ -320,7 +320,9 @@ void add_camcal(CLI::App &app, Run &run)
     rsim->add_option("--blur", rs.blur_px, "Gaussian blur, px")->check(in(0, 20))->capture_default_str();
     rsim->add_option("--seed", rs.seed, "seed")->capture_default_str();
     rsim->add_flag("--unknown-positions", rs.unknown_positions,
-                   "write the CSVs with image names only: calibrate-camera then solves the positions too");
+                   "write the CSVs with image names only: calibrate-camera then solves the positions too "
+                   "(needs --cameras 2 "
+                   "or more)");
     rsim->add_flag("--json", rso.json_out, "JSON output");
     auto *rstudy = sphere->add_subcommand(
         "rig-study",

@@ -23,6 +23,7 @@
 #include "sphere/engine.h"
 #include "common/image_io.h"
 #include "common/stats.h"
+#include "common/exit_codes.h"
 #include "common/input.h"
 #include "common/lens.h"
 #include "common/plot.h"
@@ -326,6 +327,9 @@ int cmd_rig_simulate(const RigSimOpts &cmd)
     const RigSimSpec &s = cmd.spec;
     const std::string &dir = cmd.out;
     const bool json_out = cmd.json_out;
+    if (s.unknown_positions && s.cameras < 2)
+        throw UsageError("rig-simulate: --unknown-positions needs --cameras 2 or more: with one camera, "
+                         "calibrate-camera cannot separate the focal length from k1 (docs/camcal.md)");
     const json t = simulate_rig(s, dir, !json_out);
     if (json_out)
         std::cout << json({{"dir", dir},
