@@ -108,28 +108,32 @@ double angle(const Eigen::Vector3d &a, const Eigen::Vector3d &b)
     return std::atan2(a.cross(b).norm(), a.dot(b));
 }
 
-} // namespace
-
-PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
-{
-    PhotoFit out;
-    if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || cam.fx <= 0) return out;
-    // Start: the core's centre direction, and the half-angle from the fitted ellipse's outline.
-    const Eigen::Vector3d w0 =
-        Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0).normalized();
+// The sphere's frame for the fit: the core's centre direction w0, the cone's half-angle from the fitted
+// ellipse's outline (36 points), and two axes e1, e2 across w0. False when the start is unusable.
+struct Start {
+    Eigen::Vector3d w0, e1, e2;
     double alpha0 = 0;
-    {
-        const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
-        for (int i = 0; i < 36; i++) {
-            const double t = 2 * M_PI * i / 36, ex = s.ea * std::cos(t), ey = s.eb * std::sin(t);
-            alpha0 += angle(ray_of(cam, s.ecx + ca * ex - sa * ey, s.ecy + sa * ex + ca * ey), w0) / 36;
-        }
+};
+bool start_cone(const Camera &cam, const SphereOut &s, Start &st)
+{
+    st.w0 = Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0).normalized();
+    const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
+    for (int i = 0; i < 36; i++) {
+        const double t = 2 * M_PI * i / 36, ex = s.ea * std::cos(t), ey = s.eb * std::sin(t);
+        st.alpha0 += angle(ray_of(cam, s.ecx + ca * ex - sa * ey, s.ecy + sa * ex + ca * ey), st.w0) / 36;
     }
-    if (!(alpha0 > 0) || alpha0 > 1.2) return out;
-    const Eigen::Vector3d e1 = w0.unitOrthogonal(), e2 = w0.cross(e1);
+    if (!(st.alpha0 > 0) || st.alpha0 > 1.2) return false;
+    st.e1 = st.w0.unitOrthogonal();
+    st.e2 = st.w0.cross(st.e1);
+    return true;
+}
 
-    // The band: pixels within kBand px of the starting outline.
+// The band: pixels within kBand px of the starting outline.
+std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const SphereOut &s, const Start &st)
+{
     std::vector<BandPixel> band;
+    const Eigen::Vector3d &w0 = st.w0;
+    const double alpha0 = st.alpha0;
     const int x0 = std::max(1, int(std::floor(s.ecx - s.ea - kBand - 2))),
               x1 = std::min(int(img.width) - 2, int(std::ceil(s.ecx + s.ea + kBand + 2)));
     const int y0 = std::max(1, int(std::floor(s.ecy - s.ea - kBand - 2))),
@@ -150,144 +154,187 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
                             double(img.at(uint32_t(x), uint32_t(y))), d0,
                             std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
         }
-    if (band.size() < 60) return out;
-    // Sectors where the outside of the outline is foreground (a stem, a rod, a neighbour) are not
-    // the sphere's edge: dropped, with one sector on either side.
-    std::vector<char> use(band.size(), 1);
-    {
-        std::vector<char> occ(kSectors, 0);
-        for (const auto &b : band) {
-            const bool fg = bc_is_fg(&ws, uint32_t(b.val), b.px, b.py);
-            if (b.delta0 < -2.0 && fg) occ[size_t(b.sector)] = 1;
-        }
-        std::vector<char> drop(kSectors, 0);
-        for (int k = 0; k < kSectors; k++)
-            if (occ[size_t(k)])
-                for (int d = -1; d <= 1; d++) drop[size_t((k + d + kSectors) % kSectors)] = 1;
-        for (size_t i = 0; i < band.size(); i++)
-            if (drop[size_t(band[i].sector)]) use[i] = 0;
-        for (int k = 0; k < kSectors; k++) out.sectors_dropped += drop[size_t(k)];
-        if (std::count(use.begin(), use.end(), 1) < 60) return out;
-    }
+    return band;
+}
 
-    // Starting background plane (outside, > 2.5 px out) and shading (inside, > 2.5 px in).
-    double bgp[3] = {0, 0, 0}, li[4] = {0, 0, 0, 0}, geo[3] = {0, 0, alpha0}, sg[1] = {0.8};
-    {
-        std::vector<const BandPixel *> outp, inp;
-        for (size_t i = 0; i < band.size(); i++)
-            if (use[i]) (band[i].delta0 < -2.5 ? outp : inp).push_back(&band[i]);
-        if (outp.size() < 10) return out;
-        // robust plane: least squares, then again without the pixels beyond 3 sigma (a dim stem
-        // below the threshold, a neighbour's halo)
-        std::vector<char> keep(outp.size(), 1);
-        Eigen::Vector3d b(0, 0, 0);
-        for (int it = 0; it < 3; it++) {
-            const long m = long(std::count(keep.begin(), keep.end(), 1));
-            if (m < 10) return out;
-            Eigen::MatrixXd A(m, 3);
-            Eigen::VectorXd r(m);
-            long row = 0;
-            for (size_t i = 0; i < outp.size(); i++)
-                if (keep[i]) {
-                    A.row(row) << 1.0, outp[i]->x, outp[i]->y;
-                    r[row++] = outp[i]->val;
-                }
-            b = linalg::least_squares(A, r);
-            std::vector<double> dev;
-            for (size_t i = 0; i < outp.size(); i++)
-                if (keep[i])
-                    dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
-            out.noise_dn = 1.4826 * median(dev);
-            for (size_t i = 0; i < outp.size(); i++)
-                keep[i] = std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)) <=
-                          std::max(3.0 * out.noise_dn, 1.0);
-        }
-        for (int i = 0; i < 3; i++) bgp[i] = b[i];
-        std::vector<const BandPixel *> deep;
-        for (size_t i = 0; i < band.size(); i++)
-            if (use[i] && band[i].delta0 > 2.5) deep.push_back(&band[i]);
-        if (deep.size() >= 8) {
-            const double D = 1.0 / std::sin(alpha0);
-            Eigen::MatrixXd M(deep.size(), 4);
-            Eigen::VectorXd v(deep.size());
-            for (size_t i = 0; i < deep.size(); i++) {
-                const Eigen::Vector3d &u = deep[i]->u;
-                const double c = u.dot(w0), lam = D * c - std::sqrt(std::max(0.0, 1 - D * D * (1 - c * c)));
-                const Eigen::Vector3d n = lam * u - D * w0;
-                M.row(long(i)) << n[0], n[1], n[2], 1.0;
-                v[long(i)] = deep[i]->val;
+// Sectors where the outside of the outline is foreground (a stem, a rod, a neighbour) are not the sphere's
+// edge: dropped (use[i] = 0), with one sector on either side. Returns the sectors dropped.
+int drop_occluded_sectors(const std::vector<BandPixel> &band, const bc_workspace &ws, std::vector<char> &use)
+{
+    std::vector<char> occ(kSectors, 0);
+    for (const auto &b : band) {
+        const bool fg = bc_is_fg(&ws, uint32_t(b.val), b.px, b.py);
+        if (b.delta0 < -2.0 && fg) occ[size_t(b.sector)] = 1;
+    }
+    std::vector<char> drop(kSectors, 0);
+    for (int k = 0; k < kSectors; k++)
+        if (occ[size_t(k)])
+            for (int d = -1; d <= 1; d++) drop[size_t((k + d + kSectors) % kSectors)] = 1;
+    for (size_t i = 0; i < band.size(); i++)
+        if (drop[size_t(band[i].sector)]) use[i] = 0;
+    int n = 0;
+    for (int k = 0; k < kSectors; k++) n += drop[size_t(k)];
+    return n;
+}
+
+// The starting background plane bgp (from the pixels over 2.5 px outside, robustly: least squares, then
+// again without the pixels beyond 3 sigma, a dim stem below the threshold or a neighbour's halo; sets
+// noise_dn) and shading li (from the pixels over 2.5 px inside: a Lambertian light and ambient, or the
+// median when too few). False when the outside has too few pixels.
+bool start_levels(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st,
+                  double bgp[3], double li[4], double &noise_dn)
+{
+    std::vector<const BandPixel *> outp, inp;
+    for (size_t i = 0; i < band.size(); i++)
+        if (use[i]) (band[i].delta0 < -2.5 ? outp : inp).push_back(&band[i]);
+    if (outp.size() < 10) return false;
+    std::vector<char> keep(outp.size(), 1);
+    Eigen::Vector3d b(0, 0, 0);
+    for (int it = 0; it < 3; it++) {
+        const long m = long(std::count(keep.begin(), keep.end(), 1));
+        if (m < 10) return false;
+        Eigen::MatrixXd A(m, 3);
+        Eigen::VectorXd r(m);
+        long row = 0;
+        for (size_t i = 0; i < outp.size(); i++)
+            if (keep[i]) {
+                A.row(row) << 1.0, outp[i]->x, outp[i]->y;
+                r[row++] = outp[i]->val;
             }
-            const Eigen::Vector4d l = linalg::least_squares(M, v);
-            for (int i = 0; i < 4; i++) li[i] = l[i];
-        } else {
-            li[3] = median([&] {
-                std::vector<double> vv;
-                for (const auto *p : inp) vv.push_back(p->val);
-                return vv;
-            }());
-        }
+        b = linalg::least_squares(A, r);
+        std::vector<double> dev;
+        for (size_t i = 0; i < outp.size(); i++)
+            if (keep[i])
+                dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
+        noise_dn = 1.4826 * median(dev);
+        for (size_t i = 0; i < outp.size(); i++)
+            keep[i] = std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)) <=
+                      std::max(3.0 * noise_dn, 1.0);
     }
+    for (int i = 0; i < 3; i++) bgp[i] = b[i];
+    std::vector<const BandPixel *> deep;
+    for (size_t i = 0; i < band.size(); i++)
+        if (use[i] && band[i].delta0 > 2.5) deep.push_back(&band[i]);
+    if (deep.size() >= 8) {
+        const double D = 1.0 / std::sin(st.alpha0);
+        Eigen::MatrixXd M(deep.size(), 4);
+        Eigen::VectorXd v(deep.size());
+        for (size_t i = 0; i < deep.size(); i++) {
+            const Eigen::Vector3d &u = deep[i]->u;
+            const double c = u.dot(st.w0), lam = D * c - std::sqrt(std::max(0.0, 1 - D * D * (1 - c * c)));
+            const Eigen::Vector3d n = lam * u - D * st.w0;
+            M.row(long(i)) << n[0], n[1], n[2], 1.0;
+            v[long(i)] = deep[i]->val;
+        }
+        const Eigen::Vector4d l = linalg::least_squares(M, v);
+        for (int i = 0; i < 4; i++) li[i] = l[i];
+    } else {
+        li[3] = median([&] {
+            std::vector<double> vv;
+            for (const auto *p : inp) vv.push_back(p->val);
+            return vv;
+        }());
+    }
+    return true;
+}
 
+// One Ceres solve of the band's pixels (Huber loss at 2.5 noise sigmas), then each 10-degree sector's
+// residual rms into sec_ss / sec_n and the totals into out. False when the solve is unusable.
+bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st,
+                double geo[3], double li[4], double bgp[3], double sg[1], PhotoFit &out,
+                std::vector<double> &sec_ss, std::vector<int> &sec_n)
+{
     ceres::Solver::Summary summary;
+    ceres::Problem problem;
+    const double huber = std::max(1.0, 2.5 * out.noise_dn), alpha0 = st.alpha0;
+    for (size_t i = 0; i < band.size(); i++) {
+        if (!use[i]) continue;
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PixelCost, 1, 3, 4, 3, 1>(
+                                     new PixelCost{&band[i], &st.w0, &st.e1, &st.e2}),
+                                 new ceres::HuberLoss(huber), geo, li, bgp, sg);
+    }
+    problem.SetParameterLowerBound(sg, 0, 0.2);
+    problem.SetParameterUpperBound(sg, 0, 4.0);
+    problem.SetParameterLowerBound(geo, 2, 0.5 * alpha0);
+    problem.SetParameterUpperBound(geo, 2, std::min(1.5 * alpha0, 1.5));
+    ceres::Solver::Options opt;
+    opt.linear_solver_type = ceres::DENSE_QR;
+    opt.max_num_iterations = 60;
+    // a safety net, never reached by real work (a few ms a sphere): a bound on the time any input can
+    // take
+    opt.max_solver_time_in_seconds = 10;
+    opt.function_tolerance = 1e-12;
+    opt.parameter_tolerance = 1e-12;
+    opt.num_threads = 1;
+    ceres::Solve(opt, &problem, &summary);
+    out.iterations += int(summary.iterations.size());
+    if (!summary.IsSolutionUsable()) return false;
+    sec_ss.assign(kSectors, 0.0);
+    sec_n.assign(kSectors, 0);
+    double ss = 0;
+    int n = 0;
+    for (size_t i = 0; i < band.size(); i++) {
+        if (!use[i]) continue;
+        double r;
+        PixelCost{&band[i], &st.w0, &st.e1, &st.e2}(geo, li, bgp, sg, &r);
+        sec_ss[size_t(band[i].sector)] += r * r;
+        sec_n[size_t(band[i].sector)]++;
+        ss += r * r;
+        n++;
+    }
+    out.rms_dn = std::sqrt(ss / std::max(1, n));
+    out.pixels = n;
+    out.arc_deg = 0;
+    for (int k = 0; k < kSectors; k++) out.arc_deg += sec_n[size_t(k)] > 0 ? 360 / kSectors : 0;
+    return true;
+}
+
+// Sectors whose residual rms is over 3 times the median sector's (and 3 noise sigmas) are dropped from use.
+// Returns how many.
+int drop_bad_sectors(const std::vector<BandPixel> &band, const std::vector<double> &sec_ss,
+                     const std::vector<int> &sec_n, double noise_dn, std::vector<char> &use)
+{
+    std::vector<double> sec_rms;
+    for (int k = 0; k < kSectors; k++)
+        if (sec_n[size_t(k)]) sec_rms.push_back(std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
+    const double med = median(sec_rms), lim = std::max(3.0 * med, 3.0 * noise_dn);
+    int dropped = 0;
+    for (int k = 0; k < kSectors; k++)
+        if (sec_n[size_t(k)] && std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]) > lim) {
+            dropped++;
+            for (size_t i = 0; i < band.size(); i++)
+                if (band[i].sector == k) use[i] = 0;
+        }
+    return dropped;
+}
+
+} // namespace
+
+// The stages: the start, the band, occluded sectors out, starting levels, then the fit, once more without
+// the sectors it leaves badly explained (docs/accuracy.md, the photometric refinement).
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
+{
+    PhotoFit out;
+    if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || cam.fx <= 0) return out;
+    Start st;
+    if (!start_cone(cam, s, st)) return out;
+    const std::vector<BandPixel> band = collect_band(img, cam, s, st);
+    if (band.size() < 60) return out;
+    std::vector<char> use(band.size(), 1);
+    out.sectors_dropped += drop_occluded_sectors(band, ws, use);
+    if (std::count(use.begin(), use.end(), 1) < 60) return out;
+    double bgp[3] = {0, 0, 0}, li[4] = {0, 0, 0, 0}, geo[3] = {0, 0, st.alpha0}, sg[1] = {0.8};
+    if (!start_levels(band, use, st, bgp, li, out.noise_dn)) return out;
+    std::vector<double> sec_ss;
+    std::vector<int> sec_n;
     for (int pass = 0; pass < 2; pass++) {
-        ceres::Problem problem;
-        const double huber = std::max(1.0, 2.5 * out.noise_dn);
-        for (size_t i = 0; i < band.size(); i++) {
-            if (!use[i]) continue;
-            problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PixelCost, 1, 3, 4, 3, 1>(
-                                         new PixelCost{&band[i], &w0, &e1, &e2}),
-                                     new ceres::HuberLoss(huber), geo, li, bgp, sg);
-        }
-        problem.SetParameterLowerBound(sg, 0, 0.2);
-        problem.SetParameterUpperBound(sg, 0, 4.0);
-        problem.SetParameterLowerBound(geo, 2, 0.5 * alpha0);
-        problem.SetParameterUpperBound(geo, 2, std::min(1.5 * alpha0, 1.5));
-        ceres::Solver::Options opt;
-        opt.linear_solver_type = ceres::DENSE_QR;
-        opt.max_num_iterations = 60;
-        // a safety net, never reached by real work (a few ms a sphere): a bound on the time any input can
-        // take
-        opt.max_solver_time_in_seconds = 10;
-        opt.function_tolerance = 1e-12;
-        opt.parameter_tolerance = 1e-12;
-        opt.num_threads = 1;
-        ceres::Solve(opt, &problem, &summary);
-        out.iterations += int(summary.iterations.size());
-        if (!summary.IsSolutionUsable()) return out;
-        // residual per pixel, per sector
-        std::vector<double> sec_ss(kSectors, 0.0);
-        std::vector<int> sec_n(kSectors, 0);
-        double ss = 0;
-        int n = 0;
-        for (size_t i = 0; i < band.size(); i++) {
-            if (!use[i]) continue;
-            double r;
-            PixelCost{&band[i], &w0, &e1, &e2}(geo, li, bgp, sg, &r);
-            sec_ss[size_t(band[i].sector)] += r * r;
-            sec_n[size_t(band[i].sector)]++;
-            ss += r * r;
-            n++;
-        }
-        out.rms_dn = std::sqrt(ss / std::max(1, n));
-        out.pixels = n;
-        out.arc_deg = 0;
-        for (int k = 0; k < kSectors; k++) out.arc_deg += sec_n[size_t(k)] > 0 ? 360 / kSectors : 0;
+        if (!solve_band(band, use, st, geo, li, bgp, sg, out, sec_ss, sec_n)) return out;
         if (pass == 1) break;
-        std::vector<double> sec_rms;
-        for (int k = 0; k < kSectors; k++)
-            if (sec_n[size_t(k)]) sec_rms.push_back(std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
-        const double med = median(sec_rms), lim = std::max(3.0 * med, 3.0 * out.noise_dn);
-        int dropped = 0;
-        for (int k = 0; k < kSectors; k++)
-            if (sec_n[size_t(k)] && std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]) > lim) {
-                dropped++;
-                for (size_t i = 0; i < band.size(); i++)
-                    if (band[i].sector == k) use[i] = 0;
-            }
+        const int dropped = drop_bad_sectors(band, sec_ss, sec_n, out.noise_dn, use);
         out.sectors_dropped += dropped;
         if (!dropped) break;
     }
-    Eigen::Vector3d w = (w0 + geo[0] * e1 + geo[1] * e2).normalized();
+    Eigen::Vector3d w = (st.w0 + geo[0] * st.e1 + geo[1] * st.e2).normalized();
     if (!(w[2] > 0)) return out;
     const double xn = w[0] / w[2], yn = w[1] / w[2];
     out.u_und = cam.fx * xn + cam.cx;
