@@ -355,6 +355,111 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
         s.flags |= BC_FLAG_SHADED;
 }
 
+// The fit with rejection: up to `passes` fits, each followed by dropping the points over 3.5 robust sigmas
+// (and 0.1 px) of the last fit's residual. Returns whether the last fit succeeded.
+bool fit_with_rejection(const std::vector<double> &px, const std::vector<double> &py, std::vector<char> &use,
+                        int passes, EllipseD &el, double &rms)
+{
+    const size_t n = px.size();
+    std::vector<double> resid;
+    bool ok = false;
+    for (int iter = 0; iter < passes; iter++) {
+        ok = fit_ellipse_d(px, py, use, el, rms, resid);
+        if (!ok || iter == passes - 1) break;
+        std::vector<double> ar;
+        for (size_t i = 0; i < n; i++)
+            if (use[i]) ar.push_back(std::fabs(resid[i]));
+        if (ar.size() < 5) break;
+        const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
+        bool changed = false;
+        for (size_t i = 0; i < n; i++)
+            if (use[i] && std::fabs(resid[i]) > thr) {
+                use[i] = 0;
+                changed = true;
+            }
+        if (!changed) break;
+    }
+    return ok;
+}
+
+// Arc coverage as the core measures it: 360 degrees minus the largest empty gap of 5-degree bins around
+// (acx, acy). kept: the points in use.
+int arc_coverage_deg(const std::vector<double> &px, const std::vector<double> &py,
+                     const std::vector<char> &use, double acx, double acy, int &kept)
+{
+    kept = 0;
+    bool bins[72] = {};
+    for (size_t i = 0; i < px.size(); i++)
+        if (use[i]) {
+            kept++;
+            double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
+            if (ang < 0) ang += 360;
+            bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
+        }
+    int run = 0, best = 0;
+    for (int k = 0; k < 144; k++) {
+        if (bins[k % 72])
+            run = 0;
+        else
+            best = std::max(best, ++run);
+    }
+    return best >= 72 ? 0 : 5 * (72 - best);
+}
+
+// Stage 6 in double: the centre by the exact cone model (the outline points through the lens, the 3D centre
+// when the radius is known), or the ellipse centre undistorted and corrected by the polynomial. False when
+// the cone fit fails.
+bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &px,
+              const std::vector<double> &py, const std::vector<char> &use, const EllipseD &el, SphereOut &s)
+{
+    const Camera cam = dp.camera ? *dp.camera : Camera{};
+    if (p.correction == BC_CORR_EXACT) {
+        std::vector<double> xs, ys;
+        for (size_t i = 0; i < px.size(); i++) {
+            if (!use[i]) continue;
+            double x, y;
+            lens::unproject(cam, px[i], py[i], x, y);
+            xs.push_back(x);
+            ys.push_back(y);
+        }
+        double xc, yc, sa;
+        std::array<double, 3> dir;
+        if (!cone_fit_d(xs, ys, xc, yc, sa, dir)) return false;
+        double xd, yd;
+        lens::distort(cam, xc, yc, xd, yd);
+        s.u = cam.fx * xd + cam.cx;
+        s.v = cam.fy * yd + cam.cy;
+        s.u_und = cam.fx * xc + cam.cx;
+        s.v_und = cam.fy * yc + cam.cy;
+        if (dp.radius_mm > 0) {
+            const double dist = dp.radius_mm / sa;
+            for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
+            s.has_3d = true;
+        }
+        return true;
+    }
+    double uu = el.cx, vu = el.cy;
+    if (dp.camera) {
+        double x, y;
+        lens::unproject(cam, el.cx, el.cy, x, y);
+        uu = cam.fx * x + cam.cx;
+        vu = cam.fy * y + cam.cy;
+    }
+    if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
+    s.u_und = uu;
+    s.v_und = vu;
+    if (dp.camera) {
+        double xd, yd;
+        lens::distort(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
+        s.u = cam.fx * xd + cam.cx;
+        s.v = cam.fy * yd + cam.cy;
+    } else {
+        s.u = uu;
+        s.v = vu;
+    }
+    return true;
+}
+
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
 // reject, refit, flags, correction. `s` holds the blob's flags.
 SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b,
@@ -368,7 +473,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         s.flags |= BC_FLAG_FEW_POINTS | BC_FLAG_NO_CENTER;
         return s;
     }
-    std::vector<double> gr, ct, px(n), py(n), resid;
+    std::vector<double> gr, ct, px(n), py(n);
     std::vector<char> use(n, 0);
     size_t sat = 0;
     for (size_t i = 0; i < n; i++) {
@@ -388,46 +493,12 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
     EllipseD el{};
     double rms = 0;
-    bool ok = false;
-    for (int iter = 0; iter < passes; iter++) {
-        ok = fit_ellipse_d(px, py, use, el, rms, resid);
-        if (!ok || iter == passes - 1) break;
-        std::vector<double> ar;
-        for (size_t i = 0; i < n; i++)
-            if (use[i]) ar.push_back(std::fabs(resid[i]));
-        if (ar.size() < 5) break;
-        const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
-        bool changed = false;
-        for (size_t i = 0; i < n; i++)
-            if (use[i] && std::fabs(resid[i]) > thr) {
-                use[i] = 0;
-                changed = true;
-            }
-        if (!changed) break;
-    }
-    // Arc coverage as the core measures it: 360 degrees minus the largest
-    // empty gap of 5-degree bins around the fitted centre.
+    const bool ok = fit_with_rejection(px, py, use, passes, el, rms);
     int kept = 0;
-    bool bins[72] = {};
-    const double acx = ok ? el.cx : q16(b.cx), acy = ok ? el.cy : q16(b.cy);
-    for (size_t i = 0; i < n; i++)
-        if (use[i]) {
-            kept++;
-            double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
-            if (ang < 0) ang += 360;
-            bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
-        }
-    int run = 0, best = 0;
-    for (int k = 0; k < 144; k++) {
-        if (bins[k % 72])
-            run = 0;
-        else
-            best = std::max(best, ++run);
-    }
+    s.arc_deg = arc_coverage_deg(px, py, use, ok ? el.cx : q16(b.cx), ok ? el.cy : q16(b.cy), kept);
     s.edge_points = kept;
     for (size_t i = 0; i < n; i++)
         if (use[i]) s.edge.push_back({px[i], py[i]});
-    s.arc_deg = best >= 72 ? 0 : 5 * (72 - best);
     if (kept < 16) s.flags |= BC_FLAG_FEW_POINTS;
     if (s.arc_deg < 300) s.flags |= BC_FLAG_PARTIAL_ARC;
     if (!ok) {
@@ -442,55 +513,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     s.fit_rms = rms;
     if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
     shading_d(pts, use, s);
-    const Camera cam = dp.camera ? *dp.camera : Camera{};
-    bool good = true;
-    if (p.correction == BC_CORR_EXACT) {
-        std::vector<double> xs, ys;
-        for (size_t i = 0; i < n; i++) {
-            if (!use[i]) continue;
-            double x, y;
-            lens::unproject(cam, px[i], py[i], x, y);
-            xs.push_back(x);
-            ys.push_back(y);
-        }
-        double xc, yc, sa;
-        std::array<double, 3> dir;
-        if (cone_fit_d(xs, ys, xc, yc, sa, dir)) {
-            double xd, yd;
-            lens::distort(cam, xc, yc, xd, yd);
-            s.u = cam.fx * xd + cam.cx;
-            s.v = cam.fy * yd + cam.cy;
-            s.u_und = cam.fx * xc + cam.cx;
-            s.v_und = cam.fy * yc + cam.cy;
-            if (dp.radius_mm > 0) {
-                const double dist = dp.radius_mm / sa;
-                for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
-                s.has_3d = true;
-            }
-        } else
-            good = false;
-    } else {
-        double uu = el.cx, vu = el.cy;
-        if (dp.camera) {
-            double x, y;
-            lens::unproject(cam, el.cx, el.cy, x, y);
-            uu = cam.fx * x + cam.cx;
-            vu = cam.fy * y + cam.cy;
-        }
-        if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
-        s.u_und = uu;
-        s.v_und = vu;
-        if (dp.camera) {
-            double xd, yd;
-            lens::distort(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
-            s.u = cam.fx * xd + cam.cx;
-            s.v = cam.fy * yd + cam.cy;
-        } else {
-            s.u = uu;
-            s.v = vu;
-        }
-    }
-    if (!good) {
+    if (!centre_d(p, dp, px, py, use, el, s)) {
         s.flags |= BC_FLAG_NO_CENTER;
         s.u = s.u_und = el.cx;
         s.v = s.v_und = el.cy;
