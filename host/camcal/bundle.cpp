@@ -458,17 +458,136 @@ Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rc, c
 }
 } // namespace
 
+namespace
+{
+// One camera's blocks in the unknown-positions bundle.
+struct UnknownCam {
+    double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
+};
+
+// Each sphere's centre in camera i's frame from its tangent cone under the starting K: the direction, and the
+// distance from the radius rho.
+std::vector<Eigen::Vector3d> cone_centres(const std::vector<SphereView> &views, const UnknownCam &c,
+                                          double rho)
+{
+    std::vector<Eigen::Vector3d> C(views.size());
+    for (size_t k = 0; k < views.size(); k++) {
+        std::vector<double> xs, ys;
+        for (const auto &e : views[k].edge) {
+            xs.push_back((e[0] - c.in[2]) / c.in[0]);
+            ys.push_back((e[1] - c.in[3]) / c.in[1]);
+        }
+        double xc, yc, sa;
+        std::array<double, 3> dir;
+        if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
+            input_error(views[k].image, "its outline does not fit a sphere's tangent cone");
+        C[k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
+    }
+    return C;
+}
+
+// Camera 0 -> camera i from the two sets of cone centres (Umeyama, no scale), into c.aa and c.t.
+void relative_pose(const std::vector<Eigen::Vector3d> &C0, const std::vector<Eigen::Vector3d> &Ci,
+                   UnknownCam &c)
+{
+    const size_t K = C0.size();
+    Eigen::Matrix3Xd a(3, long(K)), b(3, long(K));
+    for (size_t k = 0; k < K; k++) {
+        a.col(long(k)) = C0[k];
+        b.col(long(k)) = Ci[k];
+    }
+    const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
+    const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+    double Rc[9];
+    for (int p = 0; p < 3; p++)
+        for (int q = 0; q < 3; q++) Rc[3 * q + p] = R(p, q);
+    ceres::RotationMatrixToAngleAxis(Rc, c.aa);
+    for (int q = 0; q < 3; q++) c.t[q] = T(q, 3);
+}
+
+// Camera i's result after the solve: K, distortion, pose, residuals, and its 14 parameters' covariance
+// (refused by name when the solve's covariance is rank-deficient).
+CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std::vector<SphereView> &views,
+                            const std::vector<std::array<double, 3>> &P, double rho, size_t npts, size_t N,
+                            ceres::Covariance *cov)
+{
+    const size_t K = views.size();
+    CamCalResult r;
+    r.name = cam.name;
+    r.spheres = int(K);
+    r.points = int(npts);
+    Camera &m = r.cam;
+    m.width = cam.width;
+    m.height = cam.height;
+    m.fx = c.in[0];
+    m.fy = c.in[1];
+    m.cx = c.in[2];
+    m.cy = c.in[3];
+    m.dist = {c.d[0], c.d[1], c.d[2], c.d[3], 0};
+    r.rvec = {c.aa[0], c.aa[1], c.aa[2]};
+    r.tvec = {c.t[0], c.t[1], c.t[2]};
+    r.edge_blur = c.eb;
+    r.warnings.push_back(
+        "unknown positions: the principal point is held only by the outlines' shapes (1 sigma about 1 px "
+        "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
+        "trades "
+        "against a rotation of the whole scene. Use stage-known positions for metrology");
+    std::vector<double> dist;
+    double s2 = 0, zbar = 0;
+    for (size_t k = 0; k < K; k++) {
+        for (const auto &e : views[k].edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rho}(c.in, c.d, &c.k3, &c.eb, c.aa, c.t, P[k].data(), res);
+            const double dd = std::hypot(res[0], res[1]);
+            dist.push_back(dd);
+            s2 += dd * dd;
+            r.worst = std::max(r.worst, dd);
+        }
+        double X[3];
+        ceres::AngleAxisRotatePoint(c.aa, P[k].data(), X);
+        zbar += (X[2] + c.t[2]) / double(K);
+    }
+    r.mean_depth_mm = zbar;
+    r.rms = std::sqrt(s2 / double(npts));
+    r.outliers = count_outliers(dist);
+    r.names = kParamNames;
+    r.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2],
+                c.d[3],  c.aa[0], c.aa[1], c.aa[2], c.t[0], c.t[1], c.t[2]};
+    r.sigma.assign(14, NAN);
+    // the residual variance, this camera's points less its parameters and its share of the positions
+    const double s2r = s2 / double(std::max<size_t>(1, npts - 14 - 3 * K / N));
+    Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
+    const std::vector<const double *> blocks = {c.in, c.d, c.aa, c.t};
+    double veb = NAN;
+    if (cov && cov->GetCovarianceMatrix(blocks, Cm.data()) && cov->GetCovarianceBlock(&c.eb, &c.eb, &veb)) {
+        Cm *= s2r;
+        r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
+        for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
+        r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
+        fill_uncertainty_grid(r);
+    } else
+        input_error(cam.name,
+                    N == 1 ? "one camera and unknown positions do not determine the camera (the covariance "
+                             "of the solve is rank-deficient): the focal length and k1 trade along the "
+                             "outlines (docs/camcal.md, Unknown positions); add a second camera or use "
+                             "stage-known positions"
+                           : "these spheres do not determine the camera (the covariance of the solve is "
+                             "rank-deficient): spread the positions over every camera's image and in "
+                             "depth");
+    return r;
+}
+} // namespace
+
+// Starts (the absolute conic or f_guess, cone centres, Umeyama poses), one bundle over every camera and
+// position with camera 0 fixed as the reference frame, then each camera's result.
 std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
                                                 const std::vector<RigCamera> &cams,
                                                 const std::vector<Camera> *start)
 {
     const size_t N = cams.size(), K = views.empty() ? 0 : views[0].size();
     if (K < 6) throw std::runtime_error("calibrate-camera: unknown positions need 6 or more spheres");
-    struct Cam {
-        double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
-    };
-    std::vector<Cam> c(N);
-    std::vector<std::vector<Eigen::Vector3d>> C(N, std::vector<Eigen::Vector3d>(K));
+    std::vector<UnknownCam> c(N);
+    std::vector<std::vector<Eigen::Vector3d>> C(N);
     std::vector<Camera> init(N);
     std::vector<std::string> init_note(N);
     for (size_t i = 0; i < N; i++) {
@@ -477,34 +596,9 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         c[i].in[1] = init[i].fy;
         c[i].in[2] = init[i].cx;
         c[i].in[3] = init[i].cy;
-        for (size_t k = 0; k < K; k++) { // the tangent cone with the rough K: direction and distance
-            std::vector<double> xs, ys;
-            for (const auto &e : views[i][k].edge) {
-                xs.push_back((e[0] - c[i].in[2]) / c[i].in[0]);
-                ys.push_back((e[1] - c[i].in[3]) / c[i].in[1]);
-            }
-            double xc, yc, sa;
-            std::array<double, 3> dir;
-            if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
-                input_error(views[i][k].image, "its outline does not fit a sphere's tangent cone");
-            C[i][k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
-        }
+        C[i] = cone_centres(views[i], c[i], rho);
     }
-    // relative poses from the cone centres: camera 0 -> camera i
-    for (size_t i = 1; i < N; i++) {
-        Eigen::Matrix3Xd a(3, long(K)), b(3, long(K));
-        for (size_t k = 0; k < K; k++) {
-            a.col(long(k)) = C[0][k];
-            b.col(long(k)) = C[i][k];
-        }
-        const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
-        const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
-        double Rc[9];
-        for (int p = 0; p < 3; p++)
-            for (int q = 0; q < 3; q++) Rc[3 * q + p] = R(p, q);
-        ceres::RotationMatrixToAngleAxis(Rc, c[i].aa);
-        for (int q = 0; q < 3; q++) c[i].t[q] = T(q, 3);
-    }
+    for (size_t i = 1; i < N; i++) relative_pose(C[0], C[i], c[i]);
     std::vector<std::array<double, 3>> P(K);
     for (size_t k = 0; k < K; k++) P[k] = {C[0][k](0), C[0][k](1), C[0][k](2)};
     ceres::Problem prob;
@@ -537,75 +631,12 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     const bool have_cov = cov.Compute(pairs, &prob);
     std::vector<CamCalResult> out;
     for (size_t i = 0; i < N; i++) {
-        CamCalResult r;
-        r.name = cams[i].name;
-        r.spheres = int(K);
-        r.points = int(npts[i]);
-        Camera &m = r.cam;
-        m.width = cams[i].width;
-        m.height = cams[i].height;
-        m.fx = c[i].in[0];
-        m.fy = c[i].in[1];
-        m.cx = c[i].in[2];
-        m.cy = c[i].in[3];
-        m.dist = {c[i].d[0], c[i].d[1], c[i].d[2], c[i].d[3], 0};
+        CamCalResult r =
+            unknown_result(c[i], cams[i], views[i], P, rho, npts[i], N, have_cov ? &cov : nullptr);
         r.init = init[i];
         r.init_note = init_note[i];
-        r.rvec = {c[i].aa[0], c[i].aa[1], c[i].aa[2]};
-        r.tvec = {c[i].t[0], c[i].t[1], c[i].t[2]};
-        r.edge_blur = c[i].eb;
         if (sum.termination_type != ceres::CONVERGENCE)
-            r.warnings.push_back("bundle adjustment: " + sum.message);
-        r.warnings.push_back(
-            "unknown positions: the principal point is held only by the outlines' shapes (1 sigma about 1 px "
-            "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
-            "trades "
-            "against a rotation of the whole scene. Use stage-known positions for metrology");
-        std::vector<double> dist;
-        double s2 = 0, zbar = 0;
-        for (size_t k = 0; k < K; k++) {
-            for (const auto &e : views[i][k].edge) {
-                double res[2];
-                OutlineCost{e[0], e[1], rho}(c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa, c[i].t,
-                                             P[k].data(), res);
-                const double dd = std::hypot(res[0], res[1]);
-                dist.push_back(dd);
-                s2 += dd * dd;
-                r.worst = std::max(r.worst, dd);
-            }
-            double X[3];
-            ceres::AngleAxisRotatePoint(c[i].aa, P[k].data(), X);
-            zbar += (X[2] + c[i].t[2]) / double(K);
-        }
-        r.mean_depth_mm = zbar;
-        r.rms = std::sqrt(s2 / double(npts[i]));
-        r.outliers = count_outliers(dist);
-        r.names = kParamNames;
-        r.values = {c[i].in[0], c[i].in[1], c[i].in[2], c[i].in[3], c[i].d[0], c[i].d[1], c[i].d[2],
-                    c[i].d[3],  c[i].aa[0], c[i].aa[1], c[i].aa[2], c[i].t[0], c[i].t[1], c[i].t[2]};
-        r.sigma.assign(14, NAN);
-        // the residual variance, this camera's points less its parameters and its share of the positions
-        const double s2r = s2 / double(std::max<size_t>(1, npts[i] - 14 - 3 * K / N));
-        Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
-        const std::vector<const double *> blocks = {c[i].in, c[i].d, c[i].aa, c[i].t};
-        double veb = NAN;
-        if (have_cov && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
-            cov.GetCovarianceBlock(&c[i].eb, &c[i].eb, &veb)) {
-            Cm *= s2r;
-            r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
-            for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
-            r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
-            fill_uncertainty_grid(r);
-        } else
-            input_error(cams[i].name,
-                        N == 1
-                            ? "one camera and unknown positions do not determine the camera (the covariance "
-                              "of the solve is rank-deficient): the focal length and k1 trade along the "
-                              "outlines (docs/camcal.md, Unknown positions); add a second camera or use "
-                              "stage-known positions"
-                            : "these spheres do not determine the camera (the covariance of the solve is "
-                              "rank-deficient): spread the positions over every camera's image and in "
-                              "depth");
+            r.warnings.insert(r.warnings.begin(), "bundle adjustment: " + sum.message);
         out.push_back(r);
     }
     return out;
