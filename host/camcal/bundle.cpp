@@ -465,6 +465,38 @@ struct UnknownCam {
     double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
 };
 
+// The covariance of the variable parameters of prob at its solution, (J'J)^-1 with the loss applied, in
+// the order of `blocks` (each block's columns in turn). J's columns are scaled to unit norm first: the
+// parameters' units (px, radians, mm, k1) differ by 10^4 and more, and Ceres's unscaled test (the smallest
+// over the largest singular value of J under 1e-7) refused rigs of two cameras that the solve determines to
+// 0.05 % in f. Returns an empty matrix when the scaled J'J's reciprocal condition is under 1e-14 (J's
+// under 1e-7, Ceres's bound, now free of the units).
+Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double *> &blocks)
+{
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    ceres::CRSMatrix J;
+    if (!prob.Evaluate(eo, nullptr, nullptr, nullptr, &J)) return {};
+    Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(J.num_cols, J.num_cols);
+    for (int r = 0; r < J.num_rows; r++)
+        for (int a = J.rows[size_t(r)]; a < J.rows[size_t(r) + 1]; a++)
+            for (int b = J.rows[size_t(r)]; b < J.rows[size_t(r) + 1]; b++)
+                JtJ(J.cols[size_t(a)], J.cols[size_t(b)]) += J.values[size_t(a)] * J.values[size_t(b)];
+    Eigen::VectorXd sc(J.num_cols);
+    for (int q = 0; q < J.num_cols; q++) {
+        if (!(JtJ(q, q) > 0)) return {}; // a parameter no residual depends on
+        sc[q] = 1 / std::sqrt(JtJ(q, q));
+    }
+    const Eigen::MatrixXd A = sc.asDiagonal() * JtJ * sc.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(A);
+    if (es.info() != Eigen::Success) return {};
+    const Eigen::VectorXd &l = es.eigenvalues();
+    if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
+    const Eigen::MatrixXd Ai =
+        es.eigenvectors() * l.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+    return sc.asDiagonal() * Ai * sc.asDiagonal();
+}
+
 // Each sphere's centre in camera i's frame from its tangent cone under the starting K: the direction, and the
 // distance from the radius rho.
 std::vector<Eigen::Vector3d> cone_centres(const std::vector<SphereView> &views, const UnknownCam &c,
@@ -509,7 +541,7 @@ void relative_pose(const std::vector<Eigen::Vector3d> &C0, const std::vector<Eig
 // (refused by name when the solve's covariance is rank-deficient).
 CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std::vector<SphereView> &views,
                             const std::vector<std::array<double, 3>> &P, double rho, size_t npts, size_t N,
-                            ceres::Covariance *cov)
+                            const Eigen::Matrix<double, 14, 14> *cov14, double var_eb)
 {
     const size_t K = views.size();
     CamCalResult r;
@@ -556,24 +588,32 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
     r.sigma.assign(14, NAN);
     // the residual variance, this camera's points less its parameters and its share of the positions
     const double s2r = s2 / double(std::max<size_t>(1, npts - 14 - 3 * K / N));
-    Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
-    const std::vector<const double *> blocks = {c.in, c.d, c.aa, c.t};
-    double veb = NAN;
-    if (cov && cov->GetCovarianceMatrix(blocks, Cm.data()) && cov->GetCovarianceBlock(&c.eb, &c.eb, &veb)) {
-        Cm *= s2r;
-        r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
+    if (cov14) {
+        const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = *cov14 * s2r;
+        r.edge_blur_sigma = std::sqrt(std::max(0.0, var_eb * s2r));
         for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
         r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
         fill_uncertainty_grid(r);
-    } else
-        input_error(cam.name,
-                    N == 1 ? "one camera and unknown positions do not determine the camera (the covariance "
-                             "of the solve is rank-deficient): the focal length and k1 trade along the "
-                             "outlines (docs/camcal.md, Unknown positions); add a second camera or use "
-                             "stage-known positions"
-                           : "these spheres do not determine the camera (the covariance of the solve is "
-                             "rank-deficient): spread the positions over every camera's image and in "
-                             "depth");
+    }
+    // Acceptance: a covariance, and f to 1 % (1 sigma). One camera's f and k1 trade along the outlines.
+    const std::string why = N == 1
+                                ? "with one camera and unknown positions the focal length and k1 trade along "
+                                  "the outlines (docs/camcal.md, Unknown positions): add a second camera or "
+                                  "use stage-known positions"
+                                : "spread the positions over every camera's image and in depth, or add "
+                                  "positions";
+    if (!cov14)
+        input_error(cam.name, "these spheres do not determine the camera (the covariance of the solve is "
+                              "rank-deficient): " +
+                                  why);
+    if (!(r.sigma[0] <= 0.01 * m.fx)) {
+        char msg[200];
+        std::snprintf(msg, sizeof msg,
+                      "these spheres determine the focal length only to %.3g px (1 sigma, %.2g %% of f; at "
+                      "most 1 %%): ",
+                      r.sigma[0], 100 * r.sigma[0] / m.fx);
+        input_error(cam.name, msg + why);
+    }
     return r;
 }
 } // namespace
@@ -617,22 +657,38 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     prob.SetParameterBlockConstant(c[0].aa); // camera 0 is the reference frame
     prob.SetParameterBlockConstant(c[0].t);
     const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_SCHUR, 300);
-    // covariance of each camera's 14 parameters (camera 0's pose is fixed: zero)
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    ceres::Covariance cov(co);
-    std::vector<std::pair<const double *, const double *>> pairs;
+    // covariance of each camera's 14 parameters (camera 0's pose is fixed: zero) and its edge blur
+    std::vector<double *> blocks;
+    std::vector<std::array<long, 5>> col(N); // first column of in, d, eb, aa, t (-1: constant)
+    long nc = 0;
     for (size_t i = 0; i < N; i++) {
-        const std::vector<const double *> b = {c[i].in, c[i].d, c[i].aa, c[i].t};
-        pairs.push_back({&c[i].eb, &c[i].eb});
-        for (size_t p = 0; p < b.size(); p++)
-            for (size_t q = p; q < b.size(); q++) pairs.push_back({b[p], b[q]});
+        double *b[5] = {c[i].in, c[i].d, &c[i].eb, c[i].aa, c[i].t};
+        const long sz[5] = {4, 4, 1, 3, 3};
+        for (int q = 0; q < 5; q++) {
+            col[i][size_t(q)] = (i == 0 && q >= 3) ? -1 : nc;
+            if (col[i][size_t(q)] < 0) continue;
+            blocks.push_back(b[q]);
+            nc += sz[q];
+        }
     }
-    const bool have_cov = cov.Compute(pairs, &prob);
+    for (size_t k = 0; k < K; k++) blocks.push_back(P[k].data());
+    const Eigen::MatrixXd cov = scaled_covariance(prob, blocks);
     std::vector<CamCalResult> out;
     for (size_t i = 0; i < N; i++) {
+        Eigen::Matrix<double, 14, 14> c14 = Eigen::Matrix<double, 14, 14>::Zero();
+        double veb = NAN;
+        if (cov.size()) {
+            // rows of the 14: in 0-3, d 4-7, aa 8-10, t 11-13
+            const long at[4] = {col[i][0], col[i][1], col[i][3], col[i][4]}, len[4] = {4, 4, 3, 3},
+                       off[4] = {0, 4, 8, 11};
+            for (int p = 0; p < 4; p++)
+                for (int q = 0; q < 4; q++)
+                    if (at[p] >= 0 && at[q] >= 0)
+                        c14.block(off[p], off[q], len[p], len[q]) = cov.block(at[p], at[q], len[p], len[q]);
+            veb = cov(col[i][2], col[i][2]);
+        }
         CamCalResult r =
-            unknown_result(c[i], cams[i], views[i], P, rho, npts[i], N, have_cov ? &cov : nullptr);
+            unknown_result(c[i], cams[i], views[i], P, rho, npts[i], N, cov.size() ? &c14 : nullptr, veb);
         r.init = init[i];
         r.init_note = init_note[i];
         if (sum.termination_type != ceres::CONVERGENCE)

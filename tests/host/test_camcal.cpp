@@ -222,7 +222,8 @@ void test_unknown_positions(void **)
     // one of the two cameras alone: f and k1 trade along the outlines, and the solve is refused, not written
     // with a nan sigma (the default rig-simulate --unknown-positions rig once gave f -7 % and exit 0)
     expect_error([&] { calibrate_rig_unknown({v[0]}, rig.radius_mm, {rig.cameras[0]}); },
-                 {"cam0: one camera and unknown positions do not determine the camera", "add a second camera"});
+                 {"cam0: these spheres determine the focal length only to",
+                  "with one camera and unknown positions", "add a second camera"});
 }
 
 void test_inputs_refused(void **)
