@@ -283,125 +283,196 @@ static int staged_complete(const bc_fw *fw)
     return 1;
 }
 
-/* Applies a new command; fills the ACK payload (after the command byte) or NAKs. */
+/* The command handlers (docs/SPEC-link.md, commands). Each fills the ACK payload p from *o on (the command
+ * byte is already there) and returns what fw_command does next: ACK it, nothing (the handler has NAKed), or
+ * ACK and then capture one frame (TRIGGER). */
+enum { FW_ACK = 0, FW_NAKED = 1, FW_ACK_THEN_CAPTURE = 2 };
+typedef int (*fw_handler)(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o);
+
+static int cmd_ping(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    if (f->len > BC_LINK_MAX_PAYLOAD - 1u) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "ping payload too long");
+        return FW_NAKED;
+    }
+    memcpy(p + *o, f->payload, f->len); /* echo */
+    *o += f->len;
+    return FW_ACK;
+}
+
+static int cmd_info(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    (void)f;
+    fw_info_payload(fw, p, o);
+    return FW_ACK;
+}
+
+static int cmd_read_params(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    const int err = bc_pblock_encode(&fw->store.params, fw->store.seq, p + *o, BC_LINK_MAX_PAYLOAD - *o);
+    if (err) {
+        fw_nak(fw, f->type, f->seq, err, "parameters in force do not encode");
+        return FW_NAKED;
+    }
+    *o += BC_PBLOCK_SIZE;
+    return FW_ACK;
+}
+
+static int cmd_write_params(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    const uint8_t *in = f->payload;
+    size_t i = 0;
+    uint32_t off, total, n;
+    if (f->len < 4u) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "WRITE_PARAMS needs offset and total");
+        return FW_NAKED;
+    }
+    off = bc_le_get16(in, &i);
+    total = bc_le_get16(in, &i);
+    n = f->len - 4u;
+    if (total != BC_PBLOCK_SIZE) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_VERSION, "block size is not the v1 parameter block's");
+        return FW_NAKED;
+    }
+    if (off > total || n > total - off) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "chunk runs past the block");
+        return FW_NAKED;
+    }
+    if (off == 0) memset(fw->staged_have, 0, sizeof fw->staged_have); /* a new upload */
+    memcpy(fw->staged + off, in + 4, n);
+    for (i = off; i < off + n; i++) fw->staged_have[i / 8u] |= (uint8_t)(1u << (i % 8u));
+    bc_le_put16(p, o, off + n);
+    return FW_ACK;
+}
+
+static int cmd_commit(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    bc_params np;
+    uint32_t bseq, want;
+    size_t i = 0;
+    int err;
+    if (f->len < 4u) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "COMMIT needs the CRC of the staged block");
+        return FW_NAKED;
+    }
+    want = bc_le_get32(f->payload, &i);
+    if (!staged_complete(fw)) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_TOO_FEW, "staged block is incomplete");
+        return FW_NAKED;
+    }
+    if (bc_crc32(0, fw->staged, BC_PBLOCK_SIZE) != want) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_CRC, "staged block differs from what the host sent");
+        return FW_NAKED;
+    }
+    err = bc_pblock_decode(fw->staged, BC_PBLOCK_SIZE, &np, &bseq);
+    if (err) {
+        fw_nak(fw, f->type, f->seq, err,
+               err == BC_ERR_CRC       ? "parameter block CRC is wrong"
+               : err == BC_ERR_VERSION ? "unknown parameter block version"
+               : err == BC_ERR_FORMAT  ? "not a parameter block (magic or length)"
+                                       : "parameter values out of range");
+        return FW_NAKED;
+    }
+    if (!fw->b->flash) {
+        fw_nak(fw, f->type, f->seq, BC_ERR_IO, "board has no parameter flash");
+        return FW_NAKED;
+    }
+    err = bc_store_commit(fw->b->flash, &fw->store, &np);
+    if (err) {
+        /* The old set stays in force (the store changes only on success). */
+        fw_log(fw, 2, "parameter commit failed, previous set kept", bc_strerror(err), 0, 0, 1);
+        fw_nak(fw, f->type, f->seq, err, "flash write failed; previous parameters kept");
+        return FW_NAKED;
+    }
+    memset(fw->staged_have, 0, sizeof fw->staged_have);
+    bc_le_put32(p, o, fw->store.seq);
+    p[(*o)++] = (uint8_t)fw->store.slot;
+    return FW_ACK;
+}
+
+static int cmd_stream_start(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    size_t i = 0;
+    (void)p;
+    (void)o;
+    if (f->len >= 4u) fw->period_us = bc_le_get32(f->payload, &i);
+    if (f->len >= 8u) fw->debounce_us = bc_le_get32(f->payload, &i);
+    fw->streaming = 1;
+    if (fw->store.factory)
+        fw_log(fw, 1, "running on factory defaults: no valid parameter slot", NULL, 0, 0, 1);
+    return FW_ACK;
+}
+
+static int cmd_stream_stop(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    (void)f;
+    (void)p;
+    (void)o;
+    fw->streaming = 0;
+    return FW_ACK;
+}
+
+static int cmd_trigger(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    (void)f;
+    bc_le_put32(p, o, fw->frame_seq);
+    return FW_ACK_THEN_CAPTURE;
+}
+
+static int cmd_stats(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    (void)f;
+    fw_stats_payload(fw, p, o);
+    return FW_ACK;
+}
+
+static int cmd_reset(bc_fw *fw, const bc_link_frame *f, uint8_t *p, size_t *o)
+{
+    (void)f;
+    (void)p;
+    (void)o;
+    fw->reset_requested = 1;
+    return FW_ACK;
+}
+
+/* One row per board-bound command type. */
+static const struct {
+    uint8_t type;
+    fw_handler fn;
+} fw_commands[] = {
+    {BC_MSG_PING, cmd_ping},
+    {BC_MSG_INFO, cmd_info},
+    {BC_MSG_READ_PARAMS, cmd_read_params},
+    {BC_MSG_WRITE_PARAMS, cmd_write_params},
+    {BC_MSG_COMMIT, cmd_commit},
+    {BC_MSG_STREAM_START, cmd_stream_start},
+    {BC_MSG_STREAM_STOP, cmd_stream_stop},
+    {BC_MSG_TRIGGER, cmd_trigger},
+    {BC_MSG_STATS, cmd_stats},
+    {BC_MSG_RESET, cmd_reset},
+};
+
+/* Applies a new command through its row of fw_commands: ACKs with the payload the handler filled (after the
+ * command byte), or leaves the handler's NAK; an unknown type is NAKed here. */
 static void fw_command(bc_fw *fw, const bc_link_frame *f)
 {
     uint8_t p[BC_LINK_MAX_PAYLOAD];
-    size_t o = 0, i = 0;
-    const uint8_t *in = f->payload;
-    int err, trigger_after = 0;
+    size_t o = 0, k;
+    int next = -1;
     p[o++] = f->type;
-    switch (f->type) {
-    case BC_MSG_PING:
-        if (f->len > sizeof p - 1u) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "ping payload too long");
-            return;
+    for (k = 0; k < sizeof fw_commands / sizeof fw_commands[0]; k++)
+        if (fw_commands[k].type == f->type) {
+            next = fw_commands[k].fn(fw, f, p, &o);
+            break;
         }
-        memcpy(p + o, in, f->len); /* echo */
-        o += f->len;
-        break;
-    case BC_MSG_INFO:
-        fw_info_payload(fw, p, &o);
-        break;
-    case BC_MSG_READ_PARAMS:
-        err = bc_pblock_encode(&fw->store.params, fw->store.seq, p + o, sizeof p - o);
-        if (err) {
-            fw_nak(fw, f->type, f->seq, err, "parameters in force do not encode");
-            return;
-        }
-        o += BC_PBLOCK_SIZE;
-        break;
-    case BC_MSG_WRITE_PARAMS: {
-        uint32_t off, total, n;
-        if (f->len < 4u) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "WRITE_PARAMS needs offset and total");
-            return;
-        }
-        off = bc_le_get16(in, &i);
-        total = bc_le_get16(in, &i);
-        n = f->len - 4u;
-        if (total != BC_PBLOCK_SIZE) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_VERSION, "block size is not the v1 parameter block's");
-            return;
-        }
-        if (off > total || n > total - off) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_BOUNDS, "chunk runs past the block");
-            return;
-        }
-        if (off == 0) memset(fw->staged_have, 0, sizeof fw->staged_have); /* a new upload */
-        memcpy(fw->staged + off, in + 4, n);
-        for (i = off; i < off + n; i++) fw->staged_have[i / 8u] |= (uint8_t)(1u << (i % 8u));
-        bc_le_put16(p, &o, off + n);
-        break;
-    }
-    case BC_MSG_COMMIT: {
-        bc_params np;
-        uint32_t bseq, want;
-        if (f->len < 4u) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "COMMIT needs the CRC of the staged block");
-            return;
-        }
-        want = bc_le_get32(in, &i);
-        if (!staged_complete(fw)) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_TOO_FEW, "staged block is incomplete");
-            return;
-        }
-        if (bc_crc32(0, fw->staged, BC_PBLOCK_SIZE) != want) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_CRC, "staged block differs from what the host sent");
-            return;
-        }
-        err = bc_pblock_decode(fw->staged, BC_PBLOCK_SIZE, &np, &bseq);
-        if (err) {
-            fw_nak(fw, f->type, f->seq, err,
-                   err == BC_ERR_CRC       ? "parameter block CRC is wrong"
-                   : err == BC_ERR_VERSION ? "unknown parameter block version"
-                   : err == BC_ERR_FORMAT  ? "not a parameter block (magic or length)"
-                                           : "parameter values out of range");
-            return;
-        }
-        if (!fw->b->flash) {
-            fw_nak(fw, f->type, f->seq, BC_ERR_IO, "board has no parameter flash");
-            return;
-        }
-        err = bc_store_commit(fw->b->flash, &fw->store, &np);
-        if (err) {
-            /* The old set stays in force (the store changes only on success). */
-            fw_log(fw, 2, "parameter commit failed, previous set kept", bc_strerror(err), 0, 0, 1);
-            fw_nak(fw, f->type, f->seq, err, "flash write failed; previous parameters kept");
-            return;
-        }
-        memset(fw->staged_have, 0, sizeof fw->staged_have);
-        bc_le_put32(p, &o, fw->store.seq);
-        p[o++] = (uint8_t)fw->store.slot;
-        break;
-    }
-    case BC_MSG_STREAM_START:
-        if (f->len >= 4u) fw->period_us = bc_le_get32(in, &i);
-        if (f->len >= 8u) fw->debounce_us = bc_le_get32(in, &i);
-        fw->streaming = 1;
-        if (fw->store.factory)
-            fw_log(fw, 1, "running on factory defaults: no valid parameter slot", NULL, 0, 0, 1);
-        break;
-    case BC_MSG_STREAM_STOP:
-        fw->streaming = 0;
-        break;
-    case BC_MSG_TRIGGER:
-        bc_le_put32(p, &o, fw->frame_seq);
-        trigger_after = 1;
-        break;
-    case BC_MSG_STATS:
-        fw_stats_payload(fw, p, &o);
-        break;
-    case BC_MSG_RESET:
-        fw->reset_requested = 1;
-        break;
-    default:
+    if (next < 0) {
         fw_nak(fw, f->type, f->seq, BC_ERR_FORMAT, "unknown command type");
         return;
     }
+    if (next == FW_NAKED) return;
     fw->stat[BC_STAT_COMMANDS]++;
     fw_answer(fw, BC_MSG_ACK, f->seq, p, (uint32_t)o);
-    if (trigger_after) {
+    if (next == FW_ACK_THEN_CAPTURE) {
         uint64_t now = bc_clock_now_us(&fw->b->clock);
         if (bc_trigger_present(&fw->b->trigger)) (void)bc_trigger_pulse(&fw->b->trigger, 100);
         (void)fw_capture(fw, now, 1);
