@@ -27,6 +27,7 @@
 #include "sphere/correction.h"
 #include "studies/bench.h"
 #include "studies/rig_sim.h"
+#include "studies/workflow.h"
 
 #ifndef BALLCAL_VERSION
 #define BALLCAL_VERSION "0.1.0"

@@ -19,9 +19,4 @@ struct IdealOpts {
     bool json_out = false;
 };
 int cmd_ideal(const IdealOpts &o);
-struct WorkflowOpts {
-    std::string dir = "build/workflow";
-    bool json_out = false;
-};
-int cmd_workflow_demo(const WorkflowOpts &c);
 } // namespace ballcal

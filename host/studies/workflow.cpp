@@ -3,7 +3,7 @@
 // step can be rerun by hand with the CLI (docs/correction.md):
 //   stage positions + pose -> `sphere ideal`; frames -> `sphere detect`;
 //   pairs -> `sphere fit-correction` -> PARAMS.json -> `sphere detect --params`.
-#include "sphere/correction.h"
+#include "studies/workflow.h"
 
 #include <cmath>
 #include <cstdio>
@@ -17,6 +17,7 @@
 #include <opencv2/core.hpp>
 
 #include "sphere/bias.h"
+#include "sphere/correction.h"
 #include "sphere/engine.h"
 #include "common/image_io.h"
 #include "sim/scene.h"
@@ -24,26 +25,79 @@
 namespace ballcal
 {
 
-int cmd_workflow_demo(const WorkflowOpts &cmd)
+namespace
 {
-    const std::string &dir = cmd.dir;
-    const bool json_out = cmd.json_out;
+// The demo's rig: camera, stage-to-camera pose, sphere radius (mm).
+struct DemoRig {
+    Camera cam;
+    cv::Vec3d rvec{0.02, -0.03, 0.01}, tvec{-5, -3, 900};
+    cv::Matx33d R;
+    cv::Mat K, D;
+    double radius = 20;
+};
+
+DemoRig demo_rig()
+{
+    DemoRig r;
+    r.cam.width = 1392;
+    r.cam.height = 1040;
+    r.cam.fx = r.cam.fy = 2000;
+    r.cam.cx = 695.5;
+    r.cam.cy = 519.5;
+    cv::Rodrigues(r.rvec, r.R);
+    r.K = (cv::Mat_<double>(3, 3) << r.cam.fx, 0, r.cam.cx, 0, r.cam.fy, r.cam.cy, 0, 0, 1);
+    r.D = cv::Mat::zeros(1, 5, CV_64F);
+    return r;
+}
+
+void write_positions(const std::string &p, const std::vector<cv::Point3d> &P)
+{
+    std::ofstream f(p);
+    f << "x_mm,y_mm,z_mm\n";
+    for (const auto &q : P) f << q.x << "," << q.y << "," << q.z << "\n";
+}
+
+// One frame per stage position (the stage steps one sphere through), written to dir/frames/TAG_NN.pgm and
+// measured by the board's core: the measured spheres and the ideal points of the known pose.
+void render_and_measure(const DemoRig &rig, const std::string &dir, const std::vector<cv::Point3d> &P,
+                        const std::string &tag, bc_workspace &ws, std::vector<SphereOut> &meas,
+                        std::vector<cv::Point2d> &ideal)
+{
+    const Camera &cam = rig.cam;
+    cv::projectPoints(P, rig.rvec, rig.tvec, rig.K, rig.D, ideal);
+    for (size_t k = 0; k < P.size(); k++) {
+        const cv::Vec3d c = rig.R * cv::Vec3d(P[k].x, P[k].y, P[k].z) + rig.tvec;
+        bcr_scene s;
+        bcr_scene_default(&s);
+        s.cam = {cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, {0, 0, 0, 0, 0}};
+        s.s[0] = {{c[0], c[1], c[2]}, rig.radius};
+        s.nspheres = 1;
+        s.seed = 100 + k + (tag == "test" ? 1000 : 0);
+        s.noise = 2;
+        const Image img = render_image(s);
+        char name[64];
+        std::snprintf(name, sizeof name, "/frames/%s_%02zu.pgm", tag.c_str(), k);
+        save_pgm(dir + name, img);
+        Params none;
+        FrameOut fo = detect_fixed(img, to_fixed(none), ws);
+        if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_INFO))
+            throw std::runtime_error(dir + name + ": expected one unflagged sphere");
+        meas.push_back(fo.spheres[0]);
+    }
+}
+} // namespace
+
+WorkflowReport workflow_demo(const std::string &dir)
+{
     namespace fs = std::filesystem;
     fs::create_directories(dir + "/frames");
-    Camera cam;
-    cam.width = 1392;
-    cam.height = 1040;
-    cam.fx = cam.fy = 2000;
-    cam.cx = 695.5;
-    cam.cy = 519.5;
+    const DemoRig rig = demo_rig();
+    const Camera &cam = rig.cam;
     save_camera_yaml(dir + "/camera.yaml", cam);
-    const cv::Vec3d rvec(0.02, -0.03, 0.01), tvec(-5, -3, 900);
     {
         cv::FileStorage f(dir + "/pose.yaml", cv::FileStorage::WRITE);
-        f << "rvec" << cv::Mat(rvec) << "tvec" << cv::Mat(tvec);
+        f << "rvec" << cv::Mat(rig.rvec) << "tvec" << cv::Mat(rig.tvec);
     }
-    cv::Matx33d R;
-    cv::Rodrigues(rvec, R);
     // Stage positions (mm): a 5 x 4 calibration grid and 12 test positions between its nodes.
     std::vector<cv::Point3d> cal, test;
     for (int j = 0; j < 4; j++)
@@ -51,45 +105,13 @@ int cmd_workflow_demo(const WorkflowOpts &cmd)
     for (int j = 0; j < 3; j++)
         for (int i = 0; i < 4; i++)
             test.push_back({-200.0 + 135 * i, -125.0 + 127 * j, 40.0 * ((i + 2 * j) % 2)});
-    const double radius = 20;
-    auto write_positions = [&](const std::string &p, const std::vector<cv::Point3d> &P) {
-        std::ofstream f(p);
-        f << "x_mm,y_mm,z_mm\n";
-        for (const auto &q : P) f << q.x << "," << q.y << "," << q.z << "\n";
-    };
     write_positions(dir + "/positions_cal.csv", cal);
     write_positions(dir + "/positions_test.csv", test);
-    cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
-    cv::Mat D = cv::Mat::zeros(1, 5, CV_64F);
     auto ws = std::make_unique<bc_workspace>();
-    // One frame per stage position (the stage steps one sphere through).
-    auto measure = [&](const std::vector<cv::Point3d> &P, const std::string &tag,
-                       std::vector<SphereOut> &meas, std::vector<cv::Point2d> &ideal) {
-        cv::projectPoints(P, rvec, tvec, K, D, ideal);
-        for (size_t k = 0; k < P.size(); k++) {
-            const cv::Vec3d c = R * cv::Vec3d(P[k].x, P[k].y, P[k].z) + tvec;
-            bcr_scene s;
-            bcr_scene_default(&s);
-            s.cam = {cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, {0, 0, 0, 0, 0}};
-            s.s[0] = {{c[0], c[1], c[2]}, radius};
-            s.nspheres = 1;
-            s.seed = 100 + k + (tag == "test" ? 1000 : 0);
-            s.noise = 2;
-            const Image img = render_image(s);
-            char name[64];
-            std::snprintf(name, sizeof name, "/frames/%s_%02zu.pgm", tag.c_str(), k);
-            save_pgm(dir + name, img);
-            Params none;
-            FrameOut fo = detect_fixed(img, to_fixed(none), *ws);
-            if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_INFO))
-                throw std::runtime_error(dir + name + ": expected one unflagged sphere");
-            meas.push_back(fo.spheres[0]);
-        }
-    };
     std::vector<SphereOut> mcal, mtest;
     std::vector<cv::Point2d> ical, itest;
-    measure(cal, "cal", mcal, ical);
-    measure(test, "test", mtest, itest);
+    render_and_measure(rig, dir, cal, "cal", *ws, mcal, ical);
+    render_and_measure(rig, dir, test, "test", *ws, mtest, itest);
     std::vector<Pair> pairs;
     {
         std::ofstream f(dir + "/pairs.csv");
@@ -102,9 +124,12 @@ int cmd_workflow_demo(const WorkflowOpts &cmd)
             f << b;
         }
     }
-    const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);
+    WorkflowReport r;
+    r.calibration_positions = cal.size();
+    r.test_positions = test.size();
+    r.fit = fit_poly(pairs, cam.cx, cam.cy);
     Params p;
-    p.poly = rep.poly;
+    p.poly = r.fit.poly;
     p.correction = "poly";
     std::ofstream(dir + "/PARAMS.json") << params_to_json(p).dump(1) << "\n";
     // Test positions: uncorrected, poly through the board's fixed point, exact.
@@ -124,23 +149,32 @@ int cmd_workflow_demo(const WorkflowOpts &cmd)
         s1 += std::pow(std::hypot(a.u - itest[k].x, a.v - itest[k].y), 2);
         s2 += std::pow(std::hypot(e.u - itest[k].x, e.v - itest[k].y), 2);
     }
-    const double n = double(test.size()), r0 = std::sqrt(s0 / n), r1 = std::sqrt(s1 / n),
-                 r2 = std::sqrt(s2 / n);
+    const double n = double(test.size());
+    r.uncorrected_rms_px = std::sqrt(s0 / n);
+    r.poly_rms_px = std::sqrt(s1 / n);
+    r.exact_rms_px = std::sqrt(s2 / n);
     const nlohmann::json summary = {{"calibration_positions", cal.size()},
                                     {"test_positions", test.size()},
-                                    {"uncorrected_rms_px", r0},
-                                    {"poly_rms_px", r1},
-                                    {"exact_rms_px", r2}};
+                                    {"uncorrected_rms_px", r.uncorrected_rms_px},
+                                    {"poly_rms_px", r.poly_rms_px},
+                                    {"exact_rms_px", r.exact_rms_px}};
     std::ofstream(dir + "/summary.json") << summary.dump(1) << "\n";
-    if (json_out)
-        std::cout << nlohmann::json({{"calibration_positions", cal.size()},
-                                     {"test_positions", test.size()},
-                                     {"fit_rms_u_px", rep.rms_u},
-                                     {"fit_rms_v_px", rep.rms_v},
-                                     {"loo_rms_px", rep.loo_rms},
-                                     {"uncorrected_rms_px", r0},
-                                     {"poly_rms_px", r1},
-                                     {"exact_rms_px", r2},
+    return r;
+}
+
+int cmd_workflow_demo(const WorkflowOpts &cmd)
+{
+    const std::string &dir = cmd.dir;
+    const WorkflowReport r = workflow_demo(dir);
+    if (cmd.json_out)
+        std::cout << nlohmann::json({{"calibration_positions", r.calibration_positions},
+                                     {"test_positions", r.test_positions},
+                                     {"fit_rms_u_px", r.fit.rms_u},
+                                     {"fit_rms_v_px", r.fit.rms_v},
+                                     {"loo_rms_px", r.fit.loo_rms},
+                                     {"uncorrected_rms_px", r.uncorrected_rms_px},
+                                     {"poly_rms_px", r.poly_rms_px},
+                                     {"exact_rms_px", r.exact_rms_px},
                                      {"dir", dir}})
                          .dump()
                   << "\n";
@@ -149,7 +183,8 @@ int cmd_workflow_demo(const WorkflowOpts &cmd)
             "workflow: %zu stage positions fitted (fit rms u %.4f v %.4f px, leave-one-out %.4f px); on %zu "
             "new "
             "positions: uncorrected rms %.4f px, poly rms %.4f px, exact rms %.4f px\n  files in %s\n",
-            cal.size(), rep.rms_u, rep.rms_v, rep.loo_rms, test.size(), r0, r1, r2, dir.c_str());
+            r.calibration_positions, r.fit.rms_u, r.fit.rms_v, r.fit.loo_rms, r.test_positions,
+            r.uncorrected_rms_px, r.poly_rms_px, r.exact_rms_px, dir.c_str());
     return 0;
 }
 

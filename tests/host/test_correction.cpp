@@ -14,6 +14,7 @@
 #include "sphere/correction.h"
 #include "sphere/engine.h"
 #include "studies/simulate.h"
+#include "studies/workflow.h"
 
 using namespace ballcal;
 
@@ -243,10 +244,12 @@ void test_workflow_demo(void **)
 {
     // The paper's whole workflow on rendered stage frames: poly beats the
     // ellipse centre on new positions, exact beats both.
-    assert_int_equal(cmd_workflow_demo({"build/test/workflow", false}), 0);
+    const WorkflowReport w = workflow_demo("build/test/workflow");
     std::ifstream f("build/test/workflow/summary.json");
     const nlohmann::json j = nlohmann::json::parse(f);
     const double r0 = j["uncorrected_rms_px"], r1 = j["poly_rms_px"], r2 = j["exact_rms_px"];
+    assert_true(r1 == w.poly_rms_px && r2 == w.exact_rms_px &&
+                w.fit.points == 20); // the file says what it measured
     assert_true(r1 < 0.5 * r0);
     assert_true(r2 < 0.01 && r2 < 0.2 * r1);
     const Params p = load_params_json("build/test/workflow/PARAMS.json");
