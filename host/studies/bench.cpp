@@ -89,6 +89,72 @@ std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast
     }
     return out;
 }
+// One frame's figures: the median times of reps runs (after a warm-up) of the core's whole per-frame job and
+// of the two OpenCV pipelines, the spheres found, and both estimators' errors against the truth when given.
+struct BenchRow {
+    double core_ms = 0, cv_ms = 0, cv_fast_ms = 0;
+    int spheres = 0;
+    bool scored = false;
+    ErrorStats core_err, cv_err;
+};
+
+double median_ms(std::vector<double> &t)
+{
+    std::nth_element(t.begin(), t.begin() + long(t.size() / 2), t.end());
+    return t[t.size() / 2];
+}
+
+BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws)
+{
+    BenchRow row;
+    Image img = load_image(o.frames[i]);
+    Params dp;
+    dp.correction = "none";
+    if (i < o.cameras.size()) {
+        dp.camera = load_camera_yaml(o.cameras[i]);
+        dp.correction = "exact";
+    }
+    const bc_params bp = to_fixed(dp);
+    bc_frame f = img.frame();
+    bc_result r;
+    std::vector<double> tc, tv, tf;
+    for (int k = 0; k < o.reps + 1; k++) {
+        auto a = clk::now();
+        int err = bc_detect_spheres(&f, &bp, &ws, &r);
+        auto b = clk::now();
+        if (err) throw std::runtime_error(o.frames[i] + ": core: " + bc_strerror(err));
+        if (k) tc.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+    }
+    cv::Mat m(int(img.height), int(img.width), img.bits > 8 ? CV_16U : CV_8U, img.data.data());
+    std::vector<std::array<double, 2>> cv_est;
+    CvBuffers cvb;
+    for (int k = 0; k < o.reps + 1; k++) {
+        auto a = clk::now();
+        cv_est = opencv_pipeline(m, false, cvb);
+        auto b = clk::now();
+        auto fe = opencv_pipeline(m, true, cvb);
+        auto c = clk::now();
+        if (k) {
+            tv.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+            tf.push_back(std::chrono::duration<double, std::milli>(c - b).count());
+        }
+    }
+    row.cv_fast_ms = median_ms(tf);
+    row.core_ms = median_ms(tc);
+    row.cv_ms = median_ms(tv);
+    row.spheres = int(r.count);
+    if (i < o.truths.size()) {
+        Truth t = load_truth(o.truths[i]);
+        std::vector<std::array<double, 2>> est;
+        for (uint32_t k = 0; k < r.count; k++)
+            if (!(r.s[k].flags & ~BC_FLAGS_INFO))
+                est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
+        row.core_err = score(t, est);
+        row.cv_err = score(t, cv_est);
+        row.scored = true;
+    }
+    return row;
+}
 } // namespace
 
 int cmd_bench(const BenchOpts &o)
@@ -101,64 +167,21 @@ int cmd_bench(const BenchOpts &o)
     std::printf("%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio", "OpenCV*",
                 "ratio*", "ballcal rms", "OpenCV rms");
     for (size_t i = 0; i < o.frames.size(); i++) {
-        Image img = load_image(o.frames[i]);
-        Params dp;
-        dp.correction = "none";
-        if (i < o.cameras.size()) {
-            dp.camera = load_camera_yaml(o.cameras[i]);
-            dp.correction = "exact";
-        }
-        const bc_params bp = to_fixed(dp);
-        bc_frame f = img.frame();
-        bc_result r;
-        // Warm up, then the median of reps runs of the whole per-frame job.
-        std::vector<double> tc, tv;
-        for (int k = 0; k < o.reps + 1; k++) {
-            auto a = clk::now();
-            int err = bc_detect_spheres(&f, &bp, ws.get(), &r);
-            auto b = clk::now();
-            if (err) throw std::runtime_error(o.frames[i] + ": core: " + bc_strerror(err));
-            if (k) tc.push_back(std::chrono::duration<double, std::milli>(b - a).count());
-        }
-        cv::Mat m(int(img.height), int(img.width), img.bits > 8 ? CV_16U : CV_8U, img.data.data());
-        std::vector<std::array<double, 2>> cv_est;
-        std::vector<double> tf;
-        CvBuffers cvb;
-        for (int k = 0; k < o.reps + 1; k++) {
-            auto a = clk::now();
-            cv_est = opencv_pipeline(m, false, cvb);
-            auto b = clk::now();
-            auto fe = opencv_pipeline(m, true, cvb);
-            auto c = clk::now();
-            if (k) {
-                tv.push_back(std::chrono::duration<double, std::milli>(b - a).count());
-                tf.push_back(std::chrono::duration<double, std::milli>(c - b).count());
-            }
-        }
-        std::nth_element(tf.begin(), tf.begin() + long(tf.size() / 2), tf.end());
-        const double mf = tf[tf.size() / 2];
-        t_cvf += mf;
-        std::nth_element(tc.begin(), tc.begin() + long(tc.size() / 2), tc.end());
-        std::nth_element(tv.begin(), tv.begin() + long(tv.size() / 2), tv.end());
-        const double mc = tc[tc.size() / 2], mv = tv[tv.size() / 2];
+        const BenchRow row = bench_frame(o, i, *ws);
+        const double mc = row.core_ms, mv = row.cv_ms, mf = row.cv_fast_ms;
         t_core += mc;
         t_cv += mv;
+        t_cvf += mf;
         frames++;
-        spheres += int(r.count);
+        spheres += row.spheres;
         std::string rc = "-", rv = "-";
-        if (i < o.truths.size()) {
-            Truth t = load_truth(o.truths[i]);
-            std::vector<std::array<double, 2>> est;
-            for (uint32_t k = 0; k < r.count; k++)
-                if (!(r.s[k].flags & ~BC_FLAGS_INFO))
-                    est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
-            const ErrorStats ec = score(t, est), ev = score(t, cv_est);
-            all_core.add(ec);
-            all_cv.add(ev);
+        if (row.scored) {
+            all_core.add(row.core_err);
+            all_cv.add(row.cv_err);
             char buf[64];
-            std::snprintf(buf, sizeof buf, "%.4f", ec.rms(0));
-            rc = buf;
-            std::snprintf(buf, sizeof buf, "%.4f", ev.rms(0));
+            std::snprintf(buf, sizeof buf, "%.4f", row.core_err.rms(0));
+            rc = row.core_err.n ? buf : "0 unflagged"; // every sphere flagged: no error to show, not 0.0000
+            std::snprintf(buf, sizeof buf, "%.4f", row.cv_err.rms(0));
             rv = buf;
         }
         std::string name = o.frames[i];
