@@ -112,152 +112,190 @@ static int parse_num(const char *s, double lo, double hi, double *out)
     return 1;
 }
 
-int main(int argc, char **argv)
+/* The command line. */
+typedef struct sim_args {
+    const char *link, *flash, *scene, *ftype;
+    long frames; /* -1: service mode */
+    double rate; /* -1: the scene's */
+    int json, prewarm;
+} sim_args;
+
+/* Parses argv into a; returns -1 to go on, else the exit status (0 after --help, 2 on a bad option). */
+static int parse_args(int argc, char **argv, sim_args *a)
 {
-    static sim_scene scene;
-    static sim_sensor sen;
-    static sim_gpio gpio;
-    static sim_link link;
-    static sim_flash flash;
-    static uint8_t flash_mem[SIM_FLASH_SIZE];
-    static bc_workspace ws;
-    static bc_result res;
-    static bc_fw fw;
-    bc_board board;
-    bc_flash fdev;
-    const char *link_arg = NULL, *flash_path = NULL, *scene_path = NULL, *ftype = "nor";
-    long frames = -1;
-    double rate = -1, num;
-    int json = 0, prewarm = 0, i, err, created = 0;
+    double num;
+    int i;
+    a->link = a->flash = a->scene = NULL;
+    a->ftype = "nor";
+    a->frames = -1;
+    a->rate = -1;
+    a->json = a->prewarm = 0;
     for (i = 1; i < argc; i++) {
-        const char *a = argv[i];
+        const char *o = argv[i];
         int more = i + 1 < argc;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+        if (!strcmp(o, "--help") || !strcmp(o, "-h")) {
             usage();
             return 0;
-        } else if (!strcmp(a, "--link") && more)
-            link_arg = argv[++i];
-        else if (!strcmp(a, "--flash") && more)
-            flash_path = argv[++i];
-        else if (!strcmp(a, "--flash-type") && more)
-            ftype = argv[++i];
-        else if (!strcmp(a, "--scene") && more)
-            scene_path = argv[++i];
-        else if (!strcmp(a, "--rate") && more) {
-            if (!parse_num(argv[++i], 0, 1e5, &rate))
+        } else if (!strcmp(o, "--link") && more)
+            a->link = argv[++i];
+        else if (!strcmp(o, "--flash") && more)
+            a->flash = argv[++i];
+        else if (!strcmp(o, "--flash-type") && more)
+            a->ftype = argv[++i];
+        else if (!strcmp(o, "--scene") && more)
+            a->scene = argv[++i];
+        else if (!strcmp(o, "--rate") && more) {
+            if (!parse_num(argv[++i], 0, 1e5, &a->rate))
                 return fail("--rate: needs a number of triggers per second in [0, 100000]", argv[i]);
-        } else if (!strcmp(a, "--frames") && more) {
+        } else if (!strcmp(o, "--frames") && more) {
             if (!parse_num(argv[++i], 0, 1e9, &num) || num != floor(num))
                 return fail("--frames: needs a whole number in [0, 1000000000]", argv[i]);
-            frames = (long)num;
-        } else if (!strcmp(a, "--json"))
-            json = 1;
-        else if (!strcmp(a, "--prewarm"))
-            prewarm = 1;
+            a->frames = (long)num;
+        } else if (!strcmp(o, "--json"))
+            a->json = 1;
+        else if (!strcmp(o, "--prewarm"))
+            a->prewarm = 1;
         else
-            return fail("unknown option or missing value (see --help)", a);
+            return fail("unknown option or missing value (see --help)", o);
     }
-    if (scene_path) {
-        char msg[512];
-        if (sim_scene_load(scene_path, &scene, msg, sizeof msg)) return fail(msg, NULL);
-    } else
-        sim_scene_default(&scene);
-    sim_sensor_init(&sen, &scene);
-    board = sim_board("sim", &sen, bc_linux_clock);
+    return -1;
+}
 
-    if (frames >= 0) { /* ---- offline mode ---- */
-        offline_ctx oc;
-        bc_params *p = &fw.store.params;
-        uint32_t k;
-        uint64_t t0;
-        memset(&oc, 0, sizeof oc);
-        oc.sen = &sen;
-        oc.json = json;
-        fw.sink = offline_sink;
-        fw.sink_ctx = &oc;
-        if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0)
-            return fail("board init failed", bc_strerror(err));
-        p->correction = BC_CORR_EXACT;
-        p->has_camera = 1;
-        p->cam.fx = (bc_q16_t)lround(scene.base.cam.fx * 65536.0);
-        p->cam.fy = (bc_q16_t)lround(scene.base.cam.fy * 65536.0);
-        p->cam.cx = (bc_q16_t)lround(scene.base.cam.cx * 65536.0);
-        p->cam.cy = (bc_q16_t)lround(scene.base.cam.cy * 65536.0);
-        for (k = 0; k < 5; k++) p->cam.dist[k] = (bc_q28_t)lround(scene.base.cam.dist[k] * 268435456.0);
-        p->radius_mm = (bc_q16_t)lround(scene.base.s[0].r * 65536.0);
-        if ((err = bc_params_check(p)) != 0)
-            return fail("scene camera does not fit the fixed-point ranges", bc_strerror(err));
-        fw.period_us = 66667u;
-        if ((err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
-        t0 = bc_linux_now_us();
-        for (k = 0; k < (uint32_t)frames; k++) {
-            uint64_t ts = t0 + (uint64_t)k * 66667u;
-            if ((err = bc_fw_on_edge(&fw, ts)) != 0) return fail("frame failed", bc_strerror(err));
-        }
-        printf(
-            "sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f "
-            "px; core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
-            fw.stat[BC_STAT_FRAMES], oc.matched, oc.flagged, oc.missed,
-            oc.matched ? sqrt(oc.sum2 / oc.matched) : 0.0, oc.worst,
-            fw.stat[BC_STAT_FRAMES] ? (double)fw.total_us / fw.stat[BC_STAT_FRAMES] / 1000.0 : 0.0,
-            (double)fw.worst_us / 1000.0, fw.stat[BC_STAT_OVERRUNS]);
-        bc_fw_shutdown(&fw);
-        sim_sensor_free(&sen);
-        return oc.matched == 0 ? 1 : 0;
+/* The board's parts: one instance, in static storage (the workspace and flash image are large). */
+typedef struct sim_parts {
+    sim_scene scene;
+    sim_sensor sen;
+    sim_gpio gpio;
+    sim_link link;
+    sim_flash flash;
+    uint8_t flash_mem[SIM_FLASH_SIZE];
+    bc_workspace ws;
+    bc_result res;
+    bc_fw fw;
+    bc_flash fdev;
+} sim_parts;
+
+/* Offline mode: frames triggers at 15 fps, the exact correction with the scene's camera, and the accuracy
+ * against the simulator's truth. Exit status 1 when no sphere was measured. */
+static int run_offline(sim_parts *sp, bc_board *board, long frames, int json)
+{
+    offline_ctx oc;
+    bc_fw *fw = &sp->fw;
+    const sim_scene *scene = &sp->scene;
+    bc_params *p = &fw->store.params;
+    uint32_t k;
+    uint64_t t0;
+    int err;
+    memset(&oc, 0, sizeof oc);
+    oc.sen = &sp->sen;
+    oc.json = json;
+    fw->sink = offline_sink;
+    fw->sink_ctx = &oc;
+    if ((err = bc_fw_init(fw, board, &sp->ws, &sp->res)) != 0)
+        return fail("board init failed", bc_strerror(err));
+    p->correction = BC_CORR_EXACT;
+    p->has_camera = 1;
+    p->cam.fx = (bc_q16_t)lround(scene->base.cam.fx * 65536.0);
+    p->cam.fy = (bc_q16_t)lround(scene->base.cam.fy * 65536.0);
+    p->cam.cx = (bc_q16_t)lround(scene->base.cam.cx * 65536.0);
+    p->cam.cy = (bc_q16_t)lround(scene->base.cam.cy * 65536.0);
+    for (k = 0; k < 5; k++) p->cam.dist[k] = (bc_q28_t)lround(scene->base.cam.dist[k] * 268435456.0);
+    p->radius_mm = (bc_q16_t)lround(scene->base.s[0].r * 65536.0);
+    if ((err = bc_params_check(p)) != 0)
+        return fail("scene camera does not fit the fixed-point ranges", bc_strerror(err));
+    fw->period_us = 66667u;
+    if ((err = sim_sensor_prewarm(&sp->sen)) != 0) return fail("render failed", bc_strerror(err));
+    t0 = bc_linux_now_us();
+    for (k = 0; k < (uint32_t)frames; k++) {
+        uint64_t ts = t0 + (uint64_t)k * 66667u;
+        if ((err = bc_fw_on_edge(fw, ts)) != 0) return fail("frame failed", bc_strerror(err));
     }
+    printf("sim board: %u frames, %u spheres measured, %u flagged, %u missed; exact rms %.4f px, worst %.4f "
+           "px; core %.2f ms/frame mean, %.2f ms worst; overruns %u at 15 fps\n",
+           fw->stat[BC_STAT_FRAMES], oc.matched, oc.flagged, oc.missed,
+           oc.matched ? sqrt(oc.sum2 / oc.matched) : 0.0, oc.worst,
+           fw->stat[BC_STAT_FRAMES] ? (double)fw->total_us / fw->stat[BC_STAT_FRAMES] / 1000.0 : 0.0,
+           (double)fw->worst_us / 1000.0, fw->stat[BC_STAT_OVERRUNS]);
+    bc_fw_shutdown(fw);
+    sim_sensor_free(&sp->sen);
+    return oc.matched == 0 ? 1 : 0;
+}
 
-    /* ---- service mode ---- */
-    if (!link_arg || strncmp(link_arg, "unix:", 5) != 0 || !link_arg[5])
-        return fail("--link unix:PATH is required (or --frames N for an offline run)", link_arg);
-    if (!flash_path) return fail("--flash FILE is required", NULL);
+/* Service mode: the flash file, the GPIO trigger, the Unix-socket link, then the firmware's loop until
+ * SIGTERM or SIGINT. */
+static int run_service(sim_parts *sp, bc_board *board, const sim_args *a)
+{
+    bc_fw *fw = &sp->fw;
+    int err, created = 0;
+    if (!a->link || strncmp(a->link, "unix:", 5) != 0 || !a->link[5])
+        return fail("--link unix:PATH is required (or --frames N for an offline run)", a->link);
+    if (!a->flash) return fail("--flash FILE is required", NULL);
     {
         uint32_t es = 4096, ps = 256;
-        if (!strcmp(ftype, "emmc"))
+        if (!strcmp(a->ftype, "emmc"))
             es = ps = 512;
-        else if (strcmp(ftype, "nor") != 0)
-            return fail("--flash-type must be nor or emmc", ftype);
-        err = sim_flash_open_file(&flash, flash_mem, flash_path, SIM_FLASH_SIZE, es, ps, &created);
+        else if (strcmp(a->ftype, "nor") != 0)
+            return fail("--flash-type must be nor or emmc", a->ftype);
+        err = sim_flash_open_file(&sp->flash, sp->flash_mem, a->flash, SIM_FLASH_SIZE, es, ps, &created);
         if (err == BC_ERR_FORMAT)
-            return fail("flash file has another size than the 64 KiB region; left untouched", flash_path);
-        if (err) return fail("cannot open the flash file", flash_path);
-        fdev = sim_flash_dev(&flash);
-        board.flash = &fdev;
+            return fail("flash file has another size than the 64 KiB region; left untouched", a->flash);
+        if (err) return fail("cannot open the flash file", a->flash);
+        sp->fdev = sim_flash_dev(&sp->flash);
+        board->flash = &sp->fdev;
     }
-    sim_gpio_init(&gpio, bc_linux_clock, rate >= 0 ? rate : scene.rate_hz, 1);
-    board.trigger = sim_trigger_dev(&gpio);
-    if ((err = sim_link_open(&link, link_arg + 5)) != 0)
+    sim_gpio_init(&sp->gpio, bc_linux_clock, a->rate >= 0 ? a->rate : sp->scene.rate_hz, 1);
+    board->trigger = sim_trigger_dev(&sp->gpio);
+    if ((err = sim_link_open(&sp->link, a->link + 5)) != 0)
         return fail(err == BC_ERR_BUSY ? "another ballcal-fw serves this link (stop it first)"
                                        : "cannot listen on (not a socket there, or a path too long)",
-                    link_arg);
-    board.link = sim_link_dev(&link);
+                    a->link);
+    board->link = sim_link_dev(&sp->link);
     bc_linux_catch_stop_signals();
-    if (prewarm && (err = sim_sensor_prewarm(&sen)) != 0) return fail("render failed", bc_strerror(err));
-    if ((err = bc_fw_init(&fw, &board, &ws, &res)) != 0) {
-        sim_link_close(&link);
+    if (a->prewarm && (err = sim_sensor_prewarm(&sp->sen)) != 0)
+        return fail("render failed", bc_strerror(err));
+    if ((err = bc_fw_init(fw, board, &sp->ws, &sp->res)) != 0) {
+        sim_link_close(&sp->link);
         return fail("board init failed", bc_strerror(err));
     }
     fprintf(
         stderr,
         "ballcal-fw: sim board %ux%u %u-bit, %d spheres, %d stage positions; flash %s (%s%s); parameters: %s "
         "(seq %u); listening on %s\n",
-        sen.width, sen.height, sen.bits, scene.base.nspheres, scene.staged ? scene.npos : 1, flash_path,
-        ftype, created ? ", new" : "",
-        fw.store.factory ? "factory defaults"
-        : fw.store.slot  ? "slot B"
-                         : "slot A",
-        fw.store.seq, link_arg);
+        sp->sen.width, sp->sen.height, sp->sen.bits, sp->scene.base.nspheres,
+        sp->scene.staged ? sp->scene.npos : 1, a->flash, a->ftype, created ? ", new" : "",
+        fw->store.factory ? "factory defaults"
+        : fw->store.slot  ? "slot B"
+                          : "slot A",
+        fw->store.seq, a->link);
     while (!bc_linux_stop_requested()) {
-        err = bc_fw_step(&fw, 2, 3);
+        err = bc_fw_step(fw, 2, 3);
         if (err) {
             fprintf(stderr, "ballcal-fw: %s\n", bc_strerror(err));
             break;
         }
     }
-    bc_fw_shutdown(&fw);
-    fprintf(stderr, "ballcal-fw: stopped (%u frames, %u commands, %u overruns)\n", fw.stat[BC_STAT_FRAMES],
-            fw.stat[BC_STAT_COMMANDS], fw.stat[BC_STAT_OVERRUNS]);
-    sim_link_close(&link);
-    sim_flash_close(&flash);
-    sim_sensor_free(&sen);
+    bc_fw_shutdown(fw);
+    fprintf(stderr, "ballcal-fw: stopped (%u frames, %u commands, %u overruns)\n", fw->stat[BC_STAT_FRAMES],
+            fw->stat[BC_STAT_COMMANDS], fw->stat[BC_STAT_OVERRUNS]);
+    sim_link_close(&sp->link);
+    sim_flash_close(&sp->flash);
+    sim_sensor_free(&sp->sen);
     return err ? 1 : 0;
+}
+
+int main(int argc, char **argv)
+{
+    static sim_parts sp;
+    sim_args a;
+    bc_board board;
+    int rc = parse_args(argc, argv, &a);
+    if (rc >= 0) return rc;
+    if (a.scene) {
+        char msg[512];
+        if (sim_scene_load(a.scene, &sp.scene, msg, sizeof msg)) return fail(msg, NULL);
+    } else
+        sim_scene_default(&sp.scene);
+    sim_sensor_init(&sp.sen, &sp.scene);
+    board = sim_board("sim", &sp.sen, bc_linux_clock);
+    return a.frames >= 0 ? run_offline(&sp, &board, a.frames, a.json) : run_service(&sp, &board, &a);
 }
