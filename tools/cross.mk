@@ -66,6 +66,14 @@ check: all
 	    sed -n 's/^\[  \(PASSED\|FAILED\) .*/qemu-aarch64 '"$$t"': &/p' $(XB)/$$t.log; \
 	    if [ $$rc -ne 0 ]; then cat $(XB)/$$t.log; exit 1; fi; \
 	done
+	@# the firmware's command line: --help, and numbers refused by name (exit 2), not read as 0
+	@$(QEMU) $(XB)/ballcal-fw --help > /dev/null || { echo "cm4 ballcal-fw --help failed"; exit 1; }
+	@for o in "--width abc" "--bits 20" "--trigger-line -1" "--flash-type nand"; do \
+	    out=$$($(QEMU) $(XB)/ballcal-fw $$o 2>&1); rc=$$?; \
+	    if [ $$rc -ne 2 ] || ! echo "$$out" | grep -q -- "$${o%% *}"; then \
+	        echo "cm4 ballcal-fw $$o: exit $$rc (expected 2, naming the option): $$out"; exit 1; fi; \
+	done
+	@echo "qemu-aarch64 ballcal-fw: [  PASSED  ] 5 test(s)."
 
 .PHONY: all check lint
 

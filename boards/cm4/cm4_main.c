@@ -21,32 +21,107 @@
 
 static void usage(void)
 {
-    printf(
-        "usage: ballcal-fw [--video DEV] [--width W --height H --bits B] [--gpiochip CHIP]\n"
-        "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
-        "                  [--flash DEV] [--flash-type mtd|emmc]\n"
-        "The board firmware on a Raspberry Pi CM4: V4L2 capture (default " BC_BOARD_VIDEO_DEV
-        ",\n" STR(BC_BOARD_WIDTH) "x" STR(BC_BOARD_HEIGHT) " " STR(
-            BC_BOARD_BITS) "-bit), stage trigger on " BC_BOARD_GPIOCHIP
-                           " line " STR(
-                               BC_BOARD_LINE_TRIGGER_IN) " (" BC_BOARD_PIN_TRIGGER_IN "), strobe on\n"
-                                                         "line " STR(
-                                                             BC_BOARD_LINE_STROBE_OUT) " "
-                                                                                       "(" BC_BOARD_PIN_STROBE_OUT
-                                                                                       "), USB FunctionFS "
-                                                                                       "link "
-                                                                                       "at " BC_BOARD_FFS_DIR
-                                                                                       ", parameters "
-                                                                                       "on\n" BC_BOARD_MTD_DEV
-                                                                                       " (or an eMMC "
-                                                                                       "partition, 64 KiB, "
-                                                                                       "with --flash-type "
-                                                                                       "emmc).\n"
-                                                                                       "Runs until SIGTERM; "
-                                                                                       "a power cut at any "
-                                                                                       "moment keeps the "
-                                                                                       "committed "
-                                                                                       "parameters.\n");
+    printf("usage: ballcal-fw [--video DEV] [--width W --height H --bits B] [--gpiochip CHIP]\n"
+           "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
+           "                  [--flash DEV] [--flash-type mtd|emmc]\n");
+    printf("The board firmware on a Raspberry Pi CM4: V4L2 capture (default %s, %sx%s %s-bit),\n",
+           BC_BOARD_VIDEO_DEV, STR(BC_BOARD_WIDTH), STR(BC_BOARD_HEIGHT), STR(BC_BOARD_BITS));
+    printf("stage trigger on %s line %s (%s), strobe on line %s (%s),\n", BC_BOARD_GPIOCHIP,
+           STR(BC_BOARD_LINE_TRIGGER_IN), BC_BOARD_PIN_TRIGGER_IN, STR(BC_BOARD_LINE_STROBE_OUT),
+           BC_BOARD_PIN_STROBE_OUT);
+    printf("USB FunctionFS link at %s, parameters on %s (or an eMMC partition, 64 KiB,\n"
+           "with --flash-type emmc).\n"
+           "Runs until SIGTERM; a power cut at any moment keeps the committed parameters.\n",
+           BC_BOARD_FFS_DIR, BC_BOARD_MTD_DEV);
+}
+
+/* The command line; defaults from board.mk. */
+typedef struct cm4_args {
+    const char *video, *chip, *ffsdir, *fdev, *ftype;
+    unsigned tline, sline, w, h, bits;
+} cm4_args;
+
+/* A whole number in [lo, hi]; else 0. */
+static int parse_uint(const char *s, unsigned long lo, unsigned long hi, unsigned *out)
+{
+    char *end = NULL;
+    unsigned long v;
+    if (!s[0] || s[0] == '-') return 0;
+    v = strtoul(s, &end, 10);
+    if (*end != '\0' || v < lo || v > hi) return 0;
+    *out = (unsigned)v;
+    return 1;
+}
+
+/* Parses argv into a; returns -1 to go on, else the exit status (0 after --help, 2 on a bad option). */
+static int parse_args(int argc, char **argv, cm4_args *a)
+{
+    static const struct {
+        const char *name;
+        unsigned long lo, hi;
+    } nums[] = {{"--trigger-line", 0, 1023},
+                {"--strobe-line", 0, 1023},
+                {"--width", 8, BC_MAX_WIDTH},
+                {"--height", 8, BC_MAX_HEIGHT},
+                {"--bits", 8, 16}};
+    unsigned *num_out[5];
+    int i;
+    size_t k;
+    a->video = BC_BOARD_VIDEO_DEV;
+    a->chip = BC_BOARD_GPIOCHIP;
+    a->ffsdir = BC_BOARD_FFS_DIR;
+    a->fdev = BC_BOARD_MTD_DEV;
+    a->ftype = "mtd";
+    a->tline = BC_BOARD_LINE_TRIGGER_IN;
+    a->sline = BC_BOARD_LINE_STROBE_OUT;
+    a->w = BC_BOARD_WIDTH;
+    a->h = BC_BOARD_HEIGHT;
+    a->bits = BC_BOARD_BITS;
+    num_out[0] = &a->tline;
+    num_out[1] = &a->sline;
+    num_out[2] = &a->w;
+    num_out[3] = &a->h;
+    num_out[4] = &a->bits;
+    for (i = 1; i < argc; i++) {
+        const char *o = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(o, "--help") || !strcmp(o, "-h")) {
+            usage();
+            return 0;
+        }
+        if (!v) {
+            fprintf(stderr, "ballcal-fw: %s needs a value (see --help)\n", o);
+            return 2;
+        }
+        i++;
+        for (k = 0; k < sizeof nums / sizeof nums[0]; k++)
+            if (!strcmp(o, nums[k].name)) break;
+        if (k < sizeof nums / sizeof nums[0]) {
+            if (!parse_uint(v, nums[k].lo, nums[k].hi, num_out[k])) {
+                fprintf(stderr, "ballcal-fw: %s: '%s' is not a whole number in [%lu, %lu]\n", o, v,
+                        nums[k].lo, nums[k].hi);
+                return 2;
+            }
+        } else if (!strcmp(o, "--video"))
+            a->video = v;
+        else if (!strcmp(o, "--gpiochip"))
+            a->chip = v;
+        else if (!strcmp(o, "--ffs"))
+            a->ffsdir = v;
+        else if (!strcmp(o, "--flash"))
+            a->fdev = v;
+        else if (!strcmp(o, "--flash-type")) {
+            if (strcmp(v, "mtd") != 0 && strcmp(v, "emmc") != 0) {
+                fprintf(stderr, "ballcal-fw: --flash-type must be mtd or emmc, not '%s'\n", v);
+                return 2;
+            }
+            a->ftype = v;
+        } else {
+            fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", o);
+            return 2;
+        }
+    }
+    return -1;
 }
 
 int main(int argc, char **argv)
@@ -60,68 +135,31 @@ int main(int argc, char **argv)
     static bc_fw fw;
     bc_board b;
     bc_flash flash;
-    const char *video = BC_BOARD_VIDEO_DEV, *chip = BC_BOARD_GPIOCHIP, *ffsdir = BC_BOARD_FFS_DIR;
-    const char *fdev = BC_BOARD_MTD_DEV, *ftype = "mtd";
-    unsigned tline = BC_BOARD_LINE_TRIGGER_IN, sline = BC_BOARD_LINE_STROBE_OUT;
-    unsigned w = BC_BOARD_WIDTH, h = BC_BOARD_HEIGHT, bits = BC_BOARD_BITS;
-    int i, err;
-    for (i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            usage();
-            return 0;
-        }
-        if (!v) {
-            fprintf(stderr, "ballcal-fw: %s needs a value (see --help)\n", a);
-            return 2;
-        }
-        i++;
-        if (!strcmp(a, "--video"))
-            video = v;
-        else if (!strcmp(a, "--gpiochip"))
-            chip = v;
-        else if (!strcmp(a, "--ffs"))
-            ffsdir = v;
-        else if (!strcmp(a, "--flash"))
-            fdev = v;
-        else if (!strcmp(a, "--flash-type"))
-            ftype = v;
-        else if (!strcmp(a, "--trigger-line"))
-            tline = (unsigned)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--strobe-line"))
-            sline = (unsigned)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--width"))
-            w = (unsigned)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--height"))
-            h = (unsigned)strtoul(v, NULL, 10);
-        else if (!strcmp(a, "--bits"))
-            bits = (unsigned)strtoul(v, NULL, 10);
-        else {
-            fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", a);
-            return 2;
-        }
-    }
+    cm4_args a;
+    int err = parse_args(argc, argv, &a);
+    if (err >= 0) return err;
     memset(&b, 0, sizeof b);
     b.name = "cm4";
-    cm4_v4l2_init(&cam, &cm4_sys_linux, video);
+    cm4_v4l2_init(&cam, &cm4_sys_linux, a.video);
     b.sensor = (bc_sensor){&cm4_v4l2_ops, &cam};
     b.clock = bc_linux_clock;
-    b.width = w;
-    b.height = h;
-    b.bits = (uint8_t)bits;
-    if ((err = cm4_mtd_open(&mtd, &cm4_sys_linux, fdev, !strcmp(ftype, "emmc"), 64u * 1024u, &flash)) != 0) {
-        fprintf(stderr, "ballcal-fw: %s: cannot open the parameter flash (%s)\n", fdev, bc_strerror(err));
+    b.width = a.w;
+    b.height = a.h;
+    b.bits = (uint8_t)a.bits;
+    if ((err = cm4_mtd_open(&mtd, &cm4_sys_linux, a.fdev, !strcmp(a.ftype, "emmc"), 64u * 1024u, &flash)) !=
+        0) {
+        fprintf(stderr, "ballcal-fw: %s: cannot open the parameter flash (%s)\n", a.fdev, bc_strerror(err));
         return 1;
     }
     b.flash = &flash;
-    if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, chip, tline, sline)) != 0) {
-        fprintf(stderr, "ballcal-fw: %s lines %u/%u: cannot request the trigger lines\n", chip, tline, sline);
+    if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, a.chip, a.tline, a.sline)) != 0) {
+        fprintf(stderr, "ballcal-fw: %s lines %u/%u: cannot request the trigger lines\n", a.chip, a.tline,
+                a.sline);
         return 1;
     }
     b.trigger = (bc_trigger){&cm4_trigger_ops, &gpio};
-    if ((err = cm4_ffs_open(&ffs, &cm4_sys_linux, ffsdir)) != 0) {
-        fprintf(stderr, "ballcal-fw: %s: cannot set up the FunctionFS link (is it mounted?)\n", ffsdir);
+    if ((err = cm4_ffs_open(&ffs, &cm4_sys_linux, a.ffsdir)) != 0) {
+        fprintf(stderr, "ballcal-fw: %s: cannot set up the FunctionFS link (is it mounted?)\n", a.ffsdir);
         return 1;
     }
     b.link = (bc_link){&cm4_ffs_ops, &ffs};
