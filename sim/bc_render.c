@@ -203,95 +203,96 @@ static void drawn_box(const double *img, int W, int H, double bg, int box[4])
             }
 }
 
-int bcr_render_clean(const bcr_scene *s, double *work)
+/* One sphere drawn into img (W x H) over what is there: the exact tangent-cone coverage of each pixel of its
+ * bounding box, at the level fg (+ the scene's shade across it); tmp is scratch for two rows of pixel-corner
+ * tests. */
+static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, double *tmp)
 {
     const bcr_camera *c = &s->cam;
-    int W = c->width, H = c->height, i, x, y, ss = s->ss > 0 ? s->ss : 16;
-    double *img = work, *tmp = work + (long)W * H;
-    if (W < 8 || H < 8 || s->bits < 8 || s->bits > 16 || s->nspheres > BCR_MAX_SPHERES ||
-        s->nocc > BCR_MAX_OCCLUDERS)
-        return -1;
-    for (i = 0; i < W * H; i++) img[i] = s->bg;
-    for (i = 0; i < s->nspheres; i++) {
-        const bcr_sphere *sp = &s->s[i];
-        double L = sqrt(sp->c[0] * sp->c[0] + sp->c[1] * sp->c[1] + sp->c[2] * sp->c[2]);
-        double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm, *top, *bot;
-        cone_t k;
-        int j, x0, x1, y0, y1;
-        if (sp->c[2] <= sp->r || L <= sp->r) continue;
-        k.d[0] = sp->c[0] / L;
-        k.d[1] = sp->c[1] / L;
-        k.d[2] = sp->c[2] / L;
-        sina = sp->r / L;
-        k.cosa = sqrt(1 - sina * sina);
-        /* outline rays: d cos a + (cos t e1 + sin t e2) sin a */
-        e1[0] = -k.d[1];
-        e1[1] = k.d[0];
-        e1[2] = 0;
-        nrm = sqrt(e1[0] * e1[0] + e1[1] * e1[1]);
-        if (nrm < 1e-12) {
-            e1[0] = 1;
-            e1[1] = 0;
-            nrm = 1;
-        }
-        e1[0] /= nrm;
-        e1[1] /= nrm;
-        e2[0] = k.d[1] * e1[2] - k.d[2] * e1[1];
-        e2[1] = k.d[2] * e1[0] - k.d[0] * e1[2];
-        e2[2] = k.d[0] * e1[1] - k.d[1] * e1[0];
-        for (j = 0; j < 256; j++) {
-            double t = 6.283185307179586 * j / 256, r[3], xd, yd, u, v;
-            int a;
-            for (a = 0; a < 3; a++) r[a] = k.d[a] * k.cosa + (cos(t) * e1[a] + sin(t) * e2[a]) * sina;
-            if (r[2] <= 0) continue;
-            bcr_distort(c, r[0] / r[2], r[1] / r[2], &xd, &yd);
-            u = c->fx * xd + c->cx;
-            v = c->fy * yd + c->cy;
-            if (u < umin) umin = u;
-            if (u > umax) umax = u;
-            if (v < vmin) vmin = v;
-            if (v > vmax) vmax = v;
-        }
-        k.rimg = 0.5 * (umax - umin);
-        k.cu = 0.5 * (umax + umin);
-        x0 = (int)floor(umin) - 2;
-        x1 = (int)ceil(umax) + 2;
-        y0 = (int)floor(vmin) - 2;
-        y1 = (int)ceil(vmax) + 2;
-        if (x0 < 0) x0 = 0;
-        if (y0 < 0) y0 = 0;
-        if (x1 > W - 1) x1 = W - 1;
-        if (y1 > H - 1) y1 = H - 1;
-        /* inside() at the pixel corners, two rows at a time in the scratch half of work (each corner
-         * is shared by four pixels; x + 0.5 is (x + 1) - 0.5 exactly, so the bits are the same) */
-        top = tmp;
-        bot = tmp + (x1 - x0 + 2);
-        for (x = x0; x <= x1 + 1; x++) top[x - x0] = inside(c, &k, x - 0.5, y0 - 0.5);
-        for (y = y0; y <= y1; y++) {
-            double *t;
-            for (x = x0; x <= x1 + 1; x++) bot[x - x0] = inside(c, &k, x - 0.5, y + 0.5);
-            for (x = x0; x <= x1; x++) {
-                int c00 = (int)top[x - x0], c10 = (int)top[x - x0 + 1];
-                int c01 = (int)bot[x - x0], c11 = (int)bot[x - x0 + 1];
-                double cov, level = s->fg + (k.rimg > 0 ? s->shade * (x - k.cu) / k.rimg : 0);
-                if (c00 == c10 && c00 == c01 && c00 == c11 && k.rimg > 2) {
-                    cov = c00;
-                } else if (k.rimg > 8 && ss >= 2 && (ss & (ss - 1)) == 0) {
-                    cov = (double)cover_count(c, &k, x, y, ss, 0, 0, ss, c00, c10, c01, c11) / (ss * ss);
-                } else {
-                    int a, b, n = 0;
-                    for (b = 0; b < ss; b++)
-                        for (a = 0; a < ss; a++)
-                            n += inside(c, &k, x - 0.5 + (a + 0.5) / ss, y - 0.5 + (b + 0.5) / ss);
-                    cov = (double)n / (ss * ss);
-                }
-                if (cov > 0) img[(long)y * W + x] = img[(long)y * W + x] * (1 - cov) + level * cov;
-            }
-            t = top;
-            top = bot;
-            bot = t;
-        }
+    int W = c->width, H = c->height, x, y, ss = s->ss > 0 ? s->ss : 16;
+    double L = sqrt(sp->c[0] * sp->c[0] + sp->c[1] * sp->c[1] + sp->c[2] * sp->c[2]);
+    double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm, *top, *bot;
+    cone_t k;
+    int j, x0, x1, y0, y1;
+    if (sp->c[2] <= sp->r || L <= sp->r) return; /* behind the camera or around it */
+    k.d[0] = sp->c[0] / L;
+    k.d[1] = sp->c[1] / L;
+    k.d[2] = sp->c[2] / L;
+    sina = sp->r / L;
+    k.cosa = sqrt(1 - sina * sina);
+    /* outline rays: d cos a + (cos t e1 + sin t e2) sin a */
+    e1[0] = -k.d[1];
+    e1[1] = k.d[0];
+    e1[2] = 0;
+    nrm = sqrt(e1[0] * e1[0] + e1[1] * e1[1]);
+    if (nrm < 1e-12) {
+        e1[0] = 1;
+        e1[1] = 0;
+        nrm = 1;
     }
+    e1[0] /= nrm;
+    e1[1] /= nrm;
+    e2[0] = k.d[1] * e1[2] - k.d[2] * e1[1];
+    e2[1] = k.d[2] * e1[0] - k.d[0] * e1[2];
+    e2[2] = k.d[0] * e1[1] - k.d[1] * e1[0];
+    for (j = 0; j < 256; j++) {
+        double t = 6.283185307179586 * j / 256, r[3], xd, yd, u, v;
+        int a;
+        for (a = 0; a < 3; a++) r[a] = k.d[a] * k.cosa + (cos(t) * e1[a] + sin(t) * e2[a]) * sina;
+        if (r[2] <= 0) continue;
+        bcr_distort(c, r[0] / r[2], r[1] / r[2], &xd, &yd);
+        u = c->fx * xd + c->cx;
+        v = c->fy * yd + c->cy;
+        if (u < umin) umin = u;
+        if (u > umax) umax = u;
+        if (v < vmin) vmin = v;
+        if (v > vmax) vmax = v;
+    }
+    k.rimg = 0.5 * (umax - umin);
+    k.cu = 0.5 * (umax + umin);
+    x0 = (int)floor(umin) - 2;
+    x1 = (int)ceil(umax) + 2;
+    y0 = (int)floor(vmin) - 2;
+    y1 = (int)ceil(vmax) + 2;
+    if (x0 < 0) x0 = 0;
+    if (y0 < 0) y0 = 0;
+    if (x1 > W - 1) x1 = W - 1;
+    if (y1 > H - 1) y1 = H - 1;
+    /* inside() at the pixel corners, two rows at a time in the scratch half of work (each corner
+     * is shared by four pixels; x + 0.5 is (x + 1) - 0.5 exactly, so the bits are the same) */
+    top = tmp;
+    bot = tmp + (x1 - x0 + 2);
+    for (x = x0; x <= x1 + 1; x++) top[x - x0] = inside(c, &k, x - 0.5, y0 - 0.5);
+    for (y = y0; y <= y1; y++) {
+        double *t;
+        for (x = x0; x <= x1 + 1; x++) bot[x - x0] = inside(c, &k, x - 0.5, y + 0.5);
+        for (x = x0; x <= x1; x++) {
+            int c00 = (int)top[x - x0], c10 = (int)top[x - x0 + 1];
+            int c01 = (int)bot[x - x0], c11 = (int)bot[x - x0 + 1];
+            double cov, level = s->fg + (k.rimg > 0 ? s->shade * (x - k.cu) / k.rimg : 0);
+            if (c00 == c10 && c00 == c01 && c00 == c11 && k.rimg > 2) {
+                cov = c00;
+            } else if (k.rimg > 8 && ss >= 2 && (ss & (ss - 1)) == 0) {
+                cov = (double)cover_count(c, &k, x, y, ss, 0, 0, ss, c00, c10, c01, c11) / (ss * ss);
+            } else {
+                int a, b, n = 0;
+                for (b = 0; b < ss; b++)
+                    for (a = 0; a < ss; a++)
+                        n += inside(c, &k, x - 0.5 + (a + 0.5) / ss, y - 0.5 + (b + 0.5) / ss);
+                cov = (double)n / (ss * ss);
+            }
+            if (cov > 0) img[(long)y * W + x] = img[(long)y * W + x] * (1 - cov) + level * cov;
+        }
+        t = top;
+        top = bot;
+        bot = t;
+    }
+}
+
+/* The scene's rectangular occluders, each at its level, with exact area coverage at their edges. */
+static void draw_occluders(const bcr_scene *s, double *img)
+{
+    int W = s->cam.width, H = s->cam.height, i, x, y;
     for (i = 0; i < s->nocc; i++) {
         const bcr_rect *r = &s->occ[i];
         for (y = 0; y < H; y++) {
@@ -307,38 +308,56 @@ int bcr_render_clean(const bcr_scene *s, double *work)
             }
         }
     }
-    if (s->blur > 0) {
-        double k[64], sum = 0;
-        int kr = (int)ceil(3.5 * s->blur), j;
-        if (kr > 31) kr = 31;
-        for (j = -kr; j <= kr; j++) {
-            k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur));
-            sum += k[j + kr];
-        }
-        int box[4], x0, x1;
-        double cb = 0, cbb = 0;
-        for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
-        /* Away from what was drawn every tap reads bg: such a pixel's sum is cb (the row pass) and
-         * cbb (the column pass), added in the same order, so only the box around the drawing is
-         * blurred, with the bits of blurring everything. */
-        drawn_box(img, W, H, s->bg, box);
-        for (j = 0; j <= 2 * kr; j++) cb += k[j] * s->bg;
-        for (j = 0; j <= 2 * kr; j++) cbb += k[j] * cb;
-        x0 = box[0] - kr < 0 ? 0 : box[0] - kr;
-        x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
-        if (box[0] > box[1]) x0 = 0, x1 = -1; /* nothing drawn */
-        for (y = 0; y < H; y++) {
-            double *o = tmp + (long)y * W;
-            if (box[0] > box[1] || y < box[2] || y > box[3]) {
-                for (x = 0; x < W; x++) o[x] = cb;
-                continue;
-            }
-            for (x = 0; x < x0; x++) o[x] = cb;
-            blur_1d(img + (long)y * W, o, W, 1, k, kr, x0, x1);
-            for (x = x1 + 1; x < W; x++) o[x] = cb;
-        }
-        blur_cols(tmp, img, W, H, k, kr, x0, x1, box[2], box[3], cbb);
+}
+
+/* The scene's Gaussian blur (sigma s->blur px), separable, with tmp (W x H) as scratch. */
+static void blur_image(const bcr_scene *s, double *img, double *tmp)
+{
+    int W = s->cam.width, H = s->cam.height, x, y;
+    double k[64], sum = 0;
+    int kr = (int)ceil(3.5 * s->blur), j;
+    if (kr > 31) kr = 31;
+    for (j = -kr; j <= kr; j++) {
+        k[j + kr] = exp(-0.5 * j * j / (s->blur * s->blur));
+        sum += k[j + kr];
     }
+    int box[4], x0, x1;
+    double cb = 0, cbb = 0;
+    for (j = 0; j <= 2 * kr; j++) k[j] /= sum;
+    /* Away from what was drawn every tap reads bg: such a pixel's sum is cb (the row pass) and
+     * cbb (the column pass), added in the same order, so only the box around the drawing is
+     * blurred, with the bits of blurring everything. */
+    drawn_box(img, W, H, s->bg, box);
+    for (j = 0; j <= 2 * kr; j++) cb += k[j] * s->bg;
+    for (j = 0; j <= 2 * kr; j++) cbb += k[j] * cb;
+    x0 = box[0] - kr < 0 ? 0 : box[0] - kr;
+    x1 = box[1] + kr > W - 1 ? W - 1 : box[1] + kr;
+    if (box[0] > box[1]) x0 = 0, x1 = -1; /* nothing drawn */
+    for (y = 0; y < H; y++) {
+        double *o = tmp + (long)y * W;
+        if (box[0] > box[1] || y < box[2] || y > box[3]) {
+            for (x = 0; x < W; x++) o[x] = cb;
+            continue;
+        }
+        for (x = 0; x < x0; x++) o[x] = cb;
+        blur_1d(img + (long)y * W, o, W, 1, k, kr, x0, x1);
+        for (x = x1 + 1; x < W; x++) o[x] = cb;
+    }
+    blur_cols(tmp, img, W, H, k, kr, x0, x1, box[2], box[3], cbb);
+}
+
+int bcr_render_clean(const bcr_scene *s, double *work)
+{
+    const bcr_camera *c = &s->cam;
+    int W = c->width, H = c->height, i;
+    double *img = work, *tmp = work + (long)W * H;
+    if (W < 8 || H < 8 || s->bits < 8 || s->bits > 16 || s->nspheres > BCR_MAX_SPHERES ||
+        s->nocc > BCR_MAX_OCCLUDERS)
+        return -1;
+    for (i = 0; i < W * H; i++) img[i] = s->bg;
+    for (i = 0; i < s->nspheres; i++) draw_sphere(s, &s->s[i], img, tmp);
+    draw_occluders(s, img);
+    if (s->blur > 0) blur_image(s, img, tmp);
     return 0;
 }
 
