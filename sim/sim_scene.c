@@ -91,113 +91,135 @@ void sim_rodrigues(const double r[3], double R[9])
     R[7] += s * k[0];
 }
 
-static void parse(pctx *c, const cJSON *j, sim_scene *s)
+/* "camera": {width, height, fx, fy, cx, cy, distortion[<= 5]} (docs/formats.md, scene files) */
+static void parse_camera(pctx *c, const cJSON *cam, bcr_scene *b)
 {
-    const cJSON *cam, *sp, *e, *stage;
-    bcr_scene *b = &s->base;
-    if (!cJSON_IsObject(j)) {
-        fail(c, "scene must be a JSON object");
-        return;
+    const cJSON *d = cJSON_GetObjectItemCaseSensitive(cam, "distortion");
+    if (!cJSON_IsObject(cam)) fail(c, "camera must be an object");
+    b->cam.width = inum(c, cam, "width", b->cam.width, 8, 8192);
+    b->cam.height = inum(c, cam, "height", b->cam.height, 8, 8192);
+    b->cam.fx = num(c, cam, "fx", b->cam.fx, 1, 1e6);
+    b->cam.fy = num(c, cam, "fy", b->cam.fx, 1, 1e6);
+    b->cam.cx = num(c, cam, "cx", (b->cam.width - 1) / 2.0, -1e5, 1e5);
+    b->cam.cy = num(c, cam, "cy", (b->cam.height - 1) / 2.0, -1e5, 1e5);
+    if (d) {
+        memset(b->cam.dist, 0, sizeof b->cam.dist);
+        (void)vec(c, d, b->cam.dist, 5, 1, "camera.distortion");
     }
-    cam = cJSON_GetObjectItemCaseSensitive(j, "camera");
-    if (cam) {
-        const cJSON *d = cJSON_GetObjectItemCaseSensitive(cam, "distortion");
-        if (!cJSON_IsObject(cam)) fail(c, "camera must be an object");
-        b->cam.width = inum(c, cam, "width", b->cam.width, 8, 8192);
-        b->cam.height = inum(c, cam, "height", b->cam.height, 8, 8192);
-        b->cam.fx = num(c, cam, "fx", b->cam.fx, 1, 1e6);
-        b->cam.fy = num(c, cam, "fy", b->cam.fx, 1, 1e6);
-        b->cam.cx = num(c, cam, "cx", (b->cam.width - 1) / 2.0, -1e5, 1e5);
-        b->cam.cy = num(c, cam, "cy", (b->cam.height - 1) / 2.0, -1e5, 1e5);
-        if (d) {
-            memset(b->cam.dist, 0, sizeof b->cam.dist);
-            (void)vec(c, d, b->cam.dist, 5, 1, "camera.distortion");
+}
+
+/* "spheres": [{center_mm [x, y, z], radius_mm}], at most BCR_MAX_SPHERES */
+static void parse_spheres(pctx *c, const cJSON *sp, bcr_scene *b)
+{
+    const cJSON *e;
+    if (!cJSON_IsArray(sp)) fail(c, "spheres must be an array");
+    b->nspheres = 0;
+    cJSON_ArrayForEach(e, sp)
+    {
+        bcr_sphere *o;
+        const cJSON *cc = cJSON_GetObjectItemCaseSensitive(e, "center_mm");
+        if (b->nspheres >= BCR_MAX_SPHERES) {
+            fail(c, "more than %d spheres", BCR_MAX_SPHERES);
+            break;
         }
-    }
-    stage = cJSON_GetObjectItemCaseSensitive(j, "stage");
-    s->staged = stage != NULL;
-    sp = cJSON_GetObjectItemCaseSensitive(j, "spheres");
-    if (sp) {
-        if (!cJSON_IsArray(sp)) fail(c, "spheres must be an array");
-        b->nspheres = 0;
-        cJSON_ArrayForEach(e, sp)
-        {
-            bcr_sphere *o;
-            const cJSON *cc = cJSON_GetObjectItemCaseSensitive(e, "center_mm");
-            if (b->nspheres >= BCR_MAX_SPHERES) {
-                fail(c, "more than %d spheres", BCR_MAX_SPHERES);
-                break;
-            }
-            o = &b->s[b->nspheres];
-            if (!cc) {
-                fail(c, "spheres[%d] needs center_mm [x, y, z]", b->nspheres);
-                break;
-            }
-            (void)vec(c, cc, o->c, 3, 0, "spheres[].center_mm");
-            o->r = num(c, e, "radius_mm", 10, 1e-3, 1e5);
-            b->nspheres++;
+        o = &b->s[b->nspheres];
+        if (!cc) {
+            fail(c, "spheres[%d] needs center_mm [x, y, z]", b->nspheres);
+            break;
         }
+        (void)vec(c, cc, o->c, 3, 0, "spheres[].center_mm");
+        o->r = num(c, e, "radius_mm", 10, 1e-3, 1e5);
+        b->nspheres++;
     }
-    e = cJSON_GetObjectItemCaseSensitive(j, "occluders");
-    if (e) {
-        const cJSON *oc;
-        if (!cJSON_IsArray(e)) fail(c, "occluders must be an array");
-        b->nocc = 0;
-        cJSON_ArrayForEach(oc, e)
-        {
-            bcr_rect *r;
-            if (b->nocc >= BCR_MAX_OCCLUDERS) {
-                fail(c, "more than %d occluders", BCR_MAX_OCCLUDERS);
-                break;
-            }
-            r = &b->occ[b->nocc++];
-            r->x0 = num(c, oc, "x0", 0, -1e5, 1e5);
-            r->y0 = num(c, oc, "y0", 0, -1e5, 1e5);
-            r->x1 = num(c, oc, "x1", 0, -1e5, 1e5);
-            r->y1 = num(c, oc, "y1", 0, -1e5, 1e5);
-            r->level = num(c, oc, "level", 0, 0, 65535);
+}
+
+/* "occluders": [{x0, y0, x1, y1, level}] in pixels, at most BCR_MAX_OCCLUDERS */
+static void parse_occluders(pctx *c, const cJSON *e, bcr_scene *b)
+{
+    const cJSON *oc;
+    if (!cJSON_IsArray(e)) fail(c, "occluders must be an array");
+    b->nocc = 0;
+    cJSON_ArrayForEach(oc, e)
+    {
+        bcr_rect *r;
+        if (b->nocc >= BCR_MAX_OCCLUDERS) {
+            fail(c, "more than %d occluders", BCR_MAX_OCCLUDERS);
+            break;
         }
+        r = &b->occ[b->nocc++];
+        r->x0 = num(c, oc, "x0", 0, -1e5, 1e5);
+        r->y0 = num(c, oc, "y0", 0, -1e5, 1e5);
+        r->x1 = num(c, oc, "x1", 0, -1e5, 1e5);
+        r->y1 = num(c, oc, "y1", 0, -1e5, 1e5);
+        r->level = num(c, oc, "level", 0, 0, 65535);
     }
+}
+
+/* The top level's levels and noise: bg, fg, shade, noise, blur, bits, seed */
+static void parse_levels(pctx *c, const cJSON *j, bcr_scene *b)
+{
+    double sd;
     b->bg = num(c, j, "bg", b->bg, 0, 65535);
     b->fg = num(c, j, "fg", b->fg, 0, 65535);
     b->shade = num(c, j, "shade", b->shade, -65535, 65535);
     b->noise = num(c, j, "noise", b->noise, 0, 65535);
     b->blur = num(c, j, "blur", b->blur, 0, 8);
     b->bits = inum(c, j, "bits", b->bits, 8, 16);
+    sd = num(c, j, "seed", (double)b->seed, 0, 9e15);
+    if (sd != floor(sd)) fail(c, "seed must be a whole number in 0..9e15");
+    b->seed = (uint64_t)sd;
+}
+
+/* "pose": {rvec, tvec_mm}, the stage-to-camera pose */
+static void parse_pose(pctx *c, const cJSON *e, sim_scene *s)
+{
+    double r[3] = {0, 0, 0};
+    const cJSON *rv = cJSON_GetObjectItemCaseSensitive(e, "rvec"),
+                *tv = cJSON_GetObjectItemCaseSensitive(e, "tvec_mm");
+    if (!cJSON_IsObject(e)) fail(c, "pose must be an object {rvec, tvec_mm}");
+    if (rv) (void)vec(c, rv, r, 3, 0, "pose.rvec");
+    if (tv) (void)vec(c, tv, s->T, 3, 0, "pose.tvec_mm");
+    sim_rodrigues(r, s->R);
+}
+
+/* "stage": {positions_mm [[x, y, z], ...], rate_hz}, at most SIM_MAX_POSITIONS */
+static void parse_stage(pctx *c, const cJSON *stage, sim_scene *s)
+{
+    const cJSON *pl = cJSON_GetObjectItemCaseSensitive(stage, "positions_mm"), *p;
+    if (!cJSON_IsObject(stage)) fail(c, "stage must be an object {positions_mm, rate_hz}");
+    s->rate_hz = num(c, stage, "rate_hz", 0, 0, 1000);
+    if (!cJSON_IsArray(pl) || cJSON_GetArraySize(pl) < 1) {
+        fail(c, "stage.positions_mm must be a non-empty array of [x, y, z]");
+        return;
+    }
+    s->npos = 0;
+    cJSON_ArrayForEach(p, pl)
     {
-        double sd = num(c, j, "seed", (double)b->seed, 0, 9e15);
-        if (sd != floor(sd)) fail(c, "seed must be a whole number in 0..9e15");
-        b->seed = (uint64_t)sd;
-    }
-    e = cJSON_GetObjectItemCaseSensitive(j, "pose");
-    if (e) {
-        double r[3] = {0, 0, 0};
-        const cJSON *rv = cJSON_GetObjectItemCaseSensitive(e, "rvec"),
-                    *tv = cJSON_GetObjectItemCaseSensitive(e, "tvec_mm");
-        if (!cJSON_IsObject(e)) fail(c, "pose must be an object {rvec, tvec_mm}");
-        if (rv) (void)vec(c, rv, r, 3, 0, "pose.rvec");
-        if (tv) (void)vec(c, tv, s->T, 3, 0, "pose.tvec_mm");
-        sim_rodrigues(r, s->R);
-    }
-    if (stage) {
-        const cJSON *pl = cJSON_GetObjectItemCaseSensitive(stage, "positions_mm"), *p;
-        if (!cJSON_IsObject(stage)) fail(c, "stage must be an object {positions_mm, rate_hz}");
-        s->rate_hz = num(c, stage, "rate_hz", 0, 0, 1000);
-        if (!cJSON_IsArray(pl) || cJSON_GetArraySize(pl) < 1) {
-            fail(c, "stage.positions_mm must be a non-empty array of [x, y, z]");
-            return;
+        if (s->npos >= SIM_MAX_POSITIONS) {
+            fail(c, "stage.positions_mm has more than %d positions", SIM_MAX_POSITIONS);
+            break;
         }
-        s->npos = 0;
-        cJSON_ArrayForEach(p, pl)
-        {
-            if (s->npos >= SIM_MAX_POSITIONS) {
-                fail(c, "stage.positions_mm has more than %d positions", SIM_MAX_POSITIONS);
-                break;
-            }
-            if (vec(c, p, s->pos[s->npos], 3, 0, "stage.positions_mm[]")) break;
-            s->npos++;
-        }
+        if (vec(c, p, s->pos[s->npos], 3, 0, "stage.positions_mm[]")) break;
+        s->npos++;
     }
+}
+
+static void parse(pctx *c, const cJSON *j, sim_scene *s)
+{
+    const cJSON *e, *stage;
+    bcr_scene *b = &s->base;
+    if (!cJSON_IsObject(j)) {
+        fail(c, "scene must be a JSON object");
+        return;
+    }
+    if ((e = cJSON_GetObjectItemCaseSensitive(j, "camera")) != NULL) parse_camera(c, e, b);
+    stage = cJSON_GetObjectItemCaseSensitive(j, "stage");
+    s->staged = stage != NULL;
+    if ((e = cJSON_GetObjectItemCaseSensitive(j, "spheres")) != NULL) parse_spheres(c, e, b);
+    if ((e = cJSON_GetObjectItemCaseSensitive(j, "occluders")) != NULL) parse_occluders(c, e, b);
+    parse_levels(c, j, b);
+    if ((e = cJSON_GetObjectItemCaseSensitive(j, "pose")) != NULL) parse_pose(c, e, s);
+    if (stage) parse_stage(c, stage, s);
 }
 
 int sim_scene_parse(const char *text, size_t n, sim_scene *out, char *err, size_t errcap)
