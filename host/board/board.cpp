@@ -495,6 +495,54 @@ json score_json(const SessionTruth::Score &s)
             {"unmatched", s.unmatched}};
 }
 
+// The session's three passes on the board: the uncorrected pass (checked against the scene), Gu 2012's
+// polynomial fitted on its calibration positions and flashed with K, then the exact model.
+struct SessionRun {
+    Pass p0, p1, p2;
+    size_t pairs = 0;
+    PolyFitReport fit;
+    Params poly, exact;
+    uint32_t seq_poly = 0, seq_exact = 0;
+    std::map<std::string, uint32_t> stats;
+    double seconds = 0;
+};
+
+SessionRun run_session(BoardClient &c, const sim_scene &sc, const Camera &cam, const SessionTruth &truth,
+                       const BoardOpts &o)
+{
+    SessionRun r;
+    const auto t0 = std::chrono::steady_clock::now();
+    // 1. Measure every stage position with the plain ellipse centre.
+    Params base;
+    base.camera = cam;
+    base.correction = "none";
+    base.radius_mm = sc.base.s[0].r;
+    flash_params(c, to_fixed(base, "session"));
+    c.command(BC_MSG_RESET); // stage to position 0
+    r.p0 = run_pass(c, sc, "uncorrected", o.json_out);
+    check_scene(r.p0, truth, o.scene);
+    const std::vector<Pair> pairs = truth.pairs(r.p0);
+    r.pairs = pairs.size();
+    // 2. Fit Gu 2012's polynomial on the calibration positions; flash it with K.
+    r.fit = fit_poly(pairs, cam.cx, cam.cy);
+    r.poly = base;
+    r.poly.poly = r.fit.poly;
+    r.poly.correction = "poly";
+    r.seq_poly = flash_params(c, to_fixed(r.poly, "session"));
+    c.command(BC_MSG_STREAM_START); // from here the board streams corrected centres
+    r.p1 = run_pass(c, sc, "poly", o.json_out);
+    // 3. The exact model (K and distortion only).
+    r.exact = base;
+    r.exact.correction = "exact";
+    r.seq_exact = flash_params(c, to_fixed(r.exact, "session"));
+    r.p2 = run_pass(c, sc, "exact", o.json_out);
+    c.command(BC_MSG_STREAM_STOP);
+    const auto stats = parse_stats(c.command(BC_MSG_STATS));
+    r.stats = std::map<std::string, uint32_t>(stats.begin(), stats.end());
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+}
+
 } // namespace
 
 int cmd_board_session(const BoardOpts &o)
@@ -512,66 +560,40 @@ int cmd_board_session(const BoardOpts &o)
         throw std::runtime_error(o.device + ": the board's sensor is " + std::to_string(info.width) + "x" +
                                  std::to_string(info.height) + ", the scene's camera " +
                                  std::to_string(cam.width) + "x" + std::to_string(cam.height));
-    const auto t0 = std::chrono::steady_clock::now();
-    // 1. Measure every stage position with the plain ellipse centre.
-    Params base;
-    base.camera = cam;
-    base.correction = "none";
-    base.radius_mm = sc.base.s[0].r;
-    flash_params(c, to_fixed(base, "session"));
-    c.command(BC_MSG_RESET); // stage to position 0
-    const Pass p0 = run_pass(c, sc, "uncorrected", o.json_out);
-    check_scene(p0, truth, o.scene);
-    const std::vector<Pair> pairs = truth.pairs(p0);
-    // 2. Fit Gu 2012's polynomial on the calibration positions; flash it with K.
-    const PolyFitReport rep = fit_poly(pairs, cam.cx, cam.cy);
-    Params pp = base;
-    pp.poly = rep.poly;
-    pp.correction = "poly";
-    const uint32_t seq_poly = flash_params(c, to_fixed(pp, "session"));
-    c.command(BC_MSG_STREAM_START); // from here the board streams corrected centres
-    const Pass p1 = run_pass(c, sc, "poly", o.json_out);
-    // 3. The exact model (K and distortion only).
-    Params pe = base;
-    pe.correction = "exact";
-    const uint32_t seq_exact = flash_params(c, to_fixed(pe, "session"));
-    const Pass p2 = run_pass(c, sc, "exact", o.json_out);
-    c.command(BC_MSG_STREAM_STOP);
-    const auto stats = parse_stats(c.command(BC_MSG_STATS));
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-
-    const SessionTruth::Score s0 = truth.score(p0, true), s1 = truth.score(p1, false),
-                              s2 = truth.score(p2, false);
+    SessionRun r = run_session(c, sc, cam, truth, o);
+    const SessionTruth::Score s0 = truth.score(r.p0, true), s1 = truth.score(r.p1, false),
+                              s2 = truth.score(r.p2, false);
     int ncal = 0, ntest = 0;
     for (int k = 0; k < sc.npos; k++) (truth.is_test(k) ? ntest : ncal)++;
     json jpoly = score_json(s1), jexact = score_json(s2);
-    jpoly["param_seq"] = seq_poly;
-    jexact["param_seq"] = seq_exact;
-    std::map<std::string, uint32_t> st(stats.begin(), stats.end());
-    json summary = {{"scene", o.scene},
-                    {"stage_positions", sc.npos},
-                    {"calibration_positions", ncal},
-                    {"test_positions", ntest},
-                    {"spheres_per_frame", sc.base.nspheres},
-                    {"pairs", pairs.size()},
-                    {"fit", {{"rms_u_px", rep.rms_u}, {"rms_v_px", rep.rms_v}, {"loo_rms_px", rep.loo_rms}}},
-                    {"uncorrected", score_json(s0)},
-                    {"poly", jpoly},
-                    {"exact", jexact},
-                    {"board",
-                     {{"frames", st["frames"]},
-                      {"overruns", st["overruns"]},
-                      {"mean_us", st["mean_us"]},
-                      {"worst_us", st["worst_us"]},
-                      {"crc_errors", st["crc_errors"]},
-                      {"duplicates", st["duplicates"]}}},
-                    {"client", {{"commands", c.stats().commands}, {"retries", c.stats().retries}}},
-                    {"seconds", secs}};
+    jpoly["param_seq"] = r.seq_poly;
+    jexact["param_seq"] = r.seq_exact;
+    std::map<std::string, uint32_t> &st = r.stats;
+    json summary = {
+        {"scene", o.scene},
+        {"stage_positions", sc.npos},
+        {"calibration_positions", ncal},
+        {"test_positions", ntest},
+        {"spheres_per_frame", sc.base.nspheres},
+        {"pairs", r.pairs},
+        {"fit", {{"rms_u_px", r.fit.rms_u}, {"rms_v_px", r.fit.rms_v}, {"loo_rms_px", r.fit.loo_rms}}},
+        {"uncorrected", score_json(s0)},
+        {"poly", jpoly},
+        {"exact", jexact},
+        {"board",
+         {{"frames", st["frames"]},
+          {"overruns", st["overruns"]},
+          {"mean_us", st["mean_us"]},
+          {"worst_us", st["worst_us"]},
+          {"crc_errors", st["crc_errors"]},
+          {"duplicates", st["duplicates"]}}},
+        {"client", {{"commands", c.stats().commands}, {"retries", c.stats().retries}}},
+        {"seconds", r.seconds}};
     if (!o.out.empty()) {
         std::filesystem::create_directories(o.out);
         std::ofstream(o.out + "/session.json") << summary.dump(1) << "\n";
-        std::ofstream(o.out + "/PARAMS_poly.json") << params_to_json(pp).dump(1) << "\n";
-        std::ofstream(o.out + "/PARAMS_exact.json") << params_to_json(pe).dump(1) << "\n";
+        std::ofstream(o.out + "/PARAMS_poly.json") << params_to_json(r.poly).dump(1) << "\n";
+        std::ofstream(o.out + "/PARAMS_exact.json") << params_to_json(r.exact).dump(1) << "\n";
     }
     if (o.json_out) {
         std::cout << summary.dump() << "\n";
@@ -579,18 +601,18 @@ int cmd_board_session(const BoardOpts &o)
         std::printf("session: %d stage positions x %d spheres (%d calibration positions, %zu pairs; %d test "
                     "positions); "
                     "board: %u frames, %u overruns, %.2f ms mean; %.1f s\n",
-                    sc.npos, sc.base.nspheres, ncal, pairs.size(), ntest, st["frames"], st["overruns"],
-                    st["mean_us"] / 1000.0, secs);
+                    sc.npos, sc.base.nspheres, ncal, r.pairs, ntest, st["frames"], st["overruns"],
+                    st["mean_us"] / 1000.0, r.seconds);
         std::printf(
             "session: polynomial fit rms u %.4f v %.4f px, leave-one-out %.4f px; flashed with K as seq %u\n",
-            rep.rms_u, rep.rms_v, rep.loo_rms, seq_poly);
+            r.fit.rms_u, r.fit.rms_v, r.fit.loo_rms, r.seq_poly);
         std::printf(
             "session: on %d test spheres against the sim's ground truth: uncorrected rms %.4f px, poly rms "
             "%.4f px, exact rms %.4f px\n",
             s2.n, s0.rms(), s1.rms(), s2.rms());
     }
     const bool ok =
-        s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
+        s0.n > 0 && s1.n > 0 && s2.n > 0 && r.p0.frames_failed + r.p1.frames_failed + r.p2.frames_failed == 0;
     return ok ? EXIT_OK_ : EXIT_NO_RESULT;
 }
 
