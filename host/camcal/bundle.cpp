@@ -187,15 +187,57 @@ const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "
 
 namespace
 {
-// One bundle adjustment on these views; each view's outline rms goes to view_rms.
-CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w, int h,
-                         const std::string &name, std::vector<double> &view_rms)
+// The covariance of the variable parameters of prob at its solution, (J'J)^-1 with the loss applied, in
+// the order of `blocks` (each block's columns in turn). J's columns are scaled to unit norm first: the
+// parameters' units (px, radians, mm, k1) differ by 10^4 and more, and Ceres's unscaled test (the smallest
+// over the largest singular value of J under 1e-7) refused rigs of two cameras that the solve determines to
+// 0.05 % in f. Returns an empty matrix when the scaled J'J's reciprocal condition is under 1e-14 (J's
+// under 1e-7, Ceres's bound, now free of the units).
+Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double *> &blocks)
 {
-    CamCalResult r;
-    r.name = name;
-    r.spheres = int(views.size());
-    // Units: stage positions and the radius are both in mm. Positions that span less than the sphere's
-    // radius are not a calibration (and positions written in metres look exactly like that).
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    ceres::CRSMatrix J;
+    if (!prob.Evaluate(eo, nullptr, nullptr, nullptr, &J)) return {};
+    Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(J.num_cols, J.num_cols);
+    for (int r = 0; r < J.num_rows; r++)
+        for (int a = J.rows[size_t(r)]; a < J.rows[size_t(r) + 1]; a++)
+            for (int b = J.rows[size_t(r)]; b < J.rows[size_t(r) + 1]; b++)
+                JtJ(J.cols[size_t(a)], J.cols[size_t(b)]) += J.values[size_t(a)] * J.values[size_t(b)];
+    Eigen::VectorXd sc(J.num_cols);
+    for (int q = 0; q < J.num_cols; q++) {
+        if (!(JtJ(q, q) > 0)) return {}; // a parameter no residual depends on
+        sc[q] = 1 / std::sqrt(JtJ(q, q));
+    }
+    const Eigen::MatrixXd A = sc.asDiagonal() * JtJ * sc.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(A);
+    if (es.info() != Eigen::Success) return {};
+    const Eigen::VectorXd &l = es.eigenvalues();
+    if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
+    const Eigen::MatrixXd Ai =
+        es.eigenvectors() * l.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+    return sc.asDiagonal() * Ai * sc.asDiagonal();
+}
+
+// One camera's 14 x 14 block {fx fy cx cy k1 k2 p1 p2 rx ry rz tx ty tz} and its edge blur's variance, from
+// the covariance of scaled_covariance; at: the first column of the camera's in, d, eb, aa, t blocks there
+// (-1: a constant block, whose rows stay zero).
+void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
+                  Eigen::Matrix<double, 14, 14> &c14, double &var_eb)
+{
+    const long col[4] = {at[0], at[1], at[3], at[4]}, len[4] = {4, 4, 3, 3}, off[4] = {0, 4, 8, 11};
+    c14.setZero();
+    for (int p = 0; p < 4; p++)
+        for (int q = 0; q < 4; q++)
+            if (col[p] >= 0 && col[q] >= 0)
+                c14.block(off[p], off[q], len[p], len[q]) = cov.block(col[p], col[q], len[p], len[q]);
+    var_eb = cov(at[2], at[2]);
+}
+
+// Positions that span less than the sphere's radius are not a calibration (and positions written in metres
+// look exactly like that): refused, naming the units.
+void check_units(const std::vector<SphereView> &views, double rho, const std::string &name)
+{
     double span = 0;
     for (size_t a = 0; a < 3 && views.size() >= 2; a++) {
         double lo = INFINITY, hi = -INFINITY;
@@ -206,6 +248,17 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
         input_error(name, "the stage positions span " + std::to_string(span) +
                               " mm, less than the sphere's radius (" + std::to_string(rho) +
                               " mm): are they in metres? Positions and radius_mm are in mm");
+}
+
+// One bundle adjustment on these views; each view's outline rms goes to view_rms.
+CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w, int h,
+                         const std::string &name, std::vector<double> &view_rms)
+{
+    CamCalResult r;
+    r.name = name;
+    r.spheres = int(views.size());
+    // Units: stage positions and the radius are both in mm.
+    check_units(views, rho, name);
     std::array<double, 3> rv{}, tv{};
     const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
     r.init = c0;
@@ -276,18 +329,12 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
     r.names = kParamNames;
     r.values = {in[0], in[1], in[2], in[3], d[0], d[1], d[2], d[3], aa[0], aa[1], aa[2], t[0], t[1], t[2]};
     r.sigma.assign(size_t(p), NAN);
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    ceres::Covariance cov(co);
-    const std::vector<const double *> blocks = {in, d, aa, t};
-    std::vector<std::pair<const double *, const double *>> pairs = {{&eb, &eb}};
-    for (size_t i = 0; i < blocks.size(); i++)
-        for (size_t j = i; j < blocks.size(); j++) pairs.push_back({blocks[i], blocks[j]});
-    Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm;
-    double veb = NAN;
-    if (cov.Compute(pairs, &prob) && cov.GetCovarianceMatrix(blocks, Cm.data()) &&
-        cov.GetCovarianceBlock(&eb, &eb, &veb)) {
-        Cm *= s2r;
+    const Eigen::MatrixXd cov = scaled_covariance(prob, {in, d, &eb, aa, t});
+    if (cov.size()) {
+        Eigen::Matrix<double, 14, 14> c14;
+        double veb;
+        camera_block(cov, {0, 4, 8, 9, 12}, c14, veb);
+        const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = c14 * s2r;
         r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
         for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
         r.cov.assign(Cm.data(), Cm.data() + p * p);
@@ -464,38 +511,6 @@ namespace
 struct UnknownCam {
     double in[4], d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0}, t[3] = {0, 0, 0};
 };
-
-// The covariance of the variable parameters of prob at its solution, (J'J)^-1 with the loss applied, in
-// the order of `blocks` (each block's columns in turn). J's columns are scaled to unit norm first: the
-// parameters' units (px, radians, mm, k1) differ by 10^4 and more, and Ceres's unscaled test (the smallest
-// over the largest singular value of J under 1e-7) refused rigs of two cameras that the solve determines to
-// 0.05 % in f. Returns an empty matrix when the scaled J'J's reciprocal condition is under 1e-14 (J's
-// under 1e-7, Ceres's bound, now free of the units).
-Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double *> &blocks)
-{
-    ceres::Problem::EvaluateOptions eo;
-    eo.parameter_blocks = blocks;
-    ceres::CRSMatrix J;
-    if (!prob.Evaluate(eo, nullptr, nullptr, nullptr, &J)) return {};
-    Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(J.num_cols, J.num_cols);
-    for (int r = 0; r < J.num_rows; r++)
-        for (int a = J.rows[size_t(r)]; a < J.rows[size_t(r) + 1]; a++)
-            for (int b = J.rows[size_t(r)]; b < J.rows[size_t(r) + 1]; b++)
-                JtJ(J.cols[size_t(a)], J.cols[size_t(b)]) += J.values[size_t(a)] * J.values[size_t(b)];
-    Eigen::VectorXd sc(J.num_cols);
-    for (int q = 0; q < J.num_cols; q++) {
-        if (!(JtJ(q, q) > 0)) return {}; // a parameter no residual depends on
-        sc[q] = 1 / std::sqrt(JtJ(q, q));
-    }
-    const Eigen::MatrixXd A = sc.asDiagonal() * JtJ * sc.asDiagonal();
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(A);
-    if (es.info() != Eigen::Success) return {};
-    const Eigen::VectorXd &l = es.eigenvalues();
-    if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
-    const Eigen::MatrixXd Ai =
-        es.eigenvectors() * l.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
-    return sc.asDiagonal() * Ai * sc.asDiagonal();
-}
 
 // Each sphere's centre in camera i's frame from its tangent cone under the starting K: the direction, and the
 // distance from the radius rho.
@@ -677,16 +692,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
     for (size_t i = 0; i < N; i++) {
         Eigen::Matrix<double, 14, 14> c14 = Eigen::Matrix<double, 14, 14>::Zero();
         double veb = NAN;
-        if (cov.size()) {
-            // rows of the 14: in 0-3, d 4-7, aa 8-10, t 11-13
-            const long at[4] = {col[i][0], col[i][1], col[i][3], col[i][4]}, len[4] = {4, 4, 3, 3},
-                       off[4] = {0, 4, 8, 11};
-            for (int p = 0; p < 4; p++)
-                for (int q = 0; q < 4; q++)
-                    if (at[p] >= 0 && at[q] >= 0)
-                        c14.block(off[p], off[q], len[p], len[q]) = cov.block(at[p], at[q], len[p], len[q]);
-            veb = cov(col[i][2], col[i][2]);
-        }
+        if (cov.size()) camera_block(cov, col[i], c14, veb);
         CamCalResult r =
             unknown_result(c[i], cams[i], views[i], P, rho, npts[i], N, cov.size() ? &c14 : nullptr, veb);
         r.init = init[i];
