@@ -26,6 +26,7 @@
 #include "common/stats.h"
 #include "common/input.h"
 #include "common/lens.h"
+#include "common/linalg.h"
 #include "common/plot.h"
 #include "sim/scene.h"
 
@@ -210,12 +211,11 @@ Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double
         sc[q] = 1 / std::sqrt(JtJ(q, q));
     }
     const Eigen::MatrixXd A = sc.asDiagonal() * JtJ * sc.asDiagonal();
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(A);
-    if (es.info() != Eigen::Success) return {};
-    const Eigen::VectorXd &l = es.eigenvalues();
+    const linalg::SymmetricEigenX es = linalg::symmetric_eigen(A);
+    if (!es.ok) return {};
+    const Eigen::VectorXd &l = es.values;
     if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
-    const Eigen::MatrixXd Ai =
-        es.eigenvectors() * l.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+    const Eigen::MatrixXd Ai = es.vectors * l.cwiseInverse().asDiagonal() * es.vectors.transpose();
     return sc.asDiagonal() * Ai * sc.asDiagonal();
 }
 

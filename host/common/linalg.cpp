@@ -53,4 +53,16 @@ SymmetricEigen3 symmetric_eigen(const Eigen::Matrix3d &M)
     return {e.eigenvalues(), e.eigenvectors()};
 }
 
+SymmetricEigenX symmetric_eigen(const Eigen::MatrixXd &M)
+{
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(M);
+    SymmetricEigenX r;
+    r.ok = es.info() == Eigen::Success;
+    if (r.ok) {
+        r.values = es.eigenvalues();
+        r.vectors = es.eigenvectors();
+    }
+    return r;
+}
+
 } // namespace ballcal::linalg

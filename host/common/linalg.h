@@ -48,5 +48,13 @@ struct SymmetricEigen3 {
     Eigen::Matrix3d vectors;
 };
 SymmetricEigen3 symmetric_eigen(const Eigen::Matrix3d &M);
+// The same for a symmetric matrix of any size (the calibrations' covariances); ok false when the solver
+// fails.
+struct SymmetricEigenX {
+    Eigen::VectorXd values;
+    Eigen::MatrixXd vectors;
+    bool ok = false;
+};
+SymmetricEigenX symmetric_eigen(const Eigen::MatrixXd &M);
 
 } // namespace ballcal::linalg
