@@ -321,30 +321,105 @@ void save_camera_yaml(const std::string &path, const Camera &c)
     fs << "camera_matrix" << K << "distortion_coefficients" << D;
 }
 
+namespace
+{
+// PARAMS.json's numbers: present, a number, finite; integers whole within [0, 1e6] before any conversion.
+double json_num(const nlohmann::json &o, const char *k, const std::string &path, const std::string &name)
+{
+    if (!o.contains(k)) bad(name, "missing " + path + k);
+    if (!o[k].is_number()) bad(name, path + k + " must be a number");
+    double v = o[k].get<double>();
+    if (!std::isfinite(v)) bad(name, path + k + " is not finite");
+    return v;
+}
+int json_int(const nlohmann::json &o, const char *k, const std::string &path, const std::string &name)
+{
+    const double v = json_num(o, k, path, name);
+    if (v < 0 || v > 1e6 || v != std::floor(v)) bad(name, path + k + " must be a whole number in 0..1000000");
+    return int(v);
+}
+
+// "poly": {principal [u0, v0], a [6], b [6]}
+Poly parse_poly_json(const nlohmann::json &o, const std::string &name)
+{
+    if (!o.is_object()) bad(name, "poly must be an object");
+    check_keys(o, {"principal", "a", "b"}, name, "poly.");
+    Poly pl;
+    if (!o.contains("principal") || !o["principal"].is_array() || o["principal"].size() != 2)
+        bad(name, "poly.principal must be [u0, v0]");
+    for (int k = 0; k < 2; k++) {
+        if (!o["principal"][size_t(k)].is_number()) bad(name, "poly.principal must hold numbers");
+    }
+    pl.u0 = o["principal"][0].get<double>();
+    pl.v0 = o["principal"][1].get<double>();
+    for (const char *key : {"a", "b"}) {
+        if (!o.contains(key) || !o[key].is_array() || o[key].size() != 6)
+            bad(name, std::string("poly.") + key + " must be an array of 6 numbers");
+        for (size_t k = 0; k < 6; k++) {
+            if (!o[key][k].is_number()) bad(name, std::string("poly.") + key + " must hold numbers");
+            double v = o[key][k].get<double>();
+            if (!std::isfinite(v))
+                bad(name, std::string("poly.") + key + "[" + std::to_string(k) + "] is not finite");
+            (key[0] == 'a' ? pl.a : pl.b)[k] = v;
+        }
+    }
+    return pl;
+}
+
+// "camera": {fx, fy, cx, cy, width, height, distortion [<= 5]}
+Camera parse_camera_json(const nlohmann::json &o, const std::string &name)
+{
+    if (!o.is_object()) bad(name, "camera must be an object");
+    check_keys(o, {"fx", "fy", "cx", "cy", "width", "height", "distortion"}, name, "camera.");
+    Camera c;
+    c.fx = json_num(o, "fx", "camera.", name);
+    c.fy = json_num(o, "fy", "camera.", name);
+    c.cx = json_num(o, "cx", "camera.", name);
+    c.cy = json_num(o, "cy", "camera.", name);
+    if (o.contains("width")) c.width = json_int(o, "width", "camera.", name);
+    if (o.contains("height")) c.height = json_int(o, "height", "camera.", name);
+    if (o.contains("distortion")) {
+        const auto &d = o["distortion"];
+        if (!d.is_array() || d.size() > 5)
+            bad(name, "camera.distortion must be up to 5 numbers (k1 k2 p1 p2 k3)");
+        for (size_t k = 0; k < d.size(); k++) {
+            if (!d[k].is_number()) bad(name, "camera.distortion must hold numbers");
+            c.dist[k] = d[k].get<double>();
+            if (!std::isfinite(c.dist[k])) bad(name, "camera.distortion has a non-finite value");
+        }
+    }
+    return c;
+}
+
+// "detect": {polarity, threshold, min_contrast, min_radius_px, max_radius_px}, into p
+void parse_detect_json(const nlohmann::json &o, const std::string &name, Params &p)
+{
+    if (!o.is_object()) bad(name, "detect must be an object");
+    check_keys(o, {"polarity", "threshold", "min_contrast", "min_radius_px", "max_radius_px"}, name,
+               "detect.");
+    if (o.contains("polarity")) {
+        if (!o["polarity"].is_string()) bad(name, "detect.polarity must be a string");
+        p.polarity = o["polarity"];
+    }
+    if (o.contains("threshold")) p.threshold = json_int(o, "threshold", "detect.", name);
+    if (o.contains("min_contrast")) p.min_contrast = json_int(o, "min_contrast", "detect.", name);
+    if (o.contains("min_radius_px")) p.min_radius_px = json_int(o, "min_radius_px", "detect.", name);
+    if (o.contains("max_radius_px")) p.max_radius_px = json_int(o, "max_radius_px", "detect.", name);
+}
+} // namespace
+
+// PARAMS.json (docs/formats.md): every key checked (unknown ones named with the nearest known), every value
+// type- and range-checked; the ranges are to_fixed's, run here so that a bad file fails at load.
 Params parse_params_json(const std::string &text, const std::string &name)
 {
     const nlohmann::json j = parse_json_input(text, name);
     if (!j.is_object()) bad(name, "top level must be an object");
-    auto num = [&](const nlohmann::json &o, const char *k, const std::string &path) -> double {
-        if (!o.contains(k)) bad(name, "missing " + path + k);
-        if (!o[k].is_number()) bad(name, path + k + " must be a number");
-        double v = o[k].get<double>();
-        if (!std::isfinite(v)) bad(name, path + k + " is not finite");
-        return v;
-    };
-    // Integers: whole numbers within [0, 1e6] before any conversion.
-    auto inum = [&](const nlohmann::json &o, const char *k, const std::string &path) -> int {
-        const double v = num(o, k, path);
-        if (v < 0 || v > 1e6 || v != std::floor(v))
-            bad(name, path + k + " must be a whole number in 0..1000000");
-        return int(v);
-    };
     Params p;
     if (!j.contains("format") || j["format"] != "ballcal-params")
         bad(name, "\"format\" must be \"ballcal-params\"");
     check_keys(j, {"format", "version", "correction", "poly", "camera", "sphere_radius_mm", "detect"}, name,
                "");
-    p.version = inum(j, "version", "");
+    p.version = json_int(j, "version", "", name);
     if (p.version != 1)
         bad(name, "unknown params version " + std::to_string(p.version) + " (this build reads 1)");
     if (j.contains("correction")) {
@@ -353,70 +428,10 @@ Params parse_params_json(const std::string &text, const std::string &name)
         if (p.correction != "none" && p.correction != "poly" && p.correction != "exact")
             bad(name, "correction must be none, poly or exact");
     }
-    if (j.contains("poly") && !j["poly"].is_null()) {
-        const auto &o = j["poly"];
-        if (!o.is_object()) bad(name, "poly must be an object");
-        check_keys(o, {"principal", "a", "b"}, name, "poly.");
-        Poly pl;
-        if (!o.contains("principal") || !o["principal"].is_array() || o["principal"].size() != 2)
-            bad(name, "poly.principal must be [u0, v0]");
-        for (int k = 0; k < 2; k++) {
-            if (!o["principal"][size_t(k)].is_number()) bad(name, "poly.principal must hold numbers");
-        }
-        pl.u0 = o["principal"][0].get<double>();
-        pl.v0 = o["principal"][1].get<double>();
-        for (const char *key : {"a", "b"}) {
-            if (!o.contains(key) || !o[key].is_array() || o[key].size() != 6)
-                bad(name, std::string("poly.") + key + " must be an array of 6 numbers");
-            for (size_t k = 0; k < 6; k++) {
-                if (!o[key][k].is_number()) bad(name, std::string("poly.") + key + " must hold numbers");
-                double v = o[key][k].get<double>();
-                if (!std::isfinite(v))
-                    bad(name, std::string("poly.") + key + "[" + std::to_string(k) + "] is not finite");
-                (key[0] == 'a' ? pl.a : pl.b)[k] = v;
-            }
-        }
-        p.poly = pl;
-    }
-    if (j.contains("camera") && !j["camera"].is_null()) {
-        const auto &o = j["camera"];
-        if (!o.is_object()) bad(name, "camera must be an object");
-        check_keys(o, {"fx", "fy", "cx", "cy", "width", "height", "distortion"}, name, "camera.");
-        Camera c;
-        c.fx = num(o, "fx", "camera.");
-        c.fy = num(o, "fy", "camera.");
-        c.cx = num(o, "cx", "camera.");
-        c.cy = num(o, "cy", "camera.");
-        if (o.contains("width")) c.width = inum(o, "width", "camera.");
-        if (o.contains("height")) c.height = inum(o, "height", "camera.");
-        if (o.contains("distortion")) {
-            const auto &d = o["distortion"];
-            if (!d.is_array() || d.size() > 5)
-                bad(name, "camera.distortion must be up to 5 numbers (k1 k2 p1 p2 k3)");
-            for (size_t k = 0; k < d.size(); k++) {
-                if (!d[k].is_number()) bad(name, "camera.distortion must hold numbers");
-                c.dist[k] = d[k].get<double>();
-                if (!std::isfinite(c.dist[k])) bad(name, "camera.distortion has a non-finite value");
-            }
-        }
-        p.camera = c;
-    }
-    if (j.contains("sphere_radius_mm")) p.radius_mm = num(j, "sphere_radius_mm", "");
-    if (j.contains("detect")) {
-        const auto &o = j["detect"];
-        if (!o.is_object()) bad(name, "detect must be an object");
-        check_keys(o, {"polarity", "threshold", "min_contrast", "min_radius_px", "max_radius_px"}, name,
-                   "detect.");
-        if (o.contains("polarity")) {
-            if (!o["polarity"].is_string()) bad(name, "detect.polarity must be a string");
-            p.polarity = o["polarity"];
-        }
-        if (o.contains("threshold")) p.threshold = inum(o, "threshold", "detect.");
-        if (o.contains("min_contrast")) p.min_contrast = inum(o, "min_contrast", "detect.");
-        if (o.contains("min_radius_px")) p.min_radius_px = inum(o, "min_radius_px", "detect.");
-        if (o.contains("max_radius_px")) p.max_radius_px = inum(o, "max_radius_px", "detect.");
-    }
-    // Range checks happen once, in to_fixed; run it now so bad files fail at load.
+    if (j.contains("poly") && !j["poly"].is_null()) p.poly = parse_poly_json(j["poly"], name);
+    if (j.contains("camera") && !j["camera"].is_null()) p.camera = parse_camera_json(j["camera"], name);
+    if (j.contains("sphere_radius_mm")) p.radius_mm = json_num(j, "sphere_radius_mm", "", name);
+    if (j.contains("detect")) parse_detect_json(j["detect"], name, p);
     (void)to_fixed(p, name);
     return p;
 }
