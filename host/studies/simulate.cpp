@@ -209,6 +209,79 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
     return rep;
 }
 
+// The polynomial fitted about the image centre (repo) on a camera whose principal point is off it (off), over
+// the quadrant of c: rms and worst residual.
+Eval off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax, int grid)
+{
+    Eval eo;
+    double s2 = 0;
+    int m = 0;
+    for (int j = 0; j < grid; j++)
+        for (int i = 0; i < grid; i++) {
+            const double u = c.cx + (c.width - 1 - c.cx) * i / (grid - 1.0);
+            const double v = c.cy + (c.height - 1 - c.cy) * j / (grid - 1.0);
+            const Pair p = pair_at(off, u, v, smax);
+            double cu, cv;
+            poly_correct_d(repo.poly, p.u_meas, p.v_meas, cu, cv);
+            const double d = std::hypot(cu - p.u_ideal, cv - p.v_ideal);
+            s2 += d * d;
+            m++;
+            eo.worst = std::max(eo.worst, d);
+        }
+    eo.rms = std::sqrt(s2 / m);
+    return eo;
+}
+
+// The exact model on the same geometry: the linear cone fit on each grid sphere's exact outline (sigma drawn
+// from U, in the caller's random sequence); the worst centre error, px.
+double exact_model_worst(const Camera &c, int grid, std::mt19937 &rng,
+                         std::uniform_real_distribution<double> &U)
+{
+    double ex_worst = 0;
+    for (int j = 0; j < grid; j++)
+        for (int i = 0; i < grid; i++) {
+            const double u = c.cx + (c.width - 1 - c.cx) * i / (grid - 1.0),
+                         v = c.cy + (c.height - 1 - c.cy) * j / (grid - 1.0);
+            const double s = U(rng);
+            const auto cc = sphere_at(c, u, v, 1000);
+            // outline rays of the cone, then the linear cone fit
+            Eigen::Vector3d d(cc[0], cc[1], cc[2]);
+            d.normalize();
+            Eigen::Vector3d e1 = d.unitOrthogonal(), e2 = d.cross(e1);
+            const double sa = s, ca = std::sqrt(1 - s * s);
+            std::vector<double> xs, ys;
+            for (int k = 0; k < 64; k++) {
+                const double t = 2 * M_PI * k / 64;
+                const Eigen::Vector3d r = d * ca + (std::cos(t) * e1 + std::sin(t) * e2) * sa;
+                xs.push_back(r.x() / r.z());
+                ys.push_back(r.y() / r.z());
+            }
+            double xc, yc, sin_a;
+            std::array<double, 3> dir;
+            if (!cone_fit_d(xs, ys, xc, yc, sin_a, dir)) continue;
+            ex_worst = std::max(ex_worst, std::hypot(c.fx * xc + c.cx - u, c.fy * yc + c.cy - v));
+        }
+    return ex_worst;
+}
+
+// beyond_sigma.png: the polynomial fitted on Gu 2012's case applied at other sigma (quadrant rms): how far it
+// holds.
+void plot_beyond_sigma(const Camera &c, const PolyFitReport &rep, double smin, double smax,
+                       const std::string &D)
+{
+    Series ss{"poly fitted at sigma " + std::to_string(smax).substr(0, 5), {}, {}};
+    for (int k = 0; k <= 20; k++) {
+        const double s = 0.5 * smin + (3 * smax - 0.5 * smin) * k / 20;
+        const Eval e = eval_poly(c, rep, fixed_sigma(s), 15);
+        ss.x.push_back(s);
+        ss.y.push_back(e.rms);
+    }
+    plot_png(D + "/beyond_sigma.png",
+             {"eq. 12 fitted at one sigma, applied at others (quadrant RMS)", "sigma = r / Z0",
+              "residual RMS, px", true},
+             {ss});
+}
+
 // Beyond Gu 2012: where the polynomial fails, beside the exact model
 void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::array<double, 2>> &pts10)
 {
@@ -238,62 +311,10 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
     for (const auto &p : ten_points(c)) fito.push_back(pair_at(off, p[0], p[1], smax));
     const PolyFitReport repo =
         fit_poly(fito, (c.width - 1) / 2.0, (c.height - 1) / 2.0, PolyFitLimits::plain());
-    Eval eo;
-    {
-        double s2 = 0;
-        int m = 0;
-        for (int j = 0; j < o.grid; j++)
-            for (int i = 0; i < o.grid; i++) {
-                const double u = c.cx + (c.width - 1 - c.cx) * i / (o.grid - 1.0);
-                const double v = c.cy + (c.height - 1 - c.cy) * j / (o.grid - 1.0);
-                const Pair p = pair_at(off, u, v, smax);
-                double cu, cv;
-                poly_correct_d(repo.poly, p.u_meas, p.v_meas, cu, cv);
-                const double d = std::hypot(cu - p.u_ideal, cv - p.v_ideal);
-                s2 += d * d;
-                m++;
-                eo.worst = std::max(eo.worst, d);
-            }
-        eo.rms = std::sqrt(s2 / m);
-    }
-    // (d) the exact model on the same geometry: cone fit on the exact outline
-    double ex_worst = 0;
-    for (int j = 0; j < o.grid; j++)
-        for (int i = 0; i < o.grid; i++) {
-            const double u = c.cx + (c.width - 1 - c.cx) * i / (o.grid - 1.0),
-                         v = c.cy + (c.height - 1 - c.cy) * j / (o.grid - 1.0);
-            const double s = U(rng);
-            const auto cc = sphere_at(c, u, v, 1000);
-            // outline rays of the cone, then the linear cone fit
-            Eigen::Vector3d d(cc[0], cc[1], cc[2]);
-            d.normalize();
-            Eigen::Vector3d e1 = d.unitOrthogonal(), e2 = d.cross(e1);
-            const double sa = s, ca = std::sqrt(1 - s * s);
-            std::vector<double> xs, ys;
-            for (int k = 0; k < 64; k++) {
-                const double t = 2 * M_PI * k / 64;
-                const Eigen::Vector3d r = d * ca + (std::cos(t) * e1 + std::sin(t) * e2) * sa;
-                xs.push_back(r.x() / r.z());
-                ys.push_back(r.y() / r.z());
-            }
-            double xc, yc, sin_a;
-            std::array<double, 3> dir;
-            if (!cone_fit_d(xs, ys, xc, yc, sin_a, dir)) continue;
-            ex_worst = std::max(ex_worst, std::hypot(c.fx * xc + c.cx - u, c.fy * yc + c.cy - v));
-        }
-    Series sd{"poly, depth varies", {}, {}}, se{"exact model", {}, {}};
-    // residual against sigma for the polynomial fitted on Gu 2012's case: how far it holds
-    Series ss{"poly fitted at sigma " + std::to_string(smax).substr(0, 5), {}, {}};
-    for (int k = 0; k <= 20; k++) {
-        const double s = 0.5 * smin + (3 * smax - 0.5 * smin) * k / 20;
-        const Eval e = eval_poly(c, rep, fixed_sigma(s), 15);
-        ss.x.push_back(s);
-        ss.y.push_back(e.rms);
-    }
-    plot_png(D + "/beyond_sigma.png",
-             {"eq. 12 fitted at one sigma, applied at others (quadrant RMS)", "sigma = r / Z0",
-              "residual RMS, px", true},
-             {ss});
+    const Eval eo = off_centre_eval(c, off, repo, smax, o.grid);
+    // (d) the exact model on the same geometry
+    const double ex_worst = exact_model_worst(c, o.grid, rng, U);
+    plot_beyond_sigma(c, rep, smin, smax, D);
     sum["failures"] = {
         {"depth_varies",
          {{"sigma_range", {smin, smax}}, {"quadrant_rms_px", ed.rms}, {"quadrant_worst_px", ed.worst}}},
