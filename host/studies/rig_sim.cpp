@@ -185,6 +185,65 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
     return truth;
 }
 
+namespace
+{
+// One trial's views: fresh noise (seeded by trial and position) over the noise-free renders, each frame
+// measured by the double engine; frames without exactly one sphere are left out.
+std::vector<SphereView> trial_views(const RigSimSpec &s, const std::vector<bcr_scene> &sc,
+                                    const std::vector<std::vector<float>> &clean,
+                                    const std::vector<Eigen::Vector3d> &pos, int t, bc_workspace &ws)
+{
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    const size_t npx = size_t(s.width) * size_t(s.height);
+    std::vector<uint16_t> px(npx);
+    std::vector<SphereView> views;
+    for (int k = 0; k < s.positions; k++) {
+        bcr_quantise_f(&sc[size_t(k)], clean[size_t(k)].data(), px.data(),
+                       s.seed * 7919 + uint64_t(t) * 104729 + uint64_t(k));
+        Image img;
+        img.width = uint32_t(s.width);
+        img.height = uint32_t(s.height);
+        img.bits = uint8_t(s.bits);
+        img.data.resize(npx);
+        for (size_t i = 0; i < npx; i++) img.data[i] = uint8_t(px[i]);
+        const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+        if (fo.spheres.size() != 1) continue;
+        SphereView v;
+        v.pos_mm = {pos[size_t(k)](0), pos[size_t(k)](1), pos[size_t(k)](2)};
+        v.edge = fo.spheres[0].edge;
+        v.ecx = fo.spheres[0].ecx;
+        v.ecy = fo.spheres[0].ecy;
+        views.push_back(v);
+    }
+    return views;
+}
+
+// The two fixed stage points of the study: where the true camera images the image centre and (15 %, 15 %) of
+// the frame, at the first trial's mean depth.
+std::array<std::array<double, 3>, 2> study_points(const RigSimSpec &s, const SimCam &c,
+                                                  const CamCalResult &cr)
+{
+    CamCalResult tr = cr;
+    tr.cam = camera_of(c.cam);
+    Eigen::AngleAxisd aa(c.R);
+    const Eigen::Vector3d rv = aa.angle() * aa.axis();
+    tr.rvec = {rv(0), rv(1), rv(2)};
+    tr.tvec = {c.t(0), c.t(1), c.t(2)};
+    return {stage_point_at(tr, 0.5 * (s.width - 1), 0.5 * (s.height - 1), cr.mean_depth_mm),
+            stage_point_at(tr, 0.15 * (s.width - 1), 0.15 * (s.height - 1), cr.mean_depth_mm)};
+}
+
+double sample_sd(const std::vector<double> &v)
+{
+    double m = 0, q = 0;
+    for (double x : v) m += x / double(v.size());
+    for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
+    return std::sqrt(q);
+}
+} // namespace
+
 CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
 {
     std::vector<SimCam> cams;
@@ -202,53 +261,22 @@ CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
             throw std::runtime_error("monte carlo: render failed");
         clean.emplace_back(work.begin(), work.begin() + long(npx));
     }
-    Params dp;
-    dp.correction = "none";
-    const bc_params bp = to_fixed(dp);
     bc_workspace ws{};
     CamMc r;
     r.trials = trials;
     std::vector<std::vector<double>> est;
     std::vector<double> sig2;
-    // two fixed stage points: imaged at the centre and near a corner of the true camera, at the mean depth
     std::array<std::array<double, 3>, 2> X{};
     std::array<std::vector<std::array<double, 2>>, 2> uv;
     std::array<double, 2> psig2{};
-    std::vector<uint16_t> px(npx);
     for (int t = 0; t < trials; t++) {
-        std::vector<SphereView> views;
-        for (int k = 0; k < s.positions; k++) {
-            bcr_quantise_f(&sc[size_t(k)], clean[size_t(k)].data(), px.data(),
-                           s.seed * 7919 + uint64_t(t) * 104729 + uint64_t(k));
-            Image img;
-            img.width = uint32_t(s.width);
-            img.height = uint32_t(s.height);
-            img.bits = uint8_t(s.bits);
-            img.data.resize(npx);
-            for (size_t i = 0; i < npx; i++) img.data[i] = uint8_t(px[i]);
-            const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
-            if (fo.spheres.size() != 1) continue;
-            SphereView v;
-            v.pos_mm = {pos[size_t(k)](0), pos[size_t(k)](1), pos[size_t(k)](2)};
-            v.edge = fo.spheres[0].edge;
-            v.ecx = fo.spheres[0].ecx;
-            v.ecy = fo.spheres[0].ecy;
-            views.push_back(v);
-        }
-        const CamCalResult cr = calibrate_camera_views(views, s.radius_mm, s.width, s.height, "mc");
+        const CamCalResult cr = calibrate_camera_views(trial_views(s, sc, clean, pos, t, ws), s.radius_mm,
+                                                       s.width, s.height, "mc");
         if (t == 0) {
             r.names.assign(cr.names.begin(), cr.names.begin() + 8);
             est.assign(8, {});
             sig2.assign(8, 0.0);
-            // the truth's stage points at the image centre and at (15 %, 15 %) of the frame
-            CamCalResult tr = cr;
-            tr.cam = camera_of(c.cam);
-            Eigen::AngleAxisd aa(c.R);
-            const Eigen::Vector3d rv = aa.angle() * aa.axis();
-            tr.rvec = {rv(0), rv(1), rv(2)};
-            tr.tvec = {c.t(0), c.t(1), c.t(2)};
-            X[0] = stage_point_at(tr, 0.5 * (s.width - 1), 0.5 * (s.height - 1), cr.mean_depth_mm);
-            X[1] = stage_point_at(tr, 0.15 * (s.width - 1), 0.15 * (s.height - 1), cr.mean_depth_mm);
+            X = study_points(s, c, cr);
         }
         for (size_t i = 0; i < 8; i++) {
             est[i].push_back(cr.values[i]);
@@ -265,14 +293,8 @@ CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
         }
     }
     if (progress && isatty(2)) std::fprintf(stderr, "\n");
-    auto sd = [](const std::vector<double> &v) {
-        double m = 0, q = 0;
-        for (double x : v) m += x / double(v.size());
-        for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
-        return std::sqrt(q);
-    };
     for (size_t i = 0; i < 8; i++) {
-        r.observed.push_back(sd(est[i]));
+        r.observed.push_back(sample_sd(est[i]));
         r.predicted.push_back(std::sqrt(sig2[i]));
     }
     for (int q = 0; q < 2; q++) {
@@ -281,7 +303,7 @@ CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
             a.push_back(p[0]);
             b.push_back(p[1]);
         }
-        r.proj_observed[size_t(q)] = std::hypot(sd(a), sd(b));
+        r.proj_observed[size_t(q)] = std::hypot(sample_sd(a), sample_sd(b));
         r.proj_predicted[size_t(q)] = std::sqrt(psig2[size_t(q)]);
     }
     return r;
