@@ -163,10 +163,9 @@ std::vector<double> loo_errors(const std::vector<Pair> &pairs, double u0, double
     return e;
 }
 
-// The robust step: pairs whose offset is no bias, then one at a time the pair the others predict worst,
-// while it stands out. Returns the pairs kept.
-std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, double v0,
-                                  const PolyFitLimits &lim, PolyFitReport &rep)
+// Pairs whose measured and ideal centres are over max_offset_px apart are no sphere-centre bias: left out,
+// each into rep.rejected.
+std::vector<Pair> offset_pass(const std::vector<Pair> &pairs, const PolyFitLimits &lim, PolyFitReport &rep)
 {
     std::vector<Pair> use;
     char why[200];
@@ -183,52 +182,67 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
             off, lim.max_offset_px);
         rep.rejected.push_back({p.line, off, why});
     }
-    // Least median of squares over 300 subsets of 8 (fixed seed: the same pairs give the same answer): a
-    // start that many outliers cannot pull, unlike the least-squares fit the leave-one-out step uses. With
-    // a fifth of the pairs bad, a subset is clean with probability 0.8^8 = 0.17, so 300 miss one with
-    // probability 1e-24.
-    if (use.size() >= 10) {
-        uint64_t lcg = 0x9E3779B97F4A7C15ull;
-        std::vector<double> res(use.size()), best_res;
-        double best = INFINITY;
-        std::vector<Pair> sub(8);
-        for (int trial = 0; trial < 300; trial++) {
-            std::vector<size_t> idx;
-            while (idx.size() < 8) {
-                lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
-                const size_t k = size_t((lcg >> 33) % use.size());
-                if (std::find(idx.begin(), idx.end(), k) == idx.end()) idx.push_back(k);
-            }
-            for (size_t k = 0; k < 8; k++) sub[k] = use[idx[k]];
-            const Solve t = solve(sub, u0, v0);
-            if (t.rank < 6 || !(t.cond < 1e8)) continue;
-            for (size_t i = 0; i < use.size(); i++) {
-                double u, v;
-                apply(t.a, t.b, use[i], u0, v0, u, v);
-                res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
-            }
-            const double m = median(res);
-            if (m < best) {
-                best = m;
-                best_res = res;
-            }
+    return use;
+}
+
+// Least median of squares over 300 subsets of 8 (fixed seed: the same pairs give the same answer): a start
+// that many outliers cannot pull, unlike the least-squares fit the leave-one-out step uses. With a fifth of
+// the pairs bad, a subset is clean with probability 0.8^8 = 0.17, so 300 miss one with probability 1e-24.
+// A pair over 0.1 px and 8 robust sigmas from the best subset's fit is left out (into rep.rejected).
+std::vector<Pair> lmeds_pass(const std::vector<Pair> &use, double u0, double v0, PolyFitReport &rep)
+{
+    if (use.size() < 10) return use;
+    uint64_t lcg = 0x9E3779B97F4A7C15ull;
+    std::vector<double> res(use.size()), best_res;
+    double best = INFINITY;
+    std::vector<Pair> sub(8);
+    for (int trial = 0; trial < 300; trial++) {
+        std::vector<size_t> idx;
+        while (idx.size() < 8) {
+            lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+            const size_t k = size_t((lcg >> 33) % use.size());
+            if (std::find(idx.begin(), idx.end(), k) == idx.end()) idx.push_back(k);
         }
-        const double sigma = 1.4826 * best, thr = std::max(0.1, 8 * sigma);
-        std::vector<Pair> keep;
-        for (size_t i = 0; i < use.size() && std::isfinite(best); i++) {
-            if (best_res[i] <= thr) {
-                keep.push_back(use[i]);
-                continue;
-            }
-            std::snprintf(
-                why, sizeof why,
-                "the robust fit (least median of squares) puts it %.4g px off, %.3g times the robust "
-                "sigma (%.3g px): a mismatched pair or a bad measurement",
-                best_res[i], best_res[i] / std::max(sigma, 1e-12), sigma);
-            rep.rejected.push_back({use[i].line, best_res[i], why});
+        for (size_t k = 0; k < 8; k++) sub[k] = use[idx[k]];
+        const Solve t = solve(sub, u0, v0);
+        if (t.rank < 6 || !(t.cond < 1e8)) continue;
+        for (size_t i = 0; i < use.size(); i++) {
+            double u, v;
+            apply(t.a, t.b, use[i], u0, v0, u, v);
+            res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
         }
-        if (std::isfinite(best)) use = keep;
+        const double m = median(res);
+        if (m < best) {
+            best = m;
+            best_res = res;
+        }
     }
+    if (!std::isfinite(best)) return use;
+    const double sigma = 1.4826 * best, thr = std::max(0.1, 8 * sigma);
+    std::vector<Pair> keep;
+    char why[200];
+    for (size_t i = 0; i < use.size(); i++) {
+        if (best_res[i] <= thr) {
+            keep.push_back(use[i]);
+            continue;
+        }
+        std::snprintf(why, sizeof why,
+                      "the robust fit (least median of squares) puts it %.4g px off, %.3g times the robust "
+                      "sigma (%.3g px): a mismatched pair or a bad measurement",
+                      best_res[i], best_res[i] / std::max(sigma, 1e-12), sigma);
+        rep.rejected.push_back({use[i].line, best_res[i], why});
+    }
+    return keep;
+}
+
+// The robust step: the offset pass, the least-median-of-squares pass, then one at a time the pair the others
+// predict worst, while it stands out; refused when more than max_rejected_share are left out. Returns the
+// pairs kept.
+std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, double v0,
+                                  const PolyFitLimits &lim, PolyFitReport &rep)
+{
+    std::vector<Pair> use = lmeds_pass(offset_pass(pairs, lim, rep), u0, v0, rep);
+    char why[200];
     for (;;) {
         if (double(rep.rejected.size()) > lim.max_rejected_share * double(pairs.size())) {
             std::string list;
