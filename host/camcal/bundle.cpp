@@ -234,6 +234,37 @@ void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
     var_eb = cov(at[2], at[2]);
 }
 
+// Each outline point's distance to the outline that the camera (in, d, k3, eb, aa, t) predicts for sphere k
+// at P[k]: the distances, their sum of squares, the worst, each view's rms, and the spheres' mean depth in
+// the camera.
+struct Residuals {
+    std::vector<double> dist, view_rms;
+    double s2 = 0, worst = 0, zbar = 0;
+};
+Residuals outline_residuals(const std::vector<SphereView> &views, const std::vector<std::array<double, 3>> &P,
+                            double rho, const double *in, const double *d, const double *k3, const double *eb,
+                            const double *aa, const double *t)
+{
+    Residuals r;
+    for (size_t k = 0; k < views.size(); k++) {
+        double sv = 0;
+        for (const auto &e : views[k].edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rho}(in, d, k3, eb, aa, t, P[k].data(), res);
+            const double dd = std::hypot(res[0], res[1]);
+            r.dist.push_back(dd);
+            r.s2 += dd * dd;
+            sv += dd * dd;
+            r.worst = std::max(r.worst, dd);
+        }
+        r.view_rms.push_back(std::sqrt(sv / double(std::max<size_t>(1, views[k].edge.size()))));
+        double X[3];
+        ceres::AngleAxisRotatePoint(aa, P[k].data(), X);
+        r.zbar += (X[2] + t[2]) / double(views.size());
+    }
+    return r;
+}
+
 // Positions that span less than the sphere's radius are not a calibration (and positions written in metres
 // look exactly like that): refused, naming the units.
 void check_units(const std::vector<SphereView> &views, double rho, const std::string &name)
@@ -298,30 +329,14 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
     r.tvec = {t[0], t[1], t[2]};
     r.edge_blur = eb;
     // residuals: the distance of each point to its predicted outline
-    std::vector<double> dist;
-    double s2 = 0, zbar = 0;
-    view_rms.clear();
-    for (const auto &v : views) {
-        double sv = 0;
-        for (const auto &e : v.edge) {
-            double res[2];
-            OutlineCost{e[0], e[1], rho}(in, d, &k3, &eb, aa, t, v.pos_mm.data(), res);
-            const double dd = std::hypot(res[0], res[1]);
-            dist.push_back(dd);
-            s2 += dd * dd;
-            sv += dd * dd;
-            r.worst = std::max(r.worst, dd);
-        }
-        view_rms.push_back(std::sqrt(sv / double(std::max<size_t>(1, v.edge.size()))));
-        double C[3];
-        const double P[3] = {v.pos_mm[0], v.pos_mm[1], v.pos_mm[2]};
-        ceres::AngleAxisRotatePoint(aa, P, C);
-        zbar += (C[2] + t[2]) / double(views.size());
-    }
-    r.mean_depth_mm = zbar;
+    const Residuals res = outline_residuals(views, Pb, rho, in, d, &k3, &eb, aa, t);
+    const double s2 = res.s2;
+    view_rms = res.view_rms;
+    r.worst = res.worst;
+    r.mean_depth_mm = res.zbar;
     r.points = int(n);
     r.rms = std::sqrt(s2 / double(n));
-    r.outliers = count_outliers(dist);
+    r.outliers = count_outliers(res.dist);
     // covariance, scaled by the residual variance (one degree of freedom per point: the residual lies
     // along the outline's normal)
     const int p = 14;
@@ -579,24 +594,12 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
         "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
         "trades "
         "against a rotation of the whole scene. Use stage-known positions for metrology");
-    std::vector<double> dist;
-    double s2 = 0, zbar = 0;
-    for (size_t k = 0; k < K; k++) {
-        for (const auto &e : views[k].edge) {
-            double res[2];
-            OutlineCost{e[0], e[1], rho}(c.in, c.d, &c.k3, &c.eb, c.aa, c.t, P[k].data(), res);
-            const double dd = std::hypot(res[0], res[1]);
-            dist.push_back(dd);
-            s2 += dd * dd;
-            r.worst = std::max(r.worst, dd);
-        }
-        double X[3];
-        ceres::AngleAxisRotatePoint(c.aa, P[k].data(), X);
-        zbar += (X[2] + c.t[2]) / double(K);
-    }
-    r.mean_depth_mm = zbar;
+    const Residuals res = outline_residuals(views, P, rho, c.in, c.d, &c.k3, &c.eb, c.aa, c.t);
+    const double s2 = res.s2;
+    r.worst = res.worst;
+    r.mean_depth_mm = res.zbar;
     r.rms = std::sqrt(s2 / double(npts));
-    r.outliers = count_outliers(dist);
+    r.outliers = count_outliers(res.dist);
     r.names = kParamNames;
     r.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2],
                 c.d[3],  c.aa[0], c.aa[1], c.aa[2], c.t[0], c.t[1], c.t[2]};
