@@ -71,6 +71,8 @@ static int ldl_solve(int64_t M[5][5], const int64_t *b, int n, int64_t *x)
  * are < 2^58. The normal matrix is divided by n and rescaled to Q30 for
  * ldl_solve. The conic coefficients come out in Q30; for semi-axes >= S/8
  * (aspect >= 1/4 after scaling) |A|, |C| <= 64, i.e. < 2^37. */
+/* One function over about 80 lines, by design: the scaling, the normal matrix, the solve and the conic-to-
+ * ellipse step share the Q formats and the bounds stated above, which hold for this body as one. */
 int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms, int32_t *resid)
 {
     int64_t mxs = 0, mys = 0, mx, my, M[5][5], b[5], th[5];
@@ -334,6 +336,7 @@ static int64_t ray_norm(int64_t x, int64_t y)
     return (int64_t)bc_isqrt64((uint64_t)(x * x) + (uint64_t)(y * y) + ((uint64_t)1 << 60));
 }
 
+/* Over 80 lines for the same reason as bc_fit_ellipse: one set of Q30 sums and their stated bounds. */
 int bc_cone_fit(const bc_q30_t *xs, const bc_q30_t *ys, bc_q30_t *nn, size_t n, bc_q30_t *xc, bc_q30_t *yc,
                 bc_q30_t *sin_alpha, bc_q30_t wdir[3])
 {

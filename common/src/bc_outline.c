@@ -119,6 +119,8 @@ static int ray_window(const bc_frame *f, int64_t cx, int64_t cy, int64_t c, int6
  * uint16 never saturates. */
 #define DT_SWEEPS 8u /* enough for a sphere on a stem; a blob that needs more is left partly unreached */
 
+/* Over 80 lines by design: the grid, the two-pass transform and the disc search share the cell size and
+ * the value bound stated above. */
 int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_disc *d)
 {
     uint32_t bw = (uint32_t)b->x1 - b->x0 + 1u, bh = (uint32_t)b->y1 - b->y0 + 1u, lng = bw > bh ? bw : bh;
@@ -273,6 +275,8 @@ int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d
 /* Gaussian (sigma 0.8 px) 7-tap smoothing weights, Q12, summing to 4096. */
 static const int32_t kSmooth[4] = {2044, 935, 90, 2};
 
+/* Over 80 lines by design: the window, the smoothing, the plateaus and the subpixel crossing are one pass
+ * over one profile buffer, with the Q formats stated in the body. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof, bc_edge_pt *e)
 {
     /* The edge is measured on the pixel row (or column) through the coarse
