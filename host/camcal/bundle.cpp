@@ -26,6 +26,7 @@
 #include "common/stats.h"
 #include "common/input.h"
 #include "common/lens.h"
+#include "common/solver.h"
 #include "common/linalg.h"
 #include "common/plot.h"
 #include "sim/scene.h"
@@ -114,14 +115,8 @@ struct OutlineCostFreeRadius {
 // projection-uncertainty grid.
 ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverType solver, int iterations)
 {
-    ceres::Solver::Options opt;
-    opt.linear_solver_type = solver;
-    opt.max_num_iterations = iterations;
-    // a safety net, never reached by real work (seconds for 8 cameras): a bound on the time any input can
-    // take; a solve stopped by it is reported as not converged
-    opt.max_solver_time_in_seconds = 600;
-    opt.function_tolerance = 1e-12;
-    opt.parameter_tolerance = 1e-12;
+    // seconds for 8 cameras of real work; 600 s bounds any input
+    const ceres::Solver::Options opt = bounded_solver(solver, iterations, 600, 1e-12);
     ceres::Solver::Summary sum;
     ceres::Solve(opt, &prob, &sum);
     return sum;

@@ -1,6 +1,7 @@
 #include "linescan/linescan.h"
 #include "common/input.h"
 #include "common/linalg.h"
+#include "common/solver.h"
 #include "common/plot.h"
 #include "common/stats.h"
 
@@ -995,15 +996,8 @@ std::unique_ptr<Refinement> solve(const FrameSet &fs, const std::vector<Obs3> &o
     auto rf = std::make_unique<Refinement>(fs, o.features, o.distortion, L, dist, tan);
     rf->build(obs);
     if (o.distortion != "paper") {
-        ceres::Solver::Options opt;
-        opt.linear_solver_type = ceres::DENSE_QR;
-        opt.max_num_iterations = 200;
-        // a safety net, never reached by real work (under a second): a bound on the time any input can take;
-        // a solve stopped by it is reported as not converged
-        opt.max_solver_time_in_seconds = 120;
-        opt.function_tolerance = 1e-14;
-        opt.parameter_tolerance = 1e-14;
-        opt.gradient_tolerance = 1e-16;
+        // under a second for real work; 120 s bounds any input
+        const ceres::Solver::Options opt = bounded_solver(ceres::DENSE_QR, 200, 120, 1e-14, 1e-16);
         ceres::Solver::Summary sum;
         ceres::Solve(opt, &rf->prob, &sum);
         if (sum.termination_type != ceres::CONVERGENCE)

@@ -8,6 +8,7 @@
 #include <ceres/ceres.h>
 
 #include "common/lens.h"
+#include "common/solver.h"
 #include "common/linalg.h"
 
 namespace ballcal
@@ -257,15 +258,8 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
     problem.SetParameterUpperBound(sg, 0, 4.0);
     problem.SetParameterLowerBound(geo, 2, 0.5 * alpha0);
     problem.SetParameterUpperBound(geo, 2, std::min(1.5 * alpha0, 1.5));
-    ceres::Solver::Options opt;
-    opt.linear_solver_type = ceres::DENSE_QR;
-    opt.max_num_iterations = 60;
-    // a safety net, never reached by real work (a few ms a sphere): a bound on the time any input can
-    // take
-    opt.max_solver_time_in_seconds = 10;
-    opt.function_tolerance = 1e-12;
-    opt.parameter_tolerance = 1e-12;
-    opt.num_threads = 1;
+    // a few ms a sphere for real work; 10 s bounds any input
+    const ceres::Solver::Options opt = bounded_solver(ceres::DENSE_QR, 60, 10, 1e-12);
     ceres::Solve(opt, &problem, &summary);
     out.iterations += int(summary.iterations.size());
     if (!summary.IsSolutionUsable()) return false;
