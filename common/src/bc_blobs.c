@@ -412,8 +412,8 @@ static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
 }
 
 /* One function over about 80 lines, by design: the run scan, the label merge and the blob moments share one
- * row's state (the previous and current rows' runs, the labels in use), and the overflow bounds of docs/core.md
- * are stated for its sums; splitting it would pass that state through every call. */
+ * row's state (the previous and current rows' runs, the labels in use), and the overflow bounds of
+ * docs/core.md are stated for its sums; splitting it would pass that state through every call. */
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
 {
     uint32_t roi[4], x, y, t, mlo, mhi, full, shift, xm, tt, nlabels = 0, cur = 0;
