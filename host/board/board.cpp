@@ -69,8 +69,7 @@ json record_json(const ResultRecord &r)
     for (const auto &p : r.spheres)
         s.push_back({{"u", p.u},
                      {"v", p.v},
-                     {"ellipse_cx", p.ecx},
-                     {"ellipse_cy", p.ecy},
+                     {"ellipse", {{"cx", p.ecx}, {"cy", p.ecy}}}, // sphere detect's names (the record has no axes)
                      {"flags", flag_names(p.flags)},
                      {"fit_rms_px", p.fit_rms_px},
                      {"edge_points", p.edge_points},

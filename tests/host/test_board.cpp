@@ -187,6 +187,22 @@ void test_nak_reported_with_reason(void **)
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2); // nothing was flashed
     }
+    // `board trigger --json`: a sphere under sphere detect's names (issue 22: was ellipse_cx, ellipse_cy)
+    {
+        FILE *p =
+            popen(("build/test/ballcal board trigger --json --device unix:" + sock + " 2>&1").c_str(), "r");
+        std::string out;
+        char buf[4096];
+        size_t n;
+        while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+        const int st = pclose(p);
+        assert_true(WIFEXITED(st) && WEXITSTATUS(st) == 0);
+        const nlohmann::json j = nlohmann::json::parse(out.substr(0, out.find('\n')));
+        assert_true(j["spheres"].size() > 0);
+        assert_true(j["spheres"][0]["ellipse"]["cx"].is_number() &&
+                    j["spheres"][0]["ellipse"]["cy"].is_number());
+        assert_false(j["spheres"][0].contains("ellipse_cx"));
+    }
     // a second firmware on the same link path refuses to start; the first keeps its socket
     {
         const std::string cmd =
