@@ -271,9 +271,8 @@ void check_units(const std::vector<SphereView> &views, double rho, const std::st
         span = std::max(span, hi - lo);
     }
     if (views.size() >= 2 && span < rho)
-        input_error(name, "the stage positions span " + std::to_string(span) +
-                              " mm, less than the sphere's radius (" + std::to_string(rho) +
-                              " mm): are they in metres? Positions and radius_mm are in mm");
+        input_error(name, "the stage positions span " + sig3(span) + " mm, less than the sphere's radius (" +
+                              sig3(rho) + " mm): are they in metres? Positions and radius_mm are in mm");
 }
 
 // One bundle adjustment on these views; each view's outline rms goes to view_rms.
@@ -508,9 +507,8 @@ Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rc, c
     if (!(rc.f_guess > 0))
         input_error(rc.name, "the absolute conic gives no start (" + iac.why +
                                  "); give f_guess, a rough focal length in px, in RIG.json");
-    note = iac.ok
-               ? "f_guess (the absolute conic's f " + std::to_string(iac.cam.fx) + " px is over 1.5x off it)"
-               : "f_guess (" + iac.why + ")";
+    note = iac.ok ? "f_guess (the absolute conic's f " + sig3(iac.cam.fx) + " px is over 1.5x off it)"
+                  : "f_guess (" + iac.why + ")";
     return g;
 }
 } // namespace

@@ -198,9 +198,9 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
         for (size_t ci = 0; ci < res.size(); ci++)
             if (!(res[ci].rms <= cmd.max_rms_px))
                 input_error(rig.cameras[ci].name,
-                            "the outlines are left at " + std::to_string(res[ci].rms) +
+                            "the outlines are left at " + sig3(res[ci].rms) +
                                 " px rms by the solve with unknown positions (over --max-rms-px " +
-                                std::to_string(cmd.max_rms_px) +
+                                sig3(cmd.max_rms_px) +
                                 "): check radius_mm, that each image shows the same sphere, and the frames");
     }
     jr["positions"] = known ? "stage-known" : "unknown (solved, scale from the radius)";

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -149,6 +150,13 @@ std::string csv_header_text(const std::vector<std::string> &header)
     std::string s;
     for (const auto &h : header) s += (s.empty() ? "" : ",") + h;
     return s;
+}
+
+std::string sig3(double v)
+{
+    char b[32];
+    std::snprintf(b, sizeof b, "%.3g", v);
+    return b;
 }
 
 } // namespace ballcal

@@ -905,10 +905,10 @@ void covariance(Refinement &rf, const std::vector<Obs3> &obs, double s2, int wid
         const double expect = std::sqrt(rf.vn * (1 - double(p) / double(n)));
         if (rep.rms > 1.5 * expect)
             rep.warnings.push_back(
-                "the residual (" + std::to_string(rep.rms) + " px rms) is " +
-                std::to_string(rep.rms / expect) + " times what the feature noise explains (" +
-                std::to_string(expect) + " px): systematic feature or model errors of about " +
-                std::to_string(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
+                "the residual (" + sig3(rep.rms) + " px rms) is " + sig3(rep.rms / expect) +
+                " times what the feature noise explains (" + sig3(expect) +
+                " px): systematic feature or model errors of about " +
+                sig3(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
                 " px; the 1 sigma from the noise leaves them out, sigma_residual counts them as random");
     }
     rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};

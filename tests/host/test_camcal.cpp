@@ -269,10 +269,9 @@ void test_inputs_refused(void **)
     std::vector<SphereView> m = v;
     for (auto &s : m)
         for (auto &x : s.pos_mm) x /= 1000;
-    expect_error(
-        [&] { calibrate_camera_views(m, 10, 1392, 1040, "camX"); },
-        "camX: the stage positions span 0.150000 mm, less than the sphere's radius (10.000000 mm): are "
-        "they in metres?");
+    expect_error([&] { calibrate_camera_views(m, 10, 1392, 1040, "camX"); },
+                 "camX: the stage positions span 0.15 mm, less than the sphere's radius (10 mm): are "
+                 "they in metres?");
     v.resize(5);
     expect_error([&] { calibrate_camera_views(v, 10, 1392, 1040, "camX"); }, "needs 6 or more spheres");
     // an image listed twice in a positions CSV
