@@ -90,6 +90,12 @@ int detect_params(const DetectOpts &o, Params &dp)
         std::cerr << "ballcal: --correction poly needs --params with a poly block\n";
         return EXIT_USAGE;
     }
+    // the 3D centre comes from the cone fit: a radius without it would be silently ignored
+    if (o.radius_mm > 0 && dp.correction != "exact") {
+        std::cerr << "ballcal: --radius-mm gives the 3D centre of the exact correction: it needs --camera "
+                     "CAM.yaml (and --correction exact, the default with a camera)\n";
+        return EXIT_USAGE;
+    }
     return EXIT_OK_;
 }
 

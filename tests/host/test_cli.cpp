@@ -144,6 +144,8 @@ void test_bit_depth_and_reasons(void **)
            "build/test/mono12.pgm: no trusted sphere (10 candidates: 10 low_contrast)");
     expect(run("sphere detect build/test/mono12.pgm --bits 10"), 3, "build/test/mono12.pgm: pixel (");
     expect(run("sphere detect " + P + ".png --refine photometric"), 2, "needs --camera");
+    expect(run("sphere detect " + P + ".png --radius-mm 10"), 2,
+           "--radius-mm gives the 3D centre"); // issue 22
 }
 
 // docs/robustness.md, "Exit codes": 2 for every usage error (CLI11's own codes 100-114 are not
