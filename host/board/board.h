@@ -8,7 +8,7 @@ namespace ballcal
 {
 
 struct BoardOpts {
-    std::string device = "unix:build/run/board.sock";
+    std::string device = "usb"; // the capture board on USB (default ids); the sim board is unix:PATH
     std::string params, out, scene;
     int count = 0, test_every = 3;
     double seconds = 0;

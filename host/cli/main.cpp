@@ -555,8 +555,10 @@ void add_linescan_commands(CLI::App &app, Run &run)
 BoardOpts &board_command(CLI::App *c, Run &run, int (*body)(const BoardOpts &))
 {
     BoardOpts &o = command<BoardOpts>(c, run, body);
-    c->add_option("--device", o.device,
-                  "unix:PATH (the sim board's socket) or usb[:VID:PID[:SERIAL]] (hex; default 1d6b:0104)")
+    c->add_option(
+         "--device", o.device,
+         "usb[:VID:PID[:SERIAL]] (the capture board; hex, default ids 1d6b:0104) or unix:PATH (the sim "
+         "board's socket, as given to ballcal-fw --link)")
         ->capture_default_str();
     c->add_flag("--json", o.json_out, "JSON output");
     return o;

@@ -163,6 +163,8 @@ void test_exit_code_contract(void **)
     expect(run("board trigger -n -5"), 2, "-5 is outside [1, 1000000]");
     expect(run("board info --device usb:xyz:12"), 2, "'xyz' is not a 16-bit hex id");
     expect(run("board info --device tcp:1.2.3.4"), 2, "is not a device");
+    // the default device is the capture board on USB, not a path relative to where the tool runs (issue 22)
+    expect(run("board info"), 5, "usb:1d6b:0104: no such device with a ballcal bulk interface");
     expect(run("sphere rig-simulate -o build/test/never --unknown-positions"), 2,
            "--unknown-positions needs --cameras 2 or more");
     expect(run("sphere fit-correction build/test/five.csv --principal 1 -o build/test/out.json"), 2,
