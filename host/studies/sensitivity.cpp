@@ -10,6 +10,8 @@
 #include <iostream>
 #include <random>
 
+#include <unistd.h>
+
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
 
@@ -69,7 +71,12 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
     std::vector<std::array<double, 6>> A, B;
     SensitivityReport rep;
     std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact, &err_exact_k = rep.err_exact_k;
+    const bool progress = !o.json_out && isatty(2);
     for (int t = 0; t < o.trials; t++) {
+        if (progress && t % 10 == 0) {
+            std::fprintf(stderr, "\r  sensitivity: trial %d/%d", t, o.trials);
+            std::fflush(stderr);
+        }
         // The stage puts each sphere off its nominal position by up to pos_mm
         // per axis, and each sphere's radius is off by up to radius_tol_mm:
         // the ideal points come from the nominal positions.
@@ -113,6 +120,7 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
             }
         }
     }
+    if (progress) std::fprintf(stderr, "\r  sensitivity: trial %d/%d\n", o.trials, o.trials);
     // coefficient spread
     for (int k = 0; k < 6; k++) {
         double m = 0, sd = 0;
