@@ -731,11 +731,10 @@ void dlt_rank(const std::vector<Obs3> &obs, CalibReport &rep)
     int rank = 0;
     for (long i = 0; i < sv.size(); i++)
         if (sv(i) > 1e-3 * sv(0)) rank++;
+    // Rank 5 is what every valid session gives (its points lie in the view plane; docs/geometry.md §2, which
+    // is why the solve is the view plane and a 5-DOF 1D homography): reported in the summary and the JSON
+    // (dlt_rank), not as a warning on every run (issue 22).
     rep.dlt_rank = std::min(rank, 7);
-    if (rep.dlt_rank < 7)
-        rep.warnings.push_back("Wang 2014's 7-parameter DLT has rank " + std::to_string(rep.dlt_rank) +
-                               " on these points (all in the view plane): degenerate, solved instead by "
-                               "the view plane and a 5-DOF 1D homography");
 }
 
 // The refinement's state: the parameter blocks Ceres works on and its problem over every crossing.

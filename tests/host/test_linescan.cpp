@@ -5,6 +5,7 @@
 // its eq. 20-24 against direct projection; the readers' refusals, and a frame
 // with a stripe missing.
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -47,9 +48,10 @@ void test_povray_against_truth(void **)
     assert_near(m.u0, u0, 0.5);
     assert_true(rms <= 0.010);
     assert_true(rdiff < 1e-3);
-    // docs/geometry.md §2: on view-plane points Wang 2014's DLT has rank 5, and the tool says so
+    // docs/geometry.md §2: on view-plane points Wang 2014's DLT has rank 5; the report says so (dlt_rank, the
+    // summary line), and no warning repeats it on every valid run (issue 22)
     assert_int_equal(r.dlt_rank, 5);
-    assert_true(!r.warnings.empty() && r.warnings[0].find("rank 5") != std::string::npos);
+    for (const auto &w : r.warnings) assert_null(std::strstr(w.c_str(), "rank"));
     // this sample's feature errors are systematic (the residual is many times the measured noise):
     // the tool says so, and the residual-scaled 1 sigma covers the actual error (within 4 sigma)
     bool said = false;
