@@ -133,7 +133,8 @@ static void parse_spheres(pctx *c, const cJSON *sp, bcr_scene *b)
     }
 }
 
-/* "occluders": [{x0, y0, x1, y1, level}] in pixels, at most BCR_MAX_OCCLUDERS */
+/* "occluders": [{x0, y0, x1, y1, level}] in pixels, at most BCR_MAX_OCCLUDERS. The shape of parse_spheres (an
+ * array with a capacity); the fields, bounds and messages differ. */
 static void parse_occluders(pctx *c, const cJSON *e, bcr_scene *b)
 {
     const cJSON *oc;
