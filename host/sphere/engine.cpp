@@ -230,7 +230,8 @@ struct EdgeD {
 // Same algorithm as bc_ray_edge, in double: the pixel row or column
 // through the coarse crossing, Gaussian smoothing (sigma 0.8 px, the same
 // 7 taps), the 50% crossing between local plateaus on the cubic through
-// four samples (two Newton steps from the linear estimate).
+// four samples (two Newton steps from the linear estimate). One function, as bc_ray_edge is: the differential
+// tests compare the two step for step.
 bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
 {
     static const double ks[4] = {2044 / 4096.0, 935 / 4096.0, 90 / 4096.0, 2 / 4096.0};
