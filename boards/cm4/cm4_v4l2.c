@@ -50,30 +50,46 @@ static int v_open(void *ctx)
     return BC_OK;
 }
 
+/* A fourcc as its four characters, for messages ("YUYV", "Y10 "). */
+static void fourcc_str(uint32_t f, char out[5])
+{
+    int i;
+    for (i = 0; i < 4; i++) {
+        char c = (char)((f >> (8 * i)) & 0xffu);
+        out[i] = c >= 32 && c < 127 ? c : '?';
+    }
+    out[4] = '\0';
+}
+
 static int v_set_format(void *ctx, uint32_t w, uint32_t h, uint8_t bits)
 {
     cm4_v4l2 *v = ctx;
     struct v4l2_format f;
-    uint32_t bpp = bits > 8 ? 2u : 1u;
+    uint32_t bpp = bits > 8 ? 2u : 1u, want;
+    char got_s[5], want_s[5];
     memset(&f, 0, sizeof f);
     f.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     f.fmt.pix.width = w;
     f.fmt.pix.height = h;
-    f.fmt.pix.pixelformat = bits == 8    ? V4L2_PIX_FMT_GREY
-                            : bits == 10 ? V4L2_PIX_FMT_Y10
-                            : bits == 12 ? V4L2_PIX_FMT_Y12
-                                         : V4L2_PIX_FMT_Y16;
+    /* mono, unpacked, the data in the low bits (what unicam gives a mono sensor: Y10 for 10-bit) */
+    want = bits == 8    ? V4L2_PIX_FMT_GREY
+           : bits == 10 ? V4L2_PIX_FMT_Y10
+           : bits == 12 ? V4L2_PIX_FMT_Y12
+                        : V4L2_PIX_FMT_Y16;
+    f.fmt.pix.pixelformat = want;
     f.fmt.pix.field = V4L2_FIELD_NONE;
     if (xioctl(v, VIDIOC_S_FMT, &f) < 0) {
         snprintf(v->err, sizeof v->err, "%s: S_FMT refused: %s", v->dev, strerror(errno));
         return BC_ERR_FORMAT;
     }
-    /* The driver may adjust: take only exactly what was asked for. */
+    /* The driver may adjust: take only exactly what was asked for. Any other format (YUYV, RGB565, a Bayer
+     * pattern, or a mono format of another depth) would be read as the wrong pixels. */
     if (f.fmt.pix.width != w || f.fmt.pix.height != h || f.fmt.pix.bytesperline < w * bpp ||
-        (f.fmt.pix.pixelformat != V4L2_PIX_FMT_GREY && bits == 8) ||
-        (bits > 8 && f.fmt.pix.pixelformat == V4L2_PIX_FMT_GREY)) {
-        snprintf(v->err, sizeof v->err, "%s: driver offers %ux%u fourcc %08x, not %ux%u %u-bit", v->dev,
-                 f.fmt.pix.width, f.fmt.pix.height, f.fmt.pix.pixelformat, w, h, bits);
+        f.fmt.pix.pixelformat != want) {
+        fourcc_str(f.fmt.pix.pixelformat, got_s);
+        fourcc_str(want, want_s);
+        snprintf(v->err, sizeof v->err, "%s: driver offers %ux%u '%s', not %ux%u %u-bit mono '%s'", v->dev,
+                 f.fmt.pix.width, f.fmt.pix.height, got_s, w, h, bits, want_s);
         return BC_ERR_FORMAT;
     }
     if (f.fmt.pix.sizeimage < f.fmt.pix.bytesperline * h) {

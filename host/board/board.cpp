@@ -67,14 +67,15 @@ json record_json(const ResultRecord &r)
 {
     json s = json::array();
     for (const auto &p : r.spheres)
-        s.push_back({{"u", p.u},
-                     {"v", p.v},
-                     {"ellipse", {{"cx", p.ecx}, {"cy", p.ecy}}}, // sphere detect's names (the record has no axes)
-                     {"flags", flag_names(p.flags)},
-                     {"fit_rms_px", p.fit_rms_px},
-                     {"edge_points", p.edge_points},
-                     {"arc_coverage_deg", p.arc_deg},
-                     {"contrast", p.contrast}});
+        s.push_back(
+            {{"u", p.u},
+             {"v", p.v},
+             {"ellipse", {{"cx", p.ecx}, {"cy", p.ecy}}}, // sphere detect's names (the record has no axes)
+             {"flags", flag_names(p.flags)},
+             {"fit_rms_px", p.fit_rms_px},
+             {"edge_points", p.edge_points},
+             {"arc_coverage_deg", p.arc_deg},
+             {"contrast", p.contrast}});
     json j = {{"frame", r.frame_seq},
               {"ts_us", r.ts_us},
               {"proc_us", r.proc_us},

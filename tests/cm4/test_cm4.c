@@ -22,7 +22,7 @@
 
 /* ---- a fake V4L2 driver ---- */
 static struct {
-    uint32_t w, h, adjust_w, grant, sizeimage_short;
+    uint32_t w, h, adjust_w, grant, sizeimage_short, force_fmt;
     int poll_eintr, poll_timeout, dqbuf_eagain, short_frame, error_frame;
     uint8_t mem[4][64 * 48];
     int queued[4];
@@ -52,8 +52,9 @@ static int f_ioctl(int fd, unsigned long req, void *arg)
     if (req == VIDIOC_S_FMT) {
         struct v4l2_format *f = arg;
         if (fk.adjust_w) f->fmt.pix.width = fk.adjust_w;
-        f->fmt.pix.bytesperline = f->fmt.pix.width;
-        f->fmt.pix.sizeimage = f->fmt.pix.width * f->fmt.pix.height - fk.sizeimage_short;
+        if (fk.force_fmt) f->fmt.pix.pixelformat = fk.force_fmt; /* a driver that offers another format */
+        f->fmt.pix.bytesperline = f->fmt.pix.width * (f->fmt.pix.pixelformat == V4L2_PIX_FMT_GREY ? 1u : 2u);
+        f->fmt.pix.sizeimage = f->fmt.pix.bytesperline * f->fmt.pix.height - fk.sizeimage_short;
         fk.w = f->fmt.pix.width;
         fk.h = f->fmt.pix.height;
         return 0;
@@ -213,6 +214,19 @@ static void test_v4l2_format_refusals(void **state)
     start(&v, 0);
     assert_err(cm4_v4l2_ops.set_format(&v, 64, 48, 8), BC_ERR_FORMAT);
     assert_non_null(strstr(v.err, "driver offers 60x48"));
+    fk_reset();
+    fk.force_fmt = V4L2_PIX_FMT_YUYV; /* 2 bytes a pixel, enough bytes per line: still not mono */
+    start(&v, 0);
+    assert_err(cm4_v4l2_ops.set_format(&v, 64, 48, 8), BC_ERR_FORMAT);
+    assert_non_null(strstr(v.err, "driver offers 64x48 'YUYV', not 64x48 8-bit mono 'GREY'"));
+    fk_reset();
+    fk.force_fmt = V4L2_PIX_FMT_Y16; /* asked for Y10: another depth is the wrong pixels too */
+    start(&v, 0);
+    assert_err(cm4_v4l2_ops.set_format(&v, 32, 48, 10), BC_ERR_FORMAT);
+    assert_non_null(strstr(v.err, "'Y16 ', not 32x48 10-bit mono 'Y10 '"));
+    fk_reset(); /* the format unicam gives a 10-bit mono sensor is taken */
+    start(&v, 0);
+    assert_ok(cm4_v4l2_ops.set_format(&v, 32, 48, 10));
     fk_reset();
     fk.sizeimage_short = 10; /* sizeimage smaller than the rows */
     start(&v, 0);
