@@ -57,25 +57,37 @@ void cm4_v4l2_init(cm4_v4l2 *v, const cm4_sys *sys, const char *dev);
 struct gpiod_chip;
 struct gpiod_line;
 struct gpiod_line_event;
+struct gpiod_line_request_config;
 typedef struct cm4_gpiod_api {
     struct gpiod_chip *(*chip_open_by_name)(const char *name);
     void (*chip_close)(struct gpiod_chip *c);
     struct gpiod_line *(*chip_get_line)(struct gpiod_chip *c, unsigned int offset);
-    int (*request_rising_edge_events)(struct gpiod_line *l, const char *consumer);
-    int (*request_output)(struct gpiod_line *l, const char *consumer, int value);
+    /* gpiod_line_request: the edge or output request with its flags (bias, active-low) */
+    int (*request)(struct gpiod_line *l, const struct gpiod_line_request_config *cfg, int default_val);
     int (*event_wait)(struct gpiod_line *l, const struct timespec *timeout);
     int (*event_read)(struct gpiod_line *l, struct gpiod_line_event *ev);
     int (*set_value)(struct gpiod_line *l, int value);
 } cm4_gpiod_api;
 extern const cm4_gpiod_api cm4_gpiod_real;
+/* The trigger lines' electrics (docs/workflows.md, the CM4 board). An open-collector stage output needs a
+ * pull-up and its falling edge; the Pi Global Shutter camera's trigger input is active-low. */
+enum { CM4_EDGE_RISING = 0, CM4_EDGE_FALLING = 1, CM4_EDGE_BOTH = 2 };
+enum { CM4_BIAS_AS_IS = 0, CM4_BIAS_PULL_UP = 1, CM4_BIAS_PULL_DOWN = 2 };
+typedef struct cm4_gpio_cfg {
+    int edge;              /* CM4_EDGE_*: the input edge that is a trigger */
+    int bias;              /* CM4_BIAS_*: the input's bias (as-is leaves the line as the board has it) */
+    int strobe_active_low; /* 1: the strobe idles high and pulses low */
+} cm4_gpio_cfg;
 typedef struct cm4_gpio {
     const cm4_gpiod_api *api;
     struct gpiod_chip *chip;
     struct gpiod_line *in, *out;
+    int edge;
 } cm4_gpio;
 extern const bc_trigger_ops cm4_trigger_ops;
+/* cfg NULL: rising edges, the bias as-is, an active-high strobe. */
 int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsigned in_line,
-                  unsigned out_line);
+                  unsigned out_line, const cm4_gpio_cfg *cfg);
 void cm4_gpio_close(cm4_gpio *g);
 
 /* ---- FunctionFS link ---- */

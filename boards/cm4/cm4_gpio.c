@@ -8,22 +8,37 @@
 
 #include "cm4.h"
 
-const cm4_gpiod_api cm4_gpiod_real = {gpiod_chip_open_by_name,   gpiod_chip_close,
-                                      gpiod_chip_get_line,       gpiod_line_request_rising_edge_events,
-                                      gpiod_line_request_output, gpiod_line_event_wait,
-                                      gpiod_line_event_read,     gpiod_line_set_value};
+const cm4_gpiod_api cm4_gpiod_real = {gpiod_chip_open_by_name, gpiod_chip_close,      gpiod_chip_get_line,
+                                      gpiod_line_request,      gpiod_line_event_wait, gpiod_line_event_read,
+                                      gpiod_line_set_value};
 
 int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsigned in_line,
-                  unsigned out_line)
+                  unsigned out_line, const cm4_gpio_cfg *cfg)
 {
+    static const cm4_gpio_cfg defaults = {CM4_EDGE_RISING, CM4_BIAS_AS_IS, 0};
+    struct gpiod_line_request_config in_cfg, out_cfg;
+    if (!cfg) cfg = &defaults;
     memset(g, 0, sizeof *g);
     g->api = api;
+    g->edge = cfg->edge;
     g->chip = api->chip_open_by_name(chip);
     if (!g->chip) return BC_ERR_IO;
     g->in = api->chip_get_line(g->chip, in_line);
     g->out = api->chip_get_line(g->chip, out_line);
-    if (!g->in || !g->out || api->request_rising_edge_events(g->in, "ballcal-trigger") < 0 ||
-        api->request_output(g->out, "ballcal-strobe", 0) < 0) {
+    memset(&in_cfg, 0, sizeof in_cfg);
+    in_cfg.consumer = "ballcal-trigger";
+    in_cfg.request_type = cfg->edge == CM4_EDGE_FALLING ? GPIOD_LINE_REQUEST_EVENT_FALLING_EDGE
+                          : cfg->edge == CM4_EDGE_BOTH  ? GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES
+                                                        : GPIOD_LINE_REQUEST_EVENT_RISING_EDGE;
+    in_cfg.flags = cfg->bias == CM4_BIAS_PULL_UP     ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP
+                   : cfg->bias == CM4_BIAS_PULL_DOWN ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_DOWN
+                                                     : 0;
+    memset(&out_cfg, 0, sizeof out_cfg);
+    out_cfg.consumer = "ballcal-strobe";
+    out_cfg.request_type = GPIOD_LINE_REQUEST_DIRECTION_OUTPUT;
+    out_cfg.flags = cfg->strobe_active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
+    /* the strobe's logical value 0 is its idle level: low, or high when active-low */
+    if (!g->in || !g->out || api->request(g->in, &in_cfg, 0) < 0 || api->request(g->out, &out_cfg, 0) < 0) {
         api->chip_close(g->chip);
         g->chip = NULL;
         return BC_ERR_IO;
@@ -50,7 +65,10 @@ static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
     if (r < 0)
         return errno == EINTR ? BC_ERR_TIMEOUT : BC_ERR_IO; /* a signal: the loop checks its stop flag */
     if (g->api->event_read(g->in, &ev) < 0) return BC_ERR_IO;
-    if (ev.event_type != GPIOD_LINE_EVENT_RISING_EDGE) return BC_ERR_TIMEOUT;
+    if (g->edge != CM4_EDGE_BOTH &&
+        ev.event_type !=
+            (g->edge == CM4_EDGE_FALLING ? GPIOD_LINE_EVENT_FALLING_EDGE : GPIOD_LINE_EVENT_RISING_EDGE))
+        return BC_ERR_TIMEOUT; /* not the edge asked for */
     *ts_us = (uint64_t)ev.ts.tv_sec * 1000000u + (uint64_t)ev.ts.tv_nsec / 1000u;
     return BC_OK;
 }
@@ -61,7 +79,7 @@ static int t_pulse(void *ctx, uint32_t width_us)
     struct timespec d;
     d.tv_sec = 0;
     d.tv_nsec = (long)width_us * 1000L;
-    if (g->api->set_value(g->out, 1) < 0) return BC_ERR_IO;
+    if (g->api->set_value(g->out, 1) < 0) return BC_ERR_IO; /* logical: active (low when active-low) */
     nanosleep(&d, NULL);
     return g->api->set_value(g->out, 0) < 0 ? BC_ERR_IO : BC_OK;
 }

@@ -23,12 +23,18 @@ static void usage(void)
 {
     printf("usage: ballcal-fw [--video DEV] [--width W --height H --bits B] [--gpiochip CHIP]\n"
            "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
-           "                  [--flash DEV] [--flash-type mtd|emmc]\n");
+           "                  [--flash DEV] [--flash-type mtd|emmc] [--trigger-edge E] [--trigger-bias B]\n"
+           "                  [--strobe-active L]\n");
     printf("The board firmware on a Raspberry Pi CM4: V4L2 capture (default %s, %sx%s %s-bit),\n",
            BC_BOARD_VIDEO_DEV, STR(BC_BOARD_WIDTH), STR(BC_BOARD_HEIGHT), STR(BC_BOARD_BITS));
     printf("stage trigger on %s line %s (%s), strobe on line %s (%s),\n", BC_BOARD_GPIOCHIP,
            STR(BC_BOARD_LINE_TRIGGER_IN), BC_BOARD_PIN_TRIGGER_IN, STR(BC_BOARD_LINE_STROBE_OUT),
            BC_BOARD_PIN_STROBE_OUT);
+    printf(
+        "  --trigger-edge rising|falling|both  the stage output's edge that triggers (default rising)\n"
+        "  --trigger-bias as-is|pull-up|pull-down  the input's bias: pull-up for an open-collector output\n"
+        "  --strobe-active high|low  the strobe's active level (low for the Pi Global Shutter camera's\n"
+        "                        trigger input; default high)\n");
     printf("USB FunctionFS link at %s, parameters on %s (or an eMMC partition, 64 KiB,\n"
            "with --flash-type emmc).\n"
            "Runs until SIGTERM; a power cut at any moment keeps the committed parameters.\n",
@@ -39,7 +45,17 @@ static void usage(void)
 typedef struct cm4_args {
     const char *video, *chip, *ffsdir, *fdev, *ftype;
     unsigned tline, sline, w, h, bits;
+    cm4_gpio_cfg gpio;
 } cm4_args;
+
+/* The index of v in names (n of them), or -1. */
+static int choice(const char *v, const char *const *names, int n)
+{
+    int k;
+    for (k = 0; k < n; k++)
+        if (!strcmp(v, names[k])) return k;
+    return -1;
+}
 
 /* A whole number in [lo, hi]; else 0. */
 static int parse_uint(const char *s, unsigned long lo, unsigned long hi, unsigned *out)
@@ -77,6 +93,9 @@ static int parse_args(int argc, char **argv, cm4_args *a)
     a->w = BC_BOARD_WIDTH;
     a->h = BC_BOARD_HEIGHT;
     a->bits = BC_BOARD_BITS;
+    a->gpio.edge = CM4_EDGE_RISING;
+    a->gpio.bias = CM4_BIAS_AS_IS;
+    a->gpio.strobe_active_low = 0;
     num_out[0] = &a->tline;
     num_out[1] = &a->sline;
     num_out[2] = &a->w;
@@ -102,6 +121,27 @@ static int parse_args(int argc, char **argv, cm4_args *a)
                         nums[k].lo, nums[k].hi);
                 return 2;
             }
+        } else if (!strcmp(o, "--trigger-edge") || !strcmp(o, "--trigger-bias") ||
+                   !strcmp(o, "--strobe-active")) {
+            static const char *const edges[] = {"rising", "falling", "both"},
+                                     *const bias[] = {"as-is", "pull-up", "pull-down"},
+                                     *const act[] = {"high", "low"};
+            const int is_edge = !strcmp(o, "--trigger-edge"), is_bias = !strcmp(o, "--trigger-bias");
+            const int c = choice(v, is_edge ? edges : is_bias ? bias : act, is_edge || is_bias ? 3 : 2);
+            if (c < 0) {
+                fprintf(stderr, "ballcal-fw: %s must be %s, not '%s'\n", o,
+                        is_edge   ? "rising, falling or both"
+                        : is_bias ? "as-is, pull-up or pull-down"
+                                  : "high or low",
+                        v);
+                return 2;
+            }
+            if (is_edge)
+                a->gpio.edge = c;
+            else if (is_bias)
+                a->gpio.bias = c;
+            else
+                a->gpio.strobe_active_low = c;
         } else if (!strcmp(o, "--video"))
             a->video = v;
         else if (!strcmp(o, "--gpiochip"))
@@ -152,7 +192,7 @@ int main(int argc, char **argv)
         return 1;
     }
     b.flash = &flash;
-    if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, a.chip, a.tline, a.sline)) != 0) {
+    if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, a.chip, a.tline, a.sline, &a.gpio)) != 0) {
         fprintf(stderr, "ballcal-fw: %s lines %u/%u: cannot request the trigger lines\n", a.chip, a.tline,
                 a.sline);
         return 1;

@@ -255,17 +255,11 @@ static struct gpiod_line *g_line(struct gpiod_chip *c, unsigned o)
     (void)c;
     return (struct gpiod_line *)(uintptr_t)(o + 1u);
 }
-static int g_req_ev(struct gpiod_line *l, const char *c)
+static struct gpiod_line_request_config g_req_cfg[2]; /* the input's and the output's requests */
+static int g_req(struct gpiod_line *l, const struct gpiod_line_request_config *cfg, int v)
 {
-    (void)l;
-    (void)c;
-    return 0;
-}
-static int g_req_out(struct gpiod_line *l, const char *c, int v)
-{
-    (void)l;
-    (void)c;
     (void)v;
+    g_req_cfg[(uintptr_t)l == 28u] = *cfg; /* line 27 is the strobe (offset + 1) */
     return 0;
 }
 static int g_wait(struct gpiod_line *l, const struct timespec *t)
@@ -275,10 +269,11 @@ static int g_wait(struct gpiod_line *l, const struct timespec *t)
     errno = g_wait_errno;
     return g_wait_result;
 }
+static int g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
 static int g_read(struct gpiod_line *l, struct gpiod_line_event *ev)
 {
     (void)l;
-    ev->event_type = GPIOD_LINE_EVENT_RISING_EDGE;
+    ev->event_type = g_event_type;
     ev->ts.tv_sec = 12;
     ev->ts.tv_nsec = 345678000;
     return 0;
@@ -290,14 +285,14 @@ static int g_set(struct gpiod_line *l, int v)
     g_pulses += v;
     return 0;
 }
-static const cm4_gpiod_api fake_gpiod = {g_open, g_close, g_line, g_req_ev, g_req_out, g_wait, g_read, g_set};
+static const cm4_gpiod_api fake_gpiod = {g_open, g_close, g_line, g_req, g_wait, g_read, g_set};
 
 static void test_gpiod_trigger(void **state)
 {
     cm4_gpio g;
     uint64_t ts = 0;
     (void)state;
-    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27));
+    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, NULL));
     g_wait_result = 0;
     assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT);
     g_wait_result = -1;
@@ -310,7 +305,27 @@ static void test_gpiod_trigger(void **state)
     assert_int_equal(ts, 12345678u);
     assert_ok(cm4_trigger_ops.pulse(&g, 10));
     assert_int_equal(g_pulses, 1);
+    /* the defaults: rising edges, no bias flag, an active-high strobe */
+    assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_RISING_EDGE);
+    assert_int_equal(g_req_cfg[0].flags, 0);
+    assert_int_equal(g_req_cfg[1].request_type, GPIOD_LINE_REQUEST_DIRECTION_OUTPUT);
+    assert_int_equal(g_req_cfg[1].flags, 0);
+    g_event_type = GPIOD_LINE_EVENT_FALLING_EDGE; /* not the edge asked for */
+    assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT);
     cm4_gpio_close(&g);
+    {
+        /* an open-collector stage output (pull-up, falling edges) and the Pi Global Shutter camera's
+         * active-low trigger input (issue 23 item 6) */
+        const cm4_gpio_cfg oc = {CM4_EDGE_FALLING, CM4_BIAS_PULL_UP, 1};
+        assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, &oc));
+        assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_FALLING_EDGE);
+        assert_int_equal(g_req_cfg[0].flags, GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP);
+        assert_int_equal(g_req_cfg[1].flags, GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW);
+        assert_ok(cm4_trigger_ops.wait(&g, 5, &ts)); /* a falling edge now triggers */
+        g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
+        assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT);
+        cm4_gpio_close(&g);
+    }
 }
 
 /* ---- the parameter store on an eMMC partition (a file, real syscalls) ---- */
