@@ -48,7 +48,7 @@ typedef struct cm4_v4l2 {
     uint32_t nbufs;
     int queued_index; /* index of the frame handed to the core (-1: none) */
     int streaming;
-    char err[128]; /* why the last call failed */
+    char err[320]; /* why the last call failed */
 } cm4_v4l2;
 extern const bc_sensor_ops cm4_v4l2_ops;
 void cm4_v4l2_init(cm4_v4l2 *v, const cm4_sys *sys, const char *dev);

@@ -134,7 +134,16 @@ static int v_start(void *ctx)
         v->length[i] = b.length;
         if (xioctl(v, VIDIOC_QBUF, &b) < 0) return BC_ERR_IO;
     }
-    if (xioctl(v, VIDIOC_STREAMON, &type) < 0) return BC_ERR_IO;
+    if (xioctl(v, VIDIOC_STREAMON, &type) < 0) {
+        /* Unicam in media-controller mode (the camera overlays' default) validates the link at STREAMON: the
+         * sensor pad's size and media bus code must match the capture format, and S_FMT does not set them. */
+        snprintf(v->err, sizeof v->err, "%s: STREAMON failed (%s)%s", v->dev, strerror(errno),
+                 errno == EPIPE || errno == EINVAL
+                     ? ": in media-controller mode, set the sensor pad to the same size and bit depth first "
+                       "(media-ctl --set-v4l2 '\"SENSOR\":0[fmt:CODE/WxH]'), or use a mode the sensor has"
+                     : "");
+        return BC_ERR_IO;
+    }
     v->streaming = 1;
     return BC_OK;
 }

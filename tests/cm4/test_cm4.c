@@ -23,6 +23,7 @@
 /* ---- a fake V4L2 driver ---- */
 static struct {
     uint32_t w, h, adjust_w, grant, sizeimage_short, force_fmt;
+    int streamon_errno;
     int poll_eintr, poll_timeout, dqbuf_eagain, short_frame, error_frame;
     uint8_t mem[4][64 * 48];
     int queued[4];
@@ -74,6 +75,10 @@ static int f_ioctl(int fd, unsigned long req, void *arg)
         struct v4l2_buffer *b = arg;
         fk.queued[b->index] = 1;
         return 0;
+    }
+    if (req == VIDIOC_STREAMON && fk.streamon_errno) { /* unicam's link validation failing */
+        errno = fk.streamon_errno;
+        return -1;
     }
     if (req == VIDIOC_STREAMON || req == VIDIOC_STREAMOFF) {
         fk.streaming = req == VIDIOC_STREAMON;
@@ -231,6 +236,13 @@ static void test_v4l2_format_refusals(void **state)
     fk.sizeimage_short = 10; /* sizeimage smaller than the rows */
     start(&v, 0);
     assert_err(cm4_v4l2_ops.set_format(&v, 64, 48, 8), BC_ERR_FORMAT);
+    fk_reset();
+    fk.streamon_errno = EPIPE; /* media-controller mode, the sensor pad not set (issue 23 item 2) */
+    start(&v, 0);
+    assert_ok(cm4_v4l2_ops.set_format(&v, 64, 48, 8));
+    assert_err(cm4_v4l2_ops.start(&v), BC_ERR_IO);
+    assert_non_null(
+        strstr(v.err, "STREAMON failed (Broken pipe): in media-controller mode, set the sensor pad"));
     fk_reset();
     fk.grant = 1; /* one buffer only */
     start(&v, 0);
