@@ -155,7 +155,8 @@ std::string csv_header_text(const std::vector<std::string> &header)
 std::string sig3(double v)
 {
     char b[32];
-    std::snprintf(b, sizeof b, "%.3g", v);
+    // 3 significant digits, but whole numbers from 1000 up (2878, not 2.88e+03)
+    std::snprintf(b, sizeof b, std::fabs(v) >= 1000 && std::fabs(v) < 1e15 ? "%.0f" : "%.3g", v);
     return b;
 }
 

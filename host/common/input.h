@@ -12,8 +12,8 @@ namespace ballcal
 {
 
 [[noreturn]] void input_error(const std::string &name, const std::string &what);
-// A measured number for a message, to the digits it supports: 3 significant ("%.3g"), not std::to_string's 6
-// decimals ("0.023800", "41.896126 times").
+// A measured number for a message, to the digits it supports: 3 significant ("%.3g"; whole from 1000 up), not
+// std::to_string's 6 decimals ("0.023800", "41.896126 times").
 std::string sig3(double v);
 // A regular file of at most max_bytes (default 4 MiB), whole.
 std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4) << 20);

@@ -1036,6 +1036,39 @@ long outlier_frame(const Refinement &rf, const std::vector<Obs3> &obs, size_t fr
 
 } // namespace
 
+// Acceptance: what a model must show to be written (docs/linescan.md, What it refuses): the rms bound, at
+// most 10 % outlier crossings, and f determined to 1 % (Wang 2014's paper model exempt: its p and u0 are
+// inseparable by construction). Throws naming the frames file.
+void accept_model(const FrameSet &fs, const CalibReport &rep, const CalibOptions &o)
+{
+    char msg[400];
+    if (!(rep.rms <= o.max_rms_px)) {
+        std::snprintf(
+            msg, sizeof msg,
+            ": the model leaves %.4g px rms (over %.3g px, worst %.4g px): the frames do not fit one "
+            "line camera; check pattern.json's dimensions (mm), the stage_mm units and axes, and "
+            "that every frame shows the whole pattern",
+            rep.rms, o.max_rms_px, rep.worst);
+        throw std::runtime_error(fs.path + msg);
+    }
+    if (double(rep.outliers) > 0.1 * double(rep.points)) {
+        std::snprintf(msg, sizeof msg,
+                      ": %d of %d crossings are outliers (over 10 %%): the stripes are not measured reliably "
+                      "or the model does not fit; see the worst frames with --json",
+                      rep.outliers, rep.points);
+        throw std::runtime_error(fs.path + msg);
+    }
+    // conditioning: the covariance exists (Wang 2014's p and u0 are inseparable by construction, so its
+    // model is exempt) and f is known to 1 %
+    if (o.distortion != "paper" && !(rep.sigma[0] <= 0.01 * std::fabs(rep.model.f))) {
+        std::snprintf(msg, sizeof msg,
+                      ": the data do not determine the camera (1 sigma of f %.4g px of %.6g): add frames at "
+                      "more depths and across the whole line",
+                      rep.sigma[0], rep.model.f);
+        throw std::runtime_error(fs.path + msg);
+    }
+}
+
 CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
                                    const CalibOptions &o)
 {
@@ -1092,33 +1125,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     if (std::fabs(rep.scan_tilt_deg) > 10)
         rep.warnings.push_back("the scan line is tilted by more than 10 deg");
 
-    // Acceptance: what a model must show to be written.
-    char msg[400];
-    if (!(rep.rms <= o.max_rms_px)) {
-        std::snprintf(
-            msg, sizeof msg,
-            ": the model leaves %.4g px rms (over %.3g px, worst %.4g px): the frames do not fit one "
-            "line camera; check pattern.json's dimensions (mm), the stage_mm units and axes, and "
-            "that every frame shows the whole pattern",
-            rep.rms, o.max_rms_px, rep.worst);
-        throw std::runtime_error(fs.path + msg);
-    }
-    if (double(rep.outliers) > 0.1 * double(rep.points)) {
-        std::snprintf(msg, sizeof msg,
-                      ": %d of %d crossings are outliers (over 10 %%): the stripes are not measured reliably "
-                      "or the model does not fit; see the worst frames with --json",
-                      rep.outliers, rep.points);
-        throw std::runtime_error(fs.path + msg);
-    }
-    // conditioning: the covariance exists (Wang 2014's p and u0 are inseparable by construction, so its
-    // model is exempt) and f is known to 1 %
-    if (distortion != "paper" && !(rep.sigma[0] <= 0.01 * std::fabs(rep.model.f))) {
-        std::snprintf(msg, sizeof msg,
-                      ": the data do not determine the camera (1 sigma of f %.4g px of %.6g): add frames at "
-                      "more depths and across the whole line",
-                      rep.sigma[0], rep.model.f);
-        throw std::runtime_error(fs.path + msg);
-    }
+    accept_model(fs, rep, o);
     return rep;
 }
 
