@@ -134,6 +134,37 @@ int count_outliers(const std::vector<double> &dist)
 
 void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
 
+// Each outline point's distance to the outline that the camera (in, d, k3, eb, aa, t) predicts for sphere k
+// at P[k]: the distances, their sum of squares, the worst, each view's rms, and the spheres' mean depth in
+// the camera.
+struct Residuals {
+    std::vector<double> dist, view_rms;
+    double s2 = 0, worst = 0, zbar = 0;
+};
+Residuals outline_residuals(const std::vector<SphereView> &views, const std::vector<std::array<double, 3>> &P,
+                            double rho, const double *in, const double *d, const double *k3, const double *eb,
+                            const double *aa, const double *t)
+{
+    Residuals r;
+    for (size_t k = 0; k < views.size(); k++) {
+        double sv = 0;
+        for (const auto &e : views[k].edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rho}(in, d, k3, eb, aa, t, P[k].data(), res);
+            const double dd = std::hypot(res[0], res[1]);
+            r.dist.push_back(dd);
+            r.s2 += dd * dd;
+            sv += dd * dd;
+            r.worst = std::max(r.worst, dd);
+        }
+        r.view_rms.push_back(std::sqrt(sv / double(std::max<size_t>(1, views[k].edge.size()))));
+        double X[3];
+        ceres::AngleAxisRotatePoint(aa, P[k].data(), X);
+        r.zbar += (X[2] + t[2]) / double(views.size());
+    }
+    return r;
+}
+
 // The radius the outlines ask for: the known-positions solve again from its solution, with the radius
 // free. Run only when the solve with the stated radius fails its check, to say what to fix.
 double fitted_radius(const std::vector<SphereView> &views, double rho, const double *in0, const double *d0,
@@ -158,16 +189,8 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
     prob.SetParameterBlockConstant(&k3);
     prob.SetParameterLowerBound(&rh, 0, 1e-3 * rho);
     solve_outlines(prob, ceres::DENSE_QR, 200);
-    double s2 = 0;
-    size_t n = 0;
-    for (size_t k = 0; k < views.size(); k++)
-        for (const auto &e : views[k].edge) {
-            double res[2];
-            OutlineCost{e[0], e[1], rh}(in, d, &k3, &eb, aa, t, Pb[k].data(), res);
-            s2 += res[0] * res[0] + res[1] * res[1];
-            n++;
-        }
-    *rms = std::sqrt(s2 / double(std::max<size_t>(n, 1)));
+    const Residuals res = outline_residuals(views, Pb, rh, in, d, &k3, &eb, aa, t);
+    *rms = std::sqrt(res.s2 / double(std::max<size_t>(res.dist.size(), 1)));
     return rh;
 }
 
@@ -229,35 +252,16 @@ void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
     var_eb = cov(at[2], at[2]);
 }
 
-// Each outline point's distance to the outline that the camera (in, d, k3, eb, aa, t) predicts for sphere k
-// at P[k]: the distances, their sum of squares, the worst, each view's rms, and the spheres' mean depth in
-// the camera.
-struct Residuals {
-    std::vector<double> dist, view_rms;
-    double s2 = 0, worst = 0, zbar = 0;
-};
-Residuals outline_residuals(const std::vector<SphereView> &views, const std::vector<std::array<double, 3>> &P,
-                            double rho, const double *in, const double *d, const double *k3, const double *eb,
-                            const double *aa, const double *t)
+// A camera's 1 sigma from its covariance block and its edge blur's variance, both scaled by the residual
+// variance s2r: sigma, cov and the projection-uncertainty grid of r.
+void set_uncertainty(CamCalResult &r, const Eigen::Matrix<double, 14, 14> &c14, double var_eb, double s2r)
 {
-    Residuals r;
-    for (size_t k = 0; k < views.size(); k++) {
-        double sv = 0;
-        for (const auto &e : views[k].edge) {
-            double res[2];
-            OutlineCost{e[0], e[1], rho}(in, d, k3, eb, aa, t, P[k].data(), res);
-            const double dd = std::hypot(res[0], res[1]);
-            r.dist.push_back(dd);
-            r.s2 += dd * dd;
-            sv += dd * dd;
-            r.worst = std::max(r.worst, dd);
-        }
-        r.view_rms.push_back(std::sqrt(sv / double(std::max<size_t>(1, views[k].edge.size()))));
-        double X[3];
-        ceres::AngleAxisRotatePoint(aa, P[k].data(), X);
-        r.zbar += (X[2] + t[2]) / double(views.size());
-    }
-    return r;
+    const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = c14 * s2r;
+    r.edge_blur_sigma = std::sqrt(std::max(0.0, var_eb * s2r));
+    r.sigma.assign(14, NAN);
+    for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
+    r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
+    fill_uncertainty_grid(r); // projection uncertainty of a fixed point at the mean depth, over the image
 }
 
 // Positions that span less than the sphere's radius are not a calibration (and positions written in metres
@@ -343,12 +347,7 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
         Eigen::Matrix<double, 14, 14> c14;
         double veb;
         camera_block(cov, {0, 4, 8, 9, 12}, c14, veb);
-        const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = c14 * s2r;
-        r.edge_blur_sigma = std::sqrt(std::max(0.0, veb * s2r));
-        for (int i = 0; i < p; i++) r.sigma[size_t(i)] = std::sqrt(std::max(0.0, Cm(i, i)));
-        r.cov.assign(Cm.data(), Cm.data() + p * p);
-        // projection uncertainty of a fixed point at the mean depth, over the image
-        fill_uncertainty_grid(r);
+        set_uncertainty(r, c14, veb, s2r);
     } // else r.cov stays empty: calibrate_camera_views refuses the solve (a camera these spheres do not
       // determine)
     if (r.outliers) r.warnings.push_back(std::to_string(r.outliers) + " outline points are outliers");
@@ -599,13 +598,7 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
     r.sigma.assign(14, NAN);
     // the residual variance, this camera's points less its parameters and its share of the positions
     const double s2r = s2 / double(std::max<size_t>(1, npts - 14 - 3 * K / N));
-    if (cov14) {
-        const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = *cov14 * s2r;
-        r.edge_blur_sigma = std::sqrt(std::max(0.0, var_eb * s2r));
-        for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
-        r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
-        fill_uncertainty_grid(r);
-    }
+    if (cov14) set_uncertainty(r, *cov14, var_eb, s2r);
     // Acceptance: a covariance, and f to 1 % (1 sigma). One camera's f and k1 trade along the outlines.
     const std::string why = N == 1
                                 ? "with one camera and unknown positions the focal length and k1 trade along "
