@@ -11,6 +11,7 @@
 
 #include "sphere/bias.h"
 #include "common/camera.h"
+#include "common/stats.h"
 #include "sphere/correction.h"
 #include "sphere/engine.h"
 #include "studies/simulate.h"
@@ -194,9 +195,9 @@ void test_sensitivity_study(void **)
     const SensitivityReport r = sensitivity_study(o);
     assert_int_equal(r.err_poly.size(), 40 * 81);
     auto rms = [](const std::vector<double> &e) {
-        double s = 0;
-        for (double x : e) s += x * x;
-        return std::sqrt(s / double(e.size()));
+        ErrorStats st;
+        for (double x : e) st.add(x);
+        return st.rms();
     };
     print_message(
         "sensitivity, 40 trials: poly %.4f px rms, exact %.2g px, exact with K error %.5f px; std a6 %.3f\n",
