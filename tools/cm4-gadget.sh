@@ -9,15 +9,25 @@
 # config.txt must not set otg_mode=1 (it makes the port a host): remove it and
 # add dtoverlay=dwc2,dr_mode=peripheral (docs/workflows.md, bring-up).
 # Run as root on the board:  sh cm4-gadget.sh [SERIAL] [ballcal-fw options...]
+# (SERIAL "-": the board's own, from the device tree.) The system paths can be moved for a test
+# (tests/cm4/test_gadget.sh): BALLCAL_CONFIGFS, BALLCAL_UDC_CLASS, BALLCAL_FFS_DIR, BALLCAL_DT_SERIAL,
+# and the pause before a restart, BALLCAL_RESTART_S.
 set -e
+CONFIGFS=${BALLCAL_CONFIGFS:-/sys/kernel/config}
+UDC_CLASS=${BALLCAL_UDC_CLASS:-/sys/class/udc}
+FFS=${BALLCAL_FFS_DIR:-/dev/ffs-ballcal}
+DT_SERIAL=${BALLCAL_DT_SERIAL:-/sys/firmware/devicetree/base/serial-number}
+RESTART_S=${BALLCAL_RESTART_S:-1}
+SERIAL=
 if [ $# -gt 0 ]; then
-    SERIAL=$1
+    [ "$1" = "-" ] || SERIAL=$1
     shift
-else
-    SERIAL=$(tr -d '\0' < /sys/firmware/devicetree/base/serial-number 2>/dev/null || true)
+fi
+if [ -z "$SERIAL" ]; then
+    SERIAL=$(tr -d '\0' < "$DT_SERIAL" 2>/dev/null || true)
     [ -n "$SERIAL" ] || SERIAL=BC0001
 fi
-G=/sys/kernel/config/usb_gadget/ballcal
+G=$CONFIGFS/usb_gadget/ballcal
 modprobe libcomposite
 mkdir -p $G
 cd $G
@@ -34,31 +44,33 @@ echo "ballcal link" > configs/c.1/strings/0x409/configuration
 echo 250 > configs/c.1/MaxPower
 mkdir -p functions/ffs.ballcal
 [ -e configs/c.1/ffs.ballcal ] || ln -s functions/ffs.ballcal configs/c.1/
-mkdir -p /dev/ffs-ballcal
-mountpoint -q /dev/ffs-ballcal || mount -t functionfs ballcal /dev/ffs-ballcal
-UDC_NAME=$(ls /sys/class/udc | head -1)
+mkdir -p "$FFS"
+mountpoint -q "$FFS" || mount -t functionfs ballcal "$FFS"
+UDC_NAME=$(ls "$UDC_CLASS" 2>/dev/null | head -1)
 [ -n "$UDC_NAME" ] || { echo "cm4-gadget: no USB device controller (is dtoverlay=dwc2,dr_mode=peripheral set?)" >&2; exit 1; }
 STOP=0
 FW=
 trap 'STOP=1; [ -n "$FW" ] && kill -TERM "$FW" 2>/dev/null' TERM INT
 set +e
 while [ $STOP -eq 0 ]; do
-    ballcal-fw --ffs /dev/ffs-ballcal "$@" &
+    ballcal-fw --ffs "$FFS" "$@" &
     FW=$!
     # The UDC can be bound only once the function's descriptors are written.
     i=0
-    while [ ! -e /dev/ffs-ballcal/ep1 ] && [ $i -lt 50 ] && kill -0 "$FW" 2>/dev/null; do sleep 0.1; i=$((i + 1)); done
-    if [ -e /dev/ffs-ballcal/ep1 ]; then
+    while [ ! -e "$FFS/ep1" ] && [ $i -lt 50 ] && kill -0 "$FW" 2>/dev/null; do sleep 0.1; i=$((i + 1)); done
+    if [ -e "$FFS/ep1" ]; then
         echo "$UDC_NAME" > UDC && echo "ballcal gadget $SERIAL bound to $UDC_NAME; firmware pid $FW"
     else
         echo "cm4-gadget: ballcal-fw did not write its descriptors (see its message above)" >&2
     fi
     wait "$FW"
     rc=$?
+    # A TERM to this script breaks the wait: the trap sent it on, and the firmware ends within 1 s
+    [ $STOP -eq 0 ] || wait "$FW" 2>/dev/null
     FW=
     echo "" > UDC 2>/dev/null # unbind: the function went away with ep0
     [ $STOP -eq 0 ] || break
-    echo "cm4-gadget: ballcal-fw exited ($rc); restarting in 1 s" >&2
-    sleep 1
+    echo "cm4-gadget: ballcal-fw exited ($rc); restarting in $RESTART_S s" >&2
+    sleep "$RESTART_S"
 done
 echo "cm4-gadget: stopped"

@@ -69,12 +69,13 @@ check: all
 	@# the firmware's command line: --help, and numbers refused by name (exit 2), not read as 0
 	@$(QEMU) $(XB)/ballcal-fw --help > /dev/null || { echo "cm4 ballcal-fw --help failed"; exit 1; }
 	@for o in "--width abc" "--bits 20" "--trigger-line -1" "--flash-type nand" "--trigger-edge up" "--strobe-active 0" \
-	         "--strobe-us 0" "--match-window-us 0" "--debounce-us 2e3"; do \
+	         "--strobe-us 0" "--match-window-us 0" "--debounce-us 2e3" "--strobe-pwm 0-0" "--pwm-hz 15" \
+	         "--pwm-hz 20000 --strobe-pwm 0:0"; do \
 	    out=$$($(QEMU) $(XB)/ballcal-fw $$o 2>&1); rc=$$?; \
 	    if [ $$rc -ne 2 ] || ! echo "$$out" | grep -q -- "$${o%% *}"; then \
 	        echo "cm4 ballcal-fw $$o: exit $$rc (expected 2, naming the option): $$out"; exit 1; fi; \
 	done
-	@echo "qemu-aarch64 ballcal-fw: [  PASSED  ] 10 test(s)."
+	@echo "qemu-aarch64 ballcal-fw: [  PASSED  ] 13 test(s)."
 
 .PHONY: all check lint
 

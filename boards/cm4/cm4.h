@@ -80,16 +80,28 @@ typedef struct cm4_gpio_cfg {
     int edge;              /* CM4_EDGE_*: the input edge that is a trigger */
     int bias;              /* CM4_BIAS_*: the input's bias (as-is leaves the line as the board has it) */
     int strobe_active_low; /* 1: the strobe idles high and pulses low */
+    /* The hardware-PWM strobe (pwm_hz > 0): the camera is clocked by a PWM channel (sysfs, pwm_root/
+     * pwmchipC/pwmN) at pwm_hz with pulses of pwm_width_us, exact in hardware, instead of one pulse per
+     * software trigger; triggers take their frames by time (docs/timing.md). */
+    const char *pwm_root; /* NULL: /sys/class/pwm */
+    unsigned pwm_chip, pwm_channel;
+    uint32_t pwm_hz, pwm_width_us;
 } cm4_gpio_cfg;
 typedef struct cm4_gpio {
     const cm4_gpiod_api *api;
     struct gpiod_chip *chip;
     struct gpiod_line *in, *out;
     int edge;
+    int last_type;          /* the kernel's previous event type (0: none yet) */
+    uint32_t lost;          /* gaps in the edges' rising/falling alternation: the kernel dropped events */
     uint64_t last_width_ns; /* the latest strobe pulse as timed on CLOCK_MONOTONIC */
+    char pwm[160];          /* the PWM channel's sysfs directory ("" : the GPIO strobe) */
+    char err[320];          /* why cm4_gpio_open failed */
 } cm4_gpio;
 extern const bc_trigger_ops cm4_trigger_ops;
-/* cfg NULL: rising edges, the bias as-is, an active-high strobe. */
+/* cfg NULL: rising edges, the bias as-is, an active-high GPIO strobe. The input is requested for both
+ * edges whatever the trigger edge: libgpiod v1 has no sequence numbers, and a break in the rising/
+ * falling alternation is how a full kernel queue (16 events) shows; lost() counts those breaks. */
 int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsigned in_line,
                   unsigned out_line, const cm4_gpio_cfg *cfg);
 void cm4_gpio_close(cm4_gpio *g);

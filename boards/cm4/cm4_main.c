@@ -27,7 +27,7 @@ static void usage(void)
            "                  [--trigger-line N] [--strobe-line N] [--ffs DIR]\n"
            "                  [--flash DEV] [--flash-type mtd|emmc] [--trigger-edge E] [--trigger-bias B]\n"
            "                  [--strobe-active L] [--strobe-us N] [--debounce-us N] [--trigger-delay-us D]\n"
-           "                  [--match-window-us W]\n");
+           "                  [--match-window-us W] [--strobe-pwm CHIP:CH --pwm-hz F]\n");
     printf("The board firmware on a Raspberry Pi CM4: V4L2 capture (default %s, %sx%s %s-bit),\n",
            BC_BOARD_VIDEO_DEV, STR(BC_BOARD_WIDTH), STR(BC_BOARD_HEIGHT), STR(BC_BOARD_BITS));
     printf("stage trigger on %s line %s (%s), strobe on line %s (%s),\n", BC_BOARD_GPIOCHIP,
@@ -44,7 +44,11 @@ static void usage(void)
         "                        exposes for N + 14.26 us)\n"
         "  --debounce-us N        input edges closer than N us to an accepted one are bounces (default %s)\n"
         "  --trigger-delay-us D, --match-window-us W  a trigger at e takes the first frame stamped in\n"
-        "                        [e + D, e + D + W] (docs/timing.md; default D %s, W %s)\n",
+        "                        [e + D, e + D + W] (docs/timing.md; default D %s, W %s)\n"
+        "  --strobe-pwm CHIP:CH --pwm-hz F  clock the camera from hardware PWM channel CH of pwmchipCHIP\n"
+        "                        (dtoverlay=pwm; GPIO18 is chip 0 channel 0) at F Hz, each pulse exactly\n"
+        "                        --strobe-us wide, instead of one strobe per software trigger; triggers\n"
+        "                        take their frames by time (the window is at least a period)\n",
         BC_BOARD_MEDIA_DEV, STR(BC_BOARD_STROBE_US), STR(BC_BOARD_DEBOUNCE_US),
         STR(BC_BOARD_TRIGGER_DELAY_US), STR(BC_BOARD_MATCH_WINDOW_US));
     printf("USB FunctionFS link at %s, parameters on %s (or an eMMC partition, 64 KiB,\n"
@@ -56,7 +60,8 @@ static void usage(void)
 /* The command line; defaults from board.mk. */
 typedef struct cm4_args {
     const char *video, *media, *chip, *ffsdir, *fdev, *ftype;
-    unsigned tline, sline, w, h, bits, delay_us, window_us, strobe_us, debounce_us;
+    unsigned tline, sline, w, h, bits, delay_us, window_us, strobe_us, debounce_us, pwm_hz;
+    int window_given;
     cm4_gpio_cfg gpio;
 } cm4_args;
 
@@ -97,7 +102,8 @@ static int parse_args(int argc, char **argv, cm4_args *a)
                 {"--trigger-delay-us", 0, 10000000, offsetof(cm4_args, delay_us)},
                 {"--match-window-us", 1, 10000000, offsetof(cm4_args, window_us)},
                 {"--strobe-us", 1, 1000000, offsetof(cm4_args, strobe_us)},
-                {"--debounce-us", 0, 1000000, offsetof(cm4_args, debounce_us)}};
+                {"--debounce-us", 0, 1000000, offsetof(cm4_args, debounce_us)},
+                {"--pwm-hz", 1, 10000, offsetof(cm4_args, pwm_hz)}};
     int i;
     size_t k;
     a->video = BC_BOARD_VIDEO_DEV;
@@ -118,6 +124,11 @@ static int parse_args(int argc, char **argv, cm4_args *a)
     a->gpio.edge = CM4_EDGE_RISING;
     a->gpio.bias = CM4_BIAS_AS_IS;
     a->gpio.strobe_active_low = 0;
+    a->gpio.pwm_root = NULL;
+    a->gpio.pwm_chip = a->gpio.pwm_channel = 0;
+    a->gpio.pwm_hz = a->gpio.pwm_width_us = 0;
+    a->pwm_hz = 0;
+    a->window_given = 0;
     for (i = 1; i < argc; i++) {
         const char *o = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -138,6 +149,19 @@ static int parse_args(int argc, char **argv, cm4_args *a)
                         nums[k].lo, nums[k].hi);
                 return 2;
             }
+            if (!strcmp(o, "--match-window-us")) a->window_given = 1;
+        } else if (!strcmp(o, "--strobe-pwm")) {
+            char *end = NULL;
+            const unsigned long c = strtoul(v, &end, 10);
+            unsigned long ch = 1000;
+            if (end != v && *end == ':' && end[1] >= '0' && end[1] <= '9') ch = strtoul(end + 1, &end, 10);
+            if (c > 63 || ch > 63 || *end != '\0') {
+                fprintf(stderr, "ballcal-fw: --strobe-pwm must be CHIP:CHANNEL (e.g. 0:0), not '%s'\n", v);
+                return 2;
+            }
+            a->gpio.pwm_chip = (unsigned)c;
+            a->gpio.pwm_channel = (unsigned)ch;
+            a->gpio.pwm_hz = 1; /* set below, once --pwm-hz is known */
         } else if (!strcmp(o, "--trigger-edge") || !strcmp(o, "--trigger-bias") ||
                    !strcmp(o, "--strobe-active")) {
             static const char *const edges[] = {"rising", "falling", "both"},
@@ -179,6 +203,26 @@ static int parse_args(int argc, char **argv, cm4_args *a)
             fprintf(stderr, "ballcal-fw: unknown option %s (see --help)\n", o);
             return 2;
         }
+    }
+    if (!a->gpio.pwm_hz != !a->pwm_hz) {
+        fprintf(stderr, "ballcal-fw: --strobe-pwm and --pwm-hz go together (see --help)\n");
+        return 2;
+    }
+    if (a->pwm_hz) {
+        const unsigned period_us = 1000000u / a->pwm_hz;
+        a->gpio.pwm_hz = a->pwm_hz;
+        a->gpio.pwm_width_us = a->strobe_us;
+        if (a->strobe_us >= period_us) {
+            fprintf(stderr, "ballcal-fw: --strobe-us %u does not fit a %u Hz period (%u us)\n", a->strobe_us,
+                    a->pwm_hz, period_us);
+            return 2;
+        }
+        if (!a->window_given) a->window_us = period_us + a->strobe_us;
+        if (a->window_us < period_us)
+            fprintf(stderr,
+                    "ballcal-fw: note: a %u us match window is shorter than the PWM period (%u us): triggers "
+                    "between frames will be late\n",
+                    a->window_us, period_us);
     }
     return -1;
 }
@@ -225,8 +269,7 @@ int main(int argc, char **argv)
     }
     b.flash = &flash;
     if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, a.chip, a.tline, a.sline, &a.gpio)) != 0) {
-        fprintf(stderr, "ballcal-fw: %s lines %u/%u: cannot request the trigger lines\n", a.chip, a.tline,
-                a.sline);
+        fprintf(stderr, "ballcal-fw: trigger lines: %s\n", gpio.err);
         return 1;
     }
     b.trigger = (bc_trigger){&cm4_trigger_ops, &gpio};

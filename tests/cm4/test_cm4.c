@@ -18,6 +18,8 @@
 #include <mtd/mtd-user.h>
 #include <linux/videodev2.h>
 #include <signal.h>
+#include <stdio.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,6 +29,10 @@
 #include "cm4.h"
 #include "fw.h"
 #include "param_store.h"
+#include "sim_board.h"
+#include "sim_flash.h"
+#include "sim_gpio.h"
+#include "sim_sensor.h"
 
 /* ---- a fake V4L2 driver, with unicam's media graph when `media` is set ----
  * The graph has the video node and one sensor subdevice (/dev/char/81:3) whose source pad the
@@ -472,8 +478,8 @@ static void test_gpiod_trigger(void **state)
         }
         assert_int_equal(g_pulses, 6);
     }
-    /* the defaults: rising edges, no bias flag, an active-high strobe */
-    assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_RISING_EDGE);
+    /* the defaults: rising edges (both requested, so that drops show), no bias flag, an active-high strobe */
+    assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES);
     assert_int_equal(g_req_cfg[0].flags, 0);
     assert_int_equal(g_req_cfg[1].request_type, GPIOD_LINE_REQUEST_DIRECTION_OUTPUT);
     assert_int_equal(g_req_cfg[1].flags, 0);
@@ -483,9 +489,9 @@ static void test_gpiod_trigger(void **state)
     {
         /* an open-collector stage output (pull-up, falling edges) and the Pi Global Shutter camera's
          * active-low trigger input (issue 23 item 6) */
-        const cm4_gpio_cfg oc = {CM4_EDGE_FALLING, CM4_BIAS_PULL_UP, 1};
+        const cm4_gpio_cfg oc = {CM4_EDGE_FALLING, CM4_BIAS_PULL_UP, 1, NULL, 0, 0, 0, 0};
         assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, &oc));
-        assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_FALLING_EDGE);
+        assert_int_equal(g_req_cfg[0].request_type, GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES);
         assert_int_equal(g_req_cfg[0].flags, GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP);
         assert_int_equal(g_req_cfg[1].flags, GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW);
         assert_ok(cm4_trigger_ops.wait(&g, 5, &ts)); /* a falling edge now triggers */
@@ -493,6 +499,107 @@ static void test_gpiod_trigger(void **state)
         assert_err(cm4_trigger_ops.wait(&g, 5, &ts), BC_ERR_TIMEOUT);
         cm4_gpio_close(&g);
     }
+}
+
+/* The kernel's queue of 16 edge events drops what does not fit, and libgpiod v1 says nothing: a break in
+ * the rising/falling alternation is counted as a lost edge (STATS trigger_overflow) (issue 23 item 6). */
+static void test_gpiod_dropped_edges_counted(void **state)
+{
+    static const int seq[] = {GPIOD_LINE_EVENT_RISING_EDGE,  GPIOD_LINE_EVENT_FALLING_EDGE,
+                              GPIOD_LINE_EVENT_RISING_EDGE,  GPIOD_LINE_EVENT_RISING_EDGE, /* F dropped */
+                              GPIOD_LINE_EVENT_FALLING_EDGE, GPIOD_LINE_EVENT_FALLING_EDGE /* R dropped */};
+    cm4_gpio g;
+    uint64_t ts = 0;
+    size_t k;
+    int triggers = 0;
+    (void)state;
+    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, NULL));
+    g_wait_result = 1;
+    for (k = 0; k < sizeof seq / sizeof seq[0]; k++) {
+        g_event_type = seq[k];
+        triggers += cm4_trigger_ops.wait(&g, 5, &ts) == BC_OK;
+    }
+    assert_int_equal(triggers, 3); /* the rising edges */
+    assert_non_null(cm4_trigger_ops.lost);
+    assert_int_equal(cm4_trigger_ops.lost(&g), 2);
+    cm4_gpio_close(&g);
+    g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
+    g_wait_result = 0;
+}
+
+/* A file's whole text ("" when absent). */
+static const char *slurp(const char *path)
+{
+    static char buf[64];
+    FILE *f = fopen(path, "r");
+    size_t n = 0;
+    buf[0] = '\0';
+    if (f) {
+        n = fread(buf, 1, sizeof buf - 1, f);
+        fclose(f);
+    }
+    buf[n] = '\0';
+    return buf;
+}
+
+/* The hardware-PWM strobe through sysfs (a directory laid out as /sys/class/pwm): the order the kernel
+ * accepts, the period and width in ns, the polarity, and off at close; a pulse wider than the period is
+ * refused with a message. */
+static void test_pwm_strobe(void **state)
+{
+    char root[] = "/tmp/bc_pwm_XXXXXX", path[256];
+    static const char *const attrs[] = {"export", "pwm1/enable", "pwm1/period", "pwm1/duty_cycle",
+                                        "pwm1/polarity"};
+    cm4_gpio_cfg cfg = {CM4_EDGE_RISING, CM4_BIAS_AS_IS, 1, NULL, 0, 1, 15, 5000};
+    cm4_gpio g;
+    size_t k;
+    (void)state;
+    assert_non_null(mkdtemp(root));
+    snprintf(path, sizeof path, "%s/pwmchip0", root);
+    assert_int_equal(mkdir(path, 0700), 0);
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1", root);
+    assert_int_equal(mkdir(path, 0700), 0);
+    for (k = 0; k < sizeof attrs / sizeof attrs[0]; k++) {
+        FILE *f;
+        snprintf(path, sizeof path, "%s/pwmchip0/%s", root, attrs[k]);
+        f = fopen(path, "w");
+        assert_non_null(f);
+        fputs(k == 3 ? "90000000" : "0", f); /* a duty above the new period, left by a previous user */
+        fclose(f);
+    }
+    cfg.pwm_root = root;
+    g_pulses = 0;
+    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, &cfg));
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1/period", root);
+    assert_string_equal(slurp(path), "66666666"); /* 15 Hz in ns */
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1/duty_cycle", root);
+    assert_string_equal(slurp(path), "5000000");
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1/polarity", root);
+    assert_string_equal(slurp(path), "inversed"); /* the Pi Global Shutter camera: active-low */
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1/enable", root);
+    assert_string_equal(slurp(path), "1");
+    assert_ok(cm4_trigger_ops.pulse(&g, 100)); /* the PWM clocks the camera: no GPIO pulse */
+    assert_int_equal(g_pulses, 0);
+    cm4_gpio_close(&g);
+    assert_string_equal(slurp(path), "0");
+    cfg.pwm_width_us = 70000; /* longer than a 15 Hz period */
+    assert_err(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, &cfg), BC_ERR_BOUNDS);
+    assert_non_null(strstr(g.err, "does not fit"));
+    cfg.pwm_width_us = 5000;
+    cfg.pwm_channel = 3; /* not exported, and export cannot make it here */
+    snprintf(path, sizeof path, "%s/pwmchip0/export", root);
+    assert_int_equal(unlink(path), 0);
+    assert_err(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, &cfg), BC_ERR_IO);
+    assert_non_null(strstr(g.err, "export"));
+    for (k = 1; k < sizeof attrs / sizeof attrs[0]; k++) {
+        snprintf(path, sizeof path, "%s/pwmchip0/%s", root, attrs[k]);
+        unlink(path);
+    }
+    snprintf(path, sizeof path, "%s/pwmchip0/pwm1", root);
+    rmdir(path);
+    snprintf(path, sizeof path, "%s/pwmchip0", root);
+    rmdir(path);
+    rmdir(root);
 }
 
 /* ---- the firmware on the CM4 drivers: a trigger takes the frame stamped in its window, through the real
@@ -738,6 +845,7 @@ static struct {
     uint8_t ep0[256];
     size_t ep0_n;
     const char *rd[8]; /* ep1 script: "" = EAGAIN, "!" = EINTR, else the bytes; then it blocks */
+    size_t rdlen[8];   /* nonzero: rd[k] is that many bytes of binary (a link frame) */
     int nrd, ird;
     uint8_t in[80 * 1024];
     size_t in_n;
@@ -802,7 +910,10 @@ static ssize_t ff_read(int fd, void *b, size_t n)
             errno = EINTR;
             return -1;
         }
-    if (ff.rd[ff.ird][0] == 0) {
+    if (ff.rdlen[ff.ird]) {
+        r = (ssize_t)(ff.rdlen[ff.ird] < n ? ff.rdlen[ff.ird] : n);
+        memcpy(b, ff.rd[ff.ird++], (size_t)r);
+    } else if (ff.rd[ff.ird][0] == 0) {
         ff.ird++;
         errno = EAGAIN;
     } else if (ff.rd[ff.ird][0] == '!') {
@@ -977,6 +1088,158 @@ static void test_ffs_host_stops_reading(void **state)
     assert_int_equal(f.done, 7); /* all three threads ended and were joined */
 }
 
+/* The whole firmware loop on the CM4 link, with the sim's camera and a 30 Hz stage on a board clock the
+ * test moves (1 ms a step): a host that stops reading for 10 s of that clock. The loop keeps measuring,
+ * the results that do not fit the queue are dropped and counted, none is lost silently, delivery resumes
+ * when the host reads again; and a stop request while a write is blocked in f_fs ends the loop and
+ * closes the link (issue 23, done-when). */
+typedef struct count_sink {
+    uint32_t measured;
+} count_sink;
+static void counting_sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_result *r, uint32_t proc)
+{
+    (void)seq;
+    (void)ts;
+    (void)r;
+    (void)proc;
+    if (!err) ((count_sink *)ctx)->measured++;
+}
+/* The RESULT frames in what the board wrote to the host. */
+static uint32_t ff_results(void)
+{
+    static bc_link_decoder d;
+    bc_link_frame fr;
+    uint32_t n = 0;
+    size_t i, len;
+    bc_link_decoder_init(&d);
+    pthread_mutex_lock(&ffs_mx);
+    len = ff.in_n;
+    for (i = 0; i < len; i++) {
+        int rv = bc_link_feed(&d, ff.in[i], &fr);
+        while (rv > 0) {
+            n += fr.type == BC_MSG_RESULT;
+            rv = bc_link_poll(&d, &fr);
+        }
+    }
+    pthread_mutex_unlock(&ffs_mx);
+    return n;
+}
+static void steps(bc_fw *fw, uint64_t *now, uint32_t ms)
+{
+    uint32_t k;
+    for (k = 0; k < ms; k++) {
+        *now += 1000;
+        assert_ok(bc_fw_step(fw, 0, 0));
+    }
+}
+
+static void test_firmware_host_stops_reading(void **state)
+{
+    static sim_scene scene;
+    static sim_sensor sen;
+    static sim_gpio gpio;
+    static sim_flash sf;
+    static uint8_t mem[64 * 1024];
+    static bc_workspace ws;
+    static bc_result res;
+    static bc_fw fw;
+    static cm4_ffs f;
+    static uint8_t start[BC_LINK_MAX_FRAME];
+    bc_flash flash;
+    bc_board b;
+    count_sink cs = {0};
+    uint64_t now = 1000000;
+    uint32_t before, during, results_before;
+    size_t in_before;
+    int n;
+    (void)state;
+    memset(&ff, 0, sizeof ff);
+    memset(&scene, 0, sizeof scene);
+    bcr_scene_default(&scene.base);
+    scene.base.cam.width = 160;
+    scene.base.cam.height = 120;
+    scene.base.cam.fx = scene.base.cam.fy = 600;
+    scene.base.cam.cx = 79.5;
+    scene.base.cam.cy = 59.5;
+    scene.base.ss = 2;
+    scene.base.s[0].c[0] = 5;
+    scene.base.s[0].c[1] = -3;
+    scene.base.s[0].c[2] = 300;
+    scene.base.s[0].r = 15;
+    scene.base.nspheres = 1;
+    scene.R[0] = scene.R[4] = scene.R[8] = 1;
+    scene.npos = 1;
+    sim_sensor_init(&sen, &scene);
+    sim_gpio_init(&gpio, (bc_clock){&fixed_clock, &now}, 30.0, 0); /* the stage at 30 Hz */
+    gpio.wire = sim_sensor_expose;
+    gpio.wire_ctx = &sen;
+    memset(mem, 0xFF, sizeof mem);
+    sim_flash_init(&sf, mem, sizeof mem, 4096, 256);
+    flash = sim_flash_dev(&sf);
+    b = sim_board("cm4-link", &sen, (bc_clock){&fixed_clock, &now});
+    b.flash = &flash;
+    b.trigger = sim_trigger_dev(&gpio);
+    n = bc_link_encode(BC_MSG_STREAM_START, 1, NULL, 0, start, sizeof start);
+    assert_true(n > 0);
+    ff.rd[0] = (const char *)start;
+    ff.rdlen[0] = (size_t)n;
+    ff.nrd = 1;
+    assert_ok(cm4_ffs_open(&f, &ffs_sys, "/dev/ffs-ballcal"));
+    b.link = (bc_link){&cm4_ffs_ops, &f};
+    fw.sink = counting_sink;
+    fw.sink_ctx = &cs;
+    assert_ok(bc_fw_init(&fw, &b, &ws, &res)); /* keeps the sink */
+    steps(&fw, &now, 2000);                    /* 2 s of streaming with the host reading */
+    before = cs.measured;
+    assert_true(before >= 55);
+    ff_wait_in(ff_in_n() > 0 ? ff_in_n() : 1); /* settle */
+    {
+        int k;
+        for (k = 0; k < 5000 && ff_results() < before; k++) {
+            struct timespec d = {0, 1000000};
+            nanosleep(&d, NULL);
+        }
+    }
+    assert_int_equal(ff_results(), before); /* every result so far reached the host */
+    ff_set(&ff.host_stopped, 1);            /* the host stops reading for 10 s */
+    in_before = ff_in_n();
+    results_before = ff_results();
+    steps(&fw, &now, 10000);
+    during = cs.measured - before;
+    assert_true(during >= 295);    /* the board kept measuring: 30 Hz for 10 s */
+    assert_true(f.tx_dropped > 0); /* the queue filled: results dropped, and counted */
+    assert_int_equal(ff_in_n(), in_before);
+    (void)results_before;
+    ff_set(&ff.host_stopped, 0); /* the host reads again */
+    steps(&fw, &now, 1000);
+    {
+        int k;
+        const uint32_t want = cs.measured - f.tx_dropped;
+        for (k = 0; k < 5000 && ff_results() < want; k++) {
+            struct timespec d = {0, 1000000};
+            nanosleep(&d, NULL);
+        }
+        /* delivered + dropped = measured: nothing lost without a count */
+        assert_int_equal(ff_results() + f.tx_dropped, cs.measured);
+    }
+    assert_true(cs.measured - before - during >= 28); /* and it measured on after the host came back */
+    print_message("host stopped 10 s: %u measured before, %u during, %u after; %u results dropped, %u "
+                  "delivered\n",
+                  (unsigned)before, (unsigned)during, (unsigned)(cs.measured - before - during),
+                  (unsigned)f.tx_dropped, (unsigned)ff_results());
+    /* stopped again with a write blocked in ep2: a stop request (SIGTERM's flag) ends the loop, the close
+     * ends the threads */
+    ff_set(&ff.host_stopped, 1);
+    steps(&fw, &now, 2000);
+    signal(SIGALRM, on_alarm);
+    alarm(5); /* a watchdog, not a timing */
+    assert_ok(bc_fw_shutdown(&fw));
+    cm4_ffs_close(&f);
+    alarm(0);
+    assert_int_equal(f.done, 7);
+    sim_sensor_free(&sen);
+}
+
 static void test_ffs_ep0_sessions_and_setup(void **state)
 {
     cm4_ffs f;
@@ -1027,6 +1290,8 @@ int main(void)
         cmocka_unit_test(test_v4l2_eintr_eagain_timeout),
         cmocka_unit_test(test_v4l2_format_refusals),
         cmocka_unit_test(test_gpiod_trigger),
+        cmocka_unit_test(test_gpiod_dropped_edges_counted),
+        cmocka_unit_test(test_pwm_strobe),
         cmocka_unit_test(test_emmc_store),
         cmocka_unit_test(test_ffs_link),
         cmocka_unit_test(test_nand_bad_block_skipped),
@@ -1034,6 +1299,7 @@ int main(void)
         cmocka_unit_test(test_ffs_descriptors),
         cmocka_unit_test(test_ffs_host_stops_reading),
         cmocka_unit_test(test_ffs_ep0_sessions_and_setup),
+        cmocka_unit_test(test_firmware_host_stops_reading),
     };
     return cmocka_run_group_tests_name("cm4 board drivers (aarch64, qemu)", tests, NULL, NULL);
 }
