@@ -5,6 +5,11 @@
 # The toolchain, flags, libraries and pin defaults are the board's: boards/cm4/board.mk.
 include boards/cm4/board.mk
 XCC    := $(BOARD_CC)
+# libgpiod's API: 2.x where the arm64 system has it (pkg-config), else 1.6 (Debian 12 ships 1.6.3).
+# `make cross GPIOD_V2=1` forces the v2 backend (boards/cm4/cm4_gpio.c); its tests are then the ones
+# that do not use the v1 fakes.
+GPIOD_V2 ?= $(shell PKG_CONFIG_LIBDIR=/usr/lib/aarch64-linux-gnu/pkgconfig pkg-config --atleast-version=2 libgpiod 2>/dev/null && echo 1)
+GPIOD_DEF := $(if $(filter 1,$(GPIOD_V2)),-DBC_GPIOD_V2)
 XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
 XFLAGS := $(BOARD_CFLAGS) -MMD -MP
@@ -36,7 +41,7 @@ $(XB)/fw/%.o: firmware/%.c
 	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
 $(XB)/cm4/%.o: boards/cm4/%.c
 	@mkdir -p $(@D)
-	$(XCC) $(XWARN) $(XFLAGS) -D_GNU_SOURCE $(BOARD_DEFS) $(XINC) -c $< -o $@
+	$(XCC) $(XWARN) $(XFLAGS) -D_GNU_SOURCE $(BOARD_DEFS) $(GPIOD_DEF) $(XINC) -c $< -o $@
 $(XB)/sim/%.o: boards/sim/%.c
 	@mkdir -p $(@D)
 	$(XCC) $(XWARN) $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
@@ -51,7 +56,7 @@ $(XB)/t/%.o: tests/firmware/%.c
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_POSIX_C_SOURCE=200809L $(XINC) -c $< -o $@
 $(XB)/t/test_cm4.o: tests/cm4/test_cm4.c
 	@mkdir -p $(@D)
-	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(XINC) -c $< -o $@
+	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(GPIOD_DEF) $(XINC) -c $< -o $@
 
 $(XB)/ballcal-fw: $(XB)/cm4/cm4_main.o $(CM4) $(FW) $(CORE)
 	$(XCC) -o $@ $^ $(BOARD_LIBS)

@@ -56,7 +56,7 @@ typedef struct cm4_v4l2 {
 extern const bc_sensor_ops cm4_v4l2_ops;
 void cm4_v4l2_init(cm4_v4l2 *v, const cm4_sys *sys, const char *dev);
 
-/* ---- libgpiod v1 trigger lines ---- */
+/* ---- trigger lines: libgpiod v1 (1.6, Debian 12), or v2 with BC_GPIOD_V2 ---- */
 struct gpiod_chip;
 struct gpiod_line;
 struct gpiod_line_event;
@@ -71,7 +71,12 @@ typedef struct cm4_gpiod_api {
     int (*event_read)(struct gpiod_line *l, struct gpiod_line_event *ev);
     int (*set_value)(struct gpiod_line *l, int value);
 } cm4_gpiod_api;
+#ifndef BC_GPIOD_V2
 extern const cm4_gpiod_api cm4_gpiod_real;
+#define CM4_GPIOD_REAL (&cm4_gpiod_real)
+#else
+#define CM4_GPIOD_REAL NULL /* v2 calls libgpiod directly; the fakes are v1's */
+#endif
 /* The trigger lines' electrics (docs/workflows.md, the CM4 board). An open-collector stage output needs a
  * pull-up and its falling edge; the Pi Global Shutter camera's trigger input is active-low. */
 enum { CM4_EDGE_RISING = 0, CM4_EDGE_FALLING = 1, CM4_EDGE_BOTH = 2 };
@@ -87,13 +92,19 @@ typedef struct cm4_gpio_cfg {
     unsigned pwm_chip, pwm_channel;
     uint32_t pwm_hz, pwm_width_us;
 } cm4_gpio_cfg;
+struct gpiod_line_request;
+struct gpiod_edge_event_buffer;
 typedef struct cm4_gpio {
-    const cm4_gpiod_api *api;
+    const cm4_gpiod_api *api; /* v1 (the tests' fakes); unused on v2 */
     struct gpiod_chip *chip;
-    struct gpiod_line *in, *out;
+    struct gpiod_line *in, *out;                 /* v1 */
+    struct gpiod_line_request *req_in, *req_out; /* v2 */
+    struct gpiod_edge_event_buffer *events;      /* v2 */
+    unsigned out_line;                           /* v2 */
+    unsigned long last_seqno;                    /* v2: the previous edge's line sequence number */
     int edge;
-    int last_type;          /* the kernel's previous event type (0: none yet) */
-    uint32_t lost;          /* gaps in the edges' rising/falling alternation: the kernel dropped events */
+    int last_type;          /* v1: the kernel's previous event type (0: none yet) */
+    uint32_t lost;          /* edges the kernel dropped (cm4_trigger_ops.lost) */
     uint64_t last_width_ns; /* the latest strobe pulse as timed on CLOCK_MONOTONIC */
     char pwm[160];          /* the PWM channel's sysfs directory ("" : the GPIO strobe) */
     char err[320];          /* why cm4_gpio_open failed */

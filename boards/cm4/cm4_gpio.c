@@ -1,6 +1,8 @@
-/* Trigger lines through libgpiod 1.6 (the v1 API Debian 12 ships). Edge
- * events queue in the kernel; their timestamps are the kernel's
- * (CLOCK_MONOTONIC since Linux 5.7), the board clock's base. */
+/* Trigger lines through libgpiod: the 1.6 (v1) API Debian 12 ships, or the 2.x API where the board's
+ * system has it (tools/cross.mk defines BC_GPIOD_V2 when pkg-config finds libgpiod >= 2). The two
+ * differ only in four functions below (open, close, the next edge, the strobe's level); the PWM strobe,
+ * the pulse timing and the edge filter are shared. Edge timestamps are the kernel's (CLOCK_MONOTONIC
+ * since Linux 5.7; asked for explicitly on v2), the board clock's base. */
 #include <errno.h>
 #include <fcntl.h>
 #include <gpiod.h>
@@ -11,10 +13,174 @@
 
 #include "cm4.h"
 
+#ifndef BC_GPIOD_V2
+/* ---- libgpiod 1.6 ---- */
 const cm4_gpiod_api cm4_gpiod_real = {gpiod_chip_open_by_name, gpiod_chip_close,      gpiod_chip_get_line,
                                       gpiod_line_request,      gpiod_line_event_wait, gpiod_line_event_read,
                                       gpiod_line_set_value};
 
+static int lines_open(cm4_gpio *g, const char *chip, unsigned in_line, unsigned out_line,
+                      const cm4_gpio_cfg *cfg)
+{
+    const cm4_gpiod_api *api = g->api;
+    struct gpiod_line_request_config in_cfg, out_cfg;
+    g->chip = api->chip_open_by_name(chip);
+    if (!g->chip) {
+        snprintf(g->err, sizeof g->err, "%s: %s", chip, strerror(errno));
+        return BC_ERR_IO;
+    }
+    g->in = api->chip_get_line(g->chip, in_line);
+    g->out = cfg->pwm_hz ? NULL : api->chip_get_line(g->chip, out_line);
+    memset(&in_cfg, 0, sizeof in_cfg);
+    in_cfg.consumer = "ballcal-trigger";
+    in_cfg.request_type = GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES; /* both: drops show (see cm4.h) */
+    in_cfg.flags = cfg->bias == CM4_BIAS_PULL_UP     ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP
+                   : cfg->bias == CM4_BIAS_PULL_DOWN ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_DOWN
+                                                     : 0;
+    memset(&out_cfg, 0, sizeof out_cfg);
+    out_cfg.consumer = "ballcal-strobe";
+    out_cfg.request_type = GPIOD_LINE_REQUEST_DIRECTION_OUTPUT;
+    out_cfg.flags = cfg->strobe_active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
+    /* the strobe's logical value 0 is its idle level: low, or high when active-low */
+    if (!g->in || api->request(g->in, &in_cfg, 0) < 0 ||
+        (!cfg->pwm_hz && (!g->out || api->request(g->out, &out_cfg, 0) < 0))) {
+        snprintf(g->err, sizeof g->err, "%s lines %u/%u: cannot request them: %s", chip, in_line, out_line,
+                 strerror(errno));
+        api->chip_close(g->chip);
+        g->chip = NULL;
+        return BC_ERR_IO;
+    }
+    return BC_OK;
+}
+
+static void lines_close(cm4_gpio *g)
+{
+    if (g->chip) g->api->chip_close(g->chip); /* releases the lines */
+    g->chip = NULL;
+}
+
+/* The next edge: 1 with its direction and time, 0 after the timeout (or a signal), < 0 on an error. A
+ * break in the rising/falling alternation is a dropped event (v1 has no sequence numbers). */
+static int edge_next(cm4_gpio *g, uint32_t timeout_ms, int *rising, uint64_t *ts_ns)
+{
+    struct timespec to;
+    struct gpiod_line_event ev;
+    int r;
+    to.tv_sec = (time_t)(timeout_ms / 1000u);
+    to.tv_nsec = (long)(timeout_ms % 1000u) * 1000000L;
+    r = g->api->event_wait(g->in, &to);
+    if (r == 0) return 0;
+    if (r < 0) return errno == EINTR ? 0 : BC_ERR_IO; /* a signal: the loop checks its stop flag */
+    if (g->api->event_read(g->in, &ev) < 0) return BC_ERR_IO;
+    if (g->last_type && ev.event_type == g->last_type) g->lost++; /* its opposite edge was dropped */
+    g->last_type = ev.event_type;
+    *rising = ev.event_type == GPIOD_LINE_EVENT_RISING_EDGE;
+    *ts_ns = (uint64_t)ev.ts.tv_sec * 1000000000u + (uint64_t)ev.ts.tv_nsec;
+    return 1;
+}
+
+static int strobe_set(cm4_gpio *g, int active)
+{
+    return g->api->set_value(g->out, active) < 0 ? BC_ERR_IO : BC_OK;
+}
+
+#else
+/* ---- libgpiod 2.x ---- */
+/* One request per line, each from its own settings; NULL and a message on failure. */
+static struct gpiod_line_request *request_line(cm4_gpio *g, const char *chip, unsigned line, int output,
+                                               const cm4_gpio_cfg *cfg)
+{
+    struct gpiod_line_settings *ls = gpiod_line_settings_new();
+    struct gpiod_line_config *lc = gpiod_line_config_new();
+    struct gpiod_request_config *rc = gpiod_request_config_new();
+    struct gpiod_line_request *req = NULL;
+    int bad = !ls || !lc || !rc;
+    if (!bad && output) {
+        bad = gpiod_line_settings_set_direction(ls, GPIOD_LINE_DIRECTION_OUTPUT) < 0 ||
+              gpiod_line_settings_set_output_value(ls, GPIOD_LINE_VALUE_INACTIVE) < 0;
+        gpiod_line_settings_set_active_low(ls, cfg->strobe_active_low != 0);
+        gpiod_request_config_set_consumer(rc, "ballcal-strobe");
+    } else if (!bad) {
+        bad = gpiod_line_settings_set_direction(ls, GPIOD_LINE_DIRECTION_INPUT) < 0 ||
+              gpiod_line_settings_set_edge_detection(ls, GPIOD_LINE_EDGE_BOTH) < 0 ||
+              gpiod_line_settings_set_event_clock(ls, GPIOD_LINE_CLOCK_MONOTONIC) < 0 ||
+              gpiod_line_settings_set_bias(ls, cfg->bias == CM4_BIAS_PULL_UP     ? GPIOD_LINE_BIAS_PULL_UP
+                                               : cfg->bias == CM4_BIAS_PULL_DOWN ? GPIOD_LINE_BIAS_PULL_DOWN
+                                                                                 : GPIOD_LINE_BIAS_AS_IS) < 0;
+        gpiod_request_config_set_consumer(rc, "ballcal-trigger");
+        gpiod_request_config_set_event_buffer_size(rc, 64); /* the kernel's queue for this line */
+    }
+    if (!bad && gpiod_line_config_add_line_settings(lc, &line, 1, ls) == 0)
+        req = gpiod_chip_request_lines(g->chip, rc, lc);
+    if (!req)
+        snprintf(g->err, sizeof g->err, "%s line %u: cannot request it: %s", chip, line, strerror(errno));
+    if (rc) gpiod_request_config_free(rc);
+    if (lc) gpiod_line_config_free(lc);
+    if (ls) gpiod_line_settings_free(ls);
+    return req;
+}
+
+static void lines_close(cm4_gpio *g)
+{
+    if (g->req_in) gpiod_line_request_release(g->req_in);
+    if (g->req_out) gpiod_line_request_release(g->req_out);
+    if (g->events) gpiod_edge_event_buffer_free(g->events);
+    if (g->chip) gpiod_chip_close(g->chip);
+    g->req_in = g->req_out = NULL;
+    g->events = NULL;
+    g->chip = NULL;
+}
+
+static int lines_open(cm4_gpio *g, const char *chip, unsigned in_line, unsigned out_line,
+                      const cm4_gpio_cfg *cfg)
+{
+    char path[64];
+    snprintf(path, sizeof path, "%s%s", strchr(chip, '/') ? "" : "/dev/", chip); /* v2 opens by path */
+    g->out_line = out_line;
+    g->chip = gpiod_chip_open(path);
+    if (!g->chip) {
+        snprintf(g->err, sizeof g->err, "%s: %s", path, strerror(errno));
+        return BC_ERR_IO;
+    }
+    g->events = gpiod_edge_event_buffer_new(1);
+    g->req_in = g->events ? request_line(g, path, in_line, 0, cfg) : NULL;
+    g->req_out = g->req_in && !cfg->pwm_hz ? request_line(g, path, out_line, 1, cfg) : NULL;
+    if (!g->req_in || (!cfg->pwm_hz && !g->req_out)) {
+        lines_close(g);
+        return BC_ERR_IO;
+    }
+    return BC_OK;
+}
+
+/* As v1's, but a dropped event shows in the line's sequence numbers, each one counted. */
+static int edge_next(cm4_gpio *g, uint32_t timeout_ms, int *rising, uint64_t *ts_ns)
+{
+    struct gpiod_edge_event *ev;
+    unsigned long seq;
+    int r = gpiod_line_request_wait_edge_events(g->req_in, (int64_t)timeout_ms * 1000000);
+    if (r == 0) return 0;
+    if (r < 0) return errno == EINTR ? 0 : BC_ERR_IO;
+    if (gpiod_line_request_read_edge_events(g->req_in, g->events, 1) < 1) return BC_ERR_IO;
+    ev = gpiod_edge_event_buffer_get_event(g->events, 0);
+    if (!ev) return BC_ERR_IO;
+    seq = gpiod_edge_event_get_line_seqno(ev);
+    if (g->last_seqno && seq > g->last_seqno + 1u) g->lost += (uint32_t)(seq - g->last_seqno - 1u);
+    g->last_seqno = seq;
+    *rising = gpiod_edge_event_get_event_type(ev) == GPIOD_EDGE_EVENT_RISING_EDGE;
+    *ts_ns = gpiod_edge_event_get_timestamp_ns(ev);
+    return 1;
+}
+
+static int strobe_set(cm4_gpio *g, int active)
+{
+    return gpiod_line_request_set_value(g->req_out, g->out_line,
+                                        active ? GPIOD_LINE_VALUE_ACTIVE : GPIOD_LINE_VALUE_INACTIVE) < 0
+               ? BC_ERR_IO
+               : BC_OK;
+}
+#endif
+
+/* ---- shared by both APIs ---- */
 /* Writes text to the PWM channel's attribute (or to the chip's "export"); 0 or -errno. */
 static int pwm_write(const char *dir, const char *attr, const char *text)
 {
@@ -77,41 +243,14 @@ int cm4_gpio_open(cm4_gpio *g, const cm4_gpiod_api *api, const char *chip, unsig
                   unsigned out_line, const cm4_gpio_cfg *cfg)
 {
     static const cm4_gpio_cfg defaults = {CM4_EDGE_RISING, CM4_BIAS_AS_IS, 0, NULL, 0, 0, 0, 0};
-    struct gpiod_line_request_config in_cfg, out_cfg;
     int err;
     if (!cfg) cfg = &defaults;
     memset(g, 0, sizeof *g);
     g->api = api;
     g->edge = cfg->edge;
-    g->chip = api->chip_open_by_name(chip);
-    if (!g->chip) {
-        snprintf(g->err, sizeof g->err, "%s: %s", chip, strerror(errno));
-        return BC_ERR_IO;
-    }
-    g->in = api->chip_get_line(g->chip, in_line);
-    g->out = cfg->pwm_hz ? NULL : api->chip_get_line(g->chip, out_line);
-    memset(&in_cfg, 0, sizeof in_cfg);
-    in_cfg.consumer = "ballcal-trigger";
-    in_cfg.request_type = GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES; /* both: drops show (see cm4.h) */
-    in_cfg.flags = cfg->bias == CM4_BIAS_PULL_UP     ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP
-                   : cfg->bias == CM4_BIAS_PULL_DOWN ? GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_DOWN
-                                                     : 0;
-    memset(&out_cfg, 0, sizeof out_cfg);
-    out_cfg.consumer = "ballcal-strobe";
-    out_cfg.request_type = GPIOD_LINE_REQUEST_DIRECTION_OUTPUT;
-    out_cfg.flags = cfg->strobe_active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
-    /* the strobe's logical value 0 is its idle level: low, or high when active-low */
-    if (!g->in || api->request(g->in, &in_cfg, 0) < 0 ||
-        (!cfg->pwm_hz && (!g->out || api->request(g->out, &out_cfg, 0) < 0))) {
-        snprintf(g->err, sizeof g->err, "%s lines %u/%u: cannot request them: %s", chip, in_line, out_line,
-                 strerror(errno));
-        api->chip_close(g->chip);
-        g->chip = NULL;
-        return BC_ERR_IO;
-    }
+    if ((err = lines_open(g, chip, in_line, out_line, cfg)) != 0) return err;
     if (cfg->pwm_hz && (err = pwm_open(g, cfg)) != 0) {
-        api->chip_close(g->chip);
-        g->chip = NULL;
+        lines_close(g);
         return err;
     }
     return BC_OK;
@@ -121,30 +260,19 @@ void cm4_gpio_close(cm4_gpio *g)
 {
     if (g->pwm[0]) pwm_write(g->pwm, "enable", "0");
     g->pwm[0] = '\0';
-    if (g->chip) g->api->chip_close(g->chip); /* releases the lines */
-    g->chip = NULL;
+    lines_close(g);
 }
 
 static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
 {
     cm4_gpio *g = ctx;
-    struct timespec to;
-    struct gpiod_line_event ev;
-    int r;
-    to.tv_sec = (time_t)(timeout_ms / 1000u);
-    to.tv_nsec = (long)(timeout_ms % 1000u) * 1000000L;
-    r = g->api->event_wait(g->in, &to);
-    if (r == 0) return BC_ERR_TIMEOUT;
-    if (r < 0)
-        return errno == EINTR ? BC_ERR_TIMEOUT : BC_ERR_IO; /* a signal: the loop checks its stop flag */
-    if (g->api->event_read(g->in, &ev) < 0) return BC_ERR_IO;
-    if (g->last_type && ev.event_type == g->last_type) g->lost++; /* its opposite edge was dropped */
-    g->last_type = ev.event_type;
-    if (g->edge != CM4_EDGE_BOTH &&
-        ev.event_type !=
-            (g->edge == CM4_EDGE_FALLING ? GPIOD_LINE_EVENT_FALLING_EDGE : GPIOD_LINE_EVENT_RISING_EDGE))
+    uint64_t ts_ns = 0;
+    int rising = 0;
+    const int r = edge_next(g, timeout_ms, &rising, &ts_ns);
+    if (r <= 0) return r < 0 ? r : BC_ERR_TIMEOUT;
+    if (g->edge != CM4_EDGE_BOTH && rising != (g->edge == CM4_EDGE_RISING))
         return BC_ERR_TIMEOUT; /* not the edge asked for */
-    *ts_us = (uint64_t)ev.ts.tv_sec * 1000000u + (uint64_t)ev.ts.tv_nsec / 1000u;
+    *ts_us = ts_ns / 1000u;
     return BC_OK;
 }
 
@@ -165,8 +293,8 @@ static int t_pulse(void *ctx, uint32_t width_us)
     cm4_gpio *g = ctx;
     const uint64_t width = (uint64_t)width_us * 1000u;
     uint64_t t0, end;
-    if (g->pwm[0]) return BC_OK; /* the PWM clocks the camera: the next frame is the trigger's */
-    if (g->api->set_value(g->out, 1) < 0) return BC_ERR_IO; /* logical: active (low when active-low) */
+    if (g->pwm[0]) return BC_OK;            /* the PWM clocks the camera: the next frame is the trigger's */
+    if (strobe_set(g, 1)) return BC_ERR_IO; /* logical: active (low when active-low) */
     t0 = mono_ns();
     end = t0 + width;
     if (width > 200000u) {
@@ -177,13 +305,13 @@ static int t_pulse(void *ctx, uint32_t width_us)
         nanosleep(&d, NULL);
     }
     while (mono_ns() < end) {}
-    if (g->api->set_value(g->out, 0) < 0) return BC_ERR_IO;
+    if (strobe_set(g, 0)) return BC_ERR_IO;
     g->last_width_ns = mono_ns() - t0;
     return BC_OK;
 }
 
-/* libgpiod v1 has no sequence numbers: a dropped event shows as two rising (or falling) edges in a row,
- * at least one edge lost each time. */
+/* Edges the kernel dropped: on v1 the breaks in the alternation (at least one edge each), on v2 the
+ * gaps in the line's sequence numbers. */
 static uint32_t t_lost(void *ctx)
 {
     const cm4_gpio *g = ctx;

@@ -268,7 +268,7 @@ int main(int argc, char **argv)
         if (mtd.nbad) fprintf(stderr, "ballcal-fw: %s: %u bad erase blocks skipped\n", a.fdev, mtd.nbad);
     }
     b.flash = &flash;
-    if ((err = cm4_gpio_open(&gpio, &cm4_gpiod_real, a.chip, a.tline, a.sline, &a.gpio)) != 0) {
+    if ((err = cm4_gpio_open(&gpio, CM4_GPIOD_REAL, a.chip, a.tline, a.sline, &a.gpio)) != 0) {
         fprintf(stderr, "ballcal-fw: trigger lines: %s\n", gpio.err);
         return 1;
     }

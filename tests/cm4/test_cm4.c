@@ -389,6 +389,13 @@ static void test_v4l2_format_refusals(void **state)
     assert_non_null(strstr(v.err, "at least 2"));
 }
 
+static uint64_t fixed_now(void *ctx)
+{
+    return *(const uint64_t *)ctx;
+}
+static const bc_clock_ops fixed_clock = {fixed_now};
+
+#ifndef BC_GPIOD_V2 /* the v1 fake: on v2 these tests are not built */
 /* ---- libgpiod v1 fake ---- */
 static int g_wait_result, g_wait_errno;
 static struct gpiod_chip *g_open(const char *n)
@@ -623,11 +630,6 @@ static void paired_sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc_
     }
     if (p->n < 4) p->sof[p->n++] = p->fw->paired_sof_us;
 }
-static uint64_t fixed_now(void *ctx)
-{
-    return *(const uint64_t *)ctx;
-}
-static const bc_clock_ops fixed_clock = {fixed_now};
 
 static void test_fw_pairs_on_cm4_drivers(void **state)
 {
@@ -686,6 +688,8 @@ static void test_fw_pairs_on_cm4_drivers(void **state)
     cm4_gpio_close(&gpio);
     g_event_us = 12345678u;
 }
+
+#endif /* BC_GPIOD_V2 */
 
 /* ---- the parameter store on an eMMC partition (a file, real syscalls) ---- */
 static void test_emmc_store(void **state)
@@ -1284,14 +1288,18 @@ static void test_ffs_ep0_sessions_and_setup(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+#ifndef BC_GPIOD_V2
         cmocka_unit_test(test_fw_pairs_on_cm4_drivers),
+#endif
         cmocka_unit_test(test_v4l2_stream),
         cmocka_unit_test(test_v4l2_media_graph),
         cmocka_unit_test(test_v4l2_eintr_eagain_timeout),
         cmocka_unit_test(test_v4l2_format_refusals),
+#ifndef BC_GPIOD_V2
         cmocka_unit_test(test_gpiod_trigger),
         cmocka_unit_test(test_gpiod_dropped_edges_counted),
         cmocka_unit_test(test_pwm_strobe),
+#endif
         cmocka_unit_test(test_emmc_store),
         cmocka_unit_test(test_ffs_link),
         cmocka_unit_test(test_nand_bad_block_skipped),
