@@ -20,8 +20,11 @@ i=0
 while [ ! -S $SOCK ] && [ $i -lt 100 ]; do sleep 0.05; i=$((i + 1)); done
 $B/ballcal board info --device unix:$SOCK
 echo
-echo "== host: sphere calibration session (measure, fit the polynomial, flash it with K, stream corrected centres)"
-$B/ballcal board session --device unix:$SOCK --scene $SCENE --out $R
+echo "== host: the rig's files, as a real rig has them (stage positions, camera, pose); the host never reads the scene"
+$B/ballcal board sim-rig $SCENE -o $R/rig
+echo "== host: sphere calibration session (measure, pair with the ideal points, fit the polynomial, flash it with K, measure again)"
+$B/ballcal board session --device unix:$SOCK --positions $R/rig/positions.csv --camera $R/rig/camera.yaml \
+    --pose $R/rig/pose.yaml --radius-mm 15 --out $R
 $B/ballcal board stats --device unix:$SOCK --json > $R/stats.json
 kill -TERM $FW
 wait $FW

@@ -256,7 +256,10 @@ void add_correction(CLI::App *sphere, Run &run)
     auto *ide = sphere->add_subcommand(
         "ideal", "ideal centre images of stage positions (Gu 2012 §4.1 step 2), OpenCV model");
     auto &io = command<IdealOpts>(ide, run, cmd_ideal);
-    ide->add_option("POSITIONS", io.positions, "CSV x_mm,y_mm,z_mm in the stage frame")->required();
+    ide->add_option("POSITIONS", io.positions,
+                   "CSV x_mm,y_mm,z_mm (one sphere per stage position) or position,x_mm,y_mm,z_mm (several), "
+                   "sphere centres in the stage frame")
+        ->required();
     ide->add_option("--camera", io.camera, "camera YAML")->required();
     ide->add_option("--pose", io.pose, "YAML with rvec and tvec: stage to camera")->required();
     ide->add_option("-o,--out", io.out, "output CSV (default stdout)");
@@ -614,15 +617,53 @@ void add_board_commands(CLI::App &app, Run &run)
         ->check(in(1, 1e7));
     auto *se = board->add_subcommand(
         "session",
-        "sphere calibration session on the sim board: measure every stage position, fit Gu 2012's "
-        "polynomial, flash it with K, measure again (poly, then exact), score against ground truth");
+        "Gu 2012's sphere calibration session on any board (docs/workflows.md): measure every stage "
+        "position, pair each sphere with its ideal point, fit the polynomial and flash it with K, then "
+        "measure again (poly, then exact) and score the held-out positions against their ideal points");
     BoardOpts &sess = board_command(se, run, cmd_board_session);
-    se->add_option("--scene", sess.scene, "the stage scene the sim board runs (ballcal-fw --scene)")
+    se->add_option("--positions", sess.positions,
+                   "CSV position,x_mm,y_mm,z_mm: each sphere's centre in the stage frame at each stage "
+                   "position, in the stage's order (or x_mm,y_mm,z_mm: one sphere per position)")
         ->required();
+    se->add_option("--camera", sess.camera, "camera YAML (OpenCV FileStorage), e.g. from calibrate-camera")
+        ->required();
+    se->add_option("--pose", sess.pose,
+                   "stage-to-camera pose: calibrate-camera's calibration.json (one camera), or a YAML/JSON "
+                   "with rvec and tvec (docs/formats.md)")
+        ->required();
+    se->add_option("--radius-mm", sess.radius_mm, "the spheres' radius")->required()->check(in(0.01, 1e4));
+    se->add_option("--trigger", sess.trigger,
+                   "host: the host triggers each position (after --move); stage: the stage triggers the "
+                   "board once per position, in the CSV's order")
+        ->check(CLI::IsMember({"host", "stage"}))
+        ->capture_default_str();
+    se->add_option("--move", sess.move,
+                   "with --trigger host: a shell command that moves the stage to position $BALLCAL_POSITION "
+                   "(0, 1, ...) and returns once it is there; without it the board's stage is assumed to "
+                   "step by itself (the sim board's does)");
+    se->add_option("--seconds", sess.seconds, "with --trigger stage: how long a pass may take")
+        ->check(in(1, 1e6))
+        ->default_val(120);
+    se->add_flag("--cycle", sess.cycle,
+                 "with --trigger stage: the stage repeats its positions (frame n is position n mod N), as "
+                 "the sim board's free-running stage does; without it frames past the last position are "
+                 "counted as extra");
+    se->add_option("--gate-px", sess.gate_px,
+                   "a measured sphere pairs with the nearest ideal point within this distance (from where "
+                   "its ellipse centre should be)")
+        ->check(in(0.1, 100))
+        ->capture_default_str();
     se->add_option("--test-every", sess.test_every, "hold out every Nth stage position for testing")
         ->check(in(2, 1000))
         ->capture_default_str();
     se->add_option("--out", sess.out, "folder for session.json and the flashed PARAMS files");
+    auto *sr = board->add_subcommand(
+        "sim-rig", "write a sim-board stage scene's rig files (positions.csv, camera.yaml, pose.yaml): what "
+                   "a real rig has from its stage and calibrate-camera, for `board session` on the sim");
+    BoardOpts &sro = command<BoardOpts>(sr, run, cmd_board_sim_rig);
+    sr->add_flag("--json", sro.json_out, "JSON output");
+    sr->add_option("SCENE", sro.scene, "the stage scene the sim board runs (ballcal-fw --scene)")->required();
+    sr->add_option("-o,--out", sro.out, "folder to write")->required();
     list_commands(board, "a capture board over its link (docs/SPEC-link.md)");
 }
 

@@ -79,6 +79,45 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     return 0;
 }
 
+std::vector<std::vector<std::array<double, 3>>> load_session_positions(const std::string &path,
+                                                                       std::vector<std::vector<int>> *lines)
+{
+    const CsvTable t = parse_csv(read_input_file(path), path);
+    const bool grouped = t.header == std::vector<std::string>{"position", "x_mm", "y_mm", "z_mm"};
+    if (!grouped && t.header != std::vector<std::string>{"x_mm", "y_mm", "z_mm"})
+        input_error(path, "header must be position,x_mm,y_mm,z_mm (several spheres per stage position) or "
+                          "x_mm,y_mm,z_mm (one sphere per position), not " +
+                              csv_header_text(t.header));
+    std::vector<std::vector<std::array<double, 3>>> pos;
+    for (const CsvRow &r : t.rows) {
+        if (r.cells.size() != t.header.size())
+            t.error(r, "expected " + std::to_string(t.header.size()) + " values");
+        size_t k = pos.size();
+        if (grouped) {
+            const double p = t.number(r, 0, 0, 100000);
+            if (p != std::floor(p)) t.error(r, "the position must be a whole number");
+            k = size_t(p);
+            if (k != pos.size() && k + 1 != pos.size())
+                t.error(
+                    r,
+                    "position " + std::to_string(k) + " after position " + std::to_string(pos.size() - 1) +
+                        ": positions must run 0, 1, 2, ... in the stage's order, each one's rows together");
+        }
+        if (k == pos.size()) pos.emplace_back();
+        if (lines) {
+            lines->resize(pos.size());
+            (*lines)[k].push_back(r.line);
+        }
+        const size_t o = grouped ? 1 : 0;
+        pos[k].push_back(
+            {t.number(r, o, -1e6, 1e6), t.number(r, o + 1, -1e6, 1e6), t.number(r, o + 2, -1e6, 1e6)});
+        if (pos[k].size() > 64)
+            t.error(r, "more than 64 spheres at one position (a RESULT carries at most 64)");
+    }
+    if (pos.empty()) input_error(path, "no positions");
+    return pos;
+}
+
 int cmd_ideal(const IdealOpts &o)
 {
     const Camera cam = load_camera_yaml(o.camera);
@@ -87,21 +126,25 @@ int cmd_ideal(const IdealOpts &o)
     const cv::Mat tvec = (cv::Mat_<double>(3, 1) << pose.tvec[0], pose.tvec[1], pose.tvec[2]);
     cv::Mat R;
     cv::Rodrigues(rvec, R);
-    const CsvTable t = parse_csv(read_input_file(o.positions), o.positions);
-    if (t.header != std::vector<std::string>{"x_mm", "y_mm", "z_mm"})
-        input_error(o.positions, "header must be x_mm,y_mm,z_mm");
+    std::vector<std::vector<int>> lines;
+    const auto pos = load_session_positions(o.positions, &lines);
     std::vector<cv::Point3d> P;
-    for (const CsvRow &r : t.rows) {
-        if (r.cells.size() != 3) t.error(r, "expected three numbers x,y,z");
-        P.push_back({t.number(r, 0, -1e6, 1e6), t.number(r, 1, -1e6, 1e6), t.number(r, 2, -1e6, 1e6)});
-        // a point on or behind the camera's plane has no image (OpenCV would mirror it)
-        const cv::Mat X = R * (cv::Mat_<double>(3, 1) << P.back().x, P.back().y, P.back().z) + tvec;
-        if (!(X.at<double>(2) > 1e-3))
-            t.error(r, "the position is " + std::to_string(X.at<double>(2)) +
-                           " mm in front of the camera with the "
-                           "pose of " +
-                           o.pose + " (behind it or on its plane): check the pose and the units (mm)");
-    }
+    std::vector<size_t> of; // each point's stage position
+    for (size_t k = 0; k < pos.size(); k++)
+        for (size_t i = 0; i < pos[k].size(); i++) {
+            const auto &p = pos[k][i];
+            P.push_back({p[0], p[1], p[2]});
+            of.push_back(k);
+            // a point on or behind the camera's plane has no image (OpenCV would mirror it)
+            const cv::Mat X = R * (cv::Mat_<double>(3, 1) << p[0], p[1], p[2]) + tvec;
+            if (!(X.at<double>(2) > 1e-3))
+                input_error(o.positions,
+                            "line " + std::to_string(lines[k][i]) + ": the position is " +
+                                std::to_string(X.at<double>(2)) +
+                                " mm in front of the camera with the pose of " + o.pose +
+                                " (behind it or on its plane): check the pose and the units (mm)");
+        }
+    const bool grouped = P.size() != pos.size();
     if (P.empty()) throw std::runtime_error(o.positions + ": no positions");
     cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
     cv::Mat D = (cv::Mat_<double>(1, 5) << cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]);
@@ -116,13 +159,20 @@ int cmd_ideal(const IdealOpts &o)
     }
     if (o.json_out) {
         nlohmann::json j = nlohmann::json::array();
-        for (const auto &p : img) j.push_back({p.x, p.y});
-        *os << nlohmann::json({{"ideal_px", j}}).dump() << "\n";
+        nlohmann::json k = nlohmann::json::array();
+        for (size_t i = 0; i < img.size(); i++) {
+            j.push_back({img[i].x, img[i].y});
+            k.push_back(of[i]);
+        }
+        *os << nlohmann::json({{"ideal_px", j}, {"stage_position", k}}).dump() << "\n";
     } else {
-        *os << "u_ideal,v_ideal\n";
-        char b[64];
-        for (const auto &p : img) {
-            std::snprintf(b, sizeof b, "%.6f,%.6f\n", p.x, p.y);
+        *os << (grouped ? "position,u_ideal,v_ideal\n" : "u_ideal,v_ideal\n");
+        char b[80];
+        for (size_t i = 0; i < img.size(); i++) {
+            if (grouped)
+                std::snprintf(b, sizeof b, "%zu,%.6f,%.6f\n", of[i], img[i].x, img[i].y);
+            else
+                std::snprintf(b, sizeof b, "%.6f,%.6f\n", img[i].x, img[i].y);
             *os << b;
         }
     }

@@ -9,15 +9,19 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include "common/camera.h"
 #include "board/board.h"
 #include "board/link.h"
+#include "sphere/correction.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
 
@@ -29,7 +33,7 @@ namespace
 const std::string kDir = "build/test/board_tmp";
 pid_t g_child = -1; // the firmware process of the running test, killed on a failure
 
-pid_t start_fw(const std::string &sock, const std::string &flash)
+pid_t start_fw(const std::string &sock, const std::string &flash, const std::vector<std::string> &extra = {})
 {
     mkdir("build/test", 0755);
     mkdir(kDir.c_str(), 0755);
@@ -39,8 +43,12 @@ pid_t start_fw(const std::string &sock, const std::string &flash)
         const int devnull = open("/dev/null", O_WRONLY);
         dup2(devnull, 1);
         dup2(devnull, 2);
-        execl("build/test/ballcal-fw", "ballcal-fw", "--link", ("unix:" + sock).c_str(), "--flash",
-              flash.c_str(), (char *)nullptr);
+        std::vector<std::string> args = {"ballcal-fw", "--link", "unix:" + sock, "--flash", flash};
+        args.insert(args.end(), extra.begin(), extra.end());
+        std::vector<char *> argv;
+        for (auto &a : args) argv.push_back(a.data());
+        argv.push_back(nullptr);
+        execv("build/test/ballcal-fw", argv.data());
         _exit(127);
     }
     g_child = p;
@@ -216,17 +224,99 @@ void test_nak_reported_with_reason(void **)
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2);
     }
-    // a session told of a scene that the board does not run (it runs its default scene): refused after
-    // the uncorrected pass, before anything is fitted or flashed (was: exact rms 1.31 px, exit 0)
-    bo.scene = "boards/sim/scenes/stage_session.json";
-    expect_error([&] { cmd_board_session(bo); },
-                 "stage_session.json: the board's frames do not show this scene");
+    // a session given the files of a rig the board does not show (it runs its default scene): refused
+    // after the uncorrected pass, before anything is fitted or flashed (was: exact rms 1.31 px, exit 0)
+    {
+        BoardOpts rig;
+        rig.scene = "boards/sim/scenes/stage_session.json";
+        rig.out = kDir + "/rig_other";
+        assert_int_equal(cmd_board_sim_rig(rig), 0);
+        bo.positions = rig.out + "/positions.csv";
+        bo.camera = rig.out + "/camera.yaml";
+        bo.pose = rig.out + "/pose.yaml";
+        bo.radius_mm = 15;
+    }
+    expect_error([&] { cmd_board_session(bo); }, "the board's frames do not show the rig of");
     {
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 3); // only the session's base set
     }
     kill(fw, SIGTERM);
     waitpid(fw, nullptr, 0);
+}
+
+// `board session` from what a real rig has (issue 22): the stage positions, the camera YAML and the pose,
+// the scene's truth never read by the host (the rig files are written once by `board sim-rig`, and the
+// session is scored against the ideal points they give). Host-triggered with a --move command, and
+// triggered by the sim's own free-running stage (--trigger stage --cycle). Today's figures on this scene:
+// poly 0.0067 px, exact 0.0041 px.
+void test_session_from_rig_files(void **)
+{
+    const std::string scene = "boards/sim/scenes/stage_session.json";
+    BoardOpts rig;
+    rig.scene = scene;
+    rig.out = kDir + "/rig";
+    assert_int_equal(cmd_board_sim_rig(rig), 0);
+    BoardOpts bo;
+    bo.positions = rig.out + "/positions.csv";
+    bo.camera = rig.out + "/camera.yaml";
+    bo.pose = rig.out + "/pose.yaml";
+    bo.radius_mm = 15;
+    const std::string movelog = kDir + "/moves.txt";
+    unlink(movelog.c_str());
+    bo.move = "echo $BALLCAL_POSITION >> " + movelog;
+    for (int mode = 0; mode < 2; mode++) {
+        const std::string sock = kDir + "/sess" + std::to_string(mode) + ".sock",
+                          flash = kDir + "/sess" + std::to_string(mode) + ".bin";
+        unlink(flash.c_str());
+        std::vector<std::string> extra = {"--scene", scene};
+        if (mode == 1) {
+            extra.push_back("--rate");
+            extra.push_back("30");
+            bo.trigger = "stage";
+            bo.cycle = true;
+            bo.move.clear();
+            bo.seconds = 60;
+        }
+        const pid_t fw = start_fw(sock, flash, extra);
+        bo.device = "unix:" + sock;
+        bo.out = kDir + "/session" + std::to_string(mode);
+        assert_int_equal(cmd_board_session(bo), 0);
+        kill(fw, SIGTERM);
+        waitpid(fw, nullptr, 0);
+        std::ifstream f(bo.out + "/session.json");
+        const nlohmann::json j = nlohmann::json::parse(f);
+        print_message(
+            "session (%s): %d pairs, rig check median %.3f px; on %d test spheres: uncorrected %.4f, poly "
+            "%.4f, exact %.4f px; %zu unpaired\n",
+            mode ? "stage-triggered" : "host-triggered", j["pairs"].get<int>(),
+            j["rig_check_median_px"].get<double>(), j["exact"]["n"].get<int>(),
+            j["uncorrected"]["rms_px"].get<double>(), j["poly"]["rms_px"].get<double>(),
+            j["exact"]["rms_px"].get<double>(), j["unpaired"].size());
+        assert_int_equal(j["pairs"].get<int>(), 264); // 22 calibration positions x 12 spheres, all paired
+        assert_int_equal(j["exact"]["n"].get<int>(), 120);
+        assert_true(j["unpaired"].empty());
+        assert_true(j["uncorrected"]["rms_px"].get<double>() > 0.05); // the bias the correction removes
+        assert_true(j["poly"]["rms_px"].get<double>() < 0.009);
+        assert_true(j["exact"]["rms_px"].get<double>() < 0.006);
+        assert_int_equal(j["board"]["frames"].get<int>() >= 96, 1);
+    }
+    { // the --move command ran once per position and pass, in order
+        std::ifstream f(movelog);
+        int k = 0, v;
+        while (f >> v) {
+            assert_int_equal(v, k % 32);
+            k++;
+        }
+        assert_int_equal(k, 96);
+    }
+    // a positions file out of order, and one with a wrong header: refused by line
+    const std::string bad = kDir + "/bad_positions.csv";
+    std::ofstream(bad) << "position,x_mm,y_mm,z_mm\n0,1,2,3\n2,1,2,3\n";
+    expect_error([&] { load_session_positions(bad); },
+                 "bad_positions.csv: line 3: position 2 after position 0");
+    std::ofstream(bad) << "x,y,z\n1,2,3\n";
+    expect_error([&] { load_session_positions(bad); }, "header must be position,x_mm,y_mm,z_mm");
 }
 
 } // namespace
@@ -237,6 +327,7 @@ int main()
         cmocka_unit_test(test_client_errors_are_clear),
         cmocka_unit_test(test_nak_reported_with_reason),
         cmocka_unit_test(test_kill_during_flash_keeps_committed),
+        cmocka_unit_test(test_session_from_rig_files),
     };
     const int failed =
         cmocka_run_group_tests_name("board link (sim firmware process)", tests, nullptr, nullptr);

@@ -1,0 +1,632 @@
+// `ballcal board session`: Gu 2012's calibration session on any capture board, from what a rig has: the
+// sphere centres at each stage position (CSV), the camera (OpenCV YAML) and the stage-to-camera pose
+// (from calibrate-camera). `ballcal board sim-rig` writes those three files for a sim-board stage scene,
+// so the sim session is this command with the scene's truth hidden from the host (docs/workflows.md).
+#include "board/board.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <set>
+
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "ballcal/bc_le.h"
+#include "board/link.h"
+#include "common/camera.h"
+#include "common/exit_codes.h"
+#include "common/input.h"
+#include "common/stats.h"
+#include "sim/scene.h"
+#include "sphere/bias.h"
+#include "sphere/correction.h"
+#include "sphere/engine.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+// ---- the rig: positions, camera, pose ----------------------------------------------------------
+
+namespace
+{
+
+struct Ideal {
+    double u, v;   // the centre's image (distortion included): the reference
+    double eu, ev; // where the uncorrected ellipse centre should be: the reference plus the exact bias
+};
+
+struct Rig {
+    Camera cam;
+    double radius_mm = 0;
+    std::vector<std::vector<Ideal>> ideal; // per stage position, per sphere
+    size_t spheres = 0;
+};
+
+Rig make_rig(const BoardOpts &o)
+{
+    Rig rig;
+    rig.cam = load_camera_yaml(o.camera);
+    rig.radius_mm = o.radius_mm;
+    const Pose pose = load_pose_file(o.pose);
+    const auto pos = load_session_positions(o.positions);
+    const cv::Mat rvec = (cv::Mat_<double>(3, 1) << pose.rvec[0], pose.rvec[1], pose.rvec[2]);
+    const cv::Mat tvec = (cv::Mat_<double>(3, 1) << pose.tvec[0], pose.tvec[1], pose.tvec[2]);
+    cv::Mat R;
+    cv::Rodrigues(rvec, R);
+    const Camera &c = rig.cam;
+    const cv::Mat K = (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+    const cv::Mat D = (cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]);
+    for (size_t k = 0; k < pos.size(); k++) {
+        std::vector<cv::Point3d> P;
+        std::vector<std::array<double, 3>> X;
+        for (const auto &p : pos[k]) {
+            P.push_back({p[0], p[1], p[2]});
+            const cv::Mat x = R * (cv::Mat_<double>(3, 1) << p[0], p[1], p[2]) + tvec;
+            X.push_back({x.at<double>(0), x.at<double>(1), x.at<double>(2)});
+            if (!(X.back()[2] > o.radius_mm))
+                input_error(o.positions, "position " + std::to_string(k) + ": a sphere " +
+                                             std::to_string(X.back()[2]) +
+                                             " mm in front of the camera with " + o.pose +
+                                             "'s pose (on or behind it): check the pose and the units (mm)");
+        }
+        std::vector<cv::Point2d> img;
+        cv::projectPoints(P, rvec, tvec, K, D, img);
+        std::vector<Ideal> row;
+        for (size_t i = 0; i < P.size(); i++) {
+            const SphereImage im = sphere_image(c, X[i], o.radius_mm);
+            row.push_back({img[i].x, img[i].y, img[i].x + im.eu - im.u, img[i].y + im.ev - im.v});
+        }
+        rig.spheres += row.size();
+        rig.ideal.push_back(std::move(row));
+    }
+    return rig;
+}
+
+// ---- the passes -------------------------------------------------------------------------------
+
+struct Pass {
+    std::string name;
+    std::vector<std::vector<SphereRecord>> frames; // per stage position
+    std::vector<bool> seen;
+    uint32_t frames_failed = 0, extra_frames = 0, frames_retried = 0;
+    std::map<std::string, uint32_t> stats; // the board's counters over the pass (RESET clears them)
+};
+
+void progress(const BoardOpts &o, const Pass &p, size_t done, size_t n)
+{
+    if (o.json_out || !isatty(2)) return;
+    std::fprintf(stderr, "\r  %s: stage position %zu/%zu", p.name.c_str(), done, n);
+    std::fflush(stderr);
+}
+
+// Runs the user's stage command for position k (host-triggered sessions with --move).
+void move_stage(const BoardOpts &o, size_t k)
+{
+    if (o.move.empty()) return;
+    setenv("BALLCAL_POSITION", std::to_string(k).c_str(), 1);
+    const int st = std::system(o.move.c_str());
+    if (st != 0)
+        throw std::runtime_error("--move '" + o.move + "' failed for stage position " + std::to_string(k) +
+                                 " (status " + std::to_string(st) +
+                                 "): the session stopped before triggering it");
+}
+
+// The stage position whose predicted ellipse centres a frame's spheres fit best: the median distance of
+// each unflagged sphere to the nearest predicted centre, for every position; the best and second best.
+struct Match {
+    size_t k = 0;
+    double best = 1e30, second = 1e30;
+};
+Match best_position(const Rig &rig, const std::vector<SphereRecord> &ms)
+{
+    Match m;
+    for (size_t k = 0; k < rig.ideal.size(); k++) {
+        std::vector<double> d;
+        for (const auto &r : ms) {
+            if (r.flags & ~BC_FLAGS_INFO) continue;
+            double b = 1e30;
+            for (const auto &q : rig.ideal[k]) b = std::min(b, std::hypot(r.ecx - q.eu, r.ecy - q.ev));
+            d.push_back(b);
+        }
+        if (d.empty()) return m;
+        const double med = median(d);
+        if (med < m.best) {
+            m.second = m.best;
+            m.best = med;
+            m.k = k;
+        } else
+            m.second = std::min(m.second, med);
+    }
+    return m;
+}
+
+// Host-triggered: the board is reset (its frame count back to 0, the sim stage to position 0), then for
+// each position the stage is moved (--move) and the board triggered. Stage-triggered: the board streams
+// one frame per stage trigger; the first frame streamed is position 0, and each later one the next by its
+// frame number (a missed trigger skips a number, so it skips a position, never shifts the rest). With
+// --cycle the stage repeats its positions without a start the host sees (the sim board's free-running
+// stage): the position of the first frame that matches one position clearly (its spheres' median distance
+// to that position's predicted ellipse centres within the gate, the next best at least 5 times further)
+// fixes the order, and frame n + j is that position + j mod N.
+Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::string &name)
+{
+    Pass p;
+    p.name = name;
+    const size_t n = rig.ideal.size();
+    p.frames.resize(n);
+    p.seen.assign(n, false);
+    c.command(BC_MSG_RESET);
+    if (o.trigger == "host") {
+        for (size_t k = 0; k < n; k++) {
+            move_stage(o, k);
+            const std::vector<uint8_t> a = c.command(BC_MSG_TRIGGER);
+            size_t off = 0;
+            const uint32_t frame = a.size() >= 4 ? bc_le_get32(a.data(), &off) : 0;
+            ResultRecord r;
+            if (!wait_frame(c, frame, r, 10000))
+                throw LinkError(c.transport().name() + ": no result for the frame of stage position " +
+                                std::to_string(k));
+            if (r.status)
+                p.frames_failed++;
+            else
+                p.frames[k] = r.spheres;
+            p.seen[k] = true;
+            progress(o, p, k + 1, n);
+        }
+    } else {
+        std::vector<uint8_t> start(8);
+        size_t off = 0;
+        bc_le_put32(start.data(), &off, 0);
+        bc_le_put32(start.data(), &off, uint32_t(o.debounce_us));
+        c.command(BC_MSG_STREAM_START, start);
+        if (!o.json_out)
+            std::fprintf(stderr, "  %s: run the stage through its %zu positions (one trigger each)\n",
+                         name.c_str(), n);
+        const auto t0 = std::chrono::steady_clock::now();
+        size_t done = 0;
+        std::map<uint32_t, std::pair<ResultRecord, int>> parts; // a frame's parts so far, and how many
+        bool have_first = false;
+        uint32_t first_seq = 0; // the frame number of position 0
+        while (done < n) {
+            const double left =
+                o.seconds - std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            if (left <= 0) break;
+            LinkFrame f;
+            if (!c.next_async(f, int(std::min(left, 0.5) * 1000) + 1) || f.type != BC_MSG_RESULT) continue;
+            const ResultRecord r = parse_result(f.payload);
+            auto &acc = parts[r.frame_seq];
+            if (acc.second++ == 0)
+                acc.first = r;
+            else
+                acc.first.spheres.insert(acc.first.spheres.end(), r.spheres.begin(), r.spheres.end());
+            if (acc.second < r.nparts) continue;
+            const ResultRecord whole = acc.first;
+            parts.erase(r.frame_seq);
+            if (!have_first) {
+                if (o.cycle) {
+                    const Match m = best_position(rig, whole.spheres);
+                    if (!(m.best <= o.gate_px && m.second >= 5 * m.best)) continue; // not clear yet
+                    first_seq = r.frame_seq - uint32_t(m.k);
+                } else
+                    first_seq = r.frame_seq;
+                have_first = true;
+            }
+            const uint32_t j = r.frame_seq - first_seq;
+            if (j >= n && !o.cycle) {
+                p.extra_frames++;
+                continue;
+            }
+            const size_t k = size_t(j % n);
+            if (whole.status && o.cycle) { // the stage comes back to it: wait for its next frame
+                p.frames_retried++;
+                continue;
+            }
+            if (!p.seen[k]) {
+                if (whole.status)
+                    p.frames_failed++;
+                else
+                    p.frames[k] = whole.spheres;
+                p.seen[k] = true;
+                progress(o, p, ++done, n);
+            }
+        }
+        c.command(BC_MSG_STREAM_STOP);
+        std::string missing;
+        int nmiss = 0;
+        for (size_t k = 0; k < n; k++)
+            if (!p.seen[k] && nmiss++ < 10) missing += (missing.empty() ? "" : ", ") + std::to_string(k);
+        if (nmiss)
+            throw std::runtime_error(
+                name + " pass: no frame for " + std::to_string(nmiss) + " of the " + std::to_string(n) +
+                " stage positions (" + missing + (nmiss > 10 ? ", ..." : "") + ") within " +
+                std::to_string(int(o.seconds)) +
+                " s (--seconds): check the stage's trigger line, and that it ran every position once");
+    }
+    const auto stv = parse_stats(c.command(BC_MSG_STATS));
+    p.stats = std::map<std::string, uint32_t>(stv.begin(), stv.end());
+    if (!o.json_out)
+        std::fprintf(
+            stderr, "%s  %s: %zu stage positions measured%s\n", isatty(2) ? "\r" : "", name.c_str(), n,
+            p.extra_frames
+                ? (", " + std::to_string(p.extra_frames) + " frames past the last position ignored").c_str()
+                : "");
+    return p;
+}
+
+// ---- pairing measured spheres with their ideal points --------------------------------------------
+
+struct Unpaired {
+    std::string pass;
+    size_t position;
+    int sphere = -1; // an ideal point not seen (its index), or -1: a measured sphere without an ideal point
+    double u = 0, v = 0; // where it was (measured) or should have been (ideal)
+    double nearest_px = 0;
+    bool flagged = false;
+};
+
+struct Pairing {
+    // per position: the measured sphere paired with each ideal point (-1: none)
+    std::vector<std::vector<int>> of;
+    std::vector<Unpaired> unpaired;
+    std::vector<double> dist; // ellipse centre to its predicted place, the paired spheres
+    int measured = 0, flagged = 0;
+};
+
+// Each position's unflagged spheres, nearest first (measured ellipse centre to the predicted one), within
+// the gate; each ideal point takes at most one sphere. What is left over on either side is named.
+Pairing pair_spheres(const Rig &rig, const Pass &p, double gate)
+{
+    Pairing out;
+    out.of.resize(rig.ideal.size());
+    for (size_t k = 0; k < rig.ideal.size(); k++) {
+        const auto &id = rig.ideal[k];
+        const auto &ms = p.frames[k];
+        out.of[k].assign(id.size(), -1);
+        struct Cand {
+            double d;
+            int i, m;
+        };
+        std::vector<Cand> cand;
+        std::vector<bool> used(ms.size(), false);
+        for (size_t m = 0; m < ms.size(); m++) {
+            if (ms[m].flags & ~BC_FLAGS_INFO) {
+                out.flagged++;
+                used[m] = true;
+                continue;
+            }
+            out.measured++;
+            for (size_t i = 0; i < id.size(); i++)
+                cand.push_back({std::hypot(ms[m].ecx - id[i].eu, ms[m].ecy - id[i].ev), int(i), int(m)});
+        }
+        std::sort(cand.begin(), cand.end(), [](const Cand &a, const Cand &b) { return a.d < b.d; });
+        for (const Cand &cd : cand) {
+            if (cd.d > gate) break;
+            if (out.of[k][size_t(cd.i)] >= 0 || used[size_t(cd.m)]) continue;
+            out.of[k][size_t(cd.i)] = cd.m;
+            used[size_t(cd.m)] = true;
+            out.dist.push_back(cd.d);
+        }
+        for (size_t m = 0; m < ms.size(); m++) {
+            if (used[m]) continue;
+            double best = 1e30;
+            for (const auto &q : id) best = std::min(best, std::hypot(ms[m].ecx - q.eu, ms[m].ecy - q.ev));
+            out.unpaired.push_back({p.name, k, -1, ms[m].ecx, ms[m].ecy, best, false});
+        }
+        if (!p.seen[k]) continue;
+        for (size_t i = 0; i < id.size(); i++) {
+            if (out.of[k][i] >= 0) continue;
+            double best = 1e30;
+            bool flagged = false;
+            for (const auto &m : ms) {
+                const double d = std::hypot(m.ecx - id[i].eu, m.ecy - id[i].ev);
+                if (d < best) {
+                    best = d;
+                    flagged = (m.flags & ~BC_FLAGS_INFO) != 0;
+                }
+            }
+            out.unpaired.push_back({p.name, k, int(i), id[i].u, id[i].v, best, flagged && best <= gate});
+        }
+    }
+    return out;
+}
+
+std::string describe(const Unpaired &u, double gate)
+{
+    char b[240];
+    if (u.sphere < 0)
+        std::snprintf(
+            b, sizeof b,
+            "%s pass, stage position %zu: a sphere measured at (%.2f, %.2f) px has no ideal point within "
+            "%.1f px (the nearest is %.2f px away)",
+            u.pass.c_str(), u.position, u.u, u.v, gate, u.nearest_px);
+    else if (u.flagged)
+        std::snprintf(
+            b, sizeof b,
+            "%s pass, stage position %zu: sphere %d (ideal point (%.2f, %.2f) px) was measured but flagged "
+            "untrusted",
+            u.pass.c_str(), u.position, u.sphere, u.u, u.v);
+    else
+        std::snprintf(
+            b, sizeof b,
+            "%s pass, stage position %zu: sphere %d was not seen near its ideal point (%.2f, %.2f) px "
+            "(the nearest measured sphere is %s)",
+            u.pass.c_str(), u.position, u.sphere, u.u, u.v,
+            u.nearest_px < 1e29 ? (std::to_string(u.nearest_px).substr(0, 6) + " px away").c_str() : "none");
+    return b;
+}
+
+// The board must show the rig the host was told: on the uncorrected pass the paired ellipse centres lie
+// where the camera, pose and radius put them. Measured on stage_session.json: a median of 0.018 px with
+// the scene's own files, 0.81 px and 24 of 384 spheres unpaired on a board running another scene. Refused:
+// a median over 0.2 px, or more than 2 % of the measured spheres unpaired.
+void check_rig(const Pairing &pr, const BoardOpts &o, double gate)
+{
+    int unpaired_measured = 0;
+    const Unpaired *first = nullptr;
+    for (const auto &u : pr.unpaired)
+        if (u.sphere < 0) {
+            unpaired_measured++;
+            if (!first) first = &u;
+        }
+    const double med = pr.dist.empty() ? NAN : median(pr.dist);
+    if (pr.measured == 0 || unpaired_measured > pr.measured / 50 || !(med <= 0.2)) {
+        char b[400];
+        std::snprintf(
+            b, sizeof b,
+            "the board's frames do not show the rig of %s, %s and %s: %d of %d measured spheres within "
+            "%.1f px of where they should be, their median distance %.3f px (at most 0.2 px expected)%s%s",
+            o.positions.c_str(), o.camera.c_str(), o.pose.c_str(), pr.measured - unpaired_measured,
+            pr.measured, gate, med, first ? "; " : "", first ? describe(*first, gate).c_str() : "");
+        throw std::runtime_error(
+            std::string(b) +
+            ": check that the files are this rig's (camera, pose from calibrate-camera, positions in "
+            "the stage's order), and --radius-mm");
+    }
+}
+
+struct Score : ErrorStats {
+    int unpaired = 0, flagged = 0;
+};
+
+bool is_test(size_t k, int every)
+{
+    return int(k % size_t(every)) == every - 1;
+}
+
+// A pass's trusted spheres on the held-out positions against their ideal points.
+Score score(const Rig &rig, const Pass &p, const Pairing &pr, bool ellipse, int every)
+{
+    Score s;
+    for (size_t k = 0; k < rig.ideal.size(); k++) {
+        if (!is_test(k, every)) continue;
+        for (size_t i = 0; i < rig.ideal[k].size(); i++) {
+            const int m = pr.of[k][i];
+            if (m < 0) {
+                s.unpaired++;
+                continue;
+            }
+            const SphereRecord &r = p.frames[k][size_t(m)];
+            s.add(std::hypot((ellipse ? r.ecx : r.u) - rig.ideal[k][i].u,
+                             (ellipse ? r.ecy : r.v) - rig.ideal[k][i].v));
+        }
+        for (const auto &r : p.frames[k]) s.flagged += (r.flags & ~BC_FLAGS_INFO) != 0;
+    }
+    return s;
+}
+
+json score_json(const Score &s)
+{
+    return {{"rms_px", s.rms()},
+            {"worst_px", s.worst},
+            {"n", s.n},
+            {"flagged", s.flagged},
+            {"unpaired", s.unpaired}};
+}
+
+} // namespace
+
+int cmd_board_session(const BoardOpts &o)
+{
+    if (o.radius_mm <= 0) throw UsageError("--radius-mm: the spheres' radius is needed for the exact model");
+    if (o.trigger != "host" && o.trigger != "stage")
+        throw UsageError("--trigger must be host or stage, not '" + o.trigger + "'");
+    if (!o.move.empty() && o.trigger != "host") throw UsageError("--move goes with --trigger host");
+    const Rig rig = make_rig(o);
+    const size_t n = rig.ideal.size();
+    if (n < 20)
+        input_error(o.positions,
+                    "a calibration session needs at least 20 stage positions, this has " + std::to_string(n));
+    BoardClient c = connect_board(o.device);
+    const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
+    if (info.width != rig.cam.width || info.height != rig.cam.height)
+        input_error(o.camera, "its camera is " + std::to_string(rig.cam.width) + "x" +
+                                  std::to_string(rig.cam.height) + ", the board's sensor (" + info.board +
+                                  ") " + std::to_string(info.width) + "x" + std::to_string(info.height));
+    const auto t0 = std::chrono::steady_clock::now();
+    // 1. Every position with the plain ellipse centre, checked against the rig.
+    Params base;
+    base.camera = rig.cam;
+    base.correction = "none";
+    base.radius_mm = rig.radius_mm;
+    flash_params(c, to_fixed(base, "session"));
+    const Pass p0 = run_pass(c, rig, o, "uncorrected");
+    const Pairing q0 = pair_spheres(rig, p0, o.gate_px);
+    check_rig(q0, o, o.gate_px);
+    // 2. Gu 2012's polynomial on the calibration positions, flashed with K (read back and compared).
+    std::vector<Pair> pairs;
+    for (size_t k = 0; k < n; k++) {
+        if (is_test(k, o.test_every)) continue;
+        for (size_t i = 0; i < rig.ideal[k].size(); i++)
+            if (q0.of[k][i] >= 0) {
+                const SphereRecord &m = p0.frames[k][size_t(q0.of[k][i])];
+                pairs.push_back({rig.ideal[k][i].u, rig.ideal[k][i].v, m.ecx, m.ecy});
+            }
+    }
+    const PolyFitReport fit = fit_poly(pairs, rig.cam.cx, rig.cam.cy);
+    Params poly = base;
+    poly.poly = fit.poly;
+    poly.correction = "poly";
+    const uint32_t seq_poly = flash_params(c, to_fixed(poly, "session"));
+    const Pass p1 = run_pass(c, rig, o, "poly");
+    // 3. The exact model (K, distortion and the radius).
+    Params exact = base;
+    exact.correction = "exact";
+    const uint32_t seq_exact = flash_params(c, to_fixed(exact, "session"));
+    const Pass p2 = run_pass(c, rig, o, "exact");
+    // the board's counters over the three passes
+    std::map<std::string, uint32_t> st;
+    double busy_us = 0;
+    for (const Pass *p : {&p0, &p1, &p2}) {
+        for (const char *key : {"frames", "overruns", "crc_errors", "duplicates"})
+            st[key] += p->stats.at(key);
+        st["worst_us"] = std::max(st["worst_us"], p->stats.at("worst_us"));
+        busy_us += double(p->stats.at("mean_us")) * p->stats.at("frames");
+    }
+    st["mean_us"] = st["frames"] ? uint32_t(std::lround(busy_us / st["frames"])) : 0;
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const Pairing q1 = pair_spheres(rig, p1, o.gate_px), q2 = pair_spheres(rig, p2, o.gate_px);
+    const Score s0 = score(rig, p0, q0, true, o.test_every), s1 = score(rig, p1, q1, false, o.test_every),
+                s2 = score(rig, p2, q2, false, o.test_every);
+    size_t ntest = 0;
+    for (size_t k = 0; k < n; k++) ntest += is_test(k, o.test_every);
+    std::vector<Unpaired> unpaired = q0.unpaired;
+    unpaired.insert(unpaired.end(), q1.unpaired.begin(), q1.unpaired.end());
+    unpaired.insert(unpaired.end(), q2.unpaired.begin(), q2.unpaired.end());
+    json jun = json::array();
+    for (const auto &u : unpaired)
+        jun.push_back({{"pass", u.pass},
+                       {"stage_position", u.position},
+                       {"sphere", u.sphere < 0 ? json(nullptr) : json(u.sphere)},
+                       {"what", u.sphere < 0 ? "measured, no ideal point"
+                                : u.flagged  ? "flagged"
+                                             : "not seen"},
+                       {"u", u.u},
+                       {"v", u.v},
+                       {"nearest_px", u.nearest_px < 1e29 ? json(u.nearest_px) : json(nullptr)},
+                       {"message", describe(u, o.gate_px)}});
+    json jpoly = score_json(s1), jexact = score_json(s2);
+    jpoly["param_seq"] = seq_poly;
+    jexact["param_seq"] = seq_exact;
+    json summary = {{"positions", o.positions},
+                    {"camera", o.camera},
+                    {"pose", o.pose},
+                    {"radius_mm", rig.radius_mm},
+                    {"trigger", o.trigger},
+                    {"stage_positions", n},
+                    {"calibration_positions", n - ntest},
+                    {"test_positions", ntest},
+                    {"spheres", rig.spheres},
+                    {"pairs", pairs.size()},
+                    {"rig_check_median_px", median(q0.dist)},
+                    {"fit", {{"rms_u_px", fit.rms_u}, {"rms_v_px", fit.rms_v}, {"loo_rms_px", fit.loo_rms}}},
+                    {"uncorrected", score_json(s0)},
+                    {"poly", jpoly},
+                    {"exact", jexact},
+                    {"unpaired", jun},
+                    {"extra_frames", p0.extra_frames + p1.extra_frames + p2.extra_frames},
+                    {"frames_failed", p0.frames_failed + p1.frames_failed + p2.frames_failed},
+                    {"frames_retried", p0.frames_retried + p1.frames_retried + p2.frames_retried},
+                    {"board",
+                     {{"frames", st["frames"]},
+                      {"overruns", st["overruns"]},
+                      {"mean_us", st["mean_us"]},
+                      {"worst_us", st["worst_us"]},
+                      {"crc_errors", st["crc_errors"]},
+                      {"duplicates", st["duplicates"]}}},
+                    {"client", {{"commands", c.stats().commands}, {"retries", c.stats().retries}}},
+                    {"seconds", seconds}};
+    if (!o.out.empty()) {
+        std::filesystem::create_directories(o.out);
+        std::ofstream(o.out + "/session.json") << summary.dump(1) << "\n";
+        std::ofstream(o.out + "/PARAMS_poly.json") << params_to_json(poly).dump(1) << "\n";
+        std::ofstream(o.out + "/PARAMS_exact.json") << params_to_json(exact).dump(1) << "\n";
+    }
+    if (o.json_out) {
+        std::cout << summary.dump() << "\n";
+    } else {
+        std::printf(
+            "session: %zu stage positions, %zu spheres (%zu calibration positions, %zu pairs; %zu test "
+            "positions); the board showed the rig (median %.3f px from the predicted ellipse centres); "
+            "board: %u frames, %u overruns, %.2f ms mean; %.1f s\n",
+            n, rig.spheres, n - ntest, pairs.size(), ntest, median(q0.dist), st["frames"], st["overruns"],
+            st["mean_us"] / 1000.0, seconds);
+        std::printf(
+            "session: polynomial fit rms u %.4f v %.4f px, leave-one-out %.4f px; flashed with K as seq %u, "
+            "read back and compared\n",
+            fit.rms_u, fit.rms_v, fit.loo_rms, seq_poly);
+        std::printf(
+            "session: on %d test spheres against their ideal points: uncorrected rms %.4f px, poly rms "
+            "%.4f px, exact rms %.4f px\n",
+            s2.n, s0.rms(), s1.rms(), s2.rms());
+        size_t shown = 0;
+        for (const auto &u : unpaired)
+            if (shown++ < 10) std::printf("session: unpaired: %s\n", describe(u, o.gate_px).c_str());
+        if (unpaired.size() > 10)
+            std::printf("session: ... and %zu more unpaired (--json lists them all)\n", unpaired.size() - 10);
+    }
+    const bool ok =
+        s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
+    return ok ? EXIT_OK_ : EXIT_NO_RESULT;
+}
+
+// ---- the sim board's rig files ---------------------------------------------------------------
+
+int cmd_board_sim_rig(const BoardOpts &o)
+{
+    const sim_scene sc = load_sim_scene(o.scene);
+    if (!sc.staged) input_error(o.scene, "not a stage scene (it has no \"stage\")");
+    std::filesystem::create_directories(o.out);
+    const Camera cam = camera_of(sc.base.cam);
+    save_camera_yaml(o.out + "/camera.yaml", cam);
+    {
+        cv::FileStorage fs(o.out + "/pose.yaml", cv::FileStorage::WRITE);
+        if (!fs.isOpened()) throw std::runtime_error(o.out + "/pose.yaml: cannot create file");
+        cv::Mat R(3, 3, CV_64F), rvec;
+        for (int i = 0; i < 9; i++) R.at<double>(i / 3, i % 3) = sc.R[i];
+        cv::Rodrigues(R, rvec);
+        fs << "rvec" << rvec << "tvec" << (cv::Mat_<double>(3, 1) << sc.T[0], sc.T[1], sc.T[2]);
+    }
+    std::ofstream f(o.out + "/positions.csv");
+    if (!f) throw std::runtime_error(o.out + "/positions.csv: cannot create file");
+    f << "position,x_mm,y_mm,z_mm\n";
+    char b[128];
+    double radius = 0;
+    for (int k = 0; k < sc.npos; k++)
+        for (int i = 0; i < sc.base.nspheres; i++) {
+            const auto &s = sc.base.s[i];
+            std::snprintf(b, sizeof b, "%d,%.6f,%.6f,%.6f\n", k, s.c[0] + sc.pos[k][0], s.c[1] + sc.pos[k][1],
+                          s.c[2] + sc.pos[k][2]);
+            f << b;
+            if (radius > 0 && s.r != radius)
+                input_error(o.scene, "its spheres differ in radius (" + std::to_string(radius) + " and " +
+                                         std::to_string(s.r) + " mm): a session takes one radius");
+            radius = s.r;
+        }
+    if (o.json_out)
+        std::cout << json({{"positions", o.out + "/positions.csv"},
+                           {"camera", o.out + "/camera.yaml"},
+                           {"pose", o.out + "/pose.yaml"},
+                           {"radius_mm", radius},
+                           {"stage_positions", sc.npos},
+                           {"spheres_per_position", sc.base.nspheres}})
+                         .dump()
+                  << "\n";
+    else
+        std::printf("sim-rig: %s: %d stage positions x %d spheres of %.3g mm: %s/positions.csv, camera.yaml, "
+                    "pose.yaml\n",
+                    o.scene.c_str(), sc.npos, sc.base.nspheres, radius, o.out.c_str());
+    return 0;
+}
+
+} // namespace ballcal
