@@ -198,7 +198,7 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
 constexpr double kEdgeBlurStart = 0.5;
 
 const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
-                                              "p2", "rx", "ry", "rz", "tx_mm", "ty_mm", "tz_mm"};
+                                              "p2", "rx_rad", "ry_rad", "rz_rad", "tx_mm", "ty_mm", "tz_mm"};
 
 } // namespace
 

@@ -113,7 +113,7 @@ void print_camera(const RigCamera &rc, const CamCalResult &r, const json &jc, bo
                 known ? "DLT on the ellipse centres" : r.init_note.c_str(), r.init.fx, r.init.fy, r.init.cx,
                 r.init.cy);
     for (size_t i = 0; i < 8; i++)
-        std::printf("  %-4s %14.6f +- %.3g\n", r.names[i].c_str(), r.values[i], r.sigma[i]);
+        std::printf("  %-6s %s\n", r.names[i].c_str(), value_pm(r.values[i], r.sigma[i]).c_str());
     std::printf("  edge blur %.3f +- %.3g px^2 (the PSF's variance with the pixel and edge operator)\n",
                 r.edge_blur, r.edge_blur_sigma);
     if (!r.grid_sigma.empty())

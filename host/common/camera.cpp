@@ -43,8 +43,10 @@ Camera load_camera_yaml(const std::string &path)
 // lines). Camera files are untrusted, so only the subset of YAML that
 // OpenCV's FileStorage writes for a camera passes to the parser: the
 // "%YAML:1.0" line, "---", comments, "key: value" lines whose value is empty,
-// a number, a word, a quoted string or "!!opencv-matrix", and arrays of
-// numbers, possibly over several lines.
+// a number, a quoted string ("..." or '...'), "!!opencv-matrix", plain text
+// that starts with a letter (`camera_name: left camera (bench 2)`, as people
+// write by hand; none of YAML's indicator characters, no ':'), and arrays
+// of numbers, possibly over several lines.
 static bool is_number(const std::string &t)
 {
     // [-+]? (digits [. digits*] | . digits) ([eE] [-+]? digits)?
@@ -72,6 +74,21 @@ static bool is_ident(const std::string &t, size_t from = 0, size_t to = std::str
     if (from >= to || !(std::isalpha(static_cast<unsigned char>(t[from])) || t[from] == '_')) return false;
     for (size_t i = from; i < to; i++)
         if (!(std::isalnum(static_cast<unsigned char>(t[i])) || t[i] == '_')) return false;
+    return true;
+}
+
+// Plain (unquoted) text: a letter first, then letters, digits, spaces and the punctuation of dates,
+// names and paths; no YAML indicator (# [ ] { } , & * ! | > ' " % @ `) and no ':'.
+static bool is_plain_text(const std::string &t)
+{
+    if (t.empty() || !std::isalpha(static_cast<unsigned char>(t[0]))) return false;
+    for (size_t i = 0; i < t.size(); i++) {
+        const unsigned char c = static_cast<unsigned char>(t[i]);
+        if (std::isalnum(c) || c == ' ' || c == '_' || c == '-' || c == '.' || c == '/' || c == '+' ||
+            c == '(' || c == ')' || c == '=')
+            continue;
+        return false; // ':' too: OpenCV's reader refuses "Mon Dec 21 10:00:00" unquoted (parseValue)
+    }
     return true;
 }
 
@@ -135,13 +152,15 @@ static void check_yaml_subset(const std::string &text, const std::string &path)
         const size_t va = v.find_first_not_of(' ');
         v = va == std::string::npos ? "" : v.substr(va);
         while (!v.empty() && v.back() == ' ') v.pop_back();
-        if (v.empty() || is_number(v) || is_ident(v) || v == "!!opencv-matrix") continue;
+        if (v.empty() || is_number(v) || is_ident(v) || is_plain_text(v) || v == "!!opencv-matrix") continue;
         if (v.size() >= 2 && v.front() == '"' && v.back() == '"' && v.find('"', 1) == v.size() - 1) continue;
+        if (v.size() >= 2 && v.front() == '\'' && v.back() == '\'' && v.find('\'', 1) == v.size() - 1)
+            continue;
         if (v[0] == '[') {
             in_array = !numbers(v.substr(1));
             continue;
         }
-        fail_at("unsupported value");
+        fail_at("unsupported value: quote text that holds ':', ',', '#' or brackets, as OpenCV writes it");
     }
     if (in_array) fail_at("an array is not closed");
 }
@@ -200,12 +219,101 @@ static cv::Mat read_matrix(const cv::FileStorage &fs, const char *key, long max_
     return m;
 }
 
-static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+// A matrix of OpenCV's FileStorage JSON ({"type_id": "opencv-matrix", "rows", "cols", "dt", "data"}, as
+// FileStorage writes one) or a plain array of numbers, checked as read_matrix checks YAML's. Empty when
+// absent.
+static cv::Mat json_matrix(const nlohmann::json &j, const char *key, long max_elems, const std::string &path)
 {
+    if (!j.contains(key)) return {};
+    const nlohmann::json &v = j[key];
+    const std::string k = key;
+    auto numbers = [&](const nlohmann::json &a, int rows, int cols) {
+        if (!a.is_array() || long(a.size()) > max_elems)
+            bad(path, k + (a.is_array() ? " has more than " + std::to_string(max_elems) + " elements"
+                                        : ": data must be an array"));
+        if (long(a.size()) != long(rows) * cols)
+            bad(path, k + ": data has " + std::to_string(a.size()) + " values, rows x cols is " +
+                          std::to_string(long(rows) * cols));
+        cv::Mat m(rows, cols, CV_64F);
+        for (size_t i = 0; i < a.size(); i++) {
+            if (!a[i].is_number()) bad(path, k + " must hold numbers");
+            m.at<double>(int(i) / cols, int(i) % cols) = a[i].get<double>();
+        }
+        return m;
+    };
+    if (v.is_array()) return numbers(v, 1, std::max(1, int(v.size())));
+    if (!v.is_object() || v.value("type_id", "") != "opencv-matrix")
+        bad(path, k + " must be an opencv-matrix or an array of numbers");
+    if (!v.contains("rows") || !v["rows"].is_number_integer() || !v.contains("cols") ||
+        !v["cols"].is_number_integer())
+        bad(path, k + ": rows and cols must be integers");
+    const long rr = v["rows"].get<long>(), cc = v["cols"].get<long>();
+    if (rr < 0 || cc < 0 || rr * cc > max_elems)
+        bad(path, k + " is " + std::to_string(rr) + "x" + std::to_string(cc) + ", at most " +
+                      std::to_string(max_elems) + " elements");
+    const std::string dt = v.value("dt", "");
+    if (dt != "d" && dt != "f") bad(path, k + ": dt must be d or f (an integer type clips the values)");
+    if (rr * cc == 0) return {};
+    return numbers(v.value("data", nlohmann::json()), int(rr), int(cc));
+}
+
+// What a camera file holds, before the checks: from FileStorage YAML or FileStorage JSON.
+struct RawCamera {
+    cv::Mat K, D;
+    int width = 0, height = 0;
+};
+
+static RawCamera raw_camera_yaml(const std::string &text, const std::string &path)
+{
+    RawCamera r;
     cv::FileStorage fs;
     open_yaml(fs, text, path);
-    cv::Mat K = read_matrix(fs, "camera_matrix", 9, path),
-            D = read_matrix(fs, "distortion_coefficients", 14, path);
+    r.K = read_matrix(fs, "camera_matrix", 9, path);
+    r.D = read_matrix(fs, "distortion_coefficients", 14, path);
+    auto size_of = [&](const char *key) {
+        const cv::FileNode n = fs[key];
+        if (n.empty()) return 0;
+        if (!n.isInt()) bad(path, std::string(key) + " must be an integer");
+        const int v = int(n);
+        if (v < 0 || v > 65535) bad(path, std::string(key) + " outside 0..65535");
+        return v;
+    };
+    r.width = size_of("image_width");
+    r.height = size_of("image_height");
+    return r;
+}
+
+// OpenCV's FileStorage JSON (what `cv::FileStorage fs("cam.json", WRITE)` writes), read with nlohmann-json
+// (bounded, fuzzed) rather than OpenCV's own parser. Other keys are ignored, as in YAML.
+static RawCamera raw_camera_json(const std::string &text, const std::string &path)
+{
+    const nlohmann::json j = parse_json_input(text, path, true);
+    if (!j.is_object()) bad(path, "a JSON camera file is an object (OpenCV FileStorage JSON)");
+    RawCamera r;
+    r.K = json_matrix(j, "camera_matrix", 9, path);
+    r.D = json_matrix(j, "distortion_coefficients", 14, path);
+    auto size_of = [&](const char *key) {
+        if (!j.contains(key)) return 0;
+        if (!j[key].is_number_integer()) bad(path, std::string(key) + " must be an integer");
+        const long v = j[key].get<long>();
+        if (v < 0 || v > 65535) bad(path, std::string(key) + " outside 0..65535");
+        return int(v);
+    };
+    r.width = size_of("image_width");
+    r.height = size_of("image_height");
+    return r;
+}
+
+static bool starts_with_brace(const std::string &text)
+{
+    const size_t first = text.find_first_not_of(" \t\r\n");
+    return first != std::string::npos && text[first] == '{';
+}
+
+static Camera parse_camera_yaml_impl(const std::string &text, const std::string &path)
+{
+    RawCamera raw = starts_with_brace(text) ? raw_camera_json(text, path) : raw_camera_yaml(text, path);
+    cv::Mat &K = raw.K, &D = raw.D;
     if (K.empty()) bad(path, "missing camera_matrix");
     if (K.rows != 3 || K.cols != 3) bad(path, "camera_matrix must be 3x3");
     K.convertTo(K, CV_64F);
@@ -241,16 +349,8 @@ static Camera parse_camera_yaml_impl(const std::string &text, const std::string 
         for (double v : c.dist)
             if (std::fabs(v) >= 8) bad(path, "distortion coefficient outside +-8");
     }
-    auto size_of = [&](const char *key) {
-        const cv::FileNode n = fs[key];
-        if (n.empty()) return 0;
-        if (!n.isInt()) bad(path, std::string(key) + " must be an integer");
-        const int v = int(n);
-        if (v < 0 || v > 65535) bad(path, std::string(key) + " outside 0..65535");
-        return v;
-    };
-    c.width = size_of("image_width");
-    c.height = size_of("image_height");
+    c.width = raw.width;
+    c.height = raw.height;
     return c;
 }
 
@@ -269,15 +369,20 @@ Pose load_pose_file(const std::string &path)
 {
     const std::string text = read_input_file(path, size_t(1) << 20);
     Pose p;
-    auto three = [&](const nlohmann::json &a, const std::string &what, std::array<double, 3> &out) {
+    auto three = [&](const nlohmann::json &a0, const std::string &what, std::array<double, 3> &out) {
+        nlohmann::json a = a0;
+        if (a.is_object() && a.value("type_id", "") == "opencv-matrix") { // FileStorage JSON
+            const cv::Mat m = json_matrix(nlohmann::json{{what, a}}, what.c_str(), 3, path);
+            a = nlohmann::json::array();
+            for (int k = 0; k < int(m.total()); k++) a.push_back(m.at<double>(k));
+        }
         if (!a.is_array() || a.size() != 3) bad(path, what + " must be 3 numbers");
         for (size_t k = 0; k < 3; k++) {
             if (!a[k].is_number()) bad(path, what + " must be 3 numbers");
             out[k] = a[k].get<double>();
         }
     };
-    const size_t first = text.find_first_not_of(" \t\r\n");
-    if (first != std::string::npos && text[first] == '{') {
+    if (starts_with_brace(text)) {
         const nlohmann::json j = parse_json_input(text, path);
         if (j.contains("cameras")) { // calibrate-camera's calibration.json
             const nlohmann::json &c = j["cameras"];
@@ -289,7 +394,7 @@ Pose load_pose_file(const std::string &path)
             three(c[0].value("tvec_stage_to_camera_mm", nlohmann::json()),
                   "cameras[0].tvec_stage_to_camera_mm", p.tvec);
         } else {
-            check_keys(j, {"rvec", "tvec"}, path, "");
+            if (!(j.contains("rvec") && j["rvec"].is_object())) check_keys(j, {"rvec", "tvec"}, path, "");
             three(j.value("rvec", nlohmann::json()), "rvec", p.rvec);
             three(j.value("tvec", nlohmann::json()), "tvec", p.tvec);
         }

@@ -69,11 +69,11 @@ std::string read_input_file(const std::string &path, size_t max_bytes)
     return s;
 }
 
-nlohmann::json parse_json_input(const std::string &text, const std::string &name)
+nlohmann::json parse_json_input(const std::string &text, const std::string &name, bool comments)
 {
     if (text.size() > (size_t(4) << 20)) input_error(name, "larger than 4 MiB");
     try {
-        return nlohmann::json::parse(text);
+        return nlohmann::json::parse(text, nullptr, true, comments);
     } catch (const nlohmann::json::exception &e) {
         input_error(name, std::string("not valid JSON: ") + e.what());
     }
@@ -157,6 +157,19 @@ std::string sig3(double v)
     char b[32];
     // 3 significant digits, but whole numbers from 1000 up (2878, not 2.88e+03)
     std::snprintf(b, sizeof b, std::fabs(v) >= 1000 && std::fabs(v) < 1e15 ? "%.0f" : "%.3g", v);
+    return b;
+}
+
+std::string value_pm(double v, double sigma)
+{
+    char b[80];
+    if (!(sigma > 0) || !std::isfinite(sigma) || !std::isfinite(v)) {
+        std::snprintf(b, sizeof b, "%.6g", v);
+        return b;
+    }
+    // two significant digits of the 1 sigma, and the value to the same decimal place
+    const int decimals = std::clamp(1 - int(std::floor(std::log10(sigma))), 0, 15);
+    std::snprintf(b, sizeof b, "%.*f +- %.*f", decimals, v, decimals, sigma);
     return b;
 }
 

@@ -15,10 +15,14 @@ namespace ballcal
 // A measured number for a message, to the digits it supports: 3 significant ("%.3g"; whole from 1000 up), not
 // std::to_string's 6 decimals ("0.023800", "41.896126 times").
 std::string sig3(double v);
+// "v +- sigma" with the 1 sigma to two significant digits and v to the same decimal place
+// (1500.123 +- 0.012), as far as the 1 sigma supports them; v alone to 6 digits without a 1 sigma.
+std::string value_pm(double v, double sigma);
 // A regular file of at most max_bytes (default 4 MiB), whole.
 std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4) << 20);
 // Parses JSON text (at most 4 MiB), naming `name` in the error.
-nlohmann::json parse_json_input(const std::string &text, const std::string &name);
+// comments: // and /* */ comments are allowed (OpenCV's FileStorage JSON writes them).
+nlohmann::json parse_json_input(const std::string &text, const std::string &name, bool comments = false);
 // o[k]: present, a number, finite, within lo..hi.
 double json_number(const nlohmann::json &o, const char *k, const std::string &name, double lo, double hi);
 

@@ -910,7 +910,7 @@ void covariance(Refinement &rf, const std::vector<Obs3> &obs, double s2, int wid
                 sig3(std::sqrt(std::max(0.0, rep.rms * rep.rms - expect * expect))) +
                 " px; the 1 sigma from the noise leaves them out, sigma_residual counts them as random");
     }
-    rep.names = {"f_px", "u0_px", "rx", "ry", "rz", "Tx_mm", "Ty_mm", "Tz_mm"};
+    rep.names = {"f_px", "u0_px", "rx_rad", "ry_rad", "rz_rad", "Tx_mm", "Ty_mm", "Tz_mm"};
     rep.values = {rf.intr[0], rf.intr[1], rf.aa[0], rf.aa[1], rf.aa[2], rf.t[0], rf.t[1], rf.t[2]};
     if (free_dist) {
         if (distortion == "paper")
@@ -1269,16 +1269,17 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
         fs.frames.size(), r.rejected.size(), r.points, r.features.c_str(), r.model.distortion.c_str(), r.rms,
         r.worst, r.outliers);
     for (size_t i = 0; i < r.names.size(); i++)
-        std::printf("  %-6s %16.8g  +- %.3g  (residual-scaled %.3g)\n", r.names[i].c_str(), r.values[i],
-                    r.sigma[i], r.sigma_residual[i]);
+        std::printf("  %-8s %s  (residual-scaled 1 sigma %s)\n", r.names[i].c_str(),
+                    value_pm(r.values[i], r.sigma[i]).c_str(), sig3(r.sigma_residual[i]).c_str());
     if (!r.uncertainty_u.empty()) {
         double lo = 1e9, hi = 0;
         for (double s : r.uncertainty_sigma_px) {
             lo = std::min(lo, s);
             hi = std::max(hi, s);
         }
-        std::printf("  projection 1 sigma across the line at %.0f mm: %.4f..%.4f px (centre %.4f)\n",
-                    r.mean_depth_mm, lo, hi, r.uncertainty_sigma_px[r.uncertainty_sigma_px.size() / 2]);
+        std::printf("  projection 1 sigma across the line at %.0f mm: %s..%s px (centre %s)\n", r.mean_depth_mm,
+                    sig3(lo).c_str(), sig3(hi).c_str(),
+                    sig3(r.uncertainty_sigma_px[r.uncertainty_sigma_px.size() / 2]).c_str());
     }
     std::printf("  scan line tilt on the pattern %.3f deg; Wang 2014's DLT rank %d of 7\n", r.scan_tilt_deg,
                 r.dlt_rank);

@@ -9,6 +9,8 @@
 
 #include "host_test_util.h"
 
+#include <opencv2/core.hpp>
+
 #include "common/camera.h"
 #include "sphere/engine.h"
 #include "common/image_io.h"
@@ -246,6 +248,105 @@ void test_camera_reader(void **)
     assert_near(c.cx, 640, 0);
 }
 
+// Camera files as OpenCV writes and reads them (issue 22): what cv::FileStorage writes for a camera with
+// the keys OpenCV's calibration sample adds (calibration_time, a comment, strings plain and quoted, a
+// nested map, a sequence of integers) in YAML and in JSON; and a hand-written file with plain text. Each is
+// read to the same camera; only what is wrong for a camera is refused.
+void test_camera_files_opencv_writes(void **)
+{
+    const cv::Mat K = (cv::Mat_<double>(3, 3) << 1234.5, 0, 639.25, 0, 1230.75, 511.5, 0, 0, 1);
+    const cv::Mat D = (cv::Mat_<double>(1, 5) << -0.21, 0.05, 1e-4, -2e-4, 0.01);
+    for (const char *ext : {"yml", "json"}) {
+        const std::string path = std::string("build/test/opencv_written.") + ext;
+        {
+            cv::FileStorage fs(path, cv::FileStorage::WRITE);
+            fs << "calibration_time"
+               << "Mon 21 Dec 2026 00:30:00 UTC";
+            fs.writeComment("flags: +fix_principal_point");
+            fs << "nr_of_frames" << 25 << "image_width" << 1392 << "image_height" << 1040;
+            fs << "camera_name"
+               << "cam0"
+               << "lens"
+               << "Fujinon HF16XA-5M, f 16 mm";
+            fs << "square_size" << 50.0 << "flags" << 14;
+            fs << "sensor"
+               << "{"
+               << "vendor"
+               << "Sony"
+               << "model"
+               << "IMX304"
+               << "pixel_um" << 3.45 << "}";
+            fs << "used_views" << std::vector<int>{0, 1, 2, 5};
+            fs << "camera_matrix" << K << "distortion_coefficients" << D;
+            fs << "avg_reprojection_error" << 0.0312;
+        }
+        const Camera c = load_camera_yaml(path);
+        assert_int_equal(c.width, 1392);
+        assert_int_equal(c.height, 1040);
+        assert_near(c.fx, 1234.5, 0);
+        assert_near(c.fy, 1230.75, 0);
+        assert_near(c.cx, 639.25, 0);
+        assert_near(c.dist[0], -0.21, 0);
+        assert_near(c.dist[4], 0.01, 0);
+        // and what OpenCV reads back from it is what we read
+        cv::FileStorage back(path, cv::FileStorage::READ);
+        cv::Mat K2;
+        back["camera_matrix"] >> K2;
+        assert_near(K2.at<double>(1, 1), c.fy, 0);
+    }
+    // hand-written: plain text values (OpenCV reads them as strings)
+    const std::string hand = "%YAML:1.0\n---\ncalibration_time: \"Mon Dec 21 10:00:00 2026\"\n"
+                             "camera_name: left camera (bench 2)\nnotes: 'lens refocused, f/4'\n"
+                             "image_width: 1392\nimage_height: 1040\n"
+                             "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+                             "   data: [ 1500., 0., 695.5, 0., 1500., 519.5, 0., 0., 1. ]\n"
+                             "distortion_coefficients: [ -0.05, 0., 0., 0., 0. ]\n";
+    Camera c = parse_camera_yaml(hand, "hand.yaml");
+    assert_near(c.cx, 695.5, 0);
+    assert_near(c.dist[0], -0.05, 0);
+    // what OpenCV itself cannot read unquoted (its parser fails with "parseValue") is refused with the fix
+    expect_error([&] { parse_camera_yaml("%YAML:1.0\n---\nt: Mon 10:00:00\n" + hand.substr(15), "t.yaml"); },
+                 "t.yaml: line 3: unsupported value: quote text that holds ':'");
+    // JSON: only what is wrong for a camera is refused, by name
+    const std::string jk = R"("camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3, "dt": "d",
+        "data": [1500, 0, 695.5, 0, 1500, 519.5, 0, 0, 1]})";
+    c = parse_camera_yaml("{" + jk + R"(, "image_width": 1392, "image_height": 1040, "note": "any"})",
+                          "k.json");
+    assert_near(c.fy, 1500, 0);
+    expect_error(
+        [&] {
+            parse_camera_yaml(R"({"camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3,
+        "dt": "u", "data": [1500, 0, 695.5, 0, 1500, 519.5, 0, 0, 1]}})",
+                              "u.json");
+        },
+        "u.json: camera_matrix: dt must be d or f");
+    expect_error(
+        [&] {
+            parse_camera_yaml(R"({"camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3,
+        "dt": "d", "data": [1500, 0, 695.5, 0, 1500, 519.5, 0, 0, 2]}})",
+                              "k22.json");
+        },
+        "k22.json: camera_matrix[2][2] is 2.000000, must be 1");
+    expect_error(
+        [&] {
+            parse_camera_yaml(R"({"camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3,
+        "dt": "d", "data": [1500, 0, 695.5]}})",
+                              "short.json");
+        },
+        "short.json: camera_matrix: data has 3 values, rows x cols is 9");
+    expect_error([&] { parse_camera_yaml("{" + jk + R"(, "image_width": 13.5})", "w.json"); },
+                 "w.json: image_width must be an integer");
+    // a pose that FileStorage wrote as JSON
+    {
+        cv::FileStorage fs("build/test/pose_fs.json", cv::FileStorage::WRITE);
+        fs << "rvec" << (cv::Mat_<double>(3, 1) << 0.1, -0.2, 0.3) << "tvec"
+           << (cv::Mat_<double>(3, 1) << 1, 2, 700);
+    }
+    const Pose p = load_pose_file("build/test/pose_fs.json");
+    assert_near(p.rvec[1], -0.2, 0);
+    assert_near(p.tvec[2], 700, 0);
+}
+
 // The pose reader of `sphere ideal --pose` (issue 21: it skipped the camera reader's checks and hung
 // on the fuzzer's timeout files).
 void test_pose_reader(void **)
@@ -283,10 +384,15 @@ void test_pose_reader(void **)
 int main()
 {
     const CMUnitTest tests[] = {
-        cmocka_unit_test(test_differential_8bit),  cmocka_unit_test(test_differential_16bit),
-        cmocka_unit_test(test_differential_stems), cmocka_unit_test(test_povray_sample),
-        cmocka_unit_test(test_pgm_reader),         cmocka_unit_test(test_params_reader),
-        cmocka_unit_test(test_camera_reader),      cmocka_unit_test(test_pose_reader),
+        cmocka_unit_test(test_differential_8bit),
+        cmocka_unit_test(test_differential_16bit),
+        cmocka_unit_test(test_differential_stems),
+        cmocka_unit_test(test_povray_sample),
+        cmocka_unit_test(test_pgm_reader),
+        cmocka_unit_test(test_params_reader),
+        cmocka_unit_test(test_camera_reader),
+        cmocka_unit_test(test_pose_reader),
+        cmocka_unit_test(test_camera_files_opencv_writes),
     };
     return cmocka_run_group_tests_name("host", tests, nullptr, nullptr);
 }
