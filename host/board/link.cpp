@@ -54,11 +54,18 @@ class UnixTransport : public Transport
         if (path.size() >= sizeof a.sun_path) throw LinkError("unix:" + path + ": socket path too long");
         a.sun_family = AF_UNIX;
         std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
-        fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-        if (fd_ < 0) throw LinkError("unix:" + path + ": socket: " + std::strerror(errno));
-        if (::connect(fd_, reinterpret_cast<sockaddr *>(&a), sizeof a) != 0) {
+        // A sim board started a moment ago (`ballcal-fw ... &` then a command) may not listen yet: its
+        // socket file is missing or refuses for up to 2 s.
+        for (int attempt = 0;; attempt++) {
+            fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+            if (fd_ < 0) throw LinkError("unix:" + path + ": socket: " + std::strerror(errno));
+            if (::connect(fd_, reinterpret_cast<sockaddr *>(&a), sizeof a) == 0) break;
             const int e = errno;
             ::close(fd_);
+            if ((e == ENOENT || e == ECONNREFUSED) && attempt < 40) {
+                ::usleep(50000);
+                continue;
+            }
             throw LinkError("unix:" + path + ": cannot connect (" + std::strerror(e) +
                             "); is ballcal-fw running with --link unix:" + path + "?");
         }
