@@ -197,7 +197,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw
 	$(Q)sh tools/check_layers.sh
-	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh $(TEST_BINS) tests/cm4/test_gadget.sh
+	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh $(TEST_BINS) tests/cm4/test_gadget.sh
 
 ## cross: cross-build the CM4 board firmware (aarch64) and run its unit tests under qemu-aarch64
 cross: deps

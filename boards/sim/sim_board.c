@@ -88,7 +88,8 @@ static void usage(void)
            "                       positions (docs/formats.md); default: 12 spheres of\n"
            "                       15 mm on a plate, 32 stage positions, f = 2000 px\n"
            "  --rate HZ            the stage triggers by itself at HZ (default: the\n"
-           "                       scene's stage.rate_hz; 0 = host software triggers)\n"
+           "                       scene's stage.rate_hz; 0 = host software triggers);\n"
+           "                       above 0 implies --prewarm\n"
            "  --prewarm            render every stage position before serving\n"
            "  --free-run HZ        the camera runs free at HZ instead of being triggered by\n"
            "                       the stage's line; each trigger takes the frame that\n"
@@ -298,7 +299,10 @@ static int run_service(sim_parts *sp, bc_board *board, const sim_args *a)
                     a->link);
     board->link = sim_link_dev(&sp->link);
     bc_linux_catch_stop_signals();
-    if (a->prewarm && (err = sim_sensor_prewarm(&sp->sen)) != 0)
+    /* A stage that triggers by itself needs frames at the camera's pace from the first trigger: rendered
+     * lazily, each position's first frame took 30-60 ms and a 30 Hz stream lost half its first round as
+     * late frames (35 of 128). */
+    if ((a->prewarm || sp->gpio.rate_hz > 0) && (err = sim_sensor_prewarm(&sp->sen)) != 0)
         return fail("render failed", bc_strerror(err));
     if ((err = bc_fw_init(fw, board, &sp->ws, &sp->res)) != 0) {
         sim_link_close(&sp->link);

@@ -162,7 +162,7 @@ int cmd_board_read(const BoardOpts &o)
     const json j = params_to_json(from_fixed(b));
     if (!o.out.empty()) std::ofstream(o.out) << j.dump(1) << "\n";
     if (o.json_out) {
-        std::cout << j.dump(1) << "\n"; // PARAMS.json itself: `board flash` takes it back
+        std::cout << j.dump() << "\n"; // PARAMS.json itself on one line: `board flash` takes it back
         return 0;
     }
     std::printf("parameters seq %u: correction %s%s%s\n", seq, corr_name(b.correction),

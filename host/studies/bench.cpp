@@ -164,8 +164,9 @@ int cmd_bench(const BenchOpts &o)
     double t_core = 0, t_cv = 0, t_cvf = 0;
     ErrorStats all_core, all_cv;
     int frames = 0, spheres = 0;
-    std::printf("%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio", "OpenCV*",
-                "ratio*", "ballcal rms", "OpenCV rms");
+    FILE *tab = o.json_out ? stderr : stdout; // with --json, stdout is the JSON line alone
+    std::fprintf(tab, "%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio",
+                 "OpenCV*", "ratio*", "ballcal rms", "OpenCV rms");
     for (size_t i = 0; i < o.frames.size(); i++) {
         const BenchRow row = bench_frame(o, i, *ws);
         const double mc = row.core_ms, mv = row.cv_ms, mf = row.cv_fast_ms;
@@ -186,19 +187,21 @@ int cmd_bench(const BenchOpts &o)
         }
         std::string name = o.frames[i];
         if (name.size() > 30) name = "..." + name.substr(name.size() - 27);
-        std::printf("%-30s %7.3fms %7.3fms %6.1fx %7.3fms %6.1fx %11s %11s\n", name.c_str(), mc, mv, mv / mc,
-                    mf, mf / mc, rc.c_str(), rv.c_str());
+        std::fprintf(tab, "%-30s %7.3fms %7.3fms %6.1fx %7.3fms %6.1fx %11s %11s\n", name.c_str(), mc, mv,
+                     mv / mc, mf, mf / mc, rc.c_str(), rv.c_str());
     }
     if (!frames) return 0;
-    std::printf(
+    std::fprintf(
+        tab,
         "\nmean over %d frames (%d spheres): ballcal %.3f ms/frame; OpenCV %.3f ms/frame (%.1fx); OpenCV* "
         "(Sobel + Canny(dx, dy)) %.3f ms/frame (%.1fx)\n",
         frames, spheres, t_core / frames, t_cv / frames, t_cv / t_core, t_cvf / frames, t_cvf / t_core);
     if (all_core.n)
-        std::printf("accuracy against truth: ballcal exact rms %.4f px (worst %.4f, n=%d); OpenCV ellipse "
-                    "centres rms "
-                    "%.4f px (worst %.4f, n=%d)\n",
-                    all_core.rms(), all_core.worst, all_core.n, all_cv.rms(0), all_cv.worst, all_cv.n);
+        std::fprintf(tab,
+                     "accuracy against truth: ballcal exact rms %.4f px (worst %.4f, n=%d); OpenCV ellipse "
+                     "centres rms "
+                     "%.4f px (worst %.4f, n=%d)\n",
+                     all_core.rms(), all_core.worst, all_core.n, all_cv.rms(0), all_cv.worst, all_cv.n);
     if (o.json_out)
         std::cout << nlohmann::json({{"frames", frames},
                                      {"ballcal_ms", t_core / frames},

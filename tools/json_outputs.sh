@@ -1,0 +1,76 @@
+#!/bin/sh
+# Every command's --json output (docs/formats.md, "JSON outputs"), from small runs on the sim board, the
+# POV-Ray sample and Aravis's fake camera, checked against its schema in docs/schemas/ (tools/check_json.py,
+# python3-jsonschema). Prints one line per output and a CMocka-style summary for tools/run_tests.sh.
+# `tools/json_outputs.sh --draft` writes a schema inferred from the output for each command that has none:
+# a start for a new command's schema, to be completed with descriptions and units by hand.
+here=$(cd "$(dirname "$0")/.." && pwd)
+B=${BALLCAL_BIN:-$here/build/test}
+t=$(mktemp -d "${TMPDIR:-/tmp}/ballcal-json.XXXXXX") || exit 2
+FW=
+trap '[ -n "$FW" ] && kill $FW 2>/dev/null; rm -rf "$t"' EXIT INT TERM
+cd "$here" || exit 2
+P=tests/data/povray/spheres_a
+o=$t/out
+mkdir -p $o
+fails=0
+# run NAME COMMAND...: the command's stdout (JSON lines) into $o/NAME.jsonl; a non-zero exit is a failure
+run() {
+    name=$1
+    shift
+    if ! "$@" > "$o/$name.jsonl" 2> "$t/$name.err"; then
+        echo "[  FAILED  ] $name: '$*' exited non-zero"
+        tail -5 "$t/$name.err"
+        fails=$((fails + 1))
+    fi
+}
+ballcal() { "$B/ballcal" "$@"; }
+run sphere_detect ballcal sphere detect $P.png --camera $P.camera.yaml --radius-mm 25 --json
+run sphere_score ballcal sphere score $o/sphere_detect.jsonl --truth $P.truth.json --json
+run sphere_render ballcal sphere render -o $t/r.pgm --truth $t/r.truth.json --random 3 --width 320 --height 240 --json
+run sphere_bench ballcal sphere bench $t/r.pgm --truth $t/r.truth.json --reps 2 --json
+run sphere_accuracy ballcal sphere accuracy --out $t/acc --frames 1 --json
+run sphere_simulate ballcal sphere simulate --grid 5 --out $t/sim --json
+run sphere_sensitivity ballcal sphere sensitivity --trials 10 --out $t/sens --json
+run sphere_workflow_demo ballcal sphere workflow-demo --out $t/wf --json
+printf 'x_mm,y_mm,z_mm\n0,0,0\n10,0,0\n' > $t/pos.csv
+echo '{"rvec": [0, 0, 0], "tvec": [0, 0, 700]}' > $t/pose.json
+run sphere_ideal ballcal sphere ideal $t/pos.csv --camera $P.camera.yaml --pose $t/pose.json --json
+run sphere_fit_correction ballcal sphere fit-correction $t/wf/pairs.csv --principal 639.5,511.5 -o $t/fit.json --json
+run sphere_rig_simulate ballcal sphere rig-simulate -o $t/rig --cameras 2 --positions 12 --heldout 4 --json
+run sphere_calibrate_camera ballcal sphere calibrate-camera $t/rig/rig.json -o $t/cal --truth $t/rig/truth.json --json
+run sphere_rig_study ballcal sphere rig-study --trials 2 --positions 12 --json
+run linescan_simulate ballcal linescan simulate -o $t/ls --noise 1 --json
+run linescan_calibrate ballcal linescan calibrate $t/ls/frames.json -o $t/ls/model.json --json
+run linescan_score ballcal linescan score $t/ls/model.json --truth $t/ls/truth.json --json
+echo '{"points_mm": [[0, 0, 1000], [50, 0, 1000]]}' > $t/points.json
+run linescan_project ballcal linescan project --camera $t/ls/model.json $t/points.json --json
+run linescan_study ballcal linescan study tilt --trials 2 --json
+run linescan_acquire ballcal linescan acquire --device Fake_1 --lines 16 --inject $t/ls/f000.pgm -o $t/acq.pgm --json
+# the board commands on a sim board
+"$B/ballcal-fw" --link unix:$t/b.sock --flash $t/b.bin --scene boards/sim/scenes/stage_session.json 2> $t/fw.log &
+FW=$!
+D="--device unix:$t/b.sock"
+run board_info ballcal board info $D --json
+run board_trigger ballcal board trigger $D -n 2 --json
+run board_stats ballcal board stats $D --json
+run board_read ballcal board read $D --json
+ballcal board read $D --json > $t/params.json 2>/dev/null
+run board_flash ballcal board flash $t/params.json $D --json
+run board_reset ballcal board reset $D --json
+run board_sim_rig ballcal board sim-rig boards/sim/scenes/stage_session.json -o $t/simrig --json
+run board_session ballcal board session $D --positions $t/simrig/positions.csv --camera $t/simrig/camera.yaml \
+    --pose $t/simrig/pose.yaml --radius-mm 15 --json
+kill -TERM $FW && wait $FW
+"$B/ballcal-fw" --link unix:$t/s.sock --flash $t/s.bin --scene boards/sim/scenes/stage_session.json --rate 30 \
+    2> $t/fw2.log &
+FW=$!
+run board_stream ballcal board stream --device unix:$t/s.sock --count 3 --json
+kill -TERM $FW && wait $FW
+FW=
+/usr/bin/python3 tools/check_json.py docs/schemas "$o" ${1:+"$1"} || fails=$((fails + 1))
+if [ $fails -ne 0 ]; then
+    echo "[  FAILED  ] $fails test(s)."
+    exit 1
+fi
+echo "[  PASSED  ] $(ls $o/*.jsonl | wc -l) test(s)."
