@@ -35,5 +35,4 @@ int cmd_board_sim_rig(const BoardOpts &o);
 // Collects the RESULT parts of one frame (false after timeout_ms without all of them).
 bool wait_frame(BoardClient &c, uint32_t frame, ResultRecord &out, int timeout_ms);
 
-
 } // namespace ballcal

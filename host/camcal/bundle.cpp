@@ -197,7 +197,7 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
 // The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
 constexpr double kEdgeBlurStart = 0.5;
 
-const std::vector<std::string> kParamNames = {"fx", "fy", "cx", "cy", "k1",    "k2",    "p1",
+const std::vector<std::string> kParamNames = {"fx", "fy",     "cx",     "cy",     "k1",    "k2",    "p1",
                                               "p2", "rx_rad", "ry_rad", "rz_rad", "tx_mm", "ty_mm", "tz_mm"};
 
 } // namespace

@@ -256,9 +256,10 @@ void add_correction(CLI::App *sphere, Run &run)
     auto *ide = sphere->add_subcommand(
         "ideal", "ideal centre images of stage positions (Gu 2012 §4.1 step 2), OpenCV model");
     auto &io = command<IdealOpts>(ide, run, cmd_ideal);
-    ide->add_option("POSITIONS", io.positions,
-                   "CSV x_mm,y_mm,z_mm (one sphere per stage position) or position,x_mm,y_mm,z_mm (several), "
-                   "sphere centres in the stage frame")
+    ide->add_option(
+           "POSITIONS", io.positions,
+           "CSV x_mm,y_mm,z_mm (one sphere per stage position) or position,x_mm,y_mm,z_mm (several), "
+           "sphere centres in the stage frame")
         ->required();
     ide->add_option("--camera", io.camera, "camera YAML")->required();
     ide->add_option("--pose", io.pose, "YAML with rvec and tvec: stage to camera")->required();

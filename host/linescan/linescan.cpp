@@ -1277,8 +1277,8 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
             lo = std::min(lo, s);
             hi = std::max(hi, s);
         }
-        std::printf("  projection 1 sigma across the line at %.0f mm: %s..%s px (centre %s)\n", r.mean_depth_mm,
-                    sig3(lo).c_str(), sig3(hi).c_str(),
+        std::printf("  projection 1 sigma across the line at %.0f mm: %s..%s px (centre %s)\n",
+                    r.mean_depth_mm, sig3(lo).c_str(), sig3(hi).c_str(),
                     sig3(r.uncertainty_sigma_px[r.uncertainty_sigma_px.size() / 2]).c_str());
     }
     std::printf("  scan line tilt on the pattern %.3f deg; Wang 2014's DLT rank %d of 7\n", r.scan_tilt_deg,
