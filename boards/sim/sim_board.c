@@ -293,17 +293,18 @@ static int run_service(sim_parts *sp, bc_board *board, const sim_args *a)
         sp->gpio.wire = sim_sensor_expose; /* the stage's line and the strobe trigger the camera */
         sp->gpio.wire_ctx = &sp->sen;
     }
+    /* A stage that triggers by itself needs frames at the camera's pace from the first trigger: rendered
+     * lazily, each position's first frame took 30-60 ms and a 30 Hz stream lost half its first round as
+     * late frames (35 of 128). Rendered before the link opens, so that a host that connects is answered
+     * at once (it waits for the socket to appear). */
+    if ((a->prewarm || sp->gpio.rate_hz > 0) && (err = sim_sensor_prewarm(&sp->sen)) != 0)
+        return fail("render failed", bc_strerror(err));
     if ((err = sim_link_open(&sp->link, a->link + 5)) != 0)
         return fail(err == BC_ERR_BUSY ? "another ballcal-fw serves this link (stop it first)"
                                        : "cannot listen on (not a socket there, or a path too long)",
                     a->link);
     board->link = sim_link_dev(&sp->link);
     bc_linux_catch_stop_signals();
-    /* A stage that triggers by itself needs frames at the camera's pace from the first trigger: rendered
-     * lazily, each position's first frame took 30-60 ms and a 30 Hz stream lost half its first round as
-     * late frames (35 of 128). */
-    if ((a->prewarm || sp->gpio.rate_hz > 0) && (err = sim_sensor_prewarm(&sp->sen)) != 0)
-        return fail("render failed", bc_strerror(err));
     if ((err = bc_fw_init(fw, board, &sp->ws, &sp->res)) != 0) {
         sim_link_close(&sp->link);
         return fail("board init failed", bc_strerror(err));

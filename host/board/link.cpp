@@ -1,6 +1,7 @@
 #include "board/link.h"
 
 #include <cerrno>
+#include <cstdio>
 #include <chrono>
 #include <cstring>
 #include <random>
@@ -54,15 +55,19 @@ class UnixTransport : public Transport
         if (path.size() >= sizeof a.sun_path) throw LinkError("unix:" + path + ": socket path too long");
         a.sun_family = AF_UNIX;
         std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
-        // A sim board started a moment ago (`ballcal-fw ... &` then a command) may not listen yet: its
-        // socket file is missing or refuses for up to 2 s.
+        // A sim board started a moment ago (`ballcal-fw ... &` then a command) may not listen yet: it
+        // renders its stage positions first (1.7 s here; 3.5 s under the sanitizers). Its socket file is
+        // missing or refuses meanwhile: wait up to 10 s, saying so after 1 s.
         for (int attempt = 0;; attempt++) {
             fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
             if (fd_ < 0) throw LinkError("unix:" + path + ": socket: " + std::strerror(errno));
             if (::connect(fd_, reinterpret_cast<sockaddr *>(&a), sizeof a) == 0) break;
             const int e = errno;
             ::close(fd_);
-            if ((e == ENOENT || e == ECONNREFUSED) && attempt < 40) {
+            if ((e == ENOENT || e == ECONNREFUSED) && attempt < 200) {
+                if (attempt == 20)
+                    std::fprintf(stderr, "ballcal: waiting for a board on unix:%s (%s) ...\n", path.c_str(),
+                                 std::strerror(e));
                 ::usleep(50000);
                 continue;
             }

@@ -25,6 +25,7 @@
 #include "common/camera.h"
 #include "common/exit_codes.h"
 #include "common/input.h"
+#include "common/progress.h"
 #include "common/stats.h"
 #include "sim/scene.h"
 #include "sphere/bias.h"
@@ -103,13 +104,6 @@ struct Pass {
     std::map<std::string, uint32_t> stats; // the board's counters over the pass (RESET clears them)
 };
 
-void progress(const BoardOpts &o, const Pass &p, size_t done, size_t n)
-{
-    if (o.json_out || !isatty(2)) return;
-    std::fprintf(stderr, "\r  %s: stage position %zu/%zu", p.name.c_str(), done, n);
-    std::fflush(stderr);
-}
-
 // Runs the user's stage command for position k (host-triggered sessions with --move).
 void move_stage(const BoardOpts &o, size_t k)
 {
@@ -166,6 +160,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
     const size_t n = rig.ideal.size();
     p.frames.resize(n);
     p.seen.assign(n, false);
+    Progress pr(name + ": stage positions", n, !o.json_out);
     c.command(BC_MSG_RESET);
     if (o.trigger == "host") {
         for (size_t k = 0; k < n; k++) {
@@ -182,7 +177,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
             else
                 p.frames[k] = r.spheres;
             p.seen[k] = true;
-            progress(o, p, k + 1, n);
+            pr.update(k + 1);
         }
     } else {
         std::vector<uint8_t> start(8);
@@ -238,7 +233,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
                 else
                     p.frames[k] = whole.spheres;
                 p.seen[k] = true;
-                progress(o, p, ++done, n);
+                pr.update(++done);
             }
         }
         c.command(BC_MSG_STREAM_STOP);
@@ -253,11 +248,12 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
                 std::to_string(int(o.seconds)) +
                 " s (--seconds): check the stage's trigger line, and that it ran every position once");
     }
+    pr.done();
     const auto stv = parse_stats(c.command(BC_MSG_STATS));
     p.stats = std::map<std::string, uint32_t>(stv.begin(), stv.end());
     if (!o.json_out)
         std::fprintf(
-            stderr, "%s  %s: %zu stage positions measured%s\n", isatty(2) ? "\r" : "", name.c_str(), n,
+            stderr, "  %s: %zu stage positions measured%s\n", name.c_str(), n,
             p.extra_frames
                 ? (", " + std::to_string(p.extra_frames) + " frames past the last position ignored").c_str()
                 : "");

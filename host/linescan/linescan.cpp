@@ -1,5 +1,6 @@
 #include "linescan/linescan.h"
 #include "common/input.h"
+#include "common/progress.h"
 #include "common/linalg.h"
 #include "common/solver.h"
 #include "common/plot.h"
@@ -658,7 +659,7 @@ double undistort_x(double u, double f, double u0, const double *d, const double 
 
 CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
 {
-    const bool progress = o.progress && isatty(2);
+    Progress pr("linescan: stripes of frame", fs.frames.size(), o.progress);
     std::vector<FrameObs> fo;
     int width = 0;
     for (size_t fi = 0; fi < fs.frames.size(); fi++) {
@@ -669,12 +670,9 @@ CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
                                       std::to_string(width));
         width = int(img.width);
         fo.push_back({find_stripes(img, fs.pattern.stripes.size(), fr.image)});
-        if (progress) {
-            std::fprintf(stderr, "\r  linescan: stripes of frame %zu/%zu", fi + 1, fs.frames.size());
-            std::fflush(stderr);
-        }
+        pr.update(fi + 1);
     }
-    if (progress) std::fprintf(stderr, "\n");
+    pr.done();
     return calibrate_linescan_obs(fs, fo, width, o);
 }
 

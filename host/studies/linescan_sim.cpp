@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include "common/plot.h"
+#include "common/progress.h"
 
 namespace ballcal
 {
@@ -253,18 +254,16 @@ json write_linescan_sim(const LineSimSpec &spec, const std::string &dir, bool pr
     const FrameSet fs = frameset_of(s, dir);
     std::vector<SimFrame> frames;
     json fj = json::array();
+    Progress pr("linescan simulate: frames", s.stages_mm.size(), progress);
     for (size_t i = 0; i < s.stages_mm.size(); i++) {
         frames.push_back(render_linescan_frame(s, s.stages_mm[i], s.seed * 100003 + i));
         save_pgm(fs.frames[i].image, frames.back().image);
         frames.back().image.data.clear();
         fj.push_back({{"image", std::filesystem::path(fs.frames[i].image).filename().string()},
                       {"stage_mm", s.stages_mm[i]}});
-        if (progress && isatty(2)) {
-            std::fprintf(stderr, "\r  linescan simulate: frame %zu/%zu", i + 1, s.stages_mm.size());
-            std::fflush(stderr);
-        }
+        pr.update(i + 1);
     }
-    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    pr.done();
     json stripes = json::array();
     for (const auto &st : s.pattern.stripes) stripes.push_back({{"x_bottom", st[0]}, {"x_top", st[1]}});
     const json truth = truth_json(s, frames);
@@ -327,6 +326,7 @@ McResult linescan_monte_carlo(const LineSimSpec &spec, int trials, const std::st
     double psig2 = 0;
     // a fixed world point of the view plane that images at the line's centre, at the target's depth
     std::array<double, 3> Xc{};
+    Progress mc("linescan study: trials", size_t(trials), progress);
     for (int k = 0; k < trials; k++) {
         const SimSet ss = simulate_obs(s, s.seed + 7919 * uint64_t(k + 1));
         const CalibReport c = calibrate_linescan_obs(ss.fs, ss.obs, s.width, {"exact", distortion, false});
@@ -350,12 +350,9 @@ McResult linescan_monte_carlo(const LineSimSpec &spec, int trials, const std::st
         const size_t mid = c.uncertainty_sigma_px.size() / 2;
         if (!c.uncertainty_sigma_px.empty())
             psig2 += c.uncertainty_sigma_px[mid] * c.uncertainty_sigma_px[mid] / trials;
-        if (progress && isatty(2)) {
-            std::fprintf(stderr, "\r  monte carlo: trial %d/%d", k + 1, trials);
-            std::fflush(stderr);
-        }
+        mc.update(size_t(k + 1));
     }
-    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    mc.done();
     auto sd = [](const std::vector<double> &v, double *mean) {
         double m = 0, q = 0;
         for (double x : v) m += x / double(v.size());

@@ -22,6 +22,7 @@
 #include "bc_render.h"
 #include "sphere/engine.h"
 #include "common/image_io.h"
+#include "common/progress.h"
 #include "common/stats.h"
 #include "common/exit_codes.h"
 #include "common/input.h"
@@ -134,6 +135,7 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
     std::filesystem::create_directories(dir);
     json rig = {{"radius_mm", s.radius_mm}, {"cameras", json::array()}};
     json truth = {{"cameras", json::array()}, {"radius_mm", s.radius_mm}};
+    Progress pr("rig-simulate: frames", size_t(s.cameras) * pos.size(), progress);
     for (int i = 0; i < s.cameras; i++) {
         const SimCam &c = cams[size_t(i)];
         const std::string name = "cam" + std::to_string(i);
@@ -156,10 +158,7 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
                 csv << fn << "\n";
             else
                 csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
-            if (progress && isatty(2)) {
-                std::fprintf(stderr, "\r  rig-simulate: %s frame %zu/%d", name.c_str(), k + 1, s.positions);
-                std::fflush(stderr);
-            }
+            pr.update(size_t(i) * pos.size() + k + 1, name);
         }
         Eigen::AngleAxisd aa(c.R);
         const Eigen::Vector3d rv = aa.angle() * aa.axis();
@@ -179,7 +178,7 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
              {"tvec", {c.t(0), c.t(1), c.t(2)}},
              {"heldout", held}});
     }
-    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    pr.done();
     std::ofstream(dir + "/rig.json") << rig.dump(1) << "\n";
     std::ofstream(dir + "/truth.json") << truth.dump(1) << "\n";
     return truth;
@@ -262,6 +261,7 @@ CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
         clean.emplace_back(work.begin(), work.begin() + long(npx));
     }
     bc_workspace ws{};
+    Progress mc("rig-study: trials", size_t(trials), progress);
     CamMc r;
     r.trials = trials;
     std::vector<std::vector<double>> est;
@@ -287,12 +287,9 @@ CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)
             const double ps = projection_sigma(cr, X[size_t(q)]);
             psig2[size_t(q)] += ps * ps / trials;
         }
-        if (progress && isatty(2)) {
-            std::fprintf(stderr, "\r  monte carlo: trial %d/%d", t + 1, trials);
-            std::fflush(stderr);
-        }
+        mc.update(size_t(t + 1));
     }
-    if (progress && isatty(2)) std::fprintf(stderr, "\n");
+    mc.done();
     for (size_t i = 0; i < 8; i++) {
         r.observed.push_back(sample_sd(est[i]));
         r.predicted.push_back(std::sqrt(sig2[i]));

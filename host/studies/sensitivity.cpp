@@ -18,6 +18,7 @@
 #include "sphere/bias.h"
 #include "sphere/engine.h"
 #include "common/plot.h"
+#include "common/progress.h"
 
 namespace ballcal
 {
@@ -71,12 +72,9 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
     std::vector<std::array<double, 6>> A, B;
     SensitivityReport rep;
     std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact, &err_exact_k = rep.err_exact_k;
-    const bool progress = !o.json_out && isatty(2);
+    Progress pr("sensitivity: trials", size_t(o.trials), !o.json_out);
     for (int t = 0; t < o.trials; t++) {
-        if (progress && t % 10 == 0) {
-            std::fprintf(stderr, "\r  sensitivity: trial %d/%d", t, o.trials);
-            std::fflush(stderr);
-        }
+        pr.update(size_t(t));
         // The stage puts each sphere off its nominal position by up to pos_mm
         // per axis, and each sphere's radius is off by up to radius_tol_mm:
         // the ideal points come from the nominal positions.
@@ -120,7 +118,8 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
             }
         }
     }
-    if (progress) std::fprintf(stderr, "\r  sensitivity: trial %d/%d\n", o.trials, o.trials);
+    pr.update(size_t(o.trials));
+    pr.done();
     // coefficient spread
     for (int k = 0; k < 6; k++) {
         double m = 0, sd = 0;
