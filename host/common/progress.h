@@ -32,7 +32,8 @@ class Progress
         drawn_ = true;
         const double t = std::chrono::duration<double>(now - t0_).count();
         char eta[48] = "";
-        if (n > 0 && n < total_ && t > 1) std::snprintf(eta, sizeof eta, ", %.0f s left", t / double(n) * double(total_ - n));
+        if (n > 0 && n < total_ && t > 1)
+            std::snprintf(eta, sizeof eta, ", %.0f s left", t / double(n) * double(total_ - n));
         std::fprintf(stderr, "\r  %s: %zu/%zu (%.0f %%)%s%s%s\033[K", what_.c_str(), n, total_,
                      total_ ? 100.0 * double(n) / double(total_) : 100.0, eta, note.empty() ? "" : ", ",
                      note.c_str());
