@@ -211,11 +211,15 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
         if (!cmd.out.empty()) {
             save_camera_yaml(cmd.out + "/" + rc.name + ".yaml", r.cam);
             jc["yaml"] = cmd.out + "/" + rc.name + ".yaml";
-            if (!r.grid_sigma.empty())
+            if (!r.grid_sigma.empty()) {
+                std::vector<std::array<double, 2>> seen; // where the spheres were measured
+                for (const SphereView &v : allviews[ci]) seen.push_back({v.ecx, v.ecy});
                 heatmap_png(cmd.out + "/" + rc.name + "_uncertainty.png",
-                            rc.name + ": projection 1 sigma at " + std::to_string(int(r.mean_depth_mm)) +
-                                " mm, px",
-                            r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1);
+                            rc.name + ": projection 1 sigma of a point at " +
+                                std::to_string(int(r.mean_depth_mm)) + " mm",
+                            r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1, seen,
+                            "1 sigma (px)", "sphere centres measured (" + std::to_string(seen.size()) + ")");
+            }
         }
         if (!truth.is_null() && ci < truth["cameras"].size())
             truth_json(jc, truth, ci, rc, r, allviews[ci], known, cmd.opencv);

@@ -1,5 +1,6 @@
 #include "common/plot.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -63,8 +64,11 @@ void plot_png(const std::string &path, const PlotSpec &sp, const std::vector<Ser
     std::ostringstream g;
     g << preamble(path, sp.width, sp.height, sp.title) << "set xlabel " << quoted(sp.xlabel) << "\n"
       << "set ylabel " << quoted(sp.ylabel) << "\n"
-      << "set key top left box opaque\n";
-    if (sp.logy) g << "set logscale y\nset format y \"%.0e\"\n";
+      << "set key top left box opaque\n"
+      << "set offsets 0, 0, graph 0.05, graph 0.05\n"; // no curve on the frame, none clipped
+    if (std::isfinite(sp.xmin) && std::isfinite(sp.xmax))
+        g << "set xrange [" << num(sp.xmin) << ":" << num(sp.xmax) << "]\n";
+    if (sp.logy) g << "set logscale y\nset format y \"%.0e\"\nset mytics 10\n";
     for (size_t i = 0; i < series.size(); i++) {
         g << "$s" << i << " << EOD\n";
         const Series &s = series[i];
@@ -83,28 +87,43 @@ void plot_png(const std::string &path, const PlotSpec &sp, const std::vector<Ser
 
 void heatmap_png(const std::string &path, const std::string &title, const std::vector<double> &values, int nx,
                  int ny, double x0, double x1, double y0, double y1,
-                 const std::vector<std::array<double, 2>> &marks)
+                 const std::vector<std::array<double, 2>> &marks, const std::string &cblabel,
+                 const std::string &marks_label)
 {
     if (nx < 1 || ny < 1 || values.size() != size_t(nx) * size_t(ny))
         throw std::runtime_error(path + ": heatmap needs nx * ny values");
-    const double dx = nx > 1 ? (x1 - x0) / (nx - 1) : 1, dy = ny > 1 ? (y1 - y0) / (ny - 1) : 1;
+    // a coarse grid (the camera's 9 x 7 uncertainty samples) is drawn bilinearly interpolated, 8 cells
+    // per sample, rather than as blocks
+    const int up = nx * ny < 2500 && nx > 1 && ny > 1 ? 8 : 1;
+    const int mx = (nx - 1) * up + 1, my = (ny - 1) * up + 1;
+    auto at = [&](int i, int j) { return values[size_t(j) * size_t(nx) + size_t(i)]; };
+    const double dx = mx > 1 ? (x1 - x0) / (mx - 1) : 1, dy = my > 1 ? (y1 - y0) / (my - 1) : 1;
     std::ostringstream g;
     g << preamble(path, 900, 700, title) << "unset grid\n"
       << "set palette rgbformulae 22,13,-31\n" // blue to red, as a jet map
       << "set xrange [" << num(x0 - dx / 2) << ":" << num(x1 + dx / 2) << "]\n"
       << "set yrange [" << num(y1 + dy / 2) << ":" << num(y0 - dy / 2) << "]\n" // y down, image convention
       << "set size ratio -1\n"
-      << "set xlabel \"u (px)\"\nset ylabel \"v (px)\"\n";
+      << "set xlabel \"u (px)\"\nset ylabel \"v (px)\"\n"
+      << "set cblabel " << quoted(cblabel) << "\n"
+      << "set key below\n";
     g << "$m << EOD\n";
-    for (int j = 0; j < ny; j++)
-        for (int i = 0; i < nx; i++)
-            g << num(x0 + i * dx) << " " << num(y0 + j * dy) << " "
-              << num(values[size_t(j) * size_t(nx) + size_t(i)]) << "\n";
+    for (int j = 0; j < my; j++)
+        for (int i = 0; i < mx; i++) {
+            const int i0 = std::min(i / up, nx - 1), j0 = std::min(j / up, ny - 1);
+            const int i1 = std::min(i0 + 1, nx - 1), j1 = std::min(j0 + 1, ny - 1);
+            const double fx = double(i - i0 * up) / up, fy = double(j - j0 * up) / up;
+            const double v = (1 - fy) * ((1 - fx) * at(i0, j0) + fx * at(i1, j0)) +
+                             fy * ((1 - fx) * at(i0, j1) + fx * at(i1, j1));
+            g << num(x0 + i * dx) << " " << num(y0 + j * dy) << " " << num(v) << "\n";
+        }
     g << "EOD\n$k << EOD\n";
     for (const auto &m : marks) g << num(m[0]) << " " << num(m[1]) << "\n";
     g << "EOD\n";
     g << "plot $m using 1:2:3 with image notitle";
-    if (!marks.empty()) g << ", $k using 1:2 with points pt 1 ps 1.5 lc rgb \"white\" notitle";
+    if (!marks.empty())
+        g << ", $k using 1:2 with points pt 1 ps 1.2 lc rgb \"white\" "
+          << (marks_label.empty() ? "notitle" : "title " + quoted(marks_label));
     g << "\n";
     run_gnuplot(g.str(), path);
 }

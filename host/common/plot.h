@@ -2,6 +2,7 @@
 // data goes to gnuplot inline in its script; a missing gnuplot is a clear error naming the PNG.
 #pragma once
 #include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -15,9 +16,10 @@ struct Series {
 };
 
 struct PlotSpec {
-    std::string title, xlabel, ylabel;
+    std::string title, xlabel, ylabel; // the labels carry the units: "u (px)"
     bool logy = false;
     int width = 900, height = 560;
+    double xmin = NAN, xmax = NAN; // the x range (NAN: from the data)
 };
 
 void plot_png(const std::string &path, const PlotSpec &spec, const std::vector<Series> &series);
@@ -26,11 +28,13 @@ void plot_png(const std::string &path, const PlotSpec &spec, const std::vector<S
 
 namespace ballcal
 {
-// A scalar field as a colour map (jet) with a labelled colour bar; values
-// row-major, nx * ny, over [x0, x1] x [y0, y1] (y down, image convention).
+// A scalar field as a colour map (jet) with a colour bar labelled `cblabel` (its unit); values row-major,
+// nx * ny samples over [x0, x1] x [y0, y1] (y down, image convention), drawn interpolated between them.
+// `marks` (white crosses, titled `marks_label` in the key) show where the data was seen.
 void heatmap_png(const std::string &path, const std::string &title, const std::vector<double> &values, int nx,
                  int ny, double x0, double x1, double y0, double y1,
-                 const std::vector<std::array<double, 2>> &marks = {});
+                 const std::vector<std::array<double, 2>> &marks = {}, const std::string &cblabel = "",
+                 const std::string &marks_label = "");
 // Arrows (dx, dy) at (x, y) over a w x h frame, scaled by `scale`.
 void quiver_png(const std::string &path, const std::string &title, int w, int h,
                 const std::vector<std::array<double, 4>> &arrows, double scale);

@@ -1116,6 +1116,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
                   obs.end());
     }
     dlt_rank(obs, rep);
+    for (const Obs3 &q : obs) rep.crossing_u.push_back(q.u);
     rep.warnings.insert(rep.warnings.end(), warn.begin(), warn.end());
     rep.model = rf->model(width);
     const double s2 = residual_stats(*rf, obs, rep);
@@ -1244,12 +1245,27 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
         f << m.dump(1) << "\n";
         if (!f) input_error(out, "cannot write the model");
     }
-    if (!plot.empty() && !r.uncertainty_u.empty())
-        plot_png(plot,
-                 {"line-scan projection uncertainty at the target's mean depth (" +
-                      std::to_string(int(std::lround(r.mean_depth_mm))) + " mm)",
-                  "u (px)", "1 sigma of u (px)"},
-                 {{"1 sigma from the covariance", r.uncertainty_u, r.uncertainty_sigma_px}});
+    if (!plot.empty() && !r.uncertainty_u.empty()) {
+        // the curve, and on it where crossings were measured: the model is fitted there, extrapolated
+        // beyond
+        Series seen{"u of the " + std::to_string(r.crossing_u.size()) + " measured crossings", {}, {}, true};
+        for (double u : r.crossing_u) {
+            const auto &U = r.uncertainty_u;
+            const size_t k = size_t(std::lower_bound(U.begin(), U.end(), u) - U.begin());
+            const size_t a = k == 0 ? 0 : k - 1, b = std::min(k, U.size() - 1);
+            const double w = U[b] > U[a] ? (u - U[a]) / (U[b] - U[a]) : 0;
+            seen.x.push_back(u);
+            seen.y.push_back(r.uncertainty_sigma_px[a] +
+                             w * (r.uncertainty_sigma_px[b] - r.uncertainty_sigma_px[a]));
+        }
+        PlotSpec ps{"line-scan projection uncertainty at the target's mean depth (" +
+                        std::to_string(int(std::lround(r.mean_depth_mm))) + " mm)",
+                    "u (px)", "1 sigma of u (px, log scale)"};
+        ps.logy = true;
+        ps.xmin = 0;
+        ps.xmax = r.model.width - 1;
+        plot_png(plot, ps, {{"1 sigma from the covariance", r.uncertainty_u, r.uncertainty_sigma_px}, seen});
+    }
     if (json_out) {
         json j = m;
         j["warnings"] = r.warnings;

@@ -91,6 +91,7 @@ struct CalibReport {
     // the target's mean depth, from the covariance, at u = uncertainty_u[i]
     std::vector<double> uncertainty_u, uncertainty_sigma_px;
     double mean_depth_mm = 0;
+    std::vector<double> crossing_u; // the measured u of every crossing the model was fitted on (coverage)
     std::string features;
     int paper_iterations = 0; // --distortion paper: iterations of Wang 2014's Fig. 3 loop
     // Frames the robust solve left out, each with its residual and why (docs/linescan.md, "What it

@@ -167,14 +167,14 @@ void fig3_fig4(const SimCtx &x)
     std::snprintf(t, sizeof t, "Fig. 3: bias field, sigma %.3f (largest %.3f px)", smax, worst);
     quiver_png(D + "/fig3_bias_field.png", t, c.width, c.height, arrows,
                0.05 * c.width / std::max(worst, 1e-9));
-    heatmap_png(D + "/fig4_bias_u_full.png", "Fig. 4a: u bias over the image, px", bu, n, n, 0, c.width - 1,
-                0, c.height - 1);
-    heatmap_png(D + "/fig4_bias_v_full.png", "Fig. 4b: v bias over the image, px", bv, n, n, 0, c.width - 1,
-                0, c.height - 1);
-    heatmap_png(D + "/fig4_bias_u_quadrant.png", "Fig. 4c: u bias, lower-right quadrant, px", qu, n, n, c.cx,
-                c.width - 1, c.cy, c.height - 1);
-    heatmap_png(D + "/fig4_bias_v_quadrant.png", "Fig. 4d: v bias, lower-right quadrant, px", qv, n, n, c.cx,
-                c.width - 1, c.cy, c.height - 1);
+    heatmap_png(D + "/fig4_bias_u_full.png", "Fig. 4a: u bias over the image", bu, n, n, 0, c.width - 1, 0,
+                c.height - 1, {}, "u bias (px)");
+    heatmap_png(D + "/fig4_bias_v_full.png", "Fig. 4b: v bias over the image", bv, n, n, 0, c.width - 1, 0,
+                c.height - 1, {}, "v bias (px)");
+    heatmap_png(D + "/fig4_bias_u_quadrant.png", "Fig. 4c: u bias, lower-right quadrant", qu, n, n, c.cx,
+                c.width - 1, c.cy, c.height - 1, {}, "u bias (px)");
+    heatmap_png(D + "/fig4_bias_v_quadrant.png", "Fig. 4d: v bias, lower-right quadrant", qv, n, n, c.cx,
+                c.width - 1, c.cy, c.height - 1, {}, "v bias (px)");
     sum["bias_max_px"] = worst;
     x.say("fig. 3 and 4 written");
 }
@@ -193,8 +193,9 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
     const PolyFitReport rep = fit_poly(fit10, c.cx, c.cy, PolyFitLimits::plain());
     std::vector<double> field;
     const Eval e = eval_poly(c, rep, fixed_sigma(smax), o.grid, &field);
-    heatmap_png(D + "/fig5_poly_residual.png", "Fig. 5: |residual| after eq. 12 fitted at the 10 marks, px",
-                field, o.grid, o.grid, c.cx, c.width - 1, c.cy, c.height - 1, pts10);
+    heatmap_png(D + "/fig5_poly_residual.png", "Fig. 5: |residual| after eq. 12 fitted at the 10 marks",
+                field, o.grid, o.grid, c.cx, c.width - 1, c.cy, c.height - 1, pts10, "|residual| (px)",
+                "the 10 fit points");
     sum["seed_case"] = {{"sigma", smax},
                         {"fit_points", 10},
                         {"quadrant_rms_px", e.rms},
