@@ -114,12 +114,12 @@ void print_camera(const RigCamera &rc, const CamCalResult &r, const json &jc, bo
                 r.init.cy);
     for (size_t i = 0; i < 8; i++)
         std::printf("  %-6s %s\n", r.names[i].c_str(), value_pm(r.values[i], r.sigma[i]).c_str());
-    std::printf("  edge blur %.3f +- %.3g px^2 (the PSF's variance with the pixel and edge operator)\n",
-                r.edge_blur, r.edge_blur_sigma);
+    std::printf("  edge blur %s px^2 (the PSF's variance with the pixel and edge operator)\n",
+                value_pm(r.edge_blur, r.edge_blur_sigma).c_str());
     if (!r.grid_sigma.empty())
-        std::printf("  projection 1 sigma at %.0f mm: %.4f px at the centre, %.4f px worst over the image\n",
-                    r.mean_depth_mm, r.grid_sigma[r.grid_sigma.size() / 2],
-                    *std::max_element(r.grid_sigma.begin(), r.grid_sigma.end()));
+        std::printf("  projection 1 sigma at %.0f mm: %s px at the centre, %s px worst over the image\n",
+                    r.mean_depth_mm, sig3(r.grid_sigma[r.grid_sigma.size() / 2]).c_str(),
+                    sig3(*std::max_element(r.grid_sigma.begin(), r.grid_sigma.end())).c_str());
     if (jc.contains("truth")) {
         const json &t = jc["truth"];
         std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; ",

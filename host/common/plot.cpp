@@ -122,7 +122,7 @@ void heatmap_png(const std::string &path, const std::string &title, const std::v
     g << "EOD\n";
     g << "plot $m using 1:2:3 with image notitle";
     if (!marks.empty())
-        g << ", $k using 1:2 with points pt 1 ps 1.2 lc rgb \"white\" "
+        g << ", $k using 1:2 with points pt 2 ps 1.2 lw 2 lc rgb \"#ff00ff\" " // magenta: not in the palette
           << (marks_label.empty() ? "notitle" : "title " + quoted(marks_label));
     g << "\n";
     run_gnuplot(g.str(), path);

@@ -30,7 +30,7 @@ namespace ballcal
 {
 // A scalar field as a colour map (jet) with a colour bar labelled `cblabel` (its unit); values row-major,
 // nx * ny samples over [x0, x1] x [y0, y1] (y down, image convention), drawn interpolated between them.
-// `marks` (white crosses, titled `marks_label` in the key) show where the data was seen.
+// `marks` (magenta crosses, titled `marks_label` in the key) show where the data was seen.
 void heatmap_png(const std::string &path, const std::string &title, const std::vector<double> &values, int nx,
                  int ny, double x0, double x1, double y0, double y1,
                  const std::vector<std::array<double, 2>> &marks = {}, const std::string &cblabel = "",

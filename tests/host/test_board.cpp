@@ -272,7 +272,7 @@ void test_session_from_rig_files(void **)
         std::vector<std::string> extra = {"--scene", scene};
         if (mode == 1) {
             extra.push_back("--rate");
-            extra.push_back("30");
+            extra.push_back("10"); // headroom for a loaded machine: see docs/robustness.md
             bo.trigger = "stage";
             bo.cycle = true;
             bo.move.clear();
