@@ -41,7 +41,14 @@ for info in "$t"/blocks/*.info; do
         continue
         ;;
     esac
-    if (cd "$t/run" && PATH="$t/run/build/bin:$PATH" timeout 900 sh -e "$b.sh") > "$b.log" 2>&1; then
+    # its own session and process group, so that whatever the block leaves running (a firmware started
+    # with &, when a later line fails) is killed with it
+    (cd "$t/run" && PATH="$t/run/build/bin:$PATH" exec setsid sh -e "$b.sh") > "$b.log" 2>&1 &
+    pid=$!
+    wait $pid
+    rc=$?
+    kill -KILL -- -$pid 2> /dev/null
+    if [ $rc -eq 0 ]; then
         echo "[       OK ] $where ($(grep -c . "$b.sh") lines)"
         pass=$((pass + 1))
     else

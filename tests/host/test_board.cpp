@@ -5,6 +5,8 @@
 #include <chrono>
 #include <csignal>
 #include <cstring>
+#include <cstdlib>
+#include <exception>
 #include <fstream>
 #include <random>
 #include <string>
@@ -323,6 +325,12 @@ void test_session_from_rig_files(void **)
 
 int main()
 {
+    // an exception out of a test ends the process through std::terminate, past the cleanup below: the
+    // firmware child (a 30 Hz stage that renders) would be left running, loading the machine
+    std::set_terminate([] {
+        if (g_child > 0) kill(g_child, SIGKILL);
+        std::abort();
+    });
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_client_errors_are_clear),
         cmocka_unit_test(test_nak_reported_with_reason),
