@@ -169,6 +169,7 @@ std::string value_pm(double v, double sigma)
     }
     // two significant digits of the 1 sigma, and the value to the same decimal place
     const int decimals = std::clamp(1 - int(std::floor(std::log10(sigma))), 0, 15);
+    if (std::fabs(v) < 0.5 * std::pow(10.0, -decimals)) v = 0; // "0.0000", not "-0.0000"
     std::snprintf(b, sizeof b, "%.*f +- %.*f", decimals, v, decimals, sigma);
     return b;
 }
