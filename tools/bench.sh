@@ -3,7 +3,8 @@
 # (1392x1040, 10-14 spheres, 2 DN noise, 0.7 px blur), times the core's
 # whole per-frame job beside the OpenCV pipeline on the same PGM frames,
 # counts the core's instructions per frame with callgrind and estimates a
-# 1.2 GHz Cortex-A53, and prints the sim board's real-time headroom.
+# 1.2 GHz Cortex-A53, times the end-to-end job a user runs (files to JSON), and prints the sim
+# board's real-time headroom.
 set -e
 B=build/bin
 D=build/bench
@@ -23,6 +24,14 @@ cams="$cams --camera tests/data/povray/spheres_a.camera.yaml"
 echo "== per-frame job, one core: ballcal (find, outline, fit, exact correction) vs OpenCV 4.6"
 echo "   (GaussianBlur 5x5, Canny 50/150, findContours, fitEllipse; cv::setNumThreads(1)); median of 30 runs"
 $B/ballcal sphere bench $frames $truths $cams --reps 30
+echo
+echo "== end to end, as a user runs it: files to JSON Lines in one process (sphere detect --camera --json)"
+echo "   the 6 rendered frames, 20 times over (120 files read from the page cache), one core"
+e2e=""
+for k in $(seq 20); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
+t1=$( { /usr/bin/time -f "%e" taskset -c 0 $B/ballcal sphere detect $D/f0.pgm --camera $D/f0.camera.yaml --json > /dev/null; } 2>&1 )
+tn=$( { /usr/bin/time -f "%e" taskset -c 0 $B/ballcal sphere detect $e2e --camera $D/f0.camera.yaml --json > /dev/null; } 2>&1 )
+echo "$t1 $tn" | awk '{ printf "end to end: %.2f ms per frame (120 frames in %.2f s; the process start and first frame %.2f s)\n", ($2 - $1) / 119 * 1000, $2, $1 }'
 if command -v valgrind >/dev/null 2>&1; then
     echo
     echo "== instructions per frame (callgrind, inside bc_detect_spheres), frame f0"

@@ -10,6 +10,8 @@
 #include <filesystem>
 #include <functional>
 #include <iostream>
+
+#include <malloc.h>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -709,6 +711,11 @@ int main(int argc, char **argv)
     using namespace ballcal::cli;
     // Ceres logs through glog; its findings (a rank-deficient covariance) are reported by the commands
     FLAGS_minloglevel = google::GLOG_FATAL;
+    // Frames are megabytes each: glibc would map each buffer afresh (above its mmap threshold) and hand
+    // it back at free, so every frame of a batch paid its page faults again (half of `sphere detect`'s
+    // time on 1392 x 1040 frames, perf). Kept in the heap and reused instead.
+    mallopt(M_MMAP_THRESHOLD, 256 << 20);
+    mallopt(M_TRIM_THRESHOLD, 512 << 20);
     CLI::App app{"ballcal: calibration-grade sphere-centre and line-scan measurement (host tool)"};
     app.require_subcommand(1);
     app.set_version_flag("--version", std::string("ballcal ") + BALLCAL_VERSION);
