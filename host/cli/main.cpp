@@ -648,9 +648,10 @@ void add_board_commands(CLI::App &app, Run &run)
         ->check(in(1, 1e6))
         ->default_val(120);
     se->add_flag("--cycle", sess.cycle,
-                 "with --trigger stage: the stage repeats its positions (frame n is position n mod N), as "
-                 "the sim board's free-running stage does; without it frames past the last position are "
-                 "counted as extra");
+                 "with --trigger stage: the stage repeats its positions with no start the host can see (the "
+                 "sim board's free-running stage): the first frame that clearly matches one position fixes "
+                 "the order, and a failed frame waits for the next round; without it the first frame "
+                 "streamed is position 0 and frames past the last position are counted as extra");
     se->add_option("--gate-px", sess.gate_px,
                    "a measured sphere pairs with the nearest ideal point within this distance (from where "
                    "its ellipse centre should be)")
