@@ -37,9 +37,9 @@ printf 'x_mm,y_mm,z_mm\n0,0,0\n10,0,0\n' > $t/pos.csv
 echo '{"rvec": [0, 0, 0], "tvec": [0, 0, 700]}' > $t/pose.json
 run sphere_ideal ballcal sphere ideal $t/pos.csv --camera $P.camera.yaml --pose $t/pose.json --json
 run sphere_fit_correction ballcal sphere fit-correction $t/wf/pairs.csv --principal 639.5,511.5 -o $t/fit.json --json
-run sphere_rig_simulate ballcal sphere rig-simulate -o $t/rig --cameras 2 --positions 12 --heldout 4 --json
+run sphere_rig_simulate ballcal sphere rig-simulate -o $t/rig --cameras 2 --positions 6 --heldout 2 --json
 run sphere_calibrate_camera ballcal sphere calibrate-camera $t/rig/rig.json -o $t/cal --truth $t/rig/truth.json --json
-run sphere_rig_study ballcal sphere rig-study --trials 2 --positions 12 --json
+run sphere_rig_study ballcal sphere rig-study --trials 2 --positions 6 --json
 run linescan_simulate ballcal linescan simulate -o $t/ls --noise 1 --json
 run linescan_calibrate ballcal linescan calibrate $t/ls/frames.json -o $t/ls/model.json --json
 run linescan_score ballcal linescan score $t/ls/model.json --truth $t/ls/truth.json --json
@@ -58,11 +58,15 @@ run board_read ballcal board read $D --json
 ballcal board read $D --json > $t/params.json 2>/dev/null
 run board_flash ballcal board flash $t/params.json $D --json
 run board_reset ballcal board reset $D --json
-run board_sim_rig ballcal board sim-rig boards/sim/scenes/stage_session.json -o $t/simrig --json
-run board_session ballcal board session $D --positions $t/simrig/positions.csv --camera $t/simrig/camera.yaml \
-    --pose $t/simrig/pose.yaml --radius-mm 15 --json
+run board_sim_rig ballcal board sim-rig tests/data/session_small.json -o $t/simrig --json
 kill -TERM $FW && wait $FW
-"$B/ballcal-fw" --link unix:$t/s.sock --flash $t/s.bin --scene boards/sim/scenes/stage_session.json --rate 30 \
+# the session on a small stage scene (20 positions x 4 spheres, 640 x 480): its output, not its figures
+"$B/ballcal-fw" --link unix:$t/q.sock --flash $t/q.bin --scene tests/data/session_small.json 2> $t/fwq.log &
+FW=$!
+run board_session ballcal board session --device unix:$t/q.sock --positions $t/simrig/positions.csv \
+    --camera $t/simrig/camera.yaml --pose $t/simrig/pose.yaml --radius-mm 15 --json
+kill -TERM $FW && wait $FW
+"$B/ballcal-fw" --link unix:$t/s.sock --flash $t/s.bin --scene tests/data/session_small.json --rate 30 \
     2> $t/fw2.log &
 FW=$!
 run board_stream ballcal board stream --device unix:$t/s.sock --count 3 --json
