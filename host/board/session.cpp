@@ -59,34 +59,14 @@ Rig make_rig(const BoardOpts &o)
     Rig rig;
     rig.cam = load_camera_yaml(o.camera);
     rig.radius_mm = o.radius_mm;
-    const Pose pose = load_pose_file(o.pose);
-    const auto pos = load_session_positions(o.positions);
-    const cv::Mat rvec = (cv::Mat_<double>(3, 1) << pose.rvec[0], pose.rvec[1], pose.rvec[2]);
-    const cv::Mat tvec = (cv::Mat_<double>(3, 1) << pose.tvec[0], pose.tvec[1], pose.tvec[2]);
-    cv::Mat R;
-    cv::Rodrigues(rvec, R);
-    const Camera &c = rig.cam;
-    const cv::Mat K = (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
-    const cv::Mat D = (cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]);
-    for (size_t k = 0; k < pos.size(); k++) {
-        std::vector<cv::Point3d> P;
-        std::vector<std::array<double, 3>> X;
-        for (const auto &p : pos[k]) {
-            P.push_back({p[0], p[1], p[2]});
-            const cv::Mat x = R * (cv::Mat_<double>(3, 1) << p[0], p[1], p[2]) + tvec;
-            X.push_back({x.at<double>(0), x.at<double>(1), x.at<double>(2)});
-            if (!(X.back()[2] > o.radius_mm))
-                input_error(o.positions, "position " + std::to_string(k) + ": a sphere " +
-                                             std::to_string(X.back()[2]) +
-                                             " mm in front of the camera with " + o.pose +
-                                             "'s pose (on or behind it): check the pose and the units (mm)");
-        }
-        std::vector<cv::Point2d> img;
-        cv::projectPoints(P, rvec, tvec, K, D, img);
+    // no part of a sphere on or behind the camera's plane
+    const StagePoints sp = project_stage_positions(o.positions, rig.cam, o.pose, o.radius_mm);
+    for (size_t k = 0; k < sp.ideal_px.size(); k++) {
         std::vector<Ideal> row;
-        for (size_t i = 0; i < P.size(); i++) {
-            const SphereImage im = sphere_image(c, X[i], o.radius_mm);
-            row.push_back({img[i].x, img[i].y, img[i].x + im.eu - im.u, img[i].y + im.ev - im.v});
+        for (size_t i = 0; i < sp.ideal_px[k].size(); i++) {
+            const auto &u = sp.ideal_px[k][i];
+            const SphereImage im = sphere_image(rig.cam, sp.camera_mm[k][i], o.radius_mm);
+            row.push_back({u[0], u[1], u[0] + im.eu - im.u, u[1] + im.ev - im.v});
         }
         rig.spheres += row.size();
         rig.ideal.push_back(std::move(row));

@@ -118,38 +118,57 @@ std::vector<std::vector<std::array<double, 3>>> load_session_positions(const std
     return pos;
 }
 
-int cmd_ideal(const IdealOpts &o)
+StagePoints project_stage_positions(const std::string &positions, const Camera &cam,
+                                    const std::string &pose_file, double min_depth_mm)
 {
-    const Camera cam = load_camera_yaml(o.camera);
-    const Pose pose = load_pose_file(o.pose);
+    const Pose pose = load_pose_file(pose_file);
+    std::vector<std::vector<int>> lines;
+    const auto pos = load_session_positions(positions, &lines);
     const cv::Mat rvec = (cv::Mat_<double>(3, 1) << pose.rvec[0], pose.rvec[1], pose.rvec[2]);
     const cv::Mat tvec = (cv::Mat_<double>(3, 1) << pose.tvec[0], pose.tvec[1], pose.tvec[2]);
     cv::Mat R;
     cv::Rodrigues(rvec, R);
-    std::vector<std::vector<int>> lines;
-    const auto pos = load_session_positions(o.positions, &lines);
-    std::vector<cv::Point3d> P;
-    std::vector<size_t> of; // each point's stage position
-    for (size_t k = 0; k < pos.size(); k++)
+    const cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
+    const cv::Mat D =
+        (cv::Mat_<double>(1, 5) << cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]);
+    StagePoints out;
+    out.grouped = false;
+    for (size_t k = 0; k < pos.size(); k++) {
+        std::vector<cv::Point3d> P;
+        out.camera_mm.emplace_back();
         for (size_t i = 0; i < pos[k].size(); i++) {
             const auto &p = pos[k][i];
             P.push_back({p[0], p[1], p[2]});
-            of.push_back(k);
+            const cv::Mat x = R * (cv::Mat_<double>(3, 1) << p[0], p[1], p[2]) + tvec;
+            out.camera_mm.back().push_back({x.at<double>(0), x.at<double>(1), x.at<double>(2)});
             // a point on or behind the camera's plane has no image (OpenCV would mirror it)
-            const cv::Mat X = R * (cv::Mat_<double>(3, 1) << p[0], p[1], p[2]) + tvec;
-            if (!(X.at<double>(2) > 1e-3))
-                input_error(o.positions,
-                            "line " + std::to_string(lines[k][i]) + ": the position is " +
-                                std::to_string(X.at<double>(2)) +
-                                " mm in front of the camera with the pose of " + o.pose +
-                                " (behind it or on its plane): check the pose and the units (mm)");
+            if (!(x.at<double>(2) > min_depth_mm))
+                input_error(positions, "line " + std::to_string(lines[k][i]) + ": the position is " +
+                                           std::to_string(x.at<double>(2)) +
+                                           " mm in front of the camera with the pose of " + pose_file +
+                                           " (behind it or on its plane): check the pose and the units (mm)");
         }
-    const bool grouped = P.size() != pos.size();
-    if (P.empty()) throw std::runtime_error(o.positions + ": no positions");
-    cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
-    cv::Mat D = (cv::Mat_<double>(1, 5) << cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]);
+        out.grouped = out.grouped || P.size() != 1;
+        std::vector<cv::Point2d> img;
+        cv::projectPoints(P, rvec, tvec, K, D, img);
+        out.ideal_px.emplace_back();
+        for (const auto &q : img) out.ideal_px.back().push_back({q.x, q.y});
+    }
+    return out;
+}
+
+int cmd_ideal(const IdealOpts &o)
+{
+    const Camera cam = load_camera_yaml(o.camera);
+    const StagePoints sp = project_stage_positions(o.positions, cam, o.pose, 1e-3);
     std::vector<cv::Point2d> img;
-    cv::projectPoints(P, rvec, tvec, K, D, img);
+    std::vector<size_t> of; // each point's stage position
+    for (size_t k = 0; k < sp.ideal_px.size(); k++)
+        for (const auto &q : sp.ideal_px[k]) {
+            img.push_back({q[0], q[1]});
+            of.push_back(k);
+        }
+    const bool grouped = sp.grouped;
     std::ostream *os = &std::cout;
     std::ofstream f;
     if (!o.out.empty()) {

@@ -20,6 +20,16 @@ struct IdealOpts {
     bool json_out = false;
 };
 int cmd_ideal(const IdealOpts &o);
+// The stage positions of a CSV (load_session_positions) through a pose file into the camera: per stage
+// position, per sphere, the centre in the camera frame (mm) and its ideal image (px, OpenCV's model with
+// the camera's distortion). A point less than min_depth_mm in front of the camera is refused by its CSV line.
+struct StagePoints {
+    std::vector<std::vector<std::array<double, 3>>> camera_mm;
+    std::vector<std::vector<std::array<double, 2>>> ideal_px;
+    bool grouped = false; // some position has more than one sphere (the position,x_mm,... form)
+};
+StagePoints project_stage_positions(const std::string &positions, const Camera &cam,
+                                    const std::string &pose_file, double min_depth_mm);
 // The stage positions of `sphere ideal` and `board session`: CSV position,x_mm,y_mm,z_mm (each sphere's
 // centre in the stage frame at each stage position, positions 0, 1, ... in the stage's order) or x_mm,y_mm,
 // z_mm (one sphere per position). Exit 3 naming the file and line. lines: each sphere's CSV line.
