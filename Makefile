@@ -51,7 +51,7 @@ CORE_SRC := $(wildcard common/src/*.c)
 SIML_SRC := $(wildcard sim/*.c)
 SIMB_SRC := boards/sim/sim_flash.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c boards/sim/sim_link.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
-HOST_SRC := $(wildcard host/*/*.cpp)
+HOST_SRC := $(filter-out host/python/%,$(wildcard host/*/*.cpp))
 HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
@@ -85,11 +85,11 @@ endif
 # the host tool and the test suites by this machine's.
 $(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core
 	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) $(BOARD_PIC) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
 
 $(BUILD)/simlib/%.o: sim/%.c | $(BUILD)/simlib
 	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -MMD -MP $(SIM_INC) -c $< -o $@
+	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) $(BOARD_PIC) -MMD -MP $(SIM_INC) -c $< -o $@
 
 $(BUILD)/sim/%.o: boards/sim/%.c | $(BUILD)/sim
 	@echo "  CC      $<"
@@ -102,7 +102,7 @@ $(BUILD)/fw/%.o: firmware/%.c | $(BUILD)/fw
 $(BUILD)/host/%.o: host/%.cpp | deps
 	@echo "  CXX     $<"
 	@mkdir -p $(@D)
-	$(Q)$(CXX) $(WARN_CXX) -O2 -g -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O2 -g -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 
 CORE_OBJ := $(patsubst common/src/%.c,$(BUILD)/core/%.o,$(CORE_SRC))
 SIML_OBJ := $(patsubst sim/%.c,$(BUILD)/simlib/%.o,$(SIML_SRC))
@@ -118,6 +118,22 @@ $(BIN)/ballcal: $(HOST_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) -o $@ $^ $(HOST_LIBS)
 
+# libballcal: the core, the renderer and the host engine (not the command line), with the C API of
+# host/api/ballcal.h; and the Python module over the same objects (all compiled -fPIC for it).
+LIB_OBJ := $(filter-out $(BUILD)/host/cli/%,$(HOST_OBJ)) $(SIML_OBJ) $(CORE_OBJ)
+# Debian's interpreter (its NumPy and pytest are the packages deps.sh installs), whatever python3 is on PATH
+PYTHON  := /usr/bin/python3
+PY_EXT  := $(shell $(PYTHON)-config --extension-suffix 2>/dev/null || echo .so)
+PY_INC   = $(patsubst -I%,-isystem %,$(shell $(PYTHON)-config --includes))
+$(BUILD)/libballcal.a: $(LIB_OBJ)
+	@echo "  AR      $@"
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(BUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(LIB_OBJ) | deps
+	@echo "  PYEXT   $@"
+	@mkdir -p $(@D)
+	$(Q)$(CXX) $(WARN_CXX) -O2 -g -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) $(PY_INC) \
+	    host/python/ballcal_py.cpp $(LIB_OBJ) -o $@ $(HOST_LIBS)
+
 $(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
 	$(Q)$(BOARD_CC) $(BOARD_LDFLAGS) -o $@ $^ $(BOARD_LIBS)
@@ -132,16 +148,16 @@ THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/%,$(
 TCLI_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter host/cli/%,$(HOST_SRC)))
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
-	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -fPIC -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
 $(TBUILD)/simlib/%.o: sim/%.c | $(TBUILD)/simlib
-	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -MMD -MP $(SIM_INC) -c $< -o $@
+	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -fPIC -MMD -MP $(SIM_INC) -c $< -o $@
 $(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/t/%.o: tests/firmware/%.c | $(TBUILD)/t
@@ -171,6 +187,19 @@ $(TBUILD)/ballcal-fw: $(TFW_OBJ) $(TBUILD)/sim/sim_board.o $(TSIM_OBJ) $(TCORE_O
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
 
+# The library and the Python module as make test installs them: the suites' sanitized objects.
+$(TBUILD)/libballcal.a: $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ)
+	$(Q)rm -f $@ && ar rcs $@ $^
+$(TBUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) | deps
+	@echo "  PYEXT   $@"
+	@mkdir -p $(@D)
+	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) \
+	    $(PY_INC) host/python/ballcal_py.cpp $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) -o $@ $(HOST_LIBS)
+$(TBUILD)/prefix/.installed: $(TBUILD)/libballcal.a $(TBUILD)/python/ballcal$(PY_EXT) tools/install.sh \
+    host/api/ballcal.h $(wildcard common/include/ballcal/*.h)
+	$(Q)rm -rf $(TBUILD)/prefix && sh tools/install.sh $(CURDIR)/$(TBUILD)/prefix $(TBUILD)/libballcal.a \
+	    $(TBUILD)/python/ballcal$(PY_EXT) > /dev/null && touch $@
+
 # Fuzz corpora and saved crash inputs, replayed under ASan/UBSan (make fuzz adds to them).
 $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Werror -O1 $(TDBG) $(SAN) -D_DEFAULT_SOURCE \
@@ -195,9 +224,18 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
                  $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX)))
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
-test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw
+test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed
 	$(Q)sh tools/check_layers.sh
-	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh $(TEST_BINS) tests/cm4/test_gadget.sh
+	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh $(TEST_BINS) \
+	    tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
+
+## install: libballcal (lib/libballcal.a, include/ballcal/, lib/pkgconfig/ballcal.pc), the Python module (lib/python3/dist-packages) and bin/ballcal under PREFIX (default /usr/local; DESTDIR honoured)
+PREFIX ?= /usr/local
+install: all $(BUILD)/libballcal.a $(BUILD)/python/ballcal$(PY_EXT)
+	$(Q)sh tools/install.sh "$(DESTDIR)$(PREFIX)" $(BUILD)/libballcal.a $(BUILD)/python/ballcal$(PY_EXT) $(BIN)/ballcal
+
+## python: the Python module build/sim/python/ballcal*.so (PYTHONPATH=build/sim/python python3 -c 'import ballcal')
+python: deps $(BUILD)/python/ballcal$(PY_EXT)
 
 ## cross: cross-build the CM4 board firmware (aarch64) and run its unit tests under qemu-aarch64
 cross: deps
@@ -218,7 +256,7 @@ $(BIN)/pov_%: tools/povray/pov_%.cpp tools/povray/pov_render.h | deps $(BIN)
 	    $(shell pkg-config --libs opencv4)
 
 ## bench: speed and accuracy of the core against OpenCV on the same frames
-bench: all
+bench: all $(BUILD)/python/ballcal$(PY_EXT)
 	$(Q)sh tools/bench.sh
 
 ## lint: cppcheck (warning, performance, portability), clang-tidy (analyzer, bugprone) and clang-format, zero findings
@@ -257,7 +295,7 @@ DIRS := $(BUILD)/core $(BUILD)/simlib $(BUILD)/sim $(BUILD)/fw $(BIN) \
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test cross run bench povray-check lint core-mcu fuzz fuzz-long clean
+.PHONY: help deps all test install python cross run bench povray-check lint core-mcu fuzz fuzz-long clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

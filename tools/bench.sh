@@ -3,7 +3,8 @@
 # (1392x1040, 10-14 spheres, 2 DN noise, 0.7 px blur), times the core's
 # whole per-frame job beside the OpenCV pipeline on the same PGM frames,
 # counts the core's instructions per frame with callgrind and estimates a
-# 1.2 GHz Cortex-A53, times the end-to-end job a user runs (files to JSON), and prints the sim
+# 1.2 GHz Cortex-A53, times the end-to-end job a user runs (files to JSON) beside OpenCV from the same
+# files, and --jobs 2, and a live fake camera at 100 fps, and prints the sim
 # board's real-time headroom.
 set -e
 B=build/bin
@@ -25,13 +26,65 @@ echo "== per-frame job, one core: ballcal (find, outline, fit, exact correction)
 echo "   (GaussianBlur 5x5, Canny 50/150, findContours, fitEllipse; cv::setNumThreads(1)); median of 30 runs"
 $B/ballcal sphere bench $frames $truths $cams --reps 30
 echo
-echo "== end to end, as a user runs it: files to JSON Lines in one process (sphere detect --camera --json)"
-echo "   the 6 rendered frames, 20 times over (120 files read from the page cache), one core"
+echo "== end to end, as a user runs it: files to JSON Lines in one process, beside OpenCV from the same files"
+echo "   the 6 rendered frames, 20 times over (120 files read from the page cache); per frame = (t(120) - t(1)) / 119,"
+echo "   so the process start is left out; one core (taskset -c 0) unless --jobs says otherwise; median of 3 runs"
 e2e=""
 for k in $(seq 20); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
-t1=$( { /usr/bin/time -f "%e" taskset -c 0 $B/ballcal sphere detect $D/f0.pgm --camera $D/f0.camera.yaml --json > /dev/null; } 2>&1 )
-tn=$( { /usr/bin/time -f "%e" taskset -c 0 $B/ballcal sphere detect $e2e --camera $D/f0.camera.yaml --json > /dev/null; } 2>&1 )
-echo "$t1 $tn" | awk '{ printf "end to end: %.2f ms per frame (120 frames in %.2f s; the process start and first frame %.2f s)\n", ($2 - $1) / 119 * 1000, $2, $1 }'
+# per_frame LABEL CPUS CMD...: ms per frame of CMD on the 120 files, from CMD on the first file alone
+per_frame() {
+    label=$1; cpus=$2; shift 2
+    python3 - "$label" "$cpus" "$@" -- $e2e <<'PY'
+import subprocess, sys, time
+args = sys.argv[1:]
+label, cpus = args[0], args[1]
+cut = args.index("--")
+cmd, files = args[2:cut], args[cut + 1:]
+pre = ["taskset", "-c", cpus]
+def run(fs):
+    t0 = time.perf_counter()
+    subprocess.run(pre + cmd[:3] + fs + cmd[3:], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+one = sorted(run(files[:1]) for _ in range(3))[1]
+many = sorted(run(files) for _ in range(3))[1]
+ms = (many - one) / (len(files) - 1) * 1000
+print(f"{label}\t{ms:.3f}")
+PY
+}
+{
+    per_frame "ballcal sphere detect --json --jobs 1" 0 $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 1
+    per_frame "ballcal sphere detect --json --jobs 2" 0,1 $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 2
+    per_frame "OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse" 0 $B/ballcal sphere opencv-baseline --json
+    per_frame "OpenCV: the same with Sobel + Canny(dx, dy)" 0 $B/ballcal sphere opencv-baseline --fast --json
+} > $D/e2e.tsv
+$B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm --camera $D/f0.camera.yaml \
+    --reps 30 --json 2>/dev/null | python3 -c "import json,sys; print(json.load(sys.stdin)['ballcal_ms'])" > $D/core_ms.txt
+python3 - $D/e2e.tsv $D/core_ms.txt <<'PY'
+import sys
+rows = [l.rstrip("\n").split("\t") for l in open(sys.argv[1])]
+ms = {k: float(v) for k, v in rows}
+core = float(open(sys.argv[2]).read())
+j1 = ms["ballcal sphere detect --json --jobs 1"]
+j2 = ms["ballcal sphere detect --json --jobs 2"]
+cv, cvf = ms["OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse"], ms["OpenCV: the same with Sobel + Canny(dx, dy)"]
+print(f"   {'pipeline, files to results':<66} {'ms/frame':>9} {'frames/s':>9}")
+for k, v in rows:
+    print(f"   {k:<66} {float(v):9.3f} {1000 / float(v):9.0f}")
+print(f"   {'the core alone (sphere bench: bc_detect_spheres on frames in memory)':<66} {core:9.3f} {1000 / core:9.0f}")
+print(f"   end to end, one thread: {cv / j1:.1f}x OpenCV's Canny pipeline (target >= 10x), {cvf / j1:.1f}x its Sobel + Canny(dx, dy) variant (target >= 4x)")
+print(f"   --jobs 2: {j1 / j2:.2f}x the one-thread throughput (target >= 1.8x); files to JSON cost {j1 / core:.2f}x the core alone")
+PY
+echo
+echo "== live: Aravis's fake camera at 100 fps, 1392 x 1040 Mono8 (the frame f0 injected), 300 frames measured as they arrive"
+$B/ballcal sphere detect --device aravis:Fake_1 --inject $D/f0.pgm --camera $D/f0.camera.yaml --frames 300 --frame-rate 100 \
+    --json 2> $D/live.json > $D/live.jsonl
+python3 - $D/live.json <<'PY'
+import json, sys
+s = json.loads(open(sys.argv[1]).read().strip().splitlines()[-1])
+print(f"   {s['measured']} frames measured in {s['seconds']:.2f} s ({s['measured_fps']:.1f} fps), {s['dropped']} dropped, "
+      f"{s['underruns']} stream underruns, {s['incomplete']} incomplete (target: every frame, 0 dropped)")
+PY
+echo
 if command -v valgrind >/dev/null 2>&1; then
     echo
     echo "== instructions per frame (callgrind, inside bc_detect_spheres), frame f0"

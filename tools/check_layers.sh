@@ -30,6 +30,8 @@ out=$(
     check 'host/board/*' 'ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*'
     check 'host/camcal/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|camcal/.*|$SIMH"
     check 'host/linescan/*' 'ballcal/.*|common/.*|board/.*|linescan/.*'
+    check 'host/api/*' 'ballcal/.*|common/.*|sphere/.*|api/.*'
+    check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*'
     check 'host/studies/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*|camcal/.*|linescan/.*|studies/.*|$SIMH"
 )
 if [ -n "$out" ]; then

@@ -26,6 +26,11 @@ run() {
 }
 ballcal() { "$B/ballcal" "$@"; }
 run sphere_detect ballcal sphere detect $P.png --camera $P.camera.yaml --radius-mm 25 --json
+run sphere_cameras ballcal sphere cameras --fake --json
+run sphere_opencv_baseline ballcal sphere opencv-baseline $P.png --json
+# live: a fake camera showing the POV-Ray frame (the records are sphere_detect's)
+run sphere_detect_live ballcal sphere detect --device aravis:Fake_1 --inject $P.png --camera $P.camera.yaml --frames 2 --json
+cat $o/sphere_detect_live.jsonl >> $o/sphere_detect.jsonl && rm $o/sphere_detect_live.jsonl
 run sphere_score ballcal sphere score $o/sphere_detect.jsonl --truth $P.truth.json --json
 run sphere_render ballcal sphere render -o $t/r.pgm --truth $t/r.truth.json --random 3 --width 320 --height 240 --json
 run sphere_bench ballcal sphere bench $t/r.pgm --truth $t/r.truth.json --reps 2 --json

@@ -4,6 +4,8 @@
 BOARD_DESC    := x86-64 simulation board (Linux process)
 BOARD_CC      := gcc
 BOARD_CFLAGS  := -O2 -g
+# The core and renderer also go into libballcal and the Python module (position-independent).
+BOARD_PIC     := -fPIC
 BOARD_LDFLAGS :=
 BOARD_LIBS    := -lcjson -lm
 BOARD_HOSTED  := 1

@@ -355,8 +355,8 @@ static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc
  * clean, with a semi-major axis within [0.7, 1.4] x the inscribed radius
  * (+ 2 cells); the centre is then flagged occluded, not merged. At most
  * BC_MAX_DISC_TRIES blobs a frame (bc_find_blobs resets the count). */
-static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
-                         bc_sphere *s)
+static int measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
+                        bc_sphere *s)
 {
     bc_disc d;
     bc_sphere t;
@@ -364,9 +364,9 @@ static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws
     size_t n;
     int64_t a, lo, hi;
     /* bounded work per frame: a frame of clutter keeps its merged flags */
-    if (ws->disc_tries >= BC_MAX_DISC_TRIES) return;
+    if (ws->disc_tries >= BC_MAX_DISC_TRIES) return 0;
     ws->disc_tries++;
-    if (bc_disc_seed(f, ws, b, &d) || d.r_px < BC_MIN_RADIUS_PX || d.second_q8 >= 154u) return;
+    if (bc_disc_seed(f, ws, b, &d) || d.r_px < BC_MIN_RADIUS_PX || d.second_q8 >= 154u) return 0;
     nr = (uint32_t)d.r_px * 25u / 4u;
     if (nr < 32u) nr = 32u;
     if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
@@ -374,7 +374,7 @@ static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws
     n = collect(f, ws, b, &d, nr, &off);
     gate_disc(ws, n, d.cx, d.cy);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES_DISC, &t);
-    if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return;
+    if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return 0;
     /* the seed is a grid cell, up to a cell off the centre: gate again about
      * the fitted centre and refit */
     {
@@ -382,15 +382,18 @@ static void measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws
         sphere_init(b, b->flags & ~(uint32_t)(BC_FLAG_MERGED | BC_FLAG_TRUNCATED), (uint16_t)nr, &t);
         gate_disc(ws, n, cx, cy);
         fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES_DISC, &t);
-        if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return;
+        if (t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) return 0;
     }
     a = t.ellipse.a;
     lo = ((int64_t)d.r_px * 7 / 10 - 2 * (int64_t)d.cell) * BC_Q16_ONE;
     hi = ((int64_t)d.r_px * 14 / 10 + 2 * (int64_t)d.cell) * BC_Q16_ONE;
-    if (a < lo || a > hi) return;
-    if (!(b->flags & BC_FLAG_MERGED) && popcount32(t.flags) >= popcount32(s->flags & ~BC_FLAGS_INFO)) return;
+    if (a < lo || a > hi) return 0;
+    if (!(b->flags & BC_FLAG_MERGED) && popcount32(t.flags) >= popcount32(s->flags & ~BC_FLAGS_INFO))
+        return 0;
     t.flags |= BC_FLAG_OCCLUDED;
     *s = t;
+    ws->trace_n = (uint32_t)n;
+    return 1;
 }
 
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
@@ -401,9 +404,19 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     sphere_init(b, b->flags, b->nrays, s);
     n = collect(f, ws, b, NULL, b->nrays, &off);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, s);
-    if ((b->flags & BC_FLAG_MERGED) ||
-        (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS)))
-        measure_disc(f, p, ws, b, s);
+    ws->trace_n = (uint32_t)n;
+    if (((b->flags & BC_FLAG_MERGED) ||
+         (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
+        !measure_disc(f, p, ws, b, s) && ws->trace) {
+        /* the disc attempt was not taken but used ws->pts: redo the blob's
+         * outline so that the trace shows what was fitted (same inputs, same
+         * points; *s is already that result) */
+        bc_sphere t;
+        sphere_init(b, b->flags, b->nrays, &t);
+        n = collect(f, ws, b, NULL, b->nrays, &off);
+        fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, &t);
+        ws->trace_n = (uint32_t)n;
+    }
     return BC_OK;
 }
 

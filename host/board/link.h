@@ -2,6 +2,7 @@
 // for the sim board, USB bulk through libusb for a real one) and the client
 // that numbers commands, retries them and waits for their ACK or NAK.
 #pragma once
+#include "common/exit_codes.h"
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -16,10 +17,6 @@
 namespace ballcal
 {
 
-// The link failed: the device is gone, unplugged, or never answered.
-struct LinkError : std::runtime_error {
-    using std::runtime_error::runtime_error;
-};
 // The board refused a command (NAK) with a code and a reason.
 struct BoardError : std::runtime_error {
     int code;

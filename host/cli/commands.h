@@ -8,6 +8,7 @@
 
 #include "common/exit_codes.h"
 #include "common/camera.h"
+#include "sphere/detector.h"
 #include "studies/accuracy.h"
 #include "studies/linescan_sim.h"
 #include "studies/simulate.h"
@@ -15,14 +16,25 @@
 namespace ballcal::cli
 {
 struct DetectOpts {
-    std::vector<std::string> images;
-    std::string camera, params, correction, engine = "fixed", polarity = "auto";
-    double radius_mm = 0;
-    int bits = 0, min_contrast = -1;
-    std::string refine = "none";
-    bool json_out = false;
+    DetectSettings s;
+    std::vector<std::string> images; // files and directories
+    int jobs = 0;                    // 0: the machine's cores
+    std::string overlay;             // DIR: a PNG per image of what was measured
+    bool json_out = false, quiet = false;
+    // live: --device aravis:ID
+    std::string device, inject;
+    int frames = 100, queue = 8, timeout_ms = 3000;
+    double exposure_us = 0, frame_rate_hz = 0;
+    std::string pixel_format = "Mono8";
 };
+// sphere detect: files and directories (sphere_files.cpp), or a live camera (sphere_live.cpp).
 int cmd_detect(const DetectOpts &o);
+int cmd_detect_live(const DetectOpts &o);
+// sphere cameras: the Aravis cameras this machine sees (with fake: Aravis's in-process fake too).
+struct CamerasOpts {
+    bool json_out = false, fake = false;
+};
+int cmd_list_cameras(const CamerasOpts &o);
 
 struct RenderOpts {
     std::string scene, out, truth;

@@ -81,7 +81,7 @@ CLI::Validator in(double lo, double hi)
 void list_commands(CLI::App *group, const std::string &what)
 {
     std::string d = what + ": ";
-    for (const CLI::App *c : group->get_subcommands([](CLI::App *) { return true; }))
+    for (const CLI::App *c : group->get_subcommands([](CLI::App *c) { return !c->get_name().empty(); }))
         d += c->get_name() + ", ";
     d.resize(d.size() - 2);
     group->description(d);
@@ -94,36 +94,79 @@ void add_detect(CLI::App *sphere, Run &run)
     auto *det = sphere->add_subcommand(
         "detect", "find spheres in images and report the image of each sphere centre to subpixel precision");
     auto &d = command<DetectOpts>(det, run, cmd_detect);
-    det->add_option("IMAGE", d.images, "PGM (P5, 8/16 bit) or PNG (8/16 bit; colour is converted to grey)")
-        ->required();
-    det->add_option("--camera", d.camera, "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients");
-    det->add_option("--params", d.params, "board parameter file PARAMS.json (poly coefficients, settings)");
     det->add_option(
-           "--correction", d.correction,
+        "IMAGE", d.images,
+        "PGM (P5, 8/16 bit), PNG or TIFF (8/16 bit; colour is converted to grey), or a directory: "
+        "its .pgm/.png/.tif/.tiff files, sorted by name");
+    det->add_option("--camera", d.s.camera,
+                    "OpenCV FileStorage YAML: camera_matrix, distortion_coefficients");
+    det->add_option("--params", d.s.params, "board parameter file PARAMS.json (poly coefficients, settings)");
+    det->add_option(
+           "--correction", d.s.correction,
            "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: exact "
            "with --camera, poly with --params only, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
-    det->add_option("--radius-mm", d.radius_mm, "sphere radius in mm: also report the 3D centre (exact mode)")
+    det->add_option("--radius-mm", d.s.radius_mm,
+                    "sphere radius in mm: also report the 3D centre (exact mode)")
         ->check(in(0, 1e4));
-    det->add_option("--engine", d.engine,
+    det->add_option("--engine", d.s.engine,
                     "fixed (the board's fixed-point core, default) | float (double reference)")
         ->check(CLI::IsMember({"fixed", "float"}));
-    det->add_option("--polarity", d.polarity, "auto | bright (spheres brighter) | dark")
+    det->add_option("--polarity", d.s.polarity, "auto | bright (spheres brighter) | dark")
         ->check(CLI::IsMember({"auto", "bright", "dark"}));
-    det->add_option("--bits", d.bits,
+    det->add_option("--bits", d.s.bits,
                     "significant bits of 16-bit data (9..16; default: the bit length of the frame's largest "
                     "pixel, so 12-bit data in a 16-bit file is measured as 12-bit)")
         ->check(in(8, 16));
     det->add_option(
-           "--min-contrast", d.min_contrast,
+           "--min-contrast", d.s.min_contrast,
            "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
            "or the --params file's)")
         ->check(in(0, 255));
-    det->add_option("--refine", d.refine,
+    det->add_option("--refine", d.s.refine,
                     "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "
                     "light, ambient, background plane, edge blur; needs --camera); none (default)")
         ->check(CLI::IsMember({"none", "photometric"}));
+    det->add_option(
+           "-j,--jobs", d.jobs,
+           "frames measured in parallel (default: the machine's cores); results are written in input "
+           "order, identical to one job")
+        ->check(in(1, 256));
+    det->add_option(
+        "--overlay", d.overlay,
+        "write DIR/<image>.overlay.png per image: outline points used (green) and rejected (red), "
+        "the ellipse, the ellipse centre (+), the sphere centre (x), index and flags");
+    det->add_flag("-q,--quiet", d.quiet, "no progress bar (it is shown only on a terminal, on stderr)");
+    auto *live = det->add_option_group("live camera", "measure frames from a camera as they arrive");
+    live->add_option(
+        "--device", d.device,
+        "aravis:ID: an area-scan GigE Vision or USB3 Vision camera (`ballcal sphere cameras` lists "
+        "them; aravis:Fake_1 is Aravis's fake camera); no IMAGE then");
+    live->add_option("--frames", d.frames, "live: frames to measure (default 100)")->check(in(1, 1e9));
+    live->add_option("--exposure-us", d.exposure_us, "live: exposure time, us (default: the camera's)")
+        ->check(in(1, 1e8));
+    live->add_option("--frame-rate", d.frame_rate_hz,
+                     "live: AcquisitionFrameRate, Hz (default: the camera's)")
+        ->check(in(0.01, 1e6));
+    live->add_option("--pixel-format", d.pixel_format, "live: Mono8 | Mono10 | Mono12 | Mono16 (unpacked)")
+        ->check(CLI::IsMember({"Mono8", "Mono10", "Mono12", "Mono16"}));
+    live->add_option("--queue", d.queue,
+                     "live: frames buffered between the camera and the measurement (default 8); a frame that "
+                     "finds the queue full is dropped and counted")
+        ->check(in(2, 1024));
+    live->add_option("--timeout-ms", d.timeout_ms, "live: give up when no frame arrives for this long")
+        ->check(in(1, 600000));
+    live->add_option(
+            "--inject", d.inject,
+            "live, Aravis fake camera only: the image (or directory of images, in turn) the fake sensor "
+            "shows")
+        ->group("");
     det->add_flag("--json", d.json_out, "one JSON object per image per line");
+    auto *cams =
+        sphere->add_subcommand("cameras", "list the GigE Vision and USB3 Vision cameras Aravis sees");
+    auto &cj = command<CamerasOpts>(cams, run, cmd_list_cameras);
+    cams->add_flag("--fake", cj.fake, "also list Aravis's in-process fake camera (Fake_1), for tests");
+    cams->add_flag("--json", cj.json_out, "one JSON object per camera per line");
 }
 
 // sphere render, score, bench, accuracy: frames with ground truth
@@ -175,6 +218,14 @@ void add_files(CLI::App *sphere, Run &run)
     acc->add_option("--out", ao.out, "output folder (created)");
     acc->add_option("--frames", ao.frames, "frames per sweep point")->check(in(1, 1e5));
     acc->add_flag("--json", ao.json_out, "print the report as JSON");
+    auto *bl = sphere->add_subcommand(
+        "opencv-baseline",
+        "the OpenCV ellipse pipeline on files, as make bench times it beside sphere detect");
+    auto &bo2 = command<BaselineOpts>(bl, run, cmd_opencv_baseline);
+    bl->add_option("IMAGE", bo2.images, "PGM, PNG or TIFF files (cv::imread)")->required();
+    bl->add_flag("--fast", bo2.fast, "Sobel + Canny(dx, dy) instead of Canny(image): the same edges, faster");
+    bl->add_flag("--json", bo2.json_out,
+                 "one JSON object per image per line: the ellipses (uncorrected centres)");
 }
 
 // sphere simulate, sensitivity: Gu 2012's studies
@@ -681,7 +732,8 @@ bool unknown_command(CLI::App &app, int argc, char **argv)
     for (int i = 1; i < argc && group; i++) {
         const std::string w = argv[i];
         if (w.empty() || w[0] == '-') return false;
-        const auto subs = group->get_subcommands([](CLI::App *) { return true; });
+        // option groups are nameless subcommands to CLI11: not commands
+        const auto subs = group->get_subcommands([](CLI::App *c) { return !c->get_name().empty(); });
         if (subs.empty()) return false;
         std::vector<std::string> names;
         CLI::App *next = nullptr;

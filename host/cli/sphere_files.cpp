@@ -1,5 +1,12 @@
 // `ballcal sphere detect | render | score`: the command bodies of the sphere tool on files.
+#include <algorithm>
+#include <atomic>
+#include <cctype>
 #include <cmath>
+#include <condition_variable>
+#include <filesystem>
+#include <mutex>
+#include <thread>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -15,7 +22,10 @@
 #include "common/image_io.h"
 #include "common/input.h"
 #include "sim/scene.h"
+#include "sphere/detector.h"
 #include "sphere/engine.h"
+#include "sphere/overlay.h"
+#include "common/progress.h"
 #include "sphere/photometric.h"
 
 namespace ballcal::cli
@@ -26,221 +36,175 @@ using nlohmann::json;
 namespace
 {
 
-json sphere_json(const SphereOut &s)
+// The table a terminal user reads for one frame.
+std::string detection_table(const std::string &path, const FrameOut &fo, uint32_t w, uint32_t h,
+                            const DetectConfig &c)
 {
-    json j = {
-        {"u", s.u},
-        {"v", s.v},
-        {"u_undistorted", s.u_und},
-        {"v_undistorted", s.v_und},
-        {"ellipse", {{"cx", s.ecx}, {"cy", s.ecy}, {"a", s.ea}, {"b", s.eb}, {"angle_deg", s.eangle}}},
-        {"edge_points", s.edge_points},
-        {"rays", s.rays},
-        {"arc_coverage_deg", s.arc_deg},
-        {"fit_rms_px", s.fit_rms},
-        {"contrast", s.contrast},
-        // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
-        {"shade",
-         {{"cos", s.shade[0]},
-          {"sin", s.shade[1]},
-          {"sigma", s.shade_noise},
-          {"shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1])}}},
-        {"flags", flag_names(s.flags)}};
-    if (s.has_3d) j["center_mm"] = s.center_mm;
-    return j;
-}
-
-// Why a frame gave no blobs at all: its two grey classes are too close.
-std::string frame_flat_reason(const Image &img, const bc_params &bp)
-{
-    return "the frame's dark and bright classes differ by less than min_contrast " +
-           std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " +
-           std::to_string(img.bits) + "-bit; set --bits or --min-contrast if that is wrong)";
-}
-
-// The correction and camera a detect run uses, from its options; EXIT_USAGE with a message when they
-// do not fit together.
-int detect_params(const DetectOpts &o, Params &dp)
-{
-    if (!o.params.empty()) dp = load_params_json(o.params);
-    if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
-    if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
-    if (o.polarity != "auto") dp.polarity = o.polarity;
-    if (o.min_contrast >= 0) dp.min_contrast = o.min_contrast;
-    // Default correction: exact with --camera, poly with --params alone (the
-    // file's own setting when it has no poly block), else none.
-    if (!o.correction.empty())
-        dp.correction = o.correction;
-    else if (!o.camera.empty())
-        dp.correction = "exact";
-    else if (!o.params.empty())
-        dp.correction = dp.poly ? "poly" : dp.correction;
-    else
-        dp.correction = "none";
-    if (dp.correction == "exact" && !dp.camera) {
-        std::cerr
-            << "ballcal: --correction exact needs a camera (--camera CAM.yaml or a camera in --params)\n";
-        return EXIT_USAGE;
-    }
-    if (o.refine == "photometric" && (dp.correction != "exact" || !dp.camera)) {
-        std::cerr << "ballcal: --refine photometric needs --camera CAM.yaml and exact correction\n";
-        return EXIT_USAGE;
-    }
-    if (dp.correction == "poly" && !dp.poly) {
-        std::cerr << "ballcal: --correction poly needs --params with a poly block\n";
-        return EXIT_USAGE;
-    }
-    // the 3D centre comes from the cone fit: a radius without it would be silently ignored
-    if (o.radius_mm > 0 && dp.correction != "exact") {
-        std::cerr << "ballcal: --radius-mm gives the 3D centre of the exact correction: it needs --camera "
-                     "CAM.yaml (and --correction exact, the default with a camera)\n";
-        return EXIT_USAGE;
-    }
-    return EXIT_OK_;
-}
-
-// One frame's result as one JSON Lines record: the spheres, and every candidate or blob not trusted
-// with its reasons.
-json detection_json(const std::string &path, const Image &img, const FrameOut &fo,
-                    const std::vector<PhotoFit> &photo, const DetectOpts &o, const Params &dp,
-                    const bc_params &bp)
-{
-    json j = {{"image", path},
-              {"width", img.width},
-              {"height", img.height},
-              {"engine", o.engine},
-              {"correction", dp.correction},
-              {"threshold", fo.threshold},
-              {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
-    j["spheres"] = json::array();
-    j["rejected"] = json::array();
-    for (size_t k = 0; k < fo.spheres.size(); k++) {
-        json sj = sphere_json(fo.spheres[k]);
-        if (k < photo.size()) sj["photometric"] = photometric_json(photo[k]);
-        j["spheres"].push_back(sj);
-        if (fo.spheres[k].flags & ~BC_FLAGS_INFO)
-            j["rejected"].push_back({{"sphere", k},
-                                     {"u", fo.spheres[k].u},
-                                     {"v", fo.spheres[k].v},
-                                     {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
-    }
-    if (fo.too_small)
-        j["rejected"].push_back(
-            {{"blobs", fo.too_small},
-             {"reasons", {"smaller than min_radius_px " + std::to_string(bp.det.min_radius_px)}}});
-    if (fo.too_large)
-        j["rejected"].push_back(
-            {{"blobs", fo.too_large},
-             {"reasons", {"larger than max_radius_px " + std::to_string(bp.det.max_radius_px)}}});
-    if (fo.dropped)
-        j["rejected"].push_back(
-            {{"blobs", fo.dropped},
-             {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
-    if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(img, bp)}}});
-    j["bits"] = img.bits;
-    return j;
-}
-
-void print_detection_table(const std::string &path, const Image &img, const FrameOut &fo, const DetectOpts &o,
-                           const Params &dp)
-{
-    std::printf("%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n", path.c_str(),
-                img.width, img.height, fo.spheres.size(), fo.threshold,
-                fo.polarity == BC_POL_DARK ? "dark" : "bright",
-                fo.polarity == BC_POL_DARK ? "bright" : "dark", dp.correction.c_str(), o.engine.c_str());
-    std::printf("  %3s %11s %11s %8s %8s %6s %5s %8s  %s\n", "#", "u", "v", "a", "b", "pts", "arc", "rms",
-                "flags");
+    std::string t;
+    char line[512];
+    std::snprintf(
+        line, sizeof line, "%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
+        path.c_str(), w, h, fo.spheres.size(), fo.threshold, fo.polarity == BC_POL_DARK ? "dark" : "bright",
+        fo.polarity == BC_POL_DARK ? "bright" : "dark", c.dp.correction.c_str(), c.settings.engine.c_str());
+    t += line;
+    std::snprintf(line, sizeof line, "  %3s %11s %11s %8s %8s %6s %5s %8s  %s\n", "#", "u", "v", "a", "b",
+                  "pts", "arc", "rms", "flags");
+    t += line;
     int i = 0;
     for (const auto &s : fo.spheres) {
         std::string fl;
         for (const auto &n : flag_names(s.flags)) fl += (fl.empty() ? "" : ",") + n;
-        std::printf("  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f  %s\n", i++, s.u, s.v, s.ea, s.eb,
-                    s.edge_points, s.arc_deg, s.fit_rms, fl.empty() ? "ok" : fl.c_str());
+        std::snprintf(line, sizeof line, "  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f  %s\n", i++, s.u, s.v,
+                      s.ea, s.eb, s.edge_points, s.arc_deg, s.fit_rms, fl.empty() ? "ok" : fl.c_str());
+        t += line;
     }
+    return t;
 }
 
-// A capacity of the core reached is never silent: on stderr as well as in the JSON's "rejected".
-void warn_capacity(const std::string &path, const FrameOut &fo)
+bool image_name(const std::filesystem::path &p)
 {
-    std::fflush(stdout);
-    if (fo.dropped)
-        std::fprintf(stderr,
-                     "ballcal: %s: %u more spheres were found than the %u a frame reports (BC_MAX_SPHERES); "
-                     "they are not measured: crop the frame or split the scene\n",
-                     path.c_str(), unsigned(fo.dropped), unsigned(BC_MAX_SPHERES));
-    if (fo.label_overflow)
-        std::fprintf(stderr,
-                     "ballcal: %s: the frame has more blobs than the core's label table holds; some were not "
-                     "searched (a noisy or textured background: raise detect.threshold)\n",
-                     path.c_str());
+    std::string e = p.extension().string();
+    for (auto &ch : e) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+    return e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff";
 }
 
-// Never a silent empty result: when no sphere of the frame is trusted, say why on stderr.
-void explain_untrusted(const std::string &path, const Image &img, const FrameOut &fo, const bc_params &bp)
+// The files a detect run measures: each argument, and for a directory its images (.pgm, .png, .tif,
+// .tiff), sorted by name. A directory without images is an input error.
+std::vector<std::string> expand_images(const std::vector<std::string> &args)
 {
-    size_t trusted = 0;
-    for (const auto &s : fo.spheres) trusted += !(s.flags & ~BC_FLAGS_INFO);
-    if (trusted) return;
-    std::string why;
-    if (fo.flat) why = frame_flat_reason(img, bp);
-    std::map<std::string, int> n;
-    for (const auto &s : fo.spheres)
-        for (const auto &r : flag_names(s.flags & ~BC_FLAGS_INFO)) n[r]++;
-    for (const auto &kv : n) why += (why.empty() ? "" : ", ") + std::to_string(kv.second) + " " + kv.first;
-    if (fo.too_small)
-        why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
-    if (fo.too_large)
-        why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
-    if (why.empty()) why = "no blob of the expected polarity";
-    std::fflush(stdout);
-    std::fprintf(stderr, "ballcal: %s: no trusted sphere (%zu candidates: %s)\n", path.c_str(),
-                 fo.spheres.size(), why.c_str());
+    std::vector<std::string> out;
+    for (const auto &a : args) {
+        std::error_code ec;
+        if (!std::filesystem::is_directory(a, ec)) {
+            out.push_back(a);
+            continue;
+        }
+        std::vector<std::string> in;
+        for (const auto &de : std::filesystem::directory_iterator(a, ec))
+            if (de.is_regular_file(ec) && image_name(de.path())) in.push_back(de.path().string());
+        if (ec) throw std::runtime_error(a + ": cannot list the directory (" + ec.message() + ")");
+        if (in.empty())
+            throw std::runtime_error(a + ": the directory holds no image (.pgm, .png, .tif, .tiff)");
+        std::sort(in.begin(), in.end());
+        out.insert(out.end(), in.begin(), in.end());
+    }
+    return out;
+}
+
+// One frame's output, as the run prints it: stdout text, stderr text, exit code.
+struct FrameText {
+    std::string out, err;
+    int rc = EXIT_OK_;
+    bool done = false;
+};
+
+// A worker's state: its own core workspace, file buffer and image buffer.
+struct Worker {
+    Worker(std::shared_ptr<const DetectConfig> c, bool trace) : det(std::move(c)) { det.set_trace(trace); }
+    Detector det;
+    ImageReader reader;
+    Image img;
+};
+
+FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &o)
+{
+    FrameText t;
+    try {
+        w.reader.read(path, w.img);
+        w.det.prepare(w.img, path);
+        const FrameReport r = w.det.measure(w.img, path);
+        if (o.json_out)
+            t.out = r.record.dump() + "\n";
+        else {
+            t.out = detection_table(path, r.fo, w.img.width, w.img.height, w.det.config());
+            if (!r.untrusted.empty()) t.err += "ballcal: " + r.untrusted + "\n";
+        }
+        for (const auto &n : r.notes) t.err += "ballcal: " + n + "\n";
+        if (!o.overlay.empty()) write_overlay(o.overlay, path, w.img, r);
+    } catch (const std::exception &e) {
+        t.err += std::string("ballcal: ") + e.what() + "\n";
+        t.rc = EXIT_INPUT;
+    }
+    return t;
 }
 
 } // namespace
 
 int cmd_detect(const DetectOpts &o)
 {
-    Params dp;
-    if (int err = detect_params(o, dp)) return err;
-    const bc_params bp = to_fixed(dp, o.params.empty() ? "options" : o.params);
-    const Params fixed_view = from_fixed(bp); // what the board would hold
-    auto ws = std::make_unique<bc_workspace>();
-    int rc = EXIT_OK_;
-    for (const auto &path : o.images) {
-        Image img;
-        try {
-            img = load_image(path);
-            if (o.bits) set_bits(img, o.bits, path);
-        } catch (const std::exception &e) {
-            std::cerr << "ballcal: " << e.what() << "\n";
-            rc = EXIT_INPUT;
-            continue;
+    if (!o.device.empty()) return cmd_detect_live(o);
+    if (o.images.empty())
+        throw UsageError("sphere detect: give IMAGE files or directories, or --device aravis:ID");
+    const auto cfg = make_detect_config(o.s);
+    const std::vector<std::string> files = expand_images(o.images);
+    if (!o.overlay.empty()) {
+        std::error_code ec;
+        std::filesystem::create_directories(o.overlay, ec);
+        if (ec || !std::filesystem::is_directory(o.overlay))
+            throw std::runtime_error(o.overlay + ": cannot create the overlay directory" +
+                                     (ec ? " (" + ec.message() + ")" : std::string()));
+        // two inputs of one name would write one overlay
+        std::map<std::string, std::string> seen;
+        for (const auto &f : files) {
+            const auto [it, fresh] = seen.emplace(overlay_path(o.overlay, f), f);
+            if (!fresh)
+                throw UsageError("--overlay: " + it->second + " and " + f + " would both write " + it->first +
+                                 ": give images of distinct names, or one directory at a time");
         }
-        if (dp.camera && dp.camera->width && dp.camera->height &&
-            (uint32_t(dp.camera->width) != img.width || uint32_t(dp.camera->height) != img.height)) {
-            std::cerr << "ballcal: " << path << ": image is " << img.width << "x" << img.height
-                      << " but the camera (" << (o.camera.empty() ? o.params : o.camera) << ") is "
-                      << dp.camera->width << "x" << dp.camera->height << "\n";
-            rc = EXIT_INPUT;
-            continue;
-        }
-        FrameOut fo =
-            o.engine == "float" ? detect_float(img, bp, fixed_view, *ws) : detect_fixed(img, bp, *ws);
-        std::vector<PhotoFit> photo;
-        if (o.refine == "photometric")
-            for (auto &s : fo.spheres) {
-                photo.push_back(refine_photometric(img, *dp.camera, s, *ws));
-                apply_photometric(photo.back(), *dp.camera, dp.radius_mm, s);
-            }
-        if (o.json_out) {
-            std::cout << detection_json(path, img, fo, photo, o, dp, bp).dump() << "\n";
-        } else {
-            print_detection_table(path, img, fo, o, dp);
-            explain_untrusted(path, img, fo, bp);
-        }
-        warn_capacity(path, fo);
     }
+    const size_t n = files.size();
+    size_t jobs = o.jobs > 0 ? size_t(o.jobs) : std::max(1u, std::thread::hardware_concurrency());
+    jobs = std::min(jobs, n);
+    Progress prog("sphere detect", n, !o.quiet && n > 1);
+    int rc = EXIT_OK_;
+    auto emit = [&](FrameText &t) {
+        if (!t.out.empty()) std::fwrite(t.out.data(), 1, t.out.size(), stdout);
+        if (!t.err.empty()) {
+            std::fflush(stdout);
+            std::fwrite(t.err.data(), 1, t.err.size(), stderr);
+        }
+        rc = std::max(rc, t.rc);
+        t = FrameText{};
+    };
+    if (jobs <= 1) {
+        Worker w(cfg, !o.overlay.empty());
+        for (size_t i = 0; i < n; i++) {
+            FrameText t = detect_one(w, files[i], o);
+            emit(t);
+            prog.update(i + 1);
+        }
+        return rc;
+    }
+    // Workers take the next file as they finish; the results are written in input order as soon as
+    // every earlier one is in.
+    std::vector<FrameText> slots(n);
+    std::atomic<size_t> next{0};
+    std::mutex m;
+    std::condition_variable cv;
+    std::vector<std::thread> pool;
+    for (size_t k = 0; k < jobs; k++)
+        pool.emplace_back([&] {
+            Worker w(cfg, !o.overlay.empty());
+            for (size_t i; (i = next.fetch_add(1)) < n;) {
+                FrameText t = detect_one(w, files[i], o);
+                t.done = true;
+                std::lock_guard<std::mutex> lk(m);
+                slots[i] = std::move(t);
+                cv.notify_one();
+            }
+        });
+    for (size_t i = 0; i < n; i++) {
+        FrameText t;
+        {
+            std::unique_lock<std::mutex> lk(m);
+            cv.wait(lk, [&] { return slots[i].done; });
+            t = std::move(slots[i]);
+            slots[i] = FrameText{};
+        }
+        emit(t);
+        prog.update(i + 1);
+    }
+    for (auto &th : pool) th.join();
     return rc;
 }
 

@@ -20,5 +20,9 @@ enum Exit {
 struct UsageError : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
+// The link failed: the device is gone, unplugged, or never answered (a board, a camera): exit 5.
+struct LinkError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
 
 } // namespace ballcal

@@ -66,10 +66,16 @@ uint64_t pgm_number(const uint8_t *p, size_t n, size_t &i, const std::string &na
 
 Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
 {
+    Image img;
+    parse_pgm_into(p, n, name, img);
+    return img;
+}
+
+void parse_pgm_into(const uint8_t *p, size_t n, const std::string &name, Image &img)
+{
     if (n < 2 || p[0] != 'P') bad(name, "not a PGM file (no 'P' magic)");
     if (p[1] != '5') bad(name, std::string("unsupported PNM type P") + char(p[1]) + " (only binary P5 grey)");
     size_t i = 2;
-    Image img;
     img.width = uint32_t(pgm_number(p, n, i, name, "width", BC_MAX_WIDTH));
     img.height = uint32_t(pgm_number(p, n, i, name, "height", BC_MAX_HEIGHT));
     uint64_t maxval = pgm_number(p, n, i, name, "maxval", 65535);
@@ -91,44 +97,57 @@ Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
     if (bpp == 1) {
         std::memcpy(img.data.data(), p + i, need);
     } else {
-        for (size_t k = 0; k < size_t(img.width) * img.height; k++) {
-            uint16_t v = uint16_t((p[i + 2 * k] << 8) | p[i + 2 * k + 1]); // PGM is big-endian
-            if (v > maxval) v = uint16_t(maxval);
-            std::memcpy(&img.data[2 * k], &v, 2);
+        const uint8_t *src = p + i;
+        auto *dst = reinterpret_cast<uint16_t *>(img.data.data()); // vector storage is aligned for it
+        const uint16_t mv = uint16_t(maxval);
+        for (size_t k = 0, m = size_t(img.width) * img.height; k < m; k++) {
+            const uint16_t v = uint16_t((src[2 * k] << 8) | src[2 * k + 1]); // PGM is big-endian
+            dst[k] = v > mv ? mv : v;
         }
     }
-    return img;
 }
 
-Image load_image(const std::string &path)
+void ImageReader::read(const std::string &path, Image &img)
 {
     // One bounded bulk read: the largest frame the core takes, 16 bits a pixel, plus room for a
-    // header (a PNG of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
+    // header (a PNG or TIFF of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
     // rather than read without end.
-    const std::string file =
-        read_input_file(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
-    const auto *data = reinterpret_cast<const uint8_t *>(file.data());
-    if (file.size() >= 2 && data[0] == 'P') {
-        Image img = parse_pgm(data, file.size(), path);
+    read_input_into(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20), file_);
+    const uint8_t *data = file_.data();
+    const size_t n = file_.size();
+    if (n >= 2 && data[0] == 'P') {
+        parse_pgm_into(data, n, path, img);
         if (img.bits > 8) img.bits = std::min(img.bits, significant_bits(img));
-        return img;
+        return;
     }
     static const uint8_t png_sig[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
-    if (file.size() < 8 || std::memcmp(data, png_sig, 8) != 0)
-        bad(path, "unknown image format (expected PGM P5 or PNG)");
-    const cv::Mat raw(1, int(file.size()), CV_8U, const_cast<uint8_t *>(data));
-    cv::Mat m = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
-    if (m.empty()) bad(path, "PNG could not be decoded");
+    const bool png = n >= 8 && std::memcmp(data, png_sig, 8) == 0;
+    const bool tiff = n >= 4 && ((data[0] == 'I' && data[1] == 'I' && data[2] == 42 && data[3] == 0) ||
+                                 (data[0] == 'M' && data[1] == 'M' && data[2] == 0 && data[3] == 42));
+    if (!png && !tiff) bad(path, "unknown image format (expected PGM P5, PNG or TIFF)");
+    const char *kind = png ? "PNG" : "TIFF";
+    const cv::Mat raw(1, int(n), CV_8U, const_cast<uint8_t *>(data));
+    cv::Mat m;
+    try {
+        m = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+    } catch (const cv::Exception &e) {
+        bad(path, std::string(kind) + " could not be decoded (" + e.what() + ")");
+    }
+    if (m.empty()) bad(path, std::string(kind) + " could not be decoded");
     if (m.channels() == 3)
         cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
     else if (m.channels() == 4)
         cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
-    if (m.depth() != CV_8U && m.depth() != CV_16U) bad(path, "PNG depth is not 8 or 16 bit");
+    else if (m.channels() != 1)
+        bad(path,
+            std::string(kind) + " has " + std::to_string(m.channels()) + " channels (1, 3 or 4 expected)");
+    if (m.depth() != CV_8U && m.depth() != CV_16U)
+        bad(path, std::string(kind) +
+                      " depth is not 8 or 16 bit unsigned (float and signed data are not measured)");
     if (m.cols < 8 || m.rows < 8 || uint32_t(m.cols) > BC_MAX_WIDTH || uint32_t(m.rows) > BC_MAX_HEIGHT)
         bad(path, "image size " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
                       " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
                       std::to_string(BC_MAX_HEIGHT));
-    Image img;
     img.width = uint32_t(m.cols);
     img.height = uint32_t(m.rows);
     img.bits = m.depth() == CV_8U ? 8 : 16;
@@ -137,6 +156,13 @@ Image load_image(const std::string &path)
     for (int y = 0; y < m.rows; y++)
         std::memcpy(&img.data[size_t(y) * img.width * bpp], m.ptr(y), img.width * bpp);
     if (img.bits > 8) img.bits = significant_bits(img);
+}
+
+Image load_image(const std::string &path)
+{
+    ImageReader r;
+    Image img;
+    r.read(path, img);
     return img;
 }
 
@@ -145,11 +171,8 @@ uint8_t significant_bits(const Image &img)
     if (img.bits <= 8) return 8;
     uint16_t mx = 0;
     const size_t n = size_t(img.width) * img.height;
-    for (size_t k = 0; k < n; k++) {
-        uint16_t v;
-        std::memcpy(&v, &img.data[2 * k], 2);
-        mx = v > mx ? v : mx;
-    }
+    const auto *px = reinterpret_cast<const uint16_t *>(img.data.data());
+    for (size_t k = 0; k < n; k++) mx = px[k] > mx ? px[k] : mx;
     uint8_t b = 9;
     while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
     return b;

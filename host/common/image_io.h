@@ -1,5 +1,5 @@
-// Image input for the host tool: PGM (P5, 8/16 bit, bounded parser) and PNG
-// (through OpenCV; colour converted to grey).
+// Image input for the host tool: PGM (P5, 8/16 bit, bounded parser), PNG and TIFF
+// (through OpenCV's decoders; colour converted to grey).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -22,7 +22,19 @@ struct Image {
 // and the problem. Bounded: never reads past `n`, rejects sizes above the
 // core's bounds.
 Image parse_pgm(const uint8_t *p, size_t n, const std::string &name);
-// Loads PGM or PNG from disk (by content, not extension). 16-bit data gets
+// The same into `img`, whose buffer keeps its capacity.
+void parse_pgm_into(const uint8_t *p, size_t n, const std::string &name, Image &img);
+// Reads image files (PGM P5, PNG, TIFF: by content, not extension) into an Image, keeping its file
+// buffer, and the Image's, from one frame to the next: a batch allocates nothing once warm.
+class ImageReader
+{
+  public:
+    void read(const std::string &path, Image &img);
+
+  private:
+    std::vector<uint8_t> file_;
+};
+// Loads PGM, PNG or TIFF (8/16 bit) from disk (by content, not extension). 16-bit data gets
 // bits = significant_bits() (never more than a PGM's maxval allows).
 Image load_image(const std::string &path);
 // The bit depth the data holds: for 16-bit storage, the bit length of the

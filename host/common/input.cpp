@@ -1,5 +1,12 @@
 #include "common/input.h"
 
+#include <cerrno>
+#include <cstring>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -52,21 +59,44 @@ void check_keys(const nlohmann::json &o, const std::vector<std::string> &known, 
         }
 }
 
+void read_input_into(const std::string &path, size_t max_bytes, std::vector<uint8_t> &buf)
+{
+    // One open, one fstat and bulk reads into a buffer the caller keeps: a batch of frames pays no
+    // allocation, zero-fill or page fault per file once the buffer has grown to the largest.
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0) {
+        const int e = errno;
+        input_error(path, e == ENOENT ? "cannot open (no such file)"
+                                      : std::string("cannot open (") + std::strerror(e) + ")");
+    }
+    struct stat st;
+    if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        ::close(fd);
+        input_error(path, "cannot open (not a regular file: a directory, device or pipe)");
+    }
+    const size_t size = size_t(st.st_size);
+    if (size > max_bytes) {
+        ::close(fd);
+        input_error(path, "larger than " + std::to_string(max_bytes >> 20) + " MiB");
+    }
+    buf.resize(size);
+    size_t got = 0;
+    while (got < size) {
+        const ssize_t r = ::read(fd, buf.data() + got, size - got);
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) break;
+        got += size_t(r);
+    }
+    ::close(fd);
+    if (got != size)
+        input_error(path, "read error (" + std::to_string(got) + " of " + std::to_string(size) + " bytes)");
+}
+
 std::string read_input_file(const std::string &path, size_t max_bytes)
 {
-    std::error_code ec;
-    const auto st = std::filesystem::status(path, ec);
-    if (!std::filesystem::exists(st)) input_error(path, "cannot open (no such file)");
-    if (!std::filesystem::is_regular_file(st))
-        input_error(path, "cannot open (not a regular file: a directory, device or pipe)");
-    const auto size = std::filesystem::file_size(path, ec);
-    if (ec || size > max_bytes) input_error(path, "larger than " + std::to_string(max_bytes >> 20) + " MiB");
-    std::ifstream in(path, std::ios::binary);
-    if (!in) input_error(path, "cannot open");
-    std::string s(size_t(size), '\0');
-    in.read(&s[0], std::streamsize(size));
-    if (size_t(in.gcount()) != size) input_error(path, "read error");
-    return s;
+    std::vector<uint8_t> b;
+    read_input_into(path, max_bytes, b);
+    return std::string(b.begin(), b.end());
 }
 
 nlohmann::json parse_json_input(const std::string &text, const std::string &name, bool comments)

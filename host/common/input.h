@@ -3,6 +3,7 @@
 // range-checked JSON numbers.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,8 @@ std::string sig3(double v);
 std::string value_pm(double v, double sigma);
 // A regular file of at most max_bytes (default 4 MiB), whole.
 std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4) << 20);
+// The same into `buf`, which keeps its capacity across calls (frames of a batch).
+void read_input_into(const std::string &path, size_t max_bytes, std::vector<uint8_t> &buf);
 // Parses JSON text (at most 4 MiB), naming `name` in the error.
 // comments: // and /* */ comments are allowed (OpenCV's FileStorage JSON writes them).
 nlohmann::json parse_json_input(const std::string &text, const std::string &name, bool comments = false);

@@ -1,5 +1,6 @@
 #include "linescan/acquire.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -11,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "board/link.h"
+#include "common/aravis_util.h"
 #include "common/exit_codes.h"
 
 namespace ballcal
@@ -19,48 +21,14 @@ namespace ballcal
 namespace
 {
 
-// The image part's bytes. A fill-pattern callback cannot set the buffer's
-// received size (Aravis 0.8.26 keeps it private; its own ramp sets it), so
-// frames from the in-process fake report 0 bytes: the bound is then the
-// capacity of the buffer, which this program allocated itself.
-const uint8_t *image_bytes(ArvBuffer *b, size_t *size, size_t capacity)
-{
-    size_t part = 0, all = 0;
-    const auto *img = static_cast<const uint8_t *>(arv_buffer_get_image_data(b, &part));
-    const auto *base = static_cast<const uint8_t *>(arv_buffer_get_data(b, &all));
-    if (!img || !base || img < base) return nullptr;
-    const size_t off = size_t(img - base);
-    if (!all) all = capacity;
-    if (off > all) return nullptr;
-    *size = part ? part : all - off;
-    return img;
-}
-
-// GError to an exception naming the device and the step
-void check(GError *&e, const std::string &dev, const std::string &what)
-{
-    if (!e) return;
-    const std::string m = e->message ? e->message : "unknown error";
-    g_clear_error(&e);
-    throw LinkError(dev + ": " + what + ": " + m);
-}
-
-struct Unref {
-    void operator()(void *p) const
-    {
-        if (p) g_object_unref(p);
-    }
-};
-template <class T> using GPtr = std::unique_ptr<T, Unref>;
+using arv::check;
+using arv::GPtr;
+using arv::image_bytes;
+using arv::is_fake_id;
 
 void fill_cb(ArvBuffer *buffer, void *data, guint32, guint32, ArvPixelFormat)
 {
     fake_fill(buffer, *static_cast<const FakeSource *>(data));
-}
-
-bool is_fake_id(const std::string &id)
-{
-    return id.rfind("Fake_", 0) == 0;
 }
 
 } // namespace
@@ -75,6 +43,17 @@ void fake_fill(void *arv_buffer, const FakeSource &src)
     const size_t bpp = pf == ARV_PIXEL_FORMAT_MONO_16 ? 2 : 1;
     if (!dst || w <= 0 || h <= 0 || size < size_t(w) * size_t(h) * bpp || src.image.height == 0) return;
     const Image &im = src.image;
+    if ((bpp == 2) == (im.bits > 8)) { // same storage: whole rows (a 1392 x 1040 frame in 0.1 ms, not 5)
+        const size_t row = size_t(w) * bpp;
+        const size_t x0 = size_t(std::max(src.x_offset, 0)),
+                     n = x0 < im.width ? std::min(size_t(w), im.width - x0) : 0;
+        for (gint y = 0; y < h; y++) {
+            uint8_t *d = dst + size_t(y) * row;
+            std::memcpy(d, &im.data[(size_t(uint32_t(y) % im.height) * im.width + x0) * bpp], n * bpp);
+            std::memset(d + n * bpp, 0, row - n * bpp);
+        }
+        return;
+    }
     for (gint y = 0; y < h; y++)
         for (gint x = 0; x < w; x++) {
             const uint32_t sx = uint32_t(x + src.x_offset), sy = uint32_t(y) % im.height;
@@ -110,23 +89,9 @@ void validate(const AcquireOptions &o)
 // in-process fake camera show src.
 GPtr<ArvCamera> open_camera(const AcquireOptions &o, FakeSource &src, Acquired &a)
 {
-    GError *e = nullptr;
-    GPtr<ArvCamera> cam(arv_camera_new(o.device.c_str(), &e));
-    if (!cam) {
-        std::string seen;
-        arv_update_device_list();
-        for (unsigned i = 0; i < arv_get_n_devices(); i++)
-            seen += std::string(i ? ", " : "") + arv_get_device_id(i);
-        const std::string m = e && e->message ? e->message : "not found";
-        g_clear_error(&e);
-        throw LinkError(o.device + ": cannot open the camera (" + m +
-                        "); cameras seen: " + (seen.empty() ? "none" : seen));
-    }
+    GPtr<ArvCamera> cam = arv::open_camera(o.device, a.protocol);
     ArvCamera *c = cam.get();
     a.device = o.device;
-    a.protocol = arv_camera_is_gv_device(c)   ? "GigEVision"
-                 : arv_camera_is_uv_device(c) ? "USB3Vision"
-                                              : "Fake";
     if (!o.inject.empty()) {
         ArvDevice *dev = arv_camera_get_device(c);
         if (!ARV_IS_FAKE_DEVICE(dev))

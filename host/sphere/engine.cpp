@@ -54,11 +54,15 @@ static double q16(int64_t v)
 
 FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
 {
+    return detect_fixed(img.frame(), p, ws);
+}
+
+FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
+{
     FrameOut out;
-    bc_frame f = img.frame();
     static_assert(sizeof(bc_result) < 64 * 1024, "bc_result fits on the stack");
     bc_result r;
-    int err = bc_detect_spheres(&f, &p, &ws, &r);
+    const int err = bc_detect_spheres(&f, &p, &ws, &r);
     if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
     out.threshold = r.threshold;
     out.polarity = r.polarity;

@@ -47,6 +47,8 @@ std::vector<std::string> flag_names(uint32_t flags);
 
 // Runs the fixed-point core. `ws` is reused between calls.
 FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws);
+// The same on a frame in the caller's memory (any stride; no copy).
+FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws);
 // Runs the double-precision reference; `cam` and `poly` are the double
 // values behind `p` (use from_fixed(p) to get exactly what the board has).
 FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws);

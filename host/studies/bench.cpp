@@ -14,6 +14,7 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "common/camera.h"
@@ -65,7 +66,7 @@ struct CvBuffers {
     std::vector<std::vector<cv::Point>> contours;
 };
 
-std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast, CvBuffers &w)
+std::vector<cv::RotatedRect> opencv_ellipses(const cv::Mat &img, bool fast, CvBuffers &w)
 {
     if (img.depth() == CV_16U)
         img.convertTo(w.g, CV_8U, 1.0 / 256);
@@ -81,12 +82,16 @@ std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast
     }
     std::vector<std::vector<cv::Point>> &contours = w.contours;
     cv::findContours(w.edges, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
+    std::vector<cv::RotatedRect> out;
+    for (const auto &c : contours)
+        if (c.size() >= 20) out.push_back(cv::fitEllipse(c));
+    return out;
+}
+
+std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast, CvBuffers &w)
+{
     std::vector<std::array<double, 2>> out;
-    for (const auto &c : contours) {
-        if (c.size() < 20) continue;
-        cv::RotatedRect r = cv::fitEllipse(c);
-        out.push_back({r.center.x, r.center.y});
-    }
+    for (const auto &r : opencv_ellipses(img, fast, w)) out.push_back({r.center.x, r.center.y});
     return out;
 }
 // One frame's figures: the median times of reps runs (after a warm-up) of the core's whole per-frame job and
@@ -156,6 +161,41 @@ BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws)
     return row;
 }
 } // namespace
+
+int cmd_opencv_baseline(const BaselineOpts &o)
+{
+    cv::setNumThreads(1);
+    CvBuffers w;
+    int rc = 0;
+    for (const auto &path : o.images) {
+        const cv::Mat m = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+        if (m.empty()) {
+            std::cerr << "ballcal: " << path << ": OpenCV cannot read the image\n";
+            rc = 3;
+            continue;
+        }
+        const auto el = opencv_ellipses(m, o.fast, w);
+        if (o.json_out) {
+            nlohmann::json j = {{"image", path},
+                                {"width", m.cols},
+                                {"height", m.rows},
+                                {"ellipses", nlohmann::json::array()}};
+            for (const auto &r : el)
+                j["ellipses"].push_back({{"cx", r.center.x},
+                                         {"cy", r.center.y},
+                                         {"a", r.size.width / 2},
+                                         {"b", r.size.height / 2},
+                                         {"angle_deg", r.angle}});
+            std::cout << j.dump() << "\n";
+        } else {
+            std::printf("%s: %dx%d, %zu ellipses\n", path.c_str(), m.cols, m.rows, el.size());
+            for (const auto &r : el)
+                std::printf("  %11.4f %11.4f %8.3f %8.3f %8.2f\n", r.center.x, r.center.y, r.size.width / 2,
+                            r.size.height / 2, r.angle);
+        }
+    }
+    return rc;
+}
 
 int cmd_bench(const BenchOpts &o)
 {

@@ -1,10 +1,12 @@
 // The command line as a user meets it: exit codes scripts can test, and
 // messages that name the input and the problem (docs/robustness.md).
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -14,6 +16,9 @@
 
 #include "host_test_util.h"
 #include "common/image_io.h"
+#include "sphere/detector.h"
+
+#include <opencv2/imgcodecs.hpp>
 
 namespace
 {
@@ -172,7 +177,7 @@ void test_exit_code_contract(void **)
     // a missing or unreadable input is bad input, named by the reader
     expect(run("sphere detect build/test/no_such.pgm"), 3,
            "build/test/no_such.pgm: cannot open (no such file)");
-    expect(run("sphere detect build/test"), 3, "build/test: cannot open (not a regular file");
+    expect(run("sphere detect /dev/null"), 3, "/dev/null: cannot open (not a regular file");
     expect(run("sphere bench build/test/no_such.pgm"), 3,
            "build/test/no_such.pgm: cannot open (no such file)");
     expect(run("--help"), 0, "Usage");
@@ -304,6 +309,114 @@ void test_meaning_checked(void **)
 
 } // namespace
 
+// Issue 18: a directory of mixed formats (PNG, 8 and 16-bit TIFF, 12-bit PGM) measured with one job and
+// with two gives the same bytes, in name order; TIFF gives the records PNG and PGM give; overlays are
+// written per image; a live fake camera gives the file's records; the trace shows the points each
+// centre was fitted on.
+void test_batches_formats_overlays_live(void **)
+{
+    namespace fs = std::filesystem;
+    const std::string dir = "build/test/batch";
+    fs::remove_all(dir);
+    fs::create_directories(dir + "/sub");
+    const ballcal::Image img = ballcal::load_image(P + ".png");
+    cv::Mat m8(int(img.height), int(img.width), CV_8U), m16(int(img.height), int(img.width), CV_16U);
+    ballcal::Image deep = img;
+    deep.bits = 16;
+    deep.data.assign(size_t(img.width) * img.height * 2, 0);
+    for (uint32_t y = 0; y < img.height; y++)
+        for (uint32_t x = 0; x < img.width; x++) {
+            const uint16_t v = uint16_t(img.at(x, y) * 16u); // 12-bit data in 16-bit storage
+            std::memcpy(&deep.data[(size_t(y) * img.width + x) * 2], &v, 2);
+            m8.at<uint8_t>(int(y), int(x)) = uint8_t(img.at(x, y));
+            m16.at<uint16_t>(int(y), int(x)) = v;
+        }
+    fs::copy_file(P + ".png", dir + "/a.png");
+    assert_true(cv::imwrite(dir + "/b.tif", m8));
+    ballcal::save_pgm(dir + "/c.pgm", deep);
+    assert_true(cv::imwrite(dir + "/d.tiff", m16));
+    std::ofstream(dir + "/notes.txt") << "not an image\n";
+    const std::string cam = " --camera " + P + ".camera.yaml";
+    const Run one = run("sphere detect " + dir + cam + " --json --jobs 1");
+    const Run two = run("sphere detect " + dir + cam + " --json --jobs 2");
+    assert_int_equal(one.code, 0);
+    assert_true(one.out == two.out);
+    assert_true(one.out.find('\r') == std::string::npos); // no progress bar when stderr is not a terminal
+    std::vector<nlohmann::json> rec;
+    std::istringstream lines(one.out);
+    for (std::string l; std::getline(lines, l);) rec.push_back(nlohmann::json::parse(l));
+    assert_int_equal(rec.size(), 4);
+    const char *names[] = {"/a.png", "/b.tif", "/c.pgm", "/d.tiff"};
+    for (size_t i = 0; i < 4; i++) {
+        assert_string_equal(rec[i]["image"].get<std::string>().c_str(), (dir + names[i]).c_str());
+        rec[i].erase("image");
+    }
+    assert_true(rec[0] == rec[1]); // TIFF 8-bit: the PNG's record
+    assert_true(rec[2] == rec[3]); // TIFF 16-bit: the PGM's
+    assert_int_equal(rec[3]["bits"], 12);
+    assert_int_equal(rec[0]["spheres"].size(), 10);
+    // overlays, one per image; two inputs of one name are refused before anything is measured
+    fs::copy_file(P + ".png", dir + "/sub/a.png");
+    expect(run("sphere detect " + dir + " " + dir + "/sub" + cam + " --overlay build/test/ov"), 2,
+           "would both write build/test/ov/a.overlay.png");
+    fs::remove_all("build/test/ov");
+    expect(run("sphere detect " + dir + cam + " --overlay build/test/ov -q"), 0, "10 spheres");
+    for (const char *n : {"a", "b", "c", "d"}) {
+        const cv::Mat o = cv::imread(std::string("build/test/ov/") + n + ".overlay.png");
+        assert_int_equal(o.cols, int(img.width));
+        assert_int_equal(o.channels(), 3);
+    }
+    expect(run("sphere detect " + dir + "/sub/none" + cam), 3, "none: cannot open (no such file)");
+    fs::create_directories(dir + "/empty");
+    expect(run("sphere detect " + dir + "/empty"), 3, "the directory holds no image");
+    expect(run("sphere detect"), 2, "give IMAGE files or directories, or --device aravis:ID");
+
+    // the trace: every sphere's points used are as many as its edge_points, and refit give its ellipse
+    ballcal::DetectSettings ds;
+    ds.camera = P + ".camera.yaml";
+    ballcal::Detector det(ballcal::make_detect_config(ds));
+    det.set_trace(true);
+    const ballcal::FrameReport fr = det.measure(img, "a");
+    assert_int_equal(fr.outlines.size(), fr.fo.spheres.size());
+    for (size_t i = 0; i < fr.fo.spheres.size(); i++) {
+        assert_int_equal(fr.outlines[i].used.size(), fr.fo.spheres[i].edge_points);
+        for (const auto &p : fr.outlines[i].used) {
+            const double dx = p[0] - fr.fo.spheres[i].ecx, dy = p[1] - fr.fo.spheres[i].ecy;
+            assert_true(std::hypot(dx, dy) < fr.fo.spheres[i].ea + 1.0); // on the outline, not elsewhere
+        }
+    }
+    // and the same record as without it
+    ballcal::Detector plain(ballcal::make_detect_config(ds));
+    assert_true(plain.measure(img, "a").record == fr.record);
+
+    // live: Aravis's fake camera showing the frame gives the file's record, frame after frame
+    const Run live =
+        run("sphere detect --device aravis:Fake_1 --inject " + P + ".png" + cam + " --frames 4 --json");
+    assert_int_equal(live.code, 0);
+    std::istringstream ll(live.out);
+    int frames = 0;
+    nlohmann::json summary;
+    const nlohmann::json want = rec[0];
+    for (std::string l; std::getline(ll, l);) {
+        nlohmann::json j = nlohmann::json::parse(l);
+        if (j.contains("measured")) {
+            summary = j;
+            continue;
+        }
+        assert_string_equal(j["injected"].get<std::string>().c_str(), (P + ".png").c_str());
+        assert_true(j["image"].get<std::string>().rfind("aravis:Fake_1#", 0) == 0);
+        for (const char *k : {"image", "frame_id", "timestamp_ns", "injected"}) j.erase(k);
+        assert_true(j == want);
+        frames++;
+    }
+    assert_int_equal(frames, 4);
+    assert_int_equal(summary["measured"], 4);
+    assert_int_equal(summary["dropped"], 0);
+    expect(run("sphere detect --device aravis:Nope_9 --frames 1"), 5, "cameras seen:");
+    expect(run("sphere detect --device usb --frames 1"), 2, "expected aravis:ID");
+    expect(run("sphere cameras --fake"), 0, "aravis:Fake_1");
+}
+
 int main()
 {
     const CMUnitTest tests[] = {
@@ -312,6 +425,7 @@ int main()
         cmocka_unit_test(test_bit_depth_and_reasons),
         cmocka_unit_test(test_exit_code_contract),
         cmocka_unit_test(test_meaning_checked),
+        cmocka_unit_test(test_batches_formats_overlays_live),
     };
     return cmocka_run_group_tests_name("cli", tests, nullptr, nullptr);
 }

@@ -227,7 +227,14 @@ typedef struct bc_workspace {
     uint32_t nsmall, nlarge; /* blobs below min_radius_px / above max_radius_px */
     uint32_t disc_tries;     /* disc measurements this frame (bc_measure_sphere) */
     uint8_t flat;            /* the frame's two grey classes are closer than min_contrast: no blobs */
-    uint32_t threshold;      /* fg: v > threshold (bright) or v <= threshold (dark) */
+    /* trace (overlays): with trace set by the caller, bc_measure_sphere leaves
+     * the outline its result was fitted on in pts[0 .. trace_n), inlier = 1
+     * for the points used; without it trace_n is that count only while no
+     * rejected disc attempt reused pts. bc_detect_spheres measures every
+     * sphere, so a trace is read per sphere from bc_measure_sphere. */
+    uint8_t trace;
+    uint32_t trace_n;
+    uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
     /* local thresholds (an uneven background): per tile, at frame bits; equal
      * to `threshold` everywhere unless `local` */
@@ -281,7 +288,9 @@ void bc_ray_dirs(bc_workspace *ws, uint32_t n);
  * closest to the ray (no 2D interpolation) and locates the 50% crossing to
  * subpixel precision. BC_ERR_NOT_FOUND when there is no edge in the window. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profile, bc_edge_pt *e);
-/* Stages 3-5 for one blob: outline, ellipse fit, correction. */
+/* Stages 3-5 for one blob: outline, ellipse fit, correction. Sphere i of a
+ * bc_detect_spheres result is bc_measure_sphere of ws->found[i], measured in
+ * order from disc_tries = 0 (its one state across blobs). */
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
                       bc_sphere *s);
 /* Robust outlier rejection on squared residuals (px^2, Q16): marks

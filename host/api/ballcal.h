@@ -1,0 +1,76 @@
+/* libballcal: sphere-centre measurement from your own code (C99 or C++).
+ *
+ * The same measurement as `ballcal sphere detect`: a detector is made from the options of that
+ * command (as a JSON object of the same names), and measures frames in your memory or files. Each
+ * result is returned as an array of spheres and as the JSON record `sphere detect --json` prints for
+ * the frame, byte for byte (docs/schemas/sphere_detect.schema.json).
+ *
+ * Build against the installed copy:  cc app.c $(pkg-config --cflags --libs ballcal)
+ * A detector is not thread-safe: make one per thread (each holds a ~1 MB workspace). */
+#ifndef BALLCAL_H
+#define BALLCAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BALLCAL_VERSION_STRING "0.1.0"
+
+/* Return codes: 0, or one of these (negative). ballcal_last_error() says what is wrong. */
+enum ballcal_status {
+    BALLCAL_OK = 0,
+    BALLCAL_ERR_USAGE = -2,    /* options that are wrong or contradict each other (the CLI's exit 2) */
+    BALLCAL_ERR_INPUT = -3,    /* a file or frame that is bad: unreadable, truncated, the wrong size */
+    BALLCAL_ERR_CAPACITY = -7, /* `out` holds fewer spheres than the frame has: *count says how many */
+    BALLCAL_ERR_INTERNAL = -9  /* anything else (out of memory) */
+};
+
+/* One sphere, as in the "spheres" array of the JSON record. Pixels of the input image, origin at the
+ * centre of the top-left pixel. */
+typedef struct ballcal_sphere {
+    double u, v;                         /* the image of the sphere centre (corrected), px */
+    double u_undistorted, v_undistorted; /* the same on the undistorted image, px */
+    double ellipse_cx, ellipse_cy, ellipse_a, ellipse_b, ellipse_angle_deg; /* the fitted outline */
+    double fit_rms_px; /* the outline points' rms distance to the ellipse, px */
+    int edge_points, rays, arc_coverage_deg, contrast; /* contrast: DN at 8-bit scale */
+    int has_center_mm;   /* center_mm is set (exact correction with radius_mm) */
+    double center_mm[3]; /* the sphere centre in the camera frame, mm */
+    uint32_t flags;      /* BC_FLAG_* (ballcal/bc_core.h) */
+    int trusted;         /* no flag but the informational ones (BC_FLAGS_INFO) */
+} ballcal_sphere;
+
+typedef struct ballcal_detector ballcal_detector;
+
+/* A detector from `sphere detect`'s options as JSON, by the same names: {"camera": "CAM.yaml",
+ * "params": "PARAMS.json", "correction": "exact", "engine": "fixed", "polarity": "auto",
+ * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 20}; every key optional; NULL or ""
+ * for none. Returns NULL on error, with the message in err (when err_size > 0). */
+ballcal_detector *ballcal_detector_new(const char *options_json, char *err, size_t err_size);
+void ballcal_detector_free(ballcal_detector *d);
+
+/* Measures a frame in memory: width x height pixels, rows stride_bytes apart, 8-bit storage for
+ * bits == 8, else 16-bit words in host order holding `bits` (9..16) significant bits. `name` is the
+ * record's "image" (NULL: "frame"). Writes up to `capacity` spheres to `out` and the frame's count to
+ * *count. */
+int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint32_t height,
+                   size_t stride_bytes, int bits, const char *name, ballcal_sphere *out, size_t capacity,
+                   size_t *count);
+/* The same on an image file (PGM, PNG, TIFF), read and checked as `sphere detect FILE` reads it. */
+int ballcal_detect_file(ballcal_detector *d, const char *path, ballcal_sphere *out, size_t capacity,
+                        size_t *count);
+
+/* The last frame's JSON record, as `sphere detect --json` prints it (without the newline); valid until
+ * the next call on d. "" before the first frame. */
+const char *ballcal_last_json(const ballcal_detector *d);
+/* The last error's message ("" when the last call succeeded). */
+const char *ballcal_last_error(const ballcal_detector *d);
+const char *ballcal_version(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BALLCAL_H */

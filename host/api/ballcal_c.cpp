@@ -1,0 +1,209 @@
+// libballcal's C API over the host engine (sphere/detector.h): every path measures through Detector.
+#include "api/ballcal.h"
+
+#include <cstdio>
+#include <cstring>
+#include <new>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "common/exit_codes.h"
+#include "common/image_io.h"
+#include "common/input.h"
+#include "sphere/detector.h"
+
+struct ballcal_detector {
+    std::unique_ptr<ballcal::Detector> det;
+    ballcal::ImageReader reader;
+    ballcal::Image img;
+    std::string json, error;
+};
+
+namespace
+{
+
+using ballcal::DetectSettings;
+
+DetectSettings settings_from_json(const char *text)
+{
+    DetectSettings s;
+    if (!text || !*text) return s;
+    const nlohmann::json j = ballcal::parse_json_input(text, "options");
+    if (!j.is_object()) throw ballcal::UsageError("options: not a JSON object");
+    for (const auto &kv : j.items()) {
+        const std::string &k = kv.key();
+        const auto &v = kv.value();
+        auto str = [&](std::string &to) {
+            if (!v.is_string()) throw ballcal::UsageError("options: " + k + " must be a string");
+            to = v.get<std::string>();
+        };
+        auto num = [&]() {
+            if (!v.is_number()) throw ballcal::UsageError("options: " + k + " must be a number");
+            return v.get<double>();
+        };
+        if (k == "camera")
+            str(s.camera);
+        else if (k == "params")
+            str(s.params);
+        else if (k == "correction")
+            str(s.correction);
+        else if (k == "engine")
+            str(s.engine);
+        else if (k == "polarity")
+            str(s.polarity);
+        else if (k == "refine")
+            str(s.refine);
+        else if (k == "radius_mm")
+            s.radius_mm = num();
+        else if (k == "bits")
+            s.bits = int(num());
+        else if (k == "min_contrast")
+            s.min_contrast = int(num());
+        else
+            throw ballcal::UsageError("options: unknown key '" + k +
+                                      "' (camera, params, correction, engine, polarity, refine, radius_mm, "
+                                      "bits, min_contrast)");
+    }
+    return s;
+}
+
+void fill(const ballcal::FrameReport &r, ballcal_sphere *out, size_t capacity)
+{
+    for (size_t i = 0; i < r.fo.spheres.size() && i < capacity; i++) {
+        const ballcal::SphereOut &s = r.fo.spheres[i];
+        ballcal_sphere &o = out[i];
+        o.u = s.u;
+        o.v = s.v;
+        o.u_undistorted = s.u_und;
+        o.v_undistorted = s.v_und;
+        o.ellipse_cx = s.ecx;
+        o.ellipse_cy = s.ecy;
+        o.ellipse_a = s.ea;
+        o.ellipse_b = s.eb;
+        o.ellipse_angle_deg = s.eangle;
+        o.fit_rms_px = s.fit_rms;
+        o.edge_points = s.edge_points;
+        o.rays = s.rays;
+        o.arc_coverage_deg = s.arc_deg;
+        o.contrast = s.contrast;
+        o.has_center_mm = s.has_3d;
+        for (int k = 0; k < 3; k++) o.center_mm[k] = s.center_mm[size_t(k)];
+        o.flags = s.flags;
+        o.trusted = !(s.flags & ~BC_FLAGS_INFO);
+    }
+}
+
+// Runs f, mapping exceptions to a status and d->error.
+template <class F> int guarded(ballcal_detector *d, F f)
+{
+    if (!d) return BALLCAL_ERR_USAGE;
+    d->error.clear();
+    try {
+        return f();
+    } catch (const ballcal::UsageError &e) {
+        d->error = e.what();
+        return BALLCAL_ERR_USAGE;
+    } catch (const std::bad_alloc &) {
+        d->error = "out of memory";
+        return BALLCAL_ERR_INTERNAL;
+    } catch (const std::exception &e) {
+        d->error = e.what();
+        return BALLCAL_ERR_INPUT;
+    }
+}
+
+int finish(ballcal_detector *d, const ballcal::FrameReport &r, ballcal_sphere *out, size_t capacity,
+           size_t *count)
+{
+    d->json = r.record.dump();
+    if (count) *count = r.fo.spheres.size();
+    if (out) fill(r, out, capacity);
+    if (r.fo.spheres.size() > capacity) {
+        d->error = "the frame has " + std::to_string(r.fo.spheres.size()) + " spheres, out holds " +
+                   std::to_string(capacity);
+        return BALLCAL_ERR_CAPACITY;
+    }
+    return BALLCAL_OK;
+}
+
+} // namespace
+
+extern "C" {
+
+ballcal_detector *ballcal_detector_new(const char *options_json, char *err, size_t err_size)
+{
+    std::string msg;
+    try {
+        auto d = std::make_unique<ballcal_detector>();
+        d->det = std::make_unique<ballcal::Detector>(
+            ballcal::make_detect_config(settings_from_json(options_json)));
+        return d.release();
+    } catch (const std::exception &e) {
+        msg = e.what();
+    }
+    if (err && err_size) std::snprintf(err, err_size, "%s", msg.c_str());
+    return nullptr;
+}
+
+void ballcal_detector_free(ballcal_detector *d)
+{
+    delete d;
+}
+
+int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint32_t height,
+                   size_t stride_bytes, int bits, const char *name, ballcal_sphere *out, size_t capacity,
+                   size_t *count)
+{
+    return guarded(d, [&] {
+        if (!pixels) throw ballcal::UsageError("pixels is NULL");
+        if (bits < 8 || bits > 16)
+            throw ballcal::UsageError("bits must be 8..16, not " + std::to_string(bits));
+        const size_t bpp = bits > 8 ? 2 : 1;
+        if (width < 8 || height < 8 || width > BC_MAX_WIDTH || height > BC_MAX_HEIGHT)
+            throw std::runtime_error("frame " + std::to_string(width) + "x" + std::to_string(height) +
+                                     " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                                     std::to_string(BC_MAX_HEIGHT));
+        if (stride_bytes < size_t(width) * bpp || stride_bytes > UINT32_MAX)
+            throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
+                                      " is below the row's " + std::to_string(size_t(width) * bpp) +
+                                      " bytes");
+        const std::string nm = name ? name : "frame";
+        d->det->check_size(width, height, nm);
+        bc_frame f{};
+        f.data = pixels;
+        f.width = width;
+        f.height = height;
+        f.stride = uint32_t(stride_bytes);
+        f.bits = uint8_t(bits);
+        return finish(d, d->det->measure(f, nm), out, capacity, count);
+    });
+}
+
+int ballcal_detect_file(ballcal_detector *d, const char *path, ballcal_sphere *out, size_t capacity,
+                        size_t *count)
+{
+    return guarded(d, [&] {
+        if (!path) throw ballcal::UsageError("path is NULL");
+        d->reader.read(path, d->img);
+        d->det->prepare(d->img, path);
+        return finish(d, d->det->measure(d->img, path), out, capacity, count);
+    });
+}
+
+const char *ballcal_last_json(const ballcal_detector *d)
+{
+    return d ? d->json.c_str() : "";
+}
+
+const char *ballcal_last_error(const ballcal_detector *d)
+{
+    return d ? d->error.c_str() : "no detector";
+}
+
+const char *ballcal_version(void)
+{
+    return BALLCAL_VERSION_STRING;
+}
+
+} // extern "C"

@@ -1,0 +1,295 @@
+// `ballcal sphere detect --device aravis:ID`: sphere centres from an area-scan camera as its frames arrive,
+// and `ballcal sphere cameras`: the cameras Aravis sees.
+//
+// The queue between the camera and the measurement is the stream's buffer pool (--queue buffers): the
+// camera's stream thread fills free buffers, this thread measures the oldest full one and gives it back.
+// A frame that finds no free buffer is lost in the stream (Aravis counts an underrun) and shows as a gap in
+// the frame ids: both are counted and reported, never hidden.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+
+#include <arv.h>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "common/aravis_util.h"
+#include "common/image_io.h"
+#include "common/progress.h"
+#include "linescan/acquire.h"
+#include "sphere/detector.h"
+
+namespace ballcal::cli
+{
+
+using nlohmann::json;
+
+namespace
+{
+
+// What the in-process fake camera shows: the images in turn, one per filled buffer. Each buffer's image
+// is remembered, so a record can name the file the frame was made from.
+struct FakeCycle {
+    std::vector<FakeSource> src;
+    std::vector<std::string> names;
+    size_t next = 0;
+    size_t capacity = 0;
+    std::mutex m;
+    std::map<const void *, size_t> shown; // buffer -> image index
+};
+
+void fill_cycle(ArvBuffer *buffer, void *data, guint32, guint32, ArvPixelFormat)
+{
+    auto &fc = *static_cast<FakeCycle *>(data);
+    std::lock_guard<std::mutex> lk(fc.m);
+    const size_t i = fc.next++ % fc.src.size();
+    fc.src[i].capacity = fc.capacity;
+    fake_fill(buffer, fc.src[i]);
+    fc.shown[buffer] = i;
+}
+
+// Bits and storage of an unpacked mono format.
+int format_bits(const std::string &pf)
+{
+    return pf == "Mono8" ? 8 : pf == "Mono10" ? 10 : pf == "Mono12" ? 12 : 16;
+}
+
+ArvPixelFormat format_code(const std::string &pf)
+{
+    return pf == "Mono8"    ? ARV_PIXEL_FORMAT_MONO_8
+           : pf == "Mono10" ? ARV_PIXEL_FORMAT_MONO_10
+           : pf == "Mono12" ? ARV_PIXEL_FORMAT_MONO_12
+                            : ARV_PIXEL_FORMAT_MONO_16;
+}
+
+} // namespace
+
+int cmd_detect_live(const DetectOpts &o)
+{
+    if (!o.images.empty())
+        throw UsageError("sphere detect: give IMAGE files or --device, not both (" + o.images.front() + ")");
+    if (o.device.rfind("aravis:", 0) != 0 || o.device.size() <= 7)
+        throw UsageError("--device '" + o.device +
+                         "': expected aravis:ID (an Aravis camera id; `ballcal sphere cameras` lists them)");
+    if (!o.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
+    const std::string id = o.device.substr(7);
+    if (!o.inject.empty() && !arv::is_fake_id(id))
+        throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + o.device);
+    const auto cfg = make_detect_config(o.s);
+    Detector det(cfg);
+
+    FakeCycle fc;
+    if (!o.inject.empty()) {
+        std::vector<std::string> files;
+        std::error_code ec;
+        if (std::filesystem::is_directory(o.inject, ec)) {
+            for (const auto &de : std::filesystem::directory_iterator(o.inject, ec)) {
+                const std::string e = de.path().extension().string();
+                if (e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff")
+                    files.push_back(de.path().string());
+            }
+            std::sort(files.begin(), files.end());
+        } else
+            files.push_back(o.inject);
+        if (files.empty()) throw std::runtime_error(o.inject + ": the directory holds no image");
+        for (const auto &f : files) {
+            FakeSource s;
+            s.image = load_image(f);
+            if (!fc.src.empty() &&
+                (s.image.width != fc.src[0].image.width || s.image.height != fc.src[0].image.height))
+                throw std::runtime_error(f + ": " + std::to_string(s.image.width) + "x" +
+                                         std::to_string(s.image.height) + ", not the " +
+                                         std::to_string(fc.src[0].image.width) + "x" +
+                                         std::to_string(fc.src[0].image.height) + " of " + files[0]);
+            fc.src.push_back(std::move(s));
+            fc.names.push_back(f);
+        }
+    }
+
+    std::string protocol;
+    arv::GPtr<ArvCamera> cam = arv::open_camera(id, protocol);
+    ArvCamera *c = cam.get();
+    GError *e = nullptr;
+    if (!fc.src.empty()) {
+        ArvDevice *dev = arv_camera_get_device(c);
+        if (!ARV_IS_FAKE_DEVICE(dev)) throw UsageError("--inject needs the in-process fake camera");
+        arv_fake_camera_set_fill_pattern(arv_fake_device_get_fake_camera(ARV_FAKE_DEVICE(dev)), fill_cycle,
+                                         &fc);
+    }
+    // The whole sensor, or the injected frames' size on the fake.
+    gint sw = 0, sh = 0;
+    arv_camera_get_sensor_size(c, &sw, &sh, &e);
+    arv::check(e, id, "reading the sensor size");
+    const gint w = fc.src.empty() ? sw : gint(fc.src[0].image.width),
+               h = fc.src.empty() ? sh : gint(fc.src[0].image.height);
+    arv_camera_set_pixel_format(c, format_code(o.pixel_format), &e);
+    arv::check(e, id, "setting PixelFormat " + o.pixel_format);
+    arv_camera_set_region(c, 0, 0, w, h, &e);
+    arv::check(e, id, "setting the region to " + std::to_string(w) + " x " + std::to_string(h));
+    if (o.exposure_us > 0) {
+        arv_camera_set_exposure_time(c, o.exposure_us, &e);
+        arv::check(e, id, "setting the exposure to " + std::to_string(o.exposure_us) + " us");
+    }
+    if (o.frame_rate_hz > 0) {
+        arv_camera_set_frame_rate(c, o.frame_rate_hz, &e);
+        arv::check(e, id, "setting the frame rate to " + std::to_string(o.frame_rate_hz) + " Hz");
+    }
+    arv_camera_clear_triggers(c, &e);
+    arv::check(e, id, "clearing the triggers (free run)");
+    const double rate =
+        arv_camera_is_frame_rate_available(c, nullptr) ? arv_camera_get_frame_rate(c, nullptr) : 0;
+    if (arv_camera_is_gv_device(c))
+        arv_camera_gv_set_stream_options(c, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
+    const guint payload = arv_camera_get_payload(c, &e);
+    arv::check(e, id, "reading the payload size");
+    fc.capacity = payload;
+    arv::GPtr<ArvStream> stream(arv_camera_create_stream(c, nullptr, nullptr, &e));
+    arv::check(e, id, "creating the stream");
+    if (!stream) throw LinkError(id + ": cannot create a stream");
+    for (int i = 0; i < o.queue; i++) arv_stream_push_buffer(stream.get(), arv_buffer_new(payload, nullptr));
+    arv_camera_set_acquisition_mode(c, ARV_ACQUISITION_MODE_CONTINUOUS, &e);
+    arv::check(e, id, "setting continuous acquisition");
+    arv_camera_start_acquisition(c, &e);
+    arv::check(e, id, "starting the acquisition");
+
+    const int bits = format_bits(o.pixel_format);
+    const size_t bpp = bits > 8 ? 2 : 1;
+    Progress prog("sphere detect " + o.device, size_t(o.frames), !o.quiet);
+    int measured = 0, incomplete = 0, wrong = 0, rc = EXIT_OK_;
+    uint64_t first_id = 0, last_id = 0, gaps = 0;
+    const auto t0 = std::chrono::steady_clock::now();
+    while (measured < o.frames) {
+        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream.get(), guint64(o.timeout_ms) * 1000);
+        if (!b) {
+            arv_camera_stop_acquisition(c, nullptr);
+            throw LinkError(id + ": no frame within " + std::to_string(o.timeout_ms) + " ms after " +
+                            std::to_string(measured) +
+                            " frames (check the trigger mode, the cable, the frame rate)");
+        }
+        if (arv_buffer_get_status(b) != ARV_BUFFER_STATUS_SUCCESS ||
+            arv_buffer_get_payload_type(b) != ARV_BUFFER_PAYLOAD_TYPE_IMAGE) {
+            incomplete++;
+            arv_stream_push_buffer(stream.get(), b);
+            continue;
+        }
+        const uint64_t fid = arv_buffer_get_frame_id(b);
+        if (measured > 0 && fid > last_id + 1) gaps += fid - last_id - 1;
+        if (measured == 0) first_id = fid;
+        last_id = fid;
+        size_t size = 0;
+        const uint8_t *data = arv::image_bytes(b, &size, payload);
+        const gint bw = arv_buffer_get_image_width(b), bh = arv_buffer_get_image_height(b);
+        const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(b);
+        if (!data || bw != w || bh != h || pf != format_code(o.pixel_format) ||
+            size < size_t(bw) * size_t(bh) * bpp) {
+            wrong++;
+            arv_stream_push_buffer(stream.get(), b);
+            if (wrong > 3) {
+                arv_camera_stop_acquisition(c, nullptr);
+                throw LinkError(id + ": frames arrive as " + std::to_string(bw) + " x " + std::to_string(bh) +
+                                ", not the " + std::to_string(w) + " x " + std::to_string(h) + " " +
+                                o.pixel_format + " asked for");
+            }
+            continue;
+        }
+        bc_frame f{};
+        f.data = data;
+        f.width = uint32_t(bw);
+        f.height = uint32_t(bh);
+        f.stride = uint32_t(size_t(bw) * bpp);
+        f.bits = uint8_t(bits);
+        std::string name = o.device + "#" + std::to_string(fid);
+        std::string shown;
+        if (!fc.src.empty()) {
+            std::lock_guard<std::mutex> lk(fc.m);
+            const auto it = fc.shown.find(b);
+            if (it != fc.shown.end()) shown = fc.names[it->second];
+        }
+        try {
+            FrameReport r = det.measure(f, name);
+            r.record["frame_id"] = fid;
+            r.record["timestamp_ns"] = arv_buffer_get_timestamp(b);
+            if (!shown.empty()) r.record["injected"] = shown;
+            arv_stream_push_buffer(stream.get(), b);
+            if (o.json_out)
+                std::cout << r.record.dump() << "\n";
+            else
+                std::printf("%s: %zu spheres, threshold %u\n", name.c_str(), r.fo.spheres.size(),
+                            r.fo.threshold);
+            for (const auto &n : r.notes) std::fprintf(stderr, "ballcal: %s\n", n.c_str());
+        } catch (const std::exception &x) {
+            arv_stream_push_buffer(stream.get(), b);
+            std::fprintf(stderr, "ballcal: %s: %s\n", name.c_str(), x.what());
+            rc = EXIT_INPUT;
+        }
+        measured++;
+        prog.update(size_t(measured));
+    }
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    arv_camera_stop_acquisition(c, &e);
+    arv::check(e, id, "stopping the acquisition");
+    guint64 completed = 0, failures = 0, underruns = 0;
+    arv_stream_get_statistics(stream.get(), &completed, &failures, &underruns);
+    prog.done();
+    std::fflush(stdout);
+    // the last line: what the run saw, on stderr so that stdout stays one record per frame
+    const json sum = {{"device", o.device},
+                      {"protocol", protocol},
+                      {"width", w},
+                      {"height", h},
+                      {"pixel_format", o.pixel_format},
+                      {"frame_rate_hz", rate},
+                      {"measured", measured},
+                      {"frame_ids", {first_id, last_id}},
+                      {"dropped", gaps},
+                      {"underruns", underruns},
+                      {"incomplete", incomplete + int(failures)},
+                      {"wrong_format", wrong},
+                      {"seconds", secs},
+                      {"measured_fps", secs > 0 ? measured / secs : 0.0}};
+    if (o.json_out)
+        std::cerr << sum.dump() << "\n";
+    else
+        std::fprintf(
+            stderr,
+            "live: %s (%s) %dx%d %s at %.1f Hz: %d frames measured in %.2f s (%.1f fps), %llu dropped "
+            "(frame-id gaps), %llu stream underruns, %d incomplete\n",
+            o.device.c_str(), protocol.c_str(), w, h, o.pixel_format.c_str(), rate, measured, secs,
+            secs > 0 ? measured / secs : 0.0, (unsigned long long)gaps, (unsigned long long)underruns,
+            incomplete + int(failures));
+    return rc;
+}
+
+int cmd_list_cameras(const CamerasOpts &o)
+{
+    const bool json_out = o.json_out;
+    if (o.fake) arv_enable_interface("Fake");
+    arv_update_device_list();
+    const unsigned n = arv_get_n_devices();
+    auto str = [](const char *s) { return std::string(s ? s : ""); };
+    for (unsigned i = 0; i < n; i++) {
+        const json j = {
+            {"device", "aravis:" + str(arv_get_device_id(i))},  {"protocol", str(arv_get_device_protocol(i))},
+            {"vendor", str(arv_get_device_vendor(i))},          {"model", str(arv_get_device_model(i))},
+            {"serial", str(arv_get_device_serial_nbr(i))},      {"address", str(arv_get_device_address(i))},
+            {"physical_id", str(arv_get_device_physical_id(i))}};
+        if (json_out)
+            std::cout << j.dump() << "\n";
+        else
+            std::printf("%-40s %-10s %s %s (serial %s, %s)\n", j["device"].get<std::string>().c_str(),
+                        j["protocol"].get<std::string>().c_str(), j["vendor"].get<std::string>().c_str(),
+                        j["model"].get<std::string>().c_str(), j["serial"].get<std::string>().c_str(),
+                        j["address"].get<std::string>().c_str());
+    }
+    if (!json_out && n == 0)
+        std::printf("no GigE Vision or USB3 Vision camera seen (Aravis %u.%u.%u)\n", arv_get_major_version(),
+                    arv_get_minor_version(), arv_get_micro_version());
+    return EXIT_OK_;
+}
+
+} // namespace ballcal::cli

@@ -1,0 +1,444 @@
+// The Python module `ballcal` (pybind11, NumPy): sphere detection on frames in memory through the same
+// Detector as the command line, and the camera YAML and PARAMS.json files. Built by `make python`
+// (and by make test, sanitized); docs/python.md shows its use.
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "common/camera.h"
+#include "common/exit_codes.h"
+#include "common/image_io.h"
+#include "sphere/detector.h"
+
+namespace py = pybind11;
+using nlohmann::json;
+
+namespace
+{
+
+// A JSON value as the Python object json.loads would give: dict, list, str, int, float, bool, None.
+// Through the C API (a new reference; nullptr with the Python error set): the record of a frame of 14
+// spheres is some 400 objects, and pybind11's accessors doubled the cost of making them.
+PyObject *to_py_raw(const json &j)
+{
+    switch (j.type()) {
+    case json::value_t::object: {
+        PyObject *d = PyDict_New();
+        if (!d) return nullptr;
+        for (const auto &kv : j.items()) {
+            const std::string &k = kv.key();
+            PyObject *key = PyUnicode_FromStringAndSize(k.data(), Py_ssize_t(k.size()));
+            PyObject *v = key ? to_py_raw(kv.value()) : nullptr;
+            const int bad = !v || PyDict_SetItem(d, key, v) != 0;
+            Py_XDECREF(key);
+            Py_XDECREF(v);
+            if (bad) {
+                Py_DECREF(d);
+                return nullptr;
+            }
+        }
+        return d;
+    }
+    case json::value_t::array: {
+        PyObject *l = PyList_New(Py_ssize_t(j.size()));
+        if (!l) return nullptr;
+        Py_ssize_t i = 0;
+        for (const auto &v : j) {
+            PyObject *o = to_py_raw(v);
+            if (!o) {
+                Py_DECREF(l);
+                return nullptr;
+            }
+            PyList_SET_ITEM(l, i++, o); // steals o
+        }
+        return l;
+    }
+    case json::value_t::string: {
+        const std::string &t = j.get_ref<const std::string &>();
+        return PyUnicode_FromStringAndSize(t.data(), Py_ssize_t(t.size()));
+    }
+    case json::value_t::boolean:
+        return PyBool_FromLong(j.get<bool>());
+    case json::value_t::number_integer:
+        return PyLong_FromLongLong(j.get<int64_t>());
+    case json::value_t::number_unsigned:
+        return PyLong_FromUnsignedLongLong(j.get<uint64_t>());
+    case json::value_t::number_float:
+        return PyFloat_FromDouble(j.get<double>());
+    default:
+        Py_RETURN_NONE;
+    }
+}
+
+// sphere_fields into a dict through the C API.
+struct PyOut {
+    std::vector<PyObject *> at; // borrowed: the top is owned by the one below (or the caller)
+    bool ok = true;
+    void put(const char *k, PyObject *v)
+    {
+        if (!v || PyDict_SetItemString(at.back(), k, v) != 0) ok = false;
+        Py_XDECREF(v);
+    }
+    void num(const char *k, double v) { put(k, PyFloat_FromDouble(v)); }
+    void integer(const char *k, long long v) { put(k, PyLong_FromLongLong(v)); }
+    void begin(const char *k)
+    {
+        PyObject *d = PyDict_New();
+        if (d) PyDict_SetItemString(at.back(), k, d);
+        Py_XDECREF(d); // the parent holds it
+        at.push_back(d ? d : at.back());
+        ok = ok && d;
+    }
+    void end() { at.pop_back(); }
+    void names(const char *k, const std::vector<std::string> &v)
+    {
+        PyObject *l = PyList_New(Py_ssize_t(v.size()));
+        for (size_t i = 0; l && i < v.size(); i++)
+            PyList_SET_ITEM(l, Py_ssize_t(i),
+                            PyUnicode_FromStringAndSize(v[i].data(), Py_ssize_t(v[i].size())));
+        put(k, l);
+    }
+    void triple(const char *k, const std::array<double, 3> &v)
+    {
+        PyObject *l = PyList_New(3);
+        for (Py_ssize_t i = 0; l && i < 3; i++) PyList_SET_ITEM(l, i, PyFloat_FromDouble(v[size_t(i)]));
+        put(k, l);
+    }
+};
+
+py::object to_py(const json &j)
+{
+    PyObject *o = to_py_raw(j);
+    if (!o) throw py::error_already_set();
+    return py::reinterpret_steal<py::object>(o);
+}
+
+// A Python value as JSON, through Python's own json module (every type it accepts); NaN and infinities are
+// refused, since a JSON file cannot hold them (ValueError naming `name`).
+json from_py(const py::handle &o, const std::string &name)
+{
+    std::string s;
+    try {
+        s = py::module_::import("json").attr("dumps")(o, py::arg("allow_nan") = false).cast<std::string>();
+    } catch (py::error_already_set &e) {
+        throw py::value_error(name + ": " + std::string(py::str(e.value())));
+    }
+    return json::parse(s);
+}
+
+ballcal::DetectSettings settings(const std::string &camera, const std::string &params,
+                                 const std::string &correction, const std::string &engine,
+                                 const std::string &polarity, const std::string &refine, double radius_mm,
+                                 int bits, int min_contrast)
+{
+    ballcal::DetectSettings s;
+    s.camera = camera;
+    s.params = params;
+    s.correction = correction;
+    s.engine = engine;
+    s.polarity = polarity;
+    s.refine = refine;
+    s.radius_mm = radius_mm;
+    s.bits = bits;
+    s.min_contrast = min_contrast;
+    return s;
+}
+
+// The significant bits of 16-bit data (as the file reader sets them: at least 9).
+uint8_t significant_bits16(const uint16_t *p, size_t w, size_t h, size_t stride_px)
+{
+    uint16_t mx = 0;
+    for (size_t y = 0; y < h; y++)
+        for (size_t x = 0; x < w; x++) mx = p[y * stride_px + x] > mx ? p[y * stride_px + x] : mx;
+    uint8_t b = 9;
+    while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
+    return b;
+}
+
+class PyDetector
+{
+  public:
+    PyDetector(const std::string &camera, const std::string &params, const std::string &correction,
+               const std::string &engine, const std::string &polarity, const std::string &refine,
+               double radius_mm, int bits, int min_contrast)
+        : det_(ballcal::make_detect_config(
+              settings(camera, params, correction, engine, polarity, refine, radius_mm, bits, min_contrast))),
+          record_spheres_(refine != "none") // photometric fits: the engine's JSON writes them
+    {
+        det_.set_record_spheres(record_spheres_);
+    }
+
+    // The frame's record, as `sphere detect --json` prints it, parsed.
+    py::dict detect(const py::array &image, const std::string &name, int bits)
+    {
+        return record(run(image, name, bits));
+    }
+
+    // The spheres as NumPy arrays (one entry per sphere, in the record's order) and the record.
+    py::dict detect_arrays(const py::array &image, const std::string &name, int bits)
+    {
+        const ballcal::FrameReport r = run(image, name, bits);
+        const size_t n = r.fo.spheres.size();
+        py::array_t<double> u(n), v(n), uu(n), vu(n), rms(n), ell({n, size_t(5)}), c3({n, size_t(3)});
+        py::array_t<uint32_t> flags(n);
+        py::array_t<bool> trusted(n);
+        for (size_t i = 0; i < n; i++) {
+            const auto &s = r.fo.spheres[i];
+            u.mutable_at(i) = s.u;
+            v.mutable_at(i) = s.v;
+            uu.mutable_at(i) = s.u_und;
+            vu.mutable_at(i) = s.v_und;
+            rms.mutable_at(i) = s.fit_rms;
+            const double e[5] = {s.ecx, s.ecy, s.ea, s.eb, s.eangle};
+            for (size_t k = 0; k < 5; k++) ell.mutable_at(i, k) = e[k];
+            for (size_t k = 0; k < 3; k++) c3.mutable_at(i, k) = s.has_3d ? s.center_mm[k] : NAN;
+            flags.mutable_at(i) = s.flags;
+            trusted.mutable_at(i) = !(s.flags & ~BC_FLAGS_INFO);
+        }
+        py::dict d;
+        d["u"] = u;
+        d["v"] = v;
+        d["u_undistorted"] = uu;
+        d["v_undistorted"] = vu;
+        d["ellipse"] = ell;
+        d["fit_rms_px"] = rms;
+        d["center_mm"] = c3;
+        d["flags"] = flags;
+        d["trusted"] = trusted;
+        d["record"] = record(r);
+        return d;
+    }
+
+    py::dict detect_file(const std::string &path)
+    {
+        ballcal::FrameReport r;
+        {
+            py::gil_scoped_release nogil;
+            reader_.read(path, img_);
+            det_.prepare(img_, path);
+            r = det_.measure(img_, path);
+        }
+        return record(r);
+    }
+
+    // make bench: the median time of the core alone (bc_detect_spheres) on this frame, in this process
+    // and on the same memory as detect() reads, over reps runs after one warm-up; 8-bit frames only.
+    double core_ms(const py::array_t<uint8_t> &image, int reps)
+    {
+        if (image.ndim() != 2 || reps < 1) throw py::value_error("core_ms: a 2-D uint8 frame and reps >= 1");
+        bc_frame f{};
+        f.data = image.data();
+        f.width = uint32_t(image.shape(1));
+        f.height = uint32_t(image.shape(0));
+        f.stride = uint32_t(image.strides(0));
+        f.bits = 8;
+        auto ws = std::make_unique<bc_workspace>();
+        auto r = std::make_unique<bc_result>();
+        std::vector<double> t;
+        py::gil_scoped_release nogil;
+        for (int k = 0; k <= reps; k++) {
+            const auto a = std::chrono::steady_clock::now();
+            const int err = bc_detect_spheres(&f, &det_.config().bp, ws.get(), r.get());
+            const auto b = std::chrono::steady_clock::now();
+            if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+            if (k) t.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+        }
+        std::nth_element(t.begin(), t.begin() + long(t.size() / 2), t.end());
+        return t[t.size() / 2];
+    }
+
+  private:
+    // The record as a dict: the frame's fields from the engine's JSON, the spheres written straight from
+    // their numbers (sphere_fields, the same keys and values as --json; a third of the cost).
+    py::dict record(const ballcal::FrameReport &r) const
+    {
+        py::dict d = to_py(r.record);
+        if (!record_spheres_) {
+            py::list l(r.fo.spheres.size());
+            for (size_t i = 0; i < r.fo.spheres.size(); i++) {
+                py::dict sd;
+                PyOut out{{sd.ptr()}};
+                ballcal::sphere_fields(r.fo.spheres[i], out);
+                if (!out.ok) throw py::error_already_set();
+                l[i] = sd;
+            }
+            d["spheres"] = l; // the key is in place already: its position (sorted) is kept
+        }
+        return d;
+    }
+
+    ballcal::FrameReport run(const py::array &image, const std::string &name, int bits)
+    {
+        if (image.ndim() != 2)
+            throw py::value_error("image: a 2-D array (rows, columns) of uint8 or uint16 is expected, not " +
+                                  std::to_string(image.ndim()) + "-D");
+        const bool u8 = py::isinstance<py::array_t<uint8_t>>(image),
+                   u16 = py::isinstance<py::array_t<uint16_t>>(image);
+        if (!u8 && !u16)
+            throw py::value_error("image: dtype " + std::string(py::str(image.dtype())) +
+                                  " is not measured (uint8, or uint16 holding 9..16 bits)");
+        const size_t item = u8 ? 1 : 2;
+        if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(image.shape(1) * item))
+            throw py::value_error("image: rows must be contiguous (use numpy.ascontiguousarray)");
+        const auto h = size_t(image.shape(0)), w = size_t(image.shape(1));
+        if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT)
+            throw py::value_error("image: " + std::to_string(w) + "x" + std::to_string(h) +
+                                  " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                                  std::to_string(BC_MAX_HEIGHT));
+        const int cfg_bits = det_.config().settings.bits;
+        if (bits == 0) bits = cfg_bits;
+        bc_frame f{};
+        f.data = image.data();
+        f.width = uint32_t(w);
+        f.height = uint32_t(h);
+        f.stride = uint32_t(image.strides(0));
+        ballcal::FrameReport r;
+        {
+            py::gil_scoped_release nogil;
+            if (u8) {
+                if (bits && bits != 8)
+                    throw ballcal::UsageError("image: uint8 data is 8-bit; bits " + std::to_string(bits) +
+                                              " needs uint16");
+                f.bits = 8;
+            } else if (bits) {
+                if (bits < 9 || bits > 16)
+                    throw ballcal::UsageError("image: uint16 data needs bits 9..16, not " +
+                                              std::to_string(bits));
+                f.bits = uint8_t(bits);
+            } else
+                f.bits = significant_bits16(static_cast<const uint16_t *>(image.data()), w, h, f.stride / 2);
+            if (f.bits > 8 && bits) { // the file reader's check of --bits: no pixel above it
+                const uint16_t lim = uint16_t((1u << f.bits) - 1u);
+                const auto *p = static_cast<const uint16_t *>(image.data());
+                for (size_t y = 0; y < h; y++)
+                    for (size_t x = 0; x < w; x++)
+                        if (p[y * (f.stride / 2) + x] > lim)
+                            throw std::runtime_error(name + ": pixel (" + std::to_string(x) + ", " +
+                                                     std::to_string(y) + ") is " +
+                                                     std::to_string(p[y * (f.stride / 2) + x]) +
+                                                     ", above bits " + std::to_string(f.bits));
+            }
+            det_.check_size(f.width, f.height, name);
+            r = det_.measure(f, name);
+        }
+        return r;
+    }
+
+    ballcal::Detector det_;
+    bool record_spheres_;
+    ballcal::ImageReader reader_;
+    ballcal::Image img_;
+};
+
+py::dict camera_dict(const ballcal::Camera &c)
+{
+    py::array_t<double> k({3, 3}), d(5);
+    const double m[9] = {c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1};
+    for (size_t i = 0; i < 9; i++) k.mutable_at(i / 3, i % 3) = m[i];
+    for (size_t i = 0; i < 5; i++) d.mutable_at(i) = c.dist[i];
+    py::dict o;
+    o["width"] = c.width;
+    o["height"] = c.height;
+    o["camera_matrix"] = k;
+    o["distortion_coefficients"] = d;
+    return o;
+}
+
+} // namespace
+
+PYBIND11_MODULE(ballcal, m)
+{
+    m.doc() =
+        "ballcal: sphere-centre measurement (the fixed-point core of the board, and its double reference) "
+        "on NumPy frames, with the same results as `ballcal sphere detect --json`";
+    py::register_exception<ballcal::UsageError>(m, "UsageError", PyExc_ValueError);
+    m.attr("__version__") = "0.1.0";
+
+    py::class_<PyDetector>(
+        m, "Detector",
+        "A detector made once from sphere detect's options (files are read here), for many "
+        "frames. Not for concurrent use: one per thread (the GIL is released while it "
+        "measures).")
+        .def(py::init<const std::string &, const std::string &, const std::string &, const std::string &,
+                      const std::string &, const std::string &, double, int, int>(),
+             py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
+             py::arg("engine") = "fixed", py::arg("polarity") = "auto", py::arg("refine") = "none",
+             py::arg("radius_mm") = 0.0, py::arg("bits") = 0, py::arg("min_contrast") = -1)
+        .def("detect", &PyDetector::detect, py::arg("image"), py::arg("name") = "frame", py::arg("bits") = 0,
+             "Measures a 2-D uint8 or uint16 frame; returns the record `sphere detect --json` prints for it "
+             "(a dict). bits: significant bits of uint16 data (0: from the data, as for files).")
+        .def("detect_arrays", &PyDetector::detect_arrays, py::arg("image"), py::arg("name") = "frame",
+             py::arg("bits") = 0,
+             "The same, with the spheres as arrays: u, v, u_undistorted, v_undistorted, ellipse (n x 5: cx, "
+             "cy, "
+             "a, b, angle_deg), fit_rms_px, center_mm (n x 3, NaN without radius_mm), flags, trusted; and "
+             "'record'.")
+        .def("_core_ms", &PyDetector::core_ms, py::arg("image"), py::arg("reps") = 100,
+             "make bench: the core alone on this frame, median ms (not for users: no result)")
+        .def("detect_file", &PyDetector::detect_file, py::arg("path"),
+             "Reads and measures an image file (PGM, PNG, TIFF) as `sphere detect FILE --json` does.");
+
+    m.def(
+        "detect",
+        [](const py::array &image, const std::string &camera, const std::string &params,
+           const std::string &correction, const std::string &engine, double radius_mm, int bits) {
+            PyDetector d(camera, params, correction, engine, "auto", "none", radius_mm, 0, -1);
+            return d.detect(image, "frame", bits);
+        },
+        py::arg("image"), py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
+        py::arg("engine") = "fixed", py::arg("radius_mm") = 0.0, py::arg("bits") = 0,
+        "One frame, one call: Detector(camera=..., ...).detect(image). For many frames make a Detector "
+        "once.");
+
+    m.def(
+        "load_camera", [](const std::string &path) { return camera_dict(ballcal::load_camera_yaml(path)); },
+        py::arg("path"),
+        "An OpenCV FileStorage camera (YAML or JSON): width, height, camera_matrix (3x3), "
+        "distortion_coefficients (k1 k2 p1 p2 k3).");
+    m.def(
+        "save_camera",
+        [](const std::string &path, const py::array_t<double> &k, const py::array_t<double> &d, int width,
+           int height) {
+            if (k.ndim() != 2 || k.shape(0) != 3 || k.shape(1) != 3)
+                throw py::value_error("camera_matrix must be 3x3");
+            if (d.size() < 4 || d.size() > 5)
+                throw py::value_error("distortion_coefficients: 4 or 5 values (k1 k2 p1 p2 [k3])");
+            ballcal::Camera c;
+            c.fx = k.at(0, 0);
+            c.fy = k.at(1, 1);
+            c.cx = k.at(0, 2);
+            c.cy = k.at(1, 2);
+            for (ssize_t i = 0; i < d.size(); i++) c.dist[size_t(i)] = d.data()[i];
+            c.width = width;
+            c.height = height;
+            ballcal::save_camera_yaml(path, c);
+            // read back through the reader's checks, so a file written here is one ballcal takes
+            (void)ballcal::load_camera_yaml(path);
+        },
+        py::arg("path"), py::arg("camera_matrix"), py::arg("distortion_coefficients"), py::arg("width") = 0,
+        py::arg("height") = 0, "Writes an OpenCV FileStorage YAML camera file.");
+    m.def(
+        "load_params",
+        [](const std::string &path) {
+            return to_py(ballcal::params_to_json(ballcal::load_params_json(path)));
+        },
+        py::arg("path"),
+        "A PARAMS.json (docs/formats.md) as a dict, checked as the board's flasher checks it.");
+    m.def(
+        "save_params",
+        [](const std::string &path, const py::dict &p) {
+            const ballcal::Params q = ballcal::parse_params_json(from_py(p, path).dump(), path);
+            (void)ballcal::to_fixed(q, path); // refuses values the board cannot hold
+            std::ofstream f(path);
+            f << ballcal::params_to_json(q).dump(2) << "\n";
+            if (!f) throw std::runtime_error(path + ": write failed");
+        },
+        py::arg("path"), py::arg("params"), "Writes a PARAMS.json after the checks load_params makes.");
+}

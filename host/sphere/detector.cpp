@@ -1,0 +1,262 @@
+#include "sphere/detector.h"
+
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <stdexcept>
+
+#include "common/exit_codes.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+namespace
+{
+// sphere_fields into nlohmann JSON, key by key (its initializer lists copy every element).
+struct JsonOut {
+    std::vector<json *> at;
+    json &top() { return *at.back(); }
+    void num(const char *k, double v) { top()[k] = v; }
+    void integer(const char *k, long long v) { top()[k] = v; }
+    void begin(const char *k) { at.push_back(&(top()[k] = json(json::value_t::object))); }
+    void end() { at.pop_back(); }
+    void names(const char *k, const std::vector<std::string> &v) { top()[k] = v; }
+    void triple(const char *k, const std::array<double, 3> &v) { top()[k] = v; }
+};
+} // namespace
+
+json sphere_json(const SphereOut &s)
+{
+    json j(json::value_t::object);
+    JsonOut out{{&j}};
+    sphere_fields(s, out);
+    return j;
+}
+
+namespace
+{
+
+// Why a frame gave no blobs at all: its two grey classes are too close.
+std::string frame_flat_reason(uint8_t bits, const bc_params &bp)
+{
+    return "the frame's dark and bright classes differ by less than min_contrast " +
+           std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " + std::to_string(bits) +
+           "-bit; set --bits or --min-contrast if that is wrong)";
+}
+
+void check_settings(const DetectSettings &o, const Params &dp)
+{
+    if (o.engine != "fixed" && o.engine != "float")
+        throw UsageError("engine must be fixed or float, not '" + o.engine + "'");
+    if (o.refine != "none" && o.refine != "photometric")
+        throw UsageError("refine must be none or photometric, not '" + o.refine + "'");
+    if (dp.correction != "exact" && dp.correction != "poly" && dp.correction != "none")
+        throw UsageError("correction must be exact, poly or none, not '" + dp.correction + "'");
+    if (dp.polarity != "auto" && dp.polarity != "bright" && dp.polarity != "dark")
+        throw UsageError("polarity must be auto, bright or dark, not '" + dp.polarity + "'");
+    if (o.bits && (o.bits < 8 || o.bits > 16)) throw UsageError("bits must be 8..16");
+    if (dp.correction == "exact" && !dp.camera)
+        throw UsageError("--correction exact needs a camera (--camera CAM.yaml or a camera in --params)");
+    if (o.refine == "photometric" && (dp.correction != "exact" || !dp.camera))
+        throw UsageError("--refine photometric needs --camera CAM.yaml and exact correction");
+    if (dp.correction == "poly" && !dp.poly)
+        throw UsageError("--correction poly needs --params with a poly block");
+    // the 3D centre comes from the cone fit: a radius without it would be silently ignored
+    if (o.radius_mm > 0 && dp.correction != "exact")
+        throw UsageError("--radius-mm gives the 3D centre of the exact correction: it needs --camera "
+                         "CAM.yaml (and --correction exact, the default with a camera)");
+}
+
+} // namespace
+
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &o, Params dp)
+{
+    const bool has_camera = !o.camera.empty() || dp.camera.has_value();
+    if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
+    if (o.polarity != "auto") dp.polarity = o.polarity;
+    if (o.min_contrast >= 0) dp.min_contrast = o.min_contrast;
+    // Default correction: exact with a camera given on its own, poly with params alone (the file's own
+    // setting when it has no poly block), else none.
+    if (!o.correction.empty())
+        dp.correction = o.correction;
+    else if (!o.camera.empty())
+        dp.correction = "exact";
+    else if (!o.params.empty())
+        dp.correction = dp.poly ? "poly" : dp.correction;
+    else
+        dp.correction = has_camera ? "exact" : "none";
+    check_settings(o, dp);
+    auto c = std::make_shared<DetectConfig>();
+    c->settings = o;
+    c->source = o.params.empty() ? "options" : o.params;
+    c->bp = to_fixed(dp, c->source);
+    c->fixed_view = from_fixed(c->bp);
+    c->dp = std::move(dp);
+    return c;
+}
+
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &o)
+{
+    Params dp;
+    if (!o.params.empty()) dp = load_params_json(o.params);
+    if (!o.camera.empty()) dp.camera = load_camera_yaml(o.camera);
+    return make_detect_config(o, std::move(dp));
+}
+
+Detector::Detector(std::shared_ptr<const DetectConfig> cfg)
+    : cfg_(std::move(cfg)), ws_(std::make_unique<bc_workspace>())
+{
+}
+
+void Detector::prepare(Image &img, const std::string &name) const
+{
+    if (cfg_->settings.bits) set_bits(img, cfg_->settings.bits, name);
+    check_size(img.width, img.height, name);
+}
+
+void Detector::check_size(uint32_t w, uint32_t h, const std::string &name) const
+{
+    const auto &cam = cfg_->dp.camera;
+    if (cam && cam->width && cam->height && (uint32_t(cam->width) != w || uint32_t(cam->height) != h))
+        throw std::runtime_error(name + ": image is " + std::to_string(w) + "x" + std::to_string(h) +
+                                 " but the camera (" +
+                                 (cfg_->settings.camera.empty() ? cfg_->source : cfg_->settings.camera) +
+                                 ") is " + std::to_string(cam->width) + "x" + std::to_string(cam->height));
+}
+
+FrameReport Detector::measure(const Image &img, const std::string &name)
+{
+    const DetectConfig &c = *cfg_;
+    FrameReport r;
+    r.fo = c.settings.engine == "float" ? detect_float(img, c.bp, c.fixed_view, *ws_)
+                                        : detect_fixed(img, c.bp, *ws_);
+    if (c.settings.refine == "photometric")
+        for (auto &s : r.fo.spheres) {
+            r.photo.push_back(refine_photometric(img, *c.dp.camera, s, *ws_));
+            apply_photometric(r.photo.back(), *c.dp.camera, c.dp.radius_mm, s);
+        }
+    if (trace_) r.outlines = outlines(img.frame(), r.fo);
+    return report(name, img.width, img.height, img.bits, std::move(r));
+}
+
+std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &fo)
+{
+    // Sphere i is bc_measure_sphere of found[i], measured in order from disc_tries = 0 (bc_core.h):
+    // measured again with the trace on, each leaves its outline in ws->pts.
+    std::vector<OutlineTrace> out;
+    bc_workspace &ws = *ws_;
+    ws.trace = 1;
+    ws.disc_tries = 0;
+    for (uint32_t i = 0; i < ws.nfound && i < fo.spheres.size(); i++) {
+        bc_sphere s;
+        const int err = bc_measure_sphere(&f, &cfg_->bp, &ws, &ws.found[i], &s);
+        if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
+        OutlineTrace t;
+        for (uint32_t k = 0; k < ws.trace_n && k < BC_MAX_EDGE_POINTS; k++) {
+            const std::array<float, 2> pt = {float(std::ldexp(double(ws.pts[k].x), -16)),
+                                             float(std::ldexp(double(ws.pts[k].y), -16))};
+            (ws.pts[k].inlier ? t.used : t.rejected).push_back(pt);
+        }
+        out.push_back(std::move(t));
+    }
+    ws.trace = 0;
+    return out;
+}
+
+FrameReport Detector::measure(const bc_frame &f, const std::string &name)
+{
+    const DetectConfig &c = *cfg_;
+    if (c.settings.engine == "fixed" && c.settings.refine == "none") {
+        FrameReport r;
+        r.fo = detect_fixed(f, c.bp, *ws_);
+        if (trace_) r.outlines = outlines(f, r.fo);
+        return report(name, f.width, f.height, f.bits, std::move(r));
+    }
+    Image img;
+    img.width = f.width;
+    img.height = f.height;
+    img.bits = f.bits;
+    const size_t bpp = f.bits > 8 ? 2 : 1, row = size_t(f.width) * bpp;
+    img.data.resize(row * f.height);
+    const auto *src = static_cast<const uint8_t *>(f.data);
+    for (uint32_t y = 0; y < f.height; y++) std::memcpy(&img.data[y * row], src + size_t(y) * f.stride, row);
+    return measure(img, name);
+}
+
+FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits,
+                             FrameReport r) const
+{
+    const DetectConfig &c = *cfg_;
+    const bc_params &bp = c.bp;
+    const FrameOut &fo = r.fo;
+    json j = {{"image", name},
+              {"width", w},
+              {"height", h},
+              {"engine", c.settings.engine},
+              {"correction", c.dp.correction},
+              {"threshold", fo.threshold},
+              {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
+    j["spheres"] = json::array();
+    j["rejected"] = json::array();
+    size_t trusted = 0;
+    for (size_t k = 0; k < fo.spheres.size(); k++) {
+        if (record_spheres_) {
+            json &sj = j["spheres"].emplace_back(sphere_json(fo.spheres[k]));
+            if (k < r.photo.size()) sj["photometric"] = photometric_json(r.photo[k]);
+        }
+        if (fo.spheres[k].flags & ~BC_FLAGS_INFO)
+            j["rejected"].push_back({{"sphere", k},
+                                     {"u", fo.spheres[k].u},
+                                     {"v", fo.spheres[k].v},
+                                     {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
+        else
+            trusted++;
+    }
+    if (fo.too_small)
+        j["rejected"].push_back(
+            {{"blobs", fo.too_small},
+             {"reasons", {"smaller than min_radius_px " + std::to_string(bp.det.min_radius_px)}}});
+    if (fo.too_large)
+        j["rejected"].push_back(
+            {{"blobs", fo.too_large},
+             {"reasons", {"larger than max_radius_px " + std::to_string(bp.det.max_radius_px)}}});
+    if (fo.dropped)
+        j["rejected"].push_back(
+            {{"blobs", fo.dropped},
+             {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
+    if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(bits, bp)}}});
+    j["bits"] = bits;
+    r.record = std::move(j);
+
+    // A capacity of the core reached is never silent, nor is a frame without a trusted sphere.
+    if (fo.dropped)
+        r.notes.push_back(name + ": " + std::to_string(fo.dropped) + " more spheres were found than the " +
+                          std::to_string(BC_MAX_SPHERES) +
+                          " a frame reports (BC_MAX_SPHERES); they are not measured: crop the frame or split "
+                          "the scene");
+    if (fo.label_overflow)
+        r.notes.push_back(name +
+                          ": the frame has more blobs than the core's label table holds; some were not "
+                          "searched (a noisy or textured background: raise detect.threshold)");
+    if (!trusted) {
+        std::string why;
+        if (fo.flat) why = frame_flat_reason(bits, bp);
+        std::map<std::string, int> n;
+        for (const auto &s : fo.spheres)
+            for (const auto &f : flag_names(s.flags & ~BC_FLAGS_INFO)) n[f]++;
+        for (const auto &kv : n)
+            why += (why.empty() ? "" : ", ") + std::to_string(kv.second) + " " + kv.first;
+        if (fo.too_small)
+            why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
+        if (fo.too_large)
+            why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
+        if (why.empty()) why = "no blob of the expected polarity";
+        r.untrusted =
+            name + ": no trusted sphere (" + std::to_string(fo.spheres.size()) + " candidates: " + why + ")";
+    }
+    return r;
+}
+
+} // namespace ballcal

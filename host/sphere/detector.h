@@ -1,0 +1,131 @@
+// One sphere-detection job, whoever runs it: `sphere detect` on files, its --jobs workers, a live camera,
+// libballcal's C API and the Python module all measure a frame through a Detector, so their records are
+// the same bytes. The record is the JSON object `sphere detect --json` prints per image (its schema:
+// docs/schemas/sphere_detect.schema.json).
+#pragma once
+#include <array>
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "ballcal/bc_core.h"
+#include "common/camera.h"
+#include "common/image_io.h"
+#include "sphere/engine.h"
+#include "sphere/photometric.h"
+
+namespace ballcal
+{
+
+// What a detect run is asked for: the options of `sphere detect`, by the same names.
+struct DetectSettings {
+    std::string camera, params;   // CAM.yaml, PARAMS.json (empty: none)
+    std::string correction;       // exact | poly | none; empty: exact with a camera, poly with params only
+    std::string engine = "fixed"; // fixed (the board's core) | float (the double reference)
+    std::string polarity = "auto";
+    std::string refine = "none"; // none | photometric
+    double radius_mm = 0;        // > 0: the 3D centre too (exact correction)
+    int bits = 0;                // significant bits of 16-bit data; 0: from the data
+    int min_contrast = -1;       // DN at 8-bit scale; < 0: the params' (default 20)
+};
+
+// The settings resolved once: the parameters in double and in the board's fixed point. Read-only, so
+// one config serves every worker thread.
+struct DetectConfig {
+    DetectSettings settings;
+    Params dp;          // as given (camera, poly, limits)
+    bc_params bp{};     // what the board would hold
+    Params fixed_view;  // from_fixed(bp): the float engine's input, so it sees the board's numbers
+    std::string source; // the params file, or "options": named in messages
+};
+
+// Loads the camera and params the settings name and checks that they fit together. Throws UsageError
+// (exit 2) for options that contradict each other, std::runtime_error naming a file that is wrong.
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &s);
+// The same with the camera and params already in memory (a library caller's objects).
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &s, Params dp);
+
+// The outline one sphere was fitted on (the fixed-point core's points, input pixels): for overlays.
+struct OutlineTrace {
+    std::vector<std::array<float, 2>> used, rejected;
+};
+
+// One frame's outcome.
+struct FrameReport {
+    std::vector<OutlineTrace> outlines; // with set_trace(true): one per sphere
+    FrameOut fo;
+    std::vector<PhotoFit> photo;    // --refine photometric: one per sphere
+    nlohmann::json record;          // the --json object
+    std::vector<std::string> notes; // a capacity of the core reached: stderr says it whatever the output
+    std::string untrusted;          // why no sphere is trusted (empty when one is): the table's stderr note
+};
+
+// A Detector owns a core workspace (about 1 MB): one per thread. measure() is not reentrant.
+class Detector
+{
+  public:
+    explicit Detector(std::shared_ptr<const DetectConfig> cfg);
+    // Measures `img` (its bits already set: see prepare()); `name` is the record's "image".
+    FrameReport measure(const Image &img, const std::string &name);
+    // The same on a frame in the caller's memory (engine fixed without --refine: no copy; else copied).
+    FrameReport measure(const bc_frame &f, const std::string &name);
+    // Applies --bits to a loaded image and checks its size against the camera's; throws
+    // std::runtime_error naming `name`.
+    void prepare(Image &img, const std::string &name) const;
+    // The frame's size against the camera's (when the camera states one).
+    void check_size(uint32_t w, uint32_t h, const std::string &name) const;
+    const DetectConfig &config() const { return *cfg_; }
+    // Also return each sphere's outline points (the core measures every sphere a second time).
+    void set_trace(bool on) { trace_ = on; }
+    // Leave the record's "spheres" an empty array, for a caller that writes them itself through
+    // sphere_fields (the Python module: its dicts straight from the numbers).
+    void set_record_spheres(bool on) { record_spheres_ = on; }
+
+  private:
+    FrameReport report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits, FrameReport r) const;
+    std::shared_ptr<const DetectConfig> cfg_;
+    std::vector<OutlineTrace> outlines(const bc_frame &f, const FrameOut &fo);
+    std::unique_ptr<bc_workspace> ws_;
+    bool trace_ = false, record_spheres_ = true;
+};
+
+// The sphere's --json object (one entry of "spheres").
+nlohmann::json sphere_json(const SphereOut &s);
+
+// The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
+// out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
+// out.names(key, const std::vector<std::string> &) and out.triple(key, const std::array<double, 3> &).
+// Keys come in sorted order, the order `--json` prints them.
+template <class Out> void sphere_fields(const SphereOut &s, Out &out)
+{
+    out.integer("arc_coverage_deg", s.arc_deg);
+    if (s.has_3d) out.triple("center_mm", s.center_mm);
+    out.integer("contrast", s.contrast);
+    out.integer("edge_points", s.edge_points);
+    out.begin("ellipse");
+    out.num("a", s.ea);
+    out.num("angle_deg", s.eangle);
+    out.num("b", s.eb);
+    out.num("cx", s.ecx);
+    out.num("cy", s.ecy);
+    out.end();
+    out.num("fit_rms_px", s.fit_rms);
+    out.names("flags", flag_names(s.flags));
+    out.integer("rays", s.rays);
+    // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
+    out.begin("shade");
+    out.num("cos", s.shade[0]);
+    out.num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
+    out.num("sigma", s.shade_noise);
+    out.num("sin", s.shade[1]);
+    out.end();
+    out.num("u", s.u);
+    out.num("u_undistorted", s.u_und);
+    out.num("v", s.v);
+    out.num("v_undistorted", s.v_und);
+}
+
+} // namespace ballcal
