@@ -27,11 +27,11 @@ echo "   (GaussianBlur 5x5, Canny 50/150, findContours, fitEllipse; cv::setNumTh
 $B/ballcal sphere bench $frames $truths $cams --reps 30
 echo
 echo "== end to end, as a user runs it: files to JSON Lines in one process, beside OpenCV from the same files"
-echo "   the 6 rendered frames, 20 times over (120 files read from the page cache); per frame = (t(120) - t(1)) / 119,"
+echo "   the 6 rendered frames, 100 times over (600 files read from the page cache); per frame = (t(600) - t(1)) / 599,"
 echo "   so the process start is left out; one core (taskset -c 0) unless --jobs says otherwise; median of 3 runs"
 e2e=""
-for k in $(seq 20); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
-# per_frame LABEL CPUS CMD...: ms per frame of CMD on the 120 files, from CMD on the first file alone
+for k in $(seq 100); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
+# per_frame LABEL CPUS CMD...: ms per frame of CMD on the 600 files, from CMD on the first file alone
 per_frame() {
     label=$1; cpus=$2; shift 2
     python3 - "$label" "$cpus" "$@" -- $e2e <<'PY'
@@ -57,8 +57,9 @@ PY
     per_frame "OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse" 0 $B/ballcal sphere opencv-baseline --json
     per_frame "OpenCV: the same with Sobel + Canny(dx, dy)" 0 $B/ballcal sphere opencv-baseline --fast --json
 } > $D/e2e.tsv
-$B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm --camera $D/f0.camera.yaml \
-    --reps 30 --json 2>/dev/null | python3 -c "import json,sys; print(json.load(sys.stdin)['ballcal_ms'])" > $D/core_ms.txt
+# the core on the same frames with the same camera as the runs above (f0's, for all six)
+$B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm $(for k in 0 1 2 3 4 5; do
+    echo --camera $D/f0.camera.yaml; done) --reps 30 --json 2>/dev/null | python3 -c "import json,sys; print(json.load(sys.stdin)['ballcal_ms'])" > $D/core_ms.txt
 python3 - $D/e2e.tsv $D/core_ms.txt <<'PY'
 import sys
 rows = [l.rstrip("\n").split("\t") for l in open(sys.argv[1])]
@@ -70,9 +71,35 @@ cv, cvf = ms["OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse"], m
 print(f"   {'pipeline, files to results':<66} {'ms/frame':>9} {'frames/s':>9}")
 for k, v in rows:
     print(f"   {k:<66} {float(v):9.3f} {1000 / float(v):9.0f}")
-print(f"   {'the core alone (sphere bench: bc_detect_spheres on frames in memory)':<66} {core:9.3f} {1000 / core:9.0f}")
+print(f"   {'the core alone (sphere bench: bc_detect_spheres, frames in memory)':<66} {core:9.3f} {1000 / core:9.0f}")
 print(f"   end to end, one thread: {cv / j1:.1f}x OpenCV's Canny pipeline (target >= 10x), {cvf / j1:.1f}x its Sobel + Canny(dx, dy) variant (target >= 4x)")
 print(f"   --jobs 2: {j1 / j2:.2f}x the one-thread throughput (target >= 1.8x); files to JSON cost {j1 / core:.2f}x the core alone")
+PY
+echo
+echo "== Python: Detector.detect on frames in NumPy memory (the record as a dict) beside the core alone on the"
+echo "   same memory in the same process (median of 200 each, one thread)"
+PYTHONPATH=$(ls -d build/sim/python) /usr/bin/python3 - $D <<'PY'
+import sys, time
+import numpy as np
+import ballcal
+d = sys.argv[1]
+def pgm(p):
+    data = open(p, "rb").read()
+    i = data.index(b"255\n") + 4
+    return np.frombuffer(data[i:], np.uint8).reshape(1040, 1392)
+rat = []
+for k in range(6):
+    im = pgm(f"{d}/f{k}.pgm")
+    det = ballcal.Detector(camera=f"{d}/f{k}.camera.yaml")
+    core = det._core_ms(im, 200)
+    t = []
+    for _ in range(200):
+        t0 = time.perf_counter(); det.detect(im); t.append(time.perf_counter() - t0)
+    t.sort()
+    py = t[100] * 1000
+    rat.append(py / core)
+    print(f"   f{k}.pgm: core {core:.3f} ms, Python detect {py:.3f} ms ({(py / core - 1) * 100:+.1f} %)")
+print(f"   mean overhead of Python over the core: {(sum(rat) / len(rat) - 1) * 100:+.1f} % (target within 10 %)")
 PY
 echo
 echo "== live: Aravis's fake camera at 100 fps, 1392 x 1040 Mono8 (the frame f0 injected), 300 frames measured as they arrive"

@@ -61,15 +61,7 @@ std::string detection_table(const std::string &path, const FrameOut &fo, uint32_
     return t;
 }
 
-bool image_name(const std::filesystem::path &p)
-{
-    std::string e = p.extension().string();
-    for (auto &ch : e) ch = char(std::tolower(static_cast<unsigned char>(ch)));
-    return e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff";
-}
-
-// The files a detect run measures: each argument, and for a directory its images (.pgm, .png, .tif,
-// .tiff), sorted by name. A directory without images is an input error.
+// The files a detect run measures: each argument, and for a directory its images, sorted by name.
 std::vector<std::string> expand_images(const std::vector<std::string> &args)
 {
     std::vector<std::string> out;
@@ -79,13 +71,7 @@ std::vector<std::string> expand_images(const std::vector<std::string> &args)
             out.push_back(a);
             continue;
         }
-        std::vector<std::string> in;
-        for (const auto &de : std::filesystem::directory_iterator(a, ec))
-            if (de.is_regular_file(ec) && image_name(de.path())) in.push_back(de.path().string());
-        if (ec) throw std::runtime_error(a + ": cannot list the directory (" + ec.message() + ")");
-        if (in.empty())
-            throw std::runtime_error(a + ": the directory holds no image (.pgm, .png, .tif, .tiff)");
-        std::sort(in.begin(), in.end());
+        const auto in = list_images(a);
         out.insert(out.end(), in.begin(), in.end());
     }
     return out;

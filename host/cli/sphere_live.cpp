@@ -85,18 +85,10 @@ int cmd_detect_live(const DetectOpts &o)
 
     FakeCycle fc;
     if (!o.inject.empty()) {
-        std::vector<std::string> files;
         std::error_code ec;
-        if (std::filesystem::is_directory(o.inject, ec)) {
-            for (const auto &de : std::filesystem::directory_iterator(o.inject, ec)) {
-                const std::string e = de.path().extension().string();
-                if (e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff")
-                    files.push_back(de.path().string());
-            }
-            std::sort(files.begin(), files.end());
-        } else
-            files.push_back(o.inject);
-        if (files.empty()) throw std::runtime_error(o.inject + ": the directory holds no image");
+        const std::vector<std::string> files = std::filesystem::is_directory(o.inject, ec)
+                                                   ? list_images(o.inject)
+                                                   : std::vector<std::string>{o.inject};
         for (const auto &f : files) {
             FakeSource s;
             s.image = load_image(f);

@@ -3,6 +3,8 @@
 #include "common/input.h"
 
 #include <algorithm>
+#include <cctype>
+#include <filesystem>
 #include <cstring>
 #include <fstream>
 #include <stdexcept>
@@ -71,50 +73,115 @@ Image parse_pgm(const uint8_t *p, size_t n, const std::string &name)
     return img;
 }
 
-void parse_pgm_into(const uint8_t *p, size_t n, const std::string &name, Image &img)
+namespace
+{
+// A P5 header: the raster's size and depth, and where it starts.
+struct PgmHeader {
+    uint32_t width = 0, height = 0;
+    uint64_t maxval = 0;
+    uint8_t bits = 8;
+    size_t offset = 0, bpp = 1, need = 0; // raster start, bytes a pixel, raster bytes
+};
+
+PgmHeader pgm_header(const uint8_t *p, size_t n, const std::string &name)
 {
     if (n < 2 || p[0] != 'P') bad(name, "not a PGM file (no 'P' magic)");
     if (p[1] != '5') bad(name, std::string("unsupported PNM type P") + char(p[1]) + " (only binary P5 grey)");
+    PgmHeader h;
     size_t i = 2;
-    img.width = uint32_t(pgm_number(p, n, i, name, "width", BC_MAX_WIDTH));
-    img.height = uint32_t(pgm_number(p, n, i, name, "height", BC_MAX_HEIGHT));
-    uint64_t maxval = pgm_number(p, n, i, name, "maxval", 65535);
-    if (img.width < 8 || img.height < 8)
+    h.width = uint32_t(pgm_number(p, n, i, name, "width", BC_MAX_WIDTH));
+    h.height = uint32_t(pgm_number(p, n, i, name, "height", BC_MAX_HEIGHT));
+    h.maxval = pgm_number(p, n, i, name, "maxval", 65535);
+    if (h.width < 8 || h.height < 8)
         bad(name,
-            "image " + std::to_string(img.width) + "x" + std::to_string(img.height) + " is smaller than 8x8");
-    if (maxval < 1) bad(name, "PGM maxval is 0");
+            "image " + std::to_string(h.width) + "x" + std::to_string(h.height) + " is smaller than 8x8");
+    if (h.maxval < 1) bad(name, "PGM maxval is 0");
     if (i >= n) bad(name, "PGM header has no pixel data");
-    i++; // exactly one whitespace byte before the raster
-    img.bits = 1;
-    while ((uint64_t(1) << img.bits) - 1 < maxval) img.bits++;
-    if (img.bits < 8) img.bits = 8;
-    const size_t bpp = maxval > 255 ? 2 : 1;
-    const size_t need = size_t(img.width) * img.height * bpp;
-    if (n - i < need)
-        bad(name, "PGM raster truncated: " + std::to_string(n - i) + " bytes, need " + std::to_string(need));
-    if (bpp == 1 && img.bits > 8) img.bits = 8;
-    img.data.resize(need);
-    if (bpp == 1) {
-        std::memcpy(img.data.data(), p + i, need);
-    } else {
-        const uint8_t *src = p + i;
-        auto *dst = reinterpret_cast<uint16_t *>(img.data.data()); // vector storage is aligned for it
-        const uint16_t mv = uint16_t(maxval);
-        for (size_t k = 0, m = size_t(img.width) * img.height; k < m; k++) {
-            const uint16_t v = uint16_t((src[2 * k] << 8) | src[2 * k + 1]); // PGM is big-endian
-            dst[k] = v > mv ? mv : v;
-        }
+    h.offset = i + 1; // exactly one whitespace byte before the raster
+    h.bits = 1;
+    while ((uint64_t(1) << h.bits) - 1 < h.maxval) h.bits++;
+    if (h.bits < 8) h.bits = 8;
+    h.bpp = h.maxval > 255 ? 2 : 1;
+    if (h.bpp == 1 && h.bits > 8) h.bits = 8;
+    h.need = size_t(h.width) * h.height * h.bpp;
+    return h;
+}
+
+void pgm_truncated(const PgmHeader &h, size_t have, const std::string &name)
+{
+    if (have < h.need)
+        bad(name, "PGM raster truncated: " + std::to_string(have) + " bytes, need " + std::to_string(h.need));
+}
+
+// The raster at src (h.need bytes) into img: 8-bit copied, 16-bit from big-endian, clamped to maxval.
+void pgm_raster(const PgmHeader &h, const uint8_t *src, Image &img)
+{
+    img.width = h.width;
+    img.height = h.height;
+    img.bits = h.bits;
+    img.data.resize(h.need);
+    if (h.bpp == 1) {
+        std::memcpy(img.data.data(), src, h.need);
+        return;
     }
+    auto *dst = reinterpret_cast<uint16_t *>(img.data.data()); // vector storage is aligned for it
+    const uint16_t mv = uint16_t(h.maxval);
+    for (size_t k = 0, m = size_t(h.width) * h.height; k < m; k++) {
+        const uint16_t v = uint16_t((src[2 * k] << 8) | src[2 * k + 1]); // PGM is big-endian
+        dst[k] = v > mv ? mv : v;
+    }
+}
+} // namespace
+
+void parse_pgm_into(const uint8_t *p, size_t n, const std::string &name, Image &img)
+{
+    const PgmHeader h = pgm_header(p, n, name);
+    pgm_truncated(h, n - h.offset, name);
+    pgm_raster(h, p + h.offset, img);
 }
 
 void ImageReader::read(const std::string &path, Image &img)
 {
-    // One bounded bulk read: the largest frame the core takes, 16 bits a pixel, plus room for a
-    // header (a PNG or TIFF of noise can exceed its raw size a little). A FIFO or /dev/zero is refused
-    // rather than read without end.
-    read_input_into(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20), file_);
+    // Bounded: the largest frame the core takes, 16 bits a pixel, plus room for a header (a PNG or TIFF
+    // of noise can exceed its raw size a little). A FIFO or /dev/zero is refused rather than read without
+    // end.
+    InputFile f(path, size_t(BC_MAX_WIDTH) * BC_MAX_HEIGHT * 2 + (size_t(1) << 20));
+    const size_t size = f.size(), head = std::min(size, size_t(4096));
+    file_.resize(head);
+    f.read(file_.data(), head);
+    if (head >= 2 && file_[0] == 'P' && head < size) {
+        // An 8-bit PGM's raster is read straight into the image (one copy, not two); a header longer
+        // than the first 4 KiB (comments) takes the whole-file path below.
+        PgmHeader h;
+        bool parsed = true;
+        try {
+            h = pgm_header(file_.data(), head, path);
+        } catch (const std::runtime_error &) {
+            parsed = false;
+        }
+        if (parsed) {
+            pgm_truncated(h, size - h.offset, path);
+            if (h.bpp == 1) {
+                img.width = h.width;
+                img.height = h.height;
+                img.bits = 8;
+                img.data.resize(h.need);
+                const size_t have = std::min(head - h.offset, h.need);
+                std::memcpy(img.data.data(), file_.data() + h.offset, have);
+                f.read(img.data.data() + have, h.need - have);
+                return;
+            }
+            file_.resize(h.offset + h.need);
+            f.read(file_.data() + head, h.offset + h.need - head);
+            pgm_raster(h, file_.data() + h.offset, img);
+            img.bits = std::min(img.bits, significant_bits(img));
+            return;
+        }
+    }
+    file_.resize(size);
+    f.read(file_.data() + head, size - head);
     const uint8_t *data = file_.data();
-    const size_t n = file_.size();
+    const size_t n = size;
     if (n >= 2 && data[0] == 'P') {
         parse_pgm_into(data, n, path, img);
         if (img.bits > 8) img.bits = std::min(img.bits, significant_bits(img));
@@ -164,6 +231,22 @@ Image load_image(const std::string &path)
     Image img;
     r.read(path, img);
     return img;
+}
+
+std::vector<std::string> list_images(const std::string &dir)
+{
+    std::vector<std::string> out;
+    std::error_code ec;
+    for (const auto &de : std::filesystem::directory_iterator(dir, ec)) {
+        std::string e = de.path().extension().string();
+        for (auto &ch : e) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+        if (de.is_regular_file(ec) && (e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff"))
+            out.push_back(de.path().string());
+    }
+    if (ec) bad(dir, "cannot list the directory (" + ec.message() + ")");
+    if (out.empty()) bad(dir, "the directory holds no image (.pgm, .png, .tif, .tiff)");
+    std::sort(out.begin(), out.end());
+    return out;
 }
 
 uint8_t significant_bits(const Image &img)

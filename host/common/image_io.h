@@ -42,6 +42,9 @@ Image load_image(const std::string &path);
 // 16-bit PNG, or in a PGM of maxval 65535, is measured as what it is; 8 for
 // 8-bit storage.
 uint8_t significant_bits(const Image &img);
+// The images of a directory (.pgm, .png, .tif, .tiff, any case), sorted by name; throws naming the
+// directory when it cannot be listed or holds none.
+std::vector<std::string> list_images(const std::string &dir);
 // Sets img.bits to `bits` (9..16 for 16-bit storage, 8 for 8-bit); throws
 // naming `name` when a pixel does not fit in that many bits.
 void set_bits(Image &img, int bits, const std::string &name);

@@ -59,37 +59,53 @@ void check_keys(const nlohmann::json &o, const std::vector<std::string> &known, 
         }
 }
 
-void read_input_into(const std::string &path, size_t max_bytes, std::vector<uint8_t> &buf)
+InputFile::InputFile(const std::string &path, size_t max_bytes) : path_(path)
 {
-    // One open, one fstat and bulk reads into a buffer the caller keeps: a batch of frames pays no
-    // allocation, zero-fill or page fault per file once the buffer has grown to the largest.
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-    if (fd < 0) {
+    fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+    if (fd_ < 0) {
         const int e = errno;
         input_error(path, e == ENOENT ? "cannot open (no such file)"
                                       : std::string("cannot open (") + std::strerror(e) + ")");
     }
     struct stat st;
-    if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-        ::close(fd);
+    if (::fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) {
+        ::close(fd_);
         input_error(path, "cannot open (not a regular file: a directory, device or pipe)");
     }
-    const size_t size = size_t(st.st_size);
-    if (size > max_bytes) {
-        ::close(fd);
+    size_ = size_t(st.st_size);
+    if (size_ > max_bytes) {
+        ::close(fd_);
         input_error(path, "larger than " + std::to_string(max_bytes >> 20) + " MiB");
     }
-    buf.resize(size);
+}
+
+InputFile::~InputFile()
+{
+    ::close(fd_);
+}
+
+void InputFile::read(uint8_t *dst, size_t n)
+{
     size_t got = 0;
-    while (got < size) {
-        const ssize_t r = ::read(fd, buf.data() + got, size - got);
+    while (got < n) {
+        const ssize_t r = ::read(fd_, dst + got, n - got);
         if (r < 0 && errno == EINTR) continue;
         if (r <= 0) break;
         got += size_t(r);
     }
-    ::close(fd);
-    if (got != size)
-        input_error(path, "read error (" + std::to_string(got) + " of " + std::to_string(size) + " bytes)");
+    done_ += got;
+    if (got != n)
+        input_error(path_, "read error (" + std::to_string(done_) + " of " + std::to_string(size_) +
+                               " bytes: the file shrank while it was read?)");
+}
+
+void read_input_into(const std::string &path, size_t max_bytes, std::vector<uint8_t> &buf)
+{
+    // One open, one fstat and bulk reads into a buffer the caller keeps: a batch of frames pays no
+    // allocation, zero-fill or page fault per file once the buffer has grown to the largest.
+    InputFile f(path, max_bytes);
+    buf.resize(f.size());
+    f.read(buf.data(), f.size());
 }
 
 std::string read_input_file(const std::string &path, size_t max_bytes)

@@ -21,6 +21,24 @@ std::string sig3(double v);
 std::string value_pm(double v, double sigma);
 // A regular file of at most max_bytes (default 4 MiB), whole.
 std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4) << 20);
+// A regular file open for reading, at most max_bytes long: the checks of read_input_file (named
+// messages), then reads in order.
+class InputFile
+{
+  public:
+    InputFile(const std::string &path, size_t max_bytes);
+    ~InputFile();
+    InputFile(const InputFile &) = delete;
+    InputFile &operator=(const InputFile &) = delete;
+    size_t size() const { return size_; }
+    // The next n bytes; throws naming the file when fewer are there.
+    void read(uint8_t *dst, size_t n);
+
+  private:
+    std::string path_;
+    int fd_ = -1;
+    size_t size_ = 0, done_ = 0;
+};
 // The same into `buf`, which keeps its capacity across calls (frames of a batch).
 void read_input_into(const std::string &path, size_t max_bytes, std::vector<uint8_t> &buf);
 // Parses JSON text (at most 4 MiB), naming `name` in the error.
