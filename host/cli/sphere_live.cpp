@@ -194,7 +194,12 @@ int cmd_detect_live(const DetectOpts &o)
         f.width = uint32_t(bw);
         f.height = uint32_t(bh);
         f.stride = uint32_t(size_t(bw) * bpp);
-        f.bits = uint8_t(bits);
+        // Mono10/12 hold their own depth; Mono16 is often 12 or 14-bit data: as for 16-bit files, the
+        // bit length of the frame's largest pixel unless --bits says
+        f.bits = uint8_t(bits == 16 && !o.s.bits ? significant_bits(reinterpret_cast<const uint16_t *>(data),
+                                                                    f.width, f.height, f.stride)
+                         : bits == 16            ? o.s.bits
+                                                 : bits);
         std::string name = o.device + "#" + std::to_string(fid);
         std::string shown;
         if (!fc.src.empty()) {
@@ -230,6 +235,10 @@ int cmd_detect_live(const DetectOpts &o)
     prog.done();
     std::fflush(stdout);
     // the last line: what the run saw, on stderr so that stdout stays one record per frame
+    // A frame lost for want of a free buffer shows as an underrun, and on a camera that numbers its
+    // frames also as a gap in the ids (the in-process fake does not number the frames it could not
+    // deliver): the larger of the two is what was lost.
+    const uint64_t dropped = std::max<uint64_t>(gaps, underruns);
     const json sum = {{"device", o.device},
                       {"protocol", protocol},
                       {"width", w},
@@ -238,7 +247,8 @@ int cmd_detect_live(const DetectOpts &o)
                       {"frame_rate_hz", rate},
                       {"measured", measured},
                       {"frame_ids", {first_id, last_id}},
-                      {"dropped", gaps},
+                      {"dropped", dropped},
+                      {"frame_id_gaps", gaps},
                       {"underruns", underruns},
                       {"incomplete", incomplete + int(failures)},
                       {"wrong_format", wrong},
@@ -250,10 +260,10 @@ int cmd_detect_live(const DetectOpts &o)
         std::fprintf(
             stderr,
             "live: %s (%s) %dx%d %s at %.1f Hz: %d frames measured in %.2f s (%.1f fps), %llu dropped "
-            "(frame-id gaps), %llu stream underruns, %d incomplete\n",
+            "(%llu frame-id gaps, %llu stream underruns), %d incomplete\n",
             o.device.c_str(), protocol.c_str(), w, h, o.pixel_format.c_str(), rate, measured, secs,
-            secs > 0 ? measured / secs : 0.0, (unsigned long long)gaps, (unsigned long long)underruns,
-            incomplete + int(failures));
+            secs > 0 ? measured / secs : 0.0, (unsigned long long)dropped, (unsigned long long)gaps,
+            (unsigned long long)underruns, incomplete + int(failures));
     return rc;
 }
 

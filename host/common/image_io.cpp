@@ -252,10 +252,18 @@ std::vector<std::string> list_images(const std::string &dir)
 uint8_t significant_bits(const Image &img)
 {
     if (img.bits <= 8) return 8;
+    return significant_bits(reinterpret_cast<const uint16_t *>(img.data.data()), img.width, img.height,
+                            size_t(img.width) * 2);
+}
+
+uint8_t significant_bits(const uint16_t *px, uint32_t width, uint32_t height, size_t stride)
+{
     uint16_t mx = 0;
-    const size_t n = size_t(img.width) * img.height;
-    const auto *px = reinterpret_cast<const uint16_t *>(img.data.data());
-    for (size_t k = 0; k < n; k++) mx = px[k] > mx ? px[k] : mx;
+    for (uint32_t y = 0; y < height; y++) {
+        const uint16_t *row =
+            reinterpret_cast<const uint16_t *>(reinterpret_cast<const uint8_t *>(px) + y * stride);
+        for (uint32_t x = 0; x < width; x++) mx = row[x] > mx ? row[x] : mx;
+    }
     uint8_t b = 9;
     while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
     return b;

@@ -42,6 +42,8 @@ Image load_image(const std::string &path);
 // 16-bit PNG, or in a PGM of maxval 65535, is measured as what it is; 8 for
 // 8-bit storage.
 uint8_t significant_bits(const Image &img);
+// The same for 16-bit words in the caller's memory (rows `stride` bytes apart).
+uint8_t significant_bits(const uint16_t *px, uint32_t width, uint32_t height, size_t stride);
 // The images of a directory (.pgm, .png, .tif, .tiff, any case), sorted by name; throws naming the
 // directory when it cannot be listed or holds none.
 std::vector<std::string> list_images(const std::string &dir);

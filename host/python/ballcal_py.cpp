@@ -151,17 +151,6 @@ ballcal::DetectSettings settings(const std::string &camera, const std::string &p
     return s;
 }
 
-// The significant bits of 16-bit data (as the file reader sets them: at least 9).
-uint8_t significant_bits16(const uint16_t *p, size_t w, size_t h, size_t stride_px)
-{
-    uint16_t mx = 0;
-    for (size_t y = 0; y < h; y++)
-        for (size_t x = 0; x < w; x++) mx = p[y * stride_px + x] > mx ? p[y * stride_px + x] : mx;
-    uint8_t b = 9;
-    while (b < 16 && (uint32_t(mx) >> b) != 0) b++;
-    return b;
-}
-
 class PyDetector
 {
   public:
@@ -313,7 +302,8 @@ class PyDetector
                                               std::to_string(bits));
                 f.bits = uint8_t(bits);
             } else
-                f.bits = significant_bits16(static_cast<const uint16_t *>(image.data()), w, h, f.stride / 2);
+                f.bits = ballcal::significant_bits(static_cast<const uint16_t *>(image.data()), f.width,
+                                                   f.height, f.stride);
             if (f.bits > 8 && bits) { // the file reader's check of --bits: no pixel above it
                 const uint16_t lim = uint16_t((1u << f.bits) - 1u);
                 const auto *p = static_cast<const uint16_t *>(image.data());

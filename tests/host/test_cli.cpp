@@ -412,6 +412,20 @@ void test_batches_formats_overlays_live(void **)
     assert_int_equal(frames, 4);
     assert_int_equal(summary["measured"], 4);
     assert_int_equal(summary["dropped"], 0);
+    // a camera faster than the measurement: what the full queue loses is counted, not hidden
+    const Run fast = run("sphere detect --device aravis:Fake_1 --inject " + P + ".png" + cam +
+                         " --frames 10 --frame-rate 1000 --queue 2 --json");
+    assert_int_equal(fast.code, 0);
+    const nlohmann::json sumj = nlohmann::json::parse(fast.out.substr(fast.out.rfind("{\"device\"")));
+    assert_int_equal(sumj["measured"], 10);
+    assert_true(sumj["dropped"].get<int>() >= 1);
+    assert_true(sumj["dropped"] == std::max(sumj["underruns"].get<int>(), sumj["frame_id_gaps"].get<int>()));
+    // Mono16 holding 12-bit data is measured at 12 bits, as the 16-bit file is
+    const Run mono16 = run("sphere detect --device aravis:Fake_1 --inject " + dir + "/c.pgm" + cam +
+                           " --pixel-format Mono16 --frames 1 --json");
+    nlohmann::json r16 = nlohmann::json::parse(mono16.out.substr(0, mono16.out.find('\n')));
+    for (const char *k : {"image", "frame_id", "timestamp_ns", "injected"}) r16.erase(k);
+    assert_true(r16 == rec[2]);
     expect(run("sphere detect --device aravis:Nope_9 --frames 1"), 5, "cameras seen:");
     expect(run("sphere detect --device usb --frames 1"), 2, "expected aravis:ID");
     expect(run("sphere cameras --fake"), 0, "aravis:Fake_1");
