@@ -28,7 +28,10 @@ $B/ballcal sphere bench $frames $truths $cams --reps 30
 echo
 echo "== end to end, as a user runs it: files to JSON Lines in one process, beside OpenCV from the same files"
 echo "   the 6 rendered frames, 100 times over (600 files read from the page cache); per frame = (t(600) - t(1)) / 599,"
-echo "   so the process start is left out; one core (taskset -c 0) unless --jobs says otherwise; median of 3 runs"
+echo "   so the process start is left out; one CPU (taskset -c ${BENCH_CPU:-1}) unless --jobs says otherwise; median of 3 runs"
+# One-thread figures on one CPU, the same for every pipeline: on this virtual machine CPU 0 also takes the
+# host's interrupts and ran 30-40 % slower than CPU 1 in some runs (BENCH_CPU picks another).
+C=${BENCH_CPU:-1}
 e2e=""
 for k in $(seq 100); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
 # per_frame LABEL CPUS CMD...: ms per frame of CMD on the 600 files, from CMD on the first file alone
@@ -52,13 +55,13 @@ print(f"{label}\t{ms:.3f}")
 PY
 }
 {
-    per_frame "ballcal sphere detect --json --jobs 1" 0 $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 1
+    per_frame "ballcal sphere detect --json --jobs 1" $C $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 1
     per_frame "ballcal sphere detect --json --jobs 2" 0,1 $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 2
-    per_frame "OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse" 0 $B/ballcal sphere opencv-baseline --json
-    per_frame "OpenCV: the same with Sobel + Canny(dx, dy)" 0 $B/ballcal sphere opencv-baseline --fast --json
+    per_frame "OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse" $C $B/ballcal sphere opencv-baseline --json
+    per_frame "OpenCV: the same with Sobel + Canny(dx, dy)" $C $B/ballcal sphere opencv-baseline --fast --json
 } > $D/e2e.tsv
 # the core on the same frames with the same camera as the runs above (f0's, for all six)
-$B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm $(for k in 0 1 2 3 4 5; do
+taskset -c $C $B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm $(for k in 0 1 2 3 4 5; do
     echo --camera $D/f0.camera.yaml; done) --reps 30 --json 2>/dev/null | python3 -c "import json,sys; print(json.load(sys.stdin)['ballcal_ms'])" > $D/core_ms.txt
 python3 - $D/e2e.tsv $D/core_ms.txt <<'PY'
 import sys
@@ -78,7 +81,7 @@ PY
 echo
 echo "== Python: Detector.detect on frames in NumPy memory (the record as a dict) beside the core alone on the"
 echo "   same memory in the same process (median of 200 each, one thread)"
-PYTHONPATH=$(ls -d build/sim/python) /usr/bin/python3 - $D <<'PY'
+PYTHONPATH=$(ls -d build/sim/python) taskset -c $C /usr/bin/python3 - $D <<'PY'
 import sys, time
 import numpy as np
 import ballcal

@@ -367,6 +367,20 @@ void test_batches_formats_overlays_live(void **)
         assert_int_equal(o.channels(), 3);
     }
     expect(run("sphere detect " + dir + "/sub/none" + cam), 3, "none: cannot open (no such file)");
+    // a bad file among good ones, two jobs: named in its place, the others measured, exit 3
+    const Run mixed = run("sphere detect " + dir + "/a.png " + dir + "/sub/none.pgm " + dir + "/b.tif" + cam +
+                          " --jobs 2 --json");
+    assert_int_equal(mixed.code, 3);
+    const size_t l1 = mixed.out.find("\"image\":\"" + dir + "/a.png\""),
+                 l2 = mixed.out.find("none.pgm: cannot open (no such file)"),
+                 l3 = mixed.out.find("\"image\":\"" + dir + "/b.tif\"");
+    assert_true(l1 < l2 && l2 < l3 && l3 != std::string::npos);
+    // float data is not measured: refused by name
+    cv::Mat mf;
+    m8.convertTo(mf, CV_32F);
+    assert_true(cv::imwrite(dir + "/sub/float.tif", mf));
+    expect(run("sphere detect " + dir + "/sub/float.tif"), 3,
+           "float.tif: TIFF depth is not 8 or 16 bit unsigned");
     fs::create_directories(dir + "/empty");
     expect(run("sphere detect " + dir + "/empty"), 3, "the directory holds no image");
     expect(run("sphere detect"), 2, "give IMAGE files or directories, or --device aravis:ID");
