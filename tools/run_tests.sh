@@ -12,8 +12,8 @@ i=0
 for t in "$@"; do
     i=$((i + 1))
     printf '%s %s\n' "$i" "$t"
-done | xargs -P "$jobs" -L 1 sh -c '"$2" > "$0/$1.log" 2>&1; rc=$?; echo $rc > "$0/$1.rc"
-    echo "  TEST    ${2##*/} (exit $rc)"' "$out"
+done | xargs -P "$jobs" -L 1 sh -c 't0=$(date +%s%N); "$2" > "$0/$1.log" 2>&1; rc=$?; echo $rc > "$0/$1.rc"
+    echo "  TEST    ${2##*/} (exit $rc, $(( ($(date +%s%N) - t0) / 1000000000 )) s)"' "$out"
 
 pass=0; fail=0; bad=0; i=0
 for t in "$@"; do
