@@ -29,6 +29,7 @@
 #include "sphere/correction.h"
 #include "studies/bench.h"
 #include "studies/rig_sim.h"
+#include "studies/wand_sim.h"
 #include "studies/workflow.h"
 
 #ifndef BALLCAL_VERSION
@@ -382,6 +383,60 @@ void add_camcal(CLI::App &app, Run &run)
                    "(needs --cameras 2 "
                    "or more)");
     rsim->add_flag("--json", rso.json_out, "JSON output");
+    auto *wsim = sphere->add_subcommand(
+        "wand-simulate",
+        "render a wand session: a bar of two balls waved through the volume of 2..8 cameras, "
+        "with ground truth (wand.json, camK/fNNNN.pgm, truth.json)");
+    auto &wso = command<WandSimOpts>(wsim, run, cmd_wand_simulate);
+    WandSimSpec &ws = wso.spec;
+    ws.rig.cameras = 2;
+    ws.rig.distance_mm = 1000;
+    wsim->add_option("-o,--out", wso.out, "folder to write")->required();
+    wsim->add_option("--cameras", ws.rig.cameras, "cameras on a circle around the volume")
+        ->check(in(2, 8))
+        ->capture_default_str();
+    wsim->add_option("--separation-deg", ws.rig.sep_deg, "angle between neighbouring cameras")
+        ->check(in(0, 120))
+        ->capture_default_str();
+    wsim->add_option("--frames", ws.frames, "synchronised frames rendered")
+        ->check(in(1, 100000))
+        ->capture_default_str();
+    wsim->add_option("--heldout", ws.heldout, "further frames kept for checking (truth only)")
+        ->check(in(0, 100000))
+        ->capture_default_str();
+    wsim->add_option("--radius-a-mm", ws.radius_a_mm, "radius of ball A")
+        ->check(in(0.1, 1000))
+        ->capture_default_str();
+    wsim->add_option("--radius-b-mm", ws.radius_b_mm,
+                     "radius of ball B (not A's: a ball's identity is its radius)")
+        ->check(in(0.1, 1000))
+        ->capture_default_str();
+    wsim->add_option("--length-mm", ws.length_mm, "centre-to-centre length of the bar")
+        ->check(in(1, 1e5))
+        ->capture_default_str();
+    wsim->add_option("--length-sigma-mm", ws.length_sigma_mm,
+                     "the length's stated 1 sigma (written to wand.json)")
+        ->check(in(0, 100))
+        ->capture_default_str();
+    wsim->add_option("--f", ws.rig.f, "focal length of the first camera, px")
+        ->check(in(50, 1e5))
+        ->capture_default_str();
+    wsim->add_option("--k1", ws.rig.k1, "radial k1 of the first camera")
+        ->check(in(-1, 1))
+        ->capture_default_str();
+    wsim->add_option("--width", ws.rig.width, "image width, px")->check(in(64, 8192))->capture_default_str();
+    wsim->add_option("--height", ws.rig.height, "image height, px")
+        ->check(in(64, 8192))
+        ->capture_default_str();
+    wsim->add_option("--distance-mm", ws.rig.distance_mm, "camera distance from the volume's centre")
+        ->check(in(10, 1e6))
+        ->capture_default_str();
+    wsim->add_option("--noise", ws.rig.noise_dn, "Gaussian noise, DN")
+        ->check(in(0, 100))
+        ->capture_default_str();
+    wsim->add_option("--blur", ws.rig.blur_px, "Gaussian blur, px")->check(in(0, 20))->capture_default_str();
+    wsim->add_option("--seed", ws.rig.seed, "seed")->capture_default_str();
+    wsim->add_flag("--json", wso.json_out, "JSON output");
     auto *rstudy = sphere->add_subcommand(
         "rig-study",
         "Monte Carlo check of calibrate-camera's 1 sigma on the first camera of a rig-simulate rig "

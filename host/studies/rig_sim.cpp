@@ -37,15 +37,6 @@ using nlohmann::json;
 
 // ---- the rig renderer ---------------------------------------------------------------------
 
-namespace
-{
-
-struct SimCam {
-    bcr_camera cam;
-    Eigen::Matrix3d R; // stage -> camera
-    Eigen::Vector3d t;
-};
-
 SimCam sim_camera(const RigSimSpec &s, int i)
 {
     SimCam c{};
@@ -71,8 +62,7 @@ SimCam sim_camera(const RigSimSpec &s, int i)
     return c;
 }
 
-// where a stage point's sphere images, and whether all of it (with the rays' margin) is in the frame
-bool visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v)
+bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v)
 {
     const Eigen::Vector3d X = c.R * P + c.t;
     if (X(2) < 100) return false;
@@ -83,8 +73,6 @@ bool visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, d
     const double rpx = c.cam.fx * rho / X(2) * 1.15 + 12;
     return *u > rpx && *v > rpx && *u < c.cam.width - 1 - rpx && *v < c.cam.height - 1 - rpx;
 }
-
-} // namespace
 
 namespace
 {
@@ -102,7 +90,7 @@ void rig_layout(const RigSimSpec &s, std::vector<SimCam> &cams, std::vector<Eige
         bool ok = true;
         for (const auto &c : cams) {
             double u, v;
-            ok = ok && visible(c, P, s.radius_mm, &u, &v);
+            ok = ok && sphere_visible(c, P, s.radius_mm, &u, &v);
         }
         if (ok) pos.push_back(P);
     }

@@ -6,7 +6,10 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
+
+#include "bc_render.h"
 
 #include "camcal/camcal.h"
 
@@ -22,6 +25,18 @@ struct RigSimSpec {
     bool unknown_positions = false; // write the CSVs without positions
 };
 nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
+
+// Camera i of the rig: its intrinsics (f, cx, cy and distortion vary a little from camera to camera) and its
+// pose, stage -> camera, on the circle of radius distance_mm about the stage origin, looking at it.
+struct SimCam {
+    bcr_camera cam;
+    Eigen::Matrix3d R; // stage -> camera
+    Eigen::Vector3d t;
+};
+SimCam sim_camera(const RigSimSpec &s, int i);
+// Where a stage point's sphere of radius rho images (u, v), and whether all of it, with the rays' margin,
+// is in the frame.
+bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v);
 
 // Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
 // the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the

@@ -15,6 +15,8 @@
 #include "camcal/camcal.h"
 #include "common/image_io.h"
 #include "studies/rig_sim.h"
+#include "studies/wand_sim.h"
+#include "sphere/detector.h"
 #include "sim/scene.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -300,12 +302,73 @@ void test_inputs_refused(void **)
 
 } // namespace
 
+// Issue 19's renderer: a wand of 10 and 14 mm balls at 250 mm waved through three cameras. Every frame
+// shows both balls to every camera, apart; the core finds both, trusted, at their true centre images; the
+// truth's bar is 250 mm in every frame; held-out frames are truth only.
+void test_wand_simulate(void **)
+{
+    ballcal::WandSimSpec w;
+    w.rig.cameras = 3;
+    w.rig.sep_deg = 40;
+    w.rig.width = 640;
+    w.rig.height = 480;
+    w.rig.f = 700;
+    w.rig.distance_mm = 1000;
+    w.frames = 4;
+    w.heldout = 2;
+    const std::string dir = "build/test/wand";
+    std::filesystem::remove_all(dir);
+    const nlohmann::json sum = ballcal::simulate_wand(w, dir, false);
+    assert_int_equal(sum["frames"], 4);
+    const nlohmann::json truth = nlohmann::json::parse(std::ifstream(dir + "/truth.json"));
+    const nlohmann::json wand = nlohmann::json::parse(std::ifstream(dir + "/wand.json"));
+    assert_int_equal(truth["frames"].size(), 4);
+    assert_int_equal(truth["heldout"].size(), 2);
+    assert_int_equal(wand["frames"].size(), 4);
+    assert_string_equal(wand["format"].get<std::string>().c_str(), "ballcal-wand");
+    double worst = 0;
+    for (int c = 0; c < 3; c++) {
+        const std::string cam = "cam" + std::to_string(c);
+        ballcal::DetectSettings ds;
+        ds.camera = dir + "/" + cam + ".truth.yaml";
+        ballcal::Detector det(ballcal::make_detect_config(ds));
+        for (size_t k = 0; k < 4; k++) {
+            const auto &ft = truth["frames"][k];
+            assert_true(std::fabs(ft["length_mm"].get<double>() - 250) < 1e-9);
+            const ballcal::Image img =
+                ballcal::load_image(dir + "/" + wand["frames"][k]["images"][cam].get<std::string>());
+            const ballcal::FrameReport r = det.measure(img, "f");
+            assert_int_equal(r.fo.spheres.size(), 2);
+            for (const auto &b : ft["balls"]) {
+                const double u = b["proj"][cam][0], v = b["proj"][cam][1];
+                double best = 1e9;
+                for (const auto &s : r.fo.spheres) {
+                    assert_true(!(s.flags & ~BC_FLAGS_INFO));
+                    best = std::min(best, std::hypot(s.u - u, s.v - v));
+                }
+                worst = std::max(worst, best);
+            }
+        }
+    }
+    print_message("wand-simulate: 24 balls in 3 cameras, worst centre %.4f px from truth\n", worst);
+    assert_true(worst < 0.05);
+    // refused: one camera, equal radii, a bar shorter than its balls
+    w.rig.cameras = 1;
+    expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "2..8 cameras");
+    w.rig.cameras = 2;
+    w.radius_b_mm = w.radius_a_mm;
+    expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "two different ball radii");
+    w.radius_b_mm = 14;
+    w.length_mm = 20;
+    expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "must exceed the sum of the radii");
+}
+
 int main()
 {
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_two_cameras_60_deg), cmocka_unit_test(test_single_camera_f1500),
         cmocka_unit_test(test_iac_start),          cmocka_unit_test(test_unknown_positions),
-        cmocka_unit_test(test_inputs_refused),
+        cmocka_unit_test(test_inputs_refused),     cmocka_unit_test(test_wand_simulate),
     };
     return cmocka_run_group_tests_name("camera calibration from spheres", tests, nullptr, nullptr);
 }

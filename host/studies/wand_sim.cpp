@@ -1,0 +1,207 @@
+#include "studies/wand_sim.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <stdexcept>
+
+#include <Eigen/Geometry>
+
+#include "common/camera.h"
+#include "common/exit_codes.h"
+#include "common/image_io.h"
+#include "common/progress.h"
+#include "sim/scene.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+
+namespace
+{
+
+// The bar's motion, as a hand waves it: its middle on a smooth closed curve through the volume (three
+// sines of incommensurate rates), its direction turning smoothly over the whole sphere of directions.
+struct WandPath {
+    double w[3], p[3], wd[2], pd[2];
+    explicit WandPath(uint64_t seed)
+    {
+        std::mt19937_64 rng(seed);
+        std::uniform_real_distribution<double> U(0, 2 * M_PI);
+        const double rates[3] = {1.0, 1.618, 2.414}, drates[2] = {0.73, 1.31};
+        for (int k = 0; k < 3; k++) {
+            w[k] = rates[k];
+            p[k] = U(rng);
+        }
+        for (int k = 0; k < 2; k++) {
+            wd[k] = drates[k];
+            pd[k] = U(rng);
+        }
+    }
+    Eigen::Vector3d middle(double t) const
+    {
+        return {260 * std::sin(w[0] * t + p[0]), 190 * std::sin(w[1] * t + p[1]),
+                170 * std::sin(w[2] * t + p[2])};
+    }
+    Eigen::Vector3d direction(double t) const
+    {
+        const double az = 3.0 * std::sin(wd[0] * t + pd[0]) + wd[1] * t,
+                     el = 1.2 * std::sin(wd[1] * t + pd[1]);
+        return {std::cos(el) * std::cos(az), std::sin(el), std::cos(el) * std::sin(az)};
+    }
+};
+
+// Both balls wholly in every camera's frame and apart in every image (their outlines 8 px clear of each
+// other, so that each is measured on its own).
+bool seen_apart(const std::vector<SimCam> &cams, const Eigen::Vector3d &a, double ra,
+                const Eigen::Vector3d &b, double rb)
+{
+    for (const auto &c : cams) {
+        double ua, va, ub, vb;
+        if (!sphere_visible(c, a, ra, &ua, &va) || !sphere_visible(c, b, rb, &ub, &vb)) return false;
+        const double za = (c.R * a + c.t)(2), zb = (c.R * b + c.t)(2);
+        const double pa = c.cam.fx * ra / za * 1.1, pb = c.cam.fx * rb / zb * 1.1;
+        if (std::hypot(ua - ub, va - vb) < pa + pb + 8) return false;
+    }
+    return true;
+}
+
+json ball_truth(const std::vector<SimCam> &cams, const char *name, const Eigen::Vector3d &P, double r)
+{
+    json proj = json::object();
+    for (size_t i = 0; i < cams.size(); i++) {
+        bcr_scene sc;
+        bcr_scene_default(&sc);
+        sc.cam = cams[i].cam;
+        sc.nspheres = 1;
+        const Eigen::Vector3d X = cams[i].R * P + cams[i].t;
+        sc.s[0] = {{X(0), X(1), X(2)}, r};
+        double u, v, uu, vu;
+        bcr_truth(&sc, 0, &u, &v, &uu, &vu);
+        proj["cam" + std::to_string(i)] = {u, v};
+    }
+    return {{"name", name}, {"radius_mm", r}, {"center_mm", {P(0), P(1), P(2)}}, {"proj", proj}};
+}
+
+} // namespace
+
+json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
+{
+    const RigSimSpec &r = s.rig;
+    if (r.cameras < 2 || r.cameras > 8) throw UsageError("wand-simulate: 2..8 cameras");
+    if (s.frames < 1 || s.heldout < 0)
+        throw UsageError("wand-simulate: --frames 1 or more, --heldout 0 or more");
+    if (!(s.radius_a_mm > 0 && s.radius_b_mm > 0) || s.radius_a_mm == s.radius_b_mm)
+        throw UsageError("wand-simulate: two different ball radii (a ball's identity is its radius)");
+    if (!(s.length_mm > s.radius_a_mm + s.radius_b_mm))
+        throw UsageError(
+            "wand-simulate: --length-mm must exceed the sum of the radii (the balls would touch)");
+    std::vector<SimCam> cams;
+    for (int i = 0; i < r.cameras; i++) cams.push_back(sim_camera(r, i));
+    const WandPath path(r.seed);
+    // Sample the path at a hand's pace, keeping the poses every camera sees with the balls apart.
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses; // ball A, ball B
+    const int want = s.frames + s.heldout;
+    for (int k = 0; k < 200000 && int(poses.size()) < want; k++) {
+        const double t = 0.0377 * k;
+        const Eigen::Vector3d m = path.middle(t), d = path.direction(t);
+        const Eigen::Vector3d a = m - 0.5 * s.length_mm * d, b = m + 0.5 * s.length_mm * d;
+        if (seen_apart(cams, a, s.radius_a_mm, b, s.radius_b_mm)) poses.emplace_back(a, b);
+    }
+    if (int(poses.size()) < want)
+        throw std::runtime_error(
+            "wand-simulate: only " + std::to_string(poses.size()) + " of " + std::to_string(want) +
+            " poses are seen by every camera: fewer cameras, a smaller --separation-deg or a "
+            "shorter --length-mm");
+    std::filesystem::create_directories(dir);
+    json wand = {
+        {"format", "ballcal-wand"},
+        {"version", 1},
+        {"wand",
+         {{"balls",
+           {{{"name", "A"}, {"radius_mm", s.radius_a_mm}}, {{"name", "B"}, {"radius_mm", s.radius_b_mm}}}},
+          {"lengths", {{{"balls", {"A", "B"}}, {"mm", s.length_mm}, {"sigma_mm", s.length_sigma_mm}}}}}},
+        {"cameras", json::array()},
+        {"frames", json::array()}};
+    json truth = {{"format", "ballcal-wand-truth"},
+                  {"cameras", json::array()},
+                  {"frames", json::array()},
+                  {"heldout", json::array()}};
+    for (int i = 0; i < r.cameras; i++) {
+        const SimCam &c = cams[size_t(i)];
+        const std::string name = "cam" + std::to_string(i);
+        std::filesystem::create_directories(dir + "/" + name);
+        wand["cameras"].push_back({{"name", name}, {"width", r.width}, {"height", r.height}});
+        Eigen::AngleAxisd aa(c.R);
+        const Eigen::Vector3d rv = aa.angle() * aa.axis();
+        truth["cameras"].push_back(
+            {{"name", name},
+             {"fx", c.cam.fx},
+             {"fy", c.cam.fy},
+             {"cx", c.cam.cx},
+             {"cy", c.cam.cy},
+             {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
+             {"rvec", {rv(0), rv(1), rv(2)}},
+             {"tvec", {c.t(0), c.t(1), c.t(2)}}});
+        save_camera_yaml(dir + "/" + name + ".truth.yaml", camera_of(c.cam));
+    }
+    Progress pr("wand-simulate: frames", size_t(s.frames), progress);
+    for (int k = 0; k < want; k++) {
+        const auto &[a, b] = poses[size_t(k)];
+        json ft = {
+            {"frame", k},
+            {"balls", {ball_truth(cams, "A", a, s.radius_a_mm), ball_truth(cams, "B", b, s.radius_b_mm)}},
+            {"length_mm", (a - b).norm()}};
+        if (k >= s.frames) { // held out: truth only
+            truth["heldout"].push_back(ft);
+            continue;
+        }
+        truth["frames"].push_back(ft);
+        json images = json::object();
+        for (int i = 0; i < r.cameras; i++) {
+            const SimCam &c = cams[size_t(i)];
+            bcr_scene sc;
+            bcr_scene_default(&sc);
+            sc.cam = c.cam;
+            sc.noise = r.noise_dn;
+            sc.blur = r.blur_px;
+            sc.bits = r.bits;
+            sc.seed = r.seed * 1000003 + uint64_t(i) * 1009 + uint64_t(k);
+            sc.nspheres = 2;
+            const Eigen::Vector3d Xa = c.R * a + c.t, Xb = c.R * b + c.t;
+            sc.s[0] = {{Xa(0), Xa(1), Xa(2)}, s.radius_a_mm};
+            sc.s[1] = {{Xb(0), Xb(1), Xb(2)}, s.radius_b_mm};
+            char fn[64];
+            std::snprintf(fn, sizeof fn, "cam%d/f%04d.pgm", i, k);
+            save_pgm(dir + "/" + fn, render_image(sc));
+            images["cam" + std::to_string(i)] = fn;
+        }
+        wand["frames"].push_back({{"frame", k}, {"images", images}});
+        pr.update(size_t(k + 1));
+    }
+    pr.done();
+    std::ofstream(dir + "/wand.json") << wand.dump(1) << "\n";
+    std::ofstream(dir + "/truth.json") << truth.dump(1) << "\n";
+    return {{"dir", dir},           {"wand", dir + "/wand.json"}, {"truth", dir + "/truth.json"},
+            {"cameras", r.cameras}, {"frames", s.frames},         {"heldout", s.heldout}};
+}
+
+int cmd_wand_simulate(const WandSimOpts &o)
+{
+    const json j = simulate_wand(o.spec, o.out, !o.json_out);
+    if (o.json_out)
+        std::cout << j.dump() << "\n";
+    else
+        std::printf(
+            "wand-simulate: %d cameras %.0f deg apart, %d frames (+%d held out) of a %.0f mm bar with "
+            "balls of %.1f and %.1f mm in %s (wand.json, truth.json)\n",
+            o.spec.rig.cameras, o.spec.rig.sep_deg, o.spec.frames, o.spec.heldout, o.spec.length_mm,
+            o.spec.radius_a_mm, o.spec.radius_b_mm, o.out.c_str());
+    return 0;
+}
+
+} // namespace ballcal
