@@ -212,7 +212,7 @@ REPLAY_C := core link pblock fw scene
 $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
     $(TSIM_OBJ) $(TFW_OBJ)
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
-REPLAY_CXX := pgm params pairs camera pattern frames lsmodel rig
+REPLAY_CXX := pgm params pairs camera pattern frames lsmodel rig wand
 $(addprefix $(TBUILD)/replay_,$(REPLAY_CXX)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o \
     $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)

@@ -60,6 +60,8 @@ clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmode
 clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/linalg.cpp host/common/input.cpp host/sphere/engine.cpp \
     host/common/camera.cpp host/common/image_io.cpp host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
     $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
+clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_wand.cpp host/sphere/wand.cpp host/sphere/engine.cpp host/common/camera.cpp \
+    host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_wand
 clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_camera
 fail=0
 # No saved input may take a second (issue 21): each harness runs the files of tests/fuzz/regress/<harness>/
@@ -92,7 +94,7 @@ else
     what="${secs}s"
     tmo=25
 fi
-for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel rig}; do
+for h in ${FUZZ_HARNESSES:-core link pblock fw scene pgm params pairs camera pattern frames lsmodel rig wand}; do
     mkdir -p tests/fuzz/regress/$h
     regress_time $h
     [ -n "$FUZZ_REGRESS_ONLY" ] && continue

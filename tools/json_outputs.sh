@@ -31,7 +31,8 @@ run sphere_opencv_baseline ballcal sphere opencv-baseline $P.png --json
 # live: a fake camera showing the POV-Ray frame (the records are sphere_detect's)
 run sphere_detect_live ballcal sphere detect --device aravis:Fake_1 --inject $P.png --camera $P.camera.yaml --frames 2 --json
 cat $o/sphere_detect_live.jsonl >> $o/sphere_detect.jsonl && rm $o/sphere_detect_live.jsonl
-run sphere_score ballcal sphere score $o/sphere_detect.jsonl --truth $P.truth.json --json
+head -1 $o/sphere_detect.jsonl > $t/first.jsonl
+run sphere_score ballcal sphere score $t/first.jsonl --truth $P.truth.json --json
 run sphere_render ballcal sphere render -o $t/r.pgm --truth $t/r.truth.json --random 3 --width 320 --height 240 --json
 run sphere_bench ballcal sphere bench $t/r.pgm --truth $t/r.truth.json --reps 2 --json
 run sphere_accuracy ballcal sphere accuracy --out $t/acc --frames 1 --json
@@ -45,6 +46,8 @@ run sphere_fit_correction ballcal sphere fit-correction $t/wf/pairs.csv --princi
 run sphere_rig_simulate ballcal sphere rig-simulate -o $t/rig --cameras 2 --positions 6 --heldout 2 --json
 run sphere_calibrate_camera ballcal sphere calibrate-camera $t/rig/rig.json -o $t/cal --truth $t/rig/truth.json --json
 run sphere_wand_simulate ballcal sphere wand-simulate -o $t/wand --frames 2 --heldout 1 --width 640 --height 480 --f 700 --json
+ballcal sphere detect $t/wand/cam0 --camera $t/wand/cam0.truth.yaml --wand $t/wand/wand.json --json >> $o/sphere_detect.jsonl 2> $t/wd.err ||
+    { echo "[  FAILED  ] sphere_detect --wand exited non-zero"; fails=$((fails + 1)); }
 run sphere_rig_study ballcal sphere rig-study --trials 2 --positions 6 --json
 run linescan_simulate ballcal linescan simulate -o $t/ls --noise 1 --json
 run linescan_calibrate ballcal linescan calibrate $t/ls/frames.json -o $t/ls/model.json --json

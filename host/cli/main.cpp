@@ -129,6 +129,10 @@ void add_detect(CLI::App *sphere, Run &run)
                     "light, ambient, background plane, edge blur; needs --camera); none (default)")
         ->check(CLI::IsMember({"none", "photometric"}));
     det->add_option(
+        "--wand", d.s.wand,
+        "WAND.json (sphere wand-simulate, docs/camcal.md): name each frame's balls by their radii and "
+        "the bar's lengths, give each its 3D centre, and report the lengths measured (needs --camera)");
+    det->add_option(
            "-j,--jobs", d.jobs,
            "frames measured in parallel (default: the machine's cores); results are written in input "
            "order, identical to one job")

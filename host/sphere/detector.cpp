@@ -64,6 +64,11 @@ void check_settings(const DetectSettings &o, const Params &dp)
     if (dp.correction == "poly" && !dp.poly)
         throw UsageError("--correction poly needs --params with a poly block");
     // the 3D centre comes from the cone fit: a radius without it would be silently ignored
+    if (!o.wand.empty() && (dp.correction != "exact" || !dp.camera))
+        throw UsageError(
+            "--wand names the balls by their 3D centres: it needs --camera CAM.yaml and exact correction");
+    if (!o.wand.empty() && o.radius_mm > 0)
+        throw UsageError("--wand gives each ball its own radius from WAND.json: leave out --radius-mm");
     if (o.radius_mm > 0 && dp.correction != "exact")
         throw UsageError("--radius-mm gives the 3D centre of the exact correction: it needs --camera "
                          "CAM.yaml (and --correction exact, the default with a camera)");
@@ -89,6 +94,10 @@ std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &o, 
         dp.correction = has_camera ? "exact" : "none";
     check_settings(o, dp);
     auto c = std::make_shared<DetectConfig>();
+    if (!o.wand.empty()) {
+        c->wand = load_wand(o.wand);
+        dp.radius_mm = 1; // centres for a unit radius: a ball of radius R is R times as far (match_wand)
+    }
     c->settings = o;
     c->source = o.params.empty() ? "options" : o.params;
     c->bp = to_fixed(dp, c->source);
@@ -190,6 +199,36 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
 {
     const DetectConfig &c = *cfg_;
     const bc_params &bp = c.bp;
+    json wj;
+    if (c.wand) {
+        // each sphere that is a ball gets that ball's radius; the others no 3D centre
+        const WandMatch m = match_wand(*c.wand, r.fo.spheres);
+        std::vector<double> scale(r.fo.spheres.size(), 0);
+        wj = {{"found", m.found},
+              {"ambiguous", m.ambiguous},
+              {"candidates", m.candidates},
+              {"balls", json::array()}};
+        if (m.found) {
+            for (size_t b = 0; b < m.sphere.size(); b++) {
+                scale[size_t(m.sphere[b])] = c.wand->balls[b].radius_mm;
+                wj["balls"].push_back({{"name", c.wand->balls[b].name},
+                                       {"sphere", m.sphere[b]},
+                                       {"radius_mm", c.wand->balls[b].radius_mm}});
+            }
+            wj["lengths_mm"] = m.length_mm;
+            json err = json::array();
+            for (size_t l = 0; l < m.length_mm.size(); l++)
+                err.push_back(m.length_mm[l] - c.wand->lengths[l].mm);
+            wj["length_errors_mm"] = err;
+            wj["rms_error_mm"] = m.rms_error_mm;
+            wj["second_rms_error_mm"] = m.second_rms_error_mm;
+        }
+        for (size_t k = 0; k < r.fo.spheres.size(); k++) {
+            SphereOut &s = r.fo.spheres[k];
+            for (auto &v : s.center_mm) v *= scale[k];
+            s.has_3d = s.has_3d && scale[k] > 0;
+        }
+    }
     const FrameOut &fo = r.fo;
     json j = {{"image", name},
               {"width", w},
@@ -228,6 +267,7 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
              {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
     if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(bits, bp)}}});
     j["bits"] = bits;
+    if (c.wand) j["wand"] = std::move(wj);
     r.record = std::move(j);
 
     // A capacity of the core reached is never silent, nor is a frame without a trusted sphere.

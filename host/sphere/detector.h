@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,7 @@
 #include "common/image_io.h"
 #include "sphere/engine.h"
 #include "sphere/photometric.h"
+#include "sphere/wand.h"
 
 namespace ballcal
 {
@@ -30,6 +32,7 @@ struct DetectSettings {
     double radius_mm = 0;        // > 0: the 3D centre too (exact correction)
     int bits = 0;                // significant bits of 16-bit data; 0: from the data
     int min_contrast = -1;       // DN at 8-bit scale; < 0: the params' (default 20)
+    std::string wand;            // WAND.json: name the balls of each frame by their radii (needs a camera)
 };
 
 // The settings resolved once: the parameters in double and in the board's fixed point. Read-only, so
@@ -40,6 +43,7 @@ struct DetectConfig {
     bc_params bp{};     // what the board would hold
     Params fixed_view;  // from_fixed(bp): the float engine's input, so it sees the board's numbers
     std::string source; // the params file, or "options": named in messages
+    std::optional<Wand> wand;
 };
 
 // Loads the camera and params the settings name and checks that they fit together. Throws UsageError

@@ -17,6 +17,7 @@
 #include "studies/rig_sim.h"
 #include "studies/wand_sim.h"
 #include "sphere/detector.h"
+#include "sphere/wand.h"
 #include "sim/scene.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -352,6 +353,62 @@ void test_wand_simulate(void **)
     }
     print_message("wand-simulate: 24 balls in 3 cameras, worst centre %.4f px from truth\n", worst);
     assert_true(worst < 0.05);
+    // --wand: each frame's balls named by their radii and the bar's length, in one calibrated camera
+    ballcal::DetectSettings wd;
+    wd.camera = dir + "/cam1.truth.yaml";
+    wd.wand = dir + "/wand.json";
+    ballcal::Detector wdet(ballcal::make_detect_config(wd));
+    double worst_len = 0;
+    for (size_t k = 0; k < 4; k++) {
+        const ballcal::Image img =
+            ballcal::load_image(dir + "/" + wand["frames"][k]["images"]["cam1"].get<std::string>());
+        const ballcal::FrameReport r = wdet.measure(img, "f");
+        const nlohmann::json &wj = r.record["wand"];
+        assert_true(wj["found"].get<bool>() && !wj["ambiguous"].get<bool>());
+        for (const auto &b : wj["balls"]) {
+            const auto &s = r.record["spheres"][b["sphere"].get<size_t>()];
+            const auto &tb = truth["frames"][k]["balls"][b["name"] == "A" ? 0 : 1];
+            assert_true(std::hypot(s["u"].get<double>() - tb["proj"]["cam1"][0].get<double>(),
+                                   s["v"].get<double>() - tb["proj"]["cam1"][1].get<double>()) < 0.05);
+            assert_true(s.contains("center_mm"));
+        }
+        worst_len = std::max(worst_len, std::fabs(wj["length_errors_mm"][0].get<double>()));
+    }
+    print_message("--wand: 4 frames, both balls named right, worst bar length error %.3f mm of 250\n",
+                  worst_len);
+    assert_true(worst_len < 2.0);
+    // the matching itself: a stray trusted sphere beside the bar is passed over, a flagged one ignored
+    ballcal::Wand bar = ballcal::load_wand(dir + "/wand.json");
+    std::vector<ballcal::SphereOut> sp(4);
+    const double za = 1000,
+                 zb = 1100; // unit-radius centres: ball A (10 mm) at 1000 mm, B (14 mm) 250 mm from it
+    sp[0].center_mm = {0, 0, za / 10};
+    sp[1].center_mm = {30, 0, 40}; // stray
+    sp[2].center_mm = {std::sqrt(250.0 * 250 - 100.0 * 100) / 14, 0, zb / 14};
+    sp[3].center_mm = {0, 0, zb / 14}; // flagged
+    for (auto &s : sp) s.has_3d = true;
+    sp[3].flags = BC_FLAG_POOR_FIT;
+    const ballcal::WandMatch m = ballcal::match_wand(bar, sp);
+    assert_true(m.found && m.candidates == 3);
+    assert_int_equal(m.sphere[0], 0);
+    assert_int_equal(m.sphere[1], 2);
+    assert_true(std::fabs(m.length_mm[0] - 250) < 1e-9);
+    expect_error(
+        [&] {
+            ballcal::parse_wand(
+                nlohmann::json::parse(R"({"format": "ballcal-wand", "version": 1, "wand": {"balls":
+            [{"name": "A", "radius_mm": 10}, {"name": "B", "radius_mm": 10}], "lengths": []}})"),
+                "w.json");
+        },
+        "a ball's identity is its radius");
+    expect_error(
+        [&] {
+            ballcal::parse_wand(
+                nlohmann::json::parse(R"({"format": "ballcal-wand", "version": 1, "wand": {"balls":
+            [{"name": "A", "radius_mm": 10}, {"name": "B", "radius_mm": 14}], "lengths": [{"balls": ["A", "C"], "mm": 250}]}})"),
+                "w.json");
+        },
+        "no ball named C");
     // refused: one camera, equal radii, a bar shorter than its balls
     w.rig.cameras = 1;
     expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "2..8 cameras");

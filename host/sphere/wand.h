@@ -1,0 +1,49 @@
+// A wand (issue 19): a rigid bar of balls of known radii at known centre-to-centre lengths. Its file,
+// WAND.json (format "ballcal-wand", docs/camcal.md "Wand sessions"), and the identity of the balls in one
+// calibrated camera's frame: each sphere's 3D centre from its cone and a ball's radius, the assignment of
+// balls to spheres whose lengths best match the bar's.
+#pragma once
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "sphere/engine.h"
+
+namespace ballcal
+{
+
+struct Wand {
+    struct Ball {
+        std::string name;
+        double radius_mm = 0;
+    };
+    struct Length {
+        size_t a = 0, b = 0; // ball indices
+        double mm = 0, sigma_mm = 0;
+    };
+    std::vector<Ball> balls; // 2 or 3, radii distinct
+    std::vector<Length> lengths;
+};
+
+// Reads the "wand" block of WAND.json (the rest, the frames, is the calibration's); throws naming the file
+// and the field. Bounded (the shared JSON reader), two or three balls of distinct radii, each length
+// between two named balls and longer than their radii.
+Wand parse_wand(const nlohmann::json &j, const std::string &name);
+Wand load_wand(const std::string &path);
+
+// The balls found in one frame. `spheres` were measured with the exact correction for a unit radius
+// (center_mm is then the centre's direction over sin of the cone's half-angle: a ball of radius R is at R
+// times it). Among the trusted spheres, every assignment of distinct spheres to the balls is scored by the
+// RMS of its lengths against the bar's; the best is kept. `ambiguous` when the second best is within 3 times
+// the best's error plus 1 mm (then the balls are not told apart by this frame alone).
+struct WandMatch {
+    bool found = false, ambiguous = false;
+    std::vector<int> sphere;       // per ball: its sphere index
+    std::vector<double> length_mm; // per wand length: measured
+    double rms_error_mm = 0, second_rms_error_mm = 0;
+    int candidates = 0; // trusted spheres with a centre
+};
+WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres);
+
+} // namespace ballcal
