@@ -46,8 +46,8 @@ typedef struct ballcal_detector ballcal_detector;
 
 /* A detector from `sphere detect`'s options as JSON, by the same names: {"camera": "CAM.yaml",
  * "params": "PARAMS.json", "correction": "exact", "engine": "fixed", "polarity": "auto",
- * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 20}; every key optional; NULL or ""
- * for none. Returns NULL on error, with the message in err (when err_size > 0). */
+ * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 20, "wand": "WAND.json"}; every key
+ * optional; NULL or "" for none. Returns NULL on error, with the message in err (when err_size > 0). */
 ballcal_detector *ballcal_detector_new(const char *options_json, char *err, size_t err_size);
 void ballcal_detector_free(ballcal_detector *d);
 

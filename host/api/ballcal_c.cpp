@@ -54,6 +54,8 @@ DetectSettings settings_from_json(const char *text)
             str(s.polarity);
         else if (k == "refine")
             str(s.refine);
+        else if (k == "wand")
+            str(s.wand);
         else if (k == "radius_mm")
             s.radius_mm = num();
         else if (k == "bits")
@@ -63,7 +65,7 @@ DetectSettings settings_from_json(const char *text)
         else
             throw ballcal::UsageError("options: unknown key '" + k +
                                       "' (camera, params, correction, engine, polarity, refine, radius_mm, "
-                                      "bits, min_contrast)");
+                                      "bits, min_contrast, wand)");
     }
     return s;
 }
