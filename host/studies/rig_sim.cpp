@@ -115,6 +115,20 @@ bcr_scene frame_scene(const RigSimSpec &s, const SimCam &c, const Eigen::Vector3
 }
 } // namespace
 
+json sim_camera_truth(const SimCam &c, const std::string &name)
+{
+    Eigen::AngleAxisd aa(c.R);
+    const Eigen::Vector3d rv = aa.angle() * aa.axis();
+    return {{"name", name},
+            {"fx", c.cam.fx},
+            {"fy", c.cam.fy},
+            {"cx", c.cam.cx},
+            {"cy", c.cam.cy},
+            {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
+            {"rvec", {rv(0), rv(1), rv(2)}},
+            {"tvec", {c.t(0), c.t(1), c.t(2)}}};
+}
+
 json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
 {
     std::vector<SimCam> cams;
@@ -148,23 +162,14 @@ json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress)
                 csv << fn << "," << pos[k](0) << "," << pos[k](1) << "," << pos[k](2) << "\n";
             pr.update(size_t(i) * pos.size() + k + 1, name);
         }
-        Eigen::AngleAxisd aa(c.R);
-        const Eigen::Vector3d rv = aa.angle() * aa.axis();
         rig["cameras"].push_back({{"name", name},
                                   {"positions", name + ".csv"},
                                   {"width", s.width},
                                   {"height", s.height},
                                   {"f_guess", std::round(s.f)}});
-        truth["cameras"].push_back(
-            {{"name", name},
-             {"fx", c.cam.fx},
-             {"fy", c.cam.fy},
-             {"cx", c.cam.cx},
-             {"cy", c.cam.cy},
-             {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
-             {"rvec", {rv(0), rv(1), rv(2)}},
-             {"tvec", {c.t(0), c.t(1), c.t(2)}},
-             {"heldout", held}});
+        json ct = sim_camera_truth(c, name);
+        ct["heldout"] = held;
+        truth["cameras"].push_back(ct);
     }
     pr.done();
     std::ofstream(dir + "/rig.json") << rig.dump(1) << "\n";

@@ -37,6 +37,8 @@ SimCam sim_camera(const RigSimSpec &s, int i);
 // Where a stage point's sphere of radius rho images (u, v), and whether all of it, with the rays' margin,
 // is in the frame.
 bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v);
+// A camera's truth as truth.json holds it: name, fx, fy, cx, cy, dist, and the pose as rvec and tvec.
+nlohmann::json sim_camera_truth(const SimCam &c, const std::string &name);
 
 // Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
 // the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the

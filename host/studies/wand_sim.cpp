@@ -136,17 +136,7 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
         const std::string name = "cam" + std::to_string(i);
         std::filesystem::create_directories(dir + "/" + name);
         wand["cameras"].push_back({{"name", name}, {"width", r.width}, {"height", r.height}});
-        Eigen::AngleAxisd aa(c.R);
-        const Eigen::Vector3d rv = aa.angle() * aa.axis();
-        truth["cameras"].push_back(
-            {{"name", name},
-             {"fx", c.cam.fx},
-             {"fy", c.cam.fy},
-             {"cx", c.cam.cx},
-             {"cy", c.cam.cy},
-             {"dist", {c.cam.dist[0], c.cam.dist[1], c.cam.dist[2], c.cam.dist[3], c.cam.dist[4]}},
-             {"rvec", {rv(0), rv(1), rv(2)}},
-             {"tvec", {c.t(0), c.t(1), c.t(2)}}});
+        truth["cameras"].push_back(sim_camera_truth(c, name));
         save_camera_yaml(dir + "/" + name + ".truth.yaml", camera_of(c.cam));
     }
     Progress pr("wand-simulate: frames", size_t(s.frames), progress);
