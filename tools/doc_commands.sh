@@ -43,13 +43,15 @@ for info in "$t"/blocks/*.info; do
     esac
     # its own session and process group, so that whatever the block leaves running (a firmware started
     # with &, when a later line fails) is killed with it
+    t0=$(date +%s%N)
     (cd "$t/run" && PATH="$t/run/build/bin:$PATH" exec setsid sh -e "$b.sh") > "$b.log" 2>&1 &
     pid=$!
     wait $pid
     rc=$?
     kill -KILL -- -$pid 2> /dev/null
+    secs=$(( ($(date +%s%N) - t0) / 1000000000 ))
     if [ $rc -eq 0 ]; then
-        echo "[       OK ] $where ($(grep -c . "$b.sh") lines)"
+        echo "[       OK ] $where ($(grep -c . "$b.sh") lines, $secs s)"
         pass=$((pass + 1))
     else
         echo "[  FAILED  ] $where: the block exits non-zero as written"

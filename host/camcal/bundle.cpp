@@ -2,6 +2,7 @@
 // and unknown positions (all cameras and positions together), covariance, projection uncertainty,
 // and OpenCV's calibrateCamera on the ellipse centres for comparison.
 #include "camcal/camcal.h"
+#include "camcal/outline.h"
 
 #include <algorithm>
 #include <cmath>
@@ -35,68 +36,10 @@ namespace ballcal
 {
 
 using nlohmann::json;
+using namespace bundle;
 
 namespace
 {
-
-// One outline point against the predicted outline of its sphere: the point's
-// ray (undistorted) is turned, in the plane through the sphere's centre, onto
-// the tangent cone (half-angle asin(r / |C|)); the residual is the image of
-// that cone point minus the measured point, px: its length is the point's
-// distance to the predicted outline, along the outline's normal.
-//
-// Edge blur: a blurred curved edge is found inside the true one, by b kappa / 2 along the normal (b the
-// variance, px^2, of the optics' PSF, the pixel and the edge operator together; kappa the outline's
-// curvature, 1/px): to first order for any symmetric PSF. On the 12-20 px outlines of the renders that
-// is 0.01-0.02 px, varying along each ellipse with its curvature; left out, it moved the principal point
-// by 3 px with unknown positions. b is one parameter per camera, solved with the rest. The curvature is
-// the undistorted tangent cone's, at the predicted point, in px through the mean focal length.
-struct OutlineCost {
-    double u, v, rho;
-    template <class T>
-    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
-                    T *res) const
-    {
-        return eval(T(rho), in, d, k3, eb, aa, t, Pk, res);
-    }
-    template <class T>
-    bool eval(const T &rh, const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t,
-              const T *Pk, T *res) const
-    {
-        T x, y;
-        lens::undistort(d, k3[0], (T(u) - in[2]) / in[0], (T(v) - in[3]) / in[1], x, y);
-        const T rn = ceres::sqrt(x * x + y * y + T(1));
-        const T r[3] = {x / rn, y / rn, T(1) / rn};
-        T C[3];
-        ceres::AngleAxisRotatePoint(aa, Pk, C);
-        for (int k = 0; k < 3; k++) C[k] += t[k];
-        const T cn = ceres::sqrt(C[0] * C[0] + C[1] * C[1] + C[2] * C[2]);
-        const T c[3] = {C[0] / cn, C[1] / cn, C[2] / cn};
-        const T cosang = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
-        T e[3] = {c[0] - cosang * r[0], c[1] - cosang * r[1], c[2] - cosang * r[2]};
-        const T sinang = ceres::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(rh / cn);
-        const T cd = ceres::cos(delta), sd = ceres::sin(delta);
-        T q[3];
-        for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
-        // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - rho^2)|h|^2, h = (x, y, 1): F > 0 inside
-        T xq = q[0] / q[2], yq = q[1] / q[2];
-        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - rh * rh;
-        const T Fx = T(2) * (g * C[0] - a * xq), Fy = T(2) * (g * C[1] - a * yq);
-        const T Fxx = T(2) * (C[0] * C[0] - a), Fyy = T(2) * (C[1] * C[1] - a), Fxy = T(2) * C[0] * C[1];
-        const T gn2 = Fx * Fx + Fy * Fy, gn = ceres::sqrt(gn2);
-        const T kap = -(Fy * Fy * Fxx - T(2) * Fx * Fy * Fxy + Fx * Fx * Fyy) / (gn2 * gn); // 1 / normalised
-        const T fm = T(0.5) * (in[0] + in[1]);
-        const T dn = eb[0] * kap / (T(2) * fm * fm); // the inward shift, normalised units
-        xq += dn * Fx / gn;
-        yq += dn * Fy / gn;
-        T xd, yd;
-        lens::distort(d, k3[0], xq, yq, xd, yd);
-        res[0] = in[0] * xd + in[2] - T(u);
-        res[1] = in[1] * yd + in[3] - T(v);
-        return true;
-    }
-};
 
 // The same with the sphere's radius free (one parameter block, mm): the radius check of
 // calibrate_camera_views.
@@ -109,28 +52,6 @@ struct OutlineCostFreeRadius {
         return OutlineCost{u, v, 0}.eval(rh[0], in, d, k3, eb, aa, t, Pk, res);
     }
 };
-
-// Shared by both calibrations: the solver settings, the outlier count over the
-// points' distances to their outlines, the parameter names, and the
-// projection-uncertainty grid.
-ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverType solver, int iterations)
-{
-    // seconds for 8 cameras of real work; 600 s bounds any input
-    const ceres::Solver::Options opt = bounded_solver(solver, iterations, 600, 1e-12);
-    ceres::Solver::Summary sum;
-    ceres::Solve(opt, &prob, &sum);
-    return sum;
-}
-
-int count_outliers(const std::vector<double> &dist)
-{
-    std::vector<double> a = dist;
-    std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
-    const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
-    int n = 0;
-    for (double x : dist) n += x > thr;
-    return n;
-}
 
 void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
 
@@ -194,18 +115,37 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
     return rh;
 }
 
-// The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
-constexpr double kEdgeBlurStart = 0.5;
+
+} // namespace
+
+namespace bundle
+{
 
 const std::vector<std::string> kParamNames = {"fx", "fy",     "cx",     "cy",     "k1",    "k2",    "p1",
                                               "p2", "rx_rad", "ry_rad", "rz_rad", "tx_mm", "ty_mm", "tz_mm"};
 
-} // namespace
-
-// ---- the calibration ---------------------------------------------------------------------
-
-namespace
+// Shared by both calibrations: the solver settings, the outlier count over the
+// points' distances to their outlines, the parameter names, and the
+// projection-uncertainty grid.
+ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverType solver, int iterations)
 {
+    // seconds for 8 cameras of real work; 600 s bounds any input
+    const ceres::Solver::Options opt = bounded_solver(solver, iterations, 600, 1e-12);
+    ceres::Solver::Summary sum;
+    ceres::Solve(opt, &prob, &sum);
+    return sum;
+}
+
+int count_outliers(const std::vector<double> &dist)
+{
+    std::vector<double> a = dist;
+    std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());
+    const double thr = std::max(5 * 1.4826 * a[a.size() / 2], 0.5);
+    int n = 0;
+    for (double x : dist) n += x > thr;
+    return n;
+}
+
 // The covariance of the variable parameters of prob at its solution, (J'J)^-1 with the loss applied, in
 // the order of `blocks` (each block's columns in turn). J's columns are scaled to unit norm first: the
 // parameters' units (px, radians, mm, k1) differ by 10^4 and more, and Ceres's unscaled test (the smallest
@@ -249,7 +189,7 @@ void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
         for (int q = 0; q < 4; q++)
             if (col[p] >= 0 && col[q] >= 0)
                 c14.block(off[p], off[q], len[p], len[q]) = cov.block(col[p], col[q], len[p], len[q]);
-    var_eb = cov(at[2], at[2]);
+    var_eb = at[2] >= 0 ? cov(at[2], at[2]) : NAN; // -1: no edge blur in the solve
 }
 
 // A camera's 1 sigma from its covariance block and its edge blur's variance, both scaled by the residual
@@ -264,6 +204,12 @@ void set_uncertainty(CamCalResult &r, const Eigen::Matrix<double, 14, 14> &c14, 
     fill_uncertainty_grid(r); // projection uncertainty of a fixed point at the mean depth, over the image
 }
 
+} // namespace bundle
+
+// ---- the calibration ---------------------------------------------------------------------
+
+namespace
+{
 // Positions that span less than the sphere's radius are not a calibration (and positions written in metres
 // look exactly like that): refused, naming the units.
 void check_units(const std::vector<SphereView> &views, double rho, const std::string &name)

@@ -20,6 +20,24 @@ using nlohmann::json;
 
 // ---- inputs ------------------------------------------------------------------------------
 
+void check_camera_name(const std::string &name, const std::string &where)
+{
+    // the name becomes <name>.yaml in the output folder: a plain file name
+    const bool plain = !name.empty() && name.size() <= 64 && name[0] != '.' &&
+                       std::all_of(name.begin(), name.end(), [](char ch) {
+                           return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' ||
+                                  ch == '.';
+                       });
+    if (!plain)
+        input_error(where, "name must be 1-64 letters, digits, '_', '-' or '.', not starting with '.' (it "
+                           "names the camera's .yaml file)");
+}
+
+bool outline_usable(const SphereOut &s)
+{
+    return !(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS));
+}
+
 std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
                                           const std::string &dir)
 {
@@ -74,15 +92,7 @@ Rig parse_rig(const std::string &text, const std::string &path)
         if (!c.contains("positions") || !c["positions"].is_string())
             input_error(cn, "needs positions (a CSV file)");
         rc.name = c["name"].get<std::string>();
-        // the name becomes <name>.yaml in the output folder: a plain file name, once per rig
-        const bool plain =
-            !rc.name.empty() && rc.name.size() <= 64 && rc.name[0] != '.' &&
-            std::all_of(rc.name.begin(), rc.name.end(), [](char ch) {
-                return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
-            });
-        if (!plain)
-            input_error(cn, "name must be 1-64 letters, digits, '_', '-' or '.', not starting with '.' (it "
-                            "names the camera's .yaml file)");
+        check_camera_name(rc.name, cn);
         for (const RigCamera &o : r.cameras)
             if (o.name == rc.name) input_error(cn, "the name '" + rc.name + "' is used twice");
         rc.width = int(json_number(c, "width", cn, 16, 65535));
@@ -123,8 +133,7 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c)
         const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
         std::vector<const SphereOut *> good;
         for (const auto &s : fo.spheres)
-            if (!(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)))
-                good.push_back(&s);
+            if (outline_usable(s)) good.push_back(&s);
         if (good.size() != 1)
             input_error(f.image,
                         "shows " + std::to_string(good.size()) +

@@ -11,6 +11,13 @@
 #include <unistd.h>
 
 #include "camcal/camcal.h"
+#include "camcal/wand_cal.h"
+#include "common/stats.h"
+#include <map>
+
+#include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/persistence.hpp>
 #include "cli/commands.h"
 #include "common/camera.h"
 #include "common/input.h"
@@ -33,10 +40,10 @@ json rejected_json(const CamCalResult &r)
     return a;
 }
 
-json camera_json(const RigCamera &rc, const CamCalResult &r, bool known)
+json camera_json(const std::string &name, const CamCalResult &r, bool known)
 {
     json jc = {
-        {"name", rc.name},
+        {"name", name},
         {"fx", r.cam.fx},
         {"fy", r.cam.fy},
         {"cx", r.cam.cx},
@@ -105,10 +112,10 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
     }
 }
 
-void print_camera(const RigCamera &rc, const CamCalResult &r, const json &jc, bool known)
+void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known)
 {
     std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n",
-                rc.name.c_str(), r.spheres, r.points, r.rms, r.worst, r.outliers);
+                name.c_str(), r.spheres, r.points, r.rms, r.worst, r.outliers);
     std::printf("  start (%s): f %.1f %.1f, principal point %.1f %.1f\n",
                 known ? "DLT on the ellipse centres" : r.init_note.c_str(), r.init.fx, r.init.fy, r.init.cx,
                 r.init.cy);
@@ -207,7 +214,7 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
     for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
         const RigCamera &rc = rig.cameras[ci];
         const CamCalResult &r = res[ci];
-        json jc = camera_json(rc, r, known);
+        json jc = camera_json(rc.name, r, known);
         if (!cmd.out.empty()) {
             save_camera_yaml(cmd.out + "/" + rc.name + ".yaml", r.cam);
             jc["yaml"] = cmd.out + "/" + rc.name + ".yaml";
@@ -223,12 +230,323 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
         }
         if (!truth.is_null() && ci < truth["cameras"].size())
             truth_json(jc, truth, ci, rc, r, allviews[ci], known, cmd.opencv);
-        if (!cmd.json_out) print_camera(rc, r, jc, known);
+        if (!cmd.json_out) print_camera(rc.name, r, jc, known);
         jr["cameras"].push_back(jc);
     }
     for (size_t i = 1; i < res.size(); i++)
         jr["relative_poses"].push_back(relative_pose_json(res, i, truth, cmd.json_out));
     if (!cmd.out.empty()) std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
+    if (cmd.json_out) std::cout << jr.dump() << "\n";
+    return 0;
+}
+
+} // namespace ballcal::cli
+
+// ---- calibrate-wand ---------------------------------------------------------------------------
+
+namespace ballcal::cli
+{
+
+namespace
+{
+std::string csv_field(const std::string &x)
+{
+    if (x.find_first_of(",\"\n") == std::string::npos) return x;
+    std::string o = "\"";
+    for (char c : x) o += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return o + "\"";
+}
+
+// The truth's cameras and held-out balls carried into the calibration's world, as score_camera reads them:
+// per camera {fx, fy, cx, cy, heldout: [{stage_mm, u, v}]}. The calibration's world (camera 0's frame as
+// solved) is the truth's camera 0 frame only up to the gauge the outlines leave (a small rotation that
+// trades against the principal points): the truth's world is carried into it by the rigid motion that
+// best fits the solve's ball centres of the frames it used to the truth's (Umeyama).
+json wand_truth_camera(const json &truth, size_t ci, const Eigen::Matrix3d &R, const Eigen::Vector3d &t)
+{
+    json tc = truth["cameras"][ci];
+    tc["heldout"] = json::array();
+    const std::string cam = tc["name"].get<std::string>();
+    for (const auto &f : truth["heldout"])
+        for (const auto &b : f["balls"]) {
+            const Eigen::Vector3d X = R * Eigen::Vector3d(b["center_mm"][0].get<double>(), b["center_mm"][1].get<double>(),
+                                                          b["center_mm"][2].get<double>()) +
+                                      t;
+            tc["heldout"].push_back(
+                {{"stage_mm", {X(0), X(1), X(2)}}, {"u", b["proj"][cam][0]}, {"v", b["proj"][cam][1]}});
+        }
+    return tc;
+}
+
+// The rigid motion truth world -> the solve's world from the frames the solve used; its rms, mm.
+double wand_alignment(const WandSession &s, const WandCalResult &r, const json &truth, Eigen::Matrix3d &R,
+                      Eigen::Vector3d &t)
+{
+    std::map<int, const json *> tf;
+    for (const auto &f : truth["frames"]) tf[f["frame"].get<int>()] = &f;
+    Eigen::Matrix3Xd A(3, 0), B(3, 0);
+    std::vector<Eigen::Vector3d> a, b;
+    for (size_t f = 0; f < s.frames.size(); f++) {
+        if (r.frames[f].rejected || !tf.count(s.frames[f].id)) continue;
+        const json &balls = (*tf[s.frames[f].id])["balls"];
+        for (size_t k = 0; k < s.wand.balls.size() && k < balls.size(); k++) {
+            const auto P = wand_ball(s, r, f, k);
+            a.emplace_back(balls[k]["center_mm"][0].get<double>(), balls[k]["center_mm"][1].get<double>(),
+                           balls[k]["center_mm"][2].get<double>());
+            b.emplace_back(P[0], P[1], P[2]);
+        }
+    }
+    A.resize(3, long(a.size()));
+    B.resize(3, long(b.size()));
+    for (size_t k = 0; k < a.size(); k++) A.col(long(k)) = a[k], B.col(long(k)) = b[k];
+    const Eigen::Matrix4d T = Eigen::umeyama(A, B, false);
+    R = T.topLeftCorner<3, 3>();
+    t = T.topRightCorner<3, 1>();
+    double ss = 0;
+    for (size_t k = 0; k < a.size(); k++) ss += (R * a[k] + t - b[k]).squaredNorm();
+    return std::sqrt(ss / double(std::max<size_t>(1, a.size())));
+}
+
+// The cameras of one wand solve against the truth: f, principal point, relative pose, held-out centres.
+json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth)
+{
+    json out = json::array();
+    Eigen::Matrix3d Ra;
+    Eigen::Vector3d ta;
+    const double arms = wand_alignment(s, r, truth, Ra, ta);
+    for (size_t i = 0; i < r.cams.size() && i < truth["cameras"].size(); i++) {
+        const CamScore sc =
+            score_camera(r.cams[i].cam, r.cams[i].rvec, r.cams[i].tvec, wand_truth_camera(truth, i, Ra, ta));
+        json j = {{"name", r.cams[i].name},         {"f_error_percent", sc.f_err_pct},
+                  {"fy_error_percent", sc.fy_err_pct}, {"cx_error_px", sc.cx_err},
+                  {"cy_error_px", sc.cy_err},       {"heldout_rms_px", sc.heldout_rms},
+                  {"heldout_worst_px", sc.heldout_worst}, {"heldout", sc.heldout},
+                  {"ball_centres_rms_mm", arms}};
+        if (i > 0) {
+            auto arr = [&](size_t k, const char *key) {
+                const json &c = truth["cameras"][k][key];
+                return std::array<double, 3>{c[0].get<double>(), c[1].get<double>(), c[2].get<double>()};
+            };
+            const RelativePose p = relative_pose(r.cams[0], r.cams[i]);
+            j["rotation_error_deg"] = rotation_error_deg(p, arr(0, "rvec"), arr(i, "rvec"));
+            // the true relative translation: t_i - R_rel t_0
+            double R0t[3], Rit[3];
+            const std::array<double, 3> rv0 = arr(0, "rvec"), rvi = arr(i, "rvec"), t0 = arr(0, "tvec"),
+                                        ti = arr(i, "tvec");
+            // X_i = R_i R_0^T (X_0 - t_0) + t_i
+            const std::array<double, 3> nrv0 = {-rv0[0], -rv0[1], -rv0[2]};
+            const double mt0[3] = {-t0[0], -t0[1], -t0[2]};
+            ceres::AngleAxisRotatePoint(nrv0.data(), mt0, R0t);
+            ceres::AngleAxisRotatePoint(rvi.data(), R0t, Rit);
+            const double tt[3] = {Rit[0] + ti[0], Rit[1] + ti[1], Rit[2] + ti[2]};
+            const double e = std::hypot(p.tvec_mm[0] - tt[0], p.tvec_mm[1] - tt[1], p.tvec_mm[2] - tt[2]);
+            j["translation_error_percent"] = 100 * e / std::hypot(tt[0], tt[1], tt[2]);
+        }
+        out.push_back(j);
+    }
+    return out;
+}
+
+json coverage_json(const WandCoverage &c)
+{
+    return {{"nx", c.nx}, {"ny", c.ny}, {"rms_px", c.rms}, {"empty_cells", c.empty_cells}};
+}
+
+void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
+{
+    const RelativePose p = relative_pose(a, b);
+    cv::Mat R;
+    cv::Rodrigues(cv::Mat(cv::Vec3d(p.rvec[0], p.rvec[1], p.rvec[2])), R);
+    auto K = [](const Camera &c) { return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1); };
+    auto D = [](const Camera &c) { return cv::Mat((cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4])); };
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    fs << "camera1" << a.name << "camera2" << b.name << "image_width" << a.cam.width << "image_height"
+       << a.cam.height << "K1" << K(a.cam) << "D1" << D(a.cam) << "K2" << K(b.cam) << "D2" << D(b.cam) << "R" << R
+       << "T" << cv::Mat(cv::Vec3d(p.tvec_mm[0], p.tvec_mm[1], p.tvec_mm[2]));
+}
+} // namespace
+
+int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
+{
+    const WandSession s = load_wand_session(cmd.wand);
+    const json truth = cmd.truth.empty() ? json() : parse_json_input(read_input_file(cmd.truth), cmd.truth);
+    const bool progress = !cmd.json_out && isatty(2);
+    if (!cmd.out.empty()) std::filesystem::create_directories(cmd.out);
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, progress);
+    WandCalOptions opt;
+    opt.max_rms_px = cmd.max_rms_px;
+    const WandCalResult r = calibrate_wand(s, obs, opt);
+    json jr = {{"wand", cmd.wand},
+               {"start", r.start},
+               {"frames", s.frames.size()},
+               {"frames_used", r.frames_used},
+               {"renamed", r.renamed},
+               {"scale_sigma_percent", 100 * r.scale_sigma_rel},
+               {"length_free_triangulation_rms_mm", r.length_rms_mm},
+               {"cameras", json::array()},
+               {"relative_poses", json::array()}};
+    const json scores = truth.is_null() ? json() : wand_scores(s, r, truth);
+    for (size_t i = 0; i < r.cams.size(); i++) {
+        const CamCalResult &c = r.cams[i];
+        json jc = camera_json(c.name, c, false);
+        jc["coverage"] = coverage_json(r.coverage[i]);
+        if (!scores.is_null()) jc["truth"] = scores[i];
+        if (!cmd.out.empty()) {
+            const std::string base = cmd.out + "/" + c.name;
+            save_camera_yaml(base + ".yaml", c.cam);
+            save_pose_yaml(base + ".pose.yaml", Pose{c.rvec, c.tvec});
+            jc["yaml"] = base + ".yaml";
+            jc["pose"] = base + ".pose.yaml";
+            std::vector<double> cells = r.coverage[i].rms;
+            for (double &x : cells)
+                if (!std::isfinite(x)) x = 0;
+            heatmap_png(base + "_residuals.png",
+                        c.name + ": outline rms per cell (0: no ball seen), " +
+                            std::to_string(r.coverage[i].seen.size()) + " balls",
+                        cells, WandCoverage::nx, WandCoverage::ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
+                        r.coverage[i].seen, "rms (px)", "balls seen");
+            if (!c.grid_sigma.empty())
+                heatmap_png(base + "_uncertainty.png",
+                            c.name + ": projection 1 sigma of a point at " + std::to_string(int(c.mean_depth_mm)) +
+                                " mm",
+                            c.grid_sigma, c.grid_nx, c.grid_ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
+                            r.coverage[i].seen, "1 sigma (px)", "balls seen");
+        }
+        if (!cmd.json_out) {
+            print_camera(c.name, c, json::object(), false);
+            if (!scores.is_null()) {
+                const json &t = scores[i];
+                std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
+                            "rms (worst %.4f, %d)\n",
+                            t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
+                            t["cy_error_px"].get<double>(), t["heldout_rms_px"].get<double>(),
+                            t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
+            }
+        }
+        jr["cameras"].push_back(jc);
+    }
+    for (size_t i = 1; i < r.cams.size(); i++) {
+        json jp = relative_pose_json(r.cams, i, truth, cmd.json_out);
+        if (!scores.is_null()) {
+            jp["translation_error_percent"] = scores[i]["translation_error_percent"];
+            if (!cmd.json_out)
+                std::printf("  translation against truth: %.4f %% of the baseline\n",
+                            scores[i]["translation_error_percent"].get<double>());
+        }
+        if (!cmd.out.empty()) {
+            const std::string st = cmd.out + "/" + r.cams[0].name + "-" + r.cams[i].name + ".stereo.yaml";
+            write_stereo_yaml(st, r.cams[0], r.cams[i]);
+            jp["stereo_yaml"] = st;
+        }
+        jr["relative_poses"].push_back(jp);
+    }
+    // rejected and corrected, by name; the worst views
+    json rej = json::array(), notes = json::array();
+    std::vector<const WandView *> used;
+    for (const auto &v : r.views) {
+        if (v.rejected && !v.why.empty())
+            rej.push_back({{"frame", s.frames[v.frame].id}, {"camera", s.cameras[v.cam].name}, {"image", v.image},
+                           {"why", v.why}});
+        else if (!v.why.empty())
+            notes.push_back({{"frame", s.frames[v.frame].id}, {"camera", s.cameras[v.cam].name}, {"image", v.image},
+                             {"note", v.why}});
+        if (!v.rejected && std::isfinite(v.rms_px)) used.push_back(&v);
+    }
+    std::sort(used.begin(), used.end(), [](const WandView *a, const WandView *b) { return a->rms_px > b->rms_px; });
+    json worst = json::array();
+    for (size_t k = 0; k < used.size() && k < 10; k++)
+        worst.push_back({{"image", used[k]->image}, {"rms_px", used[k]->rms_px}, {"balls", used[k]->balls}});
+    jr["rejected"] = rej;
+    jr["notes"] = notes;
+    jr["worst_views"] = worst;
+    if (!cmd.json_out) {
+        std::printf("start: %s\n", r.start.c_str());
+        std::printf("frames: %d of %zu used; the bar triangulated freely: %.4f mm rms off its length; %d names "
+                    "corrected by projection\n",
+                    r.frames_used, s.frames.size(), r.length_rms_mm, r.renamed);
+        for (const auto &x : rej)
+            std::printf("  left out: %s (frame %d, %s): %s\n", x["image"].get<std::string>().c_str(),
+                        x["frame"].get<int>(), x["camera"].get<std::string>().c_str(),
+                        x["why"].get<std::string>().c_str());
+        for (const auto &x : notes)
+            std::printf("  note: %s (frame %d): %s\n", x["image"].get<std::string>().c_str(), x["frame"].get<int>(),
+                        x["note"].get<std::string>().c_str());
+        if (!worst.empty())
+            std::printf("  worst view used: %s, %.4f px rms\n", worst[0]["image"].get<std::string>().c_str(),
+                        worst[0]["rms_px"].get<double>());
+    }
+    // check frames: the bar measured in frames the solve did not see
+    if (!s.check_frames.empty()) {
+        const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, progress);
+        const std::vector<WandFrame> chk = check_wand_frames(s, r, cobs, s.check_frames.size());
+        ErrorStats e;
+        json jf = json::array();
+        for (const auto &f : chk) {
+            jf.push_back({{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"why", f.why}});
+            if (std::isfinite(f.length_error_mm)) e.add(f.length_error_mm);
+        }
+        const double L = s.wand.lengths[0].mm;
+        jr["check_frames"] = {{"frames", chk.size()},
+                              {"measured", e.n},
+                              {"length_rms_mm", e.rms(0)},
+                              {"length_rms_percent", 100 * e.rms(0) / L},
+                              {"length_worst_mm", e.worst},
+                              {"list", jf}};
+        if (!cmd.json_out)
+            std::printf("check frames: the bar's length in %d of %zu frames not in the solve: %.4f mm rms "
+                        "(%.4f %% of %.6g mm), worst %.4f mm\n",
+                        e.n, chk.size(), e.rms(0), 100 * e.rms(0) / L, L, e.worst);
+    }
+    // the anchor method on the same frames
+    if (cmd.centres) {
+        WandCalOptions co;
+        co.centres_only = true;
+        co.max_rms_px = 10;
+        try {
+            const WandCalResult a = calibrate_wand(s, obs, co);
+            json ja = {{"method", "ellipse centres as the centres' images, the same start and length constraint"},
+                       {"cameras", json::array()}};
+            for (size_t i = 0; i < a.cams.size(); i++)
+                ja["cameras"].push_back({{"name", a.cams[i].name},
+                                         {"fx", a.cams[i].cam.fx},
+                                         {"cx", a.cams[i].cam.cx},
+                                         {"cy", a.cams[i].cam.cy},
+                                         {"rms_px", a.cams[i].rms}});
+            if (!truth.is_null()) ja["truth"] = wand_scores(s, a, truth);
+            jr["centres"] = ja;
+            if (!cmd.json_out && !truth.is_null()) {
+                std::printf("against the anchor method (ellipse centres), errors against truth, outlines / centres:\n");
+                for (size_t i = 0; i < a.cams.size(); i++) {
+                    const json &o = scores[i], &c = ja["truth"][i];
+                    std::printf("  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out "
+                                "%.4f / %.4f px",
+                                a.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
+                                c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(),
+                                c["cx_error_px"].get<double>(), o["cy_error_px"].get<double>(),
+                                c["cy_error_px"].get<double>(), o["heldout_rms_px"].get<double>(),
+                                c["heldout_rms_px"].get<double>());
+                    if (i > 0)
+                        std::printf(", rotation %.5f / %.5f deg, translation %.4f / %.4f %%",
+                                    o["rotation_error_deg"].get<double>(), c["rotation_error_deg"].get<double>(),
+                                    o["translation_error_percent"].get<double>(),
+                                    c["translation_error_percent"].get<double>());
+                    std::printf("\n");
+                }
+            }
+        } catch (const std::runtime_error &e) {
+            jr["centres"] = {{"error", e.what()}};
+            if (!cmd.json_out) std::printf("the anchor method failed: %s\n", e.what());
+        }
+    }
+    if (!cmd.out.empty()) {
+        std::ofstream v(cmd.out + "/views.csv");
+        v << "frame,camera,image,balls,rms_px,status,why\n";
+        for (const auto &x : r.views)
+            v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image) << ","
+              << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << "," << csv_field(x.why)
+              << "\n";
+        std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
+    }
     if (cmd.json_out) std::cout << jr.dump() << "\n";
     return 0;
 }

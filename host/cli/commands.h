@@ -64,6 +64,16 @@ struct CalibrateCameraOpts {
 // calibration.json and the uncertainty maps, and with --truth scores the result (camcal_cmds.cpp).
 int cmd_calibrate_camera(const CalibrateCameraOpts &cmd);
 
+struct CalibrateWandOpts {
+    std::string wand, out, truth; // WAND.json, the output folder, wand-simulate's truth.json
+    bool centres = false, json_out = false;
+    double max_rms_px = 0.5;
+};
+// calibrate-wand: measures every frame of WAND.json, calibrates the rig from the wand (camcal/wand_cal.h),
+// writes each camera's YAML and pose, the stereo pairs, calibration.json, views.csv and the plots; with
+// --truth scores it, and with --compare-centres the anchor method beside it (camcal_cmds.cpp).
+int cmd_calibrate_wand(const CalibrateWandOpts &cmd);
+
 // simulate's camera: a YAML file, or a pinhole from --fx --fy --cx --cy --width --height.
 struct SimulateCmd {
     SimulateOpts so;

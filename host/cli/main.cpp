@@ -405,7 +405,7 @@ void add_camcal(CLI::App &app, Run &run)
     wsim->add_option("--frames", ws.frames, "synchronised frames rendered")
         ->check(in(1, 100000))
         ->capture_default_str();
-    wsim->add_option("--heldout", ws.heldout, "further frames kept for checking (truth only)")
+    wsim->add_option("--heldout", ws.heldout, "further frames rendered for checking: listed as check_frames in wand.json, which calibrate-wand measures after the solve")
         ->check(in(0, 100000))
         ->capture_default_str();
     wsim->add_option("--radius-a-mm", ws.radius_a_mm, "radius of ball A")
@@ -441,6 +441,29 @@ void add_camcal(CLI::App &app, Run &run)
     wsim->add_option("--blur", ws.rig.blur_px, "Gaussian blur, px")->check(in(0, 20))->capture_default_str();
     wsim->add_option("--seed", ws.rig.seed, "seed")->capture_default_str();
     wsim->add_flag("--json", wso.json_out, "JSON output");
+    auto *wcal = sphere->add_subcommand(
+        "calibrate-wand",
+        "calibrate 1..8 synchronised cameras from a wand waved through their volume (WAND.json, "
+        "docs/camcal.md): no focal length needed; a bundle adjustment of every camera's K, distortion and "
+        "pose and every frame's bar pose on the outline points, the bar's lengths held exactly; frames "
+        "that disagree are left out by name");
+    auto &wc = command<CalibrateWandOpts>(wcal, run, cmd_calibrate_wand);
+    wcal->add_option("WAND", wc.wand,
+                     "WAND.json: {format \"ballcal-wand\", version 1, wand: {balls, lengths}, cameras, frames, "
+                     "check_frames}")
+        ->required();
+    wcal->add_option("-o,--out", wc.out,
+                     "folder for <camera>.yaml, <camera>.pose.yaml (world = the first camera), "
+                     "<cam0>-<camK>.stereo.yaml (R, T), calibration.json, views.csv and the plots");
+    wcal->add_option("--truth", wc.truth, "truth.json from sphere wand-simulate: score against it");
+    wcal->add_flag("--compare-centres", wc.centres,
+                   "also the anchor method (the ellipse centres as the centres' images, as easyWand fits), "
+                   "with --truth scored beside the outlines' solve");
+    wcal->add_option("--max-rms-px", wc.max_rms_px,
+                     "refuse (exit 3) a camera whose outline points are left at more rms than this")
+        ->check(in(1e-3, 1e3))
+        ->capture_default_str();
+    wcal->add_flag("--json", wc.json_out, "JSON output");
     auto *rstudy = sphere->add_subcommand(
         "rig-study",
         "Monte Carlo check of calibrate-camera's 1 sigma on the first camera of a rig-simulate rig "

@@ -416,6 +416,14 @@ Pose load_pose_file(const std::string &path)
     return p;
 }
 
+void save_pose_yaml(const std::string &path, const Pose &p)
+{
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    if (!fs.isOpened()) throw std::runtime_error(path + ": cannot write the pose file");
+    fs << "rvec" << cv::Mat(cv::Vec3d(p.rvec[0], p.rvec[1], p.rvec[2])) << "tvec"
+       << cv::Mat(cv::Vec3d(p.tvec[0], p.tvec[1], p.tvec[2]));
+}
+
 void save_camera_yaml(const std::string &path, const Camera &c)
 {
     cv::FileStorage fs(path, cv::FileStorage::WRITE);

@@ -32,6 +32,8 @@ struct Pose {
 // {"rvec": [3], "tvec": [3]}, or calibrate-camera's calibration.json of one camera. Exit 3 naming the
 // file otherwise.
 Pose load_pose_file(const std::string &path);
+// Writes a pose as FileStorage YAML (rvec, tvec: 3 x 1), which load_pose_file reads.
+void save_pose_yaml(const std::string &path, const Pose &p);
 
 void save_camera_yaml(const std::string &path, const Camera &c);
 

@@ -126,7 +126,8 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
            {{{"name", "A"}, {"radius_mm", s.radius_a_mm}}, {{"name", "B"}, {"radius_mm", s.radius_b_mm}}}},
           {"lengths", {{{"balls", {"A", "B"}}, {"mm", s.length_mm}, {"sigma_mm", s.length_sigma_mm}}}}}},
         {"cameras", json::array()},
-        {"frames", json::array()}};
+        {"frames", json::array()},
+        {"check_frames", json::array()}};
     json truth = {{"format", "ballcal-wand-truth"},
                   {"cameras", json::array()},
                   {"frames", json::array()},
@@ -139,18 +140,15 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
         truth["cameras"].push_back(sim_camera_truth(c, name));
         save_camera_yaml(dir + "/" + name + ".truth.yaml", camera_of(c.cam));
     }
-    Progress pr("wand-simulate: frames", size_t(s.frames), progress);
+    Progress pr("wand-simulate: frames", size_t(want), progress);
     for (int k = 0; k < want; k++) {
         const auto &[a, b] = poses[size_t(k)];
         json ft = {
             {"frame", k},
             {"balls", {ball_truth(cams, "A", a, s.radius_a_mm), ball_truth(cams, "B", b, s.radius_b_mm)}},
             {"length_mm", (a - b).norm()}};
-        if (k >= s.frames) { // held out: truth only
-            truth["heldout"].push_back(ft);
-            continue;
-        }
-        truth["frames"].push_back(ft);
+        // held out: rendered, but listed as check frames, which the calibration measures only after its solve
+        truth[k >= s.frames ? "heldout" : "frames"].push_back(ft);
         json images = json::object();
         for (int i = 0; i < r.cameras; i++) {
             const SimCam &c = cams[size_t(i)];
@@ -170,7 +168,7 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
             save_pgm(dir + "/" + fn, render_image(sc));
             images["cam" + std::to_string(i)] = fn;
         }
-        wand["frames"].push_back({{"frame", k}, {"images", images}});
+        wand[k >= s.frames ? "check_frames" : "frames"].push_back({{"frame", k}, {"images", images}});
         pr.update(size_t(k + 1));
     }
     pr.done();

@@ -13,7 +13,7 @@ namespace ballcal
 
 struct WandSimSpec {
     RigSimSpec rig;                 // cameras, image size, f, k1, separation, distance, noise, blur, seed
-    int frames = 200, heldout = 20; // synchronised frames rendered, and further ones kept as truth only
+    int frames = 200, heldout = 20; // synchronised frames, and further ones rendered as check frames
     double radius_a_mm = 10, radius_b_mm = 14, length_mm = 250, length_sigma_mm = 0.002;
 };
 

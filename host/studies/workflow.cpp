@@ -94,10 +94,7 @@ WorkflowReport workflow_demo(const std::string &dir)
     const DemoRig rig = demo_rig();
     const Camera &cam = rig.cam;
     save_camera_yaml(dir + "/camera.yaml", cam);
-    {
-        cv::FileStorage f(dir + "/pose.yaml", cv::FileStorage::WRITE);
-        f << "rvec" << cv::Mat(rig.rvec) << "tvec" << cv::Mat(rig.tvec);
-    }
+    save_pose_yaml(dir + "/pose.yaml", Pose{{rig.rvec[0], rig.rvec[1], rig.rvec[2]}, {rig.tvec[0], rig.tvec[1], rig.tvec[2]}});
     // Stage positions (mm): a 5 x 4 calibration grid and 12 test positions between its nodes.
     std::vector<cv::Point3d> cal, test;
     for (int j = 0; j < 4; j++)

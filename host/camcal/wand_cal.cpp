@@ -1,0 +1,1116 @@
+// Wand calibration (docs/camcal.md "Wand sessions"): WAND.json as a session, the measurement of its frames,
+// the starts (the bar's length across frames, beside the absolute conic), naming the balls, the bundle
+// adjustment with the bar's lengths as hard constraints, the robust pass that names what it leaves out,
+// the free triangulation of each frame, and the cameras' covariance through the Schur complement.
+#include "camcal/wand_cal.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include "camcal/outline.h"
+#include "common/image_io.h"
+#include "common/input.h"
+#include "common/lens.h"
+#include "common/linalg.h"
+#include "common/progress.h"
+#include "common/stats.h"
+#include "sphere/engine.h"
+
+namespace ballcal
+{
+
+using nlohmann::json;
+using namespace bundle;
+
+// ---- WAND.json as a session --------------------------------------------------------------------
+
+namespace
+{
+std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, const WandSession &s,
+                                             const std::string &path, bool required)
+{
+    std::vector<WandSession::Frame> out;
+    if (!j.contains(key)) {
+        if (required) input_error(path, std::string("no \"") + key + "\": the synchronised frames");
+        return out;
+    }
+    const json &fr = j[key];
+    if (!fr.is_array() || (required && fr.empty()) || fr.size() > 100000)
+        input_error(path, std::string(key) + " must be an array of " + (required ? "1" : "0") +
+                              "..100000 frames");
+    const std::string dir = std::filesystem::path(path).parent_path().string();
+    for (size_t k = 0; k < fr.size(); k++) {
+        const std::string where = path + ": " + key + "[" + std::to_string(k) + "]";
+        const json &f = fr[k];
+        if (!f.is_object()) input_error(where, "must be an object {\"frame\", \"images\"}");
+        check_keys(f, {"frame", "images"}, where, "");
+        WandSession::Frame o;
+        o.id = int(json_number(f, "frame", where, 0, 1e9));
+        if (!f.contains("images") || !f["images"].is_object() || f["images"].empty())
+            input_error(where, "images must map camera names to image files");
+        o.images.assign(s.cameras.size(), "");
+        for (const auto &[cam, img] : f["images"].items()) {
+            size_t ci = s.cameras.size();
+            for (size_t i = 0; i < s.cameras.size(); i++)
+                if (s.cameras[i].name == cam) ci = i;
+            if (ci == s.cameras.size()) input_error(where, "images: no camera named '" + cam + "'");
+            if (!img.is_string() || img.get<std::string>().empty())
+                input_error(where, "images." + cam + " must be a file name");
+            o.images[ci] = (std::filesystem::path(dir) / img.get<std::string>()).string();
+        }
+        for (const auto &p : out)
+            if (p.id == o.id) input_error(where, "frame " + std::to_string(o.id) + " twice");
+        out.push_back(o);
+    }
+    return out;
+}
+} // namespace
+
+WandSession parse_wand_session(const std::string &text, const std::string &path)
+{
+    const json j = parse_json_input(text, path);
+    WandSession s;
+    s.path = path;
+    s.wand = parse_wand(j, path);
+    check_keys(j, {"format", "version", "wand", "cameras", "frames", "check_frames"}, path, "");
+    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() || j["cameras"].size() > 8)
+        input_error(path, "cameras must be an array of 1..8 cameras");
+    for (size_t i = 0; i < j["cameras"].size(); i++) {
+        const json &c = j["cameras"][i];
+        const std::string where = path + ": cameras[" + std::to_string(i) + "]";
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(where, "needs a name");
+        check_keys(c, {"name", "width", "height", "f_guess"}, where, "");
+        WandSession::Cam rc;
+        rc.name = c["name"].get<std::string>();
+        check_camera_name(rc.name, where);
+        for (const auto &o : s.cameras)
+            if (o.name == rc.name) input_error(where, "the name '" + rc.name + "' is used twice");
+        rc.width = int(json_number(c, "width", where, 16, 65535));
+        rc.height = int(json_number(c, "height", where, 16, 65535));
+        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", where, 10, 1e6) : 0;
+        s.cameras.push_back(rc);
+    }
+    s.frames = parse_frames(j, "frames", s, path, true);
+    s.check_frames = parse_frames(j, "check_frames", s, path, false);
+    // The bar: two balls, or three on one line (every length given). A bent bar needs a 6-DOF pose.
+    const Wand &w = s.wand;
+    if (w.balls.size() == 2 && w.lengths.size() != 1)
+        input_error(path, "wand.lengths: a two-ball wand has one length");
+    if (w.balls.size() == 3) {
+        if (w.lengths.size() != 3)
+            input_error(path, "wand.lengths: a three-ball wand needs its three lengths (AB, AC, BC)");
+        std::vector<double> l;
+        for (const auto &x : w.lengths) l.push_back(x.mm);
+        std::sort(l.begin(), l.end());
+        if (std::fabs(l[2] - l[0] - l[1]) > 1e-4 * l[2])
+            input_error(path, "wand.lengths: the three balls are not on one line (the longest length is not "
+                              "the sum of the other two); only straight wands are supported");
+    }
+    return s;
+}
+
+WandSession load_wand_session(const std::string &path)
+{
+    return parse_wand_session(read_input_file(path, size_t(64) << 20), path);
+}
+
+std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
+                                         bool progress)
+{
+    std::vector<WandObs> out;
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    bc_workspace ws{};
+    Progress pr("calibrate-wand: measuring", frames.size(), progress);
+    for (size_t f = 0; f < frames.size(); f++) {
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            const std::string &path = frames[f].images[i];
+            if (path.empty()) continue;
+            const Image img = load_image(path);
+            const WandSession::Cam &c = s.cameras[i];
+            if (int(img.width) != c.width || int(img.height) != c.height)
+                input_error(path, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
+                                      ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
+                                      std::to_string(c.height));
+            const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+            for (const auto &sp : fo.spheres) {
+                if (!outline_usable(sp)) continue;
+                WandObs o;
+                o.frame = f;
+                o.cam = i;
+                o.edge = sp.edge;
+                o.ecx = sp.ecx;
+                o.ecy = sp.ecy;
+                o.radius_px = std::sqrt(std::max(0.0, sp.ea * sp.eb));
+                out.push_back(std::move(o));
+            }
+        }
+        pr.update(f + 1);
+    }
+    pr.done();
+    return out;
+}
+
+// ---- geometry helpers ------------------------------------------------------------------------------
+
+namespace
+{
+Eigen::Matrix3d rot(const double *aa)
+{
+    double R[9];
+    ceres::AngleAxisToRotationMatrix(aa, R); // column-major
+    Eigen::Matrix3d M;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) M(a, b) = R[3 * b + a];
+    return M;
+}
+void to_aa(const Eigen::Matrix3d &R, double *aa)
+{
+    double Rc[9];
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) Rc[3 * b + a] = R(a, b);
+    ceres::RotationMatrixToAngleAxis(Rc, aa);
+}
+
+// Each ball's place along the bar from ball 0 (mm, signed): the bar is straight.
+std::vector<double> bar_offsets(const Wand &w)
+{
+    std::vector<double> s(w.balls.size(), 0);
+    auto len = [&](size_t a, size_t b) {
+        for (const auto &l : w.lengths)
+            if ((l.a == a && l.b == b) || (l.a == b && l.b == a)) return l.mm;
+        return double(NAN);
+    };
+    s[1] = len(0, 1);
+    if (w.balls.size() == 3) {
+        const double l02 = len(0, 2), l12 = len(1, 2);
+        s[2] = std::fabs(std::fabs(s[1] - l02) - l12) < std::fabs(s[1] + l02 - l12) ? l02 : -l02;
+    }
+    return s;
+}
+
+// The unit-radius centre of a sphere in a camera (K, distortion): the cone of its undistorted outline,
+// the direction over the sine of its half-angle. false when the outline fits no cone.
+bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &c, Eigen::Vector3d &C)
+{
+    std::vector<double> xs, ys;
+    const double d[4] = {c.dist[0], c.dist[1], c.dist[2], c.dist[3]};
+    for (const auto &e : edge) {
+        double x, y;
+        lens::undistort(d, c.dist[4], (e[0] - c.cx) / c.fx, (e[1] - c.cy) / c.fy, x, y);
+        xs.push_back(x);
+        ys.push_back(y);
+    }
+    double xc, yc, sa;
+    std::array<double, 3> dir;
+    if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0) || !(dir[2] > 0)) return false;
+    C = Eigen::Vector3d(dir[0], dir[1], dir[2]) / sa;
+    return true;
+}
+
+// Names the balls among one camera's spheres of one frame through match_wand (unit centres scaled by each
+// ball's radius); ball indices into obs[idx[k]].ball. Returns match_wand's result.
+WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit,
+                         const std::vector<bool> &ok)
+{
+    std::vector<SphereOut> sp(unit.size());
+    for (size_t k = 0; k < unit.size(); k++) {
+        sp[k].has_3d = ok[k];
+        sp[k].flags = ok[k] ? 0 : BC_FLAG_NO_CENTER;
+        sp[k].center_mm = {unit[k](0), unit[k](1), unit[k](2)};
+    }
+    return match_wand(w, sp);
+}
+
+// A camera's state in the bundle.
+struct WandCam {
+    double in[4] = {0, 0, 0, 0}, d[4] = {0, 0, 0, 0}, k3 = 0, eb = kEdgeBlurStart, aa[3] = {0, 0, 0},
+           t[3] = {0, 0, 0};
+    Camera camera(const WandSession::Cam &c) const
+    {
+        Camera m;
+        m.width = c.width;
+        m.height = c.height;
+        m.fx = in[0];
+        m.fy = in[1];
+        m.cx = in[2];
+        m.cy = in[3];
+        m.dist = {d[0], d[1], d[2], d[3], k3};
+        return m;
+    }
+};
+
+// One outline point of ball b in one frame: the ball's centre is ball 0's (pos) plus s along the bar's unit
+// direction (dir, on the sphere manifold), and the residual is OutlineCost's.
+struct WandOutlineCost {
+    double u, v, rho, s;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *pos,
+                    const T *dir, T *res) const
+    {
+        const T P[3] = {pos[0] + T(s) * dir[0], pos[1] + T(s) * dir[1], pos[2] + T(s) * dir[2]};
+        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
+    }
+};
+// The anchor method's residual: the ball's centre projected (pinhole and distortion) minus its ellipse
+// centre, px: what easyWand and OpenLPT fit.
+struct WandCentreCost {
+    double u, v, s;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *aa, const T *t, const T *pos, const T *dir,
+                    T *res) const
+    {
+        const T P[3] = {pos[0] + T(s) * dir[0], pos[1] + T(s) * dir[1], pos[2] + T(s) * dir[2]};
+        T C[3];
+        ceres::AngleAxisRotatePoint(aa, P, C);
+        for (int k = 0; k < 3; k++) C[k] += t[k];
+        T xd, yd;
+        lens::distort(d, k3[0], C[0] / C[2], C[1] / C[2], xd, yd);
+        res[0] = in[0] * xd + in[2] - T(u);
+        res[1] = in[1] * yd + in[3] - T(v);
+        return true;
+    }
+};
+
+// The point nearest, in least squares, to rays o_k + s d_k (d unit); false for fewer than two rays or rays
+// too near parallel.
+bool triangulate(const std::vector<Eigen::Vector3d> &o, const std::vector<Eigen::Vector3d> &d,
+                 Eigen::Vector3d &X)
+{
+    if (o.size() < 2) return false;
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d b = Eigen::Vector3d::Zero();
+    for (size_t k = 0; k < o.size(); k++) {
+        const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - d[k] * d[k].transpose();
+        A += P;
+        b += P * o[k];
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(A);
+    if (!(es.eigenvalues()(0) > 1e-6 * es.eigenvalues()(2))) return false;
+    X = A.ldlt().solve(b);
+    return true;
+}
+
+// Free triangulation of each ball in one frame from the calibrated cameras' centre rays (the cone axes of
+// the undistorted outlines); the first length's error, mm (NAN when a ball has fewer than two rays).
+double free_length_error(const WandSession &s, const std::vector<WandCam> &cams,
+                         const std::vector<WandObs> &obs, const std::vector<size_t> &idx,
+                         const std::vector<bool> &use)
+{
+    const size_t nb = s.wand.balls.size();
+    std::vector<std::vector<Eigen::Vector3d>> o(nb), d(nb);
+    for (size_t k : idx) {
+        const WandObs &ob = obs[k];
+        if (ob.ball < 0 || !use[k]) continue;
+        Eigen::Vector3d C;
+        if (!unit_centre(ob.edge, cams[ob.cam].camera(s.cameras[ob.cam]), C)) continue;
+        const Eigen::Matrix3d R = rot(cams[ob.cam].aa);
+        const Eigen::Vector3d t(cams[ob.cam].t[0], cams[ob.cam].t[1], cams[ob.cam].t[2]);
+        o[size_t(ob.ball)].push_back(-R.transpose() * t);
+        d[size_t(ob.ball)].push_back(R.transpose() * C.normalized());
+    }
+    const Wand::Length &l = s.wand.lengths[0];
+    Eigen::Vector3d A, B;
+    if (!triangulate(o[l.a], d[l.a], A) || !triangulate(o[l.b], d[l.b], B)) return NAN;
+    return (A - B).norm() - l.mm;
+}
+
+// The covariance of the cameras' blocks, the frames' blocks eliminated (Schur complement): J'J over
+// [cameras | frames] is [[A, B], [B', D]] with D block-diagonal, one block per frame, so the cameras'
+// covariance is (A - B D^-1 B')^-1. Columns scaled to unit norm first, as scaled_covariance does; empty
+// when the reduced matrix's reciprocal condition is under 1e-14.
+Eigen::MatrixXd schur_covariance(ceres::Problem &prob, const std::vector<double *> &cam_blocks,
+                                 const std::vector<std::vector<double *>> &frame_blocks)
+{
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = cam_blocks;
+    long nc = 0;
+    for (double *b : cam_blocks) nc += prob.ParameterBlockTangentSize(b);
+    std::vector<long> group; // per column past nc: its frame group
+    std::vector<long> g0;    // per group: its first column
+    for (size_t g = 0; g < frame_blocks.size(); g++) {
+        g0.push_back(nc + long(group.size()));
+        for (double *b : frame_blocks[g]) {
+            eo.parameter_blocks.push_back(b);
+            for (int q = 0; q < prob.ParameterBlockTangentSize(b); q++) group.push_back(long(g));
+        }
+    }
+    ceres::CRSMatrix J;
+    if (!prob.Evaluate(eo, nullptr, nullptr, nullptr, &J)) return {};
+    const size_t G = frame_blocks.size();
+    std::vector<long> gsz(G, 0);
+    for (long g : group) gsz[size_t(g)]++;
+    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(nc, nc);
+    std::vector<Eigen::MatrixXd> B(G), D(G);
+    for (size_t g = 0; g < G; g++) {
+        B[g] = Eigen::MatrixXd::Zero(nc, gsz[g]);
+        D[g] = Eigen::MatrixXd::Zero(gsz[g], gsz[g]);
+    }
+    for (int r = 0; r < J.num_rows; r++) {
+        const int a0 = J.rows[size_t(r)], a1 = J.rows[size_t(r) + 1];
+        for (int a = a0; a < a1; a++) {
+            const long ca = J.cols[size_t(a)];
+            const double va = J.values[size_t(a)];
+            for (int b = a0; b < a1; b++) {
+                const long cb = J.cols[size_t(b)];
+                const double v = va * J.values[size_t(b)];
+                if (ca < nc && cb < nc)
+                    A(ca, cb) += v;
+                else if (ca < nc) {
+                    const size_t g = size_t(group[size_t(cb - nc)]);
+                    B[g](ca, cb - g0[g]) += v;
+                } else if (cb >= nc) {
+                    const size_t g = size_t(group[size_t(ca - nc)]);
+                    if (size_t(group[size_t(cb - nc)]) == g) D[g](ca - g0[g], cb - g0[g]) += v;
+                }
+            }
+        }
+    }
+    Eigen::VectorXd sa(nc);
+    for (long q = 0; q < nc; q++) {
+        if (!(A(q, q) > 0)) return {};
+        sa[q] = 1 / std::sqrt(A(q, q));
+    }
+    Eigen::MatrixXd S = sa.asDiagonal() * A * sa.asDiagonal();
+    for (size_t g = 0; g < G; g++) {
+        Eigen::VectorXd sd(gsz[g]);
+        for (long q = 0; q < gsz[g]; q++) {
+            if (!(D[g](q, q) > 0)) return {};
+            sd[q] = 1 / std::sqrt(D[g](q, q));
+        }
+        const Eigen::MatrixXd Bs = sa.asDiagonal() * B[g] * sd.asDiagonal(),
+                              Ds = sd.asDiagonal() * D[g] * sd.asDiagonal();
+        const Eigen::LDLT<Eigen::MatrixXd> ld(Ds);
+        if (ld.info() != Eigen::Success || !(ld.vectorD().minCoeff() > 1e-14 * ld.vectorD().maxCoeff()))
+            return {};
+        S -= Bs * ld.solve(Bs.transpose());
+    }
+    S = 0.5 * (S + S.transpose());
+    const linalg::SymmetricEigenX es = linalg::symmetric_eigen(S);
+    if (!es.ok) return {};
+    const Eigen::VectorXd &l = es.values;
+    if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
+    const Eigen::MatrixXd Si = es.vectors * l.cwiseInverse().asDiagonal() * es.vectors.transpose();
+    return sa.asDiagonal() * Si * sa.asDiagonal();
+}
+
+// The start focal length of one camera from the bar's fixed length: with f = s f0 (principal point at the
+// image's centre, no distortion), a sphere's unit centre moves as (x, y, s) / sqrt(1 + (x^2 + y^2) / s^2) /
+// sin(alpha) from its values at f0, and the bar's lengths across the frames agree with the wand's only at
+// the right s. The cost: per frame, the best naming's RMS length error over the length, squared and capped
+// at 10 %; a log grid over s in [0.2, 5], then golden section. 0 when fewer than 5 frames show the bar.
+double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector<WandObs> &obs,
+                     const std::vector<std::vector<size_t>> &by_frame, size_t cam, int *frames_used)
+{
+    const double f0 = c.f_guess > 0 ? c.f_guess : double(std::max(c.width, c.height));
+    Camera k0;
+    k0.width = c.width;
+    k0.height = c.height;
+    k0.fx = k0.fy = f0;
+    k0.cx = (c.width - 1) / 2.0;
+    k0.cy = (c.height - 1) / 2.0;
+    struct S0 {
+        double x, y, sa;
+        bool ok;
+    };
+    std::vector<std::vector<S0>> fr; // per frame with the bar: its spheres at f0
+    for (const auto &idx : by_frame) {
+        std::vector<S0> v;
+        for (size_t k : idx) {
+            if (obs[k].cam != cam) continue;
+            Eigen::Vector3d C;
+            S0 s0{0, 0, 0, unit_centre(obs[k].edge, k0, C)};
+            if (s0.ok) {
+                s0.x = C(0) / C(2);
+                s0.y = C(1) / C(2);
+                s0.sa = 1 / C.norm();
+            }
+            v.push_back(s0);
+        }
+        if (v.size() >= w.balls.size() && v.size() <= 6) fr.push_back(v);
+    }
+    *frames_used = int(fr.size());
+    if (fr.size() < 5) return 0;
+    double L2 = 0;
+    for (const auto &l : w.lengths) L2 += l.mm * l.mm;
+    const double Lrms = std::sqrt(L2 / double(w.lengths.size()));
+    auto cost = [&](double s) {
+        double sum = 0;
+        for (const auto &v : fr) {
+            std::vector<Eigen::Vector3d> u(v.size());
+            std::vector<bool> ok(v.size());
+            for (size_t k = 0; k < v.size(); k++) {
+                ok[k] = v[k].ok;
+                const double x = v[k].x / s, y = v[k].y / s, sa = v[k].sa / s;
+                u[k] = Eigen::Vector3d(x, y, 1) / std::sqrt(1 + x * x + y * y) / sa;
+            }
+            const WandMatch m = name_by_radius(w, u, ok);
+            const double e = m.found ? m.rms_error_mm / Lrms : 1;
+            sum += std::min(e * e, 0.01);
+        }
+        return sum;
+    };
+    const int n = 161;
+    double best = INFINITY;
+    int kb = 0;
+    std::vector<double> grid(n);
+    for (int k = 0; k < n; k++) {
+        grid[size_t(k)] = 0.2 * std::pow(25.0, double(k) / (n - 1));
+        const double cc = cost(grid[size_t(k)]);
+        if (cc < best) best = cc, kb = k;
+    }
+    double a = grid[size_t(std::max(0, kb - 1))], b = grid[size_t(std::min(n - 1, kb + 1))];
+    const double gr = (std::sqrt(5.0) - 1) / 2;
+    double x1 = b - gr * (b - a), x2 = a + gr * (b - a), c1 = cost(x1), c2 = cost(x2);
+    for (int it = 0; it < 40; it++) {
+        if (c1 < c2) {
+            b = x2;
+            x2 = x1;
+            c2 = c1;
+            x1 = b - gr * (b - a);
+            c1 = cost(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            c1 = c2;
+            x2 = a + gr * (b - a);
+            c2 = cost(x2);
+        }
+    }
+    return f0 * 0.5 * (a + b);
+}
+
+// Umeyama without scale: X_b = R X_a + t from matched points.
+void umeyama(const std::vector<Eigen::Vector3d> &a, const std::vector<Eigen::Vector3d> &b, Eigen::Matrix3d &R,
+             Eigen::Vector3d &t)
+{
+    Eigen::Matrix3Xd A(3, long(a.size())), B(3, long(b.size()));
+    for (size_t k = 0; k < a.size(); k++) {
+        A.col(long(k)) = a[k];
+        B.col(long(k)) = b[k];
+    }
+    const Eigen::Matrix4d T = Eigen::umeyama(A, B, false);
+    R = T.topLeftCorner<3, 3>();
+    t = T.topRightCorner<3, 1>();
+}
+
+} // namespace
+
+// ---- the calibration ----------------------------------------------------------------------------
+
+namespace
+{
+// Everything the solve works on, and its passes.
+struct WandSolve {
+    const WandSession &s;
+    const WandCalOptions &opt;
+    std::vector<WandObs> obs;
+    std::vector<std::vector<size_t>> by_frame;
+    std::vector<WandCam> cams;
+    std::vector<std::array<double, 3>> pos, dir; // per frame
+    std::vector<bool> frame_ok;                  // the frame has a bar pose and is in the solve
+    std::vector<bool> use;                       // per observation: in the solve
+    std::vector<std::string> obs_why;            // per observation: why it is out, or what changed
+    std::vector<double> offs;                    // each ball's place along the bar
+    std::vector<std::string> frame_why;
+
+    WandSolve(const WandSession &s_, const WandCalOptions &o, const std::vector<WandObs> &ob)
+        : s(s_), opt(o), obs(ob)
+    {
+        by_frame.resize(s.frames.size());
+        for (size_t k = 0; k < obs.size(); k++) {
+            if (obs[k].frame >= s.frames.size() || obs[k].cam >= s.cameras.size())
+                throw std::logic_error("calibrate_wand: an observation out of range");
+            by_frame[obs[k].frame].push_back(k);
+        }
+        cams.resize(s.cameras.size());
+        pos.assign(s.frames.size(), {NAN, NAN, NAN});
+        dir.assign(s.frames.size(), {NAN, NAN, NAN});
+        frame_ok.assign(s.frames.size(), false);
+        frame_why.assign(s.frames.size(), "");
+        use.assign(obs.size(), false);
+        obs_why.assign(obs.size(), "");
+        offs = bar_offsets(s.wand);
+    }
+
+    Camera camera(size_t i) const { return cams[i].camera(s.cameras[i]); }
+
+    // Names the balls in each camera's view of each frame by their radii through the current cameras.
+    void name_by_radii()
+    {
+        for (size_t f = 0; f < s.frames.size(); f++)
+            for (size_t i = 0; i < s.cameras.size(); i++) {
+                std::vector<size_t> idx;
+                for (size_t k : by_frame[f])
+                    if (obs[k].cam == i) idx.push_back(k);
+                if (idx.size() < s.wand.balls.size()) continue; // named after the first solve
+                std::vector<Eigen::Vector3d> u(idx.size());
+                std::vector<bool> ok(idx.size());
+                const Camera c = camera(i);
+                for (size_t q = 0; q < idx.size(); q++) ok[q] = unit_centre(obs[idx[q]].edge, c, u[q]);
+                const WandMatch m = name_by_radius(s.wand, u, ok);
+                if (!m.found || m.rms_error_mm > 0.2 * s.wand.lengths[0].mm) continue;
+                for (size_t b = 0; b < m.sphere.size(); b++) obs[idx[size_t(m.sphere[b])]].ball = int(b);
+            }
+    }
+
+    // The start: each camera's f from the bar's length (the absolute conic's beside it), the principal
+    // point at the centre; names; poses through the shared ball sightings (Umeyama, breadth first from
+    // camera 0); each frame's bar from the cameras that named all its balls.
+    std::string start()
+    {
+        std::string note;
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            const WandSession::Cam &c = s.cameras[i];
+            int used = 0;
+            const double fl = f_from_length(s.wand, c, obs, by_frame, i, &used);
+            std::vector<SphereView> views;
+            for (const auto &o : obs)
+                if (o.cam == i && views.size() < 60) views.push_back({{0, 0, 0}, o.edge, o.ecx, o.ecy, ""});
+            const IacResult iac = iac_intrinsics(views, c.width, c.height);
+            double f = fl;
+            std::string how;
+            char buf[300];
+            if (fl > 0) {
+                std::snprintf(buf, sizeof buf, "%s: f %.1f px from the bar's length over %d frames%s", c.name.c_str(),
+                              fl, used, iac.ok ? "" : " (the absolute conic gave none)");
+                how = buf;
+                if (iac.ok) {
+                    std::snprintf(buf, sizeof buf, " (the absolute conic: %.1f px)", iac.cam.fx);
+                    how += buf;
+                }
+            } else if (c.f_guess > 0) {
+                f = c.f_guess;
+                how = c.name + ": f_guess (fewer than 5 frames show the whole bar)";
+            } else if (iac.ok) {
+                f = iac.cam.fx;
+                std::snprintf(buf, sizeof buf, "%s: f %.1f px from the absolute conic (fewer than 5 frames show "
+                              "the whole bar)", c.name.c_str(), f);
+                how = buf;
+            } else
+                input_error(c.name, "no start: fewer than 5 frames show the whole bar, the absolute conic gives "
+                                    "none (" + iac.why + "), and WAND.json gives no f_guess");
+            cams[i].in[0] = cams[i].in[1] = f;
+            cams[i].in[2] = (c.width - 1) / 2.0;
+            cams[i].in[3] = (c.height - 1) / 2.0;
+            note += (note.empty() ? "" : "; ") + how;
+            start_note.push_back(how.substr(c.name.size() + 2));
+        }
+        start_cams = cams;
+        name_by_radii();
+        // each named sighting's centre in its camera, mm
+        std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> cen; // (frame, ball) -> cam -> C
+        for (size_t k = 0; k < obs.size(); k++) {
+            if (obs[k].ball < 0) continue;
+            Eigen::Vector3d C;
+            if (!unit_centre(obs[k].edge, camera(obs[k].cam), C)) continue;
+            cen[{obs[k].frame, size_t(obs[k].ball)}][obs[k].cam] = C * s.wand.balls[size_t(obs[k].ball)].radius_mm;
+        }
+        const size_t N = s.cameras.size();
+        std::vector<bool> posed(N, false);
+        posed[0] = true;
+        for (size_t round = 1; round < N; round++) {
+            size_t bi = 0, bj = 0, bn = 0;
+            for (size_t i = 0; i < N; i++)
+                for (size_t j = 0; j < N; j++) {
+                    if (!posed[i] || posed[j]) continue;
+                    size_t n = 0;
+                    for (const auto &e : cen) n += e.second.count(i) && e.second.count(j);
+                    if (n > bn) bn = n, bi = i, bj = j;
+                }
+            if (bn < 6) {
+                for (size_t j = 0; j < N; j++)
+                    if (!posed[j])
+                        input_error(s.cameras[j].name, "shares fewer than 6 ball sightings with the cameras "
+                                                       "already placed: it cannot be placed in the rig");
+            }
+            std::vector<Eigen::Vector3d> a, b;
+            for (const auto &e : cen)
+                if (e.second.count(bi) && e.second.count(bj)) {
+                    a.push_back(e.second.at(bi));
+                    b.push_back(e.second.at(bj));
+                }
+            Eigen::Matrix3d R;
+            Eigen::Vector3d t;
+            umeyama(a, b, R, t);
+            const Eigen::Matrix3d Ri = rot(cams[bi].aa);
+            const Eigen::Vector3d ti(cams[bi].t[0], cams[bi].t[1], cams[bi].t[2]);
+            to_aa(R * Ri, cams[bj].aa);
+            const Eigen::Vector3d tj = R * ti + t;
+            for (int q = 0; q < 3; q++) cams[bj].t[q] = tj(q);
+            posed[bj] = true;
+        }
+        for (size_t f = 0; f < s.frames.size(); f++) init_bar(f, cen);
+        return note;
+    }
+
+    // A frame's bar from the cameras that named every ball in it: the balls' world centres averaged.
+    void init_bar(size_t f, const std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> &cen)
+    {
+        const size_t nb = s.wand.balls.size();
+        std::vector<Eigen::Vector3d> W(nb, Eigen::Vector3d::Zero());
+        int n = 0;
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            bool all = true;
+            for (size_t b = 0; b < nb; b++) {
+                const auto it = cen.find({f, b});
+                all = all && it != cen.end() && it->second.count(i);
+            }
+            if (!all) continue;
+            const Eigen::Matrix3d R = rot(cams[i].aa);
+            const Eigen::Vector3d t(cams[i].t[0], cams[i].t[1], cams[i].t[2]);
+            for (size_t b = 0; b < nb; b++) W[b] += R.transpose() * (cen.at({f, b}).at(i) - t);
+            n++;
+        }
+        if (!n) {
+            frame_why[f] = "no camera named every ball of the bar in it";
+            return;
+        }
+        size_t far = 1;
+        for (size_t b = 2; b < nb; b++)
+            if (std::fabs(offs[b]) > std::fabs(offs[far])) far = b;
+        const Eigen::Vector3d A = W[0] / n, u = ((W[far] - W[0]) / n * (offs[far] > 0 ? 1 : -1)).normalized();
+        pos[f] = {A(0), A(1), A(2)};
+        dir[f] = {u(0), u(1), u(2)};
+        frame_ok[f] = true;
+        for (size_t k : by_frame[f]) use[k] = obs[k].ball >= 0;
+    }
+
+    // Renames each view's spheres by the bar's predicted images: a sphere is the ball whose predicted centre
+    // is within half its predicted image radius and whose image radius is within 25 % of it (the nearest
+    // such sphere when two claim one ball); a sphere near no ball is a stray. Returns how many names
+    // changed.
+    int rename_by_projection()
+    {
+        int changed = 0;
+        const size_t nb = s.wand.balls.size();
+        for (size_t f = 0; f < s.frames.size(); f++) {
+            if (!frame_ok[f]) continue;
+            for (size_t i = 0; i < s.cameras.size(); i++) {
+                const Camera c = camera(i);
+                const std::array<double, 3> rv = {cams[i].aa[0], cams[i].aa[1], cams[i].aa[2]},
+                                            tv = {cams[i].t[0], cams[i].t[1], cams[i].t[2]};
+                std::vector<std::array<double, 2>> uv;
+                std::vector<double> rad;
+                for (size_t b = 0; b < nb; b++) {
+                    const std::array<double, 3> P = ball(f, b);
+                    uv.push_back(project_center(c, rv, tv, P));
+                    const Eigen::Vector3d X =
+                        rot(cams[i].aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(tv[0], tv[1], tv[2]);
+                    rad.push_back(c.fx * s.wand.balls[b].radius_mm / X(2));
+                }
+                std::vector<size_t> idx;
+                for (size_t k : by_frame[f])
+                    if (obs[k].cam == i) idx.push_back(k);
+                std::vector<long> owner(nb, -1);
+                std::vector<double> od(nb, INFINITY);
+                for (size_t q = 0; q < idx.size(); q++) {
+                    const WandObs &o = obs[idx[q]];
+                    for (size_t b = 0; b < nb; b++) {
+                        const double e = std::hypot(o.ecx - uv[b][0], o.ecy - uv[b][1]);
+                        if (e < 0.5 * rad[b] && std::fabs(o.radius_px - rad[b]) < 0.25 * rad[b] && e < od[b])
+                            od[b] = e, owner[b] = long(q);
+                    }
+                }
+                for (size_t q = 0; q < idx.size(); q++) {
+                    const size_t k = idx[q];
+                    int now = -1;
+                    for (size_t b = 0; b < nb; b++)
+                        if (owner[b] == long(q)) now = int(b);
+                    const int was = obs[k].ball;
+                    if (now != was) {
+                        changed++;
+                        obs_why[k] = now < 0 ? "near none of the bar's predicted balls: a stray sphere, not used"
+                                     : was < 0 ? "named " + s.wand.balls[size_t(now)].name +
+                                                     " by the first solve's projection"
+                                               : "renamed " + s.wand.balls[size_t(was)].name + " -> " +
+                                                     s.wand.balls[size_t(now)].name + " by the first solve's projection";
+                    }
+                    obs[k].ball = now;
+                    if (!obs_rejected_[k]) use[k] = now >= 0;
+                }
+            }
+        }
+        return changed;
+    }
+    std::vector<bool> obs_rejected_;
+    std::vector<WandCam> start_cams;     // the start of each camera
+    std::vector<std::string> start_note; // and how it was found
+
+    std::array<double, 3> ball(size_t f, size_t b) const
+    {
+        return {pos[f][0] + offs[b] * dir[f][0], pos[f][1] + offs[b] * dir[f][1], pos[f][2] + offs[b] * dir[f][2]};
+    }
+
+    // One bundle adjustment over the observations in use. With `cov`, the cameras' covariance too.
+    ceres::Solver::Summary solve(Eigen::MatrixXd *cov, std::vector<std::array<long, 5>> *col)
+    {
+        ceres::Problem prob;
+        std::vector<bool> in_prob(s.frames.size(), false);
+        for (size_t k = 0; k < obs.size(); k++) {
+            if (!use[k] || obs[k].ball < 0 || !frame_ok[obs[k].frame]) continue;
+            WandCam &c = cams[obs[k].cam];
+            const size_t f = obs[k].frame;
+            const double sb = offs[size_t(obs[k].ball)];
+            if (opt.centres_only)
+                prob.AddResidualBlock(new ceres::AutoDiffCostFunction<WandCentreCost, 2, 4, 4, 1, 3, 3, 3, 3>(
+                                          new WandCentreCost{obs[k].ecx, obs[k].ecy, sb}),
+                                      new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, c.aa, c.t, pos[f].data(),
+                                      dir[f].data());
+            else {
+                const double rho = s.wand.balls[size_t(obs[k].ball)].radius_mm;
+                for (const auto &e : obs[k].edge)
+                    prob.AddResidualBlock(
+                        new ceres::AutoDiffCostFunction<WandOutlineCost, 2, 4, 4, 1, 1, 3, 3, 3, 3>(
+                            new WandOutlineCost{e[0], e[1], rho, sb}),
+                        new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t, pos[f].data(),
+                        dir[f].data());
+            }
+            if (!in_prob[f]) {
+                prob.SetManifold(dir[f].data(), new ceres::SphereManifold<3>());
+                in_prob[f] = true;
+            }
+        }
+        for (size_t i = 0; i < cams.size(); i++) {
+            if (!prob.HasParameterBlock(cams[i].in))
+                input_error(s.cameras[i].name, "sees no ball in any frame the solve uses");
+            prob.SetParameterBlockConstant(&cams[i].k3);
+        }
+        prob.SetParameterBlockConstant(cams[0].aa); // camera 0 is the world frame
+        prob.SetParameterBlockConstant(cams[0].t);
+        const ceres::Solver::Summary sum = solve_outlines(prob, ceres::DENSE_SCHUR, 200);
+        if (cov) {
+            std::vector<double *> cb;
+            std::vector<std::vector<double *>> fb;
+            col->assign(cams.size(), {-1, -1, -1, -1, -1});
+            long nc = 0;
+            for (size_t i = 0; i < cams.size(); i++) {
+                double *b[5] = {cams[i].in, cams[i].d, &cams[i].eb, cams[i].aa, cams[i].t};
+                const long sz[5] = {4, 4, 1, 3, 3};
+                for (int q = 0; q < 5; q++) {
+                    if ((i == 0 && q >= 3) || (q == 2 && opt.centres_only)) continue;
+                    (*col)[i][size_t(q)] = nc;
+                    cb.push_back(b[q]);
+                    nc += sz[q];
+                }
+            }
+            for (size_t f = 0; f < s.frames.size(); f++)
+                if (in_prob[f]) fb.push_back({pos[f].data(), dir[f].data()});
+            *cov = schur_covariance(prob, cb, fb);
+        }
+        return sum;
+    }
+
+    // Each observation's residuals through the current solution: outline points' distances (centres: the
+    // centre's distance).
+    std::vector<double> obs_dist(size_t k) const
+    {
+        std::vector<double> out;
+        const WandObs &o = obs[k];
+        if (o.ball < 0 || !frame_ok[o.frame]) return out;
+        const WandCam &c = cams[o.cam];
+        const std::array<double, 3> P = ball(o.frame, size_t(o.ball));
+        if (opt.centres_only) {
+            const auto uv = project_center(camera(o.cam), {c.aa[0], c.aa[1], c.aa[2]}, {c.t[0], c.t[1], c.t[2]}, P);
+            out.push_back(std::hypot(uv[0] - o.ecx, uv[1] - o.ecy));
+            return out;
+        }
+        const double rho = s.wand.balls[size_t(o.ball)].radius_mm;
+        for (const auto &e : o.edge) {
+            double res[2];
+            OutlineCost{e[0], e[1], rho}(c.in, c.d, &c.k3, &c.eb, c.aa, c.t, P.data(), res);
+            out.push_back(std::hypot(res[0], res[1]));
+        }
+        return out;
+    }
+};
+} // namespace
+
+std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, size_t f, size_t b)
+{
+    const std::vector<double> offs = bar_offsets(s.wand);
+    return {r.bar_pos[f][0] + offs[b] * r.bar_dir[f][0], r.bar_pos[f][1] + offs[b] * r.bar_dir[f][1],
+            r.bar_pos[f][2] + offs[b] * r.bar_dir[f][2]};
+}
+
+WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
+{
+    WandSolve w(s, o, obs);
+    w.obs_rejected_.assign(obs.size(), false);
+    WandCalResult r;
+    r.start = w.start();
+    int nframes0 = 0;
+    for (bool b : w.frame_ok) nframes0 += b;
+    if (nframes0 < 5)
+        input_error(s.path, "only " + std::to_string(nframes0) +
+                                " frames have the whole bar named in a camera: at least 5 are needed");
+    // The first solve, then names from its projections, then the robust passes: a view whose outlines stand
+    // out from the others', or a frame whose bar, triangulated freely, is not the wand's length, is left out
+    // and named, and the solve repeated.
+    w.solve(nullptr, nullptr);
+    r.renamed = w.rename_by_projection();
+    std::vector<bool> frame_rejected(s.frames.size(), false);
+    for (int pass = 0; pass < 6; pass++) {
+        w.solve(nullptr, nullptr);
+        if (pass == 0) r.renamed += w.rename_by_projection();
+        // per view (frame, camera) rms
+        std::map<std::pair<size_t, size_t>, std::pair<double, size_t>> vs;
+        for (size_t k = 0; k < w.obs.size(); k++) {
+            if (!w.use[k]) continue;
+            for (double d : w.obs_dist(k)) {
+                auto &e = vs[{w.obs[k].frame, w.obs[k].cam}];
+                e.first += d * d;
+                e.second++;
+            }
+        }
+        std::vector<double> rms;
+        for (const auto &e : vs) rms.push_back(std::sqrt(e.second.first / double(std::max<size_t>(1, e.second.second))));
+        const double med = median(rms);
+        const double vfloor = o.centres_only ? 0.5 : 0.1;
+        int newly = 0;
+        size_t q = 0;
+        for (const auto &e : vs) {
+            const double x = rms[q++];
+            if (x > std::max(vfloor, 8 * med)) {
+                char why[200];
+                std::snprintf(why, sizeof why,
+                              "its outline is %.3g px rms from the predicted one, %.3g times the median view's "
+                              "(%.3g px): a bad detection, or a sphere that is not the bar's",
+                              x, x / std::max(med, 1e-12), med);
+                for (size_t k : w.by_frame[e.first.first])
+                    if (w.obs[k].cam == e.first.second && w.use[k]) {
+                        w.use[k] = false;
+                        w.obs_rejected_[k] = true;
+                        w.obs_why[k] = why;
+                    }
+                newly++;
+            }
+        }
+        // per frame: the free triangulation's length error
+        std::vector<double> le(s.frames.size(), NAN), ale;
+        for (size_t f = 0; f < s.frames.size(); f++) {
+            if (!w.frame_ok[f]) continue;
+            le[f] = free_length_error(s, w.cams, w.obs, w.by_frame[f], w.use);
+            if (std::isfinite(le[f])) ale.push_back(std::fabs(le[f]));
+        }
+        const double lmed = median(ale);
+        for (size_t f = 0; f < s.frames.size(); f++) {
+            if (!w.frame_ok[f] || !std::isfinite(le[f])) continue;
+            if (std::fabs(le[f]) > std::max(2e-4 * s.wand.lengths[0].mm, 8 * lmed)) {
+                char why[240];
+                std::snprintf(why, sizeof why,
+                              "the bar triangulated freely is %+.3g mm off its length, %.3g times the median "
+                              "frame's (%.3g mm): a bad detection or a wrong match in one of its images",
+                              le[f], std::fabs(le[f]) / std::max(lmed, 1e-12), lmed);
+                w.frame_ok[f] = false;
+                frame_rejected[f] = true;
+                w.frame_why[f] = why;
+                newly++;
+            }
+        }
+        if (!newly) break;
+    }
+    int used = 0, rejected_frames = 0;
+    for (size_t f = 0; f < s.frames.size(); f++) {
+        used += w.frame_ok[f];
+        rejected_frames += frame_rejected[f];
+    }
+    if (rejected_frames > 0.2 * double(nframes0)) {
+        std::string list;
+        for (size_t f = 0; f < s.frames.size() && list.size() < 4000; f++)
+            if (frame_rejected[f]) list += "\n  frame " + std::to_string(s.frames[f].id) + ": " + w.frame_why[f];
+        input_error(s.path, std::to_string(rejected_frames) + " of " + std::to_string(nframes0) +
+                                " frames disagree with the rest, more than 20 %: check the wand's lengths and "
+                                "radii and the frames' synchronisation" + list);
+    }
+    Eigen::MatrixXd cov;
+    std::vector<std::array<long, 5>> col;
+    const ceres::Solver::Summary sum = w.solve(&cov, &col);
+    r.frames_used = used;
+    r.bar_pos = w.pos;
+    r.bar_dir = w.dir;
+    // scale: 1 sigma of the lengths combined
+    double inf = 0;
+    for (const auto &l : s.wand.lengths)
+        if (l.sigma_mm > 0) inf += (l.mm / l.sigma_mm) * (l.mm / l.sigma_mm);
+    r.scale_sigma_rel = inf > 0 ? 1 / std::sqrt(inf) : 0;
+    // views and frames
+    ErrorStats lstat;
+    for (size_t f = 0; f < s.frames.size(); f++) {
+        WandFrame fr;
+        fr.id = s.frames[f].id;
+        if (w.frame_ok[f] || frame_rejected[f]) fr.length_error_mm = free_length_error(s, w.cams, w.obs, w.by_frame[f], w.use);
+        fr.rejected = !w.frame_ok[f];
+        fr.why = w.frame_why[f];
+        if (w.frame_ok[f] && std::isfinite(fr.length_error_mm)) lstat.add(fr.length_error_mm);
+        r.frames.push_back(fr);
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            WandView v;
+            v.frame = f;
+            v.cam = i;
+            v.image = s.frames[f].images[i];
+            double ss = 0;
+            size_t n = 0;
+            bool any = false, rej = false;
+            std::string why;
+            for (size_t k : w.by_frame[f]) {
+                if (w.obs[k].cam != i) continue;
+                any = true;
+                if (w.obs[k].ball >= 0) v.balls++;
+                if (w.obs_rejected_[k]) rej = true;
+                if (!w.obs_why[k].empty() && why.find(w.obs_why[k]) == std::string::npos)
+                    why += (why.empty() ? "" : "; ") + w.obs_why[k];
+                for (double d : w.obs_dist(k)) ss += d * d, n++;
+            }
+            if (!any && v.image.empty()) continue;
+            v.rms_px = n ? std::sqrt(ss / double(n)) : NAN;
+            v.rejected = rej || !w.frame_ok[f];
+            v.why = !w.frame_ok[f] && !w.frame_why[f].empty() ? w.frame_why[f] : why;
+            if (!any) v.why = "no sphere measured in it";
+            r.views.push_back(v);
+        }
+    }
+    r.length_rms_mm = lstat.rms(0);
+    // each camera's result
+    const size_t N = s.cameras.size();
+    for (size_t i = 0; i < N; i++) {
+        const WandCam &c = w.cams[i];
+        CamCalResult cr;
+        cr.name = s.cameras[i].name;
+        cr.cam = w.camera(i);
+        cr.rvec = {c.aa[0], c.aa[1], c.aa[2]};
+        cr.tvec = {c.t[0], c.t[1], c.t[2]};
+        cr.edge_blur = o.centres_only ? NAN : c.eb;
+        std::vector<double> dist;
+        double zsum = 0;
+        int zn = 0;
+        WandCoverage cv;
+        const int GX = WandCoverage::nx, GY = WandCoverage::ny;
+        std::vector<double> gs(size_t(GX * GY), 0);
+        std::vector<int> gn(size_t(GX * GY), 0);
+        for (size_t k = 0; k < w.obs.size(); k++) {
+            if (w.obs[k].cam != i || !w.use[k] || !w.frame_ok[w.obs[k].frame] || w.obs[k].ball < 0) continue;
+            cr.spheres++;
+            const std::vector<double> dk = w.obs_dist(k);
+            for (size_t q = 0; q < dk.size(); q++) {
+                dist.push_back(dk[q]);
+                const double u = o.centres_only ? w.obs[k].ecx : w.obs[k].edge[q][0],
+                             v = o.centres_only ? w.obs[k].ecy : w.obs[k].edge[q][1];
+                const int gx = std::clamp(int(u * GX / s.cameras[i].width), 0, GX - 1),
+                          gy = std::clamp(int(v * GY / s.cameras[i].height), 0, GY - 1);
+                gs[size_t(gy * GX + gx)] += dk[q] * dk[q];
+                gn[size_t(gy * GX + gx)]++;
+            }
+            cv.seen.push_back({w.obs[k].ecx, w.obs[k].ecy});
+            const std::array<double, 3> P = w.ball(w.obs[k].frame, size_t(w.obs[k].ball));
+            const Eigen::Vector3d X = rot(c.aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(c.t[0], c.t[1], c.t[2]);
+            zsum += X(2);
+            zn++;
+        }
+        for (size_t g = 0; g < gs.size(); g++) {
+            cv.rms.push_back(gn[g] ? std::sqrt(gs[g] / gn[g]) : NAN);
+            cv.empty_cells += gn[g] == 0;
+        }
+        if (cv.empty_cells)
+            cr.warnings.push_back("no ball was seen in " + std::to_string(cv.empty_cells) + " of " +
+                                  std::to_string(GX * GY) + " cells of a " + std::to_string(GX) + " x " +
+                                  std::to_string(GY) + " grid over the image (" + s.cameras[i].name +
+                                  "_residuals.png): the lens model is extrapolated there; wave the bar through "
+                                  "them");
+        r.coverage.push_back(cv);
+        double s2 = 0;
+        for (double d : dist) s2 += d * d, cr.worst = std::max(cr.worst, d);
+        cr.points = int(dist.size());
+        cr.rms = std::sqrt(s2 / double(std::max<size_t>(1, dist.size())));
+        cr.outliers = dist.empty() ? 0 : count_outliers(dist);
+        cr.mean_depth_mm = zn ? zsum / zn : 0;
+        cr.names = kParamNames;
+        cr.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2], c.d[3], c.aa[0], c.aa[1], c.aa[2],
+                     c.t[0], c.t[1], c.t[2]};
+        cr.sigma.assign(14, NAN);
+        if (sum.termination_type != ceres::CONVERGENCE) cr.warnings.push_back("bundle adjustment: " + sum.message);
+        // the residual variance: one degree of freedom per point (centres: two), less this camera's share
+        const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
+        const double s2r = s2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
+        if (cov.size()) {
+            Eigen::Matrix<double, 14, 14> c14;
+            double veb;
+            camera_block(cov, col[i], c14, veb);
+            // the scale's share: every translation scales with the wand's length
+            const Eigen::Vector3d t(c.t[0], c.t[1], c.t[2]);
+            c14.block<3, 3>(11, 11) += (r.scale_sigma_rel * r.scale_sigma_rel / s2r) * t * t.transpose();
+            set_uncertainty(cr, c14, veb, s2r);
+        }
+        cr.init = w.start_cams[i].camera(s.cameras[i]);
+        cr.init_note = w.start_note[i];
+        r.cams.push_back(cr);
+    }
+    for (size_t i = 0; i < N; i++) {
+        const CamCalResult &cr = r.cams[i];
+        if (!(cr.rms <= o.max_rms_px))
+            input_error(cr.name, "the outlines are left at " + sig3(cr.rms) + " px rms by the wand solve (over " +
+                                     sig3(o.max_rms_px) + " px): check the wand's radii and lengths, and that the "
+                                                          "cameras' frames are synchronised");
+        if (cov.size() == 0)
+            input_error(cr.name, "the wand's frames do not determine the cameras (the covariance of the solve is "
+                                 "rank-deficient): wave the bar through the whole volume, at every depth and "
+                                 "orientation");
+        if (!(cr.sigma[0] <= 0.01 * cr.cam.fx))
+            input_error(cr.name, "the wand's frames determine the focal length only to " + sig3(cr.sigma[0]) +
+                                     " px (1 sigma; at most 1 % of f): wave the bar through more of the volume");
+    }
+    return r;
+}
+
+std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResult &r,
+                                         const std::vector<WandObs> &obs0, size_t nframes)
+{
+    std::vector<WandObs> obs = obs0;
+    std::vector<WandCam> cams(s.cameras.size());
+    for (size_t i = 0; i < cams.size(); i++) {
+        const Camera &c = r.cams[i].cam;
+        cams[i].in[0] = c.fx;
+        cams[i].in[1] = c.fy;
+        cams[i].in[2] = c.cx;
+        cams[i].in[3] = c.cy;
+        for (int q = 0; q < 4; q++) cams[i].d[q] = c.dist[size_t(q)];
+        cams[i].k3 = c.dist[4];
+        for (int q = 0; q < 3; q++) cams[i].aa[q] = r.cams[i].rvec[size_t(q)], cams[i].t[q] = r.cams[i].tvec[size_t(q)];
+    }
+    std::vector<std::vector<size_t>> by_frame(nframes);
+    for (size_t k = 0; k < obs.size(); k++)
+        if (obs[k].frame < nframes) by_frame[obs[k].frame].push_back(k);
+    std::vector<WandFrame> out;
+    const std::vector<bool> use(obs.size(), true);
+    for (size_t f = 0; f < nframes; f++) {
+        // names by the radii through each calibrated camera
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            std::vector<size_t> idx;
+            for (size_t k : by_frame[f])
+                if (obs[k].cam == i) idx.push_back(k);
+            std::vector<Eigen::Vector3d> u(idx.size());
+            std::vector<bool> ok(idx.size());
+            for (size_t q = 0; q < idx.size(); q++) ok[q] = unit_centre(obs[idx[q]].edge, r.cams[i].cam, u[q]);
+            const WandMatch m = name_by_radius(s.wand, u, ok);
+            if (!m.found || m.ambiguous) continue;
+            for (size_t b = 0; b < m.sphere.size(); b++) obs[idx[size_t(m.sphere[b])]].ball = int(b);
+        }
+        WandFrame fr;
+        fr.id = s.check_frames.size() > f ? s.check_frames[f].id : int(f);
+        fr.length_error_mm = free_length_error(s, cams, obs, by_frame[f], use);
+        if (!std::isfinite(fr.length_error_mm)) fr.why = "a ball was named in fewer than two cameras";
+        out.push_back(fr);
+    }
+    return out;
+}
+
+} // namespace ballcal

@@ -1,0 +1,108 @@
+// Wand calibration (issue 19, docs/camcal.md "Wand sessions"): N synchronised cameras and a bar of two or
+// three balls of known radii at known centre-to-centre lengths, waved by hand, every pose of the bar
+// unknown. Starts with no focal length given, names the balls, and fits every camera's K, distortion and
+// pose and every frame's bar pose in one bundle adjustment on the outline points (the exact sphere model),
+// the bar's lengths holding as hard constraints.
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "camcal/camcal.h"
+#include "sphere/wand.h"
+
+namespace ballcal
+{
+
+// WAND.json as a session: the wand, its cameras, its synchronised frames and, optionally, check frames
+// (measured after the solve only: the bar's length in frames the solve did not see). Paths are relative
+// to WAND.json.
+struct WandSession {
+    std::string path;
+    Wand wand;
+    struct Cam {
+        std::string name;
+        int width = 0, height = 0;
+        double f_guess = 0; // 0: none given
+    };
+    std::vector<Cam> cameras;
+    struct Frame {
+        int id = 0;
+        std::vector<std::string> images; // per camera; empty: that camera has no image of the frame
+    };
+    std::vector<Frame> frames, check_frames;
+};
+// Bounded (the shared JSON reader; at most 8 cameras and 100000 frames); throws naming the file and field.
+WandSession parse_wand_session(const std::string &text, const std::string &path);
+WandSession load_wand_session(const std::string &path);
+
+// One sphere one camera saw in one frame: its outline (raw pixels) and ellipse centre.
+struct WandObs {
+    size_t frame = 0, cam = 0;
+    int ball = -1; // the ball it is, -1: not named
+    std::vector<std::array<double, 2>> edge;
+    double ecx = 0, ecy = 0, radius_px = 0;
+};
+// Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order.
+std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
+                                         bool progress);
+
+struct WandCalOptions {
+    double max_rms_px = 0.5;   // refuse a solve whose outlines are left over this
+    bool centres_only = false; // the anchor method: ellipse centres as the centres' images (easyWand's)
+};
+
+// One camera's view of one frame after the solve.
+struct WandView {
+    size_t frame = 0, cam = 0;
+    std::string image;
+    int balls = 0;               // balls named in it
+    double rms_px = NAN;         // its outline points' rms distance to the predicted outlines (centres: px)
+    bool rejected = false;       // left out of the solve
+    std::string why;             // why it was left out, or what was corrected
+};
+// One frame: the bar's length by a free triangulation (each ball from its cameras' centre rays alone).
+struct WandFrame {
+    int id = 0;
+    double length_error_mm = NAN; // of the first length; NAN: a ball seen by fewer than two cameras
+    bool rejected = false;
+    std::string why;
+};
+
+// Where one camera saw the balls, and how well they fit there: the outline rms over a 9 x 7 grid of the
+// image (NAN: no point in the cell), and each used ball's ellipse centre.
+struct WandCoverage {
+    static constexpr int nx = 9, ny = 7;
+    std::vector<double> rms;
+    std::vector<std::array<double, 2>> seen;
+    int empty_cells = 0;
+};
+
+struct WandCalResult {
+    std::vector<CamCalResult> cams; // rvec/tvec: camera 0's frame (the world) to camera i
+    std::vector<WandCoverage> coverage;
+    std::string start;              // how the starting focal lengths were found
+    std::vector<WandView> views;
+    std::vector<WandFrame> frames;
+    std::vector<std::array<double, 3>> bar_pos; // per frame: ball 0's centre (world, mm; NAN: not solved)
+    std::vector<std::array<double, 3>> bar_dir; // per frame: the bar's direction (two or three collinear)
+    double scale_sigma_rel = 0;                 // the scale's 1 sigma from the length's stated tolerance
+    double length_rms_mm = NAN;                 // free-triangulation length error over the frames used
+    int renamed = 0;                            // ball names corrected by the first solve's projections
+    int frames_used = 0;
+};
+
+// The calibration. Throws (exit 3, naming WAND.json or a camera) when the frames do not determine it.
+WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o);
+
+// The world point of each ball in each frame, for the check frames: from the calibrated cameras, each ball
+// triangulated freely from its centre rays; frame lengths and their errors against the wand's.
+std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResult &r,
+                                         const std::vector<WandObs> &obs, size_t nframes);
+
+// Ball b's centre in each frame of the solve, world (camera 0) frame, mm.
+std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, size_t frame, size_t ball);
+
+} // namespace ballcal
