@@ -1,0 +1,211 @@
+// Wand calibration (issue 19) against ground truth: three cameras 40 deg apart (640 x 480, f 700-756 px,
+// k1 -0.2 to -0.08, 2 DN noise, 0.7 px blur) and a bar of 10 and 14 mm balls at 250 mm waved through them,
+// no focal length given. With a ball hidden in one view, a wrong sphere in another and a bad outline in
+// two frames of 30, the calibration still meets its figures and names every view it left out or changed.
+// The session's reader refuses what it cannot use, by name.
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include "camcal/wand_cal.h"
+#include "studies/wand_sim.h"
+// cmocka last: its fail() macro would clash with the standard headers
+#include "host_test_util.h"
+
+using namespace ballcal;
+using nlohmann::json;
+
+namespace
+{
+
+Eigen::Matrix3d rot(const json &v)
+{
+    const Eigen::Vector3d r(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    return r.norm() > 0 ? Eigen::AngleAxisd(r.norm(), r.normalized()).toRotationMatrix()
+                        : Eigen::Matrix3d::Identity();
+}
+Eigen::Vector3d vec(const json &v)
+{
+    return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+}
+Eigen::Matrix3d rot(const std::array<double, 3> &v)
+{
+    return rot(json{v[0], v[1], v[2]});
+}
+
+const WandView *view(const WandCalResult &r, size_t frame, size_t cam)
+{
+    for (const auto &v : r.views)
+        if (v.frame == frame && v.cam == cam) return &v;
+    return nullptr;
+}
+
+} // namespace
+
+void test_wand_calibration(void **)
+{
+    WandSimSpec w;
+    w.rig.cameras = 3;
+    w.rig.sep_deg = 40;
+    w.rig.width = 640;
+    w.rig.height = 480;
+    w.rig.f = 700;
+    w.rig.distance_mm = 800;
+    w.frames = 30;
+    w.heldout = 4;
+    const std::string dir = "build/test/wandcal";
+    std::filesystem::remove_all(dir);
+    simulate_wand(w, dir, false);
+    const json truth = json::parse(std::ifstream(dir + "/truth.json"));
+    const WandSession s = load_wand_session(dir + "/wand.json");
+    assert_int_equal(s.frames.size(), 30);
+    assert_int_equal(s.check_frames.size(), 4);
+    std::vector<WandObs> obs = measure_wand_frames(s, s.frames, false);
+    assert_int_equal(obs.size(), 30 * 3 * 2);
+    // The faults: ball B hidden from cam1 in frame 3; cam2's ball B in frame 5 replaced by a sphere 40 px
+    // away (a wrong detection, named B by its radius alone); in frames 7 and 19 half of cam0's ball A outline
+    // pushed out by 1 px (a glint on the edge).
+    auto find = [&](size_t f, size_t c, bool big) {
+        std::vector<size_t> k;
+        for (size_t i = 0; i < obs.size(); i++)
+            if (obs[i].frame == f && obs[i].cam == c) k.push_back(i);
+        assert_int_equal(k.size(), 2);
+        return obs[k[0]].radius_px > obs[k[1]].radius_px ? (big ? k[0] : k[1]) : (big ? k[1] : k[0]);
+    };
+    const size_t hidden = find(3, 1, true);
+    const size_t wrong = find(5, 2, true);
+    for (auto &e : obs[wrong].edge) e[0] += 40;
+    obs[wrong].ecx += 40;
+    for (size_t f : {size_t(7), size_t(19)}) {
+        WandObs &o = obs[find(f, 0, false)];
+        for (auto &e : o.edge)
+            if (e[0] > o.ecx) e[0] += 1.0;
+    }
+    obs.erase(obs.begin() + long(hidden));
+    const WandCalResult r = calibrate_wand(s, obs, WandCalOptions{});
+    // each fault is named
+    const WandView *v3 = view(r, 3, 1), *v5 = view(r, 5, 2), *v7 = view(r, 7, 0), *v19 = view(r, 19, 0);
+    assert_non_null(v3);
+    assert_non_null(v5);
+    assert_non_null(v7);
+    assert_non_null(v19);
+    assert_int_equal(v3->balls, 1);
+    assert_false(v3->rejected);
+    print_message("      frame 5, cam2: %s\n", v5->why.c_str());
+    assert_non_null(std::strstr(v5->why.c_str(), "stray sphere"));
+    assert_int_equal(v5->balls, 1);
+    for (const WandView *v : {v7, v19}) {
+        print_message("      frame %zu, cam0: %s\n", v->frame, v->why.c_str());
+        assert_true(v->rejected);
+        assert_non_null(std::strstr(v->why.c_str(), "px rms from the predicted one"));
+        assert_non_null(std::strstr(v->image.c_str(), "cam0/f00"));
+    }
+    int rejected = 0;
+    for (const auto &v : r.views) rejected += v.rejected;
+    assert_int_equal(rejected, 2); // nothing else
+    assert_int_equal(r.frames_used, 30);
+    assert_non_null(std::strstr(r.start.c_str(), "from the bar's length"));
+    // against truth: f, principal point, distortion, relative poses
+    const Eigen::Matrix3d R0 = rot(truth["cameras"][0]["rvec"]);
+    const Eigen::Vector3d t0 = vec(truth["cameras"][0]["tvec"]);
+    for (size_t i = 0; i < 3; i++) {
+        const json &tc = truth["cameras"][i];
+        const CamCalResult &c = r.cams[i];
+        const double fe = 100 * (c.cam.fx / tc["fx"].get<double>() - 1);
+        const double pe = std::hypot(c.cam.cx - tc["cx"].get<double>(), c.cam.cy - tc["cy"].get<double>());
+        double rot_err = 0, tr_err = 0;
+        if (i > 0) {
+            const Eigen::Matrix3d Rt = rot(tc["rvec"]) * R0.transpose();
+            const Eigen::Vector3d tt = vec(tc["tvec"]) - Rt * t0;
+            rot_err = Eigen::AngleAxisd(rot(c.rvec) * Rt.transpose()).angle() * 180 / M_PI;
+            tr_err = 100 * (Eigen::Vector3d(c.tvec[0], c.tvec[1], c.tvec[2]) - tt).norm() / tt.norm();
+        }
+        print_message("      %s: f %+.4f%% (1 sigma %.4f%%), principal point %.3f px off (1 sigma %.3f, %.3f), "
+                      "k1 %+.5f (truth %+.5f); rotation %.5f deg, translation %.4f %% of the baseline; rms "
+                      "%.4f px\n",
+                      c.name.c_str(), fe, 100 * c.sigma[0] / c.cam.fx, pe, c.sigma[2], c.sigma[3], c.cam.dist[0],
+                      tc["dist"][0].get<double>(), rot_err, tr_err, c.rms);
+        assert_true(std::fabs(fe) < 0.05);
+        assert_true(pe < 0.6);
+        assert_near(c.cam.dist[0], tc["dist"][0].get<double>(), 0.005);
+        assert_true(rot_err < 0.05 && tr_err < 0.06);
+        assert_true(c.rms < 0.04);
+        assert_true(std::isfinite(c.sigma[0]) && std::isfinite(c.sigma[13]));
+    }
+    // the bar in the check frames (not in the solve): its length from a free triangulation
+    const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, false);
+    const std::vector<WandFrame> chk = check_wand_frames(s, r, cobs, s.check_frames.size());
+    double worst = 0;
+    for (const auto &f : chk) {
+        assert_true(std::isfinite(f.length_error_mm));
+        worst = std::max(worst, std::fabs(f.length_error_mm));
+    }
+    print_message("      check frames: the bar's length within %.4f mm of 250 (4 frames); in the solve's "
+                  "frames %.4f mm rms\n",
+                  worst, r.length_rms_mm);
+    assert_true(worst < 0.05);
+    // the anchor method on the same frames: the ellipse centres' bias stays in it
+    WandCalOptions co;
+    co.centres_only = true;
+    co.max_rms_px = 10;
+    const WandCalResult a = calibrate_wand(s, obs, co);
+    double fo = 0, fa = 0;
+    for (size_t i = 0; i < 3; i++) {
+        fo += std::fabs(r.cams[i].cam.fx / truth["cameras"][i]["fx"].get<double>() - 1);
+        fa += std::fabs(a.cams[i].cam.fx / truth["cameras"][i]["fx"].get<double>() - 1);
+    }
+    print_message("      anchor method (ellipse centres): mean |f error| %.4f %% against the outlines' %.4f %%\n",
+                  100 * fa / 3, 100 * fo / 3);
+}
+
+void test_wand_session_refused(void **)
+{
+    const std::string bar = R"("format": "ballcal-wand", "version": 1, "wand": {"balls": [{"name": "A",
+        "radius_mm": 10}, {"name": "B", "radius_mm": 14}], "lengths": [{"balls": ["A", "B"], "mm": 250}]})";
+    auto parse = [&](const std::string &rest) { parse_wand_session("{" + bar + rest + "}", "w.json"); };
+    expect_error([&] { parse(""); }, "cameras must be an array of 1..8 cameras");
+    expect_error([&] { parse(R"(, "cameras": [{"name": "a/b", "width": 64, "height": 64}])"); },
+                 "name must be 1-64 letters");
+    expect_error([&] { parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}])"); }, "no \"frames\"");
+    expect_error(
+        [&] {
+            parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
+                "images": {"d": "x.pgm"}}])");
+        },
+        "no camera named 'd'");
+    expect_error(
+        [&] {
+            parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
+                "images": {"c": "x.pgm"}}, {"frame": 0, "images": {"c": "y.pgm"}}])");
+        },
+        "frame 0 twice");
+    expect_error(
+        [&] {
+            parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64, "lens": 1}], "frames": [])");
+        },
+        "lens");
+    // a bent three-ball bar is refused, a straight one read
+    const std::string three = R"({"format": "ballcal-wand", "version": 1, "wand": {"balls": [{"name": "A",
+        "radius_mm": 10}, {"name": "B", "radius_mm": 12}, {"name": "C", "radius_mm": 14}], "lengths": [
+        {"balls": ["A", "B"], "mm": 100}, {"balls": ["B", "C"], "mm": 150}, {"balls": ["A", "C"], "mm": )";
+    const std::string cams = R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
+        "images": {"c": "x.pgm"}}]})";
+    expect_error([&] { parse_wand_session(three + "200}]}" + cams, "w.json"); }, "not on one line");
+    const WandSession s = parse_wand_session(three + "250}]}" + cams, "dir/w.json");
+    assert_int_equal(s.frames.size(), 1);
+    assert_string_equal(s.frames[0].images[0].c_str(), "dir/x.pgm");
+}
+
+int main()
+{
+    const CMUnitTest tests[] = {
+        cmocka_unit_test(test_wand_calibration),
+        cmocka_unit_test(test_wand_session_refused),
+    };
+    return cmocka_run_group_tests_name("wand calibration", tests, nullptr, nullptr);
+}
