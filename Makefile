@@ -255,6 +255,10 @@ $(BIN)/pov_%: tools/povray/pov_%.cpp tools/povray/pov_render.h | deps $(BIN)
 	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
 	    $(shell pkg-config --libs opencv4)
 
+## doc-studies: the docs' long study blocks (```sh study: ...), which regenerate their figures, run as written with the -O2 build
+doc-studies: all
+	$(Q)DOC_STUDIES=1 DOC_BIN=$(BIN) sh tools/doc_commands.sh
+
 ## bench: speed and accuracy of the core against OpenCV on the same frames
 bench: all $(BUILD)/python/ballcal$(PY_EXT)
 	$(Q)sh tools/bench.sh

@@ -115,7 +115,6 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
     return rh;
 }
 
-
 } // namespace
 
 namespace bundle

@@ -75,7 +75,6 @@ struct OutlineCost {
     }
 };
 
-
 // The edge blur's start, px^2: a 0.5 px PSF, the pixel (1/12) and a 3-tap derivative.
 constexpr double kEdgeBlurStart = 0.5;
 // The 14 parameters of a camera's covariance block, in order.

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <memory>
 #include <stdexcept>
 
 #include <Eigen/Dense>
@@ -44,8 +45,8 @@ std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, con
     }
     const json &fr = j[key];
     if (!fr.is_array() || (required && fr.empty()) || fr.size() > 100000)
-        input_error(path, std::string(key) + " must be an array of " + (required ? "1" : "0") +
-                              "..100000 frames");
+        input_error(path,
+                    std::string(key) + " must be an array of " + (required ? "1" : "0") + "..100000 frames");
     const std::string dir = std::filesystem::path(path).parent_path().string();
     for (size_t k = 0; k < fr.size(); k++) {
         const std::string where = path + ": " + key + "[" + std::to_string(k) + "]";
@@ -86,7 +87,8 @@ WandSession parse_wand_session(const std::string &text, const std::string &path)
     for (size_t i = 0; i < j["cameras"].size(); i++) {
         const json &c = j["cameras"][i];
         const std::string where = path + ": cameras[" + std::to_string(i) + "]";
-        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(where, "needs a name");
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string())
+            input_error(where, "needs a name");
         check_keys(c, {"name", "width", "height", "f_guess"}, where, "");
         WandSession::Cam rc;
         rc.name = c["name"].get<std::string>();
@@ -151,6 +153,7 @@ std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector
                 o.ecx = sp.ecx;
                 o.ecy = sp.ecy;
                 o.radius_px = std::sqrt(std::max(0.0, sp.ea * sp.eb));
+                o.fit_rms = sp.fit_rms;
                 out.push_back(std::move(o));
             }
         }
@@ -219,8 +222,7 @@ bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &c
 
 // Names the balls among one camera's spheres of one frame through match_wand (unit centres scaled by each
 // ball's radius); ball indices into obs[idx[k]].ball. Returns match_wand's result.
-WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit,
-                         const std::vector<bool> &ok)
+WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit, const std::vector<bool> &ok)
 {
     std::vector<SphereOut> sp(unit.size());
     for (size_t k = 0; k < unit.size(); k++) {
@@ -403,47 +405,46 @@ Eigen::MatrixXd schur_covariance(ceres::Problem &prob, const std::vector<double 
     return sa.asDiagonal() * Si * sa.asDiagonal();
 }
 
-// The start focal length of one camera from the bar's fixed length: with f = s f0 (principal point at the
-// image's centre, no distortion), a sphere's unit centre moves as (x, y, s) / sqrt(1 + (x^2 + y^2) / s^2) /
+// The start focal length (and k1) of one camera from the bar's fixed length: with f = s f0 (principal point
+// at the image's centre), a sphere's unit centre moves as (x, y, s) / sqrt(1 + (x^2 + y^2) / s^2) /
 // sin(alpha) from its values at f0, and the bar's lengths across the frames agree with the wand's only at
 // the right s. The cost: per frame, the best naming's RMS length error over the length, squared and capped
-// at 10 %; a log grid over s in [0.2, 5], then golden section. 0 when fewer than 5 frames show the bar.
+// at 10 %. First with no distortion, a log grid over s in [0.2, 5] (with f_guess, [1/1.5, 1.5] about it),
+// then golden section; then k1 from -0.4 to 0.2 with s within 25 % of that (a barrel lens shrinks the
+// balls off axis by 1 + 3 k1 r^2 radially: at k1 -0.2 and r 0.5, 15 %, which pulls f 10-20 % low with no
+// k1). 0 when fewer than 5 frames show the bar.
 double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector<WandObs> &obs,
-                     const std::vector<std::vector<size_t>> &by_frame, size_t cam, int *frames_used)
+                     const std::vector<std::vector<size_t>> &by_frame, size_t cam, int *frames_used,
+                     double *k1)
 {
-    const double f0 = c.f_guess > 0 ? c.f_guess : double(std::max(c.width, c.height));
-    Camera k0;
-    k0.width = c.width;
-    k0.height = c.height;
-    k0.fx = k0.fy = f0;
-    k0.cx = (c.width - 1) / 2.0;
-    k0.cy = (c.height - 1) / 2.0;
     struct S0 {
         double x, y, sa;
         bool ok;
     };
-    std::vector<std::vector<S0>> fr; // per frame with the bar: its spheres at f0
-    for (const auto &idx : by_frame) {
-        std::vector<S0> v;
-        for (size_t k : idx) {
-            if (obs[k].cam != cam) continue;
-            Eigen::Vector3d C;
-            S0 s0{0, 0, 0, unit_centre(obs[k].edge, k0, C)};
-            if (s0.ok) {
-                s0.x = C(0) / C(2);
-                s0.y = C(1) / C(2);
-                s0.sa = 1 / C.norm();
+    // every frame with the bar's balls (up to 6 spheres): its spheres at the camera k0
+    auto frames_at = [&](const Camera &k0) {
+        std::vector<std::vector<S0>> fr;
+        for (const auto &idx : by_frame) {
+            std::vector<S0> v;
+            for (size_t k : idx) {
+                if (obs[k].cam != cam) continue;
+                Eigen::Vector3d C;
+                S0 s0{0, 0, 0, unit_centre(obs[k].edge, k0, C)};
+                if (s0.ok) {
+                    s0.x = C(0) / C(2);
+                    s0.y = C(1) / C(2);
+                    s0.sa = 1 / C.norm();
+                }
+                v.push_back(s0);
             }
-            v.push_back(s0);
+            if (v.size() >= w.balls.size() && v.size() <= 6) fr.push_back(v);
         }
-        if (v.size() >= w.balls.size() && v.size() <= 6) fr.push_back(v);
-    }
-    *frames_used = int(fr.size());
-    if (fr.size() < 5) return 0;
+        return fr;
+    };
     double L2 = 0;
     for (const auto &l : w.lengths) L2 += l.mm * l.mm;
     const double Lrms = std::sqrt(L2 / double(w.lengths.size()));
-    auto cost = [&](double s) {
+    auto cost = [&](const std::vector<std::vector<S0>> &fr, double s) {
         double sum = 0;
         for (const auto &v : fr) {
             std::vector<Eigen::Vector3d> u(v.size());
@@ -459,34 +460,60 @@ double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector
         }
         return sum;
     };
-    const int n = 161;
-    double best = INFINITY;
-    int kb = 0;
-    std::vector<double> grid(n);
-    for (int k = 0; k < n; k++) {
-        grid[size_t(k)] = 0.2 * std::pow(25.0, double(k) / (n - 1));
-        const double cc = cost(grid[size_t(k)]);
-        if (cc < best) best = cc, kb = k;
-    }
-    double a = grid[size_t(std::max(0, kb - 1))], b = grid[size_t(std::min(n - 1, kb + 1))];
-    const double gr = (std::sqrt(5.0) - 1) / 2;
-    double x1 = b - gr * (b - a), x2 = a + gr * (b - a), c1 = cost(x1), c2 = cost(x2);
-    for (int it = 0; it < 40; it++) {
-        if (c1 < c2) {
-            b = x2;
-            x2 = x1;
-            c2 = c1;
-            x1 = b - gr * (b - a);
-            c1 = cost(x1);
-        } else {
-            a = x1;
-            x1 = x2;
-            c1 = c2;
-            x2 = a + gr * (b - a);
-            c2 = cost(x2);
+    // the best s on a log grid over [lo, lo * span], then golden section between the grid's neighbours
+    auto best_s = [&](const std::vector<std::vector<S0>> &fr, double lo, double span, int n, double *cb) {
+        double best = INFINITY;
+        int kb = 0;
+        std::vector<double> grid(static_cast<size_t>(n), 0.0);
+        for (int k = 0; k < n; k++) {
+            grid[size_t(k)] = lo * std::pow(span, double(k) / (n - 1));
+            const double cc = cost(fr, grid[size_t(k)]);
+            if (cc < best) best = cc, kb = k;
         }
+        double a = grid[size_t(std::max(0, kb - 1))], b = grid[size_t(std::min(n - 1, kb + 1))];
+        const double gr = (std::sqrt(5.0) - 1) / 2;
+        double x1 = b - gr * (b - a), x2 = a + gr * (b - a), c1 = cost(fr, x1), c2 = cost(fr, x2);
+        for (int it = 0; it < 30; it++) {
+            if (c1 < c2) {
+                b = x2;
+                x2 = x1;
+                c2 = c1;
+                x1 = b - gr * (b - a);
+                c1 = cost(fr, x1);
+            } else {
+                a = x1;
+                x1 = x2;
+                c1 = c2;
+                x2 = a + gr * (b - a);
+                c2 = cost(fr, x2);
+            }
+        }
+        *cb = std::min(c1, c2);
+        return 0.5 * (a + b);
+    };
+    const double f0 = c.f_guess > 0 ? c.f_guess : double(std::max(c.width, c.height));
+    Camera k0;
+    k0.width = c.width;
+    k0.height = c.height;
+    k0.fx = k0.fy = f0;
+    k0.cx = (c.width - 1) / 2.0;
+    k0.cy = (c.height - 1) / 2.0;
+    const std::vector<std::vector<S0>> fr = frames_at(k0);
+    *frames_used = int(fr.size());
+    *k1 = 0;
+    if (fr.size() < 5) return 0;
+    double cbest;
+    const double f1 =
+        f0 * best_s(fr, c.f_guess > 0 ? 1 / 1.5 : 0.2, c.f_guess > 0 ? 2.25 : 25.0, 161, &cbest);
+    double fb = f1;
+    for (int q = 0; q <= 12; q++) {
+        k0.fx = k0.fy = f1;
+        k0.dist = {-0.4 + 0.05 * q, 0, 0, 0, 0};
+        double cq;
+        const double sq = best_s(frames_at(k0), 0.75, 1.78, 25, &cq);
+        if (cq < cbest) cbest = cq, fb = f1 * sq, *k1 = k0.dist[0];
     }
-    return f0 * 0.5 * (a + b);
+    return fb;
 }
 
 // Umeyama without scale: X_b = R X_a + t from matched points.
@@ -566,13 +593,14 @@ struct WandSolve {
     // The start: each camera's f from the bar's length (the absolute conic's beside it), the principal
     // point at the centre; names; poses through the shared ball sightings (Umeyama, breadth first from
     // camera 0); each frame's bar from the cameras that named all its balls.
-    std::string start()
+    std::string start(bool iac_first)
     {
         std::string note;
         for (size_t i = 0; i < s.cameras.size(); i++) {
             const WandSession::Cam &c = s.cameras[i];
             int used = 0;
-            const double fl = f_from_length(s.wand, c, obs, by_frame, i, &used);
+            double k1 = 0;
+            const double fl = f_from_length(s.wand, c, obs, by_frame, i, &used, &k1);
             std::vector<SphereView> views;
             for (const auto &o : obs)
                 if (o.cam == i && views.size() < 60) views.push_back({{0, 0, 0}, o.edge, o.ecx, o.ecy, ""});
@@ -580,9 +608,19 @@ struct WandSolve {
             double f = fl;
             std::string how;
             char buf[300];
-            if (fl > 0) {
-                std::snprintf(buf, sizeof buf, "%s: f %.1f px from the bar's length over %d frames%s", c.name.c_str(),
-                              fl, used, iac.ok ? "" : " (the absolute conic gave none)");
+            if (iac_first && iac.ok) {
+                f = iac.cam.fx;
+                std::snprintf(
+                    buf, sizeof buf,
+                    "%s: f %.1f px from the absolute conic (the bar's length gave %.1f px, from which "
+                    "the solve fitted worse)",
+                    c.name.c_str(), f, fl);
+                how = buf;
+            } else if (fl > 0) {
+                std::snprintf(buf, sizeof buf,
+                              "%s: f %.1f px and k1 %.2f from the bar's length over %d frames%s",
+                              c.name.c_str(), fl, k1, used, iac.ok ? "" : " (the absolute conic gave none)");
+                cams[i].d[0] = k1;
                 how = buf;
                 if (iac.ok) {
                     std::snprintf(buf, sizeof buf, " (the absolute conic: %.1f px)", iac.cam.fx);
@@ -593,12 +631,16 @@ struct WandSolve {
                 how = c.name + ": f_guess (fewer than 5 frames show the whole bar)";
             } else if (iac.ok) {
                 f = iac.cam.fx;
-                std::snprintf(buf, sizeof buf, "%s: f %.1f px from the absolute conic (fewer than 5 frames show "
-                              "the whole bar)", c.name.c_str(), f);
+                std::snprintf(buf, sizeof buf,
+                              "%s: f %.1f px from the absolute conic (fewer than 5 frames show "
+                              "the whole bar)",
+                              c.name.c_str(), f);
                 how = buf;
             } else
-                input_error(c.name, "no start: fewer than 5 frames show the whole bar, the absolute conic gives "
-                                    "none (" + iac.why + "), and WAND.json gives no f_guess");
+                input_error(c.name,
+                            "no start: fewer than 5 frames show the whole bar, the absolute conic gives "
+                            "none (" +
+                                iac.why + "), and WAND.json gives no f_guess");
             cams[i].in[0] = cams[i].in[1] = f;
             cams[i].in[2] = (c.width - 1) / 2.0;
             cams[i].in[3] = (c.height - 1) / 2.0;
@@ -608,12 +650,14 @@ struct WandSolve {
         start_cams = cams;
         name_by_radii();
         // each named sighting's centre in its camera, mm
-        std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> cen; // (frame, ball) -> cam -> C
+        std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>>
+            cen; // (frame, ball) -> cam -> C
         for (size_t k = 0; k < obs.size(); k++) {
             if (obs[k].ball < 0) continue;
             Eigen::Vector3d C;
             if (!unit_centre(obs[k].edge, camera(obs[k].cam), C)) continue;
-            cen[{obs[k].frame, size_t(obs[k].ball)}][obs[k].cam] = C * s.wand.balls[size_t(obs[k].ball)].radius_mm;
+            cen[{obs[k].frame, size_t(obs[k].ball)}][obs[k].cam] =
+                C * s.wand.balls[size_t(obs[k].ball)].radius_mm;
         }
         const size_t N = s.cameras.size();
         std::vector<bool> posed(N, false);
@@ -686,8 +730,8 @@ struct WandSolve {
     }
 
     // Renames each view's spheres by the bar's predicted images: a sphere is the ball whose predicted centre
-    // is within half its predicted image radius and whose image radius is within 25 % of it (the nearest
-    // such sphere when two claim one ball); a sphere near no ball is a stray. Returns how many names
+    // is within its predicted image radius (and 2 px) and whose image radius is within 35 % of it (the
+    // nearest such sphere when two claim one ball); a sphere near no ball is a stray. Returns how many names
     // changed.
     int rename_by_projection()
     {
@@ -704,8 +748,8 @@ struct WandSolve {
                 for (size_t b = 0; b < nb; b++) {
                     const std::array<double, 3> P = ball(f, b);
                     uv.push_back(project_center(c, rv, tv, P));
-                    const Eigen::Vector3d X =
-                        rot(cams[i].aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(tv[0], tv[1], tv[2]);
+                    const Eigen::Vector3d X = rot(cams[i].aa) * Eigen::Vector3d(P[0], P[1], P[2]) +
+                                              Eigen::Vector3d(tv[0], tv[1], tv[2]);
                     rad.push_back(c.fx * s.wand.balls[b].radius_mm / X(2));
                 }
                 std::vector<size_t> idx;
@@ -717,7 +761,7 @@ struct WandSolve {
                     const WandObs &o = obs[idx[q]];
                     for (size_t b = 0; b < nb; b++) {
                         const double e = std::hypot(o.ecx - uv[b][0], o.ecy - uv[b][1]);
-                        if (e < 0.5 * rad[b] && std::fabs(o.radius_px - rad[b]) < 0.25 * rad[b] && e < od[b])
+                        if (e < rad[b] + 2 && std::fabs(o.radius_px - rad[b]) < 0.35 * rad[b] && e < od[b])
                             od[b] = e, owner[b] = long(q);
                     }
                 }
@@ -729,11 +773,13 @@ struct WandSolve {
                     const int was = obs[k].ball;
                     if (now != was) {
                         changed++;
-                        obs_why[k] = now < 0 ? "near none of the bar's predicted balls: a stray sphere, not used"
+                        obs_why[k] = now < 0
+                                         ? "near none of the bar's predicted balls: a stray sphere, not used"
                                      : was < 0 ? "named " + s.wand.balls[size_t(now)].name +
                                                      " by the first solve's projection"
                                                : "renamed " + s.wand.balls[size_t(was)].name + " -> " +
-                                                     s.wand.balls[size_t(now)].name + " by the first solve's projection";
+                                                     s.wand.balls[size_t(now)].name +
+                                                     " by the first solve's projection";
                     }
                     obs[k].ball = now;
                     if (!obs_rejected_[k]) use[k] = now >= 0;
@@ -748,12 +794,28 @@ struct WandSolve {
 
     std::array<double, 3> ball(size_t f, size_t b) const
     {
-        return {pos[f][0] + offs[b] * dir[f][0], pos[f][1] + offs[b] * dir[f][1], pos[f][2] + offs[b] * dir[f][2]};
+        return {pos[f][0] + offs[b] * dir[f][0], pos[f][1] + offs[b] * dir[f][1],
+                pos[f][2] + offs[b] * dir[f][2]};
     }
 
-    // One bundle adjustment over the observations in use. With `cov`, the cameras' covariance too.
-    ceres::Solver::Summary solve(Eigen::MatrixXd *cov, std::vector<std::array<long, 5>> *col)
+    // One bundle adjustment over the observations in use; `fix_lens` holds the distortion and edge blur (the
+    // first stage from a start, which may be 20 % off in f: distortion free there can run away). With `cov`,
+    // the cameras' covariance too.
+    ceres::Solver::Summary solve(Eigen::MatrixXd *cov, std::vector<std::array<long, 5>> *col,
+                                 bool fix_lens = false)
     {
+        // a frame whose views show one ball alone leaves the bar's direction free: it leaves the solve
+        for (size_t f = 0; f < s.frames.size(); f++) {
+            if (!frame_ok[f]) continue;
+            std::vector<bool> seen(s.wand.balls.size(), false);
+            for (size_t k : by_frame[f])
+                if (use[k] && obs[k].ball >= 0) seen[size_t(obs[k].ball)] = true;
+            if (std::count(seen.begin(), seen.end(), true) < 2) {
+                frame_ok[f] = false;
+                frame_why[f] =
+                    "fewer than two of the bar's balls are named in its views: its direction is free";
+            }
+        }
         ceres::Problem prob;
         std::vector<bool> in_prob(s.frames.size(), false);
         for (size_t k = 0; k < obs.size(); k++) {
@@ -784,6 +846,10 @@ struct WandSolve {
             if (!prob.HasParameterBlock(cams[i].in))
                 input_error(s.cameras[i].name, "sees no ball in any frame the solve uses");
             prob.SetParameterBlockConstant(&cams[i].k3);
+            if (fix_lens) {
+                prob.SetParameterBlockConstant(cams[i].d);
+                if (!opt.centres_only) prob.SetParameterBlockConstant(&cams[i].eb);
+            }
         }
         prob.SetParameterBlockConstant(cams[0].aa); // camera 0 is the world frame
         prob.SetParameterBlockConstant(cams[0].t);
@@ -820,7 +886,8 @@ struct WandSolve {
         const WandCam &c = cams[o.cam];
         const std::array<double, 3> P = ball(o.frame, size_t(o.ball));
         if (opt.centres_only) {
-            const auto uv = project_center(camera(o.cam), {c.aa[0], c.aa[1], c.aa[2]}, {c.t[0], c.t[1], c.t[2]}, P);
+            const auto uv =
+                project_center(camera(o.cam), {c.aa[0], c.aa[1], c.aa[2]}, {c.t[0], c.t[1], c.t[2]}, P);
             out.push_back(std::hypot(uv[0] - o.ecx, uv[1] - o.ecy));
             return out;
         }
@@ -842,26 +909,39 @@ std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, si
             r.bar_pos[f][2] + offs[b] * r.bar_dir[f][2]};
 }
 
-WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
+namespace
 {
-    WandSolve w(s, o, obs);
+// One start and its solves: the first solve, names from its projections, then the robust passes (a view
+// whose outlines stand out from the others', or a frame whose bar, triangulated freely, is not the wand's
+// length, is left out and named, and the solve repeated).
+struct Attempt {
+    std::unique_ptr<WandSolve> w;
+    std::vector<bool> frame_rejected;
+    int renamed = 0, nframes0 = 0;
+    std::string start;
+    double fit_ratio = 0; // the worst camera's outline rms over its spheres' own ellipse fits' (median)
+};
+
+Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o,
+                bool iac_first)
+{
+    Attempt at;
+    at.w = std::make_unique<WandSolve>(s, o, obs);
+    WandSolve &w = *at.w;
     w.obs_rejected_.assign(obs.size(), false);
-    WandCalResult r;
-    r.start = w.start();
-    int nframes0 = 0;
-    for (bool b : w.frame_ok) nframes0 += b;
-    if (nframes0 < 5)
-        input_error(s.path, "only " + std::to_string(nframes0) +
+    at.start = w.start(iac_first);
+    for (bool b : w.frame_ok) at.nframes0 += b;
+    if (at.nframes0 < 5)
+        input_error(s.path, "only " + std::to_string(at.nframes0) +
                                 " frames have the whole bar named in a camera: at least 5 are needed");
-    // The first solve, then names from its projections, then the robust passes: a view whose outlines stand
-    // out from the others', or a frame whose bar, triangulated freely, is not the wand's length, is left out
-    // and named, and the solve repeated.
+    w.solve(nullptr, nullptr, true);
     w.solve(nullptr, nullptr);
-    r.renamed = w.rename_by_projection();
-    std::vector<bool> frame_rejected(s.frames.size(), false);
+    at.renamed = w.rename_by_projection();
+    std::vector<bool> &frame_rejected = at.frame_rejected;
+    frame_rejected.assign(s.frames.size(), false);
     for (int pass = 0; pass < 6; pass++) {
         w.solve(nullptr, nullptr);
-        if (pass == 0) r.renamed += w.rename_by_projection();
+        if (pass == 0) at.renamed += w.rename_by_projection();
         // per view (frame, camera) rms
         std::map<std::pair<size_t, size_t>, std::pair<double, size_t>> vs;
         for (size_t k = 0; k < w.obs.size(); k++) {
@@ -873,7 +953,8 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             }
         }
         std::vector<double> rms;
-        for (const auto &e : vs) rms.push_back(std::sqrt(e.second.first / double(std::max<size_t>(1, e.second.second))));
+        for (const auto &e : vs)
+            rms.push_back(std::sqrt(e.second.first / double(std::max<size_t>(1, e.second.second))));
         const double med = median(rms);
         const double vfloor = o.centres_only ? 0.5 : 0.1;
         int newly = 0;
@@ -882,10 +963,11 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             const double x = rms[q++];
             if (x > std::max(vfloor, 8 * med)) {
                 char why[200];
-                std::snprintf(why, sizeof why,
-                              "its outline is %.3g px rms from the predicted one, %.3g times the median view's "
-                              "(%.3g px): a bad detection, or a sphere that is not the bar's",
-                              x, x / std::max(med, 1e-12), med);
+                std::snprintf(
+                    why, sizeof why,
+                    "its outline is %.3g px rms from the predicted one, %.3g times the median view's "
+                    "(%.3g px): a bad detection, or a sphere that is not the bar's",
+                    x, x / std::max(med, 1e-12), med);
                 for (size_t k : w.by_frame[e.first.first])
                     if (w.obs[k].cam == e.first.second && w.use[k]) {
                         w.use[k] = false;
@@ -919,6 +1001,62 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         }
         if (!newly) break;
     }
+    // how well the solution explains the outlines, against how well ellipses do
+    if (!o.centres_only)
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            std::vector<double> fit;
+            double s2 = 0;
+            size_t n = 0;
+            for (size_t k = 0; k < w.obs.size(); k++) {
+                if (w.obs[k].cam != i || !w.use[k] || !w.frame_ok[w.obs[k].frame]) continue;
+                fit.push_back(w.obs[k].fit_rms);
+                for (double d : w.obs_dist(k)) s2 += d * d, n++;
+            }
+            const double mf = median(fit);
+            if (n && mf > 0) at.fit_ratio = std::max(at.fit_ratio, std::sqrt(s2 / double(n)) / mf);
+        }
+    return at;
+}
+} // namespace
+
+WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
+{
+    // The start from the bar's length first; when its solve explains the outlines clearly worse than
+    // ellipses do (1.5 times), the absolute conic's start too, and the better kept.
+    // A start whose solve fails (a camera left with no ball, too few frames) gives way to the other; when
+    // both fail, both reasons are given.
+    Attempt at;
+    std::string first_error;
+    try {
+        at = attempt(s, obs, o, false);
+    } catch (const std::runtime_error &e) {
+        first_error = e.what();
+    }
+    if (!first_error.empty() || at.fit_ratio > 1.5) {
+        try {
+            Attempt b = attempt(s, obs, o, true);
+            if (!first_error.empty() || b.fit_ratio < at.fit_ratio) at = std::move(b);
+        } catch (const std::runtime_error &e) {
+            if (!first_error.empty())
+                input_error(s.path,
+                            "no start leads to a solve. From the bar's length: " + first_error +
+                                ". From the absolute conic: " + e.what() +
+                                ". Give each camera an f_guess (px) in WAND.json, or wave the bar through "
+                                "more of the volume and at every depth");
+        }
+    }
+    if (at.fit_ratio > 2)
+        input_error(s.path,
+                    "the solve leaves the outlines at " + sig3(at.fit_ratio) +
+                        " times the rms of their own ellipse fits: from these starts (" + at.start +
+                        ") it did not find the rig. Give each camera an f_guess (px) in WAND.json, or "
+                        "wave the bar through more of the volume and at every depth");
+    WandSolve &w = *at.w;
+    WandCalResult r;
+    r.start = at.start;
+    r.renamed = at.renamed;
+    const int nframes0 = at.nframes0;
+    std::vector<bool> &frame_rejected = at.frame_rejected;
     int used = 0, rejected_frames = 0;
     for (size_t f = 0; f < s.frames.size(); f++) {
         used += w.frame_ok[f];
@@ -927,10 +1065,13 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
     if (rejected_frames > 0.2 * double(nframes0)) {
         std::string list;
         for (size_t f = 0; f < s.frames.size() && list.size() < 4000; f++)
-            if (frame_rejected[f]) list += "\n  frame " + std::to_string(s.frames[f].id) + ": " + w.frame_why[f];
-        input_error(s.path, std::to_string(rejected_frames) + " of " + std::to_string(nframes0) +
-                                " frames disagree with the rest, more than 20 %: check the wand's lengths and "
-                                "radii and the frames' synchronisation" + list);
+            if (frame_rejected[f])
+                list += "\n  frame " + std::to_string(s.frames[f].id) + ": " + w.frame_why[f];
+        input_error(s.path,
+                    std::to_string(rejected_frames) + " of " + std::to_string(nframes0) +
+                        " frames disagree with the rest, more than 20 %: check the wand's lengths and "
+                        "radii and the frames' synchronisation" +
+                        list);
     }
     Eigen::MatrixXd cov;
     std::vector<std::array<long, 5>> col;
@@ -948,10 +1089,11 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
     for (size_t f = 0; f < s.frames.size(); f++) {
         WandFrame fr;
         fr.id = s.frames[f].id;
-        if (w.frame_ok[f] || frame_rejected[f]) fr.length_error_mm = free_length_error(s, w.cams, w.obs, w.by_frame[f], w.use);
+        if (w.frame_ok[f] || frame_rejected[f])
+            fr.length_error_mm = free_length_error(s, w.cams, w.obs, w.by_frame[f], w.use);
         fr.rejected = !w.frame_ok[f];
         fr.why = w.frame_why[f];
-        if (w.frame_ok[f] && std::isfinite(fr.length_error_mm)) lstat.add(fr.length_error_mm);
+        if (w.frame_ok[f] && std::isfinite(fr.length_error_mm)) lstat.add(std::fabs(fr.length_error_mm));
         r.frames.push_back(fr);
         for (size_t i = 0; i < s.cameras.size(); i++) {
             WandView v;
@@ -1012,7 +1154,8 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             }
             cv.seen.push_back({w.obs[k].ecx, w.obs[k].ecy});
             const std::array<double, 3> P = w.ball(w.obs[k].frame, size_t(w.obs[k].ball));
-            const Eigen::Vector3d X = rot(c.aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(c.t[0], c.t[1], c.t[2]);
+            const Eigen::Vector3d X =
+                rot(c.aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(c.t[0], c.t[1], c.t[2]);
             zsum += X(2);
             zn++;
         }
@@ -1021,11 +1164,12 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             cv.empty_cells += gn[g] == 0;
         }
         if (cv.empty_cells)
-            cr.warnings.push_back("no ball was seen in " + std::to_string(cv.empty_cells) + " of " +
-                                  std::to_string(GX * GY) + " cells of a " + std::to_string(GX) + " x " +
-                                  std::to_string(GY) + " grid over the image (" + s.cameras[i].name +
-                                  "_residuals.png): the lens model is extrapolated there; wave the bar through "
-                                  "them");
+            cr.warnings.push_back(
+                "no ball was seen in " + std::to_string(cv.empty_cells) + " of " + std::to_string(GX * GY) +
+                " cells of a " + std::to_string(GX) + " x " + std::to_string(GY) + " grid over the image (" +
+                s.cameras[i].name +
+                "_residuals.png): the lens model is extrapolated there; wave the bar through "
+                "them");
         r.coverage.push_back(cv);
         double s2 = 0;
         for (double d : dist) s2 += d * d, cr.worst = std::max(cr.worst, d);
@@ -1034,10 +1178,11 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         cr.outliers = dist.empty() ? 0 : count_outliers(dist);
         cr.mean_depth_mm = zn ? zsum / zn : 0;
         cr.names = kParamNames;
-        cr.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2], c.d[3], c.aa[0], c.aa[1], c.aa[2],
-                     c.t[0], c.t[1], c.t[2]};
+        cr.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2],
+                     c.d[3],  c.aa[0], c.aa[1], c.aa[2], c.t[0], c.t[1], c.t[2]};
         cr.sigma.assign(14, NAN);
-        if (sum.termination_type != ceres::CONVERGENCE) cr.warnings.push_back("bundle adjustment: " + sum.message);
+        if (sum.termination_type != ceres::CONVERGENCE)
+            cr.warnings.push_back("bundle adjustment: " + sum.message);
         // the residual variance: one degree of freedom per point (centres: two), less this camera's share
         const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
         const double s2r = s2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
@@ -1057,16 +1202,19 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
     for (size_t i = 0; i < N; i++) {
         const CamCalResult &cr = r.cams[i];
         if (!(cr.rms <= o.max_rms_px))
-            input_error(cr.name, "the outlines are left at " + sig3(cr.rms) + " px rms by the wand solve (over " +
-                                     sig3(o.max_rms_px) + " px): check the wand's radii and lengths, and that the "
-                                                          "cameras' frames are synchronised");
+            input_error(cr.name, "the outlines are left at " + sig3(cr.rms) +
+                                     " px rms by the wand solve (over " + sig3(o.max_rms_px) +
+                                     " px): check the wand's radii and lengths, and that the "
+                                     "cameras' frames are synchronised");
         if (cov.size() == 0)
-            input_error(cr.name, "the wand's frames do not determine the cameras (the covariance of the solve is "
-                                 "rank-deficient): wave the bar through the whole volume, at every depth and "
-                                 "orientation");
+            input_error(cr.name,
+                        "the wand's frames do not determine the cameras (the covariance of the solve is "
+                        "rank-deficient): wave the bar through the whole volume, at every depth and "
+                        "orientation");
         if (!(cr.sigma[0] <= 0.01 * cr.cam.fx))
-            input_error(cr.name, "the wand's frames determine the focal length only to " + sig3(cr.sigma[0]) +
-                                     " px (1 sigma; at most 1 % of f): wave the bar through more of the volume");
+            input_error(cr.name,
+                        "the wand's frames determine the focal length only to " + sig3(cr.sigma[0]) +
+                            " px (1 sigma; at most 1 % of f): wave the bar through more of the volume");
     }
     return r;
 }
@@ -1084,7 +1232,8 @@ std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResu
         cams[i].in[3] = c.cy;
         for (int q = 0; q < 4; q++) cams[i].d[q] = c.dist[size_t(q)];
         cams[i].k3 = c.dist[4];
-        for (int q = 0; q < 3; q++) cams[i].aa[q] = r.cams[i].rvec[size_t(q)], cams[i].t[q] = r.cams[i].tvec[size_t(q)];
+        for (int q = 0; q < 3; q++)
+            cams[i].aa[q] = r.cams[i].rvec[size_t(q)], cams[i].t[q] = r.cams[i].tvec[size_t(q)];
     }
     std::vector<std::vector<size_t>> by_frame(nframes);
     for (size_t k = 0; k < obs.size(); k++)
@@ -1099,7 +1248,8 @@ std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResu
                 if (obs[k].cam == i) idx.push_back(k);
             std::vector<Eigen::Vector3d> u(idx.size());
             std::vector<bool> ok(idx.size());
-            for (size_t q = 0; q < idx.size(); q++) ok[q] = unit_centre(obs[idx[q]].edge, r.cams[i].cam, u[q]);
+            for (size_t q = 0; q < idx.size(); q++)
+                ok[q] = unit_centre(obs[idx[q]].edge, r.cams[i].cam, u[q]);
             const WandMatch m = name_by_radius(s.wand, u, ok);
             if (!m.found || m.ambiguous) continue;
             for (size_t b = 0; b < m.sphere.size(); b++) obs[idx[size_t(m.sphere[b])]].ball = int(b);

@@ -44,6 +44,7 @@ struct WandObs {
     int ball = -1; // the ball it is, -1: not named
     std::vector<std::array<double, 2>> edge;
     double ecx = 0, ecy = 0, radius_px = 0;
+    double fit_rms = 0; // its ellipse fit's rms, px: the outline's own noise
 };
 // Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order.
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
@@ -58,10 +59,10 @@ struct WandCalOptions {
 struct WandView {
     size_t frame = 0, cam = 0;
     std::string image;
-    int balls = 0;               // balls named in it
-    double rms_px = NAN;         // its outline points' rms distance to the predicted outlines (centres: px)
-    bool rejected = false;       // left out of the solve
-    std::string why;             // why it was left out, or what was corrected
+    int balls = 0;         // balls named in it
+    double rms_px = NAN;   // its outline points' rms distance to the predicted outlines (centres: px)
+    bool rejected = false; // left out of the solve
+    std::string why;       // why it was left out, or what was corrected
 };
 // One frame: the bar's length by a free triangulation (each ball from its cameras' centre rays alone).
 struct WandFrame {
@@ -83,7 +84,7 @@ struct WandCoverage {
 struct WandCalResult {
     std::vector<CamCalResult> cams; // rvec/tvec: camera 0's frame (the world) to camera i
     std::vector<WandCoverage> coverage;
-    std::string start;              // how the starting focal lengths were found
+    std::string start; // how the starting focal lengths were found
     std::vector<WandView> views;
     std::vector<WandFrame> frames;
     std::vector<std::array<double, 3>> bar_pos; // per frame: ball 0's centre (world, mm; NAN: not solved)

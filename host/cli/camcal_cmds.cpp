@@ -114,8 +114,8 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
 
 void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known)
 {
-    std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n",
-                name.c_str(), r.spheres, r.points, r.rms, r.worst, r.outliers);
+    std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n", name.c_str(),
+                r.spheres, r.points, r.rms, r.worst, r.outliers);
     std::printf("  start (%s): f %.1f %.1f, principal point %.1f %.1f\n",
                 known ? "DLT on the ellipse centres" : r.init_note.c_str(), r.init.fx, r.init.fy, r.init.cx,
                 r.init.cy);
@@ -269,9 +269,10 @@ json wand_truth_camera(const json &truth, size_t ci, const Eigen::Matrix3d &R, c
     const std::string cam = tc["name"].get<std::string>();
     for (const auto &f : truth["heldout"])
         for (const auto &b : f["balls"]) {
-            const Eigen::Vector3d X = R * Eigen::Vector3d(b["center_mm"][0].get<double>(), b["center_mm"][1].get<double>(),
-                                                          b["center_mm"][2].get<double>()) +
-                                      t;
+            const Eigen::Vector3d X =
+                R * Eigen::Vector3d(b["center_mm"][0].get<double>(), b["center_mm"][1].get<double>(),
+                                    b["center_mm"][2].get<double>()) +
+                t;
             tc["heldout"].push_back(
                 {{"stage_mm", {X(0), X(1), X(2)}}, {"u", b["proj"][cam][0]}, {"v", b["proj"][cam][1]}});
         }
@@ -317,10 +318,14 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
     for (size_t i = 0; i < r.cams.size() && i < truth["cameras"].size(); i++) {
         const CamScore sc =
             score_camera(r.cams[i].cam, r.cams[i].rvec, r.cams[i].tvec, wand_truth_camera(truth, i, Ra, ta));
-        json j = {{"name", r.cams[i].name},         {"f_error_percent", sc.f_err_pct},
-                  {"fy_error_percent", sc.fy_err_pct}, {"cx_error_px", sc.cx_err},
-                  {"cy_error_px", sc.cy_err},       {"heldout_rms_px", sc.heldout_rms},
-                  {"heldout_worst_px", sc.heldout_worst}, {"heldout", sc.heldout},
+        json j = {{"name", r.cams[i].name},
+                  {"f_error_percent", sc.f_err_pct},
+                  {"fy_error_percent", sc.fy_err_pct},
+                  {"cx_error_px", sc.cx_err},
+                  {"cy_error_px", sc.cy_err},
+                  {"heldout_rms_px", sc.heldout_rms},
+                  {"heldout_worst_px", sc.heldout_worst},
+                  {"heldout", sc.heldout},
                   {"ball_centres_rms_mm", arms}};
         if (i > 0) {
             auto arr = [&](size_t k, const char *key) {
@@ -357,12 +362,16 @@ void write_stereo_yaml(const std::string &path, const CamCalResult &a, const Cam
     const RelativePose p = relative_pose(a, b);
     cv::Mat R;
     cv::Rodrigues(cv::Mat(cv::Vec3d(p.rvec[0], p.rvec[1], p.rvec[2])), R);
-    auto K = [](const Camera &c) { return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1); };
-    auto D = [](const Camera &c) { return cv::Mat((cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4])); };
+    auto K = [](const Camera &c) {
+        return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+    };
+    auto D = [](const Camera &c) {
+        return cv::Mat((cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]));
+    };
     cv::FileStorage fs(path, cv::FileStorage::WRITE);
     fs << "camera1" << a.name << "camera2" << b.name << "image_width" << a.cam.width << "image_height"
-       << a.cam.height << "K1" << K(a.cam) << "D1" << D(a.cam) << "K2" << K(b.cam) << "D2" << D(b.cam) << "R" << R
-       << "T" << cv::Mat(cv::Vec3d(p.tvec_mm[0], p.tvec_mm[1], p.tvec_mm[2]));
+       << a.cam.height << "K1" << K(a.cam) << "D1" << D(a.cam) << "K2" << K(b.cam) << "D2" << D(b.cam) << "R"
+       << R << "T" << cv::Mat(cv::Vec3d(p.tvec_mm[0], p.tvec_mm[1], p.tvec_mm[2]));
 }
 } // namespace
 
@@ -407,8 +416,8 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
                         r.coverage[i].seen, "rms (px)", "balls seen");
             if (!c.grid_sigma.empty())
                 heatmap_png(base + "_uncertainty.png",
-                            c.name + ": projection 1 sigma of a point at " + std::to_string(int(c.mean_depth_mm)) +
-                                " mm",
+                            c.name + ": projection 1 sigma of a point at " +
+                                std::to_string(int(c.mean_depth_mm)) + " mm",
                             c.grid_sigma, c.grid_nx, c.grid_ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
                             r.coverage[i].seen, "1 sigma (px)", "balls seen");
         }
@@ -416,11 +425,12 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             print_camera(c.name, c, json::object(), false);
             if (!scores.is_null()) {
                 const json &t = scores[i];
-                std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
-                            "rms (worst %.4f, %d)\n",
-                            t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
-                            t["cy_error_px"].get<double>(), t["heldout_rms_px"].get<double>(),
-                            t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
+                std::printf(
+                    "  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
+                    "rms (worst %.4f, %d)\n",
+                    t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
+                    t["cy_error_px"].get<double>(), t["heldout_rms_px"].get<double>(),
+                    t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
             }
         }
         jr["cameras"].push_back(jc);
@@ -445,14 +455,19 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     std::vector<const WandView *> used;
     for (const auto &v : r.views) {
         if (v.rejected && !v.why.empty())
-            rej.push_back({{"frame", s.frames[v.frame].id}, {"camera", s.cameras[v.cam].name}, {"image", v.image},
+            rej.push_back({{"frame", s.frames[v.frame].id},
+                           {"camera", s.cameras[v.cam].name},
+                           {"image", v.image},
                            {"why", v.why}});
         else if (!v.why.empty())
-            notes.push_back({{"frame", s.frames[v.frame].id}, {"camera", s.cameras[v.cam].name}, {"image", v.image},
+            notes.push_back({{"frame", s.frames[v.frame].id},
+                             {"camera", s.cameras[v.cam].name},
+                             {"image", v.image},
                              {"note", v.why}});
         if (!v.rejected && std::isfinite(v.rms_px)) used.push_back(&v);
     }
-    std::sort(used.begin(), used.end(), [](const WandView *a, const WandView *b) { return a->rms_px > b->rms_px; });
+    std::sort(used.begin(), used.end(),
+              [](const WandView *a, const WandView *b) { return a->rms_px > b->rms_px; });
     json worst = json::array();
     for (size_t k = 0; k < used.size() && k < 10; k++)
         worst.push_back({{"image", used[k]->image}, {"rms_px", used[k]->rms_px}, {"balls", used[k]->balls}});
@@ -461,16 +476,17 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     jr["worst_views"] = worst;
     if (!cmd.json_out) {
         std::printf("start: %s\n", r.start.c_str());
-        std::printf("frames: %d of %zu used; the bar triangulated freely: %.4f mm rms off its length; %d names "
-                    "corrected by projection\n",
-                    r.frames_used, s.frames.size(), r.length_rms_mm, r.renamed);
+        std::printf(
+            "frames: %d of %zu used; the bar triangulated freely: %.4f mm rms off its length; %d names "
+            "corrected by projection\n",
+            r.frames_used, s.frames.size(), r.length_rms_mm, r.renamed);
         for (const auto &x : rej)
             std::printf("  left out: %s (frame %d, %s): %s\n", x["image"].get<std::string>().c_str(),
                         x["frame"].get<int>(), x["camera"].get<std::string>().c_str(),
                         x["why"].get<std::string>().c_str());
         for (const auto &x : notes)
-            std::printf("  note: %s (frame %d): %s\n", x["image"].get<std::string>().c_str(), x["frame"].get<int>(),
-                        x["note"].get<std::string>().c_str());
+            std::printf("  note: %s (frame %d): %s\n", x["image"].get<std::string>().c_str(),
+                        x["frame"].get<int>(), x["note"].get<std::string>().c_str());
         if (!worst.empty())
             std::printf("  worst view used: %s, %.4f px rms\n", worst[0]["image"].get<std::string>().c_str(),
                         worst[0]["rms_px"].get<double>());
@@ -483,15 +499,12 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         json jf = json::array();
         for (const auto &f : chk) {
             jf.push_back({{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"why", f.why}});
-            if (std::isfinite(f.length_error_mm)) e.add(f.length_error_mm);
+            if (std::isfinite(f.length_error_mm)) e.add(std::fabs(f.length_error_mm));
         }
         const double L = s.wand.lengths[0].mm;
-        jr["check_frames"] = {{"frames", chk.size()},
-                              {"measured", e.n},
-                              {"length_rms_mm", e.rms(0)},
-                              {"length_rms_percent", 100 * e.rms(0) / L},
-                              {"length_worst_mm", e.worst},
-                              {"list", jf}};
+        jr["check_frames"] = {{"frames", chk.size()},       {"measured", e.n},
+                              {"length_rms_mm", e.rms(0)},  {"length_rms_percent", 100 * e.rms(0) / L},
+                              {"length_worst_mm", e.worst}, {"list", jf}};
         if (!cmd.json_out)
             std::printf("check frames: the bar's length in %d of %zu frames not in the solve: %.4f mm rms "
                         "(%.4f %% of %.6g mm), worst %.4f mm\n",
@@ -504,8 +517,9 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         co.max_rms_px = 10;
         try {
             const WandCalResult a = calibrate_wand(s, obs, co);
-            json ja = {{"method", "ellipse centres as the centres' images, the same start and length constraint"},
-                       {"cameras", json::array()}};
+            json ja = {
+                {"method", "ellipse centres as the centres' images, the same start and length constraint"},
+                {"cameras", json::array()}};
             for (size_t i = 0; i < a.cams.size(); i++)
                 ja["cameras"].push_back({{"name", a.cams[i].name},
                                          {"fx", a.cams[i].cam.fx},
@@ -515,19 +529,22 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             if (!truth.is_null()) ja["truth"] = wand_scores(s, a, truth);
             jr["centres"] = ja;
             if (!cmd.json_out && !truth.is_null()) {
-                std::printf("against the anchor method (ellipse centres), errors against truth, outlines / centres:\n");
+                std::printf("against the anchor method (ellipse centres), errors against truth, outlines / "
+                            "centres:\n");
                 for (size_t i = 0; i < a.cams.size(); i++) {
                     const json &o = scores[i], &c = ja["truth"][i];
-                    std::printf("  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out "
-                                "%.4f / %.4f px",
-                                a.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
-                                c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(),
-                                c["cx_error_px"].get<double>(), o["cy_error_px"].get<double>(),
-                                c["cy_error_px"].get<double>(), o["heldout_rms_px"].get<double>(),
-                                c["heldout_rms_px"].get<double>());
+                    std::printf(
+                        "  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out "
+                        "%.4f / %.4f px",
+                        a.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
+                        c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(),
+                        c["cx_error_px"].get<double>(), o["cy_error_px"].get<double>(),
+                        c["cy_error_px"].get<double>(), o["heldout_rms_px"].get<double>(),
+                        c["heldout_rms_px"].get<double>());
                     if (i > 0)
                         std::printf(", rotation %.5f / %.5f deg, translation %.4f / %.4f %%",
-                                    o["rotation_error_deg"].get<double>(), c["rotation_error_deg"].get<double>(),
+                                    o["rotation_error_deg"].get<double>(),
+                                    c["rotation_error_deg"].get<double>(),
                                     o["translation_error_percent"].get<double>(),
                                     c["translation_error_percent"].get<double>());
                     std::printf("\n");
@@ -542,9 +559,9 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         std::ofstream v(cmd.out + "/views.csv");
         v << "frame,camera,image,balls,rms_px,status,why\n";
         for (const auto &x : r.views)
-            v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image) << ","
-              << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << "," << csv_field(x.why)
-              << "\n";
+            v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image)
+              << "," << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << ","
+              << csv_field(x.why) << "\n";
         std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
     }
     if (cmd.json_out) std::cout << jr.dump() << "\n";

@@ -405,7 +405,9 @@ void add_camcal(CLI::App &app, Run &run)
     wsim->add_option("--frames", ws.frames, "synchronised frames rendered")
         ->check(in(1, 100000))
         ->capture_default_str();
-    wsim->add_option("--heldout", ws.heldout, "further frames rendered for checking: listed as check_frames in wand.json, which calibrate-wand measures after the solve")
+    wsim->add_option("--heldout", ws.heldout,
+                     "further frames rendered for checking: listed as check_frames in wand.json, which "
+                     "calibrate-wand measures after the solve")
         ->check(in(0, 100000))
         ->capture_default_str();
     wsim->add_option("--radius-a-mm", ws.radius_a_mm, "radius of ball A")
@@ -448,9 +450,10 @@ void add_camcal(CLI::App &app, Run &run)
         "pose and every frame's bar pose on the outline points, the bar's lengths held exactly; frames "
         "that disagree are left out by name");
     auto &wc = command<CalibrateWandOpts>(wcal, run, cmd_calibrate_wand);
-    wcal->add_option("WAND", wc.wand,
-                     "WAND.json: {format \"ballcal-wand\", version 1, wand: {balls, lengths}, cameras, frames, "
-                     "check_frames}")
+    wcal->add_option(
+            "WAND", wc.wand,
+            "WAND.json: {format \"ballcal-wand\", version 1, wand: {balls, lengths}, cameras, frames, "
+            "check_frames}")
         ->required();
     wcal->add_option("-o,--out", wc.out,
                      "folder for <camera>.yaml, <camera>.pose.yaml (world = the first camera), "

@@ -94,7 +94,8 @@ WorkflowReport workflow_demo(const std::string &dir)
     const DemoRig rig = demo_rig();
     const Camera &cam = rig.cam;
     save_camera_yaml(dir + "/camera.yaml", cam);
-    save_pose_yaml(dir + "/pose.yaml", Pose{{rig.rvec[0], rig.rvec[1], rig.rvec[2]}, {rig.tvec[0], rig.tvec[1], rig.tvec[2]}});
+    save_pose_yaml(dir + "/pose.yaml",
+                   Pose{{rig.rvec[0], rig.rvec[1], rig.rvec[2]}, {rig.tvec[0], rig.tvec[1], rig.tvec[2]}});
     // Stage positions (mm): a 5 x 4 calibration grid and 12 test positions between its nodes.
     std::vector<cv::Point3d> cal, test;
     for (int j = 0; j < 4; j++)

@@ -1,19 +1,29 @@
-// libFuzzer harness: WAND.json (parse_wand through the bounded JSON reader), then the ball matching on
-// spheres made from the input's bytes. An accepted wand has 2 or 3 balls of distinct, positive radii and
-// lengths between distinct balls, each longer than its two radii; a match names distinct trusted spheres.
-// Only std::runtime_error (a named refusal) may escape.
+// libFuzzer harness: WAND.json (parse_wand through the bounded JSON reader, and the whole session:
+// parse_wand_session), then the ball matching on spheres made from the input's bytes. An accepted session
+// has 1-8 cameras and every frame an image list of one entry per camera. An accepted wand has 2 or 3 balls of
+// distinct, positive radii and lengths between distinct balls, each longer than its two radii; a match names
+// distinct trusted spheres. Only std::runtime_error (a named refusal) may escape.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <string>
 
+#include "camcal/wand_cal.h"
 #include "common/input.h"
 #include "sphere/wand.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     const std::string text(reinterpret_cast<const char *>(data), size);
+    try {
+        const ballcal::WandSession ses = ballcal::parse_wand_session(text, "dir/wand.json");
+        if (ses.cameras.empty() || ses.cameras.size() > 8 || ses.frames.empty()) __builtin_trap();
+        for (const auto *fs : {&ses.frames, &ses.check_frames})
+            for (const auto &f : *fs)
+                if (f.images.size() != ses.cameras.size()) __builtin_trap();
+    } catch (const std::runtime_error &) {
+    }
     ballcal::Wand w;
     try {
         w = ballcal::parse_wand(ballcal::parse_json_input(text, "wand.json"), "wand.json");

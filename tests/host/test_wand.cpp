@@ -125,11 +125,12 @@ void test_wand_calibration(void **)
             rot_err = Eigen::AngleAxisd(rot(c.rvec) * Rt.transpose()).angle() * 180 / M_PI;
             tr_err = 100 * (Eigen::Vector3d(c.tvec[0], c.tvec[1], c.tvec[2]) - tt).norm() / tt.norm();
         }
-        print_message("      %s: f %+.4f%% (1 sigma %.4f%%), principal point %.3f px off (1 sigma %.3f, %.3f), "
-                      "k1 %+.5f (truth %+.5f); rotation %.5f deg, translation %.4f %% of the baseline; rms "
-                      "%.4f px\n",
-                      c.name.c_str(), fe, 100 * c.sigma[0] / c.cam.fx, pe, c.sigma[2], c.sigma[3], c.cam.dist[0],
-                      tc["dist"][0].get<double>(), rot_err, tr_err, c.rms);
+        print_message(
+            "      %s: f %+.4f%% (1 sigma %.4f%%), principal point %.3f px off (1 sigma %.3f, %.3f), "
+            "k1 %+.5f (truth %+.5f); rotation %.5f deg, translation %.4f %% of the baseline; rms "
+            "%.4f px\n",
+            c.name.c_str(), fe, 100 * c.sigma[0] / c.cam.fx, pe, c.sigma[2], c.sigma[3], c.cam.dist[0],
+            tc["dist"][0].get<double>(), rot_err, tr_err, c.rms);
         assert_true(std::fabs(fe) < 0.05);
         assert_true(pe < 0.6);
         assert_near(c.cam.dist[0], tc["dist"][0].get<double>(), 0.005);
@@ -159,8 +160,9 @@ void test_wand_calibration(void **)
         fo += std::fabs(r.cams[i].cam.fx / truth["cameras"][i]["fx"].get<double>() - 1);
         fa += std::fabs(a.cams[i].cam.fx / truth["cameras"][i]["fx"].get<double>() - 1);
     }
-    print_message("      anchor method (ellipse centres): mean |f error| %.4f %% against the outlines' %.4f %%\n",
-                  100 * fa / 3, 100 * fo / 3);
+    print_message(
+        "      anchor method (ellipse centres): mean |f error| %.4f %% against the outlines' %.4f %%\n",
+        100 * fa / 3, 100 * fo / 3);
 }
 
 void test_wand_session_refused(void **)
@@ -171,7 +173,8 @@ void test_wand_session_refused(void **)
     expect_error([&] { parse(""); }, "cameras must be an array of 1..8 cameras");
     expect_error([&] { parse(R"(, "cameras": [{"name": "a/b", "width": 64, "height": 64}])"); },
                  "name must be 1-64 letters");
-    expect_error([&] { parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}])"); }, "no \"frames\"");
+    expect_error([&] { parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}])"); },
+                 "no \"frames\"");
     expect_error(
         [&] {
             parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
@@ -185,15 +188,14 @@ void test_wand_session_refused(void **)
         },
         "frame 0 twice");
     expect_error(
-        [&] {
-            parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64, "lens": 1}], "frames": [])");
-        },
+        [&] { parse(R"(, "cameras": [{"name": "c", "width": 64, "height": 64, "lens": 1}], "frames": [])"); },
         "lens");
     // a bent three-ball bar is refused, a straight one read
     const std::string three = R"({"format": "ballcal-wand", "version": 1, "wand": {"balls": [{"name": "A",
         "radius_mm": 10}, {"name": "B", "radius_mm": 12}, {"name": "C", "radius_mm": 14}], "lengths": [
         {"balls": ["A", "B"], "mm": 100}, {"balls": ["B", "C"], "mm": 150}, {"balls": ["A", "C"], "mm": )";
-    const std::string cams = R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
+    const std::string cams =
+        R"(, "cameras": [{"name": "c", "width": 64, "height": 64}], "frames": [{"frame": 0,
         "images": {"c": "x.pgm"}}]})";
     expect_error([&] { parse_wand_session(three + "200}]}" + cams, "w.json"); }, "not on one line");
     const WandSession s = parse_wand_session(three + "250}]}" + cams, "dir/w.json");
