@@ -124,13 +124,31 @@ WandSession load_wand_session(const std::string &path)
     return parse_wand_session(read_input_file(path, size_t(64) << 20), path);
 }
 
+void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace &ws,
+                        std::vector<WandObs> &out)
+{
+    Params dp;
+    dp.correction = "none";
+    const bc_params bp = to_fixed(dp);
+    const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
+    for (const auto &sp : fo.spheres) {
+        if (!outline_usable(sp)) continue;
+        WandObs o;
+        o.frame = frame;
+        o.cam = cam;
+        o.edge = sp.edge;
+        o.ecx = sp.ecx;
+        o.ecy = sp.ecy;
+        o.radius_px = std::sqrt(std::max(0.0, sp.ea * sp.eb));
+        o.fit_rms = sp.fit_rms;
+        out.push_back(std::move(o));
+    }
+}
+
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
                                          bool progress)
 {
     std::vector<WandObs> out;
-    Params dp;
-    dp.correction = "none";
-    const bc_params bp = to_fixed(dp);
     bc_workspace ws{};
     Progress pr("calibrate-wand: measuring", frames.size(), progress);
     for (size_t f = 0; f < frames.size(); f++) {
@@ -143,19 +161,7 @@ std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector
                 input_error(path, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
                                       ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
                                       std::to_string(c.height));
-            const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
-            for (const auto &sp : fo.spheres) {
-                if (!outline_usable(sp)) continue;
-                WandObs o;
-                o.frame = f;
-                o.cam = i;
-                o.edge = sp.edge;
-                o.ecx = sp.ecx;
-                o.ecy = sp.ecy;
-                o.radius_px = std::sqrt(std::max(0.0, sp.ea * sp.eb));
-                o.fit_rms = sp.fit_rms;
-                out.push_back(std::move(o));
-            }
+            measure_wand_image(img, f, i, ws, out);
         }
         pr.update(f + 1);
     }

@@ -11,6 +11,8 @@
 #include <nlohmann/json.hpp>
 
 #include "camcal/camcal.h"
+#include "common/image_io.h"
+#include "sphere/engine.h"
 #include "sphere/wand.h"
 
 namespace ballcal
@@ -46,6 +48,9 @@ struct WandObs {
     double ecx = 0, ecy = 0, radius_px = 0;
     double fit_rms = 0; // its ellipse fit's rms, px: the outline's own noise
 };
+// Every sphere of one image whose outline a calibration can fit, as observations of (frame, cam), into out.
+void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace &ws,
+                        std::vector<WandObs> &out);
 // Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order.
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
                                          bool progress);

@@ -325,6 +325,58 @@ void add_correction(CLI::App *sphere, Run &run)
     ide->add_flag("--json", io.json_out, "JSON output");
 }
 
+// The options of a wand session's renderer, shared by wand-simulate and wand-study.
+// (Defaults: the caller's, set before.)
+void add_wand_spec(CLI::App *app, WandSimSpec &ws)
+{
+    app->add_option("--cameras", ws.rig.cameras, "cameras on a circle around the volume")
+        ->check(in(2, 8))
+        ->capture_default_str();
+    app->add_option("--separation-deg", ws.rig.sep_deg, "angle between neighbouring cameras")
+        ->check(in(0, 120))
+        ->capture_default_str();
+    app->add_option("--frames", ws.frames, "synchronised frames rendered")
+        ->check(in(1, 100000))
+        ->capture_default_str();
+    app->add_option("--heldout", ws.heldout,
+                    "further frames rendered for checking: listed as check_frames in wand.json, which "
+                    "calibrate-wand measures after the solve")
+        ->check(in(0, 100000))
+        ->capture_default_str();
+    app->add_option("--radius-a-mm", ws.radius_a_mm, "radius of ball A")
+        ->check(in(0.1, 1000))
+        ->capture_default_str();
+    app->add_option("--radius-b-mm", ws.radius_b_mm,
+                    "radius of ball B (not A's: a ball's identity is its radius)")
+        ->check(in(0.1, 1000))
+        ->capture_default_str();
+    app->add_option("--length-mm", ws.length_mm, "centre-to-centre length of the bar")
+        ->check(in(1, 1e5))
+        ->capture_default_str();
+    app->add_option("--length-sigma-mm", ws.length_sigma_mm,
+                    "the length's stated 1 sigma (written to wand.json)")
+        ->check(in(0, 100))
+        ->capture_default_str();
+    app->add_option("--f", ws.rig.f, "focal length of the first camera, px")
+        ->check(in(50, 1e5))
+        ->capture_default_str();
+    app->add_option("--k1", ws.rig.k1, "radial k1 of the first camera")
+        ->check(in(-1, 1))
+        ->capture_default_str();
+    app->add_option("--width", ws.rig.width, "image width, px")->check(in(64, 8192))->capture_default_str();
+    app->add_option("--height", ws.rig.height, "image height, px")
+        ->check(in(64, 8192))
+        ->capture_default_str();
+    app->add_option("--distance-mm", ws.rig.distance_mm, "camera distance from the volume's centre")
+        ->check(in(10, 1e6))
+        ->capture_default_str();
+    app->add_option("--noise", ws.rig.noise_dn, "Gaussian noise, DN")
+        ->check(in(0, 100))
+        ->capture_default_str();
+    app->add_option("--blur", ws.rig.blur_px, "Gaussian blur, px")->check(in(0, 20))->capture_default_str();
+    app->add_option("--seed", ws.rig.seed, "seed")->capture_default_str();
+}
+
 // sphere calibrate-camera, rig-simulate, rig-study: cameras from spheres (docs/camcal.md)
 void add_camcal(CLI::App &app, Run &run)
 {
@@ -392,56 +444,10 @@ void add_camcal(CLI::App &app, Run &run)
         "render a wand session: a bar of two balls waved through the volume of 2..8 cameras, "
         "with ground truth (wand.json, camK/fNNNN.pgm, truth.json)");
     auto &wso = command<WandSimOpts>(wsim, run, cmd_wand_simulate);
-    WandSimSpec &ws = wso.spec;
-    ws.rig.cameras = 2;
-    ws.rig.distance_mm = 1000;
     wsim->add_option("-o,--out", wso.out, "folder to write")->required();
-    wsim->add_option("--cameras", ws.rig.cameras, "cameras on a circle around the volume")
-        ->check(in(2, 8))
-        ->capture_default_str();
-    wsim->add_option("--separation-deg", ws.rig.sep_deg, "angle between neighbouring cameras")
-        ->check(in(0, 120))
-        ->capture_default_str();
-    wsim->add_option("--frames", ws.frames, "synchronised frames rendered")
-        ->check(in(1, 100000))
-        ->capture_default_str();
-    wsim->add_option("--heldout", ws.heldout,
-                     "further frames rendered for checking: listed as check_frames in wand.json, which "
-                     "calibrate-wand measures after the solve")
-        ->check(in(0, 100000))
-        ->capture_default_str();
-    wsim->add_option("--radius-a-mm", ws.radius_a_mm, "radius of ball A")
-        ->check(in(0.1, 1000))
-        ->capture_default_str();
-    wsim->add_option("--radius-b-mm", ws.radius_b_mm,
-                     "radius of ball B (not A's: a ball's identity is its radius)")
-        ->check(in(0.1, 1000))
-        ->capture_default_str();
-    wsim->add_option("--length-mm", ws.length_mm, "centre-to-centre length of the bar")
-        ->check(in(1, 1e5))
-        ->capture_default_str();
-    wsim->add_option("--length-sigma-mm", ws.length_sigma_mm,
-                     "the length's stated 1 sigma (written to wand.json)")
-        ->check(in(0, 100))
-        ->capture_default_str();
-    wsim->add_option("--f", ws.rig.f, "focal length of the first camera, px")
-        ->check(in(50, 1e5))
-        ->capture_default_str();
-    wsim->add_option("--k1", ws.rig.k1, "radial k1 of the first camera")
-        ->check(in(-1, 1))
-        ->capture_default_str();
-    wsim->add_option("--width", ws.rig.width, "image width, px")->check(in(64, 8192))->capture_default_str();
-    wsim->add_option("--height", ws.rig.height, "image height, px")
-        ->check(in(64, 8192))
-        ->capture_default_str();
-    wsim->add_option("--distance-mm", ws.rig.distance_mm, "camera distance from the volume's centre")
-        ->check(in(10, 1e6))
-        ->capture_default_str();
-    wsim->add_option("--noise", ws.rig.noise_dn, "Gaussian noise, DN")
-        ->check(in(0, 100))
-        ->capture_default_str();
-    wsim->add_option("--blur", ws.rig.blur_px, "Gaussian blur, px")->check(in(0, 20))->capture_default_str();
-    wsim->add_option("--seed", ws.rig.seed, "seed")->capture_default_str();
+    wso.spec.rig.cameras = 2;
+    wso.spec.rig.distance_mm = 1000;
+    add_wand_spec(wsim, wso.spec);
     wsim->add_flag("--json", wso.json_out, "JSON output");
     auto *wcal = sphere->add_subcommand(
         "calibrate-wand",
@@ -467,6 +473,21 @@ void add_camcal(CLI::App &app, Run &run)
         ->check(in(1e-3, 1e3))
         ->capture_default_str();
     wcal->add_flag("--json", wc.json_out, "JSON output");
+    auto *wstudy = sphere->add_subcommand(
+        "wand-study",
+        "Monte Carlo check of calibrate-wand's 1 sigma: a wand-simulate session (same options) calibrated "
+        "over fresh noise draws, the reported 1 sigma against the observed spread");
+    auto &wst = command<WandSimOpts>(wstudy, run, cmd_wand_study);
+    wst.spec.rig.cameras = 2;
+    wst.spec.rig.distance_mm = 1000;
+    wst.spec.rig.width = 640;
+    wst.spec.rig.height = 480;
+    wst.spec.rig.f = 700;
+    wst.spec.frames = 60;
+    wst.spec.heldout = 0;
+    add_wand_spec(wstudy, wst.spec);
+    wstudy->add_option("--trials", wst.trials, "noise draws")->check(in(2, 1e5))->capture_default_str();
+    wstudy->add_flag("--json", wst.json_out, "JSON output");
     auto *rstudy = sphere->add_subcommand(
         "rig-study",
         "Monte Carlo check of calibrate-camera's 1 sigma on the first camera of a rig-simulate rig "

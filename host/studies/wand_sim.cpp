@@ -89,7 +89,7 @@ json ball_truth(const std::vector<SimCam> &cams, const char *name, const Eigen::
 
 } // namespace
 
-json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
+WandLayout wand_layout(const WandSimSpec &s)
 {
     const RigSimSpec &r = s.rig;
     if (r.cameras < 2 || r.cameras > 8) throw UsageError("wand-simulate: 2..8 cameras");
@@ -100,23 +100,49 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
     if (!(s.length_mm > s.radius_a_mm + s.radius_b_mm))
         throw UsageError(
             "wand-simulate: --length-mm must exceed the sum of the radii (the balls would touch)");
-    std::vector<SimCam> cams;
-    for (int i = 0; i < r.cameras; i++) cams.push_back(sim_camera(r, i));
+    WandLayout L;
+    for (int i = 0; i < r.cameras; i++) L.cams.push_back(sim_camera(r, i));
     const WandPath path(r.seed);
     // Sample the path at a hand's pace, keeping the poses every camera sees with the balls apart.
-    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses; // ball A, ball B
     const int want = s.frames + s.heldout;
-    for (int k = 0; k < 200000 && int(poses.size()) < want; k++) {
+    for (int k = 0; k < 200000 && int(L.poses.size()) < want; k++) {
         const double t = 0.0377 * k;
         const Eigen::Vector3d m = path.middle(t), d = path.direction(t);
         const Eigen::Vector3d a = m - 0.5 * s.length_mm * d, b = m + 0.5 * s.length_mm * d;
-        if (seen_apart(cams, a, s.radius_a_mm, b, s.radius_b_mm)) poses.emplace_back(a, b);
+        if (seen_apart(L.cams, a, s.radius_a_mm, b, s.radius_b_mm)) L.poses.emplace_back(a, b);
     }
-    if (int(poses.size()) < want)
+    if (int(L.poses.size()) < want)
         throw std::runtime_error(
-            "wand-simulate: only " + std::to_string(poses.size()) + " of " + std::to_string(want) +
+            "wand-simulate: only " + std::to_string(L.poses.size()) + " of " + std::to_string(want) +
             " poses are seen by every camera: fewer cameras, a smaller --separation-deg or a "
             "shorter --length-mm");
+    return L;
+}
+
+bcr_scene wand_scene(const WandSimSpec &s, const SimCam &c,
+                     const std::pair<Eigen::Vector3d, Eigen::Vector3d> &p, uint64_t seed)
+{
+    bcr_scene sc;
+    bcr_scene_default(&sc);
+    sc.cam = c.cam;
+    sc.noise = s.rig.noise_dn;
+    sc.blur = s.rig.blur_px;
+    sc.bits = s.rig.bits;
+    sc.seed = seed;
+    sc.nspheres = 2;
+    const Eigen::Vector3d Xa = c.R * p.first + c.t, Xb = c.R * p.second + c.t;
+    sc.s[0] = {{Xa(0), Xa(1), Xa(2)}, s.radius_a_mm};
+    sc.s[1] = {{Xb(0), Xb(1), Xb(2)}, s.radius_b_mm};
+    return sc;
+}
+
+json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
+{
+    const RigSimSpec &r = s.rig;
+    const WandLayout L = wand_layout(s);
+    const std::vector<SimCam> &cams = L.cams;
+    const auto &poses = L.poses;
+    const int want = s.frames + s.heldout;
     std::filesystem::create_directories(dir);
     json wand = {
         {"format", "ballcal-wand"},
@@ -151,18 +177,8 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
         truth[k >= s.frames ? "heldout" : "frames"].push_back(ft);
         json images = json::object();
         for (int i = 0; i < r.cameras; i++) {
-            const SimCam &c = cams[size_t(i)];
-            bcr_scene sc;
-            bcr_scene_default(&sc);
-            sc.cam = c.cam;
-            sc.noise = r.noise_dn;
-            sc.blur = r.blur_px;
-            sc.bits = r.bits;
-            sc.seed = r.seed * 1000003 + uint64_t(i) * 1009 + uint64_t(k);
-            sc.nspheres = 2;
-            const Eigen::Vector3d Xa = c.R * a + c.t, Xb = c.R * b + c.t;
-            sc.s[0] = {{Xa(0), Xa(1), Xa(2)}, s.radius_a_mm};
-            sc.s[1] = {{Xb(0), Xb(1), Xb(2)}, s.radius_b_mm};
+            const bcr_scene sc = wand_scene(s, cams[size_t(i)], poses[size_t(k)],
+                                            r.seed * 1000003 + uint64_t(i) * 1009 + uint64_t(k));
             char fn[64];
             std::snprintf(fn, sizeof fn, "cam%d/f%04d.pgm", i, k);
             save_pgm(dir + "/" + fn, render_image(sc));
@@ -189,6 +205,130 @@ int cmd_wand_simulate(const WandSimOpts &o)
             "balls of %.1f and %.1f mm in %s (wand.json, truth.json)\n",
             o.spec.rig.cameras, o.spec.rig.sep_deg, o.spec.frames, o.spec.heldout, o.spec.length_mm,
             o.spec.radius_a_mm, o.spec.radius_b_mm, o.out.c_str());
+    return 0;
+}
+
+} // namespace ballcal
+
+// ---- the Monte Carlo check of calibrate-wand's 1 sigma ----------------------------------------------
+
+namespace ballcal
+{
+
+namespace
+{
+double sample_sd_of(const std::vector<double> &v)
+{
+    double m = 0, q = 0;
+    for (double x : v) m += x / double(v.size());
+    for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
+    return std::sqrt(q);
+}
+
+// The session as calibrate_wand reads it, in memory: the spec's bar and cameras, the frames' ids.
+WandSession study_session(const WandSimSpec &s)
+{
+    WandSession ses;
+    ses.path = "wand-study";
+    ses.wand.balls = {{"A", s.radius_a_mm}, {"B", s.radius_b_mm}};
+    ses.wand.lengths = {{0, 1, s.length_mm, s.length_sigma_mm}};
+    for (int i = 0; i < s.rig.cameras; i++)
+        ses.cameras.push_back({"cam" + std::to_string(i), s.rig.width, s.rig.height, 0});
+    for (int k = 0; k < s.frames; k++) {
+        WandSession::Frame f;
+        f.id = k;
+        for (int i = 0; i < s.rig.cameras; i++) {
+            char fn[64];
+            std::snprintf(fn, sizeof fn, "cam%d/f%04d", i, k);
+            f.images.push_back(fn);
+        }
+        ses.frames.push_back(f);
+    }
+    return ses;
+}
+} // namespace
+
+WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress)
+{
+    if (trials < 2) throw UsageError("wand-study: --trials 2 or more");
+    const WandLayout L = wand_layout(s);
+    const WandSession ses = study_session(s);
+    // per parameter: every trial's estimate and reported 1 sigma
+    std::vector<std::string> names;
+    std::vector<std::vector<double>> est, sig;
+    WandMc r;
+    bc_workspace ws{};
+    Progress pr("wand-study: trials", size_t(trials), progress);
+    for (int t = 0; t < trials; t++) {
+        std::vector<WandObs> obs;
+        for (int k = 0; k < s.frames; k++)
+            for (int i = 0; i < s.rig.cameras; i++) {
+                const bcr_scene sc =
+                    wand_scene(s, L.cams[size_t(i)], L.poses[size_t(k)],
+                               s.rig.seed * 7919 + uint64_t(t) * 104729 + uint64_t(i) * 1009 + uint64_t(k));
+                measure_wand_image(render_image(sc), size_t(k), size_t(i), ws, obs);
+            }
+        WandCalResult cr;
+        try {
+            cr = calibrate_wand(ses, obs, WandCalOptions{});
+        } catch (const std::runtime_error &e) {
+            r.failed.push_back("trial " + std::to_string(t) + ": " + e.what());
+            pr.update(size_t(t + 1));
+            continue;
+        }
+        std::vector<std::pair<std::string, std::pair<double, double>>> row;
+        for (size_t i = 0; i < cr.cams.size(); i++) {
+            const CamCalResult &c = cr.cams[i];
+            for (size_t q : {size_t(0), size_t(1), size_t(2), size_t(3), size_t(4)})
+                row.push_back({c.name + "." + c.names[q], {c.values[q], c.sigma[q]}});
+            if (i > 0)
+                for (size_t q = 8; q < 14; q++)
+                    row.push_back({c.name + "." + c.names[q], {c.values[q], c.sigma[q]}});
+        }
+        if (names.empty()) {
+            for (const auto &x : row) names.push_back(x.first);
+            est.assign(names.size(), {});
+            sig.assign(names.size(), {});
+        }
+        for (size_t q = 0; q < row.size() && q < names.size(); q++) {
+            est[q].push_back(row[q].second.first);
+            sig[q].push_back(row[q].second.second);
+        }
+        r.trials++;
+        pr.update(size_t(t + 1));
+    }
+    pr.done();
+    if (r.trials < 2)
+        throw std::runtime_error("wand-study: fewer than two trials calibrated:\n  " +
+                                 (r.failed.empty() ? std::string() : r.failed[0]));
+    for (size_t q = 0; q < names.size(); q++) {
+        double s2 = 0;
+        for (double x : sig[q]) s2 += x * x / double(sig[q].size());
+        r.rows.push_back({names[q], std::sqrt(s2), sample_sd_of(est[q])});
+    }
+    return r;
+}
+
+int cmd_wand_study(const WandSimOpts &o)
+{
+    const WandMc r = wand_monte_carlo(o.spec, o.trials, !o.json_out);
+    json rows = json::array();
+    for (const auto &x : r.rows)
+        rows.push_back(
+            {{"param", x.param}, {"predicted_sigma", x.predicted}, {"observed_sigma", x.observed}});
+    if (o.json_out) {
+        std::cout << json({{"trials", r.trials}, {"failed", r.failed}, {"rows", rows}}).dump() << "\n";
+        return 0;
+    }
+    std::printf(
+        "calibrate-wand monte carlo: %d noise draws of a %d-camera session (%d frames, %dx%d, f %.0f, "
+        "k1 %.2f, %.1f DN noise), no f given\n  %-12s %12s %12s %7s\n",
+        r.trials, o.spec.rig.cameras, o.spec.frames, o.spec.rig.width, o.spec.rig.height, o.spec.rig.f,
+        o.spec.rig.k1, o.spec.rig.noise_dn, "param", "predicted", "observed", "ratio");
+    for (const auto &x : r.rows)
+        std::printf("  %-12s %12.4g %12.4g %7.3f\n", x.param.c_str(), x.predicted, x.observed,
+                    x.predicted / x.observed);
+    for (const auto &f : r.failed) std::printf("  failed: %s\n", f.c_str());
     return 0;
 }
 

@@ -3,9 +3,12 @@
 // a wand calibration (issue 19), and its check.
 #pragma once
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "camcal/wand_cal.h"
 #include "studies/rig_sim.h"
 
 namespace ballcal
@@ -17,6 +20,17 @@ struct WandSimSpec {
     double radius_a_mm = 10, radius_b_mm = 14, length_mm = 250, length_sigma_mm = 0.002;
 };
 
+// The session's cameras (the rig renderer's) and the bar's poses along the hand's path that every camera sees
+// with both balls whole and apart: frames, then held-out ones. Throws UsageError for a spec out of range.
+struct WandLayout {
+    std::vector<SimCam> cams;
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses; // ball A, ball B (stage frame, mm)
+};
+WandLayout wand_layout(const WandSimSpec &s);
+// Camera c's scene of one pose, its noise drawn from `seed`.
+bcr_scene wand_scene(const WandSimSpec &s, const SimCam &c,
+                     const std::pair<Eigen::Vector3d, Eigen::Vector3d> &p, uint64_t seed);
+
 // Writes DIR/wand.json (the bar and the synchronised frames, per camera), DIR/camK/fNNNN.pgm,
 // DIR/truth.json (every camera's K, distortion and pose; every frame's ball centres and their images)
 // and DIR/camK.truth.yaml (the true cameras as OpenCV YAML, for checks). Returns a summary.
@@ -25,8 +39,25 @@ nlohmann::json simulate_wand(const WandSimSpec &s, const std::string &dir, bool 
 struct WandSimOpts {
     WandSimSpec spec;
     std::string out;
+    int trials = 30; // wand-study's noise draws
     bool json_out = false;
 };
 int cmd_wand_simulate(const WandSimOpts &o);
+
+// Monte Carlo of calibrate-wand's 1 sigma: the session's geometry fixed, `trials` fresh noise draws rendered
+// and calibrated (no f given): per parameter (every camera's fx fy cx cy k1, and the pose of every camera
+// but the first) the reported 1 sigma (RMS over the trials) against the observed spread. A trial that fails
+// is listed, not counted.
+struct WandMc {
+    struct Row {
+        std::string param;
+        double predicted = 0, observed = 0;
+    };
+    std::vector<Row> rows;
+    int trials = 0;
+    std::vector<std::string> failed;
+};
+WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress);
+int cmd_wand_study(const WandSimOpts &o);
 
 } // namespace ballcal

@@ -9,6 +9,8 @@
 // None of ballcal's code is used: the frame comes from POV-Ray, the truth from the pinhole
 // projection of the sphere centres, and lens distortion, blur and noise from OpenCV.
 //
+// --spheres X Y Z R ... renders given spheres instead (tools/povray/pov_wand.py: a wand session).
+//
 // Image formation:
 //   1. POV-Ray renders the undistorted pinhole image at S times the resolution (S = --supersample),
 //      with 3x3 antialiasing on every pixel, linear output (File_Gamma 1), and spheres that
@@ -72,8 +74,8 @@ struct Opts {
     double diffuse = 0.5, phong = 0.0, phong_size = 40.0;
     double stems = 0.0, stem_fg = -1.0; // stem diameter / sphere diameter; grey (default fg)
     double vignette = 0.0, gradient = 0.0;
+    std::vector<double> spheres; // --spheres: X Y Z R per sphere (camera frame, mm) instead of a random scene
 };
-
 
 cv::Matx33d camera_matrix(const Opts &o)
 {
@@ -147,7 +149,8 @@ double seg_seg_dist(cv::Point2d a, cv::Point2d b, cv::Point2d c, cv::Point2d d)
     auto orient = [](cv::Point2d p, cv::Point2d q, cv::Point2d r) { return (q - p).cross(r - p); };
     const double o1 = orient(a, b, c), o2 = orient(a, b, d), o3 = orient(c, d, a), o4 = orient(c, d, b);
     if (((o1 > 0) != (o2 > 0)) && ((o3 > 0) != (o4 > 0))) return 0.0;
-    return std::min(std::min(seg_dist(a, c, d), seg_dist(b, c, d)), std::min(seg_dist(c, a, b), seg_dist(d, a, b)));
+    return std::min(std::min(seg_dist(a, c, d), seg_dist(b, c, d)),
+                    std::min(seg_dist(c, a, b), seg_dist(d, a, b)));
 }
 
 // The stem's image: from the sphere centre's image to its far end (1000 mm along the stem).
@@ -202,7 +205,8 @@ std::vector<Sphere> make_scene(const Opts &o, std::mt19937_64 &rng)
                 const auto theirs = stem_px(o, out[j], stem_dir(o, j));
                 if (seg_dist(dpos[j], mine.first, mine.second) < dext[j] + w + 12) clear = false;
                 if (seg_dist(dp, theirs.first, theirs.second) < ext + o.stems * dext[j] + 12) clear = false;
-                if (seg_seg_dist(mine.first, mine.second, theirs.first, theirs.second) < w + o.stems * dext[j] + 12)
+                if (seg_seg_dist(mine.first, mine.second, theirs.first, theirs.second) <
+                    w + o.stems * dext[j] + 12)
                     clear = false;
             }
         }
@@ -233,8 +237,8 @@ void write_pov(const Opts &o, const std::vector<Sphere> &sph, const std::string 
         f << "light_source { <0,2000,-500> rgb 1 parallel point_at <0,0,800> }\n";
         // Emission gives fg exactly where shade = 0; with shade, a Lambertian part from the
         // light above takes its share, so the grey runs from fg (lit) to fg*(1-shade).
-        finish = "finish { emission " + std::to_string(1.0 - o.shade) + " diffuse " + std::to_string(o.shade) +
-                 " ambient 0 brilliance 1 }";
+        finish = "finish { emission " + std::to_string(1.0 - o.shade) + " diffuse " +
+                 std::to_string(o.shade) + " ambient 0 brilliance 1 }";
     } else {
         // A point lamp: fg where the surface faces it, fg * (1 - diffuse) in its shadow side.
         f << "global_settings { ambient_light rgb 1 }\n";
@@ -350,11 +354,21 @@ int main(int argc, char **argv)
     app.add_option("--stem-fg", o.stem_fg, "stem grey, DN (8-bit scale; default: the sphere's)");
     app.add_option("--vignette", o.vignette, "illumination falloff at the corners, 0..1");
     app.add_option("--gradient", o.gradient, "illumination gradient across the frame, -1..1");
+    app.add_option(
+        "--spheres", o.spheres,
+        "these spheres instead of a random scene: X Y Z R for each, camera frame (x right, y down, "
+        "z forward), mm");
     CLI11_PARSE(app, argc, argv);
+    if (o.spheres.size() % 4) pov::die("pov_spheres", "--spheres takes X Y Z R for each sphere");
 
     pov::make_dir("pov_spheres", o.out);
     std::mt19937_64 rng(o.seed);
-    const std::vector<Sphere> sph = make_scene(o, rng);
+    std::vector<Sphere> sph;
+    if (o.spheres.empty())
+        sph = make_scene(o, rng);
+    else
+        for (size_t k = 0; k + 3 < o.spheres.size(); k += 4)
+            sph.push_back({cv::Vec3d(o.spheres[k], o.spheres[k + 1], o.spheres[k + 2]), o.spheres[k + 3]});
     write_pov(o, sph, o.out + "/scene.pov");
     const cv::Mat hi = pov::render("pov_spheres", o.out + "/scene.pov", o.out + "/render.png",
                                    o.width * o.supersample, o.height * o.supersample, 3);
