@@ -1,6 +1,6 @@
 #!/bin/sh
-# make povray-check: ballcal on sphere scenes, bench cases and line-scan sets it has never seen,
-# ray-traced by POV-Ray (bench cases and line-scan sets after the sphere scenes).
+# make povray-check: ballcal on sphere scenes, bench cases, line-scan sets and a wand session it has never
+# seen, ray-traced by POV-Ray (line-scan sets, the wand session and bench cases after the sphere scenes).
 #
 # Each scene is new (tools/povray/pov_spheres.cpp: random spheres, the largest ones in corners,
 # POV-Ray at 3x resolution with 3x3 antialiasing, then OpenCV for distortion, blur and noise),
@@ -69,6 +69,23 @@ while IFS='|' read -r name limits opts; do
     $B/ballcal linescan score "$S/model.json" --truth "$S/truth.json" --json > "$S/score.json"
     echo "$name|$limits|$opts" >> $D/ls_results.txt
 done < $D/linescan.txt
+
+# A wand session (issue 19): the bar's path and the cameras' poses from ballcal's wand renderer, every image
+# ray-traced by POV-Ray (tools/povray/pov_wand.py: pov_spheres --spheres, supersample 2), the truth rewritten
+# for the POV-Ray cameras. calibrate-wand with no focal length given, scored against that truth, with the
+# anchor method (ellipse centres) beside it.
+# limits: |f error| %, principal point px, relative rotation deg, relative translation % of the baseline,
+# held-out centres rms px, the bar's length in the check frames rms %
+WAND_OPTS="--cameras 2 --separation-deg 40 --frames 80 --heldout 6 --width 800 --height 600 --f 900 --distance-mm 800"
+WAND_LIMITS="0.02 0.5 0.01 0.04 0.01 0.01"
+W=$D/wand
+rm -rf "$W"
+echo "[wand] 2 cameras x 86 frames, ray-tracing (about 7 min on 2 cores)..."
+# shellcheck disable=SC2086 # WAND_OPTS is a word list
+python3 tools/povray/pov_wand.py "$W" $B/ballcal $B/pov_spheres $WAND_OPTS > "$W.log" 2>&1 || { cat "$W.log"; exit 1; }
+$B/ballcal sphere calibrate-wand "$W/wand.json" -o "$W/cal" --truth "$W/truth.json" --compare-centres --json \
+    > "$W/cal.json"
+echo "$WAND_LIMITS|$WAND_OPTS" > $D/wand_results.txt
 
 # Bench cases (issue 17): frames that look like a real bench, 1392x1040, f 1000, spheres of 17-28 px
 # radius, 0.6 px blur, 1.5 DN noise. Each is scored twice: the board's fixed-point core, and the
@@ -227,8 +244,49 @@ for line in open(f"{d}/bench_results.txt"):
     out.append(f"| {name} | {cs['matched']} / {nt}, {cs['rms_px']:.4f} ({cs['worst_px']:.4f}); {cs['flagged']} "
                f"| {hs['matched']}, **{hs['rms_px']:.4f}** ({hs['worst_px']:.4f}) | {lcore} / {lh} | {bad} | "
                f"{'-' if bits is None else f'{bits:.5f} px'} | {'pass' if not why else 'FAIL: ' + ', '.join(why)} |")
+# the wand session
+wand_row = None
+if os.path.exists(f"{d}/wand_results.txt"):
+    limits, opts = open(f"{d}/wand_results.txt").read().rstrip("\n").split("|")
+    lf, lp, lr, lt, lh, ll = map(float, limits.split())
+    cal = json.load(open(f"{d}/wand/cal.json"))
+    why = []
+    cams = cal["cameras"]
+    anchor = cal.get("centres", {}).get("truth", [])
+    out.append("")
+    out.append("| wand (POV-Ray) camera | f error | principal point error | relative rotation | relative translation | "
+               "held-out centres | anchor method: f, principal point, held-out | limits |")
+    out.append("|---|---|---|---|---|---|---|---|")
+    for i, c in enumerate(cams):
+        t = c["truth"]
+        pp = (t["cx_error_px"] ** 2 + t["cy_error_px"] ** 2) ** 0.5
+        if abs(t["f_error_percent"]) > lf: why.append(f"{c['name']} f {t['f_error_percent']:+.4f} % > {lf}")
+        if pp > lp: why.append(f"{c['name']} principal point {pp:.3f} px > {lp}")
+        if t["heldout_rms_px"] > lh: why.append(f"{c['name']} held-out {t['heldout_rms_px']:.4f} px > {lh}")
+        rot = t.get("rotation_error_deg")
+        tr = t.get("translation_error_percent")
+        if rot is not None and rot > lr: why.append(f"{c['name']} rotation {rot:.5f} deg > {lr}")
+        if tr is not None and tr > lt: why.append(f"{c['name']} translation {tr:.4f} % > {lt}")
+        a = anchor[i] if i < len(anchor) else None
+        astr = "-" if a is None else (f"{a['f_error_percent']:+.4f} %, "
+                                      f"{(a['cx_error_px'] ** 2 + a['cy_error_px'] ** 2) ** 0.5:.3f} px, "
+                                      f"{a['heldout_rms_px']:.4f} px")
+        out.append(f"| {c['name']} | {t['f_error_percent']:+.4f} % | {pp:.3f} px | "
+                   f"{'-' if rot is None else f'{rot:.5f} deg'} | {'-' if tr is None else f'{tr:.4f} %'} | "
+                   f"**{t['heldout_rms_px']:.4f}** px | {astr} | {lf} % / {lp} / {lr} deg / {lt} % / {lh} px |")
+    ck = cal.get("check_frames", {})
+    lp_ = ck.get("length_rms_percent")
+    if lp_ is None or lp_ > ll: why.append(f"check frames' length {lp_} % > {ll}")
+    out.append("")
+    out.append(f"wand: `{opts}`; {cal['frames_used']} of {cal['frames']} frames used, {len(cal['rejected'])} views "
+               f"left out; the bar in {ck.get('measured', 0)} check frames: {ck.get('length_rms_mm', float('nan')):.4f} mm "
+               f"rms ({lp_ if lp_ is None else f'{lp_:.4f}'} %, limit {ll} %); start: {cal['start']}; "
+               f"{'pass' if not why else 'FAIL: ' + ', '.join(why)}")
+    ok_all &= not why
+    wand_row = dict(options=opts, limits=[lf, lp, lr, lt, lh, ll], cameras=[c["truth"] for c in cams],
+                    anchor=anchor, check_frames=ck, ok=not why, why=why)
 print("\n".join(out))
 open(f"{d}/summary.md", "w").write("\n".join(out) + "\n")
-json.dump(dict(scenes=rows, pooled_rms_px=pooled, linescan=ls_rows, bench=bench_rows, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
+json.dump(dict(scenes=rows, pooled_rms_px=pooled, linescan=ls_rows, bench=bench_rows, wand=wand_row, ok=ok_all), open(f"{d}/summary.json", "w"), indent=1)
 sys.exit(0 if ok_all else 1)
 PY

@@ -86,6 +86,21 @@ Residuals outline_residuals(const std::vector<SphereView> &views, const std::vec
     return r;
 }
 
+// Each view's outline rms by image, and the outline residuals over the image with where the spheres were seen.
+void fill_coverage(CamCalResult &r, const std::vector<SphereView> &views, const Residuals &res, int w, int h)
+{
+    size_t q = 0;
+    r.view_rms.clear();
+    r.coverage = Coverage{};
+    for (size_t k = 0; k < views.size(); k++) {
+        for (const auto &e : views[k].edge) r.coverage.add(e[0], e[1], res.dist[q++], w, h);
+        r.coverage.seen.push_back({views[k].ecx, views[k].ecy});
+        r.view_rms.push_back({views[k].image, res.view_rms[k]});
+    }
+    const std::string cw = r.coverage.finish(r.name, "sphere", "move the sphere there too");
+    if (!cw.empty()) r.warnings.push_back(cw);
+}
+
 // The radius the outlines ask for: the known-positions solve again from its solution, with the radius
 // free. Run only when the solve with the stated radius fails its check, to say what to fix.
 double fitted_radius(const std::vector<SphereView> &views, double rho, const double *in0, const double *d0,
@@ -275,6 +290,7 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
     const Residuals res = outline_residuals(views, Pb, rho, in, d, &k3, &eb, aa, t);
     const double s2 = res.s2;
     view_rms = res.view_rms;
+    fill_coverage(r, views, res, w, h);
     r.worst = res.worst;
     r.mean_depth_mm = res.zbar;
     r.points = int(n);
@@ -532,6 +548,7 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
         "trades "
         "against a rotation of the whole scene. Use stage-known positions for metrology");
     const Residuals res = outline_residuals(views, P, rho, c.in, c.d, &c.k3, &c.eb, c.aa, c.t);
+    fill_coverage(r, views, res, cam.width, cam.height);
     const double s2 = res.s2;
     r.worst = res.worst;
     r.mean_depth_mm = res.zbar;

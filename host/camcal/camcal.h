@@ -54,6 +54,22 @@ struct SphereView {
     std::string image;
 };
 
+// Where a camera saw its spheres, and how well they fit there: the outline rms over a 9 x 7 grid of the
+// image (NAN: no point in the cell), each sphere's ellipse centre, and the cells no sphere reached.
+struct Coverage {
+    static constexpr int nx = 9, ny = 7;
+    std::vector<double> rms;
+    std::vector<std::array<double, 2>> seen;
+    int empty_cells = 0;
+    // bins one outline point's residual distance (px) at (u, v) of a w x h image
+    void add(double u, double v, double dist, int w, int h);
+    // after the points: the rms per cell and the empty cells; a warning (naming `what`: "ball", "sphere",
+    // and the plot) when any cell is empty
+    std::string finish(const std::string &camera, const std::string &what, const std::string &advice);
+    std::vector<double> s2_;
+    std::vector<int> n_;
+};
+
 struct CamCalResult {
     std::string name;
     Camera cam;                                  // K and distortion (k1 k2 p1 p2 k3)
@@ -75,6 +91,9 @@ struct CamCalResult {
     std::string init_note;
     // images the robust solve left out, with why (known positions)
     std::vector<std::pair<std::string, std::string>> rejected;
+    // the images used, each with its outline rms (px), and the coverage
+    std::vector<std::pair<std::string, double>> view_rms;
+    Coverage coverage;
 };
 // Calibrates one camera: DLT on the ellipse centres for a start, then a bundle adjustment (Ceres, Huber
 // loss) of K, distortion and the pose on the outline points: each point's distance to the predicted

@@ -33,6 +33,32 @@ void check_camera_name(const std::string &name, const std::string &where)
                            "names the camera's .yaml file)");
 }
 
+void Coverage::add(double u, double v, double dist, int w, int h)
+{
+    if (n_.empty()) {
+        s2_.assign(size_t(nx * ny), 0);
+        n_.assign(size_t(nx * ny), 0);
+    }
+    const int gx = std::clamp(int(u * nx / w), 0, nx - 1), gy = std::clamp(int(v * ny / h), 0, ny - 1);
+    s2_[size_t(gy * nx + gx)] += dist * dist;
+    n_[size_t(gy * nx + gx)]++;
+}
+
+std::string Coverage::finish(const std::string &camera, const std::string &what, const std::string &advice)
+{
+    if (n_.empty()) n_.assign(size_t(nx * ny), 0), s2_.assign(size_t(nx * ny), 0);
+    rms.clear();
+    empty_cells = 0;
+    for (size_t g = 0; g < n_.size(); g++) {
+        rms.push_back(n_[g] ? std::sqrt(s2_[g] / n_[g]) : NAN);
+        empty_cells += n_[g] == 0;
+    }
+    if (!empty_cells) return "";
+    return "no " + what + " was seen in " + std::to_string(empty_cells) + " of " + std::to_string(nx * ny) +
+           " cells of a " + std::to_string(nx) + " x " + std::to_string(ny) + " grid over the image (" + camera +
+           "_residuals.png): the lens model is extrapolated there; " + advice;
+}
+
 bool outline_usable(const SphereOut &s)
 {
     return !(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS));

@@ -269,6 +269,22 @@ struct WandOutlineCost {
         return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
     }
 };
+// One outline point of a sphere at a stage-known position P (stage frame, mm): the stage's pose in the world
+// (saa, st: stage -> camera 0) carries it to the world, and the residual is OutlineCost's.
+struct StageOutlineCost {
+    double u, v, rho, P[3];
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *saa,
+                    const T *st, T *res) const
+    {
+        const T Ps[3] = {T(P[0]), T(P[1]), T(P[2])};
+        T Pw[3];
+        ceres::AngleAxisRotatePoint(saa, Ps, Pw);
+        for (int k = 0; k < 3; k++) Pw[k] += st[k];
+        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, Pw, res);
+    }
+};
+
 // The anchor method's residual: the ball's centre projected (pinhole and distortion) minus its ellipse
 // centre, px: what easyWand and OpenLPT fit.
 struct WandCentreCost {
@@ -573,6 +589,15 @@ struct WandSolve {
         use.assign(obs.size(), false);
         obs_why.assign(obs.size(), "");
         offs = bar_offsets(s.wand);
+        if (o.stage && !o.centres_only) {
+            stage = o.stage;
+            if (stage->views.size() != s.cameras.size())
+                throw std::logic_error("calibrate_wand: stage views are per WAND.json camera");
+            for (const auto &v : stage->views) {
+                stage_use.emplace_back(v.size(), true);
+                stage_why.emplace_back(v.size(), "");
+            }
+        }
     }
 
     Camera camera(size_t i) const { return cams[i].camera(s.cameras[i]); }
@@ -650,6 +675,19 @@ struct WandSolve {
             cams[i].in[0] = cams[i].in[1] = f;
             cams[i].in[2] = (c.width - 1) / 2.0;
             cams[i].in[3] = (c.height - 1) / 2.0;
+            if (stage && stage->views[i].size() >= 6) { // the stage's DLT is the better start
+                std::array<double, 3> rv, tv;
+                const Camera k = dlt_init(stage->views[i], c.width, c.height, &rv, &tv, c.name);
+                cams[i].in[0] = k.fx;
+                cams[i].in[1] = k.fy;
+                cams[i].in[2] = k.cx;
+                cams[i].in[3] = k.cy;
+                cams[i].d[0] = 0;
+                std::snprintf(buf, sizeof buf, "%s: the DLT on its %zu stage positions' ellipse centres (f %.1f px)",
+                              c.name.c_str(), stage->views[i].size(), k.fx);
+                how = buf;
+                stage_dlt.push_back({i, {rv, tv}});
+            }
             note += (note.empty() ? "" : "; ") + how;
             start_note.push_back(how.substr(c.name.size() + 2));
         }
@@ -700,6 +738,19 @@ struct WandSolve {
             posed[bj] = true;
         }
         for (size_t f = 0; f < s.frames.size(); f++) init_bar(f, cen);
+        // the stage in the world from the first camera with a DLT: stage -> camera i -> camera 0
+        if (stage) {
+            if (stage_dlt.empty())
+                input_error(s.path, "the stage positions need 6 or more images in one camera for a start");
+            const size_t i = stage_dlt[0].first;
+            const Eigen::Matrix3d Rsi = rot(stage_dlt[0].second.first.data()), Ri = rot(cams[i].aa);
+            const Eigen::Vector3d tsi(stage_dlt[0].second.second[0], stage_dlt[0].second.second[1],
+                                      stage_dlt[0].second.second[2]),
+                ti(cams[i].t[0], cams[i].t[1], cams[i].t[2]);
+            to_aa(Ri.transpose() * Rsi, saa);
+            const Eigen::Vector3d tw = Ri.transpose() * (tsi - ti);
+            for (int q = 0; q < 3; q++) st[q] = tw(q);
+        }
         return note;
     }
 
@@ -796,6 +847,13 @@ struct WandSolve {
     }
     std::vector<bool> obs_rejected_;
     std::vector<WandCam> start_cams;     // the start of each camera
+    // stage positions (opt.stage, not in the anchor method): the stage's pose, and which views are used
+    const WandStage *stage = nullptr;
+    std::vector<std::pair<size_t, std::pair<std::array<double, 3>, std::array<double, 3>>>> stage_dlt;
+    double saa[3] = {0, 0, 0}, st[3] = {0, 0, 0};
+    std::vector<std::vector<bool>> stage_use;
+    long stage_col = -1; // the stage pose's first column in the covariance
+    std::vector<std::vector<std::string>> stage_why;
     std::vector<std::string> start_note; // and how it was found
 
     std::array<double, 3> ball(size_t f, size_t b) const
@@ -848,6 +906,18 @@ struct WandSolve {
                 in_prob[f] = true;
             }
         }
+        if (stage)
+            for (size_t i = 0; i < cams.size(); i++)
+                for (size_t k = 0; k < stage->views[i].size(); k++) {
+                    if (!stage_use[i][k]) continue;
+                    const SphereView &sv = stage->views[i][k];
+                    WandCam &c = cams[i];
+                    for (const auto &e : sv.edge)
+                        prob.AddResidualBlock(
+                            new ceres::AutoDiffCostFunction<StageOutlineCost, 2, 4, 4, 1, 1, 3, 3, 3, 3>(
+                                new StageOutlineCost{e[0], e[1], stage->radius_mm, {sv.pos_mm[0], sv.pos_mm[1], sv.pos_mm[2]}}),
+                            new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t, saa, st);
+                }
         for (size_t i = 0; i < cams.size(); i++) {
             if (!prob.HasParameterBlock(cams[i].in))
                 input_error(s.cameras[i].name, "sees no ball in any frame the solve uses");
@@ -875,11 +945,32 @@ struct WandSolve {
                     nc += sz[q];
                 }
             }
+            if (stage && prob.HasParameterBlock(saa)) {
+                stage_col = nc;
+                cb.push_back(saa);
+                cb.push_back(st);
+                nc += 6;
+            }
             for (size_t f = 0; f < s.frames.size(); f++)
                 if (in_prob[f]) fb.push_back({pos[f].data(), dir[f].data()});
             *cov = schur_covariance(prob, cb, fb);
         }
         return sum;
+    }
+
+    // A stage view's outline distances through the current solution.
+    std::vector<double> stage_dist(size_t i, size_t k) const
+    {
+        std::vector<double> out;
+        const SphereView &sv = stage->views[i][k];
+        const WandCam &c = cams[i];
+        for (const auto &e : sv.edge) {
+            double res[2];
+            StageOutlineCost{e[0], e[1], stage->radius_mm, {sv.pos_mm[0], sv.pos_mm[1], sv.pos_mm[2]}}(
+                c.in, c.d, &c.k3, &c.eb, c.aa, c.t, saa, st, res);
+            out.push_back(std::hypot(res[0], res[1]));
+        }
+        return out;
     }
 
     // Each observation's residuals through the current solution: outline points' distances (centres: the
@@ -1005,6 +1096,32 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
                 newly++;
             }
         }
+        // stage views: the same rule over the stage's images
+        if (w.stage) {
+            std::vector<double> srms;
+            std::vector<std::pair<size_t, size_t>> sidx;
+            for (size_t i = 0; i < s.cameras.size(); i++)
+                for (size_t k = 0; k < w.stage->views[i].size(); k++) {
+                    if (!w.stage_use[i][k]) continue;
+                    double ss = 0;
+                    const std::vector<double> dk = w.stage_dist(i, k);
+                    for (double d : dk) ss += d * d;
+                    srms.push_back(std::sqrt(ss / double(std::max<size_t>(1, dk.size()))));
+                    sidx.push_back({i, k});
+                }
+            const double smed = median(srms);
+            for (size_t sq = 0; sq < srms.size(); sq++)
+                if (srms[sq] > std::max(0.1, 8 * smed)) {
+                    char why[240];
+                    std::snprintf(why, sizeof why,
+                                  "its outline is %.3g px rms from the predicted one, %.3g times the median stage "
+                                  "image's (%.3g px): its stage position or its sphere disagree with the rest",
+                                  srms[sq], srms[sq] / std::max(smed, 1e-12), smed);
+                    w.stage_use[sidx[sq].first][sidx[sq].second] = false;
+                    w.stage_why[sidx[sq].first][sidx[sq].second] = why;
+                    newly++;
+                }
+        }
         if (!newly) break;
     }
     // how well the solution explains the outlines, against how well ellipses do
@@ -1128,6 +1245,42 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         }
     }
     r.length_rms_mm = lstat.rms(0);
+    // the stage: its pose, 1 sigma, views used and left out
+    if (w.stage) {
+        r.has_stage = true;
+        double s2 = 0;
+        size_t n = 0;
+        for (size_t i = 0; i < s.cameras.size(); i++) {
+            double si = 0;
+            size_t ni = 0;
+            int used_i = 0;
+            for (size_t k = 0; k < w.stage->views[i].size(); k++) {
+                if (!w.stage_use[i][k]) {
+                    r.stage_rejected.push_back({w.stage->views[i][k].image, w.stage_why[i][k]});
+                    continue;
+                }
+                used_i++;
+                for (double d : w.stage_dist(i, k)) si += d * d, ni++;
+            }
+            r.stage_views.push_back(used_i);
+            r.stage_rms.push_back(ni ? std::sqrt(si / double(ni)) : NAN);
+            s2 += si;
+            n += ni;
+        }
+        for (size_t k = 0; k < w.obs.size(); k++)
+            if (w.use[k] && w.frame_ok[w.obs[k].frame] && w.obs[k].ball >= 0)
+                for (double d : w.obs_dist(k)) s2 += d * d, n++;
+        const double s2r = s2 / std::max(1.0, double(n) - 16.0 * double(s.cameras.size()) - 5.0 * used - 6);
+        for (int q = 0; q < 3; q++) {
+            r.stage_rvec[size_t(q)] = w.saa[q];
+            r.stage_tvec[size_t(q)] = w.st[q];
+            if (cov.size() && w.stage_col >= 0) {
+                r.stage_rvec_sigma[size_t(q)] = std::sqrt(std::max(0.0, s2r * cov(w.stage_col + q, w.stage_col + q)));
+                r.stage_tvec_sigma[size_t(q)] =
+                    std::sqrt(std::max(0.0, s2r * cov(w.stage_col + 3 + q, w.stage_col + 3 + q)));
+            }
+        }
+    }
     // each camera's result
     const size_t N = s.cameras.size();
     for (size_t i = 0; i < N; i++) {
@@ -1141,22 +1294,16 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         std::vector<double> dist;
         double zsum = 0;
         int zn = 0;
-        WandCoverage cv;
-        const int GX = WandCoverage::nx, GY = WandCoverage::ny;
-        std::vector<double> gs(size_t(GX * GY), 0);
-        std::vector<int> gn(size_t(GX * GY), 0);
+        Coverage &cv = cr.coverage;
         for (size_t k = 0; k < w.obs.size(); k++) {
             if (w.obs[k].cam != i || !w.use[k] || !w.frame_ok[w.obs[k].frame] || w.obs[k].ball < 0) continue;
             cr.spheres++;
             const std::vector<double> dk = w.obs_dist(k);
             for (size_t q = 0; q < dk.size(); q++) {
                 dist.push_back(dk[q]);
-                const double u = o.centres_only ? w.obs[k].ecx : w.obs[k].edge[q][0],
-                             v = o.centres_only ? w.obs[k].ecy : w.obs[k].edge[q][1];
-                const int gx = std::clamp(int(u * GX / s.cameras[i].width), 0, GX - 1),
-                          gy = std::clamp(int(v * GY / s.cameras[i].height), 0, GY - 1);
-                gs[size_t(gy * GX + gx)] += dk[q] * dk[q];
-                gn[size_t(gy * GX + gx)]++;
+                cv.add(o.centres_only ? w.obs[k].ecx : w.obs[k].edge[q][0],
+                       o.centres_only ? w.obs[k].ecy : w.obs[k].edge[q][1], dk[q], s.cameras[i].width,
+                       s.cameras[i].height);
             }
             cv.seen.push_back({w.obs[k].ecx, w.obs[k].ecy});
             const std::array<double, 3> P = w.ball(w.obs[k].frame, size_t(w.obs[k].ball));
@@ -1165,18 +1312,8 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             zsum += X(2);
             zn++;
         }
-        for (size_t g = 0; g < gs.size(); g++) {
-            cv.rms.push_back(gn[g] ? std::sqrt(gs[g] / gn[g]) : NAN);
-            cv.empty_cells += gn[g] == 0;
-        }
-        if (cv.empty_cells)
-            cr.warnings.push_back(
-                "no ball was seen in " + std::to_string(cv.empty_cells) + " of " + std::to_string(GX * GY) +
-                " cells of a " + std::to_string(GX) + " x " + std::to_string(GY) + " grid over the image (" +
-                s.cameras[i].name +
-                "_residuals.png): the lens model is extrapolated there; wave the bar through "
-                "them");
-        r.coverage.push_back(cv);
+        const std::string cw = cv.finish(s.cameras[i].name, "ball", "wave the bar through them");
+        if (!cw.empty()) cr.warnings.push_back(cw);
         double s2 = 0;
         for (double d : dist) s2 += d * d, cr.worst = std::max(cr.worst, d);
         cr.points = int(dist.size());

@@ -55,9 +55,17 @@ void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
                                          bool progress);
 
+// Stage-known positions in the same solve (a mixed rig): RIG.json's spheres, one per image, at positions in
+// the stage's frame, whose pose in the world (camera 0's frame) is solved with the rest.
+struct WandStage {
+    double radius_mm = 0;
+    std::vector<std::vector<SphereView>> views; // per WAND.json camera (empty: none)
+};
+
 struct WandCalOptions {
-    double max_rms_px = 0.5;   // refuse a solve whose outlines are left over this
-    bool centres_only = false; // the anchor method: ellipse centres as the centres' images (easyWand's)
+    double max_rms_px = 0.5;          // refuse a solve whose outlines are left over this
+    bool centres_only = false;        // the anchor method: ellipse centres as the centres' images (easyWand's)
+    const WandStage *stage = nullptr; // stage-known positions too (ignored by the anchor method)
 };
 
 // One camera's view of one frame after the solve.
@@ -77,18 +85,8 @@ struct WandFrame {
     std::string why;
 };
 
-// Where one camera saw the balls, and how well they fit there: the outline rms over a 9 x 7 grid of the
-// image (NAN: no point in the cell), and each used ball's ellipse centre.
-struct WandCoverage {
-    static constexpr int nx = 9, ny = 7;
-    std::vector<double> rms;
-    std::vector<std::array<double, 2>> seen;
-    int empty_cells = 0;
-};
-
 struct WandCalResult {
-    std::vector<CamCalResult> cams; // rvec/tvec: camera 0's frame (the world) to camera i
-    std::vector<WandCoverage> coverage;
+    std::vector<CamCalResult> cams; // rvec/tvec: camera 0's frame (the world) to camera i; coverage of the balls
     std::string start; // how the starting focal lengths were found
     std::vector<WandView> views;
     std::vector<WandFrame> frames;
@@ -97,6 +95,13 @@ struct WandCalResult {
     double scale_sigma_rel = 0;                 // the scale's 1 sigma from the length's stated tolerance
     double length_rms_mm = NAN;                 // free-triangulation length error over the frames used
     int renamed = 0;                            // ball names corrected by the first solve's projections
+    // with stage positions: the stage's pose in the world (stage -> camera 0), its 1 sigma (rad, mm), and
+    // per camera the stage views used and their rms; the stage views left out, by image, with why
+    bool has_stage = false;
+    std::array<double, 3> stage_rvec{}, stage_tvec{}, stage_rvec_sigma{}, stage_tvec_sigma{};
+    std::vector<int> stage_views;
+    std::vector<double> stage_rms;
+    std::vector<std::pair<std::string, std::string>> stage_rejected;
     int frames_used = 0;
 };
 

@@ -149,6 +149,58 @@ void print_camera(const std::string &name, const CamCalResult &r, const json &jc
     for (const auto &w : r.warnings) std::printf("  warning: %s\n", w.c_str());
 }
 
+json coverage_json(const Coverage &c)
+{
+    return {{"nx", c.nx}, {"ny", c.ny}, {"rms_px", c.rms}, {"empty_cells", c.empty_cells}};
+}
+
+// The ten used images of a camera whose outlines fit worst, with their rms.
+json worst_images_json(const CamCalResult &r)
+{
+    std::vector<std::pair<std::string, double>> v = r.view_rms;
+    std::sort(v.begin(), v.end(), [](const auto &a, const auto &b) { return a.second > b.second; });
+    json out = json::array();
+    for (size_t k = 0; k < v.size() && k < 10; k++) out.push_back({{"image", v[k].first}, {"rms_px", v[k].second}});
+    return out;
+}
+
+std::string csv_field(const std::string &x)
+{
+    if (x.find_first_of(",\"\n") == std::string::npos) return x;
+    std::string o = "\"";
+    for (char c : x) o += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return o + "\"";
+}
+
+// Every image of a camera: its stage position, outline rms, used or rejected, and why.
+void write_views_csv(const std::string &path, const CamCalResult &r, const std::vector<SphereView> &views)
+{
+    std::ofstream f(path);
+    f << "image,x_mm,y_mm,z_mm,points,rms_px,status,why\n";
+    for (const SphereView &v : views) {
+        std::string status = "used", why;
+        double rms = NAN;
+        for (const auto &x : r.view_rms)
+            if (x.first == v.image) rms = x.second;
+        for (const auto &x : r.rejected)
+            if (x.first == v.image) status = "rejected", why = x.second;
+        f << csv_field(v.image) << "," << v.pos_mm[0] << "," << v.pos_mm[1] << "," << v.pos_mm[2] << ","
+          << v.edge.size() << "," << rms << "," << status << "," << csv_field(why) << "\n";
+    }
+}
+
+// The outline rms over the image's grid (0: nothing seen) with each sphere seen marked.
+void residuals_png(const std::string &path, const std::string &name, const CamCalResult &c, const std::string &what)
+{
+    std::vector<double> cells = c.coverage.rms;
+    for (double &x : cells)
+        if (!std::isfinite(x)) x = 0;
+    heatmap_png(path,
+                name + ": outline rms per cell (0: none seen), " + std::to_string(c.coverage.seen.size()) + " " + what,
+                cells, Coverage::nx, Coverage::ny, 0, c.cam.width - 1, 0, c.cam.height - 1, c.coverage.seen,
+                "rms (px)", what + " seen");
+}
+
 // Camera i from camera 0, against the truth's when there is one.
 json relative_pose_json(const std::vector<CamCalResult> &res, size_t i, const json &truth, bool json_out)
 {
@@ -215,9 +267,14 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
         const RigCamera &rc = rig.cameras[ci];
         const CamCalResult &r = res[ci];
         json jc = camera_json(rc.name, r, known);
+        jc["coverage"] = coverage_json(r.coverage);
+        jc["worst_images"] = worst_images_json(r);
         if (!cmd.out.empty()) {
             save_camera_yaml(cmd.out + "/" + rc.name + ".yaml", r.cam);
             jc["yaml"] = cmd.out + "/" + rc.name + ".yaml";
+            write_views_csv(cmd.out + "/" + rc.name + "_views.csv", r, allviews[ci]);
+            jc["views_csv"] = cmd.out + "/" + rc.name + "_views.csv";
+            residuals_png(cmd.out + "/" + rc.name + "_residuals.png", rc.name, r, "spheres");
             if (!r.grid_sigma.empty()) {
                 std::vector<std::array<double, 2>> seen; // where the spheres were measured
                 for (const SphereView &v : allviews[ci]) seen.push_back({v.ecx, v.ecy});
@@ -249,13 +306,6 @@ namespace ballcal::cli
 
 namespace
 {
-std::string csv_field(const std::string &x)
-{
-    if (x.find_first_of(",\"\n") == std::string::npos) return x;
-    std::string o = "\"";
-    for (char c : x) o += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return o + "\"";
-}
 
 // The truth's cameras and held-out balls carried into the calibration's world, as score_camera reads them:
 // per camera {fx, fy, cx, cy, heldout: [{stage_mm, u, v}]}. The calibration's world (camera 0's frame as
@@ -352,10 +402,6 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
     return out;
 }
 
-json coverage_json(const WandCoverage &c)
-{
-    return {{"nx", c.nx}, {"ny", c.ny}, {"rms_px", c.rms}, {"empty_cells", c.empty_cells}};
-}
 
 void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
 {
@@ -384,6 +430,29 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, progress);
     WandCalOptions opt;
     opt.max_rms_px = cmd.max_rms_px;
+    WandStage stage;
+    if (!cmd.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
+        const Rig rig = load_rig(cmd.stage);
+        if (!rig.cameras[0].positions_known)
+            input_error(cmd.stage, "has no stage positions (its CSVs name images alone): a mixed rig needs "
+                                   "stage-known positions");
+        stage.radius_mm = rig.radius_mm;
+        stage.views.resize(s.cameras.size());
+        for (const RigCamera &rc : rig.cameras) {
+            size_t ci = s.cameras.size();
+            for (size_t i = 0; i < s.cameras.size(); i++)
+                if (s.cameras[i].name == rc.name) ci = i;
+            if (ci == s.cameras.size())
+                input_error(cmd.stage, "camera '" + rc.name + "' is not one of WAND.json's cameras");
+            if (rc.width != s.cameras[ci].width || rc.height != s.cameras[ci].height)
+                input_error(cmd.stage, "camera '" + rc.name + "' is " + std::to_string(rc.width) + " x " +
+                                           std::to_string(rc.height) + " there and " +
+                                           std::to_string(s.cameras[ci].width) + " x " +
+                                           std::to_string(s.cameras[ci].height) + " in WAND.json");
+            stage.views[ci] = measure_rig_camera(rc);
+        }
+        opt.stage = &stage;
+    }
     const WandCalResult r = calibrate_wand(s, obs, opt);
     json jr = {{"wand", cmd.wand},
                {"start", r.start},
@@ -398,7 +467,7 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     for (size_t i = 0; i < r.cams.size(); i++) {
         const CamCalResult &c = r.cams[i];
         json jc = camera_json(c.name, c, false);
-        jc["coverage"] = coverage_json(r.coverage[i]);
+        jc["coverage"] = coverage_json(c.coverage);
         if (!scores.is_null()) jc["truth"] = scores[i];
         if (!cmd.out.empty()) {
             const std::string base = cmd.out + "/" + c.name;
@@ -406,20 +475,13 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             save_pose_yaml(base + ".pose.yaml", Pose{c.rvec, c.tvec});
             jc["yaml"] = base + ".yaml";
             jc["pose"] = base + ".pose.yaml";
-            std::vector<double> cells = r.coverage[i].rms;
-            for (double &x : cells)
-                if (!std::isfinite(x)) x = 0;
-            heatmap_png(base + "_residuals.png",
-                        c.name + ": outline rms per cell (0: no ball seen), " +
-                            std::to_string(r.coverage[i].seen.size()) + " balls",
-                        cells, WandCoverage::nx, WandCoverage::ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
-                        r.coverage[i].seen, "rms (px)", "balls seen");
+            residuals_png(base + "_residuals.png", c.name, c, "balls");
             if (!c.grid_sigma.empty())
                 heatmap_png(base + "_uncertainty.png",
                             c.name + ": projection 1 sigma of a point at " +
                                 std::to_string(int(c.mean_depth_mm)) + " mm",
                             c.grid_sigma, c.grid_nx, c.grid_ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
-                            r.coverage[i].seen, "1 sigma (px)", "balls seen");
+                            c.coverage.seen, "1 sigma (px)", "balls seen");
         }
         if (!cmd.json_out) {
             print_camera(c.name, c, json::object(), false);
@@ -449,6 +511,47 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             jp["stereo_yaml"] = st;
         }
         jr["relative_poses"].push_back(jp);
+    }
+    if (r.has_stage) {
+        json sj = {{"rig", cmd.stage},
+                   {"radius_mm", stage.radius_mm},
+                   {"rvec_stage_to_world", r.stage_rvec},
+                   {"tvec_stage_to_world_mm", r.stage_tvec},
+                   {"rvec_sigma_rad", r.stage_rvec_sigma},
+                   {"tvec_sigma_mm", r.stage_tvec_sigma},
+                   {"views", r.stage_views},
+                   {"rms_px", r.stage_rms},
+                   {"rejected", json::array()}};
+        for (const auto &x : r.stage_rejected) sj["rejected"].push_back({{"image", x.first}, {"why", x.second}});
+        if (!truth.is_null()) { // the truth's stage is its world: camera 0's pose is stage -> camera 0
+            const json &t0 = truth["cameras"][0];
+            RelativePose p;
+            p.rvec = r.stage_rvec;
+            const double rot_err = rotation_error_deg(
+                p, {0, 0, 0}, {t0["rvec"][0].get<double>(), t0["rvec"][1].get<double>(), t0["rvec"][2].get<double>()});
+            const double te = std::hypot(r.stage_tvec[0] - t0["tvec"][0].get<double>(),
+                                         r.stage_tvec[1] - t0["tvec"][1].get<double>(),
+                                         r.stage_tvec[2] - t0["tvec"][2].get<double>());
+            sj["truth"] = {{"rotation_error_deg", rot_err}, {"translation_error_mm", te}};
+        }
+        jr["stage"] = sj;
+        if (!cmd.json_out) {
+            std::printf("stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), tvec %.3f %.3f "
+                        "%.3f mm (1 sigma %.2g %.2g %.2g)",
+                        cmd.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
+                        r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0], r.stage_tvec[1],
+                        r.stage_tvec[2], r.stage_tvec_sigma[0], r.stage_tvec_sigma[1], r.stage_tvec_sigma[2]);
+            if (sj.contains("truth"))
+                std::printf("; against truth %.5f deg, %.4f mm", sj["truth"]["rotation_error_deg"].get<double>(),
+                            sj["truth"]["translation_error_mm"].get<double>());
+            std::printf("\n");
+            for (size_t i = 0; i < r.stage_views.size(); i++)
+                if (r.stage_views[i])
+                    std::printf("  %s: %d stage images, outline rms %.4f px\n", s.cameras[i].name.c_str(),
+                                r.stage_views[i], r.stage_rms[i]);
+            for (const auto &x : r.stage_rejected)
+                std::printf("  left out: %s: %s\n", x.first.c_str(), x.second.c_str());
+        }
     }
     // rejected and corrected, by name; the worst views
     json rej = json::array(), notes = json::array();

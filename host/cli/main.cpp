@@ -465,6 +465,10 @@ void add_camcal(CLI::App &app, Run &run)
                      "folder for <camera>.yaml, <camera>.pose.yaml (world = the first camera), "
                      "<cam0>-<camK>.stereo.yaml (R, T), calibration.json, views.csv and the plots");
     wcal->add_option("--truth", wc.truth, "truth.json from sphere wand-simulate: score against it");
+    wcal->add_option("--stage", wc.stage,
+                     "RIG.json of stage-known positions (calibrate-camera's input, cameras named as in "
+                     "WAND.json): solved together with the wand's frames, the stage's pose in the world with "
+                     "the rest (a mixed rig)");
     wcal->add_flag("--compare-centres", wc.centres,
                    "also the anchor method (the ellipse centres as the centres' images, as easyWand fits), "
                    "with --truth scored beside the outlines' solve");

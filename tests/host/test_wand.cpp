@@ -2,6 +2,7 @@
 // k1 -0.2 to -0.08, 2 DN noise, 0.7 px blur) and a bar of 10 and 14 mm balls at 250 mm waved through them,
 // no focal length given. With a ball hidden in one view, a wrong sphere in another and a bad outline in
 // two frames of 30, the calibration still meets its figures and names every view it left out or changed.
+// With stage-known positions of the same cameras in the same solve (a mixed rig), the stage's pose is found.
 // The session's reader refuses what it cannot use, by name.
 #include <cmath>
 #include <cstring>
@@ -13,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "camcal/wand_cal.h"
+#include "studies/rig_sim.h"
 #include "studies/wand_sim.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -165,6 +167,66 @@ void test_wand_calibration(void **)
         100 * fa / 3, 100 * fo / 3);
 }
 
+// A mixed rig: the same three cameras, 12 stage-known positions of a 12 mm sphere (rig-simulate's renderer)
+// and the first 12 wand frames of test_wand_calibration's session, solved together: the stage's pose in the
+// world is found, and the principal points, which a short wand session leaves loose, are held.
+void test_wand_with_stage(void **)
+{
+    const std::string dir = "build/test/wandcal", rdir = "build/test/wandcal_stage";
+    const WandSession full = load_wand_session(dir + "/wand.json"); // written by test_wand_calibration
+    RigSimSpec rs;
+    rs.cameras = 3;
+    rs.sep_deg = 40;
+    rs.width = 640;
+    rs.height = 480;
+    rs.f = 700;
+    rs.distance_mm = 800;
+    rs.positions = 12;
+    rs.heldout = 0;
+    std::filesystem::remove_all(rdir);
+    const json rtruth = simulate_rig(rs, rdir, false);
+    const json truth = json::parse(std::ifstream(dir + "/truth.json"));
+    // the same cameras in both renderers
+    for (size_t i = 0; i < 3; i++)
+        assert_true(rtruth["cameras"][i]["fx"] == truth["cameras"][i]["fx"] &&
+                    rtruth["cameras"][i]["rvec"] == truth["cameras"][i]["rvec"]);
+    const Rig rig = load_rig(rdir + "/rig.json");
+    WandStage st;
+    st.radius_mm = rig.radius_mm;
+    for (const auto &c : rig.cameras) st.views.push_back(measure_rig_camera(c));
+    WandSession s = full;
+    s.frames.resize(12);
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, false);
+    WandCalOptions o;
+    const WandCalResult alone = calibrate_wand(s, obs, o);
+    o.stage = &st;
+    const WandCalResult mixed = calibrate_wand(s, obs, o);
+    assert_true(mixed.has_stage);
+    assert_non_null(std::strstr(mixed.start.c_str(), "the DLT on its 12 stage positions"));
+    double pa = 0, pm = 0;
+    for (size_t i = 0; i < 3; i++) {
+        const json &tc = truth["cameras"][i];
+        pa = std::max(pa, std::hypot(alone.cams[i].cam.cx - tc["cx"].get<double>(),
+                                     alone.cams[i].cam.cy - tc["cy"].get<double>()));
+        pm = std::max(pm, std::hypot(mixed.cams[i].cam.cx - tc["cx"].get<double>(),
+                                     mixed.cams[i].cam.cy - tc["cy"].get<double>()));
+        assert_int_equal(mixed.stage_views[i], 12);
+        assert_true(mixed.stage_rms[i] < 0.04);
+    }
+    // the stage's pose: the truth's world is the stage, camera 0's pose stage -> camera 0
+    const Eigen::Matrix3d Rs = rot(mixed.stage_rvec), Rt = rot(truth["cameras"][0]["rvec"]);
+    const double rot_err = Eigen::AngleAxisd(Rs * Rt.transpose()).angle() * 180 / M_PI;
+    const double t_err = (Eigen::Vector3d(mixed.stage_tvec[0], mixed.stage_tvec[1], mixed.stage_tvec[2]) -
+                          vec(truth["cameras"][0]["tvec"]))
+                             .norm();
+    print_message("      12 wand frames alone: principal points within %.3f px; with 12 stage positions: %.3f px; "
+                  "the stage's pose %.5f deg, %.4f mm from truth (1 sigma %.2g rad, %.2g mm)\n",
+                  pa, pm, rot_err, t_err, mixed.stage_rvec_sigma[1], mixed.stage_tvec_sigma[2]);
+    assert_true(pm < 0.5 * pa);
+    assert_true(rot_err < 0.02 && t_err < 0.5);
+    assert_true(mixed.stage_rejected.empty());
+}
+
 void test_wand_session_refused(void **)
 {
     const std::string bar = R"("format": "ballcal-wand", "version": 1, "wand": {"balls": [{"name": "A",
@@ -207,6 +269,7 @@ int main()
 {
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_wand_calibration),
+        cmocka_unit_test(test_wand_with_stage),
         cmocka_unit_test(test_wand_session_refused),
     };
     return cmocka_run_group_tests_name("wand calibration", tests, nullptr, nullptr);
