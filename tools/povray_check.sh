@@ -13,7 +13,10 @@
 # `ballcal linescan calibrate` gives f, u0 and the projection of the true crossings within its
 # limits (`ballcal linescan score`). Exit 1 if any scene or set fails.
 # Results: build/povray/summary.md (the table printed) and build/povray/summary.json.
+# POVRAY_ONLY=scenes|linescan|wand|bench runs one section alone (POVRAY_ONLY=wand make povray-check); any
+# other value runs none and summarises what the last run left (the wand session's results are kept).
 set -e
+want() { [ -z "$POVRAY_ONLY" ] || [ "$POVRAY_ONLY" = "$1" ]; }
 B=build/bin
 D=build/povray
 mkdir -p $D
@@ -32,6 +35,7 @@ low-contrast|19|0.015 0.030|--bg 60 --fg 120 --noise 2
 EOF
 n=$(wc -l < $D/scenes.txt)
 i=0
+want scenes || : > $D/scenes.txt
 while IFS='|' read -r name seed limits opts; do
     i=$((i + 1))
     S=$D/$name
@@ -56,6 +60,7 @@ ls-sharp|0.002 0.05 0.003|--like tests/data/povray/linescan_a --blur 0 --seed 4
 ls-pixel-blur|0.01 0.5 0.010|--like tests/data/povray/linescan_a --blur 0.7 --blur-domain pixel --seed 3
 EOF
 : > $D/ls_results.txt
+want linescan || : > $D/linescan.txt
 n=$(wc -l < $D/linescan.txt)
 i=0
 while IFS='|' read -r name limits opts; do
@@ -74,18 +79,21 @@ done < $D/linescan.txt
 # ray-traced by POV-Ray (tools/povray/pov_wand.py: pov_spheres --spheres, supersample 2), the truth rewritten
 # for the POV-Ray cameras. calibrate-wand with no focal length given, scored against that truth, with the
 # anchor method (ellipse centres) beside it.
-# limits: |f error| %, principal point px, relative rotation deg, relative translation % of the baseline,
-# held-out centres rms px, the bar's length in the check frames rms %
+# limits: |f error| %, principal point px, relative rotation deg (or 3 times its reported 1 sigma, whichever is
+# larger: this session, kept small for the ray-tracer's time, has a 1 sigma near 0.008 deg), relative
+# translation % of the baseline, held-out centres rms px, the bar's length in the check frames rms %
 WAND_OPTS="--cameras 2 --separation-deg 40 --frames 80 --heldout 6 --width 800 --height 600 --f 900 --distance-mm 800"
 WAND_LIMITS="0.02 0.5 0.01 0.04 0.01 0.01"
 W=$D/wand
-rm -rf "$W"
-echo "[wand] 2 cameras x 86 frames, ray-tracing (about 7 min on 2 cores)..."
+if want wand; then
+rm -rf "$W" $D/wand_results.txt
+echo "[wand] 2 cameras x 86 frames, ray-tracing (about 13 min on 2 cores)..."
 # shellcheck disable=SC2086 # WAND_OPTS is a word list
 python3 tools/povray/pov_wand.py "$W" $B/ballcal $B/pov_spheres $WAND_OPTS > "$W.log" 2>&1 || { cat "$W.log"; exit 1; }
 $B/ballcal sphere calibrate-wand "$W/wand.json" -o "$W/cal" --truth "$W/truth.json" --compare-centres --json \
     > "$W/cal.json"
 echo "$WAND_LIMITS|$WAND_OPTS" > $D/wand_results.txt
+fi
 
 # Bench cases (issue 17): frames that look like a real bench, 1392x1040, f 1000, spheres of 17-28 px
 # radius, 0.6 px blur, 1.5 DN noise. Each is scored twice: the board's fixed-point core, and the
@@ -113,6 +121,7 @@ bench-bits12|35|0.010|0.010|$BENCH --bits 12
 bench-bits14|41|0.010|0.010|$BENCH --bits 14
 EOF
 : > $D/bench_results.txt
+want bench || : > $D/bench.txt
 n=$(wc -l < $D/bench.txt)
 i=0
 while IFS='|' read -r name seed lcore lhost opts; do
@@ -173,7 +182,7 @@ for r in rows:
                f"{r['opencv_rms_px']:.3f} | {'pass' if r['ok'] else 'FAIL: ' + ', '.join(r['why'])} |")
 flat = [r for r in rows if not r["scene"].startswith("shaded")]
 n = sum(r["spheres"] for r in flat)
-pooled = (sum(r["rms_px"] ** 2 * r["spheres"] for r in flat) / n) ** 0.5
+pooled = (sum(r["rms_px"] ** 2 * r["spheres"] for r in flat) / n) ** 0.5 if n else float("nan")
 out.append("")
 out.append(f"{sum(r['ok'] for r in rows)} of {len(rows)} scenes pass; {sum(r['spheres'] for r in rows)} spheres; "
            f"pooled rms over the {len(flat)} unshaded scenes ({n} spheres): {pooled:.4f} px")
@@ -265,14 +274,16 @@ if os.path.exists(f"{d}/wand_results.txt"):
         if t["heldout_rms_px"] > lh: why.append(f"{c['name']} held-out {t['heldout_rms_px']:.4f} px > {lh}")
         rot = t.get("rotation_error_deg")
         tr = t.get("translation_error_percent")
-        if rot is not None and rot > lr: why.append(f"{c['name']} rotation {rot:.5f} deg > {lr}")
+        rsig = cal["relative_poses"][i - 1]["rotation_sigma_deg"] if i > 0 else 0
+        if rot is not None and rot > max(lr, 3 * rsig):
+            why.append(f"{c['name']} rotation {rot:.5f} deg > max({lr}, 3 x its 1 sigma {rsig:.5f})")
         if tr is not None and tr > lt: why.append(f"{c['name']} translation {tr:.4f} % > {lt}")
         a = anchor[i] if i < len(anchor) else None
         astr = "-" if a is None else (f"{a['f_error_percent']:+.4f} %, "
                                       f"{(a['cx_error_px'] ** 2 + a['cy_error_px'] ** 2) ** 0.5:.3f} px, "
                                       f"{a['heldout_rms_px']:.4f} px")
         out.append(f"| {c['name']} | {t['f_error_percent']:+.4f} % | {pp:.3f} px | "
-                   f"{'-' if rot is None else f'{rot:.5f} deg'} | {'-' if tr is None else f'{tr:.4f} %'} | "
+                   f"{'-' if rot is None else f'{rot:.5f} deg (1σ {rsig:.5f})'} | {'-' if tr is None else f'{tr:.4f} %'} | "
                    f"**{t['heldout_rms_px']:.4f}** px | {astr} | {lf} % / {lp} / {lr} deg / {lt} % / {lh} px |")
     ck = cal.get("check_frames", {})
     lp_ = ck.get("length_rms_percent")

@@ -86,7 +86,8 @@ Residuals outline_residuals(const std::vector<SphereView> &views, const std::vec
     return r;
 }
 
-// Each view's outline rms by image, and the outline residuals over the image with where the spheres were seen.
+// Each view's outline rms by image, and the outline residuals over the image with where the spheres were
+// seen.
 void fill_coverage(CamCalResult &r, const std::vector<SphereView> &views, const Residuals &res, int w, int h)
 {
     size_t q = 0;

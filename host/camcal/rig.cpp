@@ -55,8 +55,8 @@ std::string Coverage::finish(const std::string &camera, const std::string &what,
     }
     if (!empty_cells) return "";
     return "no " + what + " was seen in " + std::to_string(empty_cells) + " of " + std::to_string(nx * ny) +
-           " cells of a " + std::to_string(nx) + " x " + std::to_string(ny) + " grid over the image (" + camera +
-           "_residuals.png): the lens model is extrapolated there; " + advice;
+           " cells of a " + std::to_string(nx) + " x " + std::to_string(ny) + " grid over the image (" +
+           camera + "_residuals.png): the lens model is extrapolated there; " + advice;
 }
 
 bool outline_usable(const SphereOut &s)

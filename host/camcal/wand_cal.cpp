@@ -683,7 +683,8 @@ struct WandSolve {
                 cams[i].in[2] = k.cx;
                 cams[i].in[3] = k.cy;
                 cams[i].d[0] = 0;
-                std::snprintf(buf, sizeof buf, "%s: the DLT on its %zu stage positions' ellipse centres (f %.1f px)",
+                std::snprintf(buf, sizeof buf,
+                              "%s: the DLT on its %zu stage positions' ellipse centres (f %.1f px)",
                               c.name.c_str(), stage->views[i].size(), k.fx);
                 how = buf;
                 stage_dlt.push_back({i, {rv, tv}});
@@ -722,11 +723,26 @@ struct WandSolve {
                                                        "already placed: it cannot be placed in the rig");
             }
             std::vector<Eigen::Vector3d> a, b;
-            for (const auto &e : cen)
-                if (e.second.count(bi) && e.second.count(bj)) {
-                    a.push_back(e.second.at(bi));
-                    b.push_back(e.second.at(bj));
+            if (s.wand.symmetric()) // the ends' names are arbitrary in each view: the bar's middles
+                for (size_t f = 0; f < s.frames.size(); f++) {
+                    const auto e0 = cen.find({f, 0}), e1 = cen.find({f, 1});
+                    if (e0 == cen.end() || e1 == cen.end()) continue;
+                    if (!e0->second.count(bi) || !e0->second.count(bj) || !e1->second.count(bi) ||
+                        !e1->second.count(bj))
+                        continue;
+                    a.push_back(0.5 * (e0->second.at(bi) + e1->second.at(bi)));
+                    b.push_back(0.5 * (e0->second.at(bj) + e1->second.at(bj)));
                 }
+            else
+                for (const auto &e : cen)
+                    if (e.second.count(bi) && e.second.count(bj)) {
+                        a.push_back(e.second.at(bi));
+                        b.push_back(e.second.at(bj));
+                    }
+            if (a.size() < 4)
+                input_error(s.cameras[bj].name,
+                            "shares fewer than 4 frames of the whole bar with the cameras "
+                            "already placed: it cannot be placed in the rig");
             Eigen::Matrix3d R;
             Eigen::Vector3d t;
             umeyama(a, b, R, t);
@@ -737,6 +753,7 @@ struct WandSolve {
             for (int q = 0; q < 3; q++) cams[bj].t[q] = tj(q);
             posed[bj] = true;
         }
+        if (s.wand.symmetric()) consistent_ends(cen);
         for (size_t f = 0; f < s.frames.size(); f++) init_bar(f, cen);
         // the stage in the world from the first camera with a DLT: stage -> camera i -> camera 0
         if (stage) {
@@ -752,6 +769,37 @@ struct WandSolve {
             for (int q = 0; q < 3; q++) st[q] = tw(q);
         }
         return note;
+    }
+
+    // A symmetric bar's ends named alike in every view of a frame: each camera's two centres, carried into
+    // the world, are paired with the first camera's (in index order) that saw both, and swapped when the
+    // other pairing is nearer.
+    void consistent_ends(std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> &cen)
+    {
+        auto world = [&](size_t i, const Eigen::Vector3d &C) {
+            const Eigen::Vector3d t(cams[i].t[0], cams[i].t[1], cams[i].t[2]);
+            return Eigen::Vector3d(rot(cams[i].aa).transpose() * (C - t));
+        };
+        for (size_t f = 0; f < s.frames.size(); f++) {
+            const auto e0 = cen.find({f, 0}), e1 = cen.find({f, 1});
+            if (e0 == cen.end() || e1 == cen.end()) continue;
+            long ref = -1;
+            for (size_t i = 0; i < s.cameras.size(); i++) {
+                if (!e0->second.count(i) || !e1->second.count(i)) continue;
+                if (ref < 0) {
+                    ref = long(i);
+                    continue;
+                }
+                const Eigen::Vector3d r0 = world(size_t(ref), e0->second.at(size_t(ref))),
+                                      r1 = world(size_t(ref), e1->second.at(size_t(ref))),
+                                      c0 = world(i, e0->second.at(i)), c1 = world(i, e1->second.at(i));
+                if ((c0 - r1).norm() + (c1 - r0).norm() < (c0 - r0).norm() + (c1 - r1).norm()) {
+                    std::swap(e0->second.at(i), e1->second.at(i));
+                    for (size_t k : by_frame[f])
+                        if (obs[k].cam == i && obs[k].ball >= 0) obs[k].ball = 1 - obs[k].ball;
+                }
+            }
+        }
     }
 
     // A frame's bar from the cameras that named every ball in it: the balls' world centres averaged.
@@ -846,7 +894,7 @@ struct WandSolve {
         return changed;
     }
     std::vector<bool> obs_rejected_;
-    std::vector<WandCam> start_cams;     // the start of each camera
+    std::vector<WandCam> start_cams; // the start of each camera
     // stage positions (opt.stage, not in the anchor method): the stage's pose, and which views are used
     const WandStage *stage = nullptr;
     std::vector<std::pair<size_t, std::pair<std::array<double, 3>, std::array<double, 3>>>> stage_dlt;
@@ -915,7 +963,10 @@ struct WandSolve {
                     for (const auto &e : sv.edge)
                         prob.AddResidualBlock(
                             new ceres::AutoDiffCostFunction<StageOutlineCost, 2, 4, 4, 1, 1, 3, 3, 3, 3>(
-                                new StageOutlineCost{e[0], e[1], stage->radius_mm, {sv.pos_mm[0], sv.pos_mm[1], sv.pos_mm[2]}}),
+                                new StageOutlineCost{e[0],
+                                                     e[1],
+                                                     stage->radius_mm,
+                                                     {sv.pos_mm[0], sv.pos_mm[1], sv.pos_mm[2]}}),
                             new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t, saa, st);
                 }
         for (size_t i = 0; i < cams.size(); i++) {
@@ -1113,10 +1164,11 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
             for (size_t sq = 0; sq < srms.size(); sq++)
                 if (srms[sq] > std::max(0.1, 8 * smed)) {
                     char why[240];
-                    std::snprintf(why, sizeof why,
-                                  "its outline is %.3g px rms from the predicted one, %.3g times the median stage "
-                                  "image's (%.3g px): its stage position or its sphere disagree with the rest",
-                                  srms[sq], srms[sq] / std::max(smed, 1e-12), smed);
+                    std::snprintf(
+                        why, sizeof why,
+                        "its outline is %.3g px rms from the predicted one, %.3g times the median stage "
+                        "image's (%.3g px): its stage position or its sphere disagree with the rest",
+                        srms[sq], srms[sq] / std::max(smed, 1e-12), smed);
                     w.stage_use[sidx[sq].first][sidx[sq].second] = false;
                     w.stage_why[sidx[sq].first][sidx[sq].second] = why;
                     newly++;
@@ -1275,7 +1327,8 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             r.stage_rvec[size_t(q)] = w.saa[q];
             r.stage_tvec[size_t(q)] = w.st[q];
             if (cov.size() && w.stage_col >= 0) {
-                r.stage_rvec_sigma[size_t(q)] = std::sqrt(std::max(0.0, s2r * cov(w.stage_col + q, w.stage_col + q)));
+                r.stage_rvec_sigma[size_t(q)] =
+                    std::sqrt(std::max(0.0, s2r * cov(w.stage_col + q, w.stage_col + q)));
                 r.stage_tvec_sigma[size_t(q)] =
                     std::sqrt(std::max(0.0, s2r * cov(w.stage_col + 3 + q, w.stage_col + 3 + q)));
             }
@@ -1394,8 +1447,46 @@ std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResu
             for (size_t q = 0; q < idx.size(); q++)
                 ok[q] = unit_centre(obs[idx[q]].edge, r.cams[i].cam, u[q]);
             const WandMatch m = name_by_radius(s.wand, u, ok);
-            if (!m.found || m.ambiguous) continue;
+            if (!m.found || (m.ambiguous && !s.wand.symmetric())) continue;
             for (size_t b = 0; b < m.sphere.size(); b++) obs[idx[size_t(m.sphere[b])]].ball = int(b);
+        }
+        // a symmetric bar: each camera's ends paired with the first camera's by the rays' distances
+        if (s.wand.symmetric()) {
+            auto ray = [&](size_t k, Eigen::Vector3d &o, Eigen::Vector3d &d) {
+                Eigen::Vector3d C;
+                const size_t i = obs[k].cam;
+                if (!unit_centre(obs[k].edge, r.cams[i].cam, C)) return false;
+                const Eigen::Matrix3d R = rot(cams[i].aa);
+                o = -R.transpose() * Eigen::Vector3d(cams[i].t[0], cams[i].t[1], cams[i].t[2]);
+                d = R.transpose() * C.normalized();
+                return true;
+            };
+            auto gap = [&](size_t ka, size_t kb) {
+                Eigen::Vector3d oa, da, ob, db;
+                if (!ray(ka, oa, da) || !ray(kb, ob, db)) return 1e9;
+                const Eigen::Vector3d n = da.cross(db);
+                return n.norm() > 1e-12 ? std::fabs((ob - oa).dot(n)) / n.norm() : (ob - oa).cross(da).norm();
+            };
+            std::vector<std::array<long, 2>> ends(s.cameras.size(), {-1, -1});
+            for (size_t k : by_frame[f])
+                if (obs[k].ball >= 0) ends[obs[k].cam][size_t(obs[k].ball)] = long(k);
+            long ref = -1;
+            for (size_t i = 0; i < ends.size(); i++) {
+                if (ends[i][0] < 0 || ends[i][1] < 0) continue;
+                if (ref < 0) {
+                    ref = long(i);
+                    continue;
+                }
+                const auto &e = ends[size_t(ref)];
+                const double same = gap(size_t(e[0]), size_t(ends[i][0])) +
+                                    gap(size_t(e[1]), size_t(ends[i][1])),
+                             swapped = gap(size_t(e[0]), size_t(ends[i][1])) +
+                                       gap(size_t(e[1]), size_t(ends[i][0]));
+                if (swapped < same) {
+                    obs[size_t(ends[i][0])].ball = 1;
+                    obs[size_t(ends[i][1])].ball = 0;
+                }
+            }
         }
         WandFrame fr;
         fr.id = s.check_frames.size() > f ? s.check_frames[f].id : int(f);

@@ -160,7 +160,8 @@ json worst_images_json(const CamCalResult &r)
     std::vector<std::pair<std::string, double>> v = r.view_rms;
     std::sort(v.begin(), v.end(), [](const auto &a, const auto &b) { return a.second > b.second; });
     json out = json::array();
-    for (size_t k = 0; k < v.size() && k < 10; k++) out.push_back({{"image", v[k].first}, {"rms_px", v[k].second}});
+    for (size_t k = 0; k < v.size() && k < 10; k++)
+        out.push_back({{"image", v[k].first}, {"rms_px", v[k].second}});
     return out;
 }
 
@@ -190,13 +191,15 @@ void write_views_csv(const std::string &path, const CamCalResult &r, const std::
 }
 
 // The outline rms over the image's grid (0: nothing seen) with each sphere seen marked.
-void residuals_png(const std::string &path, const std::string &name, const CamCalResult &c, const std::string &what)
+void residuals_png(const std::string &path, const std::string &name, const CamCalResult &c,
+                   const std::string &what)
 {
     std::vector<double> cells = c.coverage.rms;
     for (double &x : cells)
         if (!std::isfinite(x)) x = 0;
     heatmap_png(path,
-                name + ": outline rms per cell (0: none seen), " + std::to_string(c.coverage.seen.size()) + " " + what,
+                name + ": outline rms per cell (0: none seen), " + std::to_string(c.coverage.seen.size()) +
+                    " " + what,
                 cells, Coverage::nx, Coverage::ny, 0, c.cam.width - 1, 0, c.cam.height - 1, c.coverage.seen,
                 "rms (px)", what + " seen");
 }
@@ -340,11 +343,19 @@ double wand_alignment(const WandSession &s, const WandCalResult &r, const json &
     for (size_t f = 0; f < s.frames.size(); f++) {
         if (r.frames[f].rejected || !tf.count(s.frames[f].id)) continue;
         const json &balls = (*tf[s.frames[f].id])["balls"];
+        std::vector<Eigen::Vector3d> T, E;
         for (size_t k = 0; k < s.wand.balls.size() && k < balls.size(); k++) {
             const auto P = wand_ball(s, r, f, k);
-            a.emplace_back(balls[k]["center_mm"][0].get<double>(), balls[k]["center_mm"][1].get<double>(),
+            T.emplace_back(balls[k]["center_mm"][0].get<double>(), balls[k]["center_mm"][1].get<double>(),
                            balls[k]["center_mm"][2].get<double>());
-            b.emplace_back(P[0], P[1], P[2]);
+            E.emplace_back(P[0], P[1], P[2]);
+        }
+        if (s.wand.symmetric() && T.size() == 2) { // its ends are not named: the middle
+            a.push_back(0.5 * (T[0] + T[1]));
+            b.push_back(0.5 * (E[0] + E[1]));
+        } else {
+            a.insert(a.end(), T.begin(), T.end());
+            b.insert(b.end(), E.begin(), E.end());
         }
     }
     A.resize(3, long(a.size()));
@@ -401,7 +412,6 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
     }
     return out;
 }
-
 
 void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
 {
@@ -522,13 +532,15 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
                    {"views", r.stage_views},
                    {"rms_px", r.stage_rms},
                    {"rejected", json::array()}};
-        for (const auto &x : r.stage_rejected) sj["rejected"].push_back({{"image", x.first}, {"why", x.second}});
+        for (const auto &x : r.stage_rejected)
+            sj["rejected"].push_back({{"image", x.first}, {"why", x.second}});
         if (!truth.is_null()) { // the truth's stage is its world: camera 0's pose is stage -> camera 0
             const json &t0 = truth["cameras"][0];
             RelativePose p;
             p.rvec = r.stage_rvec;
             const double rot_err = rotation_error_deg(
-                p, {0, 0, 0}, {t0["rvec"][0].get<double>(), t0["rvec"][1].get<double>(), t0["rvec"][2].get<double>()});
+                p, {0, 0, 0},
+                {t0["rvec"][0].get<double>(), t0["rvec"][1].get<double>(), t0["rvec"][2].get<double>()});
             const double te = std::hypot(r.stage_tvec[0] - t0["tvec"][0].get<double>(),
                                          r.stage_tvec[1] - t0["tvec"][1].get<double>(),
                                          r.stage_tvec[2] - t0["tvec"][2].get<double>());
@@ -536,13 +548,16 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         }
         jr["stage"] = sj;
         if (!cmd.json_out) {
-            std::printf("stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), tvec %.3f %.3f "
+            std::printf("stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), "
+                        "tvec %.3f %.3f "
                         "%.3f mm (1 sigma %.2g %.2g %.2g)",
-                        cmd.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
-                        r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0], r.stage_tvec[1],
-                        r.stage_tvec[2], r.stage_tvec_sigma[0], r.stage_tvec_sigma[1], r.stage_tvec_sigma[2]);
+                        cmd.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2],
+                        r.stage_rvec_sigma[0], r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0],
+                        r.stage_tvec[1], r.stage_tvec[2], r.stage_tvec_sigma[0], r.stage_tvec_sigma[1],
+                        r.stage_tvec_sigma[2]);
             if (sj.contains("truth"))
-                std::printf("; against truth %.5f deg, %.4f mm", sj["truth"]["rotation_error_deg"].get<double>(),
+                std::printf("; against truth %.5f deg, %.4f mm",
+                            sj["truth"]["rotation_error_deg"].get<double>(),
                             sj["truth"]["translation_error_mm"].get<double>());
             std::printf("\n");
             for (size_t i = 0; i < r.stage_views.size(); i++)

@@ -347,7 +347,7 @@ void add_wand_spec(CLI::App *app, WandSimSpec &ws)
         ->check(in(0.1, 1000))
         ->capture_default_str();
     app->add_option("--radius-b-mm", ws.radius_b_mm,
-                    "radius of ball B (not A's: a ball's identity is its radius)")
+                    "radius of ball B (A's too: a symmetric bar, its ends told apart across the cameras)")
         ->check(in(0.1, 1000))
         ->capture_default_str();
     app->add_option("--length-mm", ws.length_mm, "centre-to-centre length of the bar")

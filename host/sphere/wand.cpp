@@ -35,9 +35,9 @@ Wand parse_wand(const json &j, const std::string &name)
         ball.radius_mm = json_number(b, "radius_mm", name + ": " + where, 0.01, 1e4);
         for (const auto &o : out.balls) {
             if (o.name == ball.name) bad(where + ": the name " + ball.name + " twice");
-            if (std::fabs(o.radius_mm - ball.radius_mm) < 1e-9)
+            if (std::fabs(o.radius_mm - ball.radius_mm) < 1e-9 && w["balls"].size() == 3)
                 bad(where + ": radius " + std::to_string(ball.radius_mm) + " mm is " + o.name +
-                    "'s too (a ball's identity is its radius)");
+                    "'s too (a three-ball wand's balls are told apart by their radii)");
         }
         out.balls.push_back(ball);
     }

@@ -22,13 +22,15 @@ struct Wand {
         size_t a = 0, b = 0; // ball indices
         double mm = 0, sigma_mm = 0;
     };
-    std::vector<Ball> balls; // 2 or 3, radii distinct
+    std::vector<Ball> balls; // 2 or 3; a three-ball wand's radii distinct
     std::vector<Length> lengths;
+    // two balls of one radius: the bar is symmetric, its ends told apart by geometry alone (across cameras)
+    bool symmetric() const { return balls.size() == 2 && balls[0].radius_mm == balls[1].radius_mm; }
 };
 
 // Reads the "wand" block of WAND.json (the rest, the frames, is the calibration's); throws naming the file
-// and the field. Bounded (the shared JSON reader), two or three balls of distinct radii, each length
-// between two named balls and longer than their radii.
+// and the field. Bounded (the shared JSON reader), two balls (of one radius or two) or three of distinct
+// radii, each length between two named balls and longer than their radii.
 Wand parse_wand(const nlohmann::json &j, const std::string &name);
 Wand load_wand(const std::string &path);
 

@@ -95,8 +95,7 @@ WandLayout wand_layout(const WandSimSpec &s)
     if (r.cameras < 2 || r.cameras > 8) throw UsageError("wand-simulate: 2..8 cameras");
     if (s.frames < 1 || s.heldout < 0)
         throw UsageError("wand-simulate: --frames 1 or more, --heldout 0 or more");
-    if (!(s.radius_a_mm > 0 && s.radius_b_mm > 0) || s.radius_a_mm == s.radius_b_mm)
-        throw UsageError("wand-simulate: two different ball radii (a ball's identity is its radius)");
+    if (!(s.radius_a_mm > 0 && s.radius_b_mm > 0)) throw UsageError("wand-simulate: positive ball radii");
     if (!(s.length_mm > s.radius_a_mm + s.radius_b_mm))
         throw UsageError(
             "wand-simulate: --length-mm must exceed the sum of the radii (the balls would touch)");

@@ -1,8 +1,8 @@
 // libFuzzer harness: WAND.json (parse_wand through the bounded JSON reader, and the whole session:
 // parse_wand_session), then the ball matching on spheres made from the input's bytes. An accepted session
-// has 1-8 cameras and every frame an image list of one entry per camera. An accepted wand has 2 or 3 balls of
-// distinct, positive radii and lengths between distinct balls, each longer than its two radii; a match names
-// distinct trusted spheres. Only std::runtime_error (a named refusal) may escape.
+// has 1-8 cameras and every frame an image list of one entry per camera. An accepted wand has 2 balls, or 3
+// of distinct, positive radii and lengths between distinct balls, each longer than its two radii; a match
+// names distinct trusted spheres. Only std::runtime_error (a named refusal) may escape.
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -34,7 +34,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (size_t i = 0; i < w.balls.size(); i++) {
         if (!(w.balls[i].radius_mm > 0)) __builtin_trap();
         for (size_t j = 0; j < i; j++)
-            if (w.balls[i].radius_mm == w.balls[j].radius_mm) __builtin_trap();
+            if (w.balls[i].radius_mm == w.balls[j].radius_mm && w.balls.size() == 3) __builtin_trap();
     }
     for (const auto &l : w.lengths)
         if (l.a == l.b || l.a >= w.balls.size() || l.b >= w.balls.size() ||

@@ -397,10 +397,11 @@ void test_wand_simulate(void **)
         [&] {
             ballcal::parse_wand(
                 nlohmann::json::parse(R"({"format": "ballcal-wand", "version": 1, "wand": {"balls":
-            [{"name": "A", "radius_mm": 10}, {"name": "B", "radius_mm": 10}], "lengths": []}})"),
+            [{"name": "A", "radius_mm": 10}, {"name": "B", "radius_mm": 12}, {"name": "C", "radius_mm": 10}],
+            "lengths": []}})"),
                 "w.json");
         },
-        "a ball's identity is its radius");
+        "a three-ball wand's balls are told apart by their radii");
     expect_error(
         [&] {
             ballcal::parse_wand(
@@ -409,13 +410,10 @@ void test_wand_simulate(void **)
                 "w.json");
         },
         "no ball named C");
-    // refused: one camera, equal radii, a bar shorter than its balls
+    // refused: one camera, a bar shorter than its balls
     w.rig.cameras = 1;
     expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "2..8 cameras");
     w.rig.cameras = 2;
-    w.radius_b_mm = w.radius_a_mm;
-    expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "two different ball radii");
-    w.radius_b_mm = 14;
     w.length_mm = 20;
     expect_error([&] { ballcal::simulate_wand(w, dir, false); }, "must exceed the sum of the radii");
 }

@@ -3,6 +3,7 @@
 // no focal length given. With a ball hidden in one view, a wrong sphere in another and a bad outline in
 // two frames of 30, the calibration still meets its figures and names every view it left out or changed.
 // With stage-known positions of the same cameras in the same solve (a mixed rig), the stage's pose is found.
+// A symmetric bar (equal balls) is calibrated by geometry alone.
 // The session's reader refuses what it cannot use, by name.
 #include <cmath>
 #include <cstring>
@@ -219,12 +220,60 @@ void test_wand_with_stage(void **)
     const double t_err = (Eigen::Vector3d(mixed.stage_tvec[0], mixed.stage_tvec[1], mixed.stage_tvec[2]) -
                           vec(truth["cameras"][0]["tvec"]))
                              .norm();
-    print_message("      12 wand frames alone: principal points within %.3f px; with 12 stage positions: %.3f px; "
-                  "the stage's pose %.5f deg, %.4f mm from truth (1 sigma %.2g rad, %.2g mm)\n",
-                  pa, pm, rot_err, t_err, mixed.stage_rvec_sigma[1], mixed.stage_tvec_sigma[2]);
+    print_message(
+        "      12 wand frames alone: principal points within %.3f px; with 12 stage positions: %.3f px; "
+        "the stage's pose %.5f deg, %.4f mm from truth (1 sigma %.2g rad, %.2g mm)\n",
+        pa, pm, rot_err, t_err, mixed.stage_rvec_sigma[1], mixed.stage_tvec_sigma[2]);
     assert_true(pm < 0.5 * pa);
     assert_true(rot_err < 0.02 && t_err < 0.5);
     assert_true(mixed.stage_rejected.empty());
+}
+
+// A symmetric bar (two 12 mm balls): the ends are told apart by geometry alone, the cameras placed on the
+// bar's middles and each view's ends paired across the cameras; the calibration meets the same figures.
+void test_wand_symmetric(void **)
+{
+    WandSimSpec w;
+    w.rig.cameras = 3;
+    w.rig.sep_deg = 40;
+    w.rig.width = 640;
+    w.rig.height = 480;
+    w.rig.f = 700;
+    w.rig.distance_mm = 800;
+    w.frames = 30;
+    w.heldout = 3;
+    w.radius_a_mm = w.radius_b_mm = 12;
+    const std::string dir = "build/test/wandsym";
+    std::filesystem::remove_all(dir);
+    simulate_wand(w, dir, false);
+    const json truth = json::parse(std::ifstream(dir + "/truth.json"));
+    const WandSession s = load_wand_session(dir + "/wand.json");
+    assert_true(s.wand.symmetric());
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, false);
+    const WandCalResult r = calibrate_wand(s, obs, WandCalOptions{});
+    int rejected = 0;
+    for (const auto &v : r.views) rejected += v.rejected;
+    assert_int_equal(rejected, 0);
+    assert_int_equal(r.frames_used, 30);
+    double fe = 0, pe = 0;
+    for (size_t i = 0; i < 3; i++) {
+        const json &tc = truth["cameras"][i];
+        fe = std::max(fe, std::fabs(100 * (r.cams[i].cam.fx / tc["fx"].get<double>() - 1)));
+        pe = std::max(pe, std::hypot(r.cams[i].cam.cx - tc["cx"].get<double>(),
+                                     r.cams[i].cam.cy - tc["cy"].get<double>()));
+    }
+    const std::vector<WandFrame> chk =
+        check_wand_frames(s, r, measure_wand_frames(s, s.check_frames, false), s.check_frames.size());
+    double worst = 0;
+    for (const auto &f : chk) {
+        assert_true(std::isfinite(f.length_error_mm));
+        worst = std::max(worst, std::fabs(f.length_error_mm));
+    }
+    print_message(
+        "      symmetric bar: f within %.4f %%, principal points within %.3f px, the bar in 3 check "
+        "frames within %.4f mm; in the solve's frames %.4f mm rms\n",
+        fe, pe, worst, r.length_rms_mm);
+    assert_true(fe < 0.05 && pe < 0.8 && worst < 0.05 && r.length_rms_mm < 0.02);
 }
 
 void test_wand_session_refused(void **)
@@ -270,6 +319,7 @@ int main()
     const CMUnitTest tests[] = {
         cmocka_unit_test(test_wand_calibration),
         cmocka_unit_test(test_wand_with_stage),
+        cmocka_unit_test(test_wand_symmetric),
         cmocka_unit_test(test_wand_session_refused),
     };
     return cmocka_run_group_tests_name("wand calibration", tests, nullptr, nullptr);

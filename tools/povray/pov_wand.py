@@ -2,8 +2,8 @@
 """pov_wand: a wand session ray-traced by POV-Ray, for make povray-check (issue 19).
 
 The bar's path and the cameras' poses come from `ballcal sphere wand-simulate` (its truth.json only); every
-image is POV-Ray's (tools/povray/pov_spheres --spheres: the two balls in that camera's frame, OpenCV for the
-distortion, blur and noise). The truth is rewritten for the POV-Ray cameras: a pinhole with fx = fy = f and the
+image is POV-Ray's (tools/povray/pov_spheres --spheres: the two balls in that camera's frame at 3x resolution, OpenCV
+for the distortion, blur and noise; at 2x the centres carry 0.0076 px rms of aliasing against 0.0040 at 3x). The truth is rewritten for the POV-Ray cameras: a pinhole with fx = fy = f and the
 principal point at the frame's centre, the rig renderer's distortion and pose, and each ball's centre projected
 through it (OpenCV's model). Writes OUT/wand.json, OUT/truth.json and OUT/camK/fNNNN.png.
 
@@ -73,7 +73,7 @@ def main():
         d = os.path.join(tmp, f"{i}_{k}")
         c = cams[i]
         args = [pov, "-o", d, "--width", str(W), "--height", str(H), "--f", repr(c["fx"]), "--dist"] + \
-            [repr(v) for v in c["dist"]] + ["--noise", "2", "--blur", "0.7", "--supersample", "2",
+            [repr(v) for v in c["dist"]] + ["--noise", "2", "--blur", "0.7", "--supersample", "3",
                                              "--seed", str(1000 * i + k + 1), "--spheres"] + \
             [repr(v) for s in X for v in s]
         subprocess.run(args, check=True, stdout=subprocess.DEVNULL)
@@ -94,7 +94,7 @@ def main():
             fr["images"] = {n: p.replace(".pgm", ".png") for n, p in fr["images"].items()}
     json.dump(wand, open(os.path.join(out, "wand.json"), "w"), indent=1)
     truth["cameras"] = cams
-    truth["renderer"] = "POV-Ray 3.7 (tools/povray/pov_spheres --spheres, supersample 2)"
+    truth["renderer"] = "POV-Ray 3.7 (tools/povray/pov_spheres --spheres, supersample 3)"
     json.dump(truth, open(os.path.join(out, "truth.json"), "w"), indent=1)
     shutil.rmtree(geom)
     print(f"{out}: {len(wand['frames'])} frames + {len(wand['check_frames'])} check frames, {len(cams)} cameras")
