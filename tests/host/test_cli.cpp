@@ -103,7 +103,8 @@ void test_json_output_and_help(void **)
     const std::pair<const char *, std::vector<const char *>> groups[] = {
         {"sphere",
          {"detect", "render", "score", "bench", "accuracy", "simulate", "sensitivity", "fit-correction",
-          "workflow-demo", "ideal", "calibrate-camera", "rig-simulate", "rig-study"}},
+          "workflow-demo", "ideal", "calibrate-camera", "rig-simulate", "rig-study", "wand-simulate",
+          "calibrate-wand", "wand-study"}},
         {"linescan", {"calibrate", "project", "simulate", "study", "acquire", "score"}},
         {"board", {"info", "stats", "read", "flash", "reset", "trigger", "stream", "session"}}};
     for (const auto &g : groups) {
