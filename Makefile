@@ -245,7 +245,7 @@ cross: deps
 run: all
 	$(Q)sh tools/run_demo.sh
 
-## povray-check: ballcal on 9 new POV-Ray sphere scenes, 14 bench cases, 4 line-scan sets and a wand session against their truth (installs povray; ~32 min)
+## povray-check: ballcal on 9 new POV-Ray sphere scenes, 14 bench cases, 4 line-scan sets and a wand session against their truth (installs povray; ~40 min; POVRAY_ONLY=wand for one section)
 povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh
