@@ -54,7 +54,9 @@ FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(filter-out host/python/%,$(wildcard host/*/*.cpp))
 HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
-HOST_LIBS   = $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
+# --as-needed: only the libraries a binary uses are loaded (opencv4 lists every module: highgui, videoio and
+# their GUI and codec stacks, 383 libraries, 0.6 s of every sanitized process start)
+HOST_LIBS   = -Wl,--as-needed $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
 
 CORE_TESTS := $(patsubst tests/core/%.c,%,$(wildcard tests/core/test_*.c)) \
               $(patsubst tests/firmware/%.c,%,$(wildcard tests/firmware/test_*.c))

@@ -1196,6 +1196,10 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
 
 WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
 {
+    if (s.wand.balls.size() != 2)
+        input_error(s.path,
+                    "a three-ball wand: calibrate-wand solves two-ball bars only (sphere detect --wand "
+                    "names a three-ball wand's balls)");
     // The start from the bar's length first; when its solve explains the outlines clearly worse than
     // ellipses do (1.5 times), the absolute conic's start too, and the better kept.
     // A start whose solve fails (a camera left with no ball, too few frames) gives way to the other; when
@@ -1413,6 +1417,49 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
                             " px (1 sigma; at most 1 % of f): wave the bar through more of the volume");
     }
     return r;
+}
+
+WandAxis wand_axis(const WandSession &s, const WandCalResult &r, int frame1, int frame2)
+{
+    auto frame = [&](int id) {
+        for (size_t f = 0; f < s.frames.size(); f++)
+            if (s.frames[f].id == id) {
+                if (r.frames[f].rejected || !std::isfinite(r.bar_pos[f][0]))
+                    input_error(s.path, "--axis: frame " + std::to_string(id) + " is not in the solve (" +
+                                            (r.frames[f].why.empty() ? "no bar pose" : r.frames[f].why) +
+                                            ")");
+                return f;
+            }
+        input_error(s.path, "--axis: no frame " + std::to_string(id));
+        return size_t(0);
+    };
+    const size_t f1 = frame(frame1), f2 = frame(frame2);
+    auto P = [&](size_t f, size_t b) {
+        const auto p = wand_ball(s, r, f, b);
+        return Eigen::Vector3d(p[0], p[1], p[2]);
+    };
+    WandAxis a;
+    a.origin = P(f1, 0);
+    const Eigen::Vector3d ex = (P(f1, 1) - a.origin).normalized(), p = P(f2, 0) - a.origin;
+    const Eigen::Vector3d q = p - p.dot(ex) * ex;
+    if (!(q.norm() > 0.05 * p.norm()) || !(q.norm() > 1.0))
+        input_error(s.path, "--axis: frame " + std::to_string(frame2) + "'s ball A is in line with frame " +
+                                std::to_string(frame1) +
+                                "'s bar (within 1 mm): it does not set the floor's plane");
+    const Eigen::Vector3d ey = q.normalized(), ez = ex.cross(ey);
+    a.R.row(0) = ex.transpose();
+    a.R.row(1) = ey.transpose();
+    a.R.row(2) = ez.transpose();
+    for (const CamCalResult &c : r.cams) {
+        const Eigen::Matrix3d Ri = rot(c.rvec.data()) * a.R.transpose();
+        const Eigen::Vector3d ti =
+            rot(c.rvec.data()) * a.origin + Eigen::Vector3d(c.tvec[0], c.tvec[1], c.tvec[2]);
+        double aa[3];
+        to_aa(Ri, aa);
+        a.rvec.push_back({aa[0], aa[1], aa[2]});
+        a.tvec.push_back({ti(0), ti(1), ti(2)});
+    }
+    return a;
 }
 
 std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResult &r,

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include "camcal/camcal.h"
@@ -63,8 +64,8 @@ struct WandStage {
 };
 
 struct WandCalOptions {
-    double max_rms_px = 0.5;          // refuse a solve whose outlines are left over this
-    bool centres_only = false;        // the anchor method: ellipse centres as the centres' images (easyWand's)
+    double max_rms_px = 0.5;   // refuse a solve whose outlines are left over this
+    bool centres_only = false; // the anchor method: ellipse centres as the centres' images (easyWand's)
     const WandStage *stage = nullptr; // stage-known positions too (ignored by the anchor method)
 };
 
@@ -86,7 +87,8 @@ struct WandFrame {
 };
 
 struct WandCalResult {
-    std::vector<CamCalResult> cams; // rvec/tvec: camera 0's frame (the world) to camera i; coverage of the balls
+    std::vector<CamCalResult>
+        cams;          // rvec/tvec: camera 0's frame (the world) to camera i; coverage of the balls
     std::string start; // how the starting focal lengths were found
     std::vector<WandView> views;
     std::vector<WandFrame> frames;
@@ -112,6 +114,17 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
 // triangulated freely from its centre rays; frame lengths and their errors against the wand's.
 std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResult &r,
                                          const std::vector<WandObs> &obs, size_t nframes);
+
+// An axis frame, as OpenLPT offers: the bar laid on the floor twice. In frame f1 ball A is the origin and
+// ball B on +x; in frame f2 ball A lies on the floor (the xy plane) on the +y side; z = x cross y. R, origin:
+// X_axis = R (X_world - origin); each camera's pose from the axis frame (rvec, tvec). Throws naming a frame
+// the solve did not use, or two frames whose balls are in line.
+struct WandAxis {
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+    std::vector<std::array<double, 3>> rvec, tvec; // per camera: axis frame -> camera
+};
+WandAxis wand_axis(const WandSession &s, const WandCalResult &r, int frame1, int frame2);
 
 // Ball b's centre in each frame of the solve, world (camera 0) frame, mm.
 std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, size_t frame, size_t ball);

@@ -416,18 +416,7 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
 void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
 {
     const RelativePose p = relative_pose(a, b);
-    cv::Mat R;
-    cv::Rodrigues(cv::Mat(cv::Vec3d(p.rvec[0], p.rvec[1], p.rvec[2])), R);
-    auto K = [](const Camera &c) {
-        return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
-    };
-    auto D = [](const Camera &c) {
-        return cv::Mat((cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]));
-    };
-    cv::FileStorage fs(path, cv::FileStorage::WRITE);
-    fs << "camera1" << a.name << "camera2" << b.name << "image_width" << a.cam.width << "image_height"
-       << a.cam.height << "K1" << K(a.cam) << "D1" << D(a.cam) << "K2" << K(b.cam) << "D2" << D(b.cam) << "R"
-       << R << "T" << cv::Mat(cv::Vec3d(p.tvec_mm[0], p.tvec_mm[1], p.tvec_mm[2]));
+    save_stereo_yaml(path, a.name, a.cam, b.name, b.cam, p.rvec, p.tvec_mm);
 }
 } // namespace
 
@@ -568,6 +557,29 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
                 std::printf("  left out: %s: %s\n", x.first.c_str(), x.second.c_str());
         }
     }
+    if (cmd.axis.size() == 2) { // the axis frame: the cameras' poses from it, beside those from camera 0
+        const WandAxis ax = wand_axis(s, r, cmd.axis[0], cmd.axis[1]);
+        json ja = {{"frames", cmd.axis},
+                   {"origin_mm", {ax.origin(0), ax.origin(1), ax.origin(2)}},
+                   {"cameras", json::array()}};
+        json Rm = json::array();
+        for (int a = 0; a < 3; a++) Rm.push_back({ax.R(a, 0), ax.R(a, 1), ax.R(a, 2)});
+        ja["R_world_to_axis"] = Rm;
+        for (size_t i = 0; i < r.cams.size(); i++) {
+            json jc = {{"name", r.cams[i].name}, {"rvec", ax.rvec[i]}, {"tvec_mm", ax.tvec[i]}};
+            if (!cmd.out.empty()) {
+                const std::string pf = cmd.out + "/" + r.cams[i].name + ".axis.pose.yaml";
+                save_pose_yaml(pf, Pose{ax.rvec[i], ax.tvec[i]});
+                jc["pose"] = pf;
+            }
+            ja["cameras"].push_back(jc);
+        }
+        jr["axis"] = ja;
+        if (!cmd.json_out)
+            std::printf("axis frame (frames %d, %d): origin %.2f %.2f %.2f mm in %s's frame%s\n", cmd.axis[0],
+                        cmd.axis[1], ax.origin(0), ax.origin(1), ax.origin(2), r.cams[0].name.c_str(),
+                        cmd.out.empty() ? "" : "; <camera>.axis.pose.yaml written");
+    }
     // rejected and corrected, by name; the worst views
     json rej = json::array(), notes = json::array();
     std::vector<const WandView *> used;
@@ -592,6 +604,12 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     jr["rejected"] = rej;
     jr["notes"] = notes;
     jr["worst_views"] = worst;
+    // per frame: the bar's length from a free triangulation, used or left out and why
+    json fl = json::array();
+    for (const auto &f : r.frames)
+        fl.push_back(
+            {{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"used", !f.rejected}, {"why", f.why}});
+    jr["frame_lengths"] = fl;
     if (!cmd.json_out) {
         std::printf("start: %s\n", r.start.c_str());
         std::printf(
@@ -680,6 +698,11 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image)
               << "," << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << ","
               << csv_field(x.why) << "\n";
+        std::ofstream fc(cmd.out + "/frames.csv");
+        fc << "frame,length_error_mm,status,why\n";
+        for (const auto &f : r.frames)
+            fc << f.id << "," << f.length_error_mm << "," << (f.rejected ? "rejected" : "used") << ","
+               << csv_field(f.why) << "\n";
         std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
     }
     if (cmd.json_out) std::cout << jr.dump() << "\n";

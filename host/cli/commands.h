@@ -67,6 +67,7 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd);
 struct CalibrateWandOpts {
     std::string wand, out, truth; // WAND.json, the output folder, wand-simulate's truth.json
     std::string stage;            // RIG.json of stage-known positions in the same solve (a mixed rig)
+    std::vector<int> axis;        // two frame ids: the axis frame (wand_axis)
     bool centres = false, json_out = false;
     double max_rms_px = 0.5;
 };

@@ -469,6 +469,12 @@ void add_camcal(CLI::App &app, Run &run)
                      "RIG.json of stage-known positions (calibrate-camera's input, cameras named as in "
                      "WAND.json): solved together with the wand's frames, the stage's pose in the world with "
                      "the rest (a mixed rig)");
+    wcal->add_option("--axis", wc.axis,
+                     "F1,F2: an axis frame from the bar laid on the floor twice: in frame F1 ball A is the "
+                     "origin and ball B on +x, in frame F2 ball A is on the floor (+y side), z up; writes "
+                     "<camera>.axis.pose.yaml beside the poses from the first camera")
+        ->expected(2)
+        ->delimiter(',');
     wcal->add_flag("--compare-centres", wc.centres,
                    "also the anchor method (the ellipse centres as the centres' images, as easyWand fits), "
                    "with --truth scored beside the outlines' solve");

@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include <opencv2/core.hpp>
+#include <opencv2/calib3d.hpp>
 
 namespace ballcal
 {
@@ -414,6 +415,23 @@ Pose load_pose_file(const std::string &path)
     if (std::hypot(p.rvec[0], p.rvec[1], p.rvec[2]) > 4 * M_PI)
         bad(path, "rvec is a rotation of more than 720 deg: not a Rodrigues vector");
     return p;
+}
+
+void save_stereo_yaml(const std::string &path, const std::string &name1, const Camera &c1,
+                      const std::string &name2, const Camera &c2, const std::array<double, 3> &rvec,
+                      const std::array<double, 3> &tvec)
+{
+    cv::Mat R;
+    cv::Rodrigues(cv::Mat(cv::Vec3d(rvec[0], rvec[1], rvec[2])), R);
+    auto K = [](const Camera &c) { return cv::Mat(cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1)); };
+    auto D = [](const Camera &c) {
+        return cv::Mat(cv::Matx<double, 1, 5>(c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]));
+    };
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    if (!fs.isOpened()) throw std::runtime_error(path + ": cannot write the stereo file");
+    fs << "camera1" << name1 << "camera2" << name2 << "image_width" << c1.width << "image_height" << c1.height
+       << "K1" << K(c1) << "D1" << D(c1) << "K2" << K(c2) << "D2" << D(c2) << "R" << R << "T"
+       << cv::Mat(cv::Vec3d(tvec[0], tvec[1], tvec[2]));
 }
 
 void save_pose_yaml(const std::string &path, const Pose &p)

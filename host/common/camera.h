@@ -32,6 +32,12 @@ struct Pose {
 // {"rvec": [3], "tvec": [3]}, or calibrate-camera's calibration.json of one camera. Exit 3 naming the
 // file otherwise.
 Pose load_pose_file(const std::string &path);
+// Two cameras and the second's pose in the first's frame (X2 = R X1 + T, R from rvec) as OpenCV's
+// stereoCalibrate names them: FileStorage camera1, camera2, image_width, image_height, K1, D1, K2, D2, R (3 x
+// 3), T (3 x 1, mm).
+void save_stereo_yaml(const std::string &path, const std::string &name1, const Camera &c1,
+                      const std::string &name2, const Camera &c2, const std::array<double, 3> &rvec,
+                      const std::array<double, 3> &tvec);
 // Writes a pose as FileStorage YAML (rvec, tvec: 3 x 1), which load_pose_file reads.
 void save_pose_yaml(const std::string &path, const Pose &p);
 

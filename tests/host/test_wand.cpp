@@ -13,8 +13,10 @@
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 
 #include "camcal/wand_cal.h"
+#include "common/camera.h"
 #include "studies/rig_sim.h"
 #include "studies/wand_sim.h"
 // cmocka last: its fail() macro would clash with the standard headers
@@ -153,6 +155,48 @@ void test_wand_calibration(void **)
                   "frames %.4f mm rms\n",
                   worst, r.length_rms_mm);
     assert_true(worst < 0.05);
+    // the exports: each camera's pose as sphere ideal reads it, the stereo pair as OpenCV writes it, the axis
+    // frame from two frames of the bar
+    save_pose_yaml(dir + "/cam1.pose.yaml", Pose{r.cams[1].rvec, r.cams[1].tvec});
+    const Pose p1 = load_pose_file(dir + "/cam1.pose.yaml");
+    for (size_t q = 0; q < 3; q++) assert_near(p1.tvec[q], r.cams[1].tvec[q], 1e-9);
+    const RelativePose rp = relative_pose(r.cams[0], r.cams[2]);
+    save_stereo_yaml(dir + "/st.yaml", "cam0", r.cams[0].cam, "cam2", r.cams[2].cam, rp.rvec, rp.tvec_mm);
+    {
+        cv::FileStorage fs(dir + "/st.yaml", cv::FileStorage::READ);
+        cv::Mat K1, D2, R, T;
+        fs["K1"] >> K1;
+        fs["D2"] >> D2;
+        fs["R"] >> R;
+        fs["T"] >> T;
+        assert_true(K1.rows == 3 && K1.cols == 3 && D2.total() == 5 && R.rows == 3 && T.total() == 3);
+        assert_near(K1.at<double>(0, 0), r.cams[0].cam.fx, 1e-9);
+        assert_near(K1.at<double>(1, 2), r.cams[0].cam.cy, 1e-9);
+        assert_near(D2.at<double>(0), r.cams[2].cam.dist[0], 1e-12);
+        const Eigen::Matrix3d Rr = rot(r.cams[2].rvec) * rot(r.cams[0].rvec).transpose();
+        for (int a = 0; a < 3; a++) {
+            assert_near(T.at<double>(a), rp.tvec_mm[size_t(a)], 1e-9);
+            for (int b = 0; b < 3; b++) assert_near(R.at<double>(a, b), Rr(a, b), 1e-9);
+        }
+    }
+    const WandAxis ax = wand_axis(s, r, s.frames[2].id, s.frames[9].id);
+    {
+        // in the axis frame: frame 2's ball A at the origin, its ball B on +x, frame 9's ball A at z = 0
+        auto in_axis = [&](size_t f, size_t b) {
+            const auto P = wand_ball(s, r, f, b);
+            return Eigen::Vector3d(ax.R * (Eigen::Vector3d(P[0], P[1], P[2]) - ax.origin));
+        };
+        const Eigen::Vector3d a0 = in_axis(2, 0), b0 = in_axis(2, 1), a1 = in_axis(9, 0);
+        assert_true(a0.norm() < 1e-9 && std::fabs(b0(1)) < 1e-9 && std::fabs(b0(2)) < 1e-9 && b0(0) > 200);
+        assert_true(std::fabs(a1(2)) < 1e-9 && a1(1) > 0);
+        // each camera's axis pose images a world point as its camera-0-frame pose does
+        const std::array<double, 3> P = wand_ball(s, r, 5, 1);
+        const Eigen::Vector3d Pa = ax.R * (Eigen::Vector3d(P[0], P[1], P[2]) - ax.origin);
+        const auto u0 = project_center(r.cams[1].cam, r.cams[1].rvec, r.cams[1].tvec, P);
+        const auto u1 = project_center(r.cams[1].cam, ax.rvec[1], ax.tvec[1], {Pa(0), Pa(1), Pa(2)});
+        assert_true(std::hypot(u0[0] - u1[0], u0[1] - u1[1]) < 1e-6);
+    }
+    expect_error([&] { wand_axis(s, r, s.frames[2].id, 99999); }, "--axis: no frame 99999");
     // the anchor method on the same frames: the ellipse centres' bias stays in it
     WandCalOptions co;
     co.centres_only = true;
