@@ -36,9 +36,6 @@ struct Rig {
     std::vector<RigCamera> cameras;
 };
 Rig load_rig(const std::string &path);
-// A camera's name names its files (<name>.yaml): 1-64 letters, digits, '_', '-' or '.', not starting with
-// '.'; throws naming `where` otherwise.
-void check_camera_name(const std::string &name, const std::string &where);
 // A sphere whose outline points a calibration can fit: it has a centre, is whole, fits, and has points.
 struct SphereOut;
 bool outline_usable(const SphereOut &s);

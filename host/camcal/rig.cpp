@@ -20,19 +20,6 @@ using nlohmann::json;
 
 // ---- inputs ------------------------------------------------------------------------------
 
-void check_camera_name(const std::string &name, const std::string &where)
-{
-    // the name becomes <name>.yaml in the output folder: a plain file name
-    const bool plain =
-        !name.empty() && name.size() <= 64 && name[0] != '.' &&
-        std::all_of(name.begin(), name.end(), [](char ch) {
-            return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
-        });
-    if (!plain)
-        input_error(where, "name must be 1-64 letters, digits, '_', '-' or '.', not starting with '.' (it "
-                           "names the camera's .yaml file)");
-}
-
 void Coverage::add(double u, double v, double dist, int w, int h)
 {
     if (n_.empty()) {

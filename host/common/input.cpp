@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -218,6 +219,19 @@ std::string value_pm(double v, double sigma)
     if (std::fabs(v) < 0.5 * std::pow(10.0, -decimals)) v = 0; // "0.0000", not "-0.0000"
     std::snprintf(b, sizeof b, "%.*f +- %.*f", decimals, v, decimals, sigma);
     return b;
+}
+
+void check_camera_name(const std::string &name, const std::string &where)
+{
+    // the name becomes <name>.yaml in the output folder: a plain file name
+    const bool plain =
+        !name.empty() && name.size() <= 64 && name[0] != '.' &&
+        std::all_of(name.begin(), name.end(), [](char ch) {
+            return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.';
+        });
+    if (!plain)
+        input_error(where, "name must be 1-64 letters, digits, '_', '-' or '.', not starting with '.' (it "
+                           "names the camera's .yaml file)");
 }
 
 } // namespace ballcal

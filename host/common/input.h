@@ -76,4 +76,8 @@ CsvTable parse_csv(const std::string &text, const std::string &name, size_t max_
 // "a,b,c" as a header
 std::string csv_header_text(const std::vector<std::string> &header);
 
+// A camera's name names its files (<name>.yaml): 1-64 letters, digits, '_', '-' or '.', not starting with
+// '.'; throws naming `where` otherwise.
+void check_camera_name(const std::string &name, const std::string &where);
+
 } // namespace ballcal

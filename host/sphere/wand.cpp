@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <filesystem>
 #include <stdexcept>
 
 #include "common/input.h"
@@ -127,6 +128,99 @@ WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres)
     m.second_rms_error_mm = std::isfinite(second) ? second : 0;
     m.ambiguous = std::isfinite(second) && second < 3 * best + 1.0;
     return m;
+}
+
+// ---- WAND.json as a session --------------------------------------------------------------------
+
+namespace
+{
+std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, const WandSession &s,
+                                             const std::string &path, bool required)
+{
+    std::vector<WandSession::Frame> out;
+    if (!j.contains(key)) {
+        if (required) input_error(path, std::string("no \"") + key + "\": the synchronised frames");
+        return out;
+    }
+    const json &fr = j[key];
+    if (!fr.is_array() || (required && fr.empty()) || fr.size() > 100000)
+        input_error(path,
+                    std::string(key) + " must be an array of " + (required ? "1" : "0") + "..100000 frames");
+    const std::string dir = std::filesystem::path(path).parent_path().string();
+    for (size_t k = 0; k < fr.size(); k++) {
+        const std::string where = path + ": " + key + "[" + std::to_string(k) + "]";
+        const json &f = fr[k];
+        if (!f.is_object()) input_error(where, "must be an object {\"frame\", \"images\"}");
+        check_keys(f, {"frame", "images"}, where, "");
+        WandSession::Frame o;
+        o.id = int(json_number(f, "frame", where, 0, 1e9));
+        if (!f.contains("images") || !f["images"].is_object() || f["images"].empty())
+            input_error(where, "images must map camera names to image files");
+        o.images.assign(s.cameras.size(), "");
+        for (const auto &[cam, img] : f["images"].items()) {
+            size_t ci = s.cameras.size();
+            for (size_t i = 0; i < s.cameras.size(); i++)
+                if (s.cameras[i].name == cam) ci = i;
+            if (ci == s.cameras.size()) input_error(where, "images: no camera named '" + cam + "'");
+            if (!img.is_string() || img.get<std::string>().empty())
+                input_error(where, "images." + cam + " must be a file name");
+            o.images[ci] = (std::filesystem::path(dir) / img.get<std::string>()).string();
+        }
+        for (const auto &p : out)
+            if (p.id == o.id) input_error(where, "frame " + std::to_string(o.id) + " twice");
+        out.push_back(o);
+    }
+    return out;
+}
+} // namespace
+
+WandSession parse_wand_session(const std::string &text, const std::string &path)
+{
+    const json j = parse_json_input(text, path);
+    WandSession s;
+    s.path = path;
+    s.wand = parse_wand(j, path);
+    check_keys(j, {"format", "version", "wand", "cameras", "frames", "check_frames"}, path, "");
+    if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() || j["cameras"].size() > 8)
+        input_error(path, "cameras must be an array of 1..8 cameras");
+    for (size_t i = 0; i < j["cameras"].size(); i++) {
+        const json &c = j["cameras"][i];
+        const std::string where = path + ": cameras[" + std::to_string(i) + "]";
+        if (!c.is_object() || !c.contains("name") || !c["name"].is_string())
+            input_error(where, "needs a name");
+        check_keys(c, {"name", "width", "height", "f_guess"}, where, "");
+        WandSession::Cam rc;
+        rc.name = c["name"].get<std::string>();
+        check_camera_name(rc.name, where);
+        for (const auto &o : s.cameras)
+            if (o.name == rc.name) input_error(where, "the name '" + rc.name + "' is used twice");
+        rc.width = int(json_number(c, "width", where, 16, 65535));
+        rc.height = int(json_number(c, "height", where, 16, 65535));
+        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", where, 10, 1e6) : 0;
+        s.cameras.push_back(rc);
+    }
+    s.frames = parse_frames(j, "frames", s, path, true);
+    s.check_frames = parse_frames(j, "check_frames", s, path, false);
+    // The bar: two balls, or three on one line (every length given). A bent bar needs a 6-DOF pose.
+    const Wand &w = s.wand;
+    if (w.balls.size() == 2 && w.lengths.size() != 1)
+        input_error(path, "wand.lengths: a two-ball wand has one length");
+    if (w.balls.size() == 3) {
+        if (w.lengths.size() != 3)
+            input_error(path, "wand.lengths: a three-ball wand needs its three lengths (AB, AC, BC)");
+        std::vector<double> l;
+        for (const auto &x : w.lengths) l.push_back(x.mm);
+        std::sort(l.begin(), l.end());
+        if (std::fabs(l[2] - l[0] - l[1]) > 1e-4 * l[2])
+            input_error(path, "wand.lengths: the three balls are not on one line (the longest length is not "
+                              "the sum of the other two); only straight wands are supported");
+    }
+    return s;
+}
+
+WandSession load_wand_session(const std::string &path)
+{
+    return parse_wand_session(read_input_file(path, size_t(64) << 20), path);
 }
 
 } // namespace ballcal

@@ -48,4 +48,26 @@ struct WandMatch {
 };
 WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres);
 
+// WAND.json as a session: the wand, its cameras, its synchronised frames and, optionally, check frames
+// (measured after the solve only: the bar's length in frames the solve did not see). Paths are relative
+// to WAND.json.
+struct WandSession {
+    std::string path;
+    Wand wand;
+    struct Cam {
+        std::string name;
+        int width = 0, height = 0;
+        double f_guess = 0; // 0: none given
+    };
+    std::vector<Cam> cameras;
+    struct Frame {
+        int id = 0;
+        std::vector<std::string> images; // per camera; empty: that camera has no image of the frame
+    };
+    std::vector<Frame> frames, check_frames;
+};
+// Bounded (the shared JSON reader; at most 8 cameras and 100000 frames); throws naming the file and field.
+WandSession parse_wand_session(const std::string &text, const std::string &path);
+WandSession load_wand_session(const std::string &path);
+
 } // namespace ballcal

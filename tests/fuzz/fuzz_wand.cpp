@@ -9,7 +9,6 @@
 #include <stdexcept>
 #include <string>
 
-#include "camcal/wand_cal.h"
 #include "common/input.h"
 #include "sphere/wand.h"
 
