@@ -183,7 +183,11 @@ Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double
         if (!(JtJ(q, q) > 0)) return {}; // a parameter no residual depends on
         sc[q] = 1 / std::sqrt(JtJ(q, q));
     }
-    const Eigen::MatrixXd A = sc.asDiagonal() * JtJ * sc.asDiagonal();
+    return scaled_inverse(sc.asDiagonal() * JtJ * sc.asDiagonal(), sc);
+}
+
+Eigen::MatrixXd scaled_inverse(const Eigen::MatrixXd &A, const Eigen::VectorXd &sc)
+{
     const linalg::SymmetricEigenX es = linalg::symmetric_eigen(A);
     if (!es.ok) return {};
     const Eigen::VectorXd &l = es.values;

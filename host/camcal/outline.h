@@ -84,6 +84,9 @@ ceres::Solver::Summary solve_outlines(ceres::Problem &prob, ceres::LinearSolverT
 // The points over 5 times the distances' robust sigma (and 0.5 px).
 int count_outliers(const std::vector<double> &dist);
 Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double *> &blocks);
+// sc A^-1 sc for A = sc J'J sc (columns scaled to unit norm): empty when A's reciprocal condition is under
+// 1e-14.
+Eigen::MatrixXd scaled_inverse(const Eigen::MatrixXd &A, const Eigen::VectorXd &sc);
 void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
                   Eigen::Matrix<double, 14, 14> &c14, double &var_eb);
 void set_uncertainty(CamCalResult &r, const Eigen::Matrix<double, 14, 14> &c14, double var_eb, double s2r);

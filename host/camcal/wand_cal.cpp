@@ -325,13 +325,7 @@ Eigen::MatrixXd schur_covariance(ceres::Problem &prob, const std::vector<double 
             return {};
         S -= Bs * ld.solve(Bs.transpose());
     }
-    S = 0.5 * (S + S.transpose());
-    const linalg::SymmetricEigenX es = linalg::symmetric_eigen(S);
-    if (!es.ok) return {};
-    const Eigen::VectorXd &l = es.values;
-    if (!(l.minCoeff() > 1e-14 * l.maxCoeff())) return {};
-    const Eigen::MatrixXd Si = es.vectors * l.cwiseInverse().asDiagonal() * es.vectors.transpose();
-    return sa.asDiagonal() * Si * sa.asDiagonal();
+    return scaled_inverse(0.5 * (S + S.transpose()), sa);
 }
 
 // The start focal length (and k1) of one camera from the bar's fixed length: with f = s f0 (principal point

@@ -35,6 +35,16 @@ inline double median(std::vector<double> v)
     return v[v.size() / 2];
 }
 
+// The sample standard deviation of v (n - 1); NAN for fewer than two values.
+inline double sample_sd(const std::vector<double> &v)
+{
+    if (v.size() < 2) return NAN;
+    double m = 0, q = 0;
+    for (double x : v) m += x / double(v.size());
+    for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
+    return std::sqrt(q);
+}
+
 // The robust solves' one rule for an observation that disagrees with the rest: the index of the largest
 // of v if it is over `floor` and over `factor` times the median of v, else -1. The median goes to *med.
 inline long standout(const std::vector<double> &v, double floor, double factor, double *med)

@@ -227,13 +227,6 @@ std::array<std::array<double, 3>, 2> study_points(const RigSimSpec &s, const Sim
             stage_point_at(tr, 0.15 * (s.width - 1), 0.15 * (s.height - 1), cr.mean_depth_mm)};
 }
 
-double sample_sd(const std::vector<double> &v)
-{
-    double m = 0, q = 0;
-    for (double x : v) m += x / double(v.size());
-    for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
-    return std::sqrt(q);
-}
 } // namespace
 
 CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress)

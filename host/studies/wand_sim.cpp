@@ -14,6 +14,7 @@
 #include "common/exit_codes.h"
 #include "common/image_io.h"
 #include "common/progress.h"
+#include "common/stats.h"
 #include "sim/scene.h"
 
 namespace ballcal
@@ -216,13 +217,6 @@ namespace ballcal
 
 namespace
 {
-double sample_sd_of(const std::vector<double> &v)
-{
-    double m = 0, q = 0;
-    for (double x : v) m += x / double(v.size());
-    for (double x : v) q += (x - m) * (x - m) / double(v.size() - 1);
-    return std::sqrt(q);
-}
 
 // The session as calibrate_wand reads it, in memory: the spec's bar and cameras, the frames' ids.
 WandSession study_session(const WandSimSpec &s)
@@ -303,7 +297,7 @@ WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress)
     for (size_t q = 0; q < names.size(); q++) {
         double s2 = 0;
         for (double x : sig[q]) s2 += x * x / double(sig[q].size());
-        r.rows.push_back({names[q], std::sqrt(s2), sample_sd_of(est[q])});
+        r.rows.push_back({names[q], std::sqrt(s2), sample_sd(est[q])});
     }
     return r;
 }
