@@ -66,7 +66,8 @@ HOST_TESTS := $(patsubst tests/host/%.cpp,%,$(wildcard tests/host/test_*.cpp))
 
 ## help: list the targets
 help:
-	@grep -hE '^## ' $(MAKEFILE_LIST) | sed -e 's/^## /  /' | column -t -s ':'
+	@grep -hE '^## [a-z-]+: ' $(MAKEFILE_LIST) | sed -e 's/^## //' | \
+	    awk '{ i = index($$0, ": "); printf "  %-13s %s\n", substr($$0, 1, i - 1), substr($$0, i + 2) }'
 
 ## deps: install the Debian packages the build and tests need (only missing ones)
 deps:

@@ -291,6 +291,10 @@ void add_correction(CLI::App *sphere, Run &run)
         ->check(in(-1e5, 1e5));
     fit->add_option("-o,--out", fo.out, "board parameter file PARAMS.json to write")->required();
     fit->add_option("--base", fo.base, "PARAMS.json whose camera and settings to keep");
+    fit->add_option(
+        "--report", fo.report,
+        "FIT.json: the fit's report (residuals, leave-one-out, rejected pairs); PARAMS.json holds "
+        "the board's parameters only");
     fit->add_option("--max-offset-px", fo.limits.max_offset_px,
                     "a pair whose measured and ideal centres are farther apart is left out and named (no "
                     "sphere-centre bias is that large)")

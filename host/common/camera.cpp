@@ -556,6 +556,7 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (j.contains("correction")) {
         if (!j["correction"].is_string()) bad(name, "correction must be a string");
         p.correction = j["correction"];
+        p.correction_stated = true;
         if (p.correction != "none" && p.correction != "poly" && p.correction != "exact")
             bad(name, "correction must be none, poly or exact");
     }

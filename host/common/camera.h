@@ -51,6 +51,7 @@ struct Poly {
 struct Params {
     int version = 1;
     std::string correction = "none"; // none | poly | exact
+    bool correction_stated = false;  // a loaded file named its correction (sphere detect --params obeys it)
     std::optional<Poly> poly;
     std::optional<Camera> camera;
     double radius_mm = 0;

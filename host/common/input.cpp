@@ -116,13 +116,91 @@ std::string read_input_file(const std::string &path, size_t max_bytes)
     return std::string(b.begin(), b.end());
 }
 
+namespace
+{
+// A key that an object holds twice: nlohmann keeps the last silently; every format here refuses it.
+struct DuplicateKey {
+    std::string path;
+};
+
+// The dotted path of the value being parsed ("camera.fx", "frames[].tvec"), for messages.
+std::string json_path(const std::vector<std::string> &at, const std::string &key)
+{
+    std::string p;
+    for (const auto &s : at)
+        if (!s.empty()) p += (p.empty() || s == "[]" ? "" : ".") + s;
+    return p + (p.empty() ? "" : ".") + key;
+}
+
+// What is wrong with text that is not UTF-8 JSON, before the parser says it in its own words.
+std::string json_encoding_problem(const std::string &t)
+{
+    const auto b = [&](size_t i) { return i < t.size() ? uint8_t(t[i]) : 0xFFu; };
+    if ((b(0) == 0xFF && b(1) == 0xFE) || (b(0) == 0xFE && b(1) == 0xFF) ||
+        (t.size() >= 2 && (!b(0) || !b(1))))
+        return "is UTF-16 or UTF-32 text: save it as UTF-8";
+    if (t.find('\0') != std::string::npos) return "holds a NUL byte: not a text file";
+    return "";
+}
+} // namespace
+
 nlohmann::json parse_json_input(const std::string &text, const std::string &name, bool comments)
 {
     if (text.size() > (size_t(4) << 20)) input_error(name, "larger than 4 MiB");
+    const std::string enc = json_encoding_problem(text);
+    if (!enc.empty()) input_error(name, enc);
+    // Each open object's keys so far, and the name of each open container: a key met twice is refused by
+    // its path (the last one would win, silently, in nlohmann and in most readers).
+    std::vector<std::vector<std::string>> keys;
+    std::vector<std::string> at;
+    std::string last_key;
+    auto cb = [&](int, nlohmann::json::parse_event_t ev, nlohmann::json &parsed) {
+        using E = nlohmann::json::parse_event_t;
+        switch (ev) {
+        case E::object_start:
+        case E::array_start:
+            at.push_back(ev == E::array_start ? last_key + "[]" : last_key);
+            keys.emplace_back();
+            last_key.clear();
+            break;
+        case E::object_end:
+        case E::array_end:
+            if (!keys.empty()) keys.pop_back();
+            if (!at.empty()) at.pop_back();
+            last_key.clear();
+            break;
+        case E::key: {
+            last_key = parsed.get<std::string>();
+            auto &k = keys.back();
+            if (std::find(k.begin(), k.end(), last_key) != k.end()) {
+                std::vector<std::string> up(at.begin() + (at.empty() ? 0 : 1), at.end());
+                throw DuplicateKey{json_path(up, last_key)};
+            }
+            k.push_back(last_key);
+            break;
+        }
+        case E::value:
+            break;
+        }
+        return true;
+    };
     try {
-        return nlohmann::json::parse(text, nullptr, true, comments);
+        return nlohmann::json::parse(text, cb, true, comments);
+    } catch (const DuplicateKey &d) {
+        std::string p = d.path;
+        if (p.size() > 80) p = p.substr(0, 80) + "...";
+        input_error(name, "key '" + p + "' appears twice (which one is meant? give each key once)");
+    } catch (const nlohmann::json::parse_error &e) {
+        // "[json.exception.parse_error.101] parse error at line 1, column 5: syntax error ..." without the
+        // library's tag
+        std::string w = e.what();
+        const size_t k = w.find("parse error ");
+        if (k != std::string::npos) w = w.substr(k + 12);
+        input_error(name, "not valid JSON " + w);
     } catch (const nlohmann::json::exception &e) {
-        input_error(name, std::string("not valid JSON: ") + e.what());
+        std::string w = e.what();
+        const size_t k = w.find("] ");
+        input_error(name, "not valid JSON: " + (k == std::string::npos ? w : w.substr(k + 2)));
     }
 }
 

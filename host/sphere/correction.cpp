@@ -5,6 +5,7 @@
 
 #include "common/exit_codes.h"
 #include "common/input.h"
+#include "common/output.h"
 
 #include <cmath>
 #include <cstdio>
@@ -42,25 +43,23 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     if (p.correction == "none") p.correction = "poly";
     const bc_params fixedp = to_fixed(p, o.out); // range check before writing anything
     (void)fixedp;
-    nlohmann::json j = params_to_json(p);
-    j["fit"] = {{"points", rep.points},          {"rms_u_px", rep.rms_u},      {"rms_v_px", rep.rms_v},
-                {"worst_u_px", rep.worst_u},     {"worst_v_px", rep.worst_v},  {"loo_rms_px", rep.loo_rms},
-                {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", o.pairs}};
+    // PARAMS.json is the board parameter file and nothing else: `sphere detect --params` and `board flash`
+    // read it as written. The fit's figures go to --report (and to stdout with --json).
+    nlohmann::json r = {
+        {"points", rep.points},          {"rms_u_px", rep.rms_u},      {"rms_v_px", rep.rms_v},
+        {"worst_u_px", rep.worst_u},     {"worst_v_px", rep.worst_v},  {"loo_rms_px", rep.loo_rms},
+        {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", o.pairs}};
     nlohmann::json rej = nlohmann::json::array();
     for (const auto &x : rep.rejected)
         rej.push_back({{"line", x.line}, {"error_px", x.error_px}, {"why", x.why}});
-    j["fit"]["rejected"] = rej;
-    {
-        std::ofstream out(o.out);
-        if (!out) throw std::runtime_error(o.out + ": cannot create parameter file");
-        out << j.dump(1) << "\n";
-    }
+    r["rejected"] = rej;
+    r["params"] = o.out;
+    r["warnings"] = rep.warnings;
+    r["a"] = rep.poly.a;
+    r["b"] = rep.poly.b;
+    write_text_file(o.out, params_to_json(p).dump(1) + "\n", "parameter file");
+    if (!o.report.empty()) write_text_file(o.report, r.dump(1) + "\n", "fit report");
     if (o.json_out) {
-        nlohmann::json r = j["fit"];
-        r["params"] = o.out;
-        r["warnings"] = rep.warnings;
-        r["a"] = rep.poly.a;
-        r["b"] = rep.poly.b;
         std::cout << r.dump() << "\n";
     } else {
         std::printf("fit-correction: %d pairs (%zu left out), principal (%.2f, %.2f)\n", rep.points,
@@ -74,7 +73,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         std::printf("  b = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.b[0], rep.poly.b[1], rep.poly.b[2],
                     rep.poly.b[3], rep.poly.b[4], rep.poly.b[5]);
         for (const auto &w : rep.warnings) std::printf("  warning: %s\n", w.c_str());
-        std::printf("  written %s\n", o.out.c_str());
+        std::printf("  written %s%s%s\n", o.out.c_str(), o.report.empty() ? "" : ", report ",
+                    o.report.c_str());
     }
     return 0;
 }

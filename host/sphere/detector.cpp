@@ -82,16 +82,13 @@ std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &o, 
     if (o.radius_mm > 0) dp.radius_mm = o.radius_mm;
     if (o.polarity != "auto") dp.polarity = o.polarity;
     if (o.min_contrast >= 0) dp.min_contrast = o.min_contrast;
-    // Default correction: exact with a camera given on its own, poly with params alone (the file's own
-    // setting when it has no poly block), else none.
+    // The correction: the option when given; else the one the params file names (what a board flashed
+    // with that file applies, whatever else is given); else poly when the params have a poly block and
+    // no camera is given, exact with a camera, none without either.
     if (!o.correction.empty())
         dp.correction = o.correction;
-    else if (!o.camera.empty())
-        dp.correction = "exact";
-    else if (!o.params.empty())
-        dp.correction = dp.poly ? "poly" : dp.correction;
-    else
-        dp.correction = has_camera ? "exact" : "none";
+    else if (!dp.correction_stated)
+        dp.correction = !o.camera.empty() || !dp.poly ? (has_camera ? "exact" : "none") : "poly";
     check_settings(o, dp);
     auto c = std::make_shared<DetectConfig>();
     if (!o.wand.empty()) {
