@@ -229,7 +229,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed
 	$(Q)sh tools/check_layers.sh
-	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh $(TEST_BINS) \
+	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh tools/chains.sh $(TEST_BINS) \
 	    tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
 
 ## install: libballcal (lib/libballcal.a, include/ballcal/, lib/pkgconfig/ballcal.pc), the Python module (lib/python3/dist-packages) and bin/ballcal under PREFIX (default /usr/local; DESTDIR honoured)

@@ -32,6 +32,16 @@ static int newer(uint32_t a, uint32_t b)
     return a != b && (uint32_t)(a - b) < 0x80000000u;
 }
 
+/* A slot never written (erased NOR reads 0xFF, a zeroed eMMC partition 0x00) is empty, not malformed:
+ * INFO reports BC_ERR_NOT_FOUND for it, so a fresh board says "empty" rather than "malformed". */
+static int slot_is_blank(const uint8_t *b)
+{
+    size_t i;
+    for (i = 1; i < BC_PBLOCK_SIZE; i++)
+        if (b[i] != b[0]) return 0;
+    return b[0] == 0xFFu || b[0] == 0x00u;
+}
+
 int bc_store_boot(const bc_flash *f, bc_store *st)
 {
     uint8_t buf[BC_PBLOCK_SIZE];
@@ -41,7 +51,8 @@ int bc_store_boot(const bc_flash *f, bc_store *st)
     BC_TRY(check_geometry(f));
     for (s = 0; s < 2; s++) {
         BC_TRY(bc_flash_read(f, (uint32_t)s * bc_store_slot_size(f), buf, BC_PBLOCK_SIZE));
-        st->slot_err[s] = bc_pblock_decode(buf, sizeof buf, &p[s], &seq[s]);
+        st->slot_err[s] =
+            slot_is_blank(buf) ? BC_ERR_NOT_FOUND : bc_pblock_decode(buf, sizeof buf, &p[s], &seq[s]);
     }
     if (!st->slot_err[0] && (st->slot_err[1] || !newer(seq[1], seq[0])))
         s = 0;

@@ -21,6 +21,7 @@
 #include "common/camera.h"
 #include "common/exit_codes.h"
 #include "common/input.h"
+#include "common/output.h"
 #include "common/stats.h"
 #include "sphere/engine.h"
 #include "board/link.h"
@@ -45,6 +46,12 @@ const char *corr_name(int c)
     return c == BC_CORR_EXACT ? "exact" : c == BC_CORR_POLY ? "poly" : "none";
 }
 
+// A slot's state at boot, as INFO reports it: ok, empty (never written) or why it was rejected.
+const char *slot_state(int err)
+{
+    return err == 0 ? "ok" : err == BC_ERR_NOT_FOUND ? "empty" : bc_strerror(err);
+}
+
 json info_json(const BoardInfo &i)
 {
     char fw[32];
@@ -55,9 +62,7 @@ json info_json(const BoardInfo &i)
             {"param_seq", i.param_seq},
             {"param_slot", i.slot < 0 ? json("factory") : json(i.slot == 0 ? "A" : "B")},
             {"factory_defaults", i.factory},
-            {"slot_errors",
-             {i.slot_err[0] ? bc_strerror(i.slot_err[0]) : "ok",
-              i.slot_err[1] ? bc_strerror(i.slot_err[1]) : "ok"}},
+            {"slot_errors", {slot_state(i.slot_err[0]), slot_state(i.slot_err[1])}},
             {"param_block_version", i.pblock_version},
             {"sensor", {{"width", i.width}, {"height", i.height}, {"bits", i.bits}}},
             {"streaming", i.streaming}};
@@ -110,7 +115,10 @@ bool wait_frame(BoardClient &c, uint32_t frame, ResultRecord &out, int timeout_m
             have = true;
         } else
             out.spheres.insert(out.spheres.end(), r.spheres.begin(), r.spheres.end());
-        if (++parts == out.nparts) return true;
+        if (++parts == out.nparts) {
+            check_result(out, 0, 0);
+            return true;
+        }
     }
 }
 
@@ -133,8 +141,8 @@ int cmd_board_info(const BoardOpts &o)
     std::printf("sensor %dx%d, %d bit; streaming %s\n", i.width, i.height, i.bits,
                 i.streaming ? "on" : "off");
     if (i.factory)
-        std::printf("parameters: FACTORY DEFAULTS (no valid slot: A %s, B %s)\n", bc_strerror(i.slot_err[0]),
-                    bc_strerror(i.slot_err[1]));
+        std::printf("parameters: FACTORY DEFAULTS (no valid slot: A %s, B %s)\n", slot_state(i.slot_err[0]),
+                    slot_state(i.slot_err[1]));
     else
         std::printf("parameters: seq %u in slot %s (block v%d)\n", i.param_seq, i.slot == 0 ? "A" : "B",
                     i.pblock_version);
@@ -159,8 +167,16 @@ int cmd_board_read(const BoardOpts &o)
     BoardClient c = connect_board(o.device);
     uint32_t seq = 0;
     const bc_params b = read_params(c, &seq);
-    const json j = params_to_json(from_fixed(b));
-    if (!o.out.empty()) std::ofstream(o.out) << j.dump(1) << "\n";
+    Params p = from_fixed(b);
+    // the block holds no image size: the camera flashed is the sensor's (board flash checked it), so the
+    // file written is one `board flash` and `sphere detect --params` take back with their size checks
+    if (p.camera) {
+        const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
+        p.camera->width = i.width;
+        p.camera->height = i.height;
+    }
+    const json j = params_to_json(p);
+    if (!o.out.empty()) write_text_file(o.out, j.dump(1) + "\n", "parameter file");
     if (o.json_out) {
         std::cout << j.dump() << "\n"; // PARAMS.json itself on one line: `board flash` takes it back
         return 0;
@@ -176,8 +192,13 @@ int cmd_board_read(const BoardOpts &o)
 // file): a camera of another size, a threshold beyond the sensor's bit depth.
 static void check_against_board(const Params &p, const BoardInfo &i, const std::string &name)
 {
-    if (p.camera && p.camera->width && p.camera->height && i.width && i.height &&
-        (p.camera->width != i.width || p.camera->height != i.height))
+    if (p.camera && (!p.camera->width || !p.camera->height))
+        input_error(name,
+                    "its camera has no image size (camera.width, camera.height): the board cannot check "
+                    "that this camera is its sensor (" +
+                        std::to_string(i.width) + "x" + std::to_string(i.height) +
+                        "); give the size (sphere fit-correction --camera CAM.yaml writes it)");
+    if (p.camera && i.width && i.height && (p.camera->width != i.width || p.camera->height != i.height))
         input_error(name, "its camera is " + std::to_string(p.camera->width) + "x" +
                               std::to_string(p.camera->height) + " but the board's sensor (" + i.board +
                               ") is " + std::to_string(i.width) + "x" + std::to_string(i.height) +
@@ -223,6 +244,7 @@ int cmd_board_reset(const BoardOpts &o)
 int cmd_board_trigger(const BoardOpts &o)
 {
     BoardClient c = connect_board(o.device);
+    const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
     for (int k = 0; k < std::max(1, o.count); k++) {
         const std::vector<uint8_t> a = c.command(BC_MSG_TRIGGER);
         size_t off = 0;
@@ -231,6 +253,7 @@ int cmd_board_trigger(const BoardOpts &o)
         if (!wait_frame(c, frame, r, 5000))
             throw LinkError(c.transport().name() + ": no result for triggered frame " +
                             std::to_string(frame));
+        check_result(r, info.width, info.height);
         if (o.json_out)
             std::cout << record_json(r).dump() << "\n";
         else {
@@ -248,6 +271,7 @@ int cmd_board_trigger(const BoardOpts &o)
 int cmd_board_stream(const BoardOpts &o)
 {
     BoardClient c = connect_board(o.device);
+    const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
     const bool window = o.trigger_delay_us >= 0 || o.match_window_us > 0;
     std::vector<uint8_t> start(window ? 16 : 8);
     size_t off = 0;
@@ -267,6 +291,7 @@ int cmd_board_stream(const BoardOpts &o)
     bool have_prev = false;
     double worst_ms = 0;
     const bool table = !o.json_out;
+    const bool tty = isatty(STDOUT_FILENO) != 0; // a pipe or a file gets a line per update, not \r
     if (table)
         std::printf("%8s %8s %8s %9s %9s %7s %6s\n", "frames", "fps", "spheres", "proc ms", "worst ms",
                     "errors", "gaps");
@@ -287,6 +312,11 @@ int cmd_board_stream(const BoardOpts &o)
         }
         if (f.type != BC_MSG_RESULT) continue;
         const ResultRecord r = parse_result(f.payload);
+        {
+            ResultRecord one = r; // one part at a time: the places of its own records
+            one.total = int(one.spheres.size());
+            check_result(one, info.width, info.height);
+        }
         if (r.part == 0) {
             if (have_prev && r.frame_seq != prev + 1) gaps += r.frame_seq - prev - 1;
             prev = r.frame_seq;
@@ -300,8 +330,8 @@ int cmd_board_stream(const BoardOpts &o)
         const auto now = std::chrono::steady_clock::now();
         if (table && now - last > std::chrono::milliseconds(500)) {
             const double t = std::chrono::duration<double>(now - t0).count();
-            std::printf("\r%8u %8.2f %8u %9.2f %9.2f %7u %6u", frames, frames / t, spheres,
-                        r.proc_us / 1000.0, worst_ms, errors, gaps);
+            std::printf("%s%8u %8.2f %8u %9.2f %9.2f %7u %6u%s", tty ? "\r" : "", frames, frames / t, spheres,
+                        r.proc_us / 1000.0, worst_ms, errors, gaps, tty ? "" : "\n");
             std::fflush(stdout);
             last = now;
         }
@@ -309,8 +339,8 @@ int cmd_board_stream(const BoardOpts &o)
     c.command(BC_MSG_STREAM_STOP);
     const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (table)
-        std::printf("\n%u frames in %.1f s (%.2f fps), %u spheres, %u failed frames, %u sequence gaps\n",
-                    frames, t, t > 0 ? frames / t : 0.0, spheres, errors, gaps);
+        std::printf("%s%u frames in %.1f s (%.2f fps), %u spheres, %u failed frames, %u sequence gaps\n",
+                    tty ? "\n" : "", frames, t, t > 0 ? frames / t : 0.0, spheres, errors, gaps);
     if (frames == 0)
         std::fprintf(
             stderr,

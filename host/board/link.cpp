@@ -466,6 +466,24 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
     r.nparts = h.nparts;
     r.total = h.total;
     r.param_seq = h.param_seq;
+    // A RESULT that contradicts itself is a fault of the board or the link, never data to print.
+    const auto contradiction = [&](const std::string &what) {
+        throw LinkError("RESULT of frame " + std::to_string(h.frame_seq) + " contradicts itself: " + what);
+    };
+    if (h.nparts == 0 || h.part >= h.nparts)
+        contradiction("part " + std::to_string(h.part) + " of " + std::to_string(h.nparts));
+    if (h.total > BC_MAX_SPHERES)
+        contradiction("announces " + std::to_string(h.total) + " spheres (a board reports at most " +
+                      std::to_string(BC_MAX_SPHERES) + ")");
+    if (h.n > h.total)
+        contradiction("carries " + std::to_string(h.n) + " spheres of the " + std::to_string(h.total) +
+                      " it announces");
+    if (h.nparts == 1 && h.n != h.total)
+        contradiction("announces " + std::to_string(h.total) + " spheres and carries " + std::to_string(h.n) +
+                      " in its only part");
+    if (h.status != 0 && h.n != 0)
+        contradiction("status " + std::to_string(h.status) + " (" + bc_strerror(h.status) + ") with " +
+                      std::to_string(h.n) + " spheres");
     for (uint32_t k = 0; k < h.n; k++) {
         bc_result_rec q;
         if (bc_result_decode_rec(p.data(), p.size(), k, &q))
@@ -483,6 +501,29 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
         r.spheres.push_back(s);
     }
     return r;
+}
+
+void check_result(const ResultRecord &r, int width, int height)
+{
+    if (r.spheres.size() != size_t(r.total))
+        throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + " contradicts itself: announces " +
+                        std::to_string(r.total) + " spheres, its " + std::to_string(r.nparts) +
+                        " parts carry " + std::to_string(r.spheres.size()));
+    if (width <= 0 || height <= 0) return;
+    // A centre can lie off the sensor (a sphere cut by the border), not a sensor's size beyond it.
+    for (size_t k = 0; k < r.spheres.size(); k++) {
+        const SphereRecord &s = r.spheres[k];
+        for (double u : {s.u, s.ecx})
+            if (!(u >= -double(width) && u <= 2.0 * width))
+                throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + ": sphere " +
+                                std::to_string(k) + " at u " + std::to_string(u) + " px, beyond the " +
+                                std::to_string(width) + "x" + std::to_string(height) + " sensor");
+        for (double v : {s.v, s.ecy})
+            if (!(v >= -double(height) && v <= 2.0 * height))
+                throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + ": sphere " +
+                                std::to_string(k) + " at v " + std::to_string(v) + " px, beyond the " +
+                                std::to_string(width) + "x" + std::to_string(height) + " sensor");
+    }
 }
 
 LogRecord parse_log(const std::vector<uint8_t> &p)

@@ -101,6 +101,9 @@ struct ResultRecord {
 };
 // Throws std::runtime_error on a malformed payload.
 ResultRecord parse_result(const std::vector<uint8_t> &p);
+// A frame's RESULT parts put together: as many spheres as announced, each centre within a sensor's size of
+// a width x height sensor (0: unknown, not checked). Throws LinkError naming the frame.
+void check_result(const ResultRecord &r, int width, int height);
 
 struct LogRecord {
     int level = 0; // 0 info, 1 warning, 2 error

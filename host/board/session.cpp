@@ -50,7 +50,8 @@ struct Ideal {
 struct Rig {
     Camera cam;
     double radius_mm = 0;
-    std::vector<std::vector<Ideal>> ideal; // per stage position, per sphere
+    std::vector<std::vector<Ideal>> ideal;                     // per stage position, per sphere
+    std::vector<std::vector<std::array<double, 3>>> camera_mm; // each sphere's centre in the camera frame
     size_t spheres = 0;
 };
 
@@ -70,6 +71,7 @@ Rig make_rig(const BoardOpts &o)
         }
         rig.spheres += row.size();
         rig.ideal.push_back(std::move(row));
+        rig.camera_mm.push_back(sp.camera_mm[k]);
     }
     return rig;
 }
@@ -152,6 +154,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
             if (!wait_frame(c, frame, r, 10000))
                 throw LinkError(c.transport().name() + ": no result for the frame of stage position " +
                                 std::to_string(k));
+            check_result(r, rig.cam.width, rig.cam.height);
             if (r.status)
                 p.frames_failed++;
             else
@@ -188,6 +191,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
             if (acc.second < r.nparts) continue;
             const ResultRecord whole = acc.first;
             parts.erase(r.frame_seq);
+            check_result(whole, rig.cam.width, rig.cam.height);
             if (!have_first) {
                 if (o.cycle) {
                     const Match m = best_position(rig, whole.spheres);
@@ -371,6 +375,78 @@ void check_rig(const Pairing &pr, const BoardOpts &o, double gate)
     }
 }
 
+// The radius the board's frames imply: the centre bias grows with the square of the sphere's apparent size
+// (docs/geometry.md §1), so the measured ellipse-centre offsets from the ideal points are s times those the
+// given radius predicts, R <- R sqrt(s) until it settles (least squares over the paired spheres, its 1 sigma
+// from their scatter). Measured on stage_session.json (15 mm spheres): 13.67 +- 0.011 mm from --radius-mm 7.5,
+// 15 or 30 alike (the estimate does not depend on the radius given; it reads 9 % low, the ellipse centres'
+// own 0.018 px of misfit to the model being a share of offsets of 0.1-0.3 px). A radius more than 25 % and 5
+// sigma from the one the frames imply is refused: the exact correction would carry the error into every
+// centre, and the rig check below cannot see it (a 7.5 mm radius moves the predicted ellipse centres by less
+// than its 0.2 px median).
+struct ImpliedRadius {
+    double mm = NAN, sigma_mm = NAN;
+    int n = 0;
+};
+ImpliedRadius implied_radius(const Rig &rig, const Pass &p, const Pairing &pr)
+{
+    struct Obs {
+        double mu, mv;              // measured ellipse centre minus the ideal point, px
+        std::array<double, 3> c_mm; // the centre in the camera frame
+    };
+    std::vector<Obs> obs;
+    for (size_t k = 0; k < rig.ideal.size(); k++)
+        for (size_t i = 0; i < rig.ideal[k].size(); i++) {
+            const int m = pr.of[k][i];
+            if (m < 0) continue;
+            const Ideal &q = rig.ideal[k][i];
+            const SphereRecord &r = p.frames[k][size_t(m)];
+            obs.push_back({r.ecx - q.u, r.ecy - q.v, rig.camera_mm[k][i]});
+        }
+    ImpliedRadius out;
+    out.n = int(obs.size());
+    if (obs.size() < 3) return out;
+    // the offsets are nearly proportional to R^2: R <- R sqrt(s), with s the least-squares scale of the
+    // offsets predicted at the current R, until it settles (3-4 rounds from a radius 2x off)
+    double R = rig.radius_mm, sigma_s = NAN, sc = NAN;
+    for (int it = 0; it < 8; it++) {
+        double mp = 0, pp = 0, rr = 0;
+        std::vector<std::array<double, 2>> pred;
+        for (const Obs &o : obs) {
+            const SphereImage im = sphere_image(rig.cam, o.c_mm, R);
+            pred.push_back({im.eu - im.u, im.ev - im.v});
+            mp += o.mu * pred.back()[0] + o.mv * pred.back()[1];
+            pp += pred.back()[0] * pred.back()[0] + pred.back()[1] * pred.back()[1];
+        }
+        if (!(pp > 0)) return out;
+        sc = mp / pp;
+        for (size_t j = 0; j < obs.size(); j++)
+            rr += std::pow(obs[j].mu - sc * pred[j][0], 2) + std::pow(obs[j].mv - sc * pred[j][1], 2);
+        sigma_s = std::sqrt(rr / double(2 * obs.size() - 1) / pp);
+        if (!(sc > 0)) return out;
+        const double next = R * std::sqrt(sc);
+        const bool settled = std::fabs(next - R) < 1e-6 * R;
+        R = next;
+        if (settled) break;
+    }
+    out.mm = R;
+    out.sigma_mm = R * sigma_s / 2;
+    return out;
+}
+
+void check_radius(const ImpliedRadius &ir, const BoardOpts &o)
+{
+    if (ir.n < 3) return;
+    const double dev = std::fabs(ir.mm - o.radius_mm);
+    if (!std::isfinite(ir.mm) || (dev > 0.25 * ir.mm && dev > 5 * ir.sigma_mm))
+        throw std::runtime_error(
+            "--radius-mm " + sig3(o.radius_mm) + ": the board's frames show spheres of radius about " +
+            (std::isfinite(ir.mm) ? value_pm(ir.mm, ir.sigma_mm) + " mm"
+                                  : std::string("(no positive value)")) +
+            " (from the centre bias of " + std::to_string(ir.n) +
+            " spheres, which grows with the square of the radius): give the spheres' true radius");
+}
+
 struct Score : ErrorStats {
     int unpaired = 0, flagged = 0;
 };
@@ -438,6 +514,8 @@ int cmd_board_session(const BoardOpts &o)
     flash_params(c, to_fixed(base, "session"));
     const Pass p0 = run_pass(c, rig, o, "uncorrected");
     const Pairing q0 = pair_spheres(rig, p0, o.gate_px);
+    const ImpliedRadius ir = implied_radius(rig, p0, q0);
+    check_radius(ir, o);
     check_rig(q0, o, o.gate_px);
     // 2. Gu 2012's polynomial on the calibration positions, flashed with K (read back and compared).
     std::vector<Pair> pairs;
@@ -505,6 +583,7 @@ int cmd_board_session(const BoardOpts &o)
                     {"spheres", rig.spheres},
                     {"pairs", pairs.size()},
                     {"rig_check_median_px", median(q0.dist)},
+                    {"implied_radius_mm", {{"value", ir.mm}, {"sigma", ir.sigma_mm}}},
                     {"fit", {{"rms_u_px", fit.rms_u}, {"rms_v_px", fit.rms_v}, {"loo_rms_px", fit.loo_rms}}},
                     {"uncorrected", score_json(s0)},
                     {"poly", jpoly},

@@ -284,13 +284,16 @@ void add_correction(CLI::App *sphere, Run &run)
         sphere->add_subcommand("fit-correction", "fit Gu 2012's eq. 13 correction from ideal/measured pairs");
     auto &fo = command<FitCorrectionOpts>(fit, run, cmd_fit_correction);
     fit->add_option("PAIRS", fo.pairs, "CSV with header u_ideal,v_ideal,u_measured,v_measured")->required();
-    fit->add_option("--principal", fo.principal, "cx,cy of eq. 12 (the principal point)")
-        ->required()
+    fit->add_option("--principal", fo.principal,
+                    "cx,cy of eq. 12 (the principal point; default: the --camera's cx,cy)")
         ->delimiter(',')
         ->expected(2)
         ->check(in(-1e5, 1e5));
     fit->add_option("-o,--out", fo.out, "board parameter file PARAMS.json to write")->required();
     fit->add_option("--base", fo.base, "PARAMS.json whose camera and settings to keep");
+    fit->add_option("--camera", fo.camera,
+                    "CAM.yaml (OpenCV FileStorage): its K, distortion and image size go into PARAMS.json, "
+                    "so that the board can check it and apply the exact correction too");
     fit->add_option(
         "--report", fo.report,
         "FIT.json: the fit's report (residuals, leave-one-out, rejected pairs); PARAMS.json holds "

@@ -25,9 +25,17 @@ namespace ballcal
 
 int cmd_fit_correction(const FitCorrectionOpts &o)
 {
+    // Every input is read and checked before the fit, and nothing is written before the fit passed.
+    Params p;
+    if (!o.base.empty()) p = load_params_json(o.base);
+    if (!o.camera.empty()) p.camera = load_camera_yaml(o.camera);
+    if (o.principal.empty() && !p.camera)
+        throw UsageError(
+            "--principal cx,cy is needed (or --camera CAM.yaml, whose principal point it takes)");
+    if (!o.principal.empty() && o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
+    const double u0 = o.principal.empty() ? p.camera->cx : o.principal[0];
+    const double v0 = o.principal.empty() ? p.camera->cy : o.principal[1];
     const std::vector<Pair> pairs = load_pairs_csv(o.pairs);
-    if (o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
-    const double u0 = o.principal[0], v0 = o.principal[1];
     PolyFitReport rep;
     try {
         rep = fit_poly(pairs, u0, v0, o.limits);
@@ -37,8 +45,6 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     for (const auto &x : rep.rejected)
         std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", o.pairs.c_str(), x.line,
                      x.why.c_str());
-    Params p;
-    if (!o.base.empty()) p = load_params_json(o.base);
     p.poly = rep.poly;
     if (p.correction == "none") p.correction = "poly";
     const bc_params fixedp = to_fixed(p, o.out); // range check before writing anything

@@ -98,9 +98,18 @@ static void test_empty_and_zeroed_media_boot_factory(void **st)
     assert_int_equal(s.factory, 1);
     assert_int_equal(s.slot, -1);
     assert_true(same(&s.params, &def));
+    /* never written: empty, not malformed */
+    assert_err(s.slot_err[0], BC_ERR_NOT_FOUND);
+    assert_err(s.slot_err[1], BC_ERR_NOT_FOUND);
     memset(mem, 0x00, sizeof mem);
     boot(&sf, &s);
     assert_int_equal(s.factory, 1);
+    assert_err(s.slot_err[0], BC_ERR_NOT_FOUND);
+    /* one byte written: malformed */
+    mem[3] = 0x5A;
+    boot(&sf, &s);
+    assert_err(s.slot_err[0], BC_ERR_FORMAT);
+    assert_err(s.slot_err[1], BC_ERR_NOT_FOUND);
 }
 
 static void test_power_cut_after_every_write(void **st)

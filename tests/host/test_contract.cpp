@@ -1,0 +1,242 @@
+// What one command writes, the next reads, and no silent wrong answer in between (issue 36): the strict
+// JSON reader every format goes through, the params file's correction obeyed, the board's RESULT checked.
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <sys/wait.h>
+
+#include <nlohmann/json.hpp>
+
+#include "host_test_util.h"
+#include "ballcal/bc_record.h"
+#include "board/link.h"
+#include "common/camera.h"
+#include "common/exit_codes.h"
+#include "common/input.h"
+
+namespace
+{
+
+struct Run {
+    int code;
+    std::string out;
+};
+
+Run run(const std::string &args)
+{
+    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
+    FILE *p = popen(cmd.c_str(), "r");
+    Run r{-1, ""};
+    if (!p) return r;
+    std::array<char, 4096> buf;
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+    const int st = pclose(p);
+    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return r;
+}
+
+void expect(const Run &r, int code, const char *needle)
+{
+    if (r.code != code || r.out.find(needle) == std::string::npos) {
+        print_error("exit %d (expected %d), output:\n%s\n(expected to contain '%s')\n", r.code, code,
+                    r.out.c_str(), needle);
+        fail();
+    }
+}
+
+const std::string D = "build/test/contract";
+const std::string P = "tests/data/povray/spheres_a";
+
+std::string put(const std::string &name, const std::string &text)
+{
+    std::filesystem::create_directories(D);
+    const std::string p = D + "/" + name;
+    std::ofstream(p, std::ios::binary) << text;
+    return p;
+}
+
+void test_duplicate_keys_refused_by_path(void **)
+{
+    using ballcal::parse_json_input;
+    expect_error([] { parse_json_input(R"({"a": 1, "a": 2})", "X.json"); }, "X.json: key 'a' appears twice");
+    expect_error([] { parse_json_input(R"({"camera": {"fx": 1, "fy": 2, "fx": 3}})", "X.json"); },
+                 "key 'camera.fx' appears twice");
+    expect_error([] { parse_json_input(R"({"frames": [{"tvec": [0], "tvec": [1]}]})", "X.json"); },
+                 "key 'frames[].tvec' appears twice");
+    // the same key in two objects is not a duplicate
+    const nlohmann::json ok = parse_json_input(R"({"p": [{"x": 1}, {"x": 2}], "q": {"x": 3}, "x": 4})", "X");
+    assert_int_equal(ok["x"].get<int>(), 4);
+    // the library's own words never reach the user; the encoding is named
+    expect_error([] { parse_json_input("{\"a\": 1,}", "X.json"); }, "X.json: not valid JSON at line 1");
+    try {
+        parse_json_input("{\"a\": tru}", "X.json");
+        fail();
+    } catch (const std::runtime_error &e) {
+        assert_null(std::strstr(e.what(), "json.exception"));
+    }
+    expect_error([] { parse_json_input(std::string("{\0\"\0a\0\"\0", 8), "U16.json"); },
+                 "U16.json: is UTF-16 or UTF-32 text: save it as UTF-8");
+    expect_error([] { parse_json_input("\xFF\xFE{\0}\0", "U16.json"); }, "UTF-16");
+
+    // through the commands: PARAMS.json, a pose, the C-API-shaped options file
+    const std::string twice =
+        put("twice.json", R"({"format": "ballcal-params", "version": 1, "correction": "none",
+                             "correction": "exact", "camera": {"fx": 1500, "fy": 1500, "cx": 639.5,
+                             "cy": 511.5}})");
+    expect(run("sphere detect " + P + ".png --params " + twice), 3,
+           "twice.json: key 'correction' appears twice");
+    expect(run("board flash " + twice + " --device unix:" + D + "/none.sock"), 3,
+           "key 'correction' appears twice");
+    const std::string fx2 =
+        put("fx2.json", R"({"format": "ballcal-params", "version": 1, "camera": {"fx": 1500,
+                             "fy": 1500, "cx": 639.5, "cy": 511.5, "fx": 900}})");
+    expect(run("sphere detect " + P + ".png --params " + fx2), 3, "key 'camera.fx' appears twice");
+    const std::string pose =
+        put("pose2.json", R"({"rvec": [0, 0, 0], "tvec": [0, 0, 700], "tvec": [0, 0, 1]})");
+    put("pos.csv", "x_mm,y_mm,z_mm\n0,0,0\n");
+    expect(run("sphere ideal " + D + "/pos.csv --camera " + P + ".camera.yaml --pose " + pose), 3,
+           "pose2.json: key 'tvec' appears twice");
+}
+
+// A params file names its correction; detect obeys it whatever else it holds (it used to take poly whenever a
+// poly block was there: a file saying exact gave ellipse centres 0.1 px off, one saying none moved them 5
+// px).
+void test_params_correction_obeyed(void **)
+{
+    const ballcal::Camera c = ballcal::load_camera_yaml(P + ".camera.yaml");
+    auto params = [&](const std::string &corr) {
+        nlohmann::json j = {
+            {"format", "ballcal-params"},
+            {"version", 1},
+            {"correction", corr},
+            {"poly", {{"principal", {c.cx, c.cy}}, {"a", {0, 0, 0, 0, 0, 5}}, {"b", {0, 0, 0, 0, 0, 5}}}},
+            {"camera",
+             {{"fx", c.fx},
+              {"fy", c.fy},
+              {"cx", c.cx},
+              {"cy", c.cy},
+              {"width", c.width},
+              {"height", c.height},
+              {"distortion", c.dist}}}};
+        return put("corr_" + corr + ".json", j.dump());
+    };
+    auto first = [&](const std::string &args) {
+        const Run r = run("sphere detect " + P + ".png --json " + args);
+        assert_int_equal(r.code, 0);
+        return nlohmann::json::parse(r.out)["spheres"][0];
+    };
+    const nlohmann::json ex = first("--camera " + P + ".camera.yaml"); // exact, by the camera
+    const nlohmann::json e = first("--params " + params("exact"));
+    const nlohmann::json n = first("--params " + params("none"));
+    const nlohmann::json pl = first("--params " + params("poly"));
+    assert_true(std::fabs(e["u"].get<double>() - ex["u"].get<double>()) < 1e-9);
+    assert_true(std::fabs(n["u"].get<double>() - n["ellipse"]["cx"].get<double>()) < 1e-9);
+    // a6 = 5 px: the poly file's centre is 5 px out from the ellipse centre, away from the principal point
+    assert_true(std::fabs(std::fabs(pl["u"].get<double>() - pl["ellipse"]["cx"].get<double>()) - 5) < 1e-3);
+    // the option still wins over the file
+    const nlohmann::json forced = first("--params " + params("poly") + " --correction none");
+    assert_true(std::fabs(forced["u"].get<double>() - forced["ellipse"]["cx"].get<double>()) < 1e-9);
+}
+
+// fit-correction writes the board's file, nothing else in it; its report goes to --report.
+void test_fit_correction_writes_a_board_file(void **)
+{
+    std::string csv = "u_ideal,v_ideal,u_measured,v_measured\n";
+    for (int j = 0; j < 5; j++)
+        for (int i = 0; i < 6; i++) {
+            const double u = 40 + 260.0 * i, v = 30 + 240.0 * j, du = u - 695.5, dv = v - 519.5;
+            csv += std::to_string(u - 2e-4 * du) + "," + std::to_string(v - 2e-4 * dv) + "," +
+                   std::to_string(u) + "," + std::to_string(v) + "\n";
+        }
+    const std::string pairs = put("pairs.csv", csv);
+    std::filesystem::remove(D + "/P.json");
+    expect(run("sphere fit-correction " + pairs + " -o " + D + "/P.json"), 2, "--principal cx,cy is needed");
+    assert_false(std::filesystem::exists(D + "/P.json"));
+    const Run r = run("sphere fit-correction " + pairs + " --principal 695.5,519.5 -o " + D +
+                      "/P.json --report " + D + "/F.json");
+    expect(r, 0, "written");
+    const ballcal::Params p = ballcal::load_params_json(D + "/P.json");
+    assert_string_equal(p.correction.c_str(), "poly");
+    assert_true(p.poly.has_value());
+    const nlohmann::json f = nlohmann::json::parse(ballcal::read_input_file(D + "/F.json"));
+    assert_int_equal(f["points"].get<int>(), 30);
+    assert_true(f["loo_rms_px"].get<double>() < 0.01);
+    // straight back into detect
+    expect(run("sphere detect " + P + ".png --params " + D + "/P.json"), 0, "spheres");
+    // a camera in, its principal point taken
+    expect(run("sphere fit-correction " + pairs + " --camera " + P + ".camera.yaml -o " + D + "/PC.json"), 0,
+           "principal (");
+    const ballcal::Params pc = ballcal::load_params_json(D + "/PC.json");
+    assert_true(pc.camera.has_value() && pc.camera->width == 1280);
+}
+
+// The board's RESULT is checked before it is believed: announced against carried, status against records,
+// places against the sensor.
+void test_result_contradictions(void **)
+{
+    static bc_result r; // 64 spheres: too big for the stack frame of a sanitized test
+    std::memset(&r, 0, sizeof r);
+    r.count = 2;
+    for (int k = 0; k < 2; k++) {
+        r.s[k].u = r.s[k].ellipse.cx = (100 + 50 * k) << 16;
+        r.s[k].v = r.s[k].ellipse.cy = 200 << 16;
+    }
+    std::vector<uint8_t> buf(BC_RESULT_HEADER + 64 * BC_RESULT_RECORD);
+    const int n = bc_result_encode(buf.data(), buf.size(), 7, 0, 0, 0, 1, &r, 0);
+    assert_true(n > 0);
+    buf.resize(size_t(n));
+    const ballcal::ResultRecord ok = ballcal::parse_result(buf);
+    ballcal::check_result(ok, 1392, 1040);
+    assert_int_equal(ok.spheres.size(), 2);
+    auto refused = [&](std::vector<uint8_t> b, const char *needle) {
+        try {
+            const ballcal::ResultRecord x = ballcal::parse_result(b);
+            ballcal::check_result(x, 1392, 1040);
+        } catch (const ballcal::LinkError &e) {
+            if (!std::strstr(e.what(), needle)) {
+                print_error("'%s' does not say '%s'\n", e.what(), needle);
+                fail();
+            }
+            return;
+        }
+        print_error("not refused: %s\n", needle);
+        fail();
+    };
+    std::vector<uint8_t> b = buf;
+    b[22] = 64; // total
+    refused(b, "RESULT of frame 7 contradicts itself: announces 64 spheres and carries 2");
+    b = buf;
+    b[22] = 200;
+    refused(b, "announces 200 spheres");
+    b = buf;
+    b[19] = 3; // part 3 of 1
+    refused(b, "part 3 of 1");
+    b = buf;
+    b[16] = uint8_t(BC_ERR_TIMEOUT & 0xFF), b[17] = uint8_t((BC_ERR_TIMEOUT >> 8) & 0xFF);
+    refused(b, "with 2 spheres");
+    b = buf;
+    const uint32_t far = uint32_t(30000) << 16; // u 30000 px on a 1392-wide sensor
+    std::memcpy(&b[BC_RESULT_HEADER], &far, 4);
+    refused(b, "sphere 0 at u 30000");
+}
+
+// a fresh flash file: both slots empty, not "malformed"; board info says so (the chain tests/chains/
+// correction.sh checks it on the sim board over the link)
+
+} // namespace
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_duplicate_keys_refused_by_path),
+        cmocka_unit_test(test_params_correction_obeyed),
+        cmocka_unit_test(test_fit_correction_writes_a_board_file),
+        cmocka_unit_test(test_result_contradictions),
+    };
+    return cmocka_run_group_tests_name("contract", tests, nullptr, nullptr);
+}
