@@ -877,6 +877,32 @@ bool unknown_command(CLI::App &app, int argc, char **argv)
     return false;
 }
 
+// A mistyped option (`sphere detect --treshold 5`): CLI11 says "The following arguments were not expected".
+// Names the command, the word and the command's nearest option instead; false when no word starts with '-'.
+bool unknown_option(CLI::App &app)
+{
+    CLI::App *cur = &app;
+    std::string path = "ballcal";
+    for (;;) {
+        const auto subs = cur->get_subcommands();
+        if (subs.empty()) break;
+        cur = subs[0];
+        if (!cur->get_name().empty()) path += " " + cur->get_name();
+    }
+    std::vector<std::string> names; // long names, without their dashes
+    for (const CLI::Option *op : cur->get_options())
+        for (const auto &l : op->get_lnames()) names.push_back(l);
+    for (const std::string &w : cur->remaining()) {
+        if (w.size() < 2 || w[0] != '-') continue;
+        const std::string key = w.substr(0, w.find('='));
+        const std::string bare = key.substr(key.find_first_not_of('-'));
+        std::cerr << "ballcal: " << path << ": no option '" << key << "' (did you mean '--"
+                  << nearest_name(bare, names) << "'? " << path << " --help lists them)\n";
+        return true;
+    }
+    return false;
+}
+
 } // namespace
 
 } // namespace ballcal::cli
@@ -902,6 +928,9 @@ int main(int argc, char **argv)
     if (unknown_command(app, argc, argv)) return EXIT_USAGE;
     try {
         app.parse(argc, argv);
+    } catch (const CLI::ExtrasError &e) {
+        if (unknown_option(app)) return EXIT_USAGE;
+        return app.exit(e) == 0 ? EXIT_OK_ : EXIT_USAGE;
     } catch (const CLI::ParseError &e) {
         // --help and --version exit 0; every parse error (CLI11's own codes are 100-114) exits 2
         const int code = app.exit(e);
