@@ -1,6 +1,7 @@
 // libballcal's C API over the host engine (sphere/detector.h): every path measures through Detector.
 #include "api/ballcal.h"
 
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <new>
@@ -28,6 +29,7 @@ using ballcal::DetectSettings;
 DetectSettings settings_from_json(const char *text)
 {
     DetectSettings s;
+    s.words = ballcal::OptionWords::keys; // messages say radius_mm, not --radius-mm
     if (!text || !*text) return s;
     const nlohmann::json j = ballcal::parse_json_input(text, "options");
     if (!j.is_object()) throw ballcal::UsageError("options: not a JSON object");
@@ -38,9 +40,13 @@ DetectSettings settings_from_json(const char *text)
             if (!v.is_string()) throw ballcal::UsageError("options: " + k + " must be a string");
             to = v.get<std::string>();
         };
+        // numbers through the settings' own range check, before they are stored: 12.7 bits is refused
+        // rather than truncated to 12
         auto num = [&]() {
             if (!v.is_number()) throw ballcal::UsageError("options: " + k + " must be a number");
-            return v.get<double>();
+            const double x = v.get<double>();
+            ballcal::check_detect_number(s, k, x);
+            return x;
         };
         if (k == "camera")
             str(s.camera);
@@ -160,24 +166,31 @@ int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint
     return guarded(d, [&] {
         if (!pixels) throw ballcal::UsageError("pixels is NULL");
         if (bits < 8 || bits > 16)
-            throw ballcal::UsageError("bits must be 8..16, not " + std::to_string(bits));
-        const size_t bpp = bits > 8 ? 2 : 1;
+            throw ballcal::UsageError("bits must be 8 (8-bit pixels) or 9..16 (16-bit words), not " +
+                                      std::to_string(bits));
+        const size_t bpp = bits > 8 ? 2 : 1, row = size_t(width) * bpp;
+        const std::string nm = name ? name : "frame";
+        if (!width || !height)
+            throw std::runtime_error(nm + ": the frame is empty (" + std::to_string(width) + "x" +
+                                     std::to_string(height) + ")");
         if (width < 8 || height < 8 || width > BC_MAX_WIDTH || height > BC_MAX_HEIGHT)
-            throw std::runtime_error("frame " + std::to_string(width) + "x" + std::to_string(height) +
+            throw std::runtime_error(nm + ": frame " + std::to_string(width) + "x" + std::to_string(height) +
                                      " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
                                      std::to_string(BC_MAX_HEIGHT));
-        if (stride_bytes < size_t(width) * bpp || stride_bytes > UINT32_MAX)
+        if (stride_bytes < row)
             throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
-                                      " is below the row's " + std::to_string(size_t(width) * bpp) +
-                                      " bytes");
-        const std::string nm = name ? name : "frame";
-        d->det->check_size(width, height, nm);
+                                      " is below the row's " + std::to_string(row) + " bytes (width " +
+                                      std::to_string(width) + " x " + std::to_string(bpp) + ")");
+        if (stride_bytes > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
+            throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
+                                      " is above 4294967295, the most the core's 32-bit row stride holds");
         bc_frame f{};
         f.data = pixels;
         f.width = width;
         f.height = height;
         f.stride = uint32_t(stride_bytes);
         f.bits = uint8_t(bits);
+        d->det->check_frame(f, nm); // the camera's size; no pixel above bits
         return finish(d, d->det->measure(f, nm), out, capacity, count);
     });
 }

@@ -269,22 +269,23 @@ uint8_t significant_bits(const uint16_t *px, uint32_t width, uint32_t height, si
     return b;
 }
 
-void set_bits(Image &img, int bits, const std::string &name)
+void set_bits(Image &img, int bits, const std::string &name, const std::string &option)
 {
     if (img.bits <= 8) {
-        if (bits != 8) bad(name, "is 8-bit data; --bits " + std::to_string(bits) + " needs a 16-bit image");
+        if (bits != 8)
+            bad(name, "is 8-bit data; " + option + " " + std::to_string(bits) + " needs a 16-bit image");
         return;
     }
     if (bits < 9 || bits > 16)
-        bad(name, "is 16-bit storage; --bits must be 9..16, not " + std::to_string(bits));
+        bad(name, "is 16-bit storage; " + option + " must be 9..16, not " + std::to_string(bits));
     const size_t n = size_t(img.width) * img.height;
     for (size_t k = 0; k < n; k++) {
         uint16_t v;
         std::memcpy(&v, &img.data[2 * k], 2);
         if ((uint32_t(v) >> bits) != 0)
             bad(name, "pixel (" + std::to_string(k % img.width) + ", " + std::to_string(k / img.width) +
-                          ") is " + std::to_string(v) + ", above --bits " + std::to_string(bits) + " (max " +
-                          std::to_string((1u << bits) - 1u) + ")");
+                          ") is " + std::to_string(v) + ", above " + option + " " + std::to_string(bits) +
+                          " (max " + std::to_string((1u << bits) - 1u) + ")");
     }
     img.bits = uint8_t(bits);
 }

@@ -48,8 +48,9 @@ uint8_t significant_bits(const uint16_t *px, uint32_t width, uint32_t height, si
 // directory when it cannot be listed or holds none.
 std::vector<std::string> list_images(const std::string &dir);
 // Sets img.bits to `bits` (9..16 for 16-bit storage, 8 for 8-bit); throws
-// naming `name` when a pixel does not fit in that many bits.
-void set_bits(Image &img, int bits, const std::string &name);
+// naming `name` when a pixel does not fit in that many bits. `option` is the
+// setting's name in messages, as the caller knows it (bits to the C API).
+void set_bits(Image &img, int bits, const std::string &name, const std::string &option = "--bits");
 // Writes a PGM (8 or 16 bit, maxval 2^bits - 1).
 void save_pgm(const std::string &path, const Image &img);
 

@@ -4,10 +4,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
-#include <fstream>
+#include <cmath>
+#include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 
+#include <opencv2/core.hpp>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -15,6 +18,7 @@
 #include "common/camera.h"
 #include "common/exit_codes.h"
 #include "common/image_io.h"
+#include "common/output.h"
 #include "sphere/detector.h"
 
 namespace py = pybind11;
@@ -133,33 +137,39 @@ json from_py(const py::handle &o, const std::string &name)
     return json::parse(s);
 }
 
-ballcal::DetectSettings settings(const std::string &camera, const std::string &params,
-                                 const std::string &correction, const std::string &engine,
-                                 const std::string &polarity, const std::string &refine, double radius_mm,
-                                 int bits, int min_contrast)
+// The Detector's arguments: sphere detect's options by the names of the C API's keys, and checked by the
+// same make_detect_config (messages name radius_mm, not --radius-mm). min_contrast None: the params'.
+struct DetectArgs {
+    std::string camera, params, correction, engine = "fixed", polarity = "auto", refine = "none";
+    double radius_mm = 0;
+    int bits = 0;
+    std::optional<int> min_contrast;
+    std::string wand;
+};
+
+ballcal::DetectSettings settings(const DetectArgs &a)
 {
     ballcal::DetectSettings s;
-    s.camera = camera;
-    s.params = params;
-    s.correction = correction;
-    s.engine = engine;
-    s.polarity = polarity;
-    s.refine = refine;
-    s.radius_mm = radius_mm;
-    s.bits = bits;
-    s.min_contrast = min_contrast;
+    s.words = ballcal::OptionWords::keys;
+    s.camera = a.camera;
+    s.params = a.params;
+    s.correction = a.correction;
+    s.engine = a.engine;
+    s.polarity = a.polarity;
+    s.refine = a.refine;
+    s.radius_mm = a.radius_mm;
+    s.bits = a.bits;
+    s.min_contrast = a.min_contrast ? *a.min_contrast : -1;
+    s.wand = a.wand;
     return s;
 }
 
 class PyDetector
 {
   public:
-    PyDetector(const std::string &camera, const std::string &params, const std::string &correction,
-               const std::string &engine, const std::string &polarity, const std::string &refine,
-               double radius_mm, int bits, int min_contrast)
-        : det_(ballcal::make_detect_config(
-              settings(camera, params, correction, engine, polarity, refine, radius_mm, bits, min_contrast))),
-          record_spheres_(refine != "none") // photometric fits: the engine's JSON writes them
+    explicit PyDetector(const DetectArgs &a)
+        : det_(ballcal::make_detect_config(settings(a))),
+          record_spheres_(a.refine != "none") // photometric fits: the engine's JSON writes them
     {
         det_.set_record_spheres(record_spheres_);
     }
@@ -274,13 +284,20 @@ class PyDetector
             throw py::value_error("image: dtype " + std::string(py::str(image.dtype())) +
                                   " is not measured (uint8, or uint16 holding 9..16 bits)");
         const size_t item = u8 ? 1 : 2;
-        if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(image.shape(1) * item))
-            throw py::value_error("image: rows must be contiguous (use numpy.ascontiguousarray)");
         const auto h = size_t(image.shape(0)), w = size_t(image.shape(1));
+        if (!w || !h)
+            throw py::value_error("image: the array is empty (" + std::to_string(w) + "x" +
+                                  std::to_string(h) + ")");
         if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT)
             throw py::value_error("image: " + std::to_string(w) + "x" + std::to_string(h) +
                                   " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
                                   std::to_string(BC_MAX_HEIGHT));
+        if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(w * item))
+            throw py::value_error("image: rows must be contiguous (use numpy.ascontiguousarray)");
+        if (size_t(image.strides(0)) > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
+            throw py::value_error("image: rows " + std::to_string(image.strides(0)) +
+                                  " bytes apart, above 4294967295, the most the core's 32-bit row stride "
+                                  "holds (use numpy.ascontiguousarray)");
         const int cfg_bits = det_.config().settings.bits;
         if (bits == 0) bits = cfg_bits;
         bc_frame f{};
@@ -304,18 +321,10 @@ class PyDetector
             } else
                 f.bits = ballcal::significant_bits(static_cast<const uint16_t *>(image.data()), f.width,
                                                    f.height, f.stride);
-            if (f.bits > 8 && bits) { // the file reader's check of --bits: no pixel above it
-                const uint16_t lim = uint16_t((1u << f.bits) - 1u);
-                const auto *p = static_cast<const uint16_t *>(image.data());
-                for (size_t y = 0; y < h; y++)
-                    for (size_t x = 0; x < w; x++)
-                        if (p[y * (f.stride / 2) + x] > lim)
-                            throw std::runtime_error(name + ": pixel (" + std::to_string(x) + ", " +
-                                                     std::to_string(y) + ") is " +
-                                                     std::to_string(p[y * (f.stride / 2) + x]) +
-                                                     ", above bits " + std::to_string(f.bits));
-            }
-            det_.check_size(f.width, f.height, name);
+            if (bits)
+                det_.check_frame(f, name); // the camera's size, and no pixel above bits
+            else
+                det_.check_size(f.width, f.height, name);
             r = det_.measure(f, name);
         }
         return r;
@@ -341,6 +350,69 @@ py::dict camera_dict(const ballcal::Camera &c)
     return o;
 }
 
+// save_camera: every value checked before anything is written, in the caller's words (camera_matrix[0][1],
+// not a file's line), so that a refused call leaves no file and an existing one as it was; the text is
+// read back through the camera reader before it replaces the file.
+using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>; // any shape, C order
+
+void save_camera(const std::string &path, const DoubleArray &k, const DoubleArray &d, int width, int height)
+{
+    auto refuse = [&](const std::string &what) {
+        throw py::value_error(what + " (nothing written to " + path + ")");
+    };
+    auto num = [](double v) {
+        char b[32];
+        std::snprintf(b, sizeof b, "%.15g", v);
+        return std::string(b);
+    };
+    if (k.ndim() != 2 || k.shape(0) != 3 || k.shape(1) != 3) refuse("camera_matrix must be 3x3");
+    if (d.size() < 4 || d.size() > 5) // (5,) or OpenCV's (1, 5)
+        refuse("distortion_coefficients: 4 or 5 values (k1 k2 p1 p2 [k3])");
+    for (ssize_t i = 0; i < 3; i++)
+        for (ssize_t j = 0; j < 3; j++) {
+            const double v = k.at(i, j);
+            const std::string at =
+                "camera_matrix[" + std::to_string(i) + "][" + std::to_string(j) + "] is " + num(v);
+            if (!std::isfinite(v)) refuse(at + ": not a finite number");
+            if (i == 0 && j == 1 && v != 0)
+                refuse(at + ": a skew, which ballcal's camera model does not hold (it must be 0)");
+            const bool fixed = i > j || (i == 2 && j == 2); // the entries that are not parameters
+            const double must = i == 2 && j == 2 ? 1 : 0;
+            if (fixed && v != must)
+                refuse(at + ", must be " + num(must) + " (a camera matrix is [fx 0 cx; 0 fy cy; 0 0 1])");
+        }
+    ballcal::Camera c;
+    c.fx = k.at(0, 0);
+    c.fy = k.at(1, 1);
+    c.cx = k.at(0, 2);
+    c.cy = k.at(1, 2);
+    for (const auto &[v, n] : {std::pair{c.fx, "fx"}, std::pair{c.fy, "fy"}})
+        if (v < 16 || v > 32767)
+            refuse("camera_matrix: " + std::string(n) + " " + num(v) + " is outside 16..32767 px");
+    for (ssize_t i = 0; i < d.size(); i++) {
+        const double v = d.data()[i];
+        const std::string at = "distortion_coefficients[" + std::to_string(i) + "] is " + num(v);
+        if (!std::isfinite(v)) refuse(at + ": not a finite number");
+        if (std::fabs(v) >= 8) refuse(at + ", outside +-8");
+        c.dist[size_t(i)] = v;
+    }
+    for (const auto &[v, n] : {std::pair{width, "width"}, std::pair{height, "height"}})
+        if (v < 0 || v > 65535)
+            refuse(std::string(n) + " " + std::to_string(v) + " is outside 0..65535 (0: unknown)");
+    c.width = width;
+    c.height = height;
+    // the text in memory (FileStorage's own writer), read back by the reader ballcal uses, then written
+    const bool as_json = path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0;
+    cv::FileStorage fs(as_json ? ".json" : ".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+    fs << "image_width" << c.width << "image_height" << c.height;
+    fs << "camera_matrix" << cv::Mat(cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1));
+    fs << "distortion_coefficients"
+       << cv::Mat(cv::Matx<double, 1, 5>(c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]));
+    const std::string text = fs.releaseAndGetString();
+    (void)ballcal::parse_camera_yaml(text, path);
+    ballcal::write_text_file(path, text, "camera file");
+}
+
 } // namespace
 
 PYBIND11_MODULE(ballcal, m)
@@ -356,11 +428,22 @@ PYBIND11_MODULE(ballcal, m)
         "A detector made once from sphere detect's options (files are read here), for many "
         "frames. Not for concurrent use: one per thread (the GIL is released while it "
         "measures).")
-        .def(py::init<const std::string &, const std::string &, const std::string &, const std::string &,
-                      const std::string &, const std::string &, double, int, int>(),
+        .def(py::init([](const std::string &camera, const std::string &params, const std::string &correction,
+                         const std::string &engine, const std::string &polarity, const std::string &refine,
+                         double radius_mm, int bits, std::optional<int> min_contrast,
+                         const std::string &wand) {
+                 return std::make_unique<PyDetector>(DetectArgs{camera, params, correction, engine, polarity,
+                                                                refine, radius_mm, bits, min_contrast, wand});
+             }),
              py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
              py::arg("engine") = "fixed", py::arg("polarity") = "auto", py::arg("refine") = "none",
-             py::arg("radius_mm") = 0.0, py::arg("bits") = 0, py::arg("min_contrast") = -1)
+             py::arg("radius_mm") = 0.0, py::arg("bits") = 0, py::arg("min_contrast") = py::none(),
+             py::arg("wand") = "",
+             "sphere detect's options by the C API's names: camera (CAM.yaml), params (PARAMS.json), "
+             "correction (exact | poly | none), engine (fixed | float), polarity (auto | bright | dark), "
+             "refine (none | photometric), radius_mm (0..10000, 0: no 3D centre), bits (8..16, 0: from "
+             "the data), min_contrast (0..255 DN at 8-bit scale, None: the params'), wand (WAND.json: "
+             "name the balls of each frame, as sphere detect --wand).")
         .def("detect", &PyDetector::detect, py::arg("image"), py::arg("name") = "frame", py::arg("bits") = 0,
              "Measures a 2-D uint8 or uint16 frame; returns the record `sphere detect --json` prints for it "
              "(a dict). bits: significant bits of uint16 data (0: from the data, as for files).")
@@ -379,7 +462,13 @@ PYBIND11_MODULE(ballcal, m)
         "detect",
         [](const py::array &image, const std::string &camera, const std::string &params,
            const std::string &correction, const std::string &engine, double radius_mm, int bits) {
-            PyDetector d(camera, params, correction, engine, "auto", "none", radius_mm, 0, -1);
+            DetectArgs a;
+            a.camera = camera;
+            a.params = params;
+            a.correction = correction;
+            a.engine = engine;
+            a.radius_mm = radius_mm;
+            PyDetector d(a);
             return d.detect(image, "frame", bits);
         },
         py::arg("image"), py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
@@ -392,28 +481,11 @@ PYBIND11_MODULE(ballcal, m)
         py::arg("path"),
         "An OpenCV FileStorage camera (YAML or JSON): width, height, camera_matrix (3x3), "
         "distortion_coefficients (k1 k2 p1 p2 k3).");
-    m.def(
-        "save_camera",
-        [](const std::string &path, const py::array_t<double> &k, const py::array_t<double> &d, int width,
-           int height) {
-            if (k.ndim() != 2 || k.shape(0) != 3 || k.shape(1) != 3)
-                throw py::value_error("camera_matrix must be 3x3");
-            if (d.size() < 4 || d.size() > 5)
-                throw py::value_error("distortion_coefficients: 4 or 5 values (k1 k2 p1 p2 [k3])");
-            ballcal::Camera c;
-            c.fx = k.at(0, 0);
-            c.fy = k.at(1, 1);
-            c.cx = k.at(0, 2);
-            c.cy = k.at(1, 2);
-            for (ssize_t i = 0; i < d.size(); i++) c.dist[size_t(i)] = d.data()[i];
-            c.width = width;
-            c.height = height;
-            ballcal::save_camera_yaml(path, c);
-            // read back through the reader's checks, so a file written here is one ballcal takes
-            (void)ballcal::load_camera_yaml(path);
-        },
-        py::arg("path"), py::arg("camera_matrix"), py::arg("distortion_coefficients"), py::arg("width") = 0,
-        py::arg("height") = 0, "Writes an OpenCV FileStorage YAML camera file.");
+    m.def("save_camera", &save_camera, py::arg("path"), py::arg("camera_matrix"),
+          py::arg("distortion_coefficients"), py::arg("width") = 0, py::arg("height") = 0,
+          "Writes an OpenCV FileStorage camera file (JSON for a .json path, else YAML), whole or not at all, "
+          "after the checks load_camera makes: K = [fx 0 cx; 0 fy cy; 0 0 1] (no skew), finite values, "
+          "fx and fy in 16..32767 px, distortion k1 k2 p1 p2 [k3] within +-8, width and height 0..65535.");
     m.def(
         "load_params",
         [](const std::string &path) {
@@ -426,9 +498,7 @@ PYBIND11_MODULE(ballcal, m)
         [](const std::string &path, const py::dict &p) {
             const ballcal::Params q = ballcal::parse_params_json(from_py(p, path).dump(), path);
             (void)ballcal::to_fixed(q, path); // refuses values the board cannot hold
-            std::ofstream f(path);
-            f << ballcal::params_to_json(q).dump(2) << "\n";
-            if (!f) throw std::runtime_error(path + ": write failed");
+            ballcal::write_text_file(path, ballcal::params_to_json(q).dump(2) + "\n", "parameter file");
         },
         py::arg("path"), py::arg("params"), "Writes a PARAMS.json after the checks load_params makes.");
 }

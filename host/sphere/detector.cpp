@@ -1,6 +1,8 @@
 #include "sphere/detector.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <map>
 #include <stdexcept>
@@ -46,35 +48,86 @@ std::string frame_flat_reason(uint8_t bits, const bc_params &bp)
            "-bit; set --bits or --min-contrast if that is wrong)";
 }
 
+// A number for a message as it was given: 12.7, -5, 1e+12, nan.
+std::string given(double v)
+{
+    if (std::isnan(v)) return "nan";
+    if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.15g", v);
+    return buf;
+}
+
+// The one validation of the settings, whoever made them (the CLI, the C API, Python): every message names
+// the option as the caller does (option_name) and what it must be.
 void check_settings(const DetectSettings &o, const Params &dp)
 {
-    if (o.engine != "fixed" && o.engine != "float")
-        throw UsageError("engine must be fixed or float, not '" + o.engine + "'");
-    if (o.refine != "none" && o.refine != "photometric")
-        throw UsageError("refine must be none or photometric, not '" + o.refine + "'");
-    if (dp.correction != "exact" && dp.correction != "poly" && dp.correction != "none")
-        throw UsageError("correction must be exact, poly or none, not '" + dp.correction + "'");
-    if (dp.polarity != "auto" && dp.polarity != "bright" && dp.polarity != "dark")
-        throw UsageError("polarity must be auto, bright or dark, not '" + dp.polarity + "'");
-    if (o.bits && (o.bits < 8 || o.bits > 16)) throw UsageError("bits must be 8..16");
+    auto N = [&](const char *key) { return option_name(o, key); };
+    auto one_of = [&](const char *key, const std::string &v, const std::vector<std::string> &allowed) {
+        if (std::find(allowed.begin(), allowed.end(), v) != allowed.end()) return;
+        std::string list;
+        for (size_t i = 0; i < allowed.size(); i++)
+            list += (i ? i + 1 == allowed.size() ? " or " : ", " : "") + allowed[i];
+        throw UsageError(N(key) + " must be " + list + ", not '" + v + "'");
+    };
+    one_of("engine", o.engine, {"fixed", "float"});
+    one_of("refine", o.refine, {"none", "photometric"});
+    one_of("correction", dp.correction, {"exact", "poly", "none"});
+    one_of("polarity", dp.polarity, {"auto", "bright", "dark"});
+    check_detect_number(o, "radius_mm", o.radius_mm);
+    check_detect_number(o, "bits", o.bits);
+    check_detect_number(o, "min_contrast", o.min_contrast);
+    // the correction as the caller chose it: the option, or the params file's own
+    const std::string corr = o.correction.empty() && dp.correction_stated
+                                 ? o.params + "'s correction " + dp.correction
+                                 : N("correction") + " " + dp.correction;
+    const std::string camera = N("camera") + " CAM.yaml";
     if (dp.correction == "exact" && !dp.camera)
-        throw UsageError("--correction exact needs a camera (--camera CAM.yaml or a camera in --params)");
+        throw UsageError(corr + " needs a camera (" + camera + " or a camera in " + N("params") + ")");
     if (o.refine == "photometric" && (dp.correction != "exact" || !dp.camera))
-        throw UsageError("--refine photometric needs --camera CAM.yaml and exact correction");
+        throw UsageError(N("refine") + " photometric needs " + camera + " and exact correction");
     if (dp.correction == "poly" && !dp.poly)
-        throw UsageError("--correction poly needs --params with a poly block");
+        throw UsageError(corr + " needs " + N("params") + " with a poly block");
     // the 3D centre comes from the cone fit: a radius without it would be silently ignored
     if (!o.wand.empty() && (dp.correction != "exact" || !dp.camera))
-        throw UsageError(
-            "--wand names the balls by their 3D centres: it needs --camera CAM.yaml and exact correction");
+        throw UsageError(N("wand") + " names the balls by their 3D centres: it needs " + camera +
+                         " and exact correction");
     if (!o.wand.empty() && o.radius_mm > 0)
-        throw UsageError("--wand gives each ball its own radius from WAND.json: leave out --radius-mm");
+        throw UsageError(N("wand") + " gives each ball its own radius from WAND.json: leave out " +
+                         N("radius_mm"));
     if (o.radius_mm > 0 && dp.correction != "exact")
-        throw UsageError("--radius-mm gives the 3D centre of the exact correction: it needs --camera "
-                         "CAM.yaml (and --correction exact, the default with a camera)");
+        throw UsageError(N("radius_mm") + " gives the 3D centre of the exact correction: it needs " + camera +
+                         " (and " + N("correction") + " exact, the default with a camera)");
 }
 
 } // namespace
+
+std::string option_name(const DetectSettings &s, const std::string &key)
+{
+    if (s.words == OptionWords::keys) return key;
+    std::string flag = "--" + key;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    return flag;
+}
+
+void check_detect_number(const DetectSettings &s, const std::string &key, double v)
+{
+    const std::string n = option_name(s, key);
+    if (!std::isfinite(v)) throw UsageError(n + ": " + given(v) + " is not a finite number");
+    const bool whole = v == std::floor(v);
+    if (key == "radius_mm") {
+        if (v < 0 || v > 1e4)
+            throw UsageError(n + ": " + given(v) + " is outside [0, 10000] mm (0: no 3D centre)");
+    } else if (key == "bits") {
+        if (!whole || (v != 0 && (v < 8 || v > 16)))
+            throw UsageError(n + ": " + given(v) + " is not a whole number in [8, 16] (0: from the data)");
+    } else if (key == "min_contrast") {
+        if (!whole || (v != -1 && (v < 0 || v > 255)))
+            throw UsageError(n + ": " + given(v) + " is not a whole number in [0, 255] DN at 8-bit scale" +
+                             (s.words == OptionWords::keys ? " (-1: the params')" : ""));
+    } else
+        throw std::logic_error("check_detect_number: no setting '" + key + "'");
+}
 
 std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &o, Params dp)
 {
@@ -118,7 +171,7 @@ Detector::Detector(std::shared_ptr<const DetectConfig> cfg)
 
 void Detector::prepare(Image &img, const std::string &name) const
 {
-    if (cfg_->settings.bits) set_bits(img, cfg_->settings.bits, name);
+    if (cfg_->settings.bits) set_bits(img, cfg_->settings.bits, name, option_name(cfg_->settings, "bits"));
     check_size(img.width, img.height, name);
 }
 
@@ -130,6 +183,25 @@ void Detector::check_size(uint32_t w, uint32_t h, const std::string &name) const
                                  " but the camera (" +
                                  (cfg_->settings.camera.empty() ? cfg_->source : cfg_->settings.camera) +
                                  ") is " + std::to_string(cam->width) + "x" + std::to_string(cam->height));
+}
+
+void Detector::check_frame(const bc_frame &f, const std::string &name) const
+{
+    check_size(f.width, f.height, name);
+    if (f.bits <= 8 || f.bits >= 16) return;
+    const auto *base = static_cast<const uint8_t *>(f.data);
+    for (uint32_t y = 0; y < f.height; y++) {
+        const uint8_t *row = base + size_t(y) * f.stride;
+        for (uint32_t x = 0; x < f.width; x++) {
+            uint16_t v;
+            std::memcpy(&v, row + 2 * size_t(x), 2); // rows an odd number of bytes apart too
+            if (v >> f.bits)
+                throw std::runtime_error(name + ": pixel (" + std::to_string(x) + ", " + std::to_string(y) +
+                                         ") is " + std::to_string(v) + ", above bits " +
+                                         std::to_string(f.bits) + " (max " +
+                                         std::to_string((1u << f.bits) - 1u) + ")");
+        }
+    }
 }
 
 FrameReport Detector::measure(const Image &img, const std::string &name)

@@ -22,6 +22,10 @@
 namespace ballcal
 {
 
+// How messages name the options: the command line's flags (--radius-mm), or the names of the keys of the
+// C API's options JSON and of the Python module's arguments (radius_mm), which are the same.
+enum class OptionWords { cli, keys };
+
 // What a detect run is asked for: the options of `sphere detect`, by the same names.
 struct DetectSettings {
     std::string camera, params;   // CAM.yaml, PARAMS.json (empty: none)
@@ -29,11 +33,21 @@ struct DetectSettings {
     std::string engine = "fixed"; // fixed (the board's core) | float (the double reference)
     std::string polarity = "auto";
     std::string refine = "none"; // none | photometric
-    double radius_mm = 0;        // > 0: the 3D centre too (exact correction)
-    int bits = 0;                // significant bits of 16-bit data; 0: from the data
-    int min_contrast = -1;       // DN at 8-bit scale; < 0: the params' (default 20)
+    double radius_mm = 0;        // 0..1e4 mm; > 0: the 3D centre too (exact correction)
+    int bits = 0;                // significant bits of 16-bit data, 8..16; 0: from the data
+    int min_contrast = -1;       // DN at 8-bit scale, 0..255; -1: the params' (default 20)
     std::string wand;            // WAND.json: name the balls of each frame by their radii (needs a camera)
+    OptionWords words = OptionWords::cli; // the caller's names for these, in messages
 };
+
+// The option `key` (a field of DetectSettings: "radius_mm") as the caller names it: --radius-mm on the
+// command line, radius_mm to the C API and Python.
+std::string option_name(const DetectSettings &s, const std::string &key);
+// The one check of a numeric setting (radius_mm, bits, min_contrast) against its range, as a double, so a
+// caller whose numbers come as doubles (the C API's JSON) refuses 12.7 bits rather than truncating it:
+// finite, whole where the setting is, within range. Throws UsageError "NAME: 12.7 is not ...", NAME in
+// the caller's words. make_detect_config checks every numeric setting through it.
+void check_detect_number(const DetectSettings &s, const std::string &key, double v);
 
 // The settings resolved once: the parameters in double and in the board's fixed point. Read-only, so
 // one config serves every worker thread.
@@ -81,6 +95,10 @@ class Detector
     void prepare(Image &img, const std::string &name) const;
     // The frame's size against the camera's (when the camera states one).
     void check_size(uint32_t w, uint32_t h, const std::string &name) const;
+    // A frame in the caller's memory (the C API, Python) before it is measured: its size against the
+    // camera's, and for 16-bit words of fewer than 16 bits, no pixel above them (a file's --bits check;
+    // the core would measure such a frame as garbage). Throws std::runtime_error naming `name`.
+    void check_frame(const bc_frame &f, const std::string &name) const;
     const DetectConfig &config() const { return *cfg_; }
     // Also return each sphere's outline points (the core measures every sphere a second time).
     void set_trace(bool on) { trace_ = on; }
