@@ -47,14 +47,18 @@ typedef struct ballcal_detector ballcal_detector;
 /* A detector from `sphere detect`'s options as JSON, by the same names: {"camera": "CAM.yaml",
  * "params": "PARAMS.json", "correction": "exact", "engine": "fixed", "polarity": "auto",
  * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 20, "wand": "WAND.json"}; every key
- * optional; NULL or "" for none. Returns NULL on error, with the message in err (when err_size > 0). */
+ * optional, each at most once; NULL or "" for none. radius_mm: finite, 0..10000 (0: no 3D centre); bits: a
+ * whole number 8..16 (0: from the data; for files); min_contrast: a whole number 0..255 (-1: the params').
+ * The options are checked as `sphere detect` checks its own, the messages naming them by these keys.
+ * Returns NULL on error, with the message in err (when err_size > 0). */
 ballcal_detector *ballcal_detector_new(const char *options_json, char *err, size_t err_size);
 void ballcal_detector_free(ballcal_detector *d);
 
 /* Measures a frame in memory: width x height pixels, rows stride_bytes apart, 8-bit storage for
  * bits == 8, else 16-bit words in host order holding `bits` (9..16) significant bits. `name` is the
  * record's "image" (NULL: "frame"). Writes up to `capacity` spheres to `out` and the frame's count to
- * *count. */
+ * *count. Refused before anything is read: a stride below a row or above UINT32_MAX (the core's), a size
+ * outside 8x8..BC_MAX_WIDTH x BC_MAX_HEIGHT or other than the camera's; then a pixel above `bits`. */
 int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint32_t height,
                    size_t stride_bytes, int bits, const char *name, ballcal_sphere *out, size_t capacity,
                    size_t *count);

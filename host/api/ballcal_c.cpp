@@ -171,8 +171,8 @@ int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint
         const size_t bpp = bits > 8 ? 2 : 1, row = size_t(width) * bpp;
         const std::string nm = name ? name : "frame";
         if (!width || !height)
-            throw std::runtime_error(nm + ": the frame is empty (" + std::to_string(width) + "x" +
-                                     std::to_string(height) + ")");
+            throw std::runtime_error(nm + ": " + std::to_string(width) + "x" + std::to_string(height) +
+                                     " is an empty frame");
         if (width < 8 || height < 8 || width > BC_MAX_WIDTH || height > BC_MAX_HEIGHT)
             throw std::runtime_error(nm + ": frame " + std::to_string(width) + "x" + std::to_string(height) +
                                      " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +

@@ -1,6 +1,6 @@
 // The Python module `ballcal` (pybind11, NumPy): sphere detection on frames in memory through the same
 // Detector as the command line, and the camera YAML and PARAMS.json files. Built by `make python`
-// (and by make test, sanitized); docs/python.md shows its use.
+// (and by make test, sanitized); docs/library.md shows its use.
 #include <algorithm>
 #include <chrono>
 #include <cstring>

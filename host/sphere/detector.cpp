@@ -77,10 +77,8 @@ void check_settings(const DetectSettings &o, const Params &dp)
     check_detect_number(o, "radius_mm", o.radius_mm);
     check_detect_number(o, "bits", o.bits);
     check_detect_number(o, "min_contrast", o.min_contrast);
-    // the correction as the caller chose it: the option, or the params file's own
-    const std::string corr = o.correction.empty() && dp.correction_stated
-                                 ? o.params + "'s correction " + dp.correction
-                                 : N("correction") + " " + dp.correction;
+    // (a params file that names a correction its contents cannot apply is refused by its reader)
+    const std::string corr = N("correction") + " " + dp.correction;
     const std::string camera = N("camera") + " CAM.yaml";
     if (dp.correction == "exact" && !dp.camera)
         throw UsageError(corr + " needs a camera (" + camera + " or a camera in " + N("params") + ")");

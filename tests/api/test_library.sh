@@ -37,6 +37,12 @@ check "the C struct carries the record's first centre" sh -c "
     grep -q \"first at (\$u,\" $T/lib.err"
 check "a wrong option is refused by name" sh -c "
     $T/detect_files '{\"corection\": \"exact\"}' $D/spheres_a.png 2> $T/bad.err; [ \$? -eq 2 ] && grep -q \"unknown key 'corection'\" $T/bad.err"
+check "a key given twice is refused by name (the shared JSON reader)" sh -c "
+    $T/detect_files '{\"camera\": \"$cam\", \"camera\": \"$cam\"}' $D/spheres_a.png > $T/dup.jsonl 2> $T/dup.err; [ \$? -eq 2 ] &&
+    grep -q \"options: key 'camera' appears twice\" $T/dup.err && [ ! -s $T/dup.jsonl ]"
+check "an option out of range is refused in the API's words" sh -c "
+    $T/detect_files '{\"camera\": \"$cam\", \"radius_mm\": -5}' $D/spheres_a.png 2> $T/range.err; [ \$? -eq 2 ] &&
+    grep -q 'radius_mm: -5 is outside \[0, 10000\] mm' $T/range.err && ! grep -q -- '--' $T/range.err"
 check "a missing file is named, the run goes on, exit 3" sh -c "
     $T/detect_files '{}' $T/none.pgm $D/lamp_a/frame.png > $T/miss.jsonl 2> $T/miss.err; [ \$? -eq 3 ] &&
     grep -q 'none.pgm: cannot open (no such file)' $T/miss.err && [ \$(wc -l < $T/miss.jsonl) -eq 1 ]"

@@ -143,3 +143,137 @@ def test_refusals(frames):
         ballcal.Detector(correction="exact")
     with pytest.raises(RuntimeError, match="no such file"):
         ballcal.Detector(camera=os.path.join(OUT, "none.yaml"))
+
+
+# Issue 36, part C: the Detector's settings go through the CLI's one check (make_detect_config), named as
+# Python names them: radius_mm, not --radius-mm.
+def no_flag(e):
+    assert "--" not in str(e.value), str(e.value)
+
+
+def test_settings_refused_by_name(frames):
+    _, cam = frames[0]
+    for kw, msg in ((dict(radius_mm=float("nan")), r"radius_mm: nan is not a finite number"),
+                    (dict(radius_mm=-5), r"radius_mm: -5 is outside \[0, 10000\] mm \(0: no 3D centre\)"),
+                    (dict(radius_mm=float("inf")), r"radius_mm: inf is not a finite number"),
+                    (dict(min_contrast=-5), r"min_contrast: -5 is not a whole number in \[0, 255\] DN"),
+                    (dict(min_contrast=300), r"min_contrast: 300 is not a whole number in \[0, 255\]"),
+                    (dict(bits=17), r"bits: 17 is not a whole number in \[8, 16\] \(0: from the data\)"),
+                    (dict(engine="double"), r"engine must be fixed or float, not 'double'")):
+        with pytest.raises(ballcal.UsageError, match=msg) as e:
+            ballcal.Detector(camera=cam, **kw)
+        no_flag(e)
+    with pytest.raises(ballcal.UsageError, match=r"correction exact needs a camera \(camera CAM.yaml or a camera in params\)") as e:
+        ballcal.Detector(correction="exact")
+    no_flag(e)
+    with pytest.raises(ballcal.UsageError, match=r"radius_mm gives the 3D centre .* needs camera CAM.yaml") as e:
+        ballcal.Detector(radius_mm=15)
+    no_flag(e)
+    with pytest.raises(ballcal.UsageError, match=r"refine photometric needs camera CAM.yaml") as e:
+        ballcal.Detector(refine="photometric")
+    no_flag(e)
+    # the one-call form goes through the same check
+    with pytest.raises(ballcal.UsageError, match=r"radius_mm: -5 is outside"):
+        ballcal.detect(read_pgm(frames[0][0]), camera=cam, radius_mm=-5)
+    # in range: taken (None and -1 are the params' min_contrast)
+    for mc in (None, -1, 0, 255):
+        ballcal.Detector(camera=cam, radius_mm=15, bits=12, min_contrast=mc)
+
+
+def test_frames_refused_by_name(frames):
+    pgm, cam = frames[0]
+    det = ballcal.Detector()
+    for shape in ((0, 0), (0, 640), (480, 0)):
+        with pytest.raises(ValueError, match=r"image: the array is empty \(%dx%d\)" % (shape[1], shape[0])):
+            det.detect(np.zeros(shape, dtype=np.uint8))
+    # rows 2^32 and 2^33 bytes apart: refused by name before a pixel is read (was truncated to 32 bits)
+    base = np.zeros(16, dtype=np.uint8)
+    for s in (2 ** 32, 2 ** 33):
+        view = np.lib.stride_tricks.as_strided(base, shape=(480, 640), strides=(s, 1))
+        with pytest.raises(ValueError, match=r"image: rows %d bytes apart, above 4294967295, the most the core's 32-bit row stride holds" % s):
+            det.detect(view)
+    # 12-bit data with a pixel above 12 bits, bits given to detect or to the Detector
+    img = np.full((480, 640), 100, dtype=np.uint16)
+    img[3, 5] = 5000
+    with pytest.raises(RuntimeError, match=r"frame: pixel \(5, 3\) is 5000, above bits 12 \(max 4095\)"):
+        det.detect(img, bits=12)
+    with pytest.raises(RuntimeError, match=r"f16: pixel \(5, 3\) is 5000, above bits 12"):
+        ballcal.Detector(bits=12).detect(img, name="f16")
+    assert det.detect(img, bits=13)["bits"] == 13  # within 13 bits: measured
+
+
+def test_save_camera_checked_before_writing(frames, tmp_path):
+    _, cam = frames[1]
+    c = ballcal.load_camera(cam)
+    K, D = c["camera_matrix"], c["distortion_coefficients"]
+    out = str(tmp_path / "cam.yaml")
+    ballcal.save_camera(out, K, D.reshape(1, 5), 640, 480)  # OpenCV's (1, 5) distortion is taken
+    before = open(out, "rb").read()
+    assert (ballcal.load_camera(out)["distortion_coefficients"] == D).all()
+
+    def refused(msg, k=K, d=D, w=640, h=480, path=out):
+        with pytest.raises(ValueError, match=msg):
+            ballcal.save_camera(path, k, d, w, h)
+
+    skew = K.copy(); skew[0, 1] = 0.5  # was written as 0
+    refused(r"camera_matrix\[0\]\[1\] is 0.5: a skew, which ballcal's camera model does not hold \(it must be 0\) \(nothing written to .*cam.yaml\)", k=skew)
+    k22 = K.copy(); k22[2, 2] = 0  # was written as 1
+    refused(r"camera_matrix\[2\]\[2\] is 0, must be 1", k=k22)
+    k10 = K.copy(); k10[1, 0] = 2
+    refused(r"camera_matrix\[1\]\[0\] is 2, must be 0", k=k10)
+    knan = K.copy(); knan[0, 2] = float("nan")
+    refused(r"camera_matrix\[0\]\[2\] is nan: not a finite number", k=knan)
+    dinf = D.copy(); dinf[1] = float("inf")
+    refused(r"distortion_coefficients\[1\] is inf: not a finite number", d=dinf)
+    refused(r"width -1 is outside 0..65535", w=-1)
+    assert open(out, "rb").read() == before  # every refusal left the file as it was
+    # a focal length the reader refuses: was written, then refused on reading back, the file left on disk
+    kf = K.copy(); kf[0, 0] = 5
+    new = str(tmp_path / "new.yaml")
+    refused(r"camera_matrix: fx 5 is outside 16..32767 px \(nothing written to .*new.yaml\)", k=kf, path=new)
+    assert sorted(os.listdir(tmp_path)) == ["cam.yaml"]  # no file, no temporary left behind
+
+
+def test_wand(tmp_path):
+    """Detector(wand=...) is sphere detect --wand: each frame's balls named, each with its 3D centre."""
+    out = str(tmp_path / "wand")
+    subprocess.run([CLI, "sphere", "wand-simulate", "-o", out, "--cameras", "2", "--frames", "2", "--heldout", "0",
+                    "--width", "480", "--height", "360", "--f", "520", "--distance-mm", "800"],
+                   check=True, capture_output=True)
+    cam, wand = os.path.join(out, "cam0.truth.yaml"), os.path.join(out, "wand.json")
+    det = ballcal.Detector(camera=cam, wand=wand)
+    for f in ("f0000.pgm", "f0001.pgm"):
+        pgm = os.path.join(out, "cam0", f)
+        rec = det.detect(read_pgm(pgm), name=pgm)
+        assert rec == cli("sphere", "detect", pgm, "--camera", cam, "--wand", wand, "--json")[0]
+        assert rec["wand"]["found"] and [b["name"] for b in rec["wand"]["balls"]] == ["A", "B"]
+        assert abs(rec["wand"]["lengths_mm"][0] - 250) < 2
+        assert all("center_mm" in rec["spheres"][b["sphere"]] for b in rec["wand"]["balls"])
+    with pytest.raises(ballcal.UsageError, match=r"wand gives each ball its own radius from WAND.json: leave out radius_mm"):
+        ballcal.Detector(camera=cam, wand=wand, radius_mm=15)
+    with pytest.raises(ballcal.UsageError, match=r"wand names the balls by their 3D centres: it needs camera CAM.yaml"):
+        ballcal.Detector(wand=wand)
+
+
+def test_params_correction_obeyed(frames, tmp_path):
+    """A params file's correction is what Detector(params=...) applies, as sphere detect --params does."""
+    pgm, cam = frames[1]  # k1 -0.1: exact centres differ from the ellipse centres
+    img = read_pgm(pgm)
+    c = ballcal.load_camera(cam)
+    K = c["camera_matrix"]
+    camera = {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2], "width": 640, "height": 480,
+              "distortion": list(c["distortion_coefficients"])}
+    exact_centres = ballcal.Detector(camera=cam).detect(img)["spheres"]
+    for corr in ("exact", "none"):
+        path = str(tmp_path / ("%s.json" % corr))
+        ballcal.save_params(path, {"format": "ballcal-params", "version": 1, "correction": corr, "camera": camera})
+        rec = ballcal.Detector(params=path).detect(img, name=pgm)
+        assert rec["correction"] == corr
+        assert rec == cli("sphere", "detect", pgm, "--params", path, "--json")[0]
+        s = rec["spheres"]
+        assert len(s) == len(exact_centres) >= 5
+        if corr == "exact":
+            assert [(x["u"], x["v"]) for x in s] == [(x["u"], x["v"]) for x in exact_centres]
+            assert max(abs(x["u"] - x["ellipse"]["cx"]) + abs(x["v"] - x["ellipse"]["cy"]) for x in s) > 0.05
+        else:
+            assert all(x["u"] == x["ellipse"]["cx"] and x["v"] == x["ellipse"]["cy"] for x in s)
