@@ -21,6 +21,6 @@ assert len(u) == len(p['u']), (len(u), len(p['u']))
 e = [a - b for a, b in zip(p['u'], u)]
 rms, worst = math.sqrt(sum(x * x for x in e) / len(e)), max(abs(x) for x in e)
 print('linescan: %d true crossings projected: rms %.4f px, worst %.4f px' % (len(e), rms, worst))
-sys.exit(0 if rms < 0.05 and worst < 0.15 else 1)
+sys.exit(0 if rms < 0.005 and worst < 0.02 else 1)
 PY
 echo "[       OK ] linescan calibrate -> project, against the renderer's truth"
