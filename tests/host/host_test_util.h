@@ -1,9 +1,12 @@
 // Helpers shared by the host test suites.
 #pragma once
+#include <array>
+#include <cstdio>
 #include <functional>
 #include <initializer_list>
 #include <stdexcept>
 #include <string>
+#include <sys/wait.h>
 
 extern "C" {
 #include "bc_test.h"
@@ -29,4 +32,34 @@ inline void expect_error(const std::function<void()> &f, std::initializer_list<c
 inline void expect_error(const std::function<void()> &f, const char *needle)
 {
     expect_error(f, {needle});
+}
+
+// The command line as a user types it: `build/test/ballcal ARGS` through the shell, stdout and stderr together.
+struct Run {
+    int code;
+    std::string out;
+};
+
+inline Run run(const std::string &args)
+{
+    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
+    FILE *p = popen(cmd.c_str(), "r");
+    Run r{-1, ""};
+    if (!p) return r;
+    std::array<char, 4096> buf;
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+    const int st = pclose(p);
+    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return r;
+}
+
+// The run exited `code` and its output holds `needle`.
+inline void expect(const Run &r, int code, const char *needle)
+{
+    if (r.code != code || r.out.find(needle) == std::string::npos) {
+        print_error("exit %d (expected %d), output:\n%s\n(expected to contain '%s')\n", r.code, code,
+                    r.out.c_str(), needle);
+        fail();
+    }
 }
