@@ -378,12 +378,12 @@ void check_rig(const Pairing &pr, const BoardOpts &o, double gate)
 // The radius the board's frames imply: the centre bias grows with the square of the sphere's apparent size
 // (docs/geometry.md §1), so the measured ellipse-centre offsets from the ideal points are s times those the
 // given radius predicts, R <- R sqrt(s) until it settles (least squares over the paired spheres, its 1 sigma
-// from their scatter). Measured on stage_session.json (15 mm spheres): 13.67 +- 0.011 mm from --radius-mm 7.5,
-// 15 or 30 alike (the estimate does not depend on the radius given; it reads 9 % low, the ellipse centres'
-// own 0.018 px of misfit to the model being a share of offsets of 0.1-0.3 px). A radius more than 25 % and 5
-// sigma from the one the frames imply is refused: the exact correction would carry the error into every
-// centre, and the rig check below cannot see it (a 7.5 mm radius moves the predicted ellipse centres by less
-// than its 0.2 px median).
+// from their scatter). Measured on stage_session.json (15 mm spheres): 13.67 +- 0.011 mm from
+// --radius-mm 7.5, 15 or 30 alike (the estimate does not depend on the radius given; it reads 9 % low, the
+// ellipse centres' own 0.018 px of misfit to the model being a share of offsets of 0.1-0.3 px). A radius more
+// than 25 % and 5 sigma from the one the frames imply is refused: the exact correction would carry the error
+// into every centre, and the rig check below cannot see it (a 7.5 mm radius moves the predicted ellipse
+// centres by less than its 0.2 px median).
 struct ImpliedRadius {
     double mm = NAN, sigma_mm = NAN;
     int n = 0;
@@ -527,7 +527,8 @@ int cmd_board_session(const BoardOpts &o)
                 pairs.push_back({rig.ideal[k][i].u, rig.ideal[k][i].v, m.ecx, m.ecy});
             }
     }
-    const PolyFitReport fit = fit_poly(pairs, rig.cam.cx, rig.cam.cy);
+    // flashed with K, the board applies eq. 12 to the undistorted ellipse centre: fitted there
+    const PolyFitReport fit = fit_poly(undistort_pairs(pairs, rig.cam), rig.cam.cx, rig.cam.cy);
     Params poly = base;
     poly.poly = fit.poly;
     poly.correction = "poly";

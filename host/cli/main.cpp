@@ -309,6 +309,11 @@ void add_correction(CLI::App *sphere, Run &run)
            "(exit 3)")
         ->check(in(0, 0.5))
         ->capture_default_str();
+    fit->add_option("--max-loo-px", fo.limits.max_loo_rms_px,
+                    "the largest leave-one-out rms accepted: a fit that predicts its own pairs worse is refused "
+                    "(exit 3, nothing written)")
+        ->check(in(0.001, 1e3))
+        ->capture_default_str();
     fit->add_flag("--json", fo.json_out, "JSON report");
 
     auto *wfd = sphere->add_subcommand("workflow-demo",

@@ -564,6 +564,12 @@ Params parse_params_json(const std::string &text, const std::string &name)
     if (j.contains("camera") && !j["camera"].is_null()) p.camera = parse_camera_json(j["camera"], name);
     if (j.contains("sphere_radius_mm")) p.radius_mm = json_num(j, "sphere_radius_mm", "", name);
     if (j.contains("detect")) parse_detect_json(j["detect"], name, p);
+    // A file that names no correction gets one rule, whoever reads it (sphere detect, board flash, Python):
+    // poly with a poly block, else exact with a camera, else none.
+    if (!p.correction_stated) {
+        p.correction = p.poly ? "poly" : p.camera ? "exact" : "none";
+        p.correction_stated = true;
+    }
     (void)to_fixed(p, name);
     return p;
 }

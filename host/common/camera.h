@@ -51,7 +51,9 @@ struct Poly {
 struct Params {
     int version = 1;
     std::string correction = "none"; // none | poly | exact
-    bool correction_stated = false;  // a loaded file named its correction (sphere detect --params obeys it)
+    // a loaded file's correction (named, or by the rule for a file that names none: poly with a poly block,
+    // else exact with a camera, else none); sphere detect --params and board flash both obey it
+    bool correction_stated = false;
     std::optional<Poly> poly;
     std::optional<Camera> camera;
     double radius_mm = 0;

@@ -1,6 +1,7 @@
 #include "sphere/bias.h"
 
 #include "common/input.h"
+#include "common/lens.h"
 #include "common/linalg.h"
 #include "common/stats.h"
 
@@ -163,12 +164,53 @@ std::vector<double> loo_errors(const std::vector<Pair> &pairs, double u0, double
     return e;
 }
 
+// Each pair's leverage h (the diagonal of the hat matrix of eq. 13's design): its leave-one-out error has
+// the variance sigma^2 / (1 - h), so a pair at the edge of the others' span is predicted less well by them
+// and must not be judged as if it were among them.
+std::vector<double> leverages(const std::vector<Pair> &P, double u0, double v0)
+{
+    const long n = long(P.size());
+    Eigen::MatrixXd A(n, 6);
+    for (long i = 0; i < n; i++) A.row(i) = row(P[size_t(i)], u0, v0);
+    for (int j = 0; j < 6; j++) {
+        const double s = A.col(j).norm();
+        if (s > 0) A.col(j) /= s;
+    }
+    const Eigen::MatrixXd G = (A.transpose() * A).completeOrthogonalDecomposition().pseudoInverse();
+    std::vector<double> h(P.size());
+    for (long i = 0; i < n; i++)
+        h[size_t(i)] = std::clamp(double(A.row(i) * G * A.row(i).transpose()), 0.0, 1.0);
+    return h;
+}
+
+// The leverage of each of `all` against the design of `ref`: a x (A'A)^-1 x' (the variance of its
+// prediction from ref's fit, in units of sigma^2, is 1 + h for a pair not in ref).
+std::vector<double> leverages_against(const std::vector<Pair> &ref, const std::vector<Pair> &all, double u0,
+                                      double v0)
+{
+    Eigen::MatrixXd A(long(ref.size()), 6);
+    for (size_t i = 0; i < ref.size(); i++) A.row(long(i)) = row(ref[i], u0, v0);
+    Eigen::Matrix<double, 1, 6> sc;
+    for (int j = 0; j < 6; j++) {
+        sc(j) = A.col(j).norm();
+        if (sc(j) == 0) sc(j) = 1;
+        A.col(j) /= sc(j);
+    }
+    const Eigen::MatrixXd G = (A.transpose() * A).completeOrthogonalDecomposition().pseudoInverse();
+    std::vector<double> h(all.size());
+    for (size_t i = 0; i < all.size(); i++) {
+        const Eigen::Matrix<double, 1, 6> x = (row(all[i], u0, v0).array() / sc.array()).matrix();
+        h[i] = std::max(0.0, double(x * G * x.transpose()));
+    }
+    return h;
+}
+
 // Pairs whose measured and ideal centres are over max_offset_px apart are no sphere-centre bias: left out,
 // each into rep.rejected.
 std::vector<Pair> offset_pass(const std::vector<Pair> &pairs, const PolyFitLimits &lim, PolyFitReport &rep)
 {
     std::vector<Pair> use;
-    char why[200];
+    char why[320];
     for (const Pair &p : pairs) {
         const double off = std::hypot(p.u_meas - p.u_ideal, p.v_meas - p.v_ideal);
         if (off <= lim.max_offset_px) {
@@ -188,7 +230,7 @@ std::vector<Pair> offset_pass(const std::vector<Pair> &pairs, const PolyFitLimit
 // Least median of squares over 300 subsets of 8 (fixed seed: the same pairs give the same answer): a start
 // that many outliers cannot pull, unlike the least-squares fit the leave-one-out step uses. With a fifth of
 // the pairs bad, a subset is clean with probability 0.8^8 = 0.17, so 300 miss one with probability 1e-24.
-// A pair over 0.1 px and 8 robust sigmas from the best subset's fit is left out (into rep.rejected).
+// A pair over 0.3 px and 8 robust sigmas from the reweighted fit is left out (into rep.rejected).
 std::vector<Pair> lmeds_pass(const std::vector<Pair> &use, double u0, double v0, PolyFitReport &rep)
 {
     if (use.size() < 10) return use;
@@ -211,25 +253,69 @@ std::vector<Pair> lmeds_pass(const std::vector<Pair> &use, double u0, double v0,
             apply(t.a, t.b, use[i], u0, v0, u, v);
             res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
         }
-        const double m = median(res);
+        // judged by the pairs it was not fitted to: 8 pairs fit eq. 13 nearly exactly, so with few pairs the
+        // median over all would be theirs, near 0, and every other pair an "outlier"
+        std::vector<double> others;
+        for (size_t i = 0; i < use.size(); i++)
+            if (std::find(idx.begin(), idx.end(), i) == idx.end()) others.push_back(res[i]);
+        const double m = median(others);
         if (m < best) {
             best = m;
             best_res = res;
         }
     }
     if (!std::isfinite(best)) return use;
-    const double sigma = 1.4826 * best, thr = std::max(0.1, 8 * sigma);
+    // The best subset's fit interpolates its 8 pairs and can extrapolate far from them (eq. 13 has 6
+    // unknowns per axis): judged against it, a good pair at the frame's edge could be 0.3 px out. So the
+    // subset only names the first inliers; the least-squares fit to the inliers judges every pair by its
+    // residual over its own spread, sigma sqrt(1 + h) with h the pair's leverage against the inliers (a pair
+    // the inliers must extrapolate to is predicted less well), and the inliers grow to every pair within
+    // 2.5 of those, until they settle (reweighted least squares). Before, 7 of the 12 ways of adding one good
+    // pair to workflow-demo's 20 were refused ("6 of 21 pairs disagree with the rest").
+    double sigma = 1.4826 * best;
+    std::vector<char> in(use.size());
+    std::vector<double> spread(use.size(), 1.0);
+    for (size_t i = 0; i < use.size(); i++) in[i] = best_res[i] <= std::max(2.5 * sigma, 0.05);
+    for (int round = 0; round < 6; round++) {
+        std::vector<Pair> ref;
+        for (size_t i = 0; i < use.size(); i++)
+            if (in[i]) ref.push_back(use[i]);
+        if (ref.size() < 8) break;
+        const Solve t = solve(ref, u0, v0);
+        if (t.rank < 6 || !(t.cond < 1e8)) break;
+        const std::vector<double> h = leverages_against(ref, use, u0, v0);
+        std::vector<double> inres;
+        for (size_t i = 0; i < use.size(); i++) {
+            double u, v;
+            apply(t.a, t.b, use[i], u0, v0, u, v);
+            best_res[i] = std::hypot(u - use[i].u_ideal, v - use[i].v_ideal);
+            spread[i] = std::sqrt(1 + h[i]);
+            if (in[i]) inres.push_back(best_res[i] / spread[i]);
+        }
+        sigma = std::max(sigma, 1.4826 * median(inres));
+        bool same = true;
+        for (size_t i = 0; i < use.size(); i++) {
+            const char now = best_res[i] <= std::max(2.5 * sigma * spread[i], 0.05);
+            same = same && now == in[i];
+            in[i] = now;
+        }
+        if (same) break;
+    }
+    // Only gross mismatches go here (0.3 px and 8 sigmas); the leave-one-out pass after it judges the rest
+    // against a fit to all the others.
+
     std::vector<Pair> keep;
-    char why[200];
+    char why[320];
     for (size_t i = 0; i < use.size(); i++) {
-        if (best_res[i] <= thr) {
+        if (best_res[i] <= std::max(0.3, 8 * sigma * spread[i])) {
             keep.push_back(use[i]);
             continue;
         }
         std::snprintf(why, sizeof why,
-                      "the robust fit (least median of squares) puts it %.4g px off, %.3g times the robust "
-                      "sigma (%.3g px): a mismatched pair or a bad measurement",
-                      best_res[i], best_res[i] / std::max(sigma, 1e-12), sigma);
+                      "the robust fit (least median of squares, then least squares on its inliers) puts it "
+                      "%.4g px off, %.3g times its robust sigma (%.3g px): a mismatched pair or a bad "
+                      "measurement",
+                      best_res[i], best_res[i] / std::max(sigma * spread[i], 1e-12), sigma * spread[i]);
         rep.rejected.push_back({use[i].line, best_res[i], why});
     }
     return keep;
@@ -242,7 +328,7 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
                                   const PolyFitLimits &lim, PolyFitReport &rep)
 {
     std::vector<Pair> use = lmeds_pass(offset_pass(pairs, lim, rep), u0, v0, rep);
-    char why[200];
+    char why[320];
     for (;;) {
         if (double(rep.rejected.size()) > lim.max_rejected_share * double(pairs.size())) {
             std::string list;
@@ -255,18 +341,26 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
         }
         if (use.size() <= 7) return use; // the leave-one-out check needs a spare point
         const std::vector<double> e = loo_errors(use, u0, v0);
-        std::vector<double> fin;
+        const std::vector<double> h = leverages(use, u0, v0);
+        // each leave-one-out error in units of its own spread: e sqrt(1 - h) (a pair the others must
+        // extrapolate to is predicted less well; before, 17 good pairs of 50 random subsets of
+        // workflow-demo's 32 were left out this way, corners predicted 0.15-0.38 px off)
+        std::vector<double> fin, z;
         std::vector<size_t> idx; // the pair of each entry of fin (the rest's fit can be rank-deficient)
         for (size_t i = 0; i < e.size(); i++)
             if (std::isfinite(e[i])) {
                 fin.push_back(e[i]);
+                z.push_back(e[i] * std::sqrt(std::max(1e-6, 1 - h[i])));
                 idx.push_back(i);
             }
-        double med = 0;
-        const long k = standout(fin, 0.1, 8 * 1.4826, &med); // 8 robust sigmas
+        if (z.empty()) return use;
+        const double med = median(z);
+        long k = -1;
+        for (size_t i = 0; i < z.size(); i++)
+            if (fin[i] > 0.1 && z[i] > 8 * 1.4826 * med && (k < 0 || z[i] > z[size_t(k)])) k = long(i);
         if (k < 0) return use;
         const size_t worst = idx[size_t(k)];
-        const double sigma = 1.4826 * med;
+        const double sigma = 1.4826 * med / std::sqrt(std::max(1e-6, 1 - h[worst]));
         std::snprintf(why, sizeof why,
                       "the other pairs predict it %.4g px off, %.3g times their robust sigma (%.3g px): a "
                       "mismatched pair or a bad measurement",
@@ -276,6 +370,40 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
     }
 }
 } // namespace
+
+std::vector<Pair> undistort_pairs(const std::vector<Pair> &pairs, const Camera &cam)
+{
+    std::vector<Pair> out = pairs;
+    if (std::all_of(cam.dist.begin(), cam.dist.end(), [](double d) { return d == 0; })) return out;
+    for (Pair &q : out) {
+        double x, y;
+        lens::unproject(cam, q.u_ideal, q.v_ideal, x, y);
+        q.u_ideal = cam.fx * x + cam.cx;
+        q.v_ideal = cam.fy * y + cam.cy;
+        lens::unproject(cam, q.u_meas, q.v_meas, x, y);
+        q.u_meas = cam.fx * x + cam.cx;
+        q.v_meas = cam.fy * y + cam.cy;
+    }
+    return out;
+}
+
+void check_pair_roles(const std::vector<Pair> &pairs, double u0, double v0, const std::string &name)
+{
+    int outward = 0, inward = 0;
+    for (const Pair &q : pairs) {
+        const double du = q.u_meas - q.u_ideal, dv = q.v_meas - q.v_ideal;
+        if (std::hypot(du, dv) < 0.02 || !(std::hypot(du, dv) < 1e3)) continue;
+        (du * (q.u_ideal - u0) + dv * (q.v_ideal - v0) >= 0 ? outward : inward)++;
+    }
+    if (inward >= 6 && inward > 4 * outward)
+        input_error(name,
+                    "in " + std::to_string(inward) + " of " + std::to_string(inward + outward) +
+                        " pairs the measured centre lies nearer the principal point (" + sig3(u0) + ", " +
+                        sig3(v0) +
+                        ") than the ideal point; a sphere's ellipse centre lies farther out than the image "
+                        "of its centre, so the columns look swapped: u_ideal,v_ideal are the projected "
+                        "sphere centres, u_measured,v_measured the ellipse centres");
+}
 
 PolyFitReport fit_poly(const std::vector<Pair> &all, double u0, double v0, const PolyFitLimits &lim)
 {

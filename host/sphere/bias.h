@@ -70,6 +70,13 @@ struct PolyFitLimits {
 // solved by a column-pivoting QR on columns scaled to unit norm, robustly
 // (the pairs that disagree are left out and named). Throws on fewer than 6
 // points, a rank-deficient system, or more pairs left out than the limit.
+// The pairs in the frame the core applies eq. 12 in when it has a camera: undistorted pixels (ideal and
+// measured both undistorted through the camera; the principal point stays (cx, cy)).
+std::vector<Pair> undistort_pairs(const std::vector<Pair> &pairs, const Camera &cam);
+// Refuses (naming `name`) pairs whose measured centres lie nearer the principal point (u0, v0) than their
+// ideal points in most pairs: the true centre images lie nearer (docs/geometry.md §1), so the columns are
+// swapped. Pairs whose offset is under 0.02 px say nothing and are not counted.
+void check_pair_roles(const std::vector<Pair> &pairs, double u0, double v0, const std::string &name);
 PolyFitReport fit_poly(const std::vector<Pair> &pairs, double u0, double v0, const PolyFitLimits &lim = {});
 
 } // namespace ballcal

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -35,7 +36,23 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     if (!o.principal.empty() && o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
     const double u0 = o.principal.empty() ? p.camera->cx : o.principal[0];
     const double v0 = o.principal.empty() ? p.camera->cy : o.principal[1];
-    const std::vector<Pair> pairs = load_pairs_csv(o.pairs);
+    if (!o.report.empty()) {
+        std::error_code ec;
+        if (o.report == o.out || std::filesystem::equivalent(o.report, o.out, ec))
+            throw UsageError("--report and -o name the same file (" + o.out +
+                             "): PARAMS.json holds the board's parameters, the report goes beside it");
+    }
+    for (const std::string *f : {&o.out, &o.report}) {
+        if (f->empty()) continue;
+        const std::filesystem::path dir = std::filesystem::path(*f).parent_path();
+        if (!dir.empty() && !std::filesystem::is_directory(dir))
+            input_error(*f, "cannot be written: its folder " + dir.string() + " does not exist");
+    }
+    // The core applies eq. 12 where the pairs must be fitted: with a camera in the parameters, to the
+    // undistorted ellipse centre (then distorts the result); without one, to the pixel as measured.
+    const std::vector<Pair> pairs =
+        p.camera ? undistort_pairs(load_pairs_csv(o.pairs), *p.camera) : load_pairs_csv(o.pairs);
+    check_pair_roles(pairs, u0, v0, o.pairs);
     PolyFitReport rep;
     try {
         rep = fit_poly(pairs, u0, v0, o.limits);
@@ -46,7 +63,10 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", o.pairs.c_str(), x.line,
                      x.why.c_str());
     p.poly = rep.poly;
-    if (p.correction == "none") p.correction = "poly";
+    if (p.correction == "exact")
+        rep.warnings.push_back("correction set to poly (" + o.base +
+                               " said exact): the file written applies the fit just made");
+    p.correction = "poly";
     const bc_params fixedp = to_fixed(p, o.out); // range check before writing anything
     (void)fixedp;
     // PARAMS.json is the board parameter file and nothing else: `sphere detect --params` and `board flash`
@@ -63,8 +83,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     r["warnings"] = rep.warnings;
     r["a"] = rep.poly.a;
     r["b"] = rep.poly.b;
-    write_text_file(o.out, params_to_json(p).dump(1) + "\n", "parameter file");
     if (!o.report.empty()) write_text_file(o.report, r.dump(1) + "\n", "fit report");
+    write_text_file(o.out, params_to_json(p).dump(1) + "\n", "parameter file");
     if (o.json_out) {
         std::cout << r.dump() << "\n";
     } else {

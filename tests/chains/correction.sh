@@ -68,6 +68,51 @@ python3 -c "import sys; sys.exit(0 if abs($plain - $none) < 1e-4 else 1)" ||
     { echo "[  FAILED  ] none from PARAMS.json: $plain px, not the ellipse centres' $none"; exit 1; }
 ok "detect --params obeys the file's correction (poly $poly, exact $exact, none $plain px)"
 
+# the robust fit keeps good pairs however many there are: the 20 and each one of the 12 test pairs, and
+# 10 random subsets of 11-32 of them, with no pair left out
+python3 - $T/test_poly.jsonl $T/ideal_test.csv > $T/pairs_test.csv << 'PY'
+import json, sys
+recs = [json.loads(l) for l in open(sys.argv[1])]
+ideal = [l.strip() for l in open(sys.argv[2]) if l.strip() and not l.startswith('u_')]
+for r, i in zip(recs, ideal):
+    e = r['spheres'][0]['ellipse']
+    print('%s,%.6f,%.6f' % (i, e['cx'], e['cy']))
+PY
+n=0
+while read -r row; do
+    n=$((n + 1))
+    { cat $T/pairs.csv; echo "$row"; } > $T/p21.csv
+    $B sphere fit-correction $T/p21.csv --camera $T/wf/camera.yaml -o $T/p21.json > $T/p21.out 2>&1 ||
+        { echo "[  FAILED  ] 20 pairs and test pair $n refused"; cat $T/p21.out; exit 1; }
+    ! grep -q 'left out of the fit' $T/p21.out || { echo "[  FAILED  ] 20 pairs and test pair $n: a good pair left out"; cat $T/p21.out; exit 1; }
+done < $T/pairs_test.csv
+for s in 1 2 3 4 5 6 7 8 9 10; do
+    python3 -c "
+import random, sys; random.seed($s)
+rows = open('$T/pairs.csv').read().split(chr(10))[1:] + open('$T/pairs_test.csv').read().split(chr(10))
+rows = [r for r in rows if r]
+print('u_ideal,v_ideal,u_measured,v_measured'); print(chr(10).join(random.sample(rows, random.randint(11, 32))))" > $T/ps.csv
+    $B sphere fit-correction $T/ps.csv --camera $T/wf/camera.yaml -o $T/ps.json > $T/ps.out 2>&1 ||
+        { echo "[  FAILED  ] random subset $s refused"; cat $T/ps.out; exit 1; }
+    ! grep -q 'left out of the fit' $T/ps.out || { echo "[  FAILED  ] random subset $s: a good pair left out"; cat $T/ps.out; exit 1; }
+done
+ok "fit-correction keeps every good pair of 22 sets of 11-32"
+# the columns swapped, --report on -o, a base that said exact
+awk -F, 'NR == 1 { print; next } { print $3 "," $4 "," $1 "," $2 }' $T/pairs.csv > $T/swapped.csv
+if $B sphere fit-correction $T/swapped.csv --camera $T/wf/camera.yaml -o $T/sw.json 2> $T/sw.err; then
+    echo "[  FAILED  ] swapped columns fitted"; exit 1; fi
+grep -q "swapped.csv: in 20 of 20 pairs the measured centre lies nearer the principal point" $T/sw.err
+[ ! -e $T/sw.json ]
+if $B sphere fit-correction $T/pairs.csv --camera $T/wf/camera.yaml -o $T/same.json --report $T/same.json 2> $T/same.err
+then echo "[  FAILED  ] --report on -o accepted"; exit 1; fi
+grep -q "name the same file" $T/same.err
+if $B sphere fit-correction $T/pairs.csv --camera $T/wf/camera.yaml -o $T/P3.json --report $T/nodir/fit.json 2> /dev/null
+then echo "[  FAILED  ] a report into a missing folder accepted"; exit 1; fi
+[ ! -e $T/P3.json ] || { echo "[  FAILED  ] PARAMS written though the report could not be"; exit 1; }
+$B sphere fit-correction $T/pairs.csv --base $T/PARAMS_exact.json -o $T/Pb.json > $T/Pb.out
+grep -q '"correction": "poly"' $T/Pb.json && grep -q "said exact" $T/Pb.out
+ok "fit-correction refuses swapped columns and --report on -o, writes nothing on a failed check, sets poly over a base"
+
 # 6. the board: flash what fit-correction wrote, read it back, measure with the read-back
 $BALLCAL_FW --link unix:$T/b.sock --flash $T/flash.bin --scene boards/sim/scenes/stage_session.json &
 FW=$!
