@@ -22,25 +22,6 @@
 namespace ballcal
 {
 
-std::string printable(const std::string &s)
-{
-    static const char hex[] = "0123456789abcdef";
-    std::string out;
-    for (const char ch : s) {
-        const unsigned char c = static_cast<unsigned char>(ch);
-        if (c == '\\')
-            out += "\\\\";
-        else if (c >= 0x20 && c < 0x7f)
-            out += char(c);
-        else {
-            out += "\\x";
-            out += hex[c >> 4];
-            out += hex[c & 15];
-        }
-    }
-    return out;
-}
-
 // ---- Unix socket -----------------------------------------------------------
 
 namespace

@@ -3,6 +3,7 @@
 // that numbers commands, retries them and waits for their ACK or NAK.
 #pragma once
 #include "common/exit_codes.h"
+#include "common/printable.h"
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -83,9 +84,9 @@ struct BoardInfo {
     bool streaming = false;
     std::string board;
 };
-// Text from a board (its name, a NAK's reason) as it may be printed: bytes outside printable ASCII
-// as \xHH and '\' as "\\", so a board cannot move the cursor or recolour a terminal.
-std::string printable(const std::string &s);
+// Text from a board (its name, a NAK's reason) is kept as printable() gives it (common/printable.h: control
+// bytes and bytes that are not UTF-8 as \xHH, '\' as "\\"), so a board cannot move the cursor or
+// recolour a terminal.
 BoardInfo parse_info(const std::vector<uint8_t> &p);
 
 struct SphereRecord {

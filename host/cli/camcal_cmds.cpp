@@ -23,6 +23,7 @@
 #include "common/input.h"
 #include "common/plot.h"
 #include "studies/rig_sim.h"
+#include "common/printable.h"
 
 namespace ballcal::cli
 {
@@ -252,7 +253,7 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
                                                  cmd.max_rms_px));
             for (const auto &x : res.back().rejected)
                 std::fprintf(stderr, "ballcal: %s: %s: left out of the solve: %s\n", rc.name.c_str(),
-                             x.first.c_str(), x.second.c_str());
+                             printable(x.first).c_str(), x.second.c_str());
         }
     }
     if (!known) {

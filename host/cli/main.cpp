@@ -13,6 +13,7 @@
 
 #include <malloc.h>
 #include <memory>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -24,6 +25,7 @@
 #include "board/link.h"
 #include "cli/commands.h"
 #include "common/input.h"
+#include "common/printable.h"
 #include "linescan/acquire.h"
 #include "linescan/linescan.h"
 #include "sphere/correction.h"
@@ -864,7 +866,7 @@ bool unknown_command(CLI::App &app, int argc, char **argv)
         if (!next) {
             std::string all;
             for (const auto &n : names) all += (all.empty() ? "" : ", ") + n;
-            std::cerr << "ballcal: " << path << ": no command '" << w << "' (did you mean '"
+            std::cerr << "ballcal: " << path << ": no command '" << printable(w) << "' (did you mean '"
                       << nearest_name(w, names) << "'? the commands: " << all << ")\n";
             return true;
         }
@@ -900,24 +902,30 @@ int main(int argc, char **argv)
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError &e) {
-        // --help and --version exit 0; every parse error (CLI11's own codes are 100-114) exits 2
-        const int code = app.exit(e);
+        // --help and --version exit 0; every parse error (CLI11's own codes are 100-114) exits 2. CLI11's
+        // message quotes the arguments it did not expect: printed line by line through printable().
+        std::ostringstream err;
+        const int code = app.exit(e, std::cout, err);
+        std::istringstream lines(err.str());
+        for (std::string line; std::getline(lines, line);) std::cerr << printable(line, false) << "\n";
         return code == 0 ? EXIT_OK_ : EXIT_USAGE;
     }
     if (!run) return EXIT_OK_; // unreachable: every group requires a subcommand with a body
+    // A message can hold a file name or a board's text: printed through printable() (names already
+    // escaped where the message was made are left as they are), so it cannot drive the terminal.
     try {
         return run();
     } catch (const ballcal::UsageError &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_USAGE;
     } catch (const ballcal::LinkError &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_LINK;
     } catch (const ballcal::BoardError &e) {
-        std::cerr << "ballcal: the board refused: " << e.what() << "\n";
+        std::cerr << "ballcal: the board refused: " << printable(e.what(), false) << "\n";
         return EXIT_REFUSED;
     } catch (const std::exception &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_INPUT;
     }
 }

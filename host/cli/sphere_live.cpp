@@ -23,6 +23,7 @@
 #include "common/progress.h"
 #include "linescan/acquire.h"
 #include "sphere/detector.h"
+#include "common/printable.h"
 
 namespace ballcal::cli
 {
@@ -216,12 +217,13 @@ int cmd_detect_live(const DetectOpts &o)
             if (o.json_out)
                 std::cout << r.record.dump() << "\n";
             else
-                std::printf("%s: %zu spheres, threshold %u\n", name.c_str(), r.fo.spheres.size(),
+                std::printf("%s: %zu spheres, threshold %u\n", printable(name).c_str(), r.fo.spheres.size(),
                             r.fo.threshold);
             for (const auto &n : r.notes) std::fprintf(stderr, "ballcal: %s\n", n.c_str());
         } catch (const std::exception &x) {
             arv_stream_push_buffer(stream.get(), b);
-            std::fprintf(stderr, "ballcal: %s: %s\n", name.c_str(), x.what());
+            std::fprintf(stderr, "ballcal: %s: %s\n", printable(name).c_str(),
+                         printable(x.what(), false).c_str());
             rc = EXIT_INPUT;
         }
         measured++;

@@ -1,4 +1,5 @@
 #include "common/input.h"
+#include "common/printable.h"
 
 #include <cerrno>
 #include <cstring>
@@ -19,9 +20,92 @@
 namespace ballcal
 {
 
+namespace
+{
+// The code point of the UTF-8 sequence at s[i] and its length; 0 when it is not one (a stray
+// continuation byte, a truncated or overlong sequence, a surrogate, beyond U+10FFFF).
+size_t utf8_at(const std::string &s, size_t i, uint32_t &cp)
+{
+    const auto b = [&](size_t k) { return static_cast<unsigned char>(s[k]); };
+    const unsigned char c = b(i);
+    size_t n;
+    uint32_t min;
+    if (c < 0x80) {
+        cp = c;
+        return 1;
+    } else if (c >= 0xC2 && c <= 0xDF) {
+        n = 2, cp = c & 0x1Fu, min = 0x80;
+    } else if (c >= 0xE0 && c <= 0xEF) {
+        n = 3, cp = c & 0x0Fu, min = 0x800;
+    } else if (c >= 0xF0 && c <= 0xF4) {
+        n = 4, cp = c & 0x07u, min = 0x10000;
+    } else
+        return 0;
+    if (i + n > s.size()) return 0;
+    for (size_t k = 1; k < n; k++) {
+        if ((b(i + k) & 0xC0) != 0x80) return 0;
+        cp = (cp << 6) | (b(i + k) & 0x3Fu);
+    }
+    if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return 0;
+    return n;
+}
+} // namespace
+
+std::string printable(const std::string &s, bool escape_backslash)
+{
+    static const char hex[] = "0123456789abcdef";
+    std::string out;
+    out.reserve(s.size());
+    auto byte = [&](unsigned char c) {
+        out += "\\x";
+        out += hex[c >> 4];
+        out += hex[c & 15];
+    };
+    for (size_t i = 0; i < s.size();) {
+        const unsigned char c = static_cast<unsigned char>(s[i]);
+        uint32_t cp = 0;
+        const size_t n = utf8_at(s, i, cp);
+        if (c == '\\') {
+            out += escape_backslash ? "\\\\" : "\\";
+        } else if (c == '\n') {
+            out += "\\n";
+        } else if (c == '\r') {
+            out += "\\r";
+        } else if (c == '\t') {
+            out += "\\t";
+        } else if (c < 0x20 || c == 0x7f || n == 0) {
+            byte(c);
+            i++;
+            continue;
+        } else if (cp >= 0x80 && cp <= 0x9F) { // C1 controls: CSI, OSC, ... on some terminals
+            for (size_t k = 0; k < n; k++) byte(static_cast<unsigned char>(s[i + k]));
+        } else if (cp == 0x2028 || cp == 0x2029 || (cp >= 0x202A && cp <= 0x202E) ||
+                   (cp >= 0x2066 && cp <= 0x2069)) { // line breaks and bidi overrides
+            out += "\\u";
+            for (int sh = 12; sh >= 0; sh -= 4) out += hex[(cp >> sh) & 15];
+        } else {
+            out.append(s, i, n);
+        }
+        i += n == 0 ? 1 : n;
+    }
+    return out;
+}
+
+bool valid_utf8(const std::string &s)
+{
+    for (size_t i = 0; i < s.size();) {
+        uint32_t cp;
+        const size_t n = utf8_at(s, i, cp);
+        if (n == 0) return false;
+        i += n;
+    }
+    return true;
+}
+
 void input_error(const std::string &name, const std::string &what)
 {
-    throw std::runtime_error(name + ": " + what);
+    // the name is outside text (a file name can hold ESC, BEL or a newline): escaped once, here
+    throw std::runtime_error(printable(name) + ": " + what);
 }
 
 std::string nearest_name(const std::string &s, const std::vector<std::string> &names)

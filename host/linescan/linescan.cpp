@@ -5,6 +5,7 @@
 #include "common/solver.h"
 #include "common/plot.h"
 #include "common/stats.h"
+#include "common/printable.h"
 
 #include <algorithm>
 #include <cmath>
@@ -1238,7 +1239,8 @@ int cmd_linescan_calibrate(const LinescanCalibrateOpts &cmd)
     oo.progress = !json_out;
     const CalibReport r = calibrate_linescan(fs, oo);
     for (const auto &x : r.rejected)
-        std::fprintf(stderr, "ballcal: %s: left out of the solve: %s\n", x.image.c_str(), x.why.c_str());
+        std::fprintf(stderr, "ballcal: %s: left out of the solve: %s\n", printable(x.image).c_str(),
+                     x.why.c_str());
     const json m = model_to_json(r, fs);
     if (!out.empty()) {
         std::ofstream f(out);

@@ -19,6 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "sphere/bias.h"
+#include "common/printable.h"
 
 namespace ballcal
 {
@@ -35,8 +36,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         throw std::runtime_error(o.pairs + ": " + e.what());
     }
     for (const auto &x : rep.rejected)
-        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", o.pairs.c_str(), x.line,
-                     x.why.c_str());
+        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", printable(o.pairs).c_str(),
+                     x.line, x.why.c_str());
     Params p;
     if (!o.base.empty()) p = load_params_json(o.base);
     p.poly = rep.poly;

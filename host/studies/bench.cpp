@@ -22,6 +22,7 @@
 #include "sphere/engine.h"
 #include "common/image_io.h"
 #include "common/input.h"
+#include "common/printable.h"
 
 namespace ballcal
 {
@@ -170,7 +171,7 @@ int cmd_opencv_baseline(const BaselineOpts &o)
     for (const auto &path : o.images) {
         const cv::Mat m = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
         if (m.empty()) {
-            std::cerr << "ballcal: " << path << ": OpenCV cannot read the image\n";
+            std::cerr << "ballcal: " << printable(path) << ": OpenCV cannot read the image\n";
             rc = 3;
             continue;
         }
@@ -188,7 +189,7 @@ int cmd_opencv_baseline(const BaselineOpts &o)
                                          {"angle_deg", r.angle}});
             std::cout << j.dump() << "\n";
         } else {
-            std::printf("%s: %dx%d, %zu ellipses\n", path.c_str(), m.cols, m.rows, el.size());
+            std::printf("%s: %dx%d, %zu ellipses\n", printable(path).c_str(), m.cols, m.rows, el.size());
             for (const auto &r : el)
                 std::printf("  %11.4f %11.4f %8.3f %8.3f %8.2f\n", r.center.x, r.center.y, r.size.width / 2,
                             r.size.height / 2, r.angle);
