@@ -52,7 +52,7 @@ SIML_SRC := $(wildcard sim/*.c)
 SIMB_SRC := boards/sim/sim_flash.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c boards/sim/sim_link.c
 FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
 HOST_SRC := $(filter-out host/python/%,$(wildcard host/*/*.cpp))
-HOST_PKGS := opencv4 eigen3 libusb-1.0 aravis-0.8
+HOST_PKGS := opencv4 libpng eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
 # --as-needed: only the libraries a binary uses are loaded (opencv4 lists every module: highgui, videoio and
 # their GUI and codec stacks, 383 libraries, 0.6 s of every sanitized process start)

@@ -3,7 +3,7 @@
 # The aarch64 board cross-builds against Debian's arm64 multiarch, so the
 # arm64 architecture is added once.
 set -e
-PKGS="build-essential pkg-config libcmocka-dev libeigen3-dev libopencv-dev libusb-1.0-0-dev \
+PKGS="build-essential pkg-config libcmocka-dev libeigen3-dev libopencv-dev libpng-dev libusb-1.0-0-dev \
 libgpiod-dev libaravis-dev libv4l-dev nlohmann-json3-dev libcli11-dev libceres-dev libcjson-dev \
 gcc-arm-none-eabi libnewlib-arm-none-eabi clang cppcheck clang-format clang-tidy valgrind python3 \
 gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user umockdev libumockdev-dev \

@@ -29,7 +29,7 @@ mkdir -p $B
 OPT=-O1 NOCMP= SAN_NC="-fsanitize=address,undefined -fno-sanitize-recover=all -g -O1"
 if [ -n "$FUZZ_NO_CMP" ]; then OPT=-O2 NOCMP=" -fno-sanitize-coverage=trace-cmp" SAN_NC="-g -O2"; fi
 SAN="-fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -g $OPT$NOCMP"
-CV="$(pkg-config --cflags --libs opencv4)"
+CV="$(pkg-config --cflags --libs opencv4 libpng)"
 INC="-Icommon/include -Isim -Ihost -Iboards/sim -Ifirmware"
 echo "fuzz: building harnesses"
 for c in common/src/*.c; do

@@ -24,7 +24,7 @@ includedir=\${prefix}/include
 Name: ballcal
 Description: calibration-grade sphere-centre measurement: the fixed-point core and the host engine
 Version: 0.1.0
-Requires: opencv4 eigen3 libusb-1.0 aravis-0.8
+Requires: opencv4 libpng eigen3 libusb-1.0 aravis-0.8
 Cflags: -I\${includedir}
 Libs: -L\${libdir} -lballcal -lceres -lglog -lcjson -lstdc++ -lm -lpthread
 PC

@@ -33,6 +33,8 @@ class ImageReader
 
   private:
     std::vector<uint8_t> file_;
+    std::vector<uint8_t> raster_; // a PNG's decoded rows, kept from one frame to the next
+    std::vector<uint8_t *> rows_;
 };
 // Loads PGM, PNG or TIFF (8/16 bit) from disk (by content, not extension). 16-bit data gets
 // bits = significant_bits() (never more than a PGM's maxval allows).

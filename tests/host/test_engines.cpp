@@ -155,6 +155,16 @@ void test_pgm_reader(void **)
     expect_error([&] { parse("P5\n16"); }, "header ends");
     expect_error([&] { parse("P5\n4 4\n255\n" + std::string(16, 'a')); }, "smaller than 8x8");
     expect_error([&] { parse("GIF89a"); }, "not a PGM");
+    // a sample above maxval is refused by pixel (issue 36: it was measured at 8 bits, or clamped to maxval)
+    std::string over = "P5 8 8 100 " + std::string(64, '\x40');
+    over[11 + 8 * 3 + 5] = char(101);
+    expect_error([&] { parse(over); }, "bad.pgm: pixel (5, 3) is 101, above the PGM's maxval 100");
+    std::string over16 = "P5 8 8 1023 " + std::string(128, '\x01');
+    over16[12 + 2 * 9] = '\x04'; // pixel (1, 1): 0x0401 = 1025
+    expect_error([&] { parse(over16); }, "pixel (1, 1) is 1025, above the PGM's maxval 1023");
+    const std::string at = "P5 8 8 100 " + std::string(64, char(100)); // at maxval: read
+    img = parse_pgm(reinterpret_cast<const uint8_t *>(at.data()), at.size(), "at.pgm");
+    assert_int_equal(img.at(7, 7), 100);
 }
 
 void test_params_reader(void **)
@@ -246,6 +256,72 @@ void test_camera_reader(void **)
         "dup.yaml: line 8: camera_matrix appears twice (first on line 3)");
     c = parse_camera_yaml(yaml("f", K + "0., 0., 1."), "f.yaml");
     assert_near(c.cx, 640, 0);
+    // issue 36: a size of 0 (it switched the size check off), one size without the other, a flow-style
+    // matrix, a byte order mark
+    const std::string k = yaml("d", K + "0., 0., 1.").substr(14);
+    expect_error(
+        [&] { parse_camera_yaml("%YAML:1.0\n---\nimage_width: 0\nimage_height: 480\n" + k, "w0.yaml"); },
+        "w0.yaml: image_width is 0: a camera's size is 1..65535 px");
+    expect_error([&] { parse_camera_yaml("%YAML:1.0\n---\nimage_height: 70000\n" + k, "h.yaml"); },
+                 "h.yaml: image_height is 70000");
+    expect_error([&] { parse_camera_yaml("%YAML:1.0\n---\nimage_height: 480\n" + k, "h.yaml"); },
+                 "h.yaml: image_height without image_width");
+    expect_error([&] { parse_camera_yaml(R"({"image_width": 0, "image_height": 0})", "w0.json"); },
+                 "w0.json: image_width is 0");
+    expect_error(
+        [&] {
+            parse_camera_yaml(
+                "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix {rows: 3, cols: 3, dt: d, data: "
+                "[1500, 0, 640, 0, 1500, 512, 0, 0, 1]}\n",
+                "tagflow.yaml");
+        },
+        "tagflow.yaml: line 3: a flow-style mapping ('{ ... }') is not read");
+    expect_error([&] { parse_camera_yaml("%YAML:1.0\n---\ncamera_matrix:\n  {rows: 3}\n", "f2.yaml"); },
+                 "f2.yaml: line 4: a flow-style mapping");
+    expect_error([&] { parse_camera_yaml("%YAML:1.0\n---\ncamera_matrix: !!binary AAAA\n", "tag.yaml"); },
+                 "tag.yaml: line 3: unsupported tag: only !!opencv-matrix is read");
+    c = parse_camera_yaml("\xEF\xBB\xBF" + yaml("d", K + "0., 0., 1."), "bom.yaml");
+    assert_near(c.fx, 1500, 0);
+    // FileStorage XML, malformed: refused by line, before anything is read
+    const std::string xk = "<camera_matrix type_id=\"opencv-matrix\"><rows>3</rows><cols>3</cols><dt>d</dt>"
+                           "<data>1500. 0. 640. 0. 1500. 512. 0. 0. 1.</data></camera_matrix>\n";
+    auto xml = [&](const std::string &body) {
+        return "<?xml version=\"1.0\"?>\n<opencv_storage>\n" + body + "</opencv_storage>\n";
+    };
+    c = parse_camera_yaml(xml("<image_width>1280</image_width><image_height>1024</image_height>\n" + xk),
+                          "ok.xml");
+    assert_near(c.cy, 512, 0);
+    assert_int_equal(c.height, 1024);
+    const std::string cut = xml(xk).substr(0, xml(xk).find("</data>"));
+    expect_error([&] { parse_camera_yaml(cut, "cut.xml"); }, "cut.xml: line 3: <data> is not closed");
+    expect_error([&] { parse_camera_yaml(xml("<a><b></a></b>\n" + xk), "nest.xml"); },
+                 "nest.xml: line 3: </a> closes <b>");
+    expect_error(
+        [&] { parse_camera_yaml("<?xml version=\"1.0\"?>\n<!DOCTYPE x>\n<opencv_storage/>", "dt.xml"); },
+        "dt.xml: line 2: DOCTYPE, CDATA and processing instructions are not read");
+    expect_error([&] { parse_camera_yaml(xml("<n>&xxe;</n>\n" + xk), "ent.xml"); },
+                 "ent.xml: line 3: an entity other than");
+    expect_error([&] { parse_camera_yaml(xml(xk + xk), "dup.xml"); },
+                 "dup.xml: line 4: camera_matrix appears twice (first on line 3)");
+    std::string xu = xk;
+    xu.replace(xu.find("<dt>d"), 5, "<dt>u");
+    expect_error([&] { parse_camera_yaml(xml(xu), "u.xml"); }, "u.xml: camera_matrix: dt must be d or f");
+    std::string xbig = xk;
+    xbig.replace(xbig.find("<rows>3"), 7, "<rows>100000");
+    expect_error([&] { parse_camera_yaml(xml(xbig), "big.xml"); },
+                 "big.xml: camera_matrix is 100000x3, at most 9");
+    std::string xshort = xk;
+    xshort.replace(xshort.find(" 1.</data>"), 3, "");
+    expect_error([&] { parse_camera_yaml(xml(xshort), "short.xml"); },
+                 "short.xml: camera_matrix: data has 8 values, rows x cols is 9");
+    expect_error([&] { parse_camera_yaml(xml("<image_width>wide</image_width>\n" + xk), "w.xml"); },
+                 "w.xml: image_width must be an integer");
+    expect_error([&] { parse_camera_yaml("<?xml version=\"1.0\"?>\n<storage/>", "root.xml"); },
+                 "root.xml: line 2: the root element is <storage>, not <opencv_storage>");
+    std::string deep;
+    for (int i = 0; i < 40; i++) deep += "<a>";
+    expect_error([&] { parse_camera_yaml(xml(deep), "deep.xml"); },
+                 "deep.xml: line 3: elements nested more than 16 deep");
 }
 
 // Camera files as OpenCV writes and reads them (issue 22): what cv::FileStorage writes for a camera with
@@ -256,7 +332,7 @@ void test_camera_files_opencv_writes(void **)
 {
     const cv::Mat K = (cv::Mat_<double>(3, 3) << 1234.5, 0, 639.25, 0, 1230.75, 511.5, 0, 0, 1);
     const cv::Mat D = (cv::Mat_<double>(1, 5) << -0.21, 0.05, 1e-4, -2e-4, 0.01);
-    for (const char *ext : {"yml", "json"}) {
+    for (const char *ext : {"yml", "json", "xml"}) {
         const std::string path = std::string("build/test/opencv_written.") + ext;
         {
             cv::FileStorage fs(path, cv::FileStorage::WRITE);
