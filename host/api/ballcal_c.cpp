@@ -75,22 +75,23 @@ void fill(const ballcal::FrameReport &r, ballcal_sphere *out, size_t capacity)
     for (size_t i = 0; i < r.fo.spheres.size() && i < capacity; i++) {
         const ballcal::SphereOut &s = r.fo.spheres[i];
         ballcal_sphere &o = out[i];
-        o.u = s.u;
-        o.v = s.v;
-        o.u_undistorted = s.u_und;
-        o.v_undistorted = s.v_und;
-        o.ellipse_cx = s.ecx;
-        o.ellipse_cy = s.ecy;
-        o.ellipse_a = s.ea;
-        o.ellipse_b = s.eb;
-        o.ellipse_angle_deg = s.eangle;
-        o.fit_rms_px = s.fit_rms;
+        using ballcal::record_value; // the record's values, as ballcal_last_json gives them
+        o.u = record_value(s.u);
+        o.v = record_value(s.v);
+        o.u_undistorted = record_value(s.u_und);
+        o.v_undistorted = record_value(s.v_und);
+        o.ellipse_cx = record_value(s.ecx);
+        o.ellipse_cy = record_value(s.ecy);
+        o.ellipse_a = record_value(s.ea);
+        o.ellipse_b = record_value(s.eb);
+        o.ellipse_angle_deg = record_value(s.eangle);
+        o.fit_rms_px = record_value(s.fit_rms);
         o.edge_points = s.edge_points;
         o.rays = s.rays;
         o.arc_coverage_deg = s.arc_deg;
         o.contrast = s.contrast;
         o.has_center_mm = s.has_3d;
-        for (int k = 0; k < 3; k++) o.center_mm[k] = s.center_mm[size_t(k)];
+        for (int k = 0; k < 3; k++) o.center_mm[k] = record_value(s.center_mm[size_t(k)]);
         o.flags = s.flags;
         o.trusted = !(s.flags & ~BC_FLAGS_INFO);
     }

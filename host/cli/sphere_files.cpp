@@ -25,6 +25,7 @@
 #include "sphere/detector.h"
 #include "sphere/engine.h"
 #include "sphere/overlay.h"
+#include "common/printable.h"
 #include "common/progress.h"
 #include "sphere/photometric.h"
 
@@ -36,27 +37,86 @@ using nlohmann::json;
 namespace
 {
 
-// The table a terminal user reads for one frame.
-std::string detection_table(const std::string &path, const FrameOut &fo, uint32_t w, uint32_t h,
+// The table a terminal user reads for one frame: every sphere's centre and outline, with --radius-mm or
+// --wand its 3D centre, with --wand the ball each sphere is, and the wand's lengths.
+std::string detection_table(const std::string &path, const FrameReport &r, uint32_t w, uint32_t h,
                             const DetectConfig &c)
 {
+    const FrameOut &fo = r.fo;
+    const nlohmann::json *wand = r.record.contains("wand") ? &r.record["wand"] : nullptr;
+    std::vector<std::string> ball(fo.spheres.size());
+    if (wand && wand->value("found", false))
+        for (const auto &b : (*wand)["balls"]) {
+            const size_t k = b["sphere"].get<size_t>();
+            if (k < ball.size()) ball[k] = printable(b["name"].get<std::string>());
+        }
+    bool three_d = false;
+    for (const auto &s : fo.spheres) three_d = three_d || s.has_3d;
+    three_d = three_d || c.settings.radius_mm > 0 || wand; // the columns of every frame of a run alike
     std::string t;
     char line[512];
     std::snprintf(
         line, sizeof line, "%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
-        path.c_str(), w, h, fo.spheres.size(), fo.threshold, fo.polarity == BC_POL_DARK ? "dark" : "bright",
-        fo.polarity == BC_POL_DARK ? "bright" : "dark", c.dp.correction.c_str(), c.settings.engine.c_str());
+        printable(path).c_str(), w, h, fo.spheres.size(), fo.threshold,
+        fo.polarity == BC_POL_DARK ? "dark" : "bright", fo.polarity == BC_POL_DARK ? "bright" : "dark",
+        c.dp.correction.c_str(), c.settings.engine.c_str());
     t += line;
-    std::snprintf(line, sizeof line, "  %3s %11s %11s %8s %8s %6s %5s %8s  %s\n", "#", "u", "v", "a", "b",
-                  "pts", "arc", "rms", "flags");
+    std::snprintf(line, sizeof line, "  %3s %11s %11s %8s %8s %6s %5s %8s", "#", "u", "v", "a", "b", "pts",
+                  "arc", "rms");
     t += line;
+    if (three_d) {
+        std::snprintf(line, sizeof line, " %10s %10s %10s", "x_mm", "y_mm", "z_mm");
+        t += line;
+    }
+    if (wand) {
+        std::snprintf(line, sizeof line, "  %-8s", "ball");
+        t += line;
+    }
+    t += "  flags\n";
     int i = 0;
-    for (const auto &s : fo.spheres) {
+    for (size_t k = 0; k < fo.spheres.size(); k++) {
+        const SphereOut &s = fo.spheres[k];
         std::string fl;
         for (const auto &n : flag_names(s.flags)) fl += (fl.empty() ? "" : ",") + n;
-        std::snprintf(line, sizeof line, "  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f  %s\n", i++, s.u, s.v,
-                      s.ea, s.eb, s.edge_points, s.arc_deg, s.fit_rms, fl.empty() ? "ok" : fl.c_str());
+        std::snprintf(line, sizeof line, "  %3d %11.4f %11.4f %8.3f %8.3f %6d %5d %8.4f", i++, s.u, s.v, s.ea,
+                      s.eb, s.edge_points, s.arc_deg, s.fit_rms);
         t += line;
+        if (three_d) {
+            if (s.has_3d)
+                std::snprintf(line, sizeof line, " %10.3f %10.3f %10.3f", s.center_mm[0], s.center_mm[1],
+                              s.center_mm[2]);
+            else
+                std::snprintf(line, sizeof line, " %10s %10s %10s", "-", "-", "-");
+            t += line;
+        }
+        if (wand) {
+            std::snprintf(line, sizeof line, "  %-8s", ball[k].empty() ? "-" : ball[k].c_str());
+            t += line;
+        }
+        t += "  " + (fl.empty() ? std::string("ok") : fl) + "\n";
+    }
+    if (wand) {
+        std::string wl = "  wand: ";
+        if (!wand->value("found", false))
+            wl += std::string(wand->value("ambiguous", false) ? "ambiguous" : "not found") + " (" +
+                  std::to_string(wand->value("candidates", 0)) + " trusted spheres with a centre)";
+        else {
+            std::string balls;
+            for (const auto &b : (*wand)["balls"])
+                balls += (balls.empty() ? "" : ", ") + printable(b["name"].get<std::string>()) + " #" +
+                         std::to_string(b["sphere"].get<int>());
+            wl += balls;
+            const auto &len = (*wand)["lengths_mm"], &err = (*wand)["length_errors_mm"];
+            for (size_t l = 0; l < len.size() && l < c.wand->lengths.size(); l++) {
+                char v[160];
+                std::snprintf(v, sizeof v, "; %s-%s %.3f mm (error %+.3f mm)",
+                              printable(c.wand->balls[c.wand->lengths[l].a].name).c_str(),
+                              printable(c.wand->balls[c.wand->lengths[l].b].name).c_str(),
+                              len[l].get<double>(), err[l].get<double>());
+                wl += v;
+            }
+        }
+        t += wl + "\n";
     }
     return t;
 }
@@ -75,6 +135,56 @@ std::vector<std::string> expand_images(const std::vector<std::string> &args)
         out.insert(out.end(), in.begin(), in.end());
     }
     return out;
+}
+
+// `path` in canonical form when it can be had (its missing tail kept as given), for comparing folders.
+std::filesystem::path canonical_or_given(const std::string &path)
+{
+    std::error_code ec;
+    const auto p = std::filesystem::weakly_canonical(std::filesystem::absolute(path, ec), ec);
+    return ec ? std::filesystem::path(path).lexically_normal() : p;
+}
+
+bool is_image_name(const std::filesystem::path &p)
+{
+    std::string e = p.extension().string();
+    for (auto &ch : e) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+    return e == ".pgm" || e == ".png" || e == ".tif" || e == ".tiff";
+}
+
+// --overlay DIR must not be where the inputs come from: overlays written into an input folder (or next to
+// an input file) are PNG files the next run over that folder measures as frames, and a folder named as an
+// image inside an input folder stops that run. A plain sub-folder is not read (the listing does not
+// recurse) and is allowed.
+void check_overlay_dir(const std::string &overlay, const std::vector<std::string> &args,
+                       const std::vector<std::string> &files)
+{
+    namespace fs = std::filesystem;
+    const fs::path ov = canonical_or_given(overlay);
+    auto refuse = [&](const std::string &why) {
+        throw UsageError("--overlay " + printable(overlay) + ": " + why +
+                         ": give a directory outside the input folders (e.g. a sibling of them)");
+    };
+    for (const auto &a : args) {
+        std::error_code ec;
+        if (!fs::is_directory(a, ec)) continue;
+        const fs::path in = canonical_or_given(a);
+        if (ov == in)
+            refuse("is the input folder " + printable(a) +
+                   ": the overlays (*.overlay.png) would be measured as frames by the next run over it");
+        const fs::path rel = ov.lexically_relative(in);
+        if (!rel.empty() && *rel.begin() != ".." && *rel.begin() != "." && is_image_name(*rel.begin()))
+            refuse("is inside the input folder " + printable(a) + " under " +
+                   printable((fs::path(a) / *rel.begin()).string()) +
+                   ", a folder named as an image: the next run over " + printable(a) + " would refuse it");
+    }
+    for (const auto &f : files) {
+        const fs::path dir = canonical_or_given(f).parent_path();
+        if (ov == dir)
+            refuse("is the folder of the input " + printable(f) +
+                   ": its overlays would sit beside the frames and be measured as frames by a run over the "
+                   "folder");
+    }
 }
 
 // One frame's output, as the run prints it: stdout text, stderr text, exit code.
@@ -102,13 +212,13 @@ FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &o)
         if (o.json_out)
             t.out = r.record.dump() + "\n";
         else {
-            t.out = detection_table(path, r.fo, w.img.width, w.img.height, w.det.config());
+            t.out = detection_table(path, r, w.img.width, w.img.height, w.det.config());
             if (!r.untrusted.empty()) t.err += "ballcal: " + r.untrusted + "\n";
         }
         for (const auto &n : r.notes) t.err += "ballcal: " + n + "\n";
         if (!o.overlay.empty()) write_overlay(o.overlay, path, w.img, r);
     } catch (const std::exception &e) {
-        t.err += std::string("ballcal: ") + e.what() + "\n";
+        t.err += "ballcal: " + printable(e.what(), false) + "\n"; // the name in it is escaped
         t.rc = EXIT_INPUT;
     }
     return t;
@@ -124,19 +234,21 @@ int cmd_detect(const DetectOpts &o)
     const auto cfg = make_detect_config(o.s);
     const std::vector<std::string> files = expand_images(o.images);
     if (!o.overlay.empty()) {
-        std::error_code ec;
-        std::filesystem::create_directories(o.overlay, ec);
-        if (ec || !std::filesystem::is_directory(o.overlay))
-            throw std::runtime_error(o.overlay + ": cannot create the overlay directory" +
-                                     (ec ? " (" + ec.message() + ")" : std::string()));
+        check_overlay_dir(o.overlay, o.images, files);
         // two inputs of one name would write one overlay
         std::map<std::string, std::string> seen;
         for (const auto &f : files) {
             const auto [it, fresh] = seen.emplace(overlay_path(o.overlay, f), f);
             if (!fresh)
-                throw UsageError("--overlay: " + it->second + " and " + f + " would both write " + it->first +
+                throw UsageError("--overlay: " + printable(it->second) + " and " + printable(f) +
+                                 " would both write " + printable(it->first) +
                                  ": give images of distinct names, or one directory at a time");
         }
+        std::error_code ec;
+        std::filesystem::create_directories(o.overlay, ec);
+        if (ec || !std::filesystem::is_directory(o.overlay))
+            input_error(o.overlay, "cannot create the overlay directory" +
+                                       (ec ? " (" + ec.message() + ")" : std::string()));
     }
     const size_t n = files.size();
     size_t jobs = o.jobs > 0 ? size_t(o.jobs) : std::max(1u, std::thread::hardware_concurrency());
@@ -235,8 +347,9 @@ int cmd_render(const RenderOpts &o)
     if (o.json_out)
         std::cout << json({{"image", o.out}, {"spheres", s.nspheres}, {"truth", o.truth}}).dump() << "\n";
     else
-        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", o.out.c_str(), s.cam.width, s.cam.height,
-                    s.nspheres, s.bits, o.truth.empty() ? "" : ", truth in ", o.truth.c_str());
+        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", printable(o.out).c_str(), s.cam.width,
+                    s.cam.height, s.nspheres, s.bits, o.truth.empty() ? "" : ", truth in ",
+                    printable(o.truth).c_str());
     return 0;
 }
 

@@ -180,14 +180,17 @@ class PyDetector
         py::array_t<bool> trusted(n);
         for (size_t i = 0; i < n; i++) {
             const auto &s = r.fo.spheres[i];
-            u.mutable_at(i) = s.u;
-            v.mutable_at(i) = s.v;
-            uu.mutable_at(i) = s.u_und;
-            vu.mutable_at(i) = s.v_und;
-            rms.mutable_at(i) = s.fit_rms;
+            // the record's values (record_value: the shortest decimals of the core's Q16 numbers)
+            using ballcal::record_value;
+            u.mutable_at(i) = record_value(s.u);
+            v.mutable_at(i) = record_value(s.v);
+            uu.mutable_at(i) = record_value(s.u_und);
+            vu.mutable_at(i) = record_value(s.v_und);
+            rms.mutable_at(i) = record_value(s.fit_rms);
             const double e[5] = {s.ecx, s.ecy, s.ea, s.eb, s.eangle};
-            for (size_t k = 0; k < 5; k++) ell.mutable_at(i, k) = e[k];
-            for (size_t k = 0; k < 3; k++) c3.mutable_at(i, k) = s.has_3d ? s.center_mm[k] : NAN;
+            for (size_t k = 0; k < 5; k++) ell.mutable_at(i, k) = record_value(e[k]);
+            for (size_t k = 0; k < 3; k++)
+                c3.mutable_at(i, k) = s.has_3d ? record_value(s.center_mm[k]) : NAN;
             flags.mutable_at(i) = s.flags;
             trusted.mutable_at(i) = !(s.flags & ~BC_FLAGS_INFO);
         }

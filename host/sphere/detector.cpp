@@ -1,11 +1,14 @@
 #include "sphere/detector.h"
 
+#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <map>
 #include <stdexcept>
 
 #include "common/exit_codes.h"
+#include "common/input.h"
+#include "common/printable.h"
 
 namespace ballcal
 {
@@ -25,7 +28,35 @@ struct JsonOut {
     void names(const char *k, const std::vector<std::string> &v) { top()[k] = v; }
     void triple(const char *k, const std::array<double, 3> &v) { top()[k] = v; }
 };
+
+// A fixed threshold the frame's pixels cannot exceed finds nothing, or everything: refused by name rather
+// than measured into an empty record.
+void check_threshold(const DetectConfig &c, uint8_t bits, const std::string &name)
+{
+    const uint32_t t = c.bp.det.threshold, full = (1u << (bits < 8 ? 8 : bits)) - 1u;
+    if (t == 0 || t < full) return;
+    input_error(
+        name, "detect.threshold " + std::to_string(t) + " (" + printable(c.source) +
+                  ") is not below the full scale of the frame's " + std::to_string(bits) + "-bit pixels (" +
+                  std::to_string(full) + "): no pixel can be above it. A threshold is 1.." +
+                  std::to_string(full - 1) + " DN at the frame's depth, or 0 for automatic" +
+                  (bits > 8 ? "; 16-bit data has the depth of its largest pixel unless --bits sets it" : ""));
+}
 } // namespace
+
+double record_value(double v)
+{
+    if (!std::isfinite(v) || std::fabs(v) > 1e12) return v;
+    constexpr double half_step = 1.0 / 131072; // 2^-17: half the core's Q16 resolution
+    char buf[64];
+    for (int decimals = 0; decimals <= 6; decimals++) {
+        const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed, decimals);
+        double d = 0;
+        if (r.ec != std::errc() || std::from_chars(buf, r.ptr, d).ec != std::errc()) break;
+        if (std::fabs(d - v) < half_step) return d;
+    }
+    return v;
+}
 
 json sphere_json(const SphereOut &s)
 {
@@ -126,15 +157,16 @@ void Detector::check_size(uint32_t w, uint32_t h, const std::string &name) const
 {
     const auto &cam = cfg_->dp.camera;
     if (cam && cam->width && cam->height && (uint32_t(cam->width) != w || uint32_t(cam->height) != h))
-        throw std::runtime_error(name + ": image is " + std::to_string(w) + "x" + std::to_string(h) +
-                                 " but the camera (" +
-                                 (cfg_->settings.camera.empty() ? cfg_->source : cfg_->settings.camera) +
-                                 ") is " + std::to_string(cam->width) + "x" + std::to_string(cam->height));
+        input_error(name,
+                    "image is " + std::to_string(w) + "x" + std::to_string(h) + " but the camera (" +
+                        printable(cfg_->settings.camera.empty() ? cfg_->source : cfg_->settings.camera) +
+                        ") is " + std::to_string(cam->width) + "x" + std::to_string(cam->height));
 }
 
 FrameReport Detector::measure(const Image &img, const std::string &name)
 {
     const DetectConfig &c = *cfg_;
+    check_threshold(c, img.bits, name);
     FrameReport r;
     r.fo = c.settings.engine == "float" ? detect_float(img, c.bp, c.fixed_view, *ws_)
                                         : detect_fixed(img, c.bp, *ws_);
@@ -174,6 +206,7 @@ std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &
 FrameReport Detector::measure(const bc_frame &f, const std::string &name)
 {
     const DetectConfig &c = *cfg_;
+    check_threshold(c, f.bits, name);
     if (c.settings.engine == "fixed" && c.settings.refine == "none") {
         FrameReport r;
         r.fo = detect_fixed(f, c.bp, *ws_);
@@ -212,13 +245,15 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
                                        {"sphere", m.sphere[b]},
                                        {"radius_mm", c.wand->balls[b].radius_mm}});
             }
-            wj["lengths_mm"] = m.length_mm;
-            json err = json::array();
-            for (size_t l = 0; l < m.length_mm.size(); l++)
-                err.push_back(m.length_mm[l] - c.wand->lengths[l].mm);
-            wj["length_errors_mm"] = err;
-            wj["rms_error_mm"] = m.rms_error_mm;
-            wj["second_rms_error_mm"] = m.second_rms_error_mm;
+            json len = json::array(), err = json::array();
+            for (size_t l = 0; l < m.length_mm.size(); l++) {
+                len.push_back(record_value(m.length_mm[l]));
+                err.push_back(record_value(m.length_mm[l] - c.wand->lengths[l].mm));
+            }
+            wj["lengths_mm"] = std::move(len);
+            wj["length_errors_mm"] = std::move(err);
+            wj["rms_error_mm"] = record_value(m.rms_error_mm);
+            wj["second_rms_error_mm"] = record_value(m.second_rms_error_mm);
         }
         for (size_t k = 0; k < r.fo.spheres.size(); k++) {
             SphereOut &s = r.fo.spheres[k];
@@ -227,7 +262,8 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
         }
     }
     const FrameOut &fo = r.fo;
-    json j = {{"image", name},
+    // a JSON string is UTF-8: a name that is not (a Latin-1 file name) is given escaped, \xHH
+    json j = {{"image", valid_utf8(name) ? name : printable(name)},
               {"width", w},
               {"height", h},
               {"engine", c.settings.engine},
@@ -244,8 +280,8 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
         }
         if (fo.spheres[k].flags & ~BC_FLAGS_INFO)
             j["rejected"].push_back({{"sphere", k},
-                                     {"u", fo.spheres[k].u},
-                                     {"v", fo.spheres[k].v},
+                                     {"u", record_value(fo.spheres[k].u)},
+                                     {"v", record_value(fo.spheres[k].v)},
                                      {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
         else
             trusted++;
@@ -266,15 +302,16 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
     j["bits"] = bits;
     if (c.wand) j["wand"] = std::move(wj);
     r.record = std::move(j);
+    const std::string shown = printable(name); // the notes are printed as text
 
     // A capacity of the core reached is never silent, nor is a frame without a trusted sphere.
     if (fo.dropped)
-        r.notes.push_back(name + ": " + std::to_string(fo.dropped) + " more spheres were found than the " +
+        r.notes.push_back(shown + ": " + std::to_string(fo.dropped) + " more spheres were found than the " +
                           std::to_string(BC_MAX_SPHERES) +
                           " a frame reports (BC_MAX_SPHERES); they are not measured: crop the frame or split "
                           "the scene");
     if (fo.label_overflow)
-        r.notes.push_back(name +
+        r.notes.push_back(shown +
                           ": the frame has more blobs than the core's label table holds; some were not "
                           "searched (a noisy or textured background: raise detect.threshold)");
     if (!trusted) {
@@ -291,7 +328,7 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
         if (why.empty()) why = "no blob of the expected polarity";
         r.untrusted =
-            name + ": no trusted sphere (" + std::to_string(fo.spheres.size()) + " candidates: " + why + ")";
+            shown + ": no trusted sphere (" + std::to_string(fo.spheres.size()) + " candidates: " + why + ")";
     }
     return r;
 }

@@ -99,37 +99,47 @@ class Detector
 // The sphere's --json object (one entry of "spheres").
 nlohmann::json sphere_json(const SphereOut &s);
 
+// A measured value as the record gives it, to the digits it supports: the core's numbers are Q16 (2^-16 px,
+// mm, degrees), so the double nearest the shortest decimal within half a Q16 step, which reads back as the
+// same Q16 value (589.3500671386719 becomes 589.35007, printed so); the double reference's values go to the
+// same resolution. Every writer of a record (the JSON, Python's dicts and arrays) gives these.
+double record_value(double v);
+
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
 // out.names(key, const std::vector<std::string> &) and out.triple(key, const std::array<double, 3> &).
 // Keys come in sorted order, the order `--json` prints them.
 template <class Out> void sphere_fields(const SphereOut &s, Out &out)
 {
+    const auto num = [&](const char *k, double v) { out.num(k, record_value(v)); };
     out.integer("arc_coverage_deg", s.arc_deg);
-    if (s.has_3d) out.triple("center_mm", s.center_mm);
+    if (s.has_3d)
+        out.triple("center_mm",
+                   std::array<double, 3>{record_value(s.center_mm[0]), record_value(s.center_mm[1]),
+                                         record_value(s.center_mm[2])});
     out.integer("contrast", s.contrast);
     out.integer("edge_points", s.edge_points);
     out.begin("ellipse");
-    out.num("a", s.ea);
-    out.num("angle_deg", s.eangle);
-    out.num("b", s.eb);
-    out.num("cx", s.ecx);
-    out.num("cy", s.ecy);
+    num("a", s.ea);
+    num("angle_deg", s.eangle);
+    num("b", s.eb);
+    num("cx", s.ecx);
+    num("cy", s.ecy);
     out.end();
-    out.num("fit_rms_px", s.fit_rms);
+    num("fit_rms_px", s.fit_rms);
     out.names("flags", flag_names(s.flags));
     out.integer("rays", s.rays);
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");
-    out.num("cos", s.shade[0]);
-    out.num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
-    out.num("sigma", s.shade_noise);
-    out.num("sin", s.shade[1]);
+    num("cos", s.shade[0]);
+    num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
+    num("sigma", s.shade_noise);
+    num("sin", s.shade[1]);
     out.end();
-    out.num("u", s.u);
-    out.num("u_undistorted", s.u_und);
-    out.num("v", s.v);
-    out.num("v_undistorted", s.v_und);
+    num("u", s.u);
+    num("u_undistorted", s.u_und);
+    num("v", s.v);
+    num("v_undistorted", s.v_und);
 }
 
 } // namespace ballcal

@@ -1,5 +1,7 @@
 #include "sphere/overlay.h"
 
+#include "common/input.h"
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -91,10 +93,10 @@ void write_overlay(const std::string &dir, const std::string &image, const Image
     bool ok = false;
     try {
         ok = cv::imwrite(path, out);
-    } catch (const cv::Exception &e) {
-        throw std::runtime_error(path + ": cannot write the overlay (" + e.what() + ")");
+    } catch (const cv::Exception &) { // OpenCV's text is not for the user
+        ok = false;
     }
-    if (!ok) throw std::runtime_error(path + ": cannot write the overlay");
+    if (!ok) input_error(path, "cannot write the overlay (is the overlay directory writable, the disk full?)");
 }
 
 } // namespace ballcal

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/camera.h"
+#include "common/input.h"
 #include "common/stats.h"
 #include "sphere/engine.h"
 #include "common/plot.h"
@@ -102,9 +103,8 @@ nlohmann::json accuracy_sweep(const std::string &out, int F, bool quiet, bc_work
                         {"flagged", e.flagged}});
         if (!quiet)
             std::fprintf(stderr, "accuracy: %s\n",
-                         (name + " " + xlabel + "=" + std::to_string(x) + ": exact rms " +
-                          std::to_string(e.rms()) + " px, ellipse " + std::to_string(n.rms()) +
-                          " px, n=" + std::to_string(e.n))
+                         (name + " " + xlabel + "=" + sig3(x) + ": exact rms " + sig3(e.rms()) +
+                          " px, ellipse " + sig3(n.rms()) + " px, n=" + std::to_string(e.n))
                              .c_str());
     }
     plot_png(out + "/" + name + ".png",

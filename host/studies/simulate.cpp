@@ -17,6 +17,7 @@
 
 #include "sphere/bias.h"
 #include "sphere/engine.h"
+#include "common/input.h"
 #include "common/plot.h"
 
 namespace ballcal
@@ -205,8 +206,7 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
                         {"condition", rep.condition},
                         {"a", rep.poly.a},
                         {"b", rep.poly.b}};
-    x.say("fig. 5: poly over the quadrant rms " + std::to_string(e.rms) + " px, worst " +
-          std::to_string(e.worst));
+    x.say("fig. 5: poly over the quadrant rms " + sig3(e.rms) + " px, worst " + sig3(e.worst) + " px");
     return rep;
 }
 
@@ -326,9 +326,9 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
           {"quadrant_rms_px", eo.rms},
           {"quadrant_worst_px", eo.worst}}},
         {"exact_model_worst_px", ex_worst}};
-    x.say("depth varies: poly rms " + std::to_string(ed.rms) + "; large sigma: " + std::to_string(el.rms) +
-          "; principal point off centre: " + std::to_string(eo.rms) + "; exact model worst " +
-          std::to_string(ex_worst));
+    x.say("depth varies: poly rms " + sig3(ed.rms) + " px; large sigma: " + sig3(el.rms) +
+          " px; principal point off centre: " + sig3(eo.rms) + " px; exact model worst " + sig3(ex_worst) +
+          " px");
 }
 
 } // namespace
