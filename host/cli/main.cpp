@@ -13,6 +13,7 @@
 
 #include <malloc.h>
 #include <memory>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -24,6 +25,7 @@
 #include "board/link.h"
 #include "cli/commands.h"
 #include "common/input.h"
+#include "common/printable.h"
 #include "linescan/acquire.h"
 #include "linescan/linescan.h"
 #include "sphere/correction.h"
@@ -309,9 +311,10 @@ void add_correction(CLI::App *sphere, Run &run)
            "(exit 3)")
         ->check(in(0, 0.5))
         ->capture_default_str();
-    fit->add_option("--max-loo-px", fo.limits.max_loo_rms_px,
-                    "the largest leave-one-out rms accepted: a fit that predicts its own pairs worse is refused "
-                    "(exit 3, nothing written)")
+    fit->add_option(
+           "--max-loo-px", fo.limits.max_loo_rms_px,
+           "the largest leave-one-out rms accepted: a fit that predicts its own pairs worse is refused "
+           "(exit 3, nothing written)")
         ->check(in(0.001, 1e3))
         ->capture_default_str();
     fit->add_flag("--json", fo.json_out, "JSON report");
@@ -872,7 +875,7 @@ bool unknown_command(CLI::App &app, int argc, char **argv)
         if (!next) {
             std::string all;
             for (const auto &n : names) all += (all.empty() ? "" : ", ") + n;
-            std::cerr << "ballcal: " << path << ": no command '" << w << "' (did you mean '"
+            std::cerr << path << ": no command '" << printable(w) << "' (did you mean '"
                       << nearest_name(w, names) << "'? the commands: " << all << ")\n";
             return true;
         }
@@ -888,12 +891,14 @@ bool unknown_option(CLI::App &app)
 {
     CLI::App *cur = &app;
     std::string path = "ballcal";
+    std::string cmd; // the command's words, for "ballcal sphere detect: ..."
     for (;;) {
         const auto subs = cur->get_subcommands();
         if (subs.empty()) break;
         cur = subs[0];
-        if (!cur->get_name().empty()) path += " " + cur->get_name();
+        if (!cur->get_name().empty()) cmd += " " + cur->get_name();
     }
+    path += cmd;
     std::vector<std::string> names; // long names, without their dashes
     for (const CLI::Option *op : cur->get_options())
         for (const auto &l : op->get_lnames()) names.push_back(l);
@@ -901,8 +906,13 @@ bool unknown_option(CLI::App &app)
         if (w.size() < 2 || w[0] != '-') continue;
         const std::string key = w.substr(0, w.find('='));
         const std::string bare = key.substr(key.find_first_not_of('-'));
-        std::cerr << "ballcal: " << path << ": no option '" << key << "' (did you mean '--"
-                  << nearest_name(bare, names) << "'? " << path << " --help lists them)\n";
+        size_t d = 0;
+        const std::string near = nearest_name(bare, names, &d);
+        // a suggestion only when it is near (an edit for each 3 letters): `--treshold` is no `--help`
+        const bool close = !near.empty() && d <= std::max<size_t>(2, bare.size() / 3);
+        std::cerr << path << ": no option '" << printable(key) << "' ("
+                  << (close ? "did you mean '--" + near + "'? " : std::string()) << path
+                  << " --help lists them)\n";
         return true;
     }
     return false;
@@ -937,24 +947,30 @@ int main(int argc, char **argv)
         if (unknown_option(app)) return EXIT_USAGE;
         return app.exit(e) == 0 ? EXIT_OK_ : EXIT_USAGE;
     } catch (const CLI::ParseError &e) {
-        // --help and --version exit 0; every parse error (CLI11's own codes are 100-114) exits 2
-        const int code = app.exit(e);
+        // --help and --version exit 0; every parse error (CLI11's own codes are 100-114) exits 2. CLI11's
+        // message quotes the arguments it did not expect: printed line by line through printable().
+        std::ostringstream err;
+        const int code = app.exit(e, std::cout, err);
+        std::istringstream lines(err.str());
+        for (std::string line; std::getline(lines, line);) std::cerr << printable(line, false) << "\n";
         return code == 0 ? EXIT_OK_ : EXIT_USAGE;
     }
     if (!run) return EXIT_OK_; // unreachable: every group requires a subcommand with a body
+    // A message can hold a file name or a board's text: printed through printable() (names already
+    // escaped where the message was made are left as they are), so it cannot drive the terminal.
     try {
         return run();
     } catch (const ballcal::UsageError &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_USAGE;
     } catch (const ballcal::LinkError &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_LINK;
     } catch (const ballcal::BoardError &e) {
-        std::cerr << "ballcal: the board refused: " << e.what() << "\n";
+        std::cerr << "ballcal: the board refused: " << printable(e.what(), false) << "\n";
         return EXIT_REFUSED;
     } catch (const std::exception &e) {
-        std::cerr << "ballcal: " << e.what() << "\n";
+        std::cerr << "ballcal: " << printable(e.what(), false) << "\n";
         return EXIT_INPUT;
     }
 }

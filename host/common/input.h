@@ -48,7 +48,9 @@ nlohmann::json parse_json_input(const std::string &text, const std::string &name
 double json_number(const nlohmann::json &o, const char *k, const std::string &name, double lo, double hi);
 
 // The name in `names` nearest to `s` (edit distance), for "did you mean" (empty when names is).
-std::string nearest_name(const std::string &s, const std::vector<std::string> &names);
+// distance: its edit distance from s (0 for a prefix match), when asked.
+std::string nearest_name(const std::string &s, const std::vector<std::string> &names,
+                         size_t *distance = nullptr);
 // Refuses a key of object o (at `where`, e.g. "detect." or "" for the top level) that is not in
 // `known`: "NAME: unknown key 'detect.treshold' (did you mean 'threshold'?)". Our formats are
 // checked this way, so a misspelt key is never silently ignored.

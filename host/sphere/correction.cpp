@@ -20,6 +20,7 @@
 #include <opencv2/core.hpp>
 
 #include "sphere/bias.h"
+#include "common/printable.h"
 
 namespace ballcal
 {
@@ -60,8 +61,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         throw std::runtime_error(o.pairs + ": " + e.what());
     }
     for (const auto &x : rep.rejected)
-        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", o.pairs.c_str(), x.line,
-                     x.why.c_str());
+        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", printable(o.pairs).c_str(),
+                     x.line, x.why.c_str());
     p.poly = rep.poly;
     if (p.correction == "exact")
         rep.warnings.push_back("correction set to poly (" + o.base +

@@ -75,6 +75,17 @@ void test_duplicate_keys_refused_by_path(void **)
            "pose2.json: key 'tvec' appears twice");
 }
 
+// An unknown option is named with its command and, when one is near, the option meant (exit 2).
+void test_unknown_option_named(void **)
+{
+    expect(run("board flash P.json --devce unix:x"), 2,
+           "ballcal board flash: no option '--devce' (did you mean '--device'? ballcal board flash --help");
+    const Run r = run("sphere detect x.pgm --treshold 5");
+    expect(r, 2, "ballcal sphere detect: no option '--treshold' (ballcal sphere detect --help lists them)");
+    assert_true(r.out.find("did you mean") == std::string::npos); // nothing near: no '--help' offered
+    expect(run("sphere fit-correction p.csv -o x.json --max-lo-px 1"), 2, "did you mean '--max-loo-px'?");
+}
+
 // A params file names its correction; detect obeys it whatever else it holds (it used to take poly whenever a
 // poly block was there: a file saying exact gave ellipse centres 0.1 px off, one saying none moved them 5
 // px).
@@ -207,6 +218,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_duplicate_keys_refused_by_path),
         cmocka_unit_test(test_params_correction_obeyed),
+        cmocka_unit_test(test_unknown_option_named),
         cmocka_unit_test(test_fit_correction_writes_a_board_file),
         cmocka_unit_test(test_result_contradictions),
     };
