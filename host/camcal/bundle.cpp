@@ -98,7 +98,7 @@ void fill_coverage(CamCalResult &r, const std::vector<SphereView> &views, const 
         r.coverage.seen.push_back({views[k].ecx, views[k].ecy});
         r.view_rms.push_back({views[k].image, res.view_rms[k]});
     }
-    const std::string cw = r.coverage.finish(r.name, "sphere", "move the sphere there too");
+    const std::string cw = r.coverage.finish("sphere", "move the sphere there too");
     if (!cw.empty()) r.warnings.push_back(cw);
 }
 

@@ -5,7 +5,9 @@
 #pragma once
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -15,6 +17,8 @@
 
 namespace ballcal
 {
+
+struct Image;
 
 // RIG.json: {"radius_mm": R, "cameras": [{"name", "positions": "cam0.csv", "width", "height",
 // "f_guess"}]}; each CSV has rows image,x_mm,y_mm,z_mm (one sphere per image, stage frame), paths
@@ -60,9 +64,10 @@ struct Coverage {
     int empty_cells = 0;
     // bins one outline point's residual distance (px) at (u, v) of a w x h image
     void add(double u, double v, double dist, int w, int h);
-    // after the points: the rms per cell and the empty cells; a warning (naming `what`: "ball", "sphere",
-    // and the plot) when any cell is empty
-    std::string finish(const std::string &camera, const std::string &what, const std::string &advice);
+    // after the points: the rms per cell and the empty cells; a warning (naming `what`: "ball", "sphere")
+    // when any cell is empty, kept in `warning` too (the command names the plot when it writes one)
+    std::string finish(const std::string &what, const std::string &advice);
+    std::string warning;
     std::vector<double> s2_;
     std::vector<int> n_;
 };
@@ -104,8 +109,24 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double
 double projection_sigma(const CamCalResult &r, const std::array<double, 3> &stage_mm);
 // The stage point that images at (u, v) at a depth (camera z, mm), through the calibrated camera.
 std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth_mm);
-// Measures a camera's frames (the double engine, no lens model: outline points in raw pixels).
-std::vector<SphereView> measure_rig_camera(const RigCamera &c);
+// Images measured so far, by their pixels: one picture under two names (a copied file) is one observation,
+// and counted twice it would shrink every 1 sigma. add() refuses (exit 3) an image whose pixels are an
+// earlier one's, naming both (`what`: where each is listed, e.g. "frame 3, cam1"). Only images that show a
+// sphere are registered: two blank frames are alike and add nothing.
+class SeenImages
+{
+  public:
+    void add(const Image &img, const std::string &path, const std::string &what);
+
+  private:
+    struct Entry {
+        std::string path, what;
+    };
+    std::unordered_multimap<uint64_t, Entry> seen_; // by a hash of the pixels
+};
+// Measures a camera's frames (the double engine, no lens model: outline points in raw pixels). With
+// `seen`, an image whose pixels another measured image holds is refused, naming both.
+std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen = nullptr);
 
 // Unknown positions, known radius: every camera starts from `start` if given, else the absolute conic of
 // its outlines (iac_intrinsics; checked against f_guess when RIG.json gives one), else f_guess; each

@@ -5,7 +5,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 
 #include "common/image_io.h"
@@ -31,7 +33,7 @@ void Coverage::add(double u, double v, double dist, int w, int h)
     n_[size_t(gy * nx + gx)]++;
 }
 
-std::string Coverage::finish(const std::string &camera, const std::string &what, const std::string &advice)
+std::string Coverage::finish(const std::string &what, const std::string &advice)
 {
     if (n_.empty()) n_.assign(size_t(nx * ny), 0), s2_.assign(size_t(nx * ny), 0);
     rms.clear();
@@ -40,10 +42,11 @@ std::string Coverage::finish(const std::string &camera, const std::string &what,
         rms.push_back(n_[g] ? std::sqrt(s2_[g] / n_[g]) : NAN);
         empty_cells += n_[g] == 0;
     }
-    if (!empty_cells) return "";
-    return "no " + what + " was seen in " + std::to_string(empty_cells) + " of " + std::to_string(nx * ny) +
-           " cells of a " + std::to_string(nx) + " x " + std::to_string(ny) + " grid over the image (" +
-           camera + "_residuals.png): the lens model is extrapolated there; " + advice;
+    if (!empty_cells) return warning = "";
+    return warning = "no " + what + " was seen in " + std::to_string(empty_cells) + " of " +
+                     std::to_string(nx * ny) + " cells of a " + std::to_string(nx) + " x " +
+                     std::to_string(ny) + " grid over the image: the lens model is extrapolated there; " +
+                     advice;
 }
 
 bool outline_usable(const SphereOut &s)
@@ -64,6 +67,7 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
     if (!unknown && t.header != known)
         input_error(name, "header must be image,x_mm,y_mm,z_mm (or image alone: unknown positions)");
     std::vector<RigFrame> out;
+    std::map<std::string, int> lines; // each image (normalised path) and the line that lists it
     for (const CsvRow &r : t.rows) {
         RigFrame f;
         if (unknown) {
@@ -76,8 +80,12 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
             for (size_t k = 0; k < 3; k++) f.pos_mm[k] = t.number(r, k + 1, -1e5, 1e5);
         }
         // the same image twice is a copy, not a second observation (it would shrink every 1 sigma)
-        for (const RigFrame &o : out)
-            if (o.image == f.image) t.error(r, "the image " + r.cells[0] + " is listed twice");
+        const auto [it, fresh] =
+            lines.emplace(std::filesystem::path(f.image).lexically_normal().string(), r.line);
+        if (!fresh)
+            t.error(r,
+                    "the image " + r.cells[0] + " is listed twice (line " + std::to_string(it->second) +
+                        " too): one image is one observation; counted twice it would shrink every 1 sigma");
         out.push_back(f);
     }
     if (out.empty()) input_error(name, "no positions");
@@ -96,6 +104,7 @@ Rig parse_rig(const std::string &text, const std::string &path)
         j["cameras"].size() > 16)
         input_error(path, "cameras must be an array of 1..16 cameras");
     const std::string dir = std::filesystem::path(path).parent_path().string();
+    std::map<std::string, std::string> owner; // each image (normalised path) and its camera
     for (size_t i = 0; i < j["cameras"].size(); i++) {
         const json &c = j["cameras"][i];
         const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
@@ -113,6 +122,14 @@ Rig parse_rig(const std::string &text, const std::string &path)
         rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", cn, 10, 1e6) : 0;
         const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
         rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
+        // one image is one camera's: two cameras listing one file would count it twice
+        for (const RigFrame &b : rc.frames) {
+            const auto [it, fresh] =
+                owner.emplace(std::filesystem::path(b.image).lexically_normal().string(), rc.name);
+            if (!fresh)
+                input_error(cn, "the image " + b.image + " is camera " + it->second +
+                                    "'s too: one image is one camera's observation");
+        }
         rc.positions_known = std::isfinite(rc.frames[0].pos_mm[0]);
         if (!r.cameras.empty() && rc.positions_known != r.cameras[0].positions_known)
             input_error(cn, "mixes known and unknown positions with the other cameras");
@@ -130,7 +147,35 @@ Rig load_rig(const std::string &path)
     return parse_rig(read_input_file(path), path);
 }
 
-std::vector<SphereView> measure_rig_camera(const RigCamera &c)
+void SeenImages::add(const Image &img, const std::string &path, const std::string &what)
+{
+    // a 64-bit hash of the size and the pixels, 8 bytes at a time (a copy is found by comparing them all)
+    uint64_t h = 0x9e3779b97f4a7c15ull ^ (uint64_t(img.width) << 32 | img.height);
+    auto mix = [&](uint64_t x) {
+        h ^= x;
+        h *= 0xff51afd7ed558ccdull;
+        h ^= h >> 33;
+    };
+    size_t k = 0;
+    for (; k + 8 <= img.data.size(); k += 8) {
+        uint64_t x;
+        std::memcpy(&x, img.data.data() + k, 8);
+        mix(x);
+    }
+    for (; k < img.data.size(); k++) mix(img.data[k]);
+    const auto range = seen_.equal_range(h);
+    for (auto q = range.first; q != range.second; ++q) {
+        const Image other = load_image(q->second.path);
+        if (other.width == img.width && other.height == img.height && other.data == img.data)
+            input_error(path, "(" + what + ") holds the same pixels as " + q->second.path + " (" +
+                                  q->second.what +
+                                  "): one picture is one observation; counted twice it would shrink every "
+                                  "1 sigma");
+    }
+    seen_.emplace(h, Entry{path, what});
+}
+
+std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen)
 {
     std::vector<SphereView> out;
     Params dp;
@@ -151,6 +196,7 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c)
             input_error(f.image,
                         "shows " + std::to_string(good.size()) +
                             " measurable spheres; one sphere per image is expected (its row in the CSV)");
+        if (seen) seen->add(img, f.image, c.name);
         SphereView v;
         v.pos_mm = f.pos_mm;
         v.edge = good[0]->edge;

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -53,7 +55,7 @@ void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace
 }
 
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
-                                         bool progress)
+                                         bool progress, SeenImages *seen)
 {
     std::vector<WandObs> out;
     bc_workspace ws{};
@@ -68,7 +70,10 @@ std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector
                 input_error(path, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
                                       ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
                                       std::to_string(c.height));
+            const size_t before = out.size();
             measure_wand_image(img, f, i, ws, out);
+            if (seen && out.size() > before)
+                seen->add(img, path, "frame " + std::to_string(frames[f].id) + ", " + c.name);
         }
         pr.update(f + 1);
     }
@@ -173,6 +178,19 @@ struct WandOutlineCost {
                     const T *dir, T *res) const
     {
         const T P[3] = {pos[0] + T(s) * dir[0], pos[1] + T(s) * dir[1], pos[2] + T(s) * dir[2]};
+        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
+    }
+};
+// The same with the bar's length free (a parameter, len): the check of the length against the radii. Ball
+// b's centre is ball 0's plus len times `frac` (its place along the bar over the first length) along dir.
+struct WandOutlineCostFreeLength {
+    double u, v, rho, frac;
+    template <class T>
+    bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *pos,
+                    const T *dir, const T *len, T *res) const
+    {
+        const T sb = T(frac) * len[0];
+        const T P[3] = {pos[0] + sb * dir[0], pos[1] + sb * dir[1], pos[2] + sb * dir[2]};
         return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
     }
 };
@@ -804,11 +822,30 @@ struct WandSolve {
     long stage_col = -1; // the stage pose's first column in the covariance
     std::vector<std::vector<std::string>> stage_why;
     std::vector<std::string> start_note; // and how it was found
+    // the check of the length against the radii: the first length free (ball 1's place along the bar)
+    bool free_length = false;
+    double length = 0;
+    long length_col = -1;
+    // the sum of the squared residual distances of everything in the solve, and their count
+    std::pair<double, size_t> residual_squares() const
+    {
+        double s2 = 0;
+        size_t n = 0;
+        for (size_t k = 0; k < obs.size(); k++)
+            if (use[k] && obs[k].ball >= 0 && frame_ok[obs[k].frame])
+                for (double d : obs_dist(k)) s2 += d * d, n++;
+        if (stage)
+            for (size_t i = 0; i < cams.size(); i++)
+                for (size_t k = 0; k < stage->views[i].size(); k++)
+                    if (stage_use[i][k])
+                        for (double d : stage_dist(i, k)) s2 += d * d, n++;
+        return {s2, n};
+    }
 
     std::array<double, 3> ball(size_t f, size_t b) const
     {
-        return {pos[f][0] + offs[b] * dir[f][0], pos[f][1] + offs[b] * dir[f][1],
-                pos[f][2] + offs[b] * dir[f][2]};
+        const double sb = free_length && offs[b] != 0 ? offs[b] / offs[1] * length : offs[b];
+        return {pos[f][0] + sb * dir[f][0], pos[f][1] + sb * dir[f][1], pos[f][2] + sb * dir[f][2]};
     }
 
     // One bundle adjustment over the observations in use; `fix_lens` holds the distortion and edge blur (the
@@ -841,7 +878,15 @@ struct WandSolve {
                                           new WandCentreCost{obs[k].ecx, obs[k].ecy, sb}),
                                       new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, c.aa, c.t, pos[f].data(),
                                       dir[f].data());
-            else {
+            else if (free_length && sb != 0) {
+                const double rho = s.wand.balls[size_t(obs[k].ball)].radius_mm;
+                for (const auto &e : obs[k].edge)
+                    prob.AddResidualBlock(new ceres::AutoDiffCostFunction<WandOutlineCostFreeLength, 2, 4, 4,
+                                                                          1, 1, 3, 3, 3, 3, 1>(
+                                              new WandOutlineCostFreeLength{e[0], e[1], rho, sb / offs[1]}),
+                                          new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t,
+                                          pos[f].data(), dir[f].data(), &length);
+            } else {
                 const double rho = s.wand.balls[size_t(obs[k].ball)].radius_mm;
                 for (const auto &e : obs[k].edge)
                     prob.AddResidualBlock(
@@ -902,6 +947,11 @@ struct WandSolve {
                 cb.push_back(saa);
                 cb.push_back(st);
                 nc += 6;
+            }
+            if (free_length && prob.HasParameterBlock(&length)) {
+                length_col = nc;
+                cb.push_back(&length);
+                nc += 1;
             }
             for (size_t f = 0; f < s.frames.size(); f++)
                 if (in_prob[f]) fb.push_back({pos[f].data(), dir[f].data()});
@@ -1095,12 +1145,394 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
 }
 } // namespace
 
+// ---- why a session would not start: the likely causes, tested on the data before any solve ---------
+
+namespace
+{
+// One camera's view of a frame showing two spheres: each sphere's unit-radius centre through the camera
+// k0 (f0 = the larger image side, the principal point at the centre, no distortion), kept as the
+// direction's x/z, y/z and the sine of the cone's half-angle.
+struct TwoSpheres {
+    double x[2], y[2], sa[2];
+    size_t frame;
+};
+std::vector<TwoSpheres> two_sphere_views(const std::vector<WandObs> &obs,
+                                         const std::vector<std::vector<size_t>> &by_frame, size_t cam,
+                                         const Camera &k0)
+{
+    std::vector<TwoSpheres> out;
+    for (size_t f = 0; f < by_frame.size(); f++) {
+        std::vector<size_t> idx;
+        for (size_t k : by_frame[f])
+            if (obs[k].cam == cam) idx.push_back(k);
+        if (idx.size() != 2) continue;
+        TwoSpheres t{};
+        t.frame = f;
+        bool ok = true;
+        for (int q = 0; q < 2 && ok; q++) {
+            Eigen::Vector3d C;
+            ok = unit_centre(obs[idx[size_t(q)]].edge, k0, C);
+            if (ok) t.x[q] = C(0) / C(2), t.y[q] = C(1) / C(2), t.sa[q] = 1 / C.norm();
+        }
+        if (ok) out.push_back(t);
+    }
+    return out;
+}
+// A sphere's unit-radius centre through a camera of focal length s f0 and radial k1, from its values at
+// k0, in closed form to first order: the centre's image undistorted (two fixed-point rounds), the cone's
+// half-angle scaled by 1/s and by the lens's local magnification, radial (1 + 3 k1 r^2) times tangential
+// (1 + k1 r^2), square-rooted. Close enough to tell the hypotheses apart; the solve uses the exact model.
+Eigen::Vector3d centre_at(double x, double y, double sa, double s, double k1)
+{
+    const double xd = x / s, yd = y / s;
+    double xu = xd, yu = yd;
+    for (int it = 0; it < 2; it++) {
+        const double r2 = xu * xu + yu * yu;
+        xu = xd / (1 + k1 * r2);
+        yu = yd / (1 + k1 * r2);
+    }
+    const double r2 = xu * xu + yu * yu;
+    const double m = std::sqrt(std::max(1e-6, (1 + 3 * k1 * r2) * (1 + k1 * r2)));
+    return Eigen::Vector3d(xu, yu, 1) / std::sqrt(1 + r2) / (sa / s / m);
+}
+// The bar in one view with radii ra, rb: the two balls' centres (mm, camera frame), ball A first (the
+// naming whose length is nearer L).
+std::array<Eigen::Vector3d, 2> view_balls(const TwoSpheres &t, double s, double k1, double ra, double rb,
+                                          double L)
+{
+    const Eigen::Vector3d u0 = centre_at(t.x[0], t.y[0], t.sa[0], s, k1),
+                          u1 = centre_at(t.x[1], t.y[1], t.sa[1], s, k1);
+    const double d1 = (ra * u0 - rb * u1).norm(), d2 = (ra * u1 - rb * u0).norm();
+    if (std::fabs(d1 - L) <= std::fabs(d2 - L)) return {ra * u0, rb * u1};
+    return {ra * u1, rb * u0};
+}
+
+// One hypothesis about one camera's views: which of the wand's numbers is off (none; the length; ball A's
+// radius; ball B's) and by what factor, with the focal length and k1 that fit it best.
+enum Hyp { kAsGiven, kLength, kRadiusA, kRadiusB };
+struct HypFit {
+    double f = 0, k1 = 0, p = 1; // p: the factor on the length or the radius
+    double rms = INFINITY;       // rms relative length error over the views (each capped at 10 %)
+};
+HypFit fit_hypothesis(const Wand &w, const std::vector<TwoSpheres> &v, double f0, Hyp h, double f_lo,
+                      double f_hi)
+{
+    HypFit out;
+    if (v.size() < 6) return out;
+    const double ra = w.balls[w.lengths[0].a].radius_mm, rb = w.balls[w.lengths[0].b].radius_mm,
+                 L = w.lengths[0].mm;
+    // At (log s, k1): the factor p that fits the views best, in closed form per view (the length each
+    // view implies, or the radius that makes its length L: a quadratic), their median; then the views'
+    // errors at it. Two rounds: each view's naming is the one nearer the current p.
+    auto cost = [&](double ls, double k1, double *pbest) {
+        const double sc = std::exp(ls);
+        std::vector<std::array<Eigen::Vector3d, 2>> u(v.size());
+        for (size_t q = 0; q < v.size(); q++)
+            for (int e = 0; e < 2; e++) u[q][size_t(e)] = centre_at(v[q].x[e], v[q].y[e], v[q].sa[e], sc, k1);
+        double pp = 1;
+        if (h != kAsGiven) {
+            std::vector<double> ps(v.size());
+            for (int round = 0; round < 2; round++) {
+                for (size_t q = 0; q < v.size(); q++) {
+                    double bestp = NAN;
+                    for (int sw = 0; sw < 2; sw++) {
+                        const Eigen::Vector3d &ua = u[q][size_t(sw)], &ub = u[q][size_t(1 - sw)];
+                        double cand = NAN;
+                        if (h == kLength)
+                            cand = (ra * ua - rb * ub).norm() / L;
+                        else { // |p a - b| = L for the scaled ball's centre a
+                            const Eigen::Vector3d A = (h == kRadiusA ? ra : rb) * (h == kRadiusA ? ua : ub),
+                                                  B = (h == kRadiusA ? rb : ra) * (h == kRadiusA ? ub : ua);
+                            const double qa = A.squaredNorm(), qb = -2 * A.dot(B),
+                                         qc = B.squaredNorm() - L * L;
+                            const double disc = qb * qb - 4 * qa * qc;
+                            if (disc >= 0 && qa > 0) {
+                                const double r1 = (-qb + std::sqrt(disc)) / (2 * qa),
+                                             r2 = (-qb - std::sqrt(disc)) / (2 * qa);
+                                cand = std::fabs(std::log(std::max(r1, 1e-9) / pp)) <
+                                               std::fabs(std::log(std::max(r2, 1e-9) / pp))
+                                           ? r1
+                                           : r2;
+                            }
+                        }
+                        if (std::isfinite(cand) && cand > 0 &&
+                            (!std::isfinite(bestp) ||
+                             std::fabs(std::log(cand / pp)) < std::fabs(std::log(bestp / pp))))
+                            bestp = cand;
+                    }
+                    ps[q] = std::isfinite(bestp) ? bestp : pp;
+                }
+                pp = std::clamp(median(ps), 0.2, 5.0);
+            }
+        }
+        const double a = h == kRadiusA ? pp * ra : ra, b = h == kRadiusB ? pp * rb : rb,
+                     l = h == kLength ? pp * L : L;
+        double sum = 0;
+        for (const auto &uq : u) {
+            const double d = std::min((a * uq[0] - b * uq[1]).norm(), (a * uq[1] - b * uq[0]).norm());
+            const double d2 =
+                std::fabs((a * uq[0] - b * uq[1]).norm() - l) < std::fabs((a * uq[1] - b * uq[0]).norm() - l)
+                    ? (a * uq[0] - b * uq[1]).norm()
+                    : (a * uq[1] - b * uq[0]).norm();
+            (void)d;
+            const double e = (d2 - l) / l;
+            sum += std::min(e * e, 0.01);
+        }
+        if (pbest) *pbest = pp;
+        return sum / double(v.size());
+    };
+    const double s_lo = std::log(f_lo / f0), s_hi = std::log(f_hi / f0), k_lo = -0.5, k_hi = 0.3;
+    // a grid over (log s, k1), then golden section along each about the best, the steps halved each round
+    const int ns = 61, nk = 17;
+    double step[2] = {(s_hi - s_lo) / (ns - 1), (k_hi - k_lo) / (nk - 1)};
+    double best[2] = {s_lo, 0}, cb = INFINITY;
+    for (int i = 0; i < ns; i++)
+        for (int j = 0; j < nk; j++) {
+            const double c = cost(s_lo + i * step[0], k_lo + j * step[1], nullptr);
+            if (c < cb) cb = c, best[0] = s_lo + i * step[0], best[1] = k_lo + j * step[1];
+        }
+    const double lo[2] = {s_lo, k_lo}, hi[2] = {s_hi, k_hi};
+    for (int round = 0; round < 4; round++)
+        for (int d = 0; d < 2; d++) {
+            double a = std::max(lo[d], best[d] - step[d]), b = std::min(hi[d], best[d] + step[d]);
+            const double gr = (std::sqrt(5.0) - 1) / 2;
+            auto at = [&](double x) {
+                double y[2] = {best[0], best[1]};
+                y[d] = x;
+                return cost(y[0], y[1], nullptr);
+            };
+            double x1 = b - gr * (b - a), x2 = a + gr * (b - a), c1 = at(x1), c2 = at(x2);
+            for (int it = 0; it < 20; it++) {
+                if (c1 < c2)
+                    b = x2, x2 = x1, c2 = c1, x1 = b - gr * (b - a), c1 = at(x1);
+                else
+                    a = x1, x1 = x2, c1 = c2, x2 = a + gr * (b - a), c2 = at(x2);
+            }
+            if (std::min(c1, c2) < cb) cb = std::min(c1, c2), best[d] = c1 < c2 ? x1 : x2;
+            step[d] *= 0.5;
+        }
+    out.f = f0 * std::exp(best[0]);
+    out.k1 = best[1];
+    cb = cost(best[0], best[1], &out.p);
+    out.rms = std::sqrt(cb);
+    return out;
+}
+} // namespace
+
+constexpr double kStartFactor = 0.03;
+
+WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs)
+{
+    WandStartCheck out;
+    const Wand &w = s.wand;
+    if (w.balls.size() != 2) return out;
+    std::vector<std::vector<size_t>> by_frame(s.frames.size());
+    for (size_t k = 0; k < obs.size(); k++)
+        if (obs[k].frame < s.frames.size()) by_frame[obs[k].frame].push_back(k);
+    const size_t N = s.cameras.size();
+    const Wand::Length &l = w.lengths[0];
+    const std::string na = w.balls[l.a].name, nb = w.balls[l.b].name;
+    std::vector<std::array<HypFit, 4>> fit(N);
+    std::vector<HypFit> within(N); // as given, f within f_guess's window
+    char buf[600];
+    auto g = [](double v) {
+        char b[40];
+        std::snprintf(b, sizeof b, "%.4g", v);
+        return std::string(b);
+    };
+    std::vector<std::vector<TwoSpheres>> views(N);
+    for (size_t i = 0; i < N; i++) {
+        const WandSession::Cam &c = s.cameras[i];
+        const double F = double(std::max(c.width, c.height));
+        Camera k0;
+        k0.width = c.width;
+        k0.height = c.height;
+        k0.fx = k0.fy = F;
+        k0.cx = (c.width - 1) / 2.0;
+        k0.cy = (c.height - 1) / 2.0;
+        views[i] = two_sphere_views(obs, by_frame, i, k0);
+        std::vector<TwoSpheres> sub; // at most 80 views, spread over the session
+        const size_t n = views[i].size(), m = std::min<size_t>(n, 80);
+        for (size_t q = 0; q < m; q++) sub.push_back(views[i][q * n / m]);
+        for (int h = 0; h < 4; h++) fit[i][size_t(h)] = fit_hypothesis(w, sub, F, Hyp(h), 0.2 * F, 5 * F);
+        if (c.f_guess > 0) within[i] = fit_hypothesis(w, sub, F, kAsGiven, c.f_guess / 1.5, c.f_guess * 1.5);
+        const auto &fi = fit[i];
+        std::snprintf(
+            buf, sizeof buf,
+            "%s: as given %.3g %% rms (f %.0f px, k1 %.2f); the length free %.3g %% (x %.4f); %s's radius "
+            "free %.3g %% (x %.4f); %s's %.3g %% (x %.4f)",
+            c.name.c_str(), 100 * fi[0].rms, fi[0].f, fi[0].k1, 100 * fi[1].rms, fi[1].p, na.c_str(),
+            100 * fi[2].rms, fi[2].p, nb.c_str(), 100 * fi[3].rms, fi[3].p);
+        out.tests.push_back(buf);
+    }
+    // a hypothesis the data points at: every camera that has the views fits it at under half the rms
+    // of the wand as given and clearly better than the other factors, with one factor (within a quarter
+    // of its distance from 1) 3 % or more from 1: the first-order lens model of these tests puts good
+    // sessions' factors within 2 % of 1 (+0.5 to +2.0 % for the length, -3.1 to +0.5 % for a radius, over
+    // 11 renders); smaller errors are the solve's to find (the length against the radii after it)
+    auto decisive = [&](int h, double &factor, std::string &per_cam) {
+        std::vector<double> ps;
+        per_cam.clear();
+        for (size_t i = 0; i < N; i++) {
+            const auto &fi = fit[i];
+            if (!std::isfinite(fi[0].rms) || !std::isfinite(fi[size_t(h)].rms)) continue;
+            if (!(fi[size_t(h)].rms < 0.5 * fi[0].rms)) return false;
+            // the others' one-factor fits must not explain it as well
+            for (int o = 1; o < 4; o++)
+                if (o != h && fi[size_t(o)].rms < 1.5 * fi[size_t(h)].rms) return false;
+            ps.push_back(fi[size_t(h)].p);
+            per_cam += (per_cam.empty() ? "" : ", ") + s.cameras[i].name + " " + g(fi[size_t(h)].p);
+        }
+        if (ps.empty()) return false;
+        factor = 0;
+        for (double p : ps) factor += p / double(ps.size());
+        if (std::fabs(factor - 1) < kStartFactor) return false;
+        for (double p : ps)
+            if (std::fabs(p - factor) > 0.25 * std::fabs(factor - 1)) return false;
+        return true;
+    };
+    double fac;
+    std::string per;
+    if (decisive(kLength, fac, per)) {
+        std::string list;
+        for (size_t i = 0; i < N; i++)
+            if (std::isfinite(fit[i][1].rms))
+                list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " + g(fit[i][1].p * l.mm);
+        std::snprintf(
+            buf, sizeof buf,
+            "wand.lengths[0]: the bar's length and the balls' radii disagree: with the radii as given "
+            "(%s %s mm, %s %s mm) the outlines put the centres %s mm apart (%s), not %s mm (%+.3g "
+            "%%); %s's views fit that to %s %% rms of the length, against %s %% at %s mm: check the "
+            "length, or both radii (a wrong unit, a diameter for a radius)",
+            na.c_str(), g(w.balls[l.a].radius_mm).c_str(), nb.c_str(), g(w.balls[l.b].radius_mm).c_str(),
+            g(fac * l.mm).c_str(), list.c_str(), g(l.mm).c_str(), 100 * (fac - 1), s.cameras[0].name.c_str(),
+            sig3(100 * fit[0][1].rms).c_str(), sig3(100 * fit[0][0].rms).c_str(), g(l.mm).c_str());
+        out.cause = buf;
+        return out;
+    }
+    for (int h : {int(kRadiusA), int(kRadiusB)})
+        if (decisive(h, fac, per)) {
+            const Wand::Ball &b = w.balls[h == kRadiusA ? l.a : l.b];
+            std::string list;
+            for (size_t i = 0; i < N; i++)
+                if (std::isfinite(fit[i][size_t(h)].rms))
+                    list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " +
+                            g(fit[i][size_t(h)].p * b.radius_mm);
+            std::snprintf(
+                buf, sizeof buf,
+                "wand.balls: ball %s's radius: the outlines fit %s mm (%s), not %s mm; at %s mm %s's "
+                "views fit the bar's length to %s %% rms, against %s %% as given: check %s's radius",
+                b.name.c_str(), g(fac * b.radius_mm).c_str(), list.c_str(), g(b.radius_mm).c_str(),
+                g(fac * b.radius_mm).c_str(), s.cameras[0].name.c_str(),
+                sig3(100 * fit[0][size_t(h)].rms).c_str(), sig3(100 * fit[0][0].rms).c_str(), b.name.c_str());
+            out.cause = buf;
+            return out;
+        }
+    // f_guess: the bar's length fits f far outside the window f_guess sets
+    for (size_t i = 0; i < N; i++) {
+        const WandSession::Cam &c = s.cameras[i];
+        if (!(c.f_guess > 0) || !std::isfinite(fit[i][0].rms) || !std::isfinite(within[i].rms)) continue;
+        const double f = fit[i][0].f;
+        if ((f < c.f_guess / 1.5 || f > c.f_guess * 1.5) && fit[i][0].rms < 0.5 * within[i].rms) {
+            std::snprintf(
+                buf, sizeof buf,
+                "%s: f_guess %s px is off: the bar's length fits f %s px (its frames' lengths to %s %% "
+                "rms, against %s %% within a factor 1.5 of f_guess, where the start searches): "
+                "correct f_guess or leave it out",
+                c.name.c_str(), g(c.f_guess).c_str(), g(f).c_str(), sig3(100 * fit[i][0].rms).c_str(),
+                sig3(100 * within[i].rms).c_str());
+            out.cause = buf;
+            return out;
+        }
+    }
+    // a camera out of step: its views' balls fit camera 0's of another frame far better (a similarity,
+    // which a wrong f in either camera leaves possible), each camera through its fit as given
+    const size_t F = s.frames.size();
+    std::vector<std::vector<std::array<Eigen::Vector3d, 2>>> balls(N);
+    std::vector<std::vector<bool>> has(N, std::vector<bool>(F, false));
+    for (size_t i = 0; i < N; i++) {
+        balls[i].resize(F);
+        const HypFit &fi = fit[i][0];
+        if (!std::isfinite(fi.rms)) continue;
+        const double f0 = double(std::max(s.cameras[i].width, s.cameras[i].height));
+        for (const auto &t : views[i]) {
+            balls[i][t.frame] =
+                view_balls(t, fi.f / f0, fi.k1, w.balls[l.a].radius_mm, w.balls[l.b].radius_mm, l.mm);
+            has[i][t.frame] = true;
+        }
+    }
+    auto rms_at = [&](size_t j, long d, size_t &n) {
+        std::vector<Eigen::Vector3d> a, b;
+        for (size_t f = 0; f < F; f++) {
+            const long g2 = long(f) + d;
+            if (g2 < 0 || g2 >= long(F) || !has[0][f] || !has[j][size_t(g2)]) continue;
+            const auto &p = balls[0][f], &q = balls[j][size_t(g2)];
+            if (w.symmetric()) {
+                a.push_back(0.5 * (p[0] + p[1]));
+                b.push_back(0.5 * (q[0] + q[1]));
+            } else
+                for (int e = 0; e < 2; e++) a.push_back(p[size_t(e)]), b.push_back(q[size_t(e)]);
+        }
+        n = w.symmetric() ? a.size() : a.size() / 2;
+        if (n < 6) return double(INFINITY);
+        Eigen::Matrix3Xd A(3, long(a.size())), B(3, long(b.size()));
+        for (size_t k = 0; k < a.size(); k++) A.col(long(k)) = a[k], B.col(long(k)) = b[k];
+        const Eigen::Matrix4d T = Eigen::umeyama(B, A, true);
+        double ss = 0;
+        for (size_t k = 0; k < a.size(); k++)
+            ss += (T.topLeftCorner<3, 3>() * b[k] + T.topRightCorner<3, 1>() - a[k]).squaredNorm();
+        return std::sqrt(ss / double(a.size()));
+    };
+    for (size_t j = 1; j < N; j++) {
+        size_t n0 = 0;
+        const double r0 = rms_at(j, 0, n0);
+        long bd = 0;
+        double br = r0;
+        size_t bn = n0;
+        for (long d = -3; d <= 3; d++) {
+            size_t n;
+            const double r = rms_at(j, d, n);
+            if (d != 0 && r < br) br = r, bd = d, bn = n;
+        }
+        std::snprintf(buf, sizeof buf, "%s against %s: the balls fit %s mm rms with the frames as listed",
+                      s.cameras[j].name.c_str(), s.cameras[0].name.c_str(), g(r0).c_str());
+        out.tests.push_back(buf);
+        if (bd != 0 && bn >= 6 && br < 0.3 * r0) {
+            std::snprintf(buf, sizeof buf,
+                          "%s: its frames are out of step with %s's by %ld: the image it lists as frame k "
+                          "shows the bar where %s sees it in frame k%+ld (the balls' centres of the two "
+                          "cameras fit %s mm rms that way, %s mm as listed): check the cameras' "
+                          "synchronisation, or the images listed for %s",
+                          s.cameras[j].name.c_str(), s.cameras[0].name.c_str(), std::labs(bd),
+                          s.cameras[0].name.c_str(), -bd, g(br).c_str(), g(r0).c_str(),
+                          s.cameras[j].name.c_str());
+            out.cause = buf;
+            return out;
+        }
+    }
+    return out;
+}
+
 WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
 {
     if (s.wand.balls.size() != 2)
         input_error(s.path,
                     "a three-ball wand: calibrate-wand solves two-ball bars only (sphere detect --wand "
                     "names a three-ball wand's balls)");
+    // The likely causes of a session that cannot start, tested on the data first (a second or so): the
+    // length against the radii, each radius, f_guess, a camera out of step. One the data points at is
+    // refused by name before any solve.
+    WandStartCheck pre;
+    if (!o.centres_only) {
+        pre = check_wand_start(s, obs);
+        if (!pre.cause.empty()) input_error(s.path, pre.cause + " (tested before the solve)");
+    }
+    std::string tested;
+    for (const auto &t : pre.tests) tested += (tested.empty() ? "" : "; ") + t;
+    if (!tested.empty())
+        tested = ". Tested before the solve, none decisive (a factor 3 % or more from 1 that every camera's "
+                 "views fit at under half the error as given, a camera out of step, f_guess): " +
+                 tested;
     // The start from the bar's length first; when its solve explains the outlines clearly worse than
     // ellipses do (1.5 times), the absolute conic's start too, and the better kept.
     // A start whose solve fails (a camera left with no ball, too few frames) gives way to the other; when
@@ -1122,7 +1554,8 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
                             "no start leads to a solve. From the bar's length: " + first_error +
                                 ". From the absolute conic: " + e.what() +
                                 ". Give each camera an f_guess (px) in WAND.json, or wave the bar through "
-                                "more of the volume and at every depth");
+                                "more of the volume and at every depth" +
+                                tested);
         }
     }
     if (at.fit_ratio > 2)
@@ -1130,9 +1563,11 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
                     "the solve leaves the outlines at " + sig3(at.fit_ratio) +
                         " times the rms of their own ellipse fits: from these starts (" + at.start +
                         ") it did not find the rig. Give each camera an f_guess (px) in WAND.json, or "
-                        "wave the bar through more of the volume and at every depth");
+                        "wave the bar through more of the volume and at every depth" +
+                        tested);
     WandSolve &w = *at.w;
     WandCalResult r;
+    r.start_tests = pre.tests;
     r.start = at.start;
     r.renamed = at.renamed;
     const int nframes0 = at.nframes0;
@@ -1156,6 +1591,21 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
     Eigen::MatrixXd cov;
     std::vector<std::array<long, 5>> col;
     const ceres::Solver::Summary sum = w.solve(&cov, &col);
+    // The length against the radii: both fix the scale (the radii through each ball's apparent size), so
+    // a second solve from this one with the length free says what the outlines put it at, with its 1 sigma.
+    if (!o.centres_only && s.wand.balls.size() == 2 && cov.size()) {
+        WandSolve chk = w;
+        chk.free_length = true;
+        chk.length = s.wand.lengths[0].mm;
+        Eigen::MatrixXd cv;
+        std::vector<std::array<long, 5>> cl;
+        chk.solve(&cv, &cl);
+        const auto [s2, n] = chk.residual_squares();
+        const double dof = double(n) - 15.0 * double(s.cameras.size()) - 5.0 * used - (chk.stage ? 6 : 0);
+        r.length_free_mm = chk.length;
+        if (cv.size() && chk.length_col >= 0 && dof > 0)
+            r.length_free_sigma_mm = std::sqrt(std::max(0.0, s2 / dof * cv(chk.length_col, chk.length_col)));
+    }
     r.frames_used = used;
     r.bar_pos = w.pos;
     r.bar_dir = w.dir;
@@ -1270,7 +1720,7 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             zsum += X(2);
             zn++;
         }
-        const std::string cw = cv.finish(s.cameras[i].name, "ball", "wave the bar through them");
+        const std::string cw = cv.finish("ball", "wave the bar through them");
         if (!cw.empty()) cr.warnings.push_back(cw);
         double s2 = 0;
         for (double d : dist) s2 += d * d, cr.worst = std::max(cr.worst, d);
@@ -1299,6 +1749,40 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         cr.init = w.start_cams[i].camera(s.cameras[i]);
         cr.init_note = w.start_note[i];
         r.cams.push_back(cr);
+    }
+    if (std::isfinite(r.length_free_sigma_mm)) {
+        // the implied length's 1 sigma, the stated one and the outline model's bias on the scale combined
+        const Wand::Length &l = s.wand.lengths[0];
+        const double d = r.length_free_mm - l.mm;
+        r.length_check_sigma_mm =
+            std::sqrt(r.length_free_sigma_mm * r.length_free_sigma_mm + l.sigma_mm * l.sigma_mm +
+                      (kLengthModelSigma * l.mm) * (kLengthModelSigma * l.mm));
+        r.length_sigmas = std::fabs(d) / r.length_check_sigma_mm;
+        auto g = [](double v) {
+            char b[40];
+            std::snprintf(b, sizeof b, "%.6g", v);
+            return std::string(b);
+        };
+        char buf[1200];
+        std::snprintf(
+            buf, sizeof buf,
+            "wand.lengths[0]: the bar's length, %s mm (sigma_mm %s), and the balls' radii (%s %s mm, "
+            "%s %s mm) disagree: with the length free the outlines put the centres %s mm apart "
+            "(%+.3g %%), %.3g sigma from %s mm (1 sigma %s mm: the solve's, the stated one and "
+            "%.3g %% for the outline model's scale)",
+            g(l.mm).c_str(), g(l.sigma_mm).c_str(), s.wand.balls[l.a].name.c_str(),
+            g(s.wand.balls[l.a].radius_mm).c_str(), s.wand.balls[l.b].name.c_str(),
+            g(s.wand.balls[l.b].radius_mm).c_str(),
+            value_pm(r.length_free_mm, r.length_free_sigma_mm).c_str(), 100 * d / l.mm, r.length_sigmas,
+            g(l.mm).c_str(), sig3(r.length_check_sigma_mm).c_str(), 100 * kLengthModelSigma);
+        if (r.length_sigmas > kLengthRefuseSigmas)
+            input_error(s.path,
+                        std::string(buf) + "; refused beyond " + g(kLengthRefuseSigmas) +
+                            " sigma: held at a wrong length the solve bends f, the principal points and "
+                            "the poses to fit it. Measure the bar again, or check the radii");
+        if (r.length_sigmas > kLengthWarnSigmas)
+            r.length_warning = std::string(buf) + " (over " + g(kLengthWarnSigmas) +
+                               " sigma: check the bar's length and the radii)";
     }
     for (size_t i = 0; i < N; i++) {
         const CamCalResult &cr = r.cams[i];

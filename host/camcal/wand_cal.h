@@ -30,9 +30,10 @@ struct WandObs {
 // Every sphere of one image whose outline a calibration can fit, as observations of (frame, cam), into out.
 void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace &ws,
                         std::vector<WandObs> &out);
-// Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order.
+// Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order. With
+// `seen`, an image whose pixels an earlier measured one holds (a copied file) is refused, naming both.
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
-                                         bool progress);
+                                         bool progress, SeenImages *seen = nullptr);
 
 // Stage-known positions in the same solve (a mixed rig): RIG.json's spheres, one per image, at positions in
 // the stage's frame, whose pose in the world (camera 0's frame) is solved with the rest.
@@ -83,7 +84,28 @@ struct WandCalResult {
     std::vector<double> stage_rms;
     std::vector<std::pair<std::string, std::string>> stage_rejected;
     int frames_used = 0;
+    // the length against the radii: the first length as the outlines put it with the length free (mm, its
+    // 1 sigma); that, the stated sigma_mm and the model's share combined (mm), and how many of them it is
+    // from the wand's length; a warning (3 to 5 sigma) for the report and stderr
+    double length_free_mm = NAN, length_free_sigma_mm = NAN, length_check_sigma_mm = NAN, length_sigmas = NAN;
+    std::string length_warning;
+    std::vector<std::string> start_tests; // check_wand_start's figures
 };
+// The check of the length against the radii (docs/camcal.md, "The length against the radii"): refused
+// beyond 5 sigma, warned about beyond 3, the 1 sigma including 0.035 % of the length for the outline
+// model's bias on the scale the radii set (measured on renders: +0.0 to +0.07 %, rms 0.035 %).
+constexpr double kLengthRefuseSigmas = 5, kLengthWarnSigmas = 3, kLengthModelSigma = 3.5e-4;
+
+// Before the solve, the likely causes of a session that would not start, tested on each camera's frames
+// that show two spheres (the bar's lengths through a camera of focal length f and k1, both searched):
+// the wand as given; the length scaled; ball A's or ball B's radius scaled; f_guess (the search unbounded);
+// and each camera's balls against camera 0's a few frames on (one out of step). `cause` names the one the
+// data points at (docs/camcal.md, "When a session does not start"), empty when none; `tests` the figures.
+struct WandStartCheck {
+    std::string cause;
+    std::vector<std::string> tests;
+};
+WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs);
 
 // The calibration. Throws (exit 3, naming WAND.json or a camera) when the frames do not determine it.
 WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o);

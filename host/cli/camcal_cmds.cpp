@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include <ceres/rotation.h>
 #include <nlohmann/json.hpp>
@@ -21,6 +22,7 @@
 #include "cli/commands.h"
 #include "common/camera.h"
 #include "common/input.h"
+#include "common/output.h"
 #include "common/plot.h"
 #include "studies/rig_sim.h"
 
@@ -31,6 +33,14 @@ using nlohmann::json;
 
 namespace
 {
+
+// A depth for a plot's title, to the digits it has (780.5 mm, not 780).
+std::string depth_text(double mm)
+{
+    char b[40];
+    std::snprintf(b, sizeof b, "%.1f mm", mm);
+    return b;
+}
 
 // One camera's result as calibration.json holds it.
 json rejected_json(const CamCalResult &r)
@@ -112,7 +122,8 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
     }
 }
 
-void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known)
+void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known,
+                  const std::vector<std::string> &warnings)
 {
     std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n", name.c_str(),
                 r.spheres, r.points, r.rms, r.worst, r.outliers);
@@ -124,8 +135,8 @@ void print_camera(const std::string &name, const CamCalResult &r, const json &jc
     std::printf("  edge blur %s px^2 (the PSF's variance with the pixel and edge operator)\n",
                 value_pm(r.edge_blur, r.edge_blur_sigma).c_str());
     if (!r.grid_sigma.empty())
-        std::printf("  projection 1 sigma at %.0f mm: %s px at the centre, %s px worst over the image\n",
-                    r.mean_depth_mm, sig3(r.grid_sigma[r.grid_sigma.size() / 2]).c_str(),
+        std::printf("  projection 1 sigma at %s: %s px at the centre, %s px worst over the image\n",
+                    depth_text(r.mean_depth_mm).c_str(), sig3(r.grid_sigma[r.grid_sigma.size() / 2]).c_str(),
                     sig3(*std::max_element(r.grid_sigma.begin(), r.grid_sigma.end())).c_str());
     if (jc.contains("truth")) {
         const json &t = jc["truth"];
@@ -146,7 +157,7 @@ void print_camera(const std::string &name, const CamCalResult &r, const json &jc
                     jc["opencv_ellipse_centres"]["cx_error_px"].get<double>(),
                     jc["opencv_ellipse_centres"]["cy_error_px"].get<double>(),
                     jc["opencv_ellipse_centres"]["heldout_rms_px"].get<double>());
-    for (const auto &w : r.warnings) std::printf("  warning: %s\n", w.c_str());
+    for (const auto &w : warnings) std::printf("  warning: %s\n", w.c_str());
 }
 
 json coverage_json(const Coverage &c)
@@ -173,10 +184,78 @@ std::string csv_field(const std::string &x)
     return o + "\"";
 }
 
-// Every image of a camera: its stage position, outline rms, used or rejected, and why.
-void write_views_csv(const std::string &path, const CamCalResult &r, const std::vector<SphereView> &views)
+// The output folder (-o) of a calibration, written whole or not at all: the command checks every option
+// and input and solves first; only then are the files written, into a staging folder beside DIR, and
+// moved into DIR together (each rename atomic). A command that fails leaves DIR as it was.
+class OutDir
 {
-    std::ofstream f(path);
+  public:
+    explicit OutDir(const std::string &dir) : dir_(dir)
+    {
+        if (dir_.empty()) return;
+        std::error_code ec;
+        const auto st = std::filesystem::status(dir_, ec);
+        if (std::filesystem::exists(st) && !std::filesystem::is_directory(st))
+            input_error(dir_, "-o: exists and is not a folder");
+    }
+    OutDir(const OutDir &) = delete;
+    OutDir &operator=(const OutDir &) = delete;
+    ~OutDir()
+    {
+        std::error_code ec;
+        if (!tmp_.empty()) std::filesystem::remove_all(tmp_, ec);
+    }
+    bool on() const { return !dir_.empty(); }
+    // where `name` will be once written (what the outputs name)
+    std::string final_path(const std::string &name) const { return dir_ + "/" + name; }
+    // where to write `name` now: the staging folder (created on first use)
+    std::string stage(const std::string &name)
+    {
+        if (tmp_.empty()) {
+            std::filesystem::path d = std::filesystem::path(dir_).lexically_normal();
+            if (d.filename().empty()) d = d.parent_path();
+            const std::filesystem::path parent = d.parent_path().empty() ? "." : d.parent_path();
+            tmp_ = (parent / ("." + d.filename().string() + ".partial-" + std::to_string(getpid()))).string();
+            std::error_code ec;
+            std::filesystem::remove_all(tmp_, ec);
+            if (!std::filesystem::create_directories(tmp_, ec) || ec)
+                throw std::runtime_error(dir_ + ": cannot write the output folder (" + ec.message() + ")");
+        }
+        names_.push_back(name);
+        return tmp_ + "/" + name;
+    }
+    // moves every staged file into DIR
+    void commit()
+    {
+        std::error_code ec;
+        std::filesystem::create_directories(dir_, ec);
+        if (ec) throw std::runtime_error(dir_ + ": cannot write the output folder (" + ec.message() + ")");
+        for (const std::string &n : names_) {
+            std::filesystem::rename(tmp_ + "/" + n, dir_ + "/" + n, ec);
+            if (ec) throw std::runtime_error(dir_ + "/" + n + ": cannot write it (" + ec.message() + ")");
+        }
+    }
+
+  private:
+    std::string dir_, tmp_;
+    std::vector<std::string> names_;
+};
+
+// A camera's warnings, the coverage warning naming its plot when one is written.
+std::vector<std::string> warnings_with_plots(const CamCalResult &r, const OutDir &out)
+{
+    std::vector<std::string> w = r.warnings;
+    if (out.on())
+        for (std::string &x : w)
+            if (!r.coverage.warning.empty() && x == r.coverage.warning)
+                x += " (the cells: " + out.final_path(r.name + "_residuals.png") + ")";
+    return w;
+}
+
+// Every image of a camera: its stage position, outline rms, used or rejected, and why.
+std::string views_csv(const CamCalResult &r, const std::vector<SphereView> &views)
+{
+    std::ostringstream f;
     f << "image,x_mm,y_mm,z_mm,points,rms_px,status,why\n";
     for (const SphereView &v : views) {
         std::string status = "used", why;
@@ -188,6 +267,7 @@ void write_views_csv(const std::string &path, const CamCalResult &r, const std::
         f << csv_field(v.image) << "," << v.pos_mm[0] << "," << v.pos_mm[1] << "," << v.pos_mm[2] << ","
           << v.edge.size() << "," << rms << "," << status << "," << csv_field(why) << "\n";
     }
+    return f.str();
 }
 
 // The outline rms over the image's grid (0: nothing seen) with each sphere seen marked.
@@ -228,34 +308,72 @@ json relative_pose_json(const std::vector<CamCalResult> &res, size_t i, const js
     return jp;
 }
 
+// Camera b's pose in camera a's frame as OpenCV's stereoCalibrate writes it (common/camera.h).
+void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
+{
+    const RelativePose p = relative_pose(a, b);
+    save_stereo_yaml(path, a.name, a.cam, b.name, b.cam, p.rvec, p.tvec_mm);
+}
+
+// The exports both calibrations write for each camera: <camera>.yaml (K, distortion), <camera>.pose.yaml
+// (rvec, tvec: the stage, or the world, to the camera; sphere ideal and board session read it), the
+// residual and uncertainty maps; `seen` marks where the spheres or balls were measured.
+void write_camera_files(OutDir &out, json &jc, const CamCalResult &c,
+                        const std::vector<std::array<double, 2>> &seen, const std::string &what)
+{
+    save_camera_yaml(out.stage(c.name + ".yaml"), c.cam);
+    save_pose_yaml(out.stage(c.name + ".pose.yaml"), Pose{c.rvec, c.tvec});
+    jc["yaml"] = out.final_path(c.name + ".yaml");
+    jc["pose"] = out.final_path(c.name + ".pose.yaml");
+    residuals_png(out.stage(c.name + "_residuals.png"), c.name, c, what);
+    if (!c.grid_sigma.empty())
+        heatmap_png(out.stage(c.name + "_uncertainty.png"),
+                    c.name + ": projection 1 sigma of a point at " + depth_text(c.mean_depth_mm),
+                    c.grid_sigma, c.grid_nx, c.grid_ny, 0, c.cam.width - 1, 0, c.cam.height - 1, seen,
+                    "1 sigma (px)", what + " seen (" + std::to_string(seen.size()) + ")");
+}
+
+// Each pair (the first camera, camera k): <cam0>-<camK>.stereo.yaml.
+void write_stereo_files(OutDir &out, json &relative_poses, const std::vector<CamCalResult> &cams)
+{
+    for (size_t i = 1; i < cams.size(); i++) {
+        const std::string name = cams[0].name + "-" + cams[i].name + ".stereo.yaml";
+        write_stereo_yaml(out.stage(name), cams[0], cams[i]);
+        relative_poses[i - 1]["stereo_yaml"] = out.final_path(name);
+    }
+}
+
 } // namespace
 
 // calibrate-camera: measures every camera of RIG.json, calibrates (known positions: each camera on its
-// own; unknown: all together), writes <camera>.yaml, calibration.json and the uncertainty maps, and
-// with --truth scores the result.
+// own; unknown: all together), and only then writes -o: <camera>.yaml, <camera>.pose.yaml, each pair's
+// stereo YAML, calibration.json, the views and the maps; with --truth scores the result.
 int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
 {
+    OutDir out(cmd.out);
     const Rig rig = load_rig(cmd.rig);
     const json truth = cmd.truth.empty() ? json() : parse_json_input(read_input_file(cmd.truth), cmd.truth);
-    if (!cmd.out.empty()) std::filesystem::create_directories(cmd.out);
     json jr = {{"rig", cmd.rig}, {"cameras", json::array()}, {"relative_poses", json::array()}};
     std::vector<CamCalResult> res;
     std::vector<std::vector<SphereView>> allviews;
     const bool known = rig.cameras[0].positions_known;
+    SeenImages seen; // one picture under two names is refused, across the cameras too
     for (const RigCamera &rc : rig.cameras) {
         if (!cmd.json_out && isatty(2))
             std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
                          rc.frames.size());
-        allviews.push_back(measure_rig_camera(rc));
-        if (known) {
-            res.push_back(calibrate_camera_views(allviews.back(), rig.radius_mm, rc.width, rc.height, rc.name,
+        allviews.push_back(measure_rig_camera(rc, &seen));
+    }
+    if (known)
+        for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
+            const RigCamera &rc = rig.cameras[ci];
+            res.push_back(calibrate_camera_views(allviews[ci], rig.radius_mm, rc.width, rc.height, rc.name,
                                                  cmd.max_rms_px));
             for (const auto &x : res.back().rejected)
                 std::fprintf(stderr, "ballcal: %s: %s: left out of the solve: %s\n", rc.name.c_str(),
                              x.first.c_str(), x.second.c_str());
         }
-    }
-    if (!known) {
+    else {
         res = calibrate_rig_unknown(allviews, rig.radius_mm, rig.cameras);
         for (size_t ci = 0; ci < res.size(); ci++)
             if (!(res[ci].rms <= cmd.max_rms_px))
@@ -270,32 +388,32 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
         const RigCamera &rc = rig.cameras[ci];
         const CamCalResult &r = res[ci];
         json jc = camera_json(rc.name, r, known);
+        const std::vector<std::string> warnings = warnings_with_plots(r, out);
+        jc["warnings"] = warnings;
         jc["coverage"] = coverage_json(r.coverage);
         jc["worst_images"] = worst_images_json(r);
-        if (!cmd.out.empty()) {
-            save_camera_yaml(cmd.out + "/" + rc.name + ".yaml", r.cam);
-            jc["yaml"] = cmd.out + "/" + rc.name + ".yaml";
-            write_views_csv(cmd.out + "/" + rc.name + "_views.csv", r, allviews[ci]);
-            jc["views_csv"] = cmd.out + "/" + rc.name + "_views.csv";
-            residuals_png(cmd.out + "/" + rc.name + "_residuals.png", rc.name, r, "spheres");
-            if (!r.grid_sigma.empty()) {
-                std::vector<std::array<double, 2>> seen; // where the spheres were measured
-                for (const SphereView &v : allviews[ci]) seen.push_back({v.ecx, v.ecy});
-                heatmap_png(cmd.out + "/" + rc.name + "_uncertainty.png",
-                            rc.name + ": projection 1 sigma of a point at " +
-                                std::to_string(int(r.mean_depth_mm)) + " mm",
-                            r.grid_sigma, r.grid_nx, r.grid_ny, 0, rc.width - 1, 0, rc.height - 1, seen,
-                            "1 sigma (px)", "sphere centres measured (" + std::to_string(seen.size()) + ")");
-            }
-        }
         if (!truth.is_null() && ci < truth["cameras"].size())
             truth_json(jc, truth, ci, rc, r, allviews[ci], known, cmd.opencv);
-        if (!cmd.json_out) print_camera(rc.name, r, jc, known);
+        if (!cmd.json_out) print_camera(rc.name, r, jc, known, warnings);
         jr["cameras"].push_back(jc);
     }
     for (size_t i = 1; i < res.size(); i++)
         jr["relative_poses"].push_back(relative_pose_json(res, i, truth, cmd.json_out));
-    if (!cmd.out.empty()) std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
+    if (out.on()) { // every check passed: the files
+        for (size_t ci = 0; ci < rig.cameras.size(); ci++) {
+            const CamCalResult &r = res[ci];
+            json &jc = jr["cameras"][ci];
+            std::vector<std::array<double, 2>> centres; // where the spheres were measured
+            for (const SphereView &v : allviews[ci]) centres.push_back({v.ecx, v.ecy});
+            write_camera_files(out, jc, r, centres, "spheres");
+            const std::string vc = r.name + "_views.csv";
+            write_text_file(out.stage(vc), views_csv(r, allviews[ci]), "views table");
+            jc["views_csv"] = out.final_path(vc);
+        }
+        write_stereo_files(out, jr["relative_poses"], res);
+        write_text_file(out.stage("calibration.json"), jr.dump(1) + "\n", "calibration");
+        out.commit();
+    }
     if (cmd.json_out) std::cout << jr.dump() << "\n";
     return 0;
 }
@@ -413,30 +531,34 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
     return out;
 }
 
-void write_stereo_yaml(const std::string &path, const CamCalResult &a, const CamCalResult &b)
-{
-    const RelativePose p = relative_pose(a, b);
-    save_stereo_yaml(path, a.name, a.cam, b.name, b.cam, p.rvec, p.tvec_mm);
-}
 } // namespace
 
 int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
 {
+    OutDir out(cmd.out);
     const WandSession s = load_wand_session(cmd.wand);
+    if (cmd.axis.size() == 2) { // two frames of the solve, checked before anything is measured
+        for (int id : cmd.axis) {
+            bool solve = false, check = false;
+            for (const auto &f : s.frames) solve = solve || f.id == id;
+            for (const auto &f : s.check_frames) check = check || f.id == id;
+            if (!solve)
+                input_error(s.path,
+                            "--axis: no frame " + std::to_string(id) + " among its frames" +
+                                (check ? " (it is a check frame, which the solve does not use)" : ""));
+        }
+        if (cmd.axis[0] == cmd.axis[1])
+            input_error(s.path, "--axis: F1 and F2 are both frame " + std::to_string(cmd.axis[0]) +
+                                    ": the axis needs the bar in two places");
+    }
     const json truth = cmd.truth.empty() ? json() : parse_json_input(read_input_file(cmd.truth), cmd.truth);
     const bool progress = !cmd.json_out && isatty(2);
-    if (!cmd.out.empty()) std::filesystem::create_directories(cmd.out);
-    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, progress);
-    WandCalOptions opt;
-    opt.max_rms_px = cmd.max_rms_px;
-    WandStage stage;
-    if (!cmd.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
-        const Rig rig = load_rig(cmd.stage);
+    Rig rig;
+    if (!cmd.stage.empty()) {
+        rig = load_rig(cmd.stage);
         if (!rig.cameras[0].positions_known)
             input_error(cmd.stage, "has no stage positions (its CSVs name images alone): a mixed rig needs "
                                    "stage-known positions");
-        stage.radius_mm = rig.radius_mm;
-        stage.views.resize(s.cameras.size());
         for (const RigCamera &rc : rig.cameras) {
             size_t ci = s.cameras.size();
             for (size_t i = 0; i < s.cameras.size(); i++)
@@ -448,42 +570,60 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
                                            std::to_string(rc.height) + " there and " +
                                            std::to_string(s.cameras[ci].width) + " x " +
                                            std::to_string(s.cameras[ci].height) + " in WAND.json");
-            stage.views[ci] = measure_rig_camera(rc);
         }
+    }
+    // every image measured before the solve, check frames too: one picture under two names is refused
+    SeenImages seen;
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, progress, &seen);
+    const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, progress, &seen);
+    WandCalOptions opt;
+    opt.max_rms_px = cmd.max_rms_px;
+    WandStage stage;
+    if (!cmd.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
+        stage.radius_mm = rig.radius_mm;
+        stage.views.resize(s.cameras.size());
+        for (const RigCamera &rc : rig.cameras)
+            for (size_t i = 0; i < s.cameras.size(); i++)
+                if (s.cameras[i].name == rc.name) stage.views[i] = measure_rig_camera(rc, &seen);
         opt.stage = &stage;
     }
     const WandCalResult r = calibrate_wand(s, obs, opt);
+    // everything the output holds is computed before anything is written: the axis frame, the check frames
+    const WandAxis ax = cmd.axis.size() == 2 ? wand_axis(s, r, cmd.axis[0], cmd.axis[1]) : WandAxis{};
+    const std::vector<WandFrame> chk = s.check_frames.empty()
+                                           ? std::vector<WandFrame>{}
+                                           : check_wand_frames(s, r, cobs, s.check_frames.size());
+    const Wand::Length &L0 = s.wand.lengths[0];
     json jr = {{"wand", cmd.wand},
                {"start", r.start},
+               {"start_tests", r.start_tests},
                {"frames", s.frames.size()},
                {"frames_used", r.frames_used},
                {"renamed", r.renamed},
                {"scale_sigma_percent", 100 * r.scale_sigma_rel},
                {"length_free_triangulation_rms_mm", r.length_rms_mm},
+               {"length_check",
+                {{"given_mm", L0.mm},
+                 {"given_sigma_mm", L0.sigma_mm},
+                 {"from_radii_mm", r.length_free_mm},
+                 {"from_radii_sigma_mm", r.length_free_sigma_mm},
+                 {"check_sigma_mm", r.length_check_sigma_mm},
+                 {"sigmas", r.length_sigmas},
+                 {"warned_beyond_sigmas", kLengthWarnSigmas},
+                 {"refused_beyond_sigmas", kLengthRefuseSigmas},
+                 {"warning", r.length_warning}}},
                {"cameras", json::array()},
                {"relative_poses", json::array()}};
     const json scores = truth.is_null() ? json() : wand_scores(s, r, truth);
     for (size_t i = 0; i < r.cams.size(); i++) {
         const CamCalResult &c = r.cams[i];
         json jc = camera_json(c.name, c, false);
+        const std::vector<std::string> warnings = warnings_with_plots(c, out);
+        jc["warnings"] = warnings;
         jc["coverage"] = coverage_json(c.coverage);
         if (!scores.is_null()) jc["truth"] = scores[i];
-        if (!cmd.out.empty()) {
-            const std::string base = cmd.out + "/" + c.name;
-            save_camera_yaml(base + ".yaml", c.cam);
-            save_pose_yaml(base + ".pose.yaml", Pose{c.rvec, c.tvec});
-            jc["yaml"] = base + ".yaml";
-            jc["pose"] = base + ".pose.yaml";
-            residuals_png(base + "_residuals.png", c.name, c, "balls");
-            if (!c.grid_sigma.empty())
-                heatmap_png(base + "_uncertainty.png",
-                            c.name + ": projection 1 sigma of a point at " +
-                                std::to_string(int(c.mean_depth_mm)) + " mm",
-                            c.grid_sigma, c.grid_nx, c.grid_ny, 0, c.cam.width - 1, 0, c.cam.height - 1,
-                            c.coverage.seen, "1 sigma (px)", "balls seen");
-        }
         if (!cmd.json_out) {
-            print_camera(c.name, c, json::object(), false);
+            print_camera(c.name, c, json::object(), false, warnings);
             if (!scores.is_null()) {
                 const json &t = scores[i];
                 std::printf(
@@ -504,13 +644,16 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
                 std::printf("  translation against truth: %.4f %% of the baseline\n",
                             scores[i]["translation_error_percent"].get<double>());
         }
-        if (!cmd.out.empty()) {
-            const std::string st = cmd.out + "/" + r.cams[0].name + "-" + r.cams[i].name + ".stereo.yaml";
-            write_stereo_yaml(st, r.cams[0], r.cams[i]);
-            jp["stereo_yaml"] = st;
-        }
         jr["relative_poses"].push_back(jp);
     }
+    if (!r.length_warning.empty())
+        std::fprintf(stderr, "ballcal: warning: %s: %s\n", s.path.c_str(), r.length_warning.c_str());
+    if (!cmd.json_out && std::isfinite(r.length_free_sigma_mm))
+        std::printf("the length against the radii: with the length free the outlines put the centres %s mm "
+                    "apart, %.3g sigma (1 sigma %s mm with the stated one and the model's) from the wand's "
+                    "%.6g mm\n",
+                    value_pm(r.length_free_mm, r.length_free_sigma_mm).c_str(), r.length_sigmas,
+                    sig3(r.length_check_sigma_mm).c_str(), L0.mm);
     if (r.has_stage) {
         json sj = {{"rig", cmd.stage},
                    {"radius_mm", stage.radius_mm},
@@ -558,7 +701,6 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         }
     }
     if (cmd.axis.size() == 2) { // the axis frame: the cameras' poses from it, beside those from camera 0
-        const WandAxis ax = wand_axis(s, r, cmd.axis[0], cmd.axis[1]);
         json ja = {{"frames", cmd.axis},
                    {"origin_mm", {ax.origin(0), ax.origin(1), ax.origin(2)}},
                    {"cameras", json::array()}};
@@ -567,18 +709,14 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
         ja["R_world_to_axis"] = Rm;
         for (size_t i = 0; i < r.cams.size(); i++) {
             json jc = {{"name", r.cams[i].name}, {"rvec", ax.rvec[i]}, {"tvec_mm", ax.tvec[i]}};
-            if (!cmd.out.empty()) {
-                const std::string pf = cmd.out + "/" + r.cams[i].name + ".axis.pose.yaml";
-                save_pose_yaml(pf, Pose{ax.rvec[i], ax.tvec[i]});
-                jc["pose"] = pf;
-            }
+            if (out.on()) jc["pose"] = out.final_path(r.cams[i].name + ".axis.pose.yaml");
             ja["cameras"].push_back(jc);
         }
         jr["axis"] = ja;
         if (!cmd.json_out)
             std::printf("axis frame (frames %d, %d): origin %.2f %.2f %.2f mm in %s's frame%s\n", cmd.axis[0],
                         cmd.axis[1], ax.origin(0), ax.origin(1), ax.origin(2), r.cams[0].name.c_str(),
-                        cmd.out.empty() ? "" : "; <camera>.axis.pose.yaml written");
+                        out.on() ? "; <camera>.axis.pose.yaml written" : "");
     }
     // rejected and corrected, by name; the worst views
     json rej = json::array(), notes = json::array();
@@ -629,15 +767,13 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     }
     // check frames: the bar measured in frames the solve did not see
     if (!s.check_frames.empty()) {
-        const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, progress);
-        const std::vector<WandFrame> chk = check_wand_frames(s, r, cobs, s.check_frames.size());
         ErrorStats e;
         json jf = json::array();
         for (const auto &f : chk) {
             jf.push_back({{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"why", f.why}});
             if (std::isfinite(f.length_error_mm)) e.add(std::fabs(f.length_error_mm));
         }
-        const double L = s.wand.lengths[0].mm;
+        const double L = L0.mm;
         jr["check_frames"] = {{"frames", chk.size()},       {"measured", e.n},
                               {"length_rms_mm", e.rms(0)},  {"length_rms_percent", 100 * e.rms(0) / L},
                               {"length_worst_mm", e.worst}, {"list", jf}};
@@ -691,19 +827,28 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
             if (!cmd.json_out) std::printf("the anchor method failed: %s\n", e.what());
         }
     }
-    if (!cmd.out.empty()) {
-        std::ofstream v(cmd.out + "/views.csv");
+    if (out.on()) { // every check passed: the files
+        for (size_t i = 0; i < r.cams.size(); i++)
+            write_camera_files(out, jr["cameras"][i], r.cams[i], r.cams[i].coverage.seen, "balls");
+        write_stereo_files(out, jr["relative_poses"], r.cams);
+        if (cmd.axis.size() == 2)
+            for (size_t i = 0; i < r.cams.size(); i++)
+                save_pose_yaml(out.stage(r.cams[i].name + ".axis.pose.yaml"), Pose{ax.rvec[i], ax.tvec[i]});
+        std::ostringstream v;
         v << "frame,camera,image,balls,rms_px,status,why\n";
         for (const auto &x : r.views)
             v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image)
               << "," << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << ","
               << csv_field(x.why) << "\n";
-        std::ofstream fc(cmd.out + "/frames.csv");
+        write_text_file(out.stage("views.csv"), v.str(), "views table");
+        std::ostringstream fc;
         fc << "frame,length_error_mm,status,why\n";
         for (const auto &f : r.frames)
             fc << f.id << "," << f.length_error_mm << "," << (f.rejected ? "rejected" : "used") << ","
                << csv_field(f.why) << "\n";
-        std::ofstream(cmd.out + "/calibration.json") << jr.dump(1) << "\n";
+        write_text_file(out.stage("frames.csv"), fc.str(), "frames table");
+        write_text_file(out.stage("calibration.json"), jr.dump(1) + "\n", "calibration");
+        out.commit();
     }
     if (cmd.json_out) std::cout << jr.dump() << "\n";
     return 0;

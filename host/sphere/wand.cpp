@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 
 #include "common/input.h"
@@ -20,8 +21,11 @@ Wand parse_wand(const json &j, const std::string &name)
         bad("not a WAND.json (format \"ballcal-wand\")");
     if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<int>() != 1)
         bad("version must be 1");
+    // the whole file's keys: sphere detect --wand and calibrate-wand read the same file, checked alike
+    check_keys(j, {"format", "version", "wand", "cameras", "frames", "check_frames"}, name, "");
     if (!j.contains("wand") || !j["wand"].is_object()) bad("no \"wand\" block");
     const json &w = j["wand"];
+    check_keys(w, {"balls", "lengths"}, name, "wand.");
     if (!w.contains("balls") || !w["balls"].is_array() || w["balls"].size() < 2 || w["balls"].size() > 3)
         bad("wand.balls: 2 or 3 balls");
     Wand out;
@@ -31,6 +35,7 @@ Wand parse_wand(const json &j, const std::string &name)
         if (!b.is_object() || !b.contains("name") || !b["name"].is_string() ||
             b["name"].get<std::string>().empty())
             bad(where + ": a name");
+        check_keys(b, {"name", "radius_mm"}, name, where + ".");
         Wand::Ball ball;
         ball.name = b["name"].get<std::string>();
         ball.radius_mm = json_number(b, "radius_mm", name + ": " + where, 0.01, 1e4);
@@ -56,6 +61,7 @@ Wand parse_wand(const json &j, const std::string &name)
         const std::string where = "wand.lengths[" + std::to_string(i) + "]";
         if (!l.is_object() || !l.contains("balls") || !l["balls"].is_array() || l["balls"].size() != 2)
             bad(where + ": \"balls\": two ball names");
+        check_keys(l, {"balls", "mm", "sigma_mm"}, name, where + ".");
         Wand::Length len;
         len.a = index(l["balls"][0], where);
         len.b = index(l["balls"][1], where);
@@ -65,7 +71,24 @@ Wand parse_wand(const json &j, const std::string &name)
         if (len.mm <= out.balls[len.a].radius_mm + out.balls[len.b].radius_mm)
             bad(where + ": " + std::to_string(len.mm) +
                 " mm is less than the two radii (the balls would overlap)");
+        for (const auto &o : out.lengths)
+            if ((o.a == len.a && o.b == len.b) || (o.a == len.b && o.b == len.a))
+                bad(where + ": the length " + out.balls[len.a].name + "-" + out.balls[len.b].name + " twice");
         out.lengths.push_back(len);
+    }
+    // The bar: two balls and one length, or three on one line (every length given). A bent bar would need
+    // a 6-DOF pose per frame; nothing in ballcal models it, so neither reader takes it.
+    if (out.balls.size() == 2 && out.lengths.size() != 1) bad("wand.lengths: a two-ball wand has one length");
+    if (out.balls.size() == 3) {
+        if (out.lengths.size() != 3)
+            bad("wand.lengths: a three-ball wand needs its three lengths (AB, AC, BC)");
+        std::vector<double> l;
+        for (const auto &x : out.lengths) l.push_back(x.mm);
+        std::sort(l.begin(), l.end());
+        if (std::fabs(l[2] - l[0] - l[1]) > 1e-4 * l[2])
+            bad("wand.lengths: the three balls are not on one line (the longest length, " + sig3(l[2]) +
+                " mm, is not the sum of the other two, " + sig3(l[0]) + " + " + sig3(l[1]) +
+                " mm): only straight wands are supported");
     }
     return out;
 }
@@ -153,7 +176,10 @@ std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, con
         if (!f.is_object()) input_error(where, "must be an object {\"frame\", \"images\"}");
         check_keys(f, {"frame", "images"}, where, "");
         WandSession::Frame o;
-        o.id = int(json_number(f, "frame", where, 0, 1e9));
+        const double id = json_number(f, "frame", where, 0, 1e9);
+        if (id != std::floor(id))
+            input_error(where, "frame " + sig3(id) + ": a frame id must be a whole number (0..1000000000)");
+        o.id = int(id);
         if (!f.contains("images") || !f["images"].is_object() || f["images"].empty())
             input_error(where, "images must map camera names to image files");
         o.images.assign(s.cameras.size(), "");
@@ -166,11 +192,67 @@ std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, con
                 input_error(where, "images." + cam + " must be a file name");
             o.images[ci] = (std::filesystem::path(dir) / img.get<std::string>()).string();
         }
-        for (const auto &p : out)
-            if (p.id == o.id) input_error(where, "frame " + std::to_string(o.id) + " twice");
+        for (size_t p = 0; p < out.size(); p++)
+            if (out[p].id == o.id)
+                input_error(where, "frame " + std::to_string(o.id) + " twice (" + key + "[" +
+                                       std::to_string(p) + "] is frame " + std::to_string(o.id) + " too)");
         out.push_back(o);
     }
     return out;
+}
+
+// An image is one observation: listed twice (the same frame under two ids, a frame given another's images,
+// two cameras' entries naming one file, a check frame that is a solve frame) it would count twice and
+// shrink every 1 sigma (by sqrt 2 for a session listed twice), or check the solve against itself. Refused
+// naming both entries and the file. Paths are compared as written relative to WAND.json, normalised
+// ("cam0/./f1.pgm" is "cam0/f1.pgm"); copies under other names are caught when measured (calibrate-wand).
+void refuse_repeats(const WandSession &s, const std::string &path)
+{
+    struct Where {
+        const char *key;
+        size_t index;
+        int id;
+        size_t cam;
+    };
+    std::map<std::string, Where> seen;
+    std::map<int, Where> ids;
+    for (const auto &[key, list] :
+         {std::pair<const char *, const std::vector<WandSession::Frame> *>{"frames", &s.frames},
+          {"check_frames", &s.check_frames}}) {
+        for (size_t k = 0; k < list->size(); k++) {
+            const WandSession::Frame &f = (*list)[k];
+            const std::string here =
+                std::string(key) + "[" + std::to_string(k) + "] (frame " + std::to_string(f.id) + ")";
+            if (std::string(key) == "check_frames") {
+                const auto it = ids.find(f.id);
+                if (it != ids.end() && std::string(it->second.key) == "frames")
+                    input_error(path, here + " is also frames[" + std::to_string(it->second.index) +
+                                          "]: a check frame must be one the solve does not use");
+            }
+            ids.emplace(f.id, Where{key, k, f.id, 0});
+            for (size_t c = 0; c < f.images.size(); c++) {
+                if (f.images[c].empty()) continue;
+                const std::string norm = std::filesystem::path(f.images[c]).lexically_normal().string();
+                const auto [it, fresh] = seen.emplace(norm, Where{key, k, f.id, c});
+                if (fresh) continue;
+                const Where &o = it->second;
+                const std::string other = std::string(o.key) + "[" + std::to_string(o.index) + "] (frame " +
+                                          std::to_string(o.id) + ")";
+                const std::string what = o.key == std::string(key) && o.index == k
+                                             ? "its cameras " + s.cameras[o.cam].name + " and " +
+                                                   s.cameras[c].name + " both name the image " + f.images[c]
+                                             : "the image " + f.images[c] + " (" + s.cameras[c].name +
+                                                   ") is " + other + "'s too (" + s.cameras[o.cam].name + ")";
+                input_error(path,
+                            here + ": " + what +
+                                ": an image is one observation; listed twice it would count twice and "
+                                "shrink every 1 sigma" +
+                                (std::string(key) != o.key ? " (a check frame must be one the solve does "
+                                                             "not use)"
+                                                           : ""));
+            }
+        }
+    }
 }
 } // namespace
 
@@ -179,8 +261,7 @@ WandSession parse_wand_session(const std::string &text, const std::string &path)
     const json j = parse_json_input(text, path);
     WandSession s;
     s.path = path;
-    s.wand = parse_wand(j, path);
-    check_keys(j, {"format", "version", "wand", "cameras", "frames", "check_frames"}, path, "");
+    s.wand = parse_wand(j, path); // checks the file's keys too
     if (!j.contains("cameras") || !j["cameras"].is_array() || j["cameras"].empty() || j["cameras"].size() > 8)
         input_error(path, "cameras must be an array of 1..8 cameras");
     for (size_t i = 0; i < j["cameras"].size(); i++) {
@@ -201,20 +282,7 @@ WandSession parse_wand_session(const std::string &text, const std::string &path)
     }
     s.frames = parse_frames(j, "frames", s, path, true);
     s.check_frames = parse_frames(j, "check_frames", s, path, false);
-    // The bar: two balls, or three on one line (every length given). A bent bar needs a 6-DOF pose.
-    const Wand &w = s.wand;
-    if (w.balls.size() == 2 && w.lengths.size() != 1)
-        input_error(path, "wand.lengths: a two-ball wand has one length");
-    if (w.balls.size() == 3) {
-        if (w.lengths.size() != 3)
-            input_error(path, "wand.lengths: a three-ball wand needs its three lengths (AB, AC, BC)");
-        std::vector<double> l;
-        for (const auto &x : w.lengths) l.push_back(x.mm);
-        std::sort(l.begin(), l.end());
-        if (std::fabs(l[2] - l[0] - l[1]) > 1e-4 * l[2])
-            input_error(path, "wand.lengths: the three balls are not on one line (the longest length is not "
-                              "the sum of the other two); only straight wands are supported");
-    }
+    refuse_repeats(s, path);
     return s;
 }
 
