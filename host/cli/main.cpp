@@ -395,8 +395,9 @@ void add_camcal(CLI::App &app, Run &run)
     ccal->add_option("RIG", cc.rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
         ->required();
     ccal->add_option("-o,--out", cc.out,
-                     "folder for <camera>.yaml (OpenCV FileStorage), calibration.json and the "
-                     "uncertainty maps (PNG)");
+                     "folder for <camera>.yaml (OpenCV FileStorage), <camera>.pose.yaml (the stage to the "
+                     "camera), <cam0>-<camK>.stereo.yaml (R, T), calibration.json, the views and the maps "
+                     "(PNG); written only once every check passed");
     ccal->add_option("--truth", cc.truth, "truth.json from sphere rig-simulate: score against it");
     ccal->add_flag("--compare-opencv", cc.opencv,
                    "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
@@ -467,7 +468,8 @@ void add_camcal(CLI::App &app, Run &run)
         ->required();
     wcal->add_option("-o,--out", wc.out,
                      "folder for <camera>.yaml, <camera>.pose.yaml (world = the first camera), "
-                     "<cam0>-<camK>.stereo.yaml (R, T), calibration.json, views.csv and the plots");
+                     "<cam0>-<camK>.stereo.yaml (R, T), calibration.json, views.csv and the plots; written "
+                     "only once every check passed");
     wcal->add_option("--truth", wc.truth, "truth.json from sphere wand-simulate: score against it");
     wcal->add_option("--stage", wc.stage,
                      "RIG.json of stage-known positions (calibrate-camera's input, cameras named as in "
@@ -802,8 +804,8 @@ void add_board_commands(CLI::App &app, Run &run)
     se->add_option("--camera", sess.camera, "camera YAML (OpenCV FileStorage), e.g. from calibrate-camera")
         ->required();
     se->add_option("--pose", sess.pose,
-                   "stage-to-camera pose: calibrate-camera's calibration.json (one camera), or a YAML/JSON "
-                   "with rvec and tvec (docs/formats.md)")
+                   "stage-to-camera pose: calibrate-camera's DIR/<camera>.pose.yaml (or its calibration.json "
+                   "of one camera), or a YAML/JSON with rvec and tvec (docs/formats.md)")
         ->required();
     se->add_option("--radius-mm", sess.radius_mm, "the spheres' radius")->required()->check(in(0.01, 1e4));
     se->add_option("--trigger", sess.trigger,
