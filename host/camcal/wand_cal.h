@@ -92,9 +92,9 @@ struct WandCalResult {
     std::vector<std::string> start_tests; // check_wand_start's figures
 };
 // The check of the length against the radii (docs/camcal.md, "The length against the radii"): refused
-// beyond 5 sigma, warned about beyond 3, the 1 sigma including 0.035 % of the length for the outline
-// model's bias on the scale the radii set (measured on renders: +0.0 to +0.07 %, rms 0.035 %).
-constexpr double kLengthRefuseSigmas = 5, kLengthWarnSigmas = 3, kLengthModelSigma = 3.5e-4;
+// beyond 5 sigma, warned about beyond 3, the 1 sigma including 0.05 % of the length for the outline
+// model's bias on the scale the radii set (measured on 16 renders: -0.001 to +0.105 %, rms 0.046 %).
+constexpr double kLengthRefuseSigmas = 5, kLengthWarnSigmas = 3, kLengthModelSigma = 5e-4;
 
 // Before the solve, the likely causes of a session that would not start, tested on each camera's frames
 // that show two spheres (the bar's lengths through a camera of focal length f and k1, both searched):

@@ -154,7 +154,7 @@ void test_wand_length_against_radii(void **)
     print_message("      251 mm given: the radii put the centres %.3f mm apart (%+.3g %%), %.1f sigma\n",
                   implied, sig, sigmas);
     assert_true(std::fabs(implied - 250) < 0.2);
-    assert_true(sigmas > 10);
+    assert_true(sigmas > 6);
     assert_false(fs::exists(W + "/cal251"));
 }
 
