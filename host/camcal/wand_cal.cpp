@@ -1269,13 +1269,9 @@ HypFit fit_hypothesis(const Wand &w, const std::vector<TwoSpheres> &v, double f0
                      l = h == kLength ? pp * L : L;
         double sum = 0;
         for (const auto &uq : u) {
-            const double d = std::min((a * uq[0] - b * uq[1]).norm(), (a * uq[1] - b * uq[0]).norm());
-            const double d2 =
-                std::fabs((a * uq[0] - b * uq[1]).norm() - l) < std::fabs((a * uq[1] - b * uq[0]).norm() - l)
-                    ? (a * uq[0] - b * uq[1]).norm()
-                    : (a * uq[1] - b * uq[0]).norm();
-            (void)d;
-            const double e = (d2 - l) / l;
+            // the naming whose length is nearer
+            const double d1 = (a * uq[0] - b * uq[1]).norm(), d2 = (a * uq[1] - b * uq[0]).norm();
+            const double e = ((std::fabs(d1 - l) < std::fabs(d2 - l) ? d1 : d2) - l) / l;
             sum += std::min(e * e, 0.01);
         }
         if (pbest) *pbest = pp;
@@ -1357,6 +1353,11 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
         for (int h = 0; h < 4; h++) fit[i][size_t(h)] = fit_hypothesis(w, sub, F, Hyp(h), 0.2 * F, 5 * F);
         if (c.f_guess > 0) within[i] = fit_hypothesis(w, sub, F, kAsGiven, c.f_guess / 1.5, c.f_guess * 1.5);
         const auto &fi = fit[i];
+        if (!std::isfinite(fi[0].rms)) {
+            out.tests.push_back(c.name + ": " + std::to_string(views[i].size()) +
+                                " views show two spheres (6 are needed): not tested");
+            continue;
+        }
         std::snprintf(
             buf, sizeof buf,
             "%s: as given %.3g %% rms (f %.0f px, k1 %.2f); the length free %.3g %% (x %.4f); %s's radius "
@@ -1370,9 +1371,8 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
     // of its distance from 1) 3 % or more from 1: the first-order lens model of these tests puts good
     // sessions' factors within 2 % of 1 (+0.5 to +2.0 % for the length, -3.1 to +0.5 % for a radius, over
     // 11 renders); smaller errors are the solve's to find (the length against the radii after it)
-    auto decisive = [&](int h, double &factor, std::string &per_cam) {
+    auto decisive = [&](int h, double &factor) {
         std::vector<double> ps;
-        per_cam.clear();
         for (size_t i = 0; i < N; i++) {
             const auto &fi = fit[i];
             if (!std::isfinite(fi[0].rms) || !std::isfinite(fi[size_t(h)].rms)) continue;
@@ -1381,7 +1381,6 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
             for (int o = 1; o < 4; o++)
                 if (o != h && fi[size_t(o)].rms < 1.5 * fi[size_t(h)].rms) return false;
             ps.push_back(fi[size_t(h)].p);
-            per_cam += (per_cam.empty() ? "" : ", ") + s.cameras[i].name + " " + g(fi[size_t(h)].p);
         }
         if (ps.empty()) return false;
         factor = 0;
@@ -1392,8 +1391,7 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
         return true;
     };
     double fac;
-    std::string per;
-    if (decisive(kLength, fac, per)) {
+    if (decisive(kLength, fac)) {
         std::string list;
         for (size_t i = 0; i < N; i++)
             if (std::isfinite(fit[i][1].rms))
@@ -1411,7 +1409,7 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
         return out;
     }
     for (int h : {int(kRadiusA), int(kRadiusB)})
-        if (decisive(h, fac, per)) {
+        if (decisive(h, fac)) {
             const Wand::Ball &b = w.balls[h == kRadiusA ? l.a : l.b];
             std::string list;
             for (size_t i = 0; i < N; i++)
