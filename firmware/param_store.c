@@ -94,6 +94,7 @@ int bc_store_commit(const bc_flash *f, bc_store *st, const bc_params *p)
     st->params = *p;
     st->seq = seq;
     st->slot = target;
+    st->slot_err[target] = BC_OK; /* INFO reports what is on flash now, not what boot found */
     st->factory = 0;
     return BC_OK;
 }

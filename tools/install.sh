@@ -17,7 +17,7 @@ install -m 755 "$PY" "$P/lib/python3/dist-packages/"
 if [ -n "$BIN" ]; then install -d "$P/bin" && install -m 755 "$BIN" "$P/bin/ballcal"; fi
 # The library is static: its users link what it uses (pkg-config --libs lists it all).
 cat > "$P/lib/pkgconfig/ballcal.pc" <<PC
-prefix=$P
+prefix=\${pcfiledir}/../..
 libdir=\${prefix}/lib
 includedir=\${prefix}/include
 

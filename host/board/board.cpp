@@ -345,8 +345,8 @@ int cmd_board_stream(const BoardOpts &o)
         std::fprintf(
             stderr,
             "ballcal: %s: no frame in %.1f s: the board sends one record per trigger, and nothing "
-            "triggered it (a stage that is host-triggered, rate 0, waits for `board trigger`; check the "
-            "stage's trigger line, or start the sim board with --rate)\n",
+            "triggered it (check the stage's trigger line; the link takes one host at a time, so `board "
+            "trigger` cannot run beside a stream: start the sim board with --rate)\n",
             o.device.c_str(), t);
     return 0;
 }

@@ -441,10 +441,10 @@ void check_radius(const ImpliedRadius &ir, const BoardOpts &o)
     if (!std::isfinite(ir.mm) || (dev > 0.25 * ir.mm && dev > 5 * ir.sigma_mm))
         throw std::runtime_error(
             "--radius-mm " + sig3(o.radius_mm) + ": the board's frames show spheres of radius about " +
-            (std::isfinite(ir.mm) ? value_pm(ir.mm, ir.sigma_mm) + " mm"
-                                  : std::string("(no positive value)")) +
+            (std::isfinite(ir.mm) ? sig3(ir.mm) + " mm" : std::string("(no positive value)")) +
             " (from the centre bias of " + std::to_string(ir.n) +
-            " spheres, which grows with the square of the radius): give the spheres' true radius");
+            " spheres, which grows with the square of the radius; the check resolves about 10 % of a "
+            "radius and refuses one 25 % off): give the spheres' true radius");
 }
 
 struct Score : ErrorStats {

@@ -106,8 +106,9 @@ void add_detect(CLI::App *sphere, Run &run)
     det->add_option("--params", d.s.params, "board parameter file PARAMS.json (poly coefficients, settings)");
     det->add_option(
            "--correction", d.s.correction,
-           "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: exact "
-           "with --camera, poly with --params only, else none")
+           "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: the one "
+           "--params names (a file naming none: poly with a poly block, else exact with a camera, else none); "
+           "without --params, exact with --camera, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
     det->add_option("--radius-mm", d.s.radius_mm,
                     "sphere radius in mm: also report the 3D centre (exact mode)")

@@ -600,7 +600,10 @@ static RawCamera raw_camera_json(const std::string &text, const std::string &pat
 
 static bool starts_with_brace(const std::string &text)
 {
-    const size_t first = text.find_first_not_of(" \t\r\n");
+    // a UTF-8 byte order mark first is skipped (the JSON reader skips it too); UTF-16 text is JSON's to name
+    if (text.size() >= 2 && (uint8_t(text[0]) == 0xFF || uint8_t(text[0]) == 0xFE || !text[0] || !text[1]))
+        return true;
+    const size_t first = text.find_first_not_of(" \t\r\n", text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0);
     return first != std::string::npos && text[first] == '{';
 }
 

@@ -139,8 +139,7 @@ void check_keys(const nlohmann::json &o, const std::vector<std::string> &known, 
     if (!o.is_object()) return;
     for (const auto &kv : o.items())
         if (std::find(known.begin(), known.end(), kv.key()) == known.end()) {
-            std::string k = kv.key();
-            if (k.size() > 64) k = k.substr(0, 64) + "...";
+            std::string k = printable(kv.key().substr(0, 64)) + (kv.key().size() > 64 ? "..." : "");
             input_error(name, "unknown key '" + where + k + "' (did you mean '" + where +
                                   nearest_name(kv.key().substr(0, 64), known) + "'?)");
         }
@@ -209,15 +208,6 @@ struct DuplicateKey {
     std::string path;
 };
 
-// The dotted path of the value being parsed ("camera.fx", "frames[].tvec"), for messages.
-std::string json_path(const std::vector<std::string> &at, const std::string &key)
-{
-    std::string p;
-    for (const auto &s : at)
-        if (!s.empty()) p += (p.empty() || s == "[]" ? "" : ".") + s;
-    return p + (p.empty() ? "" : ".") + key;
-}
-
 // What is wrong with text that is not UTF-8 JSON, before the parser says it in its own words.
 std::string json_encoding_problem(const std::string &t)
 {
@@ -235,37 +225,49 @@ nlohmann::json parse_json_input(const std::string &text, const std::string &name
     if (text.size() > (size_t(4) << 20)) input_error(name, "larger than 4 MiB");
     const std::string enc = json_encoding_problem(text);
     if (!enc.empty()) input_error(name, enc);
-    // Each open object's keys so far, and the name of each open container: a key met twice is refused by
-    // its path (the last one would win, silently, in nlohmann and in most readers).
-    std::vector<std::vector<std::string>> keys;
-    std::vector<std::string> at;
+    // Each open container: its name in its parent ("camera", "[3]"), whether it is an array and how many
+    // elements it has had, an object's keys so far. A key met twice is refused by its path
+    // (`frames[3].images.cam0`): the last one would win, silently, in nlohmann and in most readers.
+    struct Open {
+        std::string name;
+        bool array = false;
+        size_t count = 0;
+        std::vector<std::string> keys;
+    };
+    std::vector<Open> open;
     std::string last_key;
+    const auto path = [&](const std::string &key) {
+        std::string p;
+        for (size_t i = 1; i < open.size(); i++)
+            p += (p.empty() || open[i].name[0] == '[' ? "" : ".") + open[i].name;
+        return p + (p.empty() ? "" : ".") + key;
+    };
     auto cb = [&](int, nlohmann::json::parse_event_t ev, nlohmann::json &parsed) {
         using E = nlohmann::json::parse_event_t;
         switch (ev) {
         case E::object_start:
-        case E::array_start:
-            at.push_back(ev == E::array_start ? last_key + "[]" : last_key);
-            keys.emplace_back();
-            last_key.clear();
+        case E::array_start: {
+            Open o;
+            if (!open.empty())
+                o.name = open.back().array ? "[" + std::to_string(open.back().count) + "]" : last_key;
+            o.array = ev == E::array_start;
+            open.push_back(std::move(o));
             break;
+        }
         case E::object_end:
         case E::array_end:
-            if (!keys.empty()) keys.pop_back();
-            if (!at.empty()) at.pop_back();
-            last_key.clear();
+            if (!open.empty()) open.pop_back();
+            if (!open.empty() && open.back().array) open.back().count++;
             break;
         case E::key: {
             last_key = parsed.get<std::string>();
-            auto &k = keys.back();
-            if (std::find(k.begin(), k.end(), last_key) != k.end()) {
-                std::vector<std::string> up(at.begin() + (at.empty() ? 0 : 1), at.end());
-                throw DuplicateKey{json_path(up, last_key)};
-            }
+            auto &k = open.back().keys;
+            if (std::find(k.begin(), k.end(), last_key) != k.end()) throw DuplicateKey{path(last_key)};
             k.push_back(last_key);
             break;
         }
         case E::value:
+            if (!open.empty() && open.back().array) open.back().count++;
             break;
         }
         return true;
@@ -273,8 +275,7 @@ nlohmann::json parse_json_input(const std::string &text, const std::string &name
     try {
         return nlohmann::json::parse(text, cb, true, comments);
     } catch (const DuplicateKey &d) {
-        std::string p = d.path;
-        if (p.size() > 80) p = p.substr(0, 80) + "...";
+        std::string p = printable(d.path.substr(0, 120)) + (d.path.size() > 120 ? "..." : "");
         input_error(name, "key '" + p + "' appears twice (which one is meant? give each key once)");
     } catch (const nlohmann::json::parse_error &e) {
         // "[json.exception.parse_error.101] parse error at line 1, column 5: syntax error ..." without the
@@ -323,7 +324,9 @@ CsvTable parse_csv(const std::string &text, const std::string &name, size_t max_
 {
     CsvTable t;
     t.name = name;
-    size_t pos = 0;
+    if (text.size() >= 2 && (uint8_t(text[0]) == 0xFF || uint8_t(text[0]) == 0xFE || !text[0] || !text[1]))
+        input_error(name, "is UTF-16 or UTF-32 text: save it as UTF-8");
+    size_t pos = text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0; // a UTF-8 byte order mark is skipped
     int ln = 0;
     bool have_header = false;
     while (pos < text.size()) {

@@ -137,6 +137,23 @@ json from_py(const py::handle &o, const std::string &name)
     return json::parse(s);
 }
 
+// A whole-number argument as Python gives it (int, float, a NumPy scalar), through the C API's range check
+// (check_detect_number): bits=12.7 is "bits: 12.7 is not a whole number in [8, 16] (0: from the data)", as
+// the C API says, not pybind11's "incompatible constructor arguments". None gives `none_value`.
+int whole_arg(const py::handle &o, const std::string &key, int none_value)
+{
+    if (o.is_none()) return none_value;
+    if (py::isinstance<py::bool_>(o) || !(py::isinstance<py::int_>(o) || py::isinstance<py::float_>(o) ||
+                                          py::hasattr(o, "__index__") || py::hasattr(o, "__float__")))
+        throw ballcal::UsageError(key + ": must be a number, not " +
+                                  std::string(py::str(o.get_type().attr("__name__"))));
+    const double v = py::float_(py::reinterpret_borrow<py::object>(o)).cast<double>();
+    ballcal::DetectSettings s;
+    s.words = ballcal::OptionWords::keys;
+    ballcal::check_detect_number(s, key, v);
+    return int(v);
+}
+
 // The Detector's arguments: sphere detect's options by the names of the C API's keys, and checked by the
 // same make_detect_config (messages name radius_mm, not --radius-mm). min_contrast None: the params'.
 struct DetectArgs {
@@ -149,6 +166,11 @@ struct DetectArgs {
 
 ballcal::DetectSettings settings(const DetectArgs &a)
 {
+    // a path with a NUL byte would be cut there by the file system and another file read
+    for (const auto &kv : {std::make_pair("camera", &a.camera), std::make_pair("params", &a.params),
+                           std::make_pair("wand", &a.wand)})
+        if (kv.second->find('\0') != std::string::npos)
+            throw ballcal::UsageError(std::string(kv.first) + ": the path holds a NUL byte");
     ballcal::DetectSettings s;
     s.words = ballcal::OptionWords::keys;
     s.camera = a.camera;
@@ -175,15 +197,15 @@ class PyDetector
     }
 
     // The frame's record, as `sphere detect --json` prints it, parsed.
-    py::dict detect(const py::array &image, const std::string &name, int bits)
+    py::dict detect(const py::array &image, const std::string &name, const py::object &bits)
     {
-        return record(run(image, name, bits));
+        return record(run(image, name, whole_arg(bits, "bits", 0)));
     }
 
     // The spheres as NumPy arrays (one entry per sphere, in the record's order) and the record.
-    py::dict detect_arrays(const py::array &image, const std::string &name, int bits)
+    py::dict detect_arrays(const py::array &image, const std::string &name, const py::object &bits_arg)
     {
-        const ballcal::FrameReport r = run(image, name, bits);
+        const ballcal::FrameReport r = run(image, name, whole_arg(bits_arg, "bits", 0));
         const size_t n = r.fo.spheres.size();
         py::array_t<double> u(n), v(n), uu(n), vu(n), rms(n), ell({n, size_t(5)}), c3({n, size_t(3)});
         py::array_t<uint32_t> flags(n);
@@ -433,10 +455,12 @@ PYBIND11_MODULE(ballcal, m)
         "measures).")
         .def(py::init([](const std::string &camera, const std::string &params, const std::string &correction,
                          const std::string &engine, const std::string &polarity, const std::string &refine,
-                         double radius_mm, int bits, std::optional<int> min_contrast,
+                         double radius_mm, const py::object &bits, const py::object &min_contrast,
                          const std::string &wand) {
-                 return std::make_unique<PyDetector>(DetectArgs{camera, params, correction, engine, polarity,
-                                                                refine, radius_mm, bits, min_contrast, wand});
+                 const int mc = whole_arg(min_contrast, "min_contrast", -1);
+                 return std::make_unique<PyDetector>(DetectArgs{
+                     camera, params, correction, engine, polarity, refine, radius_mm,
+                     whole_arg(bits, "bits", 0), mc < 0 ? std::nullopt : std::optional<int>(mc), wand});
              }),
              py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
              py::arg("engine") = "fixed", py::arg("polarity") = "auto", py::arg("refine") = "none",
@@ -464,7 +488,8 @@ PYBIND11_MODULE(ballcal, m)
     m.def(
         "detect",
         [](const py::array &image, const std::string &camera, const std::string &params,
-           const std::string &correction, const std::string &engine, double radius_mm, int bits) {
+           const std::string &correction, const std::string &engine, double radius_mm,
+           const py::object &bits) {
             DetectArgs a;
             a.camera = camera;
             a.params = params;

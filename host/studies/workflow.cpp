@@ -20,6 +20,7 @@
 #include "sphere/correction.h"
 #include "sphere/engine.h"
 #include "common/image_io.h"
+#include "common/output.h"
 #include "sim/scene.h"
 
 namespace ballcal
@@ -129,7 +130,8 @@ WorkflowReport workflow_demo(const std::string &dir)
     Params p;
     p.poly = r.fit.poly;
     p.correction = "poly";
-    std::ofstream(dir + "/PARAMS.json") << params_to_json(p).dump(1) << "\n";
+    p.camera = cam; // what fit-correction --camera writes: the board can check it, exact is one edit away
+    write_text_file(dir + "/PARAMS.json", params_to_json(p).dump(1) + "\n", "parameter file");
     // Test positions: uncorrected, poly through the board's fixed point, exact.
     const bc_params bpoly = to_fixed(p);
     Params pe;

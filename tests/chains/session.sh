@@ -18,7 +18,7 @@ $B board session --device unix:$T/b.sock --positions $T/rig/positions.csv --came
     --pose $T/rig/pose.yaml --radius-mm 7.5 --out $T/s75 > $T/s75.out 2> $T/s75.err || rc=$?
 cat $T/s75.err
 [ $rc -eq 3 ] || { echo "[  FAILED  ] session with --radius-mm 7.5: exit $rc, not 3"; exit 1; }
-grep -q -- "--radius-mm 7.5: the board's frames show spheres of radius about 1[3-6]\.[0-9]* +- " $T/s75.err ||
+grep -q -- "--radius-mm 7.5: the board's frames show spheres of radius about 1[3-6]\.[0-9]* mm " $T/s75.err ||
     { echo "[  FAILED  ] session with --radius-mm 7.5: the message does not name the implied radius"; exit 1; }
 [ ! -e $T/s75/PARAMS_exact.json ] || { echo "[  FAILED  ] session with --radius-mm 7.5 wrote PARAMS"; exit 1; }
 echo "[       OK ] board session refuses a radius the frames contradict"

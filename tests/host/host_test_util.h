@@ -34,7 +34,8 @@ inline void expect_error(const std::function<void()> &f, const char *needle)
     expect_error(f, {needle});
 }
 
-// The command line as a user types it: `build/test/ballcal ARGS` through the shell, stdout and stderr together.
+// The command line as a user types it: `build/test/ballcal ARGS` through the shell, stdout and stderr
+// together.
 struct Run {
     int code;
     std::string out;
@@ -54,12 +55,23 @@ inline Run run(const std::string &args)
     return r;
 }
 
-// The run exited `code` and its output holds `needle`.
-inline void expect(const Run &r, int code, const char *needle)
+// The run exited `code` and its output holds every one of `needles`.
+inline void expect(const Run &r, int code, std::initializer_list<const char *> needles)
 {
-    if (r.code != code || r.out.find(needle) == std::string::npos) {
-        print_error("exit %d (expected %d), output:\n%s\n(expected to contain '%s')\n", r.code, code,
-                    r.out.c_str(), needle);
+    bool ok = r.code == code;
+    for (const char *n : needles) ok = ok && r.out.find(n) != std::string::npos;
+    if (!ok) {
+        print_error("exit %d (expected %d), output:\n%s\n(expected to contain:", r.code, code, r.out.c_str());
+        for (const char *n : needles) print_error(" '%s'", n);
+        print_error(")\n");
         fail();
     }
+}
+inline void expect(const Run &r, int code, const char *needle)
+{
+    expect(r, code, {needle});
+}
+inline void expect(const Run &r, int code, const std::string &needle)
+{
+    expect(r, code, {needle.c_str()});
 }

@@ -27,38 +27,6 @@ namespace fs = std::filesystem;
 namespace
 {
 
-struct Run {
-    int code;
-    std::string out;
-};
-
-Run run(const std::string &args)
-{
-    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
-    FILE *p = popen(cmd.c_str(), "r");
-    Run r{-1, ""};
-    if (!p) return r;
-    std::array<char, 4096> buf;
-    size_t n;
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-    const int st = pclose(p);
-    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return r;
-}
-
-// The run exited with `code` and its output holds every needle.
-void expect(const Run &r, int code, std::initializer_list<const char *> needles)
-{
-    bool ok = r.code == code;
-    for (const char *n : needles) ok = ok && r.out.find(n) != std::string::npos;
-    if (!ok) {
-        print_error("exit %d (expected %d), output:\n%s\n(expected to contain:", r.code, code, r.out.c_str());
-        for (const char *n : needles) print_error(" '%s'", n);
-        print_error(")\n");
-        fail();
-    }
-}
-
 const std::string D = "build/test/calib_inputs";
 const std::string W = D + "/w";    // the wand session
 const std::string RG = D + "/rig"; // the stage rig

@@ -39,7 +39,9 @@ void test_duplicate_keys_refused_by_path(void **)
     expect_error([] { parse_json_input(R"({"camera": {"fx": 1, "fy": 2, "fx": 3}})", "X.json"); },
                  "key 'camera.fx' appears twice");
     expect_error([] { parse_json_input(R"({"frames": [{"tvec": [0], "tvec": [1]}]})", "X.json"); },
-                 "key 'frames[].tvec' appears twice");
+                 "key 'frames[0].tvec' appears twice");
+    expect_error([] { parse_json_input(R"({"f": [1, [2], {"a": 1}, {"b": {"c": 1, "c": 2}}]})", "X"); },
+                 "key 'f[3].b.c' appears twice");
     // the same key in two objects is not a duplicate
     const nlohmann::json ok = parse_json_input(R"({"p": [{"x": 1}, {"x": 2}], "q": {"x": 3}, "x": 4})", "X");
     assert_int_equal(ok["x"].get<int>(), 4);

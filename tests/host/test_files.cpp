@@ -35,34 +35,6 @@ namespace
 
 namespace fs = std::filesystem;
 
-struct Run {
-    int code;
-    std::string out;
-};
-
-Run run(const std::string &args)
-{
-    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
-    FILE *p = popen(cmd.c_str(), "r");
-    Run r{-1, ""};
-    if (!p) return r;
-    std::array<char, 4096> buf;
-    size_t n;
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-    const int st = pclose(p);
-    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return r;
-}
-
-void expect(const Run &r, int code, const std::string &needle)
-{
-    if (r.code != code || r.out.find(needle) == std::string::npos) {
-        print_error("exit %d (expected %d), output:\n%s\n(expected to contain '%s')\n", r.code, code,
-                    r.out.c_str(), needle.c_str());
-        fail();
-    }
-}
-
 void expect_absent(const Run &r, const std::string &needle)
 {
     if (r.out.find(needle) != std::string::npos) {

@@ -3,6 +3,7 @@ printed digit (the same doubles), through detect, detect_arrays and detect_file;
 PARAMS.json files; and its refusals."""
 import json
 import os
+import re
 import subprocess
 
 import numpy as np
@@ -277,3 +278,18 @@ def test_params_correction_obeyed(frames, tmp_path):
             assert max(abs(x["u"] - x["ellipse"]["cx"]) + abs(x["v"] - x["ellipse"]["cy"]) for x in s) > 0.05
         else:
             assert all(x["u"] == x["ellipse"]["cx"] and x["v"] == x["ellipse"]["cy"] for x in s)
+
+
+def test_numbers_refused_in_the_apis_words():
+    # bits and min_contrast as Python gives them: 12.7 is the C API's message, not pybind11's TypeError
+    cam = os.path.join(ROOT, "tests", "data", "povray", "spheres_a.camera.yaml")
+    for kw, needle in [({"bits": 12.7}, "bits: 12.7 is not a whole number in [8, 16]"),
+                       ({"min_contrast": 20.5}, "min_contrast: 20.5 is not a whole number"),
+                       ({"bits": 2 ** 40}, "bits: "),
+                       ({"bits": "12"}, "bits: must be a number, not str"),
+                       ({"camera": cam + "\0x"}, "camera: the path holds a NUL byte")]:
+        with pytest.raises(ValueError, match=re.escape(needle)):
+            ballcal.Detector(**({"camera": cam} | kw))
+    d = ballcal.Detector(camera=cam, bits=np.float64(12), min_contrast=np.int64(20))
+    with pytest.raises(ValueError, match=re.escape("bits: 12.7 is not a whole number")):
+        d.detect(np.zeros((64, 64), np.uint16), bits=12.7)
