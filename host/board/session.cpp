@@ -514,9 +514,20 @@ int cmd_board_session(const BoardOpts &o)
     flash_params(c, to_fixed(base, "session"));
     const Pass p0 = run_pass(c, rig, o, "uncorrected");
     const Pairing q0 = pair_spheres(rig, p0, o.gate_px);
+    // The rig first (frames of another rig say nothing of the radius), naming the radius the frames imply
+    // when it is far from --radius-mm (a radius 2x off can fail the rig check itself); then the radius.
     const ImpliedRadius ir = implied_radius(rig, p0, q0);
+    try {
+        check_rig(q0, o, o.gate_px);
+    } catch (const std::runtime_error &e) {
+        if (std::isfinite(ir.mm) && std::fabs(ir.mm - o.radius_mm) > 0.25 * ir.mm)
+            throw std::runtime_error(std::string(e.what()) +
+                                     " (the centre bias of the paired spheres implies a "
+                                     "radius of about " +
+                                     sig3(ir.mm) + " mm)");
+        throw;
+    }
     check_radius(ir, o);
-    check_rig(q0, o, o.gate_px);
     // 2. Gu 2012's polynomial on the calibration positions, flashed with K (read back and compared).
     std::vector<Pair> pairs;
     for (size_t k = 0; k < n; k++) {

@@ -646,6 +646,18 @@ static Camera parse_camera_yaml_impl(const std::string &text0, const std::string
         if (!std::isfinite(v)) bad(path, "camera_matrix has a non-finite entry");
     if (c.fx < 16 || c.fy < 16 || c.fx > 32767 || c.fy > 32767)
         bad(path, "focal length outside 16..32767 px");
+    // the principal point where a camera can have it: within the board's Q16 range, and within a frame's size
+    // of the frame when the size is known (before, cx 1e9 was read and refused later as "camera: ... outside
+    // the fixed-point range", naming no file)
+    for (const auto &pc : {std::make_pair("cx", c.cx), std::make_pair("cy", c.cy)}) {
+        const int size = pc.first[1] == 'x' ? raw.width : raw.height;
+        const double lo = size ? -double(size) : -32767, hi = size ? 2.0 * size : 32767;
+        if (pc.second < lo || pc.second > hi)
+            bad(path,
+                std::string("camera_matrix ") + pc.first + " " + sig3(pc.second) + " px is outside " +
+                    sig3(lo) + ".." + sig3(hi) + " px" +
+                    (size ? std::string(" (the image is ") + std::to_string(size) + " px across)" : ""));
+    }
     if (!D.empty()) {
         D.convertTo(D, CV_64F);
         D = D.reshape(1, 1);

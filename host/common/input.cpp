@@ -283,11 +283,11 @@ nlohmann::json parse_json_input(const std::string &text, const std::string &name
         std::string w = e.what();
         const size_t k = w.find("parse error ");
         if (k != std::string::npos) w = w.substr(k + 12);
-        input_error(name, "not valid JSON " + w);
+        input_error(name, "not valid JSON " + printable(w)); // "last read: '...'" echoes the input
     } catch (const nlohmann::json::exception &e) {
         std::string w = e.what();
         const size_t k = w.find("] ");
-        input_error(name, "not valid JSON: " + (k == std::string::npos ? w : w.substr(k + 2)));
+        input_error(name, "not valid JSON: " + printable(k == std::string::npos ? w : w.substr(k + 2)));
     }
 }
 

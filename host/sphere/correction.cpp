@@ -37,6 +37,13 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     if (!o.principal.empty() && o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
     const double u0 = o.principal.empty() ? p.camera->cx : o.principal[0];
     const double v0 = o.principal.empty() ? p.camera->cy : o.principal[1];
+    // eq. 12's centre may be the image's (the seed's way), but a user who gives both should hear they differ
+    if (!o.principal.empty() && p.camera && std::hypot(u0 - p.camera->cx, v0 - p.camera->cy) > 1)
+        std::fprintf(
+            stderr,
+            "ballcal: warning: --principal (%.2f, %.2f) is %.1f px from the camera's principal point "
+            "(%.2f, %.2f): eq. 12 is fitted about --principal\n",
+            u0, v0, std::hypot(u0 - p.camera->cx, v0 - p.camera->cy), p.camera->cx, p.camera->cy);
     if (!o.report.empty()) {
         std::error_code ec;
         if (o.report == o.out || std::filesystem::equivalent(o.report, o.out, ec))

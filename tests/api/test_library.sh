@@ -20,7 +20,12 @@ SAN="-fsanitize=address,undefined -fno-sanitize-recover=all"
 check "the example builds against the installed copy (pkg-config ballcal)" \
     sh -c "gcc -std=c99 -Wall -Wextra -Wpedantic -Werror $SAN docs/examples/detect_files.c -o $T/detect_files \
         \$(pkg-config --cflags --libs ballcal) 2> $T/build.log || { cat $T/build.log; exit 1; }"
-check "the pkg-config file names the installed prefix" sh -c "[ \"\$(pkg-config --variable=prefix ballcal)\" = '$P' ]"
+check "the pkg-config file names the installed prefix" \
+    sh -c "[ \"\$(realpath \"\$(pkg-config --variable=prefix ballcal)\")\" = \"\$(realpath '$P')\" ]"
+# relocatable: a copy of the prefix moved elsewhere names itself
+rm -rf "$T/moved" && cp -a "$P" "$T/moved"
+check "the pkg-config file names its own prefix when the tree is moved" \
+    sh -c "[ \"\$(realpath \"\$(PKG_CONFIG_PATH='$T/moved/lib/pkgconfig' pkg-config --variable=includedir ballcal)\")\" = \"\$(realpath '$T/moved/include')\" ]"
 # frames: a POV-Ray render with its camera, a lamp-lit one, and a 12-bit frame in 16-bit storage
 B=build/test/ballcal
 $B sphere render --random 5 --width 640 --height 480 --fx 900 --bits 12 --seed 7 -o $T/r12.pgm --truth $T/r12.json > /dev/null

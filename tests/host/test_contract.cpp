@@ -77,6 +77,36 @@ void test_duplicate_keys_refused_by_path(void **)
            "pose2.json: key 'tvec' appears twice");
 }
 
+// A camera's principal point far outside its frame is refused by the camera file's name (it was read, and
+// refused later by the fixed-point conversion naming no file).
+void test_camera_principal_point_range(void **)
+{
+    const std::string yaml = ballcal::read_input_file(P + ".camera.yaml");
+    const size_t k = yaml.find("data:");
+    assert_true(k != std::string::npos);
+    std::string far = yaml;
+    const std::string data = far.substr(k, far.find(']', k) - k);
+    // [fx, 0, cx, 0, fy, cy, 0, 0, 1]: cx -> 1e9
+    std::vector<std::string> v;
+    std::string cur;
+    for (char ch : data.substr(data.find('[') + 1)) {
+        if (ch == ',') {
+            v.push_back(cur);
+            cur.clear();
+        } else
+            cur += ch;
+    }
+    v.push_back(cur);
+    assert_int_equal(v.size(), 9);
+    v[2] = " 1e9";
+    std::string nd = "data: [";
+    for (size_t i = 0; i < v.size(); i++) nd += (i ? "," : "") + v[i];
+    far.replace(k, data.size(), nd);
+    const std::string f = put("far.yaml", far);
+    expect(run("sphere detect " + P + ".png --camera " + f), 3,
+           "far.yaml: camera_matrix cx 1000000000 px is outside -1280..2560 px");
+}
+
 // An unknown option is named with its command and, when one is near, the option meant (exit 2).
 void test_unknown_option_named(void **)
 {
@@ -221,6 +251,7 @@ int main(void)
         cmocka_unit_test(test_duplicate_keys_refused_by_path),
         cmocka_unit_test(test_params_correction_obeyed),
         cmocka_unit_test(test_unknown_option_named),
+        cmocka_unit_test(test_camera_principal_point_range),
         cmocka_unit_test(test_fit_correction_writes_a_board_file),
         cmocka_unit_test(test_result_contradictions),
     };
