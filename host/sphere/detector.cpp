@@ -124,9 +124,16 @@ void check_settings(const DetectSettings &o, const Params &dp)
     if (!o.wand.empty() && o.radius_mm > 0)
         throw UsageError(N("wand") + " gives each ball its own radius from WAND.json: leave out " +
                          N("radius_mm"));
+    // the cause named: the correction in force (from an option or a params file), not a camera that is given
     if (o.radius_mm > 0 && dp.correction != "exact")
-        throw UsageError(N("radius_mm") + " gives the 3D centre of the exact correction: it needs " + camera +
-                         " (and " + N("correction") + " exact, the default with a camera)");
+        throw UsageError(N("radius_mm") + " gives the 3D centre of the exact correction, and the correction is " +
+                         dp.correction +
+                         (!o.correction.empty()        ? " (" + N("correction") + ")"
+                          : dp.correction_stated ? " (the one " + N("params") + " names)"
+                                                       : "") +
+                         (dp.camera ? ": give " + N("correction") + " exact"
+                                    : ": it needs " + camera + " (and " + N("correction") +
+                                          " exact, the default with a camera)"));
 }
 
 } // namespace

@@ -84,8 +84,12 @@ void test_options_refused_by_name(void **)
     refused("{\"correction\": \"exact\"}",
             {"correction exact needs a camera (camera CAM.yaml or a camera in params)"});
     refused("{\"radius_mm\": 15}",
-            {"radius_mm gives the 3D centre of the exact correction: it needs camera CAM.yaml (and "
-             "correction exact"});
+            {"radius_mm gives the 3D centre of the exact correction, and the correction is none: it needs "
+             "camera CAM.yaml (and correction exact"});
+    // a camera given, the correction none: the correction is the cause, not the camera
+    refused("{" + cam + ", \"correction\": \"none\", \"radius_mm\": 15}",
+            {"radius_mm gives the 3D centre of the exact correction, and the correction is none (correction): "
+             "give correction exact"});
     refused("{\"refine\": \"photometric\"}",
             {"refine photometric needs camera CAM.yaml and exact correction"});
     refused("{\"wand\": \"W.json\"}", {"wand names the balls by their 3D centres: it needs camera CAM.yaml"});
