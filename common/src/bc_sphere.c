@@ -92,15 +92,16 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
             s->v_und = (bc_q16_t)(t + cam->cy);
         }
         if (p->radius_mm > 0 && sa > 0) {
-            int64_t dist, c3;
-            int k;
-            BC_TRY(bc_div_shift(p->radius_mm, sa, 30, &dist)); /* mm Q16 */
-            for (k = 0; k < 3; k++) {
-                BC_TRY(bc_mulshr(dist, wd[k], 30, &c3));
-                if (c3 > INT32_MAX || c3 < -INT32_MAX) return BC_ERR_OVERFLOW;
-                s->center_mm[k] = (bc_q16_t)c3;
+            /* The 3D centre in Q16 mm reaches 32.7 m: a sphere farther away has no 3D centre (has_3d 0),
+             * and its image centre, computed above, stands (it used to be lost: flagged no_center). */
+            int64_t dist = 0, c3[3] = {0, 0, 0};
+            int k, ok = bc_div_shift(p->radius_mm, sa, 30, &dist) == BC_OK; /* mm Q16 */
+            for (k = 0; ok && k < 3; k++)
+                ok = bc_mulshr(dist, wd[k], 30, &c3[k]) == BC_OK && c3[k] <= INT32_MAX && c3[k] >= -INT32_MAX;
+            if (ok) {
+                for (k = 0; k < 3; k++) s->center_mm[k] = (bc_q16_t)c3[k];
+                s->has_3d = 1;
             }
-            s->has_3d = 1;
         }
         return BC_OK;
     }

@@ -140,9 +140,15 @@ std::vector<std::string> expand_images(const std::vector<std::string> &args)
 // `path` in canonical form when it can be had (its missing tail kept as given), for comparing folders.
 std::filesystem::path canonical_or_given(const std::string &path)
 {
+    // weakly_canonical resolves the part that exists and leaves the rest as written: "in/sub/.." with no
+    // "sub" stays so, and would slip past a comparison with "in". The rest is what mkdir -p will make, so
+    // its ".." is the folder before it: normalised lexically, without a trailing separator.
     std::error_code ec;
-    const auto p = std::filesystem::weakly_canonical(std::filesystem::absolute(path, ec), ec);
-    return ec ? std::filesystem::path(path).lexically_normal() : p;
+    auto p = std::filesystem::weakly_canonical(std::filesystem::absolute(path, ec), ec);
+    if (ec) p = std::filesystem::path(path);
+    p = p.lexically_normal();
+    if (!p.has_filename() && p.has_parent_path()) p = p.parent_path();
+    return p;
 }
 
 bool is_image_name(const std::filesystem::path &p)

@@ -309,7 +309,11 @@ bool png_decode_c(PngSource &src, PngOut &o)
     png_uint_32 w = 0, h = 0;
     int depth = 0, ctype = 0;
     png_get_IHDR(s, info, &w, &h, &depth, &ctype, nullptr, nullptr, nullptr);
-    if (ctype == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(s);
+    if (ctype == PNG_COLOR_TYPE_PALETTE) {
+        png_set_palette_to_rgb(s);
+        // a palette's tRNS expands to an alpha channel: stripped, as OpenCV's grey read ignores it
+        if (png_get_valid(s, info, PNG_INFO_tRNS)) png_set_strip_alpha(s);
+    }
     if (ctype == PNG_COLOR_TYPE_GRAY && depth < 8) png_set_expand_gray_1_2_4_to_8(s);
     if (ctype & PNG_COLOR_MASK_ALPHA) png_set_strip_alpha(s);
     if (depth == 16) png_set_swap(s); // host order (x86, ARM: little-endian)

@@ -126,11 +126,12 @@ void check_settings(const DetectSettings &o, const Params &dp)
                          N("radius_mm"));
     // the cause named: the correction in force (from an option or a params file), not a camera that is given
     if (o.radius_mm > 0 && dp.correction != "exact")
-        throw UsageError(N("radius_mm") + " gives the 3D centre of the exact correction, and the correction is " +
+        throw UsageError(N("radius_mm") +
+                         " gives the 3D centre of the exact correction, and the correction is " +
                          dp.correction +
-                         (!o.correction.empty()        ? " (" + N("correction") + ")"
+                         (!o.correction.empty()  ? " (" + N("correction") + ")"
                           : dp.correction_stated ? " (the one " + N("params") + " names)"
-                                                       : "") +
+                                                 : "") +
                          (dp.camera ? ": give " + N("correction") + " exact"
                                     : ": it needs " + camera + " (and " + N("correction") +
                                           " exact, the default with a camera)"));
@@ -376,6 +377,17 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             {{"blobs", fo.dropped},
              {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
     if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(bits, bp)}}});
+    // an empty result is never left unexplained: with nothing else to say, the frame held no blob
+    if (fo.spheres.empty() && j["rejected"].empty())
+        j["rejected"].push_back(
+            {{"frame", true},
+             {"reasons",
+              {bp.det.threshold
+                   ? "no blob: no region of the frame crosses the manual detect.threshold " +
+                         std::to_string(bp.det.threshold) + " DN (" + printable(c.source) +
+                         ") with the expected polarity; 0 lets each frame choose its own"
+                   : std::string("no blob of the expected polarity above the frame's threshold ") +
+                         std::to_string(fo.threshold) + " DN"}}});
     j["bits"] = bits;
     if (c.wand) j["wand"] = std::move(wj);
     r.record = std::move(j);
@@ -403,7 +415,10 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             why += (why.empty() ? "" : ", ") + std::to_string(fo.too_small) + " blobs below min_radius_px";
         if (fo.too_large)
             why += (why.empty() ? "" : ", ") + std::to_string(fo.too_large) + " blobs above max_radius_px";
-        if (why.empty()) why = "no blob of the expected polarity";
+        if (why.empty())
+            why = bp.det.threshold ? "no region crosses the manual detect.threshold " +
+                                         std::to_string(bp.det.threshold) + " DN"
+                                   : "no blob of the expected polarity";
         r.untrusted =
             shown + ": no trusted sphere (" + std::to_string(fo.spheres.size()) + " candidates: " + why + ")";
     }

@@ -107,6 +107,48 @@ void test_camera_principal_point_range(void **)
            "far.yaml: camera_matrix cx 1000000000 px is outside -1280..2560 px");
 }
 
+// A frame whose pixels never cross a manual threshold (within the depth: 200 on a frame of 100 and 150) is
+// not an empty, unexplained result: `rejected` names the threshold (was: "spheres": [], "rejected": []).
+void test_empty_result_explained(void **)
+{
+    std::string pgm = "P5\n64 64\n255\n";
+    for (int y = 0; y < 64; y++)
+        for (int x = 0; x < 64; x++) pgm += char((x - 32) * (x - 32) + (y - 32) * (y - 32) < 100 ? 150 : 100);
+    const std::string f = put("dim.pgm", pgm);
+    const std::string par =
+        put("thr200.json", R"({"format": "ballcal-params", "version": 1, "detect": {"threshold": 200}})");
+    const Run r = run("sphere detect " + f + " --params " + par + " --json");
+    assert_int_equal(r.code, 0);
+    const nlohmann::json j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+    assert_int_equal(j["spheres"].size(), 0);
+    assert_int_equal(j["rejected"].size(), 1);
+    assert_non_null(std::strstr(j["rejected"][0]["reasons"][0].get<std::string>().c_str(),
+                                "no region of the frame crosses the manual detect.threshold 200 DN"));
+    expect(run("sphere detect " + f + " --params " + par), 0,
+           "no region crosses the manual detect.threshold 200");
+}
+
+// A radius that puts a sphere beyond the core's 32.7 m of Q16 mm: no 3D centre, and the image centre kept
+// (was: flagged no_center, u and v the ellipse centre's, 0.06 px off).
+void test_far_sphere_keeps_its_centre(void **)
+{
+    auto first = [&](const std::string &args) {
+        const Run r = run("sphere detect " + P + ".png --camera " + P + ".camera.yaml --json " + args);
+        assert_int_equal(r.code, 0);
+        return nlohmann::json::parse(r.out)["spheres"];
+    };
+    const nlohmann::json plain = first(""), far = first("--radius-mm 1000");
+    assert_int_equal(plain.size(), far.size());
+    int with3d = 0;
+    for (size_t k = 0; k < far.size(); k++) {
+        assert_true(far[k]["flags"].empty() || far[k]["flags"] == plain[k]["flags"]);
+        assert_true(std::fabs(far[k]["u"].get<double>() - plain[k]["u"].get<double>()) < 1e-9);
+        assert_true(std::fabs(far[k]["v"].get<double>() - plain[k]["v"].get<double>()) < 1e-9);
+        with3d += far[k].contains("center_mm");
+    }
+    assert_true(with3d < int(far.size())); // at radius 1000 mm some lie beyond 32.7 m: no 3D centre, same u, v
+}
+
 // An unknown option is named with its command and, when one is near, the option meant (exit 2).
 void test_unknown_option_named(void **)
 {
@@ -252,6 +294,8 @@ int main(void)
         cmocka_unit_test(test_params_correction_obeyed),
         cmocka_unit_test(test_unknown_option_named),
         cmocka_unit_test(test_camera_principal_point_range),
+        cmocka_unit_test(test_empty_result_explained),
+        cmocka_unit_test(test_far_sphere_keeps_its_centre),
         cmocka_unit_test(test_fit_correction_writes_a_board_file),
         cmocka_unit_test(test_result_contradictions),
     };

@@ -183,6 +183,9 @@ void test_overlay_dir_refused(void **)
            "--overlay " + dir + ": is the input folder " + dir +
                ": the overlays (*.overlay.png) would be measured as frames by the next run over it");
     expect(run("sphere detect " + dir + " --overlay " + dir + "/./"), 2, "is the input folder " + dir);
+    // through a folder that does not exist yet (mkdir -p would make it, and its .. is the input folder)
+    expect(run("sphere detect " + dir + " --overlay " + dir + "/nosuch/.."), 2, "is the input folder " + dir);
+    expect(run("sphere detect " + dir + " --overlay " + dir + "/zz/../."), 2, "is the input folder " + dir);
     expect(run("sphere detect " + dir + "/a.pgm --overlay " + D + "/in/../in"), 2,
            "is the folder of the input " + dir + "/a.pgm");
     expect(run("sphere detect " + dir + " --overlay " + dir + "/check.png"), 2,
@@ -375,8 +378,10 @@ void test_image_headers_and_library_text(void **)
 
 // libpng's writer for the PNG kinds OpenCV cannot write (palette, 1-4 bit grey, grey + alpha, interlaced).
 bool write_png(const std::string &path, uint32_t w, uint32_t h, int depth, int ctype, bool interlace,
-               const std::vector<uint8_t> &rows, const std::vector<png_color> &palette)
+               const std::vector<uint8_t> &rows, const std::vector<png_color> &palette, int trns = 0)
 {
+    std::vector<png_byte> alpha(size_t(std::max(trns, 1)));
+    for (size_t i = 0; i < alpha.size(); i++) alpha[i] = png_byte(i * 7);
     const size_t rowbytes = rows.size() / h;
     std::vector<png_bytep> rp(h); // before setjmp: nothing with a destructor begins after it
     for (uint32_t y = 0; y < h; y++) rp[y] = const_cast<png_bytep>(rows.data() + y * rowbytes);
@@ -393,6 +398,7 @@ bool write_png(const std::string &path, uint32_t w, uint32_t h, int depth, int c
     png_set_IHDR(s, info, w, h, depth, ctype, interlace ? PNG_INTERLACE_ADAM7 : PNG_INTERLACE_NONE,
                  PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     if (!palette.empty()) png_set_PLTE(s, info, palette.data(), int(palette.size()));
+    if (trns > 0) png_set_tRNS(s, info, alpha.data(), trns, nullptr); // a palette's transparency
     png_write_info(s, info);
     png_write_image(s, rp.data());
     png_write_end(s, nullptr);
@@ -410,14 +416,22 @@ void test_png_kinds_match_opencv(void **)
         const char *name;
         int depth, ctype, samples;
         bool interlace;
+        int trns = 0; // palette entries with a transparency (tRNS)
     };
-    const Kind kinds[] = {
-        {"g1", 1, PNG_COLOR_TYPE_GRAY, 1, false},        {"g2", 2, PNG_COLOR_TYPE_GRAY, 1, false},
-        {"g4", 4, PNG_COLOR_TYPE_GRAY, 1, false},        {"g8", 8, PNG_COLOR_TYPE_GRAY, 1, false},
-        {"g8i", 8, PNG_COLOR_TYPE_GRAY, 1, true},        {"g16", 16, PNG_COLOR_TYPE_GRAY, 1, false},
-        {"ga8", 8, PNG_COLOR_TYPE_GRAY_ALPHA, 2, false}, {"rgb8", 8, PNG_COLOR_TYPE_RGB, 3, false},
-        {"rgb16", 16, PNG_COLOR_TYPE_RGB, 3, true},      {"rgba8", 8, PNG_COLOR_TYPE_RGBA, 4, false},
-        {"pal8", 8, PNG_COLOR_TYPE_PALETTE, 1, false},   {"pal4", 4, PNG_COLOR_TYPE_PALETTE, 1, false}};
+    const Kind kinds[] = {{"g1", 1, PNG_COLOR_TYPE_GRAY, 1, false},
+                          {"g2", 2, PNG_COLOR_TYPE_GRAY, 1, false},
+                          {"g4", 4, PNG_COLOR_TYPE_GRAY, 1, false},
+                          {"g8", 8, PNG_COLOR_TYPE_GRAY, 1, false},
+                          {"g8i", 8, PNG_COLOR_TYPE_GRAY, 1, true},
+                          {"g16", 16, PNG_COLOR_TYPE_GRAY, 1, false},
+                          {"ga8", 8, PNG_COLOR_TYPE_GRAY_ALPHA, 2, false},
+                          {"rgb8", 8, PNG_COLOR_TYPE_RGB, 3, false},
+                          {"rgb16", 16, PNG_COLOR_TYPE_RGB, 3, true},
+                          {"rgba8", 8, PNG_COLOR_TYPE_RGBA, 4, false},
+                          {"pal8", 8, PNG_COLOR_TYPE_PALETTE, 1, false},
+                          {"pal4", 4, PNG_COLOR_TYPE_PALETTE, 1, false},
+                          {"pal8t", 8, PNG_COLOR_TYPE_PALETTE, 1, false, 10},
+                          {"pal8t16", 8, PNG_COLOR_TYPE_PALETTE, 1, false, 16}};
     std::vector<png_color> pal(16);
     for (int i = 0; i < 16; i++) pal[size_t(i)] = {png_byte(i * 16), png_byte(255 - i * 9), png_byte(i * 5)};
     for (const Kind &k : kinds) {
@@ -429,7 +443,7 @@ void test_png_kinds_match_opencv(void **)
             for (auto &b : rows) b &= 15; // within the palette
         const std::string path = D + "/kind_" + k.name + ".png";
         assert_true(write_png(path, w, h, k.depth, k.ctype, k.interlace, rows,
-                              k.ctype == PNG_COLOR_TYPE_PALETTE ? pal : std::vector<png_color>{}));
+                              k.ctype == PNG_COLOR_TYPE_PALETTE ? pal : std::vector<png_color>{}, k.trns));
         const ballcal::Image img = ballcal::load_image(path);
         assert_int_equal(img.width, w);
         assert_int_equal(img.height, h);
