@@ -85,6 +85,19 @@ std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector
 
 namespace
 {
+
+// A start camera: focal length f, principal point at the image's centre, no distortion.
+Camera centred_camera(int width, int height, double f)
+{
+    Camera k;
+    k.width = width;
+    k.height = height;
+    k.fx = k.fy = f;
+    k.cx = (width - 1) / 2.0;
+    k.cy = (height - 1) / 2.0;
+    return k;
+}
+
 Eigen::Matrix3d rot(const double *aa)
 {
     double R[9];
@@ -433,12 +446,7 @@ double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector
         return 0.5 * (a + b);
     };
     const double f0 = c.f_guess > 0 ? c.f_guess : double(std::max(c.width, c.height));
-    Camera k0;
-    k0.width = c.width;
-    k0.height = c.height;
-    k0.fx = k0.fy = f0;
-    k0.cx = (c.width - 1) / 2.0;
-    k0.cy = (c.height - 1) / 2.0;
+    Camera k0 = centred_camera(c.width, c.height, f0);
     const std::vector<std::vector<S0>> fr = frames_at(k0);
     *frames_used = int(fr.size());
     *k1 = 0;
@@ -1340,13 +1348,7 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
     for (size_t i = 0; i < N; i++) {
         const WandSession::Cam &c = s.cameras[i];
         const double F = double(std::max(c.width, c.height));
-        Camera k0;
-        k0.width = c.width;
-        k0.height = c.height;
-        k0.fx = k0.fy = F;
-        k0.cx = (c.width - 1) / 2.0;
-        k0.cy = (c.height - 1) / 2.0;
-        views[i] = two_sphere_views(obs, by_frame, i, k0);
+        views[i] = two_sphere_views(obs, by_frame, i, centred_camera(c.width, c.height, F));
         std::vector<TwoSpheres> sub; // at most 80 views, spread over the session
         const size_t n = views[i].size(), m = std::min<size_t>(n, 80);
         for (size_t q = 0; q < m; q++) sub.push_back(views[i][q * n / m]);

@@ -19,23 +19,29 @@ namespace
 {
 // Writes to an existing file that is not a regular one (a device, a FIFO: -o /dev/stdout), in place: a rename
 // would replace the node itself with a regular file.
-void write_in_place(const std::string &path, const std::string &text, const std::string &what)
+// All of text to fd; false (errno set) on a failed write.
+bool write_all(int fd, const std::string &text)
 {
-    const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
-    if (fd < 0) {
-        const std::string why = std::strerror(errno);
-        throw std::runtime_error(printable(path) + ": cannot write the " + what + " (" + why + ")");
-    }
     size_t done = 0;
     while (done < text.size()) {
         const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) {
-            const std::string why = n < 0 ? std::strerror(errno) : "short write";
-            ::close(fd);
-            throw std::runtime_error(printable(path) + ": cannot write the " + what + " (" + why + ")");
+            if (n == 0) errno = EIO;
+            return false;
         }
         done += size_t(n);
+    }
+    return true;
+}
+
+void write_in_place(const std::string &path, const std::string &text, const std::string &what)
+{
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd < 0 || !write_all(fd, text)) {
+        const std::string why = std::strerror(errno);
+        if (fd >= 0) ::close(fd);
+        throw std::runtime_error(printable(path) + ": cannot write the " + what + " (" + why + ")");
     }
     if (::close(fd) != 0) {
         const std::string why = std::strerror(errno);
@@ -76,15 +82,9 @@ void write_text_file(const std::string &path_in, const std::string &text, const 
         const std::string why = std::strerror(errno);
         throw std::runtime_error(printable(path_in) + ": cannot write the " + what + " (" + why + ")");
     }
-    size_t done = 0;
-    while (done < text.size()) {
-        const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-        if (n < 0 && errno == EINTR) continue;
-        if (n <= 0) {
-            ::close(fd);
-            fail("write");
-        }
-        done += size_t(n);
+    if (!write_all(fd, text)) {
+        ::close(fd);
+        fail("write");
     }
     if (::fsync(fd) != 0 && errno != EINVAL) {
         ::close(fd);

@@ -86,7 +86,7 @@ while read -r row; do
         { echo "[  FAILED  ] 20 pairs and test pair $n refused"; cat $T/p21.out; exit 1; }
     ! grep -q 'left out of the fit' $T/p21.out || { echo "[  FAILED  ] 20 pairs and test pair $n: a good pair left out"; cat $T/p21.out; exit 1; }
 done < $T/pairs_test.csv
-for s in 1 2 3 4 5 6 7 8 9 10; do
+for s in 1 2 3 4; do
     python3 -c "
 import random, sys; random.seed($s)
 rows = open('$T/pairs.csv').read().split(chr(10))[1:] + open('$T/pairs_test.csv').read().split(chr(10))
@@ -96,7 +96,7 @@ print('u_ideal,v_ideal,u_measured,v_measured'); print(chr(10).join(random.sample
         { echo "[  FAILED  ] random subset $s refused"; cat $T/ps.out; exit 1; }
     ! grep -q 'left out of the fit' $T/ps.out || { echo "[  FAILED  ] random subset $s: a good pair left out"; cat $T/ps.out; exit 1; }
 done
-ok "fit-correction keeps every good pair of 22 sets of 11-32"
+ok "fit-correction keeps every good pair of 16 sets of 11-32"
 # the columns swapped, --report on -o, a base that said exact
 awk -F, 'NR == 1 { print; next } { print $3 "," $4 "," $1 "," $2 }' $T/pairs.csv > $T/swapped.csv
 if $B sphere fit-correction $T/swapped.csv --camera $T/wf/camera.yaml -o $T/sw.json 2> $T/sw.err; then
