@@ -164,27 +164,10 @@ std::vector<double> loo_errors(const std::vector<Pair> &pairs, double u0, double
     return e;
 }
 
-// Each pair's leverage h (the diagonal of the hat matrix of eq. 13's design): its leave-one-out error has
-// the variance sigma^2 / (1 - h), so a pair at the edge of the others' span is predicted less well by them
-// and must not be judged as if it were among them.
-std::vector<double> leverages(const std::vector<Pair> &P, double u0, double v0)
-{
-    const long n = long(P.size());
-    Eigen::MatrixXd A(n, 6);
-    for (long i = 0; i < n; i++) A.row(i) = row(P[size_t(i)], u0, v0);
-    for (int j = 0; j < 6; j++) {
-        const double s = A.col(j).norm();
-        if (s > 0) A.col(j) /= s;
-    }
-    const Eigen::MatrixXd G = (A.transpose() * A).completeOrthogonalDecomposition().pseudoInverse();
-    std::vector<double> h(P.size());
-    for (long i = 0; i < n; i++)
-        h[size_t(i)] = std::clamp(double(A.row(i) * G * A.row(i).transpose()), 0.0, 1.0);
-    return h;
-}
-
-// The leverage of each of `all` against the design of `ref`: a x (A'A)^-1 x' (the variance of its
-// prediction from ref's fit, in units of sigma^2, is 1 + h for a pair not in ref).
+// The leverage of each of `all` against the design of `ref`: a x (A'A)^-1 x'. For a pair not in ref the
+// variance of its prediction from ref's fit is sigma^2 (1 + h); for a pair of ref (all = ref: the diagonal
+// of the hat matrix), its leave-one-out error has the variance sigma^2 / (1 - h), so a pair at the edge of
+// the others' span is predicted less well by them and must not be judged as if it were among them.
 std::vector<double> leverages_against(const std::vector<Pair> &ref, const std::vector<Pair> &all, double u0,
                                       double v0)
 {
@@ -341,7 +324,7 @@ std::vector<Pair> reject_outliers(const std::vector<Pair> &pairs, double u0, dou
         }
         if (use.size() <= 7) return use; // the leave-one-out check needs a spare point
         const std::vector<double> e = loo_errors(use, u0, v0);
-        const std::vector<double> h = leverages(use, u0, v0);
+        const std::vector<double> h = leverages_against(use, use, u0, v0);
         // each leave-one-out error in units of its own spread: e sqrt(1 - h) (a pair the others must
         // extrapolate to is predicted less well; before, 17 good pairs of 50 random subsets of
         // workflow-demo's 32 were left out this way, corners predicted 0.15-0.38 px off)
