@@ -32,7 +32,7 @@ void bc_params_default(bc_params *p)
 {
     bc_memset(p, 0, sizeof *p);
     p->det.polarity = BC_POL_AUTO;
-    p->det.min_contrast = 20;
+    p->det.min_contrast = 0; /* automatic: K sigma of the frame's noise */
     p->det.min_radius_px = BC_MIN_RADIUS_PX;
     p->det.max_radius_px = BC_MAX_RADIUS_PX;
     p->correction = BC_CORR_NONE;
@@ -274,32 +274,181 @@ static uint32_t scan_row(const bc_frame *f, uint32_t y, uint32_t xa, uint32_t xb
     return overflow;
 }
 
+/* Noise model (issue 35). Detection asks of a region that it stands out of
+ * its local background by many times the pixel noise, not that it wins a
+ * histogram split (which, when spheres cover a small share of the frame,
+ * splits the background's noise instead).
+ *
+ * Noise: the median m of |v(x+1, y) - v(x, y)| over the sparse samples. For
+ * Gaussian noise of sigma s the difference has sigma s sqrt 2 and its
+ * absolute value the median 0.6745 s sqrt 2 = 0.9539 s, so s = m / 0.9539.
+ * Object edges and shading are a minority of neighbour pairs while objects
+ * cover under about half the frame; blur leaves white noise white (it acts
+ * before the noise), and correlated noise reads low (K below has margin).
+ *
+ * Quantiles are interpolated within their bin: for data at 8 bits bin m holds
+ * the integer m, i.e. noise-continuous values in [m - 1/2, m + 1/2) (bin 0 of
+ * an absolute difference [0, 1/2)); for deeper data the 8-bit bins are
+ * floors, [m, m + 1). So 0.5 DN of noise on 8-bit data is measured rather
+ * than rounded to 0 or 1.
+ *
+ * Scaling and overflow: counts < 2^22, (count << 8) < 2^30; quantiles and
+ * sigma are Q8 at 8-bit scale (< 2^16); the differences' histogram at frame
+ * DN holds |d| <= 255, the 8-bit one |d| >> shift. */
+#define NOISE_K BC_NOISE_K
+#define NOISE_FLOOR_Q8 (BC_NOISE_FLOOR << 8)
+#define OTSU_NOISE_SEP 4u /* Otsu's classes closer than 4 sigma split noise, not objects */
+
+/* The `want`-th sample's position (0-based) in a 256-bin histogram, Q8 bin units. exact: the data's
+ * values are the bins (8-bit), else the bins are floors; folded: bin 0 holds [0, 1/2) (|d|). */
+static uint32_t hist_quantile_q8(const uint32_t *h, uint64_t want, int exact, int folded)
+{
+    uint64_t below = 0;
+    uint32_t m, frac;
+    for (m = 0; m < 255u && below + h[m] <= want; m++) below += h[m];
+    if (!h[m]) return m << 8;
+    frac = (uint32_t)(((want - below) << 8) / h[m]); /* < 256 */
+    if (!exact) return (m << 8) + frac;
+    if (m == 0) return folded ? frac / 2u : 0u;
+    return (m << 8) - 128u + frac;
+}
+
+/* sigma, Q8 DN at 8-bit scale, from ws->dhist; n pairs. */
+static uint32_t frame_noise_q8(const bc_workspace *ws, uint64_t n, uint32_t shift)
+{
+    uint32_t med;
+    if (n == 0) return 0;
+    /* frame DN while the median is well inside the 255 clip, else the 8-bit scale */
+    med = hist_quantile_q8(ws->dhist[0], n / 2u, 1, 1);
+    if (med < (128u << 8)) {
+        /* med / 0.9539 / 2^shift: 1000 / 954 */
+        return (uint32_t)(((uint64_t)med * 1000u / 954u) >> shift);
+    }
+    med = hist_quantile_q8(ws->dhist[1], n / 2u, shift == 0u, 1);
+    return (uint32_t)((uint64_t)med * 1000u / 954u);
+}
+
+/* Threshold (frame DN, foreground v > t bright, v <= t dark) K sigma (at least the floor) beyond a
+ * background level, both Q8 at 8-bit scale; `extra_q8` widens the step (a share of the classes' distance).
+ * Returns 0 when the step leaves the data's range (nothing can be foreground). */
+static int noise_step(uint32_t level_q8, uint32_t noise_q8, uint32_t extra_q8, int bright, uint32_t shift,
+                      uint32_t full, uint32_t *thr)
+{
+    uint32_t step = NOISE_K * noise_q8;
+    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
+    if (extra_q8 > step) step = extra_q8;
+    if (bright) {
+        uint64_t t = ((uint64_t)(level_q8 + step) << shift) >> 8;
+        if (t >= full) return 0;
+        *thr = (uint32_t)t;
+    } else {
+        if (level_q8 <= step) return 0;
+        *thr = (uint32_t)((((uint64_t)(level_q8 - step) << shift) - 1u) >> 8);
+    }
+    return 1;
+}
+
+/* The Q8 threshold position (8-bit scale) a tile gets from its background
+ * level `lvl` (a 25th/75th percentile bin, bright/dark) and its histogram
+ * split `t8` (foreground: bin > t8): the background's median (the percentile
+ * plus 0.674 sigma of Gaussian noise) and a step of K sigma, or half the way
+ * to the split when that is further: the split of bright classes is half way
+ * to them, so a region a quarter as bright as the brightest is still found,
+ * and every edge is then measured at its own mid-level (bc_ray_edge). */
+static uint32_t tile_step_q8(uint32_t lvl, uint32_t t8, uint32_t noise_q8, int bright, uint32_t exact)
+{
+    uint32_t step = NOISE_K * noise_q8, off = (noise_q8 * 690u) >> 10; /* 0.674 sigma */
+    uint32_t level = (lvl << 8) + (exact ? 0u : 128u), split = ((t8 + 1u) << 8) - (exact ? 128u : 0u), v;
+    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
+    if (bright) {
+        level += off;
+        if (split > level && (split - level) / 2u > step) step = (split - level) / 2u;
+        v = level + step;
+    } else {
+        level = level > off ? level - off : 0u;
+        if (level > split && (level - split) / 2u > step) step = (level - split) / 2u;
+        v = level > step ? level - step : 0u;
+    }
+    return v < 1u ? 1u : v > 0xFFFEu ? 0xFFFEu : v;
+}
+
+/* Frame DN threshold (fg: v > t bright, v <= t dark) of a Q8 position at 8-bit scale. */
+static uint32_t thr_of_q8(uint32_t q8, int bright, uint32_t shift, uint32_t full)
+{
+    uint64_t t = bright ? ((uint64_t)q8 << shift) >> 8 : (((uint64_t)q8 << shift) - 1u) >> 8;
+    return t > full ? full : (uint32_t)t;
+}
+
+/* Fills the tiles marked 0xFFFF from their 4-neighbours, growing inwards
+ * (BC_TILES passes reach every tile); values < 0xFFFF. */
+static void fill_tiles(uint32_t *q)
+{
+    uint32_t pass, k;
+    for (pass = 0; pass < BC_TILES; pass++) {
+        uint32_t tx, ty, missing = 0;
+        for (ty = 0; ty < BC_TILES; ty++)
+            for (tx = 0; tx < BC_TILES; tx++) {
+                uint32_t sum = 0, m = 0, i = ty * BC_TILES + tx;
+                if (q[i] != 0xFFFFu) continue;
+                if (tx > 0 && q[i - 1u] < 0xFFFFu) sum += q[i - 1u], m++;
+                if (tx + 1u < BC_TILES && q[i + 1u] < 0xFFFFu) sum += q[i + 1u], m++;
+                if (ty > 0 && q[i - BC_TILES] < 0xFFFFu) sum += q[i - BC_TILES], m++;
+                if (ty + 1u < BC_TILES && q[i + BC_TILES] < 0xFFFFu) sum += q[i + BC_TILES], m++;
+                if (m)
+                    q[i] = 0x10000u + sum / m; /* filled this pass: not a source yet */
+                else
+                    missing++;
+            }
+        for (k = 0; k < BC_TILES * BC_TILES; k++)
+            if (q[k] > 0xFFFFu) q[k] -= 0x10000u;
+        if (!missing) break;
+    }
+}
+
+/* Per-tile thresholds from Q8 positions q[] (0xFFFF: none, the global one), used when some tile's
+ * differs from the global threshold by more than `margin` frame DN. */
+static void set_tiles(bc_workspace *ws, uint32_t *q, uint32_t margin, uint32_t shift, uint32_t full)
+{
+    uint32_t k, use = 0;
+    int bright = ws->polarity == BC_POL_BRIGHT;
+    fill_tiles(q);
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        uint32_t v = q[k] == 0xFFFFu ? ws->threshold : thr_of_q8(q[k], bright, shift, full);
+        ws->tile_thr[k] = v;
+        if ((v > ws->threshold ? v - ws->threshold : ws->threshold - v) > margin) use = 1;
+    }
+    if (!use) {
+        for (k = 0; k < BC_TILES * BC_TILES; k++) ws->tile_thr[k] = ws->threshold;
+        return;
+    }
+    ws->local = 1;
+}
+
 /* Local thresholds for an uneven background (a vignetted backlight, an
  * illumination gradient): light falls off multiplicatively, so each tile's
  * samples are divided by its background level over the frame's, Otsu runs on
- * that flattened histogram, and a tile's threshold is the flattened one
- * scaled back by its level. A tile's background level is the 25th (bright spheres on a dark
- * background) or 75th percentile of its samples, which holds while spheres
- * cover under three quarters of it; the frame's is the median of the tiles'.
- * A tile whose level is outside 0.25-4 times the frame's is mostly sphere
- * (or clipped) and takes the mean of its neighbours' thresholds, so a large
- * sphere stays whole.
- * Used only
- * when some tile's threshold differs from the global one by more than 1/8 of
- * the class distance: frames with an even background keep the global
- * threshold exactly. 8-bit histogram domain (levels < 256, products < 2^16;
- * the flattened histogram's counts are the sparse samples', < 2^22);
- * the result at frame bits as the global threshold is. Counts per tile < 2^16. */
-static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t mlo, uint32_t mhi, uint32_t shift)
+ * that flattened histogram, and a tile's split is the flattened one scaled
+ * back by its level; its threshold is then the noise step from its own
+ * background (tile_step_q8). A tile's background level is the 25th (bright
+ * spheres on a dark background) or 75th percentile of its samples, which
+ * holds while spheres cover under three quarters of it; the frame's is the
+ * median of the tiles' on the background's side of the frame's split. A tile whose level is outside 0.25-4 times the
+ * frame's is mostly sphere (or clipped) and takes the mean of its
+ * neighbours' thresholds, so a large sphere stays whole.
+ * Used only when some tile's threshold differs from the global one by more
+ * than 1/8 of the class distance: frames with an even background keep the
+ * global threshold exactly. 8-bit histogram domain (levels < 256, products
+ * < 2^16; the flattened histogram's counts are the sparse samples', < 2^22);
+ * thresholds as Q8 positions (< 2^16), then at frame bits. Counts per tile < 2^16. */
+static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t shift, uint32_t full)
 {
-    uint32_t k, v, d, use = 0, nv = 0, ref, pass, t2;
-    uint32_t bgl[BC_TILES * BC_TILES];
+    uint32_t k, v, nv = 0, ref, t2, mlo, mhi;
+    uint32_t lvl[BC_TILES * BC_TILES], q[BC_TILES * BC_TILES];
     int32_t sorted[BC_TILES * BC_TILES];
     int bright = ws->polarity == BC_POL_BRIGHT;
-    if (mhi <= mlo) return;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
         uint32_t n = 0, c = 0, want;
-        bgl[k] = 0xFFFFu; /* no samples */
+        lvl[k] = 0xFFFFu; /* no samples */
         for (v = 0; v < 256u; v++) n += ws->tile_hist[k][v];
         if (n < 8u) continue;
         want = bright ? n / 4u : n - n / 4u;
@@ -307,8 +456,10 @@ static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t mlo, uint32_
             c += ws->tile_hist[k][v];
             if (c > want) break;
         }
-        bgl[k] = v > 255u ? 255u : v;
-        sorted[nv++] = (int32_t)bgl[k];
+        lvl[k] = v > 255u ? 255u : v;
+        /* the frame's level from the tiles on the background's side of the frame's split (the others
+         * are mostly sphere, or deep in a vignette) */
+        if (bright ? lvl[k] <= t : lvl[k] > t) sorted[nv++] = (int32_t)lvl[k];
     }
     if (nv == 0) return;
     ref = (uint32_t)bc_select_i32(sorted, nv, nv / 2u);
@@ -316,51 +467,50 @@ static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t mlo, uint32_
     /* a background 0.25-4 x the frame's is light falling off; beyond, the
      * tile is mostly sphere (or clipped): it takes its neighbours' */
     for (k = 0; k < BC_TILES * BC_TILES; k++)
-        if (bgl[k] == 0xFFFFu || bgl[k] * 4u < ref || bgl[k] > ref * 4u) bgl[k] = 0xFFFFu;
+        if (lvl[k] == 0xFFFFu || lvl[k] * 4u < ref || lvl[k] > ref * 4u) lvl[k] = 0xFFFFu;
     /* Otsu again on the samples with each tile's light divided out: the
      * flattened frame's threshold and classes (ws->hist is free by now) */
     bc_memset(ws->hist, 0, sizeof ws->hist);
     for (k = 0; k < BC_TILES * BC_TILES; k++)
         for (v = 0; v < 256u; v++) {
-            uint32_t b = bgl[k] == 0xFFFFu ? v : (v * ref + bgl[k] / 2u) / bgl[k];
+            uint32_t b = lvl[k] == 0xFFFFu ? v : (v * ref + lvl[k] / 2u) / lvl[k];
             ws->hist[b > 255u ? 255u : b] += ws->tile_hist[k][v];
         }
     if (bc_otsu(ws->hist, &t2, &mlo, &mhi) || mhi <= mlo) return;
-    d = mhi - mlo;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
-        if (bgl[k] == 0xFFFFu) continue;
-        v = (t2 * bgl[k] + ref / 2u) / ref;
-        bgl[k] = v < 1u ? 1u : v > 254u ? 254u : v;
+        uint32_t t8;
+        q[k] = 0xFFFFu;
+        if (lvl[k] == 0xFFFFu) continue;
+        t8 = (t2 * lvl[k] + ref / 2u) / ref;
+        t8 = t8 < 1u ? 1u : t8 > 254u ? 254u : t8;
+        q[k] = tile_step_q8(lvl[k], t8, ws->noise_q8, bright, shift == 0u);
     }
-    /* fill the tiles left out from their 4-neighbours, growing inwards
-     * (BC_TILES passes reach every tile); none at all: the global one */
-    for (pass = 0; pass < BC_TILES; pass++) {
-        uint32_t tx, ty, missing = 0;
-        for (ty = 0; ty < BC_TILES; ty++)
-            for (tx = 0; tx < BC_TILES; tx++) {
-                uint32_t sum = 0, m = 0, q = ty * BC_TILES + tx;
-                if (bgl[q] != 0xFFFFu) continue;
-                if (tx > 0 && bgl[q - 1u] < 0xFFFFu) sum += bgl[q - 1u], m++;
-                if (tx + 1u < BC_TILES && bgl[q + 1u] < 0xFFFFu) sum += bgl[q + 1u], m++;
-                if (ty > 0 && bgl[q - BC_TILES] < 0xFFFFu) sum += bgl[q - BC_TILES], m++;
-                if (ty + 1u < BC_TILES && bgl[q + BC_TILES] < 0xFFFFu) sum += bgl[q + BC_TILES], m++;
-                if (m)
-                    bgl[q] = 0x10000u + sum / m; /* filled this pass: not a source yet */
-                else
-                    missing++;
-            }
-        for (k = 0; k < BC_TILES * BC_TILES; k++)
-            if (bgl[k] > 0xFFFFu) bgl[k] -= 0x10000u;
-        if (!missing) break;
-    }
+    set_tiles(ws, q, ((mhi - mlo) << shift) / 8u, shift, full);
+}
+
+/* Local thresholds when the frame has no two classes (spheres are a small share of it, or dim): each
+ * tile's median is its background (objects cover a small share of every tile), its threshold K sigma
+ * beyond; used when some tile's differs from the global one by more than K sigma / 2 (a gradient, a
+ * vignette). */
+static void noise_tiles(bc_workspace *ws, uint32_t shift, uint32_t full)
+{
+    uint32_t k, v, q[BC_TILES * BC_TILES], step = NOISE_K * ws->noise_q8;
+    int bright = ws->polarity == BC_POL_BRIGHT;
+    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
-        if (bgl[k] == 0xFFFFu) bgl[k] = t;
-        v = bgl[k];
-        if ((v > t ? v - t : t - v) * 8u > d) use = 1;
+        uint32_t n = 0, c = 0, level;
+        q[k] = 0xFFFFu;
+        for (v = 0; v < 256u; v++) n += ws->tile_hist[k][v];
+        if (n < 8u) continue;
+        for (v = 0; v < 256u; v++) {
+            c += ws->tile_hist[k][v];
+            if (c > n / 2u) break;
+        }
+        level = ((v > 255u ? 255u : v) << 8) + (shift ? 128u : 0u);
+        v = bright ? level + step : level > step ? level - step : 1u;
+        q[k] = v < 1u ? 1u : v > 0xFFFEu ? 0xFFFEu : v;
     }
-    if (!use) return;
-    ws->local = 1;
-    for (k = 0; k < BC_TILES * BC_TILES; k++) ws->tile_thr[k] = ((bgl[k] + 1u) << shift) - 1u;
+    set_tiles(ws, q, (step << shift) >> 9, shift, full);
 }
 
 /* scan_row over the ROI tile by tile, each with its own threshold; a run cut
@@ -416,10 +566,10 @@ static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
  * docs/core.md are stated for its sums; splitting it would pass that state through every call. */
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
 {
-    uint32_t roi[4], x, y, t, mlo, mhi, full, shift, xm, tt, nlabels = 0, cur = 0;
+    uint32_t roi[4], x, y, t, mlo = 0, mhi = 0, full, shift, xm, tt, nlabels = 0, cur = 0;
     uint32_t nprev = 0, ncur = 0, i;
-    uint64_t above = 0, below = 0;
-    int pol, err;
+    uint64_t above = 0, below = 0, npairs = 0;
+    int pol, err, two_classes = 0;
 
     BC_TRY(bc_frame_check(f));
     BC_TRY(bc_params_check(p));
@@ -429,37 +579,36 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     full = (f->bits == 8) ? 255u : 65535u;
     shift = (uint32_t)f->bits - 8u;
 
-    /* Threshold: Otsu on a sparse histogram of the top 8 significant bits,
-     * and the same samples per tile for local thresholds. */
+    /* Threshold: a sparse histogram of the top 8 significant bits (the frame's and per tile), and the
+     * differences of horizontal neighbours for the noise. */
     bc_memset(ws->hist, 0, sizeof ws->hist);
     bc_memset(ws->tile_hist, 0, sizeof ws->tile_hist);
+    bc_memset(ws->dhist, 0, sizeof ws->dhist);
     ws->local = 0;
     ws->tile_x0 = roi[0];
     ws->tile_y0 = roi[1];
     ws->tile_w = (roi[2] - roi[0] + BC_TILES - 1u) / BC_TILES;
     ws->tile_h = (roi[3] - roi[1] + BC_TILES - 1u) / BC_TILES;
     for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
-        const uint8_t *row = (const uint8_t *)f->data + (size_t)y * f->stride;
         uint16_t *th = ws->tile_hist[(size_t)((y - roi[1]) / ws->tile_h) * BC_TILES];
         for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP) {
-            uint32_t v;
-            if (f->bits == 8)
-                v = row[x];
-            else {
-                uint16_t w;
-                bc_memcpy(&w, row + (size_t)2u * x, 2);
-                v = w;
+            uint32_t v = bc_frame_px(f, x, y), b = v >> shift;
+            if (b > 255u) b = 255u;
+            ws->hist[b]++;
+            th[((x - roi[0]) / ws->tile_w) * 256u + b]++;
+            if (x + 1u < roi[2]) {
+                uint32_t w = bc_frame_px(f, x + 1u, y), d = w > v ? w - v : v - w;
+                ws->dhist[0][d > 255u ? 255u : d]++;
+                d >>= shift;
+                ws->dhist[1][d > 255u ? 255u : d]++;
+                npairs++;
             }
-            v >>= shift;
-            if (v > 255u) v = 255u;
-            ws->hist[v]++;
-            th[((x - roi[0]) / ws->tile_w) * 256u + v]++;
         }
     }
+    ws->noise_q8 = frame_noise_q8(ws, npairs, shift);
     if (p->det.threshold) {
         ws->threshold = p->det.threshold;
         t = p->det.threshold >> shift;
-        mlo = mhi = 0;
     } else {
         err = bc_otsu(ws->hist, &t, &mlo, &mhi);
         if (err == BC_ERR_DEGENERATE || err == BC_ERR_TOO_FEW) {
@@ -471,39 +620,82 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         }
         if (err) return err;
         ws->threshold = ((t + 1u) << shift) - 1u;
-        /* Frame-level contrast: the two Otsu classes must differ. */
-        if (mhi - mlo < p->det.min_contrast / 2u + 1u) {
+        /* A contrast the user asked for: the two classes must differ by it. */
+        if (p->det.min_contrast && mhi - mlo < p->det.min_contrast / 2u + 1u) {
             ws->flat = 1;
             ws->polarity = (uint8_t)(p->det.polarity ? p->det.polarity : BC_POL_BRIGHT);
             return BC_OK; /* nothing measurable: no blobs */
         }
-    }
-    /* Auto polarity: the background is the class that holds the ROI's
-     * border (spheres seldom touch it), even when a near sphere fills most
-     * of the frame; the area minority decides only a tie. */
-    for (x = roi[0]; x < roi[2]; x += 2) {
-        above += bc_frame_px(f, x, roi[1]) > ws->threshold;
-        above += bc_frame_px(f, x, roi[3] - 1u) > ws->threshold;
-        below += 2u;
-    }
-    for (y = roi[1]; y < roi[3]; y += 2) {
-        above += bc_frame_px(f, roi[0], y) > ws->threshold;
-        above += bc_frame_px(f, roi[2] - 1u, y) > ws->threshold;
-        below += 2u;
-    }
-    below -= above; /* border samples at or below the threshold */
-    if (above == below) {
-        above = below = 0;
-        for (i = 0; i < 256; i++) {
-            if (i <= t)
-                below += ws->hist[i];
-            else
-                above += ws->hist[i];
-        }
+        /* Otsu's classes closer than a few sigma split the background's noise (spheres a small share
+         * of the frame, or dim): the frame is judged by its noise alone. */
+        two_classes = mhi > mlo && ((mhi - mlo) << 8) >= OTSU_NOISE_SEP * ws->noise_q8 + 256u;
     }
     pol = p->det.polarity;
-    if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
+    if (p->det.threshold || two_classes) {
+        /* Auto polarity: the background is the class that holds the ROI's
+         * border (spheres seldom touch it), even when a near sphere fills most
+         * of the frame; the area minority decides only a tie. */
+        for (x = roi[0]; x < roi[2]; x += 2) {
+            above += bc_frame_px(f, x, roi[1]) > ws->threshold;
+            above += bc_frame_px(f, x, roi[3] - 1u) > ws->threshold;
+            below += 2u;
+        }
+        for (y = roi[1]; y < roi[3]; y += 2) {
+            above += bc_frame_px(f, roi[0], y) > ws->threshold;
+            above += bc_frame_px(f, roi[2] - 1u, y) > ws->threshold;
+            below += 2u;
+        }
+        below -= above; /* border samples at or below the threshold */
+        if (above == below) {
+            above = below = 0;
+            for (i = 0; i < 256; i++) {
+                if (i <= t)
+                    below += ws->hist[i];
+                else
+                    above += ws->hist[i];
+            }
+        }
+        if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
+    } else {
+        /* One class: the polarity is the side with samples many sigma from the median (the background). */
+        uint64_t n = 0, hi = 0, lo = 0, med, step = NOISE_K * ws->noise_q8;
+        if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
+        for (i = 0; i < 256; i++) n += ws->hist[i];
+        med = hist_quantile_q8(ws->hist, n / 2u, shift == 0u, 0);
+        for (i = 0; i < 256; i++) {
+            if (((uint64_t)i << 8) > med + step) hi += ws->hist[i];
+            if (((uint64_t)i << 8) + 256u + step <= med) lo += ws->hist[i];
+        }
+        if (pol == BC_POL_AUTO) pol = hi >= lo ? BC_POL_BRIGHT : BC_POL_DARK;
+        if ((pol == BC_POL_BRIGHT ? hi : lo) == 0) {
+            ws->flat = 1; /* nothing stands out of the noise */
+            ws->polarity = (uint8_t)pol;
+            return BC_OK;
+        }
+    }
     ws->polarity = (uint8_t)pol;
+    if (!p->det.threshold) {
+        /* The background's level: the median of its class (or of the frame, when it has one class);
+         * the threshold K sigma beyond it, or a quarter of the way to the bright class (bright: the
+         * split is half way to it). */
+        uint64_t n = 0, nb = 0;
+        uint32_t level, extra = 0, split = ((t + 1u) << 8) - (shift ? 0u : 128u);
+        for (i = 0; i < 256; i++) {
+            n += ws->hist[i];
+            if (i <= t) nb += ws->hist[i];
+        }
+        if (!two_classes)
+            level = hist_quantile_q8(ws->hist, n / 2u, shift == 0u, 0);
+        else if (pol == BC_POL_BRIGHT)
+            level = hist_quantile_q8(ws->hist, nb / 2u, shift == 0u, 0);
+        else
+            level = hist_quantile_q8(ws->hist, nb + (n - nb) / 2u, shift == 0u, 0);
+        if (two_classes)
+            extra = pol == BC_POL_BRIGHT ? (split > level ? (split - level) / 2u : 0u)
+                                         : (level > split ? (level - split) / 2u : 0u);
+        if (!noise_step(level, ws->noise_q8, extra, pol == BC_POL_BRIGHT, shift, full, &ws->threshold))
+            return BC_OK; /* no value can be foreground */
+    }
     if (pol == BC_POL_BRIGHT) {
         xm = 0;
         tt = ws->threshold;
@@ -513,7 +705,12 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     }
     if (ws->threshold >= full && pol == BC_POL_BRIGHT) return BC_OK;
     for (i = 0; i < BC_TILES * BC_TILES; i++) ws->tile_thr[i] = ws->threshold;
-    if (!p->det.threshold) local_thresholds(ws, t, mlo, mhi, shift);
+    if (!p->det.threshold) {
+        if (two_classes)
+            local_thresholds(ws, t, shift, full);
+        else
+            noise_tiles(ws, shift, full);
+    }
 
     /* Components: runs on every BC_ROW_STEP-th row, union-find. */
     for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {

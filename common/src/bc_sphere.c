@@ -119,7 +119,10 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
         if (p->correction == BC_CORR_POLY) BC_TRY(bc_poly_correct(&p->poly, uu, vu, &uu, &vu));
         s->u_und = uu;
         s->v_und = vu;
-        if (p->has_camera) {
+        if (p->correction == BC_CORR_NONE) {
+            s->u = s->ellipse.cx; /* exactly: the round trip through the lens is 1-2 LSB off */
+            s->v = s->ellipse.cy;
+        } else if (p->has_camera) {
             BC_TRY(bc_div_shift((int64_t)uu - cam->cx, cam->fx, 30, &x));
             BC_TRY(bc_div_shift((int64_t)vu - cam->cy, cam->fy, 30, &y));
             BC_TRY(bc_distort_q30(cam, x, y, &s->u, &s->v));
@@ -294,7 +297,7 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     cmed = bc_select_i32(ws->scratch, ncand, ncand / 2);
     if (cmed < 0) cmed = 0;
     s->contrast = (uint16_t)(((uint32_t)cmed >> 8) >> bits8);
-    if (s->contrast < p->det.min_contrast) s->flags |= BC_FLAG_LOW_CONTRAST;
+    if (s->contrast < bc_min_contrast(p, ws)) s->flags |= BC_FLAG_LOW_CONTRAST;
     if ((uint64_t)sat * 4u > ncand) s->flags |= BC_FLAG_SATURATED;
 
     /* Fit, reject, refit. */
@@ -435,6 +438,7 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
     out->threshold = (uint16_t)ws->threshold;
     out->local_threshold = ws->local;
     out->polarity = ws->polarity;
+    out->noise = (uint16_t)(ws->noise_q8 > 0xFFFFu ? 0xFFFFu : ws->noise_q8);
     out->label_overflow = ws->label_overflow;
     for (i = 0; i < ws->nfound; i++) {
         BC_TRY(bc_measure_sphere(f, p, ws, &ws->found[i], &out->s[out->count]));

@@ -46,7 +46,7 @@ typedef struct ballcal_detector ballcal_detector;
 
 /* A detector from `sphere detect`'s options as JSON, by the same names: {"camera": "CAM.yaml",
  * "params": "PARAMS.json", "correction": "exact", "engine": "fixed", "polarity": "auto",
- * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 20, "wand": "WAND.json"}; every key
+ * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 0, "wand": "WAND.json"}; every key
  * optional, each at most once; NULL or "" for none. radius_mm: finite, 0..10000 (0: no 3D centre); bits: a
  * whole number 8..16 (0: from the data; for files); min_contrast: a whole number 0..255 (-1: the params').
  * The options are checked as `sphere detect` checks its own, the messages naming them by these keys.

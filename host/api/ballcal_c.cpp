@@ -125,7 +125,7 @@ template <class F> int guarded(ballcal_detector *d, F f)
 int finish(ballcal_detector *d, const ballcal::FrameReport &r, ballcal_sphere *out, size_t capacity,
            size_t *count)
 {
-    d->json = r.record.dump();
+    d->json = ballcal::record_dump(r.record);
     if (count) *count = r.fo.spheres.size();
     if (out) fill(r, out, capacity);
     if (r.fo.spheres.size() > capacity) {

@@ -107,7 +107,8 @@ void add_detect(CLI::App *sphere, Run &run)
     det->add_option(
            "--correction", d.s.correction,
            "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: the one "
-           "--params names (a file naming none: poly with a poly block, else exact with a camera, else none); "
+           "--params names (a file naming none: poly with a poly block, else exact with a camera, else "
+           "none); "
            "without --params, exact with --camera, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
     det->add_option("--radius-mm", d.s.radius_mm,
@@ -124,8 +125,9 @@ void add_detect(CLI::App *sphere, Run &run)
         ->check(in(8, 16));
     det->add_option(
            "--min-contrast", d.s.min_contrast,
-           "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
-           "or the --params file's)")
+           "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 0: "
+           "6 sigma of the frame's measured noise, or the --params file's); set, it also refuses a frame "
+           "whose two grey classes are closer than it")
         ->check(in(0, 255));
     det->add_option("--refine", d.s.refine,
                     "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "

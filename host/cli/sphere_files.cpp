@@ -216,7 +216,7 @@ FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &o)
         w.det.prepare(w.img, path);
         const FrameReport r = w.det.measure(w.img, path);
         if (o.json_out)
-            t.out = r.record.dump() + "\n";
+            t.out = record_dump(r.record) + "\n";
         else {
             t.out = detection_table(path, r, w.img.width, w.img.height, w.det.config());
             if (!r.untrusted.empty()) t.err += "ballcal: " + r.untrusted + "\n";

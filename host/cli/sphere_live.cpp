@@ -215,7 +215,7 @@ int cmd_detect_live(const DetectOpts &o)
             if (!shown.empty()) r.record["injected"] = shown;
             arv_stream_push_buffer(stream.get(), b);
             if (o.json_out)
-                std::cout << r.record.dump() << "\n";
+                std::cout << record_dump(r.record) << "\n";
             else
                 std::printf("%s: %zu spheres, threshold %u\n", printable(name).c_str(), r.fo.spheres.size(),
                             r.fo.threshold);

@@ -59,7 +59,7 @@ struct Params {
     double radius_mm = 0;
     std::string polarity = "auto"; // auto | bright | dark
     int threshold = 0;             // 0 = automatic
-    int min_contrast = 20;
+    int min_contrast = 0;          // DN at 8-bit scale; 0: automatic (6 sigma of the frame's noise)
     int min_radius_px = BC_MIN_RADIUS_PX, max_radius_px = BC_MAX_RADIUS_PX;
 };
 

@@ -46,6 +46,54 @@ void check_threshold(const DetectConfig &c, uint8_t bits, const std::string &nam
 }
 } // namespace
 
+// nlohmann's dump formats doubles with Grisu2, which round-trips but is not always the shortest form
+// (597.65231 came out as 597.6523100000001): every number of 7 or more decimals is written again as the
+// shortest decimal that reads back as the same double (std::to_chars), so a record's numbers keep the
+// digits record_value gave them.
+std::string record_dump(const json &j)
+{
+    std::string s = j.dump(), out;
+    out.reserve(s.size());
+    bool in_str = false;
+    for (size_t i = 0; i < s.size(); i++) {
+        const char c = s[i];
+        if (in_str) {
+            out += c;
+            if (c == '\\' && i + 1 < s.size())
+                out += s[++i];
+            else if (c == '"')
+                in_str = false;
+            continue;
+        }
+        if (c == '"') {
+            in_str = true;
+            out += c;
+            continue;
+        }
+        if (c == '-' || (c >= '0' && c <= '9')) {
+            size_t e = i;
+            while (e < s.size() && std::strchr("0123456789.eE+-", s[e])) e++;
+            const size_t dot = s.find('.', i);
+            if (dot < e && e - dot > 7) {
+                double d = 0;
+                char buf[40];
+                const auto pr = std::from_chars(s.data() + i, s.data() + e, d);
+                const auto wr = std::to_chars(buf, buf + sizeof buf, d);
+                if (pr.ec == std::errc() && wr.ec == std::errc() && size_t(wr.ptr - buf) < e - i) {
+                    out.append(buf, wr.ptr);
+                    i = e - 1;
+                    continue;
+                }
+            }
+            out.append(s, i, e - i);
+            i = e - 1;
+            continue;
+        }
+        out += c;
+    }
+    return out;
+}
+
 double record_value(double v)
 {
     if (!std::isfinite(v) || std::fabs(v) > 1e12) return v;
@@ -71,9 +119,16 @@ json sphere_json(const SphereOut &s)
 namespace
 {
 
-// Why a frame gave no blobs at all: its two grey classes are too close.
-std::string frame_flat_reason(uint8_t bits, const bc_params &bp)
+// Why a frame gave no blobs at all: nothing stands out of its noise, or its two grey classes are closer than
+// the min_contrast asked for.
+std::string frame_flat_reason(uint8_t bits, const bc_params &bp, double noise_dn)
 {
+    char nz[32];
+    std::snprintf(nz, sizeof nz, "%.2f", noise_dn);
+    if (!bp.det.min_contrast)
+        return "nothing in the frame stands " + std::to_string(BC_NOISE_K) +
+               " sigma out of its background (noise sigma " + nz + " DN at 8-bit scale; the data is " +
+               std::to_string(bits) + "-bit: set --bits if that is wrong)";
     return "the frame's dark and bright classes differ by less than min_contrast " +
            std::to_string(bp.det.min_contrast) + " DN at 8-bit scale (the data is " + std::to_string(bits) +
            "-bit; set --bits or --min-contrast if that is wrong)";
@@ -347,6 +402,7 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
               {"engine", c.settings.engine},
               {"correction", c.dp.correction},
               {"threshold", fo.threshold},
+              {"noise_dn", record_value(fo.noise_dn)},
               {"polarity", fo.polarity == BC_POL_DARK ? "dark" : "bright"}};
     j["spheres"] = json::array();
     j["rejected"] = json::array();
@@ -360,7 +416,7 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             j["rejected"].push_back({{"sphere", k},
                                      {"u", record_value(fo.spheres[k].u)},
                                      {"v", record_value(fo.spheres[k].v)},
-                                     {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
+                                     {"reasons", flag_reasons(fo.spheres[k], fo.min_contrast)}});
         else
             trusted++;
     }
@@ -376,7 +432,8 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
         j["rejected"].push_back(
             {{"blobs", fo.dropped},
              {"reasons", {"beyond the " + std::to_string(BC_MAX_SPHERES) + " spheres a frame reports"}}});
-    if (fo.flat) j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(bits, bp)}}});
+    if (fo.flat)
+        j["rejected"].push_back({{"frame", true}, {"reasons", {frame_flat_reason(bits, bp, fo.noise_dn)}}});
     // an empty result is never left unexplained: with nothing else to say, the frame held no blob
     if (fo.spheres.empty() && j["rejected"].empty())
         j["rejected"].push_back(
@@ -405,7 +462,7 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
                           "searched (a noisy or textured background: raise detect.threshold)");
     if (!trusted) {
         std::string why;
-        if (fo.flat) why = frame_flat_reason(bits, bp);
+        if (fo.flat) why = frame_flat_reason(bits, bp, fo.noise_dn);
         std::map<std::string, int> n;
         for (const auto &s : fo.spheres)
             for (const auto &f : flag_names(s.flags & ~BC_FLAGS_INFO)) n[f]++;

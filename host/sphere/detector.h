@@ -35,8 +35,8 @@ struct DetectSettings {
     std::string refine = "none"; // none | photometric
     double radius_mm = 0;        // 0..1e4 mm; > 0: the 3D centre too (exact correction)
     int bits = 0;                // significant bits of 16-bit data, 8..16; 0: from the data
-    int min_contrast = -1;       // DN at 8-bit scale, 0..255; -1: the params' (default 20)
-    std::string wand;            // WAND.json: name the balls of each frame by their radii (needs a camera)
+    int min_contrast = -1; // DN at 8-bit scale, 0..255; -1: the params' (default 0: 6 sigma of the noise)
+    std::string wand;      // WAND.json: name the balls of each frame by their radii (needs a camera)
     OptionWords words = OptionWords::cli; // the caller's names for these, in messages
 };
 
@@ -122,6 +122,8 @@ nlohmann::json sphere_json(const SphereOut &s);
 // same Q16 value (589.3500671386719 becomes 589.35007, printed so); the double reference's values go to the
 // same resolution. Every writer of a record (the JSON, Python's dicts and arrays) gives these.
 double record_value(double v);
+// j.dump() with every number in its shortest round-trip form (Grisu2's longer ones rewritten).
+std::string record_dump(const nlohmann::json &j);
 
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,

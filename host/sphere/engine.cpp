@@ -72,6 +72,8 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
     out.dropped = r.dropped;
     out.flat = r.flat != 0;
     out.label_overflow = r.label_overflow != 0;
+    out.noise_dn = r.noise / 256.0;
+    out.min_contrast = int(bc_min_contrast(&p, &ws));
     for (uint32_t i = 0; i < r.count; i++) {
         const bc_sphere &s = r.s[i];
         SphereOut o;
@@ -468,7 +470,8 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
 // reject, refit, flags, correction. `s` holds the blob's flags.
 SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b,
-                        const std::vector<EdgeD> &pts, int off, double scale8, int passes, SphereOut s)
+                        const std::vector<EdgeD> &pts, int off, double scale8, int passes, int min_contrast,
+                        SphereOut s)
 {
     if (off) s.flags |= BC_FLAG_TRUNCATED;
     const size_t n = pts.size();
@@ -494,7 +497,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     for (size_t i = 0; i < n; i++)
         if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
     s.contrast = int(std::max(0.0, median(ct)) * scale8);
-    if (s.contrast < p.det.min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
+    if (s.contrast < min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
     if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
     EllipseD el{};
     double rms = 0;
@@ -613,6 +616,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     out.dropped = ws.ndropped;
     out.flat = ws.flat != 0;
     out.label_overflow = ws.label_overflow != 0;
+    out.noise_dn = ws.noise_q8 / 256.0;
+    out.min_contrast = int(bc_min_contrast(&p, &ws));
     const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
     uint32_t disc_tries = 0; // the core's per-frame bound (BC_MAX_DISC_TRIES)
     for (uint32_t bi = 0; bi < ws.nfound; bi++) {
@@ -624,7 +629,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
         int off = 0;
         SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
-                                    int(BC_FIT_PASSES), s0);
+                                    int(BC_FIT_PASSES), out.min_contrast, s0);
         // the core's measure_disc, same gates
         bc_disc d;
         const bool try_disc =
@@ -643,12 +648,13 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
                 return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
             });
             gate_disc_d(pts, q16(d.cx), q16(d.cy));
-            SphereOut t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+            SphereOut t =
+                fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast, t0);
             if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS))) {
                 // the core's second gate, about the fitted centre (its Q16 value)
                 gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))),
                             q16(int64_t(std::llround(t.ecy * 65536))));
-                t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), t0);
+                t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast, t0);
             }
             const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
                          hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;

@@ -37,6 +37,8 @@ struct FrameOut {
     uint32_t too_small = 0, too_large = 0, dropped = 0; // blobs not measured (bc_result)
     bool flat = false;                                  // no contrast in the frame: nothing searched
     bool label_overflow = false;
+    double noise_dn = 0;  // the frame's pixel noise, 1 sigma, DN at 8-bit scale (bc_result.noise)
+    int min_contrast = 0; // the low_contrast limit in force, DN at 8-bit scale (bc_min_contrast)
 };
 
 // Why a measured sphere is not trusted: one line per untrusted flag, in words a user can act on

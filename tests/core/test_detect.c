@@ -650,6 +650,136 @@ static void test_uneven_backlight(void **st)
     assert_int_equal(res.local_threshold, 0);
 }
 
+/* Issue 35: detection from a noise model. Small grey spheres, 44 DN above the
+ * background with 3 DN of noise, cover 0.25 % of a 5 Mpx frame: Otsu splits
+ * the background's noise there (the frame was refused as flat); every sphere
+ * must be found and trusted, and the frame's noise measured. */
+static void test_small_dim_spheres_on_large_frame(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    tr_stats t;
+    int i;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 2448;
+    s.cam.height = 2048;
+    s.cam.fx = s.cam.fy = 2200;
+    s.cam.cx = 1223.5;
+    s.cam.cy = 1023.5;
+    s.bg = 60;
+    s.fg = 104;
+    s.noise = 3;
+    s.blur = 0.9;
+    s.seed = 35;
+    for (i = 0; i < 14; i++) /* radii 12-22 px at 1 m: r_mm = r_px / 2.2 */
+        tr_place(&s, 250 + (i % 7) * 320.0 + 17 * (i / 7), 600 + (i / 7) * 800.0 + 23 * (i % 3), 1000,
+                 (12 + (i * 10) / 13) / 2.2);
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    t = tr_compare(&s, &res);
+    for (i = 0; i < (int)res.count; i++)
+        if (res.s[i].flags & ~BC_FLAGS_INFO)
+            print_message("  flagged at %.1f %.1f: 0x%x, contrast %u, fit %.3f px (predicted %.3f)\n",
+                          res.s[i].u / 65536.0, res.s[i].v / 65536.0, res.s[i].flags, res.s[i].contrast,
+                          res.s[i].fit_rms_px / 65536.0, res.s[i].fit_pred_px / 65536.0);
+    print_message(
+        "14 small dim spheres: noise %.2f DN (truth 3), threshold %u, %u spheres, matched %d rms %.4f "
+        "worst %.4f flagged %d\n",
+        res.noise / 256.0, res.threshold, res.count, t.matched, t.rms, t.worst, t.flagged);
+    assert_int_equal(res.flat, 0);
+    /* all found; at this noise (the centres' 1 sigma is about 0.02 px) the shading
+     * test may flag one of 14 */
+    assert_int_equal(res.count, 14);
+    assert_int_equal(t.matched + t.flagged, 14);
+    assert_true(t.flagged <= 1);
+    assert_true(t.rms <= 0.05);
+    assert_true(res.noise >= (uint16_t)(2.7 * 256) && res.noise <= (uint16_t)(3.3 * 256));
+}
+
+/* Spheres of different brightness in one frame: 200-DN discs and one 90-DN
+ * disc on a 40-DN background (Otsu's split, 94-120 DN, is above the dim one).
+ * The dim disc is found and trusted; each edge is measured at its own level. */
+static void test_dim_disc_among_bright(void **st)
+{
+    bcr_scene s, d;
+    tr_frame fr, fd;
+    bc_params p;
+    tr_stats t;
+    int x, y;
+    (void)st;
+    grid_scene(&s, 1500, 0, 15, 30, 12, 6);
+    s.bg = 40;
+    s.fg = 200;
+    s.noise = 2;
+    d = s;
+    d.fg = 90;
+    d.nspheres = 1;
+    d.s[0] = s.s[5];
+    d.seed = s.seed + 1;
+    s.s[5] = s.s[--s.nspheres]; /* the dim one replaces sphere 5 */
+    tr_render(&s, &fr);
+    tr_render(&d, &fd);
+    for (y = 0; y < s.cam.height; y++)
+        for (x = 0; x < s.cam.width; x++) {
+            uint8_t *q = (uint8_t *)fr.buf + (size_t)y * fr.f.stride + (size_t)x;
+            const uint8_t *e = (const uint8_t *)fd.buf + (size_t)y * fd.f.stride + (size_t)x;
+            if (*e > 50) *q = *e; /* the dim disc's pixels (its own noise) */
+        }
+    free(fd.buf);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    s.s[s.nspheres++] = d.s[0];
+    t = tr_compare(&s, &res);
+    print_message(
+        "dim disc among bright: threshold %u, %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
+        res.threshold, res.count, t.matched, t.rms, t.worst, t.flagged);
+    assert_int_equal(res.count, 12);
+    assert_int_equal(t.matched, 12);
+    assert_int_equal(t.flagged, 0);
+    assert_true(t.worst <= 0.03);
+}
+
+/* The frame's noise, from neighbour differences, within 10 % of the truth at
+ * 0.5-8 DN (8-bit) and at 16 bits (3 DN, and 3 DN at 8-bit scale = 768 DN),
+ * with spheres covering part of the frame. */
+static void test_noise_is_measured(void **st)
+{
+    static const struct {
+        int bits;
+        double noise, fg, bg, want8;
+    } c[] = {{8, 0.5, 200, 40, 0.5},
+             {8, 3, 200, 40, 3},
+             {8, 8, 200, 40, 8},
+             {16, 3, 50000, 9000, 3 / 256.0},
+             {16, 768, 50000, 9000, 3}};
+    size_t k;
+    (void)st;
+    for (k = 0; k < sizeof c / sizeof c[0]; k++) {
+        bcr_scene s;
+        tr_frame fr;
+        bc_params p;
+        grid_scene(&s, 1500, 0, 15, 30, 12, 6);
+        s.bits = c[k].bits;
+        s.noise = c[k].noise;
+        s.fg = c[k].fg;
+        s.bg = c[k].bg;
+        tr_render(&s, &fr);
+        tr_params(&s, &p, BC_CORR_EXACT);
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        free(fr.buf);
+        print_message("noise %.3g DN at %d bits: measured %.4f DN at 8-bit scale (truth %.4f), %u spheres\n",
+                      c[k].noise, c[k].bits, res.noise / 256.0, c[k].want8, res.count);
+        /* Q8 at 8-bit scale: within 10 %, or one step of 1/256 DN */
+        assert_true(fabs(res.noise - c[k].want8 * 256) <= fmax(0.1 * c[k].want8 * 256, 1.0));
+        assert_int_equal(res.count, 12);
+    }
+}
+
 static void test_invalid_arguments(void **st)
 {
     static uint8_t img[64 * 64];
@@ -713,6 +843,9 @@ int main(void)
         cmocka_unit_test(test_shading_is_flagged),
         cmocka_unit_test(test_unmeasured_are_counted),
         cmocka_unit_test(test_uneven_backlight),
+        cmocka_unit_test(test_small_dim_spheres_on_large_frame),
+        cmocka_unit_test(test_dim_disc_among_bright),
+        cmocka_unit_test(test_noise_is_measured),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

@@ -112,13 +112,28 @@ void test_bit_depth_and_reasons(void **)
     assert_int_equal(j["spheres"].size(), 10);
     for (const auto &s : j["spheres"]) assert_true(s["flags"].empty());
     assert_true(j["rejected"].empty());
-    // Told it is 16-bit data, the frame is dim: every sphere is rejected, and each says why.
+    // Told it is 16-bit data, the frame is dim but its noise is dimmer by as much (the limit is 6 sigma of
+    // the measured noise): the same ten centres (to 0.005 px: the threshold differs, so the rays start
+    // elsewhere; 0.0025 px measured), trusted, and the noise at 8-bit scale 16x smaller.
+    const nlohmann::json j12 = j;
     r = run("sphere detect build/test/mono12.pgm --camera " + P + ".camera.yaml --bits 16 --json");
+    j = nlohmann::json::parse(r.out);
+    assert_int_equal(j["spheres"].size(), 10);
+    assert_true(j["rejected"].empty());
+    for (size_t k = 0; k < 10; k++)
+        assert_true(std::hypot(j["spheres"][k]["u"].get<double>() - j12["spheres"][k]["u"].get<double>(),
+                               j["spheres"][k]["v"].get<double>() - j12["spheres"][k]["v"].get<double>()) <
+                    5e-3);
+    assert_true(std::fabs(j["noise_dn"].get<double>() * 16 - j12["noise_dn"].get<double>()) < 0.1);
+    // A contrast limit given at 8-bit scale applies to the declared depth: every sphere rejected, each says
+    // why.
+    r = run("sphere detect build/test/mono12.pgm --camera " + P +
+            ".camera.yaml --bits 16 --min-contrast 20 --json");
     j = nlohmann::json::parse(r.out);
     assert_int_equal(j["rejected"].size(), 10);
     assert_true(
         j["rejected"][0]["reasons"][0].get<std::string>().find("low_contrast: median edge contrast") == 0);
-    expect(run("sphere detect build/test/mono12.pgm --bits 16"), 0,
+    expect(run("sphere detect build/test/mono12.pgm --bits 16 --min-contrast 20"), 0,
            "build/test/mono12.pgm: no trusted sphere (10 candidates: 10 low_contrast)");
     expect(run("sphere detect build/test/mono12.pgm --bits 10"), 3, "build/test/mono12.pgm: pixel (");
     expect(run("sphere detect " + P + ".png --refine photometric"), 2, "needs --camera");

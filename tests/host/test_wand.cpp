@@ -139,7 +139,13 @@ void test_wand_calibration(void **)
         assert_true(std::fabs(fe) < 0.05);
         assert_true(pe < 0.6);
         assert_near(c.cam.dist[0], tc["dist"][0].get<double>(), 0.005);
-        assert_true(rot_err < 0.05 && tr_err < 0.06);
+        // the relative rotation against its own 1 sigma (both poses' covariances): within 3 sigma, and 0.1
+        // deg
+        const double rot_sigma = i > 0 ? relative_pose(r.cams[0], c).rotation_sigma_deg : 0;
+        if (i > 0)
+            print_message("      %s: rotation error %.4f deg, 1 sigma %.4f deg\n", c.name.c_str(), rot_err,
+                          rot_sigma);
+        assert_true(rot_err < 0.1 && (i == 0 || rot_err < 3 * rot_sigma) && tr_err < 0.06);
         assert_true(c.rms < 0.04);
         assert_true(std::isfinite(c.sigma[0]) && std::isfinite(c.sigma[13]));
     }

@@ -48,6 +48,8 @@ extern "C" {
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
 #define BC_HIST_STEP 8u        /* threshold histogram: every 8th px/row */
 #define BC_DT_SIDE 130u        /* distance-transform grid side (cells) */
+#define BC_NOISE_K 6u          /* detection: K sigma of the frame's noise beyond the local background */
+#define BC_NOISE_FLOOR 2u      /* ... and at least 2 DN at 8-bit scale (noise-free frames) */
 #define BC_TILES 8u            /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
 #define BC_MAX_DISC_TRIES 16u  /* blobs per frame measured again from their inscribed disc */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
@@ -72,7 +74,7 @@ enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
 typedef struct bc_detect_cfg {
     uint8_t polarity;       /* enum bc_polarity                          */
     uint16_t threshold;     /* 0 = automatic (Otsu); else DN at frame bits */
-    uint16_t min_contrast;  /* DN at 8-bit scale; blobs below: low_contrast */
+    uint16_t min_contrast;  /* DN at 8-bit scale; spheres below: low_contrast; 0 = K sigma of the noise */
     uint16_t min_radius_px; /* >= BC_MIN_RADIUS_PX                        */
     uint16_t max_radius_px; /* <= BC_MAX_RADIUS_PX                        */
     uint16_t roi[4];        /* x0, y0, x1, y1 (exclusive); all 0 = full frame */
@@ -101,7 +103,8 @@ typedef struct bc_params {
     bc_q16_t radius_mm; /* sphere radius, mm Q16; 0 = unknown        */
 } bc_params;
 
-/* Fills defaults: auto polarity and threshold, min contrast 20 DN, radii 4..1000 px. */
+/* Fills defaults: auto polarity and threshold, min contrast automatic (0: K sigma of the noise),
+ * radii 4..1000 px. */
 void bc_params_default(bc_params *p);
 /* Checks every field against its documented range. */
 int bc_params_check(const bc_params *p);
@@ -164,6 +167,7 @@ typedef struct bc_result {
     uint8_t local_threshold; /* per-tile thresholds were used (uneven background) */
     uint8_t polarity;        /* polarity used                             */
     uint8_t label_overflow;  /* label table filled: frame too busy        */
+    uint16_t noise;          /* the frame's pixel noise, 1 sigma, DN at 8-bit scale Q8 (bc_find_blobs) */
     bc_sphere s[BC_MAX_SPHERES];
 } bc_result;
 
@@ -236,6 +240,9 @@ typedef struct bc_workspace {
     uint32_t trace_n;
     uint32_t threshold; /* fg: v > threshold (bright) or v <= threshold (dark) */
     uint8_t polarity, label_overflow;
+    /* the frame's pixel noise, 1 sigma, DN at 8-bit scale Q8, from the
+     * differences of horizontal neighbours (bc_find_blobs) */
+    uint32_t noise_q8;
     /* local thresholds (an uneven background): per tile, at frame bits; equal
      * to `threshold` everywhere unless `local` */
     uint8_t local;
@@ -248,6 +255,7 @@ typedef struct bc_workspace {
     bc_run runs[2][BC_MAX_RUNS_PER_ROW];
     uint32_t hist[256];
     uint16_t tile_hist[BC_TILES * BC_TILES][256]; /* sparse samples per tile (< 2^16 each) */
+    uint32_t dhist[2][256]; /* |neighbour differences| of the samples: frame DN, 8-bit scale */
     bc_edge_pt pts[BC_MAX_EDGE_POINTS];
     int32_t resid[BC_MAX_EDGE_POINTS];   /* squared residuals, px^2 Q16        */
     int32_t profile[BC_MAX_PROFILE];     /* edge-window pixels (DN)            */
@@ -324,6 +332,15 @@ static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_
         t = ws->tile_thr[ty * BC_TILES + tx];
     }
     return ws->polarity == BC_POL_DARK ? v <= t : v > t;
+}
+
+/* The contrast below which a sphere is flagged low_contrast, DN at 8-bit scale: min_contrast when set,
+ * else K sigma of the frame's noise (ws->noise_q8, bc_find_blobs), at least the floor. */
+static inline uint32_t bc_min_contrast(const bc_params *p, const bc_workspace *ws)
+{
+    uint32_t k = (BC_NOISE_K * ws->noise_q8 + 255u) >> 8;
+    if (p->det.min_contrast) return p->det.min_contrast;
+    return k < BC_NOISE_FLOOR ? BC_NOISE_FLOOR : k;
 }
 
 /* Otsu threshold from a histogram of 256 bins; returns the bin index t such
