@@ -242,6 +242,89 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
     return BC_OK;
 }
 
+/* ---- the centre's covariance ---------------------------------------------------
+ * The outline fit, linearised about a circle of centre (cx, cy): a point in the
+ * unit direction (c, s) from the centre moves along its normal by
+ * du c + dv s + dr, plus e1 cos 2phi + e2 sin 2phi when the fit's shape is free
+ * (the ellipse: its axes and angle; the cone fit has 3 parameters, no free
+ * shape). With normal errors of sigma at m_eff independent points the centre's
+ * covariance is sigma^2 / m_eff times the (u, v) block of (J^T J / m)^-1 (an arc
+ * gives the larger sigma across its open side). Points on the same pixel row
+ * (or column) as the inlier before them reuse its pixels (rays denser than the
+ * outline's pixels, at the diagonals and on small spheres): they are not
+ * counted in m_eff.
+ * Scaling and overflow: offsets are Q16 px (< 2^30: frames <= 8192 px), their
+ * squares < 2^60; points within 1 px of the centre are skipped. Directions
+ * c, s and the harmonics are Q30 (|.| <= 1); products >> 30 are Q30 and their
+ * sums over <= 1024 points < 2^40, divided by m to Q30 (<= 1) for ldl_solve,
+ * whose solutions (entries of the inverse, < 2^33 before ldl_solve's overflow
+ * refusal) are Q30. sigma is clamped to 256 px (Q16 < 2^24), so sigma^2 is Q32
+ * < 2^48; sigma^2 x inverse >> 30 goes through bc_mulshr (128-bit). A variance
+ * at or above 2^62 (Q32: 2^15 px) or a refused solve (degenerate geometry)
+ * saturates both sigmas at INT32_MAX with rho 0. */
+int bc_center_cov(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q16_t cy, int free_shape, bc_q16_t sigma,
+                  bc_q16_t sig[2], int32_t *rho)
+{
+    int64_t M[5][5], e[5], col[2][5], var[3];
+    int np = free_shape ? 5 : 3, a, c, k;
+    size_t i, m = 0, meff = 0, prev = n;
+    if (!pts || !sig || !rho || n > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
+    sig[0] = sig[1] = INT32_MAX;
+    *rho = 0;
+    bc_memset(M, 0, sizeof M);
+    for (i = 0; i < n; i++) {
+        int64_t dx, dy, r, j[5];
+        if (!pts[i].inlier) continue;
+        dx = (int64_t)pts[i].x - cx;
+        dy = (int64_t)pts[i].y - cy;
+        if (bc_abs64(dx) >= ((int64_t)1 << 30) || bc_abs64(dy) >= ((int64_t)1 << 30)) continue;
+        r = (int64_t)bc_isqrt64((uint64_t)(dx * dx) + (uint64_t)(dy * dy)); /* Q16 px */
+        if (r < BC_Q16_ONE) continue;
+        j[0] = dx * BC_Q30_ONE / r; /* |dx| 2^30 < 2^60 */
+        j[1] = dy * BC_Q30_ONE / r;
+        j[2] = BC_Q30_ONE;
+        j[3] = (j[0] * j[0] - j[1] * j[1]) >> 30; /* cos 2 phi */
+        j[4] = (j[0] * j[1]) >> 29;               /* sin 2 phi */
+        for (a = 0; a < np; a++)
+            for (c = a; c < np; c++) M[a][c] += (j[a] * j[c]) >> 30;
+        m++;
+        /* the same row (y on a pixel centre) or column as the inlier before */
+        if (!(prev < n && ((pts[prev].y == pts[i].y && (pts[i].y & 0xFFFF) == 0) ||
+                           (pts[prev].x == pts[i].x && (pts[i].x & 0xFFFF) == 0))))
+            meff++;
+        prev = i;
+    }
+    if (m < (size_t)np + 2 || meff < (size_t)np + 1) return BC_OK; /* saturated: too few to say */
+    for (a = 0; a < np; a++)
+        for (c = a; c < np; c++) M[c][a] = M[a][c] = M[a][c] / (int64_t)m;
+    for (k = 0; k < 2; k++) {
+        bc_memset(e, 0, sizeof e);
+        e[k] = BC_Q30_ONE;
+        if (ldl_solve(M, e, np, col[k]) != BC_OK) return BC_OK; /* degenerate arc: saturated */
+    }
+    {
+        int64_t s = sigma > ((int32_t)1 << 24) ? ((int64_t)1 << 24) : sigma < 0 ? 0 : sigma, s2 = s * s;
+        const int64_t x[3] = {col[0][0], col[0][1], col[1][1]};
+        for (k = 0; k < 3; k++) {
+            if (bc_mulshr(s2, x[k], 30, &var[k]) != BC_OK) return BC_OK;
+            var[k] /= (int64_t)meff; /* Q32 px^2 */
+        }
+        if (var[0] < 0 || var[2] < 0 || var[0] >= ((int64_t)1 << 62) || var[2] >= ((int64_t)1 << 62))
+            return BC_OK;
+        {
+            uint64_t su = bc_isqrt64((uint64_t)var[0]), sv = bc_isqrt64((uint64_t)var[2]); /* Q16, < 2^31 */
+            int64_t r = 0;
+            if (su > 0 && sv > 0 && bc_div_shift(var[1], (int64_t)(su * sv), 30, &r) != BC_OK) r = 0;
+            if (r > BC_Q30_ONE) r = BC_Q30_ONE;
+            if (r < -BC_Q30_ONE) r = -BC_Q30_ONE;
+            sig[0] = su > (uint64_t)INT32_MAX ? INT32_MAX : (bc_q16_t)su;
+            sig[1] = sv > (uint64_t)INT32_MAX ? INT32_MAX : (bc_q16_t)sv;
+            *rho = (int32_t)r;
+        }
+    }
+    return BC_OK;
+}
+
 /* ---- lens model ------------------------------------------------------------
  * Normalised coordinates are Q30 with |x|, |y| <= 1.5 (field angle < 56 deg per axis).
  * r^2 < 4.5, so r^2 r^4 terms stay below 2^37 in Q30. Coefficients are Q28,

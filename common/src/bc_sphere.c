@@ -9,6 +9,11 @@
 #define FEW_POINTS 16u
 #define FULL_ARC_DEG 300u
 #define SHADE_FLOOR_Q16 459 /* 0.007 */
+/* The edge locator's own error per point, 0.01 px (Q16): the subpixel phase
+ * bias of bc_ray_edge, correlated along the outline where the edge runs near
+ * a pixel axis, so the residual alone understates the centre's scatter on
+ * clean frames (docs/accuracy.md, the centre's 1 sigma). */
+#define LOCATOR_Q16 655
 
 /* 5-degree bin (0..71) of the direction (dx, dy), by octant symmetry and
  * tan(5 k deg) in Q16: no division, no arctangent. */
@@ -261,6 +266,24 @@ static void self_check(bc_workspace *ws, size_t n, bc_sphere *s)
     if ((int64_t)s->fit_rms_px > 3 * pred + BC_Q16_ONE * 3 / 100) s->flags |= BC_FLAG_MODEL_MISMATCH;
 }
 
+/* The centre's 1 sigma (bc_center_cov): one point's normal scatter is the
+ * larger of the fit's residual (RMS over the m inliers, taken to m - 5 degrees
+ * of freedom: the ellipse's 5 parameters) and the scatter the pixel noise
+ * predicts (fit_pred_px); the ellipse's model (5 parameters) for the none and
+ * poly corrections, the cone's (3) for exact. The correction moves the centre
+ * by a smooth function of the outline whose derivative is 1 to within the
+ * perspective's 1e-3: not propagated. rms is clamped to 256 px (Q16 2^24), so
+ * rms^2 m < 2^58. */
+static void center_sigma(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
+{
+    int64_t m = s->edge_points, rms = s->fit_rms_px > ((int32_t)1 << 24) ? ((int64_t)1 << 24) : s->fit_rms_px;
+    int64_t sig = m > 5 ? (int64_t)bc_isqrt64((uint64_t)(rms * rms * m / (m - 5))) : ((int64_t)1 << 24);
+    if (sig < s->fit_pred_px) sig = s->fit_pred_px;
+    sig = (int64_t)bc_isqrt64((uint64_t)(sig * sig + (int64_t)LOCATOR_Q16 * LOCATOR_Q16)); /* < 2^49 */
+    (void)bc_center_cov(ws->pts, n, s->ellipse.cx, s->ellipse.cy, p->correction != BC_CORR_EXACT,
+                        (bc_q16_t)sig, s->center_sigma, &s->center_rho);
+}
+
 /* Stages 4-5 on the n outline points in ws->pts: weak-edge rejection, fit,
  * reject, refit (`passes` fits in all), flags, correction. s->flags holds the
  * blob's flags. */
@@ -329,7 +352,9 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
         s->flags |= BC_FLAG_NO_CENTER;
         s->u = s->u_und = s->ellipse.cx;
         s->v = s->v_und = s->ellipse.cy;
+        return;
     }
+    center_sigma(p, ws, n, s);
 }
 
 static uint32_t popcount32(uint32_t v)
@@ -347,6 +372,7 @@ static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc
     s->rays = rays;
     s->u = s->u_und = s->ellipse.cx = b->cx;
     s->v = s->v_und = s->ellipse.cy = b->cy;
+    s->center_sigma[0] = s->center_sigma[1] = INT32_MAX;
 }
 
 /* A blob that is not one clean disc (a sphere on a stem or rod, a sphere

@@ -46,6 +46,16 @@ void check_threshold(const DetectConfig &c, uint8_t bits, const std::string &nam
 }
 } // namespace
 
+double value_sig4(double v)
+{
+    if (!std::isfinite(v) || v == 0) return v;
+    char buf[64];
+    double d = v;
+    const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::scientific, 3);
+    if (r.ec != std::errc() || std::from_chars(buf, r.ptr, d).ec != std::errc()) return v;
+    return d;
+}
+
 double record_value(double v)
 {
     if (!std::isfinite(v) || std::fabs(v) > 1e12) return v;

@@ -122,6 +122,8 @@ nlohmann::json sphere_json(const SphereOut &s);
 // same Q16 value (589.3500671386719 becomes 589.35007, printed so); the double reference's values go to the
 // same resolution. Every writer of a record (the JSON, Python's dicts and arrays) gives these.
 double record_value(double v);
+// v to 4 significant digits (the covariance's resolution in a record: its values reach 1e-7 px^2).
+double value_sig4(double v);
 
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
@@ -131,10 +133,17 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
 {
     const auto num = [&](const char *k, double v) { out.num(k, record_value(v)); };
     out.integer("arc_coverage_deg", s.arc_deg);
+    // the centre's covariance (px^2) and its 1 sigma along the worst direction, to 4 significant digits:
+    // variances of 1e-7 px^2 are below the Q16 step of record_value
+    const auto sig4 = [](double v) { return value_sig4(v); };
+    if (s.has_cov)
+        out.triple("center_cov_px2", std::array<double, 3>{sig4(s.center_cov[0]), sig4(s.center_cov[1]),
+                                                           sig4(s.center_cov[2])});
     if (s.has_3d)
         out.triple("center_mm",
                    std::array<double, 3>{record_value(s.center_mm[0]), record_value(s.center_mm[1]),
                                          record_value(s.center_mm[2])});
+    if (s.has_cov) out.num("center_sigma_px", sig4(cov_sigma_max(s.center_cov)));
     out.integer("contrast", s.contrast);
     out.integer("edge_points", s.edge_points);
     out.begin("ellipse");

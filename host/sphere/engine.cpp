@@ -93,6 +93,12 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
         for (int k = 0; k < 3; k++) o.center_mm[size_t(k)] = q16(s.center_mm[k]);
         o.shade = {q16(s.shade[0]), q16(s.shade[1])};
         o.shade_noise = q16(s.shade_noise);
+        o.fit_pred = q16(s.fit_pred_px);
+        if (s.center_sigma[0] != INT32_MAX && s.center_sigma[1] != INT32_MAX) {
+            const double su = q16(s.center_sigma[0]), sv = q16(s.center_sigma[1]);
+            o.has_cov = true;
+            o.center_cov = {su * su, std::ldexp(double(s.center_rho), -30) * su * sv, sv * sv};
+        }
         o.flags = s.flags;
         out.spheres.push_back(o);
     }
@@ -225,7 +231,7 @@ double pix(const Image &img, int x, int y)
 }
 
 struct EdgeD {
-    double x, y, grad, contrast, slope = 0;
+    double x, y, grad, contrast, slope = 0, dn = 0;
     int ray;
     bool sat;
     bool inlier = true;
@@ -313,6 +319,7 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         const int jd = std::max(0, kb - 6), jn = std::max(jd + 2, kb - 3);
         e.slope = sign * ((v[size_t(jd)] + v[size_t(jd + 1)]) - (v[size_t(jn)] + v[size_t(jn + 1)])) / 2;
     }
+    e.dn = std::fabs(v[size_t(W - 2)] - v[size_t(W - 3)]); // the core's noise sample
     e.ray = r.index;
     const double full = std::ldexp(1.0, img.bits) - 1; // saturation at the data's depth
     e.sat = pol == BC_POL_DARK ? v[1] <= 0 : v[1] >= full;
@@ -320,6 +327,44 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
 }
 
 } // namespace
+
+bool center_cov_d(const std::vector<double> &x, const std::vector<double> &y, const std::vector<char> &use,
+                  double cx, double cy, bool free_shape, double sigma, std::array<double, 3> &cov)
+{
+    const int np = free_shape ? 5 : 3;
+    Eigen::Matrix<double, 5, 5> M = Eigen::Matrix<double, 5, 5>::Zero();
+    size_t m = 0, meff = 0, prev = x.size();
+    for (size_t i = 0; i < x.size(); i++) {
+        if (!use[i]) continue;
+        const double dx = x[i] - cx, dy = y[i] - cy, r = std::hypot(dx, dy);
+        if (r < 1) continue;
+        const double c = dx / r, s = dy / r;
+        Eigen::Matrix<double, 5, 1> j;
+        j << c, s, 1, c * c - s * s, 2 * c * s;
+        M.topLeftCorner(np, np) += j.head(np) * j.head(np).transpose();
+        m++;
+        // the same pixel row (or column) as the point before: its pixels again
+        const bool same = prev < x.size() && ((y[prev] == y[i] && y[i] == std::floor(y[i])) ||
+                                              (x[prev] == x[i] && x[i] == std::floor(x[i])));
+        if (!same) meff++;
+        prev = i;
+    }
+    if (m < size_t(np) + 2 || meff < size_t(np) + 1) return false;
+    const Eigen::MatrixXd Mn = M.topLeftCorner(np, np) / double(m);
+    Eigen::LDLT<Eigen::MatrixXd> ldlt(Mn);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > Mn.diagonal().maxCoeff() * 0x1p-24))
+        return false;
+    const Eigen::MatrixXd inv = ldlt.solve(Eigen::MatrixXd::Identity(np, np));
+    const double k = sigma * sigma / double(meff);
+    cov = {k * inv(0, 0), k * inv(0, 1), k * inv(1, 1)};
+    return true;
+}
+
+double cov_sigma_max(const std::array<double, 3> &c)
+{
+    const double h = (c[0] + c[2]) / 2, d = std::hypot((c[0] - c[2]) / 2, c[1]);
+    return std::sqrt(std::max(0.0, h + d));
+}
 
 double median(std::vector<double> v)
 {
@@ -358,6 +403,23 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
     if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
         s.flags |= BC_FLAG_SHADED;
+}
+
+// The core's self_check: the outline RMS the noise explains, 0.72 x 1.048 x 2 med(dn) / med(grad) px (grad
+// per 2 px), MODEL_MISMATCH beyond 3 of it + 0.03 px.
+void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
+{
+    std::vector<double> dn, gr;
+    for (size_t i = 0; i < pts.size(); i++)
+        if (use[i]) {
+            dn.push_back(pts[i].dn);
+            gr.push_back(pts[i].grad);
+        }
+    if (dn.size() < 5) return;
+    const double mg = median(gr);
+    if (mg <= 0) return;
+    s.fit_pred = 386.0 / 256.0 * median(dn) / mg;
+    if (s.fit_rms > 3 * s.fit_pred + 0.03) s.flags |= BC_FLAG_MODEL_MISMATCH;
 }
 
 // The fit with rejection: up to `passes` fits, each followed by dropping the points over 3.5 robust sigmas
@@ -518,11 +580,21 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     s.fit_rms = rms;
     if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
     shading_d(pts, use, s);
+    self_check_d(pts, use, s);
     if (!centre_d(p, dp, px, py, use, el, s)) {
         s.flags |= BC_FLAG_NO_CENTER;
         s.u = s.u_und = el.cx;
         s.v = s.v_und = el.cy;
+        return s;
     }
+    // the core's center_sigma: the larger of the residual (to kept - 5 degrees of freedom) and the noise's
+    // prediction, through the ellipse's model (none, poly) or the cone's (exact)
+    const double sig = std::hypot(
+        std::max(kept > 5 ? std::min(rms, 256.0) * std::sqrt(double(kept) / double(kept - 5)) : 256.0,
+                 s.fit_pred),
+        655 / 65536.0); // the locator's own 0.01 px (LOCATOR_Q16 in bc_sphere.c)
+    s.has_cov = center_cov_d(px, py, use, el.cx, el.cy, p.correction != BC_CORR_EXACT, std::min(sig, 256.0),
+                             s.center_cov);
     return s;
 }
 

@@ -23,6 +23,11 @@ struct SphereOut {
     std::array<double, 3> center_mm{};
     std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
     double shade_noise = 0;
+    double fit_pred = 0; // outline RMS the pixel noise and edge slope predict, px (bc_sphere.fit_pred_px)
+    // the covariance of (u, v), input pixels^2: c_uu, c_uv, c_vv (has_cov: the centre has one; the core's
+    // from its outline fit, bc_center_cov)
+    bool has_cov = false;
+    std::array<double, 3> center_cov{};
     uint32_t flags = 0;
     // the accepted subpixel outline points, input pixels (detect_float only): what camera
     // calibration from spheres fits to
@@ -62,6 +67,14 @@ bool fit_ellipse_d(const std::vector<double> &x, const std::vector<double> &y, c
 bool cone_fit_d(const std::vector<double> &xn, const std::vector<double> &yn, double &xc, double &yc,
                 double &sin_alpha, std::array<double, 3> &dir);
 void poly_correct_d(const Poly &p, double ud, double vd, double &u, double &v);
+// The core's bc_center_cov in double: the covariance of a centre (cx, cy) fitted to the points in use, with
+// one point's normal scatter sigma px, over 5 parameters (free_shape: the ellipse) or 3 (the cone). False
+// when the geometry determines no centre.
+bool center_cov_d(const std::vector<double> &x, const std::vector<double> &y, const std::vector<char> &use,
+                  double cx, double cy, bool free_shape, double sigma, std::array<double, 3> &cov);
+// The larger eigenvalue's square root of a covariance c_uu, c_uv, c_vv: the 1 sigma along the worst
+// direction.
+double cov_sigma_max(const std::array<double, 3> &c);
 // The upper median (element n/2 in order) of v; 0 for none.
 double median(std::vector<double> v);
 

@@ -134,20 +134,22 @@ typedef struct bc_ellipse {
 } bc_ellipse;
 
 typedef struct bc_sphere {
-    bc_q16_t u, v;         /* best estimate of the centre's image, input pixels */
-    bc_q16_t u_und, v_und; /* same, undistorted pixels (= u, v without a camera) */
-    bc_ellipse ellipse;    /* ellipse fitted to the outline, input pixels */
-    bc_q16_t fit_rms_px;   /* RMS outline residual, Q16 px              */
-    bc_q16_t center_mm[3]; /* camera-frame centre, mm Q16 (has_3d)      */
-    uint16_t edge_points;  /* accepted outline points                   */
-    uint16_t rays;         /* rays cast                                 */
-    uint16_t arc_deg;      /* angular coverage of accepted points, deg  */
-    uint16_t contrast;     /* median edge contrast, DN at 8-bit scale   */
-    uint32_t area_px;      /* blob area estimate, pixels                */
-    bc_q16_t shade[2];     /* first harmonic (cos, sin of the ray angle) of
-                              slope / contrast around the outline, Q16     */
-    bc_q16_t shade_noise;  /* 1 sigma of each harmonic term from its scatter, Q16 */
-    bc_q16_t fit_pred_px;  /* outline RMS the pixel noise and edge slope predict, Q16 px */
+    bc_q16_t u, v;            /* best estimate of the centre's image, input pixels */
+    bc_q16_t u_und, v_und;    /* same, undistorted pixels (= u, v without a camera) */
+    bc_ellipse ellipse;       /* ellipse fitted to the outline, input pixels */
+    bc_q16_t fit_rms_px;      /* RMS outline residual, Q16 px              */
+    bc_q16_t center_mm[3];    /* camera-frame centre, mm Q16 (has_3d)      */
+    uint16_t edge_points;     /* accepted outline points                   */
+    uint16_t rays;            /* rays cast                                 */
+    uint16_t arc_deg;         /* angular coverage of accepted points, deg  */
+    uint16_t contrast;        /* median edge contrast, DN at 8-bit scale   */
+    uint32_t area_px;         /* blob area estimate, pixels                */
+    bc_q16_t shade[2];        /* first harmonic (cos, sin of the ray angle) of
+                                 slope / contrast around the outline, Q16     */
+    bc_q16_t shade_noise;     /* 1 sigma of each harmonic term from its scatter, Q16 */
+    bc_q16_t fit_pred_px;     /* outline RMS the pixel noise and edge slope predict, Q16 px */
+    bc_q16_t center_sigma[2]; /* 1 sigma of u and v from the outline fit, Q16 px; INT32_MAX: unknown */
+    int32_t center_rho;       /* correlation of u and v, Q30 (|rho| <= 2^30) */
     uint8_t has_3d;
     uint8_t correction; /* correction actually applied               */
     uint32_t flags;     /* enum bc_sphere_flag; 0 = trusted          */
@@ -336,6 +338,16 @@ int bc_otsu(const uint32_t hist[256], uint32_t *t_out, uint32_t *mean_lo, uint32
  * at least 5 inliers. If resid2 is non-NULL it receives every point's squared
  * Sampson distance, px^2 in Q16 (saturated at INT32_MAX). */
 int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms, int32_t *resid2);
+
+/* The 1 sigma of a fitted centre (cx, cy) from the inliers of pts[0..n):
+ * sigma (Q16 px) is the normal scatter of one point; free_shape selects the
+ * ellipse's 5 parameters (centre, size, axes and angle) against the cone's 3
+ * (centre, size). Writes sig[0], sig[1] (1 sigma of u and v, Q16 px) and rho
+ * (their correlation, Q30); both sigmas are INT32_MAX (and rho 0) when the
+ * geometry determines no centre (too few points, a degenerate arc). See
+ * bc_fit.c for the model and the bounds. */
+int bc_center_cov(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q16_t cy, int free_shape, bc_q16_t sigma,
+                  bc_q16_t sig[2], int32_t *rho);
 
 /* Pixel (Q16) to normalised undistorted coordinates (Q30), iterative
  * inversion of OpenCV's radial-tangential model (20 fixed-point iterations,
