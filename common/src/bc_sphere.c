@@ -14,6 +14,8 @@
  * a pixel axis, so the residual alone understates the centre's scatter on
  * clean frames (docs/accuracy.md, the centre's 1 sigma). */
 #define LOCATOR_Q16 655
+#define LIT_MEAN_Q16 3277 /* 0.05 */
+#define LIT_SIGMA_Q16 655 /* 0.01 px */
 
 /* 5-degree bin (0..71) of the direction (dx, dy), by octant symmetry and
  * tan(5 k deg) in Q16: no division, no arctangent. */
@@ -61,6 +63,59 @@ static uint32_t arc_coverage(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q1
     return c * 5u;
 }
 
+/* Near-coaxial light (a ring light, a lamp beside the lens): the limb
+ * darkening all round (the interior rises inward like sqrt(depth) from the
+ * outline) pulls every outline point inwards by delta, symmetric, so the
+ * shade harmonic does not see it, but the cone's half-angle comes out small
+ * and, through the perspective, the exact centre moves outwards (up to
+ * 0.03 px per px of delta at the frame's corners). delta = COAX_K m^2 px from
+ * the mean interior rise m = shade_mean (POV-Ray, four lamps 60 mm around the
+ * lens and one 40 mm above it, 20-40 % ambient: delta / m^2 = 29-39, flat
+ * discs m < 0.004). The inliers move outward by delta in the normalised plane
+ * (delta / fx, delta / fy along the direction from their mean) and the cone is
+ * fitted again; a move of the centre beyond COAX_FLAG (0.05 px: 15 % of it is
+ * the model's spread) flags SHADED. Only for delta >= 1/256 px (m >= 0.011).
+ * Scaling: m <= 4 (Q16, 2^18), m^2 Q32 < 2^37, x COAX_K < 2^43; delta is capped
+ * at 4 px (Q16 2^18); delta x 1/f (Q46, < 2^42) >> 32 is Q30 via bc_mulshr;
+ * offsets from the mean are Q30 (< 2^31: |x| <= 1.5), squares < 2^62. */
+#define COAX_K 32
+#define COAX_FLAG_Q16 3277 /* 0.05 px */
+static int coaxial(const bc_camera *cam, bc_sphere *s, int64_t ifx, int64_t ify, bc_workspace *ws, size_t m,
+                   int64_t *xc, int64_t *yc, int64_t *sa, int64_t wd[3])
+{
+    int64_t *xs = ws->cone_x, *ys = ws->cone_y, mx = 0, my = 0, d, dxn, dyn;
+    bc_q16_t u0 = s->u, v0 = s->v;
+    size_t i;
+    if (s->shade_mean <= 0) return BC_OK;
+    d = ((int64_t)COAX_K * s->shade_mean * s->shade_mean) >> 16; /* Q16 px */
+    if (d < BC_Q16_ONE / 256) return BC_OK;
+    if (d > (int64_t)4 * BC_Q16_ONE) d = (int64_t)4 * BC_Q16_ONE;
+    BC_TRY(bc_mulshr(d, ifx, 32, &dxn));
+    BC_TRY(bc_mulshr(d, ify, 32, &dyn));
+    for (i = 0; i < m; i++) {
+        mx += xs[i];
+        my += ys[i];
+    }
+    mx /= (int64_t)m;
+    my /= (int64_t)m;
+    for (i = 0; i < m; i++) {
+        int64_t ex = xs[i] - mx, ey = ys[i] - my;
+        int64_t r = (int64_t)bc_isqrt64((uint64_t)(ex * ex) + (uint64_t)(ey * ey)); /* Q30 */
+        if (r <= 0) continue;
+        xs[i] += dxn * ex / r; /* |dxn| <= 2^28 (4 px / 16 px), |ex| < 2^31: < 2^59 */
+        ys[i] += dyn * ey / r;
+    }
+    BC_TRY(bc_cone_fit(xs, ys, ws->cone_n, m, xc, yc, sa, wd));
+    BC_TRY(bc_distort_q30(cam, *xc, *yc, &s->u, &s->v));
+    {
+        int64_t du = (int64_t)s->u - u0, dv = (int64_t)s->v - v0;
+        if ((du >> 4) * (du >> 4) + (dv >> 4) * (dv >> 4) >
+            ((int64_t)COAX_FLAG_Q16 >> 4) * (COAX_FLAG_Q16 >> 4))
+            s->flags |= BC_FLAG_SHADED;
+    }
+    return BC_OK;
+}
+
 /* Centre of the sphere image by the selected correction. */
 static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
 {
@@ -89,6 +144,7 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
         }
         BC_TRY(bc_cone_fit(xs, ys, ws->cone_n, m, &xc, &yc, &sa, wd));
         BC_TRY(bc_distort_q30(cam, xc, yc, &s->u, &s->v));
+        BC_TRY(coaxial(cam, s, ifx, ify, ws, m, &xc, &yc, &sa, wd));
         {
             int64_t t;
             BC_TRY(bc_mulshr(xc, cam->fx, 30, &t));
@@ -220,6 +276,7 @@ static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
     }
     if (k < 8 || scc <= 0 || sss <= 0) return;
     m = sr / (int64_t)k;
+    s->shade_mean = (bc_q16_t)m; /* |m| <= 4 in Q16 */
     /* sum (r - m) c = src - m sc (Q46); divide by scc (Q30) -> Q16 */
     s->shade[0] = (bc_q16_t)((src - m * sc) / scc);
     s->shade[1] = (bc_q16_t)((srs - m * ss) / sss);
@@ -355,6 +412,14 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
         return;
     }
     center_sigma(p, ws, n, s);
+    /* A lit outline (the interior rises all round: m >= 0.05; flat and backlit
+     * discs stay below 0.004) is trusted to 0.02 px only with a 1 sigma within
+     * 0.01 px: under a ring light the lamps' pattern around the outline leaves
+     * 0.01-0.03 px that neither the harmonic nor the coaxial model sees, and the
+     * residual it leaves is what raises the 1 sigma (docs/accuracy.md). */
+    if (s->shade_mean >= LIT_MEAN_Q16 &&
+        (s->center_sigma[0] > LIT_SIGMA_Q16 || s->center_sigma[1] > LIT_SIGMA_Q16))
+        s->flags |= BC_FLAG_SHADED;
 }
 
 static uint32_t popcount32(uint32_t v)

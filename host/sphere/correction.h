@@ -9,7 +9,8 @@ namespace ballcal
 {
 struct FitCorrectionOpts {
     std::string pairs, out, base;
-    std::string camera; // CAM.yaml: its K, distortion and size go into PARAMS.json; its (cx, cy) is the principal
+    std::string
+        camera; // CAM.yaml: its K, distortion and size go into PARAMS.json; its (cx, cy) is the principal
     std::string report; // the fit's report (JSON) beside PARAMS.json; empty: none (--json prints it)
     std::vector<double> principal; // cx, cy
     PolyFitLimits limits;

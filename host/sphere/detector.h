@@ -159,6 +159,7 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");
     num("cos", s.shade[0]);
+    num("mean", s.shade_mean);
     num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
     num("sigma", s.shade_noise);
     num("sin", s.shade[1]);

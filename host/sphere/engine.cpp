@@ -93,6 +93,7 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
         for (int k = 0; k < 3; k++) o.center_mm[size_t(k)] = q16(s.center_mm[k]);
         o.shade = {q16(s.shade[0]), q16(s.shade[1])};
         o.shade_noise = q16(s.shade_noise);
+        o.shade_mean = q16(s.shade_mean);
         o.fit_pred = q16(s.fit_pred_px);
         if (s.center_sigma[0] != INT32_MAX && s.center_sigma[1] != INT32_MAX) {
             const double su = q16(s.center_sigma[0]), sv = q16(s.center_sigma[1]);
@@ -400,6 +401,7 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     }
     if (scc <= 0 || sss <= 0) return;
     s.shade = {a / scc, b / sss};
+    s.shade_mean = m;
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
     if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
         s.flags |= BC_FLAG_SHADED;

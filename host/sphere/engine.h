@@ -23,7 +23,8 @@ struct SphereOut {
     std::array<double, 3> center_mm{};
     std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
     double shade_noise = 0;
-    double fit_pred = 0; // outline RMS the pixel noise and edge slope predict, px (bc_sphere.fit_pred_px)
+    double shade_mean = 0; // mean slope / contrast around the outline (bc_sphere.shade_mean)
+    double fit_pred = 0;   // outline RMS the pixel noise and edge slope predict, px (bc_sphere.fit_pred_px)
     // the covariance of (u, v), input pixels^2: c_uu, c_uv, c_vv (has_cov: the centre has one; the core's
     // from its outline fit, bc_center_cov)
     bool has_cov = false;

@@ -96,7 +96,8 @@ void write_overlay(const std::string &dir, const std::string &image, const Image
     } catch (const cv::Exception &) { // OpenCV's text is not for the user
         ok = false;
     }
-    if (!ok) input_error(path, "cannot write the overlay (is the overlay directory writable, the disk full?)");
+    if (!ok)
+        input_error(path, "cannot write the overlay (is the overlay directory writable, the disk full?)");
 }
 
 } // namespace ballcal

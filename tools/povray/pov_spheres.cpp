@@ -18,9 +18,10 @@
 //      --shade mixes in a Lambertian term from a light above the camera, so that the sphere's
 //      grey falls off towards one side.
 //      Bench lighting instead of emission: --lamp X Y Z puts a point lamp at that camera-frame
-//      position (mm), the spheres matte (diffuse share --diffuse, the rest ambient) with an
-//      optional Phong highlight (--phong, --phong-size). --stems F holds every sphere on a
-//      cylinder of F times its diameter running down and out of the frame (grey --stem-fg).
+//      position (mm; given again, more lamps sharing the light: a ring light), the spheres matte (diffuse
+//      share --diffuse, the rest ambient) with an optional Phong highlight (--phong, --phong-size). --stems F
+//      holds every sphere on a cylinder of F times its diameter running down and out of the frame (grey
+//      --stem-fg).
 //   1b. --vignette V multiplies the whole frame by 1 - V (r / r_corner)^2 (a backlight or lens
 //      falloff), --gradient G by 1 + G (x / (W-1) - 0.5).
 //   2. If distortion is set, every pixel of the distorted high-resolution frame is mapped back to
@@ -242,7 +243,12 @@ void write_pov(const Opts &o, const std::vector<Sphere> &sph, const std::string 
     } else {
         // A point lamp: fg where the surface faces it, fg * (1 - diffuse) in its shadow side.
         f << "global_settings { ambient_light rgb 1 }\n";
-        f << "light_source { <" << o.lamp[0] << "," << -o.lamp[1] << "," << o.lamp[2] << "> rgb 1 }\n";
+        // several lamps (--lamp given again: a ring light) share the light, so that the lit grey
+        // where all of them face the surface is fg, as one lamp's is
+        const size_t nl = o.lamp.size() / 3;
+        for (size_t k = 0; k < nl; k++)
+            f << "light_source { <" << o.lamp[3 * k] << "," << -o.lamp[3 * k + 1] << "," << o.lamp[3 * k + 2]
+              << "> rgb " << 1.0 / double(nl) << " }\n";
         finish = "finish { emission 0 ambient " + std::to_string(1.0 - o.diffuse) + " diffuse " +
                  std::to_string(o.diffuse) + " brilliance 1";
         if (o.phong > 0)
@@ -345,8 +351,11 @@ int main(int argc, char **argv)
     app.add_option("--supersample", o.supersample, "render at this many times the resolution");
     app.add_option("--bits", o.bits, "8, or 10/12/14/16 (LSB-aligned in a 16-bit PNG)")
         ->check(CLI::IsMember({8, 10, 12, 14, 16}));
-    app.add_option("--lamp", o.lamp, "point lamp at camera-frame X Y Z, mm (matte spheres, no emission)")
-        ->expected(3);
+    app.add_option("--lamp", o.lamp,
+                   "point lamp at camera-frame X Y Z, mm (matte spheres, no emission); again for more "
+                   "lamps (a ring light), which share the light")
+        ->expected(3)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     app.add_option("--diffuse", o.diffuse, "with --lamp: Lambertian share of the grey, the rest ambient");
     app.add_option("--phong", o.phong, "with --lamp: Phong highlight strength (0 = matte)");
     app.add_option("--phong-size", o.phong_size, "with --lamp: Phong exponent");
@@ -359,6 +368,7 @@ int main(int argc, char **argv)
         "these spheres instead of a random scene: X Y Z R for each, camera frame (x right, y down, "
         "z forward), mm");
     CLI11_PARSE(app, argc, argv);
+    if (o.lamp.size() % 3) pov::die("pov_spheres", "--lamp takes X Y Z for each lamp");
     if (o.spheres.size() % 4) pov::die("pov_spheres", "--spheres takes X Y Z R for each sphere");
 
     pov::make_dir("pov_spheres", o.out);

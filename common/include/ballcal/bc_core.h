@@ -147,6 +147,8 @@ typedef struct bc_sphere {
     bc_q16_t shade[2];        /* first harmonic (cos, sin of the ray angle) of
                                  slope / contrast around the outline, Q16     */
     bc_q16_t shade_noise;     /* 1 sigma of each harmonic term from its scatter, Q16 */
+    bc_q16_t shade_mean;      /* mean of slope / contrast over the outline, Q16: the interior's rise
+                                 all round (limb darkening under near-coaxial light) */
     bc_q16_t fit_pred_px;     /* outline RMS the pixel noise and edge slope predict, Q16 px */
     bc_q16_t center_sigma[2]; /* 1 sigma of u and v from the outline fit, Q16 px; INT32_MAX: unknown */
     int32_t center_rho;       /* correlation of u and v, Q30 (|rho| <= 2^30) */
