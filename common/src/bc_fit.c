@@ -253,9 +253,11 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
  * (or column) as the inlier before them reuse its pixels (rays denser than the
  * outline's pixels, at the diagonals and on small spheres): they are not
  * counted in m_eff.
- * Scaling and overflow: offsets are Q16 px (< 2^30: frames <= 8192 px), their
- * squares < 2^60; points within 1 px of the centre are skipped. Directions
- * c, s and the harmonics are Q30 (|.| <= 1); products >> 30 are Q30 and their
+ * Scaling and overflow: offsets are Q16 px (< 2^30: frames <= 8192 px); each is
+ * divided by the outline's mean radius (one division a sphere) and made a unit
+ * vector by Newton steps (no root or division a point); points outside 0.5-1.5
+ * times that radius are skipped (not an outline of this centre). Directions
+ * c, s and the harmonics are Q15 (|.| <= 1); products are Q30 and their
  * sums over <= 1024 points < 2^40, divided by m to Q30 (<= 1) for ldl_solve,
  * whose solutions (entries of the inverse, < 2^33 before ldl_solve's overflow
  * refusal) are Q30. sigma is clamped to 256 px (Q16 < 2^24), so sigma^2 is Q32
@@ -265,28 +267,65 @@ int bc_fit_ellipse(const bc_edge_pt *pts, size_t n, bc_ellipse *e, bc_q16_t *rms
 int bc_center_cov(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q16_t cy, int free_shape, bc_q16_t sigma,
                   bc_q16_t sig[2], int32_t *rho)
 {
-    int64_t M[5][5], e[5], col[2][5], var[3];
+    int64_t M[5][5], e[5], col[2][5], var[3], R, invR;
     int np = free_shape ? 5 : 3, a, c, k;
     size_t i, m = 0, meff = 0, prev = n;
     if (!pts || !sig || !rho || n > BC_MAX_EDGE_POINTS) return BC_ERR_ARG;
     sig[0] = sig[1] = INT32_MAX;
     *rho = 0;
     bc_memset(M, 0, sizeof M);
+    /* the outline's mean radius R (offsets Q8 px, squares Q16 < 2^44, sums < 2^54) and 2^46 / R */
+    {
+        uint64_t r2 = 0;
+        size_t cnt = 0;
+        for (i = 0; i < n; i++) {
+            int64_t dx = ((int64_t)pts[i].x - cx) / 256, dy = ((int64_t)pts[i].y - cy) / 256;
+            if (!pts[i].inlier || bc_abs64(dx) >= ((int64_t)1 << 22) || bc_abs64(dy) >= ((int64_t)1 << 22))
+                continue;
+            r2 += (uint64_t)(dx * dx + dy * dy);
+            cnt++;
+        }
+        if (cnt == 0) return BC_OK;
+        R = (int64_t)bc_isqrt64((r2 / cnt) << 16); /* Q16 px */
+        if (R < BC_Q16_ONE || bc_div_shift(1, R, 46, &invR) != BC_OK) return BC_OK;
+    }
     for (i = 0; i < n; i++) {
-        int64_t dx, dy, r, j[5];
+        int64_t dx, dy, t, g = (int64_t)1 << 28, j[5] = {0, 0, 0, 0, 0};
+        int it;
         if (!pts[i].inlier) continue;
         dx = (int64_t)pts[i].x - cx;
         dy = (int64_t)pts[i].y - cy;
         if (bc_abs64(dx) >= ((int64_t)1 << 30) || bc_abs64(dy) >= ((int64_t)1 << 30)) continue;
-        r = (int64_t)bc_isqrt64((uint64_t)(dx * dx) + (uint64_t)(dy * dy)); /* Q16 px */
-        if (r < BC_Q16_ONE) continue;
-        j[0] = dx * BC_Q30_ONE / r; /* |dx| 2^30 < 2^60 */
-        j[1] = dy * BC_Q30_ONE / r;
-        j[2] = BC_Q30_ONE;
-        j[3] = (j[0] * j[0] - j[1] * j[1]) >> 30; /* cos 2 phi */
-        j[4] = (j[0] * j[1]) >> 29;               /* sin 2 phi */
-        for (a = 0; a < np; a++)
-            for (c = a; c < np; c++) M[a][c] += (j[a] * j[c]) >> 30;
+        /* (dx, dy) / R, Q30 (< 2^58 before the shift), then made a unit vector by three Newton steps
+         * for 1 / sqrt(t), t = |.|^2 in Q28, g Q28 from 1: points at 0.5-1.5 R only (t 0.25-2.25, g <=
+         * 2^29.1, g^2 t < 2^60, every product < 2^60) */
+        j[0] = (dx * invR) >> 16;
+        j[1] = (dy * invR) >> 16;
+        if (bc_abs64(j[0]) > ((int64_t)3 << 29) || bc_abs64(j[1]) > ((int64_t)3 << 29)) continue;
+        t = (j[0] * j[0] + j[1] * j[1]) >> 32;
+        if (t < ((int64_t)1 << 26) || t > ((int64_t)9 << 26)) continue;
+        for (it = 0; it < 2; it++) g = (g * (((int64_t)3 << 28) - ((t * ((g * g) >> 28)) >> 28))) >> 29;
+        /* the row of J in Q15 (c, s, 1, cos 2 phi, sin 2 phi: |.| <= 1), its products Q30 */
+        j[0] = (j[0] * g) >> 43;
+        j[1] = (j[1] * g) >> 43;
+        j[3] = (j[0] * j[0] - j[1] * j[1]) >> 15;
+        j[4] = (j[0] * j[1]) >> 14;
+        M[0][0] += j[0] * j[0];
+        M[0][1] += j[0] * j[1];
+        M[0][2] += j[0] << 15;
+        M[1][1] += j[1] * j[1];
+        M[1][2] += j[1] << 15;
+        if (np == 5) {
+            M[0][3] += j[0] * j[3];
+            M[0][4] += j[0] * j[4];
+            M[1][3] += j[1] * j[3];
+            M[1][4] += j[1] * j[4];
+            M[2][3] += j[3] << 15;
+            M[2][4] += j[4] << 15;
+            M[3][3] += j[3] * j[3];
+            M[3][4] += j[3] * j[4];
+            M[4][4] += j[4] * j[4];
+        }
         m++;
         /* the same row (y on a pixel centre) or column as the inlier before */
         if (!(prev < n && ((pts[prev].y == pts[i].y && (pts[i].y & 0xFFFF) == 0) ||
@@ -295,6 +334,7 @@ int bc_center_cov(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q16_t cy, int
         prev = i;
     }
     if (m < (size_t)np + 2 || meff < (size_t)np + 1) return BC_OK; /* saturated: too few to say */
+    M[2][2] = (int64_t)m << 30;
     for (a = 0; a < np; a++)
         for (c = a; c < np; c++) M[c][a] = M[a][c] = M[a][c] / (int64_t)m;
     for (k = 0; k < 2; k++) {

@@ -496,6 +496,28 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
         if (!cone_fit_d(xs, ys, xc, yc, sa, dir)) return false;
         double xd, yd;
         lens::distort(cam, xc, yc, xd, yd);
+        // the core's coaxial(): the inliers moved out by 32 m^2 px (at most 4) and the cone fitted again
+        const double dl = std::min(32 * s.shade_mean * s.shade_mean, 4.0);
+        if (s.shade_mean > 0 && dl >= 1.0 / 256) {
+            double mx = 0, my = 0;
+            for (size_t i = 0; i < xs.size(); i++) {
+                mx += xs[i];
+                my += ys[i];
+            }
+            mx /= double(xs.size());
+            my /= double(ys.size());
+            for (size_t i = 0; i < xs.size(); i++) {
+                const double r = std::hypot(xs[i] - mx, ys[i] - my);
+                if (r <= 0) continue;
+                xs[i] += dl / cam.fx * (xs[i] - mx) / r;
+                ys[i] += dl / cam.fy * (ys[i] - my) / r;
+            }
+            const double u0 = cam.fx * xd + cam.cx, v0 = cam.fy * yd + cam.cy;
+            if (!cone_fit_d(xs, ys, xc, yc, sa, dir)) return false;
+            lens::distort(cam, xc, yc, xd, yd);
+            if (std::hypot(cam.fx * xd + cam.cx - u0, cam.fy * yd + cam.cy - v0) > 3277 / 65536.0)
+                s.flags |= BC_FLAG_SHADED;
+        }
         s.u = cam.fx * xd + cam.cx;
         s.v = cam.fy * yd + cam.cy;
         s.u_und = cam.fx * xc + cam.cx;
@@ -597,6 +619,10 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         655 / 65536.0); // the locator's own 0.01 px (LOCATOR_Q16 in bc_sphere.c)
     s.has_cov = center_cov_d(px, py, use, el.cx, el.cy, p.correction != BC_CORR_EXACT, std::min(sig, 256.0),
                              s.center_cov);
+    // a lit outline is trusted with a 1 sigma within 0.01 px only (LIT_MEAN_Q16, LIT_SIGMA_Q16)
+    if (s.shade_mean >= 3277 / 65536.0 &&
+        (!s.has_cov || std::max(s.center_cov[0], s.center_cov[2]) > std::pow(655 / 65536.0, 2)))
+        s.flags |= BC_FLAG_SHADED;
     return s;
 }
 

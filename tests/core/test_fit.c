@@ -207,6 +207,102 @@ static void test_lens_roundtrip(void **st)
         }
 }
 
+/* The centre's 1 sigma (bc_center_cov) against the double computation of the
+ * same linearised model: sigma^2 / m_eff x the (u, v) block of the inverse of
+ * the mean of J J^T, J = (c, s, 1[, cos 2phi, sin 2phi]). */
+static void cov_ref(size_t n, double cx, double cy, int np, double sigma, double meff, double out[3])
+{
+    double M[5][10];
+    size_t i;
+    int a, c, k, m = 0;
+    memset(M, 0, sizeof M);
+    for (i = 0; i < n; i++) {
+        double dx = pts[i].x / 65536.0 - cx, dy = pts[i].y / 65536.0 - cy, r = hypot(dx, dy), j[5];
+        j[0] = dx / r;
+        j[1] = dy / r;
+        j[2] = 1;
+        j[3] = j[0] * j[0] - j[1] * j[1];
+        j[4] = 2 * j[0] * j[1];
+        for (a = 0; a < np; a++)
+            for (c = 0; c < np; c++) M[a][c] += j[a] * j[c];
+        m++;
+    }
+    for (a = 0; a < np; a++) {
+        for (c = 0; c < np; c++) M[a][c] /= m;
+        M[a][np + a] = 1;
+    }
+    for (k = 0; k < np; k++) { /* Gauss-Jordan, SPD: no pivoting */
+        double d = M[k][k];
+        for (c = 0; c < 2 * np; c++) M[k][c] /= d;
+        for (a = 0; a < np; a++) {
+            double f = M[a][k];
+            if (a == k) continue;
+            for (c = 0; c < 2 * np; c++) M[a][c] -= f * M[k][c];
+        }
+    }
+    out[0] = sigma * sigma / meff * M[0][np];
+    out[1] = sigma * sigma / meff * M[0][np + 1];
+    out[2] = sigma * sigma / meff * M[1][np + 1];
+}
+
+static void cov_case(size_t n, double cx, double cy, int free_shape, double sigma, double meff)
+{
+    bc_q16_t sig[2];
+    int32_t rho;
+    double ref[3], su, sv;
+    assert_ok(bc_center_cov(pts, n, (bc_q16_t)llround(cx * 65536), (bc_q16_t)llround(cy * 65536), free_shape,
+                            (bc_q16_t)llround(sigma * 65536), sig, &rho));
+    cov_ref(n, cx, cy, free_shape ? 5 : 3, sigma, meff, ref);
+    su = sqrt(ref[0]);
+    sv = sqrt(ref[2]);
+    assert_true(fabs(sig[0] / 65536.0 - su) <= 0.01 * su + 2e-5);
+    assert_true(fabs(sig[1] / 65536.0 - sv) <= 0.01 * sv + 2e-5);
+    assert_true(fabs(rho / 1073741824.0 - ref[1] / (su * sv)) <= 0.01);
+}
+
+static void test_center_cov(void **st)
+{
+    bc_q16_t sig[2];
+    int32_t rho;
+    size_t i, n;
+    (void)st;
+    /* a full circle: sigma sqrt(2 / n) on each axis for both models, no correlation */
+    n = ellipse_pts(300.3, 200.7, 30, 30, 0, 360, 200);
+    assert_ok(bc_center_cov(pts, n, 300.3 * 65536, 200.7 * 65536, 0, 0.05 * 65536, sig, &rho));
+    assert_true(fabs(sig[0] / 65536.0 - 0.005) < 5e-5 && fabs(sig[1] / 65536.0 - 0.005) < 5e-5);
+    assert_true(abs(rho) < (1 << 30) / 100);
+    cov_case(n, 300.3, 200.7, 0, 0.05, 200);
+    cov_case(n, 300.3, 200.7, 1, 0.05, 200);
+    /* an ellipse, a half and a quarter arc: the open side's sigma grows, more so with a free shape */
+    n = ellipse_pts(500, 400, 40, 36, 30, 360, 240);
+    cov_case(n, 500, 400, 1, 0.03, 240);
+    n = ellipse_pts(500, 400, 40, 40, 0, 180, 120);
+    cov_case(n, 500, 400, 0, 0.03, 120);
+    cov_case(n, 500, 400, 1, 0.03, 120);
+    n = ellipse_pts(500, 400, 40, 40, 0, 90, 60);
+    cov_case(n, 500, 400, 0, 0.03, 60);
+    assert_ok(bc_center_cov(pts, n, 500 << 16, 400 << 16, 0, 0.03 * 65536, sig, &rho));
+    assert_true(sig[0] > 5 * 0.03 * 65536 * sqrt(2.0 / 60)); /* a quarter arc: far beyond a circle's */
+    assert_true(rho > 0);                                    /* both along the arc's open bisector */
+    /* every point twice on the same pixel row (rays denser than the outline's rows): half the points count */
+    n = ellipse_pts(300, 200, 30, 30, 0, 360, 100);
+    for (i = n; i-- > 0;) {
+        pts[2 * i] = pts[i];
+        pts[2 * i].y = (pts[i].y + 32768) & ~0xFFFF;
+        pts[2 * i + 1] = pts[2 * i];
+    }
+    cov_case(2 * n, 300, 200, 0, 0.05, (double)n);
+    /* too few points, or all on one point: no sigma */
+    n = ellipse_pts(300, 200, 30, 30, 0, 360, 4);
+    assert_ok(bc_center_cov(pts, n, 300 << 16, 200 << 16, 0, 0.05 * 65536, sig, &rho));
+    assert_int_equal(sig[0], INT32_MAX);
+    assert_int_equal(sig[1], INT32_MAX);
+    n = ellipse_pts(300, 200, 30, 30, 0, 2, 40); /* a 2 degree arc: next to no centre */
+    assert_ok(bc_center_cov(pts, n, 300 << 16, 200 << 16, 1, 0.05 * 65536, sig, &rho));
+    assert_true(sig[0] > 100 * 65536 || sig[1] > 100 * 65536);
+    assert_err(bc_center_cov(pts, BC_MAX_EDGE_POINTS + 1, 0, 0, 0, 1, sig, &rho), BC_ERR_ARG);
+}
+
 static void test_poly_table1_signs(void **st)
 {
     /* Gu 2012's Table 2 coefficients in bc_poly units (1024 px offsets). */
@@ -244,6 +340,7 @@ int main(void)
         cmocka_unit_test(test_ellipse_exact),       cmocka_unit_test(test_ellipse_refuses_degenerate),
         cmocka_unit_test(test_cone_exact_geometry), cmocka_unit_test(test_cone_refuses_degenerate),
         cmocka_unit_test(test_lens_roundtrip),      cmocka_unit_test(test_poly_table1_signs),
+        cmocka_unit_test(test_center_cov),
     };
     return cmocka_run_group_tests_name("fit", tests, NULL, NULL);
 }
