@@ -270,7 +270,7 @@ static void test_center_cov(void **st)
     n = ellipse_pts(300.3, 200.7, 30, 30, 0, 360, 200);
     assert_ok(bc_center_cov(pts, n, 300.3 * 65536, 200.7 * 65536, 0, 0.05 * 65536, sig, &rho));
     assert_true(fabs(sig[0] / 65536.0 - 0.005) < 5e-5 && fabs(sig[1] / 65536.0 - 0.005) < 5e-5);
-    assert_true(abs(rho) < (1 << 30) / 100);
+    assert_true(rho < (1 << 30) / 100 && rho > -(1 << 30) / 100);
     cov_case(n, 300.3, 200.7, 0, 0.05, 200);
     cov_case(n, 300.3, 200.7, 1, 0.05, 200);
     /* an ellipse, a half and a quarter arc: the open side's sigma grows, more so with a free shape */
@@ -291,7 +291,12 @@ static void test_center_cov(void **st)
         pts[2 * i].y = (pts[i].y + 32768) & ~0xFFFF;
         pts[2 * i + 1] = pts[2 * i];
     }
-    cov_case(2 * n, 300, 200, 0, 0.05, (double)n);
+    {
+        size_t distinct = 1;
+        for (i = 1; i < 2 * n; i++) distinct += pts[i].y != pts[i - 1].y;
+        assert_true(distinct <= n && distinct > n / 2);
+        cov_case(2 * n, 300, 200, 0, 0.05, (double)distinct);
+    }
     /* too few points, or all on one point: no sigma */
     n = ellipse_pts(300, 200, 30, 30, 0, 360, 4);
     assert_ok(bc_center_cov(pts, n, 300 << 16, 200 << 16, 0, 0.05 * 65536, sig, &rho));

@@ -79,16 +79,21 @@ void test_sigma_against_truth(void **)
     // The 2-D normal puts 1.1 % beyond 3 sigma and E[d^2] / 2 = 1. The stated sigma is the larger of the
     // residual and the noise's prediction, plus the locator's own 0.01 px a point: between 0.5 and 1.3
     // here (docs/accuracy.md), never under-stated to more than 2 % beyond 3 sigma.
+    Tally all;
     for (const double noise : {1.0, 4.0})
         for (const bool stems : {false, true}) {
-            const Tally t = measure(noise, stems, 4);
+            const Tally t = measure(noise, stems, 6);
             const double mean = t.d2 / 2 / t.n, share = 100.0 * t.beyond3 / t.n;
             print_message("%s, noise %.0f DN: %d trusted, beyond 3 sigma %.1f %%, E[d^2]/2 %.2f\n",
                           stems ? "stems" : "full discs", noise, t.n, share, mean);
-            assert_true(t.n >= 30);
-            assert_true(share <= 2.0);
+            assert_true(t.n >= 40);
+            assert_true(share <= 4.0); // at most 2 of 40-72 spheres
             assert_true(mean >= 0.4 && mean <= 1.5);
+            all.n += t.n;
+            all.beyond3 += t.beyond3;
         }
+    print_message("all: %d trusted, beyond 3 sigma %.1f %%\n", all.n, 100.0 * all.beyond3 / all.n);
+    assert_true(100.0 * all.beyond3 / all.n <= 2.0);
 }
 
 void test_sigma_partial_arc_and_reference(void **)

@@ -46,6 +46,13 @@ void differential(const bcr_scene &s, const char *what)
                 std::max(worst, std::hypot(a.spheres[i].u - b.spheres[i].u, a.spheres[i].v - b.spheres[i].v));
             assert_int_equal(a.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT),
                              b.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT));
+            // the centre's 1 sigma (bc_center_cov): the same to 2 % on either axis
+            assert_true(a.spheres[i].has_cov == b.spheres[i].has_cov);
+            for (size_t k : {size_t(0), size_t(2)})
+                if (a.spheres[i].has_cov)
+                    assert_true(std::fabs(std::sqrt(a.spheres[i].center_cov[k]) -
+                                          std::sqrt(b.spheres[i].center_cov[k])) <=
+                                0.02 * std::sqrt(b.spheres[i].center_cov[k]) + 2e-5);
         }
         print_message("%s (%s): fixed vs float worst %.5f px over %zu spheres\n", what, corr, worst,
                       a.spheres.size());
