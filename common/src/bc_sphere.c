@@ -86,7 +86,7 @@ static int coaxial(const bc_camera *cam, bc_sphere *s, int64_t ifx, int64_t ify,
     int64_t *xs = ws->cone_x, *ys = ws->cone_y, mx = 0, my = 0, d, dxn, dyn;
     bc_q16_t u0 = s->u, v0 = s->v;
     size_t i;
-    if (s->shade_mean <= 0) return BC_OK;
+    if (m == 0 || s->shade_mean <= 0) return BC_OK;
     d = ((int64_t)COAX_K * s->shade_mean * s->shade_mean) >> 16; /* Q16 px */
     if (d < BC_Q16_ONE / 256) return BC_OK;
     if (d > (int64_t)4 * BC_Q16_ONE) d = (int64_t)4 * BC_Q16_ONE;
