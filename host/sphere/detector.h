@@ -124,6 +124,8 @@ nlohmann::json sphere_json(const SphereOut &s);
 double record_value(double v);
 // j.dump() with every number in its shortest round-trip form (Grisu2's longer ones rewritten).
 std::string record_dump(const nlohmann::json &j);
+// v to 4 significant digits (the covariance's resolution in a record: its values reach 1e-7 px^2).
+double value_sig4(double v);
 
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
@@ -133,10 +135,17 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
 {
     const auto num = [&](const char *k, double v) { out.num(k, record_value(v)); };
     out.integer("arc_coverage_deg", s.arc_deg);
+    // the centre's covariance (px^2) and its 1 sigma along the worst direction, to 4 significant digits:
+    // variances of 1e-7 px^2 are below the Q16 step of record_value
+    const auto sig4 = [](double v) { return value_sig4(v); };
+    if (s.has_cov)
+        out.triple("center_cov_px2", std::array<double, 3>{sig4(s.center_cov[0]), sig4(s.center_cov[1]),
+                                                           sig4(s.center_cov[2])});
     if (s.has_3d)
         out.triple("center_mm",
                    std::array<double, 3>{record_value(s.center_mm[0]), record_value(s.center_mm[1]),
                                          record_value(s.center_mm[2])});
+    if (s.has_cov) out.num("center_sigma_px", sig4(cov_sigma_max(s.center_cov)));
     out.integer("contrast", s.contrast);
     out.integer("edge_points", s.edge_points);
     out.begin("ellipse");
@@ -152,6 +161,7 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");
     num("cos", s.shade[0]);
+    num("mean", s.shade_mean);
     num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
     num("sigma", s.shade_noise);
     num("sin", s.shade[1]);
