@@ -107,7 +107,8 @@ void add_detect(CLI::App *sphere, Run &run)
     det->add_option(
            "--correction", d.s.correction,
            "exact (cone, needs a camera) | poly (Gu 2012 eq. 12) | none (ellipse centre); default: the one "
-           "--params names (a file naming none: poly with a poly block, else exact with a camera, else none); "
+           "--params names (a file naming none: poly with a poly block, else exact with a camera, else "
+           "none); "
            "without --params, exact with --camera, else none")
         ->check(CLI::IsMember({"exact", "poly", "none"}));
     det->add_option("--radius-mm", d.s.radius_mm,
@@ -127,10 +128,14 @@ void add_detect(CLI::App *sphere, Run &run)
            "edge contrast below which a sphere is flagged low_contrast, DN at 8-bit scale (default 20, "
            "or the --params file's)")
         ->check(in(0, 255));
-    det->add_option("--refine", d.s.refine,
-                    "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "
-                    "light, ambient, background plane, edge blur; needs --camera); none (default)")
-        ->check(CLI::IsMember({"none", "photometric"}));
+    det->add_option(
+           "--refine", d.s.refine,
+           "auto (default): with --camera (exact correction), refit the centre of each sphere the core "
+           "flags shaded or model_mismatch to its pixels with a shaded-sphere model (lamp light, "
+           "ambient, background plane, edge blur); without a camera, the core's answer. "
+           "photometric: refit every sphere (needs --camera). none: the core's answer. Each "
+           "sphere's \"path\" says which its centre is")
+        ->check(CLI::IsMember({"auto", "none", "photometric"}));
     det->add_option(
         "--wand", d.s.wand,
         "WAND.json (sphere wand-simulate, docs/camcal.md): name each frame's balls by their radii and "

@@ -109,6 +109,7 @@ struct PyOut {
                             PyUnicode_FromStringAndSize(v[i].data(), Py_ssize_t(v[i].size())));
         put(k, l);
     }
+    void text(const char *k, const char *v) { put(k, PyUnicode_FromString(v)); }
     void triple(const char *k, const std::array<double, 3> &v)
     {
         PyObject *l = PyList_New(3);
@@ -157,7 +158,7 @@ int whole_arg(const py::handle &o, const std::string &key, int none_value)
 // The Detector's arguments: sphere detect's options by the names of the C API's keys, and checked by the
 // same make_detect_config (messages name radius_mm, not --radius-mm). min_contrast None: the params'.
 struct DetectArgs {
-    std::string camera, params, correction, engine = "fixed", polarity = "auto", refine = "none";
+    std::string camera, params, correction, engine = "fixed", polarity = "auto", refine = "auto";
     double radius_mm = 0;
     int bits = 0;
     std::optional<int> min_contrast;
@@ -191,7 +192,7 @@ class PyDetector
   public:
     explicit PyDetector(const DetectArgs &a)
         : det_(ballcal::make_detect_config(settings(a))),
-          record_spheres_(a.refine != "none") // photometric fits: the engine's JSON writes them
+          record_spheres_(det_.config().refines_any()) // photometric fits: the engine's JSON writes them
     {
         det_.set_record_spheres(record_spheres_);
     }
@@ -463,12 +464,14 @@ PYBIND11_MODULE(ballcal, m)
                      whole_arg(bits, "bits", 0), mc < 0 ? std::nullopt : std::optional<int>(mc), wand});
              }),
              py::arg("camera") = "", py::arg("params") = "", py::arg("correction") = "",
-             py::arg("engine") = "fixed", py::arg("polarity") = "auto", py::arg("refine") = "none",
+             py::arg("engine") = "fixed", py::arg("polarity") = "auto", py::arg("refine") = "auto",
              py::arg("radius_mm") = 0.0, py::arg("bits") = 0, py::arg("min_contrast") = py::none(),
              py::arg("wand") = "",
              "sphere detect's options by the C API's names: camera (CAM.yaml), params (PARAMS.json), "
              "correction (exact | poly | none), engine (fixed | float), polarity (auto | bright | dark), "
-             "refine (none | photometric), radius_mm (0..10000, 0: no 3D centre), bits (8..16, 0: from "
+             "refine (auto: with a camera, the spheres the core flags shaded or model_mismatch refined "
+             "photometrically, else the core's answer | none | photometric: every sphere), radius_mm "
+             "(0..10000, 0: no 3D centre), bits (8..16, 0: from "
              "the data), min_contrast (0..255 DN at 8-bit scale, None: the params'), wand (WAND.json: "
              "name the balls of each frame, as sphere detect --wand).")
         .def("detect", &PyDetector::detect, py::arg("image"), py::arg("name") = "frame", py::arg("bits") = 0,

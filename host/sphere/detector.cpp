@@ -28,6 +28,7 @@ struct JsonOut {
     void begin(const char *k) { at.push_back(&(top()[k] = json(json::value_t::object))); }
     void end() { at.pop_back(); }
     void names(const char *k, const std::vector<std::string> &v) { top()[k] = v; }
+    void text(const char *k, const char *v) { top()[k] = v; }
     void triple(const char *k, const std::array<double, 3> &v) { top()[k] = v; }
 };
 
@@ -58,6 +59,32 @@ double record_value(double v)
         if (std::fabs(d - v) < half_step) return d;
     }
     return v;
+}
+
+double sig_value(double v)
+{
+    if (!std::isfinite(v) || v == 0) return v;
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return std::strtod(buf, nullptr);
+}
+
+double center_sigma(const SphereOut &s)
+{
+    const double a = s.center_cov[0], b = s.center_cov[1], c = s.center_cov[2];
+    const double m = 0.5 * (a + c), d = std::sqrt(0.25 * (a - c) * (a - c) + b * b);
+    return std::sqrt(std::max(0.0, m + d));
+}
+
+bool DetectConfig::refines(uint32_t flags) const
+{
+    if (!refines_any()) return false;
+    return settings.refine == "photometric" || (flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH));
+}
+
+bool DetectConfig::refines_any() const
+{
+    return settings.refine != "none" && dp.camera && dp.correction == "exact";
 }
 
 json sphere_json(const SphereOut &s)
@@ -102,7 +129,7 @@ void check_settings(const DetectSettings &o, const Params &dp)
         throw UsageError(N(key) + " must be " + list + ", not '" + v + "'");
     };
     one_of("engine", o.engine, {"fixed", "float"});
-    one_of("refine", o.refine, {"none", "photometric"});
+    one_of("refine", o.refine, {"auto", "none", "photometric"});
     one_of("correction", dp.correction, {"exact", "poly", "none"});
     one_of("polarity", dp.polarity, {"auto", "bright", "dark"});
     check_detect_number(o, "radius_mm", o.radius_mm);
@@ -248,13 +275,24 @@ FrameReport Detector::measure(const Image &img, const std::string &name)
     FrameReport r;
     r.fo = c.settings.engine == "float" ? detect_float(img, c.bp, c.fixed_view, *ws_)
                                         : detect_fixed(img, c.bp, *ws_);
-    if (c.settings.refine == "photometric")
-        for (auto &s : r.fo.spheres) {
-            r.photo.push_back(refine_photometric(img, *c.dp.camera, s, *ws_));
-            apply_photometric(r.photo.back(), *c.dp.camera, c.dp.radius_mm, s);
-        }
+    refine(img, r);
     if (trace_) r.outlines = outlines(img.frame(), r.fo);
     return report(name, img.width, img.height, img.bits, std::move(r));
+}
+
+void Detector::refine(const Image &img, FrameReport &r)
+{
+    const DetectConfig &c = *cfg_;
+    bool any = false;
+    for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
+    if (!any) return;
+    r.photo.assign(r.fo.spheres.size(), PhotoFit{});
+    for (size_t k = 0; k < r.fo.spheres.size(); k++) {
+        SphereOut &s = r.fo.spheres[k];
+        if (!c.refines(s.flags)) continue;
+        r.photo[k] = refine_photometric(img, *c.dp.camera, s, *ws_);
+        apply_photometric(r.photo[k], *c.dp.camera, c.dp.radius_mm, s);
+    }
 }
 
 std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &fo)
@@ -285,12 +323,20 @@ FrameReport Detector::measure(const bc_frame &f, const std::string &name)
 {
     const DetectConfig &c = *cfg_;
     check_threshold(c, f.bits, name);
-    if (c.settings.engine == "fixed" && c.settings.refine == "none") {
+    if (c.settings.engine == "fixed") {
         FrameReport r;
         r.fo = detect_fixed(f, c.bp, *ws_);
+        bool any = false;
+        for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
+        if (any) refine(image_of(f), r); // the refinement reads an Image: copied only then
         if (trace_) r.outlines = outlines(f, r.fo);
         return report(name, f.width, f.height, f.bits, std::move(r));
     }
+    return measure(image_of(f), name);
+}
+
+Image Detector::image_of(const bc_frame &f)
+{
     Image img;
     img.width = f.width;
     img.height = f.height;
@@ -299,7 +345,7 @@ FrameReport Detector::measure(const bc_frame &f, const std::string &name)
     img.data.resize(row * f.height);
     const auto *src = static_cast<const uint8_t *>(f.data);
     for (uint32_t y = 0; y < f.height; y++) std::memcpy(&img.data[y * row], src + size_t(y) * f.stride, row);
-    return measure(img, name);
+    return img;
 }
 
 FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits,
@@ -354,14 +400,19 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
     for (size_t k = 0; k < fo.spheres.size(); k++) {
         if (record_spheres_) {
             json &sj = j["spheres"].emplace_back(sphere_json(fo.spheres[k]));
-            if (k < r.photo.size()) sj["photometric"] = photometric_json(r.photo[k]);
+            // a refinement tried on this sphere: its fit, or why there is none
+            if (k < r.photo.size() && (r.photo[k].ok || !r.photo[k].why.empty()))
+                sj["photometric"] = photometric_json(r.photo[k]);
+            if (!fo.spheres[k].photo_why.empty()) sj["photometric"]["why"] = fo.spheres[k].photo_why;
         }
-        if (fo.spheres[k].flags & ~BC_FLAGS_INFO)
+        if (fo.spheres[k].flags & ~BC_FLAGS_INFO) {
+            std::vector<std::string> why = flag_reasons(fo.spheres[k], bp.det.min_contrast);
+            if (!fo.spheres[k].photo_why.empty()) why.push_back(fo.spheres[k].photo_why);
             j["rejected"].push_back({{"sphere", k},
                                      {"u", record_value(fo.spheres[k].u)},
                                      {"v", record_value(fo.spheres[k].v)},
-                                     {"reasons", flag_reasons(fo.spheres[k], bp.det.min_contrast)}});
-        else
+                                     {"reasons", why}});
+        } else
             trusted++;
     }
     if (fo.too_small)

@@ -32,11 +32,14 @@ struct DetectSettings {
     std::string correction;       // exact | poly | none; empty: exact with a camera, poly with params only
     std::string engine = "fixed"; // fixed (the board's core) | float (the double reference)
     std::string polarity = "auto";
-    std::string refine = "none"; // none | photometric
-    double radius_mm = 0;        // 0..1e4 mm; > 0: the 3D centre too (exact correction)
-    int bits = 0;                // significant bits of 16-bit data, 8..16; 0: from the data
-    int min_contrast = -1;       // DN at 8-bit scale, 0..255; -1: the params' (default 20)
-    std::string wand;            // WAND.json: name the balls of each frame by their radii (needs a camera)
+    // auto: with a camera and exact correction, the spheres the core flags shaded or model_mismatch are
+    // refined photometrically (without a camera, the core's answer); none: the core's answer;
+    // photometric: every sphere refined (needs a camera)
+    std::string refine = "auto";
+    double radius_mm = 0;  // 0..1e4 mm; > 0: the 3D centre too (exact correction)
+    int bits = 0;          // significant bits of 16-bit data, 8..16; 0: from the data
+    int min_contrast = -1; // DN at 8-bit scale, 0..255; -1: the params' (default 20)
+    std::string wand;      // WAND.json: name the balls of each frame by their radii (needs a camera)
     OptionWords words = OptionWords::cli; // the caller's names for these, in messages
 };
 
@@ -58,6 +61,11 @@ struct DetectConfig {
     Params fixed_view;  // from_fixed(bp): the float engine's input, so it sees the board's numbers
     std::string source; // the params file, or "options": named in messages
     std::optional<Wand> wand;
+    // Whether a sphere with these flags is refined photometrically (--refine auto: shaded or
+    // model_mismatch, with a camera and exact correction; photometric: every sphere).
+    bool refines(uint32_t flags) const;
+    // Whether any sphere can be.
+    bool refines_any() const;
 };
 
 // Loads the camera and params the settings name and checks that they fit together. Throws UsageError
@@ -75,7 +83,7 @@ struct OutlineTrace {
 struct FrameReport {
     std::vector<OutlineTrace> outlines; // with set_trace(true): one per sphere
     FrameOut fo;
-    std::vector<PhotoFit> photo;    // --refine photometric: one per sphere
+    std::vector<PhotoFit> photo;    // one per sphere when any was refined (ok = false, why empty: not tried)
     nlohmann::json record;          // the --json object
     std::vector<std::string> notes; // a capacity of the core reached: stderr says it whatever the output
     std::string untrusted;          // why no sphere is trusted (empty when one is): the table's stderr note
@@ -108,6 +116,8 @@ class Detector
 
   private:
     FrameReport report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits, FrameReport r) const;
+    void refine(const Image &img, FrameReport &r);
+    static Image image_of(const bc_frame &f);
     std::shared_ptr<const DetectConfig> cfg_;
     std::vector<OutlineTrace> outlines(const bc_frame &f, const FrameOut &fo);
     std::unique_ptr<bc_workspace> ws_;
@@ -123,18 +133,32 @@ nlohmann::json sphere_json(const SphereOut &s);
 // same resolution. Every writer of a record (the JSON, Python's dicts and arrays) gives these.
 double record_value(double v);
 
+// A variance or a 1 sigma as the record gives it: 6 significant digits (its own scale: a Q16 step would
+// round a 1e-5 px^2 covariance away).
+double sig_value(double v);
+// The centre's 1 sigma: sqrt of the larger eigenvalue of center_cov, px.
+double center_sigma(const SphereOut &s);
+
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
-// out.names(key, const std::vector<std::string> &) and out.triple(key, const std::array<double, 3> &).
+// out.names(key, const std::vector<std::string> &), out.text(key, const char *) and
+// out.triple(key, const std::array<double, 3> &).
 // Keys come in sorted order, the order `--json` prints them.
 template <class Out> void sphere_fields(const SphereOut &s, Out &out)
 {
     const auto num = [&](const char *k, double v) { out.num(k, record_value(v)); };
     out.integer("arc_coverage_deg", s.arc_deg);
+    // the centre's 1 sigma: its covariance (u, v) in input px^2, and the larger axis, px (when known)
+    const bool cov = s.center_cov[0] > 0 && s.center_cov[2] > 0;
+    if (cov)
+        out.triple("center_cov_px2",
+                   std::array<double, 3>{sig_value(s.center_cov[0]), sig_value(s.center_cov[1]),
+                                         sig_value(s.center_cov[2])});
     if (s.has_3d)
         out.triple("center_mm",
                    std::array<double, 3>{record_value(s.center_mm[0]), record_value(s.center_mm[1]),
                                          record_value(s.center_mm[2])});
+    if (cov) out.num("center_sigma_px", sig_value(center_sigma(s)));
     out.integer("contrast", s.contrast);
     out.integer("edge_points", s.edge_points);
     out.begin("ellipse");
@@ -146,6 +170,8 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     out.end();
     num("fit_rms_px", s.fit_rms);
     out.names("flags", flag_names(s.flags));
+    // which measurement the centre is: the core's outline fit, or the host's photometric refinement
+    out.text("path", s.path == SpherePath::photometric ? "photometric" : "core");
     out.integer("rays", s.rays);
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");

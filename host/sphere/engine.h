@@ -14,6 +14,9 @@
 namespace ballcal
 {
 
+// Which measurement a sphere's centre is: the core's outline fit, or the host's photometric refinement.
+enum class SpherePath { core, photometric };
+
 struct SphereOut {
     double u = 0, v = 0, u_und = 0, v_und = 0;
     double ecx = 0, ecy = 0, ea = 0, eb = 0, eangle = 0;
@@ -24,6 +27,10 @@ struct SphereOut {
     std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
     double shade_noise = 0;
     uint32_t flags = 0;
+    // the centre's covariance (c_uu, c_uv, c_vv), input px^2; all 0: not known
+    double center_cov[3] = {0, 0, 0};
+    SpherePath path = SpherePath::core;
+    std::string photo_why; // a refinement tried and not applied: why (a reason of the record)
     // the accepted subpixel outline points, input pixels (detect_float only): what camera
     // calibration from spheres fits to
     std::vector<std::array<double, 2>> edge;

@@ -2,13 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include <Eigen/Dense>
-#include <ceres/ceres.h>
 
 #include "common/lens.h"
-#include "common/solver.h"
 #include "common/linalg.h"
 
 namespace ballcal
@@ -18,16 +17,20 @@ namespace
 {
 
 // 12-point Gauss-Legendre rule on [-1, 1].
-const double kGx[12] = {-0.9815606342467192, -0.9041172563704749, -0.7699026741943047, -0.5873179542866175,
+constexpr int kQ = 12;
+const double kGx[kQ] = {-0.9815606342467192, -0.9041172563704749, -0.7699026741943047, -0.5873179542866175,
                         -0.3678314989981802, -0.1252334085114689, 0.1252334085114689,  0.3678314989981802,
                         0.5873179542866175,  0.7699026741943047,  0.9041172563704749,  0.9815606342467192};
-const double kGw[12] = {0.0471753363865118, 0.1069393259953184, 0.1600783285433462, 0.2031674267230659,
+const double kGw[kQ] = {0.0471753363865118, 0.1069393259953184, 0.1600783285433462, 0.2031674267230659,
                         0.2334925365383548, 0.2491470458134028, 0.2491470458134028, 0.2334925365383548,
                         0.2031674267230659, 0.1600783285433462, 0.1069393259953184, 0.0471753363865118};
 
 constexpr double kBand = 5.0;     // half-width of the band around the outline, px
 constexpr int kSectors = 36;      // 10-degree sectors for dropping occluded parts
 constexpr double kBgScale = 0.01; // background plane coordinates: 100 px units
+constexpr double kSpread = 4.0;   // the edge spread's Gaussian is integrated over +-4 sigma
+constexpr int kParams = 11;       // g0 g1 alpha sigma | l0 l1 l2 A | b0 b1 b2
+constexpr double kInvSqrt2Pi = 0.3989422804014327;
 
 struct BandPixel {
     Eigen::Vector3d u; // unit ray of the pixel centre (undistorted)
@@ -39,63 +42,140 @@ struct BandPixel {
     int sector;
 };
 
-// One pixel's residual: model minus observation, DN.
-struct PixelCost {
-    const BandPixel *p;
-    const Eigen::Vector3d *w0, *e1, *e2;
+// The model's parameters: the cone's axis w = normalise(w0 + g0 e1 + g1 e2) and half-angle alpha, the
+// edge spread sigma, the light l (albedo x direction), the ambient A and the background plane b.
+using Vec = Eigen::Matrix<double, kParams, 1>;
+using Mat = Eigen::Matrix<double, kParams, kParams>;
+enum { G0 = 0, G1, ALPHA, SIGMA, L0, L1, L2, AMB, B0, B1, B2 };
 
-    template <typename T> bool operator()(const T *geo, const T *li, const T *bg, const T *sg, T *res) const
-    {
-        using std::atan2;
-        using std::cos;
-        using std::exp;
-        using std::sin;
-        using std::sqrt;
-        T w[3];
-        for (int i = 0; i < 3; i++) w[i] = (*w0)[i] + geo[0] * (*e1)[i] + geo[1] * (*e2)[i];
-        const T wn = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-        for (int i = 0; i < 3; i++) w[i] /= wn;
-        const T alpha = geo[2];
-        const Eigen::Vector3d &u = p->u;
-        const T c = u[0] * w[0] + u[1] * w[1] + u[2] * w[2];
-        T e[3];
-        for (int i = 0; i < 3; i++) e[i] = u[i] - c * w[i];
-        const T sn = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + 1e-30);
-        for (int i = 0; i < 3; i++) e[i] /= sn;
-        const T theta = atan2(sn, c);
-        const T delta = (alpha - theta) * p->k;
-        const T B = bg[0] + bg[1] * p->x + bg[2] * p->y;
-        const T sigma = sg[0];
-        const T S = delta + 4.0 * sigma;
-        if (!(S > 0.0)) {
-            res[0] = B - p->val;
-            return true;
-        }
-        const T D = 1.0 / sin(alpha);
-        const T rt = sqrt(S);
-        const T smax = 0.999 * alpha * p->k;
-        T acc = T(0);
-        for (int q = 0; q < 12; q++) {
-            const T tau = rt * (kGx[q] + 1.0) * 0.5;
-            const T wt = rt * kGw[q] * 0.5;
-            T s = tau * tau;
-            if (s > smax) s = smax;
-            const T th = alpha - s / p->k;
-            const T ct = cos(th), st = sin(th);
-            T disc = 1.0 - D * D * st * st;
-            if (disc < 1e-12) disc = T(1e-12);
-            const T lam = D * ct - sqrt(disc);
-            T ln = T(0);
-            for (int i = 0; i < 3; i++) ln += li[i] * (lam * (ct * w[i] + st * e[i]) - D * w[i]);
-            const T I = li[3] + (ln > 0.0 ? ln : T(0));
-            const T z = (delta - tau * tau) / sigma;
-            const T g = exp(-0.5 * z * z) / (sigma * 2.5066282746310002);
-            acc += wt * 2.0 * tau * g * (I - B);
-        }
-        res[0] = B + acc - p->val;
-        return true;
-    }
+struct Start {
+    Eigen::Vector3d w0, e1, e2;
+    double alpha0 = 0;
 };
+
+// What the model needs of the parameters once per evaluation.
+struct Geometry {
+    Eigen::Vector3d w, dw[2], l;
+    double alpha, sa, ca, D, dD, sigma;
+};
+
+Geometry geometry(const Start &st, const Vec &p)
+{
+    Geometry g;
+    const Eigen::Vector3d m = st.w0 + p[G0] * st.e1 + p[G1] * st.e2;
+    const double mn = m.norm();
+    g.w = m / mn;
+    g.dw[0] = (st.e1 - g.w.dot(st.e1) * g.w) / mn;
+    g.dw[1] = (st.e2 - g.w.dot(st.e2) * g.w) / mn;
+    g.l = Eigen::Vector3d(p[L0], p[L1], p[L2]);
+    g.alpha = p[ALPHA];
+    g.sa = std::sin(g.alpha);
+    g.ca = std::cos(g.alpha);
+    g.D = 1.0 / g.sa;
+    g.dD = -g.D * g.ca / g.sa;
+    g.sigma = p[SIGMA];
+    return g;
+}
+
+// One pixel's model value and, when J is given, its derivatives by the 11 parameters.
+//
+//   P = B + integral_0^(delta + 4 sigma) g_sigma(delta - s) (A - B + max(0, l . n(s))) ds
+//
+// n(s) = a(s) w + b(s) e: the unit normal of the surface point seen s px inside the outline along the
+// pixel's direction e from the axis (a = lambda cos(theta_s) - D, b = lambda sin(theta_s), theta_s =
+// alpha - s / k, D = 1 / sin(alpha), lambda the ray's distance to the point in sphere radii). The integral
+// is the 12-point Gauss-Legendre rule in tau = sqrt(s) over [0, sqrt(S)], S = delta + 4 sigma (the
+// substitution takes the limb's sqrt(s) rise): nodes s_j = S c_j^2, weights W_j = w_j S c_j. The
+// derivatives are those of that sum, exactly (the nodes move with S): through the Gaussian, through S, and
+// through l . n (by alpha, l, w and e).
+double model(const BandPixel &px, const Geometry &g, const Vec &p, double *J)
+{
+    const Eigen::Vector3d &u = px.u;
+    const double c = u.dot(g.w);
+    Eigen::Vector3d e = u - c * g.w;
+    const double sn = std::sqrt(e.squaredNorm() + 1e-30);
+    e /= sn;
+    const double theta = std::atan2(sn, c), k = px.k;
+    const double delta = (g.alpha - theta) * k, sigma = g.sigma;
+    const double B = p[B0] + p[B1] * px.x + p[B2] * px.y, A = p[AMB];
+    if (J) std::fill(J, J + kParams, 0.0);
+    const double S = delta + kSpread * sigma;
+    if (!(S > 0)) {
+        if (J) {
+            J[B0] = 1;
+            J[B1] = px.x;
+            J[B2] = px.y;
+        }
+        return B;
+    }
+    const double Lw = g.l.dot(g.w), Le = g.l.dot(e);
+    const double smax = 0.999 * g.alpha * k, norm = kInvSqrt2Pi / sigma;
+    // sums over the nodes: Gs = sum W g, Ia/Ib = sum W g [F > 0] a/b, Pd / Ps = sum W g H dln g/d delta,
+    // sigma, T = d/dS of the sum through the nodes, Ial = sum W g [F > 0] dF/d alpha
+    double Gs = 0, Ia = 0, Ib = 0, acc = 0, Pd = 0, Ps = 0, T = 0, Ial = 0;
+    for (int q = 0; q < kQ; q++) {
+        const double cq = 0.5 * (kGx[q] + 1.0);
+        double s = S * cq * cq;
+        const double W = kGw[q] * S * cq;
+        const bool clamped = s > smax;
+        if (clamped) s = smax;
+        // cos and sin of theta_s = alpha - eps from the half-angle's (eps = s / k is below 0.1 rad)
+        const double eps = s / k, e2 = eps * eps;
+        const double ce = 1 - e2 * (0.5 - e2 * (1.0 / 24 - e2 / 720)),
+                     se = eps * (1 - e2 * (1.0 / 6 - e2 * (1.0 / 120 - e2 / 5040)));
+        const double ct = g.ca * ce + g.sa * se, st = g.sa * ce - g.ca * se;
+        double disc = 1.0 - g.D * g.D * st * st;
+        if (disc < 1e-12) disc = 1e-12;
+        const double qq = std::sqrt(disc);
+        const double lam = g.D * ct - qq;
+        const double a = lam * ct - g.D, b = lam * st;
+        const double F = a * Lw + b * Le, lit = F > 0 ? F : 0.0;
+        const double z = (delta - s) / sigma;
+        const double gq = norm * std::exp(-0.5 * z * z), wg = W * gq;
+        const double H = A - B + lit;
+        acc += wg * H;
+        if (!J) continue;
+        Gs += wg;
+        const double gd = -z / sigma, gs = (z * z - 1) / sigma; // d ln g / d delta, d ln g / d sigma
+        Pd += wg * H * gd;
+        Ps += wg * H * gs;
+        double dFds = 0, dFda = 0;
+        if (F > 0) {
+            Ia += wg * a;
+            Ib += wg * b;
+            // a and b by theta_s (at fixed D) and by D (at fixed theta_s)
+            const double dqt = -g.D * g.D * st * ct / qq, dqD = -g.D * st * st / qq;
+            const double dlt = -g.D * st - dqt, dlD = ct - dqD;
+            const double dat = dlt * ct - lam * st, dbt = dlt * st + lam * ct;
+            const double daD = dlD * ct - 1, dbD = dlD * st;
+            const double Ft = dat * Lw + dbt * Le, FD = daD * Lw + dbD * Le;
+            dFds = clamped ? 0.0 : -Ft / k;
+            dFda = Ft + FD * g.dD;
+            Ial += wg * dFda;
+        }
+        // the node s_j = S c^2 and its weight W_j = w S c move with S: dW/dS = W / S, ds/dS = s / S
+        T += wg / S * (H + (clamped ? 0.0 : s * (-gd * H + dFds)));
+    }
+    const double P = B + acc;
+    if (J) {
+        const double dPdd = Pd + T; // by delta, through the Gaussian and through S
+        J[SIGMA] = Ps + kSpread * T;
+        J[ALPHA] = k * dPdd + Ial;
+        const double r = c / sn;
+        for (int j = 0; j < 2; j++) {
+            const Eigen::Vector3d &dw = g.dw[j];
+            const double edw = e.dot(dw);
+            const Eigen::Vector3d de = -edw * g.w - r * (dw - edw * e);
+            J[G0 + j] = k * edw * dPdd + Ia * g.l.dot(dw) + Ib * g.l.dot(de);
+        }
+        for (int i = 0; i < 3; i++) J[L0 + i] = Ia * g.w[i] + Ib * e[i];
+        J[AMB] = Gs;
+        J[B0] = 1 - Gs;
+        J[B1] = (1 - Gs) * px.x;
+        J[B2] = (1 - Gs) * px.y;
+    }
+    return P;
+}
 
 Eigen::Vector3d ray_of(const Camera &cam, double u, double v)
 {
@@ -111,10 +191,6 @@ double angle(const Eigen::Vector3d &a, const Eigen::Vector3d &b)
 
 // The sphere's frame for the fit: the core's centre direction w0, the cone's half-angle from the fitted
 // ellipse's outline (36 points), and two axes e1, e2 across w0. False when the start is unusable.
-struct Start {
-    Eigen::Vector3d w0, e1, e2;
-    double alpha0 = 0;
-};
 bool start_cone(const Camera &cam, const SphereOut &s, Start &st)
 {
     st.w0 = Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0).normalized();
@@ -129,7 +205,17 @@ bool start_cone(const Camera &cam, const SphereOut &s, Start &st)
     return true;
 }
 
-// The band: pixels within kBand px of the starting outline.
+// The pixel's distance outside the fitted ellipse, px (negative inside): the normalised radius's excess
+// times the mean semi-axis. Cheap, for choosing pixels before their rays are computed.
+double ellipse_excess(const SphereOut &s, double x, double y)
+{
+    const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
+    const double dx = x - s.ecx, dy = y - s.ecy, xr = ca * dx + sa * dy, yr = -sa * dx + ca * dy;
+    return (std::hypot(xr / s.ea, yr / std::max(s.eb, 1e-9)) - 1) * 0.5 * (s.ea + s.eb);
+}
+
+// The band: pixels within kBand px of the starting outline (the angular depth from the cone, k from the
+// rays of the neighbouring pixels).
 std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const SphereOut &s, const Start &st)
 {
     std::vector<BandPixel> band;
@@ -139,23 +225,82 @@ std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const S
               x1 = std::min(int(img.width) - 2, int(std::ceil(s.ecx + s.ea + kBand + 2)));
     const int y0 = std::max(1, int(std::floor(s.ecy - s.ea - kBand - 2))),
               y1 = std::min(int(img.height) - 2, int(std::ceil(s.ecy + s.ea + kBand + 2)));
+    if (x1 < x0 || y1 < y0) return band;
+    // the angle from w0 of every pixel of the box and one more around it, near the outline only
+    const int bw = x1 - x0 + 3, bh = y1 - y0 + 3;
+    std::vector<double> th(size_t(bw) * size_t(bh), -1.0);
+    std::vector<Eigen::Vector3d> ray(th.size());
+    const auto at = [&](int x, int y) { return size_t(y - y0 + 1) * size_t(bw) + size_t(x - x0 + 1); };
+    for (int y = y0 - 1; y <= y1 + 1; y++)
+        for (int x = x0 - 1; x <= x1 + 1; x++) {
+            if (std::fabs(ellipse_excess(s, x, y)) > kBand + 3) continue;
+            ray[at(x, y)] = ray_of(cam, x, y);
+            th[at(x, y)] = angle(ray[at(x, y)], w0);
+        }
     for (int y = y0; y <= y1; y++)
         for (int x = x0; x <= x1; x++) {
-            const Eigen::Vector3d u = ray_of(cam, x, y);
-            const double th = angle(u, w0);
-            const double gx = angle(ray_of(cam, x + 0.5, y), w0) - angle(ray_of(cam, x - 0.5, y), w0);
-            const double gy = angle(ray_of(cam, x, y + 0.5), w0) - angle(ray_of(cam, x, y - 0.5), w0);
-            const double gn = std::hypot(gx, gy);
+            const double t = th[at(x, y)], l = th[at(x - 1, y)], r = th[at(x + 1, y)], d = th[at(x, y - 1)],
+                         u = th[at(x, y + 1)];
+            if (t < 0 || l < 0 || r < 0 || d < 0 || u < 0) continue;
+            const double gn = 0.5 * std::hypot(r - l, u - d);
             if (!(gn > 0)) continue;
-            const double k = 1.0 / gn, d0 = (alpha0 - th) * k;
+            const double k = 1.0 / gn, d0 = (alpha0 - t) * k;
             if (std::fabs(d0) > kBand) continue;
             double a = std::atan2(y - s.ecy, x - s.ecx);
             if (a < 0) a += 2 * M_PI;
-            band.push_back({u, x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale,
+            band.push_back({ray[at(x, y)], x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale,
                             double(img.at(uint32_t(x), uint32_t(y))), d0,
                             std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
         }
     return band;
+}
+
+// The background's noise, DN, where no object is: the differences of horizontally and vertically
+// neighbouring pixels in an annulus 6-14 px outside the outline, both of the pair outside every blob
+// (the workspace's foreground test), robustly (their RMS within 3.5 sigmas of the median, from the MAD,
+// over sqrt 2: a gradient or vignetting cancels, an unthresholded object's edges are outliers). Never the
+// band being fitted. Widened to 40 px when the annulus has fewer than 60 pairs; false when even that has too
+// few.
+bool background_noise(const Image &img, const bc_workspace &ws, const SphereOut &s, double &noise)
+{
+    for (double outer : {14.0, 40.0}) {
+        std::vector<double> d;
+        const double inner = kBand + 1;
+        const int x0 = std::max(0, int(std::floor(s.ecx - s.ea - outer - 1))),
+                  x1 = std::min(int(img.width) - 2, int(std::ceil(s.ecx + s.ea + outer + 1)));
+        const int y0 = std::max(0, int(std::floor(s.ecy - s.ea - outer - 1))),
+                  y1 = std::min(int(img.height) - 2, int(std::ceil(s.ecy + s.ea + outer + 1)));
+        for (int y = y0; y <= y1; y++)
+            for (int x = x0; x <= x1; x++) {
+                const double ex = ellipse_excess(s, x, y);
+                if (ex < inner || ex > outer) continue;
+                const uint32_t v = img.at(uint32_t(x), uint32_t(y));
+                if (bc_is_fg(&ws, v, x, y)) continue;
+                const uint32_t r = img.at(uint32_t(x + 1), uint32_t(y)),
+                               b = img.at(uint32_t(x), uint32_t(y + 1));
+                if (!bc_is_fg(&ws, r, x + 1, y)) d.push_back(double(r) - double(v));
+                if (!bc_is_fg(&ws, b, x, y + 1)) d.push_back(double(b) - double(v));
+            }
+        if (d.size() < 60) continue;
+        // the MAD of whole-DN differences is itself whole: it starts a clipped RMS (3.5 sigmas) instead
+        const double m = median(d);
+        std::vector<double> a(d.size());
+        for (size_t i = 0; i < d.size(); i++) a[i] = std::fabs(d[i] - m);
+        double sd = std::max(1.4826 * median(a), 0.5);
+        for (int it = 0; it < 3; it++) {
+            double ss = 0;
+            size_t n = 0;
+            for (double x : a)
+                if (x <= 3.5 * sd) {
+                    ss += x * x;
+                    n++;
+                }
+            sd = std::sqrt(ss / double(std::max<size_t>(n, 1)) / 0.9977); // a normal clipped at 3.5 sigma
+        }
+        noise = sd / M_SQRT2;
+        return true;
+    }
+    return false;
 }
 
 // Sectors where the outside of the outline is foreground (a stem, a rod, a neighbour) are not the sphere's
@@ -178,12 +323,12 @@ int drop_occluded_sectors(const std::vector<BandPixel> &band, const bc_workspace
     return n;
 }
 
-// The starting background plane bgp (from the pixels over 2.5 px outside, robustly: least squares, then
-// again without the pixels beyond 3 sigma, a dim stem below the threshold or a neighbour's halo; sets
-// noise_dn) and shading li (from the pixels over 2.5 px inside: a Lambertian light and ambient, or the
-// median when too few). False when the outside has too few pixels.
+// The starting background plane (from the pixels over 2.5 px outside, robustly: least squares, then again
+// without the pixels beyond 3 noise sigmas, a dim stem below the threshold or a neighbour's halo) and
+// shading (from the pixels over 2.5 px inside: a Lambertian light and ambient, or the median when too
+// few). False when the outside has too few pixels.
 bool start_levels(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st,
-                  double bgp[3], double li[4], double &noise_dn)
+                  double noise_dn, Vec &p)
 {
     std::vector<const BandPixel *> outp, inp;
     for (size_t i = 0; i < band.size(); i++)
@@ -203,16 +348,11 @@ bool start_levels(const std::vector<BandPixel> &band, const std::vector<char> &u
                 r[row++] = outp[i]->val;
             }
         b = linalg::least_squares(A, r);
-        std::vector<double> dev;
-        for (size_t i = 0; i < outp.size(); i++)
-            if (keep[i])
-                dev.push_back(std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)));
-        noise_dn = 1.4826 * median(dev);
         for (size_t i = 0; i < outp.size(); i++)
             keep[i] = std::fabs(outp[i]->val - (b[0] + b[1] * outp[i]->x + b[2] * outp[i]->y)) <=
                       std::max(3.0 * noise_dn, 1.0);
     }
-    for (int i = 0; i < 3; i++) bgp[i] = b[i];
+    for (int i = 0; i < 3; i++) p[B0 + i] = b[i];
     std::vector<const BandPixel *> deep;
     for (size_t i = 0; i < band.size(); i++)
         if (use[i] && band[i].delta0 > 2.5) deep.push_back(&band[i]);
@@ -228,59 +368,120 @@ bool start_levels(const std::vector<BandPixel> &band, const std::vector<char> &u
             v[long(i)] = deep[i]->val;
         }
         const Eigen::Vector4d l = linalg::least_squares(M, v);
-        for (int i = 0; i < 4; i++) li[i] = l[i];
+        for (int i = 0; i < 4; i++) p[L0 + i] = l[i];
     } else {
-        li[3] = median([&] {
+        p[AMB] = median([&] {
             std::vector<double> vv;
-            for (const auto *p : inp) vv.push_back(p->val);
+            for (const auto *q : inp) vv.push_back(q->val);
             return vv;
         }());
     }
     return true;
 }
 
-// One Ceres solve of the band's pixels (Huber loss at 2.5 noise sigmas), then each 10-degree sector's
-// residual rms into sec_ss / sec_n and the totals into out. False when the solve is unusable.
-bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st,
-                double geo[3], double li[4], double bgp[3], double sg[1], PhotoFit &out,
-                std::vector<double> &sec_ss, std::vector<int> &sec_n)
+double huber_cost(double r, double h)
 {
-    ceres::Solver::Summary summary;
-    ceres::Problem problem;
-    const double huber = std::max(1.0, 2.5 * out.noise_dn), alpha0 = st.alpha0;
-    for (size_t i = 0; i < band.size(); i++) {
-        if (!use[i]) continue;
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PixelCost, 1, 3, 4, 3, 1>(
-                                     new PixelCost{&band[i], &st.w0, &st.e1, &st.e2}),
-                                 new ceres::HuberLoss(huber), geo, li, bgp, sg);
+    const double a = std::fabs(r);
+    return a <= h ? 0.5 * r * r : h * (a - 0.5 * h);
+}
+
+// The fit of the band's pixels in use: Levenberg-Marquardt on the 11 parameters with the model's
+// analytic derivatives, a Huber loss at 2.5 noise sigmas (iteratively reweighted), sigma within
+// [0.2, 4] px and alpha within [0.5, 1.5] x its start. Then each 10-degree sector's residual sum of
+// squares into sec_ss / sec_n, the totals into out, and (J^T J)^-1 into cov. False when the solve fails.
+bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st, Vec &p,
+                PhotoFit &out, std::vector<double> &sec_ss, std::vector<int> &sec_n, Mat &jtj_inv)
+{
+    const double h = std::max(1.0, 2.5 * out.noise_dn);
+    const double alo = 0.5 * st.alpha0, ahi = std::min(1.5 * st.alpha0, 1.5);
+    const auto clamp_p = [&](Vec &q) {
+        q[SIGMA] = std::clamp(q[SIGMA], 0.2, 4.0);
+        q[ALPHA] = std::clamp(q[ALPHA], alo, ahi);
+    };
+    const auto cost_of = [&](const Vec &q) {
+        const Geometry g = geometry(st, q);
+        double c = 0;
+        for (size_t i = 0; i < band.size(); i++)
+            if (use[i]) c += huber_cost(model(band[i], g, q, nullptr) - band[i].val, h);
+        return c;
+    };
+    double J[kParams];
+    const auto normal_eq = [&](const Vec &q, Mat &H, Vec &gvec) {
+        const Geometry g = geometry(st, q);
+        H.setZero();
+        gvec.setZero();
+        double c = 0;
+        for (size_t i = 0; i < band.size(); i++) {
+            if (!use[i]) continue;
+            const double r = model(band[i], g, q, J) - band[i].val;
+            const double a = std::fabs(r), wt = a <= h ? 1.0 : h / a;
+            c += huber_cost(r, h);
+            const Eigen::Map<const Vec> j(J);
+            H.selfadjointView<Eigen::Lower>().rankUpdate(j, wt);
+            gvec += wt * r * j;
+        }
+        H = H.selfadjointView<Eigen::Lower>();
+        return c;
+    };
+    clamp_p(p);
+    Mat H;
+    Vec gv;
+    double cost = normal_eq(p, H, gv), mu = 1e-4;
+    if (!std::isfinite(cost)) return false;
+    bool converged = false;
+    int it = 0;
+    for (; it < 50 && !converged; it++) {
+        bool accepted = false;
+        for (int tries = 0; tries < 12 && !accepted; tries++) {
+            Mat A = H;
+            for (int i = 0; i < kParams; i++) A(i, i) += mu * std::max(H(i, i), 1e-12);
+            const Eigen::LDLT<Mat> ldl(A);
+            if (ldl.info() != Eigen::Success) {
+                mu *= 10;
+                continue;
+            }
+            Vec q = p - ldl.solve(gv);
+            clamp_p(q);
+            const double c = cost_of(q);
+            if (std::isfinite(c) && c <= cost) {
+                const double px_step = std::hypot(q[G0] - p[G0], q[G1] - p[G1]) * band[0].k;
+                converged = cost - c <= 1e-10 * cost || px_step < 1e-6;
+                p = q;
+                mu = std::max(mu * 0.2, 1e-9);
+                accepted = true;
+            } else
+                mu *= 10;
+        }
+        if (!accepted) break; // no step lowers the cost: at the minimum to the model's precision
+        cost = normal_eq(p, H, gv);
     }
-    problem.SetParameterLowerBound(sg, 0, 0.2);
-    problem.SetParameterUpperBound(sg, 0, 4.0);
-    problem.SetParameterLowerBound(geo, 2, 0.5 * alpha0);
-    problem.SetParameterUpperBound(geo, 2, std::min(1.5 * alpha0, 1.5));
-    // a few ms a sphere for real work; 10 s bounds any input
-    const ceres::Solver::Options opt = bounded_solver(ceres::DENSE_QR, 60, 10, 1e-12);
-    ceres::Solve(opt, &problem, &summary);
-    out.iterations += int(summary.iterations.size());
-    if (!summary.IsSolutionUsable()) return false;
+    out.iterations += it;
+    if (!std::isfinite(cost)) return false;
+    // the final statistics, unweighted
+    const Geometry g = geometry(st, p);
     sec_ss.assign(kSectors, 0.0);
     sec_n.assign(kSectors, 0);
     double ss = 0;
     int n = 0;
+    Mat JtJ = Mat::Zero();
     for (size_t i = 0; i < band.size(); i++) {
         if (!use[i]) continue;
-        double r;
-        PixelCost{&band[i], &st.w0, &st.e1, &st.e2}(geo, li, bgp, sg, &r);
+        const double r = model(band[i], g, p, J) - band[i].val;
+        JtJ.selfadjointView<Eigen::Lower>().rankUpdate(Eigen::Map<const Vec>(J), 1.0);
         sec_ss[size_t(band[i].sector)] += r * r;
         sec_n[size_t(band[i].sector)]++;
         ss += r * r;
         n++;
     }
+    JtJ = JtJ.selfadjointView<Eigen::Lower>();
+    const Eigen::LDLT<Mat> ldl(JtJ);
+    if (ldl.info() != Eigen::Success || !(ldl.vectorD().minCoeff() > 0)) return false;
+    jtj_inv = ldl.solve(Mat::Identity());
     out.rms_dn = std::sqrt(ss / std::max(1, n));
     out.pixels = n;
     out.arc_deg = 0;
     for (int k = 0; k < kSectors; k++) out.arc_deg += sec_n[size_t(k)] > 0 ? 360 / kSectors : 0;
-    return true;
+    return std::isfinite(out.rms_dn);
 }
 
 // Sectors whose residual rms is over 3 times the median sector's (and 3 noise sigmas) are dropped from use.
@@ -302,54 +503,150 @@ int drop_bad_sectors(const std::vector<BandPixel> &band, const std::vector<doubl
     return dropped;
 }
 
+// The centre's image (distorted and undistorted) of the axis w.
+bool centre_of(const Camera &cam, const Eigen::Vector3d &w, double &u, double &v, double &uu, double &vu)
+{
+    if (!(w[2] > 0)) return false;
+    const double xn = w[0] / w[2], yn = w[1] / w[2];
+    uu = cam.fx * xn + cam.cx;
+    vu = cam.fy * yn + cam.cy;
+    double xd, yd;
+    lens::distort(cam, xn, yn, xd, yd);
+    u = cam.fx * xd + cam.cx;
+    v = cam.fy * yd + cam.cy;
+    return true;
+}
+
 } // namespace
 
-// The stages: the start, the band, occluded sectors out, starting levels, then the fit, once more without
-// the sectors it leaves badly explained (docs/accuracy.md, the photometric refinement).
+// The stages: the start, the band, occluded sectors out, the background's noise, starting levels, then the
+// fit, once more without the sectors it leaves badly explained (docs/accuracy.md, the photometric
+// refinement), and the centre's covariance.
 PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
 {
     PhotoFit out;
-    if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || cam.fx <= 0) return out;
+    if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || s.eb <= 0 || cam.fx <= 0) {
+        out.why = "no outline to start from";
+        return out;
+    }
     Start st;
-    if (!start_cone(cam, s, st)) return out;
+    if (!start_cone(cam, s, st)) {
+        out.why = "the outline gives no cone";
+        return out;
+    }
     const std::vector<BandPixel> band = collect_band(img, cam, s, st);
-    if (band.size() < 60) return out;
     std::vector<char> use(band.size(), 1);
     out.sectors_dropped += drop_occluded_sectors(band, ws, use);
-    if (std::count(use.begin(), use.end(), 1) < 60) return out;
-    double bgp[3] = {0, 0, 0}, li[4] = {0, 0, 0, 0}, geo[3] = {0, 0, st.alpha0}, sg[1] = {0.8};
-    if (!start_levels(band, use, st, bgp, li, out.noise_dn)) return out;
+    if (std::count(use.begin(), use.end(), 1) < 60) {
+        out.why = "fewer than 60 pixels of the band are the sphere's edge";
+        return out;
+    }
+    if (!background_noise(img, ws, s, out.noise_dn)) {
+        out.why = "no background around the sphere to measure the noise on";
+        return out;
+    }
+    Vec p = Vec::Zero();
+    p[ALPHA] = st.alpha0;
+    p[SIGMA] = 0.8;
+    if (!start_levels(band, use, st, out.noise_dn, p)) {
+        out.why = "too little background in the band";
+        return out;
+    }
     std::vector<double> sec_ss;
     std::vector<int> sec_n;
+    Mat jtj_inv;
     for (int pass = 0; pass < 2; pass++) {
-        if (!solve_band(band, use, st, geo, li, bgp, sg, out, sec_ss, sec_n)) return out;
+        if (!solve_band(band, use, st, p, out, sec_ss, sec_n, jtj_inv)) {
+            out.why = "the fit did not converge";
+            return out;
+        }
         if (pass == 1) break;
         const int dropped = drop_bad_sectors(band, sec_ss, sec_n, out.noise_dn, use);
         out.sectors_dropped += dropped;
         if (!dropped) break;
     }
-    Eigen::Vector3d w = (st.w0 + geo[0] * st.e1 + geo[1] * st.e2).normalized();
-    if (!(w[2] > 0)) return out;
-    const double xn = w[0] / w[2], yn = w[1] / w[2];
-    out.u_und = cam.fx * xn + cam.cx;
-    out.v_und = cam.fy * yn + cam.cy;
-    double xd, yd;
-    lens::distort(cam, xn, yn, xd, yd);
-    out.u = cam.fx * xd + cam.cx;
-    out.v = cam.fy * yd + cam.cy;
-    out.sin_alpha = std::sin(geo[2]);
-    out.sigma_px = sg[0];
-    out.light = {li[0], li[1], li[2]};
-    out.ambient = li[3];
-    out.background = bgp[0];
+    const Geometry g = geometry(st, p);
+    if (!centre_of(cam, g.w, out.u, out.v, out.u_und, out.v_und)) {
+        out.why = "the fitted centre is behind the camera";
+        return out;
+    }
+    // The centre's covariance: (J^T J)^-1 of the axis offsets times the residual variance (per degree of
+    // freedom), through the image of the axis by central differences (input pixels).
+    const double var = out.rms_dn * out.rms_dn * out.pixels / std::max(1, out.pixels - kParams);
+    Eigen::Matrix2d Jc;
+    for (int j = 0; j < 2; j++) {
+        const double hstep = 1e-7;
+        Vec a = p, b = p;
+        a[G0 + j] += hstep;
+        b[G0 + j] -= hstep;
+        double ua, va, ub, vb, d0, d1;
+        centre_of(cam, geometry(st, a).w, ua, va, d0, d1);
+        centre_of(cam, geometry(st, b).w, ub, vb, d0, d1);
+        Jc(0, j) = (ua - ub) / (2 * hstep);
+        Jc(1, j) = (va - vb) / (2 * hstep);
+    }
+    const Eigen::Matrix2d C = Jc * jtj_inv.topLeftCorner<2, 2>() * Jc.transpose() * var;
+    out.center_cov = {C(0, 0), C(0, 1), C(1, 1)};
+    out.center_sigma_px =
+        std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(C).eigenvalues()[1]));
+    out.sin_alpha = std::sin(p[ALPHA]);
+    out.sigma_px = p[SIGMA];
+    out.light = {p[L0], p[L1], p[L2]};
+    out.ambient = p[AMB];
+    out.background = p[B0];
     out.shift_px = std::hypot(out.u - s.u, out.v - s.v);
+    double worst = 0;
+    for (int k = 0; k < kSectors; k++)
+        if (sec_n[size_t(k)] >= 8) worst = std::max(worst, std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
+    out.worst_sector_rms_dn = worst;
     out.ok = true;
     return out;
 }
 
-void apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s)
+bool photometric_explains(const PhotoFit &f, std::string *why)
 {
-    if (!f.ok) return;
+    if (!f.ok) {
+        if (why) *why = f.why;
+        return false;
+    }
+    // The model explains the pixels to within their noise, or it does not. Allowance: a quarter above the
+    // background's noise, 1 % of the edge's contrast (the Gaussian edge spread is not exactly the optics'
+    // and the pixel's), half a DN of quantisation; and no 10-degree sector at twice that (a structured
+    // residual: an object in the band, a stem the threshold missed).
+    const double contrast =
+        std::fabs(f.ambient - f.background) +
+        std::sqrt(f.light[0] * f.light[0] + f.light[1] * f.light[1] + f.light[2] * f.light[2]);
+    const double lim = 1.25 * f.noise_dn + 0.01 * contrast + 0.5;
+    char buf[200];
+    if (f.rms_dn > lim) {
+        std::snprintf(buf, sizeof buf,
+                      "residual %.2f DN over the %.2f DN that %.2f DN of background noise allows", f.rms_dn,
+                      lim, f.noise_dn);
+        if (why) *why = buf;
+        return false;
+    }
+    if (f.worst_sector_rms_dn > 2 * lim) {
+        std::snprintf(buf, sizeof buf,
+                      "a 10-degree sector's residual %.2f DN is over twice the %.2f DN that %.2f DN of "
+                      "background noise allows",
+                      f.worst_sector_rms_dn, lim, f.noise_dn);
+        if (why) *why = buf;
+        return false;
+    }
+    return true;
+}
+
+bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s)
+{
+    if (!f.ok) {
+        s.photo_why = "photometric refinement failed: " + f.why;
+        return false;
+    }
+    std::string why;
+    if (!photometric_explains(f, &why)) {
+        s.photo_why = "photometric refinement refused (the core's centre kept): " + why;
+        return false;
+    }
     s.u = f.u;
     s.v = f.v;
     s.u_und = f.u_und;
@@ -360,24 +657,18 @@ void apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
             (radius_mm / f.sin_alpha);
         for (int k = 0; k < 3; k++) s.center_mm[size_t(k)] = w[k];
     }
-    s.flags &= ~uint32_t(BC_FLAG_SHADED);
-    // the band saw the outline all round even where the core's edge points were weak
-    if (f.arc_deg >= 300 && !(s.flags & BC_FLAG_TRUNCATED)) s.flags &= ~uint32_t(BC_FLAG_PARTIAL_ARC);
-    // The model explains the pixels to within their noise, or it does not. Allowance: a quarter
-    // above the noise, 1 % of the edge's contrast (the Gaussian edge spread is not exactly the
-    // optics and the pixel's), half a DN of quantisation.
-    const double contrast =
-        std::fabs(f.ambient - f.background) +
-        std::sqrt(f.light[0] * f.light[0] + f.light[1] * f.light[1] + f.light[2] * f.light[2]);
-    if (f.rms_dn > 1.25 * f.noise_dn + 0.01 * contrast + 0.5)
-        s.flags |= BC_FLAG_MODEL_MISMATCH;
-    else
-        s.flags &= ~uint32_t(BC_FLAG_MODEL_MISMATCH);
+    for (int k = 0; k < 3; k++) s.center_cov[k] = f.center_cov[size_t(k)];
+    s.path = SpherePath::photometric;
+    s.photo_why.clear();
+    // the fit explains the pixels: the shading is modelled and the model matches. Geometry flags
+    // (truncated, merged, partial_arc, no_center, few_points, ...) are the outline's and stay.
+    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH);
+    return true;
 }
 
 nlohmann::json photometric_json(const PhotoFit &f)
 {
-    if (!f.ok) return {{"ok", false}};
+    if (!f.ok) return {{"ok", false}, {"why", f.why}};
     return {{"ok", true},
             {"shift_px", f.shift_px},
             {"sigma_px", f.sigma_px},
@@ -385,6 +676,7 @@ nlohmann::json photometric_json(const PhotoFit &f)
             {"ambient_dn", f.ambient},
             {"background_dn", f.background},
             {"rms_dn", f.rms_dn},
+            {"worst_sector_rms_dn", f.worst_sector_rms_dn},
             {"noise_dn", f.noise_dn},
             {"pixels", f.pixels},
             {"arc_deg", f.arc_deg},

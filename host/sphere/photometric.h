@@ -16,12 +16,14 @@
 // - B(p): the background, a plane (b0 + bx x + by y) over the band (vignetting, gradients);
 // - g_sigma: the edge spread (optics and pixel), a Gaussian of sigma px fitted per sphere.
 //
-// 11 parameters, Ceres (automatic derivatives, Huber loss), started from the core's result.
-// Angular sectors whose residual is far above the rest (a stem, a neighbour) are dropped and the
-// fit repeated. See docs/accuracy.md, "Shading".
+// 11 parameters, Levenberg-Marquardt on the model's analytic derivatives (Huber loss), started from
+// the core's result. Angular sectors whose residual is far above the rest (a stem, a neighbour) are
+// dropped and the fit repeated. The self-check's noise is the background's, measured outside every
+// blob beyond the band. See docs/accuracy.md, "Shading".
 #pragma once
 #include <array>
 #include <cstdint>
+#include <string>
 
 #include <nlohmann/json.hpp>
 
@@ -40,6 +42,10 @@ struct PhotoFit {
     std::array<double, 3> light{};             // albedo x light direction, camera frame, DN
     double ambient = 0, background = 0;        // DN at the band's centre
     double rms_dn = 0, noise_dn = 0;           // residual RMS and the background's noise, DN
+    double worst_sector_rms_dn = 0;            // the worst 10-degree sector's residual RMS, DN
+    std::array<double, 3> center_cov{};        // the centre's covariance c_uu, c_uv, c_vv, input px^2
+    double center_sigma_px = 0;                // sqrt of its larger eigenvalue, px
+    std::string why;                           // ok = false: why the fit failed
     int pixels = 0, sectors_dropped = 0, iterations = 0;
     int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
     double shift_px = 0; // distance from the starting centre, px
@@ -50,11 +56,14 @@ struct PhotoFit {
 // sectors whose outside is foreground are left out. Returns ok = false when the band is too small
 // or the fit fails.
 PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws);
-// Puts a successful fit's centre into s (u, v, u_und, v_und, and the 3D centre); the fit's
-// residual against its noise sets or clears BC_FLAG_MODEL_MISMATCH; a fit clears BC_FLAG_SHADED
-// (the shading is modelled) and, when its band covered 300 degrees or more of an untruncated
-// outline, BC_FLAG_PARTIAL_ARC.
-void apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s);
+// Whether a fit explains the pixels: its residual RMS within 1.25 x the background's noise + 1 % of the
+// edge's contrast + 0.5 DN, and no 10-degree sector at twice that. why: the reason when not.
+bool photometric_explains(const PhotoFit &f, std::string *why);
+// Puts a fit that explains the pixels into s (u, v, u_und, v_und, the 3D centre, center_cov, path
+// photometric) and clears BC_FLAG_SHADED and BC_FLAG_MODEL_MISMATCH; no geometry flag changes. A fit
+// that failed or does not explain the pixels leaves s's centre and flags as they are and says why in
+// s.photo_why. Returns whether the fit was applied.
+bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s);
 nlohmann::json photometric_json(const PhotoFit &f);
 
 } // namespace ballcal
