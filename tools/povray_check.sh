@@ -43,7 +43,7 @@ while IFS='|' read -r name seed limits opts; do
     printf '[%d/%d] %-18s rendering...\n' $i $n "$name"
     # shellcheck disable=SC2086 # opts is a word list
     $B/pov_spheres -o "$S" --seed "$seed" $opts > /dev/null
-    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --json > "$S/detect.jsonl"
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine none --json > "$S/detect.jsonl"
     $B/ballcal sphere score "$S/detect.jsonl" --truth "$S/truth.json" --json > "$S/score.json"
     $B/ballcal sphere bench "$S/frame.png" --truth "$S/truth.json" --camera "$S/camera.yaml" --reps 1 --json |
         tail -1 > "$S/bench.json"
@@ -99,7 +99,8 @@ fi
 # radius, 0.6 px blur, 1.5 DN noise. Each is scored twice: the board's fixed-point core, and the
 # host's photometric refinement (`--refine photometric`). Limits: rms of the trusted spheres, px;
 # "flag" means the core must flag what it cannot measure (shading) rather than meet a limit.
-# A case passes when every true sphere is trusted and within the limit (or, for "flag", no
+# A case passes when every true sphere is trusted and within the limit (on the host path, every one the
+# core gives no geometry flag: a refinement clears none), (or, for "flag", no
 # unflagged sphere is off by more than 3x the case's host limit), on each path; 10-14 bit frames
 # must also give the centres of the same data shifted to full scale within 0.001 px.
 # name | seed | core limit | host limit | pov_spheres options
@@ -131,13 +132,14 @@ while IFS='|' read -r name seed lcore lhost opts; do
     printf '[%d/%d] %-28s rendering...\n' $i $n "$name"
     # shellcheck disable=SC2086 # opts is a word list
     $B/pov_spheres -o "$S" --seed "$seed" $opts > /dev/null
-    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --json > "$S/core.jsonl"
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine none --json > "$S/core.jsonl"
     $B/ballcal sphere score "$S/core.jsonl" --truth "$S/truth.json" --json > "$S/core_score.json"
     $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine photometric --json \
         > "$S/host.jsonl"
     $B/ballcal sphere score "$S/host.jsonl" --truth "$S/truth.json" --json > "$S/host_score.json"
     if [ -f "$S/frame_full.png" ]; then
-        $B/ballcal sphere detect "$S/frame_full.png" --camera "$S/camera.yaml" --json > "$S/core_full.jsonl"
+        $B/ballcal sphere detect "$S/frame_full.png" --camera "$S/camera.yaml" --refine none --json \
+            > "$S/core_full.jsonl"
     fi
     echo "$name|$lcore|$lhost|$opts" >> $D/bench_results.txt
 done < $D/bench.txt
@@ -222,8 +224,13 @@ for line in open(f"{d}/bench_results.txt"):
     hs = json.load(open(f"{d}/{name}/host_score.json"))
     why = []
     nt = cs["truth_spheres"]
-    if hs["matched"] != nt:
-        why.append(f"host trusted {hs['matched']} of {nt}")
+    # a refinement clears no geometry flag (partial_arc, merged, truncated, no_center, few_points): the
+    # spheres the core flags so stay untrusted on the host path too
+    geo = {"partial_arc", "merged", "truncated", "no_center", "few_points"}
+    ngeo = sum(bool(geo & set(sp["flags"]))
+               for sp in json.loads(open(f"{d}/{name}/core.jsonl").readline())["spheres"])
+    if hs["matched"] < nt - ngeo:
+        why.append(f"host trusted {hs['matched']} of {nt} ({ngeo} with a geometry flag)")
     if hs["rms_px"] > lh:
         why.append(f"host rms {hs['rms_px']:.4f} > {lh}")
     lc = None

@@ -41,7 +41,8 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
     if (f & BC_FLAG_NO_CENTER) r.push_back("no_center: the outline fit was refused");
     if (f & BC_FLAG_SHADED)
         r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
-                    "outline); light from behind, or use --refine photometric");
+                    "outline); light from behind, or let the host refine it (a camera, and refine auto or "
+                    "photometric)");
     if (f & BC_FLAG_MODEL_MISMATCH)
         r.push_back("model_mismatch: the pixels fit worse than their noise explains");
     return r;

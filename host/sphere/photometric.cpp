@@ -390,7 +390,8 @@ double huber_cost(double r, double h)
 // [0.2, 4] px and alpha within [0.5, 1.5] x its start. Then each 10-degree sector's residual sum of
 // squares into sec_ss / sec_n, the totals into out, and (J^T J)^-1 into cov. False when the solve fails.
 bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st, Vec &p,
-                PhotoFit &out, std::vector<double> &sec_ss, std::vector<int> &sec_n, Mat &jtj_inv)
+                PhotoFit &out, std::vector<double> &sec_ss, std::vector<int> &sec_n, Mat &jtj_inv,
+                Mat &sandwich)
 {
     const double h = std::max(1.0, 2.5 * out.noise_dn);
     const double alo = 0.5 * st.alpha0, ahi = std::min(1.5 * st.alpha0, 1.5);
@@ -444,8 +445,10 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
             clamp_p(q);
             const double c = cost_of(q);
             if (std::isfinite(c) && c <= cost) {
-                const double px_step = std::hypot(q[G0] - p[G0], q[G1] - p[G1]) * band[0].k;
-                converged = cost - c <= 1e-10 * cost || px_step < 1e-6;
+                // converged: the centre and the outline move by under 1e-4 px, or the cost by 1e-8 of itself
+                const double k = band[0].k, px_step = std::hypot(q[G0] - p[G0], q[G1] - p[G1]) * k,
+                             a_step = std::fabs(q[ALPHA] - p[ALPHA]) * k;
+                converged = cost - c <= 1e-8 * cost || (px_step < 1e-4 && a_step < 1e-4);
                 p = q;
                 mu = std::max(mu * 0.2, 1e-9);
                 accepted = true;
@@ -464,10 +467,12 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
     double ss = 0;
     int n = 0;
     Mat JtJ = Mat::Zero();
+    std::vector<Vec> score(kSectors, Vec::Zero());
     for (size_t i = 0; i < band.size(); i++) {
         if (!use[i]) continue;
         const double r = model(band[i], g, p, J) - band[i].val;
         JtJ.selfadjointView<Eigen::Lower>().rankUpdate(Eigen::Map<const Vec>(J), 1.0);
+        score[size_t(band[i].sector)] += r * Eigen::Map<const Vec>(J);
         sec_ss[size_t(band[i].sector)] += r * r;
         sec_n[size_t(band[i].sector)]++;
         ss += r * r;
@@ -477,6 +482,9 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
     const Eigen::LDLT<Mat> ldl(JtJ);
     if (ldl.info() != Eigen::Success || !(ldl.vectorD().minCoeff() > 0)) return false;
     jtj_inv = ldl.solve(Mat::Identity());
+    Mat M = Mat::Zero();
+    for (const Vec &v : score) M += v * v.transpose();
+    sandwich = jtj_inv * M * jtj_inv;
     out.rms_dn = std::sqrt(ss / std::max(1, n));
     out.pixels = n;
     out.arc_deg = 0;
@@ -554,9 +562,9 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     }
     std::vector<double> sec_ss;
     std::vector<int> sec_n;
-    Mat jtj_inv;
+    Mat jtj_inv, sandwich;
     for (int pass = 0; pass < 2; pass++) {
-        if (!solve_band(band, use, st, p, out, sec_ss, sec_n, jtj_inv)) {
+        if (!solve_band(band, use, st, p, out, sec_ss, sec_n, jtj_inv, sandwich)) {
             out.why = "the fit did not converge";
             return out;
         }
@@ -570,8 +578,13 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
         out.why = "the fitted centre is behind the camera";
         return out;
     }
-    // The centre's covariance: (J^T J)^-1 of the axis offsets times the residual variance (per degree of
-    // freedom), through the image of the axis by central differences (input pixels).
+    // The centre's covariance, propagated to the image of the axis (central differences, input pixels)
+    // from the axis offsets' block of two estimates, the larger (by trace) taken:
+    // - the fit's own: (J^T J)^-1 times the residual variance per degree of freedom (white noise);
+    // - the cluster-robust ("sandwich") one over the 10-degree sectors, (J^T J)^-1 (sum_k g_k g_k^T)
+    //   (J^T J)^-1 with g_k = J_k^T r_k of sector k, times G / (G - 11) for G sectors: residuals that are
+    //   correlated along the outline (the model's own error: a shading it does not quite describe) widen it.
+    // Against the truth of 80 POV-Ray bench spheres: docs/accuracy.md, "Shading".
     const double var = out.rms_dn * out.rms_dn * out.pixels / std::max(1, out.pixels - kParams);
     Eigen::Matrix2d Jc;
     for (int j = 0; j < 2; j++) {
@@ -585,7 +598,12 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
         Jc(0, j) = (ua - ub) / (2 * hstep);
         Jc(1, j) = (va - vb) / (2 * hstep);
     }
-    const Eigen::Matrix2d C = Jc * jtj_inv.topLeftCorner<2, 2>() * Jc.transpose() * var;
+    int G = 0;
+    for (int k = 0; k < kSectors; k++) G += sec_n[size_t(k)] > 0;
+    const Eigen::Matrix2d Cc = Jc * jtj_inv.topLeftCorner<2, 2>() * Jc.transpose() * var,
+                          Cs = Jc * sandwich.topLeftCorner<2, 2>() * Jc.transpose() *
+                               (double(G) / std::max(1, G - kParams));
+    const Eigen::Matrix2d C = Cs.trace() > Cc.trace() ? Cs : Cc;
     out.center_cov = {C(0, 0), C(0, 1), C(1, 1)};
     out.center_sigma_px =
         std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(C).eigenvalues()[1]));

@@ -1,13 +1,18 @@
 // Host tests: spheres as a bench shows them. A POV-Ray frame of lamp-lit matte spheres
 // (tests/data/povray/lamp_a): the core flags the shading it cannot measure, and the photometric
-// refinement recovers the centres against the renderer's truth. The flat POV-Ray sample stays
-// where it was under the refinement. Bit depth detection of 16-bit containers.
+// refinement recovers the centres against the renderer's truth, with a 1 sigma that the truth bears out.
+// The flat POV-Ray sample stays where it was under the refinement. The refinement's trust: its noise is
+// the background's even with an object in the band, it clears no geometry flag, and a fit that does not
+// explain the pixels is refused. `sphere detect` refines by itself (--refine auto). Bit depth detection
+// of 16-bit containers.
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <memory>
 
 #include "host_test_util.h"
+
+#include <nlohmann/json.hpp>
 
 #include "common/camera.h"
 #include "sphere/engine.h"
@@ -39,6 +44,24 @@ Score score(const FrameOut &fo, const nlohmann::json &truth)
     }
     s.rms = s.n ? std::sqrt(s2 / double(s.n)) : 0;
     return s;
+}
+
+// The nearest truth's offset (u, v) of a sphere, px.
+std::array<double, 2> offset(const SphereOut &sp, const nlohmann::json &truth)
+{
+    std::array<double, 2> best{1e9, 1e9};
+    for (const auto &t : truth["spheres"]) {
+        const double du = sp.u - t["proj"][0].get<double>(), dv = sp.v - t["proj"][1].get<double>();
+        if (std::hypot(du, dv) < std::hypot(best[0], best[1])) best = {du, dv};
+    }
+    return best;
+}
+
+// The error over the stated covariance: sqrt(e^T C^-1 e), 2-D (beyond 3 for 1.1 % of a normal's draws).
+double z_score(const std::array<double, 2> &e, const double *c)
+{
+    const double det = c[0] * c[2] - c[1] * c[1];
+    return std::sqrt((c[2] * e[0] * e[0] - 2 * c[1] * e[0] * e[1] + c[0] * e[1] * e[1]) / det);
 }
 
 // A POV-Ray case: its frame, camera (exact correction), truth, and the core's result.
@@ -74,20 +97,28 @@ void test_lamp_flagged_then_refined(void **)
     assert_int_equal(fo.spheres.size(), truth["spheres"].size());
     const Score before = score(fo, truth);
     for (const auto &s : fo.spheres) assert_true(s.flags & BC_FLAG_SHADED); // the core says what it cannot do
+    double zmax = 0;
     for (auto &s : fo.spheres) {
         const PhotoFit f = refine_photometric(img, *dp.camera, s, *c.ws);
         assert_true(f.ok);
         assert_true(f.rms_dn < 1.3 * f.noise_dn + 0.5);    // the model explains the pixels
         assert_true(f.sigma_px > 0.5 && f.sigma_px < 0.8); // 0.6 px blur and the pixel's box
-        apply_photometric(f, *dp.camera, 0, s);
+        assert_true(f.noise_dn > 1.3 && f.noise_dn < 1.7); // the renderer's 1.5 DN
+        assert_true(apply_photometric(f, *dp.camera, 0, s));
         assert_int_equal(s.flags & ~BC_FLAGS_INFO, 0);
+        assert_true(s.path == SpherePath::photometric);
+        // the stated 1 sigma: a few thousandths of a pixel, and the truth within 4.5 of it
+        assert_true(f.center_sigma_px > 0.002 && f.center_sigma_px < 0.02);
+        zmax = std::max(zmax, z_score(offset(s, truth), s.center_cov));
     }
     const Score after = score(fo, truth);
-    print_message("lamp_a: core rms %.4f px (flagged shaded), photometric rms %.4f px worst %.4f px\n",
-                  before.rms, after.rms, after.worst);
+    print_message("lamp_a: core rms %.4f px (flagged shaded), photometric rms %.4f px worst %.4f px, "
+                  "largest error over its 1 sigma %.2f\n",
+                  before.rms, after.rms, after.worst, zmax);
     assert_true(before.rms > 0.08);
     assert_true(after.rms <= 0.012);
     assert_true(after.worst <= 0.02);
+    assert_true(zmax < 4.5);
 }
 
 void test_flat_sample_unchanged(void **)
@@ -98,22 +129,115 @@ void test_flat_sample_unchanged(void **)
     FrameOut &fo = c.fo;
     const Image &img = c.img;
     const Params &dp = c.dp;
-    // The first four of the ten spheres (raster order): each refinement costs about 10 s under the
-    // sanitizers. make povray-check refines every sphere of its 14 bench cases, flat ones among them.
-    assert_true(fo.spheres.size() >= 4);
-    fo.spheres.resize(4);
+    assert_int_equal(fo.spheres.size(), 10);
     const Score before = score(fo, c.truth);
+    double z2 = 0;
     for (auto &s : fo.spheres) {
         assert_int_equal(s.flags, 0);
         const PhotoFit f = refine_photometric(img, *dp.camera, s, *c.ws);
         assert_true(f.ok);
-        apply_photometric(f, *dp.camera, 0, s);
+        assert_true(apply_photometric(f, *dp.camera, 0, s));
         assert_int_equal(s.flags, 0);
+        const double z = z_score(offset(s, c.truth), s.center_cov);
+        assert_true(z < 4.5);
+        z2 += z * z;
     }
     const Score after = score(fo, c.truth);
-    print_message("spheres_a, %zu spheres: core rms %.4f px, photometric rms %.4f px worst %.4f px\n",
-                  fo.spheres.size(), before.rms, after.rms, after.worst);
+    // E z^2 = 2 for a 2-D normal: a stated sigma far too large (or small) shows in the mean
+    const double mz2 = z2 / double(fo.spheres.size());
+    print_message("spheres_a, %zu spheres: core rms %.4f px, photometric rms %.4f px worst %.4f px, "
+                  "mean (error / 1 sigma)^2 %.2f (2 for a normal)\n",
+                  fo.spheres.size(), before.rms, after.rms, after.worst, mz2);
     assert_true(after.rms <= 0.008);
+    assert_true(mz2 > 0.5 && mz2 < 5);
+}
+
+// lamp_a with a dim object (below the frame's threshold: not foreground) drawn across the band of sphere
+// 0, outside its outline over 90 degrees, and the inside of sphere 1 painted with a +-25 DN checkerboard.
+void test_trust_not_talked_round(void **)
+{
+    const std::string dir = "tests/data/povray/lamp_a/";
+    Case c = load_case(dir + "frame.png", dir + "camera.yaml", dir + "truth.json");
+    Image img = c.img;
+    const SphereOut s0 = c.fo.spheres[0], s1 = c.fo.spheres[1];
+    const uint32_t thr = c.ws->threshold, bg = img.at(uint32_t(s0.ecx + s0.ea + 12), uint32_t(s0.ecy));
+    assert_true(thr > bg + 20);
+    int drawn = 0;
+    for (uint32_t y = 0; y < img.height; y++)
+        for (uint32_t x = 0; x < img.width; x++) {
+            const double dx = x - s0.ecx, dy = y - s0.ecy, r = std::hypot(dx, dy), a = std::atan2(dy, dx);
+            if (r > s0.ea + 1.5 && r < s0.ea + 9 && std::fabs(a - 0.3) < M_PI / 4) {
+                img.data[y * img.width + x] =
+                    uint8_t(std::min<uint32_t>(img.at(x, y) + (thr - bg) * 2 / 3, 255));
+                drawn++;
+            }
+            const double ex = x - s1.ecx, ey = y - s1.ecy;
+            if (std::hypot(ex, ey) < s1.ea - 1.5) {
+                const int v = int(img.at(x, y)) + (((x / 2) + (y / 2)) % 2 ? 25 : -25);
+                img.data[y * img.width + x] = uint8_t(std::clamp(v, 0, 255));
+            }
+        }
+    assert_true(drawn > 200);
+    // sphere 0: the noise is the background's (1.5 DN), not the object's; the fit either explains the
+    // pixels and is right, or is refused
+    SphereOut a = s0;
+    a.flags |= BC_FLAG_PARTIAL_ARC | BC_FLAG_MERGED; // geometry flags: a refinement never clears them
+    const PhotoFit f0 = refine_photometric(img, *c.dp.camera, a, *c.ws);
+    assert_true(f0.ok);
+    print_message("object in the band: noise %.2f DN (truth 1.5), residual %.2f DN, worst sector %.2f DN\n",
+                  f0.noise_dn, f0.rms_dn, f0.worst_sector_rms_dn);
+    assert_true(f0.noise_dn > 1.3 && f0.noise_dn < 1.7);
+    const bool applied = apply_photometric(f0, *c.dp.camera, 0, a);
+    assert_true(a.flags & BC_FLAG_PARTIAL_ARC);
+    assert_true(a.flags & BC_FLAG_MERGED);
+    if (applied) {
+        assert_false(a.flags & BC_FLAG_SHADED);
+        const std::array<double, 2> e = offset(a, c.truth);
+        assert_true(std::hypot(e[0], e[1]) < 0.02);
+    } else {
+        assert_true(a.flags & BC_FLAG_SHADED);
+        assert_true(a.photo_why.find("refused") != std::string::npos);
+    }
+    // sphere 1: a texture the model cannot explain: refused, the core's centre and flags kept
+    SphereOut b = s1;
+    const PhotoFit f1 = refine_photometric(img, *c.dp.camera, b, *c.ws);
+    assert_true(f1.ok);
+    assert_false(photometric_explains(f1, nullptr));
+    assert_false(apply_photometric(f1, *c.dp.camera, 0, b));
+    assert_int_equal(b.flags, s1.flags);
+    assert_true(b.u == s1.u && b.v == s1.v);
+    assert_true(b.path == SpherePath::core);
+    assert_true(b.photo_why.find("refused") != std::string::npos);
+}
+
+// sphere detect refines by itself with a camera (--refine auto), and says which path each centre took.
+void test_detect_refines_by_itself(void **)
+{
+    const std::string dir = "tests/data/povray/lamp_a/";
+    const std::string f = dir + "frame.png", cam = " --camera " + dir + "camera.yaml";
+    const auto spheres = [](const Run &r) {
+        assert_int_equal(r.code, 0);
+        return nlohmann::json::parse(r.out.substr(0, r.out.find('\n')));
+    };
+    const nlohmann::json a = spheres(run("sphere detect " + f + cam + " --json"));
+    assert_int_equal(a["spheres"].size(), 6);
+    assert_int_equal(a["rejected"].size(), 0);
+    for (const auto &s : a["spheres"]) {
+        assert_string_equal(s["path"].get<std::string>().c_str(), "photometric");
+        assert_true(s["flags"].empty());
+        assert_true(s["center_sigma_px"].get<double>() > 0.002);
+        assert_true(s["photometric"]["ok"].get<bool>());
+    }
+    const nlohmann::json n = spheres(run("sphere detect " + f + cam + " --refine none --json"));
+    assert_int_equal(n["rejected"].size(), 6);
+    for (const auto &s : n["spheres"]) {
+        assert_string_equal(s["path"].get<std::string>().c_str(), "core");
+        assert_false(s.contains("photometric"));
+    }
+    // without a camera, auto is the core's answer
+    const nlohmann::json nc = spheres(run("sphere detect " + f + " --json"));
+    for (const auto &s : nc["spheres"]) assert_string_equal(s["path"].get<std::string>().c_str(), "core");
+    expect(run("sphere detect --help"), 0, "auto (default)");
 }
 
 void test_bit_depth_of_16bit_data(void **)
@@ -144,9 +268,9 @@ void test_bit_depth_of_16bit_data(void **)
 int main()
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_lamp_flagged_then_refined),
-        cmocka_unit_test(test_flat_sample_unchanged),
+        cmocka_unit_test(test_lamp_flagged_then_refined), cmocka_unit_test(test_flat_sample_unchanged),
+        cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
         cmocka_unit_test(test_bit_depth_of_16bit_data),
     };
-    return cmocka_run_group_tests(tests, nullptr, nullptr);
+    return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }
