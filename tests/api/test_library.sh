@@ -37,6 +37,10 @@ check "records identical to sphere detect --json (exact correction, camera)" sh 
 check "records identical without a camera, 8 and 12-bit frames" sh -c "
     $T/detect_files '{\"polarity\": \"auto\"}' $D/lamp_a/frame.png $T/r12.pgm > $T/lib2.jsonl 2> $T/lib2.err &&
     $B sphere detect $D/lamp_a/frame.png $T/r12.pgm --json > $T/cli2.jsonl 2> /dev/null && cmp $T/lib2.jsonl $T/cli2.jsonl"
+check "records identical with the photometric refinement (lamp-lit, a camera: refine auto)" sh -c "
+    $T/detect_files '{\"camera\": \"$D/lamp_a/camera.yaml\"}' $D/lamp_a/frame.png > $T/lib3.jsonl 2> $T/lib3.err &&
+    $B sphere detect $D/lamp_a/frame.png --camera $D/lamp_a/camera.yaml --json > $T/cli3.jsonl 2> /dev/null &&
+    cmp $T/lib3.jsonl $T/cli3.jsonl && grep -q '\"path\":\"photometric\"' $T/lib3.jsonl"
 check "the C struct carries the record's first centre" sh -c "
     u=\$(python3 -c \"import json; print('%.4f' % json.loads(open('$T/lib.jsonl').readline())['spheres'][0]['u'])\");
     grep -q \"first at (\$u,\" $T/lib.err"

@@ -99,6 +99,18 @@ def test_detect_file(frames):
         assert ballcal.Detector(camera=cam).detect_file(pgm) == cli("sphere", "detect", pgm, "--camera", cam, "--json")[0]
 
 
+def test_refine_auto_as_the_cli():
+    # lamp-lit spheres the core flags shaded: with a camera the module refines them by itself, as sphere detect
+    # does, the same records; refine="none" is the core's answer
+    d = "tests/data/povray/lamp_a/"
+    rec = ballcal.Detector(camera=d + "camera.yaml").detect_file(d + "frame.png")
+    assert rec == cli("sphere", "detect", d + "frame.png", "--camera", d + "camera.yaml", "--json")[0]
+    assert [s["path"] for s in rec["spheres"]] == ["photometric"] * 6 and not rec["rejected"]
+    assert all(0 < s["center_sigma_px"] < 0.02 for s in rec["spheres"])
+    core = ballcal.Detector(camera=d + "camera.yaml", refine="none").detect_file(d + "frame.png")
+    assert [s["path"] for s in core["spheres"]] == ["core"] * 6 and len(core["rejected"]) == 6
+
+
 def test_camera_round_trip(frames, tmp_path):
     _, cam = frames[1]
     c = ballcal.load_camera(cam)
