@@ -96,7 +96,7 @@ class Detector
     explicit Detector(std::shared_ptr<const DetectConfig> cfg);
     // Measures `img` (its bits already set: see prepare()); `name` is the record's "image".
     FrameReport measure(const Image &img, const std::string &name);
-    // The same on a frame in the caller's memory (engine fixed without --refine: no copy; else copied).
+    // The same on a frame in the caller's memory (engine fixed: no copy, unless a sphere is refined).
     FrameReport measure(const bc_frame &f, const std::string &name);
     // Applies --bits to a loaded image and checks its size against the camera's; throws
     // std::runtime_error naming `name`.
