@@ -129,10 +129,14 @@ void add_detect(CLI::App *sphere, Run &run)
            "6 sigma of the frame's measured noise, or the --params file's); set, it also refuses a frame "
            "whose two grey classes are closer than it")
         ->check(in(0, 255));
-    det->add_option("--refine", d.s.refine,
-                    "photometric: refit each sphere's centre to its pixels with a shaded-sphere model (lamp "
-                    "light, ambient, background plane, edge blur; needs --camera); none (default)")
-        ->check(CLI::IsMember({"none", "photometric"}));
+    det->add_option(
+           "--refine", d.s.refine,
+           "auto (default): with --camera (exact correction), refit the centre of each sphere the core "
+           "flags shaded or model_mismatch to its pixels with a shaded-sphere model (lamp light, "
+           "ambient, background plane, edge blur); without a camera, the core's answer. "
+           "photometric: refit every sphere (needs --camera). none: the core's answer. Each "
+           "sphere's \"path\" says which its centre is")
+        ->check(CLI::IsMember({"auto", "none", "photometric"}));
     det->add_option(
         "--wand", d.s.wand,
         "WAND.json (sphere wand-simulate, docs/camcal.md): name each frame's balls by their radii and "

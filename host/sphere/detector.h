@@ -32,10 +32,13 @@ struct DetectSettings {
     std::string correction;       // exact | poly | none; empty: exact with a camera, poly with params only
     std::string engine = "fixed"; // fixed (the board's core) | float (the double reference)
     std::string polarity = "auto";
-    std::string refine = "none"; // none | photometric
-    double radius_mm = 0;        // 0..1e4 mm; > 0: the 3D centre too (exact correction)
-    int bits = 0;                // significant bits of 16-bit data, 8..16; 0: from the data
-    int min_contrast = -1; // DN at 8-bit scale, 0..255; -1: the params' (default 0: 6 sigma of the noise)
+    // auto: with a camera and exact correction, the spheres the core flags shaded or model_mismatch are
+    // refined photometrically (without a camera, the core's answer); none: the core's answer;
+    // photometric: every sphere refined (needs a camera)
+    std::string refine = "auto";
+    double radius_mm = 0;  // 0..1e4 mm; > 0: the 3D centre too (exact correction)
+    int bits = 0;          // significant bits of 16-bit data, 8..16; 0: from the data
+    int min_contrast = -1; // DN at 8-bit scale, 0..255; -1: the params' (default 20)
     std::string wand;      // WAND.json: name the balls of each frame by their radii (needs a camera)
     OptionWords words = OptionWords::cli; // the caller's names for these, in messages
 };
@@ -58,6 +61,11 @@ struct DetectConfig {
     Params fixed_view;  // from_fixed(bp): the float engine's input, so it sees the board's numbers
     std::string source; // the params file, or "options": named in messages
     std::optional<Wand> wand;
+    // Whether a sphere with these flags is refined photometrically (--refine auto: shaded or
+    // model_mismatch, with a camera and exact correction; photometric: every sphere).
+    bool refines(uint32_t flags) const;
+    // Whether any sphere can be.
+    bool refines_any() const;
 };
 
 // Loads the camera and params the settings name and checks that they fit together. Throws UsageError
@@ -75,7 +83,7 @@ struct OutlineTrace {
 struct FrameReport {
     std::vector<OutlineTrace> outlines; // with set_trace(true): one per sphere
     FrameOut fo;
-    std::vector<PhotoFit> photo;    // --refine photometric: one per sphere
+    std::vector<PhotoFit> photo;    // one per sphere when any was refined (ok = false, why empty: not tried)
     nlohmann::json record;          // the --json object
     std::vector<std::string> notes; // a capacity of the core reached: stderr says it whatever the output
     std::string untrusted;          // why no sphere is trusted (empty when one is): the table's stderr note
@@ -88,7 +96,7 @@ class Detector
     explicit Detector(std::shared_ptr<const DetectConfig> cfg);
     // Measures `img` (its bits already set: see prepare()); `name` is the record's "image".
     FrameReport measure(const Image &img, const std::string &name);
-    // The same on a frame in the caller's memory (engine fixed without --refine: no copy; else copied).
+    // The same on a frame in the caller's memory (engine fixed: no copy, unless a sphere is refined).
     FrameReport measure(const bc_frame &f, const std::string &name);
     // Applies --bits to a loaded image and checks its size against the camera's; throws
     // std::runtime_error naming `name`.
@@ -108,6 +116,8 @@ class Detector
 
   private:
     FrameReport report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits, FrameReport r) const;
+    void refine(const Image &img, FrameReport &r);
+    static Image image_of(const bc_frame &f);
     std::shared_ptr<const DetectConfig> cfg_;
     std::vector<OutlineTrace> outlines(const bc_frame &f, const FrameOut &fo);
     std::unique_ptr<bc_workspace> ws_;
@@ -127,9 +137,11 @@ std::string record_dump(const nlohmann::json &j);
 // v to 4 significant digits (the covariance's resolution in a record: its values reach 1e-7 px^2).
 double value_sig4(double v);
 
+
 // The fields of that object, in one place, for any writer (the JSON above, the Python module's dicts):
 // out.num(key, double), out.integer(key, long long), out.begin(key) ... out.end() around a nested object,
-// out.names(key, const std::vector<std::string> &) and out.triple(key, const std::array<double, 3> &).
+// out.names(key, const std::vector<std::string> &), out.text(key, const char *) and
+// out.triple(key, const std::array<double, 3> &).
 // Keys come in sorted order, the order `--json` prints them.
 template <class Out> void sphere_fields(const SphereOut &s, Out &out)
 {
@@ -157,6 +169,8 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     out.end();
     num("fit_rms_px", s.fit_rms);
     out.names("flags", flag_names(s.flags));
+    // which measurement the centre is: the core's outline fit, or the host's photometric refinement
+    out.text("path", s.path == SpherePath::photometric ? "photometric" : "core");
     out.integer("rays", s.rays);
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");

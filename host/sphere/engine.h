@@ -14,6 +14,9 @@
 namespace ballcal
 {
 
+// Which measurement a sphere's centre is: the core's outline fit, or the host's photometric refinement.
+enum class SpherePath { core, photometric };
+
 struct SphereOut {
     double u = 0, v = 0, u_und = 0, v_und = 0;
     double ecx = 0, ecy = 0, ea = 0, eb = 0, eangle = 0;
@@ -26,10 +29,12 @@ struct SphereOut {
     double shade_mean = 0; // mean slope / contrast around the outline (bc_sphere.shade_mean)
     double fit_pred = 0;   // outline RMS the pixel noise and edge slope predict, px (bc_sphere.fit_pred_px)
     // the covariance of (u, v), input pixels^2: c_uu, c_uv, c_vv (has_cov: the centre has one; the core's
-    // from its outline fit, bc_center_cov)
+    // from its outline fit, bc_center_cov; a refined centre's from its photometric fit)
     bool has_cov = false;
     std::array<double, 3> center_cov{};
     uint32_t flags = 0;
+    SpherePath path = SpherePath::core;
+    std::string photo_why; // a refinement tried and not applied: why (a reason of the record)
     // the accepted subpixel outline points, input pixels (detect_float only): what camera
     // calibration from spheres fits to
     std::vector<std::array<double, 2>> edge;
