@@ -227,7 +227,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
                  $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX)))
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
-test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed
+test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed $(BIN)/pov_stress
 	$(Q)sh tools/check_layers.sh
 	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh tools/chains.sh $(TEST_BINS) \
 	    tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
@@ -252,6 +252,11 @@ run: all
 povray-check: all $(BIN)/pov_spheres $(BIN)/pov_linescan
 	$(Q)sh tools/deps.sh povray
 	$(Q)sh tools/povray_check.sh
+
+## stress: the randomized POV-Ray bench (issue 35): 200 seeded scenes rendered once into build/stress/ and scored with sphere detect (core, host) and OpenCV; report build/stress/report.md (STRESS_N=20 for a quick run; ~40 min)
+stress: $(BIN)/ballcal $(BIN)/pov_stress
+	$(Q)sh tools/deps.sh povray
+	$(Q)python3 tools/stress.py
 
 $(BIN)/pov_%: tools/povray/pov_%.cpp tools/povray/pov_render.h | deps $(BIN)
 	@echo "  CXX     $<"
@@ -302,7 +307,7 @@ DIRS := $(BUILD)/core $(BUILD)/simlib $(BUILD)/sim $(BUILD)/fw $(BIN) \
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test install python cross run bench povray-check lint core-mcu fuzz fuzz-long clean
+.PHONY: help deps all test install python cross run bench povray-check stress lint core-mcu fuzz fuzz-long clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

@@ -8,8 +8,9 @@ libgpiod-dev libaravis-dev libv4l-dev nlohmann-json3-dev libcli11-dev libceres-d
 gcc-arm-none-eabi libnewlib-arm-none-eabi clang cppcheck clang-format clang-tidy valgrind python3 \
 gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user umockdev libumockdev-dev \
 libgpiod-dev:arm64 libcmocka-dev:arm64 libcjson-dev:arm64 gnuplot-nox python3-jsonschema time \
-python3-dev pybind11-dev python3-numpy python3-pytest python3-opencv"
-# Extra packages a target needs on top (make povray-check: povray).
+python3-dev pybind11-dev python3-numpy python3-pytest python3-opencv povray"
+# Extra packages a target needs on top. (povray is in the list: make test's host_test_stress renders a small
+# scene with it; make povray-check and make stress render many.)
 PKGS="$PKGS $*"
 SUDO=""
 [ "$(id -u)" -ne 0 ] && SUDO=sudo
