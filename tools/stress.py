@@ -187,6 +187,10 @@ def pct(v, p):
     return v[min(len(v) - 1, int(p / 100 * len(v)))]
 
 
+def share(x):
+    return "-" if x is None else f"{100 * x:.0f} %"
+
+
 def fmt(x, n=4):
     return "-" if x is None else f"{x:.{n}f}"
 
@@ -211,6 +215,22 @@ def summarise(scenes, methods):
                                  if el else None) for m in methods}
     rep["found_eligible_n"] = {m: sum(1 for q in el if q.get(m) and (m == "opencv" or q[m]["trusted"]))
                                for m in methods}
+    # why eligible spheres were not trusted: not detected at all, or the flags they carried
+    why = {}
+    for m in methods:
+        if m == "opencv":
+            continue
+        missed = sum(1 for q in el if not q.get(m))
+        flags = {}
+        for q in el:
+            r = q.get(m)
+            if r and not r["trusted"]:
+                for f in r["flags"]:
+                    if f != "occluded":
+                        flags[f] = flags.get(f, 0) + 1
+        why[m] = dict(missed=missed, flagged=sum(1 for q in el if q.get(m) and not q[m]["trusted"]),
+                      flags=dict(sorted(flags.items(), key=lambda x: -x[1])))
+    rep["untrusted_eligible"] = why
     # trusted but wrong
     tbw = {}
     for m in methods:
@@ -256,7 +276,8 @@ def summarise(scenes, methods):
             ve = [q[m]["err"] for q in sph if q["class"] == c and q["eligible"] and q.get(m)
                   and (m == "opencv" or q[m]["trusted"])]
             row[m] = dict(n=len(v), rms=rms(v), median=pct(v, 50), worst=max(v) if v else None,
-                          eligible_n=len(ve), eligible_rms=rms(ve))
+                          eligible_n=len(ve), eligible_rms=rms(ve),
+                          found=len(ve) / row["eligible"] if row["eligible"] else None)
         pc.append(row)
     rep["per_class"] = pc
     allrow = {}
@@ -264,7 +285,8 @@ def summarise(scenes, methods):
         v = [q[m]["err"] for q in sph if q.get(m) and (m == "opencv" or q[m]["trusted"])]
         ve = [q[m]["err"] for q in sph if q["eligible"] and q.get(m) and (m == "opencv" or q[m]["trusted"])]
         allrow[m] = dict(n=len(v), rms=rms(v), median=pct(v, 50), p95=pct(v, 95), worst=max(v) if v else None,
-                         eligible_n=len(ve), eligible_rms=rms(ve), eligible_median=pct(ve, 50))
+                         eligible_n=len(ve), eligible_rms=rms(ve), eligible_median=pct(ve, 50),
+                         found=len(ve) / rep["eligible"] if rep["eligible"] else None)
     rep["all"] = allrow
     rep["false_positives"] = {m: dict(trusted=sum(s["fp"].get(m, {}).get("trusted", 0) for s in scenes),
                                       all=sum(s["fp"].get(m, {}).get("all", 0) for s in scenes))
@@ -334,13 +356,16 @@ def plots(rep, sph, methods):
           "set logscale x", "set xlabel 'contrast-to-noise (edge contrast / noise)'",
           "set ylabel 'found share'", "set yrange [0:1.05]", "set key bottom right",
           "set arrow from 8, graph 0 to 8, graph 1 nohead dt 2",
+          "set label 'eligible: CNR >= 8' at 8.5, graph 0.97 font ',9'",
           "plot " + ", ".join(f"'{dat}/found.dat' using 1:{cols[m]} with linespoints lw 2 title '{m}'"
                               for m in methods)]
-    g += ["unset arrow", f"set output '{OUT}/error_hist.png'",
+    g += ["unset arrow", "unset label", f"set output '{OUT}/error_hist.png'",
           "set title 'make stress: centre error of trusted spheres (OpenCV: every ellipse matched)'",
           "set xlabel 'error against truth, px'", "set ylabel 'spheres'", "set yrange [0:*]",
           "set key top left", "set arrow from 0.02, graph 0 to 0.02, graph 1 nohead dt 2",
           "set arrow from 0.05, graph 0 to 0.05, graph 1 nohead dt 3",
+          "set label 'core limit 0.02' at 0.021, graph 0.95 font ',9'",
+          "set label 'host limit 0.05' at 0.053, graph 0.90 font ',9'",
           "plot " + ", ".join(f"'{dat}/err.dat' using 1:{cols[m]} with histeps lw 2 title '{m}'"
                               for m in methods)]
     have_sigma = any(q.get(m) and q[m].get("mahal") is not None for q in sph for m in methods)
@@ -355,11 +380,12 @@ def plots(rep, sph, methods):
                 # the 2-D normal: density of |e|/sigma is x exp(-x^2/2)
                 x = 0.5 * (a + b)
                 f.write(f"{x} " + " ".join(map(str, row)) + f" {x * math.exp(-x * x / 2)}\n")
-        g += ["unset arrow", "unset logscale x", f"set output '{OUT}/error_over_sigma.png'",
+        g += ["unset arrow", "unset label", "unset logscale x", f"set output '{OUT}/error_over_sigma.png'",
               "set title 'make stress: error over the stated 1 sigma (Mahalanobis), trusted spheres'",
               "set xlabel 'error / sigma'", "set ylabel 'density'", "set xrange [0:10]",
               "plot " + ", ".join(f"'{dat}/sig.dat' using 1:{cols[m]} with histeps lw 2 title '{m}'"
-                                  for m in methods if m != "opencv") +
+                                  for m in methods if any(q.get(m) and q[m].get("mahal") is not None
+                                                          for q in sph)) +
               f", '{dat}/sig.dat' using 1:{len(methods) + 2} with lines dt 2 lw 2 title '2-D normal'"]
     elif os.path.exists(f"{OUT}/error_over_sigma.png"):
         os.remove(f"{OUT}/error_over_sigma.png")
@@ -397,6 +423,10 @@ def markdown(rep, methods, have_sigma):
                         f"**{100 * rep['found_eligible'][m]:.1f} %** ({rep['found_eligible_n'][m]})"
                         for m in methods) + " |")
     L.append("")
+    L.append("Eligible spheres without a trusted centre: " + "; ".join(
+        f"{m}: {w['missed']} not detected, {w['flagged']} flagged ("
+        + ", ".join(f"{f} {n}" for f, n in w["flags"].items()) + ")"
+        for m, w in rep["untrusted_eligible"].items()) + " (a sphere can carry several flags).\n")
     L.append("## Trusted but wrong\n")
     L.append("Core: trusted and off by more than 0.02 px. Host: trusted and off by more than max(0.05 px, 5 sigma) "
              "(0.05 px where no sigma is stated).\n")
@@ -417,13 +447,15 @@ def markdown(rep, methods, have_sigma):
                      f"{100 * e['beyond_5sigma']:.1f} %, median {e['median']:.2f}, 95th percentile {e['p95']:.2f}")
     L.append("")
     L.append("## Centre error per condition class (trusted; OpenCV: every matched ellipse)\n")
-    L.append("RMS px (n) over all trusted spheres of the class; eligible ones in brackets.\n")
+    L.append("RMS px (n) over all trusted spheres of the class; in brackets the eligible ones: RMS (n), and the "
+             "share of the class's eligible spheres found with a trusted centre.\n")
     L.append("| class | spheres (eligible) | " + " | ".join(methods) + " |")
     L.append("|---|---|" + "---|" * len(methods))
     for r in rep["per_class"] + [dict(cls="**all**", spheres=rep["spheres"], eligible=rep["eligible"],
                                        **rep["all"])]:
         L.append(f"| {r['cls']} | {r['spheres']} ({r['eligible']}) | " +
-                 " | ".join(f"{fmt(r[m]['rms'])} ({r[m]['n']}) [{fmt(r[m]['eligible_rms'])} ({r[m]['eligible_n']})]"
+                 " | ".join(f"{fmt(r[m]['rms'])} ({r[m]['n']}) [{fmt(r[m]['eligible_rms'])} ({r[m]['eligible_n']}), "
+                            f"{share(r[m]['found'])}]"
                             for m in methods) + " |")
     L.append("")
     a = rep["all"]

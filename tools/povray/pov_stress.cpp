@@ -20,7 +20,8 @@
 //   lighting: flat (emissive spheres), backlit (dark silhouettes on a bright field), coaxial (a lamp at the
 //   lens), ring (4-8 lamps 20-120 mm around the lens), lamp (1-3 lamps 0-60 deg off the optical axis, seen
 //   from the scene) with 20-100 % ambient; matte or glossy (Phong) finishes; stems 0-0.45 of the diameter
-//   in 40 % of scenes (rods of 4-25 sphere radii); sphere radii 4-60 px; a coverage target 0.01-40 % of the
+//   in 40 % of scenes (rods of 4-25 sphere radii, half of them dimmer than the sphere or of the other
+//   polarity); sphere radii 4-60 px; a coverage target 0.01-40 % of the
 //   frame; edge contrast 15-250 DN per sphere (spheres of different brightness in one frame); clutter (boxes,
 //   cylinders; some touching a sphere); a background level, gradient and vignetting; and in a quarter of the
 //   scenes a bright panel across part of a dark field, with dark spheres (steel, backlit) on the panel and
@@ -81,7 +82,7 @@ namespace
 {
 
 const char *TOOL = "pov_stress";
-constexpr int GENERATOR_VERSION = 3; // bump when a seed's scene or image formation changes (the cache key)
+constexpr int GENERATOR_VERSION = 4; // bump when a seed's scene or image formation changes (the cache key)
 constexpr int T = 64;                // tile, output px
 constexpr int S = 3;                 // supersampling
 constexpr int AA = 6;                // POV-Ray antialiasing grid per high-resolution pixel
@@ -168,7 +169,7 @@ struct Material {
 struct SphereT {
     cv::Vec3d c; // camera frame (x right, y down, z forward), mm
     double r = 0;
-    Material m;
+    Material m, stem_m;
     std::string lighting; // flat | backlit | coaxial | ring | lamp
     bool bright = true;   // brighter than its background
     double stem = 0;      // stem radius / sphere radius
@@ -501,7 +502,9 @@ Scene draw_scene(uint64_t seed, const std::string &preset)
     s.coverage_target = test ? 0.005 : r.logu(1e-4, 0.4);
     const double rm = 0.5 * (s.r_lo + s.r_hi), area = double(c.w) * c.h;
     int n = int(std::lround(s.coverage_target * area / (CV_PI * rm * rm)));
-    n = std::clamp(n, 1, test ? 3 : 16);
+    // at most 16 spheres (the host's refinement takes 0.3-0.6 s each), 40 on frames up to 1 Mpx, where a
+    // large share of the frame covered needs them
+    n = std::clamp(n, 1, test ? 3 : (area <= 1e6 ? 40 : 16));
     if (test) n = 3;
     double c_lo = r.logu(15, 250), c_hi = std::min(250.0, c_lo * r.logu(1, 4));
     if (test) c_lo = 60, c_hi = 210;
@@ -606,6 +609,14 @@ Scene draw_scene(uint64_t seed, const std::string &preset)
         } else {
             sp.m = lit_material(s, level);
             sp.lighting = s.lighting;
+        }
+        sp.stem_m = sp.m;
+        if (sp.stem > 0) {
+            // half the rods are the sphere's material; the rest dimmer (30 %) or of the other polarity (20 %)
+            const double k = r.u(), f = r.u(0.2, 0.8);
+            if (k >= 0.5)
+                sp.stem_m.level =
+                    std::clamp(k < 0.8 ? bl + f * (level - bl) : bl - f * (level - bl), 3.0, 250.0);
         }
         s.sph.push_back(sp);
         polys.push_back(sp.outline);
@@ -809,7 +820,7 @@ void write_pov(const Scene &s, const Tiling &t, const std::string &path)
         f << "sphere { " << pv(sp.c) << ", " << sp.r << " " << finish_str(sp.m) << " }\n";
         if (sp.stem > 0)
             f << "cylinder { " << pv(sp.c) << ", " << pv(sp.stem_end) << ", " << sp.stem * sp.r << " "
-              << finish_str(sp.m) << " }\n";
+              << finish_str(sp.stem_m) << " }\n";
     }
     for (const auto &cl : s.clutter) {
         if (cl.box) {
