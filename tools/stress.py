@@ -490,6 +490,9 @@ def markdown(rep, methods, have_sigma):
     t = rep["times_s"]
     L.append("Time: rendering " + f"{rep['render_s']:.0f} s (this run's new scenes); detection " +
              ", ".join(f"{m} {t[m]:.0f} s" for m in methods) + ".\n")
+    if rep.get("failed"):
+        L.append("**Scenes that failed** (not in the figures): " +
+                 "; ".join(f"seed {x['seed']}: {x['error'][:200]}" for x in rep["failed"]) + "\n")
     L.append("Plots: found_vs_cnr.png, error_hist.png" + (", error_over_sigma.png" if have_sigma else
                                                           " (error over sigma: not stated, no plot)") + ".\n")
     return "\n".join(L)
@@ -507,12 +510,17 @@ def main():
     methods = ["core", "host"] + (["auto"] if auto else []) + ["opencv"]
     print(f"stress: {len(seeds)} scenes, {jobs} at a time; paths: {', '.join(methods)}", flush=True)
     t0 = time.time()
-    results = []
+    results, failed = [], []
     with cf.ThreadPoolExecutor(max_workers=jobs) as ex:
         futs = {ex.submit(run_scene, s, gen_ver, auto, pov_jobs): s for s in seeds}
         for k, f in enumerate(cf.as_completed(futs), 1):
-            res = f.result()
-            sc = score_scene(res)
+            try:
+                res = f.result()
+                sc = score_scene(res)
+            except Exception as e:  # a scene that cannot be rendered or measured is reported, the rest go on
+                failed.append((futs[f], str(e)))
+                print(f"[{k}/{len(seeds)}] seed {futs[f]}: FAILED: {e}", flush=True)
+                continue
             results.append(sc)
             s = sc["scene"]
             nt = len(sc["spheres"])
@@ -524,6 +532,7 @@ def main():
     results.sort(key=lambda r: seeds.index(r["seed"]))
     rep, sph = summarise(results, methods)
     rep["wall_s"] = time.time() - t0
+    rep["failed"] = [dict(seed=sd, error=e) for sd, e in failed]
     have_sigma = plots(rep, sph, methods)
     md = markdown(rep, methods, have_sigma)
     with open(os.path.join(OUT, "report.json"), "w") as f:
@@ -532,6 +541,9 @@ def main():
         f.write(md + "\n")
     print(md)
     print(f"stress: {OUT}/report.md, report.json, PNG plots; {rep['wall_s']:.0f} s")
+    if failed:
+        print(f"stress: {len(failed)} scenes failed: " + ", ".join(str(sd) for sd, _ in failed))
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -324,18 +324,12 @@ double seg_dist(cv::Point2d p, cv::Point2d a, cv::Point2d b)
 double poly_dist(const std::vector<cv::Point2d> &A, const std::vector<cv::Point2d> &B)
 {
     std::vector<cv::Point2f> a32(A.begin(), A.end()), b32(B.begin(), B.end());
-    if (cv::pointPolygonTest(a32, b32[0], false) >= 0 || cv::pointPolygonTest(b32, a32[0], false) >= 0)
-        return 0;
-    const cv::Rect2f ra = cv::boundingRect(a32), rb = cv::boundingRect(b32);
     double best = 1e30;
     for (size_t i = 0; i < A.size(); ++i)
         for (size_t j = 0; j < B.size(); ++j) {
             best = std::min(best, seg_dist(A[i], B[j], B[(j + 1) % B.size()]));
             best = std::min(best, seg_dist(B[j], A[i], A[(i + 1) % A.size()]));
         }
-    (void)ra;
-    (void)rb;
-    // crossing edges: a vertex of one inside the other is caught above only for the first vertex
     for (const auto &p : b32)
         if (cv::pointPolygonTest(a32, p, false) >= 0) return 0;
     for (const auto &p : a32)
@@ -799,15 +793,19 @@ void write_pov(const Scene &s, const Tiling &t, const std::string &path)
     f << "#version 3.7;\nglobal_settings { assumed_gamma 1.0 ambient_light rgb 1 max_trace_level 5 }\n";
     f << "background { rgbt <0,0,0,1> }\n";
     const int TS = T * S;
-    f << "#declare DX = array[" << t.tiles.size() << "] {";
-    for (size_t k = 0; k < t.tiles.size(); ++k) {
-        const int tx = t.tiles[k] % t.nx;
+    // an animation of one frame is no animation to POV-Ray (frame_number 0, no number in the file name):
+    // a single tile is rendered twice
+    const size_t nf = std::max<size_t>(2, t.tiles.size());
+    auto tile = [&](size_t k) { return t.tiles[std::min(k, t.tiles.size() - 1)]; };
+    f << "#declare DX = array[" << nf << "] {";
+    for (size_t k = 0; k < nf; ++k) {
+        const int tx = tile(k) % t.nx;
         const double i0 = double(S) * (t.gx0 + tx * T);
         f << (k ? "," : "") << i0 + TS / 2.0 - S * (0.5 + c.cx);
     }
-    f << "}\n#declare DY = array[" << t.tiles.size() << "] {";
-    for (size_t k = 0; k < t.tiles.size(); ++k) {
-        const int ty = t.tiles[k] / t.nx;
+    f << "}\n#declare DY = array[" << nf << "] {";
+    for (size_t k = 0; k < nf; ++k) {
+        const int ty = tile(k) / t.nx;
         const double j0 = double(S) * (t.gy0 + ty * T);
         f << (k ? "," : "") << -(j0 + TS / 2.0 - S * (0.5 + c.cy));
     }
@@ -854,13 +852,14 @@ std::map<int, Tile> render_tiles(const Scene &, const Tiling &t, const std::stri
     std::filesystem::remove_all(tdir);
     pov::make_dir(TOOL, tdir);
     const int TS = T * S;
-    jobs = std::max(1, std::min(jobs, n));
+    const int nf = std::max(2, n); // frames: write_pov renders a single tile twice
+    jobs = std::max(1, std::min(jobs, nf));
     std::string cmd = "cd '" + tdir + "' || exit 1; ";
     for (int j = 0; j < jobs; ++j) {
-        const int a = 1 + n * j / jobs, b = n * (j + 1) / jobs;
+        const int a = 1 + nf * j / jobs, b = nf * (j + 1) / jobs;
         if (a > b) continue;
         cmd += "povray +I../scene.pov +Ot.png +W" + std::to_string(TS) + " +H" + std::to_string(TS) +
-               " +KFI1 +KFF" + std::to_string(n) + " +SF" + std::to_string(a) + " +EF" + std::to_string(b) +
+               " +KFI1 +KFF" + std::to_string(nf) + " +SF" + std::to_string(a) + " +EF" + std::to_string(b) +
                " +FN16 +UA File_Gamma=1.0 +A0.02 +AM1 +R" + std::to_string(AA) +
                " -J -D +Q9 -V -GA +WT1 > log" + std::to_string(j) + " 2>&1 & p" + std::to_string(j) + "=$!; ";
     }
@@ -868,8 +867,8 @@ std::map<int, Tile> render_tiles(const Scene &, const Tiling &t, const std::stri
     for (int j = 0; j < jobs; ++j) cmd += "wait $p" + std::to_string(j) + " || ok=1; ";
     cmd += "exit $ok";
     if (std::system(cmd.c_str()) != 0) pov::die(TOOL, "povray failed (see " + tdir + "/log*)");
-    // frame k is t<k>.png, zero-padded to the digits of n
-    const int digits = int(std::to_string(n).size());
+    // frame k is t<k>.png, zero-padded to the digits of the frame count
+    const int digits = int(std::to_string(nf).size());
     for (int k = 0; k < n; ++k) {
         char name[32];
         std::snprintf(name, sizeof name, "t%0*d.png", digits, k + 1);
