@@ -34,10 +34,18 @@ CNR_BINS = [0, 4, 8, 16, 32, 64, 128, 1e12]
 METHODS = ["core", "host", "auto", "opencv"]
 
 
+class Refused(RuntimeError):
+    """ballcal refused the frame (exit 3, an input error): its spheres count as not found."""
+
+
 def sh(args, out=None, timeout=3600):
     """Runs args; returns (seconds, stdout text)."""
     t0 = time.time()
     r = subprocess.run(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, timeout=timeout)
+    if r.returncode == 3 and args[0] == BALLCAL:
+        if out:
+            open(out, "wb").close()
+        raise Refused(r.stderr.decode().strip()[-300:])
     if r.returncode not in (0, 4):  # 4: no result (a frame with no sphere is an answer here)
         raise RuntimeError(f"{' '.join(args)}: exit {r.returncode}: {r.stderr.decode()[-2000:]}")
     if out:
@@ -76,16 +84,20 @@ def run_scene(seed, gen_ver, auto, pov_jobs):
         rendered = True
     frame = os.path.join(d, "frame.png")
     cam = os.path.join(d, "camera.yaml")
-    times = {}
+    times, refused = {}, {}
     base = [BALLCAL, "sphere", "detect", frame, "--camera", cam, "--json", "-q", "-j", "1"]
-    times["core"], _ = sh(base + ["--refine", "none"], os.path.join(d, "core.jsonl"))
-    times["host"], _ = sh(base + ["--refine", "photometric"], os.path.join(d, "host.jsonl"))
-    if auto:
-        times["auto"], _ = sh(base + ["--refine", "auto"], os.path.join(d, "auto.jsonl"))
     full = os.path.join(d, "frame_full.png")
-    times["opencv"], _ = sh([BALLCAL, "sphere", "opencv-baseline", full if os.path.exists(full) else frame,
-                             "--json"], os.path.join(d, "opencv.jsonl"))
-    return dict(seed=seed, dir=d, rendered=rendered, render_s=render_s, times=times)
+    runs = [("core", base + ["--refine", "none"]), ("host", base + ["--refine", "photometric"])]
+    if auto:
+        runs.append(("auto", base + ["--refine", "auto"]))
+    runs.append(("opencv", [BALLCAL, "sphere", "opencv-baseline", full if os.path.exists(full) else frame, "--json"]))
+    for m, args in runs:
+        t0 = time.time()
+        try:
+            times[m], _ = sh(args, os.path.join(d, f"{m}.jsonl"))
+        except Refused as e:
+            times[m], refused[m] = time.time() - t0, str(e)
+    return dict(seed=seed, dir=d, rendered=rendered, render_s=render_s, times=times, refused=refused)
 
 
 def trusted(s):
@@ -121,7 +133,7 @@ def score_scene(res):
     ts = truth["spheres"]
     sc = truth["scene"]
     out = dict(seed=res["seed"], scene=sc, times=res["times"], render_s=res["render_s"], spheres=[], fp={},
-               detections={})
+               detections={}, refused=res.get("refused", {}))
     per = [dict(index=i, **{k: t[k] for k in ("radius_px", "cnr", "contrast_dn", "class", "lighting", "whole",
                                                 "touching", "eligible", "polarity", "saturated", "stem",
                                                 "glossy", "proj")}) for i, t in enumerate(ts)]
@@ -303,6 +315,7 @@ def summarise(scenes, methods):
                          cnr=q["cnr"], eligible=q["eligible"], flags=q[m]["flags"], proj=q["proj"])
                     for e, q in v[:10]]
     rep["worst"] = worst
+    rep["refused"] = [dict(seed=s["seed"], path=m, error=e) for s in scenes for m, e in s.get("refused", {}).items()]
     rep["times_s"] = {m: sum(s["times"].get(m, 0) for s in scenes) for m in methods}
     rep["render_s"] = sum(s["render_s"] or 0 for s in scenes)
     # the scenes' spread
@@ -490,6 +503,9 @@ def markdown(rep, methods, have_sigma):
     t = rep["times_s"]
     L.append("Time: rendering " + f"{rep['render_s']:.0f} s (this run's new scenes); detection " +
              ", ".join(f"{m} {t[m]:.0f} s" for m in methods) + ".\n")
+    if rep.get("refused"):
+        L.append("**Frames ballcal refused** (exit 3; their spheres count as not found): " +
+                 "; ".join(f"seed {x['seed']} ({x['path']}): {x['error']}" for x in rep["refused"]) + "\n")
     if rep.get("failed"):
         L.append("**Scenes that failed** (not in the figures): " +
                  "; ".join(f"seed {x['seed']}: {x['error'][:200]}" for x in rep["failed"]) + "\n")
