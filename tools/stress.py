@@ -14,8 +14,9 @@ and scored against the truth: build/stress/report.json, report.md and PNG plots.
 A detection belongs to the true sphere whose centre image (truth `proj`) is nearest, if it lies within 0.75 of
 that sphere's radius; the nearest of several is the match, the others and those belonging to none are false
 positives. A centre is trusted when its flags are none but "occluded" (as `sphere score` counts).
-Environment: STRESS_N (scenes, default all), STRESS_JOBS (scenes in parallel, default 2), STRESS_POV_JOBS
-(POV-Ray processes per scene, default 6).
+Environment: STRESS_N (scenes, default all), STRESS_SEEDS (these seeds instead, e.g. STRESS_SEEDS=83283 to
+measure one scene again), STRESS_JOBS (scenes in parallel, default 2), STRESS_POV_JOBS (POV-Ray processes per
+scene, default 6). The report is of the scenes of this run.
 """
 import concurrent.futures as cf
 import json
@@ -496,7 +497,8 @@ def markdown(rep, methods, have_sigma):
                      f"{w['cls']} | {w['radius_px']:.1f} | {w['cnr']:.0f} | {'yes' if w['eligible'] else 'no'} | "
                      f"{', '.join(w['flags']) or '-'} |")
         L.append("")
-    L.append("Re-render one scene and measure it again (seed S):\n")
+    L.append("Re-render one scene and measure it again (seed S; `STRESS_SEEDS=S make stress` measures and reports it "
+             "alone):\n")
     L.append("```sh\nbuild/bin/pov_stress --seed S -o build/stress/scenes/S\n"
              "build/bin/ballcal sphere detect build/stress/scenes/S/frame.png --camera build/stress/scenes/S/camera.yaml "
              "--refine photometric --json\n```\n")
@@ -519,6 +521,8 @@ def main():
     seeds = [int(x.split("#")[0]) for x in open("tests/data/stress/seeds.txt") if x.split("#")[0].strip()]
     n = int(os.environ.get("STRESS_N", len(seeds)) or len(seeds))
     seeds = seeds[:n]
+    if os.environ.get("STRESS_SEEDS"):  # these scenes alone (any seeds), e.g. to look at one again
+        seeds = [int(x) for x in os.environ["STRESS_SEEDS"].replace(",", " ").split()]
     jobs = int(os.environ.get("STRESS_JOBS", "2"))
     pov_jobs = int(os.environ.get("STRESS_POV_JOBS", "6"))
     gen_ver = generator_version()
