@@ -432,13 +432,11 @@ static void set_tiles(bc_workspace *ws, uint32_t *q, uint32_t margin, uint32_t s
  * background (tile_step_q8). A tile's background level is the 25th (bright
  * spheres on a dark background) or 75th percentile of its samples, which
  * holds while spheres cover under three quarters of it; the frame's is the
- * median of the tiles' on the background's side of the frame's split. A tile whose level is outside 0.25-4 times the
- * frame's is mostly sphere (or clipped) and takes the mean of its
- * neighbours' thresholds, so a large sphere stays whole.
- * Used only when some tile's threshold differs from the global one by more
- * than 1/8 of the class distance: frames with an even background keep the
- * global threshold exactly. 8-bit histogram domain (levels < 256, products
- * < 2^16; the flattened histogram's counts are the sparse samples', < 2^22);
+ * median of the tiles' on the background's side of the frame's split. A tile whose level is outside 0.25-4
+ * times the frame's is mostly sphere (or clipped) and takes the mean of its neighbours' thresholds, so a
+ * large sphere stays whole. Used only when some tile's threshold differs from the global one by more than 1/8
+ * of the class distance: frames with an even background keep the global threshold exactly. 8-bit histogram
+ * domain (levels < 256, products < 2^16; the flattened histogram's counts are the sparse samples', < 2^22);
  * thresholds as Q8 positions (< 2^16), then at frame bits. Counts per tile < 2^16. */
 static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t shift, uint32_t full)
 {
@@ -488,26 +486,82 @@ static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t shift, uint3
     set_tiles(ws, q, ((mhi - mlo) << shift) / 8u, shift, full);
 }
 
-/* Local thresholds when the frame has no two classes (spheres are a small share of it, or dim): each
- * tile's median is its background (objects cover a small share of every tile), its threshold K sigma
- * beyond; used when some tile's differs from the global one by more than K sigma / 2 (a gradient, a
- * vignette). */
-static void noise_tiles(bc_workspace *ws, uint32_t shift, uint32_t full)
+/* The tiles' medians (8-bit bins; 0xFFFF: fewer than 8 samples) and the samples more than `step_bins`
+ * bins beyond their own tile's median, above (hi) and below (lo): objects stand out of their local
+ * background, a vignette or a gradient does not. */
+static void tile_medians(const bc_workspace *ws, uint32_t step_bins, uint32_t *med, uint64_t *hi,
+                         uint64_t *lo)
+{
+    uint32_t k, v;
+    *hi = *lo = 0;
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        const uint16_t *h = ws->tile_hist[k];
+        uint32_t n = 0, c = 0;
+        med[k] = 0xFFFFu;
+        for (v = 0; v < 256u; v++) n += h[v];
+        if (n < 8u) continue;
+        for (v = 0; v < 256u; v++) {
+            c += h[v];
+            if (c > n / 2u) break;
+        }
+        med[k] = v > 255u ? 255u : v;
+        for (v = 0; v < 256u; v++) {
+            if (v > med[k] + step_bins) *hi += h[v];
+            if (v + step_bins < med[k]) *lo += h[v];
+        }
+    }
+}
+
+/* Otsu's split t (classes sep bins apart) is the background's own variation (a vignette, a gradient) when
+ * the tiles' medians cross it between neighbours, and every crossing is gradual (a step under 3/4 of the
+ * classes' distance: a strong vignette's steps reach half of it); a large sphere's edge crosses it in one
+ * step of about the whole distance, and small objects leave every tile's median on the background's side. */
+static int split_is_background(const uint32_t *med, uint32_t t, uint32_t sep)
+{
+    uint32_t tx, ty, crossings = 0;
+    for (ty = 0; ty < BC_TILES; ty++)
+        for (tx = 0; tx < BC_TILES; tx++) {
+            uint32_t k = ty * BC_TILES + tx, d;
+            for (d = 0; d < 2u; d++) {
+                uint32_t k2 = d ? k + BC_TILES : k + 1u, a, b;
+                if (d ? ty + 1u >= BC_TILES : tx + 1u >= BC_TILES) continue;
+                if (med[k] == 0xFFFFu || med[k2] == 0xFFFFu) continue;
+                a = med[k] < med[k2] ? med[k] : med[k2];
+                b = med[k] < med[k2] ? med[k2] : med[k];
+                if (a > t || b <= t) continue;
+                if ((b - a) * 4u > sep * 3u) return 0; /* abrupt: an object's edge */
+                crossings++;
+            }
+        }
+    return crossings > 0;
+}
+
+/* Local thresholds when the frame has no two classes (spheres are a small share of it, or dim, or the
+ * classes were a vignette's): each tile's median is its background (objects cover a small share of every
+ * tile), its threshold K sigma beyond, and half the largest step to a neighbour's median further (the
+ * background's variation inside the tile); used when some tile's differs from the global one by more than
+ * K sigma / 2 (a gradient, a vignette). Q8 positions < 2^16 (medians < 256, steps < 2^16). */
+static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
 {
     uint32_t k, v, q[BC_TILES * BC_TILES], step = NOISE_K * ws->noise_q8;
     int bright = ws->polarity == BC_POL_BRIGHT;
     if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
-        uint32_t n = 0, c = 0, level;
+        uint32_t level, tx = k % BC_TILES, ty = k / BC_TILES, slope = 0, st, j;
+        const uint32_t nb[4] = {tx ? k - 1u : k, tx + 1u < BC_TILES ? k + 1u : k, ty ? k - BC_TILES : k,
+                                ty + 1u < BC_TILES ? k + BC_TILES : k};
         q[k] = 0xFFFFu;
-        for (v = 0; v < 256u; v++) n += ws->tile_hist[k][v];
-        if (n < 8u) continue;
-        for (v = 0; v < 256u; v++) {
-            c += ws->tile_hist[k][v];
-            if (c > n / 2u) break;
-        }
-        level = ((v > 255u ? 255u : v) << 8) + (shift ? 128u : 0u);
-        v = bright ? level + step : level > step ? level - step : 1u;
+        if (med[k] == 0xFFFFu) continue;
+        /* the background varies inside a tile by about half the step to its neighbours (a gradient,
+         * a vignette): the threshold keeps that far from it too */
+        for (j = 0; j < 4u; j++)
+            if (med[nb[j]] != 0xFFFFu) {
+                uint32_t d = med[nb[j]] > med[k] ? med[nb[j]] - med[k] : med[k] - med[nb[j]];
+                if (d > slope) slope = d;
+            }
+        st = step + (slope << 7);
+        level = (med[k] << 8) + (shift ? 128u : 0u);
+        v = bright ? level + st : level > st ? level - st : 1u;
         q[k] = v < 1u ? 1u : v > 0xFFFEu ? 0xFFFEu : v;
     }
     set_tiles(ws, q, (step << shift) >> 9, shift, full);
@@ -568,7 +622,8 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
 {
     uint32_t roi[4], x, y, t, mlo = 0, mhi = 0, full, shift, xm, tt, nlabels = 0, cur = 0;
     uint32_t nprev = 0, ncur = 0, i;
-    uint64_t above = 0, below = 0, npairs = 0;
+    uint64_t above = 0, below = 0, npairs = 0, thi = 0, tlo = 0;
+    uint32_t med[BC_TILES * BC_TILES];
     int pol, err, two_classes = 0;
 
     BC_TRY(bc_frame_check(f));
@@ -629,6 +684,13 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         /* Otsu's classes closer than a few sigma split the background's noise (spheres a small share
          * of the frame, or dim): the frame is judged by its noise alone. */
         two_classes = mhi > mlo && ((mhi - mlo) << 8) >= OTSU_NOISE_SEP * ws->noise_q8 + 256u;
+        {
+            uint32_t step = NOISE_K * ws->noise_q8;
+            if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
+            tile_medians(ws, (step + 255u) >> 8, med, &thi, &tlo);
+        }
+        /* ... or Otsu split a vignette or a gradient of the background from itself */
+        if (two_classes && split_is_background(med, t, mhi - mlo)) two_classes = 0;
     }
     pol = p->det.polarity;
     if (p->det.threshold || two_classes) {
@@ -657,17 +719,10 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         }
         if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
     } else {
-        /* One class: the polarity is the side with samples many sigma from the median (the background). */
-        uint64_t n = 0, hi = 0, lo = 0, med, step = NOISE_K * ws->noise_q8;
-        if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
-        for (i = 0; i < 256; i++) n += ws->hist[i];
-        med = hist_quantile_q8(ws->hist, n / 2u, shift == 0u, 0);
-        for (i = 0; i < 256; i++) {
-            if (((uint64_t)i << 8) > med + step) hi += ws->hist[i];
-            if (((uint64_t)i << 8) + 256u + step <= med) lo += ws->hist[i];
-        }
-        if (pol == BC_POL_AUTO) pol = hi >= lo ? BC_POL_BRIGHT : BC_POL_DARK;
-        if ((pol == BC_POL_BRIGHT ? hi : lo) == 0) {
+        /* One class: the polarity is the side with samples K sigma from their own tile's median (the
+         * local background). */
+        if (pol == BC_POL_AUTO) pol = thi >= tlo ? BC_POL_BRIGHT : BC_POL_DARK;
+        if ((pol == BC_POL_BRIGHT ? thi : tlo) == 0) {
             ws->flat = 1; /* nothing stands out of the noise */
             ws->polarity = (uint8_t)pol;
             return BC_OK;
@@ -709,7 +764,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         if (two_classes)
             local_thresholds(ws, t, shift, full);
         else
-            noise_tiles(ws, shift, full);
+            noise_tiles(ws, med, shift, full);
     }
 
     /* Components: runs on every BC_ROW_STEP-th row, union-find. */
