@@ -13,6 +13,11 @@
 namespace ballcal
 {
 
+// The largest 1 sigma (px, along the worst axis) and the largest move from the core's centre (px) of a
+// refined centre the host stands behind (apply_photometric).
+constexpr double kMaxRefinedSigmaPx = 0.05;
+constexpr double kMaxRefineShiftPx = 1.0;
+
 namespace
 {
 
@@ -663,6 +668,20 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     std::string why;
     if (!photometric_explains(f, &why)) {
         s.photo_why = "photometric refinement refused (the core's centre kept): " + why;
+        return false;
+    }
+    // A fit that explains the pixels but pins the centre down no better than this, or moves it further than
+    // any lamp's pull (0.05-0.7 px on the bench), is not a measurement to stand behind (a 3 px blur: 1.7 px
+    // moves, 1 sigma up to 5 px): the core's centre and flags stay.
+    const double sig = std::sqrt(std::max({f.center_cov[0], f.center_cov[2], 0.0}));
+    char buf[160];
+    if (!(sig <= kMaxRefinedSigmaPx) || f.shift_px > kMaxRefineShiftPx) {
+        std::snprintf(
+            buf, sizeof buf,
+            "photometric refinement refused (the core's centre kept): its centre moved %.3f px (at most "
+            "%.1f) with a 1 sigma of %.3f px (at most %.2f)",
+            f.shift_px, kMaxRefineShiftPx, sig, kMaxRefinedSigmaPx);
+        s.photo_why = buf;
         return false;
     }
     s.u = f.u;

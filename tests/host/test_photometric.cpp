@@ -58,7 +58,7 @@ std::array<double, 2> offset(const SphereOut &sp, const nlohmann::json &truth)
 }
 
 // The error over the stated covariance: sqrt(e^T C^-1 e), 2-D (beyond 3 for 1.1 % of a normal's draws).
-double z_score(const std::array<double, 2> &e, const double *c)
+double z_score(const std::array<double, 2> &e, const std::array<double, 3> &c)
 {
     const double det = c[0] * c[2] - c[1] * c[1];
     return std::sqrt((c[2] * e[0] * e[0] - 2 * c[1] * e[0] * e[1] + c[0] * e[1] * e[1]) / det);
@@ -240,6 +240,34 @@ void test_detect_refines_by_itself(void **)
     expect(run("sphere detect --help"), 0, "auto (default)");
 }
 
+// A 3 px blur (review of session 19): the refinement moved centres by up to 1.7 px with a stated 1 sigma of
+// up to 5 px, and they were trusted. A refined centre that moves more than 1 px, or states a 1 sigma above
+// 0.05 px, is refused: the core's centre and flags stay, and the record says why.
+void test_refinement_bounded(void **)
+{
+    const std::string d = "build/test/photometric_blur3";
+    std::filesystem::create_directories(d);
+    assert_int_equal(run("sphere render --random 12 --blur 3 --noise 2 --seed 2 -o " + d + "/f.pgm --truth " +
+                         d + "/f.json")
+                         .code,
+                     0);
+    const Run r = run("sphere detect " + d + "/f.pgm --camera " + d + "/f.camera.yaml --json");
+    assert_int_equal(r.code, 0);
+    const nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.find('\n')));
+    int refused = 0;
+    for (const auto &s : j["spheres"]) {
+        if (s.contains("photometric") && s["photometric"].contains("why") &&
+            s["photometric"]["why"].get<std::string>().find("its centre moved") != std::string::npos)
+            refused++;
+        if (s["path"] == "photometric") {
+            assert_true(s["center_sigma_px"].get<double>() <= 0.05);
+            assert_true(s["photometric"]["shift_px"].get<double>() <= 1.0);
+        }
+    }
+    print_message("blur 3 px: %d of %zu refinements refused by the bounds\n", refused, j["spheres"].size());
+    assert_true(refused >= 1);
+}
+
 void test_bit_depth_of_16bit_data(void **)
 {
     // 12-bit data in a 16-bit container is 12-bit data; --bits refuses what does not fit.
@@ -270,7 +298,7 @@ int main()
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_lamp_flagged_then_refined), cmocka_unit_test(test_flat_sample_unchanged),
         cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
-        cmocka_unit_test(test_bit_depth_of_16bit_data),
+        cmocka_unit_test(test_bit_depth_of_16bit_data),   cmocka_unit_test(test_refinement_bounded),
     };
     return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }
