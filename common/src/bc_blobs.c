@@ -328,23 +328,30 @@ static uint32_t frame_noise_q8(const bc_workspace *ws, uint64_t n, uint32_t shif
     return (uint32_t)((uint64_t)med * 1000u / 954u);
 }
 
+/* Frame DN threshold (fg: v > t bright, v <= t dark) of a Q8 position at 8-bit scale. */
+static uint32_t thr_of_q8(uint32_t q8, int bright, uint32_t shift, uint32_t full)
+{
+    uint64_t t = bright ? ((uint64_t)q8 << shift) >> 8 : (((uint64_t)q8 << shift) - 1u) >> 8;
+    return t > full ? full : (uint32_t)t;
+}
+
+/* K sigma of the noise, at least the floor: the step that stands out of a background (Q8 at 8-bit scale). */
+static uint32_t k_sigma_q8(uint32_t noise_q8)
+{
+    uint32_t step = NOISE_K * noise_q8;
+    return step < NOISE_FLOOR_Q8 ? NOISE_FLOOR_Q8 : step;
+}
+
 /* Threshold (frame DN, foreground v > t bright, v <= t dark) K sigma (at least the floor) beyond a
  * background level, both Q8 at 8-bit scale; `extra_q8` widens the step (a share of the classes' distance).
  * Returns 0 when the step leaves the data's range (nothing can be foreground). */
 static int noise_step(uint32_t level_q8, uint32_t noise_q8, uint32_t extra_q8, int bright, uint32_t shift,
                       uint32_t full, uint32_t *thr)
 {
-    uint32_t step = NOISE_K * noise_q8;
-    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
+    uint32_t step = k_sigma_q8(noise_q8);
     if (extra_q8 > step) step = extra_q8;
-    if (bright) {
-        uint64_t t = ((uint64_t)(level_q8 + step) << shift) >> 8;
-        if (t >= full) return 0;
-        *thr = (uint32_t)t;
-    } else {
-        if (level_q8 <= step) return 0;
-        *thr = (uint32_t)((((uint64_t)(level_q8 - step) << shift) - 1u) >> 8);
-    }
+    if (bright ? (((uint64_t)(level_q8 + step) << shift) >> 8) >= full : level_q8 <= step) return 0;
+    *thr = thr_of_q8(bright ? level_q8 + step : level_q8 - step, bright, shift, full);
     return 1;
 }
 
@@ -357,9 +364,8 @@ static int noise_step(uint32_t level_q8, uint32_t noise_q8, uint32_t extra_q8, i
  * and every edge is then measured at its own mid-level (bc_ray_edge). */
 static uint32_t tile_step_q8(uint32_t lvl, uint32_t t8, uint32_t noise_q8, int bright, uint32_t exact)
 {
-    uint32_t step = NOISE_K * noise_q8, off = (noise_q8 * 690u) >> 10; /* 0.674 sigma */
+    uint32_t step = k_sigma_q8(noise_q8), off = (noise_q8 * 690u) >> 10; /* 0.674 sigma */
     uint32_t level = (lvl << 8) + (exact ? 0u : 128u), split = ((t8 + 1u) << 8) - (exact ? 128u : 0u), v;
-    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
     if (bright) {
         level += off;
         if (split > level && (split - level) / 2u > step) step = (split - level) / 2u;
@@ -370,13 +376,6 @@ static uint32_t tile_step_q8(uint32_t lvl, uint32_t t8, uint32_t noise_q8, int b
         v = level > step ? level - step : 0u;
     }
     return v < 1u ? 1u : v > 0xFFFEu ? 0xFFFEu : v;
-}
-
-/* Frame DN threshold (fg: v > t bright, v <= t dark) of a Q8 position at 8-bit scale. */
-static uint32_t thr_of_q8(uint32_t q8, int bright, uint32_t shift, uint32_t full)
-{
-    uint64_t t = bright ? ((uint64_t)q8 << shift) >> 8 : (((uint64_t)q8 << shift) - 1u) >> 8;
-    return t > full ? full : (uint32_t)t;
 }
 
 /* Fills the tiles marked 0xFFFF from their 4-neighbours, growing inwards
@@ -543,9 +542,8 @@ static int split_is_background(const uint32_t *med, uint32_t t, uint32_t sep)
  * K sigma / 2 (a gradient, a vignette). Q8 positions < 2^16 (medians < 256, steps < 2^16). */
 static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
 {
-    uint32_t k, v, q[BC_TILES * BC_TILES], step = NOISE_K * ws->noise_q8;
+    uint32_t k, v, q[BC_TILES * BC_TILES], step = k_sigma_q8(ws->noise_q8);
     int bright = ws->polarity == BC_POL_BRIGHT;
-    if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
         uint32_t level, tx = k % BC_TILES, ty = k / BC_TILES, slope = 0, st, j;
         const uint32_t nb[4] = {tx ? k - 1u : k, tx + 1u < BC_TILES ? k + 1u : k, ty ? k - BC_TILES : k,
@@ -685,9 +683,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
          * of the frame, or dim): the frame is judged by its noise alone. */
         two_classes = mhi > mlo && ((mhi - mlo) << 8) >= OTSU_NOISE_SEP * ws->noise_q8 + 256u;
         {
-            uint32_t step = NOISE_K * ws->noise_q8;
-            if (step < NOISE_FLOOR_Q8) step = NOISE_FLOOR_Q8;
-            tile_medians(ws, (step + 255u) >> 8, med, &thi, &tlo);
+            tile_medians(ws, (k_sigma_q8(ws->noise_q8) + 255u) >> 8, med, &thi, &tlo);
         }
         /* ... or Otsu split a vignette or a gradient of the background from itself */
         if (two_classes && split_is_background(med, t, mhi - mlo)) two_classes = 0;
