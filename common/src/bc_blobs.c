@@ -464,7 +464,8 @@ static void local_thresholds(bc_workspace *ws, uint32_t t, uint32_t shift, uint3
     /* a background 0.25-4 x the frame's is light falling off; beyond, the
      * tile is mostly sphere (or clipped): it takes its neighbours' */
     for (k = 0; k < BC_TILES * BC_TILES; k++)
-        if (lvl[k] == 0xFFFFu || lvl[k] * 4u < ref || lvl[k] > ref * 4u) lvl[k] = 0xFFFFu;
+        if (lvl[k] == 0xFFFFu || lvl[k] * 4u < ref || lvl[k] > ref * 4u || (bright ? lvl[k] > t : lvl[k] <= t))
+            lvl[k] = 0xFFFFu; /* ... or its background's percentile is on the spheres' side of the split */
     /* Otsu again on the samples with each tile's light divided out: the
      * flattened frame's threshold and classes (ws->hist is free by now) */
     bc_memset(ws->hist, 0, sizeof ws->hist);
@@ -535,17 +536,18 @@ static int split_is_background(const uint32_t *med, uint32_t t, uint32_t sep)
     return crossings > 0;
 }
 
-/* Local thresholds when the frame has no two classes (spheres are a small share of it, or dim, or the
- * classes were a vignette's): each tile's median is its background (objects cover a small share of every
- * tile), its threshold K sigma beyond, and half the largest step to a neighbour's median further (the
- * background's variation inside the tile); used when some tile's differs from the global one by more than
- * K sigma / 2 (a gradient, a vignette). Q8 positions < 2^16 (medians < 256, steps < 2^16). */
-static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
+/* Each tile's threshold position (Q8, 8-bit scale; 0xFFFF: the tile has no samples) for objects of one
+ * polarity when the frame is judged by its noise: each tile's median is its background (objects cover a
+ * small share of every tile), its threshold K sigma beyond, and half the largest step to a neighbour's
+ * median further (the background's variation inside the tile). A threshold beyond the data's range is
+ * clamped to it, or with `none` set 0 (nothing in the tile can be foreground). Q8 positions < 2^16
+ * (medians < 256, steps < 2^16). */
+static void noise_tile_q8(const bc_workspace *ws, const uint32_t *med, int bright, uint32_t shift, int none,
+                          uint32_t *q)
 {
-    uint32_t k, v, q[BC_TILES * BC_TILES], step = k_sigma_q8(ws->noise_q8);
-    int bright = ws->polarity == BC_POL_BRIGHT;
+    uint32_t k, step = k_sigma_q8(ws->noise_q8);
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
-        uint32_t level, tx = k % BC_TILES, ty = k / BC_TILES, slope = 0, st, j;
+        uint32_t level, tx = k % BC_TILES, ty = k / BC_TILES, slope = 0, st, j, v;
         const uint32_t nb[4] = {tx ? k - 1u : k, tx + 1u < BC_TILES ? k + 1u : k, ty ? k - BC_TILES : k,
                                 ty + 1u < BC_TILES ? k + BC_TILES : k};
         q[k] = 0xFFFFu;
@@ -559,16 +561,57 @@ static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, u
             }
         st = step + (slope << 7);
         level = (med[k] << 8) + (shift ? 128u : 0u);
-        v = bright ? level + st : level > st ? level - st : 1u;
-        q[k] = v < 1u ? 1u : v > 0xFFFEu ? 0xFFFEu : v;
+        v = bright ? level + st : level > st ? level - st : 0u;
+        q[k] = v < 1u ? (none ? 0u : 1u) : v > 0xFFFEu ? (none ? 0u : 0xFFFEu) : v;
     }
-    set_tiles(ws, q, (step << shift) >> 9, shift, full);
+}
+
+/* Local thresholds when the frame has no two classes (spheres are a small share of it, or dim, or the
+ * classes were a vignette's): noise_tile_q8, used when some tile's differs from the global one by more
+ * than K sigma / 2 (a gradient, a vignette). */
+static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
+{
+    uint32_t q[BC_TILES * BC_TILES];
+    noise_tile_q8(ws, med, ws->polarity == BC_POL_BRIGHT, shift, 0, q);
+    set_tiles(ws, q, (k_sigma_q8(ws->noise_q8) << shift) >> 9, shift, full);
+}
+
+/* The other polarity's thresholds (ws->tile_thr2, frame DN): noise_tile_q8 on that side, in every frame
+ * (two classes or one: a dark sphere in front of a bright panel stands out of the panel's median, not of
+ * the frame's classes), each tile taking the most cautious of its 3 x 3 neighbourhood's: a tile mostly
+ * covered by a large sphere has the sphere's level for its median, and the background beside the sphere
+ * would stand out of it (a neighbour's median is the background's). Returns the sparse samples beyond
+ * them (8-bit bins strictly beyond the threshold's): none, and the other polarity is not searched.
+ * Counts < 2^22. */
+static uint32_t other_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
+{
+    uint32_t k, v, q[BC_TILES * BC_TILES], beyond = 0;
+    const int bright = ws->polarity != BC_POL_BRIGHT;
+    noise_tile_q8(ws, med, bright, shift, 1, q);
+    fill_tiles(q);
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        uint32_t t, b, c = q[k], tx = k % BC_TILES, ty = k / BC_TILES, i, j;
+        if (c == 0xFFFFu) return 0; /* no tile has samples */
+        for (j = ty ? ty - 1u : 0u; j <= ty + 1u && j < BC_TILES; j++)
+            for (i = tx ? tx - 1u : 0u; i <= tx + 1u && i < BC_TILES; i++) {
+                uint32_t n = q[j * BC_TILES + i];
+                if (c && (n == 0u || (bright ? n > c : n < c))) c = n; /* 0: nothing can be foreground */
+            }
+        t = c ? thr_of_q8(c, bright, shift, full) : BC_THR_NONE;
+        if (bright && t >= full) t = BC_THR_NONE;
+        ws->tile_thr2[k] = t;
+        if (t == BC_THR_NONE) continue;
+        b = t >> shift;
+        for (v = 0; v < 256u; v++)
+            if (bright ? v > b : v < b) beyond += ws->tile_hist[k][v];
+    }
+    return beyond;
 }
 
 /* scan_row over the ROI tile by tile, each with its own threshold; a run cut
  * by a tile boundary is joined again. */
-static uint32_t scan_row_tiles(const bc_frame *f, const bc_workspace *ws, uint32_t y, const uint32_t roi[4],
-                               uint32_t xm, bc_run *runs, uint32_t *nruns)
+static uint32_t scan_row_tiles(const bc_frame *f, const bc_workspace *ws, const uint32_t *thr_tab, int pol,
+                               uint32_t y, const uint32_t roi[4], uint32_t xm, bc_run *runs, uint32_t *nruns)
 {
     uint32_t tx, n = 0, overflow = 0, ty = (y - ws->tile_y0) / ws->tile_h;
     if (ty >= BC_TILES) ty = BC_TILES - 1u;
@@ -576,9 +619,9 @@ static uint32_t scan_row_tiles(const bc_frame *f, const bc_workspace *ws, uint32
         uint32_t xa = roi[0] + tx * ws->tile_w, xb = xa + ws->tile_w, m = 0, thr, tt;
         if (xa >= roi[2]) break;
         if (xb > roi[2] || tx == BC_TILES - 1u) xb = roi[2];
-        thr = ws->tile_thr[ty * BC_TILES + tx];
-        tt = ws->polarity == BC_POL_BRIGHT ? thr : xm - thr - 1u;
-        if (ws->polarity == BC_POL_BRIGHT && thr >= (f->bits == 8 ? 255u : 65535u)) continue;
+        thr = thr_tab[ty * BC_TILES + tx];
+        if (thr == BC_THR_NONE || (pol == BC_POL_BRIGHT && thr >= (f->bits == 8 ? 255u : 65535u))) continue;
+        tt = pol == BC_POL_BRIGHT ? thr : xm - thr - 1u;
         overflow |= scan_row(f, y, xa, xb, xm, tt, runs + n, BC_MAX_RUNS_PER_ROW - n, &m);
         if (m && n && runs[n - 1].x1 + 1u == runs[n].x0) {
             uint32_t q;
@@ -613,13 +656,154 @@ static void roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
     }
 }
 
-/* One function over about 80 lines, by design: the run scan, the label merge and the blob moments share one
- * row's state (the previous and current rows' runs, the labels in use), and the overflow bounds of
- * docs/core.md are stated for its sums; splitting it would pass that state through every call. */
+/* One labelling pass for objects of polarity pol: runs on every BC_ROW_STEP-th row against the global
+ * threshold thr (tt, xm: scan_row's form of it) or the tiles' thr_tab, joined with union-find; the blobs
+ * that pass the size filter are appended to ws->found, in label (raster) order. One function over about
+ * 80 lines, by design: the run scan, the label merge and the blob moments share one row's state (the
+ * previous and current rows' runs, the labels in use), and the overflow bounds of docs/core.md are stated
+ * for its sums; splitting it would pass that state through every call. */
+static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4], int pol,
+                      const uint32_t *thr_tab, uint32_t xm, uint32_t tt)
+{
+    uint32_t y, nlabels = 0, cur = 0, nprev = 0, ncur = 0, i;
+    /* Components: runs on every BC_ROW_STEP-th row, union-find. */
+    for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
+        uint32_t j = 0, border_row;
+        bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
+        if (thr_tab ? scan_row_tiles(f, ws, thr_tab, pol, y, roi, xm, now, &ncur)
+                      : scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
+            ws->label_overflow = 1;
+        border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
+        for (i = 0; i < ncur; i++) {
+            uint32_t lab = 0, has = 0;
+            /* Previous runs overlapping [x0-1, x1+1]. */
+            while (j < nprev && (uint32_t)prev[j].x1 + 1u < now[i].x0) j++;
+            {
+                uint32_t k = j;
+                while (k < nprev && prev[k].x0 <= (uint32_t)now[i].x1 + 1u) {
+                    if (prev[k].label) {
+                        if (!has) {
+                            lab = uf_find(ws->parent, prev[k].label);
+                            has = 1;
+                        } else
+                            lab = uf_union(ws, lab, prev[k].label);
+                    }
+                    k++;
+                }
+            }
+            if (!has) {
+                if (nlabels + 1u >= BC_MAX_LABELS) {
+                    ws->label_overflow = 1;
+                    now[i].label = 0;
+                    continue;
+                }
+                lab = ++nlabels;
+                ws->parent[lab] = lab;
+                bc_memset(&ws->blob[lab], 0, sizeof ws->blob[lab]);
+                ws->blob[lab].ox = now[i].x0;
+                ws->blob[lab].oy = (uint16_t)y;
+                ws->blob[lab].x0 = now[i].x0;
+                ws->blob[lab].x1 = now[i].x1;
+                ws->blob[lab].y0 = ws->blob[lab].y1 = (uint16_t)y;
+            }
+            now[i].label = lab;
+            run_add(&ws->blob[lab], now[i].x0, now[i].x1, y);
+            if (border_row || now[i].x0 == roi[0] || (uint32_t)now[i].x1 + 1u == roi[2])
+                ws->blob[lab].border = 1;
+        }
+        nprev = ncur;
+        cur ^= 1u;
+    }
+
+    /* Blobs: roots that pass the size filter, in label (raster) order. */
+    for (i = 1; i <= nlabels; i++) {
+        const bc_blob *b;
+        bc_blob_info *o;
+        uint64_t area_px, rmin2, rmax2, r_eq;
+        int64_t mx, my, cxx, cyy, cxy, det, q;
+        if (ws->parent[i] != i) continue;
+        b = &ws->blob[i];
+        ws->nblobs++;
+        area_px = (uint64_t)b->area * BC_ROW_STEP;
+        /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
+        rmin2 = (uint64_t)p->det.min_radius_px * p->det.min_radius_px;
+        rmax2 = (uint64_t)p->det.max_radius_px * p->det.max_radius_px;
+        if (area_px * 113u < rmin2 * 355u || b->area < 8) {
+            ws->nsmall++;
+            continue;
+        }
+        if (area_px * 113u > rmax2 * 355u) {
+            ws->nlarge++;
+            continue;
+        }
+        if (ws->nfound >= BC_MAX_SPHERES) {
+            ws->ndropped++;
+            continue;
+        }
+        o = &ws->found[ws->nfound];
+        bc_memset(o, 0, sizeof *o);
+        o->polarity = (uint8_t)pol;
+        /* Centroid, Q16: o + s/area. */
+        BC_TRY(bc_div_shift(b->sx, (int64_t)b->area, 16, &mx));
+        BC_TRY(bc_div_shift(b->sy, (int64_t)b->area, 16, &my));
+        o->cx = (bc_q16_t)(mx + (int64_t)b->ox * BC_Q16_ONE);
+        o->cy = (bc_q16_t)(my + (int64_t)b->oy * BC_Q16_ONE);
+        o->area = (uint32_t)area_px;
+        o->px = b->ox;
+        o->py = b->oy;
+        o->x0 = b->x0;
+        o->y0 = b->y0;
+        o->x1 = b->x1;
+        o->y1 = (uint16_t)(b->y1 + BC_ROW_STEP - 1u < f->height ? b->y1 + BC_ROW_STEP - 1u : f->height - 1u);
+        r_eq = bc_isqrt64(area_px * 113u / 355u);
+        o->r_eq = (uint16_t)r_eq;
+        if (b->border) o->flags |= BC_FLAG_TRUNCATED;
+        /* Shape: central second moments, Q8 px^2. A single filled ellipse
+         * has area^2 = 16 pi^2 det(cov); two touching equal discs give 0.8. */
+        BC_TRY(bc_div_shift(b->sxx, (int64_t)b->area, 8, &cxx));
+        BC_TRY(bc_div_shift(b->syy, (int64_t)b->area, 8, &cyy));
+        BC_TRY(bc_div_shift(b->sxy, (int64_t)b->area, 8, &cxy));
+        {
+            int64_t t2;
+            BC_TRY(bc_mulshr(mx, mx, 24, &t2));
+            cxx -= t2;
+            BC_TRY(bc_mulshr(my, my, 24, &t2));
+            cyy -= t2;
+            BC_TRY(bc_mulshr(mx, my, 24, &t2));
+            cxy -= t2;
+        }
+        /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
+        cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
+        det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
+        /* Elongation: an axis ratio above 2 (variance ratio 4, beyond any
+         * sphere image up to 60 degrees off axis) is not one sphere:
+         * lmax/lmin > 4 <=> 4 tr^2 > 25 det; tr^2 < 2^54. */
+        if (det <= 0 || 4 * (cxx + cyy) * (cxx + cyy) > 25 * det) {
+            o->flags |= BC_FLAG_MERGED;
+        } else {
+            /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52
+             * for r <= 1000 px); 16 pi^2 = 157.914 is 161704 in Q10, so den
+             * = 16 pi^2 det in Q16 is < 2^60. num = area^2 < 2^44. */
+            int64_t num = (int64_t)area_px * (int64_t)area_px;
+            int64_t den;
+            BC_TRY(bc_mulshr(det, 161704, 10, &den));
+            if (den <= 0 || bc_div_shift(num, den, 26, &q) < 0) q = 0;
+            if (q < 922) o->flags |= BC_FLAG_MERGED;
+        }
+        {
+            uint32_t nr = (uint32_t)(r_eq * 25u / 4u); /* ~1 ray per px of outline */
+            if (nr < 32u) nr = 32u;
+            if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
+            o->nrays = (uint16_t)nr;
+        }
+        ws->nfound++;
+    }
+    return BC_OK;
+}
+
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
 {
-    uint32_t roi[4], x, y, t, mlo = 0, mhi = 0, full, shift, xm, tt, nlabels = 0, cur = 0;
-    uint32_t nprev = 0, ncur = 0, i;
+    uint32_t roi[4], x, y, t, mlo = 0, mhi = 0, full, shift, xm, tt, i;
     uint64_t above = 0, below = 0, npairs = 0, thi = 0, tlo = 0;
     uint32_t med[BC_TILES * BC_TILES];
     int pol, err, two_classes = 0;
@@ -628,7 +812,7 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     BC_TRY(bc_params_check(p));
     roi_of(f, p, roi);
     ws->nfound = ws->nblobs = ws->ndropped = ws->nsmall = ws->nlarge = ws->disc_tries = 0;
-    ws->label_overflow = ws->flat = 0;
+    ws->label_overflow = ws->flat = ws->other = 0;
     full = (f->bits == 8) ? 255u : 65535u;
     shift = (uint32_t)f->bits - 8u;
 
@@ -713,8 +897,13 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                     above += ws->hist[i];
             }
         }
-        if (pol == BC_POL_AUTO) pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
-    } else {
+        if (pol == BC_POL_AUTO)
+            pol = above <= below ? BC_POL_BRIGHT : BC_POL_DARK;
+        else if (!p->det.threshold && pol != (above <= below ? BC_POL_BRIGHT : BC_POL_DARK))
+            two_classes = 0; /* the polarity set is the background's side: its objects stand out of the
+                              * tiles' medians (dark and bright spheres on grey, the bright ones asked for) */
+    }
+    if (!p->det.threshold && !two_classes) {
         /* One class: the polarity is the side with samples K sigma from their own tile's median (the
          * local background). */
         if (pol == BC_POL_AUTO) pol = thi >= tlo ? BC_POL_BRIGHT : BC_POL_DARK;
@@ -761,138 +950,13 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
             local_thresholds(ws, t, shift, full);
         else
             noise_tiles(ws, med, shift, full);
+        /* objects of the other polarity, where some sample stands out of its tile on that side */
+        if (p->det.polarity == BC_POL_AUTO && other_tiles(ws, med, shift, full)) ws->other = 1;
     }
-
-    /* Components: runs on every BC_ROW_STEP-th row, union-find. */
-    for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
-        uint32_t j = 0, border_row;
-        bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
-        if (ws->local ? scan_row_tiles(f, ws, y, roi, xm, now, &ncur)
-                      : scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
-            ws->label_overflow = 1;
-        border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
-        for (i = 0; i < ncur; i++) {
-            uint32_t lab = 0, has = 0;
-            /* Previous runs overlapping [x0-1, x1+1]. */
-            while (j < nprev && (uint32_t)prev[j].x1 + 1u < now[i].x0) j++;
-            {
-                uint32_t k = j;
-                while (k < nprev && prev[k].x0 <= (uint32_t)now[i].x1 + 1u) {
-                    if (prev[k].label) {
-                        if (!has) {
-                            lab = uf_find(ws->parent, prev[k].label);
-                            has = 1;
-                        } else
-                            lab = uf_union(ws, lab, prev[k].label);
-                    }
-                    k++;
-                }
-            }
-            if (!has) {
-                if (nlabels + 1u >= BC_MAX_LABELS) {
-                    ws->label_overflow = 1;
-                    now[i].label = 0;
-                    continue;
-                }
-                lab = ++nlabels;
-                ws->parent[lab] = lab;
-                bc_memset(&ws->blob[lab], 0, sizeof ws->blob[lab]);
-                ws->blob[lab].ox = now[i].x0;
-                ws->blob[lab].oy = (uint16_t)y;
-                ws->blob[lab].x0 = now[i].x0;
-                ws->blob[lab].x1 = now[i].x1;
-                ws->blob[lab].y0 = ws->blob[lab].y1 = (uint16_t)y;
-            }
-            now[i].label = lab;
-            run_add(&ws->blob[lab], now[i].x0, now[i].x1, y);
-            if (border_row || now[i].x0 == roi[0] || (uint32_t)now[i].x1 + 1u == roi[2])
-                ws->blob[lab].border = 1;
-        }
-        nprev = ncur;
-        cur ^= 1u;
-    }
-
-    /* Blobs: roots that pass the size filter, in label (raster) order. */
-    for (i = 1; i <= nlabels; i++) {
-        const bc_blob *b;
-        bc_blob_info *o;
-        uint64_t area_px, rmin2, rmax2, r_eq;
-        int64_t mx, my, cxx, cyy, cxy, det, q;
-        if (ws->parent[i] != i) continue;
-        b = &ws->blob[i];
-        ws->nblobs++;
-        area_px = (uint64_t)b->area * BC_ROW_STEP;
-        /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
-        rmin2 = (uint64_t)p->det.min_radius_px * p->det.min_radius_px;
-        rmax2 = (uint64_t)p->det.max_radius_px * p->det.max_radius_px;
-        if (area_px * 113u < rmin2 * 355u || b->area < 8) {
-            ws->nsmall++;
-            continue;
-        }
-        if (area_px * 113u > rmax2 * 355u) {
-            ws->nlarge++;
-            continue;
-        }
-        if (ws->nfound >= BC_MAX_SPHERES) {
-            ws->ndropped++;
-            continue;
-        }
-        o = &ws->found[ws->nfound];
-        bc_memset(o, 0, sizeof *o);
-        /* Centroid, Q16: o + s/area. */
-        BC_TRY(bc_div_shift(b->sx, (int64_t)b->area, 16, &mx));
-        BC_TRY(bc_div_shift(b->sy, (int64_t)b->area, 16, &my));
-        o->cx = (bc_q16_t)(mx + (int64_t)b->ox * BC_Q16_ONE);
-        o->cy = (bc_q16_t)(my + (int64_t)b->oy * BC_Q16_ONE);
-        o->area = (uint32_t)area_px;
-        o->px = b->ox;
-        o->py = b->oy;
-        o->x0 = b->x0;
-        o->y0 = b->y0;
-        o->x1 = b->x1;
-        o->y1 = (uint16_t)(b->y1 + BC_ROW_STEP - 1u < f->height ? b->y1 + BC_ROW_STEP - 1u : f->height - 1u);
-        r_eq = bc_isqrt64(area_px * 113u / 355u);
-        o->r_eq = (uint16_t)r_eq;
-        if (b->border) o->flags |= BC_FLAG_TRUNCATED;
-        /* Shape: central second moments, Q8 px^2. A single filled ellipse
-         * has area^2 = 16 pi^2 det(cov); two touching equal discs give 0.8. */
-        BC_TRY(bc_div_shift(b->sxx, (int64_t)b->area, 8, &cxx));
-        BC_TRY(bc_div_shift(b->syy, (int64_t)b->area, 8, &cyy));
-        BC_TRY(bc_div_shift(b->sxy, (int64_t)b->area, 8, &cxy));
-        {
-            int64_t t2;
-            BC_TRY(bc_mulshr(mx, mx, 24, &t2));
-            cxx -= t2;
-            BC_TRY(bc_mulshr(my, my, 24, &t2));
-            cyy -= t2;
-            BC_TRY(bc_mulshr(mx, my, 24, &t2));
-            cxy -= t2;
-        }
-        /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
-        cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
-        det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
-        /* Elongation: an axis ratio above 2 (variance ratio 4, beyond any
-         * sphere image up to 60 degrees off axis) is not one sphere:
-         * lmax/lmin > 4 <=> 4 tr^2 > 25 det; tr^2 < 2^54. */
-        if (det <= 0 || 4 * (cxx + cyy) * (cxx + cyy) > 25 * det) {
-            o->flags |= BC_FLAG_MERGED;
-        } else {
-            /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52
-             * for r <= 1000 px); 16 pi^2 = 157.914 is 161704 in Q10, so den
-             * = 16 pi^2 det in Q16 is < 2^60. num = area^2 < 2^44. */
-            int64_t num = (int64_t)area_px * (int64_t)area_px;
-            int64_t den;
-            BC_TRY(bc_mulshr(det, 161704, 10, &den));
-            if (den <= 0 || bc_div_shift(num, den, 26, &q) < 0) q = 0;
-            if (q < 922) o->flags |= BC_FLAG_MERGED;
-        }
-        {
-            uint32_t nr = (uint32_t)(r_eq * 25u / 4u); /* ~1 ray per px of outline */
-            if (nr < 32u) nr = 32u;
-            if (nr > BC_MAX_EDGE_POINTS) nr = BC_MAX_EDGE_POINTS;
-            o->nrays = (uint16_t)nr;
-        }
-        ws->nfound++;
-    }
+    BC_TRY(label_pass(f, p, ws, roi, pol, ws->local ? ws->tile_thr : NULL, xm, tt));
+    if (ws->other)
+        BC_TRY(label_pass(f, p, ws, roi, BC_POL_OTHER(pol), ws->tile_thr2, pol == BC_POL_BRIGHT ? full : 0u, 0u));
     return BC_OK;
 }
+
+

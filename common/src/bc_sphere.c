@@ -117,6 +117,28 @@ static int coaxial(const bc_camera *cam, bc_sphere *s, int64_t ifx, int64_t ify,
 }
 
 /* Centre of the sphere image by the selected correction. */
+/* Whether the fitted ellipse's axis ratio can be a sphere's image: a sphere of half-angle alpha whose
+ * centre lies at (x, y) on the normalised plane images (undistorted) as an ellipse with
+ * (a/b)^2 = (1 - sin^2 alpha) / (cos^2 theta - sin^2 alpha), cos^2 theta = 1 / (1 + x^2 + y^2): the
+ * outline's ratio may exceed that by 25 % (lens distortion changes it by up to ~15 % at a wide lens's
+ * corner, the fit's noise by a few %), no more: an elongated blob or a streak is not a sphere, however
+ * well an ellipse fits it. Q30 inputs (|x|, |y| < 2^3 from the cone fit's bound); a, b Q16 < 2^26, so
+ * a^2, b^2 < 2^52 and the products below stay under 2^58. Returns 1 when it can (or cannot be judged). */
+static int sphere_aspect(const bc_sphere *s, int64_t xc, int64_t yc, int64_t sa)
+{
+    int64_t r2, c2, s2, num, den, a2, b2, l, r;
+    if (bc_mulshr(xc, xc, 30, &r2) || bc_mulshr(yc, yc, 30, &l) || bc_mulshr(sa, sa, 30, &s2)) return 1;
+    r2 += l;
+    if (bc_div_shift((int64_t)1 << 30, ((int64_t)1 << 30) + r2, 30, &c2)) return 1; /* cos^2 theta, Q30 */
+    num = ((int64_t)1 << 30) - s2;
+    den = c2 - s2;
+    if (den <= 0 || num <= 0) return 1;
+    a2 = (int64_t)s->ellipse.a * s->ellipse.a;
+    b2 = (int64_t)s->ellipse.b * s->ellipse.b;
+    if (bc_mulshr(a2, den, 30, &l) || bc_mulshr(b2, num, 30, &r)) return 1;
+    return l * 16 <= r * 25; /* (a/b)^2 <= 1.25^2 (1 - s^2) / (c^2 - s^2) */
+}
+
 static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
 {
     const bc_camera *cam = &p->cam;
@@ -143,6 +165,7 @@ static int correct(const bc_params *p, bc_workspace *ws, size_t n, bc_sphere *s)
             m++;
         }
         BC_TRY(bc_cone_fit(xs, ys, ws->cone_n, m, &xc, &yc, &sa, wd));
+        if (!sphere_aspect(s, xc, yc, sa)) s->flags |= BC_FLAG_MODEL_MISMATCH;
         BC_TRY(bc_distort_q30(cam, xc, yc, &s->u, &s->v));
         BC_TRY(coaxial(cam, s, ifx, ify, ws, m, &xc, &yc, &sa, wd));
         {
@@ -212,7 +235,7 @@ static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b
             continue;
         }
         if (e) continue;
-        if (bc_ray_edge(f, &r, ws->polarity, ws->profile, &ws->pts[n]) == BC_OK) n++;
+        if (bc_ray_edge(f, &r, b->polarity ? b->polarity : ws->polarity, ws->profile, &ws->pts[n]) == BC_OK) n++;
     }
     return n;
 }
@@ -436,6 +459,7 @@ static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc
 {
     bc_memset(s, 0, sizeof *s);
     s->flags = flags;
+    s->polarity = b->polarity; /* 0 (auto) only for a blob not from bc_find_blobs */
     s->area_px = b->area;
     s->rays = rays;
     s->u = s->u_und = s->ellipse.cx = b->cx;
@@ -529,6 +553,7 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
     out->threshold = (uint16_t)ws->threshold;
     out->local_threshold = ws->local;
     out->polarity = ws->polarity;
+    out->other_polarity = ws->other;
     out->noise = (uint16_t)(ws->noise_q8 > 0xFFFFu ? 0xFFFFu : ws->noise_q8);
     out->label_overflow = ws->label_overflow;
     for (i = 0; i < ws->nfound; i++) {
@@ -548,6 +573,26 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
             if (((dx >> 8) * (dx >> 8) + (dy >> 8) * (dy >> 8)) < (int64_t)4 << 16 &&
                 (!(out->s[j].flags & BC_FLAG_OCCLUDED) || j < i))
                 out->s[i].flags |= BC_FLAG_MERGED;
+        }
+    }
+    /* Two spheres side by side whose outlines come within BC_NEAR_PX of each
+     * other (a bright one beside a dark one, or two of one polarity that the
+     * threshold just parts) pull each other's edges across the gap by up to
+     * 0.15 px: both merged. Centres at least the larger semi-axis apart (one
+     * not inside the other; a duplicate within 2 px is the rule above's).
+     * Q16 values >> 8: squares < 2^46. */
+    for (i = 0; i < out->count; i++) {
+        uint32_t j;
+        for (j = i + 1; j < out->count; j++) {
+            const bc_sphere *a = &out->s[i], *b = &out->s[j];
+            int64_t dx = ((int64_t)a->ellipse.cx - b->ellipse.cx) >> 8,
+                    dy = ((int64_t)a->ellipse.cy - b->ellipse.cy) >> 8, d2 = dx * dx + dy * dy;
+            int64_t reach = ((int64_t)a->ellipse.a + b->ellipse.a + (int64_t)BC_NEAR_PX * BC_Q16_ONE) >> 8,
+                    inner = (int64_t)(a->ellipse.a > b->ellipse.a ? a->ellipse.a : b->ellipse.a) >> 8;
+            if ((a->flags | b->flags) & BC_FLAG_NO_CENTER) continue;
+            if (d2 < (int64_t)4 << 16 || d2 < inner * inner || d2 >= reach * reach) continue;
+            out->s[i].flags |= BC_FLAG_MERGED;
+            out->s[j].flags |= BC_FLAG_MERGED;
         }
     }
     return BC_OK;

@@ -40,6 +40,7 @@ typedef struct ballcal_sphere {
     double center_mm[3]; /* the sphere centre in the camera frame, mm */
     uint32_t flags;      /* BC_FLAG_* (ballcal/bc_core.h) */
     int trusted;         /* no flag but the informational ones (BC_FLAGS_INFO) */
+    int dark;            /* the sphere is darker than its background (a frame can hold both polarities) */
 } ballcal_sphere;
 
 typedef struct ballcal_detector ballcal_detector;

@@ -100,6 +100,7 @@ void fill(const ballcal::FrameReport &r, ballcal_sphere *out, size_t capacity)
         for (int k = 0; k < 3; k++) o.center_mm[k] = record_value(s.center_mm[size_t(k)]);
         o.flags = s.flags;
         o.trusted = !(s.flags & ~BC_FLAGS_INFO);
+        o.dark = s.polarity == BC_POL_DARK;
     }
 }
 

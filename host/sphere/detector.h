@@ -171,6 +171,9 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     out.names("flags", flag_names(s.flags));
     // which measurement the centre is: the core's outline fit, or the host's photometric refinement
     out.text("path", s.path == SpherePath::photometric ? "photometric" : "core");
+    // the sphere's own polarity: a frame can hold bright and dark spheres (its "polarity" is its background's
+    // opposite; the other one is searched where something stands out of the background on that side)
+    out.text("polarity", s.polarity == BC_POL_DARK ? "dark" : "bright");
     out.integer("rays", s.rays);
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");

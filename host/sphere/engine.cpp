@@ -67,6 +67,7 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
     if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
     out.threshold = r.threshold;
     out.polarity = r.polarity;
+    out.other_polarity = r.other_polarity != 0;
     out.blobs = r.blobs;
     out.too_small = r.too_small;
     out.too_large = r.too_large;
@@ -104,6 +105,7 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
             o.center_cov = {su * su, std::ldexp(double(s.center_rho), -30) * su * sv, sv * sv};
         }
         o.flags = s.flags;
+        o.polarity = s.polarity;
         out.spheres.push_back(o);
     }
     return out;
@@ -497,6 +499,12 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
         double xc, yc, sa;
         std::array<double, 3> dir;
         if (!cone_fit_d(xs, ys, xc, yc, sa, dir)) return false;
+        {
+            // the core's sphere_aspect(): the ellipse's axis ratio within 1.25 x a sphere image's
+            const double c2 = 1 / (1 + xc * xc + yc * yc), s2 = sa * sa;
+            if (c2 - s2 > 0 && el.a * el.a * (c2 - s2) > 1.5625 * el.b * el.b * (1 - s2))
+                s.flags |= BC_FLAG_MODEL_MISMATCH;
+        }
         double xd, yd;
         lens::distort(cam, xc, yc, xd, yd);
         // the core's coaxial(): the inliers moved out by 32 m^2 px (at most 4) and the cone fitted again
@@ -633,7 +641,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
 // Edge points of nr rays whose windows `setup(k, ray)` sets up (bc_ray_setup or
 // bc_ray_setup_out); rays that leave the frame are counted in off.
 template <class Setup>
-std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, int &off, Setup setup)
+std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, int pol, uint32_t nr, int &off, Setup setup)
 {
     std::vector<EdgeD> pts;
     bc_ray_dirs(&ws, nr);
@@ -646,7 +654,7 @@ std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, in
         }
         if (e) continue;
         EdgeD ed;
-        if (ray_edge_d(img, r, ws.polarity, ed)) pts.push_back(ed);
+        if (ray_edge_d(img, r, pol, ed)) pts.push_back(ed);
     }
     return pts;
 }
@@ -654,7 +662,7 @@ std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, uint32_t nr, in
 std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws,
                                     const bc_blob_info &b, int &off)
 {
-    return collect_d(img, ws, b.nrays, off,
+    return collect_d(img, ws, b.polarity ? b.polarity : ws.polarity, b.nrays, off,
                      [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
 }
 
@@ -691,6 +699,15 @@ void mark_duplicates(FrameOut &out)
                 v[i].flags |= BC_FLAG_MERGED;
         }
     }
+    // the core's side-by-side rule: outlines within BC_NEAR_PX of each other, both merged
+    for (size_t i = 0; i < v.size(); i++)
+        for (size_t j = i + 1; j < v.size(); j++) {
+            if ((v[i].flags | v[j].flags) & BC_FLAG_NO_CENTER) continue;
+            const double d = std::hypot(v[i].ecx - v[j].ecx, v[i].ecy - v[j].ecy);
+            if (d < 2.0 || d < std::max(v[i].ea, v[j].ea) || d >= v[i].ea + v[j].ea + BC_NEAR_PX) continue;
+            v[i].flags |= BC_FLAG_MERGED;
+            v[j].flags |= BC_FLAG_MERGED;
+        }
 }
 
 int popcount(uint32_t v)
@@ -711,6 +728,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     // bc_find_blobs fills: the float engine runs stages 1-2 of the core but not bc_detect_spheres.
     out.threshold = ws.threshold;
     out.polarity = ws.polarity;
+    out.other_polarity = ws.other != 0;
     out.blobs = ws.nblobs;
     out.too_small = ws.nsmall;
     out.too_large = ws.nlarge;
@@ -725,6 +743,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         const bc_blob_info &b = ws.found[bi];
         SphereOut s0;
         s0.flags = b.flags;
+        s0.polarity = b.polarity ? b.polarity : ws.polarity;
         s0.rays = b.nrays;
         s0.u = s0.u_und = s0.ecx = q16(b.cx);
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
@@ -745,7 +764,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
             t0.rays = int(nr);
             int toff = 0;
-            std::vector<EdgeD> pts = collect_d(img, ws, nr, toff, [&](uint32_t k, bc_ray &r) {
+            std::vector<EdgeD> pts = collect_d(img, ws, d.polarity, nr, toff, [&](uint32_t k, bc_ray &r) {
                 return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
             });
             gate_disc_d(pts, q16(d.cx), q16(d.cy));

@@ -33,6 +33,7 @@ struct SphereOut {
     bool has_cov = false;
     std::array<double, 3> center_cov{};
     uint32_t flags = 0;
+    int polarity = BC_POL_BRIGHT; // the sphere's own (bc_sphere.polarity): a frame can hold both
     SpherePath path = SpherePath::core;
     std::string photo_why; // a refinement tried and not applied: why (a reason of the record)
     // the accepted subpixel outline points, input pixels (detect_float only): what camera
@@ -44,6 +45,7 @@ struct FrameOut {
     std::vector<SphereOut> spheres;
     uint32_t threshold = 0;
     int polarity = 0;
+    bool other_polarity = false; // the other polarity was searched too (bc_result.other_polarity)
     uint32_t blobs = 0;
     uint32_t too_small = 0, too_large = 0, dropped = 0; // blobs not measured (bc_result)
     bool flat = false;                                  // no contrast in the frame: nothing searched

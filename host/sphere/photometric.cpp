@@ -280,11 +280,11 @@ bool background_noise(const Image &img, const bc_workspace &ws, const SphereOut 
                 const double ex = ellipse_excess(s, x, y);
                 if (ex < inner || ex > outer) continue;
                 const uint32_t v = img.at(uint32_t(x), uint32_t(y));
-                if (bc_is_fg(&ws, v, x, y)) continue;
+                if (bc_is_object(&ws, v, x, y)) continue;
                 const uint32_t r = img.at(uint32_t(x + 1), uint32_t(y)),
                                b = img.at(uint32_t(x), uint32_t(y + 1));
-                if (!bc_is_fg(&ws, r, x + 1, y)) d.push_back(double(r) - double(v));
-                if (!bc_is_fg(&ws, b, x, y + 1)) d.push_back(double(b) - double(v));
+                if (!bc_is_object(&ws, r, x + 1, y)) d.push_back(double(r) - double(v));
+                if (!bc_is_object(&ws, b, x, y + 1)) d.push_back(double(b) - double(v));
             }
         if (d.size() < 60) continue;
         // the MAD of whole-DN differences is itself whole: it starts a clipped RMS (3.5 sigmas) instead
@@ -314,7 +314,7 @@ int drop_occluded_sectors(const std::vector<BandPixel> &band, const bc_workspace
 {
     std::vector<char> occ(kSectors, 0);
     for (const auto &b : band) {
-        const bool fg = bc_is_fg(&ws, uint32_t(b.val), b.px, b.py);
+        const bool fg = bc_is_object(&ws, uint32_t(b.val), b.px, b.py);
         if (b.delta0 < -2.0 && fg) occ[size_t(b.sector)] = 1;
     }
     std::vector<char> drop(kSectors, 0);

@@ -742,6 +742,145 @@ static void test_dim_disc_among_bright(void **st)
     assert_int_equal(t.matched, 12);
     assert_int_equal(t.flagged, 0);
     assert_true(t.worst <= 0.03);
+    assert_int_equal(res.other_polarity, 0); /* nothing dark stands out: one pass */
+}
+
+/* An elongated blob (a streak, a spot of glare: axes 24 and 10 px) fits an
+ * ellipse well but is no sphere's image near the centre of a 1500 px lens
+ * (a/b there is 1.0): with the camera, model_mismatch, not trusted; the
+ * sphere beside it stays trusted. */
+static void test_elongated_blob_is_not_a_sphere(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    tr_stats t;
+    int x, y;
+    uint32_t k, streak = 0;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.fg = 190;
+    s.bg = 40;
+    s.noise = 2;
+    tr_place(&s, 400, 400, 800, 25 * 800 / 1500.0);
+    tr_render(&s, &fr);
+    for (y = 450; y < 650; y++)
+        for (x = 800; x < 1000; x++) {
+            /* an ellipse at (900, 550), semi-axes 24 and 10 px, 30 deg, with a 2 px ramp */
+            const double dx = x - 900.0, dy = y - 550.0, c = cos(0.5236), sn = sin(0.5236);
+            const double ex = (dx * c + dy * sn) / 24.0, ey = (-dx * sn + dy * c) / 10.0;
+            const double d = (sqrt(ex * ex + ey * ey) - 1.0) * 10.0; /* ~px outside, along the minor axis */
+            const double w = d < -1.0 ? 1.0 : d > 1.0 ? 0.0 : 0.5 - d / 2.0;
+            uint8_t *q = (uint8_t *)fr.buf + (size_t)y * fr.f.stride + (size_t)x;
+            *q = (uint8_t)(*q + (int)(w * 150.0 + 0.5));
+        }
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    t = tr_compare(&s, &res);
+    for (k = 0; k < res.count; k++)
+        if (res.s[k].u > 800 * 65536) {
+            streak++;
+            print_message("elongated blob: a %.2f b %.2f px, rms %.3f px, flags 0x%x\n", res.s[k].ellipse.a / 65536.0,
+                          res.s[k].ellipse.b / 65536.0, res.s[k].fit_rms_px / 65536.0, res.s[k].flags);
+            assert_true(res.s[k].flags & BC_FLAG_MODEL_MISMATCH);
+        }
+    assert_int_equal(streak, 1);
+    assert_int_equal(t.matched, 1); /* the sphere, trusted */
+    assert_true(t.rms <= 0.02);
+}
+
+/* Bright and dark spheres in one frame (steel beside ceramic) on a grey
+ * background, 8 and 16 bits: every sphere found and trusted, each with its own
+ * polarity; with the polarity set, only that one's. The two renders are
+ * added (blur is linear), the dark set without noise: its edges are exact. */
+static void test_both_polarities(void **st)
+{
+    int bits;
+    (void)st;
+    for (bits = 8; bits <= 16; bits += 8) {
+        bcr_scene s, d;
+        tr_frame fr, fd;
+        bc_params p;
+        tr_stats t;
+        int i, dark = 0, x, y;
+        const double sc = bits == 8 ? 1.0 : 256.0;
+        grid_scene(&s, 1500, 0, 15, 30, 12, 9);
+        s.bits = bits;
+        s.bg = 120 * sc;
+        s.fg = 215 * sc;
+        s.noise = 2 * sc;
+        d = s;
+        d.fg = 30 * sc;
+        d.noise = 0;
+        d.nspheres = 0;
+        for (i = 0; i < 12; i += 2) d.s[d.nspheres++] = s.s[i + 1]; /* every other one is dark */
+        s.nspheres = 0;
+        for (i = 0; i < 12; i += 2) s.s[s.nspheres++] = s.s[i];
+        tr_render(&s, &fr);
+        tr_render(&d, &fd);
+        for (y = 0; y < s.cam.height; y++)
+            for (x = 0; x < s.cam.width; x++) {
+                size_t o = (size_t)y * fr.f.stride + (size_t)x * (bits > 8 ? 2u : 1u);
+                int32_t a, b, v;
+                if (bits == 8) {
+                    a = ((uint8_t *)fr.buf)[o];
+                    b = ((uint8_t *)fd.buf)[o];
+                } else {
+                    uint16_t a16, b16;
+                    memcpy(&a16, (uint8_t *)fr.buf + o, 2);
+                    memcpy(&b16, (uint8_t *)fd.buf + o, 2);
+                    a = a16;
+                    b = b16;
+                }
+                v = a + b - (int32_t)s.bg;
+                if (v < 0) v = 0;
+                if (bits == 8)
+                    ((uint8_t *)fr.buf)[o] = (uint8_t)(v > 255 ? 255 : v);
+                else {
+                    uint16_t w = (uint16_t)(v > 65535 ? 65535 : v);
+                    memcpy((uint8_t *)fr.buf + o, &w, 2);
+                }
+            }
+        free(fd.buf);
+        for (i = 0; i < d.nspheres; i++) s.s[s.nspheres++] = d.s[i];
+        tr_params(&s, &p, BC_CORR_EXACT);
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        t = tr_compare(&s, &res);
+        for (i = 0; i < (int)res.count; i++) dark += res.s[i].polarity == BC_POL_DARK;
+        print_message("both polarities, %d-bit: frame %s, other searched %u, %u spheres (%d dark), matched %d "
+                      "rms %.4f worst %.4f flagged %d\n",
+                      bits, res.polarity == BC_POL_DARK ? "dark" : "bright", res.other_polarity, res.count, dark,
+                      t.matched, t.rms, t.worst, t.flagged);
+        assert_int_equal(res.other_polarity, 1);
+        assert_int_equal(res.count, 12);
+        assert_int_equal(dark, 6);
+        /* the shaded test is a 3 sigma one: one flat disc of 12 may carry it (here the bright one at
+         * (130, 522) at 8 bits does, shade cos 3.2 sigma, at global thresholds 125-167 as well) */
+        assert_true(t.flagged <= 1);
+        assert_int_equal(t.matched + t.flagged, 12);
+        assert_true(t.worst <= 0.03);
+        /* each sphere's polarity is its own: the ones placed dark are the dark ones */
+        for (i = 0; i < (int)res.count; i++) {
+            int k, best = 0;
+            double bd = 1e30;
+            for (k = 0; k < s.nspheres; k++) {
+                double u, v, uu, vu, dd;
+                bcr_truth(&s, k, &u, &v, &uu, &vu);
+                dd = hypot(u - res.s[i].u / 65536.0, v - res.s[i].v / 65536.0);
+                if (dd < bd) bd = dd, best = k;
+            }
+            assert_int_equal(res.s[i].polarity, best >= 6 ? BC_POL_DARK : BC_POL_BRIGHT);
+        }
+        /* the polarity set: that one's only */
+        p.det.polarity = BC_POL_BRIGHT;
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        assert_int_equal(res.other_polarity, 0);
+        assert_int_equal(res.count, 6);
+        for (i = 0; i < (int)res.count; i++) assert_int_equal(res.s[i].polarity, BC_POL_BRIGHT);
+        free(fr.buf);
+    }
 }
 
 /* The frame's noise, from neighbour differences, within 10 % of the truth at
@@ -846,6 +985,8 @@ int main(void)
         cmocka_unit_test(test_small_dim_spheres_on_large_frame),
         cmocka_unit_test(test_dim_disc_among_bright),
         cmocka_unit_test(test_noise_is_measured),
+        cmocka_unit_test(test_both_polarities),
+        cmocka_unit_test(test_elongated_blob_is_not_a_sphere),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

@@ -50,6 +50,7 @@ extern "C" {
 #define BC_DT_SIDE 130u        /* distance-transform grid side (cells) */
 #define BC_NOISE_K 6u          /* detection: K sigma of the frame's noise beyond the local background */
 #define BC_NOISE_FLOOR 2u      /* ... and at least 2 DN at 8-bit scale (noise-free frames) */
+#define BC_NEAR_PX 3u           /* spheres whose outlines come this close are merged (bc_detect_spheres) */
 #define BC_TILES 8u            /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
 #define BC_MAX_DISC_TRIES 16u  /* blobs per frame measured again from their inscribed disc */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
@@ -69,6 +70,8 @@ int bc_frame_check(const bc_frame *f);
 
 /* ---- parameters ------------------------------------------------------------ */
 enum bc_polarity { BC_POL_AUTO = 0, BC_POL_BRIGHT = 1, BC_POL_DARK = 2 };
+#define BC_POL_OTHER(p) (3 - (p)) /* bright <-> dark */
+#define BC_THR_NONE 0xFFFFFFFFu   /* a tile threshold no value passes (bc_workspace.tile_thr2) */
 enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
 
 typedef struct bc_detect_cfg {
@@ -157,6 +160,7 @@ typedef struct bc_sphere {
     int32_t center_rho;       /* correlation of u and v, Q30 (|rho| <= 2^30) */
     uint8_t has_3d;
     uint8_t correction; /* correction actually applied               */
+    uint8_t polarity;   /* the sphere's own: enum bc_polarity (a frame can hold both, bc_find_blobs) */
     uint32_t flags;     /* enum bc_sphere_flag; 0 = trusted          */
 } bc_sphere;
 
@@ -169,7 +173,8 @@ typedef struct bc_result {
     uint8_t flat;            /* no contrast in the frame (below min_contrast): nothing searched */
     uint16_t threshold;      /* threshold used, DN at frame bits (the global one) */
     uint8_t local_threshold; /* per-tile thresholds were used (uneven background) */
-    uint8_t polarity;        /* polarity used                             */
+    uint8_t polarity;        /* the frame's polarity (its background's opposite); a sphere's own is s[].polarity */
+    uint8_t other_polarity;  /* the other polarity was searched too (objects of it stand out somewhere) */
     uint8_t label_overflow;  /* label table filled: frame too busy        */
     uint16_t noise;          /* the frame's pixel noise, 1 sigma, DN at 8-bit scale Q8 (bc_find_blobs) */
     bc_sphere s[BC_MAX_SPHERES];
@@ -209,6 +214,7 @@ typedef struct bc_blob_info {
     uint16_t r_eq;           /* sqrt(area / pi), px                       */
     uint16_t px, py;         /* one pixel of the blob (its first run's start) */
     uint16_t nrays;          /* rays to cast                              */
+    uint8_t polarity;        /* the blob's: enum bc_polarity               */
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
 } bc_blob_info;
 
@@ -219,6 +225,7 @@ typedef struct bc_disc {
     uint16_t cell;      /* grid cell, px                                      */
     uint16_t second_q8; /* largest value outside the disc / the disc's, Q8:
                            another disc as large as this one gives ~256      */
+    uint8_t polarity;   /* the blob's (bc_blob_info.polarity)                 */
 } bc_disc;
 
 /* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
@@ -252,6 +259,13 @@ typedef struct bc_workspace {
     uint8_t local;
     uint32_t tile_x0, tile_y0, tile_w, tile_h;
     uint32_t tile_thr[BC_TILES * BC_TILES];
+    /* the other polarity (objects opposite to the frame's: dark spheres in
+     * front of a bright panel, steel beside ceramic, clutter): searched when
+     * `other` (auto polarity and threshold, and some sparse sample stands
+     * K sigma beyond its tile's median on that side), each tile's threshold
+     * here, at frame bits */
+    uint8_t other;
+    uint32_t tile_thr2[BC_TILES * BC_TILES];
     bc_blob_info found[BC_MAX_SPHERES];
     /* scratch */
     uint32_t parent[BC_MAX_LABELS];
@@ -323,19 +337,36 @@ static inline uint32_t bc_frame_px(const bc_frame *f, uint32_t x, uint32_t y)
     return v;
 }
 
-/* Foreground test of value v at pixel (x, y), with the threshold of its
- * tile when the frame uses local thresholds (bc_find_blobs). */
-static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
+/* Foreground test of value v at pixel (x, y) for objects of polarity pol (a
+ * blob's, bc_blob_info.polarity), with the threshold of its tile when the
+ * frame uses local thresholds (bc_find_blobs); the other polarity's tiles
+ * are always local. Nothing is foreground of a polarity not searched. */
+static inline int bc_is_fg_pol(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y, int pol)
 {
     uint32_t t = ws->threshold;
-    if (ws->local) {
+    const int other = pol != BC_POL_AUTO && pol != ws->polarity; /* AUTO: the frame's */
+    if (other && !ws->other) return 0;
+    if (ws->local || other) {
         uint32_t tx = x <= (int32_t)ws->tile_x0 ? 0u : ((uint32_t)x - ws->tile_x0) / ws->tile_w;
         uint32_t ty = y <= (int32_t)ws->tile_y0 ? 0u : ((uint32_t)y - ws->tile_y0) / ws->tile_h;
         if (tx >= BC_TILES) tx = BC_TILES - 1u;
         if (ty >= BC_TILES) ty = BC_TILES - 1u;
-        t = ws->tile_thr[ty * BC_TILES + tx];
+        t = (other ? ws->tile_thr2 : ws->tile_thr)[ty * BC_TILES + tx];
+        if (t == BC_THR_NONE) return 0;
     }
-    return ws->polarity == BC_POL_DARK ? v <= t : v > t;
+    return (other ? pol : ws->polarity) == BC_POL_DARK ? v <= t : v > t;
+}
+
+/* Foreground of the frame's polarity (bc_is_fg_pol). */
+static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
+{
+    return bc_is_fg_pol(ws, v, x, y, ws->polarity);
+}
+
+/* Foreground of either polarity searched: part of some object, not background. */
+static inline int bc_is_object(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
+{
+    return bc_is_fg(ws, v, x, y) || (ws->other && bc_is_fg_pol(ws, v, x, y, BC_POL_OTHER(ws->polarity)));
 }
 
 /* The contrast below which a sphere is flagged low_contrast, DN at 8-bit scale: min_contrast when set,
