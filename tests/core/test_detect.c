@@ -791,6 +791,111 @@ static void test_elongated_blob_is_not_a_sphere(void **st)
     assert_true(t.rms <= 0.02);
 }
 
+/* Renders a (with its noise) plus b minus b's background (b without noise:
+ * blur is linear, so the sum is the frame of both scenes' spheres exactly). */
+static void render_sum(const bcr_scene *a, const bcr_scene *b, tr_frame *fr)
+{
+    tr_frame fd;
+    int x, y;
+    const int bits = a->bits;
+    tr_render(a, fr);
+    tr_render(b, &fd);
+    for (y = 0; y < a->cam.height; y++)
+        for (x = 0; x < a->cam.width; x++) {
+            size_t o = (size_t)y * fr->f.stride + (size_t)x * (bits > 8 ? 2u : 1u);
+            int32_t va, vb, v;
+            if (bits == 8) {
+                va = ((uint8_t *)fr->buf)[o];
+                vb = ((uint8_t *)fd.buf)[o];
+            } else {
+                uint16_t a16, b16;
+                memcpy(&a16, (uint8_t *)fr->buf + o, 2);
+                memcpy(&b16, (uint8_t *)fd.buf + o, 2);
+                va = a16;
+                vb = b16;
+            }
+            v = va + vb - (int32_t)b->bg;
+            if (v < 0) v = 0;
+            if (bits == 8)
+                ((uint8_t *)fr->buf)[o] = (uint8_t)(v > 255 ? 255 : v);
+            else {
+                uint16_t w = (uint16_t)(v > 65535 ? 65535 : v);
+                memcpy((uint8_t *)fr->buf + o, &w, 2);
+            }
+        }
+    free(fd.buf);
+}
+
+/* A bright sphere beside a dark one on grey (r 25 px): 2 px apart each pulls
+ * the other's edge by up to 0.15 px, and both are merged (not trusted); 3.5
+ * and 8 px apart both are trusted, within 0.02 px. */
+static void test_side_by_side_is_merged(void **st)
+{
+    static const double gaps[] = {2.0, 3.5, 8.0}; /* 3.5-6 px: worst 0.0043-0.0112 px measured */
+    size_t g;
+    (void)st;
+    for (g = 0; g < 3; g++) {
+        bcr_scene s, d;
+        tr_frame fr;
+        bc_params p;
+        tr_stats t;
+        uint32_t k, merged = 0;
+        bcr_scene_default(&s);
+        s.cam.fx = s.cam.fy = 1500;
+        s.bg = 120;
+        s.fg = 210;
+        s.noise = 1.5;
+        tr_place(&s, 500.3, 400.6, 800, 25 * 800 / 1500.0);
+        d = s;
+        d.fg = 30;
+        d.noise = 0;
+        d.nspheres = 0;
+        tr_place(&d, 500.3 + 50 + gaps[g], 400.6, 800, 25 * 800 / 1500.0);
+        render_sum(&s, &d, &fr);
+        s.s[s.nspheres++] = d.s[0];
+        tr_params(&s, &p, BC_CORR_EXACT);
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        free(fr.buf);
+        t = tr_compare(&s, &res);
+        for (k = 0; k < res.count; k++) merged += (res.s[k].flags & BC_FLAG_MERGED) != 0;
+        print_message("bright and dark %.1f px apart: %u spheres, %u merged, trusted %d (worst %.4f px)\n", gaps[g],
+                      res.count, merged, t.matched, t.worst);
+        if (g == 0) {
+            assert_true(merged >= 2);
+            assert_int_equal(t.matched, 0);
+        } else {
+            assert_int_equal(t.matched, 2);
+            assert_true(t.worst <= 0.02);
+        }
+    }
+}
+
+/* A large disc on a background less than 4x darker (r 60 px, 200 on 60 DN,
+ * 640 x 480): the tiles it covers hold its level for their background's
+ * percentile; they take their neighbours' threshold, and the disc is found
+ * whole (it was cut in two merged halves). */
+static void test_large_disc_on_grey(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 640;
+    s.cam.height = 480;
+    s.cam.cx = 319.5;
+    s.cam.cy = 239.5;
+    s.cam.fx = s.cam.fy = 800;
+    s.bg = 60;
+    s.fg = 200;
+    s.noise = 1.5;
+    tr_place(&s, 300.3, 200.7, 600, 60 * 600 / 800.0);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("r 60 px disc, 200 on 60 DN: %u spheres, trusted %d, error %.4f px\n", res.count, t.matched, t.worst);
+    assert_int_equal(res.count, 1);
+    assert_int_equal(t.matched, 1);
+    assert_true(t.worst <= 0.02);
+}
+
 /* Bright and dark spheres in one frame (steel beside ceramic) on a grey
  * background, 8 and 16 bits: every sphere found and trusted, each with its own
  * polarity; with the polarity set, only that one's. The two renders are
@@ -801,10 +906,10 @@ static void test_both_polarities(void **st)
     (void)st;
     for (bits = 8; bits <= 16; bits += 8) {
         bcr_scene s, d;
-        tr_frame fr, fd;
+        tr_frame fr;
         bc_params p;
         tr_stats t;
-        int i, dark = 0, x, y;
+        int i, dark = 0;
         const double sc = bits == 8 ? 1.0 : 256.0;
         grid_scene(&s, 1500, 0, 15, 30, 12, 9);
         s.bits = bits;
@@ -818,32 +923,7 @@ static void test_both_polarities(void **st)
         for (i = 0; i < 12; i += 2) d.s[d.nspheres++] = s.s[i + 1]; /* every other one is dark */
         s.nspheres = 0;
         for (i = 0; i < 12; i += 2) s.s[s.nspheres++] = s.s[i];
-        tr_render(&s, &fr);
-        tr_render(&d, &fd);
-        for (y = 0; y < s.cam.height; y++)
-            for (x = 0; x < s.cam.width; x++) {
-                size_t o = (size_t)y * fr.f.stride + (size_t)x * (bits > 8 ? 2u : 1u);
-                int32_t a, b, v;
-                if (bits == 8) {
-                    a = ((uint8_t *)fr.buf)[o];
-                    b = ((uint8_t *)fd.buf)[o];
-                } else {
-                    uint16_t a16, b16;
-                    memcpy(&a16, (uint8_t *)fr.buf + o, 2);
-                    memcpy(&b16, (uint8_t *)fd.buf + o, 2);
-                    a = a16;
-                    b = b16;
-                }
-                v = a + b - (int32_t)s.bg;
-                if (v < 0) v = 0;
-                if (bits == 8)
-                    ((uint8_t *)fr.buf)[o] = (uint8_t)(v > 255 ? 255 : v);
-                else {
-                    uint16_t w = (uint16_t)(v > 65535 ? 65535 : v);
-                    memcpy((uint8_t *)fr.buf + o, &w, 2);
-                }
-            }
-        free(fd.buf);
+        render_sum(&s, &d, &fr);
         for (i = 0; i < d.nspheres; i++) s.s[s.nspheres++] = d.s[i];
         tr_params(&s, &p, BC_CORR_EXACT);
         assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
@@ -987,6 +1067,8 @@ int main(void)
         cmocka_unit_test(test_noise_is_measured),
         cmocka_unit_test(test_both_polarities),
         cmocka_unit_test(test_elongated_blob_is_not_a_sphere),
+        cmocka_unit_test(test_side_by_side_is_merged),
+        cmocka_unit_test(test_large_disc_on_grey),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }
