@@ -699,9 +699,12 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     s.has_cov = f.center_cov[0] > 0 && f.center_cov[2] > 0;
     s.path = SpherePath::photometric;
     s.photo_why.clear();
-    // the fit explains the pixels: the shading is modelled and the model matches. Geometry flags
-    // (truncated, merged, partial_arc, no_center, few_points, ...) are the outline's and stay.
-    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH);
+    // the fit explains the pixels: the shading is modelled and the model matches, and the centre no longer
+    // rests on the outline's points, so their residual (poor_fit: a glint, a lamp's ripple, noise on a small
+    // sphere) is not the centre's (on the randomized bench: 49.4 -> 52.3 % of the eligible spheres trusted,
+    // trusted-but-wrong 12 -> 11). Geometry flags (truncated, merged, partial_arc, no_center, few_points,
+    // ...) are the outline's and stay.
+    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT);
     return true;
 }
 

@@ -104,6 +104,14 @@ void test_lamp_flagged_then_refined(void **)
         assert_true(f.rms_dn < 1.3 * f.noise_dn + 0.5);    // the model explains the pixels
         assert_true(f.sigma_px > 0.5 && f.sigma_px < 0.8); // 0.6 px blur and the pixel's box
         assert_true(f.noise_dn > 1.3 && f.noise_dn < 1.7); // the renderer's 1.5 DN
+        {
+            // an applied refinement clears the outline's quality flags (poor_fit too: the centre no longer
+            // rests on the outline's points) and keeps its geometry ones
+            SphereOut t = s;
+            t.flags |= BC_FLAG_POOR_FIT | BC_FLAG_MODEL_MISMATCH | BC_FLAG_PARTIAL_ARC;
+            assert_true(apply_photometric(f, *dp.camera, 0, t));
+            assert_int_equal(t.flags & ~BC_FLAGS_INFO, BC_FLAG_PARTIAL_ARC);
+        }
         assert_true(apply_photometric(f, *dp.camera, 0, s));
         assert_int_equal(s.flags & ~BC_FLAGS_INFO, 0);
         assert_true(s.path == SpherePath::photometric);
