@@ -371,8 +371,9 @@ def plots(rep, sph, methods):
           "set ylabel 'found share'", "set yrange [0:1.05]", "set key bottom right",
           "set arrow from 8, graph 0 to 8, graph 1 nohead dt 2",
           "set label 'eligible: CNR >= 8' at 8.5, graph 0.97 font ',9'",
-          "plot " + ", ".join(f"'{dat}/found.dat' using 1:{cols[m]} with linespoints lw 2 title '{m}'"
-                              for m in methods)]
+          # auto dashed: it mostly lies on the host's line
+          "plot " + ", ".join(f"'{dat}/found.dat' using 1:{cols[m]} with linespoints lw 2"
+                              f"{' dt 2' if m == 'auto' else ''} title '{m}'" for m in methods)]
     g += ["unset arrow", "unset label", f"set output '{OUT}/error_hist.png'",
           "set title 'make stress: centre error of trusted spheres (OpenCV: every ellipse matched)'",
           "set xlabel 'error against truth, px'", "set ylabel 'spheres'", "set yrange [0:*]",
@@ -396,7 +397,7 @@ def plots(rep, sph, methods):
                 f.write(f"{x} " + " ".join(map(str, row)) + f" {x * math.exp(-x * x / 2)}\n")
         g += ["unset arrow", "unset label", "unset logscale x", f"set output '{OUT}/error_over_sigma.png'",
               "set title 'make stress: error over the stated 1 sigma (Mahalanobis), trusted spheres'",
-              "set xlabel 'error / sigma'", "set ylabel 'density'", "set xrange [0:10]",
+              "set xlabel 'error / sigma'", "set ylabel 'density'", "set xrange [0:10]", "set key top right",
               "plot " + ", ".join(f"'{dat}/sig.dat' using 1:{cols[m]} with histeps lw 2 title '{m}'"
                                   for m in methods if any(q.get(m) and q[m].get("mahal") is not None
                                                           for q in sph)) +

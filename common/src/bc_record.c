@@ -43,6 +43,16 @@ int bc_result_encode(uint8_t *out, size_t cap, uint32_t frame_seq, uint64_t ts_u
         bc_le_put16(out, &o, s->edge_points);
         bc_le_put16(out, &o, s->arc_deg);
         bc_le_put16(out, &o, s->contrast);
+        bc_le_put16(out, &o, sat16(s->center_sigma[0]));
+        bc_le_put16(out, &o, sat16(s->center_sigma[1]));
+        {
+            /* Q30 -> Q15, |rho| <= 1 (1.0 would be 32768: clamped to 32767) */
+            int32_t rq = s->center_rho / 32768;
+            rq = rq > 32767 ? 32767 : rq < -32767 ? -32767 : rq;
+            bc_le_put16(out, &o, (uint32_t)rq & 0xFFFFu);
+        }
+        out[o++] = s->polarity;
+        out[o++] = 0u; /* reserved */
     }
     return (int)o;
 }
@@ -80,5 +90,9 @@ int bc_result_decode_rec(const uint8_t *p, size_t n, uint32_t k, bc_result_rec *
     s->edge_points = (uint16_t)bc_le_get16(p, &o);
     s->arc_deg = (uint16_t)bc_le_get16(p, &o);
     s->contrast = (uint16_t)bc_le_get16(p, &o);
+    s->sigma_u_q16 = (uint16_t)bc_le_get16(p, &o);
+    s->sigma_v_q16 = (uint16_t)bc_le_get16(p, &o);
+    s->rho_q15 = (int16_t)bc_le_s16(bc_le_get16(p, &o));
+    s->polarity = p[o];
     return BC_OK;
 }

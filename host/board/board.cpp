@@ -2,6 +2,7 @@
 // (docs/SPEC-link.md). The calibration session is board/session.cpp.
 #include "board/board.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -80,7 +81,13 @@ json record_json(const ResultRecord &r)
              {"fit_rms_px", p.fit_rms_px},
              {"edge_points", p.edge_points},
              {"arc_coverage_deg", p.arc_deg},
-             {"contrast", p.contrast}});
+             {"contrast", p.contrast},
+             // the centre's 1 sigma from the outline fit (saturating at 1 px on the link), as sphere detect
+             {"center_sigma_px", cov_sigma_max({p.sigma_u_px * p.sigma_u_px, p.rho * p.sigma_u_px * p.sigma_v_px,
+                                                p.sigma_v_px * p.sigma_v_px})},
+             {"center_sigma_uv_px", {p.sigma_u_px, p.sigma_v_px}},
+             {"center_rho", p.rho},
+             {"polarity", p.polarity == BC_POL_DARK ? "dark" : "bright"}});
     json j = {{"frame", r.frame_seq},
               {"ts_us", r.ts_us},
               {"proc_us", r.proc_us},

@@ -479,6 +479,10 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
         s.edge_points = q.edge_points;
         s.arc_deg = q.arc_deg;
         s.contrast = q.contrast;
+        s.sigma_u_px = q.sigma_u_q16 / 65536.0;
+        s.sigma_v_px = q.sigma_v_q16 / 65536.0;
+        s.rho = q.rho_q15 / 32768.0;
+        s.polarity = q.polarity == BC_POL_DARK ? BC_POL_DARK : BC_POL_BRIGHT;
         r.spheres.push_back(s);
     }
     return r;

@@ -93,6 +93,10 @@ struct SphereRecord {
     double u = 0, v = 0, ecx = 0, ecy = 0, fit_rms_px = 0;
     uint32_t flags = 0;
     int edge_points = 0, arc_deg = 0, contrast = 0;
+    // the centre's 1 sigma (px; 0 or below: unknown, 1: 1 px or more, the record's saturation) and the
+    // correlation of u and v; the sphere's polarity (BC_POL_BRIGHT / BC_POL_DARK)
+    double sigma_u_px = 0, sigma_v_px = 0, rho = 0;
+    int polarity = BC_POL_BRIGHT;
 };
 struct ResultRecord {
     uint32_t frame_seq = 0, proc_us = 0, param_seq = 0;

@@ -17,6 +17,12 @@ namespace ballcal
 // refined centre the host stands behind (apply_photometric).
 constexpr double kMaxRefinedSigmaPx = 0.05;
 constexpr double kMaxRefineShiftPx = 1.0;
+// The lighting model's error as a share of the correction it makes: a fit can explain the pixels to their
+// noise and still be a model away from the truth (three lamps at finite distance are not one directional
+// light: 0.05-0.10 px off at a stated 0.008-0.014 on the randomized bench, 0.35-0.65 of the move). 0.15 of
+// the move brings the refined centres beyond 3 sigma from 3.8 % to 2.0 % there (1.3 -> 0.0 % and 5.7 -> 3.6 %
+// on its even and odd seeds), trusted-but-wrong 9 -> 3.
+constexpr double kModelShare = 0.15;
 
 namespace
 {
@@ -618,6 +624,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     out.ambient = p[AMB];
     out.background = p[B0];
     out.shift_px = std::hypot(out.u - s.u, out.v - s.v);
+    out.model_sigma_px = kModelShare * out.shift_px;
     double worst = 0;
     for (int k = 0; k < kSectors; k++)
         if (sec_n[size_t(k)] >= 8) worst = std::max(worst, std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
@@ -694,8 +701,10 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
             (radius_mm / f.sin_alpha);
         for (int k = 0; k < 3; k++) s.center_mm[size_t(k)] = w[k];
     }
-    // the refined centre's covariance replaces the outline's (none known: none stated)
-    for (size_t k = 0; k < 3; k++) s.center_cov[k] = f.center_cov[k];
+    // the refined centre's covariance replaces the outline's (none known: none stated): the fit's, and the
+    // lighting model's share of its move in each axis
+    const double m2 = f.model_sigma_px * f.model_sigma_px;
+    s.center_cov = {f.center_cov[0] + m2, f.center_cov[1], f.center_cov[2] + m2};
     s.has_cov = f.center_cov[0] > 0 && f.center_cov[2] > 0;
     s.path = SpherePath::photometric;
     s.photo_why.clear();
@@ -713,6 +722,7 @@ nlohmann::json photometric_json(const PhotoFit &f)
     if (!f.ok) return {{"ok", false}, {"why", f.why}};
     return {{"ok", true},
             {"shift_px", f.shift_px},
+            {"model_sigma_px", f.model_sigma_px},
             {"sigma_px", f.sigma_px},
             {"light_dn", f.light},
             {"ambient_dn", f.ambient},

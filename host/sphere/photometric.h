@@ -49,6 +49,9 @@ struct PhotoFit {
     int pixels = 0, sectors_dropped = 0, iterations = 0;
     int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
     double shift_px = 0; // distance from the starting centre, px
+    // the lighting model's own error, 1 sigma, px: kModelShare of the move it makes (shift_px), in each axis;
+    // apply_photometric adds it to center_cov (the bounds judge the fit's own)
+    double model_sigma_px = 0;
 };
 
 // Refines s (from either engine, exact correction: needs the camera) on the frame's pixels.

@@ -595,14 +595,20 @@ static void test_result_records_split(void **state)
     memset(&res, 0, sizeof res);
     res.count = BC_MAX_SPHERES;
     for (k = 0; k < res.count; k++) res.s[k].u = (bc_q16_t)(k * 65536u);
+    /* 64 spheres of 27 a part: parts of 27, 27 and 10 */
+    assert_int_equal(BC_RESULT_PER_FRAME, 27);
     assert_int_equal(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 0),
                      BC_RESULT_HEADER + BC_RESULT_PER_FRAME * BC_RESULT_RECORD);
     assert_int_equal(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 1),
-                     BC_RESULT_HEADER + (BC_MAX_SPHERES - BC_RESULT_PER_FRAME) * BC_RESULT_RECORD);
-    assert_int_equal(p[20], 2); /* nparts */
+                     BC_RESULT_HEADER + BC_RESULT_PER_FRAME * BC_RESULT_RECORD);
     o = BC_RESULT_HEADER;
     assert_int_equal(bc_le_get32(p, &o), BC_RESULT_PER_FRAME * 65536u);
-    assert_err(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 2), BC_ERR_ARG);
+    assert_int_equal(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 2),
+                     BC_RESULT_HEADER + (BC_MAX_SPHERES - 2 * BC_RESULT_PER_FRAME) * BC_RESULT_RECORD);
+    assert_int_equal(p[20], 3); /* nparts */
+    o = BC_RESULT_HEADER;
+    assert_int_equal(bc_le_get32(p, &o), 2 * BC_RESULT_PER_FRAME * 65536u);
+    assert_err(bc_result_encode(p, sizeof p, 5, 6, 7, 0, 1, &res, 3), BC_ERR_ARG);
     assert_true(BC_RESULT_HEADER + BC_RESULT_PER_FRAME * BC_RESULT_RECORD <= BC_LINK_MAX_PAYLOAD);
 }
 
@@ -626,6 +632,11 @@ static void test_result_records_round_trip(void **state)
     res.s[1].edge_points = 700;
     res.s[1].arc_deg = 359;
     res.s[1].contrast = 65535;
+    res.s[1].center_sigma[0] = 655;       /* 0.01 px */
+    res.s[1].center_sigma[1] = INT32_MAX; /* unknown: saturates */
+    res.s[1].center_rho = -(1 << 29);     /* -0.5 */
+    res.s[1].polarity = BC_POL_DARK;
+    res.s[0].center_rho = 1 << 30;        /* 1.0: clamped to 32767 */
     res.s[0].correction = 2;
     n = bc_result_encode(p, sizeof p, 0xDEADBEEFu, 0x0123456789ABCDEFull, 4321, 0, 77, &res, 0);
     assert_int_equal(n, BC_RESULT_HEADER + 2 * BC_RESULT_RECORD);
@@ -650,6 +661,12 @@ static void test_result_records_round_trip(void **state)
     assert_int_equal(q.edge_points, 700);
     assert_int_equal(q.arc_deg, 359);
     assert_int_equal(q.contrast, 65535);
+    assert_int_equal(q.sigma_u_q16, 655);
+    assert_int_equal(q.sigma_v_q16, 0xFFFF);
+    assert_int_equal(q.rho_q15, -16384);
+    assert_int_equal(q.polarity, BC_POL_DARK);
+    assert_int_equal(bc_result_decode_rec(p, (size_t)n, 0, &q), BC_OK);
+    assert_int_equal(q.rho_q15, 32767);
     assert_err(bc_result_decode_rec(p, (size_t)n, 2, &q), BC_ERR_ARG);      /* past n */
     assert_err(bc_result_decode_head(p, (size_t)n - 1, &h), BC_ERR_FORMAT); /* a record cut short */
     assert_err(bc_result_decode_head(p, BC_RESULT_HEADER - 1, &h), BC_ERR_FORMAT);

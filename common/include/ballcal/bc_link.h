@@ -17,7 +17,7 @@ extern "C" {
 
 #define BC_LINK_SYNC0 0xBCu
 #define BC_LINK_SYNC1 0x5Au
-#define BC_LINK_VERSION 1u
+#define BC_LINK_VERSION 2u /* 2: RESULT records of 36 bytes (the centre's 1 sigma, the sphere's polarity) */
 #define BC_LINK_HEADER 8u
 #define BC_LINK_MAX_PAYLOAD 1024u
 #define BC_LINK_MAX_FRAME (BC_LINK_HEADER + BC_LINK_MAX_PAYLOAD + 4u)

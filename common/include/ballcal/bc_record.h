@@ -18,10 +18,12 @@
 extern "C" {
 #endif
 
-/* RESULT payload layout: a 28-byte header, then n records of 28 bytes. */
+/* RESULT payload layout: a 28-byte header, then n records of 36 bytes (link
+ * version 2: version 1's 28 bytes and the centre's 1 sigma, its correlation
+ * and the sphere's polarity). */
 #define BC_RESULT_HEADER 28u
-#define BC_RESULT_RECORD 28u
-#define BC_RESULT_PER_FRAME ((BC_LINK_MAX_PAYLOAD - BC_RESULT_HEADER) / BC_RESULT_RECORD) /* 35 */
+#define BC_RESULT_RECORD 36u
+#define BC_RESULT_PER_FRAME ((BC_LINK_MAX_PAYLOAD - BC_RESULT_HEADER) / BC_RESULT_RECORD) /* 27 */
 
 /* STATS counters, in wire order. */
 enum bc_stat {
@@ -71,6 +73,9 @@ typedef struct bc_result_rec {
     uint32_t flags;
     uint16_t fit_rms_q16; /* Q16 px, saturated at 0xFFFF (1 px)         */
     uint16_t edge_points, arc_deg, contrast;
+    uint16_t sigma_u_q16, sigma_v_q16; /* the centre's 1 sigma, Q16 px; 0xFFFF: 1 px or more, or unknown */
+    int16_t rho_q15;                   /* correlation of u and v, Q15          */
+    uint8_t polarity;                  /* the sphere's: enum bc_polarity        */
 } bc_result_rec;
 
 /* Encodes part `part` of a frame's RESULT payload into out[0..cap); returns
