@@ -266,11 +266,12 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
                       const uint32_t *thr_tab, uint32_t xm, uint32_t tt)
 {
     uint32_t y, nlabels = 0, cur = 0, nprev = 0, ncur = 0, i;
+    const uint32_t nprior = ws->nfound;
     /* Components: runs on every BC_ROW_STEP-th row, union-find. */
     for (y = roi[1]; y < roi[3]; y += BC_ROW_STEP) {
         uint32_t j = 0, border_row;
         bc_run *prev = ws->runs[cur ^ 1u], *now = ws->runs[cur];
-        if (thr_tab ? scan_row_tiles(f, ws, thr_tab, pol, y, roi, xm, now, &ncur)
+        if (thr_tab ? scan_row_tiles(f, ws, thr_tab, BC_POL_OF(pol), y, roi, xm, now, &ncur)
                       : scan_row(f, y, roi[0], roi[2], xm, tt, now, BC_MAX_RUNS_PER_ROW, &ncur))
             ws->label_overflow = 1;
         border_row = (y < roi[1] + BC_ROW_STEP) || (y + BC_ROW_STEP >= roi[3]);
@@ -323,6 +324,15 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
         int64_t mx, my, cxx, cyy, cxy, det, q;
         if (ws->parent[i] != i) continue;
         b = &ws->blob[i];
+        if ((uint32_t)pol & BC_POL_DIM) {
+            /* the dim pass finds every object found before too, with its blur's skirt: a blob whose box
+             * meets one of theirs is one of those (or touches one, and would be merged) */
+            uint32_t j, meets = 0;
+            for (j = 0; j < nprior && !meets; j++)
+                meets = b->x0 <= ws->found[j].x1 && ws->found[j].x0 <= b->x1 && b->y0 <= ws->found[j].y1 &&
+                        ws->found[j].y0 <= b->y1;
+            if (meets) continue;
+        }
         ws->nblobs++;
         area_px = (uint64_t)b->area * BC_ROW_STEP;
         /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
@@ -401,6 +411,15 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     return BC_OK;
 }
 
+/* The dim pass: the frame's polarity again on the dim thresholds (tile_thr3);
+ * label_pass keeps only the blobs that meet no box of an object found before
+ * (the dim objects), with BC_POL_DIM in their polarity. */
+static int dim_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4])
+{
+    return label_pass(f, p, ws, roi, (int)(ws->polarity | BC_POL_DIM), ws->tile_thr3,
+                      ws->polarity == BC_POL_BRIGHT ? 0u : (f->bits == 8 ? 255u : 65535u), 0u);
+}
+
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
 {
     uint32_t roi[4], xm = 0, tt = 0;
@@ -410,12 +429,13 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     BC_TRY(bc_params_check(p));
     bc_roi_of(f, p, roi);
     ws->nfound = ws->nblobs = ws->ndropped = ws->nsmall = ws->nlarge = ws->disc_tries = 0;
-    ws->label_overflow = ws->flat = ws->other = 0;
+    ws->label_overflow = ws->flat = ws->other = ws->dim = 0;
     go = bc_set_thresholds(f, p, ws, roi, &xm, &tt);
     if (go <= 0) return go; /* an error, or nothing can be foreground */
     BC_TRY(label_pass(f, p, ws, roi, ws->polarity, ws->local ? ws->tile_thr : NULL, xm, tt));
     if (ws->other)
         BC_TRY(label_pass(f, p, ws, roi, BC_POL_OTHER(ws->polarity), ws->tile_thr2,
                           ws->polarity == BC_POL_BRIGHT ? (f->bits == 8 ? 255u : 65535u) : 0u, 0u));
+    if (ws->dim) BC_TRY(dim_pass(f, p, ws, roi));
     return BC_OK;
 }

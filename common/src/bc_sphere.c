@@ -235,7 +235,9 @@ static size_t collect(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b
             continue;
         }
         if (e) continue;
-        if (bc_ray_edge(f, &r, b->polarity ? b->polarity : ws->polarity, ws->profile, &ws->pts[n]) == BC_OK) n++;
+        if (bc_ray_edge(f, &r, BC_POL_OF(b->polarity) ? BC_POL_OF(b->polarity) : ws->polarity, ws->profile,
+                        &ws->pts[n]) == BC_OK)
+            n++;
     }
     return n;
 }
@@ -459,7 +461,7 @@ static void sphere_init(const bc_blob_info *b, uint32_t flags, uint16_t rays, bc
 {
     bc_memset(s, 0, sizeof *s);
     s->flags = flags;
-    s->polarity = b->polarity; /* 0 (auto) only for a blob not from bc_find_blobs */
+    s->polarity = BC_POL_OF(b->polarity); /* 0 (auto) only for a blob not from bc_find_blobs */
     s->area_px = b->area;
     s->rays = rays;
     s->u = s->u_und = s->ellipse.cx = b->cx;

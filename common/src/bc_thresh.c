@@ -363,21 +363,19 @@ static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, u
     set_tiles(ws, q, (k_sigma_q8(ws->noise_q8) << shift) >> 9, shift, full);
 }
 
-/* The other polarity's thresholds (ws->tile_thr2, frame DN): noise_tile_q8 on that side, in every frame
- * (two classes or one: a dark sphere in front of a bright panel stands out of the panel's median, not of
- * the frame's classes), each tile taking the most cautious of its 3 x 3 neighbourhood's: a tile mostly
- * covered by a large sphere has the sphere's level for its median, and the background beside the sphere
- * would stand out of it (a neighbour's median is the background's). Returns the sparse samples beyond
- * them (8-bit bins strictly beyond the threshold's): none, and the other polarity is not searched.
- * Counts < 2^22. */
-static uint32_t other_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
+/* Tile thresholds (frame DN; BC_THR_NONE where nothing can be foreground) for objects of one polarity from
+ * the tiles' medians: noise_tile_q8, each tile taking the most cautious of its 3 x 3 neighbourhood's (a tile
+ * mostly covered by a large sphere has the sphere's level for its median, and the background beside the
+ * sphere would stand out of it; a neighbour's median is the background's). Returns 0 when no tile has
+ * samples. */
+static int cautious_tiles(const bc_workspace *ws, const uint32_t *med, int bright, uint32_t shift, uint32_t full,
+                          uint32_t *thr)
 {
-    uint32_t k, v, q[BC_TILES * BC_TILES], beyond = 0;
-    const int bright = ws->polarity != BC_POL_BRIGHT;
+    uint32_t k, q[BC_TILES * BC_TILES];
     noise_tile_q8(ws, med, bright, shift, 1, q);
     fill_tiles(q);
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
-        uint32_t t, b, c = q[k], tx = k % BC_TILES, ty = k / BC_TILES, i, j;
+        uint32_t t, c = q[k], tx = k % BC_TILES, ty = k / BC_TILES, i, j;
         if (c == 0xFFFFu) return 0; /* no tile has samples */
         for (j = ty ? ty - 1u : 0u; j <= ty + 1u && j < BC_TILES; j++)
             for (i = tx ? tx - 1u : 0u; i <= tx + 1u && i < BC_TILES; i++) {
@@ -386,13 +384,99 @@ static uint32_t other_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shif
             }
         t = c ? thr_of_q8(c, bright, shift, full) : BC_THR_NONE;
         if (bright && t >= full) t = BC_THR_NONE;
-        ws->tile_thr2[k] = t;
+        thr[k] = t;
+    }
+    return 1;
+}
+
+/* The other polarity's thresholds (ws->tile_thr2): cautious_tiles on that side, in every frame (two classes
+ * or one: a dark sphere in front of a bright panel stands out of the panel's median, not of the frame's
+ * classes). Returns the sparse samples beyond them (8-bit bins strictly beyond the threshold's): none, and
+ * the other polarity is not searched. Counts < 2^22. */
+static uint32_t other_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
+{
+    uint32_t k, v, beyond = 0;
+    const int bright = ws->polarity != BC_POL_BRIGHT;
+    if (!cautious_tiles(ws, med, bright, shift, full, ws->tile_thr2)) return 0;
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        const uint32_t t = ws->tile_thr2[k], b = t >> shift;
         if (t == BC_THR_NONE) continue;
-        b = t >> shift;
         for (v = 0; v < 256u; v++)
             if (bright ? v > b : v < b) beyond += ws->tile_hist[k][v];
     }
     return beyond;
+}
+
+/* The dim thresholds (ws->tile_thr3): cautious_tiles on the frame's own side. With two classes the frame's
+ * threshold lies a quarter of the way to the bright class, and an object a tenth as bright as the brightest
+ * (or beside a bright panel) is below it. Returns whether a 2 x 2 block of sparse samples (8 px apart)
+ * lies between the two thresholds: a plateau that only the dim ones find, at least 11 px across (a sphere
+ * of 7-8 px radius and up; the blur's skirt around a brighter object, a few px wide, holds no such block),
+ * and the dim pass runs (ws->dim). The previous sample row's in-between marks: 1 byte a sample, at most
+ * BC_MAX_WIDTH / BC_HIST_STEP = 1024; a row of tiles none of which can hold a dim object is skipped. */
+static int dim_tiles(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4], const uint32_t *med, uint32_t shift,
+                     uint32_t full)
+{
+    uint32_t x, y, k, any = 0;
+    uint8_t above[BC_MAX_WIDTH / BC_HIST_STEP + 1u], scan[BC_TILES * BC_TILES];
+    const int bright = ws->polarity == BC_POL_BRIGHT;
+    if (!cautious_tiles(ws, med, bright, shift, full, ws->tile_thr3)) return 0;
+    bc_memset(scan, 1, sizeof scan);
+    /* a tile whose dim threshold is no lower than its own holds nothing in between; one whose sparse samples
+     * (its histogram, 8-bit bins, counted inclusively) have none in between is not scanned (it holds no
+     * dim object) */
+    for (k = 0; k < BC_TILES * BC_TILES; k++) {
+        const uint32_t lo = ws->tile_thr3[k], hi = ws->local ? ws->tile_thr[k] : ws->threshold;
+        uint32_t v, n = 0, a, b;
+        if (lo == BC_THR_NONE || (bright ? lo >= hi : lo <= hi)) {
+            ws->tile_thr3[k] = BC_THR_NONE;
+            continue;
+        }
+        a = (bright ? lo : hi) >> shift;
+        b = (bright ? hi : lo) >> shift;
+        for (v = a; v <= b && v < 256u; v++) n += ws->tile_hist[k][v];
+        if (n) any = 1;
+        else scan[k] = 0;
+    }
+    if (!any) return 0;
+    bc_memset(above, 0, sizeof above);
+    for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
+        uint32_t left = 0, c = 0, ty = (y - ws->tile_y0) / ws->tile_h, tx = 0, xnext = ws->tile_x0 + ws->tile_w;
+        const uint32_t *t3, *t1;
+        const uint8_t *sc;
+        if (ty >= BC_TILES) ty = BC_TILES - 1u;
+        t3 = &ws->tile_thr3[ty * BC_TILES];
+        t1 = &ws->tile_thr[ty * BC_TILES];
+        sc = &scan[ty * BC_TILES];
+        for (k = 0; k < BC_TILES && !(sc[k] && t3[k] != BC_THR_NONE); k++) {
+        }
+        if (k == BC_TILES) {
+            bc_memset(above, 0, sizeof above);
+            continue;
+        }
+        for (x = roi[0]; x < roi[2]; x += BC_HIST_STEP, c++) {
+            uint32_t v, band = 0, lo, hi;
+            while (x >= xnext && tx + 1u < BC_TILES) {
+                tx++;
+                xnext += ws->tile_w;
+            }
+            lo = t3[tx];
+            if (sc[tx] && lo != BC_THR_NONE) {
+                hi = ws->local ? t1[tx] : ws->threshold;
+                v = bc_frame_px(f, x, y);
+                band = bright ? (v > lo && v <= hi) : (v <= lo && v > hi);
+            }
+            if (band && left && above[c] && c && above[c - 1u]) {
+                ws->dim = 1;
+                return 1;
+            }
+            /* this row's sample left of this one replaces the one above it, now read */
+            if (c) above[c - 1u] = (uint8_t)left;
+            left = band;
+        }
+        if (c) above[c - 1u] = (uint8_t)left;
+    }
+    return 0;
 }
 
 void bc_roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4])
@@ -556,6 +640,8 @@ int bc_set_thresholds(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
             noise_tiles(ws, med, shift, full);
         /* objects of the other polarity, where some sample stands out of its tile on that side */
         if (p->det.polarity == BC_POL_AUTO && other_tiles(ws, med, shift, full)) ws->other = 1;
+        /* dim objects of the frame's polarity, below a threshold a quarter of the way to the bright class */
+        if (two_classes) (void)dim_tiles(f, ws, roi, med, shift, full);
     }
     return 1;
 }

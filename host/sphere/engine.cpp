@@ -662,7 +662,7 @@ std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, int pol, uint32
 std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws,
                                     const bc_blob_info &b, int &off)
 {
-    return collect_d(img, ws, b.polarity ? b.polarity : ws.polarity, b.nrays, off,
+    return collect_d(img, ws, BC_POL_OF(b.polarity) ? BC_POL_OF(b.polarity) : ws.polarity, b.nrays, off,
                      [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
 }
 
@@ -743,7 +743,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         const bc_blob_info &b = ws.found[bi];
         SphereOut s0;
         s0.flags = b.flags;
-        s0.polarity = b.polarity ? b.polarity : ws.polarity;
+        s0.polarity = BC_POL_OF(b.polarity) ? BC_POL_OF(b.polarity) : ws.polarity;
         s0.rays = b.nrays;
         s0.u = s0.u_und = s0.ecx = q16(b.cx);
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
@@ -764,7 +764,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
             t0.rays = int(nr);
             int toff = 0;
-            std::vector<EdgeD> pts = collect_d(img, ws, d.polarity, nr, toff, [&](uint32_t k, bc_ray &r) {
+            std::vector<EdgeD> pts = collect_d(img, ws, BC_POL_OF(d.polarity), nr, toff, [&](uint32_t k, bc_ray &r) {
                 return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
             });
             gate_disc_d(pts, q16(d.cx), q16(d.cy));

@@ -703,46 +703,84 @@ static void test_small_dim_spheres_on_large_frame(void **st)
 /* Spheres of different brightness in one frame: 200-DN discs and one 90-DN
  * disc on a 40-DN background (Otsu's split, 94-120 DN, is above the dim one).
  * The dim disc is found and trusted; each edge is measured at its own level. */
-static void test_dim_disc_among_bright(void **st)
+/* Renders a (with its noise) plus b minus b's background (b without noise:
+ * blur is linear, so the sum is the frame of both scenes' spheres exactly). */
+static void render_sum(const bcr_scene *a, const bcr_scene *b, tr_frame *fr)
 {
-    bcr_scene s, d;
-    tr_frame fr, fd;
-    bc_params p;
-    tr_stats t;
+    tr_frame fd;
     int x, y;
-    (void)st;
-    grid_scene(&s, 1500, 0, 15, 30, 12, 6);
-    s.bg = 40;
-    s.fg = 200;
-    s.noise = 2;
-    d = s;
-    d.fg = 90;
-    d.nspheres = 1;
-    d.s[0] = s.s[5];
-    d.seed = s.seed + 1;
-    s.s[5] = s.s[--s.nspheres]; /* the dim one replaces sphere 5 */
-    tr_render(&s, &fr);
-    tr_render(&d, &fd);
-    for (y = 0; y < s.cam.height; y++)
-        for (x = 0; x < s.cam.width; x++) {
-            uint8_t *q = (uint8_t *)fr.buf + (size_t)y * fr.f.stride + (size_t)x;
-            const uint8_t *e = (const uint8_t *)fd.buf + (size_t)y * fd.f.stride + (size_t)x;
-            if (*e > 50) *q = *e; /* the dim disc's pixels (its own noise) */
+    const int bits = a->bits;
+    tr_render(a, fr);
+    tr_render(b, &fd);
+    for (y = 0; y < a->cam.height; y++)
+        for (x = 0; x < a->cam.width; x++) {
+            size_t o = (size_t)y * fr->f.stride + (size_t)x * (bits > 8 ? 2u : 1u);
+            int32_t va, vb, v;
+            if (bits == 8) {
+                va = ((uint8_t *)fr->buf)[o];
+                vb = ((uint8_t *)fd.buf)[o];
+            } else {
+                uint16_t a16, b16;
+                memcpy(&a16, (uint8_t *)fr->buf + o, 2);
+                memcpy(&b16, (uint8_t *)fd.buf + o, 2);
+                va = a16;
+                vb = b16;
+            }
+            v = va + vb - (int32_t)b->bg;
+            if (v < 0) v = 0;
+            if (bits == 8)
+                ((uint8_t *)fr->buf)[o] = (uint8_t)(v > 255 ? 255 : v);
+            else {
+                uint16_t w = (uint16_t)(v > 65535 ? 65535 : v);
+                memcpy((uint8_t *)fr->buf + o, &w, 2);
+            }
         }
     free(fd.buf);
-    tr_params(&s, &p, BC_CORR_EXACT);
-    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
-    free(fr.buf);
-    s.s[s.nspheres++] = d.s[0];
-    t = tr_compare(&s, &res);
-    print_message(
-        "dim disc among bright: threshold %u, %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
-        res.threshold, res.count, t.matched, t.rms, t.worst, t.flagged);
-    assert_int_equal(res.count, 12);
-    assert_int_equal(t.matched, 12);
-    assert_int_equal(t.flagged, 0);
-    assert_true(t.worst <= 0.03);
-    assert_int_equal(res.other_polarity, 0); /* nothing dark stands out: one pass */
+}
+
+static void test_dim_disc_among_bright(void **st)
+{
+    /* 200-DN discs and one dimmer disc on 40 DN: at 90 DN (0.31 of the bright contrast) the frame's threshold
+     * finds it; at 60 DN (0.125) it is below that threshold, a quarter of the way to the bright class, and
+     * the dim pass finds it; at 48 DN (8 DN, 4 sigma) nothing can */
+    static const double dims[] = {90, 60, 48};
+    size_t c;
+    (void)st;
+    for (c = 0; c < 3; c++) {
+        bcr_scene s, d;
+        tr_frame fr;
+        bc_params p;
+        tr_stats t;
+        grid_scene(&s, 1500, 0, 15, 30, 12, 6);
+        s.bg = 40;
+        s.fg = 200;
+        s.noise = 2;
+        d = s;
+        d.fg = dims[c];
+        d.noise = 0;
+        d.nspheres = 1;
+        d.s[0] = s.s[5];
+        s.s[5] = s.s[--s.nspheres]; /* the dim one replaces sphere 5 */
+        render_sum(&s, &d, &fr);
+        tr_params(&s, &p, BC_CORR_EXACT);
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        free(fr.buf);
+        s.s[s.nspheres++] = d.s[0];
+        t = tr_compare(&s, &res);
+        print_message("disc at %.0f DN among 200-DN ones on 40: threshold %u, dim pass %u, %u spheres, matched %d "
+                      "rms %.4f worst %.4f flagged %d\n",
+                      dims[c], res.threshold, ws.dim, res.count, t.matched, t.rms, t.worst, t.flagged);
+        assert_int_equal(res.other_polarity, 0); /* nothing dark stands out: no second pass */
+        assert_int_equal(t.flagged, 0);
+        assert_true(t.worst <= 0.03);
+        if (c < 2) {
+            assert_int_equal(res.count, 12);
+            assert_int_equal(t.matched, 12);
+            assert_int_equal(ws.dim, c == 1);
+        } else {
+            assert_int_equal(res.count, 11);
+        }
+    }
 }
 
 /* An elongated blob (a streak, a spot of glare: axes 24 and 10 px) fits an
@@ -791,40 +829,6 @@ static void test_elongated_blob_is_not_a_sphere(void **st)
     assert_true(t.rms <= 0.02);
 }
 
-/* Renders a (with its noise) plus b minus b's background (b without noise:
- * blur is linear, so the sum is the frame of both scenes' spheres exactly). */
-static void render_sum(const bcr_scene *a, const bcr_scene *b, tr_frame *fr)
-{
-    tr_frame fd;
-    int x, y;
-    const int bits = a->bits;
-    tr_render(a, fr);
-    tr_render(b, &fd);
-    for (y = 0; y < a->cam.height; y++)
-        for (x = 0; x < a->cam.width; x++) {
-            size_t o = (size_t)y * fr->f.stride + (size_t)x * (bits > 8 ? 2u : 1u);
-            int32_t va, vb, v;
-            if (bits == 8) {
-                va = ((uint8_t *)fr->buf)[o];
-                vb = ((uint8_t *)fd.buf)[o];
-            } else {
-                uint16_t a16, b16;
-                memcpy(&a16, (uint8_t *)fr->buf + o, 2);
-                memcpy(&b16, (uint8_t *)fd.buf + o, 2);
-                va = a16;
-                vb = b16;
-            }
-            v = va + vb - (int32_t)b->bg;
-            if (v < 0) v = 0;
-            if (bits == 8)
-                ((uint8_t *)fr->buf)[o] = (uint8_t)(v > 255 ? 255 : v);
-            else {
-                uint16_t w = (uint16_t)(v > 65535 ? 65535 : v);
-                memcpy((uint8_t *)fr->buf + o, &w, 2);
-            }
-        }
-    free(fd.buf);
-}
 
 /* A bright sphere beside a dark one on grey (r 25 px): 2 px apart each pulls
  * the other's edge by up to 0.15 px, and both are merged (not trusted); 3.5

@@ -71,6 +71,8 @@ int bc_frame_check(const bc_frame *f);
 /* ---- parameters ------------------------------------------------------------ */
 enum bc_polarity { BC_POL_AUTO = 0, BC_POL_BRIGHT = 1, BC_POL_DARK = 2 };
 #define BC_POL_OTHER(p) (3 - (p)) /* bright <-> dark */
+#define BC_POL_DIM 4u             /* with a blob's polarity: found on the dim thresholds (tile_thr3) */
+#define BC_POL_OF(p) ((p) & 3)    /* the polarity without BC_POL_DIM */
 #define BC_THR_NONE 0xFFFFFFFFu   /* a tile threshold no value passes (bc_workspace.tile_thr2) */
 enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
 
@@ -214,7 +216,7 @@ typedef struct bc_blob_info {
     uint16_t r_eq;           /* sqrt(area / pi), px                       */
     uint16_t px, py;         /* one pixel of the blob (its first run's start) */
     uint16_t nrays;          /* rays to cast                              */
-    uint8_t polarity;        /* the blob's: enum bc_polarity               */
+    uint8_t polarity;        /* the blob's: enum bc_polarity, | BC_POL_DIM when found on the dim thresholds */
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
 } bc_blob_info;
 
@@ -266,6 +268,13 @@ typedef struct bc_workspace {
      * here, at frame bits */
     uint8_t other;
     uint32_t tile_thr2[BC_TILES * BC_TILES];
+    /* dim objects of the frame's polarity (the frame's threshold lies a
+     * quarter of the way to its bright class: a sphere a tenth as bright as
+     * the brightest object, or beside a bright panel, is below it): searched
+     * when `dim` (two classes, automatic threshold, and a plateau of sparse
+     * samples between these thresholds and the frame's), each tile's here */
+    uint8_t dim;
+    uint32_t tile_thr3[BC_TILES * BC_TILES];
     bc_blob_info found[BC_MAX_SPHERES];
     /* scratch */
     uint32_t parent[BC_MAX_LABELS];
@@ -344,14 +353,16 @@ static inline uint32_t bc_frame_px(const bc_frame *f, uint32_t x, uint32_t y)
 static inline int bc_is_fg_pol(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y, int pol)
 {
     uint32_t t = ws->threshold;
-    const int other = pol != BC_POL_AUTO && pol != ws->polarity; /* AUTO: the frame's */
-    if (other && !ws->other) return 0;
-    if (ws->local || other) {
+    const int dim = ((uint32_t)pol & BC_POL_DIM) != 0;
+    const int other = BC_POL_OF(pol) != BC_POL_AUTO && BC_POL_OF(pol) != ws->polarity; /* AUTO: the frame's */
+    pol = BC_POL_OF(pol);
+    if ((other && !ws->other) || (dim && !ws->dim)) return 0;
+    if (ws->local || other || dim) {
         uint32_t tx = x <= (int32_t)ws->tile_x0 ? 0u : ((uint32_t)x - ws->tile_x0) / ws->tile_w;
         uint32_t ty = y <= (int32_t)ws->tile_y0 ? 0u : ((uint32_t)y - ws->tile_y0) / ws->tile_h;
         if (tx >= BC_TILES) tx = BC_TILES - 1u;
         if (ty >= BC_TILES) ty = BC_TILES - 1u;
-        t = (other ? ws->tile_thr2 : ws->tile_thr)[ty * BC_TILES + tx];
+        t = (dim ? ws->tile_thr3 : other ? ws->tile_thr2 : ws->tile_thr)[ty * BC_TILES + tx];
         if (t == BC_THR_NONE) return 0;
     }
     return (other ? pol : ws->polarity) == BC_POL_DARK ? v <= t : v > t;
@@ -363,10 +374,11 @@ static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_
     return bc_is_fg_pol(ws, v, x, y, ws->polarity);
 }
 
-/* Foreground of either polarity searched: part of some object, not background. */
+/* Foreground of either polarity searched, dim objects too: part of some object, not background. */
 static inline int bc_is_object(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
 {
-    return bc_is_fg(ws, v, x, y) || (ws->other && bc_is_fg_pol(ws, v, x, y, BC_POL_OTHER(ws->polarity)));
+    return bc_is_fg(ws, v, x, y) || (ws->other && bc_is_fg_pol(ws, v, x, y, BC_POL_OTHER(ws->polarity))) ||
+           (ws->dim && bc_is_fg_pol(ws, v, x, y, (int)(ws->polarity | BC_POL_DIM)));
 }
 
 /* The contrast below which a sphere is flagged low_contrast, DN at 8-bit scale: min_contrast when set,
