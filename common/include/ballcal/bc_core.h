@@ -374,11 +374,11 @@ static inline int bc_is_fg(const bc_workspace *ws, uint32_t v, int32_t x, int32_
     return bc_is_fg_pol(ws, v, x, y, ws->polarity);
 }
 
-/* Foreground of either polarity searched, dim objects too: part of some object, not background. */
+/* Foreground of either polarity searched: part of some object, not background. Not on the dim thresholds:
+ * a sphere's own blur skirt stands above them a few px out (the host's band would lose its sectors). */
 static inline int bc_is_object(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y)
 {
-    return bc_is_fg(ws, v, x, y) || (ws->other && bc_is_fg_pol(ws, v, x, y, BC_POL_OTHER(ws->polarity))) ||
-           (ws->dim && bc_is_fg_pol(ws, v, x, y, (int)(ws->polarity | BC_POL_DIM)));
+    return bc_is_fg(ws, v, x, y) || (ws->other && bc_is_fg_pol(ws, v, x, y, BC_POL_OTHER(ws->polarity)));
 }
 
 /* The contrast below which a sphere is flagged low_contrast, DN at 8-bit scale: min_contrast when set,
