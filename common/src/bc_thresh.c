@@ -363,6 +363,14 @@ static void noise_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, u
     set_tiles(ws, q, (k_sigma_q8(ws->noise_q8) << shift) >> 9, shift, full);
 }
 
+/* Tile k's sparse samples in the 8-bit bins lo..hi (inclusive; hi clamped to 255; none when lo > hi), < 2^16. */
+static uint32_t tile_count(const bc_workspace *ws, uint32_t k, uint32_t lo, uint32_t hi)
+{
+    uint32_t v, n = 0;
+    for (v = lo; v <= hi && v < 256u; v++) n += ws->tile_hist[k][v];
+    return n;
+}
+
 /* Tile thresholds (frame DN; BC_THR_NONE where nothing can be foreground) for objects of one polarity from
  * the tiles' medians: noise_tile_q8, each tile taking the most cautious of its 3 x 3 neighbourhood's (a tile
  * mostly covered by a large sphere has the sphere's level for its median, and the background beside the
@@ -395,14 +403,16 @@ static int cautious_tiles(const bc_workspace *ws, const uint32_t *med, int brigh
  * the other polarity is not searched. Counts < 2^22. */
 static uint32_t other_tiles(bc_workspace *ws, const uint32_t *med, uint32_t shift, uint32_t full)
 {
-    uint32_t k, v, beyond = 0;
+    uint32_t k, beyond = 0;
     const int bright = ws->polarity != BC_POL_BRIGHT;
     if (!cautious_tiles(ws, med, bright, shift, full, ws->tile_thr2)) return 0;
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
         const uint32_t t = ws->tile_thr2[k], b = t >> shift;
         if (t == BC_THR_NONE) continue;
-        for (v = 0; v < 256u; v++)
-            if (bright ? v > b : v < b) beyond += ws->tile_hist[k][v];
+        if (bright)
+            beyond += tile_count(ws, k, b + 1u, 255u);
+        else if (b)
+            beyond += tile_count(ws, k, 0u, b - 1u);
     }
     return beyond;
 }
@@ -427,15 +437,11 @@ static int dim_tiles(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4],
      * dim object) */
     for (k = 0; k < BC_TILES * BC_TILES; k++) {
         const uint32_t lo = ws->tile_thr3[k], hi = ws->local ? ws->tile_thr[k] : ws->threshold;
-        uint32_t v, n = 0, a, b;
         if (lo == BC_THR_NONE || (bright ? lo >= hi : lo <= hi)) {
             ws->tile_thr3[k] = BC_THR_NONE;
             continue;
         }
-        a = (bright ? lo : hi) >> shift;
-        b = (bright ? hi : lo) >> shift;
-        for (v = a; v <= b && v < 256u; v++) n += ws->tile_hist[k][v];
-        if (n) any = 1;
+        if (tile_count(ws, k, (bright ? lo : hi) >> shift, (bright ? hi : lo) >> shift)) any = 1;
         else scan[k] = 0;
     }
     if (!any) return 0;
@@ -448,9 +454,9 @@ static int dim_tiles(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4],
         t3 = &ws->tile_thr3[ty * BC_TILES];
         t1 = &ws->tile_thr[ty * BC_TILES];
         sc = &scan[ty * BC_TILES];
-        for (k = 0; k < BC_TILES && !(sc[k] && t3[k] != BC_THR_NONE); k++) {
-        }
-        if (k == BC_TILES) {
+        k = 0;
+        while (k < BC_TILES && !(sc[k] && t3[k] != BC_THR_NONE)) k++;
+        if (k == BC_TILES) { /* no tile of this row can hold a dim object */
             bc_memset(above, 0, sizeof above);
             continue;
         }
