@@ -184,6 +184,9 @@ def score_scene(res):
                 r["mahal"] = mahal(du, dv, cov)
             if "photometric" in s:
                 r["photometric_ok"] = s["photometric"].get("ok")
+            for key in ("path", "shade", "shift_px"):
+                if key in s:
+                    r[key] = s[key]
             q[m] = r
     out["spheres"] = per
     return out

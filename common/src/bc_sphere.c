@@ -448,6 +448,8 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     if (s->shade_mean >= LIT_MEAN_Q16 &&
         (s->center_sigma[0] > LIT_SIGMA_Q16 || s->center_sigma[1] > LIT_SIGMA_Q16))
         s->flags |= BC_FLAG_SHADED;
+    if (s->center_sigma[0] > BC_TRUST_SIGMA_Q16 || s->center_sigma[1] > BC_TRUST_SIGMA_Q16)
+        s->flags |= BC_FLAG_IMPRECISE;
 }
 
 static uint32_t popcount32(uint32_t v)

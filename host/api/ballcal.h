@@ -49,7 +49,7 @@ typedef struct ballcal_detector ballcal_detector;
  * "params": "PARAMS.json", "correction": "exact", "engine": "fixed", "polarity": "auto",
  * "refine": "none", "radius_mm": 15, "bits": 12, "min_contrast": 0, "wand": "WAND.json"}; every key
  * optional, each at most once; NULL or "" for none. refine: auto (the default: with a camera, the spheres the
- * core flags shaded or model_mismatch are refined photometrically), none or photometric. radius_mm: finite,
+ * core flags shaded, model_mismatch or imprecise are refined photometrically), none or photometric. radius_mm: finite,
  * 0..10000 (0: no 3D centre); bits: a whole number 8..16 (0: from the data; for files); min_contrast: a whole
  * number 0..255 (-1: the params'). The options are checked as `sphere detect` checks its own, the messages
  * naming them by these keys. Returns NULL on error, with the message in err (when err_size > 0). */

@@ -110,7 +110,7 @@ Match best_position(const Rig &rig, const std::vector<SphereRecord> &ms)
     for (size_t k = 0; k < rig.ideal.size(); k++) {
         std::vector<double> d;
         for (const auto &r : ms) {
-            if (r.flags & ~BC_FLAGS_INFO) continue;
+            if (r.flags & ~BC_FLAGS_MEASURED) continue;
             double b = 1e30;
             for (const auto &q : rig.ideal[k]) b = std::min(b, std::hypot(r.ecx - q.eu, r.ecy - q.ev));
             d.push_back(b);
@@ -280,7 +280,7 @@ Pairing pair_spheres(const Rig &rig, const Pass &p, double gate)
         std::vector<Cand> cand;
         std::vector<bool> used(ms.size(), false);
         for (size_t m = 0; m < ms.size(); m++) {
-            if (ms[m].flags & ~BC_FLAGS_INFO) {
+            if (ms[m].flags & ~BC_FLAGS_MEASURED) {
                 out.flagged++;
                 used[m] = true;
                 continue;
@@ -312,7 +312,7 @@ Pairing pair_spheres(const Rig &rig, const Pass &p, double gate)
                 const double d = std::hypot(m.ecx - id[i].eu, m.ecy - id[i].ev);
                 if (d < best) {
                     best = d;
-                    flagged = (m.flags & ~BC_FLAGS_INFO) != 0;
+                    flagged = (m.flags & ~BC_FLAGS_MEASURED) != 0;
                 }
             }
             out.unpaired.push_back({p.name, k, int(i), id[i].u, id[i].v, best, flagged && best <= gate});
@@ -472,7 +472,7 @@ Score score(const Rig &rig, const Pass &p, const Pairing &pr, bool ellipse, int 
             s.add(std::hypot((ellipse ? r.ecx : r.u) - rig.ideal[k][i].u,
                              (ellipse ? r.ecy : r.v) - rig.ideal[k][i].v));
         }
-        for (const auto &r : p.frames[k]) s.flagged += (r.flags & ~BC_FLAGS_INFO) != 0;
+        for (const auto &r : p.frames[k]) s.flagged += (r.flags & ~BC_FLAGS_MEASURED) != 0;
     }
     return s;
 }

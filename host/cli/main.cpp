@@ -132,8 +132,9 @@ void add_detect(CLI::App *sphere, Run &run)
     det->add_option(
            "--refine", d.s.refine,
            "auto (default): with --camera (exact correction), refit the centre of each sphere the core "
-           "flags shaded or model_mismatch to its pixels with a shaded-sphere model (lamp light, "
-           "ambient, background plane, edge blur); without a camera, the core's answer. "
+           "flags shaded, model_mismatch or imprecise to its pixels with a shaded-sphere model (lamp "
+           "light, ambient, background plane, edge blur); without a camera, the core's answer, an "
+           "imprecise centre's 1 sigma widened by the shading its test cannot exclude. "
            "photometric: refit every sphere (needs --camera). none: the core's answer. Each "
            "sphere's \"path\" says which its centre is")
         ->check(CLI::IsMember({"auto", "none", "photometric"}));

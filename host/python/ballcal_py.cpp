@@ -469,7 +469,7 @@ PYBIND11_MODULE(ballcal, m)
              py::arg("wand") = "",
              "sphere detect's options by the C API's names: camera (CAM.yaml), params (PARAMS.json), "
              "correction (exact | poly | none), engine (fixed | float), polarity (auto | bright | dark), "
-             "refine (auto: with a camera, the spheres the core flags shaded or model_mismatch refined "
+             "refine (auto: with a camera, the spheres the core flags shaded, model_mismatch or imprecise refined "
              "photometrically, else the core's answer | none | photometric: every sphere), radius_mm "
              "(0..10000, 0: no 3D centre), bits (8..16, 0: from "
              "the data), min_contrast (0..255 DN at 8-bit scale, None: the params'), wand (WAND.json: "

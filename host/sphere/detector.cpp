@@ -122,7 +122,8 @@ double record_value(double v)
 bool DetectConfig::refines(uint32_t flags) const
 {
     if (!refines_any()) return false;
-    return settings.refine == "photometric" || (flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH));
+    return settings.refine == "photometric" ||
+           (flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_IMPRECISE));
 }
 
 bool DetectConfig::refines_any() const
@@ -318,6 +319,24 @@ void Detector::check_frame(const bc_frame &f, const std::string &name) const
     }
 }
 
+// A centre the host keeps on the core's outline fit (not refined, or its refinement refused) whose 1 sigma
+// is above the core's promise (imprecise): a small, dim or blurred sphere, whose shading test is as blunt
+// as its outline (836821 on the randomized bench: 5 px spheres under a lamp, pulled 0.33-0.39 px, 7 of
+// their outline 1 sigma). Its 1 sigma is stated with the pull of a shading the test could not see, 6.5 px
+// per unit of the harmonic (docs/accuracy.md) times the harmonic's 1 sigma, and the host stands within 5
+// of that. --refine none gives the core's answer, its flag and its 1 sigma.
+static void state_unrefined(const DetectConfig &c, FrameOut &fo)
+{
+    if (c.settings.refine == "none") return;
+    for (auto &s : fo.spheres) {
+        if (!(s.flags & BC_FLAG_IMPRECISE) || s.path != SpherePath::core || !s.has_cov) continue;
+        const double pull = kShadePullPx * s.shade_noise;
+        s.center_cov[0] += pull * pull;
+        s.center_cov[2] += pull * pull;
+        s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
+    }
+}
+
 FrameReport Detector::measure(const Image &img, const std::string &name)
 {
     const DetectConfig &c = *cfg_;
@@ -326,6 +345,7 @@ FrameReport Detector::measure(const Image &img, const std::string &name)
     r.fo = c.settings.engine == "float" ? detect_float(img, c.bp, c.fixed_view, *ws_)
                                         : detect_fixed(img, c.bp, *ws_);
     refine(img, r);
+    state_unrefined(c, r.fo);
     if (trace_) r.outlines = outlines(img.frame(), r.fo);
     return report(name, img.width, img.height, img.bits, std::move(r));
 }
@@ -376,9 +396,10 @@ FrameReport Detector::measure(const bc_frame &f, const std::string &name)
     if (c.settings.engine == "fixed") {
         FrameReport r;
         r.fo = detect_fixed(f, c.bp, *ws_);
-        bool any = false;
+            bool any = false;
         for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
         if (any) refine(image_of(f), r); // the refinement reads an Image: copied only then
+        state_unrefined(c, r.fo);
         if (trace_) r.outlines = outlines(f, r.fo);
         return report(name, f.width, f.height, f.bits, std::move(r));
     }

@@ -32,8 +32,8 @@ struct DetectSettings {
     std::string correction;       // exact | poly | none; empty: exact with a camera, poly with params only
     std::string engine = "fixed"; // fixed (the board's core) | float (the double reference)
     std::string polarity = "auto";
-    // auto: with a camera and exact correction, the spheres the core flags shaded or model_mismatch are
-    // refined photometrically (without a camera, the core's answer); none: the core's answer;
+    // auto: with a camera and exact correction, the spheres the core flags shaded, model_mismatch or
+    // imprecise are refined photometrically (without a camera, the core's answer); none: the core's answer;
     // photometric: every sphere refined (needs a camera)
     std::string refine = "auto";
     double radius_mm = 0;  // 0..1e4 mm; > 0: the 3D centre too (exact correction)
@@ -61,8 +61,8 @@ struct DetectConfig {
     Params fixed_view;  // from_fixed(bp): the float engine's input, so it sees the board's numbers
     std::string source; // the params file, or "options": named in messages
     std::optional<Wand> wand;
-    // Whether a sphere with these flags is refined photometrically (--refine auto: shaded or
-    // model_mismatch, with a camera and exact correction; photometric: every sphere).
+    // Whether a sphere with these flags is refined photometrically (--refine auto: shaded, model_mismatch
+    // or imprecise, with a camera and exact correction; photometric: every sphere).
     bool refines(uint32_t flags) const;
     // Whether any sphere can be.
     bool refines_any() const;
@@ -179,7 +179,7 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     out.begin("shade");
     num("cos", s.shade[0]);
     num("mean", s.shade_mean);
-    num("shift_px_estimate", 6.5 * std::hypot(s.shade[0], s.shade[1]));
+    num("shift_px_estimate", kShadePullPx * std::hypot(s.shade[0], s.shade[1]));
     num("sigma", s.shade_noise);
     num("sin", s.shade[1]);
     out.end();

@@ -14,7 +14,7 @@ std::vector<std::string> flag_names(uint32_t f)
 {
     static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast",  "partial_arc",
                                                "poor_fit",  "few_points", "saturated",     "no_center",
-                                               "occluded",  "shaded",     "model_mismatch"};
+                                               "occluded",  "shaded",     "model_mismatch", "imprecise"};
     std::vector<std::string> out;
     for (int i = 0; i < BC_FLAG_COUNT; i++)
         if (f & (1u << i)) out.push_back(names[i]);
@@ -45,6 +45,10 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
                     "photometric)");
     if (f & BC_FLAG_MODEL_MISMATCH)
         r.push_back("model_mismatch: the pixels fit worse than their noise explains");
+    if (f & BC_FLAG_IMPRECISE)
+        r.push_back("imprecise: the centre's 1 sigma exceeds 0.0067 px, so the core cannot trust it to 0.02 px "
+                    "(a small, dim or blurred sphere); --refine auto refines it, or states its 1 sigma "
+                    "with the shading its test cannot exclude");
     return r;
 }
 
@@ -635,6 +639,8 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     if (s.shade_mean >= 3277 / 65536.0 &&
         (!s.has_cov || std::max(s.center_cov[0], s.center_cov[2]) > std::pow(655 / 65536.0, 2)))
         s.flags |= BC_FLAG_SHADED;
+    if (!s.has_cov || std::max(s.center_cov[0], s.center_cov[2]) > std::pow(BC_TRUST_SIGMA_Q16 / 65536.0, 2))
+        s.flags |= BC_FLAG_IMPRECISE;
     return s;
 }
 

@@ -17,6 +17,10 @@ namespace ballcal
 // Which measurement a sphere's centre is: the core's outline fit, or the host's photometric refinement.
 enum class SpherePath { core, photometric };
 
+// The centre's pull from a lamp's shading: px per unit of the shade harmonic (bc_sphere.shade), 6.5 (4-9
+// measured, docs/accuracy.md).
+constexpr double kShadePullPx = 6.5;
+
 struct SphereOut {
     double u = 0, v = 0, u_und = 0, v_und = 0;
     double ecx = 0, ecy = 0, ea = 0, eb = 0, eangle = 0;

@@ -712,8 +712,9 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // rests on the outline's points, so their residual (poor_fit: a glint, a lamp's ripple, noise on a small
     // sphere) is not the centre's (on the randomized bench: 49.4 -> 52.3 % of the eligible spheres trusted,
     // trusted-but-wrong 12 -> 11). Geometry flags (truncated, merged, partial_arc, no_center, few_points,
-    // ...) are the outline's and stay.
-    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT);
+    // ...) are the outline's and stay. Its 1 sigma, stated, replaces the outline's: imprecise (the outline's
+    // above the core's 0.02 px / 3) is the outline's too; the host stands within 5 of its own.
+    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT | BC_FLAG_IMPRECISE);
     return true;
 }
 

@@ -30,7 +30,8 @@ struct Acc : ErrorStats {
     int flagged = 0, missed = 0;
 };
 
-// Measures a scene with the three estimators; unflagged spheres only.
+// Measures a scene with the three estimators; measured spheres only (no flag but occluded or imprecise:
+// the study is of the centre, whatever the 1 sigma it states).
 void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &flt)
 {
     Image img = render_image(s);
@@ -41,7 +42,7 @@ void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &f
         Acc &a = mode == 0 ? exact : mode == 1 ? none : flt;
         int found = 0;
         for (const auto &sp : fo.spheres) {
-            if (sp.flags & ~BC_FLAGS_INFO) {
+            if (sp.flags & ~BC_FLAGS_MEASURED) {
                 a.flagged++;
                 continue;
             }

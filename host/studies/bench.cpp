@@ -153,7 +153,7 @@ BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws)
         Truth t = load_truth(o.truths[i]);
         std::vector<std::array<double, 2>> est;
         for (uint32_t k = 0; k < r.count; k++)
-            if (!(r.s[k].flags & ~BC_FLAGS_INFO))
+            if (!(r.s[k].flags & ~BC_FLAGS_MEASURED))
                 est.push_back({std::ldexp(double(r.s[k].u), -16), std::ldexp(double(r.s[k].v), -16)});
         row.core_err = score(t, est);
         row.cv_err = score(t, cv_est);

@@ -81,7 +81,7 @@ void render_and_measure(const DemoRig &rig, const std::string &dir, const std::v
         save_pgm(dir + name, img);
         Params none;
         FrameOut fo = detect_fixed(img, to_fixed(none), ws);
-        if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_INFO))
+        if (fo.spheres.size() != 1 || (fo.spheres[0].flags & ~BC_FLAGS_MEASURED))
             throw std::runtime_error(dir + name + ": expected one unflagged sphere");
         meas.push_back(fo.spheres[0]);
     }

@@ -67,10 +67,14 @@ static inline void tr_place(bcr_scene *s, double u, double v, double z, double r
 typedef struct tr_stats {
     double rms, worst;
     int matched, flagged, unmatched;
+    int imprecise;        /* of matched: flagged imprecise alone (a 1 sigma above BC_TRUST_SIGMA_Q16) */
+    double worst_trusted; /* the worst of the matched that are trusted (the core's 0.02 px promise) */
 } tr_stats;
 
-/* Match each reported sphere to the nearest truth; trusted ones count (no
- * flag but the informational BC_FLAGS_INFO, i.e. occluded). */
+/* Match each reported sphere to the nearest truth; measured ones count (no
+ * flag but the informational BC_FLAGS_INFO, i.e. occluded, and imprecise: a
+ * centre the core measured and states a 1 sigma for that is too large for its
+ * 0.02 px promise; each is checked to be one). */
 static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
 {
     tr_stats st;
@@ -86,7 +90,7 @@ static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
             d = hypot(tu - u, tv - v);
             if (d < best) best = d;
         }
-        if (r->s[k].flags & ~BC_FLAGS_INFO) {
+        if (r->s[k].flags & ~(BC_FLAGS_INFO | BC_FLAG_IMPRECISE)) {
             st.flagged++;
             continue;
         }
@@ -95,6 +99,13 @@ static inline tr_stats tr_compare(const bcr_scene *s, const bc_result *r)
             continue;
         }
         st.matched++;
+        if (r->s[k].flags & BC_FLAG_IMPRECISE) {
+            st.imprecise++;
+            print_message("  imprecise at %.1f %.1f: 1 sigma %.4f %.4f px, error %.4f px\n", u, v,
+                          r->s[k].center_sigma[0] / 65536.0, r->s[k].center_sigma[1] / 65536.0, best);
+            assert_true(r->s[k].center_sigma[0] > BC_TRUST_SIGMA_Q16 || r->s[k].center_sigma[1] > BC_TRUST_SIGMA_Q16);
+        } else if (best > st.worst_trusted)
+            st.worst_trusted = best;
         sum += best * best;
         if (best > st.worst) st.worst = best;
     }

@@ -69,9 +69,13 @@ static void test_exact_distortion_and_small(void **st)
     assert_true(t.rms <= 0.020);
     grid_scene(&s, 1500, 0, 6, 10, 12, 3);
     t = run(&s, BC_CORR_EXACT);
-    print_message("exact r6-10: rms %.4f px worst %.4f over %d\n", t.rms, t.worst, t.matched);
+    print_message("exact r6-10: rms %.4f px worst %.4f over %d (%d imprecise; trusted worst %.4f)\n", t.rms, t.worst,
+                  t.matched, t.imprecise, t.worst_trusted);
     assert_int_equal(t.matched, 12);
     assert_true(t.rms <= 0.020);
+    /* 6-10 px at 150 DN over 2 DN: a 1 sigma of 0.0066-0.011 px, most above the core's 0.02 px / 3 */
+    assert_true(t.imprecise >= 6);
+    assert_true(t.worst_trusted <= 0.02);
 }
 
 static void test_center_3d_from_radius(void **st)
@@ -696,6 +700,9 @@ static void test_small_dim_spheres_on_large_frame(void **st)
     assert_int_equal(res.count, 14);
     assert_int_equal(t.matched + t.flagged, 14);
     assert_true(t.flagged <= 1);
+    /* r 12-22 px at 44 DN over 3 DN: a 1 sigma of 0.02-0.03 px, so none is trusted to 0.02 px */
+    assert_true(t.imprecise >= 12);
+    assert_true(t.worst_trusted <= 0.02);
     assert_true(t.rms <= 0.05);
     assert_true(res.noise >= (uint16_t)(2.7 * 256) && res.noise <= (uint16_t)(3.3 * 256));
 }
@@ -773,6 +780,7 @@ static void test_dim_disc_among_bright(void **st)
         assert_int_equal(res.other_polarity, 0); /* nothing dark stands out: no second pass */
         assert_int_equal(t.flagged, 0);
         assert_true(t.worst <= 0.03);
+        assert_true(t.worst_trusted <= 0.02);
         if (c < 2) {
             assert_int_equal(res.count, 12);
             assert_int_equal(t.matched, 12);
@@ -945,6 +953,7 @@ static void test_both_polarities(void **st)
         assert_true(t.flagged <= 1);
         assert_int_equal(t.matched + t.flagged, 12);
         assert_true(t.worst <= 0.03);
+        assert_true(t.worst_trusted <= 0.02);
         /* each sphere's polarity is its own: the ones placed dark are the dark ones */
         for (i = 0; i < (int)res.count; i++) {
             int k, best = 0;

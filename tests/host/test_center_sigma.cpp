@@ -53,7 +53,9 @@ Tally measure(double noise, bool stems, int scenes)
         const bc_params bp = to_fixed(params_for(s.cam, "exact"));
         const FrameOut fo = detect_fixed(img, bp, *ws);
         for (const SphereOut &o : fo.spheres) {
-            if (o.flags & ~BC_FLAGS_INFO) continue;
+            // every centre the core measured and states a 1 sigma for: trusted, or imprecise (that 1 sigma
+            // above the core's 0.02 px / 3)
+            if (o.flags & ~(BC_FLAGS_INFO | BC_FLAG_IMPRECISE)) continue;
             assert_true(o.has_cov);
             double best = 1e9, eu = 0, ev = 0;
             for (int i = 0; i < s.nspheres; i++) {

@@ -128,12 +128,22 @@ enum bc_sphere_flag {
                                          the centre is fitted on the disc's own arc (arc_deg) */
     BC_FLAG_SHADED = 1u << 9,         /* edge contrast varies around the outline beyond its noise
                                          (a lamp's shading): the outline may be pulled (shift_px) */
-    BC_FLAG_MODEL_MISMATCH = 1u << 10 /* outline residual above what noise and blur explain */
+    BC_FLAG_MODEL_MISMATCH = 1u << 10, /* outline residual above what noise and blur explain */
+    BC_FLAG_IMPRECISE = 1u << 11       /* the centre's 1 sigma (center_sigma, u or v) exceeds
+                                          BC_TRUST_SIGMA_Q16: its 3 sigma passes the core's 0.02 px */
 };
-#define BC_FLAG_COUNT 11
+#define BC_FLAG_COUNT 12
+/* The core's promise: a trusted centre is within 0.02 px of the sphere's image.
+ * A centre whose 1 sigma in u or v exceeds a third of that (Q16 px) is flagged
+ * imprecise: noise alone would put 1 in 90 of them beyond it. */
+#define BC_TRUST_SIGMA_Q16 437 /* 0.00667 px */
 /* Flags that describe a measurement without voiding it: an occluded sphere's
  * centre comes from its own arc. Every other flag means "do not trust". */
 #define BC_FLAGS_INFO ((uint32_t)BC_FLAG_OCCLUDED)
+/* Flags that leave a centre measured, with its 1 sigma stated (center_sigma):
+ * the informational ones, and imprecise (trusted to its 1 sigma, not to the
+ * core's 0.02 px). What a consumer that weights by the 1 sigma may take. */
+#define BC_FLAGS_MEASURED (BC_FLAGS_INFO | (uint32_t)BC_FLAG_IMPRECISE)
 
 typedef struct bc_ellipse {
     bc_q16_t cx, cy;   /* centre, pixels Q16                        */
