@@ -14,8 +14,13 @@ namespace ballcal
 {
 
 // The largest 1 sigma (px, along the worst axis) and the largest move from the core's centre (px) of a
-// refined centre the host stands behind (apply_photometric).
-constexpr double kMaxRefinedSigmaPx = 0.05;
+// refined centre the host stands behind (apply_photometric): 0.1 px, and 1 % of the radius (the outline's
+// semi-minor axis). A fit of a 4-7 px sphere states a 1 sigma that its error exceeds 5-10 times (836821,
+// 481789, 935946 on the randomized bench: 0.36-1.19 px at 0.07-0.13); from 10 px it holds to 0.1 px.
+// On the bench a flat 0.05 px bound trusted 54.1 % of the eligible spheres, 0.1 px 60.9 % with 4 more
+// trusted-but-wrong (all under 7 px), this one 58.5 % with none more (beyond 3 sigma 2.8 -> 2.9 %).
+constexpr double kMaxRefinedSigmaPx = 0.10;
+constexpr double kMaxRefinedSigmaShare = 0.01;
 constexpr double kMaxRefineShiftPx = 1.0;
 // The lighting model's error as a share of the correction it makes: a fit can explain the pixels to their
 // noise and still be a model away from the truth (three lamps at finite distance are not one directional
@@ -681,13 +686,14 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // any lamp's pull (0.05-0.7 px on the bench), is not a measurement to stand behind (a 3 px blur: 1.7 px
     // moves, 1 sigma up to 5 px): the core's centre and flags stay.
     const double sig = std::sqrt(std::max({f.center_cov[0], f.center_cov[2], 0.0}));
-    char buf[160];
-    if (!(sig <= kMaxRefinedSigmaPx) || f.shift_px > kMaxRefineShiftPx) {
+    const double max_sig = std::min(kMaxRefinedSigmaPx, kMaxRefinedSigmaShare * s.eb);
+    char buf[200];
+    if (!(sig <= max_sig) || f.shift_px > kMaxRefineShiftPx) {
         std::snprintf(
             buf, sizeof buf,
             "photometric refinement refused (the core's centre kept): its centre moved %.3f px (at most "
-            "%.1f) with a 1 sigma of %.3f px (at most %.2f)",
-            f.shift_px, kMaxRefineShiftPx, sig, kMaxRefinedSigmaPx);
+            "%.1f) with a 1 sigma of %.3f px (at most %.3f: 0.1 px and 1 %% of the %.1f px radius)",
+            f.shift_px, kMaxRefineShiftPx, sig, max_sig, s.eb);
         s.photo_why = buf;
         return false;
     }

@@ -268,12 +268,73 @@ void test_refinement_bounded(void **)
             s["photometric"]["why"].get<std::string>().find("its centre moved") != std::string::npos)
             refused++;
         if (s["path"] == "photometric") {
-            assert_true(s["center_sigma_px"].get<double>() <= 0.05);
-            assert_true(s["photometric"]["shift_px"].get<double>() <= 1.0);
+            // the fit's 1 sigma within 0.1 px and 1 % of the radius; the stated one adds the lighting
+            // model's 0.15 of the move
+            const double shift = s["photometric"]["shift_px"].get<double>(),
+                         fit = std::min(0.1, 0.01 * s["ellipse"]["b"].get<double>());
+            assert_true(s["center_sigma_px"].get<double>() <= std::hypot(fit, 0.15 * shift) + 1e-4);
+            assert_true(shift <= 1.0);
         }
     }
     print_message("blur 3 px: %d of %zu refinements refused by the bounds\n", refused, j["spheres"].size());
     assert_true(refused >= 1);
+}
+
+// A centre whose 1 sigma is above the core's 0.02 px / 3 (12 DN of noise on 170 DN discs: 0.017-0.023 px):
+// the core's answer flags it imprecise; the host without a camera keeps the core's centre, clears the flag
+// and states the 1 sigma with the shading pull the core's test cannot exclude (6.5 px x the harmonic's
+// 1 sigma); with a camera it refines it, each refined centre within 5 of its 1 sigma of the truth.
+void test_imprecise_paths(void **)
+{
+    const std::string d = "build/test/photometric_imprecise";
+    std::filesystem::create_directories(d);
+    assert_int_equal(
+        run("sphere render --random 12 --noise 12 --seed 5 -o " + d + "/f.pgm --truth " + d + "/f.json").code, 0);
+    const auto detect = [&](const std::string &opt) {
+        const Run r = run("sphere detect " + d + "/f.pgm --json" + opt);
+        assert_int_equal(r.code, 0);
+        return nlohmann::json::parse(r.out.substr(0, r.out.find('\n')))["spheres"];
+    };
+    nlohmann::json truth;
+    std::ifstream(d + "/f.json") >> truth;
+    const auto error = [&](const nlohmann::json &s) {
+        double best = 1e30;
+        for (const auto &t : truth["spheres"])
+            best = std::min(best, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
+                                             s["v"].get<double>() - t["proj"][1].get<double>()));
+        return best;
+    };
+    const auto has = [](const nlohmann::json &s, const char *flag) {
+        for (const auto &f : s["flags"])
+            if (f == flag) return true;
+        return false;
+    };
+    const nlohmann::json none = detect(" --refine none"), host = detect(""),
+                         cam = detect(" --camera " + d + "/f.camera.yaml");
+    assert_int_equal(none.size(), 12);
+    assert_int_equal(host.size(), 12);
+    int refined = 0;
+    double worst = 0;
+    for (size_t k = 0; k < none.size(); k++) {
+        const double sn = none[k]["center_sigma_px"].get<double>(), sh = host[k]["center_sigma_px"].get<double>();
+        assert_true(sn > 0.0067);
+        assert_true(has(none[k], "imprecise"));
+        assert_true(host[k]["flags"].empty());
+        assert_string_equal(host[k]["path"].get<std::string>().c_str(), "core");
+        const double pull = 6.5 * host[k]["shade"]["sigma"].get<double>();
+        assert_true(std::fabs(sh - std::hypot(sn, pull)) < 0.002 * sh + 2e-5);
+        // (without a camera the centre is the ellipse's, uncorrected: not the truth's projection)
+        if (cam[k]["path"] != "photometric") continue;
+        refined++;
+        assert_true(cam[k]["flags"].empty());
+        const double e = error(cam[k]) / cam[k]["center_sigma_px"].get<double>();
+        assert_true(e <= 5);
+        worst = std::max(worst, e);
+    }
+    print_message("noise 12 DN: core 1 sigma %.4f-%.4f px, all imprecise; refined with a camera: %d of 12, the "
+                  "worst error %.2f of its 1 sigma\n",
+                  none[0]["center_sigma_px"].get<double>(), none[1]["center_sigma_px"].get<double>(), refined, worst);
+    assert_int_equal(refined, 12);
 }
 
 void test_bit_depth_of_16bit_data(void **)
@@ -307,6 +368,7 @@ int main()
         cmocka_unit_test(test_lamp_flagged_then_refined), cmocka_unit_test(test_flat_sample_unchanged),
         cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
         cmocka_unit_test(test_bit_depth_of_16bit_data),   cmocka_unit_test(test_refinement_bounded),
+        cmocka_unit_test(test_imprecise_paths),
     };
     return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }
