@@ -324,7 +324,9 @@ void Detector::check_frame(const bc_frame &f, const std::string &name) const
 // as its outline (836821 on the randomized bench: 5 px spheres under a lamp, pulled 0.33-0.39 px, 7 of
 // their outline 1 sigma). Its 1 sigma is stated with the pull of a shading the test could not see, 6.5 px
 // per unit of the harmonic (docs/accuracy.md) times the harmonic's 1 sigma, and the host stands within 5
-// of that. --refine none gives the core's answer, its flag and its 1 sigma.
+// of that, when it is within the bound of a refined centre's (max_trusted_sigma_px: 0.1 px and 1 % of the
+// radius; 935946's 6.5 px sphere at a contrast of 6 noise, 0.92 px off at 0.19, stays imprecise). --refine
+// none gives the core's answer, its flag and its 1 sigma.
 static void state_unrefined(const DetectConfig &c, FrameOut &fo)
 {
     if (c.settings.refine == "none") return;
@@ -333,7 +335,8 @@ static void state_unrefined(const DetectConfig &c, FrameOut &fo)
         const double pull = kShadePullPx * s.shade_noise;
         s.center_cov[0] += pull * pull;
         s.center_cov[2] += pull * pull;
-        s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
+        const double bound = max_trusted_sigma_px(s.eb);
+        if (std::max(s.center_cov[0], s.center_cov[2]) <= bound * bound) s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
     }
 }
 

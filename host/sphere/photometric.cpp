@@ -671,6 +671,11 @@ bool photometric_explains(const PhotoFit &f, std::string *why)
     return true;
 }
 
+double max_trusted_sigma_px(double radius_px)
+{
+    return std::min(kMaxRefinedSigmaPx, kMaxRefinedSigmaShare * radius_px);
+}
+
 bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s)
 {
     if (!f.ok) {
@@ -686,7 +691,7 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // any lamp's pull (0.05-0.7 px on the bench), is not a measurement to stand behind (a 3 px blur: 1.7 px
     // moves, 1 sigma up to 5 px): the core's centre and flags stay.
     const double sig = std::sqrt(std::max({f.center_cov[0], f.center_cov[2], 0.0}));
-    const double max_sig = std::min(kMaxRefinedSigmaPx, kMaxRefinedSigmaShare * s.eb);
+    const double max_sig = max_trusted_sigma_px(s.eb);
     char buf[200];
     if (!(sig <= max_sig) || f.shift_px > kMaxRefineShiftPx) {
         std::snprintf(

@@ -62,8 +62,12 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
 // Whether a fit explains the pixels: its residual RMS within 1.25 x the background's noise + 1 % of the
 // edge's contrast + 0.5 DN, and no 10-degree sector at twice that. why: the reason when not.
 bool photometric_explains(const PhotoFit &f, std::string *why);
-// Puts a fit that explains the pixels into s (u, v, u_und, v_und, the 3D centre, center_cov, path
-// photometric) and clears BC_FLAG_SHADED and BC_FLAG_MODEL_MISMATCH; no geometry flag changes. A fit
+// The largest 1 sigma (px, the worse axis) of a centre the host stands behind, for a sphere of this radius
+// (px, the outline's semi-minor axis): 0.1 px, and 1 % of the radius.
+double max_trusted_sigma_px(double radius_px);
+// Puts a fit that explains the pixels, with a 1 sigma within max_trusted_sigma_px and a move within 1 px,
+// into s (u, v, u_und, v_und, the 3D centre, center_cov, path photometric) and clears BC_FLAG_SHADED,
+// BC_FLAG_MODEL_MISMATCH, BC_FLAG_POOR_FIT and BC_FLAG_IMPRECISE; no geometry flag changes. A fit
 // that failed or does not explain the pixels leaves s's centre and flags as they are and says why in
 // s.photo_why. Returns whether the fit was applied.
 bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s);
