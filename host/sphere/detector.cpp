@@ -335,8 +335,7 @@ static void state_unrefined(const DetectConfig &c, FrameOut &fo)
         const double pull = kShadePullPx * s.shade_noise;
         s.center_cov[0] += pull * pull;
         s.center_cov[2] += pull * pull;
-        const double bound = max_trusted_sigma_px(s.eb);
-        if (std::max(s.center_cov[0], s.center_cov[2]) <= bound * bound) s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
+        if (cov_sigma_max(s.center_cov) <= max_trusted_sigma_px(s.eb)) s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
     }
 }
 

@@ -401,12 +401,39 @@ double huber_cost(double r, double h)
     return a <= h ? 0.5 * r * r : h * (a - 0.5 * h);
 }
 
+// (J^T J)^-1 over the parameters the fit has: all of them, or (unlit: a sphere with no light on its visible
+// side, backlit, fitted with the light held at 0, whose rows are then 0) all but the light's, whose rows and
+// columns of the inverse are 0. False when they are not determined.
+bool invert_identified(const Mat &JtJ, bool unlit, Mat &inv)
+{
+    if (!unlit) {
+        const Eigen::LDLT<Mat> ldl(JtJ);
+        if (ldl.info() != Eigen::Success || !(ldl.vectorD().minCoeff() > 0)) return false;
+        inv = ldl.solve(Mat::Identity());
+        return true;
+    }
+    std::vector<int> keep;
+    for (int i = 0; i < kParams; i++)
+        if (i < L0 || i > L2) keep.push_back(i);
+    const int m = int(keep.size());
+    Eigen::MatrixXd sub(m, m);
+    for (int a = 0; a < m; a++)
+        for (int b = 0; b < m; b++) sub(a, b) = JtJ(keep[size_t(a)], keep[size_t(b)]);
+    const Eigen::LDLT<Eigen::MatrixXd> l2(sub);
+    if (l2.info() != Eigen::Success || !(l2.vectorD().minCoeff() > 0)) return false;
+    const Eigen::MatrixXd si = l2.solve(Eigen::MatrixXd::Identity(m, m));
+    inv.setZero();
+    for (int a = 0; a < m; a++)
+        for (int b = 0; b < m; b++) inv(keep[size_t(a)], keep[size_t(b)]) = si(a, b);
+    return true;
+}
+
 // The fit of the band's pixels in use: Levenberg-Marquardt on the 11 parameters with the model's
 // analytic derivatives, a Huber loss at 2.5 noise sigmas (iteratively reweighted), sigma within
 // [0.2, 4] px and alpha within [0.5, 1.5] x its start. Then each 10-degree sector's residual sum of
 // squares into sec_ss / sec_n, the totals into out, and (J^T J)^-1 into cov. False when the solve fails.
-bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st, Vec &p,
-                PhotoFit &out, std::vector<double> &sec_ss, std::vector<int> &sec_n, Mat &jtj_inv,
+bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use, const Start &st, bool unlit,
+                Vec &p, PhotoFit &out, std::vector<double> &sec_ss, std::vector<int> &sec_n, Mat &jtj_inv,
                 Mat &sandwich)
 {
     const double h = std::max(1.0, 2.5 * out.noise_dn);
@@ -414,6 +441,7 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
     const auto clamp_p = [&](Vec &q) {
         q[SIGMA] = std::clamp(q[SIGMA], 0.2, 4.0);
         q[ALPHA] = std::clamp(q[ALPHA], alo, ahi);
+        if (unlit) q[L0] = q[L1] = q[L2] = 0; // no lit term: its derivatives are 0, the rows drop out
     };
     const auto cost_of = [&](const Vec &q) {
         const Geometry g = geometry(st, q);
@@ -495,9 +523,7 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
         n++;
     }
     JtJ = JtJ.selfadjointView<Eigen::Lower>();
-    const Eigen::LDLT<Mat> ldl(JtJ);
-    if (ldl.info() != Eigen::Success || !(ldl.vectorD().minCoeff() > 0)) return false;
-    jtj_inv = ldl.solve(Mat::Identity());
+    if (!invert_identified(JtJ, unlit, jtj_inv)) return false;
     Mat M = Mat::Zero();
     for (const Vec &v : score) M += v * v.transpose();
     sandwich = jtj_inv * M * jtj_inv;
@@ -579,15 +605,43 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     std::vector<double> sec_ss;
     std::vector<int> sec_n;
     Mat jtj_inv, sandwich;
-    for (int pass = 0; pass < 2; pass++) {
-        if (!solve_band(band, use, st, p, out, sec_ss, sec_n, jtj_inv, sandwich)) {
+    // A fit whose light direction the pixels leave undetermined (a backlit sphere: no lit term on its visible
+    // side, the fitted light running off to where it is clipped everywhere but a sliver at the limb, 1e5 DN on
+    // the bench, pulling the centre 0.07 px where the outline was right to 0.007) is done again without one:
+    // the flat disc of the model, light 0.
+    // So is a fit whose light is 10 times the band's whole range of values: no lamp lights a sphere so, and it
+    // is the same runaway light, unclipped on a few limb pixels.
+    const Vec p0 = p;
+    const std::vector<char> use0 = use;
+    const int dropped0 = out.sectors_dropped;
+    double lo = 1e300, hi = -1e300;
+    for (const BandPixel &b : band) {
+        lo = std::min(lo, b.val);
+        hi = std::max(hi, b.val);
+    }
+    const double max_light = 10 * std::max(hi - lo, out.noise_dn);
+    for (bool unlit : {false, true}) {
+        bool ok = true;
+        if (unlit) {
+            p = p0;
+            p[L0] = p[L1] = p[L2] = 0;
+            use = use0;
+            out.sectors_dropped = dropped0;
+        }
+        for (int pass = 0; pass < 2 && ok; pass++) {
+            ok = solve_band(band, use, st, unlit, p, out, sec_ss, sec_n, jtj_inv, sandwich);
+            if (!ok || pass == 1) break;
+            const int dropped = drop_bad_sectors(band, sec_ss, sec_n, out.noise_dn, use);
+            out.sectors_dropped += dropped;
+            if (!dropped) break;
+        }
+        if (ok && !unlit && Eigen::Vector3d(p[L0], p[L1], p[L2]).norm() > max_light) ok = false;
+        out.unlit = unlit;
+        if (ok) break;
+        if (unlit) {
             out.why = "the fit did not converge";
             return out;
         }
-        if (pass == 1) break;
-        const int dropped = drop_bad_sectors(band, sec_ss, sec_n, out.noise_dn, use);
-        out.sectors_dropped += dropped;
-        if (!dropped) break;
     }
     const Geometry g = geometry(st, p);
     if (!centre_of(cam, g.w, out.u, out.v, out.u_und, out.v_und)) {
@@ -690,7 +744,11 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // A fit that explains the pixels but pins the centre down no better than this, or moves it further than
     // any lamp's pull (0.05-0.7 px on the bench), is not a measurement to stand behind (a 3 px blur: 1.7 px
     // moves, 1 sigma up to 5 px): the core's centre and flags stay.
-    const double sig = std::sqrt(std::max({f.center_cov[0], f.center_cov[2], 0.0}));
+    // The 1 sigma judged is the one stated (center_sigma_px): the larger axis of the fit's covariance with
+    // the lighting model's share of the move.
+    const double m2 = f.model_sigma_px * f.model_sigma_px;
+    const std::array<double, 3> stated = {f.center_cov[0] + m2, f.center_cov[1], f.center_cov[2] + m2};
+    const double sig = cov_sigma_max(stated);
     const double max_sig = max_trusted_sigma_px(s.eb);
     char buf[200];
     if (!(sig <= max_sig) || f.shift_px > kMaxRefineShiftPx) {
@@ -700,6 +758,16 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
             "%.1f) with a 1 sigma of %.3f px (at most %.3f: 0.1 px and 1 %% of the %.1f px radius)",
             f.shift_px, kMaxRefineShiftPx, sig, max_sig, s.eb);
         s.photo_why = buf;
+        return false;
+    }
+    // Without a lit term the model is a flat disc, which the outline measures as well (docs/accuracy.md): the
+    // fit stands in for the outline only where the outline was flagged for its shading (a 2 px blur's
+    // interior rise on a backlit sphere reads as a ring light's). On a sphere refined for its 1 sigma alone
+    // it is not applied (a backlit 35 px sphere in a vignetted corner: the unlit fit 0.072 px off at a stated
+    // 0.011, the outline 0.007: the model's plane background does not hold there).
+    if (f.unlit && !(s.flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH))) {
+        s.photo_why = "photometric refinement not applied (the core's centre kept): the sphere is unlit, a flat "
+                      "disc its outline measures as well";
         return false;
     }
     s.u = f.u;
@@ -714,8 +782,7 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     }
     // the refined centre's covariance replaces the outline's (none known: none stated): the fit's, and the
     // lighting model's share of its move in each axis
-    const double m2 = f.model_sigma_px * f.model_sigma_px;
-    s.center_cov = {f.center_cov[0] + m2, f.center_cov[1], f.center_cov[2] + m2};
+    s.center_cov = stated;
     s.has_cov = f.center_cov[0] > 0 && f.center_cov[2] > 0;
     s.path = SpherePath::photometric;
     s.photo_why.clear();
@@ -741,6 +808,7 @@ nlohmann::json photometric_json(const PhotoFit &f)
             {"background_dn", f.background},
             {"rms_dn", f.rms_dn},
             {"worst_sector_rms_dn", f.worst_sector_rms_dn},
+            {"unlit", f.unlit},
             {"noise_dn", f.noise_dn},
             {"pixels", f.pixels},
             {"arc_deg", f.arc_deg},

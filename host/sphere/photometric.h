@@ -40,6 +40,7 @@ struct PhotoFit {
     double sin_alpha = 0;                      // tangent-cone half-angle
     double sigma_px = 0;                       // fitted edge spread, px
     std::array<double, 3> light{};             // albedo x light direction, camera frame, DN
+    bool unlit = false;                        // fitted without a lit term (light 0: a flat disc)
     double ambient = 0, background = 0;        // DN at the band's centre
     double rms_dn = 0, noise_dn = 0;           // residual RMS and the background's noise, DN
     double worst_sector_rms_dn = 0;            // the worst 10-degree sector's residual RMS, DN
