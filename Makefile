@@ -220,20 +220,17 @@ $(addprefix $(TBUILD)/replay_,$(REPLAY_CXX)): $(TBUILD)/replay_%: $(TBUILD)/t/re
     $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
-# The longest suites first (seconds from a clean clone's run, the scripts among them), so that
-# tools/run_tests.sh keeps every core busy to the end: 265 s of suites on two cores, 284 s in the order before.
-TEST_SLOW := host_test_camcal tools/chains.sh tools/json_outputs.sh host_test_cli host_test_wand \
-             tools/doc_commands.sh host_test_board host_test_calib_inputs tools/cross_check.sh host_test_linescan \
-             host_test_files host_test_correction test_detect host_test_contract host_test_photometric
-TEST_SLOW_RUN := $(foreach t,$(TEST_SLOW),$(if $(findstring /,$(t)),$(t),$(TBUILD)/$(t)))
-TEST_BINS := $(addprefix $(TBUILD)/,$(CORE_TESTS)) $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) \
-             $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX))
-TEST_RUN := $(TEST_SLOW_RUN) $(filter-out $(TEST_SLOW_RUN),$(TEST_BINS))
+# The longest suites first, so that tools/run_tests.sh keeps every core busy to the end.
+TEST_SLOW := host_test_camcal host_test_cli host_test_photometric host_test_linescan host_test_correction test_detect
+TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
+             $(filter-out $(addprefix $(TBUILD)/,$(TEST_SLOW)),$(addprefix $(TBUILD)/,$(CORE_TESTS)) \
+                 $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX)))
 
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed $(BIN)/pov_stress
 	$(Q)sh tools/check_layers.sh
-	$(Q)sh tools/run_tests.sh $(TEST_RUN) tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
+	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh tools/chains.sh $(TEST_BINS) \
+	    tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
 
 ## install: libballcal (lib/libballcal.a, include/ballcal/, lib/pkgconfig/ballcal.pc), the Python module (lib/python3/dist-packages) and bin/ballcal under PREFIX (default /usr/local; DESTDIR honoured)
 PREFIX ?= /usr/local
