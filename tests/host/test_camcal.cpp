@@ -34,17 +34,34 @@ struct Calibrated {
     json truth;
 };
 
-Calibrated run_rig(const RigSimSpec &s, const std::string &dir)
+// The two-camera rig's frames and truth, rendered once a run (test_two_cameras_60_deg and
+// test_unknown_positions read the same frames: rendering them under the sanitizers is most of their cost).
+const json &two_camera_frames(const RigSimSpec &s, const std::string &dir)
 {
-    std::filesystem::remove_all(dir);
+    static json truth;
+    if (truth.is_null()) {
+        std::filesystem::remove_all(dir);
+        truth = simulate_rig(s, dir, false);
+    }
+    return truth;
+}
+
+Calibrated calibrate_rendered(const std::string &dir, json truth)
+{
     Calibrated c;
-    c.truth = simulate_rig(s, dir, false);
+    c.truth = std::move(truth);
     const Rig rig = load_rig(dir + "/rig.json");
     for (const auto &cam : rig.cameras) {
         c.views.push_back(measure_rig_camera(cam));
         c.r.push_back(calibrate_camera_views(c.views.back(), rig.radius_mm, cam.width, cam.height, cam.name));
     }
     return c;
+}
+
+Calibrated run_rig(const RigSimSpec &s, const std::string &dir)
+{
+    std::filesystem::remove_all(dir);
+    return calibrate_rendered(dir, simulate_rig(s, dir, false));
 }
 
 void check_camera(const Calibrated &c, size_t i)
@@ -102,7 +119,7 @@ double relative_rotation_error_deg(const Eigen::Matrix3d &est, const json &truth
 
 void test_two_cameras_60_deg(void **)
 {
-    const Calibrated c = run_rig(two_camera_rig(), "build/test/rig_two");
+    const Calibrated c = calibrate_rendered("build/test/rig_two", two_camera_frames(two_camera_rig(), "build/test/rig_two"));
     check_camera(c, 0);
     check_camera(c, 1);
     // the relative rotation against the truth's
@@ -189,11 +206,23 @@ void test_unknown_positions(void **)
 {
     // the same two-camera rig, the CSVs without positions and no f_guess: the start is the absolute conic,
     // f and the principal point land within 3 sigma, and the tool says the principal point is weak
-    RigSimSpec s = two_camera_rig();
-    s.unknown_positions = true;
-    std::filesystem::remove_all("build/test/rig_unknown");
-    const json truth = simulate_rig(s, "build/test/rig_unknown", false);
-    Rig rig = load_rig("build/test/rig_unknown/rig.json");
+    // The frames are the two-camera rig's; the rig file and CSVs are rig-simulate --unknown-positions' (the
+    // same frames, the CSVs with the image column alone), written beside links to those frames.
+    const std::string two = "build/test/rig_two", dir = "build/test/rig_unknown";
+    const json truth = two_camera_frames(two_camera_rig(), two);
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    std::filesystem::copy_file(two + "/rig.json", dir + "/rig.json");
+    for (const char *cam : {"cam0", "cam1"}) {
+        std::filesystem::create_directory_symlink(std::filesystem::absolute(two + "/" + cam), dir + "/" + cam);
+        std::ifstream in(two + "/" + cam + ".csv");
+        std::ofstream out(dir + "/" + cam + ".csv");
+        std::string line;
+        std::getline(in, line);
+        out << "image\n";
+        while (std::getline(in, line)) out << line.substr(0, line.find(',')) << "\n";
+    }
+    Rig rig = load_rig(dir + "/rig.json");
     assert_false(rig.cameras[0].positions_known);
     for (auto &c : rig.cameras) c.f_guess = 0;
     std::vector<std::vector<SphereView>> v;

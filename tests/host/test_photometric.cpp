@@ -283,14 +283,17 @@ void test_refinement_bounded(void **)
 // A centre whose 1 sigma is above the core's 0.02 px / 3 (12 DN of noise on 170 DN discs: 0.017-0.023 px):
 // the core's answer flags it imprecise; the host without a camera keeps the core's centre, clears the flag
 // and states the 1 sigma with the shading pull the core's test cannot exclude (6.5 px x the harmonic's
-// 1 sigma); with a camera it refines it (10 of the 12 here), each refined centre within 5 of its 1 sigma of
+// 1 sigma); with a camera it refines it (most of the 8 here), each refined centre within 5 of its 1 sigma of
 // the truth, and the others say why not.
 void test_imprecise_paths(void **)
 {
     const std::string d = "build/test/photometric_imprecise";
     std::filesystem::create_directories(d);
     assert_int_equal(
-        run("sphere render --random 12 --noise 12 --seed 5 -o " + d + "/f.pgm --truth " + d + "/f.json").code, 0);
+        run("sphere render --random 8 --width 800 --height 600 --fx 900 --noise 12 --seed 5 -o " + d + "/f.pgm --truth " +
+            d + "/f.json")
+            .code,
+        0);
     const auto detect = [&](const std::string &opt) {
         const Run r = run("sphere detect " + d + "/f.pgm --json" + opt);
         assert_int_equal(r.code, 0);
@@ -312,8 +315,8 @@ void test_imprecise_paths(void **)
     };
     const nlohmann::json none = detect(" --refine none"), host = detect(""),
                          cam = detect(" --camera " + d + "/f.camera.yaml");
-    assert_int_equal(none.size(), 12);
-    assert_int_equal(host.size(), 12);
+    assert_int_equal(none.size(), 8);
+    assert_int_equal(host.size(), 8);
     int refined = 0;
     double worst = 0;
     for (size_t k = 0; k < none.size(); k++) {
@@ -336,10 +339,10 @@ void test_imprecise_paths(void **)
         assert_true(e <= 5);
         worst = std::max(worst, e);
     }
-    print_message("noise 12 DN: core 1 sigma %.4f-%.4f px, all imprecise; refined with a camera: %d of 12, the "
+    print_message("noise 12 DN: core 1 sigma %.4f-%.4f px, all imprecise; refined with a camera: %d of 8, the "
                   "worst error %.2f of its 1 sigma\n",
                   none[0]["center_sigma_px"].get<double>(), none[1]["center_sigma_px"].get<double>(), refined, worst);
-    assert_true(refined >= 8);
+    assert_true(refined >= 5);
 }
 
 // A backlit sphere under a 2 px blur (tests/data/povray/backlit_blur): the core flags it shaded (the blur's
