@@ -398,7 +398,7 @@ FrameReport Detector::measure(const bc_frame &f, const std::string &name)
     if (c.settings.engine == "fixed") {
         FrameReport r;
         r.fo = detect_fixed(f, c.bp, *ws_);
-            bool any = false;
+        bool any = false;
         for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
         if (any) refine(image_of(f), r); // the refinement reads an Image: copied only then
         state_unrefined(c, r.fo);

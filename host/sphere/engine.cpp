@@ -636,11 +636,10 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     s.has_cov = center_cov_d(px, py, use, el.cx, el.cy, p.correction != BC_CORR_EXACT, std::min(sig, 256.0),
                              s.center_cov);
     // a lit outline is trusted with a 1 sigma within 0.01 px only (LIT_MEAN_Q16, LIT_SIGMA_Q16)
-    if (s.shade_mean >= 3277 / 65536.0 &&
-        (!s.has_cov || std::max(s.center_cov[0], s.center_cov[2]) > std::pow(655 / 65536.0, 2)))
-        s.flags |= BC_FLAG_SHADED;
-    if (!s.has_cov || std::max(s.center_cov[0], s.center_cov[2]) > std::pow(BC_TRUST_SIGMA_Q16 / 65536.0, 2))
-        s.flags |= BC_FLAG_IMPRECISE;
+    // the larger of the 1 sigma along u and v (the core's test: per axis); none known: above any bound
+    const double axis_sigma = s.has_cov ? std::sqrt(std::max(s.center_cov[0], s.center_cov[2])) : HUGE_VAL;
+    if (s.shade_mean >= 3277 / 65536.0 && axis_sigma > 655 / 65536.0) s.flags |= BC_FLAG_SHADED;
+    if (axis_sigma > BC_TRUST_SIGMA_Q16 / 65536.0) s.flags |= BC_FLAG_IMPRECISE;
     return s;
 }
 

@@ -1,0 +1,148 @@
+// What the host makes of a photometric fit (photometric.h): whether it explains the pixels, the bound a
+// centre it stands behind must meet, the fit put into the sphere's record, and the fit's JSON. The fit itself
+// is photometric.cpp's.
+#include "sphere/photometric.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <Eigen/Dense>
+
+namespace ballcal
+{
+
+// The largest 1 sigma (px, along the worst axis) and the largest move from the core's centre (px) of a
+// refined centre the host stands behind (apply_photometric): 0.1 px, and 1 % of the radius (the outline's
+// semi-minor axis). A fit of a 4-7 px sphere states a 1 sigma that its error exceeds 5-10 times (836821,
+// 481789, 935946 on the randomized bench: 0.36-1.19 px at 0.07-0.13); from 10 px it holds to 0.1 px.
+// On the bench a flat 0.05 px bound trusted 54.1 % of the eligible spheres, 0.1 px 60.9 % with 4 more
+// trusted-but-wrong (all under 7 px), this one 58.5 % with none more (beyond 3 sigma 2.8 -> 2.9 %).
+constexpr double kMaxRefinedSigmaPx = 0.10;
+constexpr double kMaxRefinedSigmaShare = 0.01;
+constexpr double kMaxRefineShiftPx = 1.0;
+bool photometric_explains(const PhotoFit &f, std::string *why)
+{
+    if (!f.ok) {
+        if (why) *why = f.why;
+        return false;
+    }
+    // The model explains the pixels to within their noise, or it does not. Allowance: a quarter above the
+    // background's noise, 1 % of the edge's contrast (the Gaussian edge spread is not exactly the optics'
+    // and the pixel's), half a DN of quantisation; and no 10-degree sector at twice that (a structured
+    // residual: an object in the band, a stem the threshold missed).
+    const double contrast =
+        std::fabs(f.ambient - f.background) +
+        std::sqrt(f.light[0] * f.light[0] + f.light[1] * f.light[1] + f.light[2] * f.light[2]);
+    const double lim = 1.25 * f.noise_dn + 0.01 * contrast + 0.5;
+    char buf[200];
+    if (f.rms_dn > lim) {
+        std::snprintf(buf, sizeof buf,
+                      "residual %.2f DN over the %.2f DN that %.2f DN of background noise allows", f.rms_dn,
+                      lim, f.noise_dn);
+        if (why) *why = buf;
+        return false;
+    }
+    if (f.worst_sector_rms_dn > 2 * lim) {
+        std::snprintf(buf, sizeof buf,
+                      "a 10-degree sector's residual %.2f DN is over twice the %.2f DN that %.2f DN of "
+                      "background noise allows",
+                      f.worst_sector_rms_dn, lim, f.noise_dn);
+        if (why) *why = buf;
+        return false;
+    }
+    return true;
+}
+
+double max_trusted_sigma_px(double radius_px)
+{
+    return std::min(kMaxRefinedSigmaPx, kMaxRefinedSigmaShare * radius_px);
+}
+
+bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s)
+{
+    if (!f.ok) {
+        s.photo_why = "photometric refinement failed: " + f.why;
+        return false;
+    }
+    std::string why;
+    if (!photometric_explains(f, &why)) {
+        s.photo_why = "photometric refinement refused (the core's centre kept): " + why;
+        return false;
+    }
+    // A fit that explains the pixels but pins the centre down no better than this, or moves it further than
+    // any lamp's pull (0.05-0.7 px on the bench), is not a measurement to stand behind (a 3 px blur: 1.7 px
+    // moves, 1 sigma up to 5 px): the core's centre and flags stay.
+    // The 1 sigma judged is the one stated (center_sigma_px): the larger axis of the fit's covariance with
+    // the lighting model's share of the move.
+    const double m2 = f.model_sigma_px * f.model_sigma_px;
+    const std::array<double, 3> stated = {f.center_cov[0] + m2, f.center_cov[1], f.center_cov[2] + m2};
+    const double sig = cov_sigma_max(stated);
+    const double max_sig = max_trusted_sigma_px(s.eb);
+    char buf[200];
+    if (!(sig <= max_sig) || f.shift_px > kMaxRefineShiftPx) {
+        std::snprintf(
+            buf, sizeof buf,
+            "photometric refinement refused (the core's centre kept): its centre moved %.3f px (at most "
+            "%.1f) with a 1 sigma of %.3f px (at most %.3f: 0.1 px and 1 %% of the %.1f px radius)",
+            f.shift_px, kMaxRefineShiftPx, sig, max_sig, s.eb);
+        s.photo_why = buf;
+        return false;
+    }
+    // Without a lit term the model is a flat disc, which the outline measures as well (docs/accuracy.md): the
+    // fit stands in for the outline only where the outline was flagged for its shading (a 2 px blur's
+    // interior rise on a backlit sphere reads as a ring light's). On a sphere refined for its 1 sigma alone
+    // it is not applied (a backlit 35 px sphere in a vignetted corner: the unlit fit 0.072 px off at a stated
+    // 0.011, the outline 0.007: the model's plane background does not hold there).
+    if (f.unlit && !(s.flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH))) {
+        s.photo_why = "photometric refinement not applied (the core's centre kept): the sphere is unlit, a flat "
+                      "disc its outline measures as well";
+        return false;
+    }
+    s.u = f.u;
+    s.v = f.v;
+    s.u_und = f.u_und;
+    s.v_und = f.v_und;
+    if (s.has_3d && radius_mm > 0 && f.sin_alpha > 0) {
+        const Eigen::Vector3d w =
+            Eigen::Vector3d((f.u_und - cam.cx) / cam.fx, (f.v_und - cam.cy) / cam.fy, 1.0).normalized() *
+            (radius_mm / f.sin_alpha);
+        for (int k = 0; k < 3; k++) s.center_mm[size_t(k)] = w[k];
+    }
+    // the refined centre's covariance replaces the outline's (none known: none stated): the fit's, and the
+    // lighting model's share of its move in each axis
+    s.center_cov = stated;
+    s.has_cov = f.center_cov[0] > 0 && f.center_cov[2] > 0;
+    s.path = SpherePath::photometric;
+    s.photo_why.clear();
+    // the fit explains the pixels: the shading is modelled and the model matches, and the centre no longer
+    // rests on the outline's points, so their residual (poor_fit: a glint, a lamp's ripple, noise on a small
+    // sphere) is not the centre's (on the randomized bench: 49.4 -> 52.3 % of the eligible spheres trusted,
+    // trusted-but-wrong 12 -> 11). Geometry flags (truncated, merged, partial_arc, no_center, few_points,
+    // ...) are the outline's and stay. Its 1 sigma, stated, replaces the outline's: imprecise (the outline's
+    // above the core's 0.02 px / 3) is the outline's too; the host stands within 5 of its own.
+    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT | BC_FLAG_IMPRECISE);
+    return true;
+}
+
+nlohmann::json photometric_json(const PhotoFit &f)
+{
+    if (!f.ok) return {{"ok", false}, {"why", f.why}};
+    return {{"ok", true},
+            {"shift_px", f.shift_px},
+            {"model_sigma_px", f.model_sigma_px},
+            {"sigma_px", f.sigma_px},
+            {"light_dn", f.light},
+            {"ambient_dn", f.ambient},
+            {"background_dn", f.background},
+            {"rms_dn", f.rms_dn},
+            {"worst_sector_rms_dn", f.worst_sector_rms_dn},
+            {"unlit", f.unlit},
+            {"noise_dn", f.noise_dn},
+            {"pixels", f.pixels},
+            {"arc_deg", f.arc_deg},
+            {"sectors_dropped", f.sectors_dropped},
+            {"iterations", f.iterations}};
+}
+
+} // namespace ballcal
