@@ -389,6 +389,15 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         int32_t jd = kb - 6 < 0 ? 0 : kb - 6, jn = kb - 3 < jd + 2 ? jd + 2 : kb - 3;
         e->slope = (int32_t)sign * (((v[jd] + v[jd + 1]) - (v[jn] + v[jn + 1])) * 128);
     }
+    /* exterior fall, the mirror of the rise: pixels kb + 3, kb + 4 (2-4 px
+     * out of the crossing at kb + t) against kb + 6, kb + 7 (5-7 px out);
+     * over the outline's points (t uniform in [0, 1)) the distances are those
+     * of the rise's pixels, so a blurred flat edge has fall = rise on average.
+     * Near the window's end (kb >= 8) the pixels shift in as the rise's do. */
+    {
+        int32_t jf = kb + 6 > BC_EDGE_WIN - 2 ? BC_EDGE_WIN - 2 : kb + 6, jm = kb + 3 > jf - 2 ? jf - 2 : kb + 3;
+        e->fall = (int32_t)sign * (((v[jm] + v[jm + 1]) - (v[jf] + v[jf + 1])) * 128);
+    }
     e->dn = v[BC_EDGE_WIN - 2] > v[BC_EDGE_WIN - 3] ? v[BC_EDGE_WIN - 2] - v[BC_EDGE_WIN - 3]
                                                     : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];
     e->ray = r->index;

@@ -282,15 +282,19 @@ static void gate_disc(bc_workspace *ws, size_t n, bc_q16_t cx, bc_q16_t cy)
  * centre by 4-9 px per unit of it (docs/accuracy.md, "Shading"). */
 static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
 {
-    int64_t sr = 0, src = 0, srs = 0, scc = 0, sss = 0, sc = 0, ss = 0, m;
+    int64_t sr = 0, sf = 0, src = 0, srs = 0, scc = 0, sss = 0, sc = 0, ss = 0, m;
     uint64_t var = 0;
     size_t i, k = 0;
     for (i = 0; i < n; i++) {
-        int64_t r, c, sn;
+        int64_t r, fr, c, sn;
         if (!ws->pts[i].inlier || ws->pts[i].contrast <= 0) continue;
         r = ((int64_t)ws->pts[i].slope * BC_Q16_ONE) / ws->pts[i].contrast;
         if (r > (int64_t)4 * BC_Q16_ONE) r = (int64_t)4 * BC_Q16_ONE;
         if (r < (int64_t)-4 * BC_Q16_ONE) r = (int64_t)-4 * BC_Q16_ONE;
+        fr = ((int64_t)ws->pts[i].fall * BC_Q16_ONE) / ws->pts[i].contrast;
+        if (fr > (int64_t)4 * BC_Q16_ONE) fr = (int64_t)4 * BC_Q16_ONE;
+        if (fr < (int64_t)-4 * BC_Q16_ONE) fr = (int64_t)-4 * BC_Q16_ONE;
+        sf += fr;
         ws->scratch[k++] = (int32_t)r;
         c = ws->dir_c[ws->pts[i].ray];
         sn = ws->dir_s[ws->pts[i].ray];
@@ -304,7 +308,11 @@ static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
     }
     if (k < 8 || scc <= 0 || sss <= 0) return;
     m = sr / (int64_t)k;
-    s->shade_mean = (bc_q16_t)m; /* |m| <= 4 in Q16 */
+    /* The mean rise beyond the mean fall: a blurred flat edge rises inside as
+     * it falls outside (a 1.8 px blur: 0.09 of the contrast each), which is
+     * not limb darkening (coaxial() read it as 0.24 px of it and moved a wide
+     * lens's centre 0.05 px). |m - mean fall| <= 8 in Q16. */
+    s->shade_mean = (bc_q16_t)(m - sf / (int64_t)k);
     /* sum (r - m) c = src - m sc (Q46); divide by scc (Q30) -> Q16 */
     s->shade[0] = (bc_q16_t)((src - m * sc) / scc);
     s->shade[1] = (bc_q16_t)((srs - m * ss) / sss);

@@ -241,7 +241,7 @@ double pix(const Image &img, int x, int y)
 }
 
 struct EdgeD {
-    double x, y, grad, contrast, slope = 0, dn = 0;
+    double x, y, grad, contrast, slope = 0, fall = 0, dn = 0;
     int ray;
     bool sat;
     bool inlier = true;
@@ -328,6 +328,9 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         // the core's interior rise: 5-6 px inside the crossing against 2-3 px inside
         const int jd = std::max(0, kb - 6), jn = std::max(jd + 2, kb - 3);
         e.slope = sign * ((v[size_t(jd)] + v[size_t(jd + 1)]) - (v[size_t(jn)] + v[size_t(jn + 1)])) / 2;
+        // its mirror outside, the blur's share: 2-4 px out against 5-7 px out
+        const int jf = std::min(kb + 6, W - 2), jm = std::min(kb + 3, jf - 2);
+        e.fall = sign * ((v[size_t(jm)] + v[size_t(jm + 1)]) - (v[size_t(jf)] + v[size_t(jf + 1)])) / 2;
     }
     e.dn = std::fabs(v[size_t(W - 2)] - v[size_t(W - 3)]); // the core's noise sample
     e.ray = r.index;
@@ -390,9 +393,11 @@ namespace
 void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
 {
     std::vector<double> r, c, sn;
+    double fall = 0;
     for (size_t i = 0; i < pts.size(); i++) {
         if (!use[i] || pts[i].contrast <= 0) continue;
         r.push_back(std::clamp(pts[i].slope / pts[i].contrast, -4.0, 4.0));
+        fall += std::clamp(pts[i].fall / pts[i].contrast, -4.0, 4.0);
         const double a = 2 * M_PI * pts[i].ray / std::max(1, s.rays);
         c.push_back(std::cos(a));
         sn.push_back(std::sin(a));
@@ -410,7 +415,7 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     }
     if (scc <= 0 || sss <= 0) return;
     s.shade = {a / scc, b / sss};
-    s.shade_mean = m;
+    s.shade_mean = m - fall / double(r.size()); // the rise beyond the blur's symmetric share
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
     if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
         s.flags |= BC_FLAG_SHADED;

@@ -908,6 +908,41 @@ static void test_large_disc_on_grey(void **st)
     assert_true(t.worst <= 0.02);
 }
 
+/* A blurred flat disc is not limb darkening. A wide lens (f 599 px), a
+ * 137 px sphere 28 deg off the axis, an optical blur of 1.82 px and no noise:
+ * the blurred edge rises inside as it falls outside (0.09 of the contrast
+ * each), and the coaxial correction, which read the rise as a ring light's
+ * limb darkening, moved the exact centre 0.055 px and trusted it (the 1 sigma
+ * was 0.003 px). The rise is now taken beyond the fall: no shift, the centre
+ * within 0.01 px (0.0075 measured), trusted. A frame cut around the sphere:
+ * the principal point lies outside it. */
+static void test_blur_is_not_limb_darkening(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 400;
+    s.cam.height = 400;
+    s.cam.fx = s.cam.fy = 599.4;
+    s.cam.cx = 200 + 65.2;
+    s.cam.cy = 200 + 309.4;
+    s.bg = 40 * 256.0;
+    s.fg = 210 * 256.0;
+    s.bits = 16;
+    s.noise = 0;
+    s.blur = 1.82;
+    tr_place(&s, 200.3, 200.6, 94.5, 15);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("blur 1.82 px, r 137 px at 28 deg, f 599 px: %u spheres, trusted %d, error %.4f px, "
+                  "interior rise beyond the fall %.4f\n",
+                  res.count, t.matched, t.worst, res.count ? res.s[0].shade_mean / 65536.0 : 0.0);
+    assert_int_equal(res.count, 1);
+    assert_int_equal(t.matched, 1);
+    assert_true(t.worst <= 0.01);
+    assert_true(res.s[0].shade_mean < 655); /* 0.01: below the coaxial rule's 0.011 */
+}
+
 /* Bright and dark spheres in one frame (steel beside ceramic) on a grey
  * background, 8 and 16 bits: every sphere found and trusted, each with its own
  * polarity; with the polarity set, only that one's. The two renders are
@@ -1082,6 +1117,7 @@ int main(void)
         cmocka_unit_test(test_elongated_blob_is_not_a_sphere),
         cmocka_unit_test(test_side_by_side_is_merged),
         cmocka_unit_test(test_large_disc_on_grey),
+        cmocka_unit_test(test_blur_is_not_limb_darkening),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

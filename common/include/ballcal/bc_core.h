@@ -165,8 +165,9 @@ typedef struct bc_sphere {
     bc_q16_t shade[2];        /* first harmonic (cos, sin of the ray angle) of
                                  slope / contrast around the outline, Q16     */
     bc_q16_t shade_noise;     /* 1 sigma of each harmonic term from its scatter, Q16 */
-    bc_q16_t shade_mean;      /* mean of slope / contrast over the outline, Q16: the interior's rise
-                                 all round (limb darkening under near-coaxial light) */
+    bc_q16_t shade_mean;      /* mean of (slope - fall) / contrast over the outline, Q16: the interior's
+                                 rise all round beyond the blur's symmetric share (limb darkening under
+                                 near-coaxial light) */
     bc_q16_t fit_pred_px;     /* outline RMS the pixel noise and edge slope predict, Q16 px */
     bc_q16_t center_sigma[2]; /* 1 sigma of u and v from the outline fit, Q16 px; INT32_MAX: unknown */
     int32_t center_rho;       /* correlation of u and v, Q30 (|rho| <= 2^30) */
@@ -212,6 +213,10 @@ typedef struct bc_edge_pt {
     int32_t contrast; /* inner - outer level, DN Q8                */
     int32_t slope;    /* interior rise: level 5-6 px in minus 2-3 px in
                          (towards the inside's polarity), DN Q8        */
+    int32_t fall;     /* exterior fall: level 2-3 px out minus 5-6 px out
+                         (same sign convention), DN Q8: the blur's own
+                         share of the rise, which a flat disc's edge has
+                         on both sides                                 */
     int32_t dn;       /* |difference| of two adjacent outside pixels, DN:
                          a noise sample (median x 1.048 = sigma)       */
     uint16_t ray;     /* ray index                                 */
