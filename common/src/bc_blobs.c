@@ -262,6 +262,28 @@ static uint32_t scan_row_tiles(const bc_frame *f, const bc_workspace *ws, const 
  * 80 lines, by design: the run scan, the label merge and the blob moments share one row's state (the
  * previous and current rows' runs, the labels in use), and the overflow bounds of docs/core.md are stated
  * for its sums; splitting it would pass that state through every call. */
+/* The largest ratio tr^2 / det of a blob's second moments (Q8) that one
+ * sphere's image can have at centroid (cx, cy) (Q16 px). Without a camera, an
+ * axis ratio of 2 (variance ratio K = 4: up to 60 degrees off axis). With one,
+ * K = 1.25^2 (1 + x^2 + y^2) where that is larger, (x, y) the centroid on the
+ * normalised plane (a sphere's (a/b)^2 is 1 + x^2 + y^2 for a small one, with
+ * sphere_aspect's 25 % for the fit and the lens), x^2 + y^2 capped at 63. The
+ * eigenvalue ratio exceeds K when tr^2 / det > (1 + K)^2 / K. Scaling: x, y Q8
+ * (|dx| < 2^30 over fx >= 2^20 in Q16: < 2^18), squares < 2^36 >> 8; K Q8 <=
+ * 25600, (256 + K)^2 < 2^30. */
+static int64_t elong_limit_q8(const bc_params *p, int64_t cx, int64_t cy)
+{
+    int64_t k8 = 1024, x8, y8;
+    if (p->has_camera && bc_div_shift(cx - p->cam.cx, p->cam.fx, 8, &x8) == BC_OK &&
+        bc_div_shift(cy - p->cam.cy, p->cam.fy, 8, &y8) == BC_OK && bc_abs64(x8) < ((int64_t)1 << 18) &&
+        bc_abs64(y8) < ((int64_t)1 << 18)) {
+        int64_t r2 = (x8 * x8 + y8 * y8) >> 8;
+        if (r2 > 63 * 256) r2 = 63 * 256;
+        if ((256 + r2) * 25 / 16 > k8) k8 = (256 + r2) * 25 / 16;
+    }
+    return (256 + k8) * (256 + k8) / k8;
+}
+
 static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4], int pol,
                       const uint32_t *thr_tab, uint32_t xm, uint32_t tt)
 {
@@ -385,10 +407,12 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
         /* Rows are BC_ROW_STEP apart: add the within-band variance h^2/12. */
         cyy += (int64_t)(BC_ROW_STEP * BC_ROW_STEP - 1u) * 256 / 12;
         det = cxx * cyy - cxy * cxy; /* Q16 px^4, < 2^62 for r <= 1000 */
-        /* Elongation: an axis ratio above 2 (variance ratio 4, beyond any
-         * sphere image up to 60 degrees off axis) is not one sphere:
-         * lmax/lmin > 4 <=> 4 tr^2 > 25 det; tr^2 < 2^54. */
-        if (det <= 0 || 4 * (cxx + cyy) * (cxx + cyy) > 25 * det) {
+        /* Elongation beyond one sphere's image at this place in the field
+         * (elong_limit_q8: an axis ratio of 2 without a camera) is not one
+         * sphere: tr^2 / det in Q8 (tr^2 < 2^54; a ratio of 2^54 or more is
+         * refused by bc_div_shift, and is merged too). */
+        if (det <= 0 || bc_div_shift((cxx + cyy) * (cxx + cyy), det, 8, &q) != BC_OK ||
+            q > elong_limit_q8(p, o->cx, o->cy)) {
             o->flags |= BC_FLAG_MERGED;
         } else {
             /* ratio = area^2 / (16 pi^2 det), Q10. det is Q16 px^4 (< 2^52

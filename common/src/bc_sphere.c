@@ -377,6 +377,45 @@ static void center_sigma(const bc_params *p, bc_workspace *ws, size_t n, bc_sphe
                         (bc_q16_t)sig, s->center_sigma, &s->center_rho);
 }
 
+/* The ellipse's extent along (dx, dy) times |(dx, dy)|: its support function
+ * h(u) d = sqrt(a^2 (d.e1)^2 + b^2 (d.e2)^2), e1 the major axis. dx, dy Q16 px
+ * (< 2^30), so d.e1 and d.e2 are Q16 (< 2^31: products with the Q30 cosines
+ * < 2^61); a, b Q16 (< 2^26 for r <= 1000 px) times them are Q32 < 2^57, scaled
+ * by 2^-sh to < 2^30 before the squares. Returns Q32 px^2. */
+static int64_t support_d(const bc_ellipse *e, int64_t dx, int64_t dy)
+{
+    int64_t c, s, p1, p2;
+    uint64_t A, B, m;
+    int sh;
+    /* Q16 degrees to a binary angle: x 2^32 / (360 x 2^16); |angle| < 2^23 */
+    bc_sincos_q30((uint32_t)(((int64_t)e->angle_deg * 65536) / 360), &c, &s);
+    p1 = bc_rshr(dx * c + dy * s, 30);
+    p2 = bc_rshr(dy * c - dx * s, 30);
+    A = bc_abs64((int64_t)e->a * p1);
+    B = bc_abs64((int64_t)e->b * p2);
+    m = A > B ? A : B;
+    sh = bc_shift_to_fit(m, 30);
+    A >>= sh;
+    B >>= sh;
+    return (int64_t)bc_isqrt64(A * A + B * B) << sh;
+}
+
+/* Whether two outlines come within BC_NEAR_PX of each other, judged on the
+ * line through their centres: apart when that line crosses a gap of
+ * BC_NEAR_PX between their extents along it (a separating slab, so two
+ * outlines apart by this test are apart). Elongated spheres of a wide lens
+ * side by side are not merged for their major axes' sum. d Q16 px (< 2^31);
+ * the extents are support_d / d, Q16. */
+static int outlines_near(const bc_ellipse *a, const bc_ellipse *b)
+{
+    int64_t dx = (int64_t)b->cx - a->cx, dy = (int64_t)b->cy - a->cy, d, ha, hb;
+    d = (int64_t)bc_isqrt64((uint64_t)(dx * dx) + (uint64_t)(dy * dy));
+    if (d <= 0) return 1;
+    ha = support_d(a, dx, dy) / d;
+    hb = support_d(b, dx, dy) / d;
+    return d < ha + hb + (int64_t)BC_NEAR_PX * BC_Q16_ONE;
+}
+
 /* Stages 4-5 on the n outline points in ws->pts: weak-edge rejection, fit,
  * reject, refit (`passes` fits in all), flags, correction. s->flags holds the
  * blob's flags. */
@@ -591,7 +630,9 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
      * other (a bright one beside a dark one, or two of one polarity that the
      * threshold just parts) pull each other's edges across the gap by up to
      * 0.15 px: both merged. Centres at least the larger semi-axis apart (one
-     * not inside the other; a duplicate within 2 px is the rule above's).
+     * not inside the other; a duplicate within 2 px is the rule above's),
+     * closer than the semi-major axes' sum, and no gap between the extents
+     * along the line joining them (outlines_near).
      * Q16 values >> 8: squares < 2^46. */
     for (i = 0; i < out->count; i++) {
         uint32_t j;
@@ -603,6 +644,7 @@ int bc_detect_spheres(const bc_frame *f, const bc_params *p, bc_workspace *ws, b
                     inner = (int64_t)(a->ellipse.a > b->ellipse.a ? a->ellipse.a : b->ellipse.a) >> 8;
             if ((a->flags | b->flags) & BC_FLAG_NO_CENTER) continue;
             if (d2 < (int64_t)4 << 16 || d2 < inner * inner || d2 >= reach * reach) continue;
+            if (!outlines_near(&a->ellipse, &b->ellipse)) continue;
             out->s[i].flags |= BC_FLAG_MERGED;
             out->s[j].flags |= BC_FLAG_MERGED;
         }

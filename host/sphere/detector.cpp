@@ -327,15 +327,30 @@ void Detector::check_frame(const bc_frame &f, const std::string &name) const
 // of that, when it is within the bound of a refined centre's (max_trusted_sigma_px: 0.1 px and 1 % of the
 // radius; 935946's 6.5 px sphere at a contrast of 6 noise, 0.92 px off at 0.19, stays imprecise). --refine
 // none gives the core's answer, its flag and its 1 sigma.
-static void state_unrefined(const DetectConfig &c, FrameOut &fo)
+// A refinement refused after its fit was made still measured where the pixels put the centre: moved more
+// than this many of the kept centre's 1 sigma, the two disagree and the outline's centre is not trusted
+// (a tilted rod's end, a disc, fitted 0.51 px away at a 1 sigma of 0.06 px; on the 200 stress scenes the
+// kept centres that were right disagree by at most 2.8 sigma, one at 5.8 sigma excepted, 0.017 px off).
+constexpr double kDisagreeSigma = 3;
+
+static void state_unrefined(const DetectConfig &c, FrameReport &r)
 {
     if (c.settings.refine == "none") return;
-    for (auto &s : fo.spheres) {
+    for (size_t k = 0; k < r.fo.spheres.size(); k++) {
+        SphereOut &s = r.fo.spheres[k];
         if (!(s.flags & BC_FLAG_IMPRECISE) || s.path != SpherePath::core || !s.has_cov) continue;
         const double pull = kShadePullPx * s.shade_noise;
         s.center_cov[0] += pull * pull;
         s.center_cov[2] += pull * pull;
-        if (cov_sigma_max(s.center_cov) <= max_trusted_sigma_px(s.eb)) s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
+        const double sigma = cov_sigma_max(s.center_cov);
+        if (k < r.photo.size() && r.photo[k].ok && r.photo[k].shift_px > kDisagreeSigma * sigma) {
+            char buf[160];
+            std::snprintf(buf, sizeof buf, "; its fit moved the centre %.3f px, %.1f times the kept centre's 1 sigma",
+                          r.photo[k].shift_px, r.photo[k].shift_px / sigma);
+            s.photo_why += buf;
+            continue;
+        }
+        if (sigma <= max_trusted_sigma_px(s.eb)) s.flags &= ~uint32_t(BC_FLAG_IMPRECISE);
     }
 }
 
@@ -347,7 +362,7 @@ FrameReport Detector::measure(const Image &img, const std::string &name)
     r.fo = c.settings.engine == "float" ? detect_float(img, c.bp, c.fixed_view, *ws_)
                                         : detect_fixed(img, c.bp, *ws_);
     refine(img, r);
-    state_unrefined(c, r.fo);
+    state_unrefined(c, r);
     if (trace_) r.outlines = outlines(img.frame(), r.fo);
     return report(name, img.width, img.height, img.bits, std::move(r));
 }
@@ -401,7 +416,7 @@ FrameReport Detector::measure(const bc_frame &f, const std::string &name)
         bool any = false;
         for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
         if (any) refine(image_of(f), r); // the refinement reads an Image: copied only then
-        state_unrefined(c, r.fo);
+        state_unrefined(c, r);
         if (trace_) r.outlines = outlines(f, r.fo);
         return report(name, f.width, f.height, f.bits, std::move(r));
     }
@@ -480,7 +495,8 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             if (!fo.spheres[k].photo_why.empty()) sj["photometric"]["why"] = fo.spheres[k].photo_why;
         }
         if (fo.spheres[k].flags & ~BC_FLAGS_INFO) {
-            std::vector<std::string> why = flag_reasons(fo.spheres[k], fo.min_contrast);
+            std::vector<std::string> why = flag_reasons(fo.spheres[k], fo.min_contrast,
+                                                        c.settings.engine == "fixed" ? &bp : nullptr);
             if (!fo.spheres[k].photo_why.empty()) why.push_back(fo.spheres[k].photo_why);
             j["rejected"].push_back({{"sphere", k},
                                      {"u", record_value(fo.spheres[k].u)},

@@ -21,7 +21,7 @@ std::vector<std::string> flag_names(uint32_t f)
     return out;
 }
 
-std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, const bc_params *fixed)
 {
     std::vector<std::string> r;
     const uint32_t f = s.flags;
@@ -38,7 +38,15 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast)
     if (f & BC_FLAG_FEW_POINTS)
         r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
     if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
-    if (f & BC_FLAG_NO_CENTER) r.push_back("no_center: the outline fit was refused");
+    if (f & BC_FLAG_NO_CENTER) {
+        // the core's NORM_LIMIT (bc_fit.c): the outline's extreme on the normalised plane, before the lens
+        const bool wide = fixed && fixed->has_camera &&
+                          (std::fabs(s.ecx - fixed->cam.cx / 65536.0) + s.ea > 1.5 * fixed->cam.fx / 65536.0 ||
+                           std::fabs(s.ecy - fixed->cam.cy / 65536.0) + s.ea > 1.5 * fixed->cam.fy / 65536.0);
+        r.push_back(wide ? "no_center: the outline reaches beyond the fixed-point core's field (|x|, |y| <= 1.5 "
+                           "on the normalised plane: 56 deg off the axis per axis); --engine float measures it"
+                         : "no_center: the outline fit was refused");
+    }
     if (f & BC_FLAG_SHADED)
         r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
                     "outline); light from behind, or let the host refine it (a camera, and refine auto or "
@@ -715,6 +723,13 @@ void mark_duplicates(FrameOut &out)
             if ((v[i].flags | v[j].flags) & BC_FLAG_NO_CENTER) continue;
             const double d = std::hypot(v[i].ecx - v[j].ecx, v[i].ecy - v[j].ecy);
             if (d < 2.0 || d < std::max(v[i].ea, v[j].ea) || d >= v[i].ea + v[j].ea + BC_NEAR_PX) continue;
+            // the core's outlines_near: no gap between their extents along the line joining the centres
+            const double ux = (v[j].ecx - v[i].ecx) / d, uy = (v[j].ecy - v[i].ecy) / d;
+            auto extent = [&](const SphereOut &e) {
+                const double c = std::cos(e.eangle * M_PI / 180), s = std::sin(e.eangle * M_PI / 180);
+                return std::hypot(e.ea * (ux * c + uy * s), e.eb * (uy * c - ux * s));
+            };
+            if (d >= extent(v[i]) + extent(v[j]) + BC_NEAR_PX) continue;
             v[i].flags |= BC_FLAG_MERGED;
             v[j].flags |= BC_FLAG_MERGED;
         }

@@ -60,7 +60,9 @@ struct FrameOut {
 
 // Why a measured sphere is not trusted: one line per untrusted flag, in words a user can act on
 // (min_contrast is the limit in force, DN at 8-bit scale).
-std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast);
+// With the fixed engine's parameters (cam: null for the float engine), a centre refused because the
+// outline reaches beyond the core's field (|x|, |y| <= 1.5 on the normalised plane) says so.
+std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, const bc_params *fixed = nullptr);
 
 std::vector<std::string> flag_names(uint32_t flags);
 

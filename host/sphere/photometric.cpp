@@ -18,6 +18,10 @@ namespace ballcal
 // the move brings the refined centres beyond 3 sigma from 3.8 % to 2.0 % there (1.3 -> 0.0 % and 5.7 -> 3.6 %
 // on its even and odd seeds), trusted-but-wrong 9 -> 3.
 constexpr double kModelShare = 0.15;
+// and a floor under it: the model against POV-Ray's renders of flat and backlit discs, where the fit moves the
+// centre little and states 0.002-0.004 px, is 0.006-0.013 px off (four such on the randomized bench beyond
+// 3 sigma); 0.004 px is the refinement's RMS on the bench sets (docs/accuracy.md).
+constexpr double kModelFloorPx = 0.004;
 
 namespace
 {
@@ -673,7 +677,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     out.ambient = p[AMB];
     out.background = p[B0];
     out.shift_px = std::hypot(out.u - s.u, out.v - s.v);
-    out.model_sigma_px = kModelShare * out.shift_px;
+    out.model_sigma_px = std::hypot(kModelShare * out.shift_px, kModelFloorPx);
     double worst = 0;
     for (int k = 0; k < kSectors; k++)
         if (sec_n[size_t(k)] >= 8) worst = std::max(worst, std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));

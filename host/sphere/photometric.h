@@ -50,7 +50,8 @@ struct PhotoFit {
     int pixels = 0, sectors_dropped = 0, iterations = 0;
     int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
     double shift_px = 0; // distance from the starting centre, px
-    // the lighting model's own error, 1 sigma, px: kModelShare of the move it makes (shift_px), in each axis;
+    // the lighting model's own error, 1 sigma, px: kModelShare of the move it makes (shift_px) and a floor of
+    // 0.004 px in quadrature, in each axis;
     // apply_photometric adds it to center_cov (the bounds judge the fit's own)
     double model_sigma_px = 0;
 };

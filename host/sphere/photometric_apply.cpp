@@ -89,12 +89,15 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
         s.photo_why = buf;
         return false;
     }
-    // Without a lit term the model is a flat disc, which the outline measures as well (docs/accuracy.md): the
-    // fit stands in for the outline only where the outline was flagged for its shading (a 2 px blur's
-    // interior rise on a backlit sphere reads as a ring light's). On a sphere refined for its 1 sigma alone
-    // it is not applied (a backlit 35 px sphere in a vignetted corner: the unlit fit 0.072 px off at a stated
-    // 0.011, the outline 0.007: the model's plane background does not hold there).
-    if (f.unlit && !(s.flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH))) {
+    // Without a lit term the model is a flat disc, which the outline measures too (docs/accuracy.md): the fit
+    // stands in for the outline where the outline was flagged for its shading, or where the two agree within
+    // 3 of their combined 1 sigma (the fit's stated, the outline's own), the fit being the more precise (a
+    // backlit 34 px sphere under a 2 px blur: the outline 0.032 px off at 0.013, the fit 0.010 at 0.008).
+    // Where they do not, the outline stays (a backlit 35 px sphere in a vignetted corner: the unlit fit
+    // 0.072 px off at a stated 0.011, the outline 0.007: the model's plane background does not hold there).
+    const double outline_sig = s.has_cov ? cov_sigma_max(s.center_cov) : 0;
+    if (f.unlit && !(s.flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH)) &&
+        !(sig < outline_sig && f.shift_px <= 3 * std::hypot(sig, outline_sig))) {
         s.photo_why = "photometric refinement not applied (the core's centre kept): the sphere is unlit, a flat "
                       "disc its outline measures as well";
         return false;

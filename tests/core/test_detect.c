@@ -943,6 +943,50 @@ static void test_blur_is_not_limb_darkening(void **st)
     assert_true(res.s[0].shade_mean < 655); /* 0.01: below the coaxial rule's 0.011 */
 }
 
+/* A wide lens's corner (f 600 px, 64 deg off the axis, within the core's
+ * 1.5 on the normalised plane): a sphere images with an axis ratio of 2.3,
+ * which the blob stage took for two objects (its limit was 2 whatever the
+ * field), and two such spheres side by side, 40 px apart across their
+ * elongation, were merged for their semi-major axes' sum (56 px) although
+ * 15 px of background parts them. Now the blob's limit follows the field
+ * (1.25^2 (1 + x^2 + y^2) in the variance ratio) and the side-by-side rule
+ * looks for a gap along the line joining the centres: three spheres (the
+ * third 140 px nearer the axis), none
+ * merged, each trusted within 0.02 px. */
+static void test_wide_lens_elongated_spheres(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    uint32_t i, merged = 0;
+    const double f = 600, x0 = 1.38, off = 20 / 600.0 / 1.41421356;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 320;
+    s.cam.height = 240;
+    s.cam.fx = s.cam.fy = f;
+    s.cam.cx = 200 - x0 * f;
+    s.cam.cy = 120 - x0 * f;
+    s.bg = 40;
+    s.fg = 190;
+    s.noise = 0.5;
+    tr_place(&s, s.cam.cx + (x0 - off) * f, s.cam.cy + (x0 + off) * f, 100, 2);
+    tr_place(&s, s.cam.cx + (x0 + off) * f, s.cam.cy + (x0 - off) * f, 100, 2);
+    tr_place(&s, s.cam.cx + x0 * f - 140, s.cam.cy + x0 * f, 100, 2);
+    t = run(&s, BC_CORR_EXACT);
+    for (i = 0; i < res.count; i++) {
+        merged += (res.s[i].flags & BC_FLAG_MERGED) != 0;
+        if (res.s[i].flags & ~BC_FLAGS_MEASURED) print_message("  sphere %u flags 0x%x\n", i, res.s[i].flags);
+    }
+    print_message("wide lens corner (x, y 1.38, f 600 px): %u spheres, %u merged, axes %.1f x %.1f px, trusted "
+                  "%d, worst %.4f px\n",
+                  res.count, merged, res.count ? res.s[0].ellipse.a / 65536.0 : 0.0,
+                  res.count ? res.s[0].ellipse.b / 65536.0 : 0.0, t.matched, t.worst);
+    assert_int_equal(res.count, 3);
+    assert_int_equal(merged, 0);
+    assert_int_equal(t.matched, 3);
+    assert_true(t.worst <= 0.02);
+}
+
 /* Bright and dark spheres in one frame (steel beside ceramic) on a grey
  * background, 8 and 16 bits: every sphere found and trusted, each with its own
  * polarity; with the polarity set, only that one's. The two renders are
@@ -1118,6 +1162,7 @@ int main(void)
         cmocka_unit_test(test_side_by_side_is_merged),
         cmocka_unit_test(test_large_disc_on_grey),
         cmocka_unit_test(test_blur_is_not_limb_darkening),
+        cmocka_unit_test(test_wide_lens_elongated_spheres),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

@@ -5,6 +5,7 @@
 // the background's even with an object in the band, it clears no geometry flag, and a fit that does not
 // explain the pixels is refused. `sphere detect` refines by itself (--refine auto). Bit depth detection
 // of 16-bit containers.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -345,8 +346,10 @@ void test_imprecise_paths(void **)
     assert_true(refined >= 5);
 }
 
-// A backlit sphere under a 2 px blur (tests/data/povray/backlit_blur): the core flags it shaded (the blur's
-// rise into the disc); the refinement finds no light on it and fits the flat disc (unlit), to the truth.
+// A backlit sphere under a 2 px blur (tests/data/povray/backlit_blur): the core does not trust it (imprecise: its
+// 1 sigma 0.013 px; before the blur's rise was taken beyond its fall, shaded); the refinement finds no light on
+// it, fits the flat disc (unlit), and that fit agrees with the outline within their 1 sigmas and is the more
+// precise: it is applied, to the truth.
 void test_backlit_blur_unlit(void **)
 {
     const std::string dir = "tests/data/povray/backlit_blur/";
@@ -362,19 +365,53 @@ void test_backlit_blur_unlit(void **)
         return j[0];
     };
     const nlohmann::json core = one(" --refine none"), host = one("");
-    bool shaded = false;
-    for (const auto &f : core["flags"]) shaded |= f == "shaded";
-    assert_true(shaded);
+    assert_false(core["flags"].empty());
     assert_string_equal(host["path"].get<std::string>().c_str(), "photometric");
     assert_true(host["flags"].empty());
     assert_true(host["photometric"]["unlit"].get<bool>());
     const double e = std::hypot(host["u"].get<double>() - tu, host["v"].get<double>() - tv),
                  sig = host["center_sigma_px"].get<double>();
-    print_message("backlit, blur 2 px: the core's centre %.4f px off (shaded); the unlit fit %.4f px at a stated "
+    print_message("backlit, blur 2 px: the core's centre %.4f px off (%s); the unlit fit %.4f px at a stated "
                   "%.4f px\n",
-                  std::hypot(core["u"].get<double>() - tu, core["v"].get<double>() - tv), e, sig);
+                  std::hypot(core["u"].get<double>() - tu, core["v"].get<double>() - tv), core["flags"].dump().c_str(),
+                  e, sig);
     assert_true(e <= 0.015);
     assert_true(e <= 3 * sig);
+}
+
+// A tilted rod's end (tests/data/povray/rod_end): a disc whose outline a sphere could have. The core keeps it
+// imprecise; the host's refused fit moves it 0.49 px, many times the kept centre's 1 sigma, so the host does
+// not trust it either. The frame's one sphere, where trusted, is within max(0.05 px, 5 sigma) of the truth.
+void test_rod_end_not_trusted(void **)
+{
+    const std::string dir = "tests/data/povray/rod_end/";
+    const Run r = run("sphere detect " + dir + "frame.png --camera " + dir + "camera.yaml --json");
+    assert_int_equal(r.code, 0);
+    nlohmann::json truth;
+    std::ifstream(dir + "truth.json") >> truth;
+    const double tu = truth["spheres"][0]["proj"][0].get<double>(), tv = truth["spheres"][0]["proj"][1].get<double>(),
+                 tr = truth["spheres"][0]["radius_px"].get<double>();
+    const nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.find('\n')))["spheres"];
+    int rods = 0, rods_trusted = 0, spheres = 0;
+    for (const auto &s : j) {
+        const double e = std::hypot(s["u"].get<double>() - tu, s["v"].get<double>() - tv);
+        bool trusted = true;
+        for (const auto &f : s["flags"]) trusted &= f == "occluded";
+        if (e > 0.75 * tr) {
+            rods++;
+            rods_trusted += trusted;
+            print_message("rod end at (%.1f, %.1f): flags %s, %s\n", s["u"].get<double>(), s["v"].get<double>(),
+                          s["flags"].dump().c_str(), s.value("photometric", nlohmann::json::object()).value("why", "").c_str());
+        } else {
+            spheres++;
+            print_message("sphere: %.4f px off at a stated %.4f px, trusted %d\n", e,
+                          s["center_sigma_px"].get<double>(), trusted);
+            if (trusted) assert_true(e <= std::max(0.05, 5 * s["center_sigma_px"].get<double>()));
+        }
+    }
+    assert_int_equal(spheres, 1);
+    assert_int_equal(rods, 1);
+    assert_int_equal(rods_trusted, 0);
 }
 
 void test_bit_depth_of_16bit_data(void **)
@@ -409,6 +446,7 @@ int main()
         cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
         cmocka_unit_test(test_bit_depth_of_16bit_data),   cmocka_unit_test(test_refinement_bounded),
         cmocka_unit_test(test_imprecise_paths),    cmocka_unit_test(test_backlit_blur_unlit),
+        cmocka_unit_test(test_rod_end_not_trusted),
     };
     return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }
