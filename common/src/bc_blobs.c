@@ -422,7 +422,10 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
             int64_t den;
             BC_TRY(bc_mulshr(det, 161704, 10, &den));
             if (den <= 0 || bc_div_shift(num, den, 26, &q) < 0) q = 0;
-            if (q < 922) o->flags |= BC_FLAG_MERGED;
+            if (q < 922) {
+                o->flags |= BC_FLAG_MERGED;
+                o->merged_by_area = 1;
+            }
         }
         {
             uint32_t nr = (uint32_t)(r_eq * 25u / 4u); /* ~1 ray per px of outline */

@@ -566,6 +566,23 @@ static int measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     return 1;
 }
 
+/* Whether a blob merged for its area alone is one sphere after all: its
+ * outline (found inwards from the box, so a hole does not reach it) fits one
+ * ellipse cleanly, whole, and that ellipse holds at least the blob's area (a
+ * hole leaves the blob smaller than its outline; an object joined to the
+ * sphere adds area outside the ellipse the rays stop short of). pi a b in px^2
+ * Q16: a, b >> 8 are Q8 < 2^18, their product Q16 < 2^36, x 355 < 2^45. */
+int bc_hollow_is_one(const bc_blob_info *b, const bc_sphere *s)
+{
+    int64_t ell;
+    if (!(b->flags & BC_FLAG_MERGED) || !b->merged_by_area) return 0;
+    if (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS |
+                    BC_FLAG_MODEL_MISMATCH | BC_FLAG_TRUNCATED))
+        return 0;
+    ell = ((int64_t)(s->ellipse.a >> 8) * (s->ellipse.b >> 8)) * 355 / 113;
+    return ell >= (int64_t)b->area * BC_Q16_ONE;
+}
+
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
                       bc_sphere *s)
 {
@@ -575,6 +592,10 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     n = collect(f, ws, b, NULL, b->nrays, &off);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, s);
     ws->trace_n = (uint32_t)n;
+    if (bc_hollow_is_one(b, s)) {
+        s->flags &= ~(uint32_t)BC_FLAG_MERGED;
+        return BC_OK;
+    }
     if (((b->flags & BC_FLAG_MERGED) ||
          (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
         !measure_disc(f, p, ws, b, s) && ws->trace) {

@@ -775,6 +775,16 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         int off = 0;
         SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
                                     int(BC_FIT_PASSES), out.min_contrast, s0);
+        // the core's bc_hollow_is_one: merged for its area alone, and the outline is one clean, whole ellipse
+        // holding the blob's area (a hole inside): one sphere
+        const uint32_t unclean = BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS |
+                                 BC_FLAG_MODEL_MISMATCH | BC_FLAG_TRUNCATED;
+        if ((b.flags & BC_FLAG_MERGED) && b.merged_by_area && !(s.flags & unclean) &&
+            M_PI * s.ea * s.eb >= double(b.area)) {
+            s.flags &= ~uint32_t(BC_FLAG_MERGED);
+            out.spheres.push_back(s);
+            continue;
+        }
         // the core's measure_disc, same gates
         bc_disc d;
         const bool try_disc =

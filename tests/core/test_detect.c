@@ -943,6 +943,57 @@ static void test_blur_is_not_limb_darkening(void **st)
     assert_true(res.s[0].shade_mean < 655); /* 0.01: below the coaxial rule's 0.011 */
 }
 
+/* A dark sphere whose centre is lit above the threshold (a coaxial lamp on a
+ * steel ball against a bright ground): its blob is a ring, whose area is
+ * 0.39 of what its second moments give a filled ellipse, and the blob stage
+ * flagged it merged (15 isolated spheres of a 12 Mpx bench frame, seed
+ * 83283). The outline is found inwards from the blob's box, so the hole does
+ * not reach it: when it fits one ellipse cleanly and that ellipse holds the
+ * blob's area, the sphere is one (bc_hollow_is_one). Two hollow spheres and a
+ * filled one, 8-bit: none merged, each trusted within 0.02 px. */
+static void test_hollow_dark_sphere(void **st)
+{
+    bcr_scene s, c;
+    tr_frame fr;
+    bc_params p;
+    tr_stats t;
+    uint32_t i, merged = 0;
+    const double u[3] = {160.3, 420.6, 300.2}, v[3] = {150.4, 170.8, 340.5};
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 640;
+    s.cam.height = 480;
+    s.cam.cx = 319.5;
+    s.cam.cy = 239.5;
+    s.cam.fx = s.cam.fy = 1000;
+    s.bg = 200;
+    s.fg = 60;
+    s.noise = 1;
+    c = s;
+    c.bg = 0;
+    c.fg = 190; /* the centre, 60 + 190 DN: above the frame's threshold */
+    c.noise = 0;
+    c.nspheres = 0;
+    for (i = 0; i < 3; i++) {
+        tr_place(&s, u[i], v[i], 500, 25 * 500 / 1000.0);
+        if (i < 2) tr_place(&c, u[i], v[i], 500, 12 * 500 / 1000.0);
+    }
+    render_sum(&s, &c, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    p.det.polarity = BC_POL_DARK; /* the centres' sharp discs are bright objects of their own */
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    t = tr_compare(&s, &res);
+    for (i = 0; i < res.count; i++) merged += (res.s[i].flags & BC_FLAG_MERGED) != 0;
+    print_message("hollow dark spheres (a ring of blob each) and a filled one: %u spheres, %u merged, trusted %d, "
+                  "worst %.4f px\n",
+                  res.count, merged, t.matched, t.worst);
+    assert_int_equal(res.count, 3);
+    assert_int_equal(merged, 0);
+    assert_int_equal(t.matched, 3);
+    assert_true(t.worst <= 0.02);
+}
+
 /* A wide lens's corner (f 600 px, 64 deg off the axis, within the core's
  * 1.5 on the normalised plane): a sphere images with an axis ratio of 2.3,
  * which the blob stage took for two objects (its limit was 2 whatever the
@@ -1163,6 +1214,7 @@ int main(void)
         cmocka_unit_test(test_large_disc_on_grey),
         cmocka_unit_test(test_blur_is_not_limb_darkening),
         cmocka_unit_test(test_wide_lens_elongated_spheres),
+        cmocka_unit_test(test_hollow_dark_sphere),
     };
     return cmocka_run_group_tests_name("detect", tests, NULL, NULL);
 }

@@ -233,6 +233,9 @@ typedef struct bc_blob_info {
     uint16_t nrays;          /* rays to cast                              */
     uint8_t polarity;        /* the blob's: enum bc_polarity, | BC_POL_DIM when found on the dim thresholds */
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
+    uint8_t merged_by_area;  /* MERGED from the area against the second moments alone (a hole: the lit
+                                centre of a dark sphere above the threshold; or a neighbour joined):
+                                bc_measure_sphere clears it when the outline fits one ellipse cleanly */
 } bc_blob_info;
 
 /* The largest disc inscribed in a blob (bc_disc_seed). */
@@ -343,6 +346,9 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profi
  * order from disc_tries = 0 (its one state across blobs). */
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
                       bc_sphere *s);
+/* Whether blob b, merged for its area alone (merged_by_area), is one sphere after all, judged on s, its
+ * outline's measurement: a clean, whole fit of an ellipse that holds the blob's area (a hole inside). */
+int bc_hollow_is_one(const bc_blob_info *b, const bc_sphere *s);
 /* Robust outlier rejection on squared residuals (px^2, Q16): marks
  * pts[i].inlier = 0 for |r| > max(3.5 * 1.4826 * MAD, 0.1 px). Returns the
  * inlier count. */
