@@ -54,7 +54,7 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, cons
     if (f & BC_FLAG_MODEL_MISMATCH)
         r.push_back("model_mismatch: the pixels fit worse than their noise explains");
     if (f & BC_FLAG_IMPRECISE)
-        r.push_back("imprecise: the centre's 1 sigma exceeds 0.0067 px, so the core cannot trust it to 0.02 px "
+        r.push_back("imprecise: the centre's 1 sigma exceeds 0.005 px, so the core cannot trust it to 0.02 px "
                     "(a small, dim or blurred sphere); --refine auto refines it, or states its 1 sigma "
                     "with the shading its test cannot exclude");
     return r;

@@ -547,7 +547,7 @@ static void test_12bit_same_as_full_scale(void **st)
         assert_true(fabs(du) <= 0.001 && fabs(dv) <= 0.001);
         assert_int_equal(a.s[k].flags, res.s[k].flags);
         assert_int_equal(a.s[k].contrast, res.s[k].contrast);
-        assert_int_equal(a.s[k].flags, 0);
+        assert_int_equal(a.s[k].flags & ~(uint32_t)BC_FLAGS_MEASURED, 0); /* the 12 px ones may be imprecise */
     }
     /* bright spheres clipped at 4095 are saturated at 12 bits */
     for (i = 0; i < n; i++) {

@@ -322,7 +322,7 @@ void test_imprecise_paths(void **)
     double worst = 0;
     for (size_t k = 0; k < none.size(); k++) {
         const double sn = none[k]["center_sigma_px"].get<double>(), sh = host[k]["center_sigma_px"].get<double>();
-        assert_true(sn > 0.0067);
+        assert_true(sn > 0.005);
         assert_true(has(none[k], "imprecise"));
         assert_true(host[k]["flags"].empty());
         assert_string_equal(host[k]["path"].get<std::string>().c_str(), "core");

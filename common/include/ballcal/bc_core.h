@@ -130,13 +130,15 @@ enum bc_sphere_flag {
                                          (a lamp's shading): the outline may be pulled (shift_px) */
     BC_FLAG_MODEL_MISMATCH = 1u << 10, /* outline residual above what noise and blur explain */
     BC_FLAG_IMPRECISE = 1u << 11       /* the centre's 1 sigma (center_sigma, u or v) exceeds
-                                          BC_TRUST_SIGMA_Q16: its 3 sigma passes the core's 0.02 px */
+                                          BC_TRUST_SIGMA_Q16: its 4 sigma passes the core's 0.02 px */
 };
 #define BC_FLAG_COUNT 12
 /* The core's promise: a trusted centre is within 0.02 px of the sphere's image.
- * A centre whose 1 sigma in u or v exceeds a third of that (Q16 px) is flagged
- * imprecise: noise alone would put 1 in 90 of them beyond it. */
-#define BC_TRUST_SIGMA_Q16 437 /* 0.00667 px */
+ * A centre whose 1 sigma in u or v exceeds a quarter of that (Q16 px) is
+ * flagged imprecise: noise alone would put 1 in 3,000 of them beyond it (at a
+ * third, 1 in 90: a review's 692 random frames found 3 of 380 trusted centres
+ * 0.0206-0.0216 px off at a 1 sigma of 0.0053-0.0064 px). */
+#define BC_TRUST_SIGMA_Q16 328 /* 0.005 px */
 /* Flags that describe a measurement without voiding it: an occluded sphere's
  * centre comes from its own arc. Every other flag means "do not trust". */
 #define BC_FLAGS_INFO ((uint32_t)BC_FLAG_OCCLUDED)
