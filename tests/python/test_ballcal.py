@@ -1,6 +1,7 @@
 """The Python module against the command line on the same frames: every record identical, to the last
 printed digit (the same doubles), through detect, detect_arrays and detect_file; its camera and
 PARAMS.json files; and its refusals."""
+import math
 import json
 import os
 import re
@@ -106,11 +107,11 @@ def test_refine_auto_as_the_cli():
     rec = ballcal.Detector(camera=d + "camera.yaml").detect_file(d + "frame.png")
     assert rec == cli("sphere", "detect", d + "frame.png", "--camera", d + "camera.yaml", "--json")[0]
     assert [s["path"] for s in rec["spheres"]] == ["photometric"] * 6 and not rec["rejected"]
-    # the 1 sigma: the fit's own and the lighting model's 0.15 of the 0.09-0.13 px move (0.015-0.021 px
-    # measured; the truth within 0.02 px)
+    # the 1 sigma: the fit's own and the lighting model's 0.15 of the 0.09-0.13 px move with a 0.004 px floor
+    # in quadrature (0.015-0.021 px measured; the truth within 0.02 px)
     assert all(0 < s["center_sigma_px"] < 0.03 for s in rec["spheres"])
-    assert all(abs(s["photometric"]["model_sigma_px"] - 0.15 * s["photometric"]["shift_px"]) < 1e-9
-               for s in rec["spheres"])
+    assert all(abs(s["photometric"]["model_sigma_px"] - math.hypot(0.15 * s["photometric"]["shift_px"], 0.004))
+               < 1e-9 for s in rec["spheres"])
     core = ballcal.Detector(camera=d + "camera.yaml", refine="none").detect_file(d + "frame.png")
     assert [s["path"] for s in core["spheres"]] == ["core"] * 6 and len(core["rejected"]) == 6
 
