@@ -566,21 +566,60 @@ static int measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     return 1;
 }
 
+/* The mean of the 3 x 3 pixels about (x, y) (Q16 px, rounded), DN; -1 when
+ * they are not all in the frame. Sums < 9 x 2^16. */
+static int32_t level3(const bc_frame *f, int64_t xq, int64_t yq)
+{
+    int64_t x = (xq + BC_Q16_ONE / 2) >> 16, y = (yq + BC_Q16_ONE / 2) >> 16;
+    uint32_t sum = 0, i, j;
+    if (x < 1 || y < 1 || x + 1 >= (int64_t)f->width || y + 1 >= (int64_t)f->height) return -1;
+    for (j = 0; j < 3; j++)
+        for (i = 0; i < 3; i++) sum += bc_frame_px(f, (uint32_t)x - 1u + i, (uint32_t)y - 1u + j);
+    return (int32_t)(sum / 9u);
+}
+
 /* Whether a blob merged for its area alone is one sphere after all: its
  * outline (found inwards from the box, so a hole does not reach it) fits one
  * ellipse cleanly, whole, and that ellipse holds at least the blob's area (a
  * hole leaves the blob smaller than its outline; an object joined to the
- * sphere adds area outside the ellipse the rays stop short of). pi a b in px^2
- * Q16: a, b >> 8 are Q8 < 2^18, their product Q16 < 2^36, x 355 < 2^45. */
-int bc_hollow_is_one(const bc_blob_info *b, const bc_sphere *s)
+ * sphere adds area outside the ellipse the rays stop short of); and the hole
+ * is not the background showing through (a washer, a ring of spheres): the
+ * level at the centre differs from the background's, the median of four 3 x 3
+ * means 5 px beyond the semi-major axis, by an eighth of the edge's contrast
+ * or more. A lit centre of a dark sphere lies between its limb and the
+ * ground. pi a b in px^2 Q16: a, b >> 8 are Q8 < 2^18, their product Q16
+ * < 2^36, x 355 < 2^45; positions Q16 < 2^30. */
+int bc_hollow_is_one(const bc_frame *f, const bc_blob_info *b, const bc_sphere *s)
 {
-    int64_t ell;
+    int64_t ell, r = (int64_t)s->ellipse.a + 5 * BC_Q16_ONE;
+    int32_t vc, out[4], t;
+    uint32_t n = 0, k, d8;
     if (!(b->flags & BC_FLAG_MERGED) || !b->merged_by_area) return 0;
     if (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS |
                     BC_FLAG_MODEL_MISMATCH | BC_FLAG_TRUNCATED))
         return 0;
     ell = ((int64_t)(s->ellipse.a >> 8) * (s->ellipse.b >> 8)) * 355 / 113;
-    return ell >= (int64_t)b->area * BC_Q16_ONE;
+    if (ell < (int64_t)b->area * BC_Q16_ONE) return 0;
+    vc = level3(f, s->ellipse.cx, s->ellipse.cy);
+    if (vc < 0) return 0;
+    for (k = 0; k < 4; k++) {
+        int32_t v = level3(f, s->ellipse.cx + (k == 0 ? r : k == 1 ? -r : 0),
+                           s->ellipse.cy + (k == 2 ? r : k == 3 ? -r : 0));
+        if (v >= 0) out[n++] = v;
+    }
+    if (n < 2) return 0;
+    for (k = 1; k < n; k++) { /* insertion sort of at most 4 */
+        uint32_t m = k;
+        t = out[k];
+        while (m > 0 && out[m - 1] > t) {
+            out[m] = out[m - 1];
+            m--;
+        }
+        out[m] = t;
+    }
+    t = (out[(n - 1) / 2] + out[n / 2]) / 2; /* the median */
+    d8 = (uint32_t)(vc > t ? vc - t : t - vc) >> (f->bits - 8u);
+    return d8 * 8u >= s->contrast;
 }
 
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
@@ -592,7 +631,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     n = collect(f, ws, b, NULL, b->nrays, &off);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, s);
     ws->trace_n = (uint32_t)n;
-    if (bc_hollow_is_one(b, s)) {
+    if (bc_hollow_is_one(f, b, s)) {
         s->flags &= ~(uint32_t)BC_FLAG_MERGED;
         return BC_OK;
     }

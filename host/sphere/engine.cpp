@@ -775,12 +775,16 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         int off = 0;
         SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
                                     int(BC_FIT_PASSES), out.min_contrast, s0);
-        // the core's bc_hollow_is_one: merged for its area alone, and the outline is one clean, whole ellipse
-        // holding the blob's area (a hole inside): one sphere
-        const uint32_t unclean = BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS |
-                                 BC_FLAG_MODEL_MISMATCH | BC_FLAG_TRUNCATED;
-        if ((b.flags & BC_FLAG_MERGED) && b.merged_by_area && !(s.flags & unclean) &&
-            M_PI * s.ea * s.eb >= double(b.area)) {
+        // the core's decision (bc_hollow_is_one) on this outline: merged for its area alone, the outline one
+        // clean, whole ellipse holding the blob's area, the hole not the background: one sphere
+        bc_sphere hs{};
+        hs.flags = s.flags;
+        hs.contrast = uint16_t(std::clamp(s.contrast, 0, 65535));
+        hs.ellipse.cx = bc_q16_t(std::llround(s.ecx * 65536));
+        hs.ellipse.cy = bc_q16_t(std::llround(s.ecy * 65536));
+        hs.ellipse.a = bc_q16_t(std::llround(std::min(s.ea, 30000.0) * 65536));
+        hs.ellipse.b = bc_q16_t(std::llround(std::min(s.eb, 30000.0) * 65536));
+        if (bc_hollow_is_one(&f, &b, &hs)) {
             s.flags &= ~uint32_t(BC_FLAG_MERGED);
             out.spheres.push_back(s);
             continue;

@@ -949,8 +949,10 @@ static void test_blur_is_not_limb_darkening(void **st)
  * flagged it merged (15 isolated spheres of a 12 Mpx bench frame, seed
  * 83283). The outline is found inwards from the blob's box, so the hole does
  * not reach it: when it fits one ellipse cleanly and that ellipse holds the
- * blob's area, the sphere is one (bc_hollow_is_one). Two hollow spheres and a
- * filled one, 8-bit: none merged, each trusted within 0.02 px. */
+ * blob's area, and the hole is not the ground showing through, the sphere is
+ * one (bc_hollow_is_one). Two hollow spheres and a filled one, 8-bit: none
+ * merged, each trusted within 0.02 px. A washer (the hole the ground) stays
+ * merged. */
 static void test_hollow_dark_sphere(void **st)
 {
     bcr_scene s, c;
@@ -992,6 +994,15 @@ static void test_hollow_dark_sphere(void **st)
     assert_int_equal(merged, 0);
     assert_int_equal(t.matched, 3);
     assert_true(t.worst <= 0.02);
+    /* a washer: the same ring, its hole the ground (60 + 140 = 200 DN) showing through, stays merged */
+    s.nspheres = c.nspheres = 1;
+    c.fg = 140;
+    render_sum(&s, &c, &fr);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    print_message("a washer (its hole the ground): %u spheres, flags 0x%x\n", res.count, res.count ? res.s[0].flags : 0);
+    assert_int_equal(res.count, 1);
+    assert_true(res.s[0].flags & BC_FLAG_MERGED);
 }
 
 /* A wide lens's corner (f 600 px, 64 deg off the axis, within the core's

@@ -349,8 +349,9 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *profi
 int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, const bc_blob_info *b,
                       bc_sphere *s);
 /* Whether blob b, merged for its area alone (merged_by_area), is one sphere after all, judged on s, its
- * outline's measurement: a clean, whole fit of an ellipse that holds the blob's area (a hole inside). */
-int bc_hollow_is_one(const bc_blob_info *b, const bc_sphere *s);
+ * outline's measurement: a clean, whole fit of an ellipse that holds the blob's area (a hole inside), the
+ * hole not the background showing through (its centre's level an eighth of the contrast or more from the ground's). */
+int bc_hollow_is_one(const bc_frame *f, const bc_blob_info *b, const bc_sphere *s);
 /* Robust outlier rejection on squared residuals (px^2, Q16): marks
  * pts[i].inlier = 0 for |r| > max(3.5 * 1.4826 * MAD, 0.1 px). Returns the
  * inlier count. */
