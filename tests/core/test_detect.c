@@ -28,6 +28,17 @@ static void grid_scene(bcr_scene *s, double f, double k1, double rmin, double rm
     }
 }
 
+/* A 640 x 480 camera of focal length f px, principal point at the centre, no spheres. */
+static void vga_scene(bcr_scene *s, double f)
+{
+    bcr_scene_default(s);
+    s->cam.width = 640;
+    s->cam.height = 480;
+    s->cam.cx = 319.5;
+    s->cam.cy = 239.5;
+    s->cam.fx = s->cam.fy = f;
+}
+
 static tr_stats run(const bcr_scene *s, int corr)
 {
     tr_frame fr;
@@ -891,12 +902,7 @@ static void test_large_disc_on_grey(void **st)
     bcr_scene s;
     tr_stats t;
     (void)st;
-    bcr_scene_default(&s);
-    s.cam.width = 640;
-    s.cam.height = 480;
-    s.cam.cx = 319.5;
-    s.cam.cy = 239.5;
-    s.cam.fx = s.cam.fy = 800;
+    vga_scene(&s, 800);
     s.bg = 60;
     s.fg = 200;
     s.noise = 1.5;
@@ -962,12 +968,7 @@ static void test_hollow_dark_sphere(void **st)
     uint32_t i, merged = 0;
     const double u[3] = {160.3, 420.6, 300.2}, v[3] = {150.4, 170.8, 340.5};
     (void)st;
-    bcr_scene_default(&s);
-    s.cam.width = 640;
-    s.cam.height = 480;
-    s.cam.cx = 319.5;
-    s.cam.cy = 239.5;
-    s.cam.fx = s.cam.fy = 1000;
+    vga_scene(&s, 1000);
     s.bg = 200;
     s.fg = 60;
     s.noise = 1;
