@@ -284,8 +284,49 @@ static int64_t elong_limit_q8(const bc_params *p, int64_t cx, int64_t cy)
     return (256 + k8) * (256 + k8) / k8;
 }
 
+/* A blob of the dim or the hole pass against the objects found before it (the first nprior; inside - 1:
+ * the hole's container, which it is inside by design). The dim pass finds every object found before too,
+ * with its blur's skirt, and the hole pass may find again what the other polarity's thresholds found in
+ * part: a blob that meets one of them is one of those (or touches one, and would be merged), and is not
+ * kept (returns 0); a hole touching its box's edge is the container's exterior. Unless what it meets are
+ * fragments of it: a sphere whose plateau is near a threshold leaves pieces of its noise above it, all
+ * inside its box, of its polarity and under half its area (the dim pass: a brighter object's skirt holds
+ * the object, of most of its area). A hole's threshold is its container's own level, where the other
+ * polarity's tiles take what of it each tile's threshold reaches: whatever of its polarity it meets
+ * inside its box (2 px of margin) is such a piece, or the same sphere on a threshold less its own, and what
+ * of the other polarity lies inside it is its own glint or reflection (a lit spot on a dark sphere in front
+ * of a bright panel), no sphere. They give way (marked gone, removed by bc_find_blobs) and the blob is kept
+ * (returns 1). */
+static int fragments_give_way(bc_workspace *ws, const bc_blob *b, uint32_t nprior, int pol, uint32_t inside)
+{
+    const int hole = ((uint32_t)pol & BC_POL_HOLE) != 0;
+    const uint32_t m = hole ? 2u : 0u;
+    uint32_t j, meets = 0, frags = 1;
+    uint64_t farea = 0;
+    if (hole && b->border) return 0;
+    for (j = 0; j < nprior; j++) {
+        const bc_blob_info *q = &ws->found[j];
+        if (q->gone || j + 1u == inside) continue;
+        if (!(b->x0 <= q->x1 && q->x0 <= b->x1 && b->y0 <= q->y1 && q->y0 <= b->y1)) continue;
+        meets++;
+        farea += q->area;
+        if ((uint32_t)q->x0 + m < b->x0 || q->x1 > (uint32_t)b->x1 + m || (uint32_t)q->y0 + m < b->y0 ||
+            q->y1 > (uint32_t)b->y1 + BC_ROW_STEP - 1u + m ||
+            (!hole && BC_POL_OF(q->polarity) != BC_POL_OF(pol)))
+            frags = 0;
+    }
+    if (meets && (!frags || (!hole && farea * 2u >= (uint64_t)b->area * BC_ROW_STEP))) return 0;
+    for (j = 0; meets && j < nprior; j++) {
+        bc_blob_info *q = &ws->found[j];
+        if (!q->gone && j + 1u != inside && b->x0 <= q->x1 && q->x0 <= b->x1 && b->y0 <= q->y1 &&
+            q->y0 <= b->y1)
+            q->gone = 1;
+    }
+    return 1;
+}
+
 static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4], int pol,
-                      const uint32_t *thr_tab, uint32_t xm, uint32_t tt)
+                      const uint32_t *thr_tab, uint32_t xm, uint32_t tt, uint32_t inside)
 {
     uint32_t y, nlabels = 0, cur = 0, nprev = 0, ncur = 0, i;
     const uint32_t nprior = ws->nfound;
@@ -346,15 +387,8 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
         int64_t mx, my, cxx, cyy, cxy, det, q;
         if (ws->parent[i] != i) continue;
         b = &ws->blob[i];
-        if ((uint32_t)pol & BC_POL_DIM) {
-            /* the dim pass finds every object found before too, with its blur's skirt: a blob whose box
-             * meets one of theirs is one of those (or touches one, and would be merged) */
-            uint32_t j, meets = 0;
-            for (j = 0; j < nprior && !meets; j++)
-                meets = b->x0 <= ws->found[j].x1 && ws->found[j].x0 <= b->x1 && b->y0 <= ws->found[j].y1 &&
-                        ws->found[j].y0 <= b->y1;
-            if (meets) continue;
-        }
+        if (((uint32_t)pol & (BC_POL_DIM | BC_POL_HOLE)) && !fragments_give_way(ws, b, nprior, pol, inside))
+            continue;
         ws->nblobs++;
         area_px = (uint64_t)b->area * BC_ROW_STEP;
         /* r_eq^2 = area / pi, compared as area * 113 vs r^2 * 355 */
@@ -426,6 +460,18 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
                 o->flags |= BC_FLAG_MERGED;
                 o->merged_by_area = 1;
             }
+            if (q < 973) o->container = 1; /* under 0.95: a panel, a card, a hollow outline */
+        }
+        if ((o->flags & BC_FLAG_MERGED) && !o->merged_by_area) o->container = 1; /* elongated */
+        if (r_eq < BC_HOLE_MIN_R || ((uint32_t)pol & (BC_POL_DIM | BC_POL_HOLE))) o->container = 0;
+        if (o->container && cxx > 0 && cyy > 0) {
+            /* ... and its box is not an ellipse's: a filled ellipse spans 4 sigma along x and along y at any
+             * orientation, holes in it (a large sphere's reflections, glints) change that by a few percent;
+             * an upright rectangle spans 3.46 sigma, one at 45 degrees 4.9. (w / 4 sigma)^2 in Q8 is
+             * 4096 w^2 / cxx (cxx Q8 px^2; w^2 < 2^26, the product < 2^38); 0.85-1.18 is an ellipse's. */
+            const int64_t w = (int64_t)o->x1 - o->x0 + 1, h = (int64_t)o->y1 - o->y0 + 1;
+            const int64_t rx = w * w * 4096 / cxx, ry = h * h * 4096 / cyy;
+            if (rx >= 218 && rx <= 302 && ry >= 218 && ry <= 302) o->container = 0;
         }
         {
             uint32_t nr = (uint32_t)(r_eq * 25u / 4u); /* ~1 ray per px of outline */
@@ -438,13 +484,81 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     return BC_OK;
 }
 
+/* A blob of the other polarity inside a sphere's blob (one of at least BC_HOLE_MIN_R px that is no
+ * container: its box an ellipse's) is the sphere's reflection or glint, found where the sphere covers whole
+ * tiles and the other side's tiles take its level for their background: it gives way (gone). Inside: its
+ * centroid nearer the sphere's than the difference of their radii r_eq (Q16 differences < 2^30, squares
+ * >> 8 of values >> 4: < 2^52). */
+static void inside_spheres(bc_workspace *ws)
+{
+    uint32_t j, k;
+    for (j = 0; j < ws->nfound; j++) {
+        const bc_blob_info *o = &ws->found[j];
+        if (o->container || o->r_eq < BC_HOLE_MIN_R || ((uint32_t)o->polarity & (BC_POL_DIM | BC_POL_HOLE)) ||
+            BC_POL_OF(o->polarity) != ws->polarity)
+            continue;
+        for (k = 0; k < ws->nfound; k++) {
+            bc_blob_info *q = &ws->found[k];
+            int64_t dx, dy, dr;
+            if (q->gone || BC_POL_OF(q->polarity) == ws->polarity || q->r_eq >= o->r_eq) continue;
+            dx = ((int64_t)q->cx - o->cx) >> 4;
+            dy = ((int64_t)q->cy - o->cy) >> 4;
+            dr = ((int64_t)o->r_eq - q->r_eq) << 12;
+            if (dx * dx + dy * dy < dr * dr) q->gone = 1;
+        }
+    }
+}
+
+/* The hole pass: in each container (bc_blob_info.container) found so far, objects of the other polarity
+ * on the container's own threshold (bc_hole_threshold): a dark sphere in front of a bright panel stands out
+ * of the panel, not of the frame's background beside it, which the other polarity's thresholds keep to. A
+ * hole whose centroid is within an eighth of its container's radius of the container's centroid, and whose
+ * radius is over a third of the container's, is not kept: the lit centre of a dark sphere whose outline is
+ * hollow (bc_hollow_is_one judges that one), a washer's hole; a sphere in front of the middle of a light box
+ * is kept. (A hollow outline whose hole is a third of its radius or less spans 4 sigma like a filled
+ * ellipse and is no container.) With the polarity set, only holes of that polarity are searched. */
+static int hole_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws)
+{
+    const uint32_t n0 = ws->nfound, full = f->bits == 8 ? 255u : 65535u;
+    uint32_t j;
+    for (j = 0; j < n0; j++) {
+        const bc_blob_info *o = &ws->found[j];
+        uint32_t box[4], thr, k, i, n1 = ws->nfound, pol;
+        pol = (uint32_t)BC_POL_OTHER(BC_POL_OF(o->polarity));
+        if (!o->container || o->gone || (p->det.polarity != BC_POL_AUTO && pol != p->det.polarity)) continue;
+        if (!bc_hole_threshold(f, ws, o, &thr)) continue;
+        box[0] = o->x0;
+        box[1] = o->y0;
+        box[2] = (uint32_t)o->x1 + 1u;
+        box[3] = (uint32_t)o->y1 + 1u;
+        BC_TRY(label_pass(f, p, ws, box, (int)(pol | BC_POL_HOLE), NULL, pol == BC_POL_BRIGHT ? 0u : full,
+                          pol == BC_POL_BRIGHT ? thr : full - thr - 1u, j + 1u));
+        for (k = n1, i = n1; k < ws->nfound; k++) {
+            bc_blob_info *h = &ws->found[k];
+            const int64_t dx = (int64_t)h->cx - o->cx, dy = (int64_t)h->cy - o->cy;
+            const uint64_t r8 = (uint64_t)o->r_eq * BC_Q16_ONE / 8u;
+            if (bc_abs64(dx) < r8 && bc_abs64(dy) < r8 && 3u * h->r_eq > o->r_eq) continue; /* concentric */
+            h->thr = thr;
+            /* within BC_HOLE_GAP px of its container's box (a panel's edge): that edge is in the hole's
+             * edge windows and pulls its outline (0.02-0.024 px at 5-6 px): merged, not trusted
+             * (bc_measure_sphere) */
+            if (h->x0 < (uint32_t)o->x0 + BC_HOLE_GAP || (uint32_t)h->x1 + BC_HOLE_GAP > o->x1 ||
+                h->y0 < (uint32_t)o->y0 + BC_HOLE_GAP || (uint32_t)h->y1 + BC_HOLE_GAP > o->y1)
+                h->near_edge = 1;
+            ws->found[i++] = *h;
+        }
+        ws->nfound = i;
+    }
+    return BC_OK;
+}
+
 /* The dim pass: the frame's polarity again on the dim thresholds (tile_thr3);
  * label_pass keeps only the blobs that meet no box of an object found before
  * (the dim objects), with BC_POL_DIM in their polarity. */
 static int dim_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4])
 {
     return label_pass(f, p, ws, roi, (int)(ws->polarity | BC_POL_DIM), ws->tile_thr3,
-                      ws->polarity == BC_POL_BRIGHT ? 0u : (f->bits == 8 ? 255u : 65535u), 0u);
+                      ws->polarity == BC_POL_BRIGHT ? 0u : (f->bits == 8 ? 255u : 65535u), 0u, 0u);
 }
 
 int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
@@ -459,10 +573,18 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     ws->label_overflow = ws->flat = ws->other = ws->dim = 0;
     go = bc_set_thresholds(f, p, ws, roi, &xm, &tt);
     if (go <= 0) return go; /* an error, or nothing can be foreground */
-    BC_TRY(label_pass(f, p, ws, roi, ws->polarity, ws->local ? ws->tile_thr : NULL, xm, tt));
+    BC_TRY(label_pass(f, p, ws, roi, ws->polarity, ws->local ? ws->tile_thr : NULL, xm, tt, 0u));
     if (ws->other)
         BC_TRY(label_pass(f, p, ws, roi, BC_POL_OTHER(ws->polarity), ws->tile_thr2,
-                          ws->polarity == BC_POL_BRIGHT ? (f->bits == 8 ? 255u : 65535u) : 0u, 0u));
-    if (ws->dim) BC_TRY(dim_pass(f, p, ws, roi));
+                          ws->polarity == BC_POL_BRIGHT ? (f->bits == 8 ? 255u : 65535u) : 0u, 0u, 0u));
+    if (ws->other) inside_spheres(ws);
+    if (!p->det.threshold) BC_TRY(hole_pass(f, p, ws));
+    if (bc_dim_thresholds(f, ws, roi)) BC_TRY(dim_pass(f, p, ws, roi));
+    {
+        uint32_t j, k = 0;
+        for (j = 0; j < ws->nfound; j++) /* the fragments that gave way (fragments_give_way) */
+            if (!ws->found[j].gone) ws->found[k++] = ws->found[j];
+        ws->nfound = k;
+    }
     return BC_OK;
 }

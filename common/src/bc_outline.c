@@ -19,7 +19,7 @@
 #define RAY_HALF_Q16 ((int64_t)3 * BC_Q16_ONE) /* coarse window half width: 3 px */
 #define RAY_SAMPLES 13u                        /* 6 px at 0.5 px              */
 
-#define is_fg(v, ws, x, y, pol) bc_is_fg_pol((ws), (v), (x), (y), (pol))
+#define is_fg(v, ws, x, y, o) bc_is_fg_blob((ws), (v), (x), (y), (o)->polarity, (o)->thr)
 
 /* Distance (Q16) along unit direction d (Q30) from c to the line x = bound.
  * |bound - c| < 2^30 (Q16 of < 16384 px), so the shifted numerator is < 2^60. */
@@ -73,7 +73,7 @@ int bc_ray_setup(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *
         for (t = tmax; t >= 0; t -= BC_Q16_ONE, x -= sx, y -= sy) {
             int32_t ix = (int32_t)(x >> 16), iy = (int32_t)(y >> 16);
             if (x < 0 || y < 0 || ix >= (int32_t)f->width || iy >= (int32_t)f->height) continue;
-            if (is_fg(bc_frame_px(f, (uint32_t)ix, (uint32_t)iy), ws, ix, iy, b->polarity)) {
+            if (is_fg(bc_frame_px(f, (uint32_t)ix, (uint32_t)iy), ws, ix, iy, b)) {
                 if (t == tmax) return BC_ERR_NOT_FOUND; /* starts inside another blob */
                 tc = t + BC_Q16_ONE / 2;
                 break;
@@ -138,7 +138,7 @@ int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_
                 uint32_t x = b->x0 + (i - 1u) * cell + cell / 2u, y = b->y0 + (j - 1u) * cell + cell / 2u;
                 if (x > b->x1) x = b->x1;
                 if (y > b->y1) y = b->y1;
-                if (is_fg(bc_frame_px(f, x, y), ws, (int32_t)x, (int32_t)y, b->polarity)) v = 1u;
+                if (is_fg(bc_frame_px(f, x, y), ws, (int32_t)x, (int32_t)y, b)) v = 1u;
             }
             g[j * gw + i] = v;
         }
@@ -238,6 +238,7 @@ int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_
     d->cell = (uint16_t)cell;
     d->second_q8 = (uint16_t)(second * 256u / best);
     d->polarity = b->polarity;
+    d->thr = b->thr;
     return BC_OK;
 }
 
@@ -261,7 +262,7 @@ int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d
             /* off the frame inside the disc's reach: the sphere is cut by the
              * border; farther out the ray followed a stem off the frame */
             return t < reach ? BC_ERR_BOUNDS : BC_ERR_NOT_FOUND;
-        if (!is_fg(bc_frame_px(f, (uint32_t)ix, (uint32_t)iy), ws, ix, iy, d->polarity)) {
+        if (!is_fg(bc_frame_px(f, (uint32_t)ix, (uint32_t)iy), ws, ix, iy, d)) {
             int e;
             if (t == 0) return BC_ERR_NOT_FOUND; /* the seed is not inside */
             e = ray_window(f, d->cx, d->cy, c, s, t - BC_Q16_ONE / 2, k, r);

@@ -633,6 +633,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     ws->trace_n = (uint32_t)n;
     if (bc_hollow_is_one(f, b, s)) {
         s->flags &= ~(uint32_t)BC_FLAG_MERGED;
+        if (b->near_edge) s->flags |= BC_FLAG_MERGED;
         return BC_OK;
     }
     if (((b->flags & BC_FLAG_MERGED) ||
@@ -647,6 +648,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
         fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, &t);
         ws->trace_n = (uint32_t)n;
     }
+    if (b->near_edge) s->flags |= BC_FLAG_MERGED;
     return BC_OK;
 }
 

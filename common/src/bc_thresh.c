@@ -646,8 +646,84 @@ int bc_set_thresholds(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
             noise_tiles(ws, med, shift, full);
         /* objects of the other polarity, where some sample stands out of its tile on that side */
         if (p->det.polarity == BC_POL_AUTO && other_tiles(ws, med, shift, full)) ws->other = 1;
-        /* dim objects of the frame's polarity, below a threshold a quarter of the way to the bright class */
-        if (two_classes) (void)dim_tiles(f, ws, roi, med, shift, full);
+        /* dim objects of the frame's polarity, below a threshold a quarter of the way to the bright class:
+         * searched after the first passes (bc_dim_thresholds) */
+        if (two_classes) ws->dim = 2u;
     }
     return 1;
 }
+
+/* The tiles' histograms again (ws->tile_hist), of the sparse samples outside every object found so far, their
+ * boxes widened by BC_DIM_MARGIN px (the blur's skirt): a tile beside a large object (a bright panel, a near
+ * sphere) then has its background for its median, not the object's level, and a dim sphere beside it stands
+ * out of it. A sample row's excluded columns are marked in one byte per sample (at most BC_MAX_WIDTH /
+ * BC_HIST_STEP + 1), from the boxes that meet the row; counts a subset of the first histograms' (< 2^16). */
+#define BC_DIM_MARGIN 4u
+static void tile_hists_outside(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4], uint32_t shift)
+{
+    uint8_t out[BC_MAX_WIDTH / BC_HIST_STEP + 1u];
+    const uint32_t ncols = (roi[2] - roi[0] + BC_HIST_STEP - 1u) / BC_HIST_STEP;
+    uint32_t x, y, j, c;
+    bc_memset(ws->tile_hist, 0, sizeof ws->tile_hist);
+    for (y = roi[1]; y < roi[3]; y += BC_HIST_STEP) {
+        uint16_t *th = ws->tile_hist[(size_t)((y - roi[1]) / ws->tile_h) * BC_TILES];
+        bc_memset(out, 0, ncols);
+        for (j = 0; j < ws->nfound; j++) {
+            const bc_blob_info *o = &ws->found[j];
+            uint32_t x0, x1, c0, c1;
+            if (y + BC_DIM_MARGIN < o->y0 || y > (uint32_t)o->y1 + BC_DIM_MARGIN) continue;
+            x0 = o->x0 > roi[0] + BC_DIM_MARGIN ? o->x0 - BC_DIM_MARGIN : roi[0];
+            x1 = (uint32_t)o->x1 + BC_DIM_MARGIN;
+            c0 = (x0 - roi[0] + BC_HIST_STEP - 1u) / BC_HIST_STEP; /* the first sample at or after x0 */
+            c1 = x1 < roi[2] ? (x1 - roi[0]) / BC_HIST_STEP : ncols - 1u;
+            if (c0 <= c1) bc_memset(out + c0, 1, c1 - c0 + 1u);
+        }
+        for (x = roi[0], c = 0; x < roi[2]; x += BC_HIST_STEP, c++) {
+            uint32_t b;
+            if (out[c]) continue;
+            b = bc_frame_px(f, x, y) >> shift;
+            th[((x - roi[0]) / ws->tile_w) * 256u + (b > 255u ? 255u : b)]++;
+        }
+    }
+}
+
+int bc_dim_thresholds(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4])
+{
+    uint32_t med[BC_TILES * BC_TILES], shift = (uint32_t)f->bits - 8u, full = (f->bits == 8) ? 255u : 65535u;
+    uint64_t thi, tlo;
+    if (ws->dim != 2u) return 0;
+    ws->dim = 0;
+    tile_hists_outside(f, ws, roi, shift);
+    tile_medians(ws, (k_sigma_q8(ws->noise_q8) + 255u) >> 8, med, &thi, &tlo);
+    return dim_tiles(f, ws, roi, med, shift, full);
+}
+
+/* A hole's threshold (bc_find_blobs' hole pass): the level of object o's own samples (every
+ * BC_HOLE_STEP-th pixel of every BC_HOLE_STEP-th row of its box that is its foreground; ws->hist, 8-bit
+ * bins), its median m, and a step beyond it towards the other polarity of K sigma of the frame's noise, or
+ * twice the distance from m to the samples' quartile on that side when that is further (the object's own
+ * shading and gradient: a panel lit from one side). Returns 0 when the object has fewer than 64 samples or
+ * the step leaves the data's range. Counts < 2^22 (a box of at most 2^26 px over 16), Q8 < 2^16. */
+#define BC_HOLE_STEP 4u
+int bc_hole_threshold(const bc_frame *f, bc_workspace *ws, const bc_blob_info *o, uint32_t *thr)
+{
+    uint32_t x, y, v, shift = (uint32_t)f->bits - 8u, full = (f->bits == 8) ? 255u : 65535u, n = 0, c;
+    uint32_t m, q, step;
+    const int hole_bright = BC_POL_OF(o->polarity) == BC_POL_DARK;
+    bc_memset(ws->hist, 0, sizeof ws->hist);
+    for (y = o->y0; y <= o->y1; y += BC_HOLE_STEP)
+        for (x = o->x0; x <= o->x1; x += BC_HOLE_STEP) {
+            v = bc_frame_px(f, x, y);
+            if (!bc_is_fg_pol(ws, v, (int32_t)x, (int32_t)y, o->polarity)) continue;
+            v >>= shift;
+            ws->hist[v > 255u ? 255u : v]++;
+            n++;
+        }
+    if (n < 64u) return 0;
+    m = hist_quantile_q8(ws->hist, n / 2u, shift == 0u, 0);
+    q = hist_quantile_q8(ws->hist, hole_bright ? n - n / 10u : n / 10u, shift == 0u, 0);
+    c = k_sigma_q8(ws->noise_q8);
+    step = c + (m > q ? m - q : q - m);
+    return noise_step(m, ws->noise_q8, step, hole_bright, shift, full, thr);
+}
+

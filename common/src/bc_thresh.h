@@ -21,4 +21,15 @@ void bc_roi_of(const bc_frame *f, const bc_params *p, uint32_t r[4]);
 int bc_set_thresholds(const bc_frame *f, const bc_params *p, bc_workspace *ws, const uint32_t roi[4], uint32_t *xm,
                       uint32_t *tt);
 
+/* After the first passes (objects of the frame's polarity and of the other), when the frame has two classes
+ * (bc_set_thresholds left ws->dim 2): the dim thresholds (ws->tile_thr3) from the tiles' backgrounds outside
+ * the objects found, and ws->dim 1 when a plateau only they find exists. Returns ws->dim. Overwrites
+ * ws->tile_hist. */
+int bc_dim_thresholds(const bc_frame *f, bc_workspace *ws, const uint32_t roi[4]);
+
+/* The threshold (frame DN, foreground as the other polarity's) of holes in object o: objects of the other
+ * polarity inside it, measured against its own level. Returns 1, or 0 when it has too few samples or no
+ * value can be such a hole. Overwrites ws->hist. */
+int bc_hole_threshold(const bc_frame *f, bc_workspace *ws, const bc_blob_info *o, uint32_t *thr);
+
 #endif

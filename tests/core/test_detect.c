@@ -802,6 +802,145 @@ static void test_dim_disc_among_bright(void **st)
     }
 }
 
+/* A bright panel (170 DN above a 30-DN background, the frame's middle third, top to bottom) with six dark
+ * spheres in front of it and six dim bright ones beside it (40 DN: under a quarter of the panel's contrast).
+ * The dark ones stand out of the panel by 140 DN but not of the background (the other polarity's thresholds
+ * keep to it): they are the panel's holes, found on the panel's own level. The dim ones are found on the
+ * background measured outside the panel (a tile beside it has the panel's level for its median otherwise).
+ * Every sphere is found and measured; the panel is reported and flagged. */
+static void test_panel_holes_and_dim_beside(void **st)
+{
+    int bits;
+    (void)st;
+    for (bits = 8; bits <= 12; bits += 4) {
+        bcr_scene s, d;
+        tr_frame fr, fd;
+        bc_params p;
+        tr_stats t;
+        int i, x, y, dark = 0;
+        const double sc = bits == 8 ? 1.0 : 16.0;
+        const int x0 = 330, x1 = 1050; /* the panel: columns 1 and 2 of the grid */
+        grid_scene(&s, 1500, 0, 15, 30, 12, 11);
+        s.bits = bits;
+        s.bg = 30 * sc;
+        s.fg = 70 * sc;
+        s.noise = 2 * sc;
+        d = s;
+        d.bg = 200 * sc;
+        d.fg = 60 * sc;
+        d.nspheres = 0;
+        for (i = 0; i < 12; i++)
+            if (i % 4 == 1 || i % 4 == 2) d.s[d.nspheres++] = s.s[i];
+        s.nspheres = 0;
+        for (i = 0; i < 12; i++)
+            if (i % 4 == 0 || i % 4 == 3) s.s[s.nspheres++] = s.s[i];
+        tr_render(&s, &fr);
+        tr_render(&d, &fd);
+        for (y = 0; y < s.cam.height; y++)
+            for (x = x0; x < x1; x++) {
+                const size_t bpp = bits > 8 ? 2u : 1u, o = (size_t)y * fr.f.stride + (size_t)x * bpp;
+                memcpy((uint8_t *)fr.buf + o, (const uint8_t *)fd.buf + o, bpp);
+            }
+        free(fd.buf);
+        for (i = 0; i < d.nspheres; i++) s.s[s.nspheres++] = d.s[i];
+        tr_params(&s, &p, BC_CORR_EXACT);
+        assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+        free(fr.buf);
+        t = tr_compare(&s, &res);
+        for (i = 0; i < (int)res.count; i++) dark += res.s[i].polarity == BC_POL_DARK;
+        print_message("panel, %d-bit: frame %s, dim pass %u, %u found (%d dark), matched %d rms %.4f worst %.4f "
+                      "trusted worst %.4f flagged %d imprecise %d\n",
+                      bits, res.polarity == BC_POL_DARK ? "dark" : "bright", ws.dim, res.count, dark, t.matched,
+                      t.rms, t.worst, t.worst_trusted, t.flagged, t.imprecise);
+        assert_int_equal(res.count, 13); /* the twelve and the panel */
+        assert_int_equal(dark, 6);
+        assert_int_equal(t.matched, 12);
+        assert_int_equal(t.flagged, 1); /* the panel: truncated, not an ellipse */
+        assert_int_equal(ws.dim, 1);
+        /* the dim ones are imprecise (40 DN at 2 DN of noise: 1 sigma 0.014-0.018 px, within 2 sigma here) */
+        assert_true(t.worst <= 0.06);
+        assert_true(t.worst_trusted <= 0.02);
+    }
+}
+
+/* What lies inside a sphere is no sphere, and a hole near its panel's edge is not trusted (a review's
+ * cases). (1) A bright sphere of 200 px radius with three dark reflections (r 8-20 px, 100 DN below it):
+ * the sphere's blob spans 4 sigma of its moments along x and y like any filled ellipse, so it is not
+ * searched for holes, and nothing dark is reported. (2) A dark sphere in front of a bright panel with a
+ * lit spot of 10 px radius inside it: the sphere is found (the spot gives way), the spot is not reported.
+ * (3) A dark sphere 5 px from the panel's corner edges, whose edges the panel pulls by 0.02 px: flagged. */
+static void test_nothing_inside_a_sphere(void **st)
+{
+    bcr_scene s, c;
+    tr_frame fr, fd;
+    bc_params p;
+    uint32_t i, dark = 0, trusted_bright = 0;
+    int x, y;
+    (void)st;
+    /* (1) */
+    vga_scene(&s, 1500);
+    s.bg = 30;
+    s.fg = 200;
+    s.noise = 1;
+    tr_place(&s, 320, 240, 1500, 200);
+    c = s;
+    c.bg = 100;
+    c.fg = 0; /* adds -100 inside its discs */
+    c.noise = 0;
+    c.nspheres = 0;
+    tr_place(&c, 250, 200, 1500, 20);
+    tr_place(&c, 400, 230, 1500, 12);
+    tr_place(&c, 330, 330, 1500, 8);
+    render_sum(&s, &c, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    for (i = 0; i < res.count; i++) dark += res.s[i].polarity == BC_POL_DARK;
+    print_message("a sphere with three dark reflections: %u found, %u dark\n", res.count, dark);
+    assert_int_equal(dark, 0);
+    /* (2) and (3): a panel at x 100-540, y 60-420 (200 DN on 30); a dark sphere (r 40) with a lit spot, and a
+     * dark sphere (r 20) 5 px inside the panel's top-left corner */
+    vga_scene(&s, 1500);
+    s.bg = 200;
+    s.fg = 40;
+    s.noise = 1;
+    tr_place(&s, 380, 250, 1500, 40);
+    tr_place(&s, 125.3, 85.6, 1500, 20);
+    c = s;
+    c.bg = 0;
+    c.fg = 150; /* the spot: 40 + 150 DN */
+    c.noise = 0;
+    c.nspheres = 0;
+    tr_place(&c, 392, 238, 1500, 10);
+    render_sum(&s, &c, &fr);
+    s.bg = 30;
+    s.nspheres = 0;
+    tr_render(&s, &fd);
+    for (y = 0; y < s.cam.height; y++)
+        for (x = 0; x < s.cam.width; x++)
+            if (x < 100 || x >= 540 || y < 60 || y >= 420) ((uint8_t *)fr.buf)[(size_t)y * fr.f.stride + (size_t)x] =
+                    ((const uint8_t *)fd.buf)[(size_t)y * fd.f.stride + (size_t)x];
+    free(fd.buf);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    dark = 0;
+    for (i = 0; i < res.count; i++) {
+        const double u = res.s[i].u / 65536.0, v = res.s[i].v / 65536.0;
+        print_message("  %s at %.2f %.2f flags 0x%x\n", res.s[i].polarity == BC_POL_DARK ? "dark" : "bright", u, v,
+                      res.s[i].flags);
+        if (res.s[i].polarity == BC_POL_DARK) {
+            dark++;
+            if (hypot(u - 380, v - 250) < 2) assert_true(fabs(u - 380) < 0.02 && fabs(v - 250) < 0.02);
+            if (hypot(u - 125.3, v - 85.6) < 2) assert_true(res.s[i].flags & BC_FLAG_MERGED);
+        } else if (!(res.s[i].flags & ~BC_FLAGS_INFO))
+            trusted_bright++;
+    }
+    print_message("a panel with a lit-spot sphere and a corner one: %u found, %u dark, %u bright trusted\n",
+                  res.count, dark, trusted_bright);
+    assert_int_equal(dark, 2);
+    assert_int_equal(trusted_bright, 0);
+}
+
 /* An elongated blob (a streak, a spot of glare: axes 24 and 10 px) fits an
  * ellipse well but is no sphere's image near the centre of a 1500 px lens
  * (a/b there is 1.0): with the camera, model_mismatch, not trusted; the
@@ -1219,6 +1358,8 @@ int main(void)
         cmocka_unit_test(test_uneven_backlight),
         cmocka_unit_test(test_small_dim_spheres_on_large_frame),
         cmocka_unit_test(test_dim_disc_among_bright),
+        cmocka_unit_test(test_panel_holes_and_dim_beside),
+        cmocka_unit_test(test_nothing_inside_a_sphere),
         cmocka_unit_test(test_noise_is_measured),
         cmocka_unit_test(test_both_polarities),
         cmocka_unit_test(test_elongated_blob_is_not_a_sphere),

@@ -43,6 +43,8 @@ extern "C" {
 #endif
 #define BC_MAX_RADIUS_PX 1000u /* largest sphere image radius          */
 #define BC_MIN_RADIUS_PX 4u    /* smallest sphere image radius         */
+#define BC_HOLE_MIN_R 16u      /* objects searched for holes: r_eq px  */
+#define BC_HOLE_GAP 9u         /* holes nearer their object's box: merged */
 #define BC_MAX_PROFILE 512u    /* size of the edge-window scratch      */
 #define BC_EDGE_WIN 15         /* pixels of the 1D edge window (+-7 px) */
 #define BC_ROW_STEP 2u         /* detection scans every 2nd row        */
@@ -72,7 +74,8 @@ int bc_frame_check(const bc_frame *f);
 enum bc_polarity { BC_POL_AUTO = 0, BC_POL_BRIGHT = 1, BC_POL_DARK = 2 };
 #define BC_POL_OTHER(p) (3 - (p)) /* bright <-> dark */
 #define BC_POL_DIM 4u             /* with a blob's polarity: found on the dim thresholds (tile_thr3) */
-#define BC_POL_OF(p) ((p) & 3)    /* the polarity without BC_POL_DIM */
+#define BC_POL_HOLE 8u            /* ... found inside an object of the other polarity, on its own threshold (thr) */
+#define BC_POL_OF(p) ((p) & 3)    /* the polarity without BC_POL_DIM or BC_POL_HOLE */
 #define BC_THR_NONE 0xFFFFFFFFu   /* a tile threshold no value passes (bc_workspace.tile_thr2) */
 enum bc_correction { BC_CORR_NONE = 0, BC_CORR_POLY = 1, BC_CORR_EXACT = 2 };
 
@@ -233,8 +236,15 @@ typedef struct bc_blob_info {
     uint16_t r_eq;           /* sqrt(area / pi), px                       */
     uint16_t px, py;         /* one pixel of the blob (its first run's start) */
     uint16_t nrays;          /* rays to cast                              */
-    uint8_t polarity;        /* the blob's: enum bc_polarity, | BC_POL_DIM when found on the dim thresholds */
+    uint8_t polarity;        /* the blob's: enum bc_polarity, | BC_POL_DIM when found on the dim thresholds,
+                                | BC_POL_HOLE inside another object (a sphere in front of a panel)        */
+    uint32_t thr;            /* BC_POL_HOLE: its own threshold, frame DN (foreground as its polarity's) */
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
+    uint8_t near_edge;       /* a hole within BC_HOLE_GAP px of its container's box: its sphere is
+                                merged whatever its outline (bc_measure_sphere)                    */
+    uint8_t gone;            /* a fragment of a blob found after it: removed (bc_find_blobs)        */
+    uint8_t container;       /* large and not one ellipse's blob (its area under 0.95 of the filled
+                                ellipse of its second moments, or elongated): searched for holes   */
     uint8_t merged_by_area;  /* MERGED from the area against the second moments alone (a hole: the lit
                                 centre of a dark sphere above the threshold; or a neighbour joined):
                                 bc_measure_sphere clears it when the outline fits one ellipse cleanly */
@@ -248,6 +258,7 @@ typedef struct bc_disc {
     uint16_t second_q8; /* largest value outside the disc / the disc's, Q8:
                            another disc as large as this one gives ~256      */
     uint8_t polarity;   /* the blob's (bc_blob_info.polarity)                 */
+    uint32_t thr;       /* the blob's (bc_blob_info.thr)                      */
 } bc_disc;
 
 /* One ray of the outline search: n samples at o + j * d, j = 0..n-1. */
@@ -390,6 +401,14 @@ static inline int bc_is_fg_pol(const bc_workspace *ws, uint32_t v, int32_t x, in
         if (t == BC_THR_NONE) return 0;
     }
     return (other ? pol : ws->polarity) == BC_POL_DARK ? v <= t : v > t;
+}
+
+/* Foreground of a blob of polarity pol and threshold thr (bc_blob_info): a hole's own threshold, else
+ * bc_is_fg_pol. */
+static inline int bc_is_fg_blob(const bc_workspace *ws, uint32_t v, int32_t x, int32_t y, int pol, uint32_t thr)
+{
+    if ((uint32_t)pol & BC_POL_HOLE) return BC_POL_OF(pol) == BC_POL_DARK ? v <= thr : v > thr;
+    return bc_is_fg_pol(ws, v, x, y, pol);
 }
 
 /* Foreground of the frame's polarity (bc_is_fg_pol). */
