@@ -484,29 +484,51 @@ static int label_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     return BC_OK;
 }
 
-/* A blob of the other polarity inside a sphere's blob (one of at least BC_HOLE_MIN_R px that is no
- * container: its box an ellipse's) is the sphere's reflection or glint, found where the sphere covers whole
- * tiles and the other side's tiles take its level for their background: it gives way (gone). Inside: its
- * centroid nearer the sphere's than the difference of their radii r_eq (Q16 differences < 2^30, squares
- * >> 8 of values >> 4: < 2^52). */
+/* A blob inside a sphere's blob (one of at least BC_HOLE_MIN_R px that is no container: its box an
+ * ellipse's) is the sphere's reflection, glint or print, no sphere: of the other polarity, found where the
+ * sphere covers whole tiles and the other side's tiles take its level for their background; of the sphere's
+ * own, the inside of a ring on it (a ring light's highlight, a printed O) that the ring parts from the rest.
+ * It gives way (gone). Inside: its centroid nearer the sphere's than the difference of their radii r_eq (Q16
+ * differences < 2^30, squares >> 8 of values >> 4: < 2^52). A concentric hole the hole pass did not keep
+ * (gone 2) still takes what lies inside it. */
 static void inside_spheres(bc_workspace *ws)
 {
     uint32_t j, k;
     for (j = 0; j < ws->nfound; j++) {
         const bc_blob_info *o = &ws->found[j];
-        if (o->container || o->r_eq < BC_HOLE_MIN_R || ((uint32_t)o->polarity & (BC_POL_DIM | BC_POL_HOLE)) ||
-            BC_POL_OF(o->polarity) != ws->polarity)
-            continue;
+        if ((o->container && o->gone != 2u) || o->gone == 1u || o->r_eq < BC_HOLE_MIN_R) continue;
         for (k = 0; k < ws->nfound; k++) {
             bc_blob_info *q = &ws->found[k];
             int64_t dx, dy, dr;
-            if (q->gone || BC_POL_OF(q->polarity) == ws->polarity || q->r_eq >= o->r_eq) continue;
+            if (k == j || q->gone || q->r_eq >= o->r_eq) continue;
             dx = ((int64_t)q->cx - o->cx) >> 4;
             dy = ((int64_t)q->cy - o->cy) >> 4;
             dr = ((int64_t)o->r_eq - q->r_eq) << 12;
             if (dx * dx + dy * dy < dr * dr) q->gone = 1;
         }
     }
+}
+
+/* Whether the ground about hole h is its container's alone: 16 points on a circle BC_HOLE_GAP px beyond the
+ * hole's radius, each the mean of its 3 x 3 pixels (noise sigma / 3), spread by no more than K sigma of the
+ * frame's noise. Another edge there (a panel's, a seam between two panels, another object) is in the
+ * hole's edge windows and pulls its outline (0.02-0.04 px at 4-6 px). Points off the frame count as such an
+ * edge. Directions: cos and sin of k 22.5 degrees, Q8; positions Q16 (< 2^30). */
+static int hole_ground_even(const bc_frame *f, const bc_workspace *ws, const bc_blob_info *h)
+{
+    static const int16_t c8[16] = {256,  237,  181,  98,  0, -98, -181, -237,
+                                   -256, -237, -181, -98, 0, 98,  181,  237};
+    const int64_t r = ((int64_t)h->r_eq + BC_HOLE_GAP) * BC_Q16_ONE;
+    const uint64_t noise = ((uint64_t)ws->noise_q8 << ((uint32_t)f->bits - 8u)) >> 8; /* frame DN */
+    int32_t lo = 0x7FFFFFFF, hi = -1;
+    uint32_t k;
+    for (k = 0; k < 16u; k++) {
+        const int32_t v = bc_level3(f, h->cx + r * c8[k] / 256, h->cy + r * c8[(k + 12u) % 16u] / 256);
+        if (v < 0) return 0;
+        if (v < lo) lo = v;
+        if (v > hi) hi = v;
+    }
+    return (uint64_t)(hi - lo) <= (uint64_t)BC_NOISE_K * (noise ? noise : 1u);
 }
 
 /* The hole pass: in each container (bc_blob_info.container) found so far, objects of the other polarity
@@ -537,13 +559,15 @@ static int hole_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws)
             bc_blob_info *h = &ws->found[k];
             const int64_t dx = (int64_t)h->cx - o->cx, dy = (int64_t)h->cy - o->cy;
             const uint64_t r8 = (uint64_t)o->r_eq * BC_Q16_ONE / 8u;
-            if (bc_abs64(dx) < r8 && bc_abs64(dy) < r8 && 3u * h->r_eq > o->r_eq) continue; /* concentric */
+            if (bc_abs64(dx) < r8 && bc_abs64(dy) < r8 && 3u * h->r_eq > o->r_eq)
+                h->gone = 2; /* concentric: not kept, but what lies inside it goes too (inside_spheres) */
             h->thr = thr;
-            /* within BC_HOLE_GAP px of its container's box (a panel's edge): that edge is in the hole's
-             * edge windows and pulls its outline (0.02-0.024 px at 5-6 px): merged, not trusted
-             * (bc_measure_sphere) */
+            /* within BC_HOLE_GAP px of its container's box (a panel's edge), or another edge about it
+             * (hole_ground_even): that edge is in the hole's edge windows and pulls its outline
+             * (0.02-0.024 px at 5-6 px): merged, not trusted (bc_measure_sphere) */
             if (h->x0 < (uint32_t)o->x0 + BC_HOLE_GAP || (uint32_t)h->x1 + BC_HOLE_GAP > o->x1 ||
-                h->y0 < (uint32_t)o->y0 + BC_HOLE_GAP || (uint32_t)h->y1 + BC_HOLE_GAP > o->y1)
+                h->y0 < (uint32_t)o->y0 + BC_HOLE_GAP || (uint32_t)h->y1 + BC_HOLE_GAP > o->y1 ||
+                !hole_ground_even(f, ws, h))
                 h->near_edge = 1;
             ws->found[i++] = *h;
         }
@@ -577,9 +601,10 @@ int bc_find_blobs(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     if (ws->other)
         BC_TRY(label_pass(f, p, ws, roi, BC_POL_OTHER(ws->polarity), ws->tile_thr2,
                           ws->polarity == BC_POL_BRIGHT ? (f->bits == 8 ? 255u : 65535u) : 0u, 0u, 0u));
-    if (ws->other) inside_spheres(ws);
+    inside_spheres(ws);
     if (!p->det.threshold) BC_TRY(hole_pass(f, p, ws));
     if (bc_dim_thresholds(f, ws, roi)) BC_TRY(dim_pass(f, p, ws, roi));
+    inside_spheres(ws); /* again: the holes' and the dim spheres' insides */
     {
         uint32_t j, k = 0;
         for (j = 0; j < ws->nfound; j++) /* the fragments that gave way (fragments_give_way) */

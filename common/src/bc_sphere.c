@@ -566,18 +566,6 @@ static int measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     return 1;
 }
 
-/* The mean of the 3 x 3 pixels about (x, y) (Q16 px, rounded), DN; -1 when
- * they are not all in the frame. Sums < 9 x 2^16. */
-static int32_t level3(const bc_frame *f, int64_t xq, int64_t yq)
-{
-    int64_t x = (xq + BC_Q16_ONE / 2) >> 16, y = (yq + BC_Q16_ONE / 2) >> 16;
-    uint32_t sum = 0, i, j;
-    if (x < 1 || y < 1 || x + 1 >= (int64_t)f->width || y + 1 >= (int64_t)f->height) return -1;
-    for (j = 0; j < 3; j++)
-        for (i = 0; i < 3; i++) sum += bc_frame_px(f, (uint32_t)x - 1u + i, (uint32_t)y - 1u + j);
-    return (int32_t)(sum / 9u);
-}
-
 /* Whether a blob merged for its area alone is one sphere after all: its
  * outline (found inwards from the box, so a hole does not reach it) fits one
  * ellipse cleanly, whole, and that ellipse holds at least the blob's area (a
@@ -600,10 +588,10 @@ int bc_hollow_is_one(const bc_frame *f, const bc_blob_info *b, const bc_sphere *
         return 0;
     ell = ((int64_t)(s->ellipse.a >> 8) * (s->ellipse.b >> 8)) * 355 / 113;
     if (ell < (int64_t)b->area * BC_Q16_ONE) return 0;
-    vc = level3(f, s->ellipse.cx, s->ellipse.cy);
+    vc = bc_level3(f, s->ellipse.cx, s->ellipse.cy);
     if (vc < 0) return 0;
     for (k = 0; k < 4; k++) {
-        int32_t v = level3(f, s->ellipse.cx + (k == 0 ? r : k == 1 ? -r : 0),
+        int32_t v = bc_level3(f, s->ellipse.cx + (k == 0 ? r : k == 1 ? -r : 0),
                            s->ellipse.cy + (k == 2 ? r : k == 3 ? -r : 0));
         if (v >= 0) out[n++] = v;
     }

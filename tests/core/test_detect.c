@@ -864,11 +864,13 @@ static void test_panel_holes_and_dim_beside(void **st)
 }
 
 /* What lies inside a sphere is no sphere, and a hole near its panel's edge is not trusted (a review's
- * cases). (1) A bright sphere of 200 px radius with three dark reflections (r 8-20 px, 100 DN below it):
- * the sphere's blob spans 4 sigma of its moments along x and y like any filled ellipse, so it is not
- * searched for holes, and nothing dark is reported. (2) A dark sphere in front of a bright panel with a
- * lit spot of 10 px radius inside it: the sphere is found (the spot gives way), the spot is not reported.
- * (3) A dark sphere 5 px from the panel's corner edges, whose edges the panel pulls by 0.02 px: flagged. */
+ * cases). (1) A bright sphere of 200 px radius with three dark reflections (r 8-20 px, 100 DN below it)
+ * and a dark printed ring (r 11-18): the sphere's blob spans 4 sigma of its moments along x and y like any
+ * filled ellipse, so it is not searched for holes, and nothing inside it is reported (the ring's bright
+ * inside included). (2) A dark sphere in front of a bright panel with a
+ * lit spot of 10 px radius inside it: the sphere is found (the spot gives way), the spot is not reported;
+ * a second panel overlaps the first 6 px beside it, and the seam's edge in its edge windows flags it. (3) A
+ * dark sphere 5 px from the panel's corner edges, whose edges the panel pulls by 0.02 px: flagged. */
 static void test_nothing_inside_a_sphere(void **st)
 {
     bcr_scene s, c;
@@ -891,13 +893,25 @@ static void test_nothing_inside_a_sphere(void **st)
     tr_place(&c, 250, 200, 1500, 20);
     tr_place(&c, 400, 230, 1500, 12);
     tr_place(&c, 330, 330, 1500, 8);
+    tr_place(&c, 230, 320, 1500, 18); /* a printed ring: r 18 less its inside r 11, added back below */
     render_sum(&s, &c, &fr);
+    c.bg = 0;
+    c.fg = 100;
+    c.nspheres = 0;
+    tr_place(&c, 230, 320, 1500, 11);
+    tr_render(&c, &fd);
+    for (i = 0; i < (uint32_t)(s.cam.width * s.cam.height); i++) {
+        const int v = ((uint8_t *)fr.buf)[i] + ((const uint8_t *)fd.buf)[i];
+        ((uint8_t *)fr.buf)[i] = (uint8_t)(v > 255 ? 255 : v);
+    }
+    free(fd.buf);
     tr_params(&s, &p, BC_CORR_EXACT);
     assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
     free(fr.buf);
     for (i = 0; i < res.count; i++) dark += res.s[i].polarity == BC_POL_DARK;
-    print_message("a sphere with three dark reflections: %u found, %u dark\n", res.count, dark);
+    print_message("a sphere with three dark reflections and a printed ring: %u found, %u dark\n", res.count, dark);
     assert_int_equal(dark, 0);
+    assert_int_equal(res.count, 1); /* the ring's inside, bright and parted from the sphere by it, is none */
     /* (2) and (3): a panel at x 100-540, y 60-420 (200 DN on 30); a dark sphere (r 40) with a lit spot, and a
      * dark sphere (r 20) 5 px inside the panel's top-left corner */
     vga_scene(&s, 1500);
@@ -918,8 +932,11 @@ static void test_nothing_inside_a_sphere(void **st)
     tr_render(&s, &fd);
     for (y = 0; y < s.cam.height; y++)
         for (x = 0; x < s.cam.width; x++)
-            if (x < 100 || x >= 540 || y < 60 || y >= 420) ((uint8_t *)fr.buf)[(size_t)y * fr.f.stride + (size_t)x] =
+            if (x < 100 || x >= 540 || y < 60 || y >= 420)
+                ((uint8_t *)fr.buf)[(size_t)y * fr.f.stride + (size_t)x] =
                     ((const uint8_t *)fd.buf)[(size_t)y * fd.f.stride + (size_t)x];
+            else if (x >= 426) /* a second panel, 15 DN darker, overlapping: its seam 6 px from the spotted one */
+                ((uint8_t *)fr.buf)[(size_t)y * fr.f.stride + (size_t)x] -= 15;
     free(fd.buf);
     assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
     free(fr.buf);
@@ -930,7 +947,8 @@ static void test_nothing_inside_a_sphere(void **st)
                       res.s[i].flags);
         if (res.s[i].polarity == BC_POL_DARK) {
             dark++;
-            if (hypot(u - 380, v - 250) < 2) assert_true(fabs(u - 380) < 0.02 && fabs(v - 250) < 0.02);
+            if (hypot(u - 380, v - 250) < 2) /* found whole despite its spot; the seam beside it: merged */
+                assert_true(fabs(u - 380) < 0.05 && fabs(v - 250) < 0.05 && (res.s[i].flags & BC_FLAG_MERGED));
             if (hypot(u - 125.3, v - 85.6) < 2) assert_true(res.s[i].flags & BC_FLAG_MERGED);
         } else if (!(res.s[i].flags & ~BC_FLAGS_INFO))
             trusted_bright++;

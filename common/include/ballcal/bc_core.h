@@ -242,7 +242,8 @@ typedef struct bc_blob_info {
     uint32_t flags;          /* BC_FLAG_TRUNCATED / BC_FLAG_MERGED from the shape */
     uint8_t near_edge;       /* a hole within BC_HOLE_GAP px of its container's box: its sphere is
                                 merged whatever its outline (bc_measure_sphere)                    */
-    uint8_t gone;            /* a fragment of a blob found after it: removed (bc_find_blobs)        */
+    uint8_t gone;            /* removed by bc_find_blobs: 1 a fragment, reflection or glint of another
+                                blob; 2 a concentric hole not kept (what is inside it goes too)    */
     uint8_t container;       /* large and not one ellipse's blob (its area under 0.95 of the filled
                                 ellipse of its second moments, or elongated): searched for holes   */
     uint8_t merged_by_area;  /* MERGED from the area against the second moments alone (a hole: the lit
@@ -379,6 +380,18 @@ static inline uint32_t bc_frame_px(const bc_frame *f, uint32_t x, uint32_t y)
     if (f->bits <= 8) return row[x];
     bc_memcpy(&v, row + (size_t)2u * x, 2);
     return v;
+}
+
+/* The mean of the 3 x 3 pixels about (x, y) (Q16 px, rounded), DN; -1 when
+ * they are not all in the frame. Sums < 9 x 2^16. */
+static inline int32_t bc_level3(const bc_frame *f, int64_t xq, int64_t yq)
+{
+    int64_t x = (xq + BC_Q16_ONE / 2) >> 16, y = (yq + BC_Q16_ONE / 2) >> 16;
+    uint32_t sum = 0, i, j;
+    if (x < 1 || y < 1 || x + 1 >= (int64_t)f->width || y + 1 >= (int64_t)f->height) return -1;
+    for (j = 0; j < 3; j++)
+        for (i = 0; i < 3; i++) sum += bc_frame_px(f, (uint32_t)x - 1u + i, (uint32_t)y - 1u + j);
+    return (int32_t)(sum / 9u);
 }
 
 /* Foreground test of value v at pixel (x, y) for objects of polarity pol (a
