@@ -284,6 +284,12 @@ static int64_t elong_limit_q8(const bc_params *p, int64_t cx, int64_t cy)
     return (256 + k8) * (256 + k8) / k8;
 }
 
+/* Whether blob b's box meets found object q's (both inclusive). */
+static int boxes_meet(const bc_blob *b, const bc_blob_info *q)
+{
+    return b->x0 <= q->x1 && q->x0 <= b->x1 && b->y0 <= q->y1 && q->y0 <= b->y1;
+}
+
 /* A blob of the dim or the hole pass against the objects found before it (the first nprior; inside - 1:
  * the hole's container, which it is inside by design). The dim pass finds every object found before too,
  * with its blur's skirt, and the hole pass may find again what the other polarity's thresholds found in
@@ -306,8 +312,7 @@ static int fragments_give_way(bc_workspace *ws, const bc_blob *b, uint32_t nprio
     if (hole && b->border) return 0;
     for (j = 0; j < nprior; j++) {
         const bc_blob_info *q = &ws->found[j];
-        if (q->gone || j + 1u == inside) continue;
-        if (!(b->x0 <= q->x1 && q->x0 <= b->x1 && b->y0 <= q->y1 && q->y0 <= b->y1)) continue;
+        if (q->gone || j + 1u == inside || !boxes_meet(b, q)) continue;
         meets++;
         farea += q->area;
         if ((uint32_t)q->x0 + m < b->x0 || q->x1 > (uint32_t)b->x1 + m || (uint32_t)q->y0 + m < b->y0 ||
@@ -318,9 +323,7 @@ static int fragments_give_way(bc_workspace *ws, const bc_blob *b, uint32_t nprio
     if (meets && (!frags || (!hole && farea * 2u >= (uint64_t)b->area * BC_ROW_STEP))) return 0;
     for (j = 0; meets && j < nprior; j++) {
         bc_blob_info *q = &ws->found[j];
-        if (!q->gone && j + 1u != inside && b->x0 <= q->x1 && q->x0 <= b->x1 && b->y0 <= q->y1 &&
-            q->y0 <= b->y1)
-            q->gone = 1;
+        if (!q->gone && j + 1u != inside && boxes_meet(b, q)) q->gone = 1;
     }
     return 1;
 }
@@ -545,7 +548,7 @@ static int hole_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws)
     uint32_t j;
     for (j = 0; j < n0; j++) {
         const bc_blob_info *o = &ws->found[j];
-        uint32_t box[4], thr, k, i, n1 = ws->nfound, pol;
+        uint32_t box[4], thr, k, n1 = ws->nfound, pol;
         pol = (uint32_t)BC_POL_OTHER(BC_POL_OF(o->polarity));
         if (!o->container || o->gone || (p->det.polarity != BC_POL_AUTO && pol != p->det.polarity)) continue;
         if (!bc_hole_threshold(f, ws, o, &thr)) continue;
@@ -555,7 +558,7 @@ static int hole_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws)
         box[3] = (uint32_t)o->y1 + 1u;
         BC_TRY(label_pass(f, p, ws, box, (int)(pol | BC_POL_HOLE), NULL, pol == BC_POL_BRIGHT ? 0u : full,
                           pol == BC_POL_BRIGHT ? thr : full - thr - 1u, j + 1u));
-        for (k = n1, i = n1; k < ws->nfound; k++) {
+        for (k = n1; k < ws->nfound; k++) {
             bc_blob_info *h = &ws->found[k];
             const int64_t dx = (int64_t)h->cx - o->cx, dy = (int64_t)h->cy - o->cy;
             const uint64_t r8 = (uint64_t)o->r_eq * BC_Q16_ONE / 8u;
@@ -569,9 +572,7 @@ static int hole_pass(const bc_frame *f, const bc_params *p, bc_workspace *ws)
                 h->y0 < (uint32_t)o->y0 + BC_HOLE_GAP || (uint32_t)h->y1 + BC_HOLE_GAP > o->y1 ||
                 !hole_ground_even(f, ws, h))
                 h->near_edge = 1;
-            ws->found[i++] = *h;
         }
-        ws->nfound = i;
     }
     return BC_OK;
 }

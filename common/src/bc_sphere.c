@@ -592,7 +592,7 @@ int bc_hollow_is_one(const bc_frame *f, const bc_blob_info *b, const bc_sphere *
     if (vc < 0) return 0;
     for (k = 0; k < 4; k++) {
         int32_t v = bc_level3(f, s->ellipse.cx + (k == 0 ? r : k == 1 ? -r : 0),
-                           s->ellipse.cy + (k == 2 ? r : k == 3 ? -r : 0));
+                              s->ellipse.cy + (k == 2 ? r : k == 3 ? -r : 0));
         if (v >= 0) out[n++] = v;
     }
     if (n < 2) return 0;
@@ -619,14 +619,11 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     n = collect(f, ws, b, NULL, b->nrays, &off);
     fit_outline(f, p, ws, b, n, off, (int)BC_FIT_PASSES, s);
     ws->trace_n = (uint32_t)n;
-    if (bc_hollow_is_one(f, b, s)) {
+    if (bc_hollow_is_one(f, b, s))
         s->flags &= ~(uint32_t)BC_FLAG_MERGED;
-        if (b->near_edge) s->flags |= BC_FLAG_MERGED;
-        return BC_OK;
-    }
-    if (((b->flags & BC_FLAG_MERGED) ||
-         (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
-        !measure_disc(f, p, ws, b, s) && ws->trace) {
+    else if (((b->flags & BC_FLAG_MERGED) || (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT |
+                                                          BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
+             !measure_disc(f, p, ws, b, s) && ws->trace) {
         /* the disc attempt was not taken but used ws->pts: redo the blob's
          * outline so that the trace shows what was fitted (same inputs, same
          * points; *s is already that result) */
