@@ -204,7 +204,7 @@ static void drawn_box(const double *img, int W, int H, double bg, int box[4])
 }
 
 /* One sphere drawn into img (W x H) over what is there: the exact tangent-cone coverage of each pixel of its
- * bounding box, at the level fg (+ the scene's shade across it); tmp is scratch for two rows of pixel-corner
+ * bounding box, at the level fg (+ the scene's shade across it, + its lamp's Lambert term); tmp is scratch for two rows of pixel-corner
  * tests. */
 static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, double *tmp)
 {
@@ -214,6 +214,7 @@ static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, d
     double sina, umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30, e1[3], e2[3], nrm, *top, *bot;
     cone_t k;
     int j, x0, x1, y0, y1;
+    double cv;
     if (sp->c[2] <= sp->r || L <= sp->r) return; /* behind the camera or around it */
     k.d[0] = sp->c[0] / L;
     k.d[1] = sp->c[1] / L;
@@ -250,6 +251,7 @@ static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, d
     }
     k.rimg = 0.5 * (umax - umin);
     k.cu = 0.5 * (umax + umin);
+    cv = 0.5 * (vmax + vmin);
     x0 = (int)floor(umin) - 2;
     x1 = (int)ceil(umax) + 2;
     y0 = (int)floor(vmin) - 2;
@@ -270,6 +272,11 @@ static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, d
             int c00 = (int)top[x - x0], c10 = (int)top[x - x0 + 1];
             int c01 = (int)bot[x - x0], c11 = (int)bot[x - x0 + 1];
             double cov, level = s->fg + (k.rimg > 0 ? s->shade * (x - k.cu) / k.rimg : 0);
+            if (s->lamp != 0 && k.rimg > 0) {
+                const double nx = (x - k.cu) / k.rimg, ny = (y - cv) / k.rimg, q = 1 - nx * nx - ny * ny;
+                const double ln = s->lamp_dir[0] * nx + s->lamp_dir[1] * ny + s->lamp_dir[2] * sqrt(q > 0 ? q : 0);
+                level += s->lamp * (ln > 0 ? ln : 0);
+            }
             if (c00 == c10 && c00 == c01 && c00 == c11 && k.rimg > 2) {
                 cov = c00;
             } else if (k.rimg > 8 && ss >= 2 && (ss & (ss - 1)) == 0) {

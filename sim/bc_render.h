@@ -44,6 +44,9 @@ typedef struct bcr_scene {
     bcr_rect occ[BCR_MAX_OCCLUDERS];
     double bg, fg; /* DN at the output bit depth */
     double shade;  /* DN change across one sphere radius (left to right) */
+    double lamp;   /* a Lambert lamp's DN on each sphere: + lamp max(0, l . n), n the surface normal seen at
+                      the pixel (in the image plane: x right, y down, z towards the camera) */
+    double lamp_dir[3]; /* l, unit */
     double noise;  /* Gaussian sigma, DN */
     double blur;   /* Gaussian sigma, px (0 = none) */
     int bits;      /* 8..16 */

@@ -277,6 +277,31 @@ int bc_ray_setup_out(const bc_frame *f, const bc_workspace *ws, const bc_disc *d
 /* Gaussian (sigma 0.8 px) 7-tap smoothing weights, Q12, summing to 4096. */
 static const int32_t kSmooth[4] = {2044, 935, 90, 2};
 
+/* Where the smoothed profile crosses `level` between samples j and j + 1:
+ * t in [0, 1] Q16 on the cubic through sm[j - 1 .. j + 2], two Newton
+ * steps from the linear estimate. sm and level are DN Q8 (< 2^25 apart);
+ * the Q16 basis keeps the products < 2^42. */
+static int64_t cross_t(const int32_t *sm, int32_t j, int64_t level)
+{
+    int64_t w0 = sm[j - 1] - level, w1 = sm[j] - level, w2 = sm[j + 1] - level, w3 = sm[j + 2] - level;
+    int64_t t = (w1 * BC_Q16_ONE) / (w1 - w2); /* linear start, [0, 1] in Q16 */
+    int it;
+    for (it = 0; it < 2; it++) {
+        int64_t t2 = (t * t) >> 16, t3 = (t2 * t) >> 16, P, D;
+        int64_t L0 = -(t3 - 3 * t2 + 2 * t) / 6, L1 = (t3 - 2 * t2 - t + (int64_t)2 * BC_Q16_ONE) / 2;
+        int64_t L2 = -(t3 - t2 - 2 * t) / 2, L3 = (t3 - t) / 6;
+        int64_t D0 = -(3 * t2 - 6 * t + (int64_t)2 * BC_Q16_ONE) / 6, D1 = (3 * t2 - 4 * t - BC_Q16_ONE) / 2;
+        int64_t D2 = -(3 * t2 - 2 * t - (int64_t)2 * BC_Q16_ONE) / 2, D3 = (3 * t2 - BC_Q16_ONE) / 6;
+        P = w0 * L0 + w1 * L1 + w2 * L2 + w3 * L3;
+        D = w0 * D0 + w1 * D1 + w2 * D2 + w3 * D3;
+        if (D == 0) break;
+        t -= (P * BC_Q16_ONE) / D;
+        if (t < 0) t = 0;
+        if (t > BC_Q16_ONE) t = BC_Q16_ONE;
+    }
+    return t;
+}
+
 /* Over 80 lines by design: the window, the smoothing, the plateaus and the subpixel crossing are one pass
  * over one profile buffer, with the Q formats stated in the body. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof, bc_edge_pt *e)
@@ -357,25 +382,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         }
     }
     if (kb < 4 || kb > BC_EDGE_WIN - 6) return BC_ERR_NOT_FOUND; /* sm[kb - 1 .. kb + 2] exist */
-    {
-        int64_t w0 = sm[kb - 1] - mid, w1 = sm[kb] - mid, w2 = sm[kb + 1] - mid, w3 = sm[kb + 2] - mid;
-        int it;
-        t = (w1 * BC_Q16_ONE) / (w1 - w2); /* linear start, [0, 1] in Q16 */
-        for (it = 0; it < 2; it++) {
-            int64_t t2 = (t * t) >> 16, t3 = (t2 * t) >> 16, P, D;
-            int64_t L0 = -(t3 - 3 * t2 + 2 * t) / 6, L1 = (t3 - 2 * t2 - t + (int64_t)2 * BC_Q16_ONE) / 2;
-            int64_t L2 = -(t3 - t2 - 2 * t) / 2, L3 = (t3 - t) / 6;
-            int64_t D0 = -(3 * t2 - 6 * t + (int64_t)2 * BC_Q16_ONE) / 6,
-                    D1 = (3 * t2 - 4 * t - BC_Q16_ONE) / 2;
-            int64_t D2 = -(3 * t2 - 2 * t - (int64_t)2 * BC_Q16_ONE) / 2, D3 = (3 * t2 - BC_Q16_ONE) / 6;
-            P = w0 * L0 + w1 * L1 + w2 * L2 + w3 * L3;
-            D = w0 * D0 + w1 * D1 + w2 * D2 + w3 * D3;
-            if (D == 0) break;
-            t -= (P * BC_Q16_ONE) / D;
-            if (t < 0) t = 0;
-            if (t > BC_Q16_ONE) t = BC_Q16_ONE;
-        }
-    }
+    t = cross_t(sm, kb, mid);
     {
         /* position along the line, Q16: ic + step * (kb - H + t) */
         int64_t along = (int64_t)ic * BC_Q16_ONE + step * (((int64_t)(kb - H) * BC_Q16_ONE) + t);
@@ -398,6 +405,41 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     {
         int32_t jf = kb + 6 > BC_EDGE_WIN - 2 ? BC_EDGE_WIN - 2 : kb + 6, jm = kb + 3 > jf - 2 ? jf - 2 : kb + 3;
         e->fall = (int32_t)sign * (((v[jm] + v[jm + 1]) - (v[jf] + v[jf + 1])) * 128);
+    }
+    /* the distances from the 50 % crossing in to that of 80 % of the way
+     * from the outer plateau to the inner one, and out to that of 20 %, on the smoothed profile
+     * (the cubic, as the 50 % one): a blurred step with flat plateaus has the
+     * same width all round, whatever the blur; a lamp's shading steepens the
+     * inside of the edge on one side only (bc_sphere.level_shift). Levels
+     * and samples are DN Q8; the positions are Q16 in [4, BC_EDGE_WIN - 5].
+     * Both 0 when a level is not crossed in the window. */
+    e->lv_in = e->lv_out = 0;
+    {
+        int64_t l80 = lin - (lin - lout) / 5, l20 = lout + (lin - lout) / 5, p50 = (int64_t)kb * BC_Q16_ONE + t,
+                p80 = -1, p20 = -1;
+        for (j = kb; j >= 4 && p80 < 0; j--)
+            if (sign * (sm[j] - l80) >= 0 && sign * (sm[j + 1] - l80) < 0)
+                p80 = (int64_t)j * BC_Q16_ONE + cross_t(sm, j, l80);
+        for (j = kb; j <= BC_EDGE_WIN - 6 && p20 < 0; j++)
+            if (sign * (sm[j] - l20) > 0 && sign * (sm[j + 1] - l20) <= 0)
+                p20 = (int64_t)j * BC_Q16_ONE + cross_t(sm, j, l20);
+        if (p80 >= 0 && p20 > p50 && p50 > p80) {
+            e->lv_in = (int32_t)(p50 - p80);
+            e->lv_out = (int32_t)(p20 - p50);
+        }
+    }
+    e->lout = (int32_t)lout;
+    {
+        /* D, the outer plateau's distance from the crossing (Q16 px, < 2^20).
+         * The 20 % level rises 0.8 D g and the 80 % one 0.2 D g; the ramp
+         * itself, blurred, stands 1.0 g above the edge's level at the 20 %
+         * crossing and 0.1 g at the 80 % one (0.9 px out and in, a 1.1 px
+         * spread): (0.6 D - 0.9) / (0.7 gb / 2 / 256) px per DN/px =
+         * (0.6 D - 0.9) 731 / gb; gb > 0, the product < 2^30. A bright
+         * sphere's levels rise with the plateau, which moves the 20 %
+         * crossing in: the width falls (the sign) */
+        int64_t D = (int64_t)(BC_EDGE_WIN - 3 - kb) * BC_Q16_ONE - t;
+        e->ramp = (int32_t)(-(int64_t)sign * (D * 3 / 5 - 58982) * 731 / gb);
     }
     e->dn = v[BC_EDGE_WIN - 2] > v[BC_EDGE_WIN - 3] ? v[BC_EDGE_WIN - 2] - v[BC_EDGE_WIN - 3]
                                                     : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];

@@ -9,6 +9,7 @@
 #define FEW_POINTS 16u
 #define FULL_ARC_DEG 300u
 #define SHADE_FLOOR_Q16 459 /* 0.007 */
+#define LEVEL_FLOOR_Q16 786 /* 0.012 px */
 /* The edge locator's own error per point, 0.01 px (Q16): the subpixel phase
  * bias of bc_ray_edge, correlated along the outline where the edge runs near
  * a pixel axis, so the residual alone understates the centre's scatter on
@@ -332,6 +333,192 @@ static void shading(bc_workspace *ws, size_t n, bc_sphere *s)
     }
 }
 
+/* Levels: the first harmonic of the edge's 80 %-20 % width around the
+ * outline. A blurred step between flat plateaus has one width all round
+ * whatever the blur; a lamp steepens the inside of the edge on its side,
+ * where the 50 % crossing moves inwards, so the outlines at 80 % and 20 %
+ * of the contrast are no longer concentric. This sees what the slope
+ * harmonic loses under blur (its 2-6 px window is then the blur's own
+ * rise): Lambert spheres lit 34 degrees off, blur 0.7-2.5 px, centres
+ * 0.012-0.066 px off, give 0.013-0.044 px of it.
+ * - The width is made radial with the point's own direction from the
+ *   ellipse centre (times the larger of |dx|, |dy| over |d|), not its
+ *   ray's: the sampled row passes up to half a pixel from where the ray
+ *   meets the outline, which turns the edge by 0.5 / r rad and left
+ *   0.005-0.015 px of harmonic on flat discs of r 16-80 px.
+ * - A background's gradient raises the outer plateau (read 4-6 px out)
+ *   above the edge's own level on its uphill side, which narrows or widens
+ *   the edge there (a vignetted backlight, 0.09 DN/px on 210 DN of
+ *   contrast: 0.012 px of harmonic, 0.3 DN/px: 0.024). The gradient comes
+ *   from a plane through the outer plateaus and each width loses its share
+ *   (bc_edge_pt.ramp): 0.007 and 0.004 px left.
+ * - The harmonic comes from the differences of opposite rays (k and
+ *   k + rays / 2), which cancel every even pattern exactly (the width
+ *   changes four-fold with the ray's angle to the sampled axis, 0.17 px for
+ *   a sharp edge, as the smoothing is along the axis); an odd ray count
+ *   leaves one ray unpaired.
+ * - What the pixel grid leaves on flat discs is partly coherent, so the
+ *   scatter understates it: noise-free flat discs give 0.002-0.010 px at
+ *   r >= 16 px (0.027 at 8 px, where the 1 sigma is 0.013), POV-Ray's flat
+ *   and backlit spheres up to 0.011 px at 4.7 sigma. SHADED beyond 4 sigma
+ *   and LEVEL_FLOOR (docs/accuracy.md, "Shading under blur").
+ * wr (ws->resid, free once the outline is fitted) is indexed by ray.
+ * Scaling: widths <= 14 px (Q16 < 2^20), differences < 2^21, times Q30
+ * directions < 2^51, sums over <= 512 pairs < 2^60; squared residuals
+ * < 2^44, sums < 2^53; the point's offset from the centre < 2^27 (Q16),
+ * its square < 2^54. */
+/* The background's gradient near the outline, DN/px Q8 (g[0] along x,
+ * g[1] along y): a plane through the outer plateaus (bc_edge_pt.lout) of
+ * the points with levels; its lever is the sphere's diameter, so a blur's
+ * tail in the plateaus, larger where a lamp raises the contrast, hardly
+ * moves it. Offsets from the mean point Q4 (< 2^15), levels Q8 (< 2^24):
+ * products < 2^39, sums < 2^49; squares < 2^30, sums < 2^40. 0: fewer than
+ * 8 points. */
+static int bg_gradient(const bc_workspace *ws, size_t n, int64_t g[2])
+{
+    int64_t mx = 0, my = 0, sxl = 0, syl = 0, sxx = 0, syy = 0, cnt = 0;
+    size_t i;
+    g[0] = g[1] = 0;
+    for (i = 0; i < n; i++)
+        if (ws->pts[i].inlier && ws->pts[i].lv_in > 0) {
+            mx += ws->pts[i].x;
+            my += ws->pts[i].y;
+            cnt++;
+        }
+    if (cnt < 8) return 0;
+    mx /= cnt;
+    my /= cnt;
+    for (i = 0; i < n; i++) {
+        const bc_edge_pt *e = &ws->pts[i];
+        int64_t xo, yo;
+        if (!e->inlier || e->lv_in <= 0) continue;
+        xo = ((int64_t)e->x - mx) / 4096;
+        yo = ((int64_t)e->y - my) / 4096;
+        sxl += xo * e->lout;
+        syl += yo * e->lout;
+        sxx += xo * xo;
+        syy += yo * yo;
+    }
+    if (sxx > 0) g[0] = sxl * 16 / sxx;
+    if (syy > 0) g[1] = syl * 16 / syy;
+    return 1;
+}
+
+/* Each ray's radial 80 %-20 % width into wr[0 .. nr), Q16 px, -1 where it
+ * has none: lv_in + lv_out less what the gradient g along the sampled axis
+ * makes of it (|ramp| < 2^28 Q16 px per DN/px, |g| < 2^24 Q8: < 2^52),
+ * times the larger of |dx|, |dy| over |d| of the point from the ellipse
+ * centre (the offset < 2^27 Q16, its square < 2^54). */
+static void level_widths(const bc_workspace *ws, size_t n, const bc_sphere *s, const int64_t g[2], int32_t *wr,
+                         uint32_t nr)
+{
+    size_t i;
+    uint32_t k;
+    for (k = 0; k < nr; k++) wr[k] = -1;
+    for (i = 0; i < n; i++) {
+        const bc_edge_pt *e = &ws->pts[i];
+        int64_t dx, dy, d, w, c, sn;
+        int horiz;
+        if (!e->inlier || e->lv_in <= 0 || e->ray >= nr) continue;
+        c = ws->dir_c[e->ray];
+        sn = ws->dir_s[e->ray];
+        horiz = (c < 0 ? -c : c) >= (sn < 0 ? -sn : sn);
+        w = (int64_t)e->lv_in + e->lv_out -
+            (((int64_t)e->ramp * (((horiz ? c : sn) >= 0 ? 1 : -1) * g[horiz ? 0 : 1])) >> 8);
+        dx = (int64_t)e->x - s->ellipse.cx;
+        dy = (int64_t)e->y - s->ellipse.cy;
+        dx = dx < 0 ? -dx : dx;
+        dy = dy < 0 ? -dy : dy;
+        d = (int64_t)bc_isqrt64((uint64_t)(dx * dx) + (uint64_t)(dy * dy));
+        if (d <= 0) continue;
+        if (w < 0) w = 0;
+        wr[e->ray] = (int32_t)(w * (dx > dy ? dx : dy) / d);
+    }
+}
+
+/* cos 3t and sin 3t from a Q30 direction (4c^3 - 3c, 3s - 4s^3), Q30. */
+static void triple(int64_t c, int64_t sn, int64_t *c3, int64_t *s3)
+{
+    *c3 = 4 * ((((c * c) >> 30) * c) >> 30) - 3 * c;
+    *s3 = 3 * sn - 4 * ((((sn * sn) >> 30) * sn) >> 30);
+}
+
+/* The variance of one pair's residual d_k = wr[k] - wr[k + half] - 2 (a cos
+ * + b sin), Q32 px^2, after the third harmonic (a lamp's width pattern has
+ * one; these differences hold only odd harmonics), times the AR(1) factor
+ * (1 + rho) / (1 - rho) of their lag-1 correlation from one pair to the
+ * next (neighbouring rays share pixels and the smoothing, so the harmonic
+ * has fewer independent points than pairs), capped at 16. Residuals
+ * < 2^22 (Q16), squares and products < 2^44, sums < 2^53; rho Q16; the
+ * result < 2^44 x 2^17. */
+static uint64_t level_var(const bc_workspace *ws, const int32_t *wr, uint32_t half, int64_t a, int64_t b, uint32_t np)
+{
+    int64_t s3c = 0, s3s = 0, q3c = 0, q3s = 0, a3, b3, prev = 0, lag = 0, rho;
+    uint64_t var = 0;
+    uint32_t k;
+    int have = 0;
+    for (k = 0; k < half; k++) {
+        int64_t d, c3, s3;
+        if (wr[k] < 0 || wr[k + half] < 0) continue;
+        triple(ws->dir_c[k], ws->dir_s[k], &c3, &s3);
+        d = (int64_t)wr[k] - wr[k + half] - ((2 * (a * ws->dir_c[k] + b * ws->dir_s[k])) >> 30);
+        s3c += d * c3;
+        s3s += d * s3;
+        q3c += (c3 * c3) >> 30;
+        q3s += (s3 * s3) >> 30;
+    }
+    a3 = q3c > 0 ? s3c / q3c : 0;
+    b3 = q3s > 0 ? s3s / q3s : 0;
+    for (k = 0; k < half; k++) {
+        int64_t d, c3, s3;
+        if (wr[k] < 0 || wr[k + half] < 0) {
+            have = 0;
+            continue;
+        }
+        triple(ws->dir_c[k], ws->dir_s[k], &c3, &s3);
+        d = (int64_t)wr[k] - wr[k + half] - ((2 * (a * ws->dir_c[k] + b * ws->dir_s[k])) >> 30) -
+            ((a3 * c3 + b3 * s3) >> 30);
+        var += (uint64_t)(d * d);
+        if (have) lag += d * prev;
+        prev = d;
+        have = 1;
+    }
+    rho = var ? lag * BC_Q16_ONE / (int64_t)var : 0;
+    if (rho < 0) rho = 0;
+    if (rho > BC_Q16_ONE * 15 / 17) rho = BC_Q16_ONE * 15 / 17; /* (1 + rho) / (1 - rho) <= 16 */
+    var /= np;
+    return var * (uint64_t)(BC_Q16_ONE + rho) / (uint64_t)(BC_Q16_ONE - rho);
+}
+
+static void levels(bc_workspace *ws, size_t n, bc_sphere *s)
+{
+    int32_t *wr = ws->resid; /* radial width per ray */
+    uint32_t nr = s->rays, half = nr / 2u, k, np = 0;
+    int64_t sdc = 0, sds = 0, scc = 0, sss = 0, a, b, g[2], sig, lim;
+    if (nr < 16u || nr > BC_MAX_EDGE_POINTS || !bg_gradient(ws, n, g)) return;
+    level_widths(ws, n, s, g, wr, nr);
+    for (k = 0; k < half; k++) {
+        int64_t d, c = ws->dir_c[k], sn = ws->dir_s[k];
+        if (wr[k] < 0 || wr[k + half] < 0) continue;
+        d = (int64_t)wr[k] - wr[k + half];
+        sdc += d * c;
+        sds += d * sn;
+        scc += (c * c) >> 30;
+        sss += (sn * sn) >> 30;
+        np++;
+    }
+    if (np < 8u || scc <= 0 || sss <= 0) return;
+    a = sdc / (2 * scc);
+    b = sds / (2 * sss);
+    s->level_shift[0] = (bc_q16_t)a;
+    s->level_shift[1] = (bc_q16_t)b;
+    /* a term's 1 sigma: sqrt(var / (4 sum c^2)), sum c^2 in points */
+    sig = (int64_t)bc_isqrt64(level_var(ws, wr, half, a, b, np) / (4u * ((uint64_t)(scc >> 30) + 1u)));
+    s->level_noise = (bc_q16_t)sig;
+    lim = 4 * sig > LEVEL_FLOOR_Q16 ? 4 * sig : LEVEL_FLOOR_Q16;
+    if (a * a + b * b > lim * lim) s->flags |= BC_FLAG_SHADED;
+}
+
 /* Self-check: the outline RMS that noise explains. A crossing on the smoothed
  * profile moves by 0.72 sigma / slope (smoothing weights and plateau means,
  * docs/core.md), slope = grad / 512 DN/px (grad is DN Q8 per 2 px); sigma =
@@ -478,6 +665,7 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     }
     if (s->fit_rms_px > POOR_FIT_Q16) s->flags |= BC_FLAG_POOR_FIT;
     shading(ws, n, s);
+    levels(ws, n, s);
     self_check(ws, n, s);
     err = correct(p, ws, n, s);
     if (err) {

@@ -178,6 +178,15 @@ template <class Out> void sphere_fields(const SphereOut &s, Out &out)
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");
     num("cos", s.shade[0]);
+    // the outline at 80 % of the edge's contrast against the one at 20 %: apart when one side is shaded
+    // (absent where the outline gave too few pairs of opposite widths to measure it)
+    if (s.level_noise > 0) {
+        out.begin("levels");
+        num("cos_px", s.level_shift[0]);
+        num("sigma_px", s.level_noise);
+        num("sin_px", s.level_shift[1]);
+        out.end();
+    }
     num("mean", s.shade_mean);
     num("shift_px_estimate", kShadePullPx * std::hypot(s.shade[0], s.shade[1]));
     num("sigma", s.shade_noise);

@@ -48,8 +48,8 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, cons
                          : "no_center: the outline fit was refused");
     }
     if (f & BC_FLAG_SHADED)
-        r.push_back("shaded: the edge's interior rise changes around the outline (a lamp's shading pulls the "
-                    "outline); light from behind, or let the host refine it (a camera, and refine auto or "
+        r.push_back("shaded: the edge's interior rise changes around the outline, or its outlines at 20 % and 80 % "
+                    "of the contrast are not concentric (a lamp's shading pulls the outline); light from behind, or let the host refine it (a camera, and refine auto or "
                     "photometric)");
     if (f & BC_FLAG_MODEL_MISMATCH)
         r.push_back("model_mismatch: the pixels fit worse than their noise explains");
@@ -110,6 +110,8 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
         o.shade = {q16(s.shade[0]), q16(s.shade[1])};
         o.shade_noise = q16(s.shade_noise);
         o.shade_mean = q16(s.shade_mean);
+        o.level_shift = {q16(s.level_shift[0]), q16(s.level_shift[1])};
+        o.level_noise = q16(s.level_noise);
         o.fit_pred = q16(s.fit_pred_px);
         if (s.center_sigma[0] != INT32_MAX && s.center_sigma[1] != INT32_MAX) {
             const double su = q16(s.center_sigma[0]), sv = q16(s.center_sigma[1]);
@@ -118,6 +120,10 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
         }
         o.flags = s.flags;
         o.polarity = s.polarity;
+        if (i < ws.nfound) {
+            o.blob_polarity = ws.found[i].polarity;
+            o.blob_thr = ws.found[i].thr;
+        }
         out.spheres.push_back(o);
     }
     return out;
@@ -249,11 +255,30 @@ double pix(const Image &img, int x, int y)
 }
 
 struct EdgeD {
-    double x, y, grad, contrast, slope = 0, fall = 0, dn = 0;
+    double x, y, grad, contrast, slope = 0, fall = 0, lv_in = 0, lv_out = 0, lout = 0, ramp = 0, dn = 0;
     int ray;
     bool sat;
     bool inlier = true;
 };
+
+// The core's cross_t: where sm crosses level between samples j and j + 1, t in [0, 1] on the cubic through
+// sm[j - 1 .. j + 2], two Newton steps from the linear estimate.
+double cross_t_d(const std::vector<double> &sm, int j, double level)
+{
+    const double w0 = sm[size_t(j - 1)] - level, w1 = sm[size_t(j)] - level, w2 = sm[size_t(j + 1)] - level,
+                 w3 = sm[size_t(j + 2)] - level;
+    double t = w1 / (w1 - w2);
+    for (int it = 0; it < 2; it++) {
+        const double t2 = t * t, t3 = t2 * t;
+        const double P = w0 * (-(t3 - 3 * t2 + 2 * t) / 6) + w1 * ((t3 - 2 * t2 - t + 2) / 2) +
+                         w2 * (-(t3 - t2 - 2 * t) / 2) + w3 * ((t3 - t) / 6);
+        const double D = w0 * (-(3 * t2 - 6 * t + 2) / 6) + w1 * ((3 * t2 - 4 * t - 1) / 2) +
+                         w2 * (-(3 * t2 - 2 * t - 2) / 2) + w3 * ((3 * t2 - 1) / 6);
+        if (D == 0) break;
+        t = std::clamp(t - P / D, 0.0, 1.0);
+    }
+    return t;
+}
 
 // Same algorithm as bc_ray_edge, in double: the pixel row or column
 // through the coarse crossing, Gaussian smoothing (sigma 0.8 px, the same
@@ -315,18 +340,7 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         }
     }
     if (kb < 0) return false;
-    const double w0 = sm[size_t(kb - 1)] - mid, w1 = sm[size_t(kb)] - mid, w2 = sm[size_t(kb + 1)] - mid,
-                 w3 = sm[size_t(kb + 2)] - mid;
-    double t = w1 / (w1 - w2);
-    for (int it = 0; it < 2; it++) {
-        const double t2 = t * t, t3 = t2 * t;
-        const double P = w0 * (-(t3 - 3 * t2 + 2 * t) / 6) + w1 * ((t3 - 2 * t2 - t + 2) / 2) +
-                         w2 * (-(t3 - t2 - 2 * t) / 2) + w3 * ((t3 - t) / 6);
-        const double D = w0 * (-(3 * t2 - 6 * t + 2) / 6) + w1 * ((3 * t2 - 4 * t - 1) / 2) +
-                         w2 * (-(3 * t2 - 2 * t - 2) / 2) + w3 * ((3 * t2 - 1) / 6);
-        if (D == 0) break;
-        t = std::clamp(t - P / D, 0.0, 1.0);
-    }
+    const double t = cross_t_d(sm, kb, mid);
     const double along = ic + step * (kb - H + t);
     e.x = horiz ? along : line;
     e.y = horiz ? line : along;
@@ -340,6 +354,25 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         const int jf = std::min(kb + 6, W - 2), jm = std::min(kb + 3, jf - 2);
         e.fall = sign * ((v[size_t(jm)] + v[size_t(jm + 1)]) - (v[size_t(jf)] + v[size_t(jf + 1)])) / 2;
     }
+    {
+        // the core's distances to the 80 % (in) and 20 % (out) crossings along the line (0: not crossed)
+        const double l80 = lin - (lin - lout) / 5, l20 = lout + (lin - lout) / 5, p50 = kb + t;
+        double p80 = -1, p20 = -1;
+        for (int j = kb; j >= 4 && p80 < 0; j--)
+            if (sign * (sm[size_t(j)] - l80) >= 0 && sign * (sm[size_t(j + 1)] - l80) < 0)
+                p80 = j + cross_t_d(sm, j, l80);
+        for (int j = kb; j <= W - 6 && p20 < 0; j++)
+            if (sign * (sm[size_t(j)] - l20) > 0 && sign * (sm[size_t(j + 1)] - l20) <= 0)
+                p20 = j + cross_t_d(sm, j, l20);
+        if (p80 >= 0 && p20 > p50 && p50 > p80) {
+            e.lv_in = p50 - p80;
+            e.lv_out = p20 - p50;
+        }
+    }
+    e.lout = lout;
+    // the core's ramp: (0.6 D - 0.9) / (0.7 gb / 2) px per DN/px, D the outer plateau's distance from the
+    // crossing
+    e.ramp = -sign * (0.6 * (W - 3 - kb - t) - 0.9) * (2 / 0.7) / gb;
     e.dn = std::fabs(v[size_t(W - 2)] - v[size_t(W - 3)]); // the core's noise sample
     e.ray = r.index;
     const double full = std::ldexp(1.0, img.bits) - 1; // saturation at the data's depth
@@ -427,6 +460,92 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
     s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
     if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
         s.flags |= BC_FLAG_SHADED;
+}
+
+// The core's levels(): the first harmonic of the radial 80 %-20 % width (the along-line width, less what the
+// background's gradient along the line makes of it, times the larger of |dx|, |dy| over |d| of the point from
+// the ellipse centre) from the differences of opposite rays
+// (k and k + rays / 2), its 1 sigma from their residual scatter, SHADED beyond 4 sigma and 0.012 px.
+void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy, SphereOut &s)
+{
+    const int nr = s.rays, half = nr / 2;
+    if (nr < 16 || nr > int(BC_MAX_EDGE_POINTS)) return;
+    // the background's gradient: a plane through the outer plateaus over the outline
+    double mx = 0, my = 0, sxl = 0, syl = 0, sxx = 0, syy = 0, g[2] = {0, 0};
+    int cnt = 0;
+    for (size_t i = 0; i < pts.size(); i++)
+        if (use[i] && pts[i].lv_in > 0) {
+            mx += pts[i].x;
+            my += pts[i].y;
+            cnt++;
+        }
+    if (cnt < 8) return;
+    mx /= cnt;
+    my /= cnt;
+    for (size_t i = 0; i < pts.size(); i++)
+        if (use[i] && pts[i].lv_in > 0) {
+            sxl += (pts[i].x - mx) * pts[i].lout;
+            syl += (pts[i].y - my) * pts[i].lout;
+            sxx += (pts[i].x - mx) * (pts[i].x - mx);
+            syy += (pts[i].y - my) * (pts[i].y - my);
+        }
+    if (sxx > 0) g[0] = sxl / sxx;
+    if (syy > 0) g[1] = syl / syy;
+    std::vector<double> wr(size_t(nr), -1);
+    for (size_t i = 0; i < pts.size(); i++) {
+        if (!use[i] || pts[i].lv_in <= 0 || pts[i].ray >= nr) continue;
+        const double a = 2 * M_PI * pts[i].ray / nr, c = std::cos(a), sn = std::sin(a);
+        const bool horiz = std::fabs(c) >= std::fabs(sn);
+        const double along = ((horiz ? c : sn) >= 0 ? 1 : -1) * g[horiz ? 0 : 1];
+        const double w = std::max(0.0, pts[i].lv_in + pts[i].lv_out - pts[i].ramp * along);
+        const double dx = std::fabs(pts[i].x - cx), dy = std::fabs(pts[i].y - cy), d = std::hypot(dx, dy);
+        if (d > 0) wr[size_t(pts[i].ray)] = w * std::max(dx, dy) / d;
+    }
+    double sdc = 0, sds = 0, scc = 0, sss = 0, var = 0;
+    int np = 0;
+    auto dir = [&](int k) { return 2 * M_PI * k / nr; };
+    for (int k = 0; k < half; k++) {
+        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
+        const double d = wr[size_t(k)] - wr[size_t(k + half)], c = std::cos(dir(k)), sn = std::sin(dir(k));
+        sdc += d * c;
+        sds += d * sn;
+        scc += c * c;
+        sss += sn * sn;
+        np++;
+    }
+    if (np < 8 || scc <= 0 || sss <= 0) return;
+    const double a = sdc / (2 * scc), b = sds / (2 * sss);
+    // the residuals' lag-1 correlation from one pair to the next (neighbouring rays share pixels): an AR(1)
+    // chain has (1 + rho) / (1 - rho) times the variance of the mean, capped at 16
+    // (the third harmonic taken out first: a lamp's width pattern has one)
+    double lag = 0, prev = 0, s3c = 0, s3s = 0, q3c = 0, q3s = 0;
+    for (int k = 0; k < half; k++) {
+        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
+        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k)));
+        s3c += d * std::cos(3 * dir(k));
+        s3s += d * std::sin(3 * dir(k));
+        q3c += std::cos(3 * dir(k)) * std::cos(3 * dir(k));
+        q3s += std::sin(3 * dir(k)) * std::sin(3 * dir(k));
+    }
+    const double a3 = q3c > 0 ? s3c / q3c : 0, b3 = q3s > 0 ? s3s / q3s : 0;
+    bool have = false;
+    for (int k = 0; k < half; k++) {
+        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) {
+            have = false;
+            continue;
+        }
+        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k))) -
+                         (a3 * std::cos(3 * dir(k)) + b3 * std::sin(3 * dir(k)));
+        var += d * d;
+        if (have) lag += d * prev;
+        prev = d;
+        have = true;
+    }
+    const double rho = var > 0 ? std::clamp(lag / var, 0.0, 15.0 / 17) : 0;
+    var = var / np * (1 + rho) / (1 - rho);
+    s.level_shift = {a, b};
+    s.level_noise = std::sqrt(var / (4 * (std::floor(scc) + 1)));
+    if (std::hypot(a, b) > std::max(4 * s.level_noise, 786 / 65536.0)) s.flags |= BC_FLAG_SHADED;
 }
 
 // The core's self_check: the outline RMS the noise explains, 0.72 x 1.048 x 2 med(dn) / med(grad) px (grad
@@ -633,6 +752,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     s.fit_rms = rms;
     if (rms > 0.25) s.flags |= BC_FLAG_POOR_FIT;
     shading_d(pts, use, s);
+    levels_d(pts, use, s.ecx, s.ecy, s);
     self_check_d(pts, use, s);
     if (!centre_d(p, dp, px, py, use, el, s)) {
         s.flags |= BC_FLAG_NO_CENTER;
@@ -770,6 +890,8 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         s0.flags = b.flags;
         s0.polarity = BC_POL_OF(b.polarity) ? BC_POL_OF(b.polarity) : ws.polarity;
         s0.rays = b.nrays;
+        s0.blob_polarity = b.polarity;
+        s0.blob_thr = b.thr;
         s0.u = s0.u_und = s0.ecx = q16(b.cx);
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
         int off = 0;

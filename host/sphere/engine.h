@@ -31,6 +31,10 @@ struct SphereOut {
     std::array<double, 2> shade{}; // first harmonic of slope / contrast around the outline (bc_sphere.shade)
     double shade_noise = 0;
     double shade_mean = 0; // mean slope / contrast around the outline (bc_sphere.shade_mean)
+    // first harmonic of the edge's 80 %-20 % width around the outline, px: the outline at 80 % of the
+    // contrast minus the one at 20 % (bc_sphere.level_shift), and the 1 sigma of each term
+    std::array<double, 2> level_shift{};
+    double level_noise = 0;
     double fit_pred = 0;   // outline RMS the pixel noise and edge slope predict, px (bc_sphere.fit_pred_px)
     // the covariance of (u, v), input pixels^2: c_uu, c_uv, c_vv (has_cov: the centre has one; the core's
     // from its outline fit, bc_center_cov; a refined centre's from its photometric fit)
@@ -38,6 +42,9 @@ struct SphereOut {
     std::array<double, 3> center_cov{};
     uint32_t flags = 0;
     int polarity = BC_POL_BRIGHT; // the sphere's own (bc_sphere.polarity): a frame can hold both
+    // its blob's (bc_blob_info.polarity, .thr): a sphere found as a hole in a panel stands on the panel
+    int blob_polarity = 0;
+    uint32_t blob_thr = 0;
     SpherePath path = SpherePath::core;
     std::string photo_why; // a refinement tried and not applied: why (a reason of the record)
     // the accepted subpixel outline points, input pixels (detect_float only): what camera

@@ -265,13 +265,51 @@ std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const S
     return band;
 }
 
+// What a pixel near sphere s is: its ground, or part of another object. A pixel on the sphere's own side of
+// its threshold (a hole's own, else the frame's or the other polarity's, never the dim ones: the sphere's
+// blur skirt stands above those a few px out) is another object: a neighbour, a stem. One on the opposite
+// side is one too, unless most of the band's outside is: then the sphere stands on it (a dark sphere on a
+// lit panel, a hole in a card), and it is the ground.
+struct Ground {
+    const bc_workspace &ws;
+    int pol;      // the blob's (bc_blob_info.polarity)
+    uint32_t thr; // a hole's own threshold
+    bool opposite_is_ground = false;
+    bool own(uint32_t v, int x, int y) const
+    {
+        if (uint32_t(pol) & BC_POL_HOLE) return bc_is_fg_blob(&ws, v, x, y, pol, thr);
+        return bc_is_fg_pol(&ws, v, x, y, int(BC_POL_OF(uint32_t(pol))));
+    }
+    bool opposite(uint32_t v, int x, int y) const
+    {
+        return bc_is_fg_pol(&ws, v, x, y, BC_POL_OTHER(int(BC_POL_OF(uint32_t(pol)))));
+    }
+    bool off(uint32_t v, int x, int y) const
+    {
+        return own(v, x, y) || (!opposite_is_ground && opposite(v, x, y));
+    }
+};
+
+Ground ground_of(const bc_workspace &ws, const SphereOut &s, const std::vector<BandPixel> &band)
+{
+    Ground g{ws, s.blob_polarity ? s.blob_polarity : s.polarity, s.blob_thr};
+    size_t out = 0, opp = 0;
+    for (const auto &b : band)
+        if (b.delta0 < -2.0) {
+            out++;
+            opp += g.opposite(uint32_t(b.val), b.px, b.py) ? 1u : 0u;
+        }
+    g.opposite_is_ground = out > 0 && 2 * opp > out;
+    return g;
+}
+
 // The background's noise, DN, where no object is: the differences of horizontally and vertically
 // neighbouring pixels in an annulus 6-14 px outside the outline, both of the pair outside every blob
 // (the workspace's foreground test), robustly (their RMS within 3.5 sigmas of the median, from the MAD,
 // over sqrt 2: a gradient or vignetting cancels, an unthresholded object's edges are outliers). Never the
 // band being fitted. Widened to 40 px when the annulus has fewer than 60 pairs; false when even that has too
 // few.
-bool background_noise(const Image &img, const bc_workspace &ws, const SphereOut &s, double &noise)
+bool background_noise(const Image &img, const Ground &gr, const SphereOut &s, double &noise)
 {
     for (double outer : {14.0, 40.0}) {
         std::vector<double> d;
@@ -285,11 +323,11 @@ bool background_noise(const Image &img, const bc_workspace &ws, const SphereOut 
                 const double ex = ellipse_excess(s, x, y);
                 if (ex < inner || ex > outer) continue;
                 const uint32_t v = img.at(uint32_t(x), uint32_t(y));
-                if (bc_is_object(&ws, v, x, y)) continue;
+                if (gr.off(v, x, y)) continue;
                 const uint32_t r = img.at(uint32_t(x + 1), uint32_t(y)),
                                b = img.at(uint32_t(x), uint32_t(y + 1));
-                if (!bc_is_object(&ws, r, x + 1, y)) d.push_back(double(r) - double(v));
-                if (!bc_is_object(&ws, b, x, y + 1)) d.push_back(double(b) - double(v));
+                if (!gr.off(r, x + 1, y)) d.push_back(double(r) - double(v));
+                if (!gr.off(b, x, y + 1)) d.push_back(double(b) - double(v));
             }
         if (d.size() < 60) continue;
         // the MAD of whole-DN differences is itself whole: it starts a clipped RMS (3.5 sigmas) instead
@@ -315,11 +353,11 @@ bool background_noise(const Image &img, const bc_workspace &ws, const SphereOut 
 
 // Sectors where the outside of the outline is foreground (a stem, a rod, a neighbour) are not the sphere's
 // edge: dropped (use[i] = 0), with one sector on either side. Returns the sectors dropped.
-int drop_occluded_sectors(const std::vector<BandPixel> &band, const bc_workspace &ws, std::vector<char> &use)
+int drop_occluded_sectors(const std::vector<BandPixel> &band, const Ground &gr, std::vector<char> &use)
 {
     std::vector<char> occ(kSectors, 0);
     for (const auto &b : band) {
-        const bool fg = bc_is_object(&ws, uint32_t(b.val), b.px, b.py);
+        const bool fg = gr.off(uint32_t(b.val), b.px, b.py);
         if (b.delta0 < -2.0 && fg) occ[size_t(b.sector)] = 1;
     }
     std::vector<char> drop(kSectors, 0);
@@ -580,12 +618,13 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     }
     const std::vector<BandPixel> band = collect_band(img, cam, s, st);
     std::vector<char> use(band.size(), 1);
-    out.sectors_dropped += drop_occluded_sectors(band, ws, use);
+    const Ground gr = ground_of(ws, s, band);
+    out.sectors_dropped += drop_occluded_sectors(band, gr, use);
     if (std::count(use.begin(), use.end(), 1) < 60) {
         out.why = "fewer than 60 pixels of the band are the sphere's edge";
         return out;
     }
-    if (!background_noise(img, ws, s, out.noise_dn)) {
+    if (!background_noise(img, gr, s, out.noise_dn)) {
         out.why = "no background around the sphere to measure the noise on";
         return out;
     }

@@ -124,7 +124,13 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     // trusted-but-wrong 12 -> 11). Geometry flags (truncated, merged, partial_arc, no_center, few_points,
     // ...) are the outline's and stay. Its 1 sigma, stated, replaces the outline's: imprecise (the outline's
     // above the core's 0.02 px / 3) is the outline's too; the host stands within 5 of its own.
-    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT | BC_FLAG_IMPRECISE);
+    // A sphere found as a hole in another object (a sphere seen in a panel or a card) has a clean outline;
+    // one that fits it badly is a glint or a reflection inside that object (a lamp's highlight on a dark
+    // glossy sphere, r 5 px, refined 3-4.7 px from any sphere with a stated 1 sigma of 0.03-0.05 on the
+    // randomized bench): the outline's flags stay.
+    const bool hole = (uint32_t(s.blob_polarity) & BC_POL_HOLE) != 0;
+    s.flags &= ~uint32_t(BC_FLAG_SHADED | BC_FLAG_IMPRECISE |
+                         (hole ? 0u : uint32_t(BC_FLAG_MODEL_MISMATCH | BC_FLAG_POOR_FIT)));
     return true;
 }
 

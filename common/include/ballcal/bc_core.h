@@ -173,6 +173,11 @@ typedef struct bc_sphere {
     bc_q16_t shade_mean;      /* mean of (slope - fall) / contrast over the outline, Q16: the interior's
                                  rise all round beyond the blur's symmetric share (limb darkening under
                                  near-coaxial light) */
+    bc_q16_t level_shift[2];  /* first harmonic (cos, sin) of the edge's 80 %-20 % width around the
+                                 outline, Q16 px: the centre of the outline at 80 % of the contrast
+                                 minus the one at 20 %; concentric for a blurred step with flat
+                                 plateaus, not where a lamp shades one side */
+    bc_q16_t level_noise;     /* 1 sigma of each level_shift term from its scatter, Q16 px */
     bc_q16_t fit_pred_px;     /* outline RMS the pixel noise and edge slope predict, Q16 px */
     bc_q16_t center_sigma[2]; /* 1 sigma of u and v from the outline fit, Q16 px; INT32_MAX: unknown */
     int32_t center_rho;       /* correlation of u and v, Q30 (|rho| <= 2^30) */
@@ -222,6 +227,18 @@ typedef struct bc_edge_pt {
                          (same sign convention), DN Q8: the blur's own
                          share of the rise, which a flat disc's edge has
                          on both sides                                 */
+    int32_t lv_in;    /* distance along the sampled line from the
+                         crossing to that of 80 % of the contrast
+                         (inwards), Q16 px; 0: not crossed in the window */
+    int32_t lv_out;   /* the same out to the crossing of 20 %          */
+    int32_t lout;     /* the outer plateau, DN Q8 (pixels 4-6 px out of
+                         the window's middle)                          */
+    int32_t ramp;     /* what a background gradient of 1 DN/px along
+                         the line does to lv_in + lv_out, Q16 px: it
+                         raises the outer plateau by its 5 px from the
+                         crossing, 0.8 of which the 20 % level takes
+                         and 0.2 the 80 %, over the edge's slope there
+                         (0.7 of its peak)                             */
     int32_t dn;       /* |difference| of two adjacent outside pixels, DN:
                          a noise sample (median x 1.048 = sigma)       */
     uint16_t ray;     /* ray index                                 */
