@@ -221,7 +221,8 @@ $(addprefix $(TBUILD)/replay_,$(REPLAY_CXX)): $(TBUILD)/replay_%: $(TBUILD)/t/re
 	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
 
 # The longest suites first, so that tools/run_tests.sh keeps every core busy to the end.
-TEST_SLOW := host_test_camcal host_test_cli host_test_photometric host_test_linescan host_test_correction test_detect
+TEST_SLOW := host_test_camcal host_test_cli host_test_wand host_test_board host_test_linescan host_test_calib_inputs \
+             host_test_files host_test_correction test_detect host_test_photometric
 TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
              $(filter-out $(addprefix $(TBUILD)/,$(TEST_SLOW)),$(addprefix $(TBUILD)/,$(CORE_TESTS)) \
                  $(addprefix $(TBUILD)/host_,$(HOST_TESTS)) $(addprefix $(TBUILD)/replay_,$(REPLAY_C) $(REPLAY_CXX)))
