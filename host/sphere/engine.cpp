@@ -1,4 +1,5 @@
 #include "sphere/engine.h"
+#include "sphere/engine_checks.h"
 
 #include "common/lens.h"
 
@@ -9,6 +10,10 @@
 
 namespace ballcal
 {
+using detail::EdgeD;
+using detail::levels_d;
+using detail::self_check_d;
+using detail::shading_d;
 
 std::vector<std::string> flag_names(uint32_t f)
 {
@@ -254,13 +259,6 @@ double pix(const Image &img, int x, int y)
     return double(img.at(uint32_t(x), uint32_t(y)));
 }
 
-struct EdgeD {
-    double x, y, grad, contrast, slope = 0, fall = 0, lv_in = 0, lv_out = 0, lout = 0, ramp = 0, dn = 0;
-    int ray;
-    bool sat;
-    bool inlier = true;
-};
-
 // The core's cross_t: where sm crosses level between samples j and j + 1, t in [0, 1] on the cubic through
 // sm[j - 1 .. j + 2], two Newton steps from the linear estimate.
 double cross_t_d(const std::vector<double> &sm, int j, double level)
@@ -429,142 +427,6 @@ double median(std::vector<double> v)
 
 namespace
 {
-// The core's shading(): the first harmonic of slope / contrast around the outline over the
-// used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.007.
-void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
-{
-    std::vector<double> r, c, sn;
-    double fall = 0;
-    for (size_t i = 0; i < pts.size(); i++) {
-        if (!use[i] || pts[i].contrast <= 0) continue;
-        r.push_back(std::clamp(pts[i].slope / pts[i].contrast, -4.0, 4.0));
-        fall += std::clamp(pts[i].fall / pts[i].contrast, -4.0, 4.0);
-        const double a = 2 * M_PI * pts[i].ray / std::max(1, s.rays);
-        c.push_back(std::cos(a));
-        sn.push_back(std::sin(a));
-    }
-    if (r.size() < 8) return;
-    double m = 0, scc = 0, sss = 0, a = 0, b = 0, var = 0;
-    for (double x : r) m += x;
-    m /= double(r.size());
-    for (size_t i = 0; i < r.size(); i++) {
-        a += (r[i] - m) * c[i];
-        b += (r[i] - m) * sn[i];
-        scc += c[i] * c[i];
-        sss += sn[i] * sn[i];
-        var += (r[i] - m) * (r[i] - m);
-    }
-    if (scc <= 0 || sss <= 0) return;
-    s.shade = {a / scc, b / sss};
-    s.shade_mean = m - fall / double(r.size()); // the rise beyond the blur's symmetric share
-    s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
-    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
-        s.flags |= BC_FLAG_SHADED;
-}
-
-// The core's levels(): the first harmonic of the radial 80 %-20 % width (the along-line width, less what the
-// background's gradient along the line makes of it, times the larger of |dx|, |dy| over |d| of the point from
-// the ellipse centre) from the differences of opposite rays
-// (k and k + rays / 2), its 1 sigma from their residual scatter, SHADED beyond 4 sigma and 0.012 px.
-void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy, SphereOut &s)
-{
-    const int nr = s.rays, half = nr / 2;
-    if (nr < 16 || nr > int(BC_MAX_EDGE_POINTS)) return;
-    // the background's gradient: a plane through the outer plateaus over the outline
-    double mx = 0, my = 0, sxl = 0, syl = 0, sxx = 0, syy = 0, g[2] = {0, 0};
-    int cnt = 0;
-    for (size_t i = 0; i < pts.size(); i++)
-        if (use[i] && pts[i].lv_in > 0) {
-            mx += pts[i].x;
-            my += pts[i].y;
-            cnt++;
-        }
-    if (cnt < 8) return;
-    mx /= cnt;
-    my /= cnt;
-    for (size_t i = 0; i < pts.size(); i++)
-        if (use[i] && pts[i].lv_in > 0) {
-            sxl += (pts[i].x - mx) * pts[i].lout;
-            syl += (pts[i].y - my) * pts[i].lout;
-            sxx += (pts[i].x - mx) * (pts[i].x - mx);
-            syy += (pts[i].y - my) * (pts[i].y - my);
-        }
-    if (sxx > 0) g[0] = sxl / sxx;
-    if (syy > 0) g[1] = syl / syy;
-    std::vector<double> wr(size_t(nr), -1);
-    for (size_t i = 0; i < pts.size(); i++) {
-        if (!use[i] || pts[i].lv_in <= 0 || pts[i].ray >= nr) continue;
-        const double a = 2 * M_PI * pts[i].ray / nr, c = std::cos(a), sn = std::sin(a);
-        const bool horiz = std::fabs(c) >= std::fabs(sn);
-        const double along = ((horiz ? c : sn) >= 0 ? 1 : -1) * g[horiz ? 0 : 1];
-        const double w = std::max(0.0, pts[i].lv_in + pts[i].lv_out - pts[i].ramp * along);
-        const double dx = std::fabs(pts[i].x - cx), dy = std::fabs(pts[i].y - cy), d = std::hypot(dx, dy);
-        if (d > 0) wr[size_t(pts[i].ray)] = w * std::max(dx, dy) / d;
-    }
-    double sdc = 0, sds = 0, scc = 0, sss = 0, var = 0;
-    int np = 0;
-    auto dir = [&](int k) { return 2 * M_PI * k / nr; };
-    for (int k = 0; k < half; k++) {
-        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
-        const double d = wr[size_t(k)] - wr[size_t(k + half)], c = std::cos(dir(k)), sn = std::sin(dir(k));
-        sdc += d * c;
-        sds += d * sn;
-        scc += c * c;
-        sss += sn * sn;
-        np++;
-    }
-    if (np < 8 || scc <= 0 || sss <= 0) return;
-    const double a = sdc / (2 * scc), b = sds / (2 * sss);
-    // the residuals' lag-1 correlation from one pair to the next (neighbouring rays share pixels): an AR(1)
-    // chain has (1 + rho) / (1 - rho) times the variance of the mean, capped at 16
-    // (the third harmonic taken out first: a lamp's width pattern has one)
-    double lag = 0, prev = 0, s3c = 0, s3s = 0, q3c = 0, q3s = 0;
-    for (int k = 0; k < half; k++) {
-        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
-        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k)));
-        s3c += d * std::cos(3 * dir(k));
-        s3s += d * std::sin(3 * dir(k));
-        q3c += std::cos(3 * dir(k)) * std::cos(3 * dir(k));
-        q3s += std::sin(3 * dir(k)) * std::sin(3 * dir(k));
-    }
-    const double a3 = q3c > 0 ? s3c / q3c : 0, b3 = q3s > 0 ? s3s / q3s : 0;
-    bool have = false;
-    for (int k = 0; k < half; k++) {
-        if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) {
-            have = false;
-            continue;
-        }
-        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k))) -
-                         (a3 * std::cos(3 * dir(k)) + b3 * std::sin(3 * dir(k)));
-        var += d * d;
-        if (have) lag += d * prev;
-        prev = d;
-        have = true;
-    }
-    const double rho = var > 0 ? std::clamp(lag / var, 0.0, 15.0 / 17) : 0;
-    var = var / np * (1 + rho) / (1 - rho);
-    s.level_shift = {a, b};
-    s.level_noise = std::sqrt(var / (4 * (std::floor(scc) + 1)));
-    if (std::hypot(a, b) > std::max(4 * s.level_noise, 786 / 65536.0)) s.flags |= BC_FLAG_SHADED;
-}
-
-// The core's self_check: the outline RMS the noise explains, 0.72 x 1.048 x 2 med(dn) / med(grad) px (grad
-// per 2 px), MODEL_MISMATCH beyond 3 of it + 0.03 px.
-void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
-{
-    std::vector<double> dn, gr;
-    for (size_t i = 0; i < pts.size(); i++)
-        if (use[i]) {
-            dn.push_back(pts[i].dn);
-            gr.push_back(pts[i].grad);
-        }
-    if (dn.size() < 5) return;
-    const double mg = median(gr);
-    if (mg <= 0) return;
-    s.fit_pred = 386.0 / 256.0 * median(dn) / mg;
-    if (s.fit_rms > 3 * s.fit_pred + 0.03) s.flags |= BC_FLAG_MODEL_MISMATCH;
-}
-
 // The fit with rejection: up to `passes` fits, each followed by dropping the points over 3.5 robust sigmas
 // (and 0.1 px) of the last fit's residual. Returns whether the last fit succeeded.
 bool fit_with_rejection(const std::vector<double> &px, const std::vector<double> &py, std::vector<char> &use,
