@@ -52,8 +52,9 @@ static void offline_sink(void *ctx, uint32_t seq, uint64_t ts, int err, const bc
             if (d < best) best = d;
         }
         if (c->json)
-            printf("%s{\"u\":%.4f,\"v\":%.4f,\"flags\":%u,\"err_px\":%.4f}", k ? "," : "", u, v, s->flags,
-                   best);
+            printf("%s{\"u\":%.4f,\"v\":%.4f,\"flags\":%u,\"err_px\":%.4f,\"levels_px\":[%.5f,%.5f,%.5f]}",
+                   k ? "," : "", u, v, s->flags, best, s->level_shift[0] / 65536.0, s->level_shift[1] / 65536.0,
+                   s->level_noise / 65536.0);
         if (s->flags) {
             c->flagged++;
             continue;

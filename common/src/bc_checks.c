@@ -7,6 +7,7 @@
 
 #define SHADE_FLOOR_Q16 459 /* 0.007 */
 #define LEVEL_FLOOR_Q16 786 /* 0.012 px */
+#define LEVEL_LAGS 2u        /* correlation lags of the levels test's variance (level_var) */
 
 /* Shading: the first harmonic of slope / contrast around the outline.
  * r_i = slope_i / contrast_i in Q16, clamped to +-4 (|r| <= 2^18); the ray
@@ -182,18 +183,23 @@ static void triple(int64_t c, int64_t sn, int64_t *c3, int64_t *s3)
 
 /* The variance of one pair's residual d_k = wr[k] - wr[k + half] - 2 (a cos
  * + b sin), Q32 px^2, after the third harmonic (a lamp's width pattern has
- * one; these differences hold only odd harmonics), times the AR(1) factor
- * (1 + rho) / (1 - rho) of their lag-1 correlation from one pair to the
- * next (neighbouring rays share pixels and the smoothing, so the harmonic
- * has fewer independent points than pairs), capped at 16. Residuals
- * < 2^22 (Q16), squares and products < 2^44, sums < 2^53; rho Q16; the
- * result < 2^44 x 2^17. */
+ * one; these differences hold only odd harmonics), over np - 4 (the four
+ * terms fitted), times the factor by which the correlation of neighbouring
+ * pairs (rays share pixels and the smoothing, so the harmonic has fewer
+ * independent points than pairs) widens the variance of a mean: the larger
+ * of an AR(1) chain's (1 + rho1) / (1 - rho1) and 1 + 2 (rho1 + rho2) from
+ * the lag-1 and lag-2 correlations, capped at 16. On flat 11 px discs (rays
+ * a pixel apart along the outline, correlated further than an AR(1) chain
+ * says) the AR(1) factor alone left E[(h / sigma)^2] / 2 at 1.46 and 1.4 %
+ * flagged; with both 1.26 and 0.6 % (more lags change nothing: the rest is
+ * the pixel grid's own pattern, deterministic: the 1.21 below). Residuals < 2^22 (Q16),
+ * squares and products < 2^44, sums < 2^53; rho Q16; the result < 2^44 x
+ * 2^17. */
 static uint64_t level_var(const bc_workspace *ws, const int32_t *wr, uint32_t half, int64_t a, int64_t b, uint32_t np)
 {
-    int64_t s3c = 0, s3s = 0, q3c = 0, q3s = 0, a3, b3, prev = 0, lag = 0, rho;
+    int64_t s3c = 0, s3s = 0, q3c = 0, q3s = 0, a3, b3, prev[LEVEL_LAGS] = {0}, lag[LEVEL_LAGS] = {0}, rho, f1, f2;
     uint64_t var = 0;
-    uint32_t k;
-    int have = 0;
+    uint32_t k, j, have = 0; /* consecutive valid pairs before this one, at most LEVEL_LAGS */
     for (k = 0; k < half; k++) {
         int64_t d, c3, s3;
         if (wr[k] < 0 || wr[k + half] < 0) continue;
@@ -216,15 +222,24 @@ static uint64_t level_var(const bc_workspace *ws, const int32_t *wr, uint32_t ha
         d = (int64_t)wr[k] - wr[k + half] - ((2 * (a * ws->dir_c[k] + b * ws->dir_s[k])) >> 30) -
             ((a3 * c3 + b3 * s3) >> 30);
         var += (uint64_t)(d * d);
-        if (have) lag += d * prev;
-        prev = d;
-        have = 1;
+        for (j = 0; j < have; j++) lag[j] += d * prev[j];
+        for (j = LEVEL_LAGS - 1u; j > 0; j--) prev[j] = prev[j - 1u];
+        prev[0] = d;
+        if (have < LEVEL_LAGS) have++;
     }
-    rho = var ? lag * BC_Q16_ONE / (int64_t)var : 0;
+    if (!var) return 0;
+    rho = lag[0] * BC_Q16_ONE / (int64_t)var;
     if (rho < 0) rho = 0;
     if (rho > BC_Q16_ONE * 15 / 17) rho = BC_Q16_ONE * 15 / 17; /* (1 + rho) / (1 - rho) <= 16 */
-    var /= np;
-    return var * (uint64_t)(BC_Q16_ONE + rho) / (uint64_t)(BC_Q16_ONE - rho);
+    f1 = (int64_t)BC_Q16_ONE * (BC_Q16_ONE + rho) / (BC_Q16_ONE - rho);
+    f2 = BC_Q16_ONE;
+    for (j = 0; j < LEVEL_LAGS; j++) f2 += 2 * (lag[j] * BC_Q16_ONE / (int64_t)var);
+    if (f2 > f1) f1 = f2;
+    if (f1 > 16 * (int64_t)BC_Q16_ONE) f1 = 16 * (int64_t)BC_Q16_ONE;
+    var /= np > 8u ? np - 4u : np;
+    /* and 1.21 (the 1 sigma 1.1 x): what the pixel grid's own pattern leaves in the harmonic beyond what
+     * its residuals show (E[(h / sigma)^2] / 2 at 1.10-1.28 on flat discs of 11-33 px without it) */
+    return var * (uint64_t)f1 / BC_Q16_ONE * 121u / 100u;
 }
 
 void bc_levels(bc_workspace *ws, size_t n, bc_sphere *s)

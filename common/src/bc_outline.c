@@ -218,13 +218,31 @@ int bc_disc_seed(const bc_frame *f, bc_workspace *ws, const bc_blob_info *b, bc_
             }
         }
     if (best == 0) return BC_ERR_NOT_FOUND;
-    /* the largest value farther than the disc's radius plus two cells */
+    /* The largest other disc: a local maximum farther than the disc's radius
+     * plus two cells, of at least half the disc's value, that stands out
+     * from the lowest value on the straight path back to the disc by a
+     * quarter of its own value and a cell (3). A second sphere touching this
+     * one does (its neck is narrow); a stem or a rod is a ridge that falls
+     * from the disc and stays level, and does not (along a straight, radial
+     * stem the path follows the ridge). Each path is at most BC_DT_SIDE
+     * cells; candidates only above the best found so far. */
     {
         uint32_t rr = best / 3u + 2u;
         for (j = 1; j + 1u < gh; j++)
             for (i = 1; i + 1u < gw; i++) {
-                uint32_t di = i > bi ? i - bi : bi - i, dj = j > bj ? j - bj : bj - j;
-                if (di * di + dj * dj > rr * rr && g[j * gw + i] > second) second = g[j * gw + i];
+                uint32_t di = i > bi ? i - bi : bi - i, dj = j > bj ? j - bj : bj - j, q = j * gw + i;
+                uint32_t v = g[q], lo = v, n, k;
+                if (di * di + dj * dj <= rr * rr || v <= second || v * 2u < best) continue;
+                if (g[q - 1u] > v || g[q + 1u] > v || g[q - gw] > v || g[q + gw] > v || g[q - gw - 1u] > v ||
+                    g[q - gw + 1u] > v || g[q + gw - 1u] > v || g[q + gw + 1u] > v)
+                    continue;
+                n = di > dj ? di : dj;
+                for (k = 1; k < n; k++) { /* the path's k-th cell, rounded (between the two: >= 0, < 2^16) */
+                    uint32_t x = (2u * ((bi * n + i * k - bi * k)) + n) / (2u * n),
+                             y = (2u * ((bj * n + j * k - bj * k)) + n) / (2u * n);
+                    if (g[y * gw + x] < lo) lo = g[y * gw + x];
+                }
+                if ((v - lo) * 4u >= v && v - lo >= 3u) second = v;
             }
     }
     /* the sampled pixel of the best cell, Q16; radius: the distance to the
@@ -312,7 +330,8 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
      * pixels from -7 to +7 px around the crossing are smoothed by a
      * Gaussian of sigma 0.8 px (which leaves a symmetric edge where it is
      * and makes it well sampled), and the 50% crossing between the local
-     * plateaus (pixels 4-6 px in and out) is found on the cubic through
+     * plateaus (the pixels nearest the ray 4-6 px in and out, along the
+     * ray, not the line) is found on the cubic through
      * the four samples around it. Scaling: pixels are DN (< 2^16), the
      * smoothed profile is DN Q8 (< 2^24, weights Q12 summing to 2^12), the
      * cubic's values are DN Q8 and its Q16 basis keeps products < 2^42. */
@@ -371,8 +390,23 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         break;
     }
     if (jb < 5 || jb > BC_EDGE_WIN - 6) return BC_ERR_NOT_FOUND;
-    lin = ((int64_t)v[1] + v[2] + v[3]) * 256 / 3;
-    lout = ((int64_t)v[BC_EDGE_WIN - 2] + v[BC_EDGE_WIN - 3] + v[BC_EDGE_WIN - 4]) * 256 / 3;
+    /* The plateaus: the pixels nearest the ray 4-6 px in and out of the
+     * window's centre, along the ray (on a row at 45 deg the window's ends
+     * are only 2.8-4.2 px from the edge, and within a blur's reach of it) */
+    {
+        int64_t wx = (int64_t)(horiz ? ic : line) * BC_Q16_ONE, wy = (int64_t)(horiz ? line : ic) * BC_Q16_ONE;
+        int64_t ux = 2 * (int64_t)r->dx, uy = 2 * (int64_t)r->dy; /* the unit direction, Q16 */
+        int64_t si = 0, so = 0;
+        int32_t d;
+        for (d = 4; d <= 6; d++) {
+            si += bc_frame_px(f, (uint32_t)((wx - d * ux + BC_Q16_ONE / 2) >> 16),
+                              (uint32_t)((wy - d * uy + BC_Q16_ONE / 2) >> 16));
+            so += bc_frame_px(f, (uint32_t)((wx + d * ux + BC_Q16_ONE / 2) >> 16),
+                              (uint32_t)((wy + d * uy + BC_Q16_ONE / 2) >> 16));
+        }
+        lin = si * 256 / 3;
+        lout = so * 256 / 3;
+    }
     mid = (lin + lout) / 2;
     for (j = jb - 1; j <= jb; j++) {
         int64_t a = sm[j] - mid, b = sm[j + 1] - mid;
@@ -430,7 +464,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
     }
     e->lout = (int32_t)lout;
     {
-        /* D, the outer plateau's distance from the crossing (Q16 px, < 2^20).
+        /* D, the outer plateau's distance from the crossing along the line (Q16 px, < 2^20).
          * The 20 % level rises 0.8 D g and the 80 % one 0.2 D g; the ramp
          * itself, blurred, stands 1.0 g above the edge's level at the 20 %
          * crossing and 0.1 g at the 80 % one (0.9 px out and in, a 1.1 px
@@ -438,7 +472,11 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
          * (0.6 D - 0.9) 731 / gb; gb > 0, the product < 2^30. A bright
          * sphere's levels rise with the plateau, which moves the 20 %
          * crossing in: the width falls (the sign) */
-        int64_t D = (int64_t)(BC_EDGE_WIN - 3 - kb) * BC_Q16_ONE - t;
+        int64_t a = 2 * (int64_t)(horiz ? r->dx : r->dy), D;
+        if (a < 0) a = -a; /* the ray's share along the line, Q16 in [0.7, 1] (bc_ray dx, dy: 0.5 px) */
+        if (a < BC_Q16_ONE / 2) a = BC_Q16_ONE / 2;
+        /* the plateau sits 5 px from the window's centre along the ray: 5 / a along the line */
+        D = ((int64_t)5 << 32) / a - ((int64_t)(kb - H) * BC_Q16_ONE + t);
         e->ramp = (int32_t)(-(int64_t)sign * (D * 3 / 5 - 58982) * 731 / gb);
     }
     e->dn = v[BC_EDGE_WIN - 2] > v[BC_EDGE_WIN - 3] ? v[BC_EDGE_WIN - 2] - v[BC_EDGE_WIN - 3]

@@ -253,6 +253,7 @@ struct Unpaired {
     double u = 0, v = 0; // where it was (measured) or should have been (ideal)
     double nearest_px = 0;
     bool flagged = false;
+    uint32_t flags = 0; // the flagged sphere's (enum bc_sphere_flag)
 };
 
 struct Pairing {
@@ -301,29 +302,36 @@ Pairing pair_spheres(const Rig &rig, const Pass &p, double gate)
             if (used[m]) continue;
             double best = 1e30;
             for (const auto &q : id) best = std::min(best, std::hypot(ms[m].ecx - q.eu, ms[m].ecy - q.ev));
-            out.unpaired.push_back({p.name, k, -1, ms[m].ecx, ms[m].ecy, best, false});
+            out.unpaired.push_back({p.name, k, -1, ms[m].ecx, ms[m].ecy, best, false, 0});
         }
         if (!p.seen[k]) continue;
         for (size_t i = 0; i < id.size(); i++) {
             if (out.of[k][i] >= 0) continue;
             double best = 1e30;
-            bool flagged = false;
+            uint32_t flags = 0;
             for (const auto &m : ms) {
                 const double d = std::hypot(m.ecx - id[i].eu, m.ecy - id[i].ev);
                 if (d < best) {
                     best = d;
-                    flagged = (m.flags & ~BC_FLAGS_MEASURED) != 0;
+                    flags = m.flags & ~BC_FLAGS_MEASURED;
                 }
             }
-            out.unpaired.push_back({p.name, k, int(i), id[i].u, id[i].v, best, flagged && best <= gate});
+            out.unpaired.push_back({p.name, k, int(i), id[i].u, id[i].v, best, flags != 0 && best <= gate, flags});
         }
     }
     return out;
 }
 
+std::string join_flags(uint32_t flags)
+{
+    std::string j;
+    for (const std::string &n : flag_names(flags)) j += (j.empty() ? "" : ", ") + n;
+    return j;
+}
+
 std::string describe(const Unpaired &u, double gate)
 {
-    char b[240];
+    char b[400];
     if (u.sphere < 0)
         std::snprintf(
             b, sizeof b,
@@ -334,8 +342,8 @@ std::string describe(const Unpaired &u, double gate)
         std::snprintf(
             b, sizeof b,
             "%s pass, stage position %zu: sphere %d (ideal point (%.2f, %.2f) px) was measured but flagged "
-            "untrusted",
-            u.pass.c_str(), u.position, u.sphere, u.u, u.v);
+            "untrusted (%s)",
+            u.pass.c_str(), u.position, u.sphere, u.u, u.v, join_flags(u.flags).c_str());
     else
         std::snprintf(
             b, sizeof b,

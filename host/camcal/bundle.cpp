@@ -366,7 +366,7 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double r
         std::snprintf(msg, sizeof msg,
                       "the outlines do not fit spheres of radius_mm %.4g at these positions (%.3g px rms, "
                       "worst %.3g px, %d of %d points outliers; at most %.3g px rms and 10 %% outliers); "
-                      "with the radius free they fit %.5g mm at %.3g px rms: %s",
+                      "with the radius free they fit %.3f mm at %.3g px rms: %s",
                       rho, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
                       rms_free <= max_rms_px && std::fabs(rfit - rho) > 0.01 * rho
                           ? "check radius_mm in RIG.json"

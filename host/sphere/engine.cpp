@@ -326,8 +326,16 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         break;
     }
     if (jb < 5 || jb > W - 6) return false;
-    const double lin = (v[1] + v[2] + v[3]) / 3,
-                 lout = (v[size_t(W - 2)] + v[size_t(W - 3)] + v[size_t(W - 4)]) / 3;
+    // the core's plateaus: the pixels nearest the ray 4-6 px in and out of the window's centre, along the ray
+    double lin = 0, lout = 0;
+    {
+        const int64_t wx = int64_t(horiz ? ic : line) * 65536, wy = int64_t(horiz ? line : ic) * 65536;
+        const int64_t ux = 2 * int64_t(r.dx), uy = 2 * int64_t(r.dy);
+        for (int64_t d = 4; d <= 6; d++) {
+            lin += pix(img, int((wx - d * ux + 32768) >> 16), int((wy - d * uy + 32768) >> 16)) / 3;
+            lout += pix(img, int((wx + d * ux + 32768) >> 16), int((wy + d * uy + 32768) >> 16)) / 3;
+        }
+    }
     const double mid = (lin + lout) / 2;
     int kb = -1;
     for (int j = jb - 1; j <= jb; j++) {
@@ -369,8 +377,9 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
     }
     e.lout = lout;
     // the core's ramp: (0.6 D - 0.9) / (0.7 gb / 2) px per DN/px, D the outer plateau's distance from the
-    // crossing
-    e.ramp = -sign * (0.6 * (W - 3 - kb - t) - 0.9) * (2 / 0.7) / gb;
+    // crossing along the line (the plateau is 5 px from the window's centre along the ray)
+    const double share = std::max(0.5, std::fabs(2.0 * (horiz ? r.dx : r.dy) / 65536.0));
+    e.ramp = -sign * (0.6 * (5 / share - (kb - H + t)) - 0.9) * (2 / 0.7) / gb;
     e.dn = std::fabs(v[size_t(W - 2)] - v[size_t(W - 3)]); // the core's noise sample
     e.ray = r.index;
     const double full = std::ldexp(1.0, img.bits) - 1; // saturation at the data's depth

@@ -93,10 +93,10 @@ void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, doubl
     }
     if (np < 8 || scc <= 0 || sss <= 0) return;
     const double a = sdc / (2 * scc), b = sds / (2 * sss);
-    // the residuals' lag-1 correlation from one pair to the next (neighbouring rays share pixels): an AR(1)
-    // chain has (1 + rho) / (1 - rho) times the variance of the mean, capped at 16
-    // (the third harmonic taken out first: a lamp's width pattern has one)
-    double lag = 0, prev = 0, s3c = 0, s3s = 0, q3c = 0, q3s = 0;
+    // the residuals' correlation from one pair to the next (neighbouring rays share pixels): the larger of an
+    // AR(1) chain's (1 + rho1) / (1 - rho1) and 1 + 2 (rho1 + rho2) times the variance of the mean, capped at
+    // 16, over np - 4 (the third harmonic taken out first: a lamp's width pattern has one); the core's level_var
+    double lag1 = 0, lag2 = 0, prev = 0, prev2 = 0, s3c = 0, s3s = 0, q3c = 0, q3s = 0;
     for (int k = 0; k < half; k++) {
         if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
         const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k)));
@@ -106,21 +106,24 @@ void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, doubl
         q3s += std::sin(3 * dir(k)) * std::sin(3 * dir(k));
     }
     const double a3 = q3c > 0 ? s3c / q3c : 0, b3 = q3s > 0 ? s3s / q3s : 0;
-    bool have = false;
+    int have = 0;
     for (int k = 0; k < half; k++) {
         if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) {
-            have = false;
+            have = 0;
             continue;
         }
         const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k))) -
                          (a3 * std::cos(3 * dir(k)) + b3 * std::sin(3 * dir(k)));
         var += d * d;
-        if (have) lag += d * prev;
+        if (have >= 1) lag1 += d * prev;
+        if (have >= 2) lag2 += d * prev2;
+        prev2 = prev;
         prev = d;
-        have = true;
+        have = std::min(have + 1, 2);
     }
-    const double rho = var > 0 ? std::clamp(lag / var, 0.0, 15.0 / 17) : 0;
-    var = var / np * (1 + rho) / (1 - rho);
+    const double rho = var > 0 ? std::clamp(lag1 / var, 0.0, 15.0 / 17) : 0;
+    const double f2 = var > 0 ? 1 + 2 * (lag1 + lag2) / var : 1;
+    var = var / (np > 8 ? np - 4 : np) * std::min(std::max((1 + rho) / (1 - rho), f2), 16.0) * 1.21;
     s.level_shift = {a, b};
     s.level_noise = std::sqrt(var / (4 * (std::floor(scc) + 1)));
     if (std::hypot(a, b) > std::max(4 * s.level_noise, 786 / 65536.0)) s.flags |= BC_FLAG_SHADED;

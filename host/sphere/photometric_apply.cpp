@@ -21,6 +21,11 @@ namespace ballcal
 constexpr double kMaxRefinedSigmaPx = 0.10;
 constexpr double kMaxRefinedSigmaShare = 0.01;
 constexpr double kMaxRefineShiftPx = 1.0;
+// A sphere under this semi-minor axis that is lit (the fit's light term) or shaded (the core's flag) has too
+// few pixels to tell its shading from its centre: on the randomized bench 2 of 13 lamp-lit 4-5 px spheres,
+// flagged shaded, were refined by a flat-disc fit 0.24-0.40 px off at a stated 0.034-0.038 px (7-11 sigma);
+// none of the 5-6 px ones beyond 2.8 sigma.
+constexpr double kMinLitRadiusPx = 5.0;
 bool photometric_explains(const PhotoFit &f, std::string *why)
 {
     if (!f.ok) {
@@ -86,6 +91,14 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
             "photometric refinement refused (the core's centre kept): its centre moved %.3f px (at most "
             "%.1f) with a 1 sigma of %.3f px (at most %.3f: 0.1 px and 1 %% of the %.1f px radius)",
             f.shift_px, kMaxRefineShiftPx, sig, max_sig, s.eb);
+        s.photo_why = buf;
+        return false;
+    }
+    if ((!f.unlit || (s.flags & BC_FLAG_SHADED)) && s.eb < kMinLitRadiusPx) {
+        std::snprintf(buf, sizeof buf,
+                      "photometric refinement refused (the core's centre kept): a %s sphere of %.1f px radius, "
+                      "under %.0f px, has too few pixels to tell its shading from its centre",
+                      f.unlit ? "shaded" : "lit", s.eb, kMinLitRadiusPx);
         s.photo_why = buf;
         return false;
     }

@@ -174,8 +174,8 @@ void test_ring_light(void **)
                     best, std::hypot(t["proj"][0].get<double>() - s.u, t["proj"][1].get<double>() - s.v));
             assert_true(s.shade_mean > 0.1); // lit all round
             worst = std::max(worst, best);
-            if (s.flags & ~BC_FLAGS_INFO) {
-                assert_true(s.flags & BC_FLAG_SHADED);
+            if (s.flags & ~BC_FLAGS_INFO) { // flagged for its lighting, or for a 1 sigma above the core's bound
+                assert_true(s.flags & (BC_FLAG_SHADED | BC_FLAG_IMPRECISE));
                 continue;
             }
             trusted++;

@@ -46,13 +46,14 @@ void differential(const bcr_scene &s, const char *what)
                 std::max(worst, std::hypot(a.spheres[i].u - b.spheres[i].u, a.spheres[i].v - b.spheres[i].v));
             assert_int_equal(a.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT),
                              b.spheres[i].flags & ~uint32_t(BC_FLAG_POOR_FIT));
-            // the centre's 1 sigma (bc_center_cov): the same to 2 % on either axis
+            // the centre's 1 sigma (bc_center_cov): the same to 3 % on either axis (the core's squared
+            // residuals are Q16 px^2, truncated: a clean 6-9 px outline's RMS of 0.02 px reads 1-2.5 % low)
             assert_true(a.spheres[i].has_cov == b.spheres[i].has_cov);
             for (size_t k : {size_t(0), size_t(2)})
                 if (a.spheres[i].has_cov)
                     assert_true(std::fabs(std::sqrt(a.spheres[i].center_cov[k]) -
                                           std::sqrt(b.spheres[i].center_cov[k])) <=
-                                0.02 * std::sqrt(b.spheres[i].center_cov[k]) + 2e-5);
+                                0.03 * std::sqrt(b.spheres[i].center_cov[k]) + 2e-5);
         }
         print_message("%s (%s): fixed vs float worst %.5f px over %zu spheres\n", what, corr, worst,
                       a.spheres.size());

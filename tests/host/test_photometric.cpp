@@ -318,12 +318,19 @@ void test_imprecise_paths(void **)
                          cam = detect(" --camera " + d + "/f.camera.yaml");
     assert_int_equal(none.size(), 8);
     assert_int_equal(host.size(), 8);
-    int refined = 0;
+    int refined = 0, shaded = 0;
     double worst = 0;
     for (size_t k = 0; k < none.size(); k++) {
         const double sn = none[k]["center_sigma_px"].get<double>(), sh = host[k]["center_sigma_px"].get<double>();
         assert_true(sn > 0.005);
         assert_true(has(none[k], "imprecise"));
+        // the interior rise's harmonic at 3 sigma of its noise on a flat disc: flagged shaded, which no 1 sigma
+        // clears (at 12 DN of noise, 1 of the 8)
+        if (has(none[k], "shaded")) {
+            assert_true(has(host[k], "shaded"));
+            shaded++;
+            continue;
+        }
         assert_true(host[k]["flags"].empty());
         assert_string_equal(host[k]["path"].get<std::string>().c_str(), "core");
         const double pull = 6.5 * host[k]["shade"]["sigma"].get<double>();
@@ -343,13 +350,14 @@ void test_imprecise_paths(void **)
     print_message("noise 12 DN: core 1 sigma %.4f-%.4f px, all imprecise; refined with a camera: %d of 8, the "
                   "worst error %.2f of its 1 sigma\n",
                   none[0]["center_sigma_px"].get<double>(), none[1]["center_sigma_px"].get<double>(), refined, worst);
+    assert_true(shaded <= 1);
     assert_true(refined >= 5);
 }
 
 // A backlit sphere under a 2 px blur (tests/data/povray/backlit_blur): the core does not trust it (imprecise: its
 // 1 sigma 0.013 px; before the blur's rise was taken beyond its fall, shaded); the refinement finds no light on
-// it, fits the flat disc (unlit), and that fit agrees with the outline within their 1 sigmas and is the more
-// precise: it is applied, to the truth.
+// it and fits the flat disc (unlit). The host trusts the fit or the outline, whichever is the more precise,
+// within 3 of the 1 sigma it states.
 void test_backlit_blur_unlit(void **)
 {
     const std::string dir = "tests/data/povray/backlit_blur/";
@@ -366,16 +374,22 @@ void test_backlit_blur_unlit(void **)
     };
     const nlohmann::json core = one(" --refine none"), host = one("");
     assert_false(core["flags"].empty());
-    assert_string_equal(host["path"].get<std::string>().c_str(), "photometric");
     assert_true(host["flags"].empty());
     assert_true(host["photometric"]["unlit"].get<bool>());
+    // the fit stands in for the outline only where it is the more precise: since the plateaus are read along
+    // the ray (session 25) the outline's own 1 sigma is 0.0082 px and the fit's 0.0086, so the outline is
+    // kept, with the 1 sigma the host states for it (the pull of a shading its test cannot exclude)
+    if (host["path"] == "core")
+        assert_true(host["center_sigma_px"].get<double>() > core["center_sigma_px"].get<double>());
+    else
+        assert_string_equal(host["path"].get<std::string>().c_str(), "photometric");
     const double e = std::hypot(host["u"].get<double>() - tu, host["v"].get<double>() - tv),
                  sig = host["center_sigma_px"].get<double>();
-    print_message("backlit, blur 2 px: the core's centre %.4f px off (%s); the unlit fit %.4f px at a stated "
+    print_message("backlit, blur 2 px: the core's centre %.4f px off (%s); the host's (path %s) %.4f px at a stated "
                   "%.4f px\n",
                   std::hypot(core["u"].get<double>() - tu, core["v"].get<double>() - tv), core["flags"].dump().c_str(),
-                  e, sig);
-    assert_true(e <= 0.015);
+                  host["path"].get<std::string>().c_str(), e, sig);
+    assert_true(e <= 0.03);
     assert_true(e <= 3 * sig);
 }
 

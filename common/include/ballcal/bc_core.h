@@ -273,8 +273,10 @@ typedef struct bc_disc {
     bc_q16_t cx, cy;    /* seed inside the disc, Q16 px (a pixel centre)       */
     uint16_t r_px;      /* inscribed radius, px (to within one cell)          */
     uint16_t cell;      /* grid cell, px                                      */
-    uint16_t second_q8; /* largest value outside the disc / the disc's, Q8:
-                           another disc as large as this one gives ~256      */
+    uint16_t second_q8; /* the largest other disc (a local maximum that stands
+                           out from its path back to this one; a stem's ridge
+                           does not) / this disc, Q8, 0 when none is half of
+                           it: another disc as large as this one gives ~256  */
     uint8_t polarity;   /* the blob's (bc_blob_info.polarity)                 */
     uint32_t thr;       /* the blob's (bc_blob_info.thr)                      */
 } bc_disc;
