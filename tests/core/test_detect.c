@@ -510,6 +510,66 @@ static void test_sphere_on_stem(void **st)
     }
 }
 
+/* Small spheres (r 9 px) under a 2.5 px blur, three of them on stems a third
+ * of their diameter wide running out of the frame. The plateaus of a ray's
+ * edge are read along the ray: read along the sampled row, at 45 deg they
+ * were 2.8-4.2 px from the edge and, on a sphere this small, across its
+ * middle, and the outlines' RMS was 0.31-0.35 px (poor_fit). A blurred stem
+ * is a ridge of the blob's distance transform, not a second disc: one of
+ * the three was merged at the blob's centroid, 44 px off. Now every outline
+ * fits (RMS at most 0.15 px), the free spheres within 0.02 px (flagged
+ * imprecise: their 1 sigma is 0.014-0.019 px), the stemmed ones occluded,
+ * within 0.15 px. */
+static void test_small_blurred_spheres_on_stems(void **st)
+{
+    bcr_scene s;
+    tr_frame fr;
+    bc_params p;
+    const double r = 9;
+    uint32_t i, k;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.fx = s.cam.fy = 1500;
+    s.bg = 40;
+    s.fg = 190;
+    s.noise = 1;
+    s.blur = 2.5;
+    s.seed = 3;
+    for (i = 0; i < 6; i++) {
+        const double u = 150 + i * 180, v = i < 3 ? 300 : 700;
+        tr_place(&s, u, v, 800, r * 800 / 1500.0);
+        if (i < 3) {
+            s.occ[i].x0 = u - r / 3;
+            s.occ[i].x1 = u + r / 3;
+            s.occ[i].y0 = v;
+            s.occ[i].y1 = 1100;
+            s.occ[i].level = s.fg;
+        }
+    }
+    s.nocc = 3;
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 6);
+    for (k = 0; k < res.count; k++) {
+        const bc_sphere *q = &res.s[k];
+        const double u = q->u / 65536.0, v = q->v / 65536.0;
+        const int stem = v < 500;
+        const double e = hypot(u - (150 + 180 * floor((u - 60) / 180)), v - (stem ? 300 : 700));
+        print_message("%s: flags 0x%x, outline RMS %.3f px, %.4f px off\n", stem ? "on a stem" : "free", q->flags,
+                      q->fit_rms_px / 65536.0, e);
+        assert_false(q->flags & (BC_FLAG_POOR_FIT | BC_FLAG_NO_CENTER | BC_FLAG_MERGED | BC_FLAG_FEW_POINTS));
+        assert_true(q->fit_rms_px <= (bc_q16_t)(0.15 * 65536));
+        if (stem) {
+            assert_true(q->flags & BC_FLAG_OCCLUDED);
+            assert_true(e <= 0.15);
+        } else {
+            assert_true(e <= 0.02);
+        }
+    }
+}
+
 /* A ring and two equal overlapping spheres are not one sphere: never trusted. */
 static void test_ring_and_pair_not_trusted(void **st)
 {
@@ -1435,6 +1495,7 @@ int main(void)
         cmocka_unit_test(test_saturated_and_quarter_arc_are_flagged),
         cmocka_unit_test(test_invalid_arguments),
         cmocka_unit_test(test_sphere_on_stem),
+        cmocka_unit_test(test_small_blurred_spheres_on_stems),
         cmocka_unit_test(test_ring_and_pair_not_trusted),
         cmocka_unit_test(test_12bit_same_as_full_scale),
         cmocka_unit_test(test_shading_is_flagged),

@@ -142,11 +142,11 @@ void test_single_camera_f1500(void **)
     const Calibrated c = run_rig(s, "build/test/rig_f1500");
     check_camera(c, 0);
     // issue 21: the same frames with radius_mm half the truth are refused, naming the radius they fit
-    // (was: f off 19 %, "13 outliers" only). On 20 of the 48 (the refusal's robust solves took 16 of this
-    // test's 26 s under ASan on all 48)
+    // (was: f off 19 %, "13 outliers" only). On 12 of the 48 (the refusal's robust solves took 16 of this
+    // test's 26 s under ASan on all 48, 3 s more on 20)
     std::string msg;
     try {
-        const std::vector<SphereView> some(c.views[0].begin(), c.views[0].begin() + 20);
+        const std::vector<SphereView> some(c.views[0].begin(), c.views[0].begin() + 12);
         calibrate_camera_views(some, 7.5, 1392, 1040, "cam0");
     } catch (const std::runtime_error &e) {
         msg = e.what();
