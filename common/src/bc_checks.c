@@ -228,12 +228,12 @@ static uint64_t level_var(const bc_workspace *ws, const int32_t *wr, uint32_t ha
         if (have < LEVEL_LAGS) have++;
     }
     if (!var) return 0;
-    rho = lag[0] * BC_Q16_ONE / (int64_t)var;
+    rho = lag[0] / (int64_t)((var >> 16) + 1u); /* Q16; lag < 2^53: no product to overflow */
     if (rho < 0) rho = 0;
     if (rho > BC_Q16_ONE * 15 / 17) rho = BC_Q16_ONE * 15 / 17; /* (1 + rho) / (1 - rho) <= 16 */
     f1 = (int64_t)BC_Q16_ONE * (BC_Q16_ONE + rho) / (BC_Q16_ONE - rho);
     f2 = BC_Q16_ONE;
-    for (j = 0; j < LEVEL_LAGS; j++) f2 += 2 * (lag[j] * BC_Q16_ONE / (int64_t)var);
+    for (j = 0; j < LEVEL_LAGS; j++) f2 += 2 * (lag[j] / (int64_t)((var >> 16) + 1u));
     if (f2 > f1) f1 = f2;
     if (f1 > 16 * (int64_t)BC_Q16_ONE) f1 = 16 * (int64_t)BC_Q16_ONE;
     var /= np > 8u ? np - 4u : np;

@@ -320,6 +320,18 @@ static int64_t cross_t(const int32_t *sm, int32_t j, int64_t level)
     return t;
 }
 
+/* The frame bilinearly at (x, y), Q16 px, x and y within [0, size - 1):
+ * DN Q16. Each row's blend is Q16 weights (summing to 2^16) times pixels
+ * < 2^16: < 2^32; blended again < 2^48 before the shift. */
+static int64_t px_bilinear(const bc_frame *f, int64_t x, int64_t y)
+{
+    uint32_t x0 = (uint32_t)(x >> 16), y0 = (uint32_t)(y >> 16);
+    int64_t fx = x & 0xFFFF, fy = y & 0xFFFF;
+    int64_t top = (BC_Q16_ONE - fx) * bc_frame_px(f, x0, y0) + fx * bc_frame_px(f, x0 + 1u, y0);
+    int64_t bot = (BC_Q16_ONE - fx) * bc_frame_px(f, x0, y0 + 1u) + fx * bc_frame_px(f, x0 + 1u, y0 + 1u);
+    return ((BC_Q16_ONE - fy) * top + fy * bot) >> 16;
+}
+
 /* Over 80 lines by design: the window, the smoothing, the plateaus and the subpixel crossing are one pass
  * over one profile buffer, with the Q formats stated in the body. */
 int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof, bc_edge_pt *e)
@@ -330,8 +342,8 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
      * pixels from -7 to +7 px around the crossing are smoothed by a
      * Gaussian of sigma 0.8 px (which leaves a symmetric edge where it is
      * and makes it well sampled), and the 50% crossing between the local
-     * plateaus (the pixels nearest the ray 4-6 px in and out, along the
-     * ray, not the line) is found on the cubic through
+     * plateaus (4-6 px in and out along the ray, not the line, bilinearly)
+     * is found on the cubic through
      * the four samples around it. Scaling: pixels are DN (< 2^16), the
      * smoothed profile is DN Q8 (< 2^24, weights Q12 summing to 2^12), the
      * cubic's values are DN Q8 and its Q16 basis keeps products < 2^42. */
@@ -390,22 +402,22 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
         break;
     }
     if (jb < 5 || jb > BC_EDGE_WIN - 6) return BC_ERR_NOT_FOUND;
-    /* The plateaus: the pixels nearest the ray 4-6 px in and out of the
-     * window's centre, along the ray (on a row at 45 deg the window's ends
-     * are only 2.8-4.2 px from the edge, and within a blur's reach of it) */
+    /* The plateaus: 4-6 px in and out of the window's centre along the ray
+     * (on a row at 45 deg the window's ends are only 2.8-4.2 px from the
+     * edge, and within a blur's reach of it), interpolated bilinearly (a
+     * plateau is flat: the interpolation does not move it; the nearest
+     * pixel's jitter of up to 0.7 px along a slope would) */
     {
         int64_t wx = (int64_t)(horiz ? ic : line) * BC_Q16_ONE, wy = (int64_t)(horiz ? line : ic) * BC_Q16_ONE;
         int64_t ux = 2 * (int64_t)r->dx, uy = 2 * (int64_t)r->dy; /* the unit direction, Q16 */
         int64_t si = 0, so = 0;
         int32_t d;
         for (d = 4; d <= 6; d++) {
-            si += bc_frame_px(f, (uint32_t)((wx - d * ux + BC_Q16_ONE / 2) >> 16),
-                              (uint32_t)((wy - d * uy + BC_Q16_ONE / 2) >> 16));
-            so += bc_frame_px(f, (uint32_t)((wx + d * ux + BC_Q16_ONE / 2) >> 16),
-                              (uint32_t)((wy + d * uy + BC_Q16_ONE / 2) >> 16));
+            si += px_bilinear(f, wx - d * ux, wy - d * uy);
+            so += px_bilinear(f, wx + d * ux, wy + d * uy);
         }
-        lin = si * 256 / 3;
-        lout = so * 256 / 3;
+        lin = (si * 256 / 3 + BC_Q16_ONE / 2) >> 16;
+        lout = (so * 256 / 3 + BC_Q16_ONE / 2) >> 16;
     }
     mid = (lin + lout) / 2;
     for (j = jb - 1; j <= jb; j++) {

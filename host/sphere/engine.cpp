@@ -326,14 +326,20 @@ bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
         break;
     }
     if (jb < 5 || jb > W - 6) return false;
-    // the core's plateaus: the pixels nearest the ray 4-6 px in and out of the window's centre, along the ray
+    // the core's plateaus: 4-6 px in and out of the window's centre along the ray, bilinearly
     double lin = 0, lout = 0;
     {
         const int64_t wx = int64_t(horiz ? ic : line) * 65536, wy = int64_t(horiz ? line : ic) * 65536;
         const int64_t ux = 2 * int64_t(r.dx), uy = 2 * int64_t(r.dy);
+        const auto at = [&](int64_t x, int64_t y) {
+            const int x0 = int(x >> 16), y0 = int(y >> 16);
+            const double fx = double(x & 0xFFFF) / 65536, fy = double(y & 0xFFFF) / 65536;
+            return (1 - fy) * ((1 - fx) * pix(img, x0, y0) + fx * pix(img, x0 + 1, y0)) +
+                   fy * ((1 - fx) * pix(img, x0, y0 + 1) + fx * pix(img, x0 + 1, y0 + 1));
+        };
         for (int64_t d = 4; d <= 6; d++) {
-            lin += pix(img, int((wx - d * ux + 32768) >> 16), int((wy - d * uy + 32768) >> 16)) / 3;
-            lout += pix(img, int((wx + d * ux + 32768) >> 16), int((wy + d * uy + 32768) >> 16)) / 3;
+            lin += at(wx - d * ux, wy - d * uy) / 3;
+            lout += at(wx + d * ux, wy + d * uy) / 3;
         }
     }
     const double mid = (lin + lout) / 2;
