@@ -302,7 +302,8 @@ static void tile_medians(const bc_workspace *ws, uint32_t step_bins, uint32_t *m
 /* Otsu's split t (classes sep bins apart) is the background's own variation (a vignette, a gradient) when
  * the tiles' medians cross it between neighbours, and every crossing is gradual (a step under 3/4 of the
  * classes' distance: a strong vignette's steps reach half of it); a large sphere's edge crosses it in one
- * step of about the whole distance, and small objects leave every tile's median on the background's side. */
+ * step of about the whole distance, and small objects leave every tile's median on the background's side;
+ * a near one may hold half a tile, whose median then stands alone beyond t (an island, below). */
 static int split_is_background(const uint32_t *med, uint32_t t, uint32_t sep)
 {
     uint32_t tx, ty, crossings = 0;
@@ -318,6 +319,26 @@ static int split_is_background(const uint32_t *med, uint32_t t, uint32_t sep)
                 if (a > t || b <= t) continue;
                 if ((b - a) * 4u > sep * 3u) return 0; /* abrupt: an object's edge */
                 crossings++;
+            }
+            /* An island: a tile on one side of t whose every neighbour is on the other by more than half
+             * the classes' distance is an object covering half of that tile (a near sphere's median among
+             * the background's: 72 against 28 with the classes 68 apart), not a vignette's peak. */
+            if (med[k] != 0xFFFFu) {
+                int hi = med[k] > t, island = 0, n;
+                for (n = 0; n < 4; n++) {
+                    int nx = (int)tx + (n == 0 ? -1 : n == 1 ? 1 : 0), ny = (int)ty + (n == 2 ? -1 : n == 3 ? 1 : 0);
+                    uint32_t m2, dd;
+                    if (nx < 0 || ny < 0 || nx >= (int)BC_TILES || ny >= (int)BC_TILES) continue;
+                    m2 = med[(uint32_t)ny * BC_TILES + (uint32_t)nx];
+                    if (m2 == 0xFFFFu) continue;
+                    dd = m2 > med[k] ? m2 - med[k] : med[k] - m2;
+                    if ((m2 > t) == hi || dd * 2u <= sep) {
+                        island = 0;
+                        break;
+                    }
+                    island = 1;
+                }
+                if (island) return 0;
             }
         }
     return crossings > 0;

@@ -570,6 +570,45 @@ static void test_small_blurred_spheres_on_stems(void **st)
     }
 }
 
+/* A near sphere (r 46 px) that covers half of one of the 8 x 8 threshold
+ * tiles, and two small ones, bright on a dark ground at 14 bits (a review's
+ * frame, remade). That tile's median, taken from its sparse samples, lands
+ * between the background and the spheres, across Otsu's split, in a step
+ * the vignette rule called gradual: the frame was judged by its noise, the
+ * tile's background samples outvoted the spheres' and the polarity came out
+ * dark, and nothing was found. A tile whose median stands alone beyond the
+ * split, every neighbour on the other side by over half the classes'
+ * distance, is an object (split_is_background): all three are found,
+ * bright, each within 3 of its 1 sigma. */
+static void test_near_sphere_holding_half_a_tile(void **st)
+{
+    bcr_scene s;
+    tr_stats t;
+    (void)st;
+    bcr_scene_default(&s);
+    s.cam.width = 1069;
+    s.cam.height = 729;
+    s.cam.cx = 534;
+    s.cam.cy = 364;
+    s.cam.fx = s.cam.fy = 2471;
+    s.bits = 14;
+    s.bg = 28.5 * 64;
+    s.fg = 92 * 64;
+    s.noise = 5.7 * 64;
+    s.blur = 0.45;
+    s.seed = 7;
+    tr_place(&s, 203.2, 219.0, 1000, 46.0 * 1000 / 2471.0);
+    tr_place(&s, 672.7, 573.1, 1000, 10.7 * 1000 / 2471.0);
+    tr_place(&s, 1011.8, 539.1, 1000, 10.2 * 1000 / 2471.0);
+    t = run(&s, BC_CORR_EXACT);
+    print_message("half a tile: %u spheres, polarity %u, %d matched (rms %.4f px)\n", res.count, res.polarity,
+                  t.matched, t.rms);
+    assert_int_equal(res.count, 3);
+    assert_int_equal(res.polarity, BC_POL_BRIGHT);
+    assert_int_equal(t.matched, 3);
+    assert_true(t.worst <= 0.12); /* all imprecise: 1 sigma 0.017 px (r 46), 0.033-0.037 (r 10), within 3 of it */
+}
+
 /* A ring and two equal overlapping spheres are not one sphere: never trusted. */
 static void test_ring_and_pair_not_trusted(void **st)
 {
@@ -1496,6 +1535,7 @@ int main(void)
         cmocka_unit_test(test_invalid_arguments),
         cmocka_unit_test(test_sphere_on_stem),
         cmocka_unit_test(test_small_blurred_spheres_on_stems),
+        cmocka_unit_test(test_near_sphere_holding_half_a_tile),
         cmocka_unit_test(test_ring_and_pair_not_trusted),
         cmocka_unit_test(test_12bit_same_as_full_scale),
         cmocka_unit_test(test_shading_is_flagged),
