@@ -100,7 +100,9 @@ static void usage(void)
            "\n"
            "Offline mode (--frames N): measures N frames (exact correction, the scene's\n"
            "camera) with triggers at 15 fps and prints the accuracy against the\n"
-           "simulator's ground truth and the processing time (--json: per frame).\n");
+           "simulator's ground truth and the processing time (--json: a line per frame,\n"
+           "each sphere's u, v, flags, err_px against the truth and levels_px: the\n"
+           "levels test's cos and sin terms and their 1 sigma, px).\n");
 }
 
 static int fail(const char *msg, const char *what)

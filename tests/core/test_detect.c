@@ -28,15 +28,20 @@ static void grid_scene(bcr_scene *s, double f, double k1, double rmin, double rm
     }
 }
 
-/* A 640 x 480 camera of focal length f px, principal point at the centre, no spheres. */
-static void vga_scene(bcr_scene *s, double f)
+/* A w x h camera of focal length f px, principal point at the centre, no spheres. */
+static void centred_scene(bcr_scene *s, int w, int h, double f)
 {
     bcr_scene_default(s);
-    s->cam.width = 640;
-    s->cam.height = 480;
-    s->cam.cx = 319.5;
-    s->cam.cy = 239.5;
+    s->cam.width = w;
+    s->cam.height = h;
+    s->cam.cx = (w - 1) / 2.0;
+    s->cam.cy = (h - 1) / 2.0;
     s->cam.fx = s->cam.fy = f;
+}
+
+static void vga_scene(bcr_scene *s, double f)
+{
+    centred_scene(s, 640, 480, f);
 }
 
 static tr_stats run(const bcr_scene *s, int corr)
@@ -204,12 +209,7 @@ static void test_largest_sphere_in_corner_16bit(void **st)
     bcr_scene s;
     tr_stats t;
     (void)st;
-    bcr_scene_default(&s);
-    s.cam.width = 2200;
-    s.cam.height = 2200;
-    s.cam.fx = s.cam.fy = 2000;
-    s.cam.cx = 1099.5;
-    s.cam.cy = 1099.5;
+    centred_scene(&s, 2200, 2200, 2000);
     s.bits = 16;
     s.bg = 2000;
     s.fg = 64000;
@@ -585,12 +585,7 @@ static void test_near_sphere_holding_half_a_tile(void **st)
     bcr_scene s;
     tr_stats t;
     (void)st;
-    bcr_scene_default(&s);
-    s.cam.width = 1069;
-    s.cam.height = 729;
-    s.cam.cx = 534;
-    s.cam.cy = 364;
-    s.cam.fx = s.cam.fy = 2471;
+    centred_scene(&s, 1069, 729, 2471);
     s.bits = 14;
     s.bg = 28.5 * 64;
     s.fg = 92 * 64;
@@ -835,12 +830,7 @@ static void test_small_dim_spheres_on_large_frame(void **st)
     tr_stats t;
     int i;
     (void)st;
-    bcr_scene_default(&s);
-    s.cam.width = 2448;
-    s.cam.height = 2048;
-    s.cam.fx = s.cam.fy = 2200;
-    s.cam.cx = 1223.5;
-    s.cam.cy = 1023.5;
+    centred_scene(&s, 2448, 2048, 2200);
     s.bg = 60;
     s.fg = 104;
     s.noise = 3;
