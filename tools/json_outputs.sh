@@ -45,7 +45,7 @@ run sphere_ideal ballcal sphere ideal $t/pos.csv --camera $P.camera.yaml --pose 
 run sphere_fit_correction ballcal sphere fit-correction $t/wf/pairs.csv --principal 639.5,511.5 -o $t/fit.json --json
 run sphere_rig_simulate ballcal sphere rig-simulate -o $t/rig --cameras 2 --positions 6 --heldout 2 --json
 run sphere_calibrate_camera ballcal sphere calibrate-camera $t/rig/rig.json -o $t/cal --truth $t/rig/truth.json --json
-run sphere_wand_simulate ballcal sphere wand-simulate -o $t/wand --cameras 3 --separation-deg 40 --distance-mm 800 --frames 20 --heldout 1 --width 480 --height 360 --f 520 --json
+run sphere_wand_simulate ballcal sphere wand-simulate -o $t/wand --cameras 3 --separation-deg 40 --distance-mm 800 --frames 14 --heldout 1 --width 480 --height 360 --f 520 --json
 run sphere_wand_study ballcal sphere wand-study --cameras 2 --separation-deg 40 --distance-mm 800 --frames 12 --width 480 --height 360 --f 520 --trials 2 --json
 run sphere_calibrate_wand ballcal sphere calibrate-wand $t/wand/wand.json -o $t/wandcal --truth $t/wand/truth.json --axis 0,7 --json
 ballcal sphere detect $t/wand/cam0 --camera $t/wand/cam0.truth.yaml --wand $t/wand/wand.json --json >> $o/sphere_detect.jsonl 2> $t/wd.err ||

@@ -46,14 +46,24 @@ const json &two_camera_frames(const RigSimSpec &s, const std::string &dir)
     return truth;
 }
 
-Calibrated calibrate_rendered(const std::string &dir, json truth)
+// The two-camera rig's outlines, measured once a run (test_two_cameras_60_deg, test_iac_start and
+// test_unknown_positions fit the same ones: measuring them under the sanitizers costs seconds a camera).
+const std::vector<std::vector<SphereView>> &two_camera_views(const Rig &rig)
+{
+    static std::vector<std::vector<SphereView>> views;
+    if (views.empty())
+        for (const auto &cam : rig.cameras) views.push_back(measure_rig_camera(cam));
+    return views;
+}
+
+Calibrated calibrate_views(const Rig &rig, std::vector<std::vector<SphereView>> views, json truth)
 {
     Calibrated c;
     c.truth = std::move(truth);
-    const Rig rig = load_rig(dir + "/rig.json");
-    for (const auto &cam : rig.cameras) {
-        c.views.push_back(measure_rig_camera(cam));
-        c.r.push_back(calibrate_camera_views(c.views.back(), rig.radius_mm, cam.width, cam.height, cam.name));
+    c.views = std::move(views);
+    for (size_t i = 0; i < rig.cameras.size(); i++) {
+        const RigCamera &cam = rig.cameras[i];
+        c.r.push_back(calibrate_camera_views(c.views[i], rig.radius_mm, cam.width, cam.height, cam.name));
     }
     return c;
 }
@@ -61,7 +71,11 @@ Calibrated calibrate_rendered(const std::string &dir, json truth)
 Calibrated run_rig(const RigSimSpec &s, const std::string &dir)
 {
     std::filesystem::remove_all(dir);
-    return calibrate_rendered(dir, simulate_rig(s, dir, false));
+    json truth = simulate_rig(s, dir, false);
+    const Rig rig = load_rig(dir + "/rig.json");
+    std::vector<std::vector<SphereView>> views;
+    for (const auto &cam : rig.cameras) views.push_back(measure_rig_camera(cam));
+    return calibrate_views(rig, std::move(views), std::move(truth));
 }
 
 void check_camera(const Calibrated &c, size_t i)
@@ -119,7 +133,9 @@ double relative_rotation_error_deg(const Eigen::Matrix3d &est, const json &truth
 
 void test_two_cameras_60_deg(void **)
 {
-    const Calibrated c = calibrate_rendered("build/test/rig_two", two_camera_frames(two_camera_rig(), "build/test/rig_two"));
+    const json &truth = two_camera_frames(two_camera_rig(), "build/test/rig_two");
+    const Rig rig = load_rig("build/test/rig_two/rig.json");
+    const Calibrated c = calibrate_views(rig, two_camera_views(rig), truth);
     check_camera(c, 0);
     check_camera(c, 1);
     // the relative rotation against the truth's
@@ -173,17 +189,19 @@ void test_iac_start(void **)
     // intrinsics from the outlines alone (no positions, no radius, no K): the start for unknown positions.
     // Without distortion it is a few % off; with k1 -0.2 it is far off, and the bundle adjustment has to
     // recover (test_unknown_positions starts there)
+    // k1 -0.2 is camera 0 of the two-camera rig (f 1000, 30 positions)
     for (double k1 : {0.0, -0.2}) {
         RigSimSpec s;
         s.f = 1000;
         s.k1 = k1;
         s.positions = 30;
         s.heldout = 0;
-        const std::string dir = "build/test/rig_iac";
-        std::filesystem::remove_all(dir);
-        const json truth = simulate_rig(s, dir, false);
+        const bool two = k1 != 0.0;
+        const std::string dir = two ? "build/test/rig_two" : "build/test/rig_iac";
+        if (!two) std::filesystem::remove_all(dir);
+        const json truth = two ? two_camera_frames(two_camera_rig(), dir) : simulate_rig(s, dir, false);
         const Rig rig = load_rig(dir + "/rig.json");
-        const std::vector<SphereView> v = measure_rig_camera(rig.cameras[0]);
+        const std::vector<SphereView> v = two ? two_camera_views(rig)[0] : measure_rig_camera(rig.cameras[0]);
         const IacResult r = iac_intrinsics(v, rig.cameras[0].width, rig.cameras[0].height);
         const json &t = truth["cameras"][0];
         const double fe = 100 * (r.cam.fx / t["fx"].get<double>() - 1),
@@ -227,8 +245,16 @@ void test_unknown_positions(void **)
     Rig rig = load_rig(dir + "/rig.json");
     assert_false(rig.cameras[0].positions_known);
     for (auto &c : rig.cameras) c.f_guess = 0;
-    std::vector<std::vector<SphereView>> v;
-    for (const auto &c : rig.cameras) v.push_back(measure_rig_camera(c));
+    // the outlines are the two-camera rig's (the same frames), without their positions
+    std::vector<std::vector<SphereView>> v = two_camera_views(load_rig(two + "/rig.json"));
+    for (size_t i = 0; i < v.size(); i++) {
+        assert_int_equal(v[i].size(), rig.cameras[i].frames.size());
+        for (size_t k = 0; k < v[i].size(); k++) {
+            assert_string_equal(std::filesystem::path(v[i][k].image).filename().c_str(),
+                                std::filesystem::path(rig.cameras[i].frames[k].image).filename().c_str());
+            v[i][k].pos_mm = rig.cameras[i].frames[k].pos_mm;
+        }
+    }
     const std::vector<CamCalResult> r = calibrate_rig_unknown(v, rig.radius_mm, rig.cameras);
     for (size_t i = 0; i < 2; i++) {
         const json &t = truth["cameras"][i];
