@@ -73,9 +73,9 @@ help:
 deps:
 	$(Q)sh tools/deps.sh
 
-## all: host tool build/bin/ballcal and the sim firmware build/bin/ballcal-fw (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library)
+## all: host tool build/bin/ballcal, the sim firmware build/bin/ballcal-fw and the Python module build/sim/python/ballcal*.so (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library)
 ifeq ($(BOARD),sim)
-all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
+all: deps $(BIN)/ballcal $(BIN)/ballcal-fw $(BUILD)/python/ballcal$(PY_EXT)
 else ifeq ($(BOARD),cm4)
 all: deps
 	$(Q)$(MAKE) --no-print-directory -f tools/cross.mk build/cm4/ballcal-fw

@@ -1,7 +1,8 @@
 #!/bin/sh
 # The include rules of docs/architecture.md ("Layout"), checked: every quoted
-# #include of a layer names only the layers below it. Run by `make test`;
-# prints each offending line and exits 1.
+# #include of a layer names only the layers below it (the core, sim/, firmware/,
+# boards/ and each host domain). Run by `make test`; prints each offending line
+# and exits 1.
 cd "$(dirname "$0")/.." || exit 2
 bad=0
 # check DIR-GLOB ALLOWED-REGEX: every `#include "X"` in the files must match.
@@ -24,16 +25,25 @@ SIMH='bc_render\.h|sim_scene\.h'
 out=$(
     check 'common/src/*.c common/include/ballcal/*.h' 'ballcal/[a-z_0-9]+\.h|bc_[a-z_0-9]+\.h'
     check 'sim/*.c sim/*.h' "$SIMH"
+    # the board application talks to the core and the HAL only; a board to the firmware, the core, its own
+    # headers (and the sim board to the stage-scene parser): no board sees another, no host header appears
+    check 'firmware/*.c firmware/*.h' 'ballcal/[a-z_0-9]+\.h|fw\.h|fw_linux\.h|hal\.h|param_store\.h'
+    check 'boards/sim/*.c boards/sim/*.h' 'ballcal/[a-z_0-9]+\.h|fw\.h|fw_linux\.h|hal\.h|param_store\.h|sim_[a-z_]+\.h'
+    check 'boards/cm4/*.c boards/cm4/*.h' 'ballcal/[a-z_0-9]+\.h|fw\.h|fw_linux\.h|hal\.h|param_store\.h|cm4\.h'
     check 'host/common/*' 'ballcal/.*|common/.*'
     check 'host/sim/*' "ballcal/.*|common/.*|sim/.*|$SIMH"
     check 'host/sphere/*' 'ballcal/.*|common/.*|sim/.*|sphere/.*'
     check 'host/board/*' 'ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*'
     check 'host/camcal/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|camcal/.*|$SIMH"
     check 'host/linescan/*' 'ballcal/.*|common/.*|board/.*|linescan/.*'
-    check 'host/api/*' 'ballcal/.*|common/.*|sphere/.*|api/.*'
-    check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*'
+    check 'host/api/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*|api/.*'
+    check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*'
     check 'host/studies/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*|camcal/.*|linescan/.*|studies/.*|$SIMH"
 )
+# a domain's internal header stays in its domain
+internal=$(grep -ln '^#include "camcal/wand_solve.h"' host/*/*.cpp host/*/*.h tests/*/*.cpp 2>/dev/null | grep -v '^host/camcal/')
+[ -n "$internal" ] && out="$out
+$(printf '%s\n' "$internal" | sed 's|$|: includes "camcal/wand_solve.h", the wand calibration'"'"'s internals (camcal/ only)|')"
 if [ -n "$out" ]; then
     printf '%s\n' "$out" | grep -v '^x$'
     bad=1

@@ -75,6 +75,30 @@ const char *ballcal_last_json(const ballcal_detector *d);
 const char *ballcal_last_error(const ballcal_detector *d);
 const char *ballcal_version(void);
 
+/* The camera calibrations, as `ballcal sphere calibrate-camera RIG.json` and `ballcal sphere calibrate-wand
+ * WAND.json` run them (docs/camcal.md): each measures every image its file names, solves, scores against a
+ * truth when given one, and with "out" writes the same output folder (whole or not at all). The options are
+ * the commands' own as a JSON object, by these keys (each optional, at most once; NULL or "" for none):
+ *   calibrate_camera: {"out": "DIR", "truth": "truth.json", "compare_opencv": false, "max_rms_px": 0.5}
+ *   calibrate_wand:   {"out": "DIR", "truth": "truth.json", "stage": "RIG.json", "axis": [F1, F2],
+ *                      "compare_centres": false, "max_rms_px": 0.5}
+ *   calibrate_linescan (`ballcal linescan calibrate FRAMES.json`, docs/linescan.md): {"out": "MODEL.json",
+ *                      "plot": "PNG", "features": "exact" | "paper", "distortion": "radial" | "paper" | "none",
+ *                      "max_rms_px": 0.5 (0.0001..1000), "max_rejected": 0.2 (0..0.5)}
+ * On success returns 0 and sets *result_json to the report `--json` prints (without the newline), byte
+ * for byte: a string the caller frees with ballcal_free. On error returns BALLCAL_ERR_USAGE (options),
+ * BALLCAL_ERR_INPUT (a file that is bad, or data that do not determine the cameras: the CLI's exit 3) or
+ * BALLCAL_ERR_INTERNAL, with the message in err (when err_size > 0) and *result_json NULL. They keep no
+ * state: two threads may calibrate at once. */
+int ballcal_calibrate_camera(const char *rig_json, const char *options_json, char **result_json, char *err,
+                             size_t err_size);
+int ballcal_calibrate_wand(const char *wand_json, const char *options_json, char **result_json, char *err,
+                           size_t err_size);
+int ballcal_calibrate_linescan(const char *frames_json, const char *options_json, char **result_json, char *err,
+                               size_t err_size);
+/* Frees what a ballcal_calibrate_* call returned (NULL: nothing). */
+void ballcal_free(void *p);
+
 #ifdef __cplusplus
 }
 #endif

@@ -3,15 +3,23 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <new>
+#include <cmath>
+#include <initializer_list>
+#include <set>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "common/ceres_log.h"
 #include "common/exit_codes.h"
 #include "common/image_io.h"
 #include "common/input.h"
+#include "camcal/calibrate.h"
+#include "linescan/linescan.h"
 #include "sphere/detector.h"
 
 struct ballcal_detector {
@@ -137,13 +145,184 @@ int finish(ballcal_detector *d, const ballcal::FrameReport &r, ballcal_sphere *o
     return BALLCAL_OK;
 }
 
+// A calibration's options object: each key read once by its type, then any key left is refused by name.
+class CalOptions
+{
+  public:
+    CalOptions(const char *text, std::string allowed) : allowed_(std::move(allowed))
+    {
+        if (!text || !*text) return;
+        j_ = ballcal::parse_json_input(text, "options");
+        if (!j_.is_object()) throw ballcal::UsageError("options: not a JSON object");
+    }
+    void str(const char *k, std::string &to)
+    {
+        if (const nlohmann::json *v = take(k)) {
+            if (!v->is_string()) throw ballcal::UsageError(std::string("options: ") + k + " must be a string");
+            to = v->get<std::string>();
+        }
+    }
+    void flag(const char *k, bool &to)
+    {
+        if (const nlohmann::json *v = take(k)) {
+            if (!v->is_boolean()) throw ballcal::UsageError(std::string("options: ") + k + " must be true or false");
+            to = v->get<bool>();
+        }
+    }
+    // a number in lo..hi, as the commands' --max-rms-px (0.001..1000)
+    void number(const char *k, double lo, double hi, double &to)
+    {
+        if (const nlohmann::json *v = take(k)) {
+            if (!v->is_number() || !(v->get<double>() >= lo && v->get<double>() <= hi))
+                throw ballcal::UsageError(std::string("options: ") + k + " must be a number in " +
+                                          ballcal::sig3(lo) + ".." + ballcal::sig3(hi));
+            to = v->get<double>();
+        }
+    }
+    // one of `names`, as the commands' choices
+    void choice(const char *k, std::initializer_list<const char *> names, std::string &to)
+    {
+        if (const nlohmann::json *v = take(k)) {
+            std::string all;
+            for (const char *n : names) {
+                if (v->is_string() && v->get<std::string>() == n) {
+                    to = n;
+                    return;
+                }
+                all += std::string(all.empty() ? "" : ", ") + n;
+            }
+            throw ballcal::UsageError(std::string("options: ") + k + " must be one of " + all);
+        }
+    }
+    // two whole numbers, as --axis F1,F2
+    void frame_pair(const char *k, std::vector<int> &to)
+    {
+        if (const nlohmann::json *v = take(k)) {
+            bool ok = v->is_array() && v->size() == 2;
+            for (size_t i = 0; ok && i < 2; i++) ok = (*v)[i].is_number_integer();
+            if (!ok) throw ballcal::UsageError(std::string("options: ") + k + " must be two frame numbers [F1, F2]");
+            to = {(*v)[0].get<int>(), (*v)[1].get<int>()};
+        }
+    }
+    void done() const
+    {
+        for (const auto &kv : j_.items())
+            if (!used_.count(kv.key()))
+                throw ballcal::UsageError("options: unknown key '" + kv.key() + "' (" + allowed_ + ")");
+    }
+
+  private:
+    const nlohmann::json *take(const char *k)
+    {
+        if (!j_.is_object() || !j_.contains(k)) return nullptr;
+        used_.insert(k);
+        return &j_[k];
+    }
+    nlohmann::json j_;
+    std::string allowed_;
+    std::set<std::string> used_;
+};
+
+// Runs a calibration f (returning its report), mapping exceptions to a status and err.
+template <class F> int calibration(char **result_json, char *err, size_t err_size, F f)
+{
+    std::string msg;
+    int rc = BALLCAL_ERR_INTERNAL;
+    ballcal::quiet_ceres_logging();
+    if (result_json) *result_json = nullptr;
+    if (err && err_size) err[0] = 0;
+    try {
+        if (!result_json) throw ballcal::UsageError("result_json is NULL");
+        const std::string text = f().dump();
+        char *out = static_cast<char *>(std::malloc(text.size() + 1));
+        if (!out) throw std::bad_alloc();
+        std::memcpy(out, text.c_str(), text.size() + 1);
+        *result_json = out;
+        return BALLCAL_OK;
+    } catch (const ballcal::UsageError &e) {
+        msg = e.what(), rc = BALLCAL_ERR_USAGE;
+    } catch (const std::bad_alloc &) {
+        msg = "out of memory", rc = BALLCAL_ERR_INTERNAL;
+    } catch (const std::exception &e) {
+        msg = e.what(), rc = BALLCAL_ERR_INPUT;
+    }
+    if (err && err_size) std::snprintf(err, err_size, "%s", msg.c_str());
+    return rc;
+}
+
 } // namespace
 
 extern "C" {
 
+int ballcal_calibrate_camera(const char *rig_json, const char *options_json, char **result_json, char *err,
+                             size_t err_size)
+{
+    return calibration(result_json, err, err_size, [&] {
+        if (!rig_json || !*rig_json) throw ballcal::UsageError("rig_json is NULL or empty");
+        CalOptions k(options_json, "out, truth, compare_opencv, max_rms_px");
+        ballcal::CameraCalibrationOptions o;
+        std::string out;
+        o.rig = rig_json;
+        k.str("out", out);
+        k.str("truth", o.truth);
+        k.flag("compare_opencv", o.opencv);
+        k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
+        k.done();
+        ballcal::OutDir dir(out);
+        return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+    });
+}
+
+int ballcal_calibrate_wand(const char *wand_json, const char *options_json, char **result_json, char *err,
+                           size_t err_size)
+{
+    return calibration(result_json, err, err_size, [&] {
+        if (!wand_json || !*wand_json) throw ballcal::UsageError("wand_json is NULL or empty");
+        CalOptions k(options_json, "out, truth, stage, axis, compare_centres, max_rms_px");
+        ballcal::WandCalibrationOptions o;
+        std::string out;
+        o.wand = wand_json;
+        k.str("out", out);
+        k.str("truth", o.truth);
+        k.str("stage", o.stage);
+        k.frame_pair("axis", o.axis);
+        o.axis_name = "axis";
+        k.flag("compare_centres", o.centres);
+        k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
+        k.done();
+        ballcal::OutDir dir(out);
+        return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+    });
+}
+
+int ballcal_calibrate_linescan(const char *frames_json, const char *options_json, char **result_json, char *err,
+                               size_t err_size)
+{
+    return calibration(result_json, err, err_size, [&] {
+        if (!frames_json || !*frames_json) throw ballcal::UsageError("frames_json is NULL or empty");
+        CalOptions k(options_json, "out, plot, features, distortion, max_rms_px, max_rejected");
+        ballcal::CalibOptions o;
+        std::string out, plot;
+        k.str("out", out);
+        k.str("plot", plot);
+        k.choice("features", {"exact", "paper"}, o.features);
+        k.choice("distortion", {"none", "radial", "paper"}, o.distortion);
+        k.number("max_rms_px", 1e-4, 1e3, o.max_rms_px);
+        k.number("max_rejected", 0, 0.5, o.max_rejected_share);
+        k.done();
+        return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames_json, o), out, plot);
+    });
+}
+
+void ballcal_free(void *p)
+{
+    std::free(p);
+}
+
 ballcal_detector *ballcal_detector_new(const char *options_json, char *err, size_t err_size)
 {
     std::string msg;
+    ballcal::quiet_ceres_logging();
     try {
         auto d = std::make_unique<ballcal_detector>();
         d->det = std::make_unique<ballcal::Detector>(

@@ -23,6 +23,7 @@
 
 #include "bc_render.h"
 #include "sphere/engine.h"
+#include "common/rotation.h"
 #include "common/image_io.h"
 #include "common/stats.h"
 #include "common/input.h"
@@ -510,19 +511,9 @@ std::vector<Eigen::Vector3d> cone_centres(const std::vector<SphereView> &views, 
 void relative_pose(const std::vector<Eigen::Vector3d> &C0, const std::vector<Eigen::Vector3d> &Ci,
                    UnknownCam &c)
 {
-    const size_t K = C0.size();
-    Eigen::Matrix3Xd a(3, long(K)), b(3, long(K));
-    for (size_t k = 0; k < K; k++) {
-        a.col(long(k)) = C0[k];
-        b.col(long(k)) = Ci[k];
-    }
-    const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
-    const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
-    double Rc[9];
-    for (int p = 0; p < 3; p++)
-        for (int q = 0; q < 3; q++) Rc[3 * q + p] = R(p, q);
-    ceres::RotationMatrixToAngleAxis(Rc, c.aa);
-    for (int q = 0; q < 3; q++) c.t[q] = T(q, 3);
+    const RigidMotion m = fit_rigid_motion(C0, Ci);
+    rotation_vector(m.R, c.aa);
+    for (int q = 0; q < 3; q++) c.t[q] = m.t(q);
 }
 
 // Camera i's result after the solve: K, distortion, pose, residuals, and its 14 parameters' covariance

@@ -5,26 +5,19 @@
 #include <random>
 
 #include <Eigen/Dense>
-#include <ceres/rotation.h>
+#include "common/rotation.h"
 
 namespace ballcal
 {
 
 namespace
 {
-Eigen::Matrix3d rot_of(const std::array<double, 3> &rv)
-{
-    double R[9];
-    ceres::AngleAxisToRotationMatrix(rv.data(), R); // column-major
-    Eigen::Matrix3d M;
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) M(i, j) = R[3 * j + i];
-    return M;
-}
 double angle_deg(const Eigen::Matrix3d &R)
 {
     return Eigen::AngleAxisd(R).angle() * 180 / M_PI;
 }
+// The relative pose's rotation vector through Eigen's angle-axis, not rotation_vector (Ceres's): the two
+// differ in the last bit, and calibration.json's and the stereo YAML's published rvec stay as they were.
 std::array<double, 3> rvec_of(const Eigen::Matrix3d &R)
 {
     const Eigen::AngleAxisd a(R);
@@ -34,7 +27,7 @@ std::array<double, 3> rvec_of(const Eigen::Matrix3d &R)
 
 RelativePose relative_pose(const CamCalResult &from, const CamCalResult &to)
 {
-    const Eigen::Matrix3d R0 = rot_of(from.rvec), Ri = rot_of(to.rvec);
+    const Eigen::Matrix3d R0 = rotation_matrix(from.rvec), Ri = rotation_matrix(to.rvec);
     const Eigen::Matrix3d Rrel = Ri * R0.transpose();
     const Eigen::Vector3d t0(from.tvec[0], from.tvec[1], from.tvec[2]),
         ti(to.tvec[0], to.tvec[1], to.tvec[2]);
@@ -59,7 +52,7 @@ RelativePose relative_pose(const CamCalResult &from, const CamCalResult &to)
         double s2 = 0;
         const int N = 400;
         for (int k = 0; k < N; k++) {
-            const Eigen::Matrix3d Rs = rot_of(draw(to)) * rot_of(draw(from)).transpose();
+            const Eigen::Matrix3d Rs = rotation_matrix(draw(to)) * rotation_matrix(draw(from)).transpose();
             const double a = angle_deg(Rs * Rrel.transpose());
             s2 += a * a / N;
         }
@@ -71,8 +64,8 @@ RelativePose relative_pose(const CamCalResult &from, const CamCalResult &to)
 double rotation_error_deg(const RelativePose &p, const std::array<double, 3> &rvec_from,
                           const std::array<double, 3> &rvec_to)
 {
-    const Eigen::Matrix3d Rt = rot_of(rvec_to) * rot_of(rvec_from).transpose();
-    return angle_deg(rot_of(p.rvec) * Rt.transpose());
+    const Eigen::Matrix3d Rt = rotation_matrix(rvec_to) * rotation_matrix(rvec_from).transpose();
+    return angle_deg(rotation_matrix(p.rvec) * Rt.transpose());
 }
 
 } // namespace ballcal

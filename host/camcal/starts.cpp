@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 #include <ceres/rotation.h>
 
+#include "common/rotation.h"
 #include "common/input.h"
 #include "common/lens.h"
 #include "common/linalg.h"
@@ -95,10 +96,7 @@ Camera dlt_init(const std::vector<SphereView> &v, int w, int h, std::array<doubl
     c.fy = K(1, 1);
     c.cx = K(0, 2);
     c.cy = K(1, 2);
-    double Rc[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) Rc[3 * j + i] = R(i, j);
-    ceres::RotationMatrixToAngleAxis(Rc, rvec->data());
+    rotation_vector(R, rvec->data());
     *tvec = {t(0), t(1), t(2)};
     return c;
 }

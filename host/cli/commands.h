@@ -8,6 +8,7 @@
 
 #include "common/exit_codes.h"
 #include "common/camera.h"
+#include "linescan/linescan.h"
 #include "sphere/detector.h"
 #include "studies/accuracy.h"
 #include "studies/linescan_sim.h"
@@ -75,6 +76,22 @@ struct CalibrateWandOpts {
 // writes each camera's YAML and pose, the stereo pairs, calibration.json, views.csv and the plots; with
 // --truth scores it, and with --compare-centres the anchor method beside it (camcal_cmds.cpp).
 int cmd_calibrate_wand(const CalibrateWandOpts &cmd);
+
+struct LinescanCalibrateOpts {
+    std::string frames, out, plot; // FRAMES.json, MODEL.json to write, the uncertainty PNG
+    CalibOptions calib;
+    bool json_out = false;
+};
+// linescan calibrate: one call for the solve and one for the report (linescan/linescan.h), then the text
+// (linescan_cmds.cpp).
+int cmd_linescan_calibrate(const LinescanCalibrateOpts &c);
+struct LinescanModelOpts {
+    std::string model, points, truth; // MODEL.json; POINTS.json (project); truth.json (score)
+    bool json_out = false;
+};
+// linescan project: u and the view-plane distance of each point; linescan score: a model against a truth.
+int cmd_linescan_project(const LinescanModelOpts &c);
+int cmd_linescan_score(const LinescanModelOpts &c);
 
 // simulate's camera: a YAML file, or a pinhole from --fx --fy --cx --cy --width --height.
 struct SimulateCmd {

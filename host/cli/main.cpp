@@ -19,11 +19,11 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
-#include <glog/logging.h>
 
 #include "board/board.h"
 #include "board/link.h"
 #include "cli/commands.h"
+#include "common/ceres_log.h"
 #include "common/input.h"
 #include "common/printable.h"
 #include "linescan/acquire.h"
@@ -936,8 +936,7 @@ int main(int argc, char **argv)
 {
     using namespace ballcal;
     using namespace ballcal::cli;
-    // Ceres logs through glog; its findings (a rank-deficient covariance) are reported by the commands
-    FLAGS_minloglevel = google::GLOG_FATAL;
+    quiet_ceres_logging();
     // Frames are megabytes each: glibc would map each buffer afresh (above its mmap threshold) and hand
     // it back at free, so every frame of a batch paid its page faults again (half of `sphere detect`'s
     // time on 1392 x 1040 frames, perf). Kept in the heap and reused instead.

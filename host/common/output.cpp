@@ -1,5 +1,9 @@
 #include "common/output.h"
+#include "common/input.h"
 #include "common/printable.h"
+
+#include <filesystem>
+#include <system_error>
 
 #include <cerrno>
 #include <cstdio>
@@ -92,6 +96,56 @@ void write_text_file(const std::string &path_in, const std::string &text, const 
     }
     if (::close(fd) != 0) fail("close");
     if (std::rename(tmp.c_str(), path.c_str()) != 0) fail("rename");
+}
+
+std::string csv_field(const std::string &x)
+{
+    if (x.find_first_of(",\"\n") == std::string::npos) return x;
+    std::string o = "\"";
+    for (char c : x) o += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return o + "\"";
+}
+
+OutDir::OutDir(const std::string &dir) : dir_(dir)
+{
+    if (dir_.empty()) return;
+    std::error_code ec;
+    const auto st = std::filesystem::status(dir_, ec);
+    if (std::filesystem::exists(st) && !std::filesystem::is_directory(st))
+        input_error(dir_, "-o: exists and is not a folder");
+}
+
+OutDir::~OutDir()
+{
+    std::error_code ec;
+    if (!tmp_.empty()) std::filesystem::remove_all(tmp_, ec);
+}
+
+std::string OutDir::stage(const std::string &name)
+{
+    if (tmp_.empty()) {
+        std::filesystem::path d = std::filesystem::path(dir_).lexically_normal();
+        if (d.filename().empty()) d = d.parent_path();
+        const std::filesystem::path parent = d.parent_path().empty() ? "." : d.parent_path();
+        tmp_ = (parent / ("." + d.filename().string() + ".partial-" + std::to_string(getpid()))).string();
+        std::error_code ec;
+        std::filesystem::remove_all(tmp_, ec);
+        if (!std::filesystem::create_directories(tmp_, ec) || ec)
+            throw std::runtime_error(dir_ + ": cannot write the output folder (" + ec.message() + ")");
+    }
+    names_.push_back(name);
+    return tmp_ + "/" + name;
+}
+
+void OutDir::commit()
+{
+    std::error_code ec;
+    std::filesystem::create_directories(dir_, ec);
+    if (ec) throw std::runtime_error(dir_ + ": cannot write the output folder (" + ec.message() + ")");
+    for (const std::string &n : names_) {
+        std::filesystem::rename(tmp_ + "/" + n, dir_ + "/" + n, ec);
+        if (ec) throw std::runtime_error(dir_ + "/" + n + ": cannot write it (" + ec.message() + ")");
+    }
 }
 
 } // namespace ballcal

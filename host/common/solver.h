@@ -21,4 +21,5 @@ inline ceres::Solver::Options bounded_solver(ceres::LinearSolverType solver, int
     opt.num_threads = 1;
     return opt;
 }
+
 } // namespace ballcal

@@ -121,17 +121,24 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
 nlohmann::json model_to_json(const CalibReport &r, const FrameSet &fs);
 LineScanModel model_from_json(const nlohmann::json &j, const std::string &name);
 
-struct LinescanCalibrateOpts {
-    std::string frames, out, plot; // FRAMES.json, MODEL.json to write, the uncertainty PNG
-    CalibOptions calib;
-    bool json_out = false;
+// calibrate as a library call (issue 37): FRAMES.json read, its frames measured and the model solved
+// (calibrate_linescan above); its report is what `linescan calibrate --json` prints (the model, the warnings,
+// the DLT's rank and singular values, the scan tilt, the stripes' 1 sigma), and with model_path and plot_path
+// the model file (written whole) and the uncertainty plot. `linescan calibrate`, the C API and Python make the
+// same two calls.
+struct LinescanCalibration {
+    FrameSet frames;
+    CalibReport report;
 };
-int cmd_linescan_calibrate(const LinescanCalibrateOpts &c);
-struct LinescanModelOpts {
-    std::string model, points, truth; // MODEL.json; POINTS.json (project); truth.json (score)
-    bool json_out = false;
+LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &o);
+nlohmann::json report_linescan_calibration(const LinescanCalibration &c, const std::string &model_path,
+                                           const std::string &plot_path);
+// Each point of a POINTS.json ({"points_mm": [[X, Y, Z], ...]}) projected: u and its distance from the view
+// plane, mm. Refuses (naming `name` and the point) a point not in front of the camera.
+struct LineProjection {
+    std::vector<double> u, plane_distance_mm;
 };
-int cmd_linescan_project(const LinescanModelOpts &c);
+LineProjection project_points(const LineScanModel &m, const nlohmann::json &points, const std::string &name);
 // A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format):
 // f and u0 errors, and the model's projection of the true crossings against their true images.
 struct TruthScore {
@@ -139,6 +146,5 @@ struct TruthScore {
     int crossings = 0;
 };
 TruthScore score_linescan(const LineScanModel &m, const nlohmann::json &truth, const std::string &name);
-int cmd_linescan_score(const LinescanModelOpts &c);
 
 } // namespace ballcal

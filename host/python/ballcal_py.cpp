@@ -15,7 +15,10 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "camcal/calibrate.h"
+#include "linescan/linescan.h"
 #include "common/camera.h"
+#include "common/ceres_log.h"
 #include "common/exit_codes.h"
 #include "common/image_io.h"
 #include "common/output.h"
@@ -74,7 +77,8 @@ PyObject *to_py_raw(const json &j)
         return PyLong_FromLongLong(j.get<int64_t>());
     case json::value_t::number_unsigned:
         return PyLong_FromUnsignedLongLong(j.get<uint64_t>());
-    case json::value_t::number_float:
+    case json::value_t::number_float: // NaN and infinities are null in the JSON text, so None here
+        if (!std::isfinite(j.get<double>())) Py_RETURN_NONE;
         return PyFloat_FromDouble(j.get<double>());
     default:
         Py_RETURN_NONE;
@@ -447,6 +451,7 @@ PYBIND11_MODULE(ballcal, m)
         "ballcal: sphere-centre measurement (the fixed-point core of the board, and its double reference) "
         "on NumPy frames, with the same results as `ballcal sphere detect --json`";
     py::register_exception<ballcal::UsageError>(m, "UsageError", PyExc_ValueError);
+    ballcal::quiet_ceres_logging();
     m.attr("__version__") = "0.1.0";
 
     py::class_<PyDetector>(
@@ -532,4 +537,93 @@ PYBIND11_MODULE(ballcal, m)
             ballcal::write_text_file(path, ballcal::params_to_json(q).dump(2) + "\n", "parameter file");
         },
         py::arg("path"), py::arg("params"), "Writes a PARAMS.json after the checks load_params makes.");
+
+    // The calibrations (camcal/calibrate.h): the same two calls as the command line, so the dict is the
+    // JSON `--json` prints and the output folder the same files, byte for byte (tests/python). The GIL is
+    // released while they measure and solve.
+    m.def(
+        "calibrate_camera",
+        [](const std::string &rig, const std::string &out, const std::string &truth, bool compare_opencv,
+           double max_rms_px) {
+            if (!(max_rms_px >= 1e-3 && max_rms_px <= 1e3))
+                throw ballcal::UsageError("max_rms_px must be in 0.001..1000");
+            ballcal::CameraCalibrationOptions o;
+            o.rig = rig;
+            o.truth = truth;
+            o.opencv = compare_opencv;
+            o.max_rms_px = max_rms_px;
+            json r;
+            {
+                py::gil_scoped_release nogil;
+                ballcal::OutDir dir(out);
+                r = ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+            }
+            return to_py(r);
+        },
+        py::arg("rig"), py::arg("out") = "", py::arg("truth") = "", py::arg("compare_opencv") = false,
+        py::arg("max_rms_px") = 0.5,
+        "`ballcal sphere calibrate-camera RIG.json` (docs/camcal.md): every camera of the rig from its "
+        "spheres at stage positions; returns calibration.json's content as a dict (what --json prints). "
+        "out: the output folder (<camera>.yaml, .pose.yaml, the stereo pairs, the views and the plots), "
+        "written whole once every check passed; truth: rig-simulate's truth.json to score against; "
+        "compare_opencv: OpenCV's calibrateCamera on the ellipse centres beside it. A file that is bad, or "
+        "spheres that do not determine a camera, raise RuntimeError naming them.");
+    m.def(
+        "calibrate_wand",
+        [](const std::string &wand, const std::string &out, const std::string &truth, const std::string &stage,
+           const std::optional<std::vector<int>> &axis, bool compare_centres, double max_rms_px) {
+            if (!(max_rms_px >= 1e-3 && max_rms_px <= 1e3))
+                throw ballcal::UsageError("max_rms_px must be in 0.001..1000");
+            if (axis && axis->size() != 2) throw ballcal::UsageError("axis must be two frame numbers (F1, F2)");
+            ballcal::WandCalibrationOptions o;
+            o.wand = wand;
+            o.truth = truth;
+            o.stage = stage;
+            if (axis) o.axis = *axis;
+            o.axis_name = "axis";
+            o.centres = compare_centres;
+            o.max_rms_px = max_rms_px;
+            json r;
+            {
+                py::gil_scoped_release nogil;
+                ballcal::OutDir dir(out);
+                r = ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+            }
+            return to_py(r);
+        },
+        py::arg("wand"), py::arg("out") = "", py::arg("truth") = "", py::arg("stage") = "",
+        py::arg("axis") = py::none(), py::arg("compare_centres") = false, py::arg("max_rms_px") = 0.5,
+        "`ballcal sphere calibrate-wand WAND.json` (docs/camcal.md, Wand sessions): the rig from a wand waved "
+        "by hand; returns calibration.json's content as a dict. out, truth and max_rms_px as for "
+        "calibrate_camera; stage: a RIG.json of stage-known positions solved with it (a mixed rig); axis: "
+        "(F1, F2), the axis frame from two frames of the solve; compare_centres: the anchor method beside it.");
+    m.def(
+        "calibrate_linescan",
+        [](const std::string &frames, const std::string &out, const std::string &plot, const std::string &features,
+           const std::string &distortion, double max_rms_px, double max_rejected) {
+            if (features != "exact" && features != "paper")
+                throw ballcal::UsageError("features must be exact or paper");
+            if (distortion != "none" && distortion != "radial" && distortion != "paper")
+                throw ballcal::UsageError("distortion must be none, radial or paper");
+            if (!(max_rms_px >= 1e-4 && max_rms_px <= 1e3))
+                throw ballcal::UsageError("max_rms_px must be in 0.0001..1000");
+            if (!(max_rejected >= 0 && max_rejected <= 0.5))
+                throw ballcal::UsageError("max_rejected must be in 0..0.5");
+            ballcal::CalibOptions o;
+            o.features = features;
+            o.distortion = distortion;
+            o.max_rms_px = max_rms_px;
+            o.max_rejected_share = max_rejected;
+            json r;
+            {
+                py::gil_scoped_release nogil;
+                r = ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out, plot);
+            }
+            return to_py(r);
+        },
+        py::arg("frames"), py::arg("out") = "", py::arg("plot") = "", py::arg("features") = "exact",
+        py::arg("distortion") = "radial", py::arg("max_rms_px") = 0.5, py::arg("max_rejected") = 0.2,
+        "`ballcal linescan calibrate FRAMES.json` (docs/linescan.md): the line camera from a stripe pattern at "
+        "stage poses; returns what --json prints (the model, its 1 sigma, the warnings, the DLT's rank) as a "
+        "dict. out: MODEL.json to write (whole or not at all); plot: the uncertainty PNG.");
 }

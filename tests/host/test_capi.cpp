@@ -7,6 +7,9 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
 #include <string>
 #include <vector>
 #include <sys/wait.h>
@@ -195,6 +198,139 @@ void test_cli_keeps_its_flags(void **)
     }
 }
 
+// Every file under dir, by its path relative to dir, with its bytes.
+std::map<std::string, std::string> files_of(const std::string &dir)
+{
+    std::map<std::string, std::string> m;
+    for (const auto &e : std::filesystem::recursive_directory_iterator(dir))
+        if (e.is_regular_file()) {
+            std::ifstream in(e.path(), std::ios::binary);
+            m[std::filesystem::relative(e.path(), dir).string()] =
+                std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+        }
+    return m;
+}
+
+// The command line's stdout alone (stderr to DIR/cli.err), and its exit code.
+Run stdout_of(const std::string &args)
+{
+    FILE *p = popen(("build/test/ballcal " + args + " 2> " + DIR + "/cli.err").c_str(), "r");
+    Run r{-1, ""};
+    if (!p) return r;
+    std::array<char, 4096> buf;
+    size_t n;
+    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+    const int st = pclose(p);
+    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+    return r;
+}
+
+// A calibration through the C API against the same command typed at the command line: the JSON it returns
+// is what --json prints (without the newline), and the output folder holds the same files, byte for byte.
+// cli_args names its outputs under `out` (a folder, made empty before each run).
+template <class F> void same_as_cli(const std::string &cli_args, const std::string &out, F api)
+{
+    std::filesystem::remove_all(out);
+    std::filesystem::create_directories(out);
+    const Run r = stdout_of(cli_args + " --json");
+    if (r.code != 0) {
+        print_error("ballcal %s: exit %d\n%s\n", cli_args.c_str(), r.code, r.out.c_str());
+        fail();
+    }
+    const std::map<std::string, std::string> cli_files = files_of(out);
+    std::filesystem::remove_all(out);
+    std::filesystem::create_directories(out);
+    char err[512] = "";
+    char *json = nullptr;
+    const int rc = api(&json, err, sizeof err);
+    if (rc != BALLCAL_OK) {
+        print_error("the API refused what the CLI took (%d): %s\n", rc, err);
+        fail();
+    }
+    assert_non_null(json);
+    const std::string got = std::string(json) + "\n";
+    ballcal_free(json);
+    if (got != r.out) {
+        std::ofstream(DIR + "/api.json") << got;
+        std::ofstream(DIR + "/cli.json") << r.out;
+        print_error("the API's JSON (%zu bytes) differs from the CLI's (%zu): %s/api.json, cli.json\n", got.size(),
+                    r.out.size(), DIR.c_str());
+        fail();
+    }
+    const std::map<std::string, std::string> api_files = files_of(out);
+    assert_true(cli_files.size() >= 2);
+    assert_int_equal(api_files.size(), cli_files.size());
+    for (const auto &kv : cli_files) {
+        const auto it = api_files.find(kv.first);
+        if (it == api_files.end() || it->second != kv.second) {
+            print_error("%s: %s\n", kv.first.c_str(), it == api_files.end() ? "not written" : "differs");
+            fail();
+        }
+    }
+    print_message("      %s: the same %zu bytes of JSON and %zu files\n", cli_args.c_str(), got.size(),
+                  cli_files.size());
+}
+
+// issue 37: the calibrations are library calls; the CLI is one caller of them.
+void test_calibrations_equal_the_cli(void **)
+{
+    const std::string d = DIR + "/cal";
+    std::filesystem::remove_all(d);
+    std::filesystem::create_directories(d);
+    expect(run("sphere rig-simulate -o " + d + "/rig --cameras 2 --positions 8 --heldout 3"), 0, "");
+    same_as_cli("sphere calibrate-camera " + d + "/rig/rig.json --truth " + d + "/rig/truth.json --compare-opencv -o " +
+                    d + "/cam_out",
+                d + "/cam_out", [&](char **json, char *err, size_t n) {
+                    const std::string o = "{\"out\": \"" + d + "/cam_out\", \"truth\": \"" + d +
+                                          "/rig/truth.json\", \"compare_opencv\": true}";
+                    return ballcal_calibrate_camera((d + "/rig/rig.json").c_str(), o.c_str(), json, err, n);
+                });
+    expect(run("sphere wand-simulate -o " + d + "/wand --cameras 2 --separation-deg 40 --frames 12 --heldout 2 "
+               "--width 480 --height 360 --f 520"),
+           0, "");
+    same_as_cli("sphere calibrate-wand " + d + "/wand/wand.json --truth " + d + "/wand/truth.json --axis 0,5 " +
+                    "--compare-centres -o " + d + "/wand_out",
+                d + "/wand_out", [&](char **json, char *err, size_t n) {
+                    const std::string o = "{\"out\": \"" + d + "/wand_out\", \"truth\": \"" + d +
+                                          "/wand/truth.json\", \"axis\": [0, 5], \"compare_centres\": true}";
+                    return ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), o.c_str(), json, err, n);
+                });
+    expect(run("linescan simulate -o " + d + "/ls --noise 1"), 0, "");
+    same_as_cli("linescan calibrate " + d + "/ls/frames.json --features paper -o " + d + "/ls_out/model.json --plot " +
+                    d + "/ls_out/u.png",
+                d + "/ls_out", [&](char **json, char *err, size_t n) {
+                    const std::string o = "{\"out\": \"" + d + "/ls_out/model.json\", \"plot\": \"" + d +
+                                          "/ls_out/u.png\", \"features\": \"paper\"}";
+                    return ballcal_calibrate_linescan((d + "/ls/frames.json").c_str(), o.c_str(), json, err, n);
+                });
+    // refusals: the options by the API's names, the inputs by the file's
+    auto refuses = [](int got, int want, const char *err, const char *needle) {
+        if (got != want || !std::strstr(err, needle) || std::strstr(err, "--")) {
+            print_error("status %d (expected %d), message '%s' (expected '%s', no flag)\n", got, want, err, needle);
+            fail();
+        }
+    };
+    char err[512];
+    char *json = reinterpret_cast<char *>(1);
+    refuses(ballcal_calibrate_camera((d + "/rig/rig.json").c_str(), "{\"max_rms\": 1}", &json, err, sizeof err),
+            BALLCAL_ERR_USAGE, err, "options: unknown key 'max_rms' (out, truth, compare_opencv, max_rms_px)");
+    assert_null(json);
+    refuses(ballcal_calibrate_camera((d + "/rig/rig.json").c_str(), "{\"max_rms_px\": 0}", &json, err, sizeof err),
+            BALLCAL_ERR_USAGE, err, "options: max_rms_px must be a number in 0.001..1000");
+    refuses(ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), "{\"axis\": [1]}", &json, err, sizeof err),
+            BALLCAL_ERR_USAGE, err, "options: axis must be two frame numbers [F1, F2]");
+    refuses(ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), "{\"axis\": [3, 3]}", &json, err, sizeof err),
+            BALLCAL_ERR_INPUT, err, "axis: F1 and F2 are both frame 3");
+    refuses(ballcal_calibrate_camera((d + "/none.json").c_str(), nullptr, &json, err, sizeof err), BALLCAL_ERR_INPUT,
+            err, "none.json");
+    refuses(ballcal_calibrate_linescan((d + "/ls/frames.json").c_str(), "{\"features\": \"wang\"}", &json, err,
+                                       sizeof err),
+            BALLCAL_ERR_USAGE, err, "options: features must be one of exact, paper");
+    refuses(ballcal_calibrate_camera(nullptr, nullptr, &json, err, sizeof err), BALLCAL_ERR_USAGE, err,
+            "rig_json is NULL");
+    assert_null(json);
+}
+
 } // namespace
 
 int main()
@@ -203,6 +339,7 @@ int main()
         cmocka_unit_test(test_options_refused_by_name),
         cmocka_unit_test(test_frames_refused_by_name),
         cmocka_unit_test(test_cli_keeps_its_flags),
+        cmocka_unit_test(test_calibrations_equal_the_cli),
     };
     return cmocka_run_group_tests_name("capi", tests, nullptr, nullptr);
 }

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/image_io.h"
+#include "common/input.h"
 #include "linescan/linescan.h"
 #include "studies/linescan_sim.h"
 // cmocka last: its fail() macro would clash with the standard headers
@@ -101,14 +102,17 @@ void test_readers_refuse_bad_input(void **)
         << R"({"model": "ballcal-linescan-v1", "width": 2048, "f_px": 4500, "u0_px": 1010,
               "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "T_mm": [0, 0, 1000],
               "distortion": {"model": "none", "k1": 0, "k2": 0, "p2": 0}})";
-    LinescanModelOpts po;
-    po.model = "build/test/ls_project/model.json";
-    po.points = "build/test/ls_project/points.json";
-    std::ofstream(po.points) << R"({"points_mm": [[0, 0, 0], [0, 0, -1005]]})";
-    expect_error([&] { cmd_linescan_project(po); },
-                 "points_mm[1] is -5.000000 mm in front of the camera (behind it or on its plane)");
-    std::ofstream(po.points) << R"({"points_mm": [[1e308, 0, 0]]})";
-    expect_error([&] { cmd_linescan_project(po); }, "points_mm[0] is not within +-1e7 mm");
+    const std::string mp = "build/test/ls_project/model.json";
+    const LineScanModel m = model_from_json(parse_json_input(read_input_file(mp), mp), mp);
+    expect_error([&] { project_points(m, json::parse(R"({"points_mm": [[0, 0, 0], [0, 0, -1005]]})"), "points.json"); },
+                 "points.json: points_mm[1] is -5.000000 mm in front of the camera (behind it or on its plane)");
+    expect_error([&] { project_points(m, json::parse(R"({"points_mm": [[1e308, 0, 0]]})"), "points.json"); },
+                 "points_mm[0] is not within +-1e7 mm");
+    const LineProjection p = project_points(m, json::parse(R"({"points_mm": [[0, 0, 0], [10, 0, 0]]})"), "p.json");
+    assert_int_equal(p.u.size(), 2);
+    assert_near(p.u[0], 1010, 1e-9);         // on the axis: u0
+    assert_near(p.u[1], 1010 + 45, 1e-9);    // 10 mm at 1000 mm: f x 0.01
+    assert_near(p.plane_distance_mm[1], 0, 1e-9);
 }
 
 // Issue 21: degenerate data is refused (exit 3) with what to add, not fitted; a frame that disagrees

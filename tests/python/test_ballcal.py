@@ -310,3 +310,61 @@ def test_numbers_refused_in_the_apis_words():
     d = ballcal.Detector(camera=cam, bits=np.float64(12), min_contrast=np.int64(20))
     with pytest.raises(ValueError, match=re.escape("bits: 12.7 is not a whole number")):
         d.detect(np.zeros((64, 64), np.uint16), bits=12.7)
+
+
+def _tree(d):
+    """Every file under d by its relative path, with its bytes."""
+    out = {}
+    for root, _, names in os.walk(d):
+        for n in names:
+            p = os.path.join(root, n)
+            with open(p, "rb") as f:
+                out[os.path.relpath(p, d)] = f.read()
+    return out
+
+
+def _same_as_cli(args, out, call):
+    """call() (the module) returns what `ballcal ARGS -o OUT --json` prints, and writes the same files."""
+    import shutil
+    shutil.rmtree(out, ignore_errors=True)
+    printed = subprocess.run([CLI, *args, "-o", out, "--json"], check=True, capture_output=True, text=True).stdout
+    cli_files = _tree(out)
+    shutil.rmtree(out)
+    got = call()
+    assert got == json.loads(printed)
+    assert _tree(out) == cli_files and len(cli_files) >= 6
+
+
+def test_calibrations_as_the_cli(tmp_path):
+    """calibrate_camera and calibrate_wand are the commands' own calls (issue 37)."""
+    rig, wand = str(tmp_path / "rig"), str(tmp_path / "wand")
+    subprocess.run([CLI, "sphere", "rig-simulate", "-o", rig, "--cameras", "1", "--positions", "7", "--heldout", "2"],
+                   check=True, capture_output=True)
+    out = str(tmp_path / "cam_out")
+    _same_as_cli(["sphere", "calibrate-camera", rig + "/rig.json", "--truth", rig + "/truth.json"], out,
+                 lambda: ballcal.calibrate_camera(rig + "/rig.json", out=out, truth=rig + "/truth.json"))
+    subprocess.run([CLI, "sphere", "wand-simulate", "-o", wand, "--cameras", "2", "--separation-deg", "40",
+                    "--frames", "10", "--heldout", "1", "--width", "480", "--height", "360", "--f", "520"],
+                   check=True, capture_output=True)
+    out = str(tmp_path / "wand_out")
+    _same_as_cli(["sphere", "calibrate-wand", wand + "/wand.json", "--axis", "0,4"], out,
+                 lambda: ballcal.calibrate_wand(wand + "/wand.json", out=out, axis=(0, 4)))
+    ls = str(tmp_path / "ls")
+    subprocess.run([CLI, "linescan", "simulate", "-o", ls, "--noise", "1"], check=True, capture_output=True)
+    out = str(tmp_path / "ls_out")
+    printed = subprocess.run([CLI, "linescan", "calibrate", ls + "/frames.json", "-o", out + ".json", "--json"],
+                             check=True, capture_output=True, text=True).stdout
+    with open(out + ".json", "rb") as f:
+        model = f.read()
+    os.remove(out + ".json")
+    assert ballcal.calibrate_linescan(ls + "/frames.json", out=out + ".json") == json.loads(printed)
+    with open(out + ".json", "rb") as f:
+        assert f.read() == model
+    with pytest.raises(ballcal.UsageError, match=r"features must be exact or paper"):
+        ballcal.calibrate_linescan(ls + "/frames.json", features="wang")
+    with pytest.raises(ballcal.UsageError, match=r"max_rms_px must be in 0.001..1000"):
+        ballcal.calibrate_camera(rig + "/rig.json", max_rms_px=0)
+    with pytest.raises(RuntimeError, match=r"axis: F1 and F2 are both frame 2"):
+        ballcal.calibrate_wand(wand + "/wand.json", axis=(2, 2))
+    with pytest.raises(RuntimeError, match=r"nothere.json"):
+        ballcal.calibrate_camera(str(tmp_path / "nothere.json"))
