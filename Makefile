@@ -177,15 +177,24 @@ $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcmocka -lcjson -lm
 
-$(TBUILD)/host_%: $(TBUILD)/th/%.o $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
+# The host's domains, the core and the renderer as one shared library that the suites, the tool and the
+# C++ replays link: linked once (3 s), where each of 21 executables linking the 90 MB of objects took 2.5 s.
+TSIMB_OBJ := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC))
+THOST_SO  := $(TBUILD)/libballcal_host.so
+TSO_LINK  := -L$(TBUILD) -lballcal_host -Wl,-rpath,$(CURDIR)/$(TBUILD)
+$(THOST_SO): $(THOST_OBJ) $(TCORE_OBJ) $(TSIML_OBJ)
 	@echo "  LINK    $@"
-	$(Q)$(CXX) $(SAN) -o $@ $^ -lcmocka $(HOST_LIBS) $(UMOCK_LIBS)
+	$(Q)$(CXX) $(SAN) -shared -o $@ $^ $(HOST_LIBS)
+
+$(TBUILD)/host_%: $(TBUILD)/th/%.o $(TSIMB_OBJ) $(TFW_OBJ) $(THOST_SO)
+	@echo "  LINK    $@"
+	$(Q)$(CXX) $(SAN) -o $@ $(filter %.o,$^) $(TSO_LINK) -lcmocka $(HOST_LIBS) $(UMOCK_LIBS)
 
 # The tool and the sim-board firmware as the CLI and board tests run them: the
 # same objects as the suites, under the same sanitizers (and no second compile).
-$(TBUILD)/ballcal: $(TCLI_OBJ) $(THOST_OBJ) $(TCORE_OBJ) $(TSIML_OBJ)
+$(TBUILD)/ballcal: $(TCLI_OBJ) $(THOST_SO)
 	@echo "  LINK    $@"
-	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
+	$(Q)$(CXX) $(SAN) -o $@ $(filter %.o,$^) $(TSO_LINK) $(HOST_LIBS)
 $(TBUILD)/ballcal-fw: $(TFW_OBJ) $(TBUILD)/sim/sim_board.o $(TSIM_OBJ) $(TCORE_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
@@ -217,8 +226,8 @@ $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/repl
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
 REPLAY_CXX := pgm params pairs camera pattern frames lsmodel rig wand
 $(addprefix $(TBUILD)/replay_,$(REPLAY_CXX)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/th/fuzz_%.o \
-    $(THOST_OBJ) $(TCORE_OBJ) $(TSIM_OBJ)
-	$(Q)$(CXX) $(SAN) -o $@ $^ $(HOST_LIBS)
+    $(TSIMB_OBJ) $(THOST_SO)
+	$(Q)$(CXX) $(SAN) -o $@ $(filter %.o,$^) $(TSO_LINK) $(HOST_LIBS)
 
 # The longest suites first, so that tools/run_tests.sh keeps every core busy to the end.
 TEST_SLOW := host_test_camcal host_test_cli host_test_wand host_test_board host_test_linescan host_test_calib_inputs \

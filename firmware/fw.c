@@ -2,6 +2,7 @@
 
 #include <string.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_le.h"
 
 static void fw_release(bc_fw *fw, uint32_t k);

@@ -35,7 +35,7 @@ out=$(
     check 'host/sphere/*' 'ballcal/.*|common/.*|sim/.*|sphere/.*'
     check 'host/board/*' 'ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*'
     check 'host/camcal/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|camcal/.*|$SIMH"
-    check 'host/linescan/*' 'ballcal/.*|common/.*|board/.*|linescan/.*'
+    check 'host/linescan/*' 'ballcal/.*|common/.*|linescan/.*'
     check 'host/api/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*|api/.*'
     check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*'
     check 'host/studies/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*|camcal/.*|linescan/.*|studies/.*|$SIMH"

@@ -1,6 +1,6 @@
 #include "ballcal/bc_link.h"
 
-#include "ballcal/bc_pblock.h" /* bc_crc32 */
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_q.h"
 
 void bc_link_decoder_init(bc_link_decoder *d)

@@ -1,19 +1,7 @@
 #include "ballcal/bc_pblock.h"
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_le.h"
-
-uint32_t bc_crc32(uint32_t crc, const void *data, size_t n)
-{
-    const uint8_t *p = (const uint8_t *)data;
-    size_t i;
-    int k;
-    crc = ~crc;
-    for (i = 0; i < n; i++) {
-        crc ^= p[i];
-        for (k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
-    }
-    return ~crc;
-}
 
 int bc_pblock_encode(const bc_params *p, uint32_t seq, uint8_t *b, size_t cap)
 {

@@ -18,7 +18,6 @@
 #include <nlohmann/json.hpp>
 
 #include "ballcal/bc_le.h"
-#include "sphere/bias.h"
 #include "common/camera.h"
 #include "common/exit_codes.h"
 #include "common/input.h"
@@ -26,7 +25,6 @@
 #include "common/stats.h"
 #include "sphere/engine.h"
 #include "board/link.h"
-#include "sim/scene.h"
 
 namespace ballcal
 {

@@ -13,6 +13,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_le.h"
 #include "ballcal/bc_pblock.h"
 #include "ballcal/bc_usb.h"

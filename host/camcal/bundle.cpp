@@ -21,7 +21,6 @@
 #include <opencv2/calib3d.hpp>
 #include <unistd.h>
 
-#include "bc_render.h"
 #include "sphere/engine.h"
 #include "common/rotation.h"
 #include "common/image_io.h"
@@ -31,7 +30,6 @@
 #include "common/solver.h"
 #include "common/linalg.h"
 #include "common/plot.h"
-#include "sim/scene.h"
 
 namespace ballcal
 {
@@ -48,9 +46,9 @@ struct OutlineCostFreeRadius {
     double u, v;
     template <class T>
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
-                    const T *rh, T *res) const
+                    const T *radius, T *res) const
     {
-        return OutlineCost{u, v, 0}.eval(rh[0], in, d, k3, eb, aa, t, Pk, res);
+        return OutlineCost{u, v, 0}.eval(radius[0], in, d, k3, eb, aa, t, Pk, res);
     }
 };
 
@@ -64,7 +62,7 @@ struct Residuals {
     double s2 = 0, worst = 0, zbar = 0;
 };
 Residuals outline_residuals(const std::vector<SphereView> &views, const std::vector<std::array<double, 3>> &P,
-                            double rho, const double *in, const double *d, const double *k3, const double *eb,
+                            double radius_mm, const double *in, const double *d, const double *k3, const double *eb,
                             const double *aa, const double *t)
 {
     Residuals r;
@@ -72,7 +70,7 @@ Residuals outline_residuals(const std::vector<SphereView> &views, const std::vec
         double sv = 0;
         for (const auto &e : views[k].edge) {
             double res[2];
-            OutlineCost{e[0], e[1], rho}(in, d, k3, eb, aa, t, P[k].data(), res);
+            OutlineCost{e[0], e[1], radius_mm}(in, d, k3, eb, aa, t, P[k].data(), res);
             const double dd = std::hypot(res[0], res[1]);
             r.dist.push_back(dd);
             r.s2 += dd * dd;
@@ -105,10 +103,10 @@ void fill_coverage(CamCalResult &r, const std::vector<SphereView> &views, const 
 
 // The radius the outlines ask for: the known-positions solve again from its solution, with the radius
 // free. Run only when the solve with the stated radius fails its check, to say what to fix.
-double fitted_radius(const std::vector<SphereView> &views, double rho, const double *in0, const double *d0,
+double fitted_radius(const std::vector<SphereView> &views, double radius_mm, const double *in0, const double *d0,
                      double k3, double eb, const double *aa0, const double *t0, double *rms)
 {
-    double in[4], d[4], aa[3], t[3], rh = rho;
+    double in[4], d[4], aa[3], t[3], radius = radius_mm;
     std::copy(in0, in0 + 4, in);
     std::copy(d0, d0 + 4, d);
     std::copy(aa0, aa0 + 3, aa);
@@ -121,15 +119,15 @@ double fitted_radius(const std::vector<SphereView> &views, double rho, const dou
             prob.AddResidualBlock(
                 new ceres::AutoDiffCostFunction<OutlineCostFreeRadius, 2, 4, 4, 1, 1, 3, 3, 3, 1>(
                     new OutlineCostFreeRadius{e[0], e[1]}),
-                new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data(), &rh);
+                new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data(), &radius);
         prob.SetParameterBlockConstant(Pb[k].data());
     }
     prob.SetParameterBlockConstant(&k3);
-    prob.SetParameterLowerBound(&rh, 0, 1e-3 * rho);
+    prob.SetParameterLowerBound(&radius, 0, 1e-3 * radius_mm);
     solve_outlines(prob, ceres::DENSE_QR, 200);
-    const Residuals res = outline_residuals(views, Pb, rh, in, d, &k3, &eb, aa, t);
+    const Residuals res = outline_residuals(views, Pb, radius, in, d, &k3, &eb, aa, t);
     *rms = std::sqrt(res.s2 / double(std::max<size_t>(res.dist.size(), 1)));
-    return rh;
+    return radius;
 }
 
 } // namespace
@@ -232,7 +230,7 @@ namespace
 {
 // Positions that span less than the sphere's radius are not a calibration (and positions written in metres
 // look exactly like that): refused, naming the units.
-void check_units(const std::vector<SphereView> &views, double rho, const std::string &name)
+void check_units(const std::vector<SphereView> &views, double radius_mm, const std::string &name)
 {
     double span = 0;
     for (size_t a = 0; a < 3 && views.size() >= 2; a++) {
@@ -240,20 +238,20 @@ void check_units(const std::vector<SphereView> &views, double rho, const std::st
         for (const auto &v : views) lo = std::min(lo, v.pos_mm[a]), hi = std::max(hi, v.pos_mm[a]);
         span = std::max(span, hi - lo);
     }
-    if (views.size() >= 2 && span < rho)
+    if (views.size() >= 2 && span < radius_mm)
         input_error(name, "the stage positions span " + sig3(span) + " mm, less than the sphere's radius (" +
-                              sig3(rho) + " mm): are they in metres? Positions and radius_mm are in mm");
+                              sig3(radius_mm) + " mm): are they in metres? Positions and radius_mm are in mm");
 }
 
 // One bundle adjustment on these views; each view's outline rms goes to view_rms.
-CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w, int h,
+CamCalResult solve_views(const std::vector<SphereView> &views, double radius_mm, int w, int h,
                          const std::string &name, std::vector<double> &view_rms)
 {
     CamCalResult r;
     r.name = name;
     r.spheres = int(views.size());
     // Units: stage positions and the radius are both in mm.
-    check_units(views, rho, name);
+    check_units(views, radius_mm, name);
     std::array<double, 3> rv{}, tv{};
     const Camera c0 = dlt_init(views, w, h, &rv, &tv, name);
     r.init = c0;
@@ -266,7 +264,7 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
         Pb[k] = views[k].pos_mm;
         for (const auto &e : views[k].edge) {
             prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
-                                      new OutlineCost{e[0], e[1], rho}),
+                                      new OutlineCost{e[0], e[1], radius_mm}),
                                   new ceres::HuberLoss(1.0), in, d, &k3, &eb, aa, t, Pb[k].data());
             n++;
         }
@@ -293,7 +291,7 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
     r.tvec = {t[0], t[1], t[2]};
     r.edge_blur = eb;
     // residuals: the distance of each point to its predicted outline
-    const Residuals res = outline_residuals(views, Pb, rho, in, d, &k3, &eb, aa, t);
+    const Residuals res = outline_residuals(views, Pb, radius_mm, in, d, &k3, &eb, aa, t);
     const double s2 = res.s2;
     view_rms = res.view_rms;
     fill_coverage(r, views, res, w, h);
@@ -324,7 +322,7 @@ CamCalResult solve_views(const std::vector<SphereView> &views, double rho, int w
 
 // The robust solve: a view (one image) whose outline stands out from the others' is left out and named, and
 // the solve repeated without it, up to a fifth of the views; then the acceptance check on what is left.
-CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double rho, int w, int h,
+CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double radius_mm, int w, int h,
                                     const std::string &name, double max_rms_px)
 {
     std::vector<SphereView> views = all;
@@ -332,7 +330,7 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double r
     std::vector<std::pair<std::string, std::string>> rejected;
     CamCalResult r;
     for (;;) {
-        r = solve_views(views, rho, w, h, name, vr);
+        r = solve_views(views, radius_mm, w, h, name, vr);
         double med = 0;
         const long k = standout(vr, 0.5, 10, &med);
         if (k < 0) break;
@@ -361,15 +359,15 @@ CamCalResult calibrate_camera_views(const std::vector<SphereView> &all, double r
         const double in[4] = {r.cam.fx, r.cam.fy, r.cam.cx, r.cam.cy},
                      d[4] = {r.cam.dist[0], r.cam.dist[1], r.cam.dist[2], r.cam.dist[3]};
         double rms_free = NAN;
-        const double rfit = fitted_radius(views, rho, in, d, r.cam.dist[4], r.edge_blur, r.rvec.data(),
+        const double rfit = fitted_radius(views, radius_mm, in, d, r.cam.dist[4], r.edge_blur, r.rvec.data(),
                                           r.tvec.data(), &rms_free);
         char msg[600];
         std::snprintf(msg, sizeof msg,
                       "the outlines do not fit spheres of radius_mm %.4g at these positions (%.3g px rms, "
                       "worst %.3g px, %d of %d points outliers; at most %.3g px rms and 10 %% outliers); "
                       "with the radius free they fit %.3f mm at %.3g px rms: %s",
-                      rho, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
-                      rms_free <= max_rms_px && std::fabs(rfit - rho) > 0.01 * rho
+                      radius_mm, r.rms, r.worst, r.outliers, r.points, max_rms_px, rfit, rms_free,
+                      rms_free <= max_rms_px && std::fabs(rfit - radius_mm) > 0.01 * radius_mm
                           ? "check radius_mm in RIG.json"
                           : "check the positions (mm, and which image is which row) and the frames");
         input_error(name, msg);
@@ -487,9 +485,9 @@ struct UnknownCam {
 };
 
 // Each sphere's centre in camera i's frame from its tangent cone under the starting K: the direction, and the
-// distance from the radius rho.
+// distance from the radius radius_mm.
 std::vector<Eigen::Vector3d> cone_centres(const std::vector<SphereView> &views, const UnknownCam &c,
-                                          double rho)
+                                          double radius_mm)
 {
     std::vector<Eigen::Vector3d> C(views.size());
     for (size_t k = 0; k < views.size(); k++) {
@@ -502,7 +500,7 @@ std::vector<Eigen::Vector3d> cone_centres(const std::vector<SphereView> &views, 
         std::array<double, 3> dir;
         if (!cone_fit_d(xs, ys, xc, yc, sa, dir) || !(sa > 0))
             input_error(views[k].image, "its outline does not fit a sphere's tangent cone");
-        C[k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (rho / sa);
+        C[k] = Eigen::Vector3d(dir[0], dir[1], dir[2]) * (radius_mm / sa);
     }
     return C;
 }
@@ -519,7 +517,7 @@ void relative_pose(const std::vector<Eigen::Vector3d> &C0, const std::vector<Eig
 // Camera i's result after the solve: K, distortion, pose, residuals, and its 14 parameters' covariance
 // (refused by name when the solve's covariance is rank-deficient).
 CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std::vector<SphereView> &views,
-                            const std::vector<std::array<double, 3>> &P, double rho, size_t npts, size_t N,
+                            const std::vector<std::array<double, 3>> &P, double radius_mm, size_t npts, size_t N,
                             const Eigen::Matrix<double, 14, 14> *cov14, double var_eb)
 {
     const size_t K = views.size();
@@ -543,7 +541,7 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
         "on the renders of docs/camcal.md, against under 0.1 px with stage-known positions), and it "
         "trades "
         "against a rotation of the whole scene. Use stage-known positions for metrology");
-    const Residuals res = outline_residuals(views, P, rho, c.in, c.d, &c.k3, &c.eb, c.aa, c.t);
+    const Residuals res = outline_residuals(views, P, radius_mm, c.in, c.d, &c.k3, &c.eb, c.aa, c.t);
     fill_coverage(r, views, res, cam.width, cam.height);
     const double s2 = res.s2;
     r.worst = res.worst;
@@ -582,7 +580,7 @@ CamCalResult unknown_result(const UnknownCam &c, const RigCamera &cam, const std
 
 // Starts (the absolute conic or f_guess, cone centres, Umeyama poses), one bundle over every camera and
 // position with camera 0 fixed as the reference frame, then each camera's result.
-std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double rho,
+std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<SphereView>> &views, double radius_mm,
                                                 const std::vector<RigCamera> &cams,
                                                 const std::vector<Camera> *start)
 {
@@ -598,7 +596,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         c[i].in[1] = init[i].fy;
         c[i].in[2] = init[i].cx;
         c[i].in[3] = init[i].cy;
-        C[i] = cone_centres(views[i], c[i], rho);
+        C[i] = cone_centres(views[i], c[i], radius_mm);
     }
     for (size_t i = 1; i < N; i++) relative_pose(C[0], C[i], c[i]);
     std::vector<std::array<double, 3>> P(K);
@@ -609,7 +607,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         for (size_t k = 0; k < K; k++)
             for (const auto &e : views[i][k].edge) {
                 prob.AddResidualBlock(new ceres::AutoDiffCostFunction<OutlineCost, 2, 4, 4, 1, 1, 3, 3, 3>(
-                                          new OutlineCost{e[0], e[1], rho}),
+                                          new OutlineCost{e[0], e[1], radius_mm}),
                                       new ceres::HuberLoss(1.0), c[i].in, c[i].d, &c[i].k3, &c[i].eb, c[i].aa,
                                       c[i].t, P[k].data());
                 npts[i]++;
@@ -641,7 +639,7 @@ std::vector<CamCalResult> calibrate_rig_unknown(const std::vector<std::vector<Sp
         double veb = NAN;
         if (cov.size()) camera_block(cov, col[i], c14, veb);
         CamCalResult r =
-            unknown_result(c[i], cams[i], views[i], P, rho, npts[i], N, cov.size() ? &c14 : nullptr, veb);
+            unknown_result(c[i], cams[i], views[i], P, radius_mm, npts[i], N, cov.size() ? &c14 : nullptr, veb);
         r.init = init[i];
         r.init_note = init_note[i];
         if (sum.termination_type != ceres::CONVERGENCE)

@@ -29,15 +29,15 @@ namespace ballcal::bundle
 // by 3 px with unknown positions. b is one parameter per camera, solved with the rest. The curvature is
 // the undistorted tangent cone's, at the predicted point, in px through the mean focal length.
 struct OutlineCost {
-    double u, v, rho;
+    double u, v, radius_mm;
     template <class T>
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *Pk,
                     T *res) const
     {
-        return eval(T(rho), in, d, k3, eb, aa, t, Pk, res);
+        return eval(T(radius_mm), in, d, k3, eb, aa, t, Pk, res);
     }
     template <class T>
-    bool eval(const T &rh, const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t,
+    bool eval(const T &radius, const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t,
               const T *Pk, T *res) const
     {
         T x, y;
@@ -52,13 +52,13 @@ struct OutlineCost {
         const T cosang = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
         T e[3] = {c[0] - cosang * r[0], c[1] - cosang * r[1], c[2] - cosang * r[2]};
         const T sinang = ceres::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(rh / cn);
+        const T delta = ceres::atan2(sinang, cosang) - ceres::asin(radius / cn);
         const T cd = ceres::cos(delta), sd = ceres::sin(delta);
         T q[3];
         for (int k = 0; k < 3; k++) q[k] = cd * r[k] + sd * e[k] / sinang;
-        // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - rho^2)|h|^2, h = (x, y, 1): F > 0 inside
+        // the cone's image F(x, y) = (h.C)^2 - (|C|^2 - radius_mm^2)|h|^2, h = (x, y, 1): F > 0 inside
         T xq = q[0] / q[2], yq = q[1] / q[2];
-        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - rh * rh;
+        const T g = xq * C[0] + yq * C[1] + C[2], a = cn * cn - radius * radius;
         const T Fx = T(2) * (g * C[0] - a * xq), Fy = T(2) * (g * C[1] - a * yq);
         const T Fxx = T(2) * (C[0] * C[0] - a), Fyy = T(2) * (C[1] * C[1] - a), Fxy = T(2) * C[0] * C[1];
         const T gn2 = Fx * Fx + Fy * Fy, gn = ceres::sqrt(gn2);

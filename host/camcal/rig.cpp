@@ -108,18 +108,20 @@ Rig parse_rig(const std::string &text, const std::string &path)
     for (size_t i = 0; i < j["cameras"].size(); i++) {
         const json &c = j["cameras"][i];
         const std::string cn = path + ": cameras[" + std::to_string(i) + "]";
+        // a missing CSV is named before the entry's name is judged (the order the messages have always had)
+        if (c.is_object() && c.contains("name") && c["name"].is_string()) {
+            check_keys(c, {"name", "width", "height", "positions", "f_guess"}, cn, "");
+            if (!c.contains("positions") || !c["positions"].is_string())
+                input_error(cn, "needs positions (a CSV file)");
+        }
+        std::vector<std::string> taken;
+        for (const RigCamera &o : r.cameras) taken.push_back(o.name);
+        const CameraEntry e = parse_camera_entry(c, cn, {"positions"}, taken);
         RigCamera rc;
-        if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(cn, "needs a name");
-        check_keys(c, {"name", "width", "height", "positions", "f_guess"}, cn, "");
-        if (!c.contains("positions") || !c["positions"].is_string())
-            input_error(cn, "needs positions (a CSV file)");
-        rc.name = c["name"].get<std::string>();
-        check_camera_name(rc.name, cn);
-        for (const RigCamera &o : r.cameras)
-            if (o.name == rc.name) input_error(cn, "the name '" + rc.name + "' is used twice");
-        rc.width = int(json_number(c, "width", cn, 16, 65535));
-        rc.height = int(json_number(c, "height", cn, 16, 65535));
-        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", cn, 10, 1e6) : 0;
+        rc.name = e.name;
+        rc.width = e.width;
+        rc.height = e.height;
+        rc.f_guess = e.f_guess;
         const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
         rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
         // one image is one camera's: two cameras listing one file would count it twice

@@ -42,34 +42,34 @@ namespace
 // One outline point of ball b in one frame: the ball's centre is ball 0's (pos) plus s along the bar's unit
 // direction (dir, on the sphere manifold), and the residual is OutlineCost's.
 struct WandOutlineCost {
-    double u, v, rho, s;
+    double u, v, radius_mm, s;
     template <class T>
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *pos,
                     const T *dir, T *res) const
     {
         const T P[3] = {pos[0] + T(s) * dir[0], pos[1] + T(s) * dir[1], pos[2] + T(s) * dir[2]};
-        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
+        return OutlineCost{u, v, radius_mm}.eval(T(radius_mm), in, d, k3, eb, aa, t, P, res);
     }
 };
 
 // The same with the bar's length free (a parameter, len): the check of the length against the radii. Ball
 // b's centre is ball 0's plus len times `frac` (its place along the bar over the first length) along dir.
 struct WandOutlineCostFreeLength {
-    double u, v, rho, frac;
+    double u, v, radius_mm, frac;
     template <class T>
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *pos,
                     const T *dir, const T *len, T *res) const
     {
         const T sb = T(frac) * len[0];
         const T P[3] = {pos[0] + sb * dir[0], pos[1] + sb * dir[1], pos[2] + sb * dir[2]};
-        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, P, res);
+        return OutlineCost{u, v, radius_mm}.eval(T(radius_mm), in, d, k3, eb, aa, t, P, res);
     }
 };
 
 // One outline point of a sphere at a stage-known position P (stage frame, mm): the stage's pose in the world
 // (saa, st: stage -> camera 0) carries it to the world, and the residual is OutlineCost's.
 struct StageOutlineCost {
-    double u, v, rho, P[3];
+    double u, v, radius_mm, P[3];
     template <class T>
     bool operator()(const T *in, const T *d, const T *k3, const T *eb, const T *aa, const T *t, const T *saa,
                     const T *st, T *res) const
@@ -78,7 +78,7 @@ struct StageOutlineCost {
         T Pw[3];
         ceres::AngleAxisRotatePoint(saa, Ps, Pw);
         for (int k = 0; k < 3; k++) Pw[k] += st[k];
-        return OutlineCost{u, v, rho}.eval(T(rho), in, d, k3, eb, aa, t, Pw, res);
+        return OutlineCost{u, v, radius_mm}.eval(T(radius_mm), in, d, k3, eb, aa, t, Pw, res);
     }
 };
 
@@ -272,19 +272,19 @@ ceres::Solver::Summary WandSolve::solve(Eigen::MatrixXd *cov, std::vector<std::a
                                   new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, c.aa, c.t, pos[f].data(),
                                   dir[f].data());
         else if (free_length && sb != 0) {
-            const double rho = s.wand.balls[size_t(obs[k].ball)].radius_mm;
+            const double radius_mm = s.wand.balls[size_t(obs[k].ball)].radius_mm;
             for (const auto &e : obs[k].edge)
                 prob.AddResidualBlock(new ceres::AutoDiffCostFunction<WandOutlineCostFreeLength, 2, 4, 4,
                                                                       1, 1, 3, 3, 3, 3, 1>(
-                                          new WandOutlineCostFreeLength{e[0], e[1], rho, sb / offs[1]}),
+                                          new WandOutlineCostFreeLength{e[0], e[1], radius_mm, sb / offs[1]}),
                                       new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t,
                                       pos[f].data(), dir[f].data(), &length);
         } else {
-            const double rho = s.wand.balls[size_t(obs[k].ball)].radius_mm;
+            const double radius_mm = s.wand.balls[size_t(obs[k].ball)].radius_mm;
             for (const auto &e : obs[k].edge)
                 prob.AddResidualBlock(
                     new ceres::AutoDiffCostFunction<WandOutlineCost, 2, 4, 4, 1, 1, 3, 3, 3, 3>(
-                        new WandOutlineCost{e[0], e[1], rho, sb}),
+                        new WandOutlineCost{e[0], e[1], radius_mm, sb}),
                     new ceres::HuberLoss(1.0), c.in, c.d, &c.k3, &c.eb, c.aa, c.t, pos[f].data(),
                     dir[f].data());
         }
@@ -380,10 +380,10 @@ std::vector<double> WandSolve::obs_dist(size_t k) const
         out.push_back(std::hypot(uv[0] - o.ecx, uv[1] - o.ecy));
         return out;
     }
-    const double rho = s.wand.balls[size_t(o.ball)].radius_mm;
+    const double radius_mm = s.wand.balls[size_t(o.ball)].radius_mm;
     for (const auto &e : o.edge) {
         double res[2];
-        OutlineCost{e[0], e[1], rho}(c.in, c.d, &c.k3, &c.eb, c.aa, c.t, P.data(), res);
+        OutlineCost{e[0], e[1], radius_mm}(c.in, c.d, &c.k3, &c.eb, c.aa, c.t, P.data(), res);
         out.push_back(std::hypot(res[0], res[1]));
     }
     return out;

@@ -207,8 +207,7 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             v.frame = f;
             v.cam = i;
             v.image = s.frames[f].images[i];
-            double ss = 0;
-            size_t n = 0;
+            ErrorStats e;
             bool any = false, rej = false;
             std::string why;
             for (size_t k : w.by_frame[f]) {
@@ -218,10 +217,10 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
                 if (w.obs_rejected_[k]) rej = true;
                 if (!w.obs_why[k].empty() && why.find(w.obs_why[k]) == std::string::npos)
                     why += (why.empty() ? "" : "; ") + w.obs_why[k];
-                for (double d : w.obs_dist(k)) ss += d * d, n++;
+                for (double d : w.obs_dist(k)) e.add(d);
             }
             if (!any && v.image.empty()) continue;
-            v.rms_px = n ? std::sqrt(ss / double(n)) : NAN;
+            v.rms_px = e.rms(NAN);
             v.rejected = rej || !w.frame_ok[f];
             v.why = !w.frame_ok[f] && !w.frame_why[f].empty() ? w.frame_why[f] : why;
             if (!any) v.why = "no sphere measured in it";
@@ -299,10 +298,11 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         }
         const std::string cw = cv.finish("ball", "wave the bar through them");
         if (!cw.empty()) cr.warnings.push_back(cw);
-        double s2 = 0;
-        for (double d : dist) s2 += d * d, cr.worst = std::max(cr.worst, d);
-        cr.points = int(dist.size());
-        cr.rms = std::sqrt(s2 / double(std::max<size_t>(1, dist.size())));
+        ErrorStats e;
+        for (double d : dist) e.add(d);
+        cr.worst = std::max(cr.worst, e.worst);
+        cr.points = e.n;
+        cr.rms = e.rms(0);
         cr.outliers = dist.empty() ? 0 : count_outliers(dist);
         cr.mean_depth_mm = zn ? zsum / zn : 0;
         cr.names = kParamNames;
@@ -313,7 +313,7 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             cr.warnings.push_back("bundle adjustment: " + sum.message);
         // the residual variance: one degree of freedom per point (centres: two), less this camera's share
         const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
-        const double s2r = s2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
+        const double s2r = e.sum2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
         if (cov.size()) {
             Eigen::Matrix<double, 14, 14> c14;
             double veb;

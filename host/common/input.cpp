@@ -388,6 +388,26 @@ std::string value_pm(double v, double sigma)
     return b;
 }
 
+CameraEntry parse_camera_entry(const nlohmann::json &c, const std::string &where,
+                               const std::vector<std::string> &more_keys,
+                               const std::vector<std::string> &taken)
+{
+    if (!c.is_object() || !c.contains("name") || !c["name"].is_string()) input_error(where, "needs a name");
+    std::vector<std::string> keys = {"name", "width", "height"};
+    keys.insert(keys.end(), more_keys.begin(), more_keys.end());
+    keys.push_back("f_guess");
+    check_keys(c, keys, where, "");
+    CameraEntry e;
+    e.name = c["name"].get<std::string>();
+    check_camera_name(e.name, where);
+    for (const std::string &t : taken)
+        if (t == e.name) input_error(where, "the name '" + e.name + "' is used twice");
+    e.width = int(json_number(c, "width", where, 16, 65535));
+    e.height = int(json_number(c, "height", where, 16, 65535));
+    e.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", where, 10, 1e6) : 0;
+    return e;
+}
+
 void check_camera_name(const std::string &name, const std::string &where)
 {
     // the name becomes <name>.yaml in the output folder: a plain file name

@@ -82,4 +82,15 @@ std::string csv_header_text(const std::vector<std::string> &header);
 // '.'; throws naming `where` otherwise.
 void check_camera_name(const std::string &name, const std::string &where);
 
+// One camera of a RIG.json or WAND.json: {"name", "width", "height", "f_guess" (optional), and the file's own
+// `more_keys`}. Refuses (naming `where`) a missing or bad name, an unknown key, a name among `taken`, a width
+// or height outside 16..65535 and an f_guess outside 10..1e6 px (0 when absent).
+struct CameraEntry {
+    std::string name;
+    int width = 0, height = 0;
+    double f_guess = 0;
+};
+CameraEntry parse_camera_entry(const nlohmann::json &c, const std::string &where,
+                               const std::vector<std::string> &more_keys, const std::vector<std::string> &taken);
+
 } // namespace ballcal

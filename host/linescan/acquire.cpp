@@ -11,7 +11,6 @@
 #include <arv.h>
 #include <nlohmann/json.hpp>
 
-#include "board/link.h"
 #include "common/aravis_util.h"
 #include "common/exit_codes.h"
 

@@ -367,15 +367,16 @@ struct Refinement {
 double residual_stats(const Refinement &rf, const std::vector<Obs3> &obs, CalibReport &rep)
 {
     std::vector<double> res;
-    double s2 = 0;
+    ErrorStats e;
     for (const auto &q : obs) {
         const double r = rf.residual(q);
         res.push_back(r);
-        s2 += r * r;
-        rep.worst = std::max(rep.worst, std::fabs(r));
+        e.add(std::fabs(r));
     }
+    const double s2 = e.sum2;
+    rep.worst = std::max(rep.worst, e.worst);
     rep.points = int(obs.size());
-    rep.rms = std::sqrt(s2 / double(obs.size()));
+    rep.rms = e.rms(NAN);
     std::vector<double> a(res.size());
     for (size_t i = 0; i < res.size(); i++) a[i] = std::fabs(res[i]);
     std::nth_element(a.begin(), a.begin() + long(a.size() / 2), a.end());

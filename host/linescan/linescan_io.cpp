@@ -4,6 +4,7 @@
 #include "common/input.h"
 #include "common/output.h"
 #include "common/plot.h"
+#include "common/stats.h"
 
 #include <algorithm>
 #include <cmath>
@@ -193,7 +194,7 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
     const double f = json_number(t, "f_px", truth, 1, 1e7);
     r.f_error_percent = 100 * (m.f - f) / f;
     r.u0_error_px = m.u0 - json_number(t, "u0", truth, -1e6, 1e6);
-    double s2 = 0;
+    ErrorStats e;
     for (const auto &fr : t["frames"]) {
         if (!fr.is_array()) input_error(truth, "each frame must be an array of crossings");
         for (const auto &c : fr) {
@@ -204,14 +205,13 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
                 input_error(truth, "each crossing needs world_mm [X,Y,Z] and u, numbers");
             const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
                                              c["world_mm"][2].get<double>()};
-            const double e = m.project(X) - c["u"].get<double>();
-            s2 += e * e;
-            r.worst_px = std::max(r.worst_px, std::fabs(e));
-            r.crossings++;
+            e.add(std::fabs(m.project(X) - c["u"].get<double>()));
         }
     }
-    if (!r.crossings) input_error(truth, "no crossings");
-    r.rms_px = std::sqrt(s2 / r.crossings);
+    if (!e.n) input_error(truth, "no crossings");
+    r.crossings = e.n;
+    r.worst_px = e.worst;
+    r.rms_px = e.rms();
     return r;
 }
 

@@ -267,17 +267,14 @@ WandSession parse_wand_session(const std::string &text, const std::string &path)
     for (size_t i = 0; i < j["cameras"].size(); i++) {
         const json &c = j["cameras"][i];
         const std::string where = path + ": cameras[" + std::to_string(i) + "]";
-        if (!c.is_object() || !c.contains("name") || !c["name"].is_string())
-            input_error(where, "needs a name");
-        check_keys(c, {"name", "width", "height", "f_guess"}, where, "");
+        std::vector<std::string> taken;
+        for (const auto &o : s.cameras) taken.push_back(o.name);
+        const CameraEntry e = parse_camera_entry(c, where, {}, taken);
         WandSession::Cam rc;
-        rc.name = c["name"].get<std::string>();
-        check_camera_name(rc.name, where);
-        for (const auto &o : s.cameras)
-            if (o.name == rc.name) input_error(where, "the name '" + rc.name + "' is used twice");
-        rc.width = int(json_number(c, "width", where, 16, 65535));
-        rc.height = int(json_number(c, "height", where, 16, 65535));
-        rc.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", where, 10, 1e6) : 0;
+        rc.name = e.name;
+        rc.width = e.width;
+        rc.height = e.height;
+        rc.f_guess = e.f_guess;
         s.cameras.push_back(rc);
     }
     s.frames = parse_frames(j, "frames", s, path, true);

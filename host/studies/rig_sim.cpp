@@ -62,7 +62,7 @@ SimCam sim_camera(const RigSimSpec &s, int i)
     return c;
 }
 
-bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v)
+bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double radius_mm, double *u, double *v)
 {
     const Eigen::Vector3d X = c.R * P + c.t;
     if (X(2) < 100) return false;
@@ -70,7 +70,7 @@ bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, doubl
     bcr_distort(&c.cam, X(0) / X(2), X(1) / X(2), &xd, &yd);
     *u = c.cam.fx * xd + c.cam.cx;
     *v = c.cam.fy * yd + c.cam.cy;
-    const double rpx = c.cam.fx * rho / X(2) * 1.15 + 12;
+    const double rpx = c.cam.fx * radius_mm / X(2) * 1.15 + 12;
     return *u > rpx && *v > rpx && *u < c.cam.width - 1 - rpx && *v < c.cam.height - 1 - rpx;
 }
 

@@ -34,9 +34,9 @@ struct SimCam {
     Eigen::Vector3d t;
 };
 SimCam sim_camera(const RigSimSpec &s, int i);
-// Where a stage point's sphere of radius rho images (u, v), and whether all of it, with the rays' margin,
+// Where a stage point's sphere of radius radius_mm images (u, v), and whether all of it, with the rays' margin,
 // is in the frame.
-bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double rho, double *u, double *v);
+bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double radius_mm, double *u, double *v);
 // A camera's truth as truth.json holds it: name, fx, fy, cx, cy, dist, and the pose as rvec and tvec.
 nlohmann::json sim_camera_truth(const SimCam &c, const std::string &name);
 

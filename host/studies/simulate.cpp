@@ -17,6 +17,7 @@
 
 #include "sphere/bias.h"
 #include "sphere/engine.h"
+#include "common/stats.h"
 #include "common/input.h"
 #include "common/plot.h"
 
@@ -45,19 +46,13 @@ Pair pair_at(const Camera &c, double u, double v, double sigma)
     return {s.u, s.v, s.eu, s.ev};
 }
 
-struct Eval {
-    double rms = 0, worst = 0;
-};
-
 // Poly fitted on `fit` (the model's u0 = pu0, pv0), evaluated on a grid over
 // the quadrant; sigma_of gives each point's sigma.
-Eval eval_poly(const Camera &c, const PolyFitReport &rep,
+ErrorStats eval_poly(const Camera &c, const PolyFitReport &rep,
                const std::function<double(double, double)> &sigma_of, int n,
                std::vector<double> *field = nullptr)
 {
-    Eval e;
-    double s2 = 0;
-    int m = 0;
+    ErrorStats e;
     for (int j = 0; j < n; j++)
         for (int i = 0; i < n; i++) {
             const double u = c.cx + (c.width - 1 - c.cx) * i / (n - 1.0),
@@ -67,11 +62,8 @@ Eval eval_poly(const Camera &c, const PolyFitReport &rep,
             poly_correct_d(rep.poly, p.u_meas, p.v_meas, cu, cv);
             const double d = std::hypot(cu - p.u_ideal, cv - p.v_ideal);
             if (field) field->push_back(d);
-            s2 += d * d;
-            m++;
-            e.worst = std::max(e.worst, d);
+            e.add(d);
         }
-    e.rms = std::sqrt(s2 / m);
     return e;
 }
 
@@ -193,30 +185,28 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
     for (const auto &p : pts10) fit10.push_back(pair_at(c, p[0], p[1], smax));
     const PolyFitReport rep = fit_poly(fit10, c.cx, c.cy, PolyFitLimits::plain());
     std::vector<double> field;
-    const Eval e = eval_poly(c, rep, fixed_sigma(smax), o.grid, &field);
+    const ErrorStats e = eval_poly(c, rep, fixed_sigma(smax), o.grid, &field);
     heatmap_png(D + "/fig5_poly_residual.png", "Fig. 5: |residual| after eq. 12 fitted at the 10 marks",
                 field, o.grid, o.grid, c.cx, c.width - 1, c.cy, c.height - 1, pts10, "|residual| (px)",
                 "the 10 fit points");
     sum["seed_case"] = {{"sigma", smax},
                         {"fit_points", 10},
-                        {"quadrant_rms_px", e.rms},
+                        {"quadrant_rms_px", e.rms()},
                         {"quadrant_worst_px", e.worst},
                         {"fit_rms_u_px", rep.rms_u},
                         {"fit_rms_v_px", rep.rms_v},
                         {"condition", rep.condition},
                         {"a", rep.poly.a},
                         {"b", rep.poly.b}};
-    x.say("fig. 5: poly over the quadrant rms " + sig3(e.rms) + " px, worst " + sig3(e.worst) + " px");
+    x.say("fig. 5: poly over the quadrant rms " + sig3(e.rms()) + " px, worst " + sig3(e.worst) + " px");
     return rep;
 }
 
 // The polynomial fitted about the image centre (repo) on a camera whose principal point is off it (off), over
 // the quadrant of c: rms and worst residual.
-Eval off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax, int grid)
+ErrorStats off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax, int grid)
 {
-    Eval eo;
-    double s2 = 0;
-    int m = 0;
+    ErrorStats eo;
     for (int j = 0; j < grid; j++)
         for (int i = 0; i < grid; i++) {
             const double u = c.cx + (c.width - 1 - c.cx) * i / (grid - 1.0);
@@ -225,11 +215,8 @@ Eval off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &re
             double cu, cv;
             poly_correct_d(repo.poly, p.u_meas, p.v_meas, cu, cv);
             const double d = std::hypot(cu - p.u_ideal, cv - p.v_ideal);
-            s2 += d * d;
-            m++;
-            eo.worst = std::max(eo.worst, d);
+            eo.add(d);
         }
-    eo.rms = std::sqrt(s2 / m);
     return eo;
 }
 
@@ -273,9 +260,9 @@ void plot_beyond_sigma(const Camera &c, const PolyFitReport &rep, double smin, d
     Series ss{"poly fitted at sigma " + std::to_string(smax).substr(0, 5), {}, {}};
     for (int k = 0; k <= 20; k++) {
         const double s = 0.5 * smin + (3 * smax - 0.5 * smin) * k / 20;
-        const Eval e = eval_poly(c, rep, fixed_sigma(s), 15);
+        const ErrorStats e = eval_poly(c, rep, fixed_sigma(s), 15);
         ss.x.push_back(s);
-        ss.y.push_back(e.rms);
+        ss.y.push_back(e.rms());
     }
     plot_png(D + "/beyond_sigma.png",
              {"eq. 12 fitted at one sigma, applied at others (quadrant RMS)", "sigma = r / Z0",
@@ -297,13 +284,13 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
     std::vector<Pair> fitd;
     for (const auto &p : pts10) fitd.push_back(pair_at(c, p[0], p[1], U(rng)));
     const PolyFitReport repd = fit_poly(fitd, c.cx, c.cy, PolyFitLimits::plain());
-    const Eval ed = eval_poly(
+    const ErrorStats ed = eval_poly(
         c, repd, [&](double, double) { return U(rng); }, o.grid);
     // (b) large sigma
     std::vector<Pair> fitl;
     for (const auto &p : pts10) fitl.push_back(pair_at(c, p[0], p[1], 2.5 * smax));
     const PolyFitReport repl = fit_poly(fitl, c.cx, c.cy, PolyFitLimits::plain());
-    const Eval el = eval_poly(c, repl, fixed_sigma(2.5 * smax), o.grid);
+    const ErrorStats el = eval_poly(c, repl, fixed_sigma(2.5 * smax), o.grid);
     // (c) principal point away from the image centre, model on the image centre
     Camera off = c;
     off.cx += 0.03 * c.width;
@@ -312,22 +299,22 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
     for (const auto &p : ten_points(c)) fito.push_back(pair_at(off, p[0], p[1], smax));
     const PolyFitReport repo =
         fit_poly(fito, (c.width - 1) / 2.0, (c.height - 1) / 2.0, PolyFitLimits::plain());
-    const Eval eo = off_centre_eval(c, off, repo, smax, o.grid);
+    const ErrorStats eo = off_centre_eval(c, off, repo, smax, o.grid);
     // (d) the exact model on the same geometry
     const double ex_worst = exact_model_worst(c, o.grid, rng, U);
     plot_beyond_sigma(c, rep, smin, smax, D);
     sum["failures"] = {
         {"depth_varies",
-         {{"sigma_range", {smin, smax}}, {"quadrant_rms_px", ed.rms}, {"quadrant_worst_px", ed.worst}}},
+         {{"sigma_range", {smin, smax}}, {"quadrant_rms_px", ed.rms()}, {"quadrant_worst_px", ed.worst}}},
         {"large_sigma",
-         {{"sigma", 2.5 * smax}, {"quadrant_rms_px", el.rms}, {"quadrant_worst_px", el.worst}}},
+         {{"sigma", 2.5 * smax}, {"quadrant_rms_px", el.rms()}, {"quadrant_worst_px", el.worst}}},
         {"principal_point_off_centre",
          {{"offset_px", {0.03 * c.width, -0.03 * c.height}},
-          {"quadrant_rms_px", eo.rms},
+          {"quadrant_rms_px", eo.rms()},
           {"quadrant_worst_px", eo.worst}}},
         {"exact_model_worst_px", ex_worst}};
-    x.say("depth varies: poly rms " + sig3(ed.rms) + " px; large sigma: " + sig3(el.rms) +
-          " px; principal point off centre: " + sig3(eo.rms) + " px; exact model worst " + sig3(ex_worst) +
+    x.say("depth varies: poly rms " + sig3(ed.rms()) + " px; large sigma: " + sig3(el.rms()) +
+          " px; principal point off centre: " + sig3(eo.rms()) + " px; exact model worst " + sig3(ex_worst) +
           " px");
 }
 

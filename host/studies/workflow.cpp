@@ -19,6 +19,7 @@
 #include "sphere/bias.h"
 #include "sphere/correction.h"
 #include "sphere/engine.h"
+#include "common/stats.h"
 #include "common/image_io.h"
 #include "common/output.h"
 #include "sim/scene.h"
@@ -138,21 +139,20 @@ WorkflowReport workflow_demo(const std::string &dir)
     pe.camera = cam;
     pe.correction = "exact";
     const bc_params bexact = to_fixed(pe);
-    double s0 = 0, s1 = 0, s2 = 0;
+    ErrorStats e0, e1, e2; // the ellipse centres, poly-corrected, exact
     for (size_t k = 0; k < test.size(); k++) {
         char name[64];
         std::snprintf(name, sizeof name, "/frames/test_%02zu.pgm", k);
         const Image img = load_image(dir + name);
         const SphereOut a = detect_fixed(img, bpoly, *ws).spheres.at(0),
                         e = detect_fixed(img, bexact, *ws).spheres.at(0);
-        s0 += std::pow(std::hypot(a.ecx - itest[k].x, a.ecy - itest[k].y), 2);
-        s1 += std::pow(std::hypot(a.u - itest[k].x, a.v - itest[k].y), 2);
-        s2 += std::pow(std::hypot(e.u - itest[k].x, e.v - itest[k].y), 2);
+        e0.add(std::hypot(a.ecx - itest[k].x, a.ecy - itest[k].y));
+        e1.add(std::hypot(a.u - itest[k].x, a.v - itest[k].y));
+        e2.add(std::hypot(e.u - itest[k].x, e.v - itest[k].y));
     }
-    const double n = double(test.size());
-    r.uncorrected_rms_px = std::sqrt(s0 / n);
-    r.poly_rms_px = std::sqrt(s1 / n);
-    r.exact_rms_px = std::sqrt(s2 / n);
+    r.uncorrected_rms_px = e0.rms();
+    r.poly_rms_px = e1.rms();
+    r.exact_rms_px = e2.rms();
     const nlohmann::json summary = {{"calibration_positions", cal.size()},
                                     {"test_positions", test.size()},
                                     {"uncorrected_rms_px", r.uncorrected_rms_px},

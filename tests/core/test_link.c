@@ -6,6 +6,7 @@
 
 #include <string.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_link.h"
 #include "ballcal/bc_pblock.h"
 

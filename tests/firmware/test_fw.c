@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_le.h"
 #include "fw.h"
 #include "sim_board.h"

@@ -8,6 +8,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_pblock.h"
 #include "param_store.h"
 #include "sim_flash.h"
@@ -76,6 +77,8 @@ static void test_block_round_trip_and_refusals(void **st)
     assert_err(bc_pblock_decode(b, sizeof b, &q, &seq), BC_ERR_ARG);
     /* CRC-32 check value */
     assert_int_equal(bc_crc32(0, "123456789", 9), 0xCBF43926u);
+    /* continued over pieces, as the header promises */
+    assert_int_equal(bc_crc32(bc_crc32(0, "1234", 4), "56789", 5), 0xCBF43926u);
 }
 
 static void boot(sim_flash *sf, bc_store *st)

@@ -35,6 +35,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "ballcal/bc_crc32.h"
 #include "ballcal/bc_le.h"
 #include "ballcal/bc_pblock.h"
 #include "fw.h"

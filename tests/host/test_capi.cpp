@@ -277,7 +277,7 @@ void test_calibrations_equal_the_cli(void **)
     const std::string d = DIR + "/cal";
     std::filesystem::remove_all(d);
     std::filesystem::create_directories(d);
-    expect(run("sphere rig-simulate -o " + d + "/rig --cameras 2 --positions 8 --heldout 3"), 0, "");
+    expect(run("sphere rig-simulate -o " + d + "/rig --cameras 1 --positions 8 --heldout 3"), 0, ""); // the stereo files: the wand's
     same_as_cli("sphere calibrate-camera " + d + "/rig/rig.json --truth " + d + "/rig/truth.json --compare-opencv -o " +
                     d + "/cam_out",
                 d + "/cam_out", [&](char **json, char *err, size_t n) {

@@ -20,9 +20,6 @@ extern "C" {
 #define BC_PBLOCK_PAYLOAD_V1 118u
 #define BC_PBLOCK_SIZE (BC_PBLOCK_HEADER + BC_PBLOCK_PAYLOAD_V1 + 4u) /* 134 bytes */
 
-/* CRC-32 (IEEE 802.3: reflected, poly 0xEDB88320, init and xorout 0xFFFFFFFF). */
-uint32_t bc_crc32(uint32_t crc, const void *data, size_t n);
-
 /* Writes the block for `p` with sequence number `seq` into out[0..BC_PBLOCK_SIZE).
  * The parameters must pass bc_params_check. */
 int bc_pblock_encode(const bc_params *p, uint32_t seq, uint8_t *out, size_t cap);
