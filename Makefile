@@ -147,7 +147,16 @@ TSIML_OBJ := $(patsubst sim/%.c,$(TBUILD)/simlib/%.o,$(SIML_SRC))
 TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC)) $(TSIML_OBJ)
 TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
 # the suites link the product's domains; the command line (host/cli) only goes into the tool
-THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/%,$(HOST_SRC)))
+# The wand calibration's four files (camcal/wand_*.cpp, split for their readers along the solve's layers) are
+# compiled as one unit here: they instantiate the same Eigen and Ceres templates, which four units compiled
+# four times (62 s of the sanitized build against 42 s as one).
+WAND_SRC  := $(filter host/camcal/wand_%.cpp,$(HOST_SRC))
+THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/% $(WAND_SRC),$(HOST_SRC))) \
+             $(TBUILD)/unity/wand.o
+$(TBUILD)/unity/wand.cpp: Makefile | $(TBUILD)/unity
+	$(Q)printf '#include "%s"\n' $(patsubst host/%,%,$(WAND_SRC)) > $@
+$(TBUILD)/unity/%.o: $(TBUILD)/unity/%.cpp | deps
+	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 TCLI_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter host/cli/%,$(HOST_SRC)))
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
@@ -158,9 +167,17 @@ $(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
+# Two files are built otherwise, each for its compile time (make test's budget): the command table
+# (cli/main.cpp: CLI11's templates, option parsing only; -O0 compiles it in 15 s instead of 24) and the one
+# instantiation of Eigen's dense decompositions (common/linalg.cpp: Eigen's code and nothing of ours, which the
+# sanitizers would only slow; 21 s instead of 35).
+HOST_TOPT = -O1
+HOST_TSAN = $(SAN) $(SAN_CXX)
+$(TBUILD)/host/cli/main.o: HOST_TOPT = -O0
+$(TBUILD)/host/common/linalg.o: HOST_TSAN =
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
-	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(SAN) $(SAN_CXX) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/t/%.o: tests/firmware/%.c | $(TBUILD)/t
@@ -313,7 +330,7 @@ clean:
 
 # ---- directories (order-only prerequisites) ---------------------------------
 DIRS := $(BUILD)/core $(BUILD)/simlib $(BUILD)/sim $(BUILD)/fw $(BIN) \
-        $(TBUILD)/core $(TBUILD)/simlib $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/t $(TBUILD)/th
+        $(TBUILD)/core $(TBUILD)/simlib $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/t $(TBUILD)/th $(TBUILD)/unity
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 

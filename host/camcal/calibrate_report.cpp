@@ -21,13 +21,6 @@ using nlohmann::json;
 namespace
 {
 
-// A depth for a plot's title, to the digits it has (780.5 mm, not 780).
-std::string depth_text(double mm)
-{
-    char b[40];
-    std::snprintf(b, sizeof b, "%.1f mm", mm);
-    return b;
-}
 
 std::array<double, 3> vec3(const json &v)
 {

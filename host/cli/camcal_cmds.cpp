@@ -21,13 +21,6 @@ using nlohmann::json;
 namespace
 {
 
-// A depth for a line of text, to the digits it has (780.5 mm, not 780).
-std::string depth_text(double mm)
-{
-    char b[40];
-    std::snprintf(b, sizeof b, "%.1f mm", mm);
-    return b;
-}
 
 void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known,
                   const std::vector<std::string> &warnings)

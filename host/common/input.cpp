@@ -408,6 +408,13 @@ CameraEntry parse_camera_entry(const nlohmann::json &c, const std::string &where
     return e;
 }
 
+std::string depth_text(double mm)
+{
+    char b[40];
+    std::snprintf(b, sizeof b, "%.1f mm", mm);
+    return b;
+}
+
 void check_camera_name(const std::string &name, const std::string &where)
 {
     // the name becomes <name>.yaml in the output folder: a plain file name

@@ -19,6 +19,8 @@ std::string sig3(double v);
 // "v +- sigma" with the 1 sigma to two significant digits and v to the same decimal place
 // (1500.123 +- 0.012), as far as the 1 sigma supports them; v alone to 6 digits without a 1 sigma.
 std::string value_pm(double v, double sigma);
+// A depth for a plot's title or a line of text, to the digits it has: "780.5 mm", not "780".
+std::string depth_text(double mm);
 // A regular file of at most max_bytes (default 4 MiB), whole.
 std::string read_input_file(const std::string &path, size_t max_bytes = size_t(4) << 20);
 // A regular file open for reading, at most max_bytes long: the checks of read_input_file (named

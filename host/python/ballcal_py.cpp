@@ -129,6 +129,23 @@ py::object to_py(const json &j)
     return py::reinterpret_steal<py::object>(o);
 }
 
+// A number of a calibration's options in lo..hi, as the command checks its flag (UsageError otherwise).
+void check_range(double v, double lo, double hi, const char *name, const char *range)
+{
+    if (!(v >= lo && v <= hi)) throw ballcal::UsageError(std::string(name) + " must be in " + range);
+}
+
+// A calibration's report, computed without the GIL, as a dict.
+template <class F> py::object without_gil(F f)
+{
+    json r;
+    {
+        py::gil_scoped_release nogil;
+        r = f();
+    }
+    return to_py(r);
+}
+
 // A Python value as JSON, through Python's own json module (every type it accepts); NaN and infinities are
 // refused, since a JSON file cannot hold them (ValueError naming `name`).
 json from_py(const py::handle &o, const std::string &name)
@@ -545,20 +562,16 @@ PYBIND11_MODULE(ballcal, m)
         "calibrate_camera",
         [](const std::string &rig, const std::string &out, const std::string &truth, bool compare_opencv,
            double max_rms_px) {
-            if (!(max_rms_px >= 1e-3 && max_rms_px <= 1e3))
-                throw ballcal::UsageError("max_rms_px must be in 0.001..1000");
+            check_range(max_rms_px, 1e-3, 1e3, "max_rms_px", "0.001..1000");
             ballcal::CameraCalibrationOptions o;
             o.rig = rig;
             o.truth = truth;
             o.opencv = compare_opencv;
             o.max_rms_px = max_rms_px;
-            json r;
-            {
-                py::gil_scoped_release nogil;
+            return without_gil([&] {
                 ballcal::OutDir dir(out);
-                r = ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
-            }
-            return to_py(r);
+                return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+            });
         },
         py::arg("rig"), py::arg("out") = "", py::arg("truth") = "", py::arg("compare_opencv") = false,
         py::arg("max_rms_px") = 0.5,
@@ -572,8 +585,7 @@ PYBIND11_MODULE(ballcal, m)
         "calibrate_wand",
         [](const std::string &wand, const std::string &out, const std::string &truth, const std::string &stage,
            const std::optional<std::vector<int>> &axis, bool compare_centres, double max_rms_px) {
-            if (!(max_rms_px >= 1e-3 && max_rms_px <= 1e3))
-                throw ballcal::UsageError("max_rms_px must be in 0.001..1000");
+            check_range(max_rms_px, 1e-3, 1e3, "max_rms_px", "0.001..1000");
             if (axis && axis->size() != 2) throw ballcal::UsageError("axis must be two frame numbers (F1, F2)");
             ballcal::WandCalibrationOptions o;
             o.wand = wand;
@@ -583,13 +595,10 @@ PYBIND11_MODULE(ballcal, m)
             o.axis_name = "axis";
             o.centres = compare_centres;
             o.max_rms_px = max_rms_px;
-            json r;
-            {
-                py::gil_scoped_release nogil;
+            return without_gil([&] {
                 ballcal::OutDir dir(out);
-                r = ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
-            }
-            return to_py(r);
+                return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+            });
         },
         py::arg("wand"), py::arg("out") = "", py::arg("truth") = "", py::arg("stage") = "",
         py::arg("axis") = py::none(), py::arg("compare_centres") = false, py::arg("max_rms_px") = 0.5,
@@ -605,21 +614,15 @@ PYBIND11_MODULE(ballcal, m)
                 throw ballcal::UsageError("features must be exact or paper");
             if (distortion != "none" && distortion != "radial" && distortion != "paper")
                 throw ballcal::UsageError("distortion must be none, radial or paper");
-            if (!(max_rms_px >= 1e-4 && max_rms_px <= 1e3))
-                throw ballcal::UsageError("max_rms_px must be in 0.0001..1000");
-            if (!(max_rejected >= 0 && max_rejected <= 0.5))
-                throw ballcal::UsageError("max_rejected must be in 0..0.5");
+            check_range(max_rms_px, 1e-4, 1e3, "max_rms_px", "0.0001..1000");
+            check_range(max_rejected, 0, 0.5, "max_rejected", "0..0.5");
             ballcal::CalibOptions o;
             o.features = features;
             o.distortion = distortion;
             o.max_rms_px = max_rms_px;
             o.max_rejected_share = max_rejected;
-            json r;
-            {
-                py::gil_scoped_release nogil;
-                r = ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out, plot);
-            }
-            return to_py(r);
+            return without_gil(
+                [&] { return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out, plot); });
         },
         py::arg("frames"), py::arg("out") = "", py::arg("plot") = "", py::arg("features") = "exact",
         py::arg("distortion") = "radial", py::arg("max_rms_px") = 0.5, py::arg("max_rejected") = 0.2,

@@ -41,9 +41,9 @@ struct Run {
     std::string out;
 };
 
-inline Run run(const std::string &args)
+// A shell command's stdout and exit code.
+inline Run run_shell(const std::string &cmd)
 {
-    const std::string cmd = "build/test/ballcal " + args + " 2>&1";
     FILE *p = popen(cmd.c_str(), "r");
     Run r{-1, ""};
     if (!p) return r;
@@ -53,6 +53,10 @@ inline Run run(const std::string &args)
     const int st = pclose(p);
     r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
     return r;
+}
+inline Run run(const std::string &args)
+{
+    return run_shell("build/test/ballcal " + args + " 2>&1");
 }
 
 // The run exited `code` and its output holds every one of `needles`.

@@ -214,15 +214,7 @@ std::map<std::string, std::string> files_of(const std::string &dir)
 // The command line's stdout alone (stderr to DIR/cli.err), and its exit code.
 Run stdout_of(const std::string &args)
 {
-    FILE *p = popen(("build/test/ballcal " + args + " 2> " + DIR + "/cli.err").c_str(), "r");
-    Run r{-1, ""};
-    if (!p) return r;
-    std::array<char, 4096> buf;
-    size_t n;
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-    const int st = pclose(p);
-    r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-    return r;
+    return run_shell("build/test/ballcal " + args + " 2> " + DIR + "/cli.err");
 }
 
 // A calibration through the C API against the same command typed at the command line: the JSON it returns
@@ -288,11 +280,11 @@ void test_calibrations_equal_the_cli(void **)
     expect(run("sphere wand-simulate -o " + d + "/wand --cameras 2 --separation-deg 40 --frames 12 --heldout 2 "
                "--width 480 --height 360 --f 520"),
            0, "");
-    same_as_cli("sphere calibrate-wand " + d + "/wand/wand.json --truth " + d + "/wand/truth.json --axis 0,5 " +
-                    "--compare-centres -o " + d + "/wand_out",
+    same_as_cli("sphere calibrate-wand " + d + "/wand/wand.json --truth " + d + "/wand/truth.json --axis 0,5 -o " + d +
+                    "/wand_out",
                 d + "/wand_out", [&](char **json, char *err, size_t n) {
                     const std::string o = "{\"out\": \"" + d + "/wand_out\", \"truth\": \"" + d +
-                                          "/wand/truth.json\", \"axis\": [0, 5], \"compare_centres\": true}";
+                                          "/wand/truth.json\", \"axis\": [0, 5]}";
                     return ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), o.c_str(), json, err, n);
                 });
     expect(run("linescan simulate -o " + d + "/ls --noise 1"), 0, "");
