@@ -167,14 +167,12 @@ $(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
-# Two files are built otherwise, each for its compile time (make test's budget): the command table
-# (cli/main.cpp: CLI11's templates, option parsing only; -O0 compiles it in 15 s instead of 24) and the one
-# instantiation of Eigen's dense decompositions (common/linalg.cpp: Eigen's code and nothing of ours, which the
-# sanitizers would only slow; 21 s instead of 35).
+# The command table is built at -O0 for its compile time (make test's budget): cli/main.cpp is CLI11's
+# templates and option parsing only, 15 s instead of 24 s. (Every file keeps the sanitizers: Eigen allocates
+# by its own aligned scheme where ASan is on, and a file without them frees what another allocated.)
 HOST_TOPT = -O1
 HOST_TSAN = $(SAN) $(SAN_CXX)
 $(TBUILD)/host/cli/main.o: HOST_TOPT = -O0
-$(TBUILD)/host/common/linalg.o: HOST_TSAN =
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@

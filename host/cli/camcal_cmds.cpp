@@ -82,11 +82,7 @@ std::vector<std::string> warnings_of(const json &jc)
 int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
 {
     OutDir out(cmd.out);
-    CameraCalibrationOptions o;
-    o.rig = cmd.rig;
-    o.truth = cmd.truth;
-    o.opencv = cmd.opencv;
-    o.max_rms_px = cmd.max_rms_px;
+    CameraCalibrationOptions o = cmd.cal;
     o.progress = !cmd.json_out && isatty(2);
     const CameraCalibration c = calibrate_camera(o);
     for (const CamCalResult &r : c.cams)
@@ -198,13 +194,7 @@ void print_wand_centres(const WandCalibration &w)
 int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
 {
     OutDir out(cmd.out);
-    WandCalibrationOptions o;
-    o.wand = cmd.wand;
-    o.truth = cmd.truth;
-    o.stage = cmd.stage;
-    o.axis = cmd.axis;
-    o.centres = cmd.centres;
-    o.max_rms_px = cmd.max_rms_px;
+    WandCalibrationOptions o = cmd.cal;
     o.progress = !cmd.json_out && isatty(2);
     const WandCalibration w = calibrate_wand(o);
     const WandCalResult &r = w.result;
@@ -225,8 +215,8 @@ int cmd_calibrate_wand(const CalibrateWandOpts &cmd)
     if (jr.contains("stage")) print_wand_stage(w, jr["stage"]);
     if (jr.contains("axis")) {
         const WandAxis &ax = w.axis;
-        std::printf("axis frame (frames %d, %d): origin %.2f %.2f %.2f mm in %s's frame%s\n", cmd.axis[0],
-                    cmd.axis[1], ax.origin(0), ax.origin(1), ax.origin(2), r.cams[0].name.c_str(),
+        std::printf("axis frame (frames %d, %d): origin %.2f %.2f %.2f mm in %s's frame%s\n", o.axis[0],
+                    o.axis[1], ax.origin(0), ax.origin(1), ax.origin(2), r.cams[0].name.c_str(),
                     out.on() ? "; <camera>.axis.pose.yaml written" : "");
     }
     print_wand_views(w, jr);

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/exit_codes.h"
+#include "camcal/calibrate.h"
 #include "common/camera.h"
 #include "linescan/linescan.h"
 #include "sphere/detector.h"
@@ -57,20 +58,18 @@ struct ScoreOpts {
 int cmd_score(const ScoreOpts &o);
 
 struct CalibrateCameraOpts {
-    std::string rig, out, truth; // RIG.json, the output folder, rig-simulate's truth.json
-    bool opencv = false, json_out = false;
-    double max_rms_px = 0.5; // a camera whose outlines are left at more is refused (exit 3)
+    CameraCalibrationOptions cal; // RIG.json, the truth, --compare-opencv, --max-rms-px (camcal/calibrate.h)
+    std::string out;              // the output folder
+    bool json_out = false;
 };
 // calibrate-camera: measures every camera of RIG.json, calibrates, writes <camera>.yaml,
 // calibration.json and the uncertainty maps, and with --truth scores the result (camcal_cmds.cpp).
 int cmd_calibrate_camera(const CalibrateCameraOpts &cmd);
 
 struct CalibrateWandOpts {
-    std::string wand, out, truth; // WAND.json, the output folder, wand-simulate's truth.json
-    std::string stage;            // RIG.json of stage-known positions in the same solve (a mixed rig)
-    std::vector<int> axis;        // two frame ids: the axis frame (wand_axis)
-    bool centres = false, json_out = false;
-    double max_rms_px = 0.5;
+    WandCalibrationOptions cal; // WAND.json, the truth, --stage, --axis, --compare-centres, --max-rms-px
+    std::string out;            // the output folder
+    bool json_out = false;
 };
 // calibrate-wand: measures every frame of WAND.json, calibrates the rig from the wand (camcal/wand_cal.h),
 // writes each camera's YAML and pose, the stereo pairs, calibration.json, views.csv and the plots; with

@@ -411,17 +411,17 @@ void add_camcal(CLI::App &app, Run &run)
         "adjustment of K, distortion and each camera's pose on the outline points; 1 sigma, projection "
         "uncertainty, relative poses");
     auto &cc = command<CalibrateCameraOpts>(ccal, run, cmd_calibrate_camera);
-    ccal->add_option("RIG", cc.rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
+    ccal->add_option("RIG", cc.cal.rig, "RIG.json: {radius_mm, cameras: [{name, positions CSV, width, height}]}")
         ->required();
     ccal->add_option("-o,--out", cc.out,
                      "folder for <camera>.yaml (OpenCV FileStorage), <camera>.pose.yaml (the stage to the "
                      "camera), <cam0>-<camK>.stereo.yaml (R, T), calibration.json, the views and the maps "
                      "(PNG); written only once every check passed");
-    ccal->add_option("--truth", cc.truth, "truth.json from sphere rig-simulate: score against it");
-    ccal->add_flag("--compare-opencv", cc.opencv,
+    ccal->add_option("--truth", cc.cal.truth, "truth.json from sphere rig-simulate: score against it");
+    ccal->add_flag("--compare-opencv", cc.cal.opencv,
                    "with --truth: also OpenCV calibrateCamera on the ellipse centres, scored the same way");
     ccal->add_option(
-            "--max-rms-px", cc.max_rms_px,
+            "--max-rms-px", cc.cal.max_rms_px,
             "refuse (exit 3) a camera whose outline points are left at more rms than this, or with over "
             "10 % of them outliers; the message names the radius the outlines fit")
         ->check(in(1e-3, 1e3))
@@ -481,7 +481,7 @@ void add_camcal(CLI::App &app, Run &run)
         "that disagree are left out by name");
     auto &wc = command<CalibrateWandOpts>(wcal, run, cmd_calibrate_wand);
     wcal->add_option(
-            "WAND", wc.wand,
+            "WAND", wc.cal.wand,
             "WAND.json: {format \"ballcal-wand\", version 1, wand: {balls, lengths}, cameras, frames, "
             "check_frames}")
         ->required();
@@ -489,21 +489,21 @@ void add_camcal(CLI::App &app, Run &run)
                      "folder for <camera>.yaml, <camera>.pose.yaml (world = the first camera), "
                      "<cam0>-<camK>.stereo.yaml (R, T), calibration.json, views.csv and the plots; written "
                      "only once every check passed");
-    wcal->add_option("--truth", wc.truth, "truth.json from sphere wand-simulate: score against it");
-    wcal->add_option("--stage", wc.stage,
+    wcal->add_option("--truth", wc.cal.truth, "truth.json from sphere wand-simulate: score against it");
+    wcal->add_option("--stage", wc.cal.stage,
                      "RIG.json of stage-known positions (calibrate-camera's input, cameras named as in "
                      "WAND.json): solved together with the wand's frames, the stage's pose in the world with "
                      "the rest (a mixed rig)");
-    wcal->add_option("--axis", wc.axis,
+    wcal->add_option("--axis", wc.cal.axis,
                      "F1,F2: an axis frame from the bar laid on the floor twice: in frame F1 ball A is the "
                      "origin and ball B on +x, in frame F2 ball A is on the floor (+y side), z up; writes "
                      "<camera>.axis.pose.yaml beside the poses from the first camera")
         ->expected(2)
         ->delimiter(',');
-    wcal->add_flag("--compare-centres", wc.centres,
+    wcal->add_flag("--compare-centres", wc.cal.centres,
                    "also the anchor method (the ellipse centres as the centres' images, as easyWand fits), "
                    "with --truth scored beside the outlines' solve");
-    wcal->add_option("--max-rms-px", wc.max_rms_px,
+    wcal->add_option("--max-rms-px", wc.cal.max_rms_px,
                      "refuse (exit 3) a camera whose outline points are left at more rms than this")
         ->check(in(1e-3, 1e3))
         ->capture_default_str();
