@@ -75,7 +75,7 @@ deps:
 
 ## all: host tool build/bin/ballcal, the sim firmware build/bin/ballcal-fw and the Python module build/sim/python/ballcal*.so (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library)
 ifeq ($(BOARD),sim)
-all: deps $(BIN)/ballcal $(BIN)/ballcal-fw $(BUILD)/python/ballcal$(PY_EXT)
+all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
 else ifeq ($(BOARD),cm4)
 all: deps
 	$(Q)$(MAKE) --no-print-directory -f tools/cross.mk build/cm4/ballcal-fw
@@ -127,6 +127,9 @@ LIB_OBJ := $(filter-out $(BUILD)/host/cli/%,$(HOST_OBJ)) $(SIML_OBJ) $(CORE_OBJ)
 # Debian's interpreter (its NumPy and pytest are the packages deps.sh installs), whatever python3 is on PATH
 PYTHON  := /usr/bin/python3
 PY_EXT  := $(shell $(PYTHON)-config --extension-suffix 2>/dev/null || echo .so)
+ifeq ($(BOARD),sim)
+all: $(BUILD)/python/ballcal$(PY_EXT)
+endif
 PY_INC   = $(patsubst -I%,-isystem %,$(shell $(PYTHON)-config --includes))
 $(BUILD)/libballcal.a: $(LIB_OBJ)
 	@echo "  AR      $@"
