@@ -89,7 +89,7 @@ const char *ballcal_version(void);
  * for byte: a string the caller frees with ballcal_free. On error returns BALLCAL_ERR_USAGE (options),
  * BALLCAL_ERR_INPUT (a file that is bad, or data that do not determine the cameras: the CLI's exit 3) or
  * BALLCAL_ERR_INTERNAL, with the message in err (when err_size > 0) and *result_json NULL. They keep no
- * state: two threads may calibrate at once. */
+ * state between calls (two threads calibrating at once are not yet tested). */
 int ballcal_calibrate_camera(const char *rig_json, const char *options_json, char **result_json, char *err,
                              size_t err_size);
 int ballcal_calibrate_wand(const char *wand_json, const char *options_json, char **result_json, char *err,
