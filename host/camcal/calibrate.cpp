@@ -26,12 +26,12 @@ json read_truth(const std::string &path)
     return path.empty() ? json() : parse_json_input(read_input_file(path), path);
 }
 
-std::array<double, 3> vec3(const json &v)
+} // namespace
+
+std::array<double, 3> json_vec3(const json &v)
 {
     return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
 }
-
-} // namespace
 
 CameraCalibration calibrate_camera(const CameraCalibrationOptions &o)
 {
@@ -120,7 +120,7 @@ json wand_truth_camera(const json &truth, size_t ci, const Eigen::Matrix3d &R, c
     const std::string cam = tc["name"].get<std::string>();
     for (const auto &f : truth["heldout"])
         for (const auto &b : f["balls"]) {
-            const std::array<double, 3> c = vec3(b["center_mm"]);
+            const std::array<double, 3> c = json_vec3(b["center_mm"]);
             const Eigen::Vector3d X = R * Eigen::Vector3d(c[0], c[1], c[2]) + t;
             tc["heldout"].push_back(
                 {{"stage_mm", {X(0), X(1), X(2)}}, {"u", b["proj"][cam][0]}, {"v", b["proj"][cam][1]}});
@@ -141,7 +141,7 @@ double wand_alignment(const WandSession &s, const WandCalResult &r, const json &
         std::vector<Eigen::Vector3d> T, E;
         for (size_t k = 0; k < s.wand.balls.size() && k < balls.size(); k++) {
             const auto P = wand_ball(s, r, f, k);
-            const std::array<double, 3> c = vec3(balls[k]["center_mm"]);
+            const std::array<double, 3> c = json_vec3(balls[k]["center_mm"]);
             T.emplace_back(c[0], c[1], c[2]);
             E.emplace_back(P[0], P[1], P[2]);
         }
@@ -181,10 +181,10 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
         if (i > 0) {
             const json &c0 = truth["cameras"][0], &ci = truth["cameras"][i];
             const RelativePose p = relative_pose(r.cams[0], r.cams[i]);
-            j["rotation_error_deg"] = rotation_error_deg(p, vec3(c0["rvec"]), vec3(ci["rvec"]));
+            j["rotation_error_deg"] = rotation_error_deg(p, json_vec3(c0["rvec"]), json_vec3(ci["rvec"]));
             // the true relative translation: t_i - R_rel t_0 (X_i = R_i R_0^T (X_0 - t_0) + t_i)
-            const std::array<double, 3> rv0 = vec3(c0["rvec"]), rvi = vec3(ci["rvec"]), t0 = vec3(c0["tvec"]),
-                                        ti = vec3(ci["tvec"]);
+            const std::array<double, 3> rv0 = json_vec3(c0["rvec"]), rvi = json_vec3(ci["rvec"]), t0 = json_vec3(c0["tvec"]),
+                                        ti = json_vec3(ci["tvec"]);
             const std::array<double, 3> nrv0 = {-rv0[0], -rv0[1], -rv0[2]};
             const double mt0[3] = {-t0[0], -t0[1], -t0[2]};
             double R0t[3], Rit[3];

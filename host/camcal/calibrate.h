@@ -5,6 +5,7 @@
 // libballcal (host/api) and the Python module make the same two calls, so their JSON is the CLI's byte for
 // byte. Every refusal throws as the lower layers do (input_error: exit 3, naming the file and what is wrong).
 #pragma once
+#include <array>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,9 @@
 
 namespace ballcal
 {
+
+// A truth file's [x, y, z] (rvec, tvec, centre_mm: read after the truth's own checks), as numbers.
+std::array<double, 3> json_vec3(const nlohmann::json &v);
 
 // ---- calibrate-camera: cameras from spheres at stage positions (docs/camcal.md) ------------------------
 

@@ -22,11 +22,6 @@ namespace
 {
 
 
-std::array<double, 3> vec3(const json &v)
-{
-    return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
-}
-
 json rejected_json(const CamCalResult &r)
 {
     json a = json::array();
@@ -77,9 +72,9 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
     json tc = truth["cameras"][ci];
     if (!known) {
         const json &t0 = truth["cameras"][0];
-        const std::array<double, 3> rv0 = vec3(t0["rvec"]);
+        const std::array<double, 3> rv0 = json_vec3(t0["rvec"]);
         for (auto &h : tc["heldout"]) {
-            const std::array<double, 3> P = vec3(h["stage_mm"]);
+            const std::array<double, 3> P = json_vec3(h["stage_mm"]);
             double X[3];
             ceres::AngleAxisRotatePoint(rv0.data(), P.data(), X);
             for (int k = 0; k < 3; k++) X[k] += t0["tvec"][size_t(k)].get<double>();
@@ -181,7 +176,7 @@ json relative_pose_json(const std::vector<CamCalResult> &res, size_t i, const js
                {"rvec", p.rvec},      {"tvec_mm", p.tvec_mm}, {"rotation_sigma_deg", p.rotation_sigma_deg}};
     if (!truth.is_null() && i < truth["cameras"].size())
         jp["rotation_error_deg"] =
-            rotation_error_deg(p, vec3(truth["cameras"][0]["rvec"]), vec3(truth["cameras"][i]["rvec"]));
+            rotation_error_deg(p, json_vec3(truth["cameras"][0]["rvec"]), json_vec3(truth["cameras"][i]["rvec"]));
     return jp;
 }
 
@@ -285,8 +280,8 @@ json stage_json(const WandCalibration &w)
         const json &t0 = w.truth["cameras"][0];
         RelativePose p;
         p.rvec = r.stage_rvec;
-        const double rot_err = rotation_error_deg(p, {0, 0, 0}, vec3(t0["rvec"]));
-        const std::array<double, 3> tt = vec3(t0["tvec"]);
+        const double rot_err = rotation_error_deg(p, {0, 0, 0}, json_vec3(t0["rvec"]));
+        const std::array<double, 3> tt = json_vec3(t0["tvec"]);
         const double te = std::hypot(r.stage_tvec[0] - tt[0], r.stage_tvec[1] - tt[1], r.stage_tvec[2] - tt[2]);
         sj["truth"] = {{"rotation_error_deg", rot_err}, {"translation_error_mm", te}};
     }
