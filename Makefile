@@ -175,7 +175,7 @@ $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
 # by its own aligned scheme where ASan is on, and a file without them frees what another allocated.)
 HOST_TOPT = -O1
 HOST_TSAN = $(SAN) $(SAN_CXX)
-$(TBUILD)/host/cli/main.o: HOST_TOPT = -O0
+$(TBUILD)/host/cli/%.o: HOST_TOPT = -O0
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@

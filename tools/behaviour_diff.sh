@@ -4,9 +4,11 @@
 # file the command wrote (byte for byte). Prints "same NAME" or the differences, and exits 1 on any.
 #   tools/behaviour_diff.sh OLD_BALLCAL NEW_BALLCAL LIST
 # LIST holds one case a line, "NAME|COMMAND": COMMAND is run by sh from the scratch folder with $B the tool,
-# its output folder (if any) under out/ (cleared before each run). Lines starting with # are skipped.
+# its output folder (if any) under out/ (cleared before each run), $R the repository. Lines starting with #
+# are skipped.
 # Inputs the cases read are made first by the lines starting "setup|" (run once, with NEW_BALLCAL).
 old=$1 new=$2 list=$3
+R=$(cd "$(dirname "$0")/.." && pwd); export R # the repository, for the inputs it holds (scenes)
 [ -x "$old" ] && [ -x "$new" ] && [ -f "$list" ] || { echo "usage: $0 OLD_BALLCAL NEW_BALLCAL LIST" >&2; exit 2; }
 old=$(cd "$(dirname "$old")" && pwd)/$(basename "$old")
 new=$(cd "$(dirname "$new")" && pwd)/$(basename "$new")

@@ -1,10 +1,14 @@
-// `ballcal board ...` commands (docs/SPEC-link.md, docs/workflows.md).
+// The board client above the link (docs/SPEC-link.md): the options the `ballcal board` commands take,
+// connecting, a frame's results, INFO and RESULT as JSON, a parameter set checked against the board.
 #pragma once
 #include <array>
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "board/link.h"
+#include "common/camera.h"
 
 namespace ballcal
 {
@@ -23,15 +27,16 @@ struct BoardOpts {
 };
 
 BoardClient connect_board(const std::string &dev);
-int cmd_board_info(const BoardOpts &o);
-int cmd_board_stats(const BoardOpts &o);
-int cmd_board_read(const BoardOpts &o);
-int cmd_board_flash(const BoardOpts &o);
-int cmd_board_reset(const BoardOpts &o);
-int cmd_board_trigger(const BoardOpts &o);
-int cmd_board_stream(const BoardOpts &o);
-int cmd_board_session(const BoardOpts &o);
-int cmd_board_sim_rig(const BoardOpts &o);
+// INFO and RESULT as the commands print them with --json (sphere detect's names; docs/SPEC-link.md).
+nlohmann::json info_json(const BoardInfo &i);
+nlohmann::json record_json(const ResultRecord &r);
+// A parameter block's correction (BC_CORR_*) by name, and a slot's state at boot as INFO reports it.
+const char *corr_name(int correction);
+const char *slot_state(int err);
+// A parameter set that cannot work on this board is refused before it is flashed (exit 3, naming the
+// file `name`): a camera of another size, a threshold beyond the sensor's bit depth.
+void check_against_board(const Params &p, const BoardInfo &i, const std::string &name);
+
 // Collects the RESULT parts of one frame (false after timeout_ms without all of them).
 bool wait_frame(BoardClient &c, uint32_t frame, ResultRecord &out, int timeout_ms);
 

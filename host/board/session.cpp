@@ -2,7 +2,7 @@
 // sphere centres at each stage position (CSV), the camera (OpenCV YAML) and the stage-to-camera pose
 // (from calibrate-camera). `ballcal board sim-rig` writes those three files for a sim-board stage scene,
 // so the sim session is this command with the scene's truth hidden from the host (docs/workflows.md).
-#include "board/board.h"
+#include "board/session.h"
 
 #include <chrono>
 #include <cmath>
@@ -316,7 +316,8 @@ Pairing pair_spheres(const Rig &rig, const Pass &p, double gate)
                     flags = m.flags & ~BC_FLAGS_MEASURED;
                 }
             }
-            out.unpaired.push_back({p.name, k, int(i), id[i].u, id[i].v, best, flags != 0 && best <= gate, flags});
+            out.unpaired.push_back(
+                {p.name, k, int(i), id[i].u, id[i].v, best, flags != 0 && best <= gate, flags});
         }
     }
     return out;
@@ -496,7 +497,7 @@ json score_json(const Score &s)
 
 } // namespace
 
-int cmd_board_session(const BoardOpts &o)
+BoardSession run_board_session(const BoardOpts &o)
 {
     if (o.radius_mm <= 0) throw UsageError("--radius-mm: the spheres' radius is needed for the exact model");
     if (o.trigger != "host" && o.trigger != "stage")
@@ -621,59 +622,42 @@ int cmd_board_session(const BoardOpts &o)
                       {"duplicates", st["duplicates"]}}},
                     {"client", {{"commands", c.stats().commands}, {"retries", c.stats().retries}}},
                     {"seconds", seconds}};
-    if (!o.out.empty()) {
-        std::filesystem::create_directories(o.out);
-        std::ofstream(o.out + "/session.json") << summary.dump(1) << "\n";
-        std::ofstream(o.out + "/PARAMS_poly.json") << params_to_json(poly).dump(1) << "\n";
-        std::ofstream(o.out + "/PARAMS_exact.json") << params_to_json(exact).dump(1) << "\n";
-    }
-    if (o.json_out) {
-        std::cout << summary.dump() << "\n";
-    } else {
-        std::printf(
-            "session: %zu stage positions, %zu spheres (%zu calibration positions, %zu pairs; %zu test "
-            "positions); the board showed the rig (median %.3f px from the predicted ellipse centres); "
-            "board: %u frames, %u overruns, %.2f ms mean; %.1f s\n",
-            n, rig.spheres, n - ntest, pairs.size(), ntest, median(q0.dist), st["frames"], st["overruns"],
-            st["mean_us"] / 1000.0, seconds);
-        std::printf(
-            "session: polynomial fit rms u %.4f v %.4f px, leave-one-out %.4f px; flashed with K as seq %u, "
-            "read back and compared\n",
-            fit.rms_u, fit.rms_v, fit.loo_rms, seq_poly);
-        std::printf(
-            "session: on %d test spheres against their ideal points: uncorrected rms %.4f px, poly rms "
-            "%.4f px, exact rms %.4f px\n",
-            s2.n, s0.rms(), s1.rms(), s2.rms());
-        size_t shown = 0;
-        for (const auto &u : unpaired)
-            if (shown++ < 10) std::printf("session: unpaired: %s\n", describe(u, o.gate_px).c_str());
-        if (unpaired.size() > 10)
-            std::printf("session: ... and %zu more unpaired (--json lists them all)\n", unpaired.size() - 10);
-    }
-    const bool ok =
-        s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
-    return ok ? EXIT_OK_ : EXIT_NO_RESULT;
+    BoardSession out;
+    out.summary = std::move(summary);
+    out.poly = poly;
+    out.exact = exact;
+    for (const auto &u : unpaired) out.unpaired.push_back(describe(u, o.gate_px));
+    out.ok = s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
+    return out;
+}
+
+void write_board_session(const BoardSession &s, const std::string &dir)
+{
+    std::filesystem::create_directories(dir);
+    std::ofstream(dir + "/session.json") << s.summary.dump(1) << "\n";
+    std::ofstream(dir + "/PARAMS_poly.json") << params_to_json(s.poly).dump(1) << "\n";
+    std::ofstream(dir + "/PARAMS_exact.json") << params_to_json(s.exact).dump(1) << "\n";
 }
 
 // ---- the sim board's rig files ---------------------------------------------------------------
 
-int cmd_board_sim_rig(const BoardOpts &o)
+SimRigFiles write_sim_rig(const std::string &scene, const std::string &dir)
 {
-    const sim_scene sc = load_sim_scene(o.scene);
-    if (!sc.staged) input_error(o.scene, "not a stage scene (it has no \"stage\")");
-    std::filesystem::create_directories(o.out);
+    const sim_scene sc = load_sim_scene(scene);
+    if (!sc.staged) input_error(scene, "not a stage scene (it has no \"stage\")");
+    std::filesystem::create_directories(dir);
     const Camera cam = camera_of(sc.base.cam);
-    save_camera_yaml(o.out + "/camera.yaml", cam);
+    save_camera_yaml(dir + "/camera.yaml", cam);
     {
-        cv::FileStorage fs(o.out + "/pose.yaml", cv::FileStorage::WRITE);
-        if (!fs.isOpened()) throw std::runtime_error(o.out + "/pose.yaml: cannot create file");
+        cv::FileStorage fs(dir + "/pose.yaml", cv::FileStorage::WRITE);
+        if (!fs.isOpened()) throw std::runtime_error(dir + "/pose.yaml: cannot create file");
         cv::Mat R(3, 3, CV_64F), rvec;
         for (int i = 0; i < 9; i++) R.at<double>(i / 3, i % 3) = sc.R[i];
         cv::Rodrigues(R, rvec);
         fs << "rvec" << rvec << "tvec" << (cv::Mat_<double>(3, 1) << sc.T[0], sc.T[1], sc.T[2]);
     }
-    std::ofstream f(o.out + "/positions.csv");
-    if (!f) throw std::runtime_error(o.out + "/positions.csv: cannot create file");
+    std::ofstream f(dir + "/positions.csv");
+    if (!f) throw std::runtime_error(dir + "/positions.csv: cannot create file");
     f << "position,x_mm,y_mm,z_mm\n";
     char b[128];
     double radius = 0;
@@ -684,24 +668,18 @@ int cmd_board_sim_rig(const BoardOpts &o)
                           s.c[2] + sc.pos[k][2]);
             f << b;
             if (radius > 0 && s.r != radius)
-                input_error(o.scene, "its spheres differ in radius (" + std::to_string(radius) + " and " +
-                                         std::to_string(s.r) + " mm): a session takes one radius");
+                input_error(scene, "its spheres differ in radius (" + std::to_string(radius) + " and " +
+                                       std::to_string(s.r) + " mm): a session takes one radius");
             radius = s.r;
         }
-    if (o.json_out)
-        std::cout << json({{"positions", o.out + "/positions.csv"},
-                           {"camera", o.out + "/camera.yaml"},
-                           {"pose", o.out + "/pose.yaml"},
-                           {"radius_mm", radius},
-                           {"stage_positions", sc.npos},
-                           {"spheres_per_position", sc.base.nspheres}})
-                         .dump()
-                  << "\n";
-    else
-        std::printf("sim-rig: %s: %d stage positions x %d spheres of %.3g mm: %s/positions.csv, camera.yaml, "
-                    "pose.yaml\n",
-                    o.scene.c_str(), sc.npos, sc.base.nspheres, radius, o.out.c_str());
-    return 0;
+    SimRigFiles files;
+    files.positions = dir + "/positions.csv";
+    files.camera = dir + "/camera.yaml";
+    files.pose = dir + "/pose.yaml";
+    files.radius_mm = radius;
+    files.stage_positions = sc.npos;
+    files.spheres_per_position = sc.base.nspheres;
+    return files;
 }
 
 } // namespace ballcal

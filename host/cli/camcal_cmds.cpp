@@ -21,7 +21,6 @@ using nlohmann::json;
 namespace
 {
 
-
 void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known,
                   const std::vector<std::string> &warnings)
 {
@@ -66,7 +65,8 @@ void print_relative_pose(const json &jp)
     std::printf("relative pose %s -> %s: rotation %.4f deg +- %.5f, translation %.2f %.2f %.2f mm",
                 jp["from"].get<std::string>().c_str(), jp["to"].get<std::string>().c_str(),
                 jp["rotation_deg"].get<double>(), jp["rotation_sigma_deg"].get<double>(),
-                jp["tvec_mm"][0].get<double>(), jp["tvec_mm"][1].get<double>(), jp["tvec_mm"][2].get<double>());
+                jp["tvec_mm"][0].get<double>(), jp["tvec_mm"][1].get<double>(),
+                jp["tvec_mm"][2].get<double>());
     if (jp.contains("rotation_error_deg"))
         std::printf("; against truth %.5f deg", jp["rotation_error_deg"].get<double>());
     std::printf("\n");
@@ -113,11 +113,12 @@ void print_wand_cameras(const WandCalibration &w, const json &jr)
         print_camera(r.cams[i].name, r.cams[i], json::object(), false, warnings_of(jc));
         if (!w.scores.is_null()) {
             const json &t = w.scores[i];
-            std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
-                        "rms (worst %.4f, %d)\n",
-                        t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
-                        t["cy_error_px"].get<double>(), t["heldout_rms_px"].get<double>(),
-                        t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
+            std::printf(
+                "  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
+                "rms (worst %.4f, %d)\n",
+                t["f_error_percent"].get<double>(), t["cx_error_px"].get<double>(),
+                t["cy_error_px"].get<double>(), t["heldout_rms_px"].get<double>(),
+                t["heldout_worst_px"].get<double>(), t["heldout"].get<int>());
         }
     }
     for (const json &jp : jr["relative_poses"]) {
@@ -131,11 +132,12 @@ void print_wand_cameras(const WandCalibration &w, const json &jr)
 void print_wand_stage(const WandCalibration &w, const json &sj)
 {
     const WandCalResult &r = w.result;
-    std::printf("stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), tvec %.3f %.3f "
-                "%.3f mm (1 sigma %.2g %.2g %.2g)",
-                w.options.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
-                r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0], r.stage_tvec[1], r.stage_tvec[2],
-                r.stage_tvec_sigma[0], r.stage_tvec_sigma[1], r.stage_tvec_sigma[2]);
+    std::printf(
+        "stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), tvec %.3f %.3f "
+        "%.3f mm (1 sigma %.2g %.2g %.2g)",
+        w.options.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
+        r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0], r.stage_tvec[1], r.stage_tvec[2],
+        r.stage_tvec_sigma[0], r.stage_tvec_sigma[1], r.stage_tvec_sigma[2]);
     if (sj.contains("truth"))
         std::printf("; against truth %.5f deg, %.4f mm", sj["truth"]["rotation_error_deg"].get<double>(),
                     sj["truth"]["translation_error_mm"].get<double>());
@@ -144,7 +146,8 @@ void print_wand_stage(const WandCalibration &w, const json &sj)
         if (r.stage_views[i])
             std::printf("  %s: %d stage images, outline rms %.4f px\n", w.session.cameras[i].name.c_str(),
                         r.stage_views[i], r.stage_rms[i]);
-    for (const auto &x : r.stage_rejected) std::printf("  left out: %s: %s\n", x.first.c_str(), x.second.c_str());
+    for (const auto &x : r.stage_rejected)
+        std::printf("  left out: %s: %s\n", x.first.c_str(), x.second.c_str());
 }
 
 void print_wand_views(const WandCalibration &w, const json &jr)
@@ -156,12 +159,14 @@ void print_wand_views(const WandCalibration &w, const json &jr)
                 r.frames_used, w.session.frames.size(), r.length_rms_mm, r.renamed);
     for (const auto &x : jr["rejected"])
         std::printf("  left out: %s (frame %d, %s): %s\n", x["image"].get<std::string>().c_str(),
-                    x["frame"].get<int>(), x["camera"].get<std::string>().c_str(), x["why"].get<std::string>().c_str());
+                    x["frame"].get<int>(), x["camera"].get<std::string>().c_str(),
+                    x["why"].get<std::string>().c_str());
     for (const auto &x : jr["notes"])
-        std::printf("  note: %s (frame %d): %s\n", x["image"].get<std::string>().c_str(), x["frame"].get<int>(),
-                    x["note"].get<std::string>().c_str());
+        std::printf("  note: %s (frame %d): %s\n", x["image"].get<std::string>().c_str(),
+                    x["frame"].get<int>(), x["note"].get<std::string>().c_str());
     if (!jr["worst_views"].empty())
-        std::printf("  worst view used: %s, %.4f px rms\n", jr["worst_views"][0]["image"].get<std::string>().c_str(),
+        std::printf("  worst view used: %s, %.4f px rms\n",
+                    jr["worst_views"][0]["image"].get<std::string>().c_str(),
                     jr["worst_views"][0]["rms_px"].get<double>());
 }
 
@@ -176,14 +181,16 @@ void print_wand_centres(const WandCalibration &w)
     std::printf("against the anchor method (ellipse centres), errors against truth, outlines / centres:\n");
     for (size_t i = 0; i < w.centres.cams.size(); i++) {
         const json &o = w.scores[i], &c = w.centres_scores[i];
-        std::printf("  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out %.4f / %.4f px",
-                    w.centres.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
-                    c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(), c["cx_error_px"].get<double>(),
-                    o["cy_error_px"].get<double>(), c["cy_error_px"].get<double>(), o["heldout_rms_px"].get<double>(),
-                    c["heldout_rms_px"].get<double>());
+        std::printf(
+            "  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out %.4f / %.4f px",
+            w.centres.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
+            c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(),
+            c["cx_error_px"].get<double>(), o["cy_error_px"].get<double>(), c["cy_error_px"].get<double>(),
+            o["heldout_rms_px"].get<double>(), c["heldout_rms_px"].get<double>());
         if (i > 0)
-            std::printf(", rotation %.5f / %.5f deg, translation %.4f / %.4f %%", o["rotation_error_deg"].get<double>(),
-                        c["rotation_error_deg"].get<double>(), o["translation_error_percent"].get<double>(),
+            std::printf(", rotation %.5f / %.5f deg, translation %.4f / %.4f %%",
+                        o["rotation_error_deg"].get<double>(), c["rotation_error_deg"].get<double>(),
+                        o["translation_error_percent"].get<double>(),
                         c["translation_error_percent"].get<double>());
         std::printf("\n");
     }

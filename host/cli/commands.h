@@ -1,19 +1,26 @@
-// The command line's own option structs and command bodies (no CLI11 here: main.cpp alone registers
-// the options, see there). The domains' commands (cmd_linescan_*, cmd_board_*, studies) take their
-// option structs from their own headers.
+// Every command's body, by group (cli/*_cmds.cpp, cli/sphere_files.cpp, cli/sphere_live.cpp), and the
+// command line's own option structs. No CLI11 here: the options are registered by cli/*_options.cpp.
+// A command whose options are a library call's own takes that call's struct (board/board.h, the studies).
 #pragma once
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "common/exit_codes.h"
+#include "board/board.h"
 #include "camcal/calibrate.h"
 #include "common/camera.h"
+#include "linescan/acquire.h"
 #include "linescan/linescan.h"
+#include "sphere/correction.h"
 #include "sphere/detector.h"
 #include "studies/accuracy.h"
+#include "studies/bench.h"
 #include "studies/linescan_sim.h"
+#include "studies/rig_sim.h"
 #include "studies/simulate.h"
+#include "studies/wand_sim.h"
+#include "studies/workflow.h"
 
 namespace ballcal::cli
 {
@@ -88,6 +95,14 @@ struct LinescanModelOpts {
     std::string model, points, truth; // MODEL.json; POINTS.json (project); truth.json (score)
     bool json_out = false;
 };
+// linescan acquire: one frame from an Aravis camera to FRAME.pgm; with --inject, compared with what the
+// fake sensor showed (exit 4 when it differs).
+struct AcquireCmdOpts {
+    AcquireOptions acquire;
+    std::string out; // FRAME.pgm
+    bool json_out = false;
+};
+int cmd_linescan_acquire(const AcquireCmdOpts &c);
 // linescan project: u and the view-plane distance of each point; linescan score: a model against a truth.
 int cmd_linescan_project(const LinescanModelOpts &c);
 int cmd_linescan_score(const LinescanModelOpts &c);
@@ -108,8 +123,8 @@ struct SensitivityCmd {
 };
 int run_sensitivity(const SensitivityCmd &c);
 
-// sphere accuracy: the report in a folder it creates
-int run_accuracy(const AccuracyOpts &o);
+// sphere accuracy: the report in a folder it creates (study_cmds.cpp)
+int cmd_accuracy(const AccuracyOpts &o);
 
 // linescan simulate's options that shape the spec after the parse.
 struct LineSimCmd {
@@ -119,5 +134,32 @@ struct LineSimCmd {
     double end_px = 0;
 };
 int run_linescan_simulate(const LineSimCmd &o);
+
+// board info, stats, read, flash, reset, trigger, stream, session, sim-rig (board_cmds.cpp): each connects
+// (sim-rig: reads the scene), makes the board library's calls and prints.
+int cmd_board_info(const BoardOpts &o);
+int cmd_board_stats(const BoardOpts &o);
+int cmd_board_read(const BoardOpts &o);
+int cmd_board_flash(const BoardOpts &o);
+int cmd_board_reset(const BoardOpts &o);
+int cmd_board_trigger(const BoardOpts &o);
+int cmd_board_stream(const BoardOpts &o);
+int cmd_board_session(const BoardOpts &o);
+int cmd_board_sim_rig(const BoardOpts &o);
+
+// sphere fit-correction and ideal (correction_cmds.cpp)
+int cmd_fit_correction(const FitCorrectionOpts &o);
+int cmd_ideal(const IdealOpts &o);
+
+// The studies' other commands (study_cmds.cpp): one call to host/studies/ each, then the text.
+int cmd_workflow_demo(const WorkflowOpts &c);
+int cmd_bench(const BenchOpts &o);
+int cmd_opencv_baseline(const BaselineOpts &o);
+int cmd_rig_study(const RigSimOpts &c);
+int cmd_rig_simulate(const RigSimOpts &c);
+int cmd_wand_simulate(const WandSimOpts &o);
+int cmd_wand_study(const WandSimOpts &o);
+int cmd_linescan_simulate(const LineSimOpts &c);
+int cmd_linescan_study(const LineStudyOpts &c);
 
 } // namespace ballcal::cli

@@ -4,12 +4,10 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
-#include <iostream>
 #include <memory>
 #include <stdexcept>
 
 #include <arv.h>
-#include <nlohmann/json.hpp>
 
 #include "common/aravis_util.h"
 #include "common/exit_codes.h"
@@ -255,46 +253,6 @@ Acquired acquire_linescan(const AcquireOptions &o)
     arv_camera_stop_acquisition(c, &e);
     check(e, o.device, "stopping the acquisition");
     return a;
-}
-
-int cmd_linescan_acquire(const AcquireCmdOpts &cmd)
-{
-    const AcquireOptions &o = cmd.acquire;
-    const std::string &out = cmd.out;
-    const bool json_out = cmd.json_out;
-    const Acquired a = acquire_linescan(o);
-    save_pgm(out, a.image);
-    bool same = false;
-    if (!o.inject.empty()) { // what the fake sensor showed, pixel for pixel
-        const Image src = load_image(o.inject);
-        same = src.width >= a.image.width && src.bits == a.image.bits;
-        for (uint32_t y = 0; same && y < a.image.height; y++)
-            for (uint32_t x = 0; same && x < a.image.width; x++)
-                same = src.at(x + uint32_t(o.x_offset), y % src.height) == a.image.at(x, y);
-    }
-    if (json_out) {
-        nlohmann::json j = {{"device", a.device},
-                            {"protocol", a.protocol},
-                            {"width", a.image.width},
-                            {"lines", a.image.height},
-                            {"pixel_format", a.pixel_format},
-                            {"exposure_us", a.exposure_us},
-                            {"line_rate_hz", a.line_rate_hz},
-                            {"line_rate_feature", a.line_rate_feature},
-                            {"incomplete_buffers", a.incomplete},
-                            {"out", out}};
-        if (!o.inject.empty()) j["identical_to_injected"] = same;
-        std::cout << j.dump() << "\n";
-    } else
-        std::printf("acquire: %s (%s) %u x %u %s, exposure %.0f us, %.0f lines/s%s -> %s%s\n",
-                    a.device.c_str(), a.protocol.c_str(), a.image.width, a.image.height,
-                    a.pixel_format.c_str(), a.exposure_us, a.line_rate_hz,
-                    a.incomplete ? (", " + std::to_string(a.incomplete) + " incomplete skipped").c_str() : "",
-                    out.c_str(),
-                    o.inject.empty() ? ""
-                    : same           ? " (identical to the injected frame)"
-                                     : " (DIFFERS from the injected frame)");
-    return o.inject.empty() || same ? EXIT_OK_ : EXIT_NO_RESULT;
 }
 
 } // namespace ballcal

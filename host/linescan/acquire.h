@@ -36,13 +36,6 @@ struct Acquired {
 // for bad options.
 Acquired acquire_linescan(const AcquireOptions &o);
 
-struct AcquireCmdOpts {
-    AcquireOptions acquire;
-    std::string out; // FRAME.pgm
-    bool json_out = false;
-};
-int cmd_linescan_acquire(const AcquireCmdOpts &c);
-
 // Fills an Aravis buffer of a fake camera from an image (the fill-pattern
 // callback's work; exposed for the GigE Vision fake in the tests).
 struct FakeSource {

@@ -25,8 +25,9 @@
 namespace ballcal
 {
 
-int cmd_fit_correction(const FitCorrectionOpts &o)
+CorrectionFit fit_correction(const FitCorrectionOpts &o)
 {
+    CorrectionFit out;
     // Every input is read and checked before the fit, and nothing is written before the fit passed.
     Params p;
     if (!o.base.empty()) p = load_params_json(o.base);
@@ -38,12 +39,14 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     const double u0 = o.principal.empty() ? p.camera->cx : o.principal[0];
     const double v0 = o.principal.empty() ? p.camera->cy : o.principal[1];
     // eq. 12's centre may be the image's (the seed's way), but a user who gives both should hear they differ
-    if (!o.principal.empty() && p.camera && std::hypot(u0 - p.camera->cx, v0 - p.camera->cy) > 1)
-        std::fprintf(
-            stderr,
-            "ballcal: warning: --principal (%.2f, %.2f) is %.1f px from the camera's principal point "
-            "(%.2f, %.2f): eq. 12 is fitted about --principal\n",
-            u0, v0, std::hypot(u0 - p.camera->cx, v0 - p.camera->cy), p.camera->cx, p.camera->cy);
+    if (!o.principal.empty() && p.camera && std::hypot(u0 - p.camera->cx, v0 - p.camera->cy) > 1) {
+        char w[200];
+        std::snprintf(w, sizeof w,
+                      "warning: --principal (%.2f, %.2f) is %.1f px from the camera's principal point "
+                      "(%.2f, %.2f): eq. 12 is fitted about --principal",
+                      u0, v0, std::hypot(u0 - p.camera->cx, v0 - p.camera->cy), p.camera->cx, p.camera->cy);
+        out.notices.push_back(w);
+    }
     if (!o.report.empty()) {
         std::error_code ec;
         if (o.report == o.out || std::filesystem::equivalent(o.report, o.out, ec))
@@ -68,8 +71,8 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         throw std::runtime_error(o.pairs + ": " + e.what());
     }
     for (const auto &x : rep.rejected)
-        std::fprintf(stderr, "ballcal: %s: line %d: left out of the fit: %s\n", printable(o.pairs).c_str(),
-                     x.line, x.why.c_str());
+        out.notices.push_back(printable(o.pairs) + ": line " + std::to_string(x.line) +
+                              ": left out of the fit: " + x.why);
     p.poly = rep.poly;
     if (p.correction == "exact")
         rep.warnings.push_back("correction set to poly (" + o.base +
@@ -91,26 +94,18 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
     r["warnings"] = rep.warnings;
     r["a"] = rep.poly.a;
     r["b"] = rep.poly.b;
-    if (!o.report.empty()) write_text_file(o.report, r.dump(1) + "\n", "fit report");
-    write_text_file(o.out, params_to_json(p).dump(1) + "\n", "parameter file");
-    if (o.json_out) {
-        std::cout << r.dump() << "\n";
-    } else {
-        std::printf("fit-correction: %d pairs (%zu left out), principal (%.2f, %.2f)\n", rep.points,
-                    rep.rejected.size(), u0, v0);
-        std::printf("  residual rms u %.4f px, v %.4f px; worst u %.4f px, v %.4f px\n", rep.rms_u, rep.rms_v,
-                    rep.worst_u, rep.worst_v);
-        std::printf("  leave-one-out rms %.4f px, worst %.4f px; condition number %.3g\n", rep.loo_rms,
-                    rep.loo_worst, rep.condition);
-        std::printf("  a = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.a[0], rep.poly.a[1], rep.poly.a[2],
-                    rep.poly.a[3], rep.poly.a[4], rep.poly.a[5]);
-        std::printf("  b = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.b[0], rep.poly.b[1], rep.poly.b[2],
-                    rep.poly.b[3], rep.poly.b[4], rep.poly.b[5]);
-        for (const auto &w : rep.warnings) std::printf("  warning: %s\n", w.c_str());
-        std::printf("  written %s%s%s\n", o.out.c_str(), o.report.empty() ? "" : ", report ",
-                    o.report.c_str());
-    }
-    return 0;
+    out.params = p;
+    out.fit = rep;
+    out.u0 = u0;
+    out.v0 = v0;
+    out.report = std::move(r);
+    return out;
+}
+
+void write_correction(const CorrectionFit &f, const FitCorrectionOpts &o)
+{
+    if (!o.report.empty()) write_text_file(o.report, f.report.dump(1) + "\n", "fit report");
+    write_text_file(o.out, params_to_json(f.params).dump(1) + "\n", "parameter file");
 }
 
 std::vector<std::vector<std::array<double, 3>>> load_session_positions(const std::string &path,
@@ -189,47 +184,6 @@ StagePoints project_stage_positions(const std::string &positions, const Camera &
         for (const auto &q : img) out.ideal_px.back().push_back({q.x, q.y});
     }
     return out;
-}
-
-int cmd_ideal(const IdealOpts &o)
-{
-    const Camera cam = load_camera_yaml(o.camera);
-    const StagePoints sp = project_stage_positions(o.positions, cam, o.pose, 1e-3);
-    std::vector<cv::Point2d> img;
-    std::vector<size_t> of; // each point's stage position
-    for (size_t k = 0; k < sp.ideal_px.size(); k++)
-        for (const auto &q : sp.ideal_px[k]) {
-            img.push_back({q[0], q[1]});
-            of.push_back(k);
-        }
-    const bool grouped = sp.grouped;
-    std::ostream *os = &std::cout;
-    std::ofstream f;
-    if (!o.out.empty()) {
-        f.open(o.out);
-        if (!f) throw std::runtime_error(o.out + ": cannot create file");
-        os = &f;
-    }
-    if (o.json_out) {
-        nlohmann::json j = nlohmann::json::array();
-        nlohmann::json k = nlohmann::json::array();
-        for (size_t i = 0; i < img.size(); i++) {
-            j.push_back({img[i].x, img[i].y});
-            k.push_back(of[i]);
-        }
-        *os << nlohmann::json({{"ideal_px", j}, {"stage_position", k}}).dump() << "\n";
-    } else {
-        *os << (grouped ? "position,u_ideal,v_ideal\n" : "u_ideal,v_ideal\n");
-        char b[80];
-        for (size_t i = 0; i < img.size(); i++) {
-            if (grouped)
-                std::snprintf(b, sizeof b, "%zu,%.6f,%.6f\n", of[i], img[i].x, img[i].y);
-            else
-                std::snprintf(b, sizeof b, "%.6f,%.6f\n", img[i].x, img[i].y);
-            *os << b;
-        }
-    }
-    return 0;
 }
 
 } // namespace ballcal

@@ -1,7 +1,11 @@
+// Gu 2012's correction workflow (docs/correction.md): the fit of eq. 13 from ideal/measured pairs, and the
+// stage positions of a session through a pose into the camera.
 #pragma once
 #include <array>
 #include <string>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "sphere/bias.h"
 
@@ -16,13 +20,23 @@ struct FitCorrectionOpts {
     PolyFitLimits limits;
     bool json_out = false;
 };
-int cmd_fit_correction(const FitCorrectionOpts &o);
+// `sphere fit-correction` as a call: every input read and checked, the robust fit of eq. 13 (Gu 2012)
+// about the principal point, the parameter set range-checked as the board will take it. Nothing written.
+struct CorrectionFit {
+    Params params;                    // PARAMS.json's content: --base's, --camera's, the fitted poly
+    PolyFitReport fit;                // residuals, leave-one-out, rejected pairs, warnings
+    double u0 = 0, v0 = 0;            // the centre eq. 12 was fitted about
+    nlohmann::json report;            // FIT.json's content (--report; --json prints it)
+    std::vector<std::string> notices; // for stderr: --principal far from the camera's, each pair left out
+};
+CorrectionFit fit_correction(const FitCorrectionOpts &o);
+// PARAMS.json (-o) and, with --report, FIT.json.
+void write_correction(const CorrectionFit &f, const FitCorrectionOpts &o);
 
 struct IdealOpts {
     std::string positions, camera, pose, out;
     bool json_out = false;
 };
-int cmd_ideal(const IdealOpts &o);
 // The stage positions of a CSV (load_session_positions) through a pose file into the camera: per stage
 // position, per sphere, the centre in the camera frame (mm) and its ideal image (px, OpenCV's model with
 // the camera's distortion). A point less than min_depth_mm in front of the camera is refused by its CSV line.

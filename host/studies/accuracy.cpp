@@ -163,7 +163,7 @@ nlohmann::json arc_sweep(const std::string &out, int F, bc_workspace &ws)
 
 } // namespace
 
-int cmd_accuracy(const AccuracyOpts &o)
+nlohmann::json accuracy_study(const AccuracyOpts &o)
 {
     auto ws = std::make_unique<bc_workspace>();
     const int F = std::max(1, o.frames);
@@ -180,11 +180,7 @@ int cmd_accuracy(const AccuracyOpts &o)
     report["arc"] = arc_sweep(o.out, F, *ws);
     if (!o.json_out) std::fprintf(stderr, "accuracy: arc coverage sweep done\n");
     std::ofstream(o.out + "/accuracy.json") << report.dump(1) << "\n";
-    if (o.json_out)
-        std::cout << report.dump() << "\n";
-    else
-        std::printf("accuracy: CSV, PNG and accuracy.json written to %s\n", o.out.c_str());
-    return 0;
+    return report;
 }
 
 } // namespace ballcal

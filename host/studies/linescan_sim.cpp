@@ -279,38 +279,6 @@ json write_linescan_sim(const LineSimSpec &spec, const std::string &dir, bool pr
     return truth;
 }
 
-int cmd_linescan_simulate(const LineSimOpts &cmd)
-{
-    const LineSimSpec &s = cmd.spec;
-    const std::string &dir = cmd.dir;
-    const bool json_out = cmd.json_out;
-    const json t = write_linescan_sim(s, dir, !json_out);
-    double lo = 1e9, hi = -1e9;
-    for (const auto &f : t["frames"])
-        for (const auto &c : f) {
-            lo = std::min(lo, c["u"].get<double>());
-            hi = std::max(hi, c["u"].get<double>());
-        }
-    // distortion at the line's farther end, px
-    const double xe = std::max(s.u0, s.width - 1 - s.u0) / s.f;
-    const double dend = s.f * (xe * (s.k1 * xe * xe + s.k2 * xe * xe * xe * xe) + 3 * s.p2 * xe * xe);
-    if (json_out)
-        std::cout << json({{"dir", dir},
-                           {"frames", t["frames"].size()},
-                           {"crossings_u_range", {lo, hi}},
-                           {"distortion_at_end_px", dend},
-                           {"truth", dir + "/truth.json"}})
-                         .dump()
-                  << "\n";
-    else
-        std::printf(
-            "linescan simulate: %zu frames x %zu stripes in %s (f %.1f, u0 %.1f, rot %.2f/%.2f/%.2f deg, "
-            "distortion %.2f px at the end, noise %.2f DN, %d bit); crossings cover u %.0f..%.0f\n",
-            t["frames"].size(), t["frames"][0].size(), dir.c_str(), s.f, s.u0, s.rot_deg[0], s.rot_deg[1],
-            s.rot_deg[2], dend, s.noise_dn, s.bits, lo, hi);
-    return 0;
-}
-
 // ---- studies ------------------------------------------------------------------------------
 
 McResult linescan_monte_carlo(const LineSimSpec &spec, int trials, const std::string &distortion,
@@ -576,11 +544,9 @@ json linescan_parallelism(const std::string &plot, bool json_out)
     return {{"z0_mm", z0}, {"w_mm", w}, {"translation", rows}, {"rotation", rot}, {"general", general}};
 }
 
-int cmd_linescan_study(const LineStudyOpts &cmd)
+json linescan_study(const std::string &which, int trials, const std::string &plot, bool quiet)
 {
-    const std::string &which = cmd.which, &plot = cmd.plot;
-    const int trials = cmd.trials;
-    const bool json_out = cmd.json_out;
+    const bool json_out = quiet;
     json j;
     if (which == "montecarlo")
         j = study_montecarlo(trials, plot, json_out);
@@ -590,8 +556,7 @@ int cmd_linescan_study(const LineStudyOpts &cmd)
         j = linescan_parallelism(plot, json_out);
     else
         throw std::runtime_error("study must be montecarlo, tilt or parallelism (got \"" + which + "\")");
-    if (json_out) std::cout << j.dump() << "\n";
-    return 0;
+    return j;
 }
 
 } // namespace ballcal

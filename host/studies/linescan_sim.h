@@ -69,14 +69,15 @@ struct LineSimOpts {
     std::string dir;
     bool json_out = false;
 };
-int cmd_linescan_simulate(const LineSimOpts &c);
 struct LineStudyOpts {
     std::string which; // montecarlo | tilt | parallelism
     int trials = 100;
     std::string plot;
     bool json_out = false;
 };
-int cmd_linescan_study(const LineStudyOpts &c);
+// `linescan study WHICH`: montecarlo (trials noise draws), tilt (trials / 20 per tilt) or parallelism
+// (Wang 2014's eq. 20-24); a table on stdout unless quiet, PNG plots when `plot` is set; the figures.
+nlohmann::json linescan_study(const std::string &which, int trials, const std::string &plot, bool quiet);
 
 struct McResult {
     std::vector<std::string> names;

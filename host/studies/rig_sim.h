@@ -34,8 +34,8 @@ struct SimCam {
     Eigen::Vector3d t;
 };
 SimCam sim_camera(const RigSimSpec &s, int i);
-// Where a stage point's sphere of radius radius_mm images (u, v), and whether all of it, with the rays' margin,
-// is in the frame.
+// Where a stage point's sphere of radius radius_mm images (u, v), and whether all of it, with the rays'
+// margin, is in the frame.
 bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double radius_mm, double *u, double *v);
 // A camera's truth as truth.json holds it: name, fx, fy, cx, cy, dist, and the pose as rvec and tvec.
 nlohmann::json sim_camera_truth(const SimCam &c, const std::string &name);
@@ -56,7 +56,5 @@ struct RigSimOpts {
     int trials = 30; // rig-study's noise draws
     bool json_out = false;
 };
-int cmd_rig_study(const RigSimOpts &c);
-int cmd_rig_simulate(const RigSimOpts &c);
 
 } // namespace ballcal

@@ -132,7 +132,7 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
     return rep;
 }
 
-int cmd_sensitivity(const SensitivityOpts &o)
+nlohmann::json sensitivity_report(const SensitivityOpts &o)
 {
     const SensitivityReport rep = sensitivity_study(o);
     const std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact,
@@ -173,23 +173,7 @@ int cmd_sensitivity(const SensitivityOpts &o)
              {cdf(err_poly, "poly, stage +-" + std::to_string(o.pos_mm).substr(0, 4) + " mm"),
               cdf(err_exact_k, "exact, K error"), cdf(err_exact, "exact, K known")});
     std::ofstream(o.out + "/sensitivity.json") << j.dump(1) << "\n";
-    if (o.json_out)
-        std::cout << j.dump() << "\n";
-    else {
-        std::printf(
-            "sensitivity (%d trials, sigma %.3f, stage +-%.2f mm, radius +-%.2f mm, K %.2g%% / %.2g px):\n",
-            o.trials, o.sigma, o.pos_mm, o.radius_tol_mm, 100 * o.k_rel, o.k_px);
-        std::printf("  poly: corrected centres rms %.4f px, 95%% %.4f px, max %.4f px\n", rms(err_poly),
-                    pct(err_poly, 0.95), pct(err_poly, 1));
-        std::printf("  poly coefficients a: mean [%.3g %.3g %.3g %.3g %.3g %.3g]\n", ma[0], ma[1], ma[2],
-                    ma[3], ma[4], ma[5]);
-        std::printf("                       std  [%.2g %.2g %.2g %.2g %.2g %.2g]\n", sa[0], sa[1], sa[2],
-                    sa[3], sa[4], sa[5]);
-        std::printf("  exact, K known: rms %.2g px; exact with K error: rms %.4f px, 95%% %.4f px\n",
-                    rms(err_exact), rms(err_exact_k), pct(err_exact_k, 0.95));
-        std::printf("  written %s/sensitivity.json and sensitivity.png\n", o.out.c_str());
-    }
-    return 0;
+    return j;
 }
 
 } // namespace ballcal

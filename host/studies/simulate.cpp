@@ -49,8 +49,8 @@ Pair pair_at(const Camera &c, double u, double v, double sigma)
 // Poly fitted on `fit` (the model's u0 = pu0, pv0), evaluated on a grid over
 // the quadrant; sigma_of gives each point's sigma.
 ErrorStats eval_poly(const Camera &c, const PolyFitReport &rep,
-               const std::function<double(double, double)> &sigma_of, int n,
-               std::vector<double> *field = nullptr)
+                     const std::function<double(double, double)> &sigma_of, int n,
+                     std::vector<double> *field = nullptr)
 {
     ErrorStats e;
     for (int j = 0; j < n; j++)
@@ -204,7 +204,8 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
 
 // The polynomial fitted about the image centre (repo) on a camera whose principal point is off it (off), over
 // the quadrant of c: rms and worst residual.
-ErrorStats off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax, int grid)
+ErrorStats off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax,
+                           int grid)
 {
     ErrorStats eo;
     for (int j = 0; j < grid; j++)
@@ -320,7 +321,7 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
 
 } // namespace
 
-int cmd_simulate(const SimulateOpts &o)
+nlohmann::json simulate_study(const SimulateOpts &o)
 {
     const Camera &c = o.camera;
     nlohmann::json sum;
@@ -333,11 +334,7 @@ int cmd_simulate(const SimulateOpts &o)
     const PolyFitReport rep = fig5(x, pts10);
     beyond(x, rep, pts10);
     std::ofstream(o.out + "/summary.json") << sum.dump(1) << "\n";
-    if (o.json_out)
-        std::cout << sum.dump() << "\n";
-    else
-        std::printf("simulate: figures, CSV and summary.json written to %s\n", o.out.c_str());
-    return 0;
+    return sum;
 }
 
 } // namespace ballcal

@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "common/camera.h"
 
 namespace ballcal
@@ -15,7 +17,9 @@ struct SimulateOpts {
     std::string out = "build/simulate";
     bool json_out = false;
 };
-int cmd_simulate(const SimulateOpts &o);
+// `sphere simulate`: Gu 2012's bias study with the exact conic (Fig. 2-5) and where its polynomial fails,
+// CSV, PNG and summary.json in o.out (which must exist). Returns summary.json's content.
+nlohmann::json simulate_study(const SimulateOpts &o);
 } // namespace ballcal
 
 namespace ballcal
@@ -37,6 +41,7 @@ struct SensitivityReport {
     std::array<double, 6> a_mean{}, a_std{};
 };
 SensitivityReport sensitivity_study(const SensitivityOpts &o);
-// sensitivity_study, then sensitivity.json, sensitivity.png and the summary (text or --json)
-int cmd_sensitivity(const SensitivityOpts &o);
+// sensitivity_study, then sensitivity.png and sensitivity.json in o.out (which must exist); returns the
+// latter's content.
+nlohmann::json sensitivity_report(const SensitivityOpts &o);
 } // namespace ballcal

@@ -194,20 +194,6 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
             {"cameras", r.cameras}, {"frames", s.frames},         {"heldout", s.heldout}};
 }
 
-int cmd_wand_simulate(const WandSimOpts &o)
-{
-    const json j = simulate_wand(o.spec, o.out, !o.json_out);
-    if (o.json_out)
-        std::cout << j.dump() << "\n";
-    else
-        std::printf(
-            "wand-simulate: %d cameras %.0f deg apart, %d frames (+%d held out) of a %.0f mm bar with "
-            "balls of %.1f and %.1f mm in %s (wand.json, truth.json)\n",
-            o.spec.rig.cameras, o.spec.rig.sep_deg, o.spec.frames, o.spec.heldout, o.spec.length_mm,
-            o.spec.radius_a_mm, o.spec.radius_b_mm, o.out.c_str());
-    return 0;
-}
-
 } // namespace ballcal
 
 // ---- the Monte Carlo check of calibrate-wand's 1 sigma ----------------------------------------------
@@ -300,29 +286,6 @@ WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress)
         r.rows.push_back({names[q], std::sqrt(s2), sample_sd(est[q])});
     }
     return r;
-}
-
-int cmd_wand_study(const WandSimOpts &o)
-{
-    const WandMc r = wand_monte_carlo(o.spec, o.trials, !o.json_out);
-    json rows = json::array();
-    for (const auto &x : r.rows)
-        rows.push_back(
-            {{"param", x.param}, {"predicted_sigma", x.predicted}, {"observed_sigma", x.observed}});
-    if (o.json_out) {
-        std::cout << json({{"trials", r.trials}, {"failed", r.failed}, {"rows", rows}}).dump() << "\n";
-        return 0;
-    }
-    std::printf(
-        "calibrate-wand monte carlo: %d noise draws of a %d-camera session (%d frames, %dx%d, f %.0f, "
-        "k1 %.2f, %.1f DN noise), no f given\n  %-12s %12s %12s %7s\n",
-        r.trials, o.spec.rig.cameras, o.spec.frames, o.spec.rig.width, o.spec.rig.height, o.spec.rig.f,
-        o.spec.rig.k1, o.spec.rig.noise_dn, "param", "predicted", "observed", "ratio");
-    for (const auto &x : r.rows)
-        std::printf("  %-12s %12.4g %12.4g %7.3f\n", x.param.c_str(), x.predicted, x.observed,
-                    x.predicted / x.observed);
-    for (const auto &f : r.failed) std::printf("  failed: %s\n", f.c_str());
-    return 0;
 }
 
 } // namespace ballcal

@@ -42,7 +42,6 @@ struct WandSimOpts {
     int trials = 30; // wand-study's noise draws
     bool json_out = false;
 };
-int cmd_wand_simulate(const WandSimOpts &o);
 
 // Monte Carlo of calibrate-wand's 1 sigma: the session's geometry fixed, `trials` fresh noise draws rendered
 // and calibrated (no f given): per parameter (every camera's fx fy cx cy k1, and the pose of every camera
@@ -58,6 +57,5 @@ struct WandMc {
     std::vector<std::string> failed;
 };
 WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress);
-int cmd_wand_study(const WandSimOpts &o);
 
 } // namespace ballcal

@@ -162,30 +162,4 @@ WorkflowReport workflow_demo(const std::string &dir)
     return r;
 }
 
-int cmd_workflow_demo(const WorkflowOpts &cmd)
-{
-    const std::string &dir = cmd.dir;
-    const WorkflowReport r = workflow_demo(dir);
-    if (cmd.json_out)
-        std::cout << nlohmann::json({{"calibration_positions", r.calibration_positions},
-                                     {"test_positions", r.test_positions},
-                                     {"fit_rms_u_px", r.fit.rms_u},
-                                     {"fit_rms_v_px", r.fit.rms_v},
-                                     {"loo_rms_px", r.fit.loo_rms},
-                                     {"uncorrected_rms_px", r.uncorrected_rms_px},
-                                     {"poly_rms_px", r.poly_rms_px},
-                                     {"exact_rms_px", r.exact_rms_px},
-                                     {"dir", dir}})
-                         .dump()
-                  << "\n";
-    else
-        std::printf(
-            "workflow: %zu stage positions fitted (fit rms u %.4f v %.4f px, leave-one-out %.4f px); on %zu "
-            "new "
-            "positions: uncorrected rms %.4f px, poly rms %.4f px, exact rms %.4f px\n  files in %s\n",
-            r.calibration_positions, r.fit.rms_u, r.fit.rms_v, r.fit.loo_rms, r.test_positions,
-            r.uncorrected_rms_px, r.poly_rms_px, r.exact_rms_px, dir.c_str());
-    return 0;
-}
-
 } // namespace ballcal

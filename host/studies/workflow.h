@@ -20,6 +20,4 @@ struct WorkflowReport {
 };
 // Writes camera.yaml, pose.yaml, the positions, frames/, pairs.csv, PARAMS.json and summary.json into dir.
 WorkflowReport workflow_demo(const std::string &dir);
-// workflow_demo, then its summary (text or --json)
-int cmd_workflow_demo(const WorkflowOpts &c);
 } // namespace ballcal

@@ -23,6 +23,7 @@
 #include "common/camera.h"
 #include "board/board.h"
 #include "board/link.h"
+#include "board/session.h"
 #include "sphere/correction.h"
 // cmocka last: its fail() macro would clash with the standard headers
 #include "host_test_util.h"
@@ -189,10 +190,12 @@ void test_nak_reported_with_reason(void **)
     bo.params = kDir + "/small.json";
     std::ofstream(bo.params) << R"({"format":"ballcal-params","version":1,"correction":"exact",
         "camera":{"fx":800,"fy":800,"cx":319.5,"cy":239.5,"width":640,"height":480},"sphere_radius_mm":15})";
-    expect_error([&] { cmd_board_flash(bo); }, "small.json: its camera is 640x480 but the board's sensor");
+    expect(run("board flash --device unix:" + sock + " " + bo.params), 3,
+           "small.json: its camera is 640x480 but the board's sensor");
     std::ofstream(bo.params)
         << R"({"format":"ballcal-params","version":1,"detect":{"threshold":300}})"; // 8-bit sim
-    expect_error([&] { cmd_board_flash(bo); }, "detect.threshold 300 is beyond the board's 8-bit pixels");
+    expect(run("board flash --device unix:" + sock + " " + bo.params), 3,
+           "detect.threshold 300 is beyond the board's 8-bit pixels");
     {
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 2); // nothing was flashed
@@ -229,16 +232,13 @@ void test_nak_reported_with_reason(void **)
     // a session given the files of a rig the board does not show (it runs its default scene): refused
     // after the uncorrected pass, before anything is fitted or flashed (was: exact rms 1.31 px, exit 0)
     {
-        BoardOpts rig;
-        rig.scene = "boards/sim/scenes/stage_session.json";
-        rig.out = kDir + "/rig_other";
-        assert_int_equal(cmd_board_sim_rig(rig), 0);
-        bo.positions = rig.out + "/positions.csv";
-        bo.camera = rig.out + "/camera.yaml";
-        bo.pose = rig.out + "/pose.yaml";
+        const SimRigFiles rig = write_sim_rig("boards/sim/scenes/stage_session.json", kDir + "/rig_other");
+        bo.positions = rig.positions;
+        bo.camera = rig.camera;
+        bo.pose = rig.pose;
         bo.radius_mm = 15;
     }
-    expect_error([&] { cmd_board_session(bo); }, "the board's frames do not show the rig of");
+    expect_error([&] { run_board_session(bo); }, "the board's frames do not show the rig of");
     {
         BoardClient c(connect_retry(sock));
         assert_int_equal(parse_info(c.command(BC_MSG_INFO)).param_seq, 3); // only the session's base set
@@ -255,14 +255,12 @@ void test_nak_reported_with_reason(void **)
 void test_session_from_rig_files(void **)
 {
     const std::string scene = "boards/sim/scenes/stage_session.json";
-    BoardOpts rig;
-    rig.scene = scene;
-    rig.out = kDir + "/rig";
-    assert_int_equal(cmd_board_sim_rig(rig), 0);
+    const SimRigFiles rig = write_sim_rig(scene, kDir + "/rig");
+    assert_int_equal(rig.stage_positions, 32);
     BoardOpts bo;
-    bo.positions = rig.out + "/positions.csv";
-    bo.camera = rig.out + "/camera.yaml";
-    bo.pose = rig.out + "/pose.yaml";
+    bo.positions = rig.positions;
+    bo.camera = rig.camera;
+    bo.pose = rig.pose;
     bo.radius_mm = 15;
     const std::string movelog = kDir + "/moves.txt";
     unlink(movelog.c_str());
@@ -283,7 +281,9 @@ void test_session_from_rig_files(void **)
         const pid_t fw = start_fw(sock, flash, extra);
         bo.device = "unix:" + sock;
         bo.out = kDir + "/session" + std::to_string(mode);
-        assert_int_equal(cmd_board_session(bo), 0);
+        const BoardSession session = run_board_session(bo);
+        assert_true(session.ok);
+        write_board_session(session, bo.out);
         kill(fw, SIGTERM);
         waitpid(fw, nullptr, 0);
         std::ifstream f(bo.out + "/session.json");

@@ -54,9 +54,9 @@ void test_seed_targets(void **)
     o.out = "build/test/simulate";
     o.grid = 21;
     std::filesystem::create_directories(o.out);
-    assert_int_equal(cmd_simulate(o), 0);
+    const nlohmann::json j = simulate_study(o);
     std::ifstream f(o.out + "/summary.json");
-    const nlohmann::json j = nlohmann::json::parse(f);
+    assert_true(nlohmann::json::parse(f) == j); // the file holds what the call returned
     const double poly = j["seed_case"]["quadrant_rms_px"], exact = j["failures"]["exact_model_worst_px"];
     const double depth = j["failures"]["depth_varies"]["quadrant_rms_px"];
     print_message(
