@@ -149,18 +149,28 @@ TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
 TSIML_OBJ := $(patsubst sim/%.c,$(TBUILD)/simlib/%.o,$(SIML_SRC))
 TSIM_OBJ  := $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(SIMB_SRC)) $(TSIML_OBJ)
 TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
-# the suites link the product's domains; the command line (host/cli) only goes into the tool
-# The wand calibration's four files (camcal/wand_*.cpp, split for their readers along the solve's layers) are
-# compiled as one unit here: they instantiate the same Eigen and Ceres templates, which four units compiled
-# four times (62 s of the sanitized build against 42 s as one).
-WAND_SRC  := $(filter host/camcal/wand_%.cpp,$(HOST_SRC))
-THOST_OBJ := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out host/cli/% $(WAND_SRC),$(HOST_SRC))) \
-             $(TBUILD)/unity/wand.o
-$(TBUILD)/unity/wand.cpp: Makefile | $(TBUILD)/unity
-	$(Q)printf '#include "%s"\n' $(patsubst host/%,%,$(WAND_SRC)) > $@
+# The sanitized tree compiles each domain as one unit (a file that includes its .cpp files): a domain's files
+# parse the same headers and instantiate the same Eigen, Ceres, nlohmann-json and CLI11 templates, which
+# file by file were compiled again in each (camcal 130 s of compile as six units, 88 s as one; the command
+# line 130 s as twelve, CLI11 8-10 s of each of its five option files). The wand calibration's four files
+# are a unit of their own and linalg.cpp stays alone (69 s), so that the two cores share the longest
+# units. The product (build/sim) compiles file by file, as before; the suites link the domains, the
+# command line (host/cli) only goes into the tool.
+WAND_SRC   := $(filter host/camcal/wand_%.cpp,$(HOST_SRC))
+UNITS      := camcal wand sphere studies common linescan board cli
+UNIT_camcal   := $(filter-out $(WAND_SRC),$(filter host/camcal/%,$(HOST_SRC)))
+UNIT_wand     := $(WAND_SRC)
+UNIT_common   := $(filter-out host/common/linalg.cpp,$(filter host/common/%,$(HOST_SRC)))
+$(foreach u,sphere studies linescan board cli,$(eval UNIT_$(u) := $(filter host/$(u)/%,$(HOST_SRC))))
+UNIT_SRC   := $(foreach u,$(UNITS),$(UNIT_$(u)))
+THOST_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out $(UNIT_SRC),$(HOST_SRC))) \
+              $(patsubst %,$(TBUILD)/unity/%.o,$(filter-out cli,$(UNITS)))
+TCLI_OBJ   := $(TBUILD)/unity/cli.o
+$(TBUILD)/unity/%.cpp: Makefile | $(TBUILD)/unity
+	$(Q)printf '#include "%s"\n' $(patsubst host/%,%,$(UNIT_$*)) > $@
 $(TBUILD)/unity/%.o: $(TBUILD)/unity/%.cpp | deps
 	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
-TCLI_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter host/cli/%,$(HOST_SRC)))
+$(TBUILD)/unity/cli.o: HOST_TOPT = -O0
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -fPIC -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
@@ -170,12 +180,12 @@ $(TBUILD)/sim/%.o: boards/sim/%.c | $(TBUILD)/sim
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
 $(TBUILD)/fw/%.o: firmware/%.c | $(TBUILD)/fw
 	$(Q)$(CC_HOST) $(WARN_C) -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
-# The command table is built at -O0 for its compile time (make test's budget): cli/main.cpp is CLI11's
-# templates and option parsing only, 15 s instead of 24 s. (Every file keeps the sanitizers: Eigen allocates
-# by its own aligned scheme where ASan is on, and a file without them frees what another allocated.)
+# The command line (host/cli) is built at -O0 for its compile time (make test's budget): its option files are
+# CLI11's templates, its bodies read options, call the domains and print. (Every file keeps the sanitizers:
+# Eigen allocates by its own aligned scheme where ASan is on, and a file without them frees what another
+# allocated.)
 HOST_TOPT = -O1
 HOST_TSAN = $(SAN) $(SAN_CXX)
-$(TBUILD)/host/cli/%.o: HOST_TOPT = -O0
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@

@@ -206,6 +206,7 @@ static void drawn_box(const double *img, int W, int H, double bg, int box[4])
 /* One sphere drawn into img (W x H) over what is there: the exact tangent-cone coverage of each pixel of its
  * bounding box, at the level fg (+ the scene's shade across it, + its lamp's Lambert term); tmp is scratch for two rows of pixel-corner
  * tests. */
+/* Over 80 lines: the coverage of each pixel and the shading of its level in one pass over the box. */
 static void draw_sphere(const bcr_scene *s, const bcr_sphere *sp, double *img, double *tmp)
 {
     const bcr_camera *c = &s->cam;

@@ -86,7 +86,8 @@ static int parse_uint(const char *s, unsigned long lo, unsigned long hi, unsigne
     return 1;
 }
 
-/* Parses argv into a; returns -1 to go on, else the exit status (0 after --help, 2 on a bad option). */
+/* Parses argv into a; returns -1 to go on, else the exit status (0 after --help, 2 on a bad option). A table,
+ * over 80 lines by design: one branch per option, in --help's order. */
 static int parse_args(int argc, char **argv, cm4_args *a)
 {
     /* the number options: name, range, and the field of cm4_args each one sets */

@@ -135,6 +135,8 @@ Match best_position(const Rig &rig, const std::vector<SphereRecord> &ms)
 // stage): the position of the first frame that matches one position clearly (its spheres' median distance
 // to that position's predicted ellipse centres within the gate, the next best at least 5 times further)
 // fixes the order, and frame n + j is that position + j mod N.
+// Over 80 lines: the triggering, the frames' collection and the positions' matching share the state of
+// one stream (frame numbers, retries, the --cycle offset).
 Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::string &name)
 {
     Pass p;
@@ -497,6 +499,8 @@ json score_json(const Score &s)
 
 } // namespace
 
+// Over 80 lines on purpose: the session's steps in the order they run on the board (flash, pass, pair,
+// check, fit, flash, pass, score), each on the last one's results; docs/workflows.md lists the same steps.
 BoardSession run_board_session(const BoardOpts &o)
 {
     if (o.radius_mm <= 0) throw UsageError("--radius-mm: the spheres' radius is needed for the exact model");

@@ -1,7 +1,9 @@
-// Wand calibration (docs/camcal.md "Wand sessions"), its driver: the measurement of the frames,
-// the starts (the bar's length across frames, beside the absolute conic), naming the balls, the bundle
-// adjustment with the bar's lengths as hard constraints, the robust pass that names what it leaves out,
-// the free triangulation of each frame, and the cameras' covariance through the Schur complement.
+// Wand calibration (docs/camcal.md "Wand sessions"), its driver: the
+// measurement of the frames, the starts (the bar's length across frames, beside
+// the absolute conic), naming the balls, the bundle adjustment with the bar's
+// lengths as hard constraints, the robust pass that names what it leaves out,
+// the free triangulation of each frame, and the cameras' covariance through the
+// Schur complement.
 #include "camcal/wand_solve.h"
 
 #include <algorithm>
@@ -90,30 +92,17 @@ std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, si
             r.bar_pos[f][2] + offs[b] * r.bar_dir[f][2]};
 }
 
-WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
+namespace
 {
-    if (s.wand.balls.size() != 2)
-        input_error(s.path,
-                    "a three-ball wand: calibrate-wand solves two-ball bars only (sphere detect --wand "
-                    "names a three-ball wand's balls)");
-    // The likely causes of a session that cannot start, tested on the data first (a second or so): the
-    // length against the radii, each radius, f_guess, a camera out of step. One the data points at is
-    // refused by name before any solve.
-    WandStartCheck pre;
-    if (!o.centres_only) {
-        pre = check_wand_start(s, obs);
-        if (!pre.cause.empty()) input_error(s.path, pre.cause + " (tested before the solve)");
-    }
-    std::string tested;
-    for (const auto &t : pre.tests) tested += (tested.empty() ? "" : "; ") + t;
-    if (!tested.empty())
-        tested = ". Tested before the solve, none decisive (a factor 3 % or more from 1 that every camera's "
-                 "views fit at under half the error as given, a camera out of step, f_guess): " +
-                 tested;
-    // The start from the bar's length first; when its solve explains the outlines clearly worse than
-    // ellipses do (1.5 times), the absolute conic's start too, and the better kept.
-    // A start whose solve fails (a camera left with no ball, too few frames) gives way to the other; when
-    // both fail, both reasons are given.
+
+// The start from the bar's length first; when its solve explains the outlines
+// clearly worse than ellipses do (1.5 times), the absolute conic's start too,
+// and the better kept. A start whose solve fails (a camera left with no ball,
+// too few frames) gives way to the other; when both fail, both reasons are
+// given, and what was tested before the solve (`tested`).
+Attempt best_start(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o,
+                   const std::string &tested)
+{
     Attempt at;
     std::string first_error;
     try {
@@ -127,71 +116,64 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
             if (!first_error.empty() || b.fit_ratio < at.fit_ratio) at = std::move(b);
         } catch (const std::runtime_error &e) {
             if (!first_error.empty())
-                input_error(s.path,
-                            "no start leads to a solve. From the bar's length: " + first_error +
-                                ". From the absolute conic: " + e.what() +
-                                ". Give each camera an f_guess (px) in WAND.json, or wave the bar through "
-                                "more of the volume and at every depth" +
-                                tested);
+                input_error(s.path, "no start leads to a solve. From the bar's length: " + first_error +
+                                        ". From the absolute conic: " + e.what() +
+                                        ". Give each camera an f_guess (px) in WAND.json, or "
+                                        "wave the bar through "
+                                        "more of the volume and at every depth" +
+                                        tested);
         }
     }
     if (at.fit_ratio > 2)
-        input_error(s.path,
-                    "the solve leaves the outlines at " + sig3(at.fit_ratio) +
-                        " times the rms of their own ellipse fits: from these starts (" + at.start +
-                        ") it did not find the rig. Give each camera an f_guess (px) in WAND.json, or "
-                        "wave the bar through more of the volume and at every depth" +
-                        tested);
-    WandSolve &w = *at.w;
-    WandCalResult r;
-    r.start_tests = pre.tests;
-    r.start = at.start;
-    r.renamed = at.renamed;
-    const int nframes0 = at.nframes0;
-    std::vector<bool> &frame_rejected = at.frame_rejected;
-    int used = 0, rejected_frames = 0;
-    for (size_t f = 0; f < s.frames.size(); f++) {
-        used += w.frame_ok[f];
-        rejected_frames += frame_rejected[f];
-    }
-    if (rejected_frames > 0.2 * double(nframes0)) {
-        std::string list;
-        for (size_t f = 0; f < s.frames.size() && list.size() < 4000; f++)
-            if (frame_rejected[f])
-                list += "\n  frame " + std::to_string(s.frames[f].id) + ": " + w.frame_why[f];
-        input_error(s.path,
-                    std::to_string(rejected_frames) + " of " + std::to_string(nframes0) +
-                        " frames disagree with the rest, more than 20 %: check the wand's lengths and "
-                        "radii and the frames' synchronisation" +
-                        list);
-    }
-    Eigen::MatrixXd cov;
-    std::vector<std::array<long, 5>> col;
-    const ceres::Solver::Summary sum = w.solve(&cov, &col);
-    // The length against the radii: both fix the scale (the radii through each ball's apparent size), so
-    // a second solve from this one with the length free says what the outlines put it at, with its 1 sigma.
-    if (!o.centres_only && s.wand.balls.size() == 2 && cov.size()) {
-        WandSolve chk = w;
-        chk.free_length = true;
-        chk.length = s.wand.lengths[0].mm;
-        Eigen::MatrixXd cv;
-        std::vector<std::array<long, 5>> cl;
-        chk.solve(&cv, &cl);
-        const auto [s2, n] = chk.residual_squares();
-        const double dof = double(n) - 15.0 * double(s.cameras.size()) - 5.0 * used - (chk.stage ? 6 : 0);
-        r.length_free_mm = chk.length;
-        if (cv.size() && chk.length_col >= 0 && dof > 0)
-            r.length_free_sigma_mm = std::sqrt(std::max(0.0, s2 / dof * cv(chk.length_col, chk.length_col)));
-    }
-    r.frames_used = used;
-    r.bar_pos = w.pos;
-    r.bar_dir = w.dir;
-    // scale: 1 sigma of the lengths combined
-    double inf = 0;
-    for (const auto &l : s.wand.lengths)
-        if (l.sigma_mm > 0) inf += (l.mm / l.sigma_mm) * (l.mm / l.sigma_mm);
-    r.scale_sigma_rel = inf > 0 ? 1 / std::sqrt(inf) : 0;
-    // views and frames
+        input_error(s.path, "the solve leaves the outlines at " + sig3(at.fit_ratio) +
+                                " times the rms of their own ellipse fits: from these starts (" + at.start +
+                                ") it did not find the rig. Give each camera an f_guess (px) in "
+                                "WAND.json, or "
+                                "wave the bar through more of the volume and at every depth" +
+                                tested);
+    return at;
+}
+
+// More than a fifth of the frames disagreeing with the rest is a wrong wand or
+// cameras out of step, not outliers: refused, each frame named with why.
+void check_frames_agree(const WandSession &s, const WandSolve &w, const Attempt &at, int rejected_frames)
+{
+    if (rejected_frames <= 0.2 * double(at.nframes0)) return;
+    std::string list;
+    for (size_t f = 0; f < s.frames.size() && list.size() < 4000; f++)
+        if (at.frame_rejected[f])
+            list += "\n  frame " + std::to_string(s.frames[f].id) + ": " + w.frame_why[f];
+    input_error(s.path, std::to_string(rejected_frames) + " of " + std::to_string(at.nframes0) +
+                            " frames disagree with the rest, more than 20 %: "
+                            "check the wand's lengths and "
+                            "radii and the frames' synchronisation" +
+                            list);
+}
+
+// The length against the radii: both fix the scale (the radii through each
+// ball's apparent size), so a second solve from this one with the length free
+// says what the outlines put it at, with its 1 sigma.
+void solve_length_free(const WandSession &s, const WandSolve &w, int used, WandCalResult &r)
+{
+    WandSolve chk = w;
+    chk.free_length = true;
+    chk.length = s.wand.lengths[0].mm;
+    Eigen::MatrixXd cv;
+    std::vector<std::array<long, 5>> cl;
+    chk.solve(&cv, &cl);
+    const auto [s2, n] = chk.residual_squares();
+    const double dof = double(n) - 15.0 * double(s.cameras.size()) - 5.0 * used - (chk.stage ? 6 : 0);
+    r.length_free_mm = chk.length;
+    if (cv.size() && chk.length_col >= 0 && dof > 0)
+        r.length_free_sigma_mm = std::sqrt(std::max(0.0, s2 / dof * cv(chk.length_col, chk.length_col)));
+}
+
+// Every frame (its bar's length error with the length free, whether it was left
+// out and why) and every camera's view of it (balls, outline rms, why it was
+// left out).
+void report_frames(const WandSession &s, const WandSolve &w, const std::vector<bool> &frame_rejected,
+                   WandCalResult &r)
+{
     ErrorStats lstat;
     for (size_t f = 0; f < s.frames.size(); f++) {
         WandFrame fr;
@@ -228,156 +210,238 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         }
     }
     r.length_rms_mm = lstat.rms(0);
-    // the stage: its pose, 1 sigma, views used and left out
-    if (w.stage) {
-        r.has_stage = true;
-        double s2 = 0;
-        size_t n = 0;
-        for (size_t i = 0; i < s.cameras.size(); i++) {
-            double si = 0;
-            size_t ni = 0;
-            int used_i = 0;
-            for (size_t k = 0; k < w.stage->views[i].size(); k++) {
-                if (!w.stage_use[i][k]) {
-                    r.stage_rejected.push_back({w.stage->views[i][k].image, w.stage_why[i][k]});
-                    continue;
-                }
-                used_i++;
-                for (double d : w.stage_dist(i, k)) si += d * d, ni++;
+}
+
+// The stage's pose with its 1 sigma (from the solve's covariance `cov`), and
+// its views used and left out.
+void report_stage(const WandSession &s, const WandSolve &w, const Eigen::MatrixXd &cov, int used,
+                  WandCalResult &r)
+{
+    r.has_stage = true;
+    double s2 = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < s.cameras.size(); i++) {
+        double si = 0;
+        size_t ni = 0;
+        int used_i = 0;
+        for (size_t k = 0; k < w.stage->views[i].size(); k++) {
+            if (!w.stage_use[i][k]) {
+                r.stage_rejected.push_back({w.stage->views[i][k].image, w.stage_why[i][k]});
+                continue;
             }
-            r.stage_views.push_back(used_i);
-            r.stage_rms.push_back(ni ? std::sqrt(si / double(ni)) : NAN);
-            s2 += si;
-            n += ni;
+            used_i++;
+            for (double d : w.stage_dist(i, k)) si += d * d, ni++;
         }
-        for (size_t k = 0; k < w.obs.size(); k++)
-            if (w.use[k] && w.frame_ok[w.obs[k].frame] && w.obs[k].ball >= 0)
-                for (double d : w.obs_dist(k)) s2 += d * d, n++;
-        const double s2r = s2 / std::max(1.0, double(n) - 16.0 * double(s.cameras.size()) - 5.0 * used - 6);
-        for (int q = 0; q < 3; q++) {
-            r.stage_rvec[size_t(q)] = w.saa[q];
-            r.stage_tvec[size_t(q)] = w.st[q];
-            if (cov.size() && w.stage_col >= 0) {
-                r.stage_rvec_sigma[size_t(q)] =
-                    std::sqrt(std::max(0.0, s2r * cov(w.stage_col + q, w.stage_col + q)));
-                r.stage_tvec_sigma[size_t(q)] =
-                    std::sqrt(std::max(0.0, s2r * cov(w.stage_col + 3 + q, w.stage_col + 3 + q)));
-            }
+        r.stage_views.push_back(used_i);
+        r.stage_rms.push_back(ni ? std::sqrt(si / double(ni)) : NAN);
+        s2 += si;
+        n += ni;
+    }
+    for (size_t k = 0; k < w.obs.size(); k++)
+        if (w.use[k] && w.frame_ok[w.obs[k].frame] && w.obs[k].ball >= 0)
+            for (double d : w.obs_dist(k)) s2 += d * d, n++;
+    const double s2r = s2 / std::max(1.0, double(n) - 16.0 * double(s.cameras.size()) - 5.0 * used - 6);
+    for (int q = 0; q < 3; q++) {
+        r.stage_rvec[size_t(q)] = w.saa[q];
+        r.stage_tvec[size_t(q)] = w.st[q];
+        if (cov.size() && w.stage_col >= 0) {
+            r.stage_rvec_sigma[size_t(q)] =
+                std::sqrt(std::max(0.0, s2r * cov(w.stage_col + q, w.stage_col + q)));
+            r.stage_tvec_sigma[size_t(q)] =
+                std::sqrt(std::max(0.0, s2r * cov(w.stage_col + 3 + q, w.stage_col + 3 + q)));
         }
     }
-    // each camera's result
+}
+
+// Camera i's result: its intrinsics and pose, the outline residuals and their
+// coverage of the image, the mean depth of its balls, and its 1 sigma from the
+// solve's covariance (cov, col) with the scale's share.
+CamCalResult camera_result(const WandSession &s, const WandSolve &w, size_t i, const Eigen::MatrixXd &cov,
+                           const std::vector<std::array<long, 5>> &col, const ceres::Solver::Summary &sum,
+                           const WandCalOptions &o, int used, double scale_sigma_rel)
+{
     const size_t N = s.cameras.size();
-    for (size_t i = 0; i < N; i++) {
-        const WandCam &c = w.cams[i];
-        CamCalResult cr;
-        cr.name = s.cameras[i].name;
-        cr.cam = w.camera(i);
-        cr.rvec = {c.aa[0], c.aa[1], c.aa[2]};
-        cr.tvec = {c.t[0], c.t[1], c.t[2]};
-        cr.edge_blur = o.centres_only ? NAN : c.eb;
-        std::vector<double> dist;
-        double zsum = 0;
-        int zn = 0;
-        Coverage &cv = cr.coverage;
-        for (size_t k = 0; k < w.obs.size(); k++) {
-            if (w.obs[k].cam != i || !w.use[k] || !w.frame_ok[w.obs[k].frame] || w.obs[k].ball < 0) continue;
-            cr.spheres++;
-            const std::vector<double> dk = w.obs_dist(k);
-            for (size_t q = 0; q < dk.size(); q++) {
-                dist.push_back(dk[q]);
-                cv.add(o.centres_only ? w.obs[k].ecx : w.obs[k].edge[q][0],
-                       o.centres_only ? w.obs[k].ecy : w.obs[k].edge[q][1], dk[q], s.cameras[i].width,
-                       s.cameras[i].height);
-            }
-            cv.seen.push_back({w.obs[k].ecx, w.obs[k].ecy});
-            const std::array<double, 3> P = w.ball(w.obs[k].frame, size_t(w.obs[k].ball));
-            const Eigen::Vector3d X =
-                rotation_matrix(c.aa) * Eigen::Vector3d(P[0], P[1], P[2]) + Eigen::Vector3d(c.t[0], c.t[1], c.t[2]);
-            zsum += X(2);
-            zn++;
+    const WandCam &c = w.cams[i];
+    CamCalResult cr;
+    cr.name = s.cameras[i].name;
+    cr.cam = w.camera(i);
+    cr.rvec = {c.aa[0], c.aa[1], c.aa[2]};
+    cr.tvec = {c.t[0], c.t[1], c.t[2]};
+    cr.edge_blur = o.centres_only ? NAN : c.eb;
+    std::vector<double> dist;
+    double zsum = 0;
+    int zn = 0;
+    Coverage &cv = cr.coverage;
+    for (size_t k = 0; k < w.obs.size(); k++) {
+        if (w.obs[k].cam != i || !w.use[k] || !w.frame_ok[w.obs[k].frame] || w.obs[k].ball < 0) continue;
+        cr.spheres++;
+        const std::vector<double> dk = w.obs_dist(k);
+        for (size_t q = 0; q < dk.size(); q++) {
+            dist.push_back(dk[q]);
+            cv.add(o.centres_only ? w.obs[k].ecx : w.obs[k].edge[q][0],
+                   o.centres_only ? w.obs[k].ecy : w.obs[k].edge[q][1], dk[q], s.cameras[i].width,
+                   s.cameras[i].height);
         }
-        const std::string cw = cv.finish("ball", "wave the bar through them");
-        if (!cw.empty()) cr.warnings.push_back(cw);
-        ErrorStats e;
-        for (double d : dist) e.add(d);
-        cr.worst = std::max(cr.worst, e.worst);
-        cr.points = e.n;
-        cr.rms = e.rms(0);
-        cr.outliers = dist.empty() ? 0 : count_outliers(dist);
-        cr.mean_depth_mm = zn ? zsum / zn : 0;
-        cr.names = kParamNames;
-        cr.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2],
-                     c.d[3],  c.aa[0], c.aa[1], c.aa[2], c.t[0], c.t[1], c.t[2]};
-        cr.sigma.assign(14, NAN);
-        if (sum.termination_type != ceres::CONVERGENCE)
-            cr.warnings.push_back("bundle adjustment: " + sum.message);
-        // the residual variance: one degree of freedom per point (centres: two), less this camera's share
-        const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
-        const double s2r = e.sum2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
-        if (cov.size()) {
-            Eigen::Matrix<double, 14, 14> c14;
-            double veb;
-            camera_block(cov, col[i], c14, veb);
-            // the scale's share: every translation scales with the wand's length
-            const Eigen::Vector3d t(c.t[0], c.t[1], c.t[2]);
-            c14.block<3, 3>(11, 11) += (r.scale_sigma_rel * r.scale_sigma_rel / s2r) * t * t.transpose();
-            set_uncertainty(cr, c14, veb, s2r);
-        }
-        cr.init = w.start_cams[i].camera(s.cameras[i]);
-        cr.init_note = w.start_note[i];
-        r.cams.push_back(cr);
+        cv.seen.push_back({w.obs[k].ecx, w.obs[k].ecy});
+        const std::array<double, 3> P = w.ball(w.obs[k].frame, size_t(w.obs[k].ball));
+        const Eigen::Vector3d X = rotation_matrix(c.aa) * Eigen::Vector3d(P[0], P[1], P[2]) +
+                                  Eigen::Vector3d(c.t[0], c.t[1], c.t[2]);
+        zsum += X(2);
+        zn++;
     }
-    if (std::isfinite(r.length_free_sigma_mm)) {
-        // the implied length's 1 sigma, the stated one and the outline model's bias on the scale combined
-        const Wand::Length &l = s.wand.lengths[0];
-        const double d = r.length_free_mm - l.mm;
-        r.length_check_sigma_mm =
-            std::sqrt(r.length_free_sigma_mm * r.length_free_sigma_mm + l.sigma_mm * l.sigma_mm +
-                      (kLengthModelSigma * l.mm) * (kLengthModelSigma * l.mm));
-        r.length_sigmas = std::fabs(d) / r.length_check_sigma_mm;
-        auto g = [](double v) {
-            char b[40];
-            std::snprintf(b, sizeof b, "%.6g", v);
-            return std::string(b);
-        };
-        char buf[1200];
-        std::snprintf(
-            buf, sizeof buf,
-            "wand.lengths[0]: the bar's length, %s mm (sigma_mm %s), and the balls' radii (%s %s mm, "
-            "%s %s mm) disagree: with the length free the outlines put the centres %s mm apart "
-            "(%+.3g %%), %.3g sigma from %s mm (1 sigma %s mm: the solve's, the stated one and "
-            "%.3g %% for the outline model's scale)",
-            g(l.mm).c_str(), g(l.sigma_mm).c_str(), s.wand.balls[l.a].name.c_str(),
-            g(s.wand.balls[l.a].radius_mm).c_str(), s.wand.balls[l.b].name.c_str(),
-            g(s.wand.balls[l.b].radius_mm).c_str(),
-            value_pm(r.length_free_mm, r.length_free_sigma_mm).c_str(), 100 * d / l.mm, r.length_sigmas,
-            g(l.mm).c_str(), sig3(r.length_check_sigma_mm).c_str(), 100 * kLengthModelSigma);
-        if (r.length_sigmas > kLengthRefuseSigmas)
-            input_error(s.path,
-                        std::string(buf) + "; refused beyond " + g(kLengthRefuseSigmas) +
-                            " sigma: held at a wrong length the solve bends f, the principal points and "
-                            "the poses to fit it. Measure the bar again, or check the radii");
-        if (r.length_sigmas > kLengthWarnSigmas)
-            r.length_warning = std::string(buf) + " (over " + g(kLengthWarnSigmas) +
-                               " sigma: check the bar's length and the radii)";
+    const std::string cw = cv.finish("ball", "wave the bar through them");
+    if (!cw.empty()) cr.warnings.push_back(cw);
+    ErrorStats e;
+    for (double d : dist) e.add(d);
+    cr.worst = std::max(cr.worst, e.worst);
+    cr.points = e.n;
+    cr.rms = e.rms(0);
+    cr.outliers = dist.empty() ? 0 : count_outliers(dist);
+    cr.mean_depth_mm = zn ? zsum / zn : 0;
+    cr.names = kParamNames;
+    cr.values = {c.in[0], c.in[1], c.in[2], c.in[3], c.d[0], c.d[1], c.d[2],
+                 c.d[3],  c.aa[0], c.aa[1], c.aa[2], c.t[0], c.t[1], c.t[2]};
+    cr.sigma.assign(14, NAN);
+    if (sum.termination_type != ceres::CONVERGENCE)
+        cr.warnings.push_back("bundle adjustment: " + sum.message);
+    // the residual variance: one degree of freedom per point (centres: two), less
+    // this camera's share
+    const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
+    const double s2r = e.sum2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
+    if (cov.size()) {
+        Eigen::Matrix<double, 14, 14> c14;
+        double veb;
+        camera_block(cov, col[i], c14, veb);
+        // the scale's share: every translation scales with the wand's length
+        const Eigen::Vector3d t(c.t[0], c.t[1], c.t[2]);
+        c14.block<3, 3>(11, 11) += (scale_sigma_rel * scale_sigma_rel / s2r) * t * t.transpose();
+        set_uncertainty(cr, c14, veb, s2r);
     }
-    for (size_t i = 0; i < N; i++) {
-        const CamCalResult &cr = r.cams[i];
+    cr.init = w.start_cams[i].camera(s.cameras[i]);
+    cr.init_note = w.start_note[i];
+    return cr;
+}
+
+// The length the outlines imply (the length free) against the one given: its
+// distance in sigmas, with the solve's 1 sigma, the stated one and the outline
+// model's bias on the scale combined; refused beyond kLengthRefuseSigmas, a
+// warning beyond kLengthWarnSigmas.
+void check_length(const WandSession &s, WandCalResult &r)
+{
+    const Wand::Length &l = s.wand.lengths[0];
+    const double d = r.length_free_mm - l.mm;
+    r.length_check_sigma_mm =
+        std::sqrt(r.length_free_sigma_mm * r.length_free_sigma_mm + l.sigma_mm * l.sigma_mm +
+                  (kLengthModelSigma * l.mm) * (kLengthModelSigma * l.mm));
+    r.length_sigmas = std::fabs(d) / r.length_check_sigma_mm;
+    auto g = [](double v) {
+        char b[40];
+        std::snprintf(b, sizeof b, "%.6g", v);
+        return std::string(b);
+    };
+    char buf[1200];
+    std::snprintf(buf, sizeof buf,
+                  "wand.lengths[0]: the bar's length, %s mm (sigma_mm %s), and the balls' "
+                  "radii (%s %s mm, "
+                  "%s %s mm) disagree: with the length free the outlines put the centres "
+                  "%s mm apart "
+                  "(%+.3g %%), %.3g sigma from %s mm (1 sigma %s mm: the solve's, the "
+                  "stated one and "
+                  "%.3g %% for the outline model's scale)",
+                  g(l.mm).c_str(), g(l.sigma_mm).c_str(), s.wand.balls[l.a].name.c_str(),
+                  g(s.wand.balls[l.a].radius_mm).c_str(), s.wand.balls[l.b].name.c_str(),
+                  g(s.wand.balls[l.b].radius_mm).c_str(),
+                  value_pm(r.length_free_mm, r.length_free_sigma_mm).c_str(), 100 * d / l.mm, r.length_sigmas,
+                  g(l.mm).c_str(), sig3(r.length_check_sigma_mm).c_str(), 100 * kLengthModelSigma);
+    if (r.length_sigmas > kLengthRefuseSigmas)
+        input_error(s.path, std::string(buf) + "; refused beyond " + g(kLengthRefuseSigmas) +
+                                " sigma: held at a wrong length the solve bends f, the principal "
+                                "points and "
+                                "the poses to fit it. Measure the bar again, or check the radii");
+    if (r.length_sigmas > kLengthWarnSigmas)
+        r.length_warning = std::string(buf) + " (over " + g(kLengthWarnSigmas) +
+                           " sigma: check the bar's length and the radii)";
+}
+
+// A camera is accepted when its outlines are left under max_rms_px, the solve
+// has a covariance and f is known to 1 % (1 sigma); else refused by name, with
+// what to do.
+void accept_cameras(const WandCalResult &r, const Eigen::MatrixXd &cov, const WandCalOptions &o)
+{
+    for (const CamCalResult &cr : r.cams) {
         if (!(cr.rms <= o.max_rms_px))
             input_error(cr.name, "the outlines are left at " + sig3(cr.rms) +
                                      " px rms by the wand solve (over " + sig3(o.max_rms_px) +
                                      " px): check the wand's radii and lengths, and that the "
                                      "cameras' frames are synchronised");
         if (cov.size() == 0)
-            input_error(cr.name,
-                        "the wand's frames do not determine the cameras (the covariance of the solve is "
-                        "rank-deficient): wave the bar through the whole volume, at every depth and "
-                        "orientation");
+            input_error(cr.name, "the wand's frames do not determine the cameras "
+                                 "(the covariance of the solve is "
+                                 "rank-deficient): wave the bar through the whole "
+                                 "volume, at every depth and "
+                                 "orientation");
         if (!(cr.sigma[0] <= 0.01 * cr.cam.fx))
-            input_error(cr.name,
-                        "the wand's frames determine the focal length only to " + sig3(cr.sigma[0]) +
-                            " px (1 sigma; at most 1 % of f): wave the bar through more of the volume");
+            input_error(cr.name, "the wand's frames determine the focal length only to " + sig3(cr.sigma[0]) +
+                                     " px (1 sigma; at most 1 % of f): wave the bar through "
+                                     "more of the volume");
     }
+}
+
+} // namespace
+
+WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o)
+{
+    if (s.wand.balls.size() != 2)
+        input_error(s.path, "a three-ball wand: calibrate-wand solves two-ball "
+                            "bars only (sphere detect --wand "
+                            "names a three-ball wand's balls)");
+    // The likely causes of a session that cannot start, tested on the data first
+    // (a second or so): the length against the radii, each radius, f_guess, a
+    // camera out of step. One the data points at is refused by name before any
+    // solve.
+    WandStartCheck pre;
+    if (!o.centres_only) {
+        pre = check_wand_start(s, obs);
+        if (!pre.cause.empty()) input_error(s.path, pre.cause + " (tested before the solve)");
+    }
+    std::string tested;
+    for (const auto &t : pre.tests) tested += (tested.empty() ? "" : "; ") + t;
+    if (!tested.empty())
+        tested = ". Tested before the solve, none decisive (a factor 3 % or more "
+                 "from 1 that every camera's "
+                 "views fit at under half the error as given, a camera out of "
+                 "step, f_guess): " +
+                 tested;
+    Attempt at = best_start(s, obs, o, tested);
+    WandSolve &w = *at.w;
+    WandCalResult r;
+    r.start_tests = pre.tests;
+    r.start = at.start;
+    r.renamed = at.renamed;
+    int used = 0, rejected_frames = 0;
+    for (size_t f = 0; f < s.frames.size(); f++) {
+        used += w.frame_ok[f];
+        rejected_frames += at.frame_rejected[f];
+    }
+    check_frames_agree(s, w, at, rejected_frames);
+    Eigen::MatrixXd cov;
+    std::vector<std::array<long, 5>> col;
+    const ceres::Solver::Summary sum = w.solve(&cov, &col);
+    if (!o.centres_only && s.wand.balls.size() == 2 && cov.size()) solve_length_free(s, w, used, r);
+    r.frames_used = used;
+    r.bar_pos = w.pos;
+    r.bar_dir = w.dir;
+    // scale: 1 sigma of the lengths combined
+    double inf = 0;
+    for (const auto &l : s.wand.lengths)
+        if (l.sigma_mm > 0) inf += (l.mm / l.sigma_mm) * (l.mm / l.sigma_mm);
+    r.scale_sigma_rel = inf > 0 ? 1 / std::sqrt(inf) : 0;
+    report_frames(s, w, at.frame_rejected, r);
+    if (w.stage) report_stage(s, w, cov, used, r);
+    for (size_t i = 0; i < s.cameras.size(); i++)
+        r.cams.push_back(camera_result(s, w, i, cov, col, sum, o, used, r.scale_sigma_rel));
+    if (std::isfinite(r.length_free_sigma_mm)) check_length(s, r);
+    accept_cameras(r, cov, o);
     return r;
 }
 
@@ -459,7 +523,8 @@ std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResu
             if (!m.found || (m.ambiguous && !s.wand.symmetric())) continue;
             for (size_t b = 0; b < m.sphere.size(); b++) obs[idx[size_t(m.sphere[b])]].ball = int(b);
         }
-        // a symmetric bar: each camera's ends paired with the first camera's by the rays' distances
+        // a symmetric bar: each camera's ends paired with the first camera's by the
+        // rays' distances
         if (s.wand.symmetric()) {
             auto ray = [&](size_t k, Eigen::Vector3d &o, Eigen::Vector3d &d) {
                 Eigen::Vector3d C;

@@ -206,26 +206,42 @@ HypFit fit_hypothesis(const Wand &w, const std::vector<TwoSpheres> &v, double f0
 
 constexpr double kStartFactor = 0.03;
 
-WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs)
+namespace
 {
-    WandStartCheck out;
-    const Wand &w = s.wand;
-    if (w.balls.size() != 2) return out;
+
+std::string g4(double v)
+{
+    char b[40];
+    std::snprintf(b, sizeof b, "%.4g", v);
+    return std::string(b);
+}
+
+// What the start checks share: the session, its two-ball views per camera, and each camera's fits of the
+// four hypotheses (as given, the length free, either radius free) and, with f_guess, the fit as given
+// within f_guess's window.
+struct StartFits {
+    const WandSession &s;
+    const Wand &w;
+    const Wand::Length &l;
+    std::string na, nb; // the balls' names
+    std::vector<std::vector<TwoSpheres>> views;
+    std::vector<std::array<HypFit, 4>> fit;
+    std::vector<HypFit> within;
+    StartFits(const WandSession &session, const std::vector<WandObs> &obs, std::vector<std::string> &tests);
+};
+
+StartFits::StartFits(const WandSession &session, const std::vector<WandObs> &obs,
+                     std::vector<std::string> &tests)
+    : s(session), w(session.wand), l(session.wand.lengths[0]), na(w.balls[l.a].name), nb(w.balls[l.b].name)
+{
     std::vector<std::vector<size_t>> by_frame(s.frames.size());
     for (size_t k = 0; k < obs.size(); k++)
         if (obs[k].frame < s.frames.size()) by_frame[obs[k].frame].push_back(k);
     const size_t N = s.cameras.size();
-    const Wand::Length &l = w.lengths[0];
-    const std::string na = w.balls[l.a].name, nb = w.balls[l.b].name;
-    std::vector<std::array<HypFit, 4>> fit(N);
-    std::vector<HypFit> within(N); // as given, f within f_guess's window
+    fit.resize(N);
+    within.resize(N);
+    views.resize(N);
     char buf[600];
-    auto g = [](double v) {
-        char b[40];
-        std::snprintf(b, sizeof b, "%.4g", v);
-        return std::string(b);
-    };
-    std::vector<std::vector<TwoSpheres>> views(N);
     for (size_t i = 0; i < N; i++) {
         const WandSession::Cam &c = s.cameras[i];
         const double F = double(std::max(c.width, c.height));
@@ -237,8 +253,8 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
         if (c.f_guess > 0) within[i] = fit_hypothesis(w, sub, F, kAsGiven, c.f_guess / 1.5, c.f_guess * 1.5);
         const auto &fi = fit[i];
         if (!std::isfinite(fi[0].rms)) {
-            out.tests.push_back(c.name + ": " + std::to_string(views[i].size()) +
-                                " views show two spheres (6 are needed): not tested");
+            tests.push_back(c.name + ": " + std::to_string(views[i].size()) +
+                            " views show two spheres (6 are needed): not tested");
             continue;
         }
         std::snprintf(
@@ -247,96 +263,121 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
             "free %.3g %% (x %.4f); %s's %.3g %% (x %.4f)",
             c.name.c_str(), 100 * fi[0].rms, fi[0].f, fi[0].k1, 100 * fi[1].rms, fi[1].p, na.c_str(),
             100 * fi[2].rms, fi[2].p, nb.c_str(), 100 * fi[3].rms, fi[3].p);
-        out.tests.push_back(buf);
+        tests.push_back(buf);
     }
-    // a hypothesis the data points at: every camera that has the views fits it at under half the rms
-    // of the wand as given and clearly better than the other factors, with one factor (within a quarter
-    // of its distance from 1) 3 % or more from 1: the first-order lens model of these tests puts good
-    // sessions' factors within 2 % of 1 (+0.5 to +2.0 % for the length, -3.1 to +0.5 % for a radius, over
-    // 11 renders); smaller errors are the solve's to find (the length against the radii after it)
-    auto decisive = [&](int h, double &factor) {
-        std::vector<double> ps;
-        for (size_t i = 0; i < N; i++) {
-            const auto &fi = fit[i];
-            if (!std::isfinite(fi[0].rms) || !std::isfinite(fi[size_t(h)].rms)) continue;
-            if (!(fi[size_t(h)].rms < 0.5 * fi[0].rms)) return false;
-            // the others' one-factor fits must not explain it as well
-            for (int o = 1; o < 4; o++)
-                if (o != h && fi[size_t(o)].rms < 1.5 * fi[size_t(h)].rms) return false;
-            ps.push_back(fi[size_t(h)].p);
-        }
-        if (ps.empty()) return false;
-        factor = 0;
-        for (double p : ps) factor += p / double(ps.size());
-        if (std::fabs(factor - 1) < kStartFactor) return false;
-        for (double p : ps)
-            if (std::fabs(p - factor) > 0.25 * std::fabs(factor - 1)) return false;
-        return true;
-    };
+}
+
+// A hypothesis the data points at: every camera that has the views fits it at under half the rms of the
+// wand as given and clearly better than the other factors, with one factor (within a quarter of its
+// distance from 1) 3 % or more from 1: the first-order lens model of these tests puts good sessions'
+// factors within 2 % of 1 (+0.5 to +2.0 % for the length, -3.1 to +0.5 % for a radius, over 11 renders);
+// smaller errors are the solve's to find (the length against the radii after it).
+bool decisive(const StartFits &sf, int h, double &factor)
+{
+    std::vector<double> ps;
+    for (const auto &fi : sf.fit) {
+        if (!std::isfinite(fi[0].rms) || !std::isfinite(fi[size_t(h)].rms)) continue;
+        if (!(fi[size_t(h)].rms < 0.5 * fi[0].rms)) return false;
+        // the others' one-factor fits must not explain it as well
+        for (int o = 1; o < 4; o++)
+            if (o != h && fi[size_t(o)].rms < 1.5 * fi[size_t(h)].rms) return false;
+        ps.push_back(fi[size_t(h)].p);
+    }
+    if (ps.empty()) return false;
+    factor = 0;
+    for (double p : ps) factor += p / double(ps.size());
+    if (std::fabs(factor - 1) < kStartFactor) return false;
+    for (double p : ps)
+        if (std::fabs(p - factor) > 0.25 * std::fabs(factor - 1)) return false;
+    return true;
+}
+
+// The bar's length, then either radius, when the data points at it; empty when neither.
+std::string length_or_radius_cause(const StartFits &sf)
+{
+    const WandSession &s = sf.s;
+    const Wand &w = sf.w;
+    const Wand::Length &l = sf.l;
+    const size_t N = s.cameras.size();
+    char buf[600];
     double fac;
-    if (decisive(kLength, fac)) {
+    if (decisive(sf, kLength, fac)) {
         std::string list;
         for (size_t i = 0; i < N; i++)
-            if (std::isfinite(fit[i][1].rms))
-                list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " + g(fit[i][1].p * l.mm);
+            if (std::isfinite(sf.fit[i][1].rms))
+                list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " + g4(sf.fit[i][1].p * l.mm);
         std::snprintf(
             buf, sizeof buf,
             "wand.lengths[0]: the bar's length and the balls' radii disagree: with the radii as given "
             "(%s %s mm, %s %s mm) the outlines put the centres %s mm apart (%s), not %s mm (%+.3g "
             "%%); %s's views fit that to %s %% rms of the length, against %s %% at %s mm: check the "
             "length, or both radii (a wrong unit, a diameter for a radius)",
-            na.c_str(), g(w.balls[l.a].radius_mm).c_str(), nb.c_str(), g(w.balls[l.b].radius_mm).c_str(),
-            g(fac * l.mm).c_str(), list.c_str(), g(l.mm).c_str(), 100 * (fac - 1), s.cameras[0].name.c_str(),
-            sig3(100 * fit[0][1].rms).c_str(), sig3(100 * fit[0][0].rms).c_str(), g(l.mm).c_str());
-        out.cause = buf;
-        return out;
+            sf.na.c_str(), g4(w.balls[l.a].radius_mm).c_str(), sf.nb.c_str(),
+            g4(w.balls[l.b].radius_mm).c_str(), g4(fac * l.mm).c_str(), list.c_str(), g4(l.mm).c_str(),
+            100 * (fac - 1), s.cameras[0].name.c_str(), sig3(100 * sf.fit[0][1].rms).c_str(),
+            sig3(100 * sf.fit[0][0].rms).c_str(), g4(l.mm).c_str());
+        return buf;
     }
     for (int h : {int(kRadiusA), int(kRadiusB)})
-        if (decisive(h, fac)) {
+        if (decisive(sf, h, fac)) {
             const Wand::Ball &b = w.balls[h == kRadiusA ? l.a : l.b];
             std::string list;
             for (size_t i = 0; i < N; i++)
-                if (std::isfinite(fit[i][size_t(h)].rms))
+                if (std::isfinite(sf.fit[i][size_t(h)].rms))
                     list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " +
-                            g(fit[i][size_t(h)].p * b.radius_mm);
+                            g4(sf.fit[i][size_t(h)].p * b.radius_mm);
             std::snprintf(
                 buf, sizeof buf,
                 "wand.balls: ball %s's radius: the outlines fit %s mm (%s), not %s mm; at %s mm %s's "
                 "views fit the bar's length to %s %% rms, against %s %% as given: check %s's radius",
-                b.name.c_str(), g(fac * b.radius_mm).c_str(), list.c_str(), g(b.radius_mm).c_str(),
-                g(fac * b.radius_mm).c_str(), s.cameras[0].name.c_str(),
-                sig3(100 * fit[0][size_t(h)].rms).c_str(), sig3(100 * fit[0][0].rms).c_str(), b.name.c_str());
-            out.cause = buf;
-            return out;
+                b.name.c_str(), g4(fac * b.radius_mm).c_str(), list.c_str(), g4(b.radius_mm).c_str(),
+                g4(fac * b.radius_mm).c_str(), s.cameras[0].name.c_str(),
+                sig3(100 * sf.fit[0][size_t(h)].rms).c_str(), sig3(100 * sf.fit[0][0].rms).c_str(),
+                b.name.c_str());
+            return buf;
         }
-    // f_guess: the bar's length fits f far outside the window f_guess sets
-    for (size_t i = 0; i < N; i++) {
-        const WandSession::Cam &c = s.cameras[i];
-        if (!(c.f_guess > 0) || !std::isfinite(fit[i][0].rms) || !std::isfinite(within[i].rms)) continue;
-        const double f = fit[i][0].f;
-        if ((f < c.f_guess / 1.5 || f > c.f_guess * 1.5) && fit[i][0].rms < 0.5 * within[i].rms) {
+    return {};
+}
+
+// f_guess: the bar's length fits f far outside the window f_guess sets; empty when no camera's does.
+std::string f_guess_cause(const StartFits &sf)
+{
+    char buf[600];
+    for (size_t i = 0; i < sf.s.cameras.size(); i++) {
+        const WandSession::Cam &c = sf.s.cameras[i];
+        if (!(c.f_guess > 0) || !std::isfinite(sf.fit[i][0].rms) || !std::isfinite(sf.within[i].rms))
+            continue;
+        const double f = sf.fit[i][0].f;
+        if ((f < c.f_guess / 1.5 || f > c.f_guess * 1.5) && sf.fit[i][0].rms < 0.5 * sf.within[i].rms) {
             std::snprintf(
                 buf, sizeof buf,
                 "%s: f_guess %s px is off: the bar's length fits f %s px (its frames' lengths to %s %% "
                 "rms, against %s %% within a factor 1.5 of f_guess, where the start searches): "
                 "correct f_guess or leave it out",
-                c.name.c_str(), g(c.f_guess).c_str(), g(f).c_str(), sig3(100 * fit[i][0].rms).c_str(),
-                sig3(100 * within[i].rms).c_str());
-            out.cause = buf;
-            return out;
+                c.name.c_str(), g4(c.f_guess).c_str(), g4(f).c_str(), sig3(100 * sf.fit[i][0].rms).c_str(),
+                sig3(100 * sf.within[i].rms).c_str());
+            return buf;
         }
     }
-    // a camera out of step: its views' balls fit camera 0's of another frame far better (a similarity,
-    // which a wrong f in either camera leaves possible), each camera through its fit as given
-    const size_t F = s.frames.size();
+    return {};
+}
+
+// A camera out of step: its views' balls fit camera 0's of another frame far better (a similarity, which a
+// wrong f in either camera leaves possible), each camera through its fit as given; empty when none is.
+std::string out_of_step_cause(const StartFits &sf, std::vector<std::string> &tests)
+{
+    const WandSession &s = sf.s;
+    const Wand &w = sf.w;
+    const Wand::Length &l = sf.l;
+    const size_t N = s.cameras.size(), F = s.frames.size();
     std::vector<std::vector<std::array<Eigen::Vector3d, 2>>> balls(N);
     std::vector<std::vector<bool>> has(N, std::vector<bool>(F, false));
     for (size_t i = 0; i < N; i++) {
         balls[i].resize(F);
-        const HypFit &fi = fit[i][0];
+        const HypFit &fi = sf.fit[i][0];
         if (!std::isfinite(fi.rms)) continue;
         const double f0 = double(std::max(s.cameras[i].width, s.cameras[i].height));
-        for (const auto &t : views[i]) {
+        for (const auto &t : sf.views[i]) {
             balls[i][t.frame] =
                 view_balls(t, fi.f / f0, fi.k1, w.balls[l.a].radius_mm, w.balls[l.b].radius_mm, l.mm);
             has[i][t.frame] = true;
@@ -358,6 +399,7 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
         if (n < 6) return double(INFINITY);
         return fit_rigid_motion(b, a, true).rms;
     };
+    char buf[600];
     for (size_t j = 1; j < N; j++) {
         size_t n0 = 0;
         const double r0 = rms_at(j, 0, n0);
@@ -370,8 +412,8 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
             if (d != 0 && r < br) br = r, bd = d, bn = n;
         }
         std::snprintf(buf, sizeof buf, "%s against %s: the balls fit %s mm rms with the frames as listed",
-                      s.cameras[j].name.c_str(), s.cameras[0].name.c_str(), g(r0).c_str());
-        out.tests.push_back(buf);
+                      s.cameras[j].name.c_str(), s.cameras[0].name.c_str(), g4(r0).c_str());
+        tests.push_back(buf);
         if (bd != 0 && bn >= 6 && br < 0.3 * r0) {
             std::snprintf(buf, sizeof buf,
                           "%s: its frames are out of step with %s's by %ld: the image it lists as frame k "
@@ -379,12 +421,24 @@ WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs>
                           "cameras fit %s mm rms that way, %s mm as listed): check the cameras' "
                           "synchronisation, or the images listed for %s",
                           s.cameras[j].name.c_str(), s.cameras[0].name.c_str(), std::labs(bd),
-                          s.cameras[0].name.c_str(), -bd, g(br).c_str(), g(r0).c_str(),
+                          s.cameras[0].name.c_str(), -bd, g4(br).c_str(), g4(r0).c_str(),
                           s.cameras[j].name.c_str());
-            out.cause = buf;
-            return out;
+            return buf;
         }
     }
+    return {};
+}
+
+} // namespace
+
+WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs)
+{
+    WandStartCheck out;
+    if (s.wand.balls.size() != 2) return out;
+    const StartFits sf(s, obs, out.tests);
+    out.cause = length_or_radius_cause(sf);
+    if (out.cause.empty()) out.cause = f_guess_cause(sf);
+    if (out.cause.empty()) out.cause = out_of_step_cause(sf, out.tests);
     return out;
 }
 

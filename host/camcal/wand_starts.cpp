@@ -256,6 +256,9 @@ void WandSolve::name_by_radii()
         }
 }
 
+// The rig's start: each camera's f (from the bar's length or the absolute conic), the sightings' centres,
+// the cameras' poses chained from camera 0, the bars, and the stage. Over 80 lines on purpose: the steps in
+// order, each on the last one's results. Returns the notes on how each camera started.
 std::string WandSolve::start(bool iac_first)
 {
     std::string note;
@@ -273,15 +276,13 @@ std::string WandSolve::start(bool iac_first)
         char buf[300];
         if (iac_first && iac.ok) {
             f = iac.cam.fx;
-            std::snprintf(
-                buf, sizeof buf,
-                "%s: f %.1f px from the absolute conic (the bar's length gave %.1f px, from which "
-                "the solve fitted worse)",
-                c.name.c_str(), f, fl);
+            std::snprintf(buf, sizeof buf,
+                          "%s: f %.1f px from the absolute conic (the bar's length gave %.1f px, from which "
+                          "the solve fitted worse)",
+                          c.name.c_str(), f, fl);
             how = buf;
         } else if (fl > 0) {
-            std::snprintf(buf, sizeof buf,
-                          "%s: f %.1f px and k1 %.2f from the bar's length over %d frames%s",
+            std::snprintf(buf, sizeof buf, "%s: f %.1f px and k1 %.2f from the bar's length over %d frames%s",
                           c.name.c_str(), fl, k1, used, iac.ok ? "" : " (the absolute conic gave none)");
             cams[i].d[0] = k1;
             how = buf;
@@ -300,10 +301,9 @@ std::string WandSolve::start(bool iac_first)
                           c.name.c_str(), f);
             how = buf;
         } else
-            input_error(c.name,
-                        "no start: fewer than 5 frames show the whole bar, the absolute conic gives "
-                        "none (" +
-                            iac.why + "), and WAND.json gives no f_guess");
+            input_error(c.name, "no start: fewer than 5 frames show the whole bar, the absolute conic gives "
+                                "none (" +
+                                    iac.why + "), and WAND.json gives no f_guess");
         cams[i].in[0] = cams[i].in[1] = f;
         cams[i].in[2] = (c.width - 1) / 2.0;
         cams[i].in[3] = (c.height - 1) / 2.0;
@@ -327,8 +327,7 @@ std::string WandSolve::start(bool iac_first)
     start_cams = cams;
     name_by_radii();
     // each named sighting's centre in its camera, mm
-    std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>>
-        cen; // (frame, ball) -> cam -> C
+    std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> cen; // (frame, ball) -> cam -> C
     for (size_t k = 0; k < obs.size(); k++) {
         if (obs[k].ball < 0) continue;
         Eigen::Vector3d C;
@@ -372,9 +371,8 @@ std::string WandSolve::start(bool iac_first)
                     b.push_back(e.second.at(bj));
                 }
         if (a.size() < 4)
-            input_error(s.cameras[bj].name,
-                        "shares fewer than 4 frames of the whole bar with the cameras "
-                        "already placed: it cannot be placed in the rig");
+            input_error(s.cameras[bj].name, "shares fewer than 4 frames of the whole bar with the cameras "
+                                            "already placed: it cannot be placed in the rig");
         const RigidMotion m = fit_rigid_motion(a, b);
         const Eigen::Matrix3d &R = m.R;
         const Eigen::Vector3d &t = m.t;
@@ -392,7 +390,8 @@ std::string WandSolve::start(bool iac_first)
         if (stage_dlt.empty())
             input_error(s.path, "the stage positions need 6 or more images in one camera for a start");
         const size_t i = stage_dlt[0].first;
-        const Eigen::Matrix3d Rsi = rotation_matrix(stage_dlt[0].second.first.data()), Ri = rotation_matrix(cams[i].aa);
+        const Eigen::Matrix3d Rsi = rotation_matrix(stage_dlt[0].second.first.data()),
+                              Ri = rotation_matrix(cams[i].aa);
         const Eigen::Vector3d tsi(stage_dlt[0].second.second[0], stage_dlt[0].second.second[1],
                                   stage_dlt[0].second.second[2]),
             ti(cams[i].t[0], cams[i].t[1], cams[i].t[2]);
@@ -431,7 +430,8 @@ void WandSolve::consistent_ends(std::map<std::pair<size_t, size_t>, std::map<siz
     }
 }
 
-void WandSolve::init_bar(size_t f, const std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> &cen)
+void WandSolve::init_bar(size_t f,
+                         const std::map<std::pair<size_t, size_t>, std::map<size_t, Eigen::Vector3d>> &cen)
 {
     const size_t nb = s.wand.balls.size();
     std::vector<Eigen::Vector3d> W(nb, Eigen::Vector3d::Zero());
@@ -502,13 +502,12 @@ int WandSolve::rename_by_projection()
                 const int was = obs[k].ball;
                 if (now != was) {
                     changed++;
-                    obs_why[k] = now < 0
-                                     ? "near none of the bar's predicted balls: a stray sphere, not used"
-                                 : was < 0 ? "named " + s.wand.balls[size_t(now)].name +
-                                                 " by the first solve's projection"
-                                           : "renamed " + s.wand.balls[size_t(was)].name + " -> " +
-                                                 s.wand.balls[size_t(now)].name +
-                                                 " by the first solve's projection";
+                    obs_why[k] =
+                        now < 0 ? "near none of the bar's predicted balls: a stray sphere, not used"
+                        : was < 0
+                            ? "named " + s.wand.balls[size_t(now)].name + " by the first solve's projection"
+                            : "renamed " + s.wand.balls[size_t(was)].name + " -> " +
+                                  s.wand.balls[size_t(now)].name + " by the first solve's projection";
                 }
                 obs[k].ball = now;
                 if (!obs_rejected_[k]) use[k] = now >= 0;

@@ -156,6 +156,7 @@ int cmd_board_trigger(const BoardOpts &o)
     return 0;
 }
 
+// Over 80 lines: one loop over the board's RESULT and LOG frames with its counters and the table they feed.
 int cmd_board_stream(const BoardOpts &o)
 {
     BoardClient c = connect_board(o.device);

@@ -24,6 +24,7 @@ BoardOpts &board_command(CLI::App *c, Run &run, int (*body)(const BoardOpts &))
 
 } // namespace
 
+// A table, over 80 lines by design: one statement per option of nine commands, in --help's order.
 void add_board_commands(CLI::App *board, Run &run)
 {
     board_command(

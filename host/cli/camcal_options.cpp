@@ -65,6 +65,7 @@ void add_wand_spec(CLI::App *app, WandSimSpec &ws)
 } // namespace
 
 // sphere calibrate-camera, rig-simulate, rig-study: cameras from spheres (docs/camcal.md)
+// A table, over 80 lines by design: one statement per option of six commands, in --help's order.
 void add_camcal_commands(CLI::App *sphere, Run &run)
 {
     auto *ccal = sphere->add_subcommand(

@@ -1,10 +1,12 @@
-// `ballcal sphere detect --device aravis:ID`: sphere centres from an area-scan camera as its frames arrive,
-// and `ballcal sphere cameras`: the cameras Aravis sees.
+// `ballcal sphere detect --device aravis:ID`: sphere centres from an area-scan
+// camera as its frames arrive, and `ballcal sphere cameras`: the cameras Aravis
+// sees.
 //
-// The queue between the camera and the measurement is the stream's buffer pool (--queue buffers): the
-// camera's stream thread fills free buffers, this thread measures the oldest full one and gives it back.
-// A frame that finds no free buffer is lost in the stream (Aravis counts an underrun) and shows as a gap in
-// the frame ids: both are counted and reported, never hidden.
+// The queue between the camera and the measurement is the stream's buffer pool
+// (--queue buffers): the camera's stream thread fills free buffers, this thread
+// measures the oldest full one and gives it back. A frame that finds no free
+// buffer is lost in the stream (Aravis counts an underrun) and shows as a gap
+// in the frame ids: both are counted and reported, never hidden.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -20,10 +22,10 @@
 #include "cli/commands.h"
 #include "common/aravis_util.h"
 #include "common/image_io.h"
+#include "common/printable.h"
 #include "common/progress.h"
 #include "linescan/acquire.h"
 #include "sphere/detector.h"
-#include "common/printable.h"
 
 namespace ballcal::cli
 {
@@ -33,8 +35,9 @@ using nlohmann::json;
 namespace
 {
 
-// What the in-process fake camera shows: the images in turn, one per filled buffer. Each buffer's image
-// is remembered, so a record can name the file the frame was made from.
+// What the in-process fake camera shows: the images in turn, one per filled
+// buffer. Each buffer's image is remembered, so a record can name the file the
+// frame was made from.
 struct FakeCycle {
     std::vector<FakeSource> src;
     std::vector<std::string> names;
@@ -68,45 +71,44 @@ ArvPixelFormat format_code(const std::string &pf)
                             : ARV_PIXEL_FORMAT_MONO_16;
 }
 
-} // namespace
-
-int cmd_detect_live(const DetectOpts &o)
+// The images --inject names (a file, or a folder's images in turn), all of one
+// size, for the fake to show.
+void load_injected(const std::string &inject, FakeCycle &fc)
 {
-    if (!o.images.empty())
-        throw UsageError("sphere detect: give IMAGE files or --device, not both (" + o.images.front() + ")");
-    if (o.device.rfind("aravis:", 0) != 0 || o.device.size() <= 7)
-        throw UsageError("--device '" + o.device +
-                         "': expected aravis:ID (an Aravis camera id; `ballcal sphere cameras` lists them)");
-    if (!o.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
-    const std::string id = o.device.substr(7);
-    if (!o.inject.empty() && !arv::is_fake_id(id))
-        throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + o.device);
-    const auto cfg = make_detect_config(o.s);
-    Detector det(cfg);
-
-    FakeCycle fc;
-    if (!o.inject.empty()) {
-        std::error_code ec;
-        const std::vector<std::string> files = std::filesystem::is_directory(o.inject, ec)
-                                                   ? list_images(o.inject)
-                                                   : std::vector<std::string>{o.inject};
-        for (const auto &f : files) {
-            FakeSource s;
-            s.image = load_image(f);
-            if (!fc.src.empty() &&
-                (s.image.width != fc.src[0].image.width || s.image.height != fc.src[0].image.height))
-                throw std::runtime_error(f + ": " + std::to_string(s.image.width) + "x" +
-                                         std::to_string(s.image.height) + ", not the " +
-                                         std::to_string(fc.src[0].image.width) + "x" +
-                                         std::to_string(fc.src[0].image.height) + " of " + files[0]);
-            fc.src.push_back(std::move(s));
-            fc.names.push_back(f);
-        }
+    std::error_code ec;
+    const std::vector<std::string> files =
+        std::filesystem::is_directory(inject, ec) ? list_images(inject) : std::vector<std::string>{inject};
+    for (const auto &f : files) {
+        FakeSource s;
+        s.image = load_image(f);
+        if (!fc.src.empty() &&
+            (s.image.width != fc.src[0].image.width || s.image.height != fc.src[0].image.height))
+            throw std::runtime_error(f + ": " + std::to_string(s.image.width) + "x" +
+                                     std::to_string(s.image.height) + ", not the " +
+                                     std::to_string(fc.src[0].image.width) + "x" +
+                                     std::to_string(fc.src[0].image.height) + " of " + files[0]);
+        fc.src.push_back(std::move(s));
+        fc.names.push_back(f);
     }
+}
 
-    std::string protocol;
-    arv::GPtr<ArvCamera> cam = arv::open_camera(id, protocol);
-    ArvCamera *c = cam.get();
+// The camera streaming as asked: the whole sensor (or the injected frames' size
+// on the fake) at the pixel format, exposure and rate given, free-running,
+// --queue buffers in its pool.
+struct LiveStream {
+    std::string id, protocol;
+    arv::GPtr<ArvCamera> cam;
+    arv::GPtr<ArvStream> stream;
+    gint w = 0, h = 0;
+    guint payload = 0;
+    double rate = 0; // the camera's frame rate, Hz (0: it has none)
+};
+
+void start_stream(const DetectOpts &o, FakeCycle &fc, LiveStream &ls)
+{
+    const std::string &id = ls.id;
+    ls.cam = arv::open_camera(id, ls.protocol);
+    ArvCamera *c = ls.cam.get();
     GError *e = nullptr;
     if (!fc.src.empty()) {
         ArvDevice *dev = arv_camera_get_device(c);
@@ -114,16 +116,15 @@ int cmd_detect_live(const DetectOpts &o)
         arv_fake_camera_set_fill_pattern(arv_fake_device_get_fake_camera(ARV_FAKE_DEVICE(dev)), fill_cycle,
                                          &fc);
     }
-    // The whole sensor, or the injected frames' size on the fake.
     gint sw = 0, sh = 0;
     arv_camera_get_sensor_size(c, &sw, &sh, &e);
     arv::check(e, id, "reading the sensor size");
-    const gint w = fc.src.empty() ? sw : gint(fc.src[0].image.width),
-               h = fc.src.empty() ? sh : gint(fc.src[0].image.height);
+    ls.w = fc.src.empty() ? sw : gint(fc.src[0].image.width);
+    ls.h = fc.src.empty() ? sh : gint(fc.src[0].image.height);
     arv_camera_set_pixel_format(c, format_code(o.pixel_format), &e);
     arv::check(e, id, "setting PixelFormat " + o.pixel_format);
-    arv_camera_set_region(c, 0, 0, w, h, &e);
-    arv::check(e, id, "setting the region to " + std::to_string(w) + " x " + std::to_string(h));
+    arv_camera_set_region(c, 0, 0, ls.w, ls.h, &e);
+    arv::check(e, id, "setting the region to " + std::to_string(ls.w) + " x " + std::to_string(ls.h));
     if (o.exposure_us > 0) {
         arv_camera_set_exposure_time(c, o.exposure_us, &e);
         arv::check(e, id, "setting the exposure to " + std::to_string(o.exposure_us) + " us");
@@ -134,55 +135,126 @@ int cmd_detect_live(const DetectOpts &o)
     }
     arv_camera_clear_triggers(c, &e);
     arv::check(e, id, "clearing the triggers (free run)");
-    const double rate =
-        arv_camera_is_frame_rate_available(c, nullptr) ? arv_camera_get_frame_rate(c, nullptr) : 0;
+    ls.rate = arv_camera_is_frame_rate_available(c, nullptr) ? arv_camera_get_frame_rate(c, nullptr) : 0;
     if (arv_camera_is_gv_device(c))
         arv_camera_gv_set_stream_options(c, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
-    const guint payload = arv_camera_get_payload(c, &e);
+    ls.payload = arv_camera_get_payload(c, &e);
     arv::check(e, id, "reading the payload size");
-    fc.capacity = payload;
-    arv::GPtr<ArvStream> stream(arv_camera_create_stream(c, nullptr, nullptr, &e));
+    fc.capacity = ls.payload;
+    ls.stream.reset(arv_camera_create_stream(c, nullptr, nullptr, &e));
     arv::check(e, id, "creating the stream");
-    if (!stream) throw LinkError(id + ": cannot create a stream");
-    for (int i = 0; i < o.queue; i++) arv_stream_push_buffer(stream.get(), arv_buffer_new(payload, nullptr));
+    if (!ls.stream) throw LinkError(id + ": cannot create a stream");
+    for (int i = 0; i < o.queue; i++)
+        arv_stream_push_buffer(ls.stream.get(), arv_buffer_new(ls.payload, nullptr));
     arv_camera_set_acquisition_mode(c, ARV_ACQUISITION_MODE_CONTINUOUS, &e);
     arv::check(e, id, "setting continuous acquisition");
     arv_camera_start_acquisition(c, &e);
     arv::check(e, id, "starting the acquisition");
+}
 
+// What a live run saw, for its last line.
+struct LiveCounts {
+    int measured = 0, incomplete = 0, wrong = 0;
+    uint64_t first_id = 0, last_id = 0, gaps = 0;
+};
+
+// The run's last line, on stderr so that stdout stays one record per frame. A
+// frame lost for want of a free buffer shows as an underrun, and on a camera
+// that numbers its frames also as a gap in the ids (the in-process fake does
+// not number the frames it could not deliver): the larger of the two is what
+// was lost.
+void print_live_summary(const DetectOpts &o, const LiveStream &ls, const LiveCounts &n, double secs,
+                        guint64 failures, guint64 underruns)
+{
+    const uint64_t dropped = std::max<uint64_t>(n.gaps, underruns);
+    const json sum = {{"device", o.device},
+                      {"protocol", ls.protocol},
+                      {"width", ls.w},
+                      {"height", ls.h},
+                      {"pixel_format", o.pixel_format},
+                      {"frame_rate_hz", ls.rate},
+                      {"measured", n.measured},
+                      {"frame_ids", {n.first_id, n.last_id}},
+                      {"dropped", dropped},
+                      {"frame_id_gaps", n.gaps},
+                      {"underruns", underruns},
+                      {"incomplete", n.incomplete + int(failures)},
+                      {"wrong_format", n.wrong},
+                      {"seconds", secs},
+                      {"measured_fps", secs > 0 ? n.measured / secs : 0.0}};
+    if (o.json_out)
+        std::cerr << sum.dump() << "\n";
+    else
+        std::fprintf(stderr,
+                     "live: %s (%s) %dx%d %s at %.1f Hz: %d frames measured in "
+                     "%.2f s (%.1f fps), %llu dropped "
+                     "(%llu frame-id gaps, %llu stream underruns), %d incomplete\n",
+                     o.device.c_str(), ls.protocol.c_str(), ls.w, ls.h, o.pixel_format.c_str(), ls.rate,
+                     n.measured, secs, secs > 0 ? n.measured / secs : 0.0, (unsigned long long)dropped,
+                     (unsigned long long)n.gaps, (unsigned long long)underruns, n.incomplete + int(failures));
+}
+
+} // namespace
+
+// One function over 80 lines on purpose: the acquisition loop pops each buffer,
+// checks it, measures it and gives it back to the stream's pool in one place,
+// so that no path (an incomplete buffer, a wrong format, a frame the
+// measurement refuses) can keep a buffer from the camera.
+int cmd_detect_live(const DetectOpts &o)
+{
+    if (!o.images.empty())
+        throw UsageError("sphere detect: give IMAGE files or --device, not both (" + o.images.front() + ")");
+    if (o.device.rfind("aravis:", 0) != 0 || o.device.size() <= 7)
+        throw UsageError("--device '" + o.device +
+                         "': expected aravis:ID (an Aravis camera id; `ballcal "
+                         "sphere cameras` lists them)");
+    if (!o.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
+    LiveStream ls;
+    ls.id = o.device.substr(7);
+    const std::string &id = ls.id;
+    if (!o.inject.empty() && !arv::is_fake_id(id))
+        throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + o.device);
+    const auto cfg = make_detect_config(o.s);
+    Detector det(cfg);
+    FakeCycle fc;
+    if (!o.inject.empty()) load_injected(o.inject, fc);
+    start_stream(o, fc, ls);
+    ArvCamera *c = ls.cam.get();
+    ArvStream *stream = ls.stream.get();
+    const gint w = ls.w, h = ls.h;
     const int bits = format_bits(o.pixel_format);
     const size_t bpp = bits > 8 ? 2 : 1;
     Progress prog("sphere detect " + o.device, size_t(o.frames), !o.quiet);
-    int measured = 0, incomplete = 0, wrong = 0, rc = EXIT_OK_;
-    uint64_t first_id = 0, last_id = 0, gaps = 0;
+    LiveCounts n;
+    int rc = EXIT_OK_;
     const auto t0 = std::chrono::steady_clock::now();
-    while (measured < o.frames) {
-        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream.get(), guint64(o.timeout_ms) * 1000);
+    while (n.measured < o.frames) {
+        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream, guint64(o.timeout_ms) * 1000);
         if (!b) {
             arv_camera_stop_acquisition(c, nullptr);
             throw LinkError(id + ": no frame within " + std::to_string(o.timeout_ms) + " ms after " +
-                            std::to_string(measured) +
+                            std::to_string(n.measured) +
                             " frames (check the trigger mode, the cable, the frame rate)");
         }
         if (arv_buffer_get_status(b) != ARV_BUFFER_STATUS_SUCCESS ||
             arv_buffer_get_payload_type(b) != ARV_BUFFER_PAYLOAD_TYPE_IMAGE) {
-            incomplete++;
-            arv_stream_push_buffer(stream.get(), b);
+            n.incomplete++;
+            arv_stream_push_buffer(stream, b);
             continue;
         }
         const uint64_t fid = arv_buffer_get_frame_id(b);
-        if (measured > 0 && fid > last_id + 1) gaps += fid - last_id - 1;
-        if (measured == 0) first_id = fid;
-        last_id = fid;
+        if (n.measured > 0 && fid > n.last_id + 1) n.gaps += fid - n.last_id - 1;
+        if (n.measured == 0) n.first_id = fid;
+        n.last_id = fid;
         size_t size = 0;
-        const uint8_t *data = arv::image_bytes(b, &size, payload);
+        const uint8_t *data = arv::image_bytes(b, &size, ls.payload);
         const gint bw = arv_buffer_get_image_width(b), bh = arv_buffer_get_image_height(b);
         const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(b);
         if (!data || bw != w || bh != h || pf != format_code(o.pixel_format) ||
             size < size_t(bw) * size_t(bh) * bpp) {
-            wrong++;
-            arv_stream_push_buffer(stream.get(), b);
-            if (wrong > 3) {
+            n.wrong++;
+            arv_stream_push_buffer(stream, b);
+            if (n.wrong > 3) {
                 arv_camera_stop_acquisition(c, nullptr);
                 throw LinkError(id + ": frames arrive as " + std::to_string(bw) + " x " + std::to_string(bh) +
                                 ", not the " + std::to_string(w) + " x " + std::to_string(h) + " " +
@@ -195,8 +267,9 @@ int cmd_detect_live(const DetectOpts &o)
         f.width = uint32_t(bw);
         f.height = uint32_t(bh);
         f.stride = uint32_t(size_t(bw) * bpp);
-        // Mono10/12 hold their own depth; Mono16 is often 12 or 14-bit data: as for 16-bit files, the
-        // bit length of the frame's largest pixel unless --bits says
+        // Mono10/12 hold their own depth; Mono16 is often 12 or 14-bit data: as for
+        // 16-bit files, the bit length of the frame's largest pixel unless --bits
+        // says
         f.bits = uint8_t(bits == 16 && !o.s.bits ? significant_bits(reinterpret_cast<const uint16_t *>(data),
                                                                     f.width, f.height, f.stride)
                          : bits == 16            ? o.s.bits
@@ -213,59 +286,31 @@ int cmd_detect_live(const DetectOpts &o)
             r.record["frame_id"] = fid;
             r.record["timestamp_ns"] = arv_buffer_get_timestamp(b);
             if (!shown.empty()) r.record["injected"] = shown;
-            arv_stream_push_buffer(stream.get(), b);
+            arv_stream_push_buffer(stream, b);
             if (o.json_out)
                 std::cout << record_dump(r.record) << "\n";
             else
                 std::printf("%s: %zu spheres, threshold %u\n", printable(name).c_str(), r.fo.spheres.size(),
                             r.fo.threshold);
-            for (const auto &n : r.notes) std::fprintf(stderr, "ballcal: %s\n", n.c_str());
+            for (const auto &note : r.notes) std::fprintf(stderr, "ballcal: %s\n", note.c_str());
         } catch (const std::exception &x) {
-            arv_stream_push_buffer(stream.get(), b);
+            arv_stream_push_buffer(stream, b);
             std::fprintf(stderr, "ballcal: %s: %s\n", printable(name).c_str(),
                          printable(x.what(), false).c_str());
             rc = EXIT_INPUT;
         }
-        measured++;
-        prog.update(size_t(measured));
+        n.measured++;
+        prog.update(size_t(n.measured));
     }
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    GError *e = nullptr;
     arv_camera_stop_acquisition(c, &e);
     arv::check(e, id, "stopping the acquisition");
     guint64 completed = 0, failures = 0, underruns = 0;
-    arv_stream_get_statistics(stream.get(), &completed, &failures, &underruns);
+    arv_stream_get_statistics(stream, &completed, &failures, &underruns);
     prog.done();
     std::fflush(stdout);
-    // the last line: what the run saw, on stderr so that stdout stays one record per frame
-    // A frame lost for want of a free buffer shows as an underrun, and on a camera that numbers its
-    // frames also as a gap in the ids (the in-process fake does not number the frames it could not
-    // deliver): the larger of the two is what was lost.
-    const uint64_t dropped = std::max<uint64_t>(gaps, underruns);
-    const json sum = {{"device", o.device},
-                      {"protocol", protocol},
-                      {"width", w},
-                      {"height", h},
-                      {"pixel_format", o.pixel_format},
-                      {"frame_rate_hz", rate},
-                      {"measured", measured},
-                      {"frame_ids", {first_id, last_id}},
-                      {"dropped", dropped},
-                      {"frame_id_gaps", gaps},
-                      {"underruns", underruns},
-                      {"incomplete", incomplete + int(failures)},
-                      {"wrong_format", wrong},
-                      {"seconds", secs},
-                      {"measured_fps", secs > 0 ? measured / secs : 0.0}};
-    if (o.json_out)
-        std::cerr << sum.dump() << "\n";
-    else
-        std::fprintf(
-            stderr,
-            "live: %s (%s) %dx%d %s at %.1f Hz: %d frames measured in %.2f s (%.1f fps), %llu dropped "
-            "(%llu frame-id gaps, %llu stream underruns), %d incomplete\n",
-            o.device.c_str(), protocol.c_str(), w, h, o.pixel_format.c_str(), rate, measured, secs,
-            secs > 0 ? measured / secs : 0.0, (unsigned long long)dropped, (unsigned long long)gaps,
-            (unsigned long long)underruns, incomplete + int(failures));
+    print_live_summary(o, ls, n, secs, failures, underruns);
     return rc;
 }
 

@@ -13,6 +13,7 @@ namespace
 {
 
 // sphere detect
+// A table, over 80 lines by design: one statement per option, in --help's order.
 void add_detect(CLI::App *sphere, Run &run)
 {
     auto *det = sphere->add_subcommand(

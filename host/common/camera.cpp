@@ -79,6 +79,7 @@ static bool is_plain_text(const std::string &t)
     return true;
 }
 
+// Over 80 lines: one pass over the lines with the state of an open matrix or list between them.
 static void check_yaml_subset(const std::string &text, const std::string &path)
 {
     std::istringstream in(text);

@@ -27,10 +27,11 @@ struct ErrorStats {
     double rms(double none = NAN) const { return n ? std::sqrt(sum2 / n) : none; }
 };
 
-// The median of v (taken by value: nth_element reorders it); NAN when v is empty.
-inline double median(std::vector<double> v)
+// The upper median of v (element n/2 in order; taken by value: nth_element reorders it); `none` when v is
+// empty (NAN, or 0 where a robust scale feeds a bound that must stay a number).
+inline double median(std::vector<double> v, double none = NAN)
 {
-    if (v.empty()) return NAN;
+    if (v.empty()) return none;
     std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
     return v[v.size() / 2];
 }

@@ -462,6 +462,8 @@ void save_camera(const std::string &path, const DoubleArray &k, const DoubleArra
 
 } // namespace
 
+// The module's table of functions and classes, over 80 lines by design: one binding per entry of
+// docs/library.md, in its order.
 PYBIND11_MODULE(ballcal, m)
 {
     m.doc() =
@@ -491,7 +493,8 @@ PYBIND11_MODULE(ballcal, m)
              py::arg("wand") = "",
              "sphere detect's options by the C API's names: camera (CAM.yaml), params (PARAMS.json), "
              "correction (exact | poly | none), engine (fixed | float), polarity (auto | bright | dark), "
-             "refine (auto: with a camera, the spheres the core flags shaded, model_mismatch or imprecise refined "
+             "refine (auto: with a camera, the spheres the core flags shaded, model_mismatch or imprecise "
+             "refined "
              "photometrically, else the core's answer | none | photometric: every sphere), radius_mm "
              "(0..10000, 0: no 3D centre), bits (8..16, 0: from "
              "the data), min_contrast (0..255 DN at 8-bit scale, None: the params'), wand (WAND.json: "
@@ -583,10 +586,12 @@ PYBIND11_MODULE(ballcal, m)
         "spheres that do not determine a camera, raise RuntimeError naming them.");
     m.def(
         "calibrate_wand",
-        [](const std::string &wand, const std::string &out, const std::string &truth, const std::string &stage,
-           const std::optional<std::vector<int>> &axis, bool compare_centres, double max_rms_px) {
+        [](const std::string &wand, const std::string &out, const std::string &truth,
+           const std::string &stage, const std::optional<std::vector<int>> &axis, bool compare_centres,
+           double max_rms_px) {
             check_range(max_rms_px, 1e-3, 1e3, "max_rms_px", "0.001..1000");
-            if (axis && axis->size() != 2) throw ballcal::UsageError("axis must be two frame numbers (F1, F2)");
+            if (axis && axis->size() != 2)
+                throw ballcal::UsageError("axis must be two frame numbers (F1, F2)");
             ballcal::WandCalibrationOptions o;
             o.wand = wand;
             o.truth = truth;
@@ -602,14 +607,17 @@ PYBIND11_MODULE(ballcal, m)
         },
         py::arg("wand"), py::arg("out") = "", py::arg("truth") = "", py::arg("stage") = "",
         py::arg("axis") = py::none(), py::arg("compare_centres") = false, py::arg("max_rms_px") = 0.5,
-        "`ballcal sphere calibrate-wand WAND.json` (docs/camcal.md, Wand sessions): the rig from a wand waved "
+        "`ballcal sphere calibrate-wand WAND.json` (docs/camcal.md, Wand sessions): the rig from a wand "
+        "waved "
         "by hand; returns calibration.json's content as a dict. out, truth and max_rms_px as for "
         "calibrate_camera; stage: a RIG.json of stage-known positions solved with it (a mixed rig); axis: "
-        "(F1, F2), the axis frame from two frames of the solve; compare_centres: the anchor method beside it.");
+        "(F1, F2), the axis frame from two frames of the solve; compare_centres: the anchor method beside "
+        "it.");
     m.def(
         "calibrate_linescan",
-        [](const std::string &frames, const std::string &out, const std::string &plot, const std::string &features,
-           const std::string &distortion, double max_rms_px, double max_rejected) {
+        [](const std::string &frames, const std::string &out, const std::string &plot,
+           const std::string &features, const std::string &distortion, double max_rms_px,
+           double max_rejected) {
             if (features != "exact" && features != "paper")
                 throw ballcal::UsageError("features must be exact or paper");
             if (distortion != "none" && distortion != "radial" && distortion != "paper")
@@ -621,12 +629,15 @@ PYBIND11_MODULE(ballcal, m)
             o.distortion = distortion;
             o.max_rms_px = max_rms_px;
             o.max_rejected_share = max_rejected;
-            return without_gil(
-                [&] { return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out, plot); });
+            return without_gil([&] {
+                return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out,
+                                                            plot);
+            });
         },
         py::arg("frames"), py::arg("out") = "", py::arg("plot") = "", py::arg("features") = "exact",
         py::arg("distortion") = "radial", py::arg("max_rms_px") = 0.5, py::arg("max_rejected") = 0.2,
-        "`ballcal linescan calibrate FRAMES.json` (docs/linescan.md): the line camera from a stripe pattern at "
+        "`ballcal linescan calibrate FRAMES.json` (docs/linescan.md): the line camera from a stripe pattern "
+        "at "
         "stage poses; returns what --json prints (the model, its 1 sigma, the warnings, the DLT's rank) as a "
         "dict. out: MODEL.json to write (whole or not at all); plot: the uncertainty PNG.");
 }

@@ -214,6 +214,7 @@ std::vector<Pair> offset_pass(const std::vector<Pair> &pairs, const PolyFitLimit
 // that many outliers cannot pull, unlike the least-squares fit the leave-one-out step uses. With a fifth of
 // the pairs bad, a subset is clean with probability 0.8^8 = 0.17, so 300 miss one with probability 1e-24.
 // A pair over 0.3 px and 8 robust sigmas from the reweighted fit is left out (into rep.rejected).
+// Over 80 lines: the subsets, the reweighted fit and the rejection work on one set of residual arrays.
 std::vector<Pair> lmeds_pass(const std::vector<Pair> &use, double u0, double v0, PolyFitReport &rep)
 {
     if (use.size() < 10) return use;

@@ -345,7 +345,8 @@ static void state_unrefined(const DetectConfig &c, FrameReport &r)
         const double sigma = cov_sigma_max(s.center_cov);
         if (k < r.photo.size() && r.photo[k].ok && r.photo[k].shift_px > kDisagreeSigma * sigma) {
             char buf[160];
-            std::snprintf(buf, sizeof buf, "; its fit moved the centre %.3f px, %.1f times the kept centre's 1 sigma",
+            std::snprintf(buf, sizeof buf,
+                          "; its fit moved the centre %.3f px, %.1f times the kept centre's 1 sigma",
                           r.photo[k].shift_px, r.photo[k].shift_px / sigma);
             s.photo_why += buf;
             continue;
@@ -495,8 +496,8 @@ FrameReport Detector::report(const std::string &name, uint32_t w, uint32_t h, ui
             if (!fo.spheres[k].photo_why.empty()) sj["photometric"]["why"] = fo.spheres[k].photo_why;
         }
         if (fo.spheres[k].flags & ~BC_FLAGS_INFO) {
-            std::vector<std::string> why = flag_reasons(fo.spheres[k], fo.min_contrast,
-                                                        c.settings.engine == "fixed" ? &bp : nullptr);
+            std::vector<std::string> why =
+                flag_reasons(fo.spheres[k], fo.min_contrast, c.settings.engine == "fixed" ? &bp : nullptr);
             if (!fo.spheres[k].photo_why.empty()) why.push_back(fo.spheres[k].photo_why);
             j["rejected"].push_back({{"sphere", k},
                                      {"u", record_value(fo.spheres[k].u)},

@@ -12,15 +12,15 @@
 namespace ballcal
 {
 using detail::EdgeD;
-using detail::ray_edge_d;
 using detail::levels_d;
+using detail::ray_edge_d;
 using detail::self_check_d;
 using detail::shading_d;
 
 std::vector<std::string> flag_names(uint32_t f)
 {
-    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast",  "partial_arc",
-                                               "poor_fit",  "few_points", "saturated",     "no_center",
+    static const char *names[BC_FLAG_COUNT] = {"truncated", "merged",     "low_contrast",   "partial_arc",
+                                               "poor_fit",  "few_points", "saturated",      "no_center",
                                                "occluded",  "shaded",     "model_mismatch", "imprecise"};
     std::vector<std::string> out;
     for (int i = 0; i < BC_FLAG_COUNT; i++)
@@ -47,23 +47,28 @@ std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, cons
     if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
     if (f & BC_FLAG_NO_CENTER) {
         // the core's NORM_LIMIT (bc_fit.c): the outline's extreme on the normalised plane, before the lens
-        const bool wide = fixed && fixed->has_camera &&
-                          (std::fabs(s.ecx - fixed->cam.cx / 65536.0) + s.ea > 1.5 * fixed->cam.fx / 65536.0 ||
-                           std::fabs(s.ecy - fixed->cam.cy / 65536.0) + s.ea > 1.5 * fixed->cam.fy / 65536.0);
-        r.push_back(wide ? "no_center: the outline reaches beyond the fixed-point core's field (|x|, |y| <= 1.5 "
-                           "on the normalised plane: 56 deg off the axis per axis); --engine float measures it"
-                         : "no_center: the outline fit was refused");
+        const bool wide =
+            fixed && fixed->has_camera &&
+            (std::fabs(s.ecx - fixed->cam.cx / 65536.0) + s.ea > 1.5 * fixed->cam.fx / 65536.0 ||
+             std::fabs(s.ecy - fixed->cam.cy / 65536.0) + s.ea > 1.5 * fixed->cam.fy / 65536.0);
+        r.push_back(
+            wide ? "no_center: the outline reaches beyond the fixed-point core's field (|x|, |y| <= 1.5 "
+                   "on the normalised plane: 56 deg off the axis per axis); --engine float measures it"
+                 : "no_center: the outline fit was refused");
     }
     if (f & BC_FLAG_SHADED)
-        r.push_back("shaded: the edge's interior rise changes around the outline, or its outlines at 20 % and 80 % "
-                    "of the contrast are not concentric (a lamp's shading pulls the outline); light from behind, or let the host refine it (a camera, and refine auto or "
-                    "photometric)");
+        r.push_back(
+            "shaded: the edge's interior rise changes around the outline, or its outlines at 20 % and 80 % "
+            "of the contrast are not concentric (a lamp's shading pulls the outline); light from behind, or "
+            "let the host refine it (a camera, and refine auto or "
+            "photometric)");
     if (f & BC_FLAG_MODEL_MISMATCH)
         r.push_back("model_mismatch: the pixels fit worse than their noise explains");
     if (f & BC_FLAG_IMPRECISE)
-        r.push_back("imprecise: the centre's 1 sigma exceeds 0.005 px, so the core cannot trust it to 0.02 px "
-                    "(a small, dim or blurred sphere); --refine auto refines it, or states its 1 sigma "
-                    "with the shading its test cannot exclude");
+        r.push_back(
+            "imprecise: the centre's 1 sigma exceeds 0.005 px, so the core cannot trust it to 0.02 px "
+            "(a small, dim or blurred sphere); --refine auto refines it, or states its 1 sigma "
+            "with the shading its test cannot exclude");
     return r;
 }
 
@@ -292,13 +297,6 @@ double cov_sigma_max(const std::array<double, 3> &c)
     return std::sqrt(std::max(0.0, h + d));
 }
 
-double median(std::vector<double> v)
-{
-    if (v.empty()) return 0;
-    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
-    return v[v.size() / 2];
-}
-
 namespace
 {
 // The fit with rejection: up to `passes` fits, each followed by dropping the points over 3.5 robust sigmas
@@ -316,7 +314,7 @@ bool fit_with_rejection(const std::vector<double> &px, const std::vector<double>
         for (size_t i = 0; i < n; i++)
             if (use[i]) ar.push_back(std::fabs(resid[i]));
         if (ar.size() < 5) break;
-        const double thr = std::max(3.5 * 1.4826 * median(ar), 0.1);
+        const double thr = std::max(3.5 * 1.4826 * median(ar, 0), 0.1);
         bool changed = false;
         for (size_t i = 0; i < n; i++)
             if (use[i] && std::fabs(resid[i]) > thr) {
@@ -460,10 +458,10 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         ct.push_back(pts[i].contrast);
         sat += pts[i].sat;
     }
-    const double gmed = median(gr);
+    const double gmed = median(gr, 0);
     for (size_t i = 0; i < n; i++)
         if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
-    s.contrast = int(std::max(0.0, median(ct)) * scale8);
+    s.contrast = int(std::max(0.0, median(ct, 0)) * scale8);
     if (s.contrast < min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
     if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
     EllipseD el{};
@@ -554,7 +552,7 @@ void gate_disc_d(std::vector<EdgeD> &pts, double cx, double cy)
         e.inlier = true;
     }
     const std::vector<double> r2s = r2;
-    const double med = median(r2), mc = median(ct);
+    const double med = median(r2, 0), mc = median(ct, 0);
     for (size_t i = 0; i < pts.size(); i++)
         if (r2s[i] < 0.49 * med || r2s[i] > 1.96 * med || pts[i].contrast * 4 < mc * 3) pts[i].inlier = false;
 }
@@ -599,6 +597,9 @@ int popcount(uint32_t v)
 }
 } // namespace
 
+// The core's per-frame job in double (stages 1-5 of bc_detect_spheres, docs/architecture.md) on the
+// core's own threshold and blobs. Over 80 lines on purpose: the stages in the core's order, so that the
+// differential tests compare them stage by stage.
 FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws)
 {
     FrameOut out;
@@ -661,9 +662,9 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
             t0.flags = b.flags & ~uint32_t(BC_FLAG_MERGED | BC_FLAG_TRUNCATED);
             t0.rays = int(nr);
             int toff = 0;
-            std::vector<EdgeD> pts = collect_d(img, ws, BC_POL_OF(d.polarity), nr, toff, [&](uint32_t k, bc_ray &r) {
-                return bc_ray_setup_out(&f, &ws, &d, k, nr, &r);
-            });
+            std::vector<EdgeD> pts =
+                collect_d(img, ws, BC_POL_OF(d.polarity), nr, toff,
+                          [&](uint32_t k, bc_ray &r) { return bc_ray_setup_out(&f, &ws, &d, k, nr, &r); });
             gate_disc_d(pts, q16(d.cx), q16(d.cy));
             SphereOut t =
                 fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast, t0);

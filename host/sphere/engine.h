@@ -10,6 +10,7 @@
 #include "ballcal/bc_core.h"
 #include "common/camera.h"
 #include "common/image_io.h"
+#include "common/stats.h"
 
 namespace ballcal
 {
@@ -98,7 +99,5 @@ bool center_cov_d(const std::vector<double> &x, const std::vector<double> &y, co
 // The larger eigenvalue's square root of a covariance c_uu, c_uv, c_vv: the 1 sigma along the worst
 // direction.
 double cov_sigma_max(const std::array<double, 3> &c);
-// The upper median (element n/2 in order) of v; 0 for none.
-double median(std::vector<double> v);
 
 } // namespace ballcal

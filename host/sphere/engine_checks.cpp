@@ -95,11 +95,13 @@ void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, doubl
     const double a = sdc / (2 * scc), b = sds / (2 * sss);
     // the residuals' correlation from one pair to the next (neighbouring rays share pixels): the larger of an
     // AR(1) chain's (1 + rho1) / (1 - rho1) and 1 + 2 (rho1 + rho2) times the variance of the mean, capped at
-    // 16, over np - 4 (the third harmonic taken out first: a lamp's width pattern has one); the core's level_var
+    // 16, over np - 4 (the third harmonic taken out first: a lamp's width pattern has one); the core's
+    // level_var
     double lag1 = 0, lag2 = 0, prev = 0, prev2 = 0, s3c = 0, s3s = 0, q3c = 0, q3s = 0;
     for (int k = 0; k < half; k++) {
         if (wr[size_t(k)] < 0 || wr[size_t(k + half)] < 0) continue;
-        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k)));
+        const double d =
+            wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k)));
         s3c += d * std::cos(3 * dir(k));
         s3s += d * std::sin(3 * dir(k));
         q3c += std::cos(3 * dir(k)) * std::cos(3 * dir(k));
@@ -112,7 +114,8 @@ void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, doubl
             have = 0;
             continue;
         }
-        const double d = wr[size_t(k)] - wr[size_t(k + half)] - 2 * (a * std::cos(dir(k)) + b * std::sin(dir(k))) -
+        const double d = wr[size_t(k)] - wr[size_t(k + half)] -
+                         2 * (a * std::cos(dir(k)) + b * std::sin(dir(k))) -
                          (a3 * std::cos(3 * dir(k)) + b3 * std::sin(3 * dir(k)));
         var += d * d;
         if (have >= 1) lag1 += d * prev;
@@ -140,9 +143,9 @@ void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, S
             gr.push_back(pts[i].grad);
         }
     if (dn.size() < 5) return;
-    const double mg = median(gr);
+    const double mg = median(gr, 0);
     if (mg <= 0) return;
-    s.fit_pred = 386.0 / 256.0 * median(dn) / mg;
+    s.fit_pred = 386.0 / 256.0 * median(dn, 0) / mg;
     if (s.fit_rms > 3 * s.fit_pred + 0.03) s.flags |= BC_FLAG_MODEL_MISMATCH;
 }
 

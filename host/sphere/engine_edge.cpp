@@ -43,6 +43,7 @@ double cross_t_d(const std::vector<double> &sm, int j, double level)
 // 7 taps), the 50% crossing between local plateaus on the cubic through
 // four samples (two Newton steps from the linear estimate). One function, as bc_ray_edge is: the differential
 // tests compare the two step for step.
+// (Over 80 lines for that reason.)
 bool ray_edge_d(const Image &img, const bc_ray &r, int pol, EdgeD &e)
 {
     static const double ks[4] = {2044 / 4096.0, 935 / 4096.0, 90 / 4096.0, 2 / 4096.0};

@@ -18,9 +18,9 @@ namespace ballcal
 // the move brings the refined centres beyond 3 sigma from 3.8 % to 2.0 % there (1.3 -> 0.0 % and 5.7 -> 3.6 %
 // on its even and odd seeds), trusted-but-wrong 9 -> 3.
 constexpr double kModelShare = 0.15;
-// and a floor under it: the model against POV-Ray's renders of flat and backlit discs, where the fit moves the
-// centre little and states 0.002-0.004 px, is 0.006-0.013 px off (four such on the randomized bench beyond
-// 3 sigma); 0.004 px is the refinement's RMS on the bench sets (docs/accuracy.md).
+// and a floor under it: the model against POV-Ray's renders of flat and backlit discs, where the fit moves
+// the centre little and states 0.002-0.004 px, is 0.006-0.013 px off (four such on the randomized bench
+// beyond 3 sigma); 0.004 px is the refinement's RMS on the bench sets (docs/accuracy.md).
 constexpr double kModelFloorPx = 0.004;
 
 namespace
@@ -331,10 +331,10 @@ bool background_noise(const Image &img, const Ground &gr, const SphereOut &s, do
             }
         if (d.size() < 60) continue;
         // the MAD of whole-DN differences is itself whole: it starts a clipped RMS (3.5 sigmas) instead
-        const double m = median(d);
+        const double m = median(d, 0);
         std::vector<double> a(d.size());
         for (size_t i = 0; i < d.size(); i++) a[i] = std::fabs(d[i] - m);
-        double sd = std::max(1.4826 * median(a), 0.5);
+        double sd = std::max(1.4826 * median(a, 0), 0.5);
         for (int it = 0; it < 3; it++) {
             double ss = 0;
             size_t n = 0;
@@ -418,11 +418,13 @@ bool start_levels(const std::vector<BandPixel> &band, const std::vector<char> &u
         const Eigen::Vector4d l = linalg::least_squares(M, v);
         for (int i = 0; i < 4; i++) p[L0 + i] = l[i];
     } else {
-        p[AMB] = median([&] {
-            std::vector<double> vv;
-            for (const auto *q : inp) vv.push_back(q->val);
-            return vv;
-        }());
+        p[AMB] = median(
+            [&] {
+                std::vector<double> vv;
+                for (const auto *q : inp) vv.push_back(q->val);
+                return vv;
+            }(),
+            0);
     }
     return true;
 }
@@ -574,7 +576,7 @@ int drop_bad_sectors(const std::vector<BandPixel> &band, const std::vector<doubl
     std::vector<double> sec_rms;
     for (int k = 0; k < kSectors; k++)
         if (sec_n[size_t(k)]) sec_rms.push_back(std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
-    const double med = median(sec_rms), lim = std::max(3.0 * med, 3.0 * noise_dn);
+    const double med = median(sec_rms, 0), lim = std::max(3.0 * med, 3.0 * noise_dn);
     int dropped = 0;
     for (int k = 0; k < kSectors; k++)
         if (sec_n[size_t(k)] && std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]) > lim) {
@@ -604,6 +606,8 @@ bool centre_of(const Camera &cam, const Eigen::Vector3d &w, double &u, double &v
 // The stages: the start, the band, occluded sectors out, the background's noise, starting levels, then the
 // fit, once more without the sectors it leaves badly explained (docs/accuracy.md, the photometric
 // refinement), and the centre's covariance.
+// Over 80 lines on purpose: the stages run in this order, each on the last one's state (the band, the
+// sectors kept, the levels), as docs/accuracy.md describes them.
 PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
 {
     PhotoFit out;
@@ -639,11 +643,10 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     std::vector<int> sec_n;
     Mat jtj_inv, sandwich;
     // A fit whose light direction the pixels leave undetermined (a backlit sphere: no lit term on its visible
-    // side, the fitted light running off to where it is clipped everywhere but a sliver at the limb, 1e5 DN on
-    // the bench, pulling the centre 0.07 px where the outline was right to 0.007) is done again without one:
-    // the flat disc of the model, light 0.
-    // So is a fit whose light is 10 times the band's whole range of values: no lamp lights a sphere so, and it
-    // is the same runaway light, unclipped on a few limb pixels.
+    // side, the fitted light running off to where it is clipped everywhere but a sliver at the limb, 1e5 DN
+    // on the bench, pulling the centre 0.07 px where the outline was right to 0.007) is done again without
+    // one: the flat disc of the model, light 0. So is a fit whose light is 10 times the band's whole range of
+    // values: no lamp lights a sphere so, and it is the same runaway light, unclipped on a few limb pixels.
     const Vec p0 = p;
     const std::vector<char> use0 = use;
     const int dropped0 = out.sectors_dropped;

@@ -64,6 +64,8 @@ double max_trusted_sigma_px(double radius_px)
     return std::min(kMaxRefinedSigmaPx, kMaxRefinedSigmaShare * radius_px);
 }
 
+// The refined centre taken into the sphere's record when its fit is trusted (its covariance, the
+// bounds above), with its path and notes. Over 80 lines: each refusal is one test with its own note.
 bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s)
 {
     if (!f.ok) {
@@ -95,10 +97,11 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
         return false;
     }
     if ((!f.unlit || (s.flags & BC_FLAG_SHADED)) && s.eb < kMinLitRadiusPx) {
-        std::snprintf(buf, sizeof buf,
-                      "photometric refinement refused (the core's centre kept): a %s sphere of %.1f px radius, "
-                      "under %.0f px, has too few pixels to tell its shading from its centre",
-                      f.unlit ? "shaded" : "lit", s.eb, kMinLitRadiusPx);
+        std::snprintf(
+            buf, sizeof buf,
+            "photometric refinement refused (the core's centre kept): a %s sphere of %.1f px radius, "
+            "under %.0f px, has too few pixels to tell its shading from its centre",
+            f.unlit ? "shaded" : "lit", s.eb, kMinLitRadiusPx);
         s.photo_why = buf;
         return false;
     }
@@ -111,8 +114,9 @@ bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, S
     const double outline_sig = s.has_cov ? cov_sigma_max(s.center_cov) : 0;
     if (f.unlit && !(s.flags & (BC_FLAG_SHADED | BC_FLAG_MODEL_MISMATCH)) &&
         !(sig < outline_sig && f.shift_px <= 3 * std::hypot(sig, outline_sig))) {
-        s.photo_why = "photometric refinement not applied (the core's centre kept): the sphere is unlit, a flat "
-                      "disc its outline measures as well";
+        s.photo_why =
+            "photometric refinement not applied (the core's centre kept): the sphere is unlit, a flat "
+            "disc its outline measures as well";
         return false;
     }
     s.u = f.u;

@@ -48,6 +48,8 @@ double rms(const std::vector<double> &e)
 }
 } // namespace
 
+// Over 80 lines: one Monte Carlo trial's perturbation, fit and three errors, written as the trial does
+// them (Gu 2012 §4.2).
 SensitivityReport sensitivity_study(const SensitivityOpts &o)
 {
     const Camera &c = o.camera;

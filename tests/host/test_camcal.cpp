@@ -4,6 +4,7 @@
 // centres; the relative rotation; OpenCV calibrateCamera on the ellipse
 // centres beside it; and the readers' refusals.
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -281,7 +282,14 @@ void test_unknown_positions(void **)
     assert_true(err < 0.15); // 0.095 deg measured; 0.20 before the edge-blur term
     // one of the two cameras alone: f and k1 trade along the outlines, and the solve is refused, not written
     // with a nan sigma (the default rig-simulate --unknown-positions rig once gave f -7 % and exit 0)
-    expect_error([&] { calibrate_rig_unknown({v[0]}, rig.radius_mm, {rig.cameras[0]}); },
+    // (on every fourth outline point: the same refusal, in a quarter of the solve's time)
+    std::vector<SphereView> few = v[0];
+    for (auto &view : few) {
+        std::vector<std::array<double, 2>> kept;
+        for (size_t j = 0; j < view.edge.size(); j += 4) kept.push_back(view.edge[j]);
+        view.edge = kept;
+    }
+    expect_error([&] { calibrate_rig_unknown({few}, rig.radius_mm, {rig.cameras[0]}); },
                  {"cam0: these spheres determine the focal length only to",
                   "with one camera and unknown positions", "add a second camera"});
 }
@@ -482,5 +490,6 @@ int main()
         cmocka_unit_test(test_iac_start),          cmocka_unit_test(test_unknown_positions),
         cmocka_unit_test(test_inputs_refused),     cmocka_unit_test(test_wand_simulate),
     };
+    if (const char *only = std::getenv("CMOCKA_TEST_FILTER")) cmocka_set_test_filter(only);
     return cmocka_run_group_tests_name("camera calibration from spheres", tests, nullptr, nullptr);
 }
