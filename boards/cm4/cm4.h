@@ -162,6 +162,7 @@ typedef struct cm4_mtd {
     uint32_t base;
     int nand;                          /* 1: NAND, offsets mapped onto the good blocks */
     uint32_t erase;                    /* bytes per erase block */
+    uint32_t size, prog;               /* the region's bytes and its program unit (the bc_flash's) */
     uint32_t good[CM4_MTD_MAX_BLOCKS]; /* NAND: physical erase block of each region block */
     uint32_t ngood, nbad;
     uint8_t bounce[4096] __attribute__((aligned(4096))); /* O_DIRECT reads */

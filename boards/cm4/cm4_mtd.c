@@ -44,7 +44,8 @@ int cm4_mtd_open(cm4_mtd *m, const cm4_sys *sys, const char *dev, int emmc, uint
     if (emmc) {
         out->size = emmc_size;
         out->erase_size = out->prog_size = 512;
-        m->erase = 512;
+        m->erase = m->prog = 512;
+        m->size = emmc_size;
         m->dfd = sys->open(dev, O_RDONLY | O_DIRECT); /* refused (EINVAL) where the file system has none */
         return BC_OK;
     }
@@ -57,8 +58,10 @@ int cm4_mtd_open(cm4_mtd *m, const cm4_sys *sys, const char *dev, int emmc, uint
         out->erase_size = mi.erasesize;
         out->prog_size = mi.writesize;
         m->erase = mi.erasesize;
-        if (mi.type == MTD_NANDFLASH || mi.type == MTD_MLCNANDFLASH) return map_good_blocks(m, &mi, out);
+        if (mi.type == MTD_NANDFLASH || mi.type == MTD_MLCNANDFLASH) BC_TRY(map_good_blocks(m, &mi, out));
     }
+    m->size = out->size;
+    m->prog = out->prog_size;
     return BC_OK;
 }
 
@@ -136,19 +139,31 @@ static int direct_read(cm4_mtd *m, uint32_t off, uint8_t *buf, uint32_t n)
     return BC_OK;
 }
 
+/* [off, off + n) within the region, off a multiple of `align` (hal.h's contract;
+ * tests/firmware/hal_contract.h): past the end a NAND offset would index past the good-block map, an eMMC
+ * write land beyond the partition. */
+static int in_region(const cm4_mtd *m, uint32_t off, uint32_t n, uint32_t align)
+{
+    return off <= m->size && n <= m->size - off && off % align == 0;
+}
+
 static int m_read(void *ctx, uint32_t off, void *buf, uint32_t n)
 {
     cm4_mtd *m = ctx;
+    if (!in_region(m, off, n, 1)) return BC_ERR_BOUNDS;
     if (m->emmc && m->dfd >= 0) return direct_read(m, off, buf, n);
     return region_io(m, 0, buf, n, off);
 }
 static int m_prog(void *ctx, uint32_t off, const void *buf, uint32_t n)
 {
-    return region_io(ctx, 1, (uint8_t *)(uintptr_t)buf, n, off);
+    cm4_mtd *m = ctx;
+    if (!in_region(m, off, n, m->prog)) return BC_ERR_BOUNDS;
+    return region_io(m, 1, (uint8_t *)(uintptr_t)buf, n, off);
 }
 static int m_erase(void *ctx, uint32_t off, uint32_t n)
 {
     cm4_mtd *m = ctx;
+    if (!in_region(m, off, n, m->erase) || n % m->erase) return BC_ERR_BOUNDS;
     if (m->emmc) {
         uint8_t ff[512];
         uint32_t k;

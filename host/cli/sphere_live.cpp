@@ -209,6 +209,7 @@ int cmd_detect_live(const DetectOpts &o)
                          "': expected aravis:ID (an Aravis camera id; `ballcal "
                          "sphere cameras` lists them)");
     if (!o.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
+    FakeCycle fc; // before the camera: its stream thread fills buffers from fc until the camera is gone
     LiveStream ls;
     ls.id = o.device.substr(7);
     const std::string &id = ls.id;
@@ -216,7 +217,6 @@ int cmd_detect_live(const DetectOpts &o)
         throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + o.device);
     const auto cfg = make_detect_config(o.s);
     Detector det(cfg);
-    FakeCycle fc;
     if (!o.inject.empty()) load_injected(o.inject, fc);
     start_stream(o, fc, ls);
     ArvCamera *c = ls.cam.get();

@@ -28,6 +28,8 @@
 #include "ballcal/bc_le.h"
 #include "cm4.h"
 #include "fw.h"
+#include "fw_linux.h"
+#include "firmware/hal_contract.h"
 #include "param_store.h"
 #include "sim_board.h"
 #include "sim_flash.h"
@@ -827,6 +829,50 @@ static void test_flash_layout_refused(void **state)
     cm4_mtd_close(&m);
 }
 
+/* ---- the HAL's contract (tests/firmware/hal_contract.h, as the sim board's drivers keep it) ---- */
+static hal_contract_buf hal_w;
+
+static void test_hal_contract_flash_and_clock(void **state)
+{
+    const char *path = "build/cm4_hal_emmc.bin";
+    const bc_clock clock = bc_linux_clock;
+    const char *why;
+    cm4_mtd m;
+    bc_flash f;
+    int fd = open(path, O_RDWR | O_CREAT | O_TRUNC, 0644);
+    (void)state;
+    assert_true(fd >= 0);
+    assert_int_equal(ftruncate(fd, 64 * 1024), 0);
+    close(fd);
+    assert_ok(cm4_mtd_open(&m, &cm4_sys_linux, path, 1, 64 * 1024, &f)); /* eMMC: a block partition */
+    why = hal_flash_contract(&f, &hal_w);
+    if (why) fail_msg("eMMC: %s", why);
+    cm4_mtd_close(&m);
+    unlink(path);
+    memset(&nd, 0xFF, sizeof nd.mem); /* NAND, its second block bad */
+    nd.type = MTD_NANDFLASH;
+    nd.erase = 128u * 1024u;
+    nd.size = 4u * nd.erase;
+    nd.bad_block = 1;
+    nd.erased_bad = nd.written_bad = 0;
+    assert_ok(cm4_mtd_open(&m, &nd_sys, "/dev/mtd0", 0, 0, &f));
+    why = hal_flash_contract(&f, &hal_w);
+    if (why) fail_msg("NAND: %s", why);
+    assert_int_equal(nd.erased_bad + nd.written_bad, 0);
+    cm4_mtd_close(&m);
+    memset(&nd, 0xFF, sizeof nd.mem); /* NOR, 64 KiB blocks */
+    nd.type = MTD_NORFLASH;
+    nd.erase = 64u * 1024u;
+    nd.size = 4u * nd.erase;
+    nd.bad_block = 99;
+    assert_ok(cm4_mtd_open(&m, &nd_sys, "/dev/mtd0", 0, 0, &f));
+    why = hal_flash_contract(&f, &hal_w);
+    if (why) fail_msg("NOR: %s", why);
+    cm4_mtd_close(&m);
+    why = hal_clock_contract(&clock, 1, &hal_w);
+    if (why) fail_msg("%s", why);
+}
+
 static void test_ffs_descriptors(void **state)
 {
     uint8_t d[128];
@@ -1304,6 +1350,7 @@ int main(void)
         cmocka_unit_test(test_ffs_link),
         cmocka_unit_test(test_nand_bad_block_skipped),
         cmocka_unit_test(test_flash_layout_refused),
+        cmocka_unit_test(test_hal_contract_flash_and_clock),
         cmocka_unit_test(test_ffs_descriptors),
         cmocka_unit_test(test_ffs_host_stops_reading),
         cmocka_unit_test(test_ffs_ep0_sessions_and_setup),

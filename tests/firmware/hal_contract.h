@@ -1,0 +1,141 @@
+/*
+ * The HAL's contract (firmware/hal.h) as checks any driver can be run through: one suite for every board,
+ * as Zephyr's tests/drivers/flash/common runs one on each. Each check returns NULL when the driver keeps
+ * the contract, or a sentence naming the op, the arguments and what it did instead. Plain C99 on the HAL
+ * alone, so that the sim board's drivers (tests/firmware/test_hal.c, x86 under the sanitizers) and the
+ * CM4's on their fakes (tests/cm4/test_cm4.c, aarch64 under qemu) are held to the same checks.
+ *
+ * Flash (hal.h: "erase() takes erase_size-aligned ranges and leaves them reading 0xFF; prog() takes
+ * prog_size-aligned ranges of erased bytes; sync() returns once everything programmed is durable"):
+ *   - the geometry: a size that is a whole number of erase blocks, an erase block of whole program units;
+ *   - erase leaves 0xFF, in the first and the last block, and nothing beside the range changes;
+ *   - what is programmed reads back, one program unit at a time and a block at once, and sync succeeds;
+ *   - a range past the end, or an erase or program off its alignment, is refused with a negative code and
+ *     changes nothing.
+ * Clock: microseconds that never go back, and advance with time (checked over a 2 ms sleep when the
+ * clock is a real one).
+ */
+#ifndef BALLCAL_HAL_CONTRACT_H
+#define BALLCAL_HAL_CONTRACT_H
+
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#include "hal.h"
+
+#define HAL_CONTRACT_MAX_BLOCK 131072u /* the largest erase block these checks take (a NAND's 128 KiB) */
+
+typedef struct hal_contract_buf {
+    uint8_t a[HAL_CONTRACT_MAX_BLOCK], b[HAL_CONTRACT_MAX_BLOCK];
+    char why[256];
+} hal_contract_buf;
+
+static const char *hal_fail(hal_contract_buf *w, const char *fmt, long x, long y)
+{
+    snprintf(w->why, sizeof w->why, fmt, x, y);
+    return w->why;
+}
+
+/* The erase block at byte `off` reads `v` in every byte (using w->a). */
+static int hal_block_is(const bc_flash *f, uint32_t off, uint8_t v, hal_contract_buf *w)
+{
+    uint32_t i;
+    if (bc_flash_read(f, off, w->a, f->erase_size) != BC_OK) return 0;
+    for (i = 0; i < f->erase_size; i++)
+        if (w->a[i] != v) return 0;
+    return 1;
+}
+
+/* A pattern that differs per byte and per block, never 0xFF (so a lost program shows). */
+static uint8_t hal_pattern(uint32_t off, uint32_t i)
+{
+    return (uint8_t)(((off >> 8) * 31u + i * 7u + 1u) % 255u);
+}
+
+static const char *hal_flash_contract(const bc_flash *f, hal_contract_buf *w)
+{
+    const uint32_t E = f->erase_size, P = f->prog_size;
+    uint32_t last, i;
+    if (!f->ops || !f->ops->read || !f->ops->prog || !f->ops->erase || !f->ops->sync)
+        return "flash: an op of the table is NULL";
+    if (E == 0 || P == 0 || f->size < 2 * E || f->size % E || E % P)
+        return hal_fail(
+            w, "flash: geometry %ld-byte erase blocks of %ld-byte program units does not tile the region",
+            (long)E, (long)P);
+    if (E > HAL_CONTRACT_MAX_BLOCK)
+        return hal_fail(w, "flash: erase block %ld over the checks' %ld", (long)E,
+                        (long)HAL_CONTRACT_MAX_BLOCK);
+    last = f->size - E;
+    /* erase leaves 0xFF: the first and the last block */
+    if (bc_flash_erase(f, 0, E) != BC_OK || bc_flash_erase(f, last, E) != BC_OK)
+        return "flash: erase of the first or the last block failed";
+    if (!hal_block_is(f, 0, 0xFF, w) || !hal_block_is(f, last, 0xFF, w))
+        return "flash: an erased block does not read 0xFF";
+    /* programmed one unit at a time, read back whole; then the last block at once */
+    for (i = 0; i < E; i += P) {
+        uint32_t k;
+        for (k = 0; k < P; k++) w->b[k] = hal_pattern(0, i + k);
+        if (bc_flash_prog(f, i, w->b, P) != BC_OK)
+            return hal_fail(w, "flash: prog of %ld bytes at %ld failed", (long)P, (long)i);
+    }
+    for (i = 0; i < E; i++) w->b[i] = hal_pattern(last, i);
+    if (bc_flash_prog(f, last, w->b, E) != BC_OK)
+        return "flash: prog of a whole block at the region's end failed";
+    if (bc_flash_sync(f) != BC_OK) return "flash: sync failed";
+    if (bc_flash_read(f, 0, w->a, E) != BC_OK) return "flash: read of the first block failed";
+    for (i = 0; i < E; i++)
+        if (w->a[i] != hal_pattern(0, i))
+            return hal_fail(w, "flash: byte %ld of the first block reads %ld, not what was programmed",
+                            (long)i, (long)w->a[i]);
+    if (bc_flash_read(f, last, w->a, E) != BC_OK || memcmp(w->a, w->b, E) != 0)
+        return "flash: the last block does not read back what was programmed";
+    /* a read of a few bytes at an odd offset (the store reads headers so) */
+    if (bc_flash_read(f, 3, w->a, 5) != BC_OK) return "flash: read of 5 bytes at offset 3 failed";
+    for (i = 0; i < 5; i++)
+        if (w->a[i] != hal_pattern(0, 3 + i)) return "flash: a read at an odd offset returns other bytes";
+    /* refusals change nothing */
+    if (bc_flash_read(f, f->size - 4, w->a, 8) >= 0)
+        return "flash: a read past the region's end was not refused";
+    if (bc_flash_erase(f, f->size, E) >= 0) return "flash: an erase past the region's end was not refused";
+    if (E > 1 && bc_flash_erase(f, E / 2, E) >= 0)
+        return "flash: an erase off the erase-block alignment was not refused";
+    if (bc_flash_prog(f, f->size, w->b, P) >= 0) return "flash: a prog past the region's end was not refused";
+    if (P > 1 && bc_flash_prog(f, E + 1, w->b, P) >= 0)
+        return "flash: a prog off the program-unit alignment was not refused";
+    if (bc_flash_read(f, 0, w->a, E) != BC_OK) return "flash: read of the first block failed";
+    for (i = 0; i < E; i++)
+        if (w->a[i] != hal_pattern(0, i)) return "flash: a refused op changed the first block";
+    /* erasing one block leaves its neighbour */
+    if (bc_flash_erase(f, last, E) != BC_OK || !hal_block_is(f, last, 0xFF, w))
+        return "flash: the last block, erased again, does not read 0xFF";
+    if (bc_flash_read(f, 0, w->a, E) != BC_OK || w->a[0] != hal_pattern(0, 0) ||
+        w->a[E - 1] != hal_pattern(0, E - 1))
+        return "flash: erasing the last block changed the first";
+    return NULL;
+}
+
+static const char *hal_clock_contract(const bc_clock *c, int real, hal_contract_buf *w)
+{
+    uint64_t t0, prev, t;
+    int i;
+    if (!c->ops || !c->ops->now_us) return "clock: now_us is NULL";
+    t0 = prev = bc_clock_now_us(c);
+    for (i = 0; i < 100000; i++) {
+        t = bc_clock_now_us(c);
+        if (t < prev)
+            return hal_fail(w, "clock: went back %ld us after %ld reads", (long)(prev - t), (long)i);
+        prev = t;
+    }
+    if (real) {
+        const struct timespec d = {0, 2000000};
+        nanosleep(&d, NULL);
+        t = bc_clock_now_us(c);
+        if (t < t0 + 2000 || t > t0 + 2000000)
+            return hal_fail(w, "clock: a 2 ms sleep moved it %ld us (after %ld reads)", (long)(t - t0),
+                            100000L);
+    }
+    return NULL;
+}
+
+#endif

@@ -1,0 +1,103 @@
+/*
+ * The HAL's contract (tests/firmware/hal_contract.h) on the sim board's drivers: its flash as RAM (NOR
+ * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), and the Linux clock the sim
+ * and the CM4 boards share. tests/cm4/test_cm4.c runs the same checks on the CM4's flash drivers (eMMC,
+ * NAND with a bad block) under qemu-aarch64.
+ */
+#include "bc_test.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fw_linux.h"
+#include "hal_contract.h"
+#include "sim_flash.h"
+
+static hal_contract_buf w;
+
+static void expect_kept(const char *why)
+{
+    if (why) fail_msg("%s", why);
+}
+
+static void test_sim_flash_ram(void **state)
+{
+    static uint8_t mem[64 * 1024];
+    sim_flash s;
+    bc_flash f;
+    (void)state;
+    memset(mem, 0xFF, sizeof mem);
+    sim_flash_init(&s, mem, sizeof mem, 4096, 256);
+    f = sim_flash_dev(&s);
+    expect_kept(hal_flash_contract(&f, &w));
+}
+
+static void test_sim_flash_file(void **state)
+{
+    static uint8_t mem[64 * 1024];
+    const uint32_t geometry[2][2] = {{4096, 256}, {512, 512}}; /* NOR; eMMC */
+    int g;
+    (void)state;
+    for (g = 0; g < 2; g++) {
+        char path[64];
+        sim_flash s;
+        bc_flash f;
+        int created = 0;
+        snprintf(path, sizeof path, "build/test/hal_flash%d.bin", g);
+        unlink(path);
+        assert_int_equal(
+            sim_flash_open_file(&s, mem, path, sizeof mem, geometry[g][0], geometry[g][1], &created), 0);
+        assert_int_equal(created, 1);
+        f = sim_flash_dev(&s);
+        expect_kept(hal_flash_contract(&f, &w));
+        sim_flash_close(&s);
+        unlink(path);
+    }
+}
+
+/* The checks catch what they claim to: a driver that ignores the alignment of an erase is named. */
+static int lax_erase(void *ctx, uint32_t off, uint32_t n)
+{
+    sim_flash *s = ctx;
+    memset(s->mem + off, 0xFF, n <= s->size - off ? n : s->size - off);
+    return BC_OK;
+}
+
+static void test_contract_names_a_lax_driver(void **state)
+{
+    static uint8_t mem[16 * 1024];
+    sim_flash s;
+    bc_flash f;
+    bc_flash_ops ops = sim_flash_ops;
+    const char *why;
+    (void)state;
+    memset(mem, 0xFF, sizeof mem);
+    sim_flash_init(&s, mem, sizeof mem, 4096, 256);
+    f = sim_flash_dev(&s);
+    ops.erase = lax_erase;
+    f.ops = &ops;
+    why = hal_flash_contract(&f, &w);
+    assert_non_null(why);
+    print_message("      a lax erase: %s\n", why);
+    assert_non_null(strstr(why, "erase"));
+}
+
+static void test_linux_clock(void **state)
+{
+    const bc_clock c = bc_linux_clock;
+    (void)state;
+    expect_kept(hal_clock_contract(&c, 1, &w));
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_sim_flash_ram),
+        cmocka_unit_test(test_sim_flash_file),
+        cmocka_unit_test(test_contract_names_a_lax_driver),
+        cmocka_unit_test(test_linux_clock),
+    };
+    return cmocka_run_group_tests_name("the HAL's contract on the sim board's drivers", tests, NULL, NULL);
+}
