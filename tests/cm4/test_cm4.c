@@ -873,6 +873,19 @@ static void test_hal_contract_flash_and_clock(void **state)
     if (why) fail_msg("%s", why);
 }
 
+static void test_hal_contract_v4l2(void **state)
+{
+    cm4_v4l2 v;
+    const bc_sensor s = {&cm4_v4l2_ops, &v};
+    const char *why;
+    (void)state;
+    fk_reset();
+    fk.adjust_w = 64; /* the capture node gives 64 columns whatever is asked: 65 is refused */
+    cm4_v4l2_init(&v, &fake_sys, "/dev/video0");
+    why = hal_sensor_contract(&s, 64, 48, 8, 65, NULL, NULL, &hal_w); /* the fake sensor free-runs */
+    if (why) fail_msg("V4L2: %s", why);
+}
+
 static void test_ffs_descriptors(void **state)
 {
     uint8_t d[128];
@@ -1351,6 +1364,7 @@ int main(void)
         cmocka_unit_test(test_nand_bad_block_skipped),
         cmocka_unit_test(test_flash_layout_refused),
         cmocka_unit_test(test_hal_contract_flash_and_clock),
+        cmocka_unit_test(test_hal_contract_v4l2),
         cmocka_unit_test(test_ffs_descriptors),
         cmocka_unit_test(test_ffs_host_stops_reading),
         cmocka_unit_test(test_ffs_ep0_sessions_and_setup),

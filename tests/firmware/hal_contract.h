@@ -14,6 +14,11 @@
  *     changes nothing.
  * Clock: microseconds that never go back, and advance with time (checked over a 2 ms sleep when the
  * clock is a real one).
+ * Sensor: open, set_format at its own format (a size it cannot give refused with BC_ERR_FORMAT, without
+ * harm), start; each frame `expose` makes (NULL: a free-running sensor) is dequeued at the format asked,
+ * sequence numbers increasing, start-of-exposure times that never go back; BC_FW_HOLD + 1 frames held at
+ * once (or BC_ERR_BUSY, "none now"), each requeued once; a dequeue with no frame coming returns
+ * BC_ERR_TIMEOUT within its timeout; stop, and stop again, succeed.
  */
 #ifndef BALLCAL_HAL_CONTRACT_H
 #define BALLCAL_HAL_CONTRACT_H
@@ -22,6 +27,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "fw.h"
 #include "hal.h"
 
 #define HAL_CONTRACT_MAX_BLOCK 131072u /* the largest erase block these checks take (a NAND's 128 KiB) */
@@ -135,6 +141,73 @@ static const char *hal_clock_contract(const bc_clock *c, int real, hal_contract_
             return hal_fail(w, "clock: a 2 ms sleep moved it %ld us (after %ld reads)", (long)(t - t0),
                             100000L);
     }
+    return NULL;
+}
+
+static double hal_now_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
+}
+
+/* `refused_width`: a width (at height, bits) the sensor cannot give, whose set_format must be refused. */
+static const char *hal_sensor_contract(const bc_sensor *s, uint32_t width, uint32_t height, uint8_t bits,
+                                       uint32_t refused_width, void (*expose)(void *ctx), void *ctx,
+                                       hal_contract_buf *w)
+{
+    bc_frame held[BC_FW_HOLD + 1];
+    uint32_t seq = 0, last_seq = 0;
+    uint64_t ts = 0, last_ts = 0;
+    unsigned k, n = 0, round;
+    int rc;
+    double t0;
+    if (!s->ops || !s->ops->open || !s->ops->set_format || !s->ops->start || !s->ops->dequeue ||
+        !s->ops->requeue || !s->ops->stop)
+        return "sensor: an op of the table is NULL";
+    if (bc_sensor_open(s) != BC_OK) return "sensor: open failed";
+    if (bc_sensor_set_format(s, refused_width, height, bits) != BC_ERR_FORMAT)
+        return hal_fail(
+            w, "sensor: set_format %ld x %ld, a size it cannot give, was not refused with BC_ERR_FORMAT",
+            (long)refused_width, (long)height);
+    if (bc_sensor_set_format(s, width, height, bits) != BC_OK)
+        return "sensor: set_format at its own format failed";
+    if (bc_sensor_start(s) != BC_OK) return "sensor: start failed";
+    for (round = 0; round < 2; round++) {
+        /* BC_FW_HOLD + 1 frames dequeued before any is given back */
+        for (k = 0; k < BC_FW_HOLD + 1; k++) {
+            if (expose) expose(ctx);
+            rc = bc_sensor_dequeue(s, &held[k], &seq, &ts, 2000);
+            if (rc == BC_ERR_BUSY) break;
+            if (rc != BC_OK)
+                return hal_fail(w, "sensor: dequeue %ld of a round returned %ld", (long)k, (long)rc);
+            if (held[k].width != width || held[k].height != height || held[k].bits != bits || !held[k].data ||
+                held[k].stride < width * (bits > 8 ? 2u : 1u))
+                return hal_fail(w, "sensor: a frame came at %ld x %ld, not the format set",
+                                (long)held[k].width, (long)held[k].height);
+            if (n > 0 && (seq <= last_seq || ts < last_ts))
+                return hal_fail(w, "sensor: frame sequence %ld after %ld, or its time went back", (long)seq,
+                                (long)last_seq);
+            last_seq = seq;
+            last_ts = ts;
+            n++;
+        }
+        if (k == 0) return "sensor: no frame could be held (BC_ERR_BUSY at once)";
+        while (k-- > 0)
+            if (bc_sensor_requeue(s, &held[k]) != BC_OK) return "sensor: requeue of a held frame failed";
+    }
+    /* nothing exposed: the timeout, and within it */
+    t0 = hal_now_ms();
+    rc = bc_sensor_dequeue(s, &held[0], &seq, &ts, 50);
+    if (expose && rc != BC_ERR_TIMEOUT)
+        return hal_fail(w, "sensor: a dequeue with no frame coming returned %ld, not BC_ERR_TIMEOUT",
+                        (long)rc, 0);
+    if (rc == BC_OK) bc_sensor_requeue(s, &held[0]);
+    if (hal_now_ms() - t0 > 50 + 500)
+        return hal_fail(w, "sensor: a dequeue with a 50 ms timeout took %ld ms", (long)(hal_now_ms() - t0),
+                        0);
+    if (bc_sensor_stop(s) != BC_OK || bc_sensor_stop(s) != BC_OK)
+        return "sensor: stop, or a second stop, failed";
     return NULL;
 }
 

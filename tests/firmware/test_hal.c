@@ -1,8 +1,8 @@
 /*
  * The HAL's contract (tests/firmware/hal_contract.h) on the sim board's drivers: its flash as RAM (NOR
- * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), and the Linux clock the sim
- * and the CM4 boards share. tests/cm4/test_cm4.c runs the same checks on the CM4's flash drivers (eMMC,
- * NAND with a bad block) under qemu-aarch64.
+ * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), its sensor (triggered), and
+ * the Linux clock the sim and the CM4 boards share. tests/cm4/test_cm4.c runs the same checks on the CM4's
+ * flash drivers (eMMC, NAND with a bad block) under qemu-aarch64.
  */
 #include "bc_test.h"
 
@@ -14,6 +14,7 @@
 #include "fw_linux.h"
 #include "hal_contract.h"
 #include "sim_flash.h"
+#include "sim_sensor.h"
 
 static hal_contract_buf w;
 
@@ -84,6 +85,46 @@ static void test_contract_names_a_lax_driver(void **state)
     assert_non_null(strstr(why, "erase"));
 }
 
+/* The sim sensor in triggered mode: each exposure the camera's trigger input makes is a frame. */
+typedef struct {
+    sim_sensor *sen;
+    uint64_t t_us;
+} expose_ctx;
+static void expose_next(void *ctx)
+{
+    expose_ctx *e = ctx;
+    e->t_us += 10000;
+    sim_sensor_expose(e->sen, e->t_us);
+}
+
+static void test_sim_sensor(void **state)
+{
+    static sim_scene scene;
+    static sim_sensor sen;
+    expose_ctx e;
+    bc_sensor s;
+    bcr_scene *b = &scene.base;
+    (void)state;
+    memset(&scene, 0, sizeof scene);
+    bcr_scene_default(b);
+    b->cam.width = 160;
+    b->cam.height = 120;
+    b->cam.fx = b->cam.fy = 600;
+    b->cam.cx = 79.5;
+    b->cam.cy = 59.5;
+    b->s[0].c[2] = 300;
+    b->s[0].r = 15;
+    b->nspheres = 1;
+    scene.R[0] = scene.R[4] = scene.R[8] = 1;
+    scene.npos = 1;
+    sim_sensor_init(&sen, &scene);
+    s = sim_sensor_dev(&sen);
+    e.sen = &sen;
+    e.t_us = 0;
+    expect_kept(hal_sensor_contract(&s, sen.width, sen.height, sen.bits, sen.width + 1, expose_next, &e, &w));
+    sim_sensor_free(&sen);
+}
+
 static void test_linux_clock(void **state)
 {
     const bc_clock c = bc_linux_clock;
@@ -97,6 +138,7 @@ int main(void)
         cmocka_unit_test(test_sim_flash_ram),
         cmocka_unit_test(test_sim_flash_file),
         cmocka_unit_test(test_contract_names_a_lax_driver),
+        cmocka_unit_test(test_sim_sensor),
         cmocka_unit_test(test_linux_clock),
     };
     return cmocka_run_group_tests_name("the HAL's contract on the sim board's drivers", tests, NULL, NULL);
