@@ -263,19 +263,6 @@ void cm4_gpio_close(cm4_gpio *g)
     lines_close(g);
 }
 
-static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
-{
-    cm4_gpio *g = ctx;
-    uint64_t ts_ns = 0;
-    int rising = 0;
-    const int r = edge_next(g, timeout_ms, &rising, &ts_ns);
-    if (r <= 0) return r < 0 ? r : BC_ERR_TIMEOUT;
-    if (g->edge != CM4_EDGE_BOTH && rising != (g->edge == CM4_EDGE_RISING))
-        return BC_ERR_TIMEOUT; /* not the edge asked for */
-    *ts_us = ts_ns / 1000u;
-    return BC_OK;
-}
-
 /* Nanoseconds, not the board clock's microseconds: a pulse timed in whole microseconds can end up to 1 us
  * short, and "never shorter than asked" is the contract. */
 static uint64_t mono_ns(void)
@@ -283,6 +270,29 @@ static uint64_t mono_ns(void)
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (uint64_t)t.tv_sec * 1000000000u + (uint64_t)t.tv_nsec;
+}
+
+/* The next edge asked for, or BC_ERR_TIMEOUT once timeout_ms has passed (hal.h). Both edges are requested
+ * so that drops show: the other one is read and passed over, and the wait goes on for the rest of the
+ * timeout (it returned BC_ERR_TIMEOUT at once, with the asked edge still queued behind it). */
+static int t_wait(void *ctx, uint32_t timeout_ms, uint64_t *ts_us)
+{
+    cm4_gpio *g = ctx;
+    const uint64_t end = mono_ns() + (uint64_t)timeout_ms * 1000000u;
+    uint32_t left = timeout_ms;
+    for (;;) {
+        uint64_t ts_ns = 0, now;
+        int rising = 0;
+        const int r = edge_next(g, left, &rising, &ts_ns);
+        if (r <= 0) return r < 0 ? r : BC_ERR_TIMEOUT;
+        if (g->edge == CM4_EDGE_BOTH || rising == (g->edge == CM4_EDGE_RISING)) {
+            *ts_us = ts_ns / 1000u;
+            return BC_OK;
+        }
+        now = mono_ns();
+        if (now >= end) return BC_ERR_TIMEOUT;
+        left = (uint32_t)((end - now + 999999u) / 1000000u);
+    }
 }
 
 /* The strobe: active for width_us, never less. nanosleep alone overshoots by 50-100 us on a Pi and by

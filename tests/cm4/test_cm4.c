@@ -36,6 +36,8 @@
 #include "sim_gpio.h"
 #include "sim_sensor.h"
 
+static hal_contract_buf hal_w; /* the HAL contract's scratch (tests/firmware/hal_contract.h) */
+
 /* ---- a fake V4L2 driver, with unicam's media graph when `media` is set ----
  * The graph has the video node and one sensor subdevice (/dev/char/81:3) whose source pad the
  * capture format must match at STREAMON (link validation), as unicam in media-controller mode has. */
@@ -421,19 +423,30 @@ static int g_req(struct gpiod_line *l, const struct gpiod_line_request_config *c
     g_req_cfg[(uintptr_t)l == 28u] = *cfg; /* line 27 is the strobe (offset + 1) */
     return 0;
 }
+static const int *g_queue; /* set: the kernel's event queue, these edges in turn (then empty) */
+static size_t g_queue_n, g_queue_i;
 static int g_wait(struct gpiod_line *l, const struct timespec *t)
 {
     (void)l;
     (void)t;
+    if (g_queue) return g_queue_i < g_queue_n;
     errno = g_wait_errno;
     return g_wait_result;
 }
 static int g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
 static uint64_t g_event_us = 12345678u; /* the next edge's kernel timestamp */
+static int g_fall_first;                /* 1: a falling edge 10 us before the next one is read first */
 static int g_read(struct gpiod_line *l, struct gpiod_line_event *ev)
 {
     (void)l;
-    ev->event_type = g_event_type;
+    if (g_fall_first) { /* a real line falls between two rising edges */
+        g_fall_first = 0;
+        ev->event_type = GPIOD_LINE_EVENT_FALLING_EDGE;
+        ev->ts.tv_sec = (time_t)((g_event_us - 10u) / 1000000u);
+        ev->ts.tv_nsec = (long)((g_event_us - 10u) % 1000000u) * 1000L;
+        return 0;
+    }
+    ev->event_type = g_queue ? g_queue[g_queue_i++] : g_event_type;
     ev->ts.tv_sec = (time_t)(g_event_us / 1000000u);
     ev->ts.tv_nsec = (long)(g_event_us % 1000000u) * 1000L;
     return 0;
@@ -523,15 +536,16 @@ static void test_gpiod_dropped_edges_counted(void **state)
     int triggers = 0;
     (void)state;
     assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, NULL));
-    g_wait_result = 1;
-    for (k = 0; k < sizeof seq / sizeof seq[0]; k++) {
-        g_event_type = seq[k];
-        triggers += cm4_trigger_ops.wait(&g, 5, &ts) == BC_OK;
-    }
-    assert_int_equal(triggers, 3); /* the rising edges */
+    g_queue = seq;
+    g_queue_n = sizeof seq / sizeof seq[0];
+    g_queue_i = 0;
+    for (k = 0; k < g_queue_n; k++) triggers += cm4_trigger_ops.wait(&g, 5, &ts) == BC_OK;
+    assert_int_equal(g_queue_i, g_queue_n); /* every edge read */
+    assert_int_equal(triggers, 3);          /* the rising edges */
     assert_non_null(cm4_trigger_ops.lost);
     assert_int_equal(cm4_trigger_ops.lost(&g), 2);
     cm4_gpio_close(&g);
+    g_queue = NULL;
     g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
     g_wait_result = 0;
 }
@@ -691,6 +705,29 @@ static void test_fw_pairs_on_cm4_drivers(void **state)
     g_event_us = 12345678u;
 }
 
+/* The fake gpiod line: a falling edge, then the rising one at ts_us (both requested, as the driver asks). */
+static void gpiod_edge(void *ctx, uint64_t ts_us)
+{
+    (void)ctx;
+    g_wait_result = 1;
+    g_event_us = ts_us;
+    g_fall_first = 1;
+}
+
+static void test_hal_contract_gpiod(void **state)
+{
+    cm4_gpio g;
+    const bc_trigger t = {&cm4_trigger_ops, &g};
+    const char *why;
+    (void)state;
+    g_event_type = GPIOD_LINE_EVENT_RISING_EDGE;
+    assert_ok(cm4_gpio_open(&g, &fake_gpiod, "gpiochip0", 17, 27, NULL));
+    g_wait_result = 0; /* no edge until gpiod_edge */
+    why = hal_trigger_contract(&t, gpiod_edge, NULL, &hal_w);
+    cm4_gpio_close(&g);
+    if (why) fail_msg("gpiod: %s", why);
+}
+
 #endif /* BC_GPIOD_V2 */
 
 /* ---- the parameter store on an eMMC partition (a file, real syscalls) ---- */
@@ -830,7 +867,6 @@ static void test_flash_layout_refused(void **state)
 }
 
 /* ---- the HAL's contract (tests/firmware/hal_contract.h, as the sim board's drivers keep it) ---- */
-static hal_contract_buf hal_w;
 
 static void test_hal_contract_flash_and_clock(void **state)
 {
@@ -1356,6 +1392,7 @@ int main(void)
         cmocka_unit_test(test_v4l2_format_refusals),
 #ifndef BC_GPIOD_V2
         cmocka_unit_test(test_gpiod_trigger),
+        cmocka_unit_test(test_hal_contract_gpiod),
         cmocka_unit_test(test_gpiod_dropped_edges_counted),
         cmocka_unit_test(test_pwm_strobe),
 #endif

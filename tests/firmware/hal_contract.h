@@ -19,6 +19,9 @@
  * sequence numbers increasing, start-of-exposure times that never go back; BC_FW_HOLD + 1 frames held at
  * once (or BC_ERR_BUSY, "none now"), each requeued once; a dequeue with no frame coming returns
  * BC_ERR_TIMEOUT within its timeout; stop, and stop again, succeed.
+ * Trigger: with no edge, wait returns BC_ERR_TIMEOUT within its timeout; each edge `edge` raises is
+ * returned by the next wait with its timestamp; a strobe pulse succeeds; `lost` (when the driver has one)
+ * counts nothing when nothing was dropped.
  */
 #ifndef BALLCAL_HAL_CONTRACT_H
 #define BALLCAL_HAL_CONTRACT_H
@@ -208,6 +211,33 @@ static const char *hal_sensor_contract(const bc_sensor *s, uint32_t width, uint3
                         0);
     if (bc_sensor_stop(s) != BC_OK || bc_sensor_stop(s) != BC_OK)
         return "sensor: stop, or a second stop, failed";
+    return NULL;
+}
+
+static const char *hal_trigger_contract(const bc_trigger *t, void (*edge)(void *ctx, uint64_t ts_us),
+                                        void *ctx, hal_contract_buf *w)
+{
+    uint64_t ts = 0;
+    double t0;
+    int k, rc;
+    if (!t->ops || !t->ops->wait || !t->ops->pulse) return "trigger: wait or pulse is NULL";
+    t0 = hal_now_ms();
+    rc = bc_trigger_wait(t, 20, &ts);
+    if (rc != BC_ERR_TIMEOUT)
+        return hal_fail(w, "trigger: a wait with no edge returned %ld, not BC_ERR_TIMEOUT", (long)rc, 0);
+    if (hal_now_ms() - t0 > 20 + 500)
+        return hal_fail(w, "trigger: a wait with a 20 ms timeout took %ld ms", (long)(hal_now_ms() - t0), 0);
+    for (k = 0; k < 3; k++) {
+        const uint64_t at = 1000000u + (uint64_t)k * 33333u;
+        edge(ctx, at);
+        rc = bc_trigger_wait(t, 100, &ts);
+        if (rc != BC_OK)
+            return hal_fail(w, "trigger: the wait after edge %ld returned %ld", (long)k, (long)rc);
+        if (ts != at) return hal_fail(w, "trigger: edge %ld came back stamped %ld us", (long)k, (long)ts);
+    }
+    if (bc_trigger_pulse(t, 100) != BC_OK) return "trigger: a 100 us strobe pulse failed";
+    if (bc_trigger_lost(t) != 0)
+        return hal_fail(w, "trigger: %ld edges counted lost where none was", (long)bc_trigger_lost(t), 0);
     return NULL;
 }
 

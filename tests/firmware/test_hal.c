@@ -1,8 +1,8 @@
 /*
  * The HAL's contract (tests/firmware/hal_contract.h) on the sim board's drivers: its flash as RAM (NOR
- * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), its sensor (triggered), and
- * the Linux clock the sim and the CM4 boards share. tests/cm4/test_cm4.c runs the same checks on the CM4's
- * flash drivers (eMMC, NAND with a bad block) under qemu-aarch64.
+ * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), its sensor (triggered), its
+ * trigger lines, and the Linux clock the sim and the CM4 boards share. tests/cm4/test_cm4.c runs the same
+ * checks on the CM4's flash drivers (eMMC, NAND with a bad block) under qemu-aarch64.
  */
 #include "bc_test.h"
 
@@ -14,6 +14,7 @@
 #include "fw_linux.h"
 #include "hal_contract.h"
 #include "sim_flash.h"
+#include "sim_gpio.h"
 #include "sim_sensor.h"
 
 static hal_contract_buf w;
@@ -125,6 +126,21 @@ static void test_sim_sensor(void **state)
     sim_sensor_free(&sen);
 }
 
+static void sim_edge(void *ctx, uint64_t ts_us)
+{
+    sim_gpio_edge(ctx, ts_us);
+}
+
+static void test_sim_trigger(void **state)
+{
+    sim_gpio g;
+    bc_trigger t;
+    (void)state;
+    sim_gpio_init(&g, bc_linux_clock, 0, 0);
+    t = sim_trigger_dev(&g);
+    expect_kept(hal_trigger_contract(&t, sim_edge, &g, &w));
+}
+
 static void test_linux_clock(void **state)
 {
     const bc_clock c = bc_linux_clock;
@@ -139,6 +155,7 @@ int main(void)
         cmocka_unit_test(test_sim_flash_file),
         cmocka_unit_test(test_contract_names_a_lax_driver),
         cmocka_unit_test(test_sim_sensor),
+        cmocka_unit_test(test_sim_trigger),
         cmocka_unit_test(test_linux_clock),
     };
     return cmocka_run_group_tests_name("the HAL's contract on the sim board's drivers", tests, NULL, NULL);
