@@ -22,7 +22,7 @@ CORE := $(patsubst common/src/%.c,$(XB)/core/%.o,$(wildcard common/src/*.c))
 FW   := $(patsubst firmware/%.c,$(XB)/fw/%.o,$(wildcard firmware/*.c))
 CM4  := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(filter-out boards/cm4/cm4_main.c,$(wildcard boards/cm4/*.c)))
 SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,boards/sim/sim_flash.c boards/sim/sim_sensor.c \
-          boards/sim/sim_gpio.c) $(patsubst sim/%.c,$(XB)/simlib/%.o,$(wildcard sim/*.c))
+          boards/sim/sim_gpio.c boards/sim/sim_link.c) $(patsubst sim/%.c,$(XB)/simlib/%.o,$(wildcard sim/*.c))
 XTESTS := test_qmath test_fit test_link test_store test_fw test_hal test_cm4
 
 all: $(XB)/ballcal-fw $(addprefix $(XB)/,$(XTESTS))

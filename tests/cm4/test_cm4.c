@@ -1148,6 +1148,41 @@ static void test_ffs_link(void **state)
     cm4_ffs_close(&f);
 }
 
+/* The host's end of the fake FunctionFS: bytes queued on ep1 (OUT), and what the board wrote on ep2 (IN). */
+static void ffs_host_send(void *ctx, const uint8_t *b, uint32_t n)
+{
+    (void)ctx;
+    pthread_mutex_lock(&ffs_mx);
+    ff.rd[ff.nrd] = (const char *)b;
+    ff.rdlen[ff.nrd] = n;
+    ff.nrd++;
+    pthread_mutex_unlock(&ffs_mx);
+}
+static uint32_t ffs_host_recv(void *ctx, uint8_t *b, uint32_t cap)
+{
+    size_t n;
+    (void)ctx;
+    ff_wait_in(cap);
+    pthread_mutex_lock(&ffs_mx);
+    n = ff.in_n < cap ? ff.in_n : cap;
+    memcpy(b, ff.in, n);
+    pthread_mutex_unlock(&ffs_mx);
+    return (uint32_t)n;
+}
+
+static void test_hal_contract_ffs(void **state)
+{
+    cm4_ffs f;
+    const bc_link l = {&cm4_ffs_ops, &f};
+    const char *why;
+    (void)state;
+    memset(&ff, 0, sizeof ff);
+    assert_ok(cm4_ffs_open(&f, &ffs_sys, "/dev/ffs-ballcal"));
+    why = hal_link_contract(&l, ffs_host_send, ffs_host_recv, NULL, &hal_w);
+    cm4_ffs_close(&f);
+    if (why) fail_msg("FunctionFS: %s", why);
+}
+
 static void test_ffs_host_stops_reading(void **state)
 {
     cm4_ffs f;
@@ -1398,6 +1433,7 @@ int main(void)
 #endif
         cmocka_unit_test(test_emmc_store),
         cmocka_unit_test(test_ffs_link),
+        cmocka_unit_test(test_hal_contract_ffs),
         cmocka_unit_test(test_nand_bad_block_skipped),
         cmocka_unit_test(test_flash_layout_refused),
         cmocka_unit_test(test_hal_contract_flash_and_clock),

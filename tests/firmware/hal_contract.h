@@ -22,6 +22,9 @@
  * Trigger: with no edge, wait returns BC_ERR_TIMEOUT within its timeout; each edge `edge` raises is
  * returned by the next wait with its timestamp; a strobe pulse succeeds; `lost` (when the driver has one)
  * counts nothing when nothing was dropped.
+ * Link: with nothing sent, read returns 0 within its timeout; what the peer sends (`send`) is read back,
+ * byte for byte, over as many reads as the driver splits it into; write takes all n bytes (returns n) and
+ * the peer receives them (`recv`, which returns the bytes it got within its own wait).
  */
 #ifndef BALLCAL_HAL_CONTRACT_H
 #define BALLCAL_HAL_CONTRACT_H
@@ -238,6 +241,38 @@ static const char *hal_trigger_contract(const bc_trigger *t, void (*edge)(void *
     if (bc_trigger_pulse(t, 100) != BC_OK) return "trigger: a 100 us strobe pulse failed";
     if (bc_trigger_lost(t) != 0)
         return hal_fail(w, "trigger: %ld edges counted lost where none was", (long)bc_trigger_lost(t), 0);
+    return NULL;
+}
+
+static const char *hal_link_contract(const bc_link *l, void (*send)(void *ctx, const uint8_t *b, uint32_t n),
+                                     uint32_t (*recv)(void *ctx, uint8_t *b, uint32_t cap), void *ctx,
+                                     hal_contract_buf *w)
+{
+    static const uint8_t msg[] = "contract: bytes from the host";
+    static const uint8_t out[] = "contract: bytes to the host";
+    uint32_t got = 0, n;
+    double t0;
+    int k, rc;
+    if (!l->ops || !l->ops->read || !l->ops->write) return "link: read or write is NULL";
+    t0 = hal_now_ms();
+    rc = bc_link_read(l, w->a, 64, 20);
+    if (rc != 0) return hal_fail(w, "link: a read with nothing sent returned %ld, not 0", (long)rc, 0);
+    if (hal_now_ms() - t0 > 20 + 500)
+        return hal_fail(w, "link: a read with a 20 ms timeout took %ld ms", (long)(hal_now_ms() - t0), 0);
+    send(ctx, msg, sizeof msg);
+    for (k = 0; k < 200 && got < sizeof msg; k++) {
+        rc = bc_link_read(l, w->a + got, (uint32_t)(sizeof msg - got), 20);
+        if (rc < 0) return hal_fail(w, "link: read returned %ld after %ld bytes", (long)rc, (long)got);
+        got += (uint32_t)rc;
+    }
+    if (got != sizeof msg || memcmp(w->a, msg, sizeof msg) != 0)
+        return hal_fail(w, "link: %ld of the peer's %ld bytes read back", (long)got, (long)sizeof msg);
+    rc = bc_link_write(l, out, sizeof out, 1000);
+    if (rc != (int)sizeof out)
+        return hal_fail(w, "link: write of %ld bytes returned %ld", (long)sizeof out, (long)rc);
+    n = recv(ctx, w->b, sizeof out);
+    if (n != sizeof out || memcmp(w->b, out, sizeof out) != 0)
+        return hal_fail(w, "link: the peer received %ld of the %ld bytes written", (long)n, (long)sizeof out);
     return NULL;
 }
 

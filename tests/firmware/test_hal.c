@@ -1,20 +1,25 @@
 /*
  * The HAL's contract (tests/firmware/hal_contract.h) on the sim board's drivers: its flash as RAM (NOR
  * geometry) and as a file (`ballcal-fw --flash`, NOR and eMMC geometries), its sensor (triggered), its
- * trigger lines, and the Linux clock the sim and the CM4 boards share. tests/cm4/test_cm4.c runs the same
- * checks on the CM4's flash drivers (eMMC, NAND with a bad block) under qemu-aarch64.
+ * trigger lines, its link (a Unix socket), and the Linux clock the sim and the CM4 boards share.
+ * tests/cm4/test_cm4.c runs the same checks on the CM4's flash drivers (eMMC, NAND with a bad block) under
+ * qemu-aarch64.
  */
 #include "bc_test.h"
 
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <unistd.h>
 
 #include "fw_linux.h"
 #include "hal_contract.h"
 #include "sim_flash.h"
 #include "sim_gpio.h"
+#include "sim_link.h"
 #include "sim_sensor.h"
 
 static hal_contract_buf w;
@@ -141,6 +146,48 @@ static void test_sim_trigger(void **state)
     expect_kept(hal_trigger_contract(&t, sim_edge, &g, &w));
 }
 
+/* The host's end of the sim link: a Unix socket connected to the board's. */
+static void host_send(void *ctx, const uint8_t *b, uint32_t n)
+{
+    assert_int_equal(write(*(int *)ctx, b, n), (ssize_t)n);
+}
+static uint32_t host_recv(void *ctx, uint8_t *b, uint32_t cap)
+{
+    uint32_t got = 0;
+    struct pollfd p;
+    p.fd = *(int *)ctx;
+    p.events = POLLIN;
+    while (got < cap && poll(&p, 1, 1000) == 1) {
+        const ssize_t r = read(p.fd, b + got, cap - got);
+        if (r <= 0) break;
+        got += (uint32_t)r;
+    }
+    return got;
+}
+
+static void test_sim_link(void **state)
+{
+    const char *path = "build/test/hal_link.sock";
+    struct sockaddr_un a;
+    sim_link l;
+    bc_link d;
+    int host;
+    (void)state;
+    unlink(path);
+    assert_int_equal(sim_link_open(&l, path), 0);
+    d = sim_link_dev(&l);
+    memset(&a, 0, sizeof a);
+    a.sun_family = AF_UNIX;
+    strncpy(a.sun_path, path, sizeof a.sun_path - 1);
+    host = socket(AF_UNIX, SOCK_STREAM, 0);
+    assert_true(host >= 0);
+    assert_int_equal(connect(host, (const struct sockaddr *)&a, sizeof a), 0);
+    expect_kept(hal_link_contract(&d, host_send, host_recv, &host, &w));
+    close(host);
+    sim_link_close(&l);
+    unlink(path);
+}
+
 static void test_linux_clock(void **state)
 {
     const bc_clock c = bc_linux_clock;
@@ -156,6 +203,7 @@ int main(void)
         cmocka_unit_test(test_contract_names_a_lax_driver),
         cmocka_unit_test(test_sim_sensor),
         cmocka_unit_test(test_sim_trigger),
+        cmocka_unit_test(test_sim_link),
         cmocka_unit_test(test_linux_clock),
     };
     return cmocka_run_group_tests_name("the HAL's contract on the sim board's drivers", tests, NULL, NULL);
