@@ -17,7 +17,12 @@ else
 Q := @
 endif
 
+# The sim board's sources are read whatever BOARD is (every suite runs on the sim board), then BOARD's own
+# settings on top.
+include boards/sim/board.mk
+ifneq ($(BOARD),sim)
 include boards/$(BOARD)/board.mk
+endif
 
 BUILD    := build/$(BOARD)
 BIN      := build/bin
@@ -43,14 +48,14 @@ TDBG     := -g1
 # everything. tools/check_layers.sh (run by make test) checks the includes.
 CORE_INC := -Icommon/include
 SIM_INC  := -Isim
-FW_INC   := -Icommon/include -Isim -Ifirmware -Iboards/sim
+FW_INC   := -Icommon/include -Isim -Ifirmware $(sim_INC)
 HOST_INC := -Icommon/include -Isim -Ihost
 TEST_INC := -Icommon/include -Isim -Ifirmware -Iboards/sim -Ihost -Itests
 
 CORE_SRC := $(wildcard common/src/*.c)
 SIML_SRC := $(wildcard sim/*.c)
-SIMB_SRC := boards/sim/sim_flash.c boards/sim/sim_sensor.c boards/sim/sim_gpio.c boards/sim/sim_link.c
-FW_SRC   := $(wildcard firmware/*.c) boards/sim/sim_board.c
+SIMB_SRC := $(sim_DRIVERS)
+FW_SRC   := $(wildcard firmware/*.c) $(sim_MAIN)
 HOST_SRC := $(filter-out host/python/%,$(wildcard host/*/*.cpp))
 HOST_PKGS := opencv4 libpng eigen3 libusb-1.0 aravis-0.8
 HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
@@ -110,7 +115,7 @@ $(BUILD)/host/%.o: host/%.cpp | deps
 CORE_OBJ := $(patsubst common/src/%.c,$(BUILD)/core/%.o,$(CORE_SRC))
 SIML_OBJ := $(patsubst sim/%.c,$(BUILD)/simlib/%.o,$(SIML_SRC))
 SIMB_OBJ := $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(SIMB_SRC))
-FW_OBJ   := $(patsubst firmware/%.c,$(BUILD)/fw/%.o,$(wildcard firmware/*.c)) $(BUILD)/sim/sim_board.o
+FW_OBJ   := $(patsubst firmware/%.c,$(BUILD)/fw/%.o,$(wildcard firmware/*.c)) $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(sim_MAIN))
 HOST_OBJ := $(patsubst host/%.cpp,$(BUILD)/host/%.o,$(HOST_SRC))
 
 $(BUILD)/libballcal_core.a: $(CORE_OBJ)
@@ -223,7 +228,7 @@ $(TBUILD)/host_%: $(TBUILD)/th/%.o $(TSIMB_OBJ) $(TFW_OBJ) $(THOST_SO)
 $(TBUILD)/ballcal: $(TCLI_OBJ) $(THOST_SO)
 	@echo "  LINK    $@"
 	$(Q)$(CXX) $(SAN) -o $@ $(filter %.o,$^) $(TSO_LINK) $(HOST_LIBS)
-$(TBUILD)/ballcal-fw: $(TFW_OBJ) $(TBUILD)/sim/sim_board.o $(TSIM_OBJ) $(TCORE_OBJ)
+$(TBUILD)/ballcal-fw: $(TFW_OBJ) $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(sim_MAIN)) $(TSIM_OBJ) $(TCORE_OBJ)
 	@echo "  LINK    $@"
 	$(Q)$(CC_HOST) $(SAN) -o $@ $^ -lcjson -lm
 

@@ -3,6 +3,9 @@
 # mode, against Debian's arm64 multiarch libraries (cmocka, libgpiod, cJSON).
 # Invoked by `make cross` and `make test`.
 # The toolchain, flags, libraries and pin defaults are the board's: boards/cm4/board.mk.
+# The sim board's drivers (sim_DRIVERS: the firmware's suites run on them) and then the CM4's settings and
+# sources (BOARD_DRIVERS, BOARD_MAIN), both from their board.mk.
+include boards/sim/board.mk
 include boards/cm4/board.mk
 XCC    := $(BOARD_CC)
 # libgpiod's API: 2.x where the arm64 system has it (pkg-config), else 1.6 (Debian 12 ships 1.6.3).
@@ -13,16 +16,16 @@ GPIOD_DEF := $(if $(filter 1,$(GPIOD_V2)),-DBC_GPIOD_V2)
 XB     := build/cm4
 XWARN  := -std=c99 -Wall -Wextra -Wpedantic -Werror -Wconversion -Wshadow -Wstrict-prototypes
 XFLAGS := $(BOARD_CFLAGS) -MMD -MP
-XINC   := -Icommon/include -Isim -Ifirmware -Iboards/cm4 -Iboards/sim -Itests
+XINC   := -Icommon/include -Isim -Ifirmware $(BOARD_INC) $(sim_INC) -Itests
 # -L /: the arm64 multiarch libc (libc6:arm64); the cross toolchain's own copy under
 # /usr/aarch64-linux-gnu hangs in pthread_create under qemu-user 7.2.
 QEMU   := qemu-aarch64 -L /
 
 CORE := $(patsubst common/src/%.c,$(XB)/core/%.o,$(wildcard common/src/*.c))
 FW   := $(patsubst firmware/%.c,$(XB)/fw/%.o,$(wildcard firmware/*.c))
-CM4  := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(filter-out boards/cm4/cm4_main.c,$(wildcard boards/cm4/*.c)))
-SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,boards/sim/sim_flash.c boards/sim/sim_sensor.c \
-          boards/sim/sim_gpio.c boards/sim/sim_link.c) $(patsubst sim/%.c,$(XB)/simlib/%.o,$(wildcard sim/*.c))
+CM4  := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(BOARD_DRIVERS))
+MAIN := $(patsubst boards/cm4/%.c,$(XB)/cm4/%.o,$(BOARD_MAIN))
+SIM  := $(patsubst boards/sim/%.c,$(XB)/sim/%.o,$(sim_DRIVERS)) $(patsubst sim/%.c,$(XB)/simlib/%.o,$(wildcard sim/*.c))
 XTESTS := test_qmath test_fit test_link test_store test_fw test_hal test_cm4
 
 all: $(XB)/ballcal-fw $(addprefix $(XB)/,$(XTESTS))
@@ -58,7 +61,7 @@ $(XB)/t/test_cm4.o: tests/cm4/test_cm4.c
 	@mkdir -p $(@D)
 	$(XCC) -std=c99 -Wall -Wextra -Wpedantic -Werror $(XFLAGS) -D_GNU_SOURCE $(GPIOD_DEF) $(XINC) -c $< -o $@
 
-$(XB)/ballcal-fw: $(XB)/cm4/cm4_main.o $(CM4) $(FW) $(CORE)
+$(XB)/ballcal-fw: $(MAIN) $(CM4) $(FW) $(CORE)
 	$(XCC) -o $@ $^ $(BOARD_LIBS)
 	@echo "  cross   $@ ($$($(BOARD_SIZE) $@ | awk 'NR==2 {print $$1}') B text)"
 $(XB)/test_%: $(XB)/t/test_%.o $(CM4) $(FW) $(SIM) $(CORE)

@@ -16,6 +16,14 @@ BOARD_CFLAGS  := -O2 -g -mcpu=cortex-a72
 BOARD_SIZE    := aarch64-linux-gnu-size
 BOARD_LIBS    := -lgpiod -lpthread
 BOARD_HOSTED  := 1
+# The board's sources: its drivers (the HAL's ops, unit-tested on fakes by tests/cm4), its main (options,
+# board assembly, the service loop) and its include directory.
+cm4_DRIVERS   := boards/cm4/cm4_ffs.c boards/cm4/cm4_gpio.c boards/cm4/cm4_mtd.c boards/cm4/cm4_sys.c \
+                 boards/cm4/cm4_v4l2.c
+cm4_MAIN      := boards/cm4/cm4_main.c
+BOARD_DRIVERS := $(cm4_DRIVERS)
+BOARD_MAIN    := $(cm4_MAIN)
+BOARD_INC     := -Iboards/cm4
 BOARD_PIN_TRIGGER_IN  := GPIO17
 BOARD_PIN_STROBE_OUT  := GPIO27
 BOARD_GPIOCHIP        := gpiochip0

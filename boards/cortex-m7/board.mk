@@ -8,3 +8,7 @@ BOARD_AR      := arm-none-eabi-ar
 BOARD_CFLAGS  := -mcpu=cortex-m7 -mthumb -mfloat-abi=soft -ffreestanding -Os -fstack-usage \
                  -ffunction-sections -fdata-sections -DBC_MAX_LABELS=2048u -DBC_MAX_EDGE_POINTS=512u
 BOARD_HOSTED  := 0
+# The board's sources: none yet (the core alone; no firmware, no drivers).
+BOARD_DRIVERS :=
+BOARD_MAIN    :=
+BOARD_INC     :=
