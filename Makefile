@@ -159,8 +159,10 @@ TFW_OBJ   := $(patsubst firmware/%.c,$(TBUILD)/fw/%.o,$(wildcard firmware/*.c))
 # file by file were compiled again in each (camcal 130 s of compile as six units, 88 s as one; the command
 # line 130 s as twelve, CLI11 8-10 s of each of its five option files). The wand calibration's four files
 # are a unit of their own and linalg.cpp stays alone (69 s), so that the two cores share the longest
-# units. The product (build/sim) compiles file by file, as before; the suites link the domains, the
-# command line (host/cli) only goes into the tool.
+# units. So a domain's files share one scope here: two helpers of one name in two of its files' anonymous
+# namespaces do not compile (that is how the sphere engine's second median came to light). The product
+# (build/sim) compiles file by file, as before; the suites link the domains, the command line (host/cli)
+# only goes into the tool.
 WAND_SRC   := $(filter host/camcal/wand_%.cpp,$(HOST_SRC))
 UNITS      := camcal wand sphere studies common linescan board cli
 UNIT_camcal   := $(filter-out $(WAND_SRC),$(filter host/camcal/%,$(HOST_SRC)))
