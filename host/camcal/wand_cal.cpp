@@ -136,8 +136,9 @@ Attempt best_start(const WandSession &s, const std::vector<WandObs> &obs, const 
 
 // More than a fifth of the frames disagreeing with the rest is a wrong wand or
 // cameras out of step, not outliers: refused, each frame named with why.
-void check_frames_agree(const WandSession &s, const WandSolve &w, const Attempt &at, int rejected_frames)
+void check_frames_agree(const WandSession &s, const Attempt &at, int rejected_frames)
 {
+    const WandSolve &w = *at.w;
     if (rejected_frames <= 0.2 * double(at.nframes0)) return;
     std::string list;
     for (size_t f = 0; f < s.frames.size() && list.size() < 4000; f++)
@@ -307,7 +308,7 @@ CamCalResult camera_result(const WandSession &s, const WandSolve &w, size_t i, c
     // the residual variance: one degree of freedom per point (centres: two), less
     // this camera's share
     const double dof = double(dist.size()) * (o.centres_only ? 2 : 1) - 14 - 5.0 * used / double(N);
-    const double s2r = e.sum2 * (o.centres_only ? 1 : 1) / std::max(1.0, dof);
+    const double s2r = e.sum2 / std::max(1.0, dof);
     if (cov.size()) {
         Eigen::Matrix<double, 14, 14> c14;
         double veb;
@@ -423,7 +424,7 @@ WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &o
         used += w.frame_ok[f];
         rejected_frames += at.frame_rejected[f];
     }
-    check_frames_agree(s, w, at, rejected_frames);
+    check_frames_agree(s, at, rejected_frames);
     Eigen::MatrixXd cov;
     std::vector<std::array<long, 5>> col;
     const ceres::Solver::Summary sum = w.solve(&cov, &col);

@@ -25,15 +25,23 @@ namespace ballcal::cli
 
 using nlohmann::json;
 
+namespace
+{
+// A study's summary: its JSON on one line with --json, else where its files went.
+int print_summary(const json &summary, bool json_out, const std::string &what, const std::string &dir)
+{
+    if (json_out)
+        std::cout << summary.dump() << "\n";
+    else
+        std::printf("%s written to %s\n", what.c_str(), dir.c_str());
+    return 0;
+}
+} // namespace
+
 int cmd_accuracy(const AccuracyOpts &o)
 {
     std::filesystem::create_directories(o.out);
-    const nlohmann::json report = accuracy_study(o);
-    if (o.json_out)
-        std::cout << report.dump() << "\n";
-    else
-        std::printf("accuracy: CSV, PNG and accuracy.json written to %s\n", o.out.c_str());
-    return 0;
+    return print_summary(accuracy_study(o), o.json_out, "accuracy: CSV, PNG and accuracy.json", o.out);
 }
 
 int run_simulate(const SimulateCmd &c)
@@ -54,12 +62,7 @@ int run_simulate(const SimulateCmd &c)
     if (!(so.sigma_min > 0 && so.sigma_max > so.sigma_min && so.sigma_max < 0.2))
         throw std::runtime_error("simulate: need 0 < sigma-min < sigma-max < 0.2");
     std::filesystem::create_directories(so.out);
-    const nlohmann::json sum = simulate_study(so);
-    if (so.json_out)
-        std::cout << sum.dump() << "\n";
-    else
-        std::printf("simulate: figures, CSV and summary.json written to %s\n", so.out.c_str());
-    return 0;
+    return print_summary(simulate_study(so), so.json_out, "simulate: figures, CSV and summary.json", so.out);
 }
 
 int run_sensitivity(const SensitivityCmd &c)

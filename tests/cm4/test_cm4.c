@@ -731,6 +731,16 @@ static void test_hal_contract_gpiod(void **state)
 #endif /* BC_GPIOD_V2 */
 
 /* ---- the parameter store on an eMMC partition (a file, real syscalls) ---- */
+/* An eMMC partition as a 64 KiB file at path, opened by the CM4's flash driver. */
+static void open_emmc_file(const char *path, cm4_mtd *m, bc_flash *f)
+{
+    int fd = open(path, O_RDWR | O_CREAT | O_TRUNC, 0644);
+    assert_true(fd >= 0);
+    assert_int_equal(ftruncate(fd, 64 * 1024), 0);
+    close(fd);
+    assert_ok(cm4_mtd_open(m, &cm4_sys_linux, path, 1, 64 * 1024, f));
+}
+
 static void test_emmc_store(void **state)
 {
     const char *path = "build/cm4_emmc_test.bin";
@@ -738,12 +748,8 @@ static void test_emmc_store(void **state)
     bc_flash f;
     bc_store st;
     bc_params p;
-    int fd = open(path, O_RDWR | O_CREAT | O_TRUNC, 0644);
     (void)state;
-    assert_true(fd >= 0);
-    assert_int_equal(ftruncate(fd, 64 * 1024), 0);
-    close(fd);
-    assert_ok(cm4_mtd_open(&m, &cm4_sys_linux, path, 1, 64 * 1024, &f));
+    open_emmc_file(path, &m, &f);
     assert_ok(bc_store_boot(&f, &st));
     assert_int_equal(st.factory, 1); /* zeroed medium: no valid slot */
     bc_params_default(&p);
@@ -875,12 +881,8 @@ static void test_hal_contract_flash_and_clock(void **state)
     const char *why;
     cm4_mtd m;
     bc_flash f;
-    int fd = open(path, O_RDWR | O_CREAT | O_TRUNC, 0644);
     (void)state;
-    assert_true(fd >= 0);
-    assert_int_equal(ftruncate(fd, 64 * 1024), 0);
-    close(fd);
-    assert_ok(cm4_mtd_open(&m, &cm4_sys_linux, path, 1, 64 * 1024, &f)); /* eMMC: a block partition */
+    open_emmc_file(path, &m, &f); /* eMMC: a block partition */
     why = hal_flash_contract(&f, &hal_w);
     if (why) fail_msg("eMMC: %s", why);
     cm4_mtd_close(&m);
