@@ -78,49 +78,32 @@ help:
 deps:
 	$(Q)sh tools/deps.sh
 
-## all: host tool build/bin/ballcal, the sim firmware build/bin/ballcal-fw and the Python module build/sim/python/ballcal*.so (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library)
+## all: host tool build/bin/ballcal, the sim firmware build/bin/ballcal-fw and the Python module build/sim/python/ballcal*.so (BOARD=cm4: build/cm4/ballcal-fw; BOARD=cortex-m7: the core library build/cortex-m7/libballcal_core.a and its size and stack report)
 ifeq ($(BOARD),sim)
+BOARD_FW_BIN := $(BIN)/ballcal-fw
 all: deps $(BIN)/ballcal $(BIN)/ballcal-fw
-else ifeq ($(BOARD),cm4)
-all: deps
-	$(Q)$(MAKE) --no-print-directory -f tools/cross.mk build/cm4/ballcal-fw
+else ifneq ($(BOARD_MAIN),)
+all: deps $(BUILD)/ballcal-fw
 else
-all: core-mcu
+all: deps $(BUILD)/libballcal_core.a
+	$(Q)sh tools/core_mcu_report.sh $(BUILD)
 endif
 
-# ---- objects -------------------------------------------------------------
-# The board's objects are compiled by the board's compiler with its flags (boards/$(BOARD)/board.mk);
-# the host tool and the test suites by this machine's.
-$(BUILD)/core/%.o: common/src/%.c | $(BUILD)/core
-	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) $(BOARD_PIC) -ffreestanding -MMD -MP $(CORE_INC) -c $< -o $@
-
-$(BUILD)/simlib/%.o: sim/%.c | $(BUILD)/simlib
-	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) $(BOARD_PIC) -MMD -MP $(SIM_INC) -c $< -o $@
-
-$(BUILD)/sim/%.o: boards/sim/%.c | $(BUILD)/sim
-	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
-
-$(BUILD)/fw/%.o: firmware/%.c | $(BUILD)/fw
-	@echo "  CC      $<"
-	$(Q)$(BOARD_CC) $(WARN_C) $(BOARD_CFLAGS) -D_POSIX_C_SOURCE=200809L -MMD -MP $(FW_INC) -c $< -o $@
+# ---- a board's objects: one set of rules for every board -----------------
+# The core, the firmware and the board's sources (its drivers, its main, the sim's renderer), compiled by
+# the board's compiler with its flags (boards/$(BOARD)/board.mk) into build/$(BOARD)/: tools/firmware.mk,
+# which tools/cross.mk includes too. The host tool and the test suites are compiled by this machine's.
+FW_DEPS := deps
+include tools/firmware.mk
 
 $(BUILD)/host/%.o: host/%.cpp | deps
 	@echo "  CXX     $<"
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) -O2 -g -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
 
-CORE_OBJ := $(patsubst common/src/%.c,$(BUILD)/core/%.o,$(CORE_SRC))
-SIML_OBJ := $(patsubst sim/%.c,$(BUILD)/simlib/%.o,$(SIML_SRC))
-SIMB_OBJ := $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(SIMB_SRC))
-FW_OBJ   := $(patsubst firmware/%.c,$(BUILD)/fw/%.o,$(wildcard firmware/*.c)) $(patsubst boards/sim/%.c,$(BUILD)/sim/%.o,$(sim_MAIN))
+CORE_OBJ := $(BOARD_CORE_OBJ)
+SIML_OBJ := $(BOARD_RENDER_OBJ)
 HOST_OBJ := $(patsubst host/%.cpp,$(BUILD)/host/%.o,$(HOST_SRC))
-
-$(BUILD)/libballcal_core.a: $(CORE_OBJ)
-	@echo "  AR      $@"
-	$(Q)ar rcs $@ $^
 
 $(BIN)/ballcal: $(HOST_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
 	@echo "  LINK    $@"
@@ -145,10 +128,6 @@ $(BUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(LIB_OBJ) | deps
 	$(Q)$(CXX) $(WARN_CXX) -O2 -g -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) $(PY_INC) \
 	    host/python/ballcal_py.cpp $(LIB_OBJ) -o $@ $(HOST_LIBS)
 
-$(BIN)/ballcal-fw: $(FW_OBJ) $(SIMB_OBJ) $(SIML_OBJ) $(BUILD)/libballcal_core.a | $(BIN)
-	@echo "  LINK    $@"
-	$(Q)$(BOARD_CC) $(BOARD_LDFLAGS) -o $@ $^ $(BOARD_LIBS)
-
 # ---- tests (ASan + UBSan, warnings as errors) -------------------------------
 TCORE_OBJ := $(patsubst common/src/%.c,$(TBUILD)/core/%.o,$(CORE_SRC))
 TSIML_OBJ := $(patsubst sim/%.c,$(TBUILD)/simlib/%.o,$(SIML_SRC))
@@ -171,12 +150,15 @@ UNIT_common   := $(filter-out host/common/linalg.cpp,$(filter host/common/%,$(HO
 $(foreach u,sphere studies linescan board cli,$(eval UNIT_$(u) := $(filter host/$(u)/%,$(HOST_SRC))))
 UNIT_SRC   := $(foreach u,$(UNITS),$(UNIT_$(u)))
 THOST_OBJ  := $(patsubst host/%.cpp,$(TBUILD)/host/%.o,$(filter-out $(UNIT_SRC),$(HOST_SRC))) \
-              $(patsubst %,$(TBUILD)/unity/%.o,$(filter-out cli,$(UNITS)))
+              $(patsubst %,$(TBUILD)/unity/%.o,$(filter-out cli,$(UNITS))) $(TBUILD)/th/json_instance.o
+# nlohmann::json's members compiled once for the tree (tests/json_extern.h, force-included into every C++
+# file of it) instead of in each of its 40 files: 1-5 s off each, 28 s for the one instance.
+TJSON      := -include tests/json_extern.h
 TCLI_OBJ   := $(TBUILD)/unity/cli.o
 $(TBUILD)/unity/%.cpp: Makefile | $(TBUILD)/unity
 	$(Q)printf '#include "%s"\n' $(patsubst host/%,%,$(UNIT_$*)) > $@
 $(TBUILD)/unity/%.o: $(TBUILD)/unity/%.cpp | deps
-	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) $(TJSON) -c $< -o $@
 $(TBUILD)/unity/cli.o: HOST_TOPT = -O0
 
 $(TBUILD)/core/%.o: common/src/%.c | $(TBUILD)/core
@@ -195,7 +177,9 @@ HOST_TOPT = -O1
 HOST_TSAN = $(SAN) $(SAN_CXX)
 $(TBUILD)/host/%.o: host/%.cpp | deps
 	@mkdir -p $(@D)
-	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(HOST_TOPT) $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP $(HOST_INC) $(HOST_CFLAGS) $(TJSON) -c $< -o $@
+$(TBUILD)/th/json_instance.o: tests/json_instance.cpp | $(TBUILD)/th
+	$(Q)$(CXX) $(WARN_CXX) -O1 $(TDBG) $(HOST_TSAN) -fPIC -MMD -MP -c $< -o $@
 $(TBUILD)/t/%.o: tests/core/%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/t/%.o: tests/firmware/%.c | $(TBUILD)/t
@@ -206,7 +190,7 @@ UMOCK_LIBS   = $(shell pkg-config --libs umockdev-1.0)
 # above) and do little work themselves, and -O0 compiles them in 0.6 of the time (19 -> 12 s a file).
 TEST_CXX_OPT := -O0
 $(TBUILD)/th/%.o: tests/host/%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(UMOCK_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(UMOCK_CFLAGS) $(TJSON) -c $< -o $@
 
 $(TBUILD)/%: $(TBUILD)/t/%.o $(TCORE_OBJ) $(TSIM_OBJ) $(TFW_OBJ)
 	@echo "  LINK    $@"
@@ -241,7 +225,7 @@ $(TBUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(THOST_OBJ) $(TSI
 	@echo "  PYEXT   $@"
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) \
-	    $(PY_INC) host/python/ballcal_py.cpp $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) -o $@ $(HOST_LIBS)
+	    $(TJSON) $(PY_INC) host/python/ballcal_py.cpp $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) -o $@ $(HOST_LIBS)
 $(TBUILD)/prefix/.installed: $(TBUILD)/libballcal.a $(TBUILD)/python/ballcal$(PY_EXT) tools/install.sh \
     host/api/ballcal.h $(wildcard common/include/ballcal/*.h)
 	$(Q)rm -rf $(TBUILD)/prefix && sh tools/install.sh $(CURDIR)/$(TBUILD)/prefix $(TBUILD)/libballcal.a \
@@ -254,7 +238,7 @@ $(TBUILD)/t/replay_%.o: tests/fuzz/replay_main.c | $(TBUILD)/t
 $(TBUILD)/t/fuzz_%.o: tests/fuzz/fuzz_%.c | $(TBUILD)/t
 	$(Q)$(CC_HOST) -std=c99 -Wall -Wextra -Wpedantic -Werror -O1 $(TDBG) $(SAN) -D_POSIX_C_SOURCE=200809L -MMD -MP $(TEST_INC) -c $< -o $@
 $(TBUILD)/th/fuzz_%.o: tests/fuzz/fuzz_%.cpp | $(TBUILD)/th
-	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) -c $< -o $@
+	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -MMD -MP $(TEST_INC) $(HOST_CFLAGS) $(TJSON) -c $< -o $@
 REPLAY_C := core link pblock fw scene
 $(addprefix $(TBUILD)/replay_,$(REPLAY_C)): $(TBUILD)/replay_%: $(TBUILD)/t/replay_%.o $(TBUILD)/t/fuzz_%.o $(TCORE_OBJ) \
     $(TSIM_OBJ) $(TFW_OBJ)
@@ -330,9 +314,9 @@ lint: deps
 	$(Q)clang-format --dry-run --Werror $(LINT_SRC)
 	@echo "lint: clean"
 
-## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack
+## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack (make BOARD=cortex-m7)
 core-mcu: deps
-	$(Q)$(MAKE) --no-print-directory -f tools/core-mcu.mk
+	$(Q)$(MAKE) --no-print-directory BOARD=cortex-m7 all
 
 ## fuzz: libFuzzer harnesses, FUZZ_SECONDS each (default 60)
 fuzz: deps
@@ -347,7 +331,7 @@ clean:
 	rm -rf build
 
 # ---- directories (order-only prerequisites) ---------------------------------
-DIRS := $(BUILD)/core $(BUILD)/simlib $(BUILD)/sim $(BUILD)/fw $(BIN) \
+DIRS := $(BIN) \
         $(TBUILD)/core $(TBUILD)/simlib $(TBUILD)/sim $(TBUILD)/fw $(TBUILD)/t $(TBUILD)/th $(TBUILD)/unity
 $(DIRS): | deps
 	$(Q)mkdir -p $@

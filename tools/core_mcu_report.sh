@@ -21,11 +21,11 @@ python3 - "$OUT" <<'PY'
 import glob, re, sys
 out = sys.argv[1]
 own, calls = {}, {}
-for su in glob.glob(out + "/*.su"):
+for su in glob.glob(out + "/core/*.su"):
     for line in open(su):
         m = re.match(r".*:(\w+)\t(\d+)\t(\w+)", line)
         if m: own[m.group(1)] = int(m.group(2))
-for ci in glob.glob(out + "/*.ci"):
+for ci in glob.glob(out + "/core/*.ci"):
     text = open(ci).read()
     for m in re.finditer(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
         src = m.group(1).split(":")[-1]; dst = m.group(2).split(":")[-1]

@@ -12,6 +12,8 @@
 #            eMMC partition (/dev/mmcblk0p5) with --flash-type emmc.
 BOARD_DESC    := Raspberry Pi CM4 capture board (aarch64 Linux)
 BOARD_CC      := aarch64-linux-gnu-gcc
+BOARD_AR      := aarch64-linux-gnu-ar
+BOARD_PIC     :=
 BOARD_CFLAGS  := -O2 -g -mcpu=cortex-a72
 BOARD_SIZE    := aarch64-linux-gnu-size
 BOARD_LIBS    := -lgpiod -lpthread
@@ -24,6 +26,13 @@ cm4_MAIN      := boards/cm4/cm4_main.c
 BOARD_DRIVERS := $(cm4_DRIVERS)
 BOARD_MAIN    := $(cm4_MAIN)
 BOARD_INC     := -Iboards/cm4
+BOARD_RENDER  :=
+# libgpiod's API: 2.x where the arm64 system has it (pkg-config), else 1.6 (Debian 12 ships 1.6.3).
+# `make BOARD=cm4 GPIOD_V2=1` (or `make cross GPIOD_V2=1`) forces the v2 backend (boards/cm4/cm4_gpio.c);
+# its tests are then the ones that do not use the v1 fakes.
+GPIOD_V2 ?= $(shell PKG_CONFIG_LIBDIR=/usr/lib/aarch64-linux-gnu/pkgconfig pkg-config --atleast-version=2 libgpiod 2>/dev/null && echo 1)
+GPIOD_DEF := $(if $(filter 1,$(GPIOD_V2)),-DBC_GPIOD_V2)
+BOARD_SRC_DEFS := -D_GNU_SOURCE $(GPIOD_DEF)
 BOARD_PIN_TRIGGER_IN  := GPIO17
 BOARD_PIN_STROBE_OUT  := GPIO27
 BOARD_GPIOCHIP        := gpiochip0

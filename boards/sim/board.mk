@@ -3,6 +3,8 @@
 # sim/bc_render.c, the clock is CLOCK_MONOTONIC.
 BOARD_DESC    := x86-64 simulation board (Linux process)
 BOARD_CC      := gcc
+BOARD_AR      := ar
+BOARD_SIZE    := size
 BOARD_CFLAGS  := -O2 -g
 # The core and renderer also go into libballcal and the Python module (position-independent).
 BOARD_PIC     := -fPIC
@@ -18,6 +20,10 @@ BOARD_DRIVERS := $(sim_DRIVERS)
 BOARD_MAIN    := $(sim_MAIN)
 sim_INC       := -Iboards/sim
 BOARD_INC     := $(sim_INC)
+BOARD_SRC_DEFS := -D_POSIX_C_SOURCE=200809L
+BOARD_DEFS    :=
+# The renderer its sensor draws frames with (sim/, also the host's: libballcal, the Python module).
+BOARD_RENDER  := $(wildcard sim/*.c)
 # Simulated pin names (trigger input, strobe output) used by later issues.
 BOARD_PIN_TRIGGER_IN  := SIM_GPIO0
 BOARD_PIN_STROBE_OUT  := SIM_GPIO1

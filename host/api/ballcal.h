@@ -96,6 +96,22 @@ int ballcal_calibrate_wand(const char *wand_json, const char *options_json, char
                            size_t err_size);
 int ballcal_calibrate_linescan(const char *frames_json, const char *options_json, char **result_json, char *err,
                                size_t err_size);
+/* The same calibrations on data in your memory. kind: "camera", "wand" or "linescan"; input_json: the
+ * content of the RIG.json, WAND.json or FRAMES.json (docs/formats.md; a rig's positions as inline rows
+ * [image, x_mm, y_mm, z_mm] in place of its CSV files), named "rig", "wand" or "frames" in messages and in the
+ * report; images: every image the input names, by that name (the names are used as written, relative to
+ * nothing; no file is read in their place, and a name the input gives that is not among them is refused).
+ * A stage rig or a truth the options name is still read from its file. Returns as above. */
+typedef struct ballcal_image {
+    const char *name;      /* the name the input lists it by */
+    const void *pixels;    /* width x height pixels, rows stride_bytes apart */
+    uint32_t width, height;
+    size_t stride_bytes;
+    int bits; /* 8: 8-bit storage; 9..16: 16-bit words in host order holding that many bits */
+} ballcal_image;
+int ballcal_calibrate_in_memory(const char *kind, const char *input_json, const ballcal_image *images,
+                                size_t n_images, const char *options_json, char **result_json, char *err,
+                                size_t err_size);
 /* Frees what a ballcal_calibrate_* call returned (NULL: nothing). */
 void ballcal_free(void *p);
 

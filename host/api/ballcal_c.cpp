@@ -250,6 +250,91 @@ template <class F> int calibration(char **result_json, char *err, size_t err_siz
     return rc;
 }
 
+// The three calibrations by the C API's option keys: `name` is the input file (text "") or, with its
+// content in `text`, its name in messages; `images` the frames in memory (nullptr: files).
+nlohmann::json camera_report(const std::string &name, const std::string &text, const ballcal::ImageSource *images,
+                             const char *options_json)
+{
+    CalOptions k(options_json, "out, truth, compare_opencv, max_rms_px");
+    ballcal::CameraCalibrationOptions o;
+    std::string out;
+    o.rig = name;
+    o.text = text;
+    o.images = images;
+    k.str("out", out);
+    k.str("truth", o.truth);
+    k.flag("compare_opencv", o.opencv);
+    k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
+    k.done();
+    ballcal::OutDir dir(out);
+    return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+}
+
+nlohmann::json wand_report(const std::string &name, const std::string &text, const ballcal::ImageSource *images,
+                           const char *options_json)
+{
+    CalOptions k(options_json, "out, truth, stage, axis, compare_centres, max_rms_px");
+    ballcal::WandCalibrationOptions o;
+    std::string out;
+    o.wand = name;
+    o.text = text;
+    o.images = images;
+    k.str("out", out);
+    k.str("truth", o.truth);
+    k.str("stage", o.stage);
+    k.frame_pair("axis", o.axis);
+    o.axis_name = "axis";
+    k.flag("compare_centres", o.centres);
+    k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
+    k.done();
+    ballcal::OutDir dir(out);
+    return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+}
+
+nlohmann::json linescan_report(const std::string &name, const std::string &text,
+                               const ballcal::ImageSource *images, const char *options_json)
+{
+    CalOptions k(options_json, "out, plot, features, distortion, max_rms_px, max_rejected");
+    ballcal::CalibOptions o;
+    std::string out, plot;
+    o.text = text;
+    o.images = images;
+    k.str("out", out);
+    k.str("plot", plot);
+    k.choice("features", {"exact", "paper"}, o.features);
+    k.choice("distortion", {"none", "radial", "paper"}, o.distortion);
+    k.number("max_rms_px", 1e-4, 1e3, o.max_rms_px);
+    k.number("max_rejected", 0, 0.5, o.max_rejected_share);
+    k.done();
+    return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(name, o), out, plot);
+}
+
+// A caller's frame as an Image, its rows copied, after the checks ballcal_detect makes (the size within
+// the core's, a stride of at least a row, `bits` 8 or 9..16 and no pixel above it).
+ballcal::Image image_of(const ballcal_image &in, size_t index)
+{
+    const std::string what = "images[" + std::to_string(index) + "]" + (in.name ? std::string(" (") + in.name + ")" : "");
+    if (!in.pixels) throw ballcal::UsageError(what + ": pixels is NULL");
+    if (in.width < 8 || in.height < 8 || in.width > BC_MAX_WIDTH || in.height > BC_MAX_HEIGHT)
+        throw ballcal::UsageError(what + ": " + std::to_string(in.width) + "x" + std::to_string(in.height) +
+                                  " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                                  std::to_string(BC_MAX_HEIGHT));
+    if (in.bits != 8 && (in.bits < 9 || in.bits > 16))
+        throw ballcal::UsageError(what + ": bits " + std::to_string(in.bits) + " is not 8 or 9..16");
+    const size_t row = size_t(in.width) * (in.bits == 8 ? 1 : 2);
+    if (in.stride_bytes < row)
+        throw ballcal::UsageError(what + ": stride_bytes " + std::to_string(in.stride_bytes) + " is below a row (" +
+                                  std::to_string(row) + " bytes)");
+    ballcal::Image img;
+    img.width = in.width;
+    img.height = in.height;
+    img.data.resize(row * in.height);
+    for (size_t y = 0; y < in.height; y++)
+        std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(in.pixels) + y * in.stride_bytes, row);
+    ballcal::set_bits(img, in.bits, what, "bits");
+    return img;
+}
+
 } // namespace
 
 extern "C" {
@@ -259,17 +344,7 @@ int ballcal_calibrate_camera(const char *rig_json, const char *options_json, cha
 {
     return calibration(result_json, err, err_size, [&] {
         if (!rig_json || !*rig_json) throw ballcal::UsageError("rig_json is NULL or empty");
-        CalOptions k(options_json, "out, truth, compare_opencv, max_rms_px");
-        ballcal::CameraCalibrationOptions o;
-        std::string out;
-        o.rig = rig_json;
-        k.str("out", out);
-        k.str("truth", o.truth);
-        k.flag("compare_opencv", o.opencv);
-        k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
-        k.done();
-        ballcal::OutDir dir(out);
-        return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+        return camera_report(rig_json, "", nullptr, options_json);
     });
 }
 
@@ -278,20 +353,7 @@ int ballcal_calibrate_wand(const char *wand_json, const char *options_json, char
 {
     return calibration(result_json, err, err_size, [&] {
         if (!wand_json || !*wand_json) throw ballcal::UsageError("wand_json is NULL or empty");
-        CalOptions k(options_json, "out, truth, stage, axis, compare_centres, max_rms_px");
-        ballcal::WandCalibrationOptions o;
-        std::string out;
-        o.wand = wand_json;
-        k.str("out", out);
-        k.str("truth", o.truth);
-        k.str("stage", o.stage);
-        k.frame_pair("axis", o.axis);
-        o.axis_name = "axis";
-        k.flag("compare_centres", o.centres);
-        k.number("max_rms_px", 1e-3, 1e3, o.max_rms_px);
-        k.done();
-        ballcal::OutDir dir(out);
-        return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+        return wand_report(wand_json, "", nullptr, options_json);
     });
 }
 
@@ -300,17 +362,27 @@ int ballcal_calibrate_linescan(const char *frames_json, const char *options_json
 {
     return calibration(result_json, err, err_size, [&] {
         if (!frames_json || !*frames_json) throw ballcal::UsageError("frames_json is NULL or empty");
-        CalOptions k(options_json, "out, plot, features, distortion, max_rms_px, max_rejected");
-        ballcal::CalibOptions o;
-        std::string out, plot;
-        k.str("out", out);
-        k.str("plot", plot);
-        k.choice("features", {"exact", "paper"}, o.features);
-        k.choice("distortion", {"none", "radial", "paper"}, o.distortion);
-        k.number("max_rms_px", 1e-4, 1e3, o.max_rms_px);
-        k.number("max_rejected", 0, 0.5, o.max_rejected_share);
-        k.done();
-        return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames_json, o), out, plot);
+        return linescan_report(frames_json, "", nullptr, options_json);
+    });
+}
+
+int ballcal_calibrate_in_memory(const char *kind, const char *input_json, const ballcal_image *images,
+                                size_t n_images, const char *options_json, char **result_json, char *err,
+                                size_t err_size)
+{
+    return calibration(result_json, err, err_size, [&] {
+        const std::string k = kind ? kind : "";
+        if (k != "camera" && k != "wand" && k != "linescan")
+            throw ballcal::UsageError("kind must be camera, wand or linescan");
+        if (!input_json || !*input_json) throw ballcal::UsageError("input_json is NULL or empty");
+        if (!images || !n_images) throw ballcal::UsageError("images: none given (NULL or n_images 0)");
+        if (n_images > 1000000) throw ballcal::UsageError("images: n_images above 1000000");
+        ballcal::ImageSource src;
+        for (size_t i = 0; i < n_images; i++) src.add(images[i].name ? images[i].name : "", image_of(images[i], i));
+        const char *name = k == "camera" ? "rig" : k == "wand" ? "wand" : "frames";
+        return k == "camera" ? camera_report(name, input_json, &src, options_json)
+               : k == "wand" ? wand_report(name, input_json, &src, options_json)
+                             : linescan_report(name, input_json, &src, options_json);
     });
 }
 

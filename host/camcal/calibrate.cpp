@@ -37,15 +37,15 @@ CameraCalibration calibrate_camera(const CameraCalibrationOptions &o)
 {
     CameraCalibration c;
     c.options = o;
-    c.rig = load_rig(o.rig);
+    c.rig = o.text.empty() ? load_rig(o.rig) : parse_rig(o.text, o.rig);
     c.truth = read_truth(o.truth);
     c.positions_known = c.rig.cameras[0].positions_known;
-    SeenImages seen; // one picture under two names is refused, across the cameras too
+    SeenImages seen(o.images); // one picture under two names is refused, across the cameras too
     for (const RigCamera &rc : c.rig.cameras) {
         if (o.progress)
             std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
                          rc.frames.size());
-        c.views.push_back(measure_rig_camera(rc, &seen));
+        c.views.push_back(measure_rig_camera(rc, &seen, o.images));
     }
     if (c.positions_known) {
         for (size_t ci = 0; ci < c.rig.cameras.size(); ci++) {
@@ -205,15 +205,15 @@ WandCalibration calibrate_wand(const WandCalibrationOptions &o)
 {
     WandCalibration w;
     w.options = o;
-    w.session = load_wand_session(o.wand);
+    w.session = o.text.empty() ? load_wand_session(o.wand) : parse_wand_session(o.text, o.wand);
     const WandSession &s = w.session;
     check_axis_frames(s, o.axis, o.axis_name);
     w.truth = read_truth(o.truth);
     const Rig rig = o.stage.empty() ? Rig{} : load_stage_rig(o.stage, s);
     // every image measured before the solve, check frames too: one picture under two names is refused
-    SeenImages seen;
-    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, o.progress, &seen);
-    const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, o.progress, &seen);
+    SeenImages seen(o.images);
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, o.progress, &seen, o.images);
+    const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, o.progress, &seen, o.images);
     WandCalOptions opt;
     opt.max_rms_px = o.max_rms_px;
     if (!o.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
@@ -221,7 +221,7 @@ WandCalibration calibrate_wand(const WandCalibrationOptions &o)
         w.stage.views.resize(s.cameras.size());
         for (const RigCamera &rc : rig.cameras)
             for (size_t i = 0; i < s.cameras.size(); i++)
-                if (s.cameras[i].name == rc.name) w.stage.views[i] = measure_rig_camera(rc, &seen);
+                if (s.cameras[i].name == rc.name) w.stage.views[i] = measure_rig_camera(rc, &seen, o.images);
         opt.stage = &w.stage;
     }
     w.result = calibrate_wand(s, obs, opt);

@@ -25,7 +25,9 @@ std::array<double, 3> json_vec3(const nlohmann::json &v);
 // ---- calibrate-camera: cameras from spheres at stage positions (docs/camcal.md) ------------------------
 
 struct CameraCalibrationOptions {
-    std::string rig;          // RIG.json
+    std::string rig;          // RIG.json; with `text`, the name its messages and the report give it
+    std::string text;         // RIG.json's content in memory ("": read the file `rig`)
+    const ImageSource *images = nullptr; // the frames in memory by the names RIG.json gives (nullptr: files)
     std::string truth;        // rig-simulate's truth.json to score against ("": none)
     bool opencv = false;      // with a truth: OpenCV's calibrateCamera on the ellipse centres beside it
     double max_rms_px = 0.5;  // a camera whose outlines are left at more is refused
@@ -54,7 +56,9 @@ nlohmann::json report_camera_calibration(const CameraCalibration &c, OutDir &out
 // ---- calibrate-wand: a rig from a wand waved by hand (docs/camcal.md, "Wand sessions") ------------------
 
 struct WandCalibrationOptions {
-    std::string wand;         // WAND.json
+    std::string wand;         // WAND.json; with `text`, the name its messages give it
+    std::string text;         // WAND.json's content in memory ("": read the file `wand`)
+    const ImageSource *images = nullptr; // the frames in memory by the names WAND.json gives (nullptr: files)
     std::string truth;        // wand-simulate's truth.json ("": none)
     std::string stage;        // RIG.json of stage-known positions in the same solve (a mixed rig; "": none)
     std::vector<int> axis;    // two frame ids: the axis frame (wand_axis), or empty

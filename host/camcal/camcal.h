@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/camera.h"
+#include "common/image_io.h"
 
 namespace ballcal
 {
@@ -44,6 +45,9 @@ Rig load_rig(const std::string &path);
 struct SphereOut;
 bool outline_usable(const SphereOut &s);
 Rig parse_rig(const std::string &text, const std::string &path);
+// RIG.json's inline positions: rows [image, x_mm, y_mm, z_mm], or [image] (unknown), images relative to dir.
+std::vector<RigFrame> parse_positions_rows(const nlohmann::json &rows, const std::string &name,
+                                           const std::string &dir);
 std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
                                           const std::string &dir);
 
@@ -116,17 +120,22 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
 class SeenImages
 {
   public:
+    // `images`: where an earlier image is read again to compare (nullptr: files)
+    explicit SeenImages(const ImageSource *images = nullptr) : images_(images) {}
     void add(const Image &img, const std::string &path, const std::string &what);
 
   private:
     struct Entry {
         std::string path, what;
     };
+    const ImageSource *images_;
     std::unordered_multimap<uint64_t, Entry> seen_; // by a hash of the pixels
 };
-// Measures a camera's frames (the double engine, no lens model: outline points in raw pixels). With
-// `seen`, an image whose pixels another measured image holds is refused, naming both.
-std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen = nullptr);
+// Measures a camera's frames (the double engine, no lens model: outline points in raw pixels), read from
+// `images` (nullptr: files). With `seen`, an image whose pixels another measured image holds is refused,
+// naming both.
+std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen = nullptr,
+                                           const ImageSource *images = nullptr);
 
 // Unknown positions, known radius: every camera starts from `start` if given, else the absolute conic of
 // its outlines (iac_intrinsics; checked against f_guess when RIG.json gives one), else f_guess; each

@@ -54,6 +54,22 @@ bool outline_usable(const SphereOut &s)
     return !(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS));
 }
 
+namespace
+{
+// One image is one observation: the same image twice (normalised paths) would shrink every 1 sigma.
+// Returns the line (or row) that listed it first, or 0 when it is new.
+int listed_before(std::map<std::string, int> &listed, const std::string &image, int here)
+{
+    const auto [it, fresh] = listed.emplace(std::filesystem::path(image).lexically_normal().string(), here);
+    return fresh ? 0 : it->second;
+}
+std::string twice(const std::string &image, const std::string &other)
+{
+    return "the image " + image + " is listed twice (" + other +
+           " too): one image is one observation; counted twice it would shrink every 1 sigma";
+}
+} // namespace
+
 std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::string &name,
                                           const std::string &dir)
 {
@@ -79,16 +95,41 @@ std::vector<RigFrame> parse_positions_csv(const std::string &text, const std::st
             f.image = (std::filesystem::path(dir) / r.cells[0]).string();
             for (size_t k = 0; k < 3; k++) f.pos_mm[k] = t.number(r, k + 1, -1e5, 1e5);
         }
-        // the same image twice is a copy, not a second observation (it would shrink every 1 sigma)
-        const auto [it, fresh] =
-            lines.emplace(std::filesystem::path(f.image).lexically_normal().string(), r.line);
-        if (!fresh)
-            t.error(r,
-                    "the image " + r.cells[0] + " is listed twice (line " + std::to_string(it->second) +
-                        " too): one image is one observation; counted twice it would shrink every 1 sigma");
+        if (const int first = listed_before(lines, f.image, r.line))
+            t.error(r, twice(r.cells[0], "line " + std::to_string(first)));
         out.push_back(f);
     }
     if (out.empty()) input_error(name, "no positions");
+    return out;
+}
+
+std::vector<RigFrame> parse_positions_rows(const json &rows, const std::string &name, const std::string &dir)
+{
+    if (!rows.is_array() || rows.empty() || rows.size() > 10000)
+        input_error(name, "must be 1..10000 rows [image, x_mm, y_mm, z_mm] (or [image]: unknown positions)");
+    const size_t cells = rows[0].is_array() ? rows[0].size() : 0;
+    std::vector<RigFrame> out;
+    std::map<std::string, int> listed; // each image (normalised path) and the row that lists it, from 1
+    for (size_t k = 0; k < rows.size(); k++) {
+        const json &r = rows[k];
+        const std::string where = name + "[" + std::to_string(k) + "]";
+        if (!r.is_array() || (r.size() != 4 && r.size() != 1) || r.size() != cells)
+            input_error(where, cells == 1 ? "needs [image] like the first row (unknown positions)"
+                                          : "needs [image, x_mm, y_mm, z_mm]");
+        if (!r[0].is_string() || r[0].get<std::string>().empty()) input_error(where, "needs an image name first");
+        RigFrame f;
+        f.image = (std::filesystem::path(dir) / r[0].get<std::string>()).string();
+        f.pos_mm = {NAN, NAN, NAN};
+        for (size_t c = 1; c < r.size(); c++) {
+            if (!r[c].is_number() || !std::isfinite(r[c].get<double>()) || std::fabs(r[c].get<double>()) > 1e5)
+                input_error(where, std::string(c == 1 ? "x_mm" : c == 2 ? "y_mm" : "z_mm") +
+                                       " must be a number in -100000..100000");
+            f.pos_mm[c - 1] = r[c].get<double>();
+        }
+        if (const int first = listed_before(listed, f.image, int(k) + 1))
+            input_error(where, twice(r[0].get<std::string>(), name + "[" + std::to_string(first - 1) + "]"));
+        out.push_back(f);
+    }
     return out;
 }
 
@@ -111,8 +152,8 @@ Rig parse_rig(const std::string &text, const std::string &path)
         // a missing CSV is named before the entry's name is judged (the order the messages have always had)
         if (c.is_object() && c.contains("name") && c["name"].is_string()) {
             check_keys(c, {"name", "width", "height", "positions", "f_guess"}, cn, "");
-            if (!c.contains("positions") || !c["positions"].is_string())
-                input_error(cn, "needs positions (a CSV file)");
+            if (!c.contains("positions") || !(c["positions"].is_string() || c["positions"].is_array()))
+                input_error(cn, "needs positions (a CSV file, or rows [image, x_mm, y_mm, z_mm])");
         }
         std::vector<std::string> taken;
         for (const RigCamera &o : r.cameras) taken.push_back(o.name);
@@ -122,8 +163,12 @@ Rig parse_rig(const std::string &text, const std::string &path)
         rc.width = e.width;
         rc.height = e.height;
         rc.f_guess = e.f_guess;
-        const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
-        rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
+        if (c["positions"].is_array()) {
+            rc.frames = parse_positions_rows(c["positions"], cn + ".positions", dir);
+        } else {
+            const std::string csv = (std::filesystem::path(dir) / c["positions"].get<std::string>()).string();
+            rc.frames = parse_positions_csv(read_input_file(csv), csv, dir);
+        }
         // one image is one camera's: two cameras listing one file would count it twice
         for (const RigFrame &b : rc.frames) {
             const auto [it, fresh] =
@@ -167,7 +212,8 @@ void SeenImages::add(const Image &img, const std::string &path, const std::strin
     for (; k < img.data.size(); k++) mix(img.data[k]);
     const auto range = seen_.equal_range(h);
     for (auto q = range.first; q != range.second; ++q) {
-        const Image other = load_image(q->second.path);
+        Image loaded;
+        const Image &other = read_image(images_, q->second.path, loaded);
         if (other.width == img.width && other.height == img.height && other.data == img.data)
             input_error(path, "(" + what + ") holds the same pixels as " + q->second.path + " (" +
                                   q->second.what +
@@ -177,15 +223,16 @@ void SeenImages::add(const Image &img, const std::string &path, const std::strin
     seen_.emplace(h, Entry{path, what});
 }
 
-std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen)
+std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen, const ImageSource *images)
 {
     std::vector<SphereView> out;
     Params dp;
     dp.correction = "none";
     const bc_params bp = to_fixed(dp);
     bc_workspace ws{};
+    Image loaded;
     for (const auto &f : c.frames) {
-        const Image img = load_image(f.image);
+        const Image &img = read_image(images, f.image, loaded);
         if (int(img.width) != c.width || int(img.height) != c.height)
             input_error(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
                                      ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +

@@ -59,16 +59,17 @@ void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace
 }
 
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
-                                         bool progress, SeenImages *seen)
+                                         bool progress, SeenImages *seen, const ImageSource *images)
 {
     std::vector<WandObs> out;
+    Image loaded;
     bc_workspace ws{};
     Progress pr("calibrate-wand: measuring", frames.size(), progress);
     for (size_t f = 0; f < frames.size(); f++) {
         for (size_t i = 0; i < s.cameras.size(); i++) {
             const std::string &path = frames[f].images[i];
             if (path.empty()) continue;
-            const Image img = load_image(path);
+            const Image &img = read_image(images, path, loaded);
             const WandSession::Cam &c = s.cameras[i];
             if (int(img.width) != c.width || int(img.height) != c.height)
                 input_error(path, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +

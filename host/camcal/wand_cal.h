@@ -31,9 +31,11 @@ struct WandObs {
 void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace &ws,
                         std::vector<WandObs> &out);
 // Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order. With
-// `seen`, an image whose pixels an earlier measured one holds (a copied file) is refused, naming both.
+// `seen`, an image whose pixels an earlier measured one holds (a copied file) is refused, naming both. The
+// images are read from `images` (nullptr: files).
 std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
-                                         bool progress, SeenImages *seen = nullptr);
+                                         bool progress, SeenImages *seen = nullptr,
+                                         const ImageSource *images = nullptr);
 
 // Stage-known positions in the same solve (a mixed rig): RIG.json's spheres, one per image, at positions in
 // the stage's frame, whose pose in the world (camera 0's frame) is solved with the rest.

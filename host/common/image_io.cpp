@@ -495,6 +495,29 @@ Image load_image(const std::string &path)
     return img;
 }
 
+void ImageSource::add(const std::string &name, Image img)
+{
+    if (name.empty()) bad("an image in memory", "has no name (the name its input file lists it by)");
+    if (!held_.emplace(name, std::move(img)).second)
+        bad(name, "is given twice among the images in memory (each name is one image)");
+}
+
+const Image &ImageSource::get(const std::string &name, Image &loaded) const
+{
+    if (held_.empty()) return loaded = load_image(name);
+    const auto it = held_.find(name);
+    if (it == held_.end())
+        bad(name, "is not among the " + std::to_string(held_.size()) +
+                      " images given in memory (with images in memory, every image the input names is one "
+                      "of them)");
+    return it->second;
+}
+
+const Image &read_image(const ImageSource *images, const std::string &name, Image &loaded)
+{
+    return images ? images->get(name, loaded) : (loaded = load_image(name));
+}
+
 std::vector<std::string> list_images(const std::string &dir)
 {
     namespace fs = std::filesystem;

@@ -2,6 +2,7 @@
 // (through OpenCV's decoders; colour converted to grey).
 #pragma once
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,26 @@ class ImageReader
 // Loads PGM, PNG or TIFF (8/16 bit) from disk (by content, not extension). 16-bit data gets
 // bits = significant_bits() (never more than a PGM's maxval allows).
 Image load_image(const std::string &path);
+// Where a calibration's images come from (docs/library.md, "Calibrations on data in memory"): files by
+// default; the frames a caller holds in memory (the C API's and Python's calibrations from arrays), by the
+// names its rig, wand session or frame set gives them, when any are added. Then every name must be one of
+// them: nothing is read from disk in their place.
+class ImageSource
+{
+  public:
+    // Adds a frame under `name`; a second frame under one name is refused (exit 3, naming it).
+    void add(const std::string &name, Image img);
+    bool in_memory() const { return !held_.empty(); }
+    // The frame named `name`: the one held, or (none held) the file read into `loaded`. A name not held
+    // is refused naming it and `where` (the calibration's input that lists it).
+    const Image &get(const std::string &name, Image &loaded) const;
+
+  private:
+    std::map<std::string, Image> held_;
+};
+// images->get(name, loaded), or (images nullptr) the file read into `loaded`.
+const Image &read_image(const ImageSource *images, const std::string &name, Image &loaded);
+
 // The bit depth the data holds: for 16-bit storage, the bit length of the
 // largest pixel (at least 9), so that 10/12/14-bit data LSB-aligned in a
 // 16-bit PNG, or in a PGM of maxval 65535, is measured as what it is; 8 for

@@ -214,9 +214,10 @@ CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
     Progress pr("linescan: stripes of frame", fs.frames.size(), o.progress);
     std::vector<FrameObs> fo;
     int width = 0;
+    Image loaded;
     for (size_t fi = 0; fi < fs.frames.size(); fi++) {
         const ScanFrame &fr = fs.frames[fi];
-        const Image img = load_image(fr.image);
+        const Image &img = read_image(o.images, fr.image, loaded);
         if (width && int(img.width) != width)
             input_error(fr.image, "is " + std::to_string(img.width) + " px wide, the other frames " +
                                       std::to_string(width));

@@ -110,7 +110,18 @@ struct CalibOptions {
     // The acceptance bounds: a solve that leaves more residual, or has to leave out a larger share of
     // its frames, is refused (exit 3) instead of written.
     double max_rms_px = 0.5, max_rejected_share = 0.2;
+    // FRAMES.json's content in memory ("": the file calibrate_linescan is given, which then only names it)
+    std::string text;
+    const ImageSource *images = nullptr; // the frames in memory by the names FRAMES.json gives (nullptr: files)
 };
+// The options with these features and distortion, the rest at their defaults.
+inline CalibOptions calib_options(const std::string &features, const std::string &distortion)
+{
+    CalibOptions o;
+    o.features = features;
+    o.distortion = distortion;
+    return o;
+}
 // Observations already measured: per frame, each stripe's image centre.
 struct FrameObs {
     std::vector<StripeObs> stripes;

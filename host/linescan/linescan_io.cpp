@@ -45,15 +45,20 @@ FrameSet parse_frames_json(const std::string &text, const std::string &path)
     const json j = parse_json_input(text, path);
     if (!j.is_object()) input_error(path, "must be a JSON object");
     check_keys(j, {"pattern", "frames"}, path, "");
-    if (!j.contains("pattern") || !j["pattern"].is_string()) input_error(path, "pattern must be a file name");
+    if (!j.contains("pattern") || !(j["pattern"].is_string() || j["pattern"].is_object()))
+        input_error(path, "pattern must be a file name (or pattern.json's content, an object)");
     if (!j.contains("frames") || !j["frames"].is_array() || j["frames"].empty())
         input_error(path, "frames must be a non-empty array");
     if (j["frames"].size() > 10000) input_error(path, "more than 10000 frames");
     const std::filesystem::path dir = std::filesystem::path(path).parent_path();
     FrameSet fs;
     fs.path = path;
-    const std::string pp = (dir / j["pattern"].get<std::string>()).string();
-    fs.pattern = parse_pattern_json(read_input_file(pp), pp);
+    if (j["pattern"].is_object()) {
+        fs.pattern = parse_pattern_json(j["pattern"].dump(), path + ": pattern");
+    } else {
+        const std::string pp = (dir / j["pattern"].get<std::string>()).string();
+        fs.pattern = parse_pattern_json(read_input_file(pp), pp);
+    }
     for (size_t i = 0; i < j["frames"].size(); i++) {
         const json &f = j["frames"][i];
         const std::string fn = path + ": frames[" + std::to_string(i) + "]";
@@ -219,7 +224,7 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
 LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &o)
 {
     LinescanCalibration c;
-    c.frames = load_frames_json(frames_json);
+    c.frames = o.text.empty() ? load_frames_json(frames_json) : parse_frames_json(o.text, frames_json);
     c.report = calibrate_linescan(c.frames, o);
     return c;
 }

@@ -135,17 +135,6 @@ void check_range(double v, double lo, double hi, const char *name, const char *r
     if (!(v >= lo && v <= hi)) throw ballcal::UsageError(std::string(name) + " must be in " + range);
 }
 
-// A calibration's report, computed without the GIL, as a dict.
-template <class F> py::object without_gil(F f)
-{
-    json r;
-    {
-        py::gil_scoped_release nogil;
-        r = f();
-    }
-    return to_py(r);
-}
-
 // A Python value as JSON, through Python's own json module (every type it accepts); NaN and infinities are
 // refused, since a JSON file cannot hold them (ValueError naming `name`).
 json from_py(const py::handle &o, const std::string &name)
@@ -174,6 +163,148 @@ int whole_arg(const py::handle &o, const std::string &key, int none_value)
     s.words = ballcal::OptionWords::keys;
     ballcal::check_detect_number(s, key, v);
     return int(v);
+}
+
+// A frame's array checks (2-D, uint8 or uint16, within the core's sizes, rows contiguous and their stride
+// within the core's 32 bits), `what` naming it in messages. Returns whether it is uint8.
+bool check_frame_array(const py::array &image, const std::string &what)
+{
+    if (image.ndim() != 2)
+        throw py::value_error(what + ": a 2-D array (rows, columns) of uint8 or uint16 is expected, not " +
+                              std::to_string(image.ndim()) + "-D");
+    const bool u8 = py::isinstance<py::array_t<uint8_t>>(image),
+               u16 = py::isinstance<py::array_t<uint16_t>>(image);
+    if (!u8 && !u16)
+        throw py::value_error(what + ": dtype " + std::string(py::str(image.dtype())) +
+                              " is not measured (uint8, or uint16 holding 9..16 bits)");
+    const size_t item = u8 ? 1 : 2;
+    const auto h = size_t(image.shape(0)), w = size_t(image.shape(1));
+    if (!w || !h)
+        throw py::value_error(what + ": the array is empty (" + std::to_string(w) + "x" + std::to_string(h) +
+                              ")");
+    if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT)
+        throw py::value_error(what + ": " + std::to_string(w) + "x" + std::to_string(h) + " is outside 8x8.." +
+                              std::to_string(BC_MAX_WIDTH) + "x" + std::to_string(BC_MAX_HEIGHT));
+    if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(w * item))
+        throw py::value_error(what + ": rows must be contiguous (use numpy.ascontiguousarray)");
+    if (size_t(image.strides(0)) > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
+        throw py::value_error(what + ": rows " + std::to_string(image.strides(0)) +
+                              " bytes apart, above 4294967295, the most the core's 32-bit row stride "
+                              "holds (use numpy.ascontiguousarray)");
+    return u8;
+}
+
+// A frame in memory as an Image, its rows copied: 8-bit, or 16-bit words holding the bits the data holds
+// (as a 16-bit file is read).
+ballcal::Image image_from_array(const py::array &a, const std::string &what)
+{
+    const bool u8 = check_frame_array(a, what);
+    ballcal::Image img;
+    img.width = uint32_t(a.shape(1));
+    img.height = uint32_t(a.shape(0));
+    const size_t row = size_t(img.width) * (u8 ? 1 : 2);
+    img.data.resize(row * img.height);
+    for (size_t y = 0; y < img.height; y++)
+        std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(a.data()) + y * size_t(a.strides(0)),
+                    row);
+    img.bits = u8 ? 8 : ballcal::significant_bits(img);
+    return img;
+}
+
+// A calibration's input: its file (a str or os.PathLike), or the file's content as a dict (then named `key`
+// in messages and the report); and its frames: None (the files it names) or a dict of name -> 2-D array,
+// by the names it gives them.
+struct CalibrationInput {
+    std::string name, text;
+    ballcal::ImageSource images;
+    const ballcal::ImageSource *source() const { return images.in_memory() ? &images : nullptr; }
+};
+
+CalibrationInput calibration_input(const py::object &in, const char *key, const py::object &images)
+{
+    CalibrationInput c;
+    if (py::isinstance<py::dict>(in)) {
+        c.name = key;
+        c.text = from_py(in, key).dump();
+    } else {
+        c.name = py::str(py::module_::import("os").attr("fspath")(in)).cast<std::string>();
+        if (c.name.empty()) throw ballcal::UsageError(std::string(key) + ": the path is empty");
+        if (c.name.find('\0') != std::string::npos)
+            throw ballcal::UsageError(std::string(key) + ": the path holds a NUL byte");
+    }
+    if (images.is_none()) return c;
+    if (!py::isinstance<py::dict>(images))
+        throw py::value_error("images: a dict of image name -> 2-D array is expected, not " +
+                              std::string(py::str(images.get_type().attr("__name__"))));
+    for (const auto &kv : images.cast<py::dict>()) {
+        if (!py::isinstance<py::str>(kv.first)) throw py::value_error("images: every key must be a name (str)");
+        const std::string n = kv.first.cast<std::string>();
+        const std::string what = "images['" + n + "']";
+        if (!py::isinstance<py::array>(kv.second))
+            throw py::value_error(what + ": a 2-D uint8 or uint16 array is expected");
+        c.images.add(n, image_from_array(kv.second.cast<py::array>(), what));
+    }
+    if (!c.images.in_memory()) throw py::value_error("images: the dict is empty (None: the files)");
+    return c;
+}
+
+// The report as a dict; with `arrays`, every list of numbers in it a NumPy array, and every list of equal
+// lists of numbers a 2-D one (K, distortion, rvec, tvec, covariances): numpy.asarray(json.loads(...)) of each.
+bool numbers(const json &j)
+{
+    if (!j.is_array() || j.empty()) return false;
+    for (const auto &v : j)
+        if (!v.is_number()) return false;
+    return true;
+}
+bool table(const json &j)
+{
+    if (!j.is_array() || j.empty() || !numbers(j[0])) return false;
+    for (const auto &v : j)
+        if (!numbers(v) || v.size() != j[0].size()) return false;
+    return true;
+}
+py::object to_py_arrays(const json &j)
+{
+    if (numbers(j) || table(j)) return py::module_::import("numpy").attr("asarray")(to_py(j));
+    if (j.is_object()) {
+        py::dict d;
+        for (const auto &kv : j.items()) d[py::str(kv.key())] = to_py_arrays(kv.value());
+        return std::move(d);
+    }
+    if (j.is_array()) {
+        py::list l;
+        for (const auto &v : j) l.append(to_py_arrays(v));
+        return std::move(l);
+    }
+    return to_py(j);
+}
+
+// With `arrays`, each camera of a report (fx, fy, cx, cy, dist) gains OpenCV's camera_matrix (3x3) and
+// distortion_coefficients beside them, the forms cv2 functions take.
+void add_camera_matrices(json &report)
+{
+    if (!report.contains("cameras") || !report["cameras"].is_array()) return;
+    for (json &c : report["cameras"]) {
+        bool whole = c.is_object() && c.contains("dist");
+        for (const char *k : {"fx", "fy", "cx", "cy"}) whole = whole && c.contains(k) && c[k].is_number();
+        if (!whole) continue;
+        c["camera_matrix"] = {{c["fx"], 0.0, c["cx"]}, {0.0, c["fy"], c["cy"]}, {0.0, 0.0, 1.0}};
+        c["distortion_coefficients"] = c["dist"];
+    }
+}
+
+// A calibration's report, computed without the GIL, as a dict (with `arrays`, its numbers as NumPy arrays).
+template <class F> py::object without_gil(F f, bool arrays = false)
+{
+    json r;
+    {
+        py::gil_scoped_release nogil;
+        r = f();
+    }
+    if (!arrays) return to_py(r);
+    add_camera_matrices(r);
+    return to_py_arrays(r);
 }
 
 // The Detector's arguments: sphere detect's options by the names of the C API's keys, and checked by the
@@ -322,29 +453,8 @@ class PyDetector
 
     ballcal::FrameReport run(const py::array &image, const std::string &name, int bits)
     {
-        if (image.ndim() != 2)
-            throw py::value_error("image: a 2-D array (rows, columns) of uint8 or uint16 is expected, not " +
-                                  std::to_string(image.ndim()) + "-D");
-        const bool u8 = py::isinstance<py::array_t<uint8_t>>(image),
-                   u16 = py::isinstance<py::array_t<uint16_t>>(image);
-        if (!u8 && !u16)
-            throw py::value_error("image: dtype " + std::string(py::str(image.dtype())) +
-                                  " is not measured (uint8, or uint16 holding 9..16 bits)");
-        const size_t item = u8 ? 1 : 2;
+        const bool u8 = check_frame_array(image, "image");
         const auto h = size_t(image.shape(0)), w = size_t(image.shape(1));
-        if (!w || !h)
-            throw py::value_error("image: the array is empty (" + std::to_string(w) + "x" +
-                                  std::to_string(h) + ")");
-        if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT)
-            throw py::value_error("image: " + std::to_string(w) + "x" + std::to_string(h) +
-                                  " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
-                                  std::to_string(BC_MAX_HEIGHT));
-        if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(w * item))
-            throw py::value_error("image: rows must be contiguous (use numpy.ascontiguousarray)");
-        if (size_t(image.strides(0)) > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
-            throw py::value_error("image: rows " + std::to_string(image.strides(0)) +
-                                  " bytes apart, above 4294967295, the most the core's 32-bit row stride "
-                                  "holds (use numpy.ascontiguousarray)");
         const int cfg_bits = det_.config().settings.bits;
         if (bits == 0) bits = cfg_bits;
         bc_frame f{};
@@ -560,84 +670,132 @@ PYBIND11_MODULE(ballcal, m)
 
     // The calibrations (camcal/calibrate.h): the same two calls as the command line, so the dict is the
     // JSON `--json` prints and the output folder the same files, byte for byte (tests/python). The GIL is
-    // released while they measure and solve.
+    // released while they measure and solve. Each input is its file, or the file's content as a dict with
+    // the frames in memory (`images`); `arrays` gives the report's numbers as NumPy arrays.
+    static const char *kInput =
+        " The input: its file's path, or the file's content as a dict (docs/formats.md; a rig's positions "
+        "then inline rows [image, x_mm, y_mm, z_mm]); images: None (the files it names) or a dict of name -> "
+        "2-D uint8/uint16 array holding every image it names, by those names (no file is read in their "
+        "place); arrays: every list of numbers in the result a NumPy array (as numpy.asarray of the list: "
+        "rvec, tvec, covariances), and each camera's camera_matrix (3x3) and distortion_coefficients beside "
+        "its fx, fy, cx, cy and dist.";
     m.def(
         "calibrate_camera",
-        [](const std::string &rig, const std::string &out, const std::string &truth, bool compare_opencv,
-           double max_rms_px) {
+        [](const py::object &rig, const std::string &out, const std::string &truth, bool compare_opencv,
+           double max_rms_px, const py::object &images, bool arrays) {
             check_range(max_rms_px, 1e-3, 1e3, "max_rms_px", "0.001..1000");
+            const CalibrationInput in = calibration_input(rig, "rig", images);
             ballcal::CameraCalibrationOptions o;
-            o.rig = rig;
+            o.rig = in.name;
+            o.text = in.text;
+            o.images = in.source();
             o.truth = truth;
             o.opencv = compare_opencv;
             o.max_rms_px = max_rms_px;
-            return without_gil([&] {
-                ballcal::OutDir dir(out);
-                return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
-            });
+            return without_gil(
+                [&] {
+                    ballcal::OutDir dir(out);
+                    return ballcal::report_camera_calibration(ballcal::calibrate_camera(o), dir);
+                },
+                arrays);
         },
         py::arg("rig"), py::arg("out") = "", py::arg("truth") = "", py::arg("compare_opencv") = false,
-        py::arg("max_rms_px") = 0.5,
-        "`ballcal sphere calibrate-camera RIG.json` (docs/camcal.md): every camera of the rig from its "
-        "spheres at stage positions; returns calibration.json's content as a dict (what --json prints). "
-        "out: the output folder (<camera>.yaml, .pose.yaml, the stereo pairs, the views and the plots), "
-        "written whole once every check passed; truth: rig-simulate's truth.json to score against; "
-        "compare_opencv: OpenCV's calibrateCamera on the ellipse centres beside it. A file that is bad, or "
-        "spheres that do not determine a camera, raise RuntimeError naming them.");
+        py::arg("max_rms_px") = 0.5, py::arg("images") = py::none(), py::arg("arrays") = false,
+        (std::string("`ballcal sphere calibrate-camera RIG.json` (docs/camcal.md): every camera of the rig from "
+                     "its spheres at stage positions; returns calibration.json's content as a dict (what --json "
+                     "prints). out: the output folder (<camera>.yaml, .pose.yaml, the stereo pairs, the views "
+                     "and the plots), written whole once every check passed; truth: rig-simulate's truth.json "
+                     "to score against; compare_opencv: OpenCV's calibrateCamera on the ellipse centres beside "
+                     "it. A file that is bad, or spheres that do not determine a camera, raise RuntimeError "
+                     "naming them.") +
+         kInput)
+            .c_str());
     m.def(
         "calibrate_wand",
-        [](const std::string &wand, const std::string &out, const std::string &truth,
-           const std::string &stage, const std::optional<std::vector<int>> &axis, bool compare_centres,
-           double max_rms_px) {
+        [](const py::object &wand, const std::string &out, const std::string &truth, const std::string &stage,
+           const std::optional<std::vector<int>> &axis, bool compare_centres, double max_rms_px,
+           const py::object &images, bool arrays) {
             check_range(max_rms_px, 1e-3, 1e3, "max_rms_px", "0.001..1000");
             if (axis && axis->size() != 2)
                 throw ballcal::UsageError("axis must be two frame numbers (F1, F2)");
+            const CalibrationInput in = calibration_input(wand, "wand", images);
             ballcal::WandCalibrationOptions o;
-            o.wand = wand;
+            o.wand = in.name;
+            o.text = in.text;
+            o.images = in.source();
             o.truth = truth;
             o.stage = stage;
             if (axis) o.axis = *axis;
             o.axis_name = "axis";
             o.centres = compare_centres;
             o.max_rms_px = max_rms_px;
-            return without_gil([&] {
-                ballcal::OutDir dir(out);
-                return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
-            });
+            return without_gil(
+                [&] {
+                    ballcal::OutDir dir(out);
+                    return ballcal::report_wand_calibration(ballcal::calibrate_wand(o), dir);
+                },
+                arrays);
         },
         py::arg("wand"), py::arg("out") = "", py::arg("truth") = "", py::arg("stage") = "",
         py::arg("axis") = py::none(), py::arg("compare_centres") = false, py::arg("max_rms_px") = 0.5,
-        "`ballcal sphere calibrate-wand WAND.json` (docs/camcal.md, Wand sessions): the rig from a wand "
-        "waved "
-        "by hand; returns calibration.json's content as a dict. out, truth and max_rms_px as for "
-        "calibrate_camera; stage: a RIG.json of stage-known positions solved with it (a mixed rig); axis: "
-        "(F1, F2), the axis frame from two frames of the solve; compare_centres: the anchor method beside "
-        "it.");
+        py::arg("images") = py::none(), py::arg("arrays") = false,
+        (std::string("`ballcal sphere calibrate-wand WAND.json` (docs/camcal.md, Wand sessions): the rig from a "
+                     "wand waved by hand; returns calibration.json's content as a dict. out, truth and "
+                     "max_rms_px as for calibrate_camera; stage: a RIG.json of stage-known positions solved "
+                     "with it (a mixed rig; its images from `images` too when given); axis: (F1, F2), the axis "
+                     "frame from two frames of the solve; compare_centres: the anchor method beside it.") +
+         kInput)
+            .c_str());
     m.def(
         "calibrate_linescan",
-        [](const std::string &frames, const std::string &out, const std::string &plot,
-           const std::string &features, const std::string &distortion, double max_rms_px,
-           double max_rejected) {
+        [](const py::object &frames, const std::string &out, const std::string &plot,
+           const std::string &features, const std::string &distortion, double max_rms_px, double max_rejected,
+           const py::object &images, bool arrays) {
             if (features != "exact" && features != "paper")
                 throw ballcal::UsageError("features must be exact or paper");
             if (distortion != "none" && distortion != "radial" && distortion != "paper")
                 throw ballcal::UsageError("distortion must be none, radial or paper");
             check_range(max_rms_px, 1e-4, 1e3, "max_rms_px", "0.0001..1000");
             check_range(max_rejected, 0, 0.5, "max_rejected", "0..0.5");
+            const CalibrationInput in = calibration_input(frames, "frames", images);
             ballcal::CalibOptions o;
             o.features = features;
             o.distortion = distortion;
             o.max_rms_px = max_rms_px;
             o.max_rejected_share = max_rejected;
-            return without_gil([&] {
-                return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(frames, o), out,
-                                                            plot);
-            });
+            o.text = in.text;
+            o.images = in.source();
+            return without_gil(
+                [&] {
+                    return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(in.name, o), out,
+                                                                plot);
+                },
+                arrays);
         },
         py::arg("frames"), py::arg("out") = "", py::arg("plot") = "", py::arg("features") = "exact",
         py::arg("distortion") = "radial", py::arg("max_rms_px") = 0.5, py::arg("max_rejected") = 0.2,
-        "`ballcal linescan calibrate FRAMES.json` (docs/linescan.md): the line camera from a stripe pattern "
-        "at "
-        "stage poses; returns what --json prints (the model, its 1 sigma, the warnings, the DLT's rank) as a "
-        "dict. out: MODEL.json to write (whole or not at all); plot: the uncertainty PNG.");
+        py::arg("images") = py::none(), py::arg("arrays") = false,
+        (std::string("`ballcal linescan calibrate FRAMES.json` (docs/linescan.md): the line camera from a stripe "
+                     "pattern at stage poses; returns what --json prints (the model, its 1 sigma, the "
+                     "warnings, the DLT's rank) as a dict. out: MODEL.json to write (whole or not at all); "
+                     "plot: the uncertainty PNG.") +
+         kInput)
+            .c_str());
+    m.def(
+        "read_image",
+        [](const std::string &path) {
+            const ballcal::Image img = ballcal::load_image(path);
+            const auto h = py::ssize_t(img.height), w = py::ssize_t(img.width);
+            if (img.bits == 8) {
+                py::array_t<uint8_t> a({h, w});
+                std::memcpy(a.mutable_data(), img.data.data(), img.data.size());
+                return py::array(a);
+            }
+            py::array_t<uint16_t> a({h, w});
+            std::memcpy(a.mutable_data(), img.data.data(), img.data.size());
+            return py::array(a);
+        },
+        py::arg("path"),
+        "An image file (PGM, PNG, TIFF: by content) as ballcal reads it: a 2-D uint8 array, or uint16 for "
+        "16-bit storage.");
 }

@@ -297,7 +297,7 @@ McResult linescan_monte_carlo(const LineSimSpec &spec, int trials, const std::st
     Progress mc("linescan study: trials", size_t(trials), progress);
     for (int k = 0; k < trials; k++) {
         const SimSet ss = simulate_obs(s, s.seed + 7919 * uint64_t(k + 1));
-        const CalibReport c = calibrate_linescan_obs(ss.fs, ss.obs, s.width, {"exact", distortion, false});
+        const CalibReport c = calibrate_linescan_obs(ss.fs, ss.obs, s.width, calib_options("exact", distortion));
         if (k == 0) {
             r.names = c.names;
             sig2.assign(c.names.size(), 0.0);
@@ -408,7 +408,7 @@ json study_tilt(int trials, const std::string &plot, bool json_out)
             const SimSet ss = simulate_obs(s, 31 + uint64_t(k));
             for (size_t q = 0; q < modes.size(); q++) {
                 const CalibReport c =
-                    calibrate_linescan_obs(ss.fs, ss.obs, s.width, {modes[q][0], modes[q][1], false});
+                    calibrate_linescan_obs(ss.fs, ss.obs, s.width, calib_options(modes[q][0], modes[q][1]));
                 const TruthScore sc = score_linescan(c.model, ss.truth, "simulated truth");
                 acc[q][0] += std::fabs(sc.f_error_percent) / trials;
                 acc[q][1] += std::fabs(sc.u0_error_px) / trials;

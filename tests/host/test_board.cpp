@@ -297,7 +297,15 @@ void test_session_from_rig_files(void **)
             j["exact"]["rms_px"].get<double>(), j["unpaired"].size());
         assert_int_equal(j["pairs"].get<int>(), 264); // 22 calibration positions x 12 spheres, all paired
         assert_int_equal(j["exact"]["n"].get<int>(), 120);
-        assert_true(j["unpaired"].empty());
+        // Every sphere measured: none missing. One the core flags is reported unpaired ("flagged"), and
+        // flat discs carry a false `shaded` flag at 11 in 24,000 (docs/accuracy.md): some 0.5 in the 1,152
+        // of a session, so up to 4 are allowed (more: 3 in 10,000 sessions by chance).
+        int flagged = 0;
+        for (const auto &u : j["unpaired"]) {
+            if (u["what"] != "flagged") fail_msg("%s", u["message"].get<std::string>().c_str());
+            flagged++;
+        }
+        assert_true(flagged <= 4);
         assert_true(j["uncorrected"]["rms_px"].get<double>() > 0.05); // the bias the correction removes
         assert_true(j["poly"]["rms_px"].get<double>() < 0.009);
         assert_true(j["exact"]["rms_px"].get<double>() < 0.006);

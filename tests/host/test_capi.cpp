@@ -14,6 +14,8 @@
 #include <vector>
 #include <sys/wait.h>
 
+#include <nlohmann/json.hpp>
+
 #include "api/ballcal.h"
 #include "common/image_io.h"
 #include "host_test_util.h"
@@ -220,7 +222,7 @@ Run stdout_of(const std::string &args)
 // A calibration through the C API against the same command typed at the command line: the JSON it returns
 // is what --json prints (without the newline), and the output folder holds the same files, byte for byte.
 // cli_args names its outputs under `out` (a folder, made empty before each run).
-template <class F> void same_as_cli(const std::string &cli_args, const std::string &out, F api)
+template <class F> std::string same_as_cli(const std::string &cli_args, const std::string &out, F api)
 {
     std::filesystem::remove_all(out);
     std::filesystem::create_directories(out);
@@ -261,6 +263,131 @@ template <class F> void same_as_cli(const std::string &cli_args, const std::stri
     }
     print_message("      %s: the same %zu bytes of JSON and %zu files\n", cli_args.c_str(), got.size(),
                   cli_files.size());
+    return got;
+}
+
+// Frames in memory, held for ballcal_calibrate_in_memory: each image a file names, read, by the name given.
+struct Held {
+    std::vector<ballcal::Image> images;
+    std::vector<std::string> names;
+    std::vector<ballcal_image> table() const
+    {
+        std::vector<ballcal_image> t;
+        for (size_t i = 0; i < images.size(); i++) {
+            const ballcal::Image &im = images[i];
+            t.push_back({names[i].c_str(), im.data.data(), im.width, im.height,
+                         size_t(im.width) * (im.bits == 8 ? 1 : 2), im.bits});
+        }
+        return t;
+    }
+    void add(const std::string &path)
+    {
+        images.push_back(ballcal::load_image(path));
+        names.push_back(path);
+    }
+};
+
+// One in-memory calibration against the file-based call: the same report but for the input's name
+// ("rig", "wand" or "frames" where the file's path stood, at the JSON pointer name_at).
+void same_in_memory(const char *kind, const std::string &file, const nlohmann::json &input, const Held &held,
+                    const std::string &options, const char *name_at, const std::string &reference)
+{
+    char err[512] = "";
+    char *mem = nullptr;
+    const std::vector<ballcal_image> t = held.table();
+    const int rc = ballcal_calibrate_in_memory(kind, input.dump().c_str(), t.data(), t.size(), options.c_str(), &mem,
+                                               err, sizeof err);
+    if (rc != BALLCAL_OK) {
+        print_error("%s in memory refused (%d): %s\n", kind, rc, err);
+        fail();
+    }
+    nlohmann::json got = nlohmann::json::parse(mem);
+    const nlohmann::json::json_pointer at(name_at);
+    const std::string k = kind;
+    assert_string_equal(got.at(at).get<std::string>().c_str(), k == "camera" ? "rig" : k == "wand" ? "wand" : "frames");
+    got[at] = file;
+    if (got.dump() + "\n" != reference) {
+        std::ofstream(DIR + "/mem.json") << mem;
+        std::ofstream(DIR + "/file.json") << reference;
+        print_error("%s in memory differs from the file-based call: %s/mem.json, file.json\n", kind, DIR.c_str());
+        fail();
+    }
+    print_message("      %s in memory: %zu images, the file-based report (%zu bytes)\n", kind, t.size(),
+                  reference.size());
+    ballcal_free(mem);
+}
+
+// issue 37: the calibrations on frames in memory (the RIG.json with its positions inline, WAND.json,
+// FRAMES.json with its pattern inline, each image at the full path the file-based call gives it), with the
+// options of the file-based calls whose reports are `cam_report`, `wnd` and `lsc`.
+void calibrations_in_memory(const std::string &d, const std::string &cam_opts, const std::string &cam_report,
+                            const std::string &wnd_opts, const std::string &wnd, const std::string &lsc_opts,
+                            const std::string &lsc)
+{
+    nlohmann::json rig = nlohmann::json::parse(std::ifstream(d + "/rig/rig.json"));
+    Held held;
+    for (auto &cam : rig["cameras"]) {
+        std::ifstream csv(d + "/rig/" + cam["positions"].get<std::string>());
+        std::string line;
+        std::getline(csv, line); // the header
+        nlohmann::json rows = nlohmann::json::array();
+        while (std::getline(csv, line)) {
+            if (line.empty()) continue;
+            std::vector<std::string> cells;
+            for (size_t a = 0, b; a <= line.size(); a = b + 1) {
+                b = line.find(',', a);
+                if (b == std::string::npos) b = line.size();
+                cells.push_back(line.substr(a, b - a));
+            }
+            const std::string path = d + "/rig/" + cells[0];
+            rows.push_back({path, std::stod(cells[1]), std::stod(cells[2]), std::stod(cells[3])});
+            held.add(path);
+        }
+        cam["positions"] = rows;
+    }
+    same_in_memory("camera", d + "/rig/rig.json", rig, held, cam_opts, "/rig", cam_report);
+    // a name the input gives and the images do not hold: refused naming it, no file read in its place
+    Held less = held;
+    less.images.pop_back();
+    less.names.pop_back();
+    const std::vector<ballcal_image> t = less.table();
+    char err[512] = "";
+    char *json = nullptr;
+    assert_int_equal(ballcal_calibrate_in_memory("camera", rig.dump().c_str(), t.data(), t.size(), nullptr, &json, err,
+                                                 sizeof err),
+                     BALLCAL_ERR_INPUT);
+    assert_non_null(std::strstr(err, (held.names.back() + ": is not among the").c_str()));
+    std::vector<ballcal_image> bad = held.table();
+    bad[0].bits = 7;
+    assert_int_equal(ballcal_calibrate_in_memory("camera", rig.dump().c_str(), bad.data(), bad.size(), nullptr, &json,
+                                                 err, sizeof err),
+                     BALLCAL_ERR_USAGE);
+    assert_non_null(std::strstr(err, "images[0] ("));
+    assert_int_equal(ballcal_calibrate_in_memory("stage", "{}", bad.data(), 1, nullptr, &json, err, sizeof err),
+                     BALLCAL_ERR_USAGE);
+    assert_string_equal(err, "kind must be camera, wand or linescan");
+
+    nlohmann::json wand = nlohmann::json::parse(std::ifstream(d + "/wand/wand.json"));
+    Held wheld;
+    for (const char *key : {"frames", "check_frames"})
+        if (wand.contains(key))
+            for (auto &fr : wand[key])
+                for (auto &kv : fr["images"].items()) {
+                    const std::string path = d + "/wand/" + kv.value().get<std::string>();
+                    kv.value() = path;
+                    wheld.add(path);
+                }
+    same_in_memory("wand", d + "/wand/wand.json", wand, wheld, wnd_opts, "/wand", wnd);
+
+    nlohmann::json frames = nlohmann::json::parse(std::ifstream(d + "/ls/frames.json"));
+    frames["pattern"] = nlohmann::json::parse(std::ifstream(d + "/ls/" + frames["pattern"].get<std::string>()));
+    Held lheld;
+    for (auto &fr : frames["frames"]) {
+        const std::string path = d + "/ls/" + fr["image"].get<std::string>();
+        fr["image"] = path;
+        lheld.add(path);
+    }
+    same_in_memory("linescan", d + "/ls/frames.json", frames, lheld, lsc_opts, "/inputs/frames_json", lsc);
 }
 
 // issue 37: the calibrations are library calls; the CLI is one caller of them.
@@ -270,31 +397,34 @@ void test_calibrations_equal_the_cli(void **)
     std::filesystem::remove_all(d);
     std::filesystem::create_directories(d);
     expect(run("sphere rig-simulate -o " + d + "/rig --cameras 1 --positions 8 --heldout 3"), 0, ""); // the stereo files: the wand's
-    same_as_cli("sphere calibrate-camera " + d + "/rig/rig.json --truth " + d + "/rig/truth.json --compare-opencv -o " +
-                    d + "/cam_out",
-                d + "/cam_out", [&](char **json, char *err, size_t n) {
-                    const std::string o = "{\"out\": \"" + d + "/cam_out\", \"truth\": \"" + d +
-                                          "/rig/truth.json\", \"compare_opencv\": true}";
-                    return ballcal_calibrate_camera((d + "/rig/rig.json").c_str(), o.c_str(), json, err, n);
-                });
+    const std::string cam_opts = "{\"out\": \"" + d + "/cam_out\", \"truth\": \"" + d +
+                                 "/rig/truth.json\", \"compare_opencv\": true}";
+    const std::string cam = same_as_cli(
+        "sphere calibrate-camera " + d + "/rig/rig.json --truth " + d + "/rig/truth.json --compare-opencv -o " + d +
+            "/cam_out",
+        d + "/cam_out", [&](char **json, char *err, size_t n) {
+            return ballcal_calibrate_camera((d + "/rig/rig.json").c_str(), cam_opts.c_str(), json, err, n);
+        });
     expect(run("sphere wand-simulate -o " + d + "/wand --cameras 2 --separation-deg 40 --frames 12 --heldout 2 "
                "--width 480 --height 360 --f 520"),
            0, "");
-    same_as_cli("sphere calibrate-wand " + d + "/wand/wand.json --truth " + d + "/wand/truth.json --axis 0,5 -o " + d +
-                    "/wand_out",
-                d + "/wand_out", [&](char **json, char *err, size_t n) {
-                    const std::string o = "{\"out\": \"" + d + "/wand_out\", \"truth\": \"" + d +
-                                          "/wand/truth.json\", \"axis\": [0, 5]}";
-                    return ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), o.c_str(), json, err, n);
-                });
+    const std::string wnd_opts =
+        "{\"out\": \"" + d + "/wand_out\", \"truth\": \"" + d + "/wand/truth.json\", \"axis\": [0, 5]}";
+    const std::string wnd = same_as_cli(
+        "sphere calibrate-wand " + d + "/wand/wand.json --truth " + d + "/wand/truth.json --axis 0,5 -o " + d +
+            "/wand_out",
+        d + "/wand_out", [&](char **json, char *err, size_t n) {
+            return ballcal_calibrate_wand((d + "/wand/wand.json").c_str(), wnd_opts.c_str(), json, err, n);
+        });
     expect(run("linescan simulate -o " + d + "/ls --noise 1"), 0, "");
-    same_as_cli("linescan calibrate " + d + "/ls/frames.json --features paper -o " + d + "/ls_out/model.json --plot " +
-                    d + "/ls_out/u.png",
-                d + "/ls_out", [&](char **json, char *err, size_t n) {
-                    const std::string o = "{\"out\": \"" + d + "/ls_out/model.json\", \"plot\": \"" + d +
-                                          "/ls_out/u.png\", \"features\": \"paper\"}";
-                    return ballcal_calibrate_linescan((d + "/ls/frames.json").c_str(), o.c_str(), json, err, n);
-                });
+    const std::string lsc_opts = "{\"out\": \"" + d + "/ls_out/model.json\", \"plot\": \"" + d +
+                                 "/ls_out/u.png\", \"features\": \"paper\"}";
+    const std::string lsc = same_as_cli(
+        "linescan calibrate " + d + "/ls/frames.json --features paper -o " + d + "/ls_out/model.json --plot " + d +
+            "/ls_out/u.png",
+        d + "/ls_out", [&](char **json, char *err, size_t n) {
+            return ballcal_calibrate_linescan((d + "/ls/frames.json").c_str(), lsc_opts.c_str(), json, err, n);
+        });
     // refusals: the options by the API's names, the inputs by the file's
     auto refuses = [](int got, int want, const char *err, const char *needle) {
         if (got != want || !std::strstr(err, needle) || std::strstr(err, "--")) {
@@ -321,6 +451,7 @@ void test_calibrations_equal_the_cli(void **)
     refuses(ballcal_calibrate_camera(nullptr, nullptr, &json, err, sizeof err), BALLCAL_ERR_USAGE, err,
             "rig_json is NULL");
     assert_null(json);
+    calibrations_in_memory(d, cam_opts, cam, wnd_opts, wnd, lsc_opts, lsc);
 }
 
 } // namespace

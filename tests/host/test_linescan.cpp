@@ -279,21 +279,21 @@ void test_paper_features_and_distortion(void **)
     // parallel (no tilt, no distortion): Wang 2014's eq. 3 is exact and both feature sets agree
     LineSimSpec s;
     s.rotate_about_target({0, 0, 0});
-    const TruthScore p0 = own_render(s, 9, {"paper", "none", false}),
-                     e0 = own_render(s, 9, {"exact", "none", false});
+    const TruthScore p0 = own_render(s, 9, calib_options("paper", "none")),
+                     e0 = own_render(s, 9, calib_options("exact", "none"));
     print_message("      parallel: paper %.4f px, exact %.4f px\n", p0.rms_px, e0.rms_px);
     assert_true(p0.rms_px < 0.003 && e0.rms_px < 0.003);
     // tilted 5 deg: eq. 3's error shows; the exact features do not move
     s.rotate_about_target({0, 5, 0});
-    const TruthScore p5 = own_render(s, 9, {"paper", "none", false}),
-                     e5 = own_render(s, 9, {"exact", "none", false});
+    const TruthScore p5 = own_render(s, 9, calib_options("paper", "none")),
+                     e5 = own_render(s, 9, calib_options("exact", "none"));
     print_message("      tilt 5 deg: paper %.4f px, exact %.4f px\n", p5.rms_px, e5.rms_px);
     assert_true(p5.rms_px > 3 * e5.rms_px);
     assert_true(e5.rms_px < 0.003);
     // Wang 2014's eq. 11 by its Fig. 3 iteration: runs, recovers the distortion's size, and says what it is
     s.set_end_distortion(5);
     CalibReport r;
-    const TruthScore d = own_render(s, 9, {"exact", "paper", false}, &r);
+    const TruthScore d = own_render(s, 9, calib_options("exact", "paper"), &r);
     print_message("      --distortion paper: f %+.4f%%, u0 %+.3f px, %.4f px rms; k0 %.4f (render %.4f)\n",
                   d.f_error_percent, d.u0_error_px, d.rms_px, r.model.k1, s.k1);
     assert_true(d.rms_px < 0.05);

@@ -368,3 +368,81 @@ def test_calibrations_as_the_cli(tmp_path):
         ballcal.calibrate_wand(wand + "/wand.json", axis=(2, 2))
     with pytest.raises(RuntimeError, match=r"nothere.json"):
         ballcal.calibrate_camera(str(tmp_path / "nothere.json"))
+
+
+def cli_json(*args):
+    """What a command prints with --json, parsed whole."""
+    return json.loads(subprocess.run([CLI, *args], check=True, capture_output=True, text=True).stdout)
+
+
+def _as_lists(report):
+    """A report of arrays=True as the JSON text gives it: NumPy arrays as lists, and without the
+    camera_matrix and distortion_coefficients that arrays=True adds beside fx, fy, cx, cy and dist."""
+    back = json.loads(json.dumps(report, default=lambda a: a.tolist()))
+    for c in back.get("cameras", []):
+        c.pop("camera_matrix", None)
+        c.pop("distortion_coefficients", None)
+    return back
+
+
+def test_calibrations_from_arrays(tmp_path):
+    """The calibrations on frames in memory (issue 37): the input file's content as a dict, the images as
+    NumPy arrays by the names it gives them (each read the plain way, read_pgm); with arrays=True the numbers
+    come back as NumPy arrays (and K, D as OpenCV takes them). The report is the command's, number for
+    number, but for the input's name ("rig", "wand", "frames" where the file's path stood)."""
+    rig, wand, ls = str(tmp_path / "rig"), str(tmp_path / "wand"), str(tmp_path / "ls")
+    subprocess.run([CLI, "sphere", "rig-simulate", "-o", rig, "--cameras", "1", "--positions", "7", "--heldout", "2"],
+                   check=True, capture_output=True)
+    # RIG.json with its CSV's rows inline, as [image, x_mm, y_mm, z_mm], each image at its full path
+    with open(rig + "/rig.json") as f:
+        desc = json.load(f)
+    for cam in desc["cameras"]:
+        with open(os.path.join(rig, cam["positions"])) as f:
+            rows = [line.strip().split(",") for line in f if line.strip()][1:]
+        cam["positions"] = [[os.path.join(rig, r[0])] + [float(x) for x in r[1:]] for r in rows]
+    images = {r[0]: read_pgm(r[0]) for c in desc["cameras"] for r in c["positions"]}
+    printed = cli_json("sphere", "calibrate-camera", rig + "/rig.json", "--truth", rig + "/truth.json", "--json")
+    got = ballcal.calibrate_camera(desc, truth=rig + "/truth.json", images=images, arrays=True)
+    c, k = printed["cameras"][0], got["cameras"][0]["camera_matrix"]
+    assert isinstance(k, np.ndarray) and k.shape == (3, 3) and k.dtype == np.float64
+    assert k.tolist() == [[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1]]
+    assert got["cameras"][0]["distortion_coefficients"].tolist() == c["dist"]
+    assert isinstance(got["cameras"][0]["tvec_stage_to_camera_mm"], np.ndarray)
+    assert got["rig"] == "rig"
+    assert _as_lists(got) == printed | {"rig": "rig"}
+    # every image the input names must be given: a missing one is named, and no file is read in its place
+    first = desc["cameras"][0]["positions"][0][0]
+    with pytest.raises(RuntimeError, match=re.escape(first + ": is not among the %d images given in memory"
+                                                     % (len(images) - 1))):
+        ballcal.calibrate_camera(desc, images={n: a for n, a in images.items() if n != first})
+    with pytest.raises(ValueError, match=re.escape("images['" + first + "']: a 2-D array")):
+        ballcal.calibrate_camera(desc, images=images | {first: np.zeros((4, 64, 64), np.uint8)})
+
+    subprocess.run([CLI, "sphere", "wand-simulate", "-o", wand, "--cameras", "2", "--separation-deg", "40",
+                    "--frames", "10", "--heldout", "1", "--width", "480", "--height", "360", "--f", "520"],
+                   check=True, capture_output=True)
+    with open(wand + "/wand.json") as f:
+        desc = json.load(f)
+    for key in ("frames", "check_frames"):
+        for fr in desc.get(key, []):
+            fr["images"] = {c: os.path.join(wand, p) for c, p in fr["images"].items()}
+    images = {p: read_pgm(p) for key in ("frames", "check_frames") for fr in desc.get(key, [])
+              for p in fr["images"].values()}
+    printed = cli_json("sphere", "calibrate-wand", wand + "/wand.json", "--axis", "0,4", "--json")
+    got = ballcal.calibrate_wand(desc, axis=(0, 4), images=images, arrays=True)
+    assert isinstance(got["cameras"][1]["camera_matrix"], np.ndarray)
+    assert _as_lists(got) == printed | {"wand": "wand"}
+
+    subprocess.run([CLI, "linescan", "simulate", "-o", ls, "--noise", "1"], check=True, capture_output=True)
+    with open(ls + "/frames.json") as f:
+        desc = json.load(f)
+    for fr in desc["frames"]:
+        fr["image"] = os.path.join(ls, fr["image"])
+    with open(os.path.join(ls, desc["pattern"])) as f:
+        desc["pattern"] = json.load(f)  # inline: pattern.json's content
+    images = {fr["image"]: ballcal.read_image(fr["image"]) for fr in desc["frames"]}
+    printed = cli_json("linescan", "calibrate", ls + "/frames.json", "--json")
+    got = ballcal.calibrate_linescan(desc, images=images)
+    assert got["inputs"]["frames_json"] == "frames"
+    got["inputs"]["frames_json"] = printed["inputs"]["frames_json"]
+    assert got == printed
