@@ -314,6 +314,7 @@ nlohmann::json linescan_report(const std::string &name, const std::string &text,
 ballcal::Image image_of(const ballcal_image &in, size_t index)
 {
     const std::string what = "images[" + std::to_string(index) + "]" + (in.name ? std::string(" (") + in.name + ")" : "");
+    if (!in.name || !*in.name) throw ballcal::UsageError(what + ": name is NULL or empty");
     if (!in.pixels) throw ballcal::UsageError(what + ": pixels is NULL");
     if (in.width < 8 || in.height < 8 || in.width > BC_MAX_WIDTH || in.height > BC_MAX_HEIGHT)
         throw ballcal::UsageError(what + ": " + std::to_string(in.width) + "x" + std::to_string(in.height) +
@@ -331,6 +332,7 @@ ballcal::Image image_of(const ballcal_image &in, size_t index)
     img.data.resize(row * in.height);
     for (size_t y = 0; y < in.height; y++)
         std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(in.pixels) + y * in.stride_bytes, row);
+    img.bits = in.bits == 8 ? 8 : 16; // the storage, then the bits it holds (no pixel above them)
     ballcal::set_bits(img, in.bits, what, "bits");
     return img;
 }

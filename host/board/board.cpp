@@ -43,26 +43,26 @@ const char *slot_state(int err)
     return err == 0 ? "ok" : err == BC_ERR_NOT_FOUND ? "empty" : bc_strerror(err);
 }
 
-json info_json(const BoardInfo &i)
+json info_json(const BoardInfo &info)
 {
     char fw[32];
-    std::snprintf(fw, sizeof fw, "%d.%d.%d", i.fw_major, i.fw_minor, i.fw_patch);
-    return {{"board", i.board},
+    std::snprintf(fw, sizeof fw, "%d.%d.%d", info.fw_major, info.fw_minor, info.fw_patch);
+    return {{"board", info.board},
             {"firmware", fw},
-            {"protocol", i.protocol},
-            {"param_seq", i.param_seq},
-            {"param_slot", i.slot < 0 ? json("factory") : json(i.slot == 0 ? "A" : "B")},
-            {"factory_defaults", i.factory},
-            {"slot_errors", {slot_state(i.slot_err[0]), slot_state(i.slot_err[1])}},
-            {"param_block_version", i.pblock_version},
-            {"sensor", {{"width", i.width}, {"height", i.height}, {"bits", i.bits}}},
-            {"streaming", i.streaming}};
+            {"protocol", info.protocol},
+            {"param_seq", info.param_seq},
+            {"param_slot", info.slot < 0 ? json("factory") : json(info.slot == 0 ? "A" : "B")},
+            {"factory_defaults", info.factory},
+            {"slot_errors", {slot_state(info.slot_err[0]), slot_state(info.slot_err[1])}},
+            {"param_block_version", info.pblock_version},
+            {"sensor", {{"width", info.width}, {"height", info.height}, {"bits", info.bits}}},
+            {"streaming", info.streaming}};
 }
 
-json record_json(const ResultRecord &r)
+json record_json(const ResultRecord &record)
 {
     json s = json::array();
-    for (const auto &p : r.spheres)
+    for (const auto &p : record.spheres)
         s.push_back(
             {{"u", p.u},
              {"v", p.v},
@@ -79,14 +79,14 @@ json record_json(const ResultRecord &r)
              {"center_sigma_uv_px", {p.sigma_u_px, p.sigma_v_px}},
              {"center_rho", p.rho},
              {"polarity", p.polarity == BC_POL_DARK ? "dark" : "bright"}});
-    json j = {{"frame", r.frame_seq},
-              {"ts_us", r.ts_us},
-              {"proc_us", r.proc_us},
-              {"param_seq", r.param_seq},
-              {"correction", corr_name(r.correction)},
+    json j = {{"frame", record.frame_seq},
+              {"ts_us", record.ts_us},
+              {"proc_us", record.proc_us},
+              {"param_seq", record.param_seq},
+              {"correction", corr_name(record.correction)},
               {"spheres", s}};
-    if (r.nparts > 1) j["part"] = {r.part, r.nparts};
-    if (r.status) j["error"] = bc_strerror(r.status);
+    if (record.nparts > 1) j["part"] = {record.part, record.nparts};
+    if (record.status) j["error"] = bc_strerror(record.status);
     return j;
 }
 
@@ -125,23 +125,25 @@ BoardClient connect_board(const std::string &dev)
 
 // A parameter set that cannot work on this board is refused before it is flashed (exit 3, naming the
 // file): a camera of another size, a threshold beyond the sensor's bit depth.
-void check_against_board(const Params &p, const BoardInfo &i, const std::string &name)
+void check_against_board(const Params &params, const BoardInfo &info, const std::string &name)
 {
-    if (p.camera && (!p.camera->width || !p.camera->height))
+    if (params.camera && (!params.camera->width || !params.camera->height))
         input_error(name,
                     "its camera has no image size (camera.width, camera.height): the board cannot check "
                     "that this camera is its sensor (" +
-                        std::to_string(i.width) + "x" + std::to_string(i.height) +
+                        std::to_string(info.width) + "x" + std::to_string(info.height) +
                         "); give the size (sphere fit-correction --camera CAM.yaml writes it)");
-    if (p.camera && i.width && i.height && (p.camera->width != i.width || p.camera->height != i.height))
-        input_error(name, "its camera is " + std::to_string(p.camera->width) + "x" +
-                              std::to_string(p.camera->height) + " but the board's sensor (" + i.board +
-                              ") is " + std::to_string(i.width) + "x" + std::to_string(i.height) +
+    if (params.camera && info.width && info.height &&
+        (params.camera->width != info.width || params.camera->height != info.height))
+        input_error(name, "its camera is " + std::to_string(params.camera->width) + "x" +
+                              std::to_string(params.camera->height) + " but the board's sensor (" +
+                              info.board + ") is " + std::to_string(info.width) + "x" +
+                              std::to_string(info.height) +
                               ": calibrate this camera, or flash to the board it belongs to");
-    if (i.bits >= 8 && i.bits <= 16 && p.threshold > (1 << i.bits) - 1)
-        input_error(name, "detect.threshold " + std::to_string(p.threshold) + " is beyond the board's " +
-                              std::to_string(int(i.bits)) + "-bit pixels (at most " +
-                              std::to_string((1 << i.bits) - 1) + "; 0 = automatic)");
+    if (info.bits >= 8 && info.bits <= 16 && params.threshold > (1 << info.bits) - 1)
+        input_error(name, "detect.threshold " + std::to_string(params.threshold) + " is beyond the board's " +
+                              std::to_string(int(info.bits)) + "-bit pixels (at most " +
+                              std::to_string((1 << info.bits) - 1) + "; 0 = automatic)");
 }
 
 } // namespace ballcal

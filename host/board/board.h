@@ -28,14 +28,14 @@ struct BoardOpts {
 
 BoardClient connect_board(const std::string &dev);
 // INFO and RESULT as the commands print them with --json (sphere detect's names; docs/SPEC-link.md).
-nlohmann::json info_json(const BoardInfo &i);
-nlohmann::json record_json(const ResultRecord &r);
+nlohmann::json info_json(const BoardInfo &info);
+nlohmann::json record_json(const ResultRecord &record);
 // A parameter block's correction (BC_CORR_*) by name, and a slot's state at boot as INFO reports it.
 const char *corr_name(int correction);
 const char *slot_state(int err);
 // A parameter set that cannot work on this board is refused before it is flashed (exit 3, naming the
 // file `name`): a camera of another size, a threshold beyond the sensor's bit depth.
-void check_against_board(const Params &p, const BoardInfo &i, const std::string &name);
+void check_against_board(const Params &params, const BoardInfo &info, const std::string &name);
 
 // Collects the RESULT parts of one frame (false after timeout_ms without all of them).
 bool wait_frame(BoardClient &c, uint32_t frame, ResultRecord &out, int timeout_ms);

@@ -489,24 +489,25 @@ ResultRecord parse_result(const std::vector<uint8_t> &p)
     return r;
 }
 
-void check_result(const ResultRecord &r, int width, int height)
+void check_result(const ResultRecord &record, int width, int height)
 {
-    if (r.spheres.size() != size_t(r.total))
-        throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + " contradicts itself: announces " +
-                        std::to_string(r.total) + " spheres, its " + std::to_string(r.nparts) +
-                        " parts carry " + std::to_string(r.spheres.size()));
+    if (record.spheres.size() != size_t(record.total))
+        throw LinkError("RESULT of frame " + std::to_string(record.frame_seq) +
+                        " contradicts itself: announces " + std::to_string(record.total) + " spheres, its " +
+                        std::to_string(record.nparts) + " parts carry " +
+                        std::to_string(record.spheres.size()));
     if (width <= 0 || height <= 0) return;
     // A centre can lie off the sensor (a sphere cut by the border), not a sensor's size beyond it.
-    for (size_t k = 0; k < r.spheres.size(); k++) {
-        const SphereRecord &s = r.spheres[k];
+    for (size_t k = 0; k < record.spheres.size(); k++) {
+        const SphereRecord &s = record.spheres[k];
         for (double u : {s.u, s.ecx})
             if (!(u >= -double(width) && u <= 2.0 * width))
-                throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + ": sphere " +
+                throw LinkError("RESULT of frame " + std::to_string(record.frame_seq) + ": sphere " +
                                 std::to_string(k) + " at u " + std::to_string(u) + " px, beyond the " +
                                 std::to_string(width) + "x" + std::to_string(height) + " sensor");
         for (double v : {s.v, s.ecy})
             if (!(v >= -double(height) && v <= 2.0 * height))
-                throw LinkError("RESULT of frame " + std::to_string(r.frame_seq) + ": sphere " +
+                throw LinkError("RESULT of frame " + std::to_string(record.frame_seq) + ": sphere " +
                                 std::to_string(k) + " at v " + std::to_string(v) + " px, beyond the " +
                                 std::to_string(width) + "x" + std::to_string(height) + " sensor");
     }
@@ -557,10 +558,10 @@ bc_params read_params(BoardClient &c, uint32_t *seq)
     return out;
 }
 
-uint32_t flash_params(BoardClient &c, const bc_params &p, int chunk)
+uint32_t flash_params(BoardClient &c, const bc_params &params, int chunk)
 {
     std::vector<uint8_t> block(BC_PBLOCK_SIZE);
-    int e = bc_pblock_encode(&p, 0, block.data(), block.size());
+    int e = bc_pblock_encode(&params, 0, block.data(), block.size());
     if (e) throw std::runtime_error(std::string("parameters do not encode: ") + bc_strerror(e));
     if (chunk < 1 || chunk > int(BC_LINK_MAX_PAYLOAD - 4)) chunk = 64;
     for (size_t off = 0; off < block.size(); off += size_t(chunk)) {
@@ -583,7 +584,7 @@ uint32_t flash_params(BoardClient &c, const bc_params &p, int chunk)
     uint32_t rseq = 0;
     const bc_params back = read_params(c, &rseq);
     std::vector<uint8_t> a(BC_PBLOCK_SIZE), b(BC_PBLOCK_SIZE);
-    bc_pblock_encode(&p, 1, a.data(), a.size());
+    bc_pblock_encode(&params, 1, a.data(), a.size());
     bc_pblock_encode(&back, 1, b.data(), b.size());
     if (a != b || rseq != seq)
         throw std::runtime_error("flash: the parameters read back differ from those sent (board seq " +

@@ -108,7 +108,7 @@ struct ResultRecord {
 ResultRecord parse_result(const std::vector<uint8_t> &p);
 // A frame's RESULT parts put together: as many spheres as announced, each centre within a sensor's size of
 // a width x height sensor (0: unknown, not checked). Throws LinkError naming the frame.
-void check_result(const ResultRecord &r, int width, int height);
+void check_result(const ResultRecord &record, int width, int height);
 
 struct LogRecord {
     int level = 0; // 0 info, 1 warning, 2 error
@@ -122,7 +122,7 @@ std::vector<std::pair<std::string, uint32_t>> parse_stats(const std::vector<uint
 // Uploads a parameter set (WRITE_PARAMS chunks, COMMIT), reads it back and
 // compares; returns the new parameter sequence number. Throws unless the
 // read-back matches what was sent.
-uint32_t flash_params(BoardClient &c, const bc_params &p, int chunk = 64);
+uint32_t flash_params(BoardClient &c, const bc_params &params, int chunk = 64);
 bc_params read_params(BoardClient &c, uint32_t *seq = nullptr);
 
 } // namespace ballcal

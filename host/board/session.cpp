@@ -55,18 +55,18 @@ struct Rig {
     size_t spheres = 0;
 };
 
-Rig make_rig(const BoardOpts &o)
+Rig make_rig(const BoardOpts &opts)
 {
     Rig rig;
-    rig.cam = load_camera_yaml(o.camera);
-    rig.radius_mm = o.radius_mm;
+    rig.cam = load_camera_yaml(opts.camera);
+    rig.radius_mm = opts.radius_mm;
     // no part of a sphere on or behind the camera's plane
-    const StagePoints sp = project_stage_positions(o.positions, rig.cam, o.pose, o.radius_mm);
+    const StagePoints sp = project_stage_positions(opts.positions, rig.cam, opts.pose, opts.radius_mm);
     for (size_t k = 0; k < sp.ideal_px.size(); k++) {
         std::vector<Ideal> row;
         for (size_t i = 0; i < sp.ideal_px[k].size(); i++) {
             const auto &u = sp.ideal_px[k][i];
-            const SphereImage im = sphere_image(rig.cam, sp.camera_mm[k][i], o.radius_mm);
+            const SphereImage im = sphere_image(rig.cam, sp.camera_mm[k][i], opts.radius_mm);
             row.push_back({u[0], u[1], u[0] + im.eu - im.u, u[1] + im.ev - im.v});
         }
         rig.spheres += row.size();
@@ -87,13 +87,13 @@ struct Pass {
 };
 
 // Runs the user's stage command for position k (host-triggered sessions with --move).
-void move_stage(const BoardOpts &o, size_t k)
+void move_stage(const BoardOpts &opts, size_t k)
 {
-    if (o.move.empty()) return;
+    if (opts.move.empty()) return;
     setenv("BALLCAL_POSITION", std::to_string(k).c_str(), 1);
-    const int st = std::system(o.move.c_str());
+    const int st = std::system(opts.move.c_str());
     if (st != 0)
-        throw std::runtime_error("--move '" + o.move + "' failed for stage position " + std::to_string(k) +
+        throw std::runtime_error("--move '" + opts.move + "' failed for stage position " + std::to_string(k) +
                                  " (status " + std::to_string(st) +
                                  "): the session stopped before triggering it");
 }
@@ -137,18 +137,18 @@ Match best_position(const Rig &rig, const std::vector<SphereRecord> &ms)
 // fixes the order, and frame n + j is that position + j mod N.
 // Over 80 lines: the triggering, the frames' collection and the positions' matching share the state of
 // one stream (frame numbers, retries, the --cycle offset).
-Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::string &name)
+Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &opts, const std::string &name)
 {
     Pass p;
     p.name = name;
     const size_t n = rig.ideal.size();
     p.frames.resize(n);
     p.seen.assign(n, false);
-    Progress pr(name + ": stage positions", n, !o.json_out);
+    Progress pr(name + ": stage positions", n, !opts.json_out);
     c.command(BC_MSG_RESET);
-    if (o.trigger == "host") {
+    if (opts.trigger == "host") {
         for (size_t k = 0; k < n; k++) {
-            move_stage(o, k);
+            move_stage(opts, k);
             const std::vector<uint8_t> a = c.command(BC_MSG_TRIGGER);
             size_t off = 0;
             const uint32_t frame = a.size() >= 4 ? bc_le_get32(a.data(), &off) : 0;
@@ -168,9 +168,9 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
         std::vector<uint8_t> start(8);
         size_t off = 0;
         bc_le_put32(start.data(), &off, 0);
-        bc_le_put32(start.data(), &off, uint32_t(o.debounce_us));
+        bc_le_put32(start.data(), &off, uint32_t(opts.debounce_us));
         c.command(BC_MSG_STREAM_START, start);
-        if (!o.json_out)
+        if (!opts.json_out)
             std::fprintf(stderr, "  %s: run the stage through its %zu positions (one trigger each)\n",
                          name.c_str(), n);
         const auto t0 = std::chrono::steady_clock::now();
@@ -180,7 +180,7 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
         uint32_t first_seq = 0; // the frame number of position 0
         while (done < n) {
             const double left =
-                o.seconds - std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+                opts.seconds - std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             if (left <= 0) break;
             LinkFrame f;
             if (!c.next_async(f, int(std::min(left, 0.5) * 1000) + 1) || f.type != BC_MSG_RESULT) continue;
@@ -195,21 +195,21 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
             parts.erase(r.frame_seq);
             check_result(whole, rig.cam.width, rig.cam.height);
             if (!have_first) {
-                if (o.cycle) {
+                if (opts.cycle) {
                     const Match m = best_position(rig, whole.spheres);
-                    if (!(m.best <= o.gate_px && m.second >= 5 * m.best)) continue; // not clear yet
+                    if (!(m.best <= opts.gate_px && m.second >= 5 * m.best)) continue; // not clear yet
                     first_seq = r.frame_seq - uint32_t(m.k);
                 } else
                     first_seq = r.frame_seq;
                 have_first = true;
             }
             const uint32_t j = r.frame_seq - first_seq;
-            if (j >= n && !o.cycle) {
+            if (j >= n && !opts.cycle) {
                 p.extra_frames++;
                 continue;
             }
             const size_t k = size_t(j % n);
-            if (whole.status && o.cycle) { // the stage comes back to it: wait for its next frame
+            if (whole.status && opts.cycle) { // the stage comes back to it: wait for its next frame
                 p.frames_retried++;
                 continue;
             }
@@ -231,13 +231,13 @@ Pass run_pass(BoardClient &c, const Rig &rig, const BoardOpts &o, const std::str
             throw std::runtime_error(
                 name + " pass: no frame for " + std::to_string(nmiss) + " of the " + std::to_string(n) +
                 " stage positions (" + missing + (nmiss > 10 ? ", ..." : "") + ") within " +
-                std::to_string(int(o.seconds)) +
+                std::to_string(int(opts.seconds)) +
                 " s (--seconds): check the stage's trigger line, and that it ran every position once");
     }
     pr.done();
     const auto stv = parse_stats(c.command(BC_MSG_STATS));
     p.stats = std::map<std::string, uint32_t>(stv.begin(), stv.end());
-    if (!o.json_out)
+    if (!opts.json_out)
         std::fprintf(
             stderr, "  %s: %zu stage positions measured%s\n", name.c_str(), n,
             p.extra_frames
@@ -361,7 +361,7 @@ std::string describe(const Unpaired &u, double gate)
 // where the camera, pose and radius put them. Measured on stage_session.json: a median of 0.018 px with
 // the scene's own files, 0.81 px and 24 of 384 spheres unpaired on a board running another scene. Refused:
 // a median over 0.2 px, or more than 2 % of the measured spheres unpaired.
-void check_rig(const Pairing &pr, const BoardOpts &o, double gate)
+void check_rig(const Pairing &pr, const BoardOpts &opts, double gate)
 {
     int unpaired_measured = 0;
     const Unpaired *first = nullptr;
@@ -377,7 +377,7 @@ void check_rig(const Pairing &pr, const BoardOpts &o, double gate)
             b, sizeof b,
             "the board's frames do not show the rig of %s, %s and %s: %d of %d measured spheres within "
             "%.1f px of where they should be, their median distance %.3f px (at most 0.2 px expected)%s%s",
-            o.positions.c_str(), o.camera.c_str(), o.pose.c_str(), pr.measured - unpaired_measured,
+            opts.positions.c_str(), opts.camera.c_str(), opts.pose.c_str(), pr.measured - unpaired_measured,
             pr.measured, gate, med, first ? "; " : "", first ? describe(*first, gate).c_str() : "");
         throw std::runtime_error(
             std::string(b) +
@@ -445,13 +445,13 @@ ImpliedRadius implied_radius(const Rig &rig, const Pass &p, const Pairing &pr)
     return out;
 }
 
-void check_radius(const ImpliedRadius &ir, const BoardOpts &o)
+void check_radius(const ImpliedRadius &ir, const BoardOpts &opts)
 {
     if (ir.n < 3) return;
-    const double dev = std::fabs(ir.mm - o.radius_mm);
+    const double dev = std::fabs(ir.mm - opts.radius_mm);
     if (!std::isfinite(ir.mm) || (dev > 0.25 * ir.mm && dev > 5 * ir.sigma_mm))
         throw std::runtime_error(
-            "--radius-mm " + sig3(o.radius_mm) + ": the board's frames show spheres of radius about " +
+            "--radius-mm " + sig3(opts.radius_mm) + ": the board's frames show spheres of radius about " +
             (std::isfinite(ir.mm) ? sig3(ir.mm) + " mm" : std::string("(no positive value)")) +
             " (from the centre bias of " + std::to_string(ir.n) +
             " spheres, which grows with the square of the radius; the check resolves about 10 % of a "
@@ -501,23 +501,24 @@ json score_json(const Score &s)
 
 // Over 80 lines on purpose: the session's steps in the order they run on the board (flash, pass, pair,
 // check, fit, flash, pass, score), each on the last one's results; docs/workflows.md lists the same steps.
-BoardSession run_board_session(const BoardOpts &o)
+BoardSession run_board_session(const BoardOpts &opts)
 {
-    if (o.radius_mm <= 0) throw UsageError("--radius-mm: the spheres' radius is needed for the exact model");
-    if (o.trigger != "host" && o.trigger != "stage")
-        throw UsageError("--trigger must be host or stage, not '" + o.trigger + "'");
-    if (!o.move.empty() && o.trigger != "host") throw UsageError("--move goes with --trigger host");
-    const Rig rig = make_rig(o);
+    if (opts.radius_mm <= 0)
+        throw UsageError("--radius-mm: the spheres' radius is needed for the exact model");
+    if (opts.trigger != "host" && opts.trigger != "stage")
+        throw UsageError("--trigger must be host or stage, not '" + opts.trigger + "'");
+    if (!opts.move.empty() && opts.trigger != "host") throw UsageError("--move goes with --trigger host");
+    const Rig rig = make_rig(opts);
     const size_t n = rig.ideal.size();
     if (n < 20)
-        input_error(o.positions,
+        input_error(opts.positions,
                     "a calibration session needs at least 20 stage positions, this has " + std::to_string(n));
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
     if (info.width != rig.cam.width || info.height != rig.cam.height)
-        input_error(o.camera, "its camera is " + std::to_string(rig.cam.width) + "x" +
-                                  std::to_string(rig.cam.height) + ", the board's sensor (" + info.board +
-                                  ") " + std::to_string(info.width) + "x" + std::to_string(info.height));
+        input_error(opts.camera, "its camera is " + std::to_string(rig.cam.width) + "x" +
+                                     std::to_string(rig.cam.height) + ", the board's sensor (" + info.board +
+                                     ") " + std::to_string(info.width) + "x" + std::to_string(info.height));
     const auto t0 = std::chrono::steady_clock::now();
     // 1. Every position with the plain ellipse centre, checked against the rig.
     Params base;
@@ -525,26 +526,26 @@ BoardSession run_board_session(const BoardOpts &o)
     base.correction = "none";
     base.radius_mm = rig.radius_mm;
     flash_params(c, to_fixed(base, "session"));
-    const Pass p0 = run_pass(c, rig, o, "uncorrected");
-    const Pairing q0 = pair_spheres(rig, p0, o.gate_px);
+    const Pass p0 = run_pass(c, rig, opts, "uncorrected");
+    const Pairing q0 = pair_spheres(rig, p0, opts.gate_px);
     // The rig first (frames of another rig say nothing of the radius), naming the radius the frames imply
     // when it is far from --radius-mm (a radius 2x off can fail the rig check itself); then the radius.
     const ImpliedRadius ir = implied_radius(rig, p0, q0);
     try {
-        check_rig(q0, o, o.gate_px);
+        check_rig(q0, opts, opts.gate_px);
     } catch (const std::runtime_error &e) {
-        if (std::isfinite(ir.mm) && std::fabs(ir.mm - o.radius_mm) > 0.25 * ir.mm)
+        if (std::isfinite(ir.mm) && std::fabs(ir.mm - opts.radius_mm) > 0.25 * ir.mm)
             throw std::runtime_error(std::string(e.what()) +
                                      " (the centre bias of the paired spheres implies a "
                                      "radius of about " +
                                      sig3(ir.mm) + " mm)");
         throw;
     }
-    check_radius(ir, o);
+    check_radius(ir, opts);
     // 2. Gu 2012's polynomial on the calibration positions, flashed with K (read back and compared).
     std::vector<Pair> pairs;
     for (size_t k = 0; k < n; k++) {
-        if (is_test(k, o.test_every)) continue;
+        if (is_test(k, opts.test_every)) continue;
         for (size_t i = 0; i < rig.ideal[k].size(); i++)
             if (q0.of[k][i] >= 0) {
                 const SphereRecord &m = p0.frames[k][size_t(q0.of[k][i])];
@@ -557,12 +558,12 @@ BoardSession run_board_session(const BoardOpts &o)
     poly.poly = fit.poly;
     poly.correction = "poly";
     const uint32_t seq_poly = flash_params(c, to_fixed(poly, "session"));
-    const Pass p1 = run_pass(c, rig, o, "poly");
+    const Pass p1 = run_pass(c, rig, opts, "poly");
     // 3. The exact model (K, distortion and the radius).
     Params exact = base;
     exact.correction = "exact";
     const uint32_t seq_exact = flash_params(c, to_fixed(exact, "session"));
-    const Pass p2 = run_pass(c, rig, o, "exact");
+    const Pass p2 = run_pass(c, rig, opts, "exact");
     // the board's counters over the three passes
     std::map<std::string, uint32_t> st;
     double busy_us = 0;
@@ -574,11 +575,12 @@ BoardSession run_board_session(const BoardOpts &o)
     }
     st["mean_us"] = st["frames"] ? uint32_t(std::lround(busy_us / st["frames"])) : 0;
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const Pairing q1 = pair_spheres(rig, p1, o.gate_px), q2 = pair_spheres(rig, p2, o.gate_px);
-    const Score s0 = score(rig, p0, q0, true, o.test_every), s1 = score(rig, p1, q1, false, o.test_every),
-                s2 = score(rig, p2, q2, false, o.test_every);
+    const Pairing q1 = pair_spheres(rig, p1, opts.gate_px), q2 = pair_spheres(rig, p2, opts.gate_px);
+    const Score s0 = score(rig, p0, q0, true, opts.test_every),
+                s1 = score(rig, p1, q1, false, opts.test_every),
+                s2 = score(rig, p2, q2, false, opts.test_every);
     size_t ntest = 0;
-    for (size_t k = 0; k < n; k++) ntest += is_test(k, o.test_every);
+    for (size_t k = 0; k < n; k++) ntest += is_test(k, opts.test_every);
     std::vector<Unpaired> unpaired = q0.unpaired;
     unpaired.insert(unpaired.end(), q1.unpaired.begin(), q1.unpaired.end());
     unpaired.insert(unpaired.end(), q2.unpaired.begin(), q2.unpaired.end());
@@ -593,15 +595,15 @@ BoardSession run_board_session(const BoardOpts &o)
                        {"u", u.u},
                        {"v", u.v},
                        {"nearest_px", u.nearest_px < 1e29 ? json(u.nearest_px) : json(nullptr)},
-                       {"message", describe(u, o.gate_px)}});
+                       {"message", describe(u, opts.gate_px)}});
     json jpoly = score_json(s1), jexact = score_json(s2);
     jpoly["param_seq"] = seq_poly;
     jexact["param_seq"] = seq_exact;
-    json summary = {{"positions", o.positions},
-                    {"camera", o.camera},
-                    {"pose", o.pose},
+    json summary = {{"positions", opts.positions},
+                    {"camera", opts.camera},
+                    {"pose", opts.pose},
                     {"radius_mm", rig.radius_mm},
-                    {"trigger", o.trigger},
+                    {"trigger", opts.trigger},
                     {"stage_positions", n},
                     {"calibration_positions", n - ntest},
                     {"test_positions", ntest},
@@ -630,7 +632,7 @@ BoardSession run_board_session(const BoardOpts &o)
     out.summary = std::move(summary);
     out.poly = poly;
     out.exact = exact;
-    for (const auto &u : unpaired) out.unpaired.push_back(describe(u, o.gate_px));
+    for (const auto &u : unpaired) out.unpaired.push_back(describe(u, opts.gate_px));
     out.ok = s0.n > 0 && s1.n > 0 && s2.n > 0 && p0.frames_failed + p1.frames_failed + p2.frames_failed == 0;
     return out;
 }

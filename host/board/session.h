@@ -22,7 +22,7 @@ struct BoardSession {
 // Runs the session the options describe (--positions, --camera, --pose, --radius-mm, --trigger, --move,
 // --gate-px, --test-every, --device) on the board; throws a UsageError, an input error naming the file,
 // a LinkError or a runtime_error naming what the board's frames showed.
-BoardSession run_board_session(const BoardOpts &o);
+BoardSession run_board_session(const BoardOpts &opts);
 // session.json, PARAMS_poly.json and PARAMS_exact.json in `dir` (created).
 void write_board_session(const BoardSession &s, const std::string &dir);
 

@@ -52,7 +52,7 @@ struct OutlineCostFreeRadius {
     }
 };
 
-void fill_uncertainty_grid(CamCalResult &r); // below, after projection_sigma
+void fill_uncertainty_grid(CamCalResult &result); // below, after projection_sigma
 
 // Each outline point's distance to the outline that the camera (in, d, k3, eb, aa, t) predicts for sphere k
 // at P[k]: the distances, their sum of squares, the worst, each view's rms, and the spheres' mean depth in
@@ -87,18 +87,19 @@ Residuals outline_residuals(const std::vector<SphereView> &views, const std::vec
 
 // Each view's outline rms by image, and the outline residuals over the image with where the spheres were
 // seen.
-void fill_coverage(CamCalResult &r, const std::vector<SphereView> &views, const Residuals &res, int w, int h)
+void fill_coverage(CamCalResult &result, const std::vector<SphereView> &views, const Residuals &res, int w,
+                   int h)
 {
     size_t q = 0;
-    r.view_rms.clear();
-    r.coverage = Coverage{};
+    result.view_rms.clear();
+    result.coverage = Coverage{};
     for (size_t k = 0; k < views.size(); k++) {
-        for (const auto &e : views[k].edge) r.coverage.add(e[0], e[1], res.dist[q++], w, h);
-        r.coverage.seen.push_back({views[k].ecx, views[k].ecy});
-        r.view_rms.push_back({views[k].image, res.view_rms[k]});
+        for (const auto &e : views[k].edge) result.coverage.add(e[0], e[1], res.dist[q++], w, h);
+        result.coverage.seen.push_back({views[k].ecx, views[k].ecy});
+        result.view_rms.push_back({views[k].image, res.view_rms[k]});
     }
-    const std::string cw = r.coverage.finish("sphere", "move the sphere there too");
-    if (!cw.empty()) r.warnings.push_back(cw);
+    const std::string cw = result.coverage.finish("sphere", "move the sphere there too");
+    if (!cw.empty()) result.warnings.push_back(cw);
 }
 
 // The radius the outlines ask for: the known-positions solve again from its solution, with the radius
@@ -212,14 +213,16 @@ void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
 
 // A camera's 1 sigma from its covariance block and its edge blur's variance, both scaled by the residual
 // variance s2r: sigma, cov and the projection-uncertainty grid of r.
-void set_uncertainty(CamCalResult &r, const Eigen::Matrix<double, 14, 14> &c14, double var_eb, double s2r)
+void set_uncertainty(CamCalResult &result, const Eigen::Matrix<double, 14, 14> &c14, double var_eb,
+                     double s2r)
 {
     const Eigen::Matrix<double, 14, 14, Eigen::RowMajor> Cm = c14 * s2r;
-    r.edge_blur_sigma = std::sqrt(std::max(0.0, var_eb * s2r));
-    r.sigma.assign(14, NAN);
-    for (int q = 0; q < 14; q++) r.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
-    r.cov.assign(Cm.data(), Cm.data() + 14 * 14);
-    fill_uncertainty_grid(r); // projection uncertainty of a fixed point at the mean depth, over the image
+    result.edge_blur_sigma = std::sqrt(std::max(0.0, var_eb * s2r));
+    result.sigma.assign(14, NAN);
+    for (int q = 0; q < 14; q++) result.sigma[size_t(q)] = std::sqrt(std::max(0.0, Cm(q, q)));
+    result.cov.assign(Cm.data(), Cm.data() + 14 * 14);
+    fill_uncertainty_grid(
+        result); // projection uncertainty of a fixed point at the mean depth, over the image
 }
 
 } // namespace bundle
@@ -394,35 +397,36 @@ void project_q(const double *q, double k3, const double *Xw, double *uv)
 }
 } // namespace
 
-double projection_sigma(const CamCalResult &r, const std::array<double, 3> &X)
+double projection_sigma(const CamCalResult &result, const std::array<double, 3> &X)
 {
-    if (r.cov.size() != 14 * 14) return NAN;
+    if (result.cov.size() != 14 * 14) return NAN;
     const double Xw[3] = {X[0], X[1], X[2]};
     Eigen::Matrix<double, 2, 14> Jm;
     for (int k = 0; k < 14; k++) {
         double a[14], b[14], ua[2], ub[2];
-        std::copy(r.values.begin(), r.values.end(), a);
-        std::copy(r.values.begin(), r.values.end(), b);
+        std::copy(result.values.begin(), result.values.end(), a);
+        std::copy(result.values.begin(), result.values.end(), b);
         const double hh = 1e-6 * std::max(1e-3, std::fabs(a[k]));
         a[k] += hh;
         b[k] -= hh;
-        project_q(a, r.cam.dist[4], Xw, ua);
-        project_q(b, r.cam.dist[4], Xw, ub);
+        project_q(a, result.cam.dist[4], Xw, ua);
+        project_q(b, result.cam.dist[4], Xw, ub);
         Jm(0, k) = (ua[0] - ub[0]) / (2 * hh);
         Jm(1, k) = (ua[1] - ub[1]) / (2 * hh);
     }
-    const Eigen::Map<const Eigen::Matrix<double, 14, 14, Eigen::RowMajor>> C(r.cov.data());
+    const Eigen::Map<const Eigen::Matrix<double, 14, 14, Eigen::RowMajor>> C(result.cov.data());
     const Eigen::Matrix2d S = Jm * C * Jm.transpose();
     return std::sqrt(std::max(0.0, S(0, 0) + S(1, 1)));
 }
 
-std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth)
+std::array<double, 3> stage_point_at(const CamCalResult &result, double u, double v, double depth)
 {
-    const double d[4] = {r.cam.dist[0], r.cam.dist[1], r.cam.dist[2], r.cam.dist[3]};
+    const double d[4] = {result.cam.dist[0], result.cam.dist[1], result.cam.dist[2], result.cam.dist[3]};
     double x, y;
-    lens::undistort(d, r.cam.dist[4], (u - r.cam.cx) / r.cam.fx, (v - r.cam.cy) / r.cam.fy, x, y);
-    double Xc[3] = {x * depth - r.tvec[0], y * depth - r.tvec[1], depth - r.tvec[2]}, Xw[3],
-           na[3] = {-r.rvec[0], -r.rvec[1], -r.rvec[2]};
+    lens::undistort(d, result.cam.dist[4], (u - result.cam.cx) / result.cam.fx,
+                    (v - result.cam.cy) / result.cam.fy, x, y);
+    double Xc[3] = {x * depth - result.tvec[0], y * depth - result.tvec[1], depth - result.tvec[2]}, Xw[3],
+           na[3] = {-result.rvec[0], -result.rvec[1], -result.rvec[2]};
     ceres::AngleAxisRotatePoint(na, Xc, Xw);
     return {Xw[0], Xw[1], Xw[2]};
 }
@@ -430,16 +434,17 @@ std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, 
 namespace
 {
 // the 1 sigma of a fixed point at the spheres' mean depth on a 9 x 7 grid over the image
-void fill_uncertainty_grid(CamCalResult &r)
+void fill_uncertainty_grid(CamCalResult &result)
 {
-    r.grid_nx = 9;
-    r.grid_ny = 7;
-    r.grid_sigma.clear();
-    for (int gy = 0; gy < r.grid_ny; gy++)
-        for (int gx = 0; gx < r.grid_nx; gx++) {
-            const double u = (r.cam.width - 1) * (gx + 0.5) / r.grid_nx,
-                         v = (r.cam.height - 1) * (gy + 0.5) / r.grid_ny;
-            r.grid_sigma.push_back(projection_sigma(r, stage_point_at(r, u, v, r.mean_depth_mm)));
+    result.grid_nx = 9;
+    result.grid_ny = 7;
+    result.grid_sigma.clear();
+    for (int gy = 0; gy < result.grid_ny; gy++)
+        for (int gx = 0; gx < result.grid_nx; gx++) {
+            const double u = (result.cam.width - 1) * (gx + 0.5) / result.grid_nx,
+                         v = (result.cam.height - 1) * (gy + 0.5) / result.grid_ny;
+            result.grid_sigma.push_back(
+                projection_sigma(result, stage_point_at(result, u, v, result.mean_depth_mm)));
         }
 }
 } // namespace
@@ -448,29 +453,29 @@ namespace
 {
 // The start K of a camera with unknown positions: the caller's, else the absolute conic of its outlines,
 // checked against f_guess when one is given (within a factor 1.5), else f_guess at the image centre.
-Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rc, const Camera *given,
+Camera start_intrinsics(const std::vector<SphereView> &v, const RigCamera &rig_cam, const Camera *given,
                         std::string &note)
 {
     if (given) {
         note = "given";
         return *given;
     }
-    const IacResult iac = iac_intrinsics(v, rc.width, rc.height);
+    const IacResult iac = iac_intrinsics(v, rig_cam.width, rig_cam.height);
     Camera g;
-    g.width = rc.width;
-    g.height = rc.height;
-    g.fx = g.fy = rc.f_guess;
-    g.cx = (rc.width - 1) / 2.0;
-    g.cy = (rc.height - 1) / 2.0;
+    g.width = rig_cam.width;
+    g.height = rig_cam.height;
+    g.fx = g.fy = rig_cam.f_guess;
+    g.cx = (rig_cam.width - 1) / 2.0;
+    g.cy = (rig_cam.height - 1) / 2.0;
     const bool agrees =
-        rc.f_guess > 0 ? iac.cam.fx < 1.5 * rc.f_guess && iac.cam.fx > rc.f_guess / 1.5 : true;
+        rig_cam.f_guess > 0 ? iac.cam.fx < 1.5 * rig_cam.f_guess && iac.cam.fx > rig_cam.f_guess / 1.5 : true;
     if (iac.ok && agrees) {
         note = "absolute conic (" + std::to_string(iac.pairs) + " sphere pairs)";
         return iac.cam;
     }
-    if (!(rc.f_guess > 0))
-        input_error(rc.name, "the absolute conic gives no start (" + iac.why +
-                                 "); give f_guess, a rough focal length in px, in RIG.json");
+    if (!(rig_cam.f_guess > 0))
+        input_error(rig_cam.name, "the absolute conic gives no start (" + iac.why +
+                                      "); give f_guess, a rough focal length in px, in RIG.json");
     note = iac.ok ? "f_guess (the absolute conic's f " + sig3(iac.cam.fx) + " px is over 1.5x off it)"
                   : "f_guess (" + iac.why + ")";
     return g;

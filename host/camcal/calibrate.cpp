@@ -33,35 +33,35 @@ std::array<double, 3> json_vec3(const json &v)
     return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
 }
 
-CameraCalibration calibrate_camera(const CameraCalibrationOptions &o)
+CameraCalibration calibrate_camera(const CameraCalibrationOptions &opts)
 {
     CameraCalibration c;
-    c.options = o;
-    c.rig = o.text.empty() ? load_rig(o.rig) : parse_rig(o.text, o.rig);
-    c.truth = read_truth(o.truth);
+    c.options = opts;
+    c.rig = opts.text.empty() ? load_rig(opts.rig) : parse_rig(opts.text, opts.rig);
+    c.truth = read_truth(opts.truth);
     c.positions_known = c.rig.cameras[0].positions_known;
-    SeenImages seen(o.images); // one picture under two names is refused, across the cameras too
+    SeenImages seen(opts.images); // one picture under two names is refused, across the cameras too
     for (const RigCamera &rc : c.rig.cameras) {
-        if (o.progress)
+        if (opts.progress)
             std::fprintf(stderr, "  calibrate-camera: measuring %s (%zu frames)\n", rc.name.c_str(),
                          rc.frames.size());
-        c.views.push_back(measure_rig_camera(rc, &seen, o.images));
+        c.views.push_back(measure_rig_camera(rc, &seen, opts.images));
     }
     if (c.positions_known) {
         for (size_t ci = 0; ci < c.rig.cameras.size(); ci++) {
             const RigCamera &rc = c.rig.cameras[ci];
-            c.cams.push_back(calibrate_camera_views(c.views[ci], c.rig.radius_mm, rc.width, rc.height, rc.name,
-                                                    o.max_rms_px));
+            c.cams.push_back(calibrate_camera_views(c.views[ci], c.rig.radius_mm, rc.width, rc.height,
+                                                    rc.name, opts.max_rms_px));
         }
         return c;
     }
     c.cams = calibrate_rig_unknown(c.views, c.rig.radius_mm, c.rig.cameras);
     for (size_t ci = 0; ci < c.cams.size(); ci++)
-        if (!(c.cams[ci].rms <= o.max_rms_px))
+        if (!(c.cams[ci].rms <= opts.max_rms_px))
             input_error(c.rig.cameras[ci].name,
                         "the outlines are left at " + sig3(c.cams[ci].rms) +
                             " px rms by the solve with unknown positions (over --max-rms-px " +
-                            sig3(o.max_rms_px) +
+                            sig3(opts.max_rms_px) +
                             "): check radius_mm, that each image shows the same sphere, and the frames");
     return c;
 }
@@ -72,38 +72,41 @@ namespace
 {
 
 // --axis F1,F2: two frames of the solve, checked before anything is measured.
-void check_axis_frames(const WandSession &s, const std::vector<int> &axis, const std::string &name)
+void check_axis_frames(const WandSession &session, const std::vector<int> &axis, const std::string &name)
 {
     if (axis.size() != 2) return;
     for (int id : axis) {
         bool solve = false, check = false;
-        for (const auto &f : s.frames) solve = solve || f.id == id;
-        for (const auto &f : s.check_frames) check = check || f.id == id;
+        for (const auto &f : session.frames) solve = solve || f.id == id;
+        for (const auto &f : session.check_frames) check = check || f.id == id;
         if (!solve)
-            input_error(s.path, name + ": no frame " + std::to_string(id) + " among its frames" +
-                                    (check ? " (it is a check frame, which the solve does not use)" : ""));
+            input_error(session.path,
+                        name + ": no frame " + std::to_string(id) + " among its frames" +
+                            (check ? " (it is a check frame, which the solve does not use)" : ""));
     }
     if (axis[0] == axis[1])
-        input_error(s.path, name + ": F1 and F2 are both frame " + std::to_string(axis[0]) +
-                                ": the axis needs the bar in two places");
+        input_error(session.path, name + ": F1 and F2 are both frame " + std::to_string(axis[0]) +
+                                      ": the axis needs the bar in two places");
 }
 
 // A mixed rig's RIG.json: stage-known positions, each camera one of WAND.json's by name and of its size.
-Rig load_stage_rig(const std::string &path, const WandSession &s)
+Rig load_stage_rig(const std::string &path, const WandSession &session)
 {
     Rig rig = load_rig(path);
     if (!rig.cameras[0].positions_known)
         input_error(path, "has no stage positions (its CSVs name images alone): a mixed rig needs "
                           "stage-known positions");
     for (const RigCamera &rc : rig.cameras) {
-        size_t ci = s.cameras.size();
-        for (size_t i = 0; i < s.cameras.size(); i++)
-            if (s.cameras[i].name == rc.name) ci = i;
-        if (ci == s.cameras.size()) input_error(path, "camera '" + rc.name + "' is not one of WAND.json's cameras");
-        if (rc.width != s.cameras[ci].width || rc.height != s.cameras[ci].height)
+        size_t ci = session.cameras.size();
+        for (size_t i = 0; i < session.cameras.size(); i++)
+            if (session.cameras[i].name == rc.name) ci = i;
+        if (ci == session.cameras.size())
+            input_error(path, "camera '" + rc.name + "' is not one of WAND.json's cameras");
+        if (rc.width != session.cameras[ci].width || rc.height != session.cameras[ci].height)
             input_error(path, "camera '" + rc.name + "' is " + std::to_string(rc.width) + " x " +
-                                  std::to_string(rc.height) + " there and " + std::to_string(s.cameras[ci].width) +
-                                  " x " + std::to_string(s.cameras[ci].height) + " in WAND.json");
+                                  std::to_string(rc.height) + " there and " +
+                                  std::to_string(session.cameras[ci].width) + " x " +
+                                  std::to_string(session.cameras[ci].height) + " in WAND.json");
     }
     return rig;
 }
@@ -129,23 +132,23 @@ json wand_truth_camera(const json &truth, size_t ci, const Eigen::Matrix3d &R, c
 }
 
 // The rigid motion truth world -> the solve's world from the frames the solve used; its rms, mm.
-double wand_alignment(const WandSession &s, const WandCalResult &r, const json &truth, Eigen::Matrix3d &R,
-                      Eigen::Vector3d &t)
+double wand_alignment(const WandSession &session, const WandCalResult &result, const json &truth,
+                      Eigen::Matrix3d &R, Eigen::Vector3d &t)
 {
     std::map<int, const json *> tf;
     for (const auto &f : truth["frames"]) tf[f["frame"].get<int>()] = &f;
     std::vector<Eigen::Vector3d> a, b;
-    for (size_t f = 0; f < s.frames.size(); f++) {
-        if (r.frames[f].rejected || !tf.count(s.frames[f].id)) continue;
-        const json &balls = (*tf[s.frames[f].id])["balls"];
+    for (size_t f = 0; f < session.frames.size(); f++) {
+        if (result.frames[f].rejected || !tf.count(session.frames[f].id)) continue;
+        const json &balls = (*tf[session.frames[f].id])["balls"];
         std::vector<Eigen::Vector3d> T, E;
-        for (size_t k = 0; k < s.wand.balls.size() && k < balls.size(); k++) {
-            const auto P = wand_ball(s, r, f, k);
+        for (size_t k = 0; k < session.wand.balls.size() && k < balls.size(); k++) {
+            const auto P = wand_ball(session, result, f, k);
             const std::array<double, 3> c = json_vec3(balls[k]["center_mm"]);
             T.emplace_back(c[0], c[1], c[2]);
             E.emplace_back(P[0], P[1], P[2]);
         }
-        if (s.wand.symmetric() && T.size() == 2) { // its ends are not named: the middle
+        if (session.wand.symmetric() && T.size() == 2) { // its ends are not named: the middle
             a.push_back(0.5 * (T[0] + T[1]));
             b.push_back(0.5 * (E[0] + E[1]));
         } else {
@@ -160,16 +163,16 @@ double wand_alignment(const WandSession &s, const WandCalResult &r, const json &
 }
 
 // The cameras of one wand solve against the truth: f, principal point, relative pose, held-out centres.
-json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth)
+json wand_scores(const WandSession &session, const WandCalResult &result, const json &truth)
 {
     json out = json::array();
     Eigen::Matrix3d Ra;
     Eigen::Vector3d ta;
-    const double arms = wand_alignment(s, r, truth, Ra, ta);
-    for (size_t i = 0; i < r.cams.size() && i < truth["cameras"].size(); i++) {
-        const CamScore sc =
-            score_camera(r.cams[i].cam, r.cams[i].rvec, r.cams[i].tvec, wand_truth_camera(truth, i, Ra, ta));
-        json j = {{"name", r.cams[i].name},
+    const double arms = wand_alignment(session, result, truth, Ra, ta);
+    for (size_t i = 0; i < result.cams.size() && i < truth["cameras"].size(); i++) {
+        const CamScore sc = score_camera(result.cams[i].cam, result.cams[i].rvec, result.cams[i].tvec,
+                                         wand_truth_camera(truth, i, Ra, ta));
+        json j = {{"name", result.cams[i].name},
                   {"f_error_percent", sc.f_err_pct},
                   {"fy_error_percent", sc.fy_err_pct},
                   {"cx_error_px", sc.cx_err},
@@ -180,7 +183,7 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
                   {"ball_centres_rms_mm", arms}};
         if (i > 0) {
             const json &c0 = truth["cameras"][0], &ci = truth["cameras"][i];
-            const RelativePose p = relative_pose(r.cams[0], r.cams[i]);
+            const RelativePose p = relative_pose(result.cams[0], result.cams[i]);
             j["rotation_error_deg"] = rotation_error_deg(p, json_vec3(c0["rvec"]), json_vec3(ci["rvec"]));
             // the true relative translation: t_i - R_rel t_0 (X_i = R_i R_0^T (X_0 - t_0) + t_i)
             const std::array<double, 3> rv0 = json_vec3(c0["rvec"]), rvi = json_vec3(ci["rvec"]), t0 = json_vec3(c0["tvec"]),
@@ -201,35 +204,37 @@ json wand_scores(const WandSession &s, const WandCalResult &r, const json &truth
 
 } // namespace
 
-WandCalibration calibrate_wand(const WandCalibrationOptions &o)
+WandCalibration calibrate_wand(const WandCalibrationOptions &opts)
 {
     WandCalibration w;
-    w.options = o;
-    w.session = o.text.empty() ? load_wand_session(o.wand) : parse_wand_session(o.text, o.wand);
+    w.options = opts;
+    w.session = opts.text.empty() ? load_wand_session(opts.wand) : parse_wand_session(opts.text, opts.wand);
     const WandSession &s = w.session;
-    check_axis_frames(s, o.axis, o.axis_name);
-    w.truth = read_truth(o.truth);
-    const Rig rig = o.stage.empty() ? Rig{} : load_stage_rig(o.stage, s);
+    check_axis_frames(s, opts.axis, opts.axis_name);
+    w.truth = read_truth(opts.truth);
+    const Rig rig = opts.stage.empty() ? Rig{} : load_stage_rig(opts.stage, s);
     // every image measured before the solve, check frames too: one picture under two names is refused
-    SeenImages seen(o.images);
-    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, o.progress, &seen, o.images);
-    const std::vector<WandObs> cobs = measure_wand_frames(s, s.check_frames, o.progress, &seen, o.images);
+    SeenImages seen(opts.images);
+    const std::vector<WandObs> obs = measure_wand_frames(s, s.frames, opts.progress, &seen, opts.images);
+    const std::vector<WandObs> cobs =
+        measure_wand_frames(s, s.check_frames, opts.progress, &seen, opts.images);
     WandCalOptions opt;
-    opt.max_rms_px = o.max_rms_px;
-    if (!o.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
+    opt.max_rms_px = opts.max_rms_px;
+    if (!opts.stage.empty()) { // a mixed rig: the stage's spheres, each camera's by its name in WAND.json
         w.stage.radius_mm = rig.radius_mm;
         w.stage.views.resize(s.cameras.size());
         for (const RigCamera &rc : rig.cameras)
             for (size_t i = 0; i < s.cameras.size(); i++)
-                if (s.cameras[i].name == rc.name) w.stage.views[i] = measure_rig_camera(rc, &seen, o.images);
+                if (s.cameras[i].name == rc.name)
+                    w.stage.views[i] = measure_rig_camera(rc, &seen, opts.images);
         opt.stage = &w.stage;
     }
     w.result = calibrate_wand(s, obs, opt);
     // everything the output holds is computed before anything is written: the axis frame, the check frames
-    if (o.axis.size() == 2) w.axis = wand_axis(s, w.result, o.axis[0], o.axis[1]);
+    if (opts.axis.size() == 2) w.axis = wand_axis(s, w.result, opts.axis[0], opts.axis[1]);
     if (!s.check_frames.empty()) w.check_frames = check_wand_frames(s, w.result, cobs, s.check_frames.size());
     if (!w.truth.is_null()) w.scores = wand_scores(s, w.result, w.truth);
-    if (o.centres) { // the anchor method on the same frames
+    if (opts.centres) { // the anchor method on the same frames
         w.centres_run = true;
         WandCalOptions co;
         co.centres_only = true;

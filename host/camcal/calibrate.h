@@ -45,13 +45,13 @@ struct CameraCalibration {
 
 // Measures every camera of RIG.json and calibrates: known positions each camera on its own, unknown ones all
 // together (the scale from the radius). Refuses a camera left over max_rms_px.
-CameraCalibration calibrate_camera(const CameraCalibrationOptions &o);
+CameraCalibration calibrate_camera(const CameraCalibrationOptions &opts);
 
 // calibration.json's content: per camera K, distortion, pose, 1 sigma, coverage, worst images, warnings and
 // the score against the truth; each pair's relative pose. With `out` on, writes every file into it first
 // (<camera>.yaml, .pose.yaml, _views.csv, _residuals.png, _uncertainty.png, <cam0>-<camK>.stereo.yaml,
 // calibration.json) and commits the folder; the JSON names them.
-nlohmann::json report_camera_calibration(const CameraCalibration &c, OutDir &out);
+nlohmann::json report_camera_calibration(const CameraCalibration &cal, OutDir &out);
 
 // ---- calibrate-wand: a rig from a wand waved by hand (docs/camcal.md, "Wand sessions") ------------------
 
@@ -87,10 +87,10 @@ struct WandCalibration {
 // is measured; measures every image (check frames and the stage's too: one picture under two names is
 // refused), calibrates, and computes everything the report holds (the axis frame, the check frames, the
 // scores, the anchor method).
-WandCalibration calibrate_wand(const WandCalibrationOptions &o);
+WandCalibration calibrate_wand(const WandCalibrationOptions &opts);
 
 // calibration.json's content (docs/formats.md); with `out` on, writes <camera>.yaml, .pose.yaml, the plots,
 // the stereo pairs, the axis poses, views.csv, frames.csv and calibration.json, and commits the folder.
-nlohmann::json report_wand_calibration(const WandCalibration &w, OutDir &out);
+nlohmann::json report_wand_calibration(const WandCalibration &cal, OutDir &out);
 
 } // namespace ballcal

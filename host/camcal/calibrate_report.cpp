@@ -21,44 +21,45 @@ using nlohmann::json;
 namespace
 {
 
-
-json rejected_json(const CamCalResult &r)
+json rejected_json(const CamCalResult &result)
 {
     json a = json::array();
-    for (const auto &x : r.rejected) a.push_back({{"image", x.first}, {"why", x.second}});
+    for (const auto &x : result.rejected) a.push_back({{"image", x.first}, {"why", x.second}});
     return a;
 }
 
 // One camera's result as calibration.json holds it.
-json camera_json(const std::string &name, const CamCalResult &r, bool known)
+json camera_json(const std::string &name, const CamCalResult &result, bool known)
 {
-    json jc = {
-        {"name", name},
-        {"fx", r.cam.fx},
-        {"fy", r.cam.fy},
-        {"cx", r.cam.cx},
-        {"cy", r.cam.cy},
-        {"dist", r.cam.dist},
-        {"rvec_stage_to_camera", r.rvec},
-        {"tvec_stage_to_camera_mm", r.tvec},
-        {"rms_px", r.rms},
-        {"worst_px", r.worst},
-        {"points", r.points},
-        {"spheres", r.spheres},
-        {"outliers", r.outliers},
-        {"rejected_images", rejected_json(r)},
-        {"warnings", r.warnings},
-        {"edge_blur_px2", {{"value", r.edge_blur}, {"sigma", r.edge_blur_sigma}}},
-        {"initial_solve",
-         {{"method", known ? "DLT on the ellipse centres" : r.init_note},
-          {"fx", r.init.fx},
-          {"fy", r.init.fy},
-          {"cx", r.init.cx},
-          {"cy", r.init.cy}}},
-        {"projection_sigma_px",
-         {{"nx", r.grid_nx}, {"ny", r.grid_ny}, {"depth_mm", r.mean_depth_mm}, {"sigma", r.grid_sigma}}}};
+    json jc = {{"name", name},
+               {"fx", result.cam.fx},
+               {"fy", result.cam.fy},
+               {"cx", result.cam.cx},
+               {"cy", result.cam.cy},
+               {"dist", result.cam.dist},
+               {"rvec_stage_to_camera", result.rvec},
+               {"tvec_stage_to_camera_mm", result.tvec},
+               {"rms_px", result.rms},
+               {"worst_px", result.worst},
+               {"points", result.points},
+               {"spheres", result.spheres},
+               {"outliers", result.outliers},
+               {"rejected_images", rejected_json(result)},
+               {"warnings", result.warnings},
+               {"edge_blur_px2", {{"value", result.edge_blur}, {"sigma", result.edge_blur_sigma}}},
+               {"initial_solve",
+                {{"method", known ? "DLT on the ellipse centres" : result.init_note},
+                 {"fx", result.init.fx},
+                 {"fy", result.init.fy},
+                 {"cx", result.init.cx},
+                 {"cy", result.init.cy}}},
+               {"projection_sigma_px",
+                {{"nx", result.grid_nx},
+                 {"ny", result.grid_ny},
+                 {"depth_mm", result.mean_depth_mm},
+                 {"sigma", result.grid_sigma}}}};
     json sg = json::object();
-    for (size_t i = 0; i < r.names.size(); i++) sg[r.names[i]] = r.sigma[i];
+    for (size_t i = 0; i < result.names.size(); i++) sg[result.names[i]] = result.sigma[i];
     jc["sigma"] = sg;
     return jc;
 }
@@ -66,7 +67,7 @@ json camera_json(const std::string &name, const CamCalResult &r, bool known)
 // The camera against rig-simulate's truth (and, with opencv, OpenCV's calibrateCamera on the ellipse centres
 // against it too). With unknown positions the calibration's frame is camera 0's: the held-out stage points
 // are carried there with the truth's pose of camera 0 first.
-void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, const CamCalResult &r,
+void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rig_cam, const CamCalResult &result,
                 const std::vector<SphereView> &views, bool known, bool opencv)
 {
     json tc = truth["cameras"][ci];
@@ -81,7 +82,7 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
             h["stage_mm"] = {X[0], X[1], X[2]};
         }
     }
-    const CamScore s = score_camera(r.cam, r.rvec, r.tvec, tc);
+    const CamScore s = score_camera(result.cam, result.rvec, result.tvec, tc);
     jc["truth"] = {{"f_error_percent", s.f_err_pct},
                    {"cx_error_px", s.cx_err},
                    {"cy_error_px", s.cy_err},
@@ -90,7 +91,8 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
                    {"heldout", s.heldout}};
     if (opencv && known) {
         std::array<double, 3> orv, otv;
-        const Camera oc = opencv_on_ellipse_centres(views, rc.width, rc.height, r.init, &orv, &otv);
+        const Camera oc =
+            opencv_on_ellipse_centres(views, rig_cam.width, rig_cam.height, result.init, &orv, &otv);
         const CamScore os = score_camera(oc, orv, otv, tc);
         jc["opencv_ellipse_centres"] = {{"fx", oc.fx},
                                         {"f_error_percent", os.f_err_pct},
@@ -100,15 +102,18 @@ void truth_json(json &jc, const json &truth, size_t ci, const RigCamera &rc, con
     }
 }
 
-json coverage_json(const Coverage &c)
+json coverage_json(const Coverage &coverage)
 {
-    return {{"nx", c.nx}, {"ny", c.ny}, {"rms_px", c.rms}, {"empty_cells", c.empty_cells}};
+    return {{"nx", coverage.nx},
+            {"ny", coverage.ny},
+            {"rms_px", coverage.rms},
+            {"empty_cells", coverage.empty_cells}};
 }
 
 // The ten used images of a camera whose outlines fit worst, with their rms.
-json worst_images_json(const CamCalResult &r)
+json worst_images_json(const CamCalResult &result)
 {
-    std::vector<std::pair<std::string, double>> v = r.view_rms;
+    std::vector<std::pair<std::string, double>> v = result.view_rms;
     std::sort(v.begin(), v.end(), [](const auto &a, const auto &b) { return a.second > b.second; });
     json out = json::array();
     for (size_t k = 0; k < v.size() && k < 10; k++)
@@ -117,36 +122,36 @@ json worst_images_json(const CamCalResult &r)
 }
 
 // A camera's warnings, the coverage warning naming its plot when one is written.
-std::vector<std::string> warnings_with_plots(const CamCalResult &r, const OutDir &out)
+std::vector<std::string> warnings_with_plots(const CamCalResult &result, const OutDir &out)
 {
-    std::vector<std::string> w = r.warnings;
+    std::vector<std::string> w = result.warnings;
     if (out.on())
         for (std::string &x : w)
-            if (!r.coverage.warning.empty() && x == r.coverage.warning)
-                x += " (the cells: " + out.final_path(r.name + "_residuals.png") + ")";
+            if (!result.coverage.warning.empty() && x == result.coverage.warning)
+                x += " (the cells: " + out.final_path(result.name + "_residuals.png") + ")";
     return w;
 }
 
 // A camera's entry in either calibration's report: its result, warnings (naming the plots) and coverage.
-json camera_entry(const CamCalResult &r, bool known, const OutDir &out)
+json camera_entry(const CamCalResult &result, bool known, const OutDir &out)
 {
-    json jc = camera_json(r.name, r, known);
-    jc["warnings"] = warnings_with_plots(r, out);
-    jc["coverage"] = coverage_json(r.coverage);
+    json jc = camera_json(result.name, result, known);
+    jc["warnings"] = warnings_with_plots(result, out);
+    jc["coverage"] = coverage_json(result.coverage);
     return jc;
 }
 
 // Every image of a camera: its stage position, outline rms, used or rejected, and why.
-std::string views_csv(const CamCalResult &r, const std::vector<SphereView> &views)
+std::string views_csv(const CamCalResult &result, const std::vector<SphereView> &views)
 {
     std::ostringstream f;
     f << "image,x_mm,y_mm,z_mm,points,rms_px,status,why\n";
     for (const SphereView &v : views) {
         std::string status = "used", why;
         double rms = NAN;
-        for (const auto &x : r.view_rms)
+        for (const auto &x : result.view_rms)
             if (x.first == v.image) rms = x.second;
-        for (const auto &x : r.rejected)
+        for (const auto &x : result.rejected)
             if (x.first == v.image) status = "rejected", why = x.second;
         f << csv_field(v.image) << "," << v.pos_mm[0] << "," << v.pos_mm[1] << "," << v.pos_mm[2] << ","
           << v.edge.size() << "," << rms << "," << status << "," << csv_field(why) << "\n";
@@ -212,32 +217,33 @@ void write_stereo_files(OutDir &out, json &relative_poses, const std::vector<Cam
 
 } // namespace
 
-json report_camera_calibration(const CameraCalibration &c, OutDir &out)
+json report_camera_calibration(const CameraCalibration &cal, OutDir &out)
 {
-    const bool known = c.positions_known;
-    json jr = {{"rig", c.options.rig}, {"cameras", json::array()}, {"relative_poses", json::array()}};
+    const bool known = cal.positions_known;
+    json jr = {{"rig", cal.options.rig}, {"cameras", json::array()}, {"relative_poses", json::array()}};
     jr["positions"] = known ? "stage-known" : "unknown (solved, scale from the radius)";
-    for (size_t ci = 0; ci < c.cams.size(); ci++) {
-        const CamCalResult &r = c.cams[ci];
+    for (size_t ci = 0; ci < cal.cams.size(); ci++) {
+        const CamCalResult &r = cal.cams[ci];
         json jc = camera_entry(r, known, out);
         jc["worst_images"] = worst_images_json(r);
-        if (!c.truth.is_null() && ci < c.truth["cameras"].size())
-            truth_json(jc, c.truth, ci, c.rig.cameras[ci], r, c.views[ci], known, c.options.opencv);
+        if (!cal.truth.is_null() && ci < cal.truth["cameras"].size())
+            truth_json(jc, cal.truth, ci, cal.rig.cameras[ci], r, cal.views[ci], known, cal.options.opencv);
         jr["cameras"].push_back(jc);
     }
-    for (size_t i = 1; i < c.cams.size(); i++) jr["relative_poses"].push_back(relative_pose_json(c.cams, i, c.truth));
+    for (size_t i = 1; i < cal.cams.size(); i++)
+        jr["relative_poses"].push_back(relative_pose_json(cal.cams, i, cal.truth));
     if (!out.on()) return jr;
-    for (size_t ci = 0; ci < c.cams.size(); ci++) {
-        const CamCalResult &r = c.cams[ci];
+    for (size_t ci = 0; ci < cal.cams.size(); ci++) {
+        const CamCalResult &r = cal.cams[ci];
         json &jc = jr["cameras"][ci];
         std::vector<std::array<double, 2>> centres; // where the spheres were measured
-        for (const SphereView &v : c.views[ci]) centres.push_back({v.ecx, v.ecy});
+        for (const SphereView &v : cal.views[ci]) centres.push_back({v.ecx, v.ecy});
         write_camera_files(out, jc, r, centres, "spheres");
         const std::string vc = r.name + "_views.csv";
-        write_text_file(out.stage(vc), views_csv(r, c.views[ci]), "views table");
+        write_text_file(out.stage(vc), views_csv(r, cal.views[ci]), "views table");
         jc["views_csv"] = out.final_path(vc);
     }
-    write_stereo_files(out, jr["relative_poses"], c.cams);
+    write_stereo_files(out, jr["relative_poses"], cal.cams);
     write_text_file(out.stage("calibration.json"), jr.dump(1) + "\n", "calibration");
     out.commit();
     return jr;
@@ -248,10 +254,10 @@ json report_camera_calibration(const CameraCalibration &c, OutDir &out)
 namespace
 {
 
-json length_check_json(const WandCalibration &w)
+json length_check_json(const WandCalibration &cal)
 {
-    const WandCalResult &r = w.result;
-    const Wand::Length &L0 = w.session.wand.lengths[0];
+    const WandCalResult &r = cal.result;
+    const Wand::Length &L0 = cal.session.wand.lengths[0];
     return {{"given_mm", L0.mm},
             {"given_sigma_mm", L0.sigma_mm},
             {"from_radii_mm", r.length_free_mm},
@@ -263,11 +269,11 @@ json length_check_json(const WandCalibration &w)
             {"warning", r.length_warning}};
 }
 
-json stage_json(const WandCalibration &w)
+json stage_json(const WandCalibration &cal)
 {
-    const WandCalResult &r = w.result;
-    json sj = {{"rig", w.options.stage},
-               {"radius_mm", w.stage.radius_mm},
+    const WandCalResult &r = cal.result;
+    json sj = {{"rig", cal.options.stage},
+               {"radius_mm", cal.stage.radius_mm},
                {"rvec_stage_to_world", r.stage_rvec},
                {"tvec_stage_to_world_mm", r.stage_tvec},
                {"rvec_sigma_rad", r.stage_rvec_sigma},
@@ -276,8 +282,8 @@ json stage_json(const WandCalibration &w)
                {"rms_px", r.stage_rms},
                {"rejected", json::array()}};
     for (const auto &x : r.stage_rejected) sj["rejected"].push_back({{"image", x.first}, {"why", x.second}});
-    if (!w.truth.is_null()) { // the truth's stage is its world: camera 0's pose is stage -> camera 0
-        const json &t0 = w.truth["cameras"][0];
+    if (!cal.truth.is_null()) { // the truth's stage is its world: camera 0's pose is stage -> camera 0
+        const json &t0 = cal.truth["cameras"][0];
         RelativePose p;
         p.rvec = r.stage_rvec;
         const double rot_err = rotation_error_deg(p, {0, 0, 0}, json_vec3(t0["rvec"]));
@@ -288,30 +294,30 @@ json stage_json(const WandCalibration &w)
     return sj;
 }
 
-json axis_json(const WandCalibration &w, const OutDir &out)
+json axis_json(const WandCalibration &cal, const OutDir &out)
 {
-    const WandAxis &ax = w.axis;
-    json ja = {{"frames", w.options.axis},
+    const WandAxis &ax = cal.axis;
+    json ja = {{"frames", cal.options.axis},
                {"origin_mm", {ax.origin(0), ax.origin(1), ax.origin(2)}},
                {"cameras", json::array()}};
     json Rm = json::array();
     for (int a = 0; a < 3; a++) Rm.push_back({ax.R(a, 0), ax.R(a, 1), ax.R(a, 2)});
     ja["R_world_to_axis"] = Rm;
-    for (size_t i = 0; i < w.result.cams.size(); i++) {
-        json jc = {{"name", w.result.cams[i].name}, {"rvec", ax.rvec[i]}, {"tvec_mm", ax.tvec[i]}};
-        if (out.on()) jc["pose"] = out.final_path(w.result.cams[i].name + ".axis.pose.yaml");
+    for (size_t i = 0; i < cal.result.cams.size(); i++) {
+        json jc = {{"name", cal.result.cams[i].name}, {"rvec", ax.rvec[i]}, {"tvec_mm", ax.tvec[i]}};
+        if (out.on()) jc["pose"] = out.final_path(cal.result.cams[i].name + ".axis.pose.yaml");
         ja["cameras"].push_back(jc);
     }
     return ja;
 }
 
 // Rejected and corrected views by name, and the ten used views that fit worst.
-void views_json(const WandCalibration &w, json &jr)
+void views_json(const WandCalibration &cal, json &jr)
 {
-    const WandSession &s = w.session;
+    const WandSession &s = cal.session;
     json rej = json::array(), notes = json::array();
     std::vector<const WandView *> used;
-    for (const auto &v : w.result.views) {
+    for (const auto &v : cal.result.views) {
         if (v.rejected && !v.why.empty())
             rej.push_back({{"frame", s.frames[v.frame].id},
                            {"camera", s.cameras[v.cam].name},
@@ -333,24 +339,24 @@ void views_json(const WandCalibration &w, json &jr)
     jr["worst_views"] = worst;
 }
 
-json check_frames_json(const WandCalibration &w)
+json check_frames_json(const WandCalibration &cal)
 {
     ErrorStats e;
     json jf = json::array();
-    for (const auto &f : w.check_frames) {
+    for (const auto &f : cal.check_frames) {
         jf.push_back({{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"why", f.why}});
         if (std::isfinite(f.length_error_mm)) e.add(std::fabs(f.length_error_mm));
     }
-    const double L = w.session.wand.lengths[0].mm;
-    return {{"frames", w.check_frames.size()},    {"measured", e.n},
-            {"length_rms_mm", e.rms(0)},           {"length_rms_percent", 100 * e.rms(0) / L},
-            {"length_worst_mm", e.worst},          {"list", jf}};
+    const double L = cal.session.wand.lengths[0].mm;
+    return {{"frames", cal.check_frames.size()}, {"measured", e.n},
+            {"length_rms_mm", e.rms(0)},         {"length_rms_percent", 100 * e.rms(0) / L},
+            {"length_worst_mm", e.worst},        {"list", jf}};
 }
 
-json centres_json(const WandCalibration &w)
+json centres_json(const WandCalibration &cal)
 {
-    if (!w.centres_error.empty()) return {{"error", w.centres_error}};
-    const WandCalResult &a = w.centres;
+    if (!cal.centres_error.empty()) return {{"error", cal.centres_error}};
+    const WandCalResult &a = cal.centres;
     json ja = {{"method", "ellipse centres as the centres' images, the same start and length constraint"},
                {"cameras", json::array()}};
     for (size_t i = 0; i < a.cams.size(); i++)
@@ -359,24 +365,24 @@ json centres_json(const WandCalibration &w)
                                  {"cx", a.cams[i].cam.cx},
                                  {"cy", a.cams[i].cam.cy},
                                  {"rms_px", a.cams[i].rms}});
-    if (!w.centres_scores.is_null()) ja["truth"] = w.centres_scores;
+    if (!cal.centres_scores.is_null()) ja["truth"] = cal.centres_scores;
     return ja;
 }
 
 // views.csv and frames.csv: every view and every frame, used or left out and why.
-void write_wand_tables(const WandCalibration &w, OutDir &out)
+void write_wand_tables(const WandCalibration &cal, OutDir &out)
 {
-    const WandSession &s = w.session;
+    const WandSession &s = cal.session;
     std::ostringstream v;
     v << "frame,camera,image,balls,rms_px,status,why\n";
-    for (const auto &x : w.result.views)
+    for (const auto &x : cal.result.views)
         v << s.frames[x.frame].id << "," << csv_field(s.cameras[x.cam].name) << "," << csv_field(x.image) << ","
           << x.balls << "," << x.rms_px << "," << (x.rejected ? "rejected" : "used") << "," << csv_field(x.why)
           << "\n";
     write_text_file(out.stage("views.csv"), v.str(), "views table");
     std::ostringstream fc;
     fc << "frame,length_error_mm,status,why\n";
-    for (const auto &f : w.result.frames)
+    for (const auto &f : cal.result.frames)
         fc << f.id << "," << f.length_error_mm << "," << (f.rejected ? "rejected" : "used") << ","
            << csv_field(f.why) << "\n";
     write_text_file(out.stage("frames.csv"), fc.str(), "frames table");
@@ -384,11 +390,11 @@ void write_wand_tables(const WandCalibration &w, OutDir &out)
 
 } // namespace
 
-json report_wand_calibration(const WandCalibration &w, OutDir &out)
+json report_wand_calibration(const WandCalibration &cal, OutDir &out)
 {
-    const WandSession &s = w.session;
-    const WandCalResult &r = w.result;
-    json jr = {{"wand", w.options.wand},
+    const WandSession &s = cal.session;
+    const WandCalResult &r = cal.result;
+    json jr = {{"wand", cal.options.wand},
                {"start", r.start},
                {"start_tests", r.start_tests},
                {"frames", s.frames.size()},
@@ -396,37 +402,39 @@ json report_wand_calibration(const WandCalibration &w, OutDir &out)
                {"renamed", r.renamed},
                {"scale_sigma_percent", 100 * r.scale_sigma_rel},
                {"length_free_triangulation_rms_mm", r.length_rms_mm},
-               {"length_check", length_check_json(w)},
+               {"length_check", length_check_json(cal)},
                {"cameras", json::array()},
                {"relative_poses", json::array()}};
     for (size_t i = 0; i < r.cams.size(); i++) {
         json jc = camera_entry(r.cams[i], false, out);
-        if (!w.scores.is_null()) jc["truth"] = w.scores[i];
+        if (!cal.scores.is_null()) jc["truth"] = cal.scores[i];
         jr["cameras"].push_back(jc);
     }
     for (size_t i = 1; i < r.cams.size(); i++) {
-        json jp = relative_pose_json(r.cams, i, w.truth);
-        if (!w.scores.is_null()) jp["translation_error_percent"] = w.scores[i]["translation_error_percent"];
+        json jp = relative_pose_json(r.cams, i, cal.truth);
+        if (!cal.scores.is_null())
+            jp["translation_error_percent"] = cal.scores[i]["translation_error_percent"];
         jr["relative_poses"].push_back(jp);
     }
-    if (r.has_stage) jr["stage"] = stage_json(w);
-    if (w.options.axis.size() == 2) jr["axis"] = axis_json(w, out);
-    views_json(w, jr);
+    if (r.has_stage) jr["stage"] = stage_json(cal);
+    if (cal.options.axis.size() == 2) jr["axis"] = axis_json(cal, out);
+    views_json(cal, jr);
     // per frame: the bar's length from a free triangulation, used or left out and why
     json fl = json::array();
     for (const auto &f : r.frames)
         fl.push_back({{"frame", f.id}, {"length_error_mm", f.length_error_mm}, {"used", !f.rejected}, {"why", f.why}});
     jr["frame_lengths"] = fl;
-    if (!s.check_frames.empty()) jr["check_frames"] = check_frames_json(w);
-    if (w.centres_run) jr["centres"] = centres_json(w);
+    if (!s.check_frames.empty()) jr["check_frames"] = check_frames_json(cal);
+    if (cal.centres_run) jr["centres"] = centres_json(cal);
     if (!out.on()) return jr;
     for (size_t i = 0; i < r.cams.size(); i++)
         write_camera_files(out, jr["cameras"][i], r.cams[i], r.cams[i].coverage.seen, "balls");
     write_stereo_files(out, jr["relative_poses"], r.cams);
-    if (w.options.axis.size() == 2)
+    if (cal.options.axis.size() == 2)
         for (size_t i = 0; i < r.cams.size(); i++)
-            save_pose_yaml(out.stage(r.cams[i].name + ".axis.pose.yaml"), Pose{w.axis.rvec[i], w.axis.tvec[i]});
-    write_wand_tables(w, out);
+            save_pose_yaml(out.stage(r.cams[i].name + ".axis.pose.yaml"),
+                           Pose{cal.axis.rvec[i], cal.axis.tvec[i]});
+    write_wand_tables(cal, out);
     write_text_file(out.stage("calibration.json"), jr.dump(1) + "\n", "calibration");
     out.commit();
     return jr;

@@ -43,7 +43,7 @@ struct Rig {
 Rig load_rig(const std::string &path);
 // A sphere whose outline points a calibration can fit: it has a centre, is whole, fits, and has points.
 struct SphereOut;
-bool outline_usable(const SphereOut &s);
+bool outline_usable(const SphereOut &sphere);
 Rig parse_rig(const std::string &text, const std::string &path);
 // RIG.json's inline positions: rows [image, x_mm, y_mm, z_mm], or [image] (unknown), images relative to dir.
 std::vector<RigFrame> parse_positions_rows(const nlohmann::json &rows, const std::string &name,
@@ -110,9 +110,9 @@ struct CamCalResult {
 CamCalResult calibrate_camera_views(const std::vector<SphereView> &views, double radius_mm, int width,
                                     int height, const std::string &name, double max_rms_px = 0.5);
 // 1 sigma (px, RMS of u and v) of the image of a fixed stage point, from the covariance.
-double projection_sigma(const CamCalResult &r, const std::array<double, 3> &stage_mm);
+double projection_sigma(const CamCalResult &result, const std::array<double, 3> &stage_mm);
 // The stage point that images at (u, v) at a depth (camera z, mm), through the calibrated camera.
-std::array<double, 3> stage_point_at(const CamCalResult &r, double u, double v, double depth_mm);
+std::array<double, 3> stage_point_at(const CamCalResult &result, double u, double v, double depth_mm);
 // Images measured so far, by their pixels: one picture under two names (a copied file) is one observation,
 // and counted twice it would shrink every 1 sigma. add() refuses (exit 3) an image whose pixels are an
 // earlier one's, naming both (`what`: where each is listed, e.g. "frame 3, cam1"). Only images that show a
@@ -134,7 +134,7 @@ class SeenImages
 // Measures a camera's frames (the double engine, no lens model: outline points in raw pixels), read from
 // `images` (nullptr: files). With `seen`, an image whose pixels another measured image holds is refused,
 // naming both.
-std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen = nullptr,
+std::vector<SphereView> measure_rig_camera(const RigCamera &cam, SeenImages *seen = nullptr,
                                            const ImageSource *images = nullptr);
 
 // Unknown positions, known radius: every camera starts from `start` if given, else the absolute conic of
@@ -184,7 +184,7 @@ double rotation_error_deg(const RelativePose &p, const std::array<double, 3> &rv
                           const std::array<double, 3> &rvec_to);
 
 // The image of a sphere's centre (stage point P, mm) through a camera and its pose (stage to camera).
-std::array<double, 2> project_center(const Camera &c, const std::array<double, 3> &rvec,
+std::array<double, 2> project_center(const Camera &cam, const std::array<double, 3> &rvec,
                                      const std::array<double, 3> &tvec, const std::array<double, 3> &P);
 // The DLT on the ellipse centres of views at known positions (Hartley-normalised), decomposed by RQ
 // into K, R, t: the start of a known-positions calibration; throws naming `name` when degenerate.

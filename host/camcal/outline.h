@@ -89,6 +89,7 @@ Eigen::MatrixXd scaled_covariance(ceres::Problem &prob, const std::vector<double
 Eigen::MatrixXd scaled_inverse(const Eigen::MatrixXd &A, const Eigen::VectorXd &sc);
 void camera_block(const Eigen::MatrixXd &cov, const std::array<long, 5> &at,
                   Eigen::Matrix<double, 14, 14> &c14, double &var_eb);
-void set_uncertainty(CamCalResult &r, const Eigen::Matrix<double, 14, 14> &c14, double var_eb, double s2r);
+void set_uncertainty(CamCalResult &result, const Eigen::Matrix<double, 14, 14> &c14, double var_eb,
+                     double s2r);
 
 } // namespace ballcal::bundle

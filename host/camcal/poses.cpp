@@ -40,14 +40,15 @@ RelativePose relative_pose(const CamCalResult &from, const CamCalResult &to)
     if (!from.cov.empty() && !to.cov.empty()) {
         std::mt19937_64 rng(7);
         std::normal_distribution<double> g;
-        auto draw = [&](const CamCalResult &r) {
+        auto draw = [&](const CamCalResult &result) {
             Eigen::Matrix3d C;
             for (int a = 0; a < 3; a++)
-                for (int b = 0; b < 3; b++) C(a, b) = r.cov[size_t((8 + a) * 14 + 8 + b)];
+                for (int b = 0; b < 3; b++) C(a, b) = result.cov[size_t((8 + a) * 14 + 8 + b)];
             const Eigen::LLT<Eigen::Matrix3d> L(C);
             const Eigen::Vector3d z(g(rng), g(rng), g(rng));
             const Eigen::Vector3d dv = Eigen::Matrix3d(L.matrixL()) * z;
-            return std::array<double, 3>{r.rvec[0] + dv(0), r.rvec[1] + dv(1), r.rvec[2] + dv(2)};
+            return std::array<double, 3>{result.rvec[0] + dv(0), result.rvec[1] + dv(1),
+                                         result.rvec[2] + dv(2)};
         };
         double s2 = 0;
         const int N = 400;

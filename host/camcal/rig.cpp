@@ -49,9 +49,9 @@ std::string Coverage::finish(const std::string &what, const std::string &advice)
                      advice;
 }
 
-bool outline_usable(const SphereOut &s)
+bool outline_usable(const SphereOut &sphere)
 {
-    return !(s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS));
+    return !(sphere.flags & (BC_FLAG_NO_CENTER | BC_FLAG_TRUNCATED | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS));
 }
 
 namespace
@@ -223,7 +223,7 @@ void SeenImages::add(const Image &img, const std::string &path, const std::strin
     seen_.emplace(h, Entry{path, what});
 }
 
-std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen, const ImageSource *images)
+std::vector<SphereView> measure_rig_camera(const RigCamera &cam, SeenImages *seen, const ImageSource *images)
 {
     std::vector<SphereView> out;
     Params dp;
@@ -231,12 +231,12 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen,
     const bc_params bp = to_fixed(dp);
     bc_workspace ws{};
     Image loaded;
-    for (const auto &f : c.frames) {
+    for (const auto &f : cam.frames) {
         const Image &img = read_image(images, f.image, loaded);
-        if (int(img.width) != c.width || int(img.height) != c.height)
+        if (int(img.width) != cam.width || int(img.height) != cam.height)
             input_error(f.image, "is " + std::to_string(img.width) + " x " + std::to_string(img.height) +
-                                     ", the camera " + c.name + " is " + std::to_string(c.width) + " x " +
-                                     std::to_string(c.height));
+                                     ", the camera " + cam.name + " is " + std::to_string(cam.width) + " x " +
+                                     std::to_string(cam.height));
         const FrameOut fo = detect_float(img, bp, from_fixed(bp), ws);
         std::vector<const SphereOut *> good;
         for (const auto &s : fo.spheres)
@@ -245,7 +245,7 @@ std::vector<SphereView> measure_rig_camera(const RigCamera &c, SeenImages *seen,
             input_error(f.image,
                         "shows " + std::to_string(good.size()) +
                             " measurable spheres; one sphere per image is expected (its row in the CSV)");
-        if (seen) seen->add(img, f.image, c.name);
+        if (seen) seen->add(img, f.image, cam.name);
         SphereView v;
         v.pos_mm = f.pos_mm;
         v.edge = good[0]->edge;

@@ -21,7 +21,7 @@ namespace ballcal
 using nlohmann::json;
 
 // The image of a sphere's centre (stage point) through a camera and pose.
-std::array<double, 2> project_center(const Camera &c, const std::array<double, 3> &rvec,
+std::array<double, 2> project_center(const Camera &cam, const std::array<double, 3> &rvec,
                                      const std::array<double, 3> &tvec, const std::array<double, 3> &P)
 {
     double C[3];
@@ -29,9 +29,9 @@ std::array<double, 2> project_center(const Camera &c, const std::array<double, 3
     ceres::AngleAxisRotatePoint(rvec.data(), Pd, C);
     for (int k = 0; k < 3; k++) C[k] += tvec[size_t(k)];
     double xd, yd;
-    const double d[4] = {c.dist[0], c.dist[1], c.dist[2], c.dist[3]};
-    lens::distort(d, c.dist[4], C[0] / C[2], C[1] / C[2], xd, yd);
-    return {c.fx * xd + c.cx, c.fy * yd + c.cy};
+    const double d[4] = {cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3]};
+    lens::distort(d, cam.dist[4], C[0] / C[2], C[1] / C[2], xd, yd);
+    return {cam.fx * xd + cam.cx, cam.fy * yd + cam.cy};
 }
 
 // DLT on the ellipse centres (Hartley-normalised), decomposed by RQ into K, R, t.

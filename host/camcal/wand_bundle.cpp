@@ -128,23 +128,23 @@ namespace wand_detail
 
 // Free triangulation of each ball in one frame from the calibrated cameras' centre rays (the cone axes of
 // the undistorted outlines); the first length's error, mm (NAN when a ball has fewer than two rays).
-double free_length_error(const WandSession &s, const std::vector<WandCam> &cams,
+double free_length_error(const WandSession &session, const std::vector<WandCam> &cams,
                          const std::vector<WandObs> &obs, const std::vector<size_t> &idx,
                          const std::vector<bool> &use)
 {
-    const size_t nb = s.wand.balls.size();
+    const size_t nb = session.wand.balls.size();
     std::vector<std::vector<Eigen::Vector3d>> o(nb), d(nb);
     for (size_t k : idx) {
         const WandObs &ob = obs[k];
         if (ob.ball < 0 || !use[k]) continue;
         Eigen::Vector3d C;
-        if (!unit_centre(ob.edge, cams[ob.cam].camera(s.cameras[ob.cam]), C)) continue;
+        if (!unit_centre(ob.edge, cams[ob.cam].camera(session.cameras[ob.cam]), C)) continue;
         const Eigen::Matrix3d R = rotation_matrix(cams[ob.cam].aa);
         const Eigen::Vector3d t(cams[ob.cam].t[0], cams[ob.cam].t[1], cams[ob.cam].t[2]);
         o[size_t(ob.ball)].push_back(-R.transpose() * t);
         d[size_t(ob.ball)].push_back(R.transpose() * C.normalized());
     }
-    const Wand::Length &l = s.wand.lengths[0];
+    const Wand::Length &l = session.wand.lengths[0];
     Eigen::Vector3d A, B;
     if (!triangulate(o[l.a], d[l.a], A) || !triangulate(o[l.b], d[l.b], B)) return NAN;
     return (A - B).norm() - l.mm;
@@ -389,23 +389,23 @@ std::vector<double> WandSolve::obs_dist(size_t k) const
     return out;
 }
 
-Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o,
+Attempt attempt(const WandSession &session, const std::vector<WandObs> &obs, const WandCalOptions &opts,
                 bool iac_first)
 {
     Attempt at;
-    at.w = std::make_unique<WandSolve>(s, o, obs);
+    at.w = std::make_unique<WandSolve>(session, opts, obs);
     WandSolve &w = *at.w;
     w.obs_rejected_.assign(obs.size(), false);
     at.start = w.start(iac_first);
     for (bool b : w.frame_ok) at.nframes0 += b;
     if (at.nframes0 < 5)
-        input_error(s.path, "only " + std::to_string(at.nframes0) +
-                                " frames have the whole bar named in a camera: at least 5 are needed");
+        input_error(session.path, "only " + std::to_string(at.nframes0) +
+                                      " frames have the whole bar named in a camera: at least 5 are needed");
     w.solve(nullptr, nullptr, true);
     w.solve(nullptr, nullptr);
     at.renamed = w.rename_by_projection();
     std::vector<bool> &frame_rejected = at.frame_rejected;
-    frame_rejected.assign(s.frames.size(), false);
+    frame_rejected.assign(session.frames.size(), false);
     for (int pass = 0; pass < 6; pass++) {
         w.solve(nullptr, nullptr);
         if (pass == 0) at.renamed += w.rename_by_projection();
@@ -423,7 +423,7 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
         for (const auto &e : vs)
             rms.push_back(std::sqrt(e.second.first / double(std::max<size_t>(1, e.second.second))));
         const double med = median(rms);
-        const double vfloor = o.centres_only ? 0.5 : 0.1;
+        const double vfloor = opts.centres_only ? 0.5 : 0.1;
         int newly = 0;
         size_t q = 0;
         for (const auto &e : vs) {
@@ -445,16 +445,16 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
             }
         }
         // per frame: the free triangulation's length error
-        std::vector<double> le(s.frames.size(), NAN), ale;
-        for (size_t f = 0; f < s.frames.size(); f++) {
+        std::vector<double> le(session.frames.size(), NAN), ale;
+        for (size_t f = 0; f < session.frames.size(); f++) {
             if (!w.frame_ok[f]) continue;
-            le[f] = free_length_error(s, w.cams, w.obs, w.by_frame[f], w.use);
+            le[f] = free_length_error(session, w.cams, w.obs, w.by_frame[f], w.use);
             if (std::isfinite(le[f])) ale.push_back(std::fabs(le[f]));
         }
         const double lmed = median(ale);
-        for (size_t f = 0; f < s.frames.size(); f++) {
+        for (size_t f = 0; f < session.frames.size(); f++) {
             if (!w.frame_ok[f] || !std::isfinite(le[f])) continue;
-            if (std::fabs(le[f]) > std::max(2e-4 * s.wand.lengths[0].mm, 8 * lmed)) {
+            if (std::fabs(le[f]) > std::max(2e-4 * session.wand.lengths[0].mm, 8 * lmed)) {
                 char why[240];
                 std::snprintf(why, sizeof why,
                               "the bar triangulated freely is %+.3g mm off its length, %.3g times the median "
@@ -470,7 +470,7 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
         if (w.stage) {
             std::vector<double> srms;
             std::vector<std::pair<size_t, size_t>> sidx;
-            for (size_t i = 0; i < s.cameras.size(); i++)
+            for (size_t i = 0; i < session.cameras.size(); i++)
                 for (size_t k = 0; k < w.stage->views[i].size(); k++) {
                     if (!w.stage_use[i][k]) continue;
                     double ss = 0;
@@ -496,8 +496,8 @@ Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const Wan
         if (!newly) break;
     }
     // how well the solution explains the outlines, against how well ellipses do
-    if (!o.centres_only)
-        for (size_t i = 0; i < s.cameras.size(); i++) {
+    if (!opts.centres_only)
+        for (size_t i = 0; i < session.cameras.size(); i++) {
             std::vector<double> fit;
             double s2 = 0;
             size_t n = 0;

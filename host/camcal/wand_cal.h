@@ -33,9 +33,9 @@ void measure_wand_image(const Image &img, size_t frame, size_t cam, bc_workspace
 // Every trusted sphere of every image of `frames` (the double engine, no lens model), in frame order. With
 // `seen`, an image whose pixels an earlier measured one holds (a copied file) is refused, naming both. The
 // images are read from `images` (nullptr: files).
-std::vector<WandObs> measure_wand_frames(const WandSession &s, const std::vector<WandSession::Frame> &frames,
-                                         bool progress, SeenImages *seen = nullptr,
-                                         const ImageSource *images = nullptr);
+std::vector<WandObs> measure_wand_frames(const WandSession &session,
+                                         const std::vector<WandSession::Frame> &frames, bool progress,
+                                         SeenImages *seen = nullptr, const ImageSource *images = nullptr);
 
 // Stage-known positions in the same solve (a mixed rig): RIG.json's spheres, one per image, at positions in
 // the stage's frame, whose pose in the world (camera 0's frame) is solved with the rest.
@@ -107,14 +107,15 @@ struct WandStartCheck {
     std::string cause;
     std::vector<std::string> tests;
 };
-WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs);
+WandStartCheck check_wand_start(const WandSession &session, const std::vector<WandObs> &obs);
 
 // The calibration. Throws (exit 3, naming WAND.json or a camera) when the frames do not determine it.
-WandCalResult calibrate_wand(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o);
+WandCalResult calibrate_wand(const WandSession &session, const std::vector<WandObs> &obs,
+                             const WandCalOptions &opts);
 
 // The world point of each ball in each frame, for the check frames: from the calibrated cameras, each ball
 // triangulated freely from its centre rays; frame lengths and their errors against the wand's.
-std::vector<WandFrame> check_wand_frames(const WandSession &s, const WandCalResult &r,
+std::vector<WandFrame> check_wand_frames(const WandSession &session, const WandCalResult &result,
                                          const std::vector<WandObs> &obs, size_t nframes);
 
 // An axis frame, as OpenLPT offers: the bar laid on the floor twice. In frame f1 ball A is the origin and
@@ -126,9 +127,10 @@ struct WandAxis {
     Eigen::Vector3d origin = Eigen::Vector3d::Zero();
     std::vector<std::array<double, 3>> rvec, tvec; // per camera: axis frame -> camera
 };
-WandAxis wand_axis(const WandSession &s, const WandCalResult &r, int frame1, int frame2);
+WandAxis wand_axis(const WandSession &session, const WandCalResult &result, int frame1, int frame2);
 
 // Ball b's centre in each frame of the solve, world (camera 0) frame, mm.
-std::array<double, 3> wand_ball(const WandSession &s, const WandCalResult &r, size_t frame, size_t ball);
+std::array<double, 3> wand_ball(const WandSession &session, const WandCalResult &result, size_t frame,
+                                size_t ball);
 
 } // namespace ballcal

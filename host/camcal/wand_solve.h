@@ -25,11 +25,11 @@ namespace ballcal::wand_detail
 struct WandCam {
     double in[4] = {0, 0, 0, 0}, d[4] = {0, 0, 0, 0}, k3 = 0, eb = bundle::kEdgeBlurStart, aa[3] = {0, 0, 0},
            t[3] = {0, 0, 0};
-    Camera camera(const WandSession::Cam &c) const
+    Camera camera(const WandSession::Cam &cam) const
     {
         Camera m;
-        m.width = c.width;
-        m.height = c.height;
+        m.width = cam.width;
+        m.height = cam.height;
         m.fx = in[0];
         m.fy = in[1];
         m.cx = in[2];
@@ -42,16 +42,17 @@ struct WandCam {
 // A start camera: focal length f, principal point at the image's centre, no distortion.
 Camera centred_camera(int width, int height, double f);
 // Each ball's place along the bar from ball 0 (mm, signed): the bar is straight.
-std::vector<double> bar_offsets(const Wand &w);
+std::vector<double> bar_offsets(const Wand &wand);
 // The unit-radius centre of a sphere in a camera (K, distortion): the cone of its undistorted outline,
 // the direction over the sine of its half-angle. false when the outline fits no cone.
-bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &c, Eigen::Vector3d &C);
+bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &cam, Eigen::Vector3d &C);
 // Names the balls among one camera's spheres of one frame through match_wand (unit centres scaled by each
 // ball's radius); ball indices into obs[idx[k]].ball. Returns match_wand's result.
-WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit, const std::vector<bool> &ok);
+WandMatch name_by_radius(const Wand &wand, const std::vector<Eigen::Vector3d> &unit,
+                         const std::vector<bool> &ok);
 // Free triangulation of each ball in one frame from the calibrated cameras' centre rays (the cone axes of
 // the undistorted outlines); the first length's error, mm (NAN when a ball has fewer than two rays).
-double free_length_error(const WandSession &s, const std::vector<WandCam> &cams,
+double free_length_error(const WandSession &session, const std::vector<WandCam> &cams,
                          const std::vector<WandObs> &obs, const std::vector<size_t> &idx,
                          const std::vector<bool> &use);
 // The covariance of the cameras' blocks, the frames' blocks eliminated (Schur complement): J'J over
@@ -75,7 +76,7 @@ struct WandSolve {
     std::vector<double> offs;                    // each ball's place along the bar
     std::vector<std::string> frame_why;
 
-    WandSolve(const WandSession &s_, const WandCalOptions &o, const std::vector<WandObs> &ob);
+    WandSolve(const WandSession &s_, const WandCalOptions &opts, const std::vector<WandObs> &ob);
 
     Camera camera(size_t i) const { return cams[i].camera(s.cameras[i]); }
 
@@ -144,7 +145,7 @@ struct Attempt {
     double fit_ratio = 0; // the worst camera's outline rms over its spheres' own ellipse fits' (median)
 };
 
-Attempt attempt(const WandSession &s, const std::vector<WandObs> &obs, const WandCalOptions &o,
+Attempt attempt(const WandSession &session, const std::vector<WandObs> &obs, const WandCalOptions &opts,
                 bool iac_first);
 
 } // namespace ballcal::wand_detail

@@ -103,13 +103,13 @@ struct HypFit {
     double f = 0, k1 = 0, p = 1; // p: the factor on the length or the radius
     double rms = INFINITY;       // rms relative length error over the views (each capped at 10 %)
 };
-HypFit fit_hypothesis(const Wand &w, const std::vector<TwoSpheres> &v, double f0, Hyp h, double f_lo,
+HypFit fit_hypothesis(const Wand &wand, const std::vector<TwoSpheres> &v, double f0, Hyp h, double f_lo,
                       double f_hi)
 {
     HypFit out;
     if (v.size() < 6) return out;
-    const double ra = w.balls[w.lengths[0].a].radius_mm, rb = w.balls[w.lengths[0].b].radius_mm,
-                 L = w.lengths[0].mm;
+    const double ra = wand.balls[wand.lengths[0].a].radius_mm, rb = wand.balls[wand.lengths[0].b].radius_mm,
+                 L = wand.lengths[0].mm;
     // At (log s, k1): the factor p that fits the views best, in closed form per view (the length each
     // view implies, or the radius that makes its length L: a quadratic), their median; then the views'
     // errors at it. Two rounds: each view's naming is the one nearer the current p.
@@ -272,10 +272,10 @@ StartFits::StartFits(const WandSession &session, const std::vector<WandObs> &obs
 // distance from 1) 3 % or more from 1: the first-order lens model of these tests puts good sessions'
 // factors within 2 % of 1 (+0.5 to +2.0 % for the length, -3.1 to +0.5 % for a radius, over 11 renders);
 // smaller errors are the solve's to find (the length against the radii after it).
-bool decisive(const StartFits &sf, int h, double &factor)
+bool decisive(const StartFits &fits, int h, double &factor)
 {
     std::vector<double> ps;
-    for (const auto &fi : sf.fit) {
+    for (const auto &fi : fits.fit) {
         if (!std::isfinite(fi[0].rms) || !std::isfinite(fi[size_t(h)].rms)) continue;
         if (!(fi[size_t(h)].rms < 0.5 * fi[0].rms)) return false;
         // the others' one-factor fits must not explain it as well
@@ -293,46 +293,46 @@ bool decisive(const StartFits &sf, int h, double &factor)
 }
 
 // The bar's length, then either radius, when the data points at it; empty when neither.
-std::string length_or_radius_cause(const StartFits &sf)
+std::string length_or_radius_cause(const StartFits &fits)
 {
-    const WandSession &s = sf.s;
-    const Wand &w = sf.w;
-    const Wand::Length &l = sf.l;
+    const WandSession &s = fits.s;
+    const Wand &w = fits.w;
+    const Wand::Length &l = fits.l;
     const size_t N = s.cameras.size();
     char buf[600];
     double fac;
-    if (decisive(sf, kLength, fac)) {
+    if (decisive(fits, kLength, fac)) {
         std::string list;
         for (size_t i = 0; i < N; i++)
-            if (std::isfinite(sf.fit[i][1].rms))
-                list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " + g4(sf.fit[i][1].p * l.mm);
+            if (std::isfinite(fits.fit[i][1].rms))
+                list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " + g4(fits.fit[i][1].p * l.mm);
         std::snprintf(
             buf, sizeof buf,
             "wand.lengths[0]: the bar's length and the balls' radii disagree: with the radii as given "
             "(%s %s mm, %s %s mm) the outlines put the centres %s mm apart (%s), not %s mm (%+.3g "
             "%%); %s's views fit that to %s %% rms of the length, against %s %% at %s mm: check the "
             "length, or both radii (a wrong unit, a diameter for a radius)",
-            sf.na.c_str(), g4(w.balls[l.a].radius_mm).c_str(), sf.nb.c_str(),
+            fits.na.c_str(), g4(w.balls[l.a].radius_mm).c_str(), fits.nb.c_str(),
             g4(w.balls[l.b].radius_mm).c_str(), g4(fac * l.mm).c_str(), list.c_str(), g4(l.mm).c_str(),
-            100 * (fac - 1), s.cameras[0].name.c_str(), sig3(100 * sf.fit[0][1].rms).c_str(),
-            sig3(100 * sf.fit[0][0].rms).c_str(), g4(l.mm).c_str());
+            100 * (fac - 1), s.cameras[0].name.c_str(), sig3(100 * fits.fit[0][1].rms).c_str(),
+            sig3(100 * fits.fit[0][0].rms).c_str(), g4(l.mm).c_str());
         return buf;
     }
     for (int h : {int(kRadiusA), int(kRadiusB)})
-        if (decisive(sf, h, fac)) {
+        if (decisive(fits, h, fac)) {
             const Wand::Ball &b = w.balls[h == kRadiusA ? l.a : l.b];
             std::string list;
             for (size_t i = 0; i < N; i++)
-                if (std::isfinite(sf.fit[i][size_t(h)].rms))
+                if (std::isfinite(fits.fit[i][size_t(h)].rms))
                     list += (list.empty() ? "" : ", ") + s.cameras[i].name + " " +
-                            g4(sf.fit[i][size_t(h)].p * b.radius_mm);
+                            g4(fits.fit[i][size_t(h)].p * b.radius_mm);
             std::snprintf(
                 buf, sizeof buf,
                 "wand.balls: ball %s's radius: the outlines fit %s mm (%s), not %s mm; at %s mm %s's "
                 "views fit the bar's length to %s %% rms, against %s %% as given: check %s's radius",
                 b.name.c_str(), g4(fac * b.radius_mm).c_str(), list.c_str(), g4(b.radius_mm).c_str(),
                 g4(fac * b.radius_mm).c_str(), s.cameras[0].name.c_str(),
-                sig3(100 * sf.fit[0][size_t(h)].rms).c_str(), sig3(100 * sf.fit[0][0].rms).c_str(),
+                sig3(100 * fits.fit[0][size_t(h)].rms).c_str(), sig3(100 * fits.fit[0][0].rms).c_str(),
                 b.name.c_str());
             return buf;
         }
@@ -340,22 +340,22 @@ std::string length_or_radius_cause(const StartFits &sf)
 }
 
 // f_guess: the bar's length fits f far outside the window f_guess sets; empty when no camera's does.
-std::string f_guess_cause(const StartFits &sf)
+std::string f_guess_cause(const StartFits &fits)
 {
     char buf[600];
-    for (size_t i = 0; i < sf.s.cameras.size(); i++) {
-        const WandSession::Cam &c = sf.s.cameras[i];
-        if (!(c.f_guess > 0) || !std::isfinite(sf.fit[i][0].rms) || !std::isfinite(sf.within[i].rms))
+    for (size_t i = 0; i < fits.s.cameras.size(); i++) {
+        const WandSession::Cam &c = fits.s.cameras[i];
+        if (!(c.f_guess > 0) || !std::isfinite(fits.fit[i][0].rms) || !std::isfinite(fits.within[i].rms))
             continue;
-        const double f = sf.fit[i][0].f;
-        if ((f < c.f_guess / 1.5 || f > c.f_guess * 1.5) && sf.fit[i][0].rms < 0.5 * sf.within[i].rms) {
+        const double f = fits.fit[i][0].f;
+        if ((f < c.f_guess / 1.5 || f > c.f_guess * 1.5) && fits.fit[i][0].rms < 0.5 * fits.within[i].rms) {
             std::snprintf(
                 buf, sizeof buf,
                 "%s: f_guess %s px is off: the bar's length fits f %s px (its frames' lengths to %s %% "
                 "rms, against %s %% within a factor 1.5 of f_guess, where the start searches): "
                 "correct f_guess or leave it out",
-                c.name.c_str(), g4(c.f_guess).c_str(), g4(f).c_str(), sig3(100 * sf.fit[i][0].rms).c_str(),
-                sig3(100 * sf.within[i].rms).c_str());
+                c.name.c_str(), g4(c.f_guess).c_str(), g4(f).c_str(), sig3(100 * fits.fit[i][0].rms).c_str(),
+                sig3(100 * fits.within[i].rms).c_str());
             return buf;
         }
     }
@@ -364,20 +364,20 @@ std::string f_guess_cause(const StartFits &sf)
 
 // A camera out of step: its views' balls fit camera 0's of another frame far better (a similarity, which a
 // wrong f in either camera leaves possible), each camera through its fit as given; empty when none is.
-std::string out_of_step_cause(const StartFits &sf, std::vector<std::string> &tests)
+std::string out_of_step_cause(const StartFits &fits, std::vector<std::string> &tests)
 {
-    const WandSession &s = sf.s;
-    const Wand &w = sf.w;
-    const Wand::Length &l = sf.l;
+    const WandSession &s = fits.s;
+    const Wand &w = fits.w;
+    const Wand::Length &l = fits.l;
     const size_t N = s.cameras.size(), F = s.frames.size();
     std::vector<std::vector<std::array<Eigen::Vector3d, 2>>> balls(N);
     std::vector<std::vector<bool>> has(N, std::vector<bool>(F, false));
     for (size_t i = 0; i < N; i++) {
         balls[i].resize(F);
-        const HypFit &fi = sf.fit[i][0];
+        const HypFit &fi = fits.fit[i][0];
         if (!std::isfinite(fi.rms)) continue;
         const double f0 = double(std::max(s.cameras[i].width, s.cameras[i].height));
-        for (const auto &t : sf.views[i]) {
+        for (const auto &t : fits.views[i]) {
             balls[i][t.frame] =
                 view_balls(t, fi.f / f0, fi.k1, w.balls[l.a].radius_mm, w.balls[l.b].radius_mm, l.mm);
             has[i][t.frame] = true;
@@ -431,11 +431,11 @@ std::string out_of_step_cause(const StartFits &sf, std::vector<std::string> &tes
 
 } // namespace
 
-WandStartCheck check_wand_start(const WandSession &s, const std::vector<WandObs> &obs)
+WandStartCheck check_wand_start(const WandSession &session, const std::vector<WandObs> &obs)
 {
     WandStartCheck out;
-    if (s.wand.balls.size() != 2) return out;
-    const StartFits sf(s, obs, out.tests);
+    if (session.wand.balls.size() != 2) return out;
+    const StartFits sf(session, obs, out.tests);
     out.cause = length_or_radius_cause(sf);
     if (out.cause.empty()) out.cause = f_guess_cause(sf);
     if (out.cause.empty()) out.cause = out_of_step_cause(sf, out.tests);

@@ -46,7 +46,7 @@ namespace
 // then golden section; then k1 from -0.4 to 0.2 with s within 25 % of that (a barrel lens shrinks the
 // balls off axis by 1 + 3 k1 r^2 radially: at k1 -0.2 and r 0.5, 15 %, which pulls f 10-20 % low with no
 // k1). 0 when fewer than 5 frames show the bar.
-double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector<WandObs> &obs,
+double f_from_length(const Wand &wand, const WandSession::Cam &camera, const std::vector<WandObs> &obs,
                      const std::vector<std::vector<size_t>> &by_frame, size_t cam, int *frames_used,
                      double *k1)
 {
@@ -70,13 +70,13 @@ double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector
                 }
                 v.push_back(s0);
             }
-            if (v.size() >= w.balls.size() && v.size() <= 6) fr.push_back(v);
+            if (v.size() >= wand.balls.size() && v.size() <= 6) fr.push_back(v);
         }
         return fr;
     };
     double L2 = 0;
-    for (const auto &l : w.lengths) L2 += l.mm * l.mm;
-    const double Lrms = std::sqrt(L2 / double(w.lengths.size()));
+    for (const auto &l : wand.lengths) L2 += l.mm * l.mm;
+    const double Lrms = std::sqrt(L2 / double(wand.lengths.size()));
     auto cost = [&](const std::vector<std::vector<S0>> &fr, double s) {
         double sum = 0;
         for (const auto &v : fr) {
@@ -87,7 +87,7 @@ double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector
                 const double x = v[k].x / s, y = v[k].y / s, sa = v[k].sa / s;
                 u[k] = Eigen::Vector3d(x, y, 1) / std::sqrt(1 + x * x + y * y) / sa;
             }
-            const WandMatch m = name_by_radius(w, u, ok);
+            const WandMatch m = name_by_radius(wand, u, ok);
             const double e = m.found ? m.rms_error_mm / Lrms : 1;
             sum += std::min(e * e, 0.01);
         }
@@ -124,15 +124,15 @@ double f_from_length(const Wand &w, const WandSession::Cam &c, const std::vector
         *cb = std::min(c1, c2);
         return 0.5 * (a + b);
     };
-    const double f0 = c.f_guess > 0 ? c.f_guess : double(std::max(c.width, c.height));
-    Camera k0 = centred_camera(c.width, c.height, f0);
+    const double f0 = camera.f_guess > 0 ? camera.f_guess : double(std::max(camera.width, camera.height));
+    Camera k0 = centred_camera(camera.width, camera.height, f0);
     const std::vector<std::vector<S0>> fr = frames_at(k0);
     *frames_used = int(fr.size());
     *k1 = 0;
     if (fr.size() < 5) return 0;
     double cbest;
     const double f1 =
-        f0 * best_s(fr, c.f_guess > 0 ? 1 / 1.5 : 0.2, c.f_guess > 0 ? 2.25 : 25.0, 161, &cbest);
+        f0 * best_s(fr, camera.f_guess > 0 ? 1 / 1.5 : 0.2, camera.f_guess > 0 ? 2.25 : 25.0, 161, &cbest);
     double fb = f1;
     for (int q = 0; q <= 12; q++) {
         k0.fx = k0.fy = f1;
@@ -162,16 +162,16 @@ Camera centred_camera(int width, int height, double f)
 }
 
 // Each ball's place along the bar from ball 0 (mm, signed): the bar is straight.
-std::vector<double> bar_offsets(const Wand &w)
+std::vector<double> bar_offsets(const Wand &wand)
 {
-    std::vector<double> s(w.balls.size(), 0);
+    std::vector<double> s(wand.balls.size(), 0);
     auto len = [&](size_t a, size_t b) {
-        for (const auto &l : w.lengths)
+        for (const auto &l : wand.lengths)
             if ((l.a == a && l.b == b) || (l.a == b && l.b == a)) return l.mm;
         return double(NAN);
     };
     s[1] = len(0, 1);
-    if (w.balls.size() == 3) {
+    if (wand.balls.size() == 3) {
         const double l02 = len(0, 2), l12 = len(1, 2);
         s[2] = std::fabs(std::fabs(s[1] - l02) - l12) < std::fabs(s[1] + l02 - l12) ? l02 : -l02;
     }
@@ -180,13 +180,13 @@ std::vector<double> bar_offsets(const Wand &w)
 
 // The unit-radius centre of a sphere in a camera (K, distortion): the cone of its undistorted outline,
 // the direction over the sine of its half-angle. false when the outline fits no cone.
-bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &c, Eigen::Vector3d &C)
+bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &cam, Eigen::Vector3d &C)
 {
     std::vector<double> xs, ys;
-    const double d[4] = {c.dist[0], c.dist[1], c.dist[2], c.dist[3]};
+    const double d[4] = {cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3]};
     for (const auto &e : edge) {
         double x, y;
-        lens::undistort(d, c.dist[4], (e[0] - c.cx) / c.fx, (e[1] - c.cy) / c.fy, x, y);
+        lens::undistort(d, cam.dist[4], (e[0] - cam.cx) / cam.fx, (e[1] - cam.cy) / cam.fy, x, y);
         xs.push_back(x);
         ys.push_back(y);
     }
@@ -199,7 +199,8 @@ bool unit_centre(const std::vector<std::array<double, 2>> &edge, const Camera &c
 
 // Names the balls among one camera's spheres of one frame through match_wand (unit centres scaled by each
 // ball's radius); ball indices into obs[idx[k]].ball. Returns match_wand's result.
-WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit, const std::vector<bool> &ok)
+WandMatch name_by_radius(const Wand &wand, const std::vector<Eigen::Vector3d> &unit,
+                         const std::vector<bool> &ok)
 {
     std::vector<SphereOut> sp(unit.size());
     for (size_t k = 0; k < unit.size(); k++) {
@@ -207,7 +208,7 @@ WandMatch name_by_radius(const Wand &w, const std::vector<Eigen::Vector3d> &unit
         sp[k].flags = ok[k] ? 0 : BC_FLAG_NO_CENTER;
         sp[k].center_mm = {unit[k](0), unit[k](1), unit[k](2)};
     }
-    return match_wand(w, sp);
+    return match_wand(wand, sp);
 }
 
 WandSolve::WandSolve(const WandSession &s_, const WandCalOptions &o, const std::vector<WandObs> &ob)

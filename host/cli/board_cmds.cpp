@@ -36,12 +36,12 @@ void on_sigint(int)
 
 } // namespace
 
-int cmd_board_info(const BoardOpts &o)
+int cmd_board_info(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
     const json j = info_json(i);
-    if (o.json_out) {
+    if (opts.json_out) {
         std::cout << j.dump() << "\n";
         return 0;
     }
@@ -58,22 +58,22 @@ int cmd_board_info(const BoardOpts &o)
     return 0;
 }
 
-int cmd_board_stats(const BoardOpts &o)
+int cmd_board_stats(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     const auto s = parse_stats(c.command(BC_MSG_STATS));
     json j = json::object();
     for (const auto &kv : s) j[kv.first] = kv.second;
-    if (o.json_out)
+    if (opts.json_out)
         std::cout << j.dump() << "\n";
     else
         for (const auto &kv : s) std::printf("%-20s %u\n", kv.first.c_str(), kv.second);
     return 0;
 }
 
-int cmd_board_read(const BoardOpts &o)
+int cmd_board_read(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     uint32_t seq = 0;
     const bc_params b = read_params(c, &seq);
     Params p = from_fixed(b);
@@ -85,8 +85,8 @@ int cmd_board_read(const BoardOpts &o)
         p.camera->height = i.height;
     }
     const json j = params_to_json(p);
-    if (!o.out.empty()) write_text_file(o.out, j.dump(1) + "\n", "parameter file");
-    if (o.json_out) {
+    if (!opts.out.empty()) write_text_file(opts.out, j.dump(1) + "\n", "parameter file");
+    if (opts.json_out) {
         std::cout << j.dump() << "\n"; // PARAMS.json itself on one line: `board flash` takes it back
         return 0;
     }
@@ -97,16 +97,16 @@ int cmd_board_read(const BoardOpts &o)
     return 0;
 }
 
-int cmd_board_flash(const BoardOpts &o)
+int cmd_board_flash(const BoardOpts &opts)
 {
-    const Params p = load_params_json(o.params);
-    const bc_params b = to_fixed(p, o.params);
-    BoardClient c = connect_board(o.device);
-    check_against_board(p, parse_info(c.command(BC_MSG_INFO)), o.params);
+    const Params p = load_params_json(opts.params);
+    const bc_params b = to_fixed(p, opts.params);
+    BoardClient c = connect_board(opts.device);
+    check_against_board(p, parse_info(c.command(BC_MSG_INFO)), opts.params);
     const uint32_t seq = flash_params(c, b);
     const BoardInfo i = parse_info(c.command(BC_MSG_INFO));
-    if (o.json_out)
-        std::cout << json({{"flashed", o.params},
+    if (opts.json_out)
+        std::cout << json({{"flashed", opts.params},
                            {"param_seq", seq},
                            {"slot", i.slot == 0 ? "A" : "B"},
                            {"verified", true}})
@@ -114,26 +114,26 @@ int cmd_board_flash(const BoardOpts &o)
                   << "\n";
     else
         std::printf("flashed %s: parameter seq %u in slot %s; read back and compared: identical\n",
-                    o.params.c_str(), seq, i.slot == 0 ? "A" : "B");
+                    opts.params.c_str(), seq, i.slot == 0 ? "A" : "B");
     return 0;
 }
 
-int cmd_board_reset(const BoardOpts &o)
+int cmd_board_reset(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     c.command(BC_MSG_RESET);
-    if (o.json_out)
+    if (opts.json_out)
         std::cout << json({{"reset", true}}).dump() << "\n";
     else
         std::printf("board reset: parameters reloaded from flash, counters cleared\n");
     return 0;
 }
 
-int cmd_board_trigger(const BoardOpts &o)
+int cmd_board_trigger(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
-    for (int k = 0; k < std::max(1, o.count); k++) {
+    for (int k = 0; k < std::max(1, opts.count); k++) {
         const std::vector<uint8_t> a = c.command(BC_MSG_TRIGGER);
         size_t off = 0;
         const uint32_t frame = a.size() >= 4 ? bc_le_get32(a.data(), &off) : 0;
@@ -142,7 +142,7 @@ int cmd_board_trigger(const BoardOpts &o)
             throw LinkError(c.transport().name() + ": no result for triggered frame " +
                             std::to_string(frame));
         check_result(r, info.width, info.height);
-        if (o.json_out)
+        if (opts.json_out)
             std::cout << record_json(r).dump() << "\n";
         else {
             std::printf("frame %u: %zu spheres, %.2f ms%s%s\n", r.frame_seq, r.spheres.size(),
@@ -157,19 +157,20 @@ int cmd_board_trigger(const BoardOpts &o)
 }
 
 // Over 80 lines: one loop over the board's RESULT and LOG frames with its counters and the table they feed.
-int cmd_board_stream(const BoardOpts &o)
+int cmd_board_stream(const BoardOpts &opts)
 {
-    BoardClient c = connect_board(o.device);
+    BoardClient c = connect_board(opts.device);
     const BoardInfo info = parse_info(c.command(BC_MSG_INFO));
-    const bool window = o.trigger_delay_us >= 0 || o.match_window_us > 0;
+    const bool window = opts.trigger_delay_us >= 0 || opts.match_window_us > 0;
     std::vector<uint8_t> start(window ? 16 : 8);
     size_t off = 0;
-    bc_le_put32(start.data(), &off, uint32_t(o.period_us));
-    bc_le_put32(start.data(), &off, uint32_t(o.debounce_us));
+    bc_le_put32(start.data(), &off, uint32_t(opts.period_us));
+    bc_le_put32(start.data(), &off, uint32_t(opts.debounce_us));
     if (window) { // the pairing window (docs/timing.md); a delay of all ones or a window of 0 keeps the
                   // board's
-        bc_le_put32(start.data(), &off, o.trigger_delay_us < 0 ? 0xFFFFFFFFu : uint32_t(o.trigger_delay_us));
-        bc_le_put32(start.data(), &off, uint32_t(o.match_window_us));
+        bc_le_put32(start.data(), &off,
+                    opts.trigger_delay_us < 0 ? 0xFFFFFFFFu : uint32_t(opts.trigger_delay_us));
+        bc_le_put32(start.data(), &off, uint32_t(opts.match_window_us));
     }
     c.command(BC_MSG_STREAM_START, start);
     std::signal(SIGINT, on_sigint);
@@ -179,21 +180,21 @@ int cmd_board_stream(const BoardOpts &o)
     uint32_t frames = 0, spheres = 0, errors = 0, gaps = 0, prev = 0;
     bool have_prev = false;
     double worst_ms = 0;
-    const bool table = !o.json_out;
+    const bool table = !opts.json_out;
     const bool tty = isatty(STDOUT_FILENO) != 0; // a pipe or a file gets a line per update, not \r
     if (table)
         std::printf("%8s %8s %8s %9s %9s %7s %6s\n", "frames", "fps", "spheres", "proc ms", "worst ms",
                     "errors", "gaps");
-    while (!g_interrupted && (o.count <= 0 || int(frames) < o.count)) {
-        if (o.seconds > 0 &&
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > o.seconds)
+    while (!g_interrupted && (opts.count <= 0 || int(frames) < opts.count)) {
+        if (opts.seconds > 0 &&
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > opts.seconds)
             break;
         LinkFrame f;
         if (!c.next_async(f, 200)) continue;
         if (f.type == BC_MSG_LOG) {
             static const char *lv[] = {"info", "warning", "error"};
             const LogRecord l = parse_log(f.payload);
-            if (o.json_out)
+            if (opts.json_out)
                 std::cout << json({{"log", l.text}, {"level", lv[std::min(l.level, 2)]}}).dump() << "\n";
             else
                 std::fprintf(stderr, "\nboard %s: %s\n", lv[std::min(l.level, 2)], l.text.c_str());
@@ -215,7 +216,7 @@ int cmd_board_stream(const BoardOpts &o)
             worst_ms = std::max(worst_ms, r.proc_us / 1000.0);
         }
         spheres += uint32_t(r.spheres.size());
-        if (o.json_out) std::cout << record_json(r).dump() << "\n" << std::flush;
+        if (opts.json_out) std::cout << record_json(r).dump() << "\n" << std::flush;
         const auto now = std::chrono::steady_clock::now();
         if (table && now - last > std::chrono::milliseconds(500)) {
             const double t = std::chrono::duration<double>(now - t0).count();
@@ -236,16 +237,16 @@ int cmd_board_stream(const BoardOpts &o)
             "ballcal: %s: no frame in %.1f s: the board sends one record per trigger, and nothing "
             "triggered it (check the stage's trigger line; the link takes one host at a time, so `board "
             "trigger` cannot run beside a stream: start the sim board with --rate)\n",
-            o.device.c_str(), t);
+            opts.device.c_str(), t);
     return 0;
 }
 
-int cmd_board_session(const BoardOpts &o)
+int cmd_board_session(const BoardOpts &opts)
 {
-    const BoardSession s = run_board_session(o);
-    if (!o.out.empty()) write_board_session(s, o.out);
+    const BoardSession s = run_board_session(opts);
+    if (!opts.out.empty()) write_board_session(s, opts.out);
     const json &j = s.summary;
-    if (o.json_out) {
+    if (opts.json_out) {
         std::cout << j.dump() << "\n";
     } else {
         const json &board = j["board"], &fit = j["fit"];
@@ -278,10 +279,10 @@ int cmd_board_session(const BoardOpts &o)
     return s.ok ? EXIT_OK_ : EXIT_NO_RESULT;
 }
 
-int cmd_board_sim_rig(const BoardOpts &o)
+int cmd_board_sim_rig(const BoardOpts &opts)
 {
-    const SimRigFiles f = write_sim_rig(o.scene, o.out);
-    if (o.json_out)
+    const SimRigFiles f = write_sim_rig(opts.scene, opts.out);
+    if (opts.json_out)
         std::cout << json({{"positions", f.positions},
                            {"camera", f.camera},
                            {"pose", f.pose},
@@ -293,7 +294,8 @@ int cmd_board_sim_rig(const BoardOpts &o)
     else
         std::printf("sim-rig: %s: %d stage positions x %d spheres of %.3g mm: %s/positions.csv, camera.yaml, "
                     "pose.yaml\n",
-                    o.scene.c_str(), f.stage_positions, f.spheres_per_position, f.radius_mm, o.out.c_str());
+                    opts.scene.c_str(), f.stage_positions, f.spheres_per_position, f.radius_mm,
+                    opts.out.c_str());
     return 0;
 }
 

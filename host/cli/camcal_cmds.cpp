@@ -21,22 +21,24 @@ using nlohmann::json;
 namespace
 {
 
-void print_camera(const std::string &name, const CamCalResult &r, const json &jc, bool known,
+void print_camera(const std::string &name, const CamCalResult &result, const json &jc, bool known,
                   const std::vector<std::string> &warnings)
 {
     std::printf("%s: %d spheres, %d outline points; rms %.4f px, worst %.4f px, %d outliers\n", name.c_str(),
-                r.spheres, r.points, r.rms, r.worst, r.outliers);
+                result.spheres, result.points, result.rms, result.worst, result.outliers);
     std::printf("  start (%s): f %.1f %.1f, principal point %.1f %.1f\n",
-                known ? "DLT on the ellipse centres" : r.init_note.c_str(), r.init.fx, r.init.fy, r.init.cx,
-                r.init.cy);
+                known ? "DLT on the ellipse centres" : result.init_note.c_str(), result.init.fx,
+                result.init.fy, result.init.cx, result.init.cy);
     for (size_t i = 0; i < 8; i++)
-        std::printf("  %-6s %s\n", r.names[i].c_str(), value_pm(r.values[i], r.sigma[i]).c_str());
+        std::printf("  %-6s %s\n", result.names[i].c_str(),
+                    value_pm(result.values[i], result.sigma[i]).c_str());
     std::printf("  edge blur %s px^2 (the PSF's variance with the pixel and edge operator)\n",
-                value_pm(r.edge_blur, r.edge_blur_sigma).c_str());
-    if (!r.grid_sigma.empty())
+                value_pm(result.edge_blur, result.edge_blur_sigma).c_str());
+    if (!result.grid_sigma.empty())
         std::printf("  projection 1 sigma at %s: %s px at the centre, %s px worst over the image\n",
-                    depth_text(r.mean_depth_mm).c_str(), sig3(r.grid_sigma[r.grid_sigma.size() / 2]).c_str(),
-                    sig3(*std::max_element(r.grid_sigma.begin(), r.grid_sigma.end())).c_str());
+                    depth_text(result.mean_depth_mm).c_str(),
+                    sig3(result.grid_sigma[result.grid_sigma.size() / 2]).c_str(),
+                    sig3(*std::max_element(result.grid_sigma.begin(), result.grid_sigma.end())).c_str());
     if (jc.contains("truth")) {
         const json &t = jc["truth"];
         std::printf("  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; ",
@@ -105,14 +107,14 @@ int cmd_calibrate_camera(const CalibrateCameraOpts &cmd)
 namespace
 {
 
-void print_wand_cameras(const WandCalibration &w, const json &jr)
+void print_wand_cameras(const WandCalibration &cal, const json &jr)
 {
-    const WandCalResult &r = w.result;
+    const WandCalResult &r = cal.result;
     for (size_t i = 0; i < r.cams.size(); i++) {
         const json &jc = jr["cameras"][i];
         print_camera(r.cams[i].name, r.cams[i], json::object(), false, warnings_of(jc));
-        if (!w.scores.is_null()) {
-            const json &t = w.scores[i];
+        if (!cal.scores.is_null()) {
+            const json &t = cal.scores[i];
             std::printf(
                 "  against truth: f %+.4f%%, principal point %+.3f, %+.3f px; held-out centres %.4f px "
                 "rms (worst %.4f, %d)\n",
@@ -129,13 +131,13 @@ void print_wand_cameras(const WandCalibration &w, const json &jr)
     }
 }
 
-void print_wand_stage(const WandCalibration &w, const json &sj)
+void print_wand_stage(const WandCalibration &cal, const json &sj)
 {
-    const WandCalResult &r = w.result;
+    const WandCalResult &r = cal.result;
     std::printf(
         "stage (%s): pose in the world rvec %.6f %.6f %.6f (1 sigma %.2g %.2g %.2g rad), tvec %.3f %.3f "
         "%.3f mm (1 sigma %.2g %.2g %.2g)",
-        w.options.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
+        cal.options.stage.c_str(), r.stage_rvec[0], r.stage_rvec[1], r.stage_rvec[2], r.stage_rvec_sigma[0],
         r.stage_rvec_sigma[1], r.stage_rvec_sigma[2], r.stage_tvec[0], r.stage_tvec[1], r.stage_tvec[2],
         r.stage_tvec_sigma[0], r.stage_tvec_sigma[1], r.stage_tvec_sigma[2]);
     if (sj.contains("truth"))
@@ -144,19 +146,19 @@ void print_wand_stage(const WandCalibration &w, const json &sj)
     std::printf("\n");
     for (size_t i = 0; i < r.stage_views.size(); i++)
         if (r.stage_views[i])
-            std::printf("  %s: %d stage images, outline rms %.4f px\n", w.session.cameras[i].name.c_str(),
+            std::printf("  %s: %d stage images, outline rms %.4f px\n", cal.session.cameras[i].name.c_str(),
                         r.stage_views[i], r.stage_rms[i]);
     for (const auto &x : r.stage_rejected)
         std::printf("  left out: %s: %s\n", x.first.c_str(), x.second.c_str());
 }
 
-void print_wand_views(const WandCalibration &w, const json &jr)
+void print_wand_views(const WandCalibration &cal, const json &jr)
 {
-    const WandCalResult &r = w.result;
+    const WandCalResult &r = cal.result;
     std::printf("start: %s\n", r.start.c_str());
     std::printf("frames: %d of %zu used; the bar triangulated freely: %.4f mm rms off its length; %d names "
                 "corrected by projection\n",
-                r.frames_used, w.session.frames.size(), r.length_rms_mm, r.renamed);
+                r.frames_used, cal.session.frames.size(), r.length_rms_mm, r.renamed);
     for (const auto &x : jr["rejected"])
         std::printf("  left out: %s (frame %d, %s): %s\n", x["image"].get<std::string>().c_str(),
                     x["frame"].get<int>(), x["camera"].get<std::string>().c_str(),
@@ -171,19 +173,19 @@ void print_wand_views(const WandCalibration &w, const json &jr)
 }
 
 // The anchor method against the outlines, both against the truth.
-void print_wand_centres(const WandCalibration &w)
+void print_wand_centres(const WandCalibration &cal)
 {
-    if (!w.centres_error.empty()) {
-        std::printf("the anchor method failed: %s\n", w.centres_error.c_str());
+    if (!cal.centres_error.empty()) {
+        std::printf("the anchor method failed: %s\n", cal.centres_error.c_str());
         return;
     }
-    if (w.truth.is_null()) return;
+    if (cal.truth.is_null()) return;
     std::printf("against the anchor method (ellipse centres), errors against truth, outlines / centres:\n");
-    for (size_t i = 0; i < w.centres.cams.size(); i++) {
-        const json &o = w.scores[i], &c = w.centres_scores[i];
+    for (size_t i = 0; i < cal.centres.cams.size(); i++) {
+        const json &o = cal.scores[i], &c = cal.centres_scores[i];
         std::printf(
             "  %s: f %+.4f / %+.4f %%, cx %+.3f / %+.3f px, cy %+.3f / %+.3f px, held-out %.4f / %.4f px",
-            w.centres.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
+            cal.centres.cams[i].name.c_str(), o["f_error_percent"].get<double>(),
             c["f_error_percent"].get<double>(), o["cx_error_px"].get<double>(),
             c["cx_error_px"].get<double>(), o["cy_error_px"].get<double>(), c["cy_error_px"].get<double>(),
             o["heldout_rms_px"].get<double>(), c["heldout_rms_px"].get<double>());

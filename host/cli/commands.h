@@ -37,13 +37,13 @@ struct DetectOpts {
     std::string pixel_format = "Mono8";
 };
 // sphere detect: files and directories (sphere_files.cpp), or a live camera (sphere_live.cpp).
-int cmd_detect(const DetectOpts &o);
-int cmd_detect_live(const DetectOpts &o);
+int cmd_detect(const DetectOpts &opts);
+int cmd_detect_live(const DetectOpts &opts);
 // sphere cameras: the Aravis cameras this machine sees (with fake: Aravis's in-process fake too).
 struct CamerasOpts {
     bool json_out = false, fake = false;
 };
-int cmd_list_cameras(const CamerasOpts &o);
+int cmd_list_cameras(const CamerasOpts &opts);
 
 struct RenderOpts {
     std::string scene, out, truth;
@@ -53,7 +53,7 @@ struct RenderOpts {
     uint64_t seed = 1;
     bool json_out = false;
 };
-int cmd_render(const RenderOpts &o);
+int cmd_render(const RenderOpts &opts);
 
 struct ScoreOpts {
     std::string detections, truth;
@@ -62,7 +62,7 @@ struct ScoreOpts {
 };
 // Scores `sphere detect --json` output against a ground-truth file; exit 4 (no result) when a trusted
 // detection matched no true sphere.
-int cmd_score(const ScoreOpts &o);
+int cmd_score(const ScoreOpts &opts);
 
 struct CalibrateCameraOpts {
     CameraCalibrationOptions cal; // RIG.json, the truth, --compare-opencv, --max-rms-px (camcal/calibrate.h)
@@ -124,7 +124,7 @@ struct SensitivityCmd {
 int run_sensitivity(const SensitivityCmd &c);
 
 // sphere accuracy: the report in a folder it creates (study_cmds.cpp)
-int cmd_accuracy(const AccuracyOpts &o);
+int cmd_accuracy(const AccuracyOpts &opts);
 
 // linescan simulate's options that shape the spec after the parse.
 struct LineSimCmd {
@@ -137,28 +137,28 @@ int run_linescan_simulate(const LineSimCmd &o);
 
 // board info, stats, read, flash, reset, trigger, stream, session, sim-rig (board_cmds.cpp): each connects
 // (sim-rig: reads the scene), makes the board library's calls and prints.
-int cmd_board_info(const BoardOpts &o);
-int cmd_board_stats(const BoardOpts &o);
-int cmd_board_read(const BoardOpts &o);
-int cmd_board_flash(const BoardOpts &o);
-int cmd_board_reset(const BoardOpts &o);
-int cmd_board_trigger(const BoardOpts &o);
-int cmd_board_stream(const BoardOpts &o);
-int cmd_board_session(const BoardOpts &o);
-int cmd_board_sim_rig(const BoardOpts &o);
+int cmd_board_info(const BoardOpts &opts);
+int cmd_board_stats(const BoardOpts &opts);
+int cmd_board_read(const BoardOpts &opts);
+int cmd_board_flash(const BoardOpts &opts);
+int cmd_board_reset(const BoardOpts &opts);
+int cmd_board_trigger(const BoardOpts &opts);
+int cmd_board_stream(const BoardOpts &opts);
+int cmd_board_session(const BoardOpts &opts);
+int cmd_board_sim_rig(const BoardOpts &opts);
 
 // sphere fit-correction and ideal (correction_cmds.cpp)
-int cmd_fit_correction(const FitCorrectionOpts &o);
-int cmd_ideal(const IdealOpts &o);
+int cmd_fit_correction(const FitCorrectionOpts &opts);
+int cmd_ideal(const IdealOpts &opts);
 
 // The studies' other commands (study_cmds.cpp): one call to host/studies/ each, then the text.
 int cmd_workflow_demo(const WorkflowOpts &c);
-int cmd_bench(const BenchOpts &o);
-int cmd_opencv_baseline(const BaselineOpts &o);
+int cmd_bench(const BenchOpts &opts);
+int cmd_opencv_baseline(const BaselineOpts &opts);
 int cmd_rig_study(const RigSimOpts &c);
 int cmd_rig_simulate(const RigSimOpts &c);
-int cmd_wand_simulate(const WandSimOpts &o);
-int cmd_wand_study(const WandSimOpts &o);
+int cmd_wand_simulate(const WandSimOpts &opts);
+int cmd_wand_study(const WandSimOpts &opts);
 int cmd_linescan_simulate(const LineSimOpts &c);
 int cmd_linescan_study(const LineStudyOpts &c);
 

@@ -15,15 +15,15 @@
 namespace ballcal::cli
 {
 
-int cmd_fit_correction(const FitCorrectionOpts &o)
+int cmd_fit_correction(const FitCorrectionOpts &opts)
 {
-    const CorrectionFit f = fit_correction(o);
+    const CorrectionFit f = fit_correction(opts);
     for (const auto &n : f.notices) std::fprintf(stderr, "ballcal: %s\n", n.c_str());
-    write_correction(f, o);
+    write_correction(f, opts);
     const PolyFitReport &rep = f.fit;
     const double u0 = f.u0, v0 = f.v0;
     const nlohmann::json &r = f.report;
-    if (o.json_out) {
+    if (opts.json_out) {
         std::cout << r.dump() << "\n";
     } else {
         std::printf("fit-correction: %d pairs (%zu left out), principal (%.2f, %.2f)\n", rep.points,
@@ -37,16 +37,16 @@ int cmd_fit_correction(const FitCorrectionOpts &o)
         std::printf("  b = [%.4g %.4g %.4g %.4g %.4g %.4g]\n", rep.poly.b[0], rep.poly.b[1], rep.poly.b[2],
                     rep.poly.b[3], rep.poly.b[4], rep.poly.b[5]);
         for (const auto &w : rep.warnings) std::printf("  warning: %s\n", w.c_str());
-        std::printf("  written %s%s%s\n", o.out.c_str(), o.report.empty() ? "" : ", report ",
-                    o.report.c_str());
+        std::printf("  written %s%s%s\n", opts.out.c_str(), opts.report.empty() ? "" : ", report ",
+                    opts.report.c_str());
     }
     return 0;
 }
 
-int cmd_ideal(const IdealOpts &o)
+int cmd_ideal(const IdealOpts &opts)
 {
-    const Camera cam = load_camera_yaml(o.camera);
-    const StagePoints sp = project_stage_positions(o.positions, cam, o.pose, 1e-3);
+    const Camera cam = load_camera_yaml(opts.camera);
+    const StagePoints sp = project_stage_positions(opts.positions, cam, opts.pose, 1e-3);
     std::vector<cv::Point2d> img;
     std::vector<size_t> of; // each point's stage position
     for (size_t k = 0; k < sp.ideal_px.size(); k++)
@@ -57,12 +57,12 @@ int cmd_ideal(const IdealOpts &o)
     const bool grouped = sp.grouped;
     std::ostream *os = &std::cout;
     std::ofstream f;
-    if (!o.out.empty()) {
-        f.open(o.out);
-        if (!f) throw std::runtime_error(o.out + ": cannot create file");
+    if (!opts.out.empty()) {
+        f.open(opts.out);
+        if (!f) throw std::runtime_error(opts.out + ": cannot create file");
         os = &f;
     }
-    if (o.json_out) {
+    if (opts.json_out) {
         nlohmann::json j = nlohmann::json::array();
         nlohmann::json k = nlohmann::json::array();
         for (size_t i = 0; i < img.size(); i++) {

@@ -40,7 +40,7 @@ namespace
 // The table a terminal user reads for one frame: every sphere's centre and outline, with --radius-mm or
 // --wand its 3D centre, with --wand the ball each sphere is, and the wand's lengths.
 std::string detection_table(const std::string &path, const FrameReport &r, uint32_t w, uint32_t h,
-                            const DetectConfig &c)
+                            const DetectConfig &config)
 {
     const FrameOut &fo = r.fo;
     const nlohmann::json *wand = r.record.contains("wand") ? &r.record["wand"] : nullptr;
@@ -52,14 +52,14 @@ std::string detection_table(const std::string &path, const FrameReport &r, uint3
         }
     bool three_d = false;
     for (const auto &s : fo.spheres) three_d = three_d || s.has_3d;
-    three_d = three_d || c.settings.radius_mm > 0 || wand; // the columns of every frame of a run alike
+    three_d = three_d || config.settings.radius_mm > 0 || wand; // the columns of every frame of a run alike
     std::string t;
     char line[512];
     std::snprintf(
         line, sizeof line, "%s: %ux%u, %zu spheres (threshold %u, %s on %s, correction %s, engine %s)\n",
         printable(path).c_str(), w, h, fo.spheres.size(), fo.threshold,
         fo.polarity == BC_POL_DARK ? "dark" : "bright", fo.polarity == BC_POL_DARK ? "bright" : "dark",
-        c.dp.correction.c_str(), c.settings.engine.c_str());
+        config.dp.correction.c_str(), config.settings.engine.c_str());
     t += line;
     std::snprintf(line, sizeof line, "  %3s %11s %11s %8s %8s %6s %5s %8s", "#", "u", "v", "a", "b", "pts",
                   "arc", "rms");
@@ -107,11 +107,11 @@ std::string detection_table(const std::string &path, const FrameReport &r, uint3
                          std::to_string(b["sphere"].get<int>());
             wl += balls;
             const auto &len = (*wand)["lengths_mm"], &err = (*wand)["length_errors_mm"];
-            for (size_t l = 0; l < len.size() && l < c.wand->lengths.size(); l++) {
+            for (size_t l = 0; l < len.size() && l < config.wand->lengths.size(); l++) {
                 char v[160];
                 std::snprintf(v, sizeof v, "; %s-%s %.3f mm (error %+.3f mm)",
-                              printable(c.wand->balls[c.wand->lengths[l].a].name).c_str(),
-                              printable(c.wand->balls[c.wand->lengths[l].b].name).c_str(),
+                              printable(config.wand->balls[config.wand->lengths[l].a].name).c_str(),
+                              printable(config.wand->balls[config.wand->lengths[l].b].name).c_str(),
                               len[l].get<double>(), err[l].get<double>());
                 wl += v;
             }
@@ -208,21 +208,21 @@ struct Worker {
     Image img;
 };
 
-FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &o)
+FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &opts)
 {
     FrameText t;
     try {
         w.reader.read(path, w.img);
         w.det.prepare(w.img, path);
         const FrameReport r = w.det.measure(w.img, path);
-        if (o.json_out)
+        if (opts.json_out)
             t.out = record_dump(r.record) + "\n";
         else {
             t.out = detection_table(path, r, w.img.width, w.img.height, w.det.config());
             if (!r.untrusted.empty()) t.err += "ballcal: " + r.untrusted + "\n";
         }
         for (const auto &n : r.notes) t.err += "ballcal: " + n + "\n";
-        if (!o.overlay.empty()) write_overlay(o.overlay, path, w.img, r);
+        if (!opts.overlay.empty()) write_overlay(opts.overlay, path, w.img, r);
     } catch (const std::exception &e) {
         t.err += "ballcal: " + printable(e.what(), false) + "\n"; // the name in it is escaped
         t.rc = EXIT_INPUT;
@@ -232,34 +232,34 @@ FrameText detect_one(Worker &w, const std::string &path, const DetectOpts &o)
 
 } // namespace
 
-int cmd_detect(const DetectOpts &o)
+int cmd_detect(const DetectOpts &opts)
 {
-    if (!o.device.empty()) return cmd_detect_live(o);
-    if (o.images.empty())
+    if (!opts.device.empty()) return cmd_detect_live(opts);
+    if (opts.images.empty())
         throw UsageError("sphere detect: give IMAGE files or directories, or --device aravis:ID");
-    const auto cfg = make_detect_config(o.s);
-    const std::vector<std::string> files = expand_images(o.images);
-    if (!o.overlay.empty()) {
-        check_overlay_dir(o.overlay, o.images, files);
+    const auto cfg = make_detect_config(opts.s);
+    const std::vector<std::string> files = expand_images(opts.images);
+    if (!opts.overlay.empty()) {
+        check_overlay_dir(opts.overlay, opts.images, files);
         // two inputs of one name would write one overlay
         std::map<std::string, std::string> seen;
         for (const auto &f : files) {
-            const auto [it, fresh] = seen.emplace(overlay_path(o.overlay, f), f);
+            const auto [it, fresh] = seen.emplace(overlay_path(opts.overlay, f), f);
             if (!fresh)
                 throw UsageError("--overlay: " + printable(it->second) + " and " + printable(f) +
                                  " would both write " + printable(it->first) +
                                  ": give images of distinct names, or one directory at a time");
         }
         std::error_code ec;
-        std::filesystem::create_directories(o.overlay, ec);
-        if (ec || !std::filesystem::is_directory(o.overlay))
-            input_error(o.overlay, "cannot create the overlay directory" +
-                                       (ec ? " (" + ec.message() + ")" : std::string()));
+        std::filesystem::create_directories(opts.overlay, ec);
+        if (ec || !std::filesystem::is_directory(opts.overlay))
+            input_error(opts.overlay, "cannot create the overlay directory" +
+                                          (ec ? " (" + ec.message() + ")" : std::string()));
     }
     const size_t n = files.size();
-    size_t jobs = o.jobs > 0 ? size_t(o.jobs) : std::max(1u, std::thread::hardware_concurrency());
+    size_t jobs = opts.jobs > 0 ? size_t(opts.jobs) : std::max(1u, std::thread::hardware_concurrency());
     jobs = std::min(jobs, n);
-    Progress prog("sphere detect", n, !o.quiet && n > 1);
+    Progress prog("sphere detect", n, !opts.quiet && n > 1);
     int rc = EXIT_OK_;
     auto emit = [&](FrameText &t) {
         if (!t.out.empty()) std::fwrite(t.out.data(), 1, t.out.size(), stdout);
@@ -271,9 +271,9 @@ int cmd_detect(const DetectOpts &o)
         t = FrameText{};
     };
     if (jobs <= 1) {
-        Worker w(cfg, !o.overlay.empty());
+        Worker w(cfg, !opts.overlay.empty());
         for (size_t i = 0; i < n; i++) {
-            FrameText t = detect_one(w, files[i], o);
+            FrameText t = detect_one(w, files[i], opts);
             emit(t);
             prog.update(i + 1);
         }
@@ -288,9 +288,9 @@ int cmd_detect(const DetectOpts &o)
     std::vector<std::thread> pool;
     for (size_t k = 0; k < jobs; k++)
         pool.emplace_back([&] {
-            Worker w(cfg, !o.overlay.empty());
+            Worker w(cfg, !opts.overlay.empty());
             for (size_t i; (i = next.fetch_add(1)) < n;) {
-                FrameText t = detect_one(w, files[i], o);
+                FrameText t = detect_one(w, files[i], opts);
                 t.done = true;
                 std::lock_guard<std::mutex> lk(m);
                 slots[i] = std::move(t);
@@ -312,63 +312,65 @@ int cmd_detect(const DetectOpts &o)
     return rc;
 }
 
-int cmd_render(const RenderOpts &o)
+int cmd_render(const RenderOpts &opts)
 {
     bcr_scene s;
-    if (!o.scene.empty()) {
-        const json j = parse_json_input(read_input_file(o.scene), o.scene);
-        s = scene_from_json(j, o.scene);
+    if (!opts.scene.empty()) {
+        const json j = parse_json_input(read_input_file(opts.scene), opts.scene);
+        s = scene_from_json(j, opts.scene);
     } else {
         bcr_camera cam{};
-        cam.width = o.width;
-        cam.height = o.height;
-        cam.fx = cam.fy = o.fx;
-        cam.cx = (o.width - 1) / 2.0;
-        cam.cy = (o.height - 1) / 2.0;
-        cam.dist[0] = o.k1;
-        s = random_scene(cam, o.random > 0 ? o.random : 12, o.radius_mm, o.z0, o.z1, o.seed);
+        cam.width = opts.width;
+        cam.height = opts.height;
+        cam.fx = cam.fy = opts.fx;
+        cam.cx = (opts.width - 1) / 2.0;
+        cam.cy = (opts.height - 1) / 2.0;
+        cam.dist[0] = opts.k1;
+        s = random_scene(cam, opts.random > 0 ? opts.random : 12, opts.radius_mm, opts.z0, opts.z1,
+                         opts.seed);
     }
-    if (o.noise >= 0) s.noise = o.noise;
-    if (o.blur >= 0) s.blur = o.blur;
-    if (o.bits) {
-        const double k = std::ldexp(1.0, o.bits - s.bits);
+    if (opts.noise >= 0) s.noise = opts.noise;
+    if (opts.blur >= 0) s.blur = opts.blur;
+    if (opts.bits) {
+        const double k = std::ldexp(1.0, opts.bits - s.bits);
         s.bg *= k;
         s.fg *= k;
         s.noise *= k;
-        s.bits = o.bits;
+        s.bits = opts.bits;
     }
     const Image img = render_image(s);
-    save_pgm(o.out, img);
+    save_pgm(opts.out, img);
     json t = scene_truth(s);
-    if (!o.truth.empty()) {
-        std::ofstream tf(o.truth);
-        if (!tf) throw std::runtime_error(o.truth + ": cannot create truth file");
+    if (!opts.truth.empty()) {
+        std::ofstream tf(opts.truth);
+        if (!tf) throw std::runtime_error(opts.truth + ": cannot create truth file");
         tf << t.dump(1) << "\n";
         const Camera c = camera_of(s.cam);
-        std::string cam_path = o.truth;
+        std::string cam_path = opts.truth;
         const auto dot = cam_path.rfind(".json");
         cam_path = (dot != std::string::npos ? cam_path.substr(0, dot) : cam_path) + ".camera.yaml";
         save_camera_yaml(cam_path, c);
     }
-    if (o.json_out)
-        std::cout << json({{"image", o.out}, {"spheres", s.nspheres}, {"truth", o.truth}}).dump() << "\n";
+    if (opts.json_out)
+        std::cout << json({{"image", opts.out}, {"spheres", s.nspheres}, {"truth", opts.truth}}).dump()
+                  << "\n";
     else
-        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", printable(o.out).c_str(), s.cam.width,
-                    s.cam.height, s.nspheres, s.bits, o.truth.empty() ? "" : ", truth in ",
-                    printable(o.truth).c_str());
+        std::printf("%s: %dx%d, %d spheres, %d-bit%s%s\n", printable(opts.out).c_str(), s.cam.width,
+                    s.cam.height, s.nspheres, s.bits, opts.truth.empty() ? "" : ", truth in ",
+                    printable(opts.truth).c_str());
     return 0;
 }
 
 // Scores `sphere detect --json` output against a ground-truth file
 // (`sphere render --truth`, or the POV-Ray truth): each trusted sphere (no flag but "occluded") is
 // matched to the nearest true centre image within match_px.
-int cmd_score(const ScoreOpts &o)
+int cmd_score(const ScoreOpts &opts)
 {
-    const json truth = parse_json_input(read_input_file(o.truth), o.truth);
+    const json truth = parse_json_input(read_input_file(opts.truth), opts.truth);
     if (!truth.contains("spheres") || !truth["spheres"].is_array())
-        throw std::runtime_error(o.truth + ": no \"spheres\" array");
+        throw std::runtime_error(opts.truth + ": no \"spheres\" array");
     // JSON Lines, one frame per line (at most 64 MiB: 1e5 frames of detect output)
-    std::istringstream df(read_input_file(o.detections, size_t(64) << 20));
+    std::istringstream df(read_input_file(opts.detections, size_t(64) << 20));
     std::string line;
     int line_no = 0;
     ErrorStats trusted_err, ellipse_err,
@@ -378,7 +380,7 @@ int cmd_score(const ScoreOpts &o)
     while (std::getline(df, line)) {
         line_no++;
         if (line.empty()) continue;
-        const json d = parse_json_input(line, o.detections + ": line " + std::to_string(line_no));
+        const json d = parse_json_input(line, opts.detections + ": line " + std::to_string(line_no));
         frames++;
         for (const auto &s : d["spheres"]) {
             // "occluded" describes a trusted centre (fitted on the sphere's own arc); every
@@ -400,13 +402,13 @@ int cmd_score(const ScoreOpts &o)
             }
             if (!trusted) {
                 flagged++;
-                if (centre && best <= o.match_px) {
+                if (centre && best <= opts.match_px) {
                     flagged_err.add(best);
                     flagged_errors.push_back(best);
                 }
                 continue;
             }
-            if (best > o.match_px) {
+            if (best > opts.match_px) {
                 unmatched++;
                 continue;
             }
@@ -417,7 +419,7 @@ int cmd_score(const ScoreOpts &o)
     }
     const int n = trusted_err.n;
     const double rms = trusted_err.rms(0), rmse = ellipse_err.rms(0), worst = trusted_err.worst;
-    if (o.json_out) {
+    if (opts.json_out) {
         std::cout << json({{"frames", frames},
                            {"matched", n},
                            {"flagged", flagged},

@@ -104,7 +104,7 @@ struct LiveStream {
     double rate = 0; // the camera's frame rate, Hz (0: it has none)
 };
 
-void start_stream(const DetectOpts &o, FakeCycle &fc, LiveStream &ls)
+void start_stream(const DetectOpts &opts, FakeCycle &fc, LiveStream &ls)
 {
     const std::string &id = ls.id;
     ls.cam = arv::open_camera(id, ls.protocol);
@@ -121,17 +121,17 @@ void start_stream(const DetectOpts &o, FakeCycle &fc, LiveStream &ls)
     arv::check(e, id, "reading the sensor size");
     ls.w = fc.src.empty() ? sw : gint(fc.src[0].image.width);
     ls.h = fc.src.empty() ? sh : gint(fc.src[0].image.height);
-    arv_camera_set_pixel_format(c, format_code(o.pixel_format), &e);
-    arv::check(e, id, "setting PixelFormat " + o.pixel_format);
+    arv_camera_set_pixel_format(c, format_code(opts.pixel_format), &e);
+    arv::check(e, id, "setting PixelFormat " + opts.pixel_format);
     arv_camera_set_region(c, 0, 0, ls.w, ls.h, &e);
     arv::check(e, id, "setting the region to " + std::to_string(ls.w) + " x " + std::to_string(ls.h));
-    if (o.exposure_us > 0) {
-        arv_camera_set_exposure_time(c, o.exposure_us, &e);
-        arv::check(e, id, "setting the exposure to " + std::to_string(o.exposure_us) + " us");
+    if (opts.exposure_us > 0) {
+        arv_camera_set_exposure_time(c, opts.exposure_us, &e);
+        arv::check(e, id, "setting the exposure to " + std::to_string(opts.exposure_us) + " us");
     }
-    if (o.frame_rate_hz > 0) {
-        arv_camera_set_frame_rate(c, o.frame_rate_hz, &e);
-        arv::check(e, id, "setting the frame rate to " + std::to_string(o.frame_rate_hz) + " Hz");
+    if (opts.frame_rate_hz > 0) {
+        arv_camera_set_frame_rate(c, opts.frame_rate_hz, &e);
+        arv::check(e, id, "setting the frame rate to " + std::to_string(opts.frame_rate_hz) + " Hz");
     }
     arv_camera_clear_triggers(c, &e);
     arv::check(e, id, "clearing the triggers (free run)");
@@ -144,7 +144,7 @@ void start_stream(const DetectOpts &o, FakeCycle &fc, LiveStream &ls)
     ls.stream.reset(arv_camera_create_stream(c, nullptr, nullptr, &e));
     arv::check(e, id, "creating the stream");
     if (!ls.stream) throw LinkError(id + ": cannot create a stream");
-    for (int i = 0; i < o.queue; i++)
+    for (int i = 0; i < opts.queue; i++)
         arv_stream_push_buffer(ls.stream.get(), arv_buffer_new(ls.payload, nullptr));
     arv_camera_set_acquisition_mode(c, ARV_ACQUISITION_MODE_CONTINUOUS, &e);
     arv::check(e, id, "setting continuous acquisition");
@@ -163,15 +163,15 @@ struct LiveCounts {
 // that numbers its frames also as a gap in the ids (the in-process fake does
 // not number the frames it could not deliver): the larger of the two is what
 // was lost.
-void print_live_summary(const DetectOpts &o, const LiveStream &ls, const LiveCounts &n, double secs,
+void print_live_summary(const DetectOpts &opts, const LiveStream &ls, const LiveCounts &n, double secs,
                         guint64 failures, guint64 underruns)
 {
     const uint64_t dropped = std::max<uint64_t>(n.gaps, underruns);
-    const json sum = {{"device", o.device},
+    const json sum = {{"device", opts.device},
                       {"protocol", ls.protocol},
                       {"width", ls.w},
                       {"height", ls.h},
-                      {"pixel_format", o.pixel_format},
+                      {"pixel_format", opts.pixel_format},
                       {"frame_rate_hz", ls.rate},
                       {"measured", n.measured},
                       {"frame_ids", {n.first_id, n.last_id}},
@@ -182,14 +182,14 @@ void print_live_summary(const DetectOpts &o, const LiveStream &ls, const LiveCou
                       {"wrong_format", n.wrong},
                       {"seconds", secs},
                       {"measured_fps", secs > 0 ? n.measured / secs : 0.0}};
-    if (o.json_out)
+    if (opts.json_out)
         std::cerr << sum.dump() << "\n";
     else
         std::fprintf(stderr,
                      "live: %s (%s) %dx%d %s at %.1f Hz: %d frames measured in "
                      "%.2f s (%.1f fps), %llu dropped "
                      "(%llu frame-id gaps, %llu stream underruns), %d incomplete\n",
-                     o.device.c_str(), ls.protocol.c_str(), ls.w, ls.h, o.pixel_format.c_str(), ls.rate,
+                     opts.device.c_str(), ls.protocol.c_str(), ls.w, ls.h, opts.pixel_format.c_str(), ls.rate,
                      n.measured, secs, secs > 0 ? n.measured / secs : 0.0, (unsigned long long)dropped,
                      (unsigned long long)n.gaps, (unsigned long long)underruns, n.incomplete + int(failures));
 }
@@ -200,39 +200,40 @@ void print_live_summary(const DetectOpts &o, const LiveStream &ls, const LiveCou
 // checks it, measures it and gives it back to the stream's pool in one place,
 // so that no path (an incomplete buffer, a wrong format, a frame the
 // measurement refuses) can keep a buffer from the camera.
-int cmd_detect_live(const DetectOpts &o)
+int cmd_detect_live(const DetectOpts &opts)
 {
-    if (!o.images.empty())
-        throw UsageError("sphere detect: give IMAGE files or --device, not both (" + o.images.front() + ")");
-    if (o.device.rfind("aravis:", 0) != 0 || o.device.size() <= 7)
-        throw UsageError("--device '" + o.device +
+    if (!opts.images.empty())
+        throw UsageError("sphere detect: give IMAGE files or --device, not both (" + opts.images.front() +
+                         ")");
+    if (opts.device.rfind("aravis:", 0) != 0 || opts.device.size() <= 7)
+        throw UsageError("--device '" + opts.device +
                          "': expected aravis:ID (an Aravis camera id; `ballcal "
                          "sphere cameras` lists them)");
-    if (!o.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
+    if (!opts.overlay.empty()) throw UsageError("--overlay is for image files; live frames are not kept");
     FakeCycle fc; // before the camera: its stream thread fills buffers from fc until the camera is gone
     LiveStream ls;
-    ls.id = o.device.substr(7);
+    ls.id = opts.device.substr(7);
     const std::string &id = ls.id;
-    if (!o.inject.empty() && !arv::is_fake_id(id))
-        throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + o.device);
-    const auto cfg = make_detect_config(o.s);
+    if (!opts.inject.empty() && !arv::is_fake_id(id))
+        throw UsageError("--inject is for Aravis fake cameras only (aravis:Fake_1), not " + opts.device);
+    const auto cfg = make_detect_config(opts.s);
     Detector det(cfg);
-    if (!o.inject.empty()) load_injected(o.inject, fc);
-    start_stream(o, fc, ls);
+    if (!opts.inject.empty()) load_injected(opts.inject, fc);
+    start_stream(opts, fc, ls);
     ArvCamera *c = ls.cam.get();
     ArvStream *stream = ls.stream.get();
     const gint w = ls.w, h = ls.h;
-    const int bits = format_bits(o.pixel_format);
+    const int bits = format_bits(opts.pixel_format);
     const size_t bpp = bits > 8 ? 2 : 1;
-    Progress prog("sphere detect " + o.device, size_t(o.frames), !o.quiet);
+    Progress prog("sphere detect " + opts.device, size_t(opts.frames), !opts.quiet);
     LiveCounts n;
     int rc = EXIT_OK_;
     const auto t0 = std::chrono::steady_clock::now();
-    while (n.measured < o.frames) {
-        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream, guint64(o.timeout_ms) * 1000);
+    while (n.measured < opts.frames) {
+        ArvBuffer *b = arv_stream_timeout_pop_buffer(stream, guint64(opts.timeout_ms) * 1000);
         if (!b) {
             arv_camera_stop_acquisition(c, nullptr);
-            throw LinkError(id + ": no frame within " + std::to_string(o.timeout_ms) + " ms after " +
+            throw LinkError(id + ": no frame within " + std::to_string(opts.timeout_ms) + " ms after " +
                             std::to_string(n.measured) +
                             " frames (check the trigger mode, the cable, the frame rate)");
         }
@@ -250,7 +251,7 @@ int cmd_detect_live(const DetectOpts &o)
         const uint8_t *data = arv::image_bytes(b, &size, ls.payload);
         const gint bw = arv_buffer_get_image_width(b), bh = arv_buffer_get_image_height(b);
         const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(b);
-        if (!data || bw != w || bh != h || pf != format_code(o.pixel_format) ||
+        if (!data || bw != w || bh != h || pf != format_code(opts.pixel_format) ||
             size < size_t(bw) * size_t(bh) * bpp) {
             n.wrong++;
             arv_stream_push_buffer(stream, b);
@@ -258,7 +259,7 @@ int cmd_detect_live(const DetectOpts &o)
                 arv_camera_stop_acquisition(c, nullptr);
                 throw LinkError(id + ": frames arrive as " + std::to_string(bw) + " x " + std::to_string(bh) +
                                 ", not the " + std::to_string(w) + " x " + std::to_string(h) + " " +
-                                o.pixel_format + " asked for");
+                                opts.pixel_format + " asked for");
             }
             continue;
         }
@@ -270,11 +271,12 @@ int cmd_detect_live(const DetectOpts &o)
         // Mono10/12 hold their own depth; Mono16 is often 12 or 14-bit data: as for
         // 16-bit files, the bit length of the frame's largest pixel unless --bits
         // says
-        f.bits = uint8_t(bits == 16 && !o.s.bits ? significant_bits(reinterpret_cast<const uint16_t *>(data),
-                                                                    f.width, f.height, f.stride)
-                         : bits == 16            ? o.s.bits
-                                                 : bits);
-        std::string name = o.device + "#" + std::to_string(fid);
+        f.bits =
+            uint8_t(bits == 16 && !opts.s.bits ? significant_bits(reinterpret_cast<const uint16_t *>(data),
+                                                                  f.width, f.height, f.stride)
+                    : bits == 16               ? opts.s.bits
+                                               : bits);
+        std::string name = opts.device + "#" + std::to_string(fid);
         std::string shown;
         if (!fc.src.empty()) {
             std::lock_guard<std::mutex> lk(fc.m);
@@ -287,7 +289,7 @@ int cmd_detect_live(const DetectOpts &o)
             r.record["timestamp_ns"] = arv_buffer_get_timestamp(b);
             if (!shown.empty()) r.record["injected"] = shown;
             arv_stream_push_buffer(stream, b);
-            if (o.json_out)
+            if (opts.json_out)
                 std::cout << record_dump(r.record) << "\n";
             else
                 std::printf("%s: %zu spheres, threshold %u\n", printable(name).c_str(), r.fo.spheres.size(),
@@ -310,14 +312,14 @@ int cmd_detect_live(const DetectOpts &o)
     arv_stream_get_statistics(stream, &completed, &failures, &underruns);
     prog.done();
     std::fflush(stdout);
-    print_live_summary(o, ls, n, secs, failures, underruns);
+    print_live_summary(opts, ls, n, secs, failures, underruns);
     return rc;
 }
 
-int cmd_list_cameras(const CamerasOpts &o)
+int cmd_list_cameras(const CamerasOpts &opts)
 {
-    const bool json_out = o.json_out;
-    if (o.fake) arv_enable_interface("Fake");
+    const bool json_out = opts.json_out;
+    if (opts.fake) arv_enable_interface("Fake");
     arv_update_device_list();
     const unsigned n = arv_get_n_devices();
     auto str = [](const char *s) { return std::string(s ? s : ""); };

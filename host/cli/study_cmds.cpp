@@ -38,10 +38,11 @@ int print_summary(const json &summary, bool json_out, const std::string &what, c
 }
 } // namespace
 
-int cmd_accuracy(const AccuracyOpts &o)
+int cmd_accuracy(const AccuracyOpts &opts)
 {
-    std::filesystem::create_directories(o.out);
-    return print_summary(accuracy_study(o), o.json_out, "accuracy: CSV, PNG and accuracy.json", o.out);
+    std::filesystem::create_directories(opts.out);
+    return print_summary(accuracy_study(opts), opts.json_out, "accuracy: CSV, PNG and accuracy.json",
+                         opts.out);
 }
 
 int run_simulate(const SimulateCmd &c)
@@ -125,20 +126,20 @@ int cmd_workflow_demo(const WorkflowOpts &cmd)
     return 0;
 }
 
-int cmd_opencv_baseline(const BaselineOpts &o)
+int cmd_opencv_baseline(const BaselineOpts &opts)
 {
     cv::setNumThreads(1);
     CvBuffers w;
     int rc = 0;
-    for (const auto &path : o.images) {
+    for (const auto &path : opts.images) {
         const cv::Mat m = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
         if (m.empty()) {
             std::cerr << "ballcal: " << printable(path) << ": OpenCV cannot read the image\n";
             rc = 3;
             continue;
         }
-        const auto el = opencv_ellipses(m, o.fast, w);
-        if (o.json_out) {
+        const auto el = opencv_ellipses(m, opts.fast, w);
+        if (opts.json_out) {
             nlohmann::json j = {{"image", path},
                                 {"width", m.cols},
                                 {"height", m.rows},
@@ -160,18 +161,18 @@ int cmd_opencv_baseline(const BaselineOpts &o)
     return rc;
 }
 
-int cmd_bench(const BenchOpts &o)
+int cmd_bench(const BenchOpts &opts)
 {
     cv::setNumThreads(1);
     auto ws = std::make_unique<bc_workspace>();
     double t_core = 0, t_cv = 0, t_cvf = 0;
     ErrorStats all_core, all_cv;
     int frames = 0, spheres = 0;
-    FILE *tab = o.json_out ? stderr : stdout; // with --json, stdout is the JSON line alone
+    FILE *tab = opts.json_out ? stderr : stdout; // with --json, stdout is the JSON line alone
     std::fprintf(tab, "%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio",
                  "OpenCV*", "ratio*", "ballcal rms", "OpenCV rms");
-    for (size_t i = 0; i < o.frames.size(); i++) {
-        const BenchRow row = bench_frame(o, i, *ws);
+    for (size_t i = 0; i < opts.frames.size(); i++) {
+        const BenchRow row = bench_frame(opts, i, *ws);
         const double mc = row.core_ms, mv = row.cv_ms, mf = row.cv_fast_ms;
         t_core += mc;
         t_cv += mv;
@@ -188,7 +189,7 @@ int cmd_bench(const BenchOpts &o)
             std::snprintf(buf, sizeof buf, "%.4f", row.cv_err.rms(0));
             rv = buf;
         }
-        std::string name = o.frames[i];
+        std::string name = opts.frames[i];
         if (name.size() > 30) name = "..." + name.substr(name.size() - 27);
         std::fprintf(tab, "%-30s %7.3fms %7.3fms %6.1fx %7.3fms %6.1fx %11s %11s\n", name.c_str(), mc, mv,
                      mv / mc, mf, mf / mc, rc.c_str(), rv.c_str());
@@ -205,7 +206,7 @@ int cmd_bench(const BenchOpts &o)
                      "centres rms "
                      "%.4f px (worst %.4f, n=%d)\n",
                      all_core.rms(), all_core.worst, all_core.n, all_cv.rms(0), all_cv.worst, all_cv.n);
-    if (o.json_out)
+    if (opts.json_out)
         std::cout << nlohmann::json({{"frames", frames},
                                      {"ballcal_ms", t_core / frames},
                                      {"opencv_ms", t_cv / frames},
@@ -277,36 +278,36 @@ int cmd_rig_simulate(const RigSimOpts &cmd)
     return 0;
 }
 
-int cmd_wand_simulate(const WandSimOpts &o)
+int cmd_wand_simulate(const WandSimOpts &opts)
 {
-    const json j = simulate_wand(o.spec, o.out, !o.json_out);
-    if (o.json_out)
+    const json j = simulate_wand(opts.spec, opts.out, !opts.json_out);
+    if (opts.json_out)
         std::cout << j.dump() << "\n";
     else
         std::printf(
             "wand-simulate: %d cameras %.0f deg apart, %d frames (+%d held out) of a %.0f mm bar with "
             "balls of %.1f and %.1f mm in %s (wand.json, truth.json)\n",
-            o.spec.rig.cameras, o.spec.rig.sep_deg, o.spec.frames, o.spec.heldout, o.spec.length_mm,
-            o.spec.radius_a_mm, o.spec.radius_b_mm, o.out.c_str());
+            opts.spec.rig.cameras, opts.spec.rig.sep_deg, opts.spec.frames, opts.spec.heldout,
+            opts.spec.length_mm, opts.spec.radius_a_mm, opts.spec.radius_b_mm, opts.out.c_str());
     return 0;
 }
 
-int cmd_wand_study(const WandSimOpts &o)
+int cmd_wand_study(const WandSimOpts &opts)
 {
-    const WandMc r = wand_monte_carlo(o.spec, o.trials, !o.json_out);
+    const WandMc r = wand_monte_carlo(opts.spec, opts.trials, !opts.json_out);
     json rows = json::array();
     for (const auto &x : r.rows)
         rows.push_back(
             {{"param", x.param}, {"predicted_sigma", x.predicted}, {"observed_sigma", x.observed}});
-    if (o.json_out) {
+    if (opts.json_out) {
         std::cout << json({{"trials", r.trials}, {"failed", r.failed}, {"rows", rows}}).dump() << "\n";
         return 0;
     }
     std::printf(
         "calibrate-wand monte carlo: %d noise draws of a %d-camera session (%d frames, %dx%d, f %.0f, "
         "k1 %.2f, %.1f DN noise), no f given\n  %-12s %12s %12s %7s\n",
-        r.trials, o.spec.rig.cameras, o.spec.frames, o.spec.rig.width, o.spec.rig.height, o.spec.rig.f,
-        o.spec.rig.k1, o.spec.rig.noise_dn, "param", "predicted", "observed", "ratio");
+        r.trials, opts.spec.rig.cameras, opts.spec.frames, opts.spec.rig.width, opts.spec.rig.height,
+        opts.spec.rig.f, opts.spec.rig.k1, opts.spec.rig.noise_dn, "param", "predicted", "observed", "ratio");
     for (const auto &x : r.rows)
         std::printf("  %-12s %12.4g %12.4g %7.3f\n", x.param.c_str(), x.predicted, x.observed,
                     x.predicted / x.observed);

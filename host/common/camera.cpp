@@ -460,9 +460,12 @@ void save_stereo_yaml(const std::string &path, const std::string &name1, const C
 {
     cv::Mat R;
     cv::Rodrigues(cv::Mat(cv::Vec3d(rvec[0], rvec[1], rvec[2])), R);
-    auto K = [](const Camera &c) { return cv::Mat(cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1)); };
-    auto D = [](const Camera &c) {
-        return cv::Mat(cv::Matx<double, 1, 5>(c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]));
+    auto K = [](const Camera &cam) {
+        return cv::Mat(cv::Matx33d(cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1));
+    };
+    auto D = [](const Camera &cam) {
+        return cv::Mat(
+            cv::Matx<double, 1, 5>(cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]));
     };
     cv::FileStorage fs(path, cv::FileStorage::WRITE);
     if (!fs.isOpened()) throw std::runtime_error(path + ": cannot write the stereo file");
@@ -479,14 +482,14 @@ void save_pose_yaml(const std::string &path, const Pose &p)
        << cv::Mat(cv::Vec3d(p.tvec[0], p.tvec[1], p.tvec[2]));
 }
 
-void save_camera_yaml(const std::string &path, const Camera &c)
+void save_camera_yaml(const std::string &path, const Camera &cam)
 {
     cv::FileStorage fs(path, cv::FileStorage::WRITE);
     if (!fs.isOpened()) input_error(path, "cannot create camera file");
-    if (c.width > 0 && c.height > 0)
-        fs << "image_width" << c.width << "image_height" << c.height; // 0: unknown
-    cv::Mat K = (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
-    cv::Mat D = (cv::Mat_<double>(1, 5) << c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]);
+    if (cam.width > 0 && cam.height > 0)
+        fs << "image_width" << cam.width << "image_height" << cam.height; // 0: unknown
+    cv::Mat K = (cv::Mat_<double>(3, 3) << cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1);
+    cv::Mat D = (cv::Mat_<double>(1, 5) << cam.dist[0], cam.dist[1], cam.dist[2], cam.dist[3], cam.dist[4]);
     fs << "camera_matrix" << K << "distortion_coefficients" << D;
 }
 

@@ -41,7 +41,7 @@ void save_stereo_yaml(const std::string &path, const std::string &name1, const C
 // Writes a pose as FileStorage YAML (rvec, tvec: 3 x 1), which load_pose_file reads.
 void save_pose_yaml(const std::string &path, const Pose &p);
 
-void save_camera_yaml(const std::string &path, const Camera &c);
+void save_camera_yaml(const std::string &path, const Camera &cam);
 
 struct Poly {
     double u0 = 0, v0 = 0;
@@ -66,12 +66,12 @@ struct Params {
 // PARAMS.json reader: throws std::runtime_error naming the file and field.
 Params parse_params_json(const std::string &text, const std::string &name);
 Params load_params_json(const std::string &path);
-nlohmann::json params_to_json(const Params &p);
+nlohmann::json params_to_json(const Params &params);
 
 // The one conversion to the board's fixed-point form; throws on values out
 // of the Q ranges. from_fixed is its inverse (to within Q resolution).
-bc_params to_fixed(const Params &p, const std::string &name = "params");
+bc_params to_fixed(const Params &params, const std::string &name = "params");
 Params from_fixed(const bc_params &b);
-bc_camera camera_to_fixed(const Camera &c);
+bc_camera camera_to_fixed(const Camera &cam);
 
 } // namespace ballcal

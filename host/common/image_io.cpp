@@ -114,47 +114,48 @@ PgmHeader pgm_header(const uint8_t *p, size_t n, const std::string &name)
     return h;
 }
 
-void pgm_truncated(const PgmHeader &h, size_t have, const std::string &name)
+void pgm_truncated(const PgmHeader &header, size_t have, const std::string &name)
 {
-    if (have < h.need)
-        bad(name, "PGM raster truncated: " + std::to_string(have) + " bytes, need " + std::to_string(h.need));
+    if (have < header.need)
+        bad(name,
+            "PGM raster truncated: " + std::to_string(have) + " bytes, need " + std::to_string(header.need));
 }
 
 // A sample above the header's maxval: the file is not what its header says (16-bit data under an 8-bit
 // maxval, a maxval that does not match the camera's depth), so its depth and thresholds would be wrong.
-[[noreturn]] void pgm_above_maxval(const PgmHeader &h, size_t k, uint32_t v, const std::string &name)
+[[noreturn]] void pgm_above_maxval(const PgmHeader &header, size_t k, uint32_t v, const std::string &name)
 {
-    bad(name, "pixel (" + std::to_string(k % h.width) + ", " + std::to_string(k / h.width) + ") is " +
-                  std::to_string(v) + ", above the PGM's maxval " + std::to_string(h.maxval) +
+    bad(name, "pixel (" + std::to_string(k % header.width) + ", " + std::to_string(k / header.width) +
+                  ") is " + std::to_string(v) + ", above the PGM's maxval " + std::to_string(header.maxval) +
                   " (a sample must not exceed maxval: check the writer's maxval or bit depth)");
 }
 
 // An 8-bit raster against a maxval below 255.
-void pgm_check8(const PgmHeader &h, const uint8_t *px, const std::string &name)
+void pgm_check8(const PgmHeader &header, const uint8_t *px, const std::string &name)
 {
-    if (h.maxval >= 255) return;
-    for (size_t k = 0; k < h.need; k++)
-        if (px[k] > h.maxval) pgm_above_maxval(h, k, px[k], name);
+    if (header.maxval >= 255) return;
+    for (size_t k = 0; k < header.need; k++)
+        if (px[k] > header.maxval) pgm_above_maxval(header, k, px[k], name);
 }
 
 // The raster at src (h.need bytes) into img: 8-bit copied, 16-bit from big-endian; a sample above maxval
 // is refused by name.
-void pgm_raster(const PgmHeader &h, const uint8_t *src, Image &img, const std::string &name)
+void pgm_raster(const PgmHeader &header, const uint8_t *src, Image &img, const std::string &name)
 {
-    if (h.bpp == 1) pgm_check8(h, src, name);
-    img.width = h.width;
-    img.height = h.height;
-    img.bits = h.bits;
-    img.data.resize(h.need);
-    if (h.bpp == 1) {
-        std::memcpy(img.data.data(), src, h.need);
+    if (header.bpp == 1) pgm_check8(header, src, name);
+    img.width = header.width;
+    img.height = header.height;
+    img.bits = header.bits;
+    img.data.resize(header.need);
+    if (header.bpp == 1) {
+        std::memcpy(img.data.data(), src, header.need);
         return;
     }
     auto *dst = reinterpret_cast<uint16_t *>(img.data.data()); // vector storage is aligned for it
-    const uint16_t mv = uint16_t(h.maxval);
-    for (size_t k = 0, m = size_t(h.width) * h.height; k < m; k++) {
+    const uint16_t mv = uint16_t(header.maxval);
+    for (size_t k = 0, m = size_t(header.width) * header.height; k < m; k++) {
         const uint16_t v = uint16_t((src[2 * k] << 8) | src[2 * k + 1]); // PGM is big-endian
-        if (v > mv) pgm_above_maxval(h, k, v, name);
+        if (v > mv) pgm_above_maxval(header, k, v, name);
         dst[k] = v;
     }
 }

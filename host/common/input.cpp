@@ -302,21 +302,21 @@ double json_number(const nlohmann::json &o, const char *k, const std::string &na
     return v;
 }
 
-void CsvTable::error(const CsvRow &r, const std::string &what) const
+void CsvTable::error(const CsvRow &row, const std::string &what) const
 {
-    input_error(name, "line " + std::to_string(r.line) + ": " + what);
+    input_error(name, "line " + std::to_string(row.line) + ": " + what);
 }
 
-double CsvTable::number(const CsvRow &r, size_t k, double lo, double hi) const
+double CsvTable::number(const CsvRow &row, size_t k, double lo, double hi) const
 {
-    const std::string &c = r.cells.at(k);
+    const std::string &c = row.cells.at(k);
     const std::string col = k < header.size() ? header[k] : "field " + std::to_string(k + 1);
     char *end = nullptr;
     const double v = std::strtod(c.c_str(), &end);
-    if (c.empty() || end != c.c_str() + c.size()) error(r, col + " ('" + c + "') is not a number");
-    if (!std::isfinite(v)) error(r, col + " is not finite");
+    if (c.empty() || end != c.c_str() + c.size()) error(row, col + " ('" + c + "') is not a number");
+    if (!std::isfinite(v)) error(row, col + " is not finite");
     if (v < lo || v > hi)
-        error(r, col + " = " + c + " is outside " + std::to_string(lo) + ".." + std::to_string(hi));
+        error(row, col + " = " + c + " is outside " + std::to_string(lo) + ".." + std::to_string(hi));
     return v;
 }
 
@@ -402,6 +402,13 @@ CameraEntry parse_camera_entry(const nlohmann::json &c, const std::string &where
     check_camera_name(e.name, where);
     for (const std::string &t : taken)
         if (t == e.name) input_error(where, "the name '" + e.name + "' is used twice");
+    for (const char *k : {"width", "height"}) // pixels: whole numbers (1392.5 is not a sensor's width)
+        if (c.is_object() && c.contains(k) && c[k].is_number() &&
+            c[k].get<double>() != std::floor(c[k].get<double>())) {
+            char v[32];
+            std::snprintf(v, sizeof v, "%.10g", c[k].get<double>());
+            input_error(where, std::string(k) + " = " + v + " is not a whole number of pixels");
+        }
     e.width = int(json_number(c, "width", where, 16, 65535));
     e.height = int(json_number(c, "height", where, 16, 65535));
     e.f_guess = c.contains("f_guess") ? json_number(c, "f_guess", where, 10, 1e6) : 0;

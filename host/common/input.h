@@ -71,9 +71,9 @@ struct CsvTable {
     int header_line = 0;
     std::vector<CsvRow> rows;
     // "NAME: line L: what"
-    [[noreturn]] void error(const CsvRow &r, const std::string &what) const;
+    [[noreturn]] void error(const CsvRow &row, const std::string &what) const;
     // cell k of row r as a finite number within lo..hi
-    double number(const CsvRow &r, size_t k, double lo, double hi) const;
+    double number(const CsvRow &row, size_t k, double lo, double hi) const;
 };
 // Refuses an empty file and more than max_rows rows.
 CsvTable parse_csv(const std::string &text, const std::string &name, size_t max_rows = 100000);

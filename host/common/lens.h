@@ -85,27 +85,27 @@ template <class T> void undistort(const T *d, const T &k3, const T &xd, const T 
 }
 
 // On a Camera, doubles.
-inline void distort(const Camera &c, double x, double y, double &xd, double &yd)
+inline void distort(const Camera &cam, double x, double y, double &xd, double &yd)
 {
-    distort(c.dist.data(), c.dist[4], x, y, xd, yd);
+    distort(cam.dist.data(), cam.dist[4], x, y, xd, yd);
 }
 // The normalised undistorted coordinates of pixel (u, v).
-inline void unproject(const Camera &c, double u, double v, double &x, double &y)
+inline void unproject(const Camera &cam, double u, double v, double &x, double &y)
 {
-    const double xd = (u - c.cx) / c.fx, yd = (v - c.cy) / c.fy;
-    if (c.dist == std::array<double, 5>{}) {
+    const double xd = (u - cam.cx) / cam.fx, yd = (v - cam.cy) / cam.fy;
+    if (cam.dist == std::array<double, 5>{}) {
         x = xd;
         y = yd;
         return;
     }
-    undistort(c.dist.data(), c.dist[4], xd, yd, x, y);
+    undistort(cam.dist.data(), cam.dist[4], xd, yd, x, y);
 }
 // The pixel of normalised undistorted coordinates (x, y).
-inline std::array<double, 2> project(const Camera &c, double x, double y)
+inline std::array<double, 2> project(const Camera &cam, double x, double y)
 {
     double xd, yd;
-    distort(c, x, y, xd, yd);
-    return {c.fx * xd + c.cx, c.fy * yd + c.cy};
+    distort(cam, x, y, xd, yd);
+    return {cam.fx * xd + cam.cx, cam.fy * yd + cam.cy};
 }
 
 } // namespace ballcal::lens

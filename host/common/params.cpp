@@ -96,19 +96,19 @@ Camera parse_camera_json(const nlohmann::json &o, const std::string &name)
 }
 
 // "detect": {polarity, threshold, min_contrast, min_radius_px, max_radius_px}, into p
-void parse_detect_json(const nlohmann::json &o, const std::string &name, Params &p)
+void parse_detect_json(const nlohmann::json &o, const std::string &name, Params &params)
 {
     if (!o.is_object()) input_error(name, "detect must be an object");
     check_keys(o, {"polarity", "threshold", "min_contrast", "min_radius_px", "max_radius_px"}, name,
                "detect.");
     if (o.contains("polarity")) {
         if (!o["polarity"].is_string()) input_error(name, "detect.polarity must be a string");
-        p.polarity = o["polarity"];
+        params.polarity = o["polarity"];
     }
-    if (o.contains("threshold")) p.threshold = json_int(o, "threshold", "detect.", name);
-    if (o.contains("min_contrast")) p.min_contrast = json_int(o, "min_contrast", "detect.", name);
-    if (o.contains("min_radius_px")) p.min_radius_px = json_int(o, "min_radius_px", "detect.", name);
-    if (o.contains("max_radius_px")) p.max_radius_px = json_int(o, "max_radius_px", "detect.", name);
+    if (o.contains("threshold")) params.threshold = json_int(o, "threshold", "detect.", name);
+    if (o.contains("min_contrast")) params.min_contrast = json_int(o, "min_contrast", "detect.", name);
+    if (o.contains("min_radius_px")) params.min_radius_px = json_int(o, "min_radius_px", "detect.", name);
+    if (o.contains("max_radius_px")) params.max_radius_px = json_int(o, "max_radius_px", "detect.", name);
 }
 } // namespace
 
@@ -152,36 +152,39 @@ Params load_params_json(const std::string &path)
     return parse_params_json(read_input_file(path), path);
 }
 
-nlohmann::json params_to_json(const Params &p)
+nlohmann::json params_to_json(const Params &params)
 {
     nlohmann::json j;
     j["format"] = "ballcal-params";
-    j["version"] = p.version;
-    j["correction"] = p.correction;
-    if (p.poly) { j["poly"] = {{"principal", {p.poly->u0, p.poly->v0}}, {"a", p.poly->a}, {"b", p.poly->b}}; }
-    if (p.camera) {
-        const Camera &c = *p.camera;
+    j["version"] = params.version;
+    j["correction"] = params.correction;
+    if (params.poly) {
+        j["poly"] = {
+            {"principal", {params.poly->u0, params.poly->v0}}, {"a", params.poly->a}, {"b", params.poly->b}};
+    }
+    if (params.camera) {
+        const Camera &c = *params.camera;
         j["camera"] = {{"fx", c.fx},       {"fy", c.fy},         {"cx", c.cx},          {"cy", c.cy},
                        {"width", c.width}, {"height", c.height}, {"distortion", c.dist}};
     }
-    j["sphere_radius_mm"] = p.radius_mm;
-    j["detect"] = {{"polarity", p.polarity},
-                   {"threshold", p.threshold},
-                   {"min_contrast", p.min_contrast},
-                   {"min_radius_px", p.min_radius_px},
-                   {"max_radius_px", p.max_radius_px}};
+    j["sphere_radius_mm"] = params.radius_mm;
+    j["detect"] = {{"polarity", params.polarity},
+                   {"threshold", params.threshold},
+                   {"min_contrast", params.min_contrast},
+                   {"min_radius_px", params.min_radius_px},
+                   {"max_radius_px", params.max_radius_px}};
     return j;
 }
 
-bc_camera camera_to_fixed(const Camera &c)
+bc_camera camera_to_fixed(const Camera &cam)
 {
     bc_camera b{};
     const std::string n = "camera";
-    b.fx = q(c.fx, 16, n, "fx");
-    b.fy = q(c.fy, 16, n, "fy");
-    b.cx = q(c.cx, 16, n, "cx");
-    b.cy = q(c.cy, 16, n, "cy");
-    for (size_t i = 0; i < 5; i++) b.dist[i] = q(c.dist[i], 28, n, "distortion[" + std::to_string(i) + "]");
+    b.fx = q(cam.fx, 16, n, "fx");
+    b.fy = q(cam.fy, 16, n, "fy");
+    b.cx = q(cam.cx, 16, n, "cx");
+    b.cy = q(cam.cy, 16, n, "cy");
+    for (size_t i = 0; i < 5; i++) b.dist[i] = q(cam.dist[i], 28, n, "distortion[" + std::to_string(i) + "]");
     return b;
 }
 
@@ -189,56 +192,60 @@ bc_camera camera_to_fixed(const Camera &c)
 // a'[0..2] = a * 1024^2, a'[3..4] = a * 1024, a'[5] = a, all in Q16 px.
 static const double kPolyScale[6] = {1048576.0, 1048576.0, 1048576.0, 1024.0, 1024.0, 1.0};
 
-bc_params to_fixed(const Params &p, const std::string &name)
+bc_params to_fixed(const Params &params, const std::string &name)
 {
     bc_params b;
     bc_params_default(&b);
-    if (p.polarity == "auto")
+    if (params.polarity == "auto")
         b.det.polarity = BC_POL_AUTO;
-    else if (p.polarity == "bright")
+    else if (params.polarity == "bright")
         b.det.polarity = BC_POL_BRIGHT;
-    else if (p.polarity == "dark")
+    else if (params.polarity == "dark")
         b.det.polarity = BC_POL_DARK;
     else
         input_error(name, "detect.polarity must be auto, bright or dark");
-    if (p.threshold < 0 || p.threshold > 65535) input_error(name, "detect.threshold outside 0..65535");
-    if (p.min_contrast < 0 || p.min_contrast > 255) input_error(name, "detect.min_contrast outside 0..255");
-    if (p.min_radius_px < int(BC_MIN_RADIUS_PX) || p.max_radius_px > int(BC_MAX_RADIUS_PX) ||
-        p.min_radius_px > p.max_radius_px)
+    if (params.threshold < 0 || params.threshold > 65535)
+        input_error(name, "detect.threshold outside 0..65535");
+    if (params.min_contrast < 0 || params.min_contrast > 255)
+        input_error(name, "detect.min_contrast outside 0..255");
+    if (params.min_radius_px < int(BC_MIN_RADIUS_PX) || params.max_radius_px > int(BC_MAX_RADIUS_PX) ||
+        params.min_radius_px > params.max_radius_px)
         input_error(name, "detect radii must satisfy " + std::to_string(BC_MIN_RADIUS_PX) +
                               " <= min_radius_px <= max_radius_px <= " + std::to_string(BC_MAX_RADIUS_PX));
-    b.det.threshold = uint16_t(p.threshold);
-    b.det.min_contrast = uint16_t(p.min_contrast);
-    b.det.min_radius_px = uint16_t(p.min_radius_px);
-    b.det.max_radius_px = uint16_t(p.max_radius_px);
-    if (p.correction == "none")
+    b.det.threshold = uint16_t(params.threshold);
+    b.det.min_contrast = uint16_t(params.min_contrast);
+    b.det.min_radius_px = uint16_t(params.min_radius_px);
+    b.det.max_radius_px = uint16_t(params.max_radius_px);
+    if (params.correction == "none")
         b.correction = BC_CORR_NONE;
-    else if (p.correction == "poly")
+    else if (params.correction == "poly")
         b.correction = BC_CORR_POLY;
-    else if (p.correction == "exact")
+    else if (params.correction == "exact")
         b.correction = BC_CORR_EXACT;
     else
         input_error(name, "correction must be none, poly or exact");
-    if (p.camera) {
-        if (p.camera->fx < 16 || p.camera->fy < 16 || p.camera->fx > 32767 || p.camera->fy > 32767)
+    if (params.camera) {
+        if (params.camera->fx < 16 || params.camera->fy < 16 || params.camera->fx > 32767 ||
+            params.camera->fy > 32767)
             input_error(name, "camera focal length outside 16..32767 px");
         for (size_t i = 0; i < 5; i++)
-            if (!(std::fabs(p.camera->dist[i]) < 8))
+            if (!(std::fabs(params.camera->dist[i]) < 8))
                 input_error(name, "camera.distortion[" + std::to_string(i) + "] outside +-8");
-        b.cam = camera_to_fixed(*p.camera);
+        b.cam = camera_to_fixed(*params.camera);
         b.has_camera = 1;
     }
-    if (p.poly) {
-        b.poly.u0 = q(p.poly->u0, 16, name, "poly.principal[0]");
-        b.poly.v0 = q(p.poly->v0, 16, name, "poly.principal[1]");
+    if (params.poly) {
+        b.poly.u0 = q(params.poly->u0, 16, name, "poly.principal[0]");
+        b.poly.v0 = q(params.poly->v0, 16, name, "poly.principal[1]");
         for (size_t i = 0; i < 6; i++) {
-            b.poly.a[i] = q(p.poly->a[i] * kPolyScale[i], 16, name, "poly.a[" + std::to_string(i) + "]");
-            b.poly.b[i] = q(p.poly->b[i] * kPolyScale[i], 16, name, "poly.b[" + std::to_string(i) + "]");
+            b.poly.a[i] = q(params.poly->a[i] * kPolyScale[i], 16, name, "poly.a[" + std::to_string(i) + "]");
+            b.poly.b[i] = q(params.poly->b[i] * kPolyScale[i], 16, name, "poly.b[" + std::to_string(i) + "]");
         }
         b.has_poly = 1;
     }
-    if (!(p.radius_mm >= 0) || p.radius_mm > 30000) input_error(name, "sphere_radius_mm outside 0..30000");
-    b.radius_mm = q(p.radius_mm, 16, name, "sphere_radius_mm");
+    if (!(params.radius_mm >= 0) || params.radius_mm > 30000)
+        input_error(name, "sphere_radius_mm outside 0..30000");
+    b.radius_mm = q(params.radius_mm, 16, name, "sphere_radius_mm");
     if (b.correction == BC_CORR_POLY && !b.has_poly)
         input_error(name, "correction is poly but there is no poly block");
     if (b.correction == BC_CORR_EXACT && !b.has_camera)

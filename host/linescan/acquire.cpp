@@ -70,30 +70,30 @@ void fake_fill(void *arv_buffer, const FakeSource &src)
 namespace
 {
 
-void validate(const AcquireOptions &o)
+void validate(const AcquireOptions &opts)
 {
-    if (o.device.empty()) throw std::runtime_error("acquire: --device is required");
-    if (o.lines < 1 || o.lines > 65535) throw std::runtime_error("acquire: --lines must be 1..65535");
-    if (o.pixel_format != "Mono8" && o.pixel_format != "Mono16")
+    if (opts.device.empty()) throw std::runtime_error("acquire: --device is required");
+    if (opts.lines < 1 || opts.lines > 65535) throw std::runtime_error("acquire: --lines must be 1..65535");
+    if (opts.pixel_format != "Mono8" && opts.pixel_format != "Mono16")
         throw std::runtime_error("acquire: --pixel-format must be Mono8 or Mono16");
-    if (o.timeout_ms < 1) throw std::runtime_error("acquire: --timeout-ms must be positive");
-    if (!o.inject.empty() && !is_fake_id(o.device))
+    if (opts.timeout_ms < 1) throw std::runtime_error("acquire: --timeout-ms must be positive");
+    if (!opts.inject.empty() && !is_fake_id(opts.device))
         throw std::runtime_error("acquire: --inject is for Aravis fake cameras only (device Fake_1), not " +
-                                 o.device);
+                                 opts.device);
 }
 
 // Opens the camera (a missing one is a LinkError listing the cameras seen) and, with --inject, makes the
 // in-process fake camera show src.
-GPtr<ArvCamera> open_camera(const AcquireOptions &o, FakeSource &src, Acquired &a)
+GPtr<ArvCamera> open_camera(const AcquireOptions &opts, FakeSource &src, Acquired &a)
 {
-    GPtr<ArvCamera> cam = arv::open_camera(o.device, a.protocol);
+    GPtr<ArvCamera> cam = arv::open_camera(opts.device, a.protocol);
     ArvCamera *c = cam.get();
-    a.device = o.device;
-    if (!o.inject.empty()) {
+    a.device = opts.device;
+    if (!opts.inject.empty()) {
         ArvDevice *dev = arv_camera_get_device(c);
         if (!ARV_IS_FAKE_DEVICE(dev))
             throw std::runtime_error("acquire: --inject needs the in-process fake camera");
-        src.x_offset = o.x_offset;
+        src.x_offset = opts.x_offset;
         arv_fake_camera_set_fill_pattern(arv_fake_device_get_fake_camera(ARV_FAKE_DEVICE(dev)), fill_cb,
                                          &src);
     }
@@ -103,69 +103,70 @@ GPtr<ArvCamera> open_camera(const AcquireOptions &o, FakeSource &src, Acquired &
 
 // The region (W x N lines from x_offset), pixel format, exposure, line rate and trigger, each checked or
 // read back; returns the width set.
-gint configure(ArvCamera *c, const AcquireOptions &o, Acquired &a)
+gint configure(ArvCamera *c, const AcquireOptions &opts, Acquired &a)
 {
     GError *e = nullptr;
     // the region: W x N lines
     gint sw = 0, sh = 0;
     arv_camera_get_sensor_size(c, &sw, &sh, &e);
-    check(e, o.device, "reading the sensor size");
-    const gint w = o.width > 0 ? o.width : sw - o.x_offset;
-    if (w < 16 || o.x_offset < 0 || o.x_offset + w > sw)
-        throw std::runtime_error("acquire: the region " + std::to_string(o.x_offset) + "+" +
+    check(e, opts.device, "reading the sensor size");
+    const gint w = opts.width > 0 ? opts.width : sw - opts.x_offset;
+    if (w < 16 || opts.x_offset < 0 || opts.x_offset + w > sw)
+        throw std::runtime_error("acquire: the region " + std::to_string(opts.x_offset) + "+" +
                                  std::to_string(w) + " does not fit the sensor's " + std::to_string(sw) +
                                  " px");
-    arv_camera_set_pixel_format_from_string(c, o.pixel_format.c_str(), &e);
-    check(e, o.device, "setting PixelFormat " + o.pixel_format);
-    arv_camera_set_region(c, o.x_offset, 0, w, o.lines, &e);
-    check(e, o.device, "setting the region to " + std::to_string(w) + " x " + std::to_string(o.lines));
+    arv_camera_set_pixel_format_from_string(c, opts.pixel_format.c_str(), &e);
+    check(e, opts.device, "setting PixelFormat " + opts.pixel_format);
+    arv_camera_set_region(c, opts.x_offset, 0, w, opts.lines, &e);
+    check(e, opts.device, "setting the region to " + std::to_string(w) + " x " + std::to_string(opts.lines));
     gint rx, ry, rw, rh;
     arv_camera_get_region(c, &rx, &ry, &rw, &rh, &e);
-    check(e, o.device, "reading the region back");
-    if (rw != w || rh != o.lines)
-        throw LinkError(o.device + ": the camera set the region to " + std::to_string(rw) + " x " +
+    check(e, opts.device, "reading the region back");
+    if (rw != w || rh != opts.lines)
+        throw LinkError(opts.device + ": the camera set the region to " + std::to_string(rw) + " x " +
                         std::to_string(rh) + " instead of " + std::to_string(w) + " x " +
-                        std::to_string(o.lines));
-    if (o.exposure_us > 0) {
-        arv_camera_set_exposure_time(c, o.exposure_us, &e);
-        check(e, o.device, "setting the exposure to " + std::to_string(o.exposure_us) + " us");
+                        std::to_string(opts.lines));
+    if (opts.exposure_us > 0) {
+        arv_camera_set_exposure_time(c, opts.exposure_us, &e);
+        check(e, opts.device, "setting the exposure to " + std::to_string(opts.exposure_us) + " us");
     }
-    if (o.line_rate_hz > 0) {
+    if (opts.line_rate_hz > 0) {
         if (arv_camera_is_feature_available(c, "AcquisitionLineRate", nullptr)) {
-            arv_camera_set_float(c, "AcquisitionLineRate", o.line_rate_hz, &e);
-            check(e, o.device, "setting AcquisitionLineRate");
+            arv_camera_set_float(c, "AcquisitionLineRate", opts.line_rate_hz, &e);
+            check(e, opts.device, "setting AcquisitionLineRate");
             a.line_rate_feature = "AcquisitionLineRate";
         } else {
             // an area-mode camera (the fake): one frame of N lines per 1/(line rate / N)
-            arv_camera_set_frame_rate(c, o.line_rate_hz / o.lines, &e);
-            check(e, o.device, "setting the frame rate for " + std::to_string(o.line_rate_hz) + " lines/s");
+            arv_camera_set_frame_rate(c, opts.line_rate_hz / opts.lines, &e);
+            check(e, opts.device,
+                  "setting the frame rate for " + std::to_string(opts.line_rate_hz) + " lines/s");
             a.line_rate_feature = "AcquisitionFrameRate";
         }
     }
-    if (o.trigger == "none")
+    if (opts.trigger == "none")
         arv_camera_clear_triggers(c, &e);
-    else if (o.trigger == "software")
+    else if (opts.trigger == "software")
         arv_camera_set_trigger(c, "Software", &e);
     else
-        arv_camera_set_trigger(c, o.trigger.c_str(), &e);
-    check(e, o.device, "setting the trigger (" + o.trigger + ")");
+        arv_camera_set_trigger(c, opts.trigger.c_str(), &e);
+    check(e, opts.device, "setting the trigger (" + opts.trigger + ")");
     a.exposure_us =
         arv_camera_is_exposure_time_available(c, nullptr) ? arv_camera_get_exposure_time(c, nullptr) : 0;
     a.frame_rate_hz =
         arv_camera_is_frame_rate_available(c, nullptr) ? arv_camera_get_frame_rate(c, nullptr) : 0;
     a.line_rate_hz = a.line_rate_feature == "AcquisitionLineRate"
                          ? arv_camera_get_float(c, "AcquisitionLineRate", nullptr)
-                         : a.frame_rate_hz * o.lines;
-    a.pixel_format = o.pixel_format;
+                         : a.frame_rate_hz * opts.lines;
+    a.pixel_format = opts.pixel_format;
 
     return w;
 }
 
 // The first complete image buffer after the start (incomplete ones are counted and requeued), or a
 // LinkError after timeout_ms.
-ArvBuffer *first_frame(ArvCamera *c, ArvStream *stream, const AcquireOptions &o, Acquired &a)
+ArvBuffer *first_frame(ArvCamera *c, ArvStream *stream, const AcquireOptions &opts, Acquired &a)
 {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(o.timeout_ms);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(opts.timeout_ms);
     ArvBuffer *got = nullptr;
     while (!got) {
         const auto left = std::chrono::duration_cast<std::chrono::microseconds>(
@@ -184,7 +185,8 @@ ArvBuffer *first_frame(ArvCamera *c, ArvStream *stream, const AcquireOptions &o,
     if (!got) {
         arv_camera_stop_acquisition(c, nullptr);
         throw LinkError(
-            o.device + ": no frame within " + std::to_string(o.timeout_ms) + " ms (trigger " + o.trigger +
+            opts.device + ": no frame within " + std::to_string(opts.timeout_ms) + " ms (trigger " +
+            opts.trigger +
             (a.incomplete ? ", " + std::to_string(a.incomplete) + " incomplete buffers" : std::string()) +
             "; check the trigger source, the cable and the line rate)");
     }
@@ -193,57 +195,57 @@ ArvBuffer *first_frame(ArvCamera *c, ArvStream *stream, const AcquireOptions &o,
 
 } // namespace
 
-Acquired acquire_linescan(const AcquireOptions &o)
+Acquired acquire_linescan(const AcquireOptions &opts)
 {
-    validate(o);
+    validate(opts);
     FakeSource src;
-    if (!o.inject.empty()) src.image = load_image(o.inject);
-    if (is_fake_id(o.device)) arv_enable_interface("Fake");
+    if (!opts.inject.empty()) src.image = load_image(opts.inject);
+    if (is_fake_id(opts.device)) arv_enable_interface("Fake");
 
     Acquired a;
-    GPtr<ArvCamera> cam = open_camera(o, src, a);
+    GPtr<ArvCamera> cam = open_camera(opts, src, a);
     ArvCamera *c = cam.get();
-    const gint w = configure(c, o, a);
+    const gint w = configure(c, opts, a);
     GError *e = nullptr;
     // the stream: packet sockets need CAP_NET_RAW, the plain socket path works everywhere
     if (arv_camera_is_gv_device(c))
         arv_camera_gv_set_stream_options(c, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
     const guint payload = arv_camera_get_payload(c, &e);
-    check(e, o.device, "reading the payload size");
+    check(e, opts.device, "reading the payload size");
     GPtr<ArvStream> stream(arv_camera_create_stream(c, nullptr, nullptr, &e));
-    check(e, o.device, "creating the stream");
-    if (!stream) throw LinkError(o.device + ": cannot create a stream");
+    check(e, opts.device, "creating the stream");
+    if (!stream) throw LinkError(opts.device + ": cannot create a stream");
     src.capacity = payload; // before the first frame: the fake fills only after the start below
     for (int i = 0; i < 4; i++) arv_stream_push_buffer(stream.get(), arv_buffer_new(payload, nullptr));
     arv_camera_set_acquisition_mode(c, ARV_ACQUISITION_MODE_CONTINUOUS, &e);
-    check(e, o.device, "setting continuous acquisition");
+    check(e, opts.device, "setting continuous acquisition");
     arv_camera_start_acquisition(c, &e);
-    check(e, o.device, "starting the acquisition");
-    if (o.trigger == "software") {
+    check(e, opts.device, "starting the acquisition");
+    if (opts.trigger == "software") {
         arv_camera_software_trigger(c, &e);
-        check(e, o.device, "sending a software trigger");
+        check(e, opts.device, "sending a software trigger");
     }
-    ArvBuffer *got = first_frame(c, stream.get(), o, a);
+    ArvBuffer *got = first_frame(c, stream.get(), opts, a);
     const gint bw = arv_buffer_get_image_width(got), bh = arv_buffer_get_image_height(got);
     const ArvPixelFormat pf = arv_buffer_get_image_pixel_format(got);
     size_t size = 0;
     const uint8_t *data = image_bytes(got, &size, payload);
     const size_t bpp = pf == ARV_PIXEL_FORMAT_MONO_16 ? 2 : 1;
-    const bool ok = bw == w && bh == o.lines &&
+    const bool ok = bw == w && bh == opts.lines &&
                     (pf == ARV_PIXEL_FORMAT_MONO_8 || pf == ARV_PIXEL_FORMAT_MONO_16) &&
                     size >= size_t(bw) * size_t(bh) * bpp && data;
     if (!ok) {
         arv_stream_push_buffer(stream.get(), got);
         arv_camera_stop_acquisition(c, nullptr);
-        throw LinkError(o.device + ": the frame is " + std::to_string(bw) + " x " + std::to_string(bh) +
+        throw LinkError(opts.device + ": the frame is " + std::to_string(bw) + " x " + std::to_string(bh) +
                         " in pixel format 0x" +
                         [&] {
                             char s[16];
                             std::snprintf(s, sizeof s, "%08x", unsigned(pf));
                             return std::string(s);
                         }() +
-                        ", not the " + std::to_string(w) + " x " + std::to_string(o.lines) + " " +
-                        o.pixel_format + " asked for");
+                        ", not the " + std::to_string(w) + " x " + std::to_string(opts.lines) + " " +
+                        opts.pixel_format + " asked for");
     }
     a.image.width = uint32_t(bw);
     a.image.height = uint32_t(bh);
@@ -251,7 +253,7 @@ Acquired acquire_linescan(const AcquireOptions &o)
     a.image.data.assign(data, data + size_t(bw) * size_t(bh) * bpp);
     arv_stream_push_buffer(stream.get(), got);
     arv_camera_stop_acquisition(c, &e);
-    check(e, o.device, "stopping the acquisition");
+    check(e, opts.device, "stopping the acquisition");
     return a;
 }
 

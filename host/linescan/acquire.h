@@ -34,7 +34,7 @@ struct Acquired {
 // Grabs one W x N frame. Throws LinkError (exit 5) when the camera is missing,
 // refuses a setting, or sends no frame within the timeout; std::runtime_error
 // for bad options.
-Acquired acquire_linescan(const AcquireOptions &o);
+Acquired acquire_linescan(const AcquireOptions &opts);
 
 // Fills an Aravis buffer of a fake camera from an image (the fill-pattern
 // callback's work; exposed for the GigE Vision fake in the tests).

@@ -209,24 +209,24 @@ double undistort_x(double u, double f, double u0, const double *d, const double 
 
 } // namespace
 
-CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o)
+CalibReport calibrate_linescan(const FrameSet &frame_set, const CalibOptions &opts)
 {
-    Progress pr("linescan: stripes of frame", fs.frames.size(), o.progress);
+    Progress pr("linescan: stripes of frame", frame_set.frames.size(), opts.progress);
     std::vector<FrameObs> fo;
     int width = 0;
     Image loaded;
-    for (size_t fi = 0; fi < fs.frames.size(); fi++) {
-        const ScanFrame &fr = fs.frames[fi];
-        const Image &img = read_image(o.images, fr.image, loaded);
+    for (size_t fi = 0; fi < frame_set.frames.size(); fi++) {
+        const ScanFrame &fr = frame_set.frames[fi];
+        const Image &img = read_image(opts.images, fr.image, loaded);
         if (width && int(img.width) != width)
             input_error(fr.image, "is " + std::to_string(img.width) + " px wide, the other frames " +
                                       std::to_string(width));
         width = int(img.width);
-        fo.push_back({find_stripes(img, fs.pattern.stripes.size(), fr.image)});
+        fo.push_back({find_stripes(img, frame_set.pattern.stripes.size(), fr.image)});
         pr.update(fi + 1);
     }
     pr.done();
-    return calibrate_linescan_obs(fs, fo, width, o);
+    return calibrate_linescan_obs(frame_set, fo, width, opts);
 }
 
 namespace
@@ -234,25 +234,25 @@ namespace
 
 // Every stripe crossing of every frame as a world point (the features, exact or Wang 2014's) with its
 // image u and precision; the mean scan tilt and per-stripe precision go to the report.
-std::vector<Obs3> crossings(const FrameSet &fs, const std::vector<FrameObs> &fo, const std::string &features,
-                            CalibReport &rep)
+std::vector<Obs3> crossings(const FrameSet &frame_set, const std::vector<FrameObs> &fo,
+                            const std::string &features, CalibReport &rep)
 {
-    const Pattern &pat = fs.pattern;
+    const Pattern &pat = frame_set.pattern;
     std::vector<Obs3> obs;
     std::vector<double> sig(pat.stripes.size(), 0.0);
     double tilt = 0;
-    for (size_t fi = 0; fi < fs.frames.size(); fi++) {
-        const ScanFrame &fr = fs.frames[fi];
+    for (size_t fi = 0; fi < frame_set.frames.size(); fi++) {
+        const ScanFrame &fr = frame_set.frames[fi];
         const std::vector<StripeObs> &st = fo[fi].stripes;
         if (st.size() != pat.stripes.size())
             input_error(fr.image, "sees " + std::to_string(st.size()) + " stripes, the pattern has " +
                                       std::to_string(pat.stripes.size()));
         const ScanLine sl = features == "exact" ? exact_features(pat, st) : paper_features(pat, st);
-        tilt += std::atan(sl.b) * 180 / M_PI / double(fs.frames.size());
+        tilt += std::atan(sl.b) * 180 / M_PI / double(frame_set.frames.size());
         for (size_t i = 0; i < st.size(); i++) {
             obs.push_back({fi, i, st[i].center, sl.xy[i][0] + fr.stage_mm[0], sl.xy[i][1] + fr.stage_mm[1],
                            fr.stage_mm[2], st[i].sigma});
-            sig[i] += st[i].sigma / double(fs.frames.size());
+            sig[i] += st[i].sigma / double(frame_set.frames.size());
             obs.back().sigma = st[i].precision;
         }
     }
@@ -497,15 +497,15 @@ void covariance(Refinement &rf, const std::vector<Obs3> &obs, double s2, int wid
 // Minimum data (docs/linescan.md, "What it refuses"): the virtual target needs the pattern at two or more
 // depths. Every crossing lies in the view plane; if they also lie on one line of it (the stage moved only
 // within the pattern's plane), the line camera's f and pose are not determined.
-void check_geometry(const FrameSet &fs, const std::vector<Obs3> &obs)
+void check_geometry(const FrameSet &frame_set, const std::vector<Obs3> &obs)
 {
     std::vector<std::array<double, 3>> pos;
     for (const auto &q : obs) {
-        const auto &sp = fs.frames[q.frame].stage_mm;
+        const auto &sp = frame_set.frames[q.frame].stage_mm;
         if (std::find(pos.begin(), pos.end(), sp) == pos.end()) pos.push_back(sp);
     }
     if (pos.size() < 2)
-        throw std::runtime_error(fs.path + ": every frame is at one stage position (" +
+        throw std::runtime_error(frame_set.path + ": every frame is at one stage position (" +
                                  std::to_string(pos[0][0]) + ", " + std::to_string(pos[0][1]) + ", " +
                                  std::to_string(pos[0][2]) +
                                  " mm): the virtual target needs the pattern at 2 or more depths; add frames "
@@ -520,7 +520,8 @@ void check_geometry(const FrameSet &fs, const std::vector<Obs3> &obs)
     const double off_line_mm = sv(1) / std::sqrt(double(obs.size()));
     if (!(sv(1) > 1e-3 * sv(0)))
         throw std::runtime_error(
-            fs.path + ": every crossing lies on one line of the view plane (" + std::to_string(off_line_mm) +
+            frame_set.path + ": every crossing lies on one line of the view plane (" +
+            std::to_string(off_line_mm) +
             " mm rms off it): the stage never moved the pattern along its normal, so f and the pose are not "
             "determined; add frames at 2 or more depths (stage z), as far apart as the depth of field "
             "allows");
@@ -530,19 +531,20 @@ void check_geometry(const FrameSet &fs, const std::vector<Obs3> &obs)
 // iteration), then the refinement on the stripe image positions (Ceres, Huber loss): the generative model
 // with exact features, Wang 2014's point objective (eq. 25) with its features. Wang 2014's distortion
 // (Fig. 3) is not refined. The solve's own warnings go to `warn`.
-std::unique_ptr<Refinement> solve(const FrameSet &fs, const std::vector<Obs3> &obs, const CalibOptions &o,
-                                  CalibReport &rep, std::vector<std::string> &warn)
+std::unique_ptr<Refinement> solve(const FrameSet &frame_set, const std::vector<Obs3> &obs,
+                                  const CalibOptions &opts, CalibReport &rep, std::vector<std::string> &warn)
 {
     const size_t n = obs.size();
     std::vector<double> u_obs(n);
     for (size_t k = 0; k < n; k++) u_obs[k] = obs[k].u;
     double dist[2] = {0, 0}, tan = 0, paper_change = 0;
-    const LinearSolution L = o.distortion == "paper" ? paper_iteration(obs, fs.path, dist, &tan,
-                                                                       &rep.paper_iterations, &paper_change)
-                                                     : solve_view_plane(obs, u_obs, fs.path);
-    auto rf = std::make_unique<Refinement>(fs, o.features, o.distortion, L, dist, tan);
+    const LinearSolution L =
+        opts.distortion == "paper"
+            ? paper_iteration(obs, frame_set.path, dist, &tan, &rep.paper_iterations, &paper_change)
+            : solve_view_plane(obs, u_obs, frame_set.path);
+    auto rf = std::make_unique<Refinement>(frame_set, opts.features, opts.distortion, L, dist, tan);
     rf->build(obs);
-    if (o.distortion != "paper") {
+    if (opts.distortion != "paper") {
         // under a second for real work; 120 s bounds any input
         const ceres::Solver::Options opt = bounded_solver(ceres::DENSE_QR, 200, 120, 1e-14, 1e-16);
         ceres::Solver::Summary sum;
@@ -587,50 +589,50 @@ long outlier_frame(const Refinement &rf, const std::vector<Obs3> &obs, size_t fr
 // Acceptance: what a model must show to be written (docs/linescan.md, What it refuses): the rms bound, at
 // most 10 % outlier crossings, and f determined to 1 % (Wang 2014's paper model exempt: its p and u0 are
 // inseparable by construction). Throws naming the frames file.
-void accept_model(const FrameSet &fs, const CalibReport &rep, const CalibOptions &o)
+void accept_model(const FrameSet &frame_set, const CalibReport &rep, const CalibOptions &opts)
 {
     char msg[400];
-    if (!(rep.rms <= o.max_rms_px)) {
+    if (!(rep.rms <= opts.max_rms_px)) {
         std::snprintf(
             msg, sizeof msg,
             ": the model leaves %.4g px rms (over %.3g px, worst %.4g px): the frames do not fit one "
             "line camera; check pattern.json's dimensions (mm), the stage_mm units and axes, and "
             "that every frame shows the whole pattern",
-            rep.rms, o.max_rms_px, rep.worst);
-        throw std::runtime_error(fs.path + msg);
+            rep.rms, opts.max_rms_px, rep.worst);
+        throw std::runtime_error(frame_set.path + msg);
     }
     if (double(rep.outliers) > 0.1 * double(rep.points)) {
         std::snprintf(msg, sizeof msg,
                       ": %d of %d crossings are outliers (over 10 %%): the stripes are not measured reliably "
                       "or the model does not fit; see the worst frames with --json",
                       rep.outliers, rep.points);
-        throw std::runtime_error(fs.path + msg);
+        throw std::runtime_error(frame_set.path + msg);
     }
     // conditioning: the covariance exists (Wang 2014's p and u0 are inseparable by construction, so its
     // model is exempt) and f is known to 1 %
-    if (o.distortion != "paper" && !(rep.sigma[0] <= 0.01 * std::fabs(rep.model.f))) {
+    if (opts.distortion != "paper" && !(rep.sigma[0] <= 0.01 * std::fabs(rep.model.f))) {
         std::snprintf(msg, sizeof msg,
                       ": the data do not determine the camera (1 sigma of f %.4g px of %.6g): add frames at "
                       "more depths and across the whole line",
                       rep.sigma[0], rep.model.f);
-        throw std::runtime_error(fs.path + msg);
+        throw std::runtime_error(frame_set.path + msg);
     }
 }
 
-CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &fo, int width,
-                                   const CalibOptions &o)
+CalibReport calibrate_linescan_obs(const FrameSet &frame_set, const std::vector<FrameObs> &fo, int width,
+                                   const CalibOptions &opts)
 {
-    const std::string &distortion = o.distortion, &features = o.features;
+    const std::string &distortion = opts.distortion, &features = opts.features;
     if (distortion != "none" && distortion != "radial" && distortion != "paper")
         throw std::runtime_error("--distortion must be none, radial or paper (got \"" + distortion + "\")");
     if (features != "exact" && features != "paper")
         throw std::runtime_error("--features must be exact or paper (got \"" + features + "\")");
-    if (fo.size() != fs.frames.size())
-        throw std::runtime_error(fs.path + ": observations do not match frames");
+    if (fo.size() != frame_set.frames.size())
+        throw std::runtime_error(frame_set.path + ": observations do not match frames");
     CalibReport rep;
     rep.features = features;
-    std::vector<Obs3> obs = crossings(fs, fo, features, rep);
-    const size_t nf = fs.frames.size();
+    std::vector<Obs3> obs = crossings(frame_set, fo, features, rep);
+    const size_t nf = frame_set.frames.size();
 
     // The robust solve: a frame whose residual stands out from the others' is left out and named, and the
     // solve repeated without it, up to max_rejected_share of the frames.
@@ -638,11 +640,11 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     std::vector<std::string> warn;
     for (;;) {
         if (obs.size() < 12)
-            throw std::runtime_error(fs.path + ": too few stripe crossings (" + std::to_string(obs.size()) +
-                                     "; 12 or more, on 2 or more depths)");
-        check_geometry(fs, obs);
+            throw std::runtime_error(frame_set.path + ": too few stripe crossings (" +
+                                     std::to_string(obs.size()) + "; 12 or more, on 2 or more depths)");
+        check_geometry(frame_set, obs);
         warn.clear();
-        rf = solve(fs, obs, o, rep, warn);
+        rf = solve(frame_set, obs, opts, rep, warn);
         double r = 0, med = 0;
         const long bad = outlier_frame(*rf, obs, nf, &r, &med);
         if (bad < 0) break;
@@ -652,14 +654,14 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
             "residual %.4g px rms, %.3g times the median frame's (%.4g px): its stage position or its "
             "stripes disagree with the other frames",
             r, r / std::max(med, 1e-12), med);
-        rep.rejected.push_back({size_t(bad), fs.frames[size_t(bad)].image, why, r});
-        if (double(rep.rejected.size()) > o.max_rejected_share * double(nf)) {
+        rep.rejected.push_back({size_t(bad), frame_set.frames[size_t(bad)].image, why, r});
+        if (double(rep.rejected.size()) > opts.max_rejected_share * double(nf)) {
             std::string list;
             for (const auto &x : rep.rejected) list += "\n  " + x.image + ": " + x.why;
             throw std::runtime_error(
-                fs.path + ": " + std::to_string(rep.rejected.size()) + " of " + std::to_string(nf) +
+                frame_set.path + ": " + std::to_string(rep.rejected.size()) + " of " + std::to_string(nf) +
                 " frames disagree with the rest, more than " +
-                std::to_string(int(std::lround(100 * o.max_rejected_share))) +
+                std::to_string(int(std::lround(100 * opts.max_rejected_share))) +
                 " %: check the stage positions (mm, and their axes) and the pattern file" + list);
         }
         obs.erase(std::remove_if(obs.begin(), obs.end(), [&](const Obs3 &q) { return long(q.frame) == bad; }),
@@ -674,7 +676,7 @@ CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameOb
     if (std::fabs(rep.scan_tilt_deg) > 10)
         rep.warnings.push_back("the scan line is tilted by more than 10 deg");
 
-    accept_model(fs, rep, o);
+    accept_model(frame_set, rep, opts);
     return rep;
 }
 

@@ -52,12 +52,12 @@ struct ScanLine {
     double a = 0, b = 0;                   // y = a + b x on the pattern, mm
     std::vector<std::array<double, 2>> xy; // per stripe
 };
-ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs);
+ScanLine exact_features(const Pattern &pattern, const std::vector<StripeObs> &obs);
 // Wang 2014's features (eq. 3, Table 1): each diagonal crossing divides the gap
 // between its two vertical neighbours in the ratio of the image distances,
 // which holds only when the pattern is parallel to the sensor. The scan line
 // through the diagonal crossings gives the vertical crossings' y.
-ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs);
+ScanLine paper_features(const Pattern &pattern, const std::vector<StripeObs> &obs);
 
 struct LineScanModel {
     int width = 0;
@@ -126,10 +126,10 @@ inline CalibOptions calib_options(const std::string &features, const std::string
 struct FrameObs {
     std::vector<StripeObs> stripes;
 };
-CalibReport calibrate_linescan(const FrameSet &fs, const CalibOptions &o);
-CalibReport calibrate_linescan_obs(const FrameSet &fs, const std::vector<FrameObs> &obs, int width,
-                                   const CalibOptions &o);
-nlohmann::json model_to_json(const CalibReport &r, const FrameSet &fs);
+CalibReport calibrate_linescan(const FrameSet &frame_set, const CalibOptions &opts);
+CalibReport calibrate_linescan_obs(const FrameSet &frame_set, const std::vector<FrameObs> &obs, int width,
+                                   const CalibOptions &opts);
+nlohmann::json model_to_json(const CalibReport &report, const FrameSet &frame_set);
 LineScanModel model_from_json(const nlohmann::json &j, const std::string &name);
 
 // calibrate as a library call (issue 37): FRAMES.json read, its frames measured and the model solved
@@ -141,21 +141,22 @@ struct LinescanCalibration {
     FrameSet frames;
     CalibReport report;
 };
-LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &o);
-nlohmann::json report_linescan_calibration(const LinescanCalibration &c, const std::string &model_path,
+LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &opts);
+nlohmann::json report_linescan_calibration(const LinescanCalibration &cal, const std::string &model_path,
                                            const std::string &plot_path);
 // Each point of a POINTS.json ({"points_mm": [[X, Y, Z], ...]}) projected: u and its distance from the view
 // plane, mm. Refuses (naming `name` and the point) a point not in front of the camera.
 struct LineProjection {
     std::vector<double> u, plane_distance_mm;
 };
-LineProjection project_points(const LineScanModel &m, const nlohmann::json &points, const std::string &name);
+LineProjection project_points(const LineScanModel &model, const nlohmann::json &points,
+                              const std::string &name);
 // A model against ground truth ({f_px, u0, frames: [[{world_mm, u}, ...], ...]}, the POV-Ray truth format):
 // f and u0 errors, and the model's projection of the true crossings against their true images.
 struct TruthScore {
     double f_error_percent = 0, u0_error_px = 0, rms_px = 0, worst_px = 0;
     int crossings = 0;
 };
-TruthScore score_linescan(const LineScanModel &m, const nlohmann::json &truth, const std::string &name);
+TruthScore score_linescan(const LineScanModel &model, const nlohmann::json &truth, const std::string &name);
 
 } // namespace ballcal

@@ -59,6 +59,7 @@ struct StripeProfile {
     EdgeMoments edge_moments(double c, double h, int sign) const
     {
         EdgeMoments m;
+        if (!(std::fabs(c) <= W + 1 && h >= 0 && h <= W)) return m; // no window on the line (a NaN start too)
         for (int i = std::max(0, int(std::floor(c - h)) - 1); i <= std::min(W - 2, int(std::ceil(c + h)));
              i++) {
             const double om = cell_overlap(i, c, h);
@@ -296,11 +297,12 @@ std::vector<StripeObs> find_stripes(const Image &img, size_t expected, const std
 
 // ---- exact features ----------------------------------------------------------------
 
-ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
+ScanLine exact_features(const Pattern &pattern, const std::vector<StripeObs> &obs)
 {
-    const size_t n = p.stripes.size();
+    const size_t n = pattern.stripes.size();
     std::vector<size_t> vert, diag;
-    for (size_t i = 0; i < n; i++) (p.stripes[i][0] == p.stripes[i][1] ? vert : diag).push_back(i);
+    for (size_t i = 0; i < n; i++)
+        (pattern.stripes[i][0] == pattern.stripes[i][1] ? vert : diag).push_back(i);
     if (vert.size() < 3 || diag.size() < 2)
         throw std::runtime_error("exact features need at least 3 vertical and 2 diagonal stripes");
     // 1D projectivity x = (h0 u + h1) / (h2 u + 1) from the vertical stripes (x known exactly)
@@ -308,7 +310,7 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
     Eigen::VectorXd bv(long(vert.size()));
     const double us = 1000.0; // conditioning: u in thousands of px
     for (size_t k = 0; k < vert.size(); k++) {
-        const double u = obs[vert[k]].center / us, x = p.stripes[vert[k]][0];
+        const double u = obs[vert[k]].center / us, x = pattern.stripes[vert[k]][0];
         A(long(k), 0) = u;
         A(long(k), 1) = 1;
         A(long(k), 2) = -x * u;
@@ -323,8 +325,8 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
     Eigen::MatrixXd B(long(diag.size()), 2);
     Eigen::VectorXd yv(long(diag.size()));
     for (size_t k = 0; k < diag.size(); k++) {
-        const auto &s = p.stripes[diag[k]];
-        const double x = x_of(obs[diag[k]].center), y = p.height * (x - s[0]) / (s[1] - s[0]);
+        const auto &s = pattern.stripes[diag[k]];
+        const double x = x_of(obs[diag[k]].center), y = pattern.height * (x - s[0]) / (s[1] - s[0]);
         B(long(k), 0) = 1;
         B(long(k), 1) = x;
         yv(long(k)) = y;
@@ -334,18 +336,18 @@ ScanLine exact_features(const Pattern &p, const std::vector<StripeObs> &obs)
     sl.a = ab(0);
     sl.b = ab(1);
     for (size_t i = 0; i < n; i++) {
-        const auto &s = p.stripes[i];
+        const auto &s = pattern.stripes[i];
         // the stripe's centre line meets y = a + b x: x = s0 + (s1 - s0) y / H
-        const double g = (s[1] - s[0]) / p.height, x = (s[0] + g * sl.a) / (1 - g * sl.b);
+        const double g = (s[1] - s[0]) / pattern.height, x = (s[0] + g * sl.a) / (1 - g * sl.b);
         sl.xy.push_back({x, sl.a + sl.b * x});
     }
     return sl;
 }
 
-ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs)
+ScanLine paper_features(const Pattern &pattern, const std::vector<StripeObs> &obs)
 {
-    const size_t n = p.stripes.size();
-    auto vertical = [&](size_t i) { return p.stripes[i][0] == p.stripes[i][1]; };
+    const size_t n = pattern.stripes.size();
+    auto vertical = [&](size_t i) { return pattern.stripes[i][0] == pattern.stripes[i][1]; };
     std::vector<size_t> diag;
     std::vector<std::array<double, 2>> dxy;
     for (size_t i = 0; i < n; i++) {
@@ -360,11 +362,11 @@ ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs)
         // eq. 3: the pattern distances are in the ratio of the image distances
         const double rho =
             (obs[i].center - obs[size_t(l)].center) / (obs[size_t(r)].center - obs[size_t(l)].center);
-        const double xl = p.stripes[size_t(l)][0], xr = p.stripes[size_t(r)][0];
+        const double xl = pattern.stripes[size_t(l)][0], xr = pattern.stripes[size_t(r)][0];
         const double x = xl + rho * (xr - xl);
-        const auto &s = p.stripes[i];
+        const auto &s = pattern.stripes[i];
         diag.push_back(i);
-        dxy.push_back({x, p.height * (x - s[0]) / (s[1] - s[0])});
+        dxy.push_back({x, pattern.height * (x - s[0]) / (s[1] - s[0])});
     }
     if (diag.empty()) throw std::runtime_error("paper features need at least one diagonal stripe");
     ScanLine sl;
@@ -387,7 +389,7 @@ ScanLine paper_features(const Pattern &p, const std::vector<StripeObs> &obs)
         if (!vertical(i))
             sl.xy.push_back(dxy[k++]);
         else
-            sl.xy.push_back({p.stripes[i][0], sl.a + sl.b * p.stripes[i][0]});
+            sl.xy.push_back({pattern.stripes[i][0], sl.a + sl.b * pattern.stripes[i][0]});
     }
     return sl;
 }

@@ -93,49 +93,52 @@ FrameSet load_frames_json(const std::string &path)
 
 // ---- files ----------------------------------------------------------------------------
 
-json model_to_json(const CalibReport &r, const FrameSet &fs)
+json model_to_json(const CalibReport &report, const FrameSet &frame_set)
 {
-    const LineScanModel &m = r.model;
+    const LineScanModel &m = report.model;
     json sigma = json::object();
     json sigma_res = json::object();
-    for (size_t i = 0; i < r.names.size(); i++) {
-        sigma[r.names[i]] = r.sigma[i];
-        sigma_res[r.names[i]] = r.sigma_residual[i];
+    for (size_t i = 0; i < report.names.size(); i++) {
+        sigma[report.names[i]] = report.sigma[i];
+        sigma_res[report.names[i]] = report.sigma_residual[i];
     }
     json frames = json::array();
-    for (const auto &f : fs.frames) frames.push_back({{"image", f.image}, {"stage_mm", f.stage_mm}});
+    for (const auto &f : frame_set.frames) frames.push_back({{"image", f.image}, {"stage_mm", f.stage_mm}});
     json rejected = json::array();
-    for (const auto &x : r.rejected)
+    for (const auto &x : report.rejected)
         rejected.push_back({{"image", x.image}, {"rms_px", x.rms_px}, {"why", x.why}});
     json stripes = json::array();
-    for (const auto &s : fs.pattern.stripes) stripes.push_back({{"x_bottom", s[0]}, {"x_top", s[1]}});
-    return {
-        {"model", "ballcal-linescan-v1"},
-        {"width", m.width},
-        {"f_px", m.f},
-        {"u0_px", m.u0},
-        {"R", {{m.R[0], m.R[1], m.R[2]}, {m.R[3], m.R[4], m.R[5]}, {m.R[6], m.R[7], m.R[8]}}},
-        {"T_mm", m.T},
-        {"distortion", m.distortion == "paper"
-                           ? json{{"model", "paper"}, {"k0", m.k1}, {"k1", m.k2}, {"p", m.p2}}
-                           : json{{"model", m.distortion}, {"k1", m.k1}, {"k2", m.k2}, {"p2", m.p2}}},
-        {"rmse_px", r.rms},
-        {"max_residual_px", r.worst},
-        {"points", r.points},
-        {"outliers", r.outliers},
-        {"rejected_frames", rejected},
-        {"sigma", sigma},
-        {"sigma_basis", r.sigma_basis},
-        {"sigma_residual", sigma_res},
-        {"feature_noise_px", r.feature_noise_px},
-        {"projection_uncertainty",
-         {{"depth_mm", r.mean_depth_mm}, {"u_px", r.uncertainty_u}, {"sigma_px", r.uncertainty_sigma_px}}},
-        {"inputs",
-         {{"frames_json", fs.path},
-          {"frames", frames},
-          {"pattern",
-           {{"height", fs.pattern.height}, {"stripe_width", fs.pattern.stripe_width}, {"stripes", stripes}}},
-          {"features", r.features}}}};
+    for (const auto &s : frame_set.pattern.stripes) stripes.push_back({{"x_bottom", s[0]}, {"x_top", s[1]}});
+    return {{"model", "ballcal-linescan-v1"},
+            {"width", m.width},
+            {"f_px", m.f},
+            {"u0_px", m.u0},
+            {"R", {{m.R[0], m.R[1], m.R[2]}, {m.R[3], m.R[4], m.R[5]}, {m.R[6], m.R[7], m.R[8]}}},
+            {"T_mm", m.T},
+            {"distortion", m.distortion == "paper"
+                               ? json{{"model", "paper"}, {"k0", m.k1}, {"k1", m.k2}, {"p", m.p2}}
+                               : json{{"model", m.distortion}, {"k1", m.k1}, {"k2", m.k2}, {"p2", m.p2}}},
+            {"rmse_px", report.rms},
+            {"max_residual_px", report.worst},
+            {"points", report.points},
+            {"outliers", report.outliers},
+            {"rejected_frames", rejected},
+            {"sigma", sigma},
+            {"sigma_basis", report.sigma_basis},
+            {"sigma_residual", sigma_res},
+            {"feature_noise_px", report.feature_noise_px},
+            {"projection_uncertainty",
+             {{"depth_mm", report.mean_depth_mm},
+              {"u_px", report.uncertainty_u},
+              {"sigma_px", report.uncertainty_sigma_px}}},
+            {"inputs",
+             {{"frames_json", frame_set.path},
+              {"frames", frames},
+              {"pattern",
+               {{"height", frame_set.pattern.height},
+                {"stripe_width", frame_set.pattern.stripe_width},
+                {"stripes", stripes}}},
+              {"features", report.features}}}};
 }
 
 LineScanModel model_from_json(const json &j, const std::string &name)
@@ -191,14 +194,14 @@ LineScanModel model_from_json(const json &j, const std::string &name)
     return m;
 }
 
-TruthScore score_linescan(const LineScanModel &m, const json &t, const std::string &truth)
+TruthScore score_linescan(const LineScanModel &model, const json &t, const std::string &truth)
 {
     if (!t.is_object() || !t.contains("frames") || !t["frames"].is_array())
         input_error(truth, "needs frames[] of crossings");
     TruthScore r;
     const double f = json_number(t, "f_px", truth, 1, 1e7);
-    r.f_error_percent = 100 * (m.f - f) / f;
-    r.u0_error_px = m.u0 - json_number(t, "u0", truth, -1e6, 1e6);
+    r.f_error_percent = 100 * (model.f - f) / f;
+    r.u0_error_px = model.u0 - json_number(t, "u0", truth, -1e6, 1e6);
     ErrorStats e;
     for (const auto &fr : t["frames"]) {
         if (!fr.is_array()) input_error(truth, "each frame must be an array of crossings");
@@ -210,7 +213,7 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
                 input_error(truth, "each crossing needs world_mm [X,Y,Z] and u, numbers");
             const std::array<double, 3> X = {c["world_mm"][0].get<double>(), c["world_mm"][1].get<double>(),
                                              c["world_mm"][2].get<double>()};
-            e.add(std::fabs(m.project(X) - c["u"].get<double>()));
+            e.add(std::fabs(model.project(X) - c["u"].get<double>()));
         }
     }
     if (!e.n) input_error(truth, "no crossings");
@@ -220,12 +223,11 @@ TruthScore score_linescan(const LineScanModel &m, const json &t, const std::stri
     return r;
 }
 
-
-LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &o)
+LinescanCalibration calibrate_linescan(const std::string &frames_json, const CalibOptions &opts)
 {
     LinescanCalibration c;
-    c.frames = o.text.empty() ? load_frames_json(frames_json) : parse_frames_json(o.text, frames_json);
-    c.report = calibrate_linescan(c.frames, o);
+    c.frames = opts.text.empty() ? load_frames_json(frames_json) : parse_frames_json(opts.text, frames_json);
+    c.report = calibrate_linescan(c.frames, opts);
     return c;
 }
 
@@ -234,33 +236,35 @@ namespace
 
 // The projection uncertainty across the line, and on it where crossings were measured: the model is fitted
 // there, extrapolated beyond.
-void uncertainty_png(const std::string &path, const CalibReport &r)
+void uncertainty_png(const std::string &path, const CalibReport &report)
 {
-    Series seen{"u of the " + std::to_string(r.crossing_u.size()) + " measured crossings", {}, {}, true};
-    for (double u : r.crossing_u) {
-        const auto &U = r.uncertainty_u;
+    Series seen{"u of the " + std::to_string(report.crossing_u.size()) + " measured crossings", {}, {}, true};
+    for (double u : report.crossing_u) {
+        const auto &U = report.uncertainty_u;
         const size_t k = size_t(std::lower_bound(U.begin(), U.end(), u) - U.begin());
         const size_t a = k == 0 ? 0 : k - 1, b = std::min(k, U.size() - 1);
         const double w = U[b] > U[a] ? (u - U[a]) / (U[b] - U[a]) : 0;
         seen.x.push_back(u);
-        seen.y.push_back(r.uncertainty_sigma_px[a] + w * (r.uncertainty_sigma_px[b] - r.uncertainty_sigma_px[a]));
+        seen.y.push_back(report.uncertainty_sigma_px[a] +
+                         w * (report.uncertainty_sigma_px[b] - report.uncertainty_sigma_px[a]));
     }
     PlotSpec ps{"line-scan projection uncertainty at the target's mean depth (" +
-                    std::to_string(int(std::lround(r.mean_depth_mm))) + " mm)",
+                    std::to_string(int(std::lround(report.mean_depth_mm))) + " mm)",
                 "u (px)", "1 sigma of u (px, log scale)"};
     ps.logy = true;
     ps.xmin = 0;
-    ps.xmax = r.model.width - 1;
-    plot_png(path, ps, {{"1 sigma from the covariance", r.uncertainty_u, r.uncertainty_sigma_px}, seen});
+    ps.xmax = report.model.width - 1;
+    plot_png(path, ps,
+             {{"1 sigma from the covariance", report.uncertainty_u, report.uncertainty_sigma_px}, seen});
 }
 
 } // namespace
 
-json report_linescan_calibration(const LinescanCalibration &c, const std::string &model_path,
+json report_linescan_calibration(const LinescanCalibration &cal, const std::string &model_path,
                                  const std::string &plot_path)
 {
-    const CalibReport &r = c.report;
-    const json m = model_to_json(r, c.frames);
+    const CalibReport &r = cal.report;
+    const json m = model_to_json(r, cal.frames);
     if (!model_path.empty()) write_text_file(model_path, m.dump(1) + "\n", "model");
     if (!plot_path.empty() && !r.uncertainty_u.empty()) uncertainty_png(plot_path, r);
     json j = m;
@@ -273,7 +277,7 @@ json report_linescan_calibration(const LinescanCalibration &c, const std::string
     return j;
 }
 
-LineProjection project_points(const LineScanModel &m, const json &p, const std::string &name)
+LineProjection project_points(const LineScanModel &model, const json &p, const std::string &name)
 {
     if (!p.is_object() || !p.contains("points_mm") || !p["points_mm"].is_array())
         input_error(name, "needs points_mm [[X,Y,Z], ...]");
@@ -288,12 +292,12 @@ LineProjection project_points(const LineScanModel &m, const json &p, const std::
         for (double v : X)
             if (!std::isfinite(v) || std::fabs(v) > 1e7) input_error(name, at + " is not within +-1e7 mm");
         // a point on or behind the camera's plane has no image on the line (the formula would mirror it)
-        const double zc = m.R[6] * X[0] + m.R[7] * X[1] + m.R[8] * X[2] + m.T[2];
+        const double zc = model.R[6] * X[0] + model.R[7] * X[1] + model.R[8] * X[2] + model.T[2];
         if (!(zc > 1e-3))
             input_error(name, at + " is " + std::to_string(zc) +
                                   " mm in front of the camera (behind it or on its plane): it has no image");
-        out.u.push_back(m.project(X));
-        out.plane_distance_mm.push_back(m.plane_distance(X));
+        out.u.push_back(model.project(X));
+        out.plane_distance_mm.push_back(model.plane_distance(X));
     }
     return out;
 }

@@ -185,8 +185,14 @@ bool check_frame_array(const py::array &image, const std::string &what)
     if (w < 8 || h < 8 || w > BC_MAX_WIDTH || h > BC_MAX_HEIGHT)
         throw py::value_error(what + ": " + std::to_string(w) + "x" + std::to_string(h) + " is outside 8x8.." +
                               std::to_string(BC_MAX_WIDTH) + "x" + std::to_string(BC_MAX_HEIGHT));
-    if (image.strides(1) != ssize_t(item) || image.strides(0) < ssize_t(w * item))
-        throw py::value_error(what + ": rows must be contiguous (use numpy.ascontiguousarray)");
+    if (image.strides(1) != ssize_t(item))
+        throw py::value_error(what + ": rows must be contiguous (its columns are " + std::to_string(image.strides(1)) +
+                              " bytes apart, not " + std::to_string(item) + "; use numpy.ascontiguousarray)");
+    if (image.strides(0) < ssize_t(w * item))
+        throw py::value_error(what + ": rows must follow one another top to bottom, at least a row apart (its rows "
+                                     "are " +
+                              std::to_string(image.strides(0)) + " bytes apart, a row is " + std::to_string(w * item) +
+                              "; use numpy.ascontiguousarray)");
     if (size_t(image.strides(0)) > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
         throw py::value_error(what + ": rows " + std::to_string(image.strides(0)) +
                               " bytes apart, above 4294967295, the most the core's 32-bit row stride "
@@ -207,7 +213,8 @@ ballcal::Image image_from_array(const py::array &a, const std::string &what)
     for (size_t y = 0; y < img.height; y++)
         std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(a.data()) + y * size_t(a.strides(0)),
                     row);
-    img.bits = u8 ? 8 : ballcal::significant_bits(img);
+    img.bits = u8 ? 8 : 16; // the storage, then the bits its largest pixel needs
+    if (!u8) img.bits = ballcal::significant_bits(img);
     return img;
 }
 
@@ -249,13 +256,23 @@ CalibrationInput calibration_input(const py::object &in, const char *key, const 
 }
 
 // The report as a dict; with `arrays`, every list of numbers in it a NumPy array, and every list of equal
-// lists of numbers a 2-D one (K, distortion, rvec, tvec, covariances): numpy.asarray(json.loads(...)) of each.
+// lists of numbers a 2-D one (K, distortion, rvec, tvec, covariances): numpy.asarray(json.loads(...)) of each,
+// float64 with NaN where the JSON has null (a NaN: an empty cell of the coverage grid).
 bool numbers(const json &j)
 {
     if (!j.is_array() || j.empty()) return false;
+    bool any = false;
+    for (const auto &v : j) {
+        if (!v.is_number() && !v.is_null()) return false;
+        any = any || v.is_number();
+    }
+    return any;
+}
+bool has_null(const json &j)
+{
     for (const auto &v : j)
-        if (!v.is_number()) return false;
-    return true;
+        if (v.is_null() || (v.is_array() && has_null(v))) return true;
+    return false;
 }
 bool table(const json &j)
 {
@@ -266,7 +283,10 @@ bool table(const json &j)
 }
 py::object to_py_arrays(const json &j)
 {
-    if (numbers(j) || table(j)) return py::module_::import("numpy").attr("asarray")(to_py(j));
+    // a NaN is null in the JSON (None in the dict): NaN in a float array
+    if (numbers(j) || table(j))
+        return has_null(j) ? py::module_::import("numpy").attr("asarray")(to_py(j), py::arg("dtype") = "float64")
+                           : py::module_::import("numpy").attr("asarray")(to_py(j));
     if (j.is_object()) {
         py::dict d;
         for (const auto &kv : j.items()) d[py::str(kv.key())] = to_py_arrays(kv.value());
@@ -317,25 +337,25 @@ struct DetectArgs {
     std::string wand;
 };
 
-ballcal::DetectSettings settings(const DetectArgs &a)
+ballcal::DetectSettings settings(const DetectArgs &args)
 {
     // a path with a NUL byte would be cut there by the file system and another file read
-    for (const auto &kv : {std::make_pair("camera", &a.camera), std::make_pair("params", &a.params),
-                           std::make_pair("wand", &a.wand)})
+    for (const auto &kv : {std::make_pair("camera", &args.camera), std::make_pair("params", &args.params),
+                           std::make_pair("wand", &args.wand)})
         if (kv.second->find('\0') != std::string::npos)
             throw ballcal::UsageError(std::string(kv.first) + ": the path holds a NUL byte");
     ballcal::DetectSettings s;
     s.words = ballcal::OptionWords::keys;
-    s.camera = a.camera;
-    s.params = a.params;
-    s.correction = a.correction;
-    s.engine = a.engine;
-    s.polarity = a.polarity;
-    s.refine = a.refine;
-    s.radius_mm = a.radius_mm;
-    s.bits = a.bits;
-    s.min_contrast = a.min_contrast ? *a.min_contrast : -1;
-    s.wand = a.wand;
+    s.camera = args.camera;
+    s.params = args.params;
+    s.correction = args.correction;
+    s.engine = args.engine;
+    s.polarity = args.polarity;
+    s.refine = args.refine;
+    s.radius_mm = args.radius_mm;
+    s.bits = args.bits;
+    s.min_contrast = args.min_contrast ? *args.min_contrast : -1;
+    s.wand = args.wand;
     return s;
 }
 
@@ -493,15 +513,15 @@ class PyDetector
     ballcal::Image img_;
 };
 
-py::dict camera_dict(const ballcal::Camera &c)
+py::dict camera_dict(const ballcal::Camera &cam)
 {
     py::array_t<double> k({3, 3}), d(5);
-    const double m[9] = {c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1};
+    const double m[9] = {cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1};
     for (size_t i = 0; i < 9; i++) k.mutable_at(i / 3, i % 3) = m[i];
-    for (size_t i = 0; i < 5; i++) d.mutable_at(i) = c.dist[i];
+    for (size_t i = 0; i < 5; i++) d.mutable_at(i) = cam.dist[i];
     py::dict o;
-    o["width"] = c.width;
-    o["height"] = c.height;
+    o["width"] = cam.width;
+    o["height"] = cam.height;
     o["camera_matrix"] = k;
     o["distortion_coefficients"] = d;
     return o;

@@ -36,29 +36,29 @@ sim_scene load_sim_scene(const std::string &path)
     return sc;
 }
 
-nlohmann::json scene_to_json(const bcr_scene &s)
+nlohmann::json scene_to_json(const bcr_scene &scene)
 {
     nlohmann::json j;
-    j["camera"] = {{"width", s.cam.width},    {"height", s.cam.height}, {"fx", s.cam.fx},
-                   {"fy", s.cam.fy},          {"cx", s.cam.cx},         {"cy", s.cam.cy},
-                   {"distortion", s.cam.dist}};
+    j["camera"] = {{"width", scene.cam.width},    {"height", scene.cam.height}, {"fx", scene.cam.fx},
+                   {"fy", scene.cam.fy},          {"cx", scene.cam.cx},         {"cy", scene.cam.cy},
+                   {"distortion", scene.cam.dist}};
     j["spheres"] = nlohmann::json::array();
-    for (int i = 0; i < s.nspheres; i++)
-        j["spheres"].push_back({{"center_mm", s.s[i].c}, {"radius_mm", s.s[i].r}});
+    for (int i = 0; i < scene.nspheres; i++)
+        j["spheres"].push_back({{"center_mm", scene.s[i].c}, {"radius_mm", scene.s[i].r}});
     j["occluders"] = nlohmann::json::array();
-    for (int i = 0; i < s.nocc; i++)
-        j["occluders"].push_back({{"x0", s.occ[i].x0},
-                                  {"y0", s.occ[i].y0},
-                                  {"x1", s.occ[i].x1},
-                                  {"y1", s.occ[i].y1},
-                                  {"level", s.occ[i].level}});
-    j["bg"] = s.bg;
-    j["fg"] = s.fg;
-    j["shade"] = s.shade;
-    j["noise"] = s.noise;
-    j["blur"] = s.blur;
-    j["bits"] = s.bits;
-    j["seed"] = s.seed;
+    for (int i = 0; i < scene.nocc; i++)
+        j["occluders"].push_back({{"x0", scene.occ[i].x0},
+                                  {"y0", scene.occ[i].y0},
+                                  {"x1", scene.occ[i].x1},
+                                  {"y1", scene.occ[i].y1},
+                                  {"level", scene.occ[i].level}});
+    j["bg"] = scene.bg;
+    j["fg"] = scene.fg;
+    j["shade"] = scene.shade;
+    j["noise"] = scene.noise;
+    j["blur"] = scene.blur;
+    j["bits"] = scene.bits;
+    j["seed"] = scene.seed;
     return j;
 }
 
@@ -102,37 +102,37 @@ bcr_scene random_scene(const bcr_camera &cam, int n, double r_mm, double z0, dou
     return s;
 }
 
-Camera camera_of(const bcr_camera &c)
+Camera camera_of(const bcr_camera &cam)
 {
     Camera k;
-    k.width = c.width;
-    k.height = c.height;
-    k.fx = c.fx;
-    k.fy = c.fy;
-    k.cx = c.cx;
-    k.cy = c.cy;
-    for (size_t i = 0; i < 5; i++) k.dist[i] = c.dist[i];
+    k.width = cam.width;
+    k.height = cam.height;
+    k.fx = cam.fx;
+    k.fy = cam.fy;
+    k.cx = cam.cx;
+    k.cy = cam.cy;
+    for (size_t i = 0; i < 5; i++) k.dist[i] = cam.dist[i];
     return k;
 }
 
-Params params_for(const bcr_camera &c, const std::string &correction)
+Params params_for(const bcr_camera &cam, const std::string &correction)
 {
     Params p;
-    const Camera k = camera_of(c);
+    const Camera k = camera_of(cam);
     p.camera = k;
     p.correction = correction;
     return p;
 }
 
-Image render_image(const bcr_scene &s)
+Image render_image(const bcr_scene &scene)
 {
     Image img;
-    img.width = uint32_t(s.cam.width);
-    img.height = uint32_t(s.cam.height);
-    img.bits = uint8_t(s.bits);
+    img.width = uint32_t(scene.cam.width);
+    img.height = uint32_t(scene.cam.height);
+    img.bits = uint8_t(scene.bits);
     std::vector<uint16_t> px(size_t(img.width) * img.height);
     std::vector<double> work(2 * px.size());
-    if (bcr_render(&s, px.data(), work.data()) != 0) throw std::runtime_error("render: invalid scene");
+    if (bcr_render(&scene, px.data(), work.data()) != 0) throw std::runtime_error("render: invalid scene");
     const size_t bpp = img.bits > 8 ? 2 : 1;
     img.data.resize(px.size() * bpp);
     for (size_t i = 0; i < px.size(); i++) {
@@ -144,18 +144,18 @@ Image render_image(const bcr_scene &s)
     return img;
 }
 
-nlohmann::json scene_truth(const bcr_scene &s)
+nlohmann::json scene_truth(const bcr_scene &scene)
 {
     nlohmann::json t = nlohmann::json::array();
-    for (int i = 0; i < s.nspheres; i++) {
+    for (int i = 0; i < scene.nspheres; i++) {
         double u, v, uu, vu;
-        bcr_truth(&s, i, &u, &v, &uu, &vu);
+        bcr_truth(&scene, i, &u, &v, &uu, &vu);
         t.push_back({{"proj", {u, v}},
                      {"proj_undistorted", {uu, vu}},
-                     {"center_3d", s.s[i].c},
-                     {"radius", s.s[i].r}});
+                     {"center_3d", scene.s[i].c},
+                     {"radius", scene.s[i].r}});
     }
-    return {{"spheres", t}, {"scene", scene_to_json(s)}};
+    return {{"spheres", t}, {"scene", scene_to_json(scene)}};
 }
 
 } // namespace ballcal

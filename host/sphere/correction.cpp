@@ -25,21 +25,21 @@
 namespace ballcal
 {
 
-CorrectionFit fit_correction(const FitCorrectionOpts &o)
+CorrectionFit fit_correction(const FitCorrectionOpts &opts)
 {
     CorrectionFit out;
     // Every input is read and checked before the fit, and nothing is written before the fit passed.
     Params p;
-    if (!o.base.empty()) p = load_params_json(o.base);
-    if (!o.camera.empty()) p.camera = load_camera_yaml(o.camera);
-    if (o.principal.empty() && !p.camera)
+    if (!opts.base.empty()) p = load_params_json(opts.base);
+    if (!opts.camera.empty()) p.camera = load_camera_yaml(opts.camera);
+    if (opts.principal.empty() && !p.camera)
         throw UsageError(
             "--principal cx,cy is needed (or --camera CAM.yaml, whose principal point it takes)");
-    if (!o.principal.empty() && o.principal.size() != 2) throw UsageError("--principal must be cx,cy");
-    const double u0 = o.principal.empty() ? p.camera->cx : o.principal[0];
-    const double v0 = o.principal.empty() ? p.camera->cy : o.principal[1];
+    if (!opts.principal.empty() && opts.principal.size() != 2) throw UsageError("--principal must be cx,cy");
+    const double u0 = opts.principal.empty() ? p.camera->cx : opts.principal[0];
+    const double v0 = opts.principal.empty() ? p.camera->cy : opts.principal[1];
     // eq. 12's centre may be the image's (the seed's way), but a user who gives both should hear they differ
-    if (!o.principal.empty() && p.camera && std::hypot(u0 - p.camera->cx, v0 - p.camera->cy) > 1) {
+    if (!opts.principal.empty() && p.camera && std::hypot(u0 - p.camera->cx, v0 - p.camera->cy) > 1) {
         char w[200];
         std::snprintf(w, sizeof w,
                       "warning: --principal (%.2f, %.2f) is %.1f px from the camera's principal point "
@@ -47,13 +47,13 @@ CorrectionFit fit_correction(const FitCorrectionOpts &o)
                       u0, v0, std::hypot(u0 - p.camera->cx, v0 - p.camera->cy), p.camera->cx, p.camera->cy);
         out.notices.push_back(w);
     }
-    if (!o.report.empty()) {
+    if (!opts.report.empty()) {
         std::error_code ec;
-        if (o.report == o.out || std::filesystem::equivalent(o.report, o.out, ec))
-            throw UsageError("--report and -o name the same file (" + o.out +
+        if (opts.report == opts.out || std::filesystem::equivalent(opts.report, opts.out, ec))
+            throw UsageError("--report and -o name the same file (" + opts.out +
                              "): PARAMS.json holds the board's parameters, the report goes beside it");
     }
-    for (const std::string *f : {&o.out, &o.report}) {
+    for (const std::string *f : {&opts.out, &opts.report}) {
         if (f->empty()) continue;
         const std::filesystem::path dir = std::filesystem::path(*f).parent_path();
         if (!dir.empty() && !std::filesystem::is_directory(dir))
@@ -62,35 +62,35 @@ CorrectionFit fit_correction(const FitCorrectionOpts &o)
     // The core applies eq. 12 where the pairs must be fitted: with a camera in the parameters, to the
     // undistorted ellipse centre (then distorts the result); without one, to the pixel as measured.
     const std::vector<Pair> pairs =
-        p.camera ? undistort_pairs(load_pairs_csv(o.pairs), *p.camera) : load_pairs_csv(o.pairs);
-    check_pair_roles(pairs, u0, v0, o.pairs);
+        p.camera ? undistort_pairs(load_pairs_csv(opts.pairs), *p.camera) : load_pairs_csv(opts.pairs);
+    check_pair_roles(pairs, u0, v0, opts.pairs);
     PolyFitReport rep;
     try {
-        rep = fit_poly(pairs, u0, v0, o.limits);
+        rep = fit_poly(pairs, u0, v0, opts.limits);
     } catch (const std::runtime_error &e) {
-        throw std::runtime_error(o.pairs + ": " + e.what());
+        throw std::runtime_error(opts.pairs + ": " + e.what());
     }
     for (const auto &x : rep.rejected)
-        out.notices.push_back(printable(o.pairs) + ": line " + std::to_string(x.line) +
+        out.notices.push_back(printable(opts.pairs) + ": line " + std::to_string(x.line) +
                               ": left out of the fit: " + x.why);
     p.poly = rep.poly;
     if (p.correction == "exact")
-        rep.warnings.push_back("correction set to poly (" + o.base +
+        rep.warnings.push_back("correction set to poly (" + opts.base +
                                " said exact): the file written applies the fit just made");
     p.correction = "poly";
-    const bc_params fixedp = to_fixed(p, o.out); // range check before writing anything
+    const bc_params fixedp = to_fixed(p, opts.out); // range check before writing anything
     (void)fixedp;
     // PARAMS.json is the board parameter file and nothing else: `sphere detect --params` and `board flash`
     // read it as written. The fit's figures go to --report (and to stdout with --json).
     nlohmann::json r = {
         {"points", rep.points},          {"rms_u_px", rep.rms_u},      {"rms_v_px", rep.rms_v},
         {"worst_u_px", rep.worst_u},     {"worst_v_px", rep.worst_v},  {"loo_rms_px", rep.loo_rms},
-        {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", o.pairs}};
+        {"loo_worst_px", rep.loo_worst}, {"condition", rep.condition}, {"inputs", opts.pairs}};
     nlohmann::json rej = nlohmann::json::array();
     for (const auto &x : rep.rejected)
         rej.push_back({{"line", x.line}, {"error_px", x.error_px}, {"why", x.why}});
     r["rejected"] = rej;
-    r["params"] = o.out;
+    r["params"] = opts.out;
     r["warnings"] = rep.warnings;
     r["a"] = rep.poly.a;
     r["b"] = rep.poly.b;
@@ -102,10 +102,10 @@ CorrectionFit fit_correction(const FitCorrectionOpts &o)
     return out;
 }
 
-void write_correction(const CorrectionFit &f, const FitCorrectionOpts &o)
+void write_correction(const CorrectionFit &f, const FitCorrectionOpts &opts)
 {
-    if (!o.report.empty()) write_text_file(o.report, f.report.dump(1) + "\n", "fit report");
-    write_text_file(o.out, params_to_json(f.params).dump(1) + "\n", "parameter file");
+    if (!opts.report.empty()) write_text_file(opts.report, f.report.dump(1) + "\n", "fit report");
+    write_text_file(opts.out, params_to_json(f.params).dump(1) + "\n", "parameter file");
 }
 
 std::vector<std::vector<std::array<double, 3>>> load_session_positions(const std::string &path,

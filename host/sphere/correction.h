@@ -29,9 +29,9 @@ struct CorrectionFit {
     nlohmann::json report;            // FIT.json's content (--report; --json prints it)
     std::vector<std::string> notices; // for stderr: --principal far from the camera's, each pair left out
 };
-CorrectionFit fit_correction(const FitCorrectionOpts &o);
+CorrectionFit fit_correction(const FitCorrectionOpts &opts);
 // PARAMS.json (-o) and, with --report, FIT.json.
-void write_correction(const CorrectionFit &f, const FitCorrectionOpts &o);
+void write_correction(const CorrectionFit &f, const FitCorrectionOpts &opts);
 
 struct IdealOpts {
     std::string positions, camera, pose, out;

@@ -34,12 +34,12 @@ struct JsonOut {
 
 // A fixed threshold the frame's pixels cannot exceed finds nothing, or everything: refused by name rather
 // than measured into an empty record.
-void check_threshold(const DetectConfig &c, uint8_t bits, const std::string &name)
+void check_threshold(const DetectConfig &config, uint8_t bits, const std::string &name)
 {
-    const uint32_t t = c.bp.det.threshold, full = (1u << (bits < 8 ? 8 : bits)) - 1u;
+    const uint32_t t = config.bp.det.threshold, full = (1u << (bits < 8 ? 8 : bits)) - 1u;
     if (t == 0 || t < full) return;
     input_error(
-        name, "detect.threshold " + std::to_string(t) + " (" + printable(c.source) +
+        name, "detect.threshold " + std::to_string(t) + " (" + printable(config.source) +
                   ") is not below the full scale of the frame's " + std::to_string(bits) + "-bit pixels (" +
                   std::to_string(full) + "): no pixel can be above it. A threshold is 1.." +
                   std::to_string(full - 1) + " DN at the frame's depth, or 0 for automatic" +
@@ -131,11 +131,11 @@ bool DetectConfig::refines_any() const
     return settings.refine != "none" && dp.camera && dp.correction == "exact";
 }
 
-json sphere_json(const SphereOut &s)
+json sphere_json(const SphereOut &sphere)
 {
     json j(json::value_t::object);
     JsonOut out{{&j}};
-    sphere_fields(s, out);
+    sphere_fields(sphere, out);
     return j;
 }
 
@@ -217,17 +217,17 @@ void check_settings(const DetectSettings &o, const Params &dp)
 
 } // namespace
 
-std::string option_name(const DetectSettings &s, const std::string &key)
+std::string option_name(const DetectSettings &settings, const std::string &key)
 {
-    if (s.words == OptionWords::keys) return key;
+    if (settings.words == OptionWords::keys) return key;
     std::string flag = "--" + key;
     std::replace(flag.begin(), flag.end(), '_', '-');
     return flag;
 }
 
-void check_detect_number(const DetectSettings &s, const std::string &key, double v)
+void check_detect_number(const DetectSettings &settings, const std::string &key, double v)
 {
-    const std::string n = option_name(s, key);
+    const std::string n = option_name(settings, key);
     if (!std::isfinite(v)) throw UsageError(n + ": " + given(v) + " is not a finite number");
     const bool whole = v == std::floor(v);
     if (key == "radius_mm") {
@@ -239,7 +239,7 @@ void check_detect_number(const DetectSettings &s, const std::string &key, double
     } else if (key == "min_contrast") {
         if (!whole || (v != -1 && (v < 0 || v > 255)))
             throw UsageError(n + ": " + given(v) + " is not a whole number in [0, 255] DN at 8-bit scale" +
-                             (s.words == OptionWords::keys ? " (-1: the params')" : ""));
+                             (settings.words == OptionWords::keys ? " (-1: the params')" : ""));
     } else
         throw std::logic_error("check_detect_number: no setting '" + key + "'");
 }
@@ -300,21 +300,21 @@ void Detector::check_size(uint32_t w, uint32_t h, const std::string &name) const
                         ") is " + std::to_string(cam->width) + "x" + std::to_string(cam->height));
 }
 
-void Detector::check_frame(const bc_frame &f, const std::string &name) const
+void Detector::check_frame(const bc_frame &frame, const std::string &name) const
 {
-    check_size(f.width, f.height, name);
-    if (f.bits <= 8 || f.bits >= 16) return;
-    const auto *base = static_cast<const uint8_t *>(f.data);
-    for (uint32_t y = 0; y < f.height; y++) {
-        const uint8_t *row = base + size_t(y) * f.stride;
-        for (uint32_t x = 0; x < f.width; x++) {
+    check_size(frame.width, frame.height, name);
+    if (frame.bits <= 8 || frame.bits >= 16) return;
+    const auto *base = static_cast<const uint8_t *>(frame.data);
+    for (uint32_t y = 0; y < frame.height; y++) {
+        const uint8_t *row = base + size_t(y) * frame.stride;
+        for (uint32_t x = 0; x < frame.width; x++) {
             uint16_t v;
             std::memcpy(&v, row + 2 * size_t(x), 2); // rows an odd number of bytes apart too
-            if (v >> f.bits)
+            if (v >> frame.bits)
                 throw std::runtime_error(name + ": pixel (" + std::to_string(x) + ", " + std::to_string(y) +
                                          ") is " + std::to_string(v) + ", above bits " +
-                                         std::to_string(f.bits) + " (max " +
-                                         std::to_string((1u << f.bits) - 1u) + ")");
+                                         std::to_string(frame.bits) + " (max " +
+                                         std::to_string((1u << frame.bits) - 1u) + ")");
         }
     }
 }
@@ -333,9 +333,9 @@ void Detector::check_frame(const bc_frame &f, const std::string &name) const
 // kept centres that were right disagree by at most 2.8 sigma, one at 5.8 sigma excepted, 0.017 px off).
 constexpr double kDisagreeSigma = 3;
 
-static void state_unrefined(const DetectConfig &c, FrameReport &r)
+static void state_unrefined(const DetectConfig &config, FrameReport &r)
 {
-    if (c.settings.refine == "none") return;
+    if (config.settings.refine == "none") return;
     for (size_t k = 0; k < r.fo.spheres.size(); k++) {
         SphereOut &s = r.fo.spheres[k];
         if (!(s.flags & BC_FLAG_IMPRECISE) || s.path != SpherePath::core || !s.has_cov) continue;
@@ -383,7 +383,7 @@ void Detector::refine(const Image &img, FrameReport &r)
     }
 }
 
-std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &fo)
+std::vector<OutlineTrace> Detector::outlines(const bc_frame &frame, const FrameOut &measured)
 {
     // Sphere i is bc_measure_sphere of found[i], measured in order from disc_tries = 0 (bc_core.h):
     // measured again with the trace on, each leaves its outline in ws->pts.
@@ -391,9 +391,9 @@ std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &
     bc_workspace &ws = *ws_;
     ws.trace = 1;
     ws.disc_tries = 0;
-    for (uint32_t i = 0; i < ws.nfound && i < fo.spheres.size(); i++) {
+    for (uint32_t i = 0; i < ws.nfound && i < measured.spheres.size(); i++) {
         bc_sphere s;
-        const int err = bc_measure_sphere(&f, &cfg_->bp, &ws, &ws.found[i], &s);
+        const int err = bc_measure_sphere(&frame, &cfg_->bp, &ws, &ws.found[i], &s);
         if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
         OutlineTrace t;
         for (uint32_t k = 0; k < ws.trace_n && k < BC_MAX_EDGE_POINTS; k++) {
@@ -407,33 +407,34 @@ std::vector<OutlineTrace> Detector::outlines(const bc_frame &f, const FrameOut &
     return out;
 }
 
-FrameReport Detector::measure(const bc_frame &f, const std::string &name)
+FrameReport Detector::measure(const bc_frame &frame, const std::string &name)
 {
     const DetectConfig &c = *cfg_;
-    check_threshold(c, f.bits, name);
+    check_threshold(c, frame.bits, name);
     if (c.settings.engine == "fixed") {
         FrameReport r;
-        r.fo = detect_fixed(f, c.bp, *ws_);
+        r.fo = detect_fixed(frame, c.bp, *ws_);
         bool any = false;
         for (const auto &s : r.fo.spheres) any = any || c.refines(s.flags);
-        if (any) refine(image_of(f), r); // the refinement reads an Image: copied only then
+        if (any) refine(image_of(frame), r); // the refinement reads an Image: copied only then
         state_unrefined(c, r);
-        if (trace_) r.outlines = outlines(f, r.fo);
-        return report(name, f.width, f.height, f.bits, std::move(r));
+        if (trace_) r.outlines = outlines(frame, r.fo);
+        return report(name, frame.width, frame.height, frame.bits, std::move(r));
     }
-    return measure(image_of(f), name);
+    return measure(image_of(frame), name);
 }
 
-Image Detector::image_of(const bc_frame &f)
+Image Detector::image_of(const bc_frame &frame)
 {
     Image img;
-    img.width = f.width;
-    img.height = f.height;
-    img.bits = f.bits;
-    const size_t bpp = f.bits > 8 ? 2 : 1, row = size_t(f.width) * bpp;
-    img.data.resize(row * f.height);
-    const auto *src = static_cast<const uint8_t *>(f.data);
-    for (uint32_t y = 0; y < f.height; y++) std::memcpy(&img.data[y * row], src + size_t(y) * f.stride, row);
+    img.width = frame.width;
+    img.height = frame.height;
+    img.bits = frame.bits;
+    const size_t bpp = frame.bits > 8 ? 2 : 1, row = size_t(frame.width) * bpp;
+    img.data.resize(row * frame.height);
+    const auto *src = static_cast<const uint8_t *>(frame.data);
+    for (uint32_t y = 0; y < frame.height; y++)
+        std::memcpy(&img.data[y * row], src + size_t(y) * frame.stride, row);
     return img;
 }
 

@@ -45,12 +45,12 @@ struct DetectSettings {
 
 // The option `key` (a field of DetectSettings: "radius_mm") as the caller names it: --radius-mm on the
 // command line, radius_mm to the C API and Python.
-std::string option_name(const DetectSettings &s, const std::string &key);
+std::string option_name(const DetectSettings &settings, const std::string &key);
 // The one check of a numeric setting (radius_mm, bits, min_contrast) against its range, as a double, so a
 // caller whose numbers come as doubles (the C API's JSON) refuses 12.7 bits rather than truncating it:
 // finite, whole where the setting is, within range. Throws UsageError "NAME: 12.7 is not ...", NAME in
 // the caller's words. make_detect_config checks every numeric setting through it.
-void check_detect_number(const DetectSettings &s, const std::string &key, double v);
+void check_detect_number(const DetectSettings &settings, const std::string &key, double v);
 
 // The settings resolved once: the parameters in double and in the board's fixed point. Read-only, so
 // one config serves every worker thread.
@@ -70,9 +70,9 @@ struct DetectConfig {
 
 // Loads the camera and params the settings name and checks that they fit together. Throws UsageError
 // (exit 2) for options that contradict each other, std::runtime_error naming a file that is wrong.
-std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &s);
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &settings);
 // The same with the camera and params already in memory (a library caller's objects).
-std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &s, Params dp);
+std::shared_ptr<const DetectConfig> make_detect_config(const DetectSettings &settings, Params dp);
 
 // The outline one sphere was fitted on (the fixed-point core's points, input pixels): for overlays.
 struct OutlineTrace {
@@ -97,7 +97,7 @@ class Detector
     // Measures `img` (its bits already set: see prepare()); `name` is the record's "image".
     FrameReport measure(const Image &img, const std::string &name);
     // The same on a frame in the caller's memory (engine fixed: no copy, unless a sphere is refined).
-    FrameReport measure(const bc_frame &f, const std::string &name);
+    FrameReport measure(const bc_frame &frame, const std::string &name);
     // Applies --bits to a loaded image and checks its size against the camera's; throws
     // std::runtime_error naming `name`.
     void prepare(Image &img, const std::string &name) const;
@@ -106,7 +106,7 @@ class Detector
     // A frame in the caller's memory (the C API, Python) before it is measured: its size against the
     // camera's, and for 16-bit words of fewer than 16 bits, no pixel above them (a file's --bits check;
     // the core would measure such a frame as garbage). Throws std::runtime_error naming `name`.
-    void check_frame(const bc_frame &f, const std::string &name) const;
+    void check_frame(const bc_frame &frame, const std::string &name) const;
     const DetectConfig &config() const { return *cfg_; }
     // Also return each sphere's outline points (the core measures every sphere a second time).
     void set_trace(bool on) { trace_ = on; }
@@ -117,15 +117,15 @@ class Detector
   private:
     FrameReport report(const std::string &name, uint32_t w, uint32_t h, uint8_t bits, FrameReport r) const;
     void refine(const Image &img, FrameReport &r);
-    static Image image_of(const bc_frame &f);
+    static Image image_of(const bc_frame &frame);
     std::shared_ptr<const DetectConfig> cfg_;
-    std::vector<OutlineTrace> outlines(const bc_frame &f, const FrameOut &fo);
+    std::vector<OutlineTrace> outlines(const bc_frame &frame, const FrameOut &measured);
     std::unique_ptr<bc_workspace> ws_;
     bool trace_ = false, record_spheres_ = true;
 };
 
 // The sphere's --json object (one entry of "spheres").
-nlohmann::json sphere_json(const SphereOut &s);
+nlohmann::json sphere_json(const SphereOut &sphere);
 
 // A measured value as the record gives it, to the digits it supports: the core's numbers are Q16 (2^-16 px,
 // mm, degrees), so the double nearest the shortest decimal within half a Q16 step, which reads back as the
@@ -143,59 +143,60 @@ double value_sig4(double v);
 // out.names(key, const std::vector<std::string> &), out.text(key, const char *) and
 // out.triple(key, const std::array<double, 3> &).
 // Keys come in sorted order, the order `--json` prints them.
-template <class Out> void sphere_fields(const SphereOut &s, Out &out)
+template <class Out> void sphere_fields(const SphereOut &sphere, Out &out)
 {
     const auto num = [&](const char *k, double v) { out.num(k, record_value(v)); };
-    out.integer("arc_coverage_deg", s.arc_deg);
+    out.integer("arc_coverage_deg", sphere.arc_deg);
     // the centre's covariance (px^2) and its 1 sigma along the worst direction, to 4 significant digits:
     // variances of 1e-7 px^2 are below the Q16 step of record_value
     const auto sig4 = [](double v) { return value_sig4(v); };
-    if (s.has_cov)
-        out.triple("center_cov_px2", std::array<double, 3>{sig4(s.center_cov[0]), sig4(s.center_cov[1]),
-                                                           sig4(s.center_cov[2])});
-    if (s.has_3d)
+    if (sphere.has_cov)
+        out.triple("center_cov_px2",
+                   std::array<double, 3>{sig4(sphere.center_cov[0]), sig4(sphere.center_cov[1]),
+                                         sig4(sphere.center_cov[2])});
+    if (sphere.has_3d)
         out.triple("center_mm",
-                   std::array<double, 3>{record_value(s.center_mm[0]), record_value(s.center_mm[1]),
-                                         record_value(s.center_mm[2])});
-    if (s.has_cov) out.num("center_sigma_px", sig4(cov_sigma_max(s.center_cov)));
-    out.integer("contrast", s.contrast);
-    out.integer("edge_points", s.edge_points);
+                   std::array<double, 3>{record_value(sphere.center_mm[0]), record_value(sphere.center_mm[1]),
+                                         record_value(sphere.center_mm[2])});
+    if (sphere.has_cov) out.num("center_sigma_px", sig4(cov_sigma_max(sphere.center_cov)));
+    out.integer("contrast", sphere.contrast);
+    out.integer("edge_points", sphere.edge_points);
     out.begin("ellipse");
-    num("a", s.ea);
-    num("angle_deg", s.eangle);
-    num("b", s.eb);
-    num("cx", s.ecx);
-    num("cy", s.ecy);
+    num("a", sphere.ea);
+    num("angle_deg", sphere.eangle);
+    num("b", sphere.eb);
+    num("cx", sphere.ecx);
+    num("cy", sphere.ecy);
     out.end();
-    num("fit_rms_px", s.fit_rms);
-    out.names("flags", flag_names(s.flags));
+    num("fit_rms_px", sphere.fit_rms);
+    out.names("flags", flag_names(sphere.flags));
     // which measurement the centre is: the core's outline fit, or the host's photometric refinement
-    out.text("path", s.path == SpherePath::photometric ? "photometric" : "core");
+    out.text("path", sphere.path == SpherePath::photometric ? "photometric" : "core");
     // the sphere's own polarity: a frame can hold bright and dark spheres (its "polarity" is its background's
     // opposite; the other one is searched where something stands out of the background on that side)
-    out.text("polarity", s.polarity == BC_POL_DARK ? "dark" : "bright");
-    out.integer("rays", s.rays);
+    out.text("polarity", sphere.polarity == BC_POL_DARK ? "dark" : "bright");
+    out.integer("rays", sphere.rays);
     // the centre's pull from shading, 6.5 px per unit of the harmonic (4-9 measured, docs/accuracy.md)
     out.begin("shade");
-    num("cos", s.shade[0]);
+    num("cos", sphere.shade[0]);
     // the outline at 80 % of the edge's contrast against the one at 20 %: apart when one side is shaded
     // (absent where the outline gave too few pairs of opposite widths to measure it)
-    if (s.level_noise > 0) {
+    if (sphere.level_noise > 0) {
         out.begin("levels");
-        num("cos_px", s.level_shift[0]);
-        num("sigma_px", s.level_noise);
-        num("sin_px", s.level_shift[1]);
+        num("cos_px", sphere.level_shift[0]);
+        num("sigma_px", sphere.level_noise);
+        num("sin_px", sphere.level_shift[1]);
         out.end();
     }
-    num("mean", s.shade_mean);
-    num("shift_px_estimate", kShadePullPx * std::hypot(s.shade[0], s.shade[1]));
-    num("sigma", s.shade_noise);
-    num("sin", s.shade[1]);
+    num("mean", sphere.shade_mean);
+    num("shift_px_estimate", kShadePullPx * std::hypot(sphere.shade[0], sphere.shade[1]));
+    num("sigma", sphere.shade_noise);
+    num("sin", sphere.shade[1]);
     out.end();
-    num("u", s.u);
-    num("u_undistorted", s.u_und);
-    num("v", s.v);
-    num("v_undistorted", s.v_und);
+    num("u", sphere.u);
+    num("u_undistorted", sphere.u_und);
+    num("v", sphere.v);
+    num("v_undistorted", sphere.v_und);
 }
 
 } // namespace ballcal

@@ -28,29 +28,29 @@ std::vector<std::string> flag_names(uint32_t f)
     return out;
 }
 
-std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, const bc_params *fixed)
+std::vector<std::string> flag_reasons(const SphereOut &sphere, int min_contrast, const bc_params *fixed)
 {
     std::vector<std::string> r;
-    const uint32_t f = s.flags;
+    const uint32_t f = sphere.flags;
     if (f & BC_FLAG_TRUNCATED) r.push_back("truncated: the outline leaves the frame or ROI");
     if (f & BC_FLAG_MERGED)
         r.push_back("merged: the blob is not one sphere (touching or overlapping objects)");
     if (f & BC_FLAG_LOW_CONTRAST)
-        r.push_back("low_contrast: median edge contrast " + std::to_string(s.contrast) +
+        r.push_back("low_contrast: median edge contrast " + std::to_string(sphere.contrast) +
                     " DN (8-bit scale) is below min_contrast " + std::to_string(min_contrast) +
                     " (--min-contrast; for 16-bit files check --bits)");
     if (f & BC_FLAG_PARTIAL_ARC)
-        r.push_back("partial_arc: outline seen over " + std::to_string(s.arc_deg) + " deg, below 300");
+        r.push_back("partial_arc: outline seen over " + std::to_string(sphere.arc_deg) + " deg, below 300");
     if (f & BC_FLAG_POOR_FIT) r.push_back("poor_fit: outline residual above 0.25 px");
     if (f & BC_FLAG_FEW_POINTS)
-        r.push_back("few_points: " + std::to_string(s.edge_points) + " outline points, below 16");
+        r.push_back("few_points: " + std::to_string(sphere.edge_points) + " outline points, below 16");
     if (f & BC_FLAG_SATURATED) r.push_back("saturated: the sphere's inside is clipped at full scale");
     if (f & BC_FLAG_NO_CENTER) {
         // the core's NORM_LIMIT (bc_fit.c): the outline's extreme on the normalised plane, before the lens
         const bool wide =
             fixed && fixed->has_camera &&
-            (std::fabs(s.ecx - fixed->cam.cx / 65536.0) + s.ea > 1.5 * fixed->cam.fx / 65536.0 ||
-             std::fabs(s.ecy - fixed->cam.cy / 65536.0) + s.ea > 1.5 * fixed->cam.fy / 65536.0);
+            (std::fabs(sphere.ecx - fixed->cam.cx / 65536.0) + sphere.ea > 1.5 * fixed->cam.fx / 65536.0 ||
+             std::fabs(sphere.ecy - fixed->cam.cy / 65536.0) + sphere.ea > 1.5 * fixed->cam.fy / 65536.0);
         r.push_back(
             wide ? "no_center: the outline reaches beyond the fixed-point core's field (|x|, |y| <= 1.5 "
                    "on the normalised plane: 56 deg off the axis per axis); --engine float measures it"
@@ -77,17 +77,17 @@ static double q16(int64_t v)
     return std::ldexp(double(v), -16);
 }
 
-FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws)
+FrameOut detect_fixed(const Image &img, const bc_params &params, bc_workspace &ws)
 {
-    return detect_fixed(img.frame(), p, ws);
+    return detect_fixed(img.frame(), params, ws);
 }
 
-FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
+FrameOut detect_fixed(const bc_frame &frame, const bc_params &params, bc_workspace &ws)
 {
     FrameOut out;
     static_assert(sizeof(bc_result) < 64 * 1024, "bc_result fits on the stack");
     bc_result r;
-    const int err = bc_detect_spheres(&f, &p, &ws, &r);
+    const int err = bc_detect_spheres(&frame, &params, &ws, &r);
     if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
     out.threshold = r.threshold;
     out.polarity = r.polarity;
@@ -99,7 +99,7 @@ FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws)
     out.flat = r.flat != 0;
     out.label_overflow = r.label_overflow != 0;
     out.noise_dn = r.noise / 256.0;
-    out.min_contrast = int(bc_min_contrast(&p, &ws));
+    out.min_contrast = int(bc_min_contrast(&params, &ws));
     for (uint32_t i = 0; i < r.count; i++) {
         const bc_sphere &s = r.s[i];
         SphereOut o;
@@ -353,11 +353,12 @@ int arc_coverage_deg(const std::vector<double> &px, const std::vector<double> &p
 // Stage 6 in double: the centre by the exact cone model (the outline points through the lens, the 3D centre
 // when the radius is known), or the ellipse centre undistorted and corrected by the polynomial. False when
 // the cone fit fails.
-bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &px,
-              const std::vector<double> &py, const std::vector<char> &use, const EllipseD &el, SphereOut &s)
+bool centre_d(const bc_params &params, const Params &dp, const std::vector<double> &px,
+              const std::vector<double> &py, const std::vector<char> &use, const EllipseD &el,
+              SphereOut &sphere)
 {
     const Camera cam = dp.camera ? *dp.camera : Camera{};
-    if (p.correction == BC_CORR_EXACT) {
+    if (params.correction == BC_CORR_EXACT) {
         std::vector<double> xs, ys;
         for (size_t i = 0; i < px.size(); i++) {
             if (!use[i]) continue;
@@ -373,13 +374,13 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
             // the core's sphere_aspect(): the ellipse's axis ratio within 1.25 x a sphere image's
             const double c2 = 1 / (1 + xc * xc + yc * yc), s2 = sa * sa;
             if (c2 - s2 > 0 && el.a * el.a * (c2 - s2) > 1.5625 * el.b * el.b * (1 - s2))
-                s.flags |= BC_FLAG_MODEL_MISMATCH;
+                sphere.flags |= BC_FLAG_MODEL_MISMATCH;
         }
         double xd, yd;
         lens::distort(cam, xc, yc, xd, yd);
         // the core's coaxial(): the inliers moved out by 32 m^2 px (at most 4) and the cone fitted again
-        const double dl = std::min(32 * s.shade_mean * s.shade_mean, 4.0);
-        if (s.shade_mean > 0 && dl >= 1.0 / 256) {
+        const double dl = std::min(32 * sphere.shade_mean * sphere.shade_mean, 4.0);
+        if (sphere.shade_mean > 0 && dl >= 1.0 / 256) {
             double mx = 0, my = 0;
             for (size_t i = 0; i < xs.size(); i++) {
                 mx += xs[i];
@@ -397,16 +398,16 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
             if (!cone_fit_d(xs, ys, xc, yc, sa, dir)) return false;
             lens::distort(cam, xc, yc, xd, yd);
             if (std::hypot(cam.fx * xd + cam.cx - u0, cam.fy * yd + cam.cy - v0) > 3277 / 65536.0)
-                s.flags |= BC_FLAG_SHADED;
+                sphere.flags |= BC_FLAG_SHADED;
         }
-        s.u = cam.fx * xd + cam.cx;
-        s.v = cam.fy * yd + cam.cy;
-        s.u_und = cam.fx * xc + cam.cx;
-        s.v_und = cam.fy * yc + cam.cy;
+        sphere.u = cam.fx * xd + cam.cx;
+        sphere.v = cam.fy * yd + cam.cy;
+        sphere.u_und = cam.fx * xc + cam.cx;
+        sphere.v_und = cam.fy * yc + cam.cy;
         if (dp.radius_mm > 0) {
             const double dist = dp.radius_mm / sa;
-            for (size_t k = 0; k < 3; k++) s.center_mm[k] = dist * dir[k];
-            s.has_3d = true;
+            for (size_t k = 0; k < 3; k++) sphere.center_mm[k] = dist * dir[k];
+            sphere.has_3d = true;
         }
         return true;
     }
@@ -417,24 +418,24 @@ bool centre_d(const bc_params &p, const Params &dp, const std::vector<double> &p
         uu = cam.fx * x + cam.cx;
         vu = cam.fy * y + cam.cy;
     }
-    if (p.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
-    s.u_und = uu;
-    s.v_und = vu;
+    if (params.correction == BC_CORR_POLY && dp.poly) poly_correct_d(*dp.poly, uu, vu, uu, vu);
+    sphere.u_und = uu;
+    sphere.v_und = vu;
     if (dp.camera) {
         double xd, yd;
         lens::distort(cam, (uu - cam.cx) / cam.fx, (vu - cam.cy) / cam.fy, xd, yd);
-        s.u = cam.fx * xd + cam.cx;
-        s.v = cam.fy * yd + cam.cy;
+        sphere.u = cam.fx * xd + cam.cx;
+        sphere.v = cam.fy * yd + cam.cy;
     } else {
-        s.u = uu;
-        s.v = vu;
+        sphere.u = uu;
+        sphere.v = vu;
     }
     return true;
 }
 
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
 // reject, refit, flags, correction. `s` holds the blob's flags.
-SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info &b,
+SphereOut fit_outline_d(const bc_params &params, const Params &dp, const bc_blob_info &b,
                         const std::vector<EdgeD> &pts, int off, double scale8, int passes, int min_contrast,
                         SphereOut s)
 {
@@ -488,7 +489,7 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
     shading_d(pts, use, s);
     levels_d(pts, use, s.ecx, s.ecy, s);
     self_check_d(pts, use, s);
-    if (!centre_d(p, dp, px, py, use, el, s)) {
+    if (!centre_d(params, dp, px, py, use, el, s)) {
         s.flags |= BC_FLAG_NO_CENTER;
         s.u = s.u_und = el.cx;
         s.v = s.v_und = el.cy;
@@ -500,8 +501,8 @@ SphereOut fit_outline_d(const bc_params &p, const Params &dp, const bc_blob_info
         std::max(kept > 5 ? std::min(rms, 256.0) * std::sqrt(double(kept) / double(kept - 5)) : 256.0,
                  s.fit_pred),
         655 / 65536.0); // the locator's own 0.01 px (LOCATOR_Q16 in bc_sphere.c)
-    s.has_cov = center_cov_d(px, py, use, el.cx, el.cy, p.correction != BC_CORR_EXACT, std::min(sig, 256.0),
-                             s.center_cov);
+    s.has_cov = center_cov_d(px, py, use, el.cx, el.cy, params.correction != BC_CORR_EXACT,
+                             std::min(sig, 256.0), s.center_cov);
     // a lit outline is trusted with a 1 sigma within 0.01 px only (LIT_MEAN_Q16, LIT_SIGMA_Q16)
     // the larger of the 1 sigma along u and v (the core's test: per axis); none known: above any bound
     const double axis_sigma = s.has_cov ? std::sqrt(std::max(s.center_cov[0], s.center_cov[2])) : HUGE_VAL;
@@ -531,11 +532,11 @@ std::vector<EdgeD> collect_d(const Image &img, bc_workspace &ws, int pol, uint32
     return pts;
 }
 
-std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &f, bc_workspace &ws,
+std::vector<EdgeD> collect_inward_d(const Image &img, const bc_frame &frame, bc_workspace &ws,
                                     const bc_blob_info &b, int &off)
 {
     return collect_d(img, ws, BC_POL_OF(b.polarity) ? BC_POL_OF(b.polarity) : ws.polarity, b.nrays, off,
-                     [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&f, &ws, &b, k, &r); });
+                     [&](uint32_t k, bc_ray &r) { return bc_ray_setup(&frame, &ws, &b, k, &r); });
 }
 
 // The core's gate_disc: every point taken again, then those outside [0.7, 1.4] x the median
@@ -600,11 +601,11 @@ int popcount(uint32_t v)
 // The core's per-frame job in double (stages 1-5 of bc_detect_spheres, docs/architecture.md) on the
 // core's own threshold and blobs. Over 80 lines on purpose: the stages in the core's order, so that the
 // differential tests compare them stage by stage.
-FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws)
+FrameOut detect_float(const Image &img, const bc_params &params, const Params &dp, bc_workspace &ws)
 {
     FrameOut out;
     bc_frame f = img.frame();
-    int err = bc_find_blobs(&f, &p, &ws);
+    int err = bc_find_blobs(&f, &params, &ws);
     if (err) throw std::runtime_error(std::string("core: ") + bc_strerror(err));
     // The frame's summary as detect_fixed copies it from bc_result, here from the workspace that
     // bc_find_blobs fills: the float engine runs stages 1-2 of the core but not bc_detect_spheres.
@@ -618,7 +619,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
     out.flat = ws.flat != 0;
     out.label_overflow = ws.label_overflow != 0;
     out.noise_dn = ws.noise_q8 / 256.0;
-    out.min_contrast = int(bc_min_contrast(&p, &ws));
+    out.min_contrast = int(bc_min_contrast(&params, &ws));
     const double scale8 = std::ldexp(1.0, -(int(img.bits) - 8));
     uint32_t disc_tries = 0; // the core's per-frame bound (BC_MAX_DISC_TRIES)
     for (uint32_t bi = 0; bi < ws.nfound; bi++) {
@@ -632,7 +633,7 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
         s0.u = s0.u_und = s0.ecx = q16(b.cx);
         s0.v = s0.v_und = s0.ecy = q16(b.cy);
         int off = 0;
-        SphereOut s = fit_outline_d(p, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
+        SphereOut s = fit_outline_d(params, dp, b, collect_inward_d(img, f, ws, b, off), off, scale8,
                                     int(BC_FIT_PASSES), out.min_contrast, s0);
         // the core's decision (bc_hollow_is_one) on this outline: merged for its area alone, the outline one
         // clean, whole ellipse holding the blob's area, the hole not the background: one sphere
@@ -666,13 +667,14 @@ FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc
                 collect_d(img, ws, BC_POL_OF(d.polarity), nr, toff,
                           [&](uint32_t k, bc_ray &r) { return bc_ray_setup_out(&f, &ws, &d, k, nr, &r); });
             gate_disc_d(pts, q16(d.cx), q16(d.cy));
-            SphereOut t =
-                fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast, t0);
+            SphereOut t = fit_outline_d(params, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC),
+                                        out.min_contrast, t0);
             if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS))) {
                 // the core's second gate, about the fitted centre (its Q16 value)
                 gate_disc_d(pts, q16(int64_t(std::llround(t.ecx * 65536))),
                             q16(int64_t(std::llround(t.ecy * 65536))));
-                t = fit_outline_d(p, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast, t0);
+                t = fit_outline_d(params, dp, b, pts, toff, scale8, int(BC_FIT_PASSES_DISC), out.min_contrast,
+                                  t0);
             }
             const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
                          hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;

@@ -70,17 +70,18 @@ struct FrameOut {
 // (min_contrast is the limit in force, DN at 8-bit scale).
 // With the fixed engine's parameters (cam: null for the float engine), a centre refused because the
 // outline reaches beyond the core's field (|x|, |y| <= 1.5 on the normalised plane) says so.
-std::vector<std::string> flag_reasons(const SphereOut &s, int min_contrast, const bc_params *fixed = nullptr);
+std::vector<std::string> flag_reasons(const SphereOut &sphere, int min_contrast,
+                                      const bc_params *fixed = nullptr);
 
 std::vector<std::string> flag_names(uint32_t flags);
 
 // Runs the fixed-point core. `ws` is reused between calls.
-FrameOut detect_fixed(const Image &img, const bc_params &p, bc_workspace &ws);
+FrameOut detect_fixed(const Image &img, const bc_params &params, bc_workspace &ws);
 // The same on a frame in the caller's memory (any stride; no copy).
-FrameOut detect_fixed(const bc_frame &f, const bc_params &p, bc_workspace &ws);
+FrameOut detect_fixed(const bc_frame &frame, const bc_params &params, bc_workspace &ws);
 // Runs the double-precision reference; `cam` and `poly` are the double
 // values behind `p` (use from_fixed(p) to get exactly what the board has).
-FrameOut detect_float(const Image &img, const bc_params &p, const Params &dp, bc_workspace &ws);
+FrameOut detect_float(const Image &img, const bc_params &params, const Params &dp, bc_workspace &ws);
 
 // Double-precision building blocks (also used by tests).
 struct EllipseD {

@@ -9,7 +9,7 @@ namespace ballcal::detail
 
 // The core's shading(): the first harmonic of slope / contrast around the outline over the
 // used points (ray k of s.rays at angle 2 pi k / rays), SHADED beyond 3 sigma and 0.007.
-void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
+void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &sphere)
 {
     std::vector<double> r, c, sn;
     double fall = 0;
@@ -17,7 +17,7 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
         if (!use[i] || pts[i].contrast <= 0) continue;
         r.push_back(std::clamp(pts[i].slope / pts[i].contrast, -4.0, 4.0));
         fall += std::clamp(pts[i].fall / pts[i].contrast, -4.0, 4.0);
-        const double a = 2 * M_PI * pts[i].ray / std::max(1, s.rays);
+        const double a = 2 * M_PI * pts[i].ray / std::max(1, sphere.rays);
         c.push_back(std::cos(a));
         sn.push_back(std::sin(a));
     }
@@ -33,20 +33,21 @@ void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, Sphe
         var += (r[i] - m) * (r[i] - m);
     }
     if (scc <= 0 || sss <= 0) return;
-    s.shade = {a / scc, b / sss};
-    s.shade_mean = m - fall / double(r.size()); // the rise beyond the blur's symmetric share
-    s.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
-    if (std::hypot(s.shade[0], s.shade[1]) > std::max(3 * s.shade_noise, 459 / 65536.0))
-        s.flags |= BC_FLAG_SHADED;
+    sphere.shade = {a / scc, b / sss};
+    sphere.shade_mean = m - fall / double(r.size()); // the rise beyond the blur's symmetric share
+    sphere.shade_noise = std::sqrt(var / double(r.size()) / (std::floor(scc) + 1));
+    if (std::hypot(sphere.shade[0], sphere.shade[1]) > std::max(3 * sphere.shade_noise, 459 / 65536.0))
+        sphere.flags |= BC_FLAG_SHADED;
 }
 
 // The core's levels(): the first harmonic of the radial 80 %-20 % width (the along-line width, less what the
 // background's gradient along the line makes of it, times the larger of |dx|, |dy| over |d| of the point from
 // the ellipse centre) from the differences of opposite rays
 // (k and k + rays / 2), its 1 sigma from their residual scatter, SHADED beyond 4 sigma and 0.012 px.
-void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy, SphereOut &s)
+void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy,
+              SphereOut &sphere)
 {
-    const int nr = s.rays, half = nr / 2;
+    const int nr = sphere.rays, half = nr / 2;
     if (nr < 16 || nr > int(BC_MAX_EDGE_POINTS)) return;
     // the background's gradient: a plane through the outer plateaus over the outline
     double mx = 0, my = 0, sxl = 0, syl = 0, sxx = 0, syy = 0, g[2] = {0, 0};
@@ -127,14 +128,14 @@ void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, doubl
     const double rho = var > 0 ? std::clamp(lag1 / var, 0.0, 15.0 / 17) : 0;
     const double f2 = var > 0 ? 1 + 2 * (lag1 + lag2) / var : 1;
     var = var / (np > 8 ? np - 4 : np) * std::min(std::max((1 + rho) / (1 - rho), f2), 16.0) * 1.21;
-    s.level_shift = {a, b};
-    s.level_noise = std::sqrt(var / (4 * (std::floor(scc) + 1)));
-    if (std::hypot(a, b) > std::max(4 * s.level_noise, 786 / 65536.0)) s.flags |= BC_FLAG_SHADED;
+    sphere.level_shift = {a, b};
+    sphere.level_noise = std::sqrt(var / (4 * (std::floor(scc) + 1)));
+    if (std::hypot(a, b) > std::max(4 * sphere.level_noise, 786 / 65536.0)) sphere.flags |= BC_FLAG_SHADED;
 }
 
 // The core's self_check: the outline RMS the noise explains, 0.72 x 1.048 x 2 med(dn) / med(grad) px (grad
 // per 2 px), MODEL_MISMATCH beyond 3 of it + 0.03 px.
-void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s)
+void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &sphere)
 {
     std::vector<double> dn, gr;
     for (size_t i = 0; i < pts.size(); i++)
@@ -145,8 +146,8 @@ void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, S
     if (dn.size() < 5) return;
     const double mg = median(gr, 0);
     if (mg <= 0) return;
-    s.fit_pred = 386.0 / 256.0 * median(dn, 0) / mg;
-    if (s.fit_rms > 3 * s.fit_pred + 0.03) s.flags |= BC_FLAG_MODEL_MISMATCH;
+    sphere.fit_pred = 386.0 / 256.0 * median(dn, 0) / mg;
+    if (sphere.fit_rms > 3 * sphere.fit_pred + 0.03) sphere.flags |= BC_FLAG_MODEL_MISMATCH;
 }
 
 } // namespace ballcal::detail

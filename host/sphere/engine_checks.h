@@ -19,10 +19,11 @@ struct EdgeD {
 };
 
 // The core's shading: s.shade, shade_noise, shade_mean and SHADED, over the points use[] marks.
-void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s);
+void shading_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &sphere);
 // The core's levels: s.level_shift, level_noise and SHADED; (cx, cy) the fitted ellipse's centre.
-void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy, SphereOut &s);
+void levels_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cx, double cy,
+              SphereOut &sphere);
 // The core's self_check: s.fit_pred and MODEL_MISMATCH.
-void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &s);
+void self_check_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, SphereOut &sphere);
 
 } // namespace ballcal::detail

@@ -201,13 +201,15 @@ double angle(const Eigen::Vector3d &a, const Eigen::Vector3d &b)
 
 // The sphere's frame for the fit: the core's centre direction w0, the cone's half-angle from the fitted
 // ellipse's outline (36 points), and two axes e1, e2 across w0. False when the start is unusable.
-bool start_cone(const Camera &cam, const SphereOut &s, Start &st)
+bool start_cone(const Camera &cam, const SphereOut &sphere, Start &st)
 {
-    st.w0 = Eigen::Vector3d((s.u_und - cam.cx) / cam.fx, (s.v_und - cam.cy) / cam.fy, 1.0).normalized();
-    const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
+    st.w0 =
+        Eigen::Vector3d((sphere.u_und - cam.cx) / cam.fx, (sphere.v_und - cam.cy) / cam.fy, 1.0).normalized();
+    const double ca = std::cos(sphere.eangle * M_PI / 180), sa = std::sin(sphere.eangle * M_PI / 180);
     for (int i = 0; i < 36; i++) {
-        const double t = 2 * M_PI * i / 36, ex = s.ea * std::cos(t), ey = s.eb * std::sin(t);
-        st.alpha0 += angle(ray_of(cam, s.ecx + ca * ex - sa * ey, s.ecy + sa * ex + ca * ey), st.w0) / 36;
+        const double t = 2 * M_PI * i / 36, ex = sphere.ea * std::cos(t), ey = sphere.eb * std::sin(t);
+        st.alpha0 +=
+            angle(ray_of(cam, sphere.ecx + ca * ex - sa * ey, sphere.ecy + sa * ex + ca * ey), st.w0) / 36;
     }
     if (!(st.alpha0 > 0) || st.alpha0 > 1.2) return false;
     st.e1 = st.w0.unitOrthogonal();
@@ -217,24 +219,25 @@ bool start_cone(const Camera &cam, const SphereOut &s, Start &st)
 
 // The pixel's distance outside the fitted ellipse, px (negative inside): the normalised radius's excess
 // times the mean semi-axis. Cheap, for choosing pixels before their rays are computed.
-double ellipse_excess(const SphereOut &s, double x, double y)
+double ellipse_excess(const SphereOut &sphere, double x, double y)
 {
-    const double ca = std::cos(s.eangle * M_PI / 180), sa = std::sin(s.eangle * M_PI / 180);
-    const double dx = x - s.ecx, dy = y - s.ecy, xr = ca * dx + sa * dy, yr = -sa * dx + ca * dy;
-    return (std::hypot(xr / s.ea, yr / std::max(s.eb, 1e-9)) - 1) * 0.5 * (s.ea + s.eb);
+    const double ca = std::cos(sphere.eangle * M_PI / 180), sa = std::sin(sphere.eangle * M_PI / 180);
+    const double dx = x - sphere.ecx, dy = y - sphere.ecy, xr = ca * dx + sa * dy, yr = -sa * dx + ca * dy;
+    return (std::hypot(xr / sphere.ea, yr / std::max(sphere.eb, 1e-9)) - 1) * 0.5 * (sphere.ea + sphere.eb);
 }
 
 // The band: pixels within kBand px of the starting outline (the angular depth from the cone, k from the
 // rays of the neighbouring pixels).
-std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const SphereOut &s, const Start &st)
+std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const SphereOut &sphere,
+                                    const Start &st)
 {
     std::vector<BandPixel> band;
     const Eigen::Vector3d &w0 = st.w0;
     const double alpha0 = st.alpha0;
-    const int x0 = std::max(1, int(std::floor(s.ecx - s.ea - kBand - 2))),
-              x1 = std::min(int(img.width) - 2, int(std::ceil(s.ecx + s.ea + kBand + 2)));
-    const int y0 = std::max(1, int(std::floor(s.ecy - s.ea - kBand - 2))),
-              y1 = std::min(int(img.height) - 2, int(std::ceil(s.ecy + s.ea + kBand + 2)));
+    const int x0 = std::max(1, int(std::floor(sphere.ecx - sphere.ea - kBand - 2))),
+              x1 = std::min(int(img.width) - 2, int(std::ceil(sphere.ecx + sphere.ea + kBand + 2)));
+    const int y0 = std::max(1, int(std::floor(sphere.ecy - sphere.ea - kBand - 2))),
+              y1 = std::min(int(img.height) - 2, int(std::ceil(sphere.ecy + sphere.ea + kBand + 2)));
     if (x1 < x0 || y1 < y0) return band;
     // the angle from w0 of every pixel of the box and one more around it, near the outline only
     const int bw = x1 - x0 + 3, bh = y1 - y0 + 3;
@@ -243,7 +246,7 @@ std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const S
     const auto at = [&](int x, int y) { return size_t(y - y0 + 1) * size_t(bw) + size_t(x - x0 + 1); };
     for (int y = y0 - 1; y <= y1 + 1; y++)
         for (int x = x0 - 1; x <= x1 + 1; x++) {
-            if (std::fabs(ellipse_excess(s, x, y)) > kBand + 3) continue;
+            if (std::fabs(ellipse_excess(sphere, x, y)) > kBand + 3) continue;
             ray[at(x, y)] = ray_of(cam, x, y);
             th[at(x, y)] = angle(ray[at(x, y)], w0);
         }
@@ -256,9 +259,9 @@ std::vector<BandPixel> collect_band(const Image &img, const Camera &cam, const S
             if (!(gn > 0)) continue;
             const double k = 1.0 / gn, d0 = (alpha0 - t) * k;
             if (std::fabs(d0) > kBand) continue;
-            double a = std::atan2(y - s.ecy, x - s.ecx);
+            double a = std::atan2(y - sphere.ecy, x - sphere.ecx);
             if (a < 0) a += 2 * M_PI;
-            band.push_back({ray[at(x, y)], x, y, k, (x - s.ecx) * kBgScale, (y - s.ecy) * kBgScale,
+            band.push_back({ray[at(x, y)], x, y, k, (x - sphere.ecx) * kBgScale, (y - sphere.ecy) * kBgScale,
                             double(img.at(uint32_t(x), uint32_t(y))), d0,
                             std::min(kSectors - 1, int(a / (2 * M_PI) * kSectors))});
         }
@@ -290,9 +293,9 @@ struct Ground {
     }
 };
 
-Ground ground_of(const bc_workspace &ws, const SphereOut &s, const std::vector<BandPixel> &band)
+Ground ground_of(const bc_workspace &ws, const SphereOut &sphere, const std::vector<BandPixel> &band)
 {
-    Ground g{ws, s.blob_polarity ? s.blob_polarity : s.polarity, s.blob_thr};
+    Ground g{ws, sphere.blob_polarity ? sphere.blob_polarity : sphere.polarity, sphere.blob_thr};
     size_t out = 0, opp = 0;
     for (const auto &b : band)
         if (b.delta0 < -2.0) {
@@ -309,18 +312,18 @@ Ground ground_of(const bc_workspace &ws, const SphereOut &s, const std::vector<B
 // over sqrt 2: a gradient or vignetting cancels, an unthresholded object's edges are outliers). Never the
 // band being fitted. Widened to 40 px when the annulus has fewer than 60 pairs; false when even that has too
 // few.
-bool background_noise(const Image &img, const Ground &gr, const SphereOut &s, double &noise)
+bool background_noise(const Image &img, const Ground &gr, const SphereOut &sphere, double &noise)
 {
     for (double outer : {14.0, 40.0}) {
         std::vector<double> d;
         const double inner = kBand + 1;
-        const int x0 = std::max(0, int(std::floor(s.ecx - s.ea - outer - 1))),
-                  x1 = std::min(int(img.width) - 2, int(std::ceil(s.ecx + s.ea + outer + 1)));
-        const int y0 = std::max(0, int(std::floor(s.ecy - s.ea - outer - 1))),
-                  y1 = std::min(int(img.height) - 2, int(std::ceil(s.ecy + s.ea + outer + 1)));
+        const int x0 = std::max(0, int(std::floor(sphere.ecx - sphere.ea - outer - 1))),
+                  x1 = std::min(int(img.width) - 2, int(std::ceil(sphere.ecx + sphere.ea + outer + 1)));
+        const int y0 = std::max(0, int(std::floor(sphere.ecy - sphere.ea - outer - 1))),
+                  y1 = std::min(int(img.height) - 2, int(std::ceil(sphere.ecy + sphere.ea + outer + 1)));
         for (int y = y0; y <= y1; y++)
             for (int x = x0; x <= x1; x++) {
-                const double ex = ellipse_excess(s, x, y);
+                const double ex = ellipse_excess(sphere, x, y);
                 if (ex < inner || ex > outer) continue;
                 const uint32_t v = img.at(uint32_t(x), uint32_t(y));
                 if (gr.off(v, x, y)) continue;
@@ -608,27 +611,28 @@ bool centre_of(const Camera &cam, const Eigen::Vector3d &w, double &u, double &v
 // refinement), and the centre's covariance.
 // Over 80 lines on purpose: the stages run in this order, each on the last one's state (the band, the
 // sectors kept, the levels), as docs/accuracy.md describes them.
-PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws)
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &sphere,
+                            const bc_workspace &ws)
 {
     PhotoFit out;
-    if (s.flags & BC_FLAG_NO_CENTER || s.ea <= 0 || s.eb <= 0 || cam.fx <= 0) {
+    if (sphere.flags & BC_FLAG_NO_CENTER || sphere.ea <= 0 || sphere.eb <= 0 || cam.fx <= 0) {
         out.why = "no outline to start from";
         return out;
     }
     Start st;
-    if (!start_cone(cam, s, st)) {
+    if (!start_cone(cam, sphere, st)) {
         out.why = "the outline gives no cone";
         return out;
     }
-    const std::vector<BandPixel> band = collect_band(img, cam, s, st);
+    const std::vector<BandPixel> band = collect_band(img, cam, sphere, st);
     std::vector<char> use(band.size(), 1);
-    const Ground gr = ground_of(ws, s, band);
+    const Ground gr = ground_of(ws, sphere, band);
     out.sectors_dropped += drop_occluded_sectors(band, gr, use);
     if (std::count(use.begin(), use.end(), 1) < 60) {
         out.why = "fewer than 60 pixels of the band are the sphere's edge";
         return out;
     }
-    if (!background_noise(img, gr, s, out.noise_dn)) {
+    if (!background_noise(img, gr, sphere, out.noise_dn)) {
         out.why = "no background around the sphere to measure the noise on";
         return out;
     }
@@ -718,7 +722,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     out.light = {p[L0], p[L1], p[L2]};
     out.ambient = p[AMB];
     out.background = p[B0];
-    out.shift_px = std::hypot(out.u - s.u, out.v - s.v);
+    out.shift_px = std::hypot(out.u - sphere.u, out.v - sphere.v);
     out.model_sigma_px = std::hypot(kModelShare * out.shift_px, kModelFloorPx);
     double worst = 0;
     for (int k = 0; k < kSectors; k++)

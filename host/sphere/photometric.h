@@ -60,10 +60,11 @@ struct PhotoFit {
 // ws is the workspace the frame was detected with (its thresholds, local ones included): band
 // sectors whose outside is foreground are left out. Returns ok = false when the band is too small
 // or the fit fails.
-PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &s, const bc_workspace &ws);
+PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut &sphere,
+                            const bc_workspace &ws);
 // Whether a fit explains the pixels: its residual RMS within 1.25 x the background's noise + 1 % of the
 // edge's contrast + 0.5 DN, and no 10-degree sector at twice that. why: the reason when not.
-bool photometric_explains(const PhotoFit &f, std::string *why);
+bool photometric_explains(const PhotoFit &fit, std::string *why);
 // The largest 1 sigma (px, the worse axis) of a centre the host stands behind, for a sphere of this radius
 // (px, the outline's semi-minor axis): 0.1 px, and 1 % of the radius.
 double max_trusted_sigma_px(double radius_px);
@@ -72,7 +73,7 @@ double max_trusted_sigma_px(double radius_px);
 // BC_FLAG_MODEL_MISMATCH, BC_FLAG_POOR_FIT and BC_FLAG_IMPRECISE; no geometry flag changes. A fit
 // that failed or does not explain the pixels leaves s's centre and flags as they are and says why in
 // s.photo_why. Returns whether the fit was applied.
-bool apply_photometric(const PhotoFit &f, const Camera &cam, double radius_mm, SphereOut &s);
-nlohmann::json photometric_json(const PhotoFit &f);
+bool apply_photometric(const PhotoFit &fit, const Camera &cam, double radius_mm, SphereOut &sphere);
+nlohmann::json photometric_json(const PhotoFit &fit);
 
 } // namespace ballcal

@@ -98,14 +98,14 @@ Wand load_wand(const std::string &path)
     return parse_wand(parse_json_input(read_input_file(path, size_t(64) << 20), path), path);
 }
 
-WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres)
+WandMatch match_wand(const Wand &wand, const std::vector<SphereOut> &spheres)
 {
     WandMatch m;
     std::vector<int> cand;
     for (size_t i = 0; i < spheres.size(); i++)
         if (!(spheres[i].flags & ~BC_FLAGS_INFO) && spheres[i].has_3d) cand.push_back(int(i));
     m.candidates = int(cand.size());
-    const size_t nb = w.balls.size();
+    const size_t nb = wand.balls.size();
     if (cand.size() < nb) return m;
     // every ordered choice of nb distinct candidates (at most 64 spheres: 64^3 for three balls)
     double best = std::numeric_limits<double>::infinity(), second = best;
@@ -113,7 +113,7 @@ WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres)
     std::vector<double> best_len;
     const auto centre = [&](int s, size_t ball) {
         const auto &c = spheres[size_t(s)].center_mm;
-        const double r = w.balls[ball].radius_mm;
+        const double r = wand.balls[ball].radius_mm;
         return std::array<double, 3>{c[0] * r, c[1] * r, c[2] * r};
     };
     std::vector<size_t> idx(nb, 0);
@@ -124,13 +124,13 @@ WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres)
         if (distinct) {
             double ss = 0;
             std::vector<double> lens;
-            for (const auto &l : w.lengths) {
+            for (const auto &l : wand.lengths) {
                 const auto pa = centre(cand[idx[l.a]], l.a), pb = centre(cand[idx[l.b]], l.b);
                 const double d = std::hypot(pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]);
                 lens.push_back(d);
                 ss += (d - l.mm) * (d - l.mm);
             }
-            const double e = std::sqrt(ss / double(w.lengths.size()));
+            const double e = std::sqrt(ss / double(wand.lengths.size()));
             if (e < best) {
                 second = best;
                 best = e;
@@ -157,7 +157,7 @@ WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres)
 
 namespace
 {
-std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, const WandSession &s,
+std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, const WandSession &session,
                                              const std::string &path, bool required)
 {
     std::vector<WandSession::Frame> out;
@@ -182,12 +182,12 @@ std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, con
         o.id = int(id);
         if (!f.contains("images") || !f["images"].is_object() || f["images"].empty())
             input_error(where, "images must map camera names to image files");
-        o.images.assign(s.cameras.size(), "");
+        o.images.assign(session.cameras.size(), "");
         for (const auto &[cam, img] : f["images"].items()) {
-            size_t ci = s.cameras.size();
-            for (size_t i = 0; i < s.cameras.size(); i++)
-                if (s.cameras[i].name == cam) ci = i;
-            if (ci == s.cameras.size()) input_error(where, "images: no camera named '" + cam + "'");
+            size_t ci = session.cameras.size();
+            for (size_t i = 0; i < session.cameras.size(); i++)
+                if (session.cameras[i].name == cam) ci = i;
+            if (ci == session.cameras.size()) input_error(where, "images: no camera named '" + cam + "'");
             if (!img.is_string() || img.get<std::string>().empty())
                 input_error(where, "images." + cam + " must be a file name");
             o.images[ci] = (std::filesystem::path(dir) / img.get<std::string>()).string();
@@ -206,7 +206,7 @@ std::vector<WandSession::Frame> parse_frames(const json &j, const char *key, con
 // shrink every 1 sigma (by sqrt 2 for a session listed twice), or check the solve against itself. Refused
 // naming both entries and the file. Paths are compared as written relative to WAND.json, normalised
 // ("cam0/./f1.pgm" is "cam0/f1.pgm"); copies under other names are caught when measured (calibrate-wand).
-void refuse_repeats(const WandSession &s, const std::string &path)
+void refuse_repeats(const WandSession &session, const std::string &path)
 {
     struct Where {
         const char *key;
@@ -217,8 +217,8 @@ void refuse_repeats(const WandSession &s, const std::string &path)
     std::map<std::string, Where> seen;
     std::map<int, Where> ids;
     for (const auto &[key, list] :
-         {std::pair<const char *, const std::vector<WandSession::Frame> *>{"frames", &s.frames},
-          {"check_frames", &s.check_frames}}) {
+         {std::pair<const char *, const std::vector<WandSession::Frame> *>{"frames", &session.frames},
+          {"check_frames", &session.check_frames}}) {
         for (size_t k = 0; k < list->size(); k++) {
             const WandSession::Frame &f = (*list)[k];
             const std::string here =
@@ -238,11 +238,12 @@ void refuse_repeats(const WandSession &s, const std::string &path)
                 const Where &o = it->second;
                 const std::string other = std::string(o.key) + "[" + std::to_string(o.index) + "] (frame " +
                                           std::to_string(o.id) + ")";
-                const std::string what = o.key == std::string(key) && o.index == k
-                                             ? "its cameras " + s.cameras[o.cam].name + " and " +
-                                                   s.cameras[c].name + " both name the image " + f.images[c]
-                                             : "the image " + f.images[c] + " (" + s.cameras[c].name +
-                                                   ") is " + other + "'s too (" + s.cameras[o.cam].name + ")";
+                const std::string what =
+                    o.key == std::string(key) && o.index == k
+                        ? "its cameras " + session.cameras[o.cam].name + " and " + session.cameras[c].name +
+                              " both name the image " + f.images[c]
+                        : "the image " + f.images[c] + " (" + session.cameras[c].name + ") is " + other +
+                              "'s too (" + session.cameras[o.cam].name + ")";
                 input_error(path,
                             here + ": " + what +
                                 ": an image is one observation; listed twice it would count twice and "

@@ -46,7 +46,7 @@ struct WandMatch {
     double rms_error_mm = 0, second_rms_error_mm = 0;
     int candidates = 0; // trusted spheres with a centre
 };
-WandMatch match_wand(const Wand &w, const std::vector<SphereOut> &spheres);
+WandMatch match_wand(const Wand &wand, const std::vector<SphereOut> &spheres);
 
 // WAND.json as a session: the wand, its cameras, its synchronised frames and, optionally, check frames
 // (measured after the solve only: the bar's length in frames the solve did not see). Paths are relative

@@ -32,11 +32,11 @@ struct Acc : ErrorStats {
 
 // Measures a scene with the three estimators; measured spheres only (no flag but occluded or imprecise:
 // the study is of the centre, whatever the 1 sigma it states).
-void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &flt)
+void measure(const bcr_scene &scene, bc_workspace &ws, Acc &exact, Acc &none, Acc &flt)
 {
-    Image img = render_image(s);
+    Image img = render_image(scene);
     for (int mode = 0; mode < 3; mode++) {
-        Params dp = params_for(s.cam, mode == 1 ? "none" : "exact");
+        Params dp = params_for(scene.cam, mode == 1 ? "none" : "exact");
         const bc_params bp = to_fixed(dp);
         FrameOut fo = mode == 2 ? detect_float(img, bp, from_fixed(bp), ws) : detect_fixed(img, bp, ws);
         Acc &a = mode == 0 ? exact : mode == 1 ? none : flt;
@@ -47,9 +47,9 @@ void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &f
                 continue;
             }
             double best = 1e30;
-            for (int i = 0; i < s.nspheres; i++) {
+            for (int i = 0; i < scene.nspheres; i++) {
                 double u, v, uu, vu;
-                bcr_truth(&s, i, &u, &v, &uu, &vu);
+                bcr_truth(&scene, i, &u, &v, &uu, &vu);
                 best = std::min(best, std::hypot(u - sp.u, v - sp.v));
             }
             if (best < 3) {
@@ -57,7 +57,7 @@ void measure(const bcr_scene &s, bc_workspace &ws, Acc &exact, Acc &none, Acc &f
                 found++;
             }
         }
-        a.missed += std::max(0, s.nspheres - found - a.flagged);
+        a.missed += std::max(0, scene.nspheres - found - a.flagged);
     }
 }
 
@@ -163,23 +163,24 @@ nlohmann::json arc_sweep(const std::string &out, int F, bc_workspace &ws)
 
 } // namespace
 
-nlohmann::json accuracy_study(const AccuracyOpts &o)
+nlohmann::json accuracy_study(const AccuracyOpts &opts)
 {
     auto ws = std::make_unique<bc_workspace>();
-    const int F = std::max(1, o.frames);
+    const int F = std::max(1, opts.frames);
     nlohmann::json report;
     report["radius"] = accuracy_sweep(
-        o.out, F, o.json_out, *ws, "radius", "image radius, px", {5, 6, 8, 10, 14, 20, 30, 45, 60},
+        opts.out, F, opts.json_out, *ws, "radius", "image radius, px", {5, 6, 8, 10, 14, 20, 30, 45, 60},
         [](double r, uint64_t seed) { return base_scene(1500, 0, 2, seed, r > 40 ? 6 : 12, r); });
-    report["noise"] = accuracy_sweep(
-        o.out, F, o.json_out, *ws, "noise", "noise sigma, DN (contrast 150 DN)", {0, 0.5, 1, 2, 3, 4, 6},
-        [](double nz, uint64_t seed) { return base_scene(1500, 0, nz, seed, 12, 20); });
+    report["noise"] =
+        accuracy_sweep(opts.out, F, opts.json_out, *ws, "noise", "noise sigma, DN (contrast 150 DN)",
+                       {0, 0.5, 1, 2, 3, 4, 6},
+                       [](double nz, uint64_t seed) { return base_scene(1500, 0, nz, seed, 12, 20); });
     report["distortion"] = accuracy_sweep(
-        o.out, F, o.json_out, *ws, "distortion", "k1 (f = 900 px)", {0, -0.05, -0.1, -0.15, -0.2},
+        opts.out, F, opts.json_out, *ws, "distortion", "k1 (f = 900 px)", {0, -0.05, -0.1, -0.15, -0.2},
         [](double k1, uint64_t seed) { return base_scene(900, k1, 2, seed, 12, 18); });
-    report["arc"] = arc_sweep(o.out, F, *ws);
-    if (!o.json_out) std::fprintf(stderr, "accuracy: arc coverage sweep done\n");
-    std::ofstream(o.out + "/accuracy.json") << report.dump(1) << "\n";
+    report["arc"] = arc_sweep(opts.out, F, *ws);
+    if (!opts.json_out) std::fprintf(stderr, "accuracy: arc coverage sweep done\n");
+    std::ofstream(opts.out + "/accuracy.json") << report.dump(1) << "\n";
     return report;
 }
 

@@ -13,5 +13,5 @@ struct AccuracyOpts {
 // `sphere accuracy`: the core's error against truth on rendered frames, swept over the image radius, the
 // noise, the distortion and the arc covered; CSV and PNG per sweep and accuracy.json in o.out (which must
 // exist). Returns accuracy.json's content.
-nlohmann::json accuracy_study(const AccuracyOpts &o);
+nlohmann::json accuracy_study(const AccuracyOpts &opts);
 } // namespace ballcal

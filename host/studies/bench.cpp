@@ -98,31 +98,31 @@ double median_ms(std::vector<double> &t)
 
 } // namespace
 
-BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws)
+BenchRow bench_frame(const BenchOpts &opts, size_t i, bc_workspace &ws)
 {
     BenchRow row;
-    Image img = load_image(o.frames[i]);
+    Image img = load_image(opts.frames[i]);
     Params dp;
     dp.correction = "none";
-    if (i < o.cameras.size()) {
-        dp.camera = load_camera_yaml(o.cameras[i]);
+    if (i < opts.cameras.size()) {
+        dp.camera = load_camera_yaml(opts.cameras[i]);
         dp.correction = "exact";
     }
     const bc_params bp = to_fixed(dp);
     bc_frame f = img.frame();
     bc_result r;
     std::vector<double> tc, tv, tf;
-    for (int k = 0; k < o.reps + 1; k++) {
+    for (int k = 0; k < opts.reps + 1; k++) {
         auto a = clk::now();
         int err = bc_detect_spheres(&f, &bp, &ws, &r);
         auto b = clk::now();
-        if (err) throw std::runtime_error(o.frames[i] + ": core: " + bc_strerror(err));
+        if (err) throw std::runtime_error(opts.frames[i] + ": core: " + bc_strerror(err));
         if (k) tc.push_back(std::chrono::duration<double, std::milli>(b - a).count());
     }
     cv::Mat m(int(img.height), int(img.width), img.bits > 8 ? CV_16U : CV_8U, img.data.data());
     std::vector<std::array<double, 2>> cv_est;
     CvBuffers cvb;
-    for (int k = 0; k < o.reps + 1; k++) {
+    for (int k = 0; k < opts.reps + 1; k++) {
         auto a = clk::now();
         cv_est = opencv_pipeline(m, false, cvb);
         auto b = clk::now();
@@ -137,8 +137,8 @@ BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws)
     row.core_ms = median_ms(tc);
     row.cv_ms = median_ms(tv);
     row.spheres = int(r.count);
-    if (i < o.truths.size()) {
-        Truth t = load_truth(o.truths[i]);
+    if (i < opts.truths.size()) {
+        Truth t = load_truth(opts.truths[i]);
         std::vector<std::array<double, 2>> est;
         for (uint32_t k = 0; k < r.count; k++)
             if (!(r.s[k].flags & ~BC_FLAGS_MEASURED))

@@ -25,7 +25,7 @@ struct BenchRow {
     ErrorStats core_err, cv_err;
 };
 // Frame i of o.frames (its truth and camera when given), o.reps timed runs of each after a warm-up.
-BenchRow bench_frame(const BenchOpts &o, size_t i, bc_workspace &ws);
+BenchRow bench_frame(const BenchOpts &opts, size_t i, bc_workspace &ws);
 
 // `sphere opencv-baseline`: the OpenCV pipeline a user would write, on files (cv::imread, GaussianBlur
 // 5x5, Canny 50/150 or with fast Sobel + Canny(dx, dy), findContours, fitEllipse; one thread): what

@@ -51,7 +51,7 @@ struct Cut {
 };
 
 // A pattern line P0 + s D (world) cut by the camera's view plane, projected.
-Cut cut_line(const LineScanModel &m, const Eigen::Matrix3d &R, const Eigen::Vector3d &T,
+Cut cut_line(const LineScanModel &model, const Eigen::Matrix3d &R, const Eigen::Vector3d &T,
              const Eigen::Vector3d &P0, const Eigen::Vector3d &D)
 {
     const Eigen::Vector3d c0 = R * P0 + T, cd = R * D;
@@ -60,7 +60,7 @@ Cut cut_line(const LineScanModel &m, const Eigen::Matrix3d &R, const Eigen::Vect
     Cut c;
     c.s = -c0(1) / cd(1);
     c.world = P0 + c.s * D;
-    c.u = m.project({c.world(0), c.world(1), c.world(2)});
+    c.u = model.project({c.world(0), c.world(1), c.world(2)});
     return c;
 }
 
@@ -115,16 +115,16 @@ LineScanModel LineSimSpec::model() const
     return m;
 }
 
-SimFrame render_linescan_frame(const LineSimSpec &s, const std::array<double, 3> &stage, uint64_t seed)
+SimFrame render_linescan_frame(const LineSimSpec &spec, const std::array<double, 3> &stage, uint64_t seed)
 {
-    if (s.width < 16 || s.width > 65536 || s.lines < 1 || s.lines > 4096)
+    if (spec.width < 16 || spec.width > 65536 || spec.lines < 1 || spec.lines > 4096)
         throw std::runtime_error("simulate: width must be 16..65536 and lines 1..4096");
-    if (s.bits != 8 && s.bits != 16) throw std::runtime_error("simulate: bits must be 8 or 16");
-    const LineScanModel m = s.model();
-    const Eigen::Matrix3d R = rot_zyx(s.rot_deg);
-    const Eigen::Vector3d T(s.T_mm[0], s.T_mm[1], s.T_mm[2]);
-    const Pattern &p = s.pattern;
-    const size_t W = size_t(s.width);
+    if (spec.bits != 8 && spec.bits != 16) throw std::runtime_error("simulate: bits must be 8 or 16");
+    const LineScanModel m = spec.model();
+    const Eigen::Matrix3d R = rot_zyx(spec.rot_deg);
+    const Eigen::Vector3d T(spec.T_mm[0], spec.T_mm[1], spec.T_mm[2]);
+    const Pattern &p = spec.pattern;
+    const size_t W = size_t(spec.width);
     std::vector<double> cover(W, 0.0);
     SimFrame out;
     for (size_t i = 0; i < p.stripes.size(); i++) {
@@ -145,30 +145,31 @@ SimFrame render_linescan_frame(const LineSimSpec &s, const std::array<double, 3>
                                      std::to_string(c.u) + ") at stage (" + std::to_string(stage[0]) + ", " +
                                      std::to_string(stage[1]) + ", " + std::to_string(stage[2]) + ")");
         out.truth.push_back({{c.world(0), c.world(1), c.world(2)}, c.u, c.s * p.height});
-        const double reach = 0.5 + 6 * s.blur_px + 1;
+        const double reach = 0.5 + 6 * spec.blur_px + 1;
         const long i0 = std::max(0L, long(std::floor(ua - reach))),
                    i1 = std::min(long(W) - 1, long(std::ceil(ub + reach)));
         for (long x = i0; x <= i1; x++)
-            cover[size_t(x)] += kernel_cdf(ub - double(x), s.blur_px) - kernel_cdf(ua - double(x), s.blur_px);
+            cover[size_t(x)] +=
+                kernel_cdf(ub - double(x), spec.blur_px) - kernel_cdf(ua - double(x), spec.blur_px);
     }
-    const double scale = s.bits == 16 ? 256.0 : 1.0, maxv = s.bits == 16 ? 65535.0 : 255.0;
+    const double scale = spec.bits == 16 ? 256.0 : 1.0, maxv = spec.bits == 16 ? 65535.0 : 255.0;
     std::vector<double> clean(W);
     for (size_t x = 0; x < W; x++) {
         const double r = (double(x) - 0.5 * double(W)) / (0.5 * double(W));
-        const double illum = (1 - s.vignetting * r * r) * (1 + 0.05 * r); // fall-off and a slight slope
-        clean[x] = scale * illum * (s.light_dn - (s.light_dn - s.dark_dn) * std::min(1.0, cover[x]));
+        const double illum = (1 - spec.vignetting * r * r) * (1 + 0.05 * r); // fall-off and a slight slope
+        clean[x] = scale * illum * (spec.light_dn - (spec.light_dn - spec.dark_dn) * std::min(1.0, cover[x]));
     }
     Image &img = out.image;
     img.width = uint32_t(W);
-    img.height = uint32_t(s.lines);
-    img.bits = uint8_t(s.bits);
-    img.data.assign(W * size_t(s.lines) * (s.bits == 16 ? 2 : 1), 0);
+    img.height = uint32_t(spec.lines);
+    img.bits = uint8_t(spec.bits);
+    img.data.assign(W * size_t(spec.lines) * (spec.bits == 16 ? 2 : 1), 0);
     std::mt19937_64 rng(seed);
     std::normal_distribution<double> g(0.0, 1.0);
-    for (size_t y = 0; y < size_t(s.lines); y++)
+    for (size_t y = 0; y < size_t(spec.lines); y++)
         for (size_t x = 0; x < W; x++) {
-            const double v = std::clamp(std::round(clean[x] + s.noise_dn * g(rng)), 0.0, maxv);
-            if (s.bits == 8)
+            const double v = std::clamp(std::round(clean[x] + spec.noise_dn * g(rng)), 0.0, maxv);
+            if (spec.bits == 8)
                 img.data[y * W + x] = uint8_t(v);
             else {
                 const uint16_t q = uint16_t(v);
@@ -181,9 +182,9 @@ SimFrame render_linescan_frame(const LineSimSpec &s, const std::array<double, 3>
 namespace
 {
 
-json truth_json(const LineSimSpec &s, const std::vector<SimFrame> &frames)
+json truth_json(const LineSimSpec &spec, const std::vector<SimFrame> &frames)
 {
-    const LineScanModel m = s.model();
+    const LineScanModel m = spec.model();
     json fr = json::array();
     for (const auto &f : frames) {
         json c = json::array();
@@ -191,37 +192,37 @@ json truth_json(const LineSimSpec &s, const std::vector<SimFrame> &frames)
             c.push_back({{"world_mm", t.world_mm}, {"u", t.u}, {"pattern_y", t.pattern_y}});
         fr.push_back(c);
     }
-    return {{"f_px", s.f},
-            {"u0", s.u0},
+    return {{"f_px", spec.f},
+            {"u0", spec.u0},
             {"R", {{m.R[0], m.R[1], m.R[2]}, {m.R[3], m.R[4], m.R[5]}, {m.R[6], m.R[7], m.R[8]}}},
-            {"T_mm", s.T_mm},
-            {"k1", s.k1},
-            {"k2", s.k2},
-            {"p2", s.p2},
+            {"T_mm", spec.T_mm},
+            {"k1", spec.k1},
+            {"k2", spec.k2},
+            {"p2", spec.p2},
             {"spec",
              {{"renderer", "ballcal linescan simulate"},
-              {"width", s.width},
-              {"lines", s.lines},
-              {"bits", s.bits},
-              {"rot_deg", s.rot_deg},
-              {"noise_dn", s.noise_dn},
-              {"blur_px", s.blur_px},
-              {"light_dn", s.light_dn},
-              {"dark_dn", s.dark_dn},
-              {"vignetting", s.vignetting},
-              {"seed", s.seed}}},
+              {"width", spec.width},
+              {"lines", spec.lines},
+              {"bits", spec.bits},
+              {"rot_deg", spec.rot_deg},
+              {"noise_dn", spec.noise_dn},
+              {"blur_px", spec.blur_px},
+              {"light_dn", spec.light_dn},
+              {"dark_dn", spec.dark_dn},
+              {"vignetting", spec.vignetting},
+              {"seed", spec.seed}}},
             {"frames", fr}};
 }
 
-FrameSet frameset_of(const LineSimSpec &s, const std::string &dir)
+FrameSet frameset_of(const LineSimSpec &spec, const std::string &dir)
 {
     FrameSet fs;
     fs.path = dir + "/frames.json";
-    fs.pattern = s.pattern;
-    for (size_t i = 0; i < s.stages_mm.size(); i++) {
+    fs.pattern = spec.pattern;
+    for (size_t i = 0; i < spec.stages_mm.size(); i++) {
         char name[32];
         std::snprintf(name, sizeof name, "f%03zu.pgm", i);
-        fs.frames.push_back({dir + "/" + name, s.stages_mm[i]});
+        fs.frames.push_back({dir + "/" + name, spec.stages_mm[i]});
     }
     return fs;
 }

@@ -51,18 +51,18 @@ struct SimFrame {
 // by the view plane, projected, distorted), integrated over each pixel with a
 // Gaussian blur in closed form; illumination fall-off, per-line Gaussian
 // noise, quantisation. Throws if a stripe leaves the pattern or the line.
-SimFrame render_linescan_frame(const LineSimSpec &s, const std::array<double, 3> &stage, uint64_t seed);
+SimFrame render_linescan_frame(const LineSimSpec &spec, const std::array<double, 3> &stage, uint64_t seed);
 
 // Writes frames fNNN.pgm, frames.json, pattern.json and truth.json (the
 // POV-Ray truth format plus the spec) to dir.
-nlohmann::json write_linescan_sim(const LineSimSpec &s, const std::string &dir, bool progress);
+nlohmann::json write_linescan_sim(const LineSimSpec &spec, const std::string &dir, bool progress);
 // Renders in memory and measures the stripes: what calibrate_linescan_obs takes.
 struct SimSet {
     FrameSet fs;
     std::vector<FrameObs> obs;
     nlohmann::json truth;
 };
-SimSet simulate_obs(const LineSimSpec &s, uint64_t seed);
+SimSet simulate_obs(const LineSimSpec &spec, uint64_t seed);
 
 struct LineSimOpts {
     LineSimSpec spec;
@@ -89,6 +89,7 @@ struct McResult {
 // Wang 2014's eq. 20, 23, 24 and 22 against direct projection (z0 1100 mm, features at +-100 mm); prints
 // a table unless quiet, writes PNG plots if `plot` is set.
 nlohmann::json linescan_parallelism(const std::string &plot, bool quiet);
-McResult linescan_monte_carlo(const LineSimSpec &s, int trials, const std::string &distortion, bool progress);
+McResult linescan_monte_carlo(const LineSimSpec &spec, int trials, const std::string &distortion,
+                              bool progress);
 
 } // namespace ballcal

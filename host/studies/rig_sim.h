@@ -24,7 +24,7 @@ struct RigSimSpec {
     uint64_t seed = 1;
     bool unknown_positions = false; // write the CSVs without positions
 };
-nlohmann::json simulate_rig(const RigSimSpec &s, const std::string &dir, bool progress);
+nlohmann::json simulate_rig(const RigSimSpec &spec, const std::string &dir, bool progress);
 
 // Camera i of the rig: its intrinsics (f, cx, cy and distortion vary a little from camera to camera) and its
 // pose, stage -> camera, on the circle of radius distance_mm about the stage origin, looking at it.
@@ -33,12 +33,12 @@ struct SimCam {
     Eigen::Matrix3d R; // stage -> camera
     Eigen::Vector3d t;
 };
-SimCam sim_camera(const RigSimSpec &s, int i);
+SimCam sim_camera(const RigSimSpec &spec, int i);
 // Where a stage point's sphere of radius radius_mm images (u, v), and whether all of it, with the rays'
 // margin, is in the frame.
-bool sphere_visible(const SimCam &c, const Eigen::Vector3d &P, double radius_mm, double *u, double *v);
+bool sphere_visible(const SimCam &cam, const Eigen::Vector3d &P, double radius_mm, double *u, double *v);
 // A camera's truth as truth.json holds it: name, fx, fy, cx, cy, dist, and the pose as rvec and tvec.
-nlohmann::json sim_camera_truth(const SimCam &c, const std::string &name);
+nlohmann::json sim_camera_truth(const SimCam &cam, const std::string &name);
 
 // Monte Carlo: camera 0 of the rig rendered once without noise, then `trials` noise draws, each calibrated:
 // the reported 1 sigma (RMS over trials) against the observed spread, for K and distortion and for the
@@ -49,7 +49,7 @@ struct CamMc {
     std::array<double, 2> proj_predicted{}, proj_observed{};
     int trials = 0;
 };
-CamMc camcal_monte_carlo(const RigSimSpec &s, int trials, bool progress);
+CamMc camcal_monte_carlo(const RigSimSpec &spec, int trials, bool progress);
 struct RigSimOpts {
     RigSimSpec spec;
     std::string out; // rig-simulate's folder

@@ -50,13 +50,14 @@ double rms(const std::vector<double> &e)
 
 // Over 80 lines: one Monte Carlo trial's perturbation, fit and three errors, written as the trial does
 // them (Gu 2012 §4.2).
-SensitivityReport sensitivity_study(const SensitivityOpts &o)
+SensitivityReport sensitivity_study(const SensitivityOpts &opts)
 {
-    const Camera &c = o.camera;
-    std::mt19937_64 rng(o.seed);
-    std::uniform_real_distribution<double> Upos(-o.pos_mm, o.pos_mm), Urad(-o.radius_tol_mm, o.radius_tol_mm);
+    const Camera &c = opts.camera;
+    std::mt19937_64 rng(opts.seed);
+    std::uniform_real_distribution<double> Upos(-opts.pos_mm, opts.pos_mm),
+        Urad(-opts.radius_tol_mm, opts.radius_tol_mm);
     std::normal_distribution<double> N(0, 1);
-    const double Z0 = 1000, r = o.sigma * Z0;
+    const double Z0 = 1000, r = opts.sigma * Z0;
     // Fit points: 10 over the lower-right quadrant; test points: a 9 x 9 grid there.
     std::vector<Eigen::Vector3d> fitc, testc;
     static const double fr[10][2] = {{0.08, 0.08}, {0.5, 0.1},  {0.92, 0.08}, {0.3, 0.4},  {0.72, 0.45},
@@ -74,8 +75,8 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
     std::vector<std::array<double, 6>> A, B;
     SensitivityReport rep;
     std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact, &err_exact_k = rep.err_exact_k;
-    Progress pr("sensitivity: trials", size_t(o.trials), !o.json_out);
-    for (int t = 0; t < o.trials; t++) {
+    Progress pr("sensitivity: trials", size_t(opts.trials), !opts.json_out);
+    for (int t = 0; t < opts.trials; t++) {
         pr.update(size_t(t));
         // The stage puts each sphere off its nominal position by up to pos_mm
         // per axis, and each sphere's radius is off by up to radius_tol_mm:
@@ -91,10 +92,10 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
         B.push_back(fit.poly.b);
         // The K the exact model believes: fx, fy off by k_rel, cx, cy by k_px (1 sigma).
         Camera kb = c;
-        kb.fx *= 1 + o.k_rel * N(rng);
-        kb.fy *= 1 + o.k_rel * N(rng);
-        kb.cx += o.k_px * N(rng);
-        kb.cy += o.k_px * N(rng);
+        kb.fx *= 1 + opts.k_rel * N(rng);
+        kb.fy *= 1 + opts.k_rel * N(rng);
+        kb.cx += opts.k_px * N(rng);
+        kb.cy += opts.k_px * N(rng);
         for (const auto &tc : testc) {
             const double rr = r + Urad(rng);
             const SphereImage m = sphere_image(c, {tc.x(), tc.y(), tc.z()}, rr);
@@ -120,7 +121,7 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
             }
         }
     }
-    pr.update(size_t(o.trials));
+    pr.update(size_t(opts.trials));
     pr.done();
     // coefficient spread
     for (int k = 0; k < 6; k++) {
@@ -134,9 +135,9 @@ SensitivityReport sensitivity_study(const SensitivityOpts &o)
     return rep;
 }
 
-nlohmann::json sensitivity_report(const SensitivityOpts &o)
+nlohmann::json sensitivity_report(const SensitivityOpts &opts)
 {
-    const SensitivityReport rep = sensitivity_study(o);
+    const SensitivityReport rep = sensitivity_study(opts);
     const std::vector<double> &err_poly = rep.err_poly, &err_exact = rep.err_exact,
                               &err_exact_k = rep.err_exact_k;
     const std::array<double, 6> &ma = rep.a_mean, &sa = rep.a_std;
@@ -146,12 +147,12 @@ nlohmann::json sensitivity_report(const SensitivityOpts &o)
         std::sort(v.begin(), v.end());
         return v[size_t(q * double(v.size() - 1))];
     };
-    j["setup"] = {{"sigma", o.sigma},
-                  {"trials", o.trials},
-                  {"position_error_mm", o.pos_mm},
-                  {"radius_tolerance_mm", o.radius_tol_mm},
-                  {"k_rel_1sigma", o.k_rel},
-                  {"k_px_1sigma", o.k_px}};
+    j["setup"] = {{"sigma", opts.sigma},
+                  {"trials", opts.trials},
+                  {"position_error_mm", opts.pos_mm},
+                  {"radius_tolerance_mm", opts.radius_tol_mm},
+                  {"k_rel_1sigma", opts.k_rel},
+                  {"k_px_1sigma", opts.k_px}};
     j["poly_coefficients_a"] = {{"mean", ma}, {"std", sa}};
     j["poly_corrected_error_px"] = {
         {"rms", rms(err_poly)}, {"p95", pct(err_poly, 0.95)}, {"max", pct(err_poly, 1)}};
@@ -169,12 +170,12 @@ nlohmann::json sensitivity_report(const SensitivityOpts &o)
         }
         return s;
     };
-    plot_png(o.out + "/sensitivity.png",
-             {"corrected-centre error over " + std::to_string(o.trials) + " trials (sorted)", "percentile",
+    plot_png(opts.out + "/sensitivity.png",
+             {"corrected-centre error over " + std::to_string(opts.trials) + " trials (sorted)", "percentile",
               "error against truth, px", true},
-             {cdf(err_poly, "poly, stage +-" + std::to_string(o.pos_mm).substr(0, 4) + " mm"),
+             {cdf(err_poly, "poly, stage +-" + std::to_string(opts.pos_mm).substr(0, 4) + " mm"),
               cdf(err_exact_k, "exact, K error"), cdf(err_exact, "exact, K known")});
-    std::ofstream(o.out + "/sensitivity.json") << j.dump(1) << "\n";
+    std::ofstream(opts.out + "/sensitivity.json") << j.dump(1) << "\n";
     return j;
 }
 

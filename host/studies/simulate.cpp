@@ -29,35 +29,35 @@ namespace
 
 // Ten points spread over the lower-right quadrant, edges and interior (seed
 // §3: "uniform, covering the border and the inside").
-std::vector<std::array<double, 2>> ten_points(const Camera &c)
+std::vector<std::array<double, 2>> ten_points(const Camera &cam)
 {
     static const double fr[10][2] = {{0.08, 0.08}, {0.5, 0.1},  {0.92, 0.08}, {0.3, 0.4},  {0.72, 0.45},
                                      {0.1, 0.7},   {0.5, 0.75}, {0.92, 0.65}, {0.3, 0.95}, {0.8, 0.95}};
     std::vector<std::array<double, 2>> p;
     for (const auto &f : fr)
-        p.push_back({c.cx + f[0] * (c.width - 1 - c.cx), c.cy + f[1] * (c.height - 1 - c.cy)});
+        p.push_back({cam.cx + f[0] * (cam.width - 1 - cam.cx), cam.cy + f[1] * (cam.height - 1 - cam.cy)});
     return p;
 }
 
-Pair pair_at(const Camera &c, double u, double v, double sigma)
+Pair pair_at(const Camera &cam, double u, double v, double sigma)
 {
     const double Z0 = 1000;
-    SphereImage s = sphere_image(c, sphere_at(c, u, v, Z0), sigma * Z0);
+    SphereImage s = sphere_image(cam, sphere_at(cam, u, v, Z0), sigma * Z0);
     return {s.u, s.v, s.eu, s.ev};
 }
 
 // Poly fitted on `fit` (the model's u0 = pu0, pv0), evaluated on a grid over
 // the quadrant; sigma_of gives each point's sigma.
-ErrorStats eval_poly(const Camera &c, const PolyFitReport &rep,
+ErrorStats eval_poly(const Camera &cam, const PolyFitReport &rep,
                      const std::function<double(double, double)> &sigma_of, int n,
                      std::vector<double> *field = nullptr)
 {
     ErrorStats e;
     for (int j = 0; j < n; j++)
         for (int i = 0; i < n; i++) {
-            const double u = c.cx + (c.width - 1 - c.cx) * i / (n - 1.0),
-                         v = c.cy + (c.height - 1 - c.cy) * j / (n - 1.0);
-            const Pair p = pair_at(c, u, v, sigma_of(u, v));
+            const double u = cam.cx + (cam.width - 1 - cam.cx) * i / (n - 1.0),
+                         v = cam.cy + (cam.height - 1 - cam.cy) * j / (n - 1.0);
+            const Pair p = pair_at(cam, u, v, sigma_of(u, v));
             double cu, cv;
             poly_correct_d(rep.poly, p.u_meas, p.v_meas, cu, cv);
             const double d = std::hypot(cu - p.u_ideal, cv - p.v_ideal);
@@ -204,14 +204,14 @@ PolyFitReport fig5(const SimCtx &x, std::vector<std::array<double, 2>> &pts10)
 
 // The polynomial fitted about the image centre (repo) on a camera whose principal point is off it (off), over
 // the quadrant of c: rms and worst residual.
-ErrorStats off_centre_eval(const Camera &c, const Camera &off, const PolyFitReport &repo, double smax,
+ErrorStats off_centre_eval(const Camera &cam, const Camera &off, const PolyFitReport &repo, double smax,
                            int grid)
 {
     ErrorStats eo;
     for (int j = 0; j < grid; j++)
         for (int i = 0; i < grid; i++) {
-            const double u = c.cx + (c.width - 1 - c.cx) * i / (grid - 1.0);
-            const double v = c.cy + (c.height - 1 - c.cy) * j / (grid - 1.0);
+            const double u = cam.cx + (cam.width - 1 - cam.cx) * i / (grid - 1.0);
+            const double v = cam.cy + (cam.height - 1 - cam.cy) * j / (grid - 1.0);
             const Pair p = pair_at(off, u, v, smax);
             double cu, cv;
             poly_correct_d(repo.poly, p.u_meas, p.v_meas, cu, cv);
@@ -223,16 +223,16 @@ ErrorStats off_centre_eval(const Camera &c, const Camera &off, const PolyFitRepo
 
 // The exact model on the same geometry: the linear cone fit on each grid sphere's exact outline (sigma drawn
 // from U, in the caller's random sequence); the worst centre error, px.
-double exact_model_worst(const Camera &c, int grid, std::mt19937 &rng,
+double exact_model_worst(const Camera &cam, int grid, std::mt19937 &rng,
                          std::uniform_real_distribution<double> &U)
 {
     double ex_worst = 0;
     for (int j = 0; j < grid; j++)
         for (int i = 0; i < grid; i++) {
-            const double u = c.cx + (c.width - 1 - c.cx) * i / (grid - 1.0),
-                         v = c.cy + (c.height - 1 - c.cy) * j / (grid - 1.0);
+            const double u = cam.cx + (cam.width - 1 - cam.cx) * i / (grid - 1.0),
+                         v = cam.cy + (cam.height - 1 - cam.cy) * j / (grid - 1.0);
             const double s = U(rng);
-            const auto cc = sphere_at(c, u, v, 1000);
+            const auto cc = sphere_at(cam, u, v, 1000);
             // outline rays of the cone, then the linear cone fit
             Eigen::Vector3d d(cc[0], cc[1], cc[2]);
             d.normalize();
@@ -248,20 +248,20 @@ double exact_model_worst(const Camera &c, int grid, std::mt19937 &rng,
             double xc, yc, sin_a;
             std::array<double, 3> dir;
             if (!cone_fit_d(xs, ys, xc, yc, sin_a, dir)) continue;
-            ex_worst = std::max(ex_worst, std::hypot(c.fx * xc + c.cx - u, c.fy * yc + c.cy - v));
+            ex_worst = std::max(ex_worst, std::hypot(cam.fx * xc + cam.cx - u, cam.fy * yc + cam.cy - v));
         }
     return ex_worst;
 }
 
 // beyond_sigma.png: the polynomial fitted on Gu 2012's case applied at other sigma (quadrant rms): how far it
 // holds.
-void plot_beyond_sigma(const Camera &c, const PolyFitReport &rep, double smin, double smax,
+void plot_beyond_sigma(const Camera &cam, const PolyFitReport &rep, double smin, double smax,
                        const std::string &D)
 {
     Series ss{"poly fitted at sigma " + std::to_string(smax).substr(0, 5), {}, {}};
     for (int k = 0; k <= 20; k++) {
         const double s = 0.5 * smin + (3 * smax - 0.5 * smin) * k / 20;
-        const ErrorStats e = eval_poly(c, rep, fixed_sigma(s), 15);
+        const ErrorStats e = eval_poly(cam, rep, fixed_sigma(s), 15);
         ss.x.push_back(s);
         ss.y.push_back(e.rms());
     }
@@ -321,19 +321,19 @@ void beyond(const SimCtx &x, const PolyFitReport &rep, const std::vector<std::ar
 
 } // namespace
 
-nlohmann::json simulate_study(const SimulateOpts &o)
+nlohmann::json simulate_study(const SimulateOpts &opts)
 {
-    const Camera &c = o.camera;
+    const Camera &c = opts.camera;
     nlohmann::json sum;
     sum["camera"] = {{"fx", c.fx}, {"fy", c.fy},       {"cx", c.cx},
                      {"cy", c.cy}, {"width", c.width}, {"height", c.height}};
-    const SimCtx x{c, o, sum};
+    const SimCtx x{c, opts, sum};
     fig2(x);
     fig3_fig4(x);
     std::vector<std::array<double, 2>> pts10;
     const PolyFitReport rep = fig5(x, pts10);
     beyond(x, rep, pts10);
-    std::ofstream(o.out + "/summary.json") << sum.dump(1) << "\n";
+    std::ofstream(opts.out + "/summary.json") << sum.dump(1) << "\n";
     return sum;
 }
 

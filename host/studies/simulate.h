@@ -19,7 +19,7 @@ struct SimulateOpts {
 };
 // `sphere simulate`: Gu 2012's bias study with the exact conic (Fig. 2-5) and where its polynomial fails,
 // CSV, PNG and summary.json in o.out (which must exist). Returns summary.json's content.
-nlohmann::json simulate_study(const SimulateOpts &o);
+nlohmann::json simulate_study(const SimulateOpts &opts);
 } // namespace ballcal
 
 namespace ballcal
@@ -40,8 +40,8 @@ struct SensitivityReport {
     std::vector<double> err_exact_k; // the exact model with K off by k_rel, k_px (1 sigma), px
     std::array<double, 6> a_mean{}, a_std{};
 };
-SensitivityReport sensitivity_study(const SensitivityOpts &o);
+SensitivityReport sensitivity_study(const SensitivityOpts &opts);
 // sensitivity_study, then sensitivity.png and sensitivity.json in o.out (which must exist); returns the
 // latter's content.
-nlohmann::json sensitivity_report(const SensitivityOpts &o);
+nlohmann::json sensitivity_report(const SensitivityOpts &opts);
 } // namespace ballcal

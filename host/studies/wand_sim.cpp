@@ -90,26 +90,27 @@ json ball_truth(const std::vector<SimCam> &cams, const char *name, const Eigen::
 
 } // namespace
 
-WandLayout wand_layout(const WandSimSpec &s)
+WandLayout wand_layout(const WandSimSpec &spec)
 {
-    const RigSimSpec &r = s.rig;
+    const RigSimSpec &r = spec.rig;
     if (r.cameras < 2 || r.cameras > 8) throw UsageError("wand-simulate: 2..8 cameras");
-    if (s.frames < 1 || s.heldout < 0)
+    if (spec.frames < 1 || spec.heldout < 0)
         throw UsageError("wand-simulate: --frames 1 or more, --heldout 0 or more");
-    if (!(s.radius_a_mm > 0 && s.radius_b_mm > 0)) throw UsageError("wand-simulate: positive ball radii");
-    if (!(s.length_mm > s.radius_a_mm + s.radius_b_mm))
+    if (!(spec.radius_a_mm > 0 && spec.radius_b_mm > 0))
+        throw UsageError("wand-simulate: positive ball radii");
+    if (!(spec.length_mm > spec.radius_a_mm + spec.radius_b_mm))
         throw UsageError(
             "wand-simulate: --length-mm must exceed the sum of the radii (the balls would touch)");
     WandLayout L;
     for (int i = 0; i < r.cameras; i++) L.cams.push_back(sim_camera(r, i));
     const WandPath path(r.seed);
     // Sample the path at a hand's pace, keeping the poses every camera sees with the balls apart.
-    const int want = s.frames + s.heldout;
+    const int want = spec.frames + spec.heldout;
     for (int k = 0; k < 200000 && int(L.poses.size()) < want; k++) {
         const double t = 0.0377 * k;
         const Eigen::Vector3d m = path.middle(t), d = path.direction(t);
-        const Eigen::Vector3d a = m - 0.5 * s.length_mm * d, b = m + 0.5 * s.length_mm * d;
-        if (seen_apart(L.cams, a, s.radius_a_mm, b, s.radius_b_mm)) L.poses.emplace_back(a, b);
+        const Eigen::Vector3d a = m - 0.5 * spec.length_mm * d, b = m + 0.5 * spec.length_mm * d;
+        if (seen_apart(L.cams, a, spec.radius_a_mm, b, spec.radius_b_mm)) L.poses.emplace_back(a, b);
     }
     if (int(L.poses.size()) < want)
         throw std::runtime_error(
@@ -119,41 +120,42 @@ WandLayout wand_layout(const WandSimSpec &s)
     return L;
 }
 
-bcr_scene wand_scene(const WandSimSpec &s, const SimCam &c,
+bcr_scene wand_scene(const WandSimSpec &spec, const SimCam &sim_cam,
                      const std::pair<Eigen::Vector3d, Eigen::Vector3d> &p, uint64_t seed)
 {
     bcr_scene sc;
     bcr_scene_default(&sc);
-    sc.cam = c.cam;
-    sc.noise = s.rig.noise_dn;
-    sc.blur = s.rig.blur_px;
-    sc.bits = s.rig.bits;
+    sc.cam = sim_cam.cam;
+    sc.noise = spec.rig.noise_dn;
+    sc.blur = spec.rig.blur_px;
+    sc.bits = spec.rig.bits;
     sc.seed = seed;
     sc.nspheres = 2;
-    const Eigen::Vector3d Xa = c.R * p.first + c.t, Xb = c.R * p.second + c.t;
-    sc.s[0] = {{Xa(0), Xa(1), Xa(2)}, s.radius_a_mm};
-    sc.s[1] = {{Xb(0), Xb(1), Xb(2)}, s.radius_b_mm};
+    const Eigen::Vector3d Xa = sim_cam.R * p.first + sim_cam.t, Xb = sim_cam.R * p.second + sim_cam.t;
+    sc.s[0] = {{Xa(0), Xa(1), Xa(2)}, spec.radius_a_mm};
+    sc.s[1] = {{Xb(0), Xb(1), Xb(2)}, spec.radius_b_mm};
     return sc;
 }
 
-json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
+json simulate_wand(const WandSimSpec &spec, const std::string &dir, bool progress)
 {
-    const RigSimSpec &r = s.rig;
-    const WandLayout L = wand_layout(s);
+    const RigSimSpec &r = spec.rig;
+    const WandLayout L = wand_layout(spec);
     const std::vector<SimCam> &cams = L.cams;
     const auto &poses = L.poses;
-    const int want = s.frames + s.heldout;
+    const int want = spec.frames + spec.heldout;
     std::filesystem::create_directories(dir);
-    json wand = {
-        {"format", "ballcal-wand"},
-        {"version", 1},
-        {"wand",
-         {{"balls",
-           {{{"name", "A"}, {"radius_mm", s.radius_a_mm}}, {{"name", "B"}, {"radius_mm", s.radius_b_mm}}}},
-          {"lengths", {{{"balls", {"A", "B"}}, {"mm", s.length_mm}, {"sigma_mm", s.length_sigma_mm}}}}}},
-        {"cameras", json::array()},
-        {"frames", json::array()},
-        {"check_frames", json::array()}};
+    json wand = {{"format", "ballcal-wand"},
+                 {"version", 1},
+                 {"wand",
+                  {{"balls",
+                    {{{"name", "A"}, {"radius_mm", spec.radius_a_mm}},
+                     {{"name", "B"}, {"radius_mm", spec.radius_b_mm}}}},
+                   {"lengths",
+                    {{{"balls", {"A", "B"}}, {"mm", spec.length_mm}, {"sigma_mm", spec.length_sigma_mm}}}}}},
+                 {"cameras", json::array()},
+                 {"frames", json::array()},
+                 {"check_frames", json::array()}};
     json truth = {{"format", "ballcal-wand-truth"},
                   {"cameras", json::array()},
                   {"frames", json::array()},
@@ -169,29 +171,29 @@ json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress)
     Progress pr("wand-simulate: frames", size_t(want), progress);
     for (int k = 0; k < want; k++) {
         const auto &[a, b] = poses[size_t(k)];
-        json ft = {
-            {"frame", k},
-            {"balls", {ball_truth(cams, "A", a, s.radius_a_mm), ball_truth(cams, "B", b, s.radius_b_mm)}},
-            {"length_mm", (a - b).norm()}};
+        json ft = {{"frame", k},
+                   {"balls",
+                    {ball_truth(cams, "A", a, spec.radius_a_mm), ball_truth(cams, "B", b, spec.radius_b_mm)}},
+                   {"length_mm", (a - b).norm()}};
         // held out: rendered, but listed as check frames, which the calibration measures only after its solve
-        truth[k >= s.frames ? "heldout" : "frames"].push_back(ft);
+        truth[k >= spec.frames ? "heldout" : "frames"].push_back(ft);
         json images = json::object();
         for (int i = 0; i < r.cameras; i++) {
-            const bcr_scene sc = wand_scene(s, cams[size_t(i)], poses[size_t(k)],
+            const bcr_scene sc = wand_scene(spec, cams[size_t(i)], poses[size_t(k)],
                                             r.seed * 1000003 + uint64_t(i) * 1009 + uint64_t(k));
             char fn[64];
             std::snprintf(fn, sizeof fn, "cam%d/f%04d.pgm", i, k);
             save_pgm(dir + "/" + fn, render_image(sc));
             images["cam" + std::to_string(i)] = fn;
         }
-        wand[k >= s.frames ? "check_frames" : "frames"].push_back({{"frame", k}, {"images", images}});
+        wand[k >= spec.frames ? "check_frames" : "frames"].push_back({{"frame", k}, {"images", images}});
         pr.update(size_t(k + 1));
     }
     pr.done();
     std::ofstream(dir + "/wand.json") << wand.dump(1) << "\n";
     std::ofstream(dir + "/truth.json") << truth.dump(1) << "\n";
     return {{"dir", dir},           {"wand", dir + "/wand.json"}, {"truth", dir + "/truth.json"},
-            {"cameras", r.cameras}, {"frames", s.frames},         {"heldout", s.heldout}};
+            {"cameras", r.cameras}, {"frames", spec.frames},      {"heldout", spec.heldout}};
 }
 
 } // namespace ballcal
@@ -205,18 +207,18 @@ namespace
 {
 
 // The session as calibrate_wand reads it, in memory: the spec's bar and cameras, the frames' ids.
-WandSession study_session(const WandSimSpec &s)
+WandSession study_session(const WandSimSpec &spec)
 {
     WandSession ses;
     ses.path = "wand-study";
-    ses.wand.balls = {{"A", s.radius_a_mm}, {"B", s.radius_b_mm}};
-    ses.wand.lengths = {{0, 1, s.length_mm, s.length_sigma_mm}};
-    for (int i = 0; i < s.rig.cameras; i++)
-        ses.cameras.push_back({"cam" + std::to_string(i), s.rig.width, s.rig.height, 0});
-    for (int k = 0; k < s.frames; k++) {
+    ses.wand.balls = {{"A", spec.radius_a_mm}, {"B", spec.radius_b_mm}};
+    ses.wand.lengths = {{0, 1, spec.length_mm, spec.length_sigma_mm}};
+    for (int i = 0; i < spec.rig.cameras; i++)
+        ses.cameras.push_back({"cam" + std::to_string(i), spec.rig.width, spec.rig.height, 0});
+    for (int k = 0; k < spec.frames; k++) {
         WandSession::Frame f;
         f.id = k;
-        for (int i = 0; i < s.rig.cameras; i++) {
+        for (int i = 0; i < spec.rig.cameras; i++) {
             char fn[64];
             std::snprintf(fn, sizeof fn, "cam%d/f%04d", i, k);
             f.images.push_back(fn);
@@ -227,11 +229,11 @@ WandSession study_session(const WandSimSpec &s)
 }
 } // namespace
 
-WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress)
+WandMc wand_monte_carlo(const WandSimSpec &spec, int trials, bool progress)
 {
     if (trials < 2) throw UsageError("wand-study: --trials 2 or more");
-    const WandLayout L = wand_layout(s);
-    const WandSession ses = study_session(s);
+    const WandLayout L = wand_layout(spec);
+    const WandSession ses = study_session(spec);
     // per parameter: every trial's estimate and reported 1 sigma
     std::vector<std::string> names;
     std::vector<std::vector<double>> est, sig;
@@ -240,11 +242,11 @@ WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress)
     Progress pr("wand-study: trials", size_t(trials), progress);
     for (int t = 0; t < trials; t++) {
         std::vector<WandObs> obs;
-        for (int k = 0; k < s.frames; k++)
-            for (int i = 0; i < s.rig.cameras; i++) {
-                const bcr_scene sc =
-                    wand_scene(s, L.cams[size_t(i)], L.poses[size_t(k)],
-                               s.rig.seed * 7919 + uint64_t(t) * 104729 + uint64_t(i) * 1009 + uint64_t(k));
+        for (int k = 0; k < spec.frames; k++)
+            for (int i = 0; i < spec.rig.cameras; i++) {
+                const bcr_scene sc = wand_scene(spec, L.cams[size_t(i)], L.poses[size_t(k)],
+                                                spec.rig.seed * 7919 + uint64_t(t) * 104729 +
+                                                    uint64_t(i) * 1009 + uint64_t(k));
                 measure_wand_image(render_image(sc), size_t(k), size_t(i), ws, obs);
             }
         WandCalResult cr;

@@ -26,15 +26,15 @@ struct WandLayout {
     std::vector<SimCam> cams;
     std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> poses; // ball A, ball B (stage frame, mm)
 };
-WandLayout wand_layout(const WandSimSpec &s);
+WandLayout wand_layout(const WandSimSpec &spec);
 // Camera c's scene of one pose, its noise drawn from `seed`.
-bcr_scene wand_scene(const WandSimSpec &s, const SimCam &c,
+bcr_scene wand_scene(const WandSimSpec &spec, const SimCam &cam,
                      const std::pair<Eigen::Vector3d, Eigen::Vector3d> &p, uint64_t seed);
 
 // Writes DIR/wand.json (the bar and the synchronised frames, per camera), DIR/camK/fNNNN.pgm,
 // DIR/truth.json (every camera's K, distortion and pose; every frame's ball centres and their images)
 // and DIR/camK.truth.yaml (the true cameras as OpenCV YAML, for checks). Returns a summary.
-nlohmann::json simulate_wand(const WandSimSpec &s, const std::string &dir, bool progress);
+nlohmann::json simulate_wand(const WandSimSpec &spec, const std::string &dir, bool progress);
 
 struct WandSimOpts {
     WandSimSpec spec;
@@ -56,6 +56,6 @@ struct WandMc {
     int trials = 0;
     std::vector<std::string> failed;
 };
-WandMc wand_monte_carlo(const WandSimSpec &s, int trials, bool progress);
+WandMc wand_monte_carlo(const WandSimSpec &spec, int trials, bool progress);
 
 } // namespace ballcal

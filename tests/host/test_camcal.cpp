@@ -316,6 +316,22 @@ void test_inputs_refused(void **)
                           {{"name", "cam"}, {"positions", "c.csv"}, {"width", 640}, {"height", 480}}}}};
     expect_error([&] { parse_rig(twice.dump(), "build/test/rig_names/rig.json"); },
                  "cameras[1]: the name 'cam' is used twice");
+    // inline positions rows (the in-memory form) are checked as the CSV's rows are, by their index
+    const json inl = {{"radius_mm", 10},
+                      {"cameras",
+                       {{{"name", "cam"},
+                         {"positions", {{"p0.pgm", 1, 2, 3}, {"p1.pgm", 1, 2}}},
+                         {"width", 640},
+                         {"height", 480}}}}};
+    expect_error([&] { parse_rig(inl.dump(), "rig"); }, "rig: cameras[0].positions[1]: needs [image, x_mm, y_mm, z_mm]");
+    json dup = inl;
+    dup["cameras"][0]["positions"][1] = {"./p0.pgm", 4, 5, 6};
+    expect_error([&] { parse_rig(dup.dump(), "rig"); },
+                 "rig: cameras[0].positions[1]: the image ./p0.pgm is listed twice (rig: cameras[0].positions[0] too)");
+    json half = inl;
+    half["cameras"][0]["positions"][1] = {"p1.pgm", 4, 5, 6};
+    half["cameras"][0]["width"] = 640.5;
+    expect_error([&] { parse_rig(half.dump(), "rig"); }, "rig: cameras[0]: width = 640.5 is not a whole number of pixels");
     expect_error([] { parse_positions_csv("image,x_mm,y_mm,z_mm\np0.pgm,1,2\n", "c.csv", "."); },
                  "c.csv: line 2: needs image,x_mm,y_mm,z_mm");
     expect_error([] { parse_positions_csv("p0.pgm,1,abc,3\n", "c.csv", "."); },

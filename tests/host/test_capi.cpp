@@ -363,6 +363,27 @@ void calibrations_in_memory(const std::string &d, const std::string &cam_opts, c
                                                  err, sizeof err),
                      BALLCAL_ERR_USAGE);
     assert_non_null(std::strstr(err, "images[0] ("));
+    // 16-bit words holding 12 bits: taken as such (the image checks pass; one pixel above 12 bits is refused
+    // naming it), and a NULL name is the caller's error
+    std::vector<uint16_t> words(size_t(held.images[0].width) * held.images[0].height, 100);
+    words[5] = 4096;
+    bad = held.table();
+    bad[0].pixels = words.data();
+    bad[0].stride_bytes = size_t(held.images[0].width) * 2;
+    bad[0].bits = 12;
+    assert_int_equal(ballcal_calibrate_in_memory("camera", rig.dump().c_str(), bad.data(), bad.size(), nullptr, &json,
+                                                 err, sizeof err),
+                     BALLCAL_ERR_INPUT);
+    if (!std::strstr(err, "images[0] (") || !std::strstr(err, "4096")) {
+        print_error("a 12-bit frame with a pixel of 4096: '%s'\n", err);
+        fail();
+    }
+    bad = held.table();
+    bad[1].name = nullptr;
+    assert_int_equal(ballcal_calibrate_in_memory("camera", rig.dump().c_str(), bad.data(), bad.size(), nullptr, &json,
+                                                 err, sizeof err),
+                     BALLCAL_ERR_USAGE);
+    assert_string_equal(err, "images[1]: name is NULL or empty");
     assert_int_equal(ballcal_calibrate_in_memory("stage", "{}", bad.data(), 1, nullptr, &json, err, sizeof err),
                      BALLCAL_ERR_USAGE);
     assert_string_equal(err, "kind must be camera, wand or linescan");

@@ -410,6 +410,21 @@ def test_calibrations_from_arrays(tmp_path):
     assert isinstance(got["cameras"][0]["tvec_stage_to_camera_mm"], np.ndarray)
     assert got["rig"] == "rig"
     assert _as_lists(got) == printed | {"rig": "rig"}
+    # 16-bit frames (12 bits of data): the same as the command on the same pixels written as 16-bit PGMs
+    rig16 = str(tmp_path / "rig16")
+    os.makedirs(rig16 + "/cam0")
+    desc16 = json.loads(json.dumps(desc))
+    images16 = {}
+    for row in desc16["cameras"][0]["positions"]:
+        px = images[row[0]].astype(np.uint16) * 16 + 7
+        row[0] = os.path.join(rig16, "cam0", os.path.basename(row[0]))
+        with open(row[0], "wb") as f:
+            f.write(b"P5 %d %d 4095\n" % (px.shape[1], px.shape[0]) + px.astype(">u2").tobytes())
+        images16[row[0]] = px
+    with open(rig16 + "/rig.json", "w") as f:
+        json.dump(desc16, f)
+    printed16 = cli_json("sphere", "calibrate-camera", rig16 + "/rig.json", "--json")
+    assert _as_lists(ballcal.calibrate_camera(desc16, images=images16, arrays=True)) == printed16 | {"rig": "rig"}
     # every image the input names must be given: a missing one is named, and no file is read in its place
     first = desc["cameras"][0]["positions"][0][0]
     with pytest.raises(RuntimeError, match=re.escape(first + ": is not among the %d images given in memory"
