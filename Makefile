@@ -122,7 +122,7 @@ PY_INC   = $(patsubst -I%,-isystem %,$(shell $(PYTHON)-config --includes))
 $(BUILD)/libballcal.a: $(LIB_OBJ)
 	@echo "  AR      $@"
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(BUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(LIB_OBJ) | deps
+$(BUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp host/python/py_convert.h $(LIB_OBJ) | deps
 	@echo "  PYEXT   $@"
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) -O2 -g -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) $(PY_INC) \
@@ -221,7 +221,7 @@ $(TBUILD)/ballcal-fw: $(TFW_OBJ) $(patsubst boards/sim/%.c,$(TBUILD)/sim/%.o,$(s
 # The library and the Python module as make test installs them: the suites' sanitized objects.
 $(TBUILD)/libballcal.a: $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ)
 	$(Q)rm -f $@ && ar rcs $@ $^
-$(TBUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) | deps
+$(TBUILD)/python/ballcal$(PY_EXT): host/python/ballcal_py.cpp host/python/py_convert.h $(THOST_OBJ) $(TSIML_OBJ) $(TCORE_OBJ) | deps
 	@echo "  PYEXT   $@"
 	@mkdir -p $(@D)
 	$(Q)$(CXX) $(WARN_CXX) $(TEST_CXX_OPT) $(TDBG) $(SAN) -fPIC -fvisibility=hidden -shared $(HOST_INC) $(HOST_CFLAGS) \

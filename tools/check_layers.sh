@@ -37,7 +37,7 @@ out=$(
     check 'host/camcal/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|camcal/.*|$SIMH"
     check 'host/linescan/*' 'ballcal/.*|common/.*|linescan/.*'
     check 'host/api/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*|api/.*'
-    check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*'
+    check 'host/python/*' 'ballcal/.*|common/.*|sphere/.*|camcal/.*|linescan/.*|python/py_convert\.h'
     check 'host/studies/*' "ballcal/.*|common/.*|sim/.*|sphere/.*|board/.*|camcal/.*|linescan/.*|studies/.*|$SIMH"
 )
 # a domain's internal header stays in its domain
