@@ -136,7 +136,11 @@ json from_py(const py::handle &o, const std::string &name)
     try {
         s = py::module_::import("json").attr("dumps")(o, py::arg("allow_nan") = false).cast<std::string>();
     } catch (py::error_already_set &e) {
-        throw py::value_error(name + ": " + std::string(py::str(e.value())));
+        const std::string why = py::str(e.value());
+        throw py::value_error(name + ": " + why +
+                              (why.find("Out of range float") != std::string::npos
+                                   ? " (it holds a NaN or an infinity, which a JSON file cannot: give a number)"
+                                   : ""));
     }
     return json::parse(s);
 }

@@ -430,6 +430,11 @@ def test_calibrations_from_arrays(tmp_path):
     with pytest.raises(RuntimeError, match=re.escape(first + ": is not among the %d images given in memory"
                                                      % (len(images) - 1))):
         ballcal.calibrate_camera(desc, images={n: a for n, a in images.items() if n != first})
+    nan = json.loads(json.dumps(desc))
+    nan["cameras"][0]["positions"][1][1] = float("nan")
+    with pytest.raises(ValueError, match=re.escape("rig: Out of range float values are not JSON compliant (it "
+                                                   "holds a NaN or an infinity")):
+        ballcal.calibrate_camera(nan, images=images)
     with pytest.raises(ValueError, match=re.escape("images['" + first + "']: a 2-D array")):
         ballcal.calibrate_camera(desc, images=images | {first: np.zeros((4, 64, 64), np.uint8)})
 
