@@ -47,22 +47,29 @@ for h in core link pblock; do
 done
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_fw.c $B/x_fw.o $B/x_param_store.o $B/n_*.o $B/bc_*.o -lcjson -lm -o $B/fuzz_fw
 clang $SAN -std=c99 $INC tests/fuzz/fuzz_scene.c $B/x_sim_scene.o $B/x_bc_render.o -lcjson -lm -o $B/fuzz_scene
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_pgm.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pgm
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_params.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_params
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_pairs.cpp host/sphere/bias.cpp host/common/linalg.cpp host/common/camera.cpp \
-    host/sphere/engine.cpp host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_pairs
-for h in pattern frames; do
-    clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_$h.cpp host/linescan/linescan.cpp host/common/linalg.cpp host/common/input.cpp host/common/plot.cpp \
-        host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_$h
+# Each C++ harness with the host files it needs (the parser it drives and what that calls; when a file is
+# split, its new parts go here too: `make fuzz` is not in make test, and a missing one shows as a link error).
+CAMERA="host/common/camera.cpp host/common/camera_xml.cpp host/common/params.cpp"
+ENGINE="host/sphere/engine.cpp host/sphere/engine_checks.cpp host/sphere/engine_edge.cpp"
+LINESCAN="host/linescan/linescan.cpp host/linescan/linescan_features.cpp host/linescan/linescan_io.cpp host/common/output.cpp"
+EIGEN="-isystem /usr/include/eigen3"
+cxx_harness() { # NAME SOURCES... [LIBS]; only the harnesses FUZZ_HARNESSES names, when it is set
+    h=$1
+    shift
+    case " ${FUZZ_HARNESSES:-$h} " in *" $h "*) ;; *) return 0 ;; esac
+    clang++ $SAN -std=c++17 $INC $EIGEN tests/fuzz/fuzz_$h.cpp "$@" host/common/input.cpp host/common/image_io.cpp \
+        $B/bc_*.o $CV -o $B/fuzz_$h
+}
+cxx_harness pgm
+cxx_harness params $CAMERA
+cxx_harness camera $CAMERA
+cxx_harness pairs host/sphere/bias.cpp host/common/linalg.cpp $CAMERA $ENGINE
+for h in pattern frames lsmodel; do
+    cxx_harness $h $LINESCAN host/common/linalg.cpp host/common/plot.cpp -lceres -lglog
 done
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_lsmodel.cpp host/linescan/linescan.cpp host/common/linalg.cpp host/common/input.cpp host/common/plot.cpp \
-    host/common/image_io.cpp $B/bc_*.o $CV -lceres -lglog -o $B/fuzz_lsmodel
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_rig.cpp host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/linalg.cpp host/common/input.cpp host/sphere/engine.cpp \
-    host/common/camera.cpp host/common/image_io.cpp host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o \
-    $B/bc_*.o $CV -lceres -lglog -lcjson -o $B/fuzz_rig
-clang++ $SAN -std=c++17 $INC -isystem /usr/include/eigen3 tests/fuzz/fuzz_wand.cpp host/sphere/wand.cpp host/sphere/engine.cpp host/common/camera.cpp \
-    host/common/image_io.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_wand
-clang++ $SAN -std=c++17 $INC tests/fuzz/fuzz_camera.cpp host/common/camera.cpp host/common/input.cpp $B/bc_*.o $CV -o $B/fuzz_camera
+cxx_harness rig host/camcal/rig.cpp host/camcal/starts.cpp host/camcal/bundle.cpp host/common/linalg.cpp $ENGINE $CAMERA \
+    host/common/plot.cpp host/sim/scene.cpp $B/x_bc_render.o $B/x_sim_scene.o -lceres -lglog -lcjson
+cxx_harness wand host/sphere/wand.cpp $ENGINE $CAMERA
 fail=0
 # No saved input may take a second (issue 21): each harness runs the files of tests/fuzz/regress/<harness>/
 # once, with libFuzzer's -timeout=1, before it fuzzes; the slowest is printed.
