@@ -309,31 +309,61 @@ nlohmann::json linescan_report(const std::string &name, const std::string &text,
     return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(name, o), out, plot);
 }
 
-// A caller's frame as an Image, its rows copied, after the checks ballcal_detect makes (the size within
-// the core's, a stride of at least a row, `bits` 8 or 9..16 and no pixel above it).
+// A caller's buffer as the core's frame, after the checks every frame from the C API gets: pixels, `bits`
+// 8 or 9..16, the size within 8x8..the core's, a stride of at least a row and within the core's 32 bits
+// (usage errors; a size out of range names the frame `nm`, as a bad file is named).
+bc_frame caller_frame(const void *pixels, uint32_t width, uint32_t height, size_t stride_bytes, int bits,
+                      const std::string &nm)
+{
+    if (!pixels) throw ballcal::UsageError("pixels is NULL");
+    if (bits < 8 || bits > 16)
+        throw ballcal::UsageError("bits must be 8 (8-bit pixels) or 9..16 (16-bit words), not " +
+                                  std::to_string(bits));
+    const size_t bpp = bits > 8 ? 2 : 1, row = size_t(width) * bpp;
+    if (!width || !height)
+        throw std::runtime_error(nm + ": " + std::to_string(width) + "x" + std::to_string(height) +
+                                 " is an empty frame");
+    if (width < 8 || height < 8 || width > BC_MAX_WIDTH || height > BC_MAX_HEIGHT)
+        throw std::runtime_error(nm + ": frame " + std::to_string(width) + "x" + std::to_string(height) +
+                                 " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
+                                 std::to_string(BC_MAX_HEIGHT));
+    if (stride_bytes < row)
+        throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) + " is below the row's " +
+                                  std::to_string(row) + " bytes (width " + std::to_string(width) + " x " +
+                                  std::to_string(bpp) + ")");
+    if (stride_bytes > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
+        throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
+                                  " is above 4294967295, the most the core's 32-bit row stride holds");
+    bc_frame f{};
+    f.data = pixels;
+    f.width = width;
+    f.height = height;
+    f.stride = uint32_t(stride_bytes);
+    f.bits = uint8_t(bits);
+    return f;
+}
+
+// A caller's frame as an Image, its rows copied, after caller_frame's checks (ballcal_detect's, each
+// message naming the image) and no pixel above `bits`.
 ballcal::Image image_of(const ballcal_image &in, size_t index)
 {
     const std::string what = "images[" + std::to_string(index) + "]" + (in.name ? std::string(" (") + in.name + ")" : "");
     if (!in.name || !*in.name) throw ballcal::UsageError(what + ": name is NULL or empty");
-    if (!in.pixels) throw ballcal::UsageError(what + ": pixels is NULL");
-    if (in.width < 8 || in.height < 8 || in.width > BC_MAX_WIDTH || in.height > BC_MAX_HEIGHT)
-        throw ballcal::UsageError(what + ": " + std::to_string(in.width) + "x" + std::to_string(in.height) +
-                                  " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
-                                  std::to_string(BC_MAX_HEIGHT));
-    if (in.bits != 8 && (in.bits < 9 || in.bits > 16))
-        throw ballcal::UsageError(what + ": bits " + std::to_string(in.bits) + " is not 8 or 9..16");
-    const size_t row = size_t(in.width) * (in.bits == 8 ? 1 : 2);
-    if (in.stride_bytes < row)
-        throw ballcal::UsageError(what + ": stride_bytes " + std::to_string(in.stride_bytes) + " is below a row (" +
-                                  std::to_string(row) + " bytes)");
+    bc_frame f;
+    try {
+        f = caller_frame(in.pixels, in.width, in.height, in.stride_bytes, in.bits, what);
+    } catch (const ballcal::UsageError &e) {
+        throw ballcal::UsageError(what + ": " + e.what());
+    }
+    const size_t row = size_t(f.width) * (f.bits == 8 ? 1 : 2);
     ballcal::Image img;
-    img.width = in.width;
-    img.height = in.height;
-    img.data.resize(row * in.height);
-    for (size_t y = 0; y < in.height; y++)
-        std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(in.pixels) + y * in.stride_bytes, row);
-    img.bits = in.bits == 8 ? 8 : 16; // the storage, then the bits it holds (no pixel above them)
-    ballcal::set_bits(img, in.bits, what, "bits");
+    img.width = f.width;
+    img.height = f.height;
+    img.data.resize(row * f.height);
+    for (size_t y = 0; y < f.height; y++)
+        std::memcpy(img.data.data() + y * row, static_cast<const uint8_t *>(f.data) + y * size_t(f.stride), row);
+    img.bits = f.bits == 8 ? 8 : 16; // the storage, then the bits it holds (no pixel above them)
+    ballcal::set_bits(img, f.bits, what, "bits");
     return img;
 }
 
@@ -419,32 +449,8 @@ int ballcal_detect(ballcal_detector *d, const void *pixels, uint32_t width, uint
                    size_t *count)
 {
     return guarded(d, [&] {
-        if (!pixels) throw ballcal::UsageError("pixels is NULL");
-        if (bits < 8 || bits > 16)
-            throw ballcal::UsageError("bits must be 8 (8-bit pixels) or 9..16 (16-bit words), not " +
-                                      std::to_string(bits));
-        const size_t bpp = bits > 8 ? 2 : 1, row = size_t(width) * bpp;
         const std::string nm = name ? name : "frame";
-        if (!width || !height)
-            throw std::runtime_error(nm + ": " + std::to_string(width) + "x" + std::to_string(height) +
-                                     " is an empty frame");
-        if (width < 8 || height < 8 || width > BC_MAX_WIDTH || height > BC_MAX_HEIGHT)
-            throw std::runtime_error(nm + ": frame " + std::to_string(width) + "x" + std::to_string(height) +
-                                     " is outside 8x8.." + std::to_string(BC_MAX_WIDTH) + "x" +
-                                     std::to_string(BC_MAX_HEIGHT));
-        if (stride_bytes < row)
-            throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
-                                      " is below the row's " + std::to_string(row) + " bytes (width " +
-                                      std::to_string(width) + " x " + std::to_string(bpp) + ")");
-        if (stride_bytes > UINT32_MAX) // the core's bc_frame.stride is 32 bits: never truncated
-            throw ballcal::UsageError("stride_bytes " + std::to_string(stride_bytes) +
-                                      " is above 4294967295, the most the core's 32-bit row stride holds");
-        bc_frame f{};
-        f.data = pixels;
-        f.width = width;
-        f.height = height;
-        f.stride = uint32_t(stride_bytes);
-        f.bits = uint8_t(bits);
+        const bc_frame f = caller_frame(pixels, width, height, stride_bytes, bits, nm);
         d->det->check_frame(f, nm); // the camera's size; no pixel above bits
         return finish(d, d->det->measure(f, nm), out, capacity, count);
     });

@@ -503,9 +503,8 @@ void ImageSource::add(const std::string &name, Image img)
         bad(name, "is given twice among the images in memory (each name is one image)");
 }
 
-const Image &ImageSource::get(const std::string &name, Image &loaded) const
+const Image &ImageSource::get(const std::string &name) const
 {
-    if (held_.empty()) return loaded = load_image(name);
     const auto it = held_.find(name);
     if (it == held_.end())
         bad(name, "is not among the " + std::to_string(held_.size()) +
@@ -516,7 +515,7 @@ const Image &ImageSource::get(const std::string &name, Image &loaded) const
 
 const Image &read_image(const ImageSource *images, const std::string &name, Image &loaded)
 {
-    return images ? images->get(name, loaded) : (loaded = load_image(name));
+    return images && images->in_memory() ? images->get(name) : (loaded = load_image(name));
 }
 
 std::vector<std::string> list_images(const std::string &dir)

@@ -50,14 +50,13 @@ class ImageSource
     // Adds a frame under `name`; a second frame under one name is refused (exit 3, naming it).
     void add(const std::string &name, Image img);
     bool in_memory() const { return !held_.empty(); }
-    // The frame named `name`: the one held, or (none held) the file read into `loaded`. A name not held
-    // is refused naming it and `where` (the calibration's input that lists it).
-    const Image &get(const std::string &name, Image &loaded) const;
+    // The frame held under `name`; a name not held is refused naming it (exit 3).
+    const Image &get(const std::string &name) const;
 
   private:
     std::map<std::string, Image> held_;
 };
-// images->get(name, loaded), or (images nullptr) the file read into `loaded`.
+// images->get(name), or (images nullptr or holding none) the file read into `loaded`.
 const Image &read_image(const ImageSource *images, const std::string &name, Image &loaded);
 
 // The bit depth the data holds: for 16-bit storage, the bit length of the

@@ -412,7 +412,7 @@ PYBIND11_MODULE(ballcal, m)
             ballcal::CameraCalibrationOptions o;
             o.rig = in.name;
             o.text = in.text;
-            o.images = in.source();
+            o.images = &in.images; // holding none: the files
             o.truth = truth;
             o.opencv = compare_opencv;
             o.max_rms_px = max_rms_px;
@@ -446,7 +446,7 @@ PYBIND11_MODULE(ballcal, m)
             ballcal::WandCalibrationOptions o;
             o.wand = in.name;
             o.text = in.text;
-            o.images = in.source();
+            o.images = &in.images; // holding none: the files
             o.truth = truth;
             o.stage = stage;
             if (axis) o.axis = *axis;
@@ -488,7 +488,7 @@ PYBIND11_MODULE(ballcal, m)
             o.max_rms_px = max_rms_px;
             o.max_rejected_share = max_rejected;
             o.text = in.text;
-            o.images = in.source();
+            o.images = &in.images; // holding none: the files
             return without_gil(
                 [&] {
                     return ballcal::report_linescan_calibration(ballcal::calibrate_linescan(in.name, o), out,

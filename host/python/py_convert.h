@@ -221,7 +221,6 @@ ballcal::Image image_from_array(const py::array &a, const std::string &what)
 struct CalibrationInput {
     std::string name, text;
     ballcal::ImageSource images;
-    const ballcal::ImageSource *source() const { return images.in_memory() ? &images : nullptr; }
 };
 
 CalibrationInput calibration_input(const py::object &in, const char *key, const py::object &images)
