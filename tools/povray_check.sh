@@ -5,22 +5,25 @@
 # Each scene is new (tools/povray/pov_spheres.cpp: random spheres, the largest ones in corners,
 # POV-Ray at 3x resolution with 3x3 antialiasing, then OpenCV for distortion, blur and noise),
 # and its truth is the pinhole projection of the sphere centres. ballcal detects every frame in
-# exact mode with the scene's camera YAML; `ballcal sphere score` compares with the truth, and
-# `ballcal sphere bench` gives the OpenCV pipeline's error on the same frame beside it.
+# exact mode with the scene's camera YAML twice: as a user does (`sphere detect --camera`, the host's
+# default `--refine auto`) and the board's core alone (`--refine none`); `ballcal sphere score` compares
+# with the truth, and `ballcal sphere bench` gives the OpenCV pipeline's error on the same frame beside it.
 #
-# A scene passes when every true sphere is found, none is flagged, there is no extra detection,
-# and the centre RMS and worst error are within the scene's limits. A line-scan set passes when
+# A scene passes when, on the default path, every true sphere is found with a trusted centre, there is no
+# extra detection, and the centre RMS and worst error are within the scene's limits; and when the core
+# detects every sphere, no centre it trusts is more than 0.02 px off (its promise: docs/core.md) and none
+# it flags `imprecise` alone is beyond 5 of its stated 1 sigma. A line-scan set passes when
 # `ballcal linescan calibrate` gives f, u0 and the projection of the true crossings within its
 # limits (`ballcal linescan score`). Exit 1 if any scene or set fails.
 # Results: build/povray/summary.md (the table printed) and build/povray/summary.json.
-# POVRAY_ONLY=scenes|linescan|wand|bench runs one section alone (POVRAY_ONLY=wand make povray-check); any
-# other value runs none and summarises what the last run left (the wand session's results are kept).
+# POVRAY_ONLY=scenes|linescan|wand|bench runs one section alone (POVRAY_ONLY=wand make povray-check) and
+# keeps the other sections' last results; any other value runs none and summarises what the last runs left.
 set -e
 want() { [ -z "$POVRAY_ONLY" ] || [ "$POVRAY_ONLY" = "$1" ]; }
 B=build/bin
 D=build/povray
 mkdir -p $D
-: > $D/results.txt
+want scenes && : > $D/results.txt
 # name | seed | limits: rms worst (px) | pov_spheres options
 cat > $D/scenes.txt <<'EOF'
 flat-1392|11|0.010 0.020|
@@ -43,8 +46,9 @@ while IFS='|' read -r name seed limits opts; do
     printf '[%d/%d] %-18s rendering...\n' $i $n "$name"
     # shellcheck disable=SC2086 # opts is a word list
     $B/pov_spheres -o "$S" --seed "$seed" $opts > /dev/null
-    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine none --json > "$S/detect.jsonl"
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --json > "$S/detect.jsonl"
     $B/ballcal sphere score "$S/detect.jsonl" --truth "$S/truth.json" --json > "$S/score.json"
+    $B/ballcal sphere detect "$S/frame.png" --camera "$S/camera.yaml" --refine none --json > "$S/core.jsonl"
     $B/ballcal sphere bench "$S/frame.png" --truth "$S/truth.json" --camera "$S/camera.yaml" --reps 1 --json |
         tail -1 > "$S/bench.json"
     echo "$name|$limits|$opts" >> $D/results.txt
@@ -59,7 +63,7 @@ ls-new-rig|0.002 0.05 0.003|--f 4000 --u0 1015.5 --rot-deg 2 -4 1 --T-mm -90 -40
 ls-sharp|0.002 0.05 0.003|--like tests/data/povray/linescan_a --blur 0 --seed 4
 ls-pixel-blur|0.01 0.5 0.010|--like tests/data/povray/linescan_a --blur 0.7 --blur-domain pixel --seed 3
 EOF
-: > $D/ls_results.txt
+want linescan && : > $D/ls_results.txt
 want linescan || : > $D/linescan.txt
 n=$(wc -l < $D/linescan.txt)
 i=0
@@ -99,9 +103,10 @@ fi
 # radius, 0.6 px blur, 1.5 DN noise. Each is scored twice: the board's fixed-point core, and the
 # host's photometric refinement (`--refine photometric`). Limits: rms of the trusted spheres, px;
 # "flag" means the core must flag what it cannot measure (shading) rather than meet a limit.
-# A case passes when every true sphere is trusted and within the limit (on the host path, every one the
-# core gives no geometry flag: a refinement clears none), (or, for "flag", no
-# unflagged sphere is off by more than 3x the case's host limit), on each path; 10-14 bit frames
+# A case passes when on the host path every true sphere the core gives no geometry flag is trusted (a
+# refinement clears none) within the limit; on the core path every sphere is detected, trusted within the
+# limit or flagged `imprecise` alone with its error within 5 of its 1 sigma (or, for "flag", no unflagged
+# sphere is off by more than 3x the case's host limit); 10-14 bit frames
 # must also give the centres of the same data shifted to full scale within 0.001 px.
 # name | seed | core limit | host limit | pov_spheres options
 BENCH="--f 1000 --r-min-px 17 --r-max-px 28 --blur 0.6 --noise 1.5 --count-min 10 --count-max 12"
@@ -121,7 +126,7 @@ bench-bits10|40|0.010|0.010|$BENCH --bits 10
 bench-bits12|35|0.010|0.010|$BENCH --bits 12
 bench-bits14|41|0.010|0.010|$BENCH --bits 14
 EOF
-: > $D/bench_results.txt
+want bench && : > $D/bench_results.txt
 want bench || : > $D/bench.txt
 n=$(wc -l < $D/bench.txt)
 i=0
@@ -148,6 +153,31 @@ python3 - $D <<'PY'
 import json, os, sys
 d = sys.argv[1]
 rows, ok_all, out = [], True, []
+CORE_PROMISE_PX = 0.02  # the core's trusted centres (docs/core.md)
+
+
+def core_judged(scene):
+    """The core's detections (--refine none) against the truth: (detected, trusted, worst trusted error px,
+    imprecise-only centres beyond 5 of their 1 sigma, trusted beyond the promise). A detection is the
+    truth's sphere whose centre image is nearest, within 0.75 of its radius."""
+    truth = json.load(open(f"{d}/{scene}/truth.json"))["spheres"]
+    det = [sp for l in open(f"{d}/{scene}/core.jsonl") for sp in json.loads(l)["spheres"]]
+    seen, trusted, worst, over5, beyond = set(), 0, 0.0, 0, 0
+    for sp in det:
+        best = min(range(len(truth)), key=lambda k: (sp["u"] - truth[k]["proj"][0]) ** 2 +
+                   (sp["v"] - truth[k]["proj"][1]) ** 2)
+        e = ((sp["u"] - truth[best]["proj"][0]) ** 2 + (sp["v"] - truth[best]["proj"][1]) ** 2) ** 0.5
+        if e > 0.75 * truth[best]["radius_px"]:
+            continue
+        seen.add(best)
+        flags = set(sp["flags"]) - {"occluded"}
+        if not flags:
+            trusted += 1
+            worst = max(worst, e)
+            beyond += e > CORE_PROMISE_PX
+        elif flags == {"imprecise"} and e > 5 * sp["center_sigma_px"]:
+            over5 += 1
+    return len(seen), trusted, worst, over5, beyond
 for line in open(f"{d}/results.txt"):
     name, limits, opts = line.rstrip("\n").split("|")
     lim_rms, lim_worst = map(float, limits.split())
@@ -168,18 +198,29 @@ for line in open(f"{d}/results.txt"):
         why.append(f"rms {sc['rms_px']:.4f} > {lim_rms}")
     if sc["worst_px"] > lim_worst:
         why.append(f"worst {sc['worst_px']:.4f} > {lim_worst}")
+    c_found, c_trusted, c_worst, c_over5, c_beyond = core_judged(name)
+    if c_found != sc["truth_spheres"]:
+        why.append(f"core detected {c_found} of {sc['truth_spheres']}")
+    if c_beyond:
+        why.append(f"core trusted {c_beyond} beyond {CORE_PROMISE_PX} px")
+    if c_over5:
+        why.append(f"core: {c_over5} imprecise beyond 5 sigma")
     ok_all &= not why
     rows.append(dict(scene=name, options=opts, spheres=sc["truth_spheres"], matched=sc["matched"],
                      flagged=sc["flagged"], detections=found, radius_px=[min(radii), max(radii)],
+                     core=dict(detected=c_found, trusted=c_trusted, worst_trusted_px=c_worst,
+                               imprecise_beyond_5_sigma=c_over5, trusted_beyond_promise=c_beyond),
                      rms_px=sc["rms_px"], worst_px=sc["worst_px"], limit_rms_px=lim_rms,
                      limit_worst_px=lim_worst, ellipse_centre_rms_px=sc["ellipse_center_rms_px"],
                      opencv_rms_px=be["opencv_rms_px"], ok=not why, why=why))
-out.append("| scene | options | spheres (radius px) | found | ballcal exact rms / worst, px | limits | "
-           "ellipse centre rms | OpenCV fitEllipse rms | result |")
-out.append("|---|---|---|---|---|---|---|---|---|")
+out.append("| scene | options | spheres (radius px) | found, trusted | ballcal exact rms / worst, px | "
+           "core: trusted (worst px) | limits | ellipse centre rms | OpenCV fitEllipse rms | result |")
+out.append("|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:
+    c = r["core"]
     out.append(f"| {r['scene']} | `{r['options'] or 'defaults'}` | {r['spheres']} ({r['radius_px'][0]:.0f}-"
                f"{r['radius_px'][1]:.0f}) | {r['matched']} | **{r['rms_px']:.4f}** / {r['worst_px']:.4f} | "
+               f"{c['trusted']} ({c['worst_trusted_px']:.4f}) | "
                f"{r['limit_rms_px']} / {r['limit_worst_px']} | {r['ellipse_centre_rms_px']:.3f} | "
                f"{r['opencv_rms_px']:.3f} | {'pass' if r['ok'] else 'FAIL: ' + ', '.join(r['why'])} |")
 flat = [r for r in rows if not r["scene"].startswith("shaded")]
@@ -235,9 +276,19 @@ for line in open(f"{d}/bench_results.txt"):
         why.append(f"host rms {hs['rms_px']:.4f} > {lh}")
     lc = None
     if lcore != "flag":
+        # the core measures every sphere: trusted within its limit, or flagged `imprecise` with an honest 1 sigma
         lc = float(lcore)
-        if cs["matched"] != nt:
-            why.append(f"core trusted {cs['matched']} of {nt}")
+        c_found, c_trusted, c_worst, c_over5, c_beyond = core_judged(name)
+        other = sum(bool(set(sp["flags"]) - {"occluded", "imprecise"})
+                    for sp in json.loads(open(f"{d}/{name}/core.jsonl").readline())["spheres"])
+        if c_found != nt:
+            why.append(f"core detected {c_found} of {nt}")
+        if other:
+            why.append(f"core flagged {other} (more than imprecise)")
+        if c_beyond:
+            why.append(f"core trusted {c_beyond} beyond {CORE_PROMISE_PX} px")
+        if c_over5:
+            why.append(f"core: {c_over5} imprecise beyond 5 sigma")
         if cs["rms_px"] > lc:
             why.append(f"core rms {cs['rms_px']:.4f} > {lc}")
     bad = sum(e > 3 * lh for e in cs["errors_px"]) + sum(e > 3 * lh for e in hs["errors_px"])

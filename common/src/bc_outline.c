@@ -495,6 +495,7 @@ int bc_ray_edge(const bc_frame *f, const bc_ray *r, int polarity, int32_t *prof,
                                                     : v[BC_EDGE_WIN - 3] - v[BC_EDGE_WIN - 2];
     e->ray = r->index;
     e->inlier = 1;
+    e->weak = 0;
     e->sat = (uint8_t)(polarity == BC_POL_DARK ? (uint32_t)v[1] == 0u : (uint32_t)v[1] >= full);
     return BC_OK;
 }

@@ -47,7 +47,7 @@ static uint32_t arc_coverage(const bc_edge_pt *pts, size_t n, bc_q16_t cx, bc_q1
     uint32_t c = 0;
     bc_memset(bins, 0, sizeof bins);
     for (i = 0; i < n; i++)
-        if (pts[i].inlier) bins[arc_bin((int64_t)pts[i].x - cx, (int64_t)pts[i].y - cy)] = 1;
+        if (pts[i].inlier || pts[i].weak) bins[arc_bin((int64_t)pts[i].x - cx, (int64_t)pts[i].y - cy)] = 1;
     /* coverage = 360 degrees minus the largest circular gap of empty bins,
      * so that sparse outlines of small spheres still count as full */
     {
@@ -327,6 +327,43 @@ static int outlines_near(const bc_ellipse *a, const bc_ellipse *b)
     return d < ha + hb + (int64_t)BC_NEAR_PX * BC_Q16_ONE;
 }
 
+/* Weak edges that are seen, not hidden (fit_outline): a point left out of the
+ * fit as weak (pts[].weak = 1 on entry) stays marked when its outer plateau
+ * is within max(4 sigma, cmed / 8) of the fitted points' median outer plateau
+ * (the sphere's own background there: no object beside it) and its own
+ * contrast is at least 3 sigma (an edge, not noise): a lamp's dark side, a
+ * ring light's limb. Such points count for the arc (partial_arc: the outline
+ * hidden over more than 60 degrees) and not for the fit. sigma Q8 = the
+ * median of the points' dn (DN) x 1.048 (268 / 256, < 2^25); lout, contrast
+ * and cmed DN Q8 (< 2^25). Uses ws->scratch. */
+static void weak_seen(bc_workspace *ws, size_t n, int32_t cmed)
+{
+    size_t i, m = 0, nw = 0;
+    int32_t lmed, sig, tol;
+    for (i = 0; i < n; i++) {
+        nw += ws->pts[i].weak;
+        if (ws->pts[i].inlier) ws->scratch[m++] = ws->pts[i].lout;
+    }
+    if (nw == 0) return;
+    if (m == 0) {
+        for (i = 0; i < n; i++) ws->pts[i].weak = 0;
+        return;
+    }
+    lmed = bc_select_i32(ws->scratch, m, m / 2);
+    m = 0;
+    for (i = 0; i < n; i++)
+        if (ws->pts[i].inlier || ws->pts[i].weak) ws->scratch[m++] = ws->pts[i].dn;
+    sig = (int32_t)(((int64_t)bc_select_i32(ws->scratch, m, m / 2) * 268 + 128) >> 8);
+    tol = 4 * sig > cmed / 8 ? 4 * sig : cmed / 8;
+    for (i = 0; i < n; i++) {
+        int32_t d;
+        if (!ws->pts[i].weak) continue;
+        d = ws->pts[i].lout - lmed;
+        if (d < 0) d = -d;
+        if (d > tol || ws->pts[i].contrast < 3 * sig) ws->pts[i].weak = 0;
+    }
+}
+
 /* Stages 4-5 on the n outline points in ws->pts: weak-edge rejection, fit,
  * reject, refit (`passes` fits in all), flags, correction. s->flags holds the
  * blob's flags. */
@@ -352,13 +389,18 @@ static void fit_outline(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     gmed = bc_select_i32(ws->scratch, ncand, ncand / 2);
     ncand = 0;
     for (i = 0; i < n; i++) {
+        ws->pts[i].weak = 0;
         if (!ws->pts[i].inlier) continue;
         ws->scratch[ncand++] = ws->pts[i].contrast;
-        if ((int64_t)ws->pts[i].grad * 5 < (int64_t)gmed * 2) ws->pts[i].inlier = 0;
+        if ((int64_t)ws->pts[i].grad * 5 < (int64_t)gmed * 2) {
+            ws->pts[i].inlier = 0;
+            ws->pts[i].weak = 1;
+        }
         sat += ws->pts[i].sat;
     }
     cmed = bc_select_i32(ws->scratch, ncand, ncand / 2);
     if (cmed < 0) cmed = 0;
+    weak_seen(ws, n, cmed);
     s->contrast = (uint16_t)(((uint32_t)cmed >> 8) >> bits8);
     if (s->contrast < bc_min_contrast(p, ws)) s->flags |= BC_FLAG_LOW_CONTRAST;
     if ((uint64_t)sat * 4u > ncand) s->flags |= BC_FLAG_SATURATED;
@@ -470,6 +512,13 @@ static int measure_disc(const bc_frame *f, const bc_params *p, bc_workspace *ws,
     lo = ((int64_t)d.r_px * 7 / 10 - 2 * (int64_t)d.cell) * BC_Q16_ONE;
     hi = ((int64_t)d.r_px * 14 / 10 + 2 * (int64_t)d.cell) * BC_Q16_ONE;
     if (a < lo || a > hi) return 0;
+    /* rays that left the frame within the disc's reach ran along a stem when
+     * the fitted outline is whole in the frame (a stem 10 px long between
+     * the outline and the border): not a cut. Q16 positions and axes < 2^30. */
+    if ((t.flags & BC_FLAG_TRUNCATED) && (int64_t)t.ellipse.cx - a >= 0 && (int64_t)t.ellipse.cy - a >= 0 &&
+        (int64_t)t.ellipse.cx + a <= ((int64_t)f->width - 1) * BC_Q16_ONE &&
+        (int64_t)t.ellipse.cy + a <= ((int64_t)f->height - 1) * BC_Q16_ONE)
+        t.flags &= ~(uint32_t)BC_FLAG_TRUNCATED;
     if (!(b->flags & BC_FLAG_MERGED) && popcount32(t.flags) >= popcount32(s->flags & ~BC_FLAGS_INFO))
         return 0;
     t.flags |= BC_FLAG_OCCLUDED;
@@ -533,8 +582,7 @@ int bc_measure_sphere(const bc_frame *f, const bc_params *p, bc_workspace *ws, c
     ws->trace_n = (uint32_t)n;
     if (bc_hollow_is_one(f, b, s))
         s->flags &= ~(uint32_t)BC_FLAG_MERGED;
-    else if (((b->flags & BC_FLAG_MERGED) || (s->flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT |
-                                                          BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
+    else if (((b->flags & BC_FLAG_MERGED) || (s->flags & BC_FLAGS_TRY_DISC)) &&
              !measure_disc(f, p, ws, b, s) && ws->trace) {
         /* the disc attempt was not taken but used ws->pts: redo the blob's
          * outline so that the trace shows what was fitted (same inputs, same

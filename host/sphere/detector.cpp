@@ -328,9 +328,13 @@ void Detector::check_frame(const bc_frame &frame, const std::string &name) const
 // radius; 935946's 6.5 px sphere at a contrast of 6 noise, 0.92 px off at 0.19, stays imprecise). --refine
 // none gives the core's answer, its flag and its 1 sigma.
 // A refinement refused after its fit was made still measured where the pixels put the centre: moved more
-// than this many of the kept centre's 1 sigma, the two disagree and the outline's centre is not trusted
-// (a tilted rod's end, a disc, fitted 0.51 px away at a 1 sigma of 0.06 px; on the 200 stress scenes the
-// kept centres that were right disagree by at most 2.8 sigma, one at 5.8 sigma excepted, 0.017 px off).
+// than this many of the kept centre's 1 sigma (a lit fit's move is the shading's pull, which that 1 sigma
+// holds), the two disagree and the outline's centre is not trusted (a tilted rod's end, a disc, fitted
+// 0.45-0.51 px away at a 1 sigma of 0.055-0.06 px). An unlit fit is a flat disc, as the outline is: it
+// disagrees beyond this many of the two centres' combined 1 sigma (the kept centre's, and the fit's own with
+// its model's share): a backlit 35 px sphere in a vignetted corner, its unlit fit 0.071 px away at 0.012,
+// the outline 0.0015 px off at 0.022, is trusted. (Combined for lit fits too, the rod's end of stress seed
+// 407813 was trusted: 0 trusted false positives on the bench became 1.)
 constexpr double kDisagreeSigma = 3;
 
 static void state_unrefined(const DetectConfig &config, FrameReport &r)
@@ -343,11 +347,15 @@ static void state_unrefined(const DetectConfig &config, FrameReport &r)
         s.center_cov[0] += pull * pull;
         s.center_cov[2] += pull * pull;
         const double sigma = cov_sigma_max(s.center_cov);
-        if (k < r.photo.size() && r.photo[k].ok && r.photo[k].shift_px > kDisagreeSigma * sigma) {
+        const PhotoFit *fit = k < r.photo.size() && r.photo[k].ok ? &r.photo[k] : nullptr;
+        const double both = fit && fit->unlit
+                                ? std::hypot(sigma, std::hypot(fit->center_sigma_px, fit->model_sigma_px))
+                                : sigma;
+        if (fit && fit->shift_px > kDisagreeSigma * both) {
             char buf[160];
             std::snprintf(buf, sizeof buf,
-                          "; its fit moved the centre %.3f px, %.1f times the kept centre's 1 sigma",
-                          r.photo[k].shift_px, r.photo[k].shift_px / sigma);
+                          "; its fit moved the centre %.3f px, %.1f times the kept centre's%s 1 sigma",
+                          fit->shift_px, fit->shift_px / both, fit->unlit ? " and its own combined" : "");
             s.photo_why += buf;
             continue;
         }

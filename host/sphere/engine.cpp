@@ -327,15 +327,17 @@ bool fit_with_rejection(const std::vector<double> &px, const std::vector<double>
 }
 
 // Arc coverage as the core measures it: 360 degrees minus the largest empty gap of 5-degree bins around
-// (acx, acy). kept: the points in use.
+// (acx, acy), over the points in use and those seen (weak edges over the sphere's own background, which
+// are not fitted). kept: the points in use.
 int arc_coverage_deg(const std::vector<double> &px, const std::vector<double> &py,
-                     const std::vector<char> &use, double acx, double acy, int &kept)
+                     const std::vector<char> &use, const std::vector<char> &seen, double acx, double acy,
+                     int &kept)
 {
     kept = 0;
     bool bins[72] = {};
     for (size_t i = 0; i < px.size(); i++)
-        if (use[i]) {
-            kept++;
+        if (use[i] || seen[i]) {
+            kept += use[i];
             double ang = std::atan2(py[i] - acy, px[i] - acx) * 180 / M_PI;
             if (ang < 0) ang += 360;
             bins[size_t(std::min(71.0, std::floor(ang / 5)))] = true;
@@ -433,6 +435,26 @@ bool centre_d(const bc_params &params, const Params &dp, const std::vector<doubl
     return true;
 }
 
+// The core's weak_seen: of the weak points (seen[] on entry), those whose outer plateau is within
+// max(4 sigma, cmed / 8) of the fitted points' median and whose contrast is at least 3 sigma (sigma: the
+// points' median dn x 268 / 256) stay seen.
+static void weak_seen_d(const std::vector<EdgeD> &pts, const std::vector<char> &use, double cmed,
+                        std::vector<char> &seen)
+{
+    std::vector<double> lo, dn;
+    for (size_t i = 0; i < pts.size(); i++) {
+        if (use[i]) lo.push_back(pts[i].lout);
+        if (use[i] || seen[i]) dn.push_back(pts[i].dn);
+    }
+    if (lo.empty()) {
+        std::fill(seen.begin(), seen.end(), 0);
+        return;
+    }
+    const double lmed = median(lo, 0), sig = median(dn, 0) * 268 / 256, tol = std::max(4 * sig, cmed / 8);
+    for (size_t i = 0; i < pts.size(); i++)
+        if (seen[i] && (std::fabs(pts[i].lout - lmed) > tol || pts[i].contrast < 3 * sig)) seen[i] = 0;
+}
+
 // Stages 4-5 in double, as the core's fit_outline: weak-edge rejection, fit,
 // reject, refit, flags, correction. `s` holds the blob's flags.
 SphereOut fit_outline_d(const bc_params &params, const Params &dp, const bc_blob_info &b,
@@ -460,16 +482,22 @@ SphereOut fit_outline_d(const bc_params &params, const Params &dp, const bc_blob
         sat += pts[i].sat;
     }
     const double gmed = median(gr, 0);
+    std::vector<char> seen(n, 0);
     for (size_t i = 0; i < n; i++)
-        if (pts[i].grad * 5 < gmed * 2) use[i] = 0;
-    s.contrast = int(std::max(0.0, median(ct, 0)) * scale8);
+        if (use[i] && pts[i].grad * 5 < gmed * 2) {
+            use[i] = 0;
+            seen[i] = 1;
+        }
+    const double cmed = std::max(0.0, median(ct, 0));
+    weak_seen_d(pts, use, cmed, seen);
+    s.contrast = int(cmed * scale8);
     if (s.contrast < min_contrast) s.flags |= BC_FLAG_LOW_CONTRAST;
     if (sat * 4 > ncand) s.flags |= BC_FLAG_SATURATED;
     EllipseD el{};
     double rms = 0;
     const bool ok = fit_with_rejection(px, py, use, passes, el, rms);
     int kept = 0;
-    s.arc_deg = arc_coverage_deg(px, py, use, ok ? el.cx : q16(b.cx), ok ? el.cy : q16(b.cy), kept);
+    s.arc_deg = arc_coverage_deg(px, py, use, seen, ok ? el.cx : q16(b.cx), ok ? el.cy : q16(b.cy), kept);
     s.edge_points = kept;
     for (size_t i = 0; i < n; i++)
         if (use[i]) s.edge.push_back({px[i], py[i]});
@@ -652,9 +680,7 @@ FrameOut detect_float(const Image &img, const bc_params &params, const Params &d
         // the core's measure_disc, same gates
         bc_disc d;
         const bool try_disc =
-            ((b.flags & BC_FLAG_MERGED) ||
-             (s.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_PARTIAL_ARC | BC_FLAG_FEW_POINTS))) &&
-            disc_tries < BC_MAX_DISC_TRIES;
+            ((b.flags & BC_FLAG_MERGED) || (s.flags & BC_FLAGS_TRY_DISC)) && disc_tries < BC_MAX_DISC_TRIES;
         if (try_disc) disc_tries++;
         if (try_disc && bc_disc_seed(&f, &ws, &b, &d) == BC_OK && d.r_px >= BC_MIN_RADIUS_PX &&
             d.second_q8 < 154) {
@@ -678,6 +704,10 @@ FrameOut detect_float(const Image &img, const bc_params &params, const Params &d
             }
             const double lo = std::floor(d.r_px * 7 / 10.0) - 2.0 * d.cell,
                          hi = std::floor(d.r_px * 14 / 10.0) + 2.0 * d.cell;
+            // the core's: rays that left the frame ran along a stem when the outline is whole in the frame
+            if ((t.flags & BC_FLAG_TRUNCATED) && t.ecx - t.ea >= 0 && t.ecy - t.ea >= 0 &&
+                t.ecx + t.ea <= double(img.width) - 1 && t.ecy + t.ea <= double(img.height) - 1)
+                t.flags &= ~uint32_t(BC_FLAG_TRUNCATED);
             if (!(t.flags & (BC_FLAG_NO_CENTER | BC_FLAG_POOR_FIT | BC_FLAG_FEW_POINTS)) && t.ea >= lo &&
                 t.ea <= hi &&
                 ((b.flags & BC_FLAG_MERGED) || popcount(t.flags) < popcount(s.flags & ~BC_FLAGS_INFO))) {

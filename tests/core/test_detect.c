@@ -510,6 +510,47 @@ static void test_sphere_on_stem(void **st)
     }
 }
 
+/* A sphere whose short stem, a quarter of its diameter, runs off the frame's
+ * bottom 10 px below its outline: the blob touches the border but the sphere
+ * is whole (make povray-check's bench-backlit-stems-quarter: such a sphere was
+ * `truncated` and lost). The blob is measured from its inscribed disc, whose
+ * rays stay in the frame: occluded, not truncated, as accurate as a free one.
+ * The same sphere moved down 12 px is cut by the border and stays truncated. */
+static void test_stem_off_the_frame_is_not_a_cut(void **st)
+{
+    int cut;
+    (void)st;
+    for (cut = 0; cut <= 1; cut++) {
+        bcr_scene s;
+        tr_stats t;
+        const double r = 24, u = 500, v = 1006 + 14 * cut;
+        bcr_scene_default(&s); /* 1280 x 1024 */
+        s.cam.fx = s.cam.fy = 1500;
+        s.bg = 200;
+        s.fg = 25;
+        s.noise = 1.5;
+        tr_place(&s, u, v, 800, r * 800 / 1500.0);
+        s.occ[0].x0 = u - r / 4;
+        s.occ[0].x1 = u + r / 4;
+        s.occ[0].y0 = v;
+        s.occ[0].y1 = 1100;
+        s.occ[0].level = s.fg;
+        s.nocc = 1;
+        t = run(&s, BC_CORR_EXACT);
+        print_message("%s: %u spheres, flags 0x%x, matched %d, %.4f px off\n", cut ? "cut" : "whole",
+                      res.count, res.count ? res.s[0].flags : 0u, t.matched, t.rms);
+        assert_int_equal(res.count, 1);
+        if (cut) {
+            assert_true(res.s[0].flags & BC_FLAG_TRUNCATED);
+            continue;
+        }
+        assert_int_equal(res.s[0].flags & ~(uint32_t)BC_FLAGS_MEASURED, 0);
+        assert_true(res.s[0].flags & BC_FLAG_OCCLUDED);
+        assert_int_equal(t.matched, 1);
+        assert_true(t.rms <= 0.015);
+    }
+}
+
 /* Small spheres (r 9 px) under a 2.5 px blur, three of them on stems a third
  * of their diameter wide running out of the frame. The plateaus of a ray's
  * edge are read along the ray: read along the sampled row, at 45 deg they
@@ -1525,6 +1566,7 @@ int main(void)
         cmocka_unit_test(test_invalid_arguments),
         cmocka_unit_test(test_sphere_on_stem),
         cmocka_unit_test(test_small_blurred_spheres_on_stems),
+        cmocka_unit_test(test_stem_off_the_frame_is_not_a_cut),
         cmocka_unit_test(test_near_sphere_holding_half_a_tile),
         cmocka_unit_test(test_ring_and_pair_not_trusted),
         cmocka_unit_test(test_12bit_same_as_full_scale),

@@ -393,8 +393,51 @@ void test_backlit_blur_unlit(void **)
     assert_true(e <= 3 * sig);
 }
 
+// Matte spheres under a lamp 20-25 degrees off the rays (tests/data/povray/lamp_side, a crop of make
+// povray-check's bench-lamp-30deg): the dark side's edge is weak and left out of the outline fit, but it is
+// seen over the plain ground, so the core flags the spheres shaded and none partial_arc (one was, at an arc
+// of 260 degrees, until session 29), and the host refines all four (a geometry flag would have kept it
+// untrusted) within max(0.05 px, 5 sigma) of the truth and 0.02 px.
+void test_lamp_side_is_seen(void **)
+{
+    const std::string dir = "tests/data/povray/lamp_side/";
+    nlohmann::json truth;
+    std::ifstream(dir + "truth.json") >> truth;
+    for (const std::string refine : {"none", "auto"}) {
+        const Run r = run("sphere detect " + dir + "frame.png --camera " + dir + "camera.yaml --refine " +
+                          refine + " --json");
+        assert_int_equal(r.code, 0);
+        const nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.find('\n')))["spheres"];
+        assert_int_equal(j.size(), 4);
+        int trusted = 0;
+        for (const auto &s : j) {
+            double e = 1e9;
+            for (const auto &t : truth["spheres"])
+                e = std::min(e, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
+                                           s["v"].get<double>() - t["proj"][1].get<double>()));
+            bool ok = true;
+            for (const auto &f : s["flags"]) {
+                assert_string_not_equal(f.get<std::string>().c_str(), "partial_arc");
+                ok &= f == "occluded";
+            }
+            print_message("refine %s: flags %s, arc %d, %.4f px off at a stated %.4f\n", refine.c_str(),
+                          s["flags"].dump().c_str(), s["arc_coverage_deg"].get<int>(), e,
+                          s["center_sigma_px"].get<double>());
+            if (refine == "none") {
+                assert_false(ok); // the lamp's pull: shaded
+                continue;
+            }
+            assert_true(ok);
+            trusted++;
+            assert_true(e <= std::max(0.05, 5 * s["center_sigma_px"].get<double>()));
+            assert_true(e <= 0.02);
+        }
+        if (refine == "auto") assert_int_equal(trusted, 4);
+    }
+}
+
 // A tilted rod's end (tests/data/povray/rod_end): a disc whose outline a sphere could have. The core keeps it
-// imprecise; the host's refused fit moves it 0.49 px, many times the kept centre's 1 sigma, so the host does
+// imprecise; the host's refused fit moves it 0.45 px, 8 times the kept centre's 1 sigma, so the host does
 // not trust it either. The frame's one sphere, where trusted, is within max(0.05 px, 5 sigma) of the truth.
 void test_rod_end_not_trusted(void **)
 {
@@ -459,8 +502,8 @@ int main()
         cmocka_unit_test(test_lamp_flagged_then_refined), cmocka_unit_test(test_flat_sample_unchanged),
         cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
         cmocka_unit_test(test_bit_depth_of_16bit_data),   cmocka_unit_test(test_refinement_bounded),
-        cmocka_unit_test(test_imprecise_paths),    cmocka_unit_test(test_backlit_blur_unlit),
-        cmocka_unit_test(test_rod_end_not_trusted),
+        cmocka_unit_test(test_imprecise_paths),           cmocka_unit_test(test_backlit_blur_unlit),
+        cmocka_unit_test(test_lamp_side_is_seen),         cmocka_unit_test(test_rod_end_not_trusted),
     };
     return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }

@@ -41,6 +41,13 @@ extern "C" {
 #ifndef BC_MAX_RUNS_PER_ROW
 #define BC_MAX_RUNS_PER_ROW 2048u /* foreground runs per scanned row      */
 #endif
+#ifndef BC_MAX_DISC_TRIES
+/* blobs per frame measured again from their inscribed disc (bc_disc_seed: a
+ * 130 x 130 grid, 8 sweep pairs): as many as the spheres a frame reports, so
+ * that a frame of spheres on stems (each blob a disc and a rod) has them all
+ * measured (at 16, seed 733623 of the randomized bench lost 6 of 16) */
+#define BC_MAX_DISC_TRIES BC_MAX_SPHERES
+#endif
 #define BC_MAX_RADIUS_PX 1000u /* largest sphere image radius          */
 #define BC_MIN_RADIUS_PX 4u    /* smallest sphere image radius         */
 #define BC_HOLE_MIN_R 16u      /* objects searched for holes: r_eq px  */
@@ -53,8 +60,7 @@ extern "C" {
 #define BC_NOISE_K 6u          /* detection: K sigma of the frame's noise beyond the local background */
 #define BC_NOISE_FLOOR 2u      /* ... and at least 2 DN at 8-bit scale (noise-free frames) */
 #define BC_NEAR_PX 3u           /* spheres whose outlines come this close are merged (bc_detect_spheres) */
-#define BC_TILES 8u            /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
-#define BC_MAX_DISC_TRIES 16u  /* blobs per frame measured again from their inscribed disc */
+#define BC_TILES 8u             /* local thresholds: BC_TILES x BC_TILES tiles over the ROI */
 #define BC_FIT_PASSES 3u       /* ellipse fits: fit, reject, refit, reject, refit */
 #define BC_FIT_PASSES_DISC 5u  /* the same for a disc with something attached (bc_disc_seed) */
 
@@ -149,6 +155,14 @@ enum bc_sphere_flag {
  * the informational ones, and imprecise (trusted to its 1 sigma, not to the
  * core's 0.02 px). What a consumer that weights by the 1 sigma may take. */
 #define BC_FLAGS_MEASURED (BC_FLAGS_INFO | (uint32_t)BC_FLAG_IMPRECISE)
+/* Flags of a blob's outline fit that send the blob to be measured again from
+ * its largest inscribed disc (bc_disc_seed): a fit that failed, or that saw
+ * less than a whole clean outline, or a blob at the frame's border (which may
+ * be a whole sphere whose stem or rod runs off the frame: the disc's rays say
+ * whether the sphere itself is cut). */
+#define BC_FLAGS_TRY_DISC                                                                                    \
+    ((uint32_t)BC_FLAG_NO_CENTER | (uint32_t)BC_FLAG_POOR_FIT | (uint32_t)BC_FLAG_PARTIAL_ARC |              \
+     (uint32_t)BC_FLAG_FEW_POINTS | (uint32_t)BC_FLAG_TRUNCATED)
 
 typedef struct bc_ellipse {
     bc_q16_t cx, cy;   /* centre, pixels Q16                        */
@@ -244,6 +258,9 @@ typedef struct bc_edge_pt {
     uint16_t ray;     /* ray index                                 */
     uint8_t inlier;
     uint8_t sat;
+    uint8_t weak; /* 1: left out of the fit as a weak edge whose outer
+                     plateau is the sphere's own background (its
+                     shading): seen, so it counts for the arc      */
 } bc_edge_pt;
 
 typedef struct bc_blob_info {
