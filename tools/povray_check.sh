@@ -151,33 +151,30 @@ done < $D/bench.txt
 
 python3 - $D <<'PY'
 import json, os, sys
+sys.path.insert(0, "tools")
+import stress  # its matching of detections to the truth
 d = sys.argv[1]
 rows, ok_all, out = [], True, []
 CORE_PROMISE_PX = 0.02  # the core's trusted centres (docs/core.md)
 
 
 def core_judged(scene):
-    """The core's detections (--refine none) against the truth: (detected, trusted, worst trusted error px,
-    imprecise-only centres beyond 5 of their 1 sigma, trusted beyond the promise). A detection is the
-    truth's sphere whose centre image is nearest, within 0.75 of its radius."""
+    """The core's detections (--refine none) against the truth, matched as make stress matches them
+    (tools/stress.py): (detected, trusted, worst trusted error px, imprecise-only centres beyond 5 of their 1
+    sigma, trusted beyond the promise)."""
     truth = json.load(open(f"{d}/{scene}/truth.json"))["spheres"]
     det = [sp for l in open(f"{d}/{scene}/core.jsonl") for sp in json.loads(l)["spheres"]]
-    seen, trusted, worst, over5, beyond = set(), 0, 0.0, 0, 0
-    for sp in det:
-        best = min(range(len(truth)), key=lambda k: (sp["u"] - truth[k]["proj"][0]) ** 2 +
-                   (sp["v"] - truth[k]["proj"][1]) ** 2)
-        e = ((sp["u"] - truth[best]["proj"][0]) ** 2 + (sp["v"] - truth[best]["proj"][1]) ** 2) ** 0.5
-        if e > 0.75 * truth[best]["radius_px"]:
-            continue
-        seen.add(best)
-        flags = set(sp["flags"]) - {"occluded"}
+    best = stress.match(det, truth)[0]
+    trusted, worst, over5, beyond = 0, 0.0, 0, 0
+    for e, k in best.values():
+        flags = set(det[k]["flags"]) - {"occluded"}
         if not flags:
             trusted += 1
             worst = max(worst, e)
             beyond += e > CORE_PROMISE_PX
-        elif flags == {"imprecise"} and e > 5 * sp["center_sigma_px"]:
+        elif flags == {"imprecise"} and e > 5 * stress.sigma_of(det[k])[0]:
             over5 += 1
-    return len(seen), trusted, worst, over5, beyond
+    return len(best), trusted, worst, over5, beyond
 for line in open(f"{d}/results.txt"):
     name, limits, opts = line.rstrip("\n").split("|")
     lim_rms, lim_worst = map(float, limits.split())

@@ -128,6 +128,33 @@ def mahal(du, dv, cov):
     return math.sqrt((cvv * du * du - 2 * cuv * du * dv + cuu * dv * dv) / det)
 
 
+def match(dets, ts):
+    """Detections against the truth's spheres ts: each belongs to the true sphere whose centre image is nearest,
+    if within 0.75 of its radius; of several, the nearest. Returns ({truth index: (distance px, detection
+    index)}, false positives, trusted false positives): the others, and second detections of one sphere."""
+    best = {}
+    fp_trusted = fp_all = 0
+    for k, s in enumerate(dets):
+        dist, who = 1e30, -1
+        for i, t in enumerate(ts):
+            e = math.hypot(s["u"] - t["proj"][0], s["v"] - t["proj"][1])
+            if e < dist:
+                dist, who = e, i
+        if who >= 0 and dist <= 0.75 * ts[who]["radius_px"]:
+            if who not in best or dist < best[who][0]:
+                if who in best:  # the farther one is a duplicate
+                    fp_all += 1
+                    fp_trusted += trusted(dets[best[who][1]])
+                best[who] = (dist, k)
+            else:
+                fp_all += 1
+                fp_trusted += trusted(s)
+        else:
+            fp_all += 1
+            fp_trusted += trusted(s)
+    return best, fp_all, fp_trusted
+
+
 def score_scene(res):
     d = res["dir"]
     truth = json.load(open(os.path.join(d, "truth.json")))
@@ -148,26 +175,7 @@ def score_scene(res):
             dets = [dict(u=e["cx"], v=e["cy"], flags=[]) for e in j.get("ellipses", [])]
         else:
             dets = [s for s in j.get("spheres", []) if "no_center" not in s.get("flags", [])]
-        best = {}
-        fp_trusted = fp_all = 0
-        for k, s in enumerate(dets):
-            dist, who = 1e30, -1
-            for i, t in enumerate(ts):
-                e = math.hypot(s["u"] - t["proj"][0], s["v"] - t["proj"][1])
-                if e < dist:
-                    dist, who = e, i
-            if who >= 0 and dist <= 0.75 * ts[who]["radius_px"]:
-                if who not in best or dist < best[who][0]:
-                    if who in best:  # the farther one is a duplicate
-                        fp_all += 1
-                        fp_trusted += trusted(dets[best[who][1]])
-                    best[who] = (dist, k)
-                else:
-                    fp_all += 1
-                    fp_trusted += trusted(s)
-            else:
-                fp_all += 1
-                fp_trusted += trusted(s)
+        best, fp_all, fp_trusted = match(dets, ts)
         out["fp"][m] = dict(all=fp_all, trusted=fp_trusted)
         out["detections"][m] = len(dets)
         for i, q in enumerate(per):

@@ -473,6 +473,26 @@ static void test_saturated_and_quarter_arc_are_flagged(void **st)
     assert_true(res.s[0].arc_deg <= 120);
 }
 
+/* The default camera (f 1500 px) with one sphere of r px at (u, v), z 800 mm,
+ * held by a stem `width` of its diameter wide of its own grey, running from
+ * its centre down out of the frame. */
+static void stem_scene(bcr_scene *s, double r, double u, double v, double width, double bg, double fg,
+                       double noise)
+{
+    bcr_scene_default(s);
+    s->cam.fx = s->cam.fy = 1500;
+    s->bg = bg;
+    s->fg = fg;
+    s->noise = noise;
+    tr_place(s, u, v, 800, r * 800 / 1500.0);
+    s->occ[0].x0 = u - r * width;
+    s->occ[0].x1 = u + r * width;
+    s->occ[0].y0 = v;
+    s->occ[0].y1 = 1100;
+    s->occ[0].level = fg;
+    s->nocc = 1;
+}
+
 /* A sphere held by a stem a third of its diameter wide, running down out of
  * the frame (front-lit and as a backlit silhouette): one blob, not one disc.
  * The core finds the inscribed disc, fits the arc that is the sphere's and
@@ -484,20 +504,8 @@ static void test_sphere_on_stem(void **st)
     for (dark = 0; dark <= 1; dark++) {
         bcr_scene s;
         tr_stats t;
-        double r = 24, u = 500, v = 400;
-        bcr_scene_default(&s);
-        s.cam.fx = s.cam.fy = 1500;
-        s.bg = dark ? 200 : 40;
-        s.fg = dark ? 25 : 190;
-        s.noise = 2;
-        tr_place(&s, u, v, 800, r * 800 / 1500.0);
+        stem_scene(&s, 24, 500, 400, 1.0 / 3, dark ? 200 : 40, dark ? 25 : 190, 2);
         tr_place(&s, 1000, 500, 800, 20 * 800 / 1500.0); /* a free one beside it */
-        s.occ[0].x0 = u - r / 3;
-        s.occ[0].x1 = u + r / 3;
-        s.occ[0].y0 = v;
-        s.occ[0].y1 = 1100;
-        s.occ[0].level = s.fg;
-        s.nocc = 1;
         t = run(&s, BC_CORR_EXACT);
         print_message("%s stem: %u spheres, matched %d rms %.4f worst %.4f flagged %d\n",
                       dark ? "dark" : "bright", res.count, t.matched, t.rms, t.worst, t.flagged);
@@ -515,7 +523,7 @@ static void test_sphere_on_stem(void **st)
  * is whole (make povray-check's bench-backlit-stems-quarter: such a sphere was
  * `truncated` and lost). The blob is measured from its inscribed disc, whose
  * rays stay in the frame: occluded, not truncated, as accurate as a free one.
- * The same sphere moved down 12 px is cut by the border and stays truncated. */
+ * The same sphere moved down 14 px is cut by the border and stays truncated. */
 static void test_stem_off_the_frame_is_not_a_cut(void **st)
 {
     int cut;
@@ -523,19 +531,7 @@ static void test_stem_off_the_frame_is_not_a_cut(void **st)
     for (cut = 0; cut <= 1; cut++) {
         bcr_scene s;
         tr_stats t;
-        const double r = 24, u = 500, v = 1006 + 14 * cut;
-        bcr_scene_default(&s); /* 1280 x 1024 */
-        s.cam.fx = s.cam.fy = 1500;
-        s.bg = 200;
-        s.fg = 25;
-        s.noise = 1.5;
-        tr_place(&s, u, v, 800, r * 800 / 1500.0);
-        s.occ[0].x0 = u - r / 4;
-        s.occ[0].x1 = u + r / 4;
-        s.occ[0].y0 = v;
-        s.occ[0].y1 = 1100;
-        s.occ[0].level = s.fg;
-        s.nocc = 1;
+        stem_scene(&s, 24, 500, 1006 + 14 * cut, 0.25, 200, 25, 1.5); /* 1392 x 1040 */
         t = run(&s, BC_CORR_EXACT);
         print_message("%s: %u spheres, flags 0x%x, matched %d, %.4f px off\n", cut ? "cut" : "whole",
                       res.count, res.count ? res.s[0].flags : 0u, t.matched, t.rms);
