@@ -23,6 +23,7 @@ want() { [ -z "$POVRAY_ONLY" ] || [ "$POVRAY_ONLY" = "$1" ]; }
 B=build/bin
 D=build/povray
 mkdir -p $D
+touch $D/results.txt $D/ls_results.txt $D/bench_results.txt # a section never run: an empty table
 want scenes && : > $D/results.txt
 # name | seed | limits: rms worst (px) | pov_spheres options
 cat > $D/scenes.txt <<'EOF'
