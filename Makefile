@@ -258,7 +258,7 @@ TEST_BINS := $(addprefix $(TBUILD)/,$(TEST_SLOW)) \
 ## test: build every test under ASan+UBSan and run them; ends with "N passed, N failed"
 test: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw $(TBUILD)/prefix/.installed $(BIN)/pov_stress
 	$(Q)sh tools/check_layers.sh
-	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/doc_commands.sh tools/json_outputs.sh tools/chains.sh $(TEST_BINS) \
+	$(Q)sh tools/run_tests.sh tools/cross_check.sh tools/core_mcu_check.sh tools/doc_commands.sh tools/json_outputs.sh tools/chains.sh $(TEST_BINS) \
 	    tests/cm4/test_gadget.sh tests/api/test_library.sh tests/python/run_pytest.sh
 
 ## install: libballcal (lib/libballcal.a, include/ballcal/, lib/pkgconfig/ballcal.pc), the Python module (lib/python3/dist-packages) and bin/ballcal under PREFIX (default /usr/local; DESTDIR honoured)
@@ -298,25 +298,31 @@ doc-studies: all
 
 ## bench: speed and accuracy of the core against OpenCV on the same frames
 bench: all $(BUILD)/python/ballcal$(PY_EXT)
+	$(Q)$(MAKE) --no-print-directory -f tools/mcu.mk all
 	$(Q)sh tools/bench.sh
 
 ## lint: cppcheck (warning, performance, portability), clang-tidy (analyzer, bugprone) and clang-format, zero findings
 LINT_SRC := $(wildcard common/src/*.c common/include/ballcal/*.h firmware/*.c firmware/*.h sim/*.c sim/*.h \
-              boards/sim/*.c boards/sim/*.h boards/cm4/*.c boards/cm4/*.h tests/cm4/*.c host/*/*.cpp host/*/*.h tests/*.h tests/core/*.c tests/core/*.h tests/firmware/*.c tests/host/*.cpp tests/host/*.h \
+              boards/sim/*.c boards/sim/*.h boards/cm4/*.c boards/cm4/*.h boards/cortex-m7/run/*.c boards/cortex-m7/run/*.h tests/cm4/*.c host/*/*.cpp host/*/*.h tests/*.h tests/core/*.c tests/core/*.h tests/firmware/*.c tests/host/*.cpp tests/host/*.h \
               tests/fuzz/*.c tests/fuzz/*.cpp)
 lint: deps
 	$(Q)cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,performance,portability \
 	    --inline-suppr --suppress=missingIncludeSystem -Icommon/include -Isim -Ifirmware -Iboards/sim \
-	    common/src sim firmware boards/sim
+	    common/src sim firmware boards/sim boards/cortex-m7/run
 	$(Q)$(MAKE) -s --no-print-directory -f tools/cross.mk lint
 	$(Q)mkdir -p build && clang-tidy --quiet $(wildcard common/src/*.c firmware/*.c) -- -std=c99 -Icommon/include \
 	    -Ifirmware -D_POSIX_C_SOURCE=200809L > build/clang-tidy.log 2>&1 || { cat build/clang-tidy.log; exit 1; }
 	$(Q)clang-format --dry-run --Werror $(LINT_SRC)
 	@echo "lint: clean"
 
-## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack (make BOARD=cortex-m7)
+## core-mcu: build build/cortex-m7/libballcal_core.a and report size, symbols, stack (make BOARD=cortex-m7); then run the core bare metal on an emulated Cortex-M7 (qemu-system-arm -M mps2-an500) on five POV-Ray frames beside x86: instructions, stack, identical results
+MCU_FRAMES := $(foreach s,ring_a rod_end lamp_side,tests/data/povray/$(s)/frame.png:tests/data/povray/$(s)/camera.yaml:tests/data/povray/$(s)/truth.json) \
+              tests/data/povray/backlit_blur/frame.png::tests/data/povray/backlit_blur/truth.json \
+              tests/data/povray/spheres_a.png:tests/data/povray/spheres_a.camera.yaml:tests/data/povray/spheres_a.truth.json
 core-mcu: deps
 	$(Q)$(MAKE) --no-print-directory BOARD=cortex-m7 all
+	$(Q)$(MAKE) --no-print-directory -f tools/mcu.mk all
+	$(Q)sh tools/core_mcu_run.sh build/cortex-m7/frames $(MCU_FRAMES)
 
 ## fuzz: libFuzzer harnesses, FUZZ_SECONDS each (default 60)
 fuzz: deps

@@ -3,7 +3,7 @@
 # (1392x1040, 10-14 spheres, 2 DN noise, 0.7 px blur), times the core's
 # whole per-frame job beside the OpenCV pipeline on the same PGM frames,
 # counts the core's instructions per frame with callgrind and estimates a
-# 1.2 GHz Cortex-A53, times the end-to-end job a user runs (files to JSON) beside OpenCV from the same
+# 1.2 GHz Cortex-A53, runs the core bare metal on an emulated Cortex-M7 (instructions counted), times the end-to-end job a user runs (files to JSON) beside OpenCV from the same
 # files, and --jobs 2, and a live fake camera at 100 fps, and prints the sim
 # board's real-time headroom.
 set -e
@@ -123,6 +123,15 @@ if command -v valgrind >/dev/null 2>&1; then
     ir=$(sed -n 's/^summary: \([0-9]*\).*/\1/p' $D/cg.out)
     echo "$ir" | awk '{ per = $1 / 2; printf "core: %.2f M instructions per frame; on a 1.2 GHz Cortex-A53 at an assumed IPC of 0.8: %.2f ms per frame (%.0f%% of one core at 15 fps)\n", per / 1e6, per / 0.8 / 1.2e6, per / 0.8 / 1.2e9 * 15 * 100 }'
 fi
+echo
+echo "== the core bare metal on an emulated Cortex-M7 (qemu-system-arm -M mps2-an500 -icount shift=0: instructions"
+echo "   counted, one a nanosecond of virtual time), -Os, beside the same source on x86: the six frames above, a"
+echo "   12-bit render of the same kind and the POV-Ray sample (tools/core_mcu_run.sh); frame rates at 600 MHz, CPI 1"
+$B/ballcal sphere render --random 14 --fx 1500 --seed 46 --radius-mm 15 --z-min 650 --z-max 1100 --bits 12 \
+    -o $D/f12bit.pgm --truth $D/f12bit.json > /dev/null
+sh tools/core_mcu_run.sh $D/mcu $(for k in 0 1 2 3 4 5; do echo $D/f$k.pgm:$D/f$k.camera.yaml:$D/f$k.json; done) \
+    $D/f12bit.pgm:$D/f12bit.camera.yaml:$D/f12bit.json \
+    tests/data/povray/spheres_a.png:tests/data/povray/spheres_a.camera.yaml:tests/data/povray/spheres_a.truth.json | sed 's/^/   /'
 echo
 echo "== sim board real-time headroom (15 fps = 66.7 ms period)"
 $B/ballcal-fw --frames 30 | sed 's/^/   /'

@@ -6,9 +6,10 @@ set -e
 PKGS="build-essential pkg-config libcmocka-dev libeigen3-dev libopencv-dev libpng-dev libusb-1.0-0-dev \
 libgpiod-dev libaravis-dev libv4l-dev nlohmann-json3-dev libcli11-dev libceres-dev libcjson-dev \
 gcc-arm-none-eabi libnewlib-arm-none-eabi clang cppcheck clang-format clang-tidy valgrind python3 \
-gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user umockdev libumockdev-dev \
+gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user qemu-system-arm umockdev libumockdev-dev \
 libgpiod-dev:arm64 libcmocka-dev:arm64 libcjson-dev:arm64 gnuplot-nox python3-jsonschema time \
 python3-dev pybind11-dev python3-numpy python3-pytest python3-opencv povray"
+# (qemu-system-arm: make test and make core-mcu run the core bare metal on its mps2-an500, a Cortex-M7.)
 # Extra packages a target needs on top. (povray is in the list: make test's host_test_stress renders a small
 # scene with it; make povray-check and make stress render many.)
 PKGS="$PKGS $*"
