@@ -58,7 +58,12 @@ SIMB_SRC := $(sim_DRIVERS)
 FW_SRC   := $(wildcard firmware/*.c) $(sim_MAIN)
 HOST_SRC := $(filter-out host/python/%,$(wildcard host/*/*.cpp))
 HOST_PKGS := opencv4 libpng eigen3 libusb-1.0 aravis-0.8
-HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS)))
+# OpenCV's image codecs are dlopen()ed at first use (host/common/cv_codecs.cpp: they bring 120 libraries and
+# 0.1 s to every start), by the SONAME of the library pkg-config names
+IMGCODECS_SONAME = $(shell objdump -p $$(pkg-config --variable=libdir opencv4)/libopencv_imgcodecs.so 2>/dev/null | \
+                       awk '/SONAME/ {print $$2}')
+HOST_CFLAGS = $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HOST_PKGS))) \
+              $(if $(IMGCODECS_SONAME),-DBALLCAL_IMGCODECS_SONAME='"$(IMGCODECS_SONAME)"')
 # --as-needed: only the libraries a binary uses are loaded (opencv4 lists every module: highgui, videoio and
 # their GUI and codec stacks, 383 libraries, 0.6 s of every sanitized process start)
 HOST_LIBS   = -Wl,--as-needed $(shell pkg-config --libs $(HOST_PKGS)) -lceres -lglog -lcjson -lm
@@ -287,6 +292,12 @@ stress: $(BIN)/ballcal $(BIN)/pov_stress
 	$(Q)sh tools/deps.sh povray
 	$(Q)python3 tools/stress.py
 
+# make bench's OpenCV loop outside ballcal's process (its mallopt does not apply)
+$(BIN)/cv_loop: tools/bench/cv_loop.cpp | deps $(BIN)
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
+	    $(shell pkg-config --libs opencv4)
+
 $(BIN)/pov_%: tools/povray/pov_%.cpp tools/povray/pov_render.h | deps $(BIN)
 	@echo "  CXX     $<"
 	$(Q)$(CXX) $(WARN_CXX) -O2 $(patsubst -I%,-isystem %,$(shell pkg-config --cflags opencv4)) $< -o $@ \
@@ -297,7 +308,7 @@ doc-studies: all
 	$(Q)DOC_STUDIES=1 DOC_BIN=$(BIN) sh tools/doc_commands.sh
 
 ## bench: speed and accuracy of the core against OpenCV on the same frames
-bench: all $(BUILD)/python/ballcal$(PY_EXT)
+bench: all $(BUILD)/python/ballcal$(PY_EXT) $(BIN)/cv_loop
 	$(Q)$(MAKE) --no-print-directory -f tools/mcu.mk all
 	$(Q)sh tools/bench.sh
 

@@ -10,6 +10,12 @@ set -e
 B=build/bin
 D=build/bench
 mkdir -p $D
+# A loaded machine makes every timing below slower and wider: say so first (and again per table, by spread).
+load=$(cut -d' ' -f1 /proc/loadavg)
+if awk -v l="$load" -v n="$(nproc)" 'BEGIN { exit !(l > 0.25 * n) }'; then
+    echo "bench: WARNING: load average $load on $(nproc) CPUs before the first timing: the machine is busy, the figures"
+    echo "       below are slower and wider than on a quiet one"
+fi
 frames=""; truths=""; cams=""
 i=0
 for spec in "12 1500 0" "14 1500 0" "10 1200 -0.1" "13 1500 0" "11 900 -0.2" "14 1800 0"; do
@@ -28,37 +34,47 @@ $B/ballcal sphere bench $frames $truths $cams --reps 30
 echo
 echo "== end to end, as a user runs it: files to JSON Lines in one process, beside OpenCV from the same files"
 echo "   the 6 rendered frames, 100 times over (600 files read from the page cache); per frame = (t(600) - t(1)) / 599,"
-echo "   so the process start is left out; one CPU (taskset -c ${BENCH_CPU:-1}) unless --jobs says otherwise; median of 3 runs"
+echo "   so the process start is left out; one CPU (taskset -c ${BENCH_CPU:-1}) unless --jobs says otherwise; median of 5 runs,"
+echo "   spread = (slowest - fastest) / median; OpenCV outside ballcal's process (tools/bench/cv_loop.cpp, .py) and inside it"
 # One-thread figures on one CPU, the same for every pipeline: on this virtual machine CPU 0 also takes the
 # host's interrupts and ran 30-40 % slower than CPU 1 in some runs (BENCH_CPU picks another).
 C=${BENCH_CPU:-1}
 e2e=""
 for k in $(seq 100); do e2e="$e2e $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm"; done
-# per_frame LABEL CPUS CMD...: ms per frame of CMD on the 600 files, from CMD on the first file alone
+# per_frame LABEL CPUS CMD...: ms per frame of CMD on the 600 files, from CMD on the first file alone; the
+# word FILES in CMD stands for the files. Five runs of each: the median, and the spread (max - min) / median.
 per_frame() {
     label=$1; cpus=$2; shift 2
     python3 - "$label" "$cpus" "$@" -- $e2e <<'PY'
-import subprocess, sys, time
+import os, subprocess, sys, time
 args = sys.argv[1:]
 label, cpus = args[0], args[1]
 cut = args.index("--")
 cmd, files = args[2:cut], args[cut + 1:]
+env = dict(os.environ)
+while cmd and "=" in cmd[0] and not cmd[0].startswith("/"):  # VAR=value before the command
+    k, v = cmd.pop(0).split("=", 1); env[k] = v
 pre = ["taskset", "-c", cpus]
 def run(fs):
+    i = cmd.index("FILES")
     t0 = time.perf_counter()
-    subprocess.run(pre + cmd[:3] + fs + cmd[3:], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(pre + cmd[:i] + fs + cmd[i + 1:], check=True, stdout=subprocess.DEVNULL, env=env)
     return time.perf_counter() - t0
-one = sorted(run(files[:1]) for _ in range(3))[1]
-many = sorted(run(files) for _ in range(3))[1]
-ms = (many - one) / (len(files) - 1) * 1000
-print(f"{label}\t{ms:.3f}")
+one = sorted(run(files[:1]) for _ in range(5))[2]
+many = sorted(run(files) for _ in range(5))
+per = [(m - one) / (len(files) - 1) * 1000 for m in many]
+print(f"{label}\t{per[2]:.3f}\t{(per[-1] - per[0]) / per[2] * 100:.0f}")
 PY
 }
+TUNED="GLIBC_TUNABLES=glibc.malloc.mmap_threshold=268435456:glibc.malloc.trim_threshold=536870912"
 {
-    per_frame "ballcal sphere detect --json --jobs 1" $C $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 1
-    per_frame "ballcal sphere detect --json --jobs 2" 0,1 $B/ballcal sphere detect --camera $D/f0.camera.yaml --json --jobs 2
-    per_frame "OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse" $C $B/ballcal sphere opencv-baseline --json
-    per_frame "OpenCV: the same with Sobel + Canny(dx, dy)" $C $B/ballcal sphere opencv-baseline --fast --json
+    per_frame "ballcal sphere detect --json --jobs 1" $C $B/ballcal sphere detect FILES --camera $D/f0.camera.yaml --json --jobs 1
+    per_frame "ballcal sphere detect --json --jobs 2" 0,1 $B/ballcal sphere detect FILES --camera $D/f0.camera.yaml --json --jobs 2
+    per_frame "OpenCV C++, as a user writes it (fresh Mats, allocator untouched)" $C $B/cv_loop FILES
+    per_frame "OpenCV C++, buffers reused, allocator tuned (GLIBC_TUNABLES)" $C $TUNED $B/cv_loop --reuse FILES
+    per_frame "OpenCV Python (cv2), as a user writes it" $C /usr/bin/python3 tools/bench/cv_loop.py FILES
+    per_frame "OpenCV in ballcal's process (sphere opencv-baseline: its mallopt)" $C $B/ballcal sphere opencv-baseline FILES --json
+    per_frame "the same with Sobel + Canny(dx, dy)" $C $B/ballcal sphere opencv-baseline FILES --fast --json
 } > $D/e2e.tsv
 # the core on the same frames with the same camera as the runs above (f0's, for all six)
 taskset -c $C $B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D/f4.pgm $D/f5.pgm $(for k in 0 1 2 3 4 5; do
@@ -66,17 +82,23 @@ taskset -c $C $B/ballcal sphere bench $D/f0.pgm $D/f1.pgm $D/f2.pgm $D/f3.pgm $D
 python3 - $D/e2e.tsv $D/core_ms.txt <<'PY'
 import sys
 rows = [l.rstrip("\n").split("\t") for l in open(sys.argv[1])]
-ms = {k: float(v) for k, v in rows}
+ms = {k: float(v) for k, v, _ in rows}
 core = float(open(sys.argv[2]).read())
 j1 = ms["ballcal sphere detect --json --jobs 1"]
 j2 = ms["ballcal sphere detect --json --jobs 2"]
-cv, cvf = ms["OpenCV: imread, GaussianBlur, Canny, findContours, fitEllipse"], ms["OpenCV: the same with Sobel + Canny(dx, dy)"]
-print(f"   {'pipeline, files to results':<66} {'ms/frame':>9} {'frames/s':>9}")
-for k, v in rows:
-    print(f"   {k:<66} {float(v):9.3f} {1000 / float(v):9.0f}")
-print(f"   {'the core alone (sphere bench: bc_detect_spheres, frames in memory)':<66} {core:9.3f} {1000 / core:9.0f}")
-print(f"   end to end, one thread: {cv / j1:.1f}x OpenCV's Canny pipeline (target >= 10x), {cvf / j1:.1f}x its Sobel + Canny(dx, dy) variant (target >= 4x)")
+best = ms["OpenCV C++, buffers reused, allocator tuned (GLIBC_TUNABLES)"]
+user = ms["OpenCV C++, as a user writes it (fresh Mats, allocator untouched)"]
+print(f"   {'pipeline, files to results':<68} {'ms/frame':>9} {'spread':>7} {'frames/s':>9}")
+for k, v, sp in rows:
+    print(f"   {k:<68} {float(v):9.3f} {sp + ' %':>7} {1000 / float(v):9.0f}")
+print(f"   {'the core alone (sphere bench: bc_detect_spheres, frames in memory)':<68} {core:9.3f} {'':>7} {1000 / core:9.0f}")
+print(f"   end to end, one thread: {best / j1:.1f}x OpenCV's C++ loop at its best (target >= 10x), {user / j1:.1f}x the loop "
+      f"a user writes")
 print(f"   --jobs 2: {j1 / j2:.2f}x the one-thread throughput (target >= 1.8x); files to JSON cost {j1 / core:.2f}x the core alone")
+wide = [k for k, v, sp in rows if float(sp) > 20]
+if wide:
+    print(f"   WARNING: the spread over the five runs is above 20 % for {len(wide)} of {len(rows)} rows: the machine was busy; "
+          "these figures are not to be compared")
 PY
 echo
 echo "== Python: Detector.detect on frames in NumPy memory (the record as a dict) beside the core alone on the"

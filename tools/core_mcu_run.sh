@@ -100,10 +100,10 @@ for name, r in mcu.items():
         same = f"DIFFERS from x86 in {len(diff)} of {max(len(a), len(b))} lines, first: " + \
             (a[diff[0]].split()[0] + " " + a[diff[0]].split()[1] if diff[0] < len(a) else "a missing line")
     n = m["instructions"]
-    print(f"core-mcu: run {short} {f['w']}x{f['h']} {f['bits']}-bit, {f['count']} sphere{'s' if f['count'] != 1 else ''}: {n:,} instructions, "
-          f"stack {m['stack']} B, {same}")
+    print(f"core-mcu: run {short} {f['w']}x{f['h']} {f['bits']}-bit, {f['count']} sphere{'s' if f['count'] != 1 else ''}: {n:,} instructions "
+          f"({m['blob_pass'] / n * 100:.0f} % the blob pass), stack {m['stack']} B, {same}")
     rows.append({"frame": short, "width": f["w"], "height": f["h"], "bits": f["bits"], "spheres": f["count"],
-                 "instructions": n, "stack_bytes": m["stack"], "workspace_bytes": m["workspace"],
+                 "instructions": n, "blob_pass_instructions": m["blob_pass"], "stack_bytes": m["stack"], "workspace_bytes": m["workspace"],
                  "identical": a == b, "fps": hz / (n * cpi), "ms": n * cpi / hz * 1e3})
 ws = rows[0]["workspace_bytes"] if rows else 0
 print(f"core-mcu: workspace (bc_workspace + bc_result) {ws:,} B; at {hz / 1e6:.0f} MHz and CPI {cpi:g}: " +

@@ -14,7 +14,8 @@ install -d "$P/lib/pkgconfig" "$P/include/ballcal" "$P/lib/python3/dist-packages
 install -m 644 "$LIB" "$P/lib/libballcal.a"
 install -m 644 host/api/ballcal.h common/include/ballcal/*.h "$P/include/ballcal/"
 install -m 755 "$PY" "$P/lib/python3/dist-packages/"
-if [ -n "$BIN" ]; then install -d "$P/bin" && install -m 755 "$BIN" "$P/bin/ballcal"; fi
+# the tool stripped: 3.5 MB instead of 212 (its debugging information stays in the build tree)
+if [ -n "$BIN" ]; then install -d "$P/bin" && install -m 755 -s "$BIN" "$P/bin/ballcal"; fi
 # The library is static: its users link what it uses (pkg-config --libs lists it all).
 cat > "$P/lib/pkgconfig/ballcal.pc" <<PC
 prefix=\${pcfiledir}/../..

@@ -4,16 +4,19 @@
 #include <algorithm>
 #include <array>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 #include <memory>
 #include <stdexcept>
+#include <string>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "cli/commands.h"
+#include "common/cv_codecs.h"
 #include "common/printable.h"
 #include "studies/bench.h"
 #include "studies/rig_sim.h"
@@ -132,7 +135,7 @@ int cmd_opencv_baseline(const BaselineOpts &opts)
     CvBuffers w;
     int rc = 0;
     for (const auto &path : opts.images) {
-        const cv::Mat m = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+        const cv::Mat m = cvcodecs::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
         if (m.empty()) {
             std::cerr << "ballcal: " << printable(path) << ": OpenCV cannot read the image\n";
             rc = 3;
@@ -169,8 +172,12 @@ int cmd_bench(const BenchOpts &opts)
     ErrorStats all_core, all_cv;
     int frames = 0, spheres = 0;
     FILE *tab = opts.json_out ? stderr : stdout; // with --json, stdout is the JSON line alone
-    std::fprintf(tab, "%-30s %9s %9s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "OpenCV", "ratio",
-                 "OpenCV*", "ratio*", "ballcal rms", "OpenCV rms");
+    // the 1-minute load average before the first timing
+    double load = -1;
+    if (getloadavg(&load, 1) != 1) load = -1;
+    std::fprintf(tab, "%-30s %9s %7s %9s %7s %7s %9s %7s %11s %11s\n", "frame", "ballcal", "spread", "OpenCV",
+                 "spread", "ratio", "OpenCV*", "ratio*", "ballcal rms", "OpenCV rms");
+    double worst_spread = 0;
     for (size_t i = 0; i < opts.frames.size(); i++) {
         const BenchRow row = bench_frame(opts, i, *ws);
         const double mc = row.core_ms, mv = row.cv_ms, mf = row.cv_fast_ms;
@@ -191,8 +198,10 @@ int cmd_bench(const BenchOpts &opts)
         }
         std::string name = opts.frames[i];
         if (name.size() > 30) name = "..." + name.substr(name.size() - 27);
-        std::fprintf(tab, "%-30s %7.3fms %7.3fms %6.1fx %7.3fms %6.1fx %11s %11s\n", name.c_str(), mc, mv,
-                     mv / mc, mf, mf / mc, rc.c_str(), rv.c_str());
+        std::fprintf(tab, "%-30s %7.3fms %6.0f%% %7.3fms %6.0f%% %6.1fx %7.3fms %6.1fx %11s %11s\n",
+                     name.c_str(), mc, row.core_spread * 100, mv, row.cv_spread * 100, mv / mc, mf, mf / mc,
+                     rc.c_str(), rv.c_str());
+        worst_spread = std::max({worst_spread, row.core_spread, row.cv_spread, row.cv_fast_spread});
     }
     if (!frames) return 0;
     std::fprintf(
@@ -206,8 +215,27 @@ int cmd_bench(const BenchOpts &opts)
                      "centres rms "
                      "%.4f px (worst %.4f, n=%d)\n",
                      all_core.rms(), all_core.worst, all_core.n, all_cv.rms(0), all_cv.worst, all_cv.n);
+    // A busy machine: slower and wider timings, not to be compared with a quiet run's
+    const unsigned cpus = std::max(1u, std::thread::hardware_concurrency());
+    const bool busy = load > 0.25 * cpus, wide = worst_spread > 0.2;
+    if (busy || wide) {
+        std::string why;
+        if (busy) {
+            char buf[96];
+            std::snprintf(buf, sizeof buf, "load average %.2f on %u CPUs before the first run", load, cpus);
+            why = buf;
+        }
+        if (wide)
+            why += (busy ? "; a spread of " : "a spread of ") +
+                   std::to_string(int(worst_spread * 100 + 0.5)) + " % over one frame's runs (above 20 %)";
+        std::fprintf(tab, "WARNING: %s: these timings are slower and wider than on a quiet machine\n",
+                     why.c_str());
+    }
     if (opts.json_out)
         std::cout << nlohmann::json({{"frames", frames},
+                                     {"load_average", load},
+                                     {"worst_spread", worst_spread},
+                                     {"busy", busy || wide},
                                      {"ballcal_ms", t_core / frames},
                                      {"opencv_ms", t_cv / frames},
                                      {"opencv_fast_ms", t_cvf / frames},

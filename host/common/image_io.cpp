@@ -1,5 +1,6 @@
 #include "common/image_io.h"
 
+#include "common/cv_codecs.h"
 #include "common/input.h"
 #include "common/printable.h"
 
@@ -16,7 +17,6 @@
 #include <png.h>
 
 #include <opencv2/core/utils/logger.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace ballcal
@@ -457,7 +457,7 @@ void ImageReader::read(const std::string &path, Image &img)
             const cv::Mat raw(1, int(n), CV_8U, const_cast<uint8_t *>(data));
             {
                 QuietOpenCV quiet;
-                m = cv::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+                m = cvcodecs::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
             }
             if (m.empty()) bad(path, corrupt);
             if (m.channels() == 3)

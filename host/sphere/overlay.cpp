@@ -1,5 +1,6 @@
 #include "sphere/overlay.h"
 
+#include "common/cv_codecs.h"
 #include "common/input.h"
 
 #include <algorithm>
@@ -7,7 +8,6 @@
 #include <filesystem>
 #include <stdexcept>
 
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace ballcal
@@ -92,7 +92,7 @@ void write_overlay(const std::string &dir, const std::string &image, const Image
     const std::string path = overlay_path(dir, image);
     bool ok = false;
     try {
-        ok = cv::imwrite(path, out);
+        ok = cvcodecs::imwrite(path, out);
     } catch (const cv::Exception &) { // OpenCV's text is not for the user
         ok = false;
     }

@@ -14,7 +14,6 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "common/camera.h"
@@ -90,10 +89,13 @@ std::vector<std::array<double, 2>> opencv_pipeline(const cv::Mat &img, bool fast
     for (const auto &r : opencv_ellipses(img, fast, w)) out.push_back({r.center.x, r.center.y});
     return out;
 }
-double median_ms(std::vector<double> &t)
+// The median of t, and in *spread (90th percentile - 10th) / median.
+double median_ms(std::vector<double> &t, double *spread)
 {
-    std::nth_element(t.begin(), t.begin() + long(t.size() / 2), t.end());
-    return t[t.size() / 2];
+    std::sort(t.begin(), t.end());
+    const double med = t[t.size() / 2];
+    *spread = med > 0 ? (t[t.size() * 9 / 10] - t[t.size() / 10]) / med : 0;
+    return med;
 }
 
 } // namespace
@@ -133,9 +135,9 @@ BenchRow bench_frame(const BenchOpts &opts, size_t i, bc_workspace &ws)
             tf.push_back(std::chrono::duration<double, std::milli>(c - b).count());
         }
     }
-    row.cv_fast_ms = median_ms(tf);
-    row.core_ms = median_ms(tc);
-    row.cv_ms = median_ms(tv);
+    row.cv_fast_ms = median_ms(tf, &row.cv_fast_spread);
+    row.core_ms = median_ms(tc, &row.core_spread);
+    row.cv_ms = median_ms(tv, &row.cv_spread);
     row.spheres = int(r.count);
     if (i < opts.truths.size()) {
         Truth t = load_truth(opts.truths[i]);

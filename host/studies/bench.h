@@ -19,7 +19,9 @@ struct BenchOpts {
 // One frame's figures: the median times of reps runs (after a warm-up) of the core's whole per-frame job and
 // of the two OpenCV pipelines, the spheres found, and both estimators' errors against the truth when given.
 struct BenchRow {
-    double core_ms = 0, cv_ms = 0, cv_fast_ms = 0;
+    double core_ms = 0, cv_ms = 0, cv_fast_ms = 0; // medians of the timed runs
+    // the spread of each over its runs: (90th percentile - 10th) / median
+    double core_spread = 0, cv_spread = 0, cv_fast_spread = 0;
     int spheres = 0;
     bool scored = false;
     ErrorStats core_err, cv_err;

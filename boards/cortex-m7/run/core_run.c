@@ -11,7 +11,9 @@
  * correction and the 3D centre run too. Each frame prints
  *   frame NAME WxH bits B count N blobs M ...     the bc_result header
  *   sphere I u v ...                             one line per sphere
- *   measure NAME instructions N stack S workspace W
+ *   measure NAME instructions N blob_pass B stack S workspace W
+ * (B: bc_find_blobs alone, the threshold and component pass bc_detect_spheres
+ * begins with; the rest of N is the spheres' outlines and fits)
  * (--count-check counts a loop of 10^6 two-instruction iterations: "count-check
  * loop iterations 1000000 expected 2000000 counted N")
  * and the program exits non-zero on the first frame it cannot read or the
@@ -196,7 +198,7 @@ static int run_frame(char *arg)
     long n;
     int err;
     uint32_t i;
-    uint64_t insns;
+    uint64_t insns, blobs_insns;
     uint32_t stack;
 
     bc_params_default(&p);
@@ -227,9 +229,15 @@ static int run_frame(char *arg)
         emit(&l);
         return 1;
     }
-    plat_stack_paint();
+    /* the blob pass alone first (threshold, components): its share of the frame's instructions */
     plat_count_start();
-    err = bc_detect_spheres(&f, &p, &g_ws, &g_res);
+    err = bc_find_blobs(&f, &p, &g_ws);
+    blobs_insns = plat_count_stop();
+    if (err == BC_OK) {
+        plat_stack_paint();
+        plat_count_start();
+        err = bc_detect_spheres(&f, &p, &g_ws, &g_res);
+    }
     insns = plat_count_stop();
     stack = plat_stack_used();
     if (err) {
@@ -300,6 +308,7 @@ static int run_frame(char *arg)
     put_s(&l, "measure ");
     put_s(&l, arg);
     put_kv(&l, "instructions", (int64_t)insns);
+    put_kv(&l, "blob_pass", (int64_t)blobs_insns);
     put_kv(&l, "stack", stack);
     put_kv(&l, "workspace", (int64_t)(sizeof g_ws + sizeof g_res));
     emit(&l);
