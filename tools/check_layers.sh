@@ -48,5 +48,13 @@ if [ -n "$out" ]; then
     printf '%s\n' "$out" | grep -v '^x$'
     bad=1
 fi
-[ $bad -eq 0 ] && echo "layers: every include points down"
+# OpenCV's image codecs only through common/cv_codecs.h, which loads them at first use: a direct call links
+# libopencv_imgcodecs and its 120 libraries into the tool again (0.1 s of every start, issue 38)
+codecs=$(grep -n 'cv::\(imread\|imwrite\|imdecode\|imencode\|imreadmulti\|imwritemulti\|haveImageReader\) *(' \
+    host/*/*.cpp host/*/*.h 2>/dev/null | grep -v '^host/common/cv_codecs\.')
+if [ -n "$codecs" ]; then
+    printf '%s\n' "$codecs" | sed 's|$|: OpenCV'"'"'s codecs called directly (use common/cv_codecs.h: they are loaded at first use)|'
+    bad=1
+fi
+[ $bad -eq 0 ] && echo "layers: every include points down; OpenCV's codecs only through common/cv_codecs.h"
 exit $bad
