@@ -69,6 +69,8 @@ PY
 TUNED="GLIBC_TUNABLES=glibc.malloc.mmap_threshold=268435456:glibc.malloc.trim_threshold=536870912"
 {
     per_frame "ballcal sphere detect --json --jobs 1" $C $B/ballcal sphere detect FILES --camera $D/f0.camera.yaml --json --jobs 1
+    per_frame "ballcal sphere detect --refine none --json --jobs 1 (the core's path)" $C $B/ballcal sphere detect FILES \
+        --camera $D/f0.camera.yaml --refine none --json --jobs 1
     per_frame "ballcal sphere detect --json --jobs 2" 0,1 $B/ballcal sphere detect FILES --camera $D/f0.camera.yaml --json --jobs 2
     per_frame "OpenCV C++, as a user writes it (fresh Mats, allocator untouched)" $C $B/cv_loop FILES
     per_frame "OpenCV C++, buffers reused, allocator tuned (GLIBC_TUNABLES)" $C $TUNED $B/cv_loop --reuse FILES
@@ -92,8 +94,10 @@ print(f"   {'pipeline, files to results':<68} {'ms/frame':>9} {'spread':>7} {'fr
 for k, v, sp in rows:
     print(f"   {k:<68} {float(v):9.3f} {sp + ' %':>7} {1000 / float(v):9.0f}")
 print(f"   {'the core alone (sphere bench: bc_detect_spheres, frames in memory)':<68} {core:9.3f} {'':>7} {1000 / core:9.0f}")
+j0 = ms["ballcal sphere detect --refine none --json --jobs 1 (the core's path)"]
 print(f"   end to end, one thread: {best / j1:.1f}x OpenCV's C++ loop at its best (target >= 10x), {user / j1:.1f}x the loop "
-      f"a user writes")
+      f"a user writes; the core's path (--refine none): {best / j0:.1f}x and {user / j0:.1f}x")
+print(f"   (--refine auto, the default, refines each flagged sphere photometrically: f4's six small spheres are imprecise)")
 print(f"   --jobs 2: {j1 / j2:.2f}x the one-thread throughput (target >= 1.8x); files to JSON cost {j1 / core:.2f}x the core alone")
 wide = [k for k, v, sp in rows if float(sp) > 20]
 if wide:
