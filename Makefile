@@ -335,6 +335,13 @@ core-mcu: deps
 	$(Q)$(MAKE) --no-print-directory -f tools/mcu.mk all
 	$(Q)sh tools/core_mcu_run.sh build/cortex-m7/frames $(MCU_FRAMES)
 
+## mutate: mutation testing of the core (common/src): MUTANTS (default 100, 0 = all) one-line mutants against the suites that use it; report build/mutate/report.md (needs make test's build; ~25 min)
+mutate: test-build
+	$(Q)MUTANTS=$(or $(MUTANTS),100) python3 tools/mutate.py
+
+# the suites built, not run (make mutate reuses their objects)
+test-build: deps $(TEST_BINS) $(TBUILD)/ballcal $(TBUILD)/ballcal-fw
+
 ## fuzz: libFuzzer harnesses, FUZZ_SECONDS each (default 60)
 fuzz: deps
 	$(Q)sh tools/fuzz.sh $(or $(FUZZ_SECONDS),60)
@@ -353,7 +360,7 @@ DIRS := $(BIN) \
 $(DIRS): | deps
 	$(Q)mkdir -p $@
 
-.PHONY: help deps all test install python cross run bench povray-check stress lint core-mcu fuzz fuzz-long clean
+.PHONY: help deps all test test-build install python cross run bench povray-check stress lint core-mcu mutate fuzz fuzz-long clean
 .SECONDARY:
 
 -include $(shell find build -name '*.d' 2>/dev/null)

@@ -135,7 +135,13 @@ int cmd_opencv_baseline(const BaselineOpts &opts)
     CvBuffers w;
     int rc = 0;
     for (const auto &path : opts.images) {
-        const cv::Mat m = cvcodecs::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+        cv::Mat m;
+        try {
+            m = cvcodecs::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+        } catch (const std::runtime_error &e) { // the codecs could not be loaded: no file can be read
+            std::cerr << "ballcal: " << printable(path) << ": " << e.what() << "\n";
+            return 3;
+        }
         if (m.empty()) {
             std::cerr << "ballcal: " << printable(path) << ": OpenCV cannot read the image\n";
             rc = 3;

@@ -3,8 +3,12 @@
 
 #include <dlfcn.h>
 
+#include <iostream>
 #include <mutex>
 #include <stdexcept>
+#include <streambuf>
+
+#include <opencv2/core/utils/logger.hpp>
 
 // The codecs library's SONAME, from the library pkg-config names at build time (the Makefile);
 // OpenCV 4.6 on Debian 12 when built otherwise.
@@ -28,6 +32,51 @@ constexpr const char *kImread = "_ZN2cv6imreadERKNSt7__cxx1112basic_stringIcSt11
 constexpr const char *kImwrite = "_ZN2cv7imwriteERKNSt7__cxx1112basic_stringIcSt11char_traitsIcESaIcEEERKNS_"
                                  "11_InputArrayERKSt6vectorIiSaIiEE";
 constexpr const char *kImdecode = "_ZN2cv8imdecodeERKNS_11_InputArrayEi";
+
+// OpenCV's codecs report a failed read or write on std::cerr and through its logger: both are quiet while any
+// thread is inside one of them (a count, under a lock: the stream and the level are the process's).
+class Quiet
+{
+  public:
+    Quiet()
+    {
+        std::lock_guard<std::mutex> lk(m_);
+        if (n_++ == 0) {
+            cerr_ = std::cerr.rdbuf(&null_);
+            level_ = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+        }
+    }
+    ~Quiet()
+    {
+        std::lock_guard<std::mutex> lk(m_);
+        if (--n_ == 0) {
+            std::cerr.rdbuf(cerr_);
+            cv::utils::logging::setLogLevel(level_);
+        }
+    }
+    Quiet(const Quiet &) = delete;
+    Quiet &operator=(const Quiet &) = delete;
+
+  private:
+    struct Null : std::streambuf {
+        int overflow(int c) override { return c == EOF ? 0 : c; }
+    };
+    static inline std::mutex m_;
+    static inline int n_ = 0;
+    static inline std::streambuf *cerr_ = nullptr;
+    static inline cv::utils::logging::LogLevel level_ = cv::utils::logging::LOG_LEVEL_WARNING;
+    static inline Null null_;
+};
+
+// The Debian package of a library: libopencv_imgcodecs.so.406 is in libopencv-imgcodecs406.
+std::string package_of(std::string so)
+{
+    const size_t at = so.find(".so.");
+    std::string pkg = so.substr(0, at) + (at == std::string::npos ? "" : so.substr(at + 4));
+    for (char &c : pkg)
+        if (c == '_') c = '-';
+    return pkg;
+}
 
 struct Codecs {
     ImreadFn imread = nullptr;
@@ -55,7 +104,8 @@ const Codecs &codecs()
         if (!h) {
             const char *e = dlerror();
             c.error = std::string("cannot load OpenCV's image codecs (" BALLCAL_IMGCODECS_SONAME "): ") +
-                      (e ? e : "unknown error") + " (is libopencv-imgcodecs installed?)";
+                      (e ? e : "unknown error") + " (on Debian: the package " +
+                      package_of(BALLCAL_IMGCODECS_SONAME) + ", whole)";
             return;
         }
         c.imread = lookup<ImreadFn>(h, kImread, "cv::imread", c.error);
@@ -70,15 +120,21 @@ const Codecs &codecs()
 
 cv::Mat imread(const std::string &path, int flags)
 {
-    return codecs().imread(path, flags);
+    const Codecs &c = codecs();
+    Quiet q;
+    return c.imread(path, flags);
 }
 bool imwrite(const std::string &path, cv::InputArray img, const std::vector<int> &params)
 {
-    return codecs().imwrite(path, img, params);
+    const Codecs &c = codecs();
+    Quiet q;
+    return c.imwrite(path, img, params);
 }
 cv::Mat imdecode(cv::InputArray buf, int flags)
 {
-    return codecs().imdecode(buf, flags);
+    const Codecs &c = codecs();
+    Quiet q;
+    return c.imdecode(buf, flags);
 }
 
 } // namespace ballcal::cvcodecs

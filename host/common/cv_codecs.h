@@ -5,8 +5,10 @@
 // by image_io's own parsers, libpng) needs none of them. Every use of cv::imread, cv::imwrite and
 // cv::imdecode in the host goes through these instead, so that the binary does not link the library
 // (-Wl,--as-needed drops it) and dlopen()s it at the first TIFF read, overlay written or OpenCV baseline
-// run. The functions behave as OpenCV's; a library that cannot be loaded, or that lacks one of them, is a
-// std::runtime_error naming the library and the function.
+// run. The functions behave as OpenCV's, but quietly: OpenCV's own reports of a failed read or write (on
+// std::cerr and through its logger) are not for the user, whom the caller tells which file failed and why.
+// A library that cannot be loaded, or that lacks one of them, is a std::runtime_error naming the library,
+// the function and the package that holds it (the caller adds the file it was for).
 #pragma once
 #include <string>
 #include <vector>

@@ -347,40 +347,6 @@ void png_decode(const uint8_t *p, size_t n, PngOut &o, const std::string &path)
     if (o.depth != 8 && o.depth != 16) bad(path, "PNG has an unsupported bit depth");
 }
 
-// OpenCV's TIFF decoder reports a failed decode on std::cerr and through its logger: neither is for the
-// user (the file is named and refused instead). Both are quiet while any thread decodes.
-class QuietOpenCV
-{
-  public:
-    QuietOpenCV()
-    {
-        std::lock_guard<std::mutex> lk(m_);
-        if (n_++ == 0) {
-            cerr_ = std::cerr.rdbuf(&null_);
-            level_ = cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
-        }
-    }
-    ~QuietOpenCV()
-    {
-        std::lock_guard<std::mutex> lk(m_);
-        if (--n_ == 0) {
-            std::cerr.rdbuf(cerr_);
-            cv::utils::logging::setLogLevel(level_);
-        }
-    }
-    QuietOpenCV(const QuietOpenCV &) = delete;
-    QuietOpenCV &operator=(const QuietOpenCV &) = delete;
-
-  private:
-    struct Null : std::streambuf {
-        int overflow(int c) override { return c == EOF ? 0 : c; }
-    };
-    static inline std::mutex m_;
-    static inline int n_ = 0;
-    static inline std::streambuf *cerr_ = nullptr;
-    static inline cv::utils::logging::LogLevel level_ = cv::utils::logging::LOG_LEVEL_WARNING;
-    static inline Null null_;
-};
 } // namespace
 
 void ImageReader::read(const std::string &path, Image &img)
@@ -455,9 +421,10 @@ void ImageReader::read(const std::string &path, Image &img)
             if (m.channels() == 3) cv::cvtColor(m, m, cv::COLOR_RGB2GRAY);
         } else {
             const cv::Mat raw(1, int(n), CV_8U, const_cast<uint8_t *>(data));
-            {
-                QuietOpenCV quiet;
-                m = cvcodecs::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+            try {
+                m = cvcodecs::imdecode(raw, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR); // quiet: cv_codecs.h
+            } catch (const std::runtime_error &e) { // the codecs not loaded
+                bad(path, std::string("cannot decode a ") + kind + ": " + e.what());
             }
             if (m.empty()) bad(path, corrupt);
             if (m.channels() == 3)

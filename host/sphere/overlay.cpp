@@ -95,6 +95,8 @@ void write_overlay(const std::string &dir, const std::string &image, const Image
         ok = cvcodecs::imwrite(path, out);
     } catch (const cv::Exception &) { // OpenCV's text is not for the user
         ok = false;
+    } catch (const std::runtime_error &e) { // the codecs could not be loaded
+        input_error(path, std::string("cannot write the overlay: ") + e.what());
     }
     if (!ok)
         input_error(path, "cannot write the overlay (is the overlay directory writable, the disk full?)");

@@ -1,0 +1,231 @@
+/* Both sides of the bounds the core's comparisons draw (issue 42), each with an expected value that does not
+ * come from the code under test: a sort for the selection, the thresholds' definition (foreground is
+ * v > T bright, v <= T dark) for the row scan, the link's documented window and resync for the decoder, the
+ * parts' ceiling for the RESULT records. Each test fails on a one-line mutant that the other suites let
+ * through (build/mutate/report.md, make mutate). */
+#include "bc_test.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include "ballcal/bc_core.h"
+#include "ballcal/bc_link.h"
+#include "ballcal/bc_record.h"
+
+static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
+static uint32_t rnd(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return (uint32_t)(rng_state >> 11);
+}
+
+static int cmp_i32(const void *a, const void *b)
+{
+    const int32_t x = *(const int32_t *)a, y = *(const int32_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* bc_select_i32 (the medians of the outlier, gating and weak-edge tests) against a sort: 20,000 small arrays
+ * with many repeated values, every k. (A partition step that narrows with k < j instead of k <= j picks the
+ * wrong element in about 15 % of them.) */
+static void test_select_matches_sort(void **st)
+{
+    int32_t v[16], s[16], w[16];
+    int trial;
+    (void)st;
+    for (trial = 0; trial < 20000; trial++) {
+        const size_t n = 1 + rnd() % 16;
+        const uint32_t range = 1 + rnd() % 6; /* few distinct values: ties everywhere */
+        size_t i, k;
+        for (i = 0; i < n; i++) v[i] = (int32_t)(rnd() % range) - 2;
+        memcpy(s, v, sizeof v);
+        qsort(s, n, sizeof s[0], cmp_i32);
+        for (k = 0; k < n; k++) {
+            memcpy(w, v, sizeof v);
+            if (bc_select_i32(w, n, k) != s[k]) {
+                print_error("trial %d: n %zu, k %zu: got %d, the sorted array has %d\n", trial, n, k,
+                            (int)bc_select_i32(w, n, k), (int)s[k]);
+                fail();
+            }
+        }
+    }
+}
+
+/* A flat disc of level `disc` on a ground of level `bg`, 8-bit, 160 x 120. */
+enum { FW = 160, FH = 120 };
+static uint8_t g_px[FW * FH];
+static bc_workspace g_ws;
+static bc_result g_res;
+
+static void disc_frame(uint8_t bg, uint8_t disc, bc_frame *f)
+{
+    int x, y;
+    for (y = 0; y < FH; y++)
+        for (x = 0; x < FW; x++) {
+            const int dx = x - 77, dy = y - 61; /* off the 32-pixel words' edges */
+            g_px[y * FW + x] = (uint8_t)(dx * dx + dy * dy <= 22 * 22 ? disc : bg);
+        }
+    f->data = g_px;
+    f->width = FW;
+    f->height = FH;
+    f->stride = FW;
+    f->bits = 8;
+}
+
+/* Blobs found at a fixed threshold: 1 when the disc is foreground by the definition, 0 when not. */
+static uint32_t blobs_at(uint8_t bg, uint8_t disc, uint8_t pol, uint16_t thr)
+{
+    bc_frame f;
+    bc_params p;
+    disc_frame(bg, disc, &f);
+    bc_params_default(&p);
+    p.det.polarity = pol;
+    p.det.threshold = thr;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    return g_res.blobs;
+}
+
+/* The 8-bit row scan (32 pixels a step, a SWAR compare whose form changes at tt = 128) at every threshold
+ * either side of the disc's level and of 127/128, both polarities: bright foreground is v > T, dark v <= T.
+ */
+static void test_threshold_either_side(void **st)
+{
+    const uint16_t bright_t[] = {1, 126, 127, 128, 129, 199, 200, 254};
+    const uint16_t dark_t[] = {39, 40, 126, 127, 128, 129, 199};
+    size_t i;
+    (void)st;
+    for (i = 0; i < sizeof bright_t / sizeof bright_t[0]; i++) {
+        const uint16_t t = bright_t[i];
+        const uint32_t want = 200 > t ? 1u : 0u; /* disc 200 on 0: foreground when 200 > T */
+        const uint32_t got = blobs_at(0, 200, BC_POL_BRIGHT, t);
+        if (got != want) {
+            print_error("bright disc 200 at threshold %u: %u blobs, want %u\n", t, got, want);
+            fail();
+        }
+    }
+    /* the disc at the threshold and one above it: the comparison's own boundary */
+    assert_int_equal(blobs_at(20, 128, BC_POL_BRIGHT, 127), 1);
+    assert_int_equal(blobs_at(20, 128, BC_POL_BRIGHT, 128), 0);
+    assert_int_equal(blobs_at(20, 129, BC_POL_BRIGHT, 128), 1);
+    for (i = 0; i < sizeof dark_t / sizeof dark_t[0]; i++) {
+        const uint16_t t = dark_t[i];
+        const uint32_t want = 40 <= t ? 1u : 0u; /* disc 40 on 230: foreground when 40 <= T */
+        const uint32_t got = blobs_at(230, 40, BC_POL_DARK, t);
+        if (got != want) {
+            print_error("dark disc 40 at threshold %u: %u blobs, want %u\n", t, got, want);
+            fail();
+        }
+    }
+    assert_int_equal(blobs_at(230, 127, BC_POL_DARK, 127), 1);
+    assert_int_equal(blobs_at(230, 128, BC_POL_DARK, 127), 0);
+}
+
+/* The link decoder after a candidate whose length is wrong: it swallows what follows as its payload, fails
+ * its CRC, and must find every frame that started inside the bytes it held (docs/SPEC-link.md, "Resync"). */
+static void test_resync_finds_frames_inside_a_bad_candidate(void **st)
+{
+    static bc_link_decoder dec;
+    uint8_t s[512];
+    size_t n = 0, i;
+    int k, got = 0, errs = 0;
+    uint16_t seqs[8];
+    (void)st;
+    /* a header announcing 60 payload bytes, 3 of them given */
+    s[n++] = BC_LINK_SYNC0;
+    s[n++] = BC_LINK_SYNC1;
+    s[n++] = BC_LINK_VERSION;
+    s[n++] = BC_MSG_LOG;
+    s[n++] = 9;
+    s[n++] = 0;
+    s[n++] = 60;
+    s[n++] = 0;
+    s[n++] = 'a';
+    s[n++] = 'b';
+    s[n++] = 'c';
+    for (k = 0; k < 4; k++)
+        n += (size_t)bc_link_encode(BC_MSG_PING, (uint16_t)(100 + k), "ping", 4, s + n, sizeof s - n);
+    bc_link_decoder_init(&dec);
+    for (i = 0; i < n; i++) {
+        bc_link_frame f;
+        int r = bc_link_feed(&dec, s[i], &f);
+        while (r != 0) {
+            if (r == 1 && got < 8)
+                seqs[got++] = f.seq;
+            else if (r < 0)
+                errs++;
+            r = bc_link_poll(&dec, &f);
+        }
+    }
+    assert_int_equal(got, 4);
+    for (k = 0; k < 4; k++) assert_int_equal(seqs[k], 100 + k);
+    assert_true(errs >= 1);
+}
+
+/* The command window (64 sequence numbers): a jump of exactly 64 and the numbers either side of its edge. */
+static void test_dedupe_window_edges(void **st)
+{
+    bc_link_dedupe w;
+    (void)st;
+    memset(&w, 0, sizeof w);
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000), 1);
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000 + 64), 1); /* newer by 64: the whole window shifts out */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000), 0);      /* 64 older: beyond the window, refused */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1001), 1);      /* 63 older, never seen: inside, accepted */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1001), 0);      /* ... once */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000 + 64), 0); /* the latest: a duplicate */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000 + 127),
+                     1); /* newer by 63: 1064 moves to bit 63, 1001 out */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000 + 64), 0); /* 63 older, seen */
+    assert_int_equal(bc_link_dedupe_accept(&w, 1000 + 63), 0); /* 64 older: beyond */
+    /* wrap-around of the 16-bit numbers */
+    memset(&w, 0, sizeof w);
+    assert_int_equal(bc_link_dedupe_accept(&w, 65530), 1);
+    assert_int_equal(bc_link_dedupe_accept(&w, 3), 1); /* 9 newer across the wrap */
+    assert_int_equal(bc_link_dedupe_accept(&w, 65530), 0);
+    assert_int_equal(bc_link_dedupe_accept(&w, 65531), 1);
+}
+
+/* RESULT parts: ceil(count / BC_RESULT_PER_FRAME), at and either side of its multiples. */
+static void test_result_parts_at_multiples(void **st)
+{
+    static bc_result r;
+    uint8_t buf[BC_LINK_MAX_PAYLOAD];
+    const uint32_t per = BC_RESULT_PER_FRAME,
+                   counts[] = {0, 1, per - 1, per, per + 1, 2 * per, 2 * per + 1, 64};
+    size_t i;
+    (void)st;
+    assert_int_equal(per, (BC_LINK_MAX_PAYLOAD - BC_RESULT_HEADER) / BC_RESULT_RECORD);
+    for (i = 0; i < sizeof counts / sizeof counts[0]; i++) {
+        const uint32_t c = counts[i], want = c ? (c + per - 1) / per : 1;
+        uint32_t part, sent = 0;
+        memset(&r, 0, sizeof r);
+        r.count = c;
+        for (part = 0; part < want; part++) {
+            bc_result_head h;
+            const int len = bc_result_encode(buf, sizeof buf, 7, 0, 0, 0, 1, &r, part);
+            assert_true(len > 0);
+            assert_ok(bc_result_decode_head(buf, (size_t)len, &h));
+            assert_int_equal(h.nparts, want);
+            assert_int_equal(h.part, part);
+            assert_int_equal(h.total, c);
+            assert_int_equal(h.n, c - part * per < per ? c - part * per : per);
+            sent += h.n;
+        }
+        assert_int_equal(sent, c);
+        assert_err(bc_result_encode(buf, sizeof buf, 7, 0, 0, 0, 1, &r, want), BC_ERR_ARG);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_select_matches_sort),
+        cmocka_unit_test(test_threshold_either_side),
+        cmocka_unit_test(test_resync_finds_frames_inside_a_bad_candidate),
+        cmocka_unit_test(test_dedupe_window_edges),
+        cmocka_unit_test(test_result_parts_at_multiples),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
