@@ -17,6 +17,7 @@ A mutant that does not compile is discarded as still-born. A mutant named in too
 
   MUTANTS=N       a sample of N mutants (seeded: MUTATE_SEED, default 1), for a quick look; 0 = all of them
   MUTATE_FILES    the files to mutate (default common/src/*.c)
+  MUTATE_REPORT_ONLY=1  the last run's report written again (after tools/mutate_equivalent.txt was edited)
 Writes build/mutate/report.md and report.json: each mutant, its diff, which suite killed it, the survivors,
 and the score per file. Exits 0 (a report, not a gate).
 """
@@ -39,6 +40,7 @@ SUITES = ["test_bounds", "test_qmath", "test_fit", "test_link", "test_store", "r
           "host_test_correction", "test_detect", "test_fw"]
 # what a suite runs besides itself (host_test_contract runs the command line)
 NEEDS = {"host_test_contract": ["build/test/ballcal"]}
+TARGETS = ["build/test/" + s for s in SUITES] + sorted({t for v in NEEDS.values() for t in v})
 TIME_LIMIT = 120  # seconds a suite may run under a mutant (the slowest takes 8 s unmutated)
 
 
@@ -162,8 +164,7 @@ def prepare():
     r = sh(f"cp -a {ROOT}/build/test {TREE}/build/ 2>/dev/null || (mkdir -p {TREE}/build && cp -a {ROOT}/build/test {TREE}/build/)", ROOT)
     if r.returncode:
         sys.exit("mutate: cannot copy build/test: " + r.stdout)
-    targets = ["build/test/" + s for s in SUITES] + sorted({t for v in NEEDS.values() for t in v})
-    r = sh("make -s --no-print-directory " + " ".join(targets), TREE, timeout=3600)
+    r = sh("make -s --no-print-directory " + " ".join(TARGETS), TREE, timeout=3600)
     if r.returncode:
         sys.exit("mutate: the unmutated suites do not build in the copy:\n" + r.stdout[-3000:])
     for s in SUITES:
@@ -180,10 +181,11 @@ def run_mutant(m):
     try:
         open(path, "w").write("\n".join(lines))
         t0 = time.time()
+        # one make for every suite (reading the Makefile costs seconds; its -j2 links them two at a time)
+        r = sh("make -s --no-print-directory " + " ".join(TARGETS), TREE, timeout=900)
+        if r.returncode:
+            return "stillborn", None, time.time() - t0
         for s in SUITES:
-            r = sh(f"make -s --no-print-directory build/test/{s} {' '.join(NEEDS.get(s, []))}", TREE, timeout=600)
-            if r.returncode:
-                return "stillborn", None, time.time() - t0
             try:
                 r = sh(f"build/test/{s}", TREE, timeout=TIME_LIMIT)
             except subprocess.TimeoutExpired:
@@ -195,14 +197,7 @@ def run_mutant(m):
         open(path, "w").write(orig)  # a fresh time: the next build compiles the original again
 
 
-def main():
-    files = os.environ.get("MUTATE_FILES", "").split() or sorted(glob.glob(os.path.join(ROOT, "common/src/*.c")))
-    allm = []
-    for f in files:
-        allm += mutants_of(os.path.join(ROOT, f) if not os.path.isabs(f) else f)
-    n = int(os.environ.get("MUTANTS", "100"))
-    rnd = random.Random(int(os.environ.get("MUTATE_SEED", "1")))
-    pick = allm if n <= 0 or n >= len(allm) else sorted(rnd.sample(allm, n), key=lambda m: (m["file"], m["line"]))
+def load_equivalent():
     equiv = {}
     eq_path = os.path.join(ROOT, "tools", "mutate_equivalent.txt")
     if os.path.exists(eq_path):
@@ -211,11 +206,36 @@ def main():
             if line and not line.startswith("#") and " # " in line:
                 key, why = line.split(" # ", 1)
                 equiv[key.strip()] = why.strip()
+    return equiv
+
+
+def key_of(m):
+    return f'{m["file"]}:{m["line"]} {m["op"]} {m["before"].strip()} -> {m["after"].strip()}'
+
+
+def main():
+    if os.environ.get("MUTATE_REPORT_ONLY"):
+        # the last run's report again, with tools/mutate_equivalent.txt as it is now
+        j = json.load(open(os.path.join(OUT, "report.json")))
+        equiv = load_equivalent()
+        for m in j["run"]:
+            if m["status"] == "survived" and key_of(m) in equiv:
+                m["status"], m["why"] = "equivalent", equiv[key_of(m)]
+        report(j["run"], [None] * j["total_mutants"])
+        return
+    files = os.environ.get("MUTATE_FILES", "").split() or sorted(glob.glob(os.path.join(ROOT, "common/src/*.c")))
+    allm = []
+    for f in files:
+        allm += mutants_of(os.path.join(ROOT, f) if not os.path.isabs(f) else f)
+    n = int(os.environ.get("MUTANTS", "100"))
+    rnd = random.Random(int(os.environ.get("MUTATE_SEED", "1")))
+    pick = allm if n <= 0 or n >= len(allm) else sorted(rnd.sample(allm, n), key=lambda m: (m["file"], m["line"]))
+    equiv = load_equivalent()
     print(f"mutate: {len(allm)} mutants in {len(files)} files; running {len(pick)} against {len(SUITES)} suites")
     prepare()
     t_start = time.time()
     for i, m in enumerate(pick, 1):
-        key = f'{m["file"]}:{m["line"]} {m["op"]} {m["before"].strip()} -> {m["after"].strip()}'
+        key = key_of(m)
         if key in equiv:
             m["status"], m["killed_by"], m["why"] = "equivalent", None, equiv[key]
         else:

@@ -218,6 +218,112 @@ static void test_result_parts_at_multiples(void **st)
     }
 }
 
+/* bc_frame_check's bounds as bc_core.h documents them (8..BC_MAX_WIDTH x 8..BC_MAX_HEIGHT, 8..16 bits,
+ * stride at least a row), at and either side of each. */
+static void test_frame_bounds(void **st)
+{
+    static const uint8_t px[4];
+    bc_frame f = {px, 8, 8, 8, 8};
+    (void)st;
+    assert_ok(bc_frame_check(&f));
+    f.width = 7;
+    assert_err(bc_frame_check(&f), BC_ERR_BOUNDS);
+    f.width = BC_MAX_WIDTH;
+    f.stride = BC_MAX_WIDTH;
+    assert_ok(bc_frame_check(&f));
+    f.width = BC_MAX_WIDTH + 1u;
+    f.stride = BC_MAX_WIDTH + 1u;
+    assert_err(bc_frame_check(&f), BC_ERR_BOUNDS);
+    f.width = 8;
+    f.stride = 8;
+    f.height = 7;
+    assert_err(bc_frame_check(&f), BC_ERR_BOUNDS);
+    f.height = BC_MAX_HEIGHT;
+    assert_ok(bc_frame_check(&f));
+    f.height = BC_MAX_HEIGHT + 1u;
+    assert_err(bc_frame_check(&f), BC_ERR_BOUNDS);
+    f.height = 8;
+    f.bits = 7;
+    assert_err(bc_frame_check(&f), BC_ERR_FORMAT);
+    f.bits = 17;
+    assert_err(bc_frame_check(&f), BC_ERR_FORMAT);
+    f.bits = 9; /* 16-bit storage: two bytes a pixel */
+    f.stride = 15;
+    assert_err(bc_frame_check(&f), BC_ERR_ARG);
+    f.stride = 16;
+    assert_ok(bc_frame_check(&f));
+    f.bits = 16;
+    assert_ok(bc_frame_check(&f));
+    f.bits = 8;
+    f.stride = 7;
+    assert_err(bc_frame_check(&f), BC_ERR_ARG);
+    f.data = NULL;
+    f.stride = 8;
+    assert_err(bc_frame_check(&f), BC_ERR_ARG);
+}
+
+/* bc_params_check's ranges as bc_core.h documents them, each at and either side of its edge: radii
+ * BC_MIN_RADIUS_PX..BC_MAX_RADIUS_PX, min <= max; polarity and correction enums; the exact correction needs a
+ * camera, the polynomial one coefficients; fx, fy >= 16 px; the principal point within half a frame of the
+ * largest frame's edges; flags 0/1; radius_mm >= 0; an ROI with x0 < x1, y0 < y1 inside the bounds. */
+static void test_params_bounds(void **st)
+{
+    bc_params p;
+    const int32_t one = BC_Q16_ONE;
+    (void)st;
+#define WITH(stmt, want)                                                                                     \
+    do {                                                                                                     \
+        bc_params_default(&p);                                                                               \
+        p.has_camera = 1;                                                                                    \
+        p.cam.fx = p.cam.fy = 1000 * one;                                                                    \
+        p.cam.cx = 320 * one;                                                                                \
+        p.cam.cy = 240 * one;                                                                                \
+        stmt;                                                                                                \
+        if (bc_params_check(&p) != (want)) {                                                                 \
+            print_error("%s: %s, want %s\n", #stmt, bc_strerror(bc_params_check(&p)), bc_strerror(want));    \
+            fail();                                                                                          \
+        }                                                                                                    \
+    } while (0)
+    WITH((void)0, BC_OK);
+    WITH(p.det.polarity = BC_POL_DARK, BC_OK);
+    WITH(p.det.polarity = BC_POL_DARK + 1, BC_ERR_ARG);
+    WITH(p.det.min_radius_px = BC_MIN_RADIUS_PX - 1u, BC_ERR_ARG);
+    WITH(p.det.min_radius_px = BC_MIN_RADIUS_PX, BC_OK);
+    WITH(p.det.max_radius_px = BC_MAX_RADIUS_PX, BC_OK);
+    WITH(p.det.max_radius_px = BC_MAX_RADIUS_PX + 1u, BC_ERR_ARG);
+    WITH((p.det.min_radius_px = 20, p.det.max_radius_px = 20), BC_OK);
+    WITH((p.det.min_radius_px = 21, p.det.max_radius_px = 20), BC_ERR_ARG);
+    WITH(p.correction = BC_CORR_EXACT, BC_OK);
+    WITH(p.correction = BC_CORR_EXACT + 1, BC_ERR_ARG);
+    WITH((p.correction = BC_CORR_EXACT, p.has_camera = 0), BC_ERR_ARG);
+    WITH(p.correction = BC_CORR_POLY, BC_ERR_ARG);
+    WITH((p.correction = BC_CORR_POLY, p.has_poly = 1), BC_OK);
+    WITH(p.has_poly = 2, BC_ERR_ARG);
+    WITH(p.has_camera = 2, BC_ERR_ARG);
+    WITH(p.cam.fx = 16 * one, BC_OK);
+    WITH(p.cam.fx = 16 * one - 1, BC_ERR_ARG);
+    WITH(p.cam.fy = 16 * one, BC_OK);
+    WITH(p.cam.fy = 16 * one - 1, BC_ERR_ARG);
+    WITH(p.cam.cx = -(int32_t)(BC_MAX_WIDTH / 2u) * one, BC_OK);
+    WITH(p.cam.cx = -(int32_t)(BC_MAX_WIDTH / 2u) * one - 1, BC_ERR_ARG);
+    WITH(p.cam.cx = (int32_t)(BC_MAX_WIDTH * 3u / 2u) * one, BC_OK);
+    WITH(p.cam.cx = (int32_t)(BC_MAX_WIDTH * 3u / 2u) * one + 1, BC_ERR_ARG);
+    WITH(p.cam.cy = -(int32_t)(BC_MAX_HEIGHT / 2u) * one, BC_OK);
+    WITH(p.cam.cy = -(int32_t)(BC_MAX_HEIGHT / 2u) * one - 1, BC_ERR_ARG);
+    WITH(p.cam.cy = (int32_t)(BC_MAX_HEIGHT * 3u / 2u) * one, BC_OK);
+    WITH(p.cam.cy = (int32_t)(BC_MAX_HEIGHT * 3u / 2u) * one + 1, BC_ERR_ARG);
+    WITH((p.has_camera = 0, p.cam.fx = 0), BC_OK); /* no camera: its fields are not read */
+    WITH(p.radius_mm = 0, BC_OK);
+    WITH(p.radius_mm = -1, BC_ERR_ARG);
+    WITH((p.det.roi[0] = 10, p.det.roi[1] = 10, p.det.roi[2] = 11, p.det.roi[3] = 11), BC_OK);
+    WITH((p.det.roi[0] = 10, p.det.roi[1] = 10, p.det.roi[2] = 10, p.det.roi[3] = 11), BC_ERR_ARG);
+    WITH((p.det.roi[0] = 10, p.det.roi[1] = 10, p.det.roi[2] = 11, p.det.roi[3] = 10), BC_ERR_ARG);
+    WITH((p.det.roi[2] = BC_MAX_WIDTH, p.det.roi[3] = BC_MAX_HEIGHT), BC_OK);
+    WITH((p.det.roi[2] = BC_MAX_WIDTH + 1u, p.det.roi[3] = BC_MAX_HEIGHT + 1u), BC_ERR_ARG);
+    WITH(p.det.roi[0] = 5, BC_OK); /* x0 alone (x1 = y1 = 0): the full frame */
+#undef WITH
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -226,6 +332,8 @@ int main(void)
         cmocka_unit_test(test_resync_finds_frames_inside_a_bad_candidate),
         cmocka_unit_test(test_dedupe_window_edges),
         cmocka_unit_test(test_result_parts_at_multiples),
+        cmocka_unit_test(test_frame_bounds),
+        cmocka_unit_test(test_params_bounds),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
