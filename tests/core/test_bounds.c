@@ -324,6 +324,48 @@ static void test_params_bounds(void **st)
 #undef WITH
 }
 
+/* bc_clz64 at every bit: 63 - i for the top bit at i, whatever lies below it, and 64 for 0. */
+static void test_clz_every_bit(void **st)
+{
+    int i;
+    (void)st;
+    assert_int_equal(bc_clz64(0), 64);
+    for (i = 0; i < 64; i++) {
+        const uint64_t top = (uint64_t)1 << i;
+        assert_int_equal(bc_clz64(top), 63 - i);
+        assert_int_equal(bc_clz64(top | (top - 1u)), 63 - i);
+        assert_int_equal(bc_clz64(top | (rnd() & (top - 1u))), 63 - i);
+    }
+}
+
+/* The 3D centre's flag is 1 exactly when a camera and the sphere's radius are given (bc_core.h: has_3d), and
+ * the correction applied is the one asked for. */
+static void test_has_3d_exactly_when_it_can(void **st)
+{
+    bc_frame f;
+    bc_params p;
+    (void)st;
+    disc_frame(30, 200, &f);
+    bc_params_default(&p);
+    p.has_camera = 1;
+    p.cam.fx = p.cam.fy = 800 * BC_Q16_ONE;
+    p.cam.cx = (FW / 2) * BC_Q16_ONE;
+    p.cam.cy = (FH / 2) * BC_Q16_ONE;
+    p.correction = BC_CORR_EXACT;
+    p.radius_mm = 10 * BC_Q16_ONE;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.count, 1);
+    assert_int_equal(g_res.s[0].has_3d, 1);
+    assert_int_equal(g_res.s[0].correction, BC_CORR_EXACT);
+    assert_true(g_res.s[0].center_mm[2] > 0);
+    p.radius_mm = 0;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.s[0].has_3d, 0);
+    p.correction = BC_CORR_NONE;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.s[0].correction, BC_CORR_NONE);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -334,6 +376,8 @@ int main(void)
         cmocka_unit_test(test_result_parts_at_multiples),
         cmocka_unit_test(test_frame_bounds),
         cmocka_unit_test(test_params_bounds),
+        cmocka_unit_test(test_clz_every_bit),
+        cmocka_unit_test(test_has_3d_exactly_when_it_can),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
