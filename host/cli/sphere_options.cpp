@@ -70,9 +70,15 @@ void add_detect(CLI::App *sphere, Run &run)
            "order, identical to one job")
         ->check(in(1, 256));
     det->add_option(
-        "--overlay", d.overlay,
-        "write DIR/<image>.overlay.png per image: outline points used (green) and rejected (red), "
-        "the ellipse, the ellipse centre (+), the sphere centre (x), index and flags");
+           "--overlay", d.overlay,
+           "write DIR/<image>.overlay.png per image: outline points used (green) and rejected (red), "
+           "the ellipse, the ellipse centre (+), the sphere centre (x), index and flags")
+        ->check(CLI::Validator(
+            [](std::string &dir) {
+                return dir.empty() ? std::string("an empty directory name: give one, or leave --overlay out")
+                                   : std::string();
+            },
+            "DIR"));
     det->add_flag("-q,--quiet", d.quiet, "no progress bar (it is shown only on a terminal, on stderr)");
     auto *live = det->add_option_group("live camera", "measure frames from a camera as they arrive");
     live->add_option(

@@ -151,6 +151,7 @@ void test_exit_code_contract(void **)
     expect(run("sphere detect " + P + ".png --correction exakt"), 2, "exakt");
     expect(run("sphere detect " + P + ".png --min-contrast nan"), 2, "'nan' is not a finite number");
     expect(run("sphere detect " + P + ".png --radius-mm -1"), 2, "-1 is outside [0, 10000]");
+    expect(run("sphere detect " + P + ".png --overlay ''"), 2, "--overlay: an empty directory name");
     expect(run("board stream --seconds nan"), 2, "--seconds: 'nan' is not a finite number");
     expect(run("board stream --debounce-us -1"), 2, "-1 is outside [0, 10000000]");
     expect(run("board trigger -n -5"), 2, "-5 is outside [1, 1000000]");
