@@ -11,12 +11,10 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
-#include <mutex>
 #include <stdexcept>
 
 #include <png.h>
 
-#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace ballcal

@@ -87,39 +87,36 @@ static uint32_t blobs_at(uint8_t bg, uint8_t disc, uint8_t pol, uint16_t thr)
     return g_res.blobs;
 }
 
+/* One disc at one fixed threshold: the blob count its definition gives (bright foreground v > T, dark v <=
+ * T). */
+static void expect_blobs(uint8_t bg, uint8_t disc, uint8_t pol, uint16_t t)
+{
+    const uint32_t want = (pol == BC_POL_BRIGHT ? disc > t : disc <= t) ? 1u : 0u;
+    const uint32_t got = blobs_at(bg, disc, pol, t);
+    if (got != want) {
+        print_error("%s disc %u on %u at threshold %u: %u blobs, want %u\n",
+                    pol == BC_POL_BRIGHT ? "bright" : "dark", disc, bg, t, got, want);
+        fail();
+    }
+}
+
 /* The 8-bit row scan (32 pixels a step, a SWAR compare whose form changes at tt = 128) at every threshold
- * either side of the disc's level and of 127/128, both polarities: bright foreground is v > T, dark v <= T.
- */
+ * either side of the disc's level and of 127/128, both polarities. */
 static void test_threshold_either_side(void **st)
 {
     const uint16_t bright_t[] = {1, 126, 127, 128, 129, 199, 200, 254};
     const uint16_t dark_t[] = {39, 40, 126, 127, 128, 129, 199};
     size_t i;
     (void)st;
-    for (i = 0; i < sizeof bright_t / sizeof bright_t[0]; i++) {
-        const uint16_t t = bright_t[i];
-        const uint32_t want = 200 > t ? 1u : 0u; /* disc 200 on 0: foreground when 200 > T */
-        const uint32_t got = blobs_at(0, 200, BC_POL_BRIGHT, t);
-        if (got != want) {
-            print_error("bright disc 200 at threshold %u: %u blobs, want %u\n", t, got, want);
-            fail();
-        }
-    }
-    /* the disc at the threshold and one above it: the comparison's own boundary */
-    assert_int_equal(blobs_at(20, 128, BC_POL_BRIGHT, 127), 1);
-    assert_int_equal(blobs_at(20, 128, BC_POL_BRIGHT, 128), 0);
-    assert_int_equal(blobs_at(20, 129, BC_POL_BRIGHT, 128), 1);
-    for (i = 0; i < sizeof dark_t / sizeof dark_t[0]; i++) {
-        const uint16_t t = dark_t[i];
-        const uint32_t want = 40 <= t ? 1u : 0u; /* disc 40 on 230: foreground when 40 <= T */
-        const uint32_t got = blobs_at(230, 40, BC_POL_DARK, t);
-        if (got != want) {
-            print_error("dark disc 40 at threshold %u: %u blobs, want %u\n", t, got, want);
-            fail();
-        }
-    }
-    assert_int_equal(blobs_at(230, 127, BC_POL_DARK, 127), 1);
-    assert_int_equal(blobs_at(230, 128, BC_POL_DARK, 127), 0);
+    for (i = 0; i < sizeof bright_t / sizeof bright_t[0]; i++)
+        expect_blobs(0, 200, BC_POL_BRIGHT, bright_t[i]);
+    for (i = 0; i < sizeof dark_t / sizeof dark_t[0]; i++) expect_blobs(230, 40, BC_POL_DARK, dark_t[i]);
+    /* the disc at the threshold and one beyond it: the comparison's own boundary */
+    expect_blobs(20, 128, BC_POL_BRIGHT, 127);
+    expect_blobs(20, 128, BC_POL_BRIGHT, 128);
+    expect_blobs(20, 129, BC_POL_BRIGHT, 128);
+    expect_blobs(230, 127, BC_POL_DARK, 127);
+    expect_blobs(230, 128, BC_POL_DARK, 127);
 }
 
 /* The link decoder after a candidate whose length is wrong: it swallows what follows as its payload, fails
