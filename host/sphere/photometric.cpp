@@ -39,7 +39,7 @@ constexpr double kBand = 5.0;     // half-width of the band around the outline, 
 constexpr int kSectors = 36;      // 10-degree sectors for dropping occluded parts
 constexpr double kBgScale = 0.01; // background plane coordinates: 100 px units
 constexpr double kSpread = 4.0;   // the edge spread's Gaussian is integrated over +-4 sigma
-constexpr int kParams = 11;       // g0 g1 alpha sigma | l0 l1 l2 A | b0 b1 b2
+constexpr int kParams = 16;       // g0 g1 alpha sigma | l0 l1 l2 A | b0 b1 b2 | q0-q4
 constexpr double kInvSqrt2Pi = 0.3989422804014327;
 
 struct BandPixel {
@@ -56,17 +56,21 @@ struct BandPixel {
 // edge spread sigma, the light l (albedo x direction), the ambient A and the background plane b.
 using Vec = Eigen::Matrix<double, kParams, 1>;
 using Mat = Eigen::Matrix<double, kParams, kParams>;
-enum { G0 = 0, G1, ALPHA, SIGMA, L0, L1, L2, AMB, B0, B1, B2 };
+enum { G0 = 0, G1, ALPHA, SIGMA, L0, L1, L2, AMB, B0, B1, B2, Q0, Q1, Q2, Q3, Q4 };
+constexpr int kQuad = 5;
 
 struct Start {
     Eigen::Vector3d w0, e1, e2;
     double alpha0 = 0;
+    bool quad = false;
 };
 
 // What the model needs of the parameters once per evaluation.
 struct Geometry {
     Eigen::Vector3d w, dw[2], l;
     double alpha, sa, ca, D, dD, sigma;
+    double q[kQuad];
+    bool quad;
 };
 
 Geometry geometry(const Start &st, const Vec &p)
@@ -84,6 +88,8 @@ Geometry geometry(const Start &st, const Vec &p)
     g.D = 1.0 / g.sa;
     g.dD = -g.D * g.ca / g.sa;
     g.sigma = p[SIGMA];
+    for (int k = 0; k < kQuad; k++) g.q[k] = p[Q0 + k];
+    g.quad = st.quad;
     return g;
 }
 
@@ -122,7 +128,8 @@ double model(const BandPixel &px, const Geometry &g, const Vec &p, double *J)
     const double smax = 0.999 * g.alpha * k, norm = kInvSqrt2Pi / sigma;
     // sums over the nodes: Gs = sum W g, Ia/Ib = sum W g [F > 0] a/b, Pd / Ps = sum W g H dln g/d delta,
     // sigma, T = d/dS of the sum through the nodes, Ial = sum W g [F > 0] dF/d alpha
-    double Gs = 0, Ia = 0, Ib = 0, acc = 0, Pd = 0, Ps = 0, T = 0, Ial = 0;
+    double Gs = 0, Ia = 0, Ib = 0, acc = 0, Pd = 0, Ps = 0, T = 0, Ial = 0, Iq[kQuad] = {0, 0, 0, 0, 0};
+    Eigen::Vector3d SA(0, 0, 0), SB(0, 0, 0); // sum W g a gQ, sum W g b gQ
     for (int q = 0; q < kQ; q++) {
         const double cq = 0.5 * (kGx[q] + 1.0);
         double s = S * cq * cq;
@@ -140,9 +147,27 @@ double model(const BandPixel &px, const Geometry &g, const Vec &p, double *J)
         const double lam = g.D * ct - qq;
         const double a = lam * ct - g.D, b = lam * st;
         const double F = a * Lw + b * Le, lit = F > 0 ? F : 0.0;
+        // the quadratic (order-2 harmonic) shading terms at n = a w + b e: Q = sum q_k Y_k(n), its gradient
+        // by n gQ, and gQ's parts along w and e
+        double Y[kQuad] = {0, 0, 0, 0, 0}, Qv = 0, Qw = 0, Qe = 0;
+        Eigen::Vector3d gQ(0, 0, 0);
+        if (g.quad) {
+            const Eigen::Vector3d n = a * g.w + b * e;
+            Y[0] = n[0] * n[1];
+            Y[1] = n[1] * n[2];
+            Y[2] = n[0] * n[2];
+            Y[3] = n[0] * n[0] - n[1] * n[1];
+            Y[4] = 3 * n[2] * n[2] - 1;
+            for (int m = 0; m < kQuad; m++) Qv += g.q[m] * Y[m];
+            gQ = Eigen::Vector3d(g.q[0] * n[1] + g.q[2] * n[2] + 2 * g.q[3] * n[0],
+                                 g.q[0] * n[0] + g.q[1] * n[2] - 2 * g.q[3] * n[1],
+                                 g.q[1] * n[1] + g.q[2] * n[0] + 6 * g.q[4] * n[2]);
+            Qw = gQ.dot(g.w);
+            Qe = gQ.dot(e);
+        }
         const double z = (delta - s) / sigma;
         const double gq = norm * std::exp(-0.5 * z * z), wg = W * gq;
-        const double H = A - B + lit;
+        const double H = A - B + lit + Qv;
         acc += wg * H;
         if (!J) continue;
         Gs += wg;
@@ -150,15 +175,24 @@ double model(const BandPixel &px, const Geometry &g, const Vec &p, double *J)
         Pd += wg * H * gd;
         Ps += wg * H * gs;
         double dFds = 0, dFda = 0;
-        if (F > 0) {
-            Ia += wg * a;
-            Ib += wg * b;
+        if (F > 0 || g.quad) {
             // a and b by theta_s (at fixed D) and by D (at fixed theta_s)
             const double dqt = -g.D * g.D * st * ct / qq, dqD = -g.D * st * st / qq;
             const double dlt = -g.D * st - dqt, dlD = ct - dqD;
             const double dat = dlt * ct - lam * st, dbt = dlt * st + lam * ct;
             const double daD = dlD * ct - 1, dbD = dlD * st;
-            const double Ft = dat * Lw + dbt * Le, FD = daD * Lw + dbD * Le;
+            // the shading's gradient by n, along w and e: the light's where it is lit, and the quadratic's
+            const double Gw = (F > 0 ? Lw : 0.0) + Qw, Ge = (F > 0 ? Le : 0.0) + Qe;
+            const double Ft = dat * Gw + dbt * Ge, FD = daD * Gw + dbD * Ge;
+            if (F > 0) {
+                Ia += wg * a;
+                Ib += wg * b;
+            }
+            if (g.quad) {
+                for (int m = 0; m < kQuad; m++) Iq[m] += wg * Y[m];
+                SA += wg * a * gQ;
+                SB += wg * b * gQ;
+            }
             dFds = clamped ? 0.0 : -Ft / k;
             dFda = Ft + FD * g.dD;
             Ial += wg * dFda;
@@ -176,9 +210,10 @@ double model(const BandPixel &px, const Geometry &g, const Vec &p, double *J)
             const Eigen::Vector3d &dw = g.dw[j];
             const double edw = e.dot(dw);
             const Eigen::Vector3d de = -edw * g.w - r * (dw - edw * e);
-            J[G0 + j] = k * edw * dPdd + Ia * g.l.dot(dw) + Ib * g.l.dot(de);
+            J[G0 + j] = k * edw * dPdd + Ia * g.l.dot(dw) + Ib * g.l.dot(de) + SA.dot(dw) + SB.dot(de);
         }
         for (int i = 0; i < 3; i++) J[L0 + i] = Ia * g.w[i] + Ib * e[i];
+        for (int m = 0; m < kQuad; m++) J[Q0 + m] = Iq[m];
         J[AMB] = Gs;
         J[B0] = 1 - Gs;
         J[B1] = (1 - Gs) * px.x;
@@ -441,9 +476,9 @@ double huber_cost(double r, double h)
 // (J^T J)^-1 over the parameters the fit has: all of them, or (unlit: a sphere with no light on its visible
 // side, backlit, fitted with the light held at 0, whose rows are then 0) all but the light's, whose rows and
 // columns of the inverse are 0. False when they are not determined.
-bool invert_identified(const Mat &JtJ, bool unlit, Mat &inv)
+bool invert_identified(const Mat &JtJ, bool unlit, bool quad, Mat &inv)
 {
-    if (!unlit) {
+    if (!unlit && quad) {
         const Eigen::LDLT<Mat> ldl(JtJ);
         if (ldl.info() != Eigen::Success || !(ldl.vectorD().minCoeff() > 0)) return false;
         inv = ldl.solve(Mat::Identity());
@@ -451,7 +486,7 @@ bool invert_identified(const Mat &JtJ, bool unlit, Mat &inv)
     }
     std::vector<int> keep;
     for (int i = 0; i < kParams; i++)
-        if (i < L0 || i > L2) keep.push_back(i);
+        if (!((unlit && i >= L0 && i <= L2) || ((unlit || !quad) && i >= Q0))) keep.push_back(i);
     const int m = int(keep.size());
     Eigen::MatrixXd sub(m, m);
     for (int a = 0; a < m; a++)
@@ -479,6 +514,8 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
         q[SIGMA] = std::clamp(q[SIGMA], 0.2, 4.0);
         q[ALPHA] = std::clamp(q[ALPHA], alo, ahi);
         if (unlit) q[L0] = q[L1] = q[L2] = 0; // no lit term: its derivatives are 0, the rows drop out
+        if (unlit || !st.quad)
+            for (int m = 0; m < kQuad; m++) q[Q0 + m] = 0;
     };
     const auto cost_of = [&](const Vec &q) {
         const Geometry g = geometry(st, q);
@@ -517,6 +554,8 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
         for (int tries = 0; tries < 12 && !accepted; tries++) {
             Mat A = H;
             for (int i = 0; i < kParams; i++) A(i, i) += mu * std::max(H(i, i), 1e-12);
+            if (!st.quad) // the order-2 terms held at 0: their rows and columns are 0, decoupled exactly
+                for (int i = Q0; i < kParams; i++) A(i, i) = 1;
             const Eigen::LDLT<Mat> ldl(A);
             if (ldl.info() != Eigen::Success) {
                 mu *= 10;
@@ -560,7 +599,7 @@ bool solve_band(const std::vector<BandPixel> &band, const std::vector<char> &use
         n++;
     }
     JtJ = JtJ.selfadjointView<Eigen::Lower>();
-    if (!invert_identified(JtJ, unlit, jtj_inv)) return false;
+    if (!invert_identified(JtJ, unlit, st.quad, jtj_inv)) return false;
     Mat M = Mat::Zero();
     for (const Vec &v : score) M += v * v.transpose();
     sandwich = jtj_inv * M * jtj_inv;
@@ -602,6 +641,31 @@ bool centre_of(const Camera &cam, const Eigen::Vector3d &w, double &u, double &v
     u = cam.fx * xd + cam.cx;
     v = cam.fy * yd + cam.cy;
     return true;
+}
+
+// The centre's covariance (input px^2) of a fit with nparams free parameters: refine_photometric's comment.
+Eigen::Matrix2d centre_cov(const Camera &cam, const Start &st, const Vec &p, const PhotoFit &out, int nparams,
+                           const std::vector<int> &sec_n, const Mat &jtj_inv, const Mat &sandwich)
+{
+    const double var = out.rms_dn * out.rms_dn * out.pixels / std::max(1, out.pixels - nparams);
+    Eigen::Matrix2d Jc;
+    for (int j = 0; j < 2; j++) {
+        const double hstep = 1e-7;
+        Vec a = p, b = p;
+        a[G0 + j] += hstep;
+        b[G0 + j] -= hstep;
+        double ua, va, ub, vb, d0, d1;
+        centre_of(cam, geometry(st, a).w, ua, va, d0, d1);
+        centre_of(cam, geometry(st, b).w, ub, vb, d0, d1);
+        Jc(0, j) = (ua - ub) / (2 * hstep);
+        Jc(1, j) = (va - vb) / (2 * hstep);
+    }
+    int G = 0;
+    for (int k = 0; k < kSectors; k++) G += sec_n[size_t(k)] > 0;
+    const Eigen::Matrix2d Cc = Jc * jtj_inv.topLeftCorner<2, 2>() * Jc.transpose() * var,
+                          Cs = Jc * sandwich.topLeftCorner<2, 2>() * Jc.transpose() *
+                               (double(G) / std::max(1, G - nparams));
+    return Cs.trace() > Cc.trace() ? Cs : Cc;
 }
 
 } // namespace
@@ -695,41 +759,114 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     //   (J^T J)^-1 with g_k = J_k^T r_k of sector k, times G / (G - 11) for G sectors: residuals that are
     //   correlated along the outline (the model's own error: a shading it does not quite describe) widen it.
     // Against the truth of 80 POV-Ray bench spheres: docs/accuracy.md, "Shading".
-    const double var = out.rms_dn * out.rms_dn * out.pixels / std::max(1, out.pixels - kParams);
-    Eigen::Matrix2d Jc;
-    for (int j = 0; j < 2; j++) {
-        const double hstep = 1e-7;
-        Vec a = p, b = p;
-        a[G0 + j] += hstep;
-        b[G0 + j] -= hstep;
-        double ua, va, ub, vb, d0, d1;
-        centre_of(cam, geometry(st, a).w, ua, va, d0, d1);
-        centre_of(cam, geometry(st, b).w, ub, vb, d0, d1);
-        Jc(0, j) = (ua - ub) / (2 * hstep);
-        Jc(1, j) = (va - vb) / (2 * hstep);
-    }
-    int G = 0;
-    for (int k = 0; k < kSectors; k++) G += sec_n[size_t(k)] > 0;
-    const Eigen::Matrix2d Cc = Jc * jtj_inv.topLeftCorner<2, 2>() * Jc.transpose() * var,
-                          Cs = Jc * sandwich.topLeftCorner<2, 2>() * Jc.transpose() *
-                               (double(G) / std::max(1, G - kParams));
-    const Eigen::Matrix2d C = Cs.trace() > Cc.trace() ? Cs : Cc;
+    const Eigen::Matrix2d C =
+        centre_cov(cam, st, p, out, kParams - (out.unlit ? 3 + kQuad : kQuad), sec_n, jtj_inv, sandwich);
     out.center_cov = {C(0, 0), C(0, 1), C(1, 1)};
     out.center_sigma_px =
         std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(C).eigenvalues()[1]));
+    // The lighting model's own sensitivity: the fit again from its result with the shading's order-2 harmonic
+    // terms free (what several lamps, a ring light, a lamp's finite distance make that one distant light does
+    // not). The centre stays the one light's; how far the richer model moves it beyond what its five more
+    // parameters' noise would (the move's square less the trace of the covariances' difference: a Hausman
+    // test's numerator) is a second estimate of the lighting model's error, beside kModelShare of the move,
+    // and the larger is taken (model_sigma_px). Randomized bench: trusted-but-wrong 5 -> 0 (seed 713855's
+    // three lamps: 0.15-0.21 px at a stated 0.024-0.035), beyond 3 sigma 2.4 -> 1.5 %, found 72.3 -> 69.4 %.
+    // Kept as the centre, the order-2 fit was no better (of 496 spheres whose residual it lowered by a
+    // chi-square of 20.5 or more, 155 nearer the truth and 178 further: better on lamp-lit glossy spheres,
+    // worse on backlit, flat and ring-lit ones; lamp_a's worst 0.0134 -> 0.0231 px); taken at its move in
+    // full, found 65.3 %.
+    double quad_move_px = 0;
+    if (!out.unlit) {
+        Start sq = st;
+        sq.quad = true;
+        Vec pq = p;
+        PhotoFit oq = out;
+        std::vector<double> ssq;
+        std::vector<int> snq;
+        Mat jq, swq;
+        double uq, vq, d0, d1, u1, v1;
+        if (solve_band(band, use, sq, false, pq, oq, ssq, snq, jq, swq) &&
+            Eigen::Vector3d(pq[L0], pq[L1], pq[L2]).norm() <= max_light &&
+            centre_of(cam, geometry(sq, pq).w, uq, vq, d0, d1) &&
+            centre_of(cam, geometry(st, p).w, u1, v1, d0, d1)) {
+            const double n = out.pixels, var_q = oq.rms_dn * oq.rms_dn * n / std::max(1.0, n - kParams);
+            out.quad_chi2 = (out.rms_dn * out.rms_dn - oq.rms_dn * oq.rms_dn) * n / std::max(var_q, 1e-12);
+            // the move beyond what the five more parameters' noise makes (a Hausman test's numerator: the
+            // difference of two nested fits of one model has the difference of their covariances)
+            const Eigen::Matrix2d Cq = centre_cov(cam, sq, pq, oq, kParams, snq, jq, swq);
+            out.quad_move_px = std::hypot(uq - u1, vq - v1);
+            quad_move_px = std::sqrt(std::max(0.0, out.quad_move_px * out.quad_move_px - (Cq - C).trace()));
+            for (int m = 0; m < kQuad; m++) out.quad[size_t(m)] = pq[Q0 + m];
+            out.quad_ok = true;
+        }
+    }
     out.sin_alpha = std::sin(p[ALPHA]);
     out.sigma_px = p[SIGMA];
     out.light = {p[L0], p[L1], p[L2]};
     out.ambient = p[AMB];
     out.background = p[B0];
     out.shift_px = std::hypot(out.u - sphere.u, out.v - sphere.v);
-    out.model_sigma_px = std::hypot(kModelShare * out.shift_px, kModelFloorPx);
+    // two estimates of one error, the lighting model's: the larger
+    out.model_sigma_px = std::hypot(std::max(kModelShare * out.shift_px, quad_move_px), kModelFloorPx);
     double worst = 0;
     for (int k = 0; k < kSectors; k++)
         if (sec_n[size_t(k)] >= 8) worst = std::max(worst, std::sqrt(sec_ss[size_t(k)] / sec_n[size_t(k)]));
     out.worst_sector_rms_dn = worst;
     out.ok = true;
     return out;
+}
+
+double photometric_derivative_check(int n, uint64_t seed)
+{
+    // a sphere of 0.02 rad half-angle (40 px at 2000 px per radian) near the axis, pixels within 4 px of its
+    // outline, parameters drawn at random; half the draws with the order-2 terms free
+    uint64_t x = seed * 0x9E3779B97F4A7C15ull + 1;
+    const auto U = [&x] { // xorshift64*, uniform in [-1, 1)
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        return double((x * 0x2545F4914F6CDD1Dull) >> 11) / double(1ull << 52) - 1.0;
+    };
+    double worst = 0;
+    for (int t = 0; t < n; t++) {
+        Start st;
+        st.w0 = Eigen::Vector3d(0.1 * U(), 0.1 * U(), 1).normalized();
+        st.e1 = st.w0.unitOrthogonal();
+        st.e2 = st.w0.cross(st.e1);
+        st.alpha0 = 0.02;
+        st.quad = t % 2;
+        Vec p = Vec::Zero();
+        p[G0] = 1e-4 * U();
+        p[G1] = 1e-4 * U();
+        p[ALPHA] = 0.02 * (1 + 0.01 * U());
+        p[SIGMA] = 1 + 0.5 * U();
+        for (int i = 0; i < 3; i++) p[L0 + i] = 40 * U();
+        p[AMB] = 50;
+        p[B0] = 20;
+        p[B1] = 3;
+        p[B2] = -2;
+        if (st.quad)
+            for (int m = 0; m < kQuad; m++) p[Q0 + m] = 20 * U();
+        const double k = 2000, th = 0.02 + 4.0 / k * U(), ph = M_PI * U();
+        const Eigen::Vector3d e = st.e1 * std::cos(ph) + st.e2 * std::sin(ph);
+        BandPixel px{(st.w0 * std::cos(th) + e * std::sin(th)).normalized(), 0, 0, k, 0.3, -0.2, 0, 0, 0};
+        double J[kParams];
+        model(px, geometry(st, p), p, J);
+        for (int i = 0; i < kParams; i++) {
+            if (!st.quad && i >= Q0) continue;
+            const double h = (i == G0 || i == G1) ? 1e-8 : (i == ALPHA ? 1e-9 : 1e-5);
+            Vec a = p, b = p;
+            a[i] += h;
+            b[i] -= h;
+            const double fd =
+                (model(px, geometry(st, a), a, nullptr) - model(px, geometry(st, b), b, nullptr)) / (2 * h);
+            // relative to the derivative's size, with a floor of 1e-3 DN per unit (per 80000 DN a radian for
+            // the axis offsets, whose derivatives are k x 40 DN of contrast)
+            const double scale = std::fabs(fd) + (i <= G1 ? 1e-3 * k * 40 : 1e-3);
+            worst = std::max(worst, std::fabs(fd - J[i]) / scale);
+        }
+    }
+    return worst;
 }
 
 } // namespace ballcal

@@ -11,15 +11,18 @@
 // - the sphere: its centre direction w and tangent-cone half-angle alpha (through K and the lens
 //   model: exact, as the core's cone fit); delta(p) is the pixel's depth inside the outline along
 //   the outline's normal, px;
-// - I(s): a shaded sphere, I = A + max(0, l . n) at the surface point seen s px inside the
-//   outline (n its unit normal, l = albedo x the light direction, A the ambient level);
+// - I(s): a shaded sphere, I = A + max(0, l . n) + sum_k q_k Y_k(n) at the surface point seen s px
+//   inside the outline (n its unit normal, l = albedo x the light direction, A the ambient level; Y_k
+//   the five order-2 harmonics, nx ny, ny nz, nx nz, nx^2 - ny^2, 3 nz^2 - 1, which with A and l span
+//   what any set of distant lamps makes of a Lambertian sphere to about 2 %: several lamps, a ring);
 // - B(p): the background, a plane (b0 + bx x + by y) over the band (vignetting, gradients);
 // - g_sigma: the edge spread (optics and pixel), a Gaussian of sigma px fitted per sphere.
 //
-// 11 parameters, Levenberg-Marquardt on the model's analytic derivatives (Huber loss), started from
-// the core's result. Angular sectors whose residual is far above the rest (a stem, a neighbour) are
-// dropped and the fit repeated. The self-check's noise is the background's, measured outside every
-// blob beyond the band. See docs/accuracy.md, "Shading".
+// 11 parameters with q = 0, Levenberg-Marquardt on the model's analytic derivatives (Huber loss),
+// started from the core's result; then all 16 from there, whose move of the centre is a part of the
+// stated 1 sigma (the centre stays the 11-parameter fit's). Angular sectors whose residual is far above the
+// rest (a stem, a neighbour) are dropped and the fit repeated. The self-check's noise is the background's,
+// measured outside every blob beyond the band. See docs/accuracy.md, "Shading".
 #pragma once
 #include <array>
 #include <cstdint>
@@ -50,10 +53,16 @@ struct PhotoFit {
     int pixels = 0, sectors_dropped = 0, iterations = 0;
     int arc_deg = 0;     // 10-degree sectors of the band the final fit used, degrees
     double shift_px = 0; // distance from the starting centre, px
-    // the lighting model's own error, 1 sigma, px: kModelShare of the move it makes (shift_px) and a floor of
-    // 0.004 px in quadrature, in each axis;
+    // the lighting model's own error, 1 sigma, px: kModelShare of the move it makes (shift_px), a floor of
+    // 0.004 px and the order-2 terms' move (quad_move_px) in quadrature, in each axis;
     // apply_photometric adds it to center_cov (the bounds judge the fit's own)
     double model_sigma_px = 0;
+    // the same fit with the shading's order-2 harmonic terms free (quad_ok: it converged): the chi-square by
+    // which they lower the residual, their coefficients (DN), and how far they move the centre (px, a
+    // part of model_sigma_px)
+    bool quad_ok = false;
+    double quad_chi2 = 0, quad_move_px = 0;
+    std::array<double, 5> quad{};
 };
 
 // Refines s (from either engine, exact correction: needs the camera) on the frame's pixels.
@@ -75,5 +84,8 @@ double max_trusted_sigma_px(double radius_px);
 // s.photo_why. Returns whether the fit was applied.
 bool apply_photometric(const PhotoFit &fit, const Camera &cam, double radius_mm, SphereOut &sphere);
 nlohmann::json photometric_json(const PhotoFit &fit);
+// For tests: the model's analytic derivatives against central differences at n random parameter sets and
+// band pixels (half of them with the order-2 terms free); the worst relative error.
+double photometric_derivative_check(int n, uint64_t seed);
 
 } // namespace ballcal

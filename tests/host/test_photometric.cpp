@@ -436,6 +436,51 @@ void test_lamp_side_is_seen(void **)
     }
 }
 
+// Three lamps (tests/data/povray/three_lamps): one distant light, the refinement's model, explains the pixels
+// to their noise and misplaces the centres by 0.15-0.19 px. The lighting model's error in the stated 1 sigma
+// (the order-2 refit's move beyond its noise) keeps every trusted centre within max(0.05 px, 5 sigma) of the
+// truth (before: 6-7 sigma); the order-2 terms converge and lower the residual.
+void test_three_lamps_not_trusted_wrong(void **)
+{
+    const std::string dir = "tests/data/povray/three_lamps/";
+    nlohmann::json truth;
+    std::ifstream(dir + "truth.json") >> truth;
+    const Run r = run("sphere detect " + dir + "frame.png --camera " + dir + "camera.yaml --json");
+    assert_int_equal(r.code, 0);
+    const nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.find('\n')))["spheres"];
+    int refined = 0;
+    for (const auto &s : j) {
+        double e = 1e9;
+        for (const auto &t : truth["spheres"])
+            e = std::min(e, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
+                                       s["v"].get<double>() - t["proj"][1].get<double>()));
+        if (e > 5) continue; // the fourth object's edge
+        bool trusted = true;
+        for (const auto &f : s["flags"]) trusted &= f == "occluded";
+        const nlohmann::json &p = s["photometric"];
+        assert_true(p["ok"].get<bool>());
+        assert_true(p["quadratic_ok"].get<bool>());
+        assert_true(p["quadratic_chi2"].get<double>() >
+                    20); // the order-2 terms explain what one light leaves
+        print_message(
+            "three lamps: %.4f px off at a stated %.4f (order-2 move %.4f px, chi-square %.0f), %s\n", e,
+            s["center_sigma_px"].get<double>(), p["quadratic_move_px"].get<double>(),
+            p["quadratic_chi2"].get<double>(), trusted ? "trusted" : "not trusted");
+        refined++;
+        if (trusted) assert_true(e <= std::max(0.05, 5 * s["center_sigma_px"].get<double>()));
+    }
+    assert_int_equal(refined, 3);
+}
+
+// The model's derivatives (16 parameters, the order-2 terms among them) against central differences, at
+// random parameters and pixels within 4 px of the outline.
+void test_model_derivatives(void **)
+{
+    const double worst = photometric_derivative_check(2000, 1);
+    print_message("photometric model: worst relative derivative error %.2e over 2000 pixels\n", worst);
+    assert_true(worst < 1e-4);
+}
+
 // A tilted rod's end (tests/data/povray/rod_end): a disc whose outline a sphere could have. The core keeps it
 // imprecise; the host's refused fit moves it 0.45 px, 8 times the kept centre's 1 sigma, so the host does
 // not trust it either. The frame's one sphere, where trusted, is within max(0.05 px, 5 sigma) of the truth.
@@ -499,11 +544,18 @@ void test_bit_depth_of_16bit_data(void **)
 int main()
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_lamp_flagged_then_refined), cmocka_unit_test(test_flat_sample_unchanged),
-        cmocka_unit_test(test_trust_not_talked_round),    cmocka_unit_test(test_detect_refines_by_itself),
-        cmocka_unit_test(test_bit_depth_of_16bit_data),   cmocka_unit_test(test_refinement_bounded),
-        cmocka_unit_test(test_imprecise_paths),           cmocka_unit_test(test_backlit_blur_unlit),
-        cmocka_unit_test(test_lamp_side_is_seen),         cmocka_unit_test(test_rod_end_not_trusted),
+        cmocka_unit_test(test_lamp_flagged_then_refined),
+        cmocka_unit_test(test_flat_sample_unchanged),
+        cmocka_unit_test(test_trust_not_talked_round),
+        cmocka_unit_test(test_detect_refines_by_itself),
+        cmocka_unit_test(test_bit_depth_of_16bit_data),
+        cmocka_unit_test(test_refinement_bounded),
+        cmocka_unit_test(test_imprecise_paths),
+        cmocka_unit_test(test_backlit_blur_unlit),
+        cmocka_unit_test(test_lamp_side_is_seen),
+        cmocka_unit_test(test_rod_end_not_trusted),
+        cmocka_unit_test(test_three_lamps_not_trusted_wrong),
+        cmocka_unit_test(test_model_derivatives),
     };
     return cmocka_run_group_tests_name("photometric", tests, nullptr, nullptr);
 }
