@@ -363,6 +363,44 @@ static void test_has_3d_exactly_when_it_can(void **st)
     assert_int_equal(g_res.s[0].correction, BC_CORR_NONE);
 }
 
+/* The 3D centre's range (bc_core.h: Q16 mm, 32.7 m): a 22 px disc at f 800 px is 36.4 radii of the sphere
+ * away, so a 800 mm sphere's centre is 29.1 m off (has_3d, linear in the radius to rounding) and a 1000 mm
+ * one's 36.4 m, beyond the range: no 3D centre, its image centre as it was (bc_sphere.c). */
+static void test_center_mm_range(void **st)
+{
+    bc_frame f;
+    bc_params p;
+    bc_sphere s10;
+    int k;
+    (void)st;
+    disc_frame(30, 200, &f);
+    bc_params_default(&p);
+    p.has_camera = 1;
+    p.cam.fx = p.cam.fy = 800 * BC_Q16_ONE;
+    p.cam.cx = (FW / 2) * BC_Q16_ONE;
+    p.cam.cy = (FH / 2) * BC_Q16_ONE;
+    p.correction = BC_CORR_EXACT;
+    p.radius_mm = 10 * BC_Q16_ONE;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.count, 1);
+    s10 = g_res.s[0];
+    assert_int_equal(s10.has_3d, 1);
+    p.radius_mm = 800 * BC_Q16_ONE;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.s[0].has_3d, 1);
+    assert_true(g_res.s[0].center_mm[2] > (int32_t)(29000.0 * BC_Q16_ONE));
+    for (k = 0; k < 3; k++) /* 80 times the 10 mm sphere's, to its rounding (80 x 1/2 LSB) and 1e-6 */
+        assert_true(llabs((long long)g_res.s[0].center_mm[k] - 80LL * s10.center_mm[k]) <=
+                    41 + llabs(80LL * s10.center_mm[k]) / 1000000);
+    p.radius_mm = 1000 * BC_Q16_ONE;
+    assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
+    assert_int_equal(g_res.count, 1);
+    assert_int_equal(g_res.s[0].has_3d, 0);
+    assert_int_equal(g_res.s[0].flags & BC_FLAG_NO_CENTER, 0);
+    assert_int_equal(g_res.s[0].u, s10.u);
+    assert_int_equal(g_res.s[0].v, s10.v);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -375,6 +413,7 @@ int main(void)
         cmocka_unit_test(test_params_bounds),
         cmocka_unit_test(test_clz_every_bit),
         cmocka_unit_test(test_has_3d_exactly_when_it_can),
+        cmocka_unit_test(test_center_mm_range),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -180,6 +180,12 @@ static void test_cone_refuses_degenerate(void **st)
     }
     assert_true(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w) < 0);
     assert_err(bc_cone_fit(xs, ys, nn, 4, &xc, &yc, &sa, w), BC_ERR_TOO_FEW);
+    /* nearly on a line: 1e-4 of the spread off it, det(S) under 2^-20 of Sxx Syy (bc_fit.c) */
+    for (i = 0; i < 10; i++) {
+        xs[i] = i * 1000000;
+        ys[i] = 2 * i * 1000000 + (i % 2 ? 100 : -100);
+    }
+    assert_err(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w), BC_ERR_DEGENERATE);
     xs[0] = 2 * BC_Q30_ONE; /* beyond the normalised-coordinate bound */
     assert_err(bc_cone_fit(xs, ys, nn, 10, &xc, &yc, &sa, w), BC_ERR_OVERFLOW);
 }
