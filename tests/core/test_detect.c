@@ -193,13 +193,32 @@ static void test_half_arc_at_border(void **st)
     free(fr.buf);
     assert_int_equal(res.count, 1);
     bcr_truth(&s, 0, &tu, &tv, &uu, &vu);
-    print_message("180 deg arc: error %.4f px, arc %u deg, flags 0x%x\n",
-                  hypot(res.s[0].u / 65536.0 - tu, res.s[0].v / 65536.0 - tv), res.s[0].arc_deg,
-                  res.s[0].flags);
+    print_message(
+        "180 deg arc: error %.4f px, arc %u deg, flags 0x%x, shade harmonic %.4f %.4f (sigma %.4f)\n",
+        hypot(res.s[0].u / 65536.0 - tu, res.s[0].v / 65536.0 - tv), res.s[0].arc_deg, res.s[0].flags,
+        res.s[0].shade[0] / 65536.0, res.s[0].shade[1] / 65536.0, res.s[0].shade_noise / 65536.0);
     assert_true(res.s[0].flags & BC_FLAG_PARTIAL_ARC);
+    /* a flat disc: its shade harmonic is noise, on half an arc too (taken about the arc's own mean rise: with
+     * the mean's sign turned it is 0.0127 on the right border, 0.0201 on the bottom one, against a 1 sigma of
+     * 0.0028). The flags are not the harmonic's: the
+     * cut disc is merged and shaded by other tests (its levels). */
+    assert_true(abs(res.s[0].shade[0]) <= 3 * res.s[0].shade_noise + 66 &&
+                abs(res.s[0].shade[1]) <= 3 * res.s[0].shade_noise + 66);
     assert_true(res.s[0].flags & BC_FLAG_TRUNCATED);
     assert_true(res.s[0].arc_deg <= 200);
     assert_true(hypot(res.s[0].u / 65536.0 - tu, res.s[0].v / 65536.0 - tv) <= 0.1);
+    /* and its other term, on the bottom border */
+    s.nspheres = 0;
+    tr_place(&s, 700.0, s.cam.height - 1.0, 800, 30 * 800 / 1500.0);
+    tr_render(&s, &fr);
+    tr_params(&s, &p, BC_CORR_EXACT);
+    assert_ok(bc_detect_spheres(&fr.f, &p, &ws, &res));
+    free(fr.buf);
+    assert_int_equal(res.count, 1);
+    print_message("180 deg arc, bottom: shade harmonic %.4f %.4f (sigma %.4f)\n", res.s[0].shade[0] / 65536.0,
+                  res.s[0].shade[1] / 65536.0, res.s[0].shade_noise / 65536.0);
+    assert_true(abs(res.s[0].shade[0]) <= 3 * res.s[0].shade_noise + 66 &&
+                abs(res.s[0].shade[1]) <= 3 * res.s[0].shade_noise + 66);
 }
 
 static void test_largest_sphere_in_corner_16bit(void **st)

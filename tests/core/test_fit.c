@@ -50,6 +50,31 @@ static void test_ellipse_exact(void **st)
     }
 }
 
+/* The fit's RMS is over the inliers alone (bc_core.h: fit_rms_px; the self-check's model_mismatch and
+ * poor_fit rest on it): 120 points of a 30 px circle, 0.1 px in and out of it by turns, a third of them left
+ * out of the fit and moved 5 px out. The RMS is 0.1 px (by its definition; 0.082 px divided by all 120, 3.3
+ * px with the outliers in). */
+static void test_ellipse_rms_over_inliers(void **st)
+{
+    const double cx = 200.5, cy = 150.25;
+    bc_ellipse e;
+    bc_q16_t rms;
+    size_t i, n = ellipse_pts(cx, cy, 30, 30, 0, 360, 120);
+    (void)st;
+    assert_int_equal(n, 120);
+    for (i = 0; i < n; i++) {
+        const double dx = pts[i].x / 65536.0 - cx, dy = pts[i].y / 65536.0 - cy, r = sqrt(dx * dx + dy * dy);
+        const double k = (i % 3 == 2) ? (r + 5) / r : (r + (i % 2 ? 0.1 : -0.1)) / r;
+        pts[i].x = (bc_q16_t)llround((cx + dx * k) * 65536);
+        pts[i].y = (bc_q16_t)llround((cy + dy * k) * 65536);
+        pts[i].inlier = i % 3 != 2;
+    }
+    assert_ok(bc_fit_ellipse(pts, n, &e, &rms, NULL));
+    assert_q16_near(e.cx, cx, 0.01);
+    assert_q16_near(e.cy, cy, 0.01);
+    assert_q16_near(rms, 0.1, 0.004);
+}
+
 static void test_ellipse_refuses_degenerate(void **st)
 {
     bc_ellipse e;
@@ -348,9 +373,13 @@ static void test_poly_table1_signs(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_ellipse_exact),       cmocka_unit_test(test_ellipse_refuses_degenerate),
-        cmocka_unit_test(test_cone_exact_geometry), cmocka_unit_test(test_cone_refuses_degenerate),
-        cmocka_unit_test(test_lens_roundtrip),      cmocka_unit_test(test_poly_table1_signs),
+        cmocka_unit_test(test_ellipse_exact),
+        cmocka_unit_test(test_ellipse_rms_over_inliers),
+        cmocka_unit_test(test_ellipse_refuses_degenerate),
+        cmocka_unit_test(test_cone_exact_geometry),
+        cmocka_unit_test(test_cone_refuses_degenerate),
+        cmocka_unit_test(test_lens_roundtrip),
+        cmocka_unit_test(test_poly_table1_signs),
         cmocka_unit_test(test_center_cov),
     };
     return cmocka_run_group_tests_name("fit", tests, NULL, NULL);
