@@ -254,7 +254,7 @@ def report(pick, allm):
     tot = {k: sum(f[k] for f in by_file.values()) for k in ("killed", "survived", "stillborn", "equivalent")}
     score = lambda f: f["killed"] / max(1, f["killed"] + f["survived"])
     lines = ["# Mutation report (`make mutate`)", "",
-             f"{len(pick)} of {len(allm)} mutants run (MUTANTS={os.environ.get('MUTANTS', '120')}, seed "
+             f"{len(pick)} of {len(allm)} mutants run (MUTANTS={os.environ.get('MUTANTS', '100')}, seed "
              f"{os.environ.get('MUTATE_SEED', '1')}); suites: {', '.join(SUITES)}.", "",
              f"**Score: {tot['killed']} killed of {tot['killed'] + tot['survived']} non-equivalent mutants that compile "
              f"({score(tot) * 100:.0f} %)**; {tot['stillborn']} did not compile, {tot['equivalent']} equivalent.", "",
