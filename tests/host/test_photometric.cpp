@@ -439,7 +439,7 @@ void test_lamp_side_is_seen(void **)
 // Three lamps (tests/data/povray/three_lamps): one distant light, the refinement's model, explains the pixels
 // to their noise and misplaces the centres by 0.15-0.19 px. The lighting model's error in the stated 1 sigma
 // (the order-2 refit's move beyond its noise) keeps every trusted centre within max(0.05 px, 5 sigma) of the
-// truth (before: 6-7 sigma); the order-2 terms converge and lower the residual.
+// truth (before: 5.3-6.7 sigma); the order-2 terms converge and lower the residual.
 void test_three_lamps_not_trusted_wrong(void **)
 {
     const std::string dir = "tests/data/povray/three_lamps/";
