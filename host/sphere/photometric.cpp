@@ -759,8 +759,10 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     //   (J^T J)^-1 with g_k = J_k^T r_k of sector k, times G / (G - 11) for G sectors: residuals that are
     //   correlated along the outline (the model's own error: a shading it does not quite describe) widen it.
     // Against the truth of 80 POV-Ray bench spheres: docs/accuracy.md, "Shading".
-    const Eigen::Matrix2d C =
-        centre_cov(cam, st, p, out, kParams - (out.unlit ? 3 + kQuad : kQuad), sec_n, jtj_inv, sandwich);
+    // The degrees of freedom are the one-light model's 11, unlit fits' too, as the 1 sigma was calibrated
+    // (with 8 for an unlit fit it states less, and the held-out bench trusted a blurred 8 px sphere 0.171 px
+    // off at 0.028).
+    const Eigen::Matrix2d C = centre_cov(cam, st, p, out, kParams - kQuad, sec_n, jtj_inv, sandwich);
     out.center_cov = {C(0, 0), C(0, 1), C(1, 1)};
     out.center_sigma_px =
         std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(C).eigenvalues()[1]));
@@ -770,7 +772,7 @@ PhotoFit refine_photometric(const Image &img, const Camera &cam, const SphereOut
     // parameters' noise would (the move's square less the trace of the covariances' difference: a Hausman
     // test's numerator) is a second estimate of the lighting model's error, beside kModelShare of the move,
     // and the larger is taken (model_sigma_px). Randomized bench: trusted-but-wrong 5 -> 0 (seed 713855's
-    // three lamps: 0.15-0.21 px at a stated 0.024-0.035), beyond 3 sigma 2.4 -> 1.5 %, found 72.3 -> 69.4 %.
+    // three lamps: 0.15-0.21 px at a stated 0.024-0.035), beyond 3 sigma 2.4 -> 1.5 %, found 72.3 -> 69.2 %.
     // Kept as the centre, the order-2 fit was no better (of 496 spheres whose residual it lowered by a
     // chi-square of 20.5 or more, 155 nearer the truth and 178 further: better on lamp-lit glossy spheres,
     // worse on backlit, flat and ring-lit ones; lamp_a's worst 0.0134 -> 0.0231 px); taken at its move in
