@@ -335,6 +335,19 @@ static void test_clz_every_bit(void **st)
     }
 }
 
+/* The disc frame with an 800 px camera centred on the frame, exact correction and a 10 mm sphere radius. */
+static void disc_with_camera(bc_frame *f, bc_params *p)
+{
+    disc_frame(30, 200, f);
+    bc_params_default(p);
+    p->has_camera = 1;
+    p->cam.fx = p->cam.fy = 800 * BC_Q16_ONE;
+    p->cam.cx = (FW / 2) * BC_Q16_ONE;
+    p->cam.cy = (FH / 2) * BC_Q16_ONE;
+    p->correction = BC_CORR_EXACT;
+    p->radius_mm = 10 * BC_Q16_ONE;
+}
+
 /* The 3D centre's flag is 1 exactly when a camera and the sphere's radius are given (bc_core.h: has_3d), and
  * the correction applied is the one asked for. */
 static void test_has_3d_exactly_when_it_can(void **st)
@@ -342,14 +355,7 @@ static void test_has_3d_exactly_when_it_can(void **st)
     bc_frame f;
     bc_params p;
     (void)st;
-    disc_frame(30, 200, &f);
-    bc_params_default(&p);
-    p.has_camera = 1;
-    p.cam.fx = p.cam.fy = 800 * BC_Q16_ONE;
-    p.cam.cx = (FW / 2) * BC_Q16_ONE;
-    p.cam.cy = (FH / 2) * BC_Q16_ONE;
-    p.correction = BC_CORR_EXACT;
-    p.radius_mm = 10 * BC_Q16_ONE;
+    disc_with_camera(&f, &p);
     assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
     assert_int_equal(g_res.count, 1);
     assert_int_equal(g_res.s[0].has_3d, 1);
@@ -373,14 +379,7 @@ static void test_center_mm_range(void **st)
     bc_sphere s10;
     int k;
     (void)st;
-    disc_frame(30, 200, &f);
-    bc_params_default(&p);
-    p.has_camera = 1;
-    p.cam.fx = p.cam.fy = 800 * BC_Q16_ONE;
-    p.cam.cx = (FW / 2) * BC_Q16_ONE;
-    p.cam.cy = (FH / 2) * BC_Q16_ONE;
-    p.correction = BC_CORR_EXACT;
-    p.radius_mm = 10 * BC_Q16_ONE;
+    disc_with_camera(&f, &p);
     assert_ok(bc_detect_spheres(&f, &p, &g_ws, &g_res));
     assert_int_equal(g_res.count, 1);
     s10 = g_res.s[0];

@@ -65,6 +65,16 @@ double z_score(const std::array<double, 2> &e, const std::array<double, 3> &c)
     return std::sqrt((c[2] * e[0] * e[0] - 2 * c[1] * e[0] * e[1] + c[0] * e[1] * e[1]) / det);
 }
 
+// A sphere's (JSON, from sphere detect) distance to the nearest truth, px.
+double truth_distance(const nlohmann::json &s, const nlohmann::json &truth)
+{
+    double e = 1e9;
+    for (const auto &t : truth["spheres"])
+        e = std::min(e, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
+                                   s["v"].get<double>() - t["proj"][1].get<double>()));
+    return e;
+}
+
 // A POV-Ray case: its frame, camera (exact correction), truth, and the core's result.
 struct Case {
     Image img;
@@ -411,10 +421,7 @@ void test_lamp_side_is_seen(void **)
         assert_int_equal(j.size(), 4);
         int trusted = 0;
         for (const auto &s : j) {
-            double e = 1e9;
-            for (const auto &t : truth["spheres"])
-                e = std::min(e, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
-                                           s["v"].get<double>() - t["proj"][1].get<double>()));
+            const double e = truth_distance(s, truth);
             bool ok = true;
             for (const auto &f : s["flags"]) {
                 assert_string_not_equal(f.get<std::string>().c_str(), "partial_arc");
@@ -450,10 +457,7 @@ void test_three_lamps_not_trusted_wrong(void **)
     const nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.find('\n')))["spheres"];
     int refined = 0;
     for (const auto &s : j) {
-        double e = 1e9;
-        for (const auto &t : truth["spheres"])
-            e = std::min(e, std::hypot(s["u"].get<double>() - t["proj"][0].get<double>(),
-                                       s["v"].get<double>() - t["proj"][1].get<double>()));
+        const double e = truth_distance(s, truth);
         if (e > 5) continue; // the fourth object's edge
         bool trusted = true;
         for (const auto &f : s["flags"]) trusted &= f == "occluded";
